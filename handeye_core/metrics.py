@@ -1,0 +1,129 @@
+"""Metrics of a run, computed from its trace, and the check of a preset's [expect] table.
+
+Definitions (errors are the true image error e = p - p*, never the noisy measurement):
+- catch_up_s: the first time both |e_x| and |e_y| are under metrics.catch_px;
+- steady_rms_px / steady_max_px: RMS and max of |e| per axis over t >= metrics.settle_s;
+- reach_s: the time a step task stopped on reaching its last target; final_error_px: |e| at the end;
+- effort_rms_mm_s / effort_max_mm_s: RMS and max of |u| per axis over the run;
+- chatter_mm_s2: the total variation of u per second, sum |u[k] - u[k-1]| / duration, per axis.
+  For a smooth command it equals the mean |du/dt|; a command that flips sign every step scores
+  about 2 |u| / frame period, so it is large for chattering u and independent of the step size
+  for smooth u.
+A diverged run has no error, effort or chatter metrics (None), only the time and reason.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from .params import ExpectParams, MetricsParams
+from .trace import Trace
+
+Pair = tuple[float | None, float | None]
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """What a run achieved. None means not defined for this run (never NaN)."""
+
+    status: str  # "finished", "reached", "diverged" or "running"
+    duration_s: float
+    steps: int
+    catch_up_s: float | None = None
+    steady_rms_px: Pair = (None, None)
+    steady_max_px: Pair = (None, None)
+    reach_s: float | None = None
+    final_error_px: float | None = None
+    effort_rms_mm_s: Pair = (None, None)
+    effort_max_mm_s: Pair = (None, None)
+    chatter_mm_s2: Pair = (None, None)
+    diverged: bool = False
+    diverged_at_s: float | None = None
+    diverge_reason: str = ""
+    extra: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """Plain JSON-ready dict (pairs as [x, y])."""
+        out = asdict(self)
+        for key, value in out.items():
+            if isinstance(value, tuple):
+                out[key] = list(value)
+        return out
+
+
+def _num(x: float) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def compute_metrics(trace: Trace, params: MetricsParams, status: str, event_t: float | None = None,
+                    reason: str = "") -> Metrics:
+    """The metrics of a trace; event_t is the reach or divergence time (status says which)."""
+    t = trace["t"]
+    n = len(t)
+    duration = float(t[-1] - t[0]) if n > 1 else 0.0
+    if status == "diverged":
+        return Metrics(status=status, duration_s=duration, steps=n, diverged=True,
+                       diverged_at_s=event_t, diverge_reason=reason)
+    ex = trace["p_x"] - trace["p_ref_x"]
+    ey = trace["p_y"] - trace["p_ref_y"]
+    ux, uy = trace["u_x"], trace["u_y"]
+    if n == 0:
+        return Metrics(status=status, duration_s=0.0, steps=0)
+    inside = (np.abs(ex) < params.catch_px) & (np.abs(ey) < params.catch_px)
+    catch = float(t[np.argmax(inside)]) if inside.any() else None
+    steady = t >= params.settle_s
+    if steady.any():
+        rms = (_num(np.sqrt(np.mean(ex[steady] ** 2))), _num(np.sqrt(np.mean(ey[steady] ** 2))))
+        mx = (_num(np.max(np.abs(ex[steady]))), _num(np.max(np.abs(ey[steady]))))
+    else:
+        rms = mx = (None, None)
+    span = duration if duration > 0 else float("nan")
+    chatter = (_num(np.sum(np.abs(np.diff(ux))) / span), _num(np.sum(np.abs(np.diff(uy))) / span))
+    return Metrics(
+        status=status, duration_s=duration, steps=n, catch_up_s=catch,
+        steady_rms_px=rms, steady_max_px=mx,
+        reach_s=event_t if status == "reached" else None,
+        final_error_px=_num(math.hypot(ex[-1], ey[-1])),
+        effort_rms_mm_s=(_num(np.sqrt(np.mean(ux**2))), _num(np.sqrt(np.mean(uy**2)))),
+        effort_max_mm_s=(_num(np.max(np.abs(ux))), _num(np.max(np.abs(uy)))),
+        chatter_mm_s2=chatter,
+    )
+
+
+@dataclass(frozen=True)
+class Check:
+    """One row of a preset's validation: a metric against its [expect] limit."""
+
+    name: str
+    value: float | None
+    limit: float | bool
+    ok: bool
+
+
+def check_expect(m: Metrics, expect: ExpectParams) -> list[Check]:
+    """Each [expect] limit against the metrics; a missing metric fails its limit."""
+    checks = [Check("diverges", m.diverged, expect.diverges, m.diverged == expect.diverges)]
+    if m.diverged:
+        return checks
+
+    def worst(pair: Pair) -> float | None:
+        return None if None in pair else max(pair)  # type: ignore[type-var]
+
+    values = {
+        "max_catch_up_s": m.catch_up_s,
+        "max_steady_rms_px": worst(m.steady_rms_px),
+        "max_steady_max_px": worst(m.steady_max_px),
+        "max_reach_s": m.reach_s,
+        "max_final_error_px": m.final_error_px,
+        "max_effort_rms_mm_s": worst(m.effort_rms_mm_s),
+        "max_chatter_mm_s2": worst(m.chatter_mm_s2),
+    }
+    for name, value in values.items():
+        limit = getattr(expect, name)
+        if limit is not None:
+            checks.append(Check(name, value, limit, value is not None and value <= limit))
+    return checks

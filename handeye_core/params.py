@@ -1,0 +1,353 @@
+"""Every parameter of a handeye run, defined once.
+
+Each field carries its unit, its valid range, its default and a one-line meaning. Validation,
+the TOML preset format, the JSON Schema, the CLI ``--set`` overrides and the dashboard's controls
+are all derived from these models; nothing else retypes a range or a default.
+
+The defaults are the paper's section 4.1 simulation (see README, "The model"), so ``Preset()`` is
+the built-in ``paper-simulation`` preset.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+EULER_SEQUENCES = ("ZYX", "XYZ", "ZYZ", "ZXZ", "XYX", "YZY", "zyx", "xyz", "zyz", "zxz")
+ROBOT_AXES = ("x", "y", "z")
+
+
+def param(
+    default: Any,
+    meaning: str,
+    unit: str = "",
+    *,
+    ui: tuple[float, float, float] | None = None,
+    log: bool = False,
+    **constraints: Any,
+) -> Any:
+    """A model field with its meaning, unit and dashboard range in one place.
+
+    ``ui`` is (min, max, step) for the dashboard control; ``log`` marks gains that span decades
+    (the dashboard then offers a logarithmic slider beside the exact number box).
+    """
+    extra: dict[str, Any] = {"unit": unit}
+    if ui is not None:
+        extra["ui"] = {"min": ui[0], "max": ui[1], "step": ui[2], "log": log}
+    description = f"{meaning} [{unit}]" if unit else meaning
+    return Field(default, description=description, json_schema_extra=extra, **constraints)
+
+
+class Section(BaseModel):
+    """Base of every preset section: unknown keys are errors, numbers must be finite."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, validate_default=True)
+
+
+class AxisGains(Section):
+    """The 13 gains of one per-axis ADRC (paper eq. 12-13). Defaults: reading T1 of Table 1."""
+
+    r: float = param(30.0, "TD speed factor: how fast z1 follows the target", "px^(1-α0)/s",
+                     gt=0, ui=(0.1, 1000.0, 0.1), log=True)
+    alpha0: float = param(0.5, "TD fal exponent", "1", gt=0, le=1, ui=(0.01, 1.0, 0.01))
+    delta0: float = param(0.1, "TD fal linear zone half-width", "px", gt=0, ui=(0.001, 100.0, 0.001),
+                          log=True)
+    b1: float = param(10.0, "ESO gain on the output error (z2 correction)", "px^(1-α1)/s",
+                      gt=0, ui=(0.1, 2000.0, 0.1), log=True)
+    alpha1: float = param(0.1, "ESO z2 fal exponent", "1", gt=0, le=1, ui=(0.01, 1.0, 0.01))
+    delta1: float = param(0.1, "ESO z2 fal linear zone half-width", "px", gt=0,
+                          ui=(0.001, 100.0, 0.001), log=True)
+    b2: float = param(10.0, "ESO gain of the disturbance estimate z3", "px^(1-α2)/s^2",
+                      gt=0, ui=(0.1, 5000.0, 0.1), log=True)
+    alpha2: float = param(0.1, "ESO z3 fal exponent", "1", gt=0, le=1, ui=(0.01, 1.0, 0.01))
+    delta2: float = param(0.1, "ESO z3 fal linear zone half-width", "px", gt=0,
+                          ui=(0.001, 100.0, 0.001), log=True)
+    k0: float = param(60.0, "NLSEF gain: velocity commanded per unit of fal(z1 - z2)",
+                      "mm/s per px^α", gt=0, ui=(0.1, 2000.0, 0.1), log=True)
+    alpha: float = param(0.9, "NLSEF fal exponent", "1", gt=0, le=1, ui=(0.01, 1.0, 0.01))
+    delta: float = param(10.0, "NLSEF fal linear zone half-width", "px", gt=0,
+                         ui=(0.001, 100.0, 0.001), log=True)
+    j_hat: float = param(0.9, "estimate of the diagonal image Jacobian entry (J11 or J22)", "px/mm",
+                         ui=(-3.0, 3.0, 0.01))
+
+    @field_validator("j_hat")
+    @classmethod
+    def _j_hat_not_zero(cls, value: float) -> float:
+        if value == 0.0:
+            raise ValueError("must not be 0 (u = u0 - z3 / j_hat)")
+        return value
+
+
+GAIN_NAMES: tuple[str, ...] = tuple(AxisGains.model_fields)
+
+
+class ControllerParams(Section):
+    """Which controller runs, how it is discretised, and its per-axis gains."""
+
+    kind: Literal["adrc"] = param("adrc", "controller law (ADRC of eq. 12)")
+    substeps: int = param(1, "explicit-Euler substeps of the ADRC per camera frame", "1",
+                          ge=1, le=1000, ui=(1, 200, 1))
+    x: AxisGains = Field(default_factory=AxisGains, description="ADRC of image axis x")
+    y: AxisGains = Field(default_factory=AxisGains, description="ADRC of image axis y")
+
+
+class CameraParams(Section):
+    """Pinhole camera fixed in the world; image origin at the image centre, x right, y down."""
+
+    focal_mm: float = param(6.0, "focal length", "mm", gt=0, ui=(1.0, 50.0, 0.1))
+    pixel_pitch_mm: tuple[float, float] = param(
+        (4.9 / 582, 3.7 / 512), "size of one pixel along image x and y", "mm/px")
+    fx_px: float | None = param(None, "focal length in pixels along x; overrides focal_mm / pitch",
+                                "px", gt=0)
+    fy_px: float | None = param(None, "focal length in pixels along y; overrides focal_mm / pitch",
+                                "px", gt=0)
+    image_size_px: tuple[int, int] = param((582, 512), "image width and height", "px")
+    euler_seq: Literal[EULER_SEQUENCES] = param(  # type: ignore[valid-type]
+        "ZYX", "Euler sequence of euler_deg, scipy convention (upper case intrinsic, lower extrinsic)")
+    euler_deg: tuple[float, float, float] = param(
+        (80.0, -70.0, -160.0), "camera rotation angles (psi, theta, phi) in euler_seq order", "deg")
+    translation_mm: tuple[float, float, float] = param(
+        (40.0, 10.0, 1500.0), "camera translation; its meaning follows pose_form", "mm")
+    pose_form: Literal["world_to_camera", "camera_in_world"] = param(
+        "world_to_camera",
+        "world_to_camera: P_cam = R W + T; camera_in_world: R, T are the camera's orientation "
+        "and position in the world (P_cam = R^T (W - T))")
+    frame_period_s: float = param(0.0, "camera frame period; 0 = a new image every sim.dt_s", "s",
+                                  ge=0, le=1.0, ui=(0.0, 0.2, 0.001))
+    delay_frames: int = param(0, "measurement delay", "frames", ge=0, le=100, ui=(0, 20, 1))
+
+    @field_validator("pixel_pitch_mm", "image_size_px")
+    @classmethod
+    def _positive_pair(cls, value: tuple[float, float]) -> tuple[float, float]:
+        if any(v <= 0 for v in value):
+            raise ValueError(f"both entries must be > 0 (got {list(value)})")
+        return value
+
+    @property
+    def fx(self) -> float:
+        """Focal length along image x in pixels."""
+        return self.fx_px if self.fx_px is not None else self.focal_mm / self.pixel_pitch_mm[0]
+
+    @property
+    def fy(self) -> float:
+        """Focal length along image y in pixels."""
+        return self.fy_px if self.fy_px is not None else self.focal_mm / self.pixel_pitch_mm[1]
+
+
+class RobotParams(Section):
+    """The hand: dW/dt = U through a velocity lag and limit, as a point or through the arm."""
+
+    kinematics: Literal["point", "arm"] = param(
+        "point", "point: W integrates the velocity; arm: resolved-rate control of the UR5")
+    axis_map: tuple[Literal[ROBOT_AXES], Literal[ROBOT_AXES]] = param(  # type: ignore[valid-type]
+        ("y", "z"), "robot axis driven by the image-x and the image-y controller")
+    lag_tau_s: float = param(0.0, "first-order velocity lag time constant; 0 = ideal", "s",
+                             ge=0, le=10.0, ui=(0.0, 2.0, 0.01))
+    speed_limit_mm_s: float = param(0.0, "limit on the hand's speed (vector norm); 0 = none",
+                                    "mm/s", ge=0, ui=(0.0, 2000.0, 1.0))
+    start_px: tuple[float, float] = param((0.0, 0.0), "image position the hand starts at", "px")
+    start_depth_mm: float = param(1500.0, "depth along the optical axis of the hand's start", "mm",
+                                  gt=0, ui=(100.0, 5000.0, 1.0))
+
+    @model_validator(mode="after")
+    def _distinct_axes(self) -> RobotParams:
+        if self.axis_map[0] == self.axis_map[1]:
+            raise ValueError(f"axis_map: the two image axes must drive different robot axes "
+                             f"(got {list(self.axis_map)})")
+        return self
+
+
+class ArmParams(Section):
+    """The built-in UR5 arm: where its base stands and how fast its joints may move."""
+
+    base_position_mm: tuple[float, float, float] = param(
+        (-450.0, -40.0, -100.0), "UR5 base position in the world", "mm")
+    base_rpy_deg: tuple[float, float, float] = param(
+        (0.0, 0.0, 0.0), "UR5 base roll, pitch, yaw in the world (extrinsic xyz)", "deg")
+    home_deg: tuple[float, float, float, float, float, float] = param(
+        (0.0, -90.0, 90.0, -90.0, -90.0, 0.0), "joint angles the IK starts from", "deg")
+    joint_speed_limit_deg_s: float = param(180.0, "limit on every joint's speed", "deg/s", gt=0,
+                                           ui=(1.0, 360.0, 1.0))
+    damping: float = param(0.05, "damped-least-squares damping of the resolved-rate step", "m",
+                           gt=0, le=1.0, ui=(0.001, 0.5, 0.001))
+
+
+class CircleParams(Section):
+    """Target moving on a circle: p* = centre + radius (sin(w t + phase), cos(w t + phase))."""
+
+    radius_px: float = param(150.0, "circle radius", "px", gt=0, ui=(1.0, 250.0, 1.0))
+    rate_rad_s: float = param(0.2, "angular rate w (the paper's 1/5)", "rad/s",
+                              ui=(-2.0, 2.0, 0.01))
+    centre_px: tuple[float, float] = param((0.0, 0.0), "circle centre", "px")
+    phase_rad: float = param(0.0, "phase at t = 0", "rad", ui=(-math.pi, math.pi, 0.01))
+
+
+class Waypoint(Section):
+    """One target position of the step task, active from t_s on."""
+
+    t_s: float = param(0.0, "time from which this target is shown", "s", ge=0)
+    x_px: float = param(0.0, "target image x", "px")
+    y_px: float = param(0.0, "target image y", "px")
+
+
+class StepsParams(Section):
+    """Step task: the target jumps between still waypoints; the run stops on reaching the last."""
+
+    waypoints: tuple[Waypoint, ...] = Field(
+        default=(Waypoint(t_s=0.0, x_px=113.0, y_px=108.0), Waypoint(t_s=0.9, x_px=184.0, y_px=212.0)),
+        description="targets in time order; the first must start at t_s = 0", min_length=1)
+    reach_px: float = param(10.0, "stop when the measured error norm is under this on the last "
+                            "waypoint; 0 = never stop", "px", ge=0, ui=(0.0, 50.0, 0.5))
+
+    @field_validator("waypoints")
+    @classmethod
+    def _ordered(cls, value: tuple[Waypoint, ...]) -> tuple[Waypoint, ...]:
+        if value[0].t_s != 0.0:
+            raise ValueError(f"the first waypoint must have t_s = 0 (got {value[0].t_s})")
+        times = [w.t_s for w in value]
+        if times != sorted(times):
+            raise ValueError(f"t_s must not decrease (got {times})")
+        return value
+
+
+class Figure8Params(Section):
+    """Target on a figure eight (Gerono lemniscate): x = A sin(w t), y = B sin(2 w t)."""
+
+    amplitude_x_px: float = param(150.0, "half-width A", "px", gt=0, ui=(1.0, 250.0, 1.0))
+    amplitude_y_px: float = param(100.0, "half-height B", "px", gt=0, ui=(1.0, 250.0, 1.0))
+    rate_rad_s: float = param(0.2, "angular rate w", "rad/s", ui=(-2.0, 2.0, 0.01))
+    centre_px: tuple[float, float] = param((0.0, 0.0), "centre", "px")
+
+
+class SquareParams(Section):
+    """Target running around a square at constant speed, with sharp corners."""
+
+    side_px: float = param(240.0, "side length", "px", gt=0, ui=(1.0, 450.0, 1.0))
+    speed_px_s: float = param(30.0, "speed along the sides", "px/s", gt=0, ui=(1.0, 300.0, 1.0))
+    centre_px: tuple[float, float] = param((0.0, 0.0), "centre", "px")
+
+
+ScenarioKind = Literal["circle", "steps", "figure8", "square"]
+SCENARIO_KINDS: tuple[str, ...] = ("circle", "steps", "figure8", "square")
+
+
+class ScenarioParams(Section):
+    """What the target does and for how long; only the table named by kind is used."""
+
+    kind: ScenarioKind = param("circle", "target motion: circle, steps, figure8 or square")
+    duration_s: float = param(60.0, "length of the run", "s", gt=0, le=36000.0,
+                              ui=(1.0, 600.0, 1.0))
+    circle: CircleParams = Field(default_factory=CircleParams, description="circle target")
+    steps: StepsParams = Field(default_factory=StepsParams, description="step task")
+    figure8: Figure8Params = Field(default_factory=Figure8Params, description="figure-eight target")
+    square: SquareParams = Field(default_factory=SquareParams, description="square target")
+
+
+class NoiseParams(Section):
+    """Zero-mean Gaussian noise added to every measured image position, clipped."""
+
+    sigma_px: float = param(5.0 / 3.0, "standard deviation of the image noise", "px", ge=0,
+                            ui=(0.0, 10.0, 0.01))
+    clip_px: float = param(5.0, "the noise is clipped to +-clip_px; 0 = no clip", "px", ge=0,
+                           ui=(0.0, 30.0, 0.1))
+    seed: int = param(0, "seed of the noise generator", "1", ge=0, le=2**63 - 1,
+                      ui=(0, 9999, 1))
+
+
+class SimParams(Section):
+    """Integration of the hand's motion and the divergence guard."""
+
+    dt_s: float = param(0.001, "integration step of the hand motion (and of the ADRC when the "
+                        "camera runs every step)", "s", gt=0, le=0.5, ui=(0.0001, 0.05, 0.0001))
+    diverge_px: float = param(5000.0, "a run whose image position or target error leaves +-this "
+                              "is stopped as diverged", "px", gt=0)
+    diverge_mm_s: float = param(1.0e6, "a run whose command leaves +-this is stopped as diverged",
+                                "mm/s", gt=0)
+
+
+class MetricsParams(Section):
+    """How the metrics of a run are measured."""
+
+    catch_px: float = param(10.0, "catch-up: first time both image errors are under this", "px",
+                            gt=0)
+    settle_s: float = param(10.0, "steady-state metrics use t >= settle_s", "s", ge=0)
+
+
+class ExpectParams(Section):
+    """What validating this preset demands; an absent key is not checked."""
+
+    max_catch_up_s: float | None = param(None, "largest catch-up time", "s", gt=0)
+    max_steady_rms_px: float | None = param(None, "largest steady RMS error on either axis", "px",
+                                            gt=0)
+    max_steady_max_px: float | None = param(None, "largest steady max |error| on either axis",
+                                            "px", gt=0)
+    max_reach_s: float | None = param(None, "largest reach time of a step task", "s", gt=0)
+    max_final_error_px: float | None = param(None, "largest error norm at the end", "px", gt=0)
+    max_effort_rms_mm_s: float | None = param(None, "largest RMS of u on either axis", "mm/s",
+                                              gt=0)
+    max_chatter_mm_s2: float | None = param(None, "largest chatter of u on either axis", "mm/s^2",
+                                            gt=0)
+    diverges: bool = param(False, "true when the preset is expected to diverge (a stress case)")
+
+
+class MetaParams(Section):
+    """Free text about a preset; not used by the simulation."""
+
+    description: str = param("", "what this preset is and where its values come from")
+
+
+class Preset(Section):
+    """A whole handeye run: the root of a TOML preset."""
+
+    meta: MetaParams = Field(default_factory=MetaParams)
+    controller: ControllerParams = Field(default_factory=ControllerParams)
+    camera: CameraParams = Field(default_factory=CameraParams)
+    robot: RobotParams = Field(default_factory=RobotParams)
+    arm: ArmParams = Field(default_factory=ArmParams)
+    scenario: ScenarioParams = Field(default_factory=ScenarioParams)
+    noise: NoiseParams = Field(default_factory=NoiseParams)
+    sim: SimParams = Field(default_factory=SimParams)
+    metrics: MetricsParams = Field(default_factory=MetricsParams)
+    expect: ExpectParams = Field(default_factory=ExpectParams)
+
+    @model_validator(mode="after")
+    def _frame_period_multiple_of_dt(self) -> Preset:
+        period, dt = self.camera.frame_period_s, self.sim.dt_s
+        if period > 0.0:
+            n = round(period / dt)
+            if n < 1 or abs(n * dt - period) > 1e-9 * max(period, 1.0):
+                raise ValueError(f"camera.frame_period_s: must be 0 or a whole multiple of sim.dt_s "
+                                 f"(got {period} with dt_s = {dt})")
+        return self
+
+    @property
+    def steps_per_frame(self) -> int:
+        """Integration steps of sim.dt_s per camera frame (1 when the camera runs every step)."""
+        period = self.camera.frame_period_s
+        return max(1, round(period / self.sim.dt_s)) if period > 0.0 else 1
+
+    @property
+    def frame_dt_s(self) -> float:
+        """Time between two camera frames (= between two controller updates), s."""
+        return self.steps_per_frame * self.sim.dt_s
+
+
+def field_info(model: type[BaseModel], name: str) -> dict[str, Any]:
+    """Meaning, unit, bounds and dashboard range of one field, for GUIs and docs."""
+    info = model.model_fields[name]
+    extra = info.json_schema_extra if isinstance(info.json_schema_extra, dict) else {}
+    bounds: dict[str, float] = {}
+    for meta in info.metadata:
+        for key in ("gt", "ge", "lt", "le"):
+            if getattr(meta, key, None) is not None:
+                bounds[key] = getattr(meta, key)
+    return {
+        "name": name,
+        "description": info.description or "",
+        "unit": extra.get("unit", ""),
+        "ui": extra.get("ui"),
+        "default": info.default,
+        **bounds,
+    }

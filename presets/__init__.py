@@ -1,0 +1,1 @@
+"""The built-in presets, shipped inside the wheel as the package ``handeye_presets``."""
