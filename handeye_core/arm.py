@@ -144,7 +144,7 @@ def fk_frames(q: Sequence[float] | np.ndarray) -> np.ndarray:
 
 
 def fk(q: Sequence[float] | np.ndarray) -> np.ndarray:
-    """Flange pose for joint angles ``q`` [rad]: a (4, 4) homogeneous transform in the base frame [m]."""
+    """Flange pose for joint angles ``q`` [rad]: (4, 4) homogeneous transform, base frame [m]."""
     return _chain(_as_q(q))[6]
 
 
@@ -186,8 +186,8 @@ def ik_position(
     ``q0`` [rad]. The damping [m] of each iteration is ``min(damping, |error|)``
     (Levenberg-Marquardt style: robust far from the target and near singularities, quadratic
     convergence close to it); each step is capped at 0.5 rad (norm) and clipped to
-    :data:`JOINT_LIMITS_RAD`. Returns ``(q, converged)``; ``converged`` is True
-    when the position error norm is below ``tol_m`` [m]. If not converged, ``q`` is the last iterate.
+    :data:`JOINT_LIMITS_RAD`. Returns ``(q, converged)``; ``converged`` is True when the position
+    error norm is below ``tol_m`` [m]. If not converged, ``q`` is the last iterate.
     """
     _check_ik_args(damping, tol_m, max_iter)
     target = np.asarray(target_m, dtype=float).reshape(3)
@@ -288,7 +288,8 @@ class Arm:
     @property
     def shoulder_mm(self) -> np.ndarray:
         """World position [mm] of the shoulder (DH frame 1 origin, on joint 2's axis)."""
-        return self.base_rotation @ np.array([0.0, 0.0, 1000.0 * UR5_D_M[0]]) + self.base_position_mm
+        shoulder_base_mm = np.array([0.0, 0.0, 1000.0 * UR5_D_M[0]])
+        return self.base_rotation @ shoulder_base_mm + self.base_position_mm
 
     @property
     def reach_mm(self) -> float:
@@ -297,7 +298,7 @@ class Arm:
 
     @property
     def min_reach_mm(self) -> float:
-        """Conservative inner radius around the shoulder [mm] below which points count unreachable."""
+        """Conservative inner radius [mm] around the shoulder; closer points count unreachable."""
         return _MIN_REACH_MM
 
     @property
@@ -305,7 +306,7 @@ class Arm:
         """Radius [mm] of the cylinder about the base z axis that counts as unreachable.
 
         The flange always stays at least ``d4 - d6`` = 26.85 mm sideways of the base axis (the
-        shoulder/wrist offsets), so points closer to that axis cannot be reached; 25 mm margin added.
+        shoulder/wrist offsets), so points closer to that axis cannot be reached; plus 25 mm margin.
         """
         return 1000.0 * (UR5_D_M[3] - UR5_D_M[5]) + _AXIS_MARGIN_MM
 
@@ -357,7 +358,10 @@ class Arm:
         return ik_position(target_m, q0, damping=self.damping)
 
     def rate_step(
-        self, q: Sequence[float] | np.ndarray, v_world_mm_s: Sequence[float] | np.ndarray, dt_s: float
+        self,
+        q: Sequence[float] | np.ndarray,
+        v_world_mm_s: Sequence[float] | np.ndarray,
+        dt_s: float,
     ) -> np.ndarray:
         """One resolved-rate step: the joint angles [rad] after ``dt_s`` [s] of hand velocity
         ``v_world_mm_s`` [mm/s, world frame].

@@ -19,7 +19,7 @@ from typing import Any
 import tomli_w
 from pydantic import ValidationError
 
-from .params import Preset
+from .params import GAIN_NAMES, Preset
 
 BUILTIN_PACKAGE = "handeye_presets"
 DEFAULT_PRESET = "paper-simulation"
@@ -34,14 +34,18 @@ class PresetError(ValueError):
         self.problems = problems
 
 
+def _number(x: Any) -> str:
+    return f"{x:g}" if isinstance(x, float) else str(x)
+
+
 def _rule(error: Mapping[str, Any]) -> str:
     """Turn one pydantic error into the rule it broke, in plain words."""
     kind, ctx = error["type"], error.get("ctx") or {}
     rules = {
-        "greater_than": lambda: f"must be > {ctx.get('gt')}",
-        "greater_than_equal": lambda: f"must be >= {ctx.get('ge')}",
-        "less_than": lambda: f"must be < {ctx.get('lt')}",
-        "less_than_equal": lambda: f"must be <= {ctx.get('le')}",
+        "greater_than": lambda: f"must be > {_number(ctx.get('gt'))}",
+        "greater_than_equal": lambda: f"must be >= {_number(ctx.get('ge'))}",
+        "less_than": lambda: f"must be < {_number(ctx.get('lt'))}",
+        "less_than_equal": lambda: f"must be <= {_number(ctx.get('le'))}",
         "finite_number": lambda: "must be a finite number",
         "extra_forbidden": lambda: "unknown key",
         "missing": lambda: "missing",
@@ -80,16 +84,37 @@ def format_validation_error(exc: ValidationError, source: str) -> list[str]:
     for error in exc.errors():
         loc = ".".join(str(part) for part in error["loc"])
         rule = _rule(error)
-        # A model-level rule names its own key in its message.
-        if not loc and ": " in rule:
-            loc, rule = rule.split(": ", 1)
+        # A rule that spans keys names its key in its message ("camera.frame_period_s: ...").
+        if ": " in rule and rule.split(": ", 1)[0].replace(".", "").replace("_", "").isalnum():
+            key, rule = rule.split(": ", 1)
+            loc = f"{loc}.{key}" if loc and not key.startswith(loc) and "." not in key else key
         text = f"{source}: {loc or '(preset)'}: {rule}"
-        if error["type"] not in ("missing", "value_error") or loc:
-            if "input" in error and error["type"] not in ("missing", "model_type"):
-                if error["type"] != "value_error" or "(got" not in rule:
-                    text += f" (got {_format_value(error['input'])})"
+        shown = "(got" in rule or error["type"] in ("missing", "extra_forbidden") \
+            or isinstance(error.get("input"), dict) or "input" not in error
+        if not shown:
+            text += f" (got {_format_value(error['input'])})"
         lines.append(text)
     return lines
+
+
+#: Tables a preset file must have (the rest default to the paper's section 4.1).
+REQUIRED_TABLES = ("controller", "scenario", "noise", "sim")
+
+
+def _missing(data: Mapping[str, Any], source: str) -> list[str]:
+    """Required tables and, for an ADRC preset, all 13 gains of both axes."""
+    problems = [f"{source}: {name}: missing section" for name in REQUIRED_TABLES
+                if not isinstance(data.get(name), dict)]
+    controller = data.get("controller")
+    if isinstance(controller, dict) and controller.get("kind", "adrc") == "adrc":
+        for axis in ("x", "y"):
+            gains = controller.get(axis)
+            if not isinstance(gains, dict):
+                problems.append(f"{source}: controller.{axis}: missing section")
+                continue
+            problems += [f"{source}: controller.{axis}.{name}: missing"
+                         for name in GAIN_NAMES if name not in gains]
+    return problems
 
 
 def parse_value(text: str) -> Any:
@@ -140,8 +165,15 @@ def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any], source: 
 
 def preset_from_dict(data: Mapping[str, Any], source: str = "<preset>",
                      overrides: Mapping[str, Any] | None = None) -> Preset:
-    """Validate raw TOML data (plus overrides) into a Preset, or raise PresetError."""
+    """Validate raw TOML data (plus overrides) into a Preset, or raise PresetError.
+
+    A preset file must hold the tables of REQUIRED_TABLES and every ADRC gain of both axes, so a
+    typo never silently falls back to a default.
+    """
     raw = apply_overrides(dict(data), overrides or {}, source)
+    missing = _missing(raw, source)
+    if missing:
+        raise PresetError(missing)
     try:
         return Preset.model_validate(raw)
     except ValidationError as exc:
