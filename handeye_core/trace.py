@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import itertools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,8 +27,9 @@ class Trace:
     @classmethod
     def from_rows(cls, rows: list[tuple[float, ...]]) -> Trace:
         """A trace from the row tuples Simulation.step returns."""
-        data = np.array(rows, dtype=float) if rows else np.empty((0, len(COLUMNS)))
-        return cls(data.reshape(-1, len(COLUMNS)))
+        n = len(COLUMNS)
+        flat = np.fromiter(itertools.chain.from_iterable(rows), dtype=float, count=len(rows) * n)
+        return cls(flat.reshape(-1, n))
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.data[:, INDEX[name]]

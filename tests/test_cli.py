@@ -1,0 +1,133 @@
+"""The command line: run, validate, schema and their exit codes."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import sys
+import venv
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.cli import main
+from handeye_core import presets
+from handeye_core.trace import COLUMNS
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def test_run_json_and_csv_trace(tmp_path, capsys):
+    out = tmp_path / "trace.csv"
+    assert main(["run", "paper-simulation", "--duration", "2", "--seed", "3",
+                 "--set", "controller.x.k0=70", "--out", str(out), "--json"]) == 0
+    metrics = json.loads(capsys.readouterr().out)
+    assert metrics["status"] == "finished" and metrics["steps"] == 2000
+    with out.open() as handle:
+        rows = list(csv.reader(handle))
+    assert tuple(rows[0]) == COLUMNS and len(rows) == 2001
+    required = {"t", "p_x", "p_y", "pm_x", "pm_y", "p_ref_x", "p_ref_y", "u_x", "u_y",
+                "w_x", "w_y", "w_z", "z1_x", "z2_x", "z3_x", "z1_y", "z2_y", "z3_y"}
+    assert required <= set(rows[0])
+    assert float(rows[1][0]) == 0.0 and float(rows[2][0]) == pytest.approx(0.001)
+
+
+def test_run_npz_trace_and_overrides_take_effect(tmp_path, capsys):
+    out = tmp_path / "trace.npz"
+    assert main(["run", "paper-simulation", "--duration", "1", "--set", "noise.sigma_px=0",
+                 "--out", str(out)]) == 0
+    data = np.load(out)
+    assert set(data.files) == set(COLUMNS)
+    np.testing.assert_array_equal(data["pm_x"], data["p_x"])  # sigma 0: measurement is the truth
+    assert "catch-up time" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv,expected", [
+    (["run", "nope"], "nope: unknown preset"),
+    (["run", "paper-simulation", "--set", "controller.x.delta0=-1.0"],
+     "builtin:paper-simulation: controller.x.delta0: must be > 0 (got -1.0)"),
+    (["run", "paper-simulation", "--set", "sim.dt_s=nan"], "sim.dt_s: must be a finite number"),
+    (["run", "paper-simulation", "--set", "novalue"], "--set novalue: must be KEY=VALUE"),
+    (["run", "paper-simulation", "--out", "trace.txt"], "trace files end in .csv or .npz"),
+])
+def test_bad_input_exits_2_with_one_clear_line(argv, expected, capsys):
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    assert expected in captured.err
+    assert "Traceback" not in captured.err
+
+
+def test_diverging_run_exits_1_with_its_time(capsys):
+    assert main(["run", "paper-simulation", "--set", "controller.x.j_hat=-0.9",
+                 "--set", "controller.y.j_hat=-0.9", "--json"]) == 1
+    m = json.loads(capsys.readouterr().out)
+    assert m["status"] == "diverged" and m["diverged_at_s"] > 0 and m["steady_rms_px"] == [None, None]
+
+
+def _write(folder: Path, name: str, text: str) -> Path:
+    path = folder / name
+    path.write_text(text)
+    return path
+
+
+def test_validate_exit_codes(tmp_path, capsys):
+    good = presets.builtin_text("paper-experiment")
+    ok = _write(tmp_path, "ok.toml", good)
+    strict = _write(tmp_path, "strict.toml", good.replace("max_reach_s = 2.0", "max_reach_s = 0.5"))
+    broken = _write(tmp_path, "broken.toml", good.replace("alpha0 = 0.5", "alpha0 = 2.0", 1))
+    assert main(["validate", str(ok)]) == 0
+    assert "1 passed, 0 failed" in capsys.readouterr().out
+    assert main(["validate", str(ok), str(strict)]) == 1
+    out = capsys.readouterr().out
+    assert "FAIL" in out and "max_reach_s 1.6 > 0.5" in out
+    assert main(["validate", str(ok), str(broken)]) == 2
+    err = capsys.readouterr().err
+    assert f"{broken}: controller.x.alpha0: must be <= 1 (got 2.0)" in err
+
+
+def test_validate_defaults_to_builtins_and_the_presets_folder(tmp_path, capsys):
+    _write(tmp_path, "extra.toml", presets.builtin_text("paper-experiment").replace(
+        "seed = 0", "seed = 4"))
+    assert main(["validate", "--presets-dir", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    for name in presets.builtin_names():
+        assert name in out
+    assert "extra.toml" in out
+
+
+def test_schema_describes_every_section_with_units(capsys):
+    assert main(["schema"]) == 0
+    schema = json.loads(capsys.readouterr().out)
+    assert {"controller", "camera", "robot", "scenario", "noise", "sim", "expect"} <= set(schema["properties"])
+    gains = schema["$defs"]["AxisGains"]
+    assert gains["additionalProperties"] is False
+    assert "[px]" in gains["properties"]["delta0"]["description"]
+    assert gains["properties"]["delta0"]["exclusiveMinimum"] == 0
+
+
+@pytest.mark.slow
+def test_wheel_install_finds_builtin_presets_outside_the_repo(tmp_path):
+    """Build a wheel, install it into a fresh venv (reusing this interpreter's packages) and run
+    the command from a folder that is not the repository."""
+    wheels = tmp_path / "wheels"
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps",
+                    "-w", str(wheels), str(REPO)], check=True, capture_output=True)
+    env_dir = tmp_path / "venv"
+    venv.create(env_dir, system_site_packages=True, with_pip=True)
+    py = env_dir / "bin" / "python"
+    wheel = next(wheels.glob("handeye-*.whl"))
+    subprocess.run([py, "-m", "pip", "install", "--no-deps", "--force-reinstall", str(wheel)],
+                   check=True, capture_output=True)
+    work = tmp_path / "elsewhere"
+    work.mkdir()
+    env = {**os.environ, "HOME": str(tmp_path), "PYTHONPATH": ""}
+    res = subprocess.run([env_dir / "bin" / "handeye-dashboard", "run", "paper-experiment", "--json"],
+                         cwd=work, capture_output=True, text=True, env=env)
+    assert res.returncode == 0, res.stderr
+    assert json.loads(res.stdout)["status"] == "reached"
+    where = subprocess.run([py, "-c", "import handeye_presets; print(handeye_presets.__file__)"],
+                           cwd=work, capture_output=True, text=True, env=env).stdout
+    assert str(env_dir) in where

@@ -1,0 +1,167 @@
+"""The closed loop: determinism, step order, frame period, delay, lag, limits, divergence, live changes."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from handeye_core.params import Preset
+from handeye_core.presets import load_builtin
+from handeye_core.sim import DIVERGED, FINISHED, REACHED, Simulation
+from tests.conftest import preset_with
+
+
+def _short(p: Preset, seconds: float = 5.0, **sections) -> Preset:
+    return preset_with(p, scenario={"duration_s": seconds}, **sections)
+
+
+def test_same_preset_and_seed_same_trace_bit_for_bit(paper):
+    p = _short(paper)
+    a, b = Simulation(p).run().trace.data, Simulation(p).run().trace.data
+    assert np.array_equal(a, b)
+    c = Simulation(preset_with(p, noise={"seed": 1})).run().trace.data
+    assert not np.array_equal(a, c)
+
+
+def test_trace_rows_and_step_order(paper):
+    p = _short(paper, 1.0)
+    tr = Simulation(p).run().trace
+    assert len(tr) == 1000
+    np.testing.assert_allclose(np.diff(tr["t"]), 0.001)
+    # row k: p is the camera's view of the hand position recorded in the same row
+    from handeye_core.camera import Camera
+    cam = Camera.from_params(p.camera)
+    W = np.column_stack([tr["w_x"], tr["w_y"], tr["w_z"]])
+    np.testing.assert_allclose(cam.project(W), np.column_stack([tr["p_x"], tr["p_y"]]), atol=1e-9)
+    # the hand starts at the image origin and the target at (0, 150) (paper 4.1)
+    assert (tr["p_x"][0], tr["p_y"][0]) == pytest.approx((0.0, 0.0), abs=1e-9)
+    assert (tr["p_ref_x"][0], tr["p_ref_y"][0]) == pytest.approx((0.0, 150.0))
+    # point kinematics: W integrates u on the mapped axes (x controller -> robot y, y -> z)
+    np.testing.assert_allclose(np.diff(tr["w_y"]), tr["u_x"][:-1] * 0.001, atol=1e-12)
+    np.testing.assert_allclose(np.diff(tr["w_z"]), tr["u_y"][:-1] * 0.001, atol=1e-12)
+    np.testing.assert_allclose(np.diff(tr["w_x"]), 0.0, atol=1e-12)
+
+
+def test_measurement_is_truth_plus_clipped_noise(paper):
+    tr = Simulation(_short(paper)).run().trace
+    n = np.column_stack([tr["pm_x"] - tr["p_x"], tr["pm_y"] - tr["p_y"]])
+    assert np.abs(n).max() <= 5.0 + 1e-9
+    assert 1.4 < n.std() < 1.8
+
+
+def test_delay_hands_the_controller_an_old_frame(paper):
+    d = 3
+    tr = Simulation(_short(paper, 1.0, noise={"sigma_px": 0.0}, camera={"delay_frames": d})).run().trace
+    np.testing.assert_array_equal(tr["pm_x"][d:], tr["p_x"][:-d])
+    np.testing.assert_array_equal(tr["pm_x"][:d], tr["p_x"][0])
+
+
+def test_frame_period_holds_u_between_frames(paper):
+    p = _short(paper, 2.0, camera={"frame_period_s": 0.02})
+    tr = Simulation(p).run().trace
+    np.testing.assert_allclose(np.diff(tr["t"]), 0.02)
+    # the hand moves by exactly u * frame period on its axis between two frames
+    np.testing.assert_allclose(np.diff(tr["w_y"]), tr["u_x"][:-1] * 0.02, atol=1e-9)
+
+
+def test_velocity_lag_is_first_order(paper):
+    tau = 0.5
+    p = _short(paper, 3.0, robot={"lag_tau_s": tau}, noise={"sigma_px": 0.0})
+    sim = Simulation(p)
+    sim.step()
+    # hold a constant command for 0.5 s: v(t) = u (1 - exp(-t / tau))
+    sim.plant.advance(100.0, 0.0, 500)
+    assert sim.plant.v[1] == pytest.approx(100.0 * (1 - math.exp(-1.0)), rel=1e-9)
+
+
+def test_speed_limit(paper):
+    p = _short(paper, 2.0, robot={"speed_limit_mm_s": 50.0})
+    tr = Simulation(p).run().trace
+    W = np.column_stack([tr["w_x"], tr["w_y"], tr["w_z"]])
+    speed = np.linalg.norm(np.diff(W, axis=0), axis=1) / 0.001
+    assert speed.max() <= 50.0 + 1e-9
+    assert speed.max() > 49.0  # the limit is actually hit on the paper's start
+
+
+def test_wrong_sign_jacobian_diverges_and_is_reported(paper):
+    p = preset_with(paper, controller__x={"j_hat": -0.9}, controller__y={"j_hat": -0.9})
+    result = Simulation(p).run()
+    m = result.metrics
+    assert result.trace is not None and m.status == DIVERGED and m.diverged
+    assert 0 < m.diverged_at_s < p.scenario.duration_s
+    assert m.steady_rms_px == (None, None) and "bound" in m.diverge_reason
+    assert np.isfinite(result.trace.data).all()
+
+
+def test_nan_never_escapes_as_a_metric(paper):
+    # A gain that makes the Euler step explode within a few steps.
+    p = preset_with(paper, controller__x={"b1": 1e9, "b2": 1e9}, scenario={"duration_s": 2.0})
+    m = Simulation(p).run().metrics
+    assert m.status == DIVERGED
+    assert all(v is None for v in (*m.steady_rms_px, *m.effort_rms_mm_s, m.catch_up_s))
+
+
+def test_hand_behind_camera_is_divergence(paper):
+    p = preset_with(paper, robot={"start_depth_mm": 5.0, "speed_limit_mm_s": 0.0},
+                    camera={"translation_mm": (40.0, 10.0, 1500.0)})
+    sim = Simulation(p)
+    sim.plant.W = list(sim.camera.centre_mm - 10 * sim.camera.R[2])  # 10 mm behind the lens
+    sim.step()
+    assert sim.status == DIVERGED and "in front of the camera" in sim.reason
+
+
+def test_set_params_continues_from_the_current_state(paper):
+    p = _short(paper, 4.0)
+    sim = Simulation(p)
+    for _ in range(1000):
+        sim.step()
+    z_before, t_before = (sim.ctrl_x.z1, sim.ctrl_x.z2, sim.ctrl_x.z3), sim.t
+    sim.set_params(preset_with(p, controller__x={"k0": 120.0}))
+    assert sim.t == t_before and (sim.ctrl_x.z1, sim.ctrl_x.z2, sim.ctrl_x.z3) == z_before
+    row = sim.step()
+    assert row[0] == pytest.approx(t_before)
+    # the next command is the new NLSEF gain on the same error
+    assert sim.ctrl_x.gains.k0 == 120.0
+    # a run that changes nothing at step 1000 equals the straight run (set_params keeps state)
+    a = Simulation(p)
+    b = Simulation(p)
+    for _ in range(1000):
+        a.step()
+        b.step()
+    b.set_params(p)
+    ra, rb = a.run(), b.run()
+    assert np.array_equal(ra.trace.data, rb.trace.data)
+
+
+def test_live_frame_period_change_keeps_time_running(paper):
+    sim = Simulation(_short(paper, 3.0))
+    for _ in range(500):
+        sim.step()
+    sim.set_params(_short(paper, 3.0, camera={"frame_period_s": 0.01}))
+    sim.step()
+    assert sim.t == pytest.approx(0.51)
+    assert sim.run().metrics.status == FINISHED
+
+
+def test_arm_kinematics_follows_the_point_run_where_reachable(paper):
+    point = _short(paper, 3.0, noise={"sigma_px": 0.0})
+    arm = preset_with(point, robot={"kinematics": "arm"})
+    a, b = Simulation(point).run(), Simulation(arm).run()
+    assert b.metrics.status == FINISHED
+    # the arm adds its own small tracking error (damped least squares), not a different loop
+    np.testing.assert_allclose(b.trace["p_x"], a.trace["p_x"], atol=3.0)
+    np.testing.assert_allclose(b.trace["p_y"], a.trace["p_y"], atol=3.0)
+
+
+def test_paper_experiment_reproduces_fig5_samples():
+    # Fig. 5: hand at (17, 4) at sample 0, near (71, 79) at sample 9, done at sample 16 next to
+    # (200, 207) with the target at (184, 212).
+    result = Simulation(load_builtin("paper-experiment")).run()
+    tr, m = result.trace, result.metrics
+    assert m.status == REACHED
+    assert (tr["p_x"][0], tr["p_y"][0]) == pytest.approx((17, 4), abs=1e-6)
+    assert math.hypot(tr["p_x"][9] - 71, tr["p_y"][9] - 79) < 20
+    assert abs(len(tr) - 1 - 16) <= 1
+    assert math.hypot(tr["p_x"][-1] - 200, tr["p_y"][-1] - 207) < 15
