@@ -83,14 +83,97 @@ class AxisGains(Section):
 GAIN_NAMES: tuple[str, ...] = tuple(AxisGains.model_fields)
 
 
-class ControllerParams(Section):
-    """Which controller runs, how it is discretised, and its per-axis gains."""
+class IbvsParams(Section):
+    """Calibrated IBVS (kind = "ibvs"): u = -λ J⁻¹ (p_m - p*) [+ J⁻¹ v*], see baselines.py.
 
-    kind: Literal["adrc"] = param("adrc", "controller law (ADRC of eq. 12)")
-    substeps: int = param(1, "explicit-Euler substeps of the ADRC per camera frame", "1",
-                          ge=1, le=1000, ui=(1, 200, 1))
+    J is the true image Jacobian of the simulated camera at the hand's current position,
+    restricted to the two driven robot axes (robot.axis_map), so it is 2x2.
+    """
+
+    gain: float = param(5.0, "convergence rate λ of the image error", "1/s", gt=0,
+                        ui=(0.01, 100.0, 0.01), log=True)
+    feedforward: bool = param(False, "add the target's image velocity v*, estimated by a finite "
+                              "difference of the target samples")
+
+
+class BroydenParams(Section):
+    """Uncalibrated IBVS (kind = "broyden"): IBVS with an online Broyden Jacobian estimate.
+
+    The 2x2 estimate over the driven robot axes starts at j0 and is corrected from the measured
+    image motion Δp and the hand's own motion Δq each time the hand has moved min_step_mm since
+    the last correction. forgetting = 1 is the plain Broyden update with gain update_gain;
+    forgetting < 1 is its recursive-least-squares form with that forgetting factor.
+    """
+
+    gain: float = param(5.0, "convergence rate λ of the image error", "1/s", gt=0,
+                        ui=(0.01, 100.0, 0.01), log=True)
+    feedforward: bool = param(False, "add the target's image velocity v*, estimated by a finite "
+                              "difference of the target samples")
+    j0: tuple[float, float, float, float] = param(
+        (0.9, 0.0, 0.0, 0.9), "initial Jacobian estimate (J11, J12, J21, J22) over the driven "
+        "robot axes", "px/mm")
+    update_gain: float = param(0.1, "Broyden update gain β (1 = the full secant correction)", "1",
+                               gt=0, le=2.0, ui=(0.001, 2.0, 0.001), log=True)
+    min_step_mm: float = param(5.0, "hand motion between two updates of the estimate; larger "
+                               "rejects more image noise", "mm", ge=0, ui=(0.0, 50.0, 0.1))
+    forgetting: float = param(1.0, "forgetting factor of the RLS form; 1 = plain Broyden", "1",
+                              gt=0, le=1.0, ui=(0.5, 1.0, 0.001))
+    rls_p0: float = param(1.0, "initial covariance of the RLS form (forgetting < 1), times I",
+                          "1/mm^2", gt=0, ui=(0.001, 1000.0, 0.001), log=True)
+
+    @field_validator("j0")
+    @classmethod
+    def _j0_invertible(cls, value: tuple[float, float, float, float]) -> tuple[float, ...]:
+        a, b, c, d = value
+        if a * d - b * c == 0.0:
+            raise ValueError(f"must be invertible, J11 J22 - J12 J21 != 0 (got {list(value)})")
+        return value
+
+
+class LadrcAxisGains(Section):
+    """Linear ADRC of one image axis, Gao's bandwidth parameterisation (see baselines.py)."""
+
+    omega_o: float = param(40.0, "observer bandwidth ω_o (gains 2 ω_o, ω_o²)", "rad/s", gt=0,
+                           ui=(0.1, 2000.0, 0.1), log=True)
+    omega_c: float = param(10.0, "controller bandwidth ω_c", "rad/s", gt=0,
+                           ui=(0.1, 500.0, 0.1), log=True)
+    b0: float = param(0.5, "input gain estimate b0 (the diagonal Jacobian entry)", "px/mm",
+                      ui=(-3.0, 3.0, 0.01))
+
+    @field_validator("b0")
+    @classmethod
+    def _b0_not_zero(cls, value: float) -> float:
+        if value == 0.0:
+            raise ValueError("must not be 0 (u = (...) / b0)")
+        return value
+
+
+class LadrcParams(Section):
+    """Linear ADRC (kind = "ladrc"): a 2-state ESO and a P law per image axis."""
+
+    feedforward: bool = param(False, "add dp*/dt, estimated by a finite difference of the "
+                              "target samples, to the control law")
+    x: LadrcAxisGains = Field(default_factory=LadrcAxisGains, description="LADRC of image axis x")
+    y: LadrcAxisGains = Field(default_factory=LadrcAxisGains, description="LADRC of image axis y")
+
+
+CONTROLLER_KINDS: tuple[str, ...] = ("adrc", "ibvs", "broyden", "ladrc")
+
+
+class ControllerParams(Section):
+    """Which controller runs, how it is discretised, and its gains (only kind's table is used)."""
+
+    kind: Literal["adrc", "ibvs", "broyden", "ladrc"] = param(
+        "adrc", "controller law: adrc (eq. 12), ibvs (calibrated), broyden (uncalibrated IBVS) "
+        "or ladrc (linear ADRC)")
+    substeps: int = param(1, "explicit-Euler substeps of the ADRC (or LADRC) per camera frame",
+                          "1", ge=1, le=1000, ui=(1, 200, 1))
     x: AxisGains = Field(default_factory=AxisGains, description="ADRC of image axis x")
     y: AxisGains = Field(default_factory=AxisGains, description="ADRC of image axis y")
+    ibvs: IbvsParams = Field(default_factory=IbvsParams, description="calibrated IBVS baseline")
+    broyden: BroydenParams = Field(default_factory=BroydenParams,
+                                   description="uncalibrated (Broyden) IBVS baseline")
+    ladrc: LadrcParams = Field(default_factory=LadrcParams, description="linear ADRC baseline")
 
 
 class CameraParams(Section):
@@ -292,10 +375,27 @@ class ExpectParams(Section):
     diverges: bool = param(False, "true when the preset is expected to diverge (a stress case)")
 
 
+class TuneProvenance(Section):
+    """Where an auto-tuned preset came from (written by handeye_core.tune)."""
+
+    base: str = param("", "the preset the tuning started from")
+    gains: tuple[str, ...] = param((), "the dotted keys that were tuned")
+    seeds: tuple[int, ...] = param((), "the noise seeds the cost was averaged over")
+    duration_s: float = param(0.0, "simulated length of each tuning run", "s", ge=0)
+    budget_s: float = param(0.0, "wall-clock budget of the search", "s", ge=0)
+    elapsed_s: float = param(0.0, "wall-clock time the search took", "s", ge=0)
+    evaluations: int = param(0, "parameter sets simulated (each on every seed)", "1", ge=0)
+    cost_before: float = param(0.0, "cost of the base preset (see tune.py)", "px")
+    cost_after: float = param(0.0, "cost of the tuned preset (see tune.py)", "px")
+    cost: str = param("", "the cost definition and its weights")
+    stopped: bool = param(False, "true when the search was stopped before its budget")
+
+
 class MetaParams(Section):
     """Free text about a preset; not used by the simulation."""
 
     description: str = param("", "what this preset is and where its values come from")
+    tuned: TuneProvenance | None = Field(default=None, description="provenance of a tuned preset")
 
 
 class Preset(Section):

@@ -9,7 +9,9 @@ One step at time t_k, in this order:
 1. the camera sees the hand: p_k = g(W(t_k)); the measurement pm_k = p_k + noise_k goes into the
    delay line and the controller is given pm_{k - delay} (pm_0 until the line is full);
 2. the target p*_k = p*(t_k); at k = 0 both ADRCs start at rest on the first measurement;
-3. both ADRCs update (``controller.substeps`` Euler substeps over the frame, see adrc.py);
+3. both ADRCs update (``controller.substeps`` Euler substeps over the frame, see adrc.py), or
+   the baseline controller.kind names (baselines.py: ibvs, broyden, ladrc; it also sees the hand
+   position W(t_k), and its trace columns z1..z3 hold its own states, see baselines.py);
 4. the row is recorded; a non-finite or out-of-bound value stops the run as diverged, and a step
    task whose last target is reached (|pm - p*| < reach_px) stops as reached;
 5. the hand integrates the held command over the frame: ``steps_per_frame`` steps of sim.dt_s.
@@ -24,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .adrc import AdrcAxis
+from .baselines import make_baseline
 from .camera import Camera
 from .metrics import Metrics, compute_metrics
 from .noise import NoiseSource
@@ -64,6 +67,8 @@ class Simulation:
         self.plant = Plant(p.robot, p.arm, p.sim.dt_s, start)
         self.ctrl_x = AdrcAxis(p.controller.x)
         self.ctrl_y = AdrcAxis(p.controller.y)
+        self.baseline = make_baseline(p, self.camera)  # None: the ADRC runs
+        self._fresh = True  # the controller starts at rest on the next measurement
         self.t = 0.0
         self.frame = 0
         self.status = RUNNING
@@ -89,11 +94,18 @@ class Simulation:
         self.plant.set_params(preset.robot, preset.arm, preset.sim.dt_s)
         self.ctrl_x.set_gains(preset.controller.x)
         self.ctrl_y.set_gains(preset.controller.y)
+        if preset.controller.kind != self._controller_kind:
+            # A new law starts at rest on the next measurement.
+            self.baseline = make_baseline(preset, self.camera)
+            self._fresh = True
+        elif self.baseline is not None:
+            self.baseline.set_params(preset, self.camera)
         self._apply(preset)
 
     def _apply(self, p: Preset) -> None:
         """Cache the per-step constants as plain floats (the step is the hot loop)."""
         self._scenario_kind = p.scenario.kind
+        self._controller_kind = p.controller.kind
         frame_dt = p.frame_dt_s
         if self.frame > 0 and frame_dt != getattr(self, "frame_dt", frame_dt):
             self._t0, self._k = self.t, 0
@@ -133,14 +145,23 @@ class Simulation:
         else:
             mx, my = px + nx, py + ny
         rx, ry = self.scenario.target(t)
-        cx, cy = self.ctrl_x, self.ctrl_y
-        if self.frame == 0:
-            cx.reset(mx)
-            cy.reset(my)
-        ux = cx.update(rx, mx, self.h, self.substeps)
-        uy = cy.update(ry, my, self.h, self.substeps)
-        row = (t, px, py, mx, my, rx, ry, ux, uy, wx, wy, wz,
-               cx.z1, cx.z2, cx.z3, cy.z1, cy.z2, cy.z3)
+        if self.baseline is None:
+            cx, cy = self.ctrl_x, self.ctrl_y
+            if self._fresh:
+                cx.reset(mx)
+                cy.reset(my)
+                self._fresh = False
+            ux = cx.update(rx, mx, self.h, self.substeps)
+            uy = cy.update(ry, my, self.h, self.substeps)
+            row = (t, px, py, mx, my, rx, ry, ux, uy, wx, wy, wz,
+                   cx.z1, cx.z2, cx.z3, cy.z1, cy.z2, cy.z3)
+        else:
+            bl = self.baseline
+            if self._fresh:
+                bl.reset(mx, my, rx, ry, wx, wy, wz)
+                self._fresh = False
+            ux, uy = bl.update(rx, ry, mx, my, wx, wy, wz)
+            row = (t, px, py, mx, my, rx, ry, ux, uy, wx, wy, wz, *bl.states())
         if self.record:
             self.rows.append(row)
         self.last_row = row

@@ -1,0 +1,286 @@
+"""Auto-tuning: differential evolution (scipy) over the batch engine, within a time budget.
+
+The cost of one run (lower is better), in px, from its metrics (metrics.py):
+
+    cost = mean(steady_rms_px over x, y)
+         + w_catch   * catch_up_s
+         + w_late    * max(0, catch_up_s - max_catch_up_s)      (only when max_catch_up_s is set)
+         + w_effort  * mean(effort_rms_mm_s over x, y)
+         + w_chatter * mean(chatter_mm_s2 over x, y)
+
+A run that diverges, never catches the target or has no steady window costs ``w_fail``. The cost
+of a parameter set is the mean over the tuning seeds. ``tune`` sets max_catch_up_s to the base
+preset's catch-up on the tuning seeds unless told otherwise, so a tuned preset does not catch up
+later than its base.
+
+The search space: each tuned key (``controller.x.k0``; ``controller.*.k0`` ties x and y) between
+the ``ui`` range of its field in params.py, in log10 for the fields marked ``log``. The base
+preset's values are in the initial population, so the result is never worse than the base on the
+tuning cost. Each generation's population (times the seeds) is one call of the batch engine.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import differential_evolution
+
+from .batch import run_batch
+from .metrics import Metrics
+from pydantic import BaseModel
+
+from .params import GAIN_NAMES, Preset, TuneProvenance, field_info
+from .presets import PresetError, preset_from_dict, to_dict
+from .sweep import expand_key
+
+#: Keys tuned when none are given: the 13 ADRC gains, the same on both axes ("Same ADRCs with same
+#: control parameters are used in both the x and y directions").
+DEFAULT_GAINS: tuple[str, ...] = tuple(f"controller.*.{name}" for name in GAIN_NAMES)
+
+
+@dataclass(frozen=True)
+class CostWeights:
+    """Weights of the tuning cost (see the module docstring); units make every term px."""
+
+    catch: float = 0.05  # px per s of catch-up
+    late: float = 5.0  # px per s of catch-up beyond max_catch_up_s
+    effort: float = 0.0  # px per mm/s of RMS command
+    chatter: float = 1e-3  # px per mm/s² of chatter
+    fail: float = 1e3  # px for a diverged run or one that never catches the target
+    max_catch_up_s: float | None = None
+
+    def describe(self) -> str:
+        """One line for a tuned preset's provenance."""
+        late = "" if self.max_catch_up_s is None else \
+            f" + {self.late:g} max(0, catch_up_s - {self.max_catch_up_s:.4g})"
+        return (f"mean steady_rms_px + {self.catch:g} catch_up_s{late} + {self.effort:g} "
+                f"effort_rms_mm_s + {self.chatter:g} chatter_mm_s2; failed run {self.fail:g}; "
+                "mean over seeds")
+
+
+def run_cost(m: Metrics, w: CostWeights) -> float:
+    """The cost of one run (px)."""
+    if (m.diverged or m.catch_up_s is None or None in m.steady_rms_px
+            or None in m.effort_rms_mm_s or None in m.chatter_mm_s2):
+        return w.fail
+    c = (sum(m.steady_rms_px) / 2 + w.catch * m.catch_up_s + w.effort * sum(m.effort_rms_mm_s) / 2
+         + w.chatter * sum(m.chatter_mm_s2) / 2)
+    if w.max_catch_up_s is not None:
+        c += w.late * max(0.0, m.catch_up_s - w.max_catch_up_s)
+    return min(c, w.fail) if math.isfinite(c) else w.fail
+
+
+@dataclass(frozen=True)
+class Dim:
+    """One search dimension: a dotted key (maybe tied over both axes) and its box."""
+
+    key: str
+    lo: float
+    hi: float
+    log: bool
+
+    def to_value(self, x: float) -> float:
+        return float(10.0**x) if self.log else float(x)
+
+    def to_x(self, value: float) -> float:
+        return math.log10(value) if self.log else value
+
+
+def _field(key: str) -> tuple[type[BaseModel], str]:
+    """The model and field name of a dotted key (only model fields, no list indices)."""
+    model: type[BaseModel] = Preset
+    parts = key.split(".")
+    for part in parts[:-1]:
+        info = model.model_fields.get(part)
+        ann = getattr(info, "annotation", None) if info else None
+        if not (isinstance(ann, type) and issubclass(ann, BaseModel)):
+            raise PresetError([f"{key}: not a tunable key (unknown table {part!r})"])
+        model = ann
+    if parts[-1] not in model.model_fields:
+        raise PresetError([f"{key}: unknown key"])
+    return model, parts[-1]
+
+
+def dims_for(keys: Sequence[str]) -> list[Dim]:
+    """Search dimensions from the fields' ui ranges (log10 space for log fields)."""
+    dims = []
+    for key in keys:
+        model, name = _field(expand_key(key)[0])
+        info = field_info(model, name)
+        ui = info.get("ui")
+        if not ui or not isinstance(info.get("default"), float):
+            raise PresetError([f"{key}: not a tunable number (it has no ui range)"])
+        lo, hi, log = float(ui["min"]), float(ui["max"]), bool(ui["log"])
+        if log:
+            lo, hi = math.log10(lo), math.log10(hi)
+        dims.append(Dim(key, lo, hi, log))
+    return dims
+
+
+def _value_of(p: Preset, key: str) -> float:
+    node: object = p
+    for part in expand_key(key)[0].split("."):
+        node = getattr(node, part)
+    return float(node)  # type: ignore[arg-type]
+
+
+@dataclass
+class TuneProgress:
+    """What the search has done so far (passed to the progress callback)."""
+
+    fraction: float  # of the time budget used
+    elapsed_s: float
+    generation: int
+    evaluations: int
+    best_cost: float
+    base_cost: float
+
+
+@dataclass
+class TuneResult:
+    """The tuned preset (with its provenance in meta.tuned) and the search's record."""
+
+    preset: Preset
+    cost_before: float
+    cost_after: float
+    values: dict[str, float]
+    evaluations: int
+    generations: int
+    elapsed_s: float
+    stopped: bool
+    history: list[tuple[float, float]] = field(default_factory=list)  # (elapsed s, best cost)
+
+
+class _Stop(Exception):
+    pass
+
+
+class Evaluator:
+    """Costs of parameter vectors: one batch of (vectors x seeds) runs per call."""
+
+    def __init__(self, base: Preset, dims: Sequence[Dim], seeds: Sequence[int],
+                 weights: CostWeights, duration_s: float | None):
+        self.dims, self.seeds, self.weights = list(dims), list(seeds), weights
+        data = to_dict(base)
+        if duration_s is not None:
+            data["scenario"]["duration_s"] = duration_s
+        self.data = data
+        self.evaluations = 0
+
+    def presets(self, values: dict[str, float], seed: int) -> Preset:
+        over = {k: v for key, v in values.items() for k in expand_key(key)}
+        over["noise.seed"] = seed
+        return preset_from_dict(self.data, "tune", over)
+
+    def values(self, x: Sequence[float]) -> dict[str, float]:
+        return {d.key: d.to_value(v) for d, v in zip(self.dims, x)}
+
+    def costs(self, xs: np.ndarray, progress: Callable[[float], object] | None = None) -> np.ndarray:
+        """Mean cost over the seeds of each row of xs (S, D)."""
+        batch: list[Preset] = []
+        owner: list[int] = []
+        costs = np.full(len(xs), self.weights.fail)
+        for j, x in enumerate(xs):
+            try:
+                ps = [self.presets(self.values(x), s) for s in self.seeds]
+            except PresetError:  # e.g. j_hat = 0: an invalid point costs as a failed run
+                continue
+            batch += ps
+            owner += [j] * len(ps)
+        result = run_batch(batch, progress=progress)
+        if any(m.status == "running" for m in result.metrics):
+            raise _Stop
+        per: dict[int, list[float]] = {}
+        for j, m in zip(owner, result.metrics):
+            per.setdefault(j, []).append(run_cost(m, self.weights))
+        for j, cs in per.items():
+            costs[j] = float(np.mean(cs))
+        self.evaluations += len(xs)
+        return costs
+
+
+def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int] = (1, 2, 3),
+         budget_s: float = 60.0, duration_s: float | None = 30.0,
+         weights: CostWeights | None = None, popsize: int = 4, rng_seed: int = 0,
+         base_name: str = "", progress: Callable[[TuneProgress], object] | None = None
+         ) -> TuneResult:
+    """Search the keys for the lowest mean cost over the seeds, within budget_s of wall time.
+
+    ``progress(TuneProgress)`` is called often; when it returns True the search stops and the
+    best found so far is returned. duration_s shortens each tuning run (None: the preset's own);
+    it must leave a steady window after metrics.settle_s.
+    """
+    start = time.perf_counter()
+    dims = dims_for(keys)
+    ev = Evaluator(base, dims, seeds, CostWeights(), duration_s)
+    weights = weights or CostWeights()
+    x0 = np.array([min(max(d.to_x(_value_of(base, d.key)), d.lo), d.hi) for d in dims])
+    if weights.max_catch_up_s is None:
+        # The base's own catch-up (worst over the seeds) becomes the limit: "no worse".
+        ms = run_batch([ev.presets(ev.values(x0), s) for s in seeds]).metrics
+        catches = [m.catch_up_s for m in ms if m.catch_up_s is not None]
+        limit = max(catches) if len(catches) == len(ms) else None
+        weights = CostWeights(**{**weights.__dict__, "max_catch_up_s": limit})
+    ev.weights = weights
+    base_cost = float(ev.costs(x0[None, :])[0])
+    best = {"x": x0.copy(), "cost": base_cost}
+    history = [(time.perf_counter() - start, base_cost)]
+    state = {"generation": 0, "stopped": False}
+
+    def report(frac_in_batch: float = 0.0) -> bool:
+        elapsed = time.perf_counter() - start
+        info = TuneProgress(min(1.0, elapsed / budget_s), elapsed, state["generation"],
+                            ev.evaluations, best["cost"], base_cost)
+        asked = bool(progress(info)) if progress is not None else False
+        if asked:
+            state["stopped"] = True
+        return asked or elapsed >= budget_s
+
+    def objective(xt: np.ndarray) -> np.ndarray:
+        xs = np.atleast_2d(xt.T) if xt.ndim == 2 else xt[None, :]
+        costs = ev.costs(xs, progress=lambda f: report(f))
+        j = int(np.argmin(costs))
+        if costs[j] < best["cost"]:
+            best["x"], best["cost"] = xs[j].copy(), float(costs[j])
+            history.append((time.perf_counter() - start, best["cost"]))
+        return costs
+
+    def callback(*_args, **_kwargs) -> bool:
+        state["generation"] += 1
+        return report()
+
+    if not report():
+        try:
+            differential_evolution(
+                objective, bounds=[(d.lo, d.hi) for d in dims], x0=x0, popsize=popsize,
+                init="sobol" if len(dims) > 1 else "latinhypercube", maxiter=100000, tol=0.0,
+                mutation=(0.5, 1.0), recombination=0.9, seed=rng_seed, polish=False,
+                vectorized=True, updating="deferred", callback=callback)
+        except _Stop:
+            pass
+    elapsed = time.perf_counter() - start
+    values = ev.values(best["x"])
+    provenance = TuneProvenance(
+        base=base_name, gains=tuple(keys), seeds=tuple(int(s) for s in seeds),
+        duration_s=float(duration_s if duration_s is not None else base.scenario.duration_s),
+        budget_s=float(budget_s), elapsed_s=round(elapsed, 3), evaluations=ev.evaluations,
+        cost_before=base_cost, cost_after=best["cost"], cost=weights.describe(),
+        stopped=state["stopped"])
+    data = to_dict(base)
+    over = {k: v for key, v in values.items() for k in expand_key(key)}
+    desc = (f"Tuned from {base_name or 'a preset'}: cost {base_cost:.4g} -> {best['cost']:.4g} "
+            f"on seeds {list(seeds)}. {base.meta.description}").strip()
+    over["meta.description"] = desc
+    over["meta.tuned"] = provenance.model_dump(mode="json")
+    over["noise.seed"] = base.noise.seed
+    tuned = preset_from_dict(data, "tune", over)
+    return TuneResult(tuned, base_cost, best["cost"], values, ev.evaluations,
+                      state["generation"], elapsed, state["stopped"], history)
+
+
+__all__ = ["CostWeights", "DEFAULT_GAINS", "Dim", "TuneProgress", "TuneResult", "dims_for",
+           "run_cost", "tune"]
