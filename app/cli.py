@@ -19,6 +19,7 @@ from handeye_core.params import Preset
 from handeye_core.sim import Simulation
 
 from .paths import default_presets_dir
+from .serve import add_serve_arguments, serve
 
 SUBCOMMANDS = ("serve", "run", "validate", "schema", "sweep", "tune")
 
@@ -145,14 +146,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "subcommand, serves the dashboard.")
     sub = parser.add_subparsers(dest="command")
 
-    serve = sub.add_parser("serve", help="start the browser dashboard (the default)")
-    serve.add_argument("--host", default="127.0.0.1",
-                       help="interface to bind (default: %(default)s, this machine only)")
-    serve.add_argument("--port", type=int, default=8080, help="port (default: %(default)s)")
-    serve.add_argument("--preset", default=presets.DEFAULT_PRESET,
-                       help="preset to start on: a file or a built-in name (default: %(default)s)")
-    serve.add_argument("--presets-dir", default=None,
-                       help=f"folder of user presets (default: {default_presets_dir()})")
+    add_serve_arguments(sub.add_parser("serve", help="start the browser dashboard (the default)"))
 
     run = sub.add_parser("run", help="run a preset headless and print its metrics")
     run.add_argument("preset", help="a preset file or a built-in name")
@@ -193,8 +187,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     commands = {"run": cmd_run, "validate": cmd_validate, "schema": cmd_schema}
     try:
         if args.command == "serve":
-            from .serve import serve
-
             return serve(args)
         if args.command in ("sweep", "tune"):
             from . import batch_cli

@@ -1,0 +1,155 @@
+"""The dashboard: one Runner, one PresetEditor, the GUI panels and the 3D scene on a viser server.
+
+Layout: a "Live" panel docked left (image-plane view, metrics, the two charts); the main panel on
+the right with the status line and run buttons on top, then tabs Gains / Setup / Presets. The 3D
+scene sits between them. A render thread pulls one RunView at ``render_hz`` and pushes the scene
+inside ``server.atomic()``; the charts, metrics and panel image every ``plot_every``-th frame.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import viser
+
+from handeye_core.params import Preset
+from handeye_core.trace import INDEX
+
+from .editor import PresetEditor
+from .gui_gains import GainsPanel
+from .gui_live import LivePanel
+from .gui_presets import PresetsPanel
+from .gui_run import RunPanel, SetupPanel
+from .image_view import ImageView
+from .runner import Event, Runner, RunView
+from .scene import MM, SceneView
+
+log = logging.getLogger(__name__)
+_P = [INDEX["p_x"], INDEX["p_y"]]
+_REF = [INDEX["p_ref_x"], INDEX["p_ref_y"]]
+
+
+class Dashboard:
+    """Everything the server shows; ``start()`` runs the simulation and render threads."""
+
+    def __init__(self, server: viser.ViserServer, preset: Preset, loaded_name: str,
+                 presets_dir: Path, *, render_hz: float = 25.0, plot_every: int = 3,
+                 window_s: float = 20.0, autoplay: bool = True):
+        self.server = server
+        self.render_hz, self.plot_every, self.window_s = render_hz, plot_every, window_s
+        self.autoplay = autoplay
+        self.runner = Runner(preset)
+        self.editor = PresetEditor(self.runner, preset, loaded_name)
+        self._image_view = ImageView(preset.camera.image_size_px)
+        image = self._image_view.render(None, None)
+        self.render_count = 0  # scene pushes so far (the benchmark reads it)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+        gui = server.gui
+        gui.configure_theme(titlebar_content=None, control_width="large", show_share_button=False)
+        self.live_panel = gui.add_panel()
+        with self.live_panel.add_tab("Live", viser.Icon.CHART_LINE):
+            self.live = LivePanel(gui, image)
+        self.live_panel.dock_left()
+        self.live_panel.set_width(420)
+        gui.main_panel.dock_right()
+        self.run = RunPanel(gui, self.runner)
+        tabs = gui.add_tab_group()
+        with tabs.add_tab("Gains", viser.Icon.ADJUSTMENTS):
+            self.gains = GainsPanel(gui, self.editor)
+        with tabs.add_tab("Setup", viser.Icon.SETTINGS):
+            self.setup = SetupPanel(gui, self.editor)
+        with tabs.add_tab("Presets", viser.Icon.FILE):
+            self.presets = PresetsPanel(gui, self.editor, presets_dir)
+        self.scene = SceneView(server, self.editor, image)
+        self._set_initial_camera(preset)
+
+    # -- lifecycle --------------------------------------------------------------------------------
+    def start(self) -> None:
+        self.runner.start()
+        if self.autoplay:
+            self.runner.play()
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._loop, name="handeye-render", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(2.0)
+            self._thread = None
+        self.runner.stop()
+
+    def _set_initial_camera(self, preset: Preset) -> None:
+        """Point new tabs' 3D view at the work space: hand, arm and camera all in view."""
+        cam = self.scene.camera_of(preset)
+        hand = cam.back_project(preset.robot.start_px, preset.robot.start_depth_mm) * MM
+        centre = cam.centre_mm * MM
+        mid = (hand + centre) / 2.0
+        span = max(float(np.linalg.norm(hand - centre)), 0.8)
+        initial = self.server.initial_camera
+        initial.up = (0.0, 0.0, 1.0)
+        initial.look_at = mid
+        initial.position = mid + np.array([0.45, -1.0, 0.65]) * span * 0.85
+
+    # -- rendering --------------------------------------------------------------------------------
+    def _loop(self) -> None:
+        period = 1.0 / self.render_hz
+        next_t = time.monotonic()
+        failed = False
+        while not self._stop.is_set():
+            try:
+                self.render_once(push_plots=self.render_count % self.plot_every == 0)
+                failed = False
+            except Exception as exc:  # keep serving; tell the user once per failure streak
+                log.exception("render error")
+                if not failed:
+                    self._broadcast(Event("error", f"Display error: {exc}"))
+                failed = True
+            next_t += period
+            delay = next_t - time.monotonic()
+            if delay < -period:  # fell far behind: do not try to catch up
+                next_t = time.monotonic()
+                delay = 0.0
+            self._stop.wait(max(delay, 0.0))
+
+    def image_of(self, view: RunView) -> np.ndarray:
+        """The image-plane view of ``view``: target, hand, their trails and the error vector."""
+        size = view.preset.camera.image_size_px
+        if self._image_view.image_size_px != tuple(size):
+            self._image_view = ImageView(size)
+        rows = view.rows
+        if len(rows) == 0:
+            return self._image_view.render(None, None)
+        last = rows[-1]
+        return self._image_view.render(tuple(last[_REF]), tuple(last[_P]), rows[:, _REF],
+                                       rows[:, _P])
+
+    def render_once(self, push_plots: bool = True) -> RunView:
+        """Push one frame of the scene (and the charts when ``push_plots``); returns its view."""
+        view = self.runner.view(self.window_s, max_rows=800)
+        image = self.image_of(view)
+        with self.server.atomic():
+            self.scene.update(view, image)
+            self.run.update(view)
+            if push_plots:
+                self.live.update(view)
+                self.live.update_image(image)
+        self.render_count += 1
+        for event in self.runner.pop_events():
+            self._broadcast(event)
+        return view
+
+    def _broadcast(self, event: Event) -> None:
+        titles = {"diverged": "Simulation diverged", "error": "Error", "finished": "Run finished",
+                  "reached": "Target reached"}
+        bad = event.kind in ("diverged", "error")
+        for client in self.server.get_clients().values():
+            client.add_notification(titles.get(event.kind, "Simulation"), event.message,
+                                    color="red" if bad else None,
+                                    auto_close_seconds=None if bad else 5.0)

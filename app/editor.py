@@ -1,0 +1,123 @@
+"""The on-screen preset, shared by every browser tab: validated edits applied one at a time.
+
+Every GUI change goes through :meth:`PresetEditor.change`: the dotted keys are applied to the last
+valid preset and validated by the pydantic models (so cross-field rules run too). A valid result is
+published to the runner as a new immutable snapshot; an invalid one is refused with the model's
+own problem lines and nothing changes. Edits are serialised by one lock, so two tabs editing at
+once cannot lose or mix changes.
+
+Controls set from the server (loading a preset, linking X and Y, reverting a refused value) fire
+their own on_update callbacks synchronously in the same thread; :meth:`syncing` marks that thread
+so those echoes are ignored instead of looping.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+from collections.abc import Callable, Iterator, Mapping
+from typing import Any
+
+from handeye_core.params import GAIN_NAMES, Preset
+from handeye_core.presets import PresetError, preset_from_dict, to_dict
+
+from .runner import Runner
+
+SOURCE = "on screen"
+
+
+def get_key(preset: Preset, key: str) -> Any:
+    """The value at a dotted key (``controller.x.k0``, ``camera.euler_deg``) of a preset."""
+    node: Any = preset
+    for part in key.split("."):
+        node = node[int(part)] if part.isdigit() else getattr(node, part)
+    return node
+
+
+class PresetEditor:
+    """Holds the on-screen preset and the preset it was loaded from."""
+
+    def __init__(self, runner: Runner, preset: Preset, loaded_name: str):
+        self.runner = runner
+        self._lock = threading.RLock()
+        self._local = threading.local()
+        self.preset = preset  # the last valid on-screen preset
+        self.loaded = preset  # as loaded / saved, to show what differs
+        self.loaded_name = loaded_name
+        self._listeners: list[Callable[[Preset], None]] = []
+
+    # -- echo guard -------------------------------------------------------------------------------
+    @contextlib.contextmanager
+    def syncing(self) -> Iterator[None]:
+        """Within this block, control callbacks in this thread are echoes and must do nothing."""
+        depth = getattr(self._local, "depth", 0)
+        self._local.depth = depth + 1
+        try:
+            yield
+        finally:
+            self._local.depth = depth
+
+    def is_syncing(self) -> bool:
+        return getattr(self._local, "depth", 0) > 0
+
+    def add_listener(self, fn: Callable[[Preset], None]) -> None:
+        """``fn(preset)`` runs (inside :meth:`syncing`) after every accepted change."""
+        self._listeners.append(fn)
+
+    # -- edits ------------------------------------------------------------------------------------
+    def change(self, updates: Mapping[str, Any], reset: bool = False) -> list[str]:
+        """Apply dotted-key updates; returns [] when accepted, else the problem lines (no change)."""
+        with self._lock:
+            try:
+                new = preset_from_dict(to_dict(self.preset), SOURCE, dict(updates))
+            except PresetError as exc:
+                self._notify(self.preset)  # put refused controls back to the valid value
+                return exc.problems
+            self.preset = new
+            self.runner.publish(new, reset=reset)
+            self._notify(new)
+            return []
+
+    def replace(self, preset: Preset, name: str) -> None:
+        """Show a whole new preset (load or upload): restarts the run with it."""
+        with self._lock:
+            self.preset = self.loaded = preset
+            self.loaded_name = name
+            self.runner.publish(preset, reset=True)
+            self._notify(preset)
+
+    def mark_saved(self, name: str) -> None:
+        """The on-screen preset is now the reference (it was saved as ``name``)."""
+        with self._lock:
+            self.loaded, self.loaded_name = self.preset, name
+            self._notify(self.preset)
+
+    def _notify(self, preset: Preset) -> None:
+        with self.syncing():
+            for fn in self._listeners:
+                fn(preset)
+
+    # -- what differs -----------------------------------------------------------------------------
+    def gain_differences(self) -> list[tuple[str, float, float]]:
+        """(axis.gain, loaded, on screen) for every gain that differs from the loaded preset."""
+        out = []
+        for axis in ("x", "y"):
+            a, b = getattr(self.loaded.controller, axis), getattr(self.preset.controller, axis)
+            for name in GAIN_NAMES:
+                va, vb = getattr(a, name), getattr(b, name)
+                if va != vb:
+                    out.append((f"{axis}.{name}", va, vb))
+        return out
+
+    def other_differences(self) -> list[str]:
+        """Top-level sections other than the gains that differ from the loaded preset."""
+        out = []
+        for section in type(self.preset).model_fields:
+            if section == "controller":
+                la, lb = self.loaded.controller, self.preset.controller
+                if la.substeps != lb.substeps:
+                    out.append("controller.substeps")
+                continue
+            if getattr(self.loaded, section) != getattr(self.preset, section):
+                out.append(section)
+        return out

@@ -1,0 +1,122 @@
+"""Run controls (status, play / pause / step / reset, speed) and the set-up tab.
+
+The set-up tab (scenario, disturbance, robot, camera pose) is generated from the preset models like
+the gains; the scenario kind and the noise seed restart the run, as they only define a start.
+"""
+
+from __future__ import annotations
+
+import viser
+
+from handeye_core import params as P
+from handeye_core.params import Preset
+
+from .controls import Control, add_control
+from .editor import PresetEditor
+from .runner import SPEEDS, Runner, RunView
+
+RUN_BUTTONS = ("Play", "Pause", "Step", "Reset")
+
+
+def speed_label(speed: float) -> str:
+    return f"x{speed:g}"
+
+
+class RunPanel:
+    """Status line, the run buttons and the speed choice (not part of a preset)."""
+
+    def __init__(self, gui: viser.GuiApi, runner: Runner):
+        self.runner = runner
+        self.status = gui.add_markdown("t = 0.0 s · paused")
+        self.buttons = gui.add_button_group("Run", RUN_BUTTONS,
+                                            hint="Play / pause in real time x speed, advance one "
+                                                 "camera frame, or restart the scenario at t = 0")
+        self.speed = gui.add_dropdown("Speed", tuple(speed_label(s) for s in SPEEDS),
+                                      initial_value=speed_label(runner.speed),
+                                      hint="simulated seconds per second of wall time")
+        self.buttons.on_click(self._on_button)
+        self.speed.on_update(self._on_speed)
+
+    def _on_button(self, event: viser.GuiEvent) -> None:
+        action = event.target.value
+        if action == "Play":
+            self.runner.play()
+        elif action == "Pause":
+            self.runner.pause()
+        elif action == "Step":
+            self.runner.step_once()
+        elif action == "Reset":
+            self.runner.reset()
+
+    def _on_speed(self, _event: viser.GuiEvent) -> None:
+        self.runner.set_speed(float(self.speed.value.lstrip("x")))
+
+    def update(self, view: RunView) -> None:
+        """Refresh the status line."""
+        if view.error:
+            state = f"**error**: {view.error}"
+        elif view.status == "diverged":
+            state = f"**DIVERGED** — {view.reason}. Press Reset."
+        elif view.status != "running":
+            state = f"{view.status} — press Play to run again"
+        else:
+            state = "running" if view.playing else "paused"
+        rate = ""
+        if view.playing and view.actual_speed is not None:
+            rate = f" (actual x{view.actual_speed:.2f}{', lagging' if view.lagging else ''})"
+        self.status.content = (f"**t = {view.t:.1f} s** / {view.preset.scenario.duration_s:g} s · "
+                               f"{state} · {speed_label(view.speed)}{rate}")
+
+
+class SetupPanel:
+    """Scenario, disturbance, robot and camera controls, generated from the models."""
+
+    def __init__(self, gui: viser.GuiApi, editor: PresetEditor):
+        self.editor = editor
+        self.controls: dict[str, Control] = {}
+        add = self._add
+        with gui.add_folder("Scenario"):
+            add(gui, P.ScenarioParams, "kind", "scenario.kind", reset=True)
+            add(gui, P.ScenarioParams, "duration_s", "scenario.duration_s")
+            self.kind_folders: dict[str, viser.GuiFolderHandle] = {}
+            for kind, model in (("circle", P.CircleParams), ("steps", P.StepsParams),
+                                ("figure8", P.Figure8Params), ("square", P.SquareParams)):
+                with gui.add_folder(f"{kind} target") as folder:
+                    for name, info in model.model_fields.items():
+                        extra = info.json_schema_extra if isinstance(info.json_schema_extra, dict) else {}
+                        if extra.get("ui") is not None:  # waypoints etc. stay in the preset file
+                            add(gui, model, name, f"scenario.{kind}.{name}")
+                self.kind_folders[kind] = folder
+        with gui.add_folder("Disturbance", expand_by_default=False):
+            add(gui, P.NoiseParams, "sigma_px", "noise.sigma_px")
+            add(gui, P.NoiseParams, "clip_px", "noise.clip_px")
+            add(gui, P.NoiseParams, "seed", "noise.seed", reset=True)
+            add(gui, P.CameraParams, "frame_period_s", "camera.frame_period_s")
+            add(gui, P.CameraParams, "delay_frames", "camera.delay_frames")
+            add(gui, P.RobotParams, "lag_tau_s", "robot.lag_tau_s")
+            add(gui, P.RobotParams, "speed_limit_mm_s", "robot.speed_limit_mm_s")
+        with gui.add_folder("Robot", expand_by_default=False):
+            add(gui, P.RobotParams, "kinematics", "robot.kinematics")
+            add(gui, P.ArmParams, "joint_speed_limit_deg_s", "arm.joint_speed_limit_deg_s")
+            add(gui, P.ArmParams, "damping", "arm.damping")
+            add(gui, P.ControllerParams, "substeps", "controller.substeps")
+        with gui.add_folder("Camera pose", expand_by_default=True):
+            gui.add_markdown("Drag the gizmo on the camera frustum in the 3D view to move the "
+                             "camera while the hand tracks: no recalibration.")
+            add(gui, P.CameraParams, "euler_deg", "camera.euler_deg")
+            add(gui, P.CameraParams, "translation_mm", "camera.translation_mm")
+            # euler_seq and pose_form are conventions of the preset file: shown, not edited here.
+            self.convention = gui.add_markdown("")
+        editor.add_listener(self.sync)
+        self.sync(editor.preset)
+
+    def _add(self, gui: viser.GuiApi, model: type, name: str, key: str, reset: bool = False) -> None:
+        self.controls[key] = add_control(gui, self.editor, model, name, key, reset=reset)
+
+    def sync(self, preset: Preset) -> None:
+        for ctl in self.controls.values():
+            ctl.sync(preset)
+        cam = preset.camera
+        self.convention.content = f"Angles: `{cam.euler_seq}` sequence; pose form `{cam.pose_form}`."
+        for kind, folder in self.kind_folders.items():
+            folder.visible = kind == preset.scenario.kind

@@ -1,0 +1,109 @@
+"""The image-plane view: what the camera sees, drawn into a small uint8 RGB array with numpy.
+
+Image coordinates follow handeye_core.camera: pixels, origin at the image centre, x right, y down.
+The view is scaled to ``out_width`` pixels wide (aspect kept). It shows the image border and
+centre, the target (ring) and the hand (disc), both trails, and the error vector hand -> target.
+Everything is vectorised (a few hundred microseconds per frame) so it can be redrawn at 30 Hz.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+BACKGROUND = (24, 26, 32)
+BORDER = (200, 200, 200)
+CENTRE = (110, 110, 120)
+TARGET = (255, 150, 30)
+TARGET_TRAIL = (150, 95, 40)
+HAND = (40, 200, 255)
+HAND_TRAIL = (30, 110, 150)
+ERROR = (255, 60, 90)
+
+
+@lru_cache(maxsize=16)
+def _disc_offsets(radius: int, ring: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Row and column offsets of a filled disc (or a 2-px ring) of ``radius`` pixels."""
+    r = np.arange(-radius, radius + 1)
+    dy, dx = np.meshgrid(r, r, indexing="ij")
+    d2 = dx * dx + dy * dy
+    mask = d2 <= radius * radius
+    if ring:
+        mask &= d2 >= (radius - 2) ** 2
+    return dy[mask], dx[mask]
+
+
+class ImageView:
+    """Draws the image plane of a camera of ``image_size_px`` (width, height) at ``out_width``."""
+
+    def __init__(self, image_size_px: tuple[int, int], out_width: int = 320):
+        w, h = image_size_px
+        self.image_size_px = (int(w), int(h))
+        self.scale = out_width / float(w)  # output pixels per image pixel
+        self.width = int(out_width)
+        self.height = max(1, int(round(h * self.scale)))
+        self._base = self._background()
+
+    def _background(self) -> np.ndarray:
+        img = np.empty((self.height, self.width, 3), np.uint8)
+        img[:] = BACKGROUND
+        img[:2, :] = img[-2:, :] = img[:, :2] = img[:, -2:] = BORDER
+        cy, cx = self.height // 2, self.width // 2
+        arm = max(4, self.width // 40)
+        img[cy, cx - arm: cx + arm + 1] = CENTRE
+        img[cy - arm: cy + arm + 1, cx] = CENTRE
+        return img
+
+    def to_pixels(self, p_px: np.ndarray) -> np.ndarray:
+        """Image points (..., 2) px (centre origin) to output (col, row) floats."""
+        p = np.asarray(p_px, dtype=float)
+        w, h = self.image_size_px
+        return np.stack([(p[..., 0] + 0.5 * w) * self.scale, (p[..., 1] + 0.5 * h) * self.scale], -1)
+
+    def _put(self, img: np.ndarray, cols: np.ndarray, rows: np.ndarray, color: tuple[int, int, int]) -> None:
+        ok = (cols >= 0) & (cols < self.width) & (rows >= 0) & (rows < self.height)
+        img[rows[ok], cols[ok]] = color
+
+    def _polyline(self, img: np.ndarray, pts_px: np.ndarray, color: tuple[int, int, int]) -> None:
+        pts = self.to_pixels(pts_px).reshape(-1, 2)
+        pts = pts[np.isfinite(pts).all(axis=1)]
+        if len(pts) == 0:
+            return
+        if len(pts) == 1:
+            self._put(img, np.round(pts[:, 0]).astype(int), np.round(pts[:, 1]).astype(int), color)
+            return
+        a, b = pts[:-1], pts[1:]
+        # One sample per output pixel along each segment, capped so a wild point cannot explode.
+        n = np.clip(np.ceil(np.abs(b - a).max(axis=1)).astype(int), 1, 2 * (self.width + self.height))
+        seg = np.repeat(np.arange(len(a)), n)
+        start = np.cumsum(n) - n
+        frac = (np.arange(n.sum()) - np.repeat(start, n)) / np.repeat(n, n)
+        p = a[seg] + (b[seg] - a[seg]) * frac[:, None]
+        self._put(img, np.round(p[:, 0]).astype(int), np.round(p[:, 1]).astype(int), color)
+
+    def _marker(self, img: np.ndarray, p_px: tuple[float, float], radius: int, ring: bool,
+                color: tuple[int, int, int]) -> None:
+        c = self.to_pixels(np.asarray(p_px))
+        if not np.isfinite(c).all():
+            return
+        dy, dx = _disc_offsets(radius, ring)
+        self._put(img, int(round(c[0])) + dx, int(round(c[1])) + dy, color)
+
+    def render(self, target_px: tuple[float, float] | None, hand_px: tuple[float, float] | None,
+               target_trail_px: np.ndarray | None = None,
+               hand_trail_px: np.ndarray | None = None) -> np.ndarray:
+        """A new (height, width, 3) uint8 image of the current image plane."""
+        img = self._base.copy()
+        if target_trail_px is not None and len(target_trail_px):
+            self._polyline(img, target_trail_px, TARGET_TRAIL)
+        if hand_trail_px is not None and len(hand_trail_px):
+            self._polyline(img, hand_trail_px, HAND_TRAIL)
+        radius = max(3, self.width // 60)
+        if target_px is not None and hand_px is not None:
+            self._polyline(img, np.array([hand_px, target_px], dtype=float), ERROR)
+        if target_px is not None:
+            self._marker(img, target_px, radius + 2, True, TARGET)
+        if hand_px is not None:
+            self._marker(img, hand_px, radius, False, HAND)
+        return img

@@ -1,0 +1,344 @@
+"""The simulation thread of the dashboard: one Simulation stepped in real time at a chosen speed.
+
+Callers (GUI callbacks, from any thread) never touch the simulation: they publish a new immutable
+:class:`~handeye_core.params.Preset` or a command (play, pause, reset, single step, speed), which
+is one reference swap under a small lock. The simulation thread picks them up between two steps,
+so a gain change applies at the next step and continues from the current state.
+
+Pacing is in simulation time: every tick adds ``wall seconds x speed`` to the simulated time owed
+and steps whole camera frames until it is paid, independent of how often anyone draws. Rows go to
+a fixed-size ring buffer and into :class:`~app.live_metrics.LiveMetrics`, so memory stays flat.
+A diverged run pauses and posts an event; an exception in the thread pauses, is logged and posted.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+import traceback
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from handeye_core.params import Preset
+from handeye_core.sim import DIVERGED, FINISHED, REACHED, RUNNING, Simulation
+from handeye_core.trace import COLUMNS
+
+from .live_metrics import LiveMetrics, LiveSummary
+
+log = logging.getLogger(__name__)
+
+SPEEDS: tuple[float, ...] = (0.25, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0)
+MIN_SPEED, MAX_SPEED = 0.05, 100.0
+_MAX_WALL_S = 0.25  # a tick never owes more than this much wall time (after a stall, don't race)
+_MAX_BUSY_S = 0.03  # stepping stops after this much CPU per tick so commands stay responsive
+_CHUNK = 256  # frames stepped between two looks at the clock and two releases of the state lock
+
+
+class RingBuffer:
+    """The last ``capacity`` trace rows, in a preallocated (capacity, columns) float array."""
+
+    def __init__(self, capacity: int, columns: int = len(COLUMNS)):
+        if capacity < 1:
+            raise ValueError(f"capacity must be >= 1 (got {capacity})")
+        self.capacity = capacity
+        self.data = np.zeros((capacity, columns))
+        self.count = 0  # rows ever appended since the last clear
+
+    def clear(self) -> None:
+        self.count = 0
+
+    def append(self, row: tuple[float, ...]) -> None:
+        self.data[self.count % self.capacity] = row
+        self.count += 1
+
+    def __len__(self) -> int:
+        return min(self.count, self.capacity)
+
+    def latest(self, n: int | None = None, max_rows: int | None = None) -> np.ndarray:
+        """The last ``n`` rows (all kept ones by default) in time order, as a copy.
+
+        With ``max_rows``, keep only rows whose absolute index is a multiple of a power-of-two
+        stride, so at most about ``max_rows`` remain and the picked samples do not shift from one
+        call to the next (a plot decimated this way does not flicker).
+        """
+        kept = len(self)
+        n = kept if n is None else max(0, min(n, kept))
+        if n == 0:
+            return self.data[:0].copy()
+        first = self.count - n  # absolute index of the oldest wanted row
+        stride = 1
+        if max_rows is not None and max_rows > 0:
+            while n / stride > max_rows:
+                stride *= 2
+        start = -(-first // stride) * stride  # first multiple of stride >= first
+        idx = np.arange(start, self.count, stride)
+        if idx.size == 0 or idx[-1] != self.count - 1:
+            idx = np.append(idx, self.count - 1)  # always end on the newest row
+        return self.data[idx % self.capacity]
+
+
+@dataclass(frozen=True)
+class RunView:
+    """A consistent copy of what the runner is doing, for drawing (never mutated)."""
+
+    t: float
+    frame: int
+    status: str
+    reason: str
+    playing: bool
+    speed: float
+    actual_speed: float | None  # measured simulated seconds per wall second
+    lagging: bool  # the last tick could not pay all the simulated time owed
+    preset: Preset
+    rows: np.ndarray  # recent trace rows (decimated), columns of handeye_core.trace.COLUMNS
+    metrics: LiveSummary
+    q: np.ndarray | None  # arm joint angles (arm kinematics), rad
+    error: str  # the last exception of the simulation thread, "" if none
+    generation: int  # increments at every reset
+
+
+@dataclass(frozen=True)
+class Event:
+    """Something the user should be told: kind is diverged, finished, reached, error or info."""
+
+    kind: str
+    message: str
+
+
+class Runner:
+    """Owns one Simulation; steps it in a background thread (or by explicit ticks in tests)."""
+
+    def __init__(self, preset: Preset, *, capacity: int = 1 << 15, tick_s: float = 0.005,
+                 clock: Callable[[], float] = time.monotonic):
+        self.tick_s = tick_s
+        self._clock = clock
+        self._ctl = threading.Lock()  # guards the mailbox: pending preset, commands, speed
+        self._state = threading.Lock()  # guards the simulation and its buffers
+        self._pending: tuple[Preset, bool] | None = None
+        self._want_reset = False
+        self._want_steps = 0
+        self._playing = False
+        self._speed = 1.0
+        self._events: deque[Event] = deque(maxlen=100)
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        # Simulation state (sim thread; read under _state).
+        self.preset = preset
+        self.sim = Simulation(preset, record=False)
+        self.buffer = RingBuffer(capacity)
+        self.metrics = LiveMetrics(preset.metrics)
+        self.generation = 0
+        self.error = ""
+        self._owed_s = 0.0
+        self._lagging = False
+        self._rate_marks: deque[tuple[float, float]] = deque()  # (wall, sim t) for actual speed
+        self._announced = RUNNING
+
+    # -- commands (any thread) --------------------------------------------------------------------
+    def publish(self, preset: Preset, reset: bool = False) -> None:
+        """Use ``preset`` from the next step on (continuing the run), or restart with it."""
+        with self._ctl:
+            keep_reset = self._pending is not None and self._pending[1]
+            self._pending = (preset, reset or keep_reset)
+
+    def play(self) -> None:
+        """Run in real time x speed. A finished run restarts; a diverged one waits for Reset."""
+        with self._ctl:
+            self._playing = True
+
+    def pause(self) -> None:
+        with self._ctl:
+            self._playing = False
+
+    def reset(self) -> None:
+        """Restart the scenario from t = 0 with the current parameters (keeps play/pause)."""
+        with self._ctl:
+            self._want_reset = True
+
+    def step_once(self) -> None:
+        """Advance exactly one camera frame (pauses first)."""
+        with self._ctl:
+            self._playing = False
+            self._want_steps += 1
+
+    def set_speed(self, speed: float) -> None:
+        """Simulated seconds per wall second, clamped to [0.05, 100]."""
+        if not math.isfinite(speed):
+            raise ValueError(f"speed must be finite (got {speed})")
+        with self._ctl:
+            self._speed = min(MAX_SPEED, max(MIN_SPEED, float(speed)))
+
+    @property
+    def playing(self) -> bool:
+        return self._playing
+
+    @property
+    def speed(self) -> float:
+        return self._speed
+
+    def pop_events(self) -> list[Event]:
+        """Events since the last call, oldest first."""
+        with self._ctl:
+            out = list(self._events)
+            self._events.clear()
+            return out
+
+    # -- reading (any thread) ---------------------------------------------------------------------
+    def view(self, window_s: float = 20.0, max_rows: int = 1000) -> RunView:
+        """A copy of the current state with the trace rows of the last ``window_s`` (decimated)."""
+        with self._state:
+            sim = self.sim
+            frames = int(math.ceil(window_s / max(sim.frame_dt, 1e-12))) + 1
+            rows = self.buffer.latest(frames, max_rows)
+            q = None if sim.plant.q is None else np.array(sim.plant.q)
+            marks = self._rate_marks
+            actual = None
+            if len(marks) >= 2 and marks[-1][0] - marks[0][0] > 0.2:
+                actual = (marks[-1][1] - marks[0][1]) / (marks[-1][0] - marks[0][0])
+            return RunView(
+                t=sim.t, frame=sim.frame, status=sim.status, reason=sim.reason,
+                playing=self._playing, speed=self._speed, actual_speed=actual,
+                lagging=self._lagging, preset=self.preset, rows=rows,
+                metrics=self.metrics.summary(), q=q, error=self.error,
+                generation=self.generation)
+
+    # -- the simulation thread --------------------------------------------------------------------
+    def start(self) -> None:
+        """Start the background thread (idempotent)."""
+        if self._thread is not None:
+            return
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._loop, name="handeye-sim", daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout: float = 2.0) -> None:
+        """Stop the background thread and wait for it."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+            self._thread = None
+
+    def _loop(self) -> None:
+        last = self._clock()
+        while not self._stop.wait(self.tick_s):
+            now = self._clock()
+            self.tick(now - last)
+            last = now
+
+    def tick(self, wall_s: float) -> int:
+        """Apply pending commands, then step the frames owed for ``wall_s`` seconds of wall time.
+
+        Returns the number of frames stepped. Called by the thread; tests call it directly.
+        """
+        try:
+            return self._tick(wall_s)
+        except Exception as exc:  # surfaced to the user: a frozen dashboard would hide it
+            log.exception("simulation thread error")
+            with self._ctl:
+                self._playing = False
+                text = "".join(traceback.format_exception_only(type(exc), exc)).strip()
+                self.error = text
+                self._events.append(Event("error", f"Simulation error: {text}"))
+            return 0
+
+    def _tick(self, wall_s: float) -> int:
+        with self._ctl:
+            pending, self._pending = self._pending, None
+            want_reset, self._want_reset = self._want_reset, False
+            want_steps, self._want_steps = self._want_steps, 0
+            playing, speed = self._playing, self._speed
+        with self._state:
+            if pending is not None:
+                preset, reset = pending
+                self.preset = preset
+                self.metrics.set_params(preset.metrics)
+                if reset:
+                    want_reset = True
+                else:
+                    self.sim.set_params(preset)
+            if want_reset:
+                self._restart()
+            sim = self.sim
+            if playing and sim.status in (FINISHED, REACHED):
+                self._restart()  # Play on an ended run plays it again
+        stepped = 0
+        if want_steps:
+            stepped += self._step_frames(want_steps, time_limited=False)
+        if playing and self.sim.status == RUNNING:
+            self._owed_s += min(max(wall_s, 0.0), _MAX_WALL_S) * speed
+            frame_dt = self.sim.frame_dt
+            n = int(self._owed_s / frame_dt + 1e-9)
+            if n:
+                done = self._step_frames(n, time_limited=True)
+                stepped += done
+                self._owed_s -= done * frame_dt
+                self._lagging = done < n
+                if self._lagging:  # keep a short backlog (rides out a stall), never a long one
+                    self._owed_s = min(self._owed_s, speed * _MAX_WALL_S)
+        else:
+            self._owed_s = 0.0
+        self._mark_rate(playing)
+        self._announce()
+        return stepped
+
+    def _restart(self) -> None:
+        """(state lock held) New run with the current preset."""
+        self.sim.reset(self.preset)
+        self.buffer.clear()
+        self.metrics.clear()
+        self.generation += 1
+        self.error = ""
+        self._owed_s = 0.0
+        self._rate_marks.clear()
+        self._announced = RUNNING
+
+    def _step_frames(self, n: int, time_limited: bool) -> int:
+        """Step up to n frames, releasing the state lock every _CHUNK frames."""
+        done = 0
+        start = self._clock()
+        while done < n:
+            with self._state:
+                sim, buf, met = self.sim, self.buffer, self.metrics
+                for _ in range(min(_CHUNK, n - done)):
+                    row = sim.step()
+                    if row is None:
+                        return done
+                    buf.append(row)
+                    met.add(row)
+                    done += 1
+                    if sim.status != RUNNING:
+                        return done
+            if time_limited and self._clock() - start > _MAX_BUSY_S:
+                break
+        return done
+
+    def _mark_rate(self, playing: bool) -> None:
+        now = self._clock()
+        marks = self._rate_marks
+        if not playing:
+            marks.clear()
+            return
+        marks.append((now, self.sim.t))
+        while len(marks) > 2 and now - marks[0][0] > 2.0:
+            marks.popleft()
+
+    def _announce(self) -> None:
+        """Pause and post an event the first time a run diverges or ends."""
+        sim = self.sim
+        if sim.status == self._announced:
+            return
+        self._announced = sim.status
+        with self._ctl:
+            self._playing = False
+            if sim.status == DIVERGED:
+                msg = f"Diverged at t = {sim.event_t:.3f} s: {sim.reason}. Press Reset."
+            elif sim.status == REACHED:
+                msg = f"Target reached at t = {sim.event_t:.3f} s."
+            else:
+                msg = f"Run finished at t = {sim.t:.1f} s."
+            self._events.append(Event(sim.status, msg))

@@ -1,0 +1,67 @@
+"""Make docs/dashboard.png: the dashboard in headless Debian Chromium after a few seconds of run.
+
+Usage: python scripts/screenshot.py [--out docs/dashboard.png] [--seconds 12] [--size 1600x900]
+Needs playwright (python) and /usr/bin/chromium (never `playwright install`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import viser
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from app.dashboard import Dashboard  # noqa: E402
+from handeye_core.presets import load_builtin  # noqa: E402
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=ROOT / "docs" / "dashboard.png")
+    parser.add_argument("--seconds", type=float, default=12.0, help="simulated seconds before the shot")
+    parser.add_argument("--size", default="1600x900", help="browser window WIDTHxHEIGHT")
+    parser.add_argument("--preset", default="paper-simulation")
+    args = parser.parse_args()
+    from playwright.sync_api import sync_playwright
+
+    width, height = (int(v) for v in args.size.split("x"))
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    with tempfile.TemporaryDirectory() as tmp:
+        dash = Dashboard(server, load_builtin(args.preset), args.preset, Path(tmp), autoplay=False)
+        dash.start()
+        try:
+            with sync_playwright() as p:
+                browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+                page = browser.new_page(viewport={"width": width, "height": height})
+                page.goto(f"http://127.0.0.1:{server.get_port()}")
+                page.get_by_role("button", name="Play", exact=True).wait_for(timeout=30_000)
+                dash.run.speed.value = "x5"  # as if chosen in the browser
+                dash.runner.play()
+                while dash.runner.view().t < args.seconds:
+                    time.sleep(0.1)
+                dash.run.speed.value = "x1"  # keep running, as a user would see it
+                # Hide toasts (the "Software WebGL" one in headless Chromium) for the picture.
+                page.add_style_tag(content=".mantine-Notifications-root {display: none !important}")
+                time.sleep(2.0)  # let the last frames reach the browser
+                args.out.parent.mkdir(parents=True, exist_ok=True)
+                page.screenshot(path=str(args.out))
+                browser.close()
+        finally:
+            dash.stop()
+            server.stop()
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,132 @@
+"""Real-browser tests: Playwright driving Debian's Chromium against one shared dashboard server.
+
+Skipped, with the reason shown, when playwright or /usr/bin/chromium is missing (.ci/run installs
+chromium). One server, one browser and one page are shared by the module to keep this fast.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from handeye_core import presets as store
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+try:
+    from playwright.sync_api import expect, sync_playwright
+except ImportError:  # pragma: no cover - depends on the machine
+    sync_playwright = None
+
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(sync_playwright is None, reason="playwright (python) is not installed"),
+    pytest.mark.skipif(not CHROMIUM.exists(),
+                       reason=f"{CHROMIUM} is missing (apt-get install chromium)"),
+]
+
+
+def wait_until(predicate, timeout_s: float = 15.0, what: str = "condition") -> None:
+    """Poll ``predicate`` (a correctness wait, not a speed assertion)."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if predicate():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+@pytest.fixture(scope="module")
+def app(tmp_path_factory: pytest.TempPathFactory):
+    import viser
+
+    from app.dashboard import Dashboard
+
+    folder = tmp_path_factory.mktemp("presets")
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    # 10 Hz pushes: software-rendered Chromium on 2 CI cores stays responsive to typing.
+    dash = Dashboard(server, store.load_builtin("paper-simulation"), "paper-simulation", folder,
+                     render_hz=10.0)
+    dash.start()
+    yield dash, server, folder
+    dash.stop()
+    server.stop()
+
+
+@pytest.fixture(scope="module")
+def page(app):
+    _, server, _ = app
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        pg = browser.new_page(viewport={"width": 1500, "height": 900})
+        pg.goto(f"http://127.0.0.1:{server.get_port()}")
+        pg.set_default_timeout(30_000)
+        pg.get_by_role("button", name="Play", exact=True).wait_for(timeout=60_000)
+        yield pg
+        browser.close()
+
+
+def by_id(page, handle):
+    return page.locator(f'[id="{handle._impl.uuid}"]')
+
+
+def row_input(page, handle):
+    """The input of a control's row (text inputs carry no id of their own)."""
+    label = page.locator(f'label[for="{handle._impl.uuid}"]')
+    return label.locator("xpath=ancestor::div[contains(@class, 'mantine-Flex-root')][1]//input")
+
+
+def test_page_loads_and_the_3d_canvas_renders(app, page) -> None:
+    dash, server, _ = app
+    expect(page.locator("canvas").first).to_be_visible()
+    wait_until(lambda: len(server.get_clients()) == 1, what="the tab to connect")
+    client = next(iter(server.get_clients().values()))
+    frame = client.get_render(height=240, width=320)
+    assert frame.shape[:2] == (240, 320)
+    rgb = np.asarray(frame)[..., :3].astype(float)
+    # A rendered scene (grid, arm, frustum) is not one flat colour.
+    assert rgb.std() > 5.0
+    wait_until(lambda: dash.runner.view().t > 0.2, what="the simulation to run")
+
+
+def test_a_gain_typed_in_the_browser_reaches_the_simulation_and_the_saved_preset(app, page) -> None:
+    dash, _, folder = app
+    number = dash.gains.controls["controller.x.k0"].handles[0]
+    box = by_id(page, number)
+    # force: the panel re-renders while the run goes on; skip Playwright's "stable" wait.
+    box.fill("123.5", force=True)
+    box.press("Enter")
+    wait_until(lambda: dash.runner.sim.preset.controller.x.k0 == 123.5, what="k0 in the sim")
+    assert dash.runner.sim.preset.controller.y.k0 == 60.0
+    expect(page.get_by_text("1 gain(s) differ", exact=False)).to_be_visible()
+    page.get_by_role("tab", name="Presets").click()
+    name = row_input(page, dash.presets.name)
+    name.fill("browser-test", force=True)
+    name.press("Enter")
+    wait_until(lambda: dash.presets.name.value == "browser-test", what="the name to arrive")
+    page.get_by_role("button", name="Save preset", exact=True).click()
+    path = folder / "browser-test.toml"
+    wait_until(path.exists, what="the saved file")
+    assert store.load(path).controller.x.k0 == 123.5
+    page.get_by_role("tab", name="Gains").click()
+
+
+def test_a_broken_upload_shows_a_notification_and_changes_nothing(app, page, tmp_path) -> None:
+    dash, _, _ = app
+    before = dash.editor.preset
+    page.get_by_role("tab", name="Presets").click()
+    bad = store.builtin_text("paper-simulation").replace("j_hat = 0.9", "j_hat = 0.0", 1)
+    upload = page.locator(f'[id="file_upload_{dash.presets.upload_button._impl.uuid}"]')
+    upload.set_input_files(files=[{"name": "bad.toml", "mimeType": "application/toml",
+                                   "buffer": bad.encode()}])
+    note = page.locator(".mantine-Notification-root", has_text="controller.x.j_hat")
+    expect(note).to_be_visible(timeout=15_000)
+    expect(note).to_contain_text("bad.toml")
+    assert dash.editor.preset == before
+    assert dash.runner.sim.preset == before
+    page.get_by_role("tab", name="Gains").click()

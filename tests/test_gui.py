@@ -1,0 +1,304 @@
+"""Headless tests of the dashboard GUI: controls built from the models, live edits, presets.
+
+A real viser server (port 0) builds the real panels; no browser is connected, so handles are driven
+from the server side and a small recording client stands in for a tab where a method needs one.
+Ranges are checked against the pydantic models' own field_info, never against the GUI's numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import viser
+
+from app.dashboard import Dashboard
+from app.editor import get_key
+from app.gui_gains import GROUPS, SYMBOLS
+from app.scene import MM, camera_params_from_pose
+from handeye_core import presets as store
+from handeye_core.camera import Camera
+from handeye_core.params import GAIN_NAMES, AxisGains, CameraParams, Preset, field_info
+
+
+class RecordingClient:
+    """Stands in for a browser tab: records notifications and downloads; modals go to a GUI."""
+
+    def __init__(self, gui: viser.GuiApi):
+        self.gui = gui
+        self.notes: list[tuple[str, str]] = []
+        self.downloads: list[tuple[str, bytes]] = []
+
+    def add_notification(self, title: str, body: str, **_: Any) -> None:
+        self.notes.append((title, body))
+
+    def send_file_download(self, name: str, content: bytes, **_: Any) -> None:
+        self.downloads.append((name, content))
+
+
+class FakeEvent:
+    def __init__(self, client: Any, target: Any = None):
+        self.client, self.target = client, target
+
+
+def press(button: Any, client: Any) -> None:
+    """Run a button's click callbacks as if a tab clicked it."""
+    for cb in list(button._impl.update_cb):
+        cb(FakeEvent(client, button))
+
+
+@pytest.fixture(scope="module")
+def server() -> viser.ViserServer:
+    s = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    yield s
+    s.stop()
+
+
+@pytest.fixture()
+def dash(server: viser.ViserServer, tmp_path: Path) -> Dashboard:
+    server.gui.reset()
+    server.scene.reset()
+    d = Dashboard(server, store.load_builtin("paper-simulation"), "paper-simulation", tmp_path,
+                  autoplay=False)
+    yield d
+    d.stop()
+
+
+@pytest.fixture()
+def client(server: viser.ViserServer) -> RecordingClient:
+    return RecordingClient(server.gui)
+
+
+def settle(d: Dashboard) -> Preset:
+    """Let the runner pick up what was published; return the simulation's preset."""
+    d.runner.tick(0.0)
+    return d.runner.sim.preset
+
+
+# -- controls generated from the models ------------------------------------------------------------
+
+def test_every_gain_of_both_axes_has_a_control_with_the_model_range(dash: Dashboard) -> None:
+    controls = dash.gains.controls
+    assert set(controls) == {f"controller.{a}.{n}" for a in "xy" for n in GAIN_NAMES}
+    for key, ctl in controls.items():
+        name = key.rsplit(".", 1)[1]
+        info = field_info(AxisGains, name)
+        ui = info["ui"]
+        main = ctl.handles[0]
+        assert main.label == SYMBOLS[name]
+        assert info["description"] in main.hint
+        if ui["log"]:
+            number, slider = ctl.handles
+            assert isinstance(number, viser.GuiNumberHandle)
+            assert slider.min == pytest.approx(math.log10(ui["min"]), abs=0.01)
+            assert slider.max == pytest.approx(math.log10(ui["max"]), abs=0.01)
+        else:
+            assert isinstance(main, viser.GuiSliderHandle)
+            assert (main.min, main.max, main.step) == (ui["min"], ui["max"], ui["step"])
+        assert main.value == get_key(dash.editor.preset, key)
+
+
+def test_gains_are_grouped_like_the_paper_and_x_comes_before_y(dash: Dashboard) -> None:
+    assert [n for _, names in GROUPS for n in names] == list(
+        ("r", "alpha0", "delta0", "b1", "alpha1", "delta1", "b2", "alpha2", "delta2",
+         "k0", "alpha", "delta", "j_hat"))
+    c = dash.gains.controls
+    x_last = c["controller.x.j_hat"].handles[0]
+    y_first = c["controller.y.r"].handles[0]
+    # Folder containers: X's folder is ordered before Y's.
+    gui = dash.server.gui
+    x_folder = gui._container_handle_from_uuid[c["controller.x.r"].handles[0]._impl.parent_container_id]
+    y_folder = gui._container_handle_from_uuid[y_first._impl.parent_container_id]
+    x_axis = gui._container_handle_from_uuid[x_folder._impl.parent_container_id]
+    y_axis = gui._container_handle_from_uuid[y_folder._impl.parent_container_id]
+    assert x_axis.label == "X axis" and y_axis.label == "Y axis"
+    assert x_axis.order < y_axis.order
+    assert x_last is not None
+
+
+def test_a_gain_change_reaches_the_running_simulation(dash: Dashboard) -> None:
+    dash.runner.play()
+    dash.runner.tick(0.05)
+    t0 = dash.runner.view().t
+    dash.gains.controls["controller.x.k0"].handles[0].value = 123.0
+    p = settle(dash)
+    assert p.controller.x.k0 == 123.0 and p.controller.y.k0 == 60.0
+    dash.runner.tick(0.01)
+    assert dash.runner.view().t > t0  # no restart
+    assert "1 gain(s) differ" in dash.gains.diff.content
+
+
+def test_log_slider_sets_the_gain_coarsely_and_the_number_box_follows(dash: Dashboard) -> None:
+    number, slider = dash.gains.controls["controller.y.b2"].handles
+    slider.value = 2.0
+    assert settle(dash).controller.y.b2 == pytest.approx(100.0)
+    assert number.value == pytest.approx(100.0)
+    number.value = 37.25  # exact value in the box; the slider moves to its log
+    assert settle(dash).controller.y.b2 == 37.25
+    assert slider.value == pytest.approx(math.log10(37.25), abs=0.006)
+
+
+def test_link_x_and_y_copies_and_then_writes_both_axes(dash: Dashboard) -> None:
+    dash.gains.controls["controller.x.r"].handles[0].value = 50.0
+    assert settle(dash).controller.y.r == 30.0
+    dash.gains.link.value = True
+    p = settle(dash)
+    assert p.controller.y == p.controller.x  # turning the link on copies X to Y
+    dash.gains.controls["controller.y.alpha"].handles[0].value = 0.5
+    p = settle(dash)
+    assert p.controller.x.alpha == p.controller.y.alpha == 0.5
+    assert dash.gains.controls["controller.x.alpha"].handles[0].value == 0.5
+
+
+def test_an_invalid_gain_is_refused_and_the_control_snaps_back(dash: Dashboard) -> None:
+    before = dash.editor.preset
+    slider = dash.gains.controls["controller.x.j_hat"].handles[0]
+    assert slider.min <= 0.0 <= slider.max  # the model forbids 0 inside the slider range
+    slider.value = 0.0
+    assert dash.editor.preset == before
+    assert slider.value == before.controller.x.j_hat
+    problems = dash.editor.change({"controller.x.j_hat": 0.0})
+    assert any("controller.x.j_hat" in line for line in problems)
+
+
+def test_cross_field_rule_is_enforced(dash: Dashboard) -> None:
+    before = dash.editor.preset
+    problems = dash.editor.change({"camera.frame_period_s": 0.0015})  # not a multiple of 1 ms
+    assert problems and "camera.frame_period_s" in problems[0]
+    assert dash.editor.preset == before
+
+
+def test_setup_controls_follow_the_models(dash: Dashboard) -> None:
+    s = dash.setup.controls
+    kind = s["scenario.kind"].handles[0]
+    assert tuple(kind.options) == ("circle", "steps", "figure8", "square")
+    for key, model, name in (("noise.sigma_px", "NoiseParams", "sigma_px"),
+                             ("camera.delay_frames", "CameraParams", "delay_frames"),
+                             ("robot.lag_tau_s", "RobotParams", "lag_tau_s")):
+        from handeye_core import params as P
+        ui = field_info(getattr(P, model), name)["ui"]
+        h = s[key].handles[0]
+        assert (h.min, h.max, h.step) == (ui["min"], ui["max"], ui["step"])
+    kind.value = "square"
+    assert settle(dash).scenario.kind == "square"
+    assert dash.runner.view().t == 0.0
+    assert dash.setup.kind_folders["square"].visible and not dash.setup.kind_folders["circle"].visible
+
+
+def test_camera_pose_from_the_gizmo_round_trips() -> None:
+    for form in ("world_to_camera", "camera_in_world"):
+        params = CameraParams(pose_form=form, euler_deg=(10.0, -30.0, 120.0),
+                              translation_mm=(100.0, -50.0, 900.0))
+        cam = Camera.from_params(params)
+        from app.scene import camera_pose, wxyz_of
+        R_cw, centre = camera_pose(cam)
+        upd = camera_params_from_pose(params, wxyz_of(R_cw), centre * MM)
+        again = Camera.from_params(params.model_copy(update={
+            "euler_deg": tuple(upd["camera.euler_deg"]),
+            "translation_mm": tuple(upd["camera.translation_mm"])}))
+        np.testing.assert_allclose(again.R, cam.R, atol=1e-4)
+        np.testing.assert_allclose(again.centre_mm, cam.centre_mm, atol=0.05)
+
+
+def test_moving_the_camera_gizmo_moves_the_simulated_camera(dash: Dashboard) -> None:
+    g = dash.scene.gizmo
+    new_pos = np.asarray(g.position) + np.array([0.0, 0.1, 0.05])
+    g.position = new_pos
+    dash.scene._on_gizmo(FakeEvent(None))
+    cam = Camera.from_params(settle(dash).camera)
+    np.testing.assert_allclose(cam.centre_mm * MM, new_pos, atol=1e-4)
+
+
+# -- presets -----------------------------------------------------------------------------------------
+
+def test_save_refuses_bad_names_and_builtins(dash: Dashboard, client: RecordingClient,
+                                             tmp_path: Path) -> None:
+    for bad in ("../evil", "/tmp/evil", "a/b", ".hidden", "", "x" * 80):
+        assert dash.presets.request_save(bad, client) == "refused"
+    assert dash.presets.request_save("paper-simulation", client) == "refused"
+    assert "built-in" in client.notes[-1][1]
+    assert not (tmp_path.parent / "evil.toml").exists()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_save_writes_what_is_on_screen_and_asks_before_overwriting(
+        dash: Dashboard, client: RecordingClient, tmp_path: Path) -> None:
+    dash.gains.controls["controller.x.k0"].handles[0].value = 77.0
+    assert dash.presets.request_save("mine", client) == "saved"
+    path = tmp_path / "mine.toml"
+    assert store.load(path) == dash.editor.preset
+    assert "gains as in preset **mine**" in dash.gains.diff.content.lower()
+    assert "mine" in dash.presets.dropdown.options
+    original = path.read_bytes()
+    dash.gains.controls["controller.x.k0"].handles[0].value = 88.0
+    assert dash.presets.request_save("mine", client) == "confirm"
+    assert path.read_bytes() == original  # nothing written before the user confirms
+    modal, yes, no = dash.presets.pending_modal
+    press(no, client)
+    assert path.read_bytes() == original
+    assert dash.presets.request_save("mine.toml", client) == "confirm"
+    _, yes, _ = dash.presets.pending_modal
+    press(yes, client)
+    assert store.load(path).controller.x.k0 == 88.0
+
+
+def test_load_a_builtin_restarts_with_it(dash: Dashboard, client: RecordingClient) -> None:
+    dash.presets.dropdown.value = "paper-experiment (built-in)"
+    assert dash.presets.load_selected(client)
+    want = store.load_builtin("paper-experiment")
+    assert dash.editor.preset == want and settle(dash) == want
+    assert dash.gains.controls["controller.y.k0"].handles[0].value == want.controller.y.k0
+    assert dash.runner.view().t == 0.0
+
+
+def test_download_is_the_toml_of_the_screen(dash: Dashboard, client: RecordingClient) -> None:
+    dash.gains.controls["controller.y.delta"].handles[0].value = 3.5
+    dash.presets.download(client)
+    name, content = client.downloads[-1]
+    assert name.endswith(".toml")
+    assert store.loads(content.decode()) == dash.editor.preset
+
+
+GOOD = store.builtin_text("paper-simulation")
+# One broken field each in an otherwise valid preset: the refusal must name that field.
+BAD_UPLOADS = {
+    "zero_jhat.toml": (GOOD.replace("j_hat = 0.9", "j_hat = 0.0", 1).encode(), "controller.x.j_hat"),
+    "unknown.toml": (GOOD.replace("focal_mm = 6.0", "focal = 6.0").encode(), "camera.focal"),
+    "range.toml": (GOOD.replace("alpha = 0.9", "alpha = 1.5").encode(), "controller.x.alpha"),
+    "broken.toml": (b"[controller\nr = ", "invalid TOML"),
+    "binary.toml": (b"\xff\xfe\x00", "not UTF-8"),
+}
+
+
+@pytest.mark.parametrize("filename", sorted(BAD_UPLOADS))
+def test_a_broken_upload_is_refused_naming_the_field(dash: Dashboard, client: RecordingClient,
+                                                     filename: str) -> None:
+    content, needle = BAD_UPLOADS[filename]
+    dash.gains.controls["controller.x.k0"].handles[0].value = 42.0
+    before, gen = dash.editor.preset, dash.runner.view().generation
+    assert not dash.presets.upload(filename, content, client)
+    title, body = client.notes[-1]
+    assert filename in title and needle in body
+    assert dash.editor.preset == before
+    assert dash.gains.controls["controller.x.k0"].handles[0].value == 42.0
+    assert settle(dash) == before and dash.runner.view().generation == gen
+
+
+def test_a_good_upload_replaces_the_screen(dash: Dashboard, client: RecordingClient) -> None:
+    text = store.builtin_text("paper-experiment")
+    assert dash.presets.upload("exp.toml", text.encode(), client)
+    assert dash.editor.preset == store.load_builtin("paper-experiment")
+    assert dash.presets.name.value == "exp"
+
+
+def test_render_once_pushes_a_frame_without_error(dash: Dashboard) -> None:
+    dash.runner.play()
+    dash.runner.tick(0.1)
+    view = dash.render_once()
+    assert view.frame > 0
+    img = dash.image_of(view)
+    assert img.dtype == np.uint8 and img.ndim == 3
+    assert view.t == pytest.approx(dash.runner.view().t)
