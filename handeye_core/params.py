@@ -40,6 +40,17 @@ def param(
     return Field(default, description=description, json_schema_extra=extra, **constraints)
 
 
+def _nonzero(why: str) -> Any:
+    """A field validator refusing 0 for a value the law divides by."""
+
+    def check(cls: type, value: float) -> float:
+        if value == 0.0:
+            raise ValueError(f"must not be 0 ({why})")
+        return value
+
+    return classmethod(check)
+
+
 class Section(BaseModel):
     """Base of every preset section: unknown keys are errors, numbers must be finite."""
 
@@ -72,12 +83,7 @@ class AxisGains(Section):
     j_hat: float = param(0.9, "estimate of the diagonal image Jacobian entry (J11 or J22)", "px/mm",
                          ui=(-3.0, 3.0, 0.01))
 
-    @field_validator("j_hat")
-    @classmethod
-    def _j_hat_not_zero(cls, value: float) -> float:
-        if value == 0.0:
-            raise ValueError("must not be 0 (u = u0 - z3 / j_hat)")
-        return value
+    _j_hat_not_zero = field_validator("j_hat")(_nonzero("u = u0 - z3 / j_hat"))
 
 
 GAIN_NAMES: tuple[str, ...] = tuple(AxisGains.model_fields)
@@ -96,8 +102,9 @@ class IbvsParams(Section):
                               "difference of the target samples")
 
 
-class BroydenParams(Section):
-    """Uncalibrated IBVS (kind = "broyden"): IBVS with an online Broyden Jacobian estimate.
+class BroydenParams(IbvsParams):
+    """Uncalibrated IBVS (kind = "broyden"): the IBVS law (gain, feedforward) on an online
+    Broyden estimate of the Jacobian instead of the true one.
 
     The 2x2 estimate over the driven robot axes starts at j0 and is corrected from the measured
     image motion Δp and the hand's own motion Δq each time the hand has moved min_step_mm since
@@ -105,10 +112,6 @@ class BroydenParams(Section):
     forgetting < 1 is its recursive-least-squares form with that forgetting factor.
     """
 
-    gain: float = param(5.0, "convergence rate λ of the image error", "1/s", gt=0,
-                        ui=(0.01, 100.0, 0.01), log=True)
-    feedforward: bool = param(False, "add the target's image velocity v*, estimated by a finite "
-                              "difference of the target samples")
     j0: tuple[float, float, float, float] = param(
         (0.9, 0.0, 0.0, 0.9), "initial Jacobian estimate (J11, J12, J21, J22) over the driven "
         "robot axes", "px/mm")
@@ -140,12 +143,7 @@ class LadrcAxisGains(Section):
     b0: float = param(0.5, "input gain estimate b0 (the diagonal Jacobian entry)", "px/mm",
                       ui=(-3.0, 3.0, 0.01))
 
-    @field_validator("b0")
-    @classmethod
-    def _b0_not_zero(cls, value: float) -> float:
-        if value == 0.0:
-            raise ValueError("must not be 0 (u = (...) / b0)")
-        return value
+    _b0_not_zero = field_validator("b0")(_nonzero("u = (...) / b0"))
 
 
 class LadrcParams(Section):
