@@ -98,6 +98,8 @@ def add_control(gui: viser.GuiApi, editor: PresetEditor, model: type[BaseModel],
     elif isinstance(value, tuple) and len(value) == 3:
         h = gui.add_vector3(label, tuple(float(v) for v in value), step=1.0, hint=hint)
         ctl.handles = [h]
+    elif isinstance(value, tuple):  # other lengths (Broyden's j0): comma-separated numbers
+        return _add_tuple_text(gui, editor, ctl, label, hint, value, submit)
     elif ui is not None and ui.get("log"):
         return _add_log_control(gui, editor, ctl, label, hint, float(value), ui, submit)
     elif ui is not None:
@@ -169,3 +171,55 @@ def _add_log_control(gui: viser.GuiApi, editor: PresetEditor, ctl: Control, labe
     ctl.sync = sync
     return ctl
 
+
+
+def format_tuple(value: tuple) -> str:
+    """(0.9, 0.0, 0.0, 0.9) -> "0.9, 0, 0, 0.9"."""
+    return ", ".join(f"{float(v):g}" for v in value)
+
+
+def _add_tuple_text(gui: viser.GuiApi, editor: PresetEditor, ctl: Control, label: str, hint: str,
+                    value: tuple, submit: Callable[[Any, viser.ClientHandle | None], None]) -> Control:
+    """A text box of comma-separated numbers for a tuple field (viser has no 4-vector input)."""
+    n = len(value)
+    text = gui.add_text(label, format_tuple(value), hint=f"{hint}; {n} comma-separated numbers")
+    ctl.handles = [text]
+
+    @text.on_update
+    def _(event: viser.GuiEvent) -> None:
+        if editor.is_syncing():
+            return
+        try:
+            numbers = [float(v) for v in str(text.value).replace(";", ",").split(",")]
+            if len(numbers) != n:
+                raise ValueError
+        except ValueError:
+            notify_problems(event.client, f"Refused: {label}",
+                            [f"{ctl.key}: needs {n} comma-separated numbers (got {text.value!r})"])
+            with editor.syncing():
+                text.value = format_tuple(get_key(editor.preset, ctl.key))
+            return
+        submit(numbers, event.client)
+
+    def sync(preset: Preset) -> None:
+        v = format_tuple(get_key(preset, ctl.key))
+        if text.value != v:
+            text.value = v
+
+    ctl.sync = sync
+    return ctl
+
+
+def add_model_controls(gui: viser.GuiApi, editor: PresetEditor, model: type[BaseModel],
+                       prefix: str, *, keys: Keys | None = None) -> dict[str, Control]:
+    """A control for every field of ``model`` at dotted ``prefix``; sub-models become folders."""
+    out: dict[str, Control] = {}
+    for name, info in model.model_fields.items():
+        key = f"{prefix}.{name}"
+        ann = info.annotation
+        if isinstance(ann, type) and issubclass(ann, BaseModel):
+            with gui.add_folder(info.description or name, expand_by_default=True):
+                out.update(add_model_controls(gui, editor, ann, key, keys=keys))
+        else:
+            out[key] = add_control(gui, editor, model, name, key, keys=keys)
+    return out

@@ -113,10 +113,11 @@ class PresetEditor:
         """Top-level sections other than the gains that differ from the loaded preset."""
         out = []
         for section in type(self.preset).model_fields:
-            if section == "controller":
+            if section == "controller":  # the ADRC gains are listed by gain_differences
                 la, lb = self.loaded.controller, self.preset.controller
-                if la.substeps != lb.substeps:
-                    out.append("controller.substeps")
+                for name in type(la).model_fields:
+                    if name not in ("x", "y") and getattr(la, name) != getattr(lb, name):
+                        out.append(f"controller.{name}")
                 continue
             if getattr(self.loaded, section) != getattr(self.preset, section):
                 out.append(section)

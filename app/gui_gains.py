@@ -1,17 +1,22 @@
-"""The ADRC gains of both axes: folders "X axis" then "Y axis", each grouped TD / ESO / NLSEF / Ĵ.
+"""The controller: its kind, then the ADRC gains of both axes or the chosen baseline's table.
 
-Every control is generated from :class:`handeye_core.params.AxisGains` (range, step, hint); this
-module only adds the paper's symbols and the grouping. "Link X and Y" writes a change of one axis
-to both; a line above the folders says which gains differ from the loaded preset.
+A "Controller" dropdown picks ``controller.kind`` (adrc, ibvs, broyden, ladrc); the switch applies
+live (the core starts the new law at rest on the next measurement). For adrc: folders "X axis"
+then "Y axis", each grouped TD / ESO / NLSEF / Ĵ. For a baseline: the folder of its table
+(``[controller.ibvs]`` ...). Every control is generated from the models of
+:mod:`handeye_core.params` (range, step, hint); this module only adds the paper's symbols and the
+grouping. "Link X and Y" writes a change of one axis to both (ADRC and LADRC axes); a line above
+the folders says which gains differ from the loaded preset.
 """
 
 from __future__ import annotations
 
 import viser
 
-from handeye_core.params import GAIN_NAMES, AxisGains, Preset
+from handeye_core.params import GAIN_NAMES, AxisGains, BroydenParams, ControllerParams, \
+    IbvsParams, LadrcParams, Preset
 
-from .controls import Control, add_control
+from .controls import Control, add_control, add_model_controls
 from .editor import PresetEditor
 
 #: The paper's symbol of each gain (eq. 12-13).
@@ -30,10 +35,19 @@ GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
 assert sorted(n for _, names in GROUPS for n in names) == sorted(GAIN_NAMES)
 
 
-def other_axis_key(key: str) -> str:
-    """controller.x.k0 <-> controller.y.k0."""
-    section, axis, name = key.split(".")
-    return f"{section}.{'y' if axis == 'x' else 'x'}.{name}"
+#: The table of each baseline kind (the folder shown when that kind is chosen).
+BASELINE_MODELS: dict[str, type] = {"ibvs": IbvsParams, "broyden": BroydenParams,
+                                    "ladrc": LadrcParams}
+
+
+def other_axis_key(key: str) -> str | None:
+    """controller.x.k0 <-> controller.y.k0, controller.ladrc.x.b0 <-> ...y.b0; None if no axis."""
+    parts = key.split(".")
+    for i, part in enumerate(parts[1:-1], start=1):
+        if part in ("x", "y"):
+            parts[i] = "y" if part == "x" else "x"
+            return ".".join(parts)
+    return None
 
 
 class GainsPanel:
@@ -46,8 +60,12 @@ class GainsPanel:
             "Link X and Y", False,
             hint="when on, a gain changed on one axis is set on both (turning it on copies X to Y)")
         self.diff = gui.add_markdown("")
+        self.kind = add_control(gui, editor, ControllerParams, "kind", "controller.kind",
+                                label="Controller")
+        self.adrc_folders: list[viser.GuiFolderHandle] = []
         for axis, label in (("x", "X axis"), ("y", "Y axis")):
-            with gui.add_folder(label, expand_by_default=axis == "x"):
+            with gui.add_folder(label, expand_by_default=axis == "x") as axis_folder:
+                self.adrc_folders.append(axis_folder)
                 for group, names in GROUPS:
                     with gui.add_folder(group, expand_by_default=True):
                         for name in names:
@@ -55,33 +73,52 @@ class GainsPanel:
                             self.controls[key] = add_control(
                                 gui, editor, AxisGains, name, key, label=SYMBOLS[name],
                                 keys=self._keys)
+        self.baseline_controls: dict[str, Control] = {}  # controller.ibvs.gain, ...
+        self.baseline_folders: dict[str, viser.GuiFolderHandle] = {}
+        for kind, model in BASELINE_MODELS.items():
+            with gui.add_folder(f"{kind} ([controller.{kind}])") as folder:
+                self.baseline_controls.update(add_model_controls(gui, editor, model, f"controller.{kind}",
+                                                        keys=self._keys))
+            self.baseline_folders[kind] = folder
         self.link.on_update(self._on_link)
         editor.add_listener(self.sync)
         self.sync(editor.preset)
 
     def _keys(self, key: str) -> list[str]:
-        return [key, other_axis_key(key)] if self.link.value else [key]
+        other = other_axis_key(key)
+        return [key, other] if self.link.value and other is not None else [key]
 
     def _on_link(self, event: viser.GuiEvent) -> None:
         if self.editor.is_syncing() or not self.link.value:
             return
-        x = self.editor.preset.controller.x
-        problems = self.editor.change({f"controller.y.{n}": getattr(x, n) for n in GAIN_NAMES})
+        c = self.editor.preset.controller
+        updates = {f"controller.y.{n}": getattr(c.x, n) for n in GAIN_NAMES}
+        updates.update({f"controller.ladrc.y.{n}": getattr(c.ladrc.x, n)
+                        for n in type(c.ladrc.x).model_fields})
+        problems = self.editor.change(updates)
         if event.client is not None and not problems:
             event.client.add_notification("X and Y linked", "The Y axis now has the X axis gains.",
                                           auto_close_seconds=4.0)
 
     def sync(self, preset: Preset) -> None:
         """Show ``preset`` in every control and refresh the differences line."""
-        for ctl in self.controls.values():
+        self.kind.sync(preset)
+        for ctl in (*self.controls.values(), *self.baseline_controls.values()):
             ctl.sync(preset)
+        kind = preset.controller.kind
+        for folder in self.adrc_folders:
+            folder.visible = kind == "adrc"
+        for name, folder in self.baseline_folders.items():
+            folder.visible = kind == name
         self.diff.content = self.differences_text()
 
     def differences_text(self) -> str:
         diffs = self.editor.gain_differences()
         name = self.editor.loaded_name
+        other = [d for d in self.editor.other_differences() if d.startswith("controller.")]
+        extra = f" Also differs: {', '.join(other)}." if other else ""
         if not diffs:
-            return f"Gains as in preset **{name}**."
+            return f"Gains as in preset **{name}**.{extra}"
         shown = ", ".join(f"{k} {a:g}→{b:g}" for k, a, b in diffs[:6])
         more = f" and {len(diffs) - 6} more" if len(diffs) > 6 else ""
-        return f"**{len(diffs)} gain(s) differ** from **{name}**: {shown}{more}."
+        return f"**{len(diffs)} gain(s) differ** from **{name}**: {shown}{more}.{extra}"

@@ -9,6 +9,11 @@ Pacing is in simulation time: every tick adds ``wall seconds x speed`` to the si
 and steps whole camera frames until it is paid, independent of how often anyone draws. Rows go to
 a fixed-size ring buffer and into :class:`~app.live_metrics.LiveMetrics`, so memory stays flat.
 A diverged run pauses and posts an event; an exception in the thread pauses, is logged and posted.
+
+An optional comparison ("ghost") run steps in lockstep: a second Simulation of the live preset with
+only its ``controller`` section taken from a comparison preset (:func:`ghost_preset`), stepped in
+the same thread right after every live step, so both see the same scenario, the same noise
+sequence (same seed, one draw per step) and the same live edits of everything but the controller.
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from handeye_core.params import Preset
+from handeye_core.params import ControllerParams, Preset
 from handeye_core.sim import DIVERGED, FINISHED, REACHED, RUNNING, Simulation
 from handeye_core.trace import COLUMNS
 
@@ -82,6 +87,26 @@ class RingBuffer:
         return self.data[idx % self.capacity]
 
 
+def ghost_preset(live: Preset, controller: ControllerParams) -> Preset:
+    """The comparison run's preset: the live one with only the controller section replaced."""
+    # Only the controller changes; the preset's one cross-field rule (frame period vs dt) does
+    # not involve it, and ``controller`` comes from a validated preset.
+    return live.model_copy(update={"controller": controller})
+
+
+@dataclass(frozen=True)
+class GhostView:
+    """A copy of the comparison run (same shape as the live part of RunView)."""
+
+    name: str  # the comparison preset's name
+    status: str
+    reason: str
+    t: float
+    preset: Preset
+    rows: np.ndarray
+    metrics: LiveSummary
+
+
 @dataclass(frozen=True)
 class RunView:
     """A consistent copy of what the runner is doing, for drawing (never mutated)."""
@@ -100,6 +125,7 @@ class RunView:
     q: np.ndarray | None  # arm joint angles (arm kinematics), rad
     error: str  # the last exception of the simulation thread, "" if none
     generation: int  # increments at every reset
+    ghost: GhostView | None = None  # the comparison run, if one is chosen
 
 
 @dataclass(frozen=True)
@@ -138,6 +164,14 @@ class Runner:
         self._lagging = False
         self._rate_marks: deque[tuple[float, float]] = deque()  # (wall, sim t) for actual speed
         self._announced = RUNNING
+        # Comparison run (sim thread; read under _state). _ghost_pending: (controller, name) or
+        # None to remove it, wrapped in a 1-tuple so that "no request" is distinguishable.
+        self._ghost_pending: tuple[tuple[ControllerParams, str] | None] | None = None
+        self.ghost: Simulation | None = None
+        self.ghost_controller: ControllerParams | None = None
+        self.ghost_name = ""
+        self.ghost_buffer = RingBuffer(capacity)
+        self.ghost_metrics = LiveMetrics(preset.metrics)
 
     # -- commands (any thread) --------------------------------------------------------------------
     def publish(self, preset: Preset, reset: bool = False) -> None:
@@ -145,6 +179,15 @@ class Runner:
         with self._ctl:
             keep_reset = self._pending is not None and self._pending[1]
             self._pending = (preset, reset or keep_reset)
+
+    def set_ghost(self, controller: ControllerParams | None, name: str = "") -> None:
+        """Compare with ``controller`` (None: no comparison). Restarts both runs at t = 0.
+
+        Restarting keeps the two runs in lockstep from the same start and noise sequence.
+        """
+        with self._ctl:
+            self._ghost_pending = (None if controller is None else (controller, name),)
+            self._want_reset = True
 
     def play(self) -> None:
         """Run in real time x speed. A finished run restarts; a diverged one waits for Reset."""
@@ -200,12 +243,18 @@ class Runner:
             actual = None
             if len(marks) >= 2 and marks[-1][0] - marks[0][0] > 0.2:
                 actual = (marks[-1][1] - marks[0][1]) / (marks[-1][0] - marks[0][0])
+            ghost = None
+            if self.ghost is not None:
+                g = self.ghost
+                ghost = GhostView(self.ghost_name, g.status, g.reason, g.t, g.preset,
+                                  self.ghost_buffer.latest(frames, max_rows),
+                                  self.ghost_metrics.summary())
             return RunView(
                 t=sim.t, frame=sim.frame, status=sim.status, reason=sim.reason,
                 playing=self._playing, speed=self._speed, actual_speed=actual,
                 lagging=self._lagging, preset=self.preset, rows=rows,
                 metrics=self.metrics.summary(), q=q, error=self.error,
-                generation=self.generation)
+                generation=self.generation, ghost=ghost)
 
     # -- the simulation thread --------------------------------------------------------------------
     def start(self) -> None:
@@ -252,15 +301,21 @@ class Runner:
             want_reset, self._want_reset = self._want_reset, False
             want_steps, self._want_steps = self._want_steps, 0
             playing, speed = self._playing, self._speed
+            ghost_pending, self._ghost_pending = self._ghost_pending, None
         with self._state:
+            if ghost_pending is not None:
+                self._set_ghost(ghost_pending[0])
             if pending is not None:
                 preset, reset = pending
                 self.preset = preset
                 self.metrics.set_params(preset.metrics)
+                self.ghost_metrics.set_params(preset.metrics)
                 if reset:
                     want_reset = True
                 else:
                     self.sim.set_params(preset)
+                    if self.ghost is not None:
+                        self.ghost.set_params(ghost_preset(preset, self.ghost_controller))
             if want_reset:
                 self._restart()
             sim = self.sim
@@ -286,11 +341,23 @@ class Runner:
         self._announce()
         return stepped
 
+    def _set_ghost(self, choice: tuple[ControllerParams, str] | None) -> None:
+        """(state lock held) Add, replace or remove the comparison run (a reset follows)."""
+        if choice is None:
+            self.ghost, self.ghost_controller, self.ghost_name = None, None, ""
+        else:
+            self.ghost_controller, self.ghost_name = choice
+            self.ghost = Simulation(ghost_preset(self.preset, choice[0]), record=False)
+
     def _restart(self) -> None:
-        """(state lock held) New run with the current preset."""
+        """(state lock held) New run with the current preset (and the comparison run)."""
         self.sim.reset(self.preset)
         self.buffer.clear()
         self.metrics.clear()
+        if self.ghost is not None:
+            self.ghost.reset(ghost_preset(self.preset, self.ghost_controller))
+        self.ghost_buffer.clear()
+        self.ghost_metrics.clear()
         self.generation += 1
         self.error = ""
         self._owed_s = 0.0
@@ -304,12 +371,18 @@ class Runner:
         while done < n:
             with self._state:
                 sim, buf, met = self.sim, self.buffer, self.metrics
+                ghost, gbuf, gmet = self.ghost, self.ghost_buffer, self.ghost_metrics
                 for _ in range(min(_CHUNK, n - done)):
                     row = sim.step()
                     if row is None:
                         return done
                     buf.append(row)
                     met.add(row)
+                    if ghost is not None:  # lockstep: one ghost step per live step
+                        grow = ghost.step()
+                        if grow is not None:
+                            gbuf.append(grow)
+                            gmet.add(grow)
                     done += 1
                     if sim.status != RUNNING:
                         return done

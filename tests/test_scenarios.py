@@ -39,7 +39,8 @@ def test_square_runs_at_constant_speed_through_its_corners():
     np.testing.assert_allclose(step, speed * (ts[1] - ts[0]), rtol=1e-6)
     assert np.abs(pts).max() == pytest.approx(side / 2)
     corners = [sc.target(k * side / speed) for k in range(5)]
-    assert corners == pytest.approx([(-100, -100), (100, -100), (100, 100), (-100, 100), (-100, -100)])
+    np.testing.assert_allclose(corners, [(-100, -100), (100, -100), (100, 100), (-100, 100), (-100, -100)],
+                               atol=1e-9)
 
 
 def test_figure8_is_a_gerono_lemniscate():
