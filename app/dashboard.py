@@ -1,7 +1,9 @@
 """The dashboard: one Runner, one PresetEditor, the GUI panels and the 3D scene on a viser server.
 
 Layout: a "Live" panel docked left (image-plane view, metrics, the two charts); the main panel on
-the right with the status line and run buttons on top, then tabs Gains / Setup / Presets. The 3D
+the right with the status line and run buttons on top, then tabs Gains / Setup / Presets /
+Compare & tune (comparison run, sweep heat map, auto-tuning; their long work runs in background
+job threads, app/jobs.py). The 3D
 scene sits between them. A render thread pulls one RunView at ``render_hz`` and pushes the scene
 inside ``server.atomic()``; the charts, metrics and panel image every ``plot_every``-th frame.
 """
@@ -20,10 +22,13 @@ from handeye_core.params import Preset
 from handeye_core.trace import INDEX
 
 from .editor import PresetEditor
+from .gui_compare import ComparePanel
 from .gui_gains import GainsPanel
 from .gui_live import LivePanel
 from .gui_presets import PresetsPanel
 from .gui_run import RunPanel, SetupPanel
+from .gui_sweep import SweepPanel
+from .gui_tune import TunePanel
 from .image_view import ImageView
 from .runner import Event, Runner, RunView
 from .scene import MM, SceneView
@@ -53,8 +58,8 @@ class Dashboard:
         gui = server.gui
         gui.configure_theme(titlebar_content=None, control_width="large", show_share_button=False)
         self.live_panel = gui.add_panel()
-        with self.live_panel.add_tab("Live", viser.Icon.CHART_LINE):
-            self.live = LivePanel(gui, image)
+        with self.live_panel.add_tab("Live", viser.Icon.CHART_LINE) as live_tab:
+            self.live = LivePanel(gui, image, container=live_tab)
         self.live_panel.dock_left()
         self.live_panel.set_width(420)
         gui.main_panel.dock_right()
@@ -66,6 +71,14 @@ class Dashboard:
             self.setup = SetupPanel(gui, self.editor)
         with tabs.add_tab("Presets", viser.Icon.FILE):
             self.presets = PresetsPanel(gui, self.editor, presets_dir)
+        with tabs.add_tab("Compare & tune", viser.Icon.SCALE):
+            with gui.add_folder("Compare", expand_by_default=True):
+                self.compare = ComparePanel(gui, self.editor, self.runner, self.presets,
+                                            presets_dir)
+            with gui.add_folder("Tune", expand_by_default=True):
+                self.tune = TunePanel(gui, self.editor, server)
+            with gui.add_folder("Sweep heat map", expand_by_default=False):
+                self.sweep = SweepPanel(gui, self.editor, server)
         self.scene = SceneView(server, self.editor, image)
         self._set_initial_camera(preset)
 
@@ -83,6 +96,9 @@ class Dashboard:
         if self._thread is not None:
             self._thread.join(2.0)
             self._thread = None
+        for job in (self.sweep.job, self.tune.job):
+            job.stop()
+            job.wait(5.0)
         self.runner.stop()
 
     def _set_initial_camera(self, preset: Preset) -> None:
@@ -127,8 +143,12 @@ class Dashboard:
         if len(rows) == 0:
             return self._image_view.render(None, None)
         last = rows[-1]
+        ghost_hand = ghost_trail = None
+        if view.ghost is not None and len(view.ghost.rows):
+            ghost_trail = view.ghost.rows[:, _P]
+            ghost_hand = tuple(ghost_trail[-1])
         return self._image_view.render(tuple(last[_REF]), tuple(last[_P]), rows[:, _REF],
-                                       rows[:, _P])
+                                       rows[:, _P], ghost_hand, ghost_trail)
 
     def render_once(self, push_plots: bool = True) -> RunView:
         """Push one frame of the scene (and the charts when ``push_plots``); returns its view."""

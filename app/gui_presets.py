@@ -29,12 +29,21 @@ def _notify(client: Any, title: str, body: str, ok: bool = True) -> None:
                                 auto_close_seconds=5.0 if ok else 10.0)
 
 
+def load_choice(presets_dir: Path, choice: str) -> tuple[str, Preset]:
+    """(name, preset) of a dropdown entry: a folder preset or ``NAME (built-in)``; PresetError."""
+    if choice.endswith(BUILTIN_SUFFIX):
+        name = choice[: -len(BUILTIN_SUFFIX)]
+        return name, store.load_builtin(name)
+    return choice, store.load(store.safe_preset_path(presets_dir, choice))
+
+
 class PresetsPanel:
     """The presets tab. Methods taking ``client`` are what the buttons call (tests call them too)."""
 
     def __init__(self, gui: viser.GuiApi, editor: PresetEditor, presets_dir: Path):
         self.editor = editor
         self.presets_dir = Path(presets_dir)
+        self.on_refresh: list = []  # called after the folder listing changed (a save)
         self.status = gui.add_markdown("")
         self.dropdown = gui.add_dropdown("Preset", self.options(), initial_value=self._initial(),
                                          hint=f"presets in {self.presets_dir} and the built-ins")
@@ -89,6 +98,8 @@ class PresetsPanel:
             self.dropdown.options = opts
             if select in opts:
                 self.dropdown.value = select
+        for fn in self.on_refresh:
+            fn()
 
     @staticmethod
     def _suggest_name(name: str) -> str:
@@ -111,12 +122,7 @@ class PresetsPanel:
         """Load the preset chosen in the dropdown; restarts the run. False if refused."""
         choice = self.dropdown.value
         try:
-            if choice.endswith(BUILTIN_SUFFIX):
-                name = choice[: -len(BUILTIN_SUFFIX)]
-                preset = store.load_builtin(name)
-            else:
-                name = choice
-                preset = store.load(store.safe_preset_path(self.presets_dir, name))
+            name, preset = load_choice(self.presets_dir, choice)
         except store.PresetError as exc:
             _notify(client, f"Cannot load {choice}", "\n".join(exc.problems), ok=False)
             return False

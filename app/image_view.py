@@ -20,6 +20,9 @@ TARGET_TRAIL = (150, 95, 40)
 HAND = (40, 200, 255)
 HAND_TRAIL = (30, 110, 150)
 ERROR = (255, 60, 90)
+GHOST_HAND = (190, 160, 255)  # the comparison run: faded violet, ring + dashed trail
+GHOST_TRAIL = (105, 90, 150)
+_DASH = 6  # trail samples per dash (and per gap) of the comparison run's trail
 
 
 @lru_cache(maxsize=16)
@@ -92,16 +95,28 @@ class ImageView:
 
     def render(self, target_px: tuple[float, float] | None, hand_px: tuple[float, float] | None,
                target_trail_px: np.ndarray | None = None,
-               hand_trail_px: np.ndarray | None = None) -> np.ndarray:
-        """A new (height, width, 3) uint8 image of the current image plane."""
+               hand_trail_px: np.ndarray | None = None,
+               ghost_hand_px: tuple[float, float] | None = None,
+               ghost_trail_px: np.ndarray | None = None) -> np.ndarray:
+        """A new (height, width, 3) uint8 image of the current image plane.
+
+        ``ghost_*`` is the comparison run's hand (a ring) and its trail (dashed), drawn faded
+        under the live run.
+        """
         img = self._base.copy()
         if target_trail_px is not None and len(target_trail_px):
             self._polyline(img, target_trail_px, TARGET_TRAIL)
+        if ghost_trail_px is not None and len(ghost_trail_px):
+            pts = np.asarray(ghost_trail_px, dtype=float)
+            for start in range(0, len(pts), 2 * _DASH):
+                self._polyline(img, pts[start:start + _DASH + 1], GHOST_TRAIL)
         if hand_trail_px is not None and len(hand_trail_px):
             self._polyline(img, hand_trail_px, HAND_TRAIL)
         radius = max(3, self.width // 60)
         if target_px is not None and hand_px is not None:
             self._polyline(img, np.array([hand_px, target_px], dtype=float), ERROR)
+        if ghost_hand_px is not None:
+            self._marker(img, ghost_hand_px, radius + 1, True, GHOST_HAND)
         if target_px is not None:
             self._marker(img, target_px, radius + 2, True, TARGET)
         if hand_px is not None:

@@ -33,6 +33,7 @@ ARM_COLOR = (120, 130, 150)
 ARM_LOST_COLOR = (200, 80, 80)  # the IK cannot reach the hand (point kinematics)
 JOINT_COLOR = (60, 70, 90)
 TRAIL_POINTS = 400  # points per 3D trail
+GHOST_COLOR = (190, 160, 255)  # the comparison run (faded violet, dashed trail)
 
 _W = [INDEX["w_x"], INDEX["w_y"], INDEX["w_z"]]
 _REF = [INDEX["p_ref_x"], INDEX["p_ref_y"]]
@@ -118,6 +119,11 @@ class SceneView:
         self.target_trail = scene.add_line_segments(
             "/target_trail", np.zeros((1, 2, 3), np.float32), colors=TARGET_COLOR, thickness=2.0,
             thickness_units="screen")
+        self.ghost_hand = scene.add_icosphere("/ghost/hand", radius=0.022, color=GHOST_COLOR,
+                                              opacity=0.45, visible=False)
+        self.ghost_trail = scene.add_line_segments(
+            "/ghost/trail", np.zeros((1, 2, 3), np.float32), colors=GHOST_COLOR, thickness=1.5,
+            thickness_units="screen", visible=False)
         cam = self.camera_of(preset)
         R_cw, centre = camera_pose(cam)
         self.gizmo = scene.add_transform_controls(
@@ -177,6 +183,7 @@ class SceneView:
         preset = view.preset
         cam = self.camera_of(preset)
         self.frustum.image = image
+        self._update_ghost(view)
         if len(rows) == 0:
             return
         hand = rows[-1, _W]
@@ -189,6 +196,19 @@ class SceneView:
         self.target_trail.points = segments(
             cam.back_project_to_plane(trail[:, _REF], hand, normal) * MM)
         self._update_arm(view, hand)
+
+    def _update_ghost(self, view: RunView) -> None:
+        """The comparison run's hand (translucent) and its trail (dashed: every other segment)."""
+        g = view.ghost
+        show = g is not None and len(g.rows) > 0
+        if self.ghost_hand.visible != show:
+            self.ghost_hand.visible = show
+            self.ghost_trail.visible = show
+        if not show:
+            return
+        self.ghost_hand.position = g.rows[-1, _W] * MM
+        seg = segments(_decimate(g.rows, TRAIL_POINTS)[:, _W] * MM)
+        self.ghost_trail.points = seg[::2] if len(seg) > 1 else seg
 
     def _update_arm(self, view: RunView, hand_mm: np.ndarray) -> None:
         arm = self.arm_of(view.preset)

@@ -4,7 +4,8 @@ Prints: scene update rate at x1 (target >= 20 Hz); whether the simulation keeps 
 with dt = 1 ms; the achieved speed at x10, x20, x50 and x100 of real time (target: x10 or more);
 the server process's CPU use at x1 (target < 30 % of one core); and the latency from a gain typed
 in the browser (Enter pressed) to the simulation stepping with it (target < 200 ms), plus the
-server-side part of it (publish -> sim).
+server-side part of it (publish -> sim). Then the same x1 and x10 figures with a comparison run
+(``--compare``, default ibvs-circle) stepped in lockstep.
 
 Usage: python benchmarks/bench_dashboard.py [--seconds 5] [--no-browser] [--preset NAME]
 """
@@ -79,6 +80,8 @@ def main() -> int:
     parser.add_argument("--seconds", type=float, default=5.0, help="wall seconds per measurement")
     parser.add_argument("--no-browser", action="store_true", help="measure without a tab")
     parser.add_argument("--preset", default="paper-simulation")
+    parser.add_argument("--compare", default="ibvs-circle",
+                        help="built-in preset whose controller runs as the comparison")
     args = parser.parse_args()
     preset = load_builtin(args.preset)
     # A long run, so no measurement is cut short by the scenario ending (which pauses).
@@ -116,6 +119,12 @@ def main() -> int:
                 lat = latency_browser(dash, page)
                 print(f"gain typed in the browser -> sim: median {statistics.median(lat):.0f} ms, "
                       f"max {max(lat):.0f} ms (target < 200)")
+            dash.runner.set_ghost(load_builtin(args.compare).controller, args.compare)
+            for speed in (1.0, 10.0):
+                m = measure(dash, speed, args.seconds)
+                print(f"with a comparison run ({args.compare}) x{speed:g}: achieved "
+                      f"x{m['speed']:.3f}; scene {m['render_hz']:.1f} Hz; server CPU "
+                      f"{m['cpu']:.1f} %")
         finally:
             if browser is not None:
                 browser.close()

@@ -1,6 +1,7 @@
 """Make docs/dashboard.png: the dashboard in headless Debian Chromium after a few seconds of run.
 
 Usage: python scripts/screenshot.py [--out docs/dashboard.png] [--seconds 12] [--size 1600x900]
+       [--compare ibvs-circle | none]
 Needs playwright (python) and /usr/bin/chromium (never `playwright install`).
 """
 
@@ -31,6 +32,8 @@ def main() -> int:
     parser.add_argument("--seconds", type=float, default=12.0, help="simulated seconds before the shot")
     parser.add_argument("--size", default="1600x900", help="browser window WIDTHxHEIGHT")
     parser.add_argument("--preset", default="paper-simulation")
+    parser.add_argument("--compare", default="ibvs-circle",
+                        help="comparison preset drawn as the ghost ('none' for none)")
     args = parser.parse_args()
     from playwright.sync_api import sync_playwright
 
@@ -45,6 +48,8 @@ def main() -> int:
                 page = browser.new_page(viewport={"width": width, "height": height})
                 page.goto(f"http://127.0.0.1:{server.get_port()}")
                 page.get_by_role("button", name="Play", exact=True).wait_for(timeout=30_000)
+                if args.compare != "none":  # as if chosen in the Compare & tune tab
+                    dash.compare.choose(f"{args.compare} (built-in)", None)
                 dash.run.speed.value = "x5"  # as if chosen in the browser
                 dash.runner.play()
                 while dash.runner.view().t < args.seconds:

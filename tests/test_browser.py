@@ -130,3 +130,15 @@ def test_a_broken_upload_shows_a_notification_and_changes_nothing(app, page, tmp
     assert dash.editor.preset == before
     assert dash.runner.sim.preset == before
     page.get_by_role("tab", name="Gains").click()
+
+
+def test_choosing_a_comparison_preset_shows_its_metrics_column(app, page) -> None:
+    dash, _, _ = app
+    page.get_by_role("tab", name="Compare & tune").click()
+    box = page.get_by_label("Compare with", exact=True)
+    box.click(force=True)
+    page.get_by_role("option", name="ibvs-circle (built-in)", exact=True).click()
+    wait_until(lambda: dash.runner.view().ghost is not None, what="the comparison run")
+    assert dash.runner.view().ghost.name == "ibvs-circle"
+    expect(page.get_by_text("ibvs-circle (ibvs)", exact=False).first).to_be_visible()
+    page.get_by_role("tab", name="Gains").click()

@@ -302,3 +302,65 @@ def test_render_once_pushes_a_frame_without_error(dash: Dashboard) -> None:
     img = dash.image_of(view)
     assert img.dtype == np.uint8 and img.ndim == 3
     assert view.t == pytest.approx(dash.runner.view().t)
+
+
+# -- controller kind -------------------------------------------------------------------------------
+
+def test_kind_switch_applies_live_and_shows_the_kinds_controls(dash: Dashboard) -> None:
+    from handeye_core.params import BroydenParams, ControllerParams, IbvsParams, LadrcAxisGains
+    kind = dash.gains.kind.handles[0]
+    assert tuple(kind.options) == tuple(
+        str(a) for a in ControllerParams.model_fields["kind"].annotation.__args__)
+    dash.runner.play()
+    dash.runner.tick(0.05)
+    t0 = dash.runner.view().t
+    kind.value = "ibvs"
+    p = settle(dash)
+    assert p.controller.kind == "ibvs"
+    dash.runner.tick(0.01)
+    assert dash.runner.view().t > t0  # live: no restart
+    assert not any(f.visible for f in dash.gains.adrc_folders)
+    assert dash.gains.baseline_folders["ibvs"].visible
+    assert not dash.gains.baseline_folders["ladrc"].visible
+    assert "controller.kind" in dash.gains.diff.content
+    c = dash.gains.baseline_controls
+    # Ranges from the models: a log field (number + log10 slider), a linear slider, nested LADRC.
+    number, slider = c["controller.ibvs.gain"].handles
+    ui = field_info(IbvsParams, "gain")["ui"]
+    assert slider.min == pytest.approx(math.log10(ui["min"]), abs=0.01)
+    assert slider.max == pytest.approx(math.log10(ui["max"]), abs=0.01)
+    step = c["controller.broyden.min_step_mm"].handles[0]
+    ui = field_info(BroydenParams, "min_step_mm")["ui"]
+    assert (step.min, step.max, step.step) == (ui["min"], ui["max"], ui["step"])
+    b0 = c["controller.ladrc.y.b0"].handles[0]
+    ui = field_info(LadrcAxisGains, "b0")["ui"]
+    assert (b0.min, b0.max) == (ui["min"], ui["max"])
+    number.value = 7.5
+    assert settle(dash).controller.ibvs.gain == 7.5
+    kind.value = "ladrc"
+    assert settle(dash).controller.kind == "ladrc"
+    assert dash.gains.baseline_folders["ladrc"].visible
+    kind.value = "adrc"
+    settle(dash)
+    assert all(f.visible for f in dash.gains.adrc_folders)
+
+
+def test_broyden_j0_text_refuses_bad_input_naming_the_field(dash: Dashboard,
+                                                            client: Any) -> None:
+    j0 = dash.gains.baseline_controls["controller.broyden.j0"].handles[0]
+    before = dash.editor.preset
+    j0.value = "1, 2, 3"  # three numbers for a 2x2 matrix
+    assert dash.editor.preset == before and j0.value == "0.9, 0, 0, 0.9"
+    j0.value = "1, 1, 1, 1"  # singular: the model refuses it
+    assert dash.editor.preset == before and j0.value == "0.9, 0, 0, 0.9"
+    problems = dash.editor.change({"controller.broyden.j0": [1, 1, 1, 1]})
+    assert any("controller.broyden.j0" in p for p in problems)
+    j0.value = "0.5, 0.1, 0, 0.6"
+    assert settle(dash).controller.broyden.j0 == (0.5, 0.1, 0.0, 0.6)
+
+
+def test_link_x_and_y_also_links_the_ladrc_axes(dash: Dashboard) -> None:
+    dash.gains.link.value = True
+    dash.gains.baseline_controls["controller.ladrc.x.omega_c"].handles[0].value = 20.0
+    p = settle(dash)
+    assert p.controller.ladrc.x.omega_c == p.controller.ladrc.y.omega_c == 20.0

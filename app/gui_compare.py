@@ -1,0 +1,76 @@
+"""Compare: a second run of a comparison preset's controller, in lockstep with the live run.
+
+The dropdown lists "none", the presets folder and the built-ins. Choosing one publishes its
+``controller`` section to the runner (:meth:`app.runner.Runner.set_ghost`); the runner builds the
+comparison run as the live preset with only that section replaced, restarts both at t = 0 and
+steps them together, so they share the scenario, the noise sequence and every later live change of
+scenario, noise, camera and robot. The comparison run is drawn as a ghost (faded, dashed) in the
+image-plane view, the 3D scene and the charts, and gets a column in the metrics table.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import viser
+
+from handeye_core import presets as store
+
+from .editor import PresetEditor
+from .gui_presets import PresetsPanel, load_choice
+from .runner import Runner
+
+NONE = "none"
+
+
+class ComparePanel:
+    """The "Compare" folder of the Compare & tune tab."""
+
+    def __init__(self, gui: viser.GuiApi, editor: PresetEditor, runner: Runner,
+                 presets: PresetsPanel, presets_dir: Path):
+        self.editor, self.runner, self.presets = editor, runner, presets
+        self.presets_dir = Path(presets_dir)
+        self.current = NONE
+        self.dropdown = gui.add_dropdown(
+            "Compare with", self.options(), initial_value=NONE,
+            hint="run this preset's controller beside the live one, on the same scenario and "
+                 "noise (both restart at t = 0); drawn dashed / faded")
+        self.status = gui.add_markdown("No comparison run.")
+        self.dropdown.on_update(lambda e: self.choose(self.dropdown.value, e.client))
+        presets.on_refresh.append(self.refresh)
+
+    def options(self) -> tuple[str, ...]:
+        return (NONE, *self.presets.options())
+
+    def refresh(self) -> None:
+        opts = self.options()
+        with self.editor.syncing():
+            self.dropdown.options = opts
+            if self.current in opts:
+                self.dropdown.value = self.current
+
+    def choose(self, choice: str, client: Any) -> bool:
+        """Compare with ``choice`` (or stop comparing with "none"). False if refused."""
+        if self.editor.is_syncing():
+            return False
+        if choice == NONE:
+            self.runner.set_ghost(None)
+            self.current = NONE
+            self.status.content = "No comparison run."
+            return True
+        try:
+            name, preset = load_choice(self.presets_dir, choice)
+        except store.PresetError as exc:
+            if client is not None:
+                client.add_notification(f"Cannot compare with {choice}", "\n".join(exc.problems),
+                                        color="red", auto_close_seconds=10.0)
+            with self.editor.syncing():
+                self.dropdown.value = self.current
+            return False
+        self.runner.set_ghost(preset.controller, name)
+        self.current = choice
+        self.status.content = (f"Comparing with **{name}** (`{preset.controller.kind}` controller, "
+                               "dashed / faded), on the live scenario, noise, camera and robot. "
+                               "Both runs restarted at t = 0.")
+        return True

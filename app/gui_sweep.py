@@ -1,0 +1,286 @@
+"""Sweep: one or two keys over a grid, run on the batch engine in the background, as a heat map.
+
+Keys: the ADRC gains (``controller.*.NAME`` sets both axes, or one axis) and the other numeric
+fields the batch engine varies per member (noise, robot lag, ...), each with a ``ui`` range in
+params.py; the start / stop / log defaults come from that range (:func:`handeye_core.tune.dims_for`).
+The grid is parsed by :func:`handeye_core.sweep.parse_grid` and run by
+:func:`handeye_core.sweep.sweep` on a snapshot of the on-screen preset, in a :class:`~app.jobs.Job`
+thread with a progress bar and Stop. The result is a heat map (app/heatmap.py; lower is better for
+every metric offered) with the current value marked, the best cell outlined and named in text;
+"Apply best" writes it through the editor like a slider would.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import viser
+
+from handeye_core.batch import MEMBER_FIELDS
+from handeye_core.params import GAIN_NAMES, Preset
+from handeye_core.presets import PresetError
+from handeye_core.sweep import SweepResult, expand_key, parse_grid, seeds_for, sweep, with_values
+from handeye_core.tune import dims_for
+
+from . import heatmap
+from .controls import notify_problems
+from .editor import PresetEditor, get_key
+from .jobs import Job, broadcast
+
+log = logging.getLogger(__name__)
+NONE = "none"
+
+
+def sweep_keys() -> tuple[str, ...]:
+    """Sweepable keys: ADRC gains (both axes, x, y), then other per-member numeric fields."""
+    keys = [f"controller.{axis}.{name}" for axis in ("*", "x", "y") for name in GAIN_NAMES]
+    for section, names in MEMBER_FIELDS.items():
+        if section == "controller" or names is None:
+            continue
+        for name in names:
+            try:
+                dims_for([f"{section}.{name}"])  # has a ui range and is a float: sweepable
+            except PresetError:
+                continue
+            keys.append(f"{section}.{name}")
+    return tuple(keys)
+
+
+def default_range(key: str) -> tuple[float, float, bool]:
+    """(start, stop, log) of a key: its model's ui range (log spacing for log fields)."""
+    d = dims_for([key])[0]
+    return d.to_value(d.lo), d.to_value(d.hi), d.log
+
+
+def _worse(result: SweepResult, name: str) -> np.ndarray:
+    with np.errstate(invalid="ignore"):
+        return np.maximum(result.grid(f"{name}_x"), result.grid(f"{name}_y"))  # NaN propagates
+
+
+#: Metric choices: label -> grid of a SweepResult (lower is better for each).
+METRICS: dict[str, Callable[[SweepResult], np.ndarray]] = {
+    "steady RMS px (worse axis)": lambda r: _worse(r, "steady_rms_px"),
+    "steady max px (worse axis)": lambda r: _worse(r, "steady_max_px"),
+    "catch-up s": lambda r: r.grid("catch_up_s"),
+    "chatter mm/s² (worse axis)": lambda r: _worse(r, "chatter_mm_s2"),
+    "effort RMS mm/s (worse axis)": lambda r: _worse(r, "effort_rms_mm_s"),
+    "final error px": lambda r: r.grid("final_error_px"),
+    "steady RMS px x": lambda r: r.grid("steady_rms_px_x"),
+    "steady RMS px y": lambda r: r.grid("steady_rms_px_y"),
+}
+
+
+@dataclass(frozen=True)
+class SweepRequest:
+    """A validated sweep: the base preset snapshot, the grid and the seeds."""
+
+    base: Preset
+    specs: tuple[str, ...]  # parse_grid specs, axis 1 first
+    seeds: tuple[int, ...]
+    metric: str
+
+
+@dataclass(frozen=True)
+class SweepOutcome:
+    """A finished (or stopped) sweep as shown: the grid, the best point."""
+
+    request: SweepRequest
+    result: SweepResult
+    grid: np.ndarray
+    best: dict[str, float] | None  # key -> value of the best cell; None if every cell undefined
+    best_value: float | None
+    elapsed_s: float
+
+
+class SweepPanel:
+    """The "Sweep" folder: keys, ranges, points, seeds, metric; Run / Stop; heat map; Apply best."""
+
+    def __init__(self, gui: viser.GuiApi, editor: PresetEditor, server: Any):
+        self.editor, self.server = editor, server
+        keys = sweep_keys()
+        self.keys = keys
+        self.key1 = gui.add_dropdown("Key 1 (rows)", keys, initial_value="controller.*.k0",
+                                     hint="swept key; controller.*.NAME sets both axes")
+        self.start1 = gui.add_number("Start 1", 0.0)
+        self.stop1 = gui.add_number("Stop 1", 1.0)
+        self.log1 = gui.add_checkbox("Log spacing 1", False)
+        self.key2 = gui.add_dropdown("Key 2 (columns)", (NONE, *keys),
+                                     initial_value="controller.*.r",
+                                     hint="second swept key, or none for a 1-D sweep")
+        self.start2 = gui.add_number("Start 2", 0.0)
+        self.stop2 = gui.add_number("Stop 2", 1.0)
+        self.log2 = gui.add_checkbox("Log spacing 2", False)
+        self.points = gui.add_slider("Points per axis", 2, 32, 1, 12)
+        self.seeds = gui.add_slider("Seeds", 1, 8, 1, 1,
+                                    hint="noise seeds per point (the preset's seed, +1, ...); "
+                                         "the metric is averaged over them")
+        self.run_length = gui.add_number(
+            "Run length s", float(editor.preset.scenario.duration_s), min=0.1,
+            hint="simulated seconds of each sweep run (the live preset's duration at start)")
+        self.metric = gui.add_dropdown("Metric", tuple(METRICS), initial_value=tuple(METRICS)[0])
+        self.run_button = gui.add_button("Run sweep", icon=viser.Icon.PLAYER_PLAY)
+        self.stop_button = gui.add_button("Stop sweep", icon=viser.Icon.PLAYER_STOP, disabled=True)
+        self.progress = gui.add_progress_bar(0.0, visible=False)
+        self.status = gui.add_markdown("")
+        self.image = gui.add_image(np.zeros((8, 8, 3), np.uint8), label="Sweep heat map",
+                                   format="png", visible=False)
+        self.axes_text = gui.add_markdown("")
+        self.apply_button = gui.add_button("Apply best", disabled=True,
+                                           hint="put the best point's values on screen")
+        self.job = Job("sweep", self._on_done, self._on_error)
+        self.outcome: SweepOutcome | None = None
+        self._last_report = 0.0
+        self._set_range(1)
+        self._set_range(2)
+        self.key1.on_update(lambda _e: self._set_range(1))
+        self.key2.on_update(lambda _e: self._set_range(2))
+        self.run_button.on_click(lambda e: self.start(e.client))
+        self.stop_button.on_click(lambda _e: self.job.stop())
+        self.apply_button.on_click(lambda e: self.apply_best(e.client))
+
+    # -- inputs -----------------------------------------------------------------------------------
+    def _set_range(self, axis: int) -> None:
+        key = (self.key1 if axis == 1 else self.key2).value
+        start, stop, log_ = (self.start1, self.stop1, self.log1) if axis == 1 else \
+            (self.start2, self.stop2, self.log2)
+        visible = key != NONE
+        for h in (start, stop, log_):
+            h.visible = visible
+        if not visible:
+            return
+        lo, hi, is_log = default_range(key)
+        start.value, stop.value, log_.value = lo, hi, is_log
+
+    def request(self) -> SweepRequest:
+        """The sweep the controls describe, validated (PresetError naming the field if not)."""
+        n = int(self.points.value)
+        specs = []
+        for key, start, stop, log_ in ((self.key1, self.start1, self.stop1, self.log1),
+                                       (self.key2, self.start2, self.stop2, self.log2)):
+            if key.value == NONE:
+                continue
+            spec = f"{key.value}={'log:' if log_.value else ''}{start.value}:{stop.value}:{n}"
+            parse_grid(spec)  # raises PresetError naming the spec
+            specs.append(spec)
+        if len(specs) == 2 and self.key1.value == self.key2.value:
+            raise PresetError([f"Key 2: the same key as Key 1 ({self.key1.value})"])
+        base = self.editor.preset
+        if base.controller.kind != "adrc" and any(s.startswith("controller.") for s in specs):
+            raise PresetError([f"controller.kind: the sweep varies ADRC gains, but the live "
+                               f"controller is {base.controller.kind!r}; choose adrc first"])
+        base = with_values(base, {"scenario.duration_s": float(self.run_length.value)})
+        seeds = tuple(seeds_for(base, int(self.seeds.value)))
+        return SweepRequest(base, tuple(specs), seeds, self.metric.value)
+
+    # -- the job ----------------------------------------------------------------------------------
+    def start(self, client: Any) -> bool:
+        """Start the sweep in the background; False (with a notification) if refused."""
+        try:
+            req = self.request()
+        except PresetError as exc:
+            notify_problems(client, "Sweep refused", exc.problems)
+            return False
+        if not self.job.start(lambda job: self._work(job, req)):
+            notify_problems(client, "Sweep refused", ["a sweep is already running"])
+            return False
+        self.run_button.disabled, self.stop_button.disabled = True, False
+        self.apply_button.disabled = True
+        self.progress.value, self.progress.visible = 0.0, True
+        n = int(np.prod([len(parse_grid(s).values) for s in req.specs])) * len(req.seeds)
+        self.status.content = f"Sweeping {n} runs of {req.base.scenario.duration_s:g} s…"
+        return True
+
+    def _work(self, job: Job, req: SweepRequest) -> SweepOutcome:
+        t0 = time.perf_counter()
+        axes = [parse_grid(s) for s in req.specs]
+
+        def progress(fraction: float) -> bool:
+            now = time.monotonic()
+            if now - self._last_report > 0.1:  # a few GUI updates per second are enough
+                self._last_report = now
+                self.progress.value = round(100.0 * fraction, 1)
+            return job.stop_requested
+
+        result = sweep(req.base, axes, list(req.seeds), progress=progress)
+        grid = METRICS[req.metric](result)
+        best, best_value = None, None
+        if np.isfinite(grid).any():
+            idx = np.unravel_index(int(np.nanargmin(grid)), grid.shape)
+            best = {a.key: a.values[i] for a, i in zip(axes, idx)}
+            best_value = float(grid[idx])
+        return SweepOutcome(req, result, grid, best, best_value, time.perf_counter() - t0)
+
+    def _on_done(self, out: SweepOutcome) -> None:
+        self.outcome = out
+        self.run_button.disabled, self.stop_button.disabled = False, True
+        self.progress.value = 100.0
+        self.show(out)
+        self.apply_button.disabled = out.best is None
+
+    def _on_error(self, text: str) -> None:
+        self.run_button.disabled, self.stop_button.disabled = False, True
+        self.progress.visible = False
+        self.status.content = f"**Sweep failed**: {text}"
+        broadcast(self.server, "Sweep failed", text, ok=False)
+
+    # -- result -----------------------------------------------------------------------------------
+    def current_index(self, out: SweepOutcome) -> tuple[float, float]:
+        """Fractional (row, col) of the on-screen values in the grid."""
+        axes = out.result.axes
+        pos = [heatmap.position_index(a.values, float(get_key(self.editor.preset,
+                                                              expand_key(a.key)[0])), a.log)
+               for a in axes]
+        return (pos[0], pos[1]) if len(pos) == 2 else (0.0, pos[0])
+
+    def show(self, out: SweepOutcome) -> None:
+        """Draw the heat map and the text of a sweep outcome."""
+        g = out.grid
+        axes = out.result.axes
+        best_idx = None
+        if out.best is not None:
+            best_idx = np.unravel_index(int(np.nanargmin(g)), g.shape)
+        cell = max(8, min(32, 384 // max(g.shape[-1], 1)))
+        self.image.image = heatmap.render(g, cell=cell, best=best_idx,
+                                          current=self.current_index(out))
+        self.image.visible = True
+        finite = g[np.isfinite(g)]
+        undefined = int(g.size - finite.size)
+        _, used_log = heatmap.normalise(g)
+        scale = (f"colour: {finite.min():.3g} (dark) → {finite.max():.3g} (yellow)"
+                 f"{', log scale' if used_log else ''}" if finite.size else "no defined cell")
+        lines = []
+        for label, a in zip(("rows ↓" if len(axes) == 2 else "columns →", "columns →"), axes):
+            lines.append(f"{label} `{a.key}`{' (log)' if a.log else ''}: {heatmap.ticks(a.values)}")
+        lines.append(f"{scale}; crossed red-grey = undefined ({undefined}: diverged / no value); "
+                     "white cross = on-screen values; white box = best")
+        self.axes_text.content = "  \n".join(lines)
+        stopped = " (**stopped**: partial grid)" if out.result.stopped else ""
+        if out.best is None:
+            self.status.content = f"No cell has a value for {out.request.metric}.{stopped}"
+        else:
+            where = ", ".join(f"`{k}` = {v:.4g}" for k, v in out.best.items())
+            self.status.content = (f"Best {out.request.metric}: **{out.best_value:.4g}** at "
+                                   f"{where} ({len(out.result.rows)} runs in "
+                                   f"{out.elapsed_s:.1f} s){stopped}")
+
+    def apply_best(self, client: Any) -> list[str]:
+        """Put the best point's values on screen through the editor; returns its problems."""
+        out = self.outcome
+        if out is None or out.best is None:
+            problems = ["no sweep result with a best point yet"]
+        else:
+            updates = {k: v for key, v in out.best.items() for k in expand_key(key)}
+            problems = self.editor.change(updates)
+            if not problems:
+                self.show(out)  # the cross-hair moves to the applied values
+        if problems:
+            notify_problems(client, "Apply best refused", problems)
+        elif client is not None:
+            client.add_notification("Best point applied", "The run continues with it.",
+                                    auto_close_seconds=4.0)
+        return problems

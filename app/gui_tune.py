@@ -1,0 +1,180 @@
+"""Tune: differential evolution of the ADRC gains (handeye_core.tune) in the background.
+
+The gains to tune are typed as names (``all``, or e.g. ``r, k0, j_hat``), tied over both axes or
+per axis; the budget, seeds and run length default to :func:`handeye_core.tune.tune`'s own
+defaults. The search runs on a snapshot of the on-screen preset in a :class:`~app.jobs.Job`
+thread, with a progress bar (budget used, generation, best cost) and Stop (the best so far is
+kept). "Apply" puts the tuned gains on screen through the editor, with the provenance in
+``meta.tuned``, so the panel shows they differ from the loaded preset and "Save preset" keeps
+where they came from.
+"""
+
+from __future__ import annotations
+
+import inspect
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import viser
+
+from handeye_core.params import GAIN_NAMES, Preset
+from handeye_core.presets import PresetError
+from handeye_core.sweep import expand_key, with_values
+from handeye_core.tune import DEFAULT_GAINS, TuneProgress, TuneResult, dims_for, tune
+
+from .controls import notify_problems
+from .editor import PresetEditor
+from .jobs import Job, broadcast
+
+_DEFAULTS = {k: v.default for k, v in inspect.signature(tune).parameters.items()}
+
+
+def tune_keys(text: str, tie: bool) -> tuple[str, ...]:
+    """Dotted keys from ``all`` or comma-separated gain names; PresetError naming a bad one."""
+    names = [n.strip() for n in text.replace(";", ",").split(",") if n.strip()]
+    if not names or names == ["all"]:
+        names = list(GAIN_NAMES)
+    bad = [n for n in names if n not in GAIN_NAMES]
+    if bad:
+        raise PresetError([f"Gains: unknown gain {', '.join(map(repr, bad))} (names: "
+                           f"{', '.join(GAIN_NAMES)} or all)"])
+    if tie:
+        keys = tuple(f"controller.*.{n}" for n in names)
+    else:
+        keys = tuple(f"controller.{axis}.{n}" for axis in ("x", "y") for n in names)
+    dims_for(keys)  # every key must have a box from the models
+    return keys
+
+
+@dataclass(frozen=True)
+class TuneRequest:
+    """A validated tuning run."""
+
+    base: Preset
+    base_name: str
+    keys: tuple[str, ...]
+    seeds: tuple[int, ...]
+    budget_s: float
+    duration_s: float
+
+
+class TunePanel:
+    """The "Tune" folder: gains, tie, budget, seeds, run length; Tune / Stop; result; Apply."""
+
+    def __init__(self, gui: viser.GuiApi, editor: PresetEditor, server: Any):
+        self.editor, self.server = editor, server
+        self.gains = gui.add_text(
+            "Gains", "all", hint=f"gains to tune: all, or comma-separated names of "
+                                 f"{', '.join(GAIN_NAMES)}")
+        self.tie = gui.add_checkbox("Same gains on X and Y", DEFAULT_GAINS[0].startswith(
+            "controller.*."), hint="tune one value per gain for both axes (else X and Y apart)")
+        self.budget = gui.add_number("Budget s", float(_DEFAULTS["budget_s"]), min=0.1,
+                                     hint="wall-clock time the search may take")
+        self.seeds = gui.add_slider("Tune seeds", 1, 8, 1, len(_DEFAULTS["seeds"]),
+                                    hint="noise seeds the cost is averaged over: the preset's "
+                                         "seed + 1 .. + K (not the live seed)")
+        self.run_length = gui.add_number("Tune run length s", float(_DEFAULTS["duration_s"]),
+                                         min=0.1, hint="simulated seconds of each tuning run "
+                                                       "(must exceed metrics.settle_s)")
+        self.tune_button = gui.add_button("Tune", icon=viser.Icon.WAND)
+        self.stop_button = gui.add_button("Stop tuning", icon=viser.Icon.PLAYER_STOP,
+                                          disabled=True)
+        self.progress = gui.add_progress_bar(0.0, visible=False)
+        self.status = gui.add_markdown("Cost (px): mean steady RMS + weights on catch-up and "
+                                       "chatter, over the seeds; see docs/compare.md.")
+        self.apply_button = gui.add_button("Apply tuned gains", disabled=True,
+                                           hint="put the tuned gains on screen (then save them "
+                                                "as a preset in the Presets tab)")
+        self.job = Job("tune", self._on_done, self._on_error)
+        self.result: TuneResult | None = None
+        self._last_report = 0.0
+        self.tune_button.on_click(lambda e: self.start(e.client))
+        self.stop_button.on_click(lambda _e: self.job.stop())
+        self.apply_button.on_click(lambda e: self.apply(e.client))
+
+    def request(self) -> TuneRequest:
+        """The tuning run the controls describe, validated (PresetError naming the field)."""
+        keys = tune_keys(str(self.gains.value), bool(self.tie.value))
+        base = self.editor.preset
+        if base.controller.kind != "adrc":
+            raise PresetError([f"controller.kind: tuning needs the adrc controller (got "
+                               f"{base.controller.kind!r})"])
+        budget, length = float(self.budget.value), float(self.run_length.value)
+        if not budget > 0:
+            raise PresetError([f"Budget s: must be > 0 (got {budget:g})"])
+        if not length > base.metrics.settle_s:
+            raise PresetError([f"Tune run length s: must be > metrics.settle_s = "
+                               f"{base.metrics.settle_s:g} (got {length:g})"])
+        with_values(base, {"scenario.duration_s": length})  # validates the length
+        k = int(self.seeds.value)
+        seeds = tuple(base.noise.seed + j for j in range(1, k + 1))
+        return TuneRequest(base, self.editor.loaded_name, keys, seeds, budget, length)
+
+    def start(self, client: Any) -> bool:
+        """Start tuning in the background; False (with a notification) if refused."""
+        try:
+            req = self.request()
+        except PresetError as exc:
+            notify_problems(client, "Tune refused", exc.problems)
+            return False
+        if not self.job.start(lambda job: self._work(job, req)):
+            notify_problems(client, "Tune refused", ["a tuning run is already going"])
+            return False
+        self.tune_button.disabled, self.stop_button.disabled = True, False
+        self.apply_button.disabled = True
+        self.progress.value, self.progress.visible = 0.0, True
+        self.status.content = (f"Tuning {len(req.keys)} keys on seeds {list(req.seeds)}, budget "
+                               f"{req.budget_s:g} s…")
+        return True
+
+    def _work(self, job: Job, req: TuneRequest) -> TuneResult:
+        def progress(p: TuneProgress) -> bool:
+            now = time.monotonic()
+            if now - self._last_report > 0.2:
+                self._last_report = now
+                self.progress.value = round(100.0 * p.fraction, 1)
+                self.status.content = (f"Tuning: {p.elapsed_s:.1f} / {req.budget_s:g} s · "
+                                       f"generation {p.generation} · {p.evaluations} sets · "
+                                       f"cost {p.base_cost:.4g} → best **{p.best_cost:.4g}**")
+            return job.stop_requested
+
+        return tune(req.base, req.keys, list(req.seeds), budget_s=req.budget_s,
+                    duration_s=req.duration_s, base_name=req.base_name, progress=progress)
+
+    def _on_done(self, result: TuneResult) -> None:
+        self.result = result
+        self.tune_button.disabled, self.stop_button.disabled = False, True
+        self.progress.value = 100.0
+        stopped = " (**stopped**; best so far)" if result.stopped else ""
+        values = ", ".join(f"{k.split('.', 1)[1]} = {v:.4g}" for k, v in result.values.items())
+        self.status.content = (f"Cost **{result.cost_before:.4g} → {result.cost_after:.4g}** px "
+                               f"after {result.evaluations} sets, {result.generations} "
+                               f"generations, {result.elapsed_s:.1f} s{stopped}.  \n{values}")
+        self.apply_button.disabled = False
+
+    def _on_error(self, text: str) -> None:
+        self.tune_button.disabled, self.stop_button.disabled = False, True
+        self.progress.visible = False
+        self.status.content = f"**Tuning failed**: {text}"
+        broadcast(self.server, "Tuning failed", text, ok=False)
+
+    def apply(self, client: Any) -> list[str]:
+        """Put the tuned gains (and meta.tuned) on screen through the editor; returns problems."""
+        r = self.result
+        if r is None:
+            problems = ["no tuning result yet"]
+        else:
+            updates: dict[str, Any] = {k: v for key, v in r.values.items()
+                                       for k in expand_key(key)}
+            tuned = r.preset.meta.tuned
+            if tuned is not None:  # kept so a saved preset says where its gains came from
+                updates["meta.tuned"] = tuned.model_dump(mode="json")
+                updates["meta.description"] = r.preset.meta.description
+            problems = self.editor.change(updates)
+        if problems:
+            notify_problems(client, "Apply refused", problems)
+        elif client is not None:
+            client.add_notification("Tuned gains applied", "They differ from the loaded preset "
+                                    "now: save them in the Presets tab.", auto_close_seconds=5.0)
+        return problems

@@ -1,0 +1,125 @@
+"""The comparison run (app.runner ghost + app.gui_compare): lockstep, same noise, drawn, tabled.
+
+The reference is built independently of app.runner.ghost_preset: the live preset's TOML data with
+the controller table of the comparison preset put in, validated, and stepped by a plain
+Simulation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gui_helpers import FakeEvent, RecordingClient
+from handeye_core import presets as store
+from handeye_core.params import Preset
+from handeye_core.sim import Simulation
+
+from app.runner import Runner
+from app.dashboard import Dashboard
+
+
+def reference(live: Preset, compare: Preset) -> Preset:
+    data = store.to_dict(live)
+    data["controller"] = store.to_dict(compare)["controller"]
+    return store.preset_from_dict(data, "reference")
+
+
+def test_the_ghost_equals_a_plain_simulation_of_its_preset_step_for_step() -> None:
+    live = store.load_builtin("paper-simulation")
+    ibvs = store.load_builtin("ibvs-circle")
+    r = Runner(live)
+    r.set_ghost(ibvs.controller, "ibvs-circle")
+    r.play()
+    for _ in range(4):
+        r.tick(0.02)
+    # A live change of the noise and the camera mid-run reaches the ghost too.
+    changed = store.preset_from_dict(store.to_dict(live), "t", {"noise.sigma_px": 2.0,
+                                                                 "camera.translation_mm.0": 60.0})
+    at = r.view().frame
+    r.publish(changed)
+    for _ in range(3):
+        r.tick(0.02)
+    v = r.view(window_s=10.0, max_rows=100_000)
+    assert v.ghost is not None and v.ghost.name == "ibvs-circle"
+    assert len(v.ghost.rows) == len(v.rows) == v.frame  # lockstep: same step count
+    ref = Simulation(reference(live, ibvs), record=True)
+    for _ in range(at):
+        ref.step()
+    ref.set_params(reference(changed, ibvs))
+    for _ in range(v.frame - at):
+        ref.step()
+    np.testing.assert_array_equal(v.ghost.rows, np.array(ref.rows))
+    # Same scenario and noise: the target columns agree, the controllers (and u) do not.
+    cols = slice(5, 7)  # p_ref_x, p_ref_y
+    np.testing.assert_array_equal(v.ghost.rows[:, cols], v.rows[:, cols])
+    assert not np.array_equal(v.ghost.rows[:, 7], v.rows[:, 7])
+    assert v.ghost.preset.controller.kind == "ibvs" and v.preset.controller.kind == "adrc"
+
+
+def test_choosing_a_comparison_restarts_both_and_none_removes_it() -> None:
+    live = store.load_builtin("paper-simulation")
+    r = Runner(live)
+    r.play()
+    r.tick(0.05)
+    assert r.view().t > 0
+    r.set_ghost(store.load_builtin("ladrc-circle").controller, "ladrc-circle")
+    r.tick(0.0)
+    v = r.view()
+    assert v.t == 0.0 and v.ghost is not None and len(v.ghost.rows) == 0
+    r.tick(0.02)
+    assert r.view().ghost.metrics.steps == r.view().metrics.steps > 0
+    r.set_ghost(None)
+    r.tick(0.0)
+    assert r.view().ghost is None
+
+
+def test_compare_dropdown_draws_the_ghost_and_adds_a_metrics_column(
+        dash: Dashboard, client: RecordingClient) -> None:
+    panel = dash.compare
+    assert panel.dropdown.options[0] == "none"
+    assert "broyden-circle (built-in)" in panel.dropdown.options
+    panel.dropdown.value = "broyden-circle (built-in)"
+    dash.runner.play()
+    dash.runner.tick(0.1)
+    view = dash.render_once()
+    assert view.ghost is not None and view.ghost.name == "broyden-circle"
+    table = dash.live.metrics.content
+    assert "broyden-circle (broyden)" in table and "live (adrc)" in table
+    header = table.split("\n\n")[1].splitlines()[0]
+    assert header.count("|") == 5  # metric | live | compare | unit
+    assert dash.scene.ghost_hand.visible
+    assert len(dash.live.error_plot.data) == 5 and dash.live.error_plot.series[3]["show"]
+    # The ghost's hand ring is drawn in the image plane (pixels of its colour appear).
+    from app.image_view import GHOST_HAND
+    img = dash.image_of(view)
+    assert (img == np.array(GHOST_HAND, np.uint8)).all(axis=-1).any()
+    panel.dropdown.value = "none"
+    dash.runner.tick(0.0)
+    view = dash.render_once()
+    assert view.ghost is None and not dash.scene.ghost_hand.visible
+    assert not dash.live.error_plot.series[3]["show"]
+
+
+def test_a_broken_comparison_preset_is_refused_and_nothing_changes(
+        dash: Dashboard, client: RecordingClient, tmp_path) -> None:
+    good = store.builtin_text("ibvs-circle")
+    (tmp_path / "broken.toml").write_text(good.replace("gain = 5.0", "gain = -1.0", 1))
+    dash.presets.refresh()
+    assert "broken" in dash.compare.dropdown.options
+    assert not dash.compare.choose("broken", client)
+    title, body = client.notes[-1]
+    assert "broken" in title and "controller.ibvs.gain" in body
+    assert dash.compare.dropdown.value == "none"
+    dash.runner.tick(0.0)
+    assert dash.runner.view().ghost is None
+
+
+def test_a_live_reset_and_a_new_scenario_keep_the_ghost_in_sync(dash: Dashboard) -> None:
+    dash.compare.choose("ibvs-circle (built-in)", FakeEvent(None).client)
+    dash.setup.controls["scenario.kind"].handles[0].value = "square"
+    dash.runner.play()
+    dash.runner.tick(0.05)
+    v = dash.runner.view()
+    assert v.ghost.preset.scenario == v.preset.scenario
+    assert v.ghost.preset.scenario.kind == "square"
+    assert v.ghost.metrics.steps == v.metrics.steps

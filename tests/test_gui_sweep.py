@@ -1,0 +1,118 @@
+"""The sweep heat map panel (app.gui_sweep) through its GUI handles, against handeye_core.sweep."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from app.dashboard import Dashboard
+from app.gui_sweep import default_range, sweep_keys
+from gui_helpers import RecordingClient, press, wait_for
+from handeye_core.params import AxisGains, field_info
+from handeye_core.sweep import parse_grid, seeds_for, sweep, with_values
+
+
+def setup_small(dash: Dashboard, n: int = 3, length: float = 2.0) -> None:
+    s = dash.sweep
+    s.key1.value = "controller.*.k0"
+    s.key2.value = "controller.x.r"
+    s.points.value = n
+    s.run_length.value = length
+    s.metric.value = "effort RMS mm/s (worse axis)"
+
+
+def test_key_ranges_default_to_the_models_ui_ranges(dash: Dashboard) -> None:
+    keys = sweep_keys()
+    assert "controller.*.k0" in keys and "controller.y.j_hat" in keys
+    assert "noise.sigma_px" in keys
+    s = dash.sweep
+    s.key1.value = "controller.*.b2"
+    ui = field_info(AxisGains, "b2")["ui"]
+    assert (s.start1.value, s.stop1.value) == pytest.approx((ui["min"], ui["max"]))
+    assert s.log1.value is True
+    s.key2.value = "controller.y.alpha"
+    ui = field_info(AxisGains, "alpha")["ui"]
+    assert (s.start2.value, s.stop2.value, s.log2.value) == (ui["min"], ui["max"], False)
+    assert default_range("controller.x.j_hat")[2] is False
+    s.key2.value = "none"
+    assert not s.start2.visible
+
+
+def test_heat_map_equals_the_core_sweep_and_apply_best_goes_through_the_editor(
+        dash: Dashboard, client: RecordingClient) -> None:
+    setup_small(dash)
+    s = dash.sweep
+    press(s.run_button, client)
+    wait_for(lambda: s.outcome is not None, what="the sweep")
+    out = s.outcome
+    assert out.grid.shape == (3, 3)
+    # Independent: the core sweep on the same grid of the same base.
+    base = with_values(dash.editor.preset, {"scenario.duration_s": 2.0})
+    lo1, hi1, _ = default_range("controller.*.k0")
+    lo2, hi2, _ = default_range("controller.x.r")
+    ref = sweep(base, [parse_grid(f"controller.*.k0=log:{lo1}:{hi1}:3"),
+                       parse_grid(f"controller.x.r=log:{lo2}:{hi2}:3")], seeds_for(base, 1))
+    want = np.maximum(ref.grid("effort_rms_mm_s_x"), ref.grid("effort_rms_mm_s_y"))
+    np.testing.assert_allclose(out.grid, want, rtol=1e-12, equal_nan=True)
+    h, w = s.image.image.shape[:2]
+    assert s.image.visible and h == w and h % 3 == 0  # 3 x 3 square cells
+    i, j = np.unravel_index(np.nanargmin(want), want.shape)
+    assert out.best == {"controller.*.k0": ref.axes[0].values[i],
+                        "controller.x.r": ref.axes[1].values[j]}
+    assert f"{out.best_value:.4g}" in s.status.content
+    assert not s.apply_button.disabled
+    press(s.apply_button, client)
+    p = dash.editor.preset
+    assert p.controller.x.k0 == p.controller.y.k0 == out.best["controller.*.k0"]
+    assert p.controller.x.r == out.best["controller.x.r"] and p.controller.y.r == 30.0
+    dash.runner.tick(0.0)
+    assert dash.runner.sim.preset == p
+    # A best point the model refuses changes nothing and names the field.
+    s.outcome = dataclasses.replace(out, best={"controller.*.j_hat": 0.0})
+    before = dash.editor.preset
+    assert s.apply_best(client)
+    assert dash.editor.preset == before
+    assert "controller.x.j_hat" in client.notes[-1][1]
+
+
+def test_stop_really_stops_and_bad_ranges_are_refused(dash: Dashboard,
+                                                      client: RecordingClient) -> None:
+    s = dash.sweep
+    s.key1.value = "controller.*.k0"
+    s.start1.value = 0.0  # log spacing needs a start > 0
+    assert not s.start(client)
+    assert "controller.*.k0" in client.notes[-1][1] and s.outcome is None
+    s.start1.value = default_range("controller.*.k0")[0]
+    setup_small(dash, n=16, length=60.0)  # 256 runs of 60 s: far longer than this test
+    assert s.start(client)
+    assert not s.start(client)  # one sweep at a time
+    assert "already running" in client.notes[-1][1]
+    s.job.stop()
+    wait_for(lambda: s.outcome is not None, what="the stopped sweep")
+    assert s.outcome.result.stopped
+    assert "stopped" in s.status.content
+    assert not s.run_button.disabled and s.stop_button.disabled
+
+
+def test_sweeping_gains_needs_the_adrc_controller(dash: Dashboard, client: RecordingClient) -> None:
+    dash.gains.kind.handles[0].value = "ibvs"
+    setup_small(dash)
+    assert not dash.sweep.start(client)
+    assert "controller.kind" in client.notes[-1][1]
+
+
+def test_an_error_in_the_sweep_is_shown_not_swallowed(dash: Dashboard, client: RecordingClient,
+                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    import app.gui_sweep as gs
+
+    def boom(*_a, **_k):
+        raise RuntimeError("batch engine broke")
+
+    monkeypatch.setattr(gs, "sweep", boom)
+    setup_small(dash)
+    assert dash.sweep.start(client)
+    wait_for(lambda: not dash.sweep.job.running, what="the failed job")
+    assert "batch engine broke" in dash.sweep.status.content
+    assert not dash.sweep.run_button.disabled

@@ -1,0 +1,82 @@
+"""The tune panel (app.gui_tune) through its GUI handles: run, stop, apply, save with provenance."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from app.dashboard import Dashboard
+from app.gui_tune import tune_keys
+from gui_helpers import RecordingClient, press, wait_for
+from handeye_core import presets as store
+from handeye_core.params import GAIN_NAMES
+from handeye_core.tune import DEFAULT_GAINS
+
+
+def test_gain_names_become_keys_and_bad_names_are_refused() -> None:
+    assert tune_keys("all", tie=True) == DEFAULT_GAINS
+    assert tune_keys("k0, j_hat", tie=False) == ("controller.x.k0", "controller.x.j_hat",
+                                                  "controller.y.k0", "controller.y.j_hat")
+    with pytest.raises(store.PresetError) as exc:
+        tune_keys("k0, kp", tie=True)
+    assert "'kp'" in exc.value.problems[0] and "Gains" in exc.value.problems[0]
+    assert len(tune_keys("", tie=False)) == 2 * len(GAIN_NAMES)
+
+
+def test_tune_runs_applies_through_the_editor_and_saves_provenance(
+        dash: Dashboard, client: RecordingClient, tmp_path) -> None:
+    t = dash.tune
+    t.gains.value = "k0, j_hat"
+    t.budget.value = 1.5
+    t.seeds.value = 1
+    t.run_length.value = 11.0  # settle_s is 10 s
+    press(t.tune_button, client)
+    wait_for(lambda: t.result is not None, what="the tuning run")
+    r = t.result
+    assert r.cost_after <= r.cost_before
+    assert f"{r.cost_after:.4g}" in t.status.content and not t.apply_button.disabled
+    assert dash.editor.preset.controller.x.k0 == 60.0  # nothing applied before Apply
+    press(t.apply_button, client)
+    p = dash.editor.preset
+    k0, jh = r.values["controller.*.k0"], r.values["controller.*.j_hat"]
+    assert p.controller.x.k0 == p.controller.y.k0 == k0
+    assert p.controller.x.j_hat == p.controller.y.j_hat == jh
+    assert p.meta.tuned is not None and p.meta.tuned.gains == ("controller.*.k0",
+                                                               "controller.*.j_hat")
+    if (k0, jh) != (60.0, 0.9):
+        assert "differ" in dash.gains.diff.content
+    assert dash.presets.request_save("tuned", client) == "saved"
+    saved = store.load(tmp_path / "tuned.toml")
+    assert saved.meta.tuned == p.meta.tuned and saved.controller.x.k0 == k0
+
+
+def test_apply_goes_through_validation(dash: Dashboard, client: RecordingClient) -> None:
+    t = dash.tune
+    t.gains.value, t.budget.value, t.seeds.value, t.run_length.value = "k0", 0.2, 1, 11.0
+    assert t.start(client)
+    wait_for(lambda: t.result is not None, what="the tuning run")
+    t.result = dataclasses.replace(t.result, values={"controller.*.j_hat": 0.0})
+    before = dash.editor.preset
+    assert t.apply(client)
+    assert dash.editor.preset == before
+    assert "controller.x.j_hat" in client.notes[-1][1]
+
+
+def test_stop_really_stops_and_bad_input_is_refused(dash: Dashboard,
+                                                    client: RecordingClient) -> None:
+    t = dash.tune
+    t.run_length.value = 5.0  # not past settle_s = 10
+    assert not t.start(client)
+    assert "Tune run length s" in client.notes[-1][1]
+    t.run_length.value, t.budget.value, t.seeds.value = 30.0, 600.0, 3
+    assert t.start(client)
+    assert not t.start(client)
+    assert "already" in client.notes[-1][1]
+    press(t.stop_button, client)
+    wait_for(lambda: t.result is not None, what="the stopped tuning run")
+    assert t.result.stopped and t.result.elapsed_s < 600.0
+    assert "stopped" in t.status.content
+    dash.gains.kind.handles[0].value = "ladrc"
+    assert not t.start(client)
+    assert "controller.kind" in client.notes[-1][1]

@@ -1,0 +1,38 @@
+"""app.jobs: one job of a kind at a time, stop flag, errors handed on (not swallowed)."""
+
+from __future__ import annotations
+
+import threading
+
+from app.jobs import Job
+
+
+def test_one_at_a_time_stop_and_result() -> None:
+    done, errors = [], []
+    gate = threading.Event()
+    job = Job("t", done.append, errors.append)
+
+    def work(j: Job) -> str:
+        gate.set()
+        while not j.stop_requested:
+            threading.Event().wait(0.005)
+        return "stopped"
+
+    assert job.start(work)
+    gate.wait(5)
+    assert not job.start(work)  # refused while running
+    job.stop()
+    assert job.wait(5)
+    assert done == ["stopped"] and errors == [] and job.result == "stopped"
+
+
+def test_an_exception_is_reported() -> None:
+    done, errors = [], []
+    job = Job("t", done.append, errors.append)
+
+    def work(_j: Job) -> None:
+        raise ValueError("bad grid")
+
+    assert job.start(work)
+    assert job.wait(5)
+    assert done == [] and errors == ["ValueError: bad grid"] and job.error == errors[0]
