@@ -82,7 +82,7 @@ class TunePanel:
                                           disabled=True)
         self.progress = gui.add_progress_bar(0.0, visible=False)
         self.status = gui.add_markdown("Cost (px): mean steady RMS + weights on catch-up and "
-                                       "chatter, over the seeds; see docs/compare.md.")
+                                       "chatter, over the seeds; see the README, 'Auto-tuning'.")
         self.apply_button = gui.add_button("Apply tuned gains", disabled=True,
                                            hint="put the tuned gains on screen (then save them "
                                                 "as a preset in the Presets tab)")

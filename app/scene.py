@@ -101,9 +101,13 @@ class SceneView:
         preset = editor.preset
         scene = server.scene
         scene.set_up_direction("+z")
+        # No shadow pass: it doubles the cost of every frame in software WebGL (measured: a
+        # browser without a GPU answers input in half the time), and the scene reads well without.
+        scene.configure_default_lights(cast_shadow=False)
         base_z = preset.arm.base_position_mm[2] * MM
         self.grid = scene.add_grid("/ground", width=4.0, height=4.0, cell_size=0.1,
-                                   section_size=0.5, position=(-0.5, 0.0, base_z))
+                                   section_size=0.5, position=(-0.5, 0.0, base_z),
+                                   shadow_opacity=0.0)
         scene.add_frame("/world", axes_length=0.15, axes_radius=0.004)
         self.arm_links = scene.add_line_segments(
             "/arm/links", np.zeros((6, 2, 3), np.float32), colors=ARM_COLOR, thickness=0.06,

@@ -116,9 +116,19 @@ def main() -> int:
             print(f"gain -> sim (server side, publish to next step): median "
                   f"{latency_server(dash):.1f} ms")
             if page is not None:
+                start = time.perf_counter()
+                page.evaluate("1 + 1")
+                busy = 1000 * (time.perf_counter() - start)
+                print(f"browser round trip for a no-op script while playing: {busy:.0f} ms "
+                      "(the browser's own load: software WebGL on this machine)")
                 lat = latency_browser(dash, page)
-                print(f"gain typed in the browser -> sim: median {statistics.median(lat):.0f} ms, "
-                      f"max {max(lat):.0f} ms (target < 200)")
+                print(f"gain typed in the browser -> sim, playing: median "
+                      f"{statistics.median(lat):.0f} ms, max {max(lat):.0f} ms (target < 200)")
+                dash.runner.pause()
+                time.sleep(0.5)
+                lat = latency_browser(dash, page)
+                print(f"gain typed in the browser -> sim, paused (no scene redraws): median "
+                      f"{statistics.median(lat):.0f} ms, max {max(lat):.0f} ms")
             dash.runner.set_ghost(load_builtin(args.compare).controller, args.compare)
             for speed in (1.0, 10.0):
                 m = measure(dash, speed, args.seconds)
