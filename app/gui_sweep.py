@@ -185,14 +185,20 @@ class SweepPanel:
         except PresetError as exc:
             notify_problems(client, "Sweep refused", exc.problems)
             return False
-        if not self.job.start(lambda job: self._work(job, req)):
+        if self.job.running:
             notify_problems(client, "Sweep refused", ["a sweep is already running"])
             return False
+        self.outcome = None  # the previous one is no longer what the panel offers to apply
+        # The panel shows the run before the thread starts: a job that fails at once must not
+        # have its error overwritten by this text.
         self.run_button.disabled, self.stop_button.disabled = True, False
         self.apply_button.disabled = True
         self.progress.value, self.progress.visible = 0.0, True
         n = int(np.prod([len(parse_grid(s).values) for s in req.specs])) * len(req.seeds)
         self.status.content = f"Sweeping {n} runs of {req.base.scenario.duration_s:g} s…"
+        if not self.job.start(lambda job: self._work(job, req)):  # another tab was quicker
+            notify_problems(client, "Sweep refused", ["a sweep is already running"])
+            return False
         return True
 
     def _work(self, job: Job, req: SweepRequest) -> SweepOutcome:
@@ -216,11 +222,11 @@ class SweepPanel:
         return SweepOutcome(req, result, grid, best, best_value, time.perf_counter() - t0)
 
     def _on_done(self, out: SweepOutcome) -> None:
-        self.outcome = out
         self.run_button.disabled, self.stop_button.disabled = False, True
         self.progress.value = 100.0
         self.show(out)
         self.apply_button.disabled = out.best is None
+        self.outcome = out  # last: whoever sees the outcome sees the panel that shows it
 
     def _on_error(self, text: str) -> None:
         self.run_button.disabled, self.stop_button.disabled = False, True

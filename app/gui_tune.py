@@ -118,14 +118,20 @@ class TunePanel:
         except PresetError as exc:
             notify_problems(client, "Tune refused", exc.problems)
             return False
-        if not self.job.start(lambda job: self._work(job, req)):
+        if self.job.running:
             notify_problems(client, "Tune refused", ["a tuning run is already going"])
             return False
+        self.result = None  # the previous one is no longer what the panel offers to apply
+        # The panel shows the run before the thread starts: a job that fails at once must not
+        # have its error overwritten by this text.
         self.tune_button.disabled, self.stop_button.disabled = True, False
         self.apply_button.disabled = True
         self.progress.value, self.progress.visible = 0.0, True
         self.status.content = (f"Tuning {len(req.keys)} keys on seeds {list(req.seeds)}, budget "
                                f"{req.budget_s:g} s…")
+        if not self.job.start(lambda job: self._work(job, req)):  # another tab was quicker
+            notify_problems(client, "Tune refused", ["a tuning run is already going"])
+            return False
         return True
 
     def _work(self, job: Job, req: TuneRequest) -> TuneResult:
@@ -143,7 +149,6 @@ class TunePanel:
                     duration_s=req.duration_s, base_name=req.base_name, progress=progress)
 
     def _on_done(self, result: TuneResult) -> None:
-        self.result = result
         self.tune_button.disabled, self.stop_button.disabled = False, True
         self.progress.value = 100.0
         stopped = " (**stopped**; best so far)" if result.stopped else ""
@@ -152,6 +157,7 @@ class TunePanel:
                                f"after {result.evaluations} sets, {result.generations} "
                                f"generations, {result.elapsed_s:.1f} s{stopped}.  \n{values}")
         self.apply_button.disabled = False
+        self.result = result  # last: whoever sees the result sees the panel that shows it
 
     def _on_error(self, text: str) -> None:
         self.tune_button.disabled, self.stop_button.disabled = False, True

@@ -16,60 +16,13 @@ import pytest
 import viser
 
 from app.dashboard import Dashboard
+from helpers import FakeEvent, RecordingClient, press
 from app.editor import get_key
 from app.gui_gains import GROUPS, SYMBOLS
 from app.scene import MM, camera_params_from_pose
 from handeye_core import presets as store
 from handeye_core.camera import Camera
 from handeye_core.params import GAIN_NAMES, AxisGains, CameraParams, Preset, field_info
-
-
-class RecordingClient:
-    """Stands in for a browser tab: records notifications and downloads; modals go to a GUI."""
-
-    def __init__(self, gui: viser.GuiApi):
-        self.gui = gui
-        self.notes: list[tuple[str, str]] = []
-        self.downloads: list[tuple[str, bytes]] = []
-
-    def add_notification(self, title: str, body: str, **_: Any) -> None:
-        self.notes.append((title, body))
-
-    def send_file_download(self, name: str, content: bytes, **_: Any) -> None:
-        self.downloads.append((name, content))
-
-
-class FakeEvent:
-    def __init__(self, client: Any, target: Any = None):
-        self.client, self.target = client, target
-
-
-def press(button: Any, client: Any) -> None:
-    """Run a button's click callbacks as if a tab clicked it."""
-    for cb in list(button._impl.update_cb):
-        cb(FakeEvent(client, button))
-
-
-@pytest.fixture(scope="module")
-def server() -> viser.ViserServer:
-    s = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    yield s
-    s.stop()
-
-
-@pytest.fixture()
-def dash(server: viser.ViserServer, tmp_path: Path) -> Dashboard:
-    server.gui.reset()
-    server.scene.reset()
-    d = Dashboard(server, store.load_builtin("paper-simulation"), "paper-simulation", tmp_path,
-                  autoplay=False)
-    yield d
-    d.stop()
-
-
-@pytest.fixture()
-def client(server: viser.ViserServer) -> RecordingClient:
-    return RecordingClient(server.gui)
 
 
 def settle(d: Dashboard) -> Preset:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gui_helpers import FakeEvent, RecordingClient
+from helpers import FakeEvent, RecordingClient
 from handeye_core import presets as store
 from handeye_core.params import Preset
 from handeye_core.sim import Simulation

@@ -9,7 +9,7 @@ import pytest
 
 from app.dashboard import Dashboard
 from app.gui_sweep import default_range, sweep_keys
-from gui_helpers import RecordingClient, press, wait_for
+from helpers import RecordingClient, press, wait_for
 from handeye_core.params import AxisGains, field_info
 from handeye_core.sweep import parse_grid, seeds_for, sweep, with_values
 

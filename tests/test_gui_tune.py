@@ -8,7 +8,7 @@ import pytest
 
 from app.dashboard import Dashboard
 from app.gui_tune import tune_keys
-from gui_helpers import RecordingClient, press, wait_for
+from helpers import RecordingClient, press, wait_for
 from handeye_core import presets as store
 from handeye_core.params import GAIN_NAMES
 from handeye_core.tune import DEFAULT_GAINS

@@ -10,7 +10,7 @@ import pytest
 from handeye_core.params import Preset
 from handeye_core.presets import load_builtin
 from handeye_core.sim import DIVERGED, FINISHED, REACHED, Simulation
-from tests.conftest import preset_with
+from helpers import preset_with
 
 
 def _short(p: Preset, seconds: float = 5.0, **sections) -> Preset:

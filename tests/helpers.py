@@ -1,4 +1,4 @@
-"""Helpers of the headless GUI tests: a stand-in browser tab and button presses."""
+"""Helpers of the tests: presets with a few values changed, a stand-in browser tab, button presses."""
 
 from __future__ import annotations
 
@@ -7,6 +7,9 @@ from collections.abc import Callable
 from typing import Any
 
 import viser
+
+from handeye_core import presets
+from handeye_core.params import Preset
 
 
 class RecordingClient:
@@ -43,3 +46,14 @@ def wait_for(predicate: Callable[[], bool], timeout_s: float = 30.0, what: str =
             return
         time.sleep(0.02)
     raise AssertionError(f"timed out waiting for {what}")
+
+
+def preset_with(base: Preset | None = None, **sections: dict[str, Any]) -> Preset:
+    """A validated copy of ``base`` (default: the paper simulation) with sections updated."""
+    data = presets.to_dict(base or Preset())
+    for name, values in sections.items():
+        node = data
+        for part in name.split("__"):
+            node = node[part]
+        node.update(values)
+    return Preset.model_validate(data)
