@@ -113,9 +113,11 @@ class Simulation:
         self.steps_per_frame = p.steps_per_frame
         self.substeps = p.controller.substeps
         self.h = frame_dt / p.controller.substeps
+        if p.camera.delay_frames != getattr(self, "delay", 0):
+            # The line only holds frames while a delay is on: refill it from the next frame
+            # rather than hand the controller a frame left over from an earlier setting.
+            self._delay.clear()
         self.delay = p.camera.delay_frames
-        while len(self._delay) > self.delay + 1:
-            self._delay.popleft()
         cam = self.camera
         self._cam = (*cam.R.ravel().tolist(), *cam.t.tolist(), cam.fx, cam.fy)
         self.duration = p.scenario.duration_s

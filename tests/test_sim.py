@@ -58,6 +58,24 @@ def test_delay_hands_the_controller_an_old_frame(paper):
     np.testing.assert_array_equal(tr["pm_x"][:d], tr["p_x"][0])
 
 
+def test_changing_the_delay_live_never_hands_over_a_stale_frame(paper):
+    base = _short(paper, 2.0, noise={"sigma_px": 0.0})
+    sim = Simulation(preset_with(base, camera={"delay_frames": 3}))
+    for _ in range(100):
+        sim.step()
+    sim.set_params(base)  # delay off for a while
+    for _ in range(300):
+        sim.step()
+    sim.set_params(preset_with(base, camera={"delay_frames": 2}))
+    rows = [sim.step() for _ in range(10)]
+    tr_p = [r[1] for r in rows]
+    tr_pm = [r[3] for r in rows]
+    # the line refills from the frame the delay came on: the first measurements hold that frame,
+    # then each is the frame two steps older; never one from before the change
+    assert tr_pm[0] == tr_p[0] and tr_pm[1] == tr_p[0] and tr_pm[2] == tr_p[0]
+    assert tr_pm[3:] == tr_p[1:-2]
+
+
 def test_frame_period_holds_u_between_frames(paper):
     p = _short(paper, 2.0, camera={"frame_period_s": 0.02})
     tr = Simulation(p).run().trace
