@@ -6,13 +6,13 @@ chromium). One server, one browser and one page are shared by the module to keep
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from handeye_core import presets as store
+from helpers import wait_for
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -29,16 +29,6 @@ pytestmark = [
     pytest.mark.skipif(not CHROMIUM.exists(),
                        reason=f"{CHROMIUM} is missing (apt-get install chromium)"),
 ]
-
-
-def wait_until(predicate, timeout_s: float = 15.0, what: str = "condition") -> None:
-    """Poll ``predicate`` (a correctness wait, not a speed assertion)."""
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if predicate():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 @pytest.fixture(scope="module")
@@ -84,14 +74,14 @@ def row_input(page, handle):
 def test_page_loads_and_the_3d_canvas_renders(app, page) -> None:
     dash, server, _ = app
     expect(page.locator("canvas").first).to_be_visible()
-    wait_until(lambda: len(server.get_clients()) == 1, what="the tab to connect")
+    wait_for(lambda: len(server.get_clients()) == 1, what="the tab to connect")
     client = next(iter(server.get_clients().values()))
     frame = client.get_render(height=240, width=320)
     assert frame.shape[:2] == (240, 320)
     rgb = np.asarray(frame)[..., :3].astype(float)
     # A rendered scene (grid, arm, frustum) is not one flat colour.
     assert rgb.std() > 5.0
-    wait_until(lambda: dash.runner.view().t > 0.2, what="the simulation to run")
+    wait_for(lambda: dash.runner.view().t > 0.2, what="the simulation to run")
 
 
 def test_a_gain_typed_in_the_browser_reaches_the_simulation_and_the_saved_preset(app, page) -> None:
@@ -101,17 +91,17 @@ def test_a_gain_typed_in_the_browser_reaches_the_simulation_and_the_saved_preset
     # force: the panel re-renders while the run goes on; skip Playwright's "stable" wait.
     box.fill("123.5", force=True)
     box.press("Enter")
-    wait_until(lambda: dash.runner.sim.preset.controller.x.k0 == 123.5, what="k0 in the sim")
+    wait_for(lambda: dash.runner.sim.preset.controller.x.k0 == 123.5, what="k0 in the sim")
     assert dash.runner.sim.preset.controller.y.k0 == 60.0
     expect(page.get_by_text("1 gain(s) differ", exact=False)).to_be_visible()
     page.get_by_role("tab", name="Presets").click()
     name = row_input(page, dash.presets.name)
     name.fill("browser-test", force=True)
     name.press("Enter")
-    wait_until(lambda: dash.presets.name.value == "browser-test", what="the name to arrive")
+    wait_for(lambda: dash.presets.name.value == "browser-test", what="the name to arrive")
     page.get_by_role("button", name="Save preset", exact=True).click()
     path = folder / "browser-test.toml"
-    wait_until(path.exists, what="the saved file")
+    wait_for(path.exists, what="the saved file")
     assert store.load(path).controller.x.k0 == 123.5
     page.get_by_role("tab", name="Gains").click()
 
@@ -138,7 +128,7 @@ def test_choosing_a_comparison_preset_shows_its_metrics_column(app, page) -> Non
     box = page.get_by_label("Compare with", exact=True)
     box.click(force=True)
     page.get_by_role("option", name="ibvs-circle (built-in)", exact=True).click()
-    wait_until(lambda: dash.runner.view().ghost is not None, what="the comparison run")
+    wait_for(lambda: dash.runner.view().ghost is not None, what="the comparison run")
     assert dash.runner.view().ghost.name == "ibvs-circle"
     expect(page.get_by_text("ibvs-circle (ibvs)", exact=False).first).to_be_visible()
     page.get_by_role("tab", name="Gains").click()
