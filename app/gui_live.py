@@ -8,12 +8,12 @@ chart and a column to the metrics table; without one those series are hidden.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import viser
 
 from handeye_core.trace import INDEX
-
-from typing import Any
 
 from .live_metrics import LiveSummary
 from .runner import RunView
@@ -71,6 +71,11 @@ def metrics_markdown(m: LiveSummary, view: RunView) -> str:
     lines.append("| catch-up | " + " | ".join(
         _fmt(r.catch_up_s) if r.catch_up_s is not None else "not yet" for _, r, *_ in runs)
         + " | s |")
+    if view.preset.scenario.kind == "steps":  # the step task's own metrics
+        lines.append("| reached at | " + " | ".join(
+            _fmt(r.t_s) if s == "reached" else "not yet" for _, r, s, _ in runs) + " | s |")
+    lines.append("| error now | " + " | ".join(_fmt(r.final_error_px) for _, r, *_ in runs)
+                 + " | px |")
     for label, attr, unit in _PAIRS:  # "x / y" in one cell keeps the table short
         cells = " | ".join(f"{_fmt(getattr(r, attr)[0])} / {_fmt(getattr(r, attr)[1])}"
                            for _, r, *_ in runs)
