@@ -44,6 +44,22 @@ def hint_of(model: type[BaseModel], name: str) -> str:
     return f"{text} ({info['name']})"
 
 
+_UNIT_SUFFIXES = ("_rad_s", "_deg_s", "_mm_s2", "_mm_s", "_px_s", "_frames", "_px", "_mm", "_deg",
+                  "_rad", "_s")
+
+
+def label_of(model: type[BaseModel], name: str) -> str:
+    """A readable label from the field's name and unit: ``duration_s`` -> "duration (s)"."""
+    unit = field_info(model, name)["unit"]
+    stem = name
+    for suffix in _UNIT_SUFFIXES:
+        if name.endswith(suffix):
+            stem = name[: -len(suffix)]
+            break
+    text = stem.replace("_", " ")
+    return f"{text} ({unit})" if unit and unit != "1" else text
+
+
 def round_sig(x: float, digits: int = 3) -> float:
     """x rounded to ``digits`` significant digits (a log slider gives 12.6, not 12.589254...)."""
     if x == 0 or not math.isfinite(x):
@@ -76,7 +92,7 @@ def add_control(gui: viser.GuiApi, editor: PresetEditor, model: type[BaseModel],
     """
     info = field_info(model, name)
     annotation = model.model_fields[name].annotation
-    label = label or name
+    label = label or label_of(model, name)
     hint = hint_of(model, name)
     value = get_key(editor.preset, key)
     ctl = Control(key)
