@@ -185,21 +185,18 @@ class SweepPanel:
         except PresetError as exc:
             notify_problems(client, "Sweep refused", exc.problems)
             return False
-        if self.job.running:
+        if not self.job.start(lambda job: self._work(job, req), lambda: self._show_start(req)):
             notify_problems(client, "Sweep refused", ["a sweep is already running"])
             return False
+        return True
+
+    def _show_start(self, req: SweepRequest) -> None:
         self.outcome = None  # the previous one is no longer what the panel offers to apply
-        # The panel shows the run before the thread starts: a job that fails at once must not
-        # have its error overwritten by this text.
         self.run_button.disabled, self.stop_button.disabled = True, False
         self.apply_button.disabled = True
         self.progress.value, self.progress.visible = 0.0, True
         n = int(np.prod([len(parse_grid(s).values) for s in req.specs])) * len(req.seeds)
         self.status.content = f"Sweeping {n} runs of {req.base.scenario.duration_s:g} s…"
-        if not self.job.start(lambda job: self._work(job, req)):  # another tab was quicker
-            notify_problems(client, "Sweep refused", ["a sweep is already running"])
-            return False
-        return True
 
     def _work(self, job: Job, req: SweepRequest) -> SweepOutcome:
         t0 = time.perf_counter()

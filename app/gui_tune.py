@@ -118,21 +118,18 @@ class TunePanel:
         except PresetError as exc:
             notify_problems(client, "Tune refused", exc.problems)
             return False
-        if self.job.running:
+        if not self.job.start(lambda job: self._work(job, req), lambda: self._show_start(req)):
             notify_problems(client, "Tune refused", ["a tuning run is already going"])
             return False
+        return True
+
+    def _show_start(self, req: TuneRequest) -> None:
         self.result = None  # the previous one is no longer what the panel offers to apply
-        # The panel shows the run before the thread starts: a job that fails at once must not
-        # have its error overwritten by this text.
         self.tune_button.disabled, self.stop_button.disabled = True, False
         self.apply_button.disabled = True
         self.progress.value, self.progress.visible = 0.0, True
         self.status.content = (f"Tuning {len(req.keys)} keys on seeds {list(req.seeds)}, budget "
                                f"{req.budget_s:g} s…")
-        if not self.job.start(lambda job: self._work(job, req)):  # another tab was quicker
-            notify_problems(client, "Tune refused", ["a tuning run is already going"])
-            return False
-        return True
 
     def _work(self, job: Job, req: TuneRequest) -> TuneResult:
         def progress(p: TuneProgress) -> bool:

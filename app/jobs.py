@@ -40,13 +40,19 @@ class Job:
     def stop_requested(self) -> bool:
         return self._stop.is_set()
 
-    def start(self, work: Callable[[Job], Any]) -> bool:
-        """Run ``work(job)`` in a new thread; False (nothing started) if this job already runs."""
+    def start(self, work: Callable[[Job], Any], on_start: Callable[[], None] | None = None) -> bool:
+        """Run ``work(job)`` in a new thread; False (nothing started) if this job already runs.
+
+        ``on_start`` runs just before the thread starts (the panel shows the run), so the report
+        of a job that fails at once always comes after it.
+        """
         with self._lock:
             if self.running:
                 return False
             self._stop.clear()
             self.result, self.error = None, ""
+            if on_start is not None:
+                on_start()
             self._thread = threading.Thread(target=self._run, args=(work,),
                                             name=f"handeye-{self.name}", daemon=True)
             self._thread.start()

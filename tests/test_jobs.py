@@ -36,3 +36,15 @@ def test_an_exception_is_reported() -> None:
     assert job.start(work)
     assert job.wait(5)
     assert done == [] and errors == ["ValueError: bad grid"] and job.error == errors[0]
+
+
+def test_on_start_runs_before_the_work_even_when_the_work_fails_at_once() -> None:
+    order: list[str] = []
+    job = Job("t", on_done=lambda r: order.append("done"), on_error=lambda e: order.append("error"))
+
+    def work(_job: Job) -> None:
+        raise RuntimeError("at once")
+
+    assert job.start(work, on_start=lambda: order.append("shown"))
+    assert job.wait(10.0)
+    assert order == ["shown", "error"]
