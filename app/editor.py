@@ -26,14 +26,6 @@ from .runner import Runner
 SOURCE = "on screen"
 
 
-def get_key(preset: Preset, key: str) -> Any:
-    """The value at a dotted key (``controller.x.k0``, ``camera.euler_deg``) of a preset."""
-    node: Any = preset
-    for part in key.split("."):
-        node = node[int(part)] if part.isdigit() else getattr(node, part)
-    return node
-
-
 class PresetEditor:
     """Holds the on-screen preset and the preset it was loaded from."""
 

@@ -23,13 +23,13 @@ import viser
 
 from handeye_core.batch import MEMBER_FIELDS
 from handeye_core.params import GAIN_NAMES, Preset
-from handeye_core.presets import PresetError
+from handeye_core.presets import PresetError, get_key
 from handeye_core.sweep import SweepResult, expand_key, parse_grid, seeds_for, sweep, with_values
 from handeye_core.tune import dims_for
 
 from . import heatmap
 from .controls import notify_problems
-from .editor import PresetEditor, get_key
+from .editor import PresetEditor
 from .jobs import Job, broadcast
 
 log = logging.getLogger(__name__)

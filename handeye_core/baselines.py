@@ -45,9 +45,11 @@ SINGULAR_DET = 1e-12
 
 
 class _ImageFeedForward:
-    """v* = (p*_k - p*_{k-1}) / frame period from the target samples (0 at the first frame)."""
+    """v* = (p*_k - p*_{k-1}) / frame period from the target samples (0 at the first frame);
+    always 0 while ``enabled`` is False."""
 
     def __init__(self) -> None:
+        self.enabled = False
         self.rx = self.ry = 0.0
         self.vx = self.vy = 0.0
 
@@ -56,7 +58,10 @@ class _ImageFeedForward:
         self.vx = self.vy = 0.0
 
     def update(self, rx: float, ry: float, frame_dt: float) -> tuple[float, float]:
-        self.vx, self.vy = (rx - self.rx) / frame_dt, (ry - self.ry) / frame_dt
+        if self.enabled:
+            self.vx, self.vy = (rx - self.rx) / frame_dt, (ry - self.ry) / frame_dt
+        else:  # also after a live switch-off
+            self.vx = self.vy = 0.0
         self.rx, self.ry = rx, ry
         return self.vx, self.vy
 
@@ -72,7 +77,7 @@ class Ibvs:
     def set_params(self, preset: Preset, camera: Camera) -> None:
         """Use new gains and a new camera from the next update on."""
         p = preset.controller.ibvs
-        self.gain, self.use_ff = p.gain, p.feedforward
+        self.gain, self.ff.enabled = p.gain, p.feedforward
         self.frame_dt = preset.frame_dt_s
         ix, iy = (AXIS_INDEX[a] for a in preset.robot.axis_map)
         R = camera.R
@@ -104,8 +109,6 @@ class Ibvs:
                wx: float, wy: float, wz: float) -> tuple[float, float]:
         """Command (u_x, u_y) mm/s on the driven axes for this frame."""
         vx, vy = self.ff.update(rx, ry, self.frame_dt)
-        if not self.use_ff:
-            self.ff.vx = self.ff.vy = vx = vy = 0.0
         self.j = j = self.jacobian(wx, wy, wz)
         return _solve(j, vx - self.gain * (mx - rx), vy - self.gain * (my - ry))
 
@@ -130,7 +133,7 @@ class Broyden(Ibvs):
     def set_params(self, preset: Preset, camera: Camera) -> None:
         super().set_params(preset, camera)
         p = preset.controller.broyden
-        self.gain, self.use_ff = p.gain, p.feedforward
+        self.gain, self.ff.enabled = p.gain, p.feedforward
         self.beta, self.min_step2 = p.update_gain, p.min_step_mm**2
         self.lam, self.p0 = p.forgetting, p.rls_p0
         self.j0 = tuple(float(v) for v in p.j0)
@@ -158,8 +161,6 @@ class Broyden(Ibvs):
             self._correct(dqx, dqy, mx - self._p_ref[0], my - self._p_ref[1], dq2)
             self._q_ref, self._p_ref = (qx, qy), (mx, my)
         vx, vy = self.ff.update(rx, ry, self.frame_dt)
-        if not self.use_ff:
-            self.ff.vx = self.ff.vy = vx = vy = 0.0
         return _solve(self.j, vx - self.gain * (mx - rx), vy - self.gain * (my - ry))
 
     def _correct(self, dqx: float, dqy: float, dpx: float, dpy: float, dq2: float) -> None:
@@ -222,7 +223,7 @@ class Ladrc:
         p = preset.controller.ladrc
         self.ax.set_gains(p.x)
         self.ay.set_gains(p.y)
-        self.use_ff = p.feedforward
+        self.ff.enabled = p.feedforward
         self.frame_dt = preset.frame_dt_s
         self.substeps = preset.controller.substeps
         self.h = preset.frame_dt_s / preset.controller.substeps
@@ -236,8 +237,6 @@ class Ladrc:
     def update(self, rx: float, ry: float, mx: float, my: float,
                wx: float, wy: float, wz: float) -> tuple[float, float]:
         vx, vy = self.ff.update(rx, ry, self.frame_dt)
-        if not self.use_ff:
-            self.ff.vx = self.ff.vy = vx = vy = 0.0
         return (self.ax.update(rx, mx, self.h, self.substeps, vx),
                 self.ay.update(ry, my, self.h, self.substeps, vy))
 

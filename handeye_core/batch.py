@@ -22,6 +22,7 @@ memory: the state is a few (2, N) arrays plus one block of noise (4096 x 2 x N f
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -31,7 +32,7 @@ import numpy as np
 from .camera import Camera
 from .metrics import Metrics
 from .noise import BLOCK
-from .params import Preset
+from .params import CameraParams, Preset
 from .plant import AXIS_INDEX
 from .scenarios import make_scenario
 from .sim import DIVERGED, FINISHED, REACHED, RUNNING, RunResult, Simulation
@@ -41,16 +42,15 @@ from .trace import Trace
 MEMBER_FIELDS: dict[str, tuple[str, ...]] = {
     "controller": ("x", "y"),
     "noise": ("sigma_px", "clip_px", "seed"),
-    "camera": ("focal_mm", "pixel_pitch_mm", "fx_px", "fy_px", "image_size_px", "euler_seq",
-               "euler_deg", "translation_mm", "pose_form"),
+    # the camera's geometry; its timing (frame period, delay) sets the group's step structure
+    "camera": tuple(n for n in CameraParams.model_fields if n not in ("frame_period_s",
+                                                                        "delay_frames")),
     "robot": ("lag_tau_s", "speed_limit_mm_s", "start_px", "start_depth_mm"),
     "sim": ("diverge_px", "diverge_mm_s"),
     "meta": None,  # type: ignore[dict-item]  # not used by the simulation
     "expect": None,  # type: ignore[dict-item]
 }
 PROGRESS_FRAMES = 1000  # frames between two progress reports
-_GAINS = ("r", "alpha0", "delta0", "b1", "alpha1", "delta1", "b2", "alpha2", "delta2", "k0",
-          "alpha", "delta", "j_hat")
 
 
 @dataclass
@@ -81,8 +81,6 @@ def group_key(p: Preset) -> str:
     for name in ("ibvs", "broyden", "ladrc"):
         data["controller"].pop(name, None)
     data["robot"].pop("kinematics", None)
-    import json
-
     return json.dumps(data, sort_keys=True)
 
 

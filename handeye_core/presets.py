@@ -132,6 +132,14 @@ def _default_at(path: list[str]) -> Any:
     return copy.deepcopy(node)
 
 
+def get_key(preset: Preset, key: str) -> Any:
+    """The value at a dotted key (``controller.x.k0``, ``camera.euler_deg.0``) of a preset."""
+    node: Any = preset
+    for part in key.split("."):
+        node = node[int(part)] if part.isdigit() else getattr(node, part)
+    return node
+
+
 def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any], source: str) -> dict[str, Any]:
     """A copy of the raw preset ``data`` with dotted keys set (``camera.euler_deg.0`` indexes a list)."""
     data = copy.deepcopy(data)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import itertools
 import math
 from collections.abc import Callable, Sequence
@@ -53,7 +54,7 @@ def metric_row(m: Metrics) -> dict[str, Any]:
     for name, value in m.to_dict().items():
         if isinstance(value, list):
             out[f"{name}_x"], out[f"{name}_y"] = value
-        elif f"{name}" in METRIC_COLUMNS:
+        elif name in METRIC_COLUMNS:
             out[name] = value
     return out
 
@@ -106,18 +107,15 @@ def _cast(value: float) -> float | int:
     return int(value) if float(value).is_integer() and abs(value) < 2**53 else value
 
 
+def data_with_values(data: dict[str, Any], values: dict[str, Any], source: str = "sweep") -> Preset:
+    """Raw preset data with dotted keys set (``controller.*.k`` on both axes), validated."""
+    overrides = {k: v for key, v in values.items() for k in expand_key(key)}
+    return preset_from_dict(data, source, overrides)
+
+
 def with_values(base: Preset, values: dict[str, Any], source: str = "sweep") -> Preset:
     """The base preset with dotted keys set (``controller.*.k`` on both axes); validated."""
-    overrides: dict[str, Any] = {}
-    for key, value in values.items():
-        for k in expand_key(key):
-            overrides[k] = value
-    return preset_from_dict(to_dict(base), source, overrides)
-
-
-def _with_values_fast(data: dict[str, Any], base: Preset, values: dict[str, Any]) -> Preset:
-    overrides = {k: v for key, v in values.items() for k in expand_key(key)}
-    return preset_from_dict(data, "sweep", overrides)
+    return data_with_values(to_dict(base), values, source)
 
 
 @dataclass
@@ -147,8 +145,6 @@ class SweepResult:
 
     def write_csv(self, path: str | Path) -> None:
         """Write the rows as CSV (empty cells where a metric is undefined), atomically."""
-        import io
-
         buf = io.StringIO()
         writer = csv.DictWriter(buf, fieldnames=list(self.columns), lineterminator="\n")
         writer.writeheader()
@@ -181,7 +177,7 @@ def sweep(base: Preset, axes: Sequence[GridAxis], seeds: Sequence[int] | None = 
     for pt, seed in jobs:
         values = {k: _cast(v) for k, v in zip(keys, pt)}
         values["noise.seed"] = seed
-        presets.append(_with_values_fast(data, base, values))
+        presets.append(data_with_values(data, values))
     rows: list[dict[str, Any]] = []
     metrics: list[Metrics] = []
     stopped = False

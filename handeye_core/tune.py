@@ -27,14 +27,13 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydantic import BaseModel
 from scipy.optimize import differential_evolution
 
 from .batch import run_batch
 from .metrics import Metrics
-from pydantic import BaseModel
-
 from .params import GAIN_NAMES, Preset, TuneProvenance, field_info
-from .presets import PresetError, preset_from_dict, to_dict
+from .presets import PresetError, get_key, preset_from_dict, to_dict
 from .sweep import expand_key
 
 #: Keys tuned when none are given: the 13 ADRC gains, the same on both axes ("Same ADRCs with same
@@ -119,13 +118,6 @@ def dims_for(keys: Sequence[str]) -> list[Dim]:
             lo, hi = math.log10(lo), math.log10(hi)
         dims.append(Dim(key, lo, hi, log))
     return dims
-
-
-def _value_of(p: Preset, key: str) -> float:
-    node: object = p
-    for part in expand_key(key)[0].split("."):
-        node = getattr(node, part)
-    return float(node)  # type: ignore[arg-type]
 
 
 @dataclass
@@ -218,7 +210,7 @@ def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int]
     dims = dims_for(keys)
     ev = Evaluator(base, dims, seeds, CostWeights(), duration_s)
     weights = weights or CostWeights()
-    x0 = np.array([min(max(d.to_x(_value_of(base, d.key)), d.lo), d.hi) for d in dims])
+    x0 = np.array([min(max(d.to_x(float(get_key(base, expand_key(d.key)[0]))), d.lo), d.hi) for d in dims])
     if weights.max_catch_up_s is None:
         # The base's own catch-up (worst over the seeds) becomes the limit: "no worse".
         ms = run_batch([ev.presets(ev.values(x0), s) for s in seeds]).metrics

@@ -17,7 +17,7 @@ import viser
 
 from app.dashboard import Dashboard
 from helpers import FakeEvent, RecordingClient, press
-from app.editor import get_key
+
 from app.gui_gains import GROUPS, SYMBOLS
 from app.scene import MM, camera_params_from_pose
 from handeye_core import presets as store
@@ -51,7 +51,7 @@ def test_every_gain_of_both_axes_has_a_control_with_the_model_range(dash: Dashbo
         else:
             assert isinstance(main, viser.GuiSliderHandle)
             assert (main.min, main.max, main.step) == (ui["min"], ui["max"], ui["step"])
-        assert main.value == get_key(dash.editor.preset, key)
+        assert main.value == store.get_key(dash.editor.preset, key)
 
 
 def test_gains_are_grouped_like_the_paper_and_x_comes_before_y(dash: Dashboard) -> None:
