@@ -149,7 +149,7 @@ class SceneView:
         a = preset.arm
         if a != self._arm_key:
             self._arm_key = a
-            self._arm = Arm(a.base_position_mm, a.base_rpy_deg, a.joint_speed_limit_deg_s, a.damping)
+            self._arm = Arm.from_params(a)
             self._q = np.radians(np.asarray(a.home_deg))
         assert self._arm is not None
         return self._arm

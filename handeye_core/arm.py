@@ -21,6 +21,8 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from .params import ArmParams
+
 __all__ = [
     "UR5_A_M",
     "UR5_D_M",
@@ -282,6 +284,11 @@ class Arm:
             arr.setflags(write=False)
         self._damping_mm2_eye = (self.damping_mm**2) * np.eye(3)
         self._jac_scale = 1000.0 * self.base_rotation  # base m -> world mm
+
+    @classmethod
+    def from_params(cls, p: ArmParams) -> Arm:
+        """The arm a preset's [arm] table describes."""
+        return cls(p.base_position_mm, p.base_rpy_deg, p.joint_speed_limit_deg_s, p.damping)
 
     # -- geometry -------------------------------------------------------------------------------
 

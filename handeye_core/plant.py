@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from .arm import Arm
 from .params import ArmParams, RobotParams
 
 AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
@@ -40,7 +41,7 @@ class Plant:
         if robot.kinematics == "point":
             self._arm, self.q = None, None
             return
-        self._arm = _make_arm(arm)
+        self._arm = Arm.from_params(arm)
         if self.q is None:
             q, _ = self._arm.solve(np.asarray(self.W), np.radians(np.asarray(arm.home_deg)))
             self.q = q
@@ -77,10 +78,3 @@ class Plant:
                 wx, wy, wz = (float(c) for c in self._arm.hand_mm(self.q))
         self.v = [vx, vy, vz]
         self.W = [wx, wy, wz]
-
-
-def _make_arm(p: ArmParams):  # noqa: ANN202 - Arm is imported lazily to keep point runs light
-    from .arm import Arm
-
-    return Arm(base_position_mm=p.base_position_mm, base_rpy_deg=p.base_rpy_deg,
-               joint_speed_limit_deg_s=p.joint_speed_limit_deg_s, damping=p.damping)
