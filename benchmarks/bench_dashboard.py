@@ -24,13 +24,11 @@ import viser
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from app.chromium import CHROMIUM, CHROMIUM_ARGS  # noqa: E402
 from app.dashboard import Dashboard  # noqa: E402
 from handeye_core.params import Preset  # noqa: E402
 from handeye_core.presets import load_builtin  # noqa: E402
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 
 
 def measure(dash: Dashboard, speed: float, seconds: float) -> dict[str, float]:
@@ -98,7 +96,7 @@ def main() -> int:
                 from playwright.sync_api import sync_playwright
 
                 pw = sync_playwright().start()
-                browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+                browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=list(CHROMIUM_ARGS))
                 page = browser.new_page(viewport={"width": 1500, "height": 900})
                 page.goto(f"http://127.0.0.1:{server.get_port()}")
                 page.get_by_role("button", name="Play", exact=True).wait_for(timeout=60_000)

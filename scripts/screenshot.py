@@ -18,12 +18,10 @@ import viser
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from app.chromium import CHROMIUM, CHROMIUM_ARGS  # noqa: E402
 from app.dashboard import Dashboard  # noqa: E402
 from handeye_core.presets import load_builtin  # noqa: E402
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 
 
 def main() -> int:
@@ -44,7 +42,7 @@ def main() -> int:
         dash.start()
         try:
             with sync_playwright() as p:
-                browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+                browser = p.chromium.launch(executable_path=str(CHROMIUM), args=list(CHROMIUM_ARGS))
                 page = browser.new_page(viewport={"width": width, "height": height})
                 page.goto(f"http://127.0.0.1:{server.get_port()}")
                 page.get_by_role("button", name="Play", exact=True).wait_for(timeout=30_000)

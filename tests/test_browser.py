@@ -6,17 +6,14 @@ chromium). One server, one browser and one page are shared by the module to keep
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from app.chromium import CHROMIUM, CHROMIUM_ARGS
 from handeye_core import presets as store
 from helpers import wait_for
 
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 
 try:
     from playwright.sync_api import expect, sync_playwright
@@ -52,7 +49,7 @@ def app(tmp_path_factory: pytest.TempPathFactory):
 def page(app):
     _, server, _ = app
     with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=list(CHROMIUM_ARGS))
         pg = browser.new_page(viewport={"width": 1500, "height": 900})
         pg.goto(f"http://127.0.0.1:{server.get_port()}")
         pg.set_default_timeout(30_000)
