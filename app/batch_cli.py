@@ -11,6 +11,7 @@ Both print a progress line on stderr; Ctrl-C stops them, and they still write wh
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 import time
@@ -20,13 +21,23 @@ from pathlib import Path
 
 from handeye_core import presets
 from handeye_core.sweep import parse_grid, seeds_for, sweep
-from handeye_core.tune import DEFAULT_GAINS, CostWeights, TuneProgress, tune
+from handeye_core.tune import DEFAULT_GAINS, CostWeights, tune, tuning_seeds
 
 
-def _problems(lines: list[str]) -> int:
-    for line in lines:
-        print(line, file=sys.stderr)
-    return 2
+def _throttled(interrupted: Callable[[], bool], line: Callable[..., str],
+               every_s: float = 0.25) -> Callable[..., bool]:
+    """A progress callback printing ``line(*args)`` at most every every_s seconds on stderr;
+    it returns True (stop) once Ctrl-C was pressed."""
+    last = {"t": -math.inf}
+
+    def report(*args: object) -> bool:
+        now = time.perf_counter()
+        if now - last["t"] >= every_s or interrupted():
+            last["t"] = now
+            print(f"\r{line(*args)}", end="", file=sys.stderr, flush=True)
+        return interrupted()
+
+    return report
 
 
 @contextmanager
@@ -69,37 +80,26 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run_sweep(args: argparse.Namespace) -> int:
-    """Run `sweep`; return the exit code."""
-    try:
-        source, base = presets.resolve(args.preset, args.presets_dir,
-                                       presets.parse_set_args(args.set or []))
-        axes = [parse_grid(g) for g in args.grid]
-        if args.seeds < 1:
-            raise presets.PresetError([f"--seeds {args.seeds}: must be >= 1"])
-        if Path(args.out).suffix != ".csv":
-            raise presets.PresetError([f"--out {args.out}: the sweep is written as .csv"])
-        seeds = seeds_for(base, args.seeds)
-        total = len(seeds)
-        for a in axes:
-            total *= len(a.values)
-        print(f"sweep {source}: {total} runs of {base.scenario.duration_s:g} s "
-              f"({' x '.join(str(len(a.values)) for a in axes)} grid x {len(seeds)} seeds)",
-              file=sys.stderr)
-        start = time.perf_counter()
-        last = {"t": -1.0}
-        with _ctrl_c_flag() as interrupted:
-            def progress(fraction: float) -> bool:
-                el = time.perf_counter() - start
-                if el - last["t"] < 0.25 and not interrupted():
-                    return False
-                last["t"] = el
-                print(f"\r{_bar(fraction)} {fraction * 100:5.1f}%  {el:6.1f} s", end="",
-                      file=sys.stderr, flush=True)
-                return interrupted()
-
-            result = sweep(base, axes, seeds, progress=progress)
-    except presets.PresetError as exc:
-        return _problems(exc.problems)
+    """Run `sweep`; return the exit code (bad input raises PresetError, reported by main)."""
+    source, base = presets.resolve(args.preset, args.presets_dir,
+                                   presets.parse_set_args(args.set or []))
+    axes = [parse_grid(g) for g in args.grid]
+    if args.seeds < 1:
+        raise presets.PresetError([f"--seeds {args.seeds}: must be >= 1"])
+    if Path(args.out).suffix != ".csv":
+        raise presets.PresetError([f"--out {args.out}: the sweep is written as .csv"])
+    seeds = seeds_for(base, args.seeds)
+    total = len(seeds)
+    for a in axes:
+        total *= len(a.values)
+    print(f"sweep {source}: {total} runs of {base.scenario.duration_s:g} s "
+          f"({' x '.join(str(len(a.values)) for a in axes)} grid x {len(seeds)} seeds)",
+          file=sys.stderr)
+    start = time.perf_counter()
+    with _ctrl_c_flag() as interrupted:
+        progress = _throttled(interrupted, lambda f: f"{_bar(f)} {f * 100:5.1f}%  "
+                                                     f"{time.perf_counter() - start:6.1f} s")
+        result = sweep(base, axes, seeds, progress=progress)
     elapsed = time.perf_counter() - start
     result.write_csv(args.out)
     note = " (stopped: partial)" if result.stopped else ""
@@ -135,42 +135,29 @@ def add_tune_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run_tune(args: argparse.Namespace) -> int:
-    """Run `tune`; return the exit code."""
-    try:
-        source, base = presets.resolve(args.preset, args.presets_dir,
-                                       presets.parse_set_args(args.set or []))
-        if Path(args.out).suffix != ".toml":
-            raise presets.PresetError([f"--out {args.out}: a preset file ends in .toml"])
-        if args.seeds < 1 or args.budget_s <= 0 or args.popsize < 1:
-            raise presets.PresetError(["--seeds and --popsize must be >= 1, --budget-s > 0"])
-        if base.controller.kind != "adrc":
-            raise presets.PresetError([f"{source}: controller.kind: tune needs an ADRC preset "
-                                       f"(got {base.controller.kind!r})"])
-        seeds = [base.noise.seed + j for j in range(1, args.seeds + 1)]
-        weights = CostWeights(catch=args.w_catch, chatter=args.w_chatter, effort=args.w_effort)
-        keys = tuple(args.gains) if args.gains else DEFAULT_GAINS
-        duration = args.duration if args.duration and args.duration > 0 else None
-        print(f"tune {source}: {len(keys)} keys, seeds {seeds}, budget {args.budget_s:g} s",
-              file=sys.stderr)
-        with _ctrl_c_flag() as interrupted:
-            last = {"t": -1.0}
-
-            def progress(p: TuneProgress) -> bool:
-                if p.elapsed_s - last["t"] < 0.25 and not interrupted():
-                    return False  # a readable rate of progress lines
-                last["t"] = p.elapsed_s
-                print(f"\r{_bar(p.fraction)} {p.elapsed_s:6.1f} s  gen {p.generation:3d}  "
-                      f"evals {p.evaluations:5d}  cost {p.base_cost:.4g} -> {p.best_cost:.4g}",
-                      end="", file=sys.stderr, flush=True)
-                return interrupted()
-
-            result = tune(base, keys, seeds, budget_s=args.budget_s, duration_s=duration,
-                          weights=weights, popsize=args.popsize, base_name=source,
-                          progress=progress)
-        presets.save(result.preset, args.out)
-    except presets.PresetError as exc:
-        print(file=sys.stderr)
-        return _problems(exc.problems)
+    """Run `tune`; return the exit code (bad input raises PresetError, reported by main)."""
+    source, base = presets.resolve(args.preset, args.presets_dir,
+                                   presets.parse_set_args(args.set or []))
+    if Path(args.out).suffix != ".toml":
+        raise presets.PresetError([f"--out {args.out}: a preset file ends in .toml"])
+    if args.seeds < 1 or args.budget_s <= 0 or args.popsize < 1:
+        raise presets.PresetError(["--seeds and --popsize must be >= 1, --budget-s > 0"])
+    if base.controller.kind != "adrc":
+        raise presets.PresetError([f"{source}: controller.kind: tune needs an ADRC preset "
+                                   f"(got {base.controller.kind!r})"])
+    seeds = tuning_seeds(base, args.seeds)
+    weights = CostWeights(catch=args.w_catch, chatter=args.w_chatter, effort=args.w_effort)
+    keys = tuple(args.gains) if args.gains else DEFAULT_GAINS
+    duration = args.duration if args.duration and args.duration > 0 else None
+    print(f"tune {source}: {len(keys)} keys, seeds {seeds}, budget {args.budget_s:g} s",
+          file=sys.stderr)
+    with _ctrl_c_flag() as interrupted:
+        progress = _throttled(interrupted, lambda p: (
+            f"{_bar(p.fraction)} {p.elapsed_s:6.1f} s  gen {p.generation:3d}  evals "
+            f"{p.evaluations:5d}  cost {p.base_cost:.4g} -> {p.best_cost:.4g}"))
+        result = tune(base, keys, seeds, budget_s=args.budget_s, duration_s=duration,
+                      weights=weights, popsize=args.popsize, base_name=source, progress=progress)
+    presets.save(result.preset, args.out)
     note = " (stopped)" if result.stopped else ""
     print(f"\ncost {result.cost_before:.4g} -> {result.cost_after:.4g} after {result.evaluations} "
           f"parameter sets in {result.elapsed_s:.1f} s{note} -> {args.out}", file=sys.stderr)

@@ -21,7 +21,7 @@ import viser
 from handeye_core.params import GAIN_NAMES, Preset
 from handeye_core.presets import PresetError
 from handeye_core.sweep import expand_key, with_values
-from handeye_core.tune import DEFAULT_GAINS, TuneProgress, TuneResult, dims_for, tune
+from handeye_core.tune import DEFAULT_GAINS, TuneProgress, TuneResult, dims_for, tune, tuning_seeds
 
 from .controls import notify_problems
 from .editor import PresetEditor
@@ -108,7 +108,7 @@ class TunePanel:
                                f"{base.metrics.settle_s:g} (got {length:g})"])
         with_values(base, {"scenario.duration_s": length})  # validates the length
         k = int(self.seeds.value)
-        seeds = tuple(base.noise.seed + j for j in range(1, k + 1))
+        seeds = tuple(tuning_seeds(base, k))
         return TuneRequest(base, self.editor.loaded_name, keys, seeds, budget, length)
 
     def start(self, client: Any) -> bool:

@@ -41,6 +41,12 @@ from .sweep import expand_key
 DEFAULT_GAINS: tuple[str, ...] = tuple(f"controller.*.{name}" for name in GAIN_NAMES)
 
 
+def tuning_seeds(base: Preset, k: int) -> list[int]:
+    """The K noise seeds a tune averages over: the preset's seed + 1 .. + K (the preset's own seed
+    stays unseen, for checking the result)."""
+    return [base.noise.seed + j for j in range(1, k + 1)]
+
+
 @dataclass(frozen=True)
 class CostWeights:
     """Weights of the tuning cost (see the module docstring); units make every term px."""
@@ -275,4 +281,4 @@ def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int]
 
 
 __all__ = ["CostWeights", "DEFAULT_GAINS", "Dim", "TuneProgress", "TuneResult", "dims_for",
-           "run_cost", "tune"]
+           "run_cost", "tune", "tuning_seeds"]

@@ -131,3 +131,53 @@ def test_wheel_install_finds_builtin_presets_outside_the_repo(tmp_path):
     where = subprocess.run([py, "-c", "import handeye_presets; print(handeye_presets.__file__)"],
                            cwd=work, capture_output=True, text=True, env=env).stdout
     assert str(env_dir) in where
+
+
+def test_sweep_writes_one_row_per_point_and_seed_equal_to_single_runs(tmp_path, capsys):
+    out = tmp_path / "sweep.csv"
+    assert main(["sweep", "paper-simulation", "--grid", "controller.x.k0=log:20:80:3",
+                 "--seeds", "2", "--set", "scenario.duration_s=12", "--set", "metrics.settle_s=6",
+                 "--out", str(out)]) == 0
+    with out.open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert len(rows) == 3 * 2
+    assert [float(r["controller.x.k0"]) for r in rows[::2]] == pytest.approx([20.0, 40.0, 80.0])
+    from handeye_core.sim import Simulation
+
+    row = rows[3]  # k0 = 40, the second seed
+    single = Simulation(presets.resolve("paper-simulation", overrides={
+        "controller.x.k0": float(row["controller.x.k0"]), "noise.seed": int(row["seed"]), "scenario.duration_s": 12.0,
+        "metrics.settle_s": 6.0})[1]).run().metrics
+    assert float(row["steady_rms_px_x"]) == pytest.approx(single.steady_rms_px[0], rel=1e-9)
+    assert float(row["catch_up_s"]) == pytest.approx(single.catch_up_s)
+
+
+@pytest.mark.parametrize("argv,expected", [
+    (["sweep", "paper-simulation", "--grid", "controller.x.kk=1:2:3", "--out", "s.csv"],
+     "controller.x.kk: unknown key"),
+    (["sweep", "paper-simulation", "--grid", "controller.x.k0=10:1", "--out", "s.csv"],
+     "must be KEY=START:STOP:N"),
+    (["sweep", "paper-simulation", "--grid", "controller.x.k0=1:2:3", "--out", "s.txt"],
+     "written as .csv"),
+    (["tune", "ibvs-circle", "--out", "t.toml"], "tune needs an ADRC preset"),
+    (["tune", "paper-simulation", "--gains", "noise.seed", "--out", "t.toml"],
+     "not a tunable number"),
+])
+def test_sweep_and_tune_bad_input_exit_2(argv, expected, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert expected in err and "Traceback" not in err
+    assert not any(tmp_path.iterdir())  # nothing written
+
+
+def test_tune_writes_a_valid_preset_that_records_its_origin(tmp_path, capsys):
+    out = tmp_path / "tuned.toml"
+    assert main(["tune", "paper-simulation", "--gains", "controller.*.k0", "--budget-s", "2",
+                 "--duration", "12", "--seeds", "1", "--out", str(out)]) == 0
+    tuned = presets.load(out)
+    assert tuned.meta.tuned is not None and tuned.meta.tuned.base == "builtin:paper-simulation"
+    assert tuned.meta.tuned.cost_after <= tuned.meta.tuned.cost_before
+    assert tuned.controller.x.k0 == tuned.controller.y.k0  # controller.* ties the axes
+    base = presets.load_builtin("paper-simulation")
+    assert tuned.controller.x.model_copy(update={"k0": base.controller.x.k0}) == base.controller.x
