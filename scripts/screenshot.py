@@ -18,8 +18,8 @@ import viser
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from app.chromium import CHROMIUM, CHROMIUM_ARGS  # noqa: E402
-from app.dashboard import Dashboard  # noqa: E402
+from devtools.chromium import CHROMIUM, CHROMIUM_ARGS  # noqa: E402
+from app.gui.dashboard import Dashboard  # noqa: E402
 from handeye_core.presets import load_builtin  # noqa: E402
 
 

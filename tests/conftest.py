@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import pytest
+
+# The dev tools (devtools/) are not installed with the package; the tests import them from the repo.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from handeye_core import presets
 from handeye_core.params import Preset
@@ -27,7 +33,7 @@ def server():
 @pytest.fixture()
 def dash(server, tmp_path):
     """A fresh dashboard on paper-simulation, not playing, with an empty presets folder."""
-    from app.dashboard import Dashboard
+    from app.gui.dashboard import Dashboard
 
     server.gui.reset()
     server.scene.reset()

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.chromium import CHROMIUM, CHROMIUM_ARGS
+from devtools.chromium import CHROMIUM, CHROMIUM_ARGS
 from handeye_core import presets as store
 from helpers import wait_for
 
@@ -32,7 +32,7 @@ pytestmark = [
 def app(tmp_path_factory: pytest.TempPathFactory):
     import viser
 
-    from app.dashboard import Dashboard
+    from app.gui.dashboard import Dashboard
 
     folder = tmp_path_factory.mktemp("presets")
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from app.controls import label_of
+from app.gui.widgets.controls import label_of
 from handeye_core.params import ArmParams, CameraParams, CircleParams, NoiseParams, ScenarioParams
 
 

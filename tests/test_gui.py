@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 import viser
 
-from app.dashboard import Dashboard
+from app.gui.dashboard import Dashboard
 from helpers import FakeEvent, RecordingClient, press
 
-from app.gui_gains import GROUPS, SYMBOLS
-from app.scene import MM, camera_params_from_pose
+from app.gui.panels.gains import GROUPS, SYMBOLS
+from app.gui.widgets.scene import MM, camera_params_from_pose
 from handeye_core import presets as store
 from handeye_core.camera import Camera
 from handeye_core.params import GAIN_NAMES, AxisGains, CameraParams, Preset, field_info
@@ -146,7 +146,7 @@ def test_camera_pose_from_the_gizmo_round_trips() -> None:
         params = CameraParams(pose_form=form, euler_deg=(10.0, -30.0, 120.0),
                               translation_mm=(100.0, -50.0, 900.0))
         cam = Camera.from_params(params)
-        from app.scene import camera_pose, wxyz_of
+        from app.gui.widgets.scene import camera_pose, wxyz_of
         R_cw, centre = camera_pose(cam)
         upd = camera_params_from_pose(params, wxyz_of(R_cw), centre * MM)
         again = Camera.from_params(params.model_copy(update={

@@ -1,6 +1,6 @@
-"""The comparison run (app.runner ghost + app.gui_compare): lockstep, same noise, drawn, tabled.
+"""The comparison run (app.runtime.runner ghost + app.gui.panels.compare): lockstep, same noise, drawn, tabled.
 
-The reference is built independently of app.runner.ghost_preset: the live preset's TOML data with
+The reference is built independently of app.runtime.runner.ghost_preset: the live preset's TOML data with
 the controller table of the comparison preset put in, validated, and stepped by a plain
 Simulation.
 """
@@ -14,8 +14,8 @@ from handeye_core import presets as store
 from handeye_core.params import Preset
 from handeye_core.sim import Simulation
 
-from app.runner import Runner
-from app.dashboard import Dashboard
+from app.runtime.runner import Runner
+from app.gui.dashboard import Dashboard
 
 
 def reference(live: Preset, compare: Preset) -> Preset:
@@ -90,7 +90,7 @@ def test_compare_dropdown_draws_the_ghost_and_adds_a_metrics_column(
     assert dash.scene.ghost_hand.visible
     assert len(dash.live.error_plot.data) == 5 and dash.live.error_plot.series[3]["show"]
     # The ghost's hand ring is drawn in the image plane (pixels of its colour appear).
-    from app.image_view import GHOST_HAND
+    from app.gui.widgets.image_view import GHOST_HAND
     img = dash.image_of(view)
     assert (img == np.array(GHOST_HAND, np.uint8)).all(axis=-1).any()
     panel.dropdown.value = "none"

@@ -6,8 +6,8 @@ import re
 
 import pytest
 
-from app.gui_live import metrics_markdown
-from app.runner import Runner
+from app.gui.panels.live import metrics_markdown
+from app.runtime.runner import Runner
 from handeye_core.presets import load_builtin
 from handeye_core.sim import Simulation
 

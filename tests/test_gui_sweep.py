@@ -1,4 +1,4 @@
-"""The sweep heat map panel (app.gui_sweep) through its GUI handles, against handeye_core.sweep."""
+"""The sweep heat map panel (app.gui.panels.sweep) through its GUI handles, against handeye_core.sweep."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from app.dashboard import Dashboard
-from app.gui_sweep import default_range, sweep_keys
+from app.gui.dashboard import Dashboard
+from app.gui.panels.sweep import default_range, sweep_keys
 from helpers import RecordingClient, press, wait_for
 from handeye_core.params import AxisGains, field_info
 from handeye_core.sweep import parse_grid, seeds_for, sweep, with_values
@@ -105,7 +105,7 @@ def test_sweeping_gains_needs_the_adrc_controller(dash: Dashboard, client: Recor
 
 def test_an_error_in_the_sweep_is_shown_not_swallowed(dash: Dashboard, client: RecordingClient,
                                                       monkeypatch: pytest.MonkeyPatch) -> None:
-    import app.gui_sweep as gs
+    import app.gui.panels.sweep as gs
 
     def boom(*_a, **_k):
         raise RuntimeError("batch engine broke")

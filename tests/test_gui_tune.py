@@ -1,4 +1,4 @@
-"""The tune panel (app.gui_tune) through its GUI handles: run, stop, apply, save with provenance."""
+"""The tune panel (app.gui.panels.tune) through its GUI handles: run, stop, apply, save with provenance."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import dataclasses
 
 import pytest
 
-from app.dashboard import Dashboard
-from app.gui_tune import tune_keys
+from app.gui.dashboard import Dashboard
+from app.gui.panels.tune import tune_keys
 from helpers import RecordingClient, press, wait_for
 from handeye_core import presets as store
 from handeye_core.params import GAIN_NAMES

@@ -1,11 +1,11 @@
-"""app.heatmap: colours, undefined cells, best and current marks, positions on log axes."""
+"""app.gui.widgets.heatmap: colours, undefined cells, best and current marks, positions on log axes."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from app import heatmap
+from app.gui.widgets import heatmap
 
 
 def test_colour_map_runs_from_the_first_to_the_last_anchor() -> None:

@@ -1,11 +1,11 @@
-"""Tests of the image-plane view (app.image_view): geometry and colours, not stored pictures."""
+"""Tests of the image-plane view (app.gui.widgets.image_view): geometry and colours, not stored pictures."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from app import image_view as iv
-from app.image_view import ImageView
+from app.gui.widgets import image_view as iv
+from app.gui.widgets.image_view import ImageView
 
 
 def near(img: np.ndarray, col: float, row: float, color: tuple[int, int, int], r: int = 1) -> bool:

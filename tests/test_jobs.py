@@ -1,10 +1,10 @@
-"""app.jobs: one job of a kind at a time, stop flag, errors handed on (not swallowed)."""
+"""app.runtime.jobs: one job of a kind at a time, stop flag, errors handed on (not swallowed)."""
 
 from __future__ import annotations
 
 import threading
 
-from app.jobs import Job
+from app.runtime.jobs import Job
 
 
 def test_one_at_a_time_stop_and_result() -> None:

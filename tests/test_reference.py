@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from app.reference import BEGIN, END, markdown_reference
+from devtools.reference import BEGIN, END, markdown_reference
 from handeye_core.params import GAIN_NAMES
 
 README = Path(__file__).resolve().parent.parent / "README.md"
@@ -13,7 +13,7 @@ README = Path(__file__).resolve().parent.parent / "README.md"
 def test_readme_reference_is_current():
     text = README.read_text(encoding="utf-8")
     current = text.split(BEGIN, 1)[1].split(END, 1)[0].strip()
-    assert current == markdown_reference().strip(), "run: python -m app.readme_sections"
+    assert current == markdown_reference().strip(), "run: python -m devtools.readme_sections"
 
 
 def test_reference_lists_every_gain_with_unit_and_range():

@@ -1,4 +1,4 @@
-"""Headless tests of the dashboard's simulation runner (app.runner) and live metrics.
+"""Headless tests of the dashboard's simulation runner (app.runtime.runner) and live metrics.
 
 The runner is driven by explicit ticks (no thread, no timing assertions) and checked against an
 independent Simulation stepped by hand, and against handeye_core.metrics computed from the rows.
@@ -11,8 +11,8 @@ import threading
 import numpy as np
 import pytest
 
-from app.live_metrics import LiveMetrics
-from app.runner import MAX_SPEED, MIN_SPEED, RingBuffer, Runner
+from handeye_core.live_metrics import LiveMetrics
+from app.runtime.runner import MAX_SPEED, MIN_SPEED, RingBuffer, Runner
 from handeye_core.metrics import compute_metrics
 from handeye_core.params import Preset
 from handeye_core.presets import load_builtin

@@ -1,4 +1,4 @@
-"""Tests of app.serve: options, the loopback rule, and a real serve process stopped by Ctrl-C."""
+"""Tests of app.cli.serve: options, the loopback rule, and a real serve process stopped by Ctrl-C."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from app import serve as S
+from app.cli import serve as S
 from handeye_core.presets import DEFAULT_PRESET
 
 ROOT = Path(__file__).resolve().parent.parent

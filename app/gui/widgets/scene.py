@@ -21,8 +21,8 @@ from handeye_core.camera import Camera
 from handeye_core.params import ArmParams, CameraParams, Preset
 from handeye_core.trace import INDEX
 
-from .editor import PresetEditor
-from .runner import RunView
+from app.runtime.editor import PresetEditor
+from app.runtime.runner import RunView
 
 log = logging.getLogger(__name__)
 

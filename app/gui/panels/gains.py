@@ -16,8 +16,8 @@ import viser
 from handeye_core.params import GAIN_NAMES, AxisGains, BroydenParams, ControllerParams, \
     IbvsParams, LadrcParams, Preset
 
-from .controls import Control, add_control, add_model_controls
-from .editor import PresetEditor
+from app.gui.widgets.controls import Control, add_control, add_model_controls
+from app.runtime.editor import PresetEditor
 
 #: The paper's symbol of each gain (eq. 12-13).
 SYMBOLS: dict[str, str] = {

@@ -7,7 +7,7 @@ so a gain change applies at the next step and continues from the current state.
 
 Pacing is in simulation time: every tick adds ``wall seconds x speed`` to the simulated time owed
 and steps whole camera frames until it is paid, independent of how often anyone draws. Rows go to
-a fixed-size ring buffer and into :class:`~app.live_metrics.LiveMetrics`, so memory stays flat.
+a fixed-size ring buffer and into :class:`~handeye_core.live_metrics.LiveMetrics`, so memory stays flat.
 A diverged run pauses and posts an event; an exception in the thread pauses, is logged and posted.
 
 An optional comparison ("ghost") run steps in lockstep: a second Simulation of the live preset with
@@ -33,7 +33,7 @@ from handeye_core.params import ControllerParams, Preset
 from handeye_core.sim import DIVERGED, FINISHED, REACHED, RUNNING, Simulation
 from handeye_core.trace import COLUMNS
 
-from .live_metrics import LiveMetrics, LiveSummary
+from handeye_core.live_metrics import LiveMetrics, LiveSummary
 
 log = logging.getLogger(__name__)
 

@@ -11,9 +11,9 @@ import viser
 from handeye_core import params as P
 from handeye_core.params import Preset
 
-from .controls import Control, add_control
-from .editor import PresetEditor
-from .runner import SPEEDS, Runner, RunView
+from app.gui.widgets.controls import Control, add_control
+from app.runtime.editor import PresetEditor
+from app.runtime.runner import SPEEDS, Runner, RunView
 
 RUN_BUTTONS = ("Play", "Pause", "Step", "Reset")
 

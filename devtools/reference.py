@@ -1,6 +1,6 @@
 """The preset reference table of the README, generated from the pydantic models.
 
-`python -m app.reference` prints it; tests/test_reference.py checks the README holds the current
+`python -m devtools.reference` prints it; tests/test_reference.py checks the README holds the current
 text between the markers, so the documentation can never drift from the models.
 """
 

@@ -17,7 +17,7 @@ import viser
 from handeye_core import presets as store
 from handeye_core.params import Preset
 
-from .editor import PresetEditor
+from app.runtime.editor import PresetEditor
 
 log = logging.getLogger(__name__)
 BUILTIN_SUFFIX = " (built-in)"

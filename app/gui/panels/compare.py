@@ -1,7 +1,7 @@
 """Compare: a second run of a comparison preset's controller, in lockstep with the live run.
 
 The dropdown lists "none", the presets folder and the built-ins. Choosing one publishes its
-``controller`` section to the runner (:meth:`app.runner.Runner.set_ghost`); the runner builds the
+``controller`` section to the runner (:meth:`app.runtime.runner.Runner.set_ghost`); the runner builds the
 comparison run as the live preset with only that section replaced, restarts both at t = 0 and
 steps them together, so they share the scenario, the noise sequence and every later live change of
 scenario, noise, camera and robot. The comparison run is drawn as a ghost (faded, dashed) in the
@@ -17,9 +17,9 @@ import viser
 
 from handeye_core import presets as store
 
-from .editor import PresetEditor
-from .gui_presets import PresetsPanel, load_choice
-from .runner import Runner
+from app.runtime.editor import PresetEditor
+from app.gui.panels.presets import PresetsPanel, load_choice
+from app.runtime.runner import Runner
 
 NONE = "none"
 

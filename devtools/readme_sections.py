@@ -1,6 +1,6 @@
 """Rewrite the generated sections of README.md (between their begin/end markers).
 
-`python -m app.readme_sections` refreshes the preset reference from the models; the test
+`python -m devtools.readme_sections` refreshes the preset reference from the models; the test
 tests/test_reference.py fails when the README is out of date.
 """
 
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .reference import BEGIN, END, markdown_reference
+from devtools.reference import BEGIN, END, markdown_reference
 
 README = Path(__file__).resolve().parent.parent / "README.md"
 

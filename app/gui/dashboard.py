@@ -21,17 +21,17 @@ import viser
 from handeye_core.params import Preset
 from handeye_core.trace import INDEX
 
-from .editor import PresetEditor
-from .gui_compare import ComparePanel
-from .gui_gains import GainsPanel
-from .gui_live import LivePanel
-from .gui_presets import PresetsPanel
-from .gui_run import RunPanel, SetupPanel
-from .gui_sweep import SweepPanel
-from .gui_tune import TunePanel
-from .image_view import ImageView
-from .runner import Event, Runner, RunView
-from .scene import MM, SceneView
+from app.runtime.editor import PresetEditor
+from app.gui.panels.compare import ComparePanel
+from app.gui.panels.gains import GainsPanel
+from app.gui.panels.live import LivePanel
+from app.gui.panels.presets import PresetsPanel
+from app.gui.panels.run import RunPanel, SetupPanel
+from app.gui.panels.sweep import SweepPanel
+from app.gui.panels.tune import TunePanel
+from app.gui.widgets.image_view import ImageView
+from app.runtime.runner import Event, Runner, RunView
+from app.gui.widgets.scene import MM, SceneView
 
 log = logging.getLogger(__name__)
 _P = [INDEX["p_x"], INDEX["p_y"]]

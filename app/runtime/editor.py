@@ -21,7 +21,7 @@ from typing import Any
 from handeye_core.params import GAIN_NAMES, Preset
 from handeye_core.presets import PresetError, preset_from_dict, to_dict
 
-from .runner import Runner
+from app.runtime.runner import Runner
 
 SOURCE = "on screen"
 

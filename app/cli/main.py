@@ -18,8 +18,9 @@ from handeye_core.metrics import Metrics, check_expect
 from handeye_core.params import Preset
 from handeye_core.sim import Simulation
 
-from .paths import default_presets_dir
-from .serve import add_serve_arguments, serve
+from app.cli.batch import add_sweep_arguments, add_tune_arguments, run_sweep, run_tune
+from app.cli.serve import add_serve_arguments, serve
+from app.runtime.paths import default_presets_dir
 
 SUBCOMMANDS = ("serve", "run", "validate", "schema", "sweep", "tune")
 
@@ -168,13 +169,8 @@ def build_parser() -> argparse.ArgumentParser:
     schema = sub.add_parser("schema", help="print the JSON Schema of preset files")
     schema.add_argument("--out", help="write it to this file instead")
 
-    try:
-        from .batch_cli import add_sweep_arguments, add_tune_arguments
-    except ImportError:  # the batch tools are optional pieces of the app
-        pass
-    else:
-        add_sweep_arguments(sub.add_parser("sweep", help="run a grid of parameter sets"))
-        add_tune_arguments(sub.add_parser("tune", help="auto-tune gains by differential evolution"))
+    add_sweep_arguments(sub.add_parser("sweep", help="run a grid of parameter sets"))
+    add_tune_arguments(sub.add_parser("tune", help="auto-tune gains by differential evolution"))
     return parser
 
 
@@ -189,9 +185,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "serve":
             return serve(args)
         if args.command in ("sweep", "tune"):
-            from . import batch_cli
-
-            return batch_cli.run_sweep(args) if args.command == "sweep" else batch_cli.run_tune(args)
+            return run_sweep(args) if args.command == "sweep" else run_tune(args)
         return commands[args.command](args)
     except presets.PresetError as exc:
         for line in exc.problems:

@@ -2,7 +2,7 @@
 
 The gains to tune are typed as names (``all``, or e.g. ``r, k0, j_hat``), tied over both axes or
 per axis; the budget, seeds and run length default to :func:`handeye_core.tune.tune`'s own
-defaults. The search runs on a snapshot of the on-screen preset in a :class:`~app.jobs.Job`
+defaults. The search runs on a snapshot of the on-screen preset in a :class:`~app.runtime.jobs.Job`
 thread, with a progress bar (budget used, generation, best cost) and Stop (the best so far is
 kept). "Apply" puts the tuned gains on screen through the editor, with the provenance in
 ``meta.tuned``, so the panel shows they differ from the loaded preset and "Save preset" keeps
@@ -23,9 +23,9 @@ from handeye_core.presets import PresetError
 from handeye_core.sweep import expand_key, with_values
 from handeye_core.tune import DEFAULT_GAINS, TuneProgress, TuneResult, dims_for, tune, tuning_seeds
 
-from .controls import notify_problems
-from .editor import PresetEditor
-from .jobs import Job, broadcast
+from app.gui.widgets.controls import notify_problems
+from app.runtime.editor import PresetEditor
+from app.runtime.jobs import Job, broadcast
 
 _DEFAULTS = {k: v.default for k, v in inspect.signature(tune).parameters.items()}
 

@@ -21,7 +21,7 @@ from pydantic import BaseModel
 from handeye_core.params import Preset, field_info
 from handeye_core.presets import get_key
 
-from .editor import PresetEditor
+from app.runtime.editor import PresetEditor
 
 Keys = Callable[[str], list[str]]  # which dotted keys a change of one key writes (link X/Y)
 

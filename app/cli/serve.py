@@ -17,7 +17,7 @@ from pathlib import Path
 
 from handeye_core import presets as store
 
-from .paths import default_presets_dir
+from app.runtime.paths import default_presets_dir
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8080
@@ -53,7 +53,7 @@ def serve(args: argparse.Namespace) -> int:
     """Run the dashboard until interrupted; returns the exit status."""
     import viser  # imported here so `handeye-dashboard run/validate` start fast
 
-    from .dashboard import Dashboard
+    from app.gui.dashboard import Dashboard
 
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     presets_dir = Path(args.presets_dir) if args.presets_dir else default_presets_dir()

@@ -15,8 +15,8 @@ import viser
 
 from handeye_core.trace import INDEX
 
-from .live_metrics import LiveSummary
-from .runner import RunView
+from handeye_core.live_metrics import LiveSummary
+from app.runtime.runner import RunView
 
 X_COLOR, Y_COLOR = "#1f77b4", "#d62728"
 _T, _PX, _PY = INDEX["t"], INDEX["p_x"], INDEX["p_y"]

@@ -4,7 +4,7 @@ Keys: the ADRC gains (``controller.*.NAME`` sets both axes, or one axis) and the
 fields the batch engine varies per member (noise, robot lag, ...), each with a ``ui`` range in
 params.py; the start / stop / log defaults come from that range (:func:`handeye_core.tune.dims_for`).
 The grid is parsed by :func:`handeye_core.sweep.parse_grid` and run by
-:func:`handeye_core.sweep.sweep` on a snapshot of the on-screen preset, in a :class:`~app.jobs.Job`
+:func:`handeye_core.sweep.sweep` on a snapshot of the on-screen preset, in a :class:`~app.runtime.jobs.Job`
 thread with a progress bar and Stop. The result is a heat map (app/heatmap.py; lower is better for
 every metric offered) with the current value marked, the best cell outlined and named in text;
 "Apply best" writes it through the editor like a slider would.
@@ -27,10 +27,10 @@ from handeye_core.presets import PresetError, get_key
 from handeye_core.sweep import SweepResult, expand_key, parse_grid, seeds_for, sweep, with_values
 from handeye_core.tune import dims_for
 
-from . import heatmap
-from .controls import notify_problems
-from .editor import PresetEditor
-from .jobs import Job, broadcast
+from app.gui.widgets import heatmap
+from app.gui.widgets.controls import notify_problems
+from app.runtime.editor import PresetEditor
+from app.runtime.jobs import Job, broadcast
 
 log = logging.getLogger(__name__)
 NONE = "none"
