@@ -75,7 +75,7 @@ class PresetEditor:
         with self._lock:
             self.preset = self.loaded = preset
             self.loaded_name = name
-            self.runner.publish(preset, reset=True)
+            self.runner.publish(preset, reset=True, note=f"load {name}")
             self._notify(preset)
 
     def mark_saved(self, name: str) -> None:

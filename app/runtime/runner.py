@@ -5,6 +5,12 @@ Callers (GUI callbacks, from any thread) never touch the simulation: they publis
 is one reference swap under a small lock. The simulation thread picks them up between two steps,
 so a gain change applies at the next step and continues from the current state.
 
+Every change the simulation thread applies (a new preset, a reset, play, pause, speed) is recorded
+at that frame boundary in a :class:`~handeye_core.session.SessionRecorder`, with a digest of every
+row stepped: "Download session" saves it and ``handeye-dashboard replay`` re-runs it exactly. An
+uploaded session is played back (:meth:`Runner.play_session`): its changes are applied through
+:func:`~handeye_core.session.apply_change` before the step they were recorded at.
+
 Pacing is in simulation time: every tick adds ``wall seconds x speed`` to the simulated time owed
 and steps whole camera frames until it is paid, independent of how often anyone draws. Rows go to
 a fixed-size ring buffer and into :class:`~handeye_core.live_metrics.LiveMetrics`, so memory stays flat.
@@ -30,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from handeye_core.params import ControllerParams, Preset
+from handeye_core.session import Change, Session, SessionRecorder, apply_change
 from handeye_core.sim import DIVERGED, FINISHED, REACHED, RUNNING, Simulation
 from handeye_core.trace import COLUMNS
 
@@ -140,12 +147,12 @@ class Runner:
     """Owns one Simulation; steps it in a background thread (or by explicit ticks in tests)."""
 
     def __init__(self, preset: Preset, *, capacity: int = 1 << 15, tick_s: float = 0.005,
-                 clock: Callable[[], float] = time.monotonic):
+                 clock: Callable[[], float] = time.monotonic, name: str = ""):
         self.tick_s = tick_s
         self._clock = clock
         self._ctl = threading.Lock()  # guards the mailbox: pending preset, commands, speed
         self._state = threading.Lock()  # guards the simulation and its buffers
-        self._pending: tuple[Preset, bool] | None = None
+        self._pending: tuple[Preset, bool, str] | None = None  # preset, reset, note
         self._want_reset = False
         self._want_steps = 0
         self._playing = False
@@ -172,13 +179,38 @@ class Runner:
         self.ghost_name = ""
         self.ghost_buffer = RingBuffer(capacity)
         self.ghost_metrics = LiveMetrics(preset.metrics)
+        # The session: every applied change (sim thread; read under _state).
+        self.session = SessionRecorder(preset, name)
+        self._hashed = 0  # buffer.count up to which rows were handed to the session
+        self._rec_pace = (False, 1.0)  # play state and speed as last recorded
+        self._schedule: deque[Change] = deque()  # a session being played back
+        self._session_pending: tuple[Session | None] | None = None  # (session,) / (None,): new
 
     # -- commands (any thread) --------------------------------------------------------------------
-    def publish(self, preset: Preset, reset: bool = False) -> None:
-        """Use ``preset`` from the next step on (continuing the run), or restart with it."""
+    def publish(self, preset: Preset, reset: bool = False, note: str = "") -> None:
+        """Use ``preset`` from the next step on (continuing the run), or restart with it.
+
+        ``note`` names a restart in the session record ("load NAME" keeps the whole preset).
+        """
         with self._ctl:
-            keep_reset = self._pending is not None and self._pending[1]
-            self._pending = (preset, reset or keep_reset)
+            keep = self._pending if self._pending is not None and self._pending[1] else None
+            self._pending = (preset, reset or keep is not None, note or (keep[2] if keep else ""))
+
+    def new_session(self, name: str = "") -> None:
+        """Restart the run at t = 0 and begin a new session record from it."""
+        with self._ctl:
+            self._session_pending = (None,)
+            self._session_name = name
+
+    def play_session(self, session: Session) -> None:
+        """Play ``session`` back live: restart from its start preset, apply its changes as recorded.
+
+        The playback itself is recorded as a new session (it replays to the same rows).
+        """
+        with self._ctl:
+            self._session_pending = (session,)
+            self._pending = None
+            self._want_reset = False
 
     def set_ghost(self, controller: ControllerParams | None, name: str = "") -> None:
         """Compare with ``controller`` (None: no comparison). Restarts both runs at t = 0.
@@ -302,25 +334,33 @@ class Runner:
             want_steps, self._want_steps = self._want_steps, 0
             playing, speed = self._playing, self._speed
             ghost_pending, self._ghost_pending = self._ghost_pending, None
+            session_pending, self._session_pending = self._session_pending, None
         with self._state:
+            self._flush_rows()
+            if session_pending is not None:
+                self._start_session(session_pending[0])
             if ghost_pending is not None:
                 self._set_ghost(ghost_pending[0])
+            note = ""
             if pending is not None:
-                preset, reset = pending
-                self.preset = preset
-                self.metrics.set_params(preset.metrics)
-                self.ghost_metrics.set_params(preset.metrics)
+                preset, reset, note = pending
+                self._use_preset(preset)
                 if reset:
                     want_reset = True
                 else:
                     self.sim.set_params(preset)
                     if self.ghost is not None:
                         self.ghost.set_params(ghost_preset(preset, self.ghost_controller))
+                    self._record("set", preset=preset)
             if want_reset:
-                self._restart()
+                self._restart(note or ("comparison run changed" if ghost_pending else "Reset"))
+            if self._schedule and self._schedule[0].step <= self.session.steps:
+                self._apply_scheduled()  # e.g. the Reset a played-back session did after an end
+                playing, speed = self._playing, self._speed
             sim = self.sim
             if playing and sim.status in (FINISHED, REACHED):
-                self._restart()  # Play on an ended run plays it again
+                self._restart("Play after the end")  # Play on an ended run plays it again
+            self._record_pace(playing, speed)
         stepped = 0
         if want_steps:
             stepped += self._step_frames(want_steps, time_limited=False)
@@ -349,15 +389,100 @@ class Runner:
             self.ghost_controller, self.ghost_name = choice
             self.ghost = Simulation(ghost_preset(self.preset, choice[0]), record=False)
 
-    def _restart(self) -> None:
-        """(state lock held) New run with the current preset (and the comparison run)."""
-        self.sim.reset(self.preset)
+    def _use_preset(self, preset: Preset) -> None:
+        """(state lock held) ``preset`` is now the run's preset (metrics follow it)."""
+        self.preset = preset
+        self.metrics.set_params(preset.metrics)
+        self.ghost_metrics.set_params(preset.metrics)
+
+    # -- the session record (state lock held) ------------------------------------------------------
+    def _flush_rows(self) -> None:
+        """Hand the rows stepped since the last flush to the session (in order)."""
+        buf = self.buffer
+        start, end = self._hashed, buf.count
+        if end > start:
+            cap = buf.capacity
+            if end - start > cap:  # cannot happen: flushed every chunk of at most _CHUNK rows
+                raise RuntimeError("session rows overwritten before they were recorded")
+            a, b = start % cap, end % cap
+            if a < b or b == 0:
+                self.session.add_rows(buf.data[a:b or cap])
+            else:
+                self.session.add_rows(buf.data[a:])
+                self.session.add_rows(buf.data[:b])
+        self._hashed = end
+
+    def _record(self, kind: str, preset: Preset | None = None, value: float | None = None,
+                note: str = "") -> None:
+        self.session.record(kind, self.sim.frame, self.sim.t, preset, value, note)
+
+    def _record_pace(self, playing: bool, speed: float) -> None:
+        was_playing, was_speed = self._rec_pace
+        if speed != was_speed:
+            self._record("speed", value=speed)
+        if playing != was_playing:
+            self._record("play" if playing else "pause")
+        self._rec_pace = (playing, speed)
+
+    def _start_session(self, session: Session | None) -> None:
+        """Begin a new record at a fresh run; with ``session``, play it back from its start."""
+        self._schedule.clear()
+        if session is not None:
+            self._use_preset(session.start)
+            self._schedule.extend(session.changes)
+            # End where the recording ended, so the user sees the state it was downloaded in.
+            self._schedule.append(Change(session.steps, 0, 0, 0.0, "pause",
+                                         note="end of the played-back session"))
+        self._restart(None)
+        name = session.name if session is not None else getattr(self, "_session_name", "")
+        self.session = SessionRecorder(self.preset, name)
+        self._rec_pace = (False, self._speed)
+
+    def _apply_scheduled(self) -> None:
+        """Apply the played-back session's changes due before the next step."""
+        rec = self.session
+        while self._schedule and self._schedule[0].step <= rec.steps + (self.buffer.count
+                                                                      - self._hashed):
+            change = self._schedule.popleft()
+            self._flush_rows()
+            if change.kind in ("play", "pause", "speed"):
+                with self._ctl:
+                    if change.kind == "speed" and change.value is not None:
+                        self._speed = min(MAX_SPEED, max(MIN_SPEED, change.value))
+                    else:
+                        self._playing = change.kind == "play"
+                continue
+            preset = apply_change(self.sim, self.preset, change)
+            self._use_preset(preset)
+            if change.kind == "reset":
+                self._restart(change.note or "Reset", already_reset=True)
+            else:
+                if self.ghost is not None:
+                    self.ghost.set_params(ghost_preset(preset, self.ghost_controller))
+                self._record("set", preset=preset)
+
+    @property
+    def playing_back(self) -> bool:
+        """A session is being played back (changes are still due)."""
+        return bool(self._schedule)
+
+    def _restart(self, note: str | None = "Reset", already_reset: bool = False) -> None:
+        """(state lock held) New run with the current preset (and the comparison run).
+
+        ``note`` names the restart in the session record (None: not recorded, a new session).
+        """
+        self._flush_rows()
+        if note is not None:
+            self._record("reset", preset=self.preset, note=note)
+        if not already_reset:
+            self.sim.reset(self.preset)
         self.buffer.clear()
         self.metrics.clear()
         if self.ghost is not None:
             self.ghost.reset(ghost_preset(self.preset, self.ghost_controller))
         self.ghost_buffer.clear()
         self.ghost_metrics.clear()
+        self._hashed = 0
         self.generation += 1
         self.error = ""
         self._owed_s = 0.0
@@ -372,9 +497,18 @@ class Runner:
             with self._state:
                 sim, buf, met = self.sim, self.buffer, self.metrics
                 ghost, gbuf, gmet = self.ghost, self.ghost_buffer, self.ghost_metrics
+                rec = self.session
                 for _ in range(min(_CHUNK, n - done)):
+                    if self._schedule and rec.steps + buf.count - self._hashed \
+                            >= self._schedule[0].step:
+                        self._apply_scheduled()  # a played-back change due before this step
+                        ghost = self.ghost
+                        if time_limited and not self._playing:
+                            self._flush_rows()
+                            return done
                     row = sim.step()
                     if row is None:
+                        self._flush_rows()
                         return done
                     buf.append(row)
                     met.add(row)
@@ -385,7 +519,9 @@ class Runner:
                             gmet.add(grow)
                     done += 1
                     if sim.status != RUNNING:
+                        self._flush_rows()
                         return done
+                self._flush_rows()
             if time_limited and self._clock() - start > _MAX_BUSY_S:
                 break
         return done

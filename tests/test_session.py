@@ -1,0 +1,168 @@
+"""Tuning sessions (handeye_core.session): recorded by the runner, replayed headless, bit for bit.
+
+Oracles: a Simulation stepped by hand with set_params / reset at chosen frames (the rule of the
+issue: a change applies before the step of the frame it was recorded at), and the rows the live
+runner itself produced (kept by the recorder for the test).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from app.runtime.runner import Runner
+from handeye_core import session as ses
+from handeye_core.presets import load_builtin, preset_from_dict, to_dict
+from handeye_core.sim import Simulation
+
+
+@pytest.fixture()
+def paper():
+    return preset_from_dict(to_dict(load_builtin("paper-simulation")), "t",
+                            {"scenario.duration_s": 2.0})
+
+
+def edit(preset, **updates):
+    return preset_from_dict(to_dict(preset), "t", {k.replace("__", "."): v
+                                                    for k, v in updates.items()})
+
+
+def step_frames(runner: Runner, n: int) -> None:
+    runner.step_once()
+    runner.tick(0.0)
+    for _ in range(n - 1):
+        runner.step_once()
+    runner.tick(0.0)
+
+
+def live_rows(runner: Runner) -> np.ndarray:
+    return np.concatenate(runner.session.keep_rows)
+
+
+def test_replay_of_a_runner_session_equals_a_hand_stepped_simulation(paper) -> None:
+    r = Runner(paper)
+    r.session.keep_rows = []
+    step_frames(r, 50)
+    k0 = edit(paper, controller__x__k0=90.0)
+    r.publish(k0)
+    step_frames(r, 30)
+    s = r.session.session()
+    # Independent oracle: step 50 frames, set the gain by hand, step 30 more.
+    sim = Simulation(paper, record=True)
+    for _ in range(50):
+        sim.step()
+    sim.set_params(k0)
+    for _ in range(30):
+        sim.step()
+    result = ses.replay(s)
+    np.testing.assert_array_equal(result.rows, np.array(sim.rows))
+    assert result.matches is True
+    assert [c.kind for c in s.changes] == ["set"]
+    assert s.changes[0].step == 50 and s.changes[0].frame == 50
+    assert s.changes[0].updates == {"controller.x.k0": 90.0}
+
+
+def test_session_with_gains_noise_camera_reset_load_and_an_ended_run_replays_exactly(paper):
+    r = Runner(paper, name="paper-simulation")
+    r.session.keep_rows = []
+    r.play()
+    r.tick(0.2)
+    p = edit(paper, controller__x__k0=80.0, controller__y__b2=12.0)
+    r.publish(p)
+    r.tick(0.13)
+    p = edit(p, noise__sigma_px=0.5)
+    r.publish(p)
+    r.set_speed(5.0)
+    r.tick(0.1)
+    p = edit(p, camera__euler_deg=[81.0, -70.0, -160.0], camera__translation_mm=[45.0, 10.0, 1490.0])
+    r.publish(p)
+    r.tick(0.1)
+    r.reset()
+    r.tick(0.05)
+    other = load_builtin("paper-experiment")
+    r.publish(other, reset=True, note="load paper-experiment")
+    r.tick(0.25)
+    for _ in range(20):  # runs to its reach, pauses; Play then restarts it
+        r.tick(0.25)
+    r.play()
+    r.tick(0.1)
+    s = r.session.session()
+    kinds = [c.kind for c in s.changes]
+    assert kinds.count("set") == 3 and kinds.count("reset") >= 3
+    assert "speed" in kinds and "pause" in kinds
+    assert any(c.preset is not None for c in s.changes)  # the Load keeps the whole preset
+    text = ses.dumps(s)
+    back = ses.loads(text, "s.toml")
+    assert back == s
+    result = ses.replay(back)
+    live = live_rows(r)
+    assert result.rows.shape == live.shape == (s.steps, live.shape[1])
+    np.testing.assert_array_equal(result.rows, live)
+    assert result.matches is True
+    assert result.run[-1] == kinds.count("reset")
+
+
+def test_a_played_back_session_records_the_same_rows(paper) -> None:
+    r = Runner(paper)
+    r.play()
+    r.tick(0.1)
+    r.publish(edit(paper, controller__x__k0=75.0))
+    r.tick(0.1)
+    r.reset()
+    r.tick(0.07)
+    s = r.session.session()
+    r2 = Runner(load_builtin("ibvs-circle"))
+    r2.play_session(s)
+    r2.session  # noqa: B018 - replaced at the next tick
+    r2.play()
+    r2.set_speed(50.0)
+    for _ in range(40):
+        r2.tick(0.1)
+    s2 = r2.session.session()
+    assert not r2.playing  # paused where the recording ended
+    assert s2.steps == s.steps and s2.digest == s.digest
+
+
+def test_past_the_cap_the_session_ends_and_still_replays(paper) -> None:
+    r = Runner(paper)
+    r.session.max_changes = 3
+    p = paper
+    for i in range(6):
+        step_frames(r, 10)
+        p = edit(p, controller__x__k0=61.0 + i)
+        r.publish(p)
+        r.tick(0.0)
+    step_frames(r, 10)
+    s = r.session.session()
+    assert s.truncated and len(s.changes) == 3
+    assert s.steps == 40  # stopped at the first change it could not keep
+    assert ses.replay(s).matches is True
+
+
+@pytest.mark.parametrize(("edit_text", "expected"), [
+    ("steps = ", "session.steps: must be >= 0"),
+    ('kind = "set"', "change[0].kind: must be one of"),
+    ("[start.controller.x]", "start: controller.x"),
+])
+def test_a_broken_session_file_names_the_field(paper, edit_text, expected) -> None:
+    r = Runner(paper)
+    step_frames(r, 5)
+    r.publish(edit(paper, controller__x__k0=70.0))
+    step_frames(r, 5)
+    text = ses.dumps(r.session.session())
+    if edit_text == "steps = ":
+        text = text.replace("steps = 10", "steps = -1")
+    elif edit_text.startswith("kind"):
+        text = text.replace(edit_text, 'kind = "jump"', 1)
+    else:
+        text = text.replace("k0 = 60.0", "k0 = -1.0", 1)
+    with pytest.raises(ses.SessionError) as exc:
+        ses.loads(text, "bad.toml")
+    assert any(expected in line and "bad.toml" in line for line in exc.value.problems), \
+        exc.value.problems
+
+
+def test_replay_refuses_a_session_over_the_step_limit(paper) -> None:
+    s = ses.Session(paper, (), 5000)
+    with pytest.raises(ses.SessionError, match="--max-steps 5000"):
+        ses.replay(s, max_steps=1000)
