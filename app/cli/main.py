@@ -19,10 +19,11 @@ from handeye_core.params import Preset
 from handeye_core.sim import Simulation
 
 from app.cli.batch import add_sweep_arguments, add_tune_arguments, run_sweep, run_tune
+from app.cli.report import add_replay_arguments, add_report_arguments, cmd_replay, cmd_report
 from app.cli.serve import add_serve_arguments, serve
 from app.runtime.paths import default_presets_dir
 
-SUBCOMMANDS = ("serve", "run", "validate", "schema", "sweep", "tune")
+SUBCOMMANDS = ("serve", "run", "validate", "schema", "sweep", "tune", "report", "replay")
 
 
 def _fmt(value: Any, digits: int = 3) -> str:
@@ -171,6 +172,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_sweep_arguments(sub.add_parser("sweep", help="run a grid of parameter sets"))
     add_tune_arguments(sub.add_parser("tune", help="auto-tune gains by differential evolution"))
+    add_report_arguments(sub.add_parser(
+        "report", help="the paper's figures (PNG, SVG), metrics.csv and index.html of presets"))
+    add_replay_arguments(sub.add_parser(
+        "replay", help="re-run a tuning session exactly (trace, figures, 3D recording)"))
     return parser
 
 
@@ -180,7 +185,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not argv or (argv[0] not in SUBCOMMANDS and argv[0] not in ("-h", "--help")):
         argv.insert(0, "serve")
     args = build_parser().parse_args(argv)
-    commands = {"run": cmd_run, "validate": cmd_validate, "schema": cmd_schema}
+    commands = {"run": cmd_run, "validate": cmd_validate, "schema": cmd_schema,
+                "report": cmd_report, "replay": cmd_replay}
     try:
         if args.command == "serve":
             return serve(args)

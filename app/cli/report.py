@@ -1,0 +1,155 @@
+"""`handeye-dashboard report` (figures of presets) and `replay` (re-run a tuning session)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from handeye_core import presets
+from handeye_core import session as ses
+from handeye_core.metrics import compute_metrics
+from handeye_core.sim import RUNNING
+from handeye_core.trace import Trace
+
+from app.report.paper import FIG5_HAND, section41_rows, section42_rows
+from app.report.writer import Group, Run, run_preset, write_report
+
+PAPER_PRESETS = (("paper-simulation", "Section 4.1 simulation (paper-simulation)", "sec41_"),
+                 ("paper-experiment", "Section 4.2 experiment (paper-experiment)", "sec42_"))
+_NO_MATPLOTLIB = 'report: matplotlib is not installed; install the extra: pip install -e ".[report]"'
+
+
+def add_report_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("presets", nargs="*", metavar="PRESET",
+                   help="preset files or built-in names, overlaid in one set of figures")
+    p.add_argument("--out", required=True, help="the report folder (created)")
+    p.add_argument("--duration", type=float, help="override scenario.duration_s (s)")
+    p.add_argument("--seed", type=int, help="override noise.seed")
+    p.add_argument("--paper", action="store_true",
+                   help="the shipped paper presets, with the paper's published values beside")
+    p.add_argument("--presets-dir", help="folder searched for preset names before the built-ins")
+
+
+def _matplotlib_missing() -> bool:
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        print(_NO_MATPLOTLIB, file=sys.stderr)
+        return True
+    return False
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """Write the figures, metrics.csv and index.html of presets (or of the paper's presets)."""
+    if not args.presets and not args.paper:
+        print("report: name at least one PRESET, or pass --paper", file=sys.stderr)
+        return 2
+    if args.duration is not None and not args.duration > 0:
+        print(f"report: --duration must be > 0 (got {args.duration})", file=sys.stderr)
+        return 2
+    if _matplotlib_missing():
+        return 2
+    overrides: dict[str, object] = {}
+    if args.duration is not None:
+        overrides["scenario.duration_s"] = args.duration
+    if args.seed is not None:
+        overrides["noise.seed"] = args.seed
+    groups: list[Group] = []
+    if args.paper:
+        for name, title, prefix in PAPER_PRESETS:
+            source, preset = presets.resolve(name, None, overrides)
+            run = run_preset(name, source, preset)
+            rows = section41_rows if name == "paper-simulation" else section42_rows
+            groups.append(Group(title, [run], prefix, rows(run.trace, run.metrics),
+                                FIG5_HAND if name == "paper-experiment" else {}))
+    if args.presets:
+        runs = []
+        for spec in args.presets:
+            source, preset = presets.resolve(spec, args.presets_dir, overrides)
+            runs.append(run_preset(Path(spec).stem if spec.endswith(".toml") else spec, source,
+                                   preset))
+        groups.append(Group(" vs ".join(r.label for r in runs), runs,
+                            "" if not args.paper else "presets_"))
+    out = Path(args.out)
+    write_report(groups, out, "handeye: the paper's reproduction" if args.paper and not
+                 args.presets else "handeye report")
+    for g in groups:
+        for r in g.runs:
+            m = r.metrics
+            catch = "-" if m.catch_up_s is None else f"{m.catch_up_s:.2f} s"
+            print(f"{r.label}: {m.status}, catch-up {catch}, {m.steps} steps")
+    print(f"report: {out / 'index.html'} ({sum(len(g.figures) for g in groups)} figures)")
+    return 0
+
+
+def add_replay_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("session", help="a session TOML file (Presets tab: Download session)")
+    p.add_argument("--out", help="write the replayed trace (.npz: one array per column + run)")
+    p.add_argument("--report", metavar="DIR", help="write the figures of the session's last run")
+    p.add_argument("--viser", metavar="FILE.viser",
+                   help="write a 3D recording of the replay (viewable offline, see README)")
+    p.add_argument("--max-steps", type=int, default=ses.DEFAULT_MAX_STEPS,
+                   help="refuse sessions longer than this many steps (default %(default)s)")
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """Re-run a session headless; say whether it reproduced the live run's rows exactly."""
+    if args.out is not None and Path(args.out).suffix != ".npz":
+        print(f"replay: --out {args.out}: the replayed trace is written as .npz", file=sys.stderr)
+        return 2
+    if args.viser is not None and Path(args.viser).suffix != ".viser":
+        print(f"replay: --viser {args.viser}: the file name must end in .viser", file=sys.stderr)
+        return 2
+    if args.report is not None and _matplotlib_missing():
+        return 2
+    path = Path(args.session)
+    try:
+        if path.stat().st_size > ses.MAX_SESSION_BYTES:
+            raise ses.SessionError([f"{path}: larger than {ses.MAX_SESSION_BYTES >> 20} MB: "
+                                    "refused"])
+        text = path.read_bytes().decode("utf-8")
+    except OSError as exc:
+        print(f"{path}: cannot read: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except UnicodeDecodeError:
+        print(f"{path}: invalid TOML: not UTF-8 text", file=sys.stderr)
+        return 2
+    try:
+        session = ses.loads(text, str(path))
+        result = ses.replay(session, max_steps=args.max_steps)
+    except ses.SessionError as exc:
+        for line in exc.problems:
+            print(line, file=sys.stderr)
+        return 2
+    print(f"session: {path} ({len(session.changes)} changes, {session.steps} steps, "
+          f"{int(result.run[-1]) + 1 if len(result.run) else 1} run(s))")
+    if session.truncated:
+        print(f"note: the recording hit its cap of {ses.MAX_CHANGES} changes and ends at step "
+              f"{session.steps}")
+    if result.matches is None:
+        print("check: the session carries no digest; nothing to compare with")
+    else:
+        print("check: " + ("the replay reproduces the live run exactly (every row, bit for bit)"
+                           if result.matches else "MISMATCH: the replay differs from the live run"))
+    if args.out is not None:
+        ses.save_replay(result, args.out)
+        print(f"trace: {args.out} ({len(result.rows)} rows)")
+    if args.report is not None:
+        last = result.run == (result.run[-1] if len(result.run) else 0)
+        rows = result.rows[last]
+        status = result.status if result.status != RUNNING else "running"
+        trace = Trace(rows)
+        metrics = compute_metrics(trace, result.final_preset.metrics, status)
+        label = session.name or "session"
+        write_report([Group(f"Session {path.name}: last run", [Run(label, str(path),
+                      result.final_preset, trace, metrics)])], Path(args.report),
+                     f"handeye session {path.name}")
+        print(f"report: {Path(args.report) / 'index.html'}")
+    if args.viser is not None:
+        from app.runtime.recording import record_replay
+
+        size = record_replay(session, result, Path(args.viser))
+        print(f"3D recording: {args.viser} ({size / 1e6:.1f} MB); view it offline: "
+              f"{Path(args.viser).with_suffix('.html')}")
+    return 1 if result.matches is False else 0

@@ -1,0 +1,116 @@
+"""`handeye-dashboard report`: every figure written, readable, not blank; a page with only local links.
+
+Oracles: the PNG files themselves (decoded by Pillow, matplotlib's own dependency), the HTML parsed
+by the standard library, the paper's published Fig. 5 numbers typed in from its text.
+"""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("matplotlib")
+from PIL import Image  # noqa: E402  (matplotlib depends on Pillow)
+
+from app.cli.main import main  # noqa: E402
+from app.report.figures import envelope  # noqa: E402
+
+
+class Links(HTMLParser):
+    def __init__(self) -> None:
+        super().__init__()
+        self.refs: list[str] = []
+
+    def handle_starttag(self, tag, attrs) -> None:
+        for key, value in attrs:
+            if key in ("src", "href") and value:
+                self.refs.append(value)
+
+
+def local_refs(page: Path) -> list[str]:
+    parser = Links()
+    parser.feed(page.read_text(encoding="utf-8"))
+    return parser.refs
+
+
+def assert_figure(png: Path) -> None:
+    img = np.asarray(Image.open(png).convert("L"), dtype=float)
+    h, w = img.shape
+    # 3.5 in at 300 dpi, trimmed to the drawing: a column-width figure at print resolution
+    assert 800 <= w <= 1300 and 500 <= h <= 1400, (png.name, w, h)
+    ink = (img < 200).mean()
+    assert 0.01 < ink < 0.5, (png.name, ink)  # drawn on, not a flat page, not a black one
+    assert img.std() > 20
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("report")
+    assert main(["report", "paper-simulation", "ibvs-circle", "--out", str(out),
+                 "--duration", "12"]) == 0
+    return out
+
+
+def test_report_writes_every_figure_as_png_and_svg(report: Path) -> None:
+    for stem in ("fig2_image_plane", "fig3_error", "fig4_control"):
+        assert_figure(report / f"{stem}.png")
+        svg = report / f"{stem}.svg"
+        assert svg.read_text(encoding="utf-8").lstrip().startswith("<?xml")
+        assert svg.stat().st_size < 300_000  # long traces are decimated for drawing
+    assert not (report / "fig5_samples.png").exists()  # no step task among these presets
+
+
+def test_index_html_links_only_files_that_exist_and_holds_the_tomls(report: Path) -> None:
+    page = report / "index.html"
+    refs = local_refs(page)
+    assert any(r.endswith(".png") for r in refs) and "metrics.csv" in refs
+    for ref in refs:
+        assert "/" not in ref and ":" not in ref, ref  # relative, same folder: opens from disk
+        assert (report / ref).is_file(), ref
+    text = page.read_text(encoding="utf-8")
+    assert "[controller.x]" in text and 'kind = &quot;ibvs&quot;' in text
+
+
+def test_metrics_csv_has_one_row_per_preset_from_the_whole_run(report: Path) -> None:
+    rows = list(csv.DictReader((report / "metrics.csv").open(encoding="utf-8")))
+    assert [r["run"] for r in rows] == ["paper-simulation", "ibvs-circle"]
+    assert all(int(r["steps"]) == 12_000 for r in rows)  # 12 s at 1 ms: not decimated
+
+
+def test_paper_report_puts_fig5_published_samples_beside_the_reproduced(tmp_path: Path) -> None:
+    assert main(["report", "--paper", "--out", str(tmp_path), "--duration", "10"]) == 0
+    assert_figure(tmp_path / "sec42_fig5_samples.png")
+    assert_figure(tmp_path / "sec41_fig2_image_plane.png")
+    text = (tmp_path / "index.html").read_text(encoding="utf-8")
+    # Fig. 5 as published: (17, 4) at sample 0, (71, 79) at 9, (200, 207) at 16.
+    for published in ("(17.0, 4.0)", "(71.0, 79.0)", "(200.0, 207.0)", "(113.0, 108.0)"):
+        assert published in text
+    assert "hand at sample 9" in text and "catches up quickly" in text
+
+
+def test_envelope_keeps_the_extremes_and_bounds_the_points() -> None:
+    rng = np.random.default_rng(1)
+    t = np.arange(100_000) * 1e-3
+    y = np.sin(t) + rng.normal(0, 0.1, t.size)
+    y[54_321] = 9.0
+    td, yd = envelope(t, y, 1000)
+    assert len(td) <= 1000 and td[0] == t[0] and td[-1] == t[-1]
+    assert yd.max() == y.max() and yd.min() == y.min()
+    assert np.all(np.diff(td) > 0)
+
+
+def test_without_matplotlib_the_core_imports_and_report_says_which_extra(tmp_path: Path) -> None:
+    code = ("import sys; sys.modules['matplotlib'] = None\n"
+            "import handeye_core.session, handeye_core.sim\nfrom app.cli.main import main\n"
+            f"sys.exit(main(['report', 'paper-simulation', '--out', r'{tmp_path}']))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and 'pip install -e ".[report]"' in lines[0]
