@@ -27,6 +27,7 @@ from app.gui.panels.gains import GainsPanel
 from app.gui.panels.live import LivePanel
 from app.gui.panels.presets import PresetsPanel
 from app.gui.panels.run import RunPanel, SetupPanel
+from app.gui.panels.session import SessionPanel
 from app.gui.panels.sweep import SweepPanel
 from app.gui.panels.tune import TunePanel
 from app.gui.widgets.image_view import ImageView
@@ -47,7 +48,7 @@ class Dashboard:
         self.server = server
         self.render_hz, self.plot_every, self.window_s = render_hz, plot_every, window_s
         self.autoplay = autoplay
-        self.runner = Runner(preset)
+        self.runner = Runner(preset, name=loaded_name)
         self.editor = PresetEditor(self.runner, preset, loaded_name)
         self._image_view = ImageView(preset.camera.image_size_px)
         image = self._image_view.render(None, None)
@@ -71,6 +72,8 @@ class Dashboard:
             self.setup = SetupPanel(gui, self.editor)
         with tabs.add_tab("Presets", viser.Icon.FILE):
             self.presets = PresetsPanel(gui, self.editor, presets_dir)
+            with gui.add_folder("Session", expand_by_default=True):
+                self.session = SessionPanel(gui, self.editor, self.runner, server)
         with tabs.add_tab("Compare & tune", viser.Icon.SCALE):
             with gui.add_folder("Compare", expand_by_default=True):
                 self.compare = ComparePanel(gui, self.editor, self.runner, self.presets,
@@ -96,7 +99,7 @@ class Dashboard:
         if self._thread is not None:
             self._thread.join(2.0)
             self._thread = None
-        for job in (self.sweep.job, self.tune.job):
+        for job in (self.sweep.job, self.tune.job, self.session.job):
             job.stop()
             job.wait(5.0)
         self.runner.stop()
@@ -157,6 +160,7 @@ class Dashboard:
         with self.server.atomic():
             self.scene.update(view, image)
             self.run.update(view)
+            self.session.update(view)
             if push_plots:
                 self.live.update(view)
                 self.live.update_image(image)

@@ -78,6 +78,14 @@ class PresetEditor:
             self.runner.publish(preset, reset=True, note=f"load {name}")
             self._notify(preset)
 
+    def show(self, preset: Preset, name: str | None = None) -> None:
+        """Show a preset the runner already uses (a session played back): nothing is published."""
+        with self._lock:
+            self.preset = preset
+            if name is not None:
+                self.loaded, self.loaded_name = preset, name
+            self._notify(preset)
+
     def mark_saved(self, name: str) -> None:
         """The on-screen preset is now the reference (it was saved as ``name``)."""
         with self._lock:

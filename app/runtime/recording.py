@@ -112,29 +112,33 @@ def _record(server: viser.ViserServer, rows: np.ndarray, run: np.ndarray,
             hand_pts, target_pts = [], []
             current_run, start_of_run = r, n
         row = rows[i]
-        window = rows[max(int(i) - 1, 0): int(i) + 1] if run[max(int(i) - 1, 0)] == r else rows[i:i + 1]
+        prev = max(int(i) - 1, 0)
+        window = rows[prev: int(i) + 1] if run[prev] == r else rows[i:i + 1]
         if image is None or (n - start_of_run) % image_every == 0:
             lo = int(np.searchsorted(run, r))
             trail = rows[lo: int(i) + 1: max(1, (int(i) + 1 - lo) // 400)]
             image = view_img.render(tuple(row[_REF]), tuple(row[_P]), trail[:, _REF],
                                     trail[:, _P])
-        view = RunView(t=float(row[INDEX["t"]]), frame=int(i), status="running", reason="",
-                       playing=True, speed=1.0, actual_speed=None, lagging=False, preset=preset,
-                       rows=window, metrics=None, q=None, error="", generation=r)  # type: ignore[arg-type]
-        scene.update(view, image)
-        cam = scene.camera_of(preset)
-        hand = row[_W]
-        hand_pts.append(hand * MM)
-        target_pts.append(cam.back_project_to_plane(row[_REF][None, :], hand, cam.R[2])[0] * MM)
-        if (n - start_of_run) % piece_every == 0 and len(hand_pts) >= 2:
-            k = len(pieces)
-            pieces.append(server.scene.add_line_segments(
-                f"/recording/hand_trail/{r}_{k}", segments(np.array(hand_pts)), colors=HAND_COLOR,
-                thickness=2.0, thickness_units="screen"))
-            pieces.append(server.scene.add_line_segments(
-                f"/recording/target_trail/{r}_{k}", segments(np.array(target_pts)),
-                colors=TARGET_COLOR, thickness=2.0, thickness_units="screen"))
-            hand_pts, target_pts = hand_pts[-1:], target_pts[-1:]
+        with server.atomic():  # one wake-up of viser's event loop per frame
+            view = RunView(t=float(row[INDEX["t"]]), frame=int(i), status="running",
+                           reason="", playing=True, speed=1.0, actual_speed=None, lagging=False,
+                           preset=preset, rows=window, metrics=None,  # type: ignore[arg-type]
+                           q=None, error="", generation=r)
+            scene.update(view, image)
+            cam = scene.camera_of(preset)
+            hand = row[_W]
+            hand_pts.append(hand * MM)
+            target_pts.append(
+                cam.back_project_to_plane(row[_REF][None, :], hand, cam.R[2])[0] * MM)
+            if (n - start_of_run) % piece_every == 0 and len(hand_pts) >= 2:
+                k = len(pieces)
+                pieces.append(server.scene.add_line_segments(
+                    f"/recording/hand_trail/{r}_{k}", segments(np.array(hand_pts)),
+                    colors=HAND_COLOR, thickness=2.0, thickness_units="screen"))
+                pieces.append(server.scene.add_line_segments(
+                    f"/recording/target_trail/{r}_{k}", segments(np.array(target_pts)),
+                    colors=TARGET_COLOR, thickness=2.0, thickness_units="screen"))
+                hand_pts, target_pts = hand_pts[-1:], target_pts[-1:]
         serializer.insert_sleep(1.0 / fps)
     return serializer.serialize()
 

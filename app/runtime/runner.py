@@ -248,6 +248,12 @@ class Runner:
         with self._ctl:
             self._speed = min(MAX_SPEED, max(MIN_SPEED, float(speed)))
 
+    def session_snapshot(self) -> Session:
+        """The session recorded so far (start preset, applied changes, steps, digest)."""
+        with self._state:
+            self._flush_rows()
+            return self.session.session()
+
     @property
     def playing(self) -> bool:
         return self._playing

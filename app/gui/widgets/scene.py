@@ -98,6 +98,7 @@ class SceneView:
         self._arm_ok = True
         self._cam_key: CameraParams | None = None
         self._camera: Camera | None = None
+        self._image: np.ndarray | None = None
         preset = editor.preset
         scene = server.scene
         scene.set_up_direction("+z")
@@ -186,7 +187,9 @@ class SceneView:
         rows = view.rows
         preset = view.preset
         cam = self.camera_of(preset)
-        self.frustum.image = image
+        if image is not self._image:  # the same array again (a 3D recording): not re-encoded
+            self.frustum.image = image
+            self._image = image
         self._update_ghost(view)
         if len(rows) == 0:
             return
