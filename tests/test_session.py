@@ -113,7 +113,6 @@ def test_a_played_back_session_records_the_same_rows(paper) -> None:
     s = r.session.session()
     r2 = Runner(load_builtin("ibvs-circle"))
     r2.play_session(s)
-    r2.session  # noqa: B018 - replaced at the next tick
     r2.play()
     r2.set_speed(50.0)
     for _ in range(40):
@@ -121,6 +120,12 @@ def test_a_played_back_session_records_the_same_rows(paper) -> None:
     s2 = r2.session.session()
     assert not r2.playing  # paused where the recording ended
     assert s2.steps == s.steps and s2.digest == s.digest
+
+    def applied(sess):
+        return [(c.step, c.frame, c.kind, dict(c.updates)) for c in sess.changes
+                if c.kind in ("set", "reset")]
+
+    assert applied(s2) == applied(s)
 
 
 def test_past_the_cap_the_session_ends_and_still_replays(paper) -> None:

@@ -185,6 +185,7 @@ class Runner:
         self._rec_pace = (False, 1.0)  # play state and speed as last recorded
         self._schedule: deque[Change] = deque()  # a session being played back
         self._session_pending: tuple[Session | None] | None = None  # (session,) / (None,): new
+        self._session_name = name
 
     # -- commands (any thread) --------------------------------------------------------------------
     def publish(self, preset: Preset, reset: bool = False, note: str = "") -> None:
@@ -440,7 +441,7 @@ class Runner:
             self._schedule.append(Change(session.steps, 0, 0, 0.0, "pause",
                                          note="end of the played-back session"))
         self._restart(None)
-        name = session.name if session is not None else getattr(self, "_session_name", "")
+        name = session.name if session is not None else self._session_name
         self.session = SessionRecorder(self.preset, name)
         self._rec_pace = (False, self._speed)
 
@@ -458,10 +459,12 @@ class Runner:
                     else:
                         self._playing = change.kind == "play"
                 continue
+            frame, t = self.sim.frame, self.sim.t  # where it applies (a reset zeroes them)
             preset = apply_change(self.sim, self.preset, change)
             self._use_preset(preset)
             if change.kind == "reset":
-                self._restart(change.note or "Reset", already_reset=True)
+                self.session.record("reset", frame, t, preset, note=change.note or "Reset")
+                self._restart(None, already_reset=True)
             else:
                 if self.ghost is not None:
                     self.ghost.set_params(ghost_preset(preset, self.ghost_controller))
@@ -475,7 +478,7 @@ class Runner:
     def _restart(self, note: str | None = "Reset", already_reset: bool = False) -> None:
         """(state lock held) New run with the current preset (and the comparison run).
 
-        ``note`` names the restart in the session record (None: not recorded, a new session).
+        ``note`` names the restart in the session record (None: not recorded here).
         """
         self._flush_rows()
         if note is not None:
