@@ -113,11 +113,14 @@ def fig_image_plane(curves: Sequence[Curve], out: Path, stem: str) -> list[Path]
             target = np.column_stack([tr["p_ref_x"], tr["p_ref_y"]])
             if not any(t.shape == target.shape and np.array_equal(t, target) for t in drawn_targets):
                 pts = thin(target)
-                ax.plot(pts[:, 0], pts[:, 1], ls="--", lw=0.8, color="0.45" if i == 0 else col,
+                # On top of the hands: on the circle they cover it once caught up.
+                ax.plot(pts[:, 0], pts[:, 1], ls=(0, (3, 2)), lw=0.7, zorder=3 + len(curves),
+                        color="0.15" if i == 0 else col,
                         label="target p*" if not drawn_targets else f"target p* ({c.label})")
                 drawn_targets.append(target)
             hand = thin(np.column_stack([tr["p_x"], tr["p_y"]]))
-            ax.plot(hand[:, 0], hand[:, 1], color=col, label=f"hand p: {c.label}")
+            ax.plot(hand[:, 0], hand[:, 1], color=col, label=f"hand p: {c.label}",
+                    zorder=2 + len(curves) - i)
             ax.plot(tr["p_x"][0], tr["p_y"][0], "o", ms=4, mfc="white", mec=col, mew=1.0)
             k = _catch_index(c)
             if k is not None and k < len(tr):
@@ -143,7 +146,9 @@ def _per_axis(curves: Sequence[Curve], out: Path, stem: str, columns: tuple[str,
         for axis, ax, col_name in zip("xy", axes, columns):
             for i, c in enumerate(curves):
                 t, y = envelope(c.trace["t"], what(c.trace, axis))
-                ax.plot(t, y, color=COLOURS[i % len(COLOURS)], label=c.label)
+                # The first preset on top: a noisy comparison run must not bury it.
+                ax.plot(t, y, color=COLOURS[i % len(COLOURS)], label=c.label,
+                        zorder=2 + len(curves) - i, alpha=1.0 if i == 0 else 0.75)
             ax.axhline(0.0, color="0.3", lw=0.5)
             ax.set_ylabel(ylabel.format(axis=axis))
             ax.grid(True)
