@@ -10,10 +10,13 @@ the built-in ``paper-simulation`` preset.
 
 from __future__ import annotations
 
+import functools
 import math
+import typing
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import (BaseModel, ConfigDict, Field, ValidationInfo, field_validator,
+                      model_validator)
 
 EULER_SEQUENCES = ("ZYX", "XYZ", "ZYZ", "ZXZ", "XYX", "YZY", "zyx", "xyz", "zyz", "zxz")
 ROBOT_AXES = ("x", "y", "z")
@@ -55,6 +58,30 @@ class Section(BaseModel):
     """Base of every preset section: unknown keys are errors, numbers must be finite."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, validate_default=True)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _booleans_are_not_numbers(cls, value: Any, info: ValidationInfo) -> Any:
+        # pydantic's lax mode reads true as 1 for int and float fields; a TOML `k0 = true` or
+        # `--set controller.x.k0=true` is a mistake, never a number. Strict mode would also refuse
+        # 2.0 for an int field, which GUI number boxes send, so only booleans are made strict.
+        annotation = cls.model_fields[info.field_name].annotation if info.field_name else None
+        if not _admits(annotation, (int, float)) or _admits(annotation, (bool,)):
+            return value
+        items = value if isinstance(value, (list, tuple)) else (value,)
+        if any(isinstance(item, bool) for item in items):
+            raise ValueError("must be a number, not true or false")
+        return value
+
+
+@functools.cache
+def _admits(annotation: Any, types: tuple[type, ...]) -> bool:
+    """True when a field's type holds one of ``types`` anywhere (float | None, tuple[int, int])."""
+    if annotation in types:
+        return True
+    if typing.get_origin(annotation) is Literal:
+        return any(type(arg) in types for arg in typing.get_args(annotation))
+    return any(_admits(arg, types) for arg in typing.get_args(annotation) if arg is not Ellipsis)
 
 
 class AxisGains(Section):

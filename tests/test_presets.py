@@ -45,7 +45,8 @@ def test_the_issue_example_error_line():
     ('kind = "circle"', 'kind = "spiral"', "scenario.kind: must be one of"),
     ("k0 = 60.0", "k0 = 60.0\nkp = 1.0", "controller.x.kp: unknown key"),
     ("[noise]", "[noize]", "noise: missing section"),
-    ("duration_s = 60.0", "duration_s = 60.0\n[scenario.circles]", "scenario.circles: unknown key"),
+    ("duration_s = 60.0", "duration_s = 60.0\n[scenario.circles]",
+     "scenario.circles: unknown section (did you mean circle?)"),
 ])
 def test_bad_values_name_file_field_value_and_rule(old, new, expected):
     problems = _problems(GOOD.replace(old, new, 1))
@@ -81,7 +82,8 @@ def test_overrides_are_validated_like_the_file():
     assert p.scenario.steps.reach_px == 5.0
     assert _problems(GOOD, overrides={"controller.x.delta": -2.0}) == [
         "presets/x.toml: controller.x.delta: must be > 0 (got -2.0)"]
-    assert "unknown key" in _problems(GOOD, overrides={"controller.z.k0": 1.0})[0]
+    assert _problems(GOOD, overrides={"controller.z.k0": 1.0}) == [
+        "presets/x.toml: controller.z: unknown section"]
     assert "index out of range" in _problems(GOOD, overrides={"camera.euler_deg.5": 1.0})[0]
 
 
