@@ -635,8 +635,11 @@ def resolve(spec: str, presets_dir: str | Path | None = None,
             overrides: Mapping[str, Any] | None = None) -> tuple[str, Preset]:
     """Load a preset given as a path, a name in ``presets_dir``, or a built-in name.
 
+    ``builtin:NAME`` (the label this returns for a built-in) always means the built-in.
     Returns (source label, preset).
     """
+    if spec.startswith("builtin:"):
+        return spec, load_builtin(spec.removeprefix("builtin:"), overrides)
     path = Path(spec)
     if path.suffix == ".toml" and path.exists() or os.sep in spec:
         return str(path), load(path, overrides)

@@ -14,6 +14,15 @@ from handeye_core import presets
 from handeye_core.params import Preset
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _user_data_folder(tmp_path_factory: pytest.TempPathFactory):
+    """Point $XDG_DATA_HOME (the default user presets folder) at a temporary folder, for this
+    process and the subprocesses it starts: tests never read or write the user's own presets."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("XDG_DATA_HOME", str(tmp_path_factory.mktemp("xdg-data")))
+        yield
+
+
 @pytest.fixture
 def paper() -> Preset:
     """The built-in paper-simulation preset."""

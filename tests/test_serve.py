@@ -37,8 +37,15 @@ def test_loopback_rule(host: str, loop: bool) -> None:
     assert S.is_loopback(host) is loop
 
 
-def test_in_a_checkout_presets_go_to_the_repository_folder() -> None:
-    assert S.default_presets_dir() == ROOT / "presets"
+def test_user_presets_never_go_to_the_repository_folder(monkeypatch, tmp_path: Path) -> None:
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path))
+    assert S.default_presets_dir() == tmp_path / "handeye" / "presets"
+    monkeypatch.delenv("XDG_DATA_HOME")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert S.default_presets_dir() == tmp_path / "home" / ".local" / "share" / "handeye" / "presets"
+    monkeypatch.setenv("XDG_DATA_HOME", "relative/dir")  # not absolute: ignored (XDG spec)
+    assert S.default_presets_dir() == tmp_path / "home" / ".local" / "share" / "handeye" / "presets"
+    assert ROOT / "presets" not in S.default_presets_dir().parents
 
 
 def test_an_unknown_preset_is_an_error(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

@@ -84,18 +84,15 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def _validation_targets(specs: Sequence[str], presets_dir: Path) -> list[str]:
+    """The named presets, or every built-in (by name) and every file in the user presets folder.
+
+    The folder's entries are not opened here: a FIFO or a directory named x.toml is refused, without
+    blocking, when it is loaded.
+    """
     if specs:
         return list(specs)
-    seen: dict[str, str] = {}
-    for name in presets.builtin_names():
-        seen[presets.builtin_text(name)] = name
-    for path in presets.list_folder(presets_dir):
-        try:
-            text = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError):
-            text = f"<unreadable {path}>"
-        seen.setdefault(text, str(path))  # a built-in's own file is validated once
-    return list(seen.values())
+    return ([f"builtin:{name}" for name in presets.builtin_names()]
+            + [str(path) for path in presets.list_folder(presets_dir)])
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
@@ -162,9 +159,10 @@ def build_parser() -> argparse.ArgumentParser:
     val = sub.add_parser("validate", help="check presets against their own [expect] tables")
     val.add_argument("presets", nargs="*",
                      help="preset files or names (default: every built-in and every preset file "
-                          "in the presets folder)")
-    val.add_argument("--presets-dir", help="the presets folder (default: %(default)s)",
-                     default=None)
+                          "in the user presets folder)")
+    val.add_argument("--presets-dir", default=None,
+                     help="the user presets folder (default: $XDG_DATA_HOME/handeye/presets, "
+                          "i.e. ~/.local/share/handeye/presets)")
 
     schema = sub.add_parser("schema", help="print the JSON Schema of preset files")
     schema.add_argument("--out", help="write it to this file instead")

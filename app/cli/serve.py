@@ -44,9 +44,9 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
                         help="preset to start with: a .toml path, a name in --presets-dir, or a "
                              f"built-in ({', '.join(store.builtin_names())})")
     parser.add_argument("--presets-dir", type=Path, default=None,
-                        help="folder the Presets tab lists and saves to (default: the "
-                             "repository's presets/ in a checkout, else "
-                             "~/.local/share/handeye/presets)")
+                        help="folder of your presets, which the Presets tab lists beside the "
+                             "read-only built-ins and saves to (default: "
+                             "$XDG_DATA_HOME/handeye/presets, i.e. ~/.local/share/handeye/presets)")
 
 
 def serve(args: argparse.Namespace) -> int:
@@ -63,6 +63,8 @@ def serve(args: argparse.Namespace) -> int:
         print(f"handeye-dashboard: cannot create presets folder {presets_dir}: {exc}",
               file=sys.stderr)
         return 2
+    for stale in store.remove_stale_temporaries(presets_dir):
+        logging.getLogger(__name__).info("removed %s, left by an interrupted save", stale.name)
     try:
         source, preset = store.resolve(args.preset, presets_dir)
     except store.PresetError as exc:

@@ -78,10 +78,20 @@ class PresetEditor:
             self.runner.publish(preset, reset=True)
             self._notify(preset)
 
-    def mark_saved(self, name: str) -> None:
-        """The on-screen preset is now the reference (it was saved as ``name``)."""
+    def mark_saved(self, name: str, saved: Preset | None = None, shown: Preset | None = None) -> None:
+        """The preset was saved as ``name``; it becomes the reference for "differs".
+
+        ``saved`` is what was written (the on-screen ``shown`` plus the [expect] it was saved
+        with). If the screen still shows ``shown``, the on-screen preset takes that [expect] too; the
+        run is not touched ([expect] does not change the simulation). If the screen changed during
+        the save, the saved preset is the reference and the later edits show as differences.
+        """
         with self._lock:
-            self.loaded, self.loaded_name = self.preset, name
+            if saved is None:
+                saved = self.preset
+            if shown is None or self.preset == shown:
+                self.preset = saved
+            self.loaded, self.loaded_name = saved, name
             self._notify(self.preset)
 
     def _notify(self, preset: Preset) -> None:

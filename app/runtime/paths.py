@@ -1,20 +1,22 @@
-"""Where the dashboard and the CLI look for user presets."""
+"""Where the dashboard and the CLI keep user presets: never beside the built-ins.
+
+The built-in presets are read-only package data (``handeye_presets``, the repository's presets/).
+User presets live in ``--presets-dir`` or, by default, in the platform's user data folder, in a
+checkout too, so that saving never writes into the package and ``pytest`` validates only what ships.
+"""
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
 
-_REPO = Path(__file__).resolve().parents[2]
-
 
 def default_presets_dir() -> Path:
-    """The repository's presets/ when running from a checkout, else a per-user folder.
+    """$XDG_DATA_HOME/handeye/presets (default ~/.local/share/handeye/presets).
 
-    The user folder is $XDG_DATA_HOME/handeye/presets (default ~/.local/share/handeye/presets);
-    it is created when first needed, not here.
+    Created when first needed (serve creates it), not here. A relative or empty $XDG_DATA_HOME is
+    ignored, as the XDG base directory specification says.
     """
-    if (_REPO / "pyproject.toml").is_file() and (_REPO / "presets" / "paper-simulation.toml").is_file():
-        return _REPO / "presets"
-    base = Path(os.environ.get("XDG_DATA_HOME") or Path.home() / ".local" / "share")
+    xdg = os.environ.get("XDG_DATA_HOME", "")
+    base = Path(xdg) if xdg and Path(xdg).is_absolute() else Path.home() / ".local" / "share"
     return base / "handeye" / "presets"

@@ -1,21 +1,30 @@
-"""Presets: a dropdown of the presets folder and the built-ins, load, save, download, upload.
+"""Presets: your presets and the built-ins (two labelled groups), load, save, download, upload.
 
-Bad input loses nothing: a name that is not a plain file name or that names a built-in is refused;
-an existing file is only overwritten after the user confirms in a modal; saving is atomic; an
-uploaded file that does not validate is refused with the model's problem lines (each names its
-dotted key) and nothing on screen changes.
+Built-ins are read-only package data; your presets live in the presets folder (``--presets-dir``,
+default $XDG_DATA_HOME/handeye/presets), never beside the built-ins. Bad input loses nothing: a name
+that is not a plain file name or that names a built-in is refused (the name box only ever suggests
+a name Save accepts); an existing file is only overwritten after the user confirms in a modal;
+saving is atomic and keeps the file's mode; an uploaded file that does not validate is refused with
+the model's problem lines (each names its dotted key) and nothing on screen changes.
+
+Save writes an [expect] measured by a fresh headless run of the preset being saved
+(:mod:`handeye_core.expect`), unless "Keep loaded [expect]" is ticked and the loaded preset had one.
 """
 
 from __future__ import annotations
 
 import logging
+import re
+import threading
 from pathlib import Path
 from typing import Any
 
 import viser
+from viser import _messages
 
+from handeye_core import expect as expectations
 from handeye_core import presets as store
-from handeye_core.params import Preset
+from handeye_core.params import ExpectParams, Preset
 
 from app.runtime.editor import PresetEditor
 
@@ -37,6 +46,28 @@ def load_choice(presets_dir: Path, choice: str) -> tuple[str, Preset]:
     return choice, store.load(store.safe_preset_path(presets_dir, choice))
 
 
+def free_name(wanted: str, presets_dir: Path, keep: str | None = None) -> str:
+    """A name Save accepts, close to ``wanted``: a plain file name that is no built-in.
+
+    A built-in ``paper-simulation`` becomes ``my-paper-simulation`` (then ``-2``, ``-3``... when that
+    is already one of your presets); ``keep`` (the user preset on screen) is returned as it is, since
+    saving over it asks first rather than refusing.
+    """
+    stem = wanted.strip().removesuffix(".toml")
+    stem = re.sub(r"[^A-Za-z0-9_.-]+", "-", stem).strip("-.")[:56] or "preset"
+    if keep is not None and stem == keep:
+        return stem
+    builtins = set(store.builtin_names())
+    if stem not in builtins:
+        return stem
+    base = f"my-{stem}"[:56]
+    taken = {p.stem for p in store.list_folder(presets_dir)} | builtins
+    candidate, n = base, 2
+    while candidate in taken:
+        candidate, n = f"{base}-{n}", n + 1
+    return candidate
+
+
 class PresetsPanel:
     """The presets tab. Methods taking ``client`` are what the buttons call (tests call them too)."""
 
@@ -44,45 +75,55 @@ class PresetsPanel:
         self.editor = editor
         self.presets_dir = Path(presets_dir)
         self.on_refresh: list = []  # called after the folder listing changed (a save)
+        self._save_lock = threading.Lock()  # one save (with its headless run) at a time
+        self._upload_toasts: dict[Any, str] = {}  # client id -> viser's own upload toast
         self.status = gui.add_markdown("")
         self.dropdown = gui.add_dropdown("Preset", self.options(), initial_value=self._initial(),
-                                         hint=f"presets in {self.presets_dir} and the built-ins")
+                                         hint=f"your presets (in {self.presets_dir}), then the "
+                                              "read-only built-ins, marked (built-in)")
+        self.groups = gui.add_markdown("")
         self.load_button = gui.add_button("Load preset", hint="show this preset and restart the run")
         self.name = gui.add_text("Preset name", self._suggest_name(editor.loaded_name),
                                  hint="plain file name (letters, digits, _ - .), saved as "
-                                      "<name>.toml in the presets folder")
-        self.save_button = gui.add_button("Save preset", hint="save what is on screen (atomic)")
+                                      f"<name>.toml in {self.presets_dir}; built-in names are "
+                                      "refused")
+        self.keep_expect = gui.add_checkbox(
+            "Keep loaded [expect]", False,
+            hint="ticked: save the loaded preset's own [expect] table unchanged. Unticked: save an "
+                 "[expect] measured by a fresh headless run of what is on screen (README, Saving "
+                 "presets), so that validate passes")
+        self.save_button = gui.add_button("Save preset",
+                                          hint="save what is on screen (atomic), with an [expect] "
+                                               "measured by a fresh headless run")
         self.download_button = gui.add_button("Download preset",
                                               hint="the TOML of what is on screen")
-        self.upload_button = gui.add_upload_button("Upload preset", mime_type=".toml",
-                                                   hint="a preset TOML file; it is validated first")
+        self.upload_button = gui.add_upload_button(
+            "Upload preset", mime_type=".toml",
+            hint=f"a preset TOML file of at most {store.MAX_BYTES // 1000} kB; it is validated first")
         self.load_button.on_click(lambda e: self.load_selected(e.client))
         self.save_button.on_click(lambda e: self.request_save(self.name.value, e.client))
         self.download_button.on_click(lambda e: self.download(e.client))
+        self._watch_upload_toasts(gui)
 
         @self.upload_button.on_upload
         def _(event: viser.GuiEvent) -> None:
             f = event.target.value
+            self._remove_upload_toast(event)
             self.upload(f.name, f.content, event.client)
 
         editor.add_listener(lambda _p: self._refresh_status())
         self._refresh_status()
+        self._refresh_groups()
 
     # -- listing ----------------------------------------------------------------------------------
+    def folder_names(self) -> list[str]:
+        """Your presets: the ``*.toml`` entries of the presets folder (not opened here)."""
+        return [path.stem for path in store.list_folder(self.presets_dir)]
+
     def options(self) -> tuple[str, ...]:
-        """Folder presets by name, then the built-ins (a copy of a built-in is not listed twice)."""
-        builtins = store.builtin_names()
-        folder = []
-        for path in store.list_folder(self.presets_dir):
-            stem = path.stem
-            if stem in builtins:
-                try:
-                    if path.read_text(encoding="utf-8") == store.builtin_text(stem):
-                        continue
-                except OSError:
-                    continue
-            folder.append(stem)
-        return tuple(folder) + tuple(f"{b}{BUILTIN_SUFFIX}" for b in builtins)
+        """Your presets by name, then the built-ins as ``NAME (built-in)``."""
+        return tuple(self.folder_names()) + tuple(f"{b}{BUILTIN_SUFFIX}"
+                                                  for b in store.builtin_names())
 
     def _initial(self) -> str:
         opts = self.options()
@@ -90,7 +131,15 @@ class PresetsPanel:
         for candidate in (name, f"{name}{BUILTIN_SUFFIX}"):
             if candidate in opts:
                 return candidate
-        return opts[0]
+        return opts[-len(store.builtin_names())] if store.builtin_names() else opts[0]
+
+    def _refresh_groups(self) -> None:
+        mine = self.folder_names()
+        self.groups.content = (
+            f"**Your presets** (`{self.presets_dir}`): "
+            + (", ".join(f"`{n}`" for n in mine) if mine else "none yet: Save puts one here")
+            + "  \n**Built-in** (read-only): "
+            + ", ".join(f"`{n}`" for n in store.builtin_names()))
 
     def refresh(self, select: str | None = None) -> None:
         opts = self.options()
@@ -98,12 +147,14 @@ class PresetsPanel:
             self.dropdown.options = opts
             if select in opts:
                 self.dropdown.value = select
+        self._refresh_groups()
         for fn in self.on_refresh:
             fn()
 
-    @staticmethod
-    def _suggest_name(name: str) -> str:
-        return f"{name}-tuned" if name in store.builtin_names() else name
+    def _suggest_name(self, name: str) -> str:
+        """A name Save accepts for the preset ``name`` now on screen (see free_name)."""
+        mine = name if name in self.folder_names() else None
+        return free_name(name.removesuffix(" (uploaded)"), self.presets_dir, keep=mine)
 
     def _refresh_status(self) -> None:
         ed = self.editor
@@ -116,6 +167,34 @@ class PresetsPanel:
             parts += others
             diff = "**modified**: " + ", ".join(parts)
         self.status.content = f"Loaded **{ed.loaded_name}** · {diff}"
+        has_expect = ed.loaded.expect != ExpectParams()
+        if self.keep_expect.disabled == has_expect:
+            self.keep_expect.disabled = not has_expect
+        if not has_expect and self.keep_expect.value:
+            self.keep_expect.value = False
+
+    # -- viser's own upload toast ------------------------------------------------------------------
+    def _watch_upload_toasts(self, gui: viser.GuiApi) -> None:
+        # viser's client shows its own "File uploaded successfully." toast (id "upload-<transfer>")
+        # for every upload, also one we refuse. We note the transfer when it starts and remove
+        # that toast in the upload callback, so the user sees only our verdict. viser 1.1.1 has no
+        # public hook for this: the websocket handler and the message class are internal.
+        interface = getattr(gui, "_websock_interface", None)
+        if interface is None or not hasattr(_messages, "FileTransferStartUpload"):
+            return
+        button_uuid = self.upload_button._impl.uuid
+
+        def started(client_id: Any, message: Any) -> None:
+            if message.source_component_uuid == button_uuid:
+                self._upload_toasts[client_id] = f"upload-{message.transfer_uuid}"
+
+        interface.register_handler(_messages.FileTransferStartUpload, started)
+
+    def _remove_upload_toast(self, event: Any) -> None:
+        toast = self._upload_toasts.pop(getattr(event, "client_id", None), None)
+        connection = getattr(event.client, "_websock_connection", None)
+        if toast is not None and connection is not None:
+            connection.queue_message(_messages.RemoveNotificationMessage(toast))
 
     # -- actions ----------------------------------------------------------------------------------
     def load_selected(self, client: Any) -> bool:
@@ -142,7 +221,8 @@ class PresetsPanel:
         stem = path.stem
         if stem in store.builtin_names():
             _notify(client, "Not saved", f"{stem!r} is a built-in preset name: choose another "
-                    "name (built-ins are never overwritten).", ok=False)
+                    f"name, e.g. {free_name(stem, self.presets_dir)!r} (built-ins are never "
+                    "overwritten).", ok=False)
             return "refused"
         preset = self.editor.preset
         if path.exists():
@@ -170,46 +250,83 @@ class PresetsPanel:
 
         self.pending_modal = (modal, yes, no)  # kept so tests can press the buttons
 
-    def save_to(self, path: Path, preset: Preset, client: Any) -> bool:
-        """Atomic save; the saved preset becomes the reference for "differs"."""
+    def with_expect(self, preset: Preset) -> tuple[Preset, str]:
+        """``preset`` with the [expect] it is saved with, and the comment written above it.
+
+        The loaded preset's own [expect] when "Keep loaded [expect]" is ticked (and it had one);
+        else one measured by a fresh headless run of ``preset`` (what validate will run).
+        """
+        loaded = self.editor.loaded
+        if self.keep_expect.value and loaded.expect != ExpectParams():
+            return (expectations.with_expect(preset, loaded.expect),
+                    f"[expect] kept as written in {self.editor.loaded_name} (not measured on save).")
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            store.save(preset, path)
-        except OSError as exc:
-            log.exception("saving %s", path)
-            _notify(client, "Not saved", f"{path}: {exc.strerror or exc}", ok=False)
+            measured = expectations.measure(preset)
+        except ValueError as exc:  # too long to measure on save
+            return (expectations.with_expect(preset, ExpectParams()),
+                    f"[expect] not measured on save: {exc}. Only divergence is checked; "
+                    "add limits by hand (README, Saving presets).")
+        return expectations.with_expect(preset, measured.expect), measured.comment
+
+    def save_to(self, path: Path, preset: Preset, client: Any) -> bool:
+        """Atomic save with its [expect]; the saved preset becomes the reference for "differs"."""
+        if not self._save_lock.acquire(blocking=False):
+            _notify(client, "Not saved", "another save is still measuring its preset: try again "
+                    "in a moment.", ok=False)
             return False
-        if self.editor.preset == preset:
-            self.editor.mark_saved(path.stem)
+        try:
+            busy = None
+            if client is not None and not self.keep_expect.value:
+                busy = client.add_notification("Saving", f"measuring {path.stem} by a headless "
+                                               "run for its [expect]…", loading=True,
+                                               with_close_button=False, auto_close_seconds=None)
+            try:
+                saved, comment = self.with_expect(preset)
+            finally:
+                if busy is not None and hasattr(busy, "remove"):
+                    busy.remove()
+            try:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                store.save(saved, path, comment)
+            except OSError as exc:
+                reason = exc.strerror or str(exc)
+                log.warning("preset not saved to %s: %s", path, reason)  # expected: no traceback
+                _notify(client, "Not saved", f"{path}: {reason}", ok=False)
+                return False
+        finally:
+            self._save_lock.release()
+        self.editor.mark_saved(path.stem, saved=saved, shown=preset)
         self.refresh(select=path.stem)
-        _notify(client, "Preset saved", str(path))
+        with self.editor.syncing():
+            self.name.value = path.stem
+        first = comment.splitlines()[0] if comment else ""
+        _notify(client, "Preset saved", f"{path}\n{first}")
         return True
 
     def download(self, client: Any) -> None:
-        """Send the TOML of what is on screen to the browser."""
+        """Send the TOML of what is on screen to the browser, named like the name box suggests."""
         try:
             stem = store.safe_preset_path(self.presets_dir, self.name.value).stem
         except store.PresetError:
-            stem = "preset"
+            stem = self._suggest_name(self.editor.loaded_name)
         if client is not None:
             client.send_file_download(f"{stem}.toml", store.dumps(self.editor.preset).encode(),
                                       save_immediately=True)
 
     def upload(self, filename: str, content: bytes, client: Any) -> bool:
-        """Validate an uploaded preset; show it (restarting the run) or refuse it unchanged."""
-        source = Path(filename).name or "upload"
+        """Validate an uploaded preset; show it (restarting the run) or refuse it unchanged.
+
+        Size and nesting are checked before the file is parsed (see handeye_core.presets).
+        """
+        source = store.clip(Path(filename).name or "upload")
         try:
-            try:
-                text = content.decode("utf-8")
-            except UnicodeDecodeError:
-                raise store.PresetError([f"{source}: invalid TOML: not UTF-8 text"]) from None
-            preset = store.loads(text, source)
+            preset = store.loads_bytes(content, source)
         except store.PresetError as exc:
             _notify(client, f"Upload refused: {source}", "\n".join(exc.problems), ok=False)
             return False
         stem = Path(source).stem
         self.editor.replace(preset, f"{stem} (uploaded)")
         with self.editor.syncing():
-            self.name.value = stem
+            self.name.value = free_name(stem, self.presets_dir)
         _notify(client, "Preset uploaded", f"{source}: the run restarted with it.")
         return True

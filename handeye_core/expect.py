@@ -1,0 +1,104 @@
+"""The [expect] table a saved preset carries: measured from the preset's own headless run.
+
+Saving from the dashboard writes what the preset achieves, so that ``handeye-dashboard validate``
+later checks that it still performs as when it was saved. The run on screen is not used: it may be
+partial, paused, or have had gains changed mid-run. Instead the preset being saved is run once,
+headless, from t = 0 to its scenario.duration_s with its own seed -- exactly the run `validate`
+makes (same preset and seed, same trajectory, bit for bit) -- and each limit is that run's value
+plus a stated margin:
+
+- max_catch_up_s, max_steady_rms_px, max_steady_max_px, max_chatter_mm_s2 (worse axis):
+  measured x (1 + MARGIN), at least measured + the floor of FLOORS, rounded up to 3 significant
+  digits. The margin leaves room for a later version of the kernel or of numpy to round
+  differently; it is far smaller than the effect of any gain change worth tuning.
+- A metric the run does not define (no catch-up, a run shorter than metrics.settle_s) is not
+  checked. A preset that diverges is saved with ``diverges = true``: validate checks it still does.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .metrics import Metrics
+from .params import ExpectParams, Preset
+from .sim import Simulation
+
+#: Relative margin of every derived limit.
+MARGIN = 0.25
+#: Smallest absolute margin per limit (units of the limit), so a near-zero value gets a usable limit.
+FLOORS = {"max_catch_up_s": 0.1, "max_steady_rms_px": 0.05, "max_steady_max_px": 0.1,
+          "max_chatter_mm_s2": 1.0}
+#: Longest run measured on save (steps of sim.dt_s): about a minute of CPU in the worst case.
+MAX_MEASURE_STEPS = 3_000_000
+
+_LABELS = {"max_catch_up_s": ("catch-up", "s"), "max_steady_rms_px": ("steady RMS", "px"),
+           "max_steady_max_px": ("steady max", "px"), "max_chatter_mm_s2": ("chatter", "mm/s^2")}
+
+
+@dataclass(frozen=True)
+class Measured:
+    """An [expect] derived from a run, and the comment saying how (written above [expect])."""
+
+    expect: ExpectParams
+    comment: str
+
+
+def _round_up(x: float, digits: int = 3) -> float:
+    if x <= 0.0:
+        return x
+    scale = 10.0 ** (math.floor(math.log10(x)) - digits + 1)
+    return math.ceil(x / scale - 1e-9) * scale
+
+
+def limit(name: str, measured: float) -> float:
+    """The limit written for a measured value (see the module docstring)."""
+    return float(f"{_round_up(max(measured * (1.0 + MARGIN), measured + FLOORS[name])):.6g}")
+
+
+def _worst(pair: tuple[float | None, float | None]) -> float | None:
+    return None if None in pair else max(pair)  # type: ignore[type-var]
+
+
+def run_steps(preset: Preset) -> int:
+    """Integration steps of a whole run of ``preset``."""
+    return math.ceil(preset.scenario.duration_s / preset.sim.dt_s)
+
+
+def expect_from_metrics(m: Metrics, preset: Preset) -> Measured:
+    """The [expect] of a run's metrics, and the comment explaining each limit."""
+    how = (f"[expect] measured on save by a fresh headless run of exactly this preset "
+           f"({preset.scenario.duration_s:g} s, noise.seed {preset.noise.seed}): the run "
+           "`handeye-dashboard validate` makes.")
+    if m.diverged:
+        return Measured(ExpectParams(diverges=True),
+                        f"{how}\nIt diverged at t = {m.diverged_at_s:.3f} s ({m.diverge_reason}); "
+                        "validate checks that it still does.")
+    values = {"max_catch_up_s": m.catch_up_s, "max_steady_rms_px": _worst(m.steady_rms_px),
+              "max_steady_max_px": _worst(m.steady_max_px),
+              "max_chatter_mm_s2": _worst(m.chatter_mm_s2)}
+    limits, lines = {}, []
+    for name, value in values.items():
+        label, unit = _LABELS[name]
+        if value is None:
+            lines.append(f"  {label}: not defined by this run, not checked")
+            continue
+        limits[name] = limit(name, value)
+        lines.append(f"  {label}: measured {value:.4g} {unit}, limit {limits[name]:g} {unit}")
+    rule = (f"Each limit is the measured value (worse axis) + {MARGIN:.0%}, at least + a floor "
+            "(README, \"Saving presets\"), rounded up.")
+    return Measured(ExpectParams(**limits), "\n".join([how, rule, *lines]))
+
+
+def measure(preset: Preset) -> Measured:
+    """Run ``preset`` headless and derive its [expect] (ValueError if the run is too long)."""
+    steps = run_steps(preset)
+    if steps > MAX_MEASURE_STEPS:
+        raise ValueError(f"the run has {steps:,} steps, more than the {MAX_MEASURE_STEPS:,} "
+                         "measured on save")
+    return expect_from_metrics(Simulation(preset).run().metrics, preset)
+
+
+def with_expect(preset: Preset, expect: ExpectParams) -> Preset:
+    """``preset`` with its [expect] table replaced."""
+    return preset.model_copy(update={"expect": expect})
