@@ -15,6 +15,7 @@ from __future__ import annotations
 import copy
 import difflib
 import functools
+import json
 import os
 import re
 import secrets
@@ -123,8 +124,13 @@ def _format_value(value: Any) -> str:
     return clip(repr(value) if isinstance(value, str) else str(value))
 
 
+_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
+
+
 def _dotted(loc: Iterable[Any]) -> str:
-    return ".".join(clip(str(part)) for part in loc)
+    """A location as a TOML dotted key: bare parts as they are, any other part quoted."""
+    return ".".join(clip(str(part) if _BARE_KEY.match(str(part)) else json.dumps(str(part)))
+                    for part in loc)
 
 
 def format_validation_error(exc: ValidationError, source: str) -> list[str]:
