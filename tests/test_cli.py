@@ -181,3 +181,42 @@ def test_tune_writes_a_valid_preset_that_records_its_origin(tmp_path, capsys):
     assert tuned.controller.x.k0 == tuned.controller.y.k0  # controller.* ties the axes
     base = presets.load_builtin("paper-simulation")
     assert tuned.controller.x.model_copy(update={"k0": base.controller.x.k0}) == base.controller.x
+
+
+def test_validate_refuses_a_fifo_and_a_directory_in_the_folder_without_blocking(
+        tmp_path, capsys, monkeypatch):
+    import threading
+
+    os.mkfifo(tmp_path / "x.toml")
+    (tmp_path / "d.toml").mkdir()
+    _write(tmp_path, "ok.toml", presets.builtin_text("paper-experiment"))
+    monkeypatch.setattr(presets, "builtin_names", lambda: [])  # only the folder, to stay quick
+    codes: list[int] = []
+    t = threading.Thread(target=lambda: codes.append(main(["validate", "--presets-dir",
+                                                           str(tmp_path)])), daemon=True)
+    t.start()
+    t.join(timeout=30)
+    assert codes == [2], "validate blocked on the FIFO"
+    captured = capsys.readouterr()
+    assert f"{tmp_path / 'x.toml'}: cannot read: a FIFO, not a preset file" in captured.err
+    assert f"{tmp_path / 'd.toml'}: cannot read: a directory, not a preset file" in captured.err
+    assert "1 passed, 2 failed" in captured.out
+
+
+@pytest.mark.parametrize("item,expected", [
+    ("controller.x.k0=true", "controller.x.k0: must be a number, not true or false (got true)"),
+    ("controller.x.kO=60", "controller.x.kO: unknown key (did you mean k0?)"),
+    ("nosie.seed=3", "nosie: unknown section (did you mean noise?)"),
+])
+def test_set_reports_booleans_and_unknown_keys_with_a_suggestion(item, expected, capsys):
+    assert main(["run", "paper-simulation", "--set", item]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"builtin:paper-simulation: {expected}"]
+
+
+def test_schema_out_keeps_the_files_mode(tmp_path):
+    out = tmp_path / "schema.json"
+    out.write_text("{}")
+    out.chmod(0o640)
+    assert main(["schema", "--out", str(out)]) == 0
+    assert out.stat().st_mode & 0o777 == 0o640 and "properties" in out.read_text()

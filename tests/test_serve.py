@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import signal
 import subprocess
@@ -75,6 +76,33 @@ def test_serve_answers_http_warns_off_loopback_and_stops_on_ctrl_c(tmp_path: Pat
         assert proc.returncode == 0
         assert "WARNING" in err and "0.0.0.0" in err
         assert (tmp_path / "p").is_dir()  # the presets folder is created on demand
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_bad_entries_in_the_presets_folder_never_stop_serve(tmp_path: Path) -> None:
+    """A directory named like the default preset, a FIFO and a stale temporary: serve starts with
+    the built-in, lists what it can, and removes the temporary an interrupted save left."""
+    folder = tmp_path / "p"
+    (folder / "paper-simulation.toml").mkdir(parents=True)
+    os.mkfifo(folder / "x.toml")
+    stale = folder / ".mine.toml.kcy9ecja.tmp"
+    stale.write_text("partial")
+    os.utime(stale, (0, 1_000_000))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "app.cli", "serve", "--port", "0", "--presets-dir", str(folder)],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        line = next((ln for ln in proc.stdout if "handeye dashboard: http" in ln), "")
+        assert "preset builtin:paper-simulation" in line, line
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=20)
+        assert proc.returncode == 0, err
+        assert not stale.exists() and "interrupted save" in err
+        assert "Traceback" not in err
     finally:
         if proc.poll() is None:
             proc.kill()
