@@ -7,6 +7,11 @@ chromium). One server, one browser and one page are shared by the module to keep
 from __future__ import annotations
 
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -34,7 +39,12 @@ def app(tmp_path_factory: pytest.TempPathFactory):
 
     from app.gui.dashboard import Dashboard
 
-    folder = tmp_path_factory.mktemp("presets")
+    from app.runtime.paths import default_presets_dir
+
+    # The default user folder, as `handeye-dashboard` in a checkout uses it ($XDG_DATA_HOME points
+    # at a temporary folder for the tests, see conftest.py).
+    folder = default_presets_dir()
+    folder.mkdir(parents=True, exist_ok=True)
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     # 10 Hz pushes: software-rendered Chromium on 2 CI cores stays responsive to typing.
     dash = Dashboard(server, store.load_builtin("paper-simulation"), "paper-simulation", folder,
@@ -114,6 +124,9 @@ def test_a_broken_upload_shows_a_notification_and_changes_nothing(app, page, tmp
     note = page.locator(".mantine-Notification-root", has_text="controller.x.j_hat")
     expect(note).to_be_visible(timeout=15_000)
     expect(note).to_contain_text("bad.toml")
+    # Only the refusal: viser's own "File uploaded successfully." toast is removed.
+    page.wait_for_timeout(1000)
+    expect(page.get_by_text("File uploaded successfully.")).to_have_count(0)
     assert dash.editor.preset == before
     assert dash.runner.sim.preset == before
     page.get_by_role("tab", name="Gains").click()
@@ -129,3 +142,48 @@ def test_choosing_a_comparison_preset_shows_its_metrics_column(app, page) -> Non
     assert dash.runner.view().ghost.name == "ibvs-circle"
     expect(page.get_by_text("ibvs-circle (ibvs)", exact=False).first).to_be_visible()
     page.get_by_role("tab", name="Gains").click()
+
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _shipped() -> dict[str, tuple[bytes, int]]:
+    return {p.name: (p.read_bytes(), p.stat().st_mode) for p in (REPO / "presets").iterdir()
+            if p.is_file()}
+
+
+def test_a_preset_saved_in_a_checkout_validates_and_leaves_the_builtins_alone(app, page) -> None:
+    dash, _, folder = app
+    before = _shipped()
+    page.get_by_role("tab", name="Presets").click()
+    page.get_by_label("Preset", exact=True).click(force=True)
+    page.get_by_role("option", name="paper-simulation-tuned (built-in)", exact=True).click()
+    page.get_by_role("button", name="Load preset", exact=True).click()
+    wait_for(lambda: dash.editor.loaded_name == "paper-simulation-tuned", what="the load")
+    # The suggested name is one Save accepts: no typing needed.
+    wait_for(lambda: dash.presets.name.value == "my-paper-simulation-tuned", what="the name")
+    expect(row_input(page, dash.presets.name)).to_have_value("my-paper-simulation-tuned")
+    page.get_by_role("tab", name="Gains").click()
+    box = by_id(page, dash.gains.controls["controller.x.k0"].handles[0])
+    box.fill("150", force=True)
+    box.press("Enter")
+    wait_for(lambda: dash.runner.sim.preset.controller.x.k0 == 150.0, what="k0 in the sim")
+    page.get_by_role("tab", name="Presets").click()
+    page.get_by_role("button", name="Save preset", exact=True).click()
+    path = folder / "my-paper-simulation-tuned.toml"
+    wait_for(path.exists, what="the saved file")
+    expect(page.locator(".mantine-Notification-root", has_text="Preset saved")).to_be_visible()
+    assert path.stat().st_mode & 0o777 == 0o666 & ~_umask()
+    result = subprocess.run([sys.executable, "-m", "app.cli", "validate", str(path)], cwd=REPO,
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "1 passed, 0 failed" in result.stdout
+    assert _shipped() == before  # presets/ holds only what ships, unchanged
+    assert folder not in (REPO / "presets").parents and folder != REPO / "presets"
+    page.get_by_role("tab", name="Gains").click()
+
+
+def _umask() -> int:
+    old = os.umask(0)
+    os.umask(old)
+    return old

@@ -82,14 +82,17 @@ class PresetEditor:
         """The preset was saved as ``name``; it becomes the reference for "differs".
 
         ``saved`` is what was written (the on-screen ``shown`` plus the [expect] it was saved
-        with). If the screen still shows ``shown``, the on-screen preset takes that [expect] too; the
-        run is not touched ([expect] does not change the simulation). If the screen changed during
-        the save, the saved preset is the reference and the later edits show as differences.
+        with). If the screen still shows ``shown``, the on-screen preset and the run take that
+        [expect] too (it changes nothing in the simulation, so the run simply continues). If the
+        screen changed during the save, the saved preset is the reference and the later edits show
+        as differences.
         """
         with self._lock:
             if saved is None:
                 saved = self.preset
             if shown is None or self.preset == shown:
+                if saved != self.preset:
+                    self.runner.publish(saved)
                 self.preset = saved
             self.loaded, self.loaded_name = saved, name
             self._notify(self.preset)
