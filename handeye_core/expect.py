@@ -67,8 +67,8 @@ def run_steps(preset: Preset) -> int:
 
 def expect_from_metrics(m: Metrics, preset: Preset) -> Measured:
     """The [expect] of a run's metrics, and the comment explaining each limit."""
-    how = (f"[expect] measured on save by a fresh headless run of exactly this preset "
-           f"({preset.scenario.duration_s:g} s, noise.seed {preset.noise.seed}): the run "
+    how = (f"[expect] measured on save by a fresh headless run of exactly this preset\n"
+           f"({preset.scenario.duration_s:g} s, noise.seed {preset.noise.seed}), the run "
            "`handeye-dashboard validate` makes.")
     if m.diverged:
         return Measured(ExpectParams(diverges=True),
@@ -85,8 +85,8 @@ def expect_from_metrics(m: Metrics, preset: Preset) -> Measured:
             continue
         limits[name] = limit(name, value)
         lines.append(f"  {label}: measured {value:.4g} {unit}, limit {limits[name]:g} {unit}")
-    rule = (f"Each limit is the measured value (worse axis) + {MARGIN:.0%}, at least + a floor "
-            "(README, \"Saving presets\"), rounded up.")
+    rule = (f"Each limit is the measured value (worse axis) + {MARGIN:.0%}, at least + a floor,\n"
+            "rounded up to 3 digits (README, \"Saving presets\").")
     return Measured(ExpectParams(**limits), "\n".join([how, rule, *lines]))
 
 

@@ -299,8 +299,10 @@ class PresetsPanel:
         self.refresh(select=path.stem)
         with self.editor.syncing():
             self.name.value = path.stem
-        first = comment.splitlines()[0] if comment else ""
-        _notify(client, "Preset saved", f"{path}\n{first}")
+        limits = [line.strip() for line in comment.splitlines() if line.startswith("  ")]
+        what = ("[expect] from a fresh headless run: " + "; ".join(limits) if limits
+                else comment.splitlines()[0] if comment else "")
+        _notify(client, "Preset saved", f"{path}\n{what}")
         return True
 
     def download(self, client: Any) -> None:
