@@ -65,11 +65,12 @@ class Section(BaseModel):
         # pydantic's lax mode reads true as 1 for int and float fields; a TOML `k0 = true` or
         # `--set controller.x.k0=true` is a mistake, never a number. Strict mode would also refuse
         # 2.0 for an int field, which GUI number boxes send, so only booleans are made strict.
-        annotation = cls.model_fields[info.field_name].annotation if info.field_name else None
-        if not _admits(annotation, (int, float)) or _admits(annotation, (bool,)):
+        # The cheap test first: this runs for every field of every validation.
+        if value is not True and value is not False and not (
+                type(value) in (list, tuple) and any(type(v) is bool for v in value)):
             return value
-        items = value if isinstance(value, (list, tuple)) else (value,)
-        if any(isinstance(item, bool) for item in items):
+        annotation = cls.model_fields[info.field_name].annotation if info.field_name else None
+        if _admits(annotation, (int, float)) and not _admits(annotation, (bool,)):
             raise ValueError("must be a number, not true or false")
         return value
 
