@@ -29,8 +29,9 @@ MARGIN = 0.25
 #: Smallest absolute margin per limit (units of the limit), so a near-zero value gets a usable limit.
 FLOORS = {"max_catch_up_s": 0.1, "max_steady_rms_px": 0.05, "max_steady_max_px": 0.1,
           "max_chatter_mm_s2": 1.0}
-#: Longest run measured on save (steps of sim.dt_s): about a minute of CPU in the worst case.
-MAX_MEASURE_STEPS = 3_000_000
+#: Longest run measured on save (steps of sim.dt_s): about 25 s of CPU, and its trace (kept by
+#: Simulation.run to compute the metrics) about 150 MB.
+MAX_MEASURE_STEPS = 1_000_000
 
 _LABELS = {"max_catch_up_s": ("catch-up", "s"), "max_steady_rms_px": ("steady RMS", "px"),
            "max_steady_max_px": ("steady max", "px"), "max_chatter_mm_s2": ("chatter", "mm/s^2")}

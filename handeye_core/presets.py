@@ -678,6 +678,6 @@ def parse_set_args(items: Iterable[str]) -> dict[str, Any]:
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key.strip():
-            raise PresetError([f"--set {item}: must be KEY=VALUE"])
+            raise PresetError([f"--set {clip(item)}: must be KEY=VALUE"])
         out[key.strip()] = parse_value(value.strip())
     return out
