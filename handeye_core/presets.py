@@ -12,6 +12,7 @@ Bounded by default: a preset file or upload larger than :data:`MAX_BYTES` or nes
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import difflib
 import functools
@@ -26,7 +27,7 @@ import typing
 from collections.abc import Iterable, Iterator, Mapping
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import tomli_w
 from pydantic import BaseModel, ValidationError
@@ -528,12 +529,14 @@ def _temporary_name(path: Path) -> Path:
 _STALE = re.compile(r"^\..+\.[A-Za-z0-9_]{8}\.tmp$")
 
 
-def atomic_write_text(path: str | Path, text: str) -> None:
-    """Write text so that ``path`` is either the old file or the whole new one, never half.
+@contextlib.contextmanager
+def atomic_writer(path: str | Path, binary: bool = False) -> Iterator[IO[Any]]:
+    """Open a temporary file beside ``path`` for writing; on success it replaces ``path``.
 
-    The one atomic-write helper (presets, schema, sweep CSVs). An existing file keeps its mode; a
-    new one gets 0666 less the umask (0644 under the usual umask 022), like any file a program
-    creates. An OSError names ``path``, never the temporary file.
+    The one atomic-write helper (presets, schema, sweep CSVs; streamed writers too): ``path`` is
+    either the old file or the whole new one, never half. An existing file keeps its mode; a new one
+    gets 0666 less the umask (0644 under the usual umask 022), like any file a program creates. An
+    OSError names ``path``, never the temporary file; on any error the temporary is removed.
     """
     path = Path(path)
     try:
@@ -548,10 +551,11 @@ def atomic_write_text(path: str | Path, text: str) -> None:
     except OSError as exc:
         raise OSError(exc.errno, exc.strerror, str(path)) from None
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+        with os.fdopen(fd, "wb" if binary else "w", **({} if binary else {"encoding": "utf-8"})) \
+                as handle:
             if mode is not None:
                 os.fchmod(handle.fileno(), mode)
-            handle.write(text)
+            yield handle
             handle.flush()
             os.fsync(handle.fileno())
         os.replace(tmp, path)
@@ -570,6 +574,12 @@ def atomic_write_text(path: str | Path, text: str) -> None:
         pass
     finally:
         os.close(dir_fd)
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    """Write text atomically (see atomic_writer for the file's mode and the errors)."""
+    with atomic_writer(path) as handle:
+        handle.write(text)
 
 
 def remove_stale_temporaries(folder: str | Path, min_age_s: float = 60.0) -> list[Path]:

@@ -340,3 +340,20 @@ def test_the_expect_comment_is_written_above_expect_and_round_trips(tmp_path):
     text = presets.dumps(p, "measured on save\nsecond line")
     assert "# measured on save\n# second line\n[expect]\n" in text
     assert presets.loads(text) == p
+
+
+def test_atomic_writer_streams_and_an_error_keeps_the_old_file(tmp_path):
+    path = tmp_path / "rows.csv"
+    with presets.atomic_writer(path) as handle:
+        for i in range(3):
+            handle.write(f"{i}\n")
+    assert path.read_text() == "0\n1\n2\n"
+    path.chmod(0o640)
+    with pytest.raises(RuntimeError):
+        with presets.atomic_writer(path, binary=True) as handle:
+            handle.write(b"half")
+            raise RuntimeError("interrupted")
+    assert path.read_text() == "0\n1\n2\n" and [p.name for p in tmp_path.iterdir()] == ["rows.csv"]
+    with presets.atomic_writer(path, binary=True) as handle:
+        handle.write(b"new")
+    assert path.read_bytes() == b"new" and path.stat().st_mode & 0o777 == 0o640
