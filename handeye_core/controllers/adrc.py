@@ -1,0 +1,97 @@
+"""The per-axis ADRC of the paper: fal (eq. 13) and the controller of eq. 12, on both image axes.
+
+Discretisation (explicit Euler, step h = frame period / substeps, measurement and target held).
+One substep, in this order:
+
+1. derivatives from the current state and the previous output u:
+   dz1 = -r fal(z1 - p*, α0, δ0);  ε0 = z2 - y;
+   dz2 = z3 - b1 fal(ε0, α1, δ1) + Ĵ u;  dz3 = -b2 fal(ε0, α2, δ2)
+2. z += h dz (all three at once);
+3. NLSEF from the updated state: ε1 = z1 - z2;  u0 = k0 fal(ε1, α, δ);  u = u0 - z3 / Ĵ.
+
+The u of the last substep is the command held until the next frame. It starts at rest on the
+first measurement: z1 = z2 = y, z3 = 0, u = 0.
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+from ..params import AxisGains, Preset
+
+KIND, LAW_ID = "adrc", 0
+STATE = ("z1_x", "z2_x", "z3_x", "u_x", "z1_y", "z2_y", "z3_y", "u_y")
+TRACE = ("z1_x", "z2_x", "z3_x", "z1_y", "z2_y", "z3_y")
+_AXIS = 17  # packed floats per axis
+
+
+def pack_axis(g: AxisGains) -> list[float]:
+    """One axis's gains with the linear-zone slopes δ^(α-1) precomputed (they only change with
+    the gains)."""
+    return [g.r, g.alpha0, g.delta0, g.delta0 ** (g.alpha0 - 1.0),
+            g.b1, g.alpha1, g.delta1, g.delta1 ** (g.alpha1 - 1.0),
+            g.b2, g.alpha2, g.delta2, g.delta2 ** (g.alpha2 - 1.0),
+            g.k0, g.alpha, g.delta, g.delta ** (g.alpha - 1.0), g.j_hat]
+
+
+def pack(p: Preset) -> list[float]:
+    return pack_axis(p.controller.x) + pack_axis(p.controller.y)
+
+
+@njit(cache=True)
+def fal(e: float, alpha: float, delta: float) -> float:
+    """Han's fal (eq. 13): |e|^α sign(e) outside ±δ, the line e / δ^(1-α) inside (δ > 0)."""
+    if e > delta:
+        return e**alpha
+    if e < -delta:
+        return -((-e) ** alpha)
+    return e / delta ** (1.0 - alpha)
+
+
+@njit(cache=True)
+def axis_update(c, i, p, j, ref, y, h, substeps):
+    """Advance the axis whose state is c[i:i+4] (gains p[j:j+17]) by ``substeps``; return u."""
+    r, a0, d0, s0 = p[j], p[j + 1], p[j + 2], p[j + 3]
+    b1, a1, d1, s1 = p[j + 4], p[j + 5], p[j + 6], p[j + 7]
+    b2, a2, d2, s2 = p[j + 8], p[j + 9], p[j + 10], p[j + 11]
+    k0, a, d, s, jh = p[j + 12], p[j + 13], p[j + 14], p[j + 15], p[j + 16]
+    z1, z2, z3, u = c[i], c[i + 1], c[i + 2], c[i + 3]
+    for _ in range(substeps):
+        # fal inlined, in the order of eq. 12 (the golden traces pin the rounding).
+        e = z1 - ref
+        f0 = e**a0 if e > d0 else (-((-e) ** a0) if e < -d0 else e * s0)
+        e = z2 - y
+        f1 = e**a1 if e > d1 else (-((-e) ** a1) if e < -d1 else e * s1)
+        f2 = e**a2 if e > d2 else (-((-e) ** a2) if e < -d2 else e * s2)
+        z1, z2, z3 = z1 - h * r * f0, z2 + h * (z3 - b1 * f1 + jh * u), z3 - h * b2 * f2
+        e = z1 - z2
+        f = e**a if e > d else (-((-e) ** a) if e < -d else e * s)
+        u = k0 * f - z3 / jh
+    c[i], c[i + 1], c[i + 2], c[i + 3] = z1, z2, z3, u
+    return u
+
+
+@njit(cache=True)
+def reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
+    c[0] = c[1] = mx
+    c[2] = c[3] = 0.0
+    c[4] = c[5] = my
+    c[6] = c[7] = 0.0
+
+
+@njit(cache=True)
+def update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
+    ux = axis_update(c, 0, p, 0, rx, mx, h, n)
+    uy = axis_update(c, 4, p, _AXIS, ry, my, h, n)
+    z[0], z[1], z[2], z[3], z[4], z[5] = c[0], c[1], c[2], c[4], c[5], c[6]
+    return ux, uy
+
+
+def _law():
+    from . import Controller
+
+    return Controller(KIND, LAW_ID, "controller", AxisGains, pack, STATE, TRACE, reset, update,
+                      requires_gains=True)
+
+
+LAW = _law()

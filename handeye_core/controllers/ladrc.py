@@ -1,0 +1,70 @@
+"""Linear ADRC (Gao's bandwidth parameterisation), one per image axis.
+
+Per axis the plant is dp/dt = b0 u + f with f the total disturbance. ESO with observer bandwidth
+ω_o (gains l1 = 2 ω_o, l2 = ω_o²), Euler substeps of h = frame period / substeps like the ADRC:
+  1. e = z1 - y;  dz1 = z2 + b0 u - l1 e;  dz2 = -l2 e   (from the state and the previous u)
+  2. z1 += h dz1;  z2 += h dz2
+  3. u = (ω_c (p* - z1) [+ v*] - z2) / b0     (v*: the feed-forward of ibvs.py)
+It starts at rest on the first measurement: z1 = y, z2 = 0, u = 0.
+
+Trace columns: z1 = the reference p* (LADRC has no tracking differentiator), z2 = the ESO estimate
+of the position (px), z3 = the ESO estimate of the total disturbance (px/s), per axis.
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+from ..params import LadrcParams, Preset
+from .ibvs import feedforward
+
+KIND, LAW_ID = "ladrc", 3
+STATE = ("z1_x", "z2_x", "u_x", "ref_x", "z1_y", "z2_y", "u_y", "ref_y",
+         "ff_rx", "ff_ry", "ff_vx", "ff_vy")
+TRACE = ("p*_x", "z1_x", "z2_x", "p*_y", "z1_y", "z2_y")
+
+
+def pack(p: Preset) -> list[float]:
+    c = p.controller.ladrc
+    out = [float(c.feedforward)]
+    for g in (c.x, c.y):
+        out += [2.0 * g.omega_o, g.omega_o**2, g.omega_c, g.b0]
+    return out
+
+
+@njit(cache=True)
+def axis_update(c, i, p, j, ref, y, h, substeps, ff):
+    l1, l2, wc, b0 = p[j], p[j + 1], p[j + 2], p[j + 3]
+    z1, z2, u = c[i], c[i + 1], c[i + 2]
+    for _ in range(substeps):
+        e = z1 - y
+        z1, z2 = z1 + h * (z2 + b0 * u - l1 * e), z2 - h * l2 * e
+        u = (wc * (ref - z1) + ff - z2) / b0
+    c[i], c[i + 1], c[i + 2], c[i + 3] = z1, z2, u, ref
+    return u
+
+
+@njit(cache=True)
+def reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
+    c[8], c[9], c[10], c[11] = rx, ry, 0.0, 0.0
+    c[0], c[1], c[2] = mx, 0.0, 0.0
+    c[4], c[5], c[6] = my, 0.0, 0.0
+
+
+@njit(cache=True)
+def update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
+    vx, vy = feedforward(c, 8, p[0] != 0.0, rx, ry, fdt)
+    ux = axis_update(c, 0, p, 1, rx, mx, h, n, vx)
+    uy = axis_update(c, 4, p, 5, ry, my, h, n, vy)
+    z[0], z[1], z[2], z[3], z[4], z[5] = c[3], c[0], c[1], c[7], c[4], c[5]
+    return ux, uy
+
+
+def _law():
+    from . import Controller
+
+    return Controller(KIND, LAW_ID, "controller.ladrc", LadrcParams, pack, STATE, TRACE, reset,
+                      update)
+
+
+LAW = _law()

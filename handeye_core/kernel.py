@@ -1,0 +1,384 @@
+"""The closed-loop step, written once and compiled: N members advanced by K camera frames.
+
+Every rule of the loop lives here (or in the law it calls, controllers/): the camera projection,
+the noise and delay line, the target, the controller, the divergence and reach rules, the hand
+(lag, speed limit, point or arm kinematics by resolved rate) and the online metrics. A single
+run (sim.py) is a batch of one; a batch (batch.py) and the dashboard's runner drive the same
+function, :func:`advance`.
+
+One frame of one member at time t_k, in this order:
+1. the camera sees the hand: p_k = g(W(t_k)); a hand not in front of the camera stops the run
+   as diverged (no row). The measurement pm_k = p_k + noise_k goes into the delay line and the
+   controller is given pm_{k - delay} (pm of the oldest frame held until the line is full);
+2. the target p*_k = p*(t_k); at the first frame (or after a change of law) the law starts at
+   rest on the measurement;
+3. the law updates (controllers/<kind>.py) and gives the command u_k (mm/s on the two driven
+   robot axes);
+4. the row is recorded and folded into the online metrics; a non-finite or out-of-bound value
+   stops the run as diverged, and a step task whose last target is reached (|pm - p*| < reach_px)
+   stops as reached;
+5. the hand integrates the held command over the frame: ``steps_per_frame`` steps of sim.dt_s
+   through the velocity lag (exact zero-order hold) and the speed limit, as a point or through
+   the UR5's damped-least-squares resolved rate (joint speed and position limits).
+
+Members are independent (``prange`` over them), so a batch is bit for bit the same as its
+members run one at a time. Noise is the block-wise standard-normal sequence of noise.py, handed
+in one block at a time by the driver: a call never crosses a noise block boundary.
+
+Arrays (all float64 unless noted; one row per member): PF member constants (the PF_* layout
+below), PI int64 member constants, CP the law's packed parameters, WP waypoints (t, x, y),
+S state, C the law's state, L the delay line, M the online metrics sums. The Python side of
+this layout (packing a preset, reading metrics back) is in members.py.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+from pathlib import Path
+
+
+def _cache_dir() -> None:
+    """Compiled code is cached beside the package when it can be, else in the user's cache."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return
+    here = Path(__file__).resolve().parent
+    cache = here / "__pycache__"
+    if os.access(here, os.W_OK) and (not cache.exists() or os.access(cache, os.W_OK)):
+        return
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    os.environ["NUMBA_CACHE_DIR"] = os.path.join(base, "handeye", "numba")
+
+
+_cache_dir()  # before numba is imported: numba reads NUMBA_CACHE_DIR once, at import
+
+import numpy as np  # noqa: E402
+from numba import njit, prange  # noqa: E402
+from numba.core import event as _numba_event  # noqa: E402
+
+from .controllers import adrc, broyden, ibvs, ladrc  # noqa: E402
+
+# -- layout of the member arrays (members.py fills them) -------------------------------------------
+PF_CAM = 0  # 14: R row-major (9), t (3) mm, fx, fy px
+PF_SIGMA, PF_CLIP = 14, 15  # noise px; clip px (inf = none)
+PF_FDT, PF_H, PF_DT = 16, 17, 18  # frame period, controller substep, hand step; s
+PF_LAG, PF_LIMIT = 19, 20  # lag factor per hand step (1 = none); speed limit mm/s (0 = none)
+PF_BOUND_PX, PF_BOUND_U = 21, 22  # divergence bounds px, mm/s
+PF_REACH, PF_DURATION = 23, 24  # reach px (0 = never); run length s
+PF_CATCH, PF_SETTLE = 25, 26  # metrics: catch px, settle s
+PF_SCEN = 27  # 10 scenario floats (see members.scenario_floats)
+PF_BASE, PF_JS, PF_DAMP2, PF_QDOT = 37, 40, 49, 50  # arm: base mm, 1000 R_base, damping² mm², rad/s
+N_PF = 51
+PI_LAW, PI_KIN, PI_SUB, PI_SPF, PI_DELAY, PI_IX, PI_IY, PI_SCEN, PI_NWP = range(9)
+N_PI = 9
+SCEN_CIRCLE, SCEN_STEPS, SCEN_FIGURE8, SCEN_SQUARE = range(4)
+KIN_POINT, KIN_ARM = 0, 1
+# state
+S_T, S_T0, S_K, S_FRAME, S_STATUS, S_EVENT_T, S_REASON, S_FRESH = range(8)
+S_W, S_V, S_Q, S_LLEN, S_LHEAD, S_ROW = 8, 11, 14, 20, 21, 22
+N_S = 40
+LINE = 101  # delay line capacity: camera.delay_frames <= 100, plus the newest frame
+# status and divergence reasons
+RUNNING, FINISHED, REACHED, DIVERGED = 0, 1, 2, 3
+WHY_BEHIND, WHY_BOUND = 1, 2
+# online metrics
+M_N, M_T_FIRST, M_T_LAST, M_CATCH, M_NSTEADY = range(5)
+M_SQ_E, M_MAX_E, M_SQ_U, M_MAX_U, M_TV_U, M_LAST_U, M_LAST_E = 5, 7, 9, 11, 13, 15, 17
+N_M = 19
+N_COLUMNS = 18  # handeye_core.trace.COLUMNS
+
+# UR5 standard DH (arm.py holds the published values; copied as constants for the kernel)
+_DH_A = (0.0, -0.425, -0.39225, 0.0, 0.0, 0.0)
+_DH_D = (0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823)
+_DH_CA = (0.0, 1.0, 1.0, 0.0, 0.0, 1.0)  # cos α_i, with cos(π/2) snapped to exact 0
+_DH_SA = (1.0, 0.0, 0.0, 1.0, -1.0, 0.0)
+_Q_LIM = 2.0 * math.pi
+
+
+# -- compilation notice -----------------------------------------------------------------------------
+class _CompileNotice(_numba_event.Listener):
+    """Says once, on the terminal, that the kernel is being compiled (a cache miss)."""
+
+    said = False
+
+    def on_start(self, event) -> None:
+        if not _CompileNotice.said:
+            _CompileNotice.said = True
+            print("compiling the simulation kernel (first run only)", file=sys.stderr, flush=True)
+
+    def on_end(self, event) -> None:
+        pass
+
+
+_numba_event.register("numba:compile", _CompileNotice())
+
+
+# -- the pieces of one frame ------------------------------------------------------------------------
+@njit(cache=True)
+def target(pf, pi, wp, t):
+    """The target p*(t) px and whether it is in its final state (scenarios.py's trajectories)."""
+    kind = pi[PI_SCEN]
+    s = PF_SCEN
+    if kind == SCEN_CIRCLE:  # centre + radius (sin(w t + phase), cos(w t + phase))
+        a = pf[s + 1] * t + pf[s + 4]
+        return pf[s + 2] + pf[s] * math.sin(a), pf[s + 3] + pf[s] * math.cos(a), False
+    if kind == SCEN_FIGURE8:  # centre + (A sin(w t), B sin(2 w t))
+        a = pf[s + 2] * t
+        return pf[s + 3] + pf[s] * math.sin(a), pf[s + 4] + pf[s + 1] * math.sin(2.0 * a), False
+    if kind == SCEN_SQUARE:  # constant speed around the corners (-h,-h) (h,-h) (h,h) (-h,h)
+        side, speed, hs, cx, cy = pf[s], pf[s + 1], pf[s + 2], pf[s + 3], pf[s + 4]
+        u = ((speed * t) % (4.0 * side)) / side  # np.mod of Square.targets
+        k = min(int(math.floor(u)), 3)
+        frac = u - k
+        xs = (-hs, hs, hs, -hs, -hs)
+        ys = (-hs, -hs, hs, hs, -hs)
+        x0, y0 = xs[k] + cx, ys[k] + cy
+        x1, y1 = xs[k + 1] + cx, ys[k + 1] + cy
+        return x0 + frac * (x1 - x0), y0 + frac * (y1 - y0), False
+    # steps: the last waypoint with t_s <= t (+1e-12)
+    n = pi[PI_NWP]
+    i = 0
+    while i + 1 < n and wp[i + 1, 0] <= t + 1e-12:
+        i += 1
+    return wp[i, 1], wp[i, 2], i == n - 1
+
+
+@njit(cache=True)
+def _chain_hand(q, fr, hand):
+    """Cumulative DH frames base -> i (fr: (7, 3, 4), metres); hand = frame 6's origin."""
+    for r in range(3):
+        for c in range(4):
+            fr[0, r, c] = 1.0 if r == c else 0.0
+    for i in range(6):
+        ct, st = math.cos(q[i]), math.sin(q[i])
+        ca, sa = _DH_CA[i], _DH_SA[i]
+        # A_i = Rz(q) Tz(d) Tx(a) Rx(α), 3x4
+        a00, a01, a02, a03 = ct, -st * ca, st * sa, _DH_A[i] * ct
+        a10, a11, a12, a13 = st, ct * ca, -ct * sa, _DH_A[i] * st
+        a20, a21, a22, a23 = 0.0, sa, ca, _DH_D[i]
+        for r in range(3):
+            f0, f1, f2, f3 = fr[i, r, 0], fr[i, r, 1], fr[i, r, 2], fr[i, r, 3]
+            fr[i + 1, r, 0] = f0 * a00 + f1 * a10 + f2 * a20
+            fr[i + 1, r, 1] = f0 * a01 + f1 * a11 + f2 * a21
+            fr[i + 1, r, 2] = f0 * a02 + f1 * a12 + f2 * a22
+            fr[i + 1, r, 3] = f0 * a03 + f1 * a13 + f2 * a23 + f3
+    hand[0], hand[1], hand[2] = fr[6, 0, 3], fr[6, 1, 3], fr[6, 2, 3]
+
+
+@njit(cache=True)
+def arm_rate_step(pf, q, vx, vy, vz, dt, fr, jv, hand, W):
+    """One resolved-rate step of the UR5 (arm.Arm.rate_step) for hand velocity v mm/s, then W mm.
+
+    qdot = J^T (J J^T + damping_mm² I)^-1 v with J the (3, 6) world position Jacobian mm/rad,
+    scaled uniformly so no joint exceeds the joint speed limit, q + qdot dt clipped to ±2π.
+    """
+    js = PF_JS
+    _chain_hand(q, fr, hand)
+    for i in range(6):  # linear rows z_{i-1} x (p_e - o_{i-1}) in the base, then world mm
+        zx, zy, zz = fr[i, 0, 2], fr[i, 1, 2], fr[i, 2, 2]
+        rx, ry, rz = hand[0] - fr[i, 0, 3], hand[1] - fr[i, 1, 3], hand[2] - fr[i, 2, 3]
+        bx, by, bz = zy * rz - zz * ry, zz * rx - zx * rz, zx * ry - zy * rx
+        for r in range(3):
+            jv[r, i] = pf[js + 3 * r] * bx + pf[js + 3 * r + 1] * by + pf[js + 3 * r + 2] * bz
+    d2 = pf[PF_DAMP2]
+    m = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            acc = 0.0
+            for i in range(6):
+                acc += jv[r, i] * jv[c, i]
+            m[r, c] = acc + (d2 if r == c else 0.0)
+    a, b, c_, d, e, f, g, h, k = (m[0, 0], m[0, 1], m[0, 2], m[1, 0], m[1, 1], m[1, 2],
+                                  m[2, 0], m[2, 1], m[2, 2])
+    c00, c01, c02 = e * k - f * h, f * g - d * k, d * h - e * g
+    det = a * c00 + b * c01 + c_ * c02
+    x0 = (c00 * vx + (c_ * h - b * k) * vy + (b * f - c_ * e) * vz) / det
+    x1 = (c01 * vx + (a * k - c_ * g) * vy + (c_ * d - a * f) * vz) / det
+    x2 = (c02 * vx + (b * g - a * h) * vy + (a * e - b * d) * vz) / det
+    peak = 0.0
+    qdot = np.empty(6)
+    for i in range(6):
+        qdot[i] = jv[0, i] * x0 + jv[1, i] * x1 + jv[2, i] * x2
+        peak = max(peak, abs(qdot[i]))
+    lim = pf[PF_QDOT]
+    if peak > lim:
+        for i in range(6):
+            qdot[i] *= lim / peak
+    for i in range(6):
+        q[i] = min(max(q[i] + qdot[i] * dt, -_Q_LIM), _Q_LIM)
+    hand_world(pf, q, fr, hand, W)
+
+
+@njit(cache=True)
+def hand_world(pf, q, fr, hand, W):
+    """The flange origin in the world, mm, for joint angles q."""
+    _chain_hand(q, fr, hand)
+    js = PF_JS
+    for r in range(3):
+        W[r] = (pf[js + 3 * r] * hand[0] + pf[js + 3 * r + 1] * hand[1]
+                + pf[js + 3 * r + 2] * hand[2]) + pf[PF_BASE + r]
+
+
+@njit(cache=True)
+def _metrics_add(m, pf, t, ex, ey, ux, uy):
+    """Fold one row into the online metrics (metrics.py's definitions, O(1) memory)."""
+    if m[M_N] == 0.0:
+        m[M_T_FIRST] = t
+    else:
+        m[M_TV_U] += abs(ux - m[M_LAST_U])
+        m[M_TV_U + 1] += abs(uy - m[M_LAST_U + 1])
+    m[M_N] += 1.0
+    m[M_T_LAST] = t
+    m[M_LAST_E], m[M_LAST_E + 1] = ex, ey
+    c = pf[PF_CATCH]
+    if math.isnan(m[M_CATCH]) and abs(ex) < c and abs(ey) < c:
+        m[M_CATCH] = t
+    if t >= pf[PF_SETTLE]:
+        m[M_NSTEADY] += 1.0
+        m[M_SQ_E] += ex * ex
+        m[M_SQ_E + 1] += ey * ey
+        m[M_MAX_E] = max(m[M_MAX_E], abs(ex))
+        m[M_MAX_E + 1] = max(m[M_MAX_E + 1], abs(ey))
+    m[M_SQ_U] += ux * ux
+    m[M_SQ_U + 1] += uy * uy
+    m[M_MAX_U] = max(m[M_MAX_U], abs(ux))
+    m[M_MAX_U + 1] = max(m[M_MAX_U + 1], abs(uy))
+    m[M_LAST_U], m[M_LAST_U + 1] = ux, uy
+
+
+@njit(cache=True)
+def _law_reset(law, c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
+    if law == adrc.LAW_ID:
+        adrc.reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy)
+    elif law == ibvs.LAW_ID:
+        ibvs.reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy)
+    elif law == broyden.LAW_ID:
+        broyden.reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy)
+    else:
+        ladrc.reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy)
+
+
+@njit(cache=True)
+def _law_update(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
+    if law == adrc.LAW_ID:
+        return adrc.update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
+    if law == ibvs.LAW_ID:
+        return ibvs.update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
+    if law == broyden.LAW_ID:
+        return broyden.update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
+    return ladrc.update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
+
+
+@njit(cache=True)
+def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec):
+    """Advance one member by up to ``frames`` frames; return the rows it produced."""
+    cam = pf[PF_CAM:PF_CAM + 14]
+    fr = np.empty((7, 3, 4))
+    jv = np.empty((3, 6))
+    hand = np.empty(3)
+    W = s[S_W:S_W + 3]
+    q = s[S_Q:S_Q + 6]
+    zs = np.empty(6)
+    law, kin, nsub, spf, delay = pi[PI_LAW], pi[PI_KIN], pi[PI_SUB], pi[PI_SPF], pi[PI_DELAY]
+    ix, iy = pi[PI_IX], pi[PI_IY]
+    sigma, clip = pf[PF_SIGMA], pf[PF_CLIP]
+    fdt, h, dt, lag, limit = pf[PF_FDT], pf[PF_H], pf[PF_DT], pf[PF_LAG], pf[PF_LIMIT]
+    b, bu = pf[PF_BOUND_PX], pf[PF_BOUND_U]
+    rows = 0
+    for j in range(frames):
+        if s[S_STATUS] != RUNNING:
+            break
+        t = s[S_T]
+        wx, wy, wz = W[0], W[1], W[2]
+        # 1. the camera
+        zc = cam[6] * wx + cam[7] * wy + cam[8] * wz + cam[11]
+        if not zc > 1e-6:
+            s[S_STATUS], s[S_EVENT_T], s[S_REASON] = DIVERGED, t, WHY_BEHIND
+            break
+        px = cam[12] * (cam[0] * wx + cam[1] * wy + cam[2] * wz + cam[9]) / zc
+        py = cam[13] * (cam[3] * wx + cam[4] * wy + cam[5] * wz + cam[10]) / zc
+        nx = sigma * z[base + j, 0]
+        ny = sigma * z[base + j, 1]
+        if not (-clip <= nx <= clip and -clip <= ny <= clip):
+            nx, ny = min(max(nx, -clip), clip), min(max(ny, -clip), clip)
+        if delay:
+            n = int(s[S_LLEN])
+            hd = int(s[S_LHEAD])
+            slot = (hd + n) % LINE
+            line[slot, 0], line[slot, 1] = px + nx, py + ny
+            n += 1
+            if n > delay + 1:
+                hd = (hd + 1) % LINE
+                n -= 1
+            s[S_LLEN], s[S_LHEAD] = n, hd
+            mx, my = line[hd, 0], line[hd, 1]
+        else:
+            mx, my = px + nx, py + ny
+        # 2. the target; 3. the law
+        rx, ry, final = target(pf, pi, wp, t)
+        if s[S_FRESH] != 0.0:
+            _law_reset(law, c, cp, mx, my, rx, ry, wx, wy, wz, ix, iy)
+            s[S_FRESH] = 0.0
+        ux, uy = _law_update(law, c, cp, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, nsub, zs)
+        # 4. the row, the metrics, the stop rules
+        row = s[S_ROW:S_ROW + N_COLUMNS]
+        row[0], row[1], row[2], row[3], row[4], row[5], row[6] = t, px, py, mx, my, rx, ry
+        row[7], row[8], row[9], row[10], row[11] = ux, uy, wx, wy, wz
+        for i in range(6):
+            row[12 + i] = zs[i]
+        if has_rec:
+            for i in range(N_COLUMNS):
+                rec[j, i] = row[i]
+        rows += 1
+        s[S_FRAME] += 1.0
+        _metrics_add(m, pf, t, px - rx, py - ry, ux, uy)
+        if not (-b < px < b and -b < py < b and -b < px - rx < b and -b < py - ry < b
+                and -bu < ux < bu and -bu < uy < bu):
+            s[S_STATUS], s[S_EVENT_T], s[S_REASON] = DIVERGED, t, WHY_BOUND
+            break
+        if pf[PF_REACH] > 0.0 and math.hypot(mx - rx, my - ry) < pf[PF_REACH] and final:
+            s[S_STATUS], s[S_EVENT_T] = REACHED, t
+            break
+        # 5. the hand over the frame
+        v = s[S_V:S_V + 3]
+        c0 = ux if ix == 0 else (uy if iy == 0 else 0.0)  # the command on the robot's x, y, z
+        c1 = ux if ix == 1 else (uy if iy == 1 else 0.0)
+        c2 = ux if ix == 2 else (uy if iy == 2 else 0.0)
+        vx, vy, vz = v[0], v[1], v[2]
+        for _ in range(spf):
+            vx += lag * (c0 - vx)
+            vy += lag * (c1 - vy)
+            vz += lag * (c2 - vz)
+            if limit > 0.0:
+                speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+                if speed > limit:
+                    k = limit / speed
+                    vx, vy, vz = vx * k, vy * k, vz * k
+            if kin == KIN_POINT:
+                W[0] += vx * dt
+                W[1] += vy * dt
+                W[2] += vz * dt
+            else:
+                arm_rate_step(pf, q, vx, vy, vz, dt, fr, jv, hand, W)
+        v[0], v[1], v[2] = vx, vy, vz
+        s[S_K] += 1.0
+        s[S_T] = s[S_T0] + s[S_K] * fdt
+        if s[S_T] >= pf[PF_DURATION] - 1e-9:
+            s[S_STATUS] = FINISHED
+    return rows
+
+
+@njit(cache=True, parallel=True)
+def advance(pf, pi, cp, wp, s, c, line, m, noise, seed_idx, base, frames, rec, rec_idx, rows):
+    """Advance every running member by up to ``frames`` frames (members in parallel).
+
+    noise (U, BLOCK, 2): the current block of standard normals of each seed, seed_idx (N,) int64
+    the member's seed row; the frames used are base .. base + frames - 1 of the block. rec
+    (R, frames, 18): rows of the members with rec_idx >= 0; rows (N,) int64 out: rows produced.
+    """
+    n = pf.shape[0]
+    for i in prange(n):
+        r = rec_idx[i]
+        rows[i] = _member(pf[i], pi[i], cp[i], wp[i], s[i], c[i], line[i], m[i],
+                          noise[seed_idx[i]], base, frames, rec[max(r, 0)], r >= 0)

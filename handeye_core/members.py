@@ -1,0 +1,313 @@
+"""N closed-loop runs held as the kernel's arrays: packing presets, stepping, reading results.
+
+:class:`Members` owns the arrays of kernel.py for a list of presets and drives
+:func:`kernel.advance` one noise block at a time. It is the one engine behind a single run
+(sim.py: a batch of one), a batch (batch.py) and the dashboard (app/runtime/runner.py).
+
+Live changes (``set_params``) write a member's constants between two calls of the kernel, so a
+change always applies at a frame boundary: the frame after the last one stepped. Same presets,
+same changes at the same frames, same trajectory, bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from . import kernel as K
+from .arm import Arm
+from .camera import Camera
+from .controllers import N_PARAMS, N_STATE, controller_for
+from .live_metrics import LiveSummary
+from .metrics import Metrics
+from .noise import BLOCK
+from .params import Preset
+
+AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
+STATUS = ("running", "finished", "reached", "diverged")
+_SCENARIOS = {"circle": K.SCEN_CIRCLE, "steps": K.SCEN_STEPS, "figure8": K.SCEN_FIGURE8,
+              "square": K.SCEN_SQUARE}
+
+
+def _fin(x: float) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def scenario_floats(p: Preset) -> list[float]:
+    """The 10 scenario floats of kernel.target for the preset's scenario (steps: none)."""
+    sc = p.scenario
+    if sc.kind == "circle":
+        c = sc.circle
+        out = [c.radius_px, c.rate_rad_s, c.centre_px[0], c.centre_px[1], c.phase_rad]
+    elif sc.kind == "figure8":
+        f = sc.figure8
+        out = [f.amplitude_x_px, f.amplitude_y_px, f.rate_rad_s, f.centre_px[0], f.centre_px[1]]
+    elif sc.kind == "square":
+        q = sc.square
+        out = [q.side_px, q.speed_px_s, q.side_px / 2.0, q.centre_px[0], q.centre_px[1]]
+    else:
+        out = []
+    return out + [0.0] * (10 - len(out))
+
+
+class Members:
+    """The state and constants of N runs, stepped together by the compiled kernel."""
+
+    def __init__(self, presets: Sequence[Preset]):
+        n = len(presets)
+        if n == 0:
+            raise ValueError("no presets to run")
+        self.n = n
+        self.presets = list(presets)
+        nwp = max(len(p.scenario.steps.waypoints) for p in presets)
+        self.pf = np.zeros((n, K.N_PF))
+        self.pi = np.zeros((n, K.N_PI), dtype=np.int64)
+        self.cp = np.zeros((n, N_PARAMS))
+        self.wp = np.zeros((n, nwp, 3))
+        self.s = np.zeros((n, K.N_S))
+        self.c = np.zeros((n, N_STATE))
+        self.line = np.zeros((n, K.LINE, 2))
+        self.m = np.zeros((n, K.N_M))
+        self._scenario_kind = [""] * n
+        self._arms: list[Arm | None] = [None] * n
+        self.reset()
+
+    # -- set-up -------------------------------------------------------------------------------------
+    def reset(self, presets: Sequence[Preset] | None = None) -> None:
+        """Every member back to t = 0 (with new presets if given): new noise, hand at its start."""
+        if presets is not None:
+            if len(presets) != self.n:
+                raise ValueError(f"{len(presets)} presets for {self.n} members")
+            self.presets = list(presets)
+            nwp = max(len(p.scenario.steps.waypoints) for p in presets)
+            if nwp > self.wp.shape[1]:
+                self.wp = np.zeros((self.n, nwp, 3))
+        self.s[:] = 0.0
+        self.c[:] = 0.0
+        self.line[:] = 0.0
+        self.m[:] = 0.0
+        self.m[:, K.M_CATCH] = np.nan
+        self.s[:, K.S_FRESH] = 1.0
+        self.pi[:, K.PI_KIN] = K.KIN_POINT
+        self._scenario_kind = [""] * self.n
+        self._arms = [None] * self.n
+        seeds = sorted({p.noise.seed for p in self.presets})
+        self._rngs = [np.random.default_rng(seed) for seed in seeds]
+        self.seed_idx = np.array([seeds.index(p.noise.seed) for p in self.presets], dtype=np.int64)
+        self._noise = np.zeros((len(seeds), BLOCK, 2))
+        self.frame = 0  # frames stepped by every running member
+        for i, p in enumerate(self.presets):
+            cam = Camera.from_params(p.camera)
+            self.s[i, K.S_W:K.S_W + 3] = cam.back_project(p.robot.start_px, p.robot.start_depth_mm)
+            self.set_params(i, p)
+
+    def set_params(self, i: int, p: Preset) -> None:
+        """Member i uses preset p from its next frame on, continuing from its state.
+
+        Everything applies live except what only defines a start: the noise seed, the hand's
+        start and the scenario kind (a different kind, with its table, applies at reset()). A new
+        controller kind starts at rest on the next measurement; a change of the frame period
+        keeps t continuous; a change of the delay refills the line from the next frame; a switch
+        to arm kinematics places the arm on the current hand position by IK.
+        """
+        pf, pi, s = self.pf[i], self.pi[i], self.s[i]
+        old = self.presets[i]
+        self.presets[i] = p
+        cam = Camera.from_params(p.camera)
+        pf[K.PF_CAM:K.PF_CAM + 9] = cam.R.ravel()
+        pf[K.PF_CAM + 9:K.PF_CAM + 12] = cam.t
+        pf[K.PF_CAM + 12], pf[K.PF_CAM + 13] = cam.fx, cam.fy
+        pf[K.PF_SIGMA] = p.noise.sigma_px
+        pf[K.PF_CLIP] = p.noise.clip_px if p.noise.clip_px > 0.0 else math.inf
+        frame_dt = p.frame_dt_s
+        if s[K.S_FRAME] > 0 and frame_dt != pf[K.PF_FDT]:
+            s[K.S_T0], s[K.S_K] = s[K.S_T], 0.0  # t stays continuous: t = t0 + k frame_dt
+        pf[K.PF_FDT] = frame_dt
+        pf[K.PF_H] = frame_dt / p.controller.substeps
+        dt = p.sim.dt_s
+        pf[K.PF_DT] = dt
+        tau = p.robot.lag_tau_s
+        pf[K.PF_LAG] = 1.0 if tau == 0.0 else -math.expm1(-dt / tau)  # exact ZOH of the lag
+        pf[K.PF_LIMIT] = p.robot.speed_limit_mm_s
+        pf[K.PF_BOUND_PX], pf[K.PF_BOUND_U] = p.sim.diverge_px, p.sim.diverge_mm_s
+        pf[K.PF_DURATION] = p.scenario.duration_s
+        pf[K.PF_CATCH], pf[K.PF_SETTLE] = p.metrics.catch_px, p.metrics.settle_s
+        if self._scenario_kind[i] in ("", p.scenario.kind):
+            self._scenario_kind[i] = p.scenario.kind
+            pf[K.PF_SCEN:K.PF_SCEN + 10] = scenario_floats(p)
+            pi[K.PI_SCEN] = _SCENARIOS[p.scenario.kind]
+            steps = p.scenario.steps
+            pf[K.PF_REACH] = steps.reach_px if p.scenario.kind == "steps" else 0.0
+            w = steps.waypoints
+            self.wp[i, :len(w)] = [(x.t_s, x.x_px, x.y_px) for x in w]
+            pi[K.PI_NWP] = len(w)
+        law = controller_for(p.controller.kind)
+        if s[K.S_FRAME] > 0 and p.controller.kind != old.controller.kind:
+            s[K.S_FRESH] = 1.0  # a new law starts at rest on the next measurement
+        packed = law.pack(p)
+        self.cp[i, :] = 0.0
+        self.cp[i, :len(packed)] = packed
+        pi[K.PI_LAW] = law.law_id
+        pi[K.PI_SUB] = p.controller.substeps
+        pi[K.PI_SPF] = p.steps_per_frame
+        if p.camera.delay_frames != pi[K.PI_DELAY]:
+            s[K.S_LLEN] = s[K.S_LHEAD] = 0.0  # never hand over a frame of an earlier setting
+        pi[K.PI_DELAY] = p.camera.delay_frames
+        pi[K.PI_IX], pi[K.PI_IY] = (AXIS_INDEX[a] for a in p.robot.axis_map)
+        self._set_kinematics(i, p)
+
+    def _set_kinematics(self, i: int, p: Preset) -> None:
+        pf, pi, s = self.pf[i], self.pi[i], self.s[i]
+        if p.robot.kinematics == "point":
+            pi[K.PI_KIN] = K.KIN_POINT
+            self._arms[i] = None
+            return
+        arm = Arm.from_params(p.arm)
+        pf[K.PF_BASE:K.PF_BASE + 3] = arm.base_position_mm
+        pf[K.PF_JS:K.PF_JS + 9] = (1000.0 * arm.base_rotation).ravel()
+        pf[K.PF_DAMP2] = arm.damping_mm**2
+        pf[K.PF_QDOT] = arm.joint_speed_limit_rad_s
+        if pi[K.PI_KIN] != K.KIN_ARM:
+            q, _ = arm.solve(s[K.S_W:K.S_W + 3].copy(), np.radians(np.asarray(p.arm.home_deg)))
+            s[K.S_Q:K.S_Q + 6] = q
+            s[K.S_W:K.S_W + 3] = arm.hand_mm(q)
+            pi[K.PI_KIN] = K.KIN_ARM
+        self._arms[i] = arm
+
+    # -- stepping -----------------------------------------------------------------------------------
+    def running(self) -> np.ndarray:
+        """(N,) bool: the members still running."""
+        return self.s[:, K.S_STATUS] == K.RUNNING
+
+    def advance(self, frames: int, record: Sequence[int] = ()) -> tuple[int, list[np.ndarray]]:
+        """Step every running member by up to ``frames`` frames (within one noise block).
+
+        Returns the frames stepped and, for each member in ``record``, its new trace rows
+        (rows, 18). A member that stops before the end contributes fewer rows.
+        """
+        if frames <= 0 or not self.running().any():
+            return 0, [np.zeros((0, K.N_COLUMNS)) for _ in record]
+        base = self.frame % BLOCK
+        if base == 0:
+            for u, rng in enumerate(self._rngs):
+                self._noise[u] = rng.standard_normal((BLOCK, 2))
+        frames = min(frames, BLOCK - base)
+        rec = np.zeros((max(len(record), 1), frames, K.N_COLUMNS))
+        rec_idx = np.full(self.n, -1, dtype=np.int64)
+        for slot, i in enumerate(record):
+            rec_idx[i] = slot
+        rows = np.zeros(self.n, dtype=np.int64)
+        K.advance(self.pf, self.pi, self.cp, self.wp, self.s, self.c, self.line, self.m,
+                  self._noise, self.seed_idx, base, frames, rec, rec_idx, rows)
+        self.frame += frames
+        return frames, [rec[slot, :rows[i]] for slot, i in enumerate(record)]
+
+    def run(self, frames: int | None = None, record: Sequence[int] = (),
+            progress=None) -> tuple[list[list[np.ndarray]], bool]:
+        """Step until every member has stopped (or ``frames`` frames); return the recorded chunks.
+
+        ``progress(frames_done)`` is called after every noise block; when it returns True the run
+        stops early (the second return value is then True).
+        """
+        chunks: list[list[np.ndarray]] = [[] for _ in record]
+        done = 0
+        while self.running().any() and (frames is None or done < frames):
+            want = BLOCK if frames is None else frames - done
+            n, new = self.advance(want, record)
+            done += n
+            for k, rows in enumerate(new):
+                if len(rows):
+                    chunks[k].append(rows)
+            if progress is not None and progress(done):
+                return chunks, True
+        return chunks, False
+
+    # -- reading ------------------------------------------------------------------------------------
+    def status(self, i: int) -> str:
+        return STATUS[int(self.s[i, K.S_STATUS])]
+
+    def t(self, i: int) -> float:
+        return float(self.s[i, K.S_T])
+
+    def steps(self, i: int) -> int:
+        return int(self.s[i, K.S_FRAME])
+
+    def event_t(self, i: int) -> float | None:
+        return float(self.s[i, K.S_EVENT_T]) if self.status(i) in ("reached", "diverged") else None
+
+    def reason(self, i: int) -> str:
+        why = int(self.s[i, K.S_REASON])
+        if self.status(i) != "diverged":
+            return ""
+        if why == K.WHY_BEHIND:
+            return "the hand is not in front of the camera"
+        b, bu = self.pf[i, K.PF_BOUND_PX], self.pf[i, K.PF_BOUND_U]
+        return ("the image position, its error or the command left the sane bound "
+                f"(|p| < {b:g} px, |u| < {bu:g} mm/s)")
+
+    def last_row(self, i: int) -> tuple[float, ...] | None:
+        if self.steps(i) == 0:
+            return None
+        return tuple(self.s[i, K.S_ROW:K.S_ROW + K.N_COLUMNS].tolist())
+
+    def hand_mm(self, i: int) -> np.ndarray:
+        return self.s[i, K.S_W:K.S_W + 3].copy()
+
+    def q(self, i: int) -> np.ndarray | None:
+        """Arm joint angles, rad (None in point kinematics)."""
+        return self.s[i, K.S_Q:K.S_Q + 6].copy() if self._arms[i] is not None else None
+
+    def metrics(self, i: int) -> Metrics:
+        """The metrics of member i so far (metrics.py's definitions, from the online sums)."""
+        m = self.m[i]
+        n = int(m[K.M_N])
+        status = self.status(i)
+        duration = float(m[K.M_T_LAST] - m[K.M_T_FIRST]) if n > 1 else 0.0
+        if status == "diverged":
+            return Metrics(status=status, duration_s=duration, steps=n, diverged=True,
+                           diverged_at_s=self.event_t(i), diverge_reason=self.reason(i))
+        if n == 0:
+            return Metrics(status=status, duration_s=0.0, steps=0)
+        s = self._summary_parts(i)
+        span = duration if duration > 0 else math.nan
+        return Metrics(
+            status=status, duration_s=duration, steps=n, catch_up_s=s["catch"],
+            steady_rms_px=s["rms"], steady_max_px=s["max"],
+            reach_s=self.event_t(i) if status == "reached" else None,
+            final_error_px=s["final"], effort_rms_mm_s=s["urms"], effort_max_mm_s=s["umax"],
+            chatter_mm_s2=(_fin(m[K.M_TV_U] / span), _fin(m[K.M_TV_U + 1] / span)))
+
+    def summary(self, i: int) -> LiveSummary:
+        """The live metrics of member i (what the dashboard shows)."""
+        m = self.m[i]
+        n = int(m[K.M_N])
+        if n == 0:
+            none = (None, None)
+            return LiveSummary(0.0, 0, None, none, none, None, none, none, none)
+        s = self._summary_parts(i)
+        span = float(m[K.M_T_LAST] - m[K.M_T_FIRST])
+        chatter = (None, None)
+        if span > 0:
+            chatter = (_fin(m[K.M_TV_U] / span), _fin(m[K.M_TV_U + 1] / span))
+        return LiveSummary(t_s=float(m[K.M_T_LAST]), steps=n, catch_up_s=s["catch"],
+                           steady_rms_px=s["rms"], steady_max_px=s["max"],
+                           final_error_px=s["final"], effort_rms_mm_s=s["urms"],
+                           effort_max_mm_s=s["umax"], chatter_mm_s2=chatter)
+
+    def _summary_parts(self, i: int) -> dict:
+        m = self.m[i]
+        n, ns = m[K.M_N], m[K.M_NSTEADY]
+        catch = float(m[K.M_CATCH])
+        rms = mx = (None, None)
+        if ns:
+            rms = (_fin(math.sqrt(m[K.M_SQ_E] / ns)), _fin(math.sqrt(m[K.M_SQ_E + 1] / ns)))
+            mx = (_fin(m[K.M_MAX_E]), _fin(m[K.M_MAX_E + 1]))
+        return {
+            "catch": catch if math.isfinite(catch) else None, "rms": rms, "max": mx,
+            "final": _fin(math.hypot(m[K.M_LAST_E], m[K.M_LAST_E + 1])),
+            "urms": (_fin(math.sqrt(m[K.M_SQ_U] / n)), _fin(math.sqrt(m[K.M_SQ_U + 1] / n))),
+            "umax": (_fin(m[K.M_MAX_U]), _fin(m[K.M_MAX_U + 1])),
+        }

@@ -1,0 +1,88 @@
+"""The compiled kernel against the golden traces of the engines it replaced.
+
+The goldens (tests/data/golden, made by devtools/make_goldens.py with the scalar sim.py and the
+numpy batch as they were before the kernel) are an independent record: every trace column must
+agree to 1e-9, relative to the column's scale (its largest magnitude in the golden; a column of
+zeros is compared exactly), with the same length, status and event time.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from handeye_core.batch import run_batch
+from handeye_core.params import Preset
+from handeye_core.sim import Simulation
+from handeye_core.sweep import with_values
+from handeye_core.trace import COLUMNS
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "tests" / "data" / "golden"
+sys.path.insert(0, str(ROOT))
+from devtools.make_goldens import LIVE_CHANGES, batch_members, cases, live_base  # noqa: E402
+
+RTOL = 1e-9
+CASES = cases()
+
+
+def assert_trace_close(got: np.ndarray, want: np.ndarray) -> None:
+    assert got.shape == want.shape, f"{got.shape} rows x columns, golden {want.shape}"
+    scale = np.max(np.abs(want), axis=0)
+    for k, name in enumerate(COLUMNS):
+        err = np.max(np.abs(got[:, k] - want[:, k])) if len(want) else 0.0
+        assert err <= RTOL * scale[k], f"column {name}: max |diff| {err:.3g} > 1e-9 x {scale[k]:.3g}"
+
+
+def load(name: str) -> tuple[np.ndarray, dict]:
+    with np.load(DATA / f"{name}.npz") as f:
+        assert tuple(f["columns"]) == COLUMNS
+        return f["data"], json.loads(str(f["meta"]))
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_single_run_reproduces_its_golden_trace(name):
+    want, meta = load(name)
+    assert Preset.model_validate(meta["preset"]) == CASES[name]
+    sim = Simulation(CASES[name])
+    res = sim.run()
+    assert_trace_close(res.trace.data, want)
+    assert sim.status == meta["status"]
+    assert sim.reason == meta["reason"]
+    if meta["event_t"] is None:
+        assert sim.event_t is None
+    else:
+        assert sim.event_t == pytest.approx(meta["event_t"], rel=1e-12)
+
+
+def test_live_changes_reproduce_the_golden_session():
+    """set_params between frames: the same changes at the same frames give the same trace."""
+    want, meta = load("live-change")
+    sim = Simulation(live_base())
+    for frames, over in LIVE_CHANGES:
+        if over:
+            sim.set_params(with_values(live_base(), over))
+        for _ in range(frames):
+            sim.step()
+    assert_trace_close(sim.trace().data, want)
+    assert sim.status == meta["status"]
+
+
+def test_batch_reproduces_the_golden_batch_metrics():
+    with np.load(DATA / "batch.npz") as f:
+        meta = json.loads(str(f["meta"]))
+    members = batch_members()
+    assert [p.model_dump(mode="json") for p in members] == meta["presets"]
+    got = run_batch(members).metrics
+    for g, w in zip(got, meta["metrics"]):
+        g = g.to_dict()
+        assert g["status"] == w["status"] and g["steps"] == w["steps"]
+        for key, value in w.items():
+            if isinstance(value, float):
+                assert g[key] == pytest.approx(value, rel=1e-9), key
+            elif isinstance(value, list) and value and isinstance(value[0], float):
+                assert g[key] == pytest.approx(value, rel=1e-9), key
