@@ -221,6 +221,48 @@ def hand_world(pf, q, fr, hand, W):
 
 
 @njit(cache=True)
+def hand_advance(pf, pi, s, ux, uy, n, fr, jv, hand):
+    """Hold the command (ux, uy) mm/s on the driven axes for n steps of dt: lag, limit, motion.
+
+    dv = lag (u - v) per step (lag = 1 - exp(-dt / tau), the exact zero-order hold of
+    tau dv/dt = u - v), then |v| is cut to the speed limit; a point integrates W += v dt, the arm
+    takes one resolved-rate step (arm_rate_step) and W is its flange.
+    """
+    ix, iy = pi[PI_IX], pi[PI_IY]
+    lag, limit, dt = pf[PF_LAG], pf[PF_LIMIT], pf[PF_DT]
+    W = s[S_W:S_W + 3]
+    v = s[S_V:S_V + 3]
+    q = s[S_Q:S_Q + 6]
+    c0 = ux if ix == 0 else (uy if iy == 0 else 0.0)  # the command on the robot's x, y, z
+    c1 = ux if ix == 1 else (uy if iy == 1 else 0.0)
+    c2 = ux if ix == 2 else (uy if iy == 2 else 0.0)
+    vx, vy, vz = v[0], v[1], v[2]
+    arm = pi[PI_KIN] == KIN_ARM
+    for _ in range(n):
+        vx += lag * (c0 - vx)
+        vy += lag * (c1 - vy)
+        vz += lag * (c2 - vz)
+        if limit > 0.0:
+            speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+            if speed > limit:
+                k = limit / speed
+                vx, vy, vz = vx * k, vy * k, vz * k
+        if arm:
+            arm_rate_step(pf, q, vx, vy, vz, dt, fr, jv, hand, W)
+        else:
+            W[0] += vx * dt
+            W[1] += vy * dt
+            W[2] += vz * dt
+    v[0], v[1], v[2] = vx, vy, vz
+
+
+@njit(cache=True)
+def hand_step(pf, pi, s, ux, uy, n):
+    """hand_advance with its own scratch arrays (for plant.Plant, outside the hot loop)."""
+    hand_advance(pf, pi, s, ux, uy, n, np.empty((7, 3, 4)), np.empty((3, 6)), np.empty(3))
+
+
+@njit(cache=True)
 def _metrics_add(m, pf, t, ex, ey, ux, uy):
     """Fold one row into the online metrics (metrics.py's definitions, O(1) memory)."""
     if m[M_N] == 0.0:
@@ -278,12 +320,11 @@ def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec):
     jv = np.empty((3, 6))
     hand = np.empty(3)
     W = s[S_W:S_W + 3]
-    q = s[S_Q:S_Q + 6]
     zs = np.empty(6)
-    law, kin, nsub, spf, delay = pi[PI_LAW], pi[PI_KIN], pi[PI_SUB], pi[PI_SPF], pi[PI_DELAY]
+    law, nsub, spf, delay = pi[PI_LAW], pi[PI_SUB], pi[PI_SPF], pi[PI_DELAY]
     ix, iy = pi[PI_IX], pi[PI_IY]
     sigma, clip = pf[PF_SIGMA], pf[PF_CLIP]
-    fdt, h, dt, lag, limit = pf[PF_FDT], pf[PF_H], pf[PF_DT], pf[PF_LAG], pf[PF_LIMIT]
+    fdt, h = pf[PF_FDT], pf[PF_H]
     b, bu = pf[PF_BOUND_PX], pf[PF_BOUND_U]
     rows = 0
     for j in range(frames):
@@ -341,27 +382,7 @@ def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec):
             s[S_STATUS], s[S_EVENT_T] = REACHED, t
             break
         # 5. the hand over the frame
-        v = s[S_V:S_V + 3]
-        c0 = ux if ix == 0 else (uy if iy == 0 else 0.0)  # the command on the robot's x, y, z
-        c1 = ux if ix == 1 else (uy if iy == 1 else 0.0)
-        c2 = ux if ix == 2 else (uy if iy == 2 else 0.0)
-        vx, vy, vz = v[0], v[1], v[2]
-        for _ in range(spf):
-            vx += lag * (c0 - vx)
-            vy += lag * (c1 - vy)
-            vz += lag * (c2 - vz)
-            if limit > 0.0:
-                speed = math.sqrt(vx * vx + vy * vy + vz * vz)
-                if speed > limit:
-                    k = limit / speed
-                    vx, vy, vz = vx * k, vy * k, vz * k
-            if kin == KIN_POINT:
-                W[0] += vx * dt
-                W[1] += vy * dt
-                W[2] += vz * dt
-            else:
-                arm_rate_step(pf, q, vx, vy, vz, dt, fr, jv, hand, W)
-        v[0], v[1], v[2] = vx, vy, vz
+        hand_advance(pf, pi, s, ux, uy, spf, fr, jv, hand)
         s[S_K] += 1.0
         s[S_T] = s[S_T0] + s[S_K] * fdt
         if s[S_T] >= pf[PF_DURATION] - 1e-9:

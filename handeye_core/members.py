@@ -23,7 +23,7 @@ from .controllers import N_PARAMS, N_STATE, controller_for
 from .live_metrics import LiveSummary
 from .metrics import Metrics
 from .noise import BLOCK
-from .params import Preset
+from .params import ArmParams, Preset, RobotParams
 
 AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
 STATUS = ("running", "finished", "reached", "diverged")
@@ -51,6 +51,31 @@ def scenario_floats(p: Preset) -> list[float]:
     else:
         out = []
     return out + [0.0] * (10 - len(out))
+
+
+def pack_hand(pf: np.ndarray, pi: np.ndarray, s: np.ndarray, robot: RobotParams, arm: ArmParams,
+              dt: float) -> Arm | None:
+    """Write the hand's constants (lag, limit, axes, kinematics, arm) of one member; its state
+    carries over. A switch to arm kinematics places the arm on the current hand by IK."""
+    pf[K.PF_DT] = dt
+    tau = robot.lag_tau_s
+    pf[K.PF_LAG] = 1.0 if tau == 0.0 else -math.expm1(-dt / tau)  # exact ZOH of the lag
+    pf[K.PF_LIMIT] = robot.speed_limit_mm_s
+    pi[K.PI_IX], pi[K.PI_IY] = (AXIS_INDEX[a] for a in robot.axis_map)
+    if robot.kinematics == "point":
+        pi[K.PI_KIN] = K.KIN_POINT
+        return None
+    model = Arm.from_params(arm)
+    pf[K.PF_BASE:K.PF_BASE + 3] = model.base_position_mm
+    pf[K.PF_JS:K.PF_JS + 9] = (1000.0 * model.base_rotation).ravel()
+    pf[K.PF_DAMP2] = model.damping_mm**2
+    pf[K.PF_QDOT] = model.joint_speed_limit_rad_s
+    if pi[K.PI_KIN] != K.KIN_ARM:
+        q, _ = model.solve(s[K.S_W:K.S_W + 3].copy(), np.radians(np.asarray(arm.home_deg)))
+        s[K.S_Q:K.S_Q + 6] = q
+        s[K.S_W:K.S_W + 3] = model.hand_mm(q)
+        pi[K.PI_KIN] = K.KIN_ARM
+    return model
 
 
 class Members:
@@ -127,11 +152,6 @@ class Members:
             s[K.S_T0], s[K.S_K] = s[K.S_T], 0.0  # t stays continuous: t = t0 + k frame_dt
         pf[K.PF_FDT] = frame_dt
         pf[K.PF_H] = frame_dt / p.controller.substeps
-        dt = p.sim.dt_s
-        pf[K.PF_DT] = dt
-        tau = p.robot.lag_tau_s
-        pf[K.PF_LAG] = 1.0 if tau == 0.0 else -math.expm1(-dt / tau)  # exact ZOH of the lag
-        pf[K.PF_LIMIT] = p.robot.speed_limit_mm_s
         pf[K.PF_BOUND_PX], pf[K.PF_BOUND_U] = p.sim.diverge_px, p.sim.diverge_mm_s
         pf[K.PF_DURATION] = p.scenario.duration_s
         pf[K.PF_CATCH], pf[K.PF_SETTLE] = p.metrics.catch_px, p.metrics.settle_s
@@ -156,26 +176,7 @@ class Members:
         if p.camera.delay_frames != pi[K.PI_DELAY]:
             s[K.S_LLEN] = s[K.S_LHEAD] = 0.0  # never hand over a frame of an earlier setting
         pi[K.PI_DELAY] = p.camera.delay_frames
-        pi[K.PI_IX], pi[K.PI_IY] = (AXIS_INDEX[a] for a in p.robot.axis_map)
-        self._set_kinematics(i, p)
-
-    def _set_kinematics(self, i: int, p: Preset) -> None:
-        pf, pi, s = self.pf[i], self.pi[i], self.s[i]
-        if p.robot.kinematics == "point":
-            pi[K.PI_KIN] = K.KIN_POINT
-            self._arms[i] = None
-            return
-        arm = Arm.from_params(p.arm)
-        pf[K.PF_BASE:K.PF_BASE + 3] = arm.base_position_mm
-        pf[K.PF_JS:K.PF_JS + 9] = (1000.0 * arm.base_rotation).ravel()
-        pf[K.PF_DAMP2] = arm.damping_mm**2
-        pf[K.PF_QDOT] = arm.joint_speed_limit_rad_s
-        if pi[K.PI_KIN] != K.KIN_ARM:
-            q, _ = arm.solve(s[K.S_W:K.S_W + 3].copy(), np.radians(np.asarray(p.arm.home_deg)))
-            s[K.S_Q:K.S_Q + 6] = q
-            s[K.S_W:K.S_W + 3] = arm.hand_mm(q)
-            pi[K.PI_KIN] = K.KIN_ARM
-        self._arms[i] = arm
+        self._arms[i] = pack_hand(pf, pi, s, p.robot, p.arm, p.sim.dt_s)
 
     # -- stepping -----------------------------------------------------------------------------------
     def running(self) -> np.ndarray:

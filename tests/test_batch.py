@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from handeye_core.batch import AdrcBatch, group_key, run_batch
+from handeye_core.batch import run_batch
 from handeye_core.metrics import Metrics
 from handeye_core.presets import load_builtin
 from handeye_core.sim import Simulation
@@ -97,29 +97,22 @@ def test_a_diverging_member_does_not_change_the_others() -> None:
     assert mixed[1] == alone  # bit for bit: members do not interact
 
 
-def test_baselines_and_arm_fall_back_to_single_runs() -> None:
+def test_every_kind_and_the_arm_run_in_one_batch() -> None:
+    """No single-run fallback: baselines, arm kinematics and ADRC share one kernel batch."""
     presets = [load_builtin(name, overrides={"scenario.duration_s": 3.0})
-               for name in ("ibvs-circle", "ladrc-circle", "paper-simulation")]
+               for name in ("ibvs-circle", "ladrc-circle", "paper-simulation", "broyden-circle",
+                            "square-arm")]
     result = run_batch(presets)
-    assert (result.vectorised, result.single) == (1, 2)
+    assert (result.vectorised, result.single) == (5, 0)
     for i, p in enumerate(presets):
         assert_metrics_equal(result.metrics[i], Simulation(p).run().metrics)
-
-
-def test_grouping_ignores_member_fields_only() -> None:
-    a = load_builtin("paper-simulation")
-    b = load_builtin("paper-simulation", overrides={"controller.x.k0": 5.0, "noise.seed": 9,
-                                                    "robot.lag_tau_s": 0.3})
-    c = load_builtin("paper-simulation", overrides={"controller.substeps": 2})
-    assert group_key(a) == group_key(b) != group_key(c)
 
 
 def test_noise_blocks_across_the_block_boundary() -> None:
     """Runs longer than one noise block (4096 frames) with many seeds in one batch."""
     presets = [load_builtin("paper-simulation", overrides={"scenario.duration_s": 9.0,
                                                            "noise.seed": s}) for s in range(4)]
-    engine = AdrcBatch(presets, record=[0, 3])
-    engine.run()
+    result = run_batch(presets, record=[0, 3])
     for i in (0, 3):
         single = Simulation(presets[i]).run()
-        np.testing.assert_allclose(engine.traces[i].data, single.trace.data, atol=1e-9)
+        np.testing.assert_array_equal(result.traces[i].data, single.trace.data)

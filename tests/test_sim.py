@@ -9,6 +9,8 @@ import pytest
 
 from handeye_core.params import Preset
 from handeye_core.presets import load_builtin
+from handeye_core.camera import Camera
+from handeye_core.plant import Plant
 from handeye_core.sim import DIVERGED, FINISHED, REACHED, Simulation
 from helpers import preset_with
 
@@ -87,11 +89,10 @@ def test_frame_period_holds_u_between_frames(paper):
 def test_velocity_lag_is_first_order(paper):
     tau = 0.5
     p = _short(paper, 3.0, robot={"lag_tau_s": tau}, noise={"sigma_px": 0.0})
-    sim = Simulation(p)
-    sim.step()
+    plant = Plant(p.robot, p.arm, p.sim.dt_s, np.zeros(3))  # the kernel's hand motion
     # hold a constant command for 0.5 s: v(t) = u (1 - exp(-t / tau))
-    sim.plant.advance(100.0, 0.0, 500)
-    assert sim.plant.v[1] == pytest.approx(100.0 * (1 - math.exp(-1.0)), rel=1e-9)
+    plant.advance(100.0, 0.0, 500)
+    assert plant.v[1] == pytest.approx(100.0 * (1 - math.exp(-1.0)), rel=1e-9)
 
 
 def test_speed_limit(paper):
@@ -125,7 +126,8 @@ def test_hand_behind_camera_is_divergence(paper):
     p = preset_with(paper, robot={"start_depth_mm": 5.0, "speed_limit_mm_s": 0.0},
                     camera={"translation_mm": (40.0, 10.0, 1500.0)})
     sim = Simulation(p)
-    sim.plant.W = list(sim.camera.centre_mm - 10 * sim.camera.R[2])  # 10 mm behind the lens
+    cam = Camera.from_params(p.camera)
+    sim.place_hand(cam.centre_mm - 10 * cam.R[2])  # 10 mm behind the lens
     sim.step()
     assert sim.status == DIVERGED and "in front of the camera" in sim.reason
 
@@ -135,13 +137,13 @@ def test_set_params_continues_from_the_current_state(paper):
     sim = Simulation(p)
     for _ in range(1000):
         sim.step()
-    z_before, t_before = (sim.ctrl_x.z1, sim.ctrl_x.z2, sim.ctrl_x.z3), sim.t
+    z_before, t_before = sim.controller_state(), sim.t
     sim.set_params(preset_with(p, controller__x={"k0": 120.0}))
-    assert sim.t == t_before and (sim.ctrl_x.z1, sim.ctrl_x.z2, sim.ctrl_x.z3) == z_before
+    assert sim.t == t_before and sim.controller_state() == z_before
     row = sim.step()
     assert row[0] == pytest.approx(t_before)
     # the next command is the new NLSEF gain on the same error
-    assert sim.ctrl_x.gains.k0 == 120.0
+    assert sim.preset.controller.x.k0 == 120.0
     # a run that changes nothing at step 1000 equals the straight run (set_params keeps state)
     a = Simulation(p)
     b = Simulation(p)
