@@ -107,6 +107,11 @@ class Simulation:
             self._chunks = [np.concatenate(self._chunks)]
         return Trace(self._chunks[0].copy())
 
+    @property
+    def rows(self) -> np.ndarray:
+        """The recorded rows so far, (frames, 18) (trace().data)."""
+        return self.trace().data
+
     def metrics(self) -> Metrics:
         """Metrics of the run so far (online: they need no recorded trace)."""
         return self._m.metrics(0)

@@ -11,7 +11,6 @@ import threading
 import numpy as np
 import pytest
 
-from handeye_core.live_metrics import LiveMetrics
 from app.runtime.runner import MAX_SPEED, MIN_SPEED, RingBuffer, Runner
 from handeye_core.metrics import compute_metrics
 from handeye_core.params import Preset
@@ -163,10 +162,10 @@ def test_exception_in_the_sim_thread_is_surfaced(preset: Preset, monkeypatch: py
     r = Runner(preset)
     r.play()
 
-    def boom() -> None:
+    def boom(*args) -> None:
         raise RuntimeError("broken plant")
 
-    monkeypatch.setattr(r.sim, "step", boom)
+    monkeypatch.setattr(r.sim, "advance", boom)
     assert r.tick(0.05) == 0
     v = r.view()
     assert "broken plant" in v.error and not v.playing
@@ -256,11 +255,10 @@ def test_live_metrics_equal_the_batch_metrics(name: str) -> None:
     data["metrics"]["settle_s"] = 4.0
     p = Preset.model_validate(data)
     sim = Simulation(p, record=True)
-    live = LiveMetrics(p.metrics)
-    while (row := sim.step()) is not None:
-        live.add(row)
-    batch = compute_metrics(Trace.from_rows(sim.rows), p.metrics, "finished")
-    s = live.summary()
+    while sim.step() is not None:  # frame by frame, as a slow live run would
+        pass
+    batch = compute_metrics(sim.trace(), p.metrics, "finished")  # the oracle: the whole trace
+    s = sim.summary()
     assert s.steps == batch.steps
     assert s.catch_up_s == batch.catch_up_s
     for field in ("steady_rms_px", "steady_max_px", "effort_rms_mm_s", "effort_max_mm_s",

@@ -6,8 +6,13 @@ is one reference swap under a small lock. The simulation thread picks them up be
 so a gain change applies at the next step and continues from the current state.
 
 Pacing is in simulation time: every tick adds ``wall seconds x speed`` to the simulated time owed
-and steps whole camera frames until it is paid, independent of how often anyone draws. Rows go to
-a fixed-size ring buffer and into :class:`~handeye_core.live_metrics.LiveMetrics`, so memory stays flat.
+and advances the compiled kernel (handeye_core.kernel, through Simulation.advance) by chunks of
+whole camera frames until it is paid, independent of how often anyone draws. Rows go to a
+fixed-size ring buffer; the metrics are the kernel's online metrics, so memory stays flat.
+
+Determinism: commands and parameter changes are applied at the start of a tick, between two
+chunks, i.e. at a frame boundary. A headless ``Simulation`` given the same presets with
+``set_params`` after the same frame numbers reproduces the live run's rows bit for bit.
 A diverged run pauses and posts an event; an exception in the thread pauses, is logged and posted.
 
 An optional comparison ("ghost") run steps in lockstep: a second Simulation of the live preset with
@@ -33,7 +38,7 @@ from handeye_core.params import ControllerParams, Preset
 from handeye_core.sim import DIVERGED, FINISHED, REACHED, RUNNING, Simulation
 from handeye_core.trace import COLUMNS
 
-from handeye_core.live_metrics import LiveMetrics, LiveSummary
+from handeye_core.live_metrics import LiveSummary
 
 log = logging.getLogger(__name__)
 
@@ -60,6 +65,20 @@ class RingBuffer:
     def append(self, row: tuple[float, ...]) -> None:
         self.data[self.count % self.capacity] = row
         self.count += 1
+
+    def extend(self, rows: np.ndarray) -> None:
+        """Append the rows (n, columns) in order."""
+        n = len(rows)
+        if n >= self.capacity:
+            rows = rows[n - self.capacity:]
+            start = (self.count + n - self.capacity) % self.capacity
+        else:
+            start = self.count % self.capacity
+        k = len(rows)
+        first = min(k, self.capacity - start)
+        self.data[start:start + first] = rows[:first]
+        self.data[:k - first] = rows[first:]
+        self.count += n
 
     def __len__(self) -> int:
         return min(self.count, self.capacity)
@@ -157,7 +176,6 @@ class Runner:
         self.preset = preset
         self.sim = Simulation(preset, record=False)
         self.buffer = RingBuffer(capacity)
-        self.metrics = LiveMetrics(preset.metrics)
         self.generation = 0
         self.error = ""
         self._owed_s = 0.0
@@ -171,7 +189,6 @@ class Runner:
         self.ghost_controller: ControllerParams | None = None
         self.ghost_name = ""
         self.ghost_buffer = RingBuffer(capacity)
-        self.ghost_metrics = LiveMetrics(preset.metrics)
 
     # -- commands (any thread) --------------------------------------------------------------------
     def publish(self, preset: Preset, reset: bool = False) -> None:
@@ -238,7 +255,7 @@ class Runner:
             sim = self.sim
             frames = int(math.ceil(window_s / max(sim.frame_dt, 1e-12))) + 1
             rows = self.buffer.latest(frames, max_rows)
-            q = None if sim.plant.q is None else np.array(sim.plant.q)
+            q = sim.q
             marks = self._rate_marks
             actual = None
             if len(marks) >= 2 and marks[-1][0] - marks[0][0] > 0.2:
@@ -247,13 +264,12 @@ class Runner:
             if self.ghost is not None:
                 g = self.ghost
                 ghost = GhostView(self.ghost_name, g.status, g.reason, g.t, g.preset,
-                                  self.ghost_buffer.latest(frames, max_rows),
-                                  self.ghost_metrics.summary())
+                                  self.ghost_buffer.latest(frames, max_rows), g.summary())
             return RunView(
                 t=sim.t, frame=sim.frame, status=sim.status, reason=sim.reason,
                 playing=self._playing, speed=self._speed, actual_speed=actual,
                 lagging=self._lagging, preset=self.preset, rows=rows,
-                metrics=self.metrics.summary(), q=q, error=self.error,
+                metrics=sim.summary(), q=q, error=self.error,
                 generation=self.generation, ghost=ghost)
 
     # -- the simulation thread --------------------------------------------------------------------
@@ -308,8 +324,6 @@ class Runner:
             if pending is not None:
                 preset, reset = pending
                 self.preset = preset
-                self.metrics.set_params(preset.metrics)
-                self.ghost_metrics.set_params(preset.metrics)
                 if reset:
                     want_reset = True
                 else:
@@ -353,11 +367,9 @@ class Runner:
         """(state lock held) New run with the current preset (and the comparison run)."""
         self.sim.reset(self.preset)
         self.buffer.clear()
-        self.metrics.clear()
         if self.ghost is not None:
             self.ghost.reset(ghost_preset(self.preset, self.ghost_controller))
         self.ghost_buffer.clear()
-        self.ghost_metrics.clear()
         self.generation += 1
         self.error = ""
         self._owed_s = 0.0
@@ -365,27 +377,21 @@ class Runner:
         self._announced = RUNNING
 
     def _step_frames(self, n: int, time_limited: bool) -> int:
-        """Step up to n frames, releasing the state lock every _CHUNK frames."""
+        """Advance up to n frames by chunks of _CHUNK, releasing the state lock between chunks."""
         done = 0
         start = self._clock()
         while done < n:
             with self._state:
-                sim, buf, met = self.sim, self.buffer, self.metrics
-                ghost, gbuf, gmet = self.ghost, self.ghost_buffer, self.ghost_metrics
-                for _ in range(min(_CHUNK, n - done)):
-                    row = sim.step()
-                    if row is None:
-                        return done
-                    buf.append(row)
-                    met.add(row)
-                    if ghost is not None:  # lockstep: one ghost step per live step
-                        grow = ghost.step()
-                        if grow is not None:
-                            gbuf.append(grow)
-                            gmet.add(grow)
-                    done += 1
-                    if sim.status != RUNNING:
-                        return done
+                sim = self.sim
+                if sim.status != RUNNING:
+                    break
+                rows = sim.advance(min(_CHUNK, n - done))
+                self.buffer.extend(rows)
+                if self.ghost is not None:  # lockstep: as many ghost frames as live ones
+                    self.ghost_buffer.extend(self.ghost.advance(len(rows)))
+                done += len(rows)
+                if not len(rows) or sim.status != RUNNING:
+                    break
             if time_limited and self._clock() - start > _MAX_BUSY_S:
                 break
         return done
