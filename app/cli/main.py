@@ -17,6 +17,7 @@ from handeye_core import presets
 from handeye_core.metrics import Metrics, check_expect
 from handeye_core.params import Preset
 from handeye_core.sim import Simulation
+from handeye_core.trace import TraceWriter
 
 from app.cli.batch import add_sweep_arguments, add_tune_arguments, run_sweep, run_tune
 from app.cli.serve import add_serve_arguments, serve
@@ -70,17 +71,22 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"--out {args.out}: trace files end in .csv or .npz", file=sys.stderr)
         return 2
     source, preset = presets.resolve(args.preset, args.presets_dir, _overrides(args))
-    result = Simulation(preset).run()
+    # No trace is kept in memory: the metrics are online and --out streams the rows to disk.
+    rows = 0
     if args.out is not None:
-        result.trace.save(args.out)
+        with TraceWriter(args.out) as writer:
+            metrics = Simulation(preset, record=False, sink=writer.write).run().metrics
+        rows = writer.rows
+    else:
+        metrics = Simulation(preset, record=False).run().metrics
     if args.json:
-        print(json.dumps({"preset": source, **result.metrics.to_dict()}, indent=2))
+        print(json.dumps({"preset": source, **metrics.to_dict()}, indent=2))
     else:
         print(f"preset: {source}")
-        print(format_metrics(result.metrics))
+        print(format_metrics(metrics))
         if args.out is not None:
-            print(f"trace: {args.out} ({len(result.trace)} rows)")
-    return 1 if result.metrics.diverged else 0
+            print(f"trace: {args.out} ({rows} rows)")
+    return 1 if metrics.diverged else 0
 
 
 def _validation_targets(specs: Sequence[str], presets_dir: Path) -> list[str]:
@@ -112,7 +118,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
                 print(line, file=sys.stderr)
             rows.append((spec, "INVALID", "", "", ""))
             continue
-        metrics = Simulation(preset).run().metrics
+        metrics = Simulation(preset, record=False).run().metrics
         checks = check_expect(metrics, preset.expect)
         ok = all(c.ok for c in checks)
         failed += not ok
