@@ -145,6 +145,15 @@ def target(pf, pi, wp, t):
 
 
 @njit(cache=True)
+def frame_noise(sigma, clip, zx, zy):
+    """Image noise px of one frame from its standard normals: clip(sigma z, -clip, clip)."""
+    nx, ny = sigma * zx, sigma * zy
+    if -clip <= nx <= clip and -clip <= ny <= clip:
+        return nx, ny
+    return min(max(nx, -clip), clip), min(max(ny, -clip), clip)
+
+
+@njit(cache=True)
 def _chain_hand(q, fr, hand):
     """Cumulative DH frames base -> i (fr: (7, 3, 4), metres); hand = frame 6's origin."""
     for r in range(3):
@@ -339,10 +348,7 @@ def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec):
             break
         px = cam[12] * (cam[0] * wx + cam[1] * wy + cam[2] * wz + cam[9]) / zc
         py = cam[13] * (cam[3] * wx + cam[4] * wy + cam[5] * wz + cam[10]) / zc
-        nx = sigma * z[base + j, 0]
-        ny = sigma * z[base + j, 1]
-        if not (-clip <= nx <= clip and -clip <= ny <= clip):
-            nx, ny = min(max(nx, -clip), clip), min(max(ny, -clip), clip)
+        nx, ny = frame_noise(sigma, clip, z[base + j, 0], z[base + j, 1])
         if delay:
             n = int(s[S_LLEN])
             hd = int(s[S_LHEAD])

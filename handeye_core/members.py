@@ -22,7 +22,7 @@ from .camera import Camera
 from .controllers import N_PARAMS, N_STATE, controller_for
 from .live_metrics import LiveSummary
 from .metrics import Metrics
-from .noise import BLOCK
+from .noise import BLOCK, normal_block
 from .params import ArmParams, Preset, RobotParams
 
 AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
@@ -194,7 +194,7 @@ class Members:
         base = self.frame % BLOCK
         if base == 0:
             for u, rng in enumerate(self._rngs):
-                self._noise[u] = rng.standard_normal((BLOCK, 2))
+                self._noise[u] = normal_block(rng)
         frames = min(frames, BLOCK - base)
         rec = np.zeros((max(len(record), 1), frames, K.N_COLUMNS))
         rec_idx = np.full(self.n, -1, dtype=np.int64)

@@ -13,17 +13,25 @@ import numpy as np
 BLOCK = 4096
 
 
-def normal_block(rng: np.random.Generator) -> list[tuple[float, float]]:
-    """The next block of standard normals, as (x, y) pairs of plain floats."""
-    return [tuple(row) for row in rng.standard_normal((BLOCK, 2)).tolist()]
+def normal_block(rng: np.random.Generator) -> np.ndarray:
+    """The next block of standard normals (BLOCK, 2) of a generator (what the kernel is fed)."""
+    return rng.standard_normal((BLOCK, 2))
+
+
+def clip_noise(sigma: float, clip: float, zx: float, zy: float) -> tuple[float, float]:
+    """The noise (px) of standard normals (zx, zy): clip(sigma z, -clip, clip) (clip inf: none)."""
+    from .kernel import frame_noise
+
+    return frame_noise(sigma, clip, zx, zy)
 
 
 class NoiseSource:
-    """Per-frame image noise (nx, ny) px: clip(sigma * N(0, 1), -clip, clip)."""
+    """Per-frame image noise (nx, ny) px: clip(sigma * N(0, 1), -clip, clip), frame by frame
+    (the kernel draws the same blocks and applies the same compiled rule, kernel.frame_noise)."""
 
     def __init__(self, seed: int, sigma: float, clip: float):
         self._rng = np.random.default_rng(seed)
-        self._block: list[tuple[float, float]] = []
+        self._block = np.zeros((0, 2))
         self._i = BLOCK
         self.set_level(sigma, clip)
 
@@ -39,15 +47,11 @@ class NoiseSource:
             self._i = 0
         zx, zy = self._block[self._i]
         self._i += 1
-        s, c = self.sigma, self.clip
-        nx, ny = s * zx, s * zy
-        if -c <= nx <= c and -c <= ny <= c:
-            return nx, ny
-        return min(max(nx, -c), c), min(max(ny, -c), c)
+        return clip_noise(self.sigma, self.clip, float(zx), float(zy))
 
 
 def noise_array(seed: int, frames: int) -> np.ndarray:
     """Standard normals (frames, 2) of the same sequence NoiseSource(seed) draws."""
     rng = np.random.default_rng(seed)
     blocks = -(-frames // BLOCK)
-    return np.concatenate([rng.standard_normal((BLOCK, 2)) for _ in range(max(blocks, 1))])[:frames]
+    return np.concatenate([normal_block(rng) for _ in range(max(blocks, 1))])[:frames]

@@ -90,7 +90,7 @@ GAIN_NAMES: tuple[str, ...] = tuple(AxisGains.model_fields)
 
 
 class IbvsParams(Section):
-    """Calibrated IBVS (kind = "ibvs"): u = -λ J⁻¹ (p_m - p*) [+ J⁻¹ v*], see baselines.py.
+    """Calibrated IBVS (kind = "ibvs"): u = -λ J⁻¹ (p_m - p*) [+ J⁻¹ v*], see controllers/ibvs.py.
 
     J is the true image Jacobian of the simulated camera at the hand's current position,
     restricted to the two driven robot axes (robot.axis_map), so it is 2x2.
@@ -134,7 +134,7 @@ class BroydenParams(IbvsParams):
 
 
 class LadrcAxisGains(Section):
-    """Linear ADRC of one image axis, Gao's bandwidth parameterisation (see baselines.py)."""
+    """Linear ADRC of one image axis, Gao's bandwidth parameterisation (see controllers/ladrc.py)."""
 
     omega_o: float = param(40.0, "observer bandwidth ω_o (gains 2 ω_o, ω_o²)", "rad/s", gt=0,
                            ui=(0.1, 2000.0, 0.1), log=True)

@@ -19,6 +19,7 @@ from typing import Any
 import tomli_w
 from pydantic import ValidationError
 
+from .controllers import CONTROLLERS
 from .params import GAIN_NAMES, Preset
 
 BUILTIN_PACKAGE = "handeye_presets"
@@ -102,11 +103,12 @@ REQUIRED_TABLES = ("controller", "scenario", "noise", "sim")
 
 
 def _missing(data: Mapping[str, Any], source: str) -> list[str]:
-    """Required tables and, for an ADRC preset, all 13 gains of both axes."""
+    """Required tables and, for a law that requires them (ADRC), all 13 gains of both axes."""
     problems = [f"{source}: {name}: missing section" for name in REQUIRED_TABLES
                 if not isinstance(data.get(name), dict)]
     controller = data.get("controller")
-    if isinstance(controller, dict) and controller.get("kind", "adrc") == "adrc":
+    law = CONTROLLERS.get(controller.get("kind", "adrc")) if isinstance(controller, dict) else None
+    if law is not None and law.requires_gains:
         for axis in ("x", "y"):
             gains = controller.get(axis)
             if not isinstance(gains, dict):

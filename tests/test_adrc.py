@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from handeye_core.adrc import AdrcAxis, fal
+from handeye_core.controllers.adrc import Axis as AdrcAxis
+from handeye_core.controllers.adrc import fal
 from handeye_core.params import AxisGains
 
 

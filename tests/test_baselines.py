@@ -12,8 +12,9 @@ import math
 import numpy as np
 import pytest
 
-from handeye_core.baselines import Broyden, LadrcAxis
 from handeye_core.camera import Camera
+from handeye_core.controllers import LawRunner
+from handeye_core.controllers.ladrc import Axis as LadrcAxis
 from handeye_core.params import LadrcAxisGains, Preset
 from handeye_core.presets import load_builtin, preset_from_dict, to_dict
 from handeye_core.sim import Simulation
@@ -46,12 +47,12 @@ def test_ibvs_true_jacobian_converges_at_rate_lambda(gain: float) -> None:
     assert np.ptp(angle) < 1e-3
 
 
-def _linear_broyden(forgetting: float, beta: float) -> tuple[Broyden, np.ndarray, np.ndarray]:
+def _linear_broyden(forgetting: float, beta: float) -> tuple[LawRunner, np.ndarray, np.ndarray]:
     p = _preset(**{"controller.kind": "broyden", "controller.broyden.update_gain": beta,
                    "controller.broyden.min_step_mm": 1.0,
                    "controller.broyden.forgetting": forgetting,
                    "controller.broyden.rls_p0": 0.01})
-    ctrl = Broyden(p, Camera.from_params(p.camera))
+    ctrl = LawRunner(p)
     j_true = np.array([[0.47, -0.09], [0.08, 0.51]])
     rng = np.random.default_rng(3)
     q = np.zeros(2)
@@ -62,8 +63,13 @@ def _linear_broyden(forgetting: float, beta: float) -> tuple[Broyden, np.ndarray
         q = q + rng.normal(0.0, 10.0, 2)  # persistent excitation: random 10 mm moves
         m = j_true @ q
         ctrl.update(0.0, 0.0, m[0], m[1], 0.0, q[0], q[1])
-        errors.append(np.abs(np.array(ctrl.j).reshape(2, 2) - j_true).max())
+        errors.append(np.abs(_j(ctrl) - j_true).max())
     return ctrl, j_true, np.array(errors)
+
+
+def _j(ctrl: LawRunner) -> np.ndarray:
+    s = ctrl.state
+    return np.array([[s["J11"], s["J12"]], [s["J21"], s["J22"]]])
 
 
 @pytest.mark.parametrize("forgetting, beta", [(1.0, 1.0), (1.0, 0.3), (0.95, 1.0)])
@@ -71,7 +77,7 @@ def test_broyden_estimate_approaches_true_jacobian_under_excitation(forgetting, 
     ctrl, j_true, errors = _linear_broyden(forgetting, beta)
     assert errors[0] < 0.5
     assert errors[-1] < 1e-5 * errors[0]
-    assert ctrl.updates >= 190  # a few random moves are under min_step_mm
+    assert ctrl.state["updates"] >= 190  # a few random moves are under min_step_mm
 
 
 def test_broyden_learns_the_camera_jacobian_from_rich_motion() -> None:
@@ -83,7 +89,7 @@ def test_broyden_learns_the_camera_jacobian_from_rich_motion() -> None:
     p = _preset(**{"controller.kind": "broyden", "controller.broyden.update_gain": 1.0,
                    "controller.broyden.min_step_mm": 0.5})
     cam = Camera.from_params(p.camera)
-    ctrl = Broyden(p, cam)
+    ctrl = LawRunner(p)
     w0 = cam.back_project((20.0, -30.0), 1500.0)
     j_true = cam.jacobian(w0)[:, [1, 2]]  # axis_map (y, z)
     rng = np.random.default_rng(5)
@@ -99,7 +105,7 @@ def test_broyden_learns_the_camera_jacobian_from_rich_motion() -> None:
         w[1:] += rng.uniform(-3.0, 3.0, 2)  # moves of a few mm in random directions
         m = seen(w)
         ctrl.update(0.0, 0.0, m[0], m[1], *w)
-    err = np.abs(np.array(ctrl.j).reshape(2, 2) - j_true).max()
+    err = np.abs(_j(ctrl) - j_true).max()
     assert err < 0.01 * np.abs(j_true).max()
 
 
@@ -155,7 +161,7 @@ def test_switching_kind_live_restarts_the_new_law_at_rest() -> None:
     sim.set_params(p.model_copy(update={"controller": p.controller.model_copy(
         update={"kind": "ladrc"})}))
     row = sim.step()
-    assert sim.baseline is not None
+    assert sim.preset.controller.kind == "ladrc"
     # At rest on the measurement (z1 = y, z2 = 0, u = 0), one Euler step leaves z1 = y.
     assert row[INDEX["z2_x"]] == row[INDEX["pm_x"]]
     assert row[INDEX["z3_x"]] == 0.0

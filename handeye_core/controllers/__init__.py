@@ -51,3 +51,41 @@ assert [law.law_id for law in _LAWS] == list(range(len(_LAWS))), "law ids are th
 def controller_for(kind: str) -> Controller:
     """The law a controller.kind names."""
     return CONTROLLERS[kind]
+
+
+class LawRunner:
+    """One law stepped on its own, outside the closed loop (tests, tools): the same compiled
+    reset and update the kernel calls, on a state row of this object."""
+
+    def __init__(self, preset: Preset):
+        import numpy as np
+
+        from ..camera import Camera
+        from ..members import AXIS_INDEX
+
+        self.law = controller_for(preset.controller.kind)
+        cam = Camera.from_params(preset.camera)
+        self.cam = np.concatenate([cam.R.ravel(), cam.t, [cam.fx, cam.fy]])
+        self.p = np.zeros(N_PARAMS)
+        packed = self.law.pack(preset)
+        self.p[:len(packed)] = packed
+        self.c = np.zeros(N_STATE)
+        self.z = np.zeros(6)
+        self.ix, self.iy = (AXIS_INDEX[a] for a in preset.robot.axis_map)
+        self.fdt = preset.frame_dt_s
+        self.n = preset.controller.substeps
+        self.h = self.fdt / self.n
+
+    def reset(self, mx: float, my: float, rx: float, ry: float, wx: float, wy: float,
+              wz: float) -> None:
+        self.law.reset(self.c, self.p, mx, my, rx, ry, wx, wy, wz, self.ix, self.iy)
+
+    def update(self, rx: float, ry: float, mx: float, my: float, wx: float, wy: float,
+               wz: float) -> tuple[float, float]:
+        return self.law.update(self.c, self.p, self.cam, rx, ry, mx, my, wx, wy, wz, self.ix,
+                               self.iy, self.fdt, self.h, self.n, self.z)
+
+    @property
+    def state(self) -> dict[str, float]:
+        """The law's state by name (its STATE layout)."""
+        return dict(zip(self.law.STATE, self.c[:len(self.law.STATE)].tolist()))

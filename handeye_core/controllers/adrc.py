@@ -95,3 +95,33 @@ def _law():
 
 
 LAW = _law()
+
+
+class Axis:
+    """One axis's ADRC stepped on its own (tests, tools): the kernel's compiled axis_update."""
+
+    def __init__(self, gains: AxisGains):
+        import numpy as np
+
+        self._c = np.zeros(4)
+        self.set_gains(gains)
+
+    def set_gains(self, gains: AxisGains) -> None:
+        """Use new gains from the next update on; the state carries over."""
+        import numpy as np
+
+        self.gains = gains
+        self._p = np.array(pack_axis(gains))
+
+    def reset(self, y: float) -> None:
+        """Start at rest on the measurement y: z1 = z2 = y, z3 = 0, u = 0."""
+        self._c[:] = (y, y, 0.0, 0.0)
+
+    def update(self, ref: float, y: float, h: float, substeps: int = 1) -> float:
+        """Advance by ``substeps`` Euler steps of h seconds; return u, mm/s."""
+        return axis_update(self._c, 0, self._p, 0, float(ref), float(y), float(h), int(substeps))
+
+    z1 = property(lambda self: float(self._c[0]))
+    z2 = property(lambda self: float(self._c[1]))
+    z3 = property(lambda self: float(self._c[2]))
+    u = property(lambda self: float(self._c[3]))

@@ -68,3 +68,25 @@ def _law():
 
 
 LAW = _law()
+
+
+class Axis:
+    """One axis's LADRC stepped on its own (tests, tools): the kernel's compiled axis_update."""
+
+    def __init__(self, gains):
+        import numpy as np
+
+        self._c = np.zeros(4)
+        self._p = np.array([2.0 * gains.omega_o, gains.omega_o**2, gains.omega_c, gains.b0])
+
+    def reset(self, y: float) -> None:
+        """Start at rest on the measurement y."""
+        self._c[:3] = (y, 0.0, 0.0)
+
+    def update(self, ref: float, y: float, h: float, substeps: int = 1, ff: float = 0.0) -> float:
+        return axis_update(self._c, 0, self._p, 0, float(ref), float(y), float(h), int(substeps),
+                           float(ff))
+
+    z1 = property(lambda self: float(self._c[0]))
+    z2 = property(lambda self: float(self._c[1]))
+    u = property(lambda self: float(self._c[2]))

@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import viser
 
-from handeye_core.params import GAIN_NAMES, AxisGains, BroydenParams, ControllerParams, \
-    IbvsParams, LadrcParams, Preset
+from handeye_core.controllers import CONTROLLERS
+from handeye_core.params import GAIN_NAMES, AxisGains, ControllerParams, Preset
 
 from app.gui.widgets.controls import Control, add_control, add_model_controls
 from app.runtime.editor import PresetEditor
@@ -35,9 +35,9 @@ GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
 assert sorted(n for _, names in GROUPS for n in names) == sorted(GAIN_NAMES)
 
 
-#: The table of each baseline kind (the folder shown when that kind is chosen).
-BASELINE_MODELS: dict[str, type] = {"ibvs": IbvsParams, "broyden": BroydenParams,
-                                    "ladrc": LadrcParams}
+#: The laws with a table of their own (controller.ibvs, ...), from the controllers registry.
+BASELINE_MODELS: dict[str, type] = {law.kind: law.model for law in CONTROLLERS.values()
+                                    if law.table != "controller"}
 
 
 def other_axis_key(key: str) -> str | None:
@@ -76,9 +76,10 @@ class GainsPanel:
         self.baseline_controls: dict[str, Control] = {}  # controller.ibvs.gain, ...
         self.baseline_folders: dict[str, viser.GuiFolderHandle] = {}
         for kind, model in BASELINE_MODELS.items():
-            with gui.add_folder(f"{kind} ([controller.{kind}])") as folder:
-                self.baseline_controls.update(add_model_controls(gui, editor, model, f"controller.{kind}",
-                                                        keys=self._keys))
+            table = CONTROLLERS[kind].table
+            with gui.add_folder(f"{kind} ([{table}])") as folder:
+                self.baseline_controls.update(add_model_controls(gui, editor, model, table,
+                                                                 keys=self._keys))
             self.baseline_folders[kind] = folder
         self.link.on_update(self._on_link)
         editor.add_listener(self.sync)
@@ -106,8 +107,8 @@ class GainsPanel:
         for ctl in (*self.controls.values(), *self.baseline_controls.values()):
             ctl.sync(preset)
         kind = preset.controller.kind
-        for folder in self.adrc_folders:
-            folder.visible = kind == "adrc"
+        for folder in self.adrc_folders:  # the law whose gains are controller.x and .y
+            folder.visible = CONTROLLERS[kind].table == "controller"
         for name, folder in self.baseline_folders.items():
             folder.visible = kind == name
         self.diff.content = self.differences_text()
