@@ -68,6 +68,11 @@ def expand_key(key: str) -> list[str]:
     return [key]
 
 
+def expand_values(values: dict[str, Any]) -> dict[str, Any]:
+    """Values by dotted key with ``controller.*.NAME`` set on both axes (see expand_key)."""
+    return {k: v for key, v in values.items() for k in expand_key(key)}
+
+
 @dataclass(frozen=True)
 class GridAxis:
     """One swept key and its values."""
@@ -109,8 +114,7 @@ def _cast(value: float) -> float | int:
 
 def data_with_values(data: dict[str, Any], values: dict[str, Any], source: str = "sweep") -> Preset:
     """Raw preset data with dotted keys set (``controller.*.k`` on both axes), validated."""
-    overrides = {k: v for key, v in values.items() for k in expand_key(key)}
-    return preset_from_dict(data, source, overrides)
+    return preset_from_dict(data, source, expand_values(values))
 
 
 def with_values(base: Preset, values: dict[str, Any], source: str = "sweep") -> Preset:

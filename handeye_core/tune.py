@@ -34,7 +34,7 @@ from .batch import run_batch
 from .metrics import Metrics
 from .params import GAIN_NAMES, Preset, TuneProvenance, field_info
 from .presets import PresetError, get_key, preset_from_dict, to_dict
-from .sweep import expand_key
+from .sweep import expand_key, expand_values
 
 #: Keys tuned when none are given: the 13 ADRC gains, the same on both axes ("Same ADRCs with same
 #: control parameters are used in both the x and y directions").
@@ -157,22 +157,30 @@ class _Stop(Exception):
     pass
 
 
+def tuning_data(base: Preset, duration_s: float | None) -> dict:
+    """The base preset's raw data with the tuning runs' duration (None: the preset's own)."""
+    data = to_dict(base)
+    if duration_s is not None:
+        data["scenario"]["duration_s"] = duration_s
+    return data
+
+
+def member_preset(data: dict, values: dict[str, float], seed: int) -> Preset:
+    """One tuning run: the base data with the values set and the noise seed."""
+    return preset_from_dict(data, "tune", {**expand_values(values), "noise.seed": seed})
+
+
 class Evaluator:
     """Costs of parameter vectors: one batch of (vectors x seeds) runs per call."""
 
-    def __init__(self, base: Preset, dims: Sequence[Dim], seeds: Sequence[int],
-                 weights: CostWeights, duration_s: float | None):
+    def __init__(self, data: dict, dims: Sequence[Dim], seeds: Sequence[int],
+                 weights: CostWeights):
         self.dims, self.seeds, self.weights = list(dims), list(seeds), weights
-        data = to_dict(base)
-        if duration_s is not None:
-            data["scenario"]["duration_s"] = duration_s
-        self.data = data
+        self.data = data  # the base preset's raw data, with the tuning duration
         self.evaluations = 0
 
     def presets(self, values: dict[str, float], seed: int) -> Preset:
-        over = {k: v for key, v in values.items() for k in expand_key(key)}
-        over["noise.seed"] = seed
-        return preset_from_dict(self.data, "tune", over)
+        return member_preset(self.data, values, seed)
 
     def values(self, x: Sequence[float]) -> dict[str, float]:
         return {d.key: d.to_value(v) for d, v in zip(self.dims, x)}
@@ -201,7 +209,7 @@ class Evaluator:
         return costs
 
 
-def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int] = (1, 2, 3),
+def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int] | None = None,
          budget_s: float = 60.0, duration_s: float | None = 30.0,
          weights: CostWeights | None = None, popsize: int = 4, rng_seed: int = 0,
          base_name: str = "", progress: Callable[[TuneProgress], object] | None = None
@@ -210,20 +218,22 @@ def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int]
 
     ``progress(TuneProgress)`` is called often; when it returns True the search stops and the
     best found so far is returned. duration_s shortens each tuning run (None: the preset's own);
-    it must leave a steady window after metrics.settle_s.
+    it must leave a steady window after metrics.settle_s. seeds default to tuning_seeds(base, 3).
     """
     start = time.perf_counter()
+    seeds = list(seeds) if seeds is not None else tuning_seeds(base, 3)
     dims = dims_for(keys)
-    ev = Evaluator(base, dims, seeds, CostWeights(), duration_s)
+    data = tuning_data(base, duration_s)
     weights = weights or CostWeights()
     x0 = np.array([min(max(d.to_x(float(get_key(base, expand_key(d.key)[0]))), d.lo), d.hi) for d in dims])
     if weights.max_catch_up_s is None:
         # The base's own catch-up (worst over the seeds) becomes the limit: "no worse".
-        ms = run_batch([ev.presets(ev.values(x0), s) for s in seeds]).metrics
+        base_values = {d.key: d.to_value(v) for d, v in zip(dims, x0)}
+        ms = run_batch([member_preset(data, base_values, s) for s in seeds]).metrics
         catches = [m.catch_up_s for m in ms if m.catch_up_s is not None]
         limit = max(catches) if len(catches) == len(ms) else None
         weights = CostWeights(**{**weights.__dict__, "max_catch_up_s": limit})
-    ev.weights = weights
+    ev = Evaluator(data, dims, seeds, weights)
     base_cost = float(ev.costs(x0[None, :])[0])
     best = {"x": x0.copy(), "cost": base_cost}
     history = [(time.perf_counter() - start, base_cost)]
@@ -269,7 +279,7 @@ def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int]
         cost_before=base_cost, cost_after=best["cost"], cost=weights.describe(),
         stopped=state["stopped"])
     data = to_dict(base)
-    over = {k: v for key, v in values.items() for k in expand_key(key)}
+    over = expand_values(values)
     desc = (f"Tuned from {base_name or 'a preset'}: cost {base_cost:.4g} -> {best['cost']:.4g} "
             f"on seeds {list(seeds)}. {base.meta.description}").strip()
     over["meta.description"] = desc

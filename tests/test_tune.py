@@ -58,3 +58,14 @@ def test_tune_improves_the_cost_and_records_provenance() -> None:
     assert meta.cost_after == pytest.approx(result.cost_after)
     assert tuned.controller.x.k0 == tuned.controller.y.k0 == result.values["controller.*.k0"]
     assert tuned.noise.seed == base.noise.seed
+
+
+def test_default_seeds_are_the_tuning_seeds_of_the_preset() -> None:
+    """tune() without seeds averages over tuning_seeds(base): the preset's own seed stays unseen."""
+    from handeye_core.presets import load_builtin
+    from handeye_core.tune import tune, tuning_seeds
+
+    base = load_builtin("paper-simulation", overrides={"noise.seed": 5})
+    result = tune(base, keys=["controller.*.k0"], budget_s=0.01, duration_s=12.0)
+    assert list(result.preset.meta.tuned.seeds) == tuning_seeds(base, 3) == [6, 7, 8]
+    assert result.preset.noise.seed == 5

@@ -24,7 +24,7 @@ import viser
 from handeye_core.batch import MEMBER_FIELDS
 from handeye_core.params import GAIN_NAMES, Preset
 from handeye_core.presets import PresetError, get_key
-from handeye_core.sweep import SweepResult, expand_key, parse_grid, seeds_for, sweep, with_values
+from handeye_core.sweep import SweepResult, expand_key, expand_values, parse_grid, seeds_for, sweep, with_values
 from handeye_core.tune import dims_for
 
 from app.gui.widgets import heatmap
@@ -277,7 +277,7 @@ class SweepPanel:
         if out is None or out.best is None:
             problems = ["no sweep result with a best point yet"]
         else:
-            updates = {k: v for key, v in out.best.items() for k in expand_key(key)}
+            updates = expand_values(out.best)
             problems = self.editor.change(updates)
             if not problems:
                 self.show(out)  # the cross-hair moves to the applied values

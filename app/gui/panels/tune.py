@@ -20,7 +20,7 @@ import viser
 
 from handeye_core.params import GAIN_NAMES, Preset
 from handeye_core.presets import PresetError
-from handeye_core.sweep import expand_key, with_values
+from handeye_core.sweep import expand_values, with_values
 from handeye_core.tune import DEFAULT_GAINS, TuneProgress, TuneResult, dims_for, tune, tuning_seeds
 
 from app.gui.widgets.controls import notify_problems
@@ -168,8 +168,7 @@ class TunePanel:
         if r is None:
             problems = ["no tuning result yet"]
         else:
-            updates: dict[str, Any] = {k: v for key, v in r.values.items()
-                                       for k in expand_key(key)}
+            updates: dict[str, Any] = expand_values(r.values)
             tuned = r.preset.meta.tuned
             if tuned is not None:  # kept so a saved preset says where its gains came from
                 updates["meta.tuned"] = tuned.model_dump(mode="json")
