@@ -191,31 +191,32 @@ def arm_rate_step(pf, q, vx, vy, vz, dt, fr, jv, hand, W):
         for r in range(3):
             jv[r, i] = pf[js + 3 * r] * bx + pf[js + 3 * r + 1] * by + pf[js + 3 * r + 2] * bz
     d2 = pf[PF_DAMP2]
-    m = np.empty((3, 3))
-    for r in range(3):
-        for c in range(3):
-            acc = 0.0
-            for i in range(6):
-                acc += jv[r, i] * jv[c, i]
-            m[r, c] = acc + (d2 if r == c else 0.0)
-    a, b, c_, d, e, f, g, h, k = (m[0, 0], m[0, 1], m[0, 2], m[1, 0], m[1, 1], m[1, 2],
-                                  m[2, 0], m[2, 1], m[2, 2])
+    # M = J J^T + damping² I (symmetric), solved by the adjugate (arm._solve_spd3)
+    a = b = c_ = e = f = k = 0.0
+    for i in range(6):
+        j0, j1, j2 = jv[0, i], jv[1, i], jv[2, i]
+        a += j0 * j0
+        b += j0 * j1
+        c_ += j0 * j2
+        e += j1 * j1
+        f += j1 * j2
+        k += j2 * j2
+    a, e, k = a + d2, e + d2, k + d2
+    d, g, h = b, c_, f
     c00, c01, c02 = e * k - f * h, f * g - d * k, d * h - e * g
     det = a * c00 + b * c01 + c_ * c02
     x0 = (c00 * vx + (c_ * h - b * k) * vy + (b * f - c_ * e) * vz) / det
     x1 = (c01 * vx + (a * k - c_ * g) * vy + (c_ * d - a * f) * vz) / det
     x2 = (c02 * vx + (b * g - a * h) * vy + (a * e - b * d) * vz) / det
     peak = 0.0
-    qdot = np.empty(6)
     for i in range(6):
-        qdot[i] = jv[0, i] * x0 + jv[1, i] * x1 + jv[2, i] * x2
-        peak = max(peak, abs(qdot[i]))
-    lim = pf[PF_QDOT]
-    if peak > lim:
-        for i in range(6):
-            qdot[i] *= lim / peak
+        peak = max(peak, abs(jv[0, i] * x0 + jv[1, i] * x1 + jv[2, i] * x2))
+    scale = pf[PF_QDOT] / peak if peak > pf[PF_QDOT] else 1.0
     for i in range(6):
-        q[i] = min(max(q[i] + qdot[i] * dt, -_Q_LIM), _Q_LIM)
+        qd = jv[0, i] * x0 + jv[1, i] * x1 + jv[2, i] * x2
+        if scale != 1.0:
+            qd *= scale
+        q[i] = min(max(q[i] + qd * dt, -_Q_LIM), _Q_LIM)
     hand_world(pf, q, fr, hand, W)
 
 
@@ -394,6 +395,16 @@ def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec):
         if s[S_T] >= pf[PF_DURATION] - 1e-9:
             s[S_STATUS] = FINISHED
     return rows
+
+
+@njit(cache=True)
+def advance_serial(pf, pi, cp, wp, s, c, line, m, noise, seed_idx, base, frames, rec, rec_idx,
+                   rows):
+    """advance() on the calling thread: for one member or a few (no thread hand-off per call)."""
+    for i in range(pf.shape[0]):
+        r = rec_idx[i]
+        rows[i] = _member(pf[i], pi[i], cp[i], wp[i], s[i], c[i], line[i], m[i],
+                          noise[seed_idx[i]], base, frames, rec[max(r, 0)], r >= 0)
 
 
 @njit(cache=True, parallel=True)

@@ -26,6 +26,7 @@ from .noise import BLOCK, normal_block
 from .params import ArmParams, Preset, RobotParams
 
 AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
+PARALLEL_MIN = 8  # members from which a batch is stepped on all cores
 STATUS = ("running", "finished", "reached", "diverged")
 _SCENARIOS = {"circle": K.SCEN_CIRCLE, "steps": K.SCEN_STEPS, "figure8": K.SCEN_FIGURE8,
               "square": K.SCEN_SQUARE}
@@ -201,7 +202,8 @@ class Members:
         for slot, i in enumerate(record):
             rec_idx[i] = slot
         rows = np.zeros(self.n, dtype=np.int64)
-        K.advance(self.pf, self.pi, self.cp, self.wp, self.s, self.c, self.line, self.m,
+        step = K.advance if self.n >= PARALLEL_MIN else K.advance_serial
+        step(self.pf, self.pi, self.cp, self.wp, self.s, self.c, self.line, self.m,
                   self._noise, self.seed_idx, base, frames, rec, rec_idx, rows)
         self.frame += frames
         return frames, [rec[slot, :rows[i]] for slot, i in enumerate(record)]
