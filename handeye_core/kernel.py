@@ -34,30 +34,11 @@ this layout (packing a preset, reading metrics back) is in members.py.
 from __future__ import annotations
 
 import math
-import os
-import sys
-from pathlib import Path
 
+import numpy as np
 
-def _cache_dir() -> None:
-    """Compiled code is cached beside the package when it can be, else in the user's cache."""
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        return
-    here = Path(__file__).resolve().parent
-    cache = here / "__pycache__"
-    if os.access(here, os.W_OK) and (not cache.exists() or os.access(cache, os.W_OK)):
-        return
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    os.environ["NUMBA_CACHE_DIR"] = os.path.join(base, "handeye", "numba")
-
-
-_cache_dir()  # before numba is imported: numba reads NUMBA_CACHE_DIR once, at import
-
-import numpy as np  # noqa: E402
-from numba import njit, prange  # noqa: E402
-from numba.core import event as _numba_event  # noqa: E402
-
-from .controllers import adrc, broyden, ibvs, ladrc  # noqa: E402
+from .controllers import adrc, broyden, ibvs, ladrc
+from .jit import njit, prange
 
 # -- layout of the member arrays (members.py fills them) -------------------------------------------
 PF_CAM = 0  # 14: R row-major (9), t (3) mm, fx, fy px
@@ -94,24 +75,6 @@ _DH_D = (0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823)
 _DH_CA = (0.0, 1.0, 1.0, 0.0, 0.0, 1.0)  # cos α_i, with cos(π/2) snapped to exact 0
 _DH_SA = (1.0, 0.0, 0.0, 1.0, -1.0, 0.0)
 _Q_LIM = 2.0 * math.pi
-
-
-# -- compilation notice -----------------------------------------------------------------------------
-class _CompileNotice(_numba_event.Listener):
-    """Says once, on the terminal, that the kernel is being compiled (a cache miss)."""
-
-    said = False
-
-    def on_start(self, event) -> None:
-        if not _CompileNotice.said:
-            _CompileNotice.said = True
-            print("compiling the simulation kernel (first run only)", file=sys.stderr, flush=True)
-
-    def on_end(self, event) -> None:
-        pass
-
-
-_numba_event.register("numba:compile", _CompileNotice())
 
 
 # -- the pieces of one frame ------------------------------------------------------------------------

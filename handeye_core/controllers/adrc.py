@@ -15,8 +15,7 @@ first measurement: z1 = z2 = y, z3 = 0, u = 0.
 
 from __future__ import annotations
 
-from numba import njit
-
+from ..jit import njit
 from ..params import AxisGains, Preset
 
 KIND, LAW_ID = "adrc", 0

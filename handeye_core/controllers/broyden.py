@@ -11,8 +11,7 @@ The correction comes first in a frame, then the feed-forward and the law. Trace 
 
 from __future__ import annotations
 
-from numba import njit
-
+from ..jit import njit
 from ..params import BroydenParams, Preset
 from .ibvs import TRACE, feedforward, solve
 

@@ -12,8 +12,7 @@ z3_x, z3_y = the feed-forward v* in use (0 without), px/s.
 
 from __future__ import annotations
 
-from numba import njit
-
+from ..jit import njit
 from ..params import IbvsParams, Preset
 
 KIND, LAW_ID = "ibvs", 1

@@ -13,8 +13,7 @@ of the position (px), z3 = the ESO estimate of the total disturbance (px/s), per
 
 from __future__ import annotations
 
-from numba import njit
-
+from ..jit import njit
 from ..params import LadrcParams, Preset
 from .ibvs import feedforward
 
