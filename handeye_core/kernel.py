@@ -48,7 +48,7 @@ PF_LAG, PF_LIMIT = 19, 20  # lag factor per hand step (1 = none); speed limit mm
 PF_BOUND_PX, PF_BOUND_U = 21, 22  # divergence bounds px, mm/s
 PF_REACH, PF_DURATION = 23, 24  # reach px (0 = never); run length s
 PF_CATCH, PF_SETTLE = 25, 26  # metrics: catch px, settle s
-PF_SCEN = 27  # 10 scenario floats (see members.scenario_floats)
+PF_SCEN = 27  # 10 scenario floats (see scenarios.scenario_floats)
 PF_BASE, PF_JS, PF_DAMP2, PF_QDOT = 37, 40, 49, 50  # arm: base mm, 1000 R_base, damping² mm², rad/s
 N_PF = 51
 PI_LAW, PI_KIN, PI_SUB, PI_SPF, PI_DELAY, PI_IX, PI_IY, PI_SCEN, PI_NWP = range(9)

@@ -17,6 +17,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from . import kernel as K
+from . import scenarios
 from .arm import Arm
 from .camera import Camera
 from .controllers import N_PARAMS, N_STATE, controller_for
@@ -28,30 +29,11 @@ from .params import ArmParams, Preset, RobotParams
 AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
 PARALLEL_MIN = 8  # members from which a batch is stepped on all cores
 STATUS = ("running", "finished", "reached", "diverged")
-_SCENARIOS = {"circle": K.SCEN_CIRCLE, "steps": K.SCEN_STEPS, "figure8": K.SCEN_FIGURE8,
-              "square": K.SCEN_SQUARE}
 
 
 def _fin(x: float) -> float | None:
     x = float(x)
     return x if math.isfinite(x) else None
-
-
-def scenario_floats(p: Preset) -> list[float]:
-    """The 10 scenario floats of kernel.target for the preset's scenario (steps: none)."""
-    sc = p.scenario
-    if sc.kind == "circle":
-        c = sc.circle
-        out = [c.radius_px, c.rate_rad_s, c.centre_px[0], c.centre_px[1], c.phase_rad]
-    elif sc.kind == "figure8":
-        f = sc.figure8
-        out = [f.amplitude_x_px, f.amplitude_y_px, f.rate_rad_s, f.centre_px[0], f.centre_px[1]]
-    elif sc.kind == "square":
-        q = sc.square
-        out = [q.side_px, q.speed_px_s, q.side_px / 2.0, q.centre_px[0], q.centre_px[1]]
-    else:
-        out = []
-    return out + [0.0] * (10 - len(out))
 
 
 def pack_hand(pf: np.ndarray, pi: np.ndarray, s: np.ndarray, robot: RobotParams, arm: ArmParams,
@@ -158,13 +140,12 @@ class Members:
         pf[K.PF_CATCH], pf[K.PF_SETTLE] = p.metrics.catch_px, p.metrics.settle_s
         if self._scenario_kind[i] in ("", p.scenario.kind):
             self._scenario_kind[i] = p.scenario.kind
-            pf[K.PF_SCEN:K.PF_SCEN + 10] = scenario_floats(p)
-            pi[K.PI_SCEN] = _SCENARIOS[p.scenario.kind]
-            steps = p.scenario.steps
-            pf[K.PF_REACH] = steps.reach_px if p.scenario.kind == "steps" else 0.0
-            w = steps.waypoints
-            self.wp[i, :len(w)] = [(x.t_s, x.x_px, x.y_px) for x in w]
-            pi[K.PI_NWP] = len(w)
+            nwp = len(p.scenario.steps.waypoints)
+            if nwp > self.wp.shape[1]:  # a live edit added waypoints
+                grown = np.zeros((self.n, nwp, 3))
+                grown[:, :self.wp.shape[1]] = self.wp
+                self.wp = grown
+            scenarios.pack(p.scenario, pf, pi, self.wp[i])
         law = controller_for(p.controller.kind)
         if s[K.S_FRAME] > 0 and p.controller.kind != old.controller.kind:
             s[K.S_FRESH] = 1.0  # a new law starts at rest on the next measurement
