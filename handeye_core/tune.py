@@ -41,6 +41,9 @@ from .sweep import expand_key, expand_values
 DEFAULT_GAINS: tuple[str, ...] = tuple(f"controller.*.{name}" for name in GAIN_NAMES)
 
 
+DEFAULT_SEEDS = 3  # noise seeds a tune averages over unless told otherwise
+
+
 def tuning_seeds(base: Preset, k: int) -> list[int]:
     """The K noise seeds a tune averages over: the preset's seed + 1 .. + K (the preset's own seed
     stays unseen, for checking the result)."""
@@ -218,10 +221,10 @@ def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int]
 
     ``progress(TuneProgress)`` is called often; when it returns True the search stops and the
     best found so far is returned. duration_s shortens each tuning run (None: the preset's own);
-    it must leave a steady window after metrics.settle_s. seeds default to tuning_seeds(base, 3).
+    it must leave a steady window after metrics.settle_s. seeds default to tuning_seeds(base, DEFAULT_SEEDS).
     """
     start = time.perf_counter()
-    seeds = list(seeds) if seeds is not None else tuning_seeds(base, 3)
+    seeds = list(seeds) if seeds is not None else tuning_seeds(base, DEFAULT_SEEDS)
     dims = dims_for(keys)
     data = tuning_data(base, duration_s)
     weights = weights or CostWeights()
@@ -290,5 +293,5 @@ def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int]
                       state["generation"], elapsed, state["stopped"], history)
 
 
-__all__ = ["CostWeights", "DEFAULT_GAINS", "Dim", "TuneProgress", "TuneResult", "dims_for",
+__all__ = ["CostWeights", "DEFAULT_GAINS", "DEFAULT_SEEDS", "Dim", "TuneProgress", "TuneResult", "dims_for",
            "run_cost", "tune", "tuning_seeds"]

@@ -21,7 +21,7 @@ import viser
 from handeye_core.params import GAIN_NAMES, Preset
 from handeye_core.presets import PresetError
 from handeye_core.sweep import expand_values, with_values
-from handeye_core.tune import DEFAULT_GAINS, TuneProgress, TuneResult, dims_for, tune, tuning_seeds
+from handeye_core.tune import DEFAULT_GAINS, DEFAULT_SEEDS, TuneProgress, TuneResult, dims_for, tune, tuning_seeds
 
 from app.gui.widgets.controls import notify_problems
 from app.runtime.editor import PresetEditor
@@ -71,7 +71,7 @@ class TunePanel:
             "controller.*."), hint="tune one value per gain for both axes (else X and Y apart)")
         self.budget = gui.add_number("Budget s", float(_DEFAULTS["budget_s"]), min=0.1,
                                      hint="wall-clock time the search may take")
-        self.seeds = gui.add_slider("Tune seeds", 1, 8, 1, len(_DEFAULTS["seeds"]),
+        self.seeds = gui.add_slider("Tune seeds", 1, 8, 1, DEFAULT_SEEDS,
                                     hint="noise seeds the cost is averaged over: the preset's "
                                          "seed + 1 .. + K (not the live seed)")
         self.run_length = gui.add_number("Tune run length s", float(_DEFAULTS["duration_s"]),
