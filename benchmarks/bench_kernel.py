@@ -62,6 +62,24 @@ def single_us(repeat: int) -> float:
     return best(lambda: Simulation(p, record=False).run(), repeat) / steps * 1e6
 
 
+def chunk_us(name: str, n: int, repeat: int) -> float:
+    """Best µs per run-step over kernel calls of one noise block (4096 frames): the kernel's own
+    cost with the least interference from other processes (the C figure is a best too)."""
+    from handeye_core.members import Members
+
+    p = load_builtin(name, overrides={"scenario.duration_s": 120.0})
+    members = Members([with_values(p, {"noise.seed": i}) for i in range(n)])
+    members.advance(1)
+    best_s = float("inf")
+    for _ in range(repeat * 4):
+        start = time.perf_counter()
+        frames, _ = members.advance(4096)
+        if frames < 64:
+            break
+        best_s = min(best_s, (time.perf_counter() - start) / (frames * n * p.steps_per_frame))
+    return best_s * 1e6
+
+
 def batch_us(name: str, n: int, duration_s: float, repeat: int) -> float:
     base = load_builtin(name, overrides={"scenario.duration_s": duration_s})
     members = [with_values(base, {"noise.seed": i}) for i in range(n)]
@@ -99,6 +117,8 @@ def main() -> None:
         print(f"{label:34s} {us:8.3f} us   {ratio}   (target {target})")
 
     line("single run, paper circle", single_us(args.repeat), "<= 3x C per step")
+    line("  its kernel calls (best chunk)", chunk_us("paper-simulation", 1, args.repeat), "")
+    line("  1024 members (best chunk)", chunk_us("paper-simulation", 1024, args.repeat), "")
     line("batch 1024 ADRC point runs", batch_us("paper-simulation", 1024, args.duration,
                                                 args.repeat), "<= 1x C per run-step")
     for name in ("square-arm", "ibvs-circle", "broyden-circle", "ladrc-circle"):

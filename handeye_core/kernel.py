@@ -144,9 +144,10 @@ def arm_rate_step(pf, q, vx, vy, vz, dt, fr, jv, hand, W):
 
     qdot = J^T (J J^T + damping_mm² I)^-1 v with J the (3, 6) world position Jacobian mm/rad,
     scaled uniformly so no joint exceeds the joint speed limit, q + qdot dt clipped to ±2π.
+    fr and hand must hold the DH frames of q on entry (_chain_hand); on return they hold those
+    of the new q, so consecutive steps compute the chain once each.
     """
     js = PF_JS
-    _chain_hand(q, fr, hand)
     for i in range(6):  # linear rows z_{i-1} x (p_e - o_{i-1}) in the base, then world mm
         zx, zy, zz = fr[i, 0, 2], fr[i, 1, 2], fr[i, 2, 2]
         rx, ry, rz = hand[0] - fr[i, 0, 3], hand[1] - fr[i, 1, 3], hand[2] - fr[i, 2, 3]
@@ -211,6 +212,8 @@ def hand_advance(pf, pi, s, ux, uy, n, fr, jv, hand):
     c2 = ux if ix == 2 else (uy if iy == 2 else 0.0)
     vx, vy, vz = v[0], v[1], v[2]
     arm = pi[PI_KIN] == KIN_ARM
+    if arm:
+        _chain_hand(q, fr, hand)
     for _ in range(n):
         vx += lag * (c0 - vx)
         vy += lag * (c1 - vy)
