@@ -185,3 +185,25 @@ def test_paper_experiment_reproduces_fig5_samples():
     assert math.hypot(tr["p_x"][9] - 71, tr["p_y"][9] - 79) < 20
     assert abs(len(tr) - 1 - 16) <= 1
     assert math.hypot(tr["p_x"][-1] - 200, tr["p_y"][-1] - 207) < 15
+
+
+def test_a_change_applies_at_a_frame_boundary_whatever_the_chunking(paper):
+    """The replay invariant: the same changes after the same frames give the same trace bit for
+    bit, stepped frame by frame or by chunks of any size."""
+    p = _short(paper, 3.0)
+    changes = {700: preset_with(p, controller__x={"k0": 90.0}, camera={"delay_frames": 2}),
+               1500: preset_with(p, controller={"kind": "ibvs"}, robot={"lag_tau_s": 0.1})}
+
+    def replay(chunk: int) -> np.ndarray:
+        sim = Simulation(p)
+        while sim.status == "running":
+            nxt = min([f for f in changes if f > sim.frame] + [10**9])
+            sim.advance(min(chunk, nxt - sim.frame))
+            if sim.frame in changes:
+                sim.set_params(changes[sim.frame])
+        return sim.trace().data
+
+    one = replay(1)
+    assert len(one) == 3000
+    np.testing.assert_array_equal(one, replay(257))
+    np.testing.assert_array_equal(one, replay(4096))
