@@ -29,8 +29,8 @@ MARGIN = 0.25
 #: Smallest absolute margin per limit (units of the limit), so a near-zero value gets a usable limit.
 FLOORS = {"max_catch_up_s": 0.1, "max_steady_rms_px": 0.05, "max_steady_max_px": 0.1,
           "max_chatter_mm_s2": 1.0}
-#: Longest run measured on save (steps of sim.dt_s): about 25 s of CPU, and its trace (kept by
-#: Simulation.run to compute the metrics) about 150 MB.
+#: Longest run measured on save (steps of sim.dt_s). The compiled kernel runs it in about a
+#: second and keeps no trace (its metrics are online); the limit dates from the scalar engine.
 MAX_MEASURE_STEPS = 1_000_000
 
 _LABELS = {"max_catch_up_s": ("catch-up", "s"), "max_steady_rms_px": ("steady RMS", "px"),
@@ -97,7 +97,7 @@ def measure(preset: Preset) -> Measured:
     if steps > MAX_MEASURE_STEPS:
         raise ValueError(f"the run has {steps:,} steps, more than the {MAX_MEASURE_STEPS:,} "
                          "measured on save")
-    return expect_from_metrics(Simulation(preset).run().metrics, preset)
+    return expect_from_metrics(Simulation(preset, record=False).run().metrics, preset)
 
 
 def with_expect(preset: Preset, expect: ExpectParams) -> Preset:

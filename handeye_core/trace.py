@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import itertools
-import os
+import sys
 import tempfile
 import zipfile
 from dataclasses import dataclass
@@ -50,42 +51,36 @@ class TraceWriter:
     """Streams trace rows to a .csv or .npz file chunk by chunk, in bounded memory.
 
     .csv: a header, then one row per step (%.10g). .npz: one float64 array per column, compressed
-    (what ``numpy.load`` reads). Rows go to a temporary file beside the target, which replaces the
-    target only when the writer closes without error, so a failed run never leaves a half-written
-    trace; errors name the user's path, never the temporary file.
+    (what ``numpy.load`` reads); the rows wait in a temporary file of the system's temp folder
+    and are written column by column on close. The file is written through
+    presets.atomic_writer: it replaces the target only when the writer closes without error, so a
+    failed run never leaves a half-written trace, and errors name the user's path.
     """
 
     def __init__(self, path: str | Path):
+        from .presets import atomic_writer
+
         self.path = Path(path)
         if self.path.suffix not in (".csv", ".npz"):
             raise ValueError(f"{self.path}: trace files end in .csv or .npz")
         self.rows = 0
-        self._tmp: str | None = None
-        self._raw: str | None = None
-        try:
-            fd, self._tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp",
-                                             dir=self.path.parent)
-            if self.path.suffix == ".csv":
-                self._handle = os.fdopen(fd, "w", newline="")
-                self._csv = csv.writer(self._handle)
-                self._csv.writerow(COLUMNS)
-            else:  # rows as raw float64, turned into one array per column on close
-                os.close(fd)
-                fd, self._raw = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".rows",
-                                                 dir=self.path.parent)
-                self._handle = os.fdopen(fd, "wb")
-        except OSError as exc:
-            self._discard()
-            raise OSError(exc.errno, exc.strerror, str(self.path)) from None
+        self._npz = self.path.suffix == ".npz"
+        self._stack = contextlib.ExitStack()
+        self._handle = self._stack.enter_context(atomic_writer(self.path, binary=self._npz))
+        if self._npz:
+            self._raw = self._stack.enter_context(tempfile.TemporaryFile())
+        else:
+            self._csv = csv.writer(self._handle)
+            self._csv.writerow(COLUMNS)
 
     def write(self, rows: np.ndarray) -> None:
         """Append rows (n, len(COLUMNS))."""
         rows = np.ascontiguousarray(rows, dtype=float).reshape(-1, len(COLUMNS))
         try:
-            if self.path.suffix == ".csv":
-                self._csv.writerows(np.char.mod("%.10g", rows).tolist())
+            if self._npz:
+                self._raw.write(rows.tobytes())
             else:
-                self._handle.write(rows.tobytes())
+                self._csv.writerows(np.char.mod("%.10g", rows).tolist())
         except OSError as exc:
             raise OSError(exc.errno, exc.strerror, str(self.path)) from None
         self.rows += len(rows)
@@ -93,40 +88,26 @@ class TraceWriter:
     def close(self) -> None:
         """Finish the file and put it in place."""
         try:
-            self._handle.close()
-            if self.path.suffix == ".npz":
+            if self._npz:
                 self._columns_to_npz()
-            os.chmod(self._tmp, 0o644 & ~_umask())
-            os.replace(self._tmp, self.path)
-            self._tmp = None
-        except OSError as exc:
-            raise OSError(exc.errno, exc.strerror, str(self.path)) from None
-        finally:
-            self._discard()
+        except BaseException:
+            self._stack.__exit__(*sys.exc_info())
+            raise
+        self._stack.close()
 
     def _columns_to_npz(self) -> None:
-        n = self.rows
-        data = (np.memmap(self._raw, dtype=float, mode="r", shape=(n, len(COLUMNS)))
-                if n else np.zeros((0, len(COLUMNS))))
-        with zipfile.ZipFile(self._tmp, "w", zipfile.ZIP_DEFLATED, allowZip64=True) as z:
+        n, width = self.rows, len(COLUMNS)
+        self._raw.flush()
+        data = (np.memmap(self._raw, dtype=float, mode="r", shape=(n, width)) if n
+                else np.zeros((0, width)))
+        with zipfile.ZipFile(self._handle, "w", zipfile.ZIP_DEFLATED, allowZip64=True) as z:
             for k, name in enumerate(COLUMNS):
                 with z.open(f"{name}.npy", "w", force_zip64=True) as out:
-                    col = data[:, k]
                     np.lib.format.write_array_header_1_0(
                         out, {"descr": "<f8", "fortran_order": False, "shape": (n,)})
                     for lo in range(0, n, 1 << 20):  # 8 MB at a time
-                        out.write(np.ascontiguousarray(col[lo:lo + (1 << 20)]).tobytes())
+                        out.write(np.ascontiguousarray(data[lo:lo + (1 << 20), k]).tobytes())
         del data
-
-    def _discard(self) -> None:
-        for name in ("_raw", "_tmp"):
-            path = getattr(self, name, None)
-            if path is not None:
-                try:
-                    os.unlink(path)
-                except OSError:
-                    pass
-                setattr(self, name, None)
 
     def __enter__(self) -> TraceWriter:
         return self
@@ -135,13 +116,4 @@ class TraceWriter:
         if kind is None:
             self.close()
         else:
-            try:
-                self._handle.close()
-            finally:
-                self._discard()
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+            self._stack.__exit__(kind, exc, tb)
