@@ -375,17 +375,21 @@ def replay(session: Session, max_steps: int | None = DEFAULT_MAX_STEPS,
     rows = np.empty((n, len(COLUMNS)))
     runs = np.empty(n, dtype=np.int64)
     changes, ci, run = session.changes, 0, 0
-    for k in range(n):
+    k = 0
+    while k < n:
         while ci < len(changes) and changes[ci].step == k:
             preset, run = _apply(sim, preset, changes[ci], run, on_change)
             ci += 1
-        row = sim.step()
-        if row is None:
-            raise SessionError([f"the run {sim.status} at step {k} (t = {sim.t:.3f} s) but the "
-                                f"session steps on to {n} without a Reset: it was recorded with "
-                                "another model version"])
-        rows[k] = row
-        runs[k] = run
+        upto = changes[ci].step if ci < len(changes) and changes[ci].step < n else n
+        block = sim.advance(upto - k)  # the frames up to the next change, in one go
+        if len(block) < upto - k:
+            stop = k + len(block)
+            raise SessionError([f"the run {sim.status} at step {stop} (t = {sim.t:.3f} s) but "
+                                f"the session steps on to {n} without a Reset: it was recorded "
+                                "with another model version"])
+        rows[k:upto] = block
+        runs[k:upto] = run
+        k = upto
     while ci < len(changes):  # changes after the last row (e.g. a final pause)
         preset, run = _apply(sim, preset, changes[ci], run, on_change)
         ci += 1

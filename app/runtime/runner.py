@@ -12,8 +12,13 @@ uploaded session is played back (:meth:`Runner.play_session`): its changes are a
 :func:`~handeye_core.session.apply_change` before the step they were recorded at.
 
 Pacing is in simulation time: every tick adds ``wall seconds x speed`` to the simulated time owed
-and steps whole camera frames until it is paid, independent of how often anyone draws. Rows go to
-a fixed-size ring buffer and into :class:`~handeye_core.live_metrics.LiveMetrics`, so memory stays flat.
+and advances the compiled kernel (handeye_core.kernel, through Simulation.advance) by chunks of
+whole camera frames until it is paid, independent of how often anyone draws. Rows go to a
+fixed-size ring buffer; the metrics are the kernel's online metrics, so memory stays flat.
+
+Determinism: commands and parameter changes are applied at the start of a tick, between two
+chunks, i.e. at a frame boundary. A headless ``Simulation`` given the same presets with
+``set_params`` after the same frame numbers reproduces the live run's rows bit for bit.
 A diverged run pauses and posts an event; an exception in the thread pauses, is logged and posted.
 
 An optional comparison ("ghost") run steps in lockstep: a second Simulation of the live preset with
@@ -40,7 +45,7 @@ from handeye_core.session import Change, Session, SessionRecorder, apply_change
 from handeye_core.sim import DIVERGED, FINISHED, REACHED, RUNNING, Simulation
 from handeye_core.trace import COLUMNS
 
-from handeye_core.live_metrics import LiveMetrics, LiveSummary
+from handeye_core.live_metrics import LiveSummary
 
 log = logging.getLogger(__name__)
 
@@ -67,6 +72,20 @@ class RingBuffer:
     def append(self, row: tuple[float, ...]) -> None:
         self.data[self.count % self.capacity] = row
         self.count += 1
+
+    def extend(self, rows: np.ndarray) -> None:
+        """Append the rows (n, columns) in order."""
+        n = len(rows)
+        if n >= self.capacity:
+            rows = rows[n - self.capacity:]
+            start = (self.count + n - self.capacity) % self.capacity
+        else:
+            start = self.count % self.capacity
+        k = len(rows)
+        first = min(k, self.capacity - start)
+        self.data[start:start + first] = rows[:first]
+        self.data[:k - first] = rows[first:]
+        self.count += n
 
     def __len__(self) -> int:
         return min(self.count, self.capacity)
@@ -164,7 +183,6 @@ class Runner:
         self.preset = preset
         self.sim = Simulation(preset, record=False)
         self.buffer = RingBuffer(capacity)
-        self.metrics = LiveMetrics(preset.metrics)
         self.generation = 0
         self.error = ""
         self._owed_s = 0.0
@@ -178,10 +196,8 @@ class Runner:
         self.ghost_controller: ControllerParams | None = None
         self.ghost_name = ""
         self.ghost_buffer = RingBuffer(capacity)
-        self.ghost_metrics = LiveMetrics(preset.metrics)
         # The session: every applied change (sim thread; read under _state).
         self.session = SessionRecorder(preset, name)
-        self._hashed = 0  # buffer.count up to which rows were handed to the session
         self._rec_pace = (False, 1.0)  # play state and speed as last recorded
         self._schedule: deque[Change] = deque()  # a session being played back
         self._session_pending: tuple[Session | None] | None = None  # (session,) / (None,): new
@@ -252,7 +268,6 @@ class Runner:
     def session_snapshot(self) -> Session:
         """The session recorded so far (start preset, applied changes, steps, digest)."""
         with self._state:
-            self._flush_rows()
             return self.session.session()
 
     @property
@@ -277,7 +292,7 @@ class Runner:
             sim = self.sim
             frames = int(math.ceil(window_s / max(sim.frame_dt, 1e-12))) + 1
             rows = self.buffer.latest(frames, max_rows)
-            q = None if sim.plant.q is None else np.array(sim.plant.q)
+            q = sim.q
             marks = self._rate_marks
             actual = None
             if len(marks) >= 2 and marks[-1][0] - marks[0][0] > 0.2:
@@ -286,13 +301,12 @@ class Runner:
             if self.ghost is not None:
                 g = self.ghost
                 ghost = GhostView(self.ghost_name, g.status, g.reason, g.t, g.preset,
-                                  self.ghost_buffer.latest(frames, max_rows),
-                                  self.ghost_metrics.summary())
+                                  self.ghost_buffer.latest(frames, max_rows), g.summary())
             return RunView(
                 t=sim.t, frame=sim.frame, status=sim.status, reason=sim.reason,
                 playing=self._playing, speed=self._speed, actual_speed=actual,
                 lagging=self._lagging, preset=self.preset, rows=rows,
-                metrics=self.metrics.summary(), q=q, error=self.error,
+                metrics=sim.summary(), q=q, error=self.error,
                 generation=self.generation, ghost=ghost)
 
     # -- the simulation thread --------------------------------------------------------------------
@@ -343,7 +357,6 @@ class Runner:
             ghost_pending, self._ghost_pending = self._ghost_pending, None
             session_pending, self._session_pending = self._session_pending, None
         with self._state:
-            self._flush_rows()
             if session_pending is not None:
                 self._start_session(session_pending[0])
             if ghost_pending is not None:
@@ -351,7 +364,7 @@ class Runner:
             note = ""
             if pending is not None:
                 preset, reset, note = pending
-                self._use_preset(preset)
+                self.preset = preset
                 if reset:
                     want_reset = True
                 else:
@@ -396,29 +409,7 @@ class Runner:
             self.ghost_controller, self.ghost_name = choice
             self.ghost = Simulation(ghost_preset(self.preset, choice[0]), record=False)
 
-    def _use_preset(self, preset: Preset) -> None:
-        """(state lock held) ``preset`` is now the run's preset (metrics follow it)."""
-        self.preset = preset
-        self.metrics.set_params(preset.metrics)
-        self.ghost_metrics.set_params(preset.metrics)
-
     # -- the session record (state lock held) ------------------------------------------------------
-    def _flush_rows(self) -> None:
-        """Hand the rows stepped since the last flush to the session (in order)."""
-        buf = self.buffer
-        start, end = self._hashed, buf.count
-        if end > start:
-            cap = buf.capacity
-            if end - start > cap:  # cannot happen: flushed every chunk of at most _CHUNK rows
-                raise RuntimeError("session rows overwritten before they were recorded")
-            a, b = start % cap, end % cap
-            if a < b or b == 0:
-                self.session.add_rows(buf.data[a:b or cap])
-            else:
-                self.session.add_rows(buf.data[a:])
-                self.session.add_rows(buf.data[:b])
-        self._hashed = end
-
     def _record(self, kind: str, preset: Preset | None = None, value: float | None = None,
                 note: str = "") -> None:
         self.session.record(kind, self.sim.frame, self.sim.t, preset, value, note)
@@ -435,7 +426,7 @@ class Runner:
         """Begin a new record at a fresh run; with ``session``, play it back from its start."""
         self._schedule.clear()
         if session is not None:
-            self._use_preset(session.start)
+            self.preset = session.start
             self._schedule.extend(session.changes)
             # End where the recording ended, so the user sees the state it was downloaded in.
             self._schedule.append(Change(session.steps, 0, 0, 0.0, "pause",
@@ -448,10 +439,8 @@ class Runner:
     def _apply_scheduled(self) -> None:
         """Apply the played-back session's changes due before the next step."""
         rec = self.session
-        while self._schedule and self._schedule[0].step <= rec.steps + (self.buffer.count
-                                                                      - self._hashed):
+        while self._schedule and self._schedule[0].step <= rec.steps:
             change = self._schedule.popleft()
-            self._flush_rows()
             if change.kind in ("play", "pause", "speed"):
                 with self._ctl:
                     if change.kind == "speed" and change.value is not None:
@@ -461,7 +450,7 @@ class Runner:
                 continue
             frame, t = self.sim.frame, self.sim.t  # where it applies (a reset zeroes them)
             preset = apply_change(self.sim, self.preset, change)
-            self._use_preset(preset)
+            self.preset = preset
             if change.kind == "reset":
                 self.session.record("reset", frame, t, preset, note=change.note or "Reset")
                 self._restart(None, already_reset=True)
@@ -480,18 +469,14 @@ class Runner:
 
         ``note`` names the restart in the session record (None: not recorded here).
         """
-        self._flush_rows()
         if note is not None:
             self._record("reset", preset=self.preset, note=note)
         if not already_reset:
             self.sim.reset(self.preset)
         self.buffer.clear()
-        self.metrics.clear()
         if self.ghost is not None:
             self.ghost.reset(ghost_preset(self.preset, self.ghost_controller))
         self.ghost_buffer.clear()
-        self.ghost_metrics.clear()
-        self._hashed = 0
         self.generation += 1
         self.error = ""
         self._owed_s = 0.0
@@ -499,38 +484,29 @@ class Runner:
         self._announced = RUNNING
 
     def _step_frames(self, n: int, time_limited: bool) -> int:
-        """Step up to n frames, releasing the state lock every _CHUNK frames."""
+        """Advance up to n frames by chunks of _CHUNK, releasing the state lock between chunks."""
         done = 0
         start = self._clock()
         while done < n:
             with self._state:
-                sim, buf, met = self.sim, self.buffer, self.metrics
-                ghost, gbuf, gmet = self.ghost, self.ghost_buffer, self.ghost_metrics
-                rec = self.session
-                for _ in range(min(_CHUNK, n - done)):
-                    if self._schedule and rec.steps + buf.count - self._hashed \
-                            >= self._schedule[0].step:
-                        self._apply_scheduled()  # a played-back change due before this step
-                        ghost = self.ghost
-                        if time_limited and not self._playing:
-                            self._flush_rows()
-                            return done
-                    row = sim.step()
-                    if row is None:
-                        self._flush_rows()
-                        return done
-                    buf.append(row)
-                    met.add(row)
-                    if ghost is not None:  # lockstep: one ghost step per live step
-                        grow = ghost.step()
-                        if grow is not None:
-                            gbuf.append(grow)
-                            gmet.add(grow)
-                    done += 1
-                    if sim.status != RUNNING:
-                        self._flush_rows()
-                        return done
-                self._flush_rows()
+                if self._schedule and self._schedule[0].step <= self.session.steps:
+                    self._apply_scheduled()  # a played-back change due before this frame
+                    if time_limited and not self._playing:
+                        break
+                sim = self.sim
+                if sim.status != RUNNING:
+                    break
+                chunk = min(_CHUNK, n - done)
+                if self._schedule:  # stop at the frame the next played-back change is due
+                    chunk = min(chunk, max(self._schedule[0].step - self.session.steps, 1))
+                rows = sim.advance(chunk)
+                self.session.add_rows(rows)
+                self.buffer.extend(rows)
+                if self.ghost is not None:  # lockstep: as many ghost frames as live ones
+                    self.ghost_buffer.extend(self.ghost.advance(len(rows)))
+                done += len(rows)
+                if not len(rows) or sim.status != RUNNING:
+                    break
             if time_limited and self._clock() - start > _MAX_BUSY_S:
                 break
         return done
