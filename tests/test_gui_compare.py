@@ -86,9 +86,9 @@ def test_compare_dropdown_draws_the_ghost_and_adds_a_metrics_column(
     table = dash.live.metrics.content
     assert "broyden-circle (broyden)" in table and "live (adrc)" in table
     header = table.split("\n\n")[1].splitlines()[0]
-    assert header.count("|") == 5  # metric | live | compare | unit
+    assert header.count("|") == 4  # metric | live | compare
     assert dash.scene.ghost_hand.visible
-    assert len(dash.live.error_plot.data) == 5 and dash.live.error_plot.series[3]["show"]
+    assert len(dash.live.error_plot.data) == 8 and dash.live.error_plot.series[3]["show"]
     # The ghost's hand ring is drawn in the image plane (pixels of its colour appear).
     from app.gui.widgets.image_view import GHOST_HAND
     img = dash.image_of(view)

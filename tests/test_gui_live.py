@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import math
 import re
+
+import numpy as np
 
 import pytest
 
@@ -17,9 +20,10 @@ def _cell(table: str, row: str) -> str:
     return line.split("|")[2].strip()
 
 
-def test_a_step_task_shows_when_it_was_reached_and_its_error():
+def test_a_step_task_follows_one_rule_for_reached_catch_up_and_error_now():
     preset = load_builtin("paper-experiment")
-    reference = Simulation(preset).run().metrics  # the headless run is the reference
+    headless = Simulation(preset).run()  # the headless run is the reference
+    reference, trace = headless.metrics, headless.trace
     runner = Runner(preset)
     runner.play()
     for _ in range(100):
@@ -27,9 +31,26 @@ def test_a_step_task_shows_when_it_was_reached_and_its_error():
     view = runner.view()
     assert view.status == "reached"
     text = metrics_markdown(view.metrics, view)
-    assert float(_cell(text, "reached at")) == pytest.approx(reference.reach_s)
-    error = float(re.sub(r"[^\d.]", "", _cell(text, "error now")))
-    assert error == pytest.approx(reference.final_error_px, rel=1e-2)
+    assert _cell(text, "state") == "reached"
+    assert float(_cell(text, "reached = catch-up [s]")) == pytest.approx(reference.reach_s)
+    assert "| catch-up [s] |" not in text  # one rule: no second, disagreeing catch-up
+    error = float(re.sub(r"[^\d.]", "", _cell(text, "error now ‖pm − p*‖ [px]")))
+    # The stop rule's own quantity, from the headless trace's last row.
+    last_measured = math.hypot(trace["pm_x"][-1] - trace["p_ref_x"][-1],
+                               trace["pm_y"][-1] - trace["p_ref_y"][-1])
+    assert error == pytest.approx(last_measured, rel=1e-2)
+    assert error < preset.scenario.steps.reach_px
+
+
+def test_a_step_task_not_yet_reached_says_so_in_every_row():
+    preset = load_builtin("paper-experiment")
+    runner = Runner(preset)
+    runner.play()
+    runner.tick(0.2)
+    view = runner.view()
+    text = metrics_markdown(view.metrics, view)
+    assert _cell(text, "reached = catch-up [s]") == "not yet"
+    assert view.status == "running"
 
 
 def test_a_circle_has_no_reach_row():
@@ -38,4 +59,39 @@ def test_a_circle_has_no_reach_row():
     runner.tick(0.2)
     view = runner.view()
     text = metrics_markdown(view.metrics, view)
-    assert "reached at" not in text and "| error now |" in text
+    assert "reached" not in text and "| catch-up [s] |" in text
+
+
+def test_the_table_and_the_status_line_show_the_same_state(dash):
+    dash.runner.play()
+    dash.runner.tick(0.2)
+    dash.runner.pause()
+    dash.runner.tick(0.0)
+    view = dash.render_once()
+    assert view.state == "paused"
+    assert _cell(dash.live.metrics.content, "state") == "paused"
+    assert "· paused ·" in dash.run.status.content
+    dash.runner.play()
+    dash.runner.tick(0.05)
+    view = dash.render_once()
+    assert _cell(dash.live.metrics.content, "state") == "playing"
+    assert "· playing ·" in dash.run.status.content
+
+
+def test_a_change_gets_a_since_column_and_a_marker_line(dash):
+    from app.gui.panels.live import chart_arrays
+
+    dash.runner.play()
+    dash.runner.tick(0.2)
+    dash.editor.change({"controller.x.k0": 150.0})
+    dash.runner.tick(0.2)
+    view = dash.render_once()
+    header = dash.live.metrics.content.splitlines()[2]
+    assert f"since {view.changes[-1].t_s:.1f} s" in header
+    e, _ = chart_arrays(view.rows, view, None, None, ("controller.x.k0",), 20.0)
+    x, comb, k0 = e[0], e[7], e[8]
+    up = np.flatnonzero(comb > 1.0)
+    assert len(up) == 1 and x[up[0]] == pytest.approx(view.changes[-1].t_s)
+    assert np.all(np.diff(x) >= 0)  # uPlot needs sorted x
+    assert k0[0] == 60.0 and k0[up[0]] == 150.0 and k0[-1] == 150.0
+    assert "x.k0 60 → 150" in dash.live.reference_text.content

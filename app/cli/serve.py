@@ -1,6 +1,6 @@
 """``handeye-dashboard serve``: the browser dashboard on a local viser server.
 
-``add_serve_arguments(parser)`` adds --host, --port, --preset and --presets-dir; ``serve(args)``
+``add_serve_arguments(parser)`` adds --host, --port, --preset, --presets-dir and --autoplay; ``serve(args)``
 runs the dashboard until Ctrl-C (or SIGTERM) and stops cleanly. Binds to 127.0.0.1 unless --host
 says otherwise, and warns on stderr when the address is not a loopback one.
 """
@@ -47,6 +47,9 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
                         help="folder the Presets tab lists and saves to (default: the "
                              "repository's presets/ in a checkout, else "
                              "~/.local/share/handeye/presets)")
+    parser.add_argument("--autoplay", action="store_true",
+                        help="play from the moment the server starts (default: wait, paused at "
+                             "t = 0, until the first browser tab connects)")
 
 
 def serve(args: argparse.Namespace) -> int:
@@ -75,7 +78,8 @@ def serve(args: argparse.Namespace) -> int:
               "address can control the dashboard and save presets in "
               f"{presets_dir}.", file=sys.stderr)
     server = viser.ViserServer(host=args.host, port=args.port, label="handeye", verbose=False)
-    dashboard = Dashboard(server, preset, name, presets_dir)
+    dashboard = Dashboard(server, preset, name, presets_dir,
+                          autoplay=getattr(args, "autoplay", False))
     dashboard.start()
     host = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
     print(f"handeye dashboard: http://{host}:{server.get_port()}  (preset {source}; presets "

@@ -6,6 +6,9 @@ Compare & tune (comparison run, sweep heat map, auto-tuning; their long work run
 job threads, app/jobs.py). The 3D
 scene sits between them. A render thread pulls one RunView at ``render_hz`` and pushes the scene
 inside ``server.atomic()``; the charts, metrics and panel image every ``plot_every``-th frame.
+
+A run waits, paused at t = 0, until the first browser tab connects, so the first view shows the
+transient from its start; ``autoplay=True`` (``serve --autoplay``) plays from the server's start.
 """
 
 from __future__ import annotations
@@ -43,10 +46,11 @@ class Dashboard:
 
     def __init__(self, server: viser.ViserServer, preset: Preset, loaded_name: str,
                  presets_dir: Path, *, render_hz: float = 25.0, plot_every: int = 3,
-                 window_s: float = 20.0, autoplay: bool = True):
+                 window_s: float = 20.0, autoplay: bool = False):
         self.server = server
         self.render_hz, self.plot_every, self.window_s = render_hz, plot_every, window_s
         self.autoplay = autoplay
+        self._first_client = threading.Event()  # set when the first tab connected
         self.runner = Runner(preset)
         self.editor = PresetEditor(self.runner, preset, loaded_name)
         self._image_view = ImageView(preset.camera.image_size_px)
@@ -59,7 +63,8 @@ class Dashboard:
         gui.configure_theme(titlebar_content=None, control_width="large", show_share_button=False)
         self.live_panel = gui.add_panel()
         with self.live_panel.add_tab("Live", viser.Icon.CHART_LINE) as live_tab:
-            self.live = LivePanel(gui, image, container=live_tab)
+            self.live = LivePanel(gui, image, container=live_tab, runner=self.runner,
+                                  window_s=window_s)
         self.live_panel.dock_left()
         self.live_panel.set_width(420)
         gui.main_panel.dock_right()
@@ -81,11 +86,13 @@ class Dashboard:
                 self.sweep = SweepPanel(gui, self.editor, server)
         self.scene = SceneView(server, self.editor, image)
         self._set_initial_camera(preset)
+        server.on_client_connect(self._on_connect)
 
     # -- lifecycle --------------------------------------------------------------------------------
     def start(self) -> None:
         self.runner.start()
         if self.autoplay:
+            self._first_client.set()
             self.runner.play()
         self._stop.clear()
         self._thread = threading.Thread(target=self._loop, name="handeye-render", daemon=True)
@@ -100,6 +107,13 @@ class Dashboard:
             job.stop()
             job.wait(5.0)
         self.runner.stop()
+
+    def _on_connect(self, _client: viser.ClientHandle) -> None:
+        """The first tab starts the run (it has waited, paused at t = 0, since start)."""
+        if self._first_client.is_set():
+            return
+        self._first_client.set()
+        self.runner.play()
 
     def _set_initial_camera(self, preset: Preset) -> None:
         """Point new tabs' 3D view at the work space: hand, arm and camera all in view."""
@@ -143,12 +157,18 @@ class Dashboard:
         if len(rows) == 0:
             return self._image_view.render(None, None)
         last = rows[-1]
-        ghost_hand = ghost_trail = None
+        ghost_hand = ghost_trail = ref_hand = ref_trail = None
         if view.ghost is not None and len(view.ghost.rows):
             ghost_trail = view.ghost.rows[:, _P]
             ghost_hand = tuple(ghost_trail[-1])
+        ref = view.reference
+        if ref is not None and len(ref.rows):
+            ref_rows = ref.rows[ref.rows[:, 0] <= last[0] + 1e-9]  # up to the live time
+            if len(ref_rows):
+                ref_trail = ref_rows[:, _P]
+                ref_hand = tuple(ref_trail[-1])
         return self._image_view.render(tuple(last[_REF]), tuple(last[_P]), rows[:, _REF],
-                                       rows[:, _P], ghost_hand, ghost_trail)
+                                       rows[:, _P], ghost_hand, ghost_trail, ref_hand, ref_trail)
 
     def render_once(self, push_plots: bool = True) -> RunView:
         """Push one frame of the scene (and the charts when ``push_plots``); returns its view."""

@@ -14,6 +14,19 @@ An optional comparison ("ghost") run steps in lockstep: a second Simulation of t
 only its ``controller`` section taken from a comparison preset (:func:`ghost_preset`), stepped in
 the same thread right after every live step, so both see the same scenario, the same noise
 sequence (same seed, one draw per step) and the same live edits of everything but the controller.
+
+Response analysis (as in MATLAB's PID Tuner):
+
+- Every live parameter change applied to the running simulation is recorded as a :class:`Change`
+  (simulated time, frame, dotted key, old and new value) in :attr:`Runner.changes`; the charts mark
+  them and a second :class:`LiveMetrics` restarts at each change ("since the last change").
+- :class:`DecimatedHistory` keeps the whole run (not only the chart window) at a bounded size, for
+  the full-run view and for pinning.
+- :meth:`Runner.pin` keeps the current run as a reference: its start preset, its changes (as
+  whole preset snapshots) and its full-run history. At every restart afterwards the reference is
+  re-run from t = 0 in lockstep with the live run, replaying the same changes at the same frames,
+  so with the same seed it equals the pinned run point for point, and it goes on past the moment it
+  was pinned. :meth:`Runner.apply_and_restart` pins (if nothing is pinned) and restarts.
 """
 
 from __future__ import annotations
@@ -30,6 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from handeye_core.params import ControllerParams, Preset
+from handeye_core.presets import to_dict
 from handeye_core.sim import DIVERGED, FINISHED, REACHED, RUNNING, Simulation
 from handeye_core.trace import COLUMNS
 
@@ -42,6 +56,8 @@ MIN_SPEED, MAX_SPEED = 0.05, 100.0
 _MAX_WALL_S = 0.25  # a tick never owes more than this much wall time (after a stall, don't race)
 _MAX_BUSY_S = 0.03  # stepping stops after this much CPU per tick so commands stay responsive
 _CHUNK = 256  # frames stepped between two looks at the clock and two releases of the state lock
+MAX_CHANGES = 10_000  # changes recorded per run; beyond this a run is no longer exactly replayable
+HISTORY_ROWS = 2048  # full-run history: at most this many rows (decimated by a power of two)
 
 
 class RingBuffer:
@@ -87,6 +103,108 @@ class RingBuffer:
         return self.data[idx % self.capacity]
 
 
+class DecimatedHistory:
+    """The whole run at bounded size: the rows whose frame index is a multiple of ``stride``.
+
+    ``stride`` starts at 1 and doubles (dropping every other kept row) whenever ``max_rows`` rows
+    are kept, so a run of any length keeps between max_rows / 2 and max_rows rows, and two runs of
+    the same frames keep the same frames (a pinned run and its re-run compare sample for sample).
+    """
+
+    def __init__(self, max_rows: int = HISTORY_ROWS, columns: int = len(COLUMNS)):
+        if max_rows < 2 or max_rows % 2:
+            raise ValueError(f"max_rows must be even and >= 2 (got {max_rows})")
+        self.max_rows = max_rows
+        self.data = np.zeros((max_rows, columns))
+        self.clear()
+
+    def clear(self) -> None:
+        self.n = 0  # rows kept
+        self.frames = 0  # rows offered since the last clear (the next row's frame index)
+        self.stride = 1
+
+    def append(self, row: tuple[float, ...]) -> None:
+        if self.frames % self.stride == 0:
+            if self.n == self.max_rows:  # keep every other row, take half as many from now on
+                half = self.max_rows // 2
+                self.data[:half] = self.data[0:self.max_rows:2]
+                self.n = half
+                self.stride *= 2
+            if self.frames % self.stride == 0:
+                self.data[self.n] = row
+                self.n += 1
+        self.frames += 1
+
+    def rows(self) -> np.ndarray:
+        """The kept rows in time order, as a copy."""
+        return self.data[:self.n].copy()
+
+
+@dataclass(frozen=True)
+class Change:
+    """One parameter change applied to the running simulation (a record, in the order applied).
+
+    A run is reproduced exactly by its start preset (the preset at its last restart) and its
+    changes: step from t = 0 and, right before stepping frame ``frame``, apply every change of that
+    frame (``Simulation.set_params`` with the preset they produce). Changes that restart the run
+    (noise seed, scenario kind, Load) are not changes of a run: they start a new one.
+
+    t_s: simulated time of the first frame stepped with the new value, s.
+    frame: index of that frame (``Simulation.frame`` when it was applied).
+    key: dotted preset key (``controller.x.k0``, ``camera.euler_deg``).
+    old, new: the value before and after, in TOML-ready form (numbers, strings, lists).
+    """
+
+    t_s: float
+    frame: int
+    key: str
+    old: object
+    new: object
+
+
+def _leaves(data: object, prefix: str = "") -> dict[str, object]:
+    """Dotted key -> leaf value of a TOML-ready preset dict (lists are leaves)."""
+    if isinstance(data, dict):
+        out: dict[str, object] = {}
+        for k, v in data.items():
+            out.update(_leaves(v, f"{prefix}{k}."))
+        return out
+    return {prefix[:-1]: data}
+
+
+def preset_changes(old: Preset, new: Preset) -> list[tuple[str, object, object]]:
+    """(dotted key, old value, new value) for every leaf that differs, in the preset's order."""
+    a, b = _leaves(to_dict(old)), _leaves(to_dict(new))
+    return [(k, a.get(k), b.get(k)) for k in {**a, **b} if a.get(k) != b.get(k)]
+
+
+@dataclass(frozen=True)
+class Pinned:
+    """A pinned run: what it showed when pinned, and how to run it again from t = 0."""
+
+    start: Preset  # the preset at the run's last restart
+    snapshots: tuple[tuple[int, Preset], ...]  # (frame, preset from then on), the run's changes
+    changes: tuple[Change, ...]
+    history: np.ndarray  # its full-run history (DecimatedHistory rows) when pinned
+    metrics: LiveSummary  # its metrics when pinned
+    t_s: float  # how far it had run, s
+    replayable: bool  # False when its changes overflowed MAX_CHANGES (shown as recorded only)
+
+
+@dataclass(frozen=True)
+class ReferenceView:
+    """The pinned reference as drawn: re-run in lockstep since the last restart, or as recorded."""
+
+    t_pinned: float  # how far the pinned run had gone when pinned, s
+    rerun: bool  # True: rows and metrics come from its re-run in lockstep with the live run
+    status: str
+    rows: np.ndarray  # the chart window (decimated like RunView.rows)
+    history: np.ndarray  # the whole run (DecimatedHistory rows)
+    metrics: LiveSummary
+    changes: tuple[Change, ...]  # the pinned run's own changes
+    preset: Preset  # the preset it ends with
+
+
 def ghost_preset(live: Preset, controller: ControllerParams) -> Preset:
     """The comparison run's preset: the live one with only the controller section replaced."""
     # Only the controller changes; the preset's one cross-field rule (frame period vs dt) does
@@ -105,6 +223,20 @@ class GhostView:
     preset: Preset
     rows: np.ndarray
     metrics: LiveSummary
+    history: np.ndarray | None = None  # its whole run (DecimatedHistory rows)
+
+
+def run_state(status: str, playing: bool, error: str = "") -> str:
+    """The one word for what a run is doing; the status line and the metrics table both show it.
+
+    error / diverged / reached / finished once the run has ended (or failed), else playing or
+    paused.
+    """
+    if error:
+        return "error"
+    if status != RUNNING:
+        return status
+    return "playing" if playing else "paused"
 
 
 @dataclass(frozen=True)
@@ -126,6 +258,16 @@ class RunView:
     error: str  # the last exception of the simulation thread, "" if none
     generation: int  # increments at every reset
     ghost: GhostView | None = None  # the comparison run, if one is chosen
+    event_t: float | None = None  # time of reach or divergence (Simulation.event_t), s
+    history: np.ndarray | None = None  # the whole run so far (DecimatedHistory rows)
+    changes: tuple[Change, ...] = ()  # the live changes of this run, oldest first
+    since: LiveSummary | None = None  # metrics since the last change (None: no change yet)
+    reference: ReferenceView | None = None  # the pinned reference, if one is pinned
+
+    @property
+    def state(self) -> str:
+        """What the run is doing, one word (see :func:`run_state`)."""
+        return run_state(self.status, self.playing, self.error)
 
 
 @dataclass(frozen=True)
@@ -172,6 +314,22 @@ class Runner:
         self.ghost_name = ""
         self.ghost_buffer = RingBuffer(capacity)
         self.ghost_metrics = LiveMetrics(preset.metrics)
+        self.ghost_history = DecimatedHistory()
+        # Response analysis (sim thread; read under _state).
+        self.history = DecimatedHistory()
+        self.run_start = preset  # the preset at the last restart
+        self.changes: list[Change] = []  # this run's changes (at most MAX_CHANGES)
+        self._snapshots: list[tuple[int, Preset]] = []  # (frame, preset) per applied change
+        self.changes_overflow = False
+        self.since_metrics = LiveMetrics(preset.metrics)
+        self._since_any = False
+        self._pin_pending: str | None = None  # "pin", "pin-if-none", "unpin" (mailbox, _ctl)
+        self.pinned: Pinned | None = None
+        self.ref: Simulation | None = None  # the pinned run's re-run (after a restart)
+        self._ref_next = 0  # index of the next snapshot to apply to the re-run
+        self.ref_buffer = RingBuffer(capacity)
+        self.ref_metrics = LiveMetrics(preset.metrics)
+        self.ref_history = DecimatedHistory()
 
     # -- commands (any thread) --------------------------------------------------------------------
     def publish(self, preset: Preset, reset: bool = False) -> None:
@@ -187,6 +345,23 @@ class Runner:
         """
         with self._ctl:
             self._ghost_pending = (None if controller is None else (controller, name),)
+            self._want_reset = True
+
+    def pin(self) -> None:
+        """Keep the current run as the reference (replacing an earlier one) until :meth:`unpin`."""
+        with self._ctl:
+            self._pin_pending = "pin"
+
+    def unpin(self) -> None:
+        with self._ctl:
+            self._pin_pending = "unpin"
+
+    def apply_and_restart(self) -> None:
+        """Restart at t = 0 with the parameters now set, against the pinned run (pinning the
+        current run first if nothing is pinned)."""
+        with self._ctl:
+            if self._pin_pending != "pin":
+                self._pin_pending = "pin-if-none"
             self._want_reset = True
 
     def play(self) -> None:
@@ -248,13 +423,34 @@ class Runner:
                 g = self.ghost
                 ghost = GhostView(self.ghost_name, g.status, g.reason, g.t, g.preset,
                                   self.ghost_buffer.latest(frames, max_rows),
-                                  self.ghost_metrics.summary())
+                                  self.ghost_metrics.summary(), self.ghost_history.rows())
             return RunView(
                 t=sim.t, frame=sim.frame, status=sim.status, reason=sim.reason,
                 playing=self._playing, speed=self._speed, actual_speed=actual,
                 lagging=self._lagging, preset=self.preset, rows=rows,
                 metrics=self.metrics.summary(), q=q, error=self.error,
-                generation=self.generation, ghost=ghost)
+                generation=self.generation, ghost=ghost, event_t=sim.event_t,
+                history=self.history.rows(), changes=tuple(self.changes),
+                since=self.since_metrics.summary() if self._since_any else None,
+                reference=self._reference_view(rows, frames, max_rows))
+
+    def _reference_view(self, rows: np.ndarray, frames: int, max_rows: int
+                        ) -> ReferenceView | None:
+        """(state lock held) The pinned reference as it is drawn now."""
+        pin = self.pinned
+        if pin is None:
+            return None
+        if self.ref is not None:
+            r = self.ref
+            return ReferenceView(pin.t_s, True, r.status, self.ref_buffer.latest(frames, max_rows),
+                                 self.ref_history.rows(), self.ref_metrics.summary(),
+                                 pin.changes, r.preset)
+        # Not re-run yet: its recorded rows over the live window (it is the live run's past).
+        h = pin.history
+        lo = rows[0, 0] if len(rows) else 0.0
+        end = pin.snapshots[-1][1] if pin.snapshots else pin.start
+        return ReferenceView(pin.t_s, False, "pinned", h[h[:, 0] >= lo - 1e-9], h, pin.metrics,
+                             pin.changes, end)
 
     # -- the simulation thread --------------------------------------------------------------------
     def start(self) -> None:
@@ -302,18 +498,24 @@ class Runner:
             want_steps, self._want_steps = self._want_steps, 0
             playing, speed = self._playing, self._speed
             ghost_pending, self._ghost_pending = self._ghost_pending, None
+            pin_pending, self._pin_pending = self._pin_pending, None
         with self._state:
+            if pin_pending == "pin" or (pin_pending == "pin-if-none" and self.pinned is None):
+                self._pin()
+            elif pin_pending == "unpin":
+                self._unpin()
             if ghost_pending is not None:
                 self._set_ghost(ghost_pending[0])
             if pending is not None:
                 preset, reset = pending
-                self.preset = preset
-                self.metrics.set_params(preset.metrics)
-                self.ghost_metrics.set_params(preset.metrics)
+                old, self.preset = self.preset, preset
+                for met in (self.metrics, self.ghost_metrics, self.since_metrics):
+                    met.set_params(preset.metrics)
                 if reset:
                     want_reset = True
                 else:
                     self.sim.set_params(preset)
+                    self._record_changes(old, preset)
                     if self.ghost is not None:
                         self.ghost.set_params(ghost_preset(preset, self.ghost_controller))
             if want_reset:
@@ -341,6 +543,34 @@ class Runner:
         self._announce()
         return stepped
 
+    def _record_changes(self, old: Preset, new: Preset) -> None:
+        """(state lock held) Log a live change of the running simulation; restart "since"."""
+        diffs = preset_changes(old, new)
+        if not diffs:
+            return
+        sim = self.sim
+        if len(self.changes) + len(diffs) > MAX_CHANGES:
+            self.changes_overflow = True
+        else:
+            self.changes.extend(Change(sim.t, sim.frame, k, a, b) for k, a, b in diffs)
+            if self._snapshots and self._snapshots[-1][0] == sim.frame:
+                self._snapshots[-1] = (sim.frame, new)  # several changes before one frame
+            else:
+                self._snapshots.append((sim.frame, new))
+        self.since_metrics.clear()
+        self._since_any = True
+
+    def _pin(self) -> None:
+        """(state lock held) Keep the current run as the reference (see :class:`Pinned`)."""
+        self.pinned = Pinned(self.run_start, tuple(self._snapshots), tuple(self.changes),
+                             self.history.rows(), self.metrics.summary(),
+                             self.metrics.summary().t_s, not self.changes_overflow)
+        self.ref = None  # re-run from the next restart on
+
+    def _unpin(self) -> None:
+        self.pinned = None
+        self.ref = None
+
     def _set_ghost(self, choice: tuple[ControllerParams, str] | None) -> None:
         """(state lock held) Add, replace or remove the comparison run (a reset follows)."""
         if choice is None:
@@ -358,6 +588,21 @@ class Runner:
             self.ghost.reset(ghost_preset(self.preset, self.ghost_controller))
         self.ghost_buffer.clear()
         self.ghost_metrics.clear()
+        self.ghost_history.clear()
+        self.history.clear()
+        self.run_start = self.preset
+        self.changes, self._snapshots, self.changes_overflow = [], [], False
+        self.since_metrics.clear()
+        self._since_any = False
+        pin = self.pinned
+        self.ref = None
+        if pin is not None and pin.replayable:
+            self.ref = Simulation(pin.start, record=False)
+            self._ref_next = 0
+            self.ref_metrics.set_params(pin.start.metrics)
+        self.ref_buffer.clear()
+        self.ref_metrics.clear()
+        self.ref_history.clear()
         self.generation += 1
         self.error = ""
         self._owed_s = 0.0
@@ -370,25 +615,44 @@ class Runner:
         start = self._clock()
         while done < n:
             with self._state:
-                sim, buf, met = self.sim, self.buffer, self.metrics
+                sim, buf, met, hist = self.sim, self.buffer, self.metrics, self.history
+                since = self.since_metrics
                 ghost, gbuf, gmet = self.ghost, self.ghost_buffer, self.ghost_metrics
+                ref = self.ref
                 for _ in range(min(_CHUNK, n - done)):
                     row = sim.step()
                     if row is None:
                         return done
                     buf.append(row)
                     met.add(row)
+                    hist.append(row)
+                    since.add(row)
                     if ghost is not None:  # lockstep: one ghost step per live step
                         grow = ghost.step()
                         if grow is not None:
                             gbuf.append(grow)
                             gmet.add(grow)
+                            self.ghost_history.append(grow)
+                    if ref is not None:  # the pinned run again, its changes at their frames
+                        self._step_reference(ref)
                     done += 1
                     if sim.status != RUNNING:
                         return done
             if time_limited and self._clock() - start > _MAX_BUSY_S:
                 break
         return done
+
+    def _step_reference(self, ref: Simulation) -> None:
+        """(state lock held) One lockstep step of the pinned run's re-run."""
+        snaps = self.pinned.snapshots if self.pinned is not None else ()
+        while self._ref_next < len(snaps) and snaps[self._ref_next][0] <= ref.frame:
+            ref.set_params(snaps[self._ref_next][1])
+            self._ref_next += 1
+        row = ref.step()
+        if row is not None:
+            self.ref_buffer.append(row)
+            self.ref_metrics.add(row)
+            self.ref_history.append(row)
 
     def _mark_rate(self, playing: bool) -> None:
         now = self._clock()

@@ -1,127 +1,353 @@
-"""Live outputs: the image-plane view, the metrics readout and the two uPlot charts.
+"""Live outputs: the image-plane view, the metrics readout, the response charts and the reference.
 
 The charts are the paper's Figs. 3 and 4: image error e = p - p* per axis and the control u per
-axis against time, over a sliding window. They get rows already decimated by the runner, so one
-update is a few thousand floats. A comparison run (RunView.ghost) adds two dashed series to each
-chart and a column to the metrics table; without one those series are hidden.
+axis against time, over a sliding window, plus a "Full run" pair over the whole run (decimated by
+the runner, zoom by dragging a range, double-click to reset). They get rows already decimated by
+the runner, so one update is a few thousand floats.
+
+Response analysis, as MATLAB's PID Tuner does it:
+
+- "Pin response" keeps the current run as a dashed reference ("pinned"); "Apply and restart"
+  restarts at t = 0 with the gains now set, and the runner re-runs the pinned run beside it in
+  lockstep (same seed: the same response point for point). Charts, metrics table and image view
+  show it until "Unpin".
+- Every live change of the run (:class:`~app.runtime.runner.Change`) is a thin grey vertical line
+  on the charts. Hovering a chart shows, in its legend, the value in effect at the cursor of the
+  (up to three) keys changed last; the list under the charts names the latest changes.
+- The metrics table has a "since t = ..." column: the metrics of the rows after the last change.
+
+uPlot in viser 1.1.1 takes data and options, not JavaScript hooks, so the markers are data: one
+series on its own fixed 0..1 scale that sits below the plot (clipped) except at a change, where
+it rises through the whole plot; three extra x samples per change carry it. The other series are
+interpolated at those samples, so their lines do not change.
 """
 
 from __future__ import annotations
 
+import math
+import time
 from typing import Any
 
 import numpy as np
 import viser
 
+from handeye_core.live_metrics import LiveSummary
 from handeye_core.trace import INDEX
 
-from handeye_core.live_metrics import LiveSummary
-from app.runtime.runner import RunView
+from app.runtime.runner import Change, RunView, run_state
 
 X_COLOR, Y_COLOR = "#1f77b4", "#d62728"
-_T, _PX, _PY = INDEX["t"], INDEX["p_x"], INDEX["p_y"]
-_RX, _RY, _UX, _UY = INDEX["p_ref_x"], INDEX["p_ref_y"], INDEX["u_x"], INDEX["u_y"]
-
-
 GHOST_X_COLOR, GHOST_Y_COLOR = "#7fb2d9", "#ea9393"  # faded x / y for the comparison run
-_DASH = (6.0, 4.0)
+REF_X_COLOR, REF_Y_COLOR = "#0b2f52", "#6b0f0f"  # dark x / y for the pinned reference
+MARK_COLOR = "#8a8a8a"
+_T, _PX, _PY = INDEX["t"], INDEX["p_x"], INDEX["p_y"]
+_MX, _MY = INDEX["pm_x"], INDEX["pm_y"]
+_RX, _RY, _UX, _UY = INDEX["p_ref_x"], INDEX["p_ref_y"], INDEX["u_x"], INDEX["u_y"]
+_DASH, _REF_DASH = (6.0, 4.0), (2.0, 3.0)
+HOVER_KEYS = 3  # keys whose value in effect the legend shows at the cursor
+MAX_MARKERS = 60  # change lines drawn per chart (the newest)
+FULL_POINTS = 1000  # points per series of the full-run charts
+FULL_PERIOD_S = 1.0  # the full-run charts are resent at most this often (and only if they grew)
+LIST_CHANGES = 4  # changes listed under the charts
 
 
-def _series(unit: str, ghost: str | None = None) -> tuple[dict, ...]:
-    """Live x, y and the comparison run's x, y (dashed; hidden when ``ghost`` is None)."""
+def short_key(key: str) -> str:
+    """A chart-legend name for a dotted key: ``controller.x.k0`` -> ``x.k0``."""
+    return key.removeprefix("controller.")
+
+
+def _fmt_value(v: object) -> str:
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    if isinstance(v, list):
+        return "[" + ", ".join(_fmt_value(x) for x in v) + "]"
+    return str(v)
+
+
+def hover_keys(changes: tuple[Change, ...]) -> tuple[str, ...]:
+    """The (up to HOVER_KEYS) numeric keys changed last, newest first."""
+    out: list[str] = []
+    for c in reversed(changes):
+        numeric = isinstance(c.new, (int, float)) and not isinstance(c.new, bool)
+        if numeric and c.key not in out:
+            out.append(c.key)
+            if len(out) == HOVER_KEYS:
+                break
+    return tuple(out)
+
+
+def value_in_effect(changes: tuple[Change, ...], key: str, t: np.ndarray) -> np.ndarray:
+    """The value of ``key`` in effect at each time ``t`` (a change counts from its t_s on)."""
+    mine = [c for c in changes if c.key == key]
+    times = np.array([c.t_s for c in mine])
+    values = np.array([float(mine[0].old)] + [float(c.new) for c in mine])
+    return values[np.searchsorted(times, t, side="right")]
+
+
+def _series(unit: str, ghost: str | None, pinned: bool, keys: tuple[str, ...]) -> tuple[dict, ...]:
+    """Live x, y; compared x, y; pinned x, y (both dashed, hidden when absent); changes; keys."""
     name = ghost or "compare"
-    return ({"label": "t [s]"},
-            {"label": f"x [{unit}]", "stroke": X_COLOR, "width": 1.5},
-            {"label": f"y [{unit}]", "stroke": Y_COLOR, "width": 1.5},
-            {"label": f"{name} x", "stroke": GHOST_X_COLOR, "width": 1.2, "dash": _DASH,
-             "show": ghost is not None},
-            {"label": f"{name} y", "stroke": GHOST_Y_COLOR, "width": 1.2, "dash": _DASH,
-             "show": ghost is not None})
+    out = [{"label": "t [s]"},
+           {"label": f"x [{unit}]", "stroke": X_COLOR, "width": 1.5},
+           {"label": f"y [{unit}]", "stroke": Y_COLOR, "width": 1.5},
+           {"label": f"{name} x", "stroke": GHOST_X_COLOR, "width": 1.2, "dash": _DASH,
+            "show": ghost is not None},
+           {"label": f"{name} y", "stroke": GHOST_Y_COLOR, "width": 1.2, "dash": _DASH,
+            "show": ghost is not None},
+           {"label": "pinned x", "stroke": REF_X_COLOR, "width": 1.4, "dash": _REF_DASH,
+            "show": pinned},
+           {"label": "pinned y", "stroke": REF_Y_COLOR, "width": 1.4, "dash": _REF_DASH,
+            "show": pinned},
+           {"label": "│ change", "stroke": MARK_COLOR, "width": 1.0, "scale": "mark",
+            "points": {"show": False}}]
+    for i, key in enumerate(keys):  # invisible lines: only their legend value matters
+        out.append({"label": short_key(key), "stroke": "rgba(0,0,0,0)", "width": 0.0,
+                    "scale": f"key{i}", "points": {"show": False}})
+    return tuple(out)
 
+
+def _scales(keys: tuple[str, ...]) -> dict:
+    scales: dict[str, Any] = {"x": {"time": False}, "mark": {"range": [0.0, 1.0]}}
+    for i in range(len(keys)):
+        scales[f"key{i}"] = {"auto": True}
+    return scales
+
+
+def _interp(x: np.ndarray, rows: np.ndarray | None, col: np.ndarray | None, hold: bool
+            ) -> np.ndarray:
+    """``col`` (sampled at rows' t) at times ``x``; NaN past its end unless ``hold``."""
+    if rows is None or len(rows) == 0:
+        return np.full(len(x), np.nan)
+    t = rows[:, _T]
+    out = np.interp(x, t, col)
+    if not hold:
+        out[(x > t[-1] + 1e-9) | (x < t[0] - 1e-9)] = np.nan
+    return out
+
+
+def chart_arrays(rows: np.ndarray, view: RunView, ghost_rows: np.ndarray | None,
+                 ref_rows: np.ndarray | None, keys: tuple[str, ...], window_s: float
+                 ) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
+    """(error chart data, control chart data) over the t span of ``rows``, markers included."""
+    if len(rows) >= 2:
+        t = rows[:, _T]
+    else:  # nothing run yet (start, Load, Reset): a clean axis from 0, not the old run's
+        t = np.array([0.0, window_s])
+        rows = None
+    lo, hi = float(t[0]), float(t[-1])
+    marks = np.unique([c.t_s for c in view.changes if lo <= c.t_s <= hi])[-MAX_MARKERS:]
+    x = np.concatenate([t, np.repeat(marks, 3)])
+    order = np.argsort(x, kind="stable")
+    x = x[order]
+    comb = np.concatenate([np.full(len(t), -1.0), np.tile([-1.0, 2.0, -1.0], len(marks))])[order]
+    extra = tuple(value_in_effect(view.changes, k, x) for k in keys)
+
+    def cols(r: np.ndarray | None, hold: bool) -> tuple[np.ndarray, ...]:
+        if r is None:
+            return (np.full(len(x), np.nan),) * 4
+        return (_interp(x, r, r[:, _PX] - r[:, _RX], hold), _interp(x, r, r[:, _PY] - r[:, _RY], hold),
+                _interp(x, r, r[:, _UX], hold), _interp(x, r, r[:, _UY], hold))
+
+    live = cols(rows, True) if rows is not None else (np.zeros(len(x)),) * 4
+    g = cols(ghost_rows, True) if ghost_rows is not None else live
+    ref = cols(ref_rows, False) if ref_rows is not None else live
+    e = (x, live[0], live[1], g[0], g[1], ref[0], ref[1], comb, *extra)
+    u = (x, live[2], live[3], g[2], g[3], ref[2], ref[3], comb, *extra)
+    return e, u
+
+
+def decimate(rows: np.ndarray | None, n: int = FULL_POINTS) -> np.ndarray | None:
+    """Every k-th row so that at most about ``n`` remain (the last row always kept)."""
+    if rows is None or len(rows) <= n:
+        return rows
+    step = int(math.ceil(len(rows) / n))
+    idx = np.arange(0, len(rows), step)
+    if idx[-1] != len(rows) - 1:
+        idx = np.append(idx, len(rows) - 1)
+    return rows[idx]
+
+
+# -- metrics table -----------------------------------------------------------------------------
 
 def _fmt(v: float | None, unit: str = "", digits: int = 3) -> str:
     return "—" if v is None else f"{v:.{digits}g} {unit}".strip()
 
 
-_PAIRS = (("steady RMS error", "steady_rms_px", "px"), ("steady max error", "steady_max_px", "px"),
+_PAIRS = (("steady RMS e", "steady_rms_px", "px"), ("steady max e", "steady_max_px", "px"),
           ("effort RMS u", "effort_rms_mm_s", "mm/s"), ("chatter of u", "chatter_mm_s2", "mm/s²"))
 
 
-def _state(status: str, reason: str) -> str:
-    return "**diverged**" if status == "diverged" else ("running" if status == "running" else status)
+def measured_error(rows: np.ndarray | None) -> float | None:
+    """|pm − p*| of the last row: the measured error the step task's stop rule tests, px."""
+    if rows is None or len(rows) == 0:
+        return None
+    r = rows[-1]
+    v = math.hypot(r[_MX] - r[_RX], r[_MY] - r[_RY])
+    return v if math.isfinite(v) else None
+
+
+def step_rule(view: RunView) -> bool:
+    """True when the step task's one rule applies (a step task that stops on reaching)."""
+    sc = view.preset.scenario
+    return sc.kind == "steps" and sc.steps.reach_px > 0
 
 
 def metrics_markdown(m: LiveSummary, view: RunView) -> str:
-    """The metrics readout: one table, a column per run (live, then the comparison run)."""
+    """The metrics readout: one table, a column per run, all from the one RunView.
+
+    Columns: the live run, the live run since its last change (if any), the pinned reference (if
+    pinned), the comparison run (if chosen). On a step task that stops on reaching, "reached",
+    "catch-up" and "error now" follow one rule: the run is reached (and caught up) at the first
+    frame where the measured error |pm − p*| is under reach_px on the last waypoint, and "error
+    now" is that measured |pm − p*|, so a reached run always shows an error under reach_px.
+    """
+    state = view.state
     if view.status == "diverged":
         head = f"**Diverged** at t = {view.t:.2f} s — {view.reason}"
     else:
-        head = (f"**t = {m.t_s:.1f} s** · catch-up "
-                f"{_fmt(m.catch_up_s, 's') if m.catch_up_s is not None else 'not yet'} · "
-                f"not diverged")
-    runs: list[tuple[str, LiveSummary, str, str]] = [
-        (f"live ({view.preset.controller.kind})", m, view.status, view.reason)]
+        head = f"**t = {view.t:.1f} s** · {state}"
+    # (header, summary, state word, rows for the measured error)
+    runs: list[tuple[str, LiveSummary, str, np.ndarray | None]] = [
+        (f"live ({view.preset.controller.kind})", m, state, view.rows)]
+    if view.since is not None and view.changes:
+        runs.append((f"since {view.changes[-1].t_s:.1f} s", view.since, state, view.rows))
+    ref = view.reference
+    if ref is not None:
+        ref_state = run_state(ref.status, view.playing) if ref.rerun else "as pinned"
+        runs.append((f"pinned ({ref.preset.controller.kind})", ref.metrics, ref_state,
+                     ref.history))
     g = view.ghost
     if g is not None:
-        runs.append((f"{g.name} ({g.preset.controller.kind})", g.metrics, g.status, g.reason))
-    lines = ["| metric | " + " | ".join(name for name, *_ in runs) + " | unit |",
-             "|---|" + "---|" * len(runs) + "---|"]
-    if g is not None:
-        lines.append("| state | " + " | ".join(_state(s, r) for _, _, s, r in runs) + " | |")
-    lines.append("| catch-up | " + " | ".join(
-        _fmt(r.catch_up_s) if r.catch_up_s is not None else "not yet" for _, r, *_ in runs)
-        + " | s |")
-    if view.preset.scenario.kind == "steps":  # the step task's own metrics
-        lines.append("| reached at | " + " | ".join(
-            _fmt(r.t_s) if s == "reached" else "not yet" for _, r, s, _ in runs) + " | s |")
-    lines.append("| error now | " + " | ".join(_fmt(r.final_error_px) for _, r, *_ in runs)
-                 + " | px |")
+        runs.append((f"{g.name} ({g.preset.controller.kind})", g.metrics,
+                     run_state(g.status, view.playing), g.rows))
+    lines = ["| metric | " + " | ".join(r[0] for r in runs) + " |",
+             "|---|" + "---|" * len(runs)]
+
+    def row(label: str, cells: list[str]) -> None:
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+
+    row("state", [_state_md(s) for _, _, s, _ in runs])
+    if step_rule(view):
+        row("reached = catch-up [s]",
+            [_fmt(r.t_s) if s == "reached" else "not yet" for _, r, s, _ in runs])
+        row("error now ‖pm − p*‖ [px]", [_fmt(measured_error(rs)) for *_, rs in runs])
+    else:
+        row("catch-up [s]", [_fmt(r.catch_up_s) if r.catch_up_s is not None else "not yet"
+                             for _, r, *_ in runs])
+        row("error now ‖e‖ [px]", [_fmt(r.final_error_px) for _, r, *_ in runs])
     for label, attr, unit in _PAIRS:  # "x / y" in one cell keeps the table short
-        cells = " | ".join(f"{_fmt(getattr(r, attr)[0])} / {_fmt(getattr(r, attr)[1])}"
-                           for _, r, *_ in runs)
-        lines.append(f"| {label} x / y | {cells} | {unit} |")
-    settle = view.preset.metrics.settle_s
-    note = ""
+        row(f"{label} x / y [{unit}]",
+            [f"{_fmt(getattr(r, attr)[0])} / {_fmt(getattr(r, attr)[1])}" for _, r, *_ in runs])
+    pm = view.preset.metrics
+    note = f"Steady = t ≥ {pm.settle_s:g} s."
+    if step_rule(view):
+        reach = view.preset.scenario.steps.reach_px
+        note += (f" Step task, one rule: reached = caught up at the first frame with measured "
+                 f"‖pm − p*‖ < {reach:g} px on the last waypoint (the run stops there); "
+                 f"error now is that measured ‖pm − p*‖.")
+    else:
+        note += f" Catch-up = both |e_x| and |e_y| < {pm.catch_px:g} px."
+    if view.since is not None and view.changes:
+        note += " \"since\": rows after the last change only."
     if g is not None and g.status == "diverged":
-        note = f"\n\n{g.name} diverged: {g.reason}"
-    return (f"{head}\n\n" + "\n".join(lines) + f"{note}\n\n"
-            f"Steady = t ≥ {settle:g} s; catch-up = both |e| < {view.preset.metrics.catch_px:g} px.")
+        note += f"\n\n{g.name} diverged: {g.reason}"
+    return f"{head}\n\n" + "\n".join(lines) + f"\n\n{note}"
+
+
+def _state_md(state: str) -> str:
+    return f"**{state}**" if state in ("diverged", "error") else state
+
+
+def reference_markdown(view: RunView) -> str:
+    """One line on the pinned reference, and the latest changes of the live run."""
+    ref = view.reference
+    if ref is None:
+        text = ("No reference. **Pin response** keeps this run as a dashed reference; **Apply "
+                "and restart** reruns from t = 0 with the gains now set, beside it.")
+    elif ref.rerun:
+        text = (f"Reference (dotted): the run pinned at {ref.t_pinned:.1f} s, re-run from t = 0 "
+                f"in lockstep ({len(ref.changes)} change(s) replayed at their frames).")
+    else:
+        text = (f"Reference (dotted): this run up to {ref.t_pinned:.1f} s. **Apply and "
+                "restart** reruns both from t = 0.")
+    if view.changes:
+        latest = "; ".join(f"{c.t_s:.2f} s: {short_key(c.key)} {_fmt_value(c.old)} → "
+                           f"{_fmt_value(c.new)}" for c in view.changes[-LIST_CHANGES:][::-1])
+        text += f"\n\nChanges (grey lines; newest first): {latest}"
+    return text
 
 
 class LivePanel:
-    """Image-plane view, metrics and charts (built inside the caller's container)."""
+    """Image-plane view, metrics, reference controls and charts (in the caller's container)."""
 
-    def __init__(self, gui: viser.GuiApi, image: np.ndarray, container: Any = None):
+    def __init__(self, gui: viser.GuiApi, image: np.ndarray, container: Any = None,
+                 runner: Any = None, window_s: float = 20.0):
+        self.runner, self.window_s = runner, window_s
         self.image = gui.add_image(image, label="Image plane (target ring, hand disc, error red)",
                                    format="jpeg", jpeg_quality=85)
         self.metrics = gui.add_markdown("")
+        self.reference = gui.add_button_group(
+            "Reference", ("Pin response", "Apply and restart", "Unpin"),
+            hint="Pin: keep this run as a dotted reference. Apply and restart: restart at t = 0 "
+                 "with the gains now set, beside the pinned run (pins this run first if none "
+                 "is). Unpin: drop the reference.")
+        self.reference.on_click(self._on_reference)
+        self.reference_text = gui.add_markdown("")
         self._gui, self._container = gui, container
-        self._ghost_name: str | None = None
-        self.error_plot, self.u_plot = self._add_plots(None)
+        self._signature: tuple = (None, False, ())
+        self.error_plot, self.u_plot = self._add_plots(self._signature)
+        self.full_folder = gui.add_folder("Full run (drag to zoom, double-click to reset)",
+                                          expand_by_default=False)
+        with self.full_folder:
+            self.full_error, self.full_u = self._add_plots(self._signature, full=True)
+        self._full_signature = self._signature
+        self._full_sent: tuple | None = None
+        self._full_wall = -math.inf
 
-    def _add_plots(self, ghost: str | None, orders: tuple[float | None, float | None] = (None, None)
-                   ) -> tuple[Any, Any]:
-        """The two charts, their dashed series shown and named for ``ghost`` (None: hidden)."""
-        empty = np.zeros(2)
-        scales = {"x": {"time": False}}
+    def _on_reference(self, event: viser.GuiEvent) -> None:
+        if self.runner is None:
+            return
+        action = event.target.value
+        if action == "Pin response":
+            self.runner.pin()
+        elif action == "Apply and restart":
+            self.runner.apply_and_restart()
+        elif action == "Unpin":
+            self.runner.unpin()
+
+    def _add_plots(self, signature: tuple, full: bool = False,
+                   orders: tuple[float | None, float | None] = (None, None)) -> tuple[Any, Any]:
+        """The two charts for ``signature`` = (comparison name or None, pinned, hover keys)."""
+        ghost, pinned, keys = signature
+        n = 8 + len(keys)
+        empty = (np.array([0.0, self.window_s]),) + (np.zeros(2),) * (n - 1)
+        which = "whole run" if full else f"last {self.window_s:g} s"
+        dashed = "; dashed: compared" if ghost else ""
+        dotted = "; dotted: pinned" if pinned else ""
         gui = self._gui
-        e = gui.add_uplot((empty,) * 5, _series("px", ghost), scales=scales, aspect=2.0,
-                          title="Image error e = p − p* (Fig. 3; dashed: compared)",
-                          order=orders[0])
-        u = gui.add_uplot((empty,) * 5, _series("mm/s", ghost), scales=scales, aspect=2.0,
-                          title="Control u (Fig. 4; dashed: compared)", order=orders[1])
+        e = gui.add_uplot(empty, _series("px", ghost, pinned, keys), scales=_scales(keys),
+                          aspect=2.0, order=orders[0],
+                          title=f"Image error e = p − p*, {which} (Fig. 3{dashed}{dotted})")
+        u = gui.add_uplot(empty, _series("mm/s", ghost, pinned, keys), scales=_scales(keys),
+                          aspect=2.0, order=orders[1],
+                          title=f"Control u, {which} (Fig. 4{dashed}{dotted})")
         return e, u
 
-    def _rebuild_plots(self, ghost: str | None) -> None:
+    def _rebuild(self, signature: tuple, full: bool) -> None:
         """New charts in place of the old ones: changing a live chart's series left its x range
         stuck in the browser (viser 1.1.1), a fresh chart scales like at start."""
-        old = (self.error_plot, self.u_plot)
+        old = (self.full_error, self.full_u) if full else (self.error_plot, self.u_plot)
         orders = (old[0].order, old[1].order)
-        if self._container is not None:
-            with self._container:
-                self.error_plot, self.u_plot = self._add_plots(ghost, orders)
+        container = self.full_folder if full else self._container
+        if container is not None:
+            with container:
+                new = self._add_plots(signature, full, orders)
         else:
-            self.error_plot, self.u_plot = self._add_plots(ghost, orders)
+            new = self._add_plots(signature, full, orders)
+        if full:
+            self.full_error, self.full_u = new
+        else:
+            self.error_plot, self.u_plot = new
         for h in old:
             h.remove()
 
@@ -131,28 +357,38 @@ class LivePanel:
     def update(self, view: RunView) -> None:
         """New metrics and chart data from ``view`` (rows decimated by the runner)."""
         self.metrics.content = metrics_markdown(view.metrics, view)
-        rows = view.rows
-        if len(rows) < 2:
-            rows = np.zeros((2, len(INDEX)))
-        t = rows[:, _T]
-        ex, ey = rows[:, _PX] - rows[:, _RX], rows[:, _PY] - rows[:, _RY]
-        ux, uy = rows[:, _UX], rows[:, _UY]
+        self.reference_text.content = reference_markdown(view)
+        g, ref = view.ghost, view.reference
+        keys = hover_keys(view.changes)
+        signature = (None if g is None else g.name, ref is not None, keys)
+        if signature != self._signature:  # show / hide / name the extra series
+            self._signature = signature
+            self._rebuild(signature, full=False)
+        e, u = chart_arrays(view.rows, view, None if g is None else g.rows,
+                            None if ref is None else ref.rows, keys, self.window_s)
+        self.error_plot.data = e
+        self.u_plot.data = u
+        self._update_full(view, signature)
+
+    def _update_full(self, view: RunView, signature: tuple) -> None:
+        """The full-run charts: at most once per FULL_PERIOD_S, and only when they changed (a
+        paused run keeps the user's zoom)."""
+        hist = view.history if view.history is not None else view.rows
+        ref = view.reference
+        sent = (view.generation, len(hist), hist[-1, _T] if len(hist) else 0.0, signature,
+                None if ref is None else (len(ref.history), ref.rerun), len(view.changes))
+        now = time.monotonic()
+        if sent == self._full_sent or (now - self._full_wall < FULL_PERIOD_S
+                                       and sent[0] == (self._full_sent or (None,))[0]):
+            return
+        self._full_sent, self._full_wall = sent, now
+        if signature != self._full_signature:
+            self._full_signature = signature
+            self._rebuild(signature, full=True)
         g = view.ghost
-        name = None if g is None else g.name
-        if g is not None and len(g.rows) >= 1:
-            gr = g.rows
-            # On the live time axis (lockstep: the same samples; a diverged ghost ends early,
-            # and after its end it holds its last value rather than sending NaN to uPlot).
-            gt = gr[:, _T]
-            gex = np.interp(t, gt, gr[:, _PX] - gr[:, _RX])
-            gey = np.interp(t, gt, gr[:, _PY] - gr[:, _RY])
-            gux, guy = np.interp(t, gt, gr[:, _UX]), np.interp(t, gt, gr[:, _UY])
-        else:  # hidden series; finite data keeps uPlot's autoscale sane
-            gex, gey, gux, guy = ex, ey, ux, uy
-        self.error_plot.data = (t, ex, ey, gex, gey)
-        self.u_plot.data = (t, ux, uy, gux, guy)
-        if name != self._ghost_name:  # show / hide (and name) the dashed series
-            self._ghost_name = name
-            self._rebuild_plots(name)
-        self.error_plot.data = (t, ex, ey, gex, gey)
-        self.u_plot.data = (t, ux, uy, gux, guy)
+        e, u = chart_arrays(decimate(hist), view,
+                            None if g is None else decimate(g.history),
+                            None if ref is None else decimate(ref.history), signature[2],
+                            self.window_s)
+        self.full_error.data = e
+        self.full_u.data = u

@@ -52,20 +52,23 @@ class RunPanel:
         self.runner.set_speed(float(self.speed.value.lstrip("x")))
 
     def update(self, view: RunView) -> None:
-        """Refresh the status line."""
+        """Refresh the status line (its state word is the metrics table's: RunView.state)."""
+        state = view.state
         if view.error:
-            state = f"**error**: {view.error}"
-        elif view.status == "diverged":
-            state = f"**DIVERGED** — {view.reason}. Press Reset."
-        elif view.status != "running":
-            state = f"{view.status} — press Play to run again"
+            text = f"**error**: {view.error}"
+        elif state == "diverged":
+            text = f"**diverged** — {view.reason}. Press Reset."
+        elif state in ("reached", "finished"):
+            text = f"{state} — press Play to run again"
+        elif state == "paused" and view.t == 0.0 and view.frame == 0:
+            text = "paused at t = 0 — press Play"
         else:
-            state = "running" if view.playing else "paused"
+            text = state
         rate = ""
         if view.playing and view.actual_speed is not None:
             rate = f" (actual x{view.actual_speed:.2f}{', lagging' if view.lagging else ''})"
         self.status.content = (f"**t = {view.t:.1f} s** / {view.preset.scenario.duration_s:g} s · "
-                               f"{state} · {speed_label(view.speed)}{rate}")
+                               f"{text} · {speed_label(view.speed)}{rate}")
 
 
 class SetupPanel:

@@ -22,7 +22,10 @@ HAND_TRAIL = (30, 110, 150)
 ERROR = (255, 60, 90)
 GHOST_HAND = (190, 160, 255)  # the comparison run: faded violet, ring + dashed trail
 GHOST_TRAIL = (105, 90, 150)
+REF_HAND = (235, 235, 235)  # the pinned reference: a white cross + dotted trail
+REF_TRAIL = (150, 150, 150)
 _DASH = 6  # trail samples per dash (and per gap) of the comparison run's trail
+_DOT = 2  # trail samples per dot (and per gap) of the pinned reference's trail
 
 
 @lru_cache(maxsize=16)
@@ -97,11 +100,13 @@ class ImageView:
                target_trail_px: np.ndarray | None = None,
                hand_trail_px: np.ndarray | None = None,
                ghost_hand_px: tuple[float, float] | None = None,
-               ghost_trail_px: np.ndarray | None = None) -> np.ndarray:
+               ghost_trail_px: np.ndarray | None = None,
+               ref_hand_px: tuple[float, float] | None = None,
+               ref_trail_px: np.ndarray | None = None) -> np.ndarray:
         """A new (height, width, 3) uint8 image of the current image plane.
 
         ``ghost_*`` is the comparison run's hand (a ring) and its trail (dashed), drawn faded
-        under the live run.
+        under the live run; ``ref_*`` the pinned reference's hand (a cross) and trail (dotted).
         """
         img = self._base.copy()
         if target_trail_px is not None and len(target_trail_px):
@@ -110,6 +115,10 @@ class ImageView:
             pts = np.asarray(ghost_trail_px, dtype=float)
             for start in range(0, len(pts), 2 * _DASH):
                 self._polyline(img, pts[start:start + _DASH + 1], GHOST_TRAIL)
+        if ref_trail_px is not None and len(ref_trail_px):
+            pts = np.asarray(ref_trail_px, dtype=float)
+            for start in range(0, len(pts), 2 * _DOT):
+                self._polyline(img, pts[start:start + _DOT], REF_TRAIL)
         if hand_trail_px is not None and len(hand_trail_px):
             self._polyline(img, hand_trail_px, HAND_TRAIL)
         radius = max(3, self.width // 60)
@@ -117,6 +126,11 @@ class ImageView:
             self._polyline(img, np.array([hand_px, target_px], dtype=float), ERROR)
         if ghost_hand_px is not None:
             self._marker(img, ghost_hand_px, radius + 1, True, GHOST_HAND)
+        if ref_hand_px is not None:
+            c = np.asarray(ref_hand_px, dtype=float)
+            arm = (radius + 2) / self.scale  # in image pixels
+            self._polyline(img, np.array([c - (arm, arm), c + (arm, arm)]), REF_HAND)
+            self._polyline(img, np.array([c + (-arm, arm), c + (arm, -arm)]), REF_HAND)
         if target_px is not None:
             self._marker(img, target_px, radius + 2, True, TARGET)
         if hand_px is not None:
