@@ -7,6 +7,9 @@ chromium). One server, one browser and one page are shared by the module to keep
 from __future__ import annotations
 
 
+import re
+import time
+
 import numpy as np
 import pytest
 
@@ -28,6 +31,9 @@ pytestmark = [
 ]
 
 
+FIRST_TAB_WAIT_S = 8.0  # server uptime before the first tab connects (see the first test)
+
+
 @pytest.fixture(scope="module")
 def app(tmp_path_factory: pytest.TempPathFactory):
     import viser
@@ -40,6 +46,7 @@ def app(tmp_path_factory: pytest.TempPathFactory):
     dash = Dashboard(server, store.load_builtin("paper-simulation"), "paper-simulation", folder,
                      render_hz=10.0)
     dash.start()
+    dash.started_at = time.monotonic()
     yield dash, server, folder
     dash.stop()
     server.stop()
@@ -66,6 +73,33 @@ def row_input(page, handle):
     """The input of a control's row (text inputs carry no id of their own)."""
     label = page.locator(f'label[for="{handle._impl.uuid}"]')
     return label.locator("xpath=ancestor::div[contains(@class, 'mantine-Flex-root')][1]//input")
+
+
+def shown_t(page) -> float:
+    """The simulated time the status line shows, s."""
+    text = page.get_by_text(re.compile(r"t = [0-9.]+ s /")).first.inner_text()
+    return float(re.search(r"t = ([0-9.]+) s", text).group(1))
+
+
+def test_the_first_page_load_shows_the_run_from_its_start(app, request) -> None:
+    """The run waits, paused at t = 0, until the first tab connects (no --autoplay).
+
+    The server has been up for FIRST_TAB_WAIT_S when the tab connects; the rule does not depend on
+    how long (nothing steps while paused: the runner tests check that), so a short wait keeps the
+    suite fast.
+    """
+    dash, _, _ = app
+    time.sleep(max(0.0, FIRST_TAB_WAIT_S - (time.monotonic() - dash.started_at)))
+    view = dash.runner.view()
+    assert (view.t, view.state) == (0.0, "paused")
+    page = request.getfixturevalue("page")
+    shown = shown_t(page)
+    since_connect = time.monotonic() - dash.first_tab_at
+    # It started when the tab connected, not with the server (that would show >= the wait).
+    assert shown <= since_connect * 1.05 + 0.2 < time.monotonic() - dash.started_at
+    # The issue's figure; a loaded machine can take longer than 5 s to draw the page itself.
+    assert shown < 5.0 or since_connect > 5.0
+    wait_for(lambda: dash.runner.view().state == "playing", what="the first tab to start the run")
 
 
 def test_page_loads_and_the_3d_canvas_renders(app, page) -> None:
@@ -129,3 +163,91 @@ def test_choosing_a_comparison_preset_shows_its_metrics_column(app, page) -> Non
     assert dash.runner.view().ghost.name == "ibvs-circle"
     expect(page.get_by_text("ibvs-circle (ibvs)", exact=False).first).to_be_visible()
     page.get_by_role("tab", name="Gains").click()
+
+
+def uplot_series(page, title_part: str) -> dict[str, list[float | None]]:
+    """The data the browser's chart (whose title contains ``title_part``) holds, by label."""
+    return page.evaluate("""(part) => {
+        const charts = Object.values(window.__viserTestpoints?.uplots || {}).map(x => x.chart);
+        const c = charts.find(ch => (ch.root.querySelector('.u-title')?.textContent || '')
+                                    .includes(part));
+        if (!c) return null;
+        const out = {};
+        c.series.forEach((s, i) => { out[s.label] = Array.from(c.data[i]).map(
+            v => Number.isFinite(v) ? v : null); });
+        return out;
+    }""", title_part)
+
+
+def chart_has(page, title_part: str, predicate) -> bool:
+    data = uplot_series(page, title_part)
+    return data is not None and predicate(data)
+
+
+def test_pin_and_restart_give_a_reference_equal_to_the_earlier_run(app, page) -> None:
+    dash, _, _ = app
+    page.get_by_role("button", name="Play", exact=True).click()  # the run may have ended
+    wait_for(lambda: dash.runner.view().t > 1.5, what="some run to pin")
+    page.get_by_role("button", name="Pin response", exact=True).click()
+    wait_for(lambda: dash.runner.view().reference is not None, what="the pin")
+    earlier = dash.runner.view().reference.history
+    page.get_by_role("button", name="Apply and restart", exact=True).click()
+    wait_for(lambda: (v := dash.runner.view()).reference.rerun and v.t > 1.5,
+             what="the restarted run")
+    ref = dash.runner.view().reference.history
+    _, i, j = np.intersect1d(ref[:, 0], earlier[:, 0], return_indices=True)
+    assert len(i) > 100 and np.array_equal(ref[i], earlier[j])  # exact: same seed, same frames
+    # The browser draws it: same gains, so the dotted reference lies on the live line.
+    wait_for(lambda: chart_has(page, "last 20 s (Fig. 3", lambda d: "pinned x" in d
+                               and len(d["x [px]"]) > 50), what="the pinned series in the chart")
+    d = uplot_series(page, "last 20 s (Fig. 3")
+    both = [(a, b) for a, b in zip(d["x [px]"], d["pinned x"]) if a is not None and b is not None]
+    assert len(both) > 50
+    np.testing.assert_allclose([a for a, _ in both], [b for _, b in both], rtol=0, atol=1e-9)
+    page.get_by_role("button", name="Unpin", exact=True).click()
+    wait_for(lambda: dash.runner.view().reference is None, what="the unpin")
+
+
+def test_a_live_change_is_marked_on_the_chart_with_its_key_and_value(app, page) -> None:
+    dash, _, _ = app
+    page.get_by_role("tab", name="Gains").click()
+    page.get_by_role("button", name="Play", exact=True).click()
+    wait_for(lambda: dash.runner.view().state == "playing", what="the run to play")
+    box = by_id(page, dash.gains.controls["controller.x.k0"].handles[0])
+    box.fill("77.5", force=True)
+    box.press("Enter")
+    wait_for(lambda: any(c.key == "controller.x.k0" and c.new == 77.5
+                         for c in dash.runner.view().changes), what="the change to apply")
+    change = next(c for c in dash.runner.view().changes if c.new == 77.5)
+
+    def marked(d) -> bool:
+        comb, k0, x = d.get("│ change"), d.get("x.k0"), d["t [s]"]
+        if comb is None or k0 is None:
+            return False
+        up = [x[i] for i, v in enumerate(comb) if v is not None and v > 1.0]
+        return any(abs(t - change.t_s) < 1e-9 for t in up) and k0[-1] == 77.5
+    wait_for(lambda: chart_has(page, "last 20 s (Fig. 3", marked), what="the marker in the chart")
+    # Hovering the chart shows the key and the value in effect in its legend.
+    chart = page.locator(".uplot", has_text="last 20 s (Fig. 3").first
+    chart.scroll_into_view_if_needed()
+    over = chart.locator(".u-over").bounding_box()
+    page.mouse.move(over["x"] + over["width"] - 3, over["y"] + over["height"] / 2)
+    legend = chart.locator(".u-legend")
+    expect(legend).to_contain_text("x.k0")
+    expect(legend).to_contain_text("77.5")
+
+
+def test_load_restarts_the_charts_on_a_clean_axis(app, page) -> None:
+    dash, _, _ = app
+    dash.runner.pause()
+    page.get_by_role("tab", name="Presets").click()
+    page.get_by_role("button", name="Load preset", exact=True).click()
+    wait_for(lambda: dash.runner.view().t == 0.0, what="the load to restart the run")
+    # No stale axis of the old run: the charts start at 0 s with the window's width.
+    wait_for(lambda: chart_has(page, "last 20 s (Fig. 3", lambda d: d["t [s]"] == [0.0, 20.0]),
+             what="the charts to clear")
+    scale = page.evaluate("""() => Object.values(window.__viserTestpoints.uplots).map(
+        x => [x.chart.scales.x.min, x.chart.scales.x.max])""")
+    assert [0.0, 20.0] in scale
+    page.get_by_role("tab", name="Gains").click()
+    dash.runner.play()

@@ -8,6 +8,7 @@ Ranges are checked against the pydantic models' own field_info, never against th
 from __future__ import annotations
 
 import math
+import time
 from pathlib import Path
 from typing import Any
 
@@ -317,3 +318,42 @@ def test_link_x_and_y_also_links_the_ladrc_axes(dash: Dashboard) -> None:
     dash.gains.baseline_controls["controller.ladrc.x.omega_c"].handles[0].value = 20.0
     p = settle(dash)
     assert p.controller.ladrc.x.omega_c == p.controller.ladrc.y.omega_c == 20.0
+
+
+# -- start: paused at t = 0 until the first tab ---------------------------------------------------
+
+def test_the_run_waits_paused_at_t0_until_the_first_tab_connects(dash: Dashboard) -> None:
+    from helpers import wait_for
+
+    dash.start()
+    time.sleep(0.5)  # the simulation thread ticks meanwhile
+    view = dash.runner.view()
+    assert (view.t, view.state) == (0.0, "paused")
+    dash._on_connect(RecordingClient(dash.server.gui))  # what the first tab's connect runs
+    wait_for(lambda: dash.runner.view().t > 0.05, what="the run to start")
+    assert dash.runner.view().state == "playing"
+
+
+def test_autoplay_plays_from_the_start(server, tmp_path) -> None:
+    from helpers import wait_for
+
+    server.gui.reset()
+    server.scene.reset()
+    d = Dashboard(server, store.load_builtin("paper-simulation"), "paper-simulation", tmp_path,
+                  autoplay=True)
+    d.start()
+    try:
+        wait_for(lambda: d.runner.view().t > 0.05, what="the run to start without a tab")
+    finally:
+        d.stop()
+
+
+def test_serve_has_an_autoplay_option() -> None:
+    import argparse
+
+    from app.cli.serve import add_serve_arguments
+
+    parser = argparse.ArgumentParser()
+    add_serve_arguments(parser)
+    assert parser.parse_args([]).autoplay is False
+    assert parser.parse_args(["--autoplay"]).autoplay is True

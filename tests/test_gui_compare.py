@@ -88,7 +88,8 @@ def test_compare_dropdown_draws_the_ghost_and_adds_a_metrics_column(
     header = table.split("\n\n")[1].splitlines()[0]
     assert header.count("|") == 4  # metric | live | compare
     assert dash.scene.ghost_hand.visible
-    assert len(dash.live.error_plot.data) == 8 and dash.live.error_plot.series[3]["show"]
+    assert len(dash.live.error_plot.data) == 6
+    assert dash.live.error_plot.series[3]["label"] == "broyden-circle x"
     # The ghost's hand ring is drawn in the image plane (pixels of its colour appear).
     from app.gui.widgets.image_view import GHOST_HAND
     img = dash.image_of(view)
@@ -97,7 +98,7 @@ def test_compare_dropdown_draws_the_ghost_and_adds_a_metrics_column(
     dash.runner.tick(0.0)
     view = dash.render_once()
     assert view.ghost is None and not dash.scene.ghost_hand.visible
-    assert not dash.live.error_plot.series[3]["show"]
+    assert all("broyden" not in s["label"] for s in dash.live.error_plot.series)
 
 
 def test_a_broken_comparison_preset_is_refused_and_nothing_changes(

@@ -89,7 +89,7 @@ def test_a_change_gets_a_since_column_and_a_marker_line(dash):
     header = dash.live.metrics.content.splitlines()[2]
     assert f"since {view.changes[-1].t_s:.1f} s" in header
     e, _ = chart_arrays(view.rows, view, None, None, ("controller.x.k0",), 20.0)
-    x, comb, k0 = e[0], e[7], e[8]
+    x, comb, k0 = e[0], e[3], e[4]
     up = np.flatnonzero(comb > 1.0)
     assert len(up) == 1 and x[up[0]] == pytest.approx(view.changes[-1].t_s)
     assert np.all(np.diff(x) >= 0)  # uPlot needs sorted x

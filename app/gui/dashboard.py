@@ -51,6 +51,7 @@ class Dashboard:
         self.render_hz, self.plot_every, self.window_s = render_hz, plot_every, window_s
         self.autoplay = autoplay
         self._first_client = threading.Event()  # set when the first tab connected
+        self.first_tab_at: float | None = None  # time.monotonic() of that moment
         self.runner = Runner(preset)
         self.editor = PresetEditor(self.runner, preset, loaded_name)
         self._image_view = ImageView(preset.camera.image_size_px)
@@ -113,6 +114,7 @@ class Dashboard:
         if self._first_client.is_set():
             return
         self._first_client.set()
+        self.first_tab_at = time.monotonic()
         self.runner.play()
 
     def _set_initial_camera(self, preset: Preset) -> None:

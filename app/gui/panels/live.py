@@ -85,29 +85,29 @@ def value_in_effect(changes: tuple[Change, ...], key: str, t: np.ndarray) -> np.
 
 
 def _series(unit: str, ghost: str | None, pinned: bool, keys: tuple[str, ...]) -> tuple[dict, ...]:
-    """Live x, y; compared x, y; pinned x, y (both dashed, hidden when absent); changes; keys."""
-    name = ghost or "compare"
+    """Live x, y; the compared run's x, y (dashed) and the pinned run's (dotted) when present;
+    the change lines; one invisible series per hover key (only its legend value shows)."""
     out = [{"label": "t [s]"},
            {"label": f"x [{unit}]", "stroke": X_COLOR, "width": 1.5},
-           {"label": f"y [{unit}]", "stroke": Y_COLOR, "width": 1.5},
-           {"label": f"{name} x", "stroke": GHOST_X_COLOR, "width": 1.2, "dash": _DASH,
-            "show": ghost is not None},
-           {"label": f"{name} y", "stroke": GHOST_Y_COLOR, "width": 1.2, "dash": _DASH,
-            "show": ghost is not None},
-           {"label": "pinned x", "stroke": REF_X_COLOR, "width": 1.4, "dash": _REF_DASH,
-            "show": pinned},
-           {"label": "pinned y", "stroke": REF_Y_COLOR, "width": 1.4, "dash": _REF_DASH,
-            "show": pinned},
-           {"label": "│ change", "stroke": MARK_COLOR, "width": 1.0, "scale": "mark",
-            "points": {"show": False}}]
-    for i, key in enumerate(keys):  # invisible lines: only their legend value matters
+           {"label": f"y [{unit}]", "stroke": Y_COLOR, "width": 1.5}]
+    if ghost is not None:
+        out += [{"label": f"{ghost} x", "stroke": GHOST_X_COLOR, "width": 1.2, "dash": _DASH},
+                {"label": f"{ghost} y", "stroke": GHOST_Y_COLOR, "width": 1.2, "dash": _DASH}]
+    if pinned:
+        out += [{"label": "pinned x", "stroke": REF_X_COLOR, "width": 1.4, "dash": _REF_DASH},
+                {"label": "pinned y", "stroke": REF_Y_COLOR, "width": 1.4, "dash": _REF_DASH}]
+    # On a time scale uPlot formats a string "value" as a date template: a plain text shows as is
+    # (here: nothing), so the legend does not print the marker's -1 / 2 data.
+    out.append({"label": "│ change", "stroke": MARK_COLOR, "width": 1.0, "scale": "mark",
+                "value": " ", "points": {"show": False}})
+    for i, key in enumerate(keys):
         out.append({"label": short_key(key), "stroke": "rgba(0,0,0,0)", "width": 0.0,
                     "scale": f"key{i}", "points": {"show": False}})
     return tuple(out)
 
 
 def _scales(keys: tuple[str, ...]) -> dict:
-    scales: dict[str, Any] = {"x": {"time": False}, "mark": {"range": [0.0, 1.0]}}
+    scales: dict[str, Any] = {"x": {"time": False}, "mark": {"range": [0.0, 1.0], "time": True}}
     for i in range(len(keys)):
         scales[f"key{i}"] = {"auto": True}
     return scales
@@ -149,11 +149,13 @@ def chart_arrays(rows: np.ndarray, view: RunView, ghost_rows: np.ndarray | None,
                 _interp(x, r, r[:, _UX], hold), _interp(x, r, r[:, _UY], hold))
 
     live = cols(rows, True) if rows is not None else (np.zeros(len(x)),) * 4
-    g = cols(ghost_rows, True) if ghost_rows is not None else live
-    ref = cols(ref_rows, False) if ref_rows is not None else live
-    e = (x, live[0], live[1], g[0], g[1], ref[0], ref[1], comb, *extra)
-    u = (x, live[2], live[3], g[2], g[3], ref[2], ref[3], comb, *extra)
-    return e, u
+    e, u = [x, live[0], live[1]], [x, live[2], live[3]]
+    for r, hold in ((ghost_rows, True), (ref_rows, False)):  # in the order of _series
+        if r is not None:
+            c = cols(r, hold)
+            e += c[:2]
+            u += c[2:]
+    return (*e, comb, *extra), (*u, comb, *extra)
 
 
 def decimate(rows: np.ndarray | None, n: int = FULL_POINTS) -> np.ndarray | None:
@@ -319,7 +321,7 @@ class LivePanel:
                    orders: tuple[float | None, float | None] = (None, None)) -> tuple[Any, Any]:
         """The two charts for ``signature`` = (comparison name or None, pinned, hover keys)."""
         ghost, pinned, keys = signature
-        n = 8 + len(keys)
+        n = 4 + 2 * (ghost is not None) + 2 * pinned + len(keys)
         empty = (np.array([0.0, self.window_s]),) + (np.zeros(2),) * (n - 1)
         which = "whole run" if full else f"last {self.window_s:g} s"
         dashed = "; dashed: compared" if ghost else ""
