@@ -5,7 +5,9 @@ with dt = 1 ms; the achieved speed at x10, x20, x50 and x100 of real time (targe
 the server process's CPU use at x1 (target < 30 % of one core); and the latency from a gain typed
 in the browser (Enter pressed) to the simulation stepping with it (target < 200 ms), plus the
 server-side part of it (publish -> sim). Then the same x1 and x10 figures with a comparison run
-(``--compare``, default ibvs-circle) stepped in lockstep.
+(``--compare``, default ibvs-circle) stepped in lockstep. Last, the response analysis at x1: a
+pinned reference re-run in lockstep with both other runs, 20 live changes marked on the charts,
+and the chart data sent per push.
 
 Usage: python benchmarks/bench_dashboard.py [--seconds 5] [--no-browser] [--preset NAME]
 """
@@ -133,6 +135,22 @@ def main() -> int:
                 print(f"with a comparison run ({args.compare}) x{speed:g}: achieved "
                       f"x{m['speed']:.3f}; scene {m['render_hz']:.1f} Hz; server CPU "
                       f"{m['cpu']:.1f} %")
+            dash.runner.set_speed(1.0)
+            dash.runner.play()
+            time.sleep(1.0)
+            dash.runner.apply_and_restart()  # pin the run so far, re-run it beside the live one
+            time.sleep(1.0)
+            for i in range(20):  # 20 live changes, marked on the charts
+                dash.editor.change({"controller.x.k0": 60.0 + i, "controller.y.b1": 10.0 + i})
+                time.sleep(0.1)
+            m = measure(dash, 1.0, args.seconds)
+            window = sum(a.nbytes for h in (dash.live.error_plot, dash.live.u_plot) for a in h.data)
+            full = sum(a.nbytes for h in (dash.live.full_error, dash.live.full_u) for a in h.data)
+            print(f"with a pinned reference and a comparison run, {len(dash.runner.view().changes)}"
+                  f" changes marked, x1: achieved x{m['speed']:.3f}; scene {m['render_hz']:.1f} "
+                  f"Hz; server CPU {m['cpu']:.1f} %; chart data {window / 1024:.0f} KB per chart "
+                  f"push ({dash.render_hz / dash.plot_every:.1f} Hz), full-run charts "
+                  f"{full / 1024:.0f} KB per push (at most 1 Hz)")
         finally:
             if browser is not None:
                 browser.close()

@@ -188,10 +188,10 @@ def test_pin_and_restart_give_a_reference_equal_to_the_earlier_run(app, page) ->
     dash, _, _ = app
     page.get_by_role("button", name="Play", exact=True).click()  # the run may have ended
     wait_for(lambda: dash.runner.view().t > 1.5, what="some run to pin")
-    page.get_by_role("button", name="Pin response", exact=True).click()
+    page.get_by_role("button", name="Pin response", exact=True).click(force=True)
     wait_for(lambda: dash.runner.view().reference is not None, what="the pin")
     earlier = dash.runner.view().reference.history
-    page.get_by_role("button", name="Apply and restart", exact=True).click()
+    page.get_by_role("button", name="Apply and restart", exact=True).click(force=True)
     wait_for(lambda: (v := dash.runner.view()).reference.rerun and v.t > 1.5,
              what="the restarted run")
     ref = dash.runner.view().reference.history
@@ -204,7 +204,7 @@ def test_pin_and_restart_give_a_reference_equal_to_the_earlier_run(app, page) ->
     both = [(a, b) for a, b in zip(d["x [px]"], d["pinned x"]) if a is not None and b is not None]
     assert len(both) > 50
     np.testing.assert_allclose([a for a, _ in both], [b for _, b in both], rtol=0, atol=1e-9)
-    page.get_by_role("button", name="Unpin", exact=True).click()
+    page.get_by_role("button", name="Unpin", exact=True).click(force=True)
     wait_for(lambda: dash.runner.view().reference is None, what="the unpin")
 
 

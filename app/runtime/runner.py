@@ -616,7 +616,7 @@ class Runner:
         while done < n:
             with self._state:
                 sim, buf, met, hist = self.sim, self.buffer, self.metrics, self.history
-                since = self.since_metrics
+                since = self.since_metrics if self._since_any else None  # none before a change
                 ghost, gbuf, gmet = self.ghost, self.ghost_buffer, self.ghost_metrics
                 ref = self.ref
                 for _ in range(min(_CHUNK, n - done)):
@@ -626,7 +626,8 @@ class Runner:
                     buf.append(row)
                     met.add(row)
                     hist.append(row)
-                    since.add(row)
+                    if since is not None:
+                        since.add(row)
                     if ghost is not None:  # lockstep: one ghost step per live step
                         grow = ghost.step()
                         if grow is not None:
