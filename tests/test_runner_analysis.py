@@ -157,3 +157,28 @@ def test_a_paused_runner_at_t0_waits(preset: Preset) -> None:
         r.tick(1.0)
     view = r.view()
     assert (view.t, view.state) == (0.0, "paused")
+
+
+def test_a_stored_snapshot_shares_what_did_not_change(preset: Preset) -> None:
+    from app.runtime.runner import share_unchanged
+
+    new = Preset.model_validate(with_k0(preset, 70.0).model_dump())  # all-new objects
+    shared = share_unchanged(new, preset)
+    assert shared == new
+    assert shared.camera is preset.camera and shared.controller.y is preset.controller.y
+    assert shared.controller.x.k0 == 70.0
+
+
+def test_the_history_takes_chunks_like_single_rows() -> None:
+    rng = np.random.default_rng(1)
+    one, bulk = DecimatedHistory(16, columns=2), DecimatedHistory(16, columns=2)
+    rows = np.column_stack([np.arange(3000.0), rng.normal(size=3000)])
+    for r in rows:
+        one.append(tuple(r))
+    start = 0
+    while start < len(rows):  # chunks of irregular sizes, as a kernel's advance would give
+        n = int(rng.integers(1, 300))
+        bulk.extend(rows[start:start + n])
+        start += n
+    assert np.array_equal(one.rows(), bulk.rows())
+    assert (one.frames, one.stride) == (bulk.frames, bulk.stride)

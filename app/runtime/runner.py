@@ -41,6 +41,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from pydantic import BaseModel
 
 from handeye_core.params import ControllerParams, Preset
 from handeye_core.presets import to_dict
@@ -135,6 +136,29 @@ class DecimatedHistory:
                 self.n += 1
         self.frames += 1
 
+    def extend(self, rows: np.ndarray) -> None:
+        """Offer the rows (n, columns) of a chunk of frames, in order (same result as appending
+        them one by one)."""
+        rows = np.asarray(rows)
+        first = 0
+        while first < len(rows):
+            if self.n == self.max_rows:
+                half = self.max_rows // 2
+                self.data[:half] = self.data[0:self.max_rows:2]
+                self.n = half
+                self.stride *= 2
+            # The next kept frame at or after this one, and how many fit before the next halving.
+            skip = (-self.frames) % self.stride
+            if first + skip >= len(rows):
+                self.frames += len(rows) - first
+                return
+            take = rows[first + skip::self.stride][:self.max_rows - self.n]
+            self.data[self.n:self.n + len(take)] = take
+            self.n += len(take)
+            used = skip + (len(take) - 1) * self.stride + 1
+            self.frames += used
+            first += used
+
     def rows(self) -> np.ndarray:
         """The kept rows in time order, as a copy."""
         return self.data[:self.n].copy()
@@ -170,6 +194,21 @@ def _leaves(data: object, prefix: str = "") -> dict[str, object]:
             out.update(_leaves(v, f"{prefix}{k}."))
         return out
     return {prefix[:-1]: data}
+
+
+def share_unchanged(new: BaseModel, old: BaseModel) -> BaseModel:
+    """``new``, re-using ``old``'s objects for every equal part, so a stored snapshot costs only
+    what changed (a preset is about 18 KB; a one-gain change then keeps about 2 KB)."""
+    update = {}
+    for name in type(new).model_fields:
+        a, b = getattr(new, name), getattr(old, name)
+        if a is b:
+            continue
+        if a == b:
+            update[name] = b
+        elif isinstance(a, BaseModel) and type(a) is type(b):
+            update[name] = share_unchanged(a, b)
+    return new.model_copy(update=update) if update else new
 
 
 def preset_changes(old: Preset, new: Preset) -> list[tuple[str, object, object]]:
@@ -553,6 +592,7 @@ class Runner:
             self.changes_overflow = True
         else:
             self.changes.extend(Change(sim.t, sim.frame, k, a, b) for k, a, b in diffs)
+            new = share_unchanged(new, old)
             if self._snapshots and self._snapshots[-1][0] == sim.frame:
                 self._snapshots[-1] = (sim.frame, new)  # several changes before one frame
             else:
