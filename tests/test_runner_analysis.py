@@ -96,8 +96,10 @@ def test_pin_then_restart_reruns_the_pinned_run_exactly(preset: Preset) -> None:
 def test_pin_and_restart_with_the_same_gains_gives_the_same_response(preset: Preset) -> None:
     r = Runner(preset)
     run_for(r, 1.5)
-    r.apply_and_restart()  # pins first: nothing was pinned
-    run_for(r, 1.0)
+    r.pause()
+    r.apply_and_restart()  # pins first: nothing was pinned; and plays
+    for _ in range(4):
+        r.tick(0.25)
     view = r.view()
     assert view.reference is not None and view.reference.rerun
     a, b = common(view.history, view.reference.history)

@@ -397,11 +397,12 @@ class Runner:
 
     def apply_and_restart(self) -> None:
         """Restart at t = 0 with the parameters now set, against the pinned run (pinning the
-        current run first if nothing is pinned)."""
+        current run first if nothing is pinned), and play."""
         with self._ctl:
             if self._pin_pending != "pin":
                 self._pin_pending = "pin-if-none"
             self._want_reset = True
+            self._playing = True
 
     def play(self) -> None:
         """Run in real time x speed. A finished run restarts; a diverged one waits for Reset."""
