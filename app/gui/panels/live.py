@@ -216,7 +216,7 @@ def metrics_markdown(m: LiveSummary, view: RunView) -> str:
     ref = view.reference
     if ref is not None:
         ref_state = run_state(ref.status, view.playing) if ref.rerun else "as pinned"
-        runs.append((f"pinned ({ref.preset.controller.kind})", ref.metrics, ref_state,
+        runs.append(("pinned", ref.metrics, ref_state,
                      ref.history))
     g = view.ghost
     if g is not None:
@@ -238,10 +238,10 @@ def metrics_markdown(m: LiveSummary, view: RunView) -> str:
                              for _, r, *_ in runs])
         row("error now ‖e‖ [px]", [_fmt(r.final_error_px) for _, r, *_ in runs])
     for label, attr, unit in _PAIRS:  # "x / y" in one cell keeps the table short
-        row(f"{label} x / y [{unit}]",
+        row(f"{label} [{unit}]",
             [f"{_fmt(getattr(r, attr)[0])} / {_fmt(getattr(r, attr)[1])}" for _, r, *_ in runs])
     pm = view.preset.metrics
-    note = f"Steady = t ≥ {pm.settle_s:g} s."
+    note = f"Pairs are x / y. Steady = t ≥ {pm.settle_s:g} s."
     if step_rule(view):
         reach = view.preset.scenario.steps.reach_px
         note += (f" Step task, one rule: reached = caught up at the first frame with measured "
