@@ -184,3 +184,12 @@ def test_the_history_takes_chunks_like_single_rows() -> None:
         start += n
     assert np.array_equal(one.rows(), bulk.rows())
     assert (one.frames, one.stride) == (bulk.frames, bulk.stride)
+
+
+def test_a_meta_only_edit_is_not_a_change_of_the_run(preset: Preset) -> None:
+    r = Runner(preset)
+    run_for(r, 0.25)
+    r.publish(preset.model_copy(update={"meta": preset.meta.model_copy(
+        update={"description": "renamed"})}))
+    run_for(r, 0.25)
+    assert r.view().changes == () and r.view().since is None

@@ -585,7 +585,8 @@ class Runner:
 
     def _record_changes(self, old: Preset, new: Preset) -> None:
         """(state lock held) Log a live change of the running simulation; restart "since"."""
-        diffs = preset_changes(old, new)
+        # [meta] (description, tuning provenance) does not reach the simulation: not a change.
+        diffs = [d for d in preset_changes(old, new) if not d[0].startswith("meta.")]
         if not diffs:
             return
         sim = self.sim

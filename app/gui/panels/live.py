@@ -76,11 +76,16 @@ def hover_keys(changes: tuple[Change, ...]) -> tuple[str, ...]:
     return tuple(out)
 
 
+def _number(v: object) -> float:
+    """A value as a float for the hover series (NaN if it is not a number, e.g. unset)."""
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else math.nan
+
+
 def value_in_effect(changes: tuple[Change, ...], key: str, t: np.ndarray) -> np.ndarray:
     """The value of ``key`` in effect at each time ``t`` (a change counts from its t_s on)."""
     mine = [c for c in changes if c.key == key]
     times = np.array([c.t_s for c in mine])
-    values = np.array([float(mine[0].old)] + [float(c.new) for c in mine])
+    values = np.array([_number(mine[0].old)] + [_number(c.new) for c in mine])
     return values[np.searchsorted(times, t, side="right")]
 
 
