@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.runtime.runner import HISTORY_ROWS, Change, DecimatedHistory, Runner, preset_changes
+from app.runtime.runner import HISTORY_ROWS, AppliedChange, DecimatedHistory, Runner, preset_changes
 from handeye_core.metrics import compute_metrics
 from handeye_core.params import Preset
 from handeye_core.presets import load_builtin
@@ -46,7 +46,7 @@ def test_a_live_change_is_recorded_and_replaying_it_reproduces_the_run(preset: P
     run_for(r, 1.0)
     view = r.view()
     (change,) = view.changes
-    assert isinstance(change, Change)
+    assert isinstance(change, AppliedChange)
     assert (change.key, change.old, change.new) == ("controller.x.k0", 60.0, 150.0)
     assert change.t_s == pytest.approx(1.0)
     # Independent replay: the start preset, set_params right before the recorded frame.
@@ -77,7 +77,8 @@ def test_pin_then_restart_reruns_the_pinned_run_exactly(preset: Preset) -> None:
     r.pin()
     r.tick(0.0)
     pinned = r.view().reference
-    assert pinned is not None and not pinned.rerun and pinned.t_pinned == pytest.approx(2.0, abs=0.01)
+    assert pinned is not None and not pinned.rerun
+    assert pinned.t_pinned == pytest.approx(2.0, abs=0.01)
     earlier = pinned.history
     r.publish(with_k0(preset, 20.0))
     r.apply_and_restart()

@@ -17,9 +17,10 @@ sequence (same seed, one draw per step) and the same live edits of everything bu
 
 Response analysis (as in MATLAB's PID Tuner):
 
-- Every live parameter change applied to the running simulation is recorded as a :class:`Change`
-  (simulated time, frame, dotted key, old and new value) in :attr:`Runner.changes`; the charts mark
-  them and a second :class:`LiveMetrics` restarts at each change ("since the last change").
+- Every live parameter change applied to the running simulation is recorded as an
+  :class:`AppliedChange` (simulated time, frame, dotted key, old and new value) in
+  :attr:`Runner.changes`; the charts mark them and a second :class:`LiveMetrics` restarts at each
+  change ("since the last change").
 - :class:`DecimatedHistory` keeps the whole run (not only the chart window) at a bounded size, for
   the full-run view and for pinning.
 - :meth:`Runner.pin` keeps the current run as a reference: its start preset, its changes (as
@@ -165,7 +166,7 @@ class DecimatedHistory:
 
 
 @dataclass(frozen=True)
-class Change:
+class AppliedChange:
     """One parameter change applied to the running simulation (a record, in the order applied).
 
     A run is reproduced exactly by its start preset (the preset at its last restart) and its
@@ -223,7 +224,7 @@ class Pinned:
 
     start: Preset  # the preset at the run's last restart
     snapshots: tuple[tuple[int, Preset], ...]  # (frame, preset from then on), the run's changes
-    changes: tuple[Change, ...]
+    changes: tuple[AppliedChange, ...]
     history: np.ndarray  # its full-run history (DecimatedHistory rows) when pinned
     metrics: LiveSummary  # its metrics when pinned
     t_s: float  # how far it had run, s
@@ -240,7 +241,7 @@ class ReferenceView:
     rows: np.ndarray  # the chart window (decimated like RunView.rows)
     history: np.ndarray  # the whole run (DecimatedHistory rows)
     metrics: LiveSummary
-    changes: tuple[Change, ...]  # the pinned run's own changes
+    changes: tuple[AppliedChange, ...]  # the pinned run's own changes
     preset: Preset  # the preset it ends with
 
 
@@ -299,7 +300,7 @@ class RunView:
     ghost: GhostView | None = None  # the comparison run, if one is chosen
     event_t: float | None = None  # time of reach or divergence (Simulation.event_t), s
     history: np.ndarray | None = None  # the whole run so far (DecimatedHistory rows)
-    changes: tuple[Change, ...] = ()  # the live changes of this run, oldest first
+    changes: tuple[AppliedChange, ...] = ()  # the live changes of this run, oldest first
     since: LiveSummary | None = None  # metrics since the last change (None: no change yet)
     reference: ReferenceView | None = None  # the pinned reference, if one is pinned
 
@@ -357,7 +358,7 @@ class Runner:
         # Response analysis (sim thread; read under _state).
         self.history = DecimatedHistory()
         self.run_start = preset  # the preset at the last restart
-        self.changes: list[Change] = []  # this run's changes (at most MAX_CHANGES)
+        self.changes: list[AppliedChange] = []  # this run's changes (at most MAX_CHANGES)
         self._snapshots: list[tuple[int, Preset]] = []  # (frame, preset) per applied change
         self.changes_overflow = False
         self.since_metrics = LiveMetrics(preset.metrics)
@@ -593,7 +594,7 @@ class Runner:
         if len(self.changes) + len(diffs) > MAX_CHANGES:
             self.changes_overflow = True
         else:
-            self.changes.extend(Change(sim.t, sim.frame, k, a, b) for k, a, b in diffs)
+            self.changes.extend(AppliedChange(sim.t, sim.frame, k, a, b) for k, a, b in diffs)
             new = share_unchanged(new, old)
             if self._snapshots and self._snapshots[-1][0] == sim.frame:
                 self._snapshots[-1] = (sim.frame, new)  # several changes before one frame

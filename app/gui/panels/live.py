@@ -11,9 +11,10 @@ Response analysis, as MATLAB's PID Tuner does it:
   restarts at t = 0 with the gains now set, and the runner re-runs the pinned run beside it in
   lockstep (same seed: the same response point for point). Charts, metrics table and image view
   show it until "Unpin".
-- Every live change of the run (:class:`~app.runtime.runner.Change`) is a thin grey vertical line
-  on the charts. Hovering a chart shows, in its legend, the value in effect at the cursor of the
-  (up to three) keys changed last; the list under the charts names the latest changes.
+- Every live change of the run (:class:`~app.runtime.runner.AppliedChange`) is a thin grey
+  vertical line on the charts. Hovering a chart shows, in its legend, the value in effect at the
+  cursor of the (up to three) keys changed last; the list under the charts names the latest
+  changes.
 - The metrics table has a "since t = ..." column: the metrics of the rows after the last change.
 
 uPlot in viser 1.1.1 takes data and options, not JavaScript hooks, so the markers are data: one
@@ -34,7 +35,7 @@ import viser
 from handeye_core.live_metrics import LiveSummary
 from handeye_core.trace import INDEX
 
-from app.runtime.runner import Change, RunView, run_state
+from app.runtime.runner import AppliedChange, RunView, run_state
 
 X_COLOR, Y_COLOR = "#1f77b4", "#d62728"
 GHOST_X_COLOR, GHOST_Y_COLOR = "#7fb2d9", "#ea9393"  # faded x / y for the comparison run
@@ -64,7 +65,7 @@ def _fmt_value(v: object) -> str:
     return str(v)
 
 
-def hover_keys(changes: tuple[Change, ...]) -> tuple[str, ...]:
+def hover_keys(changes: tuple[AppliedChange, ...]) -> tuple[str, ...]:
     """The (up to HOVER_KEYS) numeric keys changed last, newest first."""
     out: list[str] = []
     for c in reversed(changes):
@@ -81,7 +82,7 @@ def _number(v: object) -> float:
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else math.nan
 
 
-def value_in_effect(changes: tuple[Change, ...], key: str, t: np.ndarray) -> np.ndarray:
+def value_in_effect(changes: tuple[AppliedChange, ...], key: str, t: np.ndarray) -> np.ndarray:
     """The value of ``key`` in effect at each time ``t`` (a change counts from its t_s on)."""
     mine = [c for c in changes if c.key == key]
     times = np.array([c.t_s for c in mine])
@@ -150,7 +151,8 @@ def chart_arrays(rows: np.ndarray, view: RunView, ghost_rows: np.ndarray | None,
     def cols(r: np.ndarray | None, hold: bool) -> tuple[np.ndarray, ...]:
         if r is None:
             return (np.full(len(x), np.nan),) * 4
-        return (_interp(x, r, r[:, _PX] - r[:, _RX], hold), _interp(x, r, r[:, _PY] - r[:, _RY], hold),
+        return (_interp(x, r, r[:, _PX] - r[:, _RX], hold),
+                _interp(x, r, r[:, _PY] - r[:, _RY], hold),
                 _interp(x, r, r[:, _UX], hold), _interp(x, r, r[:, _UY], hold))
 
     live = cols(rows, True) if rows is not None else (np.zeros(len(x)),) * 4
