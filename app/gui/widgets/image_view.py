@@ -24,8 +24,8 @@ GHOST_HAND = (190, 160, 255)  # the comparison run: faded violet, ring + dashed 
 GHOST_TRAIL = (105, 90, 150)
 REF_HAND = (235, 235, 235)  # the pinned reference: a white cross + dotted trail
 REF_TRAIL = (150, 150, 150)
-_DASH = 6  # trail samples per dash (and per gap) of the comparison run's trail
-_DOT = 2  # trail samples per dot (and per gap) of the pinned reference's trail
+_DASH = 6  # trail segments per dash (and per gap) of the comparison run's trail
+_DOT = 2  # trail segments per dot (and per gap) of the pinned reference's trail
 
 
 @lru_cache(maxsize=16)
@@ -71,7 +71,9 @@ class ImageView:
         ok = (cols >= 0) & (cols < self.width) & (rows >= 0) & (rows < self.height)
         img[rows[ok], cols[ok]] = color
 
-    def _polyline(self, img: np.ndarray, pts_px: np.ndarray, color: tuple[int, int, int]) -> None:
+    def _polyline(self, img: np.ndarray, pts_px: np.ndarray, color: tuple[int, int, int],
+                  dash: int = 0) -> None:
+        """Draw the polyline; with ``dash`` > 0, only every other run of ``dash`` segments."""
         pts = self.to_pixels(pts_px).reshape(-1, 2)
         pts = pts[np.isfinite(pts).all(axis=1)]
         if len(pts) == 0:
@@ -80,6 +82,9 @@ class ImageView:
             self._put(img, np.round(pts[:, 0]).astype(int), np.round(pts[:, 1]).astype(int), color)
             return
         a, b = pts[:-1], pts[1:]
+        if dash > 0:  # one vectorised call for all dashes (a call per dash cost ~90 ms a frame)
+            on = (np.arange(len(a)) // dash) % 2 == 0
+            a, b = a[on], b[on]
         # One sample per output pixel along each segment, capped so a wild point cannot explode.
         n = np.clip(np.ceil(np.abs(b - a).max(axis=1)).astype(int), 1, 2 * (self.width + self.height))
         seg = np.repeat(np.arange(len(a)), n)
@@ -112,13 +117,9 @@ class ImageView:
         if target_trail_px is not None and len(target_trail_px):
             self._polyline(img, target_trail_px, TARGET_TRAIL)
         if ghost_trail_px is not None and len(ghost_trail_px):
-            pts = np.asarray(ghost_trail_px, dtype=float)
-            for start in range(0, len(pts), 2 * _DASH):
-                self._polyline(img, pts[start:start + _DASH + 1], GHOST_TRAIL)
+            self._polyline(img, np.asarray(ghost_trail_px, dtype=float), GHOST_TRAIL, _DASH)
         if ref_trail_px is not None and len(ref_trail_px):
-            pts = np.asarray(ref_trail_px, dtype=float)
-            for start in range(0, len(pts), 2 * _DOT):
-                self._polyline(img, pts[start:start + _DOT], REF_TRAIL)
+            self._polyline(img, np.asarray(ref_trail_px, dtype=float), REF_TRAIL, _DOT)
         if hand_trail_px is not None and len(hand_trail_px):
             self._polyline(img, hand_trail_px, HAND_TRAIL)
         radius = max(3, self.width // 60)
