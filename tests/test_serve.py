@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import signal
 import subprocess
@@ -37,8 +38,15 @@ def test_loopback_rule(host: str, loop: bool) -> None:
     assert S.is_loopback(host) is loop
 
 
-def test_in_a_checkout_presets_go_to_the_repository_folder() -> None:
-    assert S.default_presets_dir() == ROOT / "presets"
+def test_user_presets_never_go_to_the_repository_folder(monkeypatch, tmp_path: Path) -> None:
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path))
+    assert S.default_presets_dir() == tmp_path / "handeye" / "presets"
+    monkeypatch.delenv("XDG_DATA_HOME")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert S.default_presets_dir() == tmp_path / "home" / ".local" / "share" / "handeye" / "presets"
+    monkeypatch.setenv("XDG_DATA_HOME", "relative/dir")  # not absolute: ignored (XDG spec)
+    assert S.default_presets_dir() == tmp_path / "home" / ".local" / "share" / "handeye" / "presets"
+    assert ROOT / "presets" not in S.default_presets_dir().parents
 
 
 def test_an_unknown_preset_is_an_error(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
@@ -68,6 +76,33 @@ def test_serve_answers_http_warns_off_loopback_and_stops_on_ctrl_c(tmp_path: Pat
         assert proc.returncode == 0
         assert "WARNING" in err and "0.0.0.0" in err
         assert (tmp_path / "p").is_dir()  # the presets folder is created on demand
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_bad_entries_in_the_presets_folder_never_stop_serve(tmp_path: Path) -> None:
+    """A directory named like the default preset, a FIFO and a stale temporary: serve starts with
+    the built-in, lists what it can, and removes the temporary an interrupted save left."""
+    folder = tmp_path / "p"
+    (folder / "paper-simulation.toml").mkdir(parents=True)
+    os.mkfifo(folder / "x.toml")
+    stale = folder / ".mine.toml.kcy9ecja.tmp"
+    stale.write_text("partial")
+    os.utime(stale, (0, 1_000_000))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "app.cli", "serve", "--port", "0", "--presets-dir", str(folder)],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        line = next((ln for ln in proc.stdout if "handeye dashboard: http" in ln), "")
+        assert "preset builtin:paper-simulation" in line, line
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=20)
+        assert proc.returncode == 0, err
+        assert not stale.exists() and "interrupted save" in err
+        assert "Traceback" not in err
     finally:
         if proc.poll() is None:
             proc.kill()
