@@ -194,3 +194,12 @@ def test_a_meta_only_edit_is_not_a_change_of_the_run(preset: Preset) -> None:
         update={"description": "renamed"})}))
     run_for(r, 0.25)
     assert r.view().changes == () and r.view().since is None
+
+
+def test_an_expect_only_edit_is_not_a_change_of_the_run(preset: Preset) -> None:
+    r = Runner(preset)
+    run_for(r, 0.25)
+    r.publish(preset.model_copy(update={"expect": preset.expect.model_copy(
+        update={"max_steady_rms_px": 3.0})}))
+    run_for(r, 0.25)
+    assert r.view().changes == ()

@@ -59,6 +59,7 @@ _MAX_WALL_S = 0.25  # a tick never owes more than this much wall time (after a s
 _MAX_BUSY_S = 0.03  # stepping stops after this much CPU per tick so commands stay responsive
 _CHUNK = 256  # frames stepped between two looks at the clock and two releases of the state lock
 MAX_CHANGES = 10_000  # changes recorded per run; beyond this a run is no longer exactly replayable
+_NOT_RUN_KEYS = ("meta.", "expect.")  # preset sections that do not affect a run
 HISTORY_ROWS = 2048  # full-run history: at most this many rows (decimated by a power of two)
 
 
@@ -586,8 +587,9 @@ class Runner:
 
     def _record_changes(self, old: Preset, new: Preset) -> None:
         """(state lock held) Log a live change of the running simulation; restart "since"."""
-        # [meta] (description, tuning provenance) does not reach the simulation: not a change.
-        diffs = [d for d in preset_changes(old, new) if not d[0].startswith("meta.")]
+        # [meta] (description, provenance) and [expect] (checks of a saved preset) do not reach
+        # the simulation: editing them is not a change of the run.
+        diffs = [d for d in preset_changes(old, new) if not d[0].startswith(_NOT_RUN_KEYS)]
         if not diffs:
             return
         sim = self.sim
