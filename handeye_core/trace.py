@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import itertools
+import sys
+import tempfile
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,13 +43,77 @@ class Trace:
 
     def save(self, path: str | Path) -> None:
         """Write the trace as .csv (header + one row per step) or .npz (one array per column)."""
-        path = Path(path)
-        if path.suffix == ".npz":
-            np.savez_compressed(path, **{name: self[name] for name in COLUMNS})
-        elif path.suffix == ".csv":
-            with path.open("w", newline="") as handle:
-                writer = csv.writer(handle)
-                writer.writerow(COLUMNS)
-                writer.writerows(np.char.mod("%.10g", self.data).tolist())
+        with TraceWriter(path) as writer:
+            writer.write(self.data)
+
+
+class TraceWriter:
+    """Streams trace rows to a .csv or .npz file chunk by chunk, in bounded memory.
+
+    .csv: a header, then one row per step (%.10g). .npz: one float64 array per column, compressed
+    (what ``numpy.load`` reads); the rows wait in a temporary file of the system's temp folder
+    and are written column by column on close. The file is written through
+    presets.atomic_writer: it replaces the target only when the writer closes without error, so a
+    failed run never leaves a half-written trace, and errors name the user's path.
+    """
+
+    def __init__(self, path: str | Path):
+        from .presets import atomic_writer
+
+        self.path = Path(path)
+        if self.path.suffix not in (".csv", ".npz"):
+            raise ValueError(f"{self.path}: trace files end in .csv or .npz")
+        self.rows = 0
+        self._npz = self.path.suffix == ".npz"
+        self._stack = contextlib.ExitStack()
+        self._handle = self._stack.enter_context(atomic_writer(self.path, binary=self._npz))
+        if self._npz:
+            self._raw = self._stack.enter_context(tempfile.TemporaryFile())
         else:
-            raise ValueError(f"{path}: trace files end in .csv or .npz")
+            self._csv = csv.writer(self._handle)
+            self._csv.writerow(COLUMNS)
+
+    def write(self, rows: np.ndarray) -> None:
+        """Append rows (n, len(COLUMNS))."""
+        rows = np.ascontiguousarray(rows, dtype=float).reshape(-1, len(COLUMNS))
+        try:
+            if self._npz:
+                self._raw.write(rows.tobytes())
+            else:
+                self._csv.writerows(np.char.mod("%.10g", rows).tolist())
+        except OSError as exc:
+            raise OSError(exc.errno, exc.strerror, str(self.path)) from None
+        self.rows += len(rows)
+
+    def close(self) -> None:
+        """Finish the file and put it in place."""
+        try:
+            if self._npz:
+                self._columns_to_npz()
+        except BaseException:
+            self._stack.__exit__(*sys.exc_info())
+            raise
+        self._stack.close()
+
+    def _columns_to_npz(self) -> None:
+        n, width = self.rows, len(COLUMNS)
+        self._raw.flush()
+        data = (np.memmap(self._raw, dtype=float, mode="r", shape=(n, width)) if n
+                else np.zeros((0, width)))
+        with zipfile.ZipFile(self._handle, "w", zipfile.ZIP_DEFLATED, allowZip64=True) as z:
+            for k, name in enumerate(COLUMNS):
+                with z.open(f"{name}.npy", "w", force_zip64=True) as out:
+                    np.lib.format.write_array_header_1_0(
+                        out, {"descr": "<f8", "fortran_order": False, "shape": (n,)})
+                    for lo in range(0, n, 1 << 20):  # 8 MB at a time
+                        out.write(np.ascontiguousarray(data[lo:lo + (1 << 20), k]).tobytes())
+        del data
+
+    def __enter__(self) -> TraceWriter:
+        return self
+
+    def __exit__(self, kind, exc, tb) -> None:
+        if kind is None:
+            self.close()
+        else:
+            self._stack.__exit__(kind, exc, tb)

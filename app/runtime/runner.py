@@ -6,8 +6,13 @@ is one reference swap under a small lock. The simulation thread picks them up be
 so a gain change applies at the next step and continues from the current state.
 
 Pacing is in simulation time: every tick adds ``wall seconds x speed`` to the simulated time owed
-and steps whole camera frames until it is paid, independent of how often anyone draws. Rows go to
-a fixed-size ring buffer and into :class:`~handeye_core.live_metrics.LiveMetrics`, so memory stays flat.
+and advances the compiled kernel (handeye_core.kernel, through Simulation.advance) by chunks of
+whole camera frames until it is paid, independent of how often anyone draws. Rows go to a
+fixed-size ring buffer; the metrics are the kernel's online metrics, so memory stays flat.
+
+Determinism: commands and parameter changes are applied at the start of a tick, between two
+chunks, i.e. at a frame boundary. A headless ``Simulation`` given the same presets with
+``set_params`` after the same frame numbers reproduces the live run's rows bit for bit.
 A diverged run pauses and posts an event; an exception in the thread pauses, is logged and posted.
 
 An optional comparison ("ghost") run steps in lockstep: a second Simulation of the live preset with
@@ -19,7 +24,7 @@ Response analysis (as in MATLAB's PID Tuner):
 
 - Every live parameter change applied to the running simulation is recorded as an
   :class:`AppliedChange` (simulated time, frame, dotted key, old and new value) in
-  :attr:`Runner.changes`; the charts mark them and a second :class:`LiveMetrics` restarts at each
+  :attr:`Runner.changes`; the charts mark them and a "since" summary restarts at each
   change ("since the last change").
 - :class:`DecimatedHistory` keeps the whole run (not only the chart window) at a bounded size, for
   the full-run view and for pinning.
@@ -44,12 +49,13 @@ from dataclasses import dataclass
 import numpy as np
 from pydantic import BaseModel
 
+from handeye_core.metrics import compute_metrics
 from handeye_core.params import ControllerParams, Preset
 from handeye_core.presets import to_dict
 from handeye_core.sim import DIVERGED, FINISHED, REACHED, RUNNING, Simulation
-from handeye_core.trace import COLUMNS
+from handeye_core.trace import COLUMNS, Trace
 
-from handeye_core.live_metrics import LiveMetrics, LiveSummary
+from handeye_core.live_metrics import LiveSummary
 
 log = logging.getLogger(__name__)
 
@@ -61,6 +67,7 @@ _CHUNK = 256  # frames stepped between two looks at the clock and two releases o
 MAX_CHANGES = 10_000  # changes recorded per run; beyond this a run is no longer exactly replayable
 _NOT_RUN_KEYS = ("meta.", "expect.")  # preset sections that do not affect a run
 HISTORY_ROWS = 2048  # full-run history: at most this many rows (decimated by a power of two)
+
 
 
 class RingBuffer:
@@ -79,6 +86,20 @@ class RingBuffer:
     def append(self, row: tuple[float, ...]) -> None:
         self.data[self.count % self.capacity] = row
         self.count += 1
+
+    def extend(self, rows: np.ndarray) -> None:
+        """Append the rows (n, columns) in order."""
+        n = len(rows)
+        if n >= self.capacity:
+            rows = rows[n - self.capacity:]
+            start = (self.count + n - self.capacity) % self.capacity
+        else:
+            start = self.count % self.capacity
+        k = len(rows)
+        first = min(k, self.capacity - start)
+        self.data[start:start + first] = rows[:first]
+        self.data[:k - first] = rows[first:]
+        self.count += n
 
     def __len__(self) -> int:
         return min(self.count, self.capacity)
@@ -311,6 +332,7 @@ class RunView:
         return run_state(self.status, self.playing, self.error)
 
 
+
 @dataclass(frozen=True)
 class Event:
     """Something the user should be told: kind is diverged, finished, reached, error or info."""
@@ -340,7 +362,6 @@ class Runner:
         self.preset = preset
         self.sim = Simulation(preset, record=False)
         self.buffer = RingBuffer(capacity)
-        self.metrics = LiveMetrics(preset.metrics)
         self.generation = 0
         self.error = ""
         self._owed_s = 0.0
@@ -354,7 +375,6 @@ class Runner:
         self.ghost_controller: ControllerParams | None = None
         self.ghost_name = ""
         self.ghost_buffer = RingBuffer(capacity)
-        self.ghost_metrics = LiveMetrics(preset.metrics)
         self.ghost_history = DecimatedHistory()
         # Response analysis (sim thread; read under _state).
         self.history = DecimatedHistory()
@@ -362,14 +382,11 @@ class Runner:
         self.changes: list[AppliedChange] = []  # this run's changes (at most MAX_CHANGES)
         self._snapshots: list[tuple[int, Preset]] = []  # (frame, preset) per applied change
         self.changes_overflow = False
-        self.since_metrics = LiveMetrics(preset.metrics)
-        self._since_any = False
         self._pin_pending: str | None = None  # "pin", "pin-if-none", "unpin" (mailbox, _ctl)
         self.pinned: Pinned | None = None
         self.ref: Simulation | None = None  # the pinned run's re-run (after a restart)
         self._ref_next = 0  # index of the next snapshot to apply to the re-run
         self.ref_buffer = RingBuffer(capacity)
-        self.ref_metrics = LiveMetrics(preset.metrics)
         self.ref_history = DecimatedHistory()
 
     # -- commands (any thread) --------------------------------------------------------------------
@@ -455,7 +472,7 @@ class Runner:
             sim = self.sim
             frames = int(math.ceil(window_s / max(sim.frame_dt, 1e-12))) + 1
             rows = self.buffer.latest(frames, max_rows)
-            q = None if sim.plant.q is None else np.array(sim.plant.q)
+            q = sim.q
             marks = self._rate_marks
             actual = None
             if len(marks) >= 2 and marks[-1][0] - marks[0][0] > 0.2:
@@ -464,17 +481,35 @@ class Runner:
             if self.ghost is not None:
                 g = self.ghost
                 ghost = GhostView(self.ghost_name, g.status, g.reason, g.t, g.preset,
-                                  self.ghost_buffer.latest(frames, max_rows),
-                                  self.ghost_metrics.summary(), self.ghost_history.rows())
+                                  self.ghost_buffer.latest(frames, max_rows), g.summary(),
+                                  self.ghost_history.rows())
             return RunView(
                 t=sim.t, frame=sim.frame, status=sim.status, reason=sim.reason,
                 playing=self._playing, speed=self._speed, actual_speed=actual,
                 lagging=self._lagging, preset=self.preset, rows=rows,
-                metrics=self.metrics.summary(), q=q, error=self.error,
+                metrics=sim.summary(), q=q, error=self.error,
                 generation=self.generation, ghost=ghost, event_t=sim.event_t,
                 history=self.history.rows(), changes=tuple(self.changes),
-                since=self.since_metrics.summary() if self._since_any else None,
-                reference=self._reference_view(rows, frames, max_rows))
+                since=self._since(), reference=self._reference_view(rows, frames, max_rows))
+
+    def _since(self) -> LiveSummary | None:
+        """(state lock held) The metrics of the rows since the last change (None before one).
+
+        Computed by handeye_core.metrics from the ring buffer's rows after the change, so it
+        covers at most the buffer's last ``capacity`` frames.
+        """
+        if not self.changes:
+            return None
+        t0 = self.changes[-1].t_s
+        rows = self.buffer.latest()
+        rows = rows[rows[:, 0] >= t0 - 1e-12]
+        if len(rows) == 0:
+            return None
+        m = compute_metrics(Trace(rows), self.preset.metrics, self.sim.status)
+        return LiveSummary(float(rows[-1, 0]), len(rows), m.catch_up_s, m.steady_rms_px,
+                           m.steady_max_px, m.final_error_px, m.effort_rms_mm_s,
+                           m.effort_max_mm_s, m.chatter_mm_s2)
+
 
     def _reference_view(self, rows: np.ndarray, frames: int, max_rows: int
                         ) -> ReferenceView | None:
@@ -485,7 +520,7 @@ class Runner:
         if self.ref is not None:
             r = self.ref
             return ReferenceView(pin.t_s, True, r.status, self.ref_buffer.latest(frames, max_rows),
-                                 self.ref_history.rows(), self.ref_metrics.summary(),
+                                 self.ref_history.rows(), r.summary(),
                                  pin.changes, r.preset)
         # Not re-run yet: its recorded rows over the live window (it is the live run's past).
         h = pin.history
@@ -551,8 +586,6 @@ class Runner:
             if pending is not None:
                 preset, reset = pending
                 old, self.preset = self.preset, preset
-                for met in (self.metrics, self.ghost_metrics, self.since_metrics):
-                    met.set_params(preset.metrics)
                 if reset:
                     want_reset = True
                 else:
@@ -602,14 +635,13 @@ class Runner:
                 self._snapshots[-1] = (sim.frame, new)  # several changes before one frame
             else:
                 self._snapshots.append((sim.frame, new))
-        self.since_metrics.clear()
-        self._since_any = True
 
     def _pin(self) -> None:
         """(state lock held) Keep the current run as the reference (see :class:`Pinned`)."""
+        summary = self.sim.summary()
         self.pinned = Pinned(self.run_start, tuple(self._snapshots), tuple(self.changes),
-                             self.history.rows(), self.metrics.summary(),
-                             self.metrics.summary().t_s, not self.changes_overflow)
+                             self.history.rows(), summary, summary.t_s,
+                             not self.changes_overflow)
         self.ref = None  # re-run from the next restart on
 
     def _unpin(self) -> None:
@@ -628,25 +660,19 @@ class Runner:
         """(state lock held) New run with the current preset (and the comparison run)."""
         self.sim.reset(self.preset)
         self.buffer.clear()
-        self.metrics.clear()
         if self.ghost is not None:
             self.ghost.reset(ghost_preset(self.preset, self.ghost_controller))
         self.ghost_buffer.clear()
-        self.ghost_metrics.clear()
         self.ghost_history.clear()
         self.history.clear()
         self.run_start = self.preset
         self.changes, self._snapshots, self.changes_overflow = [], [], False
-        self.since_metrics.clear()
-        self._since_any = False
         pin = self.pinned
         self.ref = None
         if pin is not None and pin.replayable:
             self.ref = Simulation(pin.start, record=False)
             self._ref_next = 0
-            self.ref_metrics.set_params(pin.start.metrics)
         self.ref_buffer.clear()
-        self.ref_metrics.clear()
         self.ref_history.clear()
         self.generation += 1
         self.error = ""
@@ -655,50 +681,48 @@ class Runner:
         self._announced = RUNNING
 
     def _step_frames(self, n: int, time_limited: bool) -> int:
-        """Step up to n frames, releasing the state lock every _CHUNK frames."""
+        """Advance up to n frames by chunks of _CHUNK, releasing the state lock between chunks."""
         done = 0
         start = self._clock()
         while done < n:
             with self._state:
-                sim, buf, met, hist = self.sim, self.buffer, self.metrics, self.history
-                since = self.since_metrics if self._since_any else None  # none before a change
-                ghost, gbuf, gmet = self.ghost, self.ghost_buffer, self.ghost_metrics
-                ref = self.ref
-                for _ in range(min(_CHUNK, n - done)):
-                    row = sim.step()
-                    if row is None:
-                        return done
-                    buf.append(row)
-                    met.add(row)
-                    hist.append(row)
-                    if since is not None:
-                        since.add(row)
-                    if ghost is not None:  # lockstep: one ghost step per live step
-                        grow = ghost.step()
-                        if grow is not None:
-                            gbuf.append(grow)
-                            gmet.add(grow)
-                            self.ghost_history.append(grow)
-                    if ref is not None:  # the pinned run again, its changes at their frames
-                        self._step_reference(ref)
-                    done += 1
-                    if sim.status != RUNNING:
-                        return done
+                sim = self.sim
+                if sim.status != RUNNING:
+                    break
+                rows = sim.advance(min(_CHUNK, n - done))
+                self.buffer.extend(rows)
+                self.history.extend(rows)
+                if self.ghost is not None:  # lockstep: as many ghost frames as live ones
+                    grows = self.ghost.advance(len(rows))
+                    self.ghost_buffer.extend(grows)
+                    self.ghost_history.extend(grows)
+                if self.ref is not None:  # the pinned run again, its changes at their frames
+                    self._advance_reference(len(rows))
+                done += len(rows)
+                if not len(rows) or sim.status != RUNNING:
+                    break
             if time_limited and self._clock() - start > _MAX_BUSY_S:
                 break
         return done
 
-    def _step_reference(self, ref: Simulation) -> None:
-        """(state lock held) One lockstep step of the pinned run's re-run."""
-        snaps = self.pinned.snapshots if self.pinned is not None else ()
-        while self._ref_next < len(snaps) and snaps[self._ref_next][0] <= ref.frame:
-            ref.set_params(snaps[self._ref_next][1])
-            self._ref_next += 1
-        row = ref.step()
-        if row is not None:
-            self.ref_buffer.append(row)
-            self.ref_metrics.add(row)
-            self.ref_history.append(row)
+    def _advance_reference(self, n: int) -> None:
+        """(state lock held) Advance the pinned run's re-run by n frames, applying each of its
+        changes right before the frame it was applied at."""
+        ref, snaps = self.ref, self.pinned.snapshots if self.pinned is not None else ()
+        left = n
+        while left > 0 and ref.status == RUNNING:
+            while self._ref_next < len(snaps) and snaps[self._ref_next][0] <= ref.frame:
+                ref.set_params(snaps[self._ref_next][1])
+                self._ref_next += 1
+            k = left
+            if self._ref_next < len(snaps):
+                k = min(k, snaps[self._ref_next][0] - ref.frame)
+            rows = ref.advance(k)
+            if not len(rows):
+                break
+            self.ref_buffer.extend(rows)
+            self.ref_history.extend(rows)
+            left -= len(rows)
 
     def _mark_rate(self, playing: bool) -> None:
         now = self._clock()
