@@ -65,6 +65,7 @@ _MAX_WALL_S = 0.25  # a tick never owes more than this much wall time (after a s
 _MAX_BUSY_S = 0.03  # stepping stops after this much CPU per tick so commands stay responsive
 _CHUNK = 256  # frames stepped between two looks at the clock and two releases of the state lock
 MAX_CHANGES = 10_000  # changes recorded per run; beyond this a run is no longer exactly replayable
+_SINCE_PERIOD_S = 0.3  # the "since the last change" metrics are recomputed at most this often
 _NOT_RUN_KEYS = ("meta.", "expect.")  # preset sections that do not affect a run
 HISTORY_ROWS = 2048  # full-run history: at most this many rows (decimated by a power of two)
 
@@ -388,6 +389,7 @@ class Runner:
         self._ref_next = 0  # index of the next snapshot to apply to the re-run
         self.ref_buffer = RingBuffer(capacity)
         self.ref_history = DecimatedHistory()
+        self._since_cache: tuple | None = None  # ((generation, changes), wall time, summary)
 
     # -- commands (any thread) --------------------------------------------------------------------
     def publish(self, preset: Preset, reset: bool = False) -> None:
@@ -500,15 +502,22 @@ class Runner:
         """
         if not self.changes:
             return None
+        now = self._clock()
+        key = (self.generation, len(self.changes))
+        cached = self._since_cache
+        if cached is not None and cached[0] == key and now - cached[1] < _SINCE_PERIOD_S:
+            return cached[2]  # recomputed a few times a second, not at every scene frame
         t0 = self.changes[-1].t_s
         rows = self.buffer.latest()
         rows = rows[rows[:, 0] >= t0 - 1e-12]
         if len(rows) == 0:
             return None
         m = compute_metrics(Trace(rows), self.preset.metrics, self.sim.status)
-        return LiveSummary(float(rows[-1, 0]), len(rows), m.catch_up_s, m.steady_rms_px,
-                           m.steady_max_px, m.final_error_px, m.effort_rms_mm_s,
-                           m.effort_max_mm_s, m.chatter_mm_s2)
+        out = LiveSummary(float(rows[-1, 0]), len(rows), m.catch_up_s, m.steady_rms_px,
+                          m.steady_max_px, m.final_error_px, m.effort_rms_mm_s,
+                          m.effort_max_mm_s, m.chatter_mm_s2)
+        self._since_cache = (key, now, out)
+        return out
 
 
     def _reference_view(self, rows: np.ndarray, frames: int, max_rows: int
