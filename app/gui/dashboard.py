@@ -102,7 +102,9 @@ class Dashboard:
     def stop(self) -> None:
         self._stop.set()
         if self._thread is not None:
-            self._thread.join(2.0)
+            # A loaded machine can take seconds for the last frame; pushing after the server
+            # stopped (or exiting mid-frame) must not happen.
+            self._thread.join(10.0)
             self._thread = None
         for job in (self.sweep.job, self.tune.job):
             job.stop()
