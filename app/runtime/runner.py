@@ -25,6 +25,20 @@ An optional comparison ("ghost") run steps in lockstep: a second Simulation of t
 only its ``controller`` section taken from a comparison preset (:func:`ghost_preset`), stepped in
 the same thread right after every live step, so both see the same scenario, the same noise
 sequence (same seed, one draw per step) and the same live edits of everything but the controller.
+
+Response analysis (as in MATLAB's PID Tuner):
+
+- Every live parameter change applied to the running simulation is recorded as an
+  :class:`AppliedChange` (simulated time, frame, dotted key, old and new value) in
+  :attr:`Runner.changes`; the charts mark them and a "since" summary restarts at each
+  change ("since the last change").
+- :class:`DecimatedHistory` keeps the whole run (not only the chart window) at a bounded size, for
+  the full-run view and for pinning.
+- :meth:`Runner.pin` keeps the current run as a reference: its start preset, its changes (as
+  whole preset snapshots) and its full-run history. At every restart afterwards the reference is
+  re-run from t = 0 in lockstep with the live run, replaying the same changes at the same frames,
+  so with the same seed it equals the pinned run point for point, and it goes on past the moment it
+  was pinned. :meth:`Runner.apply_and_restart` pins (if nothing is pinned) and restarts.
 """
 
 from __future__ import annotations
@@ -39,11 +53,14 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from pydantic import BaseModel
 
+from handeye_core.metrics import compute_metrics
 from handeye_core.params import ControllerParams, Preset
+from handeye_core.presets import to_dict
 from handeye_core.session import Change, Session, SessionRecorder, apply_change
 from handeye_core.sim import DIVERGED, FINISHED, REACHED, RUNNING, Simulation
-from handeye_core.trace import COLUMNS
+from handeye_core.trace import COLUMNS, Trace
 
 from handeye_core.live_metrics import LiveSummary
 
@@ -54,6 +71,11 @@ MIN_SPEED, MAX_SPEED = 0.05, 100.0
 _MAX_WALL_S = 0.25  # a tick never owes more than this much wall time (after a stall, don't race)
 _MAX_BUSY_S = 0.03  # stepping stops after this much CPU per tick so commands stay responsive
 _CHUNK = 256  # frames stepped between two looks at the clock and two releases of the state lock
+MAX_CHANGES = 10_000  # changes recorded per run; beyond this a run is no longer exactly replayable
+_SINCE_PERIOD_S = 0.3  # the "since the last change" metrics are recomputed at most this often
+_NOT_RUN_KEYS = ("meta.", "expect.")  # preset sections that do not affect a run
+HISTORY_ROWS = 2048  # full-run history: at most this many rows (decimated by a power of two)
+
 
 
 class RingBuffer:
@@ -113,6 +135,146 @@ class RingBuffer:
         return self.data[idx % self.capacity]
 
 
+class DecimatedHistory:
+    """The whole run at bounded size: the rows whose frame index is a multiple of ``stride``.
+
+    ``stride`` starts at 1 and doubles (dropping every other kept row) whenever ``max_rows`` rows
+    are kept, so a run of any length keeps between max_rows / 2 and max_rows rows, and two runs of
+    the same frames keep the same frames (a pinned run and its re-run compare sample for sample).
+    """
+
+    def __init__(self, max_rows: int = HISTORY_ROWS, columns: int = len(COLUMNS)):
+        if max_rows < 2 or max_rows % 2:
+            raise ValueError(f"max_rows must be even and >= 2 (got {max_rows})")
+        self.max_rows = max_rows
+        self.data = np.zeros((max_rows, columns))
+        self.clear()
+
+    def clear(self) -> None:
+        self.n = 0  # rows kept
+        self.frames = 0  # rows offered since the last clear (the next row's frame index)
+        self.stride = 1
+
+    def append(self, row: tuple[float, ...]) -> None:
+        if self.frames % self.stride == 0:
+            if self.n == self.max_rows:  # keep every other row, take half as many from now on
+                half = self.max_rows // 2
+                self.data[:half] = self.data[0:self.max_rows:2]
+                self.n = half
+                self.stride *= 2
+            if self.frames % self.stride == 0:
+                self.data[self.n] = row
+                self.n += 1
+        self.frames += 1
+
+    def extend(self, rows: np.ndarray) -> None:
+        """Offer the rows (n, columns) of a chunk of frames, in order (same result as appending
+        them one by one)."""
+        rows = np.asarray(rows)
+        first = 0
+        while first < len(rows):
+            if self.n == self.max_rows:
+                half = self.max_rows // 2
+                self.data[:half] = self.data[0:self.max_rows:2]
+                self.n = half
+                self.stride *= 2
+            # The next kept frame at or after this one, and how many fit before the next halving.
+            skip = (-self.frames) % self.stride
+            if first + skip >= len(rows):
+                self.frames += len(rows) - first
+                return
+            take = rows[first + skip::self.stride][:self.max_rows - self.n]
+            self.data[self.n:self.n + len(take)] = take
+            self.n += len(take)
+            used = skip + (len(take) - 1) * self.stride + 1
+            self.frames += used
+            first += used
+
+    def rows(self) -> np.ndarray:
+        """The kept rows in time order, as a copy."""
+        return self.data[:self.n].copy()
+
+
+@dataclass(frozen=True)
+class AppliedChange:
+    """One parameter change applied to the running simulation (a record, in the order applied).
+
+    A run is reproduced exactly by its start preset (the preset at its last restart) and its
+    changes: step from t = 0 and, right before stepping frame ``frame``, apply every change of that
+    frame (``Simulation.set_params`` with the preset they produce). Changes that restart the run
+    (noise seed, scenario kind, Load) are not changes of a run: they start a new one.
+
+    t_s: simulated time of the first frame stepped with the new value, s.
+    frame: index of that frame (``Simulation.frame`` when it was applied).
+    key: dotted preset key (``controller.x.k0``, ``camera.euler_deg``).
+    old, new: the value before and after, in TOML-ready form (numbers, strings, lists).
+    """
+
+    t_s: float
+    frame: int
+    key: str
+    old: object
+    new: object
+
+
+def _leaves(data: object, prefix: str = "") -> dict[str, object]:
+    """Dotted key -> leaf value of a TOML-ready preset dict (lists are leaves)."""
+    if isinstance(data, dict):
+        out: dict[str, object] = {}
+        for k, v in data.items():
+            out.update(_leaves(v, f"{prefix}{k}."))
+        return out
+    return {prefix[:-1]: data}
+
+
+def share_unchanged(new: BaseModel, old: BaseModel) -> BaseModel:
+    """``new``, re-using ``old``'s objects for every equal part, so a stored snapshot costs only
+    what changed (a preset is about 18 KB; a one-gain change then keeps about 2 KB)."""
+    update = {}
+    for name in type(new).model_fields:
+        a, b = getattr(new, name), getattr(old, name)
+        if a is b:
+            continue
+        if a == b:
+            update[name] = b
+        elif isinstance(a, BaseModel) and type(a) is type(b):
+            update[name] = share_unchanged(a, b)
+    return new.model_copy(update=update) if update else new
+
+
+def preset_changes(old: Preset, new: Preset) -> list[tuple[str, object, object]]:
+    """(dotted key, old value, new value) for every leaf that differs, in the preset's order."""
+    a, b = _leaves(to_dict(old)), _leaves(to_dict(new))
+    return [(k, a.get(k), b.get(k)) for k in {**a, **b} if a.get(k) != b.get(k)]
+
+
+@dataclass(frozen=True)
+class Pinned:
+    """A pinned run: what it showed when pinned, and how to run it again from t = 0."""
+
+    start: Preset  # the preset at the run's last restart
+    snapshots: tuple[tuple[int, Preset], ...]  # (frame, preset from then on), the run's changes
+    changes: tuple[AppliedChange, ...]
+    history: np.ndarray  # its full-run history (DecimatedHistory rows) when pinned
+    metrics: LiveSummary  # its metrics when pinned
+    t_s: float  # how far it had run, s
+    replayable: bool  # False when its changes overflowed MAX_CHANGES (shown as recorded only)
+
+
+@dataclass(frozen=True)
+class ReferenceView:
+    """The pinned reference as drawn: re-run in lockstep since the last restart, or as recorded."""
+
+    t_pinned: float  # how far the pinned run had gone when pinned, s
+    rerun: bool  # True: rows and metrics come from its re-run in lockstep with the live run
+    status: str
+    rows: np.ndarray  # the chart window (decimated like RunView.rows)
+    history: np.ndarray  # the whole run (DecimatedHistory rows)
+    metrics: LiveSummary
+    changes: tuple[AppliedChange, ...]  # the pinned run's own changes
+    preset: Preset  # the preset it ends with
+
+
 def ghost_preset(live: Preset, controller: ControllerParams) -> Preset:
     """The comparison run's preset: the live one with only the controller section replaced."""
     # Only the controller changes; the preset's one cross-field rule (frame period vs dt) does
@@ -131,6 +293,20 @@ class GhostView:
     preset: Preset
     rows: np.ndarray
     metrics: LiveSummary
+    history: np.ndarray | None = None  # its whole run (DecimatedHistory rows)
+
+
+def run_state(status: str, playing: bool, error: str = "") -> str:
+    """The one word for what a run is doing; the status line and the metrics table both show it.
+
+    error / diverged / reached / finished once the run has ended (or failed), else playing or
+    paused.
+    """
+    if error:
+        return "error"
+    if status != RUNNING:
+        return status
+    return "playing" if playing else "paused"
 
 
 @dataclass(frozen=True)
@@ -152,6 +328,17 @@ class RunView:
     error: str  # the last exception of the simulation thread, "" if none
     generation: int  # increments at every reset
     ghost: GhostView | None = None  # the comparison run, if one is chosen
+    event_t: float | None = None  # time of reach or divergence (Simulation.event_t), s
+    history: np.ndarray | None = None  # the whole run so far (DecimatedHistory rows)
+    changes: tuple[AppliedChange, ...] = ()  # the live changes of this run, oldest first
+    since: LiveSummary | None = None  # metrics since the last change (None: no change yet)
+    reference: ReferenceView | None = None  # the pinned reference, if one is pinned
+
+    @property
+    def state(self) -> str:
+        """What the run is doing, one word (see :func:`run_state`)."""
+        return run_state(self.status, self.playing, self.error)
+
 
 
 @dataclass(frozen=True)
@@ -196,6 +383,20 @@ class Runner:
         self.ghost_controller: ControllerParams | None = None
         self.ghost_name = ""
         self.ghost_buffer = RingBuffer(capacity)
+        self.ghost_history = DecimatedHistory()
+        # Response analysis (sim thread; read under _state).
+        self.history = DecimatedHistory()
+        self.run_start = preset  # the preset at the last restart
+        self.changes: list[AppliedChange] = []  # this run's changes (at most MAX_CHANGES)
+        self._snapshots: list[tuple[int, Preset]] = []  # (frame, preset) per applied change
+        self.changes_overflow = False
+        self._pin_pending: str | None = None  # "pin", "pin-if-none", "unpin" (mailbox, _ctl)
+        self.pinned: Pinned | None = None
+        self.ref: Simulation | None = None  # the pinned run's re-run (after a restart)
+        self._ref_next = 0  # index of the next snapshot to apply to the re-run
+        self.ref_buffer = RingBuffer(capacity)
+        self.ref_history = DecimatedHistory()
+        self._since_cache: tuple | None = None  # ((generation, changes), wall time, summary)
         # The session: every applied change (sim thread; read under _state).
         self.session = SessionRecorder(preset, name)
         self._rec_pace = (False, 1.0)  # play state and speed as last recorded
@@ -237,6 +438,24 @@ class Runner:
         with self._ctl:
             self._ghost_pending = (None if controller is None else (controller, name),)
             self._want_reset = True
+
+    def pin(self) -> None:
+        """Keep the current run as the reference (replacing an earlier one) until :meth:`unpin`."""
+        with self._ctl:
+            self._pin_pending = "pin"
+
+    def unpin(self) -> None:
+        with self._ctl:
+            self._pin_pending = "unpin"
+
+    def apply_and_restart(self) -> None:
+        """Restart at t = 0 with the parameters now set, against the pinned run (pinning the
+        current run first if nothing is pinned), and play."""
+        with self._ctl:
+            if self._pin_pending != "pin":
+                self._pin_pending = "pin-if-none"
+            self._want_reset = True
+            self._playing = True
 
     def play(self) -> None:
         """Run in real time x speed. A finished run restarts; a diverged one waits for Reset."""
@@ -301,13 +520,60 @@ class Runner:
             if self.ghost is not None:
                 g = self.ghost
                 ghost = GhostView(self.ghost_name, g.status, g.reason, g.t, g.preset,
-                                  self.ghost_buffer.latest(frames, max_rows), g.summary())
+                                  self.ghost_buffer.latest(frames, max_rows), g.summary(),
+                                  self.ghost_history.rows())
             return RunView(
                 t=sim.t, frame=sim.frame, status=sim.status, reason=sim.reason,
                 playing=self._playing, speed=self._speed, actual_speed=actual,
                 lagging=self._lagging, preset=self.preset, rows=rows,
                 metrics=sim.summary(), q=q, error=self.error,
-                generation=self.generation, ghost=ghost)
+                generation=self.generation, ghost=ghost, event_t=sim.event_t,
+                history=self.history.rows(), changes=tuple(self.changes),
+                since=self._since(), reference=self._reference_view(rows, frames, max_rows))
+
+    def _since(self) -> LiveSummary | None:
+        """(state lock held) The metrics of the rows since the last change (None before one).
+
+        Computed by handeye_core.metrics from the ring buffer's rows after the change, so it
+        covers at most the buffer's last ``capacity`` frames.
+        """
+        if not self.changes:
+            return None
+        now = self._clock()
+        key = (self.generation, len(self.changes))
+        cached = self._since_cache
+        if cached is not None and cached[0] == key and now - cached[1] < _SINCE_PERIOD_S:
+            return cached[2]  # recomputed a few times a second, not at every scene frame
+        t0 = self.changes[-1].t_s
+        rows = self.buffer.latest()
+        rows = rows[rows[:, 0] >= t0 - 1e-12]
+        if len(rows) == 0:
+            return None
+        m = compute_metrics(Trace(rows), self.preset.metrics, self.sim.status)
+        out = LiveSummary(float(rows[-1, 0]), len(rows), m.catch_up_s, m.steady_rms_px,
+                          m.steady_max_px, m.final_error_px, m.effort_rms_mm_s,
+                          m.effort_max_mm_s, m.chatter_mm_s2)
+        self._since_cache = (key, now, out)
+        return out
+
+
+    def _reference_view(self, rows: np.ndarray, frames: int, max_rows: int
+                        ) -> ReferenceView | None:
+        """(state lock held) The pinned reference as it is drawn now."""
+        pin = self.pinned
+        if pin is None:
+            return None
+        if self.ref is not None:
+            r = self.ref
+            return ReferenceView(pin.t_s, True, r.status, self.ref_buffer.latest(frames, max_rows),
+                                 self.ref_history.rows(), r.summary(),
+                                 pin.changes, r.preset)
+        # Not re-run yet: its recorded rows over the live window (it is the live run's past).
+        h = pin.history
+        lo = rows[0, 0] if len(rows) else 0.0
+        end = pin.snapshots[-1][1] if pin.snapshots else pin.start
+        return ReferenceView(pin.t_s, False, "pinned", h[h[:, 0] >= lo - 1e-9], h, pin.metrics,
+                             pin.changes, end)
 
     # -- the simulation thread --------------------------------------------------------------------
     def start(self) -> None:
@@ -356,19 +622,25 @@ class Runner:
             playing, speed = self._playing, self._speed
             ghost_pending, self._ghost_pending = self._ghost_pending, None
             session_pending, self._session_pending = self._session_pending, None
+            pin_pending, self._pin_pending = self._pin_pending, None
         with self._state:
             if session_pending is not None:
                 self._start_session(session_pending[0])
+            if pin_pending == "pin" or (pin_pending == "pin-if-none" and self.pinned is None):
+                self._pin()
+            elif pin_pending == "unpin":
+                self._unpin()
             if ghost_pending is not None:
                 self._set_ghost(ghost_pending[0])
             note = ""
             if pending is not None:
                 preset, reset, note = pending
-                self.preset = preset
+                old, self.preset = self.preset, preset
                 if reset:
                     want_reset = True
                 else:
                     self.sim.set_params(preset)
+                    self._record_changes(old, preset)
                     if self.ghost is not None:
                         self.ghost.set_params(ghost_preset(preset, self.ghost_controller))
                     self._record("set", preset=preset)
@@ -400,6 +672,36 @@ class Runner:
         self._mark_rate(playing)
         self._announce()
         return stepped
+
+    def _record_changes(self, old: Preset, new: Preset) -> None:
+        """(state lock held) Log a live change of the running simulation; restart "since"."""
+        # [meta] (description, provenance) and [expect] (checks of a saved preset) do not reach
+        # the simulation: editing them is not a change of the run.
+        diffs = [d for d in preset_changes(old, new) if not d[0].startswith(_NOT_RUN_KEYS)]
+        if not diffs:
+            return
+        sim = self.sim
+        if len(self.changes) + len(diffs) > MAX_CHANGES:
+            self.changes_overflow = True
+        else:
+            self.changes.extend(AppliedChange(sim.t, sim.frame, k, a, b) for k, a, b in diffs)
+            new = share_unchanged(new, old)
+            if self._snapshots and self._snapshots[-1][0] == sim.frame:
+                self._snapshots[-1] = (sim.frame, new)  # several changes before one frame
+            else:
+                self._snapshots.append((sim.frame, new))
+
+    def _pin(self) -> None:
+        """(state lock held) Keep the current run as the reference (see :class:`Pinned`)."""
+        summary = self.sim.summary()
+        self.pinned = Pinned(self.run_start, tuple(self._snapshots), tuple(self.changes),
+                             self.history.rows(), summary, summary.t_s,
+                             not self.changes_overflow)
+        self.ref = None  # re-run from the next restart on
+
+    def _unpin(self) -> None:
+        self.pinned = None
+        self.ref = None
 
     def _set_ghost(self, choice: tuple[ControllerParams, str] | None) -> None:
         """(state lock held) Add, replace or remove the comparison run (a reset follows)."""
@@ -449,12 +751,14 @@ class Runner:
                         self._playing = change.kind == "play"
                 continue
             frame, t = self.sim.frame, self.sim.t  # where it applies (a reset zeroes them)
+            before = self.preset
             preset = apply_change(self.sim, self.preset, change)
             self.preset = preset
             if change.kind == "reset":
                 self.session.record("reset", frame, t, preset, note=change.note or "Reset")
                 self._restart(None, already_reset=True)
             else:
+                self._record_changes(before, preset)
                 if self.ghost is not None:
                     self.ghost.set_params(ghost_preset(preset, self.ghost_controller))
                 self._record("set", preset=preset)
@@ -477,6 +781,17 @@ class Runner:
         if self.ghost is not None:
             self.ghost.reset(ghost_preset(self.preset, self.ghost_controller))
         self.ghost_buffer.clear()
+        self.ghost_history.clear()
+        self.history.clear()
+        self.run_start = self.preset
+        self.changes, self._snapshots, self.changes_overflow = [], [], False
+        pin = self.pinned
+        self.ref = None
+        if pin is not None and pin.replayable:
+            self.ref = Simulation(pin.start, record=False)
+            self._ref_next = 0
+        self.ref_buffer.clear()
+        self.ref_history.clear()
         self.generation += 1
         self.error = ""
         self._owed_s = 0.0
@@ -502,14 +817,38 @@ class Runner:
                 rows = sim.advance(chunk)
                 self.session.add_rows(rows)
                 self.buffer.extend(rows)
+                self.history.extend(rows)
                 if self.ghost is not None:  # lockstep: as many ghost frames as live ones
-                    self.ghost_buffer.extend(self.ghost.advance(len(rows)))
+                    grows = self.ghost.advance(len(rows))
+                    self.ghost_buffer.extend(grows)
+                    self.ghost_history.extend(grows)
+                if self.ref is not None:  # the pinned run again, its changes at their frames
+                    self._advance_reference(len(rows))
                 done += len(rows)
                 if not len(rows) or sim.status != RUNNING:
                     break
             if time_limited and self._clock() - start > _MAX_BUSY_S:
                 break
         return done
+
+    def _advance_reference(self, n: int) -> None:
+        """(state lock held) Advance the pinned run's re-run by n frames, applying each of its
+        changes right before the frame it was applied at."""
+        ref, snaps = self.ref, self.pinned.snapshots if self.pinned is not None else ()
+        left = n
+        while left > 0 and ref.status == RUNNING:
+            while self._ref_next < len(snaps) and snaps[self._ref_next][0] <= ref.frame:
+                ref.set_params(snaps[self._ref_next][1])
+                self._ref_next += 1
+            k = left
+            if self._ref_next < len(snaps):
+                k = min(k, snaps[self._ref_next][0] - ref.frame)
+            rows = ref.advance(k)
+            if not len(rows):
+                break
+            self.ref_buffer.extend(rows)
+            self.ref_history.extend(rows)
+            left -= len(rows)
 
     def _mark_rate(self, playing: bool) -> None:
         now = self._clock()

@@ -22,7 +22,10 @@ HAND_TRAIL = (30, 110, 150)
 ERROR = (255, 60, 90)
 GHOST_HAND = (190, 160, 255)  # the comparison run: faded violet, ring + dashed trail
 GHOST_TRAIL = (105, 90, 150)
-_DASH = 6  # trail samples per dash (and per gap) of the comparison run's trail
+REF_HAND = (235, 235, 235)  # the pinned reference: a white cross + dotted trail
+REF_TRAIL = (150, 150, 150)
+_DASH = 6  # trail segments per dash (and per gap) of the comparison run's trail
+_DOT = 2  # trail segments per dot (and per gap) of the pinned reference's trail
 
 
 @lru_cache(maxsize=16)
@@ -68,7 +71,9 @@ class ImageView:
         ok = (cols >= 0) & (cols < self.width) & (rows >= 0) & (rows < self.height)
         img[rows[ok], cols[ok]] = color
 
-    def _polyline(self, img: np.ndarray, pts_px: np.ndarray, color: tuple[int, int, int]) -> None:
+    def _polyline(self, img: np.ndarray, pts_px: np.ndarray, color: tuple[int, int, int],
+                  dash: int = 0) -> None:
+        """Draw the polyline; with ``dash`` > 0, only every other run of ``dash`` segments."""
         pts = self.to_pixels(pts_px).reshape(-1, 2)
         pts = pts[np.isfinite(pts).all(axis=1)]
         if len(pts) == 0:
@@ -77,6 +82,9 @@ class ImageView:
             self._put(img, np.round(pts[:, 0]).astype(int), np.round(pts[:, 1]).astype(int), color)
             return
         a, b = pts[:-1], pts[1:]
+        if dash > 0:  # one vectorised call for all dashes (a call per dash cost ~90 ms a frame)
+            on = (np.arange(len(a)) // dash) % 2 == 0
+            a, b = a[on], b[on]
         # One sample per output pixel along each segment, capped so a wild point cannot explode.
         n = np.clip(np.ceil(np.abs(b - a).max(axis=1)).astype(int), 1, 2 * (self.width + self.height))
         seg = np.repeat(np.arange(len(a)), n)
@@ -97,19 +105,21 @@ class ImageView:
                target_trail_px: np.ndarray | None = None,
                hand_trail_px: np.ndarray | None = None,
                ghost_hand_px: tuple[float, float] | None = None,
-               ghost_trail_px: np.ndarray | None = None) -> np.ndarray:
+               ghost_trail_px: np.ndarray | None = None,
+               ref_hand_px: tuple[float, float] | None = None,
+               ref_trail_px: np.ndarray | None = None) -> np.ndarray:
         """A new (height, width, 3) uint8 image of the current image plane.
 
         ``ghost_*`` is the comparison run's hand (a ring) and its trail (dashed), drawn faded
-        under the live run.
+        under the live run; ``ref_*`` the pinned reference's hand (a cross) and trail (dotted).
         """
         img = self._base.copy()
         if target_trail_px is not None and len(target_trail_px):
             self._polyline(img, target_trail_px, TARGET_TRAIL)
         if ghost_trail_px is not None and len(ghost_trail_px):
-            pts = np.asarray(ghost_trail_px, dtype=float)
-            for start in range(0, len(pts), 2 * _DASH):
-                self._polyline(img, pts[start:start + _DASH + 1], GHOST_TRAIL)
+            self._polyline(img, np.asarray(ghost_trail_px, dtype=float), GHOST_TRAIL, _DASH)
+        if ref_trail_px is not None and len(ref_trail_px):
+            self._polyline(img, np.asarray(ref_trail_px, dtype=float), REF_TRAIL, _DOT)
         if hand_trail_px is not None and len(hand_trail_px):
             self._polyline(img, hand_trail_px, HAND_TRAIL)
         radius = max(3, self.width // 60)
@@ -117,6 +127,11 @@ class ImageView:
             self._polyline(img, np.array([hand_px, target_px], dtype=float), ERROR)
         if ghost_hand_px is not None:
             self._marker(img, ghost_hand_px, radius + 1, True, GHOST_HAND)
+        if ref_hand_px is not None:
+            c = np.asarray(ref_hand_px, dtype=float)
+            arm = (radius + 2) / self.scale  # in image pixels
+            self._polyline(img, np.array([c - (arm, arm), c + (arm, arm)]), REF_HAND)
+            self._polyline(img, np.array([c + (-arm, arm), c + (arm, -arm)]), REF_HAND)
         if target_px is not None:
             self._marker(img, target_px, radius + 2, True, TARGET)
         if hand_px is not None:
