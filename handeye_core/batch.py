@@ -269,14 +269,20 @@ class AdrcBatch:
 
     # -- results ----------------------------------------------------------------------------------
     def _finalise(self, which: np.ndarray, status: str, t: float, steps: int, t_last: float,
-                  e: np.ndarray | None, reason: list[str] | None = None) -> None:
-        """Write the metrics of the active members ``which`` (bool mask), stopped with status."""
+                  e: np.ndarray | None, reason: list[str] | None = None,
+                  clock: float | None = None) -> None:
+        """Write the metrics of the active members ``which`` (bool mask), stopped with status.
+
+        t_last is the time of the last row (the chatter's span); clock the simulation clock when
+        they stopped (their duration_s, as in compute_metrics), t_last when not given.
+        """
         s = self.s
+        duration = t_last if clock is None else clock
         pos = np.flatnonzero(which)
         for j in pos:
             i = int(s["ids"][j])
             if status == DIVERGED:
-                self.metrics[i] = Metrics(status=status, duration_s=t_last, steps=steps,
+                self.metrics[i] = Metrics(status=status, duration_s=duration, steps=steps,
                                           diverged=True, diverged_at_s=t,
                                           diverge_reason=reason[j] if reason else "")
                 continue
@@ -292,7 +298,7 @@ class AdrcBatch:
             span = t_last if t_last > 0 else math.nan
             catch = float(s["catch"][j])
             self.metrics[i] = Metrics(
-                status=status, duration_s=t_last, steps=steps,
+                status=status, duration_s=duration, steps=steps,
                 catch_up_s=catch if math.isfinite(catch) else None,
                 steady_rms_px=rms, steady_max_px=mx,
                 reach_s=t if status == REACHED else None,
@@ -318,7 +324,7 @@ class AdrcBatch:
         if self.s["ids"].size:  # stopped early: metrics of what ran so far
             t_last = 0.0 + (self.k - 1) * self.frame_dt if self.k else 0.0
             self._finalise(np.ones(self.s["ids"].size, bool), RUNNING, t_last, self.n_rows,
-                           t_last, self._last_e)
+                           t_last, self._last_e, clock=self.k * self.frame_dt)
         for i, rows in self._rows.items():
             self.traces[i] = Trace.from_rows(rows)
         self._rows = {}
@@ -340,7 +346,7 @@ class AdrcBatch:
         bad = ~(zc > 1e-6)
         if bad.any():
             self._finalise(bad, DIVERGED, t, self.n_rows, t_prev if self.n_rows else 0.0, None,
-                           ["the hand is not in front of the camera"] * bad.size)
+                           ["the hand is not in front of the camera"] * bad.size, clock=t)
             self._drop(~bad)
             return self._step() if self.s["ids"].size else True  # this frame, for the rest
         n = wx.size
@@ -429,7 +435,7 @@ class AdrcBatch:
         self.k += 1
         t_next = 0.0 + self.k * self.frame_dt
         if t_next >= self.duration - 1e-9:
-            self._finalise(np.ones(s["ids"].size, bool), FINISHED, t, steps, t, e)
+            self._finalise(np.ones(s["ids"].size, bool), FINISHED, t, steps, t, e, clock=t_next)
             self._drop(np.zeros(s["ids"].size, bool))
             return True
         return False

@@ -60,11 +60,18 @@ def _num(x: float) -> float | None:
 
 
 def compute_metrics(trace: Trace, params: MetricsParams, status: str, event_t: float | None = None,
-                    reason: str = "") -> Metrics:
-    """The metrics of a trace; event_t is the reach or divergence time (status says which)."""
+                    reason: str = "", end_t: float | None = None) -> Metrics:
+    """The metrics of a trace; event_t is the reach or divergence time (status says which).
+
+    ``duration_s`` is the simulated time the run covered: from the first row to ``end_t``, the
+    simulation clock when it stopped (each row holds its command for one frame, so a finished
+    60 s run covers 60 s, not the 59.999 s of its last row). Without end_t, the span of the rows.
+    The chatter is the total variation of u over the span of the rows (n - 1 differences).
+    """
     t = trace["t"]
     n = len(t)
-    duration = float(t[-1] - t[0]) if n > 1 else 0.0
+    span_rows = float(t[-1] - t[0]) if n > 1 else 0.0
+    duration = float(end_t - t[0]) if end_t is not None and n > 0 else span_rows
     if status == "diverged":
         return Metrics(status=status, duration_s=duration, steps=n, diverged=True,
                        diverged_at_s=event_t, diverge_reason=reason)
@@ -81,7 +88,7 @@ def compute_metrics(trace: Trace, params: MetricsParams, status: str, event_t: f
         mx = (_num(np.max(np.abs(ex[steady]))), _num(np.max(np.abs(ey[steady]))))
     else:
         rms = mx = (None, None)
-    span = duration if duration > 0 else float("nan")
+    span = span_rows if span_rows > 0 else float("nan")
     chatter = (_num(np.sum(np.abs(np.diff(ux))) / span), _num(np.sum(np.abs(np.diff(uy))) / span))
     return Metrics(
         status=status, duration_s=duration, steps=n, catch_up_s=catch,

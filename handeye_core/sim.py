@@ -205,7 +205,7 @@ class Simulation:
     def metrics(self) -> Metrics:
         """Metrics of the recorded trace so far."""
         return compute_metrics(self.trace(), self.preset.metrics, self.status, self.event_t,
-                               self.reason)
+                               self.reason, end_t=self.t)
 
     @property
     def hand_mm(self) -> np.ndarray:

@@ -6,7 +6,11 @@ A grid axis is written ``KEY=START:STOP:N`` (N values, linearly spaced, both end
 integer fields (``controller.substeps``, ``noise.seed``, ...) must come out whole.
 
 The result has one row per grid point and seed: the grid values, the seed, then the metrics of
-metrics.py (pairs split into ``_x`` and ``_y`` columns), see ``METRIC_COLUMNS``.
+metrics.py (pairs split into ``_x`` and ``_y`` columns), see ``METRIC_COLUMNS``. ``noise.seed`` may
+itself be an axis, with one seed per point (then there is no separate seed column).
+
+``iter_sweep`` runs the grid lazily, one chunk of CHUNK runs at a time, so a big grid never holds
+more than one chunk's presets; ``sweep`` collects every row (for grids that fit in memory).
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ import dataclasses
 import io
 import itertools
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -158,45 +162,141 @@ def seeds_for(base: Preset, k: int) -> list[int]:
     return [base.noise.seed + j for j in range(k)]
 
 
+SEED_KEY = "noise.seed"
+
+
+def _check_axes(axes: Sequence[GridAxis], seeds: Sequence[int]) -> None:
+    keys = [a.key for a in axes]
+    if len(set(keys)) != len(keys):
+        raise PresetError([f"--grid: a key is given twice ({', '.join(keys)})"])
+    if SEED_KEY in keys and len(seeds) > 1:
+        raise PresetError([f"--grid {SEED_KEY}: the seeds are set by --seeds {len(seeds)}; "
+                           f"sweep {SEED_KEY} with --seeds 1, or drop the {SEED_KEY} axis"])
+
+
+def count_runs(axes: Sequence[GridAxis], seeds: Sequence[int]) -> int:
+    """How many runs a sweep makes: the product of the axis lengths times the seeds."""
+    n = 1 if any(a.key == SEED_KEY for a in axes) else len(seeds)
+    for a in axes:
+        n *= len(a.values)
+    return n
+
+
+def iter_jobs(axes: Sequence[GridAxis],
+              seeds: Sequence[int]) -> Iterator[tuple[tuple[float, ...], int | None]]:
+    """The (grid point, seed) pairs of a sweep, lazily, row-major with the seeds innermost.
+
+    The seed is None when ``noise.seed`` is itself a grid axis (the point sets it).
+    """
+    seed_list: Sequence[int | None] = [None] if any(a.key == SEED_KEY for a in axes) else seeds
+    for point in itertools.product(*(a.values for a in axes)):
+        for seed in seed_list:
+            yield point, seed
+
+
+def point_preset(data: dict[str, Any], keys: Sequence[str], point: Sequence[float],
+                 seed: int | None) -> Preset:
+    """The preset of one sweep run: the base data with the point's values (and seed) set."""
+    values: dict[str, Any] = {k: _cast(v) for k, v in zip(keys, point)}
+    if seed is not None:
+        values[SEED_KEY] = seed
+    return data_with_values(data, values)
+
+
+def validate_axes(base: Preset, axes: Sequence[GridAxis]) -> None:
+    """Check every value of every axis on its own against the base preset (PresetError if bad).
+
+    Costs one preset per axis value (the sum of the axis lengths, not their product), so a bad key
+    or value is reported before anything runs.
+    """
+    data = to_dict(base)
+    for axis in axes:
+        for value in axis.values:
+            data_with_values(data, {axis.key: _cast(value)})
+
+
+@dataclass
+class SweepChunk:
+    """The runs of one batch of a sweep, in order: their grid points, seeds and metrics."""
+
+    points: list[tuple[float, ...]]
+    seeds: list[int]
+    metrics: list[Metrics]
+    stopped: bool = False  # the batch was stopped: members with status "running" are unfinished
+
+
+def iter_sweep(base: Preset, axes: Sequence[GridAxis], seeds: Sequence[int] | None = None,
+               progress: Callable[[float], object] | None = None,
+               chunk: int = CHUNK) -> Iterator[SweepChunk]:
+    """Run the grid lazily, ``chunk`` runs per call of the batch engine, yielding each chunk.
+
+    Only one chunk's presets exist at a time, so memory does not grow with the grid.
+    ``progress(fraction)`` is called during the run; when it returns True the current batch stops,
+    its chunk is yielded with ``stopped`` set (unfinished runs have status "running") and the
+    iteration ends.
+    """
+    axes = list(axes)
+    seeds = list(seeds) if seeds is not None else [base.noise.seed]
+    _check_axes(axes, seeds)
+    keys = [a.key for a in axes]
+    data = to_dict(base)
+    total = max(1, count_runs(axes, seeds))
+    jobs = iter_jobs(axes, seeds)
+    done = 0
+    while True:
+        batch_jobs = list(itertools.islice(jobs, chunk))
+        if not batch_jobs:
+            return
+        if progress is not None and progress(done / total):
+            return
+        presets = [point_preset(data, keys, pt, seed) for pt, seed in batch_jobs]
+
+        def report(frac: float, start: int = done, size: int = len(presets)) -> object:
+            return progress((start + frac * size) / total) if progress is not None else None
+
+        result = run_batch(presets, progress=report if progress is not None else None)
+        stopped = any(m.status == "running" for m in result.metrics)
+        yield SweepChunk([pt for pt, _ in batch_jobs], [p.noise.seed for p in presets],
+                         list(result.metrics), stopped)
+        done += len(presets)
+        if stopped:
+            return
+
+
+def sweep_row(keys: Sequence[str], point: Sequence[float], seed: int, m: Metrics) -> dict[str, Any]:
+    """One CSV row of a sweep: the grid values, the seed, then the metrics."""
+    row: dict[str, Any] = dict(zip(keys, point))
+    if SEED_KEY not in keys:  # else the grid's own noise.seed column holds it
+        row["seed"] = seed
+    row.update(metric_row(m))
+    return row
+
+
+def sweep_columns(axes: Sequence[GridAxis]) -> tuple[str, ...]:
+    """The columns of a sweep's rows."""
+    keys = [a.key for a in axes]
+    return (*keys, *(() if SEED_KEY in keys else ("seed",)), *METRIC_COLUMNS)
+
+
 def sweep(base: Preset, axes: Sequence[GridAxis], seeds: Sequence[int] | None = None,
           progress: Callable[[float], object] | None = None) -> SweepResult:
-    """Run the grid (row-major over ``axes``, the seeds innermost) on the batch engine.
+    """Run the grid (row-major over ``axes``, the seeds innermost) and collect every row.
 
     ``progress(fraction)`` is called during the run; when it returns True the sweep stops and the
-    rows run so far are returned (``stopped`` set).
+    rows run so far are returned (``stopped`` set). For grids too big to hold, use iter_sweep.
     """
     axes = list(axes)
     seeds = list(seeds) if seeds is not None else [base.noise.seed]
     keys = [a.key for a in axes]
-    if len(set(keys)) != len(keys):
-        raise PresetError([f"--grid: a key is given twice ({', '.join(keys)})"])
-    data = to_dict(base)
-    points = list(itertools.product(*(a.values for a in axes)))
-    jobs: list[tuple[tuple[float, ...], int]] = [(pt, s) for pt in points for s in seeds]
-    presets = []
-    for pt, seed in jobs:
-        values = {k: _cast(v) for k, v in zip(keys, pt)}
-        values["noise.seed"] = seed
-        presets.append(data_with_values(data, values))
     rows: list[dict[str, Any]] = []
     metrics: list[Metrics] = []
     stopped = False
-    total = max(1, len(presets))
-    for start in range(0, len(presets), CHUNK):
-        chunk = presets[start:start + CHUNK]
-
-        def report(frac: float, start: int = start, size: int = len(chunk)) -> object:
-            return progress((start + frac * size) / total) if progress is not None else None
-
-        result = run_batch(chunk, progress=report if progress is not None else None)
-        for (pt, seed), m in zip(jobs[start:start + CHUNK], result.metrics):
-            row: dict[str, Any] = dict(zip(keys, pt))
-            row["seed"] = seed
-            row.update(metric_row(m))
-            rows.append(row)
+    for part in iter_sweep(base, axes, seeds, progress):
+        for pt, seed, m in zip(part.points, part.seeds, part.metrics):
+            rows.append(sweep_row(keys, pt, seed, m))
             metrics.append(m)
-        if any(m.status == "running" for m in result.metrics):
-            stopped = True
-            break
-    columns = (*keys, "seed", *METRIC_COLUMNS)
-    return SweepResult(axes, seeds, rows, metrics, columns, stopped)
+        stopped = stopped or part.stopped
+    total = count_runs(axes, seeds)
+    stopped = stopped or len(rows) < total
+    grid_seeds = seeds if SEED_KEY not in keys else [base.noise.seed]
+    return SweepResult(axes, grid_seeds, rows, metrics, sweep_columns(axes), stopped)

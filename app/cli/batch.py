@@ -1,27 +1,37 @@
-"""The `sweep` and `tune` subcommands of `handeye-dashboard` (wired in by app/cli.py).
+"""The `sweep` and `tune` subcommands of `handeye-dashboard` (wired in by app/cli/main.py).
 
     handeye-dashboard sweep PRESET --grid KEY=START:STOP:N [--grid ...] [--seeds K] --out FILE.csv
     handeye-dashboard tune PRESET [--gains KEY ...] [--budget-s S] [--seeds K] --out NEW.toml
 
 Both print a progress line on stderr; Ctrl-C stops them, and they still write what they have
-(the rows run so far; the best preset found so far). Exit codes: 0 done (also when stopped),
-2 bad input (one line per problem).
+(the runs finished so far, under a first line ``# partial: ...``; the best preset found so far).
+A sweep streams its rows to disk, so memory does not grow with the grid. Exit codes: 0 done (also
+when stopped), 2 bad input (one line per problem), a job over --max-steps included.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import math
+import os
+import shutil
 import signal
 import sys
+import tempfile
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
 from handeye_core import presets
-from handeye_core.sweep import parse_grid, seeds_for, sweep
+from handeye_core.sweep import (SEED_KEY, count_runs, iter_sweep, parse_grid, seeds_for,
+                                sweep_columns, sweep_row, validate_axes)
 from handeye_core.tune import DEFAULT_GAINS, CostWeights, tune, tuning_seeds
+
+from app.cli.args import UsageError, check_output, number, writing
+from app.cli.limits import (BATCH_STEPS_PER_S, MAX_RUN_STEPS, MAX_SWEEP_STEPS, check_size,
+                            run_steps, sweep_steps)
 
 
 def _throttled(interrupted: Callable[[], bool], line: Callable[..., str],
@@ -70,81 +80,174 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--grid", action="append", required=True, metavar="KEY=START:STOP:N",
                    help="a swept key and N linearly spaced values; KEY=log:START:STOP:N for "
                         "geometric spacing; controller.*.NAME sets both axes. Repeat for more "
-                        "axes (the grid is their product)")
-    p.add_argument("--seeds", type=int, default=1, metavar="K",
+                        "axes (the grid is their product). noise.seed may be an axis (then "
+                        "--seeds must be 1)")
+    p.add_argument("--seeds", type=number(int, ge=1), default=1, metavar="K",
                    help="noise seeds per grid point, starting at the preset's (default: 1)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a preset key before sweeping")
-    p.add_argument("--out", required=True, help="the CSV file to write (one row per run)")
+    p.add_argument("--out", required=True,
+                   help="the CSV file to write (one row per run; a first line '# partial: ...' "
+                        "when stopped early)")
     p.add_argument("--presets-dir", help="folder searched for preset names before the built-ins")
+    p.add_argument("--max-steps", type=number(gt=0), default=MAX_SWEEP_STEPS, metavar="N",
+                   help="refuse a sweep of more integration steps, over all its runs, than this "
+                        "(default: %(default).0e)")
+
+
+class _StreamingCsv:
+    """CSV rows streamed to a temporary file next to ``path``, renamed onto it at the end.
+
+    ``path`` is always either its old content or a whole new file. A partial file (the sweep was
+    stopped) starts with a comment line ``# partial: ...``, so it is never mistaken for a whole one.
+    """
+
+    def __init__(self, path: Path, columns: Sequence[str]):
+        self.path = path
+        self.columns = list(columns)
+        self.rows = 0
+        fd, self.tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        self.handle = os.fdopen(fd, "w", encoding="utf-8", newline="")
+        self.writer = csv.DictWriter(self.handle, fieldnames=self.columns, lineterminator="\n")
+        self.writer.writeheader()
+
+    def write(self, row: dict) -> None:
+        self.writer.writerow({k: ("" if v is None else v) for k, v in row.items()})
+        self.rows += 1
+
+    def _mode(self) -> int:
+        try:
+            return self.path.stat().st_mode & 0o777  # overwriting keeps the file's mode
+        except OSError:
+            umask = os.umask(0)
+            os.umask(umask)
+            return 0o666 & ~umask
+
+    def finish(self, partial_note: str | None = None) -> None:
+        """Close and rename onto the path; with a note, prefix it as a '# partial:' line."""
+        self.handle.close()
+        tmp = self.tmp
+        if partial_note is not None:
+            fd, marked = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.",
+                                          suffix=".tmp")
+            with os.fdopen(fd, "w", encoding="utf-8", newline="") as out, \
+                    open(tmp, encoding="utf-8", newline="") as src:
+                out.write(f"# partial: {partial_note}\n")
+                shutil.copyfileobj(src, out)
+            Path(tmp).unlink()
+            self.tmp = tmp = marked
+        os.chmod(tmp, self._mode())
+        os.replace(tmp, self.path)
+
+    def discard(self) -> None:
+        self.handle.close()
+        Path(self.tmp).unlink(missing_ok=True)
+
+
+#: Runs per batch of a CLI sweep: small enough that Ctrl-C is seen within about a second.
+CLI_CHUNK = 256
 
 
 def run_sweep(args: argparse.Namespace) -> int:
-    """Run `sweep`; return the exit code (bad input raises PresetError, reported by main)."""
+    """Run `sweep`; return the exit code (bad input raises PresetError or UsageError)."""
+    out = check_output("--out", args.out, (".csv",), "the sweep is written as .csv")
     source, base = presets.resolve(args.preset, args.presets_dir,
                                    presets.parse_set_args(args.set or []))
     axes = [parse_grid(g) for g in args.grid]
-    if args.seeds < 1:
-        raise presets.PresetError([f"--seeds {args.seeds}: must be >= 1"])
-    if Path(args.out).suffix != ".csv":
-        raise presets.PresetError([f"--out {args.out}: the sweep is written as .csv"])
     seeds = seeds_for(base, args.seeds)
-    total = len(seeds)
-    for a in axes:
-        total *= len(a.values)
+    if len({a.key for a in axes}) != len(axes):
+        raise UsageError(f"--grid: a key is given twice ({', '.join(a.key for a in axes)})")
+    if any(a.key == SEED_KEY for a in axes) and args.seeds > 1:
+        raise UsageError(f"--grid {SEED_KEY}: conflicts with --seeds {args.seeds} (both set the "
+                         f"noise seed); sweep {SEED_KEY} with --seeds 1, or drop that axis")
+    total = count_runs(axes, seeds)
+    check_size(f"sweep {source} ({total:.3g} runs)", sweep_steps(base, axes, args.seeds),
+               int(args.max_steps), BATCH_STEPS_PER_S)
+    validate_axes(base, axes)  # a bad key or value is reported before the banner
+    n_seeds = 1 if any(a.key == SEED_KEY for a in axes) else len(seeds)
     print(f"sweep {source}: {total} runs of {base.scenario.duration_s:g} s "
-          f"({' x '.join(str(len(a.values)) for a in axes)} grid x {len(seeds)} seeds)",
+          f"({' x '.join(str(len(a.values)) for a in axes)} grid x {n_seeds} seeds)",
           file=sys.stderr)
+    keys = [a.key for a in axes]
     start = time.perf_counter()
-    with _ctrl_c_flag() as interrupted:
-        progress = _throttled(interrupted, lambda f: f"{_bar(f)} {f * 100:5.1f}%  "
-                                                     f"{time.perf_counter() - start:6.1f} s")
-        result = sweep(base, axes, seeds, progress=progress)
+    stopped = False
+    with writing("--out", out):
+        sink = _StreamingCsv(out, sweep_columns(axes))
+    try:
+        with _ctrl_c_flag() as interrupted:
+            progress = _throttled(interrupted, lambda f: f"{_bar(f)} {f * 100:5.1f}%  "
+                                                         f"{time.perf_counter() - start:6.1f} s")
+            for part in iter_sweep(base, axes, seeds, progress=progress, chunk=CLI_CHUNK):
+                for pt, seed, m in zip(part.points, part.seeds, part.metrics):
+                    if m.status != "running":  # an unfinished run is not a row
+                        sink.write(sweep_row(keys, pt, seed, m))
+                stopped = part.stopped
+            stopped = stopped or interrupted()
+        note = None
+        if stopped or sink.rows < total:
+            note = f"stopped by Ctrl-C after {sink.rows} of {total} runs; each row is a whole run"
+        with writing("--out", out):
+            sink.finish(note)
+    except BaseException:
+        sink.discard()
+        raise
     elapsed = time.perf_counter() - start
-    result.write_csv(args.out)
-    note = " (stopped: partial)" if result.stopped else ""
-    print(f"\r{_bar(1.0 if not result.stopped else 0.0)} {len(result.rows)} rows in {elapsed:.1f} s"
-          f"{note} -> {args.out}", file=sys.stderr)
+    done = " (stopped: partial)" if note else ""
+    print(f"\r{_bar(sink.rows / max(1, total))} {sink.rows} rows in {elapsed:.1f} s{done} -> "
+          f"{out}", file=sys.stderr)
     return 0
+
+
+def _keys(text: str) -> list[str]:
+    keys = [k.strip() for k in text.split(",") if k.strip()]
+    if not keys:
+        raise argparse.ArgumentTypeError(f"must be a dotted key or a comma-separated list (got {text!r})")
+    return keys
 
 
 def add_tune_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of `tune`."""
     w = CostWeights()
     p.add_argument("preset", help="a preset file or a built-in name to start from")
-    p.add_argument("--gains", nargs="+", metavar="KEY", default=None,
-                   help="dotted keys to tune (controller.*.NAME ties both axes; default: the 13 "
-                        "ADRC gains tied over both axes)")
-    p.add_argument("--budget-s", type=float, default=60.0, help="wall-clock budget (default: 60)")
-    p.add_argument("--seeds", type=int, default=3, metavar="K",
+    p.add_argument("--gains", action="extend", type=_keys, metavar="KEY[,KEY...]", default=None,
+                   help="dotted keys to tune, comma-separated or repeated (controller.*.NAME ties "
+                        "both axes; default: the 13 ADRC gains tied over both axes)")
+    p.add_argument("--budget-s", type=number(gt=0), default=60.0, metavar="S",
+                   help="wall-clock budget, s (default: %(default)g)")
+    p.add_argument("--seeds", type=number(int, ge=1), default=3, metavar="K",
                    help="noise seeds the cost is averaged over: preset seed + 1 .. + K "
-                        "(default: 3)")
-    p.add_argument("--duration", type=float, default=30.0,
-                   help="simulated seconds of each tuning run (default: 30; 0 = the preset's)")
-    p.add_argument("--popsize", type=int, default=4,
-                   help="differential-evolution population per tuned key (default: 4)")
-    p.add_argument("--w-catch", type=float, default=w.catch, help="cost weight, px per s of catch-up")
-    p.add_argument("--w-chatter", type=float, default=w.chatter,
-                   help="cost weight, px per mm/s^2 of chatter")
-    p.add_argument("--w-effort", type=float, default=w.effort,
-                   help="cost weight, px per mm/s of RMS command")
+                        "(default: %(default)s)")
+    p.add_argument("--duration", type=number(ge=0), default=30.0, metavar="S",
+                   help="simulated seconds of each tuning run (default: %(default)g; 0 = the "
+                        "preset's)")
+    p.add_argument("--popsize", type=number(int, ge=1), default=4,
+                   help="differential-evolution population per tuned key (default: %(default)s)")
+    p.add_argument("--w-catch", type=number(ge=0), default=w.catch, metavar="W",
+                   help="cost weight, px per s of catch-up (default: %(default)g)")
+    p.add_argument("--w-chatter", type=number(ge=0), default=w.chatter, metavar="W",
+                   help="cost weight, px per mm/s^2 of chatter (default: %(default)g)")
+    p.add_argument("--w-effort", type=number(ge=0), default=w.effort, metavar="W",
+                   help="cost weight, px per mm/s of RMS command (default: %(default)g)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a preset key before tuning")
     p.add_argument("--out", required=True, help="the tuned preset to write (.toml)")
     p.add_argument("--presets-dir", help="folder searched for preset names before the built-ins")
+    p.add_argument("--max-steps", type=number(gt=0), default=MAX_RUN_STEPS, metavar="N",
+                   help="refuse tuning runs of more integration steps each than this "
+                        "(default: %(default).0e)")
 
 
 def run_tune(args: argparse.Namespace) -> int:
-    """Run `tune`; return the exit code (bad input raises PresetError, reported by main)."""
+    """Run `tune`; return the exit code (bad input raises PresetError or UsageError)."""
+    out = check_output("--out", args.out, (".toml",), "a preset file ends in .toml")
     source, base = presets.resolve(args.preset, args.presets_dir,
                                    presets.parse_set_args(args.set or []))
-    if Path(args.out).suffix != ".toml":
-        raise presets.PresetError([f"--out {args.out}: a preset file ends in .toml"])
-    if args.seeds < 1 or args.budget_s <= 0 or args.popsize < 1:
-        raise presets.PresetError(["--seeds and --popsize must be >= 1, --budget-s > 0"])
     if base.controller.kind != "adrc":
         raise presets.PresetError([f"{source}: controller.kind: tune needs an ADRC preset "
                                    f"(got {base.controller.kind!r})"])
+    run_s = args.duration if args.duration > 0 else base.scenario.duration_s
+    check_size(f"tune {source}: each tuning run", run_steps(run_s, base.sim.dt_s),
+               int(args.max_steps), BATCH_STEPS_PER_S)
     seeds = tuning_seeds(base, args.seeds)
     weights = CostWeights(catch=args.w_catch, chatter=args.w_chatter, effort=args.w_effort)
     keys = tuple(args.gains) if args.gains else DEFAULT_GAINS
@@ -157,7 +260,8 @@ def run_tune(args: argparse.Namespace) -> int:
             f"{p.evaluations:5d}  cost {p.base_cost:.4g} -> {p.best_cost:.4g}"))
         result = tune(base, keys, seeds, budget_s=args.budget_s, duration_s=duration,
                       weights=weights, popsize=args.popsize, base_name=source, progress=progress)
-    presets.save(result.preset, args.out)
+    with writing("--out", out):
+        presets.save(result.preset, out)
     note = " (stopped)" if result.stopped else ""
     print(f"\ncost {result.cost_before:.4g} -> {result.cost_after:.4g} after {result.evaluations} "
           f"parameter sets in {result.elapsed_s:.1f} s{note} -> {args.out}", file=sys.stderr)

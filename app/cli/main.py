@@ -1,7 +1,8 @@
 """The `handeye-dashboard` command: serve the dashboard (default), run, validate, schema.
 
 Exit codes: 0 success; 1 a preset failed its [expect] (validate) or a run diverged (run);
-2 bad input (invalid preset, unknown name, bad --set), reported one line per problem.
+2 bad input (invalid preset, unknown name, bad --set, a bad number or output path, a job over its
+--max-steps limit), reported one line per problem, never a traceback; 130 stopped by Ctrl-C.
 """
 
 from __future__ import annotations
@@ -18,7 +19,9 @@ from handeye_core.metrics import Metrics, check_expect
 from handeye_core.params import Preset
 from handeye_core.sim import Simulation
 
+from app.cli.args import Parser, UsageError, check_output, number, print_problems, writing
 from app.cli.batch import add_sweep_arguments, add_tune_arguments, run_sweep, run_tune
+from app.cli.limits import MAX_RUN_STEPS, SINGLE_STEPS_PER_S, check_size, run_steps
 from app.cli.serve import add_serve_arguments, serve
 from app.runtime.paths import default_presets_dir
 
@@ -66,13 +69,15 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 def cmd_run(args: argparse.Namespace) -> int:
     """Run one preset headless and print its metrics (and write its trace)."""
-    if args.out is not None and Path(args.out).suffix not in (".csv", ".npz"):
-        print(f"--out {args.out}: trace files end in .csv or .npz", file=sys.stderr)
-        return 2
+    if args.out is not None:
+        check_output("--out", args.out, (".csv", ".npz"), "trace files end in .csv or .npz")
     source, preset = presets.resolve(args.preset, args.presets_dir, _overrides(args))
+    check_size(f"run {source}", run_steps(preset.scenario.duration_s, preset.sim.dt_s),
+               int(args.max_steps), SINGLE_STEPS_PER_S)
     result = Simulation(preset).run()
     if args.out is not None:
-        result.trace.save(args.out)
+        with writing("--out", args.out):
+            result.trace.save(args.out)
     if args.json:
         print(json.dumps({"preset": source, **result.metrics.to_dict()}, indent=2))
     else:
@@ -108,8 +113,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
             source, preset = presets.resolve(spec, presets_dir)
         except presets.PresetError as exc:
             invalid += 1
-            for line in exc.problems:
-                print(line, file=sys.stderr)
+            print_problems(exc.problems)
             rows.append((spec, "INVALID", "", "", ""))
             continue
         metrics = Simulation(preset).run().metrics
@@ -133,42 +137,56 @@ def cmd_schema(args: argparse.Namespace) -> int:
     """Print (or write) the JSON Schema of a preset file."""
     text = json.dumps(Preset.model_json_schema(), indent=2)
     if args.out:
-        presets.atomic_write_text(args.out, text + "\n")
+        check_output("--out", args.out)
+        with writing("--out", args.out):
+            presets.atomic_write_text(args.out, text + "\n")
     else:
         print(text)
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of every subcommand."""
-    parser = argparse.ArgumentParser(
-        prog="handeye-dashboard",
-        description="Tune the ADRC of calibration-free hand-eye coordination. Without a "
-                    "subcommand, serves the dashboard.")
-    sub = parser.add_subparsers(dest="command")
-
-    add_serve_arguments(sub.add_parser("serve", help="start the browser dashboard (the default)"))
-
-    run = sub.add_parser("run", help="run a preset headless and print its metrics")
+def add_run_arguments(run: argparse.ArgumentParser) -> None:
+    """Arguments of `run`."""
     run.add_argument("preset", help="a preset file or a built-in name")
-    run.add_argument("--duration", type=float, help="override scenario.duration_s (s)")
-    run.add_argument("--seed", type=int, help="override noise.seed")
+    run.add_argument("--duration", type=number(gt=0), metavar="S",
+                     help="override scenario.duration_s (s)")
+    run.add_argument("--seed", type=number(int, ge=0), help="override noise.seed")
     run.add_argument("--set", action="append", metavar="KEY=VALUE",
                      help="override any preset key by its dotted path, e.g. controller.x.k0=80")
     run.add_argument("--out", help="write the trace, one row per controller step (.csv or .npz)")
     run.add_argument("--json", action="store_true", help="print the metrics as JSON")
     run.add_argument("--presets-dir", help="folder searched for preset names before the built-ins")
+    run.add_argument("--max-steps", type=number(gt=0), default=MAX_RUN_STEPS, metavar="N",
+                     help="refuse a run of more integration steps (scenario.duration_s / "
+                          "sim.dt_s) than this (default: %(default).0e)")
 
-    val = sub.add_parser("validate", help="check presets against their own [expect] tables")
+
+def add_validate_arguments(val: argparse.ArgumentParser) -> None:
+    """Arguments of `validate`."""
     val.add_argument("presets", nargs="*",
                      help="preset files or names (default: every built-in and every preset file "
                           "in the presets folder)")
     val.add_argument("--presets-dir", help="the presets folder (default: %(default)s)",
                      default=None)
 
-    schema = sub.add_parser("schema", help="print the JSON Schema of preset files")
+
+def add_schema_arguments(schema: argparse.ArgumentParser) -> None:
+    """Arguments of `schema`."""
     schema.add_argument("--out", help="write it to this file instead")
 
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every subcommand (one add_*_arguments function each)."""
+    parser = Parser(
+        prog="handeye-dashboard",
+        description="Tune the ADRC of calibration-free hand-eye coordination. Without a "
+                    "subcommand, serves the dashboard.")
+    sub = parser.add_subparsers(dest="command", parser_class=Parser)
+    add_serve_arguments(sub.add_parser("serve", help="start the browser dashboard (the default)"))
+    add_run_arguments(sub.add_parser("run", help="run a preset headless and print its metrics"))
+    add_validate_arguments(sub.add_parser(
+        "validate", help="check presets against their own [expect] tables"))
+    add_schema_arguments(sub.add_parser("schema", help="print the JSON Schema of preset files"))
     add_sweep_arguments(sub.add_parser("sweep", help="run a grid of parameter sets"))
     add_tune_arguments(sub.add_parser("tune", help="auto-tune gains by differential evolution"))
     return parser
@@ -179,7 +197,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or (argv[0] not in SUBCOMMANDS and argv[0] not in ("-h", "--help")):
         argv.insert(0, "serve")
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a bad argument (2, its line already printed)
+        return exc.code if isinstance(exc.code, int) else 2
     commands = {"run": cmd_run, "validate": cmd_validate, "schema": cmd_schema}
     try:
         if args.command == "serve":
@@ -187,11 +208,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command in ("sweep", "tune"):
             return run_sweep(args) if args.command == "sweep" else run_tune(args)
         return commands[args.command](args)
-    except presets.PresetError as exc:
-        for line in exc.problems:
-            print(line, file=sys.stderr)
+    except (presets.PresetError, UsageError) as exc:
+        print_problems(exc.problems)
         return 2
     except KeyboardInterrupt:
+        print("handeye-dashboard: stopped (Ctrl-C)", file=sys.stderr)
         return 130
 
 
