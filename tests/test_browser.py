@@ -30,12 +30,11 @@ pytestmark = [
 
 @pytest.fixture(scope="module")
 def app(tmp_path_factory: pytest.TempPathFactory):
-    import viser
-
     from app.gui.dashboard import Dashboard
+    from app.runtime.origin import start_server
 
     folder = tmp_path_factory.mktemp("presets")
-    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    server = start_server("127.0.0.1", 0, verbose=False)  # the page passes the Origin check
     # 10 Hz pushes: software-rendered Chromium on 2 CI cores stays responsive to typing.
     dash = Dashboard(server, store.load_builtin("paper-simulation"), "paper-simulation", folder,
                      render_hz=10.0)

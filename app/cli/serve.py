@@ -1,8 +1,10 @@
 """``handeye-dashboard serve``: the browser dashboard on a local viser server.
 
-``add_serve_arguments(parser)`` adds --host, --port, --preset and --presets-dir; ``serve(args)``
-runs the dashboard until Ctrl-C (or SIGTERM) and stops cleanly. Binds to 127.0.0.1 unless --host
-says otherwise, and warns on stderr when the address is not a loopback one.
+``add_serve_arguments(parser)`` adds --host, --port, --preset, --presets-dir and --allow-origin;
+``serve(args)`` runs the dashboard until Ctrl-C (or SIGTERM) and stops cleanly. Binds to 127.0.0.1
+unless --host says otherwise, and warns on stderr when the address is not a loopback one. The
+websocket accepts only the dashboard's own page (app/runtime/origin.py) and the origins given with
+--allow-origin.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from pathlib import Path
 
 from handeye_core import presets as store
 
+from app.runtime.origin import normalise_origin, quiet_handshake_noise, start_server
 from app.runtime.paths import default_presets_dir
 
 DEFAULT_HOST = "127.0.0.1"
@@ -47,15 +50,24 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
                         help="folder the Presets tab lists and saves to (default: the "
                              "repository's presets/ in a checkout, else "
                              "~/.local/share/handeye/presets)")
+    parser.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
+                        help="also accept websockets from pages at this origin, e.g. "
+                             "https://robots.example.org when a proxy serves the dashboard "
+                             "(repeatable; default: only the dashboard's own address)")
 
 
 def serve(args: argparse.Namespace) -> int:
     """Run the dashboard until interrupted; returns the exit status."""
-    import viser  # imported here so `handeye-dashboard run/validate` start fast
-
-    from app.gui.dashboard import Dashboard
+    from app.gui.dashboard import Dashboard  # imported here so `run` and `validate` start fast
 
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    quiet_handshake_noise()
+    for origin in args.allow_origin:
+        try:
+            normalise_origin(origin)
+        except ValueError as exc:
+            print(f"handeye-dashboard: --allow-origin {exc}", file=sys.stderr)
+            return 2
     presets_dir = Path(args.presets_dir) if args.presets_dir else default_presets_dir()
     try:
         presets_dir.mkdir(parents=True, exist_ok=True)
@@ -74,7 +86,8 @@ def serve(args: argparse.Namespace) -> int:
         print(f"handeye-dashboard: WARNING: listening on {args.host}: anyone who can reach this "
               "address can control the dashboard and save presets in "
               f"{presets_dir}.", file=sys.stderr)
-    server = viser.ViserServer(host=args.host, port=args.port, label="handeye", verbose=False)
+    server = start_server(args.host, args.port, args.allow_origin, label="handeye",
+                          verbose=False)
     dashboard = Dashboard(server, preset, name, presets_dir)
     dashboard.start()
     host = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host

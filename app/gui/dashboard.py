@@ -52,6 +52,8 @@ class Dashboard:
         self._image_view = ImageView(preset.camera.image_size_px)
         image = self._image_view.render(None, None)
         self.render_count = 0  # scene pushes so far (the benchmark reads it)
+        self._pushed_key: tuple | None = None  # view_key of the last push, and whether it had charts
+        self._pushed_plots = False
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -120,7 +122,8 @@ class Dashboard:
         failed = False
         while not self._stop.is_set():
             try:
-                self.render_once(push_plots=self.render_count % self.plot_every == 0)
+                self.render_once(push_plots=self.render_count % self.plot_every == 0,
+                                 only_if_changed=True)
                 failed = False
             except Exception as exc:  # keep serving; tell the user once per failure streak
                 log.exception("render error")
@@ -150,9 +153,31 @@ class Dashboard:
         return self._image_view.render(tuple(last[_REF]), tuple(last[_P]), rows[:, _REF],
                                        rows[:, _P], ghost_hand, ghost_trail)
 
-    def render_once(self, push_plots: bool = True) -> RunView:
-        """Push one frame of the scene (and the charts when ``push_plots``); returns its view."""
+    @staticmethod
+    def view_key(view: RunView) -> tuple:
+        """What the pushed scene, charts and status line depend on: equal keys, equal pictures."""
+        g = view.ghost
+        ghost = None if g is None else (g.name, g.status, g.t, g.preset, len(g.rows))
+        speed = None if view.actual_speed is None else round(view.actual_speed, 2)
+        return (view.t, view.frame, view.status, view.reason, view.playing, view.speed, speed,
+                view.lagging, view.preset, len(view.rows), view.error, view.generation,
+                ghost)
+
+    def render_once(self, push_plots: bool = True, only_if_changed: bool = False) -> RunView:
+        """Push one frame of the scene (and the charts when ``push_plots``); returns its view.
+
+        With ``only_if_changed`` (the render loop), nothing is sent when the view is the one
+        pushed last, charts included: a finished or paused run costs the browser no traffic.
+        """
         view = self.runner.view(self.window_s, max_rows=800)
+        key = self.view_key(view)
+        if only_if_changed and key == self._pushed_key:
+            if self._pushed_plots:
+                for event in self.runner.pop_events():
+                    self._broadcast(event)
+                return view
+            push_plots = True  # the view stopped changing on a frame without charts: send them
+        self._pushed_key, self._pushed_plots = key, push_plots
         image = self.image_of(view)
         with self.server.atomic():
             self.scene.update(view, image)
