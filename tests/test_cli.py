@@ -108,29 +108,51 @@ def test_schema_describes_every_section_with_units(capsys):
     assert gains["properties"]["delta0"]["exclusiveMinimum"] == 0
 
 
+#: pip errors that mean "the package index cannot be reached", not "the package is broken".
+_OFFLINE = ("No matching distribution found", "Could not find a version", "NewConnectionError",
+            "Max retries exceeded", "Temporary failure in name resolution", "Network is unreachable",
+            "Could not fetch URL", "ConnectTimeout", "ReadTimeoutError")
+
+
 @pytest.mark.slow
 def test_wheel_install_finds_builtin_presets_outside_the_repo(tmp_path):
-    """Build a wheel, install it into a fresh venv (reusing this interpreter's packages) and run
-    the command from a folder that is not the repository."""
+    """Build a wheel, install it with its dependencies into a fresh venv of its own (nothing
+    inherited), and run the command from a folder that is not the repository.
+
+    The install runs this interpreter's pip (``pip --python``), so it reads the same pip
+    configuration and index as the install the tests run in. When that index cannot be reached,
+    the test skips and names pip's error.
+    """
     wheels = tmp_path / "wheels"
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps",
                     "-w", str(wheels), str(REPO)], check=True, capture_output=True)
     env_dir = tmp_path / "venv"
-    venv.create(env_dir, system_site_packages=True, with_pip=True)
+    venv.create(env_dir, system_site_packages=False, with_pip=False)
     py = env_dir / "bin" / "python"
     wheel = next(wheels.glob("handeye-*.whl"))
-    subprocess.run([py, "-m", "pip", "install", "--no-deps", "--force-reinstall", str(wheel)],
-                   check=True, capture_output=True)
+    res = subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install",
+                          "--no-input", str(wheel)], capture_output=True, text=True)
+    if res.returncode != 0:
+        errors = [line for line in res.stderr.splitlines() if line.startswith("ERROR")]
+        cause = errors[-1] if errors else (res.stderr.strip().splitlines() or ["?"])[-1]
+        if "no such option: --python" in res.stderr:
+            pytest.skip(f"this pip cannot install into another interpreter: {cause}")
+        if any(mark in res.stderr for mark in _OFFLINE):
+            pytest.skip(f"the wheel's dependencies cannot be fetched from pip's index: {cause}")
+        pytest.fail(f"installing the wheel failed: {res.stderr[-2000:]}")
     work = tmp_path / "elsewhere"
     work.mkdir()
     env = {**os.environ, "HOME": str(tmp_path), "PYTHONPATH": ""}
+    env.pop("VIRTUAL_ENV", None)
     res = subprocess.run([env_dir / "bin" / "handeye-dashboard", "run", "paper-experiment", "--json"],
                          cwd=work, capture_output=True, text=True, env=env)
     assert res.returncode == 0, res.stderr
     assert json.loads(res.stdout)["status"] == "reached"
-    where = subprocess.run([py, "-c", "import handeye_presets; print(handeye_presets.__file__)"],
-                           cwd=work, capture_output=True, text=True, env=env).stdout
-    assert str(env_dir) in where
+    where = subprocess.run([py, "-c", "import handeye_presets, tomli_w, viser; "
+                                      "print(handeye_presets.__file__, tomli_w.__file__)"],
+                           cwd=work, capture_output=True, text=True, env=env)
+    assert where.returncode == 0, where.stderr
+    assert all(path.startswith(str(env_dir)) for path in where.stdout.split())
 
 
 def test_sweep_writes_one_row_per_point_and_seed_equal_to_single_runs(tmp_path, capsys):
