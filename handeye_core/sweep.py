@@ -203,16 +203,21 @@ def point_preset(data: dict[str, Any], keys: Sequence[str], point: Sequence[floa
     return data_with_values(data, values)
 
 
-def validate_axes(base: Preset, axes: Sequence[GridAxis]) -> None:
-    """Check every value of every axis on its own against the base preset (PresetError if bad).
+def validate_axes(base: Preset, axes: Sequence[GridAxis], samples: int = 65) -> None:
+    """Check each axis's values on their own against the base preset (PresetError if bad).
 
-    Costs one preset per axis value (the sum of the axis lengths, not their product), so a bad key
-    or value is reported before anything runs.
+    An axis of up to ``samples`` values is checked whole; a longer one at both ends and at
+    ``samples`` evenly spaced values (ranges are intervals, so the ends bound every value; the
+    samples catch, e.g., non-whole values of an integer key). A bad key or value is so reported
+    before anything runs, at a cost that does not grow with the grid.
     """
     data = to_dict(base)
     for axis in axes:
-        for value in axis.values:
-            data_with_values(data, {axis.key: _cast(value)})
+        n = len(axis.values)
+        picks = range(n) if n <= samples else sorted({round(i * (n - 1) / (samples - 1))
+                                                       for i in range(samples)})
+        for i in picks:
+            data_with_values(data, {axis.key: _cast(axis.values[i])})
 
 
 @dataclass

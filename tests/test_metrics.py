@@ -56,3 +56,21 @@ def test_diverged_run_reports_no_error_numbers():
     checks = check_expect(m, ExpectParams(max_steady_rms_px=1.0))
     assert [c.ok for c in checks] == [False]
     assert check_expect(m, ExpectParams(diverges=True))[0].ok
+
+
+def test_duration_is_the_simulated_time_covered() -> None:
+    """A run of T s at dt covers T s: T / dt frames, each held for dt (not the t of its last row).
+    Single runs and the batch engine agree; a reached run covers the time up to its event."""
+    from handeye_core.batch import run_batch
+    from handeye_core.presets import load_builtin
+    from handeye_core.sim import Simulation
+
+    p = load_builtin("paper-simulation", {"scenario.duration_s": 2.0})
+    m = Simulation(p).run().metrics
+    assert m.status == "finished" and m.steps == round(2.0 / p.frame_dt_s)
+    assert m.duration_s == pytest.approx(m.steps * p.frame_dt_s, abs=1e-9)
+    assert m.duration_s == pytest.approx(2.0, abs=1e-9)
+    b = run_batch([p]).metrics[0]
+    assert b.duration_s == pytest.approx(2.0, abs=1e-9) and b.steps == m.steps
+    r = Simulation(load_builtin("paper-experiment")).run().metrics
+    assert r.status == "reached" and r.duration_s == pytest.approx(r.reach_s, abs=1e-9)

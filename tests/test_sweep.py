@@ -84,3 +84,31 @@ def test_sweep_can_be_stopped() -> None:
     result = sweep(base, [parse_grid("controller.x.k0=40:80:3")], progress=lambda f: f > 0.3)
     assert result.stopped
     assert all(r["status"] == "running" for r in result.rows)
+
+
+def test_noise_seed_can_be_a_grid_axis() -> None:
+    """Each point runs with its own seed (the finding: every row had seed 0 and equal metrics)."""
+    base = load_builtin("paper-simulation", overrides={"scenario.duration_s": 2.0})
+    result = sweep(base, [parse_grid("noise.seed=0:2:3")])
+    assert [r["noise.seed"] for r in result.rows] == [0.0, 1.0, 2.0] and "seed" not in result.columns
+    finals = {r["final_error_px"] for r in result.rows}
+    assert len(finals) == 3  # different noise, different runs
+    single = Simulation(with_values(base, {"noise.seed": 2})).run().metrics
+    assert result.rows[2]["final_error_px"] == pytest.approx(single.final_error_px, rel=1e-9)
+
+
+def test_noise_seed_axis_conflicts_with_several_seeds() -> None:
+    base = load_builtin("paper-simulation", overrides={"scenario.duration_s": 1.0})
+    with pytest.raises(PresetError, match="--seeds"):
+        sweep(base, [parse_grid("noise.seed=0:2:3")], seeds=[0, 1])
+
+
+def test_iter_sweep_yields_chunks_lazily() -> None:
+    """A grid far too big to build is consumed one chunk at a time."""
+    from handeye_core.sweep import count_runs, iter_sweep
+
+    base = load_builtin("paper-simulation", overrides={"scenario.duration_s": 0.01})
+    axes = [parse_grid("controller.x.k0=10:100:100000"), parse_grid("controller.y.k0=10:100:100000")]
+    assert count_runs(axes, [0]) == 10**10
+    first = next(iter_sweep(base, axes, chunk=8))
+    assert len(first.metrics) == 8 and first.points[1] == (10.0, axes[1].values[1])

@@ -15,6 +15,7 @@ import argparse
 import math
 import os
 import sys
+import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -95,8 +96,13 @@ def check_output(flag: str, path: str | Path, suffixes: Sequence[str] | None = N
         raise UsageError(f"{flag} {path}: {parent} is not a folder")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise UsageError(f"{flag} {path}: cannot write into {parent} (permission denied)")
-    if path.exists() and not os.access(path, os.W_OK) and not os.access(parent, os.W_OK):
-        raise UsageError(f"{flag} {path}: cannot overwrite it (permission denied)")
+    try:  # the writers put a temporary file next to it: try that now, not after the work
+        fd, probe = tempfile.mkstemp(dir=parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as exc:
+        raise UsageError(f"{flag} {path}: cannot write into {parent}: "
+                         f"{exc.strerror or type(exc).__name__}") from None
+    os.close(fd)
+    os.unlink(probe)
     return path
 
 

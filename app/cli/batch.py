@@ -173,24 +173,34 @@ def run_sweep(args: argparse.Namespace) -> int:
     stopped = False
     with writing("--out", out):
         sink = _StreamingCsv(out, sweep_columns(axes))
+    bad_point: presets.PresetError | None = None
     try:
         with _ctrl_c_flag() as interrupted:
             progress = _throttled(interrupted, lambda f: f"{_bar(f)} {f * 100:5.1f}%  "
                                                          f"{time.perf_counter() - start:6.1f} s")
-            for part in iter_sweep(base, axes, seeds, progress=progress, chunk=CLI_CHUNK):
-                for pt, seed, m in zip(part.points, part.seeds, part.metrics):
-                    if m.status != "running":  # an unfinished run is not a row
-                        sink.write(sweep_row(keys, pt, seed, m))
-                stopped = part.stopped
+            try:
+                for part in iter_sweep(base, axes, seeds, progress=progress, chunk=CLI_CHUNK):
+                    for pt, seed, m in zip(part.points, part.seeds, part.metrics):
+                        if m.status != "running":  # an unfinished run is not a row
+                            sink.write(sweep_row(keys, pt, seed, m))
+                    stopped = part.stopped
+            except presets.PresetError as exc:  # a point the axis checks did not sample
+                bad_point = exc
             stopped = stopped or interrupted()
         note = None
-        if stopped or sink.rows < total:
+        if bad_point is not None:
+            note = (f"stopped at an invalid grid point after {sink.rows} of {total} runs; "
+                    "each row is a whole run")
+        elif stopped or sink.rows < total:
             note = f"stopped by Ctrl-C after {sink.rows} of {total} runs; each row is a whole run"
         with writing("--out", out):
             sink.finish(note)
     except BaseException:
         sink.discard()
         raise
+    if bad_point is not None:
+        print(f"\n{sink.rows} rows (partial) -> {out}", file=sys.stderr)
+        raise bad_point
     elapsed = time.perf_counter() - start
     done = " (stopped: partial)" if note else ""
     print(f"\r{_bar(sink.rows / max(1, total))} {sink.rows} rows in {elapsed:.1f} s{done} -> "
