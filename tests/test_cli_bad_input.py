@@ -113,6 +113,8 @@ def test_many_problems_are_bounded(capsys) -> None:
     print_problems([f"p{i}: bad" for i in range(500)])
     lines = capsys.readouterr().err.splitlines()
     assert len(lines) == MAX_LINES + 1 and lines[-1] == f"… and {500 - MAX_LINES} more"
+    print_problems([f"p{i}" for i in range(MAX_LINES)] + ["… and 7 more"])  # bounded upstream
+    assert capsys.readouterr().err.splitlines()[-1] == "… and 7 more"
 
 
 def test_tune_gains_take_keys_not_the_preset_and_weights_show_defaults() -> None:

@@ -46,12 +46,14 @@ class Parser(argparse.ArgumentParser):
 def print_problems(problems: Sequence[str], file=None) -> None:  # noqa: ANN001
     """Print problem lines on stderr, bounded: MAX_LINES lines, each cut to MAX_LINE_CHARS."""
     out = sys.stderr if file is None else file
-    for line in problems[:MAX_LINES]:
+    # A list already bounded upstream (20 lines and its own "… and N more") prints as it is.
+    shown = problems if len(problems) <= MAX_LINES + 1 else problems[:MAX_LINES]
+    for line in shown:
         if len(line) > MAX_LINE_CHARS:
             line = line[: MAX_LINE_CHARS - 1] + "…"
         print(line, file=out)
-    if len(problems) > MAX_LINES:
-        print(f"… and {len(problems) - MAX_LINES} more", file=out)
+    if len(shown) < len(problems):
+        print(f"… and {len(problems) - len(shown)} more", file=out)
 
 
 def number(kind: type = float, *, gt: float | None = None, ge: float | None = None,

@@ -144,10 +144,6 @@ class _StreamingCsv:
         Path(self.tmp).unlink(missing_ok=True)
 
 
-#: Runs per batch of a CLI sweep: small enough that Ctrl-C is seen within about a second.
-CLI_CHUNK = 256
-
-
 def run_sweep(args: argparse.Namespace) -> int:
     """Run `sweep`; return the exit code (bad input raises PresetError or UsageError)."""
     out = check_output("--out", args.out, (".csv",), "the sweep is written as .csv")
@@ -179,7 +175,7 @@ def run_sweep(args: argparse.Namespace) -> int:
             progress = _throttled(interrupted, lambda f: f"{_bar(f)} {f * 100:5.1f}%  "
                                                          f"{time.perf_counter() - start:6.1f} s")
             try:
-                for part in iter_sweep(base, axes, seeds, progress=progress, chunk=CLI_CHUNK):
+                for part in iter_sweep(base, axes, seeds, progress=progress):
                     for pt, seed, m in zip(part.points, part.seeds, part.metrics):
                         if m.status != "running":  # an unfinished run is not a row
                             sink.write(sweep_row(keys, pt, seed, m))

@@ -23,9 +23,11 @@ MAX_RUN_STEPS = 100_000_000
 MAX_SWEEP_STEPS = 10_000_000_000
 
 #: Rough speeds on the 2-core CI machine, for the estimate in a refusal only (integration steps
-#: per second; measured with benchmarks/ on the Python engine: one Simulation, the batch engine).
+#: per second): one Simulation (about 25 us per step) and the batch engine in chunks of 1024
+#: (0.18 us per run-step in benchmarks/bench_batch.py, taken as 0.33 for a loaded machine).
+#: Update them with the engine's benchmark figures when the engine changes.
 SINGLE_STEPS_PER_S = 4.0e4
-BATCH_STEPS_PER_S = 7.0e5
+BATCH_STEPS_PER_S = 3.0e6
 
 DURATION_KEY, DT_KEY = "scenario.duration_s", "sim.dt_s"
 

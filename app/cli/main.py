@@ -165,9 +165,10 @@ def add_validate_arguments(val: argparse.ArgumentParser) -> None:
     """Arguments of `validate`."""
     val.add_argument("presets", nargs="*",
                      help="preset files or names (default: every built-in and every preset file "
-                          "in the presets folder)")
-    val.add_argument("--presets-dir", help="the presets folder (default: %(default)s)",
-                     default=None)
+                          "in the user presets folder)")
+    val.add_argument("--presets-dir", default=None,
+                     help="the user presets folder (default: $XDG_DATA_HOME/handeye/presets, "
+                          "i.e. ~/.local/share/handeye/presets)")
 
 
 def add_schema_arguments(schema: argparse.ArgumentParser) -> None:
