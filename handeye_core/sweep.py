@@ -252,9 +252,12 @@ def iter_sweep(base: Preset, axes: Sequence[GridAxis], seeds: Sequence[int] | No
         batch_jobs = list(itertools.islice(jobs, chunk))
         if not batch_jobs:
             return
-        if progress is not None and progress(done / total):
-            return
-        presets = [point_preset(data, keys, pt, seed) for pt, seed in batch_jobs]
+        presets = []
+        for k, (pt, seed) in enumerate(batch_jobs):
+            # building a chunk's presets takes a while (~0.3 ms each): ask about stopping
+            if progress is not None and k % 64 == 0 and progress(done / total):
+                return
+            presets.append(point_preset(data, keys, pt, seed))
 
         def report(frac: float, start: int = done, size: int = len(presets)) -> object:
             return progress((start + frac * size) / total) if progress is not None else None

@@ -65,6 +65,14 @@ CASES = [
     ([*SWEEP, "--seeds", "0", "--out", "{tmp}/s.csv"], "--seeds: must be >= 1"),
     ([*SWEEP[:2], "--grid", "noise.seed=0:3:4", "--seeds", "2", "--out", "{tmp}/s.csv"],
      "conflicts with --seeds 2"),
+    # serve: arguments that made it hang in viser's port loop
+    (["serve", "--port", "70000", "--presets-dir", "{tmp}/p"], "--port: must be <= 65535"),
+    (["serve", "--host", "192.0.2.1", "--port", "0", "--presets-dir", "{tmp}/p"],
+     "--host 192.0.2.1: cannot listen on this address"),
+    (["serve", "--host", "no-such-host.invalid", "--port", "0", "--presets-dir", "{tmp}/p"],
+     "not an address or a known host name"),
+    (["serve", "--allow-origin", "evil.example", "--port", "0", "--presets-dir", "{tmp}/p"],
+     "--allow-origin 'evil.example': an origin is scheme://host[:port]"),
     # issue 9: the banner comes after the check of the keys
     ([*SWEEP[:2], "--grid", "controller.x.kk=1:2:3", "--out", "{tmp}/s.csv"], "unknown key"),
     # finding 13: a huge echoed value is cut
@@ -149,6 +157,30 @@ def _rss_mb(pid: int) -> float:
         return int(re.search(r"VmRSS:\s+(\d+)", f.read()).group(1)) / 1024
 
 
+def _wait_for_output(proc: subprocess.Popen, text: str, timeout_s: float) -> str:
+    """Read proc's stderr until ``text`` shows up (or fail after timeout_s); returns what it read."""
+    fd = proc.stderr.fileno()
+    os.set_blocking(fd, False)
+    seen = b""
+    end = time.monotonic() + timeout_s
+    while text.encode() not in seen:
+        assert proc.poll() is None, seen
+        assert time.monotonic() < end, f"no {text!r} after {timeout_s} s: {seen[-500:]!r}"
+        try:
+            seen += os.read(fd, 65536)
+        except BlockingIOError:
+            time.sleep(0.05)
+    os.set_blocking(fd, True)
+    return seen.decode(errors="replace")
+
+
+def _wait_for_import(proc: subprocess.Popen, timeout_s: float) -> None:
+    """Wait until proc has imported the simulation (its RSS is past start-up), at most timeout_s."""
+    end = time.monotonic() + timeout_s
+    while _rss_mb(proc.pid) < 60 and time.monotonic() < end:
+        time.sleep(0.1)
+
+
 def _reap(proc: subprocess.Popen, timeout_s: float) -> tuple[int, float]:
     """Wait for proc (at most timeout_s); return its exit code and peak RSS in MB."""
     end = time.monotonic() + timeout_s
@@ -180,12 +212,12 @@ def test_huge_jobs_are_refused_at_once_in_little_memory(argv, expected, tmp_path
 
 def test_an_allowed_million_point_sweep_streams_and_stops_on_ctrl_c(tmp_path) -> None:
     """Past its limit on purpose: memory stays flat, Ctrl-C ends it within 2 s with the finished
-    rows written under a '# partial' line."""
+    rows written, then a '# partial' line."""
     proc = _spawn(["sweep", "paper-simulation", "--grid", "controller.x.k0=1:100:1000000",
                    "--set", "scenario.duration_s=0.01", "--max-steps", "1e12", "--out", "s.csv"],
                   tmp_path)
-    time.sleep(4.0)
-    assert proc.poll() is None
+    _wait_for_output(proc, "%", 60.0)  # the progress bar: it is sweeping (start-up may be slow)
+    time.sleep(1.0)
     rss_early = _rss_mb(proc.pid)
     time.sleep(3.0)
     rss_late = _rss_mb(proc.pid)
@@ -197,10 +229,10 @@ def test_an_allowed_million_point_sweep_streams_and_stops_on_ctrl_c(tmp_path) ->
     assert stopped_in < 2.0
     assert peak < LIMIT_MB and rss_late - rss_early < 20.0
     lines = (tmp_path / "s.csv").read_text().splitlines()
-    m = re.match(r"# partial: stopped by Ctrl-C after (\d+) of 1000000 runs", lines[0])
+    m = re.match(r"# partial: stopped by Ctrl-C after (\d+) of 1000000 runs", lines[-1])
     assert m and int(m.group(1)) == len(lines) - 2 > 0
-    assert lines[1].startswith("controller.x.k0,seed,status")
-    assert all(",finished," in line for line in lines[2:])  # only whole runs are rows
+    assert lines[0].startswith("controller.x.k0,seed,status")
+    assert all(",finished," in line for line in lines[1:-1])  # only whole runs are rows
     assert [p.name for p in tmp_path.iterdir()] == ["s.csv"]  # no temporary file left
 
 
@@ -209,7 +241,8 @@ def test_an_allowed_million_point_sweep_streams_and_stops_on_ctrl_c(tmp_path) ->
 def test_the_longest_run_does_not_grow_in_memory(tmp_path) -> None:
     """The model's longest run (36 000 s at 1 ms) is accepted; without --out it keeps no trace."""
     proc = _spawn(["run", "paper-simulation", "--duration", "36000"], tmp_path)
-    time.sleep(3.0)
+    _wait_for_import(proc, 60.0)
+    time.sleep(2.0)
     assert proc.poll() is None
     rss_early = _rss_mb(proc.pid)
     time.sleep(4.0)

@@ -4,7 +4,7 @@
     handeye-dashboard tune PRESET [--gains KEY ...] [--budget-s S] [--seeds K] --out NEW.toml
 
 Both print a progress line on stderr; Ctrl-C stops them, and they still write what they have
-(the runs finished so far, under a first line ``# partial: ...``; the best preset found so far).
+(the runs finished so far, then a last line ``# partial: ...``; the best preset found so far).
 A sweep streams its rows to disk, so memory does not grow with the grid. Exit codes: 0 done (also
 when stopped), 2 bad input (one line per problem), a job over --max-steps included.
 """
@@ -15,7 +15,6 @@ import argparse
 import csv
 import math
 import os
-import shutil
 import signal
 import sys
 import tempfile
@@ -87,7 +86,7 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a preset key before sweeping")
     p.add_argument("--out", required=True,
-                   help="the CSV file to write (one row per run; a first line '# partial: ...' "
+                   help="the CSV file to write (one row per run; a last line '# partial: ...' "
                         "when stopped early)")
     p.add_argument("--presets-dir", help="folder searched for preset names before the built-ins")
     p.add_argument("--max-steps", type=number(gt=0), default=MAX_SWEEP_STEPS, metavar="N",
@@ -99,7 +98,8 @@ class _StreamingCsv:
     """CSV rows streamed to a temporary file next to ``path``, renamed onto it at the end.
 
     ``path`` is always either its old content or a whole new file. A partial file (the sweep was
-    stopped) starts with a comment line ``# partial: ...``, so it is never mistaken for a whole one.
+    stopped) ends with a comment line ``# partial: ...``, so it is never mistaken for a whole one
+    (a reader that does not skip comments fails on that line instead of using it as data).
     """
 
     def __init__(self, path: Path, columns: Sequence[str]):
@@ -124,20 +124,14 @@ class _StreamingCsv:
             return 0o666 & ~umask
 
     def finish(self, partial_note: str | None = None) -> None:
-        """Close and rename onto the path; with a note, prefix it as a '# partial:' line."""
-        self.handle.close()
-        tmp = self.tmp
+        """Close and rename onto the path; with a note, end it with a '# partial:' line."""
         if partial_note is not None:
-            fd, marked = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.",
-                                          suffix=".tmp")
-            with os.fdopen(fd, "w", encoding="utf-8", newline="") as out, \
-                    open(tmp, encoding="utf-8", newline="") as src:
-                out.write(f"# partial: {partial_note}\n")
-                shutil.copyfileobj(src, out)
-            Path(tmp).unlink()
-            self.tmp = tmp = marked
-        os.chmod(tmp, self._mode())
-        os.replace(tmp, self.path)
+            self.handle.write(f"# partial: {partial_note}\n")
+        self.handle.flush()
+        os.fsync(self.handle.fileno())
+        self.handle.close()
+        os.chmod(self.tmp, self._mode())
+        os.replace(self.tmp, self.path)
 
     def discard(self) -> None:
         self.handle.close()

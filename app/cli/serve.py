@@ -13,12 +13,14 @@ import argparse
 import ipaddress
 import logging
 import signal
+import socket
 import sys
 import threading
 from pathlib import Path
 
 from handeye_core import presets as store
 
+from app.cli.args import number
 from app.runtime.origin import normalise_origin, quiet_handshake_noise, start_server
 from app.runtime.paths import default_presets_dir
 
@@ -36,11 +38,27 @@ def is_loopback(host: str) -> bool:
         return False
 
 
+def bind_problem(host: str) -> str | None:
+    """Why the server could not listen on ``host`` (an unknown name, an address not of this
+    machine), or None. viser would retry 1000 ports and then hang; this asks the OS once."""
+    try:
+        infos = socket.getaddrinfo(host, 0, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
+    except OSError as exc:
+        return f"--host {host}: not an address or a known host name ({exc.strerror or exc})"
+    family, kind, proto, _, address = infos[0]
+    try:
+        with socket.socket(family, kind, proto) as sock:
+            sock.bind(address)
+    except OSError as exc:
+        return f"--host {host}: cannot listen on this address ({exc.strerror or exc})"
+    return None
+
+
 def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the dashboard's options to ``parser``."""
     parser.add_argument("--host", default=DEFAULT_HOST,
                         help=f"address to listen on (default {DEFAULT_HOST}: this machine only)")
-    parser.add_argument("--port", type=int, default=DEFAULT_PORT,
+    parser.add_argument("--port", type=number(int, ge=0, le=65535), default=DEFAULT_PORT,
                         help=f"port (default {DEFAULT_PORT}; a busy port moves to the next free "
                              "one; 0 picks any)")
     parser.add_argument("--preset", default=store.DEFAULT_PRESET,
@@ -68,6 +86,10 @@ def serve(args: argparse.Namespace) -> int:
         except ValueError as exc:
             print(f"handeye-dashboard: --allow-origin {exc}", file=sys.stderr)
             return 2
+    problem = bind_problem(args.host)
+    if problem:
+        print(f"handeye-dashboard: {problem}", file=sys.stderr)
+        return 2
     presets_dir = Path(args.presets_dir) if args.presets_dir else default_presets_dir()
     try:
         presets_dir.mkdir(parents=True, exist_ok=True)
