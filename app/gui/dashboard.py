@@ -10,10 +10,12 @@ inside ``server.atomic()``; the charts, metrics and panel image every ``plot_eve
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import viser
@@ -36,6 +38,21 @@ from app.gui.widgets.scene import MM, SceneView
 log = logging.getLogger(__name__)
 _P = [INDEX["p_x"], INDEX["p_y"]]
 _REF = [INDEX["p_ref_x"], INDEX["p_ref_y"]]
+
+
+def _freeze(value: Any) -> Any:
+    """A hashable, comparable copy of a view value (see Dashboard.view_key)."""
+    if isinstance(value, np.ndarray):
+        return (value.shape, value.dtype.str, hash(value.tobytes()))
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return tuple(_freeze(getattr(value, f.name)) for f in dataclasses.fields(value))
+    if isinstance(value, (list, tuple)):
+        return tuple(_freeze(v) for v in value)
+    if isinstance(value, dict):
+        return tuple(sorted((k, _freeze(v)) for k, v in value.items()))
+    if isinstance(value, float) and value != value:  # NaN: equal to itself here
+        return "nan"
+    return value
 
 
 class Dashboard:
@@ -155,13 +172,12 @@ class Dashboard:
 
     @staticmethod
     def view_key(view: RunView) -> tuple:
-        """What the pushed scene, charts and status line depend on: equal keys, equal pictures."""
-        g = view.ghost
-        ghost = None if g is None else (g.name, g.status, g.t, g.preset, len(g.rows))
-        speed = None if view.actual_speed is None else round(view.actual_speed, 2)
-        return (view.t, view.frame, view.status, view.reason, view.playing, view.speed, speed,
-                view.lagging, view.preset, len(view.rows), view.error, view.generation,
-                ghost)
+        """What the pushed scene, charts and status line depend on: equal keys, equal pictures.
+
+        Every field of the view counts (a field added to RunView later counts too): arrays by
+        their shape and bytes, dataclasses field by field, presets by value.
+        """
+        return _freeze(view)
 
     def render_once(self, push_plots: bool = True, only_if_changed: bool = False) -> RunView:
         """Push one frame of the scene (and the charts when ``push_plots``); returns its view.
