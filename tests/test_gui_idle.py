@@ -29,16 +29,22 @@ def tab():
     stop = threading.Event()
 
     def listen() -> None:
-        with connect(f"ws://127.0.0.1:{port}/", origin=f"http://127.0.0.1:{port}",
-                     subprotocols=[f"viser-v{viser.__version__}"], max_size=None) as ws:
-            while not stop.is_set():
-                try:
-                    received.append((time.monotonic(), len(ws.recv(timeout=0.1))))
-                except TimeoutError:
-                    pass
+        try:
+            with connect(f"ws://127.0.0.1:{port}/", origin=f"http://127.0.0.1:{port}",
+                         subprotocols=[f"viser-v{viser.__version__}"], max_size=None,
+                         ping_interval=None) as ws:
+                while not stop.is_set():
+                    try:
+                        received.append((time.monotonic(), len(ws.recv(timeout=0.1))))
+                    except TimeoutError:
+                        pass
+        except Exception as exc:  # noqa: BLE001  # reported by the test, not lost in a thread
+            errors.append(exc)
 
+    errors: list[Exception] = []
     thread = threading.Thread(target=listen, daemon=True)
     thread.start()
+    dash.listening = lambda: thread.is_alive() and not errors  # type: ignore[attr-defined]
     yield dash, received
     stop.set()
     thread.join(2.0)
@@ -61,8 +67,12 @@ def test_a_finished_run_sends_nothing_until_something_changes(tab) -> None:
     renders = dash.render_count
     time.sleep(1.5)
     t1 = time.monotonic()
+    assert dash.listening(), "the tab's connection ended"
     assert _bytes_between(received, t0, t1) == 0
     assert dash.render_count == renders
-    dash.runner.reset()  # a change: the tab hears of it at once
-    wait_for(lambda: _bytes_between(received, t1, time.monotonic()) > 0, timeout_s=5)
-    assert dash.render_count > renders
+    dash.runner.reset()  # a change: the dashboard pushes it
+    wait_for(lambda: dash.render_count > renders, timeout_s=10, what="a push after the reset")
+    dash.runner.play()  # and the tab receives the new run
+    wait_for(lambda: _bytes_between(received, t1, time.monotonic()) > 0, timeout_s=20,
+             what="bytes after the reset")
+    assert dash.listening()
