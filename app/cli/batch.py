@@ -17,7 +17,6 @@ import math
 import os
 import signal
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -94,50 +93,6 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
                         "(default: %(default).0e)")
 
 
-class _StreamingCsv:
-    """CSV rows streamed to a temporary file next to ``path``, renamed onto it at the end.
-
-    ``path`` is always either its old content or a whole new file. A partial file (the sweep was
-    stopped) ends with a comment line ``# partial: ...``, so it is never mistaken for a whole one
-    (a reader that does not skip comments fails on that line instead of using it as data).
-    """
-
-    def __init__(self, path: Path, columns: Sequence[str]):
-        self.path = path
-        self.columns = list(columns)
-        self.rows = 0
-        fd, self.tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        self.handle = os.fdopen(fd, "w", encoding="utf-8", newline="")
-        self.writer = csv.DictWriter(self.handle, fieldnames=self.columns, lineterminator="\n")
-        self.writer.writeheader()
-
-    def write(self, row: dict) -> None:
-        self.writer.writerow({k: ("" if v is None else v) for k, v in row.items()})
-        self.rows += 1
-
-    def _mode(self) -> int:
-        try:
-            return self.path.stat().st_mode & 0o777  # overwriting keeps the file's mode
-        except OSError:
-            umask = os.umask(0)
-            os.umask(umask)
-            return 0o666 & ~umask
-
-    def finish(self, partial_note: str | None = None) -> None:
-        """Close and rename onto the path; with a note, end it with a '# partial:' line."""
-        if partial_note is not None:
-            self.handle.write(f"# partial: {partial_note}\n")
-        self.handle.flush()
-        os.fsync(self.handle.fileno())
-        self.handle.close()
-        os.chmod(self.tmp, self._mode())
-        os.replace(self.tmp, self.path)
-
-    def discard(self) -> None:
-        self.handle.close()
-        Path(self.tmp).unlink(missing_ok=True)
-
-
 def run_sweep(args: argparse.Namespace) -> int:
     """Run `sweep`; return the exit code (bad input raises PresetError or UsageError)."""
     out = check_output("--out", args.out, (".csv",), "the sweep is written as .csv")
@@ -161,10 +116,14 @@ def run_sweep(args: argparse.Namespace) -> int:
     keys = [a.key for a in axes]
     start = time.perf_counter()
     stopped = False
-    with writing("--out", out):
-        sink = _StreamingCsv(out, sweep_columns(axes))
+    rows = 0
+    note: str | None = None
     bad_point: presets.PresetError | None = None
-    try:
+    # The rows stream through the one atomic writer: FILE.csv is the old file or the whole new one;
+    # a partial one ends with a '# partial: ...' line, so it is never mistaken for a whole one.
+    with writing("--out", out), presets.atomic_writer(out) as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(sweep_columns(axes)), lineterminator="\n")
+        writer.writeheader()
         with _ctrl_c_flag() as interrupted:
             progress = _throttled(interrupted, lambda f: f"{_bar(f)} {f * 100:5.1f}%  "
                                                          f"{time.perf_counter() - start:6.1f} s")
@@ -172,28 +131,25 @@ def run_sweep(args: argparse.Namespace) -> int:
                 for part in iter_sweep(base, axes, seeds, progress=progress):
                     for pt, seed, m in zip(part.points, part.seeds, part.metrics):
                         if m.status != "running":  # an unfinished run is not a row
-                            sink.write(sweep_row(keys, pt, seed, m))
+                            row = sweep_row(keys, pt, seed, m)
+                            writer.writerow({k: ("" if v is None else v) for k, v in row.items()})
+                            rows += 1
                     stopped = part.stopped
             except presets.PresetError as exc:  # a point the axis checks did not sample
                 bad_point = exc
             stopped = stopped or interrupted()
-        note = None
         if bad_point is not None:
-            note = (f"stopped at an invalid grid point after {sink.rows} of {total} runs; "
-                    "each row is a whole run")
-        elif stopped or sink.rows < total:
-            note = f"stopped by Ctrl-C after {sink.rows} of {total} runs; each row is a whole run"
-        with writing("--out", out):
-            sink.finish(note)
-    except BaseException:
-        sink.discard()
-        raise
+            note = f"stopped at an invalid grid point after {rows} of {total} runs"
+        elif stopped or rows < total:
+            note = f"stopped by Ctrl-C after {rows} of {total} runs"
+        if note is not None:
+            handle.write(f"# partial: {note}; each row is a whole run\n")
     if bad_point is not None:
-        print(f"\n{sink.rows} rows (partial) -> {out}", file=sys.stderr)
+        print(f"\n{rows} rows (partial) -> {out}", file=sys.stderr)
         raise bad_point
     elapsed = time.perf_counter() - start
     done = " (stopped: partial)" if note else ""
-    print(f"\r{_bar(sink.rows / max(1, total))} {sink.rows} rows in {elapsed:.1f} s{done} -> "
+    print(f"\r{_bar(rows / max(1, total))} {rows} rows in {elapsed:.1f} s{done} -> "
           f"{out}", file=sys.stderr)
     return 0
 
