@@ -216,7 +216,8 @@ def test_an_allowed_million_point_sweep_streams_and_stops_on_ctrl_c(tmp_path) ->
     proc = _spawn(["sweep", "paper-simulation", "--grid", "controller.x.k0=1:100:1000000",
                    "--set", "scenario.duration_s=0.01", "--max-steps", "1e12", "--out", "s.csv"],
                   tmp_path)
-    _wait_for_output(proc, "%", 60.0)  # the progress bar: it is sweeping (start-up may be slow)
+    # 0.1 %: a thousand runs are done, so start-up (imports, the kernel's compilation) is over
+    _wait_for_output(proc, "0.1%", 90.0)
     time.sleep(1.0)
     rss_early = _rss_mb(proc.pid)
     time.sleep(3.0)
@@ -236,8 +237,6 @@ def test_an_allowed_million_point_sweep_streams_and_stops_on_ctrl_c(tmp_path) ->
     assert [p.name for p in tmp_path.iterdir()] == ["s.csv"]  # no temporary file left
 
 
-@pytest.mark.xfail(strict=True, reason="`run` keeps the whole trace in memory until it uses "
-                   "issue 7's trace-free Simulation (H7); remove this marker when it does")
 def test_the_longest_run_does_not_grow_in_memory(tmp_path) -> None:
     """The model's longest run (36 000 s at 1 ms) is accepted; without --out it keeps no trace."""
     proc = _spawn(["run", "paper-simulation", "--duration", "36000"], tmp_path)

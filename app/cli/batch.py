@@ -93,6 +93,12 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
                         "(default: %(default).0e)")
 
 
+#: Runs per call of the batch engine in a CLI sweep. Setting up a batch cannot be interrupted, and
+#: costs about 1 ms per member on a loaded machine: 256 keeps Ctrl-C answered within about a
+#: second, and the compiled kernel steps members one by one, so bigger batches gain little.
+CLI_CHUNK = 256
+
+
 def run_sweep(args: argparse.Namespace) -> int:
     """Run `sweep`; return the exit code (bad input raises PresetError or UsageError)."""
     out = check_output("--out", args.out, (".csv",), "the sweep is written as .csv")
@@ -128,7 +134,7 @@ def run_sweep(args: argparse.Namespace) -> int:
             progress = _throttled(interrupted, lambda f: f"{_bar(f)} {f * 100:5.1f}%  "
                                                          f"{time.perf_counter() - start:6.1f} s")
             try:
-                for part in iter_sweep(base, axes, seeds, progress=progress):
+                for part in iter_sweep(base, axes, seeds, progress=progress, chunk=CLI_CHUNK):
                     for pt, seed, m in zip(part.points, part.seeds, part.metrics):
                         if m.status != "running":  # an unfinished run is not a row
                             row = sweep_row(keys, pt, seed, m)

@@ -22,12 +22,12 @@ MAX_RUN_STEPS = 100_000_000
 #: Default --max-steps of `sweep`, over all its runs: 1e10 steps.
 MAX_SWEEP_STEPS = 10_000_000_000
 
-#: Rough speeds on the 2-core CI machine, for the estimate in a refusal only (integration steps
-#: per second): one Simulation (about 25 us per step) and the batch engine in chunks of 1024
-#: (0.18 us per run-step in benchmarks/bench_batch.py, taken as 0.33 for a loaded machine).
-#: Update them with the engine's benchmark figures when the engine changes.
-SINGLE_STEPS_PER_S = 4.0e4
-BATCH_STEPS_PER_S = 3.0e6
+#: Rough speeds on this 2-core machine, for the estimate in a refusal only (integration steps
+#: per second), from the compiled kernel's figures in the README's Speed section measured under
+#: load (benchmarks/bench_kernel.py): a single run at about 1.5 us per step, a batch at about
+#: 1.2 us per run-step. Update them with the benchmark when the engine changes.
+SINGLE_STEPS_PER_S = 6.0e5
+BATCH_STEPS_PER_S = 8.0e5
 
 DURATION_KEY, DT_KEY = "scenario.duration_s", "sim.dt_s"
 
