@@ -238,15 +238,22 @@ def test_an_allowed_million_point_sweep_streams_and_stops_on_ctrl_c(tmp_path) ->
 
 
 def test_the_longest_run_does_not_grow_in_memory(tmp_path) -> None:
-    """The model's longest run (36 000 s at 1 ms) is accepted; without --out it keeps no trace."""
+    """The model's longest run (36 000 s at 1 ms) is accepted; without --out it keeps no trace:
+    once start-up (imports, loading or compiling the kernel) is over, its memory stays flat."""
     proc = _spawn(["run", "paper-simulation", "--duration", "36000"], tmp_path)
-    _wait_for_import(proc, 60.0)
-    time.sleep(2.0)
-    assert proc.poll() is None
-    rss_early = _rss_mb(proc.pid)
+    samples = [0.0]
+    deadline = time.monotonic() + 60.0
+    while True:  # start-up: until two samples 2 s apart differ by less than 5 MB
+        time.sleep(2.0)
+        assert proc.poll() is None, proc.stderr.read()
+        samples.append(_rss_mb(proc.pid))
+        if samples[-1] - samples[-2] < 5.0:
+            break
+        assert time.monotonic() < deadline, f"memory keeps growing: {samples} MB"
+    rss_early = samples[-1]
     time.sleep(4.0)
     rss_late = _rss_mb(proc.pid)
     proc.send_signal(signal.SIGINT)
     rc, peak = _reap(proc, 10.0)
     assert rc == 130
-    assert peak < LIMIT_MB and rss_late - rss_early < 20.0
+    assert peak < LIMIT_MB and rss_late - rss_early < 20.0, samples + [rss_late]
