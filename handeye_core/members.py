@@ -249,14 +249,20 @@ class Members:
         m = self.m[i]
         n = int(m[K.M_N])
         status = self.status(i)
-        duration = float(m[K.M_T_LAST] - m[K.M_T_FIRST]) if n > 1 else 0.0
+        span_rows = float(m[K.M_T_LAST] - m[K.M_T_FIRST]) if n > 1 else 0.0
+        # duration_s: the simulated time covered, up to the clock when the run stopped (the event
+        # for a reached or diverged run), not the t of the last row (a 60 s run covers 60.0 s);
+        # the chatter's span stays that of the rows (n - 1 differences). See compute_metrics.
+        event = self.event_t(i) if status in ("reached", "diverged") else None
+        end = event if event is not None else self.t(i)
+        duration = float(end - m[K.M_T_FIRST]) if n > 0 else 0.0
         if status == "diverged":
             return Metrics(status=status, duration_s=duration, steps=n, diverged=True,
                            diverged_at_s=self.event_t(i), diverge_reason=self.reason(i))
         if n == 0:
             return Metrics(status=status, duration_s=0.0, steps=0)
         s = self._summary_parts(i)
-        span = duration if duration > 0 else math.nan
+        span = span_rows if span_rows > 0 else math.nan
         return Metrics(
             status=status, duration_s=duration, steps=n, catch_up_s=s["catch"],
             steady_rms_px=s["rms"], steady_max_px=s["max"],

@@ -40,17 +40,15 @@ FIRST_TAB_WAIT_S = 8.0  # server uptime before the first tab connects (see the f
 
 @pytest.fixture(scope="module")
 def app(tmp_path_factory: pytest.TempPathFactory):
-    import viser
-
     from app.gui.dashboard import Dashboard
-
+    from app.runtime.origin import start_server
     from app.runtime.paths import default_presets_dir
 
     # The default user folder, as `handeye-dashboard` in a checkout uses it ($XDG_DATA_HOME points
     # at a temporary folder for the tests, see conftest.py).
     folder = default_presets_dir()
     folder.mkdir(parents=True, exist_ok=True)
-    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    server = start_server("127.0.0.1", 0, verbose=False)  # the page passes the Origin check
     # 10 Hz pushes: software-rendered Chromium on 2 CI cores stays responsive to typing.
     dash = Dashboard(server, store.load_builtin("paper-simulation"), "paper-simulation", folder,
                      render_hz=10.0)

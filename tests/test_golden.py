@@ -78,10 +78,18 @@ def test_batch_reproduces_the_golden_batch_metrics():
     members = batch_members()
     assert [p.model_dump(mode="json") for p in members] == meta["presets"]
     got = run_batch(members).metrics
-    for g, w in zip(got, meta["metrics"]):
+    for g, w, p in zip(got, meta["metrics"], members):
         g = g.to_dict()
         assert g["status"] == w["status"] and g["steps"] == w["steps"]
+        # duration_s was the t of the last row when the goldens were recorded; it is now the
+        # time covered (the clock when the run stopped): one frame more for a finished run, the
+        # event time for a reached or diverged one (metrics.compute_metrics).
+        covered = {"reached": w["reach_s"], "diverged": w["diverged_at_s"]}.get(
+            w["status"], w["duration_s"] + p.frame_dt_s)
+        assert g["duration_s"] == pytest.approx(covered, rel=1e-9, abs=1e-12)
         for key, value in w.items():
+            if key == "duration_s":
+                continue
             if isinstance(value, float):
                 assert g[key] == pytest.approx(value, rel=1e-9), key
             elif isinstance(value, list) and value and isinstance(value[0], float):

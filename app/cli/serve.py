@@ -1,8 +1,10 @@
 """``handeye-dashboard serve``: the browser dashboard on a local viser server.
 
-``add_serve_arguments(parser)`` adds --host, --port, --preset, --presets-dir and --autoplay; ``serve(args)``
-runs the dashboard until Ctrl-C (or SIGTERM) and stops cleanly. Binds to 127.0.0.1 unless --host
-says otherwise, and warns on stderr when the address is not a loopback one.
+``add_serve_arguments(parser)`` adds --host, --port, --preset, --presets-dir, --autoplay and
+--allow-origin; ``serve(args)`` runs the dashboard until Ctrl-C (or SIGTERM) and stops cleanly.
+Binds to 127.0.0.1 unless --host says otherwise, and warns on stderr when the address is not a
+loopback one. The websocket accepts only the dashboard's own page (app/runtime/origin.py) and the
+origins given with --allow-origin.
 """
 
 from __future__ import annotations
@@ -11,12 +13,15 @@ import argparse
 import ipaddress
 import logging
 import signal
+import socket
 import sys
 import threading
 from pathlib import Path
 
 from handeye_core import presets as store
 
+from app.cli.args import number
+from app.runtime.origin import normalise_origin, quiet_handshake_noise, start_server
 from app.runtime.paths import default_presets_dir
 
 DEFAULT_HOST = "127.0.0.1"
@@ -33,11 +38,27 @@ def is_loopback(host: str) -> bool:
         return False
 
 
+def bind_problem(host: str) -> str | None:
+    """Why the server could not listen on ``host`` (an unknown name, an address not of this
+    machine), or None. viser would retry 1000 ports and then hang; this asks the OS once."""
+    try:
+        infos = socket.getaddrinfo(host, 0, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
+    except OSError as exc:
+        return f"--host {host}: not an address or a known host name ({exc.strerror or exc})"
+    family, kind, proto, _, address = infos[0]
+    try:
+        with socket.socket(family, kind, proto) as sock:
+            sock.bind(address)
+    except OSError as exc:
+        return f"--host {host}: cannot listen on this address ({exc.strerror or exc})"
+    return None
+
+
 def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the dashboard's options to ``parser``."""
     parser.add_argument("--host", default=DEFAULT_HOST,
                         help=f"address to listen on (default {DEFAULT_HOST}: this machine only)")
-    parser.add_argument("--port", type=int, default=DEFAULT_PORT,
+    parser.add_argument("--port", type=number(int, ge=0, le=65535), default=DEFAULT_PORT,
                         help=f"port (default {DEFAULT_PORT}; a busy port moves to the next free "
                              "one; 0 picks any)")
     parser.add_argument("--preset", default=store.DEFAULT_PRESET,
@@ -50,15 +71,28 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--autoplay", action="store_true",
                         help="play from the moment the server starts (default: wait, paused at "
                              "t = 0, until the first browser tab connects)")
+    parser.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
+                        help="also accept websockets from pages at this origin, e.g. "
+                             "https://robots.example.org when a proxy serves the dashboard "
+                             "(repeatable; default: only the dashboard's own address)")
 
 
 def serve(args: argparse.Namespace) -> int:
     """Run the dashboard until interrupted; returns the exit status."""
-    import viser  # imported here so `handeye-dashboard run/validate` start fast
-
-    from app.gui.dashboard import Dashboard
+    from app.gui.dashboard import Dashboard  # imported here so `run` and `validate` start fast
 
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    quiet_handshake_noise()
+    for origin in args.allow_origin:
+        try:
+            normalise_origin(origin)
+        except ValueError as exc:
+            print(f"handeye-dashboard: --allow-origin {exc}", file=sys.stderr)
+            return 2
+    problem = bind_problem(args.host)
+    if problem:
+        print(f"handeye-dashboard: {problem}", file=sys.stderr)
+        return 2
     presets_dir = Path(args.presets_dir) if args.presets_dir else default_presets_dir()
     try:
         presets_dir.mkdir(parents=True, exist_ok=True)
@@ -79,7 +113,8 @@ def serve(args: argparse.Namespace) -> int:
         print(f"handeye-dashboard: WARNING: listening on {args.host}: anyone who can reach this "
               "address can control the dashboard and save presets in "
               f"{presets_dir}.", file=sys.stderr)
-    server = viser.ViserServer(host=args.host, port=args.port, label="handeye", verbose=False)
+    server = start_server(args.host, args.port, args.allow_origin, label="handeye",
+                          verbose=False)
     dashboard = Dashboard(server, preset, name, presets_dir,
                           autoplay=getattr(args, "autoplay", False))
     dashboard.start()

@@ -13,10 +13,12 @@ transient from its start; ``autoplay=True`` (``serve --autoplay``) plays from th
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import viser
@@ -42,6 +44,21 @@ _P = [INDEX["p_x"], INDEX["p_y"]]
 _REF = [INDEX["p_ref_x"], INDEX["p_ref_y"]]
 
 
+def _freeze(value: Any) -> Any:
+    """A hashable, comparable copy of a view value (see Dashboard.view_key)."""
+    if isinstance(value, np.ndarray):
+        return (value.shape, value.dtype.str, hash(value.tobytes()))
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return tuple(_freeze(getattr(value, f.name)) for f in dataclasses.fields(value))
+    if isinstance(value, (list, tuple)):
+        return tuple(_freeze(v) for v in value)
+    if isinstance(value, dict):
+        return tuple(sorted((k, _freeze(v)) for k, v in value.items()))
+    if isinstance(value, float) and value != value:  # NaN: equal to itself here
+        return "nan"
+    return value
+
+
 class Dashboard:
     """Everything the server shows; ``start()`` runs the simulation and render threads."""
 
@@ -58,6 +75,8 @@ class Dashboard:
         self._image_view = ImageView(preset.camera.image_size_px)
         image = self._image_view.render(None, None)
         self.render_count = 0  # scene pushes so far (the benchmark reads it)
+        self._pushed_key: tuple | None = None  # view_key of the last push, and whether it had charts
+        self._pushed_plots = False
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -141,7 +160,8 @@ class Dashboard:
         failed = False
         while not self._stop.is_set():
             try:
-                self.render_once(push_plots=self.render_count % self.plot_every == 0)
+                self.render_once(push_plots=self.render_count % self.plot_every == 0,
+                                 only_if_changed=True)
                 failed = False
             except Exception as exc:  # keep serving; tell the user once per failure streak
                 log.exception("render error")
@@ -177,9 +197,30 @@ class Dashboard:
         return self._image_view.render(tuple(last[_REF]), tuple(last[_P]), rows[:, _REF],
                                        rows[:, _P], ghost_hand, ghost_trail, ref_hand, ref_trail)
 
-    def render_once(self, push_plots: bool = True) -> RunView:
-        """Push one frame of the scene (and the charts when ``push_plots``); returns its view."""
+    @staticmethod
+    def view_key(view: RunView) -> tuple:
+        """What the pushed scene, charts and status line depend on: equal keys, equal pictures.
+
+        Every field of the view counts (a field added to RunView later counts too): arrays by
+        their shape and bytes, dataclasses field by field, presets by value.
+        """
+        return _freeze(view)
+
+    def render_once(self, push_plots: bool = True, only_if_changed: bool = False) -> RunView:
+        """Push one frame of the scene (and the charts when ``push_plots``); returns its view.
+
+        With ``only_if_changed`` (the render loop), nothing is sent when the view is the one
+        pushed last, charts included: a finished or paused run costs the browser no traffic.
+        """
         view = self.runner.view(self.window_s, max_rows=800)
+        key = self.view_key(view)
+        if only_if_changed and key == self._pushed_key:
+            if self._pushed_plots:
+                for event in self.runner.pop_events():
+                    self._broadcast(event)
+                return view
+            push_plots = True  # the view stopped changing on a frame without charts: send them
+        self._pushed_key, self._pushed_plots = key, push_plots
         image = self.image_of(view)
         with self.server.atomic():
             self.scene.update(view, image)
