@@ -8,8 +8,10 @@ The error is measured on the (noisy, delayed) measurement p_m, e = p_m - p*. The
 feed-forward v* is the target's image velocity estimated from the target samples as a real system
 would: v*_k = (p*_k - p*_{k-1}) / frame period (0 at the first frame).
 
-- ``ibvs``: u = J(W)⁻¹ (-λ e + v*) with the true Jacobian of the simulated camera at the hand's
-  current position W (closed form, camera.py), so its e obeys de/dt = -λ e on a still target.
+- ``ibvs``: u = J(W)⁻¹ (-λ e + v*) with the Jacobian at the hand's current position W (closed
+  form, camera.py) of the camera it was calibrated on: the true simulated camera by default, so
+  its e obeys de/dt = -λ e on a still target, or ``controller.ibvs.calibration`` when given (the
+  robustness study keeps it at the nominal camera while the true camera moves).
 - ``broyden``: the same law with an estimate Ĵ instead of J(W). Ĵ starts at j0 and is corrected
   whenever the hand has moved at least min_step_mm since the last correction, with Δq the hand's
   motion (known to the robot) and Δp the change of the measurement over that interval:
@@ -80,6 +82,7 @@ class Ibvs:
         self.gain, self.ff.enabled = p.gain, p.feedforward
         self.frame_dt = preset.frame_dt_s
         ix, iy = (AXIS_INDEX[a] for a in preset.robot.axis_map)
+        camera = self.model_camera(preset, camera)
         R = camera.R
         # Rows of R as floats, and the two driven columns: J = f (R_i - (X_i/Z) R_2) / Z.
         self._r = tuple(float(v) for v in R.ravel())
@@ -87,8 +90,16 @@ class Ibvs:
         self._t = tuple(float(v) for v in camera.t)
         self._f = (camera.fx, camera.fy)
 
+    @staticmethod
+    def model_camera(preset: Preset, camera: Camera) -> Camera:
+        """The camera the IBVS believes in: its calibration if the preset gives one, else the
+        true camera (a perfect calibration)."""
+        calibration = preset.controller.ibvs.calibration
+        return camera if calibration is None else Camera.from_params(calibration)
+
     def jacobian(self, wx: float, wy: float, wz: float) -> tuple[float, float, float, float]:
-        """True (J11, J12, J21, J22) px/mm at hand position W over the driven axes."""
+        """(J11, J12, J21, J22) px/mm at hand position W over the driven axes, of the model
+        camera (the true one unless calibrated on another)."""
         r = self._r
         t0, t1, t2 = self._t
         fx, fy = self._f
@@ -129,6 +140,10 @@ def _solve(j: tuple[float, float, float, float], bx: float, by: float) -> tuple[
 
 class Broyden(Ibvs):
     """Uncalibrated IBVS: the IBVS law on a Broyden (or RLS) estimate Ĵ of the Jacobian."""
+
+    @staticmethod
+    def model_camera(preset: Preset, camera: Camera) -> Camera:
+        return camera  # no camera model: Ĵ starts at j0 and learns from the motion
 
     def set_params(self, preset: Preset, camera: Camera) -> None:
         super().set_params(preset, camera)

@@ -89,12 +89,8 @@ class AxisGains(Section):
 GAIN_NAMES: tuple[str, ...] = tuple(AxisGains.model_fields)
 
 
-class IbvsParams(Section):
-    """Calibrated IBVS (kind = "ibvs"): u = -λ J⁻¹ (p_m - p*) [+ J⁻¹ v*], see baselines.py.
-
-    J is the true image Jacobian of the simulated camera at the hand's current position,
-    restricted to the two driven robot axes (robot.axis_map), so it is 2x2.
-    """
+class _ImageLawParams(Section):
+    """The IBVS law's own gains, shared by the calibrated and the Broyden IBVS."""
 
     gain: float = param(5.0, "convergence rate λ of the image error", "1/s", gt=0,
                         ui=(0.01, 100.0, 0.01), log=True)
@@ -102,7 +98,22 @@ class IbvsParams(Section):
                               "difference of the target samples")
 
 
-class BroydenParams(IbvsParams):
+class IbvsParams(_ImageLawParams):
+    """Calibrated IBVS (kind = "ibvs"): u = -λ J⁻¹ (p_m - p*) [+ J⁻¹ v*], see baselines.py.
+
+    J is the image Jacobian at the hand's current position, restricted to the two driven robot
+    axes (robot.axis_map), so it is 2x2. It is computed from the camera the IBVS was calibrated
+    on: ``calibration`` when given (a camera table; only its intrinsics and pose are used), else
+    the true simulated camera (a perfect calibration that follows every camera move).
+    """
+
+    calibration: CameraParams | None = Field(
+        default=None, description="the camera IBVS was calibrated on (its Jacobian comes from "
+        "this model); absent = the true camera. The robustness study sets it to the nominal "
+        "camera while it moves the true one")
+
+
+class BroydenParams(_ImageLawParams):
     """Uncalibrated IBVS (kind = "broyden"): the IBVS law (gain, feedforward) on an online
     Broyden estimate of the Jacobian instead of the true one.
 

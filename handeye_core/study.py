@@ -1,0 +1,441 @@
+"""The camera-pose robustness study: each preset over a grid of camera poses around its own.
+
+What a pose is. The preset's camera looks at its work space; the *pivot* is the point on its
+optical axis at the depth the hand starts at (``robot.start_depth_mm``: for the shipped presets
+the hand starts there, at the image centre). A pose of the grid is that camera moved on a sphere
+around the pivot, still looking at it, like a camera on a pan-tilt head swung around the work:
+
+- ``yaw_deg``: rotation about the camera's own image-y axis (image down; for the shipped circle
+  presets this is nearly the world's vertical, so yaw swings the camera left/right around the
+  work). Positive yaw turns the optical axis toward the image's +x (right); the camera centre goes
+  the other way around the pivot.
+- ``pitch_deg``: then rotation about the camera's own (new) image-x axis. Positive pitch turns the
+  optical axis toward the image's -y (up); the camera centre moves down around the pivot.
+- ``distance_mm``: the camera centre's distance from the pivot along the (new) optical axis; the
+  nominal one is the preset's ``robot.start_depth_mm``.
+
+Why not add the offsets to ``camera.euler_deg``: with the shipped ``world_to_camera`` form
+(P_cam = R W + T) the translation T is in camera axes, so changing an angle also moves the camera
+centre through space, and what each angle does depends on the sequence: for paper-simulation
+(ZYX, R = Rz(psi) Ry(theta) Rx(phi)) +10 degrees on psi only rolls the image about the optical
+axis, while +10 on theta turns the optical axis by 10 degrees and moves the camera centre by
+261 mm, away from the work. A "yaw" would mean something else for every sequence and pose form. The
+offsets here are defined in the camera's own frame and written back into the preset in its own
+``euler_seq`` and ``pose_form``. The hand starts at the same point of the world as in the preset
+(its ``start_px`` / ``start_depth_mm`` are re-expressed in the moved camera); the target stays
+what the preset says, in image coordinates.
+
+What each controller keeps. Every controller keeps the model it was given for the nominal pose:
+the ADRC its ``j_hat`` (it has no camera model), LADRC its ``b0``, Broyden its start estimate
+``j0`` (then learns online), and the calibrated IBVS its calibration: the study sets
+``controller.ibvs.calibration`` to the preset's own camera (unless the preset already gives one),
+so IBVS computes its Jacobian from the nominal camera while the true camera moves.
+
+The nominal pose (0, 0, nominal distance) leaves the preset's camera untouched, so that row is the
+preset's own run, bit for bit.
+
+Per run, ``caught`` means the run caught the target (catch_up_s is defined) and did not diverge.
+A pose is caught when every seed's run caught; its steady RMS is the mean over the seeds of the
+worse axis's steady RMS (the convention of ``expect.max_steady_rms_px``).
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import io
+import math
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .camera import Camera, rotation_from_euler
+from .execution import Done, Member, Runs
+from .metrics import Metrics
+from .params import CameraParams, Preset
+from .presets import PresetError, atomic_write_text, to_dict
+from .sweep import METRIC_COLUMNS, metric_row
+
+#: Defaults: 5 x 5 orientations 20 degrees apart around the nominal pose, the nominal distance,
+#: one seed, 20 s runs (a 10 s steady window after metrics.settle_s): four presets (one per
+#: controller kind) take under a minute on one core.
+DEFAULT_YAW = "-40:40:5"
+DEFAULT_PITCH = "-40:40:5"
+DEFAULT_SEEDS = 1
+DEFAULT_DURATION_S = 20.0
+#: Poses per study above which it is refused unless asked (--max-runs): about 10 CPU-hours.
+MAX_RUNS = 200_000
+
+
+@dataclass(frozen=True)
+class Range:
+    """N values from A to B (both included): a study axis from ``A:B:N``."""
+
+    flag: str
+    values: tuple[float, ...]
+
+
+def parse_range(flag: str, spec: str) -> Range:
+    """``A:B:N`` into a Range (PresetError naming the flag if bad)."""
+    parts = spec.strip().split(":")
+    bad = PresetError([f"{flag} {spec}: must be A:B:N (N values from A to B, e.g. -30:30:7)"])
+    if len(parts) != 3:
+        raise bad
+    try:
+        a, b, n = float(parts[0]), float(parts[1]), int(parts[2])
+    except ValueError:
+        raise bad from None
+    if not (math.isfinite(a) and math.isfinite(b)) or n < 1 or n > 1000:
+        raise PresetError([f"{flag} {spec}: A and B must be finite and 1 <= N <= 1000"])
+    values = np.array([a]) if n == 1 else np.linspace(a, b, n)
+    return Range(flag, tuple(float(v) for v in values))
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A camera pose of the study grid (see the module docstring)."""
+
+    yaw_deg: float
+    pitch_deg: float
+    distance_mm: float
+
+
+def nominal_distance(preset: Preset) -> float:
+    """The nominal camera-to-pivot distance: the depth of the hand's start, mm."""
+    return float(preset.robot.start_depth_mm)
+
+
+def is_nominal(preset: Preset, pose: Pose) -> bool:
+    return pose.yaw_deg == 0.0 and pose.pitch_deg == 0.0 and \
+        pose.distance_mm == nominal_distance(preset)
+
+
+def moved_camera(preset: Preset, pose: Pose) -> Camera:
+    """The preset's camera moved to ``pose`` around its pivot (the module docstring)."""
+    cam = Camera.from_params(preset.camera)
+    if is_nominal(preset, pose):
+        return cam
+    d0 = nominal_distance(preset)
+    pivot = cam.centre_mm + d0 * cam.R[2]  # R's rows are the camera axes in the world
+    # Camera-to-world rotation, then the head turns about its own y (yaw) and new x (pitch).
+    turn = Rotation.from_euler("YX", [pose.yaw_deg, pose.pitch_deg], degrees=True).as_matrix()
+    m = cam.R.T @ turn
+    R = m.T
+    centre = pivot - pose.distance_mm * R[2]
+    return Camera(R=R, t=-R @ centre, fx=cam.fx, fy=cam.fy, width=cam.width, height=cam.height)
+
+
+def camera_overrides(preset: Preset, pose: Pose) -> dict[str, Any]:
+    """Dotted-key overrides that put the preset's camera at ``pose`` and keep the hand's start
+    where it is in the world; empty for the nominal pose."""
+    if is_nominal(preset, pose):
+        return {}
+    p = preset.camera
+    nominal = Camera.from_params(p)
+    start = nominal.back_project(preset.robot.start_px, preset.robot.start_depth_mm)
+    cam = moved_camera(preset, pose)
+    if p.pose_form == "world_to_camera":
+        rot, trans = cam.R, cam.t
+    else:  # orientation and centre of the camera in the world
+        rot, trans = cam.R.T, cam.centre_mm
+    angles = Rotation.from_matrix(rot).as_euler(p.euler_seq, degrees=True)
+    depth = float(cam.to_camera(start)[2])
+    if not depth > 0.0:
+        raise PresetError([f"pose yaw {pose.yaw_deg:g}, pitch {pose.pitch_deg:g}, distance "
+                           f"{pose.distance_mm:g} mm: the hand's start is behind the camera"])
+    px = cam.project(start)
+    return {
+        "camera.euler_deg": [float(a) for a in angles],
+        "camera.translation_mm": [float(v) for v in trans],
+        "robot.start_px": [float(px[0]), float(px[1])],
+        "robot.start_depth_mm": depth,
+    }
+
+
+def study_base(preset: Preset, duration_s: float | None) -> dict[str, Any]:
+    """The raw data every member of one preset starts from: the run length, and IBVS's
+    calibration pinned to the nominal camera."""
+    data = to_dict(preset)
+    if duration_s is not None:
+        data["scenario"]["duration_s"] = float(duration_s)
+    if preset.controller.kind == "ibvs" and preset.controller.ibvs.calibration is None:
+        # A copy: an alias would follow the camera overrides (deepcopy keeps aliases).
+        data["controller"]["ibvs"]["calibration"] = copy.deepcopy(data["camera"])
+    return data
+
+
+@dataclass(frozen=True)
+class StudyPreset:
+    """One preset of a study: its name (as given) and its validated preset."""
+
+    name: str
+    preset: Preset
+
+
+@dataclass
+class StudySpec:
+    """A study: its presets and the pose grid (values of each axis), seeds and run length."""
+
+    presets: list[StudyPreset]
+    yaw: tuple[float, ...]
+    pitch: tuple[float, ...]
+    distances: tuple[float, ...] | None = None  # None: each preset's nominal distance only
+    seeds: int = DEFAULT_SEEDS
+    duration_s: float | None = DEFAULT_DURATION_S
+
+    def distances_of(self, preset: Preset) -> tuple[float, ...]:
+        return self.distances if self.distances is not None else (nominal_distance(preset),)
+
+    def poses(self, preset: Preset) -> list[Pose]:
+        """The grid of one preset, distance-major, then pitch, then yaw."""
+        return [Pose(y, p, d) for d in self.distances_of(preset) for p in self.pitch
+                for y in self.yaw]
+
+    def seeds_of(self, preset: Preset) -> list[int]:
+        return [preset.noise.seed + j for j in range(self.seeds)]
+
+    @property
+    def runs(self) -> int:
+        return sum(len(self.poses(sp.preset)) * self.seeds for sp in self.presets)
+
+    def check(self, max_runs: int = MAX_RUNS) -> None:
+        """Refuse a study that is empty or too big (PresetError with its size and the flag)."""
+        problems = []
+        if not self.presets:
+            problems.append("study: give at least one preset")
+        if self.seeds < 1:
+            problems.append(f"--seeds {self.seeds}: must be >= 1")
+        if self.duration_s is not None and not (math.isfinite(self.duration_s)
+                                                and 0 < self.duration_s <= 36000):
+            problems.append(f"--duration {self.duration_s}: must be > 0 and <= 36000 s")
+        if self.distances is not None and any(not d > 0 for d in self.distances):
+            problems.append(f"--distance-mm: every distance must be > 0 mm "
+                            f"(got {list(self.distances)})")
+        for sp in self.presets:  # every pose must keep the hand in front of the camera
+            for pose in self.poses(sp.preset):
+                try:
+                    camera_overrides(sp.preset, pose)
+                except PresetError as exc:
+                    problems += [f"{sp.name}: {line}" for line in exc.problems]
+                    break
+        if problems:
+            raise PresetError(problems)
+        if self.runs > max_runs:
+            raise PresetError([f"study: {self.runs} runs exceeds the limit of {max_runs}; "
+                               "shrink the grid or --seeds, or pass --max-runs N"])
+
+    def members(self) -> Iterator[tuple[StudyPreset, Pose, int, Member]]:
+        """Every run, lazily: (preset, pose, seed, member), preset-major, seeds innermost."""
+        for sp in self.presets:
+            base = study_base(sp.preset, self.duration_s)
+            for pose in self.poses(sp.preset):
+                over = camera_overrides(sp.preset, pose)
+                for seed in self.seeds_of(sp.preset):
+                    yield sp, pose, seed, Member(base, {**over, "noise.seed": seed}, sp.name)
+
+
+def caught(m: Metrics | None) -> bool:
+    """The run caught the target and did not diverge."""
+    return m is not None and not m.diverged and m.catch_up_s is not None and \
+        m.status in ("finished", "reached")
+
+
+def worse_rms(m: Metrics | None) -> float | None:
+    """The worse axis's steady RMS, px (None when undefined)."""
+    if m is None or None in m.steady_rms_px:
+        return None
+    return max(m.steady_rms_px)  # type: ignore[type-var]
+
+
+COLUMNS: tuple[str, ...] = ("preset", "controller", "yaw_deg", "pitch_deg", "distance_mm", "seed",
+                            "caught", "steady_rms_worse_px", *METRIC_COLUMNS, "problem")
+
+
+@dataclass
+class StudyRow:
+    """One run of the study."""
+
+    preset: str
+    controller: str
+    pose: Pose
+    seed: int
+    metrics: Metrics | None
+    problem: str = ""
+
+    def as_dict(self) -> dict[str, Any]:
+        m = self.metrics
+        out: dict[str, Any] = {
+            "preset": self.preset, "controller": self.controller, "yaw_deg": self.pose.yaw_deg,
+            "pitch_deg": self.pose.pitch_deg, "distance_mm": self.pose.distance_mm,
+            "seed": self.seed, "caught": caught(m), "steady_rms_worse_px": worse_rms(m)}
+        out.update(metric_row(m) if m is not None else {c: None for c in METRIC_COLUMNS})
+        if m is None:
+            out["status"] = "invalid"
+        out["problem"] = self.problem
+        return out
+
+
+@dataclass
+class PresetMap:
+    """One preset's grid: cube[d, p, y] of the pose's steady RMS (NaN where not caught or no
+    value) and state[d, p, y]: "ok", "diverged", "never caught", "no value" or "missing"."""
+
+    name: str
+    controller: str
+    yaw: tuple[float, ...]
+    pitch: tuple[float, ...]
+    distances: tuple[float, ...]
+    rms: np.ndarray
+    state: np.ndarray
+
+    def summary(self) -> dict[str, Any]:
+        poses = int(self.state.size)
+        ok = self.state == "ok"
+        good = self.rms[ok & np.isfinite(self.rms)]
+        caught_n = int(np.isin(self.state, ("ok", "no value")).sum())
+        return {
+            "preset": self.name, "controller": self.controller, "poses": poses,
+            "caught": caught_n, "diverged": int((self.state == "diverged").sum()),
+            "never_caught": int((self.state == "never caught").sum()),
+            "missing": int((self.state == "missing").sum()),
+            "median_steady_rms_px": float(np.median(good)) if good.size else None,
+            "worst_steady_rms_px": float(np.max(good)) if good.size else None,
+            "best_steady_rms_px": float(np.min(good)) if good.size else None,
+        }
+
+    def line(self) -> str:
+        """The printed summary: ``adrc: caught in 81/81 poses, median steady RMS 1.3 px, ...``."""
+        s = self.summary()
+        text = f"{self.name}: caught in {s['caught']}/{s['poses']} poses"
+        if s["median_steady_rms_px"] is not None:
+            text += (f", median steady RMS {s['median_steady_rms_px']:.3g} px, worst "
+                     f"{s['worst_steady_rms_px']:.3g} px")
+        fails = [f"{s[k]} {label}" for k, label in (("diverged", "diverged"),
+                                                      ("never_caught", "never caught"),
+                                                      ("missing", "not run")) if s[k]]
+        if fails:
+            text += f" ({', '.join(fails)})"
+        return text
+
+
+@dataclass
+class StudyResult:
+    """The rows of a study (in grid order; a stopped study lacks some) and their maps."""
+
+    spec: StudySpec
+    rows: list[StudyRow] = field(default_factory=list)
+    stopped: bool = False
+    elapsed_s: float = 0.0
+
+    def maps(self) -> list[PresetMap]:
+        """One map per preset (by preset order)."""
+        out = []
+        for sp in self.spec.presets:
+            dists = self.spec.distances_of(sp.preset)
+            shape = (len(dists), len(self.spec.pitch), len(self.spec.yaw))
+            runs: dict[tuple[int, int, int], list[StudyRow]] = {}
+            di = {d: i for i, d in enumerate(dists)}
+            pi = {p: i for i, p in enumerate(self.spec.pitch)}
+            yi = {y: i for i, y in enumerate(self.spec.yaw)}
+            for r in self.rows:
+                if r.preset == sp.name:
+                    key = (di[r.pose.distance_mm], pi[r.pose.pitch_deg], yi[r.pose.yaw_deg])
+                    runs.setdefault(key, []).append(r)
+            rms = np.full(shape, np.nan)
+            state = np.full(shape, "missing", dtype=object)
+            for key, rs in runs.items():
+                ms = [r.metrics for r in rs]
+                if len(rs) < self.spec.seeds or any(m is None or m.status == "running"
+                                                    for m in ms):
+                    continue  # partial: shown as missing
+                if any(m.diverged for m in ms):  # type: ignore[union-attr]
+                    state[key] = "diverged"
+                elif not all(caught(m) for m in ms):
+                    state[key] = "never caught"
+                else:
+                    vals = [worse_rms(m) for m in ms]
+                    if None in vals:
+                        state[key] = "no value"
+                    else:
+                        state[key] = "ok"
+                        rms[key] = float(np.mean(vals))
+            out.append(PresetMap(sp.name, sp.preset.controller.kind, self.spec.yaw,
+                                 self.spec.pitch, dists, rms, state))
+        return out
+
+    def csv_text(self) -> str:
+        buf = io.StringIO()
+        writer = csv.DictWriter(buf, fieldnames=list(COLUMNS), lineterminator="\n")
+        writer.writeheader()
+        for row in self.rows:
+            writer.writerow({k: ("" if v is None else v) for k, v in row.as_dict().items()})
+        return buf.getvalue()
+
+    def write_csv(self, path) -> None:
+        atomic_write_text(path, self.csv_text())
+
+    def summary(self) -> dict[str, Any]:
+        """What summary.json holds."""
+        s = self.spec
+        return {
+            "presets": [m.summary() for m in self.maps()],
+            "grid": {"yaw_deg": list(s.yaw), "pitch_deg": list(s.pitch),
+                     "distance_mm": list(s.distances) if s.distances is not None else "nominal",
+                     "seeds": s.seeds, "duration_s": s.duration_s},
+            "runs": s.runs, "rows": len(self.rows), "partial": self.stopped,
+            "elapsed_s": round(self.elapsed_s, 3),
+            "definitions": {
+                "pose": "camera swung about its own image-y (yaw) then image-x (pitch) axis "
+                        "around the pivot, the point of the nominal optical axis at the hand's "
+                        "start depth; distance_mm from the pivot along the optical axis",
+                "caught": "every seed caught the target (catch_up_s defined) and none diverged",
+                "steady_rms_px": "mean over seeds of the worse axis's steady RMS image error",
+            },
+        }
+
+
+def collect(spec: StudySpec, done: Sequence[Done],
+            index: Sequence[tuple[StudyPreset, Pose, int]]) -> list[StudyRow]:
+    """Study rows from the executor's results (``index`` maps a member index to its run)."""
+    rows = []
+    for d in done:
+        sp, pose, seed = index[d.index]
+        rows.append(StudyRow(sp.name, sp.preset.controller.kind, pose, seed, d.metrics,
+                             d.problem))
+    return rows
+
+
+def spec_from(presets: Sequence[tuple[str, Preset]], yaw: str = DEFAULT_YAW,
+              pitch: str = DEFAULT_PITCH, distance_mm: str | None = None,
+              seeds: int = DEFAULT_SEEDS,
+              duration_s: float | None = DEFAULT_DURATION_S) -> StudySpec:
+    """A StudySpec from the command line's forms (``A:B:N``)."""
+    dist = parse_range("--distance-mm", distance_mm).values if distance_mm else None
+    return StudySpec([StudyPreset(n, p) for n, p in presets], parse_range("--yaw", yaw).values,
+                     parse_range("--pitch", pitch).values, dist, seeds, duration_s)
+
+
+def run_study(spec: StudySpec, executor=None, progress=None, chunk: int | None = None):
+    """Run every member of the study (in-process, or on ``executor``); (StudyResult, Runs)."""
+    t0 = time.perf_counter()
+    index: list[tuple[StudyPreset, Pose, int]] = []
+
+    def members() -> Iterator[Member]:
+        for sp, pose, seed, member in spec.members():
+            index.append((sp, pose, seed))
+            yield member
+
+    runs = Runs(members(), executor, spec.runs, progress, chunk)
+    done = list(runs)
+    result = StudyResult(spec, collect(spec, done, index), runs.stopped,
+                         time.perf_counter() - t0)
+    return result, runs
+
+
+__all__ = ["COLUMNS", "DEFAULT_DURATION_S", "DEFAULT_PITCH", "DEFAULT_SEEDS", "DEFAULT_YAW",
+           "Pose", "PresetMap", "StudyPreset", "StudyResult", "StudySpec", "camera_overrides",
+           "caught", "moved_camera", "parse_range", "run_study", "spec_from", "study_base"]
