@@ -16,21 +16,17 @@ import dataclasses
 import io
 import itertools
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .batch import run_batch
+from .execution import Executor, Member, Runs
 from .metrics import Metrics
 from .params import Preset
 from .presets import PresetError, atomic_write_text, preset_from_dict, to_dict
-
-#: Members per call of the batch engine (bounds the memory of a big sweep).
-CHUNK = 1024
-
 
 def _metric_columns() -> tuple[str, ...]:
     cols: list[str] = []
@@ -135,10 +131,13 @@ class SweepResult:
         Undefined values (a diverged run) are NaN; by default the seeds are averaged.
         """
         shape = tuple(len(a.values) for a in self.axes)
-        vals = np.array([np.nan if r.get(metric) is None else float(r[metric]) for r in self.rows])
-        full = np.full(int(np.prod(shape)) * len(self.seeds), np.nan)
-        full[: vals.size] = vals
-        cube = full.reshape(*shape, len(self.seeds))
+        cube = np.full((*shape, len(self.seeds)), np.nan)
+        where = [{v: i for i, v in enumerate(a.values)} for a in self.axes]
+        seed_at = {s: i for i, s in enumerate(self.seeds)}
+        for r in self.rows:  # placed by their values: a stopped sweep may lack any row
+            if r.get(metric) is not None:
+                idx = tuple(w[r[a.key]] for w, a in zip(where, self.axes))
+                cube[(*idx, seed_at[r["seed"]])] = float(r[metric])
         with np.errstate(all="ignore"):
             return np.apply_along_axis(lambda v: reduce(v) if np.isfinite(v).any() else np.nan,
                                        -1, cube)
@@ -159,11 +158,14 @@ def seeds_for(base: Preset, k: int) -> list[int]:
 
 
 def sweep(base: Preset, axes: Sequence[GridAxis], seeds: Sequence[int] | None = None,
-          progress: Callable[[float], object] | None = None) -> SweepResult:
+          progress: Callable[[float], object] | None = None, executor: Executor | None = None,
+          chunk: int | None = None) -> SweepResult:
     """Run the grid (row-major over ``axes``, the seeds innermost) on the batch engine.
 
-    ``progress(fraction)`` is called during the run; when it returns True the sweep stops and the
-    rows run so far are returned (``stopped`` set).
+    The points are generated lazily and run in chunks (handeye_core.execution), in this process or
+    on ``executor`` (a cluster); the rows are the same either way. ``progress(fraction)`` is
+    called during the run; when it returns True the sweep stops and the rows finished so far are
+    returned (``stopped`` set).
     """
     axes = list(axes)
     seeds = list(seeds) if seeds is not None else [base.noise.seed]
@@ -171,32 +173,40 @@ def sweep(base: Preset, axes: Sequence[GridAxis], seeds: Sequence[int] | None = 
     if len(set(keys)) != len(keys):
         raise PresetError([f"--grid: a key is given twice ({', '.join(keys)})"])
     data = to_dict(base)
-    points = list(itertools.product(*(a.values for a in axes)))
-    jobs: list[tuple[tuple[float, ...], int]] = [(pt, s) for pt in points for s in seeds]
-    presets = []
-    for pt, seed in jobs:
-        values = {k: _cast(v) for k, v in zip(keys, pt)}
-        values["noise.seed"] = seed
-        presets.append(data_with_values(data, values))
+    for a in axes:  # each value alone (the sum of the axis lengths): bad input before any run
+        for v in a.values:
+            data_with_values(data, {a.key: _cast(v)})
+    total = len(seeds)
+    for a in axes:
+        total *= len(a.values)
+
+    def jobs() -> Iterator[tuple[tuple[float, ...], int]]:
+        for pt in itertools.product(*(a.values for a in axes)):
+            for seed in seeds:
+                yield pt, seed
+
+    def members() -> Iterator[Member]:
+        for pt, seed in jobs():
+            values: dict[str, Any] = {k: _cast(v) for k, v in zip(keys, pt)}
+            values["noise.seed"] = seed
+            yield Member(data, {k: v for key, v in values.items() for k in expand_key(key)},
+                         "sweep")
+
+    runs = Runs(members(), executor, total, progress, chunk)
     rows: list[dict[str, Any]] = []
     metrics: list[Metrics] = []
-    stopped = False
-    total = max(1, len(presets))
-    for start in range(0, len(presets), CHUNK):
-        chunk = presets[start:start + CHUNK]
-
-        def report(frac: float, start: int = start, size: int = len(chunk)) -> object:
-            return progress((start + frac * size) / total) if progress is not None else None
-
-        result = run_batch(chunk, progress=report if progress is not None else None)
-        for (pt, seed), m in zip(jobs[start:start + CHUNK], result.metrics):
-            row: dict[str, Any] = dict(zip(keys, pt))
-            row["seed"] = seed
-            row.update(metric_row(m))
-            rows.append(row)
-            metrics.append(m)
-        if any(m.status == "running" for m in result.metrics):
-            stopped = True
-            break
+    index = jobs()
+    position = 0
+    for done in runs:
+        if done.metrics is None:  # an invalid point: its preset names the field and the rule
+            raise PresetError([done.problem])
+        while position <= done.index:  # skip the points a stopped cluster run lacks
+            pt, seed = next(index)
+            position += 1
+        row: dict[str, Any] = dict(zip(keys, pt))
+        row["seed"] = seed
+        row.update(metric_row(done.metrics))
+        rows.append(row)
+        metrics.append(done.metrics)
     columns = (*keys, "seed", *METRIC_COLUMNS)
-    return SweepResult(axes, seeds, rows, metrics, columns, stopped)
+    return SweepResult(axes, seeds, rows, metrics, columns, runs.stopped)

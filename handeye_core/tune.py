@@ -25,12 +25,13 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from pydantic import BaseModel
 from scipy.optimize import differential_evolution
 
-from .batch import run_batch
+from .execution import Executor, Member, run_all
 from .metrics import Metrics
 from .params import GAIN_NAMES, Preset, TuneProvenance, field_info
 from .presets import PresetError, get_key, preset_from_dict, to_dict
@@ -161,8 +162,10 @@ class Evaluator:
     """Costs of parameter vectors: one batch of (vectors x seeds) runs per call."""
 
     def __init__(self, base: Preset, dims: Sequence[Dim], seeds: Sequence[int],
-                 weights: CostWeights, duration_s: float | None):
+                 weights: CostWeights, duration_s: float | None,
+                 executor: Executor | None = None, chunk: int | None = None):
         self.dims, self.seeds, self.weights = list(dims), list(seeds), weights
+        self.executor, self.chunk = executor, chunk
         data = to_dict(base)
         if duration_s is not None:
             data["scenario"]["duration_s"] = duration_s
@@ -177,26 +180,37 @@ class Evaluator:
     def values(self, x: Sequence[float]) -> dict[str, float]:
         return {d.key: d.to_value(v) for d, v in zip(self.dims, x)}
 
+    def overrides(self, values: dict[str, float], seed: int) -> dict[str, Any]:
+        over: dict[str, Any] = {k: v for key, v in values.items() for k in expand_key(key)}
+        over["noise.seed"] = seed
+        return over
+
     def costs(self, xs: np.ndarray, progress: Callable[[float], object] | None = None) -> np.ndarray:
-        """Mean cost over the seeds of each row of xs (S, D)."""
-        batch: list[Preset] = []
+        """Mean cost over the seeds of each row of xs (S, D): the population x seeds runs, in
+        chunks, in this process or spread over the executor's workers."""
         owner: list[int] = []
-        costs = np.full(len(xs), self.weights.fail)
+        members: list[Member] = []
         for j, x in enumerate(xs):
-            try:
-                ps = [self.presets(self.values(x), s) for s in self.seeds]
-            except PresetError:  # e.g. j_hat = 0: an invalid point costs as a failed run
-                continue
-            batch += ps
-            owner += [j] * len(ps)
-        result = run_batch(batch, progress=progress)
-        if any(m.status == "running" for m in result.metrics):
+            for s in self.seeds:
+                members.append(Member(self.data, self.overrides(self.values(x), s), "tune"))
+                owner.append(j)
+        runs = Runs(members, self.executor, len(members), progress, self.chunk)
+        done = list(runs)
+        if runs.stopped or len(done) < len(members) or \
+                any(d.metrics is not None and d.metrics.status == "running" for d in done):
             raise _Stop
         per: dict[int, list[float]] = {}
-        for j, m in zip(owner, result.metrics):
-            per.setdefault(j, []).append(run_cost(m, self.weights))
+        invalid: set[int] = set()
+        for d in done:
+            j = owner[d.index]
+            if d.metrics is None:  # e.g. j_hat = 0: an invalid point costs as a failed run
+                invalid.add(j)
+            else:
+                per.setdefault(j, []).append(run_cost(d.metrics, self.weights))
+        costs = np.full(len(xs), self.weights.fail)
         for j, cs in per.items():
-            costs[j] = float(np.mean(cs))
+            if j not in invalid:
+                costs[j] = float(np.mean(cs))
         self.evaluations += len(xs)
         return costs
 
@@ -204,22 +218,30 @@ class Evaluator:
 def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int] = (1, 2, 3),
          budget_s: float = 60.0, duration_s: float | None = 30.0,
          weights: CostWeights | None = None, popsize: int = 4, rng_seed: int = 0,
-         base_name: str = "", progress: Callable[[TuneProgress], object] | None = None
-         ) -> TuneResult:
+         base_name: str = "", progress: Callable[[TuneProgress], object] | None = None,
+         executor: Executor | None = None, max_generations: int | None = None,
+         chunk: int | None = None) -> TuneResult:
     """Search the keys for the lowest mean cost over the seeds, within budget_s of wall time.
 
     ``progress(TuneProgress)`` is called often; when it returns True the search stops and the
     best found so far is returned. duration_s shortens each tuning run (None: the preset's own);
-    it must leave a steady window after metrics.settle_s.
+    it must leave a steady window after metrics.settle_s. ``executor`` spreads each generation's
+    population x seeds over a cluster's workers (the same costs, so the same search, as in this
+    process); ``max_generations`` ends the search after that many generations (a search that does
+    not depend on the machine's speed, unlike the budget).
     """
     start = time.perf_counter()
     dims = dims_for(keys)
-    ev = Evaluator(base, dims, seeds, CostWeights(), duration_s)
+    ev = Evaluator(base, dims, seeds, CostWeights(), duration_s, executor, chunk)
     weights = weights or CostWeights()
     x0 = np.array([min(max(d.to_x(float(get_key(base, expand_key(d.key)[0]))), d.lo), d.hi) for d in dims])
     if weights.max_catch_up_s is None:
         # The base's own catch-up (worst over the seeds) becomes the limit: "no worse".
-        ms = run_batch([ev.presets(ev.values(x0), s) for s in seeds]).metrics
+        done, _ = run_all([Member(ev.data, ev.overrides(ev.values(x0), s), "tune")
+                           for s in seeds], executor, len(seeds), chunk=chunk)
+        ms = [d.metrics for d in done if d.metrics is not None]
+        if len(ms) < len(seeds):
+            raise PresetError([next(d.problem for d in done if d.metrics is None)])
         catches = [m.catch_up_s for m in ms if m.catch_up_s is not None]
         limit = max(catches) if len(catches) == len(ms) else None
         weights = CostWeights(**{**weights.__dict__, "max_catch_up_s": limit})
@@ -249,6 +271,8 @@ def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int]
 
     def callback(*_args, **_kwargs) -> bool:
         state["generation"] += 1
+        if max_generations is not None and state["generation"] >= max_generations:
+            return True
         return report()
 
     if not report():

@@ -23,6 +23,8 @@ from handeye_core import presets
 from handeye_core.sweep import parse_grid, seeds_for, sweep
 from handeye_core.tune import DEFAULT_GAINS, CostWeights, tune, tuning_seeds
 
+from app.runtime.cluster import add_cluster_arguments, check_cluster_arguments, open_executor
+
 
 def _throttled(interrupted: Callable[[], bool], line: Callable[..., str],
                every_s: float = 0.25) -> Callable[..., bool]:
@@ -77,6 +79,7 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
                    help="override a preset key before sweeping")
     p.add_argument("--out", required=True, help="the CSV file to write (one row per run)")
     p.add_argument("--presets-dir", help="folder searched for preset names before the built-ins")
+    add_cluster_arguments(p)
 
 
 def run_sweep(args: argparse.Namespace) -> int:
@@ -95,11 +98,19 @@ def run_sweep(args: argparse.Namespace) -> int:
     print(f"sweep {source}: {total} runs of {base.scenario.duration_s:g} s "
           f"({' x '.join(str(len(a.values)) for a in axes)} grid x {len(seeds)} seeds)",
           file=sys.stderr)
-    start = time.perf_counter()
-    with _ctrl_c_flag() as interrupted:
-        progress = _throttled(interrupted, lambda f: f"{_bar(f)} {f * 100:5.1f}%  "
-                                                     f"{time.perf_counter() - start:6.1f} s")
-        result = sweep(base, axes, seeds, progress=progress)
+    problems = check_cluster_arguments(args)
+    if problems:
+        raise presets.PresetError(problems)
+    with open_executor(args.workers, args.scheduler) as executor:
+        if executor is not None:
+            print(f"sweep on {executor.description}", file=sys.stderr)
+        start = time.perf_counter()
+        with _ctrl_c_flag() as interrupted:
+            progress = _throttled(interrupted, lambda f: (
+                f"{_bar(f)} {int(round(f * total))}/{total} runs  "
+                f"{time.perf_counter() - start:6.1f} s"))
+            result = sweep(base, axes, seeds, progress=progress, executor=executor,
+                           chunk=args.chunk_size)
     elapsed = time.perf_counter() - start
     result.write_csv(args.out)
     note = " (stopped: partial)" if result.stopped else ""
@@ -130,8 +141,12 @@ def add_tune_arguments(p: argparse.ArgumentParser) -> None:
                    help="cost weight, px per mm/s of RMS command")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a preset key before tuning")
+    p.add_argument("--generations", type=int, default=None, metavar="G",
+                   help="stop after G generations (a search independent of the machine's "
+                        "speed; the budget still applies)")
     p.add_argument("--out", required=True, help="the tuned preset to write (.toml)")
     p.add_argument("--presets-dir", help="folder searched for preset names before the built-ins")
+    add_cluster_arguments(p)
 
 
 def run_tune(args: argparse.Namespace) -> int:
@@ -151,12 +166,22 @@ def run_tune(args: argparse.Namespace) -> int:
     duration = args.duration if args.duration and args.duration > 0 else None
     print(f"tune {source}: {len(keys)} keys, seeds {seeds}, budget {args.budget_s:g} s",
           file=sys.stderr)
-    with _ctrl_c_flag() as interrupted:
+    problems = check_cluster_arguments(args)
+    if args.generations is not None and args.generations < 1:
+        problems.append(f"--generations {args.generations}: must be >= 1")
+    if problems:
+        raise presets.PresetError(problems)
+    with open_executor(args.workers, args.scheduler) as executor, \
+            _ctrl_c_flag() as interrupted:
+        if executor is not None:
+            print(f"tune on {executor.description}", file=sys.stderr)
         progress = _throttled(interrupted, lambda p: (
             f"{_bar(p.fraction)} {p.elapsed_s:6.1f} s  gen {p.generation:3d}  evals "
             f"{p.evaluations:5d}  cost {p.base_cost:.4g} -> {p.best_cost:.4g}"))
         result = tune(base, keys, seeds, budget_s=args.budget_s, duration_s=duration,
-                      weights=weights, popsize=args.popsize, base_name=source, progress=progress)
+                      weights=weights, popsize=args.popsize, base_name=source, progress=progress,
+                      executor=executor, max_generations=args.generations,
+                      chunk=args.chunk_size)
     presets.save(result.preset, args.out)
     note = " (stopped)" if result.stopped else ""
     print(f"\ncost {result.cost_before:.4g} -> {result.cost_after:.4g} after {result.evaluations} "

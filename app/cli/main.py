@@ -20,9 +20,11 @@ from handeye_core.sim import Simulation
 
 from app.cli.batch import add_sweep_arguments, add_tune_arguments, run_sweep, run_tune
 from app.cli.serve import add_serve_arguments, serve
+from app.cli.study import add_study_arguments, run_study_cmd
+from app.runtime.cluster import ClusterError
 from app.runtime.paths import default_presets_dir
 
-SUBCOMMANDS = ("serve", "run", "validate", "schema", "sweep", "tune")
+SUBCOMMANDS = ("serve", "run", "validate", "schema", "sweep", "tune", "study")
 
 
 def _fmt(value: Any, digits: int = 3) -> str:
@@ -171,12 +173,34 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_sweep_arguments(sub.add_parser("sweep", help="run a grid of parameter sets"))
     add_tune_arguments(sub.add_parser("tune", help="auto-tune gains by differential evolution"))
+    add_study_arguments(sub.add_parser("study", help="studies over many runs: robustness (the "
+                                                     "controllers over a grid of camera poses)"))
     return parser
+
+
+#: Options whose value may start with a minus (``--yaw -40:40:9``), which argparse would
+#: otherwise take for an option.
+SIGNED_RANGE_OPTIONS = ("--yaw", "--pitch", "--distance-mm")
+
+
+def _join_signed_ranges(argv: list[str]) -> list[str]:
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        a = argv[i]
+        if a in SIGNED_RANGE_OPTIONS and i + 1 < len(argv) and argv[i + 1][:1] == "-" \
+                and argv[i + 1][1:2].isdigit():
+            out.append(f"{a}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of `handeye-dashboard`."""
-    argv = list(sys.argv[1:] if argv is None else argv)
+    argv = _join_signed_ranges(list(sys.argv[1:] if argv is None else argv))
     if not argv or (argv[0] not in SUBCOMMANDS and argv[0] not in ("-h", "--help")):
         argv.insert(0, "serve")
     args = build_parser().parse_args(argv)
@@ -186,10 +210,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             return serve(args)
         if args.command in ("sweep", "tune"):
             return run_sweep(args) if args.command == "sweep" else run_tune(args)
+        if args.command == "study":
+            return run_study_cmd(args)
         return commands[args.command](args)
     except presets.PresetError as exc:
         for line in exc.problems:
             print(line, file=sys.stderr)
+        return 2
+    except ClusterError as exc:
+        print(f"handeye-dashboard: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130

@@ -1,0 +1,126 @@
+"""The `study robustness` subcommand: each preset over a grid of camera poses around its own.
+
+    handeye-dashboard study robustness PRESET [PRESET ...] --out DIR [--yaw A:B:N] [--pitch A:B:N]
+        [--distance-mm A:B:N] [--seeds K] [--duration S] [--workers N | --scheduler ADDRESS]
+
+Writes DIR/robustness.csv (one row per preset x pose x seed), DIR/summary.json and, with
+matplotlib installed (the [report] extra), DIR/robustness.png; prints one summary line per preset.
+The poses are defined in handeye_core/study.py. A progress line counts finished runs; Ctrl-C stops
+and still writes what has finished, marked partial. Exit codes: 0 done (also when stopped),
+2 bad input or an unreachable cluster (one line per problem).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from handeye_core import presets
+from handeye_core.study import (DEFAULT_DURATION_S, DEFAULT_PITCH, DEFAULT_SEEDS, DEFAULT_YAW,
+                                MAX_RUNS, StudyResult, run_study, spec_from)
+
+from app.cli.batch import _bar, _ctrl_c_flag, _throttled
+from app.cli.study_figure import have_matplotlib, render
+from app.runtime.cluster import add_cluster_arguments, check_cluster_arguments, open_executor
+
+OUTPUTS = ("robustness.csv", "summary.json", "robustness.png")
+
+
+def add_study_arguments(p: argparse.ArgumentParser) -> None:
+    """Arguments of `study` (one kind of study so far: robustness)."""
+    sub = p.add_subparsers(dest="study", required=True, metavar="robustness")
+    r = sub.add_parser("robustness", help="each preset over a grid of camera poses around its own")
+    r.add_argument("presets", nargs="+", metavar="PRESET", help="preset files or built-in names")
+    r.add_argument("--out", required=True, metavar="DIR",
+                   help="folder for robustness.csv, robustness.png and summary.json")
+    r.add_argument("--yaw", default=DEFAULT_YAW, metavar="A:B:N",
+                   help="yaw offsets, deg: the camera swung about its own image-y axis around "
+                        f"the work (default {DEFAULT_YAW})")
+    r.add_argument("--pitch", default=DEFAULT_PITCH, metavar="A:B:N",
+                   help="pitch offsets, deg: then about its own image-x axis (default "
+                        f"{DEFAULT_PITCH})")
+    r.add_argument("--distance-mm", default=None, metavar="A:B:N",
+                   help="camera distances from the work along the optical axis, mm (default: "
+                        "each preset's own, its robot.start_depth_mm)")
+    r.add_argument("--seeds", type=int, default=DEFAULT_SEEDS, metavar="K",
+                   help=f"noise seeds per pose, from the preset's (default {DEFAULT_SEEDS})")
+    r.add_argument("--duration", type=float, default=DEFAULT_DURATION_S, metavar="S",
+                   help=f"simulated seconds of each run (default {DEFAULT_DURATION_S:g}; 0 = each "
+                        "preset's own)")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a key of every preset before the study")
+    r.add_argument("--max-runs", type=int, default=MAX_RUNS,
+                   help=f"refuse studies of more runs than this (default {MAX_RUNS})")
+    r.add_argument("--presets-dir", help="folder searched for preset names before the built-ins")
+    add_cluster_arguments(r)
+
+
+def _out_dir(text: str) -> Path:
+    out = Path(text)
+    if out.exists() and not out.is_dir():
+        raise presets.PresetError([f"--out {text}: exists and is not a folder"])
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise presets.PresetError([f"--out {text}: cannot create the folder "
+                                   f"({exc.strerror or exc})"]) from None
+    return out
+
+
+def write_outputs(result: StudyResult, out: Path) -> list[str]:
+    """Write the CSV, the JSON and (with matplotlib) the PNG; the notes to print."""
+    notes = []
+    result.write_csv(out / "robustness.csv")
+    summary = result.summary()
+    presets.atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    if have_matplotlib():
+        render(result.maps(), out / "robustness.png")
+    else:
+        notes.append("robustness.png not drawn: matplotlib is not installed "
+                     "(pip install -e \".[report]\")")
+    return notes
+
+
+def run_study_cmd(args: argparse.Namespace) -> int:
+    """Run `study robustness`; the exit code (bad input raises PresetError, reported by main)."""
+    over = presets.parse_set_args(args.set or [])
+    problems = check_cluster_arguments(args)
+    if problems:
+        raise presets.PresetError(problems)
+    loaded = []
+    for spec in args.presets:
+        source, preset = presets.resolve(spec, args.presets_dir, over)
+        loaded.append((Path(spec).stem if spec.endswith(".toml") else spec, preset))
+    names = [n for n, _ in loaded]
+    if len(set(names)) != len(names):
+        raise presets.PresetError([f"study: a preset is given twice ({', '.join(names)})"])
+    duration = args.duration if args.duration else None
+    spec = spec_from(loaded, args.yaw, args.pitch, args.distance_mm, args.seeds, duration)
+    spec.check(args.max_runs)
+    out = _out_dir(args.out)
+    with open_executor(args.workers, args.scheduler) as executor:
+        where = executor.description if executor is not None else "this process"
+        length = f"{duration:g} s" if duration else "each preset's own length"
+        n_dist = len(spec.distances) if spec.distances else 1
+        print(f"study robustness: {len(loaded)} preset(s) x {len(spec.yaw)} yaw x "
+              f"{len(spec.pitch)} pitch x {n_dist} distance(s) x {spec.seeds} seed(s) = "
+              f"{spec.runs} runs of {length}, on {where}", file=sys.stderr)
+        start = time.perf_counter()
+        total = spec.runs
+        with _ctrl_c_flag() as interrupted:
+            progress = _throttled(interrupted, lambda f: (
+                f"{_bar(f)} {int(round(f * total))}/{total} runs  "
+                f"{time.perf_counter() - start:6.1f} s"))
+            result, runs = run_study(spec, executor, progress, args.chunk_size)
+    notes = write_outputs(result, out)
+    note = " (stopped: partial)" if result.stopped else ""
+    print(f"\r{_bar(len(result.rows) / max(1, total))} {len(result.rows)}/{total} runs in "
+          f"{result.elapsed_s:.1f} s{note} -> {out}/", file=sys.stderr)
+    for m in result.maps():
+        print(m.line())
+    for n in notes:
+        print(n, file=sys.stderr)
+    return 0

@@ -1,0 +1,175 @@
+"""Sweeps, tunes and studies on Dask: ``--workers N`` (a LocalCluster) or ``--scheduler ADDRESS``.
+
+The core's chunked executor (:mod:`handeye_core.execution`) runs chunks of members on anything
+with the small :class:`~handeye_core.execution.Executor` interface; :class:`DaskExecutor` is that
+interface over a ``distributed.Client``. Dask lives here, in the app, and is imported only when a
+cluster is asked for, so handeye_core (and a plain install) never needs it.
+
+- ``--workers N`` starts a ``distributed.LocalCluster`` of N worker processes, one thread each,
+  without its web dashboard (no port to collide with), closed when the command ends.
+- ``--scheduler tcp://HOST:PORT`` connects to a running scheduler (see the README: by hand, or
+  SLURM through dask-jobqueue). One that cannot be reached within CONNECT_TIMEOUT_S is reported in
+  one line (:class:`ClusterError`), and the command exits 2.
+- Every worker must run the same handeye_core source as this process (a digest of it is compared),
+  because "the same CSV everywhere" holds only for the same model code.
+
+A worker that dies mid-job loses nothing: the scheduler re-runs its tasks on the others (Dask's
+own retry of a lost worker's tasks).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from typing import Any
+
+from handeye_core.execution import code_digest
+
+#: Seconds to reach a scheduler (and for it to have a worker) before giving up.
+CONNECT_TIMEOUT_S = 5.0
+#: Most workers --workers may start on this machine.
+MAX_LOCAL_WORKERS = 256
+
+
+class ClusterError(Exception):
+    """A cluster that cannot be used; the message is one line for the user."""
+
+
+def add_cluster_arguments(parser: argparse.ArgumentParser) -> None:
+    """--workers / --scheduler (mutually exclusive) and --chunk-size, for sweep, tune, study and
+    serve."""
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--workers", type=int, metavar="N",
+                       help="run on a Dask LocalCluster of N worker processes on this machine "
+                            "(needs the [cluster] extra)")
+    group.add_argument("--scheduler", metavar="ADDRESS",
+                       help="run on an existing Dask cluster, e.g. tcp://10.0.0.5:8786")
+    parser.add_argument("--chunk-size", type=int, metavar="M", default=None,
+                        help="runs per task on a cluster (default: chosen so that each task is "
+                             "a few seconds of work, about 4 tasks per worker)")
+
+
+def check_cluster_arguments(args: argparse.Namespace) -> list[str]:
+    """Problems with --workers / --chunk-size (one line each)."""
+    problems = []
+    workers = getattr(args, "workers", None)
+    if workers is not None and not 1 <= workers <= MAX_LOCAL_WORKERS:
+        problems.append(f"--workers {workers}: must be between 1 and {MAX_LOCAL_WORKERS}")
+    chunk = getattr(args, "chunk_size", None)
+    if chunk is not None and not 1 <= chunk <= 1024:
+        problems.append(f"--chunk-size {chunk}: must be between 1 and 1024")
+    return problems
+
+
+class DaskExecutor:
+    """The core's Executor interface over a distributed.Client."""
+
+    def __init__(self, client: Any, description: str):
+        import distributed
+
+        self.client = client
+        self.description = description
+        self._wait = distributed.wait
+
+    @property
+    def slots(self) -> int:
+        """Worker threads now connected (chunks that can run at once)."""
+        return max(1, sum(self.client.nthreads().values()))
+
+    def submit(self, fn: Callable[[Any], Any], arg: Any) -> Any:
+        return self.client.submit(fn, arg, pure=False)
+
+    def wait(self, futures: Sequence[Any], timeout_s: float) -> list[Any]:
+        try:
+            done, _ = self._wait(list(futures), timeout=timeout_s, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            return []
+        return list(done)
+
+    def result(self, future: Any) -> Any:
+        return future.result()
+
+    def cancel(self, futures: Sequence[Any]) -> None:
+        self.client.cancel(list(futures))
+
+    def map(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
+        """A map-like (e.g. scipy's ``workers=``): fn over items on the cluster, in order."""
+        futures = self.client.map(fn, list(items), pure=False)
+        return self.client.gather(futures)
+
+
+def _worker_digest() -> str:
+    from handeye_core.execution import code_digest as digest
+
+    return digest()
+
+
+def _check_workers(client: Any, where: str) -> None:
+    try:
+        client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S)
+    except TimeoutError:
+        raise ClusterError(f"{where}: no Dask worker joined within {CONNECT_TIMEOUT_S:g} s "
+                           "(start some with `dask worker ADDRESS`)") from None
+    mine = code_digest()
+    try:
+        theirs = client.run(_worker_digest)
+    except Exception as exc:  # e.g. handeye not installed on a worker
+        raise ClusterError(f"{where}: a worker cannot run handeye ({type(exc).__name__}: "
+                           f"{exc}); install the same handeye on every worker") from None
+    bad = sorted(w for w, d in theirs.items() if d != mine)
+    if bad:
+        raise ClusterError(f"{where}: {len(bad)} worker(s) run a different handeye_core "
+                           f"({bad[0]}...); install this same version on every worker so "
+                           "results match")
+
+
+@contextmanager
+def open_executor(workers: int | None = None,
+                  scheduler: str | None = None) -> Iterator[DaskExecutor | None]:
+    """None (in-process) without either option; else a DaskExecutor, closed on exit.
+
+    Raises ClusterError (one line) when Dask is missing or the scheduler cannot be reached.
+    """
+    if workers is None and scheduler is None:
+        yield None
+        return
+    try:
+        import distributed
+    except ImportError:
+        raise ClusterError("--workers and --scheduler need Dask: pip install -e \".[cluster]\"") \
+            from None
+    cluster = None
+    if workers is not None:
+        where = f"--workers {workers}"
+        cluster = distributed.LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+            silence_logs=logging.ERROR)
+        client = distributed.Client(cluster)
+        description = f"a LocalCluster of {workers} worker process(es)"
+    else:
+        where = f"--scheduler {scheduler}"
+        # distributed logs every failed connection attempt; the user gets one line instead.
+        logging.getLogger("distributed").setLevel(logging.CRITICAL)
+        try:
+            client = distributed.Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+        except (OSError, TimeoutError, ValueError) as exc:
+            reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            if len(reason) > 120:
+                reason = reason[:117] + "..."
+            raise ClusterError(f"{where}: cannot reach a Dask scheduler there within "
+                               f"{CONNECT_TIMEOUT_S:g} s ({reason})") from None
+        description = f"the Dask cluster at {scheduler}"
+    try:
+        _check_workers(client, where)
+        ex = DaskExecutor(client, description)
+        yield ex
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+__all__ = ["CONNECT_TIMEOUT_S", "ClusterError", "DaskExecutor", "add_cluster_arguments",
+           "check_cluster_arguments", "open_executor"]
