@@ -245,7 +245,8 @@ class Runs:
         exhausted = False
         try:
             while True:
-                while not exhausted and len(flying) < window:
+                # Bounded: chunks in flight plus chunks finished but waiting for an earlier one.
+                while not exhausted and len(flying) + len(ready) < window:
                     nxt = next(source, None)
                     if nxt is None:
                         exhausted = True

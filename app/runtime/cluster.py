@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import socket
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
@@ -125,6 +126,29 @@ def _check_workers(client: Any, where: str) -> None:
                            "results match")
 
 
+def _probe(address: str) -> None:
+    """Fail fast, before importing Dask, on a tcp:// scheduler that refuses or does not resolve
+    (other schemes are left to Dask's own connection timeout)."""
+    scheme, sep, rest = address.partition("://")
+    if not sep:
+        scheme, rest = "tcp", address
+    if scheme != "tcp":
+        return
+    host, colon, port = rest.rstrip("/").rpartition(":")
+    if not colon or not port.isdigit():
+        raise ClusterError(f"--scheduler {address}: must be tcp://HOST:PORT "
+                           "(e.g. tcp://10.0.0.5:8786)")
+    host = host.strip("[]")
+    try:
+        socket.create_connection((host, int(port)), timeout=CONNECT_TIMEOUT_S).close()
+    except OSError as exc:
+        reason = exc.strerror or str(exc) or type(exc).__name__
+        if isinstance(exc, TimeoutError):
+            reason = f"no answer within {CONNECT_TIMEOUT_S:g} s"
+        raise ClusterError(f"--scheduler {address}: cannot reach a Dask scheduler there "
+                           f"({reason})") from None
+
+
 @contextmanager
 def open_executor(workers: int | None = None,
                   scheduler: str | None = None) -> Iterator[DaskExecutor | None]:
@@ -135,6 +159,8 @@ def open_executor(workers: int | None = None,
     if workers is None and scheduler is None:
         yield None
         return
+    if scheduler is not None:
+        _probe(scheduler)
     try:
         import distributed
     except ImportError:
@@ -154,12 +180,13 @@ def open_executor(workers: int | None = None,
         logging.getLogger("distributed").setLevel(logging.CRITICAL)
         try:
             client = distributed.Client(scheduler, timeout=CONNECT_TIMEOUT_S)
-        except (OSError, TimeoutError, ValueError) as exc:
+        except Exception as exc:  # refused, timed out, or something that is not a scheduler
             reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             if len(reason) > 120:
                 reason = reason[:117] + "..."
-            raise ClusterError(f"{where}: cannot reach a Dask scheduler there within "
-                               f"{CONNECT_TIMEOUT_S:g} s ({reason})") from None
+            what = "cannot reach a Dask scheduler there" if isinstance(
+                exc, (OSError, TimeoutError)) else "no Dask scheduler answers there"
+            raise ClusterError(f"{where}: {what} ({reason})") from None
         description = f"the Dask cluster at {scheduler}"
     try:
         _check_workers(client, where)
