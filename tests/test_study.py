@@ -1,0 +1,171 @@
+"""The robustness study: the pose grid's geometry (checked with independent vector algebra and
+OpenCV), the nominal pose is the preset's own run bit for bit, every controller keeps its
+nominal-pose model (IBVS its calibration), the CSV / summary / map and the CLI."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from app.cli.main import main
+from handeye_core.batch import run_batch
+from handeye_core.camera import Camera
+from handeye_core.presets import PresetError, load_builtin, preset_from_dict
+from handeye_core.sim import Simulation
+from handeye_core.study import (COLUMNS, Pose, StudyPreset, StudySpec, camera_overrides,
+                                moved_camera, parse_range, run_study, study_base)
+
+SHORT = {"scenario.duration_s": 3.0, "metrics.settle_s": 1.0}
+
+
+def _preset(name: str, **extra):
+    return load_builtin(name, overrides={**SHORT, **extra})
+
+
+def _unit(v):
+    return v / np.linalg.norm(v)
+
+
+def test_parse_range() -> None:
+    assert parse_range("--yaw", "-30:30:7").values == (-30.0, -20.0, -10.0, 0.0, 10.0, 20.0, 30.0)
+    assert parse_range("--yaw", "5:9:1").values == (5.0,)
+    for bad in ("1:2", "a:b:3", "0:1:0", "nan:1:3"):
+        with pytest.raises(PresetError, match="--yaw"):
+            parse_range("--yaw", bad)
+
+
+@pytest.mark.parametrize("name", ["paper-simulation", "paper-experiment"])
+def test_a_pose_swings_the_camera_about_its_own_axes_around_the_pivot(name) -> None:
+    p = load_builtin(name)
+    c0 = Camera.from_params(p.camera)
+    pivot = c0.centre_mm + p.robot.start_depth_mm * c0.R[2]
+    x0, y0, z0 = c0.R  # camera axes in the world
+    yaw = moved_camera(p, Pose(25.0, 0.0, p.robot.start_depth_mm))
+    # pure yaw: about the camera's own y axis, which stays put; the axis turns 25 deg toward +x
+    assert np.allclose(yaw.R[1], y0, atol=1e-12)
+    expected_z = math.cos(math.radians(25)) * z0 + math.sin(math.radians(25)) * x0
+    assert np.allclose(yaw.R[2], expected_z, atol=1e-12)
+    pitch = moved_camera(p, Pose(0.0, 15.0, p.robot.start_depth_mm))
+    assert np.allclose(pitch.R[0], x0, atol=1e-12)
+    # positive pitch turns the optical axis toward image up (-y)
+    assert np.dot(pitch.R[2], -y0) == pytest.approx(math.sin(math.radians(15)), abs=1e-12)
+    both = moved_camera(p, Pose(-20.0, 30.0, 900.0))
+    for cam, d in ((yaw, p.robot.start_depth_mm), (pitch, p.robot.start_depth_mm), (both, 900.0)):
+        # still looking at the pivot, from the given distance along the optical axis
+        assert np.allclose(_unit(pivot - cam.centre_mm), cam.R[2], atol=1e-12)
+        assert np.linalg.norm(pivot - cam.centre_mm) == pytest.approx(d, rel=1e-12)
+        assert np.allclose(cam.R @ cam.R.T, np.eye(3), atol=1e-12)
+        assert np.linalg.det(cam.R) == pytest.approx(1.0)
+
+
+def test_the_preset_written_for_a_pose_is_that_camera_and_starts_the_hand_where_it_was() -> None:
+    p = load_builtin("paper-experiment")  # camera_in_world form, start away from the centre
+    pose = Pose(20.0, -10.0, 1700.0)
+    q = preset_from_dict(study_base(p, None), "t", camera_overrides(p, pose))
+    cam, want = Camera.from_params(q.camera), moved_camera(p, pose)
+    assert np.allclose(cam.R, want.R, atol=1e-12) and np.allclose(cam.t, want.t, atol=1e-9)
+    start0 = Camera.from_params(p.camera).back_project(p.robot.start_px, p.robot.start_depth_mm)
+    start = cam.back_project(q.robot.start_px, q.robot.start_depth_mm)
+    assert np.allclose(start, start0, atol=1e-9)
+    # OpenCV projects the hand's start with the moved camera to the start_px written
+    rvec, _ = cv2.Rodrigues(cam.R)
+    K = np.array([[cam.fx, 0, 0], [0, cam.fy, 0], [0, 0, 1.0]])
+    px, _ = cv2.projectPoints(start0[None, :], rvec, cam.t, K, None)
+    assert np.allclose(px.ravel(), q.robot.start_px, atol=1e-9)
+
+
+def _close(a, b) -> bool:
+    if isinstance(a, list):
+        return all(_close(x, y) for x, y in zip(a, b))
+    if isinstance(a, float) and isinstance(b, float):
+        return math.isclose(a, b, rel_tol=1e-12, abs_tol=1e-12)
+    return a == b
+
+
+@pytest.mark.parametrize("name", ["paper-simulation", "ibvs-circle"])
+def test_a_zero_offset_reproduces_the_presets_single_run_exactly(name) -> None:
+    p = _preset(name)
+    spec = StudySpec([StudyPreset(name, p)], (-10.0, 0.0), (0.0,), None, seeds=1, duration_s=None)
+    members = [m for *_, m in spec.members()]
+    built = [preset_from_dict(m.base, "t", m.overrides) for m in members]
+    # the nominal member is the preset itself (IBVS's calibration is the camera it has)...
+    assert built[1].camera == p.camera and built[1].robot == p.robot
+    # ...so its trajectory is the single run's, bit for bit, inside the study's batch
+    batch = run_batch(built, record=[1])
+    single = Simulation(p).run()
+    assert np.array_equal(batch.traces[1].data, single.trace.data)
+    result, _ = run_study(spec)
+    rows = {r.pose.yaw_deg: r for r in result.rows}
+    got, want = rows[0.0].metrics.to_dict(), single.metrics.to_dict()
+    if p.controller.kind == "adrc":
+        # the ADRC batch accumulates its metrics online (summation order): equal to rounding
+        assert all(_close(got[k], want[k]) for k in want)
+    else:
+        assert got == want
+    assert rows[-10.0].metrics.to_dict() != want  # the grid does move the camera
+
+
+def test_ibvs_keeps_its_nominal_calibration_while_the_true_camera_moves() -> None:
+    p = _preset("ibvs-circle")
+    pose = Pose(30.0, 20.0, p.robot.start_depth_mm)
+    q = preset_from_dict(study_base(p, None), "t", camera_overrides(p, pose))
+    trace = Simulation(q).run().trace
+    nominal, true = Camera.from_params(p.camera), Camera.from_params(q.camera)
+    k = len(trace) // 2
+    W = np.array([trace["w_x"][k], trace["w_y"][k], trace["w_z"][k]])
+    used = np.array([[trace["z1_x"][k], trace["z2_x"][k]], [trace["z1_y"][k], trace["z2_y"][k]]])
+    cols = [1, 2]  # the driven robot axes y, z
+
+    def fd_jacobian(cam: Camera) -> np.ndarray:  # finite differences of the projection
+        h = 1e-4
+        J = np.zeros((2, 3))
+        for i in range(3):
+            e = np.zeros(3)
+            e[i] = h
+            J[:, i] = (cam.project(W + e) - cam.project(W - e)) / (2 * h)
+        return J[:, cols]
+
+    assert np.allclose(used, fd_jacobian(nominal), rtol=1e-6, atol=1e-9)
+    assert not np.allclose(used, fd_jacobian(true), rtol=1e-2)
+    # and the other kinds keep their own fixed models: the study leaves them untouched
+    for name, key in (("broyden-circle", "broyden"), ("ladrc-circle", "ladrc")):
+        b = _preset(name)
+        assert study_base(b, None)["controller"][key] == \
+            b.model_dump(mode="json", exclude_none=True)["controller"][key]
+    assert "calibration" not in study_base(_preset("paper-simulation"), None)["controller"]["ibvs"]
+
+
+def test_cli_writes_csv_summary_and_map(tmp_path, capsys) -> None:
+    out = tmp_path / "study"
+    rc = main(["study", "robustness", "paper-simulation", "ladrc-circle", "--yaw", "-20:20:3",
+               "--pitch", "0:0:1", "--duration", "3", "--set", "metrics.settle_s=1",
+               "--out", str(out)])
+    assert rc == 0
+    with open(out / "robustness.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 2 * 3 and list(rows[0]) == list(COLUMNS)
+    assert [r["yaw_deg"] for r in rows[:3]] == ["-20.0", "0.0", "20.0"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert [s["preset"] for s in summary["presets"]] == ["paper-simulation", "ladrc-circle"]
+    assert summary["presets"][1]["poses"] == 3 and summary["partial"] is False
+    printed = capsys.readouterr().out.splitlines()
+    assert printed[0].startswith("paper-simulation: caught in ") and "/3 poses" in printed[0]
+    png = (out / "robustness.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--yaw", "1:2"], "--yaw 1:2: must be A:B:N"),
+    (["--seeds", "0"], "--seeds 0"),
+    (["--distance-mm", "-5:10:2"], "--distance-mm"),
+    (["--workers", "0"], "--workers 0"),
+])
+def test_cli_bad_study_input_is_one_line_and_exit_2(tmp_path, capsys, args, message) -> None:
+    rc = main(["study", "robustness", "paper-simulation", "--out", str(tmp_path / "o"), *args])
+    err = capsys.readouterr().err
+    assert rc == 2 and message in err and "Traceback" not in err
