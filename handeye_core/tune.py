@@ -31,7 +31,7 @@ import numpy as np
 from pydantic import BaseModel
 from scipy.optimize import differential_evolution
 
-from .execution import Executor, Member, run_all
+from .execution import Executor, Member, Runs, run_all
 from .metrics import Metrics
 from .params import GAIN_NAMES, Preset, TuneProvenance, field_info
 from .presets import PresetError, get_key, preset_from_dict, to_dict
