@@ -1,6 +1,7 @@
 """``handeye-dashboard serve``: the browser dashboard on a local viser server.
 
-``add_serve_arguments(parser)`` adds --host, --port, --preset and --presets-dir; ``serve(args)``
+``add_serve_arguments(parser)`` adds --host, --port, --preset, --presets-dir and --workers /
+--scheduler (the sweep, tune and study panels then run on that Dask cluster); ``serve(args)``
 runs the dashboard until Ctrl-C (or SIGTERM) and stops cleanly. Binds to 127.0.0.1 unless --host
 says otherwise, and warns on stderr when the address is not a loopback one.
 """
@@ -13,10 +14,13 @@ import logging
 import signal
 import sys
 import threading
+from contextlib import ExitStack
 from pathlib import Path
 
 from handeye_core import presets as store
 
+from app.runtime.cluster import ClusterError, add_cluster_arguments, check_cluster_arguments, \
+    open_executor
 from app.runtime.paths import default_presets_dir
 
 DEFAULT_HOST = "127.0.0.1"
@@ -47,14 +51,11 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
                         help="folder the Presets tab lists and saves to (default: the "
                              "repository's presets/ in a checkout, else "
                              "~/.local/share/handeye/presets)")
+    add_cluster_arguments(parser)  # the sweep, tune and study panels then run on the cluster
 
 
 def serve(args: argparse.Namespace) -> int:
     """Run the dashboard until interrupted; returns the exit status."""
-    import viser  # imported here so `handeye-dashboard run/validate` start fast
-
-    from app.gui.dashboard import Dashboard
-
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     presets_dir = Path(args.presets_dir) if args.presets_dir else default_presets_dir()
     try:
@@ -74,8 +75,31 @@ def serve(args: argparse.Namespace) -> int:
         print(f"handeye-dashboard: WARNING: listening on {args.host}: anyone who can reach this "
               "address can control the dashboard and save presets in "
               f"{presets_dir}.", file=sys.stderr)
+    problems = check_cluster_arguments(args)
+    if problems:
+        print("\n".join(problems), file=sys.stderr)
+        return 2
+    with ExitStack() as stack:
+        try:
+            executor = stack.enter_context(open_executor(getattr(args, "workers", None),
+                                                         getattr(args, "scheduler", None)))
+        except ClusterError as exc:
+            print(f"handeye-dashboard: {exc}", file=sys.stderr)
+            return 2
+        if executor is not None:
+            print(f"handeye dashboard: sweeps, tunes and studies run on {executor.description}",
+                  flush=True)
+        return _serve(args, preset, name, source, presets_dir, executor)
+
+
+def _serve(args: argparse.Namespace, preset, name: str, source: str, presets_dir: Path,
+           executor) -> int:
+    import viser  # imported here so `handeye-dashboard run/validate` start fast
+
+    from app.gui.dashboard import Dashboard
+
     server = viser.ViserServer(host=args.host, port=args.port, label="handeye", verbose=False)
-    dashboard = Dashboard(server, preset, name, presets_dir)
+    dashboard = Dashboard(server, preset, name, presets_dir, executor=executor)
     dashboard.start()
     host = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
     print(f"handeye dashboard: http://{host}:{server.get_port()}  (preset {source}; presets "

@@ -2,8 +2,9 @@
 
 Layout: a "Live" panel docked left (image-plane view, metrics, the two charts); the main panel on
 the right with the status line and run buttons on top, then tabs Gains / Setup / Presets /
-Compare & tune (comparison run, sweep heat map, auto-tuning; their long work runs in background
-job threads, app/jobs.py). The 3D
+Compare & tune (comparison run, sweep heat map, auto-tuning, robustness study; their long work
+runs in background job threads, app/jobs.py, in-process or on the Dask cluster ``serve`` was
+given: ``executor``). The 3D
 scene sits between them. A render thread pulls one RunView at ``render_hz`` and pushes the scene
 inside ``server.atomic()``; the charts, metrics and panel image every ``plot_every``-th frame.
 """
@@ -14,6 +15,7 @@ import logging
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import viser
@@ -27,6 +29,7 @@ from app.gui.panels.gains import GainsPanel
 from app.gui.panels.live import LivePanel
 from app.gui.panels.presets import PresetsPanel
 from app.gui.panels.run import RunPanel, SetupPanel
+from app.gui.panels.study import StudyPanel
 from app.gui.panels.sweep import SweepPanel
 from app.gui.panels.tune import TunePanel
 from app.gui.widgets.image_view import ImageView
@@ -43,7 +46,7 @@ class Dashboard:
 
     def __init__(self, server: viser.ViserServer, preset: Preset, loaded_name: str,
                  presets_dir: Path, *, render_hz: float = 25.0, plot_every: int = 3,
-                 window_s: float = 20.0, autoplay: bool = True):
+                 window_s: float = 20.0, autoplay: bool = True, executor: Any = None):
         self.server = server
         self.render_hz, self.plot_every, self.window_s = render_hz, plot_every, window_s
         self.autoplay = autoplay
@@ -76,9 +79,11 @@ class Dashboard:
                 self.compare = ComparePanel(gui, self.editor, self.runner, self.presets,
                                             presets_dir)
             with gui.add_folder("Tune", expand_by_default=True):
-                self.tune = TunePanel(gui, self.editor, server)
+                self.tune = TunePanel(gui, self.editor, server, executor)
             with gui.add_folder("Sweep heat map", expand_by_default=False):
-                self.sweep = SweepPanel(gui, self.editor, server)
+                self.sweep = SweepPanel(gui, self.editor, server, executor)
+            with gui.add_folder("Robustness study", expand_by_default=False):
+                self.study = StudyPanel(gui, self.editor, server, presets_dir, executor)
         self.scene = SceneView(server, self.editor, image)
         self._set_initial_camera(preset)
 
@@ -96,7 +101,7 @@ class Dashboard:
         if self._thread is not None:
             self._thread.join(2.0)
             self._thread = None
-        for job in (self.sweep.job, self.tune.job):
+        for job in (self.sweep.job, self.tune.job, self.study.job):
             job.stop()
             job.wait(5.0)
         self.runner.stop()

@@ -100,8 +100,10 @@ class SweepOutcome:
 class SweepPanel:
     """The "Sweep" folder: keys, ranges, points, seeds, metric; Run / Stop; heat map; Apply best."""
 
-    def __init__(self, gui: viser.GuiApi, editor: PresetEditor, server: Any):
+    def __init__(self, gui: viser.GuiApi, editor: PresetEditor, server: Any,
+                 executor: Any = None):
         self.editor, self.server = editor, server
+        self.executor = executor  # None: in-process; else the cluster serve was given
         keys = sweep_keys()
         self.keys = keys
         self.key1 = gui.add_dropdown("Key 1 (rows)", keys, initial_value="controller.*.k0",
@@ -209,7 +211,8 @@ class SweepPanel:
                 self.progress.value = round(100.0 * fraction, 1)
             return job.stop_requested
 
-        result = sweep(req.base, axes, list(req.seeds), progress=progress)
+        result = sweep(req.base, axes, list(req.seeds), progress=progress,
+                       executor=self.executor)
         grid = METRICS[req.metric](result)
         best, best_value = None, None
         if np.isfinite(grid).any():

@@ -62,8 +62,10 @@ class TuneRequest:
 class TunePanel:
     """The "Tune" folder: gains, tie, budget, seeds, run length; Tune / Stop; result; Apply."""
 
-    def __init__(self, gui: viser.GuiApi, editor: PresetEditor, server: Any):
+    def __init__(self, gui: viser.GuiApi, editor: PresetEditor, server: Any,
+                 executor: Any = None):
         self.editor, self.server = editor, server
+        self.executor = executor  # None: in-process; else the cluster serve was given
         self.gains = gui.add_text(
             "Gains", "all", hint=f"gains to tune: all, or comma-separated names of "
                                  f"{', '.join(GAIN_NAMES)}")
@@ -143,7 +145,8 @@ class TunePanel:
             return job.stop_requested
 
         return tune(req.base, req.keys, list(req.seeds), budget_s=req.budget_s,
-                    duration_s=req.duration_s, base_name=req.base_name, progress=progress)
+                    duration_s=req.duration_s, base_name=req.base_name, progress=progress,
+                    executor=self.executor)
 
     def _on_done(self, result: TuneResult) -> None:
         self.tune_button.disabled, self.stop_button.disabled = False, True

@@ -13,7 +13,7 @@ import math
 import typing
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, get_args
 
 import viser
 from pydantic import BaseModel
@@ -237,6 +237,8 @@ def add_model_controls(gui: viser.GuiApi, editor: PresetEditor, model: type[Base
         if isinstance(ann, type) and issubclass(ann, BaseModel):
             with gui.add_folder(info.description or name, expand_by_default=True):
                 out.update(add_model_controls(gui, editor, ann, key, keys=keys))
+        elif any(isinstance(a, type) and issubclass(a, BaseModel) for a in get_args(ann)):
+            continue  # an optional table (controller.ibvs.calibration): set in the preset file
         else:
             out[key] = add_control(gui, editor, model, name, key, keys=keys)
     return out

@@ -1,0 +1,202 @@
+"""Robustness study: the live preset (and others) over a grid of camera poses, as heat maps.
+
+The presets are typed as names (``live`` is the on-screen preset; others are names from the
+presets folder or the built-ins); the yaw, pitch and distance ranges are ``A:B:N`` as on the
+command line (their meaning: handeye_core/study.py). The study runs in a
+:class:`~app.runtime.jobs.Job` thread, in-process or on the cluster ``serve`` was given
+(--workers / --scheduler), with a progress bar counting finished runs and Stop (what has finished
+is kept, marked partial). The result is one heat map at a time (app/gui/widgets/heatmap.py:
+yaw across, pitch down, steady RMS; crossed cells diverged or never caught), chosen by preset and
+distance, with every preset's summary line.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import viser
+
+from handeye_core import presets as store
+from handeye_core.presets import PresetError
+from handeye_core.study import (DEFAULT_DURATION_S, DEFAULT_PITCH, DEFAULT_YAW, PresetMap,
+                                StudyResult, run_study, spec_from)
+
+from app.gui.panels.presets import BUILTIN_SUFFIX, load_choice
+from app.gui.widgets import heatmap
+from app.gui.widgets.controls import notify_problems
+from app.runtime.editor import PresetEditor
+from app.runtime.jobs import Job, broadcast
+
+LIVE = "live"
+#: Most runs a study started from the dashboard may have (the CLI's --max-runs is the way past).
+MAX_GUI_RUNS = 20_000
+
+
+@dataclass(frozen=True)
+class StudyOutcome:
+    result: StudyResult
+    maps: list[PresetMap]
+
+
+class StudyPanel:
+    """The "Robustness study" folder: presets, ranges, seeds, run length; Run / Stop; maps."""
+
+    def __init__(self, gui: viser.GuiApi, editor: PresetEditor, server: Any, presets_dir: Path,
+                 executor: Any = None):
+        self.editor, self.server, self.executor = editor, server, executor
+        self.presets_dir = Path(presets_dir)
+        where = executor.description if executor is not None else "this process"
+        gui.add_markdown(f"Each preset over camera poses swung around the work space (yaw about "
+                         f"the camera's image-y axis, pitch about its image-x axis); every "
+                         f"controller keeps its nominal-pose model. Runs on {where}.")
+        self.names = gui.add_text("Study presets", LIVE,
+                                  hint="comma-separated: live (the on-screen preset) and preset "
+                                       "names, e.g. live, ibvs-circle, broyden-circle")
+        self.yaw = gui.add_text("Yaw offsets deg", DEFAULT_YAW, hint="A:B:N")
+        self.pitch = gui.add_text("Pitch offsets deg", DEFAULT_PITCH, hint="A:B:N")
+        self.distance = gui.add_text("Distances mm", "", hint="A:B:N, or empty for each "
+                                                              "preset's own")
+        self.seeds = gui.add_slider("Study seeds", 1, 8, 1, 1)
+        self.run_length = gui.add_number("Study run length s", DEFAULT_DURATION_S, min=0.1)
+        self.run_button = gui.add_button("Run study", icon=viser.Icon.PLAYER_PLAY)
+        self.stop_button = gui.add_button("Stop study", icon=viser.Icon.PLAYER_STOP, disabled=True)
+        self.progress = gui.add_progress_bar(0.0, visible=False)
+        self.status = gui.add_markdown("")
+        self.show_preset = gui.add_dropdown("Map of", ("-",), initial_value="-", disabled=True)
+        self.show_distance = gui.add_dropdown("At distance", ("-",), initial_value="-",
+                                              disabled=True)
+        self.image = gui.add_image(np.zeros((8, 8, 3), np.uint8), label="Robustness map",
+                                   format="png", visible=False)
+        self.axes_text = gui.add_markdown("")
+        self.job = Job("study", self._on_done, self._on_error)
+        self.outcome: StudyOutcome | None = None
+        self._shown: StudyOutcome | None = None  # the outcome on screen
+        self._last_report = 0.0
+        self.run_button.on_click(lambda e: self.start(e.client))
+        self.stop_button.on_click(lambda _e: self.job.stop())
+        self.show_preset.on_update(lambda _e: self._show_selected())
+        self.show_distance.on_update(lambda _e: self._show_selected())
+
+    def request(self):
+        """The study the controls describe, validated (PresetError naming the field if not)."""
+        names = [n.strip() for n in str(self.names.value).split(",") if n.strip()] or [LIVE]
+        loaded = []
+        for n in names:
+            if n == LIVE:
+                loaded.append((self.editor.loaded_name or LIVE, self.editor.preset))
+            else:
+                loaded.append(self._load(n))
+        if len({n for n, _ in loaded}) != len(loaded):
+            raise PresetError([f"Study presets: a preset is given twice ({', '.join(names)})"])
+        spec = spec_from(loaded, str(self.yaw.value), str(self.pitch.value),
+                         str(self.distance.value).strip() or None, int(self.seeds.value),
+                         float(self.run_length.value))
+        spec.check(MAX_GUI_RUNS)
+        return spec
+
+    def _load(self, name: str):
+        """A typed name: the presets folder's file of that name, else the built-in (never a
+        path outside the folder: safe_preset_path refuses it)."""
+        name = name.removesuffix(BUILTIN_SUFFIX)
+        path = store.safe_preset_path(self.presets_dir, name)
+        if not path.exists() and name in store.builtin_names():
+            return name, store.load_builtin(name)
+        return load_choice(self.presets_dir, name)
+
+    def start(self, client: Any) -> bool:
+        try:
+            spec = self.request()
+        except PresetError as exc:
+            notify_problems(client, "Study refused", exc.problems)
+            return False
+        if not self.job.start(lambda job: self._work(job, spec), lambda: self._show_start(spec)):
+            notify_problems(client, "Study refused", ["a study is already running"])
+            return False
+        return True
+
+    def _show_start(self, spec) -> None:
+        self.outcome = None
+        self.run_button.disabled, self.stop_button.disabled = True, False
+        self.progress.value, self.progress.visible = 0.0, True
+        self.status.content = f"Study: {spec.runs} runs of {spec.duration_s:g} s…"
+
+    def _work(self, job: Job, spec) -> StudyOutcome:
+        total = spec.runs
+
+        def progress(fraction: float) -> bool:
+            now = time.monotonic()
+            if now - self._last_report > 0.2:
+                self._last_report = now
+                self.progress.value = round(100.0 * fraction, 1)
+                self.status.content = f"Study: {int(round(fraction * total))} / {total} runs…"
+            return job.stop_requested
+
+        result, _ = run_study(spec, self.executor, progress)
+        return StudyOutcome(result, result.maps())
+
+    def _on_done(self, out: StudyOutcome) -> None:
+        self.run_button.disabled, self.stop_button.disabled = False, True
+        self.progress.value = 100.0
+        names = tuple(m.name for m in out.maps)
+        self.show_preset.options = names
+        self.show_preset.value = names[0]
+        self.show_preset.disabled = False
+        self._shown = out
+        self._set_distances()
+        self._show_selected()
+        self.outcome = out  # last: whoever sees the outcome sees the panel that shows it
+
+    def _on_error(self, text: str) -> None:
+        self.run_button.disabled, self.stop_button.disabled = False, True
+        self.progress.visible = False
+        self.status.content = f"**Study failed**: {text}"
+        broadcast(self.server, "Study failed", text, ok=False)
+
+    def _selected(self) -> PresetMap | None:
+        out = self._shown
+        if out is None:
+            return None
+        return next((m for m in out.maps if m.name == self.show_preset.value), out.maps[0])
+
+    def _set_distances(self) -> None:
+        m = self._selected()
+        if m is None:
+            return
+        opts = tuple(f"{d:g}" for d in m.distances)
+        self.show_distance.options = opts
+        if self.show_distance.value not in opts:
+            self.show_distance.value = opts[0]
+        self.show_distance.disabled = len(opts) < 2
+
+    def _show_selected(self) -> None:
+        """Draw the chosen preset's map at the chosen distance, and every summary line."""
+        m, out = self._selected(), self._shown
+        if m is None or out is None:
+            return
+        if self.show_distance.value not in tuple(f"{d:g}" for d in m.distances):
+            self._set_distances()
+        d = [f"{x:g}" for x in m.distances].index(self.show_distance.value)
+        grid = m.rms[d]
+        cell = max(8, min(40, 384 // max(grid.shape[1], 1)))
+        current = None
+        if 0.0 in m.yaw and 0.0 in m.pitch:
+            current = (float(m.pitch.index(0.0)), float(m.yaw.index(0.0)))
+        self.image.image = heatmap.render(grid, cell=cell, current=current)
+        self.image.visible = True
+        fails = int(np.isin(m.state[d], ("diverged", "never caught")).sum())
+        finite = grid[np.isfinite(grid)]
+        scale = (f"colour: steady RMS {finite.min():.3g} px (dark) → {finite.max():.3g} px "
+                 f"(yellow)" if finite.size else "no pose has a value")
+        self.axes_text.content = "  \n".join([
+            f"columns → yaw deg: {heatmap.ticks(m.yaw)}",
+            f"rows ↓ pitch deg: {heatmap.ticks(m.pitch)}",
+            f"{scale}; crossed red-grey: diverged or never caught ({fails}) or not run; "
+            "white cross: the nominal pose"])
+        stopped = " (**stopped**: partial)" if out.result.stopped else ""
+        lines = [f"- {pm.line()}" for pm in out.maps]
+        self.status.content = (f"{len(out.result.rows)} runs in {out.result.elapsed_s:.1f} s"
+                               f"{stopped}:  \n" + "\n".join(lines))

@@ -1,0 +1,56 @@
+"""The robustness study panel (app.gui.panels.study) through its GUI handles, against the core's
+study of the same presets and grid."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from app.gui.dashboard import Dashboard
+from helpers import RecordingClient, press, wait_for
+from handeye_core.presets import load_builtin
+from handeye_core.study import run_study, spec_from
+
+
+def _small(dash: Dashboard, names: str) -> None:
+    s = dash.study
+    s.names.value = names
+    s.yaw.value = "-20:20:3"
+    s.pitch.value = "0:10:2"
+    s.run_length.value = 2.0
+
+
+def test_study_runs_in_the_background_and_shows_its_map(dash: Dashboard,
+                                                         client: RecordingClient) -> None:
+    _small(dash, "live, ladrc-circle")
+    s = dash.study
+    press(s.run_button, client)
+    wait_for(lambda: s.outcome is not None, 120, "the study")
+    out = s.outcome
+    assert [m.name for m in out.maps] == ["paper-simulation", "ladrc-circle"]
+    assert s.image.visible and s.show_preset.options == ("paper-simulation", "ladrc-circle")
+    assert "ladrc-circle: caught in" in s.status.content
+    # the same numbers as the core's study of the live preset and the built-in
+    spec = spec_from([("paper-simulation", dash.editor.preset),
+                      ("ladrc-circle", load_builtin("ladrc-circle"))], "-20:20:3", "0:10:2",
+                     None, 1, 2.0)
+    expected, _ = run_study(spec)
+    for got, want in zip(out.maps, expected.maps()):
+        assert np.array_equal(got.rms, want.rms, equal_nan=True)
+        assert (got.state == want.state).all()
+    # another preset's map on the dropdown
+    s.show_preset.value = "ladrc-circle"
+    s._show_selected()
+    assert "yaw deg" in s.axes_text.content
+
+
+def test_bad_study_input_is_refused_with_the_field(dash: Dashboard,
+                                                   client: RecordingClient) -> None:
+    s = dash.study
+    s.yaw.value = "1:2"
+    press(s.run_button, client)
+    assert client.notes and "--yaw 1:2" in client.notes[-1][1]
+    s.yaw.value = "-20:20:3"
+    s.names.value = "live, ../../etc/passwd"
+    press(s.run_button, client)
+    assert client.notes[-1][0] == "Study refused"
+    assert not s.job.running
