@@ -108,9 +108,9 @@ class IbvsParams(_ImageLawParams):
     """
 
     calibration: CameraParams | None = Field(
-        default=None, description="the camera IBVS was calibrated on (its Jacobian comes from "
-        "this model); absent = the true camera. The robustness study sets it to the nominal "
-        "camera while it moves the true one")
+        default=None, description="the camera IBVS was calibrated on, a table with the keys of "
+        "[camera] (its Jacobian comes from this model); absent = the true camera. The robustness "
+        "study sets it to the nominal camera while it moves the true one")
 
 
 class BroydenParams(_ImageLawParams):

@@ -152,3 +152,9 @@ def test_an_unreachable_scheduler_is_one_line_and_exit_2(tmp_path):
     lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("handeye-dashboard:")]
     assert len(lines) == 1 and "cannot reach a Dask scheduler" in lines[0]
     assert "Traceback" not in proc.stderr and not (tmp_path / "x.csv").exists()
+
+
+def test_serve_with_an_unreachable_scheduler_exits_2(capsys):
+    rc = main(["serve", "--port", "0", "--scheduler", f"tcp://127.0.0.1:{_free_port()}"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "cannot reach a Dask scheduler" in err

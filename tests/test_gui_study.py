@@ -54,3 +54,15 @@ def test_bad_study_input_is_refused_with_the_field(dash: Dashboard,
     press(s.run_button, client)
     assert client.notes[-1][0] == "Study refused"
     assert not s.job.running
+
+
+def test_the_panels_run_on_the_executor_serve_was_given(dash: Dashboard,
+                                                        client: RecordingClient) -> None:
+    from test_execution import ReversedExecutor
+
+    ex = ReversedExecutor()
+    dash.study.executor = ex
+    _small(dash, "live")
+    press(dash.study.run_button, client)
+    wait_for(lambda: dash.study.outcome is not None, 120, "the study")
+    assert ex.submitted >= 1 and len(dash.study.outcome.result.rows) == 6

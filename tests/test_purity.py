@@ -21,3 +21,31 @@ def test_core_module_imports_nothing_of_the_gui_or_threads(path):
         elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
             imported.add(node.module.split(".")[0])
     assert not imported & FORBIDDEN, f"{path.name} imports {sorted(imported & FORBIDDEN)}"
+
+
+def test_core_imports_and_runs_without_dask_or_matplotlib():
+    """The optional extras stay optional: with dask, distributed and matplotlib made unimportable,
+    every core module imports and a chunked study runs in-process."""
+    import subprocess
+    import sys
+
+    code = """
+import sys
+class Block:
+    def find_spec(self, name, path=None, target=None):
+        if name.split('.')[0] in ('dask', 'distributed', 'matplotlib'):
+            raise ImportError('blocked: ' + name)
+sys.meta_path.insert(0, Block())
+import importlib, pathlib
+for p in sorted(pathlib.Path('handeye_core').glob('*.py')):
+    importlib.import_module('handeye_core.' + p.stem)
+from handeye_core.presets import load_builtin
+from handeye_core.study import StudyPreset, StudySpec, run_study
+p = load_builtin('paper-simulation', overrides={'scenario.duration_s': 0.5})
+result, _ = run_study(StudySpec([StudyPreset('a', p)], (0.0, 10.0), (0.0,), None, 1, None))
+assert len(result.rows) == 2
+print('ok')
+"""
+    out = subprocess.run([sys.executable, "-c", code], cwd=CORE.parent, capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr

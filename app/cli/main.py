@@ -1,7 +1,8 @@
 """The `handeye-dashboard` command: serve the dashboard (default), run, validate, schema.
 
 Exit codes: 0 success; 1 a preset failed its [expect] (validate) or a run diverged (run);
-2 bad input (invalid preset, unknown name, bad --set), reported one line per problem.
+2 bad input (invalid preset, unknown name, bad --set) or a Dask cluster that cannot be used
+(unreachable scheduler, workers with other code), reported one line per problem.
 """
 
 from __future__ import annotations

@@ -90,7 +90,12 @@ class DaskExecutor:
         return list(done)
 
     def result(self, future: Any) -> Any:
-        return future.result()
+        try:
+            return future.result()
+        except Exception as exc:  # e.g. KilledWorker: a chunk that killed worker after worker
+            text = str(exc).splitlines()[0] if str(exc) else ""
+            raise ClusterError(f"a task failed on {self.description}: {type(exc).__name__}"
+                               f"{': ' + text[:160] if text else ''}") from exc
 
     def cancel(self, futures: Sequence[Any]) -> None:
         self.client.cancel(list(futures))

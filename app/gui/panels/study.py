@@ -180,11 +180,11 @@ class StudyPanel:
         if self.show_distance.value not in tuple(f"{d:g}" for d in m.distances):
             self._set_distances()
         d = [f"{x:g}" for x in m.distances].index(self.show_distance.value)
-        grid = m.rms[d]
+        grid = m.rms[d][::-1]  # the largest pitch on top, as in robustness.png
         cell = max(8, min(40, 384 // max(grid.shape[1], 1)))
         current = None
         if 0.0 in m.yaw and 0.0 in m.pitch:
-            current = (float(m.pitch.index(0.0)), float(m.yaw.index(0.0)))
+            current = (float(len(m.pitch) - 1 - m.pitch.index(0.0)), float(m.yaw.index(0.0)))
         self.image.image = heatmap.render(grid, cell=cell, current=current)
         self.image.visible = True
         fails = int(np.isin(m.state[d], ("diverged", "never caught")).sum())
@@ -192,8 +192,8 @@ class StudyPanel:
         scale = (f"colour: steady RMS {finite.min():.3g} px (dark) → {finite.max():.3g} px "
                  f"(yellow)" if finite.size else "no pose has a value")
         self.axes_text.content = "  \n".join([
-            f"columns → yaw deg: {heatmap.ticks(m.yaw)}",
-            f"rows ↓ pitch deg: {heatmap.ticks(m.pitch)}",
+            f"columns → yaw deg: {heatmap.ticks(m.yaw, n=min(len(m.yaw), 9))}",
+            f"rows ↓ pitch deg: {heatmap.ticks(m.pitch[::-1], n=min(len(m.pitch), 9))}",
             f"{scale}; crossed red-grey: diverged or never caught ({fails}) or not run; "
             "white cross: the nominal pose"])
         stopped = " (**stopped**: partial)" if out.result.stopped else ""
