@@ -373,6 +373,8 @@ class StudyResult:
         writer.writeheader()
         for row in self.rows:
             writer.writerow({k: ("" if v is None else v) for k, v in row.as_dict().items()})
+        if self.stopped:  # as a stopped sweep's CSV: never mistaken for a whole one
+            buf.write(f"# partial: {len(self.rows)} of {self.spec.runs} runs (stopped)\n")
         return buf.getvalue()
 
     def write_csv(self, path) -> None:

@@ -169,3 +169,21 @@ def test_cli_bad_study_input_is_one_line_and_exit_2(tmp_path, capsys, args, mess
     rc = main(["study", "robustness", "paper-simulation", "--out", str(tmp_path / "o"), *args])
     err = capsys.readouterr().err
     assert rc == 2 and message in err and "Traceback" not in err
+
+
+def test_a_stopped_study_keeps_what_finished_marked_partial() -> None:
+    p = _preset("paper-simulation")
+    spec = StudySpec([StudyPreset("a", p), StudyPreset("b", _preset("ladrc-circle"))],
+                     (-10.0, 0.0, 10.0), (0.0,), None, 1, None)
+    calls = {"n": 0}
+
+    def progress(fraction: float) -> bool:  # stop once the first preset's chunk is done
+        calls["n"] += 1
+        return fraction >= 0.5
+
+    result, runs = run_study(spec, progress=progress)
+    assert runs.stopped and result.stopped
+    text = result.csv_text()
+    assert text.rstrip("\n").splitlines()[-1].startswith("# partial: ")
+    maps = result.maps()
+    assert (maps[1].state == "missing").all() and result.summary()["partial"] is True
