@@ -95,8 +95,9 @@ def main() -> None:
         per_chunk = runs.compute_s / max(1, runs.chunks)
         results[workers] = (wall, runs.compute_s, runs.chunks, per_chunk, rt)
         print(f"{workers} worker(s): {wall:7.2f} s  {spec.runs / wall:7.1f} runs/s  "
-              f"({runs.chunks} chunks of {runs.mean_chunk:.0f} runs, {per_chunk:.2f} s each; "
-              f"cluster start-up {started:.1f} s, not counted)")
+              f"({runs.chunks} chunks of {runs.mean_chunk:.0f} runs, {per_chunk:.2f} s each, "
+              f"of which the workers got {runs.cpu_s / max(runs.compute_s, 1e-9) * 100:.0f} % "
+              f"CPU; cluster start-up {started:.1f} s, not counted)")
     w1, w2 = results[1][0], results[2][0]
     speedup = w1 / w2
     print(f"speed-up 1 -> 2 workers: {speedup:.2f}x, efficiency {speedup / 2 * 100:.0f} %")

@@ -74,11 +74,12 @@ class ChunkResult:
     metrics: list[Metrics | None]
     problems: list[str]
     compute_s: float
+    cpu_s: float = 0.0  # CPU seconds of the worker's process over the chunk (<= compute_s)
 
 
 def run_chunk(chunk: Chunk, progress: Callable[[float], object] | None = None) -> ChunkResult:
     """Build the chunk's presets and run them in one batch (the unit of work on a worker)."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     presets, where, problems = [], [], [""] * len(chunk.overrides)
     for j, over in enumerate(chunk.overrides):
         try:
@@ -91,7 +92,7 @@ def run_chunk(chunk: Chunk, progress: Callable[[float], object] | None = None) -
         result = run_batch(presets, progress=progress)
         for j, m in zip(where, result.metrics):
             metrics[j] = m
-    return ChunkResult(metrics, problems, time.perf_counter() - t0)
+    return ChunkResult(metrics, problems, time.perf_counter() - t0, time.process_time() - c0)
 
 
 def run_steps(base: dict[str, Any]) -> int:
@@ -180,6 +181,7 @@ class Runs:
     finished: int = 0  # members finished so far
     chunks: int = 0  # chunks run (or sent) so far
     compute_s: float = 0.0  # seconds the finished chunks computed, summed over workers
+    cpu_s: float = 0.0  # CPU seconds the finished chunks got, summed over workers
     sizes: list[int] = field(default_factory=list)
 
     def _size(self, first: Member | None) -> int:
@@ -225,6 +227,7 @@ class Runs:
             self.chunks += 1
             self.sizes.append(len(batch))
             self.compute_s += res.compute_s
+            self.cpu_s += res.cpu_s
             self.finished += len(batch)
             for j, m in enumerate(batch):
                 yield Done(start + j, m, res.metrics[j], res.problems[j])
@@ -264,6 +267,7 @@ class Runs:
                     ready[start] = (batch, res)
                     self.finished += len(batch)
                     self.compute_s += res.compute_s
+                    self.cpu_s += res.cpu_s
                 while emitted < len(order) and order[emitted] in ready:
                     start = order[emitted]
                     batch, res = ready.pop(start)
