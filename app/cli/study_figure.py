@@ -12,12 +12,11 @@ matplotlib is an optional extra (``pip install -e ".[report]"``): it is imported
 from __future__ import annotations
 
 import io
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from handeye_core.presets import atomic_writer
 from handeye_core.study import PresetMap
 
 
@@ -105,18 +104,6 @@ def render(maps: list[PresetMap], path: str | Path, title: str = "") -> Path:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
-    _atomic_write_bytes(Path(path), buf.getvalue())
+    with atomic_writer(path, binary=True) as handle:
+        handle.write(buf.getvalue())
     return Path(path)
-
-
-def _atomic_write_bytes(path: Path, data: bytes) -> None:
-    """The whole new file or the old one, never half (as presets.atomic_write_text)."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
