@@ -173,7 +173,7 @@ class BroydenParams(_ImageLawParams):
 
 
 class LadrcAxisGains(Section):
-    """Linear ADRC of one image axis, Gao's bandwidth parameterisation (see baselines.py)."""
+    """Linear ADRC of one image axis, Gao's bandwidth parameterisation (see controllers/ladrc.py)."""
 
     omega_o: float = param(40.0, "observer bandwidth ω_o (gains 2 ω_o, ω_o²)", "rad/s", gt=0,
                            ui=(0.1, 2000.0, 0.1), log=True)
