@@ -76,7 +76,14 @@ def test_batch_reproduces_the_golden_batch_metrics():
     with np.load(DATA / "batch.npz") as f:
         meta = json.loads(str(f["meta"]))
     members = batch_members()
-    assert [p.model_dump(mode="json") for p in members] == meta["presets"]
+    def dumped(p):
+        d = p.model_dump(mode="json")
+        # added after the recording (issue 10); unset, it changes nothing the kernel does
+        if d["controller"]["ibvs"].get("calibration") is None:
+            d["controller"]["ibvs"].pop("calibration", None)
+        return d
+
+    assert [dumped(p) for p in members] == meta["presets"]
     got = run_batch(members).metrics
     for g, w in zip(got, meta["metrics"]):
         g = g.to_dict()
