@@ -75,7 +75,15 @@ class PresetEditor:
         with self._lock:
             self.preset = self.loaded = preset
             self.loaded_name = name
-            self.runner.publish(preset, reset=True)
+            self.runner.publish(preset, reset=True, note=f"load {name}")
+            self._notify(preset)
+
+    def show(self, preset: Preset, name: str | None = None) -> None:
+        """Show a preset the runner already uses (a session played back): nothing is published."""
+        with self._lock:
+            self.preset = preset
+            if name is not None:
+                self.loaded, self.loaded_name = preset, name
             self._notify(preset)
 
     def mark_saved(self, name: str, saved: Preset | None = None, shown: Preset | None = None) -> None:
