@@ -1,30 +1,48 @@
 """numba, set up once for handeye_core: where compiled code is cached, and the compile notice.
 
 Every compiled function of the core (kernel.py, controllers/) is ``@njit(cache=True)``: the first
-use compiles it and writes the machine code to a cache, later processes load it. The cache is
-numba's default, beside the package, when that folder is writable, else the user's cache folder
-(``$XDG_CACHE_HOME/handeye/numba``), chosen here before numba is imported (numba reads
-NUMBA_CACHE_DIR once). The first compilation in a process prints one line on stderr.
+use compiles it and writes the machine code to a cache, later processes load it. The cache lives
+beside the package (``handeye_core/__pycache__/numba``) when that folder is writable, else in the
+user's cache folder (``$XDG_CACHE_HOME/handeye/numba``), in a subfolder named by a digest of every
+compiled source file. numba checks only the timestamp of a function's own file, so a kernel cached
+before a law it inlines was edited (a ``git pull`` that touches only controllers/ibvs.py) would
+otherwise keep running the old law. The folder is chosen here before numba is imported (numba reads
+NUMBA_CACHE_DIR once); an explicit NUMBA_CACHE_DIR is left alone. The first compilation in a
+process prints one line on stderr.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 import sys
 from pathlib import Path
 
 
+def source_digest(package: Path) -> str:
+    """A short digest of the core's compiled sources (kernel.py, jit.py, controllers/*.py)."""
+    h = hashlib.sha256()
+    files = [package / "kernel.py", package / "jit.py", *sorted((package / "controllers").glob("*.py"))]
+    for f in files:
+        if f.is_file():
+            h.update(f.name.encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
 def cache_dir(package: Path, env: dict, writable=os.access) -> str | None:
-    """Where the compiled kernel is cached: None (numba's default, beside the package) when the
-    package folder is writable or NUMBA_CACHE_DIR is set, else the user's cache folder,
-    $XDG_CACHE_HOME/handeye/numba (~/.cache/handeye/numba)."""
+    """Where the compiled kernel is cached: None when NUMBA_CACHE_DIR is set (the user's choice),
+    else ``package/__pycache__/numba/DIGEST`` when the package folder is writable, else
+    ``$XDG_CACHE_HOME/handeye/numba/DIGEST`` (~/.cache/handeye/numba/DIGEST)."""
     if env.get("NUMBA_CACHE_DIR"):
         return None
     cache = package / "__pycache__"
     if writable(package, os.W_OK) and (not cache.exists() or writable(cache, os.W_OK)):
-        return None
-    base = env.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return os.path.join(base, "handeye", "numba")
+        base = str(cache / "numba")
+    else:
+        xdg = env.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        base = os.path.join(xdg, "handeye", "numba")
+    return os.path.join(base, source_digest(package))
 
 
 def _set_cache_dir() -> None:

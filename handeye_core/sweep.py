@@ -9,8 +9,9 @@ The result has one row per grid point and seed: the grid values, the seed, then 
 metrics.py (pairs split into ``_x`` and ``_y`` columns), see ``METRIC_COLUMNS``. ``noise.seed`` may
 itself be an axis, with one seed per point (then there is no separate seed column).
 
-``iter_sweep`` runs the grid lazily, one chunk of CHUNK runs at a time, so a big grid never holds
-more than one chunk's presets; ``sweep`` collects every row (for grids that fit in memory).
+``iter_sweep`` runs the grid lazily in chunks of the batch engine (handeye_core.execution), in
+this process or on a cluster, so a big grid never holds more than the chunks in flight; ``sweep``
+collects every row (for grids that fit in memory).
 """
 
 from __future__ import annotations
@@ -27,14 +28,10 @@ from typing import Any
 
 import numpy as np
 
-from .batch import run_batch
+from .execution import Executor, Member, Runs
 from .metrics import Metrics
 from .params import Preset
 from .presets import PresetError, atomic_write_text, preset_from_dict, to_dict
-
-#: Members per call of the batch engine (bounds the memory of a big sweep).
-CHUNK = 1024
-
 
 def _metric_columns() -> tuple[str, ...]:
     cols: list[str] = []
@@ -143,10 +140,13 @@ class SweepResult:
         Undefined values (a diverged run) are NaN; by default the seeds are averaged.
         """
         shape = tuple(len(a.values) for a in self.axes)
-        vals = np.array([np.nan if r.get(metric) is None else float(r[metric]) for r in self.rows])
-        full = np.full(int(np.prod(shape)) * len(self.seeds), np.nan)
-        full[: vals.size] = vals
-        cube = full.reshape(*shape, len(self.seeds))
+        cube = np.full((*shape, len(self.seeds)), np.nan)
+        where = [{v: i for i, v in enumerate(a.values)} for a in self.axes]
+        seed_at = {s: i for i, s in enumerate(self.seeds)}
+        for r in self.rows:  # placed by their values: a stopped sweep may lack any row
+            if r.get(metric) is not None:
+                idx = tuple(w[r[a.key]] for w, a in zip(where, self.axes))
+                cube[(*idx, seed_at[r["seed"]])] = float(r[metric])
         with np.errstate(all="ignore"):
             return np.apply_along_axis(lambda v: reduce(v) if np.isfinite(v).any() else np.nan,
                                        -1, cube)
@@ -198,13 +198,13 @@ def iter_jobs(axes: Sequence[GridAxis],
             yield point, seed
 
 
-def point_preset(data: dict[str, Any], keys: Sequence[str], point: Sequence[float],
-                 seed: int | None) -> Preset:
-    """The preset of one sweep run: the base data with the point's values (and seed) set."""
+def point_values(keys: Sequence[str], point: Sequence[float], seed: int | None) -> dict[str, Any]:
+    """The dotted-key overrides of one sweep run: the point's values (both axes for
+    ``controller.*``) and its seed (None: the point sets ``noise.seed`` itself)."""
     values: dict[str, Any] = {k: _cast(v) for k, v in zip(keys, point)}
     if seed is not None:
         values[SEED_KEY] = seed
-    return data_with_values(data, values)
+    return expand_values(values)
 
 
 def validate_axes(base: Preset, axes: Sequence[GridAxis], samples: int = 65) -> None:
@@ -224,55 +224,46 @@ def validate_axes(base: Preset, axes: Sequence[GridAxis], samples: int = 65) -> 
             data_with_values(data, {axis.key: _cast(axis.values[i])})
 
 
-@dataclass
-class SweepChunk:
-    """The runs of one batch of a sweep, in order: their grid points, seeds and metrics."""
+@dataclass(frozen=True)
+class SweepRun:
+    """One finished run of a sweep: its grid point, its noise seed and its metrics."""
 
-    points: list[tuple[float, ...]]
-    seeds: list[int]
-    metrics: list[Metrics]
-    stopped: bool = False  # the batch was stopped: members with status "running" are unfinished
+    point: tuple[float, ...]
+    seed: int
+    metrics: Metrics
 
 
 def iter_sweep(base: Preset, axes: Sequence[GridAxis], seeds: Sequence[int] | None = None,
                progress: Callable[[float], object] | None = None,
-               chunk: int = CHUNK) -> Iterator[SweepChunk]:
-    """Run the grid lazily, ``chunk`` runs per call of the batch engine, yielding each chunk.
+               executor: Executor | None = None, chunk: int | None = None) -> Iterator[SweepRun]:
+    """Run the grid lazily, in chunks of the batch engine (handeye_core.execution), in this
+    process or on ``executor`` (a cluster); yield every finished run in grid order.
 
-    Only one chunk's presets exist at a time, so memory does not grow with the grid.
-    ``progress(fraction)`` is called during the run; when it returns True the current batch stops,
-    its chunk is yielded with ``stopped`` set (unfinished runs have status "running") and the
-    iteration ends.
+    Only the chunks in flight exist at a time, so memory does not grow with the grid.
+    ``progress(fraction)`` is called during the run; when it returns True the work stops and the
+    iteration ends after the runs finished so far (a run cut short is not yielded). An invalid
+    grid point raises PresetError naming the field and the rule.
     """
     axes = list(axes)
     seeds = list(seeds) if seeds is not None else [base.noise.seed]
     _check_axes(axes, seeds)
     keys = [a.key for a in axes]
     data = to_dict(base)
-    total = max(1, count_runs(axes, seeds))
-    jobs = iter_jobs(axes, seeds)
-    done = 0
-    while True:
-        batch_jobs = list(itertools.islice(jobs, chunk))
-        if not batch_jobs:
-            return
-        presets = []
-        for k, (pt, seed) in enumerate(batch_jobs):
-            # building a chunk's presets takes a while (~0.3 ms each): ask about stopping
-            if progress is not None and k % 64 == 0 and progress(done / total):
-                return
-            presets.append(point_preset(data, keys, pt, seed))
-
-        def report(frac: float, start: int = done, size: int = len(presets)) -> object:
-            return progress((start + frac * size) / total) if progress is not None else None
-
-        result = run_batch(presets, progress=report if progress is not None else None)
-        stopped = any(m.status == "running" for m in result.metrics)
-        yield SweepChunk([pt for pt, _ in batch_jobs], [p.noise.seed for p in presets],
-                         list(result.metrics), stopped)
-        done += len(presets)
-        if stopped:
-            return
+    members = (Member(data, point_values(keys, pt, seed), "sweep")
+               for pt, seed in iter_jobs(axes, seeds))
+    runs = Runs(members, executor, count_runs(axes, seeds), progress, chunk)
+    index = iter_jobs(axes, seeds)
+    position = 0
+    for done in runs:
+        if done.metrics is None:
+            raise PresetError([done.problem])
+        while position <= done.index:  # skip the points a stopped cluster run lacks
+            pt, seed = next(index)
+            position += 1
+        if done.metrics.status == "running":  # cut short by a stop: not a result
+            continue
+        yield SweepRun(pt, seed if seed is not None else int(pt[keys.index(SEED_KEY)]),
+                       done.metrics)
 
 
 def sweep_row(keys: Sequence[str], point: Sequence[float], seed: int, m: Metrics) -> dict[str, Any]:
@@ -291,24 +282,22 @@ def sweep_columns(axes: Sequence[GridAxis]) -> tuple[str, ...]:
 
 
 def sweep(base: Preset, axes: Sequence[GridAxis], seeds: Sequence[int] | None = None,
-          progress: Callable[[float], object] | None = None) -> SweepResult:
+          progress: Callable[[float], object] | None = None, executor: Executor | None = None,
+          chunk: int | None = None) -> SweepResult:
     """Run the grid (row-major over ``axes``, the seeds innermost) and collect every row.
 
-    ``progress(fraction)`` is called during the run; when it returns True the sweep stops and the
-    rows run so far are returned (``stopped`` set). For grids too big to hold, use iter_sweep.
+    The runs go through :func:`iter_sweep` (here or on ``executor``; the rows are the same either
+    way). When ``progress`` returns True the sweep stops and the rows finished so far are returned
+    (``stopped`` set). For grids too big to hold, iterate :func:`iter_sweep` instead.
     """
     axes = list(axes)
     seeds = list(seeds) if seeds is not None else [base.noise.seed]
     keys = [a.key for a in axes]
     rows: list[dict[str, Any]] = []
     metrics: list[Metrics] = []
-    stopped = False
-    for part in iter_sweep(base, axes, seeds, progress):
-        for pt, seed, m in zip(part.points, part.seeds, part.metrics):
-            rows.append(sweep_row(keys, pt, seed, m))
-            metrics.append(m)
-        stopped = stopped or part.stopped
-    total = count_runs(axes, seeds)
-    stopped = stopped or len(rows) < total
+    for run in iter_sweep(base, axes, seeds, progress, executor, chunk):
+        rows.append(sweep_row(keys, run.point, run.seed, run.metrics))
+        metrics.append(run.metrics)
+    stopped = len(rows) < count_runs(axes, seeds)
     grid_seeds = seeds if SEED_KEY not in keys else [base.noise.seed]
     return SweepResult(axes, grid_seeds, rows, metrics, sweep_columns(axes), stopped)

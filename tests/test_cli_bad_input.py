@@ -158,12 +158,13 @@ def _rss_mb(pid: int) -> float:
 
 
 def _wait_for_output(proc: subprocess.Popen, text: str, timeout_s: float) -> str:
-    """Read proc's stderr until ``text`` shows up (or fail after timeout_s); returns what it read."""
+    """Read proc's stderr until the regular expression ``text`` matches (or fail after timeout_s);
+    returns what it read."""
     fd = proc.stderr.fileno()
     os.set_blocking(fd, False)
     seen = b""
     end = time.monotonic() + timeout_s
-    while text.encode() not in seen:
+    while re.search(text.encode(), seen) is None:
         assert proc.poll() is None, seen
         assert time.monotonic() < end, f"no {text!r} after {timeout_s} s: {seen[-500:]!r}"
         try:
@@ -216,8 +217,8 @@ def test_an_allowed_million_point_sweep_streams_and_stops_on_ctrl_c(tmp_path) ->
     proc = _spawn(["sweep", "paper-simulation", "--grid", "controller.x.k0=1:100:1000000",
                    "--set", "scenario.duration_s=0.01", "--max-steps", "1e12", "--out", "s.csv"],
                   tmp_path)
-    # 0.1 %: a thousand runs are done, so start-up (imports, the kernel's compilation) is over
-    _wait_for_output(proc, "0.1%", 90.0)
+    # a thousand runs are done, so start-up (imports, the kernel's compilation) is over
+    _wait_for_output(proc, r"\] \d{4,}/1000000 runs", 90.0)
     time.sleep(1.0)
     rss_early = _rss_mb(proc.pid)
     time.sleep(3.0)

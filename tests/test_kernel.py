@@ -10,18 +10,44 @@ from pathlib import Path
 from handeye_core.jit import cache_dir
 
 
+def _package(tmp_path: Path) -> Path:
+    """A stand-in package folder holding copies of the core's compiled sources."""
+    core = Path(__file__).resolve().parents[1] / "handeye_core"
+    pkg = tmp_path / "pkg"
+    (pkg / "controllers").mkdir(parents=True)
+    for name in ("kernel.py", "jit.py"):
+        (pkg / name).write_bytes((core / name).read_bytes())
+    for f in (core / "controllers").glob("*.py"):
+        (pkg / "controllers" / f.name).write_bytes(f.read_bytes())
+    return pkg
+
+
 def test_cache_beside_a_writable_package(tmp_path):
-    assert cache_dir(tmp_path, {}) is None
+    pkg = _package(tmp_path)
+    where = Path(cache_dir(pkg, {}))
+    assert where.parent == pkg / "__pycache__" / "numba"
 
 
 def test_cache_in_the_users_cache_folder_when_the_package_is_read_only(tmp_path):
     def read_only(path, mode):
         return False
 
+    pkg = _package(tmp_path)
     env = {"XDG_CACHE_HOME": str(tmp_path / "xdg")}
-    assert cache_dir(tmp_path, env, read_only) == str(tmp_path / "xdg" / "handeye" / "numba")
-    home = os.path.join(os.path.expanduser("~"), ".cache", "handeye", "numba")
-    assert cache_dir(tmp_path, {}, read_only) == home
+    assert Path(cache_dir(pkg, env, read_only)).parent == tmp_path / "xdg" / "handeye" / "numba"
+    home = Path(os.path.expanduser("~")) / ".cache" / "handeye" / "numba"
+    assert Path(cache_dir(pkg, {}, read_only)).parent == home
+
+
+def test_editing_a_law_moves_the_cache(tmp_path):
+    """numba checks only a function's own file: the kernel inlines the laws, so a changed law
+    must not load a kernel compiled with the old one. The cache folder follows the sources."""
+    pkg = _package(tmp_path)
+    before = cache_dir(pkg, {})
+    law = pkg / "controllers" / "ibvs.py"
+    law.write_text(law.read_text() + "\n# edited\n")
+    assert cache_dir(pkg, {}) != before
+    assert cache_dir(pkg, {}) == cache_dir(pkg, {})  # and is stable otherwise
 
 
 def test_an_explicit_numba_cache_dir_wins(tmp_path):

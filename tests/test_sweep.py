@@ -104,11 +104,14 @@ def test_noise_seed_axis_conflicts_with_several_seeds() -> None:
 
 
 def test_iter_sweep_yields_chunks_lazily() -> None:
-    """A grid far too big to build is consumed one chunk at a time."""
+    """A grid far too big to build is consumed one chunk at a time, in grid order."""
+    import itertools
+
     from handeye_core.sweep import count_runs, iter_sweep
 
     base = load_builtin("paper-simulation", overrides={"scenario.duration_s": 0.01})
     axes = [parse_grid("controller.x.k0=10:100:100000"), parse_grid("controller.y.k0=10:100:100000")]
     assert count_runs(axes, [0]) == 10**10
-    first = next(iter_sweep(base, axes, chunk=8))
-    assert len(first.metrics) == 8 and first.points[1] == (10.0, axes[1].values[1])
+    first = list(itertools.islice(iter_sweep(base, axes, chunk=8), 8))
+    assert [r.point for r in first[:2]] == [(10.0, 10.0), (10.0, axes[1].values[1])]
+    assert all(r.metrics.status != "running" and r.seed == base.noise.seed for r in first)

@@ -30,6 +30,7 @@ from handeye_core.tune import DEFAULT_GAINS, CostWeights, tune, tuning_seeds
 from app.cli.args import UsageError, check_output, number, writing
 from app.cli.limits import (BATCH_STEPS_PER_S, MAX_RUN_STEPS, MAX_SWEEP_STEPS, check_size,
                             run_steps, sweep_steps)
+from app.runtime.cluster import add_cluster_arguments, check_cluster_arguments, open_executor
 
 
 def _throttled(interrupted: Callable[[], bool], line: Callable[..., str],
@@ -91,11 +92,13 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-steps", type=number(gt=0), default=MAX_SWEEP_STEPS, metavar="N",
                    help="refuse a sweep of more integration steps, over all its runs, than this "
                         "(default: %(default).0e)")
+    add_cluster_arguments(p)
 
 
-#: Runs per call of the batch engine in a CLI sweep. Setting up a batch cannot be interrupted, and
-#: costs about 1 ms per member on a loaded machine: 256 keeps Ctrl-C answered within about a
-#: second, and the compiled kernel steps members one by one, so bigger batches gain little.
+#: Runs per call of the batch engine in an in-process CLI sweep. Setting up a batch cannot be
+#: interrupted, and costs about 1 ms per member on a loaded machine: 256 keeps Ctrl-C answered
+#: within about a second, and the compiled kernel steps members one by one, so bigger batches gain
+#: little. On a cluster the executor sizes the chunks (handeye_core.execution.chunk_size).
 CLI_CHUNK = 256
 
 
@@ -111,6 +114,9 @@ def run_sweep(args: argparse.Namespace) -> int:
     if any(a.key == SEED_KEY for a in axes) and args.seeds > 1:
         raise UsageError(f"--grid {SEED_KEY}: conflicts with --seeds {args.seeds} (both set the "
                          f"noise seed); sweep {SEED_KEY} with --seeds 1, or drop that axis")
+    problems = check_cluster_arguments(args)
+    if problems:
+        raise presets.PresetError(problems)
     total = count_runs(axes, seeds)
     check_size(f"sweep {source} ({total:.3g} runs)", sweep_steps(base, axes, args.seeds),
                int(args.max_steps), BATCH_STEPS_PER_S)
@@ -130,20 +136,21 @@ def run_sweep(args: argparse.Namespace) -> int:
     with writing("--out", out), presets.atomic_writer(out) as handle:
         writer = csv.DictWriter(handle, fieldnames=list(sweep_columns(axes)), lineterminator="\n")
         writer.writeheader()
-        with _ctrl_c_flag() as interrupted:
-            progress = _throttled(interrupted, lambda f: f"{_bar(f)} {f * 100:5.1f}%  "
-                                                         f"{time.perf_counter() - start:6.1f} s")
+        with _ctrl_c_flag() as interrupted, open_executor(args.workers, args.scheduler) as ex:
+            if ex is not None:
+                print(f"sweep on {ex.description}", file=sys.stderr)
+            progress = _throttled(interrupted, lambda f: (
+                f"{_bar(f)} {int(round(f * total))}/{total} runs  "
+                f"{time.perf_counter() - start:6.1f} s"))
+            chunk = args.chunk_size or (CLI_CHUNK if ex is None else None)
             try:
-                for part in iter_sweep(base, axes, seeds, progress=progress, chunk=CLI_CHUNK):
-                    for pt, seed, m in zip(part.points, part.seeds, part.metrics):
-                        if m.status != "running":  # an unfinished run is not a row
-                            row = sweep_row(keys, pt, seed, m)
-                            writer.writerow({k: ("" if v is None else v) for k, v in row.items()})
-                            rows += 1
-                    stopped = part.stopped
+                for run in iter_sweep(base, axes, seeds, progress, ex, chunk):
+                    row = sweep_row(keys, run.point, run.seed, run.metrics)
+                    writer.writerow({k: ("" if v is None else v) for k, v in row.items()})
+                    rows += 1
             except presets.PresetError as exc:  # a point the axis checks did not sample
                 bad_point = exc
-            stopped = stopped or interrupted()
+            stopped = interrupted()
         if bad_point is not None:
             note = f"stopped at an invalid grid point after {rows} of {total} runs"
         elif stopped or rows < total:
@@ -192,11 +199,15 @@ def add_tune_arguments(p: argparse.ArgumentParser) -> None:
                    help="cost weight, px per mm/s of RMS command (default: %(default)g)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a preset key before tuning")
+    p.add_argument("--generations", type=int, default=None, metavar="G",
+                   help="stop after G generations (a search independent of the machine's "
+                        "speed; the budget still applies)")
     p.add_argument("--out", required=True, help="the tuned preset to write (.toml)")
     p.add_argument("--presets-dir", help="folder searched for preset names before the built-ins")
     p.add_argument("--max-steps", type=number(gt=0), default=MAX_RUN_STEPS, metavar="N",
                    help="refuse tuning runs of more integration steps each than this "
                         "(default: %(default).0e)")
+    add_cluster_arguments(p)
 
 
 def run_tune(args: argparse.Namespace) -> int:
@@ -216,12 +227,22 @@ def run_tune(args: argparse.Namespace) -> int:
     duration = args.duration if args.duration and args.duration > 0 else None
     print(f"tune {source}: {len(keys)} keys, seeds {seeds}, budget {args.budget_s:g} s",
           file=sys.stderr)
-    with _ctrl_c_flag() as interrupted:
+    problems = check_cluster_arguments(args)
+    if args.generations is not None and args.generations < 1:
+        problems.append(f"--generations {args.generations}: must be >= 1")
+    if problems:
+        raise presets.PresetError(problems)
+    with open_executor(args.workers, args.scheduler) as executor, \
+            _ctrl_c_flag() as interrupted:
+        if executor is not None:
+            print(f"tune on {executor.description}", file=sys.stderr)
         progress = _throttled(interrupted, lambda p: (
             f"{_bar(p.fraction)} {p.elapsed_s:6.1f} s  gen {p.generation:3d}  evals "
             f"{p.evaluations:5d}  cost {p.base_cost:.4g} -> {p.best_cost:.4g}"))
         result = tune(base, keys, seeds, budget_s=args.budget_s, duration_s=duration,
-                      weights=weights, popsize=args.popsize, base_name=source, progress=progress)
+                      weights=weights, popsize=args.popsize, base_name=source, progress=progress,
+                      executor=executor, max_generations=args.generations,
+                      chunk=args.chunk_size)
     with writing("--out", out):
         presets.save(result.preset, out)
     note = " (stopped)" if result.stopped else ""

@@ -2,7 +2,8 @@
 
 Exit codes: 0 success; 1 a preset failed its [expect] (validate) or a run diverged (run);
 2 bad input (invalid preset, unknown name, bad --set, a bad number or output path, a job over its
---max-steps limit), reported one line per problem, never a traceback; 130 stopped by Ctrl-C.
+--max-steps limit, a Dask cluster that cannot be used: unreachable scheduler, workers with other
+code), reported one line per problem, never a traceback; 130 stopped by Ctrl-C.
 """
 
 from __future__ import annotations
@@ -25,9 +26,12 @@ from app.cli.batch import add_sweep_arguments, add_tune_arguments, run_sweep, ru
 from app.cli.limits import MAX_RUN_STEPS, SINGLE_STEPS_PER_S, check_size, run_steps
 from app.cli.report import add_replay_arguments, add_report_arguments, cmd_replay, cmd_report
 from app.cli.serve import add_serve_arguments, serve
+from app.cli.study import add_study_arguments, run_study_cmd
+from app.runtime.cluster import ClusterError
 from app.runtime.paths import default_presets_dir
 
-SUBCOMMANDS = ("serve", "run", "validate", "schema", "sweep", "tune", "report", "replay")
+SUBCOMMANDS = ("serve", "run", "validate", "schema", "sweep", "tune", "study", "report",
+               "replay")
 
 
 def _fmt(value: Any, digits: int = 3) -> str:
@@ -193,6 +197,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_schema_arguments(sub.add_parser("schema", help="print the JSON Schema of preset files"))
     add_sweep_arguments(sub.add_parser("sweep", help="run a grid of parameter sets"))
     add_tune_arguments(sub.add_parser("tune", help="auto-tune gains by differential evolution"))
+    add_study_arguments(sub.add_parser("study", help="studies over many runs: robustness (the "
+                                                     "controllers over a grid of camera poses)"))
     add_report_arguments(sub.add_parser(
         "report", help="the paper's figures (PNG, SVG), metrics.csv and index.html of presets"))
     add_replay_arguments(sub.add_parser(
@@ -200,9 +206,29 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Options whose value may start with a minus (``--yaw -40:40:9``), which argparse would
+#: otherwise take for an option.
+SIGNED_RANGE_OPTIONS = ("--yaw", "--pitch", "--distance-mm")
+
+
+def _join_signed_ranges(argv: list[str]) -> list[str]:
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        a = argv[i]
+        if a in SIGNED_RANGE_OPTIONS and i + 1 < len(argv) and argv[i + 1][:1] == "-" \
+                and argv[i + 1][1:2].isdigit():
+            out.append(f"{a}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of `handeye-dashboard`."""
-    argv = list(sys.argv[1:] if argv is None else argv)
+    argv = _join_signed_ranges(list(sys.argv[1:] if argv is None else argv))
     if not argv or (argv[0] not in SUBCOMMANDS and argv[0] not in ("-h", "--help")):
         argv.insert(0, "serve")
     try:
@@ -216,9 +242,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             return serve(args)
         if args.command in ("sweep", "tune"):
             return run_sweep(args) if args.command == "sweep" else run_tune(args)
+        if args.command == "study":
+            return run_study_cmd(args)
         return commands[args.command](args)
     except (presets.PresetError, UsageError) as exc:
         print_problems(exc.problems)
+        return 2
+    except ClusterError as exc:
+        print(f"handeye-dashboard: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("handeye-dashboard: stopped (Ctrl-C)", file=sys.stderr)

@@ -1,10 +1,11 @@
 """``handeye-dashboard serve``: the browser dashboard on a local viser server.
 
-``add_serve_arguments(parser)`` adds --host, --port, --preset, --presets-dir, --autoplay and
---allow-origin; ``serve(args)`` runs the dashboard until Ctrl-C (or SIGTERM) and stops cleanly.
-Binds to 127.0.0.1 unless --host says otherwise, and warns on stderr when the address is not a
-loopback one. The websocket accepts only the dashboard's own page (app/runtime/origin.py) and the
-origins given with --allow-origin.
+``add_serve_arguments(parser)`` adds --host, --port, --preset, --presets-dir, --autoplay,
+--allow-origin and --workers / --scheduler (the sweep, tune and study panels then run on that Dask
+cluster); ``serve(args)`` runs the dashboard until Ctrl-C (or SIGTERM) and stops cleanly. Binds to
+127.0.0.1 unless --host says otherwise, and warns on stderr when the address is not a loopback
+one. The websocket accepts only the dashboard's own page (app/runtime/origin.py) and the origins
+given with --allow-origin.
 """
 
 from __future__ import annotations
@@ -16,12 +17,15 @@ import signal
 import socket
 import sys
 import threading
+from contextlib import ExitStack
 from pathlib import Path
 
 from handeye_core import presets as store
 
 from app.cli.args import number
 from app.runtime.origin import normalise_origin, quiet_handshake_noise, start_server
+from app.runtime.cluster import ClusterError, add_cluster_arguments, check_cluster_arguments, \
+    open_executor
 from app.runtime.paths import default_presets_dir
 
 DEFAULT_HOST = "127.0.0.1"
@@ -75,12 +79,11 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also accept websockets from pages at this origin, e.g. "
                              "https://robots.example.org when a proxy serves the dashboard "
                              "(repeatable; default: only the dashboard's own address)")
+    add_cluster_arguments(parser)  # the sweep, tune and study panels then run on the cluster
 
 
 def serve(args: argparse.Namespace) -> int:
     """Run the dashboard until interrupted; returns the exit status."""
-    from app.gui.dashboard import Dashboard  # imported here so `run` and `validate` start fast
-
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     quiet_handshake_noise()
     for origin in args.allow_origin:
@@ -113,10 +116,31 @@ def serve(args: argparse.Namespace) -> int:
         print(f"handeye-dashboard: WARNING: listening on {args.host}: anyone who can reach this "
               "address can control the dashboard and save presets in "
               f"{presets_dir}.", file=sys.stderr)
+    problems = check_cluster_arguments(args)
+    if problems:
+        print("\n".join(problems), file=sys.stderr)
+        return 2
+    with ExitStack() as stack:
+        try:
+            executor = stack.enter_context(open_executor(getattr(args, "workers", None),
+                                                         getattr(args, "scheduler", None)))
+        except ClusterError as exc:
+            print(f"handeye-dashboard: {exc}", file=sys.stderr)
+            return 2
+        if executor is not None:
+            print(f"handeye dashboard: sweeps, tunes and studies run on {executor.description}",
+                  flush=True)
+        return _serve(args, preset, name, source, presets_dir, executor)
+
+
+def _serve(args: argparse.Namespace, preset, name: str, source: str, presets_dir: Path,
+           executor) -> int:
+    from app.gui.dashboard import Dashboard  # imported here so `run` and `validate` start fast
+
     server = start_server(args.host, args.port, args.allow_origin, label="handeye",
                           verbose=False)
     dashboard = Dashboard(server, preset, name, presets_dir,
-                          autoplay=getattr(args, "autoplay", False))
+                          autoplay=getattr(args, "autoplay", False), executor=executor)
     dashboard.start()
     host = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
     print(f"handeye dashboard: http://{host}:{server.get_port()}  (preset {source}; presets "

@@ -1,6 +1,7 @@
-"""Calibrated IBVS: u = J(W)⁻¹ (-λ (p_m - p*) + v*) with the true 2x2 image Jacobian.
+"""Calibrated IBVS: u = J(W)⁻¹ (-λ (p_m - p*) + v*) with the 2x2 image Jacobian of its camera.
 
-J is the Jacobian of the simulated camera at the hand's current position W over the two driven
+J is the Jacobian of the camera IBVS was calibrated on (controller.ibvs.calibration; by default
+the true simulated camera) at the hand's current position W over the two driven
 robot axes (robot.axis_map): J = f (R_i - (X_i / Z) R_2) / Z, so the error obeys de/dt = -λ e on
 a still target. The optional feed-forward v* is the target's image velocity estimated from the
 target samples as a real system would: v*_k = (p*_k - p*_{k-1}) / frame period (0 at the first
@@ -22,8 +23,16 @@ SINGULAR_DET = 1e-12  # |det J| below which the law gives no command, px²/mm²
 
 
 def pack(p: Preset) -> list[float]:
+    """gain, feedforward, then the calibration camera (flag 1 and R row-major, t, fx, fy) when
+    controller.ibvs.calibration is given, else flag 0 (the true camera is used)."""
     c = p.controller.ibvs
-    return [c.gain, float(c.feedforward)]
+    out = [c.gain, float(c.feedforward)]
+    if c.calibration is None:
+        return out + [0.0]
+    from ..camera import Camera
+
+    cam = Camera.from_params(c.calibration)
+    return out + [1.0, *cam.R.ravel().tolist(), *cam.t.tolist(), cam.fx, cam.fy]
 
 
 @njit(cache=True)
@@ -67,7 +76,10 @@ def reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
 def update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
     gain = p[0]
     vx, vy = feedforward(c, 4, p[1] != 0.0, rx, ry, fdt)
-    j11, j12, j21, j22 = jacobian(cam, wx, wy, wz, ix, iy)
+    if p[2] != 0.0:  # calibrated on another camera (controller.ibvs.calibration)
+        j11, j12, j21, j22 = jacobian(p[3:17], wx, wy, wz, ix, iy)
+    else:
+        j11, j12, j21, j22 = jacobian(cam, wx, wy, wz, ix, iy)
     c[0], c[1], c[2], c[3] = j11, j12, j21, j22
     z[0], z[1], z[2], z[3], z[4], z[5] = j11, j12, vx, j21, j22, vy
     return solve(j11, j12, j21, j22, vx - gain * (mx - rx), vy - gain * (my - ry))
