@@ -21,6 +21,7 @@ import viser
 from handeye_core.params import Preset
 from handeye_core.trace import INDEX
 
+from app.gui.widgets.notify import notify_all
 from app.runtime.editor import PresetEditor
 from app.gui.panels.compare import ComparePanel
 from app.gui.panels.gains import GainsPanel
@@ -29,6 +30,7 @@ from app.gui.panels.presets import PresetsPanel
 from app.gui.panels.run import RunPanel, SetupPanel
 from app.gui.panels.sweep import SweepPanel
 from app.gui.panels.tune import TunePanel
+from app.gui.widgets.controls import Control
 from app.gui.widgets.image_view import ImageView
 from app.runtime.runner import Event, Runner, RunView
 from app.gui.widgets.scene import MM, SceneView
@@ -80,6 +82,9 @@ class Dashboard:
             with gui.add_folder("Sweep heat map", expand_by_default=False):
                 self.sweep = SweepPanel(gui, self.editor, server)
         self.scene = SceneView(server, self.editor, image)
+        self.controls: list[Control] = [self.gains.kind, *self.gains.controls.values(),
+                                        *self.gains.baseline_controls.values(),
+                                        *self.setup.controls.values()]
         self._set_initial_camera(preset)
 
     # -- lifecycle --------------------------------------------------------------------------------
@@ -161,15 +166,20 @@ class Dashboard:
                 self.live.update(view)
                 self.live.update_image(image)
         self.render_count += 1
+        self.confirm_controls()
         for event in self.runner.pop_events():
             self._broadcast(event)
         return view
+
+    def confirm_controls(self) -> None:
+        """Show every tab the value in use of each control whose browser edits have settled."""
+        now = time.monotonic()
+        for ctl in self.controls:
+            ctl.confirm(now)
 
     def _broadcast(self, event: Event) -> None:
         titles = {"diverged": "Simulation diverged", "error": "Error", "finished": "Run finished",
                   "reached": "Target reached"}
         bad = event.kind in ("diverged", "error")
-        for client in self.server.get_clients().values():
-            client.add_notification(titles.get(event.kind, "Simulation"), event.message,
-                                    color="red" if bad else None,
-                                    auto_close_seconds=None if bad else 5.0)
+        notify_all(self.server, titles.get(event.kind, "Simulation"), event.message, ok=not bad,
+                   sticky=bad)

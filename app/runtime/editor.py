@@ -38,6 +38,11 @@ class PresetEditor:
         self.loaded_name = loaded_name
         self._listeners: list[Callable[[Preset], None]] = []
 
+    @property
+    def lock(self) -> threading.RLock:
+        """Held while an edit is applied; hold it to read a control and apply it as one step."""
+        return self._lock
+
     # -- echo guard -------------------------------------------------------------------------------
     @contextlib.contextmanager
     def syncing(self) -> Iterator[None]:

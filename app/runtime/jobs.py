@@ -88,9 +88,3 @@ class Job:
             self.error = f"{type(exc).__name__}: {exc}"
             self._on_error(self.error)
 
-
-def broadcast(server: Any, title: str, body: str, ok: bool = True) -> None:
-    """A notification to every connected tab (jobs have no single tab to answer)."""
-    for client in server.get_clients().values():
-        client.add_notification(title, body, color=None if ok else "red",
-                                auto_close_seconds=6.0 if ok else None)

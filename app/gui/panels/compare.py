@@ -17,6 +17,7 @@ import viser
 
 from handeye_core import presets as store
 
+from app.gui.widgets.notify import notify
 from app.runtime.editor import PresetEditor
 from app.gui.panels.presets import PresetsPanel, load_choice
 from app.runtime.runner import Runner
@@ -62,9 +63,7 @@ class ComparePanel:
         try:
             name, preset = load_choice(self.presets_dir, choice)
         except store.PresetError as exc:
-            if client is not None:
-                client.add_notification(f"Cannot compare with {choice}", "\n".join(exc.problems),
-                                        color="red", auto_close_seconds=10.0)
+            notify(client, f"Cannot compare with {choice}", "\n".join(exc.problems), ok=False)
             with self.editor.syncing():
                 self.dropdown.value = self.current
             return False

@@ -16,6 +16,7 @@ import viser
 from handeye_core.params import GAIN_NAMES, AxisGains, BroydenParams, ControllerParams, \
     IbvsParams, LadrcParams, Preset
 
+from app.gui.widgets.notify import notify
 from app.gui.widgets.controls import Control, add_control, add_model_controls
 from app.runtime.editor import PresetEditor
 
@@ -96,9 +97,8 @@ class GainsPanel:
         updates.update({f"controller.ladrc.y.{n}": getattr(c.ladrc.x, n)
                         for n in type(c.ladrc.x).model_fields})
         problems = self.editor.change(updates)
-        if event.client is not None and not problems:
-            event.client.add_notification("X and Y linked", "The Y axis now has the X axis gains.",
-                                          auto_close_seconds=4.0)
+        if not problems:
+            notify(event.client, "X and Y linked", "The Y axis now has the X axis gains.")
 
     def sync(self, preset: Preset) -> None:
         """Show ``preset`` in every control and refresh the differences line."""

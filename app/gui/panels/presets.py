@@ -17,16 +17,11 @@ import viser
 from handeye_core import presets as store
 from handeye_core.params import Preset
 
+from app.gui.widgets.notify import notify
 from app.runtime.editor import PresetEditor
 
 log = logging.getLogger(__name__)
 BUILTIN_SUFFIX = " (built-in)"
-
-
-def _notify(client: Any, title: str, body: str, ok: bool = True) -> None:
-    if client is not None:
-        client.add_notification(title, body, color=None if ok else "red",
-                                auto_close_seconds=5.0 if ok else 10.0)
 
 
 def load_choice(presets_dir: Path, choice: str) -> tuple[str, Preset]:
@@ -124,12 +119,12 @@ class PresetsPanel:
         try:
             name, preset = load_choice(self.presets_dir, choice)
         except store.PresetError as exc:
-            _notify(client, f"Cannot load {choice}", "\n".join(exc.problems), ok=False)
+            notify(client, f"Cannot load {choice}", "\n".join(exc.problems), ok=False)
             return False
         self.editor.replace(preset, name)
         with self.editor.syncing():
             self.name.value = self._suggest_name(name)
-        _notify(client, "Preset loaded", f"{name}: the run restarted with it.")
+        notify(client, "Preset loaded", f"{name}: the run restarted with it.")
         return True
 
     def request_save(self, name: str, client: Any) -> str:
@@ -137,11 +132,11 @@ class PresetsPanel:
         try:
             path = store.safe_preset_path(self.presets_dir, name)
         except store.PresetError as exc:
-            _notify(client, "Not saved", "\n".join(exc.problems), ok=False)
+            notify(client, "Not saved", "\n".join(exc.problems), ok=False)
             return "refused"
         stem = path.stem
         if stem in store.builtin_names():
-            _notify(client, "Not saved", f"{stem!r} is a built-in preset name: choose another "
+            notify(client, "Not saved", f"{stem!r} is a built-in preset name: choose another "
                     "name (built-ins are never overwritten).", ok=False)
             return "refused"
         preset = self.editor.preset
@@ -166,7 +161,7 @@ class PresetsPanel:
         @no.on_click
         def _(_e: viser.GuiEvent) -> None:
             modal.close()
-            _notify(client, "Not saved", f"{path.name} was left as it was.")
+            notify(client, "Not saved", f"{path.name} was left as it was.")
 
         self.pending_modal = (modal, yes, no)  # kept so tests can press the buttons
 
@@ -177,12 +172,12 @@ class PresetsPanel:
             store.save(preset, path)
         except OSError as exc:
             log.exception("saving %s", path)
-            _notify(client, "Not saved", f"{path}: {exc.strerror or exc}", ok=False)
+            notify(client, "Not saved", f"{path}: {exc.strerror or exc}", ok=False)
             return False
         if self.editor.preset == preset:
             self.editor.mark_saved(path.stem)
         self.refresh(select=path.stem)
-        _notify(client, "Preset saved", str(path))
+        notify(client, "Preset saved", str(path))
         return True
 
     def download(self, client: Any) -> None:
@@ -205,11 +200,11 @@ class PresetsPanel:
                 raise store.PresetError([f"{source}: invalid TOML: not UTF-8 text"]) from None
             preset = store.loads(text, source)
         except store.PresetError as exc:
-            _notify(client, f"Upload refused: {source}", "\n".join(exc.problems), ok=False)
+            notify(client, f"Upload refused: {source}", "\n".join(exc.problems), ok=False)
             return False
         stem = Path(source).stem
         self.editor.replace(preset, f"{stem} (uploaded)")
         with self.editor.syncing():
             self.name.value = stem
-        _notify(client, "Preset uploaded", f"{source}: the run restarted with it.")
+        notify(client, "Preset uploaded", f"{source}: the run restarted with it.")
         return True

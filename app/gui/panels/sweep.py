@@ -28,9 +28,9 @@ from handeye_core.sweep import SweepResult, expand_key, parse_grid, seeds_for, s
 from handeye_core.tune import dims_for
 
 from app.gui.widgets import heatmap
-from app.gui.widgets.controls import notify_problems
+from app.gui.widgets.notify import notify, notify_all
 from app.runtime.editor import PresetEditor
-from app.runtime.jobs import Job, broadcast
+from app.runtime.jobs import Job
 
 log = logging.getLogger(__name__)
 NONE = "none"
@@ -183,10 +183,10 @@ class SweepPanel:
         try:
             req = self.request()
         except PresetError as exc:
-            notify_problems(client, "Sweep refused", exc.problems)
+            notify(client, "Sweep refused", "\n".join(exc.problems), ok=False)
             return False
         if not self.job.start(lambda job: self._work(job, req), lambda: self._show_start(req)):
-            notify_problems(client, "Sweep refused", ["a sweep is already running"])
+            notify(client, "Sweep refused", "a sweep is already running", ok=False)
             return False
         return True
 
@@ -229,7 +229,7 @@ class SweepPanel:
         self.run_button.disabled, self.stop_button.disabled = False, True
         self.progress.visible = False
         self.status.content = f"**Sweep failed**: {text}"
-        broadcast(self.server, "Sweep failed", text, ok=False)
+        notify_all(self.server, "Sweep failed", text, ok=False)
 
     # -- result -----------------------------------------------------------------------------------
     def current_index(self, out: SweepOutcome) -> tuple[float, float]:
@@ -282,8 +282,10 @@ class SweepPanel:
             if not problems:
                 self.show(out)  # the cross-hair moves to the applied values
         if problems:
-            notify_problems(client, "Apply best refused", problems)
-        elif client is not None:
-            client.add_notification("Best point applied", "The run continues with it.",
-                                    auto_close_seconds=4.0)
+            notify(client, "Apply best refused", "\n".join(problems), ok=False)
+        else:
+            view = self.editor.runner.view(0.0, 1)
+            going = view.status == "running" and view.playing
+            notify(client, "Best point applied", "It is on screen now; " + (
+                "the run continues with it." if going else "press Play to run with it."))
         return problems

@@ -23,9 +23,9 @@ from handeye_core.presets import PresetError
 from handeye_core.sweep import expand_key, with_values
 from handeye_core.tune import DEFAULT_GAINS, TuneProgress, TuneResult, dims_for, tune, tuning_seeds
 
-from app.gui.widgets.controls import notify_problems
+from app.gui.widgets.notify import notify, notify_all
 from app.runtime.editor import PresetEditor
-from app.runtime.jobs import Job, broadcast
+from app.runtime.jobs import Job
 
 _DEFAULTS = {k: v.default for k, v in inspect.signature(tune).parameters.items()}
 
@@ -116,10 +116,10 @@ class TunePanel:
         try:
             req = self.request()
         except PresetError as exc:
-            notify_problems(client, "Tune refused", exc.problems)
+            notify(client, "Tune refused", "\n".join(exc.problems), ok=False)
             return False
         if not self.job.start(lambda job: self._work(job, req), lambda: self._show_start(req)):
-            notify_problems(client, "Tune refused", ["a tuning run is already going"])
+            notify(client, "Tune refused", "a tuning run is already going", ok=False)
             return False
         return True
 
@@ -160,7 +160,7 @@ class TunePanel:
         self.tune_button.disabled, self.stop_button.disabled = False, True
         self.progress.visible = False
         self.status.content = f"**Tuning failed**: {text}"
-        broadcast(self.server, "Tuning failed", text, ok=False)
+        notify_all(self.server, "Tuning failed", text, ok=False)
 
     def apply(self, client: Any) -> list[str]:
         """Put the tuned gains (and meta.tuned) on screen through the editor; returns problems."""
@@ -176,8 +176,8 @@ class TunePanel:
                 updates["meta.description"] = r.preset.meta.description
             problems = self.editor.change(updates)
         if problems:
-            notify_problems(client, "Apply refused", problems)
-        elif client is not None:
-            client.add_notification("Tuned gains applied", "They differ from the loaded preset "
-                                    "now: save them in the Presets tab.", auto_close_seconds=5.0)
+            notify(client, "Apply refused", "\n".join(problems), ok=False)
+        else:
+            notify(client, "Tuned gains applied", "They differ from the loaded preset now: save "
+                   "them in the Presets tab.")
         return problems

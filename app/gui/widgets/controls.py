@@ -10,9 +10,10 @@ a refused value is reported to the tab that typed it and the control snaps back.
 from __future__ import annotations
 
 import math
+import threading
+import time
 import typing
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any
 
 import viser
@@ -21,17 +22,12 @@ from pydantic import BaseModel
 from handeye_core.params import Preset, field_info
 from handeye_core.presets import get_key
 
+from app.gui.widgets.notify import notify
 from app.runtime.editor import PresetEditor
 
 Keys = Callable[[str], list[str]]  # which dotted keys a change of one key writes (link X/Y)
 
 
-def notify_problems(client: viser.ClientHandle | None, title: str, problems: list[str]) -> None:
-    """Show refused input to the tab that sent it (a change made by the server has no tab)."""
-    body = "\n".join(problems)
-    targets = [client] if client is not None else []
-    for c in targets:
-        c.add_notification(title, body, color="red", auto_close_seconds=8.0)
 
 
 def hint_of(model: type[BaseModel], name: str) -> str:
@@ -68,13 +64,95 @@ def round_sig(x: float, digits: int = 3) -> float:
     return round(x, digits - 1 - int(math.floor(math.log10(abs(x)))))
 
 
-@dataclass
-class Control:
-    """One model field on screen: its dotted key and the handles showing it."""
+#: A browser edit of a handle is left alone this long before the server confirms its value to
+#: every tab: long enough not to fight a drag or typing, short enough that tabs agree within 1 s.
+SETTLE_S = 0.3
 
-    key: str
-    handles: list[Any] = field(default_factory=list)
-    sync: Callable[[Preset], None] = lambda preset: None
+
+def resend(handle: Any) -> None:
+    """Send ``handle``'s value to every tab, even when the server already holds it.
+
+    ``handle.value = v`` is a no-op when v equals the server's value, but a tab may still show an
+    older value: viser forwards each tab's edit to the other tabs, so a tab that typed last can
+    receive an earlier edit of another tab after its own. viser 1.1.1 (pinned) has no public
+    "send again", hence its own update message.
+    """
+    from viser._messages import GuiUpdateMessage
+
+    impl = handle._impl
+    impl.gui_api._websock_interface.queue_message(GuiUpdateMessage(impl.uuid, {"value": impl.value}))
+
+
+class Control:
+    """One model field on screen: its dotted key, the handles showing it, and their upkeep.
+
+    Threads: viser runs a handle's callbacks in a pool, several at once. A browser edit reads the
+    handle *inside* the editor's lock (so the last edit to arrive is the last one applied: latest
+    wins) and never writes back into that handle while the edit may still be in flight. The
+    accepted value (or the valid one, after a refused edit) is confirmed to every tab by
+    :meth:`confirm` once the handle has been quiet for ``SETTLE_S``; the dashboard's render thread
+    calls it. Changes from the server (load, link X/Y, tests) write the handles at once.
+    """
+
+    def __init__(self, key: str, editor: PresetEditor):
+        self.key = key
+        self.editor = editor
+        self.handles: list[Any] = []
+        self.shown: Callable[[Preset], list[Any]] = lambda preset: []  # value of each handle
+        self._lock = threading.Lock()  # guards the two fields below
+        self._edited: dict[int, float] = {}  # handle index -> monotonic time of its last browser edit
+        self._owed = False  # a browser edited: a confirmation to every tab is owed
+
+    def on_edit(self, handle: Any, event: Any, apply: Callable[[], None]) -> None:
+        """A handle's callback: ``apply()`` reads the handle and submits it (under the editor lock)."""
+        if self.editor.is_syncing():
+            return
+        if event.client is not None:
+            with self._lock:
+                self._edited[self.handles.index(handle)] = time.monotonic()
+                self._owed = True
+        with self.editor.lock:
+            apply()
+
+    def _recent(self, i: int, now: float) -> bool:
+        with self._lock:
+            t = self._edited.get(i)
+            return t is not None and now - t < SETTLE_S
+
+    def sync(self, preset: Preset) -> None:
+        """Show ``preset`` in the handles not edited in a browser within ``SETTLE_S``."""
+        now = time.monotonic()
+        for i, (h, v) in enumerate(zip(self.handles, self.shown(preset))):
+            if self._recent(i, now):
+                continue  # its edit may still be in flight: confirm() shows the outcome
+            _write(h, v)
+
+    def confirm(self, now: float | None = None) -> bool:
+        """After browser edits have settled, send the value in use to every tab; True if sent."""
+        now = time.monotonic() if now is None else now
+        with self._lock:
+            if not self._owed or any(now - t < SETTLE_S for t in self._edited.values()):
+                return False
+            self._owed = False
+            self._edited.clear()
+        with self.editor.lock, self.editor.syncing():
+            for h, v in zip(self.handles, self.shown(self.editor.preset)):
+                if not _write(h, v):
+                    resend(h)
+        return True
+
+
+def _write(handle: Any, value: Any) -> bool:
+    """Set a handle (widening a slider to keep an out-of-range value visible); True if it changed."""
+    if isinstance(handle, viser.GuiSliderHandle):
+        if value < handle.min:
+            handle.min = value
+        if value > handle.max:
+            handle.max = value
+    if handle.value == value:
+        return False
+    handle.value = value
+    return True
 
 
 def _literal_options(annotation: Any) -> tuple[str, ...] | None:
@@ -96,98 +174,113 @@ def add_control(gui: viser.GuiApi, editor: PresetEditor, model: type[BaseModel],
     label = label or label_of(model, name)
     hint = hint_of(model, name)
     value = get_key(editor.preset, key)
-    ctl = Control(key)
+    ctl = Control(key, editor)
     write_keys = keys or (lambda k: [k])
 
     def submit(new_value: Any, client: viser.ClientHandle | None) -> None:
         problems = editor.change({k: new_value for k in write_keys(key)}, reset=reset)
         if problems:
-            notify_problems(client, f"Refused: {label}", problems)
+            notify(client, f"Refused: {label}", "\n".join(problems), ok=False)
 
     options = _literal_options(annotation)
     ui = info["ui"]
     if options is not None:
         h = gui.add_dropdown(label, options, initial_value=str(value), hint=hint)
-        ctl.handles = [h]
     elif annotation is bool:
         h = gui.add_checkbox(label, bool(value), hint=hint)
-        ctl.handles = [h]
     elif isinstance(value, tuple) and len(value) == 3:
-        h = gui.add_vector3(label, tuple(float(v) for v in value), step=1.0, hint=hint)
-        ctl.handles = [h]
+        h = gui.add_vector3(label, tuple(float(v) for v in value), step=_step_of(ui, 1.0),
+                            hint=hint)
     elif isinstance(value, tuple):  # other lengths (Broyden's j0): comma-separated numbers
-        return _add_tuple_text(gui, editor, ctl, label, hint, value, submit)
+        return _add_tuple_text(gui, ctl, label, hint, value, submit)
     elif ui is not None and ui.get("log"):
-        return _add_log_control(gui, editor, ctl, label, hint, float(value), ui, submit)
+        return _add_log_control(gui, ctl, label, hint, float(value), ui, submit)
     elif ui is not None:
         is_int = annotation is int
         cast = int if is_int else float
         lo, hi = min(cast(ui["min"]), value), max(cast(ui["max"]), value)
-        h = gui.add_slider(label, lo, hi, cast(ui["step"]), cast(value), hint=hint)
-        ctl.handles = [h]
+        h = gui.add_slider(label, lo, hi, cast(ui["step"]), cast(value), hint=hint,
+                           marks=_end_marks(lo, hi))
     else:
         h = gui.add_number(label, value, hint=hint)
-        ctl.handles = [h]
+    ctl.handles = [h]
 
-    handle = ctl.handles[0]
-
-    @handle.on_update
-    def _(event: viser.GuiEvent) -> None:
-        if editor.is_syncing():
-            return
-        v = handle.value
-        if isinstance(v, tuple):
-            v = list(v)
-        submit(v, event.client)
-
-    def sync(preset: Preset) -> None:
+    def shown(preset: Preset) -> list[Any]:
         v = get_key(preset, key)
-        if isinstance(handle, viser.GuiSliderHandle):  # keep an out-of-range value visible
-            if v < handle.min:
-                handle.min = v
-            if v > handle.max:
-                handle.max = v
-        handle.value = str(v) if options is not None else v
+        if options is not None:
+            return [str(v)]
+        return [tuple(float(x) for x in v) if isinstance(v, tuple) else v]
 
-    ctl.sync = sync
+    ctl.shown = shown
+
+    def apply() -> None:
+        v = h.value
+        submit(list(v) if isinstance(v, tuple) else v, event_client.get())
+
+    _connect(ctl, h, apply)
     return ctl
 
 
-def _add_log_control(gui: viser.GuiApi, editor: PresetEditor, ctl: Control, label: str, hint: str, value: float,
+class _EventClient(threading.local):
+    """The tab whose callback runs in this thread (None for a change made by the server)."""
+
+    client: Any = None
+
+    def get(self) -> Any:
+        return self.client
+
+
+event_client = _EventClient()
+
+
+def _connect(ctl: Control, handle: Any, apply: Callable[[], None]) -> None:
+    """Route ``handle``'s callback through ``ctl.on_edit`` with the event's tab at hand."""
+
+    @handle.on_update
+    def _(event: viser.GuiEvent) -> None:
+        previous = event_client.client
+        event_client.client = event.client
+        try:
+            ctl.on_edit(handle, event, apply)
+        finally:
+            event_client.client = previous
+
+
+def _step_of(ui: dict | None, default: float) -> float:
+    return float(ui["step"]) if ui is not None and "step" in ui else default
+
+
+def _end_marks(lo: float, hi: float) -> tuple[tuple[float, str], ...]:
+    """Slider end labels in 3 significant digits (-3.14, not -3.141593)."""
+    return ((lo, f"{round_sig(lo):g}"), (hi, f"{round_sig(hi):g}"))
+
+
+def _add_log_control(gui: viser.GuiApi, ctl: Control, label: str, hint: str, value: float,
                      ui: dict, submit: Callable[[Any, viser.ClientHandle | None], None]) -> Control:
     """An exact number box plus a log10 slider over the field's dashboard range."""
     lo, hi = math.log10(ui["min"]), math.log10(ui["max"])
     number = gui.add_number(label, value, step=ui["step"], hint=hint)
     slider = gui.add_slider(f"log₁₀ {label}", round(lo, 2), round(hi, 2), 0.01,
                             round(min(max(math.log10(value), lo), hi), 2),
-                            hint=f"coarse setting of {label} on a log scale: the value is 10^slider")
+                            hint=f"coarse setting of {label} on a log scale: the value is 10^slider",
+                            marks=_end_marks(round(lo, 2), round(hi, 2)))
     ctl.handles = [number, slider]
-    editor_syncing = editor.is_syncing
 
-    @number.on_update
-    def _(event: viser.GuiEvent) -> None:
-        if editor_syncing():
-            return
-        submit(float(number.value), event.client)
-
-    @slider.on_update
-    def _(event: viser.GuiEvent) -> None:
-        if editor_syncing():
-            return
-        submit(round_sig(10.0 ** float(slider.value)), event.client)
-
-    def sync(preset: Preset) -> None:
+    def shown(preset: Preset) -> list[Any]:
         v = float(get_key(preset, ctl.key))
-        number.value = v
+        s = slider.value
         if v > 0:
-            s = round(min(max(math.log10(v), slider.min), slider.max), 2)
+            want = round(min(max(math.log10(v), slider.min), slider.max), 2)
             # Leave the slider alone while it already shows this value to 0.01 decade.
-            if abs(s - slider.value) > 0.005:
-                slider.value = s
+            if abs(want - s) > 0.005:
+                s = want
+        return [v, s]
 
-    ctl.sync = sync
+    ctl.shown = shown
+    _connect(ctl, number, lambda: submit(float(number.value), event_client.get()))
+    _connect(ctl, slider, lambda: submit(round_sig(10.0 ** float(slider.value)),
+                                         event_client.get()))
     return ctl
-
 
 
 def format_tuple(value: tuple) -> str:
@@ -195,35 +288,29 @@ def format_tuple(value: tuple) -> str:
     return ", ".join(f"{float(v):g}" for v in value)
 
 
-def _add_tuple_text(gui: viser.GuiApi, editor: PresetEditor, ctl: Control, label: str, hint: str,
-                    value: tuple, submit: Callable[[Any, viser.ClientHandle | None], None]) -> Control:
+def _add_tuple_text(gui: viser.GuiApi, ctl: Control, label: str, hint: str, value: tuple,
+                    submit: Callable[[Any, viser.ClientHandle | None], None]) -> Control:
     """A text box of comma-separated numbers for a tuple field (viser has no 4-vector input)."""
     n = len(value)
     text = gui.add_text(label, format_tuple(value), hint=f"{hint}; {n} comma-separated numbers")
     ctl.handles = [text]
+    ctl.shown = lambda preset: [format_tuple(get_key(preset, ctl.key))]
 
-    @text.on_update
-    def _(event: viser.GuiEvent) -> None:
-        if editor.is_syncing():
-            return
+    def apply() -> None:
+        client = event_client.get()
         try:
             numbers = [float(v) for v in str(text.value).replace(";", ",").split(",")]
             if len(numbers) != n:
                 raise ValueError
         except ValueError:
-            notify_problems(event.client, f"Refused: {label}",
-                            [f"{ctl.key}: needs {n} comma-separated numbers (got {text.value!r})"])
-            with editor.syncing():
-                text.value = format_tuple(get_key(editor.preset, ctl.key))
+            notify(client, f"Refused: {label}",
+                   f"{ctl.key}: needs {n} comma-separated numbers (got {text.value!r})", ok=False)
+            with ctl.editor.syncing():  # a server change snaps back now, a tab's edit on confirm()
+                ctl.sync(ctl.editor.preset)
             return
-        submit(numbers, event.client)
+        submit(numbers, client)
 
-    def sync(preset: Preset) -> None:
-        v = format_tuple(get_key(preset, ctl.key))
-        if text.value != v:
-            text.value = v
-
-    ctl.sync = sync
+    _connect(ctl, text, apply)
     return ctl
 
 

@@ -21,6 +21,7 @@ from handeye_core.camera import Camera
 from handeye_core.params import ArmParams, CameraParams, Preset
 from handeye_core.trace import INDEX
 
+from app.gui.widgets.notify import notify
 from app.runtime.editor import PresetEditor
 from app.runtime.runner import RunView
 
@@ -164,9 +165,8 @@ class SceneView:
         updates = camera_params_from_pose(self.editor.preset.camera, np.asarray(g.wxyz),
                                           np.asarray(g.position))
         problems = self.editor.change(updates)
-        if problems and event.client is not None:
-            event.client.add_notification("Refused: camera pose", "\n".join(problems),
-                                          color="red", auto_close_seconds=8.0)
+        if problems:
+            notify(event.client, "Refused: camera pose", "\n".join(problems), ok=False)
 
     def _on_preset(self, preset: Preset) -> None:
         """Move the gizmo when the camera was changed elsewhere (not while it is dragged)."""
