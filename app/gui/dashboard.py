@@ -33,9 +33,10 @@ from app.gui.panels.tune import TunePanel
 from app.gui.widgets.controls import Control
 from app.gui.widgets.image_view import ImageView
 from app.runtime.runner import Event, Runner, RunView
-from app.gui.widgets.scene import MM, SceneView
+from app.gui.widgets.scene import SceneView
 
 log = logging.getLogger(__name__)
+FRUSTUM_IMAGE = (200, 3)  # the frustum's picture: width px, line px
 _P = [INDEX["p_x"], INDEX["p_y"]]
 _REF = [INDEX["p_ref_x"], INDEX["p_ref_y"]]
 
@@ -51,9 +52,10 @@ class Dashboard:
         self.autoplay = autoplay
         self.runner = Runner(preset)
         self.editor = PresetEditor(self.runner, preset, loaded_name)
-        self._image_view = ImageView(preset.camera.image_size_px)
-        image = self._image_view.render(None, None)
+        self._image_views: dict[tuple[int, int], ImageView] = {}  # (width, line px) -> drawer
+        image = ImageView(preset.camera.image_size_px).render(None, None)
         self.render_count = 0  # scene pushes so far (the benchmark reads it)
+        self.frustum_every = max(1, int(round(render_hz / 4.0)))  # the frustum's picture at 4 Hz
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -81,11 +83,13 @@ class Dashboard:
                 self.tune = TunePanel(gui, self.editor, server)
             with gui.add_folder("Sweep heat map", expand_by_default=False):
                 self.sweep = SweepPanel(gui, self.editor, server)
-        self.scene = SceneView(server, self.editor, image)
+        self.scene = SceneView(server, self.editor,
+                               ImageView(preset.camera.image_size_px, *FRUSTUM_IMAGE).render(None, None))
         self.controls: list[Control] = [self.gains.kind, *self.gains.controls.values(),
                                         *self.gains.baseline_controls.values(),
                                         *self.setup.controls.values()]
         self._set_initial_camera(preset)
+        self.run.fit_view.on_click(lambda e: self.fit_view(e.client))
 
     # -- lifecycle --------------------------------------------------------------------------------
     def start(self) -> None:
@@ -107,16 +111,19 @@ class Dashboard:
         self.runner.stop()
 
     def _set_initial_camera(self, preset: Preset) -> None:
-        """Point new tabs' 3D view at the work space: hand, arm and camera all in view."""
-        cam = self.scene.camera_of(preset)
-        hand = cam.back_project(preset.robot.start_px, preset.robot.start_depth_mm) * MM
-        centre = cam.centre_mm * MM
-        mid = (hand + centre) / 2.0
-        span = max(float(np.linalg.norm(hand - centre)), 0.8)
+        """Point new tabs' 3D view (and viser's "Reset view") at the work space: camera, arm, hand
+        and target all in sight between the two panels."""
+        f = self.scene.framing(preset)
         initial = self.server.initial_camera
         initial.up = (0.0, 0.0, 1.0)
-        initial.look_at = mid
-        initial.position = mid + np.array([0.45, -1.0, 0.65]) * span * 0.85
+        initial.fov = f.fov
+        initial.look_at = f.look_at
+        initial.position = f.position
+
+    def fit_view(self, client: viser.ClientHandle | None) -> None:
+        """The "Fit view" button: frame the on-screen preset's work space in that tab."""
+        if client is not None:
+            self.scene.fit_view(client, self.editor.preset)
 
     # -- rendering --------------------------------------------------------------------------------
     def _loop(self) -> None:
@@ -139,32 +146,36 @@ class Dashboard:
                 delay = 0.0
             self._stop.wait(max(delay, 0.0))
 
-    def image_of(self, view: RunView) -> np.ndarray:
+    def image_of(self, view: RunView, width: int = 400, line_px: int = 2) -> np.ndarray:
         """The image-plane view of ``view``: target, hand, their trails and the error vector."""
-        size = view.preset.camera.image_size_px
-        if self._image_view.image_size_px != tuple(size):
-            self._image_view = ImageView(size)
+        size = tuple(view.preset.camera.image_size_px)
+        drawer = self._image_views.get((width, line_px))
+        if drawer is None or drawer.image_size_px != size:
+            drawer = self._image_views[(width, line_px)] = ImageView(size, width, line_px)
         rows = view.rows
         if len(rows) == 0:
-            return self._image_view.render(None, None)
+            return drawer.render(None, None)
         last = rows[-1]
         ghost_hand = ghost_trail = None
         if view.ghost is not None and len(view.ghost.rows):
             ghost_trail = view.ghost.rows[:, _P]
             ghost_hand = tuple(ghost_trail[-1])
-        return self._image_view.render(tuple(last[_REF]), tuple(last[_P]), rows[:, _REF],
-                                       rows[:, _P], ghost_hand, ghost_trail)
+        return drawer.render(tuple(last[_REF]), tuple(last[_P]), rows[:, _REF], rows[:, _P],
+                             ghost_hand, ghost_trail)
 
     def render_once(self, push_plots: bool = True) -> RunView:
         """Push one frame of the scene (and the charts when ``push_plots``); returns its view."""
         view = self.runner.view(self.window_s, max_rows=800)
-        image = self.image_of(view)
+        frustum = self.render_count % self.frustum_every == 0
         with self.server.atomic():
-            self.scene.update(view, image)
+            # The frustum's own picture: small with thick lines, because the 3D view shrinks the
+            # texture to ~150 px without mipmaps and thin lines vanish; a few times a second is
+            # enough for it.
+            self.scene.update(view, self.image_of(view, *FRUSTUM_IMAGE) if frustum else None)
             self.run.update(view)
             if push_plots:
                 self.live.update(view)
-                self.live.update_image(image)
+                self.live.update_image(self.image_of(view))
         self.render_count += 1
         self.confirm_controls()
         for event in self.runner.pop_events():

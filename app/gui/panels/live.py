@@ -16,6 +16,7 @@ import viser
 from handeye_core.trace import INDEX
 
 from handeye_core.live_metrics import LiveSummary
+from app.gui.widgets import image_view, scene
 from app.runtime.runner import RunView
 
 X_COLOR, Y_COLOR = "#1f77b4", "#d62728"
@@ -88,12 +89,27 @@ def metrics_markdown(m: LiveSummary, view: RunView) -> str:
             f"Steady = t ≥ {settle:g} s; catch-up = both |e| < {view.preset.metrics.catch_px:g} px.")
 
 
+def _swatch(rgb: tuple[int, int, int], symbol: str = "■") -> str:
+    return f'<span style="color: rgb{tuple(rgb)}; font-size: 1.2em">{symbol}</span>'
+
+
+#: What each colour means, in the image view and in the 3D scene (the same colours in both).
+LEGEND = (
+    f"{_swatch(scene.HAND_COLOR, '●')} hand (cyan ball in 3D) · "
+    f"{_swatch(scene.TARGET_COLOR, '○')} target (orange ring in 3D) · "
+    f"{_swatch(image_view.ERROR, '―')} error e · "
+    f"{_swatch(scene.GHOST_COLOR, '●')} compared run · "
+    f"{_swatch(scene.ARM_COLOR)} arm (pale and thin: point kinematics, an IK pose; red: out of "
+    f"reach) · ◹ camera frustum with the live image (drag its gizmo)")
+
+
 class LivePanel:
     """Image-plane view, metrics and charts (built inside the caller's container)."""
 
     def __init__(self, gui: viser.GuiApi, image: np.ndarray, container: Any = None):
         self.image = gui.add_image(image, label="Image plane (target ring, hand disc, error red)",
                                    format="jpeg", jpeg_quality=85)
+        self.legend = gui.add_markdown(LEGEND)
         self.metrics = gui.add_markdown("")
         self._gui, self._container = gui, container
         self._ghost_name: str | None = None

@@ -35,6 +35,8 @@ class RunPanel:
                                       initial_value=speed_label(runner.speed),
                                       hint="simulated seconds per second of wall time")
         self.buttons.on_click(self._on_button)
+        self.fit_view = gui.add_button("Fit view", icon=viser.Icon.FOCUS_CENTERED,
+                                       hint="frame the camera, arm, hand and target in the 3D view")
         self.speed.on_update(self._on_speed)
 
     def _on_button(self, event: viser.GuiEvent) -> None:

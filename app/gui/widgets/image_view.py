@@ -1,7 +1,7 @@
 """The image-plane view: what the camera sees, drawn into a small uint8 RGB array with numpy.
 
 Image coordinates follow handeye_core.camera: pixels, origin at the image centre, x right, y down.
-The view is scaled to ``out_width`` pixels wide (aspect kept). It shows the image border and
+The view is scaled to ``out_width`` pixels wide (aspect kept), lines ``line_px`` thick. It shows the image border and
 centre, the target (ring) and the hand (disc), both trails, and the error vector hand -> target.
 Everything is vectorised (a few hundred microseconds per frame) so it can be redrawn at 30 Hz.
 """
@@ -16,9 +16,9 @@ BACKGROUND = (24, 26, 32)
 BORDER = (200, 200, 200)
 CENTRE = (110, 110, 120)
 TARGET = (255, 150, 30)
-TARGET_TRAIL = (150, 95, 40)
+TARGET_TRAIL = (205, 125, 45)
 HAND = (40, 200, 255)
-HAND_TRAIL = (30, 110, 150)
+HAND_TRAIL = (60, 160, 215)
 ERROR = (255, 60, 90)
 GHOST_HAND = (190, 160, 255)  # the comparison run: faded violet, ring + dashed trail
 GHOST_TRAIL = (105, 90, 150)
@@ -40,8 +40,9 @@ def _disc_offsets(radius: int, ring: bool) -> tuple[np.ndarray, np.ndarray]:
 class ImageView:
     """Draws the image plane of a camera of ``image_size_px`` (width, height) at ``out_width``."""
 
-    def __init__(self, image_size_px: tuple[int, int], out_width: int = 320):
+    def __init__(self, image_size_px: tuple[int, int], out_width: int = 400, line_px: int = 2):
         w, h = image_size_px
+        self.line_px = max(1, int(line_px))  # trail and error-vector thickness (readable on the frustum)
         self.image_size_px = (int(w), int(h))
         self.scale = out_width / float(w)  # output pixels per image pixel
         self.width = int(out_width)
@@ -83,7 +84,10 @@ class ImageView:
         start = np.cumsum(n) - n
         frac = (np.arange(n.sum()) - np.repeat(start, n)) / np.repeat(n, n)
         p = a[seg] + (b[seg] - a[seg]) * frac[:, None]
-        self._put(img, np.round(p[:, 0]).astype(int), np.round(p[:, 1]).astype(int), color)
+        cols, rows = np.round(p[:, 0]).astype(int), np.round(p[:, 1]).astype(int)
+        for d in range(self.line_px):  # a square pen of line_px pixels
+            for e in range(self.line_px):
+                self._put(img, cols + d, rows + e, color)
 
     def _marker(self, img: np.ndarray, p_px: tuple[float, float], radius: int, ring: bool,
                 color: tuple[int, int, int]) -> None:

@@ -1,5 +1,9 @@
 """The 3D scene: ground grid, UR5 from primitives, hand and target with trails, camera frustum.
 
+The hand is a cyan ball, the target an orange ring facing the camera (the image view's symbols),
+the comparison run a translucent violet ball; in point kinematics the arm is a thin pale "ghost"
+(the hand moves by itself there; the arm only shows an IK pose reaching for it).
+
 World = the robot base frame of handeye_core, in millimetres; the scene is drawn in metres
 (``MM`` = 0.001), the unit viser's camera and grid expect. The camera frustum sits at the camera's
 true pose (OpenCV axes, like handeye_core.camera) and shows the live image-plane view as its
@@ -11,6 +15,7 @@ from __future__ import annotations
 
 import logging
 import threading
+from dataclasses import dataclass
 
 import numpy as np
 import viser
@@ -19,6 +24,7 @@ from scipy.spatial.transform import Rotation
 from handeye_core.arm import Arm
 from handeye_core.camera import Camera
 from handeye_core.params import ArmParams, CameraParams, Preset
+from handeye_core.scenarios import make_scenario
 from handeye_core.trace import INDEX
 
 from app.gui.widgets.notify import notify
@@ -33,6 +39,7 @@ TARGET_COLOR = (255, 150, 30)
 ARM_COLOR = (120, 130, 150)
 ARM_LOST_COLOR = (200, 80, 80)  # the IK cannot reach the hand (point kinematics)
 JOINT_COLOR = (60, 70, 90)
+GHOST_ARM_COLOR = (185, 190, 205)  # the arm in point kinematics: a pose shown, not simulated
 TRAIL_POINTS = 400  # points per 3D trail
 GHOST_COLOR = (190, 160, 255)  # the comparison run (faded violet, dashed trail)
 
@@ -85,20 +92,96 @@ def _decimate(a: np.ndarray, n: int) -> np.ndarray:
     return a[idx]
 
 
+def mirrored(image: np.ndarray) -> np.ndarray:
+    """The picture for the frustum: viser draws it on the face seen from in front of the camera
+    (the back is dark), where an unflipped picture reads mirrored; flipped, it reads like the
+    image view."""
+    return np.ascontiguousarray(image[:, ::-1])
+
+
+def ring(radius: float, n: int = 32) -> np.ndarray:
+    """A circle of ``radius`` in the local x-y plane as (n, 2, 3) float32 segments."""
+    a = np.linspace(0.0, 2.0 * np.pi, n + 1)
+    pts = np.stack([radius * np.cos(a), radius * np.sin(a), np.zeros_like(a)], axis=1)
+    return segments(pts)
+
+
+FOV_RAD = np.radians(50.0)  # the 3D view's vertical field of view
+#: Where the default view and "Fit view" look from, relative to the camera's optical axis:
+#: (along the axis, to its side, up). Over the camera's shoulder, so the image on the frustum
+#: reads as the camera sees it and the work space lies beyond it, arranged the same way.
+VIEW_FROM = (0.8, 0.9, 0.6)
+
+
+def view_direction(optical_axis: np.ndarray) -> np.ndarray:
+    """Unit vector from the work space towards the viewer (scene frame, z up)."""
+    a = np.asarray(optical_axis, dtype=float)
+    up = np.array([0.0, 0.0, 1.0])
+    side = np.cross(up, a)
+    if np.linalg.norm(side) < 1e-6:  # a camera looking straight down or up
+        side = np.array([0.0, -1.0, 0.0])
+    side /= np.linalg.norm(side)
+    along, s, u = VIEW_FROM
+    d = along * a + s * side + u * up
+    return d / np.linalg.norm(d)
+
+
+@dataclass(frozen=True)
+class Framing:
+    """A viewer camera (metres, scene frame) that shows the whole work space."""
+
+    position: np.ndarray
+    look_at: np.ndarray
+    fov: float = float(FOV_RAD)
+
+
+def work_space_points_mm(preset: Preset, camera: Camera, arm: Arm) -> np.ndarray:
+    """What the view must show (mm): the camera, the arm at home, the hand's start and the target
+    path on the hand's starting plane."""
+    start = camera.back_project(preset.robot.start_px, preset.robot.start_depth_mm)
+    t = np.linspace(0.0, preset.scenario.duration_s, 200)
+    path = make_scenario(preset.scenario).targets(t)
+    path_mm = camera.back_project_to_plane(path, start, camera.R[2])
+    home = arm.frames_world_mm(np.radians(np.asarray(preset.arm.home_deg)))[:, :3, 3]
+    return np.vstack([camera.centre_mm[None, :], start[None, :], path_mm, home])
+
+
+def framing(points_mm: np.ndarray, direction: np.ndarray, fraction: float = 0.5) -> Framing:
+    """A camera looking along -``direction`` that fits ``points_mm`` in ``fraction`` of the view's
+    width (the panels cover the rest) and in its height."""
+    p = np.asarray(points_mm, dtype=float) * MM
+    p = p[np.isfinite(p).all(axis=1)]
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    centre = (lo + hi) / 2.0
+    radius = max(float(np.linalg.norm(p - centre, axis=1).max()), 0.2)
+    half = np.arctan(np.tan(FOV_RAD / 2.0) * fraction * 16.0 / 9.0)
+    half = min(half, FOV_RAD / 2.0)  # whichever of width and height is the tighter
+    distance = radius / np.sin(half)
+    return Framing(centre + np.asarray(direction) * distance, centre)
+
+
 class SceneView:
-    """Builds the scene once and updates it from a RunView (call from one thread)."""
+    """Builds the scene once and updates it from a RunView.
+
+    Threads: :meth:`update` runs in the render thread and is the only writer of the scene nodes
+    and the cached camera / arm; callbacks (the gizmo, preset changes) only leave a request in a
+    latest-wins mailbox under ``_lock``, which the next update carries out.
+    """
 
     def __init__(self, server: viser.ViserServer, editor: PresetEditor, frustum_image: np.ndarray):
         self.server = server
         self.editor = editor
+        self._lock = threading.Lock()  # guards _dragging and _pending_camera
         self._dragging = False
-        self._lock = threading.Lock()
+        self._pending_camera: CameraParams | None = None
+        # Render thread only (and the constructor):
         self._arm_key: ArmParams | None = None
         self._arm: Arm | None = None
         self._q: np.ndarray | None = None
-        self._arm_ok = True
+        self._arm_style: tuple[bool, bool] | None = None  # (arm kinematics, IK reached)
         self._cam_key: CameraParams | None = None
         self._camera: Camera | None = None
+        self._generation: int | None = None
         preset = editor.preset
         scene = server.scene
         scene.set_up_direction("+z")
@@ -117,7 +200,9 @@ class SceneView:
             "/arm/joints", np.zeros((7, 3), np.float32), colors=JOINT_COLOR, point_size=0.045,
             point_shape="circle")
         self.hand = scene.add_icosphere("/hand", radius=0.025, color=HAND_COLOR)
-        self.target = scene.add_icosphere("/target", radius=0.02, color=TARGET_COLOR)
+        self.target = scene.add_line_segments("/target", ring(0.035), colors=TARGET_COLOR,
+                                              thickness=4.0, thickness_units="screen")
+        self.target_dot = scene.add_icosphere("/target/dot", radius=0.008, color=TARGET_COLOR)
         self.hand_trail = scene.add_line_segments(
             "/hand_trail", np.zeros((1, 2, 3), np.float32), colors=HAND_COLOR, thickness=2.0,
             thickness_units="screen")
@@ -134,12 +219,13 @@ class SceneView:
         self.gizmo = scene.add_transform_controls(
             "/camera", scale=0.3, wxyz=wxyz_of(R_cw), position=centre * MM)
         self.frustum = scene.add_camera_frustum(
-            "/camera/frustum", fov=cam.fov_y_rad, aspect=cam.width / cam.height, scale=0.2,
-            thickness=0.006, image=frustum_image, color=(40, 40, 40), jpeg_quality=80)
+            "/camera/frustum", fov=cam.fov_y_rad, aspect=cam.width / cam.height, scale=0.25,
+            thickness=0.006, image=mirrored(frustum_image), color=(40, 40, 40), jpeg_quality=85)
         self.gizmo.on_update(self._on_gizmo)
         editor.add_listener(self._on_preset)
+        self._show_start(preset)
 
-    # -- cached derived objects -------------------------------------------------------------------
+    # -- cached derived objects (render thread) ---------------------------------------------------
     def camera_of(self, preset: Preset) -> Camera:
         if preset.camera != self._cam_key:
             self._cam_key, self._camera = preset.camera, Camera.from_params(preset.camera)
@@ -155,10 +241,26 @@ class SceneView:
         assert self._arm is not None
         return self._arm
 
-    # -- camera gizmo -----------------------------------------------------------------------------
+    def framing(self, preset: Preset) -> Framing:
+        """The viewer camera showing this preset's work space (a pure function of the preset)."""
+        cam = Camera.from_params(preset.camera)
+        return framing(work_space_points_mm(preset, cam, Arm.from_params(preset.arm)),
+                       view_direction(cam.R[2]))
+
+    def fit_view(self, client: viser.ClientHandle, preset: Preset) -> None:
+        """Move one tab's 3D view so the camera, arm, hand and target are all in sight."""
+        f = self.framing(preset)
+        with client.atomic():
+            client.camera.up_direction = (0.0, 0.0, 1.0)
+            client.camera.fov = f.fov
+            client.camera.position = f.position
+            client.camera.look_at = f.look_at
+
+    # -- requests from callbacks (any thread) -----------------------------------------------------
     def _on_gizmo(self, event: viser.TransformControlsEvent) -> None:
         phase = getattr(event, "phase", "update")
-        self._dragging = phase in ("start", "update")
+        with self._lock:
+            self._dragging = phase in ("start", "update")
         if self.editor.is_syncing():
             return
         g = self.gizmo
@@ -169,37 +271,71 @@ class SceneView:
             notify(event.client, "Refused: camera pose", "\n".join(problems), ok=False)
 
     def _on_preset(self, preset: Preset) -> None:
-        """Move the gizmo when the camera was changed elsewhere (not while it is dragged)."""
-        if self._dragging:
-            return
-        cam = self.camera_of(preset)
-        R_cw, centre = camera_pose(cam)
-        with self.server.atomic():
-            self.gizmo.wxyz = wxyz_of(R_cw)
-            self.gizmo.position = centre * MM
-            self.frustum.fov = cam.fov_y_rad
-            self.frustum.aspect = cam.width / cam.height
+        """The camera may have changed elsewhere: the next update moves the gizmo to it."""
+        with self._lock:
+            self._pending_camera = preset.camera
 
-    # -- per-frame update -------------------------------------------------------------------------
-    def update(self, view: RunView, image: np.ndarray) -> None:
-        """Move everything to the state in ``view``; ``image`` is the image-plane view."""
+    # -- per-frame update (render thread) ---------------------------------------------------------
+    def _apply_camera(self) -> None:
+        with self._lock:
+            params, dragging = self._pending_camera, self._dragging
+            if params is None or dragging:  # never pull the gizmo from under the user's mouse
+                return
+            self._pending_camera = None
+        if params == self._cam_key and self._camera is not None:
+            cam = self._camera
+        else:
+            self._cam_key, self._camera = params, Camera.from_params(params)
+            cam = self._camera
+        R_cw, centre = camera_pose(cam)
+        self.gizmo.wxyz = wxyz_of(R_cw)
+        self.gizmo.position = centre * MM
+        self.frustum.fov = cam.fov_y_rad
+        self.frustum.aspect = cam.width / cam.height
+
+    def _show_start(self, preset: Preset) -> None:
+        """The state at t = 0 before the first step: hand at its start, no trails."""
+        cam = self.camera_of(preset)
+        hand = cam.back_project(preset.robot.start_px, preset.robot.start_depth_mm)
+        ref = make_scenario(preset.scenario).target(0.0)
+        target = cam.back_project_to_plane(np.asarray([ref]), hand, cam.R[2])[0]
+        self._place(cam, hand, target)
+        empty = np.zeros((1, 2, 3), np.float32) + (hand * MM).astype(np.float32)
+        self.hand_trail.points = empty
+        self.target_trail.points = empty
+        self._update_arm(preset, None, hand)
+
+    def _place(self, cam: Camera, hand_mm: np.ndarray, target_mm: np.ndarray) -> None:
+        R_cw, _ = camera_pose(cam)
+        self.hand.position = hand_mm * MM
+        self.target.position = target_mm * MM
+        self.target.wxyz = wxyz_of(R_cw)  # the ring lies in the image plane, facing the camera
+
+    def update(self, view: RunView, image: np.ndarray | None) -> None:
+        """Move everything to the state in ``view``; ``image`` is the image-plane view (None:
+        keep the frustum's picture)."""
+        self._apply_camera()
         rows = view.rows
         preset = view.preset
         cam = self.camera_of(preset)
-        self.frustum.image = image
+        if image is not None:
+            self.frustum.image = mirrored(image)
         self._update_ghost(view)
-        if len(rows) == 0:
+        if len(rows) == 0:  # a new run (Load, Reset) that has not stepped yet
+            if view.generation != self._generation:
+                self._generation = view.generation
+                self._show_start(preset)
             return
+        self._generation = view.generation
         hand = rows[-1, _W]
-        self.hand.position = hand * MM
         normal = cam.R[2]  # the optical axis: the hand's plane faces the camera
         target = cam.back_project_to_plane(rows[-1, _REF], hand, normal)
-        self.target.position = target * MM
+        self._place(cam, hand, target)
         trail = _decimate(rows, TRAIL_POINTS)
         self.hand_trail.points = segments(trail[:, _W] * MM)
         self.target_trail.points = segments(
             cam.back_project_to_plane(trail[:, _REF], hand, normal) * MM)
-        self._update_arm(view, hand)
+        self._update_arm(preset, view.q, hand)
 
     def _update_ghost(self, view: RunView) -> None:
         """The comparison run's hand (translucent) and its trail (dashed: every other segment)."""
@@ -214,19 +350,28 @@ class SceneView:
         seg = segments(_decimate(g.rows, TRAIL_POINTS)[:, _W] * MM)
         self.ghost_trail.points = seg[::2] if len(seg) > 1 else seg
 
-    def _update_arm(self, view: RunView, hand_mm: np.ndarray) -> None:
-        arm = self.arm_of(view.preset)
-        if view.q is not None:
-            q, ok = view.q, True
+    def _update_arm(self, preset: Preset, q_sim: np.ndarray | None, hand_mm: np.ndarray) -> None:
+        arm = self.arm_of(preset)
+        if q_sim is not None:
+            q, ok = q_sim, True
         else:  # point kinematics: show the arm reaching for the hand, warm-started
-            q0 = self._q if self._q is not None else np.radians(np.asarray(view.preset.arm.home_deg))
+            q0 = self._q if self._q is not None else np.radians(np.asarray(preset.arm.home_deg))
             q, ok = arm.solve(hand_mm, q0)
             if not np.all(np.isfinite(q)):
-                q, ok = np.radians(np.asarray(view.preset.arm.home_deg)), False
+                q, ok = np.radians(np.asarray(preset.arm.home_deg)), False
         self._q = q
         origins = arm.frames_world_mm(q)[:, :3, 3] * MM
         self.arm_links.points = segments(origins)
-        if ok != self._arm_ok:  # colour says whether the IK reached the hand
-            self._arm_ok = ok
-            self.arm_links.colors = np.array(ARM_COLOR if ok else ARM_LOST_COLOR, np.uint8)
         self.arm_joints.points = origins.astype(np.float32)
+        style = (preset.robot.kinematics == "arm", bool(ok))
+        if style != self._arm_style:  # solid arm when simulated, a thin pale ghost in point mode
+            self._arm_style = style
+            simulated, reached = style
+            color = ARM_COLOR if simulated else GHOST_ARM_COLOR
+            if not reached:
+                color = ARM_LOST_COLOR
+            self.arm_links.colors = np.array(color, np.uint8)
+            self.arm_links.thickness = 0.06 if simulated else 0.02
+            self.arm_joints.point_size = 0.045 if simulated else 0.02
+            self.arm_joints.colors = np.array(JOINT_COLOR if simulated else GHOST_ARM_COLOR,
+                                              np.uint8)
