@@ -143,7 +143,8 @@ class Runner:
                  clock: Callable[[], float] = time.monotonic):
         self.tick_s = tick_s
         self._clock = clock
-        self._ctl = threading.Lock()  # guards the mailbox: pending preset, commands, speed
+        # Lock order, where both are held: _state, then _ctl.
+        self._ctl = threading.Lock()  # guards the mailbox (pending preset, commands, speed), error
         self._state = threading.Lock()  # guards the simulation and its buffers
         self._pending: tuple[Preset, bool] | None = None
         self._want_reset = False
@@ -249,11 +250,13 @@ class Runner:
                 ghost = GhostView(self.ghost_name, g.status, g.reason, g.t, g.preset,
                                   self.ghost_buffer.latest(frames, max_rows),
                                   self.ghost_metrics.summary())
+            with self._ctl:  # lock order: _state, then _ctl
+                playing, speed, error = self._playing, self._speed, self.error
             return RunView(
                 t=sim.t, frame=sim.frame, status=sim.status, reason=sim.reason,
-                playing=self._playing, speed=self._speed, actual_speed=actual,
+                playing=playing, speed=speed, actual_speed=actual,
                 lagging=self._lagging, preset=self.preset, rows=rows,
-                metrics=self.metrics.summary(), q=q, error=self.error,
+                metrics=self.metrics.summary(), q=q, error=error,
                 generation=self.generation, ghost=ghost)
 
     # -- the simulation thread --------------------------------------------------------------------
@@ -359,7 +362,8 @@ class Runner:
         self.ghost_buffer.clear()
         self.ghost_metrics.clear()
         self.generation += 1
-        self.error = ""
+        with self._ctl:  # error belongs to the mailbox lock, like the thread's error report
+            self.error = ""
         self._owed_s = 0.0
         self._rate_marks.clear()
         self._announced = RUNNING
