@@ -7,6 +7,9 @@ chromium). One server, one browser and one page are shared by the module to keep
 from __future__ import annotations
 
 
+import math
+import time
+
 import numpy as np
 import pytest
 
@@ -129,3 +132,103 @@ def test_choosing_a_comparison_preset_shows_its_metrics_column(app, page) -> Non
     assert dash.runner.view().ghost.name == "ibvs-circle"
     expect(page.get_by_text("ibvs-circle (ibvs)", exact=False).first).to_be_visible()
     page.get_by_role("tab", name="Gains").click()
+
+
+def settle(page, timeout_s: float = 90.0) -> None:
+    """Wait out the stall a freshly loaded page has in software WebGL (seen: 20-35 s once, a few
+    seconds after load, on a loaded 2-core machine), so typing starts on a responsive page."""
+    end = time.monotonic() + timeout_s
+    quick = 0
+    while quick < 3 and time.monotonic() < end:
+        t = time.monotonic()
+        page.evaluate("1")
+        quick = quick + 1 if time.monotonic() - t < 0.5 else 0
+        time.sleep(0.3)
+
+
+_TYPE_JS = """([id, values, gapMs, atMs]) => new Promise((done) => {
+  const box = document.getElementById(id);
+  const set = Object.getOwnPropertyDescriptor(HTMLInputElement.prototype, "value").set;
+  const go = async () => {
+    const t0 = performance.now();
+    box.focus();
+    for (const v of values) {  // what typing does: a new value, then an input event
+      set.call(box, v);
+      box.dispatchEvent(new Event("input", {bubbles: true}));
+      await new Promise((r) => setTimeout(r, gapMs));
+    }
+    done(performance.now() - t0);
+  };
+  setTimeout(go, atMs === null ? 0 : Math.max(0, atMs - Date.now()));
+})"""
+
+
+def type_into(page, handle, values: list[float], gap_ms: float = 0.0, at_ms: float | None = None):
+    """Type ``values`` one after another into ``handle``'s box, inside the page (no round trip
+    per value), starting at browser time ``at_ms`` (Date.now()) if given; returns the ms taken."""
+    return page.evaluate(_TYPE_JS, [handle._impl.uuid, [f"{v:g}" for v in values], gap_ms, at_ms])
+
+
+def _shown(page, handle) -> float:
+    """The number a page's box of ``handle`` shows."""
+    return float(by_id(page, handle).input_value())
+
+
+def test_twenty_values_typed_into_one_gain_within_two_seconds_the_last_one_sticks(app, page) -> None:
+    dash, _, folder = app
+    number, slider = dash.gains.controls["controller.x.k0"].handles
+    box = by_id(page, number)
+    settle(page)
+    values = [61.5 + 3.0 * i for i in range(20)]  # 20 different values, the last 118.5
+    assert type_into(page, number, values, gap_ms=40.0) < 2000.0  # within two seconds
+    last = values[-1]
+    wait_for(lambda: dash.runner.sim.preset.controller.x.k0 == last, timeout_s=10.0,
+             what="the last value in the simulation")
+    time.sleep(1.5)  # past the confirmation to every tab: nothing may jump back afterwards
+    assert dash.editor.preset.controller.x.k0 == last
+    assert dash.runner.sim.preset.controller.x.k0 == last
+    assert _shown(page, number) == last
+    thumb = by_id(page, slider).locator('[role="slider"]')
+    assert float(thumb.get_attribute("aria-valuenow")) == pytest.approx(math.log10(last), abs=0.006)
+    page.get_by_role("tab", name="Presets").click()
+    name = row_input(page, dash.presets.name)
+    name.fill("twenty-values", force=True)
+    wait_for(lambda: dash.presets.name.value == "twenty-values", what="the name to arrive")
+    page.get_by_role("button", name="Save preset", exact=True).click()
+    path = folder / "twenty-values.toml"
+    wait_for(path.exists, what="the saved file")
+    assert store.load(path).controller.x.k0 == last
+    page.get_by_role("tab", name="Gains").click()
+
+
+def test_two_tabs_typing_different_values_at_once_agree_with_the_simulation(app, page) -> None:
+    dash, server, _ = app
+    other = page.context.browser.new_page(viewport={"width": 1500, "height": 900})
+    try:
+        other.goto(f"http://127.0.0.1:{server.get_port()}")
+        other.get_by_role("button", name="Play", exact=True).wait_for(timeout=60_000)
+        settle(other)
+        settle(page)
+        handle = dash.gains.controls["controller.x.r"].handles[0]
+        worst = 0.0
+        for i in range(10):
+            a, b = 20.0 + i, 70.0 + i  # different values, typed within a few milliseconds
+            # The two tabs type 0 to 0.27 s apart by the browser's clock, starting 0.4 s from
+            # now: edits that cross on their way, as two people typing at once.
+            at = page.evaluate("Date.now()") + 400.0
+            apart = 30.0 * i
+            for pg, v, when in ((page, a, at), (other, b, at + apart)):  # scheduled, not awaited
+                pg.evaluate(f"() => {{ ({_TYPE_JS})({[handle._impl.uuid, [f'{v:g}'], 0, when]!r}); }}")
+            typed = time.monotonic() + 0.4 + apart / 1000.0
+
+            def agree() -> bool:
+                used = dash.runner.sim.preset.controller.x.r
+                return used in (a, b) and _shown(page, handle) == used == _shown(other, handle)
+
+            wait_for(agree, timeout_s=10.0, what=f"both tabs to show the value in use (round {i})")
+            worst = max(worst, time.monotonic() - typed)
+            time.sleep(0.2)
+        print(f"tabs agreed within {worst:.2f} s (worst of 10 rounds)")
+        assert worst < 1.0 + 0.5  # the 1 s goal, plus one page round trip of this CI machine
+    finally:
+        other.close()
