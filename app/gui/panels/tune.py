@@ -1,5 +1,11 @@
 """Tune: differential evolution of the ADRC gains (handeye_core.tune) in the background.
 
+The search runs in a child process (:mod:`app.runtime.processes`): in a thread it shared the
+server's interpreter lock with the live run and could end a 15 s budget before its first generation.
+Before starting, the time of the first generation is estimated (a short batch of the same size,
+timed now); a budget that cannot finish it is refused, saying what would. "Apply" is offered only
+when the search lowered the cost.
+
 The gains to tune are typed as names (``all``, or e.g. ``r, k0, j_hat``), tied over both axes or
 per axis; the budget, seeds and run length default to :func:`handeye_core.tune.tune`'s own
 defaults. The search runs on a snapshot of the on-screen preset in a :class:`~app.runtime.jobs.Job`
@@ -13,12 +19,11 @@ from __future__ import annotations
 
 import inspect
 import time
-from dataclasses import dataclass
 from typing import Any
 
 import viser
 
-from handeye_core.params import GAIN_NAMES, Preset
+from handeye_core.params import GAIN_NAMES
 from handeye_core.presets import PresetError
 from handeye_core.sweep import expand_key, with_values
 from handeye_core.tune import DEFAULT_GAINS, TuneProgress, TuneResult, dims_for, tune, tuning_seeds
@@ -26,10 +31,11 @@ from handeye_core.tune import DEFAULT_GAINS, TuneProgress, TuneResult, dims_for,
 from app.gui.widgets.notify import notify, notify_all
 from app.runtime.editor import PresetEditor
 from app.runtime.jobs import Job
+from app.runtime.processes import run_in_process
+from app.runtime.tuning import TuneRequest, estimate_first_generation_s, generation_sets, \
+    tune_worker
 
 _DEFAULTS = {k: v.default for k, v in inspect.signature(tune).parameters.items()}
-
-
 def tune_keys(text: str, tie: bool) -> tuple[str, ...]:
     """Dotted keys from ``all`` or comma-separated gain names; PresetError naming a bad one."""
     names = [n.strip() for n in text.replace(";", ",").split(",") if n.strip()]
@@ -45,18 +51,6 @@ def tune_keys(text: str, tie: bool) -> tuple[str, ...]:
         keys = tuple(f"controller.{axis}.{n}" for axis in ("x", "y") for n in names)
     dims_for(keys)  # every key must have a box from the models
     return keys
-
-
-@dataclass(frozen=True)
-class TuneRequest:
-    """A validated tuning run."""
-
-    base: Preset
-    base_name: str
-    keys: tuple[str, ...]
-    seeds: tuple[int, ...]
-    budget_s: float
-    duration_s: float
 
 
 class TunePanel:
@@ -115,6 +109,7 @@ class TunePanel:
         """Start tuning in the background; False (with a notification) if refused."""
         try:
             req = self.request()
+            self.check_budget(req)
         except PresetError as exc:
             notify(client, "Tune refused", "\n".join(exc.problems), ok=False)
             return False
@@ -122,6 +117,19 @@ class TunePanel:
             notify(client, "Tune refused", "a tuning run is already going", ok=False)
             return False
         return True
+
+    def check_budget(self, req: TuneRequest) -> None:
+        """PresetError when the budget cannot finish one generation (nothing could improve)."""
+        need = estimate_first_generation_s(req)
+        if need > req.budget_s:
+            n = generation_sets(req.keys)
+            text = (f"Budget s: {req.budget_s:g} s cannot finish one generation: about "
+                    f"{need:.0f} s for the base and {n} parameter sets x {len(req.seeds)} seeds x "
+                    f"{req.duration_s:g} s runs (timed just now). Raise the budget to "
+                    f"{1.3 * need + 2:.0f} s or more, or tune fewer gains, seeds or a shorter run "
+                    f"length.")
+            self.status.content = f"**Not started.** {text}"
+            raise PresetError([text])
 
     def _show_start(self, req: TuneRequest) -> None:
         self.result = None  # the previous one is no longer what the panel offers to apply
@@ -132,18 +140,17 @@ class TunePanel:
                                f"{req.budget_s:g} s…")
 
     def _work(self, job: Job, req: TuneRequest) -> TuneResult:
-        def progress(p: TuneProgress) -> bool:
-            now = time.monotonic()
-            if now - self._last_report > 0.2:
-                self._last_report = now
-                self.progress.value = round(100.0 * p.fraction, 1)
-                self.status.content = (f"Tuning: {p.elapsed_s:.1f} / {req.budget_s:g} s · "
-                                       f"generation {p.generation} · {p.evaluations} sets · "
-                                       f"cost {p.base_cost:.4g} → best **{p.best_cost:.4g}**")
-            return job.stop_requested
+        started = time.time()
 
-        return tune(req.base, req.keys, list(req.seeds), budget_s=req.budget_s,
-                    duration_s=req.duration_s, base_name=req.base_name, progress=progress)
+        def progress(p: TuneProgress) -> None:
+            used = time.time() - started
+            self.progress.value = round(100.0 * min(1.0, used / req.budget_s), 1)
+            self.status.content = (f"Tuning: {used:.1f} / {req.budget_s:g} s · "
+                                   f"generation {p.generation} · {p.evaluations} sets · "
+                                   f"cost {p.base_cost:.4g} → best **{p.best_cost:.4g}**")
+
+        return run_in_process(tune_worker, (req, started + req.budget_s), on_progress=progress,
+                              stop_requested=lambda: job.stop_requested)
 
     def _on_done(self, result: TuneResult) -> None:
         self.tune_button.disabled, self.stop_button.disabled = False, True
@@ -153,7 +160,11 @@ class TunePanel:
         self.status.content = (f"Cost **{result.cost_before:.4g} → {result.cost_after:.4g}** px "
                                f"after {result.evaluations} sets, {result.generations} "
                                f"generations, {result.elapsed_s:.1f} s{stopped}.  \n{values}")
-        self.apply_button.disabled = False
+        improved = result.cost_after < result.cost_before
+        if not improved:
+            self.status.content += ("  \n**No improvement** within the budget: nothing to apply "
+                                    "(raise the budget or tune fewer gains).")
+        self.apply_button.disabled = not improved
         self.result = result  # last: whoever sees the result sees the panel that shows it
 
     def _on_error(self, text: str) -> None:
@@ -167,6 +178,9 @@ class TunePanel:
         r = self.result
         if r is None:
             problems = ["no tuning result yet"]
+        elif not r.cost_after < r.cost_before:
+            problems = [f"the tuning run found nothing better than the gains on screen (cost "
+                        f"{r.cost_before:.4g} px)"]
         else:
             updates: dict[str, Any] = {k: v for key, v in r.values.items()
                                        for k in expand_key(key)}
