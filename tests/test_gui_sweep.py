@@ -57,11 +57,16 @@ def test_heat_map_equals_the_core_sweep_and_apply_best_goes_through_the_editor(
     want = np.maximum(ref.grid("effort_rms_mm_s_x"), ref.grid("effort_rms_mm_s_y"))
     np.testing.assert_allclose(out.grid, want, rtol=1e-12, equal_nan=True)
     h, w = s.image.image.shape[:2]
-    assert s.image.visible and h == w and h % 3 == 0  # 3 x 3 square cells
+    assert s.image.visible and h == w + 20 and w % 3 == 0  # 3 x 3 square cells, colour bar under
     i, j = np.unravel_index(np.nanargmin(want), want.shape)
     assert out.best == {"controller.*.k0": ref.axes[0].values[i],
                         "controller.x.r": ref.axes[1].values[j]}
     assert f"{out.best_value:.4g}" in s.status.content
+    # Every cell can be read; the best is the one shown first.
+    assert len(s.cell.options) == 9 and s.cell.value.endswith(f"→ {out.best_value:.4g}")
+    for a in ref.axes:  # one axis label per cell
+        assert all(f"{k}: {v:.3g}" in s.axes_text.content for k, v in enumerate(a.values, 1))
+    assert ("edge of the grid" in s.axes_text.content) == (i in (0, 2) or j in (0, 2))
     assert not s.apply_button.disabled
     press(s.apply_button, client)
     p = dash.editor.preset
@@ -116,3 +121,36 @@ def test_an_error_in_the_sweep_is_shown_not_swallowed(dash: Dashboard, client: R
     wait_for(lambda: not dash.sweep.job.running, what="the failed job")
     assert "batch engine broke" in dash.sweep.status.content
     assert not dash.sweep.run_button.disabled
+
+
+def test_a_1d_sweep_on_key_1_is_drawn_as_rows(dash: Dashboard, client: RecordingClient) -> None:
+    setup_small(dash, n=4)
+    s = dash.sweep
+    s.key2.value = "none"
+    press(s.run_button, client)
+    wait_for(lambda: s.outcome is not None, what="the sweep")
+    h, w = s.image.image.shape[:2]
+    assert h - 20 == 4 * w  # one column of 4 square cells (and the colour bar)
+    assert "rows ↓" in s.axes_text.content and "columns" not in s.axes_text.content
+
+
+def test_a_run_no_longer_than_the_settle_time_is_refused_for_steady_metrics(
+        dash: Dashboard, client: RecordingClient) -> None:
+    setup_small(dash, length=10.0)  # metrics.settle_s = 10 s: no steady window at all
+    s = dash.sweep
+    s.metric.value = "steady RMS px (worse axis)"
+    assert not s.start(client)
+    assert "metrics.settle_s = 10 s" in client.notes[-1][1] and not s.job.running
+    s.metric.value = "catch-up s"  # needs no steady window
+    assert s.start(client)
+    s.job.stop()
+    s.job.wait(30.0)
+
+
+def test_log_spacing_boxes_show_the_values_used(dash: Dashboard) -> None:
+    s = dash.sweep
+    s.key1.value = "controller.*.delta0"
+    lo, hi, log = default_range("controller.*.delta0")
+    assert log and s.log1.value and s.start1.value == lo and s.start1.precision >= 3
+    spec = parse_grid(f"controller.*.delta0=log:{s.start1.value}:{s.stop1.value}:3")
+    assert spec.values[0] == pytest.approx(lo) and f"{lo:g}" == f"{round(lo, s.start1.precision):g}"

@@ -26,9 +26,24 @@ def test_render_marks_undefined_best_and_current_cells() -> None:
     assert img[15, 15].sum() < img[15, 5].sum()
 
 
-def test_a_1d_grid_is_one_row() -> None:
+def test_a_1d_grid_is_one_column_the_rows_of_key_1() -> None:
     img = heatmap.render(np.array([3.0, 1.0, 2.0]), cell=8, best=(1,))
-    assert img.shape == (8, 24, 3)
+    assert img.shape == (24, 8, 3)
+    assert tuple(img[8, 3]) == heatmap.MARK  # the best (second) cell's outline, row 2
+
+
+def test_the_colour_bar_runs_low_to_high_under_the_map() -> None:
+    img = heatmap.with_colour_bar(np.zeros((10, 50, 3), np.uint8))
+    assert img.shape == (30, 50, 3)
+    assert tuple(img[-1, 0]) == tuple(heatmap.colour_map(np.array(0.0)))
+    assert tuple(img[-1, -1]) == tuple(heatmap.colour_map(np.array(1.0)))
+
+
+def test_a_best_cell_on_the_edge_is_found() -> None:
+    assert heatmap.on_edge((0, 2), (5, 5)) == [0]
+    assert heatmap.on_edge((2, 4), (5, 5)) == [1]
+    assert heatmap.on_edge((1, 1), (2, 2)) == []  # two points have no inside
+    assert heatmap.on_edge((2, 2), (5, 5)) == []
 
 
 def test_position_index_is_fractional_and_log_aware() -> None:

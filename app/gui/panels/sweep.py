@@ -28,6 +28,7 @@ from handeye_core.sweep import SweepResult, expand_key, parse_grid, seeds_for, s
 from handeye_core.tune import dims_for
 
 from app.gui.widgets import heatmap
+from app.gui.widgets.controls import NUMBER_DIGITS
 from app.gui.widgets.notify import notify, notify_all
 from app.runtime.editor import PresetEditor
 from app.runtime.jobs import Job
@@ -108,12 +109,14 @@ class SweepPanel:
                                      hint="swept key; controller.*.NAME sets both axes")
         self.start1 = gui.add_number("Start 1", 0.0)
         self.stop1 = gui.add_number("Stop 1", 1.0)
+        self.start1.precision = self.stop1.precision = NUMBER_DIGITS  # show 0.1, not 0
         self.log1 = gui.add_checkbox("Log spacing 1", False)
         self.key2 = gui.add_dropdown("Key 2 (columns)", (NONE, *keys),
                                      initial_value="controller.*.r",
                                      hint="second swept key, or none for a 1-D sweep")
         self.start2 = gui.add_number("Start 2", 0.0)
         self.stop2 = gui.add_number("Stop 2", 1.0)
+        self.start2.precision = self.stop2.precision = NUMBER_DIGITS
         self.log2 = gui.add_checkbox("Log spacing 2", False)
         self.points = gui.add_slider("Points per axis", 2, 32, 1, 12)
         self.seeds = gui.add_slider("Seeds", 1, 8, 1, 1,
@@ -130,6 +133,8 @@ class SweepPanel:
         self.image = gui.add_image(np.zeros((8, 8, 3), np.uint8), label="Sweep heat map",
                                    format="png", visible=False)
         self.axes_text = gui.add_markdown("")
+        self.cell = gui.add_dropdown("Cell", ("(no sweep yet)",), hint="read the value of any cell "
+                                     "of the map (row, column: key values → metric)")
         self.apply_button = gui.add_button("Apply best", disabled=True,
                                            hint="put the best point's values on screen")
         self.job = Job("sweep", self._on_done, self._on_error)
@@ -173,7 +178,14 @@ class SweepPanel:
         if base.controller.kind != "adrc" and any(s.startswith("controller.") for s in specs):
             raise PresetError([f"controller.kind: the sweep varies ADRC gains, but the live "
                                f"controller is {base.controller.kind!r}; choose adrc first"])
-        base = with_values(base, {"scenario.duration_s": float(self.run_length.value)})
+        length = float(self.run_length.value)
+        settle = base.metrics.settle_s
+        if self.metric.value.startswith("steady") and not length > settle:
+            raise PresetError([f"Run length s: {length:g} s is not longer than metrics.settle_s = "
+                               f"{settle:g} s, where the steady window starts: every cell of "
+                               f"{self.metric.value!r} would be undefined. Run longer than "
+                               f"{settle:g} s."])
+        base = with_values(base, {"scenario.duration_s": length})
         seeds = tuple(seeds_for(base, int(self.seeds.value)))
         return SweepRequest(base, tuple(specs), seeds, self.metric.value)
 
@@ -238,7 +250,7 @@ class SweepPanel:
         pos = [heatmap.position_index(a.values, float(get_key(self.editor.preset,
                                                               expand_key(a.key)[0])), a.log)
                for a in axes]
-        return (pos[0], pos[1]) if len(pos) == 2 else (0.0, pos[0])
+        return (pos[0], pos[1]) if len(pos) == 2 else (pos[0], 0.0)
 
     def show(self, out: SweepOutcome) -> None:
         """Draw the heat map and the text of a sweep outcome."""
@@ -247,20 +259,30 @@ class SweepPanel:
         best_idx = None
         if out.best is not None:
             best_idx = np.unravel_index(int(np.nanargmin(g)), g.shape)
-        cell = max(8, min(32, 384 // max(g.shape[-1], 1)))
-        self.image.image = heatmap.render(g, cell=cell, best=best_idx,
-                                          current=self.current_index(out))
+        shape = g.shape if g.ndim == 2 else (g.shape[0], 1)
+        cell = max(10, min(48, 380 // max(shape[1], 1), 480 // max(shape[0], 1)))
+        self.image.image = heatmap.with_colour_bar(
+            heatmap.render(g, cell=cell, best=best_idx, current=self.current_index(out)))
         self.image.visible = True
+        self._fill_cells(out)
         finite = g[np.isfinite(g)]
         undefined = int(g.size - finite.size)
         _, used_log = heatmap.normalise(g)
         scale = (f"colour: {finite.min():.3g} (dark) → {finite.max():.3g} (yellow)"
                  f"{', log scale' if used_log else ''}" if finite.size else "no defined cell")
         lines = []
-        for label, a in zip(("rows ↓" if len(axes) == 2 else "columns →", "columns →"), axes):
+        for label, a in zip(("rows ↓ (top to bottom)", "columns → (left to right)"), axes):
             lines.append(f"{label} `{a.key}`{' (log)' if a.log else ''}: {heatmap.ticks(a.values)}")
-        lines.append(f"{scale}; crossed red-grey = undefined ({undefined}: diverged / no value); "
-                     "white cross = on-screen values; white box = best")
+        lines.append(f"{scale} (the bar under the map); crossed red-grey = undefined "
+                     f"({undefined}: diverged / no value); white cross = on-screen values; white "
+                     "box = best. Read any cell's value in \"Cell\" below.")
+        if best_idx is not None:
+            edges = heatmap.on_edge(best_idx if g.ndim == 2 else (best_idx[0],), g.shape)
+            for a in edges:
+                ax = axes[a]
+                end = "first" if best_idx[a] == 0 else "last"
+                lines.append(f"**The best cell lies on the edge of the grid** ({end} value of "
+                             f"`{ax.key}`): the best may lie outside; widen that range.")
         self.axes_text.content = "  \n".join(lines)
         stopped = " (**stopped**: partial grid)" if out.result.stopped else ""
         if out.best is None:
@@ -270,6 +292,22 @@ class SweepPanel:
             self.status.content = (f"Best {out.request.metric}: **{out.best_value:.4g}** at "
                                    f"{where} ({len(out.result.rows)} runs in "
                                    f"{out.elapsed_s:.1f} s){stopped}")
+
+    def _fill_cells(self, out: SweepOutcome) -> None:
+        """The "Cell" readout: every cell's key values and metric, best first chosen."""
+        g, axes = out.grid, out.result.axes
+        options = []
+        for idx in np.ndindex(g.shape):
+            where = ", ".join(f"{a.key.split('.')[-1]} = {a.values[i]:.4g}" for a, i in zip(axes, idx))
+            v = g[idx]
+            cell = "/".join(str(i + 1) for i in idx)
+            options.append(f"[{cell}] {where} → {v:.4g}" if np.isfinite(v) else
+                           f"[{cell}] {where} → undefined")
+        self.cell.options = tuple(options)
+        if out.best is not None:
+            self.cell.value = options[int(np.nanargmin(g))]
+        else:
+            self.cell.value = options[0]
 
     def apply_best(self, client: Any) -> list[str]:
         """Put the best point's values on screen through the editor; returns its problems."""

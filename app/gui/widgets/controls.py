@@ -64,6 +64,9 @@ def round_sig(x: float, digits: int = 3) -> float:
     return round(x, digits - 1 - int(math.floor(math.log10(abs(x)))))
 
 
+#: Decimals a number box shows at most (viser derives fewer from the step: 1.66666 read 1.7).
+NUMBER_DIGITS = 6
+
 #: A browser edit of a handle is left alone this long before the server confirms its value to
 #: every tab: long enough not to fight a drag or typing, short enough that tabs agree within 1 s.
 SETTLE_S = 0.3
@@ -203,6 +206,7 @@ def add_control(gui: viser.GuiApi, editor: PresetEditor, model: type[BaseModel],
                            marks=_end_marks(lo, hi))
     else:
         h = gui.add_number(label, value, hint=hint)
+        h.precision = NUMBER_DIGITS
     ctl.handles = [h]
 
     def shown(preset: Preset) -> list[Any]:
@@ -260,6 +264,7 @@ def _add_log_control(gui: viser.GuiApi, ctl: Control, label: str, hint: str, val
     """An exact number box plus a log10 slider over the field's dashboard range."""
     lo, hi = math.log10(ui["min"]), math.log10(ui["max"])
     number = gui.add_number(label, value, step=ui["step"], hint=hint)
+    number.precision = NUMBER_DIGITS  # 1.66666 shown whole, not rounded to the step's digits
     slider = gui.add_slider(f"log₁₀ {label}", round(lo, 2), round(hi, 2), 0.01,
                             round(min(max(math.log10(value), lo), hi), 2),
                             hint=f"coarse setting of {label} on a log scale: the value is 10^slider",

@@ -1,7 +1,8 @@
 """A heat map of a sweep metric as a uint8 RGB image (numpy only), plus its axis text.
 
 Cells are ``cell`` pixels square; axis 1 of the grid runs down the rows (top = first value),
-axis 2 across the columns (a 1-key sweep is a single row). Colours: a perceptual dark-blue ->
+axis 2 across the columns (a 1-key sweep, on key 1 = the rows, is a single column). A colour bar
+runs along the bottom, low (left) to high (right). Colours: a perceptual dark-blue ->
 green -> yellow ramp (viridis anchors), low values dark, on a log scale when the finite values
 span more than a decade. Undefined cells (NaN: diverged, never caught up) are drawn in a distinct
 red-grey with a diagonal cross. The best (lowest) cell gets a white outline; the current gains a
@@ -66,9 +67,9 @@ def render(grid: np.ndarray, cell: int = 24, best: tuple[int, ...] | None = None
     (row, col) index of the current gains (``position_index``), drawn as a cross-hair.
     """
     g = np.asarray(grid, dtype=float)
-    if g.ndim == 1:
-        g = g[None, :]
-        best = None if best is None else (0, best[-1])
+    if g.ndim == 1:  # key 1 runs down the rows, as its name says
+        g = g[:, None]
+        best = None if best is None else (best[0], 0)
     rows, cols = g.shape
     t, _ = normalise(g)
     rgb = colour_map(t)
@@ -97,12 +98,27 @@ def render(grid: np.ndarray, cell: int = 24, best: tuple[int, ...] | None = None
     return img
 
 
-def ticks(values: Sequence[float], n: int = 4) -> str:
-    """A few of the axis values, first to last, for the axis text."""
-    v = list(values)
-    if len(v) <= n:
-        picks = v
-    else:
-        idx = sorted({round(i * (len(v) - 1) / (n - 1)) for i in range(n)})
-        picks = [v[i] for i in idx]
-    return " · ".join(f"{x:.3g}" for x in picks)
+def colour_bar(width: int, height: int = 14) -> np.ndarray:
+    """A (height, width, 3) strip of the colour map, low at the left, high at the right."""
+    row = colour_map(np.linspace(0.0, 1.0, max(width, 2)))
+    return np.repeat(row[None, :, :], height, axis=0)
+
+
+def with_colour_bar(img: np.ndarray, gap: int = 6) -> np.ndarray:
+    """``img`` with a colour bar under it (white gap), as wide as the image."""
+    h, w = img.shape[:2]
+    out = np.full((h + gap + 14, w, 3), 255, np.uint8)
+    out[:h] = img
+    out[h + gap:] = colour_bar(w)
+    return out
+
+
+def ticks(values: Sequence[float]) -> str:
+    """Every axis value, one per cell, numbered from 1 like the cells."""
+    return " · ".join(f"{i}: {x:.3g}" for i, x in enumerate(values, start=1))
+
+
+def on_edge(index: Sequence[int], shape: Sequence[int]) -> list[int]:
+    """The axes (0-based) along which cell ``index`` lies on the grid's first or last cell
+    (axes of fewer than 3 cells have no inside, so they never count)."""
+    return [a for a, (i, n) in enumerate(zip(index, shape)) if n >= 3 and i in (0, n - 1)]
