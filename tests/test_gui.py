@@ -21,6 +21,7 @@ from helpers import FakeEvent, RecordingClient, press
 from app.gui.panels.gains import GROUPS, SYMBOLS
 from app.gui.widgets.scene import MM, camera_params_from_pose
 from handeye_core import presets as store
+from handeye_core.arm import Arm
 from handeye_core.camera import Camera
 from handeye_core.params import GAIN_NAMES, AxisGains, CameraParams, Preset, field_info
 
@@ -61,14 +62,14 @@ def test_gains_are_grouped_like_the_paper_and_x_comes_before_y(dash: Dashboard) 
     c = dash.gains.controls
     x_last = c["controller.x.j_hat"].handles[0]
     y_first = c["controller.y.r"].handles[0]
-    # Folder containers: X's folder is ordered before Y's.
+    # Containers: the group folders sit in the tabs "X axis", then "Y axis".
     gui = dash.server.gui
     x_folder = gui._container_handle_from_uuid[c["controller.x.r"].handles[0]._impl.parent_container_id]
     y_folder = gui._container_handle_from_uuid[y_first._impl.parent_container_id]
     x_axis = gui._container_handle_from_uuid[x_folder._impl.parent_container_id]
     y_axis = gui._container_handle_from_uuid[y_folder._impl.parent_container_id]
-    assert x_axis.label == "X axis" and y_axis.label == "Y axis"
-    assert x_axis.order < y_axis.order
+    assert x_axis._label == "X axis" and y_axis._label == "Y axis"
+    assert dash.gains.axis_tabs._tab_labels == ("X axis", "Y axis")
     assert x_last is not None
 
 
@@ -317,3 +318,40 @@ def test_link_x_and_y_also_links_the_ladrc_axes(dash: Dashboard) -> None:
     dash.gains.baseline_controls["controller.ladrc.x.omega_c"].handles[0].value = 20.0
     p = settle(dash)
     assert p.controller.ladrc.x.omega_c == p.controller.ladrc.y.omega_c == 20.0
+
+
+def test_arm_only_fields_show_only_in_arm_kinematics(dash: Dashboard) -> None:
+    handles = [h for key in ("arm.joint_speed_limit_deg_s", "arm.damping")
+               for h in dash.setup.controls[key].handles]
+    assert dash.editor.preset.robot.kinematics == "point"
+    assert not any(h.visible for h in handles)
+    dash.setup.controls["robot.kinematics"].handles[0].value = "arm"
+    assert all(h.visible for h in handles)
+
+
+def test_load_clears_the_trails_and_puts_the_hand_at_its_start_at_once(dash: Dashboard) -> None:
+    dash.runner.play()
+    for _ in range(20):
+        dash.runner.tick(0.05)
+    dash.render_once()
+    assert len(dash.scene.hand_trail.points) > 10
+    dash.runner.pause()
+    dash.editor.replace(store.load_builtin("paper-experiment"), "paper-experiment")
+    dash.runner.tick(0.0)  # the runner takes the new preset; paused: no step yet
+    dash.render_once()
+    p = dash.editor.preset
+    start = Camera.from_params(p.camera).back_project(p.robot.start_px, p.robot.start_depth_mm)
+    np.testing.assert_allclose(dash.scene.hand.position, start * 0.001, atol=1e-9)
+    assert len(dash.scene.hand_trail.points) == 1  # one point: no trail
+
+
+def test_the_default_view_sees_camera_arm_hand_and_target(dash: Dashboard) -> None:
+    from app.gui.widgets.scene import work_space_points_mm
+
+    p = dash.editor.preset
+    f = dash.scene.framing(p)
+    pts = work_space_points_mm(p, Camera.from_params(p.camera), Arm.from_params(p.arm)) * 0.001
+    axis = (f.look_at - f.position) / np.linalg.norm(f.look_at - f.position)
+    rays = (pts - f.position) / np.linalg.norm(pts - f.position, axis=1)[:, None]
+    angles = np.arccos(np.clip(rays @ axis, -1.0, 1.0))
+    assert angles.max() <= f.fov / 2.0 + 1e-9  # every point inside the vertical field of view

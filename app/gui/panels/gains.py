@@ -1,7 +1,7 @@
 """The controller: its kind, then the ADRC gains of both axes or the chosen baseline's table.
 
 A "Controller" dropdown picks ``controller.kind`` (adrc, ibvs, broyden, ladrc); the switch applies
-live (the core starts the new law at rest on the next measurement). For adrc: folders "X axis"
+live (the core starts the new law at rest on the next measurement). For adrc: tabs "X axis"
 then "Y axis", each grouped TD / ESO / NLSEF / Ĵ. For a baseline: the folder of its table
 (``[controller.ibvs]`` ...). Every control is generated from the models of
 :mod:`handeye_core.params` (range, step, hint); this module only adds the paper's symbols and the
@@ -63,10 +63,11 @@ class GainsPanel:
         self.diff = gui.add_markdown("")
         self.kind = add_control(gui, editor, ControllerParams, "kind", "controller.kind",
                                 label="Controller")
-        self.adrc_folders: list[viser.GuiFolderHandle] = []
+        # The axes side by side as tabs: the Y axis one click away, not two screens down.
+        self.axis_tabs = gui.add_tab_group()
+        self.adrc_folders = [self.axis_tabs]  # shown for adrc only
         for axis, label in (("x", "X axis"), ("y", "Y axis")):
-            with gui.add_folder(label, expand_by_default=axis == "x") as axis_folder:
-                self.adrc_folders.append(axis_folder)
+            with self.axis_tabs.add_tab(label):
                 for group, names in GROUPS:
                     with gui.add_folder(group, expand_by_default=True):
                         for name in names:

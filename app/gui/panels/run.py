@@ -16,6 +16,7 @@ from app.runtime.editor import PresetEditor
 from app.runtime.runner import SPEEDS, Runner, RunView
 
 RUN_BUTTONS = ("Play", "Pause", "Step", "Reset")
+ARM_ONLY = ("arm.joint_speed_limit_deg_s", "arm.damping")  # fields used by arm kinematics only
 
 
 def speed_label(speed: float) -> str:
@@ -28,15 +29,14 @@ class RunPanel:
     def __init__(self, gui: viser.GuiApi, runner: Runner):
         self.runner = runner
         self.status = gui.add_markdown("t = 0.0 s · paused")
-        self.buttons = gui.add_button_group("Run", RUN_BUTTONS,
-                                            hint="Play / pause in real time x speed, advance one "
-                                                 "camera frame, or restart the scenario at t = 0")
+        # No hints on these: a tooltip here covered the status line above.
+        self.buttons = gui.add_button_group("Run", RUN_BUTTONS)
         self.speed = gui.add_dropdown("Speed", tuple(speed_label(s) for s in SPEEDS),
-                                      initial_value=speed_label(runner.speed),
-                                      hint="simulated seconds per second of wall time")
+                                      initial_value=speed_label(runner.speed))
         self.buttons.on_click(self._on_button)
-        self.fit_view = gui.add_button("Fit view", icon=viser.Icon.FOCUS_CENTERED,
-                                       hint="frame the camera, arm, hand and target in the 3D view")
+        self.fit_view = gui.add_button("Fit view", icon=viser.Icon.FOCUS_CENTERED)
+        gui.add_markdown("Play / Pause in real time × speed; Step: one camera frame; Reset: t = 0. "
+                         "Fit view frames camera, arm, hand and target in the 3D view.")
         self.speed.on_update(self._on_speed)
 
     def _on_button(self, event: viser.GuiEvent) -> None:
@@ -95,10 +95,11 @@ class SetupPanel:
             add(gui, P.NoiseParams, "seed", "noise.seed", reset=True)
             add(gui, P.CameraParams, "frame_period_s", "camera.frame_period_s")
             add(gui, P.CameraParams, "delay_frames", "camera.delay_frames")
-            add(gui, P.RobotParams, "lag_tau_s", "robot.lag_tau_s")
-            add(gui, P.RobotParams, "speed_limit_mm_s", "robot.speed_limit_mm_s")
         with gui.add_folder("Robot", expand_by_default=False):
             add(gui, P.RobotParams, "kinematics", "robot.kinematics")
+            add(gui, P.RobotParams, "lag_tau_s", "robot.lag_tau_s")
+            add(gui, P.RobotParams, "speed_limit_mm_s", "robot.speed_limit_mm_s")
+            # Arm kinematics only (hidden in point kinematics, where they do nothing):
             add(gui, P.ArmParams, "joint_speed_limit_deg_s", "arm.joint_speed_limit_deg_s")
             add(gui, P.ArmParams, "damping", "arm.damping")
             add(gui, P.ControllerParams, "substeps", "controller.substeps")
@@ -122,3 +123,7 @@ class SetupPanel:
         self.convention.content = f"Angles: `{cam.euler_seq}` sequence; pose form `{cam.pose_form}`."
         for kind, folder in self.kind_folders.items():
             folder.visible = kind == preset.scenario.kind
+        arm = preset.robot.kinematics == "arm"
+        for key in ARM_ONLY:
+            for h in self.controls[key].handles:
+                h.visible = arm
