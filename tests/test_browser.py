@@ -232,3 +232,21 @@ def test_two_tabs_typing_different_values_at_once_agree_with_the_simulation(app,
         assert worst < 1.0 + 0.5  # the 1 s goal, plus one page round trip of this CI machine
     finally:
         other.close()
+
+
+def test_load_in_the_browser_clears_the_trails_at_once(app, page) -> None:
+    dash, _, _ = app
+    dash.runner.play()
+    wait_for(lambda: len(dash.scene.hand_trail.points) > 20, what="a trail to draw")
+    dash.runner.pause()  # paused: the new run does not step, so only Load can clear the trail
+    page.get_by_role("tab", name="Presets").click()
+    box = page.get_by_label("Preset", exact=True)
+    box.click(force=True)
+    page.get_by_role("option", name="paper-experiment (built-in)", exact=True).click()
+    page.get_by_role("button", name="Load preset", exact=True).click()
+    wait_for(lambda: dash.editor.loaded_name == "paper-experiment", what="the load")
+    wait_for(lambda: len(dash.scene.hand_trail.points) == 1, timeout_s=2.0,
+             what="the trail to clear without a step")
+    assert dash.runner.view().t == 0.0
+    page.get_by_role("tab", name="Gains").click()
+    dash.runner.play()
