@@ -167,6 +167,7 @@ _TYPE_JS = """([id, values, gapMs, atMs]) => new Promise((done) => {
     for (const v of values) {  // what typing does: a new value, then an input event
       set.call(box, v);
       box.dispatchEvent(new Event("input", {bubbles: true}));
+      // Yield between values (the page sends an edit only when it gets to run again).
       await new Promise((r) => setTimeout(r, gapMs));
     }
     done(performance.now() - t0);
@@ -192,13 +193,25 @@ def test_twenty_values_typed_into_one_gain_within_two_seconds_the_last_one_stick
     box = by_id(page, number)
     settle(page)
     values = [61.5 + 3.0 * i for i in range(20)]  # 20 different values, the last 118.5
-    assert type_into(page, number, values, gap_ms=40.0) < 2000.0  # within two seconds
+    seen: list[float] = []
+    dash.editor.add_listener(lambda p: seen.append(p.controller.x.k0))
+    # Paused, so the page is not redrawing the 3D view all the time: a software-WebGL page
+    # delays every timer by a frame (20 values took 3-6 s while playing on a loaded 2-core
+    # machine). The race is among the server's callback threads, playing or not.
+    dash.runner.pause()
+    settle(page)
+    took_ms = type_into(page, number, values, gap_ms=50.0)
+    print(f"20 values typed in {took_ms:.0f} ms")
+    assert took_ms < 2000.0  # within two seconds
     last = values[-1]
     wait_for(lambda: dash.runner.sim.preset.controller.x.k0 == last, timeout_s=10.0,
              what="the last value in the simulation")
     time.sleep(1.5)  # past the confirmation to every tab: nothing may jump back afterwards
     assert dash.editor.preset.controller.x.k0 == last
     assert dash.runner.sim.preset.controller.x.k0 == last
+    print(f"the server applied {len(set(seen) & set(values))} of the 20 typed values")
+    assert len(set(seen) & set(values)) >= 10  # the edits really came one after another
+    dash.runner.play()
     assert _shown(page, number) == last
     thumb = by_id(page, slider).locator('[role="slider"]')
     assert float(thumb.get_attribute("aria-valuenow")) == pytest.approx(math.log10(last), abs=0.006)
