@@ -200,7 +200,7 @@ def test_twenty_values_typed_into_one_gain_within_two_seconds_the_last_one_stick
     # machine). The race is among the server's callback threads, playing or not.
     dash.runner.pause()
     settle(page)
-    took_ms = type_into(page, number, values, gap_ms=50.0)
+    took_ms = type_into(page, number, values, gap_ms=30.0)
     print(f"20 values typed in {took_ms:.0f} ms")
     assert took_ms < 2000.0  # within two seconds
     last = values[-1]
