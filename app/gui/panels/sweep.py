@@ -28,7 +28,7 @@ from handeye_core.sweep import SweepResult, expand_key, parse_grid, seeds_for, s
 from handeye_core.tune import dims_for
 
 from app.gui.widgets import heatmap
-from app.gui.widgets.controls import NUMBER_DIGITS
+from app.gui.widgets.controls import show_number
 from app.gui.widgets.notify import notify, notify_all
 from app.runtime.editor import PresetEditor
 from app.runtime.jobs import Job
@@ -109,14 +109,12 @@ class SweepPanel:
                                      hint="swept key; controller.*.NAME sets both axes")
         self.start1 = gui.add_number("Start 1", 0.0)
         self.stop1 = gui.add_number("Stop 1", 1.0)
-        self.start1.precision = self.stop1.precision = NUMBER_DIGITS  # show 0.1, not 0
         self.log1 = gui.add_checkbox("Log spacing 1", False)
         self.key2 = gui.add_dropdown("Key 2 (columns)", (NONE, *keys),
                                      initial_value="controller.*.r",
                                      hint="second swept key, or none for a 1-D sweep")
         self.start2 = gui.add_number("Start 2", 0.0)
         self.stop2 = gui.add_number("Stop 2", 1.0)
-        self.start2.precision = self.stop2.precision = NUMBER_DIGITS
         self.log2 = gui.add_checkbox("Log spacing 2", False)
         self.points = gui.add_slider("Points per axis", 2, 32, 1, 12)
         self.seeds = gui.add_slider("Seeds", 1, 8, 1, 1,
@@ -159,6 +157,8 @@ class SweepPanel:
         if not visible:
             return
         lo, hi, is_log = default_range(key)
+        show_number(start, lo)  # 0.1 shown as 0.1, not rounded to 0
+        show_number(stop, hi)
         start.value, stop.value, log_.value = lo, hi, is_log
 
     def request(self) -> SweepRequest:

@@ -64,8 +64,27 @@ def round_sig(x: float, digits: int = 3) -> float:
     return round(x, digits - 1 - int(math.floor(math.log10(abs(x)))))
 
 
-#: Decimals a number box shows at most (viser derives fewer from the step: 1.66666 read 1.7).
+#: Significant digits a number box shows (viser derives its decimals from the step alone, so
+#: 1.66666 read 1.7; a fixed 6 decimals read 2000.000000).
 NUMBER_DIGITS = 6
+
+
+def decimals_for(value: float, step: float | None = None) -> int:
+    """Decimals that show ``value`` to NUMBER_DIGITS significant digits (and ``step``'s own)."""
+    def dec(x: float) -> int:
+        text = f"{float(x):.{NUMBER_DIGITS}g}"
+        if "e" in text:
+            mant, exp = text.split("e")
+            return max(0, len(mant.split(".")[1]) if "." in mant else 0) - int(exp)
+        return len(text.split(".")[1]) if "." in text else 0
+    return max(dec(value), dec(step) if step else 0)
+
+
+def show_number(handle: Any, value: float) -> None:
+    """Set a number box's decimals for ``value`` (call before writing the value)."""
+    digits = decimals_for(value, getattr(handle, "step", None))
+    if handle.precision != digits:
+        handle.precision = digits
 
 #: A browser edit of a handle is left alone this long before the server confirms its value to
 #: every tab: long enough not to fight a drag or typing, short enough that tabs agree within 1 s.
@@ -152,6 +171,8 @@ def _write(handle: Any, value: Any) -> bool:
             handle.min = value
         if value > handle.max:
             handle.max = value
+    if isinstance(handle, viser.GuiNumberHandle):
+        show_number(handle, value)
     if handle.value == value:
         return False
     handle.value = value
@@ -206,7 +227,7 @@ def add_control(gui: viser.GuiApi, editor: PresetEditor, model: type[BaseModel],
                            marks=_end_marks(lo, hi))
     else:
         h = gui.add_number(label, value, hint=hint)
-        h.precision = NUMBER_DIGITS
+        show_number(h, value)
     ctl.handles = [h]
 
     def shown(preset: Preset) -> list[Any]:
@@ -264,7 +285,7 @@ def _add_log_control(gui: viser.GuiApi, ctl: Control, label: str, hint: str, val
     """An exact number box plus a log10 slider over the field's dashboard range."""
     lo, hi = math.log10(ui["min"]), math.log10(ui["max"])
     number = gui.add_number(label, value, step=ui["step"], hint=hint)
-    number.precision = NUMBER_DIGITS  # 1.66666 shown whole, not rounded to the step's digits
+    show_number(number, value)  # 1.66666 shown whole, not rounded to the step's digits
     slider = gui.add_slider(f"log₁₀ {label}", round(lo, 2), round(hi, 2), 0.01,
                             round(min(max(math.log10(value), lo), hi), 2),
                             hint=f"coarse setting of {label} on a log scale: the value is 10^slider",
