@@ -17,12 +17,14 @@ from handeye_core import presets
 from handeye_core.metrics import Metrics, check_expect
 from handeye_core.params import Preset
 from handeye_core.sim import Simulation
+from handeye_core.trace import TraceWriter
 
 from app.cli.batch import add_sweep_arguments, add_tune_arguments, run_sweep, run_tune
+from app.cli.report import add_replay_arguments, add_report_arguments, cmd_replay, cmd_report
 from app.cli.serve import add_serve_arguments, serve
 from app.runtime.paths import default_presets_dir
 
-SUBCOMMANDS = ("serve", "run", "validate", "schema", "sweep", "tune")
+SUBCOMMANDS = ("serve", "run", "validate", "schema", "sweep", "tune", "report", "replay")
 
 
 def _fmt(value: Any, digits: int = 3) -> str:
@@ -70,17 +72,22 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"--out {args.out}: trace files end in .csv or .npz", file=sys.stderr)
         return 2
     source, preset = presets.resolve(args.preset, args.presets_dir, _overrides(args))
-    result = Simulation(preset).run()
+    # No trace is kept in memory: the metrics are online and --out streams the rows to disk.
+    rows = 0
     if args.out is not None:
-        result.trace.save(args.out)
+        with TraceWriter(args.out) as writer:
+            metrics = Simulation(preset, record=False, sink=writer.write).run().metrics
+        rows = writer.rows
+    else:
+        metrics = Simulation(preset, record=False).run().metrics
     if args.json:
-        print(json.dumps({"preset": source, **result.metrics.to_dict()}, indent=2))
+        print(json.dumps({"preset": source, **metrics.to_dict()}, indent=2))
     else:
         print(f"preset: {source}")
-        print(format_metrics(result.metrics))
+        print(format_metrics(metrics))
         if args.out is not None:
-            print(f"trace: {args.out} ({len(result.trace)} rows)")
-    return 1 if result.metrics.diverged else 0
+            print(f"trace: {args.out} ({rows} rows)")
+    return 1 if metrics.diverged else 0
 
 
 def _validation_targets(specs: Sequence[str], presets_dir: Path) -> list[str]:
@@ -109,7 +116,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
                 print(line, file=sys.stderr)
             rows.append((spec, "INVALID", "", "", ""))
             continue
-        metrics = Simulation(preset).run().metrics
+        metrics = Simulation(preset, record=False).run().metrics
         checks = check_expect(metrics, preset.expect)
         ok = all(c.ok for c in checks)
         failed += not ok
@@ -169,6 +176,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_sweep_arguments(sub.add_parser("sweep", help="run a grid of parameter sets"))
     add_tune_arguments(sub.add_parser("tune", help="auto-tune gains by differential evolution"))
+    add_report_arguments(sub.add_parser(
+        "report", help="the paper's figures (PNG, SVG), metrics.csv and index.html of presets"))
+    add_replay_arguments(sub.add_parser(
+        "replay", help="re-run a tuning session exactly (trace, figures, 3D recording)"))
     return parser
 
 
@@ -178,7 +189,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not argv or (argv[0] not in SUBCOMMANDS and argv[0] not in ("-h", "--help")):
         argv.insert(0, "serve")
     args = build_parser().parse_args(argv)
-    commands = {"run": cmd_run, "validate": cmd_validate, "schema": cmd_schema}
+    commands = {"run": cmd_run, "validate": cmd_validate, "schema": cmd_schema,
+                "report": cmd_report, "replay": cmd_replay}
     try:
         if args.command == "serve":
             return serve(args)

@@ -182,6 +182,7 @@ class SceneView:
         self._cam_key: CameraParams | None = None
         self._camera: Camera | None = None
         self._generation: int | None = None
+        self._image: np.ndarray | None = None
         preset = editor.preset
         scene = server.scene
         scene.set_up_direction("+z")
@@ -318,8 +319,9 @@ class SceneView:
         rows = view.rows
         preset = view.preset
         cam = self.camera_of(preset)
-        if image is not None:
+        if image is not None and image is not self._image:  # the same array again: not re-encoded
             self.frustum.image = mirrored(image)
+            self._image = image
         self._update_ghost(view)
         if len(rows) == 0:  # a new run (Load, Reset) that has not stepped yet
             if view.generation != self._generation:
