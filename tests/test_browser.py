@@ -7,6 +7,7 @@ chromium). One server, one browser and one page are shared by the module to keep
 from __future__ import annotations
 
 
+import math
 import os
 import re
 import subprocess
@@ -259,6 +260,135 @@ def test_load_restarts_the_charts_on_a_clean_axis(app, page) -> None:
     scale = page.evaluate("""() => Object.values(window.__viserTestpoints.uplots).map(
         x => [x.chart.scales.x.min, x.chart.scales.x.max])""")
     assert [0.0, 20.0] in scale
+
+
+def settle(page, timeout_s: float = 90.0) -> None:
+    """Wait out the stall a freshly loaded page has in software WebGL (seen: 20-35 s once, a few
+    seconds after load, on a loaded 2-core machine), so typing starts on a responsive page."""
+    end = time.monotonic() + timeout_s
+    quick = 0
+    while quick < 3 and time.monotonic() < end:
+        t = time.monotonic()
+        page.evaluate("1")
+        quick = quick + 1 if time.monotonic() - t < 0.5 else 0
+        time.sleep(0.3)
+
+
+_TYPE_JS = """([id, values, gapMs, atMs]) => new Promise((done) => {
+  const box = document.getElementById(id);
+  const set = Object.getOwnPropertyDescriptor(HTMLInputElement.prototype, "value").set;
+  const go = async () => {
+    const t0 = performance.now();
+    box.focus();
+    for (const v of values) {  // what typing does: a new value, then an input event
+      set.call(box, v);
+      box.dispatchEvent(new Event("input", {bubbles: true}));
+      // Yield between values (the page sends an edit only when it gets to run again).
+      await new Promise((r) => setTimeout(r, gapMs));
+    }
+    done(performance.now() - t0);
+  };
+  setTimeout(go, atMs === null ? 0 : Math.max(0, atMs - Date.now()));
+})"""
+
+
+def type_into(page, handle, values: list[float], gap_ms: float = 0.0, at_ms: float | None = None):
+    """Type ``values`` one after another into ``handle``'s box, inside the page (no round trip
+    per value), starting at browser time ``at_ms`` (Date.now()) if given; returns the ms taken."""
+    return page.evaluate(_TYPE_JS, [handle._impl.uuid, [f"{v:g}" for v in values], gap_ms, at_ms])
+
+
+def _shown(page, handle) -> float:
+    """The number a page's box of ``handle`` shows."""
+    return float(by_id(page, handle).input_value())
+
+
+def test_twenty_values_typed_into_one_gain_within_two_seconds_the_last_one_sticks(app, page) -> None:
+    dash, _, folder = app
+    number, slider = dash.gains.controls["controller.x.k0"].handles
+    box = by_id(page, number)
+    settle(page)
+    values = [61.5 + 3.0 * i for i in range(20)]  # 20 different values, the last 118.5
+    seen: list[float] = []
+    dash.editor.add_listener(lambda p: seen.append(p.controller.x.k0))
+    # Paused, so the page is not redrawing the 3D view all the time: a software-WebGL page
+    # delays every timer by a frame (20 values took 3-6 s while playing on a loaded 2-core
+    # machine). The race is among the server's callback threads, playing or not.
+    dash.runner.pause()
+    settle(page)
+    took_ms = type_into(page, number, values, gap_ms=30.0)
+    print(f"20 values typed in {took_ms:.0f} ms")
+    assert took_ms < 2000.0  # within two seconds
+    last = values[-1]
+    wait_for(lambda: dash.runner.sim.preset.controller.x.k0 == last, timeout_s=10.0,
+             what="the last value in the simulation")
+    time.sleep(1.5)  # past the confirmation to every tab: nothing may jump back afterwards
+    assert dash.editor.preset.controller.x.k0 == last
+    assert dash.runner.sim.preset.controller.x.k0 == last
+    print(f"the server applied {len(set(seen) & set(values))} of the 20 typed values")
+    assert len(set(seen) & set(values)) >= 10  # the edits really came one after another
+    dash.runner.play()
+    assert _shown(page, number) == last
+    thumb = by_id(page, slider).locator('[role="slider"]')
+    assert float(thumb.get_attribute("aria-valuenow")) == pytest.approx(math.log10(last), abs=0.006)
+    page.get_by_role("tab", name="Presets").click()
+    name = row_input(page, dash.presets.name)
+    name.fill("twenty-values", force=True)
+    wait_for(lambda: dash.presets.name.value == "twenty-values", what="the name to arrive")
+    page.get_by_role("button", name="Save preset", exact=True).click()
+    path = folder / "twenty-values.toml"
+    wait_for(path.exists, what="the saved file")
+    assert store.load(path).controller.x.k0 == last
+    page.get_by_role("tab", name="Gains").click()
+
+
+def test_two_tabs_typing_different_values_at_once_agree_with_the_simulation(app, page) -> None:
+    dash, server, _ = app
+    other = page.context.browser.new_page(viewport={"width": 1500, "height": 900})
+    try:
+        other.goto(f"http://127.0.0.1:{server.get_port()}")
+        other.get_by_role("button", name="Play", exact=True).wait_for(timeout=60_000)
+        settle(other)
+        settle(page)
+        handle = dash.gains.controls["controller.x.r"].handles[0]
+        worst = 0.0
+        for i in range(10):
+            a, b = 20.0 + i, 70.0 + i  # different values, typed within a few milliseconds
+            # The two tabs type 0 to 0.27 s apart by the browser's clock, starting 0.4 s from
+            # now: edits that cross on their way, as two people typing at once.
+            at = page.evaluate("Date.now()") + 400.0
+            apart = 30.0 * i
+            for pg, v, when in ((page, a, at), (other, b, at + apart)):  # scheduled, not awaited
+                pg.evaluate(f"() => {{ ({_TYPE_JS})({[handle._impl.uuid, [f'{v:g}'], 0, when]!r}); }}")
+            typed = time.monotonic() + 0.4 + apart / 1000.0
+
+            def agree() -> bool:
+                used = dash.runner.sim.preset.controller.x.r
+                return used in (a, b) and _shown(page, handle) == used == _shown(other, handle)
+
+            wait_for(agree, timeout_s=10.0, what=f"both tabs to show the value in use (round {i})")
+            worst = max(worst, time.monotonic() - typed)
+            time.sleep(0.2)
+        print(f"tabs agreed within {worst:.2f} s (worst of 10 rounds)")
+        assert worst < 1.0 + 0.5  # the 1 s goal, plus one page round trip of this CI machine
+    finally:
+        other.close()
+
+
+def test_load_in_the_browser_clears_the_trails_at_once(app, page) -> None:
+    dash, _, _ = app
+    dash.runner.play()
+    wait_for(lambda: len(dash.scene.hand_trail.points) > 20, what="a trail to draw")
+    dash.runner.pause()  # paused: the new run does not step, so only Load can clear the trail
+    page.get_by_role("tab", name="Presets").click()
+    box = page.get_by_label("Preset", exact=True)
+    box.click(force=True)
+    page.get_by_role("option", name="paper-experiment (built-in)", exact=True).click()
+    page.get_by_role("button", name="Load preset", exact=True).click()
+    wait_for(lambda: dash.editor.loaded_name == "paper-experiment", what="the load")
+    wait_for(lambda: len(dash.scene.hand_trail.points) == 1, timeout_s=2.0,
+             what="the trail to clear without a step")
+    assert dash.runner.view().t == 0.0
     page.get_by_role("tab", name="Gains").click()
     dash.runner.play()
 

@@ -356,7 +356,8 @@ class Runner:
                  clock: Callable[[], float] = time.monotonic, name: str = ""):
         self.tick_s = tick_s
         self._clock = clock
-        self._ctl = threading.Lock()  # guards the mailbox: pending preset, commands, speed
+        # Lock order, where both are held: _state, then _ctl.
+        self._ctl = threading.Lock()  # guards the mailbox (pending preset, commands, speed), error
         self._state = threading.Lock()  # guards the simulation and its buffers
         self._pending: tuple[Preset, bool, str] | None = None  # preset, reset, note
         self._want_reset = False
@@ -522,11 +523,13 @@ class Runner:
                 ghost = GhostView(self.ghost_name, g.status, g.reason, g.t, g.preset,
                                   self.ghost_buffer.latest(frames, max_rows), g.summary(),
                                   self.ghost_history.rows())
+            with self._ctl:  # lock order: _state, then _ctl
+                playing, speed, error = self._playing, self._speed, self.error
             return RunView(
                 t=sim.t, frame=sim.frame, status=sim.status, reason=sim.reason,
-                playing=self._playing, speed=self._speed, actual_speed=actual,
+                playing=playing, speed=speed, actual_speed=actual,
                 lagging=self._lagging, preset=self.preset, rows=rows,
-                metrics=sim.summary(), q=q, error=self.error,
+                metrics=sim.summary(), q=q, error=error,
                 generation=self.generation, ghost=ghost, event_t=sim.event_t,
                 history=self.history.rows(), changes=tuple(self.changes),
                 since=self._since(), reference=self._reference_view(rows, frames, max_rows))
@@ -793,7 +796,8 @@ class Runner:
         self.ref_buffer.clear()
         self.ref_history.clear()
         self.generation += 1
-        self.error = ""
+        with self._ctl:  # error belongs to the mailbox lock, like the thread's error report
+            self.error = ""
         self._owed_s = 0.0
         self._rate_marks.clear()
         self._announced = RUNNING

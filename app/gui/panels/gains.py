@@ -1,7 +1,7 @@
 """The controller: its kind, then the ADRC gains of both axes or the chosen baseline's table.
 
 A "Controller" dropdown picks ``controller.kind`` (adrc, ibvs, broyden, ladrc); the switch applies
-live (the core starts the new law at rest on the next measurement). For adrc: folders "X axis"
+live (the core starts the new law at rest on the next measurement). For adrc: tabs "X axis"
 then "Y axis", each grouped TD / ESO / NLSEF / Ĵ. For a baseline: the folder of its table
 (``[controller.ibvs]`` ...). Every control is generated from the models of
 :mod:`handeye_core.params` (range, step, hint); this module only adds the paper's symbols and the
@@ -16,6 +16,7 @@ import viser
 from handeye_core.controllers import CONTROLLERS
 from handeye_core.params import GAIN_NAMES, AxisGains, ControllerParams, Preset
 
+from app.gui.widgets.notify import notify
 from app.gui.widgets.controls import Control, add_control, add_model_controls
 from app.runtime.editor import PresetEditor
 
@@ -62,10 +63,11 @@ class GainsPanel:
         self.diff = gui.add_markdown("")
         self.kind = add_control(gui, editor, ControllerParams, "kind", "controller.kind",
                                 label="Controller")
-        self.adrc_folders: list[viser.GuiFolderHandle] = []
+        # The axes side by side as tabs: the Y axis one click away, not two screens down.
+        self.axis_tabs = gui.add_tab_group()
+        self.adrc_folders = [self.axis_tabs]  # shown for adrc only
         for axis, label in (("x", "X axis"), ("y", "Y axis")):
-            with gui.add_folder(label, expand_by_default=axis == "x") as axis_folder:
-                self.adrc_folders.append(axis_folder)
+            with self.axis_tabs.add_tab(label):
                 for group, names in GROUPS:
                     with gui.add_folder(group, expand_by_default=True):
                         for name in names:
@@ -97,9 +99,8 @@ class GainsPanel:
         updates.update({f"controller.ladrc.y.{n}": getattr(c.ladrc.x, n)
                         for n in type(c.ladrc.x).model_fields})
         problems = self.editor.change(updates)
-        if event.client is not None and not problems:
-            event.client.add_notification("X and Y linked", "The Y axis now has the X axis gains.",
-                                          auto_close_seconds=4.0)
+        if not problems:
+            notify(event.client, "X and Y linked", "The Y axis now has the X axis gains.")
 
     def sync(self, preset: Preset) -> None:
         """Show ``preset`` in every control and refresh the differences line."""

@@ -35,6 +35,7 @@ import viser
 from handeye_core.live_metrics import LiveSummary
 from handeye_core.trace import INDEX
 
+from app.gui.widgets import image_view, scene
 from app.runtime.runner import AppliedChange, RunView, run_state
 
 X_COLOR, Y_COLOR = "#1f77b4", "#d62728"
@@ -286,6 +287,20 @@ def reference_markdown(view: RunView) -> str:
     return text
 
 
+def _swatch(rgb: tuple[int, int, int], symbol: str = "■") -> str:
+    return f'<span style="color: rgb{tuple(rgb)}; font-size: 1.2em">{symbol}</span>'
+
+
+#: What each colour means, in the image view and in the 3D scene (the same colours in both).
+LEGEND = (
+    f"{_swatch(scene.HAND_COLOR, '●')} hand (cyan ball in 3D) · "
+    f"{_swatch(scene.TARGET_COLOR, '○')} target (orange ring in 3D) · "
+    f"{_swatch(image_view.ERROR, '―')} error e · "
+    f"{_swatch(scene.GHOST_COLOR, '●')} compared run · "
+    f"{_swatch(scene.ARM_COLOR)} arm (pale and thin: point kinematics, an IK pose; red: out of "
+    f"reach) · ◹ camera frustum with the live image (drag its gizmo)")
+
+
 class LivePanel:
     """Image-plane view, metrics, reference controls and charts (in the caller's container)."""
 
@@ -294,6 +309,7 @@ class LivePanel:
         self.runner, self.window_s = runner, window_s
         self.image = gui.add_image(image, label="Image plane (target ring, hand disc, error red)",
                                    format="jpeg", jpeg_quality=85)
+        self.legend = gui.add_markdown(LEGEND)
         self.metrics = gui.add_markdown("")
         self.reference = gui.add_button_group(
             "Reference", ("Pin response", "Apply and restart", "Unpin"),

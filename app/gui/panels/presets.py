@@ -26,16 +26,11 @@ from handeye_core import expect as expectations
 from handeye_core import presets as store
 from handeye_core.params import ExpectParams, Preset
 
+from app.gui.widgets.notify import notify
 from app.runtime.editor import PresetEditor
 
 log = logging.getLogger(__name__)
 BUILTIN_SUFFIX = " (built-in)"
-
-
-def _notify(client: Any, title: str, body: str, ok: bool = True) -> None:
-    if client is not None:
-        client.add_notification(title, body, color=None if ok else "red",
-                                auto_close_seconds=5.0 if ok else 10.0)
 
 
 def load_choice(presets_dir: Path, choice: str) -> tuple[str, Preset]:
@@ -203,12 +198,12 @@ class PresetsPanel:
         try:
             name, preset = load_choice(self.presets_dir, choice)
         except store.PresetError as exc:
-            _notify(client, f"Cannot load {choice}", "\n".join(exc.problems), ok=False)
+            notify(client, f"Cannot load {choice}", "\n".join(exc.problems), ok=False)
             return False
         self.editor.replace(preset, name)
         with self.editor.syncing():
             self.name.value = self._suggest_name(name)
-        _notify(client, "Preset loaded", f"{name}: the run restarted with it.")
+        notify(client, "Preset loaded", f"{name}: the run restarted with it.")
         return True
 
     def request_save(self, name: str, client: Any) -> str:
@@ -216,11 +211,11 @@ class PresetsPanel:
         try:
             path = store.safe_preset_path(self.presets_dir, name)
         except store.PresetError as exc:
-            _notify(client, "Not saved", "\n".join(exc.problems), ok=False)
+            notify(client, "Not saved", "\n".join(exc.problems), ok=False)
             return "refused"
         stem = path.stem
         if stem in store.builtin_names():
-            _notify(client, "Not saved", f"{stem!r} is a built-in preset name: choose another "
+            notify(client, "Not saved", f"{stem!r} is a built-in preset name: choose another "
                     f"name, e.g. {free_name(stem, self.presets_dir)!r} (built-ins are never "
                     "overwritten).", ok=False)
             return "refused"
@@ -246,7 +241,7 @@ class PresetsPanel:
         @no.on_click
         def _(_e: viser.GuiEvent) -> None:
             modal.close()
-            _notify(client, "Not saved", f"{path.name} was left as it was.")
+            notify(client, "Not saved", f"{path.name} was left as it was.")
 
         self.pending_modal = (modal, yes, no)  # kept so tests can press the buttons
 
@@ -271,7 +266,7 @@ class PresetsPanel:
     def save_to(self, path: Path, preset: Preset, client: Any) -> bool:
         """Atomic save with its [expect]; the saved preset becomes the reference for "differs"."""
         if not self._save_lock.acquire(blocking=False):
-            _notify(client, "Not saved", "another save is still measuring its preset: try again "
+            notify(client, "Not saved", "another save is still measuring its preset: try again "
                     "in a moment.", ok=False)
             return False
         try:
@@ -291,7 +286,7 @@ class PresetsPanel:
             except OSError as exc:
                 reason = exc.strerror or str(exc)
                 log.warning("preset not saved to %s: %s", path, reason)  # expected: no traceback
-                _notify(client, "Not saved", f"{path}: {reason}", ok=False)
+                notify(client, "Not saved", f"{path}: {reason}", ok=False)
                 return False
         finally:
             self._save_lock.release()
@@ -302,7 +297,7 @@ class PresetsPanel:
         limits = [line.strip() for line in comment.splitlines() if line.startswith("  ")]
         what = ("[expect] from a fresh headless run: " + "; ".join(limits) if limits
                 else comment.splitlines()[0] if comment else "")
-        _notify(client, "Preset saved", f"{path}\n{what}")
+        notify(client, "Preset saved", f"{path}\n{what}")
         return True
 
     def download(self, client: Any) -> None:
@@ -324,11 +319,11 @@ class PresetsPanel:
         try:
             preset = store.loads_bytes(content, source)
         except store.PresetError as exc:
-            _notify(client, f"Upload refused: {source}", "\n".join(exc.problems), ok=False)
+            notify(client, f"Upload refused: {source}", "\n".join(exc.problems), ok=False)
             return False
         stem = Path(source).stem
         self.editor.replace(preset, f"{stem} (uploaded)")
         with self.editor.syncing():
             self.name.value = free_name(stem, self.presets_dir)
-        _notify(client, "Preset uploaded", f"{source}: the run restarted with it.")
+        notify(client, "Preset uploaded", f"{source}: the run restarted with it.")
         return True

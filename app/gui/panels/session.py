@@ -19,17 +19,12 @@ import viser
 from handeye_core import session as ses
 
 from app.runtime.editor import PresetEditor
-from app.runtime.jobs import Job, broadcast
+from app.gui.widgets.notify import notify, notify_all
+from app.runtime.jobs import Job
 from app.runtime.runner import Runner, RunView
 
 log = logging.getLogger(__name__)
 MAX_EXPORT_STEPS = 1_000_000  # rows replayed for one 3D export (about 17 min at 1 ms frames)
-
-
-def _notify(client: Any, title: str, body: str, ok: bool = True) -> None:
-    if client is not None:
-        client.add_notification(title, body, color=None if ok else "red",
-                                auto_close_seconds=5.0 if ok else 10.0)
 
 
 class SessionPanel:
@@ -86,38 +81,38 @@ class SessionPanel:
                 raise ses.SessionError([f"{source}: invalid TOML: not UTF-8 text"]) from None
             session = ses.loads(text, source)
         except ses.SessionError as exc:
-            _notify(client, f"Session refused: {source}", "\n".join(exc.problems), ok=False)
+            notify(client, f"Session refused: {source}", "\n".join(exc.problems), ok=False)
             return False
         self.runner.play_session(session)
         self.editor.show(session.start, f"{session.name or Path(source).stem} (session)")
         self.runner.play()
-        _notify(client, "Session playing back",
+        notify(client, "Session playing back",
                 f"{source}: {len(session.changes)} changes over {session.steps} steps; the run "
                 "pauses where the recording ended.")
         return True
 
     def new_session(self, client: Any) -> None:
         self.runner.new_session(self.editor.loaded_name)
-        _notify(client, "New session", "The run restarted; the record starts again from here.")
+        notify(client, "New session", "The run restarted; the record starts again from here.")
 
     def export(self, client: Any) -> bool:
         """Start the 3D export of the session so far (a background job); False if one runs."""
         session = self.runner.session_snapshot()
         if session.steps == 0:
-            _notify(client, "Nothing to export", "The run has not stepped yet: press Play.", False)
+            notify(client, "Nothing to export", "The run has not stepped yet: press Play.", False)
             return False
         if session.steps > MAX_EXPORT_STEPS:
-            _notify(client, "Session too long to export", f"{session.steps} steps; the dashboard "
+            notify(client, "Session too long to export", f"{session.steps} steps; the dashboard "
                     f"exports up to {MAX_EXPORT_STEPS}. Download the session and run "
                     "handeye-dashboard replay SESSION --viser FILE.viser --max-steps "
                     f"{session.steps}.", ok=False)
             return False
         self._export_client = client
         started = self.job.start(lambda job: self._export_work(session),
-                                 on_start=lambda: _notify(client, "Exporting the 3D recording",
+                                 on_start=lambda: notify(client, "Exporting the 3D recording",
                                                           "replaying the session headless..."))
         if not started:
-            _notify(client, "Export already running", "Wait for it to finish.", ok=False)
+            notify(client, "Export already running", "Wait for it to finish.", ok=False)
         return started
 
     def _export_work(self, session: ses.Session) -> tuple[bytes, bytes, int]:
@@ -138,15 +133,15 @@ class SessionPanel:
             return
         client.send_file_download(f"{stem}-3d.html", html_bytes, save_immediately=True)
         client.send_file_download(f"{stem}-3d.viser", viser_bytes, save_immediately=True)
-        _notify(client, "3D recording exported", f"{stem}-3d.html opens from disk in a browser "
+        notify(client, "3D recording exported", f"{stem}-3d.html opens from disk in a browser "
                 f"(viser {viser.__version__} viewer, recording embedded); {stem}-3d.viser is the "
                 f"recording itself ({size / 1e6:.1f} MB).")
 
     def _export_failed(self, error: str) -> None:
         if self._export_client is not None:
-            _notify(self._export_client, "3D export failed", error, ok=False)
+            notify(self._export_client, "3D export failed", error, ok=False)
         else:
-            broadcast(self.server, "3D export failed", error, ok=False)
+            notify_all(self.server, "3D export failed", error, ok=False)
 
     # -- display (render thread) ------------------------------------------------------------------
     def update(self, view: RunView) -> None:

@@ -27,9 +27,9 @@ from handeye_core.study import (DEFAULT_DURATION_S, DEFAULT_PITCH, DEFAULT_YAW, 
 
 from app.gui.panels.presets import BUILTIN_SUFFIX, load_choice
 from app.gui.widgets import heatmap
-from app.gui.widgets.controls import notify_problems
+from app.gui.widgets.notify import notify, notify_all
 from app.runtime.editor import PresetEditor
-from app.runtime.jobs import Job, broadcast
+from app.runtime.jobs import Job
 
 LIVE = "live"
 #: Most runs a study started from the dashboard may have (the CLI's --max-runs is the way past).
@@ -111,10 +111,10 @@ class StudyPanel:
         try:
             spec = self.request()
         except PresetError as exc:
-            notify_problems(client, "Study refused", exc.problems)
+            notify(client, "Study refused", "\n".join(exc.problems), ok=False)
             return False
         if not self.job.start(lambda job: self._work(job, spec), lambda: self._show_start(spec)):
-            notify_problems(client, "Study refused", ["a study is already running"])
+            notify(client, "Study refused", "a study is already running", ok=False)
             return False
         return True
 
@@ -154,7 +154,7 @@ class StudyPanel:
         self.run_button.disabled, self.stop_button.disabled = False, True
         self.progress.visible = False
         self.status.content = f"**Study failed**: {text}"
-        broadcast(self.server, "Study failed", text, ok=False)
+        notify_all(self.server, "Study failed", text, ok=False)
 
     def _selected(self) -> PresetMap | None:
         out = self._shown
@@ -185,15 +185,15 @@ class StudyPanel:
         current = None
         if 0.0 in m.yaw and 0.0 in m.pitch:
             current = (float(len(m.pitch) - 1 - m.pitch.index(0.0)), float(m.yaw.index(0.0)))
-        self.image.image = heatmap.render(grid, cell=cell, current=current)
+        self.image.image = heatmap.with_colour_bar(heatmap.render(grid, cell=cell, current=current))
         self.image.visible = True
         fails = int(np.isin(m.state[d], ("diverged", "never caught")).sum())
         finite = grid[np.isfinite(grid)]
         scale = (f"colour: steady RMS {finite.min():.3g} px (dark) → {finite.max():.3g} px "
                  f"(yellow)" if finite.size else "no pose has a value")
         self.axes_text.content = "  \n".join([
-            f"columns → yaw deg: {heatmap.ticks(m.yaw, n=min(len(m.yaw), 9))}",
-            f"rows ↓ pitch deg: {heatmap.ticks(m.pitch[::-1], n=min(len(m.pitch), 9))}",
+            f"columns → yaw deg: {heatmap.ticks(m.yaw)}",
+            f"rows ↓ pitch deg: {heatmap.ticks(m.pitch[::-1])}",
             f"{scale}; crossed red-grey: diverged or never caught ({fails}) or not run; "
             "white cross: the nominal pose"])
         stopped = " (**stopped**: partial)" if out.result.stopped else ""
