@@ -182,17 +182,35 @@ def _wait_for_import(proc: subprocess.Popen, timeout_s: float) -> None:
         time.sleep(0.1)
 
 
+def _hwm_mb(pid: int) -> float:
+    """The process's peak resident memory so far (VmHWM), MB; 0 once it has exited.
+
+    Not the rusage of wait4: Linux carries a forked child's high-water mark over from the parent
+    (the test process, hundreds of MB into the suite) through exec, so ru_maxrss would measure
+    pytest, not the command."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            m = re.search(r"VmHWM:\s+(\d+)", f.read())
+    except OSError:
+        return 0.0
+    return int(m.group(1)) / 1024 if m else 0.0
+
+
 def _reap(proc: subprocess.Popen, timeout_s: float) -> tuple[int, float]:
-    """Wait for proc (at most timeout_s); return its exit code and peak RSS in MB."""
+    """Wait for proc (at most timeout_s); return its exit code and peak RSS in MB (sampled every
+    20 ms until it exits: a high-water mark, so only its last moments can escape)."""
     end = time.monotonic() + timeout_s
+    peak = 0.0
     while time.monotonic() < end:
-        pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+        peak = max(peak, _hwm_mb(proc.pid))
+        pid, status, _ = os.wait4(proc.pid, os.WNOHANG)
         if pid:
             proc.returncode = os.waitstatus_to_exitcode(status)
-            return proc.returncode, usage.ru_maxrss / 1024
-        time.sleep(0.05)
+            assert peak > 0.0, "the command exited before its memory could be read"
+            return proc.returncode, peak
+        time.sleep(0.02)
     proc.kill()
-    _, status, usage = os.wait4(proc.pid, 0)
+    _, status, _ = os.wait4(proc.pid, 0)
     proc.returncode = os.waitstatus_to_exitcode(status)
     pytest.fail(f"still running after {timeout_s} s")
 
