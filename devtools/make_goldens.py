@@ -95,6 +95,20 @@ def live_base() -> Preset:
     return with_values(Preset(), {"scenario.duration_s": 10.0})
 
 
+def play_live_changes():
+    """The live-change session: LIVE_CHANGES applied with set_params between frames, stepped;
+    returns the Simulation (of whichever engine sim.py holds when this is called)."""
+    from handeye_core.sim import Simulation
+
+    sim = Simulation(live_base())
+    for frames, over in LIVE_CHANGES:
+        if over:
+            sim.set_params(with_values(live_base(), over))
+        for _ in range(frames):
+            sim.step()
+    return sim
+
+
 def main() -> int:
     from handeye_core.batch import run_batch
     from handeye_core.sim import Simulation
@@ -117,12 +131,7 @@ def main() -> int:
         print(f"{path.name}: {len(res.trace)} rows, {sim.status}")
     path = OUT / "live-change.npz"
     if not path.exists() or args.force:
-        sim = Simulation(live_base())
-        for frames, over in LIVE_CHANGES:
-            if over:
-                sim.set_params(with_values(live_base(), over))
-            for _ in range(frames):
-                sim.step()
+        sim = play_live_changes()
         meta = {"status": sim.status, "changes": LIVE_CHANGES}
         np.savez_compressed(path, data=sim.trace().data, columns=np.array(COLUMNS),
                             meta=np.array(json.dumps(meta)))

@@ -24,7 +24,7 @@ from handeye_core.trace import COLUMNS
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data" / "golden"
 sys.path.insert(0, str(ROOT))
-from devtools.make_goldens import LIVE_CHANGES, batch_members, cases, live_base  # noqa: E402
+from devtools.make_goldens import batch_members, cases, play_live_changes  # noqa: E402
 
 RTOL = 1e-9
 CASES = cases()
@@ -62,12 +62,7 @@ def test_single_run_reproduces_its_golden_trace(name):
 def test_live_changes_reproduce_the_golden_session():
     """set_params between frames: the same changes at the same frames give the same trace."""
     want, meta = load("live-change")
-    sim = Simulation(live_base())
-    for frames, over in LIVE_CHANGES:
-        if over:
-            sim.set_params(with_values(live_base(), over))
-        for _ in range(frames):
-            sim.step()
+    sim = play_live_changes()  # the same driver that recorded it, now on the kernel
     assert_trace_close(sim.trace().data, want)
     assert sim.status == meta["status"]
 
