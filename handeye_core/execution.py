@@ -39,8 +39,10 @@ from .presets import PresetError, preset_from_dict
 
 #: Most members in one chunk (bounds a chunk's memory: its presets and the batch state).
 MAX_CHUNK = 1024
-#: Least simulated run-steps in one chunk sent to a cluster: at the fastest engine's ~0.1 us per
-#: run-step that is >= 0.2 s of work, against a few ms of Dask overhead per task (< 5 %).
+#: Least simulated run-steps in one chunk sent to a cluster. A task runs the kernel on one thread
+#: (app/runtime/cluster.py), at >= 0.25 us per run-step for the cheapest preset (a 1024-run ADRC
+#: batch, benchmarks/bench_kernel.py), so a task is >= 0.5 s of work against Dask's 10-15 ms round
+#: trip per task (benchmarks/bench_study.py): < 3 % overhead.
 MIN_TASK_RUN_STEPS = 2_000_000
 #: Chunks per parallel slot a job is split into when it is big enough (balances unequal chunks).
 CHUNKS_PER_SLOT = 4
@@ -104,14 +106,24 @@ def run_steps(base: dict[str, Any]) -> int:
 
 
 def chunk_size(total: int | None, steps_per_member: int, slots: int) -> int:
-    """Members per chunk: one big chunk per call in-process (slots <= 1); on a cluster, about
-    CHUNKS_PER_SLOT chunks per slot, but never under MIN_TASK_RUN_STEPS of work nor over
-    MAX_CHUNK members."""
+    """Members per chunk: one big chunk per call in-process (slots <= 1); on a cluster, up to
+    CHUNKS_PER_SLOT chunks per slot, each at least MIN_TASK_RUN_STEPS of work (when the job has
+    that much) and at most MAX_CHUNK members.
+
+    The chunks are of equal size and, when there are more of them than slots, a whole number of
+    rounds over the slots: a short last chunk, or one chunk more than the slots take at once,
+    would leave all but one worker idle at the end (with 2025 runs in 400-run chunks on 2 workers,
+    6 chunks of 400, 400, 400, 400, 400, 25 left one worker a third of the job behind)."""
     if slots <= 1 or total is None:
         return MAX_CHUNK
+    total = max(1, total)
     least = math.ceil(MIN_TASK_RUN_STEPS / max(1, steps_per_member))
-    share = math.ceil(total / (slots * CHUNKS_PER_SLOT))
-    return max(1, min(MAX_CHUNK, max(least, share)))
+    fewest = math.ceil(total / MAX_CHUNK)  # chunks needed to stay within MAX_CHUNK
+    n = max(fewest, min(slots * CHUNKS_PER_SLOT, total // least))
+    if n > slots:
+        rounded = n - n % slots  # down: bigger chunks, still >= least
+        n = rounded if rounded >= fewest else rounded + slots
+    return max(1, math.ceil(total / max(1, n)))
 
 
 class Executor(Protocol):

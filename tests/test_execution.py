@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import itertools
 
+import pytest
+
 from handeye_core.batch import run_batch
 from handeye_core.execution import (MAX_CHUNK, MIN_TASK_RUN_STEPS, Member, Runs, chunk_size,
                                     chunks_of, run_chunk)
@@ -116,5 +118,19 @@ def test_chunk_size_keeps_tasks_big_enough_and_spreads_over_slots():
     assert chunk_size(2000, 60_000, 2) == 250
     # short runs: at least MIN_TASK_RUN_STEPS of work per task
     assert chunk_size(2000, 5000, 2) * 5000 >= MIN_TASK_RUN_STEPS
-    assert chunk_size(100_000, 10, 2) == MAX_CHUNK  # but never over MAX_CHUNK members
+    assert 1000 < chunk_size(100_000, 10, 2) <= MAX_CHUNK  # but never over MAX_CHUNK members
     assert chunk_size(10, 60_000, 64) >= 1
+
+
+@pytest.mark.parametrize("total, steps, slots", [(2025, 5000, 2), (2000, 5000, 2), (999, 60_000, 3),
+                                                 (100_000, 10, 64), (5000, 60_000, 8)])
+def test_chunks_are_even_and_a_whole_number_of_rounds_over_the_slots(total, steps, slots):
+    size = chunk_size(total, steps, slots)
+    base: dict = {}
+    sizes = [len(batch) for _, batch in chunks_of((Member(base, {}) for _ in range(total)), size)]
+    assert sum(sizes) == total and max(sizes) <= MAX_CHUNK
+    assert min(sizes) > max(sizes) / 2  # no short last chunk for one worker to finish alone
+    if len(sizes) > slots:
+        assert len(sizes) % slots == 0  # no worker left alone with the last chunk
+    if total * steps >= 2 * MIN_TASK_RUN_STEPS:
+        assert min(sizes) * steps >= MIN_TASK_RUN_STEPS * 0.99

@@ -6,12 +6,22 @@ interface over a ``distributed.Client``. Dask lives here, in the app, and is imp
 cluster is asked for, so handeye_core (and a plain install) never needs it.
 
 - ``--workers N`` starts a ``distributed.LocalCluster`` of N worker processes, one thread each,
-  without its web dashboard (no port to collide with), closed when the command ends.
+  with ``NUMBA_NUM_THREADS=1`` (``WORKER_ENV``), without its web dashboard (no port to collide
+  with), closed when the command ends.
 - ``--scheduler tcp://HOST:PORT`` connects to a running scheduler (see the README: by hand, or
   SLURM through dask-jobqueue). One that cannot be reached within CONNECT_TIMEOUT_S is reported in
   one line (:class:`ClusterError`), and the command exits 2.
 - Every worker must run the same handeye_core source as this process (a digest of it is compared),
   because "the same CSV everywhere" holds only for the same model code.
+
+One thread per task. The batch engine runs a big batch on numba's thread pool (``prange``), by
+default one thread per core. Inside a worker that would be one pool per worker process: N workers
+on N cores ran N x N threads, and 2 workers on this 2-core machine were slower than 1 (0.89x). Dask
+spreads the work here, so every task runs the kernel on one thread: the LocalCluster's workers
+start with ``NUMBA_NUM_THREADS=1`` (no idle pool), and each task also sets numba's thread count
+to 1 for its own thread (:func:`run_on_one_thread`), so workers started by hand without the
+variable behave the same. A worker's ``--nthreads`` is then the cores it uses, and ``slots`` (the
+connected worker threads) is the parallelism the chunk sizes are planned for.
 
 A worker that dies mid-job loses nothing: the scheduler re-runs its tasks on the others (Dask's
 own retry of a lost worker's tasks).
@@ -32,6 +42,9 @@ from handeye_core.execution import code_digest
 CONNECT_TIMEOUT_S = 5.0
 #: Most workers --workers may start on this machine.
 MAX_LOCAL_WORKERS = 256
+#: Environment of the worker processes --workers starts: one numba thread each (OpenMP too: numba's
+#: omp threading layer reads it), so Dask, not numba, spreads the work over the cores.
+WORKER_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 
 
 class ClusterError(Exception):
@@ -64,6 +77,16 @@ def check_cluster_arguments(args: argparse.Namespace) -> list[str]:
     return problems
 
 
+def run_on_one_thread(fn: Callable[[Any], Any], arg: Any) -> Any:
+    """``fn(arg)`` with numba's parallel kernel on one thread (the calling worker thread's setting:
+    numba's thread count is per thread); a task of the cluster is this."""
+    import numba
+
+    if numba.get_num_threads() != 1:
+        numba.set_num_threads(1)
+    return fn(arg)
+
+
 class DaskExecutor:
     """The core's Executor interface over a distributed.Client."""
 
@@ -80,7 +103,7 @@ class DaskExecutor:
         return max(1, sum(self.client.nthreads().values()))
 
     def submit(self, fn: Callable[[Any], Any], arg: Any) -> Any:
-        return self.client.submit(fn, arg, pure=False)
+        return self.client.submit(run_on_one_thread, fn, arg, pure=False)
 
     def wait(self, futures: Sequence[Any], timeout_s: float) -> list[Any]:
         try:
@@ -102,7 +125,7 @@ class DaskExecutor:
 
     def map(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
         """A map-like (e.g. scipy's ``workers=``): fn over items on the cluster, in order."""
-        futures = self.client.map(fn, list(items), pure=False)
+        futures = self.client.map(run_on_one_thread, [fn] * len(items), list(items), pure=False)
         return self.client.gather(futures)
 
 
@@ -112,9 +135,10 @@ def _worker_digest() -> str:
     return digest()
 
 
-def _check_workers(client: Any, where: str) -> None:
+def _check_workers(client: Any, where: str, n: int = 1) -> None:
     try:
-        client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S)
+        # n: all of a LocalCluster's workers, so that the first chunks are sized for them all
+        client.wait_for_workers(n, timeout=CONNECT_TIMEOUT_S if n == 1 else 60.0)
     except TimeoutError:
         raise ClusterError(f"{where}: no Dask worker joined within {CONNECT_TIMEOUT_S:g} s "
                            "(start some with `dask worker ADDRESS`)") from None
@@ -176,7 +200,7 @@ def open_executor(workers: int | None = None,
         where = f"--workers {workers}"
         cluster = distributed.LocalCluster(
             n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-            silence_logs=logging.ERROR)
+            silence_logs=logging.ERROR, env=dict(WORKER_ENV))
         client = distributed.Client(cluster)
         description = f"a LocalCluster of {workers} worker process(es)"
     else:
@@ -194,7 +218,7 @@ def open_executor(workers: int | None = None,
             raise ClusterError(f"{where}: {what} ({reason})") from None
         description = f"the Dask cluster at {scheduler}"
     try:
-        _check_workers(client, where)
+        _check_workers(client, where, workers or 1)
         ex = DaskExecutor(client, description)
         yield ex
     finally:
@@ -203,5 +227,6 @@ def open_executor(workers: int | None = None,
             cluster.close()
 
 
-__all__ = ["CONNECT_TIMEOUT_S", "ClusterError", "DaskExecutor", "add_cluster_arguments",
-           "check_cluster_arguments", "open_executor"]
+__all__ = ["CONNECT_TIMEOUT_S", "ClusterError", "DaskExecutor", "WORKER_ENV",
+           "add_cluster_arguments", "check_cluster_arguments", "open_executor",
+           "run_on_one_thread"]
