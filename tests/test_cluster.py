@@ -1,9 +1,13 @@
 """Dask execution: a LocalCluster (--workers 2) and a real `dask scheduler` with `dask worker`
 processes on 127.0.0.1 give the same CSV / tuned preset as in-process; a worker killed mid-study
-loses nothing; an unreachable scheduler is one line and exit 2."""
+loses nothing; Ctrl-C on `--workers` stops at once, keeps what finished (marked partial) and
+leaves no process behind; every task runs the kernel on one thread; an unreachable scheduler is
+one line and exit 2."""
 
 from __future__ import annotations
 
+import csv
+import json
 import os
 import signal
 import socket
@@ -18,9 +22,9 @@ import pytest
 distributed = pytest.importorskip("distributed")
 
 from app.cli.main import main  # noqa: E402
-from app.runtime.cluster import DaskExecutor  # noqa: E402
+from app.runtime.cluster import DaskExecutor, open_executor  # noqa: E402
 from handeye_core.presets import load_builtin  # noqa: E402
-from handeye_core.study import StudyPreset, StudySpec, run_study  # noqa: E402
+from handeye_core.study import COLUMNS, StudyPreset, StudySpec, run_study, spec_from  # noqa: E402
 
 STUDY = ["study", "robustness", "paper-simulation", "ibvs-circle", "--yaw", "-20:20:3",
          "--pitch", "-10:10:2", "--duration", "2", "--set", "metrics.settle_s=1"]
@@ -158,3 +162,102 @@ def test_serve_with_an_unreachable_scheduler_exits_2(capsys):
     rc = main(["serve", "--port", "0", "--scheduler", f"tcp://127.0.0.1:{_free_port()}"])
     err = capsys.readouterr().err
     assert rc == 2 and "cannot reach a Dask scheduler" in err
+
+
+# numba's pool size and the threads a task gets, on the worker (a lambda is sent by value)
+_THREADS = lambda _a: (__import__("numba").config.NUMBA_NUM_THREADS,  # noqa: E731
+                       __import__("numba").get_num_threads())
+
+
+def test_every_task_runs_the_kernel_on_one_thread(scheduler):
+    # --workers: the worker processes start with NUMBA_NUM_THREADS=1 (no idle numba pool)...
+    with open_executor(workers=1) as ex:
+        assert ex.result(ex.submit(_THREADS, None)) == (1, 1)
+    # ...and a worker started by hand without it still runs each task on one thread
+    client = distributed.Client(scheduler, timeout=10)
+    try:
+        ex = DaskExecutor(client, "test")
+        pool, in_task = ex.result(ex.submit(_THREADS, None))
+        assert pool == os.cpu_count() and in_task == 1
+    finally:
+        client.close()
+
+
+def _descendants(pid: int) -> list[int]:
+    """Every process below ``pid`` (from /proc), children first."""
+    children: dict[int, list[int]] = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                stat = Path(f"/proc/{d}/stat").read_text()
+            except OSError:
+                continue
+            children.setdefault(int(stat.rsplit(")", 1)[1].split()[1]), []).append(int(d))
+    out, todo = [], [pid]
+    while todo:
+        for c in children.get(todo.pop(), []):
+            out.append(c)
+            todo.append(c)
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def test_ctrl_c_with_workers_stops_at_once_keeps_what_finished_and_leaves_no_process(tmp_path):
+    out = tmp_path / "study"
+    # 225 runs of 120 s (27 M run-steps): far more than runs between two progress lines
+    args = ["study", "robustness", "paper-simulation", "--yaw", "-40:40:15", "--pitch",
+            "-40:40:15", "--duration", "120", "--set", "metrics.settle_s=1"]
+    proc = subprocess.Popen([sys.executable, "-m", "app.cli", *args, "--out", str(out),
+                             "--workers", "2", "--chunk-size", "2"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True)  # its own process group, as in a terminal
+    try:
+        err = b""
+        while b"/225 runs" not in err.rsplit(b"\r", 1)[-1] or b" 0/225" in err[-40:]:
+            ch = proc.stderr.read(1)  # the progress line, until some runs have finished
+            assert ch, f"the study ended before any run finished: {err[-500:]!r}"
+            err += ch
+        below = _descendants(proc.pid)
+        workers = [p for p in below if b"spawn_main" in Path(f"/proc/{p}/cmdline").read_bytes()]
+        assert len(workers) == 2, "the two worker processes run"
+        t0 = time.monotonic()
+        os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C reaches the whole foreground group
+        stdout, rest = proc.communicate(timeout=60)
+        took = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    err = (err + rest).decode()
+    assert proc.returncode == 0, err[-2000:]
+    assert took < 20, f"Ctrl-C took {took:.1f} s to end the study"
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err[-2000:]
+    assert "(stopped: partial)" in err and "not run)" in stdout.decode()
+    assert not any(_alive(p) for p in workers), "a worker process outlived the command"
+    deadline = time.monotonic() + 10  # multiprocessing's resource tracker ends on its own
+    while any(_alive(p) for p in below) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not [p for p in below if _alive(p)], "a process of the command is left behind"
+    # what finished is kept, marked partial, and each kept row is the whole run in-process
+    text = (out / "robustness.csv").read_text()
+    lines = text.rstrip("\n").splitlines()
+    assert lines[0].split(",") == list(COLUMNS)
+    assert lines[-1].startswith("# partial: ") and lines[-1].endswith(" of 225 runs (stopped)")
+    with open(out / "robustness.csv", newline="") as f:
+        rows = [r for r in csv.DictReader(f) if not r["preset"].startswith("#")]
+    assert 0 < len(rows) < 225 and all(r["status"] != "running" for r in rows)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["partial"] is True and summary["rows"] == len(rows)
+    first, last = rows[0], rows[-1]
+    for r in (first, last):
+        pose = [("paper-simulation", load_builtin("paper-simulation",
+                                                  overrides={"metrics.settle_s": 1.0}))]
+        one, _ = run_study(spec_from(pose, f"{r['yaw_deg']}:{r['yaw_deg']}:1",
+                                     f"{r['pitch_deg']}:{r['pitch_deg']}:1", None, 1, 120.0))
+        assert one.csv_text().splitlines()[1] == ",".join(
+            r[c] for c in COLUMNS), f"the kept row at yaw {r['yaw_deg']} differs"

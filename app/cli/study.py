@@ -101,7 +101,10 @@ def run_study_cmd(args: argparse.Namespace) -> int:
     spec = spec_from(loaded, args.yaw, args.pitch, args.distance_mm, args.seeds, duration)
     spec.check(args.max_runs)
     out = _out_dir(args.out)
-    with open_executor(args.workers, args.scheduler) as executor:
+    # Ctrl-C only sets a flag, from before the cluster starts until it is closed: the study stops
+    # at its next progress report (the chunks in flight are cancelled), and the outputs are
+    # written before the cluster closes, so a second Ctrl-C cannot lose them.
+    with _ctrl_c_flag() as interrupted, open_executor(args.workers, args.scheduler) as executor:
         where = executor.description if executor is not None else "this process"
         length = f"{duration:g} s" if duration else "each preset's own length"
         n_dist = len(spec.distances) if spec.distances else 1
@@ -110,17 +113,16 @@ def run_study_cmd(args: argparse.Namespace) -> int:
               f"{spec.runs} runs of {length}, on {where}", file=sys.stderr)
         start = time.perf_counter()
         total = spec.runs
-        with _ctrl_c_flag() as interrupted:
-            progress = _throttled(interrupted, lambda f: (
-                f"{_bar(f)} {int(round(f * total))}/{total} runs  "
-                f"{time.perf_counter() - start:6.1f} s"))
-            result, runs = run_study(spec, executor, progress, args.chunk_size)
-    notes = write_outputs(result, out)
-    note = " (stopped: partial)" if result.stopped else ""
-    print(f"\r{_bar(len(result.rows) / max(1, total))} {len(result.rows)}/{total} runs in "
-          f"{result.elapsed_s:.1f} s{note} -> {out}/", file=sys.stderr)
-    for m in result.maps():
-        print(m.line())
-    for n in notes:
-        print(n, file=sys.stderr)
+        progress = _throttled(interrupted, lambda f: (
+            f"{_bar(f)} {int(round(f * total))}/{total} runs  "
+            f"{time.perf_counter() - start:6.1f} s"))
+        result, runs = run_study(spec, executor, progress, args.chunk_size)
+        notes = write_outputs(result, out)
+        note = " (stopped: partial)" if result.stopped else ""
+        print(f"\r{_bar(len(result.rows) / max(1, total))} {len(result.rows)}/{total} runs in "
+              f"{result.elapsed_s:.1f} s{note} -> {out}/", file=sys.stderr)
+        for m in result.maps():
+            print(m.line(), flush=True)
+        for n in notes:
+            print(n, file=sys.stderr)
     return 0

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import socket
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -75,6 +76,19 @@ def check_cluster_arguments(args: argparse.Namespace) -> list[str]:
     if chunk is not None and not 1 <= chunk <= 1024:
         problems.append(f"--chunk-size {chunk}: must be between 1 and 1024")
     return problems
+
+
+def dask_setup(worker: Any) -> None:
+    """Start-up of each worker process --workers starts (a Dask preload: this module).
+
+    Ctrl-C in a terminal goes to the whole process group, the LocalCluster's workers included.
+    Only the client acts on it: it cancels the chunks in flight, keeps what has finished and
+    closes the cluster. A worker that died of it instead printed a traceback, and its nanny
+    restarted it while the cluster was closing."""
+    try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:  # not the main thread: nothing to change
+        pass
 
 
 def run_on_one_thread(fn: Callable[[Any], Any], arg: Any) -> Any:
@@ -198,9 +212,14 @@ def open_executor(workers: int | None = None,
     cluster = None
     if workers is not None:
         where = f"--workers {workers}"
+        # The workers' own log would print Dask's shutdown noise (a heartbeat to a scheduler
+        # that has just closed) as errors; a task's real error comes back with its future.
         cluster = distributed.LocalCluster(
             n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-            silence_logs=logging.ERROR, env=dict(WORKER_ENV))
+            # no web dashboard; the scheduler's small HTTP server (health routes) takes any free
+            # port on 127.0.0.1 rather than 8787, which another cluster may hold
+            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+            silence_logs=logging.CRITICAL, env=dict(WORKER_ENV), preload=[__name__])
         client = distributed.Client(cluster)
         description = f"a LocalCluster of {workers} worker process(es)"
     else:
