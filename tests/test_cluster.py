@@ -261,3 +261,51 @@ def test_ctrl_c_with_workers_stops_at_once_keeps_what_finished_and_leaves_no_pro
                                      f"{r['pitch_deg']}:{r['pitch_deg']}:1", None, 1, 120.0))
         assert one.csv_text().splitlines()[1] == ",".join(
             r[c] for c in COLUMNS), f"the kept row at yaw {r['yaw_deg']} differs"
+
+
+def _scheduler_tasks(client) -> int:
+    return client.run_on_scheduler(lambda dask_scheduler: len(dask_scheduler.tasks))
+
+
+def test_stop_in_the_dashboard_cancels_on_a_real_cluster_which_then_runs_the_next_job(
+        scheduler, dash, client):
+    from helpers import press, wait_for
+
+    dc = distributed.Client(scheduler, timeout=10)
+    try:
+        dc.wait_for_workers(2, timeout=60)
+        s = dash.study
+        s.executor = DaskExecutor(dc, "the test's cluster")
+        # 225 runs of 120 s, about 8 chunks: Stop comes long before the end
+        s.names.value, s.yaw.value, s.pitch.value = "live", "-40:40:15", "-40:40:15"
+        s.run_length.value = 120.0
+        press(s.run_button, client)
+        wait_for(lambda: s.progress.value > 0, 120, "the first chunk back from the cluster")
+        assert s.job.running and _scheduler_tasks(dc) > 0
+        press(s.stop_button, client)
+        wait_for(lambda: s.outcome is not None, 60, "the stopped study")
+        result = s.outcome.result
+        assert result.stopped and 0 < len(result.rows) < 225
+        assert "stopped" in s.status.content
+        assert result.csv_text().rstrip("\n").splitlines()[-1] == \
+            f"# partial: {len(result.rows)} of 225 runs (stopped)"
+        # the futures were cancelled: the scheduler forgets every task of the study
+        wait_for(lambda: _scheduler_tasks(dc) == 0, 30, "the scheduler to drop the tasks")
+        # the finished part is whole runs, the ones in-process gives
+        first = result.rows[0]
+        one, _ = run_study(spec_from([(first.preset, dash.editor.preset)],
+                                     f"{first.pose.yaw_deg}:{first.pose.yaw_deg}:1",
+                                     f"{first.pose.pitch_deg}:{first.pose.pitch_deg}:1", None,
+                                     1, 120.0))
+        assert one.rows[0].as_dict() == first.as_dict()
+        # and the cluster is free for the next job, which completes
+        s.yaw.value, s.pitch.value, s.run_length.value = "-20:20:3", "0:10:2", 2.0
+        press(s.run_button, client)
+        wait_for(lambda: s.outcome is not None and not s.job.running, 120, "the next study")
+        nxt = s.outcome.result
+        assert not nxt.stopped and len(nxt.rows) == 6
+        local, _ = run_study(spec_from([(first.preset, dash.editor.preset)], "-20:20:3",
+                                       "0:10:2", None, 1, 2.0))
+        assert nxt.csv_text() == local.csv_text()
+    finally:
+        dc.close()
