@@ -34,6 +34,16 @@ so IBVS computes its Jacobian from the nominal camera while the true camera move
 The nominal pose (0, 0, nominal distance) leaves the preset's camera untouched, so that row is the
 preset's own run, bit for bit.
 
+Poses out of view. A pose where the camera does not see the hand at the start, or does not see
+the whole target path, is no test of the controller: a real camera would have nothing to servo on
+(the simulation measures the hand wherever it is). Such a pose is flagged *out of view*
+(:func:`view_problem`, the one rule): the hand's start, projected by the moved camera
+(``Camera.project``), must be in front of it and inside the image (|x| <= width / 2, |y| <= height
+/ 2, image coordinates from the centre), and so must every target position over the run (the
+target is given in image coordinates, so that part depends on the preset, not on the pose). The
+runs of such a pose are still run and written (column ``in_view`` false, the reason in
+``problem``), but the pose counts apart: not as caught nor as failed, and not in the RMS figures.
+
 Per run, ``caught`` means the run caught the target (catch_up_s is defined) and did not diverge.
 A pose is caught when every seed's run caught; its steady RMS is the mean over the seeds of the
 worse axis's steady RMS (the convention of ``expect.max_steady_rms_px``).
@@ -58,6 +68,7 @@ from .execution import Done, Member, Runs
 from .metrics import Metrics
 from .params import CameraParams, Preset
 from .presets import PresetError, atomic_write_text, to_dict
+from .scenarios import make_scenario
 from .sweep import METRIC_COLUMNS, metric_row
 
 #: Defaults: 5 x 5 orientations 20 degrees apart around the nominal pose, the nominal distance,
@@ -129,14 +140,71 @@ def moved_camera(preset: Preset, pose: Pose) -> Camera:
     return Camera(R=R, t=-R @ centre, fx=cam.fx, fy=cam.fy, width=cam.width, height=cam.height)
 
 
+def hand_start(preset: Preset) -> np.ndarray:
+    """The hand's start in the world (mm): where the preset's camera sees it at the start."""
+    nominal = Camera.from_params(preset.camera)
+    return nominal.back_project(preset.robot.start_px, preset.robot.start_depth_mm)
+
+
+def in_image(cam: Camera, px: np.ndarray) -> np.ndarray:
+    """Whether image points (..., 2) px lie inside the camera's image (edges included)."""
+    px = np.asarray(px, dtype=float)
+    return (np.abs(px[..., 0]) <= cam.width / 2) & (np.abs(px[..., 1]) <= cam.height / 2)
+
+
+#: Most target positions sampled over a run for the view rule (evenly in time, plus every step).
+TARGET_SAMPLES = 2001
+
+
+def target_problem(preset: Preset, duration_s: float | None = None) -> str:
+    """Why the target path leaves the image over the run ("" when it does not); the target is in
+    image coordinates, so this does not depend on the camera's pose."""
+    sc = preset.scenario
+    length = float(duration_s if duration_s is not None else sc.duration_s)
+    times = np.linspace(0.0, length, TARGET_SAMPLES)
+    if sc.kind == "steps":
+        times = np.concatenate([times, [w.t_s for w in sc.steps.waypoints if w.t_s <= length]])
+    path = make_scenario(sc).targets(times)
+    cam = Camera.from_params(preset.camera)
+    out = ~in_image(cam, path)
+    if not out.any():
+        return ""
+    k = int(np.argmax(out))
+    return (f"the target leaves the {cam.width} x {cam.height} px image (at t = {times[k]:.3g} s, "
+            f"({path[k, 0]:.0f}, {path[k, 1]:.0f}) px)")
+
+
+def hand_problem(preset: Preset, pose: Pose) -> str:
+    """Why the camera at ``pose`` does not see the hand at the start ("" when it does)."""
+    cam = moved_camera(preset, pose)
+    start = hand_start(preset)
+    if not float(cam.to_camera(start)[2]) > 0.0:
+        return "the hand starts behind the camera"
+    px = cam.project(start)
+    if not bool(in_image(cam, px)):
+        return (f"the hand starts outside the {cam.width} x {cam.height} px image, at "
+                f"({px[0]:.0f}, {px[1]:.0f}) px")
+    return ""
+
+
+def view_problem(preset: Preset, pose: Pose, duration_s: float | None = None,
+                 target: str | None = None) -> str:
+    """The out-of-view rule (module docstring): "" when the camera at ``pose`` sees the hand at the
+    start and the whole target path, else why not. ``target``: target_problem's answer, when the
+    caller has it already (it is the same for every pose of a preset)."""
+    hand = hand_problem(preset, pose)
+    if target is None:
+        target = target_problem(preset, duration_s)
+    return "; ".join(t for t in (hand, target) if t)
+
+
 def camera_overrides(preset: Preset, pose: Pose) -> dict[str, Any]:
     """Dotted-key overrides that put the preset's camera at ``pose`` and keep the hand's start
     where it is in the world; empty for the nominal pose."""
     if is_nominal(preset, pose):
         return {}
     p = preset.camera
-    nominal = Camera.from_params(p)
-    start = nominal.back_project(preset.robot.start_px, preset.robot.start_depth_mm)
+    start = hand_start(preset)
     cam = moved_camera(preset, pose)
     if p.pose_form == "world_to_camera":
         rot, trans = cam.R, cam.t
@@ -186,6 +254,16 @@ class StudySpec:
     distances: tuple[float, ...] | None = None  # None: each preset's nominal distance only
     seeds: int = DEFAULT_SEEDS
     duration_s: float | None = DEFAULT_DURATION_S
+    _views: dict[str, dict[Pose, str]] = field(default_factory=dict, init=False, repr=False,
+                                               compare=False)
+
+    def views(self, sp: StudyPreset) -> dict[Pose, str]:
+        """view_problem of every pose of one preset (computed once per preset)."""
+        if sp.name not in self._views:
+            target = target_problem(sp.preset, self.duration_s)
+            self._views[sp.name] = {pose: view_problem(sp.preset, pose, target=target)
+                                    for pose in self.poses(sp.preset)}
+        return self._views[sp.name]
 
     def distances_of(self, preset: Preset) -> tuple[float, ...]:
         return self.distances if self.distances is not None else (nominal_distance(preset),)
@@ -252,12 +330,13 @@ def worse_rms(m: Metrics | None) -> float | None:
 
 
 COLUMNS: tuple[str, ...] = ("preset", "controller", "yaw_deg", "pitch_deg", "distance_mm", "seed",
-                            "caught", "steady_rms_worse_px", *METRIC_COLUMNS, "problem")
+                            "in_view", "caught", "steady_rms_worse_px", *METRIC_COLUMNS,
+                            "problem")
 
 
 @dataclass
 class StudyRow:
-    """One run of the study."""
+    """One run of the study; ``view`` is the pose's view_problem ("" when in view)."""
 
     preset: str
     controller: str
@@ -265,24 +344,27 @@ class StudyRow:
     seed: int
     metrics: Metrics | None
     problem: str = ""
+    view: str = ""
 
     def as_dict(self) -> dict[str, Any]:
         m = self.metrics
         out: dict[str, Any] = {
             "preset": self.preset, "controller": self.controller, "yaw_deg": self.pose.yaw_deg,
             "pitch_deg": self.pose.pitch_deg, "distance_mm": self.pose.distance_mm,
-            "seed": self.seed, "caught": caught(m), "steady_rms_worse_px": worse_rms(m)}
+            "seed": self.seed, "in_view": not self.view, "caught": caught(m),
+            "steady_rms_worse_px": worse_rms(m)}
         out.update(metric_row(m) if m is not None else {c: None for c in METRIC_COLUMNS})
         if m is None:
             out["status"] = "invalid"
-        out["problem"] = self.problem
+        out["problem"] = "; ".join(t for t in (self.view, self.problem) if t)
         return out
 
 
 @dataclass
 class PresetMap:
-    """One preset's grid: cube[d, p, y] of the pose's steady RMS (NaN where not caught or no
-    value) and state[d, p, y]: "ok", "diverged", "never caught", "no value" or "missing"."""
+    """One preset's grid: cube[d, p, y] of the pose's steady RMS (NaN where not caught, out of
+    view or no value) and state[d, p, y]: "ok", "diverged", "never caught", "no value",
+    "out of view" (whatever its runs did) or "missing" (not run)."""
 
     name: str
     controller: str
@@ -291,14 +373,17 @@ class PresetMap:
     distances: tuple[float, ...]
     rms: np.ndarray
     state: np.ndarray
+    nominal_mm: float | None = None  # the preset's own distance (the nominal pose is there)
 
     def summary(self) -> dict[str, Any]:
         poses = int(self.state.size)
         ok = self.state == "ok"
         good = self.rms[ok & np.isfinite(self.rms)]
         caught_n = int(np.isin(self.state, ("ok", "no value")).sum())
+        out_of_view = int((self.state == "out of view").sum())
         return {
             "preset": self.name, "controller": self.controller, "poses": poses,
+            "in_view": poses - out_of_view, "out_of_view": out_of_view,
             "caught": caught_n, "diverged": int((self.state == "diverged").sum()),
             "never_caught": int((self.state == "never caught").sum()),
             "missing": int((self.state == "missing").sum()),
@@ -310,13 +395,18 @@ class PresetMap:
     def line(self) -> str:
         """The printed summary: ``adrc: caught in 81/81 poses, median steady RMS 1.3 px, ...``."""
         s = self.summary()
-        text = f"{self.name}: caught in {s['caught']}/{s['poses']} poses"
+        text = f"{self.name}: caught in {s['caught']}/{s['in_view']} poses"
+        if s["out_of_view"]:
+            text += " in view"
         if s["median_steady_rms_px"] is not None:
             text += (f", median steady RMS {s['median_steady_rms_px']:.3g} px, worst "
                      f"{s['worst_steady_rms_px']:.3g} px")
         fails = [f"{s[k]} {label}" for k, label in (("diverged", "diverged"),
                                                       ("never_caught", "never caught"),
                                                       ("missing", "not run")) if s[k]]
+        if s["out_of_view"]:  # counted apart: a pose the camera cannot servo from
+            fails.append(f"{s['out_of_view']} out of view: the hand or the target starts outside "
+                         "the image")
         if fails:
             text += f" ({', '.join(fails)})"
         return text
@@ -347,7 +437,13 @@ class StudyResult:
                     runs.setdefault(key, []).append(r)
             rms = np.full(shape, np.nan)
             state = np.full(shape, "missing", dtype=object)
+            for pose, why in self.spec.views(sp).items():
+                if why:  # known before any run: the pose is no test of the controller
+                    key = (di[pose.distance_mm], pi[pose.pitch_deg], yi[pose.yaw_deg])
+                    state[key] = "out of view"
             for key, rs in runs.items():
+                if state[key] == "out of view":
+                    continue
                 ms = [r.metrics for r in rs]
                 if len(rs) < self.spec.seeds or any(m is None or m.status == "running"
                                                     for m in ms):
@@ -364,7 +460,7 @@ class StudyResult:
                         state[key] = "ok"
                         rms[key] = float(np.mean(vals))
             out.append(PresetMap(sp.name, sp.preset.controller.kind, self.spec.yaw,
-                                 self.spec.pitch, dists, rms, state))
+                                 self.spec.pitch, dists, rms, state, nominal_distance(sp.preset)))
         return out
 
     def csv_text(self) -> str:
@@ -395,6 +491,9 @@ class StudyResult:
                         "around the pivot, the point of the nominal optical axis at the hand's "
                         "start depth; distance_mm from the pivot along the optical axis",
                 "caught": "every seed caught the target (catch_up_s defined) and none diverged",
+                "out_of_view": "at the start the camera does not see the hand (projected in front "
+                               "of it, inside the image) or the whole target path: counted apart, "
+                               "neither caught nor failed",
                 "steady_rms_px": "mean over seeds of the worse axis's steady RMS image error",
             },
         }
@@ -407,7 +506,7 @@ def collect(spec: StudySpec, done: Sequence[Done],
     for d in done:
         sp, pose, seed = index[d.index]
         rows.append(StudyRow(sp.name, sp.preset.controller.kind, pose, seed, d.metrics,
-                             d.problem))
+                             d.problem, spec.views(sp)[pose]))
     return rows
 
 
@@ -440,4 +539,5 @@ def run_study(spec: StudySpec, executor=None, progress=None, chunk: int | None =
 
 __all__ = ["COLUMNS", "DEFAULT_DURATION_S", "DEFAULT_PITCH", "DEFAULT_SEEDS", "DEFAULT_YAW",
            "Pose", "PresetMap", "StudyPreset", "StudyResult", "StudySpec", "camera_overrides",
-           "caught", "moved_camera", "parse_range", "run_study", "spec_from", "study_base"]
+           "caught", "hand_problem", "hand_start", "in_image", "moved_camera", "parse_range",
+           "run_study", "spec_from", "study_base", "target_problem", "view_problem"]

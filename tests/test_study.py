@@ -11,6 +11,7 @@ import math
 import cv2
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from app.cli.main import main
 from handeye_core.batch import run_batch
@@ -18,7 +19,8 @@ from handeye_core.camera import Camera
 from handeye_core.presets import PresetError, load_builtin, preset_from_dict
 from handeye_core.sim import Simulation
 from handeye_core.study import (COLUMNS, Pose, StudyPreset, StudySpec, camera_overrides,
-                                moved_camera, parse_range, run_study, study_base)
+                                hand_problem, moved_camera, parse_range, run_study, study_base,
+                                target_problem, view_problem)
 
 SHORT = {"scenario.duration_s": 3.0, "metrics.settle_s": 1.0}
 
@@ -187,3 +189,94 @@ def test_a_stopped_study_keeps_what_finished_marked_partial() -> None:
     assert text.rstrip("\n").splitlines()[-1].startswith("# partial: ")
     maps = result.maps()
     assert (maps[1].state == "missing").all() and result.summary()["partial"] is True
+
+
+def _opencv_sees(R: np.ndarray, t: np.ndarray, fx: float, fy: float, size, W: np.ndarray) -> bool:
+    """In front of the camera and inside its image (origin at the centre), by OpenCV."""
+    if not (R @ W + t)[2] > 0:
+        return False
+    rvec, _ = cv2.Rodrigues(R)
+    K = np.array([[fx, 0, 0], [0, fy, 0], [0, 0, 1.0]])
+    px, _ = cv2.projectPoints(W[None, :], rvec, t, K, None)
+    x, y = px.ravel()
+    return abs(x) <= size[0] / 2 and abs(y) <= size[1] / 2
+
+
+def test_a_pose_is_out_of_view_exactly_when_opencv_projects_the_hands_start_outside_the_image():
+    p = _preset("paper-simulation", **{"robot.start_px": [200.0, 150.0]})
+    c = p.camera
+    R0 = Rotation.from_euler(c.euler_seq, c.euler_deg, degrees=True).as_matrix()
+    t0 = np.asarray(c.translation_mm)  # world_to_camera: P = R0 W + t0
+    d0 = p.robot.start_depth_mm
+    start = R0.T @ (np.array([200.0 / c.fx * d0, 150.0 / c.fy * d0, d0]) - t0)
+    seen = []
+    for d in (700.0, d0, 3000.0):
+        for yaw in np.linspace(-80, 80, 9):
+            for pitch in np.linspace(-80, 80, 9):
+                pose = Pose(float(yaw), float(pitch), d)
+                cam = moved_camera(p, pose)
+                want = _opencv_sees(cam.R, cam.t, c.fx, c.fy, c.image_size_px, start)
+                why = hand_problem(p, pose)
+                assert (why == "") == want, (pose, why)
+                seen.append(want)
+    assert any(seen) and not all(seen), "the grid must hold poses of both kinds"
+    assert hand_problem(p, Pose(0.0, 0.0, d0)) == ""  # the preset's own camera sees its start
+    # a hand starting on the optical axis at the pivot stays at the image centre for any swing
+    centred = _preset("paper-simulation")
+    assert all(hand_problem(centred, Pose(y, q, d)) == "" for y in (-80.0, 0.0, 80.0)
+               for q in (-80.0, 80.0) for d in (100.0, 5000.0))
+
+
+def test_a_target_path_leaving_the_image_flags_every_pose():
+    half_h = _preset("paper-simulation").camera.image_size_px[1] / 2  # 256 px
+    inside = _preset("paper-simulation", **{"scenario.circle.radius_px": half_h - 1})
+    outside = _preset("paper-simulation", **{"scenario.circle.radius_px": half_h + 1})
+    assert target_problem(inside) == ""
+    # p* = centre + r (sin wt, cos wt): at t = 0 the circle is at its lowest, y = r > h / 2
+    assert "the target leaves" in target_problem(outside) and "t = 0 s" in target_problem(outside)
+    assert all("the target leaves" in view_problem(outside, Pose(y, 0.0, 1500.0))
+               for y in (-20.0, 0.0, 20.0))
+    # a step whose second waypoint lies off the image, shown at 0.9 s: flagged only if shown
+    steps = _preset("paper-experiment", **{"scenario.steps.waypoints": [
+        {"t_s": 0.0, "x_px": 10.0, "y_px": 10.0}, {"t_s": 0.9, "x_px": 400.0, "y_px": 0.0}]})
+    assert "(400, 0) px" in target_problem(steps) and target_problem(steps, 0.5) == ""
+
+
+def test_out_of_view_poses_are_flagged_in_the_csv_map_summary_and_line(tmp_path, capsys):
+    # The hand starts 200 px right of the centre at the pivot's depth (1500 mm). Moving the camera
+    # straight along its axis to D mm from the pivot shows it at 200 * 1500 / D px: at 700 mm that
+    # is 429 px, outside the 582 px wide image (half 291); at 1100 mm 273 px, inside.
+    p = _preset("paper-simulation", **{"robot.start_px": [200.0, 0.0]})
+    dists = (700.0, 1100.0, 1500.0)
+    for d in dists:
+        x = moved_camera(p, Pose(0.0, 0.0, d)).project(
+            Camera.from_params(p.camera).back_project((200.0, 0.0), 1500.0))[0]
+        assert x == pytest.approx(200 * 1500 / d, rel=1e-9)
+    assert [hand_problem(p, Pose(0.0, 0.0, d)) != "" for d in dists] == [True, False, False]
+    spec = StudySpec([StudyPreset("off", p)], (0.0,), (0.0,), dists, 1, None)
+    result, _ = run_study(spec)
+    rows = {r.pose.distance_mm: r.as_dict() for r in result.rows}
+    assert rows[700.0]["in_view"] is False
+    assert "the hand starts outside the 582 x 512 px image, at (429, 0) px" in rows[700.0]["problem"]
+    assert rows[1100.0]["in_view"] is True and rows[1100.0]["problem"] == ""
+    m = result.maps()[0]
+    assert list(m.state[:, 0, 0] == "out of view") == [True, False, False]
+    assert np.isnan(m.rms[0, 0, 0])
+    s = m.summary()
+    assert (s["poses"], s["in_view"], s["out_of_view"]) == (3, 2, 1)
+    assert s["caught"] + s["diverged"] + s["never_caught"] + s["missing"] == 2  # in view only
+    assert m.line().startswith(f"off: caught in {s['caught']}/2 poses in view")
+    assert "1 out of view" in m.line()
+    # the CLI writes the column, counts them apart and draws the map
+    out = tmp_path / "study"
+    rc = main(["study", "robustness", "paper-simulation", "--yaw", "0:0:1", "--pitch", "0:0:1",
+               "--distance-mm", "700:1500:3", "--duration", "3", "--set", "metrics.settle_s=1",
+               "--set", "robot.start_px=[200, 0]", "--out", str(out)])
+    assert rc == 0
+    with open(out / "robustness.csv", newline="") as f:
+        got = list(csv.DictReader(f))
+    assert [r["in_view"] for r in got] == ["False", "True", "True"]
+    summary = json.loads((out / "summary.json").read_text())["presets"][0]
+    assert summary["out_of_view"] == 1 and summary["in_view"] == 2
+    assert "1 out of view" in capsys.readouterr().out
+    assert (out / "robustness.png").read_bytes()[:4] == b"\x89PNG"

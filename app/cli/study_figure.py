@@ -4,7 +4,9 @@ Each panel is the yaw x pitch grid of one preset at one camera distance, coloure
 steady RMS (mean over seeds of the worse axis), on one colour scale shared by every panel (log
 when the values span more than a decade) so the controllers compare at a glance. Cells where a
 run diverged are marked with a red x, cells that never caught the target with a black o, cells
-not run (a stopped study) are left blank; the nominal pose is outlined in white.
+not run (a stopped study) get a grey ?, cells out of view (the camera does not see the hand or
+the target at the start: no test of the controller, handeye_core.study.view_problem) a magenta
+diamond on grey; the nominal pose is outlined in white.
 
 matplotlib is an optional extra (``pip install -e ".[report]"``): it is imported only here.
 """
@@ -76,6 +78,8 @@ def render(maps: list[PresetMap], path: str | Path, title: str = "") -> Path:
                         ax.plot(y, p, "o", mfc="none", mec="black", ms=8, mew=1.5)
                     elif state == "no value":
                         ax.plot(y, p, "s", mfc="none", mec="grey", ms=7)
+                    elif state == "out of view":
+                        ax.plot(y, p, "D", mfc="none", mec="magenta", ms=8, mew=1.5)
                     elif state == "missing":
                         ax.text(y, p, "?", ha="center", va="center", fontsize=9, color="grey")
                     elif small and np.isfinite(m.rms[c, i, j]):
@@ -83,14 +87,17 @@ def render(maps: list[PresetMap], path: str | Path, title: str = "") -> Path:
                         light = norm(v) < 0.6
                         ax.text(y, p, f"{v:.2g}", ha="center", va="center", fontsize=7,
                                 color="white" if light else "black")
-            if 0.0 in m.yaw and 0.0 in m.pitch:
+            if 0.0 in m.yaw and 0.0 in m.pitch and m.distances[c] in (m.nominal_mm, None):
                 dy = (_edges(m.yaw)[1] - _edges(m.yaw)[0]) / 2
                 dp = (_edges(m.pitch)[1] - _edges(m.pitch)[0]) / 2
                 ax.add_patch(plt.Rectangle((-dy, -dp), 2 * dy, 2 * dp, fill=False, ec="white",
                                            lw=1.5))
-            s = m.summary()
+            here = m.state[c]  # this distance's poses
+            oov = int((here == "out of view").sum())
+            caught = int(np.isin(here, ("ok", "no value")).sum())
             ax.set_title(f"{m.name} ({m.controller}), {m.distances[c]:g} mm\n"
-                         f"caught {s['caught']}/{s['poses']}", fontsize=9)
+                         f"caught {caught}/{here.size - oov}"
+                         f"{f', {oov} out of view' if oov else ''}", fontsize=9)
             ax.set_xlabel("yaw offset, deg")
             ax.set_ylabel("pitch offset, deg")
             ax.set_xticks(m.yaw if len(m.yaw) <= 9 else m.yaw[::2])
@@ -99,10 +106,13 @@ def render(maps: list[PresetMap], path: str | Path, title: str = "") -> Path:
     if mesh is not None:
         cb = fig.colorbar(mesh, ax=axes, shrink=0.8)
         cb.set_label("steady RMS, px (worse axis, mean over seeds)")
-    fig.suptitle(title or "Camera-pose robustness (steady RMS px)\nx diverged, o never "
-                          "caught, ? not run, white box: nominal pose", fontsize=9)
+    legend = "Camera-pose robustness (steady RMS px)\nx diverged, o never caught, ? not run, " \
+             "white box: nominal pose"
+    if any((m.state == "out of view").any() for m in maps):
+        legend += "\nmagenta diamond: out of view (hand or target outside the image at start)"
+    fig.suptitle(title or legend, fontsize=9)
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")  # the colour bar label too
     plt.close(fig)
     with atomic_writer(path, binary=True) as handle:
         handle.write(buf.getvalue())
