@@ -3,12 +3,15 @@ study of the same presets and grid."""
 
 from __future__ import annotations
 
+import csv
+import io
+
 import numpy as np
 
 from app.gui.dashboard import Dashboard
 from helpers import RecordingClient, press, wait_for
 from handeye_core.presets import load_builtin
-from handeye_core.study import run_study, spec_from
+from handeye_core.study import COLUMNS, run_study, spec_from
 
 
 def _small(dash: Dashboard, names: str) -> None:
@@ -23,7 +26,11 @@ def test_study_runs_in_the_background_and_shows_its_map(dash: Dashboard,
                                                          client: RecordingClient) -> None:
     _small(dash, "live, ladrc-circle")
     s = dash.study
+    # nothing to download before a study has ended
+    assert s.download_button.disabled and not s.download(client)
+    assert client.notes[-1][0] == "Download refused" and not client.downloads
     press(s.run_button, client)
+    assert s.download_button.disabled  # while it runs
     wait_for(lambda: s.outcome is not None, 120, "the study")
     out = s.outcome
     assert [m.name for m in out.maps] == ["paper-simulation", "ladrc-circle"]
@@ -37,6 +44,16 @@ def test_study_runs_in_the_background_and_shows_its_map(dash: Dashboard,
     for got, want in zip(out.maps, expected.maps()):
         assert np.array_equal(got.rms, want.rms, equal_nan=True)
         assert (got.state == want.state).all()
+    # Download CSV: robustness.csv with one row per run, the core study's rows
+    assert not s.download_button.disabled
+    press(s.download_button, client)
+    name, content = client.downloads[-1]
+    assert name == "robustness.csv"
+    rows = list(csv.DictReader(io.StringIO(content.decode())))
+    assert list(rows[0]) == list(COLUMNS) and len(rows) == spec.runs == 12
+    for row, want in zip(rows, expected.rows):
+        assert row == {k: "" if v is None else str(v) for k, v in want.as_dict().items()}
+    assert content.decode() == expected.csv_text()  # the CLI's robustness.csv, byte for byte
     # another preset's map on the dropdown
     s.show_preset.value = "ladrc-circle"
     s._show_selected()

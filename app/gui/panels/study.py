@@ -7,7 +7,8 @@ command line (their meaning: handeye_core/study.py). The study runs in a
 (--workers / --scheduler), with a progress bar counting finished runs and Stop (what has finished
 is kept, marked partial). The result is one heat map at a time (app/gui/widgets/heatmap.py:
 yaw across, pitch down, steady RMS; crossed cells diverged or never caught), chosen by preset and
-distance, with every preset's summary line.
+distance, with every preset's summary line. "Download CSV" sends the study on screen to the
+browser as robustness.csv, the same text the command line writes (enabled once a study ended).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from handeye_core.presets import PresetError
 from handeye_core.study import (DEFAULT_DURATION_S, DEFAULT_PITCH, DEFAULT_YAW, PresetMap,
                                 StudyResult, run_study, spec_from)
 
+from app.gui.panels.job_start import start_job
 from app.gui.panels.presets import BUILTIN_SUFFIX, load_choice
 from app.gui.widgets import heatmap
 from app.gui.widgets.notify import notify, notify_all
@@ -72,12 +74,17 @@ class StudyPanel:
         self.image = gui.add_image(np.zeros((8, 8, 3), np.uint8), label="Robustness map",
                                    format="png", visible=False)
         self.axes_text = gui.add_markdown("")
+        self.download_button = gui.add_button(
+            "Download CSV", icon=viser.Icon.DOWNLOAD, disabled=True,
+            hint="robustness.csv of the study on screen: one row per preset x pose x seed, as "
+                 "`handeye-dashboard study robustness` writes it")
         self.job = Job("study", self._on_done, self._on_error)
         self.outcome: StudyOutcome | None = None
         self._shown: StudyOutcome | None = None  # the outcome on screen
         self._last_report = 0.0
         self.run_button.on_click(lambda e: self.start(e.client))
         self.stop_button.on_click(lambda _e: self.job.stop())
+        self.download_button.on_click(lambda e: self.download(e.client))
         self.show_preset.on_update(lambda _e: self._show_selected())
         self.show_distance.on_update(lambda _e: self._show_selected())
 
@@ -108,19 +115,14 @@ class StudyPanel:
         return load_choice(self.presets_dir, name)
 
     def start(self, client: Any) -> bool:
-        try:
-            spec = self.request()
-        except PresetError as exc:
-            notify(client, "Study refused", "\n".join(exc.problems), ok=False)
-            return False
-        if not self.job.start(lambda job: self._work(job, spec), lambda: self._show_start(spec)):
-            notify(client, "Study refused", "a study is already running", ok=False)
-            return False
-        return True
+        """Start the study in the background; False (with a notification) if refused."""
+        return start_job(client, self.job, "Study", self.request, self._work, self._show_start,
+                         "a study is already running")
 
     def _show_start(self, spec) -> None:
         self.outcome = None
         self.run_button.disabled, self.stop_button.disabled = True, False
+        self.download_button.disabled = True  # the result on screen is no longer the latest
         self.progress.value, self.progress.visible = 0.0, True
         self.status.content = f"Study: {spec.runs} runs of {spec.duration_s:g} s…"
 
@@ -148,6 +150,7 @@ class StudyPanel:
         self._shown = out
         self._set_distances()
         self._show_selected()
+        self.download_button.disabled = False
         self.outcome = out  # last: whoever sees the outcome sees the panel that shows it
 
     def _on_error(self, text: str) -> None:
@@ -155,6 +158,17 @@ class StudyPanel:
         self.progress.visible = False
         self.status.content = f"**Study failed**: {text}"
         notify_all(self.server, "Study failed", text, ok=False)
+
+    def download(self, client: Any) -> bool:
+        """Send the last study's robustness.csv to the tab; False (with a note) if there is none."""
+        out = self.outcome
+        if out is None:
+            notify(client, "Download refused", "no study result yet: run a study first", ok=False)
+            return False
+        if client is not None:
+            client.send_file_download("robustness.csv", out.result.csv_text().encode(),
+                                      save_immediately=True)
+        return True
 
     def _selected(self) -> PresetMap | None:
         out = self._shown
@@ -183,19 +197,21 @@ class StudyPanel:
         grid = m.rms[d][::-1]  # the largest pitch on top, as in robustness.png
         cell = max(8, min(40, 384 // max(grid.shape[1], 1)))
         current = None
-        if 0.0 in m.yaw and 0.0 in m.pitch:
+        if 0.0 in m.yaw and 0.0 in m.pitch and m.distances[d] in (m.nominal_mm, None):
             current = (float(len(m.pitch) - 1 - m.pitch.index(0.0)), float(m.yaw.index(0.0)))
         self.image.image = heatmap.with_colour_bar(heatmap.render(grid, cell=cell, current=current))
         self.image.visible = True
         fails = int(np.isin(m.state[d], ("diverged", "never caught")).sum())
+        unseen = int((m.state[d] == "out of view").sum())
         finite = grid[np.isfinite(grid)]
         scale = (f"colour: steady RMS {finite.min():.3g} px (dark) → {finite.max():.3g} px "
                  f"(yellow)" if finite.size else "no pose has a value")
         self.axes_text.content = "  \n".join([
             f"columns → yaw deg: {heatmap.ticks(m.yaw)}",
             f"rows ↓ pitch deg: {heatmap.ticks(m.pitch[::-1])}",
-            f"{scale}; crossed red-grey: diverged or never caught ({fails}) or not run; "
-            "white cross: the nominal pose"])
+            f"{scale}; crossed red-grey: diverged or never caught ({fails}), out of view "
+            f"({unseen}: the camera does not see the hand or the target at the start; counted "
+            "apart) or not run; white cross: the nominal pose"])
         stopped = " (**stopped**: partial)" if out.result.stopped else ""
         lines = [f"- {pm.line()}" for pm in out.maps]
         self.status.content = (f"{len(out.result.rows)} runs in {out.result.elapsed_s:.1f} s"

@@ -27,6 +27,7 @@ from handeye_core.presets import PresetError, get_key
 from handeye_core.sweep import SweepResult, expand_key, expand_values, parse_grid, seeds_for, sweep, with_values
 from handeye_core.tune import dims_for
 
+from app.gui.panels.job_start import start_job
 from app.gui.widgets import heatmap
 from app.gui.widgets.controls import show_number
 from app.gui.widgets.notify import notify, notify_all
@@ -194,15 +195,8 @@ class SweepPanel:
     # -- the job ----------------------------------------------------------------------------------
     def start(self, client: Any) -> bool:
         """Start the sweep in the background; False (with a notification) if refused."""
-        try:
-            req = self.request()
-        except PresetError as exc:
-            notify(client, "Sweep refused", "\n".join(exc.problems), ok=False)
-            return False
-        if not self.job.start(lambda job: self._work(job, req), lambda: self._show_start(req)):
-            notify(client, "Sweep refused", "a sweep is already running", ok=False)
-            return False
-        return True
+        return start_job(client, self.job, "Sweep", self.request, self._work, self._show_start,
+                         "a sweep is already running")
 
     def _show_start(self, req: SweepRequest) -> None:
         self.outcome = None  # the previous one is no longer what the panel offers to apply

@@ -28,6 +28,7 @@ from handeye_core.presets import PresetError
 from handeye_core.sweep import expand_values, with_values
 from handeye_core.tune import DEFAULT_GAINS, DEFAULT_SEEDS, TuneProgress, TuneResult, dims_for, tune, tuning_seeds
 
+from app.gui.panels.job_start import start_job
 from app.gui.widgets.notify import notify, notify_all
 from app.runtime.editor import PresetEditor
 from app.runtime.jobs import Job
@@ -109,16 +110,14 @@ class TunePanel:
 
     def start(self, client: Any) -> bool:
         """Start tuning in the background; False (with a notification) if refused."""
-        try:
-            req = self.request()
-            self.check_budget(req)
-        except PresetError as exc:
-            notify(client, "Tune refused", "\n".join(exc.problems), ok=False)
-            return False
-        if not self.job.start(lambda job: self._work(job, req), lambda: self._show_start(req)):
-            notify(client, "Tune refused", "a tuning run is already going", ok=False)
-            return False
-        return True
+        return start_job(client, self.job, "Tune", self._checked_request, self._work,
+                         self._show_start, "a tuning run is already going")
+
+    def _checked_request(self) -> TuneRequest:
+        """request(), and a budget that can finish one generation (PresetError if not)."""
+        req = self.request()
+        self.check_budget(req)
+        return req
 
     def check_budget(self, req: TuneRequest) -> None:
         """PresetError when the budget cannot finish one generation (nothing could improve)."""
