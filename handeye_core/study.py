@@ -293,8 +293,15 @@ class StudySpec:
         if self.distances is not None and any(not d > 0 for d in self.distances):
             problems.append(f"--distance-mm: every distance must be > 0 mm "
                             f"(got {list(self.distances)})")
-        for sp in self.presets:  # every pose must keep the hand in front of the camera
-            for pose in self.poses(sp.preset):
+        for sp in self.presets:
+            length = self.duration_s if self.duration_s is not None else \
+                sp.preset.scenario.duration_s
+            settle = sp.preset.metrics.settle_s
+            if not length > settle:  # the map is of steady RMS: every cell would be empty
+                problems.append(f"{sp.name}: runs of {length:g} s end before metrics.settle_s = "
+                                f"{settle:g} s, where the steady window starts: no pose would "
+                                f"have a steady RMS; run longer than {settle:g} s (--duration)")
+            for pose in self.poses(sp.preset):  # every pose must keep the hand in front
                 try:
                     camera_overrides(sp.preset, pose)
                 except PresetError as exc:

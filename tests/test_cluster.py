@@ -299,13 +299,13 @@ def test_stop_in_the_dashboard_cancels_on_a_real_cluster_which_then_runs_the_nex
                                      1, 120.0))
         assert one.rows[0].as_dict() == first.as_dict()
         # and the cluster is free for the next job, which completes
-        s.yaw.value, s.pitch.value, s.run_length.value = "-20:20:3", "0:10:2", 2.0
+        s.yaw.value, s.pitch.value, s.run_length.value = "-20:20:3", "0:10:2", 11.0
         press(s.run_button, client)
         wait_for(lambda: s.outcome is not None and not s.job.running, 120, "the next study")
         nxt = s.outcome.result
         assert not nxt.stopped and len(nxt.rows) == 6
         local, _ = run_study(spec_from([(first.preset, dash.editor.preset)], "-20:20:3",
-                                       "0:10:2", None, 1, 2.0))
+                                       "0:10:2", None, 1, 11.0))
         assert nxt.csv_text() == local.csv_text()
     finally:
         dc.close()

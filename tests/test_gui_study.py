@@ -15,11 +15,13 @@ from handeye_core.study import COLUMNS, run_study, spec_from
 
 
 def _small(dash: Dashboard, names: str) -> None:
+    """A small study of 11 s runs: just past the presets' metrics.settle_s of 10 s, where the
+    steady window starts (a shorter run has no steady RMS, which the panel refuses)."""
     s = dash.study
     s.names.value = names
     s.yaw.value = "-20:20:3"
     s.pitch.value = "0:10:2"
-    s.run_length.value = 2.0
+    s.run_length.value = 11.0
 
 
 def test_study_runs_in_the_background_and_shows_its_map(dash: Dashboard,
@@ -39,7 +41,7 @@ def test_study_runs_in_the_background_and_shows_its_map(dash: Dashboard,
     # the same numbers as the core's study of the live preset and the built-in
     spec = spec_from([("paper-simulation", dash.editor.preset),
                       ("ladrc-circle", load_builtin("ladrc-circle"))], "-20:20:3", "0:10:2",
-                     None, 1, 2.0)
+                     None, 1, 11.0)
     expected, _ = run_study(spec)
     for got, want in zip(out.maps, expected.maps()):
         assert np.array_equal(got.rms, want.rms, equal_nan=True)
@@ -66,6 +68,11 @@ def test_bad_study_input_is_refused_with_the_field(dash: Dashboard,
     s.yaw.value = "1:2"
     press(s.run_button, client)
     assert client.notes and "--yaw 1:2" in client.notes[-1][1]
+    s.yaw.value, s.run_length.value = "-20:20:3", 5.0  # shorter than the 10 s settle time
+    press(s.run_button, client)
+    assert "runs of 5 s end before metrics.settle_s = 10 s" in client.notes[-1][1]
+    assert not s.job.running
+    s.run_length.value = 20.0
     s.yaw.value = "-20:20:3"
     s.names.value = "live, ../../etc/passwd"
     press(s.run_button, client)

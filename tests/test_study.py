@@ -166,6 +166,7 @@ def test_cli_writes_csv_summary_and_map(tmp_path, capsys) -> None:
     (["--seeds", "0"], "--seeds 0"),
     (["--distance-mm", "-5:10:2"], "--distance-mm"),
     (["--workers", "0"], "--workers 0"),
+    (["--duration", "5"], "runs of 5 s end before metrics.settle_s = 10 s"),  # an empty map
 ])
 def test_cli_bad_study_input_is_one_line_and_exit_2(tmp_path, capsys, args, message) -> None:
     rc = main(["study", "robustness", "paper-simulation", "--out", str(tmp_path / "o"), *args])

@@ -206,12 +206,14 @@ class StudyPanel:
         finite = grid[np.isfinite(grid)]
         scale = (f"colour: steady RMS {finite.min():.3g} px (dark) → {finite.max():.3g} px "
                  f"(yellow)" if finite.size else "no pose has a value")
+        crossed = f"diverged or never caught ({fails})"
+        if unseen:
+            crossed += (f", out of view ({unseen}: the camera does not see the hand or the "
+                        "target at the start; counted apart)")
         self.axes_text.content = "  \n".join([
             f"columns → yaw deg: {heatmap.ticks(m.yaw)}",
             f"rows ↓ pitch deg: {heatmap.ticks(m.pitch[::-1])}",
-            f"{scale}; crossed red-grey: diverged or never caught ({fails}), out of view "
-            f"({unseen}: the camera does not see the hand or the target at the start; counted "
-            "apart) or not run; white cross: the nominal pose"])
+            f"{scale}; crossed red-grey: {crossed} or not run; white cross: the nominal pose"])
         stopped = " (**stopped**: partial)" if out.result.stopped else ""
         lines = [f"- {pm.line()}" for pm in out.maps]
         self.status.content = (f"{len(out.result.rows)} runs in {out.result.elapsed_s:.1f} s"
