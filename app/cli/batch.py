@@ -232,8 +232,9 @@ def run_tune(args: argparse.Namespace) -> int:
         problems.append(f"--generations {args.generations}: must be >= 1")
     if problems:
         raise presets.PresetError(problems)
-    with open_executor(args.workers, args.scheduler) as executor, \
-            _ctrl_c_flag() as interrupted:
+    # Ctrl-C only sets a flag from before the cluster starts until it has closed (a Ctrl-C while
+    # --workers starts is not a traceback); the best so far is saved before the cluster closes.
+    with _ctrl_c_flag() as interrupted, open_executor(args.workers, args.scheduler) as executor:
         if executor is not None:
             print(f"tune on {executor.description}", file=sys.stderr)
         progress = _throttled(interrupted, lambda p: (
@@ -243,8 +244,8 @@ def run_tune(args: argparse.Namespace) -> int:
                       weights=weights, popsize=args.popsize, base_name=source, progress=progress,
                       executor=executor, max_generations=args.generations,
                       chunk=args.chunk_size)
-    with writing("--out", out):
-        presets.save(result.preset, out)
+        with writing("--out", out):
+            presets.save(result.preset, out)
     note = " (stopped)" if result.stopped else ""
     print(f"\ncost {result.cost_before:.4g} -> {result.cost_after:.4g} after {result.evaluations} "
           f"parameter sets in {result.elapsed_s:.1f} s{note} -> {args.out}", file=sys.stderr)

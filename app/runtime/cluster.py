@@ -127,12 +127,18 @@ class DaskExecutor:
         return list(done)
 
     def result(self, future: Any) -> Any:
+        """A finished future's value, released on the cluster at once: the value lives here now.
+        (Left to the future's garbage collection, a finished chunk stayed in a worker's memory
+        as long as anything referred to the future, e.g. a traceback of a timed-out wait in a
+        reference cycle: seen as a task that outlived its stopped study.)"""
         try:
             return future.result()
         except Exception as exc:  # e.g. KilledWorker: a chunk that killed worker after worker
             text = str(exc).splitlines()[0] if str(exc) else ""
             raise ClusterError(f"a task failed on {self.description}: {type(exc).__name__}"
                                f"{': ' + text[:160] if text else ''}") from exc
+        finally:
+            future.release()
 
     def cancel(self, futures: Sequence[Any]) -> None:
         self.client.cancel(list(futures))
@@ -212,6 +218,9 @@ def open_executor(workers: int | None = None,
     cluster = None
     if workers is not None:
         where = f"--workers {workers}"
+        # The scheduler and the nannies run in this process: their INFO lines (every worker
+        # added and removed) are not news for the user of serve, whose log shows INFO.
+        logging.getLogger("distributed").setLevel(logging.WARNING)
         # The workers' own log would print Dask's shutdown noise (a heartbeat to a scheduler
         # that has just closed) as errors; a task's real error comes back with its future.
         cluster = distributed.LocalCluster(
