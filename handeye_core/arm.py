@@ -9,7 +9,7 @@ Kinematic model: the published UR5 *standard* Denavit-Hartenberg parameters, wit
 ``q = 0`` the arm is fully stretched along the base's -x axis and the flange sits at
 (-0.81725, -0.19145, -0.005491) m.
 
-Pure numpy (scipy only for rotation logs/Euler angles outside the per-step path); no state beyond
+Pure numpy (rotations from :mod:`handeye_core.rotations`); no state beyond
 the immutable placement stored in an :class:`Arm`.
 """
 
@@ -19,9 +19,9 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from .params import ArmParams
+from .rotations import from_euler, rotvec_from_matrix
 
 __all__ = [
     "UR5_A_M",
@@ -237,7 +237,7 @@ def ik_pose(
     for _ in range(max_iter + 1):
         frames = _chain(q)
         e[:3] = p_target - frames[6, :3, 3]
-        e[3:] = Rotation.from_matrix(R_target @ frames[6, :3, :3].T).as_rotvec()
+        e[3:] = rotvec_from_matrix(R_target @ frames[6, :3, :3].T)
         if float(np.linalg.norm(e[:3])) < tol and float(np.linalg.norm(e[3:])) < tol:
             return q, True
         J[:3] = _linear_jacobian(frames)
@@ -276,7 +276,7 @@ class Arm:
         self.base_position_mm: np.ndarray = p
         self.base_rpy_deg: np.ndarray = rpy
         # World-from-base rotation (3, 3).
-        self.base_rotation: np.ndarray = Rotation.from_euler("xyz", rpy, degrees=True).as_matrix()
+        self.base_rotation: np.ndarray = from_euler("xyz", rpy)
         self.joint_speed_limit_rad_s: float = math.radians(joint_speed_limit_deg_s)
         self.damping: float = float(damping)  # DLS damping [m]
         self.damping_mm: float = 1000.0 * self.damping  # the same in the mm rate step [mm]

@@ -9,14 +9,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
-
 from .params import CameraParams
+from .rotations import from_euler
 
 
 def rotation_from_euler(seq: str, angles_deg: tuple[float, float, float]) -> np.ndarray:
     """3x3 rotation matrix of an Euler sequence (scipy convention: upper case = intrinsic)."""
-    return Rotation.from_euler(seq, angles_deg, degrees=True).as_matrix()
+    return from_euler(seq, angles_deg)
 
 
 @dataclass(frozen=True)

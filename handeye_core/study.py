@@ -51,13 +51,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from .camera import Camera, rotation_from_euler
 from .execution import Done, Member, Runs
 from .metrics import Metrics
 from .params import CameraParams, Preset
 from .presets import PresetError, atomic_write_text, to_dict
+from .rotations import from_euler
 from .sweep import METRIC_COLUMNS, metric_row
 
 #: Defaults: 5 x 5 orientations 20 degrees apart around the nominal pose, the nominal distance,
@@ -122,7 +122,7 @@ def moved_camera(preset: Preset, pose: Pose) -> Camera:
     d0 = nominal_distance(preset)
     pivot = cam.centre_mm + d0 * cam.R[2]  # R's rows are the camera axes in the world
     # Camera-to-world rotation, then the head turns about its own y (yaw) and new x (pitch).
-    turn = Rotation.from_euler("YX", [pose.yaw_deg, pose.pitch_deg], degrees=True).as_matrix()
+    turn = from_euler("YX", [pose.yaw_deg, pose.pitch_deg])
     m = cam.R.T @ turn
     R = m.T
     centre = pivot - pose.distance_mm * R[2]
@@ -142,6 +142,8 @@ def camera_overrides(preset: Preset, pose: Pose) -> dict[str, Any]:
         rot, trans = cam.R, cam.t
     else:  # orientation and centre of the camera in the world
         rot, trans = cam.R.T, cam.centre_mm
+    from scipy.spatial.transform import Rotation  # 0.3 s to import: only where angles are read
+
     angles = Rotation.from_matrix(rot).as_euler(p.euler_seq, degrees=True)
     depth = float(cam.to_camera(start)[2])
     if not depth > 0.0:

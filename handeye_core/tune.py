@@ -28,7 +28,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydantic import BaseModel
-from scipy.optimize import differential_evolution
 
 from .execution import Executor, Member, Runs, run_all
 from .metrics import Metrics
@@ -284,6 +283,10 @@ def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int]
         return report()
 
     if not report():
+        # imported here: scipy.optimize costs 0.1-0.2 s, paid by every command that imports this
+        # module for its defaults (the CLI's tune arguments, the dashboard's panels)
+        from scipy.optimize import differential_evolution
+
         try:
             differential_evolution(
                 objective, bounds=[(d.lo, d.hi) for d in dims], x0=x0, popsize=popsize,

@@ -242,3 +242,42 @@ def test_schema_out_keeps_the_files_mode(tmp_path):
     out.chmod(0o640)
     assert main(["schema", "--out", str(out)]) == 0
     assert out.stat().st_mode & 0o777 == 0o640 and "properties" in out.read_text()
+
+
+
+#: Heavy imports a command must not load unless it uses them (a warm `run` is mostly imports).
+HEAVY = ("scipy.optimize", "scipy.spatial", "scipy.sparse", "matplotlib", "dask", "distributed")
+
+_LOADED = f"""
+import sys
+from app.cli.main import main
+code = main(sys.argv[1:])
+print(sorted({{m.split(".")[0] if m.split(".")[0] != "scipy" else ".".join(m.split(".")[:2])
+              for m in sys.modules}} & set({HEAVY!r})))
+sys.exit(code)
+"""
+
+
+def _heavy_loaded(argv: list[str]) -> list[str]:
+    """The HEAVY modules loaded by ``handeye-dashboard ARGV`` in a fresh interpreter."""
+    proc = subprocess.run([sys.executable, "-c", _LOADED, *argv], capture_output=True, text=True,
+                          timeout=300, cwd=REPO)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout.strip().splitlines()[-1].replace("'", '"'))
+
+
+@pytest.mark.parametrize("argv", [["run", "--help"], ["run", "square-arm", "--duration", "0.05"],
+                                  ["validate", "--help"], ["serve", "--help"]])
+def test_a_command_imports_only_what_it_uses(argv):
+    """Each subcommand's module is imported when it is dispatched, and the run path uses
+    handeye_core.rotations: `run` (arm kinematics included) loads no optimiser, no
+    scipy.spatial, no plotting and no cluster code."""
+    assert _heavy_loaded(argv) == []
+
+
+def test_the_import_check_sees_a_command_that_does_use_them(tmp_path):
+    """The same check, on a command that needs scipy.optimize: a short tune."""
+    argv = ["tune", "paper-simulation", "--gains", "controller.*.k0", "--budget-s", "20",
+            "--generations", "1", "--duration", "0.2", "--seeds", "1",
+            "--out", str(tmp_path / "t.toml")]
+    assert "scipy.optimize" in _heavy_loaded(argv)

@@ -9,6 +9,7 @@ code), reported one line per problem, never a traceback; 130 stopped by Ctrl-C.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import sys
 from collections.abc import Sequence
@@ -22,16 +23,32 @@ from handeye_core.sim import Simulation
 from handeye_core.trace import TraceWriter
 
 from app.cli.args import Parser, UsageError, check_output, number, print_problems, writing
-from app.cli.batch import add_sweep_arguments, add_tune_arguments, run_sweep, run_tune
 from app.cli.limits import MAX_RUN_STEPS, SINGLE_STEPS_PER_S, check_size, run_steps
-from app.cli.report import add_replay_arguments, add_report_arguments, cmd_replay, cmd_report
-from app.cli.serve import add_serve_arguments, serve
-from app.cli.study import add_study_arguments, run_study_cmd
 from app.runtime.cluster import ClusterError
 from app.runtime.paths import default_presets_dir
 
-SUBCOMMANDS = ("serve", "run", "validate", "schema", "sweep", "tune", "study", "report",
-               "replay")
+#: Each subcommand: (the module holding it, its add-arguments function, its command function,
+#: its help line). A module is imported only when its subcommand is parsed, so a warm `run` does
+#: not load what sweep, tune, study, report or serve need (scipy.optimize, viser, matplotlib).
+COMMANDS: dict[str, tuple[str, str, str, str]] = {
+    "serve": ("app.cli.serve", "add_serve_arguments", "serve",
+              "start the browser dashboard (the default)"),
+    "run": (__name__, "add_run_arguments", "cmd_run", "run a preset headless and print its metrics"),
+    "validate": (__name__, "add_validate_arguments", "cmd_validate",
+                 "check presets against their own [expect] tables"),
+    "schema": (__name__, "add_schema_arguments", "cmd_schema",
+               "print the JSON Schema of preset files"),
+    "sweep": ("app.cli.batch", "add_sweep_arguments", "run_sweep", "run a grid of parameter sets"),
+    "tune": ("app.cli.batch", "add_tune_arguments", "run_tune",
+             "auto-tune gains by differential evolution"),
+    "study": ("app.cli.study", "add_study_arguments", "run_study_cmd",
+              "studies over many runs: robustness (the controllers over a grid of camera poses)"),
+    "report": ("app.cli.report", "add_report_arguments", "cmd_report",
+               "the paper's figures (PNG, SVG), metrics.csv and index.html of presets"),
+    "replay": ("app.cli.report", "add_replay_arguments", "cmd_replay",
+               "re-run a tuning session exactly (trace, figures, 3D recording)"),
+}
+SUBCOMMANDS = tuple(COMMANDS)
 
 
 def _fmt(value: Any, digits: int = 3) -> str:
@@ -183,26 +200,28 @@ def add_schema_arguments(schema: argparse.ArgumentParser) -> None:
     schema.add_argument("--out", help="write it to this file instead")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of every subcommand (one add_*_arguments function each)."""
+def command_functions(name: str) -> tuple[Any, Any]:
+    """(add-arguments function, command function) of subcommand ``name``, importing its module."""
+    module, add, run, _ = COMMANDS[name]
+    mod = importlib.import_module(module)
+    return getattr(mod, add), getattr(mod, run)
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser of every subcommand (one add_*_arguments function each).
+
+    ``only``: give just that subcommand its arguments (the others stay listed by ``--help``), so
+    parsing one command imports only its module.
+    """
     parser = Parser(
         prog="handeye-dashboard",
         description="Tune the ADRC of calibration-free hand-eye coordination. Without a "
                     "subcommand, serves the dashboard.")
     sub = parser.add_subparsers(dest="command", parser_class=Parser)
-    add_serve_arguments(sub.add_parser("serve", help="start the browser dashboard (the default)"))
-    add_run_arguments(sub.add_parser("run", help="run a preset headless and print its metrics"))
-    add_validate_arguments(sub.add_parser(
-        "validate", help="check presets against their own [expect] tables"))
-    add_schema_arguments(sub.add_parser("schema", help="print the JSON Schema of preset files"))
-    add_sweep_arguments(sub.add_parser("sweep", help="run a grid of parameter sets"))
-    add_tune_arguments(sub.add_parser("tune", help="auto-tune gains by differential evolution"))
-    add_study_arguments(sub.add_parser("study", help="studies over many runs: robustness (the "
-                                                     "controllers over a grid of camera poses)"))
-    add_report_arguments(sub.add_parser(
-        "report", help="the paper's figures (PNG, SVG), metrics.csv and index.html of presets"))
-    add_replay_arguments(sub.add_parser(
-        "replay", help="re-run a tuning session exactly (trace, figures, 3D recording)"))
+    for name, (_, _, _, help_line) in COMMANDS.items():
+        command = sub.add_parser(name, help=help_line)
+        if only is None or name == only:
+            command_functions(name)[0](command)
     return parser
 
 
@@ -232,19 +251,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not argv or (argv[0] not in SUBCOMMANDS and argv[0] not in ("-h", "--help")):
         argv.insert(0, "serve")
     try:
-        args = build_parser().parse_args(argv)
+        args = build_parser(only=argv[0] if argv[0] in COMMANDS else None).parse_args(argv)
     except SystemExit as exc:  # --help (0) or a bad argument (2, its line already printed)
         return exc.code if isinstance(exc.code, int) else 2
-    commands = {"run": cmd_run, "validate": cmd_validate, "schema": cmd_schema,
-                "report": cmd_report, "replay": cmd_replay}
     try:
-        if args.command == "serve":
-            return serve(args)
-        if args.command in ("sweep", "tune"):
-            return run_sweep(args) if args.command == "sweep" else run_tune(args)
-        if args.command == "study":
-            return run_study_cmd(args)
-        return commands[args.command](args)
+        return command_functions(args.command)[1](args)
     except (presets.PresetError, UsageError) as exc:
         print_problems(exc.problems)
         return 2

@@ -19,11 +19,11 @@ from dataclasses import dataclass
 
 import numpy as np
 import viser
-from scipy.spatial.transform import Rotation
 
 from handeye_core.arm import Arm
 from handeye_core.camera import Camera
 from handeye_core.params import ArmParams, CameraParams, Preset
+from handeye_core.rotations import matrix_from_quat, quat_from_matrix
 from handeye_core.scenarios import make_scenario
 from handeye_core.trace import INDEX
 
@@ -49,7 +49,7 @@ _REF = [INDEX["p_ref_x"], INDEX["p_ref_y"]]
 
 def wxyz_of(R: np.ndarray) -> np.ndarray:
     """Quaternion (w, x, y, z) of a rotation matrix."""
-    x, y, z, w = Rotation.from_matrix(R).as_quat()
+    x, y, z, w = quat_from_matrix(R)
     return np.array([w, x, y, z])
 
 
@@ -65,13 +65,15 @@ def camera_params_from_pose(params: CameraParams, wxyz: np.ndarray, position_m: 
     convention it was loaded in.
     """
     w, x, y, z = (float(c) for c in wxyz)
-    R_cw = Rotation.from_quat([x, y, z, w]).as_matrix()
+    R_cw = matrix_from_quat([x, y, z, w])
     centre = np.asarray(position_m, dtype=float) / MM
     if params.pose_form == "camera_in_world":
         rot, trans = R_cw, centre
     else:  # world_to_camera: P_cam = R W + t with R = R_cw^T, t = -R centre
         rot = R_cw.T
         trans = -rot @ centre
+    from scipy.spatial.transform import Rotation  # 0.3 s to import: not at start-up
+
     euler = Rotation.from_matrix(rot).as_euler(params.euler_seq, degrees=True)
     return {"camera.euler_deg": [round(float(a), 3) for a in euler],
             "camera.translation_mm": [round(float(t), 2) for t in trans]}
