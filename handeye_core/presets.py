@@ -33,7 +33,7 @@ import tomli_w
 from pydantic import BaseModel, ValidationError
 
 from .controllers import CONTROLLERS
-from .params import GAIN_NAMES, Preset
+from .params import GAIN_NAMES, ControllerParams, Preset
 
 BUILTIN_PACKAGE = "handeye_presets"
 DEFAULT_PRESET = "paper-simulation"
@@ -163,7 +163,9 @@ def _missing(data: Mapping[str, Any], source: str) -> list[str]:
     problems = [f"{source}: {name}: missing section" for name in REQUIRED_TABLES
                 if not isinstance(data.get(name), dict)]
     controller = data.get("controller")
-    law = CONTROLLERS.get(controller.get("kind", "adrc")) if isinstance(controller, dict) else None
+    default_kind = ControllerParams.model_fields["kind"].default
+    law = CONTROLLERS.get(controller.get("kind", default_kind)) if isinstance(controller, dict) \
+        else None
     if law is not None and law.requires_gains:
         for axis in ("x", "y"):
             gains = controller.get(axis)

@@ -53,6 +53,7 @@ from typing import Any
 import numpy as np
 
 from .camera import Camera, rotation_from_euler
+from .controllers import controller_for
 from .execution import Done, Member, Runs
 from .metrics import Metrics
 from .params import CameraParams, Preset
@@ -164,9 +165,14 @@ def study_base(preset: Preset, duration_s: float | None) -> dict[str, Any]:
     data = to_dict(preset)
     if duration_s is not None:
         data["scenario"]["duration_s"] = float(duration_s)
-    if preset.controller.kind == "ibvs" and preset.controller.ibvs.calibration is None:
-        # A copy: an alias would follow the camera overrides (deepcopy keeps aliases).
-        data["controller"]["ibvs"]["calibration"] = copy.deepcopy(data["camera"])
+    law = controller_for(preset.controller.kind)
+    if "calibration" in law.model.model_fields:  # a calibrated law (IBVS): its own camera
+        table = data
+        for part in law.table.split("."):
+            table = table[part]
+        if table.get("calibration") is None:
+            # A copy: an alias would follow the camera overrides (deepcopy keeps aliases).
+            table["calibration"] = copy.deepcopy(data["camera"])
     return data
 
 

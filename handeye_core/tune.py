@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydantic import BaseModel
 
+from .controllers import CONTROLLERS
 from .execution import Executor, Member, Runs, run_all
 from .metrics import Metrics
 from .params import GAIN_NAMES, Preset, TuneProvenance, field_info
@@ -38,6 +39,9 @@ from .sweep import expand_key, expand_values
 #: Keys tuned when none are given: the 13 ADRC gains, the same on both axes ("Same ADRCs with same
 #: control parameters are used in both the x and y directions").
 DEFAULT_GAINS: tuple[str, ...] = tuple(f"controller.*.{name}" for name in GAIN_NAMES)
+
+#: The controller kinds whose parameters those gains are (the registry's laws with axis gains).
+AXIS_GAIN_KINDS: tuple[str, ...] = tuple(k for k, law in CONTROLLERS.items() if law.axis_gains)
 
 
 DEFAULT_SEEDS = 3  # noise seeds a tune averages over unless told otherwise
@@ -315,5 +319,5 @@ def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int]
                       state["generation"], elapsed, state["stopped"], history)
 
 
-__all__ = ["CostWeights", "DEFAULT_GAINS", "DEFAULT_SEEDS", "Dim", "TuneProgress", "TuneResult", "dims_for",
+__all__ = ["AXIS_GAIN_KINDS", "CostWeights", "DEFAULT_GAINS", "DEFAULT_SEEDS", "Dim", "TuneProgress", "TuneResult", "dims_for",
            "run_cost", "tune", "tuning_seeds"]

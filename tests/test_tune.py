@@ -69,3 +69,15 @@ def test_default_seeds_are_the_tuning_seeds_of_the_preset() -> None:
     result = tune(base, keys=["controller.*.k0"], budget_s=0.01, duration_s=12.0)
     assert list(result.preset.meta.tuned.seeds) == tuning_seeds(base, 3) == [6, 7, 8]
     assert result.preset.noise.seed == 5
+
+
+def test_the_kinds_tune_accepts_are_the_laws_whose_parameters_are_the_axis_gains():
+    """AXIS_GAIN_KINDS comes from the registry's axis_gains flag; it must name exactly the laws
+    whose parameter model is the per-axis table of GAIN_NAMES (what DEFAULT_GAINS varies)."""
+    from handeye_core.controllers import CONTROLLERS
+    from handeye_core.params import GAIN_NAMES
+    from handeye_core.tune import AXIS_GAIN_KINDS
+
+    assert AXIS_GAIN_KINDS == tuple(k for k, law in CONTROLLERS.items()
+                                    if set(law.model.model_fields) == set(GAIN_NAMES))
+    assert AXIS_GAIN_KINDS  # the paper's ADRC is one

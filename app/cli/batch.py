@@ -23,6 +23,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from handeye_core import presets
+from handeye_core.controllers import controller_for
 from handeye_core.sweep import (SEED_KEY, count_runs, iter_sweep, parse_grid, seeds_for,
                                 sweep_columns, sweep_row, validate_axes)
 from handeye_core.tune import DEFAULT_GAINS, CostWeights, tune, tuning_seeds
@@ -215,7 +216,7 @@ def run_tune(args: argparse.Namespace) -> int:
     out = check_output("--out", args.out, (".toml",), "a preset file ends in .toml")
     source, base = presets.resolve(args.preset, args.presets_dir,
                                    presets.parse_set_args(args.set or []))
-    if base.controller.kind != "adrc":
+    if not controller_for(base.controller.kind).axis_gains:
         raise presets.PresetError([f"{source}: controller.kind: tune needs an ADRC preset "
                                    f"(got {base.controller.kind!r})"])
     run_s = args.duration if args.duration > 0 else base.scenario.duration_s

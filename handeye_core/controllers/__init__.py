@@ -39,6 +39,7 @@ class Controller:
     reset: Callable  # numba: reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy)
     update: Callable  # numba: update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
     requires_gains: bool = False  # a preset file must spell out every ADRC gain of both axes
+    axis_gains: bool = False  # it reads controller.x / controller.y (GAIN_NAMES): what tune varies
 
 
 from . import adrc, broyden, ibvs, ladrc  # noqa: E402  (the laws use Controller above)

@@ -22,10 +22,11 @@ import numpy as np
 import viser
 
 from handeye_core.batch import MEMBER_FIELDS
+from handeye_core.controllers import controller_for
 from handeye_core.params import GAIN_NAMES, Preset
 from handeye_core.presets import PresetError, get_key
 from handeye_core.sweep import SweepResult, expand_key, expand_values, parse_grid, seeds_for, sweep, with_values
-from handeye_core.tune import dims_for
+from handeye_core.tune import AXIS_GAIN_KINDS, dims_for
 
 from app.gui.widgets import heatmap
 from app.gui.widgets.controls import show_number
@@ -177,9 +178,11 @@ class SweepPanel:
         if len(specs) == 2 and self.key1.value == self.key2.value:
             raise PresetError([f"Key 2: the same key as Key 1 ({self.key1.value})"])
         base = self.editor.preset
-        if base.controller.kind != "adrc" and any(s.startswith("controller.") for s in specs):
+        law = controller_for(base.controller.kind)
+        if not law.axis_gains and any(s.startswith("controller.") for s in specs):
             raise PresetError([f"controller.kind: the sweep varies ADRC gains, but the live "
-                               f"controller is {base.controller.kind!r}; choose adrc first"])
+                               f"controller is {base.controller.kind!r}; choose "
+                               f"{' or '.join(AXIS_GAIN_KINDS)} first"])
         length = float(self.run_length.value)
         settle = base.metrics.settle_s
         if self.metric.value.startswith("steady") and not length > settle:

@@ -23,10 +23,11 @@ from typing import Any
 
 import viser
 
+from handeye_core.controllers import controller_for
 from handeye_core.params import GAIN_NAMES
 from handeye_core.presets import PresetError
 from handeye_core.sweep import expand_values, with_values
-from handeye_core.tune import DEFAULT_GAINS, DEFAULT_SEEDS, TuneProgress, TuneResult, dims_for, tune, tuning_seeds
+from handeye_core.tune import AXIS_GAIN_KINDS, DEFAULT_GAINS, DEFAULT_SEEDS, TuneProgress, TuneResult, dims_for, tune, tuning_seeds
 
 from app.gui.widgets.notify import notify, notify_all
 from app.runtime.editor import PresetEditor
@@ -93,9 +94,9 @@ class TunePanel:
         """The tuning run the controls describe, validated (PresetError naming the field)."""
         keys = tune_keys(str(self.gains.value), bool(self.tie.value))
         base = self.editor.preset
-        if base.controller.kind != "adrc":
-            raise PresetError([f"controller.kind: tuning needs the adrc controller (got "
-                               f"{base.controller.kind!r})"])
+        if not controller_for(base.controller.kind).axis_gains:
+            raise PresetError([f"controller.kind: tuning needs the {' or '.join(AXIS_GAIN_KINDS)} "
+                               f"controller (got {base.controller.kind!r})"])
         budget, length = float(self.budget.value), float(self.run_length.value)
         if not budget > 0:
             raise PresetError([f"Budget s: must be > 0 (got {budget:g})"])
