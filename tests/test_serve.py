@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import argparse
 import os
+import queue
 import re
 import signal
 import subprocess
 import sys
+import threading
 import urllib.request
 from pathlib import Path
 
@@ -55,25 +57,60 @@ def test_an_unknown_preset_is_an_error(tmp_path: Path, capsys: pytest.CaptureFix
     assert "no-such-preset" in capsys.readouterr().err
 
 
+#: Generous limits for a child serve on a loaded machine (start-up can load or compile the kernel;
+#: measured under load 14: up to 53 s to the URL line, 4 s to stop). They bound a hang; nothing
+#: here is a timing check.
+START_TIMEOUT_S = 240.0
+STOP_TIMEOUT_S = 60.0
+
+
+def _first_line(proc: subprocess.Popen, text: str) -> str:
+    """The first stdout line of ``proc`` containing ``text``; fails, with what the process wrote
+    on stderr, if it ends without one or prints none within START_TIMEOUT_S."""
+    lines: queue.Queue[str] = queue.Queue()
+
+    def read() -> None:
+        assert proc.stdout is not None
+        for ln in proc.stdout:
+            if text in ln:
+                lines.put(ln)
+                return
+        lines.put("")
+
+    threading.Thread(target=read, daemon=True).start()
+    try:
+        line = lines.get(timeout=START_TIMEOUT_S)
+    except queue.Empty:
+        line = None
+    if not line:
+        proc.kill()
+        proc.wait()
+        assert proc.stderr is not None
+        err = proc.stderr.read()
+        pytest.fail(f"serve printed no {text!r} line "
+                    f"({'timed out' if line is None else f'exit {proc.returncode}'}): {err[-2000:]}")
+    return line
+
+
+def _stop(proc: subprocess.Popen) -> str:
+    """Ctrl-C the serve process and wait for it; its stderr."""
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=STOP_TIMEOUT_S)
+    return err
+
+
 def test_serve_answers_http_warns_off_loopback_and_stops_on_ctrl_c(tmp_path: Path) -> None:
     proc = subprocess.Popen(
         [sys.executable, "-m", "app.cli", "serve", "--port", "0", "--host", "0.0.0.0",
          "--presets-dir", str(tmp_path / "p")],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        url = None
-        assert proc.stdout is not None
-        for line in proc.stdout:  # the first line names the URL
-            m = re.search(r"(http://[\d.]+:\d+)", line)
-            if m:
-                url = m.group(1)
-                break
-        assert url, "serve printed no URL"
-        with urllib.request.urlopen(url, timeout=20) as resp:
+        m = re.search(r"(http://[\d.]+:\d+)", _first_line(proc, "handeye dashboard: http"))
+        assert m, "serve printed no URL"
+        with urllib.request.urlopen(m.group(1), timeout=STOP_TIMEOUT_S) as resp:
             assert resp.status == 200
-        proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=20)
-        assert proc.returncode == 0
+        err = _stop(proc)
+        assert proc.returncode == 0, err
         assert "WARNING" in err and "0.0.0.0" in err
         assert (tmp_path / "p").is_dir()  # the presets folder is created on demand
     finally:
@@ -95,11 +132,9 @@ def test_bad_entries_in_the_presets_folder_never_stop_serve(tmp_path: Path) -> N
         [sys.executable, "-m", "app.cli", "serve", "--port", "0", "--presets-dir", str(folder)],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        assert proc.stdout is not None
-        line = next((ln for ln in proc.stdout if "handeye dashboard: http" in ln), "")
+        line = _first_line(proc, "handeye dashboard: http")
         assert "preset builtin:paper-simulation" in line, line
-        proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=20)
+        err = _stop(proc)  # at once: the Ctrl-C lands right after the URL line
         assert proc.returncode == 0, err
         assert not stale.exists() and "interrupted save" in err
         assert "Traceback" not in err
@@ -107,3 +142,44 @@ def test_bad_entries_in_the_presets_folder_never_stop_serve(tmp_path: Path) -> N
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+@pytest.mark.parametrize("when", ["constructing the dashboard", "starting its threads"])
+def test_a_ctrl_c_during_start_up_stops_what_started(monkeypatch, tmp_path: Path, when: str):
+    """A Ctrl-C that lands while the dashboard starts (or at once after the URL line) stops the
+    server and whatever part of the dashboard exists, with status 0, like one while serving.
+    (It used to escape before the try: exit 130, the server left running.)"""
+    import app.gui.dashboard as D
+
+    stopped: list[str] = []
+
+    class Server:
+        def get_port(self) -> int:
+            return 1
+
+        def stop(self) -> None:
+            stopped.append("server")
+
+    class Dashboard:
+        def __init__(self, *args, **kwargs) -> None:
+            if when == "constructing the dashboard":
+                raise KeyboardInterrupt
+
+        def start(self) -> None:
+            raise KeyboardInterrupt
+
+        def stop(self) -> None:
+            stopped.append("dashboard")
+
+    monkeypatch.setattr(S, "start_server", lambda *a, **k: Server())
+    monkeypatch.setattr(D, "Dashboard", Dashboard)
+    before = signal.getsignal(signal.SIGTERM)
+    args = parse("--presets-dir", str(tmp_path))
+    try:
+        code = S._serve(args, None, "paper-simulation", "builtin:paper-simulation", tmp_path, None)
+    except KeyboardInterrupt:  # caught here: a Ctrl-C escaping into pytest would stop the run
+        pytest.fail("the Ctrl-C escaped serve, leaving the server running")
+    assert code == 0
+    assert stopped == (["server"] if when == "constructing the dashboard"
+                       else ["dashboard", "server"])
+    assert signal.getsignal(signal.SIGTERM) is before

@@ -139,24 +139,29 @@ def _serve(args: argparse.Namespace, preset, name: str, source: str, presets_dir
 
     server = start_server(args.host, args.port, args.allow_origin, label="handeye",
                           verbose=False)
-    dashboard = Dashboard(server, preset, name, presets_dir,
-                          autoplay=getattr(args, "autoplay", False), executor=executor)
-    dashboard.start()
-    host = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
-    print(f"handeye dashboard: http://{host}:{server.get_port()}  (preset {source}; presets "
-          f"folder {presets_dir}; Ctrl-C to stop)", flush=True)
     stop = threading.Event()
     previous = None
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    dashboard = None
+    # Everything after the server started is inside the try: a Ctrl-C at any moment, even right
+    # after the URL line (a user quick on the keys, or a script waiting for that line), stops
+    # the dashboard and the server cleanly.
     try:
+        dashboard = Dashboard(server, preset, name, presets_dir,
+                              autoplay=getattr(args, "autoplay", False), executor=executor)
+        dashboard.start()
+        host = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
+        print(f"handeye dashboard: http://{host}:{server.get_port()}  (preset {source}; presets "
+              f"folder {presets_dir}; Ctrl-C to stop)", flush=True)
         while not stop.wait(0.5):
             pass
     except KeyboardInterrupt:
         pass
     finally:
         print("handeye dashboard: stopping", flush=True)
-        dashboard.stop()
+        if dashboard is not None:
+            dashboard.stop()
         server.stop()
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
