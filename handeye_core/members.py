@@ -79,7 +79,6 @@ class Members:
         self.c = np.zeros((n, N_STATE))
         self.line = np.zeros((n, K.LINE, 2))
         self.m = np.zeros((n, K.N_M))
-        self._scenario_kind = [""] * n
         self._arms: list[Arm | None] = [None] * n
         self.reset()
 
@@ -100,7 +99,6 @@ class Members:
         self.m[:, K.M_CATCH] = np.nan
         self.s[:, K.S_FRESH] = 1.0
         self.pi[:, K.PI_KIN] = K.KIN_POINT
-        self._scenario_kind = [""] * self.n
         self._arms = [None] * self.n
         seeds = sorted({p.noise.seed for p in self.presets})
         self._rngs = [np.random.default_rng(seed) for seed in seeds]
@@ -115,9 +113,11 @@ class Members:
     def set_params(self, i: int, p: Preset) -> None:
         """Member i uses preset p from its next frame on, continuing from its state.
 
-        Everything applies live except what only defines a start: the noise seed, the hand's
-        start and the scenario kind (a different kind, with its table, applies at reset()). A new
-        controller kind starts at rest on the next measurement; a change of the frame period
+        Everything applies live except what only defines a start: the noise seed and the hand's
+        start. The scenario (its kind too) is a function of t alone, so a new one shows its
+        target at the current t from the next frame, the hand and the controller carrying on from
+        their state (a step task's waypoints keep their absolute times). A new controller kind
+        starts at rest on the next measurement; a change of the frame period
         keeps t continuous; a change of the delay refills the line from the next frame; a switch
         to arm kinematics places the arm on the current hand position by IK.
         """
@@ -138,14 +138,12 @@ class Members:
         pf[K.PF_BOUND_PX], pf[K.PF_BOUND_U] = p.sim.diverge_px, p.sim.diverge_mm_s
         pf[K.PF_DURATION] = p.scenario.duration_s
         pf[K.PF_CATCH], pf[K.PF_SETTLE] = p.metrics.catch_px, p.metrics.settle_s
-        if self._scenario_kind[i] in ("", p.scenario.kind):
-            self._scenario_kind[i] = p.scenario.kind
-            nwp = len(p.scenario.steps.waypoints)
-            if nwp > self.wp.shape[1]:  # a live edit added waypoints
-                grown = np.zeros((self.n, nwp, 3))
-                grown[:, :self.wp.shape[1]] = self.wp
-                self.wp = grown
-            scenarios.pack(p.scenario, pf, pi, self.wp[i])
+        nwp = len(p.scenario.steps.waypoints)
+        if nwp > self.wp.shape[1]:  # a live edit added waypoints
+            grown = np.zeros((self.n, nwp, 3))
+            grown[:, :self.wp.shape[1]] = self.wp
+            self.wp = grown
+        scenarios.pack(p.scenario, pf, pi, self.wp[i])
         law = controller_for(p.controller.kind)
         if s[K.S_FRAME] > 0 and p.controller.kind != old.controller.kind:
             s[K.S_FRESH] = 1.0  # a new law starts at rest on the next measurement

@@ -137,9 +137,15 @@ def test_setup_controls_follow_the_models(dash: Dashboard) -> None:
         ui = field_info(getattr(P, model), name)["ui"]
         h = s[key].handles[0]
         assert (h.min, h.max, h.step) == (ui["min"], ui["max"], ui["step"])
-    kind.value = "square"
+    for _ in range(5):
+        dash.runner.step_once()
+    t = settle(dash) and dash.runner.view().t
+    assert t > 0.0
+    kind.value = "square"  # a live change: the run carries on with the square from t
     assert settle(dash).scenario.kind == "square"
-    assert dash.runner.view().t == 0.0
+    assert dash.runner.view().t == t
+    assert [(c.key, c.old, c.new, c.t_s) for c in dash.runner.changes] == [
+        ("scenario.kind", "circle", "square", t)]
     assert dash.setup.kind_folders["square"].visible and not dash.setup.kind_folders["circle"].visible
 
 

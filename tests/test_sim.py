@@ -12,6 +12,7 @@ from handeye_core.presets import load_builtin
 from handeye_core.camera import Camera
 from handeye_core.plant import Plant
 from handeye_core.sim import DIVERGED, FINISHED, REACHED, Simulation
+from handeye_core.trace import COLUMNS
 from helpers import preset_with
 
 
@@ -207,3 +208,58 @@ def test_a_change_applies_at_a_frame_boundary_whatever_the_chunking(paper):
     assert len(one) == 3000
     np.testing.assert_array_equal(one, replay(257))
     np.testing.assert_array_equal(one, replay(4096))
+
+
+def _circle_target(c, t: np.ndarray) -> np.ndarray:
+    """Paper eq. 14, written here: centre + radius (sin(w t + phase), cos(w t + phase))."""
+    a = c.rate_rad_s * t + c.phase_rad
+    return np.stack([c.centre_px[0] + c.radius_px * np.sin(a),
+                     c.centre_px[1] + c.radius_px * np.cos(a)], axis=1)
+
+
+def _square_target(q, t: np.ndarray) -> np.ndarray:
+    """The square, written here: clockwise on screen from its top-left corner at constant speed."""
+    h = q.side_px / 2.0
+    corners = np.array([(-h, -h), (h, -h), (h, h), (-h, h), (-h, -h)]) + q.centre_px
+    u = (q.speed_px_s * t) % (4.0 * q.side_px) / q.side_px
+    k = np.minimum(np.floor(u).astype(int), 3)
+    return corners[k] + (u - k)[:, None] * (corners[k + 1] - corners[k])
+
+
+@pytest.mark.parametrize("change", ["radius", "circle to square", "circle to steps"])
+def test_a_live_scenario_change_applies_at_the_next_frame_and_keeps_the_state(paper, change):
+    """The target follows the new scenario from the next frame at the running t (not from
+    t = 0); the hand and the controller carry on: the rows before are the straight run's, and
+    the hand in the first new row is where the straight run had it."""
+    p = _short(paper, 3.0)
+    k = 1200  # frames before the change (t = 1.2 s)
+    new = {"radius": preset_with(p, scenario={"circle": {"radius_px": 90.0, "phase_rad": 0.4}}),
+           "circle to square": preset_with(p, scenario={"kind": "square"}),
+           "circle to steps": preset_with(p, scenario={"kind": "steps", "steps": {
+               "reach_px": 0.0, "waypoints": [{"t_s": 0.0, "x_px": 50.0, "y_px": -40.0},
+                                              {"t_s": 2.0, "x_px": -30.0, "y_px": 60.0}]}})}[change]
+    straight, live = Simulation(p), Simulation(p)
+    straight.run()
+    live.advance(k)
+    live.set_params(new)
+    live.run()
+    a, b = straight.trace().data, live.trace().data
+    col = {name: i for i, name in enumerate(COLUMNS)}
+    ref, hand = [col["p_ref_x"], col["p_ref_y"]], [col["w_x"], col["w_y"], col["w_z"]]
+    assert np.array_equal(a[:k], b[:k])
+    assert b[k, col["t"]] == a[k, col["t"]]  # time runs on
+    assert np.array_equal(b[k, hand], a[k, hand])  # the hand carries on from where it was
+    t = b[k:, col["t"]]
+    sc = new.scenario
+    if sc.kind == "circle":
+        want = _circle_target(sc.circle, t)
+    elif sc.kind == "square":
+        want = _square_target(sc.square, t)
+    else:
+        want = np.where((t < 2.0)[:, None], [50.0, -40.0], [-30.0, 60.0])
+    np.testing.assert_allclose(b[k:, ref], want, rtol=0, atol=1e-9)
+    assert b[-1, col["t"]] == pytest.approx(a[-1, col["t"]])  # ran to the end, not restarted
+    # the ESO's estimate of the image position (z2) comes from its own state and the
+    # measurement, not from the target: kept, it is the straight run's in the first new row
+    assert p.controller.substeps == 1
+    np.testing.assert_array_equal(b[k, [col["z2_x"], col["z2_y"]]], a[k, [col["z2_x"], col["z2_y"]]])

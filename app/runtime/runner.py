@@ -202,7 +202,7 @@ class AppliedChange:
     A run is reproduced exactly by its start preset (the preset at its last restart) and its
     changes: step from t = 0 and, right before stepping frame ``frame``, apply every change of that
     frame (``Simulation.set_params`` with the preset they produce). Changes that restart the run
-    (noise seed, scenario kind, Load) are not changes of a run: they start a new one.
+    (noise seed, Load) are not changes of a run: they start a new one.
 
     t_s: simulated time of the first frame stepped with the new value, s.
     frame: index of that frame (``Simulation.frame`` when it was applied).

@@ -1,7 +1,8 @@
 """Run controls (status, play / pause / step / reset, speed) and the set-up tab.
 
 The set-up tab (scenario, disturbance, robot, camera pose) is generated from the preset models like
-the gains; the scenario kind and the noise seed restart the run, as they only define a start.
+the gains. Every change applies at the next frame, the scenario kind too (its target at the current
+t); the noise seed restarts the run, as it only defines a start.
 """
 
 from __future__ import annotations
@@ -81,7 +82,7 @@ class SetupPanel:
         self.controls: dict[str, Control] = {}
         add = self._add
         with gui.add_folder("Scenario"):
-            add(gui, P.ScenarioParams, "kind", "scenario.kind", reset=True)
+            add(gui, P.ScenarioParams, "kind", "scenario.kind")
             add(gui, P.ScenarioParams, "duration_s", "scenario.duration_s")
             self.kind_folders: dict[str, viser.GuiFolderHandle] = {}
             for kind, model in (("circle", P.CircleParams), ("steps", P.StepsParams),

@@ -191,7 +191,7 @@ def add_control(gui: viser.GuiApi, editor: PresetEditor, model: type[BaseModel],
     """Add the control of ``model.name`` (at dotted ``key`` of the preset) to ``gui``.
 
     ``keys(key)`` lists the keys one change writes (default: just ``key``); ``reset=True`` restarts
-    the run on change (for what only defines a start, such as the scenario kind).
+    the run on change (for what only defines a start, such as the noise seed).
     """
     info = field_info(model, name)
     annotation = model.model_fields[name].annotation
