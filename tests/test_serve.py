@@ -183,3 +183,30 @@ def test_a_ctrl_c_during_start_up_stops_what_started(monkeypatch, tmp_path: Path
     assert stopped == (["server"] if when == "constructing the dashboard"
                        else ["dashboard", "server"])
     assert signal.getsignal(signal.SIGTERM) is before
+
+
+_DASHBOARD_IMPORTS = """
+import sys, tempfile, viser
+from handeye_core import presets
+from app.gui.dashboard import Dashboard
+server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+d = Dashboard(server, presets.load_builtin("paper-simulation"), "paper-simulation",
+              tempfile.mkdtemp(), autoplay=False)
+d.start()
+d.runner.step_once()
+d.runner.tick(0.0)
+heavy = ("scipy.optimize", "scipy.spatial", "scipy.sparse", "matplotlib", "dask", "distributed")
+print("loaded:", sorted(m for m in sys.modules if m.startswith(heavy)))
+d.stop()
+server.stop()
+"""
+
+
+def test_the_dashboard_starts_without_the_optimiser_plotting_or_cluster_code():
+    """serve's start-up imports what the first page needs: the tune, sweep and study panels load
+    scipy.optimize, scipy.spatial (Euler angles of a dragged camera), matplotlib and dask only
+    when they are used."""
+    proc = subprocess.run([sys.executable, "-c", _DASHBOARD_IMPORTS], capture_output=True,
+                          text=True, timeout=START_TIMEOUT_S, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "loaded: []" in proc.stdout.splitlines(), proc.stdout[-1000:]
