@@ -28,8 +28,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydantic import BaseModel
-from scipy.optimize import differential_evolution
 
+from .controllers import CONTROLLERS
 from .execution import Executor, Member, Runs, run_all
 from .metrics import Metrics
 from .params import GAIN_NAMES, Preset, TuneProvenance, field_info
@@ -39,6 +39,9 @@ from .sweep import expand_key, expand_values
 #: Keys tuned when none are given: the 13 ADRC gains, the same on both axes ("Same ADRCs with same
 #: control parameters are used in both the x and y directions").
 DEFAULT_GAINS: tuple[str, ...] = tuple(f"controller.*.{name}" for name in GAIN_NAMES)
+
+#: The controller kinds whose parameters those gains are (the registry's laws with axis gains).
+AXIS_GAIN_KINDS: tuple[str, ...] = tuple(k for k, law in CONTROLLERS.items() if law.axis_gains)
 
 
 DEFAULT_SEEDS = 3  # noise seeds a tune averages over unless told otherwise
@@ -284,6 +287,10 @@ def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int]
         return report()
 
     if not report():
+        # imported here: scipy.optimize costs 0.1-0.2 s, paid by every command that imports this
+        # module for its defaults (the CLI's tune arguments, the dashboard's panels)
+        from scipy.optimize import differential_evolution
+
         try:
             differential_evolution(
                 objective, bounds=[(d.lo, d.hi) for d in dims], x0=x0, popsize=popsize,
@@ -312,5 +319,5 @@ def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int]
                       state["generation"], elapsed, state["stopped"], history)
 
 
-__all__ = ["CostWeights", "DEFAULT_GAINS", "DEFAULT_SEEDS", "Dim", "TuneProgress", "TuneResult", "dims_for",
+__all__ = ["AXIS_GAIN_KINDS", "CostWeights", "DEFAULT_GAINS", "DEFAULT_SEEDS", "Dim", "TuneProgress", "TuneResult", "dims_for",
            "run_cost", "tune", "tuning_seeds"]
