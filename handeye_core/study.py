@@ -172,7 +172,7 @@ def target_problem(preset: Preset, duration_s: float | None = None) -> str:
         return ""
     k = int(np.argmax(out))
     return (f"the target leaves the {cam.width} x {cam.height} px image (at t = {times[k]:.3g} s, "
-            f"({path[k, 0]:.0f}, {path[k, 1]:.0f}) px)")
+            f"({int(round(path[k, 0]))}, {int(round(path[k, 1]))}) px)")
 
 
 def hand_problem(preset: Preset, pose: Pose) -> str:
@@ -184,7 +184,7 @@ def hand_problem(preset: Preset, pose: Pose) -> str:
     px = cam.project(start)
     if not bool(in_image(cam, px)):
         return (f"the hand starts outside the {cam.width} x {cam.height} px image, at "
-                f"({px[0]:.0f}, {px[1]:.0f}) px")
+                f"({int(round(px[0]))}, {int(round(px[1]))}) px")  # no "-0"
     return ""
 
 
