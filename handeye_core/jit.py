@@ -53,8 +53,17 @@ def _set_cache_dir() -> None:
 
 _set_cache_dir()  # before numba is imported: numba reads NUMBA_CACHE_DIR once, at import
 
-from numba import njit, prange  # noqa: E402
+import numba  # noqa: E402
+from numba import prange  # noqa: E402
 from numba.core import event as _numba_event  # noqa: E402
+
+
+def njit(*args, **kwargs):
+    """numba.njit with error_model="numpy": a division by zero gives inf or nan (caught by the
+    kernel's divergence rule) instead of raising, so the compiled code carries no zero check per
+    division. Results are otherwise bit for bit those of the default model."""
+    kwargs.setdefault("error_model", "numpy")
+    return numba.njit(*args, **kwargs)
 
 
 class _CompileNotice(_numba_event.Listener):

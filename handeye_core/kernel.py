@@ -37,7 +37,7 @@ import math
 
 import numpy as np
 
-from .controllers import adrc, broyden, ibvs, ladrc
+from .controllers import reset_law, update_law
 from .jit import njit, prange
 
 # -- layout of the member arrays (members.py fills them) -------------------------------------------
@@ -78,7 +78,7 @@ _Q_LIM = 2.0 * math.pi
 
 
 # -- the pieces of one frame ------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def target(pf, pi, wp, t):
     """The target p*(t) px and whether it is in its final state (scenarios.py's trajectories)."""
     kind = pi[PI_SCEN]
@@ -107,7 +107,7 @@ def target(pf, pi, wp, t):
     return wp[i, 1], wp[i, 2], i == n - 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def frame_noise(sigma, clip, zx, zy):
     """Image noise px of one frame from its standard normals: clip(sigma z, -clip, clip)."""
     nx, ny = sigma * zx, sigma * zy
@@ -194,23 +194,21 @@ def hand_world(pf, q, fr, hand, W):
                 + pf[js + 3 * r + 2] * hand[2]) + pf[PF_BASE + r]
 
 
-@njit(cache=True)
-def hand_advance(pf, pi, s, ux, uy, n, fr, jv, hand):
+@njit(cache=True, inline="always")
+def hand_advance(pf, pi, q, wx, wy, wz, vx, vy, vz, ux, uy, n, fr, jv, hand, W):
     """Hold the command (ux, uy) mm/s on the driven axes for n steps of dt: lag, limit, motion.
 
-    dv = lag (u - v) per step (lag = 1 - exp(-dt / tau), the exact zero-order hold of
-    tau dv/dt = u - v), then |v| is cut to the speed limit; a point integrates W += v dt, the arm
-    takes one resolved-rate step (arm_rate_step) and W is its flange.
+    The hand at W = (wx, wy, wz) mm moving at v = (vx, vy, vz) mm/s (joint angles q for the arm);
+    returns the new (wx, wy, wz, vx, vy, vz). dv = lag (u - v) per step (lag = 1 - exp(-dt / tau),
+    the exact zero-order hold of tau dv/dt = u - v), then |v| is cut to the speed limit; a point
+    integrates W += v dt, the arm takes one resolved-rate step (arm_rate_step) and W is its
+    flange. fr, jv, hand and W are scratch arrays of the arm.
     """
     ix, iy = pi[PI_IX], pi[PI_IY]
     lag, limit, dt = pf[PF_LAG], pf[PF_LIMIT], pf[PF_DT]
-    W = s[S_W:S_W + 3]
-    v = s[S_V:S_V + 3]
-    q = s[S_Q:S_Q + 6]
     c0 = ux if ix == 0 else (uy if iy == 0 else 0.0)  # the command on the robot's x, y, z
     c1 = ux if ix == 1 else (uy if iy == 1 else 0.0)
     c2 = ux if ix == 2 else (uy if iy == 2 else 0.0)
-    vx, vy, vz = v[0], v[1], v[2]
     arm = pi[PI_KIN] == KIN_ARM
     if arm:
         _chain_hand(q, fr, hand)
@@ -225,20 +223,24 @@ def hand_advance(pf, pi, s, ux, uy, n, fr, jv, hand):
                 vx, vy, vz = vx * k, vy * k, vz * k
         if arm:
             arm_rate_step(pf, q, vx, vy, vz, dt, fr, jv, hand, W)
+            wx, wy, wz = W[0], W[1], W[2]
         else:
-            W[0] += vx * dt
-            W[1] += vy * dt
-            W[2] += vz * dt
-    v[0], v[1], v[2] = vx, vy, vz
+            wx += vx * dt
+            wy += vy * dt
+            wz += vz * dt
+    return wx, wy, wz, vx, vy, vz
 
 
 @njit(cache=True)
 def hand_step(pf, pi, s, ux, uy, n):
-    """hand_advance with its own scratch arrays (for plant.Plant, outside the hot loop)."""
-    hand_advance(pf, pi, s, ux, uy, n, np.empty((7, 3, 4)), np.empty((3, 6)), np.empty(3))
+    """hand_advance on the state row s (for plant.Plant, outside the hot loop)."""
+    W, v = s[S_W:S_W + 3], s[S_V:S_V + 3]
+    W[0], W[1], W[2], v[0], v[1], v[2] = hand_advance(
+        pf, pi, s[S_Q:S_Q + 6], W[0], W[1], W[2], v[0], v[1], v[2], ux, uy, n,
+        np.empty((7, 3, 4)), np.empty((3, 6)), np.empty(3), np.empty(3))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _metrics_add(m, pf, t, ex, ey, ux, uy):
     """Fold one row into the online metrics (metrics.py's definitions, O(1) memory)."""
     if m[M_N] == 0.0:
@@ -266,100 +268,103 @@ def _metrics_add(m, pf, t, ex, ey, ux, uy):
 
 
 @njit(cache=True)
-def _law_reset(law, c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
-    if law == adrc.LAW_ID:
-        adrc.reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy)
-    elif law == ibvs.LAW_ID:
-        ibvs.reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy)
-    elif law == broyden.LAW_ID:
-        broyden.reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy)
-    else:
-        ladrc.reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy)
-
-
-@njit(cache=True)
-def _law_update(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
-    if law == adrc.LAW_ID:
-        return adrc.update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
-    if law == ibvs.LAW_ID:
-        return ibvs.update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
-    if law == broyden.LAW_ID:
-        return broyden.update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
-    return ladrc.update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
-
-
-@njit(cache=True)
 def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec):
-    """Advance one member by up to ``frames`` frames; return the rows it produced."""
+    """Advance one member by up to ``frames`` frames; return the rows it produced.
+
+    The member's running state (clock, hand, delay line, status, last row) is held in local
+    variables over the frames and written back to s once at the end: the arrays may alias as far
+    as the compiler knows, so state kept in s would be stored and reloaded at every frame.
+    """
+    status = s[S_STATUS]
+    if status != RUNNING or frames <= 0:
+        return 0
     cam = pf[PF_CAM:PF_CAM + 14]
-    fr = np.empty((7, 3, 4))
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = (cam[0], cam[1], cam[2], cam[3], cam[4],
+                                                    cam[5], cam[6], cam[7], cam[8])
+    tx, ty, tz, fx, fy = cam[9], cam[10], cam[11], cam[12], cam[13]
+    fr = np.empty((7, 3, 4))  # scratch of the arm
     jv = np.empty((3, 6))
     hand = np.empty(3)
-    W = s[S_W:S_W + 3]
+    wbuf = np.empty(3)
+    q = s[S_Q:S_Q + 6]
     zs = np.empty(6)
     law, nsub, spf, delay = pi[PI_LAW], pi[PI_SUB], pi[PI_SPF], pi[PI_DELAY]
     ix, iy = pi[PI_IX], pi[PI_IY]
     sigma, clip = pf[PF_SIGMA], pf[PF_CLIP]
     fdt, h = pf[PF_FDT], pf[PF_H]
     b, bu = pf[PF_BOUND_PX], pf[PF_BOUND_U]
+    reach, end = pf[PF_REACH], pf[PF_DURATION] - 1e-9
+    t, t0, kf, nrows = s[S_T], s[S_T0], s[S_K], s[S_FRAME]
+    event_t, reason, fresh = s[S_EVENT_T], s[S_REASON], s[S_FRESH]
+    wx, wy, wz = s[S_W], s[S_W + 1], s[S_W + 2]
+    vx, vy, vz = s[S_V], s[S_V + 1], s[S_V + 2]
+    llen, lhead = int(s[S_LLEN]), int(s[S_LHEAD])
+    trow = px = py = mx = my = rx = ry = ux = uy = rwx = rwy = rwz = 0.0  # the last row
     rows = 0
     for j in range(frames):
-        if s[S_STATUS] != RUNNING:
+        if status != RUNNING:
             break
-        t = s[S_T]
-        wx, wy, wz = W[0], W[1], W[2]
         # 1. the camera
-        zc = cam[6] * wx + cam[7] * wy + cam[8] * wz + cam[11]
+        zc = r20 * wx + r21 * wy + r22 * wz + tz
         if not zc > 1e-6:
-            s[S_STATUS], s[S_EVENT_T], s[S_REASON] = DIVERGED, t, WHY_BEHIND
+            status, event_t, reason = DIVERGED, t, WHY_BEHIND
             break
-        px = cam[12] * (cam[0] * wx + cam[1] * wy + cam[2] * wz + cam[9]) / zc
-        py = cam[13] * (cam[3] * wx + cam[4] * wy + cam[5] * wz + cam[10]) / zc
+        px = fx * (r00 * wx + r01 * wy + r02 * wz + tx) / zc
+        py = fy * (r10 * wx + r11 * wy + r12 * wz + ty) / zc
         nx, ny = frame_noise(sigma, clip, z[base + j, 0], z[base + j, 1])
         if delay:
-            n = int(s[S_LLEN])
-            hd = int(s[S_LHEAD])
-            slot = (hd + n) % LINE
+            slot = (lhead + llen) % LINE
             line[slot, 0], line[slot, 1] = px + nx, py + ny
-            n += 1
-            if n > delay + 1:
-                hd = (hd + 1) % LINE
-                n -= 1
-            s[S_LLEN], s[S_LHEAD] = n, hd
-            mx, my = line[hd, 0], line[hd, 1]
+            llen += 1
+            if llen > delay + 1:
+                lhead = (lhead + 1) % LINE
+                llen -= 1
+            mx, my = line[lhead, 0], line[lhead, 1]
         else:
             mx, my = px + nx, py + ny
         # 2. the target; 3. the law
         rx, ry, final = target(pf, pi, wp, t)
-        if s[S_FRESH] != 0.0:
-            _law_reset(law, c, cp, mx, my, rx, ry, wx, wy, wz, ix, iy)
-            s[S_FRESH] = 0.0
-        ux, uy = _law_update(law, c, cp, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, nsub, zs)
+        if fresh != 0.0:
+            reset_law(law, c, cp, mx, my, rx, ry, wx, wy, wz, ix, iy)
+            fresh = 0.0
+        ux, uy = update_law(law, c, cp, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, nsub,
+                            zs)
         # 4. the row, the metrics, the stop rules
-        row = s[S_ROW:S_ROW + N_COLUMNS]
-        row[0], row[1], row[2], row[3], row[4], row[5], row[6] = t, px, py, mx, my, rx, ry
-        row[7], row[8], row[9], row[10], row[11] = ux, uy, wx, wy, wz
-        for i in range(6):
-            row[12 + i] = zs[i]
+        trow, rwx, rwy, rwz = t, wx, wy, wz
         if has_rec:
-            for i in range(N_COLUMNS):
-                rec[j, i] = row[i]
+            rec[j, 0], rec[j, 1], rec[j, 2], rec[j, 3] = t, px, py, mx
+            rec[j, 4], rec[j, 5], rec[j, 6], rec[j, 7] = my, rx, ry, ux
+            rec[j, 8], rec[j, 9], rec[j, 10], rec[j, 11] = uy, wx, wy, wz
+            for i in range(6):
+                rec[j, 12 + i] = zs[i]
         rows += 1
-        s[S_FRAME] += 1.0
+        nrows += 1.0
         _metrics_add(m, pf, t, px - rx, py - ry, ux, uy)
         if not (-b < px < b and -b < py < b and -b < px - rx < b and -b < py - ry < b
                 and -bu < ux < bu and -bu < uy < bu):
-            s[S_STATUS], s[S_EVENT_T], s[S_REASON] = DIVERGED, t, WHY_BOUND
+            status, event_t, reason = DIVERGED, t, WHY_BOUND
             break
-        if pf[PF_REACH] > 0.0 and math.hypot(mx - rx, my - ry) < pf[PF_REACH] and final:
-            s[S_STATUS], s[S_EVENT_T] = REACHED, t
+        if reach > 0.0 and math.hypot(mx - rx, my - ry) < reach and final:
+            status, event_t = REACHED, t
             break
         # 5. the hand over the frame
-        hand_advance(pf, pi, s, ux, uy, spf, fr, jv, hand)
-        s[S_K] += 1.0
-        s[S_T] = s[S_T0] + s[S_K] * fdt
-        if s[S_T] >= pf[PF_DURATION] - 1e-9:
-            s[S_STATUS] = FINISHED
+        wx, wy, wz, vx, vy, vz = hand_advance(pf, pi, q, wx, wy, wz, vx, vy, vz, ux, uy, spf, fr,
+                                              jv, hand, wbuf)
+        kf += 1.0
+        t = t0 + kf * fdt
+        if t >= end:
+            status = FINISHED
+    s[S_T], s[S_K], s[S_FRAME], s[S_STATUS] = t, kf, nrows, status
+    s[S_EVENT_T], s[S_REASON], s[S_FRESH] = event_t, reason, fresh
+    s[S_W], s[S_W + 1], s[S_W + 2] = wx, wy, wz
+    s[S_V], s[S_V + 1], s[S_V + 2] = vx, vy, vz
+    s[S_LLEN], s[S_LHEAD] = llen, lhead
+    if rows:
+        row = s[S_ROW:S_ROW + N_COLUMNS]
+        row[0], row[1], row[2], row[3], row[4], row[5] = trow, px, py, mx, my, rx
+        row[6], row[7], row[8], row[9], row[10], row[11] = ry, ux, uy, rwx, rwy, rwz
+        for i in range(6):
+            row[12 + i] = zs[i]
     return rows
 
 

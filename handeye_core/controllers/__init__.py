@@ -48,6 +48,69 @@ CONTROLLERS: dict[str, Controller] = {law.kind: law for law in _LAWS}
 assert [law.law_id for law in _LAWS] == list(range(len(_LAWS))), "law ids are the registry order"
 
 
+# -- the kernel's dispatch, derived from the registry ------------------------------------------------
+# numba cannot index a tuple of functions by a runtime value without its experimental first-class
+# function types (calls through pointers), so the dispatch is a chain of small compiled closures,
+# one per law: each tests its law id and else calls the rest; the last one is the fallback. They
+# are inlined at numba IR level (inline="always"), so the kernel's frame loop holds a plain
+# if/elif over the laws with every law's code in place, as if written by hand.
+#
+# Caching: a closure's cache key includes its pickled cells, and a pickled dispatcher carries a
+# per-process random uuid, so these closures are never loaded from numba's cache when called from
+# Python (LawRunner calls the laws themselves, not these). They are only called from the kernel,
+# whose functions are module-level and cached whole (the inlined closures included); jit.py names
+# the cache folder by a digest of kernel.py and controllers/*.py, so a change of this registry or
+# of a law recompiles them.
+def dispatch_reset(laws: tuple[Controller, ...]) -> Callable:
+    """reset_law(law_id, c, p, mx, my, rx, ry, wx, wy, wz, ix, iy): laws[law_id].reset."""
+    from ..jit import njit
+
+    law_id, reset = laws[0].law_id, laws[0].reset
+    if len(laws) == 1:
+        @njit(cache=True, inline="always")
+        def only(law, c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
+            reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy)
+
+        return only
+    rest = dispatch_reset(laws[1:])
+
+    @njit(cache=True, inline="always")
+    def one(law, c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
+        if law == law_id:
+            reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy)
+        else:
+            rest(law, c, p, mx, my, rx, ry, wx, wy, wz, ix, iy)
+
+    return one
+
+
+def dispatch_update(laws: tuple[Controller, ...]) -> Callable:
+    """update_law(law_id, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
+    laws[law_id].update, returning its command (ux, uy) mm/s."""
+    from ..jit import njit
+
+    law_id, update = laws[0].law_id, laws[0].update
+    if len(laws) == 1:
+        @njit(cache=True, inline="always")
+        def only(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
+            return update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
+
+        return only
+    rest = dispatch_update(laws[1:])
+
+    @njit(cache=True, inline="always")
+    def one(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
+        if law == law_id:
+            return update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
+        return rest(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
+
+    return one
+
+
+reset_law = dispatch_reset(_LAWS)
+update_law = dispatch_update(_LAWS)
+
+
 def controller_for(kind: str) -> Controller:
     """The law a controller.kind names."""
     return CONTROLLERS[kind]

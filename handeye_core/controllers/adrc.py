@@ -47,7 +47,7 @@ def fal(e: float, alpha: float, delta: float) -> float:
     return e / delta ** (1.0 - alpha)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def axis_update(c, i, p, j, ref, y, h, substeps):
     """Advance the axis whose state is c[i:i+4] (gains p[j:j+17]) by ``substeps``; return u."""
     r, a0, d0, s0 = p[j], p[j + 1], p[j + 2], p[j + 3]
@@ -80,8 +80,14 @@ def reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
 
 @njit(cache=True)
 def update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
-    ux = axis_update(c, 0, p, 0, rx, mx, h, n)
-    uy = axis_update(c, 4, p, _AXIS, ry, my, h, n)
+    ux = uy = 0.0
+    for a in range(2):  # x then y: one call site, so axis_update is compiled (inlined) once
+        ref, y = (rx, mx) if a == 0 else (ry, my)
+        u = axis_update(c, 4 * a, p, _AXIS * a, ref, y, h, n)
+        if a == 0:
+            ux = u
+        else:
+            uy = u
     z[0], z[1], z[2], z[3], z[4], z[5] = c[0], c[1], c[2], c[4], c[5], c[6]
     return ux, uy
 

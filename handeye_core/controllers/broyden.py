@@ -37,7 +37,7 @@ def reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
     c[15] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _correct(c, p, dqx, dqy, dpx, dpy, dq2):
     beta, lam = p[2], p[4]
     a, b, cc, d = c[0], c[1], c[2], c[3]

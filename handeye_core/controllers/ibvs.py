@@ -35,7 +35,7 @@ def pack(p: Preset) -> list[float]:
     return out + [1.0, *cam.R.ravel().tolist(), *cam.t.tolist(), cam.fx, cam.fy]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def feedforward(c, i, enabled, rx, ry, fdt):
     """v* from the target samples (state c[i:i+4] = last rx, ry, vx, vy); returns (vx, vy)."""
     if enabled:
@@ -46,7 +46,7 @@ def feedforward(c, i, enabled, rx, ry, fdt):
     return c[i + 2], c[i + 3]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def jacobian(cam, wx, wy, wz, a, b):
     """True (J11, J12, J21, J22) px/mm at W over driven axes a, b (cam: R row-major, t, fx, fy)."""
     X = cam[0] * wx + cam[1] * wy + cam[2] * wz + cam[9]
@@ -58,7 +58,7 @@ def jacobian(cam, wx, wy, wz, a, b):
             fy * (cam[3 + a] - yz * cam[6 + a]) / Z, fy * (cam[3 + b] - yz * cam[6 + b]) / Z)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def solve(a, b, c, d, bx, by):
     """J⁻¹ b for J = (a, b, c, d); (0, 0) when J is singular."""
     det = a * d - b * c

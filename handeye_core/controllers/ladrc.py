@@ -31,7 +31,7 @@ def pack(p: Preset) -> list[float]:
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def axis_update(c, i, p, j, ref, y, h, substeps, ff):
     l1, l2, wc, b0 = p[j], p[j + 1], p[j + 2], p[j + 3]
     z1, z2, u = c[i], c[i + 1], c[i + 2]
@@ -53,8 +53,14 @@ def reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
 @njit(cache=True)
 def update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
     vx, vy = feedforward(c, 8, p[0] != 0.0, rx, ry, fdt)
-    ux = axis_update(c, 0, p, 1, rx, mx, h, n, vx)
-    uy = axis_update(c, 4, p, 5, ry, my, h, n, vy)
+    ux = uy = 0.0
+    for a in range(2):  # x then y: one call site, so axis_update is compiled (inlined) once
+        ref, y, ff = (rx, mx, vx) if a == 0 else (ry, my, vy)
+        u = axis_update(c, 4 * a, p, 1 + 4 * a, ref, y, h, n, ff)
+        if a == 0:
+            ux = u
+        else:
+            uy = u
     z[0], z[1], z[2], z[3], z[4], z[5] = c[3], c[0], c[1], c[7], c[4], c[5]
     return ux, uy
 
