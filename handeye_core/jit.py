@@ -59,10 +59,19 @@ from numba.core import event as _numba_event  # noqa: E402
 
 
 def njit(*args, **kwargs):
-    """numba.njit with error_model="numpy": a division by zero gives inf or nan (caught by the
-    kernel's divergence rule) instead of raising, so the compiled code carries no zero check per
-    division. Results are otherwise bit for bit those of the default model."""
+    """numba.njit for the core, with two defaults that matter for speed (not for results):
+
+    - error_model="numpy": a division by zero gives inf or nan (caught by the kernel's divergence
+      rule) instead of raising, so the compiled code carries no zero check per division;
+    - no reference counting of arrays (numba's private ``_nrt`` option off): numba otherwise
+      counts every array argument and every array variable of an inlined function with atomic
+      increments, which cost about as much as the whole closed-loop step (measured with perf)
+      and, in a batch, contend between threads on the shared meminfo of the member arrays. A
+      function compiled so must not create arrays; the few that do (the kernel's entry points,
+      which allocate scratch) ask for ``_nrt=True``.
+    """
     kwargs.setdefault("error_model", "numpy")
+    kwargs.setdefault("_nrt", False)
     return numba.njit(*args, **kwargs)
 
 

@@ -231,7 +231,7 @@ def hand_advance(pf, pi, q, wx, wy, wz, vx, vy, vz, ux, uy, n, fr, jv, hand, W):
     return wx, wy, wz, vx, vy, vz
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)
 def hand_step(pf, pi, s, ux, uy, n):
     """hand_advance on the state row s (for plant.Plant, outside the hot loop)."""
     W, v = s[S_W:S_W + 3], s[S_V:S_V + 3]
@@ -268,8 +268,12 @@ def _metrics_add(m, pf, t, ex, ey, ux, uy):
 
 
 @njit(cache=True)
-def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec):
+def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec, fr, jv, hand, wbuf,
+            zs):
     """Advance one member by up to ``frames`` frames; return the rows it produced.
+
+    fr, jv, hand, wbuf (the arm's) and zs (the law's trace columns) are scratch arrays: this code
+    runs without numba's reference counting (jit.py), so it allocates nothing.
 
     The member's running state (clock, hand, delay line, status, last row) is held in local
     variables over the frames and written back to s once at the end: the arrays may alias as far
@@ -282,12 +286,7 @@ def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec):
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = (cam[0], cam[1], cam[2], cam[3], cam[4],
                                                     cam[5], cam[6], cam[7], cam[8])
     tx, ty, tz, fx, fy = cam[9], cam[10], cam[11], cam[12], cam[13]
-    fr = np.empty((7, 3, 4))  # scratch of the arm
-    jv = np.empty((3, 6))
-    hand = np.empty(3)
-    wbuf = np.empty(3)
     q = s[S_Q:S_Q + 6]
-    zs = np.empty(6)
     law, nsub, spf, delay = pi[PI_LAW], pi[PI_SUB], pi[PI_SPF], pi[PI_DELAY]
     ix, iy = pi[PI_IX], pi[PI_IY]
     sigma, clip = pf[PF_SIGMA], pf[PF_CLIP]
@@ -368,17 +367,19 @@ def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec):
     return rows
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)
 def advance_serial(pf, pi, cp, wp, s, c, line, m, noise, seed_idx, base, frames, rec, rec_idx,
                    rows):
     """advance() on the calling thread: for one member or a few (no thread hand-off per call)."""
     for i in range(pf.shape[0]):
         r = rec_idx[i]
         rows[i] = _member(pf[i], pi[i], cp[i], wp[i], s[i], c[i], line[i], m[i],
-                          noise[seed_idx[i]], base, frames, rec[max(r, 0)], r >= 0)
+                          noise[seed_idx[i]], base, frames, rec[max(r, 0)], r >= 0,
+                          np.empty((7, 3, 4)), np.empty((3, 6)), np.empty(3), np.empty(3),
+                          np.empty(6))
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, _nrt=True)
 def advance(pf, pi, cp, wp, s, c, line, m, noise, seed_idx, base, frames, rec, rec_idx, rows):
     """Advance every running member by up to ``frames`` frames (members in parallel).
 
@@ -390,4 +391,6 @@ def advance(pf, pi, cp, wp, s, c, line, m, noise, seed_idx, base, frames, rec, r
     for i in prange(n):
         r = rec_idx[i]
         rows[i] = _member(pf[i], pi[i], cp[i], wp[i], s[i], c[i], line[i], m[i],
-                          noise[seed_idx[i]], base, frames, rec[max(r, 0)], r >= 0)
+                          noise[seed_idx[i]], base, frames, rec[max(r, 0)], r >= 0,
+                          np.empty((7, 3, 4)), np.empty((3, 6)), np.empty(3), np.empty(3),
+                          np.empty(6))

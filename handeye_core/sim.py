@@ -93,9 +93,14 @@ class Simulation:
     def run(self, duration_s: float | None = None) -> RunResult:
         """Step until the run ends (or duration_s of simulated time more); return trace and metrics."""
         end = self.preset.scenario.duration_s if duration_s is None else self.t + duration_s
+        keep = self.record or self.sink is not None  # else no row is copied out of the kernel
         while self.status == RUNNING and self.t < end - 1e-9:
             frames = int((end - 1e-9 - self.t) / self.frame_dt) if duration_s is not None else _CHUNK
-            self.advance(min(max(frames, 1), _CHUNK))
+            frames = min(max(frames, 1), _CHUNK)
+            if keep:
+                self.advance(frames)
+            else:
+                self._m.advance(frames)
         return RunResult(self.trace(), self.metrics())
 
     # -- results ----------------------------------------------------------------------------------

@@ -55,26 +55,27 @@ assert [law.law_id for law in _LAWS] == list(range(len(_LAWS))), "law ids are th
 # are inlined at numba IR level (inline="always"), so the kernel's frame loop holds a plain
 # if/elif over the laws with every law's code in place, as if written by hand.
 #
-# Caching: a closure's cache key includes its pickled cells, and a pickled dispatcher carries a
-# per-process random uuid, so these closures are never loaded from numba's cache when called from
-# Python (LawRunner calls the laws themselves, not these). They are only called from the kernel,
-# whose functions are module-level and cached whole (the inlined closures included); jit.py names
-# the cache folder by a digest of kernel.py and controllers/*.py, so a change of this registry or
-# of a law recompiles them.
+# Caching: numba keys a closure's cache entry by its pickled cells, and a pickled dispatcher carries
+# a random per-process uuid, so a closure could never be loaded back from the cache (each process
+# would add an entry). They are therefore not cached themselves (no cache=True): they only exist
+# inlined into the kernel's module-level functions, which are cached whole, closures included
+# (a second process loads the kernel without compiling; tests/test_kernel.py checks it). jit.py
+# names the cache folder by a digest of kernel.py and controllers/*.py, so a change of this
+# registry or of a law compiles the kernel afresh.
 def dispatch_reset(laws: tuple[Controller, ...]) -> Callable:
     """reset_law(law_id, c, p, mx, my, rx, ry, wx, wy, wz, ix, iy): laws[law_id].reset."""
     from ..jit import njit
 
     law_id, reset = laws[0].law_id, laws[0].reset
     if len(laws) == 1:
-        @njit(cache=True, inline="always")
+        @njit(inline="always")
         def only(law, c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
             reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy)
 
         return only
     rest = dispatch_reset(laws[1:])
 
-    @njit(cache=True, inline="always")
+    @njit(inline="always")
     def one(law, c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
         if law == law_id:
             reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy)
@@ -91,14 +92,14 @@ def dispatch_update(laws: tuple[Controller, ...]) -> Callable:
 
     law_id, update = laws[0].law_id, laws[0].update
     if len(laws) == 1:
-        @njit(cache=True, inline="always")
+        @njit(inline="always")
         def only(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
             return update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
 
         return only
     rest = dispatch_update(laws[1:])
 
-    @njit(cache=True, inline="always")
+    @njit(inline="always")
     def one(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
         if law == law_id:
             return update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
