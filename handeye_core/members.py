@@ -178,7 +178,7 @@ class Members:
             for u, rng in enumerate(self._rngs):
                 self._noise[u] = normal_block(rng)
         frames = min(frames, BLOCK - base)
-        rec = np.zeros((max(len(record), 1), frames, K.N_COLUMNS))
+        rec = np.empty((len(record), frames, K.N_COLUMNS) if record else (1, 1, K.N_COLUMNS))
         rec_idx = np.full(self.n, -1, dtype=np.int64)
         for slot, i in enumerate(record):
             rec_idx[i] = slot

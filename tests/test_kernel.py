@@ -67,3 +67,29 @@ def test_first_run_says_it_compiles_in_one_line_and_a_cached_run_says_nothing(tm
     assert all(r.returncode == 0 for r in runs), runs[0].stderr
     assert runs[0].stderr.strip().splitlines() == ["compiling the simulation kernel (first run only)"]
     assert runs[1].stderr.strip() == ""
+
+
+def test_the_whole_kernel_with_its_registry_dispatch_loads_from_the_cache() -> None:
+    """The law dispatch is built at import from the registry (closures, controllers/__init__.py);
+    the kernel holding it must still be cached whole: once it is compiled (here, in this
+    process), a new process runs every law and both kinematics without compiling anything."""
+    from handeye_core.batch import run_batch
+    from handeye_core.presets import load_builtin
+    from handeye_core.sim import Simulation
+
+    names = ("paper-simulation", "ibvs-circle", "broyden-circle", "ladrc-circle", "square-arm")
+    code = ("from handeye_core.batch import run_batch\n"
+            "from handeye_core.presets import load_builtin\n"
+            "from handeye_core.sim import Simulation\n"
+            f"ps = [load_builtin(n, overrides={{'scenario.duration_s': 0.2}}) for n in {names}]\n"
+            "[Simulation(p).run() for p in ps]\n"
+            "assert len(run_batch(ps * 2).metrics) == 10\n")
+    presets = [load_builtin(n, overrides={"scenario.duration_s": 0.2}) for n in names]
+    for p in presets:  # compile (or load) both entry points in this process
+        Simulation(p).run()
+    run_batch(presets * 2)
+    root = Path(__file__).resolve().parents[1]
+    run = subprocess.run([sys.executable, "-c", code], env=dict(os.environ), cwd=root,
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert run.stderr.strip() == ""

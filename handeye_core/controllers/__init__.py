@@ -10,8 +10,11 @@ A law is a module here (adrc, ibvs, broyden, ladrc) holding, in one place:
   closed-loop step (kernel.py) at every camera frame.
 
 ``CONTROLLERS`` maps a kind to its :class:`Controller`; nothing else branches on the kind's
-string (the kernel dispatches on ``Controller.law_id``). Adding a law is one module plus one line
-in ``_LAWS`` (and the kind in params.ControllerParams, where its table is defined).
+string. The kernel dispatches on ``Controller.law_id`` (a law's position in ``_LAWS``) through
+``reset_law`` and ``update_law``, which are built here from ``_LAWS`` at import: kernel.py names
+no law. Adding a law is one module (with ``reset``, ``update`` compiled by jit.njit, and a
+``LAW = Controller(...)`` whose law_id is its place in the tuple) plus one line in ``_LAWS``
+(and the kind in params.ControllerParams, where its table is defined).
 """
 
 from __future__ import annotations
