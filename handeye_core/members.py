@@ -24,7 +24,7 @@ from .controllers import N_PARAMS, N_STATE, controller_for
 from .live_metrics import LiveSummary
 from .metrics import Metrics
 from .noise import BLOCK, normal_block
-from .params import ArmParams, Preset, RobotParams
+from .params import ArmParams, CameraParams, Preset, RobotParams
 
 AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
 PARALLEL_MIN = 8  # members from which a batch is stepped on all cores
@@ -81,7 +81,15 @@ class Members:
         self.m = np.zeros((n, K.N_M))
         self._scenario_kind = [""] * n
         self._arms: list[Arm | None] = [None] * n
+        self._last_camera: tuple[CameraParams, Camera] | None = None
         self.reset()
+
+    def _camera(self, params: CameraParams) -> Camera:
+        """The camera of these parameters; the last one is kept, as the members of a sweep or a
+        tune mostly share their camera (equal parameters, not the same object)."""
+        if self._last_camera is None or self._last_camera[0] != params:
+            self._last_camera = (params, Camera.from_params(params))
+        return self._last_camera[1]
 
     # -- set-up -------------------------------------------------------------------------------------
     def reset(self, presets: Sequence[Preset] | None = None) -> None:
@@ -104,11 +112,12 @@ class Members:
         self._arms = [None] * self.n
         seeds = sorted({p.noise.seed for p in self.presets})
         self._rngs = [np.random.default_rng(seed) for seed in seeds]
-        self.seed_idx = np.array([seeds.index(p.noise.seed) for p in self.presets], dtype=np.int64)
+        row = {seed: u for u, seed in enumerate(seeds)}
+        self.seed_idx = np.array([row[p.noise.seed] for p in self.presets], dtype=np.int64)
         self._noise = np.zeros((len(seeds), BLOCK, 2))
         self.frame = 0  # frames stepped by every running member
         for i, p in enumerate(self.presets):
-            cam = Camera.from_params(p.camera)
+            cam = self._camera(p.camera)
             self.s[i, K.S_W:K.S_W + 3] = cam.back_project(p.robot.start_px, p.robot.start_depth_mm)
             self.set_params(i, p)
 
@@ -124,7 +133,7 @@ class Members:
         pf, pi, s = self.pf[i], self.pi[i], self.s[i]
         old = self.presets[i]
         self.presets[i] = p
-        cam = Camera.from_params(p.camera)
+        cam = self._camera(p.camera)
         pf[K.PF_CAM:K.PF_CAM + 9] = cam.R.ravel()
         pf[K.PF_CAM + 9:K.PF_CAM + 12] = cam.t
         pf[K.PF_CAM + 12], pf[K.PF_CAM + 13] = cam.fx, cam.fy
