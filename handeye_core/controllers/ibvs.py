@@ -76,10 +76,8 @@ def reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
 def update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
     gain = p[0]
     vx, vy = feedforward(c, 4, p[1] != 0.0, rx, ry, fdt)
-    if p[2] != 0.0:  # calibrated on another camera (controller.ibvs.calibration)
-        j11, j12, j21, j22 = jacobian(p[3:17], wx, wy, wz, ix, iy)
-    else:
-        j11, j12, j21, j22 = jacobian(cam, wx, wy, wz, ix, iy)
+    seen = p[3:17] if p[2] != 0.0 else cam  # calibrated on another camera (ibvs.calibration)
+    j11, j12, j21, j22 = jacobian(seen, wx, wy, wz, ix, iy)
     c[0], c[1], c[2], c[3] = j11, j12, j21, j22
     z[0], z[1], z[2], z[3], z[4], z[5] = j11, j12, vx, j21, j22, vy
     return solve(j11, j12, j21, j22, vx - gain * (mx - rx), vy - gain * (my - ry))
