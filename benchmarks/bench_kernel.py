@@ -6,7 +6,8 @@ Prints, for each case of issue 7's table, the time per step (single run) or per 
 a compiler is present): a headless single run of paper-simulation; a batch of 1024 ADRC point
 runs; batches of 256 runs of square-arm, ibvs-circle, broyden-circle and ladrc-circle; and the
 wall time of `handeye-dashboard run paper-simulation` cold (empty kernel cache, compilation
-included) and warm. Each figure is the best of --repeat runs. The machine's load average is
+included) and warm, with their CPU seconds (less sensitive to other processes than the wall
+time). Each figure is the best of --repeat runs. The machine's load average is
 printed first: figures measured under load are pessimistic.
 
 Usage: python benchmarks/bench_kernel.py [--repeat 3] [--duration 10] [--skip-cli]
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -91,14 +93,18 @@ def batch_us(name: str, n: int, duration_s: float, repeat: int) -> float:
     return best(lambda: run_batch(members), repeat) / run_steps * 1e6
 
 
-def cli_s(cache: str | None) -> float:
+def cli_s(cache: str | None) -> tuple[float, float]:
+    """Wall and CPU (user + system) seconds of `run paper-simulation` in a new process."""
     env = dict(os.environ)
     if cache is not None:
         env["NUMBA_CACHE_DIR"] = cache
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     subprocess.run([sys.executable, "-m", "app.cli", "run", "paper-simulation"], check=True,
                    capture_output=True, env=env, cwd=HERE.parent)
-    return time.perf_counter() - start
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def main() -> None:
@@ -126,11 +132,12 @@ def main() -> None:
              "<= 3x C per run-step")
     if not args.skip_cli:
         with tempfile.TemporaryDirectory() as cache:
-            cold = cli_s(cache)
-            warm = min(cli_s(cache) for _ in range(args.repeat))
-        print(f"{'run paper-simulation, cold':34s} {cold:8.2f} s    (target <= 15 s, "
-              "compilation included)")
-        print(f"{'run paper-simulation, warm':34s} {warm:8.2f} s    (target <= 1.5 s)")
+            cold, cold_cpu = cli_s(cache)
+            warm, warm_cpu = min(cli_s(cache) for _ in range(args.repeat))
+        print(f"{'run paper-simulation, cold':34s} {cold:8.2f} s    ({cold_cpu:.2f} s of CPU; "
+              "target <= 15 s, compilation included)")
+        print(f"{'run paper-simulation, warm':34s} {warm:8.2f} s    ({warm_cpu:.2f} s of CPU; "
+              "target <= 1.5 s)")
 
 
 if __name__ == "__main__":
