@@ -54,9 +54,9 @@ assert [law.law_id for law in _LAWS] == list(range(len(_LAWS))), "law ids are th
 # -- the kernel's dispatch, derived from the registry ------------------------------------------------
 # numba cannot index a tuple of functions by a runtime value without its experimental first-class
 # function types (calls through pointers), so the dispatch is a chain of small compiled closures,
-# one per law: each tests its law id and else calls the rest; the last one is the fallback. They
-# are inlined at numba IR level (inline="always"), so the kernel's frame loop holds a plain
-# if/elif over the laws with every law's code in place, as if written by hand.
+# one per law: each tests its law id and else calls the rest; the last one is the fallback. The
+# chain is inlined at numba IR level (inline="always"), so the kernel's frame loop holds a plain
+# if/elif over the law ids, as if written by hand, each branch calling that law's compiled update.
 #
 # Caching: numba keys a closure's cache entry by its pickled cells, and a pickled dispatcher carries
 # a random per-process uuid, so a closure could never be loaded back from the cache (each process
