@@ -10,8 +10,11 @@ A law is a module here (adrc, ibvs, broyden, ladrc) holding, in one place:
   closed-loop step (kernel.py) at every camera frame.
 
 ``CONTROLLERS`` maps a kind to its :class:`Controller`; nothing else branches on the kind's
-string (the kernel dispatches on ``Controller.law_id``). Adding a law is one module plus one line
-in ``_LAWS`` (and the kind in params.ControllerParams, where its table is defined).
+string. The kernel dispatches on ``Controller.law_id`` (a law's position in ``_LAWS``) through
+``reset_law`` and ``update_law``, which are built here from ``_LAWS`` at import: kernel.py names
+no law. Adding a law is one module (with ``reset``, ``update`` compiled by jit.njit, and a
+``LAW = Controller(...)`` whose law_id is its place in the tuple) plus one line in ``_LAWS``
+(and the kind in params.ControllerParams, where its table is defined).
 """
 
 from __future__ import annotations
@@ -47,6 +50,70 @@ from . import adrc, broyden, ibvs, ladrc  # noqa: E402  (the laws use Controller
 _LAWS: tuple[Controller, ...] = (adrc.LAW, ibvs.LAW, broyden.LAW, ladrc.LAW)
 CONTROLLERS: dict[str, Controller] = {law.kind: law for law in _LAWS}
 assert [law.law_id for law in _LAWS] == list(range(len(_LAWS))), "law ids are the registry order"
+
+
+# -- the kernel's dispatch, derived from the registry ------------------------------------------------
+# numba cannot index a tuple of functions by a runtime value without its experimental first-class
+# function types (calls through pointers), so the dispatch is a chain of small compiled closures,
+# one per law: each tests its law id and else calls the rest; the last one is the fallback. The
+# chain is inlined at numba IR level (inline="always"), so the kernel's frame loop holds a plain
+# if/elif over the law ids, as if written by hand, each branch calling that law's compiled update.
+#
+# Caching: numba keys a closure's cache entry by its pickled cells, and a pickled dispatcher carries
+# a random per-process uuid, so a closure could never be loaded back from the cache (each process
+# would add an entry). They are therefore not cached themselves (no cache=True): they only exist
+# inlined into the kernel's module-level functions, which are cached whole, closures included
+# (a second process loads the kernel without compiling; tests/test_kernel.py checks it). jit.py
+# names the cache folder by a digest of kernel.py and controllers/*.py, so a change of this
+# registry or of a law compiles the kernel afresh.
+def dispatch_reset(laws: tuple[Controller, ...]) -> Callable:
+    """reset_law(law_id, c, p, mx, my, rx, ry, wx, wy, wz, ix, iy): laws[law_id].reset."""
+    from ..jit import njit
+
+    law_id, reset = laws[0].law_id, laws[0].reset
+    if len(laws) == 1:
+        @njit(inline="always")
+        def only(law, c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
+            reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy)
+
+        return only
+    rest = dispatch_reset(laws[1:])
+
+    @njit(inline="always")
+    def one(law, c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
+        if law == law_id:
+            reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy)
+        else:
+            rest(law, c, p, mx, my, rx, ry, wx, wy, wz, ix, iy)
+
+    return one
+
+
+def dispatch_update(laws: tuple[Controller, ...]) -> Callable:
+    """update_law(law_id, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
+    laws[law_id].update, returning its command (ux, uy) mm/s."""
+    from ..jit import njit
+
+    law_id, update = laws[0].law_id, laws[0].update
+    if len(laws) == 1:
+        @njit(inline="always")
+        def only(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
+            return update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
+
+        return only
+    rest = dispatch_update(laws[1:])
+
+    @njit(inline="always")
+    def one(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
+        if law == law_id:
+            return update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
+        return rest(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
+
+    return one
+
+
+reset_law = dispatch_reset(_LAWS)
+update_law = dispatch_update(_LAWS)
 
 
 def controller_for(kind: str) -> Controller:
