@@ -35,7 +35,7 @@ def pack(p: Preset) -> list[float]:
     return out + [1.0, *cam.R.ravel().tolist(), *cam.t.tolist(), cam.fx, cam.fy]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def feedforward(c, i, enabled, rx, ry, fdt):
     """v* from the target samples (state c[i:i+4] = last rx, ry, vx, vy); returns (vx, vy)."""
     if enabled:
@@ -46,7 +46,7 @@ def feedforward(c, i, enabled, rx, ry, fdt):
     return c[i + 2], c[i + 3]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def jacobian(cam, wx, wy, wz, a, b):
     """True (J11, J12, J21, J22) px/mm at W over driven axes a, b (cam: R row-major, t, fx, fy)."""
     X = cam[0] * wx + cam[1] * wy + cam[2] * wz + cam[9]
@@ -58,7 +58,7 @@ def jacobian(cam, wx, wy, wz, a, b):
             fy * (cam[3 + a] - yz * cam[6 + a]) / Z, fy * (cam[3 + b] - yz * cam[6 + b]) / Z)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def solve(a, b, c, d, bx, by):
     """J⁻¹ b for J = (a, b, c, d); (0, 0) when J is singular."""
     det = a * d - b * c
@@ -76,10 +76,8 @@ def reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
 def update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
     gain = p[0]
     vx, vy = feedforward(c, 4, p[1] != 0.0, rx, ry, fdt)
-    if p[2] != 0.0:  # calibrated on another camera (controller.ibvs.calibration)
-        j11, j12, j21, j22 = jacobian(p[3:17], wx, wy, wz, ix, iy)
-    else:
-        j11, j12, j21, j22 = jacobian(cam, wx, wy, wz, ix, iy)
+    seen = p[3:17] if p[2] != 0.0 else cam  # calibrated on another camera (ibvs.calibration)
+    j11, j12, j21, j22 = jacobian(seen, wx, wy, wz, ix, iy)
     c[0], c[1], c[2], c[3] = j11, j12, j21, j22
     z[0], z[1], z[2], z[3], z[4], z[5] = j11, j12, vx, j21, j22, vy
     return solve(j11, j12, j21, j22, vx - gain * (mx - rx), vy - gain * (my - ry))
