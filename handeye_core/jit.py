@@ -56,6 +56,9 @@ _set_cache_dir()  # before numba is imported: numba reads NUMBA_CACHE_DIR once, 
 import numba  # noqa: E402
 from numba import prange  # noqa: E402
 from numba.core import event as _numba_event  # noqa: E402
+from numba.core.cpu import CPUTargetOptions as _CPUTargetOptions  # noqa: E402
+
+_HAS_NRT_OPTION = hasattr(_CPUTargetOptions, "_nrt")  # numba's private switch (0.68 has it)
 
 
 def njit(*args, **kwargs):
@@ -68,10 +71,14 @@ def njit(*args, **kwargs):
       increments, which cost about as much as the whole closed-loop step (measured with perf)
       and, in a batch, contend between threads on the shared meminfo of the member arrays. A
       function compiled so must not create arrays; the few that do (the kernel's entry points,
-      which allocate scratch) ask for ``_nrt=True``.
+      which allocate scratch) ask for ``_nrt=True``. The option being private, a numba that no
+      longer has it gets plain njit (slower, same results) instead of an error.
     """
     kwargs.setdefault("error_model", "numpy")
-    kwargs.setdefault("_nrt", False)
+    if _HAS_NRT_OPTION:
+        kwargs.setdefault("_nrt", False)
+    else:
+        kwargs.pop("_nrt", None)
     return numba.njit(*args, **kwargs)
 
 
