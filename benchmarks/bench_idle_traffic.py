@@ -13,18 +13,15 @@ from __future__ import annotations
 import argparse
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
-
-import viser
-from websockets.sync.client import connect
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from app.gui.dashboard import Dashboard  # noqa: E402
 from app.runtime.origin import start_server  # noqa: E402
+from devtools.ws_tab import WebsocketTab  # noqa: E402
 from handeye_core.presets import load_builtin  # noqa: E402
 
 
@@ -38,22 +35,7 @@ def main() -> None:
     preset = load_builtin("paper-simulation", {"scenario.duration_s": args.run_s})
     dash = Dashboard(server, preset, "paper-simulation", Path(tempfile.mkdtemp()), autoplay=False)
     dash.start()
-    port = server.get_port()
-    received: list[tuple[float, int]] = []
-    stop = threading.Event()
-
-    def listen() -> None:
-        with connect(f"ws://127.0.0.1:{port}/", origin=f"http://127.0.0.1:{port}",
-                     subprotocols=[f"viser-v{viser.__version__}"], max_size=None) as ws:
-            while not stop.is_set():
-                try:
-                    msg = ws.recv(timeout=0.2)
-                except TimeoutError:
-                    continue
-                received.append((time.monotonic(), len(msg)))
-
-    thread = threading.Thread(target=listen, daemon=True)
-    thread.start()
+    tab = WebsocketTab(server.get_port()).start()
     time.sleep(2.0)  # the initial state
     dash.runner.play()
     t_play = time.monotonic()
@@ -64,17 +46,18 @@ def main() -> None:
     t0 = time.monotonic()
     time.sleep(args.seconds)
     t1 = time.monotonic()
-    stop.set()
-    thread.join(2.0)
+    tab.stop()
     dash.stop()
     server.stop()
+    if tab.errors:
+        raise SystemExit(f"the tab's connection failed: {tab.errors[0]}")
 
     def rate(a: float, b: float) -> float:
-        return sum(n for t, n in received if a <= t < b) / max(b - a, 1e-9)
+        return tab.bytes_between(a, b) / max(b - a, 1e-9)
 
     print(f"playing (x1, {t_end - t_play:.1f} s): {rate(t_play, t_end) / 1e6:.3f} MB/s")
     print(f"finished ({args.seconds:g} s, from 0.5 s after the end): "
-          f"{rate(t0, t1) / 1e6:.4f} MB/s, {sum(1 for t, _ in received if t0 <= t < t1)} messages")
+          f"{rate(t0, t1) / 1e6:.4f} MB/s, {tab.messages_between(t0, t1)} messages")
 
 
 if __name__ == "__main__":

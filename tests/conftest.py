@@ -57,3 +57,35 @@ def client(server):
     from helpers import RecordingClient
 
     return RecordingClient(server.gui)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """Debian's headless Chromium (devtools/chromium.py), shared by a browser-test module."""
+    from playwright.sync_api import sync_playwright
+
+    from devtools.chromium import launch
+
+    with sync_playwright() as p:
+        b = launch(p)
+        yield b
+        b.close()
+
+
+@pytest.fixture(scope="module")
+def open_page(browser):
+    """``open_page(port, width, height, **context)``: a page on a dashboard, its GUI up; every
+    page opened is closed at the end of the module."""
+    from devtools.chromium import open_dashboard
+
+    pages = []
+
+    def open_(port: int, width: int = 1500, height: int = 900, **context):
+        pg = open_dashboard(browser, port, width, height, **context)
+        pages.append(pg)
+        return pg
+
+    yield open_
+    for pg in pages:
+        if not pg.is_closed():
+            pg.close()

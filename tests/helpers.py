@@ -57,3 +57,50 @@ def preset_with(base: Preset | None = None, **sections: dict[str, Any]) -> Prese
             node = node[part]
         node.update(values)
     return Preset.model_validate(data)
+
+
+# -- real-browser tests (Playwright pages of the dashboard) ---------------------------------------
+def browser_marks() -> list:
+    """The marks of a real-browser test module: skipped, saying why, without playwright or
+    Debian's Chromium."""
+    import importlib.util
+
+    import pytest
+
+    from devtools.chromium import CHROMIUM
+
+    return [pytest.mark.browser,
+            pytest.mark.skipif(importlib.util.find_spec("playwright") is None,
+                               reason="playwright (python) is not installed"),
+            pytest.mark.skipif(not CHROMIUM.exists(),
+                               reason=f"{CHROMIUM} is missing (apt-get install chromium)")]
+
+
+def by_id(page: Any, handle: Any) -> Any:
+    """The element viser gave ``handle``'s id (a number box, a slider)."""
+    return page.locator(f'[id="{handle._impl.uuid}"]')
+
+
+def row_input(page: Any, handle: Any) -> Any:
+    """The input(s) of a control's row (text inputs carry no id of their own)."""
+    label = page.locator(f'label[for="{handle._impl.uuid}"]')
+    return label.locator("xpath=ancestor::div[contains(@class, 'mantine-Flex-root')][1]//input")
+
+
+def mouse_click(locator: Any) -> None:
+    """A real mouse click at the element's centre.
+
+    On 2 loaded cores software WebGL can starve the page's animation frames, and Playwright's
+    locator.click waits for one (scrolling into view) until it times out; viser's tabs listen to
+    pointer events, so a DOM click() would not do. The mouse events need no frame.
+    """
+    locator.wait_for(state="attached")
+    locator.evaluate("e => e.scrollIntoView({block: 'center'})")  # typing may have scrolled away
+    box = None
+    for _ in range(50):
+        box = locator.bounding_box()
+        if box is not None and box["width"] > 0:
+            break
+        time.sleep(0.1)
+    assert box is not None, "element not laid out"
+    locator.page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)

@@ -18,22 +18,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from devtools.chromium import CHROMIUM, CHROMIUM_ARGS
 from handeye_core import presets as store
-from helpers import wait_for
-
+from helpers import browser_marks, by_id, row_input, wait_for
 
 try:
-    from playwright.sync_api import expect, sync_playwright
-except ImportError:  # pragma: no cover - depends on the machine
-    sync_playwright = None
+    from playwright.sync_api import expect
+except ImportError:  # pragma: no cover - depends on the machine (skipped by browser_marks)
+    expect = None
 
-pytestmark = [
-    pytest.mark.browser,
-    pytest.mark.skipif(sync_playwright is None, reason="playwright (python) is not installed"),
-    pytest.mark.skipif(not CHROMIUM.exists(),
-                       reason=f"{CHROMIUM} is missing (apt-get install chromium)"),
-]
+pytestmark = browser_marks()
 
 
 FIRST_TAB_WAIT_S = 8.0  # server uptime before the first tab connects (see the first test)
@@ -61,26 +54,9 @@ def app(tmp_path_factory: pytest.TempPathFactory):
 
 
 @pytest.fixture(scope="module")
-def page(app):
+def page(app, open_page):
     _, server, _ = app
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=list(CHROMIUM_ARGS))
-        pg = browser.new_page(viewport={"width": 1500, "height": 900})
-        pg.goto(f"http://127.0.0.1:{server.get_port()}")
-        pg.set_default_timeout(30_000)
-        pg.get_by_role("button", name="Play", exact=True).wait_for(timeout=60_000)
-        yield pg
-        browser.close()
-
-
-def by_id(page, handle):
-    return page.locator(f'[id="{handle._impl.uuid}"]')
-
-
-def row_input(page, handle):
-    """The input of a control's row (text inputs carry no id of their own)."""
-    label = page.locator(f'label[for="{handle._impl.uuid}"]')
-    return label.locator("xpath=ancestor::div[contains(@class, 'mantine-Flex-root')][1]//input")
+    return open_page(server.get_port(), 1500, 900)
 
 
 def shown_t(page) -> float:
@@ -94,19 +70,28 @@ def test_the_first_page_load_shows_the_run_from_its_start(app, request) -> None:
 
     The server has been up for FIRST_TAB_WAIT_S when the tab connects; the rule does not depend on
     how long (nothing steps while paused: the runner tests check that), so a short wait keeps the
-    suite fast.
+    suite fast. Two checks that hold however slowly the page loads: the session record shows the
+    run stepped nothing before the connect, and the time the page shows when its GUI appears is
+    at most the wall time since the connect (x1 speed), far below the server's uptime.
     """
     dash, _, _ = app
     time.sleep(max(0.0, FIRST_TAB_WAIT_S - (time.monotonic() - dash.started_at)))
     view = dash.runner.view()
     assert (view.t, view.state) == (0.0, "paused")
     page = request.getfixturevalue("page")
-    shown = shown_t(page)
+    shown = shown_t(page)  # read as soon as the GUI is up
     since_connect = time.monotonic() - dash.first_tab_at
-    # It started when the tab connected, not with the server (that would show >= the wait).
-    assert shown <= since_connect * 1.05 + 0.2 < time.monotonic() - dash.started_at
-    # The issue's figure; a loaded machine can take longer than 5 s to draw the page itself.
-    assert shown < 5.0 or since_connect > 5.0
+    uptime = time.monotonic() - dash.started_at
+    print(f"first view: t = {shown} s, {since_connect:.1f} s after the connect, "
+          f"{uptime:.1f} s of uptime")
+    # Nothing was stepped before the connect: the first change of the run is its Play, at step 0.
+    first = dash.runner.session_snapshot().changes[0]
+    assert (first.kind, first.step, first.t_s) == ("play", 0, 0.0)
+    # The page shows the run from the connect on: at most the wall time since (x1, one frame of
+    # margin), which is below the uptime by the wait before the connect.
+    assert dash.runner.speed == 1.0
+    assert shown <= since_connect + 0.1
+    assert uptime - since_connect >= FIRST_TAB_WAIT_S - 0.1
     wait_for(lambda: dash.runner.view().state == "playing", what="the first tab to start the run")
 
 

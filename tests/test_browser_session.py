@@ -13,22 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from devtools.chromium import CHROMIUM, CHROMIUM_ARGS
 from handeye_core import presets as store
 from handeye_core import session as ses
-from helpers import wait_for
+from helpers import browser_marks, by_id, mouse_click as press, row_input as row_inputs, wait_for
 
-try:
-    from playwright.sync_api import sync_playwright
-except ImportError:  # pragma: no cover - depends on the machine
-    sync_playwright = None
-
-pytestmark = [
-    pytest.mark.browser,
-    pytest.mark.skipif(sync_playwright is None, reason="playwright (python) is not installed"),
-    pytest.mark.skipif(not CHROMIUM.exists(),
-                       reason=f"{CHROMIUM} is missing (apt-get install chromium)"),
-]
+pytestmark = browser_marks()
 
 
 @pytest.fixture(scope="module")
@@ -50,59 +39,17 @@ def app(tmp_path_factory: pytest.TempPathFactory):
 
 
 @pytest.fixture(scope="module")
-def browser():
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=str(CHROMIUM), args=list(CHROMIUM_ARGS))
-        yield b
-        b.close()
-
-
-@pytest.fixture(scope="module")
-def page(app, browser):
+def page(app, open_page):
     _, server = app
     # Narrow: the 3D view between the two panels stays small, so software WebGL leaves the page's
-    # main thread free for the GUI on a loaded 2-core machine.
-    pg = browser.new_page(viewport={"width": 1000, "height": 760}, accept_downloads=True)
-    pg.goto(f"http://127.0.0.1:{server.get_port()}")
-    pg.set_default_timeout(90_000)  # generous: a loaded 2-core machine stalls the page
-    pg.get_by_role("button", name="Play", exact=True).wait_for(timeout=60_000)
-    # Toasts (e.g. "Software WebGL rendering detected") must not swallow the mouse clicks.
-    pg.add_style_tag(content=".mantine-Notification-root { pointer-events: none !important; }")
-    yield pg
-    pg.close()
-
-
-def by_id(page, handle):
-    return page.locator(f'[id="{handle._impl.uuid}"]')
-
-
-def row_inputs(page, handle):
-    label = page.locator(f'label[for="{handle._impl.uuid}"]')
-    return label.locator("xpath=ancestor::div[contains(@class, 'mantine-Flex-root')][1]//input")
+    # main thread free for the GUI on a loaded 2-core machine. Generous timeouts: a loaded 2-core
+    # machine stalls the page.
+    return open_page(server.get_port(), 1000, 760, timeout_ms=90_000, accept_downloads=True)
 
 
 def type_into(box, text: str) -> None:
     box.fill(text, force=True)  # force: the panel re-renders while the run goes on
     box.page.keyboard.press("Enter")  # the focus is in the box after fill
-
-
-def press(locator) -> None:
-    """A real mouse click at the element's centre.
-
-    On 2 loaded cores software WebGL can starve the page's animation frames, and Playwright's
-    locator.click waits for one (scrolling into view) until it times out; viser's tabs listen to
-    pointer events, so a DOM click() would not do. The mouse events need no frame.
-    """
-    locator.wait_for(state="attached")
-    locator.evaluate("e => e.scrollIntoView({block: 'center'})")  # typing may have scrolled away
-    box = None
-    for _ in range(50):
-        box = locator.bounding_box()
-        if box is not None and box["width"] > 0:
-            break
-        time.sleep(0.1)
-    assert box is not None, "element not laid out"
-    locator.page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
 
 
 def pump_until(page, predicate, timeout_s: float) -> None:

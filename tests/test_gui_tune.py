@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import time
 
 import pytest
 
@@ -86,9 +87,19 @@ def test_stop_really_stops_and_bad_input_is_refused(dash: Dashboard,
     assert t.start(client)
     assert not t.start(client)
     assert "already" in client.notes[-1][1]
+    # Stop once the search runs in its child process (it reports its progress). The child's
+    # start-up (spawn, imports, the kernel from numba's cache) took from 2 s to over 30 s on a
+    # loaded 2-core machine: a generous wait for that, then Stop must end it promptly.
+    wait_for(lambda: "generation" in t.status.content, timeout_s=180.0,
+             what="the search to report from its child process")
     press(t.stop_button, client)
-    wait_for(lambda: t.result is not None, what="the stopped tuning run")
+    stopped_at = time.monotonic()
+    wait_for(lambda: t.result is not None, timeout_s=60.0, what="the stopped tuning run")
+    took = time.monotonic() - stopped_at
+    print(f"the search ended {took:.1f} s after Stop")
     assert t.result.stopped and t.result.elapsed_s < 600.0
+    assert took < 30.0  # the child checks at every chunk of runs, not at the end of the budget
+    assert t.job.wait(5.0)  # its thread ends right after showing the result
     assert "stopped" in t.status.content
     dash.gains.kind.handles[0].value = "ladrc"
     t.result = None
