@@ -104,3 +104,9 @@ def mouse_click(locator: Any) -> None:
         time.sleep(0.1)
     assert box is not None, "element not laid out"
     locator.page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+
+
+def show_gains(page: Any, axis: str = "X axis", block: str = "NLSEF") -> None:
+    """Open the Gains tab, then ``axis``'s tab and its ADRC block's tab (k0 is in NLSEF)."""
+    for name in ("Gains", axis, block):
+        mouse_click(page.get_by_role("tab", name=name, exact=True))

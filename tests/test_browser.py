@@ -18,8 +18,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from app.gui.panels.gains import GROUPS
 from handeye_core import presets as store
-from helpers import browser_marks, by_id, row_input, wait_for
+from helpers import browser_marks, by_id, mouse_click, row_input, show_gains, wait_for
 
 try:
     from playwright.sync_api import expect
@@ -29,6 +30,7 @@ except ImportError:  # pragma: no cover - depends on the machine (skipped by bro
 pytestmark = browser_marks()
 
 
+REPO = Path(__file__).resolve().parent.parent
 FIRST_TAB_WAIT_S = 8.0  # server uptime before the first tab connects (see the first test)
 
 
@@ -110,6 +112,7 @@ def test_page_loads_and_the_3d_canvas_renders(app, page) -> None:
 
 def test_a_gain_typed_in_the_browser_reaches_the_simulation_and_the_saved_preset(app, page) -> None:
     dash, _, folder = app
+    show_gains(page)
     number = dash.gains.controls["controller.x.k0"].handles[0]
     box = by_id(page, number)
     # force: the panel re-renders while the run goes on; skip Playwright's "stable" wait.
@@ -206,7 +209,7 @@ def test_pin_and_restart_give_a_reference_equal_to_the_earlier_run(app, page) ->
 
 def test_a_live_change_is_marked_on_the_chart_with_its_key_and_value(app, page) -> None:
     dash, _, _ = app
-    page.get_by_role("tab", name="Gains").click()
+    show_gains(page)
     page.get_by_role("button", name="Play", exact=True).click()
     wait_for(lambda: dash.runner.view().state == "playing", what="the run to play")
     box = by_id(page, dash.gains.controls["controller.x.k0"].handles[0])
@@ -289,30 +292,44 @@ def _shown(page, handle) -> float:
 
 
 def test_twenty_values_typed_into_one_gain_within_two_seconds_the_last_one_sticks(app, page) -> None:
+    """The race of issue 9: edits of one gain arriving in viser's callback pool while the run
+    plays (the simulation thread applies each at a step; the render thread confirms them)."""
     dash, _, folder = app
     number, slider = dash.gains.controls["controller.x.k0"].handles
-    box = by_id(page, number)
-    settle(page)
+    show_gains(page)
     values = [61.5 + 3.0 * i for i in range(20)]  # 20 different values, the last 118.5
     seen: list[float] = []
     dash.editor.add_listener(lambda p: seen.append(p.controller.x.k0))
-    # Paused, so the page is not redrawing the 3D view all the time: a software-WebGL page
-    # delays every timer by a frame (20 values took 3-6 s while playing on a loaded 2-core
-    # machine). The race is among the server's callback threads, playing or not.
-    dash.runner.pause()
+    dash.runner.reset()  # a fresh 60 s run: it plays all through the typing
+    dash.runner.play()
+    wait_for(lambda: dash.runner.view().state == "playing" and dash.runner.view().t > 0.5,
+             what="the run to play")
     settle(page)
-    took_ms = type_into(page, number, values, gap_ms=30.0)
-    print(f"20 values typed in {took_ms:.0f} ms")
+    # The 3D view is hidden while typing: without a GPU, each software-WebGL frame of it holds the
+    # page's main thread for ~0.3 s, so 20 values took 6-7 s here. The race under test is the
+    # server's (callback pool, simulation and render threads): the run plays and the page keeps
+    # receiving every scene and chart update meanwhile.
+    hidden = page.add_style_tag(content="canvas { display: none !important; }")
+    t_before = dash.runner.view().t
+    try:
+        took_ms = type_into(page, number, values, gap_ms=30.0)
+    finally:
+        hidden.evaluate("e => e.remove()")
+    print(f"20 values typed in {took_ms:.0f} ms while playing")
     assert took_ms < 2000.0  # within two seconds
     last = values[-1]
     wait_for(lambda: dash.runner.sim.preset.controller.x.k0 == last, timeout_s=10.0,
              what="the last value in the simulation")
     time.sleep(1.5)  # past the confirmation to every tab: nothing may jump back afterwards
+    view = dash.runner.view()
+    assert view.state == "playing" and view.t > t_before  # it played all along
     assert dash.editor.preset.controller.x.k0 == last
     assert dash.runner.sim.preset.controller.x.k0 == last
-    print(f"the server applied {len(set(seen) & set(values))} of the 20 typed values")
+    applied = [c.new for c in view.changes if c.key == "controller.x.k0"]
+    print(f"the server took {len(set(seen) & set(values))} of the 20 typed values, the running "
+          f"simulation applied {len(set(applied) & set(values))}")
     assert len(set(seen) & set(values)) >= 10  # the edits really came one after another
-    dash.runner.play()
+    assert applied and applied[-1] == last  # the last change the run applied is the last typed
     assert _shown(page, number) == last
     thumb = by_id(page, slider).locator('[role="slider"]')
     assert float(thumb.get_attribute("aria-valuenow")) == pytest.approx(math.log10(last), abs=0.006)
@@ -325,6 +342,42 @@ def test_twenty_values_typed_into_one_gain_within_two_seconds_the_last_one_stick
     wait_for(path.exists, what="the saved file")
     assert store.load(path).controller.x.k0 == last
     page.get_by_role("tab", name="Gains").click()
+
+
+def test_play_and_the_tabs_stay_in_view_while_the_y_axis_gains_are_worked(app, page) -> None:
+    """At 1280 x 800 the run controls and the tab bar stay on screen with any ADRC block of the Y
+    axis shown, its last control included (issue 9, finding 7)."""
+    dash, _, _ = app
+    page.set_viewport_size({"width": 1280, "height": 800})
+    try:
+        for block, names in GROUPS:
+            show_gains(page, "Y axis", block.split(" (")[0])
+            for name in names:
+                box = by_id(page, dash.gains.controls[f"controller.y.{name}"].handles[0])
+                box.scroll_into_view_if_needed()
+                assert _in_view(page, box), f"controller.y.{name}"
+            for role, label in (("button", "Play"), ("button", "Pause"), ("tab", "Gains"),
+                                ("tab", "Compare & tune")):
+                assert _in_view(page, page.get_by_role(role, name=label, exact=True)), \
+                    f"{label} scrolled away with the Y axis {block} gains shown"
+    finally:
+        page.set_viewport_size({"width": 1500, "height": 900})
+        show_gains(page)
+
+
+def _in_view(page, locator) -> bool:
+    """The element lies wholly inside the viewport and is not scrolled out of its panel."""
+    box = locator.bounding_box()
+    size = page.viewport_size
+    if box is None or box["width"] == 0:
+        return False
+    inside = (box["x"] >= 0 and box["y"] >= 0 and box["x"] + box["width"] <= size["width"]
+              and box["y"] + box["height"] <= size["height"])
+    # Scrolled out of the panel (clipped by its scroll area) is not in view either.
+    hit = locator.evaluate("""e => { const r = e.getBoundingClientRect();
+        const h = document.elementFromPoint(r.x + r.width / 2, r.y + r.height / 2);
+        return h !== null && (e.contains(h) || h.contains(e)); }""")
+    return inside and hit
 
 
 def test_two_tabs_typing_different_values_at_once_agree_with_the_simulation(app, page) -> None:
@@ -355,7 +408,10 @@ def test_two_tabs_typing_different_values_at_once_agree_with_the_simulation(app,
             worst = max(worst, time.monotonic() - typed)
             time.sleep(0.2)
         print(f"tabs agreed within {worst:.2f} s (worst of 10 rounds)")
-        assert worst < 1.0 + 0.5  # the 1 s goal, plus one page round trip of this CI machine
+        # The 1 s goal, measured from the later tab's edit to both tabs showing the value in use
+        # (a Playwright read of each box included): the server confirms SETTLE_S = 0.3 s after
+        # the last edit, at the next render frame (0.1 s here).
+        assert worst < 1.0
     finally:
         other.close()
 
@@ -378,7 +434,6 @@ def test_load_in_the_browser_clears_the_trails_at_once(app, page) -> None:
     dash.runner.play()
 
 
-REPO = Path(__file__).resolve().parent.parent
 
 
 def _shipped() -> dict[str, tuple[bytes, int]]:
@@ -397,7 +452,7 @@ def test_a_preset_saved_in_a_checkout_validates_and_leaves_the_builtins_alone(ap
     # The suggested name is one Save accepts: no typing needed.
     wait_for(lambda: dash.presets.name.value == "my-paper-simulation-tuned", what="the name")
     expect(row_input(page, dash.presets.name)).to_have_value("my-paper-simulation-tuned")
-    page.get_by_role("tab", name="Gains").click()
+    show_gains(page)
     box = by_id(page, dash.gains.controls["controller.x.k0"].handles[0])
     box.fill("150", force=True)
     box.press("Enter")
@@ -421,3 +476,47 @@ def _umask() -> int:
     old = os.umask(0)
     os.umask(old)
     return old
+
+
+def test_tune_with_a_15_s_budget_on_a_playing_run_lowers_the_cost(app, page) -> None:
+    """Issue 9, finding 5: in the browser, with the live run playing, Tune with a 15 s budget
+    reports a lower cost and offers Apply (the search runs in a child process, off the live run's
+    interpreter lock). Three gains: a first generation of 12 sets fits the budget on a loaded
+    machine; the cost is the panel's own (README, "Auto-tuning")."""
+    dash, _, _ = app
+    dash.editor.replace(store.load_builtin("paper-simulation"), "paper-simulation")
+    dash.runner.set_speed(1.0)
+    mouse_click(page.get_by_role("button", name="Play", exact=True))
+    wait_for(lambda: dash.runner.view().state == "playing", what="the run to play")
+    mouse_click(page.get_by_role("tab", name="Compare & tune", exact=True))
+    gains = row_input(page, dash.tune.gains)
+    gains.fill("r, k0, alpha", force=True)
+    gains.press("Enter")
+    budget = by_id(page, dash.tune.budget)
+    budget.fill("15", force=True)
+    budget.press("Enter")
+    wait_for(lambda: (dash.tune.gains.value, dash.tune.budget.value) == ("r, k0, alpha", 15.0),
+             what="the settings to arrive")
+    apply = page.get_by_role("button", name="Apply tuned gains", exact=True)
+    expect(apply).to_be_disabled()
+    t_start = dash.runner.view().t
+    mouse_click(page.get_by_role("button", name="Tune", exact=True))
+    report = page.get_by_text(re.compile(r"Cost [0-9.]+ → [0-9.]+ px after"))
+    expect(report).to_be_visible(timeout=90_000)
+    before, after = (float(v) for v in re.search(r"Cost ([0-9.]+) → ([0-9.]+) px",
+                                                  report.inner_text()).groups())
+    result = dash.tune.result
+    print(f"tuned in the browser: cost {before} -> {after} px, {result.evaluations} sets, "
+          f"{result.generations} generations, {result.elapsed_s:.1f} s; the live run went "
+          f"from t = {t_start:.1f} to {dash.runner.view().t:.1f} s")
+    assert result.elapsed_s < 15.0 + 3.0 and not result.stopped
+    assert after < before  # it made progress within its budget
+    assert (before, after) == (float(f"{result.cost_before:.4g}"), float(f"{result.cost_after:.4g}"))
+    expect(apply).to_be_enabled()
+    view = dash.runner.view()
+    assert view.t > t_start + 5.0 or view.state in ("finished", "reached")  # the run played on
+    mouse_click(apply)
+    wait_for(lambda: dash.editor.preset.controller.x.k0 == result.values["controller.*.k0"],
+             what="the tuned gains on screen")
+    wait_for(lambda: dash.runner.sim.preset.controller.x.k0 == result.values["controller.*.k0"],
+             what="the tuned gains in the running simulation")

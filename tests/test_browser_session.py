@@ -15,7 +15,9 @@ import pytest
 
 from handeye_core import presets as store
 from handeye_core import session as ses
-from helpers import browser_marks, by_id, mouse_click as press, row_input as row_inputs, wait_for
+from helpers import browser_marks, by_id, show_gains, wait_for
+from helpers import mouse_click as press
+from helpers import row_input as row_inputs
 
 pytestmark = browser_marks()
 
@@ -69,6 +71,7 @@ def test_a_session_recorded_in_the_browser_replays_exactly(app, page, tmp_path) 
     press(page.get_by_role("button", name="Play", exact=True))  # paused at t = 0 until now
     wait_for(lambda: runner.view().t > 0.3, what="the run to start")
     # 1. a gain
+    show_gains(page)
     type_into(by_id(page, dash.gains.controls["controller.x.k0"].handles[0]), "90")
     wait_for(lambda: sim_preset(dash).controller.x.k0 == 90.0, what="k0 = 90 in the sim")
     # 2. the noise
@@ -87,7 +90,7 @@ def test_a_session_recorded_in_the_browser_replays_exactly(app, page, tmp_path) 
     wait_for(lambda: runner.view().generation > generation, what="the reset")
     wait_for(lambda: runner.view().t > 0.3, what="the run after the reset")
     # 5. a gain after the reset, then Pause
-    press(page.get_by_role("tab", name="Gains"))
+    show_gains(page)
     type_into(by_id(page, dash.gains.controls["controller.x.k0"].handles[0]), "70")
     wait_for(lambda: sim_preset(dash).controller.x.k0 == 70.0, what="k0 = 70 in the sim")
     time.sleep(0.3)

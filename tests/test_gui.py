@@ -63,14 +63,19 @@ def test_gains_are_grouped_like_the_paper_and_x_comes_before_y(dash: Dashboard) 
     c = dash.gains.controls
     x_last = c["controller.x.j_hat"].handles[0]
     y_first = c["controller.y.r"].handles[0]
-    # Containers: the group folders sit in the tabs "X axis", then "Y axis".
+    # Containers: tabs "X axis", then "Y axis", each with one tab per block, in the paper's order.
     gui = dash.server.gui
-    x_folder = gui._container_handle_from_uuid[c["controller.x.r"].handles[0]._impl.parent_container_id]
-    y_folder = gui._container_handle_from_uuid[y_first._impl.parent_container_id]
-    x_axis = gui._container_handle_from_uuid[x_folder._impl.parent_container_id]
-    y_axis = gui._container_handle_from_uuid[y_folder._impl.parent_container_id]
-    assert x_axis._label == "X axis" and y_axis._label == "Y axis"
+    for axis, label in (("x", "X axis"), ("y", "Y axis")):
+        blocks = dash.gains.block_tabs[axis]
+        assert blocks._tab_labels == ("TD", "ESO", "NLSEF", "Ĵ")
+        assert gui._container_handle_from_uuid[blocks._impl.parent_container_id]._label == label
+        for group, names in GROUPS:
+            for name in names:
+                handle = c[f"controller.{axis}.{name}"].handles[0]
+                tab = gui._container_handle_from_uuid[handle._impl.parent_container_id]
+                assert tab._parent is blocks and group.startswith(tab._label + " (")
     assert dash.gains.axis_tabs._tab_labels == ("X axis", "Y axis")
+    assert y_first is not None
     assert x_last is not None
 
 

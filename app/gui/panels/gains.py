@@ -2,7 +2,8 @@
 
 A "Controller" dropdown picks ``controller.kind`` (adrc, ibvs, broyden, ladrc); the switch applies
 live (the core starts the new law at rest on the next measurement). For adrc: tabs "X axis"
-then "Y axis", each grouped TD / ESO / NLSEF / Ĵ. For a baseline: the folder of its table
+then "Y axis", each with one tab per block TD / ESO / NLSEF / Ĵ (so the Gains tab is at most one
+screen and the run controls above stay in view). For a baseline: the folder of its table
 (``[controller.ibvs]`` ...). Every control is generated from the models of
 :mod:`handeye_core.params` (range, step, hint); this module only adds the paper's symbols and the
 grouping. "Link X and Y" writes a change of one axis to both (ADRC and LADRC axes); a line above
@@ -63,13 +64,19 @@ class GainsPanel:
         self.diff = gui.add_markdown("")
         self.kind = add_control(gui, editor, ControllerParams, "kind", "controller.kind",
                                 label="Controller")
-        # The axes side by side as tabs: the Y axis one click away, not two screens down.
+        # The axes side by side as tabs, and in each the ADRC's blocks as tabs again: the Y axis
+        # is one click away, and the longest block (ESO) fits under the run controls and the tab
+        # bar at 1280 x 800, so Play / Pause never scroll away while gains are worked.
         self.axis_tabs = gui.add_tab_group()
         self.adrc_folders = [self.axis_tabs]  # shown for adrc only
+        self.block_tabs: dict[str, viser.GuiTabGroupHandle] = {}
         for axis, label in (("x", "X axis"), ("y", "Y axis")):
             with self.axis_tabs.add_tab(label):
+                self.block_tabs[axis] = blocks = gui.add_tab_group()
                 for group, names in GROUPS:
-                    with gui.add_folder(group, expand_by_default=True):
+                    short, _, meaning = group.partition(" (")
+                    with blocks.add_tab(short):
+                        gui.add_markdown(f"*{meaning.rstrip(')')}*")
                         for name in names:
                             key = f"controller.{axis}.{name}"
                             self.controls[key] = add_control(

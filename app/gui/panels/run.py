@@ -31,12 +31,15 @@ class RunPanel:
         self.status = gui.add_markdown("t = 0.0 s · paused")
         # No hints on these: a tooltip here covered the status line above.
         self.buttons = gui.add_button_group("Run", RUN_BUTTONS)
+        # Hints below the status line: their tooltips open over the controls, not over it.
         self.speed = gui.add_dropdown("Speed", tuple(speed_label(s) for s in SPEEDS),
-                                      initial_value=speed_label(runner.speed))
+                                      initial_value=speed_label(runner.speed),
+                                      hint="simulated seconds per wall second. Play / Pause run "
+                                           "in real time x speed; Step: one camera frame; "
+                                           "Reset: back to t = 0")
         self.buttons.on_click(self._on_button)
-        self.fit_view = gui.add_button("Fit view", icon=viser.Icon.FOCUS_CENTERED)
-        gui.add_markdown("Play / Pause in real time × speed; Step: one camera frame; Reset: t = 0. "
-                         "Fit view frames camera, arm, hand and target in the 3D view.")
+        self.fit_view = gui.add_button("Fit view", icon=viser.Icon.FOCUS_CENTERED,
+                                       hint="frame camera, arm, hand and target in the 3D view")
         self.speed.on_update(self._on_speed)
 
     def _on_button(self, event: viser.GuiEvent) -> None:
