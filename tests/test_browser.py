@@ -478,6 +478,42 @@ def _umask() -> int:
     return old
 
 
+def test_the_full_run_view_pans_in_the_browser(app, page) -> None:
+    """Span and ▶ choose the range the full-run charts show (uPlot zooms, viser gives no pan)."""
+    dash, _, _ = app
+    dash.runner.set_speed(20.0)
+    dash.runner.play()
+    wait_for(lambda: dash.runner.view().t > 25.0, what="25 s of run")
+    dash.runner.pause()
+    dash.runner.set_speed(1.0)
+    mouse_click(page.get_by_text("Full run (drag to zoom", exact=False))
+    page.get_by_label("Span", exact=True).click(force=True)
+    page.get_by_role("option", name="10 s", exact=True).click()
+
+    def x_range() -> tuple[float, float] | None:
+        d = uplot_series(page, "whole run (Fig. 3")
+        xs = [v for v in (d or {}).get("t [s]", []) if v is not None]
+        return (min(xs), max(xs)) if xs else None
+
+    def shows(lo: float, hi: float) -> bool:
+        r = x_range()
+        return r is not None and r[0] >= lo - 1e-6 and r[1] <= hi + 1e-6 and r[1] - r[0] > 9.5
+
+    wait_for(lambda: shows(0.0, 10.0), what="the first 10 s in the full-run chart")
+    mouse_click(page.get_by_role("button", name="▶", exact=True))
+    wait_for(lambda: shows(5.0, 15.0), what="the chart panned by half a span")
+    assert dash.live.full_start.value == 5.0
+    mouse_click(page.get_by_role("button", name="⏭", exact=True))
+    end = dash.runner.view().history[-1, 0]
+    wait_for(lambda: shows(end - 10.0, end) and abs(x_range()[1] - end) < 1e-6,
+             what="the last 10 s of the run")
+    page.get_by_label("Span", exact=True).click(force=True)
+    page.get_by_role("option", name="whole run", exact=True).click()
+    wait_for(lambda: (r := x_range()) is not None and r[0] == 0.0 and abs(r[1] - end) < 1e-6,
+             what="the whole run again")
+    mouse_click(page.get_by_text("Full run (drag to zoom", exact=False))  # folded again
+
+
 def test_tune_with_a_15_s_budget_on_a_playing_run_lowers_the_cost(app, page) -> None:
     """Issue 9, finding 5: in the browser, with the live run playing, Tune with a 15 s budget
     reports a lower cost and offers Apply (the search runs in a child process, off the live run's

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import math
 import re
+import time
 
 import numpy as np
 
 import pytest
 
-from app.gui.panels.live import metrics_markdown
+from app.gui.panels.live import FULL_PERIOD_S, metrics_markdown
 from app.runtime.runner import Runner
 from handeye_core.presets import load_builtin
 from handeye_core.sim import Simulation
@@ -95,3 +96,57 @@ def test_a_change_gets_a_since_column_and_a_marker_line(dash):
     assert np.all(np.diff(x) >= 0)  # uPlot needs sorted x
     assert k0[0] == 60.0 and k0[up[0]] == 150.0 and k0[-1] == 150.0
     assert "x.k0 60 → 150" in dash.live.reference_text.content
+
+
+def test_the_full_run_charts_pan_over_a_chosen_span(dash, client):
+    """Span and From t choose the range of the full-run charts; ◀ ▶ move it by half a span and
+    stay inside the run; the drawn x values are the run's own sample times in that range."""
+    from helpers import press
+
+    live = dash.live
+    dash.runner.play()
+    for _ in range(300):  # 30 simulated seconds
+        dash.runner.tick(0.1)
+    dash.render_once()
+    t_end = dash.runner.view().history[-1, 0]  # the last kept (decimated) row of the whole run
+    assert t_end > 29.0
+    whole = np.asarray(live.full_error.data[0])
+    assert whole[0] == 0.0 and whole[-1] == pytest.approx(t_end)
+    live.full_span.value = "10 s"
+    assert live.full_start.visible and live.full_pan.visible
+    live.full_start.value = 5.0
+    dash.render_once()
+    x = np.asarray(live.full_error.data[0])
+    assert x[0] >= 5.0 - 1e-9 and x[-1] <= 15.0 + 1e-9 and x[-1] - x[0] > 9.9
+    hist_t = dash.runner.view().history[:, 0]
+    inside = hist_t[(hist_t >= 5.0 - 1e-9) & (hist_t <= 15.0 + 1e-9)]
+    assert np.isin(inside, x).all()  # every kept sample of the span is drawn (no decimation)
+
+    def pan(button: str) -> None:
+        live.full_pan._impl.value = button  # what a tab's click sends, then its callbacks
+        press(live.full_pan, client)
+        dash.render_once()
+
+    pan("▶")
+    x = np.asarray(live.full_error.data[0])
+    assert live.full_start.value == 10.0 and x[0] >= 10.0 - 1e-9 and x[-1] <= 20.0 + 1e-9
+    pan("⏭")  # to the end: the last 10 s of the run, following it as the run goes on
+    x = np.asarray(live.full_error.data[0])
+    assert x[-1] == t_end and x[0] >= t_end - 10.0 - 1e-9
+    pan("▶")  # past the end: stays
+    assert np.asarray(live.full_error.data[0])[-1] == t_end
+    pan("◀")  # half a span back from the end
+    x = np.asarray(live.full_error.data[0])
+    assert x[0] >= t_end - 15.0 - 0.1 and x[-1] <= t_end - 5.0 + 0.1
+    pan("⏭")
+    for _ in range(20):  # 2 s more
+        dash.runner.tick(0.1)
+    time.sleep(FULL_PERIOD_S)  # the full-run charts are resent at most this often
+    dash.render_once()
+    assert np.asarray(live.full_error.data[0])[-1] == dash.runner.view().history[-1, 0] > t_end
+    pan("⏮")
+    assert live.full_start.value == 0.0 and np.asarray(live.full_error.data[0])[-1] <= 10.0 + 1e-9
+    live.full_span.value = "whole run"
+    dash.render_once()
+    assert np.asarray(live.full_error.data[0])[-1] == pytest.approx(t_end)
+    assert not live.full_start.visible and not live.full_pan.visible

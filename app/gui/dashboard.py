@@ -231,7 +231,9 @@ class Dashboard:
         """
         view = self.runner.view(self.window_s, max_rows=800)
         key = self.view_key(view)
-        if only_if_changed and key == self._pushed_key:
+        if only_if_changed and key == self._pushed_key and self.live.full_dirty:
+            push_plots = True  # a pan of the full-run charts: draw it even when nothing else moved
+        elif only_if_changed and key == self._pushed_key:
             if self._pushed_plots:
                 self.confirm_controls()  # a settled browser edit is confirmed even when paused
                 for event in self.runner.pop_events():

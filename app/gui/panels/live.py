@@ -51,6 +51,13 @@ MAX_MARKERS = 60  # change lines drawn per chart (the newest)
 FULL_POINTS = 1000  # points per series of the full-run charts
 FULL_PERIOD_S = 1.0  # the full-run charts are resent at most this often (and only if they grew)
 LIST_CHANGES = 4  # changes listed under the charts
+SPANS = ("whole run", "5 s", "10 s", "20 s", "30 s")  # what the full-run charts can show
+PAN_BUTTONS = ("⏮", "◀", "▶", "⏭")  # to the start, half a span back / on, to the end
+
+
+def span_seconds(choice: str) -> float | None:
+    """The seconds of a Span choice ("10 s" -> 10.0); None for the whole run."""
+    return None if choice == SPANS[0] else float(choice.split()[0])
 
 
 def short_key(key: str) -> str:
@@ -324,10 +331,65 @@ class LivePanel:
         self.full_folder = gui.add_folder("Full run (drag to zoom, double-click to reset)",
                                           expand_by_default=False)
         with self.full_folder:
+            # Pan: uPlot in viser 1.1.1 has no hooks, so the shown range is chosen here and only
+            # its rows are sent (the drag-zoom works inside it).
+            self.full_span = gui.add_dropdown(
+                "Span", SPANS, initial_value=SPANS[0],
+                hint="how much of the run the two charts below show")
+            # Shown once a span is chosen (a button group cannot be disabled in viser 1.1.1).
+            self.full_start = gui.add_slider("From t (s)", 0.0, 60.0, 0.1, 0.0,
+                                             hint="where the shown span starts", visible=False)
+            self.full_pan = gui.add_button_group("Pan", PAN_BUTTONS, visible=False)
             self.full_error, self.full_u = self._add_plots(self._signature, full=True)
+        self.full_span.on_update(self._on_span)
+        self.full_start.on_update(self._on_start)
+        self.full_pan.on_click(self._on_pan)
+        self._range: tuple[float | None, float] = (None, 0.0)  # (span s or None: all, start s)
+        self._t_end = 0.0  # the end of the run shown last, s
+        self.full_dirty = False  # a pan waits to be drawn (the render thread clears it)
         self._full_signature = self._signature
         self._full_sent: tuple | None = None
         self._full_wall = -math.inf
+
+    # -- full-run pan (callbacks publish the range; the render thread draws it) ---------------
+    def _on_span(self, _event: viser.GuiEvent) -> None:
+        span = span_seconds(str(self.full_span.value))
+        self.full_start.visible = self.full_pan.visible = span is not None
+        self._range = (span, self._range[1])
+        self.full_dirty = True  # redraw at the next frame, even paused
+
+    def _on_start(self, _event: viser.GuiEvent) -> None:
+        self._range = (self._range[0], float(self.full_start.value))
+        self.full_dirty = True
+
+    def _on_pan(self, event: viser.GuiEvent) -> None:
+        shown = self.full_range(self._t_end)
+        if shown is None:
+            return
+        span, button = shown[1] - shown[0], event.target.value
+        if button == "⏭":  # the slider's end: the span follows the end of the run as it grows
+            start = float(self.full_start.max)
+        elif button == "⏮":
+            start = 0.0
+        else:
+            start = shown[0] + (span / 2 if button == "▶" else -span / 2)
+            start = round(min(max(start, 0.0), max(self._t_end - span, 0.0)), 1)
+        # Another handle than the one whose callback runs: its own callback publishes the range.
+        self.full_start.value = start
+
+    def full_range(self, t_end: float) -> tuple[float, float] | None:
+        """The shown (lo, hi) of the full-run charts for a run that reached ``t_end`` (None: all).
+
+        A start within one slider step of the end (or past it) shows the last span up to t_end.
+        """
+        span, start = self._range
+        if span is None:
+            return None
+        last = max(t_end - span, 0.0)
+        start = max(start, 0.0)
+        if start > last - 0.1:
+            start = last
+        return start, start + span
 
     def _on_reference(self, event: viser.GuiEvent) -> None:
         if self.runner is None:
@@ -397,23 +459,36 @@ class LivePanel:
 
     def _update_full(self, view: RunView, signature: tuple) -> None:
         """The full-run charts: at most once per FULL_PERIOD_S, and only when they changed (a
-        paused run keeps the user's zoom)."""
+        paused run keeps the user's zoom); at once after a pan."""
         hist = view.history if view.history is not None else view.rows
         ref = view.reference
-        sent = (view.generation, len(hist), hist[-1, _T] if len(hist) else 0.0, signature,
-                None if ref is None else (len(ref.history), ref.rerun), len(view.changes))
+        t_end = float(hist[-1, _T]) if len(hist) else 0.0
+        shown = self.full_range(t_end)
+        sent = (view.generation, len(hist), t_end, signature,
+                None if ref is None else (len(ref.history), ref.rerun), len(view.changes), shown)
         now = time.monotonic()
-        if sent == self._full_sent or (now - self._full_wall < FULL_PERIOD_S
+        panned = self.full_dirty
+        self.full_dirty = False
+        if sent == self._full_sent or (not panned and now - self._full_wall < FULL_PERIOD_S
                                        and sent[0] == (self._full_sent or (None,))[0]):
             return
         self._full_sent, self._full_wall = sent, now
+        self._t_end = t_end
         if signature != self._full_signature:
             self._full_signature = signature
             self._rebuild(signature, full=True)
+        if self.full_start.max != view.preset.scenario.duration_s:
+            self.full_start.max = view.preset.scenario.duration_s
         g = view.ghost
-        e, u = chart_arrays(decimate(hist), view,
-                            None if g is None else decimate(g.history),
-                            None if ref is None else decimate(ref.history), signature[2],
-                            self.window_s)
+
+        def part(rows: np.ndarray | None) -> np.ndarray | None:
+            if rows is None or shown is None:
+                return decimate(rows)
+            t = rows[:, _T]
+            return decimate(rows[(t >= shown[0] - 1e-9) & (t <= shown[1] + 1e-9)])
+
+        e, u = chart_arrays(part(hist), view, None if g is None else part(g.history),
+                            None if ref is None else part(ref.history), signature[2],
+                            self.window_s if shown is None else shown[1] - shown[0])
         self.full_error.data = e
         self.full_u.data = u
