@@ -148,5 +148,6 @@ def test_the_full_run_charts_pan_over_a_chosen_span(dash, client):
     assert live.full_start.value == 0.0 and np.asarray(live.full_error.data[0])[-1] <= 10.0 + 1e-9
     live.full_span.value = "whole run"
     dash.render_once()
-    assert np.asarray(live.full_error.data[0])[-1] == pytest.approx(t_end)
+    x = np.asarray(live.full_error.data[0])
+    assert x[0] == 0.0 and x[-1] == dash.runner.view().history[-1, 0]
     assert not live.full_start.visible and not live.full_pan.visible
