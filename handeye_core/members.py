@@ -22,7 +22,7 @@ from .arm import Arm
 from .camera import Camera
 from .controllers import N_PARAMS, N_STATE, controller_for
 from .live_metrics import LiveSummary
-from .metrics import Metrics
+from .metrics import Metrics, catch_up_by_rule
 from .noise import BLOCK, normal_block
 from .params import ArmParams, Preset, RobotParams
 
@@ -263,8 +263,9 @@ class Members:
             return Metrics(status=status, duration_s=0.0, steps=0)
         s = self._summary_parts(i)
         span = span_rows if span_rows > 0 else math.nan
+        catch = catch_up_by_rule(self.presets[i].scenario, s["catch"], status, event)
         return Metrics(
-            status=status, duration_s=duration, steps=n, catch_up_s=s["catch"],
+            status=status, duration_s=duration, steps=n, catch_up_s=catch,
             steady_rms_px=s["rms"], steady_max_px=s["max"],
             reach_s=self.event_t(i) if status == "reached" else None,
             final_error_px=s["final"], effort_rms_mm_s=s["urms"], effort_max_mm_s=s["umax"],
@@ -282,7 +283,10 @@ class Members:
         chatter = (None, None)
         if span > 0:
             chatter = (_fin(m[K.M_TV_U] / span), _fin(m[K.M_TV_U + 1] / span))
-        return LiveSummary(t_s=float(m[K.M_T_LAST]), steps=n, catch_up_s=s["catch"],
+        status = self.status(i)
+        catch = catch_up_by_rule(self.presets[i].scenario, s["catch"], status,
+                                 self.event_t(i) if status == "reached" else None)
+        return LiveSummary(t_s=float(m[K.M_T_LAST]), steps=n, catch_up_s=catch,
                            steady_rms_px=s["rms"], steady_max_px=s["max"],
                            final_error_px=s["final"], effort_rms_mm_s=s["urms"],
                            effort_max_mm_s=s["umax"], chatter_mm_s2=chatter)

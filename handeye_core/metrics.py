@@ -1,7 +1,8 @@
 """Metrics of a run, computed from its trace, and the check of a preset's [expect] table.
 
 Definitions (errors are the true image error e = p - p*, never the noisy measurement):
-- catch_up_s: the first time both |e_x| and |e_y| are under metrics.catch_px;
+- catch_up_s: the first time both |e_x| and |e_y| are under metrics.catch_px; except on a step
+  task (below);
 - steady_rms_px / steady_max_px: RMS and max of |e| per axis over t >= metrics.settle_s;
 - reach_s: the time a step task stopped on reaching its last target; final_error_px: |e| at the end;
 - effort_rms_mm_s / effort_max_mm_s: RMS and max of |u| per axis over the run;
@@ -10,6 +11,14 @@ Definitions (errors are the true image error e = p - p*, never the noisy measure
   about 2 |u| / frame period, so it is large for chattering u and independent of the step size
   for smooth u.
 A diverged run has no error, effort or chatter metrics (None), only the time and reason.
+
+The step task's one rule (:func:`step_rule`: scenario.kind = "steps" with reach_px > 0, a task that
+stops on reaching): the run is *reached*, and *caught up*, at the first frame where the measured
+error ||pm - p*|| (what the controller sees, noise included) is under scenario.steps.reach_px on
+the last waypoint; the kernel stops the run there. So catch_up_s = reach_s (None until reached),
+and the "error now" a live view shows is that measured ||pm - p*|| (:func:`error_now_px`), so a
+reached run never shows an error above reach_px. Headless metrics, sweeps, tuning and the
+dashboard all take catch_up_s through :func:`catch_up_by_rule`.
 """
 
 from __future__ import annotations
@@ -19,8 +28,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from .params import ExpectParams, MetricsParams
-from .trace import Trace
+from .params import ExpectParams, MetricsParams, ScenarioParams
+from .trace import INDEX, Trace
 
 Pair = tuple[float | None, float | None]
 
@@ -54,14 +63,49 @@ class Metrics:
         return out
 
 
+def step_rule(scenario: ScenarioParams) -> bool:
+    """True when the step task's rule applies: a steps scenario that stops on reaching."""
+    return scenario.kind == "steps" and scenario.steps.reach_px > 0
+
+
+def catch_up_by_rule(scenario: ScenarioParams, catch_s: float | None, status: str,
+                     event_t: float | None) -> float | None:
+    """The catch-up time of a run under its task's rule (see the module docstring).
+
+    ``catch_s`` is the first time both |e| are under catch_px (the rule of every other task);
+    ``status`` and ``event_t`` say whether, and when, the run stopped on reaching.
+    """
+    if step_rule(scenario):
+        return event_t if status == "reached" else None
+    return catch_s
+
+
+def error_now_px(scenario: ScenarioParams, row: np.ndarray | None) -> float | None:
+    """The error "now" of a trace row: the measured ||pm - p*|| on a step task (the quantity its
+    stop rule tests), else the true ||p - p*||; None without a row."""
+    if row is None or len(row) == 0:
+        return None
+    if step_rule(scenario):
+        v = math.hypot(row[INDEX["pm_x"]] - row[INDEX["p_ref_x"]],
+                       row[INDEX["pm_y"]] - row[INDEX["p_ref_y"]])
+    else:
+        v = math.hypot(row[INDEX["p_x"]] - row[INDEX["p_ref_x"]],
+                       row[INDEX["p_y"]] - row[INDEX["p_ref_y"]])
+    return v if math.isfinite(v) else None
+
+
 def _num(x: float) -> float | None:
     x = float(x)
     return x if math.isfinite(x) else None
 
 
 def compute_metrics(trace: Trace, params: MetricsParams, status: str, event_t: float | None = None,
-                    reason: str = "", end_t: float | None = None) -> Metrics:
+                    reason: str = "", end_t: float | None = None,
+                    scenario: ScenarioParams | None = None) -> Metrics:
     """The metrics of a trace; event_t is the reach or divergence time (status says which).
+
+    With ``scenario``, catch_up_s follows its task's rule (:func:`catch_up_by_rule`: reach_s on a
+    step task); without it, the catch_px rule.
 
     ``duration_s`` is the simulated time the run covered: from the first row to ``end_t``, the
     simulation clock when it stopped (each row holds its command for one frame, so a finished
@@ -82,6 +126,8 @@ def compute_metrics(trace: Trace, params: MetricsParams, status: str, event_t: f
         return Metrics(status=status, duration_s=0.0, steps=0)
     inside = (np.abs(ex) < params.catch_px) & (np.abs(ey) < params.catch_px)
     catch = float(t[np.argmax(inside)]) if inside.any() else None
+    if scenario is not None:
+        catch = catch_up_by_rule(scenario, catch, status, event_t)
     steady = t >= params.settle_s
     if steady.any():
         rms = (_num(np.sqrt(np.mean(ex[steady] ** 2))), _num(np.sqrt(np.mean(ey[steady] ** 2))))

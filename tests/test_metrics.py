@@ -74,3 +74,73 @@ def test_duration_is_the_simulated_time_covered() -> None:
     assert b.duration_s == pytest.approx(2.0, abs=1e-9) and b.steps == m.steps
     r = Simulation(load_builtin("paper-experiment")).run().metrics
     assert r.status == "reached" and r.duration_s == pytest.approx(r.reach_s, abs=1e-9)
+
+
+# -- the step task's one rule (README "Metrics"): reached = caught up, error now measured ----------
+def _steps(reach_px: float = 10.0) -> "ScenarioParams":
+    from handeye_core.params import ScenarioParams
+
+    return ScenarioParams.model_validate({"kind": "steps", "steps": {"reach_px": reach_px}})
+
+
+def _noisy_step_trace() -> Trace:
+    """True error under catch_px (10) from t = 1.0 s, measured error (true + 8 px of noise on x)
+    under reach_px (10) only from t = 2.0 s: the two rules give different answers."""
+    t = np.arange(0.0, 3.0, 0.5)  # 0, 0.5, ..., 2.5
+    data = np.zeros((len(t), len(COLUMNS)))
+    data[:, INDEX["t"]] = t
+    data[:, INDEX["p_ref_x"]] = data[:, INDEX["p_ref_y"]] = 100.0
+    true_e = np.array([40.0, 20.0, 6.0, 4.0, 1.0, 1.0])  # x error; y error 0
+    noise = np.array([0.0, 0.0, 8.0, 8.0, 3.0, 3.0])  # measured x error = true + noise
+    data[:, INDEX["p_x"]] = 100.0 + true_e
+    data[:, INDEX["p_y"]] = 100.0
+    data[:, INDEX["pm_x"]] = 100.0 + true_e + noise  # 40, 20, 14, 12, 4, 4
+    data[:, INDEX["pm_y"]] = 100.0
+    return Trace(data)
+
+
+def test_a_step_task_catches_up_when_it_is_reached_not_by_catch_px() -> None:
+    from handeye_core.metrics import catch_up_by_rule
+
+    trace = _noisy_step_trace()
+    params = MetricsParams(catch_px=10.0, settle_s=10.0)
+    # By the definition: the first measured |pm - p*| under 10 px is at t = 2.0 s (4 px); the
+    # kernel stops there, so the run "reached" at 2.0 s. Catch-up follows it, not the true
+    # error's 1.0 s; not reached yet: no catch-up, although the true error is under catch_px.
+    reached = compute_metrics(trace, params, "reached", 2.0, scenario=_steps())
+    assert reached.catch_up_s == 2.0 == reached.reach_s
+    running = compute_metrics(trace, params, "running", scenario=_steps())
+    assert running.catch_up_s is None
+    # Any other task (or a step task that never stops: reach_px = 0) keeps the catch_px rule.
+    for scenario in (None, _steps(0.0)):
+        assert compute_metrics(trace, params, "finished", scenario=scenario).catch_up_s == 1.0
+    assert catch_up_by_rule(_steps(), 1.0, "finished", None) is None
+    assert catch_up_by_rule(_steps(0.0), 1.0, "finished", None) == 1.0
+
+
+def test_error_now_of_a_step_task_is_the_measured_error_the_stop_rule_tests() -> None:
+    from handeye_core.metrics import error_now_px
+    from handeye_core.params import ScenarioParams
+
+    rows = _noisy_step_trace().data
+    assert error_now_px(_steps(), rows[-1]) == pytest.approx(4.0)  # |pm - p*|: 1 + 3 px
+    assert error_now_px(_steps(), rows[2]) == pytest.approx(14.0)
+    assert error_now_px(ScenarioParams(), rows[-1]) == pytest.approx(1.0)  # circle: true |e|
+    assert error_now_px(_steps(), None) is None
+
+
+def test_a_headless_step_run_reports_its_catch_up_by_the_rule() -> None:
+    from handeye_core.presets import load_builtin
+    from handeye_core.sim import Simulation
+
+    preset = load_builtin("paper-experiment")
+    result = Simulation(preset).run()
+    tr, steps = result.trace, preset.scenario.steps
+    measured = np.hypot(tr["pm_x"] - tr["p_ref_x"], tr["pm_y"] - tr["p_ref_y"])
+    on_last = tr["t"] >= steps.waypoints[-1].t_s - 1e-12
+    hit = (measured < steps.reach_px) & on_last
+    assert hit.any()
+    first = float(tr["t"][np.argmax(hit)])  # the rule's definition, from the trace's columns
+    m = result.metrics
+    assert m.status == "reached" and m.reach_s == first and m.catch_up_s == first
+    assert float(tr["t"][-1]) == first  # the run stopped at that frame

@@ -257,7 +257,9 @@ def test_live_metrics_equal_the_batch_metrics(name: str) -> None:
     sim = Simulation(p, record=True)
     while sim.step() is not None:  # frame by frame, as a slow live run would
         pass
-    batch = compute_metrics(sim.trace(), p.metrics, "finished")  # the oracle: the whole trace
+    # The oracle: the whole trace, with the run's own end (a step task stops on reaching, and
+    # its catch-up is then the reach time: the task's rule, handeye_core.metrics).
+    batch = compute_metrics(sim.trace(), p.metrics, sim.status, sim.event_t, scenario=p.scenario)
     s = sim.summary()
     assert s.steps == batch.steps
     assert s.catch_up_s == batch.catch_up_s

@@ -552,7 +552,8 @@ class Runner:
         rows = rows[rows[:, 0] >= t0 - 1e-12]
         if len(rows) == 0:
             return None
-        m = compute_metrics(Trace(rows), self.preset.metrics, self.sim.status)
+        m = compute_metrics(Trace(rows), self.preset.metrics, self.sim.status, self.sim.event_t,
+                            scenario=self.preset.scenario)
         out = LiveSummary(float(rows[-1, 0]), len(rows), m.catch_up_s, m.steady_rms_px,
                           m.steady_max_px, m.final_error_px, m.effort_rms_mm_s,
                           m.effort_max_mm_s, m.chatter_mm_s2)

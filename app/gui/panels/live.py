@@ -33,6 +33,7 @@ import numpy as np
 import viser
 
 from handeye_core.live_metrics import LiveSummary
+from handeye_core.metrics import error_now_px, step_rule
 from handeye_core.trace import INDEX
 
 from app.gui.widgets import image_view, scene
@@ -194,19 +195,9 @@ _PAIRS = (("steady RMS e", "steady_rms_px", "px"), ("steady max e", "steady_max_
           ("effort RMS u", "effort_rms_mm_s", "mm/s"), ("chatter of u", "chatter_mm_s2", "mm/s²"))
 
 
-def measured_error(rows: np.ndarray | None) -> float | None:
-    """|pm − p*| of the last row: the measured error the step task's stop rule tests, px."""
-    if rows is None or len(rows) == 0:
-        return None
-    r = rows[-1]
-    v = math.hypot(r[_MX] - r[_RX], r[_MY] - r[_RY])
-    return v if math.isfinite(v) else None
-
-
-def step_rule(view: RunView) -> bool:
-    """True when the step task's one rule applies (a step task that stops on reaching)."""
-    sc = view.preset.scenario
-    return sc.kind == "steps" and sc.steps.reach_px > 0
+def _error_now(view: RunView, rows: np.ndarray | None) -> float | None:
+    """The "error now" of the last row, by the task's rule (handeye_core.metrics.error_now_px)."""
+    return error_now_px(view.preset.scenario, None if rows is None or not len(rows) else rows[-1])
 
 
 def metrics_markdown(m: LiveSummary, view: RunView) -> str:
@@ -214,9 +205,10 @@ def metrics_markdown(m: LiveSummary, view: RunView) -> str:
 
     Columns: the live run, the live run since its last change (if any), the pinned reference (if
     pinned), the comparison run (if chosen). On a step task that stops on reaching, "reached",
-    "catch-up" and "error now" follow one rule: the run is reached (and caught up) at the first
-    frame where the measured error |pm − p*| is under reach_px on the last waypoint, and "error
-    now" is that measured |pm − p*|, so a reached run always shows an error under reach_px.
+    "catch-up" and "error now" follow the core's one rule (handeye_core.metrics: step_rule,
+    catch_up_by_rule, error_now_px): reached = caught up at the first frame where the measured
+    ‖pm − p*‖ is under reach_px on the last waypoint, and "error now" is that measured error, so a
+    reached run always shows an error under reach_px.
     """
     state = view.state
     if view.status == "diverged":
@@ -244,20 +236,19 @@ def metrics_markdown(m: LiveSummary, view: RunView) -> str:
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
 
     row("state", [_state_md(s) for _, _, s, _ in runs])
-    if step_rule(view):
-        row("reached = catch-up [s]",
-            [_fmt(r.t_s) if s == "reached" else "not yet" for _, r, s, _ in runs])
-        row("error now ‖pm − p*‖ [px]", [_fmt(measured_error(rs)) for *_, rs in runs])
+    steps = step_rule(view.preset.scenario)
+    row("reached = catch-up [s]" if steps else "catch-up [s]",
+        [_fmt(r.catch_up_s) if r.catch_up_s is not None else "not yet" for _, r, *_ in runs])
+    if steps:
+        row("error now ‖pm − p*‖ [px]", [_fmt(_error_now(view, rs)) for *_, rs in runs])
     else:
-        row("catch-up [s]", [_fmt(r.catch_up_s) if r.catch_up_s is not None else "not yet"
-                             for _, r, *_ in runs])
         row("error now ‖e‖ [px]", [_fmt(r.final_error_px) for _, r, *_ in runs])
     for label, attr, unit in _PAIRS:  # "x / y" in one cell keeps the table short
         row(f"{label} [{unit}]",
             [f"{_fmt(getattr(r, attr)[0])} / {_fmt(getattr(r, attr)[1])}" for _, r, *_ in runs])
     pm = view.preset.metrics
     note = f"Pairs are x / y. Steady = t ≥ {pm.settle_s:g} s."
-    if step_rule(view):
+    if steps:
         reach = view.preset.scenario.steps.reach_px
         note += (f" Step task, one rule: reached = caught up at the first frame with measured "
                  f"‖pm − p*‖ < {reach:g} px on the last waypoint (the run stops there); "
