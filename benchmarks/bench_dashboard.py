@@ -7,7 +7,11 @@ in the browser (Enter pressed) to the simulation stepping with it (target < 200 
 server-side part of it (publish -> sim). Then the same x1 and x10 figures with a comparison run
 (``--compare``, default ibvs-circle) stepped in lockstep. Last, the response analysis at x1: a
 pinned reference re-run in lockstep with both other runs, 20 live changes marked on the charts,
-and the chart data sent per push.
+and the chart data sent per push; the render thread's drawing cost per frame, plain and with the
+pinned reference and the comparison (what each part of a frame costs, at a fixed state). It ends
+with a summary of the README's figures: server CPU at x1, scene updates/s (plain; pinned +
+compared), the browser-typed gain latency, and issue 7's "dashboard at x100 with one browser tab
+connected: keeps real time" (simulated seconds per wall second).
 
 Usage: python benchmarks/bench_dashboard.py [--seconds 5] [--no-browser] [--preset NAME]
 """
@@ -26,8 +30,8 @@ import viser
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from devtools.chromium import CHROMIUM, CHROMIUM_ARGS  # noqa: E402
-from app.gui.dashboard import Dashboard  # noqa: E402
+from devtools.chromium import launch, open_dashboard  # noqa: E402
+from app.gui.dashboard import FRUSTUM_IMAGE, Dashboard  # noqa: E402
 from handeye_core.params import Preset  # noqa: E402
 from handeye_core.presets import load_builtin  # noqa: E402
 
@@ -58,8 +62,42 @@ def latency_server(dash: Dashboard, repeats: int = 20) -> float:
     return statistics.median(out)
 
 
+def frame_cost(dash: Dashboard, repeats: int = 20) -> dict[str, float]:
+    """Median ms of each part of one render-thread frame at the current state (run paused), and
+    their mean per frame at the render loop's cadence (charts and panel image every plot_every-th
+    frame, the frustum's picture every frustum_every-th)."""
+    def med(f) -> float:
+        out = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            f()
+            out.append(1000 * (time.perf_counter() - t0))
+        return statistics.median(out)
+
+    view = dash.runner.view(dash.window_s, max_rows=800)
+    parts = {
+        "view": med(lambda: dash.runner.view(dash.window_s, max_rows=800)),
+        "key": med(lambda: dash.view_key(view)),
+        "scene": med(lambda: dash.scene.update(view, None)),
+        "panel image": med(lambda: dash.image_of(view)),
+        "frustum image": med(lambda: dash.image_of(view, *FRUSTUM_IMAGE)),
+        "charts+table": med(lambda: dash.live.update(view)),
+    }
+    parts["per frame"] = (parts["view"] + parts["key"] + parts["scene"]
+                          + (parts["panel image"] + parts["charts+table"]) / dash.plot_every
+                          + parts["frustum image"] / dash.frustum_every)
+    return parts
+
+
+def show_cost(label: str, c: dict[str, float]) -> None:
+    print(f"drawing cost per frame, {label}: {c['per frame']:.2f} ms mean ("
+          + ", ".join(f"{k} {v:.2f}" for k, v in c.items() if k != "per frame") + " ms each)")
+
+
 def latency_browser(dash: Dashboard, page, repeats: int = 5) -> list[float]:
     """ms from Enter in the browser's k0 box to the sim stepping with the value."""
+    for tab in ("Gains", "X axis", "NLSEF"):  # k0 is in the X axis's NLSEF block
+        page.get_by_role("tab", name=tab, exact=True).click()
     box = page.locator(f'[id="{dash.gains.controls["controller.x.k0"].handles[0]._impl.uuid}"]')
     out = []
     for i in range(repeats):
@@ -98,13 +136,14 @@ def main() -> int:
                 from playwright.sync_api import sync_playwright
 
                 pw = sync_playwright().start()
-                browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=list(CHROMIUM_ARGS))
-                page = browser.new_page(viewport={"width": 1500, "height": 900})
-                page.goto(f"http://127.0.0.1:{server.get_port()}")
-                page.get_by_role("button", name="Play", exact=True).wait_for(timeout=60_000)
+                browser = launch(pw)
+                page = open_dashboard(browser, server.get_port(), 1500, 900, timeout_ms=60_000)
             print(f"preset {args.preset}: dt = {preset.sim.dt_s * 1000:g} ms, frame period "
                   f"{preset.frame_dt_s * 1000:g} ms; browser tab: {'no' if page is None else 'yes'}")
+            summary: dict[str, str] = {}
             x1 = measure(dash, 1.0, args.seconds)
+            summary["server CPU at x1"] = f"{x1['cpu']:.1f} % of one core (target < 30)"
+            summary["scene updates/s, plain, x1"] = f"{x1['render_hz']:.1f} (target >= 20)"
             print(f"x1:   scene updates {x1['render_hz']:.1f} Hz (target >= 20); sim speed "
                   f"x{x1['speed']:.3f} ({'keeps' if x1['speed'] > 0.98 else 'does NOT keep'} real "
                   f"time); server CPU {x1['cpu']:.1f} % of one core (target < 30)")
@@ -112,6 +151,13 @@ def main() -> int:
                 m = measure(dash, speed, args.seconds)
                 print(f"x{speed:g}: achieved x{m['speed']:.1f}; scene {m['render_hz']:.1f} Hz; "
                       f"server CPU {m['cpu']:.1f} %")
+                if speed == 100.0:
+                    keeps = m["speed"] >= 0.98 * speed
+                    summary["x100 with one browser tab" if page is not None else
+                            "x100 with no tab"] = (
+                        f"{m['speed']:.1f} simulated s per wall s: "
+                        f"{'keeps' if keeps else 'does NOT keep'} real time x100 "
+                        f"(scene {m['render_hz']:.1f} Hz)")
             dash.runner.set_speed(1.0)
             print(f"gain -> sim (server side, publish to next step): median "
                   f"{latency_server(dash):.1f} ms")
@@ -124,11 +170,19 @@ def main() -> int:
                 lat = latency_browser(dash, page)
                 print(f"gain typed in the browser -> sim, playing: median "
                       f"{statistics.median(lat):.0f} ms, max {max(lat):.0f} ms (target < 200)")
+                summary["gain typed in the browser -> sim, playing"] = (
+                    f"median {statistics.median(lat):.0f} ms, max {max(lat):.0f} ms "
+                    "(target < 200)")
                 dash.runner.pause()
                 time.sleep(0.5)
                 lat = latency_browser(dash, page)
                 print(f"gain typed in the browser -> sim, paused (no scene redraws): median "
                       f"{statistics.median(lat):.0f} ms, max {max(lat):.0f} ms")
+            dash.runner.pause()
+            time.sleep(0.3)
+            plain_cost = frame_cost(dash)
+            show_cost("plain", plain_cost)
+            dash.runner.play()
             dash.runner.set_ghost(load_builtin(args.compare).controller, args.compare)
             for speed in (1.0, 10.0):
                 m = measure(dash, speed, args.seconds)
@@ -151,6 +205,16 @@ def main() -> int:
                   f"Hz; server CPU {m['cpu']:.1f} %; chart data {window / 1024:.0f} KB per chart "
                   f"push ({dash.render_hz / dash.plot_every:.1f} Hz), full-run charts "
                   f"{full / 1024:.0f} KB per push (at most 1 Hz)")
+            summary["scene updates/s, pinned + compared, x1"] = f"{m['render_hz']:.1f} (target >= 20)"
+            dash.runner.pause()
+            time.sleep(0.3)
+            both = frame_cost(dash)
+            show_cost("pinned + compared", both)
+            summary["drawing cost per frame, plain / pinned + compared"] = (
+                f"{plain_cost['per frame']:.2f} / {both['per frame']:.2f} ms")
+            print("\nsummary (the README's table):")
+            for k, v in summary.items():
+                print(f"  {k}: {v}")
         finally:
             if browser is not None:
                 browser.close()

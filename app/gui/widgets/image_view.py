@@ -51,6 +51,8 @@ class ImageView:
         self.width = int(out_width)
         self.height = max(1, int(round(h * self.scale)))
         self._base = self._background()
+        d = np.arange(self.line_px)
+        self._pen = (np.repeat(d, self.line_px)[None, :], np.tile(d, self.line_px)[None, :])
 
     def _background(self) -> np.ndarray:
         img = np.empty((self.height, self.width, 3), np.uint8)
@@ -93,9 +95,10 @@ class ImageView:
         frac = (np.arange(n.sum()) - np.repeat(start, n)) / np.repeat(n, n)
         p = a[seg] + (b[seg] - a[seg]) * frac[:, None]
         cols, rows = np.round(p[:, 0]).astype(int), np.round(p[:, 1]).astype(int)
-        for d in range(self.line_px):  # a square pen of line_px pixels
-            for e in range(self.line_px):
-                self._put(img, cols + d, rows + e, color)
+        # A square pen of line_px pixels, in one indexed write (a write per pen pixel made each
+        # trail cost ~1 ms, and a view with a pinned and a compared run draws four of them).
+        pen = self._pen
+        self._put(img, (cols[:, None] + pen[0]).ravel(), (rows[:, None] + pen[1]).ravel(), color)
 
     def _marker(self, img: np.ndarray, p_px: tuple[float, float], radius: int, ring: bool,
                 color: tuple[int, int, int]) -> None:
