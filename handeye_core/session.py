@@ -2,7 +2,11 @@
 
 A session is what a user did in the dashboard, as data: the preset the run started from and every
 change the running simulation *applied*, each at the step (frame boundary) where it applied. The
-dashboard's runner records into a :class:`SessionRecorder`; ``replay`` re-runs a :class:`Session`
+dashboard's runner records every change it applies once, into a :class:`SessionRecorder`: the one
+record of applied changes. The session file is derived from it, and so are the current run's
+parameter changes (:attr:`SessionRecorder.run_changes`, one :class:`AppliedChange` per key: the
+chart markers and the "since the last change" metrics) and the presets a pinned run is re-run
+with (:attr:`SessionRecorder.run_snapshots`). ``replay`` re-runs a :class:`Session`
 headless and applies each change before stepping the same frame, through the one function
 :func:`apply_change` (which calls ``Simulation.set_params`` or ``Simulation.reset``). The live run
 and its replay therefore produce the same rows, every column, bit for bit; the recorder keeps a
@@ -45,6 +49,8 @@ from .trace import COLUMNS
 SESSION_FORMAT = "handeye-session"
 SESSION_VERSION = 1
 MAX_CHANGES = 2000  # changes kept per session; then the session ends (see module docstring)
+MAX_RUN_CHANGES = 10_000  # key changes kept per run for its markers; beyond: not re-runnable
+NOT_RUN_KEYS = ("meta.", "expect.")  # preset sections that do not reach the simulation
 MAX_SESSION_BYTES = 8 << 20  # a session file larger than this is refused unread
 DEFAULT_MAX_STEPS = 2_000_000  # replay refuses longer sessions unless asked (288 MB of rows)
 KINDS = ("set", "reset", "play", "pause", "speed")
@@ -102,6 +108,49 @@ class Session:
     truncated: bool = False  # the recorder hit MAX_CHANGES and stopped at ``steps``
 
 
+@dataclass(frozen=True)
+class AppliedChange:
+    """One key of a parameter change applied to the running simulation (a "set", key by key).
+
+    A run is reproduced exactly by its start preset (the preset at its last restart) and its
+    changes: step from t = 0 and, right before stepping frame ``frame``, apply every change of that
+    frame (``Simulation.set_params`` with the preset they produce). Changes that restart the run
+    (noise seed, scenario kind, Load) are not changes of a run: they start a new one.
+
+    t_s: simulated time of the first frame stepped with the new value, s.
+    frame: index of that frame (``Simulation.frame`` when it was applied).
+    key: dotted preset key (``controller.x.k0``, ``camera.euler_deg``).
+    old, new: the value before and after, in TOML-ready form (numbers, strings, lists).
+    """
+
+    t_s: float
+    frame: int
+    key: str
+    old: object
+    new: object
+
+
+def share_unchanged(new: BaseModel, old: BaseModel) -> BaseModel:
+    """``new``, re-using ``old``'s objects for every equal part, so a stored snapshot costs only
+    what changed (a preset is about 18 KB; a one-gain change then keeps about 2 KB)."""
+    update = {}
+    for name in type(new).model_fields:
+        a, b = getattr(new, name), getattr(old, name)
+        if a is b:
+            continue
+        if a == b:
+            update[name] = b
+        elif isinstance(a, BaseModel) and type(a) is type(b):
+            update[name] = share_unchanged(a, b)
+    return new.model_copy(update=update) if update else new
+
+
+def preset_changes(old: Preset, new: Preset) -> list[tuple[str, object, object]]:
+    """(dotted key, old value, new value) for every leaf that differs, in the preset's order."""
+    a, b = flatten(to_dict(old)), flatten(to_dict(new))
+    return [(k, a.get(k), b.get(k)) for k in {**a, **b} if a.get(k) != b.get(k)]
+
+
 def flatten(data: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     """Dotted keys of a nested preset dict (lists stay whole values)."""
     out: dict[str, Any] = {}
@@ -154,16 +203,24 @@ def apply_change(sim: Simulation, preset: Preset, change: Change) -> Preset:
 
 
 class SessionRecorder:
-    """Collects the changes a live run applies and a digest of its rows (bounded memory).
+    """The one record of the changes a live run applies, and a digest of its rows (bounded).
 
     The runner calls :meth:`record` for every change it applies (at a frame boundary, before the
-    next step) and :meth:`add_rows` with every block of rows it stepped, in order.
+    next step) and :meth:`add_rows` with every block of rows it stepped, in order. From it come
+    the session (:meth:`session`, its file) and the current run's views: ``run_start`` (the preset
+    at its last restart), ``run_changes`` (its parameter changes, key by key, oldest first: the
+    chart markers and the "since" metrics), ``run_snapshots`` ((frame, preset from then on) per
+    change frame: how a pinned run is re-run) and ``run_overflow`` (more than ``max_run_changes``
+    key changes: the run's views stopped growing). The session's own cap (``max_changes``, then
+    ``truncated``) does not stop the run's views; a restart clears them.
     """
 
-    def __init__(self, start: Preset, name: str = "", max_changes: int = MAX_CHANGES):
+    def __init__(self, start: Preset, name: str = "", max_changes: int = MAX_CHANGES,
+                 max_run_changes: int = MAX_RUN_CHANGES):
         self.start = start
         self.name = name
         self.max_changes = max_changes
+        self.max_run_changes = max_run_changes
         self.changes: list[Change] = []
         self.steps = 0
         self.run = 0
@@ -171,6 +228,35 @@ class SessionRecorder:
         self._hash = hashlib.sha256()
         self._preset = start  # the preset in force, to diff the next change against
         self.keep_rows: list[np.ndarray] | None = None  # set to [] to keep every row (tests)
+        self._new_run(start)
+
+    def _new_run(self, preset: Preset) -> None:
+        self.run_start = preset
+        self.run_changes: list[AppliedChange] = []
+        self.run_snapshots: list[tuple[int, Preset]] = []
+        self.run_overflow = False
+
+    def _index_run(self, kind: str, frame: int, t_s: float, before: Preset, after: Preset) -> None:
+        """Keep the current run's views of a change (also past the session's cap)."""
+        if kind == "reset":
+            self._new_run(after)
+            return
+        if kind != "set" or after is before:
+            return
+        # [meta] (description, provenance) and [expect] (checks of a saved preset) do not reach
+        # the simulation: editing them is not a change of the run.
+        diffs = [d for d in preset_changes(before, after) if not d[0].startswith(NOT_RUN_KEYS)]
+        if not diffs:
+            return
+        if len(self.run_changes) + len(diffs) > self.max_run_changes:
+            self.run_overflow = True
+            return
+        self.run_changes.extend(AppliedChange(float(t_s), frame, k, a, b) for k, a, b in diffs)
+        snap = share_unchanged(after, before)
+        if self.run_snapshots and self.run_snapshots[-1][0] == frame:
+            self.run_snapshots[-1] = (frame, snap)  # several changes before one frame
+        else:
+            self.run_snapshots.append((frame, snap))
 
     def record(self, kind: str, frame: int, t_s: float, preset: Preset | None = None,
                value: float | None = None, note: str = "") -> Change | None:
@@ -179,12 +265,15 @@ class SessionRecorder:
         ``preset`` is the preset in force after a "set" or "reset" (for a reset, None keeps the
         current one).
         """
-        if self.truncated:
-            return None
         if kind not in KINDS:
             raise ValueError(f"unknown change kind {kind!r}")
-        if len(self.changes) >= self.max_changes:
+        before = self._preset
+        after = preset if kind in ("set", "reset") and preset is not None else before
+        self._index_run(kind, frame, t_s, before, after)
+        if not self.truncated and len(self.changes) >= self.max_changes:
             self.truncated = True  # the session ends here: what it holds still replays exactly
+        if self.truncated:
+            self._preset = after
             return None
         updates: Mapping[str, Any] = {}
         whole = None

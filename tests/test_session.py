@@ -171,3 +171,40 @@ def test_replay_refuses_a_session_over_the_step_limit(paper) -> None:
     s = ses.Session(paper, (), 5000)
     with pytest.raises(ses.SessionError, match="--max-steps 5000"):
         ses.replay(s, max_steps=1000)
+
+
+# -- one record: the session file, the chart markers, "since" and the pin all come from it -------
+def test_the_runs_markers_and_the_session_file_come_from_one_record(paper) -> None:
+    r = Runner(paper)
+    step_frames(r, 20)
+    r.publish(edit(paper, controller__x__k0=80.0, meta__description="tried 80"))
+    step_frames(r, 10)
+    r.publish(edit(paper, controller__x__k0=95.0, meta__description="tried 80"))
+    step_frames(r, 10)
+    assert r.changes is r.session.run_changes  # the runner keeps no list of its own
+    markers = [(c.frame, c.key, c.old, c.new) for c in r.view().changes]
+    # [meta] is in the file (a replay ends on the same preset) but is no change of the run.
+    assert markers == [(20, "controller.x.k0", 60.0, 80.0), (30, "controller.x.k0", 80.0, 95.0)]
+    text = ses.dumps(r.session_snapshot())
+    filed = [c for c in ses.loads(text).changes if c.kind == "set"]
+    assert [(c.frame, c.updates.get("controller.x.k0")) for c in filed] == [(20, 80.0), (30, 95.0)]
+    assert filed[0].updates["meta.description"] == "tried 80"
+    # A restart clears the run's views, not the session.
+    r.reset()
+    step_frames(r, 5)
+    assert r.view().changes == () and r.run_start.controller.x.k0 == 95.0
+    assert [c.kind for c in r.session_snapshot().changes] == ["set", "set", "reset"]
+
+
+def test_past_the_session_cap_the_runs_markers_go_on(paper) -> None:
+    rec = ses.SessionRecorder(paper, max_changes=3)
+    preset = paper
+    for i in range(5):
+        preset = edit(preset, controller__x__k0=70.0 + i)
+        rec.record("set", 10 * (i + 1), 0.01 * (i + 1), preset)
+    assert rec.truncated and len(rec.session().changes) == 3  # the file ends at its cap
+    assert [c.new for c in rec.run_changes] == [70.0, 71.0, 72.0, 73.0, 74.0]
+    assert [f for f, _ in rec.run_snapshots] == [10, 20, 30, 40, 50]
+    assert rec.run_snapshots[-1][1] == preset  # the pin re-runs with the presets in force
+    rec.record("reset", 50, 0.05)
+    assert rec.run_changes == [] and rec.run_start == preset

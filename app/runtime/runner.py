@@ -28,10 +28,11 @@ sequence (same seed, one draw per step) and the same live edits of everything bu
 
 Response analysis (as in MATLAB's PID Tuner):
 
-- Every live parameter change applied to the running simulation is recorded as an
-  :class:`AppliedChange` (simulated time, frame, dotted key, old and new value) in
-  :attr:`Runner.changes`; the charts mark them and a "since" summary restarts at each
-  change ("since the last change").
+- Every live parameter change applied to the running simulation is recorded once, in the
+  session recorder (the one record of applied changes); :attr:`Runner.changes` is its view of
+  this run, an :class:`~handeye_core.session.AppliedChange` per key (simulated time, frame, dotted
+  key, old and new value): the charts mark them and a "since" summary restarts at each change
+  ("since the last change"); the session file and a pinned run's re-run come from the same record.
 - :class:`DecimatedHistory` keeps the whole run (not only the chart window) at a bounded size, for
   the full-run view and for pinning.
 - :meth:`Runner.pin` keeps the current run as a reference: its start preset, its changes (as
@@ -53,12 +54,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from pydantic import BaseModel
 
 from handeye_core.metrics import compute_metrics
 from handeye_core.params import ControllerParams, Preset
-from handeye_core.presets import to_dict
-from handeye_core.session import Change, Session, SessionRecorder, apply_change
+from handeye_core.session import (MAX_RUN_CHANGES, AppliedChange, Change, Session,
+                                  SessionRecorder, apply_change, preset_changes, share_unchanged)
 from handeye_core.sim import DIVERGED, FINISHED, REACHED, RUNNING, Simulation
 from handeye_core.trace import COLUMNS, Trace
 
@@ -71,9 +71,7 @@ MIN_SPEED, MAX_SPEED = 0.05, 100.0
 _MAX_WALL_S = 0.25  # a tick never owes more than this much wall time (after a stall, don't race)
 _MAX_BUSY_S = 0.03  # stepping stops after this much CPU per tick so commands stay responsive
 _CHUNK = 256  # frames stepped between two looks at the clock and two releases of the state lock
-MAX_CHANGES = 10_000  # changes recorded per run; beyond this a run is no longer exactly replayable
 _SINCE_PERIOD_S = 0.3  # the "since the last change" metrics are recomputed at most this often
-_NOT_RUN_KEYS = ("meta.", "expect.")  # preset sections that do not affect a run
 HISTORY_ROWS = 2048  # full-run history: at most this many rows (decimated by a power of two)
 
 
@@ -196,59 +194,6 @@ class DecimatedHistory:
 
 
 @dataclass(frozen=True)
-class AppliedChange:
-    """One parameter change applied to the running simulation (a record, in the order applied).
-
-    A run is reproduced exactly by its start preset (the preset at its last restart) and its
-    changes: step from t = 0 and, right before stepping frame ``frame``, apply every change of that
-    frame (``Simulation.set_params`` with the preset they produce). Changes that restart the run
-    (noise seed, scenario kind, Load) are not changes of a run: they start a new one.
-
-    t_s: simulated time of the first frame stepped with the new value, s.
-    frame: index of that frame (``Simulation.frame`` when it was applied).
-    key: dotted preset key (``controller.x.k0``, ``camera.euler_deg``).
-    old, new: the value before and after, in TOML-ready form (numbers, strings, lists).
-    """
-
-    t_s: float
-    frame: int
-    key: str
-    old: object
-    new: object
-
-
-def _leaves(data: object, prefix: str = "") -> dict[str, object]:
-    """Dotted key -> leaf value of a TOML-ready preset dict (lists are leaves)."""
-    if isinstance(data, dict):
-        out: dict[str, object] = {}
-        for k, v in data.items():
-            out.update(_leaves(v, f"{prefix}{k}."))
-        return out
-    return {prefix[:-1]: data}
-
-
-def share_unchanged(new: BaseModel, old: BaseModel) -> BaseModel:
-    """``new``, re-using ``old``'s objects for every equal part, so a stored snapshot costs only
-    what changed (a preset is about 18 KB; a one-gain change then keeps about 2 KB)."""
-    update = {}
-    for name in type(new).model_fields:
-        a, b = getattr(new, name), getattr(old, name)
-        if a is b:
-            continue
-        if a == b:
-            update[name] = b
-        elif isinstance(a, BaseModel) and type(a) is type(b):
-            update[name] = share_unchanged(a, b)
-    return new.model_copy(update=update) if update else new
-
-
-def preset_changes(old: Preset, new: Preset) -> list[tuple[str, object, object]]:
-    """(dotted key, old value, new value) for every leaf that differs, in the preset's order."""
-    a, b = _leaves(to_dict(old)), _leaves(to_dict(new))
-    return [(k, a.get(k), b.get(k)) for k in {**a, **b} if a.get(k) != b.get(k)]
-
-
-@dataclass(frozen=True)
 class Pinned:
     """A pinned run: what it showed when pinned, and how to run it again from t = 0."""
 
@@ -258,7 +203,7 @@ class Pinned:
     history: np.ndarray  # its full-run history (DecimatedHistory rows) when pinned
     metrics: LiveSummary  # its metrics when pinned
     t_s: float  # how far it had run, s
-    replayable: bool  # False when its changes overflowed MAX_CHANGES (shown as recorded only)
+    replayable: bool  # False when its changes overflowed MAX_RUN_CHANGES (shown as recorded only)
 
 
 @dataclass(frozen=True)
@@ -387,10 +332,6 @@ class Runner:
         self.ghost_history = DecimatedHistory()
         # Response analysis (sim thread; read under _state).
         self.history = DecimatedHistory()
-        self.run_start = preset  # the preset at the last restart
-        self.changes: list[AppliedChange] = []  # this run's changes (at most MAX_CHANGES)
-        self._snapshots: list[tuple[int, Preset]] = []  # (frame, preset) per applied change
-        self.changes_overflow = False
         self._pin_pending: str | None = None  # "pin", "pin-if-none", "unpin" (mailbox, _ctl)
         self.pinned: Pinned | None = None
         self.ref: Simulation | None = None  # the pinned run's re-run (after a restart)
@@ -398,7 +339,8 @@ class Runner:
         self.ref_buffer = RingBuffer(capacity)
         self.ref_history = DecimatedHistory()
         self._since_cache: tuple | None = None  # ((generation, changes), wall time, summary)
-        # The session: every applied change (sim thread; read under _state).
+        # The one record of applied changes (sim thread; read under _state): the session file,
+        # this run's changes (markers, "since") and a pinned run's re-run all come from it.
         self.session = SessionRecorder(preset, name)
         self._rec_pace = (False, 1.0)  # play state and speed as last recorded
         self._schedule: deque[Change] = deque()  # a session being played back
@@ -489,6 +431,21 @@ class Runner:
         """The session recorded so far (start preset, applied changes, steps, digest)."""
         with self._state:
             return self.session.session()
+
+    @property
+    def changes(self) -> list[AppliedChange]:
+        """(state lock held) This run's parameter changes, key by key, oldest first (at most
+        MAX_RUN_CHANGES): a view of the one record, the session recorder."""
+        return self.session.run_changes
+
+    @property
+    def run_start(self) -> Preset:
+        """(state lock held) The preset at the last restart."""
+        return self.session.run_start
+
+    @property
+    def changes_overflow(self) -> bool:
+        return self.session.run_overflow
 
     @property
     def playing(self) -> bool:
@@ -644,7 +601,6 @@ class Runner:
                     want_reset = True
                 else:
                     self.sim.set_params(preset)
-                    self._record_changes(old, preset)
                     if self.ghost is not None:
                         self.ghost.set_params(ghost_preset(preset, self.ghost_controller))
                     self._record("set", preset=preset)
@@ -677,30 +633,12 @@ class Runner:
         self._announce()
         return stepped
 
-    def _record_changes(self, old: Preset, new: Preset) -> None:
-        """(state lock held) Log a live change of the running simulation; restart "since"."""
-        # [meta] (description, provenance) and [expect] (checks of a saved preset) do not reach
-        # the simulation: editing them is not a change of the run.
-        diffs = [d for d in preset_changes(old, new) if not d[0].startswith(_NOT_RUN_KEYS)]
-        if not diffs:
-            return
-        sim = self.sim
-        if len(self.changes) + len(diffs) > MAX_CHANGES:
-            self.changes_overflow = True
-        else:
-            self.changes.extend(AppliedChange(sim.t, sim.frame, k, a, b) for k, a, b in diffs)
-            new = share_unchanged(new, old)
-            if self._snapshots and self._snapshots[-1][0] == sim.frame:
-                self._snapshots[-1] = (sim.frame, new)  # several changes before one frame
-            else:
-                self._snapshots.append((sim.frame, new))
-
     def _pin(self) -> None:
         """(state lock held) Keep the current run as the reference (see :class:`Pinned`)."""
         summary = self.sim.summary()
-        self.pinned = Pinned(self.run_start, tuple(self._snapshots), tuple(self.changes),
-                             self.history.rows(), summary, summary.t_s,
-                             not self.changes_overflow)
+        rec = self.session
+        self.pinned = Pinned(rec.run_start, tuple(rec.run_snapshots), tuple(rec.run_changes),
+                             self.history.rows(), summary, summary.t_s, not rec.run_overflow)
         self.ref = None  # re-run from the next restart on
 
     def _unpin(self) -> None:
@@ -755,14 +693,12 @@ class Runner:
                         self._playing = change.kind == "play"
                 continue
             frame, t = self.sim.frame, self.sim.t  # where it applies (a reset zeroes them)
-            before = self.preset
             preset = apply_change(self.sim, self.preset, change)
             self.preset = preset
             if change.kind == "reset":
                 self.session.record("reset", frame, t, preset, note=change.note or "Reset")
                 self._restart(None, already_reset=True)
             else:
-                self._record_changes(before, preset)
                 if self.ghost is not None:
                     self.ghost.set_params(ghost_preset(preset, self.ghost_controller))
                 self._record("set", preset=preset)
@@ -787,8 +723,6 @@ class Runner:
         self.ghost_buffer.clear()
         self.ghost_history.clear()
         self.history.clear()
-        self.run_start = self.preset
-        self.changes, self._snapshots, self.changes_overflow = [], [], False
         pin = self.pinned
         self.ref = None
         if pin is not None and pin.replayable:

@@ -11,7 +11,7 @@ Response analysis, as MATLAB's PID Tuner does it:
   restarts at t = 0 with the gains now set, and the runner re-runs the pinned run beside it in
   lockstep (same seed: the same response point for point). Charts, metrics table and image view
   show it until "Unpin".
-- Every live change of the run (:class:`~app.runtime.runner.AppliedChange`) is a thin grey
+- Every live change of the run (:class:`~handeye_core.session.AppliedChange`) is a thin grey
   vertical line on the charts. Hovering a chart shows, in its legend, the value in effect at the
   cursor of the (up to three) keys changed last; the list under the charts names the latest
   changes.
@@ -37,7 +37,8 @@ from handeye_core.metrics import error_now_px, step_rule
 from handeye_core.trace import INDEX
 
 from app.gui.widgets import image_view, scene
-from app.runtime.runner import AppliedChange, RunView, run_state
+from app.runtime.runner import RunView, run_state
+from handeye_core.session import AppliedChange
 
 X_COLOR, Y_COLOR = "#1f77b4", "#d62728"
 GHOST_X_COLOR, GHOST_Y_COLOR = "#7fb2d9", "#ea9393"  # faded x / y for the comparison run
