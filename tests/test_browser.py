@@ -517,8 +517,11 @@ def test_the_full_run_view_pans_in_the_browser(app, page) -> None:
 def test_tune_with_a_15_s_budget_on_a_playing_run_lowers_the_cost(app, page) -> None:
     """Issue 9, finding 5: in the browser, with the live run playing, Tune with a 15 s budget
     reports a lower cost and offers Apply (the search runs in a child process, off the live run's
-    interpreter lock). Three gains: a first generation of 12 sets fits the budget on a loaded
-    machine; the cost is the panel's own (README, "Auto-tuning")."""
+    interpreter lock, and its budget starts once that process is ready). Three gains, one seed,
+    15 s tuning runs: generations fit the budget on a loaded machine, where the browser's software
+    WebGL and the live run leave the child about a third of a core (3 seeds of 30 s runs were
+    refused there: the first generation alone was timed at 19 s); the cost is the panel's own
+    (README, "Auto-tuning")."""
     dash, _, _ = app
     dash.editor.replace(store.load_builtin("paper-simulation"), "paper-simulation")
     dash.runner.set_speed(1.0)
@@ -528,10 +531,15 @@ def test_tune_with_a_15_s_budget_on_a_playing_run_lowers_the_cost(app, page) -> 
     gains = row_input(page, dash.tune.gains)
     gains.fill("r, k0, alpha", force=True)
     gains.press("Enter")
-    budget = by_id(page, dash.tune.budget)
-    budget.fill("15", force=True)
-    budget.press("Enter")
-    wait_for(lambda: (dash.tune.gains.value, dash.tune.budget.value) == ("r, k0, alpha", 15.0),
+    for handle, text in ((dash.tune.budget, "15"), (dash.tune.run_length, "15")):
+        box = by_id(page, handle)
+        box.fill(text, force=True)
+        box.press("Enter")
+    seeds = by_id(page, dash.tune.seeds).locator("xpath=following-sibling::div//input")
+    seeds.fill("1", force=True)
+    seeds.press("Enter")
+    wait_for(lambda: (dash.tune.gains.value, dash.tune.budget.value, dash.tune.run_length.value,
+                      dash.tune.seeds.value) == ("r, k0, alpha", 15.0, 15.0, 1),
              what="the settings to arrive")
     apply = page.get_by_role("button", name="Apply tuned gains", exact=True)
     expect(apply).to_be_disabled()

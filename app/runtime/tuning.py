@@ -52,16 +52,26 @@ def estimate_first_generation_s(req: TuneRequest) -> float:
     return scale * (2.0 * base_s + population_s)
 
 
-def tune_worker(req: TuneRequest, deadline: float, *, report: Callable[[TuneProgress], None],
+def warm_up(base: Preset) -> None:
+    """Load the compiled kernel (numba's cache) with one short run of ``base``'s kind."""
+    run_batch([with_values(base, {"scenario.duration_s": _PROBE_S})])
+
+
+def tune_worker(req: TuneRequest, *, report: Callable[[TuneProgress], None],
                 should_stop: Callable[[], bool]) -> TuneResult:
-    """The search, in the child process: the budget ends at wall-clock ``deadline`` (time.time),
-    so the child's start-up counts against it."""
+    """The search, in the child process, for ``req.budget_s`` from the moment the child is ready.
+
+    The child's start-up (spawn, imports, the kernel loaded from numba's cache: :func:`warm_up`)
+    took 1 to 8 s on a loaded 2-core machine; counted against a 15 s budget it left the search
+    too little to finish a generation, so the budget is the search's own.
+    """
     def progress(p: TuneProgress) -> bool:
         report(p)
         return should_stop()
 
-    budget = max(0.1, deadline - time.time())
-    return tune(req.base, req.keys, list(req.seeds), budget_s=budget,
+    warm_up(req.base)
+    if should_stop():  # stopped during the start-up: search nothing, report the base
+        return tune(req.base, req.keys, list(req.seeds), budget_s=req.budget_s,
+                    duration_s=req.duration_s, base_name=req.base_name, progress=lambda _p: True)
+    return tune(req.base, req.keys, list(req.seeds), budget_s=req.budget_s,
                 duration_s=req.duration_s, base_name=req.base_name, progress=progress)
-
-

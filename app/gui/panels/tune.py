@@ -18,7 +18,6 @@ where they came from.
 from __future__ import annotations
 
 import inspect
-import time
 from typing import Any
 
 import viser
@@ -66,7 +65,8 @@ class TunePanel:
         self.tie = gui.add_checkbox("Same gains on X and Y", DEFAULT_GAINS[0].startswith(
             "controller.*."), hint="tune one value per gain for both axes (else X and Y apart)")
         self.budget = gui.add_number("Budget s", float(_DEFAULTS["budget_s"]), min=0.1,
-                                     hint="wall-clock time the search may take")
+                                     hint="wall-clock time the search may take (its worker "
+                                          "process starts first, in a few seconds)")
         self.seeds = gui.add_slider("Tune seeds", 1, 8, 1, DEFAULT_SEEDS,
                                     hint="noise seeds the cost is averaged over: the preset's "
                                          "seed + 1 .. + K (not the live seed)")
@@ -139,13 +139,11 @@ class TunePanel:
         self.apply_button.disabled = True
         self.progress.value, self.progress.visible = 0.0, True
         self.status.content = (f"Tuning {len(req.keys)} keys on seeds {list(req.seeds)}, budget "
-                               f"{req.budget_s:g} s…")
+                               f"{req.budget_s:g} s: starting its worker process…")
 
     def _work(self, job: Job, req: TuneRequest) -> TuneResult:
-        started = time.time()
-
         def progress(p: TuneProgress) -> bool:
-            used = time.time() - started
+            used = p.elapsed_s  # of the search itself (the child's start-up is not counted)
             self.progress.value = round(100.0 * min(1.0, used / req.budget_s), 1)
             self.status.content = (f"Tuning: {used:.1f} / {req.budget_s:g} s · "
                                    f"generation {p.generation} · {p.evaluations} sets · "
@@ -160,7 +158,7 @@ class TunePanel:
                         executor=self.executor)
         # In-process, the search runs in a child process, away from the live run's interpreter
         # lock (in a thread it made almost no progress while the run played).
-        return run_in_process(tune_worker, (req, started + req.budget_s), on_progress=progress,
+        return run_in_process(tune_worker, (req,), on_progress=progress,
                               stop_requested=lambda: job.stop_requested)
 
     def _on_done(self, result: TuneResult) -> None:
