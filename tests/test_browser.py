@@ -380,16 +380,39 @@ def _in_view(page, locator) -> bool:
     return inside and hit
 
 
-def test_two_tabs_typing_different_values_at_once_agree_with_the_simulation(app, page) -> None:
+_WATCH_JS = """([id]) => {  // log [Date.now(), value] at every change of the box's value
+  if (window.__watch) clearInterval(window.__watch.timer);
+  const w = window.__watch = {log: [], last: undefined};
+  w.timer = setInterval(() => {
+    const box = document.getElementById(id);
+    const v = box ? box.value : null;
+    if (v !== w.last) { w.last = v; w.log.push([Date.now(), v]); }
+  }, 5);
+}"""
+
+
+def _take_log(pg) -> list[tuple[float, str]]:
+    """The [browser ms, value] changes ``pg``'s watched box logged since the last call."""
+    return [tuple(e) for e in pg.evaluate(
+        "() => { const l = window.__watch.log; window.__watch.log = []; return l; }")]
+
+
+def test_two_tabs_typing_different_values_at_once_agree_with_the_simulation(app, page,
+                                                                           open_page) -> None:
+    """Issue 8's "tabs agree": two tabs type different values of one gain at once; within 1 s of
+    the later edit both show the value the simulation uses. That both agree is checked through
+    Playwright; the time is the pages' own: each logs when its box changed (a watcher in the page,
+    on the machine's clock), so a slow Playwright read of a busy page does not count."""
     dash, server, _ = app
-    other = page.context.browser.new_page(viewport={"width": 1500, "height": 900})
+    other = open_page(server.get_port(), 1500, 900)
     try:
-        other.goto(f"http://127.0.0.1:{server.get_port()}")
-        other.get_by_role("button", name="Play", exact=True).wait_for(timeout=60_000)
-        settle(other)
-        settle(page)
+        for pg in (page, other):
+            show_gains(pg, "X axis", "TD")  # r is in the TD block
+            settle(pg)
         handle = dash.gains.controls["controller.x.r"].handles[0]
-        worst = 0.0
+        for pg in (page, other):
+            pg.evaluate(_WATCH_JS, [handle._impl.uuid])
+        worst = worst_read = 0.0
         for i in range(10):
             a, b = 20.0 + i, 70.0 + i  # different values, typed within a few milliseconds
             # The two tabs type 0 to 0.27 s apart by the browser's clock, starting 0.4 s from
@@ -405,12 +428,21 @@ def test_two_tabs_typing_different_values_at_once_agree_with_the_simulation(app,
                 return used in (a, b) and _shown(page, handle) == used == _shown(other, handle)
 
             wait_for(agree, timeout_s=10.0, what=f"both tabs to show the value in use (round {i})")
-            worst = max(worst, time.monotonic() - typed)
+            worst_read = max(worst_read, time.monotonic() - typed)
+            # When each page last changed to the value in use, by its own clock (read right after
+            # both were seen to show it).
+            used = dash.runner.sim.preset.controller.x.r
+            shown_at = []
+            for pg in (page, other):
+                times = [t for t, v in _take_log(pg) if float(v) == used]
+                assert times, f"round {i}: the page never logged {used}"
+                shown_at.append(times[-1])
+            worst = max(worst, (max(shown_at) - (at + apart)) / 1000.0)
             time.sleep(0.2)
-        print(f"tabs agreed within {worst:.2f} s (worst of 10 rounds)")
-        # The 1 s goal, measured from the later tab's edit to both tabs showing the value in use
-        # (a Playwright read of each box included): the server confirms SETTLE_S = 0.3 s after
-        # the last edit, at the next render frame (0.1 s here).
+        print(f"tabs agreed within {worst:.2f} s by the pages' clocks, {worst_read:.2f} s through "
+              f"Playwright's reads (worst of 10 rounds)")
+        # The 1 s requirement: the server confirms SETTLE_S = 0.3 s after the last edit, at the
+        # next render frame (0.1 s here), and each page shows it when it gets to run.
         assert worst < 1.0
     finally:
         other.close()
