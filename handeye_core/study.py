@@ -51,13 +51,14 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from .camera import Camera, rotation_from_euler
+from .controllers import controller_for
 from .execution import Done, Member, Runs
 from .metrics import Metrics
 from .params import CameraParams, Preset
 from .presets import PresetError, atomic_write_text, to_dict
+from .rotations import from_euler
 from .sweep import METRIC_COLUMNS, metric_row
 
 #: Defaults: 5 x 5 orientations 20 degrees apart around the nominal pose, the nominal distance,
@@ -122,7 +123,7 @@ def moved_camera(preset: Preset, pose: Pose) -> Camera:
     d0 = nominal_distance(preset)
     pivot = cam.centre_mm + d0 * cam.R[2]  # R's rows are the camera axes in the world
     # Camera-to-world rotation, then the head turns about its own y (yaw) and new x (pitch).
-    turn = Rotation.from_euler("YX", [pose.yaw_deg, pose.pitch_deg], degrees=True).as_matrix()
+    turn = from_euler("YX", [pose.yaw_deg, pose.pitch_deg])
     m = cam.R.T @ turn
     R = m.T
     centre = pivot - pose.distance_mm * R[2]
@@ -142,6 +143,8 @@ def camera_overrides(preset: Preset, pose: Pose) -> dict[str, Any]:
         rot, trans = cam.R, cam.t
     else:  # orientation and centre of the camera in the world
         rot, trans = cam.R.T, cam.centre_mm
+    from scipy.spatial.transform import Rotation  # 0.3 s to import: only where angles are read
+
     angles = Rotation.from_matrix(rot).as_euler(p.euler_seq, degrees=True)
     depth = float(cam.to_camera(start)[2])
     if not depth > 0.0:
@@ -162,9 +165,14 @@ def study_base(preset: Preset, duration_s: float | None) -> dict[str, Any]:
     data = to_dict(preset)
     if duration_s is not None:
         data["scenario"]["duration_s"] = float(duration_s)
-    if preset.controller.kind == "ibvs" and preset.controller.ibvs.calibration is None:
-        # A copy: an alias would follow the camera overrides (deepcopy keeps aliases).
-        data["controller"]["ibvs"]["calibration"] = copy.deepcopy(data["camera"])
+    law = controller_for(preset.controller.kind)
+    if "calibration" in law.model.model_fields:  # a calibrated law (IBVS): its own camera
+        table = data
+        for part in law.table.split("."):
+            table = table[part]
+        if table.get("calibration") is None:
+            # A copy: an alias would follow the camera overrides (deepcopy keeps aliases).
+            table["calibration"] = copy.deepcopy(data["camera"])
     return data
 
 
