@@ -11,7 +11,7 @@ Response analysis, as MATLAB's PID Tuner does it:
   restarts at t = 0 with the gains now set, and the runner re-runs the pinned run beside it in
   lockstep (same seed: the same response point for point). Charts, metrics table and image view
   show it until "Unpin".
-- Every live change of the run (:class:`~app.runtime.runner.AppliedChange`) is a thin grey
+- Every live change of the run (:class:`~handeye_core.session.AppliedChange`) is a thin grey
   vertical line on the charts. Hovering a chart shows, in its legend, the value in effect at the
   cursor of the (up to three) keys changed last; the list under the charts names the latest
   changes.
@@ -33,10 +33,12 @@ import numpy as np
 import viser
 
 from handeye_core.live_metrics import LiveSummary
+from handeye_core.metrics import error_now_px, step_rule
 from handeye_core.trace import INDEX
 
 from app.gui.widgets import image_view, scene
-from app.runtime.runner import AppliedChange, RunView, run_state
+from app.runtime.runner import RunView, run_state
+from handeye_core.session import AppliedChange
 
 X_COLOR, Y_COLOR = "#1f77b4", "#d62728"
 GHOST_X_COLOR, GHOST_Y_COLOR = "#7fb2d9", "#ea9393"  # faded x / y for the comparison run
@@ -51,6 +53,13 @@ MAX_MARKERS = 60  # change lines drawn per chart (the newest)
 FULL_POINTS = 1000  # points per series of the full-run charts
 FULL_PERIOD_S = 1.0  # the full-run charts are resent at most this often (and only if they grew)
 LIST_CHANGES = 4  # changes listed under the charts
+SPANS = ("whole run", "5 s", "10 s", "20 s", "30 s")  # what the full-run charts can show
+PAN_BUTTONS = ("⏮", "◀", "▶", "⏭")  # to the start, half a span back / on, to the end
+
+
+def span_seconds(choice: str) -> float | None:
+    """The seconds of a Span choice ("10 s" -> 10.0); None for the whole run."""
+    return None if choice == SPANS[0] else float(choice.split()[0])
 
 
 def short_key(key: str) -> str:
@@ -187,19 +196,9 @@ _PAIRS = (("steady RMS e", "steady_rms_px", "px"), ("steady max e", "steady_max_
           ("effort RMS u", "effort_rms_mm_s", "mm/s"), ("chatter of u", "chatter_mm_s2", "mm/s²"))
 
 
-def measured_error(rows: np.ndarray | None) -> float | None:
-    """|pm − p*| of the last row: the measured error the step task's stop rule tests, px."""
-    if rows is None or len(rows) == 0:
-        return None
-    r = rows[-1]
-    v = math.hypot(r[_MX] - r[_RX], r[_MY] - r[_RY])
-    return v if math.isfinite(v) else None
-
-
-def step_rule(view: RunView) -> bool:
-    """True when the step task's one rule applies (a step task that stops on reaching)."""
-    sc = view.preset.scenario
-    return sc.kind == "steps" and sc.steps.reach_px > 0
+def _error_now(view: RunView, rows: np.ndarray | None) -> float | None:
+    """The "error now" of the last row, by the task's rule (handeye_core.metrics.error_now_px)."""
+    return error_now_px(view.preset.scenario, None if rows is None or not len(rows) else rows[-1])
 
 
 def metrics_markdown(m: LiveSummary, view: RunView) -> str:
@@ -207,9 +206,10 @@ def metrics_markdown(m: LiveSummary, view: RunView) -> str:
 
     Columns: the live run, the live run since its last change (if any), the pinned reference (if
     pinned), the comparison run (if chosen). On a step task that stops on reaching, "reached",
-    "catch-up" and "error now" follow one rule: the run is reached (and caught up) at the first
-    frame where the measured error |pm − p*| is under reach_px on the last waypoint, and "error
-    now" is that measured |pm − p*|, so a reached run always shows an error under reach_px.
+    "catch-up" and "error now" follow the core's one rule (handeye_core.metrics: step_rule,
+    catch_up_by_rule, error_now_px): reached = caught up at the first frame where the measured
+    ‖pm − p*‖ is under reach_px on the last waypoint, and "error now" is that measured error, so a
+    reached run always shows an error under reach_px.
     """
     state = view.state
     if view.status == "diverged":
@@ -237,20 +237,19 @@ def metrics_markdown(m: LiveSummary, view: RunView) -> str:
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
 
     row("state", [_state_md(s) for _, _, s, _ in runs])
-    if step_rule(view):
-        row("reached = catch-up [s]",
-            [_fmt(r.t_s) if s == "reached" else "not yet" for _, r, s, _ in runs])
-        row("error now ‖pm − p*‖ [px]", [_fmt(measured_error(rs)) for *_, rs in runs])
+    steps = step_rule(view.preset.scenario)
+    row("reached = catch-up [s]" if steps else "catch-up [s]",
+        [_fmt(r.catch_up_s) if r.catch_up_s is not None else "not yet" for _, r, *_ in runs])
+    if steps:
+        row("error now ‖pm − p*‖ [px]", [_fmt(_error_now(view, rs)) for *_, rs in runs])
     else:
-        row("catch-up [s]", [_fmt(r.catch_up_s) if r.catch_up_s is not None else "not yet"
-                             for _, r, *_ in runs])
         row("error now ‖e‖ [px]", [_fmt(r.final_error_px) for _, r, *_ in runs])
     for label, attr, unit in _PAIRS:  # "x / y" in one cell keeps the table short
         row(f"{label} [{unit}]",
             [f"{_fmt(getattr(r, attr)[0])} / {_fmt(getattr(r, attr)[1])}" for _, r, *_ in runs])
     pm = view.preset.metrics
     note = f"Pairs are x / y. Steady = t ≥ {pm.settle_s:g} s."
-    if step_rule(view):
+    if steps:
         reach = view.preset.scenario.steps.reach_px
         note += (f" Step task, one rule: reached = caught up at the first frame with measured "
                  f"‖pm − p*‖ < {reach:g} px on the last waypoint (the run stops there); "
@@ -324,10 +323,65 @@ class LivePanel:
         self.full_folder = gui.add_folder("Full run (drag to zoom, double-click to reset)",
                                           expand_by_default=False)
         with self.full_folder:
+            # Pan: uPlot in viser 1.1.1 has no hooks, so the shown range is chosen here and only
+            # its rows are sent (the drag-zoom works inside it).
+            self.full_span = gui.add_dropdown(
+                "Span", SPANS, initial_value=SPANS[0],
+                hint="how much of the run the two charts below show")
+            # Shown once a span is chosen (a button group cannot be disabled in viser 1.1.1).
+            self.full_start = gui.add_slider("From t (s)", 0.0, 60.0, 0.1, 0.0,
+                                             hint="where the shown span starts", visible=False)
+            self.full_pan = gui.add_button_group("Pan", PAN_BUTTONS, visible=False)
             self.full_error, self.full_u = self._add_plots(self._signature, full=True)
+        self.full_span.on_update(self._on_span)
+        self.full_start.on_update(self._on_start)
+        self.full_pan.on_click(self._on_pan)
+        self._range: tuple[float | None, float] = (None, 0.0)  # (span s or None: all, start s)
+        self._t_end = 0.0  # the end of the run shown last, s
+        self.full_dirty = False  # a pan waits to be drawn (the render thread clears it)
         self._full_signature = self._signature
         self._full_sent: tuple | None = None
         self._full_wall = -math.inf
+
+    # -- full-run pan (callbacks publish the range; the render thread draws it) ---------------
+    def _on_span(self, _event: viser.GuiEvent) -> None:
+        span = span_seconds(str(self.full_span.value))
+        self.full_start.visible = self.full_pan.visible = span is not None
+        self._range = (span, self._range[1])
+        self.full_dirty = True  # redraw at the next frame, even paused
+
+    def _on_start(self, _event: viser.GuiEvent) -> None:
+        self._range = (self._range[0], float(self.full_start.value))
+        self.full_dirty = True
+
+    def _on_pan(self, event: viser.GuiEvent) -> None:
+        shown = self.full_range(self._t_end)
+        if shown is None:
+            return
+        span, button = shown[1] - shown[0], event.target.value
+        if button == "⏭":  # the slider's end: the span follows the end of the run as it grows
+            start = float(self.full_start.max)
+        elif button == "⏮":
+            start = 0.0
+        else:
+            start = shown[0] + (span / 2 if button == "▶" else -span / 2)
+            start = round(min(max(start, 0.0), max(self._t_end - span, 0.0)), 1)
+        # Another handle than the one whose callback runs: its own callback publishes the range.
+        self.full_start.value = start
+
+    def full_range(self, t_end: float) -> tuple[float, float] | None:
+        """The shown (lo, hi) of the full-run charts for a run that reached ``t_end`` (None: all).
+
+        A start within one slider step of the end (or past it) shows the last span up to t_end.
+        """
+        span, start = self._range
+        if span is None:
+            return None
+        last = max(t_end - span, 0.0)
+        start = max(start, 0.0)
+        if start > last - 0.1:
+            start = last
+        return start, start + span
 
     def _on_reference(self, event: viser.GuiEvent) -> None:
         if self.runner is None:
@@ -397,23 +451,36 @@ class LivePanel:
 
     def _update_full(self, view: RunView, signature: tuple) -> None:
         """The full-run charts: at most once per FULL_PERIOD_S, and only when they changed (a
-        paused run keeps the user's zoom)."""
+        paused run keeps the user's zoom); at once after a pan."""
         hist = view.history if view.history is not None else view.rows
         ref = view.reference
-        sent = (view.generation, len(hist), hist[-1, _T] if len(hist) else 0.0, signature,
-                None if ref is None else (len(ref.history), ref.rerun), len(view.changes))
+        t_end = float(hist[-1, _T]) if len(hist) else 0.0
+        shown = self.full_range(t_end)
+        sent = (view.generation, len(hist), t_end, signature,
+                None if ref is None else (len(ref.history), ref.rerun), len(view.changes), shown)
         now = time.monotonic()
-        if sent == self._full_sent or (now - self._full_wall < FULL_PERIOD_S
+        panned = self.full_dirty
+        self.full_dirty = False
+        if sent == self._full_sent or (not panned and now - self._full_wall < FULL_PERIOD_S
                                        and sent[0] == (self._full_sent or (None,))[0]):
             return
         self._full_sent, self._full_wall = sent, now
+        self._t_end = t_end
         if signature != self._full_signature:
             self._full_signature = signature
             self._rebuild(signature, full=True)
+        if self.full_start.max != view.preset.scenario.duration_s:
+            self.full_start.max = view.preset.scenario.duration_s
         g = view.ghost
-        e, u = chart_arrays(decimate(hist), view,
-                            None if g is None else decimate(g.history),
-                            None if ref is None else decimate(ref.history), signature[2],
-                            self.window_s)
+
+        def part(rows: np.ndarray | None) -> np.ndarray | None:
+            if rows is None or shown is None:
+                return decimate(rows)
+            t = rows[:, _T]
+            return decimate(rows[(t >= shown[0] - 1e-9) & (t <= shown[1] + 1e-9)])
+
+        e, u = chart_arrays(part(hist), view, None if g is None else part(g.history),
+                            None if ref is None else part(ref.history), signature[2],
+                            self.window_s if shown is None else shown[1] - shown[0])
         self.full_error.data = e
         self.full_u.data = u
