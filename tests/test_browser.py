@@ -18,24 +18,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from devtools.chromium import CHROMIUM, CHROMIUM_ARGS
+from app.gui.panels.gains import GROUPS
 from handeye_core import presets as store
-from helpers import wait_for
-
+from helpers import browser_marks, by_id, mouse_click, row_input, show_gains, wait_for
 
 try:
-    from playwright.sync_api import expect, sync_playwright
-except ImportError:  # pragma: no cover - depends on the machine
-    sync_playwright = None
+    from playwright.sync_api import expect
+except ImportError:  # pragma: no cover - depends on the machine (skipped by browser_marks)
+    expect = None
 
-pytestmark = [
-    pytest.mark.browser,
-    pytest.mark.skipif(sync_playwright is None, reason="playwright (python) is not installed"),
-    pytest.mark.skipif(not CHROMIUM.exists(),
-                       reason=f"{CHROMIUM} is missing (apt-get install chromium)"),
-]
+pytestmark = browser_marks()
 
 
+REPO = Path(__file__).resolve().parent.parent
 FIRST_TAB_WAIT_S = 8.0  # server uptime before the first tab connects (see the first test)
 
 
@@ -61,26 +56,9 @@ def app(tmp_path_factory: pytest.TempPathFactory):
 
 
 @pytest.fixture(scope="module")
-def page(app):
+def page(app, open_page):
     _, server, _ = app
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=list(CHROMIUM_ARGS))
-        pg = browser.new_page(viewport={"width": 1500, "height": 900})
-        pg.goto(f"http://127.0.0.1:{server.get_port()}")
-        pg.set_default_timeout(30_000)
-        pg.get_by_role("button", name="Play", exact=True).wait_for(timeout=60_000)
-        yield pg
-        browser.close()
-
-
-def by_id(page, handle):
-    return page.locator(f'[id="{handle._impl.uuid}"]')
-
-
-def row_input(page, handle):
-    """The input of a control's row (text inputs carry no id of their own)."""
-    label = page.locator(f'label[for="{handle._impl.uuid}"]')
-    return label.locator("xpath=ancestor::div[contains(@class, 'mantine-Flex-root')][1]//input")
+    return open_page(server.get_port(), 1500, 900)
 
 
 def shown_t(page) -> float:
@@ -94,19 +72,28 @@ def test_the_first_page_load_shows_the_run_from_its_start(app, request) -> None:
 
     The server has been up for FIRST_TAB_WAIT_S when the tab connects; the rule does not depend on
     how long (nothing steps while paused: the runner tests check that), so a short wait keeps the
-    suite fast.
+    suite fast. Two checks that hold however slowly the page loads: the session record shows the
+    run stepped nothing before the connect, and the time the page shows when its GUI appears is
+    at most the wall time since the connect (x1 speed), far below the server's uptime.
     """
     dash, _, _ = app
     time.sleep(max(0.0, FIRST_TAB_WAIT_S - (time.monotonic() - dash.started_at)))
     view = dash.runner.view()
     assert (view.t, view.state) == (0.0, "paused")
     page = request.getfixturevalue("page")
-    shown = shown_t(page)
+    shown = shown_t(page)  # read as soon as the GUI is up
     since_connect = time.monotonic() - dash.first_tab_at
-    # It started when the tab connected, not with the server (that would show >= the wait).
-    assert shown <= since_connect * 1.05 + 0.2 < time.monotonic() - dash.started_at
-    # The issue's figure; a loaded machine can take longer than 5 s to draw the page itself.
-    assert shown < 5.0 or since_connect > 5.0
+    uptime = time.monotonic() - dash.started_at
+    print(f"first view: t = {shown} s, {since_connect:.1f} s after the connect, "
+          f"{uptime:.1f} s of uptime")
+    # Nothing was stepped before the connect: the first change of the run is its Play, at step 0.
+    first = dash.runner.session_snapshot().changes[0]
+    assert (first.kind, first.step, first.t_s) == ("play", 0, 0.0)
+    # The page shows the run from the connect on: at most the wall time since (x1, one frame of
+    # margin), which is below the uptime by the wait before the connect.
+    assert dash.runner.speed == 1.0
+    assert shown <= since_connect + 0.1
+    assert uptime - since_connect >= FIRST_TAB_WAIT_S - 0.1
     wait_for(lambda: dash.runner.view().state == "playing", what="the first tab to start the run")
 
 
@@ -125,6 +112,7 @@ def test_page_loads_and_the_3d_canvas_renders(app, page) -> None:
 
 def test_a_gain_typed_in_the_browser_reaches_the_simulation_and_the_saved_preset(app, page) -> None:
     dash, _, folder = app
+    show_gains(page)
     number = dash.gains.controls["controller.x.k0"].handles[0]
     box = by_id(page, number)
     # force: the panel re-renders while the run goes on; skip Playwright's "stable" wait.
@@ -221,7 +209,7 @@ def test_pin_and_restart_give_a_reference_equal_to_the_earlier_run(app, page) ->
 
 def test_a_live_change_is_marked_on_the_chart_with_its_key_and_value(app, page) -> None:
     dash, _, _ = app
-    page.get_by_role("tab", name="Gains").click()
+    show_gains(page)
     page.get_by_role("button", name="Play", exact=True).click()
     wait_for(lambda: dash.runner.view().state == "playing", what="the run to play")
     box = by_id(page, dash.gains.controls["controller.x.k0"].handles[0])
@@ -304,30 +292,44 @@ def _shown(page, handle) -> float:
 
 
 def test_twenty_values_typed_into_one_gain_within_two_seconds_the_last_one_sticks(app, page) -> None:
+    """The race of issue 9: edits of one gain arriving in viser's callback pool while the run
+    plays (the simulation thread applies each at a step; the render thread confirms them)."""
     dash, _, folder = app
     number, slider = dash.gains.controls["controller.x.k0"].handles
-    box = by_id(page, number)
-    settle(page)
+    show_gains(page)
     values = [61.5 + 3.0 * i for i in range(20)]  # 20 different values, the last 118.5
     seen: list[float] = []
     dash.editor.add_listener(lambda p: seen.append(p.controller.x.k0))
-    # Paused, so the page is not redrawing the 3D view all the time: a software-WebGL page
-    # delays every timer by a frame (20 values took 3-6 s while playing on a loaded 2-core
-    # machine). The race is among the server's callback threads, playing or not.
-    dash.runner.pause()
+    dash.runner.reset()  # a fresh 60 s run: it plays all through the typing
+    dash.runner.play()
+    wait_for(lambda: dash.runner.view().state == "playing" and dash.runner.view().t > 0.5,
+             what="the run to play")
     settle(page)
-    took_ms = type_into(page, number, values, gap_ms=30.0)
-    print(f"20 values typed in {took_ms:.0f} ms")
+    # The 3D view is hidden while typing: without a GPU, each software-WebGL frame of it holds the
+    # page's main thread for ~0.3 s, so 20 values took 6-7 s here. The race under test is the
+    # server's (callback pool, simulation and render threads): the run plays and the page keeps
+    # receiving every scene and chart update meanwhile.
+    hidden = page.add_style_tag(content="canvas { display: none !important; }")
+    t_before = dash.runner.view().t
+    try:
+        took_ms = type_into(page, number, values, gap_ms=30.0)
+    finally:
+        hidden.evaluate("e => e.remove()")
+    print(f"20 values typed in {took_ms:.0f} ms while playing")
     assert took_ms < 2000.0  # within two seconds
     last = values[-1]
     wait_for(lambda: dash.runner.sim.preset.controller.x.k0 == last, timeout_s=10.0,
              what="the last value in the simulation")
     time.sleep(1.5)  # past the confirmation to every tab: nothing may jump back afterwards
+    view = dash.runner.view()
+    assert view.state == "playing" and view.t > t_before  # it played all along
     assert dash.editor.preset.controller.x.k0 == last
     assert dash.runner.sim.preset.controller.x.k0 == last
-    print(f"the server applied {len(set(seen) & set(values))} of the 20 typed values")
+    applied = [c.new for c in view.changes if c.key == "controller.x.k0"]
+    print(f"the server took {len(set(seen) & set(values))} of the 20 typed values, the running "
+          f"simulation applied {len(set(applied) & set(values))}")
     assert len(set(seen) & set(values)) >= 10  # the edits really came one after another
-    dash.runner.play()
+    assert applied and applied[-1] == last  # the last change the run applied is the last typed
     assert _shown(page, number) == last
     thumb = by_id(page, slider).locator('[role="slider"]')
     assert float(thumb.get_attribute("aria-valuenow")) == pytest.approx(math.log10(last), abs=0.006)
@@ -342,16 +344,75 @@ def test_twenty_values_typed_into_one_gain_within_two_seconds_the_last_one_stick
     page.get_by_role("tab", name="Gains").click()
 
 
-def test_two_tabs_typing_different_values_at_once_agree_with_the_simulation(app, page) -> None:
-    dash, server, _ = app
-    other = page.context.browser.new_page(viewport={"width": 1500, "height": 900})
+def test_play_and_the_tabs_stay_in_view_while_the_y_axis_gains_are_worked(app, page) -> None:
+    """At 1280 x 800 the run controls and the tab bar stay on screen with any ADRC block of the Y
+    axis shown, its last control included (issue 9, finding 7)."""
+    dash, _, _ = app
+    page.set_viewport_size({"width": 1280, "height": 800})
     try:
-        other.goto(f"http://127.0.0.1:{server.get_port()}")
-        other.get_by_role("button", name="Play", exact=True).wait_for(timeout=60_000)
-        settle(other)
-        settle(page)
+        for block, names in GROUPS:
+            show_gains(page, "Y axis", block.split(" (")[0])
+            for name in names:
+                box = by_id(page, dash.gains.controls[f"controller.y.{name}"].handles[0])
+                box.scroll_into_view_if_needed()
+                assert _in_view(page, box), f"controller.y.{name}"
+            for role, label in (("button", "Play"), ("button", "Pause"), ("tab", "Gains"),
+                                ("tab", "Compare & tune")):
+                assert _in_view(page, page.get_by_role(role, name=label, exact=True)), \
+                    f"{label} scrolled away with the Y axis {block} gains shown"
+    finally:
+        page.set_viewport_size({"width": 1500, "height": 900})
+        show_gains(page)
+
+
+def _in_view(page, locator) -> bool:
+    """The element lies wholly inside the viewport and is not scrolled out of its panel."""
+    box = locator.bounding_box()
+    size = page.viewport_size
+    if box is None or box["width"] == 0:
+        return False
+    inside = (box["x"] >= 0 and box["y"] >= 0 and box["x"] + box["width"] <= size["width"]
+              and box["y"] + box["height"] <= size["height"])
+    # Scrolled out of the panel (clipped by its scroll area) is not in view either.
+    hit = locator.evaluate("""e => { const r = e.getBoundingClientRect();
+        const h = document.elementFromPoint(r.x + r.width / 2, r.y + r.height / 2);
+        return h !== null && (e.contains(h) || h.contains(e)); }""")
+    return inside and hit
+
+
+_WATCH_JS = """([id]) => {  // log [Date.now(), value] at every change of the box's value
+  if (window.__watch) clearInterval(window.__watch.timer);
+  const w = window.__watch = {log: [], last: undefined};
+  w.timer = setInterval(() => {
+    const box = document.getElementById(id);
+    const v = box ? box.value : null;
+    if (v !== w.last) { w.last = v; w.log.push([Date.now(), v]); }
+  }, 5);
+}"""
+
+
+def _take_log(pg) -> list[tuple[float, str]]:
+    """The [browser ms, value] changes ``pg``'s watched box logged since the last call."""
+    return [tuple(e) for e in pg.evaluate(
+        "() => { const l = window.__watch.log; window.__watch.log = []; return l; }")]
+
+
+def test_two_tabs_typing_different_values_at_once_agree_with_the_simulation(app, page,
+                                                                           open_page) -> None:
+    """Issue 8's "tabs agree": two tabs type different values of one gain at once; within 1 s of
+    the later edit both show the value the simulation uses. That both agree is checked through
+    Playwright; the time is the pages' own: each logs when its box changed (a watcher in the page,
+    on the machine's clock), so a slow Playwright read of a busy page does not count."""
+    dash, server, _ = app
+    other = open_page(server.get_port(), 1500, 900)
+    try:
+        for pg in (page, other):
+            show_gains(pg, "X axis", "TD")  # r is in the TD block
+            settle(pg)
         handle = dash.gains.controls["controller.x.r"].handles[0]
-        worst = 0.0
+        for pg in (page, other):
+            pg.evaluate(_WATCH_JS, [handle._impl.uuid])
+        worst = worst_read = 0.0
         for i in range(10):
             a, b = 20.0 + i, 70.0 + i  # different values, typed within a few milliseconds
             # The two tabs type 0 to 0.27 s apart by the browser's clock, starting 0.4 s from
@@ -367,10 +428,22 @@ def test_two_tabs_typing_different_values_at_once_agree_with_the_simulation(app,
                 return used in (a, b) and _shown(page, handle) == used == _shown(other, handle)
 
             wait_for(agree, timeout_s=10.0, what=f"both tabs to show the value in use (round {i})")
-            worst = max(worst, time.monotonic() - typed)
+            worst_read = max(worst_read, time.monotonic() - typed)
+            # When each page last changed to the value in use, by its own clock (read right after
+            # both were seen to show it).
+            used = dash.runner.sim.preset.controller.x.r
+            shown_at = []
+            for pg in (page, other):
+                times = [t for t, v in _take_log(pg) if float(v) == used]
+                assert times, f"round {i}: the page never logged {used}"
+                shown_at.append(times[-1])
+            worst = max(worst, (max(shown_at) - (at + apart)) / 1000.0)
             time.sleep(0.2)
-        print(f"tabs agreed within {worst:.2f} s (worst of 10 rounds)")
-        assert worst < 1.0 + 0.5  # the 1 s goal, plus one page round trip of this CI machine
+        print(f"tabs agreed within {worst:.2f} s by the pages' clocks, {worst_read:.2f} s through "
+              f"Playwright's reads (worst of 10 rounds)")
+        # The 1 s requirement: the server confirms SETTLE_S = 0.3 s after the last edit, at the
+        # next render frame (0.1 s here), and each page shows it when it gets to run.
+        assert worst < 1.0
     finally:
         other.close()
 
@@ -393,7 +466,6 @@ def test_load_in_the_browser_clears_the_trails_at_once(app, page) -> None:
     dash.runner.play()
 
 
-REPO = Path(__file__).resolve().parent.parent
 
 
 def _shipped() -> dict[str, tuple[bytes, int]]:
@@ -412,7 +484,7 @@ def test_a_preset_saved_in_a_checkout_validates_and_leaves_the_builtins_alone(ap
     # The suggested name is one Save accepts: no typing needed.
     wait_for(lambda: dash.presets.name.value == "my-paper-simulation-tuned", what="the name")
     expect(row_input(page, dash.presets.name)).to_have_value("my-paper-simulation-tuned")
-    page.get_by_role("tab", name="Gains").click()
+    show_gains(page)
     box = by_id(page, dash.gains.controls["controller.x.k0"].handles[0])
     box.fill("150", force=True)
     box.press("Enter")
@@ -436,3 +508,91 @@ def _umask() -> int:
     old = os.umask(0)
     os.umask(old)
     return old
+
+
+def test_the_full_run_view_pans_in_the_browser(app, page) -> None:
+    """Span and ▶ choose the range the full-run charts show (uPlot zooms, viser gives no pan)."""
+    dash, _, _ = app
+    dash.runner.set_speed(20.0)
+    dash.runner.play()
+    wait_for(lambda: dash.runner.view().t > 25.0, what="25 s of run")
+    dash.runner.pause()
+    dash.runner.set_speed(1.0)
+    mouse_click(page.get_by_text("Full run (drag to zoom", exact=False))
+    page.get_by_label("Span", exact=True).click(force=True)
+    page.get_by_role("option", name="10 s", exact=True).click()
+
+    def x_range() -> tuple[float, float] | None:
+        d = uplot_series(page, "whole run (Fig. 3")
+        xs = [v for v in (d or {}).get("t [s]", []) if v is not None]
+        return (min(xs), max(xs)) if xs else None
+
+    def shows(lo: float, hi: float) -> bool:
+        r = x_range()
+        return r is not None and r[0] >= lo - 1e-6 and r[1] <= hi + 1e-6 and r[1] - r[0] > 9.5
+
+    wait_for(lambda: shows(0.0, 10.0), what="the first 10 s in the full-run chart")
+    mouse_click(page.get_by_role("button", name="▶", exact=True))
+    wait_for(lambda: shows(5.0, 15.0), what="the chart panned by half a span")
+    assert dash.live.full_start.value == 5.0
+    mouse_click(page.get_by_role("button", name="⏭", exact=True))
+    end = dash.runner.view().history[-1, 0]
+    wait_for(lambda: shows(end - 10.0, end) and abs(x_range()[1] - end) < 1e-6,
+             what="the last 10 s of the run")
+    page.get_by_label("Span", exact=True).click(force=True)
+    page.get_by_role("option", name="whole run", exact=True).click()
+    wait_for(lambda: (r := x_range()) is not None and r[0] == 0.0 and abs(r[1] - end) < 1e-6,
+             what="the whole run again")
+    mouse_click(page.get_by_text("Full run (drag to zoom", exact=False))  # folded again
+
+
+def test_tune_with_a_15_s_budget_on_a_playing_run_lowers_the_cost(app, page) -> None:
+    """Issue 9, finding 5: in the browser, with the live run playing, Tune with a 15 s budget
+    reports a lower cost and offers Apply (the search runs in a child process, off the live run's
+    interpreter lock, and its budget starts once that process is ready). Three gains, one seed,
+    15 s tuning runs: generations fit the budget on a loaded machine, where the browser's software
+    WebGL and the live run leave the child about a third of a core (3 seeds of 30 s runs were
+    refused there: the first generation alone was timed at 19 s); the cost is the panel's own
+    (README, "Auto-tuning")."""
+    dash, _, _ = app
+    dash.editor.replace(store.load_builtin("paper-simulation"), "paper-simulation")
+    dash.runner.set_speed(1.0)
+    mouse_click(page.get_by_role("button", name="Play", exact=True))
+    wait_for(lambda: dash.runner.view().state == "playing", what="the run to play")
+    mouse_click(page.get_by_role("tab", name="Compare & tune", exact=True))
+    gains = row_input(page, dash.tune.gains)
+    gains.fill("r, k0, alpha", force=True)
+    gains.press("Enter")
+    for handle, text in ((dash.tune.budget, "15"), (dash.tune.run_length, "15")):
+        box = by_id(page, handle)
+        box.fill(text, force=True)
+        box.press("Enter")
+    seeds = by_id(page, dash.tune.seeds).locator("xpath=following-sibling::div//input")
+    seeds.fill("1", force=True)
+    seeds.press("Enter")
+    wait_for(lambda: (dash.tune.gains.value, dash.tune.budget.value, dash.tune.run_length.value,
+                      dash.tune.seeds.value) == ("r, k0, alpha", 15.0, 15.0, 1),
+             what="the settings to arrive")
+    apply = page.get_by_role("button", name="Apply tuned gains", exact=True)
+    expect(apply).to_be_disabled()
+    t_start = dash.runner.view().t
+    mouse_click(page.get_by_role("button", name="Tune", exact=True))
+    report = page.get_by_text(re.compile(r"Cost [0-9.]+ → [0-9.]+ px after"))
+    expect(report).to_be_visible(timeout=90_000)
+    before, after = (float(v) for v in re.search(r"Cost ([0-9.]+) → ([0-9.]+) px",
+                                                  report.inner_text()).groups())
+    result = dash.tune.result
+    print(f"tuned in the browser: cost {before} -> {after} px, {result.evaluations} sets, "
+          f"{result.generations} generations, {result.elapsed_s:.1f} s; the live run went "
+          f"from t = {t_start:.1f} to {dash.runner.view().t:.1f} s")
+    assert result.elapsed_s < 15.0 + 3.0 and not result.stopped
+    assert after < before  # it made progress within its budget
+    assert (before, after) == (float(f"{result.cost_before:.4g}"), float(f"{result.cost_after:.4g}"))
+    expect(apply).to_be_enabled()
+    view = dash.runner.view()
+    assert view.t > t_start + 5.0 or view.state in ("finished", "reached")  # the run played on
+    mouse_click(apply)
+    wait_for(lambda: dash.editor.preset.controller.x.k0 == result.values["controller.*.k0"],
+             what="the tuned gains on screen")
+    wait_for(lambda: dash.runner.sim.preset.controller.x.k0 == result.values["controller.*.k0"],
+             what="the tuned gains in the running simulation")
