@@ -90,3 +90,23 @@ def test_the_panels_run_on_the_executor_serve_was_given(dash: Dashboard,
     press(dash.study.run_button, client)
     wait_for(lambda: dash.study.outcome is not None, 120, "the study")
     assert ex.submitted >= 1 and len(dash.study.outcome.result.rows) == 6
+
+
+def test_a_study_that_fails_is_shown_and_leaves_the_panel_ready(dash: Dashboard,
+                                                                client: RecordingClient,
+                                                                monkeypatch) -> None:
+    """An exception in the study's work reaches the panel (job_start.show_failure): the error in
+    the status, Run enabled again, Stop disabled, no progress bar."""
+    import app.gui.panels.study as study_panel
+
+    def fails(*args, **kwargs):
+        raise RuntimeError("the cluster went away")
+
+    monkeypatch.setattr(study_panel, "run_study", fails)
+    _small(dash, "live")
+    s = dash.study
+    press(s.run_button, client)
+    wait_for(lambda: "Study failed" in s.status.content, 60, "the failure shown")
+    assert "the cluster went away" in s.status.content
+    assert not s.run_button.disabled and s.stop_button.disabled and not s.progress.visible
+    assert s.outcome is None

@@ -3,7 +3,9 @@ checks its input and refuses a second job of its kind.
 
 ``start_job`` builds the request (a ``PresetError`` is shown to the tab as "<What> refused" with
 its problems), then starts the :class:`~app.runtime.jobs.Job` with the request, or tells the tab
-that one is already running. Nothing is started unless both pass.
+that one is already running. Nothing is started unless both pass. ``show_failure`` is the one
+way a failed job is shown: the panel's buttons back to idle, the progress bar hidden, the error
+in the panel's status and to every tab.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from typing import Any, TypeVar
 
 from handeye_core.presets import PresetError
 
-from app.gui.widgets.notify import notify
+from app.gui.widgets.notify import notify, notify_all
 from app.runtime.jobs import Job
 
 R = TypeVar("R")
@@ -36,4 +38,14 @@ def start_job(client: Any, job: Job, what: str, request: Callable[[], R],
     return True
 
 
-__all__ = ["start_job"]
+def show_failure(server: Any, run_button: Any, stop_button: Any, progress: Any, status: Any,
+                 title: str, text: str) -> None:
+    """A job failed: Run enabled, Stop disabled, no progress bar, ``title`` and ``text`` in the
+    status and notified to every tab."""
+    run_button.disabled, stop_button.disabled = False, True
+    progress.visible = False
+    status.content = f"**{title}**: {text}"
+    notify_all(server, title, text, ok=False)
+
+
+__all__ = ["show_failure", "start_job"]

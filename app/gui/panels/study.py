@@ -26,10 +26,10 @@ from handeye_core.presets import PresetError
 from handeye_core.study import (DEFAULT_DURATION_S, DEFAULT_PITCH, DEFAULT_YAW, PresetMap,
                                 StudyResult, run_study, spec_from)
 
-from app.gui.panels.job_start import start_job
+from app.gui.panels.job_start import show_failure, start_job
 from app.gui.panels.presets import BUILTIN_SUFFIX, load_choice
 from app.gui.widgets import heatmap
-from app.gui.widgets.notify import notify, notify_all
+from app.gui.widgets.notify import notify
 from app.runtime.editor import PresetEditor
 from app.runtime.jobs import Job
 
@@ -154,10 +154,8 @@ class StudyPanel:
         self.outcome = out  # last: whoever sees the outcome sees the panel that shows it
 
     def _on_error(self, text: str) -> None:
-        self.run_button.disabled, self.stop_button.disabled = False, True
-        self.progress.visible = False
-        self.status.content = f"**Study failed**: {text}"
-        notify_all(self.server, "Study failed", text, ok=False)
+        show_failure(self.server, self.run_button, self.stop_button, self.progress, self.status,
+                     "Study failed", text)
 
     def download(self, client: Any) -> bool:
         """Send the last study's robustness.csv to the tab; False (with a note) if there is none."""

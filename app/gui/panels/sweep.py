@@ -28,10 +28,10 @@ from handeye_core.presets import PresetError, get_key
 from handeye_core.sweep import SweepResult, expand_key, expand_values, parse_grid, seeds_for, sweep, with_values
 from handeye_core.tune import AXIS_GAIN_KINDS, dims_for
 
-from app.gui.panels.job_start import start_job
+from app.gui.panels.job_start import show_failure, start_job
 from app.gui.widgets import heatmap
 from app.gui.widgets.controls import show_number
-from app.gui.widgets.notify import notify, notify_all
+from app.gui.widgets.notify import notify
 from app.runtime.editor import PresetEditor
 from app.runtime.jobs import Job
 
@@ -238,10 +238,8 @@ class SweepPanel:
         self.outcome = out  # last: whoever sees the outcome sees the panel that shows it
 
     def _on_error(self, text: str) -> None:
-        self.run_button.disabled, self.stop_button.disabled = False, True
-        self.progress.visible = False
-        self.status.content = f"**Sweep failed**: {text}"
-        notify_all(self.server, "Sweep failed", text, ok=False)
+        show_failure(self.server, self.run_button, self.stop_button, self.progress, self.status,
+                     "Sweep failed", text)
 
     # -- result -----------------------------------------------------------------------------------
     def current_index(self, out: SweepOutcome) -> tuple[float, float]:

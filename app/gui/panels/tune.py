@@ -28,8 +28,8 @@ from handeye_core.presets import PresetError
 from handeye_core.sweep import expand_values, with_values
 from handeye_core.tune import AXIS_GAIN_KINDS, DEFAULT_GAINS, DEFAULT_SEEDS, TuneProgress, TuneResult, dims_for, tune, tuning_seeds
 
-from app.gui.panels.job_start import start_job
-from app.gui.widgets.notify import notify, notify_all
+from app.gui.panels.job_start import show_failure, start_job
+from app.gui.widgets.notify import notify
 from app.runtime.editor import PresetEditor
 from app.runtime.jobs import Job
 from app.runtime.processes import run_in_process
@@ -177,10 +177,8 @@ class TunePanel:
         self.result = result  # last: whoever sees the result sees the panel that shows it
 
     def _on_error(self, text: str) -> None:
-        self.tune_button.disabled, self.stop_button.disabled = False, True
-        self.progress.visible = False
-        self.status.content = f"**Tuning failed**: {text}"
-        notify_all(self.server, "Tuning failed", text, ok=False)
+        show_failure(self.server, self.tune_button, self.stop_button, self.progress, self.status,
+                     "Tuning failed", text)
 
     def apply(self, client: Any) -> list[str]:
         """Put the tuned gains (and meta.tuned) on screen through the editor; returns problems."""
