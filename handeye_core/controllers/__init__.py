@@ -58,6 +58,8 @@ assert [law.law_id for law in _LAWS] == list(range(len(_LAWS))), "law ids are th
 # one per law: each tests its law id and else calls the rest; the last one is the fallback. The
 # chain is inlined at numba IR level (inline="always"), so the kernel's frame loop holds a plain
 # if/elif over the law ids, as if written by hand, each branch calling that law's compiled update.
+# The chain is built twice, once per signature (reset, update): one builder over ``*args`` would
+# be the same rule once, but numba refuses to inline a closure called with *args (tried, 0.68.1).
 #
 # Caching: numba keys a closure's cache entry by its pickled cells, and a pickled dispatcher carries
 # a random per-process uuid, so a closure could never be loaded back from the cache (each process
