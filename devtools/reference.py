@@ -1,7 +1,8 @@
-"""The preset reference table of the README, generated from the pydantic models.
+"""The preset reference table (docs/preset-reference.md), generated from the pydantic models.
 
-`python -m devtools.reference` prints it; tests/test_reference.py checks the README holds the current
-text between the markers, so the documentation can never drift from the models.
+`python -m devtools.reference` prints it; `python -m devtools.docs_sections` writes it into the page,
+and tests/test_reference.py and `mkdocs build --strict` check the page holds the current text
+between the markers, so the documentation can never drift from the models.
 """
 
 from __future__ import annotations
@@ -42,6 +43,11 @@ def _default(value: Any) -> str:
     return "(unset)" if value is None else str(value)
 
 
+def _cell(text: str) -> str:
+    """text safe inside a Markdown table cell (a bare | would end the cell, as in |error|)."""
+    return text.replace("|", "\\|")
+
+
 def _rows(model: type[BaseModel], prefix: str) -> list[str]:
     rows = []
     for name, field in model.model_fields.items():
@@ -51,12 +57,12 @@ def _rows(model: type[BaseModel], prefix: str) -> list[str]:
             rows += _rows(annotation, f"{key}.")
             continue
         if key.endswith("waypoints"):
-            rows.append(f"| `{key}` | | | array of tables `t_s, x_px, y_px` | {field.description} |")
+            rows.append(f"| `{key}` | | | array of tables `t_s, x_px, y_px` | {_cell(field.description or '')} |")
             continue
         info = field_info(model, name)
         meaning = info["description"].removesuffix(f" [{info['unit']}]") if info["unit"] else info["description"]
         unit = info["unit"] if info["unit"] not in ("", "1") else ""
-        rows.append(f"| `{key}` | {unit} | {_range(info)} | {_default(info['default'])} | {meaning} |")
+        rows.append(f"| `{key}` | {unit} | {_range(info)} | {_default(info['default'])} | {_cell(meaning)} |")
     return rows
 
 

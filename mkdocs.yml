@@ -1,0 +1,73 @@
+# The docs site: `pip install -e ".[docs]"`, then `mkdocs serve` (or `mkdocs build --strict`, which
+# tests/test_docs.py runs: a broken link or anchor, or a stale generated page, fails the suite).
+site_name: handeye
+site_description: Tune the ADRC of calibration-free robotic hand-eye coordination live in a browser
+docs_dir: docs
+site_dir: site
+
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+
+# A new page is one line in this nav. A page not (yet) in it is still built and linkable: mkdocs
+# reports it only at INFO level, so it never fails --strict.
+nav:
+  - Home: index.md
+  - Using handeye:
+      - dashboard.md
+      - command-line.md
+      - presets.md
+      - reports-and-sessions.md
+  - Compare and tune:
+      - baselines.md
+      - sweeps.md
+      - tuning.md
+      - studies.md
+      - dask.md
+  - The model: model.md
+  - Speed: speed.md
+  - Inside:
+      - layout.md
+  - Reference:
+      - preset-reference.md
+      - api.md
+
+validation:
+  nav:
+    omitted_files: info
+    not_found: warn
+  links:
+    not_found: warn
+    anchors: warn
+    absolute_links: warn
+    unrecognized_links: warn
+
+markdown_extensions:
+  - toc:
+      permalink: true
+  - admonition
+  - attr_list
+  - tables
+  - pymdownx.superfences
+
+hooks:
+  - devtools/mkdocs_hooks.py   # a stale generated page (preset reference) is a warning
+
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: [.]
+          options:
+            docstring_style: null    # the docstrings are plain prose with ``code``
+            extensions:
+              - devtools/griffe_roles.py:SphinxRoles   # :func:`x` is shown as `x`
+            show_submodules: true
+            show_source: false
+            show_root_heading: true
+            heading_level: 2
+            members_order: source
