@@ -12,25 +12,34 @@ theme:
     - navigation.top
     - content.code.copy
 
-# A new page is one line in this nav. A page not (yet) in it is still built and linkable: mkdocs
-# reports it only at INFO level, so it never fails --strict.
+# A new page is one line in this nav (its title is the page's first heading). A page not (yet) in
+# it is still built and linkable: mkdocs reports it only at INFO level, so it never fails --strict.
+# An entry naming a missing page does fail, so pages announced by other branches wait, commented
+# out, where they belong: uncomment the line when the page lands.
 nav:
   - Home: index.md
   - Using handeye:
+      # - dashboard-first-run.md
       - dashboard.md
       - command-line.md
       - presets.md
       - reports-and-sessions.md
+      # - images-and-rig.md
+      # - export.md
   - Compare and tune:
       - baselines.md
       - sweeps.md
       - tuning.md
+      # - robust-tuning.md
       - studies.md
       - dask.md
   - The model: model.md
   - Speed: speed.md
   - Inside:
       - layout.md
+      # - architecture.md
+      # - architecture-threads.md
+      # - input-safety.md
   - Reference:
       - preset-reference.md
       - api.md

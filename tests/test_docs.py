@@ -100,20 +100,21 @@ def _small_site(tmp_path: Path) -> Path:
     return path
 
 
-def test_a_page_outside_the_nav_builds_but_a_stale_page_or_broken_link_fails(tmp_path):
+def test_a_stale_page_or_broken_link_fails_but_a_page_outside_the_nav_does_not(tmp_path):
     config = _small_site(tmp_path)
     docs = tmp_path / "docs"
     (docs / "new-topic.md").write_text("# A new topic\n\nSee [the model](model.md).\n", encoding="utf-8")
-    done = _mkdocs(config, tmp_path / "site")
-    assert done.returncode == 0, f"a page not in the nav failed the build:\n{done.stderr}"
-    assert (tmp_path / "site" / "new-topic" / "index.html").is_file()
-
+    (docs / "broken.md").write_text("# Broken\n\nSee [gone](missing.md) and [x](model.md#nowhere).\n",
+                                    encoding="utf-8")
     ref = docs / "preset-reference.md"
     ref.write_text(ref.read_text(encoding="utf-8").replace("| `controller.x.k0` |", "| `controller.x.kO` |"),
                    encoding="utf-8")
-    (docs / "new-topic.md").write_text("# A new topic\n\nSee [gone](missing.md) and [x](model.md#nowhere).\n",
-                                       encoding="utf-8")
     done = _mkdocs(config, tmp_path / "site")
     assert done.returncode != 0
-    assert "preset-reference.md is out of date with the models" in done.stderr
+    warnings = [line for line in done.stderr.splitlines() if line.startswith("WARNING")]
+    assert len(warnings) == 3, warnings
+    assert "preset-reference.md is out of date with the models" in warnings[0]
     assert "missing.md" in done.stderr and "#nowhere" in done.stderr
+    # the page outside the nav is built and only mentioned at INFO level, so it never fails --strict
+    assert "new-topic.md" in done.stderr and not any("new-topic" in w for w in warnings)
+    assert (tmp_path / "site" / "new-topic" / "index.html").is_file()
