@@ -9,7 +9,7 @@ server-side part of it (publish -> sim). Then the same x1 and x10 figures with a
 pinned reference re-run in lockstep with both other runs, 20 live changes marked on the charts,
 and the chart data sent per push; the render thread's drawing cost per frame, plain and with the
 pinned reference and the comparison (what each part of a frame costs, at a fixed state). It ends
-with a summary of the README's figures: server CPU at x1, scene updates/s (plain; pinned +
+with a summary of the figures in docs/speed.md: server CPU at x1, scene updates/s (plain; pinned +
 compared), the browser-typed gain latency, and issue 7's "dashboard at x100 with one browser tab
 connected: keeps real time" (simulated seconds per wall second).
 
@@ -212,7 +212,7 @@ def main() -> int:
             show_cost("pinned + compared", both)
             summary["drawing cost per frame, plain / pinned + compared"] = (
                 f"{plain_cost['per frame']:.2f} / {both['per frame']:.2f} ms")
-            print("\nsummary (the README's table):")
+            print("\nsummary (the table in docs/speed.md):")
             for k, v in summary.items():
                 print(f"  {k}: {v}")
         finally:

@@ -1,4 +1,4 @@
-"""The shipped presets side by side on the paper circle: a Markdown table for the README ("Compare and tune").
+"""The shipped presets side by side on the paper circle: a Markdown table for docs/baselines.md.
 
 Every built-in preset whose scenario is the paper's circle is run on the same noise seeds
 (0 .. K-1, default 5), through the batch engine (the baselines fall back to single runs); the

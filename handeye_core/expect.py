@@ -87,7 +87,7 @@ def expect_from_metrics(m: Metrics, preset: Preset) -> Measured:
         limits[name] = limit(name, value)
         lines.append(f"  {label}: measured {value:.4g} {unit}, limit {limits[name]:g} {unit}")
     rule = (f"Each limit is the measured value (worse axis) + {MARGIN:.0%}, at least + a floor,\n"
-            "rounded up to 3 digits (README, \"Saving presets\").")
+            "rounded up to 3 digits (docs/presets.md, \"Saving presets\").")
     return Measured(ExpectParams(**limits), "\n".join([how, rule, *lines]))
 
 

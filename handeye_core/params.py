@@ -4,7 +4,7 @@ Each field carries its unit, its valid range, its default and a one-line meaning
 the TOML preset format, the JSON Schema, the CLI ``--set`` overrides and the dashboard's controls
 are all derived from these models; nothing else retypes a range or a default.
 
-The defaults are the paper's section 4.1 simulation (see README, "The model"), so ``Preset()`` is
+The defaults are the paper's section 4.1 simulation (see docs/model.md), so ``Preset()`` is
 the built-in ``paper-simulation`` preset.
 """
 

@@ -84,7 +84,7 @@ def test_broyden_learns_the_camera_jacobian_from_rich_motion() -> None:
     """The real (nonlinear) camera, small random hand moves about a point: Ĵ -> J(W0).
 
     (A circle alone is not rich enough: its motion direction turns slowly, and a rank-one
-    correction along it only rotates the error, see the README, "Compare and tune".)
+    correction along it only rotates the error, see docs/baselines.md.)
     """
     p = _preset(**{"controller.kind": "broyden", "controller.broyden.update_gain": 1.0,
                    "controller.broyden.min_step_mm": 0.5})

@@ -553,7 +553,7 @@ def test_tune_with_a_15_s_budget_on_a_playing_run_lowers_the_cost(app, page) -> 
     15 s tuning runs: generations fit the budget on a loaded machine, where the browser's software
     WebGL and the live run leave the child about a third of a core (3 seeds of 30 s runs were
     refused there: the first generation alone was timed at 19 s); the cost is the panel's own
-    (README, "Auto-tuning")."""
+    (docs/tuning.md)."""
     dash, _, _ = app
     dash.editor.replace(store.load_builtin("paper-simulation"), "paper-simulation")
     dash.runner.set_speed(1.0)

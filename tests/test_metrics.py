@@ -76,7 +76,7 @@ def test_duration_is_the_simulated_time_covered() -> None:
     assert r.status == "reached" and r.duration_s == pytest.approx(r.reach_s, abs=1e-9)
 
 
-# -- the step task's one rule (README "Metrics"): reached = caught up, error now measured ----------
+# -- the step task's one rule (docs/command-line.md, "Traces and metrics"): reached = caught up, error now measured ----------
 def _steps(reach_px: float = 10.0) -> "ScenarioParams":
     from handeye_core.params import ScenarioParams
 

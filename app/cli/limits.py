@@ -23,7 +23,7 @@ MAX_RUN_STEPS = 100_000_000
 MAX_SWEEP_STEPS = 10_000_000_000
 
 #: Rough speeds on this 2-core machine, for the estimate in a refusal only (integration steps
-#: per second), from the compiled kernel's figures in the README's Speed section measured under
+#: per second), from the compiled kernel's figures in docs/speed.md measured under
 #: load (benchmarks/bench_kernel.py): a single run at about 1.5 us per step, a batch at about
 #: 1.2 us per run-step. Update them with the benchmark when the engine changes.
 SINGLE_STEPS_PER_S = 6.0e5

@@ -88,7 +88,7 @@ def add_replay_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", help="write the replayed trace (.npz: one array per column + run)")
     p.add_argument("--report", metavar="DIR", help="write the figures of the session's last run")
     p.add_argument("--viser", metavar="FILE.viser",
-                   help="write a 3D recording of the replay (viewable offline, see README)")
+                   help="write a 3D recording of the replay (viewable offline, see docs/reports-and-sessions.md)")
     p.add_argument("--max-steps", type=int, default=ses.DEFAULT_MAX_STEPS,
                    help="refuse sessions longer than this many steps (default %(default)s)")
 

@@ -8,7 +8,7 @@ cluster is asked for, so handeye_core (and a plain install) never needs it.
 - ``--workers N`` starts a ``distributed.LocalCluster`` of N worker processes, one thread each,
   with ``NUMBA_NUM_THREADS=1`` (``WORKER_ENV``), without its web dashboard (no port to collide
   with), closed when the command ends.
-- ``--scheduler tcp://HOST:PORT`` connects to a running scheduler (see the README: by hand, or
+- ``--scheduler tcp://HOST:PORT`` connects to a running scheduler (see docs/dask.md: by hand, or
   SLURM through dask-jobqueue). One that cannot be reached within CONNECT_TIMEOUT_S is reported in
   one line (:class:`ClusterError`), and the command exits 2.
 - Every worker must run the same handeye_core source as this process (a digest of it is compared),

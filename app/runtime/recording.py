@@ -9,7 +9,7 @@ Sizes, so that 60 s stay well under 20 MB: frames at 25 Hz of simulated time; th
 small pieces (one new node per 0.4 s) instead of being resent whole every frame; the frustum image
 is redrawn at 5 Hz (the serializer stores a repeated image once).
 
-Viewing offline (README "3D recordings"): ``FILE.html`` next to ``FILE.viser`` is viser's static
+Viewing offline (docs/reports-and-sessions.md, "Shareable 3D recordings"): ``FILE.html`` next to ``FILE.viser`` is viser's static
 client (``viser/client/build/index.html`` of the pinned viser) with the recording embedded, as
 viser's own ``StateSerializer.as_html`` builds it: it opens from disk in any browser, no server.
 """
