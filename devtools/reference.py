@@ -44,8 +44,9 @@ def _default(value: Any) -> str:
 
 
 def _cell(text: str) -> str:
-    """text safe inside a Markdown table cell (a bare | would end the cell, as in |error|)."""
-    return text.replace("|", "\\|")
+    """text safe inside a Markdown table cell (a bare | would end the cell, as in |error|; a * could
+    start an emphasis, as in dp*/dt)."""
+    return text.replace("|", "\\|").replace("*", "\\*")
 
 
 def _rows(model: type[BaseModel], prefix: str) -> list[str]:
