@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable
 from typing import Any
@@ -46,6 +47,22 @@ def wait_for(predicate: Callable[[], bool], timeout_s: float = 30.0, what: str =
             return
         time.sleep(0.02)
     raise AssertionError(f"timed out waiting for {what}")
+
+
+def load_stretch() -> float:
+    """How many times slower than quiet this machine runs now: the 1-minute load average per core,
+    at least 1. A wall-time bound that is a requirement on a quiet machine (Ctrl-C ends a sweep
+    within 2 s) is allowed this many times its value, so it holds under load and is the
+    requirement itself on a quiet machine; what the program controls (the CPU time it spends) is
+    checked against the bound unstretched."""
+    return max(1.0, os.getloadavg()[0] / (os.cpu_count() or 1))
+
+
+def cpu_s(pid: int) -> float:
+    """CPU time (user + system, all threads) that process pid has used so far, s (Linux /proc)."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rpartition(")")[2].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def preset_with(base: Preset | None = None, **sections: dict[str, Any]) -> Preset:

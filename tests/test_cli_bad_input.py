@@ -19,6 +19,7 @@ import pytest
 
 from app.cli import main
 from app.cli.main import build_parser
+from helpers import cpu_s, load_stretch
 
 ROOT = Path(__file__).resolve().parent.parent
 SHORT = ["--set", "scenario.duration_s=1"]
@@ -198,14 +199,16 @@ def _hwm_mb(pid: int) -> float:
 
 def _reap(proc: subprocess.Popen, timeout_s: float) -> tuple[int, float]:
     """Wait for proc (at most timeout_s); return its exit code and peak RSS in MB (sampled every
-    20 ms until it exits: a high-water mark, so only its last moments can escape)."""
+    20 ms until it exits: a high-water mark, so only its last moments can escape). Its total CPU
+    time (s, all threads, from wait4) is left in ``proc.cpu_s``."""
     end = time.monotonic() + timeout_s
     peak = 0.0
     while time.monotonic() < end:
         peak = max(peak, _hwm_mb(proc.pid))
-        pid, status, _ = os.wait4(proc.pid, os.WNOHANG)
+        pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
         if pid:
             proc.returncode = os.waitstatus_to_exitcode(status)
+            proc.cpu_s = usage.ru_utime + usage.ru_stime
             assert peak > 0.0, "the command exited before its memory could be read"
             return proc.returncode, peak
         time.sleep(0.02)
@@ -241,12 +244,18 @@ def test_an_allowed_million_point_sweep_streams_and_stops_on_ctrl_c(tmp_path) ->
     rss_early = _rss_mb(proc.pid)
     time.sleep(3.0)
     rss_late = _rss_mb(proc.pid)
+    stretch = load_stretch()
+    cpu_before = cpu_s(proc.pid)
     proc.send_signal(signal.SIGINT)
     t_int = time.monotonic()
-    rc, peak = _reap(proc, 10.0)
+    rc, peak = _reap(proc, 10.0 * max(stretch, load_stretch()))
     stopped_in = time.monotonic() - t_int
     assert rc == 0, proc.stderr.read()
-    assert stopped_in < 2.0
+    # Within 2 s: the work it does after Ctrl-C (the chunk in flight, the partial line, closing)
+    # is under 2 s of CPU however loaded the machine, and the wall time under 2 s times the load
+    # (exactly 2 s on a quiet machine; under load the other processes' share stretches it).
+    assert proc.cpu_s - cpu_before < 2.0
+    assert stopped_in < 2.0 * max(stretch, load_stretch()), (stopped_in, stretch)
     assert peak < LIMIT_MB and rss_late - rss_early < 20.0
     lines = (tmp_path / "s.csv").read_text().splitlines()
     m = re.match(r"# partial: stopped by Ctrl-C after (\d+) of 1000000 runs", lines[-1])
