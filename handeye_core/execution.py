@@ -34,8 +34,9 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from .batch import run_batch
+from .errors import PresetError
 from .metrics import Metrics
-from .presets import PresetError, preset_from_dict
+from .presets import preset_from_dict
 
 #: Most members in one chunk (bounds a chunk's memory: its presets and the batch state).
 MAX_CHUNK = 1024

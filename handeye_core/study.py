@@ -64,10 +64,12 @@ import numpy as np
 
 from .camera import Camera, rotation_from_euler
 from .controllers import controller_for
+from .errors import PresetError
 from .execution import Done, Member, Runs
+from .files import atomic_write_text
 from .metrics import Metrics
 from .params import CameraParams, Preset
-from .presets import PresetError, atomic_write_text, to_dict
+from .presets import to_dict
 from .rotations import from_euler
 from .scenarios import make_scenario
 from .sweep import METRIC_COLUMNS, metric_row

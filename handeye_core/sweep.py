@@ -28,10 +28,12 @@ from typing import Any
 
 import numpy as np
 
+from .errors import PresetError
 from .execution import Executor, Member, Runs
+from .files import atomic_write_text
 from .metrics import Metrics
 from .params import Preset
-from .presets import PresetError, atomic_write_text, preset_from_dict, to_dict
+from .presets import preset_from_dict, to_dict
 
 def _metric_columns() -> tuple[str, ...]:
     cols: list[str] = []

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .files import atomic_writer
+
 #: Trace columns: time s; true, measured and target image position px; the two ADRC outputs mm/s;
 #: hand position mm; ADRC states per axis (z1, z2 px; z3 px/s).
 COLUMNS: tuple[str, ...] = (
@@ -53,13 +55,11 @@ class TraceWriter:
     .csv: a header, then one row per step (%.10g). .npz: one float64 array per column, compressed
     (what ``numpy.load`` reads); the rows wait in a temporary file of the system's temp folder
     and are written column by column on close. The file is written through
-    presets.atomic_writer: it replaces the target only when the writer closes without error, so a
+    files.atomic_writer: it replaces the target only when the writer closes without error, so a
     failed run never leaves a half-written trace, and errors name the user's path.
     """
 
     def __init__(self, path: str | Path):
-        from .presets import atomic_writer
-
         self.path = Path(path)
         if self.path.suffix not in (".csv", ".npz"):
             raise ValueError(f"{self.path}: trace files end in .csv or .npz")

@@ -30,10 +30,11 @@ import numpy as np
 from pydantic import BaseModel
 
 from .controllers import CONTROLLERS
+from .errors import PresetError
 from .execution import Executor, Member, Runs, run_all
 from .metrics import Metrics
 from .params import GAIN_NAMES, Preset, TuneProvenance, field_info
-from .presets import PresetError, get_key, preset_from_dict, to_dict
+from .presets import get_key, preset_from_dict, to_dict
 from .sweep import expand_key, expand_values
 
 #: Keys tuned when none are given: the 13 ADRC gains, the same on both axes ("Same ADRCs with same

@@ -210,7 +210,7 @@ def test_error_output_is_bounded():
 def _no_parsing(monkeypatch):
     def refuse(*_a, **_k):
         raise AssertionError("parsed a document that should be refused before parsing")
-    monkeypatch.setattr(presets.tomllib, "loads", refuse)
+    monkeypatch.setattr(tomllib, "loads", refuse)
 
 
 def test_a_file_too_large_is_refused_before_parsing(tmp_path, monkeypatch):
@@ -248,7 +248,7 @@ def test_deep_nesting_is_refused_before_parsing(kind, monkeypatch):
 def test_nesting_depth_bounds_the_parsed_depth_and_fits_every_shipped_preset():
     for name in presets.builtin_names():
         text = presets.builtin_text(name)
-        assert presets._data_depth(tomllib.loads(text)) <= presets.nesting_depth(text) <= 12
+        assert presets.data_depth(tomllib.loads(text)) <= presets.nesting_depth(text) <= 12
     for text in ('a = "[[[[{{{{"  # ]]]] [[[\nb = 1', "s = '''\n[[[[\n'''", 'x = """a\\"""[["""'):
         assert presets.nesting_depth(text) == 1  # brackets in strings and comments do not count
     # A dict built by a program (not TOML text) is bounded too, without recursion.

@@ -1,0 +1,58 @@
+"""The facts of every control law, as a pure table: the one answer to "what is this law?".
+
+Lowest layer beside params (imports nothing of handeye_core, and never numba): loading a preset,
+checking a tune or a sweep and building a dashboard ask these facts without compiling a law. The
+compiled laws (controllers/) are built from this table, so a kind, its kernel id and its flags
+are written once, here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class LawFacts:
+    """What callers need to know of one law, without its compiled code."""
+
+    kind: str  # the controller.kind value
+    law_id: int  # what the kernel dispatches on (its place in LAWS)
+    table: str  # the preset table of its parameters ("controller" for adrc's x and y)
+    label: str  # a few words for people: "adrc (eq. 12)"
+    axis_gains: bool = False  # it reads controller.x / controller.y (GAIN_NAMES): what tune varies
+    requires_gains: bool = False  # a preset file must spell out every ADRC gain of both axes
+    calibration: bool = False  # it reads a camera calibration (controller.<kind>.calibration)
+
+    @property
+    def tunable(self) -> bool:
+        """`tune` can vary its gains (tune varies the axis gains, GAIN_NAMES of x and y)."""
+        return self.axis_gains
+
+
+LAWS: tuple[LawFacts, ...] = (
+    LawFacts("adrc", 0, "controller", "adrc (eq. 12)", axis_gains=True, requires_gains=True),
+    LawFacts("ibvs", 1, "controller.ibvs", "ibvs (calibrated)", calibration=True),
+    LawFacts("broyden", 2, "controller.broyden", "broyden (uncalibrated IBVS)"),
+    LawFacts("ladrc", 3, "controller.ladrc", "ladrc (linear ADRC)"),
+)
+assert [law.law_id for law in LAWS] == list(range(len(LAWS))), "law ids are the table order"
+
+#: Every controller.kind, in registry order: the one list the schema and the laws derive from.
+KINDS: tuple[str, ...] = tuple(law.kind for law in LAWS)
+FACTS: dict[str, LawFacts] = {law.kind: law for law in LAWS}
+#: The kinds whose axis gains (controller.x / controller.y) exist, in registry order.
+AXIS_GAIN_KINDS: tuple[str, ...] = tuple(law.kind for law in LAWS if law.axis_gains)
+
+
+def facts(kind: str) -> LawFacts:
+    """The facts of the law a controller.kind names (KeyError for an unknown kind)."""
+    return FACTS[kind]
+
+
+def axis_gains_refusal(kind: str, source: str, what: str) -> str | None:
+    """The one line refusing ``what`` (a job that varies the axis gains) for a law without them,
+    or None when ``kind`` has axis gains. ``source`` names the preset."""
+    if FACTS[kind].axis_gains:
+        return None
+    return (f"{source}: controller.kind: {what} needs a law with axis gains "
+            f"({', '.join(AXIS_GAIN_KINDS)}); got {kind!r}")
