@@ -24,9 +24,8 @@ from .controllers import N_PARAMS, N_STATE, controller_for
 from .live_metrics import LiveSummary
 from .metrics import Metrics, catch_up_by_rule
 from .noise import BLOCK, normal_block
-from .params import ArmParams, CameraParams, Preset, RobotParams
+from .params import AXIS_INDEX, ArmParams, CameraParams, Preset, RobotParams
 
-AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
 PARALLEL_MIN = 8  # members from which a batch is stepped on all cores
 STATUS = ("running", "finished", "reached", "diverged")
 

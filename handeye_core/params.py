@@ -20,6 +20,8 @@ from pydantic import (BaseModel, ConfigDict, Field, ValidationInfo, field_valida
 
 EULER_SEQUENCES = ("ZYX", "XYZ", "ZYZ", "ZXZ", "XYX", "YZY", "zyx", "xyz", "zyz", "zxz")
 ROBOT_AXES = ("x", "y", "z")
+#: Index of a robot axis in a position vector (x, y, z): how robot.axis_map is read.
+AXIS_INDEX: dict[str, int] = {axis: i for i, axis in enumerate(ROBOT_AXES)}
 
 
 def param(

@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 
 from . import kernel as K
-from .members import AXIS_INDEX, pack_hand
-from .params import ArmParams, RobotParams
+from .members import pack_hand
+from .params import AXIS_INDEX, ArmParams, RobotParams
 
 __all__ = ["AXIS_INDEX", "Plant"]
 

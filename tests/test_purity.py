@@ -11,7 +11,7 @@ CORE = Path(__file__).resolve().parent.parent / "handeye_core"
 FORBIDDEN = {"viser", "app", "threading", "asyncio", "multiprocessing", "concurrent"}
 
 
-@pytest.mark.parametrize("path", sorted(CORE.glob("*.py")), ids=lambda p: p.name)
+@pytest.mark.parametrize("path", sorted(CORE.rglob("*.py")), ids=lambda p: str(p.relative_to(CORE)))
 def test_core_module_imports_nothing_of_the_gui_or_threads(path):
     tree = ast.parse(path.read_text(encoding="utf-8"))
     imported = set()
@@ -20,7 +20,7 @@ def test_core_module_imports_nothing_of_the_gui_or_threads(path):
             imported |= {alias.name.split(".")[0] for alias in node.names}
         elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
             imported.add(node.module.split(".")[0])
-    assert not imported & FORBIDDEN, f"{path.name} imports {sorted(imported & FORBIDDEN)}"
+    assert not imported & FORBIDDEN, f"{path.relative_to(CORE)} imports {sorted(imported & FORBIDDEN)}"
 
 
 def test_core_imports_and_runs_without_dask_or_matplotlib():
@@ -37,8 +37,9 @@ class Block:
             raise ImportError('blocked: ' + name)
 sys.meta_path.insert(0, Block())
 import importlib, pathlib
-for p in sorted(pathlib.Path('handeye_core').glob('*.py')):
-    importlib.import_module('handeye_core.' + p.stem)
+for p in sorted(pathlib.Path('handeye_core').rglob('*.py')):
+    parts = p.with_suffix('').parts
+    importlib.import_module('.'.join(parts[:-1] if parts[-1] == '__init__' else parts))
 from handeye_core.presets import load_builtin
 from handeye_core.study import StudyPreset, StudySpec, run_study
 p = load_builtin('paper-simulation', overrides={'scenario.duration_s': 0.5})

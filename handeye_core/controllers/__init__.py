@@ -131,7 +131,7 @@ class LawRunner:
         import numpy as np
 
         from ..camera import Camera
-        from ..members import AXIS_INDEX
+        from ..params import AXIS_INDEX
 
         self.law = controller_for(preset.controller.kind)
         cam = Camera.from_params(preset.camera)

@@ -1,0 +1,148 @@
+"""handeye_core is layered: a module imports only from its own layer or the layers below it.
+
+The table below is the architecture (docs/architecture.md explains it). Every module of the
+package, controllers/, presets/ and session/ included, is parsed (ast) and every import of
+handeye_core it makes is checked, lazy ones inside functions too, so no import circle can form:
+a module never reaches up, and within one layer the imports must form no cycle either.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+CORE = Path(__file__).resolve().parent.parent / "handeye_core"
+
+#: Lowest first. A module may import from its own layer or any layer above it in this list.
+LAYERS: tuple[tuple[str, ...], ...] = (
+    ("errors", "laws", "rotations", "live_metrics"),  # pure leaves: nothing of handeye_core
+    ("params",),  # the schema: the one source of truth of every parameter
+    ("files",),  # atomic writes, the bounded reader
+    ("camera", "arm"),
+    ("trace", "metrics"),
+    ("presets",),  # TOML presets: no compiled code (laws facts come from laws.py)
+    ("jit", "controllers", "kernel"),  # numba starts here
+    ("noise", "scenarios", "members"),
+    ("sim", "plant", "batch", "execution"),
+    ("expect", "session", "sweep"),
+    ("tune", "study"),
+)
+LAYER_OF = {name: i for i, layer in enumerate(LAYERS) for name in layer}
+
+
+def _unit(path: Path) -> str:
+    """The layer unit of a module file: its top-level module or package under handeye_core."""
+    return path.relative_to(CORE).parts[0].removesuffix(".py")
+
+
+def _modules() -> list[Path]:
+    return sorted(p for p in CORE.rglob("*.py") if "__pycache__" not in p.parts)
+
+
+def _module_name(path: Path) -> list[str]:
+    parts = list(path.relative_to(CORE).with_suffix("").parts)
+    return parts[:-1] if parts[-1] == "__init__" else parts
+
+
+def core_imports(path: Path) -> set[str]:
+    """The handeye_core units ``path`` imports anywhere in its code (top level or lazily)."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    name = _module_name(path)
+    package = name if path.name == "__init__.py" else name[:-1]  # what "." means here
+    found: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                parts = alias.name.split(".")
+                if parts[0] == "handeye_core" and len(parts) > 1:
+                    found.add(parts[1])
+        elif isinstance(node, ast.ImportFrom):
+            if node.level == 0:
+                parts = (node.module or "").split(".")
+                if parts[0] != "handeye_core":
+                    continue
+                target = parts[1:]
+            else:
+                base = package[: len(package) - (node.level - 1)] if node.level > 1 else package
+                target = base + (node.module.split(".") if node.module else [])
+            if target:
+                found.add(target[0])
+            else:  # "from .. import kernel": the names are the modules
+                found |= {alias.name for alias in node.names}
+    return found
+
+
+def test_every_module_has_a_layer():
+    units = {_unit(p) for p in _modules()} - {"__init__"}
+    assert units <= set(LAYER_OF), f"add these to LAYERS: {sorted(units - set(LAYER_OF))}"
+    assert set(LAYER_OF) <= units, f"LAYERS names missing modules: {sorted(set(LAYER_OF) - units)}"
+
+
+@pytest.mark.parametrize("path", _modules(), ids=lambda p: str(p.relative_to(CORE)))
+def test_module_imports_only_its_layer_or_below(path):
+    unit = _unit(path)
+    if unit == "__init__":
+        return
+    up = {other for other in core_imports(path) - {unit}
+          if LAYER_OF.get(other, len(LAYERS)) > LAYER_OF[unit]}
+    assert not up, (f"{path.relative_to(CORE)} (layer {LAYER_OF[unit]}) imports from a higher "
+                    f"layer: {sorted(up)}")
+
+
+def test_no_import_cycle_between_units():
+    """Within a layer imports may go sideways; together they must still form no cycle."""
+    graph: dict[str, set[str]] = {u: set() for u in LAYER_OF}
+    for path in _modules():
+        unit = _unit(path)
+        if unit != "__init__":
+            graph[unit] |= core_imports(path) - {unit}
+    state: dict[str, int] = {}
+
+    def visit(node: str, trail: list[str]) -> None:
+        state[node] = 1
+        for nxt in sorted(graph.get(node, ())):
+            if state.get(nxt) == 1:
+                cycle = trail[trail.index(nxt):] + [nxt] if nxt in trail else [node, nxt]
+                pytest.fail("import cycle: " + " -> ".join(cycle))
+            if nxt not in state:
+                visit(nxt, trail + [nxt])
+        state[node] = 2
+
+    for unit in graph:
+        if unit not in state:
+            visit(unit, [unit])
+
+
+def test_the_layer_check_sees_lazy_and_relative_imports():
+    """The parser is what the layer rule rests on: it must see an import inside a function and
+    every spelling of a relative import (so the test above cannot pass by not looking)."""
+    assert {"params", "jit", "camera"} <= core_imports(CORE / "controllers" / "__init__.py")
+    code = ("def f():\n    from ..kernel import advance\n    from .. import sim\n"
+            "    import handeye_core.study\n    from .codec import loads\n")
+    assert _imports_as(code, CORE / "presets" / "probe.py") == {"kernel", "sim", "study",
+                                                                  "presets"}
+    assert _imports_as("from .controllers.adrc import LAW\n", CORE / "tune.py") == {"controllers"}
+
+
+def _imports_as(code: str, where: Path) -> set[str]:
+    """core_imports of ``code`` as if it were the file ``where`` (which need not exist)."""
+    import unittest.mock
+
+    with unittest.mock.patch.object(Path, "read_text", lambda self, encoding=None: code):
+        return core_imports(where)
+
+
+def test_presets_load_without_numba():
+    """Loading a TOML preset imports no compiled code (laws facts come from laws.py)."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom handeye_core.presets import load_builtin\n"
+            "load_builtin('ibvs-circle')\nload_builtin('paper-simulation')\n"
+            "print('numba' in sys.modules, 'handeye_core.controllers' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], cwd=CORE.parent, capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["False", "False"]
