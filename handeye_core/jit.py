@@ -20,9 +20,10 @@ from pathlib import Path
 
 
 def source_digest(package: Path) -> str:
-    """A short digest of the core's compiled sources (kernel.py, jit.py, controllers/*.py)."""
+    """A short digest of the core's compiled sources (kernel.py, jit.py, laws.py: the law ids,
+    controllers/*.py)."""
     h = hashlib.sha256()
-    files = [package / "kernel.py", package / "jit.py", *sorted((package / "controllers").glob("*.py"))]
+    files = [package / "kernel.py", package / "jit.py", package / "laws.py", *sorted((package / "controllers").glob("*.py"))]
     for f in files:
         if f.is_file():
             h.update(f.name.encode())

@@ -49,10 +49,12 @@ def facts(kind: str) -> LawFacts:
     return FACTS[kind]
 
 
-def axis_gains_refusal(kind: str, source: str, what: str) -> str | None:
-    """The one line refusing ``what`` (a job that varies the axis gains) for a law without them,
-    or None when ``kind`` has axis gains. ``source`` names the preset."""
+def axis_gains_refusal(kind: str, what: str, source: str = "") -> str | None:
+    """The one line refusing ``what`` (a job over the axis gains: tune, a sweep of controller.x/y)
+    for a law without axis gains, or None when ``kind`` has them. ``source`` names the preset."""
     if FACTS[kind].axis_gains:
         return None
-    return (f"{source}: controller.kind: {what} needs a law with axis gains "
-            f"({', '.join(AXIS_GAIN_KINDS)}); got {kind!r}")
+    prefix = f"{source}: " if source else ""
+    names = " or ".join(k.upper() for k in AXIS_GAIN_KINDS)
+    return (f"{prefix}controller.kind: {what} needs an {names} preset (the laws with axis gains "
+            f"controller.x / controller.y; got {kind!r})")

@@ -63,6 +63,18 @@ class Metrics:
         return out
 
 
+def steady_window_problem(length_s: float, settle_s: float, label: str, consequence: str,
+                          source: str = "") -> str | None:
+    """The one line refusing runs of ``length_s`` that end before ``settle_s`` (no steady window,
+    so no steady metric), or None when they leave one. ``label`` names the run length's field or
+    flag, ``consequence`` says what the job would then lose, ``source`` names the preset."""
+    if length_s > settle_s:
+        return None
+    prefix = f"{source}: " if source else ""
+    return (f"{prefix}{label}: runs of {length_s:g} s end before metrics.settle_s = {settle_s:g} s, "
+            f"where the steady window starts: {consequence}; run longer than {settle_s:g} s")
+
+
 def step_rule(scenario: ScenarioParams) -> bool:
     """True when the step task's rule applies: a steps scenario that stops on reaching."""
     return scenario.kind == "steps" and scenario.steps.reach_px > 0

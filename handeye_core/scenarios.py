@@ -14,10 +14,10 @@ from __future__ import annotations
 import numpy as np
 
 from . import kernel as K
-from .params import ScenarioParams
+from .params import SCENARIO_KINDS, ScenarioParams
 
-KINDS = {"circle": K.SCEN_CIRCLE, "steps": K.SCEN_STEPS, "figure8": K.SCEN_FIGURE8,
-         "square": K.SCEN_SQUARE}
+#: The kernel's id of every scenario kind (kernel.SCEN_<KIND>), derived from the one list.
+KINDS: dict[str, int] = {kind: getattr(K, f"SCEN_{kind.upper()}") for kind in SCENARIO_KINDS}
 
 
 def scenario_floats(sc: ScenarioParams) -> list[float]:

@@ -63,11 +63,11 @@ from typing import Any
 import numpy as np
 
 from .camera import Camera, rotation_from_euler
-from .controllers import controller_for
 from .errors import PresetError
 from .execution import Done, Member, Runs
 from .files import atomic_write_text
-from .metrics import Metrics
+from .laws import facts
+from .metrics import Metrics, steady_window_problem
 from .params import CameraParams, Preset
 from .presets import to_dict
 from .rotations import from_euler
@@ -235,8 +235,8 @@ def study_base(preset: Preset, duration_s: float | None) -> dict[str, Any]:
     data = to_dict(preset)
     if duration_s is not None:
         data["scenario"]["duration_s"] = float(duration_s)
-    law = controller_for(preset.controller.kind)
-    if "calibration" in law.model.model_fields:  # a calibrated law (IBVS): its own camera
+    law = facts(preset.controller.kind)
+    if law.calibration:  # a calibrated law (IBVS): its calibration is the nominal camera
         table = data
         for part in law.table.split("."):
             table = table[part]
@@ -306,11 +306,11 @@ class StudySpec:
         for sp in self.presets:
             length = self.duration_s if self.duration_s is not None else \
                 sp.preset.scenario.duration_s
-            settle = sp.preset.metrics.settle_s
-            if not length > settle:  # the map is of steady RMS: every cell would be empty
-                problems.append(f"{sp.name}: runs of {length:g} s end before metrics.settle_s = "
-                                f"{settle:g} s, where the steady window starts: no pose would "
-                                f"have a steady RMS; run longer than {settle:g} s (--duration)")
+            # the map is of steady RMS: every cell would be empty
+            problem = steady_window_problem(length, sp.preset.metrics.settle_s, "--duration",
+                                            "no pose would have a steady RMS", sp.name)
+            if problem:
+                problems.append(problem)
             for pose in self.poses(sp.preset):  # every pose must keep the hand in front
                 try:
                     camera_overrides(sp.preset, pose)

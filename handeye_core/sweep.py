@@ -31,7 +31,8 @@ import numpy as np
 from .errors import PresetError
 from .execution import Executor, Member, Runs
 from .files import atomic_write_text
-from .metrics import Metrics
+from .laws import axis_gains_refusal
+from .metrics import Metrics, steady_window_problem
 from .params import Preset
 from .presets import preset_from_dict, to_dict
 
@@ -171,13 +172,34 @@ def seeds_for(base: Preset, k: int) -> list[int]:
 SEED_KEY = "noise.seed"
 
 
-def _check_axes(axes: Sequence[GridAxis], seeds: Sequence[int]) -> None:
+def check_sweep(base: Preset, axes: Sequence[GridAxis], seeds: Sequence[int],
+                steady_metric: str | None = None, source: str = "",
+                length_label: str = "scenario.duration_s") -> None:
+    """Refuse a sweep that cannot work (PresetError, one line per problem), before it runs.
+
+    A key given twice; ``noise.seed`` as an axis beside several seeds (both set the seed); an
+    axis over the ADRC axis gains (controller.x / controller.y) of a law that has none (the
+    registry's fact: every run would be the same); and, when the result shown is a steady metric
+    (``steady_metric``, the dashboard's heatmap), runs that end before metrics.settle_s. The
+    command line and the dashboard both call this (and iter_sweep does).
+    """
+    problems = []
     keys = [a.key for a in axes]
     if len(set(keys)) != len(keys):
-        raise PresetError([f"--grid: a key is given twice ({', '.join(keys)})"])
+        problems.append(f"--grid: a key is given twice ({', '.join(keys)})")
     if SEED_KEY in keys and len(seeds) > 1:
-        raise PresetError([f"--grid {SEED_KEY}: the seeds are set by --seeds {len(seeds)}; "
-                           f"sweep {SEED_KEY} with --seeds 1, or drop the {SEED_KEY} axis"])
+        problems.append(f"--grid {SEED_KEY}: conflicts with --seeds {len(seeds)} (both set the "
+                        f"noise seed); sweep {SEED_KEY} with --seeds 1, or drop that axis")
+    gains = [key for key in keys if any(k.startswith(("controller.x.", "controller.y."))
+                                        for k in expand_key(key))]
+    if gains:
+        problems.append(axis_gains_refusal(base.controller.kind, f"a sweep of {gains[0]}", source))
+    if steady_metric is not None:
+        problems.append(steady_window_problem(
+            base.scenario.duration_s, base.metrics.settle_s, length_label,
+            f"every cell of {steady_metric!r} would be undefined", source))
+    if any(problems):
+        raise PresetError([p for p in problems if p])
 
 
 def count_runs(axes: Sequence[GridAxis], seeds: Sequence[int]) -> int:
@@ -248,7 +270,7 @@ def iter_sweep(base: Preset, axes: Sequence[GridAxis], seeds: Sequence[int] | No
     """
     axes = list(axes)
     seeds = list(seeds) if seeds is not None else [base.noise.seed]
-    _check_axes(axes, seeds)
+    check_sweep(base, axes, seeds)
     keys = [a.key for a in axes]
     data = to_dict(base)
     members = (Member(data, point_values(keys, pt, seed), "sweep")

@@ -29,10 +29,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydantic import BaseModel
 
-from .controllers import CONTROLLERS
 from .errors import PresetError
 from .execution import Executor, Member, Runs, run_all
-from .metrics import Metrics
+from .laws import AXIS_GAIN_KINDS, axis_gains_refusal, facts
+from .metrics import Metrics, steady_window_problem
 from .params import GAIN_NAMES, Preset, TuneProvenance, field_info
 from .presets import get_key, preset_from_dict, to_dict
 from .sweep import expand_key, expand_values
@@ -41,8 +41,7 @@ from .sweep import expand_key, expand_values
 #: control parameters are used in both the x and y directions").
 DEFAULT_GAINS: tuple[str, ...] = tuple(f"controller.*.{name}" for name in GAIN_NAMES)
 
-#: The controller kinds whose parameters those gains are (the registry's laws with axis gains).
-AXIS_GAIN_KINDS: tuple[str, ...] = tuple(k for k, law in CONTROLLERS.items() if law.axis_gains)
+#: AXIS_GAIN_KINDS (from laws.py): the controller kinds whose parameters those gains are.
 
 
 DEFAULT_SEEDS = 3  # noise seeds a tune averages over unless told otherwise
@@ -72,6 +71,24 @@ class CostWeights:
         return (f"mean steady_rms_px + {self.catch:g} catch_up_s{late} + {self.effort:g} "
                 f"effort_rms_mm_s + {self.chatter:g} chatter_mm_s2; failed run {self.fail:g}; "
                 "mean over seeds")
+
+
+def check_tune(base: Preset, duration_s: float | None, source: str = "",
+               length_label: str = "--duration") -> None:
+    """Refuse a tune that cannot work (PresetError, one line per problem): a law that is not
+    tunable (the registry's fact) or runs that end before metrics.settle_s (every run's cost needs
+    its steady RMS, so every run would cost as failed). The command line and the dashboard both
+    call this; ``length_label`` names their run-length field, ``source`` the preset."""
+    problems = []
+    kind = base.controller.kind
+    if not facts(kind).tunable:
+        problems.append(axis_gains_refusal(kind, "tune", source))
+    length = base.scenario.duration_s if duration_s is None else duration_s
+    problems.append(steady_window_problem(
+        length, base.metrics.settle_s, length_label,
+        "every tuning run would cost as failed (the cost needs its steady RMS)", source))
+    if any(problems):
+        raise PresetError([p for p in problems if p])
 
 
 def run_cost(m: Metrics, w: CostWeights) -> float:
@@ -320,5 +337,5 @@ def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int]
                       state["generation"], elapsed, state["stopped"], history)
 
 
-__all__ = ["AXIS_GAIN_KINDS", "CostWeights", "DEFAULT_GAINS", "DEFAULT_SEEDS", "Dim", "TuneProgress", "TuneResult", "dims_for",
+__all__ = ["AXIS_GAIN_KINDS", "CostWeights", "check_tune", "DEFAULT_GAINS", "DEFAULT_SEEDS", "Dim", "TuneProgress", "TuneResult", "dims_for",
            "run_cost", "tune", "tuning_seeds"]

@@ -279,5 +279,6 @@ def test_the_import_check_sees_a_command_that_does_use_them(tmp_path):
     """The same check, on a command that needs scipy.optimize: a short tune."""
     argv = ["tune", "paper-simulation", "--gains", "controller.*.k0", "--budget-s", "20",
             "--generations", "1", "--duration", "0.2", "--seeds", "1",
+            "--set", "metrics.settle_s=0.1",  # runs past the settle time: a tune that can work
             "--out", str(tmp_path / "t.toml")]
     assert "scipy.optimize" in _heavy_loaded(argv)

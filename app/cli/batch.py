@@ -23,12 +23,11 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from handeye_core import presets
-from handeye_core.controllers import controller_for
-from handeye_core.sweep import (SEED_KEY, count_runs, iter_sweep, parse_grid, seeds_for,
-                                sweep_columns, sweep_row, validate_axes)
-from handeye_core.tune import DEFAULT_GAINS, CostWeights, tune, tuning_seeds
+from handeye_core.sweep import (SEED_KEY, check_sweep, count_runs, iter_sweep, parse_grid,
+                                seeds_for, sweep_columns, sweep_row, validate_axes)
+from handeye_core.tune import DEFAULT_GAINS, CostWeights, check_tune, tune, tuning_seeds
 
-from app.cli.args import UsageError, check_output, number, writing
+from app.cli.args import check_output, number, writing
 from app.cli.limits import (BATCH_STEPS_PER_S, MAX_RUN_STEPS, MAX_SWEEP_STEPS, check_size,
                             run_steps, sweep_steps)
 from app.runtime.cluster import add_cluster_arguments, check_cluster_arguments, open_executor
@@ -110,11 +109,7 @@ def run_sweep(args: argparse.Namespace) -> int:
                                    presets.parse_set_args(args.set or []))
     axes = [parse_grid(g) for g in args.grid]
     seeds = seeds_for(base, args.seeds)
-    if len({a.key for a in axes}) != len(axes):
-        raise UsageError(f"--grid: a key is given twice ({', '.join(a.key for a in axes)})")
-    if any(a.key == SEED_KEY for a in axes) and args.seeds > 1:
-        raise UsageError(f"--grid {SEED_KEY}: conflicts with --seeds {args.seeds} (both set the "
-                         f"noise seed); sweep {SEED_KEY} with --seeds 1, or drop that axis")
+    check_sweep(base, axes, seeds, source=source)  # the dashboard's Sweep panel asks the same
     problems = check_cluster_arguments(args)
     if problems:
         raise presets.PresetError(problems)
@@ -216,12 +211,10 @@ def run_tune(args: argparse.Namespace) -> int:
     out = check_output("--out", args.out, (".toml",), "a preset file ends in .toml")
     source, base = presets.resolve(args.preset, args.presets_dir,
                                    presets.parse_set_args(args.set or []))
-    if not controller_for(base.controller.kind).axis_gains:
-        raise presets.PresetError([f"{source}: controller.kind: tune needs an ADRC preset "
-                                   f"(got {base.controller.kind!r})"])
     run_s = args.duration if args.duration > 0 else base.scenario.duration_s
     check_size(f"tune {source}: each tuning run", run_steps(run_s, base.sim.dt_s),
                int(args.max_steps), BATCH_STEPS_PER_S)
+    check_tune(base, run_s, source)  # the dashboard's Tune panel asks the same
     seeds = tuning_seeds(base, args.seeds)
     weights = CostWeights(catch=args.w_catch, chatter=args.w_chatter, effort=args.w_effort)
     keys = tuple(args.gains) if args.gains else DEFAULT_GAINS

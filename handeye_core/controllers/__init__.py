@@ -10,18 +10,24 @@ A law is a module here (adrc, ibvs, broyden, ladrc) holding, in one place:
   closed-loop step (kernel.py) at every camera frame.
 
 ``CONTROLLERS`` maps a kind to its :class:`Controller`; nothing else branches on the kind's
-string. The kernel dispatches on ``Controller.law_id`` (a law's position in ``_LAWS``) through
-``reset_law`` and ``update_law``, which are built here from ``_LAWS`` at import: kernel.py names
-no law. Adding a law is one module (with ``reset``, ``update`` compiled by jit.njit, and a
-``LAW = Controller(...)`` whose law_id is its place in the tuple) plus one line in ``_LAWS``
-(and the kind in params.ControllerParams, where its table is defined).
+string. What a law *is* (its kind, kernel id, preset table, whether it has axis gains, is tunable,
+reads a calibration) is written once, in the pure table laws.py; a Controller carries those facts
+(copied in by ``Controller.from_facts``) beside its compiled code, and the laws are loaded here
+in that table's order, one module per kind. The kernel dispatches on ``Controller.law_id`` (a
+law's position in laws.LAWS) through ``reset_law`` and ``update_law``, which are built here from
+``_LAWS`` at import: kernel.py names no law. Adding a law is one row in laws.LAWS, one module here
+named by its kind (``reset``, ``update`` compiled by jit.njit, and
+``LAW = Controller.from_facts(facts("<kind>"), ...)``) and its parameter table in
+params.ControllerParams.
 """
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from ..laws import KINDS, LawFacts
 from ..params import Preset
 
 N_PARAMS = 40  # floats of a law's packed parameters
@@ -30,7 +36,12 @@ N_STATE = 16  # floats of a law's state
 
 @dataclass(frozen=True)
 class Controller:
-    """One control law: its kind, kernel id, parameter model, state layout and compiled step."""
+    """One control law: its kind, kernel id, parameter model, state layout and compiled step.
+
+    The registry's laws are built with :meth:`from_facts`, so their kind, id, table and flags are
+    those of the pure table laws.py (never written twice); the plain constructor stays for a law
+    outside the table (tests build a marker law).
+    """
 
     kind: str  # the controller.kind value
     law_id: int  # what the kernel dispatches on
@@ -43,11 +54,21 @@ class Controller:
     update: Callable  # numba: update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
     requires_gains: bool = False  # a preset file must spell out every ADRC gain of both axes
     axis_gains: bool = False  # it reads controller.x / controller.y (GAIN_NAMES): what tune varies
+    calibration: bool = False  # it reads a camera calibration (controller.<kind>.calibration)
+
+    @classmethod
+    def from_facts(cls, facts: LawFacts, model: type, pack: Callable[[Preset], list[float]],
+                   STATE: tuple[str, ...], TRACE: tuple[str, str, str, str, str, str],
+                   reset: Callable, update: Callable) -> Controller:
+        """The law of one row of laws.LAWS, with its model and compiled code."""
+        return cls(facts.kind, facts.law_id, facts.table, model, pack, STATE, TRACE, reset,
+                   update, requires_gains=facts.requires_gains, axis_gains=facts.axis_gains,
+                   calibration=facts.calibration)
 
 
-from . import adrc, broyden, ibvs, ladrc  # noqa: E402  (the laws use Controller above)
-
-_LAWS: tuple[Controller, ...] = (adrc.LAW, ibvs.LAW, broyden.LAW, ladrc.LAW)
+# One module per kind, loaded in the table's order (the laws use Controller above).
+_LAWS: tuple[Controller, ...] = tuple(importlib.import_module(f".{kind}", __name__).LAW
+                                      for kind in KINDS)
 CONTROLLERS: dict[str, Controller] = {law.kind: law for law in _LAWS}
 assert [law.law_id for law in _LAWS] == list(range(len(_LAWS))), "law ids are the registry order"
 

@@ -16,9 +16,10 @@ first measurement: z1 = z2 = y, z3 = 0, u = 0.
 from __future__ import annotations
 
 from ..jit import njit
+from ..laws import facts
 from ..params import AxisGains, Preset
 
-KIND, LAW_ID = "adrc", 0
+FACTS = facts("adrc")
 STATE = ("z1_x", "z2_x", "z3_x", "u_x", "z1_y", "z2_y", "z3_y", "u_y")
 TRACE = ("z1_x", "z2_x", "z3_x", "z1_y", "z2_y", "z3_y")
 _AXIS = 17  # packed floats per axis
@@ -95,8 +96,7 @@ def update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
 def _law():
     from . import Controller
 
-    return Controller(KIND, LAW_ID, "controller", AxisGains, pack, STATE, TRACE, reset, update,
-                      requires_gains=True, axis_gains=True)
+    return Controller.from_facts(FACTS, AxisGains, pack, STATE, TRACE, reset, update)
 
 
 LAW = _law()

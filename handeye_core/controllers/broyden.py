@@ -12,10 +12,11 @@ The correction comes first in a frame, then the feed-forward and the law. Trace 
 from __future__ import annotations
 
 from ..jit import njit
+from ..laws import facts
 from ..params import BroydenParams, Preset
 from .ibvs import TRACE, feedforward, solve
 
-KIND, LAW_ID = "broyden", 2
+FACTS = facts("broyden")
 STATE = ("J11", "J12", "J21", "J22", "ff_rx", "ff_ry", "ff_vx", "ff_vy", "P11", "P12", "P22",
          "q_ref_a", "q_ref_b", "p_ref_x", "p_ref_y", "updates")
 
@@ -74,8 +75,7 @@ def update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
 def _law():
     from . import Controller
 
-    return Controller(KIND, LAW_ID, "controller.broyden", BroydenParams, pack, STATE, TRACE,
-                      reset, update)
+    return Controller.from_facts(FACTS, BroydenParams, pack, STATE, TRACE, reset, update)
 
 
 LAW = _law()

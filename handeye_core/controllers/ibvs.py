@@ -14,9 +14,10 @@ z3_x, z3_y = the feed-forward v* in use (0 without), px/s.
 from __future__ import annotations
 
 from ..jit import njit
+from ..laws import facts
 from ..params import IbvsParams, Preset
 
-KIND, LAW_ID = "ibvs", 1
+FACTS = facts("ibvs")
 STATE = ("J11", "J12", "J21", "J22", "ff_rx", "ff_ry", "ff_vx", "ff_vy")
 TRACE = ("J11", "J12", "v*_x", "J21", "J22", "v*_y")
 SINGULAR_DET = 1e-12  # |det J| below which the law gives no command, px²/mm²
@@ -86,8 +87,7 @@ def update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
 def _law():
     from . import Controller
 
-    return Controller(KIND, LAW_ID, "controller.ibvs", IbvsParams, pack, STATE, TRACE, reset,
-                      update)
+    return Controller.from_facts(FACTS, IbvsParams, pack, STATE, TRACE, reset, update)
 
 
 LAW = _law()

@@ -14,10 +14,11 @@ of the position (px), z3 = the ESO estimate of the total disturbance (px/s), per
 from __future__ import annotations
 
 from ..jit import njit
+from ..laws import facts
 from ..params import LadrcParams, Preset
 from .ibvs import feedforward
 
-KIND, LAW_ID = "ladrc", 3
+FACTS = facts("ladrc")
 STATE = ("z1_x", "z2_x", "u_x", "ref_x", "z1_y", "z2_y", "u_y", "ref_y",
          "ff_rx", "ff_ry", "ff_vx", "ff_vy")
 TRACE = ("p*_x", "z1_x", "z2_x", "p*_y", "z1_y", "z2_y")
@@ -68,8 +69,7 @@ def update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
 def _law():
     from . import Controller
 
-    return Controller(KIND, LAW_ID, "controller.ladrc", LadrcParams, pack, STATE, TRACE, reset,
-                      update)
+    return Controller.from_facts(FACTS, LadrcParams, pack, STATE, TRACE, reset, update)
 
 
 LAW = _law()

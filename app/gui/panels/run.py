@@ -88,8 +88,8 @@ class SetupPanel:
             add(gui, P.ScenarioParams, "kind", "scenario.kind")
             add(gui, P.ScenarioParams, "duration_s", "scenario.duration_s")
             self.kind_folders: dict[str, viser.GuiFolderHandle] = {}
-            for kind, model in (("circle", P.CircleParams), ("steps", P.StepsParams),
-                                ("figure8", P.Figure8Params), ("square", P.SquareParams)):
+            for kind in P.SCENARIO_KINDS:
+                model = P.scenario_model(kind)
                 with gui.add_folder(f"{kind} target") as folder:
                     for name, info in model.model_fields.items():
                         extra = info.json_schema_extra if isinstance(info.json_schema_extra, dict) else {}

@@ -22,11 +22,10 @@ import numpy as np
 import viser
 
 from handeye_core.batch import MEMBER_FIELDS
-from handeye_core.controllers import controller_for
 from handeye_core.params import GAIN_NAMES, Preset
 from handeye_core.presets import PresetError, get_key
-from handeye_core.sweep import SweepResult, expand_key, expand_values, parse_grid, seeds_for, sweep, with_values
-from handeye_core.tune import AXIS_GAIN_KINDS, dims_for
+from handeye_core.sweep import SweepResult, check_sweep, expand_key, expand_values, parse_grid, seeds_for, sweep, with_values
+from handeye_core.tune import dims_for
 
 from app.gui.panels.job_start import show_failure, start_job
 from app.gui.widgets import heatmap
@@ -176,23 +175,12 @@ class SweepPanel:
             spec = f"{key.value}={'log:' if log_.value else ''}{start.value}:{stop.value}:{n}"
             parse_grid(spec)  # raises PresetError naming the spec
             specs.append(spec)
-        if len(specs) == 2 and self.key1.value == self.key2.value:
-            raise PresetError([f"Key 2: the same key as Key 1 ({self.key1.value})"])
-        base = self.editor.preset
-        law = controller_for(base.controller.kind)
-        if not law.axis_gains and any(s.startswith("controller.") for s in specs):
-            raise PresetError([f"controller.kind: the sweep varies ADRC gains, but the live "
-                               f"controller is {base.controller.kind!r}; choose "
-                               f"{' or '.join(AXIS_GAIN_KINDS)} first"])
         length = float(self.run_length.value)
-        settle = base.metrics.settle_s
-        if self.metric.value.startswith("steady") and not length > settle:
-            raise PresetError([f"Run length s: {length:g} s is not longer than metrics.settle_s = "
-                               f"{settle:g} s, where the steady window starts: every cell of "
-                               f"{self.metric.value!r} would be undefined. Run longer than "
-                               f"{settle:g} s."])
-        base = with_values(base, {"scenario.duration_s": length})
+        base = with_values(self.editor.preset, {"scenario.duration_s": length})
         seeds = tuple(seeds_for(base, int(self.seeds.value)))
+        steady = self.metric.value if self.metric.value.startswith("steady") else None
+        check_sweep(base, [parse_grid(s) for s in specs], seeds, steady,  # what the CLI asks too
+                    length_label="Run length s")
         return SweepRequest(base, tuple(specs), seeds, self.metric.value)
 
     # -- the job ----------------------------------------------------------------------------------

@@ -22,11 +22,10 @@ from typing import Any
 
 import viser
 
-from handeye_core.controllers import controller_for
 from handeye_core.params import GAIN_NAMES
 from handeye_core.presets import PresetError
 from handeye_core.sweep import expand_values, with_values
-from handeye_core.tune import AXIS_GAIN_KINDS, DEFAULT_GAINS, DEFAULT_SEEDS, TuneProgress, TuneResult, dims_for, tune, tuning_seeds
+from handeye_core.tune import DEFAULT_GAINS, DEFAULT_SEEDS, TuneProgress, TuneResult, check_tune, dims_for, tune, tuning_seeds
 
 from app.gui.panels.job_start import show_failure, start_job
 from app.gui.widgets.notify import notify
@@ -95,15 +94,10 @@ class TunePanel:
         """The tuning run the controls describe, validated (PresetError naming the field)."""
         keys = tune_keys(str(self.gains.value), bool(self.tie.value))
         base = self.editor.preset
-        if not controller_for(base.controller.kind).axis_gains:
-            raise PresetError([f"controller.kind: tuning needs the {' or '.join(AXIS_GAIN_KINDS)} "
-                               f"controller (got {base.controller.kind!r})"])
         budget, length = float(self.budget.value), float(self.run_length.value)
+        check_tune(base, length, length_label="Tune run length s")  # what the CLI asks too
         if not budget > 0:
             raise PresetError([f"Budget s: must be > 0 (got {budget:g})"])
-        if not length > base.metrics.settle_s:
-            raise PresetError([f"Tune run length s: must be > metrics.settle_s = "
-                               f"{base.metrics.settle_s:g} (got {length:g})"])
         with_values(base, {"scenario.duration_s": length})  # validates the length
         k = int(self.seeds.value)
         seeds = tuple(tuning_seeds(base, k))

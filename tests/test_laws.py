@@ -1,0 +1,112 @@
+"""The law table (laws.py) is the one answer to every law fact, and the kinds come from one list.
+
+The facts are checked against what they describe, independently: the pydantic models of
+params.py (which table holds a law's parameters, whether it has a calibration camera, the ADRC
+axis gains) and the compiled registry built from them. Every job that needs a fact asks it, with
+one message, on the command line and in the core alike.
+"""
+
+from __future__ import annotations
+
+import typing
+
+import pytest
+
+from handeye_core import laws, params
+from handeye_core.errors import PresetError
+from handeye_core.presets import load_builtin
+from handeye_core.sweep import check_sweep, parse_grid
+from handeye_core.tune import check_tune
+
+
+def _model_at(table: str) -> type:
+    model: type = params.Preset
+    for part in table.split("."):
+        model = model.model_fields[part].annotation
+    return model
+
+
+@pytest.mark.parametrize("law", laws.LAWS, ids=lambda law: law.kind)
+def test_each_law_fact_matches_the_parameter_models(law):
+    table = _model_at(law.table)
+    if law.table == "controller":  # the ADRC's x and y tables of GAIN_NAMES
+        assert law.axis_gains and _model_at("controller.x") is params.AxisGains
+    else:
+        assert not law.axis_gains and law.table == f"controller.{law.kind}"
+    assert law.calibration == ("calibration" in table.model_fields)
+    assert law.tunable == law.axis_gains  # tune varies exactly the axis gains
+    assert law.requires_gains == law.axis_gains  # a preset must spell out the gains it reads
+
+
+def test_the_kinds_come_from_one_list():
+    from handeye_core import scenarios
+    from handeye_core.controllers import CONTROLLERS
+
+    assert typing.get_args(params.ControllerParams.model_fields["kind"].annotation) == laws.KINDS
+    assert params.CONTROLLER_KINDS == laws.KINDS
+    assert tuple(CONTROLLERS) == laws.KINDS
+    assert [c.law_id for c in CONTROLLERS.values()] == list(range(len(laws.KINDS)))
+    for kind, law in CONTROLLERS.items():
+        facts = laws.FACTS[kind]
+        assert (law.law_id, law.table, law.axis_gains, law.requires_gains, law.calibration) == (
+            facts.law_id, facts.table, facts.axis_gains, facts.requires_gains, facts.calibration)
+        assert law.model is _model_at(
+            "controller.x" if law.table == "controller" else law.table)
+    scenario_kinds = typing.get_args(params.ScenarioParams.model_fields["kind"].annotation)
+    assert scenario_kinds == params.SCENARIO_KINDS
+    assert tuple(scenarios.KINDS) == params.SCENARIO_KINDS
+    assert len(set(scenarios.KINDS.values())) == len(params.SCENARIO_KINDS)  # distinct kernel ids
+    for kind in params.SCENARIO_KINDS:
+        assert params.scenario_model(kind) is params.ScenarioParams.model_fields[kind].annotation
+    described = params.ControllerParams.model_fields["kind"].description
+    assert all(kind in described for kind in laws.KINDS)
+
+
+def test_a_tune_of_a_law_without_axis_gains_is_refused_with_the_one_line():
+    ibvs = load_builtin("ibvs-circle")
+    with pytest.raises(PresetError) as err:
+        check_tune(ibvs, 30.0, "builtin:ibvs-circle")
+    assert err.value.problems == [laws.axis_gains_refusal("ibvs", "tune", "builtin:ibvs-circle")]
+    assert "tune needs an ADRC preset" in err.value.problems[0]
+    check_tune(load_builtin("paper-simulation"), 30.0)  # the ADRC with a steady window: fine
+
+
+def test_a_tune_whose_runs_end_before_the_settle_time_is_refused():
+    paper = load_builtin("paper-simulation")  # metrics.settle_s = 10
+    with pytest.raises(PresetError, match="runs of 5 s end before metrics.settle_s = 10 s"):
+        check_tune(paper, 5.0, length_label="Tune run length s")
+    with pytest.raises(PresetError) as err:  # both problems at once, the law first
+        check_tune(load_builtin("ibvs-circle"), 5.0)
+    assert len(err.value.problems) == 2
+
+
+def test_a_sweep_of_axis_gains_needs_a_law_that_has_them():
+    ibvs = load_builtin("ibvs-circle")
+    gains = [parse_grid("controller.*.k0=30:90:3")]
+    with pytest.raises(PresetError, match=r"a sweep of controller\.\*\.k0 needs an ADRC preset"):
+        check_sweep(ibvs, gains, [0])
+    check_sweep(ibvs, [parse_grid("controller.ibvs.gain=1:10:3")], [0])  # its own gain: fine
+    check_sweep(load_builtin("ladrc-circle"), [parse_grid("controller.substeps=1:4:4")], [0])
+    check_sweep(load_builtin("paper-simulation"), gains, [0, 1])
+
+
+def test_a_sweep_rule_set_is_checked_whole():
+    paper = load_builtin("paper-simulation", overrides={"scenario.duration_s": 8.0})
+    axes = [parse_grid("noise.seed=0:3:4"), parse_grid("noise.seed=0:3:4")]
+    with pytest.raises(PresetError) as err:
+        check_sweep(paper, axes, [0, 1], steady_metric="steady RMS px (worse axis)")
+    text = str(err.value)
+    assert "a key is given twice" in text and "conflicts with --seeds 2" in text
+    assert "runs of 8 s end before metrics.settle_s = 10 s" in text
+    check_sweep(paper, axes[:1], [0], steady_metric=None)  # catch-up needs no steady window
+
+
+def test_the_command_line_sweep_asks_the_registry(tmp_path, capsys):
+    """The command-line sweep did not check the law before; it now refuses as the dashboard."""
+    from app.cli import main
+
+    rc = main(["sweep", "ibvs-circle", "--grid", "controller.*.k0=30:90:3",
+               "--out", str(tmp_path / "s.csv")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "a sweep of controller.*.k0 needs an ADRC preset" in err
+    assert not (tmp_path / "s.csv").exists()
