@@ -8,6 +8,7 @@ are written once, here.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 
@@ -42,6 +43,11 @@ KINDS: tuple[str, ...] = tuple(law.kind for law in LAWS)
 FACTS: dict[str, LawFacts] = {law.kind: law for law in LAWS}
 #: The kinds whose axis gains (controller.x / controller.y) exist, in registry order.
 AXIS_GAIN_KINDS: tuple[str, ...] = tuple(law.kind for law in LAWS if law.axis_gains)
+
+
+def one_of(labels: Sequence[str]) -> str:
+    """``a, b, c or d``: a list of choices in words (the kinds, in a field's description)."""
+    return ", ".join(labels[:-1]) + " or " + labels[-1] if len(labels) > 1 else "".join(labels)
 
 
 def facts(kind: str) -> LawFacts:

@@ -13,7 +13,6 @@ from __future__ import annotations
 import functools
 import math
 import typing
-from collections.abc import Sequence
 from typing import Any, Literal
 
 from pydantic import (BaseModel, ConfigDict, Field, ValidationInfo, field_validator,
@@ -203,16 +202,11 @@ class LadrcParams(Section):
 CONTROLLER_KINDS: tuple[str, ...] = laws.KINDS
 
 
-def _one_of(labels: Sequence[str]) -> str:
-    """``a, b, c or d``: the choices of a kind, for its description."""
-    return ", ".join(labels[:-1]) + " or " + labels[-1] if len(labels) > 1 else "".join(labels)
-
-
 class ControllerParams(Section):
     """Which controller runs, how it is discretised, and its gains (only kind's table is used)."""
 
     kind: Literal[CONTROLLER_KINDS] = param(  # type: ignore[valid-type]
-        CONTROLLER_KINDS[0], "controller law: " + _one_of([law.label for law in laws.LAWS]))
+        CONTROLLER_KINDS[0], "controller law: " + laws.one_of([law.label for law in laws.LAWS]))
     substeps: int = param(1, "explicit-Euler substeps of the ADRC (or LADRC) per camera frame",
                           "1", ge=1, le=1000, ui=(1, 200, 1))
     x: AxisGains = Field(default_factory=AxisGains, description="ADRC of image axis x")
@@ -359,7 +353,7 @@ class SquareParams(Section):
     centre_px: tuple[float, float] = param((0.0, 0.0), "centre", "px")
 
 
-#: Every scenario.kind, the one list: each names its table in ScenarioParams (checked below).
+#: Every scenario.kind, the one list: each names its table in ScenarioParams (scenario_model).
 SCENARIO_KINDS: tuple[str, ...] = ("circle", "steps", "figure8", "square")
 ScenarioKind = Literal[SCENARIO_KINDS]  # type: ignore[valid-type]
 
@@ -367,7 +361,7 @@ ScenarioKind = Literal[SCENARIO_KINDS]  # type: ignore[valid-type]
 class ScenarioParams(Section):
     """What the target does and for how long; only the table named by kind is used."""
 
-    kind: ScenarioKind = param(SCENARIO_KINDS[0], "target motion: " + _one_of(SCENARIO_KINDS))
+    kind: ScenarioKind = param(SCENARIO_KINDS[0], "target motion: " + laws.one_of(SCENARIO_KINDS))
     duration_s: float = param(60.0, "length of the run", "s", gt=0, le=36000.0,
                               ui=(1.0, 600.0, 1.0))
     circle: CircleParams = Field(default_factory=CircleParams, description="circle target")
@@ -379,9 +373,6 @@ class ScenarioParams(Section):
 def scenario_model(kind: str) -> type[BaseModel]:
     """The parameter model of a scenario kind (its table in ScenarioParams)."""
     return ScenarioParams.model_fields[kind].annotation  # type: ignore[return-value]
-
-
-assert all(isinstance(scenario_model(k), type) for k in SCENARIO_KINDS), "a kind without a table"
 
 
 class NoiseParams(Section):

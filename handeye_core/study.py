@@ -1,48 +1,12 @@
 """The camera-pose robustness study: each preset over a grid of camera poses around its own.
 
-What a pose is. The preset's camera looks at its work space; the *pivot* is the point on its
-optical axis at the depth the hand starts at (``robot.start_depth_mm``: for the shipped presets
-the hand starts there, at the image centre). A pose of the grid is that camera moved on a sphere
-around the pivot, still looking at it, like a camera on a pan-tilt head swung around the work:
-
-- ``yaw_deg``: rotation about the camera's own image-y axis (image down; for the shipped circle
-  presets this is nearly the world's vertical, so yaw swings the camera left/right around the
-  work). Positive yaw turns the optical axis toward the image's +x (right); the camera centre goes
-  the other way around the pivot.
-- ``pitch_deg``: then rotation about the camera's own (new) image-x axis. Positive pitch turns the
-  optical axis toward the image's -y (up); the camera centre moves down around the pivot.
-- ``distance_mm``: the camera centre's distance from the pivot along the (new) optical axis; the
-  nominal one is the preset's ``robot.start_depth_mm``.
-
-Why not add the offsets to ``camera.euler_deg``: with the shipped ``world_to_camera`` form
-(P_cam = R W + T) the translation T is in camera axes, so changing an angle also moves the camera
-centre through space, and what each angle does depends on the sequence: for paper-simulation
-(ZYX, R = Rz(psi) Ry(theta) Rx(phi)) +10 degrees on psi only rolls the image about the optical
-axis, while +10 on theta turns the optical axis by 10 degrees and moves the camera centre by
-261 mm, away from the work. A "yaw" would mean something else for every sequence and pose form. The
-offsets here are defined in the camera's own frame and written back into the preset in its own
-``euler_seq`` and ``pose_form``. The hand starts at the same point of the world as in the preset
-(its ``start_px`` / ``start_depth_mm`` are re-expressed in the moved camera); the target stays
-what the preset says, in image coordinates.
+Where the camera of each pose is, and when a pose is out of view: handeye_core.poses.
 
 What each controller keeps. Every controller keeps the model it was given for the nominal pose:
 the ADRC its ``j_hat`` (it has no camera model), LADRC its ``b0``, Broyden its start estimate
 ``j0`` (then learns online), and the calibrated IBVS its calibration: the study sets
 ``controller.ibvs.calibration`` to the preset's own camera (unless the preset already gives one),
 so IBVS computes its Jacobian from the nominal camera while the true camera moves.
-
-The nominal pose (0, 0, nominal distance) leaves the preset's camera untouched, so that row is the
-preset's own run, bit for bit.
-
-Poses out of view. A pose where the camera does not see the hand at the start, or does not see
-the whole target path, is no test of the controller: a real camera would have nothing to servo on
-(the simulation measures the hand wherever it is). Such a pose is flagged *out of view*
-(:func:`view_problem`, the one rule): the hand's start, projected by the moved camera
-(``Camera.project``), must be in front of it and inside the image (|x| <= width / 2, |y| <= height
-/ 2, image coordinates from the centre), and so must every target position over the run (the
-target is given in image coordinates, so that part depends on the preset, not on the pose). The
-runs of such a pose are still run and written (column ``in_view`` false, the reason in
-``problem``), but the pose counts apart: not as caught nor as failed, and not in the RMS figures.
 
 Per run, ``caught`` means the run caught the target (catch_up_s is defined) and did not diverge.
 A pose is caught when every seed's run caught; its steady RMS is the mean over the seeds of the
@@ -62,16 +26,16 @@ from typing import Any
 
 import numpy as np
 
-from .camera import Camera, rotation_from_euler
 from .errors import PresetError
 from .execution import Done, Member, Runs
 from .files import atomic_write_text
 from .laws import facts
 from .metrics import Metrics, steady_window_problem
-from .params import CameraParams, Preset
+from .params import Preset
+from .poses import (TARGET_SAMPLES, Pose, Range, camera_overrides, hand_problem, hand_start,
+                    in_image, is_nominal, moved_camera, nominal_distance, parse_range,
+                    target_problem, view_problem)
 from .presets import to_dict
-from .rotations import from_euler
-from .scenarios import make_scenario
 from .sweep import METRIC_COLUMNS, metric_row
 
 #: Defaults: 5 x 5 orientations 20 degrees apart around the nominal pose, the nominal distance,
@@ -83,150 +47,6 @@ DEFAULT_SEEDS = 1
 DEFAULT_DURATION_S = 20.0
 #: Poses per study above which it is refused unless asked (--max-runs): about 10 CPU-hours.
 MAX_RUNS = 200_000
-
-
-@dataclass(frozen=True)
-class Range:
-    """N values from A to B (both included): a study axis from ``A:B:N``."""
-
-    flag: str
-    values: tuple[float, ...]
-
-
-def parse_range(flag: str, spec: str) -> Range:
-    """``A:B:N`` into a Range (PresetError naming the flag if bad)."""
-    parts = spec.strip().split(":")
-    bad = PresetError([f"{flag} {spec}: must be A:B:N (N values from A to B, e.g. -30:30:7)"])
-    if len(parts) != 3:
-        raise bad
-    try:
-        a, b, n = float(parts[0]), float(parts[1]), int(parts[2])
-    except ValueError:
-        raise bad from None
-    if not (math.isfinite(a) and math.isfinite(b)) or n < 1 or n > 1000:
-        raise PresetError([f"{flag} {spec}: A and B must be finite and 1 <= N <= 1000"])
-    values = np.array([a]) if n == 1 else np.linspace(a, b, n)
-    return Range(flag, tuple(float(v) for v in values))
-
-
-@dataclass(frozen=True)
-class Pose:
-    """A camera pose of the study grid (see the module docstring)."""
-
-    yaw_deg: float
-    pitch_deg: float
-    distance_mm: float
-
-
-def nominal_distance(preset: Preset) -> float:
-    """The nominal camera-to-pivot distance: the depth of the hand's start, mm."""
-    return float(preset.robot.start_depth_mm)
-
-
-def is_nominal(preset: Preset, pose: Pose) -> bool:
-    return pose.yaw_deg == 0.0 and pose.pitch_deg == 0.0 and \
-        pose.distance_mm == nominal_distance(preset)
-
-
-def moved_camera(preset: Preset, pose: Pose) -> Camera:
-    """The preset's camera moved to ``pose`` around its pivot (the module docstring)."""
-    cam = Camera.from_params(preset.camera)
-    if is_nominal(preset, pose):
-        return cam
-    d0 = nominal_distance(preset)
-    pivot = cam.centre_mm + d0 * cam.R[2]  # R's rows are the camera axes in the world
-    # Camera-to-world rotation, then the head turns about its own y (yaw) and new x (pitch).
-    turn = from_euler("YX", [pose.yaw_deg, pose.pitch_deg])
-    m = cam.R.T @ turn
-    R = m.T
-    centre = pivot - pose.distance_mm * R[2]
-    return Camera(R=R, t=-R @ centre, fx=cam.fx, fy=cam.fy, width=cam.width, height=cam.height)
-
-
-def hand_start(preset: Preset) -> np.ndarray:
-    """The hand's start in the world (mm): where the preset's camera sees it at the start."""
-    nominal = Camera.from_params(preset.camera)
-    return nominal.back_project(preset.robot.start_px, preset.robot.start_depth_mm)
-
-
-def in_image(cam: Camera, px: np.ndarray) -> np.ndarray:
-    """Whether image points (..., 2) px lie inside the camera's image (edges included)."""
-    px = np.asarray(px, dtype=float)
-    return (np.abs(px[..., 0]) <= cam.width / 2) & (np.abs(px[..., 1]) <= cam.height / 2)
-
-
-#: Most target positions sampled over a run for the view rule (evenly in time, plus every step).
-TARGET_SAMPLES = 2001
-
-
-def target_problem(preset: Preset, duration_s: float | None = None) -> str:
-    """Why the target path leaves the image over the run ("" when it does not); the target is in
-    image coordinates, so this does not depend on the camera's pose."""
-    sc = preset.scenario
-    length = float(duration_s if duration_s is not None else sc.duration_s)
-    times = np.linspace(0.0, length, TARGET_SAMPLES)
-    if sc.kind == "steps":
-        times = np.concatenate([times, [w.t_s for w in sc.steps.waypoints if w.t_s <= length]])
-    path = make_scenario(sc).targets(times)
-    cam = Camera.from_params(preset.camera)
-    out = ~in_image(cam, path)
-    if not out.any():
-        return ""
-    k = int(np.argmax(out))
-    return (f"the target leaves the {cam.width} x {cam.height} px image (at t = {times[k]:.3g} s, "
-            f"({int(round(path[k, 0]))}, {int(round(path[k, 1]))}) px)")
-
-
-def hand_problem(preset: Preset, pose: Pose) -> str:
-    """Why the camera at ``pose`` does not see the hand at the start ("" when it does)."""
-    cam = moved_camera(preset, pose)
-    start = hand_start(preset)
-    if not float(cam.to_camera(start)[2]) > 0.0:
-        return "the hand starts behind the camera"
-    px = cam.project(start)
-    if not bool(in_image(cam, px)):
-        return (f"the hand starts outside the {cam.width} x {cam.height} px image, at "
-                f"({int(round(px[0]))}, {int(round(px[1]))}) px")  # no "-0"
-    return ""
-
-
-def view_problem(preset: Preset, pose: Pose, duration_s: float | None = None,
-                 target: str | None = None) -> str:
-    """The out-of-view rule (module docstring): "" when the camera at ``pose`` sees the hand at the
-    start and the whole target path, else why not. ``target``: target_problem's answer, when the
-    caller has it already (it is the same for every pose of a preset)."""
-    hand = hand_problem(preset, pose)
-    if target is None:
-        target = target_problem(preset, duration_s)
-    return "; ".join(t for t in (hand, target) if t)
-
-
-def camera_overrides(preset: Preset, pose: Pose) -> dict[str, Any]:
-    """Dotted-key overrides that put the preset's camera at ``pose`` and keep the hand's start
-    where it is in the world; empty for the nominal pose."""
-    if is_nominal(preset, pose):
-        return {}
-    p = preset.camera
-    start = hand_start(preset)
-    cam = moved_camera(preset, pose)
-    if p.pose_form == "world_to_camera":
-        rot, trans = cam.R, cam.t
-    else:  # orientation and centre of the camera in the world
-        rot, trans = cam.R.T, cam.centre_mm
-    from scipy.spatial.transform import Rotation  # 0.3 s to import: only where angles are read
-
-    angles = Rotation.from_matrix(rot).as_euler(p.euler_seq, degrees=True)
-    depth = float(cam.to_camera(start)[2])
-    if not depth > 0.0:
-        raise PresetError([f"pose yaw {pose.yaw_deg:g}, pitch {pose.pitch_deg:g}, distance "
-                           f"{pose.distance_mm:g} mm: the hand's start is behind the camera"])
-    px = cam.project(start)
-    return {
-        "camera.euler_deg": [float(a) for a in angles],
-        "camera.translation_mm": [float(v) for v in trans],
-        "robot.start_px": [float(px[0]), float(px[1])],
-        "robot.start_depth_mm": depth,
-    }
 
 
 def study_base(preset: Preset, duration_s: float | None) -> dict[str, Any]:
@@ -558,3 +378,13 @@ __all__ = ["COLUMNS", "DEFAULT_DURATION_S", "DEFAULT_PITCH", "DEFAULT_SEEDS", "D
            "Pose", "PresetMap", "StudyPreset", "StudyResult", "StudySpec", "camera_overrides",
            "caught", "hand_problem", "hand_start", "in_image", "moved_camera", "parse_range",
            "run_study", "spec_from", "study_base", "target_problem", "view_problem"]
+
+
+#: The study, and the pose API it re-exports from handeye_core.poses (callers import it here).
+__all__ = [
+    "COLUMNS", "DEFAULT_DURATION_S", "DEFAULT_PITCH", "DEFAULT_SEEDS", "DEFAULT_YAW", "MAX_RUNS",
+    "TARGET_SAMPLES", "Pose", "PresetMap", "Range", "StudyPreset", "StudyResult", "StudyRow",
+    "StudySpec", "camera_overrides", "caught", "collect", "hand_problem", "hand_start", "in_image",
+    "is_nominal", "moved_camera", "nominal_distance", "parse_range", "run_study", "spec_from",
+    "study_base", "target_problem", "view_problem", "worse_rms",
+]

@@ -26,7 +26,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("jit", "controllers", "kernel"),  # numba starts here
     ("noise", "scenarios", "members"),
     ("sim", "plant", "batch", "execution"),
-    ("expect", "session", "sweep"),
+    ("expect", "session", "sweep", "poses"),
     ("tune", "study"),
 )
 LAYER_OF = {name: i for i, layer in enumerate(LAYERS) for name in layer}

@@ -5,7 +5,7 @@
 
 Writes DIR/robustness.csv (one row per preset x pose x seed), DIR/summary.json and, with
 matplotlib installed (the [report] extra), DIR/robustness.png; prints one summary line per preset.
-The poses are defined in handeye_core/study.py. A progress line counts finished runs; Ctrl-C stops
+The poses are defined in handeye_core/poses.py. A progress line counts finished runs; Ctrl-C stops
 and still writes what has finished, marked partial. Exit codes: 0 done (also when stopped),
 2 bad input or an unreachable cluster (one line per problem).
 """

@@ -5,7 +5,7 @@ steady RMS (mean over seeds of the worse axis), on one colour scale shared by ev
 when the values span more than a decade) so the controllers compare at a glance. Cells where a
 run diverged are marked with a red x, cells that never caught the target with a black o, cells
 not run (a stopped study) get a grey ?, cells out of view (the camera does not see the hand or
-the target at the start: no test of the controller, handeye_core.study.view_problem) a magenta
+the target at the start: no test of the controller, handeye_core.poses.view_problem) a magenta
 diamond on grey; the nominal pose is outlined in white.
 
 matplotlib is an optional extra (``pip install -e ".[report]"``): it is imported only here.
