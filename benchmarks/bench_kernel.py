@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from handeye_core.batch import run_batch
+from handeye_core.laws import facts
 from handeye_core.presets import load_builtin
 from handeye_core.sim import Simulation
 from handeye_core.sweep import with_values
@@ -85,7 +86,7 @@ def chunk_us(name: str, n: int, repeat: int) -> float:
 def batch_us(name: str, n: int, duration_s: float, repeat: int) -> float:
     base = load_builtin(name, overrides={"scenario.duration_s": duration_s})
     members = [with_values(base, {"noise.seed": i}) for i in range(n)]
-    if base.controller.kind == "adrc":  # different gains too, as in a sweep
+    if facts(base.controller.kind).axis_gains:  # different gains too, as in a sweep
         ks = np.geomspace(0.7, 1.4, n) * base.controller.x.k0
         members = [with_values(m, {"controller.*.k0": float(k)}) for m, k in zip(members, ks)]
     run_steps = n * round(duration_s / base.sim.dt_s)  # hand steps of dt (several per frame)

@@ -15,19 +15,18 @@ import pytest
 
 CORE = Path(__file__).resolve().parent.parent / "handeye_core"
 
-#: Lowest first. A module may import from its own layer or any layer above it in this list.
+#: Lowest first. A module may import from its own layer or from a layer listed before it.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("errors", "laws", "rotations", "live_metrics"),  # pure leaves: nothing of handeye_core
-    ("params",),  # the schema: the one source of truth of every parameter
-    ("files",),  # atomic writes, the bounded reader
-    ("camera", "arm"),
-    ("trace", "metrics"),
+    ("params", "files"),  # the schema (every parameter once); atomic writes, the bounded reader
+    ("camera", "arm"),  # geometry
+    ("trace", "metrics"),  # the record of a run and what is measured from it
     ("presets",),  # TOML presets: no compiled code (laws facts come from laws.py)
     ("jit", "controllers", "kernel"),  # numba starts here
-    ("noise", "scenarios", "members"),
-    ("sim", "plant", "batch", "execution"),
-    ("expect", "session", "sweep", "poses"),
-    ("tune", "study"),
+    ("noise", "scenarios", "members"),  # packing presets into the kernel's arrays
+    ("sim", "plant", "batch", "execution"),  # drivers: one run, a batch, chunks for executors
+    ("expect", "session", "sweep", "poses"),  # jobs, each with its own check
+    ("tune", "study"),  # jobs built on a sweep
 )
 LAYER_OF = {name: i for i, layer in enumerate(LAYERS) for name in layer}
 
