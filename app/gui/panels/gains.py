@@ -37,9 +37,9 @@ GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
 assert sorted(n for _, names in GROUPS for n in names) == sorted(GAIN_NAMES)
 
 
-#: The laws with a table of their own (controller.ibvs, ...), from the controllers registry.
+#: The laws with a table of their own (controller.ibvs, ...): those without the axis gains.
 BASELINE_MODELS: dict[str, type] = {law.kind: law.model for law in CONTROLLERS.values()
-                                    if law.table != "controller"}
+                                    if not law.axis_gains}
 
 
 def other_axis_key(key: str) -> str | None:
@@ -116,7 +116,7 @@ class GainsPanel:
             ctl.sync(preset)
         kind = preset.controller.kind
         for folder in self.adrc_folders:  # the law whose gains are controller.x and .y
-            folder.visible = CONTROLLERS[kind].table == "controller"
+            folder.visible = CONTROLLERS[kind].axis_gains
         for name, folder in self.baseline_folders.items():
             folder.visible = kind == name
         self.diff.content = self.differences_text()
