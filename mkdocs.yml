@@ -37,7 +37,7 @@ nav:
   - Speed: speed.md
   - Inside:
       - layout.md
-      # - architecture.md
+      - architecture.md
       # - architecture-threads.md
       # - input-safety.md
   - Reference:

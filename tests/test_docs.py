@@ -88,9 +88,13 @@ def test_readme_links_point_at_files_and_headings_that_exist(site):
 
 
 def _small_site(tmp_path: Path) -> Path:
-    """A copy of docs/ and of mkdocs.yml (its nav, validation and hook; no API pages) to break."""
+    """A copy of docs/ and of mkdocs.yml (its nav, validation and hook; no API pages) to break,
+    beside links to the rest of the repository (so ../tests/... is what it is in the checkout)."""
     docs = tmp_path / "docs"
     shutil.copytree(DOCS, docs)
+    for entry in ROOT.iterdir():
+        if entry.name not in ("docs", "site", "mkdocs.yml") and not entry.name.startswith("."):
+            (tmp_path / entry.name).symlink_to(entry)
     config = yaml.safe_load((ROOT / "mkdocs.yml").read_text(encoding="utf-8"))
     config["docs_dir"] = str(docs)
     config["hooks"] = [str(ROOT / h) for h in config["hooks"]]
@@ -103,18 +107,20 @@ def _small_site(tmp_path: Path) -> Path:
 def test_a_stale_page_or_broken_link_fails_but_a_page_outside_the_nav_does_not(tmp_path):
     config = _small_site(tmp_path)
     docs = tmp_path / "docs"
-    (docs / "new-topic.md").write_text("# A new topic\n\nSee [the model](model.md).\n", encoding="utf-8")
-    (docs / "broken.md").write_text("# Broken\n\nSee [gone](missing.md) and [x](model.md#nowhere).\n",
-                                    encoding="utf-8")
+    (docs / "new-topic.md").write_text("# A new topic\n\nSee [the model](model.md) and\n"
+                                       "[`tests/test_docs.py`](../tests/test_docs.py).\n", encoding="utf-8")
+    (docs / "broken.md").write_text("# Broken\n\nSee [gone](missing.md), [x](model.md#nowhere) and\n"
+                                    "[`tests/nope.py`](../tests/nope.py).\n", encoding="utf-8")
     ref = docs / "preset-reference.md"
     ref.write_text(ref.read_text(encoding="utf-8").replace("| `controller.x.k0` |", "| `controller.x.kO` |"),
                    encoding="utf-8")
     done = _mkdocs(config, tmp_path / "site")
     assert done.returncode != 0
     warnings = [line for line in done.stderr.splitlines() if line.startswith("WARNING")]
-    assert len(warnings) == 3, warnings
+    assert len(warnings) == 4, warnings
     assert "preset-reference.md is out of date with the models" in warnings[0]
-    assert "missing.md" in done.stderr and "#nowhere" in done.stderr
+    assert "missing.md" in done.stderr and "#nowhere" in done.stderr and "nope.py" in done.stderr
     # the page outside the nav is built and only mentioned at INFO level, so it never fails --strict
     assert "new-topic.md" in done.stderr and not any("new-topic" in w for w in warnings)
-    assert (tmp_path / "site" / "new-topic" / "index.html").is_file()
+    html = (tmp_path / "site" / "new-topic" / "index.html").read_text(encoding="utf-8")
+    assert "<code>tests/test_docs.py</code>" in html and "../tests/test_docs.py" not in html

@@ -85,8 +85,8 @@ class PresetsPanel:
         self.keep_expect = gui.add_checkbox(
             "Keep loaded [expect]", False,
             hint="ticked: save the loaded preset's own [expect] table unchanged. Unticked: save an "
-                 "[expect] measured by a fresh headless run of what is on screen (README, Saving "
-                 "presets), so that validate passes")
+                 "[expect] measured by a fresh headless run of what is on screen "
+                 "(docs/presets.md, Saving presets), so that validate passes")
         self.save_button = gui.add_button("Save preset",
                                           hint="save what is on screen (atomic), with an [expect] "
                                                "measured by a fresh headless run")
@@ -260,7 +260,7 @@ class PresetsPanel:
         except ValueError as exc:  # too long to measure on save
             return (expectations.with_expect(preset, ExpectParams()),
                     f"[expect] not measured on save: {exc}. Only divergence is checked; "
-                    "add limits by hand (README, Saving presets).")
+                    "add limits by hand (docs/presets.md, Saving presets).")
         return expectations.with_expect(preset, measured.expect), measured.comment
 
     def save_to(self, path: Path, preset: Preset, client: Any) -> bool:
