@@ -54,18 +54,21 @@ class SessionPanel:
 
         self.job = Job("export", self._export_done, self._export_failed)
         self._export_client: Any = None
+        self._export_stem = "handeye"
         self._shown = ""
 
     # -- actions ----------------------------------------------------------------------------------
-    def _stem(self) -> str:
-        name = self.runner.session.name or self.editor.loaded_name or "handeye"
+    def _stem(self, session_name: str) -> str:
+        name = session_name or self.editor.loaded_name or "handeye"
         return "".join(ch if ch.isalnum() or ch in "-_." else "-" for ch in name) or "handeye"
 
     def download(self, client: Any) -> bytes:
         """Send the session recorded so far as TOML; returns its bytes."""
-        text = ses.dumps(self.runner.session_snapshot()).encode()
+        session = self.runner.session_snapshot()
+        text = ses.dumps(session).encode()
         if client is not None:
-            client.send_file_download(f"{self._stem()}-session.toml", text, save_immediately=True)
+            client.send_file_download(f"{self._stem(session.name)}-session.toml", text,
+                                      save_immediately=True)
         return text
 
     def upload(self, filename: str, content: bytes, client: Any) -> bool:
@@ -107,7 +110,7 @@ class SessionPanel:
                     "handeye-dashboard replay SESSION --viser FILE.viser --max-steps "
                     f"{session.steps}.", ok=False)
             return False
-        self._export_client = client
+        self._export_client, self._export_stem = client, self._stem(session.name)
         started = self.job.start(lambda job: self._export_work(session),
                                  on_start=lambda: notify(client, "Exporting the 3D recording",
                                                           "replaying the session headless..."))
@@ -126,7 +129,7 @@ class SessionPanel:
 
     def _export_done(self, result: tuple[bytes, bytes, int]) -> None:
         viser_bytes, html_bytes, size = result
-        stem = self._stem()
+        stem = self._export_stem
         self.last_export = result
         client = self._export_client
         if client is None:
@@ -146,12 +149,14 @@ class SessionPanel:
     # -- display (render thread) ------------------------------------------------------------------
     def update(self, view: RunView) -> None:
         """Status line; while a session plays back, the controls follow its parameters."""
-        if self.runner.playing_back and view.preset != self.editor.preset:
+        rec = view.session
+        if rec is None:
+            return
+        if rec.playing_back and view.preset != self.editor.preset:
             self.editor.show(view.preset)
-        rec = self.runner.session
-        n, cap = len(rec.changes), rec.max_changes
+        n, cap = rec.changes, rec.max_changes
         text = (f"Session: **{n}** change(s), {rec.steps} steps recorded"
-                + (" · playing back" if self.runner.playing_back else ""))
+                + (" · playing back" if rec.playing_back else ""))
         if rec.truncated:
             text += f" · **full** ({cap} changes): the record ended; press New session"
         elif n > cap * 0.9:
