@@ -7,15 +7,18 @@ Simulation.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
-from helpers import FakeEvent, RecordingClient
+from helpers import FakeEvent, RecordingClient, press
 from handeye_core import presets as store
 from handeye_core.params import Preset
 from handeye_core.sim import Simulation
 
 from app.runtime.runner import Runner
 from app.gui.dashboard import Dashboard
+from app.gui.widgets.controls import SETTLE_S
 
 
 def reference(live: Preset, compare: Preset) -> Preset:
@@ -111,6 +114,27 @@ def test_a_broken_comparison_preset_is_refused_and_nothing_changes(
     title, body = client.notes[-1]
     assert "broken" in title and "controller.ibvs.gain" in body
     assert dash.compare.dropdown.value == "none"
+    dash.runner.tick(0.0)
+    assert dash.runner.view().ghost is None
+
+
+def test_a_refused_browser_choice_is_put_back_once_it_settled_not_from_its_own_callback(
+        dash: Dashboard, client: RecordingClient, tmp_path) -> None:
+    (tmp_path / "broken.toml").write_text(
+        store.builtin_text("ibvs-circle").replace("gain = 5.0", "gain = -1.0", 1))
+    dash.presets.refresh()
+    panel = dash.compare
+    sent: list[str] = []
+    panel.dropdown.on_update(lambda e: sent.append(panel.dropdown.value))
+    panel.dropdown._impl.value = "broken"  # what a tab's choice does, then its callbacks
+    press(panel.dropdown, client)
+    assert "broken" in client.notes[-1][0]
+    assert panel.dropdown.value == "broken" and sent == ["broken"]  # not written back in flight
+    t = time.monotonic()
+    assert not panel.confirm(t)  # still within SETTLE_S of the refused choice
+    assert panel.confirm(t + SETTLE_S + 0.01)
+    assert panel.dropdown.value == "none" and panel.current == "none"
+    assert not panel.confirm(t + 2 * SETTLE_S)  # owed once
     dash.runner.tick(0.0)
     assert dash.runner.view().ghost is None
 

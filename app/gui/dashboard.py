@@ -263,6 +263,7 @@ class Dashboard:
         now = time.monotonic()
         for ctl in self.controls:
             ctl.confirm(now)
+        self.compare.confirm(now)
 
     def _broadcast(self, event: Event) -> None:
         titles = {"diverged": "Simulation diverged", "error": "Error", "finished": "Run finished",

@@ -37,6 +37,7 @@ from handeye_core.metrics import error_now_px, step_rule
 from handeye_core.trace import INDEX
 
 from app.gui.widgets import image_view, scene
+from app.gui.widgets.pan import PAN_BUTTONS, PanRange
 from app.runtime.runner import RunView, run_state
 from handeye_core.session import AppliedChange
 
@@ -54,7 +55,6 @@ FULL_POINTS = 1000  # points per series of the full-run charts
 FULL_PERIOD_S = 1.0  # the full-run charts are resent at most this often (and only if they grew)
 LIST_CHANGES = 4  # changes listed under the charts
 SPANS = ("whole run", "5 s", "10 s", "20 s", "30 s")  # what the full-run charts can show
-PAN_BUTTONS = ("⏮", "◀", "▶", "⏭")  # to the start, half a span back / on, to the end
 
 
 def span_seconds(choice: str) -> float | None:
@@ -336,9 +336,7 @@ class LivePanel:
         self.full_span.on_update(self._on_span)
         self.full_start.on_update(self._on_start)
         self.full_pan.on_click(self._on_pan)
-        self._range: tuple[float | None, float] = (None, 0.0)  # (span s or None: all, start s)
-        self._t_end = 0.0  # the end of the run shown last, s
-        self.full_dirty = False  # a pan waits to be drawn (the render thread clears it)
+        self.pan = PanRange()  # shared with the callbacks above: its own lock
         self._full_signature = self._signature
         self._full_sent: tuple | None = None
         self._full_wall = -math.inf
@@ -347,41 +345,25 @@ class LivePanel:
     def _on_span(self, _event: viser.GuiEvent) -> None:
         span = span_seconds(str(self.full_span.value))
         self.full_start.visible = self.full_pan.visible = span is not None
-        self._range = (span, self._range[1])
-        self.full_dirty = True  # redraw at the next frame, even paused
+        self.pan.set_span(span)  # redrawn at the next frame, even paused
 
     def _on_start(self, _event: viser.GuiEvent) -> None:
-        self._range = (self._range[0], float(self.full_start.value))
-        self.full_dirty = True
+        self.pan.set_start(float(self.full_start.value))
 
     def _on_pan(self, event: viser.GuiEvent) -> None:
-        shown = self.full_range(self._t_end)
-        if shown is None:
-            return
-        span, button = shown[1] - shown[0], event.target.value
-        if button == "⏭":  # the slider's end: the span follows the end of the run as it grows
-            start = float(self.full_start.max)
-        elif button == "⏮":
-            start = 0.0
-        else:
-            start = shown[0] + (span / 2 if button == "▶" else -span / 2)
-            start = round(min(max(start, 0.0), max(self._t_end - span, 0.0)), 1)
-        # Another handle than the one whose callback runs: its own callback publishes the range.
-        self.full_start.value = start
+        with self.pan.lock:  # the new start and the slider showing it, as one step
+            start = self.pan.pan(event.target.value, float(self.full_start.max))
+            if start is not None:
+                self.full_start.value = start
+
+    @property
+    def full_dirty(self) -> bool:
+        """A pan waits to be drawn (the render thread draws it at once)."""
+        return self.pan.dirty
 
     def full_range(self, t_end: float) -> tuple[float, float] | None:
-        """The shown (lo, hi) of the full-run charts for a run that reached ``t_end`` (None: all).
-
-        A start within one slider step of the end (or past it) shows the last span up to t_end.
-        """
-        span, start = self._range
-        if span is None:
-            return None
-        last = max(t_end - span, 0.0)
-        start = max(start, 0.0)
-        if start > last - 0.1:
-            start = last
-        return start, start + span
+        """The shown (lo, hi) of the full-run charts for a run that reached ``t_end`` (None: all)."""
+        return self.pan.shown(t_end)
 
     def _on_reference(self, event: viser.GuiEvent) -> None:
         if self.runner is None:
@@ -459,13 +441,12 @@ class LivePanel:
         sent = (view.generation, len(hist), t_end, signature,
                 None if ref is None else (len(ref.history), ref.rerun), len(view.changes), shown)
         now = time.monotonic()
-        panned = self.full_dirty
-        self.full_dirty = False
+        panned = self.pan.take_dirty()
         if sent == self._full_sent or (not panned and now - self._full_wall < FULL_PERIOD_S
                                        and sent[0] == (self._full_sent or (None,))[0]):
             return
         self._full_sent, self._full_wall = sent, now
-        self._t_end = t_end
+        self.pan.drawn_to(t_end)
         if signature != self._full_signature:
             self._full_signature = signature
             self._rebuild(signature, full=True)

@@ -266,10 +266,13 @@ class SceneView:
             self._dragging = phase in ("start", "update")
         if self.editor.is_syncing():
             return
-        g = self.gizmo
-        updates = camera_params_from_pose(self.editor.preset.camera, np.asarray(g.wxyz),
-                                          np.asarray(g.position))
-        problems = self.editor.change(updates)
+        # The pose and the preset it edits are read inside the editor's lock: of two drags in
+        # flight, the one applied last reads the newest pose (latest wins, as for the controls).
+        with self.editor.lock:
+            g = self.gizmo
+            updates = camera_params_from_pose(self.editor.preset.camera, np.asarray(g.wxyz),
+                                              np.asarray(g.position))
+            problems = self.editor.change(updates)
         if problems:
             notify(event.client, "Refused: camera pose", "\n".join(problems), ok=False)
 
