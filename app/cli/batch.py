@@ -13,14 +13,7 @@ from __future__ import annotations
 
 import argparse
 import csv
-import math
-import os
-import signal
 import sys
-import time
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
-from pathlib import Path
 
 from handeye_core import presets
 from handeye_core.controllers import controller_for
@@ -31,52 +24,13 @@ from handeye_core.tune import DEFAULT_GAINS, CostWeights, tune, tuning_seeds
 from app.cli.args import UsageError, check_output, number, writing
 from app.cli.limits import (BATCH_STEPS_PER_S, MAX_RUN_STEPS, MAX_SWEEP_STEPS, check_size,
                             run_steps, sweep_steps)
-from app.runtime.cluster import add_cluster_arguments, check_cluster_arguments, open_executor
-
-
-def _throttled(interrupted: Callable[[], bool], line: Callable[..., str],
-               every_s: float = 0.25) -> Callable[..., bool]:
-    """A progress callback printing ``line(*args)`` at most every every_s seconds on stderr;
-    it returns True (stop) once Ctrl-C was pressed."""
-    last = {"t": -math.inf}
-
-    def report(*args: object) -> bool:
-        now = time.perf_counter()
-        if now - last["t"] >= every_s or interrupted():
-            last["t"] = now
-            print(f"\r{line(*args)}", end="", file=sys.stderr, flush=True)
-        return interrupted()
-
-    return report
-
-
-@contextmanager
-def _ctrl_c_flag() -> Iterator[Callable[[], bool]]:
-    """While inside, Ctrl-C sets a flag (read by the returned function) instead of raising."""
-    hit = {"yes": False}
-
-    def handler(signum, frame) -> None:  # noqa: ANN001
-        hit["yes"] = True
-
-    try:
-        previous = signal.signal(signal.SIGINT, handler)
-    except ValueError:  # not the main thread: no handler, no flag
-        yield lambda: False
-        return
-    try:
-        yield lambda: hit["yes"]
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
-def _bar(fraction: float, width: int = 24) -> str:
-    n = int(round(max(0.0, min(1.0, fraction)) * width))
-    return "[" + "#" * n + "." * (width - n) + "]"
+from app.cli.scaffold import add_preset_arguments, long_job, progress_bar, resolve_preset
+from app.runtime.cluster import add_cluster_arguments
 
 
 def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of `sweep`."""
-    p.add_argument("preset", help="a preset file or a built-in name")
+    add_preset_arguments(p, set_help="override a preset key before sweeping")
     p.add_argument("--grid", action="append", required=True, metavar="KEY=START:STOP:N",
                    help="a swept key and N linearly spaced values; KEY=log:START:STOP:N for "
                         "geometric spacing; controller.*.NAME sets both axes. Repeat for more "
@@ -84,12 +38,9 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
                         "--seeds must be 1)")
     p.add_argument("--seeds", type=number(int, ge=1), default=1, metavar="K",
                    help="noise seeds per grid point, starting at the preset's (default: 1)")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a preset key before sweeping")
     p.add_argument("--out", required=True,
                    help="the CSV file to write (one row per run; a last line '# partial: ...' "
                         "when stopped early)")
-    p.add_argument("--presets-dir", help="folder searched for preset names before the built-ins")
     p.add_argument("--max-steps", type=number(gt=0), default=MAX_SWEEP_STEPS, metavar="N",
                    help="refuse a sweep of more integration steps, over all its runs, than this "
                         "(default: %(default).0e)")
@@ -106,8 +57,7 @@ CLI_CHUNK = 256
 def run_sweep(args: argparse.Namespace) -> int:
     """Run `sweep`; return the exit code (bad input raises PresetError or UsageError)."""
     out = check_output("--out", args.out, (".csv",), "the sweep is written as .csv")
-    source, base = presets.resolve(args.preset, args.presets_dir,
-                                   presets.parse_set_args(args.set or []))
+    source, base = resolve_preset(args)
     axes = [parse_grid(g) for g in args.grid]
     seeds = seeds_for(base, args.seeds)
     if len({a.key for a in axes}) != len(axes):
@@ -115,19 +65,14 @@ def run_sweep(args: argparse.Namespace) -> int:
     if any(a.key == SEED_KEY for a in axes) and args.seeds > 1:
         raise UsageError(f"--grid {SEED_KEY}: conflicts with --seeds {args.seeds} (both set the "
                          f"noise seed); sweep {SEED_KEY} with --seeds 1, or drop that axis")
-    problems = check_cluster_arguments(args)
-    if problems:
-        raise presets.PresetError(problems)
     total = count_runs(axes, seeds)
     check_size(f"sweep {source} ({total:.3g} runs)", sweep_steps(base, axes, args.seeds),
                int(args.max_steps), BATCH_STEPS_PER_S)
     validate_axes(base, axes)  # a bad key or value is reported before the banner
     n_seeds = 1 if any(a.key == SEED_KEY for a in axes) else len(seeds)
-    print(f"sweep {source}: {total} runs of {base.scenario.duration_s:g} s "
-          f"({' x '.join(str(len(a.values)) for a in axes)} grid x {n_seeds} seeds)",
-          file=sys.stderr)
+    banner = (f"sweep {source}: {total} runs of {base.scenario.duration_s:g} s "
+              f"({' x '.join(str(len(a.values)) for a in axes)} grid x {n_seeds} seeds)")
     keys = [a.key for a in axes]
-    start = time.perf_counter()
     stopped = False
     rows = 0
     note: str | None = None
@@ -137,21 +82,18 @@ def run_sweep(args: argparse.Namespace) -> int:
     with writing("--out", out), presets.atomic_writer(out) as handle:
         writer = csv.DictWriter(handle, fieldnames=list(sweep_columns(axes)), lineterminator="\n")
         writer.writeheader()
-        with _ctrl_c_flag() as interrupted, open_executor(args.workers, args.scheduler) as ex:
-            if ex is not None:
-                print(f"sweep on {ex.description}", file=sys.stderr)
-            progress = _throttled(interrupted, lambda f: (
-                f"{_bar(f)} {int(round(f * total))}/{total} runs  "
-                f"{time.perf_counter() - start:6.1f} s"))
+        with long_job(args, "sweep", banner) as job:
+            ex = job.executor
             chunk = args.chunk_size or (CLI_CHUNK if ex is None else None)
             try:
-                for run in iter_sweep(base, axes, seeds, progress, ex, chunk):
+                for run in iter_sweep(base, axes, seeds, job.runs_progress(total), ex, chunk):
                     row = sweep_row(keys, run.point, run.seed, run.metrics)
                     writer.writerow({k: ("" if v is None else v) for k, v in row.items()})
                     rows += 1
             except presets.PresetError as exc:  # a point the axis checks did not sample
                 bad_point = exc
-            stopped = interrupted()
+            stopped = job.interrupted()
+            elapsed = job.elapsed_s
         if bad_point is not None:
             note = f"stopped at an invalid grid point after {rows} of {total} runs"
         elif stopped or rows < total:
@@ -161,9 +103,8 @@ def run_sweep(args: argparse.Namespace) -> int:
     if bad_point is not None:
         print(f"\n{rows} rows (partial) -> {out}", file=sys.stderr)
         raise bad_point
-    elapsed = time.perf_counter() - start
     done = " (stopped: partial)" if note else ""
-    print(f"\r{_bar(rows / max(1, total))} {rows} rows in {elapsed:.1f} s{done} -> "
+    print(f"\r{progress_bar(rows / max(1, total))} {rows} rows in {elapsed:.1f} s{done} -> "
           f"{out}", file=sys.stderr)
     return 0
 
@@ -178,7 +119,8 @@ def _keys(text: str) -> list[str]:
 def add_tune_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of `tune`."""
     w = CostWeights()
-    p.add_argument("preset", help="a preset file or a built-in name to start from")
+    add_preset_arguments(p, what="a preset file or a built-in name to start from",
+                         set_help="override a preset key before tuning")
     p.add_argument("--gains", action="extend", type=_keys, metavar="KEY[,KEY...]", default=None,
                    help="dotted keys to tune, comma-separated or repeated (controller.*.NAME ties "
                         "both axes; default: the 13 ADRC gains tied over both axes)")
@@ -198,13 +140,10 @@ def add_tune_arguments(p: argparse.ArgumentParser) -> None:
                    help="cost weight, px per mm/s^2 of chatter (default: %(default)g)")
     p.add_argument("--w-effort", type=number(ge=0), default=w.effort, metavar="W",
                    help="cost weight, px per mm/s of RMS command (default: %(default)g)")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a preset key before tuning")
     p.add_argument("--generations", type=int, default=None, metavar="G",
                    help="stop after G generations (a search independent of the machine's "
                         "speed; the budget still applies)")
     p.add_argument("--out", required=True, help="the tuned preset to write (.toml)")
-    p.add_argument("--presets-dir", help="folder searched for preset names before the built-ins")
     p.add_argument("--max-steps", type=number(gt=0), default=MAX_RUN_STEPS, metavar="N",
                    help="refuse tuning runs of more integration steps each than this "
                         "(default: %(default).0e)")
@@ -214,8 +153,7 @@ def add_tune_arguments(p: argparse.ArgumentParser) -> None:
 def run_tune(args: argparse.Namespace) -> int:
     """Run `tune`; return the exit code (bad input raises PresetError or UsageError)."""
     out = check_output("--out", args.out, (".toml",), "a preset file ends in .toml")
-    source, base = presets.resolve(args.preset, args.presets_dir,
-                                   presets.parse_set_args(args.set or []))
+    source, base = resolve_preset(args)
     if not controller_for(base.controller.kind).axis_gains:
         raise presets.PresetError([f"{source}: controller.kind: tune needs an ADRC preset "
                                    f"(got {base.controller.kind!r})"])
@@ -226,24 +164,17 @@ def run_tune(args: argparse.Namespace) -> int:
     weights = CostWeights(catch=args.w_catch, chatter=args.w_chatter, effort=args.w_effort)
     keys = tuple(args.gains) if args.gains else DEFAULT_GAINS
     duration = args.duration if args.duration and args.duration > 0 else None
-    print(f"tune {source}: {len(keys)} keys, seeds {seeds}, budget {args.budget_s:g} s",
-          file=sys.stderr)
-    problems = check_cluster_arguments(args)
     if args.generations is not None and args.generations < 1:
-        problems.append(f"--generations {args.generations}: must be >= 1")
-    if problems:
-        raise presets.PresetError(problems)
-    # Ctrl-C only sets a flag from before the cluster starts until it has closed (a Ctrl-C while
-    # --workers starts is not a traceback); the best so far is saved before the cluster closes.
-    with _ctrl_c_flag() as interrupted, open_executor(args.workers, args.scheduler) as executor:
-        if executor is not None:
-            print(f"tune on {executor.description}", file=sys.stderr)
-        progress = _throttled(interrupted, lambda p: (
-            f"{_bar(p.fraction)} {p.elapsed_s:6.1f} s  gen {p.generation:3d}  evals "
+        raise presets.PresetError([f"--generations {args.generations}: must be >= 1"])
+    banner = f"tune {source}: {len(keys)} keys, seeds {seeds}, budget {args.budget_s:g} s"
+    # The best so far is saved inside the job, before the cluster closes.
+    with long_job(args, "tune", banner) as job:
+        progress = job.progress(lambda p: (
+            f"{progress_bar(p.fraction)} {p.elapsed_s:6.1f} s  gen {p.generation:3d}  evals "
             f"{p.evaluations:5d}  cost {p.base_cost:.4g} -> {p.best_cost:.4g}"))
         result = tune(base, keys, seeds, budget_s=args.budget_s, duration_s=duration,
                       weights=weights, popsize=args.popsize, base_name=source, progress=progress,
-                      executor=executor, max_generations=args.generations,
+                      executor=job.executor, max_generations=args.generations,
                       chunk=args.chunk_size)
         with writing("--out", out):
             presets.save(result.preset, out)

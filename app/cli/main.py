@@ -24,6 +24,7 @@ from handeye_core.trace import TraceWriter
 
 from app.cli.args import Parser, UsageError, check_output, number, print_problems, writing
 from app.cli.limits import MAX_RUN_STEPS, SINGLE_STEPS_PER_S, check_size, run_steps
+from app.cli.scaffold import add_preset_arguments, resolve_preset
 from app.runtime.cluster import ClusterError
 from app.runtime.paths import default_presets_dir
 
@@ -81,20 +82,11 @@ def format_metrics(m: Metrics) -> str:
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
 
 
-def _overrides(args: argparse.Namespace) -> dict[str, Any]:
-    out = presets.parse_set_args(args.set or [])
-    if getattr(args, "duration", None) is not None:
-        out["scenario.duration_s"] = args.duration
-    if getattr(args, "seed", None) is not None:
-        out["noise.seed"] = args.seed
-    return out
-
-
 def cmd_run(args: argparse.Namespace) -> int:
     """Run one preset headless and print its metrics (and write its trace)."""
     if args.out is not None:
         check_output("--out", args.out, (".csv", ".npz"), "trace files end in .csv or .npz")
-    source, preset = presets.resolve(args.preset, args.presets_dir, _overrides(args))
+    source, preset = resolve_preset(args)
     check_size(f"run {source}", run_steps(preset.scenario.duration_s, preset.sim.dt_s),
                int(args.max_steps), SINGLE_STEPS_PER_S)
     # No trace is kept in memory: the metrics are online and --out streams the rows to disk.
@@ -171,15 +163,11 @@ def cmd_schema(args: argparse.Namespace) -> int:
 
 def add_run_arguments(run: argparse.ArgumentParser) -> None:
     """Arguments of `run`."""
-    run.add_argument("preset", help="a preset file or a built-in name")
-    run.add_argument("--duration", type=number(gt=0), metavar="S",
-                     help="override scenario.duration_s (s)")
-    run.add_argument("--seed", type=number(int, ge=0), help="override noise.seed")
-    run.add_argument("--set", action="append", metavar="KEY=VALUE",
-                     help="override any preset key by its dotted path, e.g. controller.x.k0=80")
+    add_preset_arguments(run, shortcuts=True,
+                         set_help="override any preset key by its dotted path, e.g. "
+                                  "controller.x.k0=80")
     run.add_argument("--out", help="write the trace, one row per controller step (.csv or .npz)")
     run.add_argument("--json", action="store_true", help="print the metrics as JSON")
-    run.add_argument("--presets-dir", help="folder searched for preset names before the built-ins")
     run.add_argument("--max-steps", type=number(gt=0), default=MAX_RUN_STEPS, metavar="N",
                      help="refuse a run of more integration steps (scenario.duration_s / "
                           "sim.dt_s) than this (default: %(default).0e)")

@@ -12,6 +12,7 @@ from handeye_core.metrics import compute_metrics
 from handeye_core.sim import RUNNING
 from handeye_core.trace import Trace
 
+from app.cli.scaffold import add_preset_arguments, overrides, resolve_presets
 from app.report.paper import FIG5_HAND, section41_rows, section42_rows
 from app.report.writer import Group, Run, run_preset, write_report
 
@@ -21,14 +22,12 @@ _NO_MATPLOTLIB = 'report: matplotlib is not installed; install the extra: pip in
 
 
 def add_report_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("presets", nargs="*", metavar="PRESET",
-                   help="preset files or built-in names, overlaid in one set of figures")
+    add_preset_arguments(p, many="*", shortcuts=True,
+                         what="preset files or built-in names, overlaid in one set of figures",
+                         set_help="override a key of every preset (and of the paper presets)")
     p.add_argument("--out", required=True, help="the report folder (created)")
-    p.add_argument("--duration", type=float, help="override scenario.duration_s (s)")
-    p.add_argument("--seed", type=int, help="override noise.seed")
     p.add_argument("--paper", action="store_true",
                    help="the shipped paper presets, with the paper's published values beside")
-    p.add_argument("--presets-dir", help="folder searched for preset names before the built-ins")
 
 
 def _matplotlib_missing() -> bool:
@@ -45,30 +44,20 @@ def cmd_report(args: argparse.Namespace) -> int:
     if not args.presets and not args.paper:
         print("report: name at least one PRESET, or pass --paper", file=sys.stderr)
         return 2
-    if args.duration is not None and not args.duration > 0:
-        print(f"report: --duration must be > 0 (got {args.duration})", file=sys.stderr)
-        return 2
     if _matplotlib_missing():
         return 2
-    overrides: dict[str, object] = {}
-    if args.duration is not None:
-        overrides["scenario.duration_s"] = args.duration
-    if args.seed is not None:
-        overrides["noise.seed"] = args.seed
+    over = overrides(args)
     groups: list[Group] = []
     if args.paper:
         for name, title, prefix in PAPER_PRESETS:
-            source, preset = presets.resolve(name, None, overrides)
+            source, preset = presets.resolve(name, None, over)
             run = run_preset(name, source, preset)
             rows = section41_rows if name == "paper-simulation" else section42_rows
             groups.append(Group(title, [run], prefix, rows(run.trace, run.metrics),
                                 FIG5_HAND if name == "paper-experiment" else {}))
     if args.presets:
-        runs = []
-        for spec in args.presets:
-            source, preset = presets.resolve(spec, args.presets_dir, overrides)
-            runs.append(run_preset(Path(spec).stem if spec.endswith(".toml") else spec, source,
-                                   preset))
+        runs = [run_preset(name, source, preset)
+                for name, source, preset in resolve_presets(args)]
         groups.append(Group(" vs ".join(r.label for r in runs), runs,
                             "" if not args.paper else "presets_"))
     out = Path(args.out)

@@ -15,16 +15,16 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 from handeye_core import presets
 from handeye_core.study import (DEFAULT_DURATION_S, DEFAULT_PITCH, DEFAULT_SEEDS, DEFAULT_YAW,
                                 MAX_RUNS, StudyResult, run_study, spec_from)
 
-from app.cli.batch import _bar, _ctrl_c_flag, _throttled
+from app.cli.scaffold import (add_preset_arguments, check_job_arguments, long_job, progress_bar,
+                              resolve_presets)
 from app.cli.study_figure import have_matplotlib, render
-from app.runtime.cluster import add_cluster_arguments, check_cluster_arguments, open_executor
+from app.runtime.cluster import add_cluster_arguments
 
 OUTPUTS = ("robustness.csv", "summary.json", "robustness.png")
 
@@ -33,7 +33,8 @@ def add_study_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of `study` (one kind of study so far: robustness)."""
     sub = p.add_subparsers(dest="study", required=True, metavar="robustness")
     r = sub.add_parser("robustness", help="each preset over a grid of camera poses around its own")
-    r.add_argument("presets", nargs="+", metavar="PRESET", help="preset files or built-in names")
+    add_preset_arguments(r, many="+", what="preset files or built-in names",
+                         set_help="override a key of every preset before the study")
     r.add_argument("--out", required=True, metavar="DIR",
                    help="folder for robustness.csv, robustness.png and summary.json")
     r.add_argument("--yaw", default=DEFAULT_YAW, metavar="A:B:N",
@@ -50,11 +51,8 @@ def add_study_arguments(p: argparse.ArgumentParser) -> None:
     r.add_argument("--duration", type=float, default=DEFAULT_DURATION_S, metavar="S",
                    help=f"simulated seconds of each run (default {DEFAULT_DURATION_S:g}; 0 = each "
                         "preset's own)")
-    r.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a key of every preset before the study")
     r.add_argument("--max-runs", type=int, default=MAX_RUNS,
                    help=f"refuse studies of more runs than this (default {MAX_RUNS})")
-    r.add_argument("--presets-dir", help="folder searched for preset names before the built-ins")
     add_cluster_arguments(r)
 
 
@@ -86,14 +84,8 @@ def write_outputs(result: StudyResult, out: Path) -> list[str]:
 
 def run_study_cmd(args: argparse.Namespace) -> int:
     """Run `study robustness`; the exit code (bad input raises PresetError, reported by main)."""
-    over = presets.parse_set_args(args.set or [])
-    problems = check_cluster_arguments(args)
-    if problems:
-        raise presets.PresetError(problems)
-    loaded = []
-    for spec in args.presets:
-        source, preset = presets.resolve(spec, args.presets_dir, over)
-        loaded.append((Path(spec).stem if spec.endswith(".toml") else spec, preset))
+    check_job_arguments(args)  # before anything is loaded or created
+    loaded = [(name, preset) for name, _, preset in resolve_presets(args)]
     names = [n for n, _ in loaded]
     if len(set(names)) != len(names):
         raise presets.PresetError([f"study: a preset is given twice ({', '.join(names)})"])
@@ -101,26 +93,20 @@ def run_study_cmd(args: argparse.Namespace) -> int:
     spec = spec_from(loaded, args.yaw, args.pitch, args.distance_mm, args.seeds, duration)
     spec.check(args.max_runs)
     out = _out_dir(args.out)
-    # Ctrl-C only sets a flag, from before the cluster starts until it is closed: the study stops
-    # at its next progress report (the chunks in flight are cancelled), and the outputs are
-    # written before the cluster closes, so a second Ctrl-C cannot lose them.
-    with _ctrl_c_flag() as interrupted, open_executor(args.workers, args.scheduler) as executor:
-        where = executor.description if executor is not None else "this process"
-        length = f"{duration:g} s" if duration else "each preset's own length"
-        n_dist = len(spec.distances) if spec.distances else 1
-        print(f"study robustness: {len(loaded)} preset(s) x {len(spec.yaw)} yaw x "
+    length = f"{duration:g} s" if duration else "each preset's own length"
+    n_dist = len(spec.distances) if spec.distances else 1
+    total = spec.runs
+    banner = (f"study robustness: {len(loaded)} preset(s) x {len(spec.yaw)} yaw x "
               f"{len(spec.pitch)} pitch x {n_dist} distance(s) x {spec.seeds} seed(s) = "
-              f"{spec.runs} runs of {length}, on {where}", file=sys.stderr)
-        start = time.perf_counter()
-        total = spec.runs
-        progress = _throttled(interrupted, lambda f: (
-            f"{_bar(f)} {int(round(f * total))}/{total} runs  "
-            f"{time.perf_counter() - start:6.1f} s"))
-        result, runs = run_study(spec, executor, progress, args.chunk_size)
+              f"{total} runs of {length}")
+    # The study stops at its next progress report after Ctrl-C (the chunks in flight are
+    # cancelled), and the outputs are written inside the job, before the cluster closes.
+    with long_job(args, "study", banner) as job:
+        result, runs = run_study(spec, job.executor, job.runs_progress(total), args.chunk_size)
         notes = write_outputs(result, out)
         note = " (stopped: partial)" if result.stopped else ""
-        print(f"\r{_bar(len(result.rows) / max(1, total))} {len(result.rows)}/{total} runs in "
-              f"{result.elapsed_s:.1f} s{note} -> {out}/", file=sys.stderr)
+        print(f"\r{progress_bar(len(result.rows) / max(1, total))} {len(result.rows)}/{total} "
+              f"runs in {result.elapsed_s:.1f} s{note} -> {out}/", file=sys.stderr)
         for m in result.maps():
             print(m.line(), flush=True)
         for n in notes:

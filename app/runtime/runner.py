@@ -55,7 +55,7 @@ import numpy as np
 from handeye_core.live_metrics import LiveSummary
 from handeye_core.metrics import compute_metrics
 from handeye_core.params import ControllerParams, Preset
-from handeye_core.session import (MAX_RUN_CHANGES, AppliedChange, Change, Session,  # noqa: F401
+from handeye_core.session import (AppliedChange, Session,  # noqa: F401
                                   SessionRecorder, apply_change, preset_changes, share_unchanged)
 from handeye_core.sim import DIVERGED, FINISHED, REACHED, RUNNING, Simulation
 from handeye_core.trace import Trace
