@@ -95,7 +95,7 @@ def test_the_panels_run_on_the_executor_serve_was_given(dash: Dashboard,
 def test_a_study_that_fails_is_shown_and_leaves_the_panel_ready(dash: Dashboard,
                                                                 client: RecordingClient,
                                                                 monkeypatch) -> None:
-    """An exception in the study's work reaches the panel (job_start.show_failure): the error in
+    """An exception in the study's work reaches the panel (JobControls, app/gui/widgets/job_controls.py): the error in
     the status, Run enabled again, Stop disabled, no progress bar."""
     import app.gui.panels.study as study_panel
 

@@ -13,7 +13,6 @@ browser as robustness.csv, the same text the command line writes (enabled once a
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,9 +25,9 @@ from handeye_core.presets import PresetError
 from handeye_core.study import (DEFAULT_DURATION_S, DEFAULT_PITCH, DEFAULT_YAW, PresetMap,
                                 StudyResult, run_study, spec_from)
 
-from app.gui.panels.job_start import show_failure, start_job
 from app.gui.panels.presets import BUILTIN_SUFFIX, load_choice
 from app.gui.widgets import heatmap
+from app.gui.widgets.job_controls import JobControls
 from app.gui.widgets.notify import notify
 from app.runtime.editor import PresetEditor
 from app.runtime.jobs import Job
@@ -64,10 +63,12 @@ class StudyPanel:
                                                               "preset's own")
         self.seeds = gui.add_slider("Study seeds", 1, 8, 1, 1)
         self.run_length = gui.add_number("Study run length s", DEFAULT_DURATION_S, min=0.1)
-        self.run_button = gui.add_button("Run study", icon=viser.Icon.PLAYER_PLAY)
-        self.stop_button = gui.add_button("Stop study", icon=viser.Icon.PLAYER_STOP, disabled=True)
-        self.progress = gui.add_progress_bar(0.0, visible=False)
-        self.status = gui.add_markdown("")
+        self.job_controls = JobControls(gui, server, "study", run="Run study", stop="Stop study",
+                                    busy="a study is already running", failed="Study failed",
+                                    on_done=self._on_done)
+        c = self.job_controls
+        self.run_button, self.stop_button, self.progress, self.status, self.job = (
+            c.run_button, c.stop_button, c.progress, c.status, c.job)
         self.show_preset = gui.add_dropdown("Map of", ("-",), initial_value="-", disabled=True)
         self.show_distance = gui.add_dropdown("At distance", ("-",), initial_value="-",
                                               disabled=True)
@@ -78,12 +79,9 @@ class StudyPanel:
             "Download CSV", icon=viser.Icon.DOWNLOAD, disabled=True,
             hint="robustness.csv of the study on screen: one row per preset x pose x seed, as "
                  "`handeye-dashboard study robustness` writes it")
-        self.job = Job("study", self._on_done, self._on_error)
         self.outcome: StudyOutcome | None = None
         self._shown: StudyOutcome | None = None  # the outcome on screen
-        self._last_report = 0.0
         self.run_button.on_click(lambda e: self.start(e.client))
-        self.stop_button.on_click(lambda _e: self.job.stop())
         self.download_button.on_click(lambda e: self.download(e.client))
         self.show_preset.on_update(lambda _e: self._show_selected())
         self.show_distance.on_update(lambda _e: self._show_selected())
@@ -116,33 +114,24 @@ class StudyPanel:
 
     def start(self, client: Any) -> bool:
         """Start the study in the background; False (with a notification) if refused."""
-        return start_job(client, self.job, "Study", self.request, self._work, self._show_start,
-                         "a study is already running")
+        return self.job_controls.start(client, "Study", self.request, self._work, self._show_start)
 
-    def _show_start(self, spec) -> None:
+    def _show_start(self, spec) -> str:
         self.outcome = None
-        self.run_button.disabled, self.stop_button.disabled = True, False
         self.download_button.disabled = True  # the result on screen is no longer the latest
-        self.progress.value, self.progress.visible = 0.0, True
-        self.status.content = f"Study: {spec.runs} runs of {spec.duration_s:g} s…"
+        return f"Study: {spec.runs} runs of {spec.duration_s:g} s…"
 
     def _work(self, job: Job, spec) -> StudyOutcome:
         total = spec.runs
 
         def progress(fraction: float) -> bool:
-            now = time.monotonic()
-            if now - self._last_report > 0.2:
-                self._last_report = now
-                self.progress.value = round(100.0 * fraction, 1)
-                self.status.content = f"Study: {int(round(fraction * total))} / {total} runs…"
-            return job.stop_requested
+            return self.job_controls.report(
+                fraction, lambda: f"Study: {int(round(fraction * total))} / {total} runs…")
 
         result, _ = run_study(spec, self.executor, progress)
         return StudyOutcome(result, result.maps())
 
     def _on_done(self, out: StudyOutcome) -> None:
-        self.run_button.disabled, self.stop_button.disabled = False, True
-        self.progress.value = 100.0
         names = tuple(m.name for m in out.maps)
         self.show_preset.options = names
         self.show_preset.value = names[0]
@@ -152,10 +141,6 @@ class StudyPanel:
         self._show_selected()
         self.download_button.disabled = False
         self.outcome = out  # last: whoever sees the outcome sees the panel that shows it
-
-    def _on_error(self, text: str) -> None:
-        show_failure(self.server, self.run_button, self.stop_button, self.progress, self.status,
-                     "Study failed", text)
 
     def download(self, client: Any) -> bool:
         """Send the last study's robustness.csv to the tab; False (with a note) if there is none."""

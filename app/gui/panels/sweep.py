@@ -28,9 +28,9 @@ from handeye_core.presets import PresetError, get_key
 from handeye_core.sweep import SweepResult, expand_key, expand_values, parse_grid, seeds_for, sweep, with_values
 from handeye_core.tune import AXIS_GAIN_KINDS, dims_for
 
-from app.gui.panels.job_start import show_failure, start_job
 from app.gui.widgets import heatmap
 from app.gui.widgets.controls import show_number
+from app.gui.widgets.job_controls import JobControls
 from app.gui.widgets.notify import notify
 from app.runtime.editor import PresetEditor
 from app.runtime.jobs import Job
@@ -128,10 +128,12 @@ class SweepPanel:
             "Run length s", float(editor.preset.scenario.duration_s), min=0.1,
             hint="simulated seconds of each sweep run (the live preset's duration at start)")
         self.metric = gui.add_dropdown("Metric", tuple(METRICS), initial_value=tuple(METRICS)[0])
-        self.run_button = gui.add_button("Run sweep", icon=viser.Icon.PLAYER_PLAY)
-        self.stop_button = gui.add_button("Stop sweep", icon=viser.Icon.PLAYER_STOP, disabled=True)
-        self.progress = gui.add_progress_bar(0.0, visible=False)
-        self.status = gui.add_markdown("")
+        self.job_controls = JobControls(gui, server, "sweep", run="Run sweep", stop="Stop sweep",
+                                    busy="a sweep is already running", failed="Sweep failed",
+                                    on_done=self._on_done)
+        c = self.job_controls
+        self.run_button, self.stop_button, self.progress, self.status, self.job = (
+            c.run_button, c.stop_button, c.progress, c.status, c.job)
         self.image = gui.add_image(np.zeros((8, 8, 3), np.uint8), label="Sweep heat map",
                                    format="png", visible=False)
         self.axes_text = gui.add_markdown("")
@@ -139,15 +141,12 @@ class SweepPanel:
                                      "of the map (row, column: key values → metric)")
         self.apply_button = gui.add_button("Apply best", disabled=True,
                                            hint="put the best point's values on screen")
-        self.job = Job("sweep", self._on_done, self._on_error)
         self.outcome: SweepOutcome | None = None
-        self._last_report = 0.0
         self._set_range(1)
         self._set_range(2)
         self.key1.on_update(lambda _e: self._set_range(1))
         self.key2.on_update(lambda _e: self._set_range(2))
         self.run_button.on_click(lambda e: self.start(e.client))
-        self.stop_button.on_click(lambda _e: self.job.stop())
         self.apply_button.on_click(lambda e: self.apply_best(e.client))
 
     # -- inputs -----------------------------------------------------------------------------------
@@ -198,29 +197,18 @@ class SweepPanel:
     # -- the job ----------------------------------------------------------------------------------
     def start(self, client: Any) -> bool:
         """Start the sweep in the background; False (with a notification) if refused."""
-        return start_job(client, self.job, "Sweep", self.request, self._work, self._show_start,
-                         "a sweep is already running")
+        return self.job_controls.start(client, "Sweep", self.request, self._work, self._show_start)
 
-    def _show_start(self, req: SweepRequest) -> None:
+    def _show_start(self, req: SweepRequest) -> str:
         self.outcome = None  # the previous one is no longer what the panel offers to apply
-        self.run_button.disabled, self.stop_button.disabled = True, False
         self.apply_button.disabled = True
-        self.progress.value, self.progress.visible = 0.0, True
         n = int(np.prod([len(parse_grid(s).values) for s in req.specs])) * len(req.seeds)
-        self.status.content = f"Sweeping {n} runs of {req.base.scenario.duration_s:g} s…"
+        return f"Sweeping {n} runs of {req.base.scenario.duration_s:g} s…"
 
     def _work(self, job: Job, req: SweepRequest) -> SweepOutcome:
         t0 = time.perf_counter()
         axes = [parse_grid(s) for s in req.specs]
-
-        def progress(fraction: float) -> bool:
-            now = time.monotonic()
-            if now - self._last_report > 0.1:  # a few GUI updates per second are enough
-                self._last_report = now
-                self.progress.value = round(100.0 * fraction, 1)
-            return job.stop_requested
-
-        result = sweep(req.base, axes, list(req.seeds), progress=progress,
+        result = sweep(req.base, axes, list(req.seeds), progress=self.job_controls.report,
                        executor=self.executor)
         grid = METRICS[req.metric](result)
         best, best_value = None, None
@@ -231,15 +219,9 @@ class SweepPanel:
         return SweepOutcome(req, result, grid, best, best_value, time.perf_counter() - t0)
 
     def _on_done(self, out: SweepOutcome) -> None:
-        self.run_button.disabled, self.stop_button.disabled = False, True
-        self.progress.value = 100.0
         self.show(out)
         self.apply_button.disabled = out.best is None
         self.outcome = out  # last: whoever sees the outcome sees the panel that shows it
-
-    def _on_error(self, text: str) -> None:
-        show_failure(self.server, self.run_button, self.stop_button, self.progress, self.status,
-                     "Sweep failed", text)
 
     # -- result -----------------------------------------------------------------------------------
     def current_index(self, out: SweepOutcome) -> tuple[float, float]:

@@ -28,7 +28,7 @@ from handeye_core.presets import PresetError
 from handeye_core.sweep import expand_values, with_values
 from handeye_core.tune import AXIS_GAIN_KINDS, DEFAULT_GAINS, DEFAULT_SEEDS, TuneProgress, TuneResult, dims_for, tune, tuning_seeds
 
-from app.gui.panels.job_start import show_failure, start_job
+from app.gui.widgets.job_controls import JobControls
 from app.gui.widgets.notify import notify
 from app.runtime.editor import PresetEditor
 from app.runtime.jobs import Job
@@ -75,20 +75,19 @@ class TunePanel:
         self.run_length = gui.add_number("Tune run length s", float(_DEFAULTS["duration_s"]),
                                          min=0.1, hint="simulated seconds of each tuning run "
                                                        "(must exceed metrics.settle_s)")
-        self.tune_button = gui.add_button("Tune", icon=viser.Icon.WAND)
-        self.stop_button = gui.add_button("Stop tuning", icon=viser.Icon.PLAYER_STOP,
-                                          disabled=True)
-        self.progress = gui.add_progress_bar(0.0, visible=False)
-        self.status = gui.add_markdown("Cost (px): mean steady RMS + weights on catch-up and "
-                                       "chatter, over the seeds; see the README, 'Auto-tuning'.")
+        self.job_controls = JobControls(
+            gui, server, "tune", run="Tune", stop="Stop tuning", run_icon=viser.Icon.WAND,
+            busy="a tuning run is already going", failed="Tuning failed", on_done=self._on_done,
+            status="Cost (px): mean steady RMS + weights on catch-up and chatter, over the "
+                   "seeds; see the README, 'Auto-tuning'.")
+        c = self.job_controls
+        self.tune_button, self.stop_button, self.progress, self.status, self.job = (
+            c.run_button, c.stop_button, c.progress, c.status, c.job)
         self.apply_button = gui.add_button("Apply tuned gains", disabled=True,
                                            hint="put the tuned gains on screen (then save them "
                                                 "as a preset in the Presets tab)")
-        self.job = Job("tune", self._on_done, self._on_error)
         self.result: TuneResult | None = None
-        self._last_report = 0.0
         self.tune_button.on_click(lambda e: self.start(e.client))
-        self.stop_button.on_click(lambda _e: self.job.stop())
         self.apply_button.on_click(lambda e: self.apply(e.client))
 
     def request(self) -> TuneRequest:
@@ -111,8 +110,8 @@ class TunePanel:
 
     def start(self, client: Any) -> bool:
         """Start tuning in the background; False (with a notification) if refused."""
-        return start_job(client, self.job, "Tune", self._checked_request, self._work,
-                         self._show_start, "a tuning run is already going")
+        return self.job_controls.start(client, "Tune", self._checked_request, self._work,
+                                   self._show_start)
 
     def _checked_request(self) -> TuneRequest:
         """request(), and a budget that can finish one generation (PresetError if not)."""
@@ -133,22 +132,18 @@ class TunePanel:
             self.status.content = f"**Not started.** {text}"
             raise PresetError([text])
 
-    def _show_start(self, req: TuneRequest) -> None:
+    def _show_start(self, req: TuneRequest) -> str:
         self.result = None  # the previous one is no longer what the panel offers to apply
-        self.tune_button.disabled, self.stop_button.disabled = True, False
         self.apply_button.disabled = True
-        self.progress.value, self.progress.visible = 0.0, True
-        self.status.content = (f"Tuning {len(req.keys)} keys on seeds {list(req.seeds)}, budget "
-                               f"{req.budget_s:g} s: starting its worker process…")
+        return (f"Tuning {len(req.keys)} keys on seeds {list(req.seeds)}, budget "
+                f"{req.budget_s:g} s: starting its worker process…")
 
     def _work(self, job: Job, req: TuneRequest) -> TuneResult:
         def progress(p: TuneProgress) -> bool:
             used = p.elapsed_s  # of the search itself (the child's start-up is not counted)
-            self.progress.value = round(100.0 * min(1.0, used / req.budget_s), 1)
-            self.status.content = (f"Tuning: {used:.1f} / {req.budget_s:g} s · "
-                                   f"generation {p.generation} · {p.evaluations} sets · "
-                                   f"cost {p.base_cost:.4g} → best **{p.best_cost:.4g}**")
-            return job.stop_requested
+            return self.job_controls.report(used / req.budget_s, lambda: (
+                f"Tuning: {used:.1f} / {req.budget_s:g} s · generation {p.generation} · "
+                f"{p.evaluations} sets · cost {p.base_cost:.4g} → best **{p.best_cost:.4g}**"))
 
         if self.executor is not None:
             # On a cluster the evaluations run on the workers: the search itself is light and
@@ -162,8 +157,6 @@ class TunePanel:
                               stop_requested=lambda: job.stop_requested)
 
     def _on_done(self, result: TuneResult) -> None:
-        self.tune_button.disabled, self.stop_button.disabled = False, True
-        self.progress.value = 100.0
         stopped = " (**stopped**; best so far)" if result.stopped else ""
         values = ", ".join(f"{k.split('.', 1)[1]} = {v:.4g}" for k, v in result.values.items())
         self.status.content = (f"Cost **{result.cost_before:.4g} → {result.cost_after:.4g}** px "
@@ -175,10 +168,6 @@ class TunePanel:
                                     "(raise the budget or tune fewer gains).")
         self.apply_button.disabled = not improved
         self.result = result  # last: whoever sees the result sees the panel that shows it
-
-    def _on_error(self, text: str) -> None:
-        show_failure(self.server, self.tune_button, self.stop_button, self.progress, self.status,
-                     "Tuning failed", text)
 
     def apply(self, client: Any) -> list[str]:
         """Put the tuned gains (and meta.tuned) on screen through the editor; returns problems."""
