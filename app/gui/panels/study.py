@@ -64,8 +64,8 @@ class StudyPanel:
         self.seeds = gui.add_slider("Study seeds", 1, 8, 1, 1)
         self.run_length = gui.add_number("Study run length s", DEFAULT_DURATION_S, min=0.1)
         self.job_controls = JobControls(gui, server, "study", run="Run study", stop="Stop study",
-                                    busy="a study is already running", failed="Study failed",
-                                    on_done=self._on_done)
+                                        busy="a study is already running", failed="Study failed",
+                                        on_done=self._on_done)
         c = self.job_controls
         self.run_button, self.stop_button, self.progress, self.status, self.job = (
             c.run_button, c.stop_button, c.progress, c.status, c.job)
