@@ -110,3 +110,20 @@ def show_gains(page: Any, axis: str = "X axis", block: str = "NLSEF") -> None:
     """Open the Gains tab, then ``axis``'s tab and its ADRC block's tab (k0 is in NLSEF)."""
     for name in ("Gains", axis, block):
         mouse_click(page.get_by_role("tab", name=name, exact=True))
+
+
+WATCH_JS = """([id]) => {  // log [Date.now(), value] at every change of the box's value
+  if (window.__watch) clearInterval(window.__watch.timer);
+  const w = window.__watch = {log: [], last: undefined};
+  w.timer = setInterval(() => {
+    const box = document.getElementById(id);
+    const v = box ? box.value : null;
+    if (v !== w.last) { w.last = v; w.log.push([Date.now(), v]); }
+  }, 5);
+}"""
+
+
+def take_log(pg) -> list[tuple[float, str]]:
+    """The [browser ms, value] changes ``pg``'s watched box logged since the last call."""
+    return [tuple(e) for e in pg.evaluate(
+        "() => { const l = window.__watch.log; window.__watch.log = []; return l; }")]

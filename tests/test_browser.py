@@ -20,7 +20,8 @@ import pytest
 
 from app.gui.panels.gains import GROUPS
 from handeye_core import presets as store
-from helpers import browser_marks, by_id, mouse_click, row_input, show_gains, wait_for
+from helpers import (WATCH_JS, browser_marks, by_id, mouse_click, row_input, show_gains, take_log,
+                     wait_for)
 
 try:
     from playwright.sync_api import expect
@@ -380,23 +381,6 @@ def _in_view(page, locator) -> bool:
     return inside and hit
 
 
-_WATCH_JS = """([id]) => {  // log [Date.now(), value] at every change of the box's value
-  if (window.__watch) clearInterval(window.__watch.timer);
-  const w = window.__watch = {log: [], last: undefined};
-  w.timer = setInterval(() => {
-    const box = document.getElementById(id);
-    const v = box ? box.value : null;
-    if (v !== w.last) { w.last = v; w.log.push([Date.now(), v]); }
-  }, 5);
-}"""
-
-
-def _take_log(pg) -> list[tuple[float, str]]:
-    """The [browser ms, value] changes ``pg``'s watched box logged since the last call."""
-    return [tuple(e) for e in pg.evaluate(
-        "() => { const l = window.__watch.log; window.__watch.log = []; return l; }")]
-
-
 def test_two_tabs_typing_different_values_at_once_agree_with_the_simulation(app, page,
                                                                            open_page) -> None:
     """Issue 8's "tabs agree": two tabs type different values of one gain at once; within 1 s of
@@ -411,7 +395,7 @@ def test_two_tabs_typing_different_values_at_once_agree_with_the_simulation(app,
             settle(pg)
         handle = dash.gains.controls["controller.x.r"].handles[0]
         for pg in (page, other):
-            pg.evaluate(_WATCH_JS, [handle._impl.uuid])
+            pg.evaluate(WATCH_JS, [handle._impl.uuid])
         worst = worst_read = 0.0
         for i in range(10):
             a, b = 20.0 + i, 70.0 + i  # different values, typed within a few milliseconds
@@ -434,7 +418,7 @@ def test_two_tabs_typing_different_values_at_once_agree_with_the_simulation(app,
             used = dash.runner.sim.preset.controller.x.r
             shown_at = []
             for pg in (page, other):
-                times = [t for t, v in _take_log(pg) if float(v) == used]
+                times = [t for t, v in take_log(pg) if float(v) == used]
                 assert times, f"round {i}: the page never logged {used}"
                 shown_at.append(times[-1])
             worst = max(worst, (max(shown_at) - (at + apart)) / 1000.0)

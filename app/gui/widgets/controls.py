@@ -94,10 +94,9 @@ SETTLE_S = 0.3
 def resend(handle: Any) -> None:
     """Send ``handle``'s value to every tab, even when the server already holds it.
 
-    ``handle.value = v`` is a no-op when v equals the server's value, but a tab may still show an
-    older value: viser forwards each tab's edit to the other tabs, so a tab that typed last can
-    receive an earlier edit of another tab after its own. viser 1.1.1 (pinned) has no public
-    "send again", hence its own update message.
+    ``handle.value = v`` is a no-op when v equals the server's value, but a tab may still show
+    its own edit that the server did not keep (another tab's edit arrived after it). viser 1.1.1
+    (pinned) has no public "send again", hence its own update message.
     """
     from viser._messages import GuiUpdateMessage
 
@@ -258,8 +257,25 @@ class _EventClient(threading.local):
 event_client = _EventClient()
 
 
+def stop_forwarding(handle: Any) -> None:
+    """Stop viser forwarding a tab's raw edit of ``handle`` to the other tabs.
+
+    viser 1.1.1 sends every browser edit to every other tab the moment it arrives
+    (``sync_other_clients`` in ``GuiApi._handle_gui_updates``), before the server has decided
+    anything. When two tabs edit at once the edits cross: a tab receives the other tab's edit
+    after its own, although the server took its own last, shows it, and switches again when
+    :meth:`Control.confirm` sends the value in use (the "double switch"; see
+    docs/architecture-threads.md). Without the forward, the confirmation, sent once the edits
+    have settled, is the one message that changes the other tabs. viser 1.1.1 (pinned) has no
+    public switch for this; ``sync_cb`` is its per-handle forwarding hook (None: none).
+    """
+    handle._impl.sync_cb = None
+
+
 def _connect(ctl: Control, handle: Any, apply: Callable[[], None]) -> None:
-    """Route ``handle``'s callback through ``ctl.on_edit`` with the event's tab at hand."""
+    """Route ``handle``'s callback through ``ctl.on_edit`` with the event's tab at hand; the
+    other tabs learn of the edit from :meth:`Control.confirm` only (:func:`stop_forwarding`)."""
+    stop_forwarding(handle)
 
     @handle.on_update
     def _(event: viser.GuiEvent) -> None:
