@@ -1,9 +1,10 @@
-"""The simulation thread of the dashboard: one Simulation stepped in real time at a chosen speed.
+"""The simulation thread of the dashboard: its tracks stepped in lockstep in real time.
 
-Callers (GUI callbacks, from any thread) never touch the simulation: they publish a new immutable
-:class:`~handeye_core.params.Preset` or a command (play, pause, reset, single step, speed), which
-is one reference swap under a small lock. The simulation thread picks them up between two steps,
-so a gain change applies at the next step and continues from the current state.
+A :class:`~app.runtime.track.Track` is one Simulation with its ring buffer and whole-run history:
+the live run, and when asked the compared run and the pinned run's re-run. Callers (GUI
+callbacks, any thread) never touch a track: they publish an immutable Preset or a command into
+the :class:`~app.runtime.mailbox.Mailbox`, taken by the simulation thread between two steps, so
+a gain change applies at the next step (see docs/architecture-threads.md).
 
 Every change the simulation thread applies (a new preset, a reset, play, pause, speed) is recorded
 at that frame boundary in a :class:`~handeye_core.session.SessionRecorder`, with a digest of every
@@ -21,7 +22,7 @@ chunks, i.e. at a frame boundary. A headless ``Simulation`` given the same prese
 ``set_params`` after the same frame numbers reproduces the live run's rows bit for bit.
 A diverged run pauses and posts an event; an exception in the thread pauses, is logged and posted.
 
-An optional comparison ("ghost") run steps in lockstep: a second Simulation of the live preset with
+An optional comparison ("ghost") run steps in lockstep: a second track of the live preset with
 only its ``controller`` section taken from a comparison preset (:func:`ghost_preset`), stepped in
 the same thread right after every live step, so both see the same scenario, the same noise
 sequence (same seed, one draw per step) and the same live edits of everything but the controller.
@@ -142,10 +143,6 @@ class Runner:
     def run_start(self) -> Preset:
         """(state lock held) The preset at the last restart."""
         return self.session.run_start
-
-    @property
-    def changes_overflow(self) -> bool:
-        return self.session.run_overflow
 
     # -- commands (any thread) --------------------------------------------------------------------
     def publish(self, preset: Preset, reset: bool = False, note: str = "") -> None:
