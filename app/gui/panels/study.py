@@ -27,7 +27,7 @@ from handeye_core.study import (DEFAULT_DURATION_S, DEFAULT_PITCH, DEFAULT_YAW, 
 
 from app.gui.panels.presets import BUILTIN_SUFFIX, load_choice
 from app.gui.widgets import heatmap
-from app.gui.widgets.job_controls import JobControls
+from app.gui.widgets.job_controls import JobControls, JobPanel
 from app.gui.widgets.notify import notify
 from app.runtime.editor import PresetEditor
 from app.runtime.jobs import Job
@@ -43,7 +43,7 @@ class StudyOutcome:
     maps: list[PresetMap]
 
 
-class StudyPanel:
+class StudyPanel(JobPanel):
     """The "Robustness study" folder: presets, ranges, seeds, run length; Run / Stop; maps."""
 
     def __init__(self, gui: viser.GuiApi, editor: PresetEditor, server: Any, presets_dir: Path,
@@ -66,9 +66,6 @@ class StudyPanel:
         self.job_controls = JobControls(gui, server, "study", run="Run study", stop="Stop study",
                                         busy="a study is already running", failed="Study failed",
                                         on_done=self._on_done)
-        c = self.job_controls
-        self.run_button, self.stop_button, self.progress, self.status, self.job = (
-            c.run_button, c.stop_button, c.progress, c.status, c.job)
         self.show_preset = gui.add_dropdown("Map of", ("-",), initial_value="-", disabled=True)
         self.show_distance = gui.add_dropdown("At distance", ("-",), initial_value="-",
                                               disabled=True)

@@ -29,7 +29,7 @@ from handeye_core.tune import dims_for
 
 from app.gui.widgets import heatmap
 from app.gui.widgets.controls import show_number
-from app.gui.widgets.job_controls import JobControls
+from app.gui.widgets.job_controls import JobControls, JobPanel
 from app.gui.widgets.notify import notify
 from app.runtime.editor import PresetEditor
 from app.runtime.jobs import Job
@@ -99,7 +99,7 @@ class SweepOutcome:
     elapsed_s: float
 
 
-class SweepPanel:
+class SweepPanel(JobPanel):
     """The "Sweep" folder: keys, ranges, points, seeds, metric; Run / Stop; heat map; Apply best."""
 
     def __init__(self, gui: viser.GuiApi, editor: PresetEditor, server: Any,
@@ -130,9 +130,6 @@ class SweepPanel:
         self.job_controls = JobControls(gui, server, "sweep", run="Run sweep", stop="Stop sweep",
                                         busy="a sweep is already running", failed="Sweep failed",
                                         on_done=self._on_done)
-        c = self.job_controls
-        self.run_button, self.stop_button, self.progress, self.status, self.job = (
-            c.run_button, c.stop_button, c.progress, c.status, c.job)
         self.image = gui.add_image(np.zeros((8, 8, 3), np.uint8), label="Sweep heat map",
                                    format="png", visible=False)
         self.axes_text = gui.add_markdown("")

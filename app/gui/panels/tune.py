@@ -27,7 +27,7 @@ from handeye_core.presets import PresetError
 from handeye_core.sweep import expand_values, with_values
 from handeye_core.tune import DEFAULT_GAINS, DEFAULT_SEEDS, TuneProgress, TuneResult, check_tune, dims_for, tune, tuning_seeds
 
-from app.gui.widgets.job_controls import JobControls
+from app.gui.widgets.job_controls import JobControls, JobPanel
 from app.gui.widgets.notify import notify
 from app.runtime.editor import PresetEditor
 from app.runtime.jobs import Job
@@ -53,8 +53,10 @@ def tune_keys(text: str, tie: bool) -> tuple[str, ...]:
     return keys
 
 
-class TunePanel:
+class TunePanel(JobPanel):
     """The "Tune" folder: gains, tie, budget, seeds, run length; Tune / Stop; result; Apply."""
+
+    tune_button = JobPanel.run_button
 
     def __init__(self, gui: viser.GuiApi, editor: PresetEditor, server: Any,
                  executor: Any = None):
@@ -79,9 +81,6 @@ class TunePanel:
             busy="a tuning run is already going", failed="Tuning failed", on_done=self._on_done,
             status="Cost (px): mean steady RMS + weights on catch-up and chatter, over the "
                    "seeds; see the README, 'Auto-tuning'.")
-        c = self.job_controls
-        self.tune_button, self.stop_button, self.progress, self.status, self.job = (
-            c.run_button, c.stop_button, c.progress, c.status, c.job)
         self.apply_button = gui.add_button("Apply tuned gains", disabled=True,
                                            hint="put the tuned gains on screen (then save them "
                                                 "as a preset in the Presets tab)")

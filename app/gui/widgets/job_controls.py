@@ -96,3 +96,16 @@ class JobControls:
         self.progress.visible = False
         self.status.content = f"**{self.failed}**: {text}"
         notify_all(self.server, self.failed, text, ok=False)
+
+
+class JobPanel:
+    """A panel with one background job: its Run / Stop buttons, progress bar, status line and
+    job are those of its :class:`JobControls` (``self.job_controls``)."""
+
+    job_controls: JobControls
+
+    run_button = property(lambda self: self.job_controls.run_button)
+    stop_button = property(lambda self: self.job_controls.stop_button)
+    progress = property(lambda self: self.job_controls.progress)
+    status = property(lambda self: self.job_controls.status)
+    job = property(lambda self: self.job_controls.job)
