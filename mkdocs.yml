@@ -38,7 +38,7 @@ nav:
   - Inside:
       - layout.md
       - architecture.md
-      # - architecture-threads.md
+      - architecture-threads.md
       # - input-safety.md
   - Reference:
       - preset-reference.md
