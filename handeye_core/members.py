@@ -21,6 +21,7 @@ from . import scenarios
 from .arm import Arm
 from .camera import Camera
 from .controllers import N_PARAMS, N_STATE, controller_for
+from .frame_loop import N_IMAGE_COLUMNS, FrameLoop
 from .live_metrics import LiveSummary
 from .metrics import Metrics, catch_up_by_rule
 from .noise import BLOCK, normal_block
@@ -28,7 +29,8 @@ from .params import ArmParams, CameraParams, Preset, RobotParams
 
 AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
 PARALLEL_MIN = 8  # members from which a batch is stepped on all cores
-STATUS = ("running", "finished", "reached", "diverged")
+STATUS = ("running", "finished", "reached", "diverged", "lost")  # frame_loop.LOST = 4
+_SKIP = -1.0  # status an image member wears while the kernel steps the others
 
 
 def _fin(x: float) -> float | None:
@@ -80,6 +82,7 @@ class Members:
         self.line = np.zeros((n, K.LINE, 2))
         self.m = np.zeros((n, K.N_M))
         self._arms: list[Arm | None] = [None] * n
+        self.loops: dict[int, FrameLoop] = {}  # image-mode members (camera.measure = "image")
         self._last_camera: tuple[CameraParams, Camera] | None = None
         self.reset()
 
@@ -108,6 +111,7 @@ class Members:
         self.s[:, K.S_FRESH] = 1.0
         self.pi[:, K.PI_KIN] = K.KIN_POINT
         self._arms = [None] * self.n
+        self.loops = {}
         seeds = sorted({p.noise.seed for p in self.presets})
         self._rngs = [np.random.default_rng(seed) for seed in seeds]
         row = {seed: u for u, seed in enumerate(seeds)}
@@ -166,6 +170,13 @@ class Members:
             s[K.S_LLEN] = s[K.S_LHEAD] = 0.0  # never hand over a frame of an earlier setting
         pi[K.PI_DELAY] = p.camera.delay_frames
         self._arms[i] = pack_hand(pf, pi, s, p.robot, p.arm, p.sim.dt_s)
+        if p.camera.measure == "image":
+            if i in self.loops:
+                self.loops[i].set_params(p)
+            else:
+                self.loops[i] = FrameLoop(p)
+        else:
+            self.loops.pop(i, None)
 
     # -- stepping -----------------------------------------------------------------------------------
     def running(self) -> np.ndarray:
@@ -176,7 +187,9 @@ class Members:
         """Step every running member by up to ``frames`` frames (within one noise block).
 
         Returns the frames stepped and, for each member in ``record``, its new trace rows
-        (rows, 18). A member that stops before the end contributes fewer rows.
+        (rows, 18; image members (rows, 19), with the lost column). A member that stops before
+        the end contributes fewer rows. Image members are stepped by their frame loop
+        (frame_loop.py) on the same arrays, while the kernel steps the others.
         """
         if frames <= 0 or not self.running().any():
             return 0, [np.zeros((0, K.N_COLUMNS)) for _ in record]
@@ -190,11 +203,24 @@ class Members:
         for slot, i in enumerate(record):
             rec_idx[i] = slot
         rows = np.zeros(self.n, dtype=np.int64)
-        step = K.advance if self.n >= PARALLEL_MIN else K.advance_serial
-        step(self.pf, self.pi, self.cp, self.wp, self.s, self.c, self.line, self.m,
-                  self._noise, self.seed_idx, base, frames, rec, rec_idx, rows)
+        image = [i for i in self.loops if self.s[i, K.S_STATUS] == K.RUNNING]
+        if len(image) < self.n:
+            self.s[image, K.S_STATUS] = _SKIP  # the kernel steps running members only
+            step = K.advance if self.n - len(image) >= PARALLEL_MIN else K.advance_serial
+            step(self.pf, self.pi, self.cp, self.wp, self.s, self.c, self.line, self.m,
+                 self._noise, self.seed_idx, base, frames, rec, rec_idx, rows)
+            self.s[image, K.S_STATUS] = K.RUNNING
+        out = [rec[slot, :rows[i]] for slot, i in enumerate(record)]
+        for i in image:
+            slot = record.index(i) if i in record else -1
+            irec = np.empty((frames, N_IMAGE_COLUMNS)) if slot >= 0 else None
+            n = self.loops[i].advance(self.pf[i], self.pi[i], self.cp[i], self.wp[i], self.s[i],
+                                      self.c[i], self.line[i], self.m[i],
+                                      self._noise[self.seed_idx[i]], base, frames, irec)
+            if slot >= 0:
+                out[slot] = irec[:n]
         self.frame += frames
-        return frames, [rec[slot, :rows[i]] for slot, i in enumerate(record)]
+        return frames, out
 
     def run(self, frames: int | None = None, record: Sequence[int] = (),
             progress=None) -> tuple[list[list[np.ndarray]], bool]:
@@ -227,10 +253,15 @@ class Members:
         return int(self.s[i, K.S_FRAME])
 
     def event_t(self, i: int) -> float | None:
-        return float(self.s[i, K.S_EVENT_T]) if self.status(i) in ("reached", "diverged") else None
+        return (float(self.s[i, K.S_EVENT_T])
+                if self.status(i) in ("reached", "diverged", "lost") else None)
 
     def reason(self, i: int) -> str:
         why = int(self.s[i, K.S_REASON])
+        if self.status(i) == "lost":
+            loop = self.loops[i]
+            return (f"the marker was not detected for {loop.max_lost + 1} frames in a row "
+                    f"(camera.max_lost_frames = {loop.max_lost}; last: {loop.why})")
         if self.status(i) != "diverged":
             return ""
         if why == K.WHY_BEHIND:
@@ -242,7 +273,8 @@ class Members:
     def last_row(self, i: int) -> tuple[float, ...] | None:
         if self.steps(i) == 0:
             return None
-        return tuple(self.s[i, K.S_ROW:K.S_ROW + K.N_COLUMNS].tolist())
+        row = tuple(self.s[i, K.S_ROW:K.S_ROW + K.N_COLUMNS].tolist())
+        return row + (self.loops[i].last_lost,) if i in self.loops else row
 
     def hand_mm(self, i: int) -> np.ndarray:
         return self.s[i, K.S_W:K.S_W + 3].copy()
@@ -260,7 +292,7 @@ class Members:
         # duration_s: the simulated time covered, up to the clock when the run stopped (the event
         # for a reached or diverged run), not the t of the last row (a 60 s run covers 60.0 s);
         # the chatter's span stays that of the rows (n - 1 differences). See compute_metrics.
-        event = self.event_t(i) if status in ("reached", "diverged") else None
+        event = self.event_t(i) if status in ("reached", "diverged", "lost") else None
         end = event if event is not None else self.t(i)
         duration = float(end - m[K.M_T_FIRST]) if n > 0 else 0.0
         if status == "diverged":
@@ -276,7 +308,17 @@ class Members:
             steady_rms_px=s["rms"], steady_max_px=s["max"],
             reach_s=self.event_t(i) if status == "reached" else None,
             final_error_px=s["final"], effort_rms_mm_s=s["urms"], effort_max_mm_s=s["umax"],
-            chatter_mm_s2=(_fin(m[K.M_TV_U] / span), _fin(m[K.M_TV_U + 1] / span)))
+            chatter_mm_s2=(_fin(m[K.M_TV_U] / span), _fin(m[K.M_TV_U + 1] / span)),
+            **self._lost_metrics(i))
+
+    def _lost_metrics(self, i: int) -> dict:
+        """The lost-detection fields of member i's metrics (image mode only)."""
+        loop = self.loops.get(i)
+        if loop is None:
+            return {}
+        lost = self.status(i) == "lost"
+        return {"lost_frames": loop.lost_frames, "lost_at_s": self.event_t(i) if lost else None,
+                "lost_reason": self.reason(i) if lost else ""}
 
     def summary(self, i: int) -> LiveSummary:
         """The live metrics of member i (what the dashboard shows)."""

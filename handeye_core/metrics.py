@@ -38,7 +38,7 @@ Pair = tuple[float | None, float | None]
 class Metrics:
     """What a run achieved. None means not defined for this run (never NaN)."""
 
-    status: str  # "finished", "reached", "diverged" or "running"
+    status: str  # "finished", "reached", "diverged", "lost" (image mode) or "running"
     duration_s: float
     steps: int
     catch_up_s: float | None = None
@@ -52,6 +52,9 @@ class Metrics:
     diverged: bool = False
     diverged_at_s: float | None = None
     diverge_reason: str = ""
+    lost_frames: int = 0  # image mode: frames without a detection (the law kept the last pm)
+    lost_at_s: float | None = None  # image mode: when the run stopped on lost detection
+    lost_reason: str = ""
     extra: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
@@ -162,6 +165,8 @@ def check_expect(m: Metrics, expect: ExpectParams) -> list[Check]:
     checks = [Check("diverges", m.diverged, expect.diverges, m.diverged == expect.diverges)]
     if m.diverged:
         return checks
+    if m.status == "lost":  # the marker was lost: never what a preset expects
+        checks.append(Check("lost", m.lost_at_s, False, False))
 
     def worst(pair: Pair) -> float | None:
         return None if None in pair else max(pair)  # type: ignore[type-var]

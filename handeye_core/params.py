@@ -237,6 +237,13 @@ class CameraParams(Section):
     frame_period_s: float = param(0.0, "camera frame period; 0 = a new image every sim.dt_s", "s",
                                   ge=0, le=1.0, ui=(0.0, 0.2, 0.001))
     delay_frames: int = param(0, "measurement delay", "frames", ge=0, le=100, ui=(0, 20, 1))
+    measure: Literal["projection", "image"] = param(
+        "projection", "projection: pm is the exact projection (+ noise), in the compiled kernel; "
+        "image: each frame is rendered with the [marker] and pm is what an OpenCV blob detector "
+        "finds in it (+ noise), in the Python frame loop (frame_loop.py)")
+    max_lost_frames: int = param(10, "image mode: consecutive frames without a detection the run "
+                                 "tolerates (the law keeps the last measurement); one more stops "
+                                 "it as lost", "frames", ge=0, le=100000, ui=(0, 200, 1))
 
     @field_validator("pixel_pitch_mm", "image_size_px")
     @classmethod
@@ -254,6 +261,32 @@ class CameraParams(Section):
     def fy(self) -> float:
         """Focal length along image y in pixels."""
         return self.fy_px if self.fy_px is not None else self.focal_mm / self.pixel_pitch_mm[1]
+
+
+class MarkerParams(Section):
+    """The marker the hand carries, as image mode renders it (imaging.py): a flat disc whose
+    centre is the hand point W, facing the camera, of one grey level on a uniform background."""
+
+    shape: Literal["disc"] = param("disc", "marker pattern: a filled disc (a blob)")
+    size_mm: float = param(40.0, "marker diameter", "mm", gt=0, le=1000.0, ui=(1.0, 200.0, 0.5))
+    level: int = param(230, "grey level of the marker in the 8-bit image", "DN", ge=0, le=255,
+                       ui=(0, 255, 1))
+    background: int = param(30, "grey level of the background", "DN", ge=0, le=255,
+                            ui=(0, 255, 1))
+    blur_px: float = param(0.0, "defocus blur: standard deviation of a Gaussian; 0 = none", "px",
+                           ge=0, le=20.0, ui=(0.0, 5.0, 0.05))
+    sensor_noise_dn: float = param(0.0, "sensor noise: standard deviation of Gaussian noise on "
+                                   "every pixel; 0 = none", "DN", ge=0, le=100.0,
+                                   ui=(0.0, 20.0, 0.1))
+    min_area_px: float = param(3.0, "a blob smaller than this is not a detection (too small)",
+                               "px^2", ge=0, ui=(0.0, 100.0, 0.5))
+
+    @model_validator(mode="after")
+    def _contrast(self) -> MarkerParams:
+        if abs(self.level - self.background) < 20:
+            raise ValueError(f"level and background must differ by at least 20 DN for the "
+                             f"detector's threshold (got {self.level} and {self.background})")
+        return self
 
 
 class RobotParams(Section):
@@ -292,6 +325,30 @@ class ArmParams(Section):
                                            ui=(1.0, 360.0, 1.0))
     damping: float = param(0.05, "damped-least-squares damping of the resolved-rate step", "m",
                            gt=0, le=1.0, ui=(0.001, 0.5, 0.001))
+
+
+class RigParams(Section):
+    """Safety of rig mode (app/rig/): what a real arm may do. Not used by the simulation."""
+
+    speed_limit_mm_s: float = param(100.0, "every command's speed (vector norm) is clipped to "
+                                    "this (and to robot.speed_limit_mm_s when that is set)",
+                                    "mm/s", gt=0, le=1000.0, ui=(1.0, 500.0, 1.0))
+    workspace_min_mm: tuple[float, float, float] = param(
+        (-500.0, -500.0, -500.0), "lower corner of the workspace box the hand must stay in", "mm")
+    workspace_max_mm: tuple[float, float, float] = param(
+        (500.0, 500.0, 500.0), "upper corner of the workspace box", "mm")
+    deadline_margin_s: float = param(0.05, "the watchdog stops the arm when a control-loop "
+                                     "period exceeds the frame period by more than this", "s",
+                                     gt=0, le=5.0, ui=(0.001, 1.0, 0.001))
+    acceleration_m_s2: float = param(0.25, "tool acceleration of the UR speedL command", "m/s^2",
+                                     gt=0, le=5.0)
+
+    @model_validator(mode="after")
+    def _box(self) -> RigParams:
+        if any(lo >= hi for lo, hi in zip(self.workspace_min_mm, self.workspace_max_mm)):
+            raise ValueError(f"workspace_min_mm must be below workspace_max_mm on every axis "
+                             f"(got {list(self.workspace_min_mm)} and {list(self.workspace_max_mm)})")
+        return self
 
 
 class CircleParams(Section):
@@ -441,6 +498,7 @@ class Preset(Section):
     meta: MetaParams = Field(default_factory=MetaParams)
     controller: ControllerParams = Field(default_factory=ControllerParams)
     camera: CameraParams = Field(default_factory=CameraParams)
+    marker: MarkerParams = Field(default_factory=MarkerParams)
     robot: RobotParams = Field(default_factory=RobotParams)
     arm: ArmParams = Field(default_factory=ArmParams)
     scenario: ScenarioParams = Field(default_factory=ScenarioParams)
@@ -448,6 +506,7 @@ class Preset(Section):
     sim: SimParams = Field(default_factory=SimParams)
     metrics: MetricsParams = Field(default_factory=MetricsParams)
     expect: ExpectParams = Field(default_factory=ExpectParams)
+    rig: RigParams = Field(default_factory=RigParams)
 
     @model_validator(mode="after")
     def _frame_period_multiple_of_dt(self) -> Preset:

@@ -76,6 +76,13 @@ def test_batch_reproduces_the_golden_batch_metrics():
         # added after the recording (issue 10); unset, it changes nothing the kernel does
         if d["controller"]["ibvs"].get("calibration") is None:
             d["controller"]["ibvs"].pop("calibration", None)
+        # added after the recording (issue 19): image mode, its marker and the rig's safety;
+        # at their defaults (camera.measure = "projection") they change nothing the kernel does
+        if d["camera"]["measure"] == "projection":
+            for key in ("measure", "max_lost_frames"):
+                d["camera"].pop(key)
+            d.pop("marker")
+        d.pop("rig")
         return d
 
     assert [dumped(p) for p in members] == meta["presets"]

@@ -1,0 +1,191 @@
+"""Image mode's closed loop: the kernel's frame, stepped from Python so a camera can be in it.
+
+The compiled kernel (kernel.py) cannot call OpenCV, so a member whose ``camera.measure`` is
+``"image"`` is stepped here instead, frame by frame, on the very same member arrays (Members' rows
+of pf, pi, cp, wp, s, c, line, m) and through the very same compiled pieces: ``kernel.target``,
+``kernel.frame_noise``, the law's ``reset``/``update`` (controllers/<kind>.py, as
+controllers.LawRunner calls them), ``kernel._metrics_add`` and ``kernel.hand_step``. Only step 1
+of kernel.py's frame differs: the measurement is what a :class:`Measure` finds (by default
+imaging.py's render and blob detector), plus the same clipped Gaussian noise, instead of the
+exact projection. So Members' reading functions (status, metrics, summary, last row) hold for an
+image member unchanged, and with :class:`ExactProjection` as its measure this loop reproduces the
+kernel's trace (tests/test_frame_loop.py).
+
+Lost frames (nothing detected: behind the camera, outside the image, too small, not found): the
+law is given the last measurement again (no new noise: the held value), the row's ``lost``
+column is 1, and a run of more than ``camera.max_lost_frames`` consecutive lost frames stops the
+run with status ``lost`` (before that frame's row). A frame with the hand behind the camera
+records p as NaN and is left out of the online metrics, which are of the true image error.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Protocol
+
+import numpy as np
+
+from . import kernel as K
+from .camera import Camera
+from .controllers import _LAWS
+from .imaging import Detection, Renderer, measure
+from .params import Preset
+
+LOST = 4  # status code of a run stopped on lost detection (kernel.py's codes are 0..3)
+LOST_COLUMN = K.N_COLUMNS  # image-mode rows carry one more column: 1.0 on a lost frame
+N_IMAGE_COLUMNS = K.N_COLUMNS + 1
+
+
+class Measure(Protocol):
+    """What gives the loop its measurement of the hand at W (mm, world)."""
+
+    def __call__(self, w_mm: np.ndarray) -> Detection: ...
+
+
+class ExactProjection:
+    """The kernel's measurement, as a Measure: the exact projection (never lost in front)."""
+
+    def __init__(self, preset: Preset):
+        self.cam = Camera.from_params(preset.camera)
+
+    def __call__(self, w_mm: np.ndarray) -> Detection:
+        c = self.cam.to_camera(w_mm)
+        if not c[2] > 1e-6:
+            return Detection(False, why="behind the camera")
+        return Detection(True, self.cam.fx * c[0] / c[2], self.cam.fy * c[1] / c[2])
+
+
+class RenderedMeasure:
+    """imaging.py's render and detect; keeps the last frame and detection (for the dashboard)."""
+
+    def __init__(self, preset: Preset):
+        self.renderer = Renderer(Camera.from_params(preset.camera), preset.marker,
+                                 preset.noise.seed)
+        self.image: np.ndarray | None = None
+        self.detection: Detection | None = None
+
+    def set_params(self, preset: Preset) -> None:
+        cam = Camera.from_params(preset.camera)
+        if (cam.width, cam.height) != (self.renderer.cam.width, self.renderer.cam.height):
+            self.renderer = Renderer(cam, preset.marker, preset.noise.seed)
+        self.renderer.cam = cam
+        self.renderer.set_marker(preset.marker)
+
+    def __call__(self, w_mm: np.ndarray) -> Detection:
+        self.detection, self.image = measure(self.renderer, w_mm)
+        return self.detection
+
+
+class FrameLoop:
+    """The image-mode stepping of one member (its arrays are handed in by Members.advance)."""
+
+    def __init__(self, preset: Preset, measure_: Measure | None = None):
+        self.measure = measure_ if measure_ is not None else RenderedMeasure(preset)
+        self.max_lost = preset.camera.max_lost_frames
+        self.lost_in_a_row = 0
+        self.lost_frames = 0  # lost frames of the whole run
+        self.last_lost = 0.0  # the lost column of the last row
+        self.held: tuple[float, float] | None = None  # the last measurement
+        self.why = ""  # why the run stopped as lost
+
+    def set_params(self, preset: Preset) -> None:
+        """New settings from the next frame on (the measure's camera and marker too)."""
+        self.max_lost = preset.camera.max_lost_frames
+        if isinstance(self.measure, RenderedMeasure):
+            self.measure.set_params(preset)
+
+    def advance(self, pf, pi, cp, wp, s, c, line, m, z, base: int, frames: int,
+                rec: np.ndarray | None) -> int:
+        """Advance the member by up to ``frames`` frames (kernel._member's order); write its
+        rows (with the lost column) into rec when given; return the rows produced."""
+        if s[K.S_STATUS] != K.RUNNING or frames <= 0:
+            return 0
+        law = _LAWS[int(pi[K.PI_LAW])]
+        cam = pf[K.PF_CAM:K.PF_CAM + 14]
+        r = cam[:9]
+        tx, ty, tz, fx, fy = (float(v) for v in cam[9:14])
+        nsub, spf, delay = int(pi[K.PI_SUB]), int(pi[K.PI_SPF]), int(pi[K.PI_DELAY])
+        ix, iy = int(pi[K.PI_IX]), int(pi[K.PI_IY])
+        sigma, clip = float(pf[K.PF_SIGMA]), float(pf[K.PF_CLIP])
+        fdt, h = float(pf[K.PF_FDT]), float(pf[K.PF_H])
+        b, bu = float(pf[K.PF_BOUND_PX]), float(pf[K.PF_BOUND_U])
+        reach, end = float(pf[K.PF_REACH]), float(pf[K.PF_DURATION]) - 1e-9
+        zs = np.zeros(6)
+        row = np.zeros(N_IMAGE_COLUMNS)
+        rows = 0
+        for j in range(frames):
+            if s[K.S_STATUS] != K.RUNNING:
+                break
+            t = float(s[K.S_T])
+            wx, wy, wz = (float(v) for v in s[K.S_W:K.S_W + 3])
+            # 1. the camera: the true projection (NaN behind the camera) and the measurement
+            zc = r[6] * wx + r[7] * wy + r[8] * wz + tz
+            if zc > 1e-6:
+                px = fx * (r[0] * wx + r[1] * wy + r[2] * wz + tx) / zc
+                py = fy * (r[3] * wx + r[4] * wy + r[5] * wz + ty) / zc
+            else:
+                px = py = math.nan
+            nx, ny = K.frame_noise(sigma, clip, z[base + j, 0], z[base + j, 1])
+            det = self.measure(np.array([wx, wy, wz]))
+            if det.found:
+                self.lost_in_a_row = 0
+                meas = (det.x_px + nx, det.y_px + ny)
+            else:
+                self.lost_in_a_row += 1
+                if self.held is None or self.lost_in_a_row > self.max_lost:
+                    self.why = det.why
+                    s[K.S_STATUS], s[K.S_EVENT_T] = LOST, t
+                    break
+                meas = self.held
+            self.held = meas
+            lost = 0.0 if det.found else 1.0
+            self.lost_frames += int(lost)
+            mx, my = self._delay(s, line, delay, meas)
+            # 2. the target; 3. the law
+            rx, ry, final = K.target(pf, pi, wp, t)
+            if s[K.S_FRESH] != 0.0:
+                law.reset(c, cp, mx, my, rx, ry, wx, wy, wz, ix, iy)
+                s[K.S_FRESH] = 0.0
+            ux, uy = law.update(c, cp, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, nsub, zs)
+            # 4. the row, the metrics, the stop rules
+            row[:12] = (t, px, py, mx, my, rx, ry, ux, uy, wx, wy, wz)
+            row[12:18] = zs
+            row[LOST_COLUMN] = lost
+            if rec is not None:
+                rec[j] = row
+            s[K.S_ROW:K.S_ROW + K.N_COLUMNS] = row[:K.N_COLUMNS]
+            self.last_lost = lost
+            rows += 1
+            s[K.S_FRAME] += 1.0
+            if zc > 1e-6:
+                K._metrics_add(m, pf, t, px - rx, py - ry, ux, uy)
+            p_bad = zc > 1e-6 and not (-b < px < b and -b < py < b and -b < px - rx < b
+                                       and -b < py - ry < b)
+            if p_bad or not (-bu < ux < bu and -bu < uy < bu and -b < mx < b and -b < my < b):
+                s[K.S_STATUS], s[K.S_EVENT_T], s[K.S_REASON] = K.DIVERGED, t, K.WHY_BOUND
+                break
+            if reach > 0.0 and math.hypot(mx - rx, my - ry) < reach and final:
+                s[K.S_STATUS], s[K.S_EVENT_T] = K.REACHED, t
+                break
+            # 5. the hand over the frame (the kernel's compiled motion)
+            K.hand_step(pf, pi, s, ux, uy, spf)
+            s[K.S_K] += 1.0
+            s[K.S_T] = s[K.S_T0] + s[K.S_K] * fdt
+            if s[K.S_T] >= end:
+                s[K.S_STATUS] = K.FINISHED
+        return rows
+
+    @staticmethod
+    def _delay(s, line, delay: int, meas: tuple[float, float]) -> tuple[float, float]:
+        """The kernel's delay line: push this frame's measurement, give the one `delay` old."""
+        if not delay:
+            return meas
+        llen, lhead = int(s[K.S_LLEN]), int(s[K.S_LHEAD])
+        slot = (lhead + llen) % K.LINE
+        line[slot, 0], line[slot, 1] = meas
+        llen += 1
+        if llen > delay + 1:
+            lhead = (lhead + 1) % K.LINE
+            llen -= 1
+        s[K.S_LLEN], s[K.S_LHEAD] = llen, lhead
+        return float(line[lhead, 0]), float(line[lhead, 1])
