@@ -15,8 +15,8 @@ point feature whose centre is the measurement, the shipped presets see it at 10-
 centre), and moments of a grey blob are what ViSP's vpDot2 tracker measures.
 
 Image coordinates: OpenCV's, pixel centres at integers; the camera model's origin (camera.py, at
-the image centre) is pixel ((width - 1) / 2, (height - 1) / 2). Needs ``opencv-python-headless``
-(the ``camera`` extra).
+the image centre) is pixel ((width - 1) / 2, (height - 1) / 2). Needs ``opencv-python-headless`` (a
+dependency of handeye; imported on first use, so the rest of the core loads without it).
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ def _cv2():
         import cv2
     except ImportError as exc:  # the camera extra is not installed
         raise RuntimeError("camera.measure = \"image\" needs OpenCV: pip install "
-                           "'handeye[camera]' (opencv-python-headless)") from exc
+                           "opencv-python-headless") from exc
     return cv2
 
 

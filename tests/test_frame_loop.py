@@ -1,0 +1,97 @@
+"""frame_loop.py: image mode's loop is the kernel's loop with another measurement.
+
+- with the exact projection as its measure it reproduces the compiled kernel's trace (so the law,
+  the target, the noise, the delay line, the hand and the metrics are the kernel's own);
+- rendered and detected, the paper's circle is still caught and tracked;
+- lost frames hand the law the last measurement, are marked in the lost column, and more than
+  camera.max_lost_frames of them in a row stop the run as lost (metrics and validation say so);
+- batches (and so sweeps, tunes and studies, which run through them) dispatch image members.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from handeye_core.batch import run_batch
+from handeye_core.frame_loop import ExactProjection, FrameLoop
+from handeye_core.metrics import check_expect
+from handeye_core.presets import load_builtin
+from handeye_core.sim import Simulation
+from handeye_core.trace import IMAGE_COLUMNS, INDEX
+
+FAST = {"camera.frame_period_s": 0.01, "controller.substeps": 10}  # 10 ms frames, ADRC at 1 ms
+
+
+def _image(name: str, **overrides):
+    return load_builtin(name, {"camera.measure": "image", **overrides})
+
+
+@pytest.mark.parametrize("name, overrides", [
+    ("paper-simulation", {"scenario.duration_s": 3.0, "camera.delay_frames": 3}),
+    ("square-arm", {"scenario.duration_s": 2.0}),
+    ("paper-experiment", {}),
+    ("broyden-circle", {"scenario.duration_s": 2.0}),
+])
+def test_the_loop_with_the_exact_projection_reproduces_the_kernel(name, overrides):
+    ref = Simulation(load_builtin(name, overrides))
+    want = ref.run()
+    p = _image(name, **overrides)
+    sim = Simulation(p)
+    sim._m.loops[0] = FrameLoop(p, ExactProjection(p))
+    got = sim.run()
+    assert got.trace.data.shape == (len(want.trace), len(IMAGE_COLUMNS))
+    scale = np.max(np.abs(want.trace.data), axis=0)
+    assert (np.abs(got.trace.data[:, :18] - want.trace.data) <= 1e-9 * scale).all()
+    assert (got.trace["lost"] == 0).all()
+    assert (sim.status, sim.event_t) == (ref.status, ref.event_t)
+    assert got.metrics.effort_rms_mm_s == pytest.approx(want.metrics.effort_rms_mm_s, rel=1e-9)
+
+
+def test_the_paper_circle_is_caught_and_tracked_in_image_mode():
+    p = _image("paper-simulation", **FAST, **{"scenario.duration_s": 25.0})
+    res = Simulation(p).run()
+    m = res.metrics
+    assert m.status == "finished" and m.lost_frames == 0
+    assert m.catch_up_s is not None and m.catch_up_s < 9.0  # the preset's [expect]
+    assert max(m.steady_rms_px) < 2.0
+    # the measurement is the detection plus the preset's Gaussian noise (sigma 5/3, clip 5)
+    e = res.trace["pm_x"] - res.trace["p_x"]
+    assert 1.3 < e.std() < 2.0 and np.abs(e).max() < 5.5
+
+
+def test_lost_frames_hold_the_last_measurement_and_stop_the_run_as_lost():
+    # the target's circle leaves the image (radius 400 px > 256 px half-height): the hand follows
+    p = _image("paper-simulation", **FAST, **{"scenario.circle.radius_px": 400.0,
+                                              "camera.max_lost_frames": 5, "noise.sigma_px": 0.0})
+    sim = Simulation(p)
+    res = sim.run()
+    lost = res.trace["lost"]
+    assert sim.status == "lost"
+    assert lost[-5:].tolist() == [1.0] * 5 and lost[-6] == 0.0  # 5 tolerated, the 6th stops it
+    held = res.trace.data[-6:, [INDEX["pm_x"], INDEX["pm_y"]]]
+    assert (held == held[0]).all()  # the law was given the last detection
+    m = res.metrics
+    assert m.status == "lost" and m.lost_frames == 5
+    assert m.lost_at_s == pytest.approx(res.trace["t"][-1] + p.frame_dt_s)
+    assert "not detected for 6 frames" in m.lost_reason and "max_lost_frames = 5" in m.lost_reason
+    failed = [c.name for c in check_expect(m, p.expect) if not c.ok]
+    assert "lost" in failed
+
+
+def test_a_short_loss_is_ridden_through():
+    p = _image("paper-simulation", **FAST, **{"scenario.circle.radius_px": 400.0,
+                                              "camera.max_lost_frames": 100000,
+                                              "scenario.duration_s": 4.0})
+    res = Simulation(p).run()
+    assert res.metrics.status == "finished" and res.metrics.lost_frames > 10
+
+
+def test_batches_dispatch_image_members_beside_kernel_members():
+    base = {**FAST, "scenario.duration_s": 2.0}
+    presets = [load_builtin("paper-simulation", base), _image("paper-simulation", **base),
+               _image("ladrc-circle", **base), load_builtin("ibvs-circle", base)]
+    got = run_batch(presets, record=(1,))
+    for p, m in zip(presets, got.metrics):
+        assert m == Simulation(p).run().metrics
+    assert got.traces[1].columns == IMAGE_COLUMNS
