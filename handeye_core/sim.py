@@ -32,6 +32,7 @@ from .params import Preset
 from .trace import COLUMNS, Trace
 
 RUNNING, FINISHED, REACHED, DIVERGED = "running", "finished", "reached", "diverged"
+LOST = "lost"  # image mode: the marker was not detected for more than camera.max_lost_frames
 _CHUNK = 4096  # frames per kernel call in run()
 
 
@@ -172,6 +173,16 @@ class Simulation:
         """The running law's state by name (controllers/<kind>.py STATE)."""
         law = controller_for(self.preset.controller.kind)
         return dict(zip(law.STATE, self._m.c[0, :len(law.STATE)].tolist()))
+
+    def camera_frame(self) -> tuple[np.ndarray, tuple[float, float] | None] | None:
+        """Image mode: the last rendered frame (8-bit, camera resolution) and the detection in
+        it (px, image-centre origin; None when lost); None in projection mode or before a frame."""
+        loop = self._m.loops.get(0)
+        image = getattr(loop.measure, "image", None) if loop is not None else None
+        if image is None:
+            return None
+        det = loop.measure.detection
+        return image, ((det.x_px, det.y_px) if det is not None and det.found else None)
 
     def place_hand(self, w_mm) -> None:
         """Put the hand at w_mm (a test hook: e.g. behind the camera)."""

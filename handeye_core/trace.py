@@ -34,6 +34,15 @@ def columns_of(width: int) -> tuple[str, ...]:
     raise ValueError(f"trace rows have {len(COLUMNS)} or {len(IMAGE_COLUMNS)} columns, not {width}")
 
 
+def with_lost_column(rows: np.ndarray) -> np.ndarray:
+    """Rows with the lost column (IMAGE_COLUMNS): projection rows get 0.0 (never lost)."""
+    if rows.shape[-1] == len(IMAGE_COLUMNS):
+        return rows
+    out = np.zeros(rows.shape[:-1] + (len(IMAGE_COLUMNS),))
+    out[..., :len(COLUMNS)] = rows
+    return out
+
+
 @dataclass(frozen=True)
 class Trace:
     """Columns of a run as float arrays of equal length (``trace["p_x"]``)."""

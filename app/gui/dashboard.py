@@ -47,6 +47,7 @@ log = logging.getLogger(__name__)
 FRUSTUM_IMAGE = (200, 3)  # the frustum's picture: width px, line px
 _P = [INDEX["p_x"], INDEX["p_y"]]
 _REF = [INDEX["p_ref_x"], INDEX["p_ref_y"]]
+_LOST = INDEX["lost"]
 
 
 def _freeze(value: Any) -> Any:
@@ -211,8 +212,11 @@ class Dashboard:
             if len(ref_rows):
                 ref_trail = ref_rows[:, _P]
                 ref_hand = tuple(ref_trail[-1])
+        lost = rows[rows[:, _LOST] > 0.0][:, _P] if rows.shape[1] > _LOST else rows[:0, _P]
         return drawer.render(tuple(last[_REF]), tuple(last[_P]), rows[:, _REF], rows[:, _P],
-                             ghost_hand, ghost_trail, ref_hand, ref_trail)
+                             ghost_hand, ghost_trail, ref_hand, ref_trail,
+                             frame=view.camera_frame, detection_px=view.detection_px,
+                             lost_px=lost if len(lost) else None)
 
     @staticmethod
     def view_key(view: RunView) -> tuple:
@@ -266,7 +270,7 @@ class Dashboard:
 
     def _broadcast(self, event: Event) -> None:
         titles = {"diverged": "Simulation diverged", "error": "Error", "finished": "Run finished",
-                  "reached": "Target reached"}
-        bad = event.kind in ("diverged", "error")
+                  "reached": "Target reached", "lost": "Marker lost"}
+        bad = event.kind in ("diverged", "error", "lost")
         notify_all(self.server, titles.get(event.kind, "Simulation"), event.message, ok=not bad,
                    sticky=bad)

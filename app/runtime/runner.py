@@ -59,8 +59,8 @@ from handeye_core.metrics import compute_metrics
 from handeye_core.params import ControllerParams, Preset
 from handeye_core.session import (MAX_RUN_CHANGES, AppliedChange, Change, Session,
                                   SessionRecorder, apply_change, preset_changes, share_unchanged)
-from handeye_core.sim import DIVERGED, FINISHED, REACHED, RUNNING, Simulation
-from handeye_core.trace import COLUMNS, Trace
+from handeye_core.sim import DIVERGED, FINISHED, LOST, REACHED, RUNNING, Simulation
+from handeye_core.trace import COLUMNS, IMAGE_COLUMNS, Trace, with_lost_column
 
 from handeye_core.live_metrics import LiveSummary
 
@@ -76,25 +76,39 @@ HISTORY_ROWS = 2048  # full-run history: at most this many rows (decimated by a 
 
 
 
-class RingBuffer:
-    """The last ``capacity`` trace rows, in a preallocated (capacity, columns) float array."""
+def _fit(rows, data: np.ndarray) -> np.ndarray:
+    """Rows as wide as a buffer's data: projection rows get image mode's lost column (0)."""
+    rows = np.asarray(rows, dtype=float)
+    return with_lost_column(rows) if rows.shape[-1] < data.shape[1] else rows
 
-    def __init__(self, capacity: int, columns: int = len(COLUMNS)):
+
+class RingBuffer:
+    """The last ``capacity`` trace rows, in a preallocated (capacity, columns) float array.
+
+    It holds image mode's lost column (IMAGE_COLUMNS) too; rows come out as wide as the rows
+    last put in (18 for a projection run, 19 for an image-mode run: trace.with_lost_column).
+    """
+
+    def __init__(self, capacity: int, columns: int = len(IMAGE_COLUMNS)):
         if capacity < 1:
             raise ValueError(f"capacity must be >= 1 (got {capacity})")
         self.capacity = capacity
         self.data = np.zeros((capacity, columns))
+        self.width = len(COLUMNS)  # the width of the rows put in
         self.count = 0  # rows ever appended since the last clear
 
     def clear(self) -> None:
         self.count = 0
 
     def append(self, row: tuple[float, ...]) -> None:
-        self.data[self.count % self.capacity] = row
+        self.width = len(row)
+        self.data[self.count % self.capacity] = _fit(row, self.data)
         self.count += 1
 
     def extend(self, rows: np.ndarray) -> None:
         """Append the rows (n, columns) in order."""
+        self.width = rows.shape[1]
+        rows = _fit(rows, self.data)
         n = len(rows)
         if n >= self.capacity:
             rows = rows[n - self.capacity:]
@@ -120,7 +134,7 @@ class RingBuffer:
         kept = len(self)
         n = kept if n is None else max(0, min(n, kept))
         if n == 0:
-            return self.data[:0].copy()
+            return self.data[:0, :self.width].copy()
         first = self.count - n  # absolute index of the oldest wanted row
         stride = 1
         if max_rows is not None and max_rows > 0:
@@ -130,7 +144,7 @@ class RingBuffer:
         idx = np.arange(start, self.count, stride)
         if idx.size == 0 or idx[-1] != self.count - 1:
             idx = np.append(idx, self.count - 1)  # always end on the newest row
-        return self.data[idx % self.capacity]
+        return self.data[idx % self.capacity, :self.width]
 
 
 class DecimatedHistory:
@@ -141,11 +155,12 @@ class DecimatedHistory:
     the same frames keep the same frames (a pinned run and its re-run compare sample for sample).
     """
 
-    def __init__(self, max_rows: int = HISTORY_ROWS, columns: int = len(COLUMNS)):
+    def __init__(self, max_rows: int = HISTORY_ROWS, columns: int = len(IMAGE_COLUMNS)):
         if max_rows < 2 or max_rows % 2:
             raise ValueError(f"max_rows must be even and >= 2 (got {max_rows})")
         self.max_rows = max_rows
         self.data = np.zeros((max_rows, columns))
+        self.width = len(COLUMNS)  # the width of the rows offered (see RingBuffer)
         self.clear()
 
     def clear(self) -> None:
@@ -154,6 +169,8 @@ class DecimatedHistory:
         self.stride = 1
 
     def append(self, row: tuple[float, ...]) -> None:
+        self.width = len(row)
+        row = _fit(row, self.data)
         if self.frames % self.stride == 0:
             if self.n == self.max_rows:  # keep every other row, take half as many from now on
                 half = self.max_rows // 2
@@ -169,6 +186,8 @@ class DecimatedHistory:
         """Offer the rows (n, columns) of a chunk of frames, in order (same result as appending
         them one by one)."""
         rows = np.asarray(rows)
+        self.width = rows.shape[1]
+        rows = _fit(rows, self.data)
         first = 0
         while first < len(rows):
             if self.n == self.max_rows:
@@ -190,7 +209,7 @@ class DecimatedHistory:
 
     def rows(self) -> np.ndarray:
         """The kept rows in time order, as a copy."""
-        return self.data[:self.n].copy()
+        return self.data[:self.n, :self.width].copy()
 
 
 @dataclass(frozen=True)
@@ -267,7 +286,7 @@ class RunView:
     actual_speed: float | None  # measured simulated seconds per wall second
     lagging: bool  # the last tick could not pay all the simulated time owed
     preset: Preset
-    rows: np.ndarray  # recent trace rows (decimated), columns of handeye_core.trace.COLUMNS
+    rows: np.ndarray  # recent trace rows (decimated), columns of handeye_core.trace.IMAGE_COLUMNS
     metrics: LiveSummary
     q: np.ndarray | None  # arm joint angles (arm kinematics), rad
     error: str  # the last exception of the simulation thread, "" if none
@@ -278,6 +297,8 @@ class RunView:
     changes: tuple[AppliedChange, ...] = ()  # the live changes of this run, oldest first
     since: LiveSummary | None = None  # metrics since the last change (None: no change yet)
     reference: ReferenceView | None = None  # the pinned reference, if one is pinned
+    camera_frame: np.ndarray | None = None  # image mode: the last rendered 8-bit frame
+    detection_px: tuple[float, float] | None = None  # image mode: the detection in it
 
     @property
     def state(self) -> str:
@@ -482,6 +503,7 @@ class Runner:
                                   self.ghost_history.rows())
             with self._ctl:  # lock order: _state, then _ctl
                 playing, speed, error = self._playing, self._speed, self.error
+            frame = sim.camera_frame()
             return RunView(
                 t=sim.t, frame=sim.frame, status=sim.status, reason=sim.reason,
                 playing=playing, speed=speed, actual_speed=actual,
@@ -489,7 +511,9 @@ class Runner:
                 metrics=sim.summary(), q=q, error=error,
                 generation=self.generation, ghost=ghost, event_t=sim.event_t,
                 history=self.history.rows(), changes=tuple(self.changes),
-                since=self._since(), reference=self._reference_view(rows, frames, max_rows))
+                since=self._since(), reference=self._reference_view(rows, frames, max_rows),
+                camera_frame=None if frame is None else frame[0].copy(),
+                detection_px=None if frame is None else frame[1])
 
     def _since(self) -> LiveSummary | None:
         """(state lock held) The metrics of the rows since the last change (None before one).
@@ -809,6 +833,8 @@ class Runner:
             self._playing = False
             if sim.status == DIVERGED:
                 msg = f"Diverged at t = {sim.event_t:.3f} s: {sim.reason}. Press Reset."
+            elif sim.status == LOST:
+                msg = f"Marker lost at t = {sim.event_t:.3f} s: {sim.reason}. Press Reset."
             elif sim.status == REACHED:
                 msg = f"Target reached at t = {sim.event_t:.3f} s."
             else:

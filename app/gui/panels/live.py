@@ -214,6 +214,8 @@ def metrics_markdown(m: LiveSummary, view: RunView) -> str:
     state = view.state
     if view.status == "diverged":
         head = f"**Diverged** at t = {view.t:.2f} s — {view.reason}"
+    elif view.status == "lost":
+        head = f"**Lost** at t = {view.event_t:.2f} s — {view.reason}"
     else:
         head = f"**t = {view.t:.1f} s** · {state}"
     # (header, summary, state word, rows for the measured error)
@@ -264,7 +266,7 @@ def metrics_markdown(m: LiveSummary, view: RunView) -> str:
 
 
 def _state_md(state: str) -> str:
-    return f"**{state}**" if state in ("diverged", "error") else state
+    return f"**{state}**" if state in ("diverged", "error", "lost") else state
 
 
 def reference_markdown(view: RunView) -> str:

@@ -62,8 +62,8 @@ class RunPanel:
         state = view.state
         if view.error:
             text = f"**error**: {view.error}"
-        elif state == "diverged":
-            text = f"**diverged** — {view.reason}. Press Reset."
+        elif state in ("diverged", "lost"):
+            text = f"**{state}** — {view.reason}. Press Reset."
         elif state in ("reached", "finished"):
             text = f"{state} — press Play to run again"
         elif state == "paused" and view.t == 0.0 and view.frame == 0:

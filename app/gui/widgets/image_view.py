@@ -24,6 +24,8 @@ GHOST_HAND = (190, 160, 255)  # the comparison run: faded violet, ring + dashed 
 GHOST_TRAIL = (105, 90, 150)
 REF_HAND = (235, 235, 235)  # the pinned reference: a white cross + dotted trail
 REF_TRAIL = (150, 150, 150)
+DETECTION = (90, 255, 90)  # image mode: the detector's centroid (a green cross)
+LOST = (255, 40, 40)  # image mode: where the hand was on frames the detector lost (red dots)
 _DASH = 6  # trail segments per dash (and per gap) of the comparison run's trail
 _DOT = 2  # trail segments per dot (and per gap) of the pinned reference's trail
 
@@ -114,13 +116,19 @@ class ImageView:
                ghost_hand_px: tuple[float, float] | None = None,
                ghost_trail_px: np.ndarray | None = None,
                ref_hand_px: tuple[float, float] | None = None,
-               ref_trail_px: np.ndarray | None = None) -> np.ndarray:
+               ref_trail_px: np.ndarray | None = None,
+               frame: np.ndarray | None = None,
+               detection_px: tuple[float, float] | None = None,
+               lost_px: np.ndarray | None = None) -> np.ndarray:
         """A new (height, width, 3) uint8 image of the current image plane.
 
         ``ghost_*`` is the comparison run's hand (a ring) and its trail (dashed), drawn faded
         under the live run; ``ref_*`` the pinned reference's hand (a cross) and trail (dotted).
+        Image mode: ``frame`` (the rendered 8-bit camera frame) is the background,
+        ``detection_px`` the detector's centroid (a green cross; the hand disc is the true
+        projection) and ``lost_px`` the hand's positions on lost frames (red dots).
         """
-        img = self._base.copy()
+        img = self._base.copy() if frame is None else self._from_frame(frame)
         if target_trail_px is not None and len(target_trail_px):
             self._polyline(img, target_trail_px, TARGET_TRAIL)
         if ghost_trail_px is not None and len(ghost_trail_px):
@@ -139,8 +147,25 @@ class ImageView:
             arm = (radius + 2) / self.scale  # in image pixels
             self._polyline(img, np.array([c - (arm, arm), c + (arm, arm)]), REF_HAND)
             self._polyline(img, np.array([c + (-arm, arm), c + (arm, -arm)]), REF_HAND)
+        if lost_px is not None:
+            for p in np.asarray(lost_px, dtype=float)[-200:]:
+                self._marker(img, tuple(p), max(2, radius // 2), False, LOST)
         if target_px is not None:
             self._marker(img, target_px, radius + 2, True, TARGET)
         if hand_px is not None:
-            self._marker(img, hand_px, radius, False, HAND)
+            self._marker(img, hand_px, radius, frame is not None, HAND)
+        if detection_px is not None:
+            c = np.asarray(detection_px, dtype=float)
+            arm = (radius + 3) / self.scale
+            self._polyline(img, np.array([c - (arm, 0.0), c + (arm, 0.0)]), DETECTION)
+            self._polyline(img, np.array([c - (0.0, arm), c + (0.0, arm)]), DETECTION)
+        return img
+
+    def _from_frame(self, frame: np.ndarray) -> np.ndarray:
+        """The camera frame scaled to this view, as RGB, with the view's border."""
+        import cv2
+
+        small = cv2.resize(frame, (self.width, self.height), interpolation=cv2.INTER_AREA)
+        img = np.repeat(small[:, :, None], 3, axis=2)
+        img[:2, :] = img[-2:, :] = img[:, :2] = img[:, -2:] = BORDER
         return img
