@@ -47,6 +47,8 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
                "the paper's figures (PNG, SVG), metrics.csv and index.html of presets"),
     "replay": ("app.cli.report", "add_replay_arguments", "cmd_replay",
                "re-run a tuning session exactly (trace, figures, 3D recording)"),
+    "rig": ("app.rig.serve", "add_rig_arguments", "cmd_rig",
+            "drive a camera and an arm (or their simulations) with the same controller, safely"),
 }
 SUBCOMMANDS = tuple(COMMANDS)
 
@@ -66,7 +68,9 @@ def _fmt(value: Any, digits: int = 3) -> str:
 def format_metrics(m: Metrics) -> str:
     """Human-readable metrics, one per line."""
     rows = [
-        ("status", m.status + (f" at t = {m.diverged_at_s:.3f} s: {m.diverge_reason}" if m.diverged else "")),
+        ("status", m.status + (f" at t = {m.diverged_at_s:.3f} s: {m.diverge_reason}" if m.diverged
+                               else f" at t = {m.lost_at_s:.3f} s: {m.lost_reason}"
+                               if m.status == "lost" else "")),
         ("simulated", f"{m.duration_s:.3f} s in {m.steps} steps"),
         ("catch-up time (s)", _fmt(m.catch_up_s)),
         ("steady RMS error x / y (px)", _fmt(m.steady_rms_px)),

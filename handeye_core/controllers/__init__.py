@@ -130,6 +130,16 @@ class LawRunner:
     def __init__(self, preset: Preset):
         import numpy as np
 
+        self.c = np.zeros(N_STATE)
+        self.z = np.zeros(6)
+        self.law = controller_for(preset.controller.kind)
+        self.set_params(preset)
+
+    def set_params(self, preset: Preset) -> None:
+        """Use this preset's law parameters from the next update on, keeping the state (a new
+        kind keeps it too: call reset to start that law at rest)."""
+        import numpy as np
+
         from ..camera import Camera
         from ..members import AXIS_INDEX
 
@@ -139,8 +149,6 @@ class LawRunner:
         self.p = np.zeros(N_PARAMS)
         packed = self.law.pack(preset)
         self.p[:len(packed)] = packed
-        self.c = np.zeros(N_STATE)
-        self.z = np.zeros(6)
         self.ix, self.iy = (AXIS_INDEX[a] for a in preset.robot.axis_map)
         self.fdt = preset.frame_dt_s
         self.n = preset.controller.substeps

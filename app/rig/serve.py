@@ -1,0 +1,99 @@
+"""``handeye-dashboard rig --preset P --camera SOURCE --robot SPEC``: the rig's dashboard.
+
+Opens the robot (``sim`` or ``ur:HOST``) and the camera (``sim``, a device index, a video file,
+an image pattern or a folder), starts the control loop (loop.py) on its own thread, disarmed,
+and serves the rig page (page.py) on 127.0.0.1 unless --host says otherwise. Ctrl-C (or SIGTERM)
+stops the arm, with that reason, before anything else closes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+from handeye_core import presets as store
+
+from app.cli.args import number
+from app.cli.serve import DEFAULT_HOST, DEFAULT_PORT, bind_problem
+from app.rig.devices import open_camera, open_robot
+from app.rig.loop import RigLoop
+from app.runtime.paths import default_presets_dir
+
+REDRAW_S = 1.0 / 15.0  # page redraw period
+
+
+def add_rig_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--preset", default=store.DEFAULT_PRESET,
+                        help="the preset whose controller, marker, target and [rig] limits are "
+                             "used (a .toml path, a name in --presets-dir, or a built-in)")
+    parser.add_argument("--presets-dir", type=Path, default=None, help="folder of your presets")
+    parser.add_argument("--camera", default="sim",
+                        help="sim (the renderer, seeing the robot), a device index (0), a video "
+                             "file, an image pattern (frames/%%04d.png) or a folder of images")
+    parser.add_argument("--robot", default="sim", help="sim or ur:HOST (needs handeye[rig])")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a preset key (repeatable), e.g. camera.frame_period_s=0.04")
+    parser.add_argument("--host", default=DEFAULT_HOST, help="address to listen on")
+    parser.add_argument("--port", type=number(int, ge=0, le=65535), default=DEFAULT_PORT)
+    parser.add_argument("--record-dir", type=Path, default=Path("rig-recordings"),
+                        help="where Record writes (default ./rig-recordings)")
+
+
+def cmd_rig(args: argparse.Namespace) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    problem = bind_problem(args.host)
+    if problem:
+        print(f"handeye-dashboard: {problem}", file=sys.stderr)
+        return 2
+    presets_dir = Path(args.presets_dir) if args.presets_dir else default_presets_dir()
+    source, preset = store.resolve(args.preset, presets_dir, store.parse_set_args(args.set))
+    name = Path(source.removeprefix("builtin:")).stem
+    try:
+        robot = open_robot(args.robot, preset)
+        camera = open_camera(args.camera, preset, robot)
+        loop = RigLoop(preset, camera, robot)
+    except (ValueError, RuntimeError, OSError) as exc:
+        print(f"handeye-dashboard: {exc}", file=sys.stderr)
+        return 2
+    return serve_rig(loop, preset, name, args.host, args.port, args.record_dir)
+
+
+def serve_rig(loop: RigLoop, preset, name: str, host: str, port: int, record_dir: Path,
+              stop: threading.Event | None = None) -> int:
+    """Serve the rig page until Ctrl-C, SIGTERM or ``stop``; the arm is stopped first."""
+    from app.rig.page import RigPage
+    from app.runtime.origin import start_server
+
+    stop = stop or threading.Event()
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    server = start_server(host, port, (), label="handeye rig", verbose=False)
+    page = None
+    reason = "the rig was shut down"
+    try:
+        page = RigPage(server, loop, preset, name, record_dir)
+        loop.start()
+        print(f"handeye rig: http://{host}:{server.get_port()} (disarmed: press Arm to move)",
+              flush=True)
+        while not stop.wait(REDRAW_S):
+            page.update()
+    except KeyboardInterrupt:
+        reason = "Ctrl-C"
+    except Exception as exc:
+        reason = f"exception in the rig page: {type(exc).__name__}: {exc}"
+        raise
+    finally:
+        loop.close(reason)  # zero speed before the page goes
+        if page is not None:
+            page.stop_recording()
+        server.stop()
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+        time.sleep(0)
+    return 0

@@ -1,0 +1,255 @@
+"""Rig mode (app/rig): the closed loop on a simulated camera and robot, a recorded video through
+cv2.VideoCapture, every safety stop triggered on purpose, and the UR class against a stand-in of
+ur-rtde (no UR arm is reachable here)."""
+
+from __future__ import annotations
+
+import _thread
+import threading
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from handeye_core.camera import Camera
+from handeye_core.imaging import Renderer
+from handeye_core.presets import load_builtin
+from handeye_core.trace import INDEX
+
+from app.rig.devices import SimCamera, SimRobot, URRobot, open_camera, open_robot
+from app.rig.loop import RigLoop
+from app.rig.safety import Limits
+
+RIG = {"camera.frame_period_s": 0.02, "controller.substeps": 20, "rig.speed_limit_mm_s": 300.0}
+
+
+def _rig(**overrides):
+    p = load_builtin("paper-simulation", {**RIG, **overrides})
+    robot = SimRobot(p)
+    return p, robot, RigLoop(p, SimCamera(p, robot), robot)
+
+
+def _run(loop: RigLoop, p, seconds: float, start: int = 0) -> int:
+    n = int(round(seconds / p.frame_dt_s))
+    for k in range(start, start + n):
+        loop.step(k * p.frame_dt_s)
+    return start + n
+
+
+def _reasons(loop: RigLoop) -> list[str]:
+    return [s.reason for s in loop.stops.all()]
+
+
+def test_sim_rig_stays_still_until_armed_then_catches_the_circle():
+    p, robot, loop = _rig()
+    start = robot.position()
+    k = _run(loop, p, 1.0)
+    assert np.array_equal(robot.position(), start)  # disarmed: never moved
+    assert loop.arm() == ""
+    _run(loop, p, 30.0, k)
+    rows = loop.snapshot()
+    e = np.hypot(rows[:, INDEX["p_x"]] - rows[:, INDEX["p_ref_x"]],
+                 rows[:, INDEX["p_y"]] - rows[:, INDEX["p_ref_y"]])
+    last = rows[:, 0] > rows[-1, 0] - 5.0
+    assert e[last].max() < 3.0  # caught and tracked
+    u = rows[:, [INDEX["u_x"], INDEX["u_y"]]]
+    assert np.linalg.norm(u, axis=1).max() <= 300.0 + 1e-9  # every command clipped
+    det = rows[:, [INDEX["pm_x"], INDEX["pm_y"]]] - rows[:, [INDEX["p_x"], INDEX["p_y"]]]
+    assert np.abs(det).max() < 0.3  # the detections are the projection, sub-pixel
+    assert loop.armed and _reasons(loop) == []
+
+
+def test_the_rig_thread_runs_at_the_frame_rate_and_ctrl_c_stops_it(monkeypatch):
+    from app.rig import serve
+
+    p, robot, loop = _rig()
+    monkeypatch.setattr(serve, "REDRAW_S", 0.05)
+    seen = threading.Event()
+
+    def interrupt():
+        while len(loop.periods) < 25:
+            threading.Event().wait(0.02)
+        loop.arm()
+        seen.set()
+        _thread.interrupt_main()  # what Ctrl-C does
+
+    threading.Thread(target=interrupt, daemon=True).start()
+    assert serve.serve_rig(loop, p, "t", "127.0.0.1", 0, Path("/nonexistent")) == 0
+    assert seen.is_set()
+    period, jitter = loop.timing()
+    assert period == pytest.approx(0.02, rel=0.5) and jitter is not None
+    assert _reasons(loop)[-1] == "Ctrl-C" and not loop.armed
+    assert np.array_equal(robot.command, np.zeros(3))
+
+
+def test_a_recorded_video_gives_the_positions_it_was_made_from(tmp_path):
+    p = load_builtin("paper-simulation", RIG)
+    cam = Camera.from_params(p.camera)
+    renderer = Renderer(cam, p.marker)
+    truth = [(-120.0 + 12.5 * k, 80.0 - 9.0 * k) for k in range(12)]
+    path = str(tmp_path / "hand.avi")
+    out = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*"FFV1"), 25, (cam.width, cam.height),
+                          isColor=False)
+    for px in truth:
+        out.write(renderer.render(cam.back_project(px, 1500.0))[0])
+    out.release()
+    robot = SimRobot(p)
+    loop = RigLoop(p, open_camera(path, p, robot), robot)
+    _run(loop, p, 0.02 * (len(truth) + 2))
+    rows = loop.snapshot()
+    got = rows[:len(truth), [INDEX["pm_x"], INDEX["pm_y"]]]
+    assert np.abs(got - np.array(truth)).max() < 0.25
+    assert "the camera has no more frames" in _reasons(loop)
+
+
+def test_an_image_folder_is_read_in_name_order(tmp_path):
+    p = load_builtin("paper-simulation", RIG)
+    cam = Camera.from_params(p.camera)
+    r = Renderer(cam, p.marker)
+    for k, px in enumerate([(10.0, 5.0), (20.0, 5.0)]):
+        cv2.imwrite(str(tmp_path / f"f{k:02d}.png"), r.render(cam.back_project(px, 1500.0))[0])
+    robot = SimRobot(p)
+    loop = RigLoop(p, open_camera(str(tmp_path), p, robot), robot)
+    _run(loop, p, 0.06)
+    assert loop.snapshot()[:2, INDEX["pm_x"]] == pytest.approx([10.0, 20.0], abs=0.25)
+
+
+class _Blind:
+    """A camera wrapper that shows background only while ``blind`` is set."""
+
+    def __init__(self, inner: SimCamera, background: int):
+        self.inner, self.background, self.blind = inner, background, False
+
+    def read(self):
+        frame = self.inner.read()
+        return np.full_like(frame, self.background) if self.blind else frame
+
+    def close(self):
+        pass
+
+
+def test_lost_detection_beyond_max_lost_frames_stops_and_disarms():
+    p = load_builtin("paper-simulation", {**RIG, "camera.max_lost_frames": 3})
+    robot = SimRobot(p)
+    cam = _Blind(SimCamera(p, robot), p.marker.background)
+    loop = RigLoop(p, cam, robot)
+    k = _run(loop, p, 0.1)
+    assert loop.arm() == ""
+    k = _run(loop, p, 0.5, k)
+    cam.blind = True
+    k = _run(loop, p, 3 * p.frame_dt_s, k)
+    assert loop.armed  # 3 lost frames are ridden through on the last measurement
+    _run(loop, p, p.frame_dt_s, k)
+    assert not loop.armed and "marker lost for 4 frames" in _reasons(loop)[-1]
+    assert np.array_equal(robot.command, np.zeros(3))
+    assert loop.arm() != ""  # not armed again while the marker is not seen
+
+
+def test_a_missed_deadline_stops_and_disarms():
+    p, robot, loop = _rig()
+    k = _run(loop, p, 0.2)
+    loop.arm()
+    late = k * p.frame_dt_s + p.frame_dt_s + p.rig.deadline_margin_s + 0.01
+    loop.step((k - 1) * p.frame_dt_s + 0.001)  # on time
+    loop.step(late)
+    assert not loop.armed and _reasons(loop)[-1].startswith("deadline missed")
+    assert np.array_equal(robot.command, np.zeros(3))
+
+
+def test_any_exception_in_the_loop_stops_and_disarms():
+    p, robot, loop = _rig()
+    k = _run(loop, p, 0.2)
+    loop.arm()
+
+    def broken():
+        raise OSError("encoder read failed")
+
+    robot.position = broken
+    loop.step(k * p.frame_dt_s)
+    assert not loop.armed
+    assert _reasons(loop)[-1] == "exception in the control loop: OSError: encoder read failed"
+
+
+def test_the_workspace_box_stops_commands_at_its_faces_and_a_hand_outside_stops_the_arm():
+    p = load_builtin("paper-simulation", {**RIG, "rig.workspace_min_mm": [-50, -50, -50],
+                                          "rig.workspace_max_mm": [50, 50, 50]})
+    lim = Limits(p)
+    rng = np.random.default_rng(0)
+    for _ in range(200):  # never past a face within the frame, never faster than the limit
+        w = rng.uniform(-50, 50, 3)
+        v = lim.clip(rng.normal(0, 500, 3), w, 0.02)
+        assert np.linalg.norm(v) <= 300.0 + 1e-9
+        assert ((w + v * 0.02 >= -50 - 1e-9) & (w + v * 0.02 <= 50 + 1e-9)).all()
+    robot = SimRobot(p)
+    loop = RigLoop(p, SimCamera(p, robot), robot)
+    k = _run(loop, p, 0.1)
+    assert loop.arm() == ""
+    k = _run(loop, p, 5.0, k)  # the circle needs more room than the box: the hand waits at a face
+    w = robot.position()
+    assert loop.armed and lim.inside(w) and np.isclose(np.abs(w).max(), 50.0, atol=1.0)
+    robot.plant._s[8:11] = (0.0, 80.0, 0.0)  # pushed out of the box (by hand, say)
+    loop.step(k * p.frame_dt_s)
+    assert not loop.armed and "left the workspace box" in _reasons(loop)[-1]
+    assert loop.arm() == "the hand is outside the workspace box"
+
+
+def test_the_last_tab_closing_stops_the_arm(tmp_path):
+    from app.rig.page import RigPage
+    from app.runtime.origin import start_server
+
+    p, robot, loop = _rig()
+    server = start_server("127.0.0.1", 0, (), label="t", verbose=False)
+    try:
+        page = RigPage(server, loop, p, "t", tmp_path)
+        _run(loop, p, 0.1)
+        loop.arm()
+        page.update()
+        assert "ARMED" in page.status.content
+        page._on_disconnect(None)  # viser calls this as a tab closes; none is left
+        assert not loop.armed and _reasons(loop)[-1] == "the last browser tab closed"
+        page.update()
+        assert "the last browser tab closed" in page.stops_md.content
+    finally:
+        server.stop()
+
+
+class _FakeRtde:
+    """A stand-in for ur-rtde's RTDEControlInterface and RTDEReceiveInterface: records calls."""
+
+    def __init__(self, host: str):
+        self.host, self.calls = host, []
+
+    def __getattr__(self, name):
+        def call(*args):
+            self.calls.append((name, args))
+            return [0.1, -0.2, 0.3, 0.0, 0.0, 0.0] if name == "getActualTCPPose" else True
+        return call
+
+
+def test_the_ur_robot_speaks_speedL_in_the_base_frame_to_a_stand_in():
+    p = load_builtin("paper-simulation", {"arm.base_rpy_deg": [0.0, 0.0, 90.0],
+                                          "arm.base_position_mm": [100.0, 0.0, 0.0]})
+    ur = URRobot("10.0.0.9", p, control=_FakeRtde, receive=_FakeRtde)
+    assert ur.rtde_c.host == "10.0.0.9"
+    assert ur.position() == pytest.approx([100.0 + 200.0, 100.0, 300.0])  # Rz(90) then shift
+    ur.speed(np.array([0.0, 50.0, 0.0]))  # world +y is base +x under a 90 deg yaw
+    name, (xd, acc, t) = ur.rtde_c.calls[-1]
+    assert name == "speedL" and xd == pytest.approx([0.05, 0.0, 0.0, 0, 0, 0]) and acc == 0.25
+    ur.stop()
+    assert ur.rtde_c.calls[-1][0] == "speedStop"
+    ur.close()
+    assert [c[0] for c in ur.rtde_c.calls[-3:]] == ["speedStop", "stopScript", "disconnect"]
+
+
+def test_bad_rig_arguments_are_one_line_errors(capsys):
+    from app.cli.main import main
+
+    assert main(["rig", "--camera", "/no/such/thing.avi"]) == 2
+    assert "--camera" in capsys.readouterr().err
+    assert main(["rig", "--robot", "kuka:1.2.3.4"]) == 2
+    assert "expected sim or ur:HOST" in capsys.readouterr().err
+    assert main(["rig"]) == 2  # paper-simulation's camera runs every 1 ms step: no frame rate
+    assert "camera.frame_period_s must be at least" in capsys.readouterr().err
+    with pytest.raises(ValueError):
+        open_robot("ur:", load_builtin("paper-simulation"))
