@@ -31,6 +31,8 @@ from .camera import Camera
 from .params import MarkerParams
 
 SHIFT = 8  # fractional bits of the polygon's vertices (1/256 px)
+SUPER = 8  # sub-pixels per pixel (per axis) of the coverage a disc is drawn with
+MAX_SUPER_PX = 2_000_000  # a larger disc is drawn with fewer sub-pixels
 RIM_MIN, RIM_MAX = 32, 256  # vertices of the projected rim (more for a larger disc)
 FAR_PX = 1.0e6  # a rim further out than this from the image is not drawn (fixed-point range)
 
@@ -105,6 +107,28 @@ class Renderer:
         """Draw with new marker settings from the next frame on."""
         self.marker = marker
 
+    def _fill(self, img: np.ndarray, rim: np.ndarray) -> None:
+        """Draw the disc of this rim with its exact area coverage at every pixel: filled at
+        SUPER x SUPER sub-pixels in a window round it, then averaged (cv2.INTER_AREA)."""
+        cv2, m = self.cv2, self.marker
+        h, w = img.shape
+        lo = np.maximum(np.floor(rim.min(0)).astype(int) - 1, 0)
+        hi = np.minimum(np.ceil(rim.max(0)).astype(int) + 2, (w, h))
+        if not (hi > lo).all():
+            return  # wholly outside the image
+        size = hi - lo
+        k = int(max(1, min(SUPER, math.isqrt(int(MAX_SUPER_PX // max(size[0] * size[1], 1))))))
+        mask = np.zeros((size[1] * k, size[0] * k), dtype=np.uint8)
+        # pixel i of the window covers [i - 0.5, i + 0.5]: its sub-pixel j has centre
+        # (j + 0.5) / k - 0.5, so an image coordinate u is sub-pixel coordinate (u + 0.5) k - 0.5
+        sub = (rim - lo + 0.5) * k - 0.5
+        pts = np.round(sub * (1 << SHIFT)).astype(np.int32)
+        cv2.fillPoly(mask, [pts], 255, cv2.LINE_8, SHIFT)
+        cover = cv2.resize(mask, (int(size[0]), int(size[1])), interpolation=cv2.INTER_AREA
+                           ).astype(np.float32) / 255.0 if k > 1 else mask / 255.0
+        win = img[lo[1]:hi[1], lo[0]:hi[0]]
+        win[...] = np.rint(m.background + (m.level - m.background) * cover).astype(np.uint8)
+
     def render(self, w_mm: np.ndarray) -> tuple[np.ndarray, bool]:
         """The 8-bit frame (height, width) seeing the hand at W mm, and whether the marker was
         in front of the camera (else the frame is background only)."""
@@ -112,8 +136,7 @@ class Renderer:
         img = np.full((cam.height, cam.width), m.background, dtype=np.uint8)
         rim = rim_points(cam, np.asarray(w_mm, dtype=float), m.size_mm)
         if rim is not None and np.abs(rim).max() < FAR_PX:
-            pts = np.round(rim * (1 << SHIFT)).astype(np.int32)
-            cv2.fillPoly(img, [pts], int(m.level), cv2.LINE_AA, SHIFT)
+            self._fill(img, rim)
             if m.blur_px > 0.0:  # blur a window round the disc: the rest is uniform
                 pad = int(math.ceil(4.0 * m.blur_px)) + 2
                 lo = np.maximum(np.floor(rim.min(0)).astype(int) - pad, 0)

@@ -10,10 +10,15 @@ import numpy as np
 import pytest
 
 from handeye_core.camera import Camera
-from handeye_core.imaging import Renderer, detect, measure, principal_point
+from handeye_core.imaging import Renderer, detect, measure, principal_point, rim_points
 from handeye_core.params import MarkerParams, Preset
 
-BOUND_PX = 0.25  # stated bound on |detected centroid - true projection| without noise
+# Stated bounds without noise: the detected centroid against the true projection of the hand point
+# (this includes perspective: the image of a tilted disc is an ellipse whose centroid is not the
+# image of the disc's centre, 0.17 px for a 41 px disc at 16 deg off axis), and against the exact
+# area centroid of the projected rim (shoelace formula: the render and detect chain alone).
+BOUND_PX = 0.25
+CHAIN_BOUND_PX = 0.05
 
 
 def _camera() -> Camera:
@@ -31,6 +36,14 @@ def _points(cam: Camera) -> list[tuple[float, float, np.ndarray]]:
                 w = cam.back_project((cam.fx * x / depth, cam.fy * y / depth), depth)
                 out.append((depth, angle, w))
     return out
+
+
+def _area_centroid(poly: np.ndarray) -> np.ndarray:
+    x, y = poly[:, 0], poly[:, 1]
+    xn, yn = np.roll(x, -1), np.roll(y, -1)
+    cross = x * yn - xn * y
+    a = cross.sum() / 2.0
+    return np.array([((x + xn) * cross).sum(), ((y + yn) * cross).sum()]) / (6.0 * a)
 
 
 def test_projection_agrees_with_cv2_projectPoints():
@@ -51,8 +64,12 @@ def test_detected_centroid_is_within_a_sub_pixel_bound_of_the_projection(blur):
     for depth, angle, w in _points(cam):
         det, img = measure(r, w)
         assert det.found, (depth, angle, det.why)
-        err = np.hypot(*(np.array([det.x_px, det.y_px]) - cam.project(w)))
+        got = np.array([det.x_px, det.y_px])
+        err = np.hypot(*(got - cam.project(w)))
         assert err < BOUND_PX, f"depth {depth} mm, angle {angle} deg: {err:.3f} px"
+        rim = rim_points(cam, w, 40.0) - principal_point(cam.width, cam.height)
+        chain = np.hypot(*(got - _area_centroid(rim)))
+        assert chain < CHAIN_BOUND_PX, f"depth {depth} mm, angle {angle} deg: {chain:.3f} px"
         assert img.dtype == np.uint8 and img.shape == (cam.height, cam.width)
 
 

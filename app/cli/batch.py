@@ -30,7 +30,7 @@ from handeye_core.tune import DEFAULT_GAINS, CostWeights, tune, tuning_seeds
 
 from app.cli.args import UsageError, check_output, number, writing
 from app.cli.limits import (BATCH_STEPS_PER_S, MAX_RUN_STEPS, MAX_SWEEP_STEPS, check_size,
-                            run_steps, sweep_steps)
+                            run_steps, size_label, sweep_steps, weighted_steps)
 from app.runtime.cluster import add_cluster_arguments, check_cluster_arguments, open_executor
 
 
@@ -119,7 +119,8 @@ def run_sweep(args: argparse.Namespace) -> int:
     if problems:
         raise presets.PresetError(problems)
     total = count_runs(axes, seeds)
-    check_size(f"sweep {source} ({total:.3g} runs)", sweep_steps(base, axes, args.seeds),
+    check_size(size_label(f"sweep {source} ({total:.3g} runs)", base),
+               weighted_steps(base, sweep_steps(base, axes, args.seeds)),
                int(args.max_steps), BATCH_STEPS_PER_S)
     validate_axes(base, axes)  # a bad key or value is reported before the banner
     n_seeds = 1 if any(a.key == SEED_KEY for a in axes) else len(seeds)
@@ -220,7 +221,8 @@ def run_tune(args: argparse.Namespace) -> int:
         raise presets.PresetError([f"{source}: controller.kind: tune needs an ADRC preset "
                                    f"(got {base.controller.kind!r})"])
     run_s = args.duration if args.duration > 0 else base.scenario.duration_s
-    check_size(f"tune {source}: each tuning run", run_steps(run_s, base.sim.dt_s),
+    check_size(size_label(f"tune {source}: each tuning run", base),
+               weighted_steps(base, run_steps(run_s, base.sim.dt_s)),
                int(args.max_steps), BATCH_STEPS_PER_S)
     seeds = tuning_seeds(base, args.seeds)
     weights = CostWeights(catch=args.w_catch, chatter=args.w_chatter, effort=args.w_effort)

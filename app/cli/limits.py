@@ -29,7 +29,26 @@ MAX_SWEEP_STEPS = 10_000_000_000
 SINGLE_STEPS_PER_S = 6.0e5
 BATCH_STEPS_PER_S = 8.0e5
 
+#: Image mode (camera.measure = "image") renders and detects every camera frame in Python: a frame
+#: costs about 0.5-0.8 ms under load (benchmarks/bench_image_mode.py), as much as this many
+#: kernel steps; its frames are counted so in a job's size, so --max-steps bounds its time too.
+IMAGE_FRAME_STEPS = 500
+
 DURATION_KEY, DT_KEY = "scenario.duration_s", "sim.dt_s"
+
+
+def weighted_steps(preset: Preset, steps: int) -> int:
+    """A job's size in steps, an image-mode frame counting IMAGE_FRAME_STEPS steps."""
+    if preset.camera.measure != "image":
+        return steps
+    return steps + math.ceil(steps / preset.steps_per_frame) * IMAGE_FRAME_STEPS
+
+
+def size_label(what: str, preset: Preset) -> str:
+    """The job's name in a refusal, saying when its frames are rendered (image mode)."""
+    if preset.camera.measure != "image":
+        return what
+    return f"{what} (image mode: each camera frame counts {IMAGE_FRAME_STEPS} steps)"
 
 
 def run_steps(duration_s: float, dt_s: float) -> int:

@@ -23,7 +23,8 @@ from handeye_core.sim import Simulation
 from handeye_core.trace import TraceWriter
 
 from app.cli.args import Parser, UsageError, check_output, number, print_problems, writing
-from app.cli.limits import MAX_RUN_STEPS, SINGLE_STEPS_PER_S, check_size, run_steps
+from app.cli.limits import (MAX_RUN_STEPS, SINGLE_STEPS_PER_S, check_size, run_steps,
+                            size_label, weighted_steps)
 from app.runtime.cluster import ClusterError
 from app.runtime.paths import default_presets_dir
 
@@ -99,7 +100,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.out is not None:
         check_output("--out", args.out, (".csv", ".npz"), "trace files end in .csv or .npz")
     source, preset = presets.resolve(args.preset, args.presets_dir, _overrides(args))
-    check_size(f"run {source}", run_steps(preset.scenario.duration_s, preset.sim.dt_s),
+    check_size(size_label(f"run {source}", preset),
+               weighted_steps(preset, run_steps(preset.scenario.duration_s, preset.sim.dt_s)),
                int(args.max_steps), SINGLE_STEPS_PER_S)
     # No trace is kept in memory: the metrics are online and --out streams the rows to disk.
     rows = 0
@@ -116,7 +118,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(format_metrics(metrics))
         if args.out is not None:
             print(f"trace: {args.out} ({rows} rows)")
-    return 1 if metrics.diverged else 0
+    return 1 if metrics.diverged or metrics.status == "lost" else 0
 
 
 def _validation_targets(specs: Sequence[str], presets_dir: Path) -> list[str]:
@@ -149,8 +151,12 @@ def cmd_validate(args: argparse.Namespace) -> int:
         ok = all(c.ok for c in checks)
         failed += not ok
         detail = "; ".join(f"{c.name} {_fmt(c.value)} {'<=' if c.ok else '>'} {_fmt(c.limit)}"
-                           for c in checks if c.name != "diverges")
-        status = metrics.status + (f" at {metrics.diverged_at_s:.2f} s" if metrics.diverged else "")
+                           for c in checks if c.name not in ("diverges", "lost"))
+        status = metrics.status + (f" at {metrics.diverged_at_s:.2f} s" if metrics.diverged else
+                                   f" at {metrics.lost_at_s:.2f} s" if metrics.status == "lost"
+                                   else "")
+        if metrics.status == "lost":
+            detail = f"marker lost: {metrics.lost_reason}" + (f"; {detail}" if detail else "")
         rows.append((source, "PASS" if ok else "FAIL", status, _fmt(metrics.catch_up_s),
                      _fmt(metrics.steady_rms_px), detail))
     header = ("preset", "result", "status", "catch-up s", "steady RMS x / y px", "expect")
