@@ -530,6 +530,16 @@ class Preset(Section):
         return self.steps_per_frame * self.sim.dt_s
 
 
+# A table that names a model defined below it (IbvsParams.calibration: CameraParams | None) keeps a
+# forward reference in its model_fields until pydantic rebuilds it, which validating a whole
+# Preset from a file never does; code that reads the fields (the dashboard's generated controls)
+# then saw a ForwardRef and failed on `serve --preset file.toml`. Resolve them all once here.
+for _model in [m for m in list(globals().values())
+               if isinstance(m, type) and issubclass(m, Section) and m is not Section]:
+    _model.model_rebuild()
+del _model
+
+
 def field_info(model: type[BaseModel], name: str) -> dict[str, Any]:
     """Meaning, unit, bounds and dashboard range of one field, for GUIs and docs."""
     info = model.model_fields[name]

@@ -357,3 +357,16 @@ def test_atomic_writer_streams_and_an_error_keeps_the_old_file(tmp_path):
     with presets.atomic_writer(path, binary=True) as handle:
         handle.write(b"new")
     assert path.read_bytes() == b"new" and path.stat().st_mode & 0o777 == 0o640
+
+
+def test_every_model_field_is_resolved_without_building_a_preset_first():
+    """The dashboard generates controls from model_fields: a forward reference left there (a
+    table naming a model defined below it) broke `serve --preset file.toml` (issue 19)."""
+    import typing
+
+    from handeye_core import params
+
+    for model in vars(params).values():
+        if isinstance(model, type) and issubclass(model, params.Section):
+            for name, info in model.model_fields.items():
+                assert not isinstance(info.annotation, typing.ForwardRef), (model, name)

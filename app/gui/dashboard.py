@@ -48,6 +48,7 @@ FRUSTUM_IMAGE = (200, 3)  # the frustum's picture: width px, line px
 _P = [INDEX["p_x"], INDEX["p_y"]]
 _REF = [INDEX["p_ref_x"], INDEX["p_ref_y"]]
 _LOST = INDEX["lost"]
+_PM = [INDEX["pm_x"], INDEX["pm_y"]]
 
 
 def _freeze(value: Any) -> Any:
@@ -212,7 +213,8 @@ class Dashboard:
             if len(ref_rows):
                 ref_trail = ref_rows[:, _P]
                 ref_hand = tuple(ref_trail[-1])
-        lost = rows[rows[:, _LOST] > 0.0][:, _P] if rows.shape[1] > _LOST else rows[:0, _P]
+        # image mode's lost frames, where the law was told the hand was (the held measurement)
+        lost = rows[rows[:, _LOST] > 0.0][:, _PM] if rows.shape[1] > _LOST else rows[:0, _PM]
         return drawer.render(tuple(last[_REF]), tuple(last[_P]), rows[:, _REF], rows[:, _P],
                              ghost_hand, ghost_trail, ref_hand, ref_trail,
                              frame=view.camera_frame, detection_px=view.detection_px,

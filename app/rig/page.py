@@ -23,6 +23,7 @@ from handeye_core.presets import atomic_write_text
 from handeye_core.trace import INDEX, IMAGE_COLUMNS, TraceWriter
 
 from app.gui.panels.gains import GainsPanel
+from app.gui.panels.live import _scales, _series
 from app.gui.widgets.image_view import ImageView
 from app.gui.widgets.notify import notify
 from app.rig.loop import RigLoop
@@ -53,16 +54,22 @@ class RigPage:
         self.view = ImageView(preset.camera.image_size_px, 560, 2)
         self.editor = PresetEditor(_ToLoop(loop), preset, name)  # type: ignore[arg-type]
         gui = server.gui
-        gui.add_markdown(f"## Rig — {name}")
+        gui.configure_theme(control_width="large")
+        gui.add_markdown(f"**Rig — {name}**")
+        self.image = gui.add_image(self.view.render(None, None), label="camera")
         self.status = gui.add_markdown("")
         self.arm_button = gui.add_button("Arm", color="red",
                                          hint="allow the arm to move (it starts disarmed)")
         self.disarm_button = gui.add_button("Disarm (zero speed)")
         self.record_button = gui.add_button("Record", hint=f"write the rows to {record_dir}")
         self.stops_md = gui.add_markdown("")
-        with gui.add_folder("Gains"):
+        empty = (np.array([0.0, TRAIL_S]),) + (np.zeros(2),) * 3
+        self.error_plot = gui.add_uplot(empty, _series("px", None, False, ()), scales=_scales(()),
+                                        aspect=2.5, title="Measured image error pm − p*")
+        self.u_plot = gui.add_uplot(empty, _series("mm/s", None, False, ()), scales=_scales(()),
+                                    aspect=2.5, title="Command u (after the safety clip)")
+        with gui.add_folder("Gains", expand_by_default=False):
             self.gains = GainsPanel(gui, self.editor)
-        self.image = gui.add_image(self.view.render(None, None), label="camera")
         self.arm_button.on_click(self._on_arm)
         self.disarm_button.on_click(lambda e: loop.disarm())
         self.record_button.on_click(self._on_record)
@@ -127,6 +134,10 @@ class RigPage:
             return
         rows = rows[rows[:, 0] >= rows[-1, 0] - TRAIL_S]
         last = rows[-1]
+        t, gap = rows[:, 0], np.full(len(rows), -1.0)  # -1: no change marker in view
+        self.error_plot.data = (t, rows[:, _PM[0]] - rows[:, _REF[0]],
+                                rows[:, _PM[1]] - rows[:, _REF[1]], gap)
+        self.u_plot.data = (t, rows[:, INDEX["u_x"]], rows[:, INDEX["u_y"]], gap)
         det = self.loop.detection
         truth = tuple(last[_P]) if np.isfinite(last[_P]).all() else None
         lost = rows[rows[:, INDEX["lost"]] > 0][:, _PM]

@@ -299,7 +299,10 @@ LEGEND = (
     f"{_swatch(image_view.ERROR, '―')} error e · "
     f"{_swatch(scene.GHOST_COLOR, '●')} compared run · "
     f"{_swatch(scene.ARM_COLOR)} arm (pale and thin: point kinematics, an IK pose; red: out of "
-    f"reach) · ◹ camera frustum with the live image (drag its gizmo)")
+    f"reach) · ◹ camera frustum with the live image (drag its gizmo) · image mode "
+    f"(camera.measure = image): the rendered frame behind, the hand's true projection as a ring, "
+    f"{_swatch(image_view.DETECTION, '+')} the detection, {_swatch(image_view.LOST, '●')} "
+    f"lost frames")
 
 
 class LivePanel:
