@@ -95,3 +95,18 @@ def test_batches_dispatch_image_members_beside_kernel_members():
     for p, m in zip(presets, got.metrics):
         assert m == Simulation(p).run().metrics
     assert got.traces[1].columns == IMAGE_COLUMNS
+
+
+def test_run_and_validate_report_the_lost_status(tmp_path, capsys):
+    from app.cli.main import main
+    from handeye_core.presets import save
+
+    p = _image("paper-simulation", **FAST, **{"scenario.circle.radius_px": 400.0,
+                                              "camera.max_lost_frames": 5})
+    path = tmp_path / "lost.toml"
+    save(p, path)
+    assert main(["run", str(path)]) == 1
+    assert "lost at t = " in capsys.readouterr().out
+    assert main(["validate", str(path)]) == 1
+    out = capsys.readouterr().out
+    assert "FAIL" in out and "lost at" in out and "marker lost: the marker was not detected" in out
