@@ -19,7 +19,7 @@ import numpy as np
 import viser
 
 from handeye_core.params import Preset
-from handeye_core.presets import atomic_write_text
+from handeye_core.files import atomic_write_text
 from handeye_core.trace import INDEX, IMAGE_COLUMNS, TraceWriter
 
 from app.gui.panels.gains import GainsPanel
