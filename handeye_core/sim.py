@@ -29,7 +29,7 @@ from .live_metrics import LiveSummary
 from .members import Members
 from .metrics import Metrics
 from .params import Preset
-from .trace import COLUMNS, Trace
+from .trace import COLUMNS, IMAGE_COLUMNS, Trace, with_lost_column
 
 RUNNING, FINISHED, REACHED, DIVERGED = "running", "finished", "reached", "diverged"
 LOST = "lost"  # image mode: the marker was not detected for more than camera.max_lost_frames
@@ -54,6 +54,7 @@ class Simulation:
         self.preset = preset
         self._m = Members([preset])
         self._chunks: list[np.ndarray] = []
+        self._wide = preset.camera.measure == "image"  # rows carry the lost column (sticky)
 
     # -- set-up -----------------------------------------------------------------------------------
     def reset(self, preset: Preset | None = None) -> None:
@@ -62,11 +63,15 @@ class Simulation:
             self.preset = preset
         self._m.reset([self.preset])
         self._chunks = []
+        self._wide = self.preset.camera.measure == "image"
 
     def set_params(self, preset: Preset) -> None:
         """Use new parameters from the next frame on, continuing from the current state."""
         self.preset = preset
         self._m.set_params(0, preset)
+        # once image mode has been on in this run, every row keeps the lost column (0 for the
+        # projection's rows), so the run's rows stay one array
+        self._wide = self._wide or preset.camera.measure == "image"
 
     # -- stepping ---------------------------------------------------------------------------------
     def advance(self, frames: int) -> np.ndarray:
@@ -76,6 +81,8 @@ class Simulation:
         while left > 0 and self.status == RUNNING:
             n, (rows,) = self._m.advance(left, record=(0,))
             left -= n
+            if self._wide:
+                rows = with_lost_column(rows)
             if len(rows):
                 out.append(rows)
                 if self.record:
@@ -83,7 +90,7 @@ class Simulation:
                 if self.sink is not None:
                     self.sink(rows)
         if not out:
-            return np.zeros((0, len(COLUMNS)))
+            return np.zeros((0, len(IMAGE_COLUMNS) if self._wide else len(COLUMNS)))
         return out[0] if len(out) == 1 else np.concatenate(out)
 
     def step(self) -> tuple[float, ...] | None:
@@ -109,8 +116,10 @@ class Simulation:
         """The recorded trace so far (empty with record=False)."""
         if not self._chunks:
             return Trace(np.zeros((0, len(COLUMNS))))
-        if len(self._chunks) > 1:
-            self._chunks = [np.concatenate(self._chunks)]
+        if len(self._chunks) > 1:  # rows before image mode was switched on get its lost column
+            wide = self._wide
+            self._chunks = [np.concatenate([with_lost_column(c) if wide else c
+                                            for c in self._chunks])]
         return Trace(self._chunks[0].copy())
 
     @property

@@ -110,3 +110,20 @@ def test_run_and_validate_report_the_lost_status(tmp_path, capsys):
     assert main(["validate", str(path)]) == 1
     out = capsys.readouterr().out
     assert "FAIL" in out and "lost at" in out and "marker lost: the marker was not detected" in out
+
+
+def test_image_mode_switched_on_and_off_live_keeps_one_trace():
+    p = load_builtin("paper-simulation", {**FAST, "scenario.duration_s": 1.0})
+    image = _image("paper-simulation", **FAST, **{"scenario.duration_s": 1.0})
+    sim = Simulation(p)
+    sim.advance(30)
+    sim.set_params(image)
+    sim.advance(30)
+    sim.set_params(p)
+    res = sim.run()
+    assert res.trace.columns == IMAGE_COLUMNS and len(res.trace) == 100
+    ref = Simulation(p).run().trace.data  # the same noise; the detector differs by < 0.3 px
+    pm = [INDEX["pm_x"], INDEX["pm_y"]]
+    assert np.array_equal(res.trace.data[:30, :18], ref[:30])
+    assert np.abs(res.trace.data[30:60][:, pm] - ref[30:60][:, pm]).max() < 1.0
+    assert (res.trace["lost"] == 0).all()

@@ -102,6 +102,14 @@ class SetupPanel:
             add(gui, P.NoiseParams, "seed", "noise.seed", reset=True)
             add(gui, P.CameraParams, "frame_period_s", "camera.frame_period_s")
             add(gui, P.CameraParams, "delay_frames", "camera.delay_frames")
+        with gui.add_folder("Camera image", expand_by_default=False):
+            gui.add_markdown("image: render every frame and detect the marker in it "
+                             "(slower; see docs/images-and-rig.md)")
+            add(gui, P.CameraParams, "measure", "camera.measure")
+            add(gui, P.CameraParams, "max_lost_frames", "camera.max_lost_frames")
+            for name in ("size_mm", "blur_px", "sensor_noise_dn", "level", "background",
+                         "min_area_px"):
+                add(gui, P.MarkerParams, name, f"marker.{name}")
         with gui.add_folder("Robot", expand_by_default=False):
             add(gui, P.RobotParams, "kinematics", "robot.kinematics")
             add(gui, P.RobotParams, "lag_tau_s", "robot.lag_tau_s")
