@@ -59,3 +59,15 @@ def test_points_outside_the_image_or_not_finite_are_ignored() -> None:
     assert img.shape == base.shape
     assert not (img == iv.TARGET).all(axis=-1).any()
     assert not (img == iv.HAND).all(axis=-1).any()
+
+
+def test_image_mode_draws_the_camera_frame_the_detection_and_lost_frames() -> None:
+    v = ImageView((600, 400), out_width=300)  # half scale
+    frame = np.full((400, 600), 30, np.uint8)
+    frame[190:211, 390:411] = 230  # a bright blob at image (100, 0): view pixel (200, 100)
+    img = v.render((0.0, 0.0), (100.0, 0.0), frame=frame, detection_px=(100.0, 0.0),
+                   lost_px=np.array([[-200.0, 150.0]]))
+    assert (img[20, 20] == (30, 30, 30)).all()  # the frame is the background, not the view's
+    assert near(img, 200 + 6, 100, iv.DETECTION)  # the cross's arm right of the detection
+    assert near(img, 50, 175, iv.LOST, r=2)  # image (-200, 150) -> view (50, 175)
+    assert (img[0, :] == iv.BORDER).all()

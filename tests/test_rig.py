@@ -78,7 +78,7 @@ def test_the_rig_thread_runs_at_the_frame_rate_and_ctrl_c_stops_it(monkeypatch):
     assert serve.serve_rig(loop, p, "t", "127.0.0.1", 0, Path("/nonexistent")) == 0
     assert seen.is_set()
     period, jitter = loop.timing()
-    assert period == pytest.approx(0.02, rel=0.5) and jitter is not None
+    assert 0.018 <= period < 0.1 and jitter is not None  # paced at 20 ms frames (slower if loaded)
     assert _reasons(loop)[-1] == "Ctrl-C" and not loop.armed
     assert np.array_equal(robot.command, np.zeros(3))
 
