@@ -206,9 +206,11 @@ class Members:
         if len(image) < self.n:
             self.s[image, K.S_STATUS] = _SKIP  # the kernel steps running members only
             step = K.advance if self.n - len(image) >= PARALLEL_MIN else K.advance_serial
-            step(self.pf, self.pi, self.cp, self.wp, self.s, self.c, self.line, self.m,
-                 self._noise, self.seed_idx, base, frames, rec, rec_idx, rows)
-            self.s[image, K.S_STATUS] = K.RUNNING
+            try:
+                step(self.pf, self.pi, self.cp, self.wp, self.s, self.c, self.line, self.m,
+                     self._noise, self.seed_idx, base, frames, rec, rec_idx, rows)
+            finally:
+                self.s[image, K.S_STATUS] = K.RUNNING
         out = [rec[slot, :rows[i]] for slot, i in enumerate(record)]
         for i in image:
             slot = record.index(i) if i in record else -1
@@ -259,7 +261,9 @@ class Members:
         why = int(self.s[i, K.S_REASON])
         if self.status(i) == "lost":
             loop = self.loops[i]
-            return (f"the marker was not detected for {loop.max_lost + 1} frames in a row "
+            if loop.held is None:
+                return f"the marker was not detected in the first frame ({loop.why})"
+            return (f"the marker was not detected for {loop.lost_in_a_row} frames in a row "
                     f"(camera.max_lost_frames = {loop.max_lost}; last: {loop.why})")
         if self.status(i) != "diverged":
             return ""
@@ -298,7 +302,7 @@ class Members:
             return Metrics(status=status, duration_s=duration, steps=n, diverged=True,
                            diverged_at_s=self.event_t(i), diverge_reason=self.reason(i))
         if n == 0:
-            return Metrics(status=status, duration_s=0.0, steps=0)
+            return Metrics(status=status, duration_s=0.0, steps=0, **self._lost_metrics(i))
         s = self._summary_parts(i)
         span = span_rows if span_rows > 0 else math.nan
         catch = catch_up_by_rule(self.presets[i].scenario, s["catch"], status, event)

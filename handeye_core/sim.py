@@ -115,7 +115,7 @@ class Simulation:
     def trace(self) -> Trace:
         """The recorded trace so far (empty with record=False)."""
         if not self._chunks:
-            return Trace(np.zeros((0, len(COLUMNS))))
+            return Trace(np.zeros((0, len(IMAGE_COLUMNS) if self._wide else len(COLUMNS))))
         if len(self._chunks) > 1:  # rows before image mode was switched on get its lost column
             wide = self._wide
             self._chunks = [np.concatenate([with_lost_column(c) if wide else c

@@ -127,3 +127,11 @@ def test_image_mode_switched_on_and_off_live_keeps_one_trace():
     assert np.array_equal(res.trace.data[:30, :18], ref[:30])
     assert np.abs(res.trace.data[30:60][:, pm] - ref[30:60][:, pm]).max() < 1.0
     assert (res.trace["lost"] == 0).all()
+
+
+def test_a_marker_never_seen_stops_the_run_at_once():
+    p = _image("paper-simulation", **FAST, **{"marker.size_mm": 1.0, "marker.min_area_px": 20.0})
+    sim = Simulation(p)
+    res = sim.run()
+    assert sim.status == "lost" and len(res.trace) == 0 and sim.event_t == 0.0
+    assert res.metrics.lost_reason.startswith("the marker was not detected in the first frame")
