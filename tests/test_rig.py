@@ -253,3 +253,38 @@ def test_bad_rig_arguments_are_one_line_errors(capsys):
     assert "camera.frame_period_s must be at least" in capsys.readouterr().err
     with pytest.raises(ValueError):
         open_robot("ur:", load_builtin("paper-simulation"))
+
+
+def test_record_writes_the_rows_the_changes_and_the_stops(tmp_path):
+    import csv
+    import json
+
+    from app.rig.page import RigPage
+    from app.runtime.origin import start_server
+
+    p, robot, loop = _rig()
+    server = start_server("127.0.0.1", 0, (), label="t", verbose=False)
+    try:
+        page = RigPage(server, loop, p, "t", tmp_path)
+
+        class _Event:
+            client = None
+
+        page._on_record(_Event())
+        k = _run(loop, p, 0.2)
+        loop.arm()
+        assert page.editor.change({"controller.x.k0": 75.0}) == []
+        _run(loop, p, 0.2, k)
+        loop.disarm()
+        page.update()
+        page._on_record(_Event())
+    finally:
+        server.stop()
+    (trace,) = tmp_path.glob("rig-*.csv")
+    rows = list(csv.reader(trace.open()))
+    assert rows[0][-1] == "lost" and len(rows) - 1 == len(loop.snapshot())
+    session = json.loads(trace.with_suffix(".session.json").read_text())
+    assert session["preset"]["controller"]["x"]["k0"] == p.controller.x.k0
+    assert [(c["key"], c["new"]) for c in session["changes"]] == [("controller.x.k0", 75.0)]
+    assert session["stops"][-1]["reason"] == "disarmed by the user"
+    assert loop.law.p[12] == 75.0  # the compiled law's packed k0 (adrc.pack_axis) was swapped

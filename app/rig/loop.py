@@ -36,6 +36,7 @@ from handeye_core.controllers import LawRunner
 from handeye_core.imaging import Detection, detect
 from handeye_core.params import Preset
 from handeye_core.scenarios import make_scenario
+from handeye_core.session import preset_changes
 from handeye_core.trace import IMAGE_COLUMNS
 
 from app.rig.devices import CameraSource, Robot
@@ -58,6 +59,7 @@ class RigLoop:
         self.stops = StopLog()
         self._lock = threading.RLock()  # guards everything below against the page's thread
         self.preset = preset
+        self.changes: list[dict] = []  # every live change: t_s, key, old, new (the session)
         self.law = LawRunner(preset)
         self.limits = Limits(preset)
         self.scenario = make_scenario(preset.scenario)
@@ -107,6 +109,9 @@ class RigLoop:
             if preset.frame_dt_s < MIN_PERIOD_S:
                 raise ValueError(f"camera.frame_period_s must stay at least {MIN_PERIOD_S} s")
             kind_changed = preset.controller.kind != self.preset.controller.kind
+            t = self.t()
+            self.changes += [{"t_s": t, "key": k, "old": a, "new": b}
+                             for k, a, b in preset_changes(self.preset, preset)]
             self.preset = preset
             self.law.set_params(preset)
             self.limits = Limits(preset)

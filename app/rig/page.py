@@ -5,7 +5,8 @@ the frame, the detection's green cross, the true projection when the camera is s
 target, both trails and lost frames in red). The gains are the dashboard's own Gains panel
 (app/gui/panels/gains.py) over a PresetEditor whose edits go to the rig loop. Arm / Disarm, the
 measured period and jitter, and every stop with its reason are shown; Record writes the rig's
-rows (trace columns with lost) to a CSV file and its stops beside it.
+rows (trace columns with lost) to a CSV file and, beside it, the session: the preset at the
+start, every live change (time, key, old and new value) and every stop.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import viser
 
 from handeye_core.params import Preset
 from handeye_core.files import atomic_write_text
+from handeye_core.presets import to_dict
 from handeye_core.trace import INDEX, IMAGE_COLUMNS, TraceWriter
 
 from app.gui.panels.gains import GainsPanel
@@ -91,6 +93,7 @@ class RigPage:
             self.record_dir.mkdir(parents=True, exist_ok=True)
             path = self.record_dir / time.strftime("rig-%Y%m%d-%H%M%S.csv")
             self._writer = TraceWriter(path, IMAGE_COLUMNS)
+            self._start = (self.loop.preset, len(self.loop.changes))
             self.record_button.label = "Stop recording"
             notify(event.client, "Recording", str(path))
         else:
@@ -101,8 +104,12 @@ class RigPage:
         if self._writer is not None:
             writer, self._writer = self._writer, None
             writer.close()
-            stops = [{"wall": s.wall, "t_s": s.t_s, "reason": s.reason} for s in self.loop.stops.all()]
-            atomic_write_text(writer.path.with_suffix(".stops.json"), json.dumps(stops, indent=1))
+            preset, first = self._start
+            session = {"preset": to_dict(preset), "changes": self.loop.changes[first:],
+                       "stops": [{"wall": s.wall, "t_s": s.t_s, "reason": s.reason}
+                                 for s in self.loop.stops.all()]}
+            atomic_write_text(writer.path.with_suffix(".session.json"),
+                              json.dumps(session, indent=1, default=str))
 
     def status_text(self) -> str:
         loop = self.loop
