@@ -60,27 +60,46 @@ def test_sim_rig_stays_still_until_armed_then_catches_the_circle():
     assert loop.armed and _reasons(loop) == []
 
 
-def test_the_rig_thread_runs_at_the_frame_rate_and_ctrl_c_stops_it(monkeypatch):
+def test_the_rig_command_runs_its_loop_at_the_frame_rate_and_ctrl_c_stops_it(monkeypatch,
+                                                                             tmp_path):
+    """`handeye-dashboard rig --camera sim --robot sim` end to end: devices, loop thread, page."""
+    from app.cli.main import main
     from app.rig import serve
 
-    p, robot, loop = _rig()
+    loops: list[RigLoop] = []
+
+    class Seen(RigLoop):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            loops.append(self)
+
+    monkeypatch.setattr(serve, "RigLoop", Seen)
     monkeypatch.setattr(serve, "REDRAW_S", 0.05)
-    seen = threading.Event()
+    armed = threading.Event()
 
     def interrupt():
-        while len(loop.periods) < 25:
+        while not loops or len(loops[0].periods) < 25:
             threading.Event().wait(0.02)
-        loop.arm()
-        seen.set()
+        assert loops[0].arm() == ""
+        while len(loops[0].rows) < 40:
+            threading.Event().wait(0.02)
+        armed.set()
         _thread.interrupt_main()  # what Ctrl-C does
 
     threading.Thread(target=interrupt, daemon=True).start()
-    assert serve.serve_rig(loop, p, "t", "127.0.0.1", 0, Path("/nonexistent")) == 0
-    assert seen.is_set()
+    args = ["rig", "--preset", "paper-simulation", "--camera", "sim", "--robot", "sim",
+            "--port", "0", "--record-dir", str(tmp_path)]
+    for key, value in RIG.items():
+        args += ["--set", f"{key}={value}"]
+    assert main(args) == 0
+    loop = loops[0]
+    assert armed.is_set()
     period, jitter = loop.timing()
     assert 0.018 <= period < 0.1 and jitter is not None  # paced at 20 ms frames (slower if loaded)
     assert _reasons(loop)[-1] == "Ctrl-C" and not loop.armed
-    assert np.array_equal(robot.command, np.zeros(3))
+    assert np.array_equal(loop.robot.command, np.zeros(3))
+    moved = loop.snapshot()[:, INDEX["w_y"]]
+    assert np.ptp(moved) > 0.0  # armed, the simulated arm moved
 
 
 def test_a_recorded_video_gives_the_positions_it_was_made_from(tmp_path):
