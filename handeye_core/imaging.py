@@ -34,7 +34,7 @@ SHIFT = 8  # fractional bits of the polygon's vertices (1/256 px)
 SUPER = 8  # sub-pixels per pixel (per axis) of the coverage a disc is drawn with
 MAX_SUPER_PX = 2_000_000  # a larger disc is drawn with fewer sub-pixels
 RIM_MIN, RIM_MAX = 32, 256  # vertices of the projected rim (more for a larger disc)
-FAR_PX = 1.0e6  # a rim further out than this from the image is not drawn (fixed-point range)
+FAR_PX = 1.0e5  # a rim further out than this is not drawn (int32 fixed point at 8x, 1/256 px)
 
 
 def _cv2():

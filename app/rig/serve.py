@@ -19,7 +19,7 @@ from pathlib import Path
 from handeye_core import presets as store
 
 from app.cli.args import number
-from app.cli.serve import DEFAULT_HOST, DEFAULT_PORT, bind_problem
+from app.cli.serve import DEFAULT_HOST, DEFAULT_PORT, bind_problem, is_loopback
 from app.rig.devices import open_camera, open_robot
 from app.rig.loop import RigLoop
 from app.runtime.paths import default_presets_dir
@@ -50,6 +50,9 @@ def cmd_rig(args: argparse.Namespace) -> int:
     if problem:
         print(f"handeye-dashboard: {problem}", file=sys.stderr)
         return 2
+    if not is_loopback(args.host):
+        print(f"handeye-dashboard: WARNING: listening on {args.host}: anyone who can reach this "
+              "address can arm the robot and move it.", file=sys.stderr)
     presets_dir = Path(args.presets_dir) if args.presets_dir else default_presets_dir()
     source, preset = store.resolve(args.preset, presets_dir, store.parse_set_args(args.set))
     name = Path(source.removeprefix("builtin:")).stem
