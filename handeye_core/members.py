@@ -260,7 +260,9 @@ class Members:
     def reason(self, i: int) -> str:
         why = int(self.s[i, K.S_REASON])
         if self.status(i) == "lost":
-            loop = self.loops[i]
+            loop = self.loops.get(i)
+            if loop is None:  # image mode was switched off after the run stopped
+                return "the marker was not detected (image mode)"
             if loop.held is None:
                 return f"the marker was not detected in the first frame ({loop.why})"
             return (f"the marker was not detected for {loop.lost_in_a_row} frames in a row "

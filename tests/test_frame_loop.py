@@ -135,3 +135,13 @@ def test_a_marker_never_seen_stops_the_run_at_once():
     res = sim.run()
     assert sim.status == "lost" and len(res.trace) == 0 and sim.event_t == 0.0
     assert res.metrics.lost_reason.startswith("the marker was not detected in the first frame")
+
+
+def test_a_lost_run_keeps_its_status_when_image_mode_is_switched_off():
+    p = _image("paper-simulation", **FAST, **{"scenario.circle.radius_px": 400.0,
+                                              "camera.max_lost_frames": 2})
+    sim = Simulation(p)
+    sim.run()
+    assert sim.status == "lost"
+    sim.set_params(load_builtin("paper-simulation", FAST))
+    assert sim.status == "lost" and sim.reason and sim.metrics().status == "lost"
