@@ -19,6 +19,7 @@ from pathlib import Path
 from handeye_core import presets as store
 
 from app.cli.args import number
+from app.cli.scaffold import resolve_preset
 from app.cli.serve import DEFAULT_HOST, DEFAULT_PORT, bind_problem, is_loopback
 from app.rig.devices import open_camera, open_robot
 from app.rig.loop import RigLoop
@@ -53,8 +54,9 @@ def cmd_rig(args: argparse.Namespace) -> int:
     if not is_loopback(args.host):
         print(f"handeye-dashboard: WARNING: listening on {args.host}: anyone who can reach this "
               "address can arm the robot and move it.", file=sys.stderr)
-    presets_dir = Path(args.presets_dir) if args.presets_dir else default_presets_dir()
-    source, preset = store.resolve(args.preset, presets_dir, store.parse_set_args(args.set))
+    if args.presets_dir is None:
+        args.presets_dir = default_presets_dir()
+    source, preset = resolve_preset(args)  # --preset with its --set overrides, as every command
     name = Path(source.removeprefix("builtin:")).stem
     try:
         robot = open_robot(args.robot, preset)
