@@ -23,7 +23,8 @@ from handeye_core.sim import Simulation
 from handeye_core.trace import TraceWriter
 
 from app.cli.args import Parser, UsageError, check_output, number, print_problems, writing
-from app.cli.limits import MAX_RUN_STEPS, SINGLE_STEPS_PER_S, check_size, run_steps
+from app.cli.limits import (MAX_RUN_STEPS, SINGLE_STEPS_PER_S, check_size, run_steps,
+                            size_label, weighted_steps)
 from app.cli.scaffold import add_preset_arguments, resolve_preset
 from app.runtime.cluster import ClusterError
 from app.runtime.paths import default_presets_dir
@@ -48,6 +49,8 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
                "the paper's figures (PNG, SVG), metrics.csv and index.html of presets"),
     "replay": ("app.cli.report", "add_replay_arguments", "cmd_replay",
                "re-run a tuning session exactly (trace, figures, 3D recording)"),
+    "rig": ("app.rig.serve", "add_rig_arguments", "cmd_rig",
+            "drive a camera and an arm (or their simulations) with the same controller, safely"),
 }
 SUBCOMMANDS = tuple(COMMANDS)
 
@@ -67,7 +70,9 @@ def _fmt(value: Any, digits: int = 3) -> str:
 def format_metrics(m: Metrics) -> str:
     """Human-readable metrics, one per line."""
     rows = [
-        ("status", m.status + (f" at t = {m.diverged_at_s:.3f} s: {m.diverge_reason}" if m.diverged else "")),
+        ("status", m.status + (f" at t = {m.diverged_at_s:.3f} s: {m.diverge_reason}" if m.diverged
+                               else f" at t = {m.lost_at_s:.3f} s: {m.lost_reason}"
+                               if m.status == "lost" else "")),
         ("simulated", f"{m.duration_s:.3f} s in {m.steps} steps"),
         ("catch-up time (s)", _fmt(m.catch_up_s)),
         ("steady RMS error x / y (px)", _fmt(m.steady_rms_px)),
@@ -87,7 +92,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.out is not None:
         check_output("--out", args.out, (".csv", ".npz"), "trace files end in .csv or .npz")
     source, preset = resolve_preset(args)
-    check_size(f"run {source}", run_steps(preset.scenario.duration_s, preset.sim.dt_s),
+    check_size(size_label(f"run {source}", preset),
+               weighted_steps(preset, run_steps(preset.scenario.duration_s, preset.sim.dt_s)),
                int(args.max_steps), SINGLE_STEPS_PER_S)
     # No trace is kept in memory: the metrics are online and --out streams the rows to disk.
     rows = 0
@@ -104,7 +110,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(format_metrics(metrics))
         if args.out is not None:
             print(f"trace: {args.out} ({rows} rows)")
-    return 1 if metrics.diverged else 0
+    return 1 if metrics.diverged or metrics.status == "lost" else 0
 
 
 def _validation_targets(specs: Sequence[str], presets_dir: Path) -> list[str]:
@@ -137,8 +143,12 @@ def cmd_validate(args: argparse.Namespace) -> int:
         ok = all(c.ok for c in checks)
         failed += not ok
         detail = "; ".join(f"{c.name} {_fmt(c.value)} {'<=' if c.ok else '>'} {_fmt(c.limit)}"
-                           for c in checks if c.name != "diverges")
-        status = metrics.status + (f" at {metrics.diverged_at_s:.2f} s" if metrics.diverged else "")
+                           for c in checks if c.name not in ("diverges", "lost"))
+        status = metrics.status + (f" at {metrics.diverged_at_s:.2f} s" if metrics.diverged else
+                                   f" at {metrics.lost_at_s:.2f} s" if metrics.status == "lost"
+                                   else "")
+        if metrics.status == "lost":
+            detail = f"marker lost: {metrics.lost_reason}" + (f"; {detail}" if detail else "")
         rows.append((source, "PASS" if ok else "FAIL", status, _fmt(metrics.catch_up_s),
                      _fmt(metrics.steady_rms_px), detail))
     header = ("preset", "result", "status", "catch-up s", "steady RMS x / y px", "expect")

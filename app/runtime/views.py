@@ -95,7 +95,7 @@ class RunView:
     actual_speed: float | None  # measured simulated seconds per wall second
     lagging: bool  # the last tick could not pay all the simulated time owed
     preset: Preset
-    rows: np.ndarray  # recent trace rows (decimated), columns of handeye_core.trace.COLUMNS
+    rows: np.ndarray  # recent trace rows (decimated): trace.COLUMNS, + lost in image mode
     metrics: LiveSummary
     q: np.ndarray | None  # arm joint angles (arm kinematics), rad
     error: str  # the last exception of the simulation thread, "" if none
@@ -107,6 +107,8 @@ class RunView:
     since: LiveSummary | None = None  # metrics since the last change (None: no change yet)
     reference: ReferenceView | None = None  # the pinned reference, if one is pinned
     session: SessionInfo | None = None  # the session record, as counted now
+    camera_frame: np.ndarray | None = None  # image mode: the last rendered 8-bit frame
+    detection_px: tuple[float, float] | None = None  # image mode: the detection in it
 
     @property
     def state(self) -> str:
@@ -117,7 +119,7 @@ class RunView:
 
 @dataclass(frozen=True)
 class Event:
-    """Something the user should be told: kind is diverged, finished, reached, error or info."""
+    """Something the user should be told: kind is diverged, lost, finished, reached, error or info."""
 
     kind: str
     message: str
