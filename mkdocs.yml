@@ -24,7 +24,7 @@ nav:
       - command-line.md
       - presets.md
       - reports-and-sessions.md
-      # - images-and-rig.md
+      - images-and-rig.md
       # - export.md
   - Compare and tune:
       - baselines.md

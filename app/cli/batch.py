@@ -22,7 +22,7 @@ from handeye_core.tune import DEFAULT_GAINS, CostWeights, check_tune, tune, tuni
 
 from app.cli.args import check_output, number, writing
 from app.cli.limits import (BATCH_STEPS_PER_S, MAX_RUN_STEPS, MAX_SWEEP_STEPS, check_size,
-                            run_steps, sweep_steps)
+                            run_steps, size_label, sweep_steps, weighted_steps)
 from app.cli.scaffold import (add_preset_arguments, check_job_arguments, long_job, progress_bar,
                               resolve_preset)
 from app.runtime.cluster import add_cluster_arguments
@@ -63,7 +63,8 @@ def run_sweep(args: argparse.Namespace) -> int:
     check_sweep(base, axes, seeds, source=source)  # the dashboard's Sweep panel asks the same
     check_job_arguments(args)
     total = count_runs(axes, seeds)
-    check_size(f"sweep {source} ({total:.3g} runs)", sweep_steps(base, axes, args.seeds),
+    check_size(size_label(f"sweep {source} ({total:.3g} runs)", base),
+               weighted_steps(base, sweep_steps(base, axes, args.seeds)),
                int(args.max_steps), BATCH_STEPS_PER_S)
     validate_axes(base, axes)  # a bad key or value is reported before the banner
     n_seeds = 1 if any(a.key == SEED_KEY for a in axes) else len(seeds)
@@ -152,7 +153,8 @@ def run_tune(args: argparse.Namespace) -> int:
     out = check_output("--out", args.out, (".toml",), "a preset file ends in .toml")
     source, base = resolve_preset(args)
     run_s = args.duration if args.duration > 0 else base.scenario.duration_s
-    check_size(f"tune {source}: each tuning run", run_steps(run_s, base.sim.dt_s),
+    check_size(size_label(f"tune {source}: each tuning run", base),
+               weighted_steps(base, run_steps(run_s, base.sim.dt_s)),
                int(args.max_steps), BATCH_STEPS_PER_S)
     check_tune(base, run_s, source)  # the dashboard's Tune panel asks the same
     seeds = tuning_seeds(base, args.seeds)
