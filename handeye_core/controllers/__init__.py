@@ -43,6 +43,9 @@ class Controller:
     update: Callable  # numba: update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
     requires_gains: bool = False  # a preset file must spell out every ADRC gain of both axes
     axis_gains: bool = False  # it reads controller.x / controller.y (GAIN_NAMES): what tune varies
+    # Its command needs nothing but the measured and target image positions (no camera model, no
+    # hand position), so it runs outside the simulator: handeye_core.Controller, export --lang c.
+    image_only: bool = False
 
 
 from . import adrc, broyden, ibvs, ladrc  # noqa: E402  (the laws use Controller above)
@@ -121,6 +124,11 @@ update_law = dispatch_update(_LAWS)
 def controller_for(kind: str) -> Controller:
     """The law a controller.kind names."""
     return CONTROLLERS[kind]
+
+
+def image_only_kinds() -> tuple[str, ...]:
+    """The kinds whose law runs on image positions alone (Controller.image_only), registry order."""
+    return tuple(law.kind for law in _LAWS if law.image_only)
 
 
 class LawRunner:

@@ -96,7 +96,7 @@ def _law():
     from . import Controller
 
     return Controller(KIND, LAW_ID, "controller", AxisGains, pack, STATE, TRACE, reset, update,
-                      requires_gains=True, axis_gains=True)
+                      requires_gains=True, axis_gains=True, image_only=True)
 
 
 LAW = _law()

@@ -69,7 +69,7 @@ def _law():
     from . import Controller
 
     return Controller(KIND, LAW_ID, "controller.ladrc", LadrcParams, pack, STATE, TRACE, reset,
-                      update)
+                      update, image_only=True)
 
 
 LAW = _law()

@@ -1,0 +1,123 @@
+"""A tuned controller in your own loop: one step per camera frame, the kernel's compiled law.
+
+    ctl = Controller.from_preset("my-gains")     # a preset name or path, as the CLI resolves it
+    ctl.reset(pm)                                 # at rest on the first measurement, px
+    while running:
+        u_x, u_y = ctl.step(pm, target)           # px in, mm/s out on the two driven axes
+
+``step`` calls the same numba-compiled ``reset`` and ``update`` of controllers/<kind>.py that the
+simulation kernel calls at every frame (through controllers.LawRunner), with the substeps of the
+preset, so the commands equal a simulated run's bit for bit when given its measurements. Only laws
+whose command needs nothing but the measured and target image positions run here (the registry's
+``image_only``: ADRC and LADRC); the IBVS laws need the camera model and the hand's position.
+
+The law's discretisation assumes one step per frame period (``frame_dt_s``): step at that rate.
+The command is the law's own: clip it to your robot's limits and stop the robot on any exception.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from . import law_table
+from .controllers import LawRunner, controller_for, image_only_kinds
+from .params import Preset
+from .presets import PresetError, resolve
+
+
+class ControllerError(ValueError):
+    """A step the controller refuses: no reset yet, a non-finite input, or a diverged command."""
+
+
+def check_supported(preset: Preset, source: str = "<preset>") -> None:
+    """Raise PresetError (one line) unless the preset's law runs on image positions alone."""
+    kind = preset.controller.kind
+    if not controller_for(kind).image_only:
+        kinds = ", ".join(image_only_kinds())
+        raise PresetError([f"{source}: controller.kind = {kind!r} cannot run outside the "
+                           f"simulator (it needs the camera model and the hand's position); "
+                           f"supported: {kinds}"])
+
+
+def _pair(name: str, value: Sequence[float]) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ControllerError(f"{name} must be two numbers (x, y) px, got {value!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise ControllerError(f"{name} must be finite, got ({x}, {y}): no command")
+    return x, y
+
+
+class Controller:
+    """The law of one preset, stepped once per camera frame on measured and target positions."""
+
+    def __init__(self, preset: Preset, source: str = "<preset>"):
+        check_supported(preset, source)
+        self.preset = preset
+        self.source = source
+        self.kind = preset.controller.kind
+        self.digest = law_table.digest(preset)  # what `export --lang c` writes in its comment
+        self._law = LawRunner(preset)
+        self._ready = False
+        self._fresh = False  # reset without a target: the first step restarts with its target
+        self._rest = (0.0, 0.0)
+
+    @classmethod
+    def from_preset(cls, spec: str | Path, presets_dir: str | Path | None = None,
+                    overrides: Mapping[str, Any] | None = None) -> Controller:
+        """The controller of a preset file, a name in ``presets_dir`` or a built-in name (as
+        ``handeye-dashboard run`` resolves it), with optional ``--set``-style overrides."""
+        source, preset = resolve(str(spec), presets_dir, overrides)
+        return cls(preset, source)
+
+    @property
+    def frame_dt_s(self) -> float:
+        """The frame period the law is discretised for: call step() at this period, s."""
+        return self._law.fdt
+
+    @property
+    def substeps(self) -> int:
+        """Euler substeps of the law per step (controller.substeps)."""
+        return self._law.n
+
+    def reset(self, pm: Sequence[float], target: Sequence[float] | None = None) -> None:
+        """Start at rest on the measurement pm (px), as the simulation does at its first frame.
+
+        The LADRC's feed-forward remembers the target: without ``target`` the first step starts
+        it on that step's target (what the kernel does, where the first frame resets the law).
+        """
+        mx, my = _pair("pm", pm)
+        rx, ry = (mx, my) if target is None else _pair("target", target)
+        self._law.reset(mx, my, rx, ry, 0.0, 0.0, 0.0)
+        self._rest, self._fresh, self._ready = (mx, my), target is None, True
+
+    def step(self, pm: Sequence[float], target: Sequence[float]) -> tuple[float, float]:
+        """One camera frame: the measurement pm and the target (px) in, the command (u_x, u_y)
+        mm/s on the two driven robot axes out. A refused step (ControllerError) leaves the state
+        as it was; a non-finite command also needs a reset() before the next step."""
+        if not self._ready:
+            raise ControllerError("reset(pm) the controller before its first step")
+        mx, my = _pair("pm", pm)
+        rx, ry = _pair("target", target)
+        if self._fresh:
+            self._law.reset(*self._rest, rx, ry, 0.0, 0.0, 0.0)
+            self._fresh = False
+        ux, uy = self._law.update(rx, ry, mx, my, 0.0, 0.0, 0.0)
+        if not (math.isfinite(ux) and math.isfinite(uy)):
+            self._ready = False
+            raise ControllerError(f"the command is not finite (u = {ux}, {uy}): the law "
+                                  f"diverged; stop the robot and reset(pm)")
+        return ux, uy
+
+    @property
+    def state(self) -> dict[str, float]:
+        """The law's state by name (controllers/<kind>.py STATE: z1_x, z2_x, ... px, px/s, mm/s)."""
+        return self._law.state
+
+    def __repr__(self) -> str:
+        return (f"Controller({self.source!r}, kind={self.kind!r}, substeps={self.substeps}, "
+                f"frame_dt_s={self.frame_dt_s}, digest={self.digest!r})")

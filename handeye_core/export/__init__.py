@@ -1,0 +1,42 @@
+"""A preset's controller as code for a robot: ``export(preset, "c")`` gives {file name: text}.
+
+Supported: the laws of the registry that run on image positions alone (controllers ``image_only``)
+and have a template here (c_code.TEMPLATES): ADRC and LADRC. Anything else is refused with one
+line naming what is supported (PresetError).
+"""
+
+from __future__ import annotations
+
+from ..controller import check_supported
+from ..controllers import image_only_kinds
+from ..params import Preset
+from ..presets import PresetError
+from .c_code import HEADER, SOURCE, TEMPLATES, generate
+
+LANGUAGES: tuple[str, ...] = ("c",)
+
+
+def exportable_kinds() -> tuple[str, ...]:
+    """The controller kinds `export --lang c` writes, in registry order."""
+    return tuple(kind for kind in image_only_kinds() if kind in TEMPLATES)
+
+
+def check_exportable(preset: Preset, source: str = "<preset>") -> None:
+    """Raise PresetError (one line) unless the preset's law can be exported."""
+    check_supported(preset, source)
+    kind = preset.controller.kind
+    if kind not in TEMPLATES:
+        raise PresetError([f"{source}: controller.kind = {kind!r} has no C template yet; "
+                           f"export --lang c writes: {', '.join(exportable_kinds())}"])
+
+
+def export(preset: Preset, lang: str = "c", source: str = "<preset>") -> dict[str, str]:
+    """The controller of ``preset`` in language ``lang``: {file name: text}."""
+    if lang not in LANGUAGES:
+        raise PresetError([f"--lang {lang}: not a language export writes "
+                           f"({', '.join(LANGUAGES)})"])
+    check_exportable(preset, source)
+    return generate(preset, source)
+
+
+__all__ = ["HEADER", "LANGUAGES", "SOURCE", "check_exportable", "export", "exportable_kinds"]

@@ -1,0 +1,83 @@
+"""The parameters a control law reads from a preset, named from the pydantic models, and their digest.
+
+A law (controllers/) names its preset table (``Controller.table``: "controller" for the ADRC's
+x and y, "controller.ladrc" for the LADRC) and its parameter model (``Controller.model``). The
+fields it reads are the leaves of that model, found by walking the models of params.py, so a gain
+added to a model is a field here without anything else being edited. What runs outside the
+simulator (handeye_core.controller, the C export) names, checks and digests the gains through this
+module.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from typing import Any
+
+from pydantic import BaseModel
+
+from .controllers import Controller, controller_for
+from .params import Preset
+
+
+def _model_at(path: str) -> type[BaseModel]:
+    """The pydantic model of a dotted table path of a preset ("controller.ladrc")."""
+    model: type[BaseModel] = Preset
+    for part in path.split("."):
+        model = model.model_fields[part].annotation  # type: ignore[assignment]
+    return model
+
+
+def _leaves(model: type[BaseModel], prefix: str = "") -> list[str]:
+    out: list[str] = []
+    for name, info in model.model_fields.items():
+        sub = info.annotation
+        if isinstance(sub, type) and issubclass(sub, BaseModel):
+            out += _leaves(sub, f"{prefix}{name}.")
+        else:
+            out.append(prefix + name)
+    return out
+
+
+def law_fields(law: Controller) -> list[str]:
+    """The dotted names, relative to ``law.table``, of every parameter field the law has.
+
+    The table's model is the law's model (LADRC: feedforward, x.omega_o, ...), or it holds fields
+    of the law's model (ADRC: controller.x and controller.y are AxisGains: x.r, ..., y.j_hat).
+    """
+    table = _model_at(law.table)
+    if table is law.model:
+        return _leaves(table)
+    return [f"{name}.{leaf}" for name, info in table.model_fields.items()
+            if info.annotation is law.model for leaf in _leaves(law.model)]
+
+
+def field_model(law: Controller, name: str) -> type[BaseModel]:
+    """The pydantic model holding the law's field ``name`` (dotted, relative to its table)."""
+    return _model_at(".".join([law.table, *name.split(".")[:-1]]))
+
+
+def field_value(preset: Preset, law: Controller, name: str) -> Any:
+    """The value of the law's field ``name`` (dotted, relative to its table) in ``preset``."""
+    value: Any = preset
+    for part in f"{law.table}.{name}".split("."):
+        value = getattr(value, part)
+    return value
+
+
+def law_table(preset: Preset) -> dict[str, Any]:
+    """What the preset's law reads: kind, substeps, the frame period (s) and every field of its
+    table (dotted names), in a fixed order."""
+    law = controller_for(preset.controller.kind)
+    out: dict[str, Any] = {"kind": law.kind, "substeps": preset.controller.substeps,
+                           "frame_dt_s": preset.frame_dt_s}
+    for name in law_fields(law):
+        out[f"{law.table}.{name}"] = field_value(preset, law, name)
+    return out
+
+
+def digest(preset: Preset) -> str:
+    """A short digest of :func:`law_table`: the same gains, substeps and frame period give the
+    same digest, whatever else of the preset differs (sha256 of its canonical JSON, 16 hex)."""
+    text = json.dumps(law_table(preset), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
