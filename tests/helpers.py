@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from typing import Any
@@ -110,3 +111,24 @@ def show_gains(page: Any, axis: str = "X axis", block: str = "NLSEF") -> None:
     """Open the Gains tab, then ``axis``'s tab and its ADRC block's tab (k0 is in NLSEF)."""
     for name in ("Gains", axis, block):
         mouse_click(page.get_by_role("tab", name=name, exact=True))
+
+
+#: Noisy recorded runs the step API and the C export are checked against: the paper's gains, the
+#: experiment's gains (different on X and Y), the LADRC, and 20 substeps with a one-frame delay.
+RECORDED_RUNS = ("paper-simulation", "experiment-gains-circle", "ladrc-circle", "square-arm")
+
+
+def recorded_run(name: str, overrides: dict[str, Any] | None = None) -> tuple[Preset, Any]:
+    """A built-in preset and the rows of its simulated run (cached per process): per frame, what
+    the law was given (pm_x, pm_y after the delay line; p_ref_x, p_ref_y) and what it commanded."""
+    return _recorded_run(name, tuple(sorted((overrides or {}).items())))
+
+
+@functools.cache
+def _recorded_run(name: str, overrides: tuple[tuple[str, Any], ...]) -> tuple[Preset, Any]:
+    from handeye_core.sim import Simulation
+
+    preset = presets.load_builtin(name, overrides=dict(overrides))
+    rows = Simulation(preset).run().trace.data
+    rows.setflags(write=False)
+    return preset, rows

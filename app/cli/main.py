@@ -1,4 +1,4 @@
-"""The `handeye-dashboard` command: serve the dashboard (default), run, validate, schema.
+"""The `handeye-dashboard` command: serve the dashboard (default), run, validate, schema, export.
 
 Exit codes: 0 success; 1 a preset failed its [expect] (validate) or a run diverged (run);
 2 bad input (invalid preset, unknown name, bad --set, a bad number or output path, a job over its
@@ -47,6 +47,8 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
                "the paper's figures (PNG, SVG), metrics.csv and index.html of presets"),
     "replay": ("app.cli.report", "add_replay_arguments", "cmd_replay",
                "re-run a tuning session exactly (trace, figures, 3D recording)"),
+    "export": ("app.cli.export", "add_export_arguments", "cmd_export",
+               "write a preset's controller as C for a robot (ADRC, LADRC)"),
 }
 SUBCOMMANDS = tuple(COMMANDS)
 

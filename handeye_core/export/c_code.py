@@ -69,10 +69,11 @@ def _slot_lines(law: Controller, preset: Preset) -> list[str]:
             model = law_table.field_model(law, slot.name)
             info = model.model_fields[slot.name.rsplit(".", 1)[-1]]
             what = info.description or ""
+            line = f"{law.table}.{slot.name}: {what}"
         else:
-            what = slot.what
-        lines.append(f"    {float(value)!r}, /* p[{i}] {law.table}.{slot.name}: "
-                     f"{ascii_text(what)} */")
+            sources = ", ".join(f"{law.table}.{f}" for f in slot.fields)
+            line = f"{law.table}.{slot.name} = {slot.what} (from {sources})"
+        lines.append(f"    {float(value)!r}, /* p[{i}] {ascii_text(line)} */")
     return lines
 
 

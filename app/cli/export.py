@@ -1,0 +1,62 @@
+"""`handeye-dashboard export PRESET --lang c --out DIR`: the preset's controller as C for a robot.
+
+Writes DIR/handeye_controller.h and DIR/handeye_controller.c (handeye_core.export; see
+docs/export.md). DIR is created when missing. A law without an export, an unknown --lang or a DIR
+that cannot be written is one line and exit 2, before anything is written; each file is written
+atomically, so a failed export leaves no half-written file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+from handeye_core import presets
+from handeye_core.export import LANGUAGES, export
+
+from app.cli.args import UsageError, writing
+
+
+def _out_dir(path: str) -> Path:
+    """The output folder, created if missing; a UsageError when it cannot be written."""
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: is not a folder (export writes two files into a folder)")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"--out {out}: cannot create the folder: "
+                         f"{exc.strerror or type(exc).__name__}") from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise UsageError(f"--out {out}: cannot write into it (permission denied)")
+    return out
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """Write the controller of a preset as source code."""
+    source, preset = presets.resolve(args.preset, args.presets_dir,
+                                     presets.parse_set_args(args.set or []))
+    files = export(preset, args.lang, source)  # refuses an unsupported law before any write
+    out = _out_dir(args.out)
+    for name, text in files.items():
+        with writing("--out", out / name):
+            presets.atomic_write_text(out / name, text)
+    from handeye_core.law_table import digest
+
+    print(f"preset: {source} ({preset.controller.kind}, digest {digest(preset)})")
+    for name in files:
+        print(f"wrote {out / name}")
+    return 0
+
+
+def add_export_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of `export`."""
+    parser.add_argument("preset", help="a preset file or a built-in name")
+    parser.add_argument("--lang", required=True, choices=LANGUAGES,
+                        help="the language written: c (C99, <math.h> only)")
+    parser.add_argument("--out", required=True, metavar="DIR",
+                        help="the folder the files are written into (created if missing)")
+    parser.add_argument("--set", action="append", metavar="KEY=VALUE",
+                        help="override any preset key by its dotted path, e.g. controller.x.k0=80")
+    parser.add_argument("--presets-dir", help="folder searched for preset names before the built-ins")

@@ -1,0 +1,188 @@
+"""The generated C controller (handeye_core/export/): compiled, and fed recorded noisy runs."""
+
+from __future__ import annotations
+
+import ctypes
+import dataclasses
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from handeye_core import law_table, presets
+from handeye_core.controllers import CONTROLLERS, controller_for
+from handeye_core.export import HEADER, SOURCE, c_code, export, exportable_kinds
+from handeye_core.trace import INDEX
+from tests.helpers import RECORDED_RUNS, recorded_run
+
+CC = shutil.which("cc")
+needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler: `cc` is not on PATH")
+#: What the issue asks (C99, warnings are errors) and more (-Wextra -pedantic); no contraction.
+CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-O2", "-ffp-contract=off"]
+GIVEN = [INDEX[k] for k in ("pm_x", "pm_y", "p_ref_x", "p_ref_y")]
+COMMANDED = [INDEX["u_x"], INDEX["u_y"]]
+
+#: A test driver: the first measurement resets the controller, then every frame is one step.
+DRIVER = r"""
+#include "handeye_controller.h"
+
+int replay(long n, const double *in, double *u)
+{
+    handeye_controller c;
+    long k;
+    int rc;
+    handeye_controller_reset(&c, in[0], in[1]);
+    for (k = 0; k < n; k++) {
+        rc = handeye_controller_step(&c, in[4 * k], in[4 * k + 1], in[4 * k + 2], in[4 * k + 3],
+                                     &u[2 * k], &u[2 * k + 1]);
+        if (rc != HANDEYE_CONTROLLER_OK) {
+            return rc;
+        }
+    }
+    return 0;
+}
+
+int codes(double *u)
+{
+    handeye_controller c = {{0.0}, 0.0, 0.0, 0, 0u};
+    int never = handeye_controller_step(&c, 0.0, 0.0, 1.0, 1.0, &u[0], &u[1]);
+    int nan_in, ok, diverged, after;
+    handeye_controller_reset(&c, 0.0, 0.0);
+    nan_in = handeye_controller_step(&c, 0.0 / 0.0 * 0.0, 0.0, 1.0, 1.0, &u[2], &u[3]);
+    ok = handeye_controller_step(&c, 0.0, 0.0, 10.0, 5.0, &u[4], &u[5]);
+    diverged = handeye_controller_step(&c, 1.7e308, 0.0, 0.0, 0.0, &u[6], &u[7]);
+    after = handeye_controller_step(&c, 0.0, 0.0, 0.0, 0.0, &u[8], &u[9]);
+    return never + 10 * nan_in + 100 * ok + 1000 * diverged + 10000 * after;
+}
+"""
+
+
+def _write(preset, folder: Path, source: str = "<preset>") -> dict[str, str]:
+    files = export(preset, "c", source)
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, text in files.items():
+        (folder / name).write_text(text)
+    return files
+
+
+def _library(preset, folder: Path) -> ctypes.CDLL:
+    """The exported controller and the driver compiled as a shared library (cc -shared)."""
+    _write(preset, folder)
+    (folder / "driver.c").write_text(DRIVER)
+    lib = folder / "controller.so"
+    out = subprocess.run([CC, *CFLAGS, "-fPIC", "-shared", "-o", str(lib), str(folder / SOURCE),
+                          str(folder / "driver.c"), "-lm"], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    dll = ctypes.CDLL(str(lib))
+    dll.replay.argtypes = [ctypes.c_long, ctypes.c_void_p, ctypes.c_void_p]
+    dll.codes.argtypes = [ctypes.c_void_p]
+    return dll
+
+
+@needs_cc
+@pytest.mark.parametrize("name", RECORDED_RUNS)
+def test_the_c_controller_gives_the_runs_own_commands(name: str, tmp_path: Path) -> None:
+    """The C controller, fed the measurements the law was given in a noisy simulated run (after
+    the delay line) and its targets, commands what the run commanded at every frame, to a
+    relative 1e-9 (square-arm: 20 substeps, a one-frame delay)."""
+    preset, rows = recorded_run(name)
+    given = np.ascontiguousarray(rows[:, GIVEN])
+    u = np.zeros((len(rows), 2))
+    rc = _library(preset, tmp_path).replay(len(rows), given.ctypes.data, u.ctypes.data)
+    assert rc == 0
+    np.testing.assert_allclose(u, rows[:, COMMANDED], rtol=1e-9, atol=0.0)
+
+
+@needs_cc
+def test_the_c_return_codes(tmp_path: Path) -> None:
+    """Never reset, a NaN measurement, a good step, a command overflowing to inf, a step after it:
+    each says so and commands 0."""
+    u = np.full(10, 7.0)
+    code = _library(presets.load_builtin("ladrc-circle"), tmp_path).codes(u.ctypes.data)
+    assert code == 1 + 10 * 2 + 100 * 0 + 1000 * 3 + 10000 * 1
+    assert u[4] > 0.0 and u[5] > 0.0
+    assert np.all(u[[0, 1, 2, 3, 6, 7, 8, 9]] == 0.0)
+
+
+@pytest.mark.parametrize("kind", exportable_kinds())
+def test_c_is_c99_with_math_h_only_and_no_allocation(kind: str) -> None:
+    preset = presets.load_builtin("paper-simulation", overrides={"controller.kind": kind})
+    files = export(preset, "c", "builtin:paper-simulation")
+    assert set(files) == {HEADER, SOURCE}
+    text = "\n".join(files.values())
+    assert re.findall(r"#include\s*(\S+)", text) == ["<math.h>", f'"{HEADER}"']
+    assert not re.search(r"\b(malloc|calloc|realloc|free|alloca)\b", text)
+    assert all(ord(ch) < 128 for ch in text)
+
+
+def test_the_digest_and_name_are_in_the_comment() -> None:
+    preset = presets.load_builtin("experiment-gains-circle")
+    files = export(preset, "c", "builtin:experiment-gains-circle")
+    digest = law_table.digest(preset)
+    assert "preset:  builtin:experiment-gains-circle" in files[HEADER]
+    assert f"digest:  {digest}" in files[HEADER] and digest in files[SOURCE]
+    moved = presets.load_builtin("experiment-gains-circle",
+                                 overrides={"scenario.duration_s": 5.0, "noise.seed": 3})
+    assert law_table.digest(moved) == digest  # what the law does not read is not in it
+
+
+def _changed(preset, law, name: str):
+    """The preset with the law's field ``name`` set to another valid value."""
+    value = law_table.field_value(preset, law, name)
+    tries = [not value] if isinstance(value, bool) else [value * 0.5, value * 1.5, value + 0.25]
+    for new in tries:
+        try:
+            return presets.preset_from_dict(presets.apply_overrides(
+                presets.to_dict(preset), {f"{law.table}.{name}": new}, "test"))
+        except presets.PresetError:
+            continue
+    raise AssertionError(f"no other valid value of {name}")
+
+
+@pytest.mark.parametrize("kind", exportable_kinds())
+def test_every_field_of_the_laws_model_is_in_the_generated_code(kind: str) -> None:
+    """A gain in the law's pydantic model that the C does not use fails here: every field is
+    named in the constants, and changing it changes the constants the C computes with (and the
+    digest). So does the frame period and the substeps."""
+    law = controller_for(kind)
+    base = presets.load_builtin("paper-simulation", overrides={"controller.kind": kind})
+    fields = law_table.law_fields(law)
+    assert len(fields) >= 4
+    text = export(base, "c")[SOURCE]
+    for name in fields:
+        assert re.search(rf"\b{re.escape(f'{law.table}.{name}')}\b", text), name
+        other = _changed(base, law, name)
+        assert export(other, "c")[SOURCE] != text, name
+        assert law_table.digest(other) != law_table.digest(base), name
+    for key, value in (("controller.substeps", 3), ("camera.frame_period_s", 0.004)):
+        other = presets.load_builtin("paper-simulation",
+                                     overrides={"controller.kind": kind, key: value})
+        assert export(other, "c")[SOURCE] != text, key
+
+
+def test_a_template_that_forgets_a_gain_stops_the_generation(monkeypatch) -> None:
+    template = c_code.TEMPLATES["ladrc"]
+    slots = template.SLOTS
+    preset = presets.load_builtin("ladrc-circle")
+    dropped = tuple(s for s in slots if s.name != "y.omega_c")
+    monkeypatch.setattr(template, "SLOTS", dropped)
+    with pytest.raises(c_code.TemplateMismatch, match="names 8 packed floats"):
+        export(preset, "c")
+    # as many slots, but one says it carries another field: y.omega_c is carried by none
+    renamed = tuple(dataclasses.replace(s, name="y.b0") if s.name == "y.omega_c" else s
+                    for s in slots)
+    monkeypatch.setattr(template, "SLOTS", renamed)
+    with pytest.raises(c_code.TemplateMismatch, match="y.omega_c"):
+        export(preset, "c")
+
+
+@pytest.mark.parametrize("kind", [k for k in CONTROLLERS if k not in exportable_kinds()])
+def test_other_laws_are_refused_in_one_line(kind: str) -> None:
+    preset = presets.load_builtin("paper-simulation", overrides={"controller.kind": kind})
+    with pytest.raises(presets.PresetError) as exc:
+        export(preset, "c", "p.toml")
+    (line,) = exc.value.problems
+    assert line.startswith("p.toml: controller.kind") and ", ".join(exportable_kinds()) in line
