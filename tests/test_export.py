@@ -68,12 +68,12 @@ def _write(preset, folder: Path, source: str = "<preset>") -> dict[str, str]:
     return files
 
 
-def _library(preset, folder: Path) -> ctypes.CDLL:
+def _library(preset, folder: Path, flags: list[str] = CFLAGS) -> ctypes.CDLL:
     """The exported controller and the driver compiled as a shared library (cc -shared)."""
     _write(preset, folder)
     (folder / "driver.c").write_text(DRIVER)
     lib = folder / "controller.so"
-    out = subprocess.run([CC, *CFLAGS, "-fPIC", "-shared", "-o", str(lib), str(folder / SOURCE),
+    out = subprocess.run([CC, *flags, "-fPIC", "-shared", "-o", str(lib), str(folder / SOURCE),
                           str(folder / "driver.c"), "-lm"], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     dll = ctypes.CDLL(str(lib))
@@ -82,18 +82,31 @@ def _library(preset, folder: Path) -> ctypes.CDLL:
     return dll
 
 
+def _replay(name: str, folder: Path, flags: list[str] = CFLAGS) -> None:
+    preset, rows = recorded_run(name)
+    given = np.ascontiguousarray(rows[:, GIVEN])
+    u = np.zeros((len(rows), 2))
+    rc = _library(preset, folder, flags).replay(len(rows), given.ctypes.data, u.ctypes.data)
+    assert rc == 0
+    np.testing.assert_allclose(u, rows[:, COMMANDED], rtol=1e-9, atol=0.0)
+
+
 @needs_cc
 @pytest.mark.parametrize("name", RECORDED_RUNS)
 def test_the_c_controller_gives_the_runs_own_commands(name: str, tmp_path: Path) -> None:
     """The C controller, fed the measurements the law was given in a noisy simulated run (after
     the delay line) and its targets, commands what the run commanded at every frame, to a
     relative 1e-9 (square-arm: 20 substeps, a one-frame delay)."""
-    preset, rows = recorded_run(name)
-    given = np.ascontiguousarray(rows[:, GIVEN])
-    u = np.zeros((len(rows), 2))
-    rc = _library(preset, tmp_path).replay(len(rows), given.ctypes.data, u.ctypes.data)
-    assert rc == 0
-    np.testing.assert_allclose(u, rows[:, COMMANDED], rtol=1e-9, atol=0.0)
+    _replay(name, tmp_path)
+
+
+@needs_cc
+def test_the_c_turns_contraction_off_itself(tmp_path: Path) -> None:
+    """Compiled in GCC's default gnu mode for this CPU (fma where it has one) with contraction
+    asked for, the source's own pragma keeps a*b+c rounded twice: without it, this LADRC run
+    differs from the simulation by up to 5e-9 relative (measured with GCC 12 on an FMA CPU)."""
+    _replay("ladrc-circle", tmp_path,
+            ["-std=gnu99", "-Wall", "-Werror", "-O3", "-march=native", "-ffp-contract=fast"])
 
 
 @needs_cc

@@ -109,10 +109,11 @@ def _banner(preset: Preset, source: str, law: Controller, digest: str) -> str:
  * axes ({preset.robot.axis_map[0]}, {preset.robot.axis_map[1]}). The command is the law's own: clip it to your robot's limits
  * and stop the robot on any return other than HANDEYE_CONTROLLER_OK.
  *
- * It equals the simulated controller to the last bit when compiled without floating-point
- * contraction (a*b+c fused into one fma rounds once, the simulation rounds twice):
+ * It equals the simulated controller to the last bit without floating-point contraction (a*b+c
+ * fused into one fma rounds once, the simulation rounds twice): {SOURCE} turns it off itself
+ * (#pragma GCC optimize for GCC, #pragma STDC FP_CONTRACT elsewhere); say so on the command line
+ * too where you can, and keep fast-math off:
  *     cc -std=c99 -O2 -ffp-contract=off -c {SOURCE}
- * (-ffp-contract=off is GCC's default in -std=c99 mode; clang and GCC's gnu modes contract.)
  */"""
 
 
@@ -173,6 +174,13 @@ int handeye_controller_step(handeye_controller *c, double pm_x, double pm_y, dou
 #include <math.h>
 
 #include "{HEADER}"
+
+/* The simulation rounds a*b+c twice; a fused multiply-add rounds once and changes the last bits */
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC optimize("fp-contract=off")
+#else
+#pragma STDC FP_CONTRACT OFF
+#endif
 
 #define READY {_READY}
 #define SUBSTEPS {preset.controller.substeps}
