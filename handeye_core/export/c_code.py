@@ -42,7 +42,7 @@ def ascii_text(text: str) -> str:
     """Text for a C comment: Greek letters spelled out, other non-ASCII dropped, no '*/'."""
     for k, v in _ASCII.items():
         text = text.replace(k, v)
-    return text.encode("ascii", "replace").decode().replace("?", "").replace("*/", "* /")
+    return text.encode("ascii", "ignore").decode().replace("*/", "* /")
 
 
 def _slot_lines(law: Controller, preset: Preset) -> list[str]:
@@ -104,10 +104,10 @@ def _banner(preset: Preset, source: str, law: Controller, digest: str) -> str:
  *          every gain); handeye_core.Controller.from_preset(...).digest gives the same.
  *
  * C99 with <math.h> only, no allocation, no global state: one handeye_controller per controlled
- * point (static or on the stack). Units: pm and ref in px (image coordinates of the measured hand
- * and of the target, as the simulation's camera gives them), u in mm/s on the two driven robot
- * axes ({preset.robot.axis_map[0]}, {preset.robot.axis_map[1]}). The command is the law's own: clip it to your robot's limits
- * and stop the robot on any return other than HANDEYE_CONTROLLER_OK.
+ * point (static or on the stack). Units: pm and ref in px (the measured hand and the target in
+ * the image, origin at its centre, x right, y down), u in mm/s on the driven robot axes:
+ * u_x on {preset.robot.axis_map[0]}, u_y on {preset.robot.axis_map[1]} (robot.axis_map). The command is the law's own: clip it
+ * to your robot's limits, and stop the robot on any return other than HANDEYE_CONTROLLER_OK.
  *
  * It equals the simulated controller to the last bit without floating-point contraction (a*b+c
  * fused into one fma rounds once, the simulation rounds twice): {SOURCE} turns it off itself
