@@ -48,7 +48,8 @@ def test_a_ladrc_with_feed_forward_starts_as_the_kernel_does() -> None:
     assert ctl.state["ff_vx"] != 0.0  # the feed-forward ran
     given = rows[:, GIVEN].tolist()
     ctl.reset(given[0][:2], given[0][2:])  # the target known at the reset: the same start
-    assert [list(ctl.step((a, b), (c, d))) for a, b, c, d in given[:50]] == rows[:50, COMMANDED].tolist()
+    again = [list(ctl.step((a, b), (c, d))) for a, b, c, d in given[:50]]
+    assert again == rows[:50, COMMANDED].tolist()
 
 
 def test_state_is_the_laws_state_by_name() -> None:

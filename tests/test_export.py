@@ -105,6 +105,10 @@ def test_the_c_turns_contraction_off_itself(tmp_path: Path) -> None:
     """Compiled in GCC's default gnu mode for this CPU (fma where it has one) with contraction
     asked for, the source's own pragma keeps a*b+c rounded twice: without it, this LADRC run
     differs from the simulation by up to 5e-9 relative (measured with GCC 12 on an FMA CPU)."""
+    probe = subprocess.run([CC, "-march=native", "-x", "c", "-c", "-o", str(tmp_path / "p.o"),
+                            "-"], input="int x;\n", capture_output=True, text=True)
+    if probe.returncode != 0:
+        pytest.skip(f"{CC} does not take -march=native")
     _replay("ladrc-circle", tmp_path,
             ["-std=gnu99", "-Wall", "-Werror", "-O3", "-march=native", "-ffp-contract=fast"])
 
