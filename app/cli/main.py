@@ -48,7 +48,7 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
     "replay": ("app.cli.report", "add_replay_arguments", "cmd_replay",
                "re-run a tuning session exactly (trace, figures, 3D recording)"),
     "export": ("app.cli.export", "add_export_arguments", "cmd_export",
-               "write a preset's controller as C for a robot (ADRC, LADRC)"),
+               "write a preset's controller as dependency-free C for a robot"),
 }
 SUBCOMMANDS = tuple(COMMANDS)
 
