@@ -9,7 +9,7 @@
 simulation kernel calls at every frame (through controllers.LawRunner), with the substeps of the
 preset, so the commands equal a simulated run's bit for bit when given its measurements. Only laws
 whose command needs nothing but the measured and target image positions run here (the registry's
-``image_only``: ADRC and LADRC); the IBVS laws need the camera model and the hand's position.
+``image_only``, laws.py: ADRC and LADRC); the IBVS laws need the camera model and the hand's position.
 
 The law's discretisation assumes one step per frame period (``frame_dt_s``): step at that rate.
 The command is the law's own: clip it to your robot's limits and stop the robot on any exception.
@@ -23,9 +23,11 @@ from pathlib import Path
 from typing import Any
 
 from . import law_table
-from .controllers import LawRunner, controller_for, image_only_kinds
+from .controllers import LawRunner
+from .errors import PresetError
+from .laws import IMAGE_ONLY_KINDS, facts
 from .params import Preset
-from .presets import PresetError, resolve
+from .presets import resolve
 
 
 class ControllerError(ValueError):
@@ -35,8 +37,8 @@ class ControllerError(ValueError):
 def check_supported(preset: Preset, source: str = "<preset>") -> None:
     """Raise PresetError (one line) unless the preset's law runs on image positions alone."""
     kind = preset.controller.kind
-    if not controller_for(kind).image_only:
-        kinds = ", ".join(image_only_kinds())
+    if not facts(kind).image_only:
+        kinds = ", ".join(IMAGE_ONLY_KINDS)
         raise PresetError([f"{source}: controller.kind = {kind!r} cannot run outside the "
                            f"simulator (it needs the camera model and the hand's position); "
                            f"supported: {kinds}"])

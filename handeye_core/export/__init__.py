@@ -1,6 +1,6 @@
 """A preset's controller as code for a robot: ``export(preset, "c")`` gives {file name: text}.
 
-Supported: the laws of the registry that run on image positions alone (controllers ``image_only``)
+Supported: the laws of the registry that run on image positions alone (laws.py ``image_only``)
 and have a template here (c_code.TEMPLATES): ADRC and LADRC. Anything else is refused with one
 line naming what is supported (PresetError).
 """
@@ -8,9 +8,9 @@ line naming what is supported (PresetError).
 from __future__ import annotations
 
 from ..controller import check_supported
-from ..controllers import image_only_kinds
+from ..errors import PresetError
+from ..laws import IMAGE_ONLY_KINDS
 from ..params import Preset
-from ..presets import PresetError
 from .c_code import HEADER, SOURCE, TEMPLATES, generate
 
 LANGUAGES: tuple[str, ...] = ("c",)
@@ -18,7 +18,7 @@ LANGUAGES: tuple[str, ...] = ("c",)
 
 def exportable_kinds() -> tuple[str, ...]:
     """The controller kinds `export --lang c` writes, in registry order."""
-    return tuple(kind for kind in image_only_kinds() if kind in TEMPLATES)
+    return tuple(kind for kind in IMAGE_ONLY_KINDS if kind in TEMPLATES)
 
 
 def check_exportable(preset: Preset, source: str = "<preset>") -> None:
