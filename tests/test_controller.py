@@ -102,3 +102,23 @@ def test_from_preset_resolves_as_the_cli(tmp_path) -> None:
     assert Controller.from_preset("paper-simulation").digest != builtin.digest
     with pytest.raises(presets.PresetError, match="unknown preset"):
         Controller.from_preset("no-such-gains", presets_dir=tmp_path)
+
+
+@pytest.mark.parametrize("kind", list(CONTROLLERS))
+def test_image_only_is_true_exactly_for_the_laws_blind_to_camera_and_hand(kind: str) -> None:
+    """The registry's image_only fact, checked on the compiled laws: given the same measurements
+    and targets, an image_only law commands the same whatever the camera and the hand's motion;
+    the others do not."""
+    from handeye_core.controllers import LawRunner
+
+    def commands(preset, hand: float) -> list[tuple[float, float]]:
+        law = LawRunner(preset)
+        law.reset(0.0, 0.0, 10.0, 5.0, 0.0, 0.0, 0.0)
+        return [law.update(10.0 + k, 5.0, 0.5 * k, 0.2 * k, hand * k, 100.0 + hand * k, 30.0)
+                for k in range(20)]
+
+    base = presets.load_builtin("paper-simulation", overrides={"controller.kind": kind})
+    moved = presets.load_builtin("paper-simulation", overrides={
+        "controller.kind": kind, "camera.translation_mm": [90.0, -40.0, 1300.0]})
+    same = commands(base, 1.0) == commands(moved, 7.0)
+    assert same == CONTROLLERS[kind].image_only
