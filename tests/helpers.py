@@ -113,6 +113,23 @@ def show_gains(page: Any, axis: str = "X axis", block: str = "NLSEF") -> None:
         mouse_click(page.get_by_role("tab", name=name, exact=True))
 
 
+WATCH_JS = """([id]) => {  // log [Date.now(), value] at every change of the box's value
+  if (window.__watch) clearInterval(window.__watch.timer);
+  const w = window.__watch = {log: [], last: undefined};
+  w.timer = setInterval(() => {
+    const box = document.getElementById(id);
+    const v = box ? box.value : null;
+    if (v !== w.last) { w.last = v; w.log.push([Date.now(), v]); }
+  }, 5);
+}"""
+
+
+def take_log(pg) -> list[tuple[float, str]]:
+    """The [browser ms, value] changes ``pg``'s watched box logged since the last call."""
+    return [tuple(e) for e in pg.evaluate(
+        "() => { const l = window.__watch.log; window.__watch.log = []; return l; }")]
+
+
 #: Noisy recorded runs the step API and the C export are checked against: the paper's gains, the
 #: experiment's gains (different on X and Y), the LADRC, and 20 substeps with a one-frame delay.
 RECORDED_RUNS = ("paper-simulation", "experiment-gains-circle", "ladrc-circle", "square-arm")

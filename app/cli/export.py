@@ -14,8 +14,10 @@ from pathlib import Path
 
 from handeye_core import presets
 from handeye_core.export import LANGUAGES, export
+from handeye_core.law_table import digest
 
 from app.cli.args import UsageError, writing
+from app.cli.scaffold import add_preset_arguments, resolve_preset
 
 
 def _out_dir(path: str) -> Path:
@@ -35,15 +37,12 @@ def _out_dir(path: str) -> Path:
 
 def cmd_export(args: argparse.Namespace) -> int:
     """Write the controller of a preset as source code."""
-    source, preset = presets.resolve(args.preset, args.presets_dir,
-                                     presets.parse_set_args(args.set or []))
+    source, preset = resolve_preset(args)
     files = export(preset, args.lang, source)  # refuses an unsupported law before any write
     out = _out_dir(args.out)
     for name, text in files.items():
         with writing("--out", out / name):
             presets.atomic_write_text(out / name, text)
-    from handeye_core.law_table import digest
-
     print(f"preset: {source} ({preset.controller.kind}, digest {digest(preset)})")
     for name in files:
         print(f"wrote {out / name}")
@@ -52,11 +51,8 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 def add_export_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of `export`."""
-    parser.add_argument("preset", help="a preset file or a built-in name")
+    add_preset_arguments(parser)
     parser.add_argument("--lang", required=True, choices=LANGUAGES,
                         help="the language written: c (C99, <math.h> only)")
     parser.add_argument("--out", required=True, metavar="DIR",
                         help="the folder the files are written into (created if missing)")
-    parser.add_argument("--set", action="append", metavar="KEY=VALUE",
-                        help="override any preset key by its dotted path, e.g. controller.x.k0=80")
-    parser.add_argument("--presets-dir", help="folder searched for preset names before the built-ins")
