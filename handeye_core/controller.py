@@ -8,8 +8,8 @@
 ``step`` calls the same numba-compiled ``reset`` and ``update`` of controllers/<kind>.py that the
 simulation kernel calls at every frame (through controllers.LawRunner), with the substeps of the
 preset, so the commands equal a simulated run's bit for bit when given its measurements. Only laws
-whose command needs nothing but the measured and target image positions run here (the registry's
-``image_only``, laws.py: ADRC and LADRC); the IBVS laws need the camera model and the hand's position.
+whose command needs nothing but the measured and target image positions run here (the fact
+``image_only`` of laws.py: ADRC and LADRC); the IBVS laws need the camera model and the hand.
 
 The law's discretisation assumes one step per frame period (``frame_dt_s``): step at that rate.
 The command is the law's own: clip it to your robot's limits and stop the robot on any exception.

@@ -1,4 +1,4 @@
-"""The parameters a control law reads from a preset, named from the pydantic models, and their digest.
+"""The parameters a control law reads from a preset, named from the pydantic models; their digest.
 
 A law (controllers/) names its preset table (``Controller.table``: "controller" for the ADRC's
 x and y, "controller.ladrc" for the LADRC) and its parameter model (``Controller.model``). The

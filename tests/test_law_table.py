@@ -1,4 +1,4 @@
-"""The parameters a law reads, named from the models, and their digest (handeye_core/law_table.py)."""
+"""The parameters a law reads, named from the models, and their digest (law_table.py)."""
 
 from __future__ import annotations
 
