@@ -214,6 +214,8 @@ def metrics_markdown(m: LiveSummary, view: RunView) -> str:
     state = view.state
     if view.status == "diverged":
         head = f"**Diverged** at t = {view.t:.2f} s — {view.reason}"
+    elif view.status == "lost":
+        head = f"**Lost** at t = {view.event_t:.2f} s — {view.reason}"
     else:
         head = f"**t = {view.t:.1f} s** · {state}"
     # (header, summary, state word, rows for the measured error)
@@ -264,7 +266,7 @@ def metrics_markdown(m: LiveSummary, view: RunView) -> str:
 
 
 def _state_md(state: str) -> str:
-    return f"**{state}**" if state in ("diverged", "error") else state
+    return f"**{state}**" if state in ("diverged", "error", "lost") else state
 
 
 def reference_markdown(view: RunView) -> str:
@@ -297,7 +299,10 @@ LEGEND = (
     f"{_swatch(image_view.ERROR, '―')} error e · "
     f"{_swatch(scene.GHOST_COLOR, '●')} compared run · "
     f"{_swatch(scene.ARM_COLOR)} arm (pale and thin: point kinematics, an IK pose; red: out of "
-    f"reach) · ◹ camera frustum with the live image (drag its gizmo)")
+    f"reach) · ◹ camera frustum with the live image (drag its gizmo) · image mode "
+    f"(camera.measure = image): the rendered frame behind, the hand's true projection as a ring, "
+    f"{_swatch(image_view.DETECTION, '+')} the detection, {_swatch(image_view.LOST, '●')} "
+    f"lost frames")
 
 
 class LivePanel:
