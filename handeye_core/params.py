@@ -412,6 +412,27 @@ class ExpectParams(Section):
     diverges: bool = param(False, "true when the preset is expected to diverge (a stress case)")
 
 
+class RobustProvenance(Section):
+    """How a tune over camera poses was made (handeye_core.robust), and its result on the grid."""
+
+    yaw_deg: tuple[float, ...] = param((), "yaw offsets of the pose grid (study robustness)", "deg")
+    pitch_deg: tuple[float, ...] = param((), "pitch offsets of the pose grid", "deg")
+    distance_mm: tuple[float, ...] = param((), "camera distances of the grid; empty: the nominal",
+                                           "mm")
+    poses: int = param(0, "poses of the grid in view (the tuned ones)", "1", ge=0)
+    out_of_view: int = param(0, "poses of the grid out of view (left out)", "1", ge=0)
+    aggregate: str = param("worst", "how the per-pose costs were combined: worst, mean, cvar:BETA")
+    optimiser: str = param("de", "the search: de (differential evolution) or cmaes")
+    evaluate: str = param("active", "full (every pose per set) or active (an active set)")
+    generations: int = param(0, "generations searched", "1", ge=0)
+    runs: int = param(0, "simulated runs in all", "1", ge=0)
+    active_poses: tuple[str, ...] = param((), "the active set at the end, yaw/pitch/distance")
+    caught: int = param(0, "in-view poses caught on every tuning seed", "1", ge=0)
+    worst_steady_rms_px: float | None = param(None, "worst caught pose's steady RMS (worse axis, "
+                                                    "mean over the tuning seeds)", "px")
+    median_steady_rms_px: float | None = param(None, "median over the caught poses", "px")
+
+
 class TuneProvenance(Section):
     """Where an auto-tuned preset came from (written by handeye_core.tune)."""
 
@@ -426,6 +447,8 @@ class TuneProvenance(Section):
     cost_after: float = param(0.0, "cost of the tuned preset (see tune.py)", "px")
     cost: str = param("", "the cost definition and its weights")
     stopped: bool = param(False, "true when the search was stopped before its budget")
+    robust: RobustProvenance | None = Field(default=None, description="set by a tune over "
+                                            "camera poses (tune --over-poses)")
 
 
 class MetaParams(Section):

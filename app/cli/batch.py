@@ -31,6 +31,7 @@ from handeye_core.tune import DEFAULT_GAINS, CostWeights, tune, tuning_seeds
 from app.cli.args import UsageError, check_output, number, writing
 from app.cli.limits import (BATCH_STEPS_PER_S, MAX_RUN_STEPS, MAX_SWEEP_STEPS, check_size,
                             run_steps, sweep_steps)
+from app.cli.robust import add_over_poses_arguments, run_robust_tune
 from app.runtime.cluster import add_cluster_arguments, check_cluster_arguments, open_executor
 
 
@@ -187,9 +188,9 @@ def add_tune_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=number(int, ge=1), default=3, metavar="K",
                    help="noise seeds the cost is averaged over: preset seed + 1 .. + K "
                         "(default: %(default)s)")
-    p.add_argument("--duration", type=number(ge=0), default=30.0, metavar="S",
-                   help="simulated seconds of each tuning run (default: %(default)g; 0 = the "
-                        "preset's)")
+    p.add_argument("--duration", type=number(ge=0), default=None, metavar="S",
+                   help="simulated seconds of each tuning run (default: 30, with --over-poses "
+                        "the study's 20; 0 = the preset's)")
     p.add_argument("--popsize", type=number(int, ge=1), default=4,
                    help="differential-evolution population per tuned key (default: %(default)s)")
     p.add_argument("--w-catch", type=number(ge=0), default=w.catch, metavar="W",
@@ -209,10 +210,20 @@ def add_tune_arguments(p: argparse.ArgumentParser) -> None:
                    help="refuse tuning runs of more integration steps each than this "
                         "(default: %(default).0e)")
     add_cluster_arguments(p)
+    add_over_poses_arguments(p)
+
+
+def _tune_line(p) -> str:  # noqa: ANN001
+    return (f"{_bar(p.fraction)} {p.elapsed_s:6.1f} s  gen {p.generation:3d}  evals "
+            f"{p.evaluations:5d}  cost {p.base_cost:.4g} -> {p.best_cost:.4g}")
 
 
 def run_tune(args: argparse.Namespace) -> int:
     """Run `tune`; return the exit code (bad input raises PresetError or UsageError)."""
+    if args.over_poses:
+        return run_robust_tune(args, lambda stop: _throttled(stop, _tune_line), _ctrl_c_flag)
+    if args.duration is None:
+        args.duration = 30.0
     out = check_output("--out", args.out, (".toml",), "a preset file ends in .toml")
     source, base = presets.resolve(args.preset, args.presets_dir,
                                    presets.parse_set_args(args.set or []))
@@ -238,9 +249,7 @@ def run_tune(args: argparse.Namespace) -> int:
     with _ctrl_c_flag() as interrupted, open_executor(args.workers, args.scheduler) as executor:
         if executor is not None:
             print(f"tune on {executor.description}", file=sys.stderr)
-        progress = _throttled(interrupted, lambda p: (
-            f"{_bar(p.fraction)} {p.elapsed_s:6.1f} s  gen {p.generation:3d}  evals "
-            f"{p.evaluations:5d}  cost {p.base_cost:.4g} -> {p.best_cost:.4g}"))
+        progress = _throttled(interrupted, _tune_line)
         result = tune(base, keys, seeds, budget_s=args.budget_s, duration_s=duration,
                       weights=weights, popsize=args.popsize, base_name=source, progress=progress,
                       executor=executor, max_generations=args.generations,

@@ -72,6 +72,9 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
                         help="folder of your presets, which the Presets tab lists beside the "
                              "read-only built-ins and saves to (default: "
                              "$XDG_DATA_HOME/handeye/presets, i.e. ~/.local/share/handeye/presets)")
+    parser.add_argument("--no-robustness-map", action="store_true",
+                        help="do not recompute the live Robustness map after every change (it "
+                             "runs in a worker process of its own)")
     parser.add_argument("--autoplay", action="store_true",
                         help="play from the moment the server starts (default: wait, paused at "
                              "t = 0, until the first browser tab connects)")
@@ -149,7 +152,8 @@ def _serve(args: argparse.Namespace, preset, name: str, source: str, presets_dir
     # the dashboard and the server cleanly.
     try:
         dashboard = Dashboard(server, preset, name, presets_dir,
-                              autoplay=getattr(args, "autoplay", False), executor=executor)
+                              autoplay=getattr(args, "autoplay", False), executor=executor,
+                              live_robustness=not getattr(args, "no_robustness_map", False))
         dashboard.start()
         host = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
         print(f"handeye dashboard: http://{host}:{server.get_port()}  (preset {source}; presets "

@@ -33,6 +33,7 @@ from app.gui.panels.compare import ComparePanel
 from app.gui.panels.gains import GainsPanel
 from app.gui.panels.live import LivePanel
 from app.gui.panels.presets import PresetsPanel
+from app.gui.panels.robustness import RobustnessPanel
 from app.gui.panels.run import RunPanel, SetupPanel
 from app.gui.panels.study import StudyPanel
 from app.gui.panels.session import SessionPanel
@@ -69,7 +70,8 @@ class Dashboard:
 
     def __init__(self, server: viser.ViserServer, preset: Preset, loaded_name: str,
                  presets_dir: Path, *, render_hz: float = 25.0, plot_every: int = 3,
-                 window_s: float = 20.0, autoplay: bool = False, executor: Any = None):
+                 window_s: float = 20.0, autoplay: bool = False, executor: Any = None,
+                 live_robustness: bool = False):
         self.server = server
         self.render_hz, self.plot_every, self.window_s = render_hz, plot_every, window_s
         self.autoplay = autoplay
@@ -92,6 +94,9 @@ class Dashboard:
         with self.live_panel.add_tab("Live", viser.Icon.CHART_LINE) as live_tab:
             self.live = LivePanel(gui, image, container=live_tab, runner=self.runner,
                                   window_s=window_s)
+            # Off unless asked (serve turns it on): each map is a worker process's work.
+            with gui.add_folder("Robustness", expand_by_default=True):
+                self.robustness = RobustnessPanel(gui, self.editor, enabled=live_robustness)
         self.live_panel.dock_left()
         self.live_panel.set_width(420)
         gui.main_panel.dock_right()
@@ -110,7 +115,9 @@ class Dashboard:
                 self.compare = ComparePanel(gui, self.editor, self.runner, self.presets,
                                             presets_dir)
             with gui.add_folder("Tune", expand_by_default=True):
-                self.tune = TunePanel(gui, self.editor, server, executor)
+                self.tune = TunePanel(gui, self.editor, server, executor,
+                                      grid=lambda: (self.robustness.yaw.value,
+                                                    self.robustness.pitch.value))
             with gui.add_folder("Sweep heat map", expand_by_default=False):
                 self.sweep = SweepPanel(gui, self.editor, server, executor)
             with gui.add_folder("Robustness study", expand_by_default=False):
@@ -133,6 +140,7 @@ class Dashboard:
         self._stop.clear()
         self._thread = threading.Thread(target=self._loop, name="handeye-render", daemon=True)
         self._thread.start()
+        self.robustness.request()  # the map of the preset the dashboard starts with
 
     def stop(self) -> None:
         self._stop.set()
@@ -144,6 +152,7 @@ class Dashboard:
         for job in (self.sweep.job, self.tune.job, self.study.job, self.session.job):
             job.stop()
             job.wait(5.0)
+        self.robustness.close()
         self.runner.stop()
 
     def _on_connect(self, _client: viser.ClientHandle) -> None:

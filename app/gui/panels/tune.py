@@ -29,6 +29,8 @@ from handeye_core.sweep import expand_values, with_values
 from handeye_core.tune import AXIS_GAIN_KINDS, DEFAULT_GAINS, DEFAULT_SEEDS, TuneProgress, TuneResult, dims_for, tune, tuning_seeds
 
 from app.gui.panels.job_start import show_failure, start_job
+from app.gui.panels.robust_tune import OverPoses
+from app.runtime.robust_tuning import RobustTuneRequest
 from app.gui.widgets.notify import notify
 from app.runtime.editor import PresetEditor
 from app.runtime.jobs import Job
@@ -58,8 +60,9 @@ class TunePanel:
     """The "Tune" folder: gains, tie, budget, seeds, run length; Tune / Stop; result; Apply."""
 
     def __init__(self, gui: viser.GuiApi, editor: PresetEditor, server: Any,
-                 executor: Any = None):
+                 executor: Any = None, grid: Any = None):
         self.editor, self.server = editor, server
+        self.grid = grid  # the Robustness view's checked grid, for "Tune over poses"
         self.executor = executor  # None: in-process; else the cluster serve was given
         self.gains = gui.add_text(
             "Gains", "all", hint=f"gains to tune: all, or comma-separated names of "
@@ -76,6 +79,7 @@ class TunePanel:
                                          min=0.1, hint="simulated seconds of each tuning run "
                                                        "(must exceed metrics.settle_s)")
         self.tune_button = gui.add_button("Tune", icon=viser.Icon.WAND)
+        self.over_poses = OverPoses(gui, self)
         self.stop_button = gui.add_button("Stop tuning", icon=viser.Icon.PLAYER_STOP,
                                           disabled=True)
         self.progress = gui.add_progress_bar(0.0, visible=False)
@@ -133,7 +137,10 @@ class TunePanel:
             self.status.content = f"**Not started.** {text}"
             raise PresetError([text])
 
-    def _show_start(self, req: TuneRequest) -> None:
+    def _show_start(self, req: Any) -> None:
+        if isinstance(req, RobustTuneRequest):
+            self.over_poses.show_start(req)
+            return
         self.result = None  # the previous one is no longer what the panel offers to apply
         self.tune_button.disabled, self.stop_button.disabled = True, False
         self.apply_button.disabled = True
@@ -141,7 +148,7 @@ class TunePanel:
         self.status.content = (f"Tuning {len(req.keys)} keys on seeds {list(req.seeds)}, budget "
                                f"{req.budget_s:g} s: starting its worker process…")
 
-    def _work(self, job: Job, req: TuneRequest) -> TuneResult:
+    def _work(self, job: Job, req: Any) -> TuneResult:
         def progress(p: TuneProgress) -> bool:
             used = p.elapsed_s  # of the search itself (the child's start-up is not counted)
             self.progress.value = round(100.0 * min(1.0, used / req.budget_s), 1)
@@ -150,6 +157,8 @@ class TunePanel:
                                    f"cost {p.base_cost:.4g} → best **{p.best_cost:.4g}**")
             return job.stop_requested
 
+        if isinstance(req, RobustTuneRequest):
+            return self.over_poses.work(job, req, progress)
         if self.executor is not None:
             # On a cluster the evaluations run on the workers: the search itself is light and
             # stays in this thread (it must, to reach the cluster's client).
@@ -163,6 +172,7 @@ class TunePanel:
 
     def _on_done(self, result: TuneResult) -> None:
         self.tune_button.disabled, self.stop_button.disabled = False, True
+        self.over_poses.button.disabled = False
         self.progress.value = 100.0
         stopped = " (**stopped**; best so far)" if result.stopped else ""
         values = ", ".join(f"{k.split('.', 1)[1]} = {v:.4g}" for k, v in result.values.items())
@@ -174,9 +184,11 @@ class TunePanel:
             self.status.content += ("  \n**No improvement** within the budget: nothing to apply "
                                     "(raise the budget or tune fewer gains).")
         self.apply_button.disabled = not improved
+        self.over_poses.done(result)
         self.result = result  # last: whoever sees the result sees the panel that shows it
 
     def _on_error(self, text: str) -> None:
+        self.over_poses.button.disabled = False
         show_failure(self.server, self.tune_button, self.stop_button, self.progress, self.status,
                      "Tuning failed", text)
 

@@ -1,0 +1,119 @@
+"""`tune PRESET --over-poses ...`: robust tuning over a grid of camera poses (handeye_core.robust).
+
+    handeye-dashboard tune PRESET --over-poses [--yaw A:B:N] [--pitch A:B:N] [--distance-mm A:B:N]
+        [--aggregate worst|cvar:BETA|mean] [--evaluate active|full] [--optimiser de|cmaes]
+        [everything tune takes: --gains, --seeds, --budget-s, --generations, --w-*, --workers]
+        --out NEW.toml
+
+The poses are `study robustness`'s. The written preset records how it was found in
+``[meta.tuned]`` and ``[meta.tuned.robust]`` (grid, aggregate, seeds, budget, generations,
+optimiser, cost, the worst / median steady RMS on the grid) and carries an [expect] measured by a
+fresh headless run at the nominal pose. Bad input is one line and exit 2, before anything runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from handeye_core import expect as expectations
+from handeye_core import presets
+from handeye_core.controllers import controller_for
+from handeye_core.optimisers import OPTIMISERS
+from handeye_core.robust import (CHECK_EVERY, DEFAULT_MODE, DEFAULT_OPTIMISER, MAX_SET_RUNS,
+                                 MODES, parse_aggregate, pose_grid, robust_tune)
+from handeye_core.study import DEFAULT_DURATION_S, DEFAULT_PITCH, DEFAULT_YAW
+from handeye_core.sweep import expand_key
+from handeye_core.tune import DEFAULT_GAINS, CostWeights, tuning_seeds
+
+from app.cli.args import check_output, number, writing
+from app.cli.limits import BATCH_STEPS_PER_S, check_size, run_steps
+from app.runtime.cluster import check_cluster_arguments, open_executor
+
+
+def add_over_poses_arguments(p: argparse.ArgumentParser) -> None:
+    """The --over-poses arguments of `tune` (the rest are tune's own)."""
+    g = p.add_argument_group("tuning over camera poses (docs/robust-tuning.md)")
+    g.add_argument("--over-poses", action="store_true",
+                   help="tune for the aggregate cost over a grid of camera poses (those of "
+                        "`study robustness`) instead of the nominal pose")
+    g.add_argument("--yaw", default=DEFAULT_YAW, metavar="A:B:N",
+                   help=f"yaw offsets, deg (default {DEFAULT_YAW})")
+    g.add_argument("--pitch", default=DEFAULT_PITCH, metavar="A:B:N",
+                   help=f"pitch offsets, deg (default {DEFAULT_PITCH})")
+    g.add_argument("--distance-mm", default=None, metavar="A:B:N",
+                   help="camera distances from the work, mm (default: the preset's own)")
+    g.add_argument("--aggregate", default="worst", metavar="worst|cvar:BETA|mean",
+                   help="how the per-pose costs combine: the worst pose (default), the mean of "
+                        "the worst 1-BETA of the poses, or the mean")
+    g.add_argument("--evaluate", choices=MODES, default=DEFAULT_MODE,
+                   help="each set on an active set of poses, checked on the full grid every "
+                        f"--check-every generations, or on every pose (default {DEFAULT_MODE})")
+    g.add_argument("--check-every", type=number(int, ge=1), default=CHECK_EVERY, metavar="G",
+                   help="generations between full-grid checks of the active set "
+                        "(default %(default)s)")
+    g.add_argument("--optimiser", choices=OPTIMISERS, default=DEFAULT_OPTIMISER,
+                   help="differential evolution or CMA-ES (needs the cma package; default "
+                        f"{DEFAULT_OPTIMISER})")
+    g.add_argument("--also-from", action="append", metavar="PRESET", default=[],
+                   help="also start from this preset's values of the tuned keys")
+    g.add_argument("--max-runs", type=number(int, ge=1), default=MAX_SET_RUNS, metavar="N",
+                   help="refuse grids of more runs (poses x seeds) per parameter set "
+                        "(default %(default)s)")
+
+
+def run_robust_tune(args: argparse.Namespace, progress_line, ctrl_c_flag) -> int:
+    """Run `tune --over-poses`; the exit code (bad input raises PresetError or UsageError)."""
+    out = check_output("--out", args.out, (".toml",), "a preset file ends in .toml")
+    source, base = presets.resolve(args.preset, args.presets_dir,
+                                   presets.parse_set_args(args.set or []))
+    if not controller_for(base.controller.kind).axis_gains:
+        raise presets.PresetError([f"{source}: controller.kind: tune needs an ADRC preset "
+                                   f"(got {base.controller.kind!r})"])
+    aggregate = parse_aggregate(args.aggregate)
+    duration = args.duration if args.duration is not None else DEFAULT_DURATION_S
+    run_s = duration if duration > 0 else base.scenario.duration_s
+    check_size(f"tune {source}: each tuning run", run_steps(run_s, base.sim.dt_s),
+               int(args.max_steps), BATCH_STEPS_PER_S)
+    problems = check_cluster_arguments(args)
+    if args.generations is not None and args.generations < 1:
+        problems.append(f"--generations {args.generations}: must be >= 1")
+    if problems:
+        raise presets.PresetError(problems)
+    grid = pose_grid(base, args.yaw, args.pitch, args.distance_mm, args.seeds,
+                     duration if duration > 0 else None, int(args.max_runs))
+    keys = tuple(args.gains) if args.gains else DEFAULT_GAINS
+    starts = []
+    for name in args.also_from:
+        _, other = presets.resolve(name, args.presets_dir)
+        starts.append({k: float(presets.get_key(other, expand_key(k)[0])) for k in keys})
+    seeds = tuning_seeds(base, args.seeds)
+    weights = CostWeights(catch=args.w_catch, chatter=args.w_chatter, effort=args.w_effort)
+    print(f"tune {source} over poses: {grid.describe()}; {len(keys)} keys, seeds {seeds}, "
+          f"{aggregate}, {args.optimiser}, {args.evaluate} evaluation, budget {args.budget_s:g} s",
+          file=sys.stderr)
+    with ctrl_c_flag() as interrupted, open_executor(args.workers, args.scheduler) as executor:
+        if executor is not None:
+            print(f"tune on {executor.description}", file=sys.stderr)
+        result = robust_tune(
+            base, grid, keys, seeds, aggregate, budget_s=args.budget_s, weights=weights,
+            popsize=args.popsize, base_name=source, progress=progress_line(interrupted),
+            executor=executor, max_generations=args.generations, chunk=args.chunk_size,
+            optimiser=args.optimiser, mode=args.evaluate, check_every=args.check_every,
+            starts=starts)
+        measured = expectations.measure(result.preset)  # at the nominal pose, as validate runs
+        tuned = expectations.with_expect(result.preset, measured.expect)
+        with writing("--out", out):
+            presets.save(tuned, out, measured.comment)
+    note = " (stopped)" if result.stopped else ""
+    s = result.summary
+    print(f"\n{aggregate} cost {result.cost_before:.4g} -> {result.cost_after:.4g} after "
+          f"{result.evaluations} parameter sets, {result.generations} generations in "
+          f"{result.elapsed_s:.1f} s{note} -> {args.out}", file=sys.stderr)
+    if s:
+        print(f"on the grid (tuning seeds): caught {s['caught']}/{s['in_view']} poses, median "
+              f"steady RMS {s['median_steady_rms_px']} px, worst {s['worst_steady_rms_px']} px",
+              file=sys.stderr)
+    for key, value in result.values.items():
+        print(f"  {key} = {value:.6g}")
+    return 0

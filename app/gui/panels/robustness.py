@@ -1,0 +1,149 @@
+"""The live "Robustness" view: the on-screen preset over a coarse grid of camera poses, kept up to
+date while the gains change.
+
+After every accepted change of the on-screen preset (the editor's listener) the view asks
+:class:`~app.runtime.robust_map.LiveMap` for a new map, which computes it in a worker process
+after a short quiet time (debounce), a newer change superseding an older computation; the live
+run never waits for it. The map is the study's (handeye_core/study.py: the same poses, out-of-view
+rule and steady RMS, one seed, runs of ``metrics.settle_s`` + the steady window): yaw across,
+pitch down, crossed cells not caught, the nominal pose under the white cross-hair. The line
+under it says worst and median and whether the map is up to date or updating. The view can be
+turned off (nothing is computed) and its grid changed; a bad grid is refused with its reason and
+nothing is computed.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import viser
+
+from handeye_core.params import Preset
+from handeye_core.presets import PresetError
+from handeye_core.robust import pose_grid
+
+from app.gui.widgets import heatmap
+from app.gui.widgets.notify import notify
+from app.runtime.editor import PresetEditor
+from app.runtime.robust_map import LiveMap, MapResult
+
+#: The default coarse grid: 5 x 5 over +-40 deg (the study's default grid).
+DEFAULT_GRID = "-40:40:5"
+#: Seconds of steady window after metrics.settle_s each map run lasts (the map is of steady RMS).
+DEFAULT_STEADY_S = 5.0
+#: Most runs of one live map (a bigger grid is a job for the Robustness study folder).
+MAX_MAP_RUNS = 400
+MAP_WIDTH_PX = 260
+
+
+class RobustnessPanel:
+    """The folder's controls, the map image and its state line."""
+
+    def __init__(self, gui: viser.GuiApi, editor: PresetEditor, enabled: bool = True):
+        self.editor = editor
+        self.enabled = gui.add_checkbox(
+            "Live robustness map", enabled,
+            hint="recompute the map below in the background after every change (a worker "
+                 "process: the live run does not wait for it)")
+        self.yaw = gui.add_text("Map yaw deg", DEFAULT_GRID, hint="A:B:N yaw offsets")
+        self.pitch = gui.add_text("Map pitch deg", DEFAULT_GRID, hint="A:B:N pitch offsets")
+        self.steady = gui.add_number("Map steady window s", DEFAULT_STEADY_S, min=0.1,
+                                     hint="each map run lasts metrics.settle_s + this")
+        self.image = gui.add_image(np.full((8, 8, 3), 255, np.uint8),
+                                   label="Steady RMS over camera poses (yaw across, pitch down; "
+                                         "+ nominal pose, crossed: not caught)",
+                                   format="png", visible=False)
+        self.state = gui.add_markdown("Robustness map: off" if not enabled else
+                                      "Robustness map: **updating…**")
+        self.result: MapResult | None = None
+        self.problem = ""
+        self.map = LiveMap(self._show, self._error)
+        editor.add_listener(lambda p: self.request(p))
+        for handle in (self.yaw, self.pitch, self.steady):
+            handle.on_update(lambda e: self._control_changed(e.client))
+        self.enabled.on_update(lambda e: self._control_changed(e.client))
+
+    # -- requests ---------------------------------------------------------------------------------
+    def grid(self, preset: Preset | None = None) -> tuple[tuple[float, ...], tuple[float, ...],
+                                                          float]:
+        """(yaw, pitch, run length s) of the controls, checked (PresetError naming the field)."""
+        preset = preset or self.editor.preset
+        steady = float(self.steady.value)
+        if not steady > 0:
+            raise PresetError([f"Map steady window s: must be > 0 (got {steady:g})"])
+        length = preset.metrics.settle_s + steady
+        try:
+            g = pose_grid(preset, str(self.yaw.value), str(self.pitch.value), None, 1, length,
+                          MAX_MAP_RUNS)
+        except PresetError as exc:
+            raise PresetError([p.replace("--yaw", "Map yaw deg").replace("--pitch",
+                               "Map pitch deg").replace("--over-poses", "Robustness map")
+                               .replace("--max-runs N", "the Robustness study folder")
+                               for p in exc.problems]) from None
+        return g.spec.yaw, g.spec.pitch, length
+
+    def request(self, preset: Preset | None = None) -> int | None:
+        """Ask for the map of ``preset`` (default: on screen); its id, None when off or refused."""
+        if not self.enabled.value:
+            return None
+        preset = preset or self.editor.preset
+        try:
+            yaw, pitch, length = self.grid(preset)
+        except PresetError as exc:
+            self.map.cancel()
+            self.problem = "; ".join(exc.problems)
+            self.state.content = f"Robustness map: **not computed**: {self.problem}"
+            return None
+        self.problem = ""
+        rid = self.map.submit(preset, yaw, pitch, length)
+        self.state.content = self._line("**updating…**")
+        return rid
+
+    def _control_changed(self, client: Any) -> None:
+        if self.editor.is_syncing():
+            return
+        if not self.enabled.value:
+            self.map.cancel()
+            self.image.visible = False
+            self.state.content = "Robustness map: off"
+            return
+        if self.request() is None and self.problem:
+            notify(client, "Robustness map refused", self.problem, ok=False)
+
+    # -- results ----------------------------------------------------------------------------------
+    def _line(self, state: str) -> str:
+        r = self.result
+        if r is None:
+            return f"Robustness map: {state}"
+        s = r.summary
+        worst, median = s["worst_steady_rms_px"], s["median_steady_rms_px"]
+        nums = ("no pose caught" if worst is None else
+                f"worst **{worst:.3g} px**, median {median:.3g} px")
+        fails = [f"{s[k]} {label}" for k, label in (("diverged", "diverged"),
+                                                      ("never_caught", "never caught"),
+                                                      ("out_of_view", "out of view")) if s[k]]
+        extra = f" ({', '.join(fails)})" if fails else ""
+        return (f"Robustness map: {state} · {nums} · caught {s['caught']}/{s['in_view']}{extra}"
+                f" · {len(r.yaw)} x {len(r.pitch)} poses in {r.compute_s:.2f} s")
+
+    def _show(self, r: MapResult) -> None:
+        if not self.enabled.value:
+            return
+        self.result = r
+        cell = int(max(12, min(48, MAP_WIDTH_PX // max(len(r.yaw), len(r.pitch)))))
+        nominal = (heatmap.position_index(r.pitch, 0.0, False),
+                   heatmap.position_index(r.yaw, 0.0, False))
+        self.image.image = heatmap.with_colour_bar(heatmap.render(r.rms, cell, current=nominal))
+        self.image.visible = True
+        self.state.content = self._line("**up to date**" if self.map.up_to_date
+                                        else "**updating…**")
+
+    def _error(self, text: str) -> None:
+        self.state.content = f"Robustness map: **failed**: {text}"
+
+    def close(self) -> None:
+        self.map.close()
+
+
+__all__ = ["DEFAULT_GRID", "MAX_MAP_RUNS", "RobustnessPanel"]
