@@ -1,0 +1,176 @@
+"""Robust tuning over camera poses (handeye_core.robust, `tune --over-poses`): the aggregate against
+a hand computation from `study robustness`'s CSV, the active set's reported cost against an
+independent full-grid study of the returned gains, determinism (twice in-process, and on a
+2-worker cluster), the penalty's order, and every bad input refused in one line with exit 2."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.cli.main import main
+from handeye_core import presets
+from handeye_core.robust import (Aggregate, PoseEvaluator, cvar_count, parse_aggregate, penalty,
+                                 pose_grid, pose_run_cost, robust_tune)
+from handeye_core.metrics import Metrics
+from handeye_core.study import StudyPreset, StudySpec, run_study
+from handeye_core.sweep import with_values
+from handeye_core.tune import CostWeights, dims_for
+
+KEYS = ("controller.*.k0", "controller.*.j_hat")
+YAW, PITCH = "-30:30:3", "-20:20:2"
+LENGTH = 2.5  # s: a 1.5 s steady window after settle_s = 1 s
+
+
+@pytest.fixture(scope="module")
+def base():
+    # catches up in about 0.5 s at every pose of the small grid: every run has a cost
+    return with_values(presets.load_builtin("experiment-gains-circle"),
+                       {"metrics.settle_s": 1.0, "noise.seed": 7})
+
+
+def _hand_cost(row: dict, w: CostWeights) -> float:
+    """The tune's run cost (handeye_core/tune.py docstring) from one CSV row, by hand."""
+    f = {k: float(v) for k, v in row.items() if k.endswith(("_x", "_y", "_s")) and v != ""}
+    c = ((f["steady_rms_px_x"] + f["steady_rms_px_y"]) / 2 + w.catch * f["catch_up_s"]
+         + w.effort * (f["effort_rms_mm_s_x"] + f["effort_rms_mm_s_y"]) / 2
+         + w.chatter * (f["chatter_mm_s2_x"] + f["chatter_mm_s2_y"]) / 2)
+    return min(c, w.fail)
+
+
+def test_the_aggregates_equal_a_hand_computation_from_the_study_csv(base) -> None:
+    seeds = [base.noise.seed, base.noise.seed + 1]  # the study's seeds: the preset's + 0, + 1
+    spec = StudySpec([StudyPreset("p", base)], (-30.0, 0.0, 30.0), (-20.0, 20.0), None, 2, LENGTH)
+    result, _ = run_study(spec)
+    rows = list(csv.DictReader(io.StringIO(result.csv_text())))
+    assert all(r["caught"] == "True" and r["in_view"] == "True" for r in rows)
+    w = CostWeights()
+    per_pose: dict[tuple[str, str], list[float]] = {}
+    for r in rows:
+        per_pose.setdefault((r["yaw_deg"], r["pitch_deg"]), []).append(_hand_cost(r, w))
+    hand = sorted(sum(v) / len(v) for v in per_pose.values())
+    grid = pose_grid(base, "-30:30:3", "-20:20:2", None, 2, LENGTH)
+    # the preset's own gains (per axis: experiment-gains-circle's differ between x and y)
+    ev = PoseEvaluator(grid, dims_for(("controller.x.k0", "controller.y.k0")), seeds, w)
+    u = [(d.to_x(v) - d.lo) / (d.hi - d.lo) for d, v in
+         zip(ev.dims, (base.controller.x.k0, base.controller.y.k0))]
+    per = ev.costs(np.array([u]), list(range(len(grid.poses))))[0]
+    assert sorted(per) == pytest.approx(hand, rel=1e-9)
+    assert Aggregate("worst")(per) == pytest.approx(hand[-1], rel=1e-9)
+    assert Aggregate("mean")(per) == pytest.approx(sum(hand) / 6, rel=1e-9)
+    # cvar:0.5 of 6 poses: the mean of the worst ceil(0.5 * 6) = 3
+    assert Aggregate("cvar", 0.5)(per) == pytest.approx(sum(hand[-3:]) / 3, rel=1e-9)
+    assert Aggregate("cvar", 0.9)(per) == pytest.approx(hand[-1], rel=1e-9)
+
+
+def test_cvar_counts_and_aggregate_parsing() -> None:
+    assert [cvar_count(25, b) for b in (0.8, 0.5, 0.99, 0.01)] == [5, 13, 1, 25]
+    assert parse_aggregate("cvar:0.8") == Aggregate("cvar", 0.8)
+    assert parse_aggregate(" Worst ") == Aggregate("worst")
+    for bad in ("cvar:1", "cvar:0", "cvar:-0.2", "cvar:x", "cvar:nan", "best", ""):
+        with pytest.raises(presets.PresetError) as exc:
+            parse_aggregate(bad)
+        assert len(exc.value.problems) == 1 and "--aggregate" in exc.value.problems[0]
+
+
+def test_the_penalty_orders_failures_and_stays_finite() -> None:
+    w = CostWeights()
+    ok = Metrics("finished", 20.0, 20000, catch_up_s=1.0, steady_rms_px=(1.0, 2.0),
+                 effort_rms_mm_s=(1.0, 1.0), chatter_mm_s2=(10.0, 10.0))
+    near = Metrics("finished", 20.0, 20000, steady_rms_px=(12.0, 11.0), final_error_px=15.0)
+    far = Metrics("finished", 20.0, 20000, steady_rms_px=(300.0, 200.0), final_error_px=400.0)
+    late = Metrics("diverged", 20.0, 15000, diverged=True, diverged_at_s=15.0)
+    early = Metrics("diverged", 20.0, 1000, diverged=True, diverged_at_s=1.0)
+    costs = [pose_run_cost(m, w) for m in (ok, near, far, late, early, None)]
+    assert costs == sorted(costs) and len(set(costs)) == 6
+    assert all(math.isfinite(c) for c in costs)
+    assert costs[0] < w.fail <= costs[1] < 2 * w.fail <= costs[3]
+    assert penalty(None, w) == 4 * w.fail
+
+
+def _study_worst(preset, seeds: list[int]) -> float:
+    """The worst pose's cost of ``preset``, from an independent study of it (hand cost)."""
+    spec = StudySpec([StudyPreset("p", with_values(preset, {"noise.seed": seeds[0]}))],
+                     (-30.0, 0.0, 30.0), (-20.0, 20.0), None, len(seeds), LENGTH)
+    result, _ = run_study(spec)
+    per: dict[tuple, list[float]] = {}
+    for r in csv.DictReader(io.StringIO(result.csv_text())):
+        assert r["caught"] == "True"
+        per.setdefault((r["yaw_deg"], r["pitch_deg"]), []).append(_hand_cost(r, CostWeights()))
+    return max(sum(v) / len(v) for v in per.values())
+
+
+def test_the_active_set_reports_the_full_grid_cost_of_the_gains_it_returns(base) -> None:
+    grid = pose_grid(base, YAW, PITCH, None, 1, LENGTH)
+    r = robust_tune(base, grid, KEYS, [base.noise.seed], budget_s=600, popsize=3,
+                    max_generations=4, check_every=2, mode="active")
+    robust = r.preset.meta.tuned.robust
+    assert robust.evaluate == "active" and 1 < len(r.active) < len(grid.poses)
+    assert robust.runs < (r.evaluations * len(grid.poses))  # the active set saved runs
+    assert r.cost_after <= r.cost_before
+    assert r.cost_after == pytest.approx(_study_worst(r.preset, [base.noise.seed]), rel=1e-9)
+    assert robust.worst_steady_rms_px is not None and robust.caught == len(grid.poses)
+
+
+def test_a_robust_tune_with_fixed_generations_is_deterministic(base) -> None:
+    grid = pose_grid(base, YAW, PITCH, None, 1, LENGTH)
+    runs = [robust_tune(base, grid, KEYS, [base.noise.seed], budget_s=600, popsize=3,
+                        max_generations=3, check_every=2) for _ in range(2)]
+    assert runs[0].values == runs[1].values and runs[0].cost_after == runs[1].cost_after
+    assert runs[0].history == [] or [c for _, c in runs[0].history] == \
+        [c for _, c in runs[1].history]
+
+
+TUNE = ["tune", "experiment-gains-circle", "--over-poses", "--yaw", YAW, "--pitch", PITCH,
+        "--gains", ",".join(KEYS), "--generations", "3", "--budget-s", "600", "--seeds", "1",
+        "--duration", str(LENGTH), "--popsize", "3", "--check-every", "2",
+        "--set", "metrics.settle_s=1"]
+
+
+def _record(path: Path) -> dict:
+    data = tomllib.loads(path.read_text())
+    for volatile in ("elapsed_s", "stopped", "budget_s"):
+        data["meta"]["tuned"].pop(volatile)
+    return data
+
+
+def test_the_cli_writes_the_provenance_and_a_measured_expect_and_a_cluster_agrees(
+        tmp_path, capsys) -> None:
+    pytest.importorskip("distributed")
+    assert main([*TUNE, "--out", str(tmp_path / "a.toml")]) == 0
+    text = (tmp_path / "a.toml").read_text()
+    assert "measured" in text  # the [expect] comment: a fresh headless run at the nominal pose
+    loaded = presets.load(tmp_path / "a.toml")
+    robust = loaded.meta.tuned.robust
+    assert robust.yaw_deg == (-30.0, 0.0, 30.0) and robust.pitch_deg == (-20.0, 20.0)
+    assert (robust.aggregate, robust.optimiser, robust.generations) == ("worst", "de", 3)
+    assert loaded.meta.tuned.seeds == (1,) and robust.median_steady_rms_px is not None
+    assert loaded.expect.max_steady_rms_px is not None
+    assert main([*TUNE, "--out", str(tmp_path / "b.toml"), "--workers", "2",
+                 "--chunk-size", "2"]) == 0
+    assert _record(tmp_path / "a.toml") == _record(tmp_path / "b.toml")
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--yaw", "-40:40:0"], "1 <= N"),
+    (["--pitch", ""], "A:B:N"),
+    (["--aggregate", "cvar:1.5"], "(0, 1)"),
+    (["--aggregate", "cvar:0"], "(0, 1)"),
+    (["--aggregate", "median"], "unknown aggregate"),
+    (["--set", "scenario.circle.radius_px=400"], "out of view"),
+    (["--yaw", "-40:40:41", "--pitch", "-40:40:41", "--seeds", "3"], "--max-runs"),
+    (["--max-runs", "10"], "exceeds the limit of 10"),
+])
+def test_bad_input_is_one_line_exit_2_and_nothing_is_written(tmp_path, capsys, args,
+                                                             words) -> None:
+    out = tmp_path / "t.toml"
+    assert main(["tune", "paper-simulation", "--over-poses", *args, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0], err
+    assert not out.exists()
