@@ -24,6 +24,12 @@ class RobustTuneRequest:
     pitch: str
     aggregate: Aggregate
 
+    # The nominal request's fields the Tune folder's progress and result lines read.
+    budget_s = property(lambda self: self.tune.budget_s)
+    keys = property(lambda self: self.tune.keys)
+    seeds = property(lambda self: self.tune.seeds)
+    duration_s = property(lambda self: self.tune.duration_s)
+
 
 def grid_of(req: RobustTuneRequest):
     """The checked pose grid of the request (PresetError if bad)."""

@@ -1,0 +1,124 @@
+"""The live Robustness view (app.gui.panels.robustness) and "Tune over poses" through their GUI
+handles: a change recomputes the map (equal to the study of that preset, computed apart), a burst
+computes only its last change, off computes nothing, a bad grid is refused with nothing started."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from app.gui.dashboard import Dashboard
+from handeye_core import presets as store
+from handeye_core.robust import RobustResult
+from handeye_core.study import StudyPreset, StudySpec, run_study
+from helpers import RecordingClient, press, wait_for
+
+GRID = "-30:30:3"
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory):
+    """One dashboard with the live map on, for the module (one worker process), on its own
+    server."""
+    import viser
+
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    tmp_path = tmp_path_factory.mktemp("live")
+    base = store.load_builtin("paper-simulation")
+    d = Dashboard(server, base, "paper-simulation", tmp_path, live_robustness=True)
+    r = d.robustness
+    r.steady.value = 1.0  # runs of settle_s + 1 s: quick maps
+    r.yaw.value = r.pitch.value = GRID
+    d.start()
+    yield d
+    d.stop()
+    server.stop()
+
+
+def _study(preset, length: float) -> np.ndarray:
+    g = tuple(float(v) for v in (-30, 0, 30))
+    result, _ = run_study(StudySpec([StudyPreset("p", preset)], g, g, None, 1, length))
+    return result.maps()[0].rms[0]
+
+
+def _up_to_date(d: Dashboard) -> bool:
+    r = d.robustness
+    return r.map.up_to_date and r.result is not None and "up to date" in r.state.content
+
+
+def test_a_gain_change_recomputes_the_map_of_that_preset(live: Dashboard) -> None:
+    r = live.robustness
+    wait_for(lambda: _up_to_date(live), timeout_s=120, what="the first map")
+    first = r.result
+    assert live.editor.change({"controller.x.k0": 90.0, "controller.y.k0": 90.0}) == []
+    assert "updating" in r.state.content
+    wait_for(lambda: _up_to_date(live) and r.result.id > first.id, timeout_s=60,
+             what="the map of the change")
+    length = live.editor.preset.metrics.settle_s + 1.0
+    np.testing.assert_array_equal(r.result.rms, _study(live.editor.preset, length))
+    assert "worst" in r.state.content and "median" in r.state.content
+    assert r.image.visible
+
+
+def test_a_burst_of_changes_computes_only_the_last(live: Dashboard) -> None:
+    r = live.robustness
+    wait_for(lambda: _up_to_date(live), timeout_s=120, what="the first map")
+    shown, done = r.map.counts.shown, r.map.counts.done
+    for k0 in (61.0, 62.0, 63.0, 64.0, 65.0):  # faster than the debounce
+        assert live.editor.change({"controller.x.k0": k0}) == []
+    last = r.map.latest_id
+    wait_for(lambda: _up_to_date(live) and r.result.id == last, timeout_s=60,
+             what="the map of the last change")
+    assert r.map.counts.shown == shown + 1 and r.map.counts.done == done + 1
+    assert live.editor.preset.controller.x.k0 == 65.0
+
+
+def test_off_computes_nothing_and_a_bad_grid_is_refused(live: Dashboard) -> None:
+    r = live.robustness
+    client = RecordingClient(live.server.gui)
+    wait_for(lambda: _up_to_date(live), timeout_s=120, what="the first map")
+    r.enabled.value = False
+    sent = r.map.counts.sent
+    assert live.editor.change({"controller.x.k0": 70.0}) == []
+    assert r.request() is None and r.map.counts.sent == sent and "off" in r.state.content
+    r.enabled.value = True
+    wait_for(lambda: _up_to_date(live), timeout_s=60, what="the map after on")
+    sent = r.map.counts.sent
+    for field, text in ((r.yaw, "-40:40:0"), (r.pitch, "x"), (r.yaw, "-40:40:401")):
+        with live.editor.syncing():
+            field.value = text  # the server sets it (no callback), then the tab's edit:
+        r._control_changed(client)
+        assert "Robustness map refused" in client.notes[-1][0]
+        assert "not computed" in r.state.content
+        field.value = GRID
+    wait_for(lambda: r.map.counts.sent > sent, timeout_s=10, what="the map of the good grid")
+    assert "Map yaw deg" in client.notes[-3][1] and "Map pitch deg" in client.notes[-2][1]
+    assert "runs per parameter set exceeds" in client.notes[-1][1]
+
+
+def test_tune_over_poses_refuses_bad_input_and_runs_with_stop_and_apply(
+        dash: Dashboard, client: RecordingClient) -> None:
+    t = dash.tune
+    dash.editor.replace(store.load_builtin("experiment-gains-circle"), "experiment-gains-circle")
+    assert dash.editor.change({"metrics.settle_s": 1.0}) == []
+    t.gains.value, t.seeds.value, t.run_length.value, t.budget.value = "k0", 1, 2.5, 12.0
+    dash.robustness.yaw.value, dash.robustness.pitch.value = "-20:20:2", "0:0:1"
+    for agg, words in (("cvar:1", "Aggregate cvar:1: BETA"), ("best", "unknown aggregate")):
+        t.over_poses.aggregate.value = agg
+        press(t.over_poses.button, client)
+        assert client.notes[-1][0] == "Tune over poses refused" and words in client.notes[-1][1]
+        assert not t.job.running
+    t.over_poses.aggregate.value = "worst"
+    dash.robustness.yaw.value = "-20:20:0"
+    press(t.over_poses.button, client)
+    assert "Map yaw deg" in client.notes[-1][1] and not t.job.running
+    dash.robustness.yaw.value = "-20:20:2"
+    press(t.over_poses.button, client)
+    assert t.job.running and t.over_poses.button.disabled
+    wait_for(lambda: t.result is not None, timeout_s=120, what="the robust tune")
+    r = t.result
+    assert isinstance(r, RobustResult) and not t.over_poses.button.disabled
+    assert "Over 2 poses" in t.status.content
+    if r.cost_after < r.cost_before:
+        press(t.apply_button, client)
+        assert dash.editor.preset.meta.tuned.robust.poses == 2
