@@ -53,7 +53,8 @@ CHECK_EVERY = 5
 ACTIVE_START = 2
 MODES: tuple[str, ...] = ("active", "full")
 DEFAULT_MODE = "active"
-DEFAULT_OPTIMISER = "de"
+#: CMA-ES reached a lower worst-pose cost than DE in the same 20 000 runs (docs/robust-tuning.md).
+DEFAULT_OPTIMISER = "cmaes"
 
 
 @dataclass(frozen=True)

@@ -149,7 +149,7 @@ def test_the_cli_writes_the_provenance_and_a_measured_expect_and_a_cluster_agree
     loaded = presets.load(tmp_path / "a.toml")
     robust = loaded.meta.tuned.robust
     assert robust.yaw_deg == (-30.0, 0.0, 30.0) and robust.pitch_deg == (-20.0, 20.0)
-    assert (robust.aggregate, robust.optimiser, robust.generations) == ("worst", "de", 3)
+    assert (robust.aggregate, robust.optimiser, robust.generations) == ("worst", "cmaes", 3)
     assert loaded.meta.tuned.seeds == (1,) and robust.median_steady_rms_px is not None
     assert loaded.expect.max_steady_rms_px is not None
     assert main([*TUNE, "--out", str(tmp_path / "b.toml"), "--workers", "2",
@@ -174,3 +174,27 @@ def test_bad_input_is_one_line_exit_2_and_nothing_is_written(tmp_path, capsys, a
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and words in err[0], err
     assert not out.exists()
+
+
+@pytest.mark.slow
+def test_the_shipped_robust_preset_meets_its_targets_on_an_unseen_seed() -> None:
+    """paper-simulation-robust over `study robustness`'s default grid on seed 0 (its tune used
+    seed 1): caught at every in-view pose, its worst pose better than the worst of every other
+    shipped preset, its nominal pose no worse than paper-simulation's (issue 15, item 2)."""
+    from handeye_core.study import spec_from
+
+    names = presets.builtin_names()
+    assert "paper-simulation-robust" in names
+    loaded = [(n, presets.load_builtin(n)) for n in names]
+    tuned = dict(loaded)["paper-simulation-robust"]
+    assert tuned.meta.tuned.seeds == (1,) and tuned.noise.seed == 0
+    result, _ = run_study(spec_from(loaded))  # the defaults: 5 x 5 over +-40 deg, one seed
+    maps = {m.name: m for m in result.maps()}
+    s = maps["paper-simulation-robust"].summary()
+    assert s["caught"] == s["in_view"] == 25
+    others = {n: m.summary()["worst_steady_rms_px"] for n, m in maps.items()
+              if n != "paper-simulation-robust"}
+    print(f"worst steady RMS: robust {s['worst_steady_rms_px']:.3g} px; others {others}")
+    assert all(s["worst_steady_rms_px"] < w for w in others.values() if w is not None)
+    nominal = {n: m.rms[0, 2, 2] for n, m in maps.items()}  # pitch 0, yaw 0
+    assert nominal["paper-simulation-robust"] <= nominal["paper-simulation"]

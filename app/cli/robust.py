@@ -1,13 +1,13 @@
 """`tune PRESET --over-poses ...`: robust tuning over a grid of camera poses (handeye_core.robust).
 
     handeye-dashboard tune PRESET --over-poses [--yaw A:B:N] [--pitch A:B:N] [--distance-mm A:B:N]
-        [--aggregate worst|cvar:BETA|mean] [--evaluate active|full] [--optimiser de|cmaes]
+        [--aggregate worst|cvar:BETA|mean] [--evaluate active|full] [--also-from PRESET]
         [everything tune takes: --gains, --seeds, --budget-s, --generations, --w-*, --workers]
         --out NEW.toml
 
 The poses are `study robustness`'s. The written preset records how it was found in
 ``[meta.tuned]`` and ``[meta.tuned.robust]`` (grid, aggregate, seeds, budget, generations,
-optimiser, cost, the worst / median steady RMS on the grid) and carries an [expect] measured by a
+optimiser (CMA-ES), cost, the worst / median steady RMS on the grid) and carries an [expect] measured by a
 fresh headless run at the nominal pose. Bad input is one line and exit 2, before anything runs.
 """
 
@@ -19,7 +19,6 @@ import sys
 from handeye_core import expect as expectations
 from handeye_core import presets
 from handeye_core.controllers import controller_for
-from handeye_core.optimisers import OPTIMISERS
 from handeye_core.robust import (CHECK_EVERY, DEFAULT_MODE, DEFAULT_OPTIMISER, MAX_SET_RUNS,
                                  MODES, parse_aggregate, pose_grid, robust_tune)
 from handeye_core.study import DEFAULT_DURATION_S, DEFAULT_PITCH, DEFAULT_YAW
@@ -52,9 +51,6 @@ def add_over_poses_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--check-every", type=number(int, ge=1), default=CHECK_EVERY, metavar="G",
                    help="generations between full-grid checks of the active set "
                         "(default %(default)s)")
-    g.add_argument("--optimiser", choices=OPTIMISERS, default=DEFAULT_OPTIMISER,
-                   help="differential evolution or CMA-ES (needs the cma package; default "
-                        f"{DEFAULT_OPTIMISER})")
     g.add_argument("--also-from", action="append", metavar="PRESET", default=[],
                    help="also start from this preset's values of the tuned keys")
     g.add_argument("--max-runs", type=number(int, ge=1), default=MAX_SET_RUNS, metavar="N",
@@ -90,7 +86,7 @@ def run_robust_tune(args: argparse.Namespace, progress_line, ctrl_c_flag) -> int
     seeds = tuning_seeds(base, args.seeds)
     weights = CostWeights(catch=args.w_catch, chatter=args.w_chatter, effort=args.w_effort)
     print(f"tune {source} over poses: {grid.describe()}; {len(keys)} keys, seeds {seeds}, "
-          f"{aggregate}, {args.optimiser}, {args.evaluate} evaluation, budget {args.budget_s:g} s",
+          f"{aggregate}, {DEFAULT_OPTIMISER}, {args.evaluate} evaluation, budget {args.budget_s:g} s",
           file=sys.stderr)
     with ctrl_c_flag() as interrupted, open_executor(args.workers, args.scheduler) as executor:
         if executor is not None:
@@ -99,7 +95,7 @@ def run_robust_tune(args: argparse.Namespace, progress_line, ctrl_c_flag) -> int
             base, grid, keys, seeds, aggregate, budget_s=args.budget_s, weights=weights,
             popsize=args.popsize, base_name=source, progress=progress_line(interrupted),
             executor=executor, max_generations=args.generations, chunk=args.chunk_size,
-            optimiser=args.optimiser, mode=args.evaluate, check_every=args.check_every,
+            mode=args.evaluate, check_every=args.check_every,
             starts=starts)
         measured = expectations.measure(result.preset)  # at the nominal pose, as validate runs
         tuned = expectations.with_expect(result.preset, measured.expect)
