@@ -143,8 +143,14 @@ class LiveMap:
 
     def submit(self, preset: Preset, yaw: tuple[float, ...], pitch: tuple[float, ...],
                duration_s: float, seeds: int = 1) -> int:
-        """Ask for the map of ``preset`` (returns at once); its request id."""
+        """Ask for the map of ``preset`` (returns at once); its request id. The same request as
+        the newest one (an echo of a control, a confirmation) asks for nothing new."""
         with self._lock:
+            last = self._latest
+            if last is not None and (last.preset, last.yaw, last.pitch, last.duration_s,
+                                     last.seeds) == (preset, tuple(yaw), tuple(pitch),
+                                                     float(duration_s), int(seeds)):
+                return last.id
             rid = self._next_id
             self._next_id += 1
             self._latest = MapRequest(rid, preset, tuple(yaw), tuple(pitch), float(duration_s),

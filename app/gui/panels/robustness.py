@@ -6,7 +6,8 @@ After every accepted change of the on-screen preset (the editor's listener) the 
 after a short quiet time (debounce), a newer change superseding an older computation; the live
 run never waits for it. The map is the study's (handeye_core/study.py: the same poses, out-of-view
 rule and steady RMS, one seed, runs of ``metrics.settle_s`` + the steady window): yaw across,
-pitch down, crossed cells not caught, the nominal pose under the white cross-hair. The line
+the highest pitch on top (as the study's figure), crossed cells not caught, the nominal pose under
+the white cross-hair. The line
 under it says worst and median and whether the map is up to date or updating. The view can be
 turned off (nothing is computed) and its grid changed; a bad grid is refused with its reason and
 nothing is computed.
@@ -51,8 +52,9 @@ class RobustnessPanel:
         self.steady = gui.add_number("Map steady window s", DEFAULT_STEADY_S, min=0.1,
                                      hint="each map run lasts metrics.settle_s + this")
         self.image = gui.add_image(np.full((8, 8, 3), 255, np.uint8),
-                                   label="Steady RMS over camera poses (yaw across, pitch down; "
-                                         "+ nominal pose, crossed: not caught)",
+                                   label="Steady RMS over camera poses (yaw left to right, pitch "
+                                         "top = highest; + nominal pose; crossed: not caught or "
+                                         "out of view; colour dark = low)",
                                    format="png", visible=False)
         self.state = gui.add_markdown("Robustness map: off" if not enabled else
                                       "Robustness map: **updating…**")
@@ -124,17 +126,21 @@ class RobustnessPanel:
                                                       ("never_caught", "never caught"),
                                                       ("out_of_view", "out of view")) if s[k]]
         extra = f" ({', '.join(fails)})" if fails else ""
+        best = s["best_steady_rms_px"]
+        scale = "" if best is None else f" · colours {best:.3g} (dark) to {worst:.3g} px"
         return (f"Robustness map: {state} · {nums} · caught {s['caught']}/{s['in_view']}{extra}"
-                f" · {len(r.yaw)} x {len(r.pitch)} poses in {r.compute_s:.2f} s")
+                f" · {len(r.yaw)} x {len(r.pitch)} poses in {r.compute_s:.2f} s{scale}")
 
     def _show(self, r: MapResult) -> None:
         if not self.enabled.value:
             return
         self.result = r
         cell = int(max(12, min(48, MAP_WIDTH_PX // max(len(r.yaw), len(r.pitch)))))
-        nominal = (heatmap.position_index(r.pitch, 0.0, False),
+        # Rows flipped: the highest pitch on top, as in the study's figure (docs/robustness.png).
+        nominal = (len(r.pitch) - 1 - heatmap.position_index(r.pitch, 0.0, False),
                    heatmap.position_index(r.yaw, 0.0, False))
-        self.image.image = heatmap.with_colour_bar(heatmap.render(r.rms, cell, current=nominal))
+        self.image.image = heatmap.with_colour_bar(heatmap.render(r.rms[::-1], cell,
+                                                                  current=nominal))
         self.image.visible = True
         self.state.content = self._line("**up to date**" if self.map.up_to_date
                                         else "**updating…**")
