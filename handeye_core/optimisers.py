@@ -92,17 +92,23 @@ class CMAES:
                 "tolfunhist": 0, "tolstagnation": 10**9, "maxiter": 10**9}
         if popsize is not None:
             opts["popsize"] = int(popsize)
-        self.es = cma.CMAEvolutionStrategy(np.clip(starts[0], 0.0, 1.0), sigma0, opts)
+        x0 = np.clip(starts[0], 0.0, 1.0)
+        self.d = len(x0)
+        if self.d == 1:  # cma needs 2 dimensions: a second one that changes nothing
+            x0 = np.array([x0[0], 0.5])
+        self.es = cma.CMAEvolutionStrategy(x0, sigma0, opts)
         self.n = int(self.es.popsize)
+        self._asked: list = []
 
     def ask(self) -> np.ndarray:
-        return np.clip(np.array(self.es.ask()), 0.0, 1.0)
+        self._asked = self.es.ask()
+        return np.clip(np.array(self._asked), 0.0, 1.0)[:, : self.d]
 
     def tell(self, xs: np.ndarray, costs: np.ndarray) -> None:
-        self.es.tell(list(xs), [float(c) for c in costs])
+        self.es.tell(self._asked, [float(c) for c in costs])
 
     def population(self) -> np.ndarray:
-        return np.empty((0, self.es.N))  # every generation is evaluated afresh: nothing to refresh
+        return np.empty((0, self.d))  # every generation is evaluated afresh: nothing to refresh
 
     def refresh(self, costs: np.ndarray) -> None:
         pass

@@ -115,7 +115,9 @@ def test_tune_over_poses_refuses_bad_input_and_runs_with_stop_and_apply(
     dash.robustness.yaw.value = "-20:20:2"
     press(t.over_poses.button, client)
     assert t.job.running and t.over_poses.button.disabled
-    wait_for(lambda: t.result is not None, timeout_s=120, what="the robust tune")
+    wait_for(lambda: t.result is not None or not t.job.running, timeout_s=120,
+             what="the robust tune")
+    assert not t.job.error, t.job.error
     r = t.result
     assert isinstance(r, RobustResult) and not t.over_poses.button.disabled
     assert "Over 2 poses" in t.status.content
