@@ -1,9 +1,9 @@
 """Robust tuning: gains that hold over a grid of camera poses, not just the nominal one.
 
 The poses, their overrides and the out-of-view rule are the robustness study's
-(handeye_core/study.py: :class:`~handeye_core.study.StudySpec`, ``camera_overrides``,
-``study_base``): a robust tune is a study of one preset whose gains are searched. Out-of-view
-poses are left out and counted, as in the study.
+(handeye_core/poses.py and study.py: :class:`~handeye_core.study.StudySpec`,
+``camera_overrides``, ``study_base``): a robust tune is a study of one preset whose gains are
+searched. Out-of-view poses are left out and counted, as in the study.
 
 Cost of a parameter set, px:
 
@@ -37,9 +37,9 @@ from .metrics import Metrics
 from .optimisers import OPTIMISERS, make_optimiser
 from .params import Preset, RobustProvenance, TuneProvenance
 from .presets import PresetError, get_key, preset_from_dict, to_dict
-from .study import (DEFAULT_DURATION_S, DEFAULT_PITCH, DEFAULT_YAW, Pose, StudyPreset,
-                    StudyResult, StudyRow, StudySpec, camera_overrides, is_nominal, parse_range,
-                    study_base)
+from .poses import Pose, camera_overrides, is_nominal, parse_range
+from .study import (DEFAULT_DURATION_S, DEFAULT_PITCH, DEFAULT_YAW, StudyPreset, StudyResult,
+                    StudyRow, StudySpec, study_base)
 from .sweep import expand_key, expand_values
 from .tune import (DEFAULT_GAINS, DEFAULT_SEEDS, CostWeights, Dim, TuneProgress, TuneResult,
                    dims_for, run_cost, tuning_seeds)

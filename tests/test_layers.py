@@ -17,7 +17,8 @@ CORE = Path(__file__).resolve().parent.parent / "handeye_core"
 
 #: Lowest first. A module may import from its own layer or from a layer listed before it.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("errors", "laws", "rotations", "live_metrics"),  # pure leaves: nothing of handeye_core
+    ("errors", "laws", "rotations", "live_metrics", "optimisers"),  # pure leaves: nothing of
+    # handeye_core
     ("params", "files"),  # the schema (every parameter once); atomic writes, the bounded reader
     ("camera", "arm"),  # geometry
     ("trace", "metrics"),  # the record of a run and what is measured from it
@@ -27,6 +28,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("sim", "plant", "batch", "execution"),  # drivers: one run, a batch, chunks for executors
     ("expect", "session", "sweep", "poses"),  # jobs, each with its own check
     ("tune", "study"),  # jobs built on a sweep
+    ("robust",),  # a tune over the study's poses
 )
 LAYER_OF = {name: i for i, layer in enumerate(LAYERS) for name in layer}
 

@@ -19,7 +19,7 @@ import viser
 from handeye_core.batch import run_batch
 from handeye_core.presets import PresetError
 from handeye_core.robust import RobustResult, parse_aggregate
-from handeye_core.study import camera_overrides
+from handeye_core.poses import camera_overrides
 from handeye_core.sweep import with_values
 from handeye_core.tune import TuneProgress
 
