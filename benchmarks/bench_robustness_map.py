@@ -8,7 +8,7 @@ through the editor, as a slider's callback does, and times from that call to the
 of that preset is shown (the image handed to viser); a burst trial makes ``--burst`` changes 50 ms
 apart and times from the last one. Prints the median and worst latency, the map's own compute
 time, the maps computed / superseded, and the live run's speed (simulated s per wall s) while
-it was all going. Quote ``uptime``'s load beside the figures: the machine is shared.
+it was all going. The worker's CPU seconds per map are what a map takes on an idle core. Quote ``uptime``'s load beside the figures: the machine is shared.
 """
 
 from __future__ import annotations
@@ -51,7 +51,7 @@ def main() -> int:
         raise SystemExit(f"map {rid} not shown within {timeout:g} s")
 
     wait(r.map.latest_id)  # the first map (the worker process starts and loads the kernel)
-    latencies, computes, bursts = [], [], []
+    latencies, computes, cpus, bursts = [], [], [], []
     t_sim0, t_wall0 = dash.runner.view().t, time.monotonic()
     k0 = 60.0
     for i in range(a.changes):
@@ -61,6 +61,7 @@ def main() -> int:
         rid = r.map.latest_id
         latencies.append(wait(rid) - t)
         computes.append(r.result.compute_s)
+        cpus.append(r.result.cpu_s)
         time.sleep(0.3)
     before = r.map.counts.done
     for i in range(a.burst):
@@ -75,7 +76,8 @@ def main() -> int:
     speed = (view.t - t_sim0) / (time.monotonic() - t_wall0)
     print(f"map latency after one change: median {statistics.median(latencies):.2f} s, worst "
           f"{max(latencies):.2f} s over {len(latencies)} changes (compute median "
-          f"{statistics.median(computes):.2f} s; debounce {r.map.debounce_s:g} s)")
+          f"{statistics.median(computes):.2f} s wall, {statistics.median(cpus):.2f} s of the "
+          f"worker's CPU, i.e. on an idle core; debounce {r.map.debounce_s:g} s)")
     print(f"burst of {a.burst} changes 50 ms apart: map of the last one {bursts[0]:.2f} s after "
           f"it; maps finished during the burst {burst_maps} (superseded so far "
           f"{r.map.counts.superseded})")

@@ -57,6 +57,7 @@ class MapResult:
     state: np.ndarray
     summary: dict
     compute_s: float
+    cpu_s: float = 0.0  # CPU seconds of the worker for it (the wall time on an idle core)
     submitted_at: float = 0.0  # time.monotonic() of its submit (in this process)
     shown_at: float = 0.0
 
@@ -65,7 +66,7 @@ def compute_map(req: MapRequest, stop: Callable[[], bool] = lambda: False) -> Ma
     """The study of ``req`` (None when ``stop()`` turned True before it ended)."""
     from handeye_core.study import StudyPreset, StudySpec, run_study
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     spec = StudySpec([StudyPreset("live", req.preset)], req.yaw, req.pitch, None, req.seeds,
                      req.duration_s)
     result, runs = run_study(spec, progress=lambda _f: stop())
@@ -73,7 +74,7 @@ def compute_map(req: MapRequest, stop: Callable[[], bool] = lambda: False) -> Ma
         return None
     m = result.maps()[0]
     return MapResult(req.id, req.yaw, req.pitch, m.rms[0], m.state[0], m.summary(),
-                     time.perf_counter() - t0)
+                     time.perf_counter() - t0, time.process_time() - c0)
 
 
 def _serve(requests, results) -> None:  # noqa: ANN001
