@@ -8,7 +8,8 @@ through the editor, as a slider's callback does, and times from that call to the
 of that preset is shown (the image handed to viser); a burst trial makes ``--burst`` changes 50 ms
 apart and times from the last one. Prints the median and worst latency, the map's own compute
 time, the maps computed / superseded, and the live run's speed (simulated s per wall s) while
-it was all going. The worker's CPU seconds per map are what a map takes on an idle core. Quote ``uptime``'s load beside the figures: the machine is shared.
+it was all going. The worker's CPU seconds per map are what a map takes on an idle core. Quote
+``uptime``'s load beside the figures: the machine is shared.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Ask/tell optimisers over the unit box [0, 1]^D (the robust tune's search, handeye_core/robust.py).
+"""Ask/tell optimisers over the unit box [0, 1]^D: the robust tune's search (handeye_core/robust.py).
 
 The robust tune's objective changes while it searches (its active set of poses grows), so it needs
 an optimiser it can drive one generation at a time and whose remembered costs it can refresh:

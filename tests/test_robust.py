@@ -198,3 +198,13 @@ def test_the_shipped_robust_preset_meets_its_targets_on_an_unseen_seed() -> None
     assert all(s["worst_steady_rms_px"] < w for w in others.values() if w is not None)
     nominal = {n: m.rms[0, 2, 2] for n, m in maps.items()}  # pitch 0, yaw 0
     assert nominal["paper-simulation-robust"] <= nominal["paper-simulation"]
+
+
+def test_a_stopped_robust_tune_returns_the_best_checked_on_the_full_grid(base) -> None:
+    """Ctrl-C / Stop: the progress callback asks to stop after the first generation; what comes
+    back is a full-grid value of gains that were run on every pose (the independent study)."""
+    grid = pose_grid(base, YAW, PITCH, None, 1, LENGTH)
+    r = robust_tune(base, grid, KEYS, [base.noise.seed], budget_s=600,
+                    progress=lambda p: p.generation >= 1)
+    assert r.stopped and r.preset.meta.tuned.stopped and r.cost_after <= r.cost_before
+    assert r.cost_after == pytest.approx(_study_worst(r.preset, [base.noise.seed]), rel=1e-9)

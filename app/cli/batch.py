@@ -187,7 +187,8 @@ def add_tune_arguments(p: argparse.ArgumentParser) -> None:
                    help="simulated seconds of each tuning run (default: 30, with --over-poses "
                         "the study's 20; 0 = the preset's)")
     p.add_argument("--popsize", type=number(int, ge=1), default=4,
-                   help="differential-evolution population per tuned key (default: %(default)s)")
+                   help="differential-evolution population per tuned key (default: %(default)s; "
+                        "--over-poses uses CMA-ES's own, 4 + 3 ln keys)")
     p.add_argument("--w-catch", type=number(ge=0), default=w.catch, metavar="W",
                    help="cost weight, px per s of catch-up (default: %(default)g)")
     p.add_argument("--w-chatter", type=number(ge=0), default=w.chatter, metavar="W",

@@ -7,8 +7,8 @@
 
 The poses are `study robustness`'s. The written preset records how it was found in
 ``[meta.tuned]`` and ``[meta.tuned.robust]`` (grid, aggregate, seeds, budget, generations,
-optimiser (CMA-ES), cost, the worst / median steady RMS on the grid) and carries an [expect] measured by a
-fresh headless run at the nominal pose. Bad input is one line and exit 2, before anything runs.
+optimiser (CMA-ES), cost, the worst / median steady RMS on the grid) and carries an [expect]
+measured by a fresh headless run at the nominal pose. Bad input is one line and exit 2, before anything runs.
 """
 
 from __future__ import annotations
@@ -86,7 +86,8 @@ def run_robust_tune(args: argparse.Namespace, progress_line, ctrl_c_flag) -> int
     seeds = tuning_seeds(base, args.seeds)
     weights = CostWeights(catch=args.w_catch, chatter=args.w_chatter, effort=args.w_effort)
     print(f"tune {source} over poses: {grid.describe()}; {len(keys)} keys, seeds {seeds}, "
-          f"{aggregate}, {DEFAULT_OPTIMISER}, {args.evaluate} evaluation, budget {args.budget_s:g} s",
+          f"{aggregate}, {DEFAULT_OPTIMISER}, {args.evaluate} evaluation, budget "
+          f"{args.budget_s:g} s",
           file=sys.stderr)
     with ctrl_c_flag() as interrupted, open_executor(args.workers, args.scheduler) as executor:
         if executor is not None:
