@@ -91,9 +91,14 @@ def test_off_computes_nothing_and_a_bad_grid_is_refused(live: Dashboard) -> None
         assert "Robustness map refused" in client.notes[-1][0]
         assert "not computed" in r.state.content
         field.value = GRID
+    with live.editor.syncing():
+        r.steady.value = 5000.0  # 9 runs of 5010 s: 4.5e7 steps, over the live map's bound
+    r._control_changed(client)
+    assert "over the live map's" in client.notes[-1][1] and "not computed" in r.state.content
+    r.steady.value = 1.0
     wait_for(lambda: r.map.counts.sent > sent, timeout_s=10, what="the map of the good grid")
-    assert "Map yaw deg" in client.notes[-3][1] and "Map pitch deg" in client.notes[-2][1]
-    assert "runs per parameter set exceeds" in client.notes[-1][1]
+    assert "Map yaw deg" in client.notes[-4][1] and "Map pitch deg" in client.notes[-3][1]
+    assert "runs per parameter set exceeds" in client.notes[-2][1]
 
 
 def test_tune_over_poses_refuses_bad_input_and_runs_with_stop_and_apply(

@@ -15,6 +15,7 @@ nothing is computed.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -35,6 +36,9 @@ DEFAULT_GRID = "-40:40:5"
 DEFAULT_STEADY_S = 5.0
 #: Most runs of one live map (a bigger grid is a job for the Robustness study folder).
 MAX_MAP_RUNS = 400
+#: Most integration steps of one live map, over its runs (25 runs of 15 s at 1 ms are 375 000):
+#: about 15 s of one core; a longer map would be stale before it is shown.
+MAX_MAP_STEPS = 20_000_000
 MAP_WIDTH_PX = 260
 
 
@@ -81,8 +85,15 @@ class RobustnessPanel:
         except PresetError as exc:
             raise PresetError([p.replace("--yaw", "Map yaw deg").replace("--pitch",
                                "Map pitch deg").replace("--over-poses", "Robustness map")
-                               .replace("--max-runs N", "the Robustness study folder")
+                               .replace("or pass --max-runs N", "or use the Robustness study folder")
                                for p in exc.problems]) from None
+        steps = len(g.poses) * math.ceil(length / preset.sim.dt_s)
+        if steps > MAX_MAP_STEPS:
+            raise PresetError([f"Robustness map: {len(g.poses)} runs of {length:g} s "
+                               f"(metrics.settle_s {preset.metrics.settle_s:g} s + the steady "
+                               f"window) are {steps:.3g} steps, over the live map's "
+                               f"{MAX_MAP_STEPS:.0e}; use a coarser grid, a shorter window, or "
+                               f"the Robustness study folder"])
         return g.spec.yaw, g.spec.pitch, length
 
     def request(self, preset: Preset | None = None) -> int | None:
