@@ -18,16 +18,15 @@ import sys
 
 from handeye_core import expect as expectations
 from handeye_core import presets
-from handeye_core.controllers import controller_for
 from handeye_core.robust import (CHECK_EVERY, DEFAULT_MODE, DEFAULT_OPTIMISER, MAX_SET_RUNS,
                                  MODES, parse_aggregate, pose_grid, robust_tune)
 from handeye_core.study import DEFAULT_DURATION_S, DEFAULT_PITCH, DEFAULT_YAW
 from handeye_core.sweep import expand_key
-from handeye_core.tune import DEFAULT_GAINS, CostWeights, tuning_seeds
+from handeye_core.tune import DEFAULT_GAINS, CostWeights, check_tune, tuning_seeds
 
 from app.cli.args import check_output, number, writing
 from app.cli.limits import BATCH_STEPS_PER_S, check_size, run_steps
-from app.runtime.cluster import check_cluster_arguments, open_executor
+from app.cli.scaffold import check_job_arguments, long_job, progress_bar, resolve_preset
 
 
 def add_over_poses_arguments(p: argparse.ArgumentParser) -> None:
@@ -58,24 +57,19 @@ def add_over_poses_arguments(p: argparse.ArgumentParser) -> None:
                         "(default %(default)s)")
 
 
-def run_robust_tune(args: argparse.Namespace, progress_line, ctrl_c_flag) -> int:
+def run_robust_tune(args: argparse.Namespace) -> int:
     """Run `tune --over-poses`; the exit code (bad input raises PresetError or UsageError)."""
     out = check_output("--out", args.out, (".toml",), "a preset file ends in .toml")
-    source, base = presets.resolve(args.preset, args.presets_dir,
-                                   presets.parse_set_args(args.set or []))
-    if not controller_for(base.controller.kind).axis_gains:
-        raise presets.PresetError([f"{source}: controller.kind: tune needs an ADRC preset "
-                                   f"(got {base.controller.kind!r})"])
+    source, base = resolve_preset(args)
     aggregate = parse_aggregate(args.aggregate)
     duration = args.duration if args.duration is not None else DEFAULT_DURATION_S
     run_s = duration if duration > 0 else base.scenario.duration_s
     check_size(f"tune {source}: each tuning run", run_steps(run_s, base.sim.dt_s),
                int(args.max_steps), BATCH_STEPS_PER_S)
-    problems = check_cluster_arguments(args)
+    check_tune(base, run_s, source)  # the dashboard's Tune panel asks the same
+    check_job_arguments(args)
     if args.generations is not None and args.generations < 1:
-        problems.append(f"--generations {args.generations}: must be >= 1")
-    if problems:
-        raise presets.PresetError(problems)
+        raise presets.PresetError([f"--generations {args.generations}: must be >= 1"])
     grid = pose_grid(base, args.yaw, args.pitch, args.distance_mm, args.seeds,
                      duration if duration > 0 else None, int(args.max_runs))
     keys = tuple(args.gains) if args.gains else DEFAULT_GAINS
@@ -85,17 +79,18 @@ def run_robust_tune(args: argparse.Namespace, progress_line, ctrl_c_flag) -> int
         starts.append({k: float(presets.get_key(other, expand_key(k)[0])) for k in keys})
     seeds = tuning_seeds(base, args.seeds)
     weights = CostWeights(catch=args.w_catch, chatter=args.w_chatter, effort=args.w_effort)
-    print(f"tune {source} over poses: {grid.describe()}; {len(keys)} keys, seeds {seeds}, "
-          f"{aggregate}, {DEFAULT_OPTIMISER}, {args.evaluate} evaluation, budget "
-          f"{args.budget_s:g} s",
-          file=sys.stderr)
-    with ctrl_c_flag() as interrupted, open_executor(args.workers, args.scheduler) as executor:
-        if executor is not None:
-            print(f"tune on {executor.description}", file=sys.stderr)
+    banner = (f"tune {source} over poses: {grid.describe()}; {len(keys)} keys, seeds {seeds}, "
+              f"{aggregate}, {DEFAULT_OPTIMISER}, {args.evaluate} evaluation, budget "
+              f"{args.budget_s:g} s")
+    # The best so far is saved inside the job, before the cluster closes.
+    with long_job(args, "tune", banner) as job:
+        progress = job.progress(lambda p: (
+            f"{progress_bar(p.fraction)} {p.elapsed_s:6.1f} s  gen {p.generation:3d}  evals "
+            f"{p.evaluations:5d}  {aggregate} cost {p.base_cost:.4g} -> {p.best_cost:.4g}"))
         result = robust_tune(
             base, grid, keys, seeds, aggregate, budget_s=args.budget_s, weights=weights,
-            popsize=args.popsize, base_name=source, progress=progress_line(interrupted),
-            executor=executor, max_generations=args.generations, chunk=args.chunk_size,
+            popsize=args.popsize, base_name=source, progress=progress,
+            executor=job.executor, max_generations=args.generations, chunk=args.chunk_size,
             mode=args.evaluate, check_every=args.check_every,
             starts=starts)
         measured = expectations.measure(result.preset)  # at the nominal pose, as validate runs

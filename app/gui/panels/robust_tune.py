@@ -23,7 +23,6 @@ from handeye_core.poses import camera_overrides
 from handeye_core.sweep import with_values
 from handeye_core.tune import TuneProgress
 
-from app.gui.panels.job_start import start_job
 from app.runtime.jobs import Job
 from app.runtime.processes import run_in_process
 from app.runtime.robust_tuning import RobustTuneRequest, grid_of, robust_tune_worker
@@ -91,25 +90,25 @@ class OverPoses:
         return (time.perf_counter() - t0) * t.duration_s / _PROBE_S
 
     def start(self, client: Any) -> bool:
+        """Start the robust tune in the Tune folder's job; False (notified) if refused."""
         p = self.panel
-        return start_job(client, p.job, "Tune over poses", self.request, p._work, p._show_start,
-                         "a tuning run is already going")
+        return p.job_controls.start(client, "Tune over poses", self.request, p._work,
+                                    p._show_start)
 
-    def show_start(self, req: RobustTuneRequest) -> None:
-        p = self.panel
-        p.result = None
-        p.tune_button.disabled, p.stop_button.disabled = True, False
+    def show_start(self, req: RobustTuneRequest) -> str:
+        """Ready the button; the status line while the job starts."""
         self.button.disabled = True
-        p.apply_button.disabled = True
-        p.progress.value, p.progress.visible = 0.0, True
-        p.status.content = (f"Tuning {len(req.tune.keys)} keys over poses ({req.aggregate}), "
-                            f"seeds {list(req.tune.seeds)}, budget {req.tune.budget_s:g} s: "
-                            "starting its worker process…")
+        return (f"Tuning {len(req.tune.keys)} keys over poses ({req.aggregate}), seeds "
+                f"{list(req.tune.seeds)}, budget {req.tune.budget_s:g} s: starting its worker "
+                "process…")
 
     def work(self, job: Job, req: RobustTuneRequest,
              progress: Callable[[TuneProgress], bool]) -> RobustResult:
-        return run_in_process(robust_tune_worker, (req,), on_progress=progress,
-                              stop_requested=lambda: job.stop_requested)
+        try:
+            return run_in_process(robust_tune_worker, (req,), on_progress=progress,
+                                  stop_requested=lambda: job.stop_requested)
+        finally:  # done or failed: the button is back (the Tune folder's own are its controls')
+            self.button.disabled = False
 
     def done(self, result: Any) -> None:
         """Add the grid's figures to the Tune folder's result line."""
