@@ -29,9 +29,10 @@ from .live_metrics import LiveSummary
 from .members import Members
 from .metrics import Metrics
 from .params import Preset
-from .trace import COLUMNS, Trace
+from .trace import COLUMNS, IMAGE_COLUMNS, Trace, with_lost_column
 
 RUNNING, FINISHED, REACHED, DIVERGED = "running", "finished", "reached", "diverged"
+LOST = "lost"  # image mode: the marker was not detected for more than camera.max_lost_frames
 _CHUNK = 4096  # frames per kernel call in run()
 
 
@@ -53,6 +54,7 @@ class Simulation:
         self.preset = preset
         self._m = Members([preset])
         self._chunks: list[np.ndarray] = []
+        self._wide = preset.camera.measure == "image"  # rows carry the lost column (sticky)
 
     # -- set-up -----------------------------------------------------------------------------------
     def reset(self, preset: Preset | None = None) -> None:
@@ -61,11 +63,15 @@ class Simulation:
             self.preset = preset
         self._m.reset([self.preset])
         self._chunks = []
+        self._wide = self.preset.camera.measure == "image"
 
     def set_params(self, preset: Preset) -> None:
         """Use new parameters from the next frame on, continuing from the current state."""
         self.preset = preset
         self._m.set_params(0, preset)
+        # once image mode has been on in this run, every row keeps the lost column (0 for the
+        # projection's rows), so the run's rows stay one array
+        self._wide = self._wide or preset.camera.measure == "image"
 
     # -- stepping ---------------------------------------------------------------------------------
     def advance(self, frames: int) -> np.ndarray:
@@ -75,6 +81,8 @@ class Simulation:
         while left > 0 and self.status == RUNNING:
             n, (rows,) = self._m.advance(left, record=(0,))
             left -= n
+            if self._wide:
+                rows = with_lost_column(rows)
             if len(rows):
                 out.append(rows)
                 if self.record:
@@ -82,7 +90,7 @@ class Simulation:
                 if self.sink is not None:
                     self.sink(rows)
         if not out:
-            return np.zeros((0, len(COLUMNS)))
+            return np.zeros((0, len(IMAGE_COLUMNS) if self._wide else len(COLUMNS)))
         return out[0] if len(out) == 1 else np.concatenate(out)
 
     def step(self) -> tuple[float, ...] | None:
@@ -107,9 +115,11 @@ class Simulation:
     def trace(self) -> Trace:
         """The recorded trace so far (empty with record=False)."""
         if not self._chunks:
-            return Trace(np.zeros((0, len(COLUMNS))))
-        if len(self._chunks) > 1:
-            self._chunks = [np.concatenate(self._chunks)]
+            return Trace(np.zeros((0, len(IMAGE_COLUMNS) if self._wide else len(COLUMNS))))
+        if len(self._chunks) > 1:  # rows before image mode was switched on get its lost column
+            wide = self._wide
+            self._chunks = [np.concatenate([with_lost_column(c) if wide else c
+                                            for c in self._chunks])]
         return Trace(self._chunks[0].copy())
 
     @property
@@ -172,6 +182,16 @@ class Simulation:
         """The running law's state by name (controllers/<kind>.py STATE)."""
         law = controller_for(self.preset.controller.kind)
         return dict(zip(law.STATE, self._m.c[0, :len(law.STATE)].tolist()))
+
+    def camera_frame(self) -> tuple[np.ndarray, tuple[float, float] | None] | None:
+        """Image mode: the last rendered frame (8-bit, camera resolution) and the detection in
+        it (px, image-centre origin; None when lost); None in projection mode or before a frame."""
+        loop = self._m.loops.get(0)
+        image = getattr(loop.measure, "image", None) if loop is not None else None
+        if image is None:
+            return None
+        det = loop.measure.detection
+        return image, ((det.x_px, det.y_px) if det is not None and det.found else None)
 
     def place_hand(self, w_mm) -> None:
         """Put the hand at w_mm (a test hook: e.g. behind the camera)."""

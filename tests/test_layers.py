@@ -20,11 +20,12 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("errors", "laws", "rotations", "live_metrics", "optimisers"),  # pure leaves: nothing of
     # handeye_core
     ("params", "files"),  # the schema (every parameter once); atomic writes, the bounded reader
-    ("camera", "arm"),  # geometry
+    ("camera", "arm", "imaging"),  # geometry; image mode's render and detect (OpenCV)
     ("trace", "metrics"),  # the record of a run and what is measured from it
     ("presets",),  # TOML presets: no compiled code (laws facts come from laws.py)
     ("jit", "controllers", "kernel"),  # numba starts here
-    ("noise", "scenarios", "members"),  # packing presets into the kernel's arrays
+    ("noise", "scenarios", "frame_loop", "members"),  # packing presets into the kernel's arrays;
+    # image mode's frame loop over the same arrays
     ("sim", "plant", "batch", "execution"),  # drivers: one run, a batch, chunks for executors
     ("expect", "session", "sweep", "poses"),  # jobs, each with its own check
     ("tune", "study"),  # jobs built on a sweep

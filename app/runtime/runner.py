@@ -58,7 +58,7 @@ from handeye_core.metrics import compute_metrics
 from handeye_core.params import ControllerParams, Preset
 from handeye_core.session import (AppliedChange, Session,  # noqa: F401
                                   SessionRecorder, apply_change, preset_changes, share_unchanged)
-from handeye_core.sim import DIVERGED, FINISHED, REACHED, RUNNING, Simulation
+from handeye_core.sim import DIVERGED, FINISHED, LOST, REACHED, RUNNING, Simulation
 from handeye_core.trace import Trace
 
 # Re-exported: the runner's public vocabulary, importable from here as before the split.
@@ -236,6 +236,7 @@ class Runner:
             rec = self.session
             info = SessionInfo(rec.name, len(rec.changes), rec.max_changes, rec.steps,
                                rec.truncated, self._playback.active)
+            frame = sim.camera_frame()
             return RunView(
                 t=sim.t, frame=sim.frame, status=sim.status, reason=sim.reason,
                 playing=playing, speed=speed, actual_speed=self._pace.actual_speed(),
@@ -244,7 +245,8 @@ class Runner:
                 generation=self.generation, ghost=ghost, event_t=sim.event_t,
                 history=self.live.history.rows(), changes=tuple(self.changes),
                 since=self._since(), reference=self._reference_view(rows, frames, max_rows),
-                session=info)
+                session=info, camera_frame=None if frame is None else frame[0].copy(),
+                detection_px=None if frame is None else frame[1])
 
     def _since(self) -> LiveSummary | None:
         """(state lock held) The metrics of the rows since the last change (None before one).
@@ -488,6 +490,8 @@ class Runner:
         self._announced = sim.status
         if sim.status == DIVERGED:
             msg = f"Diverged at t = {sim.event_t:.3f} s: {sim.reason}. Press Reset."
+        elif sim.status == LOST:
+            msg = f"Marker lost at t = {sim.event_t:.3f} s: {sim.reason}. Press Reset."
         elif sim.status == REACHED:
             msg = f"Target reached at t = {sim.event_t:.3f} s."
         else:
