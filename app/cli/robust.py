@@ -25,7 +25,8 @@ from handeye_core.sweep import expand_key
 from handeye_core.tune import DEFAULT_GAINS, CostWeights, check_tune, tuning_seeds
 
 from app.cli.args import check_output, number, writing
-from app.cli.limits import BATCH_STEPS_PER_S, check_size, run_steps
+from app.cli.limits import (BATCH_STEPS_PER_S, check_size, run_steps, size_label,
+                            weighted_steps)
 from app.cli.scaffold import check_job_arguments, long_job, progress_bar, resolve_preset
 
 
@@ -64,7 +65,8 @@ def run_robust_tune(args: argparse.Namespace) -> int:
     aggregate = parse_aggregate(args.aggregate)
     duration = args.duration if args.duration is not None else DEFAULT_DURATION_S
     run_s = duration if duration > 0 else base.scenario.duration_s
-    check_size(f"tune {source}: each tuning run", run_steps(run_s, base.sim.dt_s),
+    check_size(size_label(f"tune {source}: each tuning run", base),
+               weighted_steps(base, run_steps(run_s, base.sim.dt_s)),
                int(args.max_steps), BATCH_STEPS_PER_S)
     check_tune(base, run_s, source)  # the dashboard's Tune panel asks the same
     check_job_arguments(args)
