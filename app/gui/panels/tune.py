@@ -27,11 +27,13 @@ from handeye_core.presets import PresetError
 from handeye_core.sweep import expand_values, with_values
 from handeye_core.tune import DEFAULT_GAINS, DEFAULT_SEEDS, TuneProgress, TuneResult, check_tune, dims_for, tune, tuning_seeds
 
+from app.gui.panels.robust_tune import OverPoses
 from app.gui.widgets.job_controls import JobControls, JobPanel
 from app.gui.widgets.notify import notify
 from app.runtime.editor import PresetEditor
 from app.runtime.jobs import Job
 from app.runtime.processes import run_in_process
+from app.runtime.robust_tuning import RobustTuneRequest
 from app.runtime.tuning import TuneRequest, estimate_first_generation_s, generation_sets, \
     tune_worker
 
@@ -59,8 +61,9 @@ class TunePanel(JobPanel):
     tune_button = JobPanel.run_button
 
     def __init__(self, gui: viser.GuiApi, editor: PresetEditor, server: Any,
-                 executor: Any = None):
+                 executor: Any = None, grid: Any = None):
         self.editor, self.server = editor, server
+        self.grid = grid  # () -> the Robustness view's (yaw, pitch) texts, for "Tune over poses"
         self.executor = executor  # None: in-process; else the cluster serve was given
         self.gains = gui.add_text(
             "Gains", "all", hint=f"gains to tune: all, or comma-separated names of "
@@ -81,6 +84,7 @@ class TunePanel(JobPanel):
             busy="a tuning run is already going", failed="Tuning failed", on_done=self._on_done,
             status="Cost (px): mean steady RMS + weights on catch-up and chatter, over the "
                    "seeds; see the README, 'Auto-tuning'.")
+        self.over_poses = OverPoses(gui, self)
         self.apply_button = gui.add_button("Apply tuned gains", disabled=True,
                                            hint="put the tuned gains on screen (then save them "
                                                 "as a preset in the Presets tab)")
@@ -125,19 +129,23 @@ class TunePanel(JobPanel):
             self.status.content = f"**Not started.** {text}"
             raise PresetError([text])
 
-    def _show_start(self, req: TuneRequest) -> str:
+    def _show_start(self, req: Any) -> str:
         self.result = None  # the previous one is no longer what the panel offers to apply
         self.apply_button.disabled = True
+        if isinstance(req, RobustTuneRequest):
+            return self.over_poses.show_start(req)
         return (f"Tuning {len(req.keys)} keys on seeds {list(req.seeds)}, budget "
                 f"{req.budget_s:g} s: starting its worker process…")
 
-    def _work(self, job: Job, req: TuneRequest) -> TuneResult:
+    def _work(self, job: Job, req: Any) -> TuneResult:
         def progress(p: TuneProgress) -> bool:
             used = p.elapsed_s  # of the search itself (the child's start-up is not counted)
             return self.job_controls.report(used / req.budget_s, lambda: (
                 f"Tuning: {used:.1f} / {req.budget_s:g} s · generation {p.generation} · "
                 f"{p.evaluations} sets · cost {p.base_cost:.4g} → best **{p.best_cost:.4g}**"))
 
+        if isinstance(req, RobustTuneRequest):
+            return self.over_poses.work(job, req, progress)
         if self.executor is not None:
             # On a cluster the evaluations run on the workers: the search itself is light and
             # stays in this thread (it must, to reach the cluster's client).
@@ -160,6 +168,7 @@ class TunePanel(JobPanel):
             self.status.content += ("  \n**No improvement** within the budget: nothing to apply "
                                     "(raise the budget or tune fewer gains).")
         self.apply_button.disabled = not improved
+        self.over_poses.done(result)
         self.result = result  # last: whoever sees the result sees the panel that shows it
 
     def apply(self, client: Any) -> list[str]:
