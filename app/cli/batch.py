@@ -25,6 +25,7 @@ from app.cli.limits import (BATCH_STEPS_PER_S, MAX_RUN_STEPS, MAX_SWEEP_STEPS, c
                             run_steps, size_label, sweep_steps, weighted_steps)
 from app.cli.scaffold import (add_preset_arguments, check_job_arguments, long_job, progress_bar,
                               resolve_preset)
+from app.cli.robust import add_over_poses_arguments, run_robust_tune
 from app.runtime.cluster import add_cluster_arguments
 
 
@@ -127,11 +128,12 @@ def add_tune_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=number(int, ge=1), default=3, metavar="K",
                    help="noise seeds the cost is averaged over: preset seed + 1 .. + K "
                         "(default: %(default)s)")
-    p.add_argument("--duration", type=number(ge=0), default=30.0, metavar="S",
-                   help="simulated seconds of each tuning run (default: %(default)g; 0 = the "
-                        "preset's)")
+    p.add_argument("--duration", type=number(ge=0), default=None, metavar="S",
+                   help="simulated seconds of each tuning run (default: 30, with --over-poses "
+                        "the study's 20; 0 = the preset's)")
     p.add_argument("--popsize", type=number(int, ge=1), default=4,
-                   help="differential-evolution population per tuned key (default: %(default)s)")
+                   help="differential-evolution population per tuned key (default: %(default)s; "
+                        "--over-poses uses CMA-ES's own, 4 + 3 ln keys)")
     p.add_argument("--w-catch", type=number(ge=0), default=w.catch, metavar="W",
                    help="cost weight, px per s of catch-up (default: %(default)g)")
     p.add_argument("--w-chatter", type=number(ge=0), default=w.chatter, metavar="W",
@@ -146,10 +148,15 @@ def add_tune_arguments(p: argparse.ArgumentParser) -> None:
                    help="refuse tuning runs of more integration steps each than this "
                         "(default: %(default).0e)")
     add_cluster_arguments(p)
+    add_over_poses_arguments(p)
 
 
 def run_tune(args: argparse.Namespace) -> int:
     """Run `tune`; return the exit code (bad input raises PresetError or UsageError)."""
+    if args.over_poses:
+        return run_robust_tune(args)
+    if args.duration is None:
+        args.duration = 30.0
     out = check_output("--out", args.out, (".toml",), "a preset file ends in .toml")
     source, base = resolve_preset(args)
     run_s = args.duration if args.duration > 0 else base.scenario.duration_s
