@@ -23,6 +23,9 @@ class LawFacts:
     axis_gains: bool = False  # it reads controller.x / controller.y (GAIN_NAMES): what tune varies
     requires_gains: bool = False  # a preset file must spell out every ADRC gain of both axes
     calibration: bool = False  # it reads a camera calibration (controller.<kind>.calibration)
+    # Its command needs nothing but the measured and target image positions (no camera model, no
+    # hand position), so it runs outside the simulator: handeye_core.Controller, export --lang c.
+    image_only: bool = False
 
     @property
     def tunable(self) -> bool:
@@ -31,10 +34,11 @@ class LawFacts:
 
 
 LAWS: tuple[LawFacts, ...] = (
-    LawFacts("adrc", 0, "controller", "adrc (eq. 12)", axis_gains=True, requires_gains=True),
+    LawFacts("adrc", 0, "controller", "adrc (eq. 12)", axis_gains=True, requires_gains=True,
+             image_only=True),
     LawFacts("ibvs", 1, "controller.ibvs", "ibvs (calibrated)", calibration=True),
     LawFacts("broyden", 2, "controller.broyden", "broyden (uncalibrated IBVS)"),
-    LawFacts("ladrc", 3, "controller.ladrc", "ladrc (linear ADRC)"),
+    LawFacts("ladrc", 3, "controller.ladrc", "ladrc (linear ADRC)", image_only=True),
 )
 assert [law.law_id for law in LAWS] == list(range(len(LAWS))), "law ids are the table order"
 
@@ -43,6 +47,8 @@ KINDS: tuple[str, ...] = tuple(law.kind for law in LAWS)
 FACTS: dict[str, LawFacts] = {law.kind: law for law in LAWS}
 #: The kinds whose axis gains (controller.x / controller.y) exist, in registry order.
 AXIS_GAIN_KINDS: tuple[str, ...] = tuple(law.kind for law in LAWS if law.axis_gains)
+#: The kinds that run on image positions alone (the step API, the C export), in registry order.
+IMAGE_ONLY_KINDS: tuple[str, ...] = tuple(law.kind for law in LAWS if law.image_only)
 
 
 def one_of(labels: Sequence[str]) -> str:
