@@ -25,12 +25,12 @@ nav:
       - presets.md
       - reports-and-sessions.md
       - images-and-rig.md
-      # - export.md
+      - export.md
   - Compare and tune:
       - baselines.md
       - sweeps.md
       - tuning.md
-      # - robust-tuning.md
+      - robust-tuning.md
       - studies.md
       - dask.md
   - The model: model.md

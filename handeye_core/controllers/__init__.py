@@ -55,6 +55,7 @@ class Controller:
     requires_gains: bool = False  # a preset file must spell out every ADRC gain of both axes
     axis_gains: bool = False  # it reads controller.x / controller.y (GAIN_NAMES): what tune varies
     calibration: bool = False  # it reads a camera calibration (controller.<kind>.calibration)
+    image_only: bool = False  # it runs on image positions alone (laws.LawFacts.image_only)
 
     @classmethod
     def from_facts(cls, facts: LawFacts, model: type, pack: Callable[[Preset], list[float]],
@@ -63,7 +64,7 @@ class Controller:
         """The law of one row of laws.LAWS, with its model and compiled code."""
         return cls(facts.kind, facts.law_id, facts.table, model, pack, STATE, TRACE, reset,
                    update, requires_gains=facts.requires_gains, axis_gains=facts.axis_gains,
-                   calibration=facts.calibration)
+                   calibration=facts.calibration, image_only=facts.image_only)
 
 
 # One module per kind, loaded in the table's order (the laws use Controller above).
