@@ -126,13 +126,20 @@ def chunk_size(total: int | None, steps_per_member: int, slots: int) -> int:
     return max(1, math.ceil(total / max(1, n)))
 
 
+class ExecutorLost(Exception):
+    """The executor can no longer run anything (its scheduler or every worker is gone); the
+    message is one line for the user. :class:`Runs` then ends like a stop: what finished is
+    yielded, and ``lost`` holds the message."""
+
+
 class Executor(Protocol):
     """Where chunks run besides this process: futures over a pool of worker processes.
 
     ``slots`` is the number of chunks that can run at once (worker threads); ``submit`` starts
     ``fn(arg)`` and returns a future; ``wait`` returns the futures of ``futures`` that have
     finished, after at most ``timeout_s``; ``result`` gives a finished future's value (raising
-    its task's error); ``cancel`` drops futures that are no longer wanted.
+    its task's error); ``cancel`` drops futures that are no longer wanted. ``wait``, ``result``
+    and ``submit`` raise :class:`ExecutorLost` once the pool is gone.
     """
 
     slots: int
@@ -195,6 +202,7 @@ class Runs:
     compute_s: float = 0.0  # seconds the finished chunks computed, summed over workers
     cpu_s: float = 0.0  # CPU seconds the finished chunks got, summed over workers
     sizes: list[int] = field(default_factory=list)
+    lost: str | None = None  # set when the executor was lost mid-job (ExecutorLost's line)
 
     def _size(self, first: Member | None) -> int:
         if self.chunk is not None:
@@ -289,9 +297,14 @@ class Runs:
                 if self._report(self._fraction(self.finished)):
                     self.stopped = True
                     break
+        except ExecutorLost as exc:  # ends like a stop: what finished is kept
+            self.lost, self.stopped = str(exc), True
         finally:
             if flying:
-                ex.cancel(list(flying))
+                try:
+                    ex.cancel(list(flying))
+                except ExecutorLost:
+                    pass
         # Stopped: what has finished, in order, with the gaps of what had not.
         for start in order[emitted:]:
             if start in ready:
@@ -326,5 +339,5 @@ def code_digest() -> str:
     return h.hexdigest()[:16]
 
 
-__all__ = ["Chunk", "ChunkResult", "Done", "Executor", "MAX_CHUNK", "Member", "Runs",
+__all__ = ["Chunk", "ChunkResult", "Done", "Executor", "ExecutorLost", "MAX_CHUNK", "Member", "Runs",
            "chunk_size", "chunks_of", "code_digest", "run_all", "run_chunk", "run_steps"]

@@ -23,6 +23,7 @@ import itertools
 import math
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +32,9 @@ import numpy as np
 from .execution import Executor, Member, Runs
 from .metrics import Metrics
 from .params import Preset
-from .presets import PresetError, atomic_write_text, preset_from_dict, to_dict
+from .limits import (BATCH_STEPS_PER_S, MAX_JOB_STEPS, MAX_RUN_STEPS, MAX_SWEEP_RUNS,
+                     check_runs, check_steps, run_steps)
+from .presets import PresetError, atomic_write_text, clip, preset_from_dict, to_dict
 
 def _metric_columns() -> tuple[str, ...]:
     cols: list[str] = []
@@ -76,22 +79,67 @@ def expand_values(values: dict[str, Any]) -> dict[str, Any]:
 
 @dataclass(frozen=True)
 class GridAxis:
-    """One swept key and its values."""
+    """One swept key and its ``n`` values from ``start`` to ``stop`` (linear, or geometric when
+    ``log``). ``len(axis)`` and :meth:`value_at` need no values; ``values`` builds them (once), so
+    a grid is sized, checked and sampled before any of it is allocated."""
 
     key: str
-    values: tuple[float, ...]
+    start: float
+    stop: float
+    n: int
     log: bool = False
+
+    def __len__(self) -> int:
+        return self.n
+
+    @cached_property
+    def values(self) -> tuple[float, ...]:
+        """Every value (numpy's linspace / geomspace; the start alone when n is 1)."""
+        if self.n == 1:
+            return (float(self.start),)
+        space = np.geomspace if self.log else np.linspace
+        return tuple(float(v) for v in space(self.start, self.stop, self.n))
+
+    def value_at(self, i: int) -> float:
+        """``values[i]`` without building the values."""
+        if "values" in self.__dict__ or self.n <= 65:
+            return self.values[i]
+        return _spaced(self.start, self.stop, self.n, i, self.log)
+
+    @property
+    def lowest(self) -> float:
+        return min(self.start, self.stop)
+
+    @property
+    def highest(self) -> float:
+        return max(self.start, self.stop)
+
+
+def _spaced(start: float, stop: float, n: int, i: int, log: bool) -> float:
+    """Value i of linspace / geomspace(start, stop, n), by numpy's own formula, ends exact."""
+    if i in (0, n - 1):
+        return float(start if i == 0 else stop)
+    if log:
+        a, b = np.log10(start), np.log10(stop)
+        return float(np.power(10.0, i * ((b - a) / (n - 1)) + a))
+    return float(i * ((stop - start) / (n - 1)) + start)
+
+
+#: Most values of one grid axis (a bound on what a typo can ask for; the grid's runs and steps
+#: are checked against their own limits).
+MAX_AXIS_VALUES = 10**9
 
 
 def parse_grid(spec: str) -> GridAxis:
-    """``KEY=START:STOP:N`` or ``KEY=log:START:STOP:N`` into a GridAxis (PresetError if bad)."""
+    """``KEY=START:STOP:N`` or ``KEY=log:START:STOP:N`` into a GridAxis (PresetError if bad).
+    No value is built here (see GridAxis)."""
     key, sep, rhs = spec.partition("=")
     key = key.strip()
     parts = rhs.strip().split(":")
     log = bool(parts) and parts[0] == "log"
     if log:
         parts = parts[1:]
-    bad = PresetError([f"--grid {spec}: must be KEY=START:STOP:N or KEY=log:START:STOP:N"])
+    bad = PresetError([f"--grid {clip(spec)}: must be KEY=START:STOP:N or KEY=log:START:STOP:N"])
     if not sep or not key or len(parts) != 3:
         raise bad
     try:
@@ -99,14 +147,14 @@ def parse_grid(spec: str) -> GridAxis:
     except ValueError:
         raise bad from None
     if n < 1 or not (math.isfinite(start) and math.isfinite(stop)):
-        raise PresetError([f"--grid {spec}: N must be >= 1 and START, STOP finite numbers"])
+        raise PresetError([f"--grid {clip(spec)}: N must be >= 1 and START, STOP finite numbers"])
+    if n > MAX_AXIS_VALUES:
+        raise PresetError([f"--grid {clip(spec)}: {n:.3g} values on one axis; at most "
+                           f"{MAX_AXIS_VALUES:.0e}"])
     if log and (start <= 0 or stop <= 0):
-        raise PresetError([f"--grid {spec}: log spacing needs START > 0 and STOP > 0"])
+        raise PresetError([f"--grid {clip(spec)}: log spacing needs START > 0 and STOP > 0"])
     expand_key(key)
-    values = np.geomspace(start, stop, n) if log else np.linspace(start, stop, n)
-    if n == 1:
-        values = np.array([start])
-    return GridAxis(key, tuple(float(v) for v in values), log)
+    return GridAxis(key, start, stop, n, log)
 
 
 def _cast(value: float) -> float | int:
@@ -161,9 +209,9 @@ class SweepResult:
         atomic_write_text(path, buf.getvalue())
 
 
-def seeds_for(base: Preset, k: int) -> list[int]:
-    """K noise seeds starting at the base preset's seed."""
-    return [base.noise.seed + j for j in range(k)]
+def seeds_for(base: Preset, k: int) -> range:
+    """K noise seeds starting at the base preset's seed (a range: nothing built for a big K)."""
+    return range(base.noise.seed, base.noise.seed + k)
 
 
 SEED_KEY = "noise.seed"
@@ -182,8 +230,58 @@ def count_runs(axes: Sequence[GridAxis], seeds: Sequence[int]) -> int:
     """How many runs a sweep makes: the product of the axis lengths times the seeds."""
     n = 1 if any(a.key == SEED_KEY for a in axes) else len(seeds)
     for a in axes:
-        n *= len(a.values)
+        n *= len(a)
     return n
+
+
+DURATION_KEY, DT_KEY = "scenario.duration_s", "sim.dt_s"
+#: Duration x step values summed exactly up to this many pairs; beyond, bounded by the longest run.
+_EXACT_PAIRS = 10_000
+
+
+def _run_lengths(base: Preset, axes: Sequence[GridAxis]) -> tuple[int, int]:
+    """(steps of all the duration x dt combinations, steps of the longest run), counted from the
+    axes' ends and lengths (exact for small axes). Run after validate_axes: every step is > 0."""
+    dur = next((a for a in axes if a.key == DURATION_KEY), None)
+    dt = next((a for a in axes if a.key == DT_KEY), None)
+    n_dur, n_dt = (len(dur) if dur else 1), (len(dt) if dt else 1)
+    longest_s = dur.highest if dur else base.scenario.duration_s
+    longest = run_steps(longest_s, dt.lowest if dt else base.sim.dt_s) if longest_s > 0 else 1
+    if n_dur * n_dt <= _EXACT_PAIRS:
+        ds = dur.values if dur else (base.scenario.duration_s,)
+        ts = dt.values if dt else (base.sim.dt_s,)
+        total = sum(run_steps(d, t) for d in ds if d > 0 for t in ts if t > 0)
+    else:
+        total = n_dur * n_dt * longest
+    return total, longest
+
+
+def sweep_steps(base: Preset, axes: Sequence[GridAxis], n_seeds: int) -> int:
+    """Integration steps of a whole sweep (exact over small duration and dt axes), counted
+    without building the grid."""
+    others = 1 if any(a.key == SEED_KEY for a in axes) else n_seeds
+    for a in axes:
+        if a.key not in (DURATION_KEY, DT_KEY):
+            others *= len(a)
+    return others * _run_lengths(base, axes)[0]
+
+
+def check_sweep(base: Preset, axes: Sequence[GridAxis], n_seeds: int, what: str = "sweep",
+                max_steps: float = MAX_JOB_STEPS, max_runs: float = MAX_SWEEP_RUNS,
+                max_run_steps: float = MAX_RUN_STEPS) -> int:
+    """Refuse a sweep too large (PresetError: its size and the flag), before anything is built;
+    returns its runs. Call it after validate_axes (which samples the axes without building them).
+    The same limits for the command line and the dashboard."""
+    seeds = range(n_seeds)
+    _check_axes(axes, seeds)
+    runs = count_runs(axes, seeds)
+    check_runs(what, runs, max_runs)
+    longest = _run_lengths(base, axes)[1]
+    check_steps(f"{what}: its longest run", longest, max_run_steps, BATCH_STEPS_PER_S,
+                "--max-run-steps")
+    check_steps(f"{what} ({runs:.3g} runs)", sweep_steps(base, axes, n_seeds), max_steps,
+                BATCH_STEPS_PER_S)
+    return runs
 
 
 def iter_jobs(axes: Sequence[GridAxis],
@@ -217,11 +315,11 @@ def validate_axes(base: Preset, axes: Sequence[GridAxis], samples: int = 65) -> 
     """
     data = to_dict(base)
     for axis in axes:
-        n = len(axis.values)
+        n = len(axis)
         picks = range(n) if n <= samples else sorted({round(i * (n - 1) / (samples - 1))
                                                        for i in range(samples)})
         for i in picks:
-            data_with_values(data, {axis.key: _cast(axis.values[i])})
+            data_with_values(data, {axis.key: _cast(axis.value_at(i))})
 
 
 @dataclass(frozen=True)

@@ -24,13 +24,14 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
+from typing import Any
 from dataclasses import dataclass, field
 
 import numpy as np
 from pydantic import BaseModel
 
 from .controllers import CONTROLLERS
-from .execution import Executor, Member, Runs, run_all
+from .execution import Executor, ExecutorLost, Member, Runs, run_all
 from .metrics import Metrics
 from .params import GAIN_NAMES, Preset, TuneProvenance, field_info
 from .presets import PresetError, get_key, preset_from_dict, to_dict
@@ -157,6 +158,7 @@ class TuneResult:
     elapsed_s: float
     stopped: bool
     history: list[tuple[float, float]] = field(default_factory=list)  # (elapsed s, best cost)
+    lost: str | None = None  # the executor was lost mid-search (its one line); best so far kept
 
 
 class _Stop(Exception):
@@ -196,22 +198,23 @@ class Evaluator:
     def costs(self, xs: np.ndarray, progress: Callable[[float], object] | None = None) -> np.ndarray:
         """Mean cost over the seeds of each row of xs (S, D): the population x seeds runs, in
         chunks, in this process or spread over the executor's workers."""
-        owner: list[int] = []
-        members: list[Member] = []
-        for j, x in enumerate(xs):
-            for s in self.seeds:
-                over = {**expand_values(self.values(x)), "noise.seed": s}
-                members.append(Member(self.data, over, "tune"))
-                owner.append(j)
-        runs = Runs(members, self.executor, len(members), progress, self.chunk)
+        n_seeds = len(self.seeds)
+        total = len(xs) * n_seeds
+        # Built lazily, chunk by chunk: a stop (the budget) ends a big population's batch
+        # without ever describing the members it did not reach.
+        members = (Member(self.data, {**expand_values(self.values(x)), "noise.seed": s}, "tune")
+                   for x in xs for s in self.seeds)
+        runs = Runs(members, self.executor, total, progress, self.chunk)
         done = list(runs)
-        if runs.stopped or len(done) < len(members) or \
+        if runs.lost is not None:
+            raise ExecutorLost(runs.lost)
+        if runs.stopped or len(done) < total or \
                 any(d.metrics is not None and d.metrics.status == "running" for d in done):
             raise _Stop
         per: dict[int, list[float]] = {}
         invalid: set[int] = set()
         for d in done:
-            j = owner[d.index]
+            j = d.index // n_seeds
             if d.metrics is None:  # e.g. j_hat = 0: an invalid point costs as a failed run
                 invalid.add(j)
             else:
@@ -248,8 +251,10 @@ def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int]
     if weights.max_catch_up_s is None:
         # The base's own catch-up (worst over the seeds) becomes the limit: "no worse".
         base_values = {d.key: d.to_value(v) for d, v in zip(dims, x0)}
-        done, _ = run_all([Member(data, {**expand_values(base_values), "noise.seed": s}, "tune")
-                           for s in seeds], executor, len(seeds), chunk=chunk)
+        done, first = run_all([Member(data, {**expand_values(base_values), "noise.seed": s},
+                                      "tune") for s in seeds], executor, len(seeds), chunk=chunk)
+        if first.lost is not None:
+            raise ExecutorLost(first.lost)
         ms = [d.metrics for d in done if d.metrics is not None]
         if len(ms) < len(seeds):
             raise PresetError([next(d.problem for d in done if d.metrics is None)])
@@ -260,7 +265,7 @@ def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int]
     base_cost = float(ev.costs(x0[None, :])[0])
     best = {"x": x0.copy(), "cost": base_cost}
     history = [(time.perf_counter() - start, base_cost)]
-    state = {"generation": 0, "stopped": False}
+    state: dict[str, Any] = {"generation": 0, "stopped": False, "lost": None}
 
     def report(frac_in_batch: float = 0.0) -> bool:
         elapsed = time.perf_counter() - start
@@ -299,6 +304,8 @@ def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int]
                 vectorized=True, updating="deferred", callback=callback)
         except _Stop:
             pass
+        except ExecutorLost as exc:  # the best so far is kept, as after a stop
+            state["lost"], state["stopped"] = str(exc), True
     elapsed = time.perf_counter() - start
     values = ev.values(best["x"])
     provenance = TuneProvenance(
@@ -316,7 +323,7 @@ def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int]
     over["noise.seed"] = base.noise.seed
     tuned = preset_from_dict(data, "tune", over)
     return TuneResult(tuned, base_cost, best["cost"], values, ev.evaluations,
-                      state["generation"], elapsed, state["stopped"], history)
+                      state["generation"], elapsed, state["stopped"], history, state["lost"])
 
 
 __all__ = ["AXIS_GAIN_KINDS", "CostWeights", "DEFAULT_GAINS", "DEFAULT_SEEDS", "Dim", "TuneProgress", "TuneResult", "dims_for",

@@ -24,13 +24,13 @@ from pathlib import Path
 
 from handeye_core import presets
 from handeye_core.controllers import controller_for
-from handeye_core.sweep import (SEED_KEY, count_runs, iter_sweep, parse_grid, seeds_for,
+from handeye_core.sweep import (SEED_KEY, check_sweep, iter_sweep, parse_grid, seeds_for,
                                 sweep_columns, sweep_row, validate_axes)
 from handeye_core.tune import DEFAULT_GAINS, CostWeights, tune, tuning_seeds
 
 from app.cli.args import UsageError, check_output, number, writing
-from app.cli.limits import (BATCH_STEPS_PER_S, MAX_RUN_STEPS, MAX_SWEEP_STEPS, check_size,
-                            run_steps, sweep_steps)
+from app.cli.limits import (BATCH_STEPS_PER_S, MAX_RUN_STEPS, MAX_SWEEP_RUNS, MAX_SWEEP_STEPS,
+                            check_size, run_steps)
 from app.runtime.cluster import add_cluster_arguments, check_cluster_arguments, open_executor
 
 
@@ -93,6 +93,11 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-steps", type=number(gt=0), default=MAX_SWEEP_STEPS, metavar="N",
                    help="refuse a sweep of more integration steps, over all its runs, than this "
                         "(default: %(default).0e)")
+    p.add_argument("--max-run-steps", type=number(gt=0), default=MAX_RUN_STEPS, metavar="N",
+                   help="refuse a sweep whose longest run has more integration steps than this "
+                        "(default: %(default).0e, as `run`)")
+    p.add_argument("--max-runs", type=number(gt=0), default=MAX_SWEEP_RUNS, metavar="N",
+                   help="refuse a sweep of more runs than this (default: %(default).0e)")
     add_cluster_arguments(p)
 
 
@@ -118,13 +123,13 @@ def run_sweep(args: argparse.Namespace) -> int:
     problems = check_cluster_arguments(args)
     if problems:
         raise presets.PresetError(problems)
-    total = count_runs(axes, seeds)
-    check_size(f"sweep {source} ({total:.3g} runs)", sweep_steps(base, axes, args.seeds),
-               int(args.max_steps), BATCH_STEPS_PER_S)
     validate_axes(base, axes)  # a bad key or value is reported before the banner
+    # counted from the axes' lengths and ends: nothing of the grid is built before this
+    total = check_sweep(base, axes, args.seeds, f"sweep {source}", args.max_steps,
+                        args.max_runs, args.max_run_steps)
     n_seeds = 1 if any(a.key == SEED_KEY for a in axes) else len(seeds)
     print(f"sweep {source}: {total} runs of {base.scenario.duration_s:g} s "
-          f"({' x '.join(str(len(a.values)) for a in axes)} grid x {n_seeds} seeds)",
+          f"({' x '.join(str(len(a)) for a in axes)} grid x {n_seeds} seeds)",
           file=sys.stderr)
     keys = [a.key for a in axes]
     start = time.perf_counter()
@@ -137,7 +142,8 @@ def run_sweep(args: argparse.Namespace) -> int:
     with writing("--out", out), presets.atomic_writer(out) as handle:
         writer = csv.DictWriter(handle, fieldnames=list(sweep_columns(axes)), lineterminator="\n")
         writer.writeheader()
-        with _ctrl_c_flag() as interrupted, open_executor(args.workers, args.scheduler) as ex:
+        with _ctrl_c_flag() as interrupted, open_executor(args.workers, args.scheduler,
+                                                                         interrupted) as ex:
             if ex is not None:
                 print(f"sweep on {ex.description}", file=sys.stderr)
             progress = _throttled(interrupted, lambda f: (
@@ -235,7 +241,8 @@ def run_tune(args: argparse.Namespace) -> int:
         raise presets.PresetError(problems)
     # Ctrl-C only sets a flag from before the cluster starts until it has closed (a Ctrl-C while
     # --workers starts is not a traceback); the best so far is saved before the cluster closes.
-    with _ctrl_c_flag() as interrupted, open_executor(args.workers, args.scheduler) as executor:
+    with _ctrl_c_flag() as interrupted, open_executor(args.workers, args.scheduler,
+                                                                     interrupted) as executor:
         if executor is not None:
             print(f"tune on {executor.description}", file=sys.stderr)
         progress = _throttled(interrupted, lambda p: (

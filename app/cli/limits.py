@@ -1,73 +1,30 @@
-"""Size limits of command-line jobs: a run, sweep or tune too large is refused before it starts.
+"""Size limits of command-line jobs: the core's limits (handeye_core/limits.py) as flags' defaults.
 
-A job's size is counted in integration steps of ``sim.dt_s`` (``scenario.duration_s / sim.dt_s``
-per run, summed over a sweep's runs). Past ``--max-steps`` the job is refused with its step count,
-an estimated time and the flag that allows it. The defaults leave room for anything a user means
-to run: the model's longest run (36 000 s) at the default 1 ms step is 3.6e7 steps, and a sweep
-of 10 000 runs of 60 s is 6e8.
+A run, sweep, study, tune, report or replay too large is refused before it starts, with its size,
+an estimated time and the flag that allows it; the counting lives in the core beside each job.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Sequence
-
-from handeye_core.params import Preset
-from handeye_core.sweep import SEED_KEY, GridAxis
+from handeye_core.limits import (BATCH_STEPS_PER_S, MAX_JOB_STEPS, MAX_RECORDED_STEPS,
+                                 MAX_RUN_STEPS, MAX_SWEEP_RUNS, SINGLE_STEPS_PER_S, check_steps,
+                                 human_time, run_steps)
+from handeye_core.presets import PresetError
 
 from app.cli.args import UsageError
 
-#: Default --max-steps of `run` (and of one tuning evaluation): 1e8 steps.
-MAX_RUN_STEPS = 100_000_000
-#: Default --max-steps of `sweep`, over all its runs: 1e10 steps.
-MAX_SWEEP_STEPS = 10_000_000_000
-
-#: Rough speeds on this 2-core machine, for the estimate in a refusal only (integration steps
-#: per second), from the compiled kernel's figures in the README's Speed section measured under
-#: load (benchmarks/bench_kernel.py): a single run at about 1.5 us per step, a batch at about
-#: 1.2 us per run-step. Update them with the benchmark when the engine changes.
-SINGLE_STEPS_PER_S = 6.0e5
-BATCH_STEPS_PER_S = 8.0e5
-
-DURATION_KEY, DT_KEY = "scenario.duration_s", "sim.dt_s"
-
-
-def run_steps(duration_s: float, dt_s: float) -> int:
-    """Integration steps of one run."""
-    return max(1, math.ceil(duration_s / dt_s - 1e-9))
-
-
-def sweep_steps(base: Preset, axes: Sequence[GridAxis], n_seeds: int) -> int:
-    """Integration steps of a whole sweep (exact over duration and dt axes, if any)."""
-    durations = [base.scenario.duration_s]
-    dts = [base.sim.dt_s]
-    others = 1 if any(a.key == SEED_KEY for a in axes) else n_seeds
-    for a in axes:
-        if a.key == DURATION_KEY:
-            durations = list(a.values)
-        elif a.key == DT_KEY:
-            dts = list(a.values)
-        else:
-            others *= len(a.values)
-    per_grid = sum(run_steps(d, dt) for d in durations if d > 0 for dt in dts if dt > 0)
-    return others * per_grid
-
-
-def human_time(seconds: float) -> str:
-    """3.2 s, 14 min, 5.1 h, 2.3 days."""
-    if seconds < 120:
-        return f"{seconds:.2g} s"
-    if seconds < 2 * 3600:
-        return f"{seconds / 60:.0f} min"
-    if seconds < 2 * 86400:
-        return f"{seconds / 3600:.1f} h"
-    return f"{seconds / 86400:.3g} days"
+#: Default --max-steps of `sweep`, over all its runs (the core's job limit).
+MAX_SWEEP_STEPS = MAX_JOB_STEPS
 
 
 def check_size(what: str, steps: int, limit: int, steps_per_s: float) -> None:
-    """Refuse a job of more than ``limit`` steps, naming its size, a time estimate and the flag."""
-    if steps > limit:
-        raise UsageError(
-            f"{what}: {steps:.3g} integration steps (about {human_time(steps / steps_per_s)} on "
-            f"this machine) exceed the limit of {limit:.3g}; raise it with --max-steps {steps:.0f}"
-            " if you mean it")
+    """Refuse a job of more than ``limit`` steps (UsageError: one line, exit 2)."""
+    try:
+        check_steps(what, steps, limit, steps_per_s)
+    except PresetError as exc:
+        raise UsageError(exc.problems) from None
+
+
+__all__ = ["BATCH_STEPS_PER_S", "MAX_JOB_STEPS", "MAX_RECORDED_STEPS", "MAX_RUN_STEPS",
+           "MAX_SWEEP_RUNS", "MAX_SWEEP_STEPS", "SINGLE_STEPS_PER_S", "check_size", "human_time",
+           "run_steps"]

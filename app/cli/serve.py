@@ -23,7 +23,7 @@ from pathlib import Path
 from handeye_core import presets as store
 
 from app.cli.args import number
-from app.runtime.origin import normalise_origin, quiet_handshake_noise, start_server
+from app.runtime.origin import parse_origin, quiet_handshake_noise, start_server
 from app.runtime.cluster import ClusterError, add_cluster_arguments, check_cluster_arguments, \
     open_executor
 from app.runtime.paths import default_presets_dir
@@ -88,7 +88,7 @@ def serve(args: argparse.Namespace) -> int:
     quiet_handshake_noise()
     for origin in args.allow_origin:
         try:
-            normalise_origin(origin)
+            parse_origin(origin)
         except ValueError as exc:
             print(f"handeye-dashboard: --allow-origin {exc}", file=sys.stderr)
             return 2

@@ -104,7 +104,8 @@ def run_study_cmd(args: argparse.Namespace) -> int:
     # Ctrl-C only sets a flag, from before the cluster starts until it is closed: the study stops
     # at its next progress report (the chunks in flight are cancelled), and the outputs are
     # written before the cluster closes, so a second Ctrl-C cannot lose them.
-    with _ctrl_c_flag() as interrupted, open_executor(args.workers, args.scheduler) as executor:
+    with _ctrl_c_flag() as interrupted, open_executor(args.workers, args.scheduler,
+                                                                     interrupted) as executor:
         where = executor.description if executor is not None else "this process"
         length = f"{duration:g} s" if duration else "each preset's own length"
         n_dist = len(spec.distances) if spec.distances else 1

@@ -30,17 +30,26 @@ own retry of a lost worker's tasks).
 from __future__ import annotations
 
 import argparse
+import errno
 import logging
+import os
+import select
 import signal
 import socket
+import struct
+import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
-from handeye_core.execution import code_digest
+from handeye_core.execution import ExecutorLost, code_digest
 
 #: Seconds to reach a scheduler (and for it to have a worker) before giving up.
 CONNECT_TIMEOUT_S = 5.0
+#: Seconds a scheduler has to send its handshake once connected (it sends it at once).
+HANDSHAKE_TIMEOUT_S = 3.0
+#: Seconds a job waits with no worker connected before the cluster counts as lost.
+NO_WORKERS_S = 10.0
 #: Most workers --workers may start on this machine.
 MAX_LOCAL_WORKERS = 256
 #: Environment of the worker processes --workers starts: one numba thread each (OpenMP too: numba's
@@ -110,21 +119,58 @@ class DaskExecutor:
         self.client = client
         self.description = description
         self._wait = distributed.wait
+        self._no_workers_since: float | None = None
 
     @property
     def slots(self) -> int:
         """Worker threads now connected (chunks that can run at once)."""
         return max(1, sum(self.client.nthreads().values()))
 
+    def _lost(self, exc: BaseException) -> ExecutorLost:
+        text = str(exc).splitlines()[0] if str(exc) else ""
+        return ExecutorLost(f"lost {self.description} mid-job ({type(exc).__name__}"
+                            f"{': ' + text[:120] if text else ''})")
+
+    def _gone(self) -> bool:
+        return getattr(self.client, "status", "running") not in ("running", "connecting")
+
     def submit(self, fn: Callable[[Any], Any], arg: Any) -> Any:
-        return self.client.submit(run_on_one_thread, fn, arg, pure=False)
+        if self._gone():
+            raise ExecutorLost(f"lost {self.description} mid-job (the client is "
+                               f"{self.client.status})")
+        try:
+            return self.client.submit(run_on_one_thread, fn, arg, pure=False)
+        except Exception as exc:  # closed client, lost scheduler
+            raise self._lost(exc) from None
 
     def wait(self, futures: Sequence[Any], timeout_s: float) -> list[Any]:
+        """The finished futures; ExecutorLost when the scheduler went away (the futures are
+        then cancelled) or no worker has been connected for NO_WORKERS_S."""
         try:
             done, _ = self._wait(list(futures), timeout=timeout_s, return_when="FIRST_COMPLETED")
         except TimeoutError:
+            self._check_alive()
             return []
+        except Exception as exc:  # FuturesCancelledError, CommClosedError: the scheduler is gone
+            raise self._lost(exc) from None
         return list(done)
+
+    def _check_alive(self) -> None:
+        if self._gone():
+            raise ExecutorLost(f"lost {self.description} mid-job (the client is "
+                               f"{self.client.status})")
+        try:
+            workers = sum(self.client.nthreads().values())
+        except Exception as exc:  # the scheduler does not answer
+            raise self._lost(exc) from None
+        now = time.monotonic()
+        if workers:
+            self._no_workers_since = None
+        elif self._no_workers_since is None:
+            self._no_workers_since = now
+        elif now - self._no_workers_since > NO_WORKERS_S:
+            raise ExecutorLost(f"lost {self.description} mid-job: no worker connected for "
+                               f"{NO_WORKERS_S:g} s")
 
     def result(self, future: Any) -> Any:
         """A finished future's value, released on the cluster at once: the value lives here now.
@@ -134,14 +180,22 @@ class DaskExecutor:
         try:
             return future.result()
         except Exception as exc:  # e.g. KilledWorker: a chunk that killed worker after worker
+            if getattr(future, "status", "") == "cancelled" or self._gone():
+                raise self._lost(exc) from None
             text = str(exc).splitlines()[0] if str(exc) else ""
             raise ClusterError(f"a task failed on {self.description}: {type(exc).__name__}"
                                f"{': ' + text[:160] if text else ''}") from exc
         finally:
-            future.release()
+            try:
+                future.release()
+            except Exception:  # noqa: BLE001  # a lost client: nothing left to release
+                pass
 
     def cancel(self, futures: Sequence[Any]) -> None:
-        self.client.cancel(list(futures))
+        try:
+            self.client.cancel(list(futures))
+        except Exception:  # noqa: BLE001  # a lost scheduler has nothing left to cancel
+            pass
 
     def map(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
         """A map-like (e.g. scipy's ``workers=``): fn over items on the cluster, in order."""
@@ -175,41 +229,119 @@ def _check_workers(client: Any, where: str, n: int = 1) -> None:
                            "results match")
 
 
-def _probe(address: str) -> None:
-    """Fail fast, before importing Dask, on a tcp:// scheduler that refuses or does not resolve
-    (other schemes are left to Dask's own connection timeout)."""
+def _reason(exc: OSError) -> str:
+    return exc.strerror or str(exc) or type(exc).__name__
+
+
+def _connect(address: str, host: str, port: int,
+             interrupted: Callable[[], bool]) -> socket.socket:
+    """A TCP connection to host:port within CONNECT_TIMEOUT_S (Ctrl-C honoured every 0.1 s)."""
+    deadline = time.monotonic() + CONNECT_TIMEOUT_S
+    where = f"--scheduler {address}: cannot reach a Dask scheduler there"
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except OSError as exc:
+        raise ClusterError(f"{where} ({host} does not resolve: {_reason(exc)})") from None
+    err = 0
+    for family, kind, proto, _, addr in infos:
+        sock = socket.socket(family, kind, proto)
+        sock.setblocking(False)
+        err = sock.connect_ex(addr)
+        while err in (errno.EINPROGRESS, errno.EALREADY, errno.EWOULDBLOCK):
+            if interrupted():
+                sock.close()
+                raise KeyboardInterrupt
+            if time.monotonic() > deadline:
+                sock.close()
+                raise ClusterError(f"{where} (nothing answered within {CONNECT_TIMEOUT_S:g} s)")
+            _, writable, _ = select.select([], [sock], [], 0.1)
+            if writable:
+                err = sock.getsockopt(socket.SOL_SOCKET, socket.SO_ERROR)
+        if not err:
+            return sock
+        sock.close()
+    reason = ("nothing listening: connection refused" if err == errno.ECONNREFUSED
+              else os.strerror(err))
+    raise ClusterError(f"{where} ({reason})")
+
+
+def _received(sock: socket.socket, n: int, until: float, interrupted: Callable[[], bool]) -> bytes:
+    """Up to n bytes that arrive on sock before the monotonic time ``until`` (b"" if none)."""
+    data = b""
+    while len(data) < n and time.monotonic() < until:
+        if interrupted():
+            raise KeyboardInterrupt
+        ready, _, _ = select.select([sock], [], [], min(0.1, max(0.0, until - time.monotonic())))
+        if ready:
+            try:
+                chunk = sock.recv(n - len(data))
+            except BlockingIOError:
+                continue
+            except OSError:
+                break
+            if not chunk:
+                break
+            data += chunk
+    return data
+
+
+def _probe(address: str, interrupted: Callable[[], bool] = lambda: False) -> None:
+    """Fail fast, before importing Dask, on a tcp:// address where no Dask scheduler answers.
+
+    Nothing listening (refused, unresolved, no answer within CONNECT_TIMEOUT_S) is told from a
+    service that is not a Dask scheduler: a scheduler sends its handshake (a Dask frame: an 8-byte
+    length, then msgpack) as soon as it accepts, so a connection that stays silent for
+    HANDSHAKE_TIMEOUT_S, or sends anything else, is not one; an HTTP server is named as such
+    (it answers a request sent once the handshake did not come). distributed's own Client waits
+    for the handshake without a deadline (the hang this replaces). Other schemes than tcp:// are
+    left to Dask's own connection timeout.
+    """
     scheme, sep, rest = address.partition("://")
     if not sep:
         scheme, rest = "tcp", address
     if scheme != "tcp":
         return
     host, colon, port = rest.rstrip("/").rpartition(":")
-    if not colon or not port.isdigit():
+    if not colon or not port.isdigit() or not 0 < int(port) < 65536 or not host:
         raise ClusterError(f"--scheduler {address}: must be tcp://HOST:PORT "
                            "(e.g. tcp://10.0.0.5:8786)")
-    host = host.strip("[]")
+    sock = _connect(address, host.strip("[]"), int(port), interrupted)
     try:
-        socket.create_connection((host, int(port)), timeout=CONNECT_TIMEOUT_S).close()
-    except OSError as exc:
-        reason = exc.strerror or str(exc) or type(exc).__name__
-        if isinstance(exc, TimeoutError):
-            reason = f"no answer within {CONNECT_TIMEOUT_S:g} s"
-        raise ClusterError(f"--scheduler {address}: cannot reach a Dask scheduler there "
-                           f"({reason})") from None
+        head = _received(sock, 8, time.monotonic() + HANDSHAKE_TIMEOUT_S, interrupted)
+        if len(head) == 8 and 0 < struct.unpack("<Q", head)[0] < 1 << 24:
+            return  # a Dask frame: the scheduler's handshake
+        if head:
+            what = ("an HTTP server answers there" if head.startswith(b"HTTP/")
+                    else f"it sent {head[:8]!r}, not a Dask handshake")
+        else:
+            try:
+                sock.send(b"GET / HTTP/1.0\r\n\r\n")
+            except OSError:
+                pass
+            reply = _received(sock, 5, time.monotonic() + 1.0, interrupted)
+            what = ("an HTTP server answers there" if reply.startswith(b"HTTP/") else
+                    f"it accepts connections but sent no Dask handshake within "
+                    f"{HANDSHAKE_TIMEOUT_S:g} s")
+        raise ClusterError(f"--scheduler {address}: not a Dask scheduler ({what})")
+    finally:
+        sock.close()
 
 
 @contextmanager
-def open_executor(workers: int | None = None,
-                  scheduler: str | None = None) -> Iterator[DaskExecutor | None]:
+def open_executor(workers: int | None = None, scheduler: str | None = None,
+                  interrupted: Callable[[], bool] = lambda: False) -> Iterator[DaskExecutor | None]:
     """None (in-process) without either option; else a DaskExecutor, closed on exit.
 
-    Raises ClusterError (one line) when Dask is missing or the scheduler cannot be reached.
+    Raises ClusterError (one line) when Dask is missing or the scheduler cannot be reached or is
+    not one. Reaching a scheduler takes at most CONNECT_TIMEOUT_S + HANDSHAKE_TIMEOUT_S + 1 s, then
+    Dask's own connection (CONNECT_TIMEOUT_S) and a worker (CONNECT_TIMEOUT_S); ``interrupted``
+    (the CLI's Ctrl-C flag) is polled while connecting, and KeyboardInterrupt raised when it is set.
     """
     if workers is None and scheduler is None:
         yield None
         return
     if scheduler is not None:
-        _probe(scheduler)
+        _probe(scheduler, interrupted)
     try:
         import distributed
     except ImportError:
@@ -246,7 +378,11 @@ def open_executor(workers: int | None = None,
             raise ClusterError(f"{where}: {what} ({reason})") from None
         description = f"the Dask cluster at {scheduler}"
     try:
+        if interrupted():
+            raise KeyboardInterrupt
         _check_workers(client, where, workers or 1)
+        if interrupted():
+            raise KeyboardInterrupt
         ex = DaskExecutor(client, description)
         yield ex
     finally:
@@ -255,6 +391,6 @@ def open_executor(workers: int | None = None,
             cluster.close()
 
 
-__all__ = ["CONNECT_TIMEOUT_S", "ClusterError", "DaskExecutor", "WORKER_ENV",
+__all__ = ["CONNECT_TIMEOUT_S", "ClusterError", "ExecutorLost", "HANDSHAKE_TIMEOUT_S", "DaskExecutor", "WORKER_ENV",
            "add_cluster_arguments", "check_cluster_arguments", "open_executor",
            "run_on_one_thread"]

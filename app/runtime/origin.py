@@ -22,12 +22,16 @@ server another way, the check cannot be installed and start_server refuses to ru
 from __future__ import annotations
 
 import http
+import ipaddress
 import logging
+import re
 import socket
 import threading
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 from urllib.parse import urlsplit
+
+from app.runtime import wire_guard
 
 LOG = logging.getLogger("handeye.origin")
 
@@ -63,12 +67,77 @@ def normalise_origin(origin: str) -> str:
     return f"{parts.scheme.lower()}://{parts.netloc.lower()}"
 
 
+_LABEL = re.compile(r"^(?!-)[a-z0-9-]{1,63}(?<!-)$")
+ORIGIN_SCHEMES = ("http", "https")
+
+
+def _host_problem(host: str) -> str | None:
+    """Why ``host`` (lower-case, brackets removed) is not a host name or an IP address."""
+    if ":" in host:
+        try:
+            ipaddress.IPv6Address(host)
+        except ValueError:
+            return f"{host!r} is not an IPv6 address"
+        return None
+    labels = host.split(".")
+    if len(host) > 253 or not all(_LABEL.match(label) for label in labels):
+        return f"{host!r} is not a host name: letters, digits and '-' between dots"
+    if labels[-1].isdigit():  # all-numeric: it must then be a dotted IPv4 address
+        try:
+            ipaddress.IPv4Address(host)
+        except ValueError:
+            return f"{host!r} is not an IPv4 address"
+    return None
+
+
+def parse_origin(text: str) -> str:
+    """A well-formed origin given by the user (``--allow-origin``), normalised; ValueError with
+    one line otherwise.
+
+    An origin is ``http`` or ``https`` :// a host name, an IPv4 address or a bracketed IPv6 address,
+    and an optional port from 1 to 65535; no user, path (a lone ``/`` is allowed), query or
+    fragment, and no spaces.
+    """
+    def bad(why: str) -> ValueError:
+        return ValueError(f"{text[:80]!r}: an origin is scheme://host[:port] with scheme http or "
+                          f"https, e.g. https://robots.example.org ({why})")
+
+    if not text or text != text.strip() or any(c.isspace() or ord(c) < 32 for c in text):
+        raise bad("it contains spaces or control characters")
+    scheme, sep, rest = text.partition("://")
+    if not sep or scheme.lower() not in ORIGIN_SCHEMES:
+        raise bad("the scheme must be http or https")
+    netloc = rest[:-1] if rest.endswith("/") else rest
+    if not netloc or any(c in netloc for c in "/?#@\\"):
+        raise bad("no user, path, query or fragment")
+    if netloc.startswith("["):
+        host, close, port = netloc[1:].partition("]")
+        if not close or (port and not port.startswith(":")):
+            raise bad("a bracketed IPv6 host must end with ']'")
+        port = port[1:]
+    else:
+        host, _, port = netloc.partition(":")
+        if ":" in port:
+            raise bad("put an IPv6 host in brackets, e.g. http://[::1]:8080")
+    host = host.lower().rstrip(".") if not netloc.startswith("[") else host.lower()
+    problem = _host_problem(host)
+    if problem:
+        raise bad(problem)
+    if netloc.endswith(":") or port and not (port.isascii() and port.isdigit()
+                                             and 1 <= int(port) <= 65535):
+        raise bad("the port must be a number from 1 to 65535")
+    shown_host = f"[{host}]" if ":" in host else host
+    scheme = scheme.lower()
+    default = {"http": 80, "https": 443}[scheme]  # a browser leaves the default port out
+    return f"{scheme}://{shown_host}" + (f":{int(port)}" if port and int(port) != default else "")
+
+
 class OriginGuard:
     """Decides whether a websocket handshake comes from the dashboard's own page."""
 
     def __init__(self, host: str, allow_origins: Iterable[str] = ()):
         self.host = _norm_host(host)
-        self.allow_origins = {normalise_origin(o) for o in allow_origins}
+        self.allow_origins = {parse_origin(o) for o in allow_origins}
         self.installed = False  # set once the check wraps viser's process_request
 
     def _names(self, local_host: str) -> set[str]:
@@ -148,6 +217,11 @@ def start_server(host: str, port: int, allow_origins: Sequence[str] = (), **kwar
         server.stop()
         raise RuntimeError("viser did not start its websocket through websockets.asyncio.server."
                            "serve, so the Origin check could not be installed; not serving")
+    try:
+        wire_guard.install(server)  # only a control's value may be set from a websocket
+    except RuntimeError:
+        server.stop()
+        raise
     server.origin_guard = guard  # type: ignore[attr-defined]  # for tests and logs
     return server
 

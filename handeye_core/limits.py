@@ -1,0 +1,76 @@
+"""Size limits of jobs, counted arithmetically before anything is built, allocated or run.
+
+A job's size is counted in integration steps of ``sim.dt_s`` (``scenario.duration_s / sim.dt_s``
+per run) and in runs. Past a limit the job is refused (PresetError, one line) with its size, an
+estimated time and the flag that allows it. The checks take counts, never the grids themselves,
+so a refusal costs the same for 10 runs as for 10**14: every job's spec counts its own size
+(:func:`handeye_core.sweep.check_sweep`, ``StudySpec.check``, :func:`handeye_core.tune.check_tune`)
+and calls these.
+
+The defaults leave room for anything a user means to run: the model's longest run (36 000 s) at
+the default 1 ms step is 3.6e7 steps, and a sweep of 10 000 runs of 60 s is 6e8.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .presets import PresetError
+
+#: Most integration steps of one run (``run``, each run of a sweep, study or tuning): 1e8.
+MAX_RUN_STEPS = 100_000_000
+#: Most integration steps of a whole sweep or study, over all its runs: 1e10.
+MAX_JOB_STEPS = 10_000_000_000
+#: Most runs of a sweep (a run of one step still costs a preset and a CSV row).
+MAX_SWEEP_RUNS = 10_000_000
+#: Most steps of a job that keeps every row in memory (report, replay): 2e6 rows, 288 MB.
+MAX_RECORDED_STEPS = 2_000_000
+
+#: Rough speeds on this 2-core machine, for the estimate in a refusal only (integration steps
+#: per second), from the compiled kernel's figures in the README's Speed section measured under
+#: load (benchmarks/bench_kernel.py): a single run at about 1.5 us per step, a batch at about
+#: 1.2 us per run-step. Update them with the benchmark when the engine changes.
+SINGLE_STEPS_PER_S = 6.0e5
+BATCH_STEPS_PER_S = 8.0e5
+
+
+def run_steps(duration_s: float, dt_s: float) -> int:
+    """Integration steps of one run (a huge count for a step that is not > 0)."""
+    if not dt_s > 0 or not math.isfinite(duration_s):
+        return 10**18
+    return max(1, math.ceil(duration_s / dt_s - 1e-9))
+
+
+def human_time(seconds: float) -> str:
+    """3.2 s, 14 min, 5.1 h, 2.3 days."""
+    if seconds < 120:
+        return f"{seconds:.2g} s"
+    if seconds < 2 * 3600:
+        return f"{seconds / 60:.0f} min"
+    if seconds < 2 * 86400:
+        return f"{seconds / 3600:.1f} h"
+    return f"{seconds / 86400:.3g} days"
+
+
+def check_steps(what: str, steps: int, limit: float, steps_per_s: float = BATCH_STEPS_PER_S,
+                flag: str = "--max-steps") -> None:
+    """Refuse a job of more than ``limit`` steps, naming its size, a time estimate and the flag."""
+    if steps > limit:
+        raise PresetError([
+            f"{what}: {steps:.3g} integration steps (about {human_time(steps / steps_per_s)} on "
+            f"this machine) exceed the limit of {limit:.3g}; raise it with {flag} {steps:.0f}"
+            " if you mean it"])
+
+
+def check_runs(what: str, runs: int, limit: float, flag: str = "--max-runs") -> None:
+    """Refuse a job of more than ``limit`` runs, naming its size and the flag."""
+    if runs > limit:
+        raise PresetError([f"{what}: {runs:.3g} runs exceed the limit of {limit:.3g}; raise it "
+                           f"with {flag} {runs} if you mean it"])
+
+
+def describe_seeds(seeds: range | list[int] | tuple[int, ...]) -> str:
+    """A bounded description of a seed list: ``[1, 2, 3]`` or ``1..100000 (100000 seeds)``."""
+    if len(seeds) <= 8:
+        return str(list(seeds))
+    return f"{seeds[0]}..{seeds[-1]} ({len(seeds)} seeds)"

@@ -1,0 +1,110 @@
+"""app/runtime/wire_guard.py: a websocket client may set a control's value, never detach it."""
+
+from __future__ import annotations
+
+import inspect
+import logging
+import re
+import socket
+import threading
+import time
+from pathlib import Path
+
+import msgspec
+import pytest
+import viser
+from viser.infra import _infra
+from websockets.sync.client import connect
+
+from app.runtime import wire_guard
+from app.runtime.origin import start_server
+
+PROTOCOL = f"viser-v{viser.__version__}"
+
+
+@pytest.fixture()
+def served():
+    server = start_server("127.0.0.1", 0, verbose=False)
+    yield server
+    server.stop()
+
+
+def _update(uuid: str, updates: dict) -> bytes:
+    return msgspec.msgpack.encode({"type": "GuiUpdateMessage", "uuid": uuid, "updates": updates})
+
+
+def _tab(server):
+    """A websocket client speaking as the page does, once the server counts it as a client
+    (viser runs no callback for a message from a client it has not registered yet)."""
+    port = server.get_port()
+    sock = socket.create_connection(("127.0.0.1", port), timeout=10)
+    ws = connect(f"ws://127.0.0.1:{port}/", sock=sock, origin=f"http://127.0.0.1:{port}",
+                 subprotocols=[PROTOCOL], open_timeout=10)
+    ws.recv(timeout=10)  # the server's state: the connection is set up
+    ws.send(msgspec.msgpack.encode({  # viser registers a client at its first camera message
+        "type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [0.0, 0.0, 1.0],
+        "fov": 1.0, "near": 0.01, "far": 100.0, "image_height": 800, "image_width": 1280,
+        "look_at": [0.0, 0.0, 0.0], "up_direction": [0.0, 0.0, 1.0]}))
+    deadline = time.monotonic() + 10
+    while not server.get_clients() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    return ws
+
+
+def test_a_client_cannot_detach_a_control_and_is_logged_once(served, caplog) -> None:
+    box = served.gui.add_number("k0", initial_value=60.0)
+    seen: list[float] = []
+    changed = threading.Event()
+
+    @box.on_update
+    def _(_event) -> None:
+        seen.append(box.value)
+        changed.set()
+
+    with caplog.at_level(logging.WARNING, logger="handeye.wire"), _tab(served) as ws:
+        ws.send(_update(box._impl.uuid, {"update_cb": []}))
+        ws.send(_update(box._impl.uuid, {"update_cb": [], "value": 1.0}))  # refused whole
+        ws.send(_update(box._impl.uuid, {"value": 75.0}))  # what the page sends
+        assert changed.wait(10), "the value update never reached the callback"
+    assert seen == [75.0] and box.value == 75.0  # the callback is still attached
+    assert box._impl.update_cb, "the handle's callbacks were replaced from the wire"
+    lines = [r.getMessage() for r in caplog.records if r.name == "handeye.wire"]
+    assert len(lines) == 1 and "update_cb" in lines[0] and "\n" not in lines[0]
+
+
+def test_a_tabs_own_dialog_is_guarded_too(served) -> None:
+    connected = threading.Event()
+    handles = {}
+
+    @served.on_client_connect
+    def _(client) -> None:
+        handles["button"] = client.gui.add_button("Overwrite")
+        handles["client"] = client
+        connected.set()
+
+    with _tab(served) as ws:
+        assert connected.wait(10)
+        button = handles["button"]
+        clicked = threading.Event()
+        button.on_click(lambda _e: clicked.set())
+        ws.send(_update(button._impl.uuid, {"update_cb": []}))
+        ws.send(_update(button._impl.uuid, {"value": True}))
+        assert clicked.wait(10)
+    assert button._impl.update_cb
+
+
+def test_the_guard_still_fits_viser() -> None:
+    """Fails when viser changes what the guard relies on: the fields its page sends in a GUI
+    update, and the two dispatch calls the guard wraps."""
+    src = Path(viser.__file__).parent / "client" / "src"
+    sent: set[str] = set()
+    for path in src.rglob("*.tsx"):
+        text = path.read_text(encoding="utf-8")
+        for m in re.finditer(r'type:\s*"GuiUpdateMessage",\s*uuid:\s*\w+,\s*updates:\s*\{([^}]*)\}',
+                             text):
+            sent |= {k.strip().split(":")[0] for k in m.group(1).split(",") if k.strip()}
+    assert sent and sent <= wire_guard.CLIENT_FIELDS, sent
+    dispatch = inspect.getsource(_infra)
+    assert "self._handle_incoming_message(client_id, message)" in dispatch
+    assert "client_connection._handle_incoming_message(client_id, message)" in dispatch
+    assert inspect.iscoroutinefunction(_infra.WebsockMessageHandler._handle_incoming_message)
