@@ -65,6 +65,7 @@ import numpy as np
 from .camera import Camera, rotation_from_euler
 from .controllers import controller_for
 from .execution import Done, Member, Runs
+from .limits import BATCH_STEPS_PER_S, MAX_JOB_STEPS, check_runs, check_steps, run_steps
 from .metrics import Metrics
 from .params import CameraParams, Preset
 from .presets import PresetError, atomic_write_text, to_dict
@@ -286,10 +287,21 @@ class StudySpec:
 
     @property
     def runs(self) -> int:
-        return sum(len(self.poses(sp.preset)) * self.seeds for sp in self.presets)
+        """Runs of the study, counted (no pose is built)."""
+        n_dist = len(self.distances) if self.distances is not None else 1
+        return len(self.presets) * n_dist * len(self.pitch) * len(self.yaw) * max(0, self.seeds)
 
-    def check(self, max_runs: int = MAX_RUNS) -> None:
-        """Refuse a study that is empty or too big (PresetError with its size and the flag)."""
+    def steps(self) -> int:
+        """Integration steps of the whole study, counted."""
+        per_preset = len(self.distances or (0,)) * len(self.pitch) * len(self.yaw) * self.seeds
+        return sum(per_preset * run_steps(self.duration_s if self.duration_s is not None
+                                          else sp.preset.scenario.duration_s, sp.preset.sim.dt_s)
+                   for sp in self.presets)
+
+    def check(self, max_runs: int = MAX_RUNS, max_steps: float = MAX_JOB_STEPS) -> None:
+        """Refuse a study that is empty or too big (PresetError with its size and the flag).
+        The arguments' own rules first, then its size, counted (a huge grid is refused at once,
+        nothing built), then every pose (at most max_runs of them) and run length."""
         problems = []
         if not self.presets:
             problems.append("study: give at least one preset")
@@ -300,7 +312,11 @@ class StudySpec:
             problems.append(f"--duration {self.duration_s}: must be > 0 and <= 36000 s")
         if self.distances is not None and any(not d > 0 for d in self.distances):
             problems.append(f"--distance-mm: every distance must be > 0 mm "
-                            f"(got {list(self.distances)})")
+                            f"(got {list(self.distances)[:8]})")
+        if problems:
+            raise PresetError(problems)
+        check_runs("study", self.runs, max_runs)
+        check_steps("study", self.steps(), max_steps, BATCH_STEPS_PER_S)
         for sp in self.presets:
             length = self.duration_s if self.duration_s is not None else \
                 sp.preset.scenario.duration_s
@@ -317,9 +333,6 @@ class StudySpec:
                     break
         if problems:
             raise PresetError(problems)
-        if self.runs > max_runs:
-            raise PresetError([f"study: {self.runs} runs exceeds the limit of {max_runs}; "
-                               "shrink the grid or --seeds, or pass --max-runs N"])
 
     def members(self) -> Iterator[tuple[StudyPreset, Pose, int, Member]]:
         """Every run, lazily: (preset, pose, seed, member), preset-major, seeds innermost."""

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from .execution import Executor, Member, Runs
+from .execution import Executor, ExecutorLost, Member, Runs
 from .metrics import Metrics
 from .params import Preset
 from .limits import (BATCH_STEPS_PER_S, MAX_JOB_STEPS, MAX_RUN_STEPS, MAX_SWEEP_RUNS,
@@ -362,6 +362,8 @@ def iter_sweep(base: Preset, axes: Sequence[GridAxis], seeds: Sequence[int] | No
             continue
         yield SweepRun(pt, seed if seed is not None else int(pt[keys.index(SEED_KEY)]),
                        done.metrics)
+    if runs.lost is not None:  # the finished runs were yielded: the caller writes them
+        raise ExecutorLost(runs.lost)
 
 
 def sweep_row(keys: Sequence[str], point: Sequence[float], seed: int, m: Metrics) -> dict[str, Any]:

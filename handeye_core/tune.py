@@ -48,6 +48,27 @@ AXIS_GAIN_KINDS: tuple[str, ...] = tuple(k for k, law in CONTROLLERS.items() if 
 DEFAULT_SEEDS = 3  # noise seeds a tune averages over unless told otherwise
 
 
+#: Runs of one generation (population x seeds) above which a tune is refused unless asked: the
+#: first generation runs whole before the search can look at its budget between generations.
+MAX_GENERATION_RUNS = 100_000
+
+
+def generation_runs(n_keys: int, popsize: int, n_seeds: int) -> int:
+    """Runs of one generation: scipy's population (popsize x keys, at least 5) x the seeds."""
+    return max(5, popsize * max(1, n_keys)) * n_seeds
+
+
+def check_tune(n_keys: int, popsize: int, n_seeds: int,
+               max_runs: float = MAX_GENERATION_RUNS) -> None:
+    """Refuse a tune whose generation is too large (PresetError: its size and the flags),
+    counted before any population or seed list is built."""
+    runs = generation_runs(n_keys, popsize, n_seeds)
+    if runs > max_runs:
+        raise PresetError([f"tune: {runs:.3g} runs per generation (population {popsize} x "
+                           f"{n_keys} keys x {n_seeds} seeds) exceed the limit of {max_runs:.3g};"
+                           f" lower --popsize or --seeds, or raise it with --max-runs {runs}"])
+
+
 def tuning_seeds(base: Preset, k: int) -> list[int]:
     """The K noise seeds a tune averages over: the preset's seed + 1 .. + K (the preset's own seed
     stays unseen, for checking the result)."""
@@ -326,5 +347,5 @@ def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int]
                       state["generation"], elapsed, state["stopped"], history, state["lost"])
 
 
-__all__ = ["AXIS_GAIN_KINDS", "CostWeights", "DEFAULT_GAINS", "DEFAULT_SEEDS", "Dim", "TuneProgress", "TuneResult", "dims_for",
+__all__ = ["AXIS_GAIN_KINDS", "MAX_GENERATION_RUNS", "check_tune", "generation_runs", "CostWeights", "DEFAULT_GAINS", "DEFAULT_SEEDS", "Dim", "TuneProgress", "TuneResult", "dims_for",
            "run_cost", "tune", "tuning_seeds"]

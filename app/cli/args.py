@@ -108,6 +108,27 @@ def check_output(flag: str, path: str | Path, suffixes: Sequence[str] | None = N
     return path
 
 
+def check_output_folder(flag: str, path: str | Path) -> Path:
+    """An output folder made ready before any work is done: created if missing, and refused in
+    one line when it is a file, cannot be created or cannot be written into."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise UsageError(f"{flag} {path}: exists and is not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"{flag} {path}: cannot create the folder: "
+                         f"{exc.strerror or type(exc).__name__}") from None
+    try:  # the writers put temporary files in it: try that now, not after the work
+        fd, probe = tempfile.mkstemp(dir=path, prefix=".probe.", suffix=".tmp")
+    except OSError as exc:
+        raise UsageError(f"{flag} {path}: cannot write into it: "
+                         f"{exc.strerror or type(exc).__name__}") from None
+    os.close(fd)
+    os.unlink(probe)
+    return path
+
+
 @contextmanager
 def writing(flag: str, path: str | Path) -> Iterator[None]:
     """Turn an OSError raised inside into a UsageError naming the user's ``path``.

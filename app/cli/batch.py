@@ -6,7 +6,8 @@
 Both print a progress line on stderr; Ctrl-C stops them, and they still write what they have
 (the runs finished so far, then a last line ``# partial: ...``; the best preset found so far).
 A sweep streams its rows to disk, so memory does not grow with the grid. Exit codes: 0 done (also
-when stopped), 2 bad input (one line per problem), a job over --max-steps included.
+when stopped), 1 the cluster was lost mid-job (one line; the finished rows, or the best preset so
+far, written as after Ctrl-C), 2 bad input (one line per problem), a job over its limits included.
 """
 
 from __future__ import annotations
@@ -24,9 +25,12 @@ from pathlib import Path
 
 from handeye_core import presets
 from handeye_core.controllers import controller_for
+from handeye_core.execution import ExecutorLost
 from handeye_core.sweep import (SEED_KEY, check_sweep, iter_sweep, parse_grid, seeds_for,
                                 sweep_columns, sweep_row, validate_axes)
-from handeye_core.tune import DEFAULT_GAINS, CostWeights, tune, tuning_seeds
+from handeye_core.limits import describe_seeds
+from handeye_core.tune import (DEFAULT_GAINS, MAX_GENERATION_RUNS, CostWeights, check_tune, tune,
+                               tuning_seeds)
 
 from app.cli.args import UsageError, check_output, number, writing
 from app.cli.limits import (BATCH_STEPS_PER_S, MAX_RUN_STEPS, MAX_SWEEP_RUNS, MAX_SWEEP_STEPS,
@@ -137,6 +141,7 @@ def run_sweep(args: argparse.Namespace) -> int:
     rows = 0
     note: str | None = None
     bad_point: presets.PresetError | None = None
+    lost: str | None = None
     # The rows stream through the one atomic writer: FILE.csv is the old file or the whole new one;
     # a partial one ends with a '# partial: ...' line, so it is never mistaken for a whole one.
     with writing("--out", out), presets.atomic_writer(out) as handle:
@@ -157,9 +162,13 @@ def run_sweep(args: argparse.Namespace) -> int:
                     rows += 1
             except presets.PresetError as exc:  # a point the axis checks did not sample
                 bad_point = exc
+            except ExecutorLost as exc:  # the finished rows are kept, as after Ctrl-C
+                lost = str(exc)
             stopped = interrupted()
         if bad_point is not None:
             note = f"stopped at an invalid grid point after {rows} of {total} runs"
+        elif lost is not None:
+            note = f"stopped: {lost}, after {rows} of {total} runs"
         elif stopped or rows < total:
             note = f"stopped by Ctrl-C after {rows} of {total} runs"
         if note is not None:
@@ -167,6 +176,10 @@ def run_sweep(args: argparse.Namespace) -> int:
     if bad_point is not None:
         print(f"\n{rows} rows (partial) -> {out}", file=sys.stderr)
         raise bad_point
+    if lost is not None:
+        print(f"\nhandeye-dashboard: {lost}; {rows} finished rows written (partial) -> {out}",
+              file=sys.stderr)
+        return 1
     elapsed = time.perf_counter() - start
     done = " (stopped: partial)" if note else ""
     print(f"\r{_bar(rows / max(1, total))} {rows} rows in {elapsed:.1f} s{done} -> "
@@ -214,6 +227,9 @@ def add_tune_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-steps", type=number(gt=0), default=MAX_RUN_STEPS, metavar="N",
                    help="refuse tuning runs of more integration steps each than this "
                         "(default: %(default).0e)")
+    p.add_argument("--max-runs", type=number(gt=0), default=MAX_GENERATION_RUNS, metavar="N",
+                   help="refuse a tune of more runs per generation (population x seeds) than "
+                        "this (default: %(default).0e)")
     add_cluster_arguments(p)
 
 
@@ -228,12 +244,13 @@ def run_tune(args: argparse.Namespace) -> int:
     run_s = args.duration if args.duration > 0 else base.scenario.duration_s
     check_size(f"tune {source}: each tuning run", run_steps(run_s, base.sim.dt_s),
                int(args.max_steps), BATCH_STEPS_PER_S)
+    keys = tuple(args.gains) if args.gains else DEFAULT_GAINS
+    check_tune(len(keys), args.popsize, args.seeds, args.max_runs)  # before anything is built
     seeds = tuning_seeds(base, args.seeds)
     weights = CostWeights(catch=args.w_catch, chatter=args.w_chatter, effort=args.w_effort)
-    keys = tuple(args.gains) if args.gains else DEFAULT_GAINS
     duration = args.duration if args.duration and args.duration > 0 else None
-    print(f"tune {source}: {len(keys)} keys, seeds {seeds}, budget {args.budget_s:g} s",
-          file=sys.stderr)
+    print(f"tune {source}: {len(keys)} keys, seeds {describe_seeds(seeds)}, budget "
+          f"{args.budget_s:g} s", file=sys.stderr)
     problems = check_cluster_arguments(args)
     if args.generations is not None and args.generations < 1:
         problems.append(f"--generations {args.generations}: must be >= 1")
@@ -254,6 +271,10 @@ def run_tune(args: argparse.Namespace) -> int:
                       chunk=args.chunk_size)
         with writing("--out", out):
             presets.save(result.preset, out)
+    if result.lost is not None:
+        print(f"\nhandeye-dashboard: {result.lost}; the best so far (cost {result.cost_after:.4g}"
+              f" after {result.evaluations} parameter sets) -> {args.out}", file=sys.stderr)
+        return 1
     note = " (stopped)" if result.stopped else ""
     print(f"\ncost {result.cost_before:.4g} -> {result.cost_after:.4g} after {result.evaluations} "
           f"parameter sets in {result.elapsed_s:.1f} s{note} -> {args.out}", file=sys.stderr)

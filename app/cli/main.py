@@ -2,8 +2,10 @@
 
 Exit codes: 0 success; 1 a preset failed its [expect] (validate) or a run diverged (run);
 2 bad input (invalid preset, unknown name, bad --set, a bad number or output path, a job over its
---max-steps limit, a Dask cluster that cannot be used: unreachable scheduler, workers with other
-code), reported one line per problem, never a traceback; 130 stopped by Ctrl-C.
+--max-steps limit, a Dask cluster that cannot be used: unreachable scheduler, not a scheduler,
+workers with other code), reported one line per problem, never a traceback; 1 also when a cluster
+is lost mid-job (its scheduler or every worker gone: one line, and what finished is written as
+after Ctrl-C); 130 stopped by Ctrl-C.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from handeye_core import presets
+from handeye_core.execution import ExecutorLost
 from handeye_core.metrics import Metrics, check_expect
 from handeye_core.params import Preset
 from handeye_core.sim import Simulation
@@ -262,6 +265,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ClusterError as exc:
         print(f"handeye-dashboard: {exc}", file=sys.stderr)
         return 2
+    except ExecutorLost as exc:  # lost before anything finished (else the command wrote it)
+        print(f"handeye-dashboard: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("handeye-dashboard: stopped (Ctrl-C)", file=sys.stderr)
         return 130

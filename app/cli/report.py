@@ -12,6 +12,9 @@ from handeye_core.metrics import compute_metrics
 from handeye_core.sim import RUNNING
 from handeye_core.trace import Trace
 
+from handeye_core.limits import MAX_RECORDED_STEPS, SINGLE_STEPS_PER_S, check_steps, run_steps
+
+from app.cli.args import check_output_folder, number, writing
 from app.report.paper import FIG5_HAND, section41_rows, section42_rows
 from app.report.writer import Group, Run, run_preset, write_report
 
@@ -29,6 +32,9 @@ def add_report_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--paper", action="store_true",
                    help="the shipped paper presets, with the paper's published values beside")
     p.add_argument("--presets-dir", help="folder searched for preset names before the built-ins")
+    p.add_argument("--max-steps", type=number(gt=0), default=MAX_RECORDED_STEPS, metavar="N",
+                   help="refuse a preset of more integration steps than this: a report keeps "
+                        "every row of every run in memory (default: %(default).0e)")
 
 
 def _matplotlib_missing() -> bool:
@@ -38,6 +44,24 @@ def _matplotlib_missing() -> bool:
         print(_NO_MATPLOTLIB, file=sys.stderr)
         return True
     return False
+
+
+def _report_jobs(args: argparse.Namespace, overrides: dict[str, object]):
+    """Every preset of the report, resolved and size-checked before the first one runs:
+    (paper jobs, preset jobs) as (name, label, source, preset)."""
+    paper = []
+    if args.paper:
+        for name, _title, _prefix in PAPER_PRESETS:
+            source, preset = presets.resolve(name, None, overrides)
+            paper.append((name, name, source, preset))
+    mine = []
+    for spec in args.presets:
+        source, preset = presets.resolve(spec, args.presets_dir, overrides)
+        mine.append((spec, Path(spec).stem if spec.endswith(".toml") else spec, source, preset))
+    for _, label, source, preset in paper + mine:  # every row is kept in memory for the figures
+        check_steps(f"report {source}", run_steps(preset.scenario.duration_s, preset.sim.dt_s),
+                    args.max_steps, SINGLE_STEPS_PER_S)
+    return paper, mine
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -55,25 +79,34 @@ def cmd_report(args: argparse.Namespace) -> int:
         overrides["scenario.duration_s"] = args.duration
     if args.seed is not None:
         overrides["noise.seed"] = args.seed
+    paper, mine = _report_jobs(args, overrides)
+    out = check_output_folder("--out", args.out)
+    total, done = len(paper) + len(mine), 0
+
+    def run(label: str, source: str, preset) -> Run:
+        nonlocal done
+        done += 1
+        print(f"\rreport: running {done}/{total}: {label[:60]}", end="", file=sys.stderr,
+              flush=True)
+        return run_preset(label, source, preset)
+
     groups: list[Group] = []
-    if args.paper:
-        for name, title, prefix in PAPER_PRESETS:
-            source, preset = presets.resolve(name, None, overrides)
-            run = run_preset(name, source, preset)
-            rows = section41_rows if name == "paper-simulation" else section42_rows
-            groups.append(Group(title, [run], prefix, rows(run.trace, run.metrics),
-                                FIG5_HAND if name == "paper-experiment" else {}))
-    if args.presets:
-        runs = []
-        for spec in args.presets:
-            source, preset = presets.resolve(spec, args.presets_dir, overrides)
-            runs.append(run_preset(Path(spec).stem if spec.endswith(".toml") else spec, source,
-                                   preset))
+    by_name = {name: (title, prefix) for name, title, prefix in PAPER_PRESETS}
+    for name, label, source, preset in paper:
+        title, prefix = by_name[name]
+        r = run(label, source, preset)
+        rows = section41_rows if name == "paper-simulation" else section42_rows
+        groups.append(Group(title, [r], prefix, rows(r.trace, r.metrics),
+                            FIG5_HAND if name == "paper-experiment" else {}))
+    if mine:
+        runs = [run(label, source, preset) for _, label, source, preset in mine]
         groups.append(Group(" vs ".join(r.label for r in runs), runs,
                             "" if not args.paper else "presets_"))
-    out = Path(args.out)
-    write_report(groups, out, "handeye: the paper's reproduction" if args.paper and not
-                 args.presets else "handeye report")
+    if total:
+        print(file=sys.stderr)
+    with writing("--out", out):
+        write_report(groups, out, "handeye: the paper's reproduction" if args.paper and not
+                     args.presets else "handeye report")
     for g in groups:
         for r in g.runs:
             m = r.metrics

@@ -7,7 +7,8 @@ Writes DIR/robustness.csv (one row per preset x pose x seed), DIR/summary.json a
 matplotlib installed (the [report] extra), DIR/robustness.png; prints one summary line per preset.
 The poses are defined in handeye_core/study.py. A progress line counts finished runs; Ctrl-C stops
 and still writes what has finished, marked partial. Exit codes: 0 done (also when stopped),
-2 bad input or an unreachable cluster (one line per problem).
+1 the cluster was lost mid-study (one line; what finished is written, marked partial), 2 bad input
+or a cluster that cannot be used (one line per problem).
 """
 
 from __future__ import annotations
@@ -19,9 +20,11 @@ import time
 from pathlib import Path
 
 from handeye_core import presets
+from handeye_core.limits import MAX_JOB_STEPS
 from handeye_core.study import (DEFAULT_DURATION_S, DEFAULT_PITCH, DEFAULT_SEEDS, DEFAULT_YAW,
                                 MAX_RUNS, StudyResult, run_study, spec_from)
 
+from app.cli.args import check_output_folder, number, writing
 from app.cli.batch import _bar, _ctrl_c_flag, _throttled
 from app.cli.study_figure import have_matplotlib, render
 from app.runtime.cluster import add_cluster_arguments, check_cluster_arguments, open_executor
@@ -52,22 +55,13 @@ def add_study_arguments(p: argparse.ArgumentParser) -> None:
                         "preset's own)")
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a key of every preset before the study")
-    r.add_argument("--max-runs", type=int, default=MAX_RUNS,
+    r.add_argument("--max-runs", type=number(int, ge=1), default=MAX_RUNS,
                    help=f"refuse studies of more runs than this (default {MAX_RUNS})")
+    r.add_argument("--max-steps", type=number(gt=0), default=MAX_JOB_STEPS, metavar="N",
+                   help="refuse studies of more integration steps, over all their runs, than "
+                        "this (default: %(default).0e)")
     r.add_argument("--presets-dir", help="folder searched for preset names before the built-ins")
     add_cluster_arguments(r)
-
-
-def _out_dir(text: str) -> Path:
-    out = Path(text)
-    if out.exists() and not out.is_dir():
-        raise presets.PresetError([f"--out {text}: exists and is not a folder"])
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise presets.PresetError([f"--out {text}: cannot create the folder "
-                                   f"({exc.strerror or exc})"]) from None
-    return out
 
 
 def write_outputs(result: StudyResult, out: Path) -> list[str]:
@@ -99,8 +93,8 @@ def run_study_cmd(args: argparse.Namespace) -> int:
         raise presets.PresetError([f"study: a preset is given twice ({', '.join(names)})"])
     duration = args.duration if args.duration else None
     spec = spec_from(loaded, args.yaw, args.pitch, args.distance_mm, args.seeds, duration)
-    spec.check(args.max_runs)
-    out = _out_dir(args.out)
+    spec.check(args.max_runs, args.max_steps)
+    out = check_output_folder("--out", args.out)
     # Ctrl-C only sets a flag, from before the cluster starts until it is closed: the study stops
     # at its next progress report (the chunks in flight are cancelled), and the outputs are
     # written before the cluster closes, so a second Ctrl-C cannot lose them.
@@ -118,7 +112,8 @@ def run_study_cmd(args: argparse.Namespace) -> int:
             f"{_bar(f)} {int(round(f * total))}/{total} runs  "
             f"{time.perf_counter() - start:6.1f} s"))
         result, runs = run_study(spec, executor, progress, args.chunk_size)
-        notes = write_outputs(result, out)
+        with writing("--out", out):
+            notes = write_outputs(result, out)
         note = " (stopped: partial)" if result.stopped else ""
         print(f"\r{_bar(len(result.rows) / max(1, total))} {len(result.rows)}/{total} runs in "
               f"{result.elapsed_s:.1f} s{note} -> {out}/", file=sys.stderr)
@@ -126,4 +121,8 @@ def run_study_cmd(args: argparse.Namespace) -> int:
             print(m.line(), flush=True)
         for n in notes:
             print(n, file=sys.stderr)
+    if runs.lost is not None:
+        print(f"handeye-dashboard: {runs.lost}; {len(result.rows)} finished runs written "
+              f"(partial) -> {out}/", file=sys.stderr)
+        return 1
     return 0
