@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 
-from .presets import PresetError
+from .errors import PresetError
 
 #: Most integration steps of one run (``run``, each run of a sweep, study or tuning): 1e8.
 MAX_RUN_STEPS = 100_000_000

@@ -29,12 +29,14 @@ from typing import Any
 
 import numpy as np
 
+from .errors import PresetError
 from .execution import Executor, ExecutorLost, Member, Runs
-from .metrics import Metrics
-from .params import Preset
+from .files import atomic_write_text
 from .limits import (BATCH_STEPS_PER_S, MAX_JOB_STEPS, MAX_RUN_STEPS, MAX_SWEEP_RUNS,
                      check_runs, check_steps, run_steps)
-from .presets import PresetError, atomic_write_text, clip, preset_from_dict, to_dict
+from .metrics import Metrics
+from .params import Preset
+from .presets import clip, preset_from_dict, to_dict
 
 def _metric_columns() -> tuple[str, ...]:
     cols: list[str] = []
