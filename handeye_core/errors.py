@@ -40,3 +40,16 @@ class SessionError(ValueError):
     def __init__(self, problems: list[str]):
         super().__init__("\n".join(problems))
         self.problems = problems
+
+
+class OutputError(OSError):
+    """An output path that cannot be written (checked up front, or failing while written: a full
+    disk, a read-only folder, /proc); ``problems`` holds its one line, naming the user's path and
+    the reason (never a temporary file's). An OSError, so code that catches those still does."""
+
+    def __init__(self, line: str):
+        super().__init__(line)
+        self.problems = [clip(line, MAX_LINE_CHARS)]
+
+    def __str__(self) -> str:
+        return self.problems[0]

@@ -4,6 +4,11 @@ Every file handeye_core writes goes through :func:`atomic_writer` (a reader sees
 the whole new one, never half); every file it reads from a user path goes through
 :func:`read_regular_bytes` (a regular file only, at most a size limit, never blocking on a FIFO).
 Errors name the user's path, never a temporary file.
+
+Outputs the user names (``--out``, ``--report``, ``--viser``, study and report folders) are
+checked before any work by :func:`check_output` / :func:`check_output_folder`, and written inside
+:func:`writing`, which turns every OSError (a full disk included) into one :class:`OutputError`
+line naming the path and the reason.
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO, Any
 
-from .errors import PresetError
+from .errors import OutputError, PresetError
 
 
 def _temporary_name(path: Path) -> Path:
@@ -144,3 +149,69 @@ def read_regular_bytes(path: str | Path, check_size: Callable[[int, str], None],
     except OSError as exc:
         raise error([f"{path}: cannot read: {exc.strerror or exc}"]) from None
     return b"".join(chunks)
+
+
+def _why(exc: OSError) -> str:
+    return exc.strerror or str(exc) or type(exc).__name__
+
+
+def _probe_folder(flag: str, path: Path, folder: Path, prefix: str) -> None:
+    """Create and remove a temporary file in ``folder`` (the writers put theirs there)."""
+    probe = folder / f".{prefix}.{secrets.token_hex(4)}.tmp"
+    try:
+        os.close(os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+    except OSError as exc:
+        raise OutputError(f"{flag} {path}: cannot write into {folder}: {_why(exc)}") from None
+    with contextlib.suppress(OSError):
+        os.unlink(probe)
+
+
+def check_output(flag: str, path: str | Path, suffixes: tuple[str, ...] | list[str] | None = None,
+                 what: str = "") -> Path:
+    """Refuse an output file that cannot be written, before any work is done (OutputError).
+
+    ``suffixes`` are the endings allowed (None: any); ``what`` says what the file is ("trace
+    files end in .csv or .npz"). The folder must exist and take a temporary file.
+    """
+    path = Path(path)
+    if suffixes is not None and path.suffix not in suffixes:
+        raise OutputError(f"{flag} {path}: {what}")
+    parent = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise OutputError(f"{flag} {path}: is a directory; give a file name")
+    if not parent.exists():
+        raise OutputError(f"{flag} {path}: the folder {parent} does not exist")
+    if not parent.is_dir():
+        raise OutputError(f"{flag} {path}: {parent} is not a folder")
+    if path.exists() and not path.is_file():
+        raise OutputError(f"{flag} {path}: exists and is not a regular file")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(f"{flag} {path}: cannot write into {parent} (permission denied)")
+    _probe_folder(flag, path, parent, path.name)
+    return path
+
+
+def check_output_folder(flag: str, path: str | Path) -> Path:
+    """An output folder made ready before any work is done: created if missing, and refused
+    (OutputError) when it is a file, cannot be created or cannot be written into."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise OutputError(f"{flag} {path}: exists and is not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{flag} {path}: cannot create the folder: {_why(exc)}") from None
+    _probe_folder(flag, path, path, "probe")
+    return path
+
+
+@contextlib.contextmanager
+def writing(flag: str, path: str | Path) -> Iterator[None]:
+    """Turn an OSError raised inside (a full disk, a folder gone read-only) into one OutputError
+    line naming the user's ``path`` (the writers' temporary files are never named)."""
+    try:
+        yield
+    except OutputError:
+        raise
+    except OSError as exc:
+        raise OutputError(f"{flag} {path}: cannot write: {_why(exc)}") from None

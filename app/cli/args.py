@@ -3,8 +3,9 @@
 - :class:`Parser` prints an argparse error as one line (``handeye-dashboard run: --duration:
   ...``) instead of the usage block, and exits 2.
 - :func:`number` builds argparse types that refuse NaN, infinities and values out of range.
-- :func:`check_output` checks an output path before any work is done; :func:`writing` turns an
-  ``OSError`` raised while writing into a line naming the user's path (never a temporary file's).
+- :func:`check_output`, :func:`check_output_folder` check an output path before any work is done;
+  :func:`writing` turns an ``OSError`` raised while writing into a line naming the user's path
+  (never a temporary file's). They are the core's (handeye_core/files.py), raising OutputError.
 - :func:`print_problems` prints problem lines with bounds: at most MAX_LINES lines of at most
   MAX_LINE_CHARS characters, then "… and N more".
 """
@@ -13,13 +14,11 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
-import tempfile
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
-from pathlib import Path
+from collections.abc import Callable, Sequence
 from typing import NoReturn
+
+from handeye_core.files import check_output, check_output_folder, writing
 
 #: Problem lines printed at most; the rest are counted ("… and N more").
 MAX_LINES = 20
@@ -79,65 +78,5 @@ def number(kind: type = float, *, gt: float | None = None, ge: float | None = No
     return parse
 
 
-def check_output(flag: str, path: str | Path, suffixes: Sequence[str] | None = None,
-                 what: str = "") -> Path:
-    """Refuse an output path that cannot be written, before any work is done.
-
-    ``suffixes`` are the file endings allowed (None: any); ``what`` says what the file is
-    ("trace files end in .csv or .npz").
-    """
-    path = Path(path)
-    if suffixes is not None and path.suffix not in suffixes:
-        raise UsageError(f"{flag} {path}: {what}")
-    parent = path.parent if str(path.parent) else Path(".")
-    if path.is_dir():
-        raise UsageError(f"{flag} {path}: is a directory; give a file name")
-    if not parent.exists():
-        raise UsageError(f"{flag} {path}: the folder {parent} does not exist")
-    if not parent.is_dir():
-        raise UsageError(f"{flag} {path}: {parent} is not a folder")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise UsageError(f"{flag} {path}: cannot write into {parent} (permission denied)")
-    try:  # the writers put a temporary file next to it: try that now, not after the work
-        fd, probe = tempfile.mkstemp(dir=parent, prefix=f".{path.name}.", suffix=".tmp")
-    except OSError as exc:
-        raise UsageError(f"{flag} {path}: cannot write into {parent}: "
-                         f"{exc.strerror or type(exc).__name__}") from None
-    os.close(fd)
-    os.unlink(probe)
-    return path
-
-
-def check_output_folder(flag: str, path: str | Path) -> Path:
-    """An output folder made ready before any work is done: created if missing, and refused in
-    one line when it is a file, cannot be created or cannot be written into."""
-    path = Path(path)
-    if path.exists() and not path.is_dir():
-        raise UsageError(f"{flag} {path}: exists and is not a folder")
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UsageError(f"{flag} {path}: cannot create the folder: "
-                         f"{exc.strerror or type(exc).__name__}") from None
-    try:  # the writers put temporary files in it: try that now, not after the work
-        fd, probe = tempfile.mkstemp(dir=path, prefix=".probe.", suffix=".tmp")
-    except OSError as exc:
-        raise UsageError(f"{flag} {path}: cannot write into it: "
-                         f"{exc.strerror or type(exc).__name__}") from None
-    os.close(fd)
-    os.unlink(probe)
-    return path
-
-
-@contextmanager
-def writing(flag: str, path: str | Path) -> Iterator[None]:
-    """Turn an OSError raised inside into a UsageError naming the user's ``path``.
-
-    The writers write a temporary file next to ``path`` and rename it; the error must name the
-    path the user gave, not that temporary file.
-    """
-    try:
-        yield
-    except OSError as exc:
-        reason = exc.strerror or type(exc).__name__
-        raise UsageError(f"{flag} {path}: cannot write: {reason}") from None
+__all__ = ["MAX_LINES", "MAX_LINE_CHARS", "Parser", "UsageError", "check_output",
+           "check_output_folder", "number", "print_problems", "writing"]

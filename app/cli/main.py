@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from handeye_core import presets
+from handeye_core.errors import OutputError
 from handeye_core.execution import ExecutorLost
 from handeye_core.metrics import Metrics, check_expect
 from handeye_core.params import Preset
@@ -259,7 +260,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return exc.code if isinstance(exc.code, int) else 2
     try:
         return command_functions(args.command)[1](args)
-    except (presets.PresetError, UsageError) as exc:
+    except (presets.PresetError, UsageError, OutputError) as exc:
         print_problems(exc.problems)
         return 2
     except ClusterError as exc:

@@ -14,7 +14,7 @@ from handeye_core.trace import Trace
 
 from handeye_core.limits import MAX_RECORDED_STEPS, SINGLE_STEPS_PER_S, check_steps, run_steps
 
-from app.cli.args import check_output_folder, number, writing
+from app.cli.args import check_output, check_output_folder, number, writing
 from app.report.paper import FIG5_HAND, section41_rows, section42_rows
 from app.report.writer import Group, Run, run_preset, write_report
 
@@ -122,34 +122,26 @@ def add_replay_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--report", metavar="DIR", help="write the figures of the session's last run")
     p.add_argument("--viser", metavar="FILE.viser",
                    help="write a 3D recording of the replay (viewable offline, see README)")
-    p.add_argument("--max-steps", type=int, default=ses.DEFAULT_MAX_STEPS,
-                   help="refuse sessions longer than this many steps (default %(default)s)")
+    p.add_argument("--max-steps", type=number(int, ge=1), default=ses.DEFAULT_MAX_STEPS,
+                   help="refuse sessions longer than this many steps (default %(default)s; the "
+                        "rows must fit in this machine's memory)")
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
     """Re-run a session headless; say whether it reproduced the live run's rows exactly."""
-    if args.out is not None and Path(args.out).suffix != ".npz":
-        print(f"replay: --out {args.out}: the replayed trace is written as .npz", file=sys.stderr)
-        return 2
-    if args.viser is not None and Path(args.viser).suffix != ".viser":
-        print(f"replay: --viser {args.viser}: the file name must end in .viser", file=sys.stderr)
-        return 2
-    if args.report is not None and _matplotlib_missing():
-        return 2
+    # every output is checked before the session is even read
+    if args.out is not None:
+        check_output("--out", args.out, (".npz",), "the replayed trace is written as .npz")
+    if args.viser is not None:
+        check_output("--viser", args.viser, (".viser",), "the file name must end in .viser")
+        check_output("--viser", Path(args.viser).with_suffix(".html"))  # its offline viewer
+    if args.report is not None:
+        if _matplotlib_missing():
+            return 2
+        check_output_folder("--report", args.report)
     path = Path(args.session)
     try:
-        if path.stat().st_size > ses.MAX_SESSION_BYTES:
-            raise ses.SessionError([f"{path}: larger than {ses.MAX_SESSION_BYTES >> 20} MB: "
-                                    "refused"])
-        text = path.read_bytes().decode("utf-8")
-    except OSError as exc:
-        print(f"{path}: cannot read: {exc.strerror or exc}", file=sys.stderr)
-        return 2
-    except UnicodeDecodeError:
-        print(f"{path}: invalid TOML: not UTF-8 text", file=sys.stderr)
-        return 2
-    try:
-        session = ses.loads(text, str(path))
+        session = ses.load(path)  # the bounded reader: a regular file, size and nesting first
         result = ses.replay(session, max_steps=args.max_steps)
     except ses.SessionError as exc:
         for line in exc.problems:
@@ -166,7 +158,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
         print("check: " + ("the replay reproduces the live run exactly (every row, bit for bit)"
                            if result.matches else "MISMATCH: the replay differs from the live run"))
     if args.out is not None:
-        ses.save_replay(result, args.out)
+        with writing("--out", args.out):
+            ses.save_replay(result, args.out)
         print(f"trace: {args.out} ({len(result.rows)} rows)")
     if args.report is not None:
         last = result.run == (result.run[-1] if len(result.run) else 0)
@@ -175,14 +168,16 @@ def cmd_replay(args: argparse.Namespace) -> int:
         trace = Trace(rows)
         metrics = compute_metrics(trace, result.final_preset.metrics, status)
         label = session.name or "session"
-        write_report([Group(f"Session {path.name}: last run", [Run(label, str(path),
-                      result.final_preset, trace, metrics)])], Path(args.report),
-                     f"handeye session {path.name}")
+        with writing("--report", args.report):
+            write_report([Group(f"Session {path.name}: last run", [Run(label, str(path),
+                          result.final_preset, trace, metrics)])], Path(args.report),
+                         f"handeye session {path.name}")
         print(f"report: {Path(args.report) / 'index.html'}")
     if args.viser is not None:
         from app.runtime.recording import record_replay
 
-        size = record_replay(session, result, Path(args.viser))
+        with writing("--viser", args.viser):
+            size = record_replay(session, result, Path(args.viser))
         print(f"3D recording: {args.viser} ({size / 1e6:.1f} MB); view it offline: "
               f"{Path(args.viser).with_suffix('.html')}")
     return 1 if result.matches is False else 0

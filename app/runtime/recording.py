@@ -25,6 +25,7 @@ import numpy as np
 import viser
 
 from handeye_core import session as ses
+from handeye_core.files import atomic_write_text, atomic_writer
 from handeye_core.params import Preset
 from handeye_core.trace import INDEX
 
@@ -75,8 +76,9 @@ def record_rows(rows: np.ndarray, run: np.ndarray, presets: list[tuple[int, Pres
     finally:
         with contextlib.redirect_stdout(io.StringIO()):
             server.stop()
-    path.write_bytes(data)
-    path.with_suffix(".html").write_text(viewer_html(data), encoding="utf-8")
+    with atomic_writer(path, binary=True) as handle:  # the old file or the whole new one
+        handle.write(data)
+    atomic_write_text(path.with_suffix(".html"), viewer_html(data))
     return len(data)
 
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from ..errors import MAX_PROBLEMS, MAX_VALUE_CHARS, PresetError, clip
 from ..files import atomic_write_text, atomic_writer, remove_stale_temporaries
-from .bounds import MAX_BYTES, MAX_NESTING, check_size, data_depth, nesting_depth
+from .bounds import MAX_BYTES, MAX_NESTING, check_size, data_depth, nesting_depth, parse_toml
 from .codec import (HEADER, dumps, load, loads, loads_bytes, preset_from_dict, read_preset_bytes,
                     to_dict)
 from .overrides import apply_overrides, get_key, parse_set_args, parse_value
@@ -33,7 +33,7 @@ __all__ = [
     "MAX_VALUE_CHARS", "REQUIRED_TABLES", "PresetError", "apply_overrides", "atomic_write_text",
     "atomic_writer", "builtin_names", "builtin_text", "check_size", "clip", "data_depth", "dumps",
     "format_validation_error", "get_key", "list_folder", "load", "load_builtin", "loads",
-    "loads_bytes", "nesting_depth", "parse_set_args", "parse_value", "preset_from_dict",
+    "loads_bytes", "nesting_depth", "parse_set_args", "parse_toml", "parse_value", "preset_from_dict",
     "read_preset_bytes", "remove_stale_temporaries", "resolve", "safe_preset_path", "save",
     "suggest", "to_dict",
 ]

@@ -8,9 +8,11 @@ and inline tables, so a deep document must never reach it).
 from __future__ import annotations
 
 import re
+import tomllib
+from collections.abc import Callable
 from typing import Any
 
-from ..errors import PresetError
+from ..errors import MAX_VALUE_CHARS, PresetError, clip
 
 #: Largest preset file or upload, bytes (the shipped presets are about 2 kB).
 MAX_BYTES = 1_000_000
@@ -112,3 +114,31 @@ def check_size(size: int, source: str) -> None:
 def too_deep(source: str) -> PresetError:
     return PresetError([f"{source}: nested too deeply for a preset (more than {MAX_NESTING} "
                         "levels of tables, keys and arrays)"])
+
+
+def parse_toml(content: bytes | str, source: str, *, max_bytes: int = MAX_BYTES,
+               max_nesting: int = MAX_NESTING, noun: str = "preset",
+               error: Callable[[list[str]], Exception] = PresetError) -> dict[str, Any]:
+    """The one bounded TOML parse of the product (presets, sessions, uploads): the size first,
+    then UTF-8, then the nesting (:func:`nesting_depth`, a linear scan), and only then tomllib.
+    Every refusal is ``error([one line])`` naming ``source`` and the ``noun``."""
+    size = len(content) if isinstance(content, bytes) else len(content.encode("utf-8",
+                                                                              "surrogatepass"))
+    if size > max_bytes:
+        raise error([f"{source}: too large for a {noun} ({size:,} bytes; the limit is "
+                     f"{max_bytes:,})"])
+    if isinstance(content, bytes):
+        try:
+            content = content.decode("utf-8")
+        except UnicodeDecodeError:
+            raise error([f"{source}: invalid TOML: not UTF-8 text"]) from None
+    deep = error([f"{source}: nested too deeply for a {noun} (more than {max_nesting} levels of "
+                  "tables, keys and arrays)"])
+    if nesting_depth(content) > max_nesting:
+        raise deep
+    try:
+        return tomllib.loads(content)
+    except tomllib.TOMLDecodeError as exc:
+        raise error([f"{source}: invalid TOML: {clip(str(exc), 2 * MAX_VALUE_CHARS)}"]) from None
+    except RecursionError:  # nesting_depth is an upper bound; this is a second line of defence
+        raise deep from None

@@ -7,7 +7,6 @@ checked against the bounds (bounds.py) before it is parsed.
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -15,10 +14,10 @@ from typing import Any
 import tomli_w
 from pydantic import ValidationError
 
-from ..errors import MAX_VALUE_CHARS, PresetError, clip
+from ..errors import PresetError
 from ..files import read_regular_bytes
 from ..params import Preset
-from .bounds import MAX_NESTING, check_size, data_depth, nesting_depth, too_deep
+from .bounds import MAX_NESTING, check_size, data_depth, parse_toml, too_deep
 from .overrides import apply_overrides
 from .problems import format_validation_error, missing_problems, pop_unknown
 
@@ -45,28 +44,14 @@ def preset_from_dict(data: Mapping[str, Any], source: str = "<preset>",
 
 
 def loads(text: str, source: str = "<preset>", overrides: Mapping[str, Any] | None = None) -> Preset:
-    """Parse and validate preset TOML text (size and nesting are checked first)."""
-    check_size(len(text.encode("utf-8", "surrogatepass")), source)
-    if nesting_depth(text) > MAX_NESTING:
-        raise too_deep(source)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise PresetError([f"{source}: invalid TOML: {clip(str(exc), 2 * MAX_VALUE_CHARS)}"]) from None
-    except RecursionError:  # nesting_depth is an upper bound; this is a second line of defence
-        raise too_deep(source) from None
-    return preset_from_dict(data, source, overrides)
+    """Parse and validate preset TOML text (size and nesting are checked first: parse_toml)."""
+    return preset_from_dict(parse_toml(text, source), source, overrides)
 
 
 def loads_bytes(content: bytes, source: str = "<preset>",
                 overrides: Mapping[str, Any] | None = None) -> Preset:
-    """Validate the bytes of an uploaded or read preset: size first, then UTF-8, then TOML."""
-    check_size(len(content), source)
-    try:
-        text = content.decode("utf-8")
-    except UnicodeDecodeError:
-        raise PresetError([f"{source}: invalid TOML: not UTF-8 text"]) from None
-    return loads(text, source, overrides)
+    """Validate the bytes of an uploaded or read preset: size first, then UTF-8, nesting, TOML."""
+    return preset_from_dict(parse_toml(content, source), source, overrides)
 
 
 def read_preset_bytes(path: str | Path) -> bytes:

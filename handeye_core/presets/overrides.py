@@ -7,20 +7,25 @@ with a suggestion, when the preset is validated (codec.preset_from_dict).
 from __future__ import annotations
 
 import copy
-import tomllib
 from collections.abc import Iterable, Mapping
 from typing import Any
 
 from ..errors import PresetError, clip
 from ..params import Preset
+from .bounds import parse_toml
 
 
-def parse_value(text: str) -> Any:
-    """A ``--set`` value: a TOML value if it parses as one (1e-3, true, [1, 2]), else a string."""
+def parse_value(text: str, source: str = "--set value") -> Any:
+    """A ``--set`` value: a TOML value if it parses as one (1e-3, true, [1, 2]), else a string.
+
+    Bounded like a preset file (bounds.parse_toml): a value larger than a preset, or nested
+    deeper, is refused (PresetError naming ``source``) before tomllib sees it."""
     try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text
+        return parse_toml(f"v = {text}", source, noun="preset value")["v"]
+    except PresetError as exc:
+        if exc.problems[0].startswith(f"{source}: invalid TOML"):
+            return text  # not a TOML value: the text itself
+        raise
 
 
 def _default_at(path: list[str]) -> Any:
@@ -82,5 +87,5 @@ def parse_set_args(items: Iterable[str]) -> dict[str, Any]:
         key, sep, value = item.partition("=")
         if not sep or not key.strip():
             raise PresetError([f"--set {clip(item)}: must be KEY=VALUE"])
-        out[key.strip()] = parse_value(value.strip())
+        out[key.strip()] = parse_value(value.strip(), f"--set {clip(key.strip())}")
     return out

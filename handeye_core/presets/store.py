@@ -41,8 +41,13 @@ def safe_preset_path(folder: str | Path, name: str) -> Path:
     if not _NAME_RE.match(stem) or ".." in stem:
         raise PresetError([f"preset name {name!r}: must be a plain file name of letters, digits, "
                            f"'_', '-' and '.' (at most 64, not starting with '.')"])
-    folder = Path(folder).resolve()
-    path = (folder / f"{stem}.toml").resolve()
+    try:
+        folder = Path(folder).resolve()
+        path = (folder / f"{stem}.toml").resolve()
+    except (RuntimeError, OSError) as exc:  # RuntimeError: a symlink loop (Python < 3.13)
+        why = "a symlink loop" if isinstance(exc, RuntimeError) else (exc.strerror or str(exc))
+        raise PresetError([f"preset name {name!r}: cannot resolve {stem}.toml in {folder}: "
+                           f"{why}"]) from None
     if path.parent != folder:
         raise PresetError([f"preset name {name!r}: must stay inside {folder}"])
     return path

@@ -37,9 +37,9 @@ from __future__ import annotations
 
 from ..errors import SessionError
 from .diffs import flatten, preset_changes, preset_diff, share_unchanged
-from .fileformat import dumps, loads
+from .fileformat import dumps, load, loads, read_session_bytes
 from .model import (DEFAULT_MAX_STEPS, KINDS, MAX_CHANGES, MAX_RUN_CHANGES, MAX_SESSION_BYTES,
-                    NOT_RUN_KEYS, SESSION_FORMAT, SESSION_VERSION, AppliedChange, Change, Session)
+                    MAX_SESSION_NESTING, NOT_RUN_KEYS, SESSION_FORMAT, SESSION_VERSION, AppliedChange, Change, Session)
 from .recorder import SessionRecorder
 from .replayer import ReplayResult, apply_change, replay, save_replay
 
@@ -47,6 +47,6 @@ __all__ = [
     "DEFAULT_MAX_STEPS", "KINDS", "MAX_CHANGES", "MAX_RUN_CHANGES", "MAX_SESSION_BYTES",
     "NOT_RUN_KEYS", "SESSION_FORMAT", "SESSION_VERSION", "AppliedChange", "Change",
     "ReplayResult", "Session", "SessionError", "SessionRecorder", "apply_change", "dumps",
-    "flatten", "loads", "preset_changes", "preset_diff", "replay", "save_replay",
+    "flatten", "load", "loads", "MAX_SESSION_NESTING", "preset_changes", "read_session_bytes", "preset_diff", "replay", "save_replay",
     "share_unchanged",
 ]

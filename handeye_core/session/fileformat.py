@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
-import tomllib
+from pathlib import Path
 from typing import Any, Literal
 
 import tomli_w
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from ..errors import PresetError, SessionError
-from ..presets import format_validation_error, preset_from_dict, to_dict
-from .model import MAX_CHANGES, MAX_SESSION_BYTES, SESSION_FORMAT, SESSION_VERSION, Change, Session
+from ..files import read_regular_bytes
+from ..presets import format_validation_error, parse_toml, preset_from_dict, to_dict
+from .model import MAX_CHANGES, MAX_SESSION_BYTES, MAX_SESSION_NESTING, SESSION_FORMAT, SESSION_VERSION, Change, Session
 
 
 class _ChangeModel(BaseModel):
@@ -65,14 +66,29 @@ def dumps(session: Session) -> str:
     return header + tomli_w.dumps(data)
 
 
-def loads(text: str, source: str = "<session>") -> Session:
-    """Parse and validate session TOML; raises SessionError naming the field and the rule."""
-    if len(text.encode("utf-8", "replace")) > MAX_SESSION_BYTES:
-        raise SessionError([f"{source}: larger than {MAX_SESSION_BYTES >> 20} MB: refused"])
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SessionError([f"{source}: invalid TOML: {exc}"]) from None
+def _check_size(size: int, source: str) -> None:
+    if size > MAX_SESSION_BYTES:
+        raise SessionError([f"{source}: too large for a session ({size:,} bytes; the limit is "
+                            f"{MAX_SESSION_BYTES:,})"])
+
+
+def read_session_bytes(path: str | Path) -> bytes:
+    """The bytes of a session file: a regular file of at most MAX_SESSION_BYTES, never blocking
+    (files.read_regular_bytes: a FIFO, device or directory is refused unopened)."""
+    return read_regular_bytes(path, _check_size, "session", SessionError)
+
+
+def load(path: str | Path) -> Session:
+    """Read and validate a session file (the bounded reader, then loads)."""
+    return loads(read_session_bytes(path), str(path))
+
+
+def loads(text: str | bytes, source: str = "<session>") -> Session:
+    """Parse and validate session TOML (text, or the bytes of a file or upload); raises
+    SessionError naming the field and the rule. Size, UTF-8 and nesting are checked before the
+    TOML is parsed (presets.parse_toml, the bounded parse of preset files too)."""
+    data = parse_toml(text, source, max_bytes=MAX_SESSION_BYTES, max_nesting=MAX_SESSION_NESTING,
+                      noun="session", error=SessionError)
     problems: list[str] = []
     extra = set(data) - {"session", "start", "change"}
     if extra:

@@ -15,6 +15,8 @@ SESSION_VERSION = 1
 MAX_CHANGES = 2000  # changes kept per session; then the session ends (see module docstring)
 MAX_RUN_CHANGES = 10_000  # key changes kept per run for its markers; beyond: not re-runnable
 NOT_RUN_KEYS = ("meta.", "expect.")  # preset sections that do not reach the simulation
+#: Deepest nesting of a session file: a preset's own (presets.MAX_NESTING) below [[change]] tables.
+MAX_SESSION_NESTING = 24
 MAX_SESSION_BYTES = 8 << 20  # a session file larger than this is refused unread
 DEFAULT_MAX_STEPS = 2_000_000  # replay refuses longer sessions unless asked (288 MB of rows)
 KINDS = ("set", "reset", "play", "pause", "speed")

@@ -4,12 +4,14 @@ through the one :func:`apply_change` that live playback uses too."""
 from __future__ import annotations
 
 import hashlib
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import SessionError
+from ..files import atomic_writer
 from ..params import Preset
 from ..presets import preset_from_dict, to_dict
 from ..sim import Simulation
@@ -60,10 +62,19 @@ def replay(session: Session, max_steps: int | None = DEFAULT_MAX_STEPS,
         raise SessionError([f"session of {n} steps is longer than the limit of {max_steps} "
                             f"({n * len(COLUMNS) * 8 / 1e6:.0f} MB of rows); pass --max-steps "
                             f"{n} to allow it"])
+    need = n * (len(COLUMNS) + 1) * 8  # the rows and their run numbers, bytes
+    have = _physical_memory()
+    if have and need > have:
+        raise SessionError([f"session of {n} steps needs {need / 1e9:.3g} GB for its rows; this "
+                            f"machine has {have / 1e9:.3g} GB"])
     sim = Simulation(session.start, record=False)
     preset = session.start
-    rows = np.empty((n, len(COLUMNS)))
-    runs = np.empty(n, dtype=np.int64)
+    try:
+        rows = np.empty((n, len(COLUMNS)))
+        runs = np.empty(n, dtype=np.int64)
+    except MemoryError:
+        raise SessionError([f"session of {n} steps: cannot allocate {need / 1e9:.3g} GB for its "
+                            "rows"]) from None
     changes, ci, run = session.changes, 0, 0
     k = 0
     while k < n:
@@ -88,6 +99,14 @@ def replay(session: Session, max_steps: int | None = DEFAULT_MAX_STEPS,
     return ReplayResult(rows, runs, digest, matches, preset, sim.status)
 
 
+def _physical_memory() -> int:
+    """Bytes of RAM of this machine (0 when the system does not say)."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return 0
+
+
 def _apply(sim: Simulation, preset: Preset, change: Change, run: int,
            on_change: Callable[[Change], None] | None) -> tuple[Preset, int]:
     preset = apply_change(sim, preset, change)
@@ -100,5 +119,6 @@ def _apply(sim: Simulation, preset: Preset, change: Change, run: int,
 
 def save_replay(result: ReplayResult, path: str) -> None:
     """Write a replayed trace as .npz: one array per column of COLUMNS, plus ``run``."""
-    np.savez_compressed(path, **{name: result.rows[:, i] for i, name in enumerate(COLUMNS)},
-                        run=result.run)
+    with atomic_writer(path, binary=True) as handle:  # the old file or the whole new one
+        np.savez_compressed(handle, **{name: result.rows[:, i] for i, name in enumerate(COLUMNS)},
+                            run=result.run)

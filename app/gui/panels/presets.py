@@ -26,7 +26,7 @@ from handeye_core import expect as expectations
 from handeye_core import presets as store
 from handeye_core.params import ExpectParams, Preset
 
-from app.gui.widgets.notify import notify
+from app.gui.widgets.notify import notify, unexpected
 from app.runtime.editor import PresetEditor
 
 log = logging.getLogger(__name__)
@@ -200,6 +200,10 @@ class PresetsPanel:
         except store.PresetError as exc:
             notify(client, f"Cannot load {choice}", "\n".join(exc.problems), ok=False)
             return False
+        except Exception as exc:  # noqa: BLE001  # a refusal the checks missed: said, not lost
+            log.exception("Load of %s failed", choice)
+            notify(client, f"Cannot load {choice}", unexpected(exc), ok=False)
+            return False
         self.editor.replace(preset, name)
         with self.editor.syncing():
             self.name.value = self._suggest_name(name)
@@ -320,6 +324,10 @@ class PresetsPanel:
             preset = store.loads_bytes(content, source)
         except store.PresetError as exc:
             notify(client, f"Upload refused: {source}", "\n".join(exc.problems), ok=False)
+            return False
+        except Exception as exc:  # noqa: BLE001  # a refusal the checks missed: said, not lost
+            log.exception("upload of %s failed", source)
+            notify(client, f"Upload refused: {source}", unexpected(exc), ok=False)
             return False
         stem = Path(source).stem
         self.editor.replace(preset, f"{stem} (uploaded)")

@@ -19,7 +19,7 @@ import viser
 from handeye_core import session as ses
 
 from app.runtime.editor import PresetEditor
-from app.gui.widgets.notify import notify, notify_all
+from app.gui.widgets.notify import notify, notify_all, unexpected
 from app.runtime.jobs import Job
 from app.runtime.runner import Runner, RunView
 
@@ -71,17 +71,14 @@ class SessionPanel:
     def upload(self, filename: str, content: bytes, client: Any) -> bool:
         """Validate a session file and play it back live; refused files change nothing."""
         source = Path(filename).name or "upload"
-        try:
-            if len(content) > ses.MAX_SESSION_BYTES:
-                raise ses.SessionError([f"{source}: larger than {ses.MAX_SESSION_BYTES >> 20} MB: "
-                                        "refused"])
-            try:
-                text = content.decode("utf-8")
-            except UnicodeDecodeError:
-                raise ses.SessionError([f"{source}: invalid TOML: not UTF-8 text"]) from None
-            session = ses.loads(text, source)
+        try:  # the one bounded parse: size, UTF-8 and nesting before the TOML
+            session = ses.loads(content, source)
         except ses.SessionError as exc:
             notify(client, f"Session refused: {source}", "\n".join(exc.problems), ok=False)
+            return False
+        except Exception as exc:  # noqa: BLE001  # a refusal the checks missed: said, not lost
+            log.exception("session upload of %s failed", source)
+            notify(client, f"Session refused: {source}", unexpected(exc), ok=False)
             return False
         self.runner.play_session(session)
         self.editor.show(session.start, f"{session.name or Path(source).stem} (session)")

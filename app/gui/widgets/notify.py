@@ -27,3 +27,9 @@ def notify_all(server: Any, title: str, body: str, *, ok: bool = True,
     """The same notification to every connected tab (for news no single tab asked for)."""
     for client in server.get_clients().values():
         notify(client, title, body, ok=ok, sticky=sticky)
+
+
+def unexpected(exc: BaseException) -> str:
+    """One line for the tab about an error no check foresaw (its traceback goes to the log)."""
+    text = str(exc).splitlines()[0] if str(exc) else ""
+    return f"{type(exc).__name__}{': ' + text[:200] if text else ''} (details in the server log)"
