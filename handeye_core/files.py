@@ -185,8 +185,6 @@ def check_output(flag: str, path: str | Path, suffixes: tuple[str, ...] | list[s
         raise OutputError(f"{flag} {path}: {parent} is not a folder")
     if path.exists() and not path.is_file():
         raise OutputError(f"{flag} {path}: exists and is not a regular file")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise OutputError(f"{flag} {path}: cannot write into {parent} (permission denied)")
     _probe_folder(flag, path, parent, path.name)
     return path
 

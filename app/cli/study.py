@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from handeye_core import presets
+from handeye_core.errors import OutputError
 from handeye_core.limits import MAX_JOB_STEPS
 from handeye_core.study import (DEFAULT_DURATION_S, DEFAULT_PITCH, DEFAULT_SEEDS, DEFAULT_YAW,
                                 MAX_RUNS, StudyResult, run_study, spec_from)
@@ -112,8 +113,12 @@ def run_study_cmd(args: argparse.Namespace) -> int:
             f"{_bar(f)} {int(round(f * total))}/{total} runs  "
             f"{time.perf_counter() - start:6.1f} s"))
         result, runs = run_study(spec, executor, progress, args.chunk_size)
-        with writing("--out", out):
-            notes = write_outputs(result, out)
+        try:
+            with writing("--out", out):
+                notes = write_outputs(result, out)
+        except OutputError:
+            print(file=sys.stderr)  # end the progress line: the problem gets a line of its own
+            raise
         note = " (stopped: partial)" if result.stopped else ""
         print(f"\r{_bar(len(result.rows) / max(1, total))} {len(result.rows)}/{total} runs in "
               f"{result.elapsed_s:.1f} s{note} -> {out}/", file=sys.stderr)
