@@ -153,3 +153,38 @@ def test_uploads_are_bounded_and_named_sensibly(dash: Dashboard, client: Recordi
     assert dash.presets.upload("bad name (1).toml",
                                store.builtin_text("paper-simulation").encode(), client)
     assert dash.presets.name.value == "bad-name-1"
+
+
+def test_a_deep_or_huge_session_upload_is_refused_in_the_tab(dash, client) -> None:
+    """Nesting and size are checked before the session is parsed: the tab says why, nothing
+    changes (issue 18: a deep session raised RecursionError with nothing shown)."""
+    before = dash.editor.preset
+    deep = ("[session]\nx = " + "[" * 5000 + "]" * 5000 + "\n").encode()
+    assert not dash.session.upload("deep.toml", deep, client)
+    title, body = client.notes[-1]
+    assert "deep.toml" in title and "nested too deeply for a session" in body
+    assert not dash.session.upload("big.toml", b"#" * (9 << 20), client)
+    assert "too large for a session" in client.notes[-1][1]
+    assert dash.editor.preset == before
+
+
+def test_load_of_a_symlink_loop_is_refused_in_the_tab(dash, client, tmp_path) -> None:
+    loop = tmp_path / "loop.toml"
+    os.symlink(loop, loop)  # a link to itself: resolving it loops
+    dash.presets.refresh()
+    assert "loop" in dash.presets.dropdown.options
+    dash.presets.dropdown.value = "loop"
+    before = dash.editor.preset
+    assert not dash.presets.load_selected(client)
+    title, body = client.notes[-1]
+    assert "loop" in title and ("symlink loop" in body or "symbolic links" in body)
+    assert body.count("\n") == 0 and dash.editor.preset == before
+
+
+def test_an_unforeseen_upload_failure_is_told_in_the_tab(dash, client, monkeypatch) -> None:
+    def broken(*_a, **_k):
+        raise RuntimeError("something no check foresaw")
+
+    monkeypatch.setattr(store, "loads_bytes", broken)
+    assert not dash.presets.upload("x.toml", b"", client)
+    assert "RuntimeError: something no check foresaw" in client.notes[-1][1]

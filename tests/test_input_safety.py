@@ -64,7 +64,15 @@ def probe(tmp_path_factory):
     (d / "adir.viser").mkdir()
     (d / "afile").write_text("x")
     full, ro = d / "full", d / "ro"
-    mounted = []
+    mounted: list[Path] = []
+    try:
+        yield _run_probe(d, full, ro, mounted)
+    finally:
+        for m in mounted:
+            subprocess.run(["umount", str(m)], timeout=10)
+
+
+def _run_probe(d: Path, full: Path, ro: Path, mounted: list[Path]) -> dict:
     if _mount(full, "size=64k"):
         mounted.append(full)
         fd = os.open(full / "fill", os.O_WRONLY | os.O_CREAT)  # fill it: writes get ENOSPC
@@ -85,19 +93,15 @@ def probe(tmp_path_factory):
     def limit() -> None:
         resource.setrlimit(resource.RLIMIT_AS, (MEMORY_MB << 20, MEMORY_MB << 20))
 
-    try:
-        proc = subprocess.run([sys.executable, str(ROOT / "tests" / "bounded_cli.py"),
-                               str(DEADLINE_S)], input=json.dumps(list(runnable.values())),
-                              capture_output=True, text=True, cwd=d, preexec_fn=limit,
-                              timeout=DEADLINE_S * len(runnable) + 120)
-        lines = [json.loads(line) for line in proc.stdout.splitlines() if line.startswith("{")]
-        results = dict(zip(runnable, lines))
-        results["_stderr"] = proc.stderr[-3000:]
-        results["_dir"] = d
-        yield results
-    finally:
-        for m in mounted:
-            subprocess.run(["umount", str(m)], timeout=10)
+    proc = subprocess.run([sys.executable, str(ROOT / "tests" / "bounded_cli.py"),
+                           str(DEADLINE_S)], input=json.dumps(list(runnable.values())),
+                          capture_output=True, text=True, cwd=d, preexec_fn=limit,
+                          timeout=DEADLINE_S * len(runnable) + 120)
+    lines = [json.loads(line) for line in proc.stdout.splitlines() if line.startswith("{")]
+    results: dict = dict(zip(runnable, lines))
+    results["_stderr"] = proc.stderr[-3000:]
+    results["_dir"] = d
+    return results
 
 
 def _raw(cid: str) -> list[str]:

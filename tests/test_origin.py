@@ -96,3 +96,32 @@ def test_a_bare_tcp_connect_logs_one_line_without_a_traceback(guarded, caplog) -
     assert len(failed) == 1, [r.getMessage() for r in caplog.records]
     assert failed[0].exc_info is None and failed[0].levelno == logging.INFO
     assert "websocket handshake failed from 127.0.0.1:" in failed[0].getMessage()
+
+
+@pytest.mark.parametrize("text,normalised", [
+    ("https://robots.example.org", "https://robots.example.org"),
+    ("HTTPS://Robots.Example.ORG/", "https://robots.example.org"),
+    ("http://127.0.0.1:8080", "http://127.0.0.1:8080"),
+    ("http://[::1]:8080", "http://[::1]:8080"),
+    ("https://x.example:443", "https://x.example"),  # a browser leaves the default port out
+])
+def test_allow_origin_accepts_well_formed_origins(text, normalised) -> None:
+    from app.runtime.origin import parse_origin
+
+    assert parse_origin(text) == normalised
+
+
+@pytest.mark.parametrize("text,why", [
+    ("http://a b", "spaces"), ("http://x.example:99999", "port"), ("http://x.example:0", "port"),
+    ("http://x.example:", "port"), ("http://x.example:8o", "port"), ("ftp://x.example", "scheme"),
+    ("evil.example", "scheme"), ("http://", "host name"), ("http://x.example/path", "path"),
+    ("http://user@x.example", "user"), ("http://-x.example", "host name"),
+    ("http://x_y.example", "host name"), ("http://1.2.3.999", "IPv4"), ("http://[::g]", "IPv6"),
+    ("http://::1", "brackets"), (" http://x.example", "spaces"), ("http://x.example?q", "query"),
+])
+def test_allow_origin_refuses_anything_else_in_one_line(text, why) -> None:
+    from app.runtime.origin import parse_origin
+
+    with pytest.raises(ValueError) as info:
+        parse_origin(text)
+    assert why in str(info.value) and "\n" not in str(info.value)

@@ -108,7 +108,9 @@ def parse_origin(text: str) -> str:
     if not sep or scheme.lower() not in ORIGIN_SCHEMES:
         raise bad("the scheme must be http or https")
     netloc = rest[:-1] if rest.endswith("/") else rest
-    if not netloc or any(c in netloc for c in "/?#@\\"):
+    if not netloc:
+        raise bad("no host name")
+    if any(c in netloc for c in "/?#@\\"):
         raise bad("no user, path, query or fragment")
     if netloc.startswith("["):
         host, close, port = netloc[1:].partition("]")
