@@ -340,5 +340,6 @@ def code_digest() -> str:
     return h.hexdigest()[:16]
 
 
-__all__ = ["Chunk", "ChunkResult", "Done", "Executor", "ExecutorLost", "MAX_CHUNK", "Member", "Runs",
+__all__ = ["Chunk", "ChunkResult", "Done", "Executor", "ExecutorLost", "MAX_CHUNK", "Member",
+           "Runs",
            "chunk_size", "chunks_of", "code_digest", "run_all", "run_chunk", "run_steps"]

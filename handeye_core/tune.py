@@ -348,5 +348,6 @@ def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int]
                       state["generation"], elapsed, state["stopped"], history, state["lost"])
 
 
-__all__ = ["AXIS_GAIN_KINDS", "MAX_GENERATION_RUNS", "check_tune", "generation_runs", "CostWeights", "DEFAULT_GAINS", "DEFAULT_SEEDS", "Dim", "TuneProgress", "TuneResult", "dims_for",
+__all__ = ["AXIS_GAIN_KINDS", "MAX_GENERATION_RUNS", "check_tune", "generation_runs",
+           "CostWeights", "DEFAULT_GAINS", "DEFAULT_SEEDS", "Dim", "TuneProgress", "TuneResult", "dims_for",
            "run_cost", "tune", "tuning_seeds"]

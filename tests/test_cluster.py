@@ -52,6 +52,20 @@ def _worker(address: str) -> subprocess.Popen:
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
+def wait_for_scheduler(address: str, workers: int, timeout_s: float = 60.0) -> None:
+    """Wait until the scheduler at ``address`` answers and has ``workers`` workers."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            with distributed.Client(address, timeout=5) as c:
+                c.wait_for_workers(workers, timeout=max(1, deadline - time.monotonic()))
+            return
+        except OSError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.5)
+
+
 @pytest.fixture(scope="module")
 def scheduler():
     """A real scheduler and two worker processes on 127.0.0.1; yields its address."""
@@ -62,16 +76,7 @@ def scheduler():
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
     procs += [_worker(address), _worker(address)]
     try:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                with distributed.Client(address, timeout=5) as c:
-                    c.wait_for_workers(2, timeout=max(1, deadline - time.monotonic()))
-                break
-            except OSError:
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(0.5)
+        wait_for_scheduler(address, 2)
         yield address
     finally:
         for p in procs:  # test processes we started: no graceful shutdown needed

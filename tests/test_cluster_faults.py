@@ -12,21 +12,19 @@ from __future__ import annotations
 import csv
 import http.server
 import json
-import os
 import signal
 import socket
 import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 import pytest
 
 distributed = pytest.importorskip("distributed")
 
 from app.cli.main import main  # noqa: E402
-from test_cluster import _dask, _free_port, _worker  # noqa: E402
+from test_cluster import _dask, _free_port, _worker, wait_for_scheduler  # noqa: E402
 
 SWEEP = ["sweep", "paper-simulation", "--grid", "controller.*.k0=30:90:2", "--set",
          "scenario.duration_s=1"]
@@ -129,15 +127,7 @@ def test_a_scheduler_killed_mid_study_keeps_the_finished_runs(tmp_path) -> None:
     out = tmp_path / "study"
     proc = None
     try:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                with distributed.Client(address, timeout=5) as c:
-                    c.wait_for_workers(1, timeout=max(1, deadline - time.monotonic()))
-                break
-            except OSError:
-                assert time.monotonic() < deadline, "the scheduler did not start"
-                time.sleep(0.3)
+        wait_for_scheduler(address, 1)
         # 49 runs of 4 s, one per task: many more than finish before the kill
         proc = subprocess.Popen([sys.executable, "-m", "app.cli", "study", "robustness",
                                  "paper-simulation", "--yaw", "-20:20:7", "--pitch", "-20:20:7",
@@ -173,5 +163,3 @@ def test_a_scheduler_killed_mid_study_keeps_the_finished_runs(tmp_path) -> None:
     assert lines[-1].startswith("# partial: ") and lines[-1].endswith(" of 49 runs (stopped)")
     summary = json.loads((out / "summary.json").read_text())
     assert summary["partial"] is True and summary["rows"] == len(rows)
-    assert os.path.exists(out / "robustness.csv")
-    assert Path(out).is_dir()

@@ -9,8 +9,11 @@ cluster is asked for, so handeye_core (and a plain install) never needs it.
   with ``NUMBA_NUM_THREADS=1`` (``WORKER_ENV``), without its web dashboard (no port to collide
   with), closed when the command ends.
 - ``--scheduler tcp://HOST:PORT`` connects to a running scheduler (see the README: by hand, or
-  SLURM through dask-jobqueue). One that cannot be reached within CONNECT_TIMEOUT_S is reported in
-  one line (:class:`ClusterError`), and the command exits 2.
+  SLURM through dask-jobqueue). It is probed first (:func:`_probe`), with deadlines: nothing
+  listening (refused, unresolved, no answer within CONNECT_TIMEOUT_S) is told from a service that
+  is not a Dask scheduler (no Dask handshake within HANDSHAKE_TIMEOUT_S; an HTTP server named as
+  such), each in one line (:class:`ClusterError`), and the command exits 2. Ctrl-C (the CLI's
+  flag, ``interrupted``) stops the connection at once.
 - Every worker must run the same handeye_core source as this process (a digest of it is compared),
   because "the same CSV everywhere" holds only for the same model code.
 
@@ -24,7 +27,9 @@ variable behave the same. A worker's ``--nthreads`` is then the cores it uses, a
 connected worker threads) is the parallelism the chunk sizes are planned for.
 
 A worker that dies mid-job loses nothing: the scheduler re-runs its tasks on the others (Dask's
-own retry of a lost worker's tasks).
+own retry of a lost worker's tasks). A scheduler that dies, or no worker left for NO_WORKERS_S,
+is :class:`~handeye_core.execution.ExecutorLost`: the job ends like a stop, keeping what finished,
+and the command says so in one line (exit 1).
 """
 
 from __future__ import annotations
@@ -391,6 +396,7 @@ def open_executor(workers: int | None = None, scheduler: str | None = None,
             cluster.close()
 
 
-__all__ = ["CONNECT_TIMEOUT_S", "ClusterError", "ExecutorLost", "HANDSHAKE_TIMEOUT_S", "DaskExecutor", "WORKER_ENV",
+__all__ = ["CONNECT_TIMEOUT_S", "ClusterError", "DaskExecutor", "ExecutorLost",
+           "HANDSHAKE_TIMEOUT_S", "NO_WORKERS_S", "WORKER_ENV",
            "add_cluster_arguments", "check_cluster_arguments", "open_executor",
            "run_on_one_thread"]

@@ -42,7 +42,8 @@ def refusal(message: Any) -> str | None:
     extra = sorted(str(k) for k in updates if k not in CLIENT_FIELDS)
     if not extra:
         return None
-    return f"a GUI update setting {', '.join(extra)[:120]} (only {', '.join(CLIENT_FIELDS)} may be set)"
+    allowed = ", ".join(sorted(CLIENT_FIELDS))
+    return f"a GUI update setting {', '.join(extra)[:120]} (only {allowed} may be set)"
 
 
 def _log_once(reason: str) -> None:

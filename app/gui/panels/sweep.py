@@ -25,7 +25,8 @@ from handeye_core.batch import MEMBER_FIELDS
 from handeye_core.controllers import controller_for
 from handeye_core.params import GAIN_NAMES, Preset
 from handeye_core.presets import PresetError, get_key
-from handeye_core.sweep import SweepResult, expand_key, expand_values, parse_grid, seeds_for, sweep, with_values
+from handeye_core.sweep import (SweepResult, check_sweep, expand_key, expand_values, parse_grid,
+                                seeds_for, sweep, with_values)
 from handeye_core.tune import AXIS_GAIN_KINDS, dims_for
 
 from app.gui.panels.job_start import show_failure, start_job
@@ -192,6 +193,8 @@ class SweepPanel:
                                f"{self.metric.value!r} would be undefined. Run longer than "
                                f"{settle:g} s."])
         base = with_values(base, {"scenario.duration_s": length})
+        # the command line's limits too, counted before anything is built
+        check_sweep(base, [parse_grid(s) for s in specs], int(self.seeds.value))
         seeds = tuple(seeds_for(base, int(self.seeds.value)))
         return SweepRequest(base, tuple(specs), seeds, self.metric.value)
 
@@ -206,7 +209,7 @@ class SweepPanel:
         self.run_button.disabled, self.stop_button.disabled = True, False
         self.apply_button.disabled = True
         self.progress.value, self.progress.visible = 0.0, True
-        n = int(np.prod([len(parse_grid(s).values) for s in req.specs])) * len(req.seeds)
+        n = int(np.prod([len(parse_grid(s)) for s in req.specs])) * len(req.seeds)
         self.status.content = f"Sweeping {n} runs of {req.base.scenario.duration_s:g} s…"
 
     def _work(self, job: Job, req: SweepRequest) -> SweepOutcome:
