@@ -20,13 +20,13 @@ from pathlib import Path
 from typing import Any
 
 import viser
-from viser import _messages
 
 from handeye_core import expect as expectations
 from handeye_core import presets as store
 from handeye_core.params import ExpectParams, Preset
 
 from app.gui.widgets.notify import notify, unexpected
+from app.gui.widgets.upload_toast import UploadToasts
 from app.runtime.editor import PresetEditor
 
 log = logging.getLogger(__name__)
@@ -71,7 +71,6 @@ class PresetsPanel:
         self.presets_dir = Path(presets_dir)
         self.on_refresh: list = []  # called after the folder listing changed (a save)
         self._save_lock = threading.Lock()  # one save (with its headless run) at a time
-        self._upload_toasts: dict[Any, str] = {}  # client id -> viser's own upload toast
         self.status = gui.add_markdown("")
         self.dropdown = gui.add_dropdown("Preset", self.options(), initial_value=self._initial(),
                                          hint=f"your presets (in {self.presets_dir}), then the "
@@ -98,12 +97,12 @@ class PresetsPanel:
         self.load_button.on_click(lambda e: self.load_selected(e.client))
         self.save_button.on_click(lambda e: self.request_save(self.name.value, e.client))
         self.download_button.on_click(lambda e: self.download(e.client))
-        self._watch_upload_toasts(gui)
+        self._upload_toasts = UploadToasts(gui, self.upload_button)
 
         @self.upload_button.on_upload
         def _(event: viser.GuiEvent) -> None:
             f = event.target.value
-            self._remove_upload_toast(event)
+            self._upload_toasts.remove(event)  # the tab sees only our verdict
             self.upload(f.name, f.content, event.client)
 
         editor.add_listener(lambda _p: self._refresh_status())
@@ -167,29 +166,6 @@ class PresetsPanel:
             self.keep_expect.disabled = not has_expect
         if not has_expect and self.keep_expect.value:
             self.keep_expect.value = False
-
-    # -- viser's own upload toast ------------------------------------------------------------------
-    def _watch_upload_toasts(self, gui: viser.GuiApi) -> None:
-        # viser's client shows its own "File uploaded successfully." toast (id "upload-<transfer>")
-        # for every upload, also one we refuse. We note the transfer when it starts and remove
-        # that toast in the upload callback, so the user sees only our verdict. viser 1.1.1 has no
-        # public hook for this: the websocket handler and the message class are internal.
-        interface = getattr(gui, "_websock_interface", None)
-        if interface is None or not hasattr(_messages, "FileTransferStartUpload"):
-            return
-        button_uuid = self.upload_button._impl.uuid
-
-        def started(client_id: Any, message: Any) -> None:
-            if message.source_component_uuid == button_uuid:
-                self._upload_toasts[client_id] = f"upload-{message.transfer_uuid}"
-
-        interface.register_handler(_messages.FileTransferStartUpload, started)
-
-    def _remove_upload_toast(self, event: Any) -> None:
-        toast = self._upload_toasts.pop(getattr(event, "client_id", None), None)
-        connection = getattr(event.client, "_websock_connection", None)
-        if toast is not None and connection is not None:
-            connection.queue_message(_messages.RemoveNotificationMessage(toast))
 
     # -- actions ----------------------------------------------------------------------------------
     def load_selected(self, client: Any) -> bool:

@@ -20,6 +20,7 @@ from handeye_core import session as ses
 
 from app.runtime.editor import PresetEditor
 from app.gui.widgets.notify import notify, notify_all, unexpected
+from app.gui.widgets.upload_toast import UploadToasts
 from app.runtime.jobs import Job
 from app.runtime.runner import Runner, RunView
 
@@ -47,9 +48,12 @@ class SessionPanel:
         self.export_button.on_click(lambda e: self.export(e.client))
         self.new_button.on_click(lambda e: self.new_session(e.client))
 
+        self._upload_toasts = UploadToasts(gui, self.upload_button)
+
         @self.upload_button.on_upload
         def _(event: viser.GuiEvent) -> None:
             f = event.target.value
+            self._upload_toasts.remove(event)  # the tab sees only our verdict
             self.upload(f.name, f.content, event.client)
 
         self.job = Job("export", self._export_done, self._export_failed)
