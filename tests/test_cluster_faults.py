@@ -152,7 +152,7 @@ def test_a_scheduler_killed_mid_study_keeps_the_finished_runs(tmp_path) -> None:
     text = (err + rest).decode()
     assert proc.returncode == 1, text[-2000:]
     assert took < 30, f"the lost scheduler took {took:.1f} s to end the study"
-    assert "Traceback" not in text
+    assert "Traceback" not in text, text.replace("\r", "\n")[-3000:]
     problems = [ln for ln in text.replace("\r", "\n").splitlines()
                 if ln.startswith("handeye-dashboard:")]
     assert len(problems) == 1 and "lost the Dask cluster at" in problems[0], text[-2000:]

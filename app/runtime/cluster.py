@@ -35,6 +35,7 @@ and the command says so in one line (exit 1).
 from __future__ import annotations
 
 import argparse
+import asyncio
 import errno
 import logging
 import os
@@ -185,7 +186,10 @@ class DaskExecutor:
         try:
             return future.result()
         except Exception as exc:  # e.g. KilledWorker: a chunk that killed worker after worker
-            if getattr(future, "status", "") == "cancelled" or self._gone():
+            # the scheduler gone: the future cancelled, or its value's transfer cut (Dask's
+            # CommClosedError is an OSError); a chunk's own failure is any other error
+            if getattr(future, "status", "") == "cancelled" or self._gone() or isinstance(
+                    exc, (OSError, asyncio.CancelledError)):
                 raise self._lost(exc) from None
             text = str(exc).splitlines()[0] if str(exc) else ""
             raise ClusterError(f"a task failed on {self.description}: {type(exc).__name__}"
@@ -332,6 +336,13 @@ def _probe(address: str, interrupted: Callable[[], bool] = lambda: False) -> Non
         sock.close()
 
 
+def _quiet_distributed() -> None:
+    """distributed's loggers (each may have its own level from Dask's config) to CRITICAL."""
+    names = [n for n in logging.root.manager.loggerDict if n.split(".")[0] == "distributed"]
+    for name in ["distributed", *names]:
+        logging.getLogger(name).setLevel(logging.CRITICAL)
+
+
 @contextmanager
 def open_executor(workers: int | None = None, scheduler: str | None = None,
                   interrupted: Callable[[], bool] = lambda: False) -> Iterator[DaskExecutor | None]:
@@ -370,8 +381,9 @@ def open_executor(workers: int | None = None, scheduler: str | None = None,
         description = f"a LocalCluster of {workers} worker process(es)"
     else:
         where = f"--scheduler {scheduler}"
-        # distributed logs every failed connection attempt; the user gets one line instead.
-        logging.getLogger("distributed").setLevel(logging.CRITICAL)
+        # distributed logs every failed connection attempt, and a lost scheduler's reconnection
+        # with tracebacks (on loggers of its own levels); the user gets one line instead.
+        _quiet_distributed()
         try:
             client = distributed.Client(scheduler, timeout=CONNECT_TIMEOUT_S)
         except Exception as exc:  # refused, timed out, or something that is not a scheduler
