@@ -8,6 +8,7 @@ are written once, here.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 
@@ -44,15 +45,22 @@ FACTS: dict[str, LawFacts] = {law.kind: law for law in LAWS}
 AXIS_GAIN_KINDS: tuple[str, ...] = tuple(law.kind for law in LAWS if law.axis_gains)
 
 
+def one_of(labels: Sequence[str]) -> str:
+    """``a, b, c or d``: a list of choices in words (the kinds, in a field's description)."""
+    return ", ".join(labels[:-1]) + " or " + labels[-1] if len(labels) > 1 else "".join(labels)
+
+
 def facts(kind: str) -> LawFacts:
     """The facts of the law a controller.kind names (KeyError for an unknown kind)."""
     return FACTS[kind]
 
 
-def axis_gains_refusal(kind: str, source: str, what: str) -> str | None:
-    """The one line refusing ``what`` (a job that varies the axis gains) for a law without them,
-    or None when ``kind`` has axis gains. ``source`` names the preset."""
+def axis_gains_refusal(kind: str, what: str, source: str = "") -> str | None:
+    """The one line refusing ``what`` (a job over the axis gains: tune, a sweep of controller.x/y)
+    for a law without axis gains, or None when ``kind`` has them. ``source`` names the preset."""
     if FACTS[kind].axis_gains:
         return None
-    return (f"{source}: controller.kind: {what} needs a law with axis gains "
-            f"({', '.join(AXIS_GAIN_KINDS)}); got {kind!r}")
+    prefix = f"{source}: " if source else ""
+    names = " or ".join(k.upper() for k in AXIS_GAIN_KINDS)
+    return (f"{prefix}controller.kind: {what} needs an {names} preset (the laws with axis gains "
+            f"controller.x / controller.y; got {kind!r})")

@@ -32,9 +32,10 @@ import numpy as np
 from .errors import PresetError
 from .execution import Executor, ExecutorLost, Member, Runs
 from .files import atomic_write_text
+from .laws import axis_gains_refusal
 from .limits import (BATCH_STEPS_PER_S, MAX_JOB_STEPS, MAX_RUN_STEPS, MAX_SWEEP_RUNS,
                      check_runs, check_steps, run_steps)
-from .metrics import Metrics
+from .metrics import Metrics, steady_window_problem
 from .params import Preset
 from .presets import clip, preset_from_dict, to_dict
 
@@ -219,13 +220,34 @@ def seeds_for(base: Preset, k: int) -> range:
 SEED_KEY = "noise.seed"
 
 
-def _check_axes(axes: Sequence[GridAxis], seeds: Sequence[int]) -> None:
+def check_sweep(base: Preset, axes: Sequence[GridAxis], seeds: Sequence[int],
+                steady_metric: str | None = None, source: str = "",
+                length_label: str = "scenario.duration_s") -> None:
+    """Refuse a sweep that cannot work (PresetError, one line per problem), before it runs.
+
+    A key given twice; ``noise.seed`` as an axis beside several seeds (both set the seed); an
+    axis over the ADRC axis gains (controller.x / controller.y) of a law that has none (the
+    registry's fact: every run would be the same); and, when the result shown is a steady metric
+    (``steady_metric``, the dashboard's heatmap), runs that end before metrics.settle_s. The
+    command line and the dashboard both call this (and iter_sweep does).
+    """
+    problems = []
     keys = [a.key for a in axes]
     if len(set(keys)) != len(keys):
-        raise PresetError([f"--grid: a key is given twice ({', '.join(keys)})"])
+        problems.append(f"--grid: a key is given twice ({', '.join(keys)})")
     if SEED_KEY in keys and len(seeds) > 1:
-        raise PresetError([f"--grid {SEED_KEY}: the seeds are set by --seeds {len(seeds)}; "
-                           f"sweep {SEED_KEY} with --seeds 1, or drop the {SEED_KEY} axis"])
+        problems.append(f"--grid {SEED_KEY}: conflicts with --seeds {len(seeds)} (both set the "
+                        f"noise seed); sweep {SEED_KEY} with --seeds 1, or drop that axis")
+    gains = [key for key in keys if any(k.startswith(("controller.x.", "controller.y."))
+                                        for k in expand_key(key))]
+    if gains:
+        problems.append(axis_gains_refusal(base.controller.kind, f"a sweep of {gains[0]}", source))
+    if steady_metric is not None:
+        problems.append(steady_window_problem(
+            base.scenario.duration_s, base.metrics.settle_s, length_label,
+            f"every cell of {steady_metric!r} would be undefined", source))
+    if any(problems):
+        raise PresetError([p for p in problems if p])
 
 
 def count_runs(axes: Sequence[GridAxis], seeds: Sequence[int]) -> int:
@@ -268,15 +290,13 @@ def sweep_steps(base: Preset, axes: Sequence[GridAxis], n_seeds: int) -> int:
     return others * _run_lengths(base, axes)[0]
 
 
-def check_sweep(base: Preset, axes: Sequence[GridAxis], n_seeds: int, what: str = "sweep",
-                max_steps: float = MAX_JOB_STEPS, max_runs: float = MAX_SWEEP_RUNS,
-                max_run_steps: float = MAX_RUN_STEPS) -> int:
+def check_sweep_size(base: Preset, axes: Sequence[GridAxis], n_seeds: int, what: str = "sweep",
+                     max_steps: float = MAX_JOB_STEPS, max_runs: float = MAX_SWEEP_RUNS,
+                     max_run_steps: float = MAX_RUN_STEPS) -> int:
     """Refuse a sweep too large (PresetError: its size and the flag), before anything is built;
-    returns its runs. Call it after validate_axes (which samples the axes without building them).
-    The same limits for the command line and the dashboard."""
-    seeds = range(n_seeds)
-    _check_axes(axes, seeds)
-    runs = count_runs(axes, seeds)
+    returns its runs. Call it after check_sweep and validate_axes (which samples the axes without
+    building them). The same limits for the command line and the dashboard."""
+    runs = count_runs(axes, range(n_seeds))
     check_runs(what, runs, max_runs)
     longest = _run_lengths(base, axes)[1]
     check_steps(f"{what}: its longest run", longest, max_run_steps, BATCH_STEPS_PER_S,
@@ -346,7 +366,7 @@ def iter_sweep(base: Preset, axes: Sequence[GridAxis], seeds: Sequence[int] | No
     """
     axes = list(axes)
     seeds = list(seeds) if seeds is not None else [base.noise.seed]
-    _check_axes(axes, seeds)
+    check_sweep(base, axes, seeds)
     keys = [a.key for a in axes]
     data = to_dict(base)
     members = (Member(data, point_values(keys, pt, seed), "sweep")
