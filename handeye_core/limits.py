@@ -4,7 +4,8 @@ A job's size is counted in integration steps of ``sim.dt_s`` (``scenario.duratio
 per run) and in runs. Past a limit the job is refused (PresetError, one line) with its size, an
 estimated time and the flag that allows it. The checks take counts, never the grids themselves,
 so a refusal costs the same for 10 runs as for 10**14: every job's spec counts its own size
-(:func:`handeye_core.sweep.check_sweep`, ``StudySpec.check``, :func:`handeye_core.tune.check_tune`)
+(:func:`handeye_core.sweep.check_sweep_size`, ``StudySpec.check``,
+:func:`handeye_core.tune.check_tune_size`)
 and calls these.
 
 The defaults leave room for anything a user means to run: the model's longest run (36 000 s) at

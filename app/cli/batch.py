@@ -22,6 +22,7 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 from handeye_core import presets
 from handeye_core.execution import ExecutorLost
@@ -70,6 +71,19 @@ def _ctrl_c_flag() -> Iterator[Callable[[], bool]]:
         yield lambda: hit["yes"]
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+@contextmanager
+def job_context(args: argparse.Namespace,
+                what: str = "") -> Iterator[tuple[Callable[[], bool], Any]]:
+    """A long job's (Ctrl-C flag, executor): Ctrl-C only sets the flag from before the cluster
+    starts until it has closed (connecting to --scheduler honours it at once); ``what`` names the
+    job in a line saying where it runs (none in-process)."""
+    with _ctrl_c_flag() as interrupted, open_executor(args.workers, args.scheduler,
+                                                      interrupted) as executor:
+        if executor is not None and what:
+            print(f"{what} on {executor.description}", file=sys.stderr)
+        yield interrupted, executor
 
 
 def _bar(fraction: float, width: int = 24) -> str:
@@ -142,10 +156,7 @@ def run_sweep(args: argparse.Namespace) -> int:
     with writing("--out", out), presets.atomic_writer(out) as handle:
         writer = csv.DictWriter(handle, fieldnames=list(sweep_columns(axes)), lineterminator="\n")
         writer.writeheader()
-        with _ctrl_c_flag() as interrupted, open_executor(args.workers, args.scheduler,
-                                                                         interrupted) as ex:
-            if ex is not None:
-                print(f"sweep on {ex.description}", file=sys.stderr)
+        with job_context(args, "sweep") as (interrupted, ex):
             progress = _throttled(interrupted, lambda f: (
                 f"{_bar(f)} {int(round(f * total))}/{total} runs  "
                 f"{time.perf_counter() - start:6.1f} s"))
@@ -251,10 +262,7 @@ def run_tune(args: argparse.Namespace) -> int:
         raise presets.PresetError(problems)
     # Ctrl-C only sets a flag from before the cluster starts until it has closed (a Ctrl-C while
     # --workers starts is not a traceback); the best so far is saved before the cluster closes.
-    with _ctrl_c_flag() as interrupted, open_executor(args.workers, args.scheduler,
-                                                                     interrupted) as executor:
-        if executor is not None:
-            print(f"tune on {executor.description}", file=sys.stderr)
+    with job_context(args, "tune") as (interrupted, executor):
         progress = _throttled(interrupted, lambda p: (
             f"{_bar(p.fraction)} {p.elapsed_s:6.1f} s  gen {p.generation:3d}  evals "
             f"{p.evaluations:5d}  cost {p.base_cost:.4g} -> {p.best_cost:.4g}"))

@@ -26,9 +26,9 @@ from handeye_core.study import (DEFAULT_DURATION_S, DEFAULT_PITCH, DEFAULT_SEEDS
                                 MAX_RUNS, StudyResult, run_study, spec_from)
 
 from app.cli.args import check_output_folder, number, writing
-from app.cli.batch import _bar, _ctrl_c_flag, _throttled
+from app.cli.batch import _bar, _throttled, job_context
 from app.cli.study_figure import have_matplotlib, render
-from app.runtime.cluster import add_cluster_arguments, check_cluster_arguments, open_executor
+from app.runtime.cluster import add_cluster_arguments, check_cluster_arguments
 
 OUTPUTS = ("robustness.csv", "summary.json", "robustness.png")
 
@@ -99,8 +99,7 @@ def run_study_cmd(args: argparse.Namespace) -> int:
     # Ctrl-C only sets a flag, from before the cluster starts until it is closed: the study stops
     # at its next progress report (the chunks in flight are cancelled), and the outputs are
     # written before the cluster closes, so a second Ctrl-C cannot lose them.
-    with _ctrl_c_flag() as interrupted, open_executor(args.workers, args.scheduler,
-                                                                     interrupted) as executor:
+    with job_context(args) as (interrupted, executor):
         where = executor.description if executor is not None else "this process"
         length = f"{duration:g} s" if duration else "each preset's own length"
         n_dist = len(spec.distances) if spec.distances else 1
