@@ -8,13 +8,13 @@ from pathlib import Path
 
 from handeye_core import presets
 from handeye_core import session as ses
+from handeye_core.limits import MAX_RECORDED_STEPS, SINGLE_STEPS_PER_S, check_steps, run_steps
 from handeye_core.metrics import compute_metrics
 from handeye_core.sim import RUNNING
 from handeye_core.trace import Trace
 
-from handeye_core.limits import MAX_RECORDED_STEPS, SINGLE_STEPS_PER_S, check_steps, run_steps
-
 from app.cli.args import check_output, check_output_folder, number, writing
+from app.cli.scaffold import add_preset_arguments, overrides, resolve_presets
 from app.report.paper import FIG5_HAND, section41_rows, section42_rows
 from app.report.writer import Group, Run, run_preset, write_report
 
@@ -24,14 +24,12 @@ _NO_MATPLOTLIB = 'report: matplotlib is not installed; install the extra: pip in
 
 
 def add_report_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("presets", nargs="*", metavar="PRESET",
-                   help="preset files or built-in names, overlaid in one set of figures")
+    add_preset_arguments(p, many="*", shortcuts=True,
+                         what="preset files or built-in names, overlaid in one set of figures",
+                         set_help="override a key of every preset (and of the paper presets)")
     p.add_argument("--out", required=True, help="the report folder (created)")
-    p.add_argument("--duration", type=float, help="override scenario.duration_s (s)")
-    p.add_argument("--seed", type=int, help="override noise.seed")
     p.add_argument("--paper", action="store_true",
                    help="the shipped paper presets, with the paper's published values beside")
-    p.add_argument("--presets-dir", help="folder searched for preset names before the built-ins")
     p.add_argument("--max-steps", type=number(gt=0), default=MAX_RECORDED_STEPS, metavar="N",
                    help="refuse a preset of more integration steps than this: a report keeps "
                         "every row of every run in memory (default: %(default).0e)")
@@ -46,18 +44,16 @@ def _matplotlib_missing() -> bool:
     return False
 
 
-def _report_jobs(args: argparse.Namespace, overrides: dict[str, object]):
+def _report_jobs(args: argparse.Namespace):
     """Every preset of the report, resolved and size-checked before the first one runs:
     (paper jobs, preset jobs) as (name, label, source, preset)."""
+    over = overrides(args)
     paper = []
     if args.paper:
         for name, _title, _prefix in PAPER_PRESETS:
-            source, preset = presets.resolve(name, None, overrides)
+            source, preset = presets.resolve(name, None, over)
             paper.append((name, name, source, preset))
-    mine = []
-    for spec in args.presets:
-        source, preset = presets.resolve(spec, args.presets_dir, overrides)
-        mine.append((spec, Path(spec).stem if spec.endswith(".toml") else spec, source, preset))
+    mine = [(name, name, source, preset) for name, source, preset in resolve_presets(args)]
     for _, label, source, preset in paper + mine:  # every row is kept in memory for the figures
         check_steps(f"report {source}", run_steps(preset.scenario.duration_s, preset.sim.dt_s),
                     args.max_steps, SINGLE_STEPS_PER_S)
@@ -69,17 +65,9 @@ def cmd_report(args: argparse.Namespace) -> int:
     if not args.presets and not args.paper:
         print("report: name at least one PRESET, or pass --paper", file=sys.stderr)
         return 2
-    if args.duration is not None and not args.duration > 0:
-        print(f"report: --duration must be > 0 (got {args.duration})", file=sys.stderr)
-        return 2
     if _matplotlib_missing():
         return 2
-    overrides: dict[str, object] = {}
-    if args.duration is not None:
-        overrides["scenario.duration_s"] = args.duration
-    if args.seed is not None:
-        overrides["noise.seed"] = args.seed
-    paper, mine = _report_jobs(args, overrides)
+    paper, mine = _report_jobs(args)
     out = check_output_folder("--out", args.out)
     total, done = len(paper) + len(mine), 0
 
