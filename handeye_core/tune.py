@@ -66,7 +66,7 @@ def check_tune_size(n_keys: int, popsize: int, n_seeds: int,
     if runs > max_runs:
         raise PresetError([f"tune: {runs:.3g} runs per generation (population {popsize} x "
                            f"{n_keys} keys x {n_seeds} seeds) exceed the limit of {max_runs:.3g};"
-                           f" lower --popsize or --seeds, or raise it with --max-runs {runs}"])
+                           f" lower --popsize or --seeds, or raise it with --max-generation-runs {runs}"])
 
 
 def tuning_seeds(base: Preset, k: int) -> list[int]:

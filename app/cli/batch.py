@@ -26,9 +26,10 @@ from handeye_core.tune import (DEFAULT_GAINS, MAX_GENERATION_RUNS, CostWeights, 
 
 from app.cli.args import check_output, number, writing
 from app.cli.limits import (BATCH_STEPS_PER_S, MAX_RUN_STEPS, MAX_SWEEP_RUNS, MAX_SWEEP_STEPS,
-                            check_size, run_steps)
+                            check_size, run_steps, size_label, sweep_steps, weighted_steps)
 from app.cli.scaffold import (add_preset_arguments, check_job_arguments, long_job, progress_bar,
                               resolve_preset)
+from app.cli.robust import add_over_poses_arguments, run_robust_tune
 from app.runtime.cluster import add_cluster_arguments
 
 
@@ -75,6 +76,9 @@ def run_sweep(args: argparse.Namespace) -> int:
     # counted from the axes' lengths and ends: nothing of the grid is built before this
     total = check_sweep_size(base, axes, args.seeds, f"sweep {source}", args.max_steps,
                              args.max_runs, args.max_run_steps)
+    check_size(size_label(f"sweep {source} ({total:.3g} runs)", base),  # image frames weigh more
+               weighted_steps(base, sweep_steps(base, axes, args.seeds)),
+               int(args.max_steps), BATCH_STEPS_PER_S)
     n_seeds = 1 if any(a.key == SEED_KEY for a in axes) else len(seeds)
     banner = (f"sweep {source}: {total} runs of {base.scenario.duration_s:g} s "
               f"({' x '.join(str(len(a)) for a in axes)} grid x {n_seeds} seeds)")
@@ -144,11 +148,12 @@ def add_tune_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=number(int, ge=1), default=3, metavar="K",
                    help="noise seeds the cost is averaged over: preset seed + 1 .. + K "
                         "(default: %(default)s)")
-    p.add_argument("--duration", type=number(ge=0), default=30.0, metavar="S",
-                   help="simulated seconds of each tuning run (default: %(default)g; 0 = the "
-                        "preset's)")
+    p.add_argument("--duration", type=number(ge=0), default=None, metavar="S",
+                   help="simulated seconds of each tuning run (default: 30, with --over-poses "
+                        "the study's 20; 0 = the preset's)")
     p.add_argument("--popsize", type=number(int, ge=1), default=4,
-                   help="differential-evolution population per tuned key (default: %(default)s)")
+                   help="differential-evolution population per tuned key (default: %(default)s; "
+                        "--over-poses uses CMA-ES's own, 4 + 3 ln keys)")
     p.add_argument("--w-catch", type=number(ge=0), default=w.catch, metavar="W",
                    help="cost weight, px per s of catch-up (default: %(default)g)")
     p.add_argument("--w-chatter", type=number(ge=0), default=w.chatter, metavar="W",
@@ -162,22 +167,29 @@ def add_tune_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-steps", type=number(gt=0), default=MAX_RUN_STEPS, metavar="N",
                    help="refuse tuning runs of more integration steps each than this "
                         "(default: %(default).0e)")
-    p.add_argument("--max-runs", type=number(gt=0), default=MAX_GENERATION_RUNS, metavar="N",
-                   help="refuse a tune of more runs per generation (population x seeds) than "
-                        "this (default: %(default).0e)")
+    p.add_argument("--max-generation-runs", type=number(gt=0), default=MAX_GENERATION_RUNS,
+                   metavar="N", help="refuse a tune of more runs per generation (population x "
+                                     "seeds) than this (default: %(default).0e)")
     add_cluster_arguments(p)
+    add_over_poses_arguments(p)
 
 
 def run_tune(args: argparse.Namespace) -> int:
     """Run `tune`; return the exit code (bad input raises PresetError or UsageError)."""
+    if args.over_poses:
+        return run_robust_tune(args)
+    if args.duration is None:
+        args.duration = 30.0
     out = check_output("--out", args.out, (".toml",), "a preset file ends in .toml")
     source, base = resolve_preset(args)
     run_s = args.duration if args.duration > 0 else base.scenario.duration_s
-    check_size(f"tune {source}: each tuning run", run_steps(run_s, base.sim.dt_s),
+    check_size(size_label(f"tune {source}: each tuning run", base),
+               weighted_steps(base, run_steps(run_s, base.sim.dt_s)),
                int(args.max_steps), BATCH_STEPS_PER_S)
     check_tune(base, run_s, source)  # the dashboard's Tune panel asks the same
     keys = tuple(args.gains) if args.gains else DEFAULT_GAINS
-    check_tune_size(len(keys), args.popsize, args.seeds, args.max_runs)  # before anything is built
+    # counted before anything is built
+    check_tune_size(len(keys), args.popsize, args.seeds, args.max_generation_runs)
     seeds = tuning_seeds(base, args.seeds)
     weights = CostWeights(catch=args.w_catch, chatter=args.w_chatter, effort=args.w_effort)
     duration = args.duration if args.duration and args.duration > 0 else None

@@ -33,6 +33,7 @@ from app.gui.panels.compare import ComparePanel
 from app.gui.panels.gains import GainsPanel
 from app.gui.panels.live import LivePanel
 from app.gui.panels.presets import PresetsPanel
+from app.gui.panels.robustness import RobustnessPanel
 from app.gui.panels.run import RunPanel, SetupPanel
 from app.gui.panels.study import StudyPanel
 from app.gui.panels.session import SessionPanel
@@ -47,6 +48,8 @@ log = logging.getLogger(__name__)
 FRUSTUM_IMAGE = (200, 3)  # the frustum's picture: width px, line px
 _P = [INDEX["p_x"], INDEX["p_y"]]
 _REF = [INDEX["p_ref_x"], INDEX["p_ref_y"]]
+_LOST = INDEX["lost"]
+_PM = [INDEX["pm_x"], INDEX["pm_y"]]
 
 
 def _freeze(value: Any) -> Any:
@@ -69,7 +72,8 @@ class Dashboard:
 
     def __init__(self, server: viser.ViserServer, preset: Preset, loaded_name: str,
                  presets_dir: Path, *, render_hz: float = 25.0, plot_every: int = 3,
-                 window_s: float = 20.0, autoplay: bool = False, executor: Any = None):
+                 window_s: float = 20.0, autoplay: bool = False, executor: Any = None,
+                 live_robustness: bool = False):
         self.server = server
         self.render_hz, self.plot_every, self.window_s = render_hz, plot_every, window_s
         self.autoplay = autoplay
@@ -92,6 +96,9 @@ class Dashboard:
         with self.live_panel.add_tab("Live", viser.Icon.CHART_LINE) as live_tab:
             self.live = LivePanel(gui, image, container=live_tab, runner=self.runner,
                                   window_s=window_s)
+            # Off unless asked (serve turns it on): each map is a worker process's work.
+            with gui.add_folder("Robustness", expand_by_default=True):
+                self.robustness = RobustnessPanel(gui, self.editor, enabled=live_robustness)
         self.live_panel.dock_left()
         self.live_panel.set_width(420)
         gui.main_panel.dock_right()
@@ -110,7 +117,9 @@ class Dashboard:
                 self.compare = ComparePanel(gui, self.editor, self.runner, self.presets,
                                             presets_dir)
             with gui.add_folder("Tune", expand_by_default=True):
-                self.tune = TunePanel(gui, self.editor, server, executor)
+                self.tune = TunePanel(gui, self.editor, server, executor,
+                                      grid=lambda: (self.robustness.yaw.value,
+                                                    self.robustness.pitch.value))
             with gui.add_folder("Sweep heat map", expand_by_default=False):
                 self.sweep = SweepPanel(gui, self.editor, server, executor)
             with gui.add_folder("Robustness study", expand_by_default=False):
@@ -133,6 +142,7 @@ class Dashboard:
         self._stop.clear()
         self._thread = threading.Thread(target=self._loop, name="handeye-render", daemon=True)
         self._thread.start()
+        self.robustness.request()  # the map of the preset the dashboard starts with
 
     def stop(self) -> None:
         self._stop.set()
@@ -144,6 +154,7 @@ class Dashboard:
         for job in (self.sweep.job, self.tune.job, self.study.job, self.session.job):
             job.stop()
             job.wait(5.0)
+        self.robustness.close()
         self.runner.stop()
 
     def _on_connect(self, _client: viser.ClientHandle) -> None:
@@ -211,8 +222,12 @@ class Dashboard:
             if len(ref_rows):
                 ref_trail = ref_rows[:, _P]
                 ref_hand = tuple(ref_trail[-1])
+        # image mode's lost frames, where the law was told the hand was (the held measurement)
+        lost = rows[rows[:, _LOST] > 0.0][:, _PM] if rows.shape[1] > _LOST else rows[:0, _PM]
         return drawer.render(tuple(last[_REF]), tuple(last[_P]), rows[:, _REF], rows[:, _P],
-                             ghost_hand, ghost_trail, ref_hand, ref_trail)
+                             ghost_hand, ghost_trail, ref_hand, ref_trail,
+                             frame=view.camera_frame, detection_px=view.detection_px,
+                             lost_px=lost if len(lost) else None)
 
     @staticmethod
     def view_key(view: RunView) -> tuple:
@@ -267,7 +282,7 @@ class Dashboard:
 
     def _broadcast(self, event: Event) -> None:
         titles = {"diverged": "Simulation diverged", "error": "Error", "finished": "Run finished",
-                  "reached": "Target reached"}
-        bad = event.kind in ("diverged", "error")
+                  "reached": "Target reached", "lost": "Marker lost"}
+        bad = event.kind in ("diverged", "error", "lost")
         notify_all(self.server, titles.get(event.kind, "Simulation"), event.message, ok=not bad,
                    sticky=bad)

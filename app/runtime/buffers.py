@@ -7,30 +7,44 @@ from __future__ import annotations
 
 import numpy as np
 
-from handeye_core.trace import COLUMNS
+from handeye_core.trace import COLUMNS, IMAGE_COLUMNS, with_lost_column
 
 HISTORY_ROWS = 2048  # full-run history: at most this many rows (decimated by a power of two)
 
 
-class RingBuffer:
-    """The last ``capacity`` trace rows, in a preallocated (capacity, columns) float array."""
+def _fit(rows, data: np.ndarray) -> np.ndarray:
+    """Rows as wide as a buffer's data: projection rows get image mode's lost column (0)."""
+    rows = np.asarray(rows, dtype=float)
+    return with_lost_column(rows) if rows.shape[-1] < data.shape[1] else rows
 
-    def __init__(self, capacity: int, columns: int = len(COLUMNS)):
+
+class RingBuffer:
+    """The last ``capacity`` trace rows, in a preallocated (capacity, columns) float array.
+
+    It holds image mode's lost column (IMAGE_COLUMNS) too; rows come out as wide as the rows
+    last put in (18 for a projection run, 19 for an image-mode run: trace.with_lost_column).
+    """
+
+    def __init__(self, capacity: int, columns: int = len(IMAGE_COLUMNS)):
         if capacity < 1:
             raise ValueError(f"capacity must be >= 1 (got {capacity})")
         self.capacity = capacity
         self.data = np.zeros((capacity, columns))
+        self.width = len(COLUMNS)  # the width of the rows put in
         self.count = 0  # rows ever appended since the last clear
 
     def clear(self) -> None:
         self.count = 0
 
     def append(self, row: tuple[float, ...]) -> None:
-        self.data[self.count % self.capacity] = row
+        self.width = len(row)
+        self.data[self.count % self.capacity] = _fit(row, self.data)
         self.count += 1
 
     def extend(self, rows: np.ndarray) -> None:
         """Append the rows (n, columns) in order."""
+        self.width = rows.shape[1]
+        rows = _fit(rows, self.data)
         n = len(rows)
         if n >= self.capacity:
             rows = rows[n - self.capacity:]
@@ -56,7 +70,7 @@ class RingBuffer:
         kept = len(self)
         n = kept if n is None else max(0, min(n, kept))
         if n == 0:
-            return self.data[:0].copy()
+            return self.data[:0, :self.width].copy()
         first = self.count - n  # absolute index of the oldest wanted row
         stride = 1
         if max_rows is not None and max_rows > 0:
@@ -66,7 +80,7 @@ class RingBuffer:
         idx = np.arange(start, self.count, stride)
         if idx.size == 0 or idx[-1] != self.count - 1:
             idx = np.append(idx, self.count - 1)  # always end on the newest row
-        return self.data[idx % self.capacity]
+        return self.data[idx % self.capacity, :self.width]
 
 
 class DecimatedHistory:
@@ -77,11 +91,12 @@ class DecimatedHistory:
     the same frames keep the same frames (a pinned run and its re-run compare sample for sample).
     """
 
-    def __init__(self, max_rows: int = HISTORY_ROWS, columns: int = len(COLUMNS)):
+    def __init__(self, max_rows: int = HISTORY_ROWS, columns: int = len(IMAGE_COLUMNS)):
         if max_rows < 2 or max_rows % 2:
             raise ValueError(f"max_rows must be even and >= 2 (got {max_rows})")
         self.max_rows = max_rows
         self.data = np.zeros((max_rows, columns))
+        self.width = len(COLUMNS)  # the width of the rows offered (see RingBuffer)
         self.clear()
 
     def clear(self) -> None:
@@ -90,6 +105,8 @@ class DecimatedHistory:
         self.stride = 1
 
     def append(self, row: tuple[float, ...]) -> None:
+        self.width = len(row)
+        row = _fit(row, self.data)
         if self.frames % self.stride == 0:
             if self.n == self.max_rows:  # keep every other row, take half as many from now on
                 half = self.max_rows // 2
@@ -105,6 +122,8 @@ class DecimatedHistory:
         """Offer the rows (n, columns) of a chunk of frames, in order (same result as appending
         them one by one)."""
         rows = np.asarray(rows)
+        self.width = rows.shape[1]
+        rows = _fit(rows, self.data)
         first = 0
         while first < len(rows):
             if self.n == self.max_rows:
@@ -126,4 +145,4 @@ class DecimatedHistory:
 
     def rows(self) -> np.ndarray:
         """The kept rows in time order, as a copy."""
-        return self.data[:self.n].copy()
+        return self.data[:self.n, :self.width].copy()
