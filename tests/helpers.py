@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from typing import Any
@@ -127,3 +128,24 @@ def take_log(pg) -> list[tuple[float, str]]:
     """The [browser ms, value] changes ``pg``'s watched box logged since the last call."""
     return [tuple(e) for e in pg.evaluate(
         "() => { const l = window.__watch.log; window.__watch.log = []; return l; }")]
+
+
+#: Noisy recorded runs the step API and the C export are checked against: the paper's gains, the
+#: experiment's gains (different on X and Y), the LADRC, and 20 substeps with a one-frame delay.
+RECORDED_RUNS = ("paper-simulation", "experiment-gains-circle", "ladrc-circle", "square-arm")
+
+
+def recorded_run(name: str, overrides: dict[str, Any] | None = None) -> tuple[Preset, Any]:
+    """A built-in preset and the rows of its simulated run (cached per process): per frame, what
+    the law was given (pm_x, pm_y after the delay line; p_ref_x, p_ref_y) and what it commanded."""
+    return _recorded_run(name, tuple(sorted((overrides or {}).items())))
+
+
+@functools.cache
+def _recorded_run(name: str, overrides: tuple[tuple[str, Any], ...]) -> tuple[Preset, Any]:
+    from handeye_core.sim import Simulation
+
+    preset = presets.load_builtin(name, overrides=dict(overrides))
+    rows = Simulation(preset).run().trace.data
+    rows.setflags(write=False)
+    return preset, rows
