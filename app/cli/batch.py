@@ -6,7 +6,8 @@
 Both print a progress line on stderr; Ctrl-C stops them, and they still write what they have
 (the runs finished so far, then a last line ``# partial: ...``; the best preset found so far).
 A sweep streams its rows to disk, so memory does not grow with the grid. Exit codes: 0 done (also
-when stopped), 2 bad input (one line per problem), a job over --max-steps included.
+when stopped), 1 the cluster was lost mid-job (one line; the finished rows, or the best preset so
+far, written as after Ctrl-C), 2 bad input (one line per problem), a job over its limits included.
 """
 
 from __future__ import annotations
@@ -16,13 +17,16 @@ import csv
 import sys
 
 from handeye_core import presets
-from handeye_core.sweep import (SEED_KEY, check_sweep, count_runs, iter_sweep, parse_grid,
+from handeye_core.execution import ExecutorLost
+from handeye_core.limits import describe_seeds
+from handeye_core.sweep import (SEED_KEY, check_sweep, check_sweep_size, iter_sweep, parse_grid,
                                 seeds_for, sweep_columns, sweep_row, validate_axes)
-from handeye_core.tune import DEFAULT_GAINS, CostWeights, check_tune, tune, tuning_seeds
+from handeye_core.tune import (DEFAULT_GAINS, MAX_GENERATION_RUNS, CostWeights, check_tune,
+                               check_tune_size, tune, tuning_seeds)
 
 from app.cli.args import check_output, number, writing
-from app.cli.limits import (BATCH_STEPS_PER_S, MAX_RUN_STEPS, MAX_SWEEP_STEPS, check_size,
-                            run_steps, size_label, sweep_steps, weighted_steps)
+from app.cli.limits import (BATCH_STEPS_PER_S, MAX_RUN_STEPS, MAX_SWEEP_RUNS, MAX_SWEEP_STEPS,
+                            check_size, run_steps, size_label, sweep_steps, weighted_steps)
 from app.cli.scaffold import (add_preset_arguments, check_job_arguments, long_job, progress_bar,
                               resolve_preset)
 from app.cli.robust import add_over_poses_arguments, run_robust_tune
@@ -45,6 +49,11 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-steps", type=number(gt=0), default=MAX_SWEEP_STEPS, metavar="N",
                    help="refuse a sweep of more integration steps, over all its runs, than this "
                         "(default: %(default).0e)")
+    p.add_argument("--max-run-steps", type=number(gt=0), default=MAX_RUN_STEPS, metavar="N",
+                   help="refuse a sweep whose longest run has more integration steps than this "
+                        "(default: %(default).0e, as `run`)")
+    p.add_argument("--max-runs", type=number(gt=0), default=MAX_SWEEP_RUNS, metavar="N",
+                   help="refuse a sweep of more runs than this (default: %(default).0e)")
     add_cluster_arguments(p)
 
 
@@ -63,19 +72,22 @@ def run_sweep(args: argparse.Namespace) -> int:
     seeds = seeds_for(base, args.seeds)
     check_sweep(base, axes, seeds, source=source)  # the dashboard's Sweep panel asks the same
     check_job_arguments(args)
-    total = count_runs(axes, seeds)
-    check_size(size_label(f"sweep {source} ({total:.3g} runs)", base),
+    validate_axes(base, axes)  # a bad key or value is reported before the banner
+    # counted from the axes' lengths and ends: nothing of the grid is built before this
+    total = check_sweep_size(base, axes, args.seeds, f"sweep {source}", args.max_steps,
+                             args.max_runs, args.max_run_steps)
+    check_size(size_label(f"sweep {source} ({total:.3g} runs)", base),  # image frames weigh more
                weighted_steps(base, sweep_steps(base, axes, args.seeds)),
                int(args.max_steps), BATCH_STEPS_PER_S)
-    validate_axes(base, axes)  # a bad key or value is reported before the banner
     n_seeds = 1 if any(a.key == SEED_KEY for a in axes) else len(seeds)
     banner = (f"sweep {source}: {total} runs of {base.scenario.duration_s:g} s "
-              f"({' x '.join(str(len(a.values)) for a in axes)} grid x {n_seeds} seeds)")
+              f"({' x '.join(str(len(a)) for a in axes)} grid x {n_seeds} seeds)")
     keys = [a.key for a in axes]
     stopped = False
     rows = 0
     note: str | None = None
     bad_point: presets.PresetError | None = None
+    lost: str | None = None
     # The rows stream through the one atomic writer: FILE.csv is the old file or the whole new one;
     # a partial one ends with a '# partial: ...' line, so it is never mistaken for a whole one.
     with writing("--out", out), presets.atomic_writer(out) as handle:
@@ -91,10 +103,14 @@ def run_sweep(args: argparse.Namespace) -> int:
                     rows += 1
             except presets.PresetError as exc:  # a point the axis checks did not sample
                 bad_point = exc
+            except ExecutorLost as exc:  # the finished rows are kept, as after Ctrl-C
+                lost = str(exc)
             stopped = job.interrupted()
             elapsed = job.elapsed_s
         if bad_point is not None:
             note = f"stopped at an invalid grid point after {rows} of {total} runs"
+        elif lost is not None:
+            note = f"stopped: {lost}, after {rows} of {total} runs"
         elif stopped or rows < total:
             note = f"stopped by Ctrl-C after {rows} of {total} runs"
         if note is not None:
@@ -102,6 +118,10 @@ def run_sweep(args: argparse.Namespace) -> int:
     if bad_point is not None:
         print(f"\n{rows} rows (partial) -> {out}", file=sys.stderr)
         raise bad_point
+    if lost is not None:
+        print(f"\nhandeye-dashboard: {lost}; {rows} finished rows written (partial) -> {out}",
+              file=sys.stderr)
+        return 1
     done = " (stopped: partial)" if note else ""
     print(f"\r{progress_bar(rows / max(1, total))} {rows} rows in {elapsed:.1f} s{done} -> "
           f"{out}", file=sys.stderr)
@@ -147,6 +167,9 @@ def add_tune_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-steps", type=number(gt=0), default=MAX_RUN_STEPS, metavar="N",
                    help="refuse tuning runs of more integration steps each than this "
                         "(default: %(default).0e)")
+    p.add_argument("--max-generation-runs", type=number(gt=0), default=MAX_GENERATION_RUNS,
+                   metavar="N", help="refuse a tune of more runs per generation (population x "
+                                     "seeds) than this (default: %(default).0e)")
     add_cluster_arguments(p)
     add_over_poses_arguments(p)
 
@@ -164,13 +187,16 @@ def run_tune(args: argparse.Namespace) -> int:
                weighted_steps(base, run_steps(run_s, base.sim.dt_s)),
                int(args.max_steps), BATCH_STEPS_PER_S)
     check_tune(base, run_s, source)  # the dashboard's Tune panel asks the same
+    keys = tuple(args.gains) if args.gains else DEFAULT_GAINS
+    # counted before anything is built
+    check_tune_size(len(keys), args.popsize, args.seeds, args.max_generation_runs)
     seeds = tuning_seeds(base, args.seeds)
     weights = CostWeights(catch=args.w_catch, chatter=args.w_chatter, effort=args.w_effort)
-    keys = tuple(args.gains) if args.gains else DEFAULT_GAINS
     duration = args.duration if args.duration and args.duration > 0 else None
     if args.generations is not None and args.generations < 1:
         raise presets.PresetError([f"--generations {args.generations}: must be >= 1"])
-    banner = f"tune {source}: {len(keys)} keys, seeds {seeds}, budget {args.budget_s:g} s"
+    banner = (f"tune {source}: {len(keys)} keys, seeds {describe_seeds(seeds)}, budget "
+              f"{args.budget_s:g} s")
     # The best so far is saved inside the job, before the cluster closes.
     with long_job(args, "tune", banner) as job:
         progress = job.progress(lambda p: (
@@ -182,6 +208,10 @@ def run_tune(args: argparse.Namespace) -> int:
                       chunk=args.chunk_size)
         with writing("--out", out):
             presets.save(result.preset, out)
+    if result.lost is not None:
+        print(f"\nhandeye-dashboard: {result.lost}; the best so far (cost {result.cost_after:.4g}"
+              f" after {result.evaluations} parameter sets) -> {args.out}", file=sys.stderr)
+        return 1
     note = " (stopped)" if result.stopped else ""
     print(f"\ncost {result.cost_before:.4g} -> {result.cost_after:.4g} after {result.evaluations} "
           f"parameter sets in {result.elapsed_s:.1f} s{note} -> {args.out}", file=sys.stderr)

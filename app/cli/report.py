@@ -8,10 +8,12 @@ from pathlib import Path
 
 from handeye_core import presets
 from handeye_core import session as ses
+from handeye_core.limits import MAX_RECORDED_STEPS, SINGLE_STEPS_PER_S, check_steps, run_steps
 from handeye_core.metrics import compute_metrics
 from handeye_core.sim import RUNNING
 from handeye_core.trace import Trace
 
+from app.cli.args import check_output, check_output_folder, number, writing
 from app.cli.scaffold import add_preset_arguments, overrides, resolve_presets
 from app.report.paper import FIG5_HAND, section41_rows, section42_rows
 from app.report.writer import Group, Run, run_preset, write_report
@@ -28,6 +30,9 @@ def add_report_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, help="the report folder (created)")
     p.add_argument("--paper", action="store_true",
                    help="the shipped paper presets, with the paper's published values beside")
+    p.add_argument("--max-steps", type=number(gt=0), default=MAX_RECORDED_STEPS, metavar="N",
+                   help="refuse a preset of more integration steps than this: a report keeps "
+                        "every row of every run in memory (default: %(default).0e)")
 
 
 def _matplotlib_missing() -> bool:
@@ -39,6 +44,22 @@ def _matplotlib_missing() -> bool:
     return False
 
 
+def _report_jobs(args: argparse.Namespace):
+    """Every preset of the report, resolved and size-checked before the first one runs:
+    (paper jobs, preset jobs) as (name, label, source, preset)."""
+    over = overrides(args)
+    paper = []
+    if args.paper:
+        for name, _title, _prefix in PAPER_PRESETS:
+            source, preset = presets.resolve(name, None, over)
+            paper.append((name, name, source, preset))
+    mine = [(name, name, source, preset) for name, source, preset in resolve_presets(args)]
+    for _, label, source, preset in paper + mine:  # every row is kept in memory for the figures
+        check_steps(f"report {source}", run_steps(preset.scenario.duration_s, preset.sim.dt_s),
+                    args.max_steps, SINGLE_STEPS_PER_S)
+    return paper, mine
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     """Write the figures, metrics.csv and index.html of presets (or of the paper's presets)."""
     if not args.presets and not args.paper:
@@ -46,23 +67,34 @@ def cmd_report(args: argparse.Namespace) -> int:
         return 2
     if _matplotlib_missing():
         return 2
-    over = overrides(args)
+    paper, mine = _report_jobs(args)
+    out = check_output_folder("--out", args.out)
+    total, done = len(paper) + len(mine), 0
+
+    def run(label: str, source: str, preset) -> Run:
+        nonlocal done
+        done += 1
+        print(f"\rreport: running {done}/{total}: {label[:60]}", end="", file=sys.stderr,
+              flush=True)
+        return run_preset(label, source, preset)
+
     groups: list[Group] = []
-    if args.paper:
-        for name, title, prefix in PAPER_PRESETS:
-            source, preset = presets.resolve(name, None, over)
-            run = run_preset(name, source, preset)
-            rows = section41_rows if name == "paper-simulation" else section42_rows
-            groups.append(Group(title, [run], prefix, rows(run.trace, run.metrics),
-                                FIG5_HAND if name == "paper-experiment" else {}))
-    if args.presets:
-        runs = [run_preset(name, source, preset)
-                for name, source, preset in resolve_presets(args)]
+    by_name = {name: (title, prefix) for name, title, prefix in PAPER_PRESETS}
+    for name, label, source, preset in paper:
+        title, prefix = by_name[name]
+        r = run(label, source, preset)
+        rows = section41_rows if name == "paper-simulation" else section42_rows
+        groups.append(Group(title, [r], prefix, rows(r.trace, r.metrics),
+                            FIG5_HAND if name == "paper-experiment" else {}))
+    if mine:
+        runs = [run(label, source, preset) for _, label, source, preset in mine]
         groups.append(Group(" vs ".join(r.label for r in runs), runs,
                             "" if not args.paper else "presets_"))
-    out = Path(args.out)
-    write_report(groups, out, "handeye: the paper's reproduction" if args.paper and not
-                 args.presets else "handeye report")
+    if total:
+        print(file=sys.stderr)
+    with writing("--out", out):
+        write_report(groups, out, "handeye: the paper's reproduction" if args.paper and not
+                     args.presets else "handeye report")
     for g in groups:
         for r in g.runs:
             m = r.metrics
@@ -78,34 +110,26 @@ def add_replay_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--report", metavar="DIR", help="write the figures of the session's last run")
     p.add_argument("--viser", metavar="FILE.viser",
                    help="write a 3D recording of the replay (viewable offline, see README)")
-    p.add_argument("--max-steps", type=int, default=ses.DEFAULT_MAX_STEPS,
-                   help="refuse sessions longer than this many steps (default %(default)s)")
+    p.add_argument("--max-steps", type=number(int, ge=1), default=ses.DEFAULT_MAX_STEPS,
+                   help="refuse sessions longer than this many steps (default %(default)s; the "
+                        "rows must fit in this machine's memory)")
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
     """Re-run a session headless; say whether it reproduced the live run's rows exactly."""
-    if args.out is not None and Path(args.out).suffix != ".npz":
-        print(f"replay: --out {args.out}: the replayed trace is written as .npz", file=sys.stderr)
-        return 2
-    if args.viser is not None and Path(args.viser).suffix != ".viser":
-        print(f"replay: --viser {args.viser}: the file name must end in .viser", file=sys.stderr)
-        return 2
-    if args.report is not None and _matplotlib_missing():
-        return 2
+    # every output is checked before the session is even read
+    if args.out is not None:
+        check_output("--out", args.out, (".npz",), "the replayed trace is written as .npz")
+    if args.viser is not None:
+        check_output("--viser", args.viser, (".viser",), "the file name must end in .viser")
+        check_output("--viser", Path(args.viser).with_suffix(".html"))  # its offline viewer
+    if args.report is not None:
+        if _matplotlib_missing():
+            return 2
+        check_output_folder("--report", args.report)
     path = Path(args.session)
     try:
-        if path.stat().st_size > ses.MAX_SESSION_BYTES:
-            raise ses.SessionError([f"{path}: larger than {ses.MAX_SESSION_BYTES >> 20} MB: "
-                                    "refused"])
-        text = path.read_bytes().decode("utf-8")
-    except OSError as exc:
-        print(f"{path}: cannot read: {exc.strerror or exc}", file=sys.stderr)
-        return 2
-    except UnicodeDecodeError:
-        print(f"{path}: invalid TOML: not UTF-8 text", file=sys.stderr)
-        return 2
-    try:
-        session = ses.loads(text, str(path))
+        session = ses.load(path)  # the bounded reader: a regular file, size and nesting first
         result = ses.replay(session, max_steps=args.max_steps)
     except ses.SessionError as exc:
         for line in exc.problems:
@@ -122,7 +146,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
         print("check: " + ("the replay reproduces the live run exactly (every row, bit for bit)"
                            if result.matches else "MISMATCH: the replay differs from the live run"))
     if args.out is not None:
-        ses.save_replay(result, args.out)
+        with writing("--out", args.out):
+            ses.save_replay(result, args.out)
         print(f"trace: {args.out} ({len(result.rows)} rows)")
     if args.report is not None:
         last = result.run == (result.run[-1] if len(result.run) else 0)
@@ -131,14 +156,16 @@ def cmd_replay(args: argparse.Namespace) -> int:
         trace = Trace(rows)
         metrics = compute_metrics(trace, result.final_preset.metrics, status)
         label = session.name or "session"
-        write_report([Group(f"Session {path.name}: last run", [Run(label, str(path),
-                      result.final_preset, trace, metrics)])], Path(args.report),
-                     f"handeye session {path.name}")
+        with writing("--report", args.report):
+            write_report([Group(f"Session {path.name}: last run", [Run(label, str(path),
+                          result.final_preset, trace, metrics)])], Path(args.report),
+                         f"handeye session {path.name}")
         print(f"report: {Path(args.report) / 'index.html'}")
     if args.viser is not None:
         from app.runtime.recording import record_replay
 
-        size = record_replay(session, result, Path(args.viser))
+        with writing("--viser", args.viser):
+            size = record_replay(session, result, Path(args.viser))
         print(f"3D recording: {args.viser} ({size / 1e6:.1f} MB); view it offline: "
               f"{Path(args.viser).with_suffix('.html')}")
     return 1 if result.matches is False else 0

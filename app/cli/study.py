@@ -7,7 +7,8 @@ Writes DIR/robustness.csv (one row per preset x pose x seed), DIR/summary.json a
 matplotlib installed (the [report] extra), DIR/robustness.png; prints one summary line per preset.
 The poses are defined in handeye_core/poses.py. A progress line counts finished runs; Ctrl-C stops
 and still writes what has finished, marked partial. Exit codes: 0 done (also when stopped),
-2 bad input or an unreachable cluster (one line per problem).
+1 the cluster was lost mid-study (one line; what finished is written, marked partial), 2 bad input
+or a cluster that cannot be used (one line per problem).
 """
 
 from __future__ import annotations
@@ -18,9 +19,12 @@ import sys
 from pathlib import Path
 
 from handeye_core import presets
+from handeye_core.errors import OutputError
+from handeye_core.limits import MAX_JOB_STEPS
 from handeye_core.study import (DEFAULT_DURATION_S, DEFAULT_PITCH, DEFAULT_SEEDS, DEFAULT_YAW,
                                 MAX_RUNS, StudyResult, run_study, spec_from)
 
+from app.cli.args import check_output_folder, number, writing
 from app.cli.scaffold import (add_preset_arguments, check_job_arguments, long_job, progress_bar,
                               resolve_presets)
 from app.cli.study_figure import have_matplotlib, render
@@ -51,21 +55,12 @@ def add_study_arguments(p: argparse.ArgumentParser) -> None:
     r.add_argument("--duration", type=float, default=DEFAULT_DURATION_S, metavar="S",
                    help=f"simulated seconds of each run (default {DEFAULT_DURATION_S:g}; 0 = each "
                         "preset's own)")
-    r.add_argument("--max-runs", type=int, default=MAX_RUNS,
+    r.add_argument("--max-runs", type=number(int, ge=1), default=MAX_RUNS,
                    help=f"refuse studies of more runs than this (default {MAX_RUNS})")
+    r.add_argument("--max-steps", type=number(gt=0), default=MAX_JOB_STEPS, metavar="N",
+                   help="refuse studies of more integration steps, over all their runs, than "
+                        "this (default: %(default).0e)")
     add_cluster_arguments(r)
-
-
-def _out_dir(text: str) -> Path:
-    out = Path(text)
-    if out.exists() and not out.is_dir():
-        raise presets.PresetError([f"--out {text}: exists and is not a folder"])
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise presets.PresetError([f"--out {text}: cannot create the folder "
-                                   f"({exc.strerror or exc})"]) from None
-    return out
 
 
 def write_outputs(result: StudyResult, out: Path) -> list[str]:
@@ -91,8 +86,8 @@ def run_study_cmd(args: argparse.Namespace) -> int:
         raise presets.PresetError([f"study: a preset is given twice ({', '.join(names)})"])
     duration = args.duration if args.duration else None
     spec = spec_from(loaded, args.yaw, args.pitch, args.distance_mm, args.seeds, duration)
-    spec.check(args.max_runs)
-    out = _out_dir(args.out)
+    spec.check(args.max_runs, args.max_steps)  # counted first: a huge grid is refused at once
+    out = check_output_folder("--out", args.out)
     length = f"{duration:g} s" if duration else "each preset's own length"
     n_dist = len(spec.distances) if spec.distances else 1
     total = spec.runs
@@ -103,7 +98,12 @@ def run_study_cmd(args: argparse.Namespace) -> int:
     # cancelled), and the outputs are written inside the job, before the cluster closes.
     with long_job(args, "study", banner) as job:
         result, runs = run_study(spec, job.executor, job.runs_progress(total), args.chunk_size)
-        notes = write_outputs(result, out)
+        try:
+            with writing("--out", out):
+                notes = write_outputs(result, out)
+        except OutputError:
+            print(file=sys.stderr)  # end the progress line: the problem gets a line of its own
+            raise
         note = " (stopped: partial)" if result.stopped else ""
         print(f"\r{progress_bar(len(result.rows) / max(1, total))} {len(result.rows)}/{total} "
               f"runs in {result.elapsed_s:.1f} s{note} -> {out}/", file=sys.stderr)
@@ -111,4 +111,8 @@ def run_study_cmd(args: argparse.Namespace) -> int:
             print(m.line(), flush=True)
         for n in notes:
             print(n, file=sys.stderr)
+    if runs.lost is not None:
+        print(f"handeye-dashboard: {runs.lost}; {len(result.rows)} finished runs written "
+              f"(partial) -> {out}/", file=sys.stderr)
+        return 1
     return 0

@@ -24,7 +24,8 @@ import viser
 from handeye_core.batch import MEMBER_FIELDS
 from handeye_core.params import GAIN_NAMES, Preset
 from handeye_core.presets import PresetError, get_key
-from handeye_core.sweep import SweepResult, check_sweep, expand_key, expand_values, parse_grid, seeds_for, sweep, with_values
+from handeye_core.sweep import (SweepResult, check_sweep, check_sweep_size, expand_key,
+                                expand_values, parse_grid, seeds_for, sweep, with_values)
 from handeye_core.tune import dims_for
 
 from app.gui.widgets import heatmap
@@ -175,8 +176,9 @@ class SweepPanel(JobPanel):
         base = with_values(self.editor.preset, {"scenario.duration_s": length})
         seeds = tuple(seeds_for(base, int(self.seeds.value)))
         steady = self.metric.value if self.metric.value.startswith("steady") else None
-        check_sweep(base, [parse_grid(s) for s in specs], seeds, steady,  # what the CLI asks too
-                    length_label="Run length s")
+        axes = [parse_grid(s) for s in specs]
+        check_sweep(base, axes, seeds, steady, length_label="Run length s")  # as the CLI asks
+        check_sweep_size(base, axes, len(seeds))  # and its limits, before anything is built
         return SweepRequest(base, tuple(specs), seeds, self.metric.value)
 
     # -- the job ----------------------------------------------------------------------------------
@@ -187,7 +189,7 @@ class SweepPanel(JobPanel):
     def _show_start(self, req: SweepRequest) -> str:
         self.outcome = None  # the previous one is no longer what the panel offers to apply
         self.apply_button.disabled = True
-        n = int(np.prod([len(parse_grid(s).values) for s in req.specs])) * len(req.seeds)
+        n = int(np.prod([len(parse_grid(s)) for s in req.specs])) * len(req.seeds)
         return f"Sweeping {n} runs of {req.base.scenario.duration_s:g} s…"
 
     def _work(self, job: Job, req: SweepRequest) -> SweepOutcome:
