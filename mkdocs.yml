@@ -39,7 +39,7 @@ nav:
       - layout.md
       - architecture.md
       - architecture-threads.md
-      # - input-safety.md
+      - input-safety.md
   - Reference:
       - preset-reference.md
       - api.md

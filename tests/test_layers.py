@@ -19,7 +19,8 @@ CORE = Path(__file__).resolve().parent.parent / "handeye_core"
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("errors", "laws", "rotations", "live_metrics", "optimisers"),  # pure leaves: nothing of
     # handeye_core
-    ("params", "files"),  # the schema (every parameter once); atomic writes, the bounded reader
+    ("params", "files", "limits"),  # the schema (every parameter once); atomic writes, the
+    # bounded reader, the checked writer; job size limits (counts only)
     ("camera", "arm", "imaging"),  # geometry; image mode's render and detect (OpenCV)
     ("trace", "metrics"),  # the record of a run and what is measured from it
     ("presets",),  # TOML presets: no compiled code (laws facts come from laws.py)

@@ -18,11 +18,12 @@ import sys
 
 from handeye_core import expect as expectations
 from handeye_core import presets
+from handeye_core.limits import describe_seeds
 from handeye_core.robust import (CHECK_EVERY, DEFAULT_MODE, DEFAULT_OPTIMISER, MAX_SET_RUNS,
                                  MODES, parse_aggregate, pose_grid, robust_tune)
 from handeye_core.study import DEFAULT_DURATION_S, DEFAULT_PITCH, DEFAULT_YAW
 from handeye_core.sweep import expand_key
-from handeye_core.tune import DEFAULT_GAINS, CostWeights, check_tune, tuning_seeds
+from handeye_core.tune import DEFAULT_GAINS, CostWeights, check_tune, check_tune_size, tuning_seeds
 
 from app.cli.args import check_output, number, writing
 from app.cli.limits import (BATCH_STEPS_PER_S, check_size, run_steps, size_label,
@@ -75,13 +76,17 @@ def run_robust_tune(args: argparse.Namespace) -> int:
     grid = pose_grid(base, args.yaw, args.pitch, args.distance_mm, args.seeds,
                      duration if duration > 0 else None, int(args.max_runs))
     keys = tuple(args.gains) if args.gains else DEFAULT_GAINS
+    # the nominal pose's generation, counted before anything is built (the grid's own bound is
+    # --max-runs per parameter set)
+    check_tune_size(len(keys), args.popsize, args.seeds, args.max_generation_runs)
     starts = []
     for name in args.also_from:
         _, other = presets.resolve(name, args.presets_dir)
         starts.append({k: float(presets.get_key(other, expand_key(k)[0])) for k in keys})
     seeds = tuning_seeds(base, args.seeds)
     weights = CostWeights(catch=args.w_catch, chatter=args.w_chatter, effort=args.w_effort)
-    banner = (f"tune {source} over poses: {grid.describe()}; {len(keys)} keys, seeds {seeds}, "
+    banner = (f"tune {source} over poses: {grid.describe()}; {len(keys)} keys, seeds "
+              f"{describe_seeds(seeds)}, "
               f"{aggregate}, {DEFAULT_OPTIMISER}, {args.evaluate} evaluation, budget "
               f"{args.budget_s:g} s")
     # The best so far is saved inside the job, before the cluster closes.
@@ -99,6 +104,10 @@ def run_robust_tune(args: argparse.Namespace) -> int:
         tuned = expectations.with_expect(result.preset, measured.expect)
         with writing("--out", out):
             presets.save(tuned, out, measured.comment)
+    if result.lost is not None:
+        print(f"\nhandeye-dashboard: {result.lost}; the best so far ({aggregate} cost "
+              f"{result.cost_after:.4g}) -> {args.out}", file=sys.stderr)
+        return 1
     note = " (stopped)" if result.stopped else ""
     s = result.summary
     print(f"\n{aggregate} cost {result.cost_before:.4g} -> {result.cost_after:.4g} after "
