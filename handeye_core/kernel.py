@@ -37,8 +37,8 @@ import math
 
 import numpy as np
 
-from .controllers import reset_law, update_law
-from .jit import njit, prange
+from .controllers import law_reset, law_update
+from .jit import njit, overload, prange, typeof, types
 
 # -- layout of the member arrays (members.py fills them) -------------------------------------------
 PF_CAM = 0  # 14: R row-major (9), t (3) mm, fx, fy px
@@ -194,24 +194,70 @@ def hand_world(pf, q, fr, hand, W):
                 + pf[js + 3 * r + 2] * hand[2]) + pf[PF_BASE + r]
 
 
+def _arm_begin(kin, q, fr, hand):
+    """The arm's DH frames of q into fr / hand when kin is the arm (numba only)."""
+    raise NotImplementedError("compiled code only")
+
+
+def _move(kin, pf, q, wx, wy, wz, vx, vy, vz, dt, fr, jv, hand, W):
+    """The hand after one step of dt at v mm/s: a point, or the arm by resolved rate (numba only)."""
+    raise NotImplementedError("compiled code only")
+
+
+# A literal kin (advance_one, compiled for one kinematics) keeps only its own motion, so a point
+# run never types nor compiles the arm's code; a plain int64 kin tests it at run time.
+@overload(_arm_begin, inline="always", prefer_literal=True)
+def _ol_arm_begin(kin, q, fr, hand):
+    if isinstance(kin, types.IntegerLiteral) and kin.literal_value != KIN_ARM:
+        return lambda kin, q, fr, hand: None
+    if isinstance(kin, types.IntegerLiteral):
+        def arm_only(kin, q, fr, hand):
+            _chain_hand(q, fr, hand)
+        return arm_only
+
+    def either(kin, q, fr, hand):
+        if kin == KIN_ARM:
+            _chain_hand(q, fr, hand)
+    return either
+
+
+@overload(_move, inline="always", prefer_literal=True)
+def _ol_move(kin, pf, q, wx, wy, wz, vx, vy, vz, dt, fr, jv, hand, W):
+    def point(kin, pf, q, wx, wy, wz, vx, vy, vz, dt, fr, jv, hand, W):
+        return wx + vx * dt, wy + vy * dt, wz + vz * dt
+
+    def arm(kin, pf, q, wx, wy, wz, vx, vy, vz, dt, fr, jv, hand, W):
+        arm_rate_step(pf, q, vx, vy, vz, dt, fr, jv, hand, W)
+        return W[0], W[1], W[2]
+
+    if isinstance(kin, types.IntegerLiteral):
+        return arm if kin.literal_value == KIN_ARM else point
+
+    def either(kin, pf, q, wx, wy, wz, vx, vy, vz, dt, fr, jv, hand, W):
+        if kin == KIN_ARM:
+            arm_rate_step(pf, q, vx, vy, vz, dt, fr, jv, hand, W)
+            return W[0], W[1], W[2]
+        return wx + vx * dt, wy + vy * dt, wz + vz * dt
+    return either
+
+
 @njit(cache=True, inline="always")
-def hand_advance(pf, pi, q, wx, wy, wz, vx, vy, vz, ux, uy, n, fr, jv, hand, W):
+def hand_advance(pf, pi, kin, q, wx, wy, wz, vx, vy, vz, ux, uy, n, fr, jv, hand, W):
     """Hold the command (ux, uy) mm/s on the driven axes for n steps of dt: lag, limit, motion.
 
     The hand at W = (wx, wy, wz) mm moving at v = (vx, vy, vz) mm/s (joint angles q for the arm);
     returns the new (wx, wy, wz, vx, vy, vz). dv = lag (u - v) per step (lag = 1 - exp(-dt / tau),
     the exact zero-order hold of tau dv/dt = u - v), then |v| is cut to the speed limit; a point
     integrates W += v dt, the arm takes one resolved-rate step (arm_rate_step) and W is its
-    flange. fr, jv, hand and W are scratch arrays of the arm.
+    flange. kin is the member's kinematics (KIN_POINT / KIN_ARM); fr, jv, hand and W are scratch
+    arrays of the arm.
     """
     ix, iy = pi[PI_IX], pi[PI_IY]
     lag, limit, dt = pf[PF_LAG], pf[PF_LIMIT], pf[PF_DT]
     c0 = ux if ix == 0 else (uy if iy == 0 else 0.0)  # the command on the robot's x, y, z
     c1 = ux if ix == 1 else (uy if iy == 1 else 0.0)
     c2 = ux if ix == 2 else (uy if iy == 2 else 0.0)
-    arm = pi[PI_KIN] == KIN_ARM
-    if arm:
-        _chain_hand(q, fr, hand)
+    _arm_begin(kin, q, fr, hand)
     for _ in range(n):
         vx += lag * (c0 - vx)
         vy += lag * (c1 - vy)
@@ -221,13 +267,7 @@ def hand_advance(pf, pi, q, wx, wy, wz, vx, vy, vz, ux, uy, n, fr, jv, hand, W):
             if speed > limit:
                 k = limit / speed
                 vx, vy, vz = vx * k, vy * k, vz * k
-        if arm:
-            arm_rate_step(pf, q, vx, vy, vz, dt, fr, jv, hand, W)
-            wx, wy, wz = W[0], W[1], W[2]
-        else:
-            wx += vx * dt
-            wy += vy * dt
-            wz += vz * dt
+        wx, wy, wz = _move(kin, pf, q, wx, wy, wz, vx, vy, vz, dt, fr, jv, hand, W)
     return wx, wy, wz, vx, vy, vz
 
 
@@ -236,7 +276,7 @@ def hand_step(pf, pi, s, ux, uy, n):
     """hand_advance on the state row s (for plant.Plant, outside the hot loop)."""
     W, v = s[S_W:S_W + 3], s[S_V:S_V + 3]
     W[0], W[1], W[2], v[0], v[1], v[2] = hand_advance(
-        pf, pi, s[S_Q:S_Q + 6], W[0], W[1], W[2], v[0], v[1], v[2], ux, uy, n,
+        pf, pi, pi[PI_KIN], s[S_Q:S_Q + 6], W[0], W[1], W[2], v[0], v[1], v[2], ux, uy, n,
         np.empty((7, 3, 4)), np.empty((3, 6)), np.empty(3), np.empty(3))
 
 
@@ -269,8 +309,11 @@ def _metrics_add(m, pf, t, ex, ey, ux, uy):
 
 @njit(cache=True)
 def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec, fr, jv, hand, wbuf,
-            zs):
+            zs, law, kin):
     """Advance one member by up to ``frames`` frames; return the rows it produced.
+
+    law and kin are the member's law id and kinematics (pi[PI_LAW], pi[PI_KIN]): plain ints in
+    advance / advance_serial, numba literals in advance_one (compiled for that law only).
 
     fr, jv, hand, wbuf (the arm's) and zs (the law's trace columns) are scratch arrays: this code
     runs without numba's reference counting (jit.py), so it allocates nothing.
@@ -287,7 +330,7 @@ def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec, fr, jv
                                                     cam[5], cam[6], cam[7], cam[8])
     tx, ty, tz, fx, fy = cam[9], cam[10], cam[11], cam[12], cam[13]
     q = s[S_Q:S_Q + 6]
-    law, nsub, spf, delay = pi[PI_LAW], pi[PI_SUB], pi[PI_SPF], pi[PI_DELAY]
+    nsub, spf, delay = pi[PI_SUB], pi[PI_SPF], pi[PI_DELAY]
     ix, iy = pi[PI_IX], pi[PI_IY]
     sigma, clip = pf[PF_SIGMA], pf[PF_CLIP]
     fdt, h = pf[PF_FDT], pf[PF_H]
@@ -324,9 +367,9 @@ def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec, fr, jv
         # 2. the target; 3. the law
         rx, ry, final = target(pf, pi, wp, t)
         if fresh != 0.0:
-            reset_law(law, c, cp, mx, my, rx, ry, wx, wy, wz, ix, iy)
+            law_reset(law, c, cp, mx, my, rx, ry, wx, wy, wz, ix, iy)
             fresh = 0.0
-        ux, uy = update_law(law, c, cp, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, nsub,
+        ux, uy = law_update(law, c, cp, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, nsub,
                             zs)
         # 4. the row, the metrics, the stop rules
         trow, rwx, rwy, rwz = t, wx, wy, wz
@@ -347,7 +390,7 @@ def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec, fr, jv
             status, event_t = REACHED, t
             break
         # 5. the hand over the frame
-        wx, wy, wz, vx, vy, vz = hand_advance(pf, pi, q, wx, wy, wz, vx, vy, vz, ux, uy, spf, fr,
+        wx, wy, wz, vx, vy, vz = hand_advance(pf, pi, kin, q, wx, wy, wz, vx, vy, vz, ux, uy, spf, fr,
                                               jv, hand, wbuf)
         kf += 1.0
         t = t0 + kf * fdt
@@ -376,7 +419,7 @@ def advance_serial(pf, pi, cp, wp, s, c, line, m, noise, seed_idx, base, frames,
         rows[i] = _member(pf[i], pi[i], cp[i], wp[i], s[i], c[i], line[i], m[i],
                           noise[seed_idx[i]], base, frames, rec[max(r, 0)], r >= 0,
                           np.empty((7, 3, 4)), np.empty((3, 6)), np.empty(3), np.empty(3),
-                          np.empty(6))
+                          np.empty(6), pi[i, PI_LAW], pi[i, PI_KIN])
 
 
 @njit(cache=True, parallel=True, _nrt=True)
@@ -393,4 +436,34 @@ def advance(pf, pi, cp, wp, s, c, line, m, noise, seed_idx, base, frames, rec, r
         rows[i] = _member(pf[i], pi[i], cp[i], wp[i], s[i], c[i], line[i], m[i],
                           noise[seed_idx[i]], base, frames, rec[max(r, 0)], r >= 0,
                           np.empty((7, 3, 4)), np.empty((3, 6)), np.empty(3), np.empty(3),
-                          np.empty(6))
+                          np.empty(6), pi[i, PI_LAW], pi[i, PI_KIN])
+
+
+@njit(cache=True, _nrt=True)
+def advance_one(pf, pi, cp, wp, s, c, line, m, noise, seed_idx, base, frames, rec, rec_idx, rows,
+                law, kin):
+    """advance_serial compiled for one law id and one kinematics (every member has them).
+
+    Compiled only through :func:`entry_one`, with law and kin as numba literals, so only that law
+    and that motion are typed and compiled: the first run of a fresh install compiles a fraction
+    of the kernel (each other law on its first use).
+    """
+    for i in range(pf.shape[0]):
+        r = rec_idx[i]
+        rows[i] = _member(pf[i], pi[i], cp[i], wp[i], s[i], c[i], line[i], m[i],
+                          noise[seed_idx[i]], base, frames, rec[max(r, 0)], r >= 0,
+                          np.empty((7, 3, 4)), np.empty((3, 6)), np.empty(3), np.empty(3),
+                          np.empty(6), law, kin)
+
+
+def entry_one(law: int, kin: int, args: tuple):
+    """advance_one compiled for (law, kin) and for the array types of ``args`` (advance's first
+    15 arguments), as a function to call with them and (law, kin). Compiles it, or loads it from
+    numba's cache, on first use; the compiled entry point is called directly, without the
+    dispatcher's type checks."""
+    sig = tuple(typeof(a) for a in args) + (types.literal(law), types.literal(kin))
+    cres = advance_one.overloads.get(sig)
+    if cres is None:
+        advance_one.compile(sig)
+        cres = advance_one.overloads[sig]
+    return cres.entry_point

@@ -80,6 +80,7 @@ class Members:
         self.line = np.zeros((n, K.LINE, 2))
         self.m = np.zeros((n, K.N_M))
         self._arms: list[Arm | None] = [None] * n
+        self._entries: dict[tuple[int, int], object] = {}  # (law, kin) -> compiled advance_one
         self._last_camera: tuple[CameraParams, Camera] | None = None
         self.reset()
 
@@ -190,11 +191,27 @@ class Members:
         for slot, i in enumerate(record):
             rec_idx[i] = slot
         rows = np.zeros(self.n, dtype=np.int64)
-        step = K.advance if self.n >= PARALLEL_MIN else K.advance_serial
-        step(self.pf, self.pi, self.cp, self.wp, self.s, self.c, self.line, self.m,
-                  self._noise, self.seed_idx, base, frames, rec, rec_idx, rows)
+        args = (self.pf, self.pi, self.cp, self.wp, self.s, self.c, self.line, self.m,
+                self._noise, self.seed_idx, base, frames, rec, rec_idx, rows)
+        if self.n >= PARALLEL_MIN:
+            K.advance(*args)
+        else:
+            self._advance_serial(args)
         self.frame += frames
         return frames, [rec[slot, :rows[i]] for slot, i in enumerate(record)]
+
+    def _advance_serial(self, args: tuple) -> None:
+        """A few members on this thread: the kernel compiled for their law and kinematics when
+        they share them (a single run always does), else the one compiled for every law."""
+        law, kin = self.pi[:, K.PI_LAW], self.pi[:, K.PI_KIN]
+        if (law != law[0]).any() or (kin != kin[0]).any():
+            K.advance_serial(*args)
+            return
+        key = (int(law[0]), int(kin[0]))
+        step = self._entries.get(key)
+        if step is None:
+            step = self._entries[key] = K.entry_one(*key, args)
+        step(*args, *key)
 
     def run(self, frames: int | None = None, record: Sequence[int] = (),
             progress=None) -> tuple[list[list[np.ndarray]], bool]:

@@ -118,6 +118,54 @@ reset_law = dispatch_reset(_LAWS)
 update_law = dispatch_update(_LAWS)
 
 
+# -- one law only, when the kernel is compiled for it --------------------------------------------
+# The kernel's single-run entry (kernel.advance_one) is compiled per law: its law id is a numba
+# literal there, and these two pick that law's reset / update at typing time, so the other laws
+# are never typed nor compiled (a cold start compiles one law, not all of them). With a plain
+# int64 law id they are the dispatch chain above, unchanged.
+def law_reset(law, c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
+    """laws[law].reset(...) (numba only)."""
+    raise NotImplementedError("compiled code only")
+
+
+def law_update(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
+    """laws[law].update(...) -> (ux, uy) mm/s (numba only)."""
+    raise NotImplementedError("compiled code only")
+
+
+def _register_law_overloads() -> None:
+    from ..jit import overload, types
+
+    @overload(law_reset, inline="always", prefer_literal=True)
+    def _reset(law, c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
+        if isinstance(law, types.IntegerLiteral):
+            one = _LAWS[law.literal_value].reset
+
+            def impl(law, c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
+                one(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy)
+            return impl
+
+        def chain(law, c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
+            reset_law(law, c, p, mx, my, rx, ry, wx, wy, wz, ix, iy)
+        return chain
+
+    @overload(law_update, inline="always", prefer_literal=True)
+    def _update(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
+        if isinstance(law, types.IntegerLiteral):
+            one = _LAWS[law.literal_value].update
+
+            def impl(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
+                return one(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
+            return impl
+
+        def chain(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
+            return update_law(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
+        return chain
+
+
+_register_law_overloads()
+
+
 def controller_for(kind: str) -> Controller:
     """The law a controller.kind names."""
     return CONTROLLERS[kind]
