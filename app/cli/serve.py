@@ -133,6 +133,15 @@ def serve(args: argparse.Namespace) -> int:
         return _serve(args, preset, name, source, presets_dir, executor)
 
 
+def _ready_line(prep) -> str:
+    """The terminal's line once the first run's kernel is compiled (or could not be)."""
+    state = prep.state()
+    if state.phase == "failed":
+        return f"handeye dashboard: could not prepare the simulation: {state.error}"
+    how = "compiled, first run only" if state.compiling else "loaded from the cache"
+    return f"handeye dashboard: ready (simulation {how}, {state.elapsed_s:.1f} s)"
+
+
 def _serve(args: argparse.Namespace, preset, name: str, source: str, presets_dir: Path,
            executor) -> int:
     from app.gui.dashboard import Dashboard  # imported here so `run` and `validate` start fast
@@ -149,11 +158,14 @@ def _serve(args: argparse.Namespace, preset, name: str, source: str, presets_dir
     # the dashboard and the server cleanly.
     try:
         dashboard = Dashboard(server, preset, name, presets_dir,
-                              autoplay=getattr(args, "autoplay", False), executor=executor)
+                              autoplay=getattr(args, "autoplay", False), executor=executor,
+                              prepare_rest=True)
+        prep = dashboard.preparation
         dashboard.start()
         host = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
         print(f"handeye dashboard: http://{host}:{server.get_port()}  (preset {source}; presets "
               f"folder {presets_dir}; Ctrl-C to stop)", flush=True)
+        prep.when_ready(lambda: print(_ready_line(prep), flush=True))
         while not stop.wait(0.5):
             pass
     except KeyboardInterrupt:

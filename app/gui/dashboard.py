@@ -40,6 +40,7 @@ from app.gui.panels.sweep import SweepPanel
 from app.gui.panels.tune import TunePanel
 from app.gui.widgets.controls import Control
 from app.gui.widgets.image_view import ImageView
+from app.runtime.prepare import Preparation
 from app.runtime.runner import Event, Runner, RunView
 from app.gui.widgets.scene import SceneView
 
@@ -69,13 +70,17 @@ class Dashboard:
 
     def __init__(self, server: viser.ViserServer, preset: Preset, loaded_name: str,
                  presets_dir: Path, *, render_hz: float = 25.0, plot_every: int = 3,
-                 window_s: float = 20.0, autoplay: bool = False, executor: Any = None):
+                 window_s: float = 20.0, autoplay: bool = False, executor: Any = None,
+                 prepare_rest: bool = False):
         self.server = server
         self.render_hz, self.plot_every, self.window_s = render_hz, plot_every, window_s
         self.autoplay = autoplay
         self._first_client = threading.Event()  # set when the first tab connected
         self.first_tab_at: float | None = None  # time.monotonic() of that moment
         self.runner = Runner(preset, name=loaded_name)
+        # The start preset's kernel is compiled from start() on, in the background (and, with
+        # prepare_rest, the other kernels later in a child process): app/runtime/prepare.py.
+        self.preparation = Preparation(preset, rest=prepare_rest)
         self.editor = PresetEditor(self.runner, preset, loaded_name)
         self._image_views: dict[tuple[int, int], ImageView] = {}  # (width, line px) -> drawer
         image = ImageView(preset.camera.image_size_px).render(None, None)
@@ -95,7 +100,7 @@ class Dashboard:
         self.live_panel.dock_left()
         self.live_panel.set_width(420)
         gui.main_panel.dock_right()
-        self.run = RunPanel(gui, self.runner)
+        self.run = RunPanel(gui, self.runner, self.preparation)
         tabs = gui.add_tab_group()
         with tabs.add_tab("Gains", viser.Icon.ADJUSTMENTS):
             self.gains = GainsPanel(gui, self.editor)
@@ -126,10 +131,11 @@ class Dashboard:
 
     # -- lifecycle --------------------------------------------------------------------------------
     def start(self) -> None:
+        self.preparation.start()
         self.runner.start()
         if self.autoplay:
             self._first_client.set()
-            self.runner.play()
+            self.preparation.when_ready(self.runner.play)
         self._stop.clear()
         self._thread = threading.Thread(target=self._loop, name="handeye-render", daemon=True)
         self._thread.start()
@@ -144,6 +150,7 @@ class Dashboard:
         for job in (self.sweep.job, self.tune.job, self.study.job, self.session.job):
             job.stop()
             job.wait(5.0)
+        self.preparation.stop()
         self.runner.stop()
 
     def _on_connect(self, _client: viser.ClientHandle) -> None:
@@ -152,7 +159,7 @@ class Dashboard:
             return
         self._first_client.set()
         self.first_tab_at = time.monotonic()
-        self.runner.play()
+        self.preparation.when_ready(self.runner.play)
 
     def _set_initial_camera(self, preset: Preset) -> None:
         """Point new tabs' 3D view (and viser's "Reset view") at the work space: camera, arm, hand
@@ -176,6 +183,7 @@ class Dashboard:
         failed = False
         while not self._stop.is_set():
             try:
+                self.run.show_preparation()
                 self.render_once(push_plots=self.render_count % self.plot_every == 0,
                                  only_if_changed=True)
                 failed = False

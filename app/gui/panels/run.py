@@ -14,6 +14,7 @@ from handeye_core.params import Preset
 
 from app.gui.widgets.controls import Control, add_control
 from app.runtime.editor import PresetEditor
+from app.runtime.prepare import Preparation
 from app.runtime.runner import SPEEDS, Runner, RunView
 
 RUN_BUTTONS = ("Play", "Pause", "Step", "Reset")
@@ -27,9 +28,14 @@ def speed_label(speed: float) -> str:
 class RunPanel:
     """Status line, the run buttons and the speed choice (not part of a preset)."""
 
-    def __init__(self, gui: viser.GuiApi, runner: Runner):
+    def __init__(self, gui: viser.GuiApi, runner: Runner, preparation: Preparation | None = None):
         self.runner = runner
+        self.preparation = preparation
+        self._view: RunView | None = None
+        self._prep_shown = ""
         self.status = gui.add_markdown("t = 0.0 s · paused")
+        # The first start compiles the kernel (app/runtime/prepare.py): its progress shows here.
+        self.progress = gui.add_progress_bar(0.0, animated=True, visible=preparation is not None)
         # No hints on these: a tooltip here covered the status line above.
         self.buttons = gui.add_button_group("Run", RUN_BUTTONS)
         # Hints below the status line: their tooltips open over the controls, not over it.
@@ -46,21 +52,48 @@ class RunPanel:
     def _on_button(self, event: viser.GuiEvent) -> None:
         action = event.target.value
         if action == "Play":
-            self.runner.play()
+            self.when_ready(self.runner.play)
         elif action == "Pause":
             self.runner.pause()
         elif action == "Step":
-            self.runner.step_once()
+            self.when_ready(self.runner.step_once)
         elif action == "Reset":
             self.runner.reset()
 
     def _on_speed(self, _event: viser.GuiEvent) -> None:
         self.runner.set_speed(float(self.speed.value.lstrip("x")))
 
+    def when_ready(self, fn) -> None:
+        """Run ``fn`` now, or once the simulation is prepared (it would wait for numba anyway,
+        holding the run's state and freezing the page meanwhile)."""
+        if self.preparation is None:
+            fn()
+        else:
+            self.preparation.when_ready(fn)
+
+    def show_preparation(self) -> None:
+        """Refresh the preparing line and progress bar (every render tick: the run's view does
+        not change meanwhile, so the status line would not be redrawn)."""
+        if self.preparation is None:
+            return
+        prep = self.preparation.state()
+        text = prep.text()
+        if text == self._prep_shown and (not text or prep.phase != "preparing"):
+            return
+        self.progress.value = round(100.0 * prep.fraction, 1)
+        self.progress.visible = prep.phase == "preparing"
+        self._prep_shown = text
+        if self._view is not None:
+            self.update(self._view)
+
     def update(self, view: RunView) -> None:
         """Refresh the status line (its state word is the metrics table's: RunView.state)."""
+        self._view = view
         state = view.state
-        if view.error:
+        prep = self.preparation.state().text() if self.preparation is not None else ""
+        if prep and not view.playing and view.frame == 0:
+            text = prep
+        elif view.error:
             text = f"**error**: {view.error}"
         elif state == "diverged":
             text = f"**diverged** — {view.reason}. Press Reset."

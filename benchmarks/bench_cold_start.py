@@ -1,0 +1,108 @@
+"""The dashboard's first start, as a new user meets it: `serve`, the page opened at once, the time
+to the first moving frame (issue 16's targets: 5 s with an empty kernel cache, 2 s with a warm one).
+
+Starts ``handeye-dashboard serve --port 0`` in a child process with NUMBA_CACHE_DIR pointing at a
+fresh, empty folder (cold: numba compiles), opens the page in headless Chromium the moment the URL
+line is printed, and reads the page's status line until its clock shows t > 0 (the first moving
+frame). Then the same again with that folder kept (warm: numba loads its cache). Prints, per run:
+seconds from the process start to the URL line, to the page's "preparing" line (if seen), to the
+terminal's "ready" line, and to the first moving frame; and the load average (the machine may be
+shared: figures under load are not the quiet machine's).
+
+Usage: python benchmarks/bench_cold_start.py [--runs 1] [--preset paper-simulation]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from devtools.chromium import launch  # noqa: E402
+
+_URL = re.compile(r"http://127\.0\.0\.1:(\d+)")
+_CLOCK = re.compile(r"t = (\d+\.\d) s")
+
+
+def one_start(cache: str, preset: str, browser, timeout_s: float = 180.0) -> dict[str, float]:
+    """Seconds from `serve`'s start to its URL line, the page's preparing line, the ready line
+    and the first moving frame."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONUNBUFFERED="1")
+    with tempfile.TemporaryDirectory() as presets:
+        t0 = time.monotonic()
+        proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", "0",
+                                 "--preset", preset, "--presets-dir", presets], cwd=ROOT, env=env,
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        marks: dict[str, float] = {}
+        port: list[int] = []
+        got_port = threading.Event()
+
+        def read() -> None:
+            for line in proc.stdout:
+                m = _URL.search(line)
+                if m and not port:
+                    marks["url"] = time.monotonic() - t0
+                    port.append(int(m.group(1)))
+                    got_port.set()
+                if "ready" in line and "ready" not in marks:
+                    marks["ready"] = time.monotonic() - t0
+
+        threading.Thread(target=read, daemon=True).start()
+        try:
+            if not got_port.wait(timeout_s):
+                raise RuntimeError("serve printed no URL")
+            page = browser.new_page(viewport={"width": 1280, "height": 800})
+            page.goto(f"http://127.0.0.1:{port[0]}")
+            end = t0 + timeout_s
+            while time.monotonic() < end:
+                try:
+                    text = page.locator("text=/t = \\d+\\.\\d s/").first.inner_text(timeout=500)
+                except Exception:  # the GUI is not up yet
+                    continue
+                if "preparing" in text and "preparing" not in marks:
+                    marks["preparing"] = time.monotonic() - t0
+                m = _CLOCK.search(text)
+                if m and float(m.group(1)) > 0.0:
+                    marks["moving"] = time.monotonic() - t0
+                    break
+                time.sleep(0.05)
+            page.close()
+        finally:
+            proc.terminate()
+            proc.wait(10)
+    return marks
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--runs", type=int, default=1, help="cold + warm pairs")
+    ap.add_argument("--preset", default="paper-simulation")
+    args = ap.parse_args()
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        browser = launch(p)
+        for _ in range(args.runs):
+            with tempfile.TemporaryDirectory() as cache:
+                for kind in ("cold", "warm"):
+                    load = os.getloadavg()[0]
+                    m = one_start(cache, args.preset, browser)
+                    figures = "  ".join(f"{k} {v:5.1f} s" for k, v in m.items())
+                    print(f"{kind}: {figures}   (load average {load:.1f} at start, "
+                          f"{os.getloadavg()[0]:.1f} at end, {os.cpu_count()} cores)", flush=True)
+        browser.close()
+    print("targets: first moving frame within 5 s cold, 2 s warm (a quiet machine)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
