@@ -15,7 +15,18 @@ from . import kernel as K
 from .members import AXIS_INDEX, pack_hand
 from .params import ArmParams, RobotParams
 
-__all__ = ["AXIS_INDEX", "Plant"]
+__all__ = ["AXIS_INDEX", "Plant", "motion_plane_normal"]
+
+
+def motion_plane_normal(robot: RobotParams) -> np.ndarray:
+    """Unit normal (world) of the plane the hand moves in: the robot axis neither image axis
+    drives (robot.axis_map). The command on it is zero, so its velocity stays zero through the lag
+    and the speed limit: a point hand never leaves the plane of its start; the arm's damped
+    resolved rate keeps it there up to the damping."""
+    n = np.zeros(3)
+    free = ({0, 1, 2} - {AXIS_INDEX[a] for a in robot.axis_map}).pop()
+    n[free] = 1.0
+    return n
 
 
 class Plant:

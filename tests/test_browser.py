@@ -596,3 +596,67 @@ def test_tune_with_a_15_s_budget_on_a_playing_run_lowers_the_cost(app, page) -> 
              what="the tuned gains on screen")
     wait_for(lambda: dash.runner.sim.preset.controller.x.k0 == result.values["controller.*.k0"],
              what="the tuned gains in the running simulation")
+_COUNT_COLOURS = """([colours, tol]) => {
+  const img = [...document.querySelectorAll('img')].find(i => i.naturalWidth >= 300);
+  if (!img || !img.complete) return null;
+  const c = document.createElement('canvas');
+  c.width = img.naturalWidth; c.height = img.naturalHeight;
+  const g = c.getContext('2d'); g.drawImage(img, 0, 0);
+  const d = g.getImageData(0, 0, c.width, c.height).data;
+  const n = colours.map(() => 0);
+  for (let i = 0; i < d.length; i += 4)
+    colours.forEach((rgb, k) => {
+      if (Math.abs(d[i] - rgb[0]) < tol && Math.abs(d[i+1] - rgb[1]) < tol
+          && Math.abs(d[i+2] - rgb[2]) < tol) n[k]++; });
+  return [img.src, ...n];
+}"""
+
+
+def _image_panel(page) -> tuple[str, int, int] | None:
+    """(src, hand-disc pixels, target-ring pixels) of the image-plane panel as the page shows it."""
+    from app.gui.widgets import image_view as iv
+
+    return page.evaluate(_COUNT_COLOURS, [[list(iv.HAND), list(iv.TARGET)], 40])
+
+
+def _shows_start(page) -> bool:
+    got = _image_panel(page)
+    return got is not None and got[1] > 30 and got[2] > 10
+
+
+@pytest.mark.parametrize("how", ["Reset", "Load"])
+def test_reset_and_load_show_the_start_in_the_image_and_on_the_frustum(app, page, open_page,
+                                                                       how) -> None:
+    from app.gui.widgets import image_view as iv
+    from app.gui.widgets.scene import mirrored
+
+    dash, server, _ = app
+    dash.runner.play()
+    wait_for(lambda: dash.runner.view().t > 1.0, what="the run to move")
+    dash.runner.pause()
+    before = dash.scene._image
+    if how == "Reset":
+        page.get_by_role("button", name="Reset", exact=True).click()
+    else:
+        page.get_by_role("tab", name="Presets").click()
+        box = page.get_by_label("Preset", exact=True)
+        box.click(force=True)
+        page.get_by_role("option", name="ibvs-circle (built-in)", exact=True).click()
+        page.get_by_role("button", name="Load preset", exact=True).click()
+    wait_for(lambda: dash.runner.view().frame == 0, what=f"{how} to restart the run")
+    # The image panel: hand disc and target ring of t = 0 (not only the centre cross).
+    wait_for(lambda: _shows_start(page), what="the image panel to show the start")
+    # The frustum: a fresh picture of the start (the server's frustum image, sent to every tab).
+    wait_for(lambda: dash.scene._image is not before, what="a fresh frustum picture")
+    frustum = mirrored(dash.scene.frustum.image)
+    near = lambda rgb: (np.abs(frustum.astype(int) - rgb).max(axis=2) < 40).sum()  # noqa: E731
+    assert near(iv.HAND) > 5 and near(iv.TARGET) > 3
+    assert near(iv.HAND_TRAIL) < near(iv.HAND)  # no trail of the previous run
+    # A tab opened now sees the start as well.
+    other = open_page(server.get_port(), 1280, 800)
+    try:
+        wait_for(lambda: _shows_start(other), what="a new tab to show the start")
+    finally:
+        other.close()
+    if how == "Load":
+        page.get_by_role("tab", name="Gains").click()

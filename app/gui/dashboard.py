@@ -25,6 +25,7 @@ import numpy as np
 import viser
 
 from handeye_core.params import Preset
+from handeye_core.scenarios import make_scenario
 from handeye_core.trace import INDEX
 
 from app.gui.widgets.notify import notify_all
@@ -48,6 +49,13 @@ log = logging.getLogger(__name__)
 FRUSTUM_IMAGE = (200, 3)  # the frustum's picture: width px, line px
 _P = [INDEX["p_x"], INDEX["p_y"]]
 _REF = [INDEX["p_ref_x"], INDEX["p_ref_y"]]
+
+
+def start_px(preset: Preset) -> tuple[tuple[float, float], tuple[float, float]]:
+    """(hand, target) in the image at t = 0, before the first step, px."""
+    ref = make_scenario(preset.scenario).target(0.0)
+    hand = preset.robot.start_px
+    return (float(hand[0]), float(hand[1])), (float(ref[0]), float(ref[1]))
 
 
 def _freeze(value: Any) -> Any:
@@ -87,6 +95,7 @@ class Dashboard:
         self.render_count = 0  # scene pushes so far (the benchmark reads it)
         self._pushed_key: tuple | None = None  # view_key of the last push, and whether it had charts
         self._pushed_plots = False
+        self._frustum_generation: int | None = None  # the run whose picture the frustum shows
         self.frustum_every = max(1, int(round(render_hz / 4.0)))  # the frustum's picture at 4 Hz
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -206,8 +215,9 @@ class Dashboard:
         if drawer is None or drawer.image_size_px != size:
             drawer = self._image_views[(width, line_px)] = ImageView(size, width, line_px)
         rows = view.rows
-        if len(rows) == 0:
-            return drawer.render(None, None)
+        if len(rows) == 0:  # a run not stepped yet (start, Reset, Load): its start, as it will be
+            hand, target = start_px(view.preset)
+            return drawer.render(target, hand)
         last = rows[-1]
         ghost_hand = ghost_trail = ref_hand = ref_trail = None
         if view.ghost is not None and len(view.ghost.rows):
@@ -249,7 +259,10 @@ class Dashboard:
                 return view
             push_plots = True  # the view stopped changing on a frame without charts: send them
         self._pushed_key, self._pushed_plots = key, push_plots
-        frustum = self.render_count % self.frustum_every == 0
+        # A new run (Reset, Load) gets a fresh picture at once, not up to frustum_every frames on.
+        frustum = (self.render_count % self.frustum_every == 0 or len(view.rows) == 0
+                   or view.generation != self._frustum_generation)
+        self._frustum_generation = view.generation
         with self.server.atomic():
             # The frustum's own picture: small with thick lines, because the 3D view shrinks the
             # texture to ~150 px without mipmaps and thin lines vanish; a few times a second is

@@ -293,7 +293,8 @@ def _swatch(rgb: tuple[int, int, int], symbol: str = "■") -> str:
 #: What each colour means, in the image view and in the 3D scene (the same colours in both).
 LEGEND = (
     f"{_swatch(scene.HAND_COLOR, '●')} hand (cyan ball in 3D) · "
-    f"{_swatch(scene.TARGET_COLOR, '○')} target (orange ring in 3D) · "
+    f"{_swatch(scene.TARGET_COLOR, '○')} target (orange ring in 3D: where the hand must be, "
+    f"on its plane of motion, for the camera to see it on target) · "
     f"{_swatch(image_view.ERROR, '―')} error e · "
     f"{_swatch(scene.GHOST_COLOR, '●')} compared run · "
     f"{_swatch(scene.ARM_COLOR)} arm (pale and thin: point kinematics, an IK pose; red: out of "

@@ -1,6 +1,8 @@
 """The 3D scene: ground grid, UR5 from primitives, hand and target with trails, camera frustum.
 
-The hand is a cyan ball, the target an orange ring facing the camera (the image view's symbols),
+The hand is a cyan ball, the target an orange ring facing the camera (the image view's symbols)
+drawn where the hand must be for the camera to see it on target: the target's back-projection onto
+the plane the hand moves in (so the trails overlap when the image error is small),
 the comparison run a translucent violet ball; in point kinematics the arm is a thin pale "ghost"
 (the hand moves by itself there; the arm only shows an IK pose reaching for it).
 
@@ -23,6 +25,7 @@ import viser
 from handeye_core.arm import Arm
 from handeye_core.camera import Camera
 from handeye_core.params import ArmParams, CameraParams, Preset
+from handeye_core.plant import motion_plane_normal
 from handeye_core.rotations import matrix_from_quat, quat_from_matrix
 from handeye_core.scenarios import make_scenario
 from handeye_core.trace import INDEX
@@ -101,6 +104,26 @@ def mirrored(image: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(image[:, ::-1])
 
 
+def target_on_hand_plane(cam: Camera, ref_px: np.ndarray, hand_mm: np.ndarray,
+                         normal: np.ndarray) -> np.ndarray:
+    """Where the hand must be for the camera to see it at ``ref_px`` (..., 2): the back-projection
+    of the target onto the plane the hand moves in (through ``hand_mm``, unit ``normal``), mm.
+
+    With a small image error the hand then sits on its target in 3D too. Rays almost parallel to
+    that plane (a camera looking along it) would meet it far away: those fall back to the plane
+    through the hand facing the camera.
+    """
+    ref = np.asarray(ref_px, dtype=float)
+    on_plane = cam.back_project_to_plane(ref, hand_mm, normal)
+    facing = cam.back_project_to_plane(ref, hand_mm, cam.R[2])
+    rays = np.stack([ref[..., 0] / cam.fx, ref[..., 1] / cam.fy, np.ones(ref.shape[:-1])],
+                    -1) @ cam.R
+    cos = np.abs(rays @ normal) / np.linalg.norm(rays, axis=-1)
+    # In front of the camera and not grazing the plane (about 3 degrees).
+    ok = (cos > 0.05) & (((on_plane - cam.centre_mm) @ cam.R[2]) > 0.0)
+    return np.where(ok[..., None], on_plane, facing)
+
+
 def ring(radius: float, n: int = 32) -> np.ndarray:
     """A circle of ``radius`` in the local x-y plane as (n, 2, 3) float32 segments."""
     a = np.linspace(0.0, 2.0 * np.pi, n + 1)
@@ -143,7 +166,7 @@ def work_space_points_mm(preset: Preset, camera: Camera, arm: Arm) -> np.ndarray
     start = camera.back_project(preset.robot.start_px, preset.robot.start_depth_mm)
     t = np.linspace(0.0, preset.scenario.duration_s, 200)
     path = make_scenario(preset.scenario).targets(t)
-    path_mm = camera.back_project_to_plane(path, start, camera.R[2])
+    path_mm = target_on_hand_plane(camera, path, start, motion_plane_normal(preset.robot))
     home = arm.frames_world_mm(np.radians(np.asarray(preset.arm.home_deg)))[:, :3, 3]
     return np.vstack([camera.centre_mm[None, :], start[None, :], path_mm, home])
 
@@ -301,7 +324,8 @@ class SceneView:
         cam = self.camera_of(preset)
         hand = cam.back_project(preset.robot.start_px, preset.robot.start_depth_mm)
         ref = make_scenario(preset.scenario).target(0.0)
-        target = cam.back_project_to_plane(np.asarray([ref]), hand, cam.R[2])[0]
+        target = target_on_hand_plane(cam, np.asarray([ref]), hand,
+                                      motion_plane_normal(preset.robot))[0]
         self._place(cam, hand, target)
         empty = np.zeros((1, 2, 3), np.float32) + (hand * MM).astype(np.float32)
         self.hand_trail.points = empty
@@ -312,7 +336,7 @@ class SceneView:
         R_cw, _ = camera_pose(cam)
         self.hand.position = hand_mm * MM
         self.target.position = target_mm * MM
-        self.target.wxyz = wxyz_of(R_cw)  # the ring lies in the image plane, facing the camera
+        self.target.wxyz = wxyz_of(R_cw)  # the ring faces the camera, as it sees the target
 
     def update(self, view: RunView, image: np.ndarray | None) -> None:
         """Move everything to the state in ``view``; ``image`` is the image-plane view (None:
@@ -332,13 +356,13 @@ class SceneView:
             return
         self._generation = view.generation
         hand = rows[-1, _W]
-        normal = cam.R[2]  # the optical axis: the hand's plane faces the camera
-        target = cam.back_project_to_plane(rows[-1, _REF], hand, normal)
+        normal = motion_plane_normal(preset.robot)  # the target on the plane the hand moves in
+        target = target_on_hand_plane(cam, rows[-1, _REF], hand, normal)
         self._place(cam, hand, target)
         trail = _decimate(rows, TRAIL_POINTS)
         self.hand_trail.points = segments(trail[:, _W] * MM)
         self.target_trail.points = segments(
-            cam.back_project_to_plane(trail[:, _REF], hand, normal) * MM)
+            target_on_hand_plane(cam, trail[:, _REF], hand, normal) * MM)
         self._update_arm(preset, view.q, hand)
 
     def _update_ghost(self, view: RunView) -> None:
