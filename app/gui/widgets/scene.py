@@ -160,29 +160,89 @@ class Framing:
     fov: float = float(FOV_RAD)
 
 
+#: The 3D view's canvas (CSS px) in a 1280 x 800 window, the smallest common laptop size: the
+#: docked Live panel (420 px) and main panel take the rest of the width, measured in Chromium. The
+#: first view, shared by every tab, is framed for it; a larger window shows more room around it.
+FRAME_FOR_PX = (468, 800)
+FRUSTUM_SCALE_M, GIZMO_SCALE_M = 0.25, 0.3
+FILL = 0.82  # the work space's bounding box fills this fraction of the canvas (each way)
+
+
+def _basis(direction: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(forward, right, up) of a viewer looking along -direction with +z up."""
+    fwd = -np.asarray(direction, dtype=float)
+    fwd /= np.linalg.norm(fwd)
+    right = np.cross(fwd, [0.0, 0.0, 1.0])
+    if np.linalg.norm(right) < 1e-9:
+        right = np.array([1.0, 0.0, 0.0])
+    right /= np.linalg.norm(right)
+    return fwd, right, np.cross(right, fwd)
+
+
+def project_ndc(points_m: np.ndarray, position: np.ndarray, look_at: np.ndarray, fov: float,
+                aspect: float) -> np.ndarray:
+    """Normalised device coordinates (N, 2) of scene points in a perspective view with +z up
+    (three.js's camera, as viser's viewer uses it); points behind the viewer are NaN."""
+    fwd, right, up = _basis(np.asarray(position) - np.asarray(look_at))
+    rel = np.asarray(points_m, dtype=float) - position
+    z = rel @ fwd
+    t = np.tan(fov / 2.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.stack([(rel @ right) / (z * t * aspect), (rel @ up) / (z * t)], axis=1)
+    out[z <= 1e-9] = np.nan
+    return out
+
+
+def framing(points_mm: np.ndarray, direction: np.ndarray,
+            size_px: tuple[float, float] = FRAME_FOR_PX) -> Framing:
+    """A camera looking along -``direction`` whose view of ``points_mm`` fills ``FILL`` of a 3D
+    canvas of ``size_px`` (width, height; the canvas lies between the docked panels): as close as
+    fits, shifted sideways so the points' bounding box is centred on the canvas."""
+    p = np.asarray(points_mm, dtype=float) * MM
+    p = p[np.isfinite(p).all(axis=1)]
+    aspect = size_px[0] / size_px[1]
+    x0, x1, y0, y1 = -FILL, FILL, -FILL, FILL
+    fwd, right, up = _basis(direction)
+    centre = (p.min(axis=0) + p.max(axis=0)) / 2.0
+    radius = max(float(np.linalg.norm(p - centre, axis=1).max()), 0.2)
+    distance = radius / np.sin(FOV_RAD / 2.0)
+    shift = np.zeros(3)
+    for _ in range(40):  # a few rounds converge: distance by the extent, shift by the centre
+        look = centre + shift
+        ndc = project_ndc(p, look - fwd * distance, look, FOV_RAD, aspect)
+        lo, hi = np.nanmin(ndc, axis=0), np.nanmax(ndc, axis=0)
+        scale = max((hi[0] - lo[0]) / (x1 - x0), (hi[1] - lo[1]) / (y1 - y0))
+        t = np.tan(FOV_RAD / 2.0)
+        # Shift so the bounding box's centre lands on the free area's centre (at the distance).
+        dx = ((lo[0] + hi[0]) / 2.0 - (x0 + x1) / 2.0) * distance * t * aspect
+        dy = ((lo[1] + hi[1]) / 2.0 - (y0 + y1) / 2.0) * distance * t
+        shift = shift + dx * right + dy * up
+        distance *= 0.5 + 0.5 * scale  # damped: perspective makes the extent not linear in it
+        if abs(scale - 1.0) < 1e-3 and abs(dx) + abs(dy) < 1e-4:
+            break
+    look = centre + shift
+    return Framing(look - fwd * distance, look)
+
+
 def work_space_points_mm(preset: Preset, camera: Camera, arm: Arm) -> np.ndarray:
-    """What the view must show (mm): the camera, the arm at home, the hand's start and the target
-    path on the hand's starting plane."""
+    """What the view must show (mm): the camera with its frustum and gizmo, the arm at home, the
+    hand's start and the target path on the hand's plane (where the trails go)."""
     start = camera.back_project(preset.robot.start_px, preset.robot.start_depth_mm)
     t = np.linspace(0.0, preset.scenario.duration_s, 200)
     path = make_scenario(preset.scenario).targets(t)
     path_mm = target_on_hand_plane(camera, path, start, motion_plane_normal(preset.robot))
     home = arm.frames_world_mm(np.radians(np.asarray(preset.arm.home_deg)))[:, :3, 3]
-    return np.vstack([camera.centre_mm[None, :], start[None, :], path_mm, home])
+    return np.vstack([camera_marks_mm(camera), start[None, :], path_mm, home])
 
 
-def framing(points_mm: np.ndarray, direction: np.ndarray, fraction: float = 0.5) -> Framing:
-    """A camera looking along -``direction`` that fits ``points_mm`` in ``fraction`` of the view's
-    width (the panels cover the rest) and in its height."""
-    p = np.asarray(points_mm, dtype=float) * MM
-    p = p[np.isfinite(p).all(axis=1)]
-    lo, hi = p.min(axis=0), p.max(axis=0)
-    centre = (lo + hi) / 2.0
-    radius = max(float(np.linalg.norm(p - centre, axis=1).max()), 0.2)
-    half = np.arctan(np.tan(FOV_RAD / 2.0) * fraction * 16.0 / 9.0)
-    half = min(half, FOV_RAD / 2.0)  # whichever of width and height is the tighter
-    distance = radius / np.sin(half)
-    return Framing(centre + np.asarray(direction) * distance, centre)
+def camera_marks_mm(camera: Camera) -> np.ndarray:
+    """The camera's centre, its frustum's far corners and its gizmo's arrow tips, mm."""
+    R_cw, centre = camera_pose(camera)
+    z = FRUSTUM_SCALE_M / MM
+    hx, hy = camera.width / (2.0 * camera.fx) * z, camera.height / (2.0 * camera.fy) * z
+    corners = np.array([[sx * hx, sy * hy, z] for sx in (-1, 1) for sy in (-1, 1)])
+    tips = np.eye(3) * (GIZMO_SCALE_M / MM)
+    return np.vstack([centre[None, :], centre + corners @ R_cw.T, centre + tips @ R_cw.T])
 
 
 class SceneView:
@@ -243,9 +303,10 @@ class SceneView:
         cam = self.camera_of(preset)
         R_cw, centre = camera_pose(cam)
         self.gizmo = scene.add_transform_controls(
-            "/camera", scale=0.3, wxyz=wxyz_of(R_cw), position=centre * MM)
+            "/camera", scale=GIZMO_SCALE_M, wxyz=wxyz_of(R_cw), position=centre * MM)
         self.frustum = scene.add_camera_frustum(
-            "/camera/frustum", fov=cam.fov_y_rad, aspect=cam.width / cam.height, scale=0.25,
+            "/camera/frustum", fov=cam.fov_y_rad, aspect=cam.width / cam.height,
+            scale=FRUSTUM_SCALE_M,
             thickness=0.006, image=mirrored(frustum_image), color=(40, 40, 40), jpeg_quality=85)
         self.gizmo.on_update(self._on_gizmo)
         editor.add_listener(self._on_preset)
@@ -267,15 +328,18 @@ class SceneView:
         assert self._arm is not None
         return self._arm
 
-    def framing(self, preset: Preset) -> Framing:
-        """The viewer camera showing this preset's work space (a pure function of the preset)."""
+    def framing(self, preset: Preset, size_px: tuple[float, float] = FRAME_FOR_PX) -> Framing:
+        """The viewer camera showing this preset's work space between the panels of a window of
+        ``size_px`` (a pure function of the preset and the size)."""
         cam = Camera.from_params(preset.camera)
         return framing(work_space_points_mm(preset, cam, Arm.from_params(preset.arm)),
-                       view_direction(cam.R[2]))
+                       view_direction(cam.R[2]), size_px)
 
     def fit_view(self, client: viser.ClientHandle, preset: Preset) -> None:
-        """Move one tab's 3D view so the camera, arm, hand and target are all in sight."""
-        f = self.framing(preset)
+        """Move one tab's 3D view so the camera, arm, hand and target are all in sight between
+        the panels, for that tab's canvas size."""
+        size = (client.camera.image_width, client.camera.image_height)
+        f = self.framing(preset, size if min(size) > 0 else FRAME_FOR_PX)
         with client.atomic():
             client.camera.up_direction = (0.0, 0.0, 1.0)
             client.camera.fov = f.fov
