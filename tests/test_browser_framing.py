@@ -64,7 +64,7 @@ def scene_points_m(dash) -> dict[str, np.ndarray]:
 
     sc = dash.scene
     cam = Camera.from_params(dash.editor.preset.camera)
-    return {"arm": np.asarray(sc.arm_joints.points, float),
+    return {"arm": np.asarray(sc.arm.node.batched_positions, float),
             "hand": np.asarray(sc.hand.position, float)[None, :],
             "target": np.asarray(sc.target.position, float)[None, :],
             "hand trail": np.asarray(sc.hand_trail.points, float).reshape(-1, 3),

@@ -46,7 +46,8 @@ from app.runtime.runner import Event, Runner, RunView
 from app.gui.widgets.scene import SceneView
 
 log = logging.getLogger(__name__)
-FRUSTUM_IMAGE = (200, 3)  # the frustum's picture: width px, line px
+FRUSTUM_IMAGE = (200, 3)
+LIVE_PANEL_PX, MAIN_PANEL_PX = 420, 400  # the docked panels' widths (the 3D canvas is between)  # the frustum's picture: width px, line px
 _P = [INDEX["p_x"], INDEX["p_y"]]
 _REF = [INDEX["p_ref_x"], INDEX["p_ref_y"]]
 
@@ -107,8 +108,11 @@ class Dashboard:
             self.live = LivePanel(gui, image, container=live_tab, runner=self.runner,
                                   window_s=window_s)
         self.live_panel.dock_left()
-        self.live_panel.set_width(420)
+        self.live_panel.set_width(LIVE_PANEL_PX)
         gui.main_panel.dock_right()
+        # A fixed width: left to itself the panel sometimes came up narrower at 1280 px and the
+        # tab row wrapped "Compare & tune" to a second line (and the 3D canvas changed size).
+        gui.main_panel.set_width(MAIN_PANEL_PX)
         self.run = RunPanel(gui, self.runner, self.preparation)
         tabs = gui.add_tab_group()
         with tabs.add_tab("Gains", viser.Icon.ADJUSTMENTS):

@@ -36,7 +36,7 @@ from handeye_core.live_metrics import LiveSummary
 from handeye_core.metrics import error_now_px, step_rule
 from handeye_core.trace import INDEX
 
-from app.gui.widgets import image_view, scene
+from app.gui.widgets import image_view, scene, ur5
 from app.runtime.runner import RunView, run_state
 from handeye_core.session import AppliedChange
 
@@ -297,8 +297,8 @@ LEGEND = (
     f"on its plane of motion, for the camera to see it on target) · "
     f"{_swatch(image_view.ERROR, '―')} error e · "
     f"{_swatch(scene.GHOST_COLOR, '●')} compared run · "
-    f"{_swatch(scene.ARM_COLOR)} arm (pale and thin: point kinematics, an IK pose; red: out of "
-    f"reach) · ◹ camera frustum with the live image (drag its gizmo)")
+    f"{_swatch(ur5.UR_BLUE)} UR5 arm (pale, thin, see-through: point kinematics, an IK pose; "
+    f"red: out of reach) · ◹ camera frustum with the live image (drag its gizmo)")
 
 
 class LivePanel:

@@ -1,10 +1,10 @@
-"""The 3D scene: ground grid, UR5 from primitives, hand and target with trails, camera frustum.
+"""The 3D scene: ground grid, the UR5 (widgets/ur5.py), hand and target with trails, camera frustum.
 
 The hand is a cyan ball, the target an orange ring facing the camera (the image view's symbols)
 drawn where the hand must be for the camera to see it on target: the target's back-projection onto
 the plane the hand moves in (so the trails overlap when the image error is small),
-the comparison run a translucent violet ball; in point kinematics the arm is a thin pale "ghost"
-(the hand moves by itself there; the arm only shows an IK pose reaching for it).
+the comparison run a translucent violet ball; in point kinematics the arm is a thin, pale,
+translucent "ghost" (the hand moves by itself there; the arm only shows an IK pose reaching for it).
 
 World = the robot base frame of handeye_core, in millimetres; the scene is drawn in metres
 (``MM`` = 0.001), the unit viser's camera and grid expect. The camera frustum sits at the camera's
@@ -31,6 +31,7 @@ from handeye_core.scenarios import make_scenario
 from handeye_core.trace import INDEX
 
 from app.gui.widgets.notify import notify
+from app.gui.widgets.ur5 import UR5View
 from app.runtime.editor import PresetEditor
 from app.runtime.runner import RunView
 
@@ -39,10 +40,6 @@ log = logging.getLogger(__name__)
 MM = 0.001  # scene metres per world millimetre
 HAND_COLOR = (40, 200, 255)
 TARGET_COLOR = (255, 150, 30)
-ARM_COLOR = (120, 130, 150)
-ARM_LOST_COLOR = (200, 80, 80)  # the IK cannot reach the hand (point kinematics)
-JOINT_COLOR = (60, 70, 90)
-GHOST_ARM_COLOR = (185, 190, 205)  # the arm in point kinematics: a pose shown, not simulated
 TRAIL_POINTS = 400  # points per 3D trail
 GHOST_COLOR = (190, 160, 255)  # the comparison run (faded violet, dashed trail)
 
@@ -161,9 +158,9 @@ class Framing:
 
 
 #: The 3D view's canvas (CSS px) in a 1280 x 800 window, the smallest common laptop size: the
-#: docked Live panel (420 px) and main panel take the rest of the width, measured in Chromium. The
+#: docked Live panel (420 px) and main panel (400 px) take the rest, measured in Chromium. The
 #: first view, shared by every tab, is framed for it; a larger window shows more room around it.
-FRAME_FOR_PX = (468, 800)
+FRAME_FOR_PX = (452, 800)
 FRUSTUM_SCALE_M, GIZMO_SCALE_M = 0.25, 0.3
 FILL = 0.82  # the work space's bounding box fills this fraction of the canvas (each way)
 
@@ -279,12 +276,7 @@ class SceneView:
                                    section_size=0.5, position=(-0.5, 0.0, base_z),
                                    shadow_opacity=0.0)
         scene.add_frame("/world", axes_length=0.15, axes_radius=0.004)
-        self.arm_links = scene.add_line_segments(
-            "/arm/links", np.zeros((6, 2, 3), np.float32), colors=ARM_COLOR, thickness=0.06,
-            thickness_units="world")
-        self.arm_joints = scene.add_point_cloud(
-            "/arm/joints", np.zeros((7, 3), np.float32), colors=JOINT_COLOR, point_size=0.045,
-            point_shape="circle")
+        self.arm = UR5View(scene, "/arm", self.arm_of(preset).frames_world_mm(self._q))
         self.hand = scene.add_icosphere("/hand", radius=0.025, color=HAND_COLOR)
         self.target = scene.add_line_segments("/target", ring(0.035), colors=TARGET_COLOR,
                                               thickness=4.0, thickness_units="screen")
@@ -452,18 +444,4 @@ class SceneView:
             if not np.all(np.isfinite(q)):
                 q, ok = np.radians(np.asarray(preset.arm.home_deg)), False
         self._q = q
-        origins = arm.frames_world_mm(q)[:, :3, 3] * MM
-        self.arm_links.points = segments(origins)
-        self.arm_joints.points = origins.astype(np.float32)
-        style = (preset.robot.kinematics == "arm", bool(ok))
-        if style != self._arm_style:  # solid arm when simulated, a thin pale ghost in point mode
-            self._arm_style = style
-            simulated, reached = style
-            color = ARM_COLOR if simulated else GHOST_ARM_COLOR
-            if not reached:
-                color = ARM_LOST_COLOR
-            self.arm_links.colors = np.array(color, np.uint8)
-            self.arm_links.thickness = 0.06 if simulated else 0.02
-            self.arm_joints.point_size = 0.045 if simulated else 0.02
-            self.arm_joints.colors = np.array(JOINT_COLOR if simulated else GHOST_ARM_COLOR,
-                                              np.uint8)
+        self.arm.show(arm.frames_world_mm(q), preset.robot.kinematics == "arm", bool(ok))
