@@ -63,6 +63,27 @@ class Metrics:
         return out
 
 
+#: Judging a change, the rule written once: for each of these metrics LOWER IS BETTER (a run that
+#: catches up sooner, errs less, commands less and chatters less is the better run). The
+#: dashboard's differences against a pinned run and the tuner's cost both follow it.
+LOWER_IS_BETTER: tuple[str, ...] = ("catch_up_s", "final_error_px", "steady_rms_px",
+                                    "steady_max_px", "effort_rms_mm_s", "effort_max_mm_s",
+                                    "chatter_mm_s2")
+
+
+def judge(value: float | None, reference: float | None,
+          rel_tol: float = 1e-9) -> tuple[float | None, str]:
+    """(value - reference, verdict) of one metric against a reference run: verdict "better" when
+    lower (:data:`LOWER_IS_BETTER`), "worse" when higher, "same" when equal (to ``rel_tol``),
+    "" when either is undefined."""
+    if value is None or reference is None:
+        return None, ""
+    delta = float(value) - float(reference)
+    if abs(delta) <= rel_tol * max(abs(value), abs(reference), 1e-300):
+        return delta, "same"
+    return delta, "better" if delta < 0 else "worse"
+
+
 def step_rule(scenario: ScenarioParams) -> bool:
     """True when the step task's rule applies: a steps scenario that stops on reaching."""
     return scenario.kind == "steps" and scenario.steps.reach_px > 0

@@ -1,6 +1,7 @@
 """Auto-tuning: differential evolution (scipy) over the batch engine, within a time budget.
 
-The cost of one run (lower is better), in px, from its metrics (metrics.py):
+The cost of one run, in px, from its metrics (metrics.py; lower is better, as for each metric:
+metrics.LOWER_IS_BETTER):
 
     cost = mean(steady_rms_px over x, y)
          + w_catch   * catch_up_s
@@ -75,7 +76,13 @@ class CostWeights:
 
 def run_cost(m: Metrics, w: CostWeights) -> float:
     """The cost of one run (px)."""
-    if (m.diverged or m.catch_up_s is None or None in m.steady_rms_px
+    return summary_cost(m, w, diverged=m.diverged)
+
+
+def summary_cost(m, w: CostWeights, diverged: bool = False) -> float:
+    """The cost (px) of any run summary with catch_up_s, steady_rms_px, effort_rms_mm_s and
+    chatter_mm_s2 (a Metrics, or the dashboard's LiveSummary of a run so far)."""
+    if (diverged or m.catch_up_s is None or None in m.steady_rms_px
             or None in m.effort_rms_mm_s or None in m.chatter_mm_s2):
         return w.fail
     c = (sum(m.steady_rms_px) / 2 + w.catch * m.catch_up_s + w.effort * sum(m.effort_rms_mm_s) / 2

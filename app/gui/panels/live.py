@@ -32,12 +32,11 @@ from typing import Any
 import numpy as np
 import viser
 
-from handeye_core.live_metrics import LiveSummary
-from handeye_core.metrics import error_now_px, step_rule
 from handeye_core.trace import INDEX
 
+from app.gui.panels.metrics_table import metrics_markdown  # noqa: F401  (the table's home)
 from app.gui.widgets import image_view, scene, ur5
-from app.runtime.runner import RunView, run_state
+from app.runtime.runner import RunView
 from handeye_core.session import AppliedChange
 
 X_COLOR, Y_COLOR = "#1f77b4", "#d62728"
@@ -184,87 +183,6 @@ def decimate(rows: np.ndarray | None, n: int = FULL_POINTS) -> np.ndarray | None
     if idx[-1] != len(rows) - 1:
         idx = np.append(idx, len(rows) - 1)
     return rows[idx]
-
-
-# -- metrics table -----------------------------------------------------------------------------
-
-def _fmt(v: float | None, unit: str = "", digits: int = 3) -> str:
-    return "—" if v is None else f"{v:.{digits}g} {unit}".strip()
-
-
-_PAIRS = (("steady RMS e", "steady_rms_px", "px"), ("steady max e", "steady_max_px", "px"),
-          ("effort RMS u", "effort_rms_mm_s", "mm/s"), ("chatter of u", "chatter_mm_s2", "mm/s²"))
-
-
-def _error_now(view: RunView, rows: np.ndarray | None) -> float | None:
-    """The "error now" of the last row, by the task's rule (handeye_core.metrics.error_now_px)."""
-    return error_now_px(view.preset.scenario, None if rows is None or not len(rows) else rows[-1])
-
-
-def metrics_markdown(m: LiveSummary, view: RunView) -> str:
-    """The metrics readout: one table, a column per run, all from the one RunView.
-
-    Columns: the live run, the live run since its last change (if any), the pinned reference (if
-    pinned), the comparison run (if chosen). On a step task that stops on reaching, "reached",
-    "catch-up" and "error now" follow the core's one rule (handeye_core.metrics: step_rule,
-    catch_up_by_rule, error_now_px): reached = caught up at the first frame where the measured
-    ‖pm − p*‖ is under reach_px on the last waypoint, and "error now" is that measured error, so a
-    reached run always shows an error under reach_px.
-    """
-    state = view.state
-    if view.status == "diverged":
-        head = f"**Diverged** at t = {view.t:.2f} s — {view.reason}"
-    else:
-        head = f"**t = {view.t:.1f} s** · {state}"
-    # (header, summary, state word, rows for the measured error)
-    runs: list[tuple[str, LiveSummary, str, np.ndarray | None]] = [
-        (f"live ({view.preset.controller.kind})", m, state, view.rows)]
-    if view.since is not None and view.changes:
-        runs.append((f"since {view.changes[-1].t_s:.1f} s", view.since, state, view.rows))
-    ref = view.reference
-    if ref is not None:
-        ref_state = run_state(ref.status, view.playing) if ref.rerun else "as pinned"
-        runs.append(("pinned", ref.metrics, ref_state,
-                     ref.history))
-    g = view.ghost
-    if g is not None:
-        runs.append((f"{g.name} ({g.preset.controller.kind})", g.metrics,
-                     run_state(g.status, view.playing), g.rows))
-    lines = ["| metric | " + " | ".join(r[0] for r in runs) + " |",
-             "|---|" + "---|" * len(runs)]
-
-    def row(label: str, cells: list[str]) -> None:
-        lines.append(f"| {label} | " + " | ".join(cells) + " |")
-
-    row("state", [_state_md(s) for _, _, s, _ in runs])
-    steps = step_rule(view.preset.scenario)
-    row("reached = catch-up [s]" if steps else "catch-up [s]",
-        [_fmt(r.catch_up_s) if r.catch_up_s is not None else "not yet" for _, r, *_ in runs])
-    if steps:
-        row("error now ‖pm − p*‖ [px]", [_fmt(_error_now(view, rs)) for *_, rs in runs])
-    else:
-        row("error now ‖e‖ [px]", [_fmt(r.final_error_px) for _, r, *_ in runs])
-    for label, attr, unit in _PAIRS:  # "x / y" in one cell keeps the table short
-        row(f"{label} [{unit}]",
-            [f"{_fmt(getattr(r, attr)[0])} / {_fmt(getattr(r, attr)[1])}" for _, r, *_ in runs])
-    pm = view.preset.metrics
-    note = f"Pairs are x / y. Steady = t ≥ {pm.settle_s:g} s."
-    if steps:
-        reach = view.preset.scenario.steps.reach_px
-        note += (f" Step task, one rule: reached = caught up at the first frame with measured "
-                 f"‖pm − p*‖ < {reach:g} px on the last waypoint (the run stops there); "
-                 f"error now is that measured ‖pm − p*‖.")
-    else:
-        note += f" Catch-up = both |e_x| and |e_y| < {pm.catch_px:g} px."
-    if view.since is not None and view.changes:
-        note += " \"since\": rows after the last change only."
-    if g is not None and g.status == "diverged":
-        note += f"\n\n{g.name} diverged: {g.reason}"
-    return f"{head}\n\n" + "\n".join(lines) + f"\n\n{note}"
-
-
-def _state_md(state: str) -> str:
-    return f"**{state}**" if state in ("diverged", "error") else state
 
 
 def reference_markdown(view: RunView) -> str:
