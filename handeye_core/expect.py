@@ -17,6 +17,7 @@ plus a stated margin:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -43,6 +44,7 @@ class Measured:
 
     expect: ExpectParams
     comment: str
+    metrics: Metrics | None = None  # the run measured, when there was one
 
 
 def _round_up(x: float, digits: int = 3) -> float:
@@ -97,9 +99,57 @@ def measure(preset: Preset) -> Measured:
     if steps > MAX_MEASURE_STEPS:
         raise ValueError(f"the run has {steps:,} steps, more than the {MAX_MEASURE_STEPS:,} "
                          "measured on save")
-    return expect_from_metrics(Simulation(preset, record=False).run().metrics, preset)
+    m = Simulation(preset, record=False).run().metrics
+    return dataclasses.replace(expect_from_metrics(m, preset), metrics=m)
 
 
 def with_expect(preset: Preset, expect: ExpectParams) -> Preset:
     """``preset`` with its [expect] table replaced."""
     return preset.model_copy(update={"expect": expect})
+
+
+def measured_for_save(preset: Preset) -> tuple[Preset, Measured]:
+    """``preset`` with the [expect] measured by its own headless run (:func:`measure`), and how
+    (its comment is written above [expect]): what the dashboard's Save and ``tune --out`` both
+    write. A run too long to measure is saved with an empty [expect] (only divergence is
+    checked), saying so."""
+    try:
+        measured = measure(preset)
+    except ValueError as exc:  # too long to measure on save
+        measured = Measured(ExpectParams(), f"[expect] not measured on save: {exc}. Only "
+                            "divergence is checked; add limits by hand (README, Saving presets).")
+    return with_expect(preset, measured.expect), measured
+
+
+#: Keys a derived description does not list (they describe the preset, not what it runs).
+_NOT_CHANGES = ("meta.", "expect.")
+
+
+def _short(value: object) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_short(v) for v in value) + "]"
+    return str(value)
+
+
+def derived_description(base: Preset, base_name: str, preset: Preset, limit: int = 6) -> str:
+    """The description of a preset saved or tuned from ``base``: "based on NAME: key old → new,
+    ..." (at most ``limit`` keys, then how many more), or the base's own when nothing differs."""
+    from .session import preset_changes  # same layer: the one diff of two presets
+
+    changes = [(k, a, b) for k, a, b in preset_changes(base, preset)
+               if not k.startswith(_NOT_CHANGES)]
+    if not changes:
+        return base.meta.description
+    parts = [f"{k.removeprefix('controller.')} {_short(a)} → {_short(b)}"
+             for k, a, b in changes[:limit]]
+    if len(changes) > limit:
+        parts.append(f"and {len(changes) - limit} more")
+    return f"based on {base_name.removeprefix('builtin:')}: " + ", ".join(parts)
+
+
+def with_description(preset: Preset, description: str) -> Preset:
+    """``preset`` with meta.description replaced."""
+    return preset.model_copy(update={"meta": preset.meta.model_copy(
+        update={"description": description})})

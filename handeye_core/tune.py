@@ -32,6 +32,7 @@ from pydantic import BaseModel
 
 from .errors import PresetError
 from .execution import Executor, Member, Runs, run_all
+from .expect import derived_description, with_description
 from .laws import AXIS_GAIN_KINDS, axis_gains_refusal, facts
 from .metrics import Metrics, steady_window_problem
 from .params import GAIN_NAMES, Preset, TuneProvenance, field_info
@@ -64,14 +65,17 @@ class CostWeights:
     chatter: float = 1e-3  # px per mm/s² of chatter
     fail: float = 1e3  # px for a diverged run or one that never catches the target
     max_catch_up_s: float | None = None
+    max_effort_mm_s: float | None = None  # a run whose peak command exceeds this costs fail
 
     def describe(self) -> str:
         """One line for a tuned preset's provenance."""
         late = "" if self.max_catch_up_s is None else \
             f" + {self.late:g} max(0, catch_up_s - {self.max_catch_up_s:.4g})"
+        peak = "" if self.max_effort_mm_s is None else \
+            f"; a peak command over {self.max_effort_mm_s:g} mm/s (the speed limit) fails"
         return (f"mean steady_rms_px + {self.catch:g} catch_up_s{late} + {self.effort:g} "
-                f"effort_rms_mm_s + {self.chatter:g} chatter_mm_s2; failed run {self.fail:g}; "
-                "mean over seeds")
+                f"effort_rms_mm_s + {self.chatter:g} chatter_mm_s2; failed run {self.fail:g}"
+                f"{peak}; mean over seeds")
 
 
 def check_tune(base: Preset, duration_s: float | None, source: str = "",
@@ -107,6 +111,9 @@ def summary_cost(m, w: CostWeights, diverged: bool = False) -> float:
          + w.chatter * sum(m.chatter_mm_s2) / 2)
     if w.max_catch_up_s is not None:
         c += w.late * max(0.0, m.catch_up_s - w.max_catch_up_s)
+    if w.max_effort_mm_s is not None and (None in m.effort_max_mm_s
+                                          or max(m.effort_max_mm_s) > w.max_effort_mm_s):
+        return w.fail
     return min(c, w.fail) if math.isfinite(c) else w.fail
 
 
@@ -269,6 +276,10 @@ def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int]
     dims = dims_for(keys)
     data = tuning_data(base, duration_s)
     weights = weights or CostWeights()
+    limit_mm_s = base.robot.speed_limit_mm_s
+    if weights.max_effort_mm_s is None and limit_mm_s > 0.0:
+        # The preset's speed limit: a tuned command never asks for more than the hand may do.
+        weights = CostWeights(**{**weights.__dict__, "max_effort_mm_s": limit_mm_s})
     x0 = np.array([min(max(d.to_x(float(get_key(base, expand_key(d.key)[0]))), d.lo), d.hi) for d in dims])
     if weights.max_catch_up_s is None:
         # The base's own catch-up (worst over the seeds) becomes the limit: "no worse".
@@ -334,12 +345,13 @@ def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int]
         stopped=state["stopped"])
     data = to_dict(base)
     over = expand_values(values)
-    desc = (f"Tuned from {base_name or 'a preset'}: cost {base_cost:.4g} -> {best['cost']:.4g} "
-            f"on seeds {list(seeds)}. {base.meta.description}").strip()
-    over["meta.description"] = desc
     over["meta.tuned"] = provenance.model_dump(mode="json")
     over["noise.seed"] = base.noise.seed
     tuned = preset_from_dict(data, "tune", over)
+    # Its own description (not the base's claim): what changed, and the tune's figures.
+    desc = (f"{derived_description(base, base_name or 'a preset', tuned)}; tuned: cost "
+            f"{base_cost:.4g} -> {best['cost']:.4g} on seeds {list(seeds)}")
+    tuned = with_description(tuned, desc)
     return TuneResult(tuned, base_cost, best["cost"], values, ev.evaluations,
                       state["generation"], elapsed, state["stopped"], history)
 

@@ -23,6 +23,10 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from handeye_core import presets
+from handeye_core.expect import measured_for_save
+from handeye_core.metrics import Metrics
+from handeye_core.params import Preset
+from handeye_core.sim import simulate
 from handeye_core.sweep import (SEED_KEY, check_sweep, count_runs, iter_sweep, parse_grid,
                                 seeds_for, sweep_columns, sweep_row, validate_axes)
 from handeye_core.tune import DEFAULT_GAINS, CostWeights, check_tune, tune, tuning_seeds
@@ -206,6 +210,21 @@ def add_tune_arguments(p: argparse.ArgumentParser) -> None:
     add_cluster_arguments(p)
 
 
+def effort_report(base: Preset, tuned: Metrics | None) -> str:
+    """Peak and RMS command of the tuned preset's own run against the base's (same seed), and
+    the speed limit it honours."""
+    if tuned is None or tuned.diverged:
+        return "effort: the tuned preset's own run was not measured (too long) or diverged"
+    b = simulate(base).metrics
+    fmt = lambda pair: " / ".join("—" if v is None else f"{v:.4g}" for v in pair)  # noqa: E731
+    limit = base.robot.speed_limit_mm_s
+    rule = (f"speed limit {limit:g} mm/s honoured (a run asking for more costs as failed)"
+            if limit > 0 else "no speed limit in this preset (robot.speed_limit_mm_s = 0)")
+    return (f"effort of the preset's own run (seed {base.noise.seed}), base -> tuned, x / y:\n"
+            f"  RMS  {fmt(b.effort_rms_mm_s)} -> {fmt(tuned.effort_rms_mm_s)} mm/s\n"
+            f"  peak {fmt(b.effort_max_mm_s)} -> {fmt(tuned.effort_max_mm_s)} mm/s; {rule}")
+
+
 def run_tune(args: argparse.Namespace) -> int:
     """Run `tune`; return the exit code (bad input raises PresetError or UsageError)."""
     out = check_output("--out", args.out, (".toml",), "a preset file ends in .toml")
@@ -238,8 +257,11 @@ def run_tune(args: argparse.Namespace) -> int:
                       weights=weights, popsize=args.popsize, base_name=source, progress=progress,
                       executor=executor, max_generations=args.generations,
                       chunk=args.chunk_size)
+        # As the dashboard's Save: an [expect] measured by the tuned preset's own run.
+        saved, measured = measured_for_save(result.preset)
         with writing("--out", out):
-            presets.save(result.preset, out)
+            presets.save(saved, out, measured.comment)
+    print(effort_report(base, measured.metrics), file=sys.stderr)
     note = " (stopped)" if result.stopped else ""
     print(f"\ncost {result.cost_before:.4g} -> {result.cost_after:.4g} after {result.evaluations} "
           f"parameter sets in {result.elapsed_s:.1f} s{note} -> {args.out}", file=sys.stderr)

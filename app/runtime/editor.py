@@ -80,7 +80,7 @@ class PresetEditor:
         with self._lock:
             self.preset = self.loaded = preset
             self.loaded_name = name
-            self.runner.publish(preset, reset=True, note=f"load {name}")
+            self.runner.load(preset, name)  # a new session record, named after it
             self._notify(preset)
 
     def show(self, preset: Preset, name: str | None = None) -> None:

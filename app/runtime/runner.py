@@ -344,7 +344,8 @@ class Runner:
         self.session = SessionRecorder(preset, name)
         self._rec_pace = (False, 1.0)  # play state and speed as last recorded
         self._schedule: deque[Change] = deque()  # a session being played back
-        self._session_pending: tuple[Session | None] | None = None  # (session,) / (None,): new
+        # (session,) / (None,): new / (None, preset): a Load
+        self._session_pending: tuple[Session | None] | tuple[None, Preset] | None = None
         self._session_name = name
 
     # -- commands (any thread) --------------------------------------------------------------------
@@ -362,6 +363,15 @@ class Runner:
         with self._ctl:
             self._session_pending = (None,)
             self._session_name = name
+
+    def load(self, preset: Preset, name: str) -> None:
+        """Restart at t = 0 with a whole new preset (Load, upload) and begin a new session record
+        on it, named ``name``: a session is named after the preset it was recorded on."""
+        with self._ctl:
+            self._session_pending = (None, preset)
+            self._session_name = name
+            self._pending = None
+            self._want_reset = False
 
     def play_session(self, session: Session) -> None:
         """Play ``session`` back live: restart from its start preset, apply its changes as recorded.
@@ -586,7 +596,7 @@ class Runner:
             pin_pending, self._pin_pending = self._pin_pending, None
         with self._state:
             if session_pending is not None:
-                self._start_session(session_pending[0])
+                self._start_session(*session_pending)
             if pin_pending == "pin" or (pin_pending == "pin-if-none" and self.pinned is None):
                 self._pin()
             elif pin_pending == "unpin":
@@ -666,9 +676,12 @@ class Runner:
             self._record("play" if playing else "pause")
         self._rec_pace = (playing, speed)
 
-    def _start_session(self, session: Session | None) -> None:
-        """Begin a new record at a fresh run; with ``session``, play it back from its start."""
+    def _start_session(self, session: Session | None, preset: Preset | None = None) -> None:
+        """Begin a new record at a fresh run (of ``preset``, when given: a Load); with
+        ``session``, play it back from its start."""
         self._schedule.clear()
+        if preset is not None:
+            self.preset = preset
         if session is not None:
             self.preset = session.start
             self._schedule.extend(session.changes)

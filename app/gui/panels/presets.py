@@ -255,13 +255,8 @@ class PresetsPanel:
         if self.keep_expect.value and loaded.expect != ExpectParams():
             return (expectations.with_expect(preset, loaded.expect),
                     f"[expect] kept as written in {self.editor.loaded_name} (not measured on save).")
-        try:
-            measured = expectations.measure(preset)
-        except ValueError as exc:  # too long to measure on save
-            return (expectations.with_expect(preset, ExpectParams()),
-                    f"[expect] not measured on save: {exc}. Only divergence is checked; "
-                    "add limits by hand (README, Saving presets).")
-        return expectations.with_expect(preset, measured.expect), measured.comment
+        saved, measured = expectations.measured_for_save(preset)
+        return saved, measured.comment
 
     def save_to(self, path: Path, preset: Preset, client: Any) -> bool:
         """Atomic save with its [expect]; the saved preset becomes the reference for "differs"."""
@@ -277,6 +272,9 @@ class PresetsPanel:
                                                with_close_button=False, auto_close_seconds=None)
             try:
                 saved, comment = self.with_expect(preset)
+                # Its own description: what it changes from the preset it was loaded as.
+                saved = expectations.with_description(saved, expectations.derived_description(
+                    self.editor.loaded, self.editor.loaded_name, preset))
             finally:
                 if busy is not None and hasattr(busy, "remove"):
                     busy.remove()
