@@ -153,3 +153,21 @@ def test_uploads_are_bounded_and_named_sensibly(dash: Dashboard, client: Recordi
     assert dash.presets.upload("bad name (1).toml",
                                store.builtin_text("paper-simulation").encode(), client)
     assert dash.presets.name.value == "bad-name-1"
+
+
+def test_a_saved_preset_has_its_own_description_and_a_session_its_presets_name(
+        dash: Dashboard, client: RecordingClient, tmp_path: Path) -> None:
+    short(dash)
+    dash.gains.controls["controller.x.k0"].handles[0].value = 120.0
+    assert dash.presets.request_save("my-k0", client) == "saved"
+    saved = store.load(tmp_path / "my-k0.toml")
+    assert saved.meta.description == (
+        "based on paper-simulation: x.k0 60 → 120, scenario.duration_s 60 → 12")
+    # Load another preset: the session recorded from then on is named after it.
+    dash.presets.dropdown.value = "ibvs-circle (built-in)"
+    assert dash.presets.load_selected(client)
+    dash.runner.tick(0.05)
+    assert dash.runner.session_snapshot().name == "ibvs-circle"
+    assert dash.runner.session_snapshot().start == dash.editor.preset
+    dash.session.download(client)
+    assert client.downloads[-1][0] == "ibvs-circle-session.toml"
