@@ -92,7 +92,10 @@ class _CompileNotice(_numba_event.Listener):
     def on_start(self, event) -> None:
         if not _CompileNotice.said:
             _CompileNotice.said = True
-            print("compiling the simulation kernel (first run only)", file=sys.stderr, flush=True)
+            # On its own line: a progress bar (sweep, tune, study) may be mid-line ("\r...").
+            clear = "\r\033[K" if sys.stderr.isatty() else "\n"
+            print(f"{clear}compiling the simulation kernel (first run only)", file=sys.stderr,
+                  flush=True)
 
     def on_end(self, event) -> None:
         pass

@@ -102,7 +102,20 @@ def test_replay_reports_a_digest_mismatch_and_bad_files(tmp_path: Path, capsys) 
     honest.write_text(ses.dumps(ses.Session(session.start, session.changes, session.steps,
                                             good.digest)), encoding="utf-8")
     assert main(["replay", str(honest)]) == 0
-    assert "exactly" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "exactly" in out
+    # The last run's metrics without --report, as compute_metrics gives them for its rows.
+    last = good.run == good.run[-1]
+    from handeye_core.metrics import compute_metrics
+    from handeye_core.trace import Trace
+
+    m = compute_metrics(Trace(good.rows[last]), good.final_preset.metrics,
+                        good.status if good.status != "running" else "running")
+    line = next(x for x in out.splitlines() if x.startswith("metrics (last run"))
+    rms = m.steady_rms_px if m.steady_rms_px[0] is not None else None
+    if rms is not None:
+        assert f"steady RMS {rms[0]:.3g} / {rms[1]:.3g} px" in line
+    assert "effort RMS" in line
     broken = tmp_path / "broken.toml"
     broken.write_text(path.read_text().replace("step = 700", "step = 9999"), encoding="utf-8")
     assert main(["replay", str(broken)]) == 2

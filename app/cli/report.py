@@ -93,6 +93,17 @@ def add_replay_arguments(p: argparse.ArgumentParser) -> None:
                    help="refuse sessions longer than this many steps (default %(default)s)")
 
 
+def metrics_line(m) -> str:
+    """One line of a run's metrics (x / y pairs), as `run` and `validate` name them."""
+    pair = lambda p: " / ".join("—" if v is None else f"{v:.3g}" for v in p)  # noqa: E731
+    if m.diverged:
+        return f"metrics (last run): diverged at {m.diverged_at_s:.3f} s ({m.diverge_reason})"
+    catch = "—" if m.catch_up_s is None else f"{m.catch_up_s:.3g} s"
+    return (f"metrics (last run, {m.status}, {m.duration_s:.3g} s): catch-up {catch}; steady RMS "
+            f"{pair(m.steady_rms_px)} px; effort RMS {pair(m.effort_rms_mm_s)} mm/s; chatter "
+            f"{pair(m.chatter_mm_s2)} mm/s²")
+
+
 def cmd_replay(args: argparse.Namespace) -> int:
     """Re-run a session headless; say whether it reproduced the live run's rows exactly."""
     if args.out is not None and Path(args.out).suffix != ".npz":
@@ -135,12 +146,14 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if args.out is not None:
         ses.save_replay(result, args.out)
         print(f"trace: {args.out} ({len(result.rows)} rows)")
+    # The last run's metrics, always (not only with --report): what the session achieved.
+    last = result.run == (result.run[-1] if len(result.run) else 0)
+    rows = result.rows[last]
+    status = result.status if result.status != RUNNING else "running"
+    trace = Trace(rows)
+    metrics = compute_metrics(trace, result.final_preset.metrics, status)
+    print(metrics_line(metrics))
     if args.report is not None:
-        last = result.run == (result.run[-1] if len(result.run) else 0)
-        rows = result.rows[last]
-        status = result.status if result.status != RUNNING else "running"
-        trace = Trace(rows)
-        metrics = compute_metrics(trace, result.final_preset.metrics, status)
         label = session.name or "session"
         write_report([Group(f"Session {path.name}: last run", [Run(label, str(path),
                       result.final_preset, trace, metrics)])], Path(args.report),

@@ -193,10 +193,11 @@ def reference_markdown(view: RunView) -> str:
                 "and restart** reruns from t = 0 with the gains now set, beside it.")
     elif ref.rerun:
         text = (f"Reference (dotted): the run pinned at {ref.t_pinned:.1f} s, re-run from t = 0 "
-                f"in lockstep ({len(ref.changes)} change(s) replayed at their frames).")
+                f"in lockstep ({len(ref.changes)} change(s) replayed at their frames). "
+                "**Unpin** drops it.")
     else:
         text = (f"Reference (dotted): this run up to {ref.t_pinned:.1f} s. **Apply and "
-                "restart** reruns both from t = 0.")
+                "restart** reruns both from t = 0; **Unpin** drops it.")
     if view.changes:
         latest = "; ".join(f"{c.t_s:.2f} s: {short_key(c.key)} {_fmt_value(c.old)} → "
                            f"{_fmt_value(c.new)}" for c in view.changes[-LIST_CHANGES:][::-1])
@@ -229,11 +230,10 @@ class LivePanel:
                                    format="jpeg", jpeg_quality=85)
         self.legend = gui.add_markdown(LEGEND)
         self.metrics = gui.add_markdown("")
+        # No hint: its tooltip stayed open after a click, over the metrics table above. The line
+        # under the buttons (reference_markdown) says what each does.
         self.reference = gui.add_button_group(
-            "Reference", ("Pin response", "Apply and restart", "Unpin"),
-            hint="Pin: keep this run as a dotted reference. Apply and restart: restart at t = 0 "
-                 "with the gains now set, beside the pinned run (pins this run first if none "
-                 "is). Unpin: drop the reference.")
+            "Reference", ("Pin response", "Apply and restart", "Unpin"))
         self.reference.on_click(self._on_reference)
         self.reference_text = gui.add_markdown("")
         self._gui, self._container = gui, container
