@@ -31,6 +31,13 @@ from devtools.chromium import launch  # noqa: E402
 
 _URL = re.compile(r"http://127\.0\.0\.1:(\d+)")
 _CLOCK = re.compile(r"t = (\d+\.\d) s")
+_WATCH = """window.__prep = 0; new MutationObserver(() => { if (window.__prep) return;
+  for (const el of document.querySelectorAll('p'))
+    if ((el.innerText || '').startsWith('t = ') && el.innerText.includes('preparing'))
+      { window.__prep = Date.now(); return; } }).observe(document,
+  {subtree: true, childList: true, characterData: true});"""
+_STATUS = """() => { const p = [...document.querySelectorAll('p')].find(
+    e => (e.innerText || '').startsWith('t = ')); return p ? p.innerText : null; }"""
 
 
 def one_start(cache: str, preset: str, browser, timeout_s: float = 180.0) -> dict[str, float]:
@@ -38,7 +45,7 @@ def one_start(cache: str, preset: str, browser, timeout_s: float = 180.0) -> dic
     and the first moving frame."""
     env = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONUNBUFFERED="1")
     with tempfile.TemporaryDirectory() as presets:
-        t0 = time.monotonic()
+        t0, wall0 = time.monotonic(), time.time()
         proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", "0",
                                  "--preset", preset, "--presets-dir", presets], cwd=ROOT, env=env,
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -61,20 +68,25 @@ def one_start(cache: str, preset: str, browser, timeout_s: float = 180.0) -> dic
             if not got_port.wait(timeout_s):
                 raise RuntimeError("serve printed no URL")
             page = browser.new_page(viewport={"width": 1280, "height": 800})
+            page.add_init_script(_WATCH)  # notes when the page first says "preparing"
             page.goto(f"http://127.0.0.1:{port[0]}")
             end = t0 + timeout_s
             while time.monotonic() < end:
-                try:
-                    text = page.locator("text=/t = \\d+\\.\\d s/").first.inner_text(timeout=500)
-                except Exception:  # the GUI is not up yet
+                try:  # the status line: the first paragraph starting "t = "
+                    text = page.evaluate(_STATUS)
+                except Exception:  # the page is still loading
+                    text = None
+                if not text:
+                    time.sleep(0.05)
                     continue
-                if "preparing" in text and "preparing" not in marks:
-                    marks["preparing"] = time.monotonic() - t0
                 m = _CLOCK.search(text)
                 if m and float(m.group(1)) > 0.0:
                     marks["moving"] = time.monotonic() - t0
                     break
                 time.sleep(0.05)
+            seen = page.evaluate("window.__prep || 0")
+            if seen:  # the page's clock (ms since the epoch) against ours
+                marks["preparing"] = seen / 1000.0 - (wall0 + 0.0)
             page.close()
         finally:
             proc.terminate()

@@ -467,3 +467,16 @@ def entry_one(law: int, kin: int, args: tuple):
         advance_one.compile(sig)
         cres = advance_one.overloads[sig]
     return cres.entry_point
+
+
+def cached_one(law: int, kin: int) -> bool:
+    """Whether numba's cache on disk holds advance_one for (law, kin), so a first use loads it
+    instead of compiling. Best effort (it reads numba's cache index, not a public API): False
+    when it cannot tell."""
+    try:
+        index = advance_one._cache._cache_file._load_index()
+        sigs = [key[0] for key in index]
+    except Exception:  # another numba's private layout: say "not known to be cached"
+        return False
+    return any(getattr(sig[-2], "literal_value", None) == law
+               and getattr(sig[-1], "literal_value", None) == kin for sig in sigs)

@@ -1,7 +1,10 @@
-"""Make docs/dashboard.png: the dashboard in headless Debian Chromium after a few seconds of run.
+"""Make docs/dashboard.png: the first view a new user gets, in headless Debian Chromium.
 
-Usage: python scripts/screenshot.py [--out docs/dashboard.png] [--seconds 12] [--size 1600x900]
-       [--compare ibvs-circle | none]
+The dashboard as ``serve`` starts it (paper-simulation, nothing compared or pinned), the page at
+a 1280 x 800 laptop size, a few seconds after it opened and started playing at x1.
+
+Usage: python scripts/screenshot.py [--out docs/dashboard.png] [--seconds 8] [--size 1280x800]
+       [--compare none | PRESET]
 Needs playwright (python) and /usr/bin/chromium (never `playwright install`).
 """
 
@@ -27,11 +30,13 @@ from handeye_core.presets import load_builtin  # noqa: E402
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "dashboard.png")
-    parser.add_argument("--seconds", type=float, default=12.0, help="simulated seconds before the shot")
-    parser.add_argument("--size", default="1600x900", help="browser window WIDTHxHEIGHT")
+    parser.add_argument("--seconds", type=float, default=8.0,
+                        help="seconds of run (at x1, as the first view plays) before the shot")
+    parser.add_argument("--size", default="1280x800", help="browser window WIDTHxHEIGHT")
     parser.add_argument("--preset", default="paper-simulation")
-    parser.add_argument("--compare", default="ibvs-circle",
-                        help="comparison preset drawn as the ghost ('none' for none)")
+    parser.add_argument("--compare", default="none",
+                        help="a comparison preset drawn as the ghost (default none: the first "
+                             "view has none)")
     args = parser.parse_args()
     from playwright.sync_api import sync_playwright
 
@@ -48,11 +53,9 @@ def main() -> int:
                 page.get_by_role("button", name="Play", exact=True).wait_for(timeout=30_000)
                 if args.compare != "none":  # as if chosen in the Compare & tune tab
                     dash.compare.choose(f"{args.compare} (built-in)", None)
-                dash.run.speed.value = "x5"  # as if chosen in the browser
-                dash.runner.play()
+                # The first tab plays the run from t = 0 by itself (after the preparation).
                 while dash.runner.view().t < args.seconds:
                     time.sleep(0.1)
-                dash.run.speed.value = "x1"  # keep running, as a user would see it
                 # Hide toasts (the "Software WebGL" one in headless Chromium) for the picture.
                 page.add_style_tag(content=".mantine-Notifications-root {display: none !important}")
                 time.sleep(2.0)  # let the last frames reach the browser

@@ -5,8 +5,10 @@ On a fresh install that took 13.6 s, and it used to start only when the first ta
 nothing on the page to say so. :class:`Preparation` starts at server start, in a thread:
 
 1. the kernel for the start preset's law and kinematics only (kernel.advance_one: one law, one
-   motion), by one frame of a throw-away Simulation of that preset; the page shows "preparing the
-   simulation" with an estimate while numba compiles, the terminal a "ready" line when done;
+   motion), by one frame of a throw-away Simulation of that preset: compiled in a spawned child
+   when numba's cache does not hold it (so the compiler does not take the web server's
+   interpreter lock while the page loads), then loaded here; the page shows "preparing the
+   simulation" with an estimate meanwhile, the terminal a "ready" line when done;
 2. then, when ``rest`` is set (``serve``), the other kernels (every other law of the start
    kinematics, the batch kernels the sweep, tune and study use) in a spawned child process at low
    priority, so they land in numba's cache without taking the server's interpreter lock.
@@ -33,7 +35,7 @@ log = logging.getLogger(__name__)
 #: CPU seconds numba took to compile one law's kernel from an empty cache (benchmarks/
 #: bench_cold_start.py: 7.4 CPU-s for ADRC with point kinematics, under load); the estimate
 #: shown is this scaled by how busy the machine is.
-COLD_COMPILE_CPU_S = 7.4
+COLD_COMPILE_CPU_S = 7.4 + 1.5  # + the compiling child's start (spawn, imports)
 
 
 def estimate_s(cpu_s: float = COLD_COMPILE_CPU_S, load: float | None = None,
@@ -82,6 +84,27 @@ def compile_for(preset: Preset) -> None:
     from handeye_core.sim import Simulation
 
     Simulation(preset, record=False).advance(1)
+
+
+def is_cached(preset: Preset) -> bool:
+    """Whether numba's cache already holds the kernel of ``preset``'s law and kinematics."""
+    from handeye_core import kernel as K
+    from handeye_core.controllers import controller_for
+
+    kin = K.KIN_ARM if preset.robot.kinematics == "arm" else K.KIN_POINT
+    return K.cached_one(controller_for(preset.controller.kind).law_id, kin)
+
+
+def compile_in_child(preset: Preset) -> None:
+    """:func:`compile_for` in a spawned child process, into numba's cache on disk: numba's
+    compiler holds the interpreter lock for seconds at a time, and in the server's process it
+    starved the web server, so the page itself came up late."""
+    ctx = multiprocessing.get_context("spawn")
+    child = ctx.Process(target=compile_for, args=(preset,), name="handeye-prepare", daemon=True)
+    child.start()
+    child.join()
+    if child.exitcode != 0:
+        raise RuntimeError(f"the compiling process ended with exit code {child.exitcode}")
 
 
 def prepare_rest(preset: Preset) -> None:
@@ -149,6 +172,9 @@ class Preparation:
                 pass
 
         try:
+            if not is_cached(self.preset):
+                self._compiling = True
+                compile_in_child(self.preset)  # then loaded here from the cache
             with numba_event.install_listener("numba:compile", Listener()):
                 compile_for(self.preset)
             phase, error = "ready", ""
