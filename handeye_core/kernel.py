@@ -200,7 +200,8 @@ def _arm_begin(kin, q, fr, hand):
 
 
 def _move(kin, pf, q, wx, wy, wz, vx, vy, vz, dt, fr, jv, hand, W):
-    """The hand after one step of dt at v mm/s: a point, or the arm by resolved rate (numba only)."""
+    """The hand after one step of dt at v mm/s: a point, or the arm by resolved rate (numba
+    only)."""
     raise NotImplementedError("compiled code only")
 
 

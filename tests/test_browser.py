@@ -86,7 +86,9 @@ def test_the_first_page_load_shows_the_run_from_its_start(app, request) -> None:
     uptime = time.monotonic() - dash.started_at
     print(f"first view: t = {shown} s, {since_connect:.1f} s after the connect, "
           f"{uptime:.1f} s of uptime")
-    # Nothing was stepped before the connect: the first change of the run is its Play, at step 0.
+    # Nothing was stepped before the connect: the first change of the run is its Play, at step 0
+    # (once the simulation is prepared: a cold kernel cache compiles first).
+    wait_for(lambda: dash.runner.session_snapshot().changes, 120, "the first tab's Play")
     first = dash.runner.session_snapshot().changes[0]
     assert (first.kind, first.step, first.t_s) == ("play", 0, 0.0)
     # The page shows the run from the connect on: at most the wall time since (x1, one frame of

@@ -36,8 +36,9 @@ def _free_port() -> int:
 def cold_server(tmp_path):
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"), PYTHONUNBUFFERED="1")
     port = _free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", str(port), "--preset",
-                             "square-arm", "--presets-dir", str(tmp_path / "presets")], cwd=REPO,
+    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", str(port),
+                             "--preset", "square-arm", "--presets-dir", str(tmp_path / "presets")],
+                            cwd=REPO,
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     lines: list[str] = []
 

@@ -95,13 +95,15 @@ def is_cached(preset: Preset) -> bool:
     return K.cached_one(controller_for(preset.controller.kind).law_id, kin)
 
 
-def compile_in_child(preset: Preset) -> None:
+def compile_in_child(preset: Preset, started: Callable[[object], None] = lambda _p: None) -> None:
     """:func:`compile_for` in a spawned child process, into numba's cache on disk: numba's
     compiler holds the interpreter lock for seconds at a time, and in the server's process it
-    starved the web server, so the page itself came up late."""
+    starved the web server, so the page itself came up late. ``started(process)`` is told the
+    child (so it can be stopped)."""
     ctx = multiprocessing.get_context("spawn")
     child = ctx.Process(target=compile_for, args=(preset,), name="handeye-prepare", daemon=True)
     child.start()
+    started(child)
     child.join()
     if child.exitcode != 0:
         raise RuntimeError(f"the compiling process ended with exit code {child.exitcode}")
@@ -153,6 +155,7 @@ class Preparation:
         self._done = threading.Event()
         self._thread: threading.Thread | None = None
         self._child: multiprocessing.process.BaseProcess | None = None
+        self._stopping = False
 
     def start(self) -> None:
         self._started = self._clock()
@@ -174,11 +177,13 @@ class Preparation:
         try:
             if not is_cached(self.preset):
                 self._compiling = True
-                compile_in_child(self.preset)  # then loaded here from the cache
+                compile_in_child(self.preset, self._set_child)  # then loaded here from the cache
             with numba_event.install_listener("numba:compile", Listener()):
                 compile_for(self.preset)
             phase, error = "ready", ""
         except Exception as exc:  # shown in the page and the terminal; the run reports it too
+            if self._stopping:
+                return
             log.exception("preparing the simulation failed")
             phase, error = "failed", f"{type(exc).__name__}: {exc}"
         with self._lock:
@@ -191,14 +196,20 @@ class Preparation:
         if self.rest and phase == "ready":
             self._start_rest()
 
+    def _set_child(self, child) -> None:
+        self._child = child
+
     def _start_rest(self) -> None:
+        if self._stopping:
+            return
         ctx = multiprocessing.get_context("spawn")
         self._child = ctx.Process(target=prepare_rest, args=(self.preset,),
                                   name="handeye-prepare-rest", daemon=True)
         self._child.start()
 
     def stop(self) -> None:
-        """End the background compile of the rest, if it still runs."""
+        """End a compiling child process, if one still runs."""
+        self._stopping = True
         child = self._child
         if child is not None and child.is_alive():
             child.terminate()
