@@ -23,7 +23,9 @@ from handeye_core.sim import Simulation
 from handeye_core.trace import TraceWriter
 
 from app.cli.args import Parser, UsageError, check_output, number, print_problems, writing
-from app.cli.limits import MAX_RUN_STEPS, SINGLE_STEPS_PER_S, check_size, run_steps
+from app.cli.limits import (MAX_RUN_STEPS, SINGLE_STEPS_PER_S, check_size, run_steps,
+                            size_label, weighted_steps)
+from app.cli.scaffold import add_preset_arguments, resolve_preset
 from app.runtime.cluster import ClusterError
 from app.runtime.paths import default_presets_dir
 
@@ -47,6 +49,8 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
                "the paper's figures (PNG, SVG), metrics.csv and index.html of presets"),
     "replay": ("app.cli.report", "add_replay_arguments", "cmd_replay",
                "re-run a tuning session exactly (trace, figures, 3D recording)"),
+    "rig": ("app.rig.serve", "add_rig_arguments", "cmd_rig",
+            "drive a camera and an arm (or their simulations) with the same controller, safely"),
 }
 SUBCOMMANDS = tuple(COMMANDS)
 
@@ -66,7 +70,9 @@ def _fmt(value: Any, digits: int = 3) -> str:
 def format_metrics(m: Metrics) -> str:
     """Human-readable metrics, one per line."""
     rows = [
-        ("status", m.status + (f" at t = {m.diverged_at_s:.3f} s: {m.diverge_reason}" if m.diverged else "")),
+        ("status", m.status + (f" at t = {m.diverged_at_s:.3f} s: {m.diverge_reason}" if m.diverged
+                               else f" at t = {m.lost_at_s:.3f} s: {m.lost_reason}"
+                               if m.status == "lost" else "")),
         ("simulated", f"{m.duration_s:.3f} s in {m.steps} steps"),
         ("catch-up time (s)", _fmt(m.catch_up_s)),
         ("steady RMS error x / y (px)", _fmt(m.steady_rms_px)),
@@ -81,21 +87,13 @@ def format_metrics(m: Metrics) -> str:
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
 
 
-def _overrides(args: argparse.Namespace) -> dict[str, Any]:
-    out = presets.parse_set_args(args.set or [])
-    if getattr(args, "duration", None) is not None:
-        out["scenario.duration_s"] = args.duration
-    if getattr(args, "seed", None) is not None:
-        out["noise.seed"] = args.seed
-    return out
-
-
 def cmd_run(args: argparse.Namespace) -> int:
     """Run one preset headless and print its metrics (and write its trace)."""
     if args.out is not None:
         check_output("--out", args.out, (".csv", ".npz"), "trace files end in .csv or .npz")
-    source, preset = presets.resolve(args.preset, args.presets_dir, _overrides(args))
-    check_size(f"run {source}", run_steps(preset.scenario.duration_s, preset.sim.dt_s),
+    source, preset = resolve_preset(args)
+    check_size(size_label(f"run {source}", preset),
+               weighted_steps(preset, run_steps(preset.scenario.duration_s, preset.sim.dt_s)),
                int(args.max_steps), SINGLE_STEPS_PER_S)
     # No trace is kept in memory: the metrics are online and --out streams the rows to disk.
     rows = 0
@@ -112,7 +110,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(format_metrics(metrics))
         if args.out is not None:
             print(f"trace: {args.out} ({rows} rows)")
-    return 1 if metrics.diverged else 0
+    return 1 if metrics.diverged or metrics.status == "lost" else 0
 
 
 def _validation_targets(specs: Sequence[str], presets_dir: Path) -> list[str]:
@@ -145,8 +143,12 @@ def cmd_validate(args: argparse.Namespace) -> int:
         ok = all(c.ok for c in checks)
         failed += not ok
         detail = "; ".join(f"{c.name} {_fmt(c.value)} {'<=' if c.ok else '>'} {_fmt(c.limit)}"
-                           for c in checks if c.name != "diverges")
-        status = metrics.status + (f" at {metrics.diverged_at_s:.2f} s" if metrics.diverged else "")
+                           for c in checks if c.name not in ("diverges", "lost"))
+        status = metrics.status + (f" at {metrics.diverged_at_s:.2f} s" if metrics.diverged else
+                                   f" at {metrics.lost_at_s:.2f} s" if metrics.status == "lost"
+                                   else "")
+        if metrics.status == "lost":
+            detail = f"marker lost: {metrics.lost_reason}" + (f"; {detail}" if detail else "")
         rows.append((source, "PASS" if ok else "FAIL", status, _fmt(metrics.catch_up_s),
                      _fmt(metrics.steady_rms_px), detail))
     header = ("preset", "result", "status", "catch-up s", "steady RMS x / y px", "expect")
@@ -171,15 +173,11 @@ def cmd_schema(args: argparse.Namespace) -> int:
 
 def add_run_arguments(run: argparse.ArgumentParser) -> None:
     """Arguments of `run`."""
-    run.add_argument("preset", help="a preset file or a built-in name")
-    run.add_argument("--duration", type=number(gt=0), metavar="S",
-                     help="override scenario.duration_s (s)")
-    run.add_argument("--seed", type=number(int, ge=0), help="override noise.seed")
-    run.add_argument("--set", action="append", metavar="KEY=VALUE",
-                     help="override any preset key by its dotted path, e.g. controller.x.k0=80")
+    add_preset_arguments(run, shortcuts=True,
+                         set_help="override any preset key by its dotted path, e.g. "
+                                  "controller.x.k0=80")
     run.add_argument("--out", help="write the trace, one row per controller step (.csv or .npz)")
     run.add_argument("--json", action="store_true", help="print the metrics as JSON")
-    run.add_argument("--presets-dir", help="folder searched for preset names before the built-ins")
     run.add_argument("--max-steps", type=number(gt=0), default=MAX_RUN_STEPS, metavar="N",
                      help="refuse a run of more integration steps (scenario.duration_s / "
                           "sim.dt_s) than this (default: %(default).0e)")

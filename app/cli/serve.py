@@ -72,6 +72,9 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
                         help="folder of your presets, which the Presets tab lists beside the "
                              "read-only built-ins and saves to (default: "
                              "$XDG_DATA_HOME/handeye/presets, i.e. ~/.local/share/handeye/presets)")
+    parser.add_argument("--no-robustness-map", action="store_true",
+                        help="do not recompute the live Robustness map after every change (it "
+                             "runs in a worker process of its own)")
     parser.add_argument("--autoplay", action="store_true",
                         help="play from the moment the server starts (default: wait, paused at "
                              "t = 0, until the first browser tab connects)")
@@ -159,6 +162,7 @@ def _serve(args: argparse.Namespace, preset, name: str, source: str, presets_dir
     try:
         dashboard = Dashboard(server, preset, name, presets_dir,
                               autoplay=getattr(args, "autoplay", False), executor=executor,
+                              live_robustness=not getattr(args, "no_robustness_map", False),
                               prepare_rest=True)
         prep = dashboard.preparation
         dashboard.start()
