@@ -632,12 +632,16 @@ def test_reset_and_load_show_the_start_in_the_image_and_on_the_frustum(app, page
     wait_for(lambda: dash.runner.view().frame == 0, what=f"{how} to restart the run")
     # The image panel: hand disc and target ring of t = 0 (not only the centre cross).
     wait_for(lambda: _shows_start(page), what="the image panel to show the start")
-    # The frustum: a fresh picture of the start (the server's frustum image, sent to every tab).
-    wait_for(lambda: dash.scene._image is not before, what="a fresh frustum picture")
-    frustum = mirrored(dash.scene.frustum.image)
-    near = lambda rgb: (np.abs(frustum.astype(int) - rgb).max(axis=2) < 40).sum()  # noqa: E731
-    assert near(iv.HAND) > 5 and near(iv.TARGET) > 3
-    assert near(iv.HAND_TRAIL) < near(iv.HAND)  # no trail of the previous run
+    # The frustum: a fresh picture of the start (the server's frustum image, sent to every tab):
+    # hand disc and target ring, no trail of the previous run.
+    def frustum_shows_start() -> bool:
+        if dash.scene._image is before:
+            return False
+        frustum = mirrored(dash.scene.frustum.image).astype(int)
+        near = lambda rgb: (np.abs(frustum - rgb).max(axis=2) < 40).sum()  # noqa: E731
+        return near(iv.HAND) > 5 and near(iv.TARGET) > 3 and near(iv.HAND_TRAIL) < near(iv.HAND)
+
+    wait_for(frustum_shows_start, what="a fresh frustum picture of the start")
     # A tab opened now sees the start as well.
     other = open_page(server.get_port(), 1280, 800)
     try:
