@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from contextlib import contextmanager
 from typing import Any
 
 import viser
@@ -127,3 +128,20 @@ def take_log(pg) -> list[tuple[float, str]]:
     """The [browser ms, value] changes ``pg``'s watched box logged since the last call."""
     return [tuple(e) for e in pg.evaluate(
         "() => { const l = window.__watch.log; window.__watch.log = []; return l; }")]
+
+
+@contextmanager
+def served_dashboard(folder, preset: str = "paper-simulation", render_hz: float = 10.0):
+    """A started Dashboard of a built-in preset on a real server (port 0, the page passes the
+    Origin check), presets folder ``folder``: ``(dashboard, server)``, stopped on exit."""
+    from app.gui.dashboard import Dashboard
+    from app.runtime.origin import start_server
+
+    server = start_server("127.0.0.1", 0, verbose=False)
+    dash = Dashboard(server, presets.load_builtin(preset), preset, folder, render_hz=render_hz)
+    dash.start()
+    try:
+        yield dash, server
+    finally:
+        dash.stop()
+        server.stop()

@@ -10,8 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from handeye_core import presets as store
-from helpers import browser_marks, wait_for
+from helpers import browser_marks, served_dashboard, wait_for
 
 pytestmark = browser_marks()
 
@@ -40,20 +39,12 @@ _PANEL_EDGES = """() => {
 
 @pytest.fixture(scope="module")
 def app(tmp_path_factory):
-    from app.gui.dashboard import Dashboard
-    from app.runtime.origin import start_server
-
-    server = start_server("127.0.0.1", 0, verbose=False)
-    dash = Dashboard(server, store.load_builtin("paper-simulation"), "paper-simulation",
-                     tmp_path_factory.mktemp("presets"), render_hz=10.0)
-    dash.start()
-    dash.runner.set_speed(5.0)
-    dash.runner.play()
-    wait_for(lambda: dash.runner.view().t > 6.0, 120, "trails to draw")
-    dash.runner.pause()
-    yield dash, server
-    dash.stop()
-    server.stop()
+    with served_dashboard(tmp_path_factory.mktemp("presets")) as (dash, server):
+        dash.runner.set_speed(5.0)
+        dash.runner.play()
+        wait_for(lambda: dash.runner.view().t > 6.0, 120, "trails to draw")
+        dash.runner.pause()
+        yield dash, server
 
 
 def scene_points_m(dash) -> dict[str, np.ndarray]:

@@ -19,9 +19,8 @@ import time
 import pytest
 from viser._messages import GuiUpdateMessage  # what a tab's edit arrives as (viser 1.1.1)
 
-from handeye_core import presets as store
 from app.gui.widgets.controls import SETTLE_S
-from helpers import WATCH_JS, browser_marks, show_gains, take_log, wait_for
+from helpers import WATCH_JS, browser_marks, served_dashboard, show_gains, take_log, wait_for
 
 pytestmark = browser_marks()
 
@@ -58,16 +57,8 @@ def busy_core():
 
 @pytest.fixture(scope="module")
 def app(tmp_path_factory):
-    from app.gui.dashboard import Dashboard
-    from app.runtime.origin import start_server
-
-    server = start_server("127.0.0.1", 0, verbose=False)
-    dash = Dashboard(server, store.load_builtin("paper-simulation"), "paper-simulation",
-                     tmp_path_factory.mktemp("presets"), render_hz=10.0)
-    dash.start()
-    yield dash, server
-    dash.stop()
-    server.stop()
+    with served_dashboard(tmp_path_factory.mktemp("presets")) as started:
+        yield started
 
 
 def test_two_tabs_editing_at_once_change_to_the_value_in_use_once_and_keep_it(
