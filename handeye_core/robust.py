@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .execution import Executor, Member, Runs
+from .execution import Executor, ExecutorLost, Member, Runs
 from .metrics import Metrics
 from .optimisers import OPTIMISERS, make_optimiser
 from .params import Preset, RobustProvenance, TuneProvenance
@@ -198,6 +198,8 @@ class PoseEvaluator:
         members = [m for u in us for m in self.members(u, poses)]
         runs = Runs(members, self.executor, len(members), progress, self.chunk)
         done = list(runs)
+        if runs.lost is not None:
+            raise ExecutorLost(runs.lost)
         if runs.stopped or len(done) < len(members) or \
                 any(d.metrics is not None and d.metrics.status == "running" for d in done):
             raise _Stop
@@ -345,6 +347,8 @@ def robust_tune(base: Preset, grid: PoseGrid, keys: Sequence[str] = DEFAULT_GAIN
             # the budget (one set): the result is always a full-grid value
     except _Stop:
         pass
+    except ExecutorLost as exc:  # the best so far is kept, as after a stop
+        state["lost"], state["stopped"] = str(exc), True
     elapsed = time.perf_counter() - t0
     return _result(base, grid, ev, keys, seeds, aggregate, budget_s, weights, base_name, best,
                    history, state, elapsed, optimiser, mode, [grid.poses[i] for i in active])
@@ -391,7 +395,8 @@ def _result(base, grid, ev, keys, seeds, aggregate, budget_s, weights, base_name
     tuned = preset_from_dict(to_dict(base), "tune", over)
     return RobustResult(tuned, best["base"], best["cost"], values, ev.evaluations,
                         state["generation"], elapsed, state["stopped"], history,
-                        [float(c) for c in best["per"]], active, summary)
+                        lost=state.get("lost"), pose_costs=[float(c) for c in best["per"]],
+                        active=active, summary=summary)
 
 
 __all__ = ["Aggregate", "MAX_SET_RUNS", "MODES", "PoseEvaluator", "PoseGrid", "RobustResult",

@@ -25,13 +25,14 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
+from typing import Any
 from dataclasses import dataclass, field
 
 import numpy as np
 from pydantic import BaseModel
 
 from .errors import PresetError
-from .execution import Executor, Member, Runs, run_all
+from .execution import Executor, ExecutorLost, Member, Runs, run_all
 from .expect import derived_description, with_description
 from .laws import AXIS_GAIN_KINDS, axis_gains_refusal, facts
 from .metrics import Metrics, steady_window_problem
@@ -47,6 +48,27 @@ DEFAULT_GAINS: tuple[str, ...] = tuple(f"controller.*.{name}" for name in GAIN_N
 
 
 DEFAULT_SEEDS = 3  # noise seeds a tune averages over unless told otherwise
+
+
+#: Runs of one generation (population x seeds) above which a tune is refused unless asked: the
+#: first generation runs whole before the search can look at its budget between generations.
+MAX_GENERATION_RUNS = 100_000
+
+
+def generation_runs(n_keys: int, popsize: int, n_seeds: int) -> int:
+    """Runs of one generation: scipy's population (popsize x keys, at least 5) x the seeds."""
+    return max(5, popsize * max(1, n_keys)) * n_seeds
+
+
+def check_tune_size(n_keys: int, popsize: int, n_seeds: int,
+                    max_runs: float = MAX_GENERATION_RUNS) -> None:
+    """Refuse a tune whose generation is too large (PresetError: its size and the flags),
+    counted before any population or seed list is built."""
+    runs = generation_runs(n_keys, popsize, n_seeds)
+    if runs > max_runs:
+        raise PresetError([f"tune: {runs:.3g} runs per generation (population {popsize} x "
+                           f"{n_keys} keys x {n_seeds} seeds) exceed the limit of {max_runs:.3g};"
+                           f" lower --popsize or --seeds, or raise it with --max-generation-runs {runs}"])
 
 
 def tuning_seeds(base: Preset, k: int) -> list[int]:
@@ -189,6 +211,7 @@ class TuneResult:
     elapsed_s: float
     stopped: bool
     history: list[tuple[float, float]] = field(default_factory=list)  # (elapsed s, best cost)
+    lost: str | None = None  # the executor was lost mid-search (its one line); best so far kept
 
 
 class _Stop(Exception):
@@ -228,22 +251,23 @@ class Evaluator:
     def costs(self, xs: np.ndarray, progress: Callable[[float], object] | None = None) -> np.ndarray:
         """Mean cost over the seeds of each row of xs (S, D): the population x seeds runs, in
         chunks, in this process or spread over the executor's workers."""
-        owner: list[int] = []
-        members: list[Member] = []
-        for j, x in enumerate(xs):
-            for s in self.seeds:
-                over = {**expand_values(self.values(x)), "noise.seed": s}
-                members.append(Member(self.data, over, "tune"))
-                owner.append(j)
-        runs = Runs(members, self.executor, len(members), progress, self.chunk)
+        n_seeds = len(self.seeds)
+        total = len(xs) * n_seeds
+        # Built lazily, chunk by chunk: a stop (the budget) ends a big population's batch
+        # without ever describing the members it did not reach.
+        members = (Member(self.data, {**expand_values(self.values(x)), "noise.seed": s}, "tune")
+                   for x in xs for s in self.seeds)
+        runs = Runs(members, self.executor, total, progress, self.chunk)
         done = list(runs)
-        if runs.stopped or len(done) < len(members) or \
+        if runs.lost is not None:
+            raise ExecutorLost(runs.lost)
+        if runs.stopped or len(done) < total or \
                 any(d.metrics is not None and d.metrics.status == "running" for d in done):
             raise _Stop
         per: dict[int, list[float]] = {}
         invalid: set[int] = set()
         for d in done:
-            j = owner[d.index]
+            j = d.index // n_seeds
             if d.metrics is None:  # e.g. j_hat = 0: an invalid point costs as a failed run
                 invalid.add(j)
             else:
@@ -284,8 +308,10 @@ def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int]
     if weights.max_catch_up_s is None:
         # The base's own catch-up (worst over the seeds) becomes the limit: "no worse".
         base_values = {d.key: d.to_value(v) for d, v in zip(dims, x0)}
-        done, _ = run_all([Member(data, {**expand_values(base_values), "noise.seed": s}, "tune")
-                           for s in seeds], executor, len(seeds), chunk=chunk)
+        done, first = run_all([Member(data, {**expand_values(base_values), "noise.seed": s},
+                                      "tune") for s in seeds], executor, len(seeds), chunk=chunk)
+        if first.lost is not None:
+            raise ExecutorLost(first.lost)
         ms = [d.metrics for d in done if d.metrics is not None]
         if len(ms) < len(seeds):
             raise PresetError([next(d.problem for d in done if d.metrics is None)])
@@ -296,7 +322,7 @@ def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int]
     base_cost = float(ev.costs(x0[None, :])[0])
     best = {"x": x0.copy(), "cost": base_cost}
     history = [(time.perf_counter() - start, base_cost)]
-    state = {"generation": 0, "stopped": False}
+    state: dict[str, Any] = {"generation": 0, "stopped": False, "lost": None}
 
     def report(frac_in_batch: float = 0.0) -> bool:
         elapsed = time.perf_counter() - start
@@ -335,6 +361,8 @@ def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int]
                 vectorized=True, updating="deferred", callback=callback)
         except _Stop:
             pass
+        except ExecutorLost as exc:  # the best so far is kept, as after a stop
+            state["lost"], state["stopped"] = str(exc), True
     elapsed = time.perf_counter() - start
     values = ev.values(best["x"])
     provenance = TuneProvenance(
@@ -353,8 +381,10 @@ def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int]
             f"{base_cost:.4g} -> {best['cost']:.4g} on seeds {list(seeds)}")
     tuned = with_description(tuned, desc)
     return TuneResult(tuned, base_cost, best["cost"], values, ev.evaluations,
-                      state["generation"], elapsed, state["stopped"], history)
+                      state["generation"], elapsed, state["stopped"], history, state["lost"])
 
 
-__all__ = ["AXIS_GAIN_KINDS", "CostWeights", "check_tune", "DEFAULT_GAINS", "DEFAULT_SEEDS", "Dim", "TuneProgress", "TuneResult", "dims_for",
+__all__ = ["AXIS_GAIN_KINDS", "MAX_GENERATION_RUNS", "check_tune", "check_tune_size",
+           "generation_runs", "CostWeights", "DEFAULT_GAINS", "DEFAULT_SEEDS", "Dim",
+           "TuneProgress", "TuneResult", "dims_for",
            "run_cost", "tune", "tuning_seeds"]

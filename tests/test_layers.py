@@ -19,14 +19,16 @@ CORE = Path(__file__).resolve().parent.parent / "handeye_core"
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("errors", "laws", "rotations", "live_metrics", "optimisers"),  # pure leaves: nothing of
     # handeye_core
-    ("params", "files"),  # the schema (every parameter once); atomic writes, the bounded reader
+    ("params", "files", "limits"),  # the schema (every parameter once); atomic writes, the
+    # bounded reader, the checked writer; job size limits (counts only)
     ("camera", "arm", "imaging"),  # geometry; image mode's render and detect (OpenCV)
     ("trace", "metrics"),  # the record of a run and what is measured from it
     ("presets",),  # TOML presets: no compiled code (laws facts come from laws.py)
     ("jit", "controllers", "kernel"),  # numba starts here
-    ("noise", "scenarios", "frame_loop", "members"),  # packing presets into the kernel's arrays;
-    # image mode's frame loop over the same arrays
-    ("sim", "plant", "batch", "execution"),  # drivers: one run, a batch, chunks for executors
+    ("noise", "scenarios", "frame_loop", "members", "law_table"),  # packing presets into the
+    # kernel's arrays; image mode's frame loop over the same arrays; the gains a law reads
+    ("sim", "plant", "batch", "execution", "controller", "export"),  # drivers: one run, a batch,
+    # chunks for executors, a law stepped in the user's own loop and written as C
     ("expect", "session", "sweep", "poses"),  # jobs, each with its own check
     ("tune", "study"),  # jobs built on a sweep
     ("robust",),  # a tune over the study's poses

@@ -1,9 +1,11 @@
-"""The `handeye-dashboard` command: serve the dashboard (default), run, validate, schema.
+"""The `handeye-dashboard` command: serve the dashboard (default), run, validate, schema, export.
 
 Exit codes: 0 success; 1 a preset failed its [expect] (validate) or a run diverged (run);
 2 bad input (invalid preset, unknown name, bad --set, a bad number or output path, a job over its
---max-steps limit, a Dask cluster that cannot be used: unreachable scheduler, workers with other
-code), reported one line per problem, never a traceback; 130 stopped by Ctrl-C.
+--max-steps limit, a Dask cluster that cannot be used: unreachable scheduler, not a scheduler,
+workers with other code), reported one line per problem, never a traceback; 1 also when a cluster
+is lost mid-job (its scheduler or every worker gone: one line, and what finished is written as
+after Ctrl-C); 130 stopped by Ctrl-C.
 """
 
 from __future__ import annotations
@@ -17,6 +19,8 @@ from pathlib import Path
 from typing import Any
 
 from handeye_core import presets
+from handeye_core.errors import OutputError
+from handeye_core.execution import ExecutorLost
 from handeye_core.metrics import Metrics, check_expect
 from handeye_core.params import Preset
 from handeye_core.sim import Simulation
@@ -49,6 +53,8 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
                "the paper's figures (PNG, SVG), metrics.csv and index.html of presets"),
     "replay": ("app.cli.report", "add_replay_arguments", "cmd_replay",
                "re-run a tuning session exactly (trace, figures, 3D recording)"),
+    "export": ("app.cli.export", "add_export_arguments", "cmd_export",
+               "write a preset's controller as dependency-free C for a robot"),
     "rig": ("app.rig.serve", "add_rig_arguments", "cmd_rig",
             "drive a camera and an arm (or their simulations) with the same controller, safely"),
 }
@@ -254,12 +260,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return exc.code if isinstance(exc.code, int) else 2
     try:
         return command_functions(args.command)[1](args)
-    except (presets.PresetError, UsageError) as exc:
+    except (presets.PresetError, UsageError, OutputError) as exc:
         print_problems(exc.problems)
         return 2
     except ClusterError as exc:
         print(f"handeye-dashboard: {exc}", file=sys.stderr)
         return 2
+    except ExecutorLost as exc:  # lost before anything finished (else the command wrote it)
+        print(f"handeye-dashboard: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("handeye-dashboard: stopped (Ctrl-C)", file=sys.stderr)
         return 130

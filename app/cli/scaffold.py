@@ -157,12 +157,14 @@ def check_job_arguments(args: argparse.Namespace) -> None:
 def long_job(args: argparse.Namespace, command: str, banner: str) -> Iterator[LongJob]:
     """The frame of a long job: check the cluster arguments (PresetError with their problems),
     print ``banner``, then, with Ctrl-C only setting a flag from before the cluster starts until
-    it has closed (a Ctrl-C while --workers starts is not a traceback), open the executor and
+    it has closed (a Ctrl-C while --workers starts is not a traceback; while connecting to
+    --scheduler it stops the command at once, exit 130), open the executor and
     say where the job runs. The job writes its results inside, before the cluster closes, so a
     second Ctrl-C cannot lose them."""
     check_job_arguments(args)
     print(banner, file=sys.stderr)
-    with ctrl_c_flag() as interrupted, open_executor(args.workers, args.scheduler) as executor:
+    with ctrl_c_flag() as interrupted, open_executor(args.workers, args.scheduler,
+                                                     interrupted) as executor:
         if executor is not None:
             print(f"{command} on {executor.description}", file=sys.stderr)
         yield LongJob(executor, interrupted)

@@ -19,7 +19,8 @@ import viser
 from handeye_core import session as ses
 
 from app.runtime.editor import PresetEditor
-from app.gui.widgets.notify import notify, notify_all
+from app.gui.widgets.notify import notify, notify_all, unexpected
+from app.gui.widgets.upload_toast import UploadToasts
 from app.runtime.jobs import Job
 from app.runtime.runner import Runner, RunView
 
@@ -47,9 +48,12 @@ class SessionPanel:
         self.export_button.on_click(lambda e: self.export(e.client))
         self.new_button.on_click(lambda e: self.new_session(e.client))
 
+        self._upload_toasts = UploadToasts(gui, self.upload_button)
+
         @self.upload_button.on_upload
         def _(event: viser.GuiEvent) -> None:
             f = event.target.value
+            self._upload_toasts.remove(event)  # the tab sees only our verdict
             self.upload(f.name, f.content, event.client)
 
         self.job = Job("export", self._export_done, self._export_failed)
@@ -74,17 +78,14 @@ class SessionPanel:
     def upload(self, filename: str, content: bytes, client: Any) -> bool:
         """Validate a session file and play it back live; refused files change nothing."""
         source = Path(filename).name or "upload"
-        try:
-            if len(content) > ses.MAX_SESSION_BYTES:
-                raise ses.SessionError([f"{source}: larger than {ses.MAX_SESSION_BYTES >> 20} MB: "
-                                        "refused"])
-            try:
-                text = content.decode("utf-8")
-            except UnicodeDecodeError:
-                raise ses.SessionError([f"{source}: invalid TOML: not UTF-8 text"]) from None
-            session = ses.loads(text, source)
+        try:  # the one bounded parse: size, UTF-8 and nesting before the TOML
+            session = ses.loads(content, source)
         except ses.SessionError as exc:
             notify(client, f"Session refused: {source}", "\n".join(exc.problems), ok=False)
+            return False
+        except Exception as exc:  # noqa: BLE001  # a refusal the checks missed: said, not lost
+            log.exception("session upload of %s failed", source)
+            notify(client, f"Session refused: {source}", unexpected(exc), ok=False)
             return False
         self.runner.play_session(session)
         self.editor.show(session.start, f"{session.name or Path(source).stem} (session)")
