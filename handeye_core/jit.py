@@ -55,7 +55,8 @@ def _set_cache_dir() -> None:
 _set_cache_dir()  # before numba is imported: numba reads NUMBA_CACHE_DIR once, at import
 
 import numba  # noqa: E402
-from numba import prange  # noqa: E402
+from numba import prange, typeof, types  # noqa: E402
+from numba.extending import overload  # noqa: E402
 from numba.core import event as _numba_event  # noqa: E402
 from numba.core.cpu import CPUTargetOptions as _CPUTargetOptions  # noqa: E402
 
@@ -91,7 +92,10 @@ class _CompileNotice(_numba_event.Listener):
     def on_start(self, event) -> None:
         if not _CompileNotice.said:
             _CompileNotice.said = True
-            print("compiling the simulation kernel (first run only)", file=sys.stderr, flush=True)
+            # On its own line: a progress bar (sweep, tune, study) may be mid-line ("\r...").
+            clear = "\r\033[K" if sys.stderr.isatty() else "\n"
+            print(f"{clear}compiling the simulation kernel (first run only)", file=sys.stderr,
+                  flush=True)
 
     def on_end(self, event) -> None:
         pass
@@ -99,4 +103,4 @@ class _CompileNotice(_numba_event.Listener):
 
 _numba_event.register("numba:compile", _CompileNotice())
 
-__all__ = ["cache_dir", "njit", "prange"]
+__all__ = ["cache_dir", "njit", "overload", "prange", "typeof", "types"]

@@ -81,6 +81,7 @@ class Members:
         self.line = np.zeros((n, K.LINE, 2))
         self.m = np.zeros((n, K.N_M))
         self._arms: list[Arm | None] = [None] * n
+        self._entries: dict[tuple[int, int], object] = {}  # (law, kin) -> compiled advance_one
         self.loops: dict[int, FrameLoop] = {}  # image-mode members (camera.measure = "image")
         self._last_camera: tuple[CameraParams, Camera] | None = None
         self.reset()
@@ -205,10 +206,13 @@ class Members:
         image = [i for i in self.loops if self.s[i, K.S_STATUS] == K.RUNNING]
         if len(image) < self.n:
             self.s[image, K.S_STATUS] = _SKIP  # the kernel steps running members only
-            step = K.advance if self.n - len(image) >= PARALLEL_MIN else K.advance_serial
+            args = (self.pf, self.pi, self.cp, self.wp, self.s, self.c, self.line, self.m,
+                    self._noise, self.seed_idx, base, frames, rec, rec_idx, rows)
             try:
-                step(self.pf, self.pi, self.cp, self.wp, self.s, self.c, self.line, self.m,
-                     self._noise, self.seed_idx, base, frames, rec, rec_idx, rows)
+                if self.n - len(image) >= PARALLEL_MIN:
+                    K.advance(*args)
+                else:
+                    self._advance_serial(args)
             finally:
                 self.s[image, K.S_STATUS] = K.RUNNING
         out = [rec[slot, :rows[i]] for slot, i in enumerate(record)]
@@ -222,6 +226,19 @@ class Members:
                 out[slot] = irec[:n]
         self.frame += frames
         return frames, out
+
+    def _advance_serial(self, args: tuple) -> None:
+        """A few members on this thread: the kernel compiled for their law and kinematics when
+        they share them (a single run always does), else the one compiled for every law."""
+        law, kin = self.pi[:, K.PI_LAW], self.pi[:, K.PI_KIN]
+        if (law != law[0]).any() or (kin != kin[0]).any():
+            K.advance_serial(*args)
+            return
+        key = (int(law[0]), int(kin[0]))
+        step = self._entries.get(key)
+        if step is None:
+            step = self._entries[key] = K.entry_one(*key, args)
+        step(*args, *key)
 
     def run(self, frames: int | None = None, record: Sequence[int] = (),
             progress=None) -> tuple[list[list[np.ndarray]], bool]:

@@ -156,6 +156,11 @@ class Runner:
         """Restart the run at t = 0 and begin a new session record from it."""
         self._mail.new_session(name)
 
+    def load(self, preset: Preset, name: str) -> None:
+        """Restart at t = 0 with a whole new preset (Load, upload) and begin a new session record
+        on it, named ``name``: a session is named after the preset it was recorded on."""
+        self._mail.load(preset, name)
+
     def play_session(self, session: Session) -> None:
         """Play ``session`` back live: restart from its start preset, apply its changes as recorded.
 
@@ -353,7 +358,8 @@ class Runner:
         """(state lock held) Apply the commands taken at this frame boundary; (playing, speed)."""
         playing, speed = cmd.playing, cmd.speed
         if cmd.session is not None:
-            self._start_session(cmd.session[0], cmd.session_name, speed)
+            loaded = cmd.session[1] if len(cmd.session) > 1 else None
+            self._start_session(cmd.session[0], cmd.session_name, speed, loaded)
         if cmd.pin == "pin" or (cmd.pin == "pin-if-none" and self.pinned is None):
             self._pin()
         elif cmd.pin == "unpin":
@@ -407,9 +413,13 @@ class Runner:
             self._record("play" if playing else "pause")
         self._rec_pace = (playing, speed)
 
-    def _start_session(self, session: Session | None, name: str, speed: float) -> None:
-        """Begin a new record at a fresh run; with ``session``, play it back from its start."""
+    def _start_session(self, session: Session | None, name: str, speed: float,
+                       preset: Preset | None = None) -> None:
+        """Begin a new record at a fresh run (of ``preset``, when given: a Load); with
+        ``session``, play it back from its start."""
         self._playback.load(session)
+        if preset is not None:
+            self.preset = preset
         if session is not None:
             self.preset = session.start
         self._restart(None)

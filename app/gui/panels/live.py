@@ -32,13 +32,12 @@ from typing import Any
 import numpy as np
 import viser
 
-from handeye_core.live_metrics import LiveSummary
-from handeye_core.metrics import error_now_px, step_rule
 from handeye_core.trace import INDEX
 
-from app.gui.widgets import image_view, scene
+from app.gui.panels.metrics_table import metrics_markdown  # noqa: F401  (the table's home)
+from app.gui.widgets import image_view, scene, ur5
 from app.gui.widgets.pan import PAN_BUTTONS, PanRange
-from app.runtime.runner import RunView, run_state
+from app.runtime.runner import RunView
 from handeye_core.session import AppliedChange
 
 X_COLOR, Y_COLOR = "#1f77b4", "#d62728"
@@ -186,89 +185,6 @@ def decimate(rows: np.ndarray | None, n: int = FULL_POINTS) -> np.ndarray | None
     return rows[idx]
 
 
-# -- metrics table -----------------------------------------------------------------------------
-
-def _fmt(v: float | None, unit: str = "", digits: int = 3) -> str:
-    return "—" if v is None else f"{v:.{digits}g} {unit}".strip()
-
-
-_PAIRS = (("steady RMS e", "steady_rms_px", "px"), ("steady max e", "steady_max_px", "px"),
-          ("effort RMS u", "effort_rms_mm_s", "mm/s"), ("chatter of u", "chatter_mm_s2", "mm/s²"))
-
-
-def _error_now(view: RunView, rows: np.ndarray | None) -> float | None:
-    """The "error now" of the last row, by the task's rule (handeye_core.metrics.error_now_px)."""
-    return error_now_px(view.preset.scenario, None if rows is None or not len(rows) else rows[-1])
-
-
-def metrics_markdown(m: LiveSummary, view: RunView) -> str:
-    """The metrics readout: one table, a column per run, all from the one RunView.
-
-    Columns: the live run, the live run since its last change (if any), the pinned reference (if
-    pinned), the comparison run (if chosen). On a step task that stops on reaching, "reached",
-    "catch-up" and "error now" follow the core's one rule (handeye_core.metrics: step_rule,
-    catch_up_by_rule, error_now_px): reached = caught up at the first frame where the measured
-    ‖pm − p*‖ is under reach_px on the last waypoint, and "error now" is that measured error, so a
-    reached run always shows an error under reach_px.
-    """
-    state = view.state
-    if view.status == "diverged":
-        head = f"**Diverged** at t = {view.t:.2f} s — {view.reason}"
-    elif view.status == "lost":
-        head = f"**Lost** at t = {view.event_t:.2f} s — {view.reason}"
-    else:
-        head = f"**t = {view.t:.1f} s** · {state}"
-    # (header, summary, state word, rows for the measured error)
-    runs: list[tuple[str, LiveSummary, str, np.ndarray | None]] = [
-        (f"live ({view.preset.controller.kind})", m, state, view.rows)]
-    if view.since is not None and view.changes:
-        runs.append((f"since {view.changes[-1].t_s:.1f} s", view.since, state, view.rows))
-    ref = view.reference
-    if ref is not None:
-        ref_state = run_state(ref.status, view.playing) if ref.rerun else "as pinned"
-        runs.append(("pinned", ref.metrics, ref_state,
-                     ref.history))
-    g = view.ghost
-    if g is not None:
-        runs.append((f"{g.name} ({g.preset.controller.kind})", g.metrics,
-                     run_state(g.status, view.playing), g.rows))
-    lines = ["| metric | " + " | ".join(r[0] for r in runs) + " |",
-             "|---|" + "---|" * len(runs)]
-
-    def row(label: str, cells: list[str]) -> None:
-        lines.append(f"| {label} | " + " | ".join(cells) + " |")
-
-    row("state", [_state_md(s) for _, _, s, _ in runs])
-    steps = step_rule(view.preset.scenario)
-    row("reached = catch-up [s]" if steps else "catch-up [s]",
-        [_fmt(r.catch_up_s) if r.catch_up_s is not None else "not yet" for _, r, *_ in runs])
-    if steps:
-        row("error now ‖pm − p*‖ [px]", [_fmt(_error_now(view, rs)) for *_, rs in runs])
-    else:
-        row("error now ‖e‖ [px]", [_fmt(r.final_error_px) for _, r, *_ in runs])
-    for label, attr, unit in _PAIRS:  # "x / y" in one cell keeps the table short
-        row(f"{label} [{unit}]",
-            [f"{_fmt(getattr(r, attr)[0])} / {_fmt(getattr(r, attr)[1])}" for _, r, *_ in runs])
-    pm = view.preset.metrics
-    note = f"Pairs are x / y. Steady = t ≥ {pm.settle_s:g} s."
-    if steps:
-        reach = view.preset.scenario.steps.reach_px
-        note += (f" Step task, one rule: reached = caught up at the first frame with measured "
-                 f"‖pm − p*‖ < {reach:g} px on the last waypoint (the run stops there); "
-                 f"error now is that measured ‖pm − p*‖.")
-    else:
-        note += f" Catch-up = both |e_x| and |e_y| < {pm.catch_px:g} px."
-    if view.since is not None and view.changes:
-        note += " \"since\": rows after the last change only."
-    if g is not None and g.status == "diverged":
-        note += f"\n\n{g.name} diverged: {g.reason}"
-    return f"{head}\n\n" + "\n".join(lines) + f"\n\n{note}"
-
-
-def _state_md(state: str) -> str:
-    return f"**{state}**" if state in ("diverged", "error", "lost") else state
-
-
 def reference_markdown(view: RunView) -> str:
     """One line on the pinned reference, and the latest changes of the live run."""
     ref = view.reference
@@ -277,10 +193,11 @@ def reference_markdown(view: RunView) -> str:
                 "and restart** reruns from t = 0 with the gains now set, beside it.")
     elif ref.rerun:
         text = (f"Reference (dotted): the run pinned at {ref.t_pinned:.1f} s, re-run from t = 0 "
-                f"in lockstep ({len(ref.changes)} change(s) replayed at their frames).")
+                f"in lockstep ({len(ref.changes)} change(s) replayed at their frames). "
+                "**Unpin** drops it.")
     else:
         text = (f"Reference (dotted): this run up to {ref.t_pinned:.1f} s. **Apply and "
-                "restart** reruns both from t = 0.")
+                "restart** reruns both from t = 0; **Unpin** drops it.")
     if view.changes:
         latest = "; ".join(f"{c.t_s:.2f} s: {short_key(c.key)} {_fmt_value(c.old)} → "
                            f"{_fmt_value(c.new)}" for c in view.changes[-LIST_CHANGES:][::-1])
@@ -295,11 +212,12 @@ def _swatch(rgb: tuple[int, int, int], symbol: str = "■") -> str:
 #: What each colour means, in the image view and in the 3D scene (the same colours in both).
 LEGEND = (
     f"{_swatch(scene.HAND_COLOR, '●')} hand (cyan ball in 3D) · "
-    f"{_swatch(scene.TARGET_COLOR, '○')} target (orange ring in 3D) · "
+    f"{_swatch(scene.TARGET_COLOR, '○')} target (orange ring in 3D: where the hand must be, "
+    f"on its plane of motion, for the camera to see it on target) · "
     f"{_swatch(image_view.ERROR, '―')} error e · "
     f"{_swatch(scene.GHOST_COLOR, '●')} compared run · "
-    f"{_swatch(scene.ARM_COLOR)} arm (pale and thin: point kinematics, an IK pose; red: out of "
-    f"reach) · ◹ camera frustum with the live image (drag its gizmo) · image mode "
+    f"{_swatch(ur5.UR_BLUE)} UR5 arm (pale, thin, see-through: point kinematics, an IK pose; "
+    f"red: out of reach) · ◹ camera frustum with the live image (drag its gizmo) · image mode "
     f"(camera.measure = image): the rendered frame behind, the hand's true projection as a ring, "
     f"{_swatch(image_view.DETECTION, '+')} the detection, {_swatch(image_view.LOST, '●')} "
     f"lost frames")
@@ -315,11 +233,10 @@ class LivePanel:
                                    format="jpeg", jpeg_quality=85)
         self.legend = gui.add_markdown(LEGEND)
         self.metrics = gui.add_markdown("")
+        # No hint: its tooltip stayed open after a click, over the metrics table above. The line
+        # under the buttons (reference_markdown) says what each does.
         self.reference = gui.add_button_group(
-            "Reference", ("Pin response", "Apply and restart", "Unpin"),
-            hint="Pin: keep this run as a dotted reference. Apply and restart: restart at t = 0 "
-                 "with the gains now set, beside the pinned run (pins this run first if none "
-                 "is). Unpin: drop the reference.")
+            "Reference", ("Pin response", "Apply and restart", "Unpin"))
         self.reference.on_click(self._on_reference)
         self.reference_text = gui.add_markdown("")
         self._gui, self._container = gui, container

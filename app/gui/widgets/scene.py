@@ -1,8 +1,10 @@
-"""The 3D scene: ground grid, UR5 from primitives, hand and target with trails, camera frustum.
+"""The 3D scene: ground grid, the UR5 (widgets/ur5.py), hand and target with trails, camera frustum.
 
-The hand is a cyan ball, the target an orange ring facing the camera (the image view's symbols),
-the comparison run a translucent violet ball; in point kinematics the arm is a thin pale "ghost"
-(the hand moves by itself there; the arm only shows an IK pose reaching for it).
+The hand is a cyan ball, the target an orange ring facing the camera (the image view's symbols)
+drawn where the hand must be for the camera to see it on target: the target's back-projection onto
+the plane the hand moves in (so the trails overlap when the image error is small),
+the comparison run a translucent violet ball; in point kinematics the arm is a thin, pale,
+translucent "ghost" (the hand moves by itself there; the arm only shows an IK pose reaching for it).
 
 World = the robot base frame of handeye_core, in millimetres; the scene is drawn in metres
 (``MM`` = 0.001), the unit viser's camera and grid expect. The camera frustum sits at the camera's
@@ -23,11 +25,13 @@ import viser
 from handeye_core.arm import Arm
 from handeye_core.camera import Camera
 from handeye_core.params import ArmParams, CameraParams, Preset
+from handeye_core.plant import motion_plane_normal
 from handeye_core.rotations import matrix_from_quat, quat_from_matrix
 from handeye_core.scenarios import make_scenario
 from handeye_core.trace import INDEX
 
 from app.gui.widgets.notify import notify
+from app.gui.widgets.ur5 import UR5View
 from app.runtime.editor import PresetEditor
 from app.runtime.runner import RunView
 
@@ -36,10 +40,6 @@ log = logging.getLogger(__name__)
 MM = 0.001  # scene metres per world millimetre
 HAND_COLOR = (40, 200, 255)
 TARGET_COLOR = (255, 150, 30)
-ARM_COLOR = (120, 130, 150)
-ARM_LOST_COLOR = (200, 80, 80)  # the IK cannot reach the hand (point kinematics)
-JOINT_COLOR = (60, 70, 90)
-GHOST_ARM_COLOR = (185, 190, 205)  # the arm in point kinematics: a pose shown, not simulated
 TRAIL_POINTS = 400  # points per 3D trail
 GHOST_COLOR = (190, 160, 255)  # the comparison run (faded violet, dashed trail)
 
@@ -101,6 +101,26 @@ def mirrored(image: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(image[:, ::-1])
 
 
+def target_on_hand_plane(cam: Camera, ref_px: np.ndarray, hand_mm: np.ndarray,
+                         normal: np.ndarray) -> np.ndarray:
+    """Where the hand must be for the camera to see it at ``ref_px`` (..., 2): the back-projection
+    of the target onto the plane the hand moves in (through ``hand_mm``, unit ``normal``), mm.
+
+    With a small image error the hand then sits on its target in 3D too. Rays almost parallel to
+    that plane (a camera looking along it) would meet it far away: those fall back to the plane
+    through the hand facing the camera.
+    """
+    ref = np.asarray(ref_px, dtype=float)
+    on_plane = cam.back_project_to_plane(ref, hand_mm, normal)
+    facing = cam.back_project_to_plane(ref, hand_mm, cam.R[2])
+    rays = np.stack([ref[..., 0] / cam.fx, ref[..., 1] / cam.fy, np.ones(ref.shape[:-1])],
+                    -1) @ cam.R
+    cos = np.abs(rays @ normal) / np.linalg.norm(rays, axis=-1)
+    # In front of the camera and not grazing the plane (about 3 degrees).
+    ok = (cos > 0.05) & (((on_plane - cam.centre_mm) @ cam.R[2]) > 0.0)
+    return np.where(ok[..., None], on_plane, facing)
+
+
 def ring(radius: float, n: int = 32) -> np.ndarray:
     """A circle of ``radius`` in the local x-y plane as (n, 2, 3) float32 segments."""
     a = np.linspace(0.0, 2.0 * np.pi, n + 1)
@@ -137,29 +157,89 @@ class Framing:
     fov: float = float(FOV_RAD)
 
 
+#: The 3D view's canvas (CSS px) in a 1280 x 800 window, the smallest common laptop size: the
+#: docked Live panel (420 px) and main panel (400 px) take the rest, measured in Chromium. The
+#: first view, shared by every tab, is framed for it; a larger window shows more room around it.
+FRAME_FOR_PX = (452, 800)
+FRUSTUM_SCALE_M, GIZMO_SCALE_M = 0.25, 0.3
+FILL = 0.82  # the work space's bounding box fills this fraction of the canvas (each way)
+
+
+def _basis(direction: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(forward, right, up) of a viewer looking along -direction with +z up."""
+    fwd = -np.asarray(direction, dtype=float)
+    fwd /= np.linalg.norm(fwd)
+    right = np.cross(fwd, [0.0, 0.0, 1.0])
+    if np.linalg.norm(right) < 1e-9:
+        right = np.array([1.0, 0.0, 0.0])
+    right /= np.linalg.norm(right)
+    return fwd, right, np.cross(right, fwd)
+
+
+def project_ndc(points_m: np.ndarray, position: np.ndarray, look_at: np.ndarray, fov: float,
+                aspect: float) -> np.ndarray:
+    """Normalised device coordinates (N, 2) of scene points in a perspective view with +z up
+    (three.js's camera, as viser's viewer uses it); points behind the viewer are NaN."""
+    fwd, right, up = _basis(np.asarray(position) - np.asarray(look_at))
+    rel = np.asarray(points_m, dtype=float) - position
+    z = rel @ fwd
+    t = np.tan(fov / 2.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.stack([(rel @ right) / (z * t * aspect), (rel @ up) / (z * t)], axis=1)
+    out[z <= 1e-9] = np.nan
+    return out
+
+
+def framing(points_mm: np.ndarray, direction: np.ndarray,
+            size_px: tuple[float, float] = FRAME_FOR_PX) -> Framing:
+    """A camera looking along -``direction`` whose view of ``points_mm`` fills ``FILL`` of a 3D
+    canvas of ``size_px`` (width, height; the canvas lies between the docked panels): as close as
+    fits, shifted sideways so the points' bounding box is centred on the canvas."""
+    p = np.asarray(points_mm, dtype=float) * MM
+    p = p[np.isfinite(p).all(axis=1)]
+    aspect = size_px[0] / size_px[1]
+    x0, x1, y0, y1 = -FILL, FILL, -FILL, FILL
+    fwd, right, up = _basis(direction)
+    centre = (p.min(axis=0) + p.max(axis=0)) / 2.0
+    radius = max(float(np.linalg.norm(p - centre, axis=1).max()), 0.2)
+    distance = radius / np.sin(FOV_RAD / 2.0)
+    shift = np.zeros(3)
+    for _ in range(40):  # a few rounds converge: distance by the extent, shift by the centre
+        look = centre + shift
+        ndc = project_ndc(p, look - fwd * distance, look, FOV_RAD, aspect)
+        lo, hi = np.nanmin(ndc, axis=0), np.nanmax(ndc, axis=0)
+        scale = max((hi[0] - lo[0]) / (x1 - x0), (hi[1] - lo[1]) / (y1 - y0))
+        t = np.tan(FOV_RAD / 2.0)
+        # Shift so the bounding box's centre lands on the free area's centre (at the distance).
+        dx = ((lo[0] + hi[0]) / 2.0 - (x0 + x1) / 2.0) * distance * t * aspect
+        dy = ((lo[1] + hi[1]) / 2.0 - (y0 + y1) / 2.0) * distance * t
+        shift = shift + dx * right + dy * up
+        distance *= 0.5 + 0.5 * scale  # damped: perspective makes the extent not linear in it
+        if abs(scale - 1.0) < 1e-3 and abs(dx) + abs(dy) < 1e-4:
+            break
+    look = centre + shift
+    return Framing(look - fwd * distance, look)
+
+
 def work_space_points_mm(preset: Preset, camera: Camera, arm: Arm) -> np.ndarray:
-    """What the view must show (mm): the camera, the arm at home, the hand's start and the target
-    path on the hand's starting plane."""
+    """What the view must show (mm): the camera with its frustum and gizmo, the arm at home, the
+    hand's start and the target path on the hand's plane (where the trails go)."""
     start = camera.back_project(preset.robot.start_px, preset.robot.start_depth_mm)
     t = np.linspace(0.0, preset.scenario.duration_s, 200)
     path = make_scenario(preset.scenario).targets(t)
-    path_mm = camera.back_project_to_plane(path, start, camera.R[2])
+    path_mm = target_on_hand_plane(camera, path, start, motion_plane_normal(preset.robot))
     home = arm.frames_world_mm(np.radians(np.asarray(preset.arm.home_deg)))[:, :3, 3]
-    return np.vstack([camera.centre_mm[None, :], start[None, :], path_mm, home])
+    return np.vstack([camera_marks_mm(camera), start[None, :], path_mm, home])
 
 
-def framing(points_mm: np.ndarray, direction: np.ndarray, fraction: float = 0.5) -> Framing:
-    """A camera looking along -``direction`` that fits ``points_mm`` in ``fraction`` of the view's
-    width (the panels cover the rest) and in its height."""
-    p = np.asarray(points_mm, dtype=float) * MM
-    p = p[np.isfinite(p).all(axis=1)]
-    lo, hi = p.min(axis=0), p.max(axis=0)
-    centre = (lo + hi) / 2.0
-    radius = max(float(np.linalg.norm(p - centre, axis=1).max()), 0.2)
-    half = np.arctan(np.tan(FOV_RAD / 2.0) * fraction * 16.0 / 9.0)
-    half = min(half, FOV_RAD / 2.0)  # whichever of width and height is the tighter
-    distance = radius / np.sin(half)
-    return Framing(centre + np.asarray(direction) * distance, centre)
+def camera_marks_mm(camera: Camera) -> np.ndarray:
+    """The camera's centre, its frustum's far corners and its gizmo's arrow tips, mm."""
+    R_cw, centre = camera_pose(camera)
+    z = FRUSTUM_SCALE_M / MM
+    hx, hy = camera.width / (2.0 * camera.fx) * z, camera.height / (2.0 * camera.fy) * z
+    corners = np.array([[sx * hx, sy * hy, z] for sx in (-1, 1) for sy in (-1, 1)])
+    tips = np.eye(3) * (GIZMO_SCALE_M / MM)
+    return np.vstack([centre[None, :], centre + corners @ R_cw.T, centre + tips @ R_cw.T])
 
 
 class SceneView:
@@ -196,12 +276,7 @@ class SceneView:
                                    section_size=0.5, position=(-0.5, 0.0, base_z),
                                    shadow_opacity=0.0)
         scene.add_frame("/world", axes_length=0.15, axes_radius=0.004)
-        self.arm_links = scene.add_line_segments(
-            "/arm/links", np.zeros((6, 2, 3), np.float32), colors=ARM_COLOR, thickness=0.06,
-            thickness_units="world")
-        self.arm_joints = scene.add_point_cloud(
-            "/arm/joints", np.zeros((7, 3), np.float32), colors=JOINT_COLOR, point_size=0.045,
-            point_shape="circle")
+        self.arm = UR5View(scene, "/arm", self.arm_of(preset).frames_world_mm(self._q))
         self.hand = scene.add_icosphere("/hand", radius=0.025, color=HAND_COLOR)
         self.target = scene.add_line_segments("/target", ring(0.035), colors=TARGET_COLOR,
                                               thickness=4.0, thickness_units="screen")
@@ -220,9 +295,10 @@ class SceneView:
         cam = self.camera_of(preset)
         R_cw, centre = camera_pose(cam)
         self.gizmo = scene.add_transform_controls(
-            "/camera", scale=0.3, wxyz=wxyz_of(R_cw), position=centre * MM)
+            "/camera", scale=GIZMO_SCALE_M, wxyz=wxyz_of(R_cw), position=centre * MM)
         self.frustum = scene.add_camera_frustum(
-            "/camera/frustum", fov=cam.fov_y_rad, aspect=cam.width / cam.height, scale=0.25,
+            "/camera/frustum", fov=cam.fov_y_rad, aspect=cam.width / cam.height,
+            scale=FRUSTUM_SCALE_M,
             thickness=0.006, image=mirrored(frustum_image), color=(40, 40, 40), jpeg_quality=85)
         self.gizmo.on_update(self._on_gizmo)
         editor.add_listener(self._on_preset)
@@ -244,15 +320,18 @@ class SceneView:
         assert self._arm is not None
         return self._arm
 
-    def framing(self, preset: Preset) -> Framing:
-        """The viewer camera showing this preset's work space (a pure function of the preset)."""
+    def framing(self, preset: Preset, size_px: tuple[float, float] = FRAME_FOR_PX) -> Framing:
+        """The viewer camera showing this preset's work space between the panels of a window of
+        ``size_px`` (a pure function of the preset and the size)."""
         cam = Camera.from_params(preset.camera)
         return framing(work_space_points_mm(preset, cam, Arm.from_params(preset.arm)),
-                       view_direction(cam.R[2]))
+                       view_direction(cam.R[2]), size_px)
 
     def fit_view(self, client: viser.ClientHandle, preset: Preset) -> None:
-        """Move one tab's 3D view so the camera, arm, hand and target are all in sight."""
-        f = self.framing(preset)
+        """Move one tab's 3D view so the camera, arm, hand and target are all in sight between
+        the panels, for that tab's canvas size."""
+        size = (client.camera.image_width, client.camera.image_height)
+        f = self.framing(preset, size if min(size) > 0 else FRAME_FOR_PX)
         with client.atomic():
             client.camera.up_direction = (0.0, 0.0, 1.0)
             client.camera.fov = f.fov
@@ -304,7 +383,8 @@ class SceneView:
         cam = self.camera_of(preset)
         hand = cam.back_project(preset.robot.start_px, preset.robot.start_depth_mm)
         ref = make_scenario(preset.scenario).target(0.0)
-        target = cam.back_project_to_plane(np.asarray([ref]), hand, cam.R[2])[0]
+        target = target_on_hand_plane(cam, np.asarray([ref]), hand,
+                                      motion_plane_normal(preset.robot))[0]
         self._place(cam, hand, target)
         empty = np.zeros((1, 2, 3), np.float32) + (hand * MM).astype(np.float32)
         self.hand_trail.points = empty
@@ -315,7 +395,7 @@ class SceneView:
         R_cw, _ = camera_pose(cam)
         self.hand.position = hand_mm * MM
         self.target.position = target_mm * MM
-        self.target.wxyz = wxyz_of(R_cw)  # the ring lies in the image plane, facing the camera
+        self.target.wxyz = wxyz_of(R_cw)  # the ring faces the camera, as it sees the target
 
     def update(self, view: RunView, image: np.ndarray | None) -> None:
         """Move everything to the state in ``view``; ``image`` is the image-plane view (None:
@@ -335,13 +415,13 @@ class SceneView:
             return
         self._generation = view.generation
         hand = rows[-1, _W]
-        normal = cam.R[2]  # the optical axis: the hand's plane faces the camera
-        target = cam.back_project_to_plane(rows[-1, _REF], hand, normal)
+        normal = motion_plane_normal(preset.robot)  # the target on the plane the hand moves in
+        target = target_on_hand_plane(cam, rows[-1, _REF], hand, normal)
         self._place(cam, hand, target)
         trail = _decimate(rows, TRAIL_POINTS)
         self.hand_trail.points = segments(trail[:, _W] * MM)
         self.target_trail.points = segments(
-            cam.back_project_to_plane(trail[:, _REF], hand, normal) * MM)
+            target_on_hand_plane(cam, trail[:, _REF], hand, normal) * MM)
         self._update_arm(preset, view.q, hand)
 
     def _update_ghost(self, view: RunView) -> None:
@@ -367,18 +447,4 @@ class SceneView:
             if not np.all(np.isfinite(q)):
                 q, ok = np.radians(np.asarray(preset.arm.home_deg)), False
         self._q = q
-        origins = arm.frames_world_mm(q)[:, :3, 3] * MM
-        self.arm_links.points = segments(origins)
-        self.arm_joints.points = origins.astype(np.float32)
-        style = (preset.robot.kinematics == "arm", bool(ok))
-        if style != self._arm_style:  # solid arm when simulated, a thin pale ghost in point mode
-            self._arm_style = style
-            simulated, reached = style
-            color = ARM_COLOR if simulated else GHOST_ARM_COLOR
-            if not reached:
-                color = ARM_LOST_COLOR
-            self.arm_links.colors = np.array(color, np.uint8)
-            self.arm_links.thickness = 0.06 if simulated else 0.02
-            self.arm_joints.point_size = 0.045 if simulated else 0.02
-            self.arm_joints.colors = np.array(JOINT_COLOR if simulated else GHOST_ARM_COLOR,
-                                              np.uint8)
+        self.arm.show(arm.frames_world_mm(q), preset.robot.kinematics == "arm", bool(ok))
