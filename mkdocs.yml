@@ -19,7 +19,7 @@ theme:
 nav:
   - Home: index.md
   - Using handeye:
-      # - dashboard-first-run.md
+      - dashboard-first-run.md
       - dashboard.md
       - command-line.md
       - presets.md

@@ -25,6 +25,7 @@ import numpy as np
 import viser
 
 from handeye_core.params import Preset
+from handeye_core.scenarios import make_scenario
 from handeye_core.trace import INDEX
 
 from app.gui.widgets.notify import notify_all
@@ -41,15 +42,24 @@ from app.gui.panels.sweep import SweepPanel
 from app.gui.panels.tune import TunePanel
 from app.gui.widgets.controls import Control
 from app.gui.widgets.image_view import ImageView
+from app.runtime.prepare import Preparation
 from app.runtime.runner import Event, Runner, RunView
 from app.gui.widgets.scene import SceneView
 
 log = logging.getLogger(__name__)
 FRUSTUM_IMAGE = (200, 3)  # the frustum's picture: width px, line px
+LIVE_PANEL_PX, MAIN_PANEL_PX = 420, 400  # the docked panels' widths (the 3D canvas is between)
 _P = [INDEX["p_x"], INDEX["p_y"]]
 _REF = [INDEX["p_ref_x"], INDEX["p_ref_y"]]
 _LOST = INDEX["lost"]
 _PM = [INDEX["pm_x"], INDEX["pm_y"]]
+
+
+def start_px(preset: Preset) -> tuple[tuple[float, float], tuple[float, float]]:
+    """(hand, target) in the image at t = 0, before the first step, px."""
+    ref = make_scenario(preset.scenario).target(0.0)
+    hand = preset.robot.start_px
+    return (float(hand[0]), float(hand[1])), (float(ref[0]), float(ref[1]))
 
 
 def _freeze(value: Any) -> Any:
@@ -73,19 +83,23 @@ class Dashboard:
     def __init__(self, server: viser.ViserServer, preset: Preset, loaded_name: str,
                  presets_dir: Path, *, render_hz: float = 25.0, plot_every: int = 3,
                  window_s: float = 20.0, autoplay: bool = False, executor: Any = None,
-                 live_robustness: bool = False):
+                 live_robustness: bool = False, prepare_rest: bool = False):
         self.server = server
         self.render_hz, self.plot_every, self.window_s = render_hz, plot_every, window_s
         self.autoplay = autoplay
         self._first_client = threading.Event()  # set when the first tab connected
         self.first_tab_at: float | None = None  # time.monotonic() of that moment
         self.runner = Runner(preset, name=loaded_name)
+        # The start preset's kernel is compiled from start() on, in the background (and, with
+        # prepare_rest, the other kernels later in a child process): app/runtime/prepare.py.
+        self.preparation = Preparation(preset, rest=prepare_rest)
         self.editor = PresetEditor(self.runner, preset, loaded_name)
         self._image_views: dict[tuple[int, int], ImageView] = {}  # (width, line px) -> drawer
         image = ImageView(preset.camera.image_size_px).render(None, None)
         self.render_count = 0  # scene pushes so far (the benchmark reads it)
         self._pushed_key: tuple | None = None  # view_key of the last push, and whether it had charts
         self._pushed_plots = False
+        self._frustum_generation: int | None = None  # the run whose picture the frustum shows
         self.frustum_every = max(1, int(round(render_hz / 4.0)))  # the frustum's picture at 4 Hz
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -100,9 +114,12 @@ class Dashboard:
             with gui.add_folder("Robustness", expand_by_default=True):
                 self.robustness = RobustnessPanel(gui, self.editor, enabled=live_robustness)
         self.live_panel.dock_left()
-        self.live_panel.set_width(420)
+        self.live_panel.set_width(LIVE_PANEL_PX)
         gui.main_panel.dock_right()
-        self.run = RunPanel(gui, self.runner)
+        # A fixed width: left to itself the panel sometimes came up narrower at 1280 px and the
+        # tab row wrapped "Compare & tune" to a second line (and the 3D canvas changed size).
+        gui.main_panel.set_width(MAIN_PANEL_PX)
+        self.run = RunPanel(gui, self.runner, self.preparation)
         tabs = gui.add_tab_group()
         with tabs.add_tab("Gains", viser.Icon.ADJUSTMENTS):
             self.gains = GainsPanel(gui, self.editor)
@@ -135,10 +152,11 @@ class Dashboard:
 
     # -- lifecycle --------------------------------------------------------------------------------
     def start(self) -> None:
+        self.preparation.start()
         self.runner.start()
         if self.autoplay:
             self._first_client.set()
-            self.runner.play()
+            self.preparation.when_ready(self.runner.play)
         self._stop.clear()
         self._thread = threading.Thread(target=self._loop, name="handeye-render", daemon=True)
         self._thread.start()
@@ -155,6 +173,7 @@ class Dashboard:
             job.stop()
             job.wait(5.0)
         self.robustness.close()
+        self.preparation.stop()
         self.runner.stop()
 
     def _on_connect(self, _client: viser.ClientHandle) -> None:
@@ -163,7 +182,7 @@ class Dashboard:
             return
         self._first_client.set()
         self.first_tab_at = time.monotonic()
-        self.runner.play()
+        self.preparation.when_ready(self.runner.play)
 
     def _set_initial_camera(self, preset: Preset) -> None:
         """Point new tabs' 3D view (and viser's "Reset view") at the work space: camera, arm, hand
@@ -187,6 +206,7 @@ class Dashboard:
         failed = False
         while not self._stop.is_set():
             try:
+                self.run.show_preparation()
                 self.render_once(push_plots=self.render_count % self.plot_every == 0,
                                  only_if_changed=True)
                 failed = False
@@ -209,8 +229,9 @@ class Dashboard:
         if drawer is None or drawer.image_size_px != size:
             drawer = self._image_views[(width, line_px)] = ImageView(size, width, line_px)
         rows = view.rows
-        if len(rows) == 0:
-            return drawer.render(None, None)
+        if len(rows) == 0:  # a run not stepped yet (start, Reset, Load): its start, as it will be
+            hand, target = start_px(view.preset)
+            return drawer.render(target, hand)
         last = rows[-1]
         ghost_hand = ghost_trail = ref_hand = ref_trail = None
         if view.ghost is not None and len(view.ghost.rows):
@@ -256,7 +277,10 @@ class Dashboard:
                 return view
             push_plots = True  # the view stopped changing on a frame without charts: send them
         self._pushed_key, self._pushed_plots = key, push_plots
-        frustum = self.render_count % self.frustum_every == 0
+        # A new run (Reset, Load) gets a fresh picture at once, not up to frustum_every frames on.
+        frustum = (self.render_count % self.frustum_every == 0 or len(view.rows) == 0
+                   or view.generation != self._frustum_generation)
+        self._frustum_generation = view.generation
         with self.server.atomic():
             # The frustum's own picture: small with thick lines, because the 3D view shrinks the
             # texture to ~150 px without mipmaps and thin lines vanish; a few times a second is

@@ -43,7 +43,8 @@ class Commands:
     playing: bool
     speed: float
     ghost: tuple[GhostChoice] | None  # (choice,) when asked, so "remove" differs from "no request"
-    session: tuple[Session | None] | None  # (session,) to play back, (None,): a new record
+    # (session,) to play back, (None,): a new record, (None, preset): a new record of a Load
+    session: tuple[Session | None] | tuple[None, Preset] | None
     session_name: str
     pin: str | None  # "pin", "pin-if-none", "unpin"
 
@@ -59,7 +60,7 @@ class Mailbox:
         self._playing = False
         self._speed = 1.0
         self._ghost: tuple[GhostChoice] | None = None
-        self._session: tuple[Session | None] | None = None
+        self._session: tuple[Session | None] | tuple[None, Preset] | None = None
         self._session_name = name
         self._pin: str | None = None
         self._error = ""
@@ -75,6 +76,13 @@ class Mailbox:
         with self._lock:
             self._session = (None,)
             self._session_name = name
+
+    def load(self, preset: Preset, name: str) -> None:
+        with self._lock:
+            self._session = (None, preset)
+            self._session_name = name
+            self._preset = None
+            self._reset = False
 
     def play_session(self, session: Session) -> None:
         with self._lock:
