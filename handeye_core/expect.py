@@ -89,7 +89,7 @@ def expect_from_metrics(m: Metrics, preset: Preset) -> Measured:
         limits[name] = limit(name, value)
         lines.append(f"  {label}: measured {value:.4g} {unit}, limit {limits[name]:g} {unit}")
     rule = (f"Each limit is the measured value (worse axis) + {MARGIN:.0%}, at least + a floor,\n"
-            "rounded up to 3 digits (README, \"Saving presets\").")
+            "rounded up to 3 digits (docs/presets.md, \"Saving presets\").")
     return Measured(ExpectParams(**limits), "\n".join([how, rule, *lines]))
 
 
@@ -117,7 +117,8 @@ def measured_for_save(preset: Preset) -> tuple[Preset, Measured]:
         measured = measure(preset)
     except ValueError as exc:  # too long to measure on save
         measured = Measured(ExpectParams(), f"[expect] not measured on save: {exc}. Only "
-                            "divergence is checked; add limits by hand (README, Saving presets).")
+                            "divergence is checked; add limits by hand (docs/presets.md, Saving "
+                            "presets).")
     return with_expect(preset, measured.expect), measured
 
 

@@ -8,7 +8,7 @@ cluster is asked for, so handeye_core (and a plain install) never needs it.
 - ``--workers N`` starts a ``distributed.LocalCluster`` of N worker processes, one thread each,
   with ``NUMBA_NUM_THREADS=1`` (``WORKER_ENV``), without its web dashboard (no port to collide
   with), closed when the command ends.
-- ``--scheduler tcp://HOST:PORT`` connects to a running scheduler (see the README: by hand, or
+- ``--scheduler tcp://HOST:PORT`` connects to a running scheduler (see docs/dask.md: by hand, or
   SLURM through dask-jobqueue). It is probed first (:func:`_probe`), with deadlines: nothing
   listening (refused, unresolved, no answer within CONNECT_TIMEOUT_S) is told from a service that
   is not a Dask scheduler (no Dask handshake within HANDSHAKE_TIMEOUT_S; an HTTP server named as

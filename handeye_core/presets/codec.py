@@ -70,7 +70,8 @@ def to_dict(preset: Preset) -> dict[str, Any]:
     return preset.model_dump(mode="json", exclude_none=True)
 
 
-HEADER = "# handeye preset. Reference: README.md; JSON Schema: `handeye-dashboard schema`.\n"
+HEADER = ("# handeye preset. Reference: docs/preset-reference.md; JSON Schema: "
+          "`handeye-dashboard schema`.\n")
 
 
 def dumps(preset: Preset, expect_comment: str = "") -> str:

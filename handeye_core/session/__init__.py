@@ -21,9 +21,9 @@ Kinds of change (one :class:`Change` each):
 - ``play``, ``pause``, ``speed``: the pacing of the live run. The trace is counted in steps, so
   these never change it; a live playback of a session honours them.
 
-File format (TOML, see README "Tuning sessions"): a ``[session]`` table (format, version, steps,
-digest, ...), the ``[start]`` preset and an array ``[[change]]`` with ``step``, ``run``, ``frame``,
-``t_s``, ``kind`` and, by kind, ``set`` (a table of dotted keys), ``preset`` (a whole preset table),
+File format (TOML, see docs/reports-and-sessions.md, "Tuning sessions that replay exactly"): a
+``[session]`` table (format, version, steps, digest, ...), the ``[start]`` preset and an array
+``[[change]]`` with ``step``, ``run``, ``frame``, ``t_s``, ``kind`` and, by kind, ``set`` (a table of dotted keys), ``preset`` (a whole preset table),
 ``value`` (speed) and ``note``. Bounded: at most MAX_CHANGES changes; past that the recorder stops
 and the session ends at the step of the first change it could not keep (``truncated = true``), so
 what it holds still replays exactly. Files over MAX_SESSION_BYTES are refused.

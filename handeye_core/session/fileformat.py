@@ -62,7 +62,7 @@ def dumps(session: Session) -> str:
     }
     header = ("# handeye tuning session: the start preset and every live change, at the step it "
               "applied.\n# Replay: handeye-dashboard replay THIS.toml --out trace.npz "
-              "(README, \"Tuning sessions\").\n")
+              "(docs/reports-and-sessions.md).\n")
     return header + tomli_w.dumps(data)
 
 

@@ -84,8 +84,8 @@ class PresetsPanel:
         self.keep_expect = gui.add_checkbox(
             "Keep loaded [expect]", False,
             hint="ticked: save the loaded preset's own [expect] table unchanged. Unticked: save an "
-                 "[expect] measured by a fresh headless run of what is on screen (README, Saving "
-                 "presets), so that validate passes")
+                 "[expect] measured by a fresh headless run of what is on screen "
+                 "(docs/presets.md, Saving presets), so that validate passes")
         self.save_button = gui.add_button("Save preset",
                                           hint="save what is on screen (atomic), with an [expect] "
                                                "measured by a fresh headless run")

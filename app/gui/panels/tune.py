@@ -83,7 +83,7 @@ class TunePanel(JobPanel):
             gui, server, "tune", run="Tune", stop="Stop tuning", run_icon=viser.Icon.WAND,
             busy="a tuning run is already going", failed="Tuning failed", on_done=self._on_done,
             status="Cost (px): mean steady RMS + weights on catch-up and chatter, over the "
-                   "seeds; see the README, 'Auto-tuning'.")
+                   "seeds; see docs/tuning.md.")
         self.over_poses = OverPoses(gui, self)
         self.apply_button = gui.add_button("Apply tuned gains", disabled=True,
                                            hint="put the tuned gains on screen (then save them "
