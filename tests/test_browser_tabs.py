@@ -12,6 +12,7 @@ One CPU-bound process (started here, ended here by its id) keeps a core busy all
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import time
@@ -49,7 +50,9 @@ def _shown(pg, uuid: str) -> float:
 @pytest.fixture(scope="module")
 def busy_core():
     """A CPU-bound process beside the test (the load), ended by its own id."""
-    proc = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    # It watches its parent and ends when the test run does, even a killed one.
+    spin = f"import os\nwhile os.getppid() == {os.getpid()}:\n    pass"
+    proc = subprocess.Popen([sys.executable, "-c", spin])
     yield proc
     proc.kill()
     proc.wait()
