@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .expect import derived_description, with_description
 from .execution import Executor, ExecutorLost, Member, Runs
 from .metrics import Metrics
 from .optimisers import OPTIMISERS, make_optimiser
@@ -386,13 +387,14 @@ def _result(base, grid, ev, keys, seeds, aggregate, budget_s, weights, base_name
              f"the ordered penalty of handeye_core.robust", stopped=state["stopped"],
         robust=robust)
     over = expand_values(values)
-    over["meta.description"] = (
-        f"Tuned over {len(grid.poses)} camera poses from {base_name or 'a preset'}: {aggregate} "
-        f"cost {best['base']:.4g} -> {best['cost']:.4g} on seeds {list(seeds)}. "
-        f"{base.meta.description}").strip()
     over["meta.tuned"] = provenance.model_dump(mode="json")
     over["noise.seed"] = base.noise.seed
     tuned = preset_from_dict(to_dict(base), "tune", over)
+    # Its own description, as a plain tune's (not the base's claim): what changed, and the figures.
+    tuned = with_description(tuned, (
+        f"{derived_description(base, base_name or 'a preset', tuned)}; tuned over "
+        f"{len(grid.poses)} camera poses: {aggregate} cost {best['base']:.4g} -> "
+        f"{best['cost']:.4g} on seeds {list(seeds)}"))
     return RobustResult(tuned, best["base"], best["cost"], values, ev.evaluations,
                         state["generation"], elapsed, state["stopped"], history,
                         lost=state.get("lost"), pose_costs=[float(c) for c in best["per"]],

@@ -116,6 +116,10 @@ def test_the_active_set_reports_the_full_grid_cost_of_the_gains_it_returns(base)
     assert r.cost_after <= r.cost_before
     assert r.cost_after == pytest.approx(_study_worst(r.preset, [base.noise.seed]), rel=1e-9)
     assert robust.worst_steady_rms_px is not None and robust.caught == len(grid.poses)
+    # Its own description names its base and what changed, not the base's own claim.
+    desc = r.preset.meta.description
+    assert desc.startswith("based on ") and "tuned over" in desc
+    assert base.meta.description not in desc
 
 
 def test_a_robust_tune_with_fixed_generations_is_deterministic(base) -> None:

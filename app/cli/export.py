@@ -9,37 +9,21 @@ atomically, so a failed export leaves no half-written file.
 from __future__ import annotations
 
 import argparse
-import os
-from pathlib import Path
 
 from handeye_core import presets
 from handeye_core.export import LANGUAGES, export
+from handeye_core.files import check_output_folder
 from handeye_core.law_table import digest
 
 from app.cli.args import UsageError, writing
 from app.cli.scaffold import add_preset_arguments, resolve_preset
 
 
-def _out_dir(path: str) -> Path:
-    """The output folder, created if missing; a UsageError when it cannot be written."""
-    out = Path(path)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out}: is not a folder (export writes two files into a folder)")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UsageError(f"--out {out}: cannot create the folder: "
-                         f"{exc.strerror or type(exc).__name__}") from None
-    if not os.access(out, os.W_OK | os.X_OK):
-        raise UsageError(f"--out {out}: cannot write into it (permission denied)")
-    return out
-
-
 def cmd_export(args: argparse.Namespace) -> int:
     """Write the controller of a preset as source code."""
     source, preset = resolve_preset(args)
     files = export(preset, args.lang, source)  # refuses an unsupported law before any write
-    out = _out_dir(args.out)
+    out = check_output_folder("--out", args.out)  # export writes two files into a folder
     for name, text in files.items():
         with writing("--out", out / name):
             presets.atomic_write_text(out / name, text)

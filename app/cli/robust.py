@@ -100,8 +100,9 @@ def run_robust_tune(args: argparse.Namespace) -> int:
             executor=job.executor, max_generations=args.generations, chunk=args.chunk_size,
             mode=args.evaluate, check_every=args.check_every,
             starts=starts)
-        measured = expectations.measure(result.preset)  # at the nominal pose, as validate runs
-        tuned = expectations.with_expect(result.preset, measured.expect)
+        # As the dashboard's Save and a plain tune: an [expect] measured by the tuned preset's own
+        # run, at the nominal pose (the run validate makes).
+        tuned, measured = expectations.measured_for_save(result.preset)
         with writing("--out", out):
             presets.save(tuned, out, measured.comment)
     if result.lost is not None:
