@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from handeye_core.batch import run_batch
-from handeye_core.params import Preset
+from handeye_core.params import Preset, RigParams
 from handeye_core.sim import Simulation
 from handeye_core.sweep import with_values
 from handeye_core.trace import COLUMNS
@@ -47,7 +47,10 @@ def load(name: str) -> tuple[np.ndarray, dict]:
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_single_run_reproduces_its_golden_trace(name):
     want, meta = load(name)
-    assert Preset.model_validate(meta["preset"]) == CASES[name]
+    # The [rig] table (rig mode's safety box and limits) is not read by the simulation, and
+    # was added after the recording: the golden is of this preset with any [rig] it has.
+    assert Preset.model_validate(meta["preset"]) == CASES[name].model_copy(
+        update={"rig": RigParams()})
     sim = Simulation(CASES[name])
     res = sim.run()
     assert_trace_close(res.trace.data, want)
