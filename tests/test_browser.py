@@ -419,11 +419,19 @@ def test_two_tabs_typing_different_values_at_once_agree_with_the_simulation(app,
             # When each page last changed to the value in use, by its own clock (read right after
             # both were seen to show it).
             used = dash.runner.sim.preset.controller.x.r
-            shown_at = []
-            for pg in (page, other):
-                times = [t for t, v in take_log(pg) if float(v) == used]
-                assert times, f"round {i}: the page never logged {used}"
-                shown_at.append(times[-1])
+            # A page's watcher polls on its own timer, which a busy or background page runs late:
+            # wait until each has logged the value it shows, rather than reading its log at once.
+            logs: list[list[tuple[float, str]]] = [[], []]
+
+            def logged() -> bool:
+                for log, pg in zip(logs, (page, other)):
+                    log.extend(take_log(pg))
+                return all(any(v not in (None, "") and float(v) == used for _, v in log)
+                           for log in logs)
+
+            wait_for(logged, timeout_s=10.0, what=f"each page to log {used} (round {i})")
+            shown_at = [max(t for t, v in log if v not in (None, "") and float(v) == used)
+                        for log in logs]
             worst = max(worst, (max(shown_at) - (at + apart)) / 1000.0)
             time.sleep(0.2)
         print(f"tabs agreed within {worst:.2f} s by the pages' clocks, {worst_read:.2f} s through "

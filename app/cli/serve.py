@@ -164,8 +164,8 @@ def _serve(args: argparse.Namespace, preset, name: str, source: str, presets_dir
                               autoplay=getattr(args, "autoplay", False), executor=executor,
                               live_robustness=not getattr(args, "no_robustness_map", False),
                               prepare_rest=True)
-        prep = dashboard.preparation
         dashboard.start()
+        prep = dashboard.preparation
         host = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
         print(f"handeye dashboard: http://{host}:{server.get_port()}  (preset {source}; presets "
               f"folder {presets_dir}; Ctrl-C to stop)", flush=True)
