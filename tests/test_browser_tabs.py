@@ -71,11 +71,13 @@ def test_two_tabs_editing_at_once_change_to_the_value_in_use_once_and_keep_it(
     handle = dash.gains.controls["controller.x.r"].handles[0]
     uuid = handle._impl.uuid
     for pg in pages:
-        show_gains(pg, "X axis", "TD")  # r is in the TD block
-        # The 3D view is hidden: without a GPU each software-WebGL frame holds a page for ~0.3 s,
-        # and the edits must really be typed at the same moment. The server is loaded all the
-        # same: the run plays, and both pages keep receiving every scene and chart update.
+        # The 3D view is hidden first: without a GPU each software-WebGL frame holds a page for
+        # ~0.3 s (two pages drawing beside the busy core stalled a click for over 30 s), and the
+        # edits must really be typed at the same moment. The server is loaded all the same: the
+        # run plays, and both pages keep receiving every scene and chart update.
         pg.add_style_tag(content="canvas { display: none !important; }")
+    for pg in pages:
+        show_gains(pg, "X axis", "TD")  # r is in the TD block
         pg.evaluate(WATCH_JS, [uuid])
     applied: list[tuple[float, float]] = []  # (monotonic s, r) of every edit reaching the server
 
