@@ -55,15 +55,43 @@ def silent():
     server.close()
 
 
+class _QuietHandler(http.server.BaseHTTPRequestHandler):
+    """Answers every GET with a small page; logs nothing; gives up on a silent client after 5 s
+    (so closing the server, which joins this thread, cannot hang)."""
+
+    timeout = 5.0
+
+    def do_GET(self) -> None:  # noqa: N802 (http.server's name)
+        self.send_response(200)
+        self.send_header("Content-Length", "2")
+        self.end_headers()
+        self.wfile.write(b"ok")
+
+    def log_message(self, *args) -> None:
+        pass
+
+
+class _QuietServer(http.server.ThreadingHTTPServer):
+    """An HTTP server whose handler threads are joined on close and whose failed requests (the
+    Dask client hangs up mid-request) print nothing: a traceback from a handler thread still
+    running after its test would land in the next test's captured stderr."""
+
+    daemon_threads = False
+    block_on_close = True
+
+    def handle_error(self, request, client_address) -> None:
+        pass
+
+
 @pytest.fixture()
 def http_server():
-    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), http.server.SimpleHTTPRequestHandler)
-    server.RequestHandlerClass.log_message = lambda *a: None
+    server = _QuietServer(("127.0.0.1", 0), _QuietHandler)
     thread = threading.Thread(target=server.serve_forever, daemon=True)
     thread.start()
     yield f"tcp://127.0.0.1:{server.server_address[1]}"
     server.shutdown()
-    server.server_close()
+    server.server_close()  # joins the handler threads (block_on_close)
+    thread.join(2)
 
 
 def _one_line(capsys) -> str:
