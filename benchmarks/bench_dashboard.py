@@ -137,7 +137,8 @@ def main() -> int:
 
                 pw = sync_playwright().start()
                 browser = launch(pw)
-                page = open_dashboard(browser, server.get_port(), 1500, 900, timeout_ms=60_000)
+                page = open_dashboard(browser, server.get_port(), 1500, 900, timeout_ms=60_000,
+                                      webgl_hz=None)
             print(f"preset {args.preset}: dt = {preset.sim.dt_s * 1000:g} ms, frame period "
                   f"{preset.frame_dt_s * 1000:g} ms; browser tab: {'no' if page is None else 'yes'}")
             summary: dict[str, str] = {}

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from devtools.chromium import new_page
 from handeye_core import presets as store
 from handeye_core import session as ses
 from helpers import browser_marks, by_id, show_gains, wait_for
@@ -148,7 +149,7 @@ def test_export_3d_recording_opens_offline_in_the_pinned_viser_client(app, page,
     data = decode(rec)
     assert data["viserVersion"] == viser.__version__ == "1.1.1"
     assert len(data["messages"]) > 100 and data["durationSeconds"] > 1.0
-    viewer = browser.new_page()
+    viewer = new_page(browser)
     logs: list[str] = []
     viewer.on("console", lambda m: logs.append(m.text))
     viewer.goto(files[".html"].as_uri())

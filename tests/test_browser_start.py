@@ -19,6 +19,7 @@ from pathlib import Path
 
 import pytest
 
+from devtools.chromium import new_page
 from helpers import browser_marks, wait_for
 
 pytestmark = browser_marks()
@@ -56,7 +57,7 @@ def cold_server(tmp_path):
 
 def test_page_shows_preparing_then_plays(cold_server, browser):
     proc, lines, port = cold_server
-    page = browser.new_page(viewport={"width": 1280, "height": 800})
+    page = new_page(browser, viewport={"width": 1280, "height": 800})
     try:
         # Every status text the page ever shows, recorded in the page itself (no polling gap).
         page.add_init_script("""
