@@ -10,83 +10,22 @@ the built-in ``paper-simulation`` preset.
 
 from __future__ import annotations
 
-import functools
 import math
-import typing
-from typing import Any, Literal
+from typing import Literal
 
-from pydantic import (BaseModel, ConfigDict, Field, ValidationInfo, field_validator,
-                      model_validator)
+from pydantic import BaseModel, Field, field_validator, model_validator
 
 from . import laws
+# The base of the models and what a preset says about itself, in modules of their own; their
+# names are part of this module's interface (params.Section, params.ExpectParams, ...).
+from .params_meta import (ExpectParams, MetaParams, RobustProvenance,  # noqa: F401
+                          TuneProvenance)
+from .section import Section, nonzero, field_info, param  # noqa: F401
 
 EULER_SEQUENCES = ("ZYX", "XYZ", "ZYZ", "ZXZ", "XYX", "YZY", "zyx", "xyz", "zyz", "zxz")
 ROBOT_AXES = ("x", "y", "z")
 #: Index of a robot axis in a position vector (x, y, z): how robot.axis_map is read.
 AXIS_INDEX: dict[str, int] = {axis: i for i, axis in enumerate(ROBOT_AXES)}
-
-
-def param(
-    default: Any,
-    meaning: str,
-    unit: str = "",
-    *,
-    ui: tuple[float, float, float] | None = None,
-    log: bool = False,
-    **constraints: Any,
-) -> Any:
-    """A model field with its meaning, unit and dashboard range in one place.
-
-    ``ui`` is (min, max, step) for the dashboard control; ``log`` marks gains that span decades
-    (the dashboard then offers a logarithmic slider beside the exact number box).
-    """
-    extra: dict[str, Any] = {"unit": unit}
-    if ui is not None:
-        extra["ui"] = {"min": ui[0], "max": ui[1], "step": ui[2], "log": log}
-    description = f"{meaning} [{unit}]" if unit else meaning
-    return Field(default, description=description, json_schema_extra=extra, **constraints)
-
-
-def _nonzero(why: str) -> Any:
-    """A field validator refusing 0 for a value the law divides by."""
-
-    def check(cls: type, value: float) -> float:
-        if value == 0.0:
-            raise ValueError(f"must not be 0 ({why})")
-        return value
-
-    return classmethod(check)
-
-
-class Section(BaseModel):
-    """Base of every preset section: unknown keys are errors, numbers must be finite."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, validate_default=True)
-
-    @field_validator("*", mode="before")
-    @classmethod
-    def _booleans_are_not_numbers(cls, value: Any, info: ValidationInfo) -> Any:
-        # pydantic's lax mode reads true as 1 for int and float fields; a TOML `k0 = true` or
-        # `--set controller.x.k0=true` is a mistake, never a number. Strict mode would also refuse
-        # 2.0 for an int field, which GUI number boxes send, so only booleans are made strict.
-        # The cheap test first: this runs for every field of every validation.
-        if value is not True and value is not False and not (
-                type(value) in (list, tuple) and any(type(v) is bool for v in value)):
-            return value
-        annotation = cls.model_fields[info.field_name].annotation if info.field_name else None
-        if _admits(annotation, (int, float)) and not _admits(annotation, (bool,)):
-            raise ValueError("must be a number, not true or false")
-        return value
-
-
-@functools.cache
-def _admits(annotation: Any, types: tuple[type, ...]) -> bool:
-    """True when a field's type holds one of ``types`` anywhere (float | None, tuple[int, int])."""
-    if annotation in types:
-        return True
-    if typing.get_origin(annotation) is Literal:
-        return any(type(arg) in types for arg in typing.get_args(annotation))
-    return any(_admits(arg, types) for arg in typing.get_args(annotation) if arg is not Ellipsis)
 
 
 class AxisGains(Section):
@@ -115,7 +54,7 @@ class AxisGains(Section):
     j_hat: float = param(0.9, "estimate of the diagonal image Jacobian entry (J11 or J22)", "px/mm",
                          ui=(-3.0, 3.0, 0.01))
 
-    _j_hat_not_zero = field_validator("j_hat")(_nonzero("u = u0 - z3 / j_hat"))
+    _j_hat_not_zero = field_validator("j_hat")(nonzero("u = u0 - z3 / j_hat"))
 
 
 GAIN_NAMES: tuple[str, ...] = tuple(AxisGains.model_fields)
@@ -186,7 +125,7 @@ class LadrcAxisGains(Section):
     b0: float = param(0.5, "input gain estimate b0 (the diagonal Jacobian entry)", "px/mm",
                       ui=(-3.0, 3.0, 0.01))
 
-    _b0_not_zero = field_validator("b0")(_nonzero("u = (...) / b0"))
+    _b0_not_zero = field_validator("b0")(nonzero("u = (...) / b0"))
 
 
 class LadrcParams(Section):
@@ -462,69 +401,6 @@ class MetricsParams(Section):
     settle_s: float = param(10.0, "steady-state metrics use t >= settle_s", "s", ge=0)
 
 
-class ExpectParams(Section):
-    """What validating this preset demands; an absent key is not checked."""
-
-    max_catch_up_s: float | None = param(None, "largest catch-up time", "s", gt=0)
-    max_steady_rms_px: float | None = param(None, "largest steady RMS error on either axis", "px",
-                                            gt=0)
-    max_steady_max_px: float | None = param(None, "largest steady max |error| on either axis",
-                                            "px", gt=0)
-    max_reach_s: float | None = param(None, "largest reach time of a step task", "s", gt=0)
-    max_final_error_px: float | None = param(None, "largest error norm at the end", "px", gt=0)
-    max_effort_rms_mm_s: float | None = param(None, "largest RMS of u on either axis", "mm/s",
-                                              gt=0)
-    max_chatter_mm_s2: float | None = param(None, "largest chatter of u on either axis", "mm/s^2",
-                                            gt=0)
-    diverges: bool = param(False, "true when the preset is expected to diverge (a stress case)")
-
-
-class RobustProvenance(Section):
-    """How a tune over camera poses was made (handeye_core.robust), and its result on the grid."""
-
-    yaw_deg: tuple[float, ...] = param((), "yaw offsets of the pose grid (study robustness)", "deg")
-    pitch_deg: tuple[float, ...] = param((), "pitch offsets of the pose grid", "deg")
-    distance_mm: tuple[float, ...] = param((), "camera distances of the grid; empty: the nominal",
-                                           "mm")
-    poses: int = param(0, "poses of the grid in view (the tuned ones)", "1", ge=0)
-    out_of_view: int = param(0, "poses of the grid out of view (left out)", "1", ge=0)
-    aggregate: str = param("worst", "how the per-pose costs were combined: worst, mean, cvar:BETA")
-    optimiser: str = param("de", "the search: de (differential evolution) or cmaes")
-    evaluate: str = param("active", "full (every pose per set) or active (an active set)")
-    generations: int = param(0, "generations searched", "1", ge=0)
-    runs: int = param(0, "simulated runs in all", "1", ge=0)
-    active_poses: tuple[str, ...] = param((), "the active set at the end, yaw/pitch/distance")
-    caught: int = param(0, "in-view poses caught on every tuning seed", "1", ge=0)
-    worst_steady_rms_px: float | None = param(None, "worst caught pose's steady RMS (worse axis, "
-                                                    "mean over the tuning seeds)", "px")
-    median_steady_rms_px: float | None = param(None, "median over the caught poses", "px")
-
-
-class TuneProvenance(Section):
-    """Where an auto-tuned preset came from (written by handeye_core.tune)."""
-
-    base: str = param("", "the preset the tuning started from")
-    gains: tuple[str, ...] = param((), "the dotted keys that were tuned")
-    seeds: tuple[int, ...] = param((), "the noise seeds the cost was averaged over")
-    duration_s: float = param(0.0, "simulated length of each tuning run", "s", ge=0)
-    budget_s: float = param(0.0, "wall-clock budget of the search", "s", ge=0)
-    elapsed_s: float = param(0.0, "wall-clock time the search took", "s", ge=0)
-    evaluations: int = param(0, "parameter sets simulated (each on every seed)", "1", ge=0)
-    cost_before: float = param(0.0, "cost of the base preset (see tune.py)", "px")
-    cost_after: float = param(0.0, "cost of the tuned preset (see tune.py)", "px")
-    cost: str = param("", "the cost definition and its weights")
-    stopped: bool = param(False, "true when the search was stopped before its budget")
-    robust: RobustProvenance | None = Field(default=None, description="set by a tune over "
-                                            "camera poses (tune --over-poses)")
-
-
-class MetaParams(Section):
-    """Free text about a preset; not used by the simulation."""
-
-    description: str = param("", "what this preset is and where its values come from")
-    tuned: TuneProvenance | None = Field(default=None, description="provenance of a tuned preset")
-
-
 class Preset(Section):
     """A whole handeye run: the root of a TOML preset."""
 
@@ -571,22 +447,3 @@ for _model in [m for m in list(globals().values())
                if isinstance(m, type) and issubclass(m, Section) and m is not Section]:
     _model.model_rebuild()
 del _model
-
-
-def field_info(model: type[BaseModel], name: str) -> dict[str, Any]:
-    """Meaning, unit, bounds and dashboard range of one field, for GUIs and docs."""
-    info = model.model_fields[name]
-    extra = info.json_schema_extra if isinstance(info.json_schema_extra, dict) else {}
-    bounds: dict[str, float] = {}
-    for meta in info.metadata:
-        for key in ("gt", "ge", "lt", "le"):
-            if getattr(meta, key, None) is not None:
-                bounds[key] = getattr(meta, key)
-    return {
-        "name": name,
-        "description": info.description or "",
-        "unit": extra.get("unit", ""),
-        "ui": extra.get("ui"),
-        "default": info.default,
-        **bounds,
-    }

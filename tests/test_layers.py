@@ -17,10 +17,11 @@ CORE = Path(__file__).resolve().parent.parent / "handeye_core"
 
 #: Lowest first. A module may import from its own layer or from a layer listed before it.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("errors", "laws", "rotations", "live_metrics", "optimisers"),  # pure leaves: nothing of
-    # handeye_core
-    ("params", "files", "limits"),  # the schema (every parameter once); atomic writes, the
-    # bounded reader, the checked writer; job size limits (counts only)
+    ("errors", "laws", "rotations", "live_metrics", "optimisers", "section"),  # pure leaves:
+    # nothing of handeye_core; section is the base of the preset models
+    ("params", "params_meta", "files", "limits"),  # the schema (every parameter once; [meta] and
+    # [expect] in params_meta); atomic writes, the bounded reader, the checked writer; job size
+    # limits (counts only)
     ("camera", "arm", "imaging"),  # geometry; image mode's render and detect (OpenCV)
     ("trace", "metrics"),  # the record of a run and what is measured from it
     ("presets",),  # TOML presets: no compiled code (laws facts come from laws.py)
