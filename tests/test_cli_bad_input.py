@@ -266,22 +266,32 @@ def test_an_allowed_million_point_sweep_streams_and_stops_on_ctrl_c(tmp_path) ->
 
 
 def test_the_longest_run_does_not_grow_in_memory(tmp_path) -> None:
-    """The model's longest run (36 000 s at 1 ms) is accepted; without --out it keeps no trace:
-    once start-up (imports, loading or compiling the kernel) is over, its memory stays flat."""
+    """The model's longest run (36 000 s at 1 ms: 36 million steps) is accepted; without --out it
+    keeps no trace (which would be gigabytes): its peak memory stays under LIMIT_MB and, over the
+    second half of its life (start-up, the imports and loading the kernel, is over by then), flat.
+    It ends by itself (about 10 s on a quiet machine) or by Ctrl-C after 60 s."""
     proc = _spawn(["run", "paper-simulation", "--duration", "36000"], tmp_path)
-    samples = [0.0]
-    deadline = time.monotonic() + 60.0
-    while True:  # start-up: until two samples 2 s apart differ by less than 5 MB
-        time.sleep(2.0)
-        assert proc.poll() is None, proc.stderr.read()
-        samples.append(_rss_mb(proc.pid))
-        if samples[-1] - samples[-2] < 5.0:
-            break
-        assert time.monotonic() < deadline, f"memory keeps growing: {samples} MB"
-    rss_early = samples[-1]
-    time.sleep(4.0)
-    rss_late = _rss_mb(proc.pid)
-    proc.send_signal(signal.SIGINT)
-    rc, peak = _reap(proc, 10.0)
-    assert rc == 130
-    assert peak < LIMIT_MB and rss_late - rss_early < 20.0, samples + [rss_late]
+    t0 = time.monotonic()
+    samples: list[tuple[float, float]] = []  # (s since start, RSS MB)
+    rc = None
+    while rc is None and time.monotonic() - t0 < 60.0:
+        with open(f"/proc/{proc.pid}/status") as f:  # a zombie (just ended) has no VmRSS line
+            m = re.search(r"VmRSS:\s+(\d+)", f.read())
+        if m:
+            samples.append((time.monotonic() - t0, int(m.group(1)) / 1024))
+        time.sleep(0.25)
+        pid, status, _ = os.wait4(proc.pid, os.WNOHANG)
+        if pid:
+            rc = os.waitstatus_to_exitcode(status)
+    peak = max(rss for _, rss in samples)
+    if rc is None:
+        proc.send_signal(signal.SIGINT)
+        rc, peak_end = _reap(proc, 10.0 * load_stretch())
+        peak = max(peak, peak_end)
+        assert rc == 130, proc.stderr.read()
+    else:
+        assert rc == 0 and "finished" in proc.stdout.read(), proc.stderr.read()
+    life = samples[-1][0]
+    late = [rss for t, rss in samples if t >= life / 2]
+    assert len(late) >= 4, samples
+    assert peak < LIMIT_MB and max(late) - min(late) < 20.0, samples

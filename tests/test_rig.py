@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import _thread
 import threading
+import time
 from pathlib import Path
 
 import cv2
@@ -76,24 +77,40 @@ def test_the_rig_command_runs_its_loop_at_the_frame_rate_and_ctrl_c_stops_it(mon
     monkeypatch.setattr(serve, "RigLoop", Seen)
     monkeypatch.setattr(serve, "REDRAW_S", 0.05)
     armed = threading.Event()
+    refused: list[str] = []
 
     def interrupt():
-        while not loops or len(loops[0].periods) < 25:
-            threading.Event().wait(0.02)
-        assert loops[0].arm() == ""
-        while len(loops[0].rows) < 40:
-            threading.Event().wait(0.02)
-        armed.set()
-        _thread.interrupt_main()  # what Ctrl-C does
+        # Every wait is bounded and Ctrl-C always comes (a helper that died waiting would leave
+        # the command serving forever); what went wrong is asserted in the test's own thread.
+        try:
+            end = time.monotonic() + 60.0
+            while (not loops or len(loops[0].periods) < 25) and time.monotonic() < end:
+                threading.Event().wait(0.02)
+            while loops and time.monotonic() < end:  # a frame without the marker refuses Arm
+                why = loops[0].arm()
+                if not why:
+                    break
+                refused.append(why)
+                threading.Event().wait(0.05)
+            else:
+                return
+            first = len(loops[0].rows)
+            while len(loops[0].rows) < first + 15 and time.monotonic() < end:
+                threading.Event().wait(0.02)
+            armed.set()
+        finally:
+            _thread.interrupt_main()  # what Ctrl-C does
 
     threading.Thread(target=interrupt, daemon=True).start()
     args = ["rig", "--preset", "paper-simulation", "--camera", "sim", "--robot", "sim",
             "--port", "0", "--record-dir", str(tmp_path)]
-    for key, value in RIG.items():
+    # The watchdog's deadline has a test of its own (below); here a late frame on a loaded
+    # machine must not stop the armed loop before it has moved.
+    for key, value in {**RIG, "rig.deadline_margin_s": 1.0}.items():
         args += ["--set", f"{key}={value}"]
     assert main(args) == 0
     loop = loops[0]
-    assert armed.is_set()
+    assert armed.is_set(), f"armed: {loop.armed}; Arm refused: {refused[-3:]}; stops: {_reasons(loop)}"
     period, jitter = loop.timing()
     assert 0.018 <= period < 0.1 and jitter is not None  # paced at 20 ms frames (slower if loaded)
     assert _reasons(loop)[-1] == "Ctrl-C" and not loop.armed
