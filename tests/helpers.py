@@ -125,6 +125,32 @@ def mouse_click(locator: Any) -> None:
     locator.page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
 
 
+def choose(page: Any, label: str, option: str, timeout_s: float = 60.0) -> None:
+    """Pick ``option`` in the dropdown labelled ``label`` as a user does (open it, click the
+    option) until the box shows it: on a busy page a click that lands while a folder is still
+    opening, or before the page has laid the box out, opens nothing."""
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+    box = page.get_by_label(label, exact=True)
+    item = page.get_by_role("option", name=option, exact=True)
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if box.get_attribute("aria-expanded") != "true":
+            mouse_click(box)
+        try:
+            item.wait_for(state="visible", timeout=5_000)
+            mouse_click(item)
+        except PlaywrightTimeout:
+            continue
+        shown = time.monotonic() + 5.0
+        while time.monotonic() < shown:
+            if box.input_value() == option:
+                return
+            time.sleep(0.05)
+    raise AssertionError(f"{label!r} does not show {option!r} after {timeout_s:g} s "
+                         f"(it shows {box.input_value()!r})")
+
+
 def show_gains(page: Any, axis: str = "X axis", block: str = "NLSEF") -> None:
     """Open the Gains tab, then ``axis``'s tab and its ADRC block's tab (k0 is in NLSEF)."""
     for name in ("Gains", axis, block):

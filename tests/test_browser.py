@@ -20,8 +20,8 @@ import pytest
 
 from app.gui.panels.gains import GROUPS
 from handeye_core import presets as store
-from helpers import (WATCH_JS, browser_marks, by_id, load_stretch, mouse_click, row_input,
-                     show_gains, take_log, wait_for)
+from helpers import (WATCH_JS, browser_marks, by_id, choose, load_stretch, mouse_click,
+                     row_input, show_gains, take_log, wait_for)
 
 try:
     from playwright.sync_api import expect
@@ -158,9 +158,7 @@ def test_a_broken_upload_shows_a_notification_and_changes_nothing(app, page, tmp
 def test_choosing_a_comparison_preset_shows_its_metrics_column(app, page) -> None:
     dash, _, _ = app
     page.get_by_role("tab", name="Compare & tune").click()
-    box = page.get_by_label("Compare with", exact=True)
-    box.click(force=True)
-    page.get_by_role("option", name="ibvs-circle (built-in)", exact=True).click()
+    choose(page, "Compare with", "ibvs-circle (built-in)")
     wait_for(lambda: dash.runner.view().ghost is not None, what="the comparison run")
     assert dash.runner.view().ghost.name == "ibvs-circle"
     expect(page.get_by_text("ibvs-circle (ibvs)", exact=False).first).to_be_visible()
@@ -452,9 +450,7 @@ def test_load_in_the_browser_clears_the_trails_at_once(app, page) -> None:
     wait_for(lambda: len(dash.scene.hand_trail.points) > 20, what="a trail to draw")
     dash.runner.pause()  # paused: the new run does not step, so only Load can clear the trail
     page.get_by_role("tab", name="Presets").click()
-    box = page.get_by_label("Preset", exact=True)
-    box.click(force=True)
-    page.get_by_role("option", name="paper-experiment (built-in)", exact=True).click()
+    choose(page, "Preset", "paper-experiment (built-in)")
     page.get_by_role("button", name="Load preset", exact=True).click()
     wait_for(lambda: dash.editor.loaded_name == "paper-experiment", what="the load")
     wait_for(lambda: len(dash.scene.hand_trail.points) == 1, timeout_s=2.0,
@@ -475,8 +471,7 @@ def test_a_preset_saved_in_a_checkout_validates_and_leaves_the_builtins_alone(ap
     dash, _, folder = app
     before = _shipped()
     page.get_by_role("tab", name="Presets").click()
-    page.get_by_label("Preset", exact=True).click(force=True)
-    page.get_by_role("option", name="paper-simulation-tuned (built-in)", exact=True).click()
+    choose(page, "Preset", "paper-simulation-tuned (built-in)")
     page.get_by_role("button", name="Load preset", exact=True).click()
     wait_for(lambda: dash.editor.loaded_name == "paper-simulation-tuned", what="the load")
     # The suggested name is one Save accepts: no typing needed.
@@ -517,8 +512,7 @@ def test_the_full_run_view_pans_in_the_browser(app, page) -> None:
     dash.runner.pause()
     dash.runner.set_speed(1.0)
     mouse_click(page.get_by_text("Full run (drag to zoom", exact=False))
-    page.get_by_label("Span", exact=True).click(force=True)
-    page.get_by_role("option", name="10 s", exact=True).click()
+    choose(page, "Span", "10 s")
 
     def x_range() -> tuple[float, float] | None:
         d = uplot_series(page, "whole run (Fig. 3")
@@ -537,8 +531,7 @@ def test_the_full_run_view_pans_in_the_browser(app, page) -> None:
     end = dash.runner.view().history[-1, 0]
     wait_for(lambda: shows(end - 10.0, end) and abs(x_range()[1] - end) < 1e-6,
              what="the last 10 s of the run")
-    page.get_by_label("Span", exact=True).click(force=True)
-    page.get_by_role("option", name="whole run", exact=True).click()
+    choose(page, "Span", "whole run")
     wait_for(lambda: (r := x_range()) is not None and r[0] == 0.0 and abs(r[1] - end) < 1e-6,
              what="the whole run again")
     mouse_click(page.get_by_text("Full run (drag to zoom", exact=False))  # folded again
@@ -637,9 +630,7 @@ def test_reset_and_load_show_the_start_in_the_image_and_on_the_frustum(app, page
         page.get_by_role("button", name="Reset", exact=True).click()
     else:
         page.get_by_role("tab", name="Presets").click()
-        box = page.get_by_label("Preset", exact=True)
-        box.click(force=True)
-        page.get_by_role("option", name="ibvs-circle (built-in)", exact=True).click()
+        choose(page, "Preset", "ibvs-circle (built-in)")
         page.get_by_role("button", name="Load preset", exact=True).click()
     wait_for(lambda: dash.runner.view().frame == 0, what=f"{how} to restart the run")
     # The image panel: hand disc and target ring of t = 0 (not only the centre cross).
