@@ -89,6 +89,9 @@ def show_number(handle: Any, value: float) -> None:
 #: A browser edit of a handle is left alone this long before the server confirms its value to
 #: every tab: long enough not to fight a drag or typing, short enough that tabs agree within 1 s.
 SETTLE_S = 0.3
+#: An edit that reached the server but whose callback has not run this long is given up on (viser
+#: hands no callback to its pool when the tab is gone).
+PENDING_MAX_S = 10.0
 
 
 def resend(handle: Any) -> None:
@@ -120,20 +123,41 @@ class Control:
         self.editor = editor
         self.handles: list[Any] = []
         self.shown: Callable[[Preset], list[Any]] = lambda preset: []  # value of each handle
-        self._lock = threading.Lock()  # guards the two fields below
+        self._lock = threading.Lock()  # guards the three fields below
         self._edited: dict[int, float] = {}  # handle index -> monotonic time of its last browser edit
+        self._pending: dict[int, list[float]] = {}  # handle index -> arrivals not yet applied
         self._owed = False  # a browser edited: a confirmation to every tab is owed
+
+    def arrived(self, handle: Any) -> None:
+        """A tab's edit of ``handle`` has just reached the server (viser's event loop, right after
+        it stored the value and before it hands the callback to its pool): until that callback
+        has applied it, no confirmation may overwrite the handle. A pool that runs the callback
+        late (a loaded machine) otherwise let :meth:`confirm` send the older value to the tab
+        that had just typed, which then switched twice."""
+        now = time.monotonic()
+        with self._lock:
+            i = self.handles.index(handle)
+            self._edited[i] = now
+            self._pending.setdefault(i, []).append(now)
+            self._owed = True
 
     def on_edit(self, handle: Any, event: Any, apply: Callable[[], None]) -> None:
         """A handle's callback: ``apply()`` reads the handle and submits it (under the editor lock)."""
         if self.editor.is_syncing():
             return
-        if event.client is not None:
-            with self._lock:
-                self._edited[self.handles.index(handle)] = time.monotonic()
-                self._owed = True
-        with self.editor.lock:
-            apply()
+        try:
+            if event.client is not None:
+                with self._lock:
+                    self._edited[self.handles.index(handle)] = time.monotonic()
+                    self._owed = True
+            with self.editor.lock:
+                apply()
+        finally:
+            if event.client is not None:
+                with self._lock:
+                    waiting = self._pending.get(self.handles.index(handle))
+                    if waiting:
+                        waiting.pop(0)
 
     def _recent(self, i: int, now: float) -> bool:
         with self._lock:
@@ -152,7 +176,10 @@ class Control:
         """After browser edits have settled, send the value in use to every tab; True if sent."""
         now = time.monotonic() if now is None else now
         with self._lock:
-            if not self._owed or any(now - t < SETTLE_S for t in self._edited.values()):
+            for waiting in self._pending.values():  # an arrival whose callback never ran
+                waiting[:] = [t for t in waiting if now - t < PENDING_MAX_S]  # (no tab) expires
+            if (not self._owed or any(now - t < SETTLE_S for t in self._edited.values())
+                    or any(self._pending.values())):
                 return False
             self._owed = False
             self._edited.clear()
@@ -257,8 +284,9 @@ class _EventClient(threading.local):
 event_client = _EventClient()
 
 
-def stop_forwarding(handle: Any) -> None:
-    """Stop viser forwarding a tab's raw edit of ``handle`` to the other tabs.
+def stop_forwarding(handle: Any, on_arrival: Callable[[], None] | None = None) -> None:
+    """Stop viser forwarding a tab's raw edit of ``handle`` to the other tabs; ``on_arrival()``
+    runs instead, on viser's event loop, as each edit arrives.
 
     viser 1.1.1 sends every browser edit to every other tab the moment it arrives
     (``sync_other_clients`` in ``GuiApi._handle_gui_updates``), before the server has decided
@@ -267,15 +295,17 @@ def stop_forwarding(handle: Any) -> None:
     :meth:`Control.confirm` sends the value in use (the "double switch"; see
     docs/architecture-threads.md). Without the forward, the confirmation, sent once the edits
     have settled, is the one message that changes the other tabs. viser 1.1.1 (pinned) has no
-    public switch for this; ``sync_cb`` is its per-handle forwarding hook (None: none).
+    public switch for this; ``sync_cb`` is its per-handle forwarding hook (None: none), called
+    right after it stored the edit's value and before it hands the callbacks to its pool.
     """
-    handle._impl.sync_cb = None
+    handle._impl.sync_cb = None if on_arrival is None else (lambda _client, _updates: on_arrival())
 
 
 def _connect(ctl: Control, handle: Any, apply: Callable[[], None]) -> None:
     """Route ``handle``'s callback through ``ctl.on_edit`` with the event's tab at hand; the
-    other tabs learn of the edit from :meth:`Control.confirm` only (:func:`stop_forwarding`)."""
-    stop_forwarding(handle)
+    other tabs learn of the edit from :meth:`Control.confirm` only (:func:`stop_forwarding`),
+    once its callback has applied it (:meth:`Control.arrived`)."""
+    stop_forwarding(handle, lambda: ctl.arrived(handle))
 
     @handle.on_update
     def _(event: viser.GuiEvent) -> None:
