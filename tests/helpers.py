@@ -125,6 +125,21 @@ def mouse_click(locator: Any) -> None:
     locator.page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
 
 
+def click_until(locator: Any, done: Callable[[], bool], what: str, timeout_s: float = 60.0) -> None:
+    """Click ``locator`` (a real mouse click) until ``done()`` holds, waiting 5 s after each
+    click: on a loaded machine a click can land while the page is still laying the button out,
+    and does nothing. For actions that may safely be repeated (pin, restart, unpin)."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        mouse_click(locator)
+        settle_by = min(end, time.monotonic() + 5.0)
+        while time.monotonic() < settle_by:
+            if done():
+                return
+            time.sleep(0.05)
+    raise AssertionError(f"timed out clicking for {what}")
+
+
 def choose(page: Any, label: str, option: str, timeout_s: float = 60.0) -> None:
     """Pick ``option`` in the dropdown labelled ``label`` as a user does (open it, click the
     option) until the box shows it: on a busy page a click that lands while a folder is still

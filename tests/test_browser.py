@@ -20,8 +20,8 @@ import pytest
 
 from app.gui.panels.gains import GROUPS
 from handeye_core import presets as store
-from helpers import (WATCH_JS, browser_marks, by_id, choose, load_stretch, mouse_click,
-                     row_input, show_gains, take_log, wait_for)
+from helpers import (WATCH_JS, browser_marks, by_id, choose, click_until, load_stretch,
+                     mouse_click, row_input, show_gains, take_log, wait_for)
 
 try:
     from playwright.sync_api import expect
@@ -188,10 +188,11 @@ def test_pin_and_restart_give_a_reference_equal_to_the_earlier_run(app, page) ->
     dash, _, _ = app
     page.get_by_role("button", name="Play", exact=True).click()  # the run may have ended
     wait_for(lambda: dash.runner.view().t > 1.5, what="some run to pin")
-    page.get_by_role("button", name="Pin response", exact=True).click(force=True)
-    wait_for(lambda: dash.runner.view().reference is not None, what="the pin")
+    click_until(page.get_by_role("button", name="Pin response", exact=True),
+                lambda: dash.runner.view().reference is not None, "the pin")
     earlier = dash.runner.view().reference.history
-    page.get_by_role("button", name="Apply and restart", exact=True).click(force=True)
+    click_until(page.get_by_role("button", name="Apply and restart", exact=True),
+                lambda: dash.runner.view().reference.rerun, "the restart")
     wait_for(lambda: (v := dash.runner.view()).reference.rerun and v.t > 1.5,
              what="the restarted run")
     ref = dash.runner.view().reference.history
@@ -204,8 +205,8 @@ def test_pin_and_restart_give_a_reference_equal_to_the_earlier_run(app, page) ->
     both = [(a, b) for a, b in zip(d["x [px]"], d["pinned x"]) if a is not None and b is not None]
     assert len(both) > 50
     np.testing.assert_allclose([a for a, _ in both], [b for _, b in both], rtol=0, atol=1e-9)
-    page.get_by_role("button", name="Unpin", exact=True).click(force=True)
-    wait_for(lambda: dash.runner.view().reference is None, what="the unpin")
+    click_until(page.get_by_role("button", name="Unpin", exact=True),
+                lambda: dash.runner.view().reference is None, "the unpin")
 
 
 def test_a_live_change_is_marked_on_the_chart_with_its_key_and_value(app, page) -> None:
