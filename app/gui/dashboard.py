@@ -160,7 +160,10 @@ class Dashboard:
         self._stop.clear()
         self._thread = threading.Thread(target=self._loop, name="handeye-render", daemon=True)
         self._thread.start()
-        self.robustness.request()  # the map of the preset the dashboard starts with
+        # The map of the start preset, once the live run's kernel is ready: its worker process
+        # loads (on a fresh install, compiles) the batch kernel, which on 2 cores would slow the
+        # compile the first moving frame waits for.
+        self.preparation.when_ready(self.robustness.request)
 
     def stop(self) -> None:
         self._stop.set()
