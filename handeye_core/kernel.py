@@ -194,19 +194,33 @@ def hand_world(pf, q, fr, hand, W):
                 + pf[js + 3 * r + 2] * hand[2]) + pf[PF_BASE + r]
 
 
+def _arm_begin_any(kin, q, fr, hand):
+    """The arm's DH frames of q into fr / hand when kin is the arm (kin tested at run time)."""
+    if kin == KIN_ARM:
+        _chain_hand(q, fr, hand)
+
+
+def _move_any(kin, pf, q, wx, wy, wz, vx, vy, vz, dt, fr, jv, hand, W):
+    """The hand after one step of dt at v mm/s: a point, or the arm by resolved rate (kin tested
+    at run time)."""
+    if kin == KIN_ARM:
+        arm_rate_step(pf, q, vx, vy, vz, dt, fr, jv, hand, W)
+        return W[0], W[1], W[2]
+    return wx + vx * dt, wy + vy * dt, wz + vz * dt
+
+
 def _arm_begin(kin, q, fr, hand):
-    """The arm's DH frames of q into fr / hand when kin is the arm (numba only)."""
-    raise NotImplementedError("compiled code only")
+    """:func:`_arm_begin_any`; in compiled code a literal kin keeps only its own branch."""
+    _arm_begin_any(kin, q, fr, hand)
 
 
 def _move(kin, pf, q, wx, wy, wz, vx, vy, vz, dt, fr, jv, hand, W):
-    """The hand after one step of dt at v mm/s: a point, or the arm by resolved rate (numba
-    only)."""
-    raise NotImplementedError("compiled code only")
+    """:func:`_move_any`; in compiled code a literal kin keeps only its own branch."""
+    return _move_any(kin, pf, q, wx, wy, wz, vx, vy, vz, dt, fr, jv, hand, W)
 
 
 # A literal kin (advance_one, compiled for one kinematics) keeps only its own motion, so a point
-# run never types nor compiles the arm's code; a plain int64 kin tests it at run time.
+# run never types nor compiles the arm's code; a plain int64 kin is the run-time test above.
 @overload(_arm_begin, inline="always", prefer_literal=True)
 def _ol_arm_begin(kin, q, fr, hand):
     if isinstance(kin, types.IntegerLiteral) and kin.literal_value != KIN_ARM:
@@ -216,10 +230,7 @@ def _ol_arm_begin(kin, q, fr, hand):
             _chain_hand(q, fr, hand)
         return arm_only
 
-    def either(kin, q, fr, hand):
-        if kin == KIN_ARM:
-            _chain_hand(q, fr, hand)
-    return either
+    return _arm_begin_any
 
 
 @overload(_move, inline="always", prefer_literal=True)
@@ -233,13 +244,7 @@ def _ol_move(kin, pf, q, wx, wy, wz, vx, vy, vz, dt, fr, jv, hand, W):
 
     if isinstance(kin, types.IntegerLiteral):
         return arm if kin.literal_value == KIN_ARM else point
-
-    def either(kin, pf, q, wx, wy, wz, vx, vy, vz, dt, fr, jv, hand, W):
-        if kin == KIN_ARM:
-            arm_rate_step(pf, q, vx, vy, vz, dt, fr, jv, hand, W)
-            return W[0], W[1], W[2]
-        return wx + vx * dt, wy + vy * dt, wz + vz * dt
-    return either
+    return _move_any
 
 
 @njit(cache=True, inline="always")

@@ -146,13 +146,14 @@ update_law = dispatch_update(_LAWS)
 # are never typed nor compiled (a cold start compiles one law, not all of them). With a plain
 # int64 law id they are the dispatch chain above, unchanged.
 def law_reset(law, c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
-    """laws[law].reset(...) (numba only)."""
-    raise NotImplementedError("compiled code only")
+    """laws[law].reset(...): the dispatch chain (in compiled code, a literal law calls its own)."""
+    reset_law(law, c, p, mx, my, rx, ry, wx, wy, wz, ix, iy)
 
 
 def law_update(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
-    """laws[law].update(...) -> (ux, uy) mm/s (numba only)."""
-    raise NotImplementedError("compiled code only")
+    """laws[law].update(...) -> (ux, uy) mm/s: the dispatch chain (in compiled code, a literal
+    law calls its own)."""
+    return update_law(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
 
 
 def _register_law_overloads() -> None:
