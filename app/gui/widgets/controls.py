@@ -143,9 +143,9 @@ class Control:
 
     def on_edit(self, handle: Any, event: Any, apply: Callable[[], None]) -> None:
         """A handle's callback: ``apply()`` reads the handle and submits it (under the editor lock)."""
-        if self.editor.is_syncing():
-            return
         try:
+            if self.editor.is_syncing():
+                return
             if event.client is not None:
                 with self._lock:
                     self._edited[self.handles.index(handle)] = time.monotonic()
