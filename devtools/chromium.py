@@ -23,12 +23,12 @@ TEST_WEBGL_HZ = 2.0
 
 # WebGL draws (and clears) at most ``hz`` times a second: in the tasks between, they do nothing,
 # so the canvas is not redrawn and keeps showing its last frame; a task that resizes a canvas
-# draws in full. Everything else on the page
-# (three.js's loop, React, Mantine, uPlot, Playwright's own checks) runs at its natural rate.
+# draws in full. Everything else on the page (three.js's loop, React, Mantine, uPlot,
+# Playwright's own checks) runs at its natural rate.
 # Why: without a GPU, viser's 3D view is drawn in software, and while the run plays (a scene
 # update every 100 ms keeps viser's on-demand loop drawing) one tab's Chromium used 166 % of
-# this 2-core machine, its GPU process 140 %, whatever the view's size; with this cap at 5 Hz,
-# 70-78 %; at 1 Hz, 46-57 % (measured). That starved the server under test and the page's own
+# this 2-core machine, its GPU process 140 %, whatever the view's size; with this cap at 2 Hz,
+# 57-60 % (at 5 Hz 70-78 %, at 1 Hz 46-57 %; measured). That starved the server under test and the page's own
 # frames, so clicks waited past their timeouts. Hiding the canvas with CSS saved nothing:
 # three.js kept drawing at the old size.
 _WEBGL_CAP_JS = """((minMs) => {
