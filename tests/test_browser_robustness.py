@@ -10,6 +10,7 @@ import time
 import pytest
 
 from handeye_core import presets as store
+from app.runtime.robust_map import DEBOUNCE_S
 from helpers import browser_marks, by_id, show_gains, wait_for
 from test_browser import settle, type_into
 
@@ -76,6 +77,11 @@ def test_typed_gains_update_the_map_a_burst_computes_the_last_and_the_run_keeps_
     done, shown = r.map.counts.done, r.map.counts.shown
     t0, w0 = dash.runner.view().t, time.monotonic()
     values = [30.0, 40.0, 50.0, 60.0, 70.0]
+    # When each typed value reached the editor (the map's request follows at once): a page
+    # stalled between two values longer than the debounce lets the worker finish the map of the
+    # earlier one (0.07 s on a quiet machine) before the next arrives.
+    arrivals: list[tuple[float, float]] = []
+    dash.editor.add_listener(lambda p: arrivals.append((time.monotonic(), p.controller.x.k0)))
     type_into(page, dash.gains.controls["controller.x.k0"].handles[0], values, gap_ms=20)
     wait_for(lambda: dash.editor.preset.controller.x.k0 == 70.0, timeout_s=30,
              what="the last value on screen")
@@ -89,5 +95,11 @@ def test_typed_gains_update_the_map_a_burst_computes_the_last_and_the_run_keeps_
     print(f"burst: maps finished {r.map.counts.done - done}, superseded so far "
           f"{r.map.counts.superseded}; live run {before:.2f} x real time with the map idle, "
           f"{during:.2f} x while it recomputed")
-    assert r.map.counts.done - done == 1 and r.map.counts.shown - shown == 1, r.map.counts
+    times = [t for t, k0 in arrivals if k0 in values]
+    quiet = sum(1 for a, b in zip(times, times[1:]) if b - a >= DEBOUNCE_S)
+    finished = r.map.counts.done - done
+    # One map for the burst, plus at most one per pause longer than the debounce; the last shown
+    # is the last value's.
+    assert 1 <= finished <= 1 + quiet, (r.map.counts, quiet, times)
+    assert 1 <= r.map.counts.shown - shown <= 1 + quiet and r.result.id >= last, r.map.counts
     assert during >= 0.7 * before

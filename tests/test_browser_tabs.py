@@ -129,9 +129,10 @@ def test_two_tabs_editing_at_once_change_to_the_value_in_use_once_and_keep_it(
                 break
             time.sleep(0.1)
         # Edits the server got more than SETTLE_S apart did not cross there: the first was
-        # confirmed to every tab before the second came (a tab stalled under load may type
-        # after it got that confirmation and show it first). Those rounds may show the first
-        # value before the tab's own; crossing edits may not.
+        # confirmed to every tab before the second came. A tab stalled under load may then type
+        # after it got that confirmation and show it first, or type before it but have its edit
+        # reach the server only after it (it then shows its own, the first, its own). Those
+        # rounds may show the first value around the tab's own; crossing edits may not.
         t = arrived()
         crossed = abs(t[values[0]] - t[values[1]]) < SETTLE_S
         late += not crossed
@@ -139,11 +140,13 @@ def test_two_tabs_editing_at_once_change_to_the_value_in_use_once_and_keep_it(
         for k, pg in enumerate(pages):
             seen = _values(pg)
             want = [values[k]] + ([used] if used != values[k] else [])
-            if seen != want and (crossed or seen != [earlier] + want):
-                doubles.append((i, k, values[k], used, seen))
+            stalled = ([earlier] + want, [values[k], earlier, values[k]])
+            if seen != want and (crossed or seen not in stalled):
+                doubles.append((i, k, values[k], used, seen, "crossed" if crossed else "apart"))
         assert dash.editor.preset.controller.x.r == used == dash.runner.sim.preset.controller.x.r
     print(f"{ROUNDS} rounds ({late} with edits reaching the server more than SETTLE_S apart): "
           f"{len(doubles)} tab(s) changed more than once, {len(flips)} flip(s) within 3 s")
     assert late <= ROUNDS // 2, "the pages were too stalled to type at the same moment"
     assert flips == [], f"(round, value in use, shown): {flips}"
-    assert doubles == [], f"(round, tab, typed, in use, the values it showed): {doubles}"
+    assert doubles == [], (f"(round, tab, typed, in use, the values it showed, crossed or apart "
+                           f"at the server): {doubles}")
