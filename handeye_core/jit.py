@@ -57,6 +57,7 @@ _set_cache_dir()  # before numba is imported: numba reads NUMBA_CACHE_DIR once, 
 import numba  # noqa: E402
 from numba import prange, typeof, types  # noqa: E402
 from numba.extending import overload  # noqa: E402
+from numba.core.dispatcher import Dispatcher  # noqa: E402
 from numba.core import event as _numba_event  # noqa: E402
 from numba.core.cpu import CPUTargetOptions as _CPUTargetOptions  # noqa: E402
 
@@ -103,4 +104,4 @@ class _CompileNotice(_numba_event.Listener):
 
 _numba_event.register("numba:compile", _CompileNotice())
 
-__all__ = ["cache_dir", "njit", "overload", "prange", "typeof", "types"]
+__all__ = ["Dispatcher", "cache_dir", "njit", "overload", "prange", "typeof", "types"]

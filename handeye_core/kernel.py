@@ -467,12 +467,22 @@ def entry_one(law: int, kin: int, args: tuple):
     15 arguments), as a function to call with them and (law, kin). Compiles it, or loads it from
     numba's cache, on first use; the compiled entry point is called directly, without the
     dispatcher's type checks."""
-    sig = tuple(typeof(a) for a in args) + (types.literal(law), types.literal(kin))
-    cres = advance_one.overloads.get(sig)
-    if cres is None:
+    sig = _sig_one(law, kin, args)
+    if sig not in advance_one.overloads:
         advance_one.compile(sig)
-        cres = advance_one.overloads[sig]
-    return cres.entry_point
+    return advance_one.overloads[sig].entry_point
+
+
+def _sig_one(law: int, kin: int, args: tuple) -> tuple:
+    return tuple(typeof(a) for a in args) + (types.literal(law), types.literal(kin))
+
+
+def loaded_one(law: int, kin: int, args: tuple):
+    """advance_one for (law, kin) and the array types of ``args`` if this process has it
+    compiled or loaded from the cache already (as entry_one gives it), else None; never
+    compiles."""
+    cres = advance_one.overloads.get(_sig_one(law, kin, args))
+    return None if cres is None else cres.entry_point
 
 
 def cached_one(law: int, kin: int) -> bool:

@@ -22,6 +22,7 @@ from .arm import Arm
 from .camera import Camera
 from .controllers import N_PARAMS, N_STATE, controller_for
 from .frame_loop import N_IMAGE_COLUMNS, FrameLoop
+from .interpret import python_twin
 from .live_metrics import LiveSummary
 from .metrics import Metrics, catch_up_by_rule
 from .noise import BLOCK, normal_block
@@ -30,6 +31,7 @@ from .params import AXIS_INDEX, ArmParams, CameraParams, Preset, RobotParams
 PARALLEL_MIN = 8  # members from which a batch is stepped on all cores
 STATUS = ("running", "finished", "reached", "diverged", "lost")  # frame_loop.LOST = 4
 _SKIP = -1.0  # status an image member wears while the kernel steps the others
+ADVANCE_ONE_PY = python_twin(K.advance_one)  # kernel.advance_one, interpreted (interpret.py)
 
 
 def _fin(x: float) -> float | None:
@@ -65,7 +67,8 @@ def pack_hand(pf: np.ndarray, pi: np.ndarray, s: np.ndarray, robot: RobotParams,
 class Members:
     """The state and constants of N runs, stepped together by the compiled kernel."""
 
-    def __init__(self, presets: Sequence[Preset]):
+    def __init__(self, presets: Sequence[Preset], interpret: bool = False):
+        self.interpret = interpret  # see _advance_serial
         n = len(presets)
         if n == 0:
             raise ValueError("no presets to run")
@@ -229,7 +232,12 @@ class Members:
 
     def _advance_serial(self, args: tuple) -> None:
         """A few members on this thread: the kernel compiled for their law and kinematics when
-        they share them (a single run always does), else the one compiled for every law."""
+        they share them (a single run always does), else the one compiled for every law.
+
+        With ``interpret`` set, a kernel this process has not compiled (or loaded from numba's
+        cache) yet is not compiled here: its interpreted twin (interpret.py: the same source,
+        the same bits) steps instead, until someone else has loaded the compiled one (the
+        dashboard compiles it in the background meanwhile)."""
         law, kin = self.pi[:, K.PI_LAW], self.pi[:, K.PI_KIN]
         if (law != law[0]).any() or (kin != kin[0]).any():
             K.advance_serial(*args)
@@ -237,8 +245,27 @@ class Members:
         key = (int(law[0]), int(kin[0]))
         step = self._entries.get(key)
         if step is None:
-            step = self._entries[key] = K.entry_one(*key, args)
+            step = K.loaded_one(*key, args)
+            if step is None and self.interpret:
+                self._advance_interpreted(args, key)
+                return
+            step = self._entries[key] = step or K.entry_one(*key, args)
         step(*args, *key)
+
+    def _advance_interpreted(self, args: tuple, key: tuple[int, int]) -> None:
+        """advance_one's interpreted twin on these arrays. Python raises where compiled code
+        gives inf or nan (a float division by zero, an overflowing power): then the arrays are
+        put back as they were and the compiled kernel takes the call, so the result is the
+        compiled one whatever happens."""
+        kept = [a.copy() for a in (self.s, self.c, self.line, self.m)]
+        try:
+            with np.errstate(all="ignore"):  # compiled code runs on silently (inf, nan)
+                ADVANCE_ONE_PY(*args, *key)
+        except ArithmeticError:
+            for a, old in zip((self.s, self.c, self.line, self.m), kept):
+                a[...] = old
+            step = self._entries[key] = K.entry_one(*key, args)
+            step(*args, *key)
 
     def run(self, frames: int | None = None, record: Sequence[int] = (),
             progress=None) -> tuple[list[list[np.ndarray]], bool]:

@@ -1,6 +1,6 @@
 """Target trajectories in the image: the paper's circle and step task, a figure eight, a square.
 
-The trajectories themselves are written once, in the compiled kernel (kernel.target); this module
+The trajectories themselves are written once, in the kernel (kernel.target); this module
 packs a preset's [scenario] table into the kernel's constants (:func:`pack`) and offers a
 :class:`Scenario` to evaluate one outside a run (tests, drawing):
 - circle: p* = centre + radius (sin(w t + phase), cos(w t + phase)) (paper eq. 14);
@@ -14,7 +14,13 @@ from __future__ import annotations
 import numpy as np
 
 from . import kernel as K
+from .interpret import python_twin
 from .params import SCENARIO_KINDS, ScenarioParams
+
+# Outside a run a target is evaluated a few hundred times at most (a drawn path, the rig's
+# frames): the kernel's rule interpreted (interpret.py, the same bits) costs microseconds a call,
+# where compiling it would cost a second (and loading it from the cache half a second) first.
+_TARGET = python_twin(K.target)
 
 #: The kernel's id of every scenario kind (kernel.SCEN_<KIND>), derived from the one list.
 KINDS: dict[str, int] = {kind: getattr(K, f"SCEN_{kind.upper()}") for kind in SCENARIO_KINDS}
@@ -47,7 +53,7 @@ def pack(sc: ScenarioParams, pf: np.ndarray, pi: np.ndarray, wp: np.ndarray) -> 
 
 
 class Scenario:
-    """One target trajectory, evaluated by the kernel's compiled rule."""
+    """One target trajectory, evaluated by the kernel's rule (kernel.target, interpreted)."""
 
     def __init__(self, p: ScenarioParams):
         self._pf = np.zeros(K.N_PF)
@@ -57,8 +63,8 @@ class Scenario:
 
     def target(self, t: float) -> tuple[float, float]:
         """p*(t), px."""
-        x, y, _ = K.target(self._pf, self._pi, self._wp, float(t))
-        return x, y
+        x, y, _ = _TARGET(self._pf, self._pi, self._wp, float(t))
+        return float(x), float(y)
 
     def targets(self, t: np.ndarray) -> np.ndarray:
         """p*(t) for an array of times, (..., 2) px."""
@@ -67,7 +73,7 @@ class Scenario:
 
     def is_final(self, t: float) -> bool:
         """True once the target is in its final state (a step task can then stop on reach)."""
-        return bool(K.target(self._pf, self._pi, self._wp, float(t))[2])
+        return bool(_TARGET(self._pf, self._pi, self._wp, float(t))[2])
 
 
 def make_scenario(p: ScenarioParams) -> Scenario:

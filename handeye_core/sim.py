@@ -48,11 +48,13 @@ class Simulation:
     """One closed-loop run of a preset; deterministic for a given preset (and its seed)."""
 
     def __init__(self, preset: Preset, record: bool = True,
-                 sink: Callable[[np.ndarray], object] | None = None):
+                 sink: Callable[[np.ndarray], object] | None = None, interpret: bool = False):
         self.record = record
         self.sink = sink
         self.preset = preset
-        self._m = Members([preset])
+        # interpret: step with the kernel's interpreted twin (same bits) while this process has
+        # not compiled the kernel yet, instead of compiling it (members.Members._advance_serial)
+        self._m = Members([preset], interpret=interpret)
         self._chunks: list[np.ndarray] = []
         self._wide = preset.camera.measure == "image"  # rows carry the lost column (sticky)
 
