@@ -88,7 +88,7 @@ def test_the_first_page_load_shows_the_run_from_its_start(app, request) -> None:
     print(f"first view: t = {shown} s, {since_connect:.1f} s after the connect, "
           f"{uptime:.1f} s of uptime")
     # Nothing was stepped before the connect: the first change of the run is its Play, at step 0
-    # (once the simulation is prepared: a cold kernel cache compiles first).
+    # (it does not wait for a cold kernel cache: the run steps interpreted until it is compiled).
     wait_for(lambda: dash.runner.session_snapshot().changes, 120, "the first tab's Play")
     first = dash.runner.session_snapshot().changes[0]
     assert (first.kind, first.step, first.t_s) == ("play", 0, 0.0)

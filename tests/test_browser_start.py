@@ -1,8 +1,9 @@
 """The first start in a real browser: ``serve`` with an empty kernel cache, the page opened at once.
 
-The page must say the simulation is being prepared (with an estimate) while numba compiles, then
-play by itself; the terminal prints a "ready" line. A fresh NUMBA_CACHE_DIR makes the compile real
-(no stand-in): the arm preset is used because its kernel takes longest, so a page that takes a few
+The run must not wait for numba: the page plays by itself while it says the simulation is being
+compiled (with an estimate, and that it runs interpreted meanwhile), the terminal then prints a
+"ready" line and the page stops saying it. A fresh NUMBA_CACHE_DIR makes the compile real (no
+stand-in): the arm preset is used because its kernel takes longest, so a page that takes a few
 seconds to come up under load still meets the preparing state.
 """
 
@@ -55,7 +56,7 @@ def cold_server(tmp_path):
         proc.wait(20)
 
 
-def test_page_shows_preparing_then_plays(cold_server, browser):
+def test_page_plays_while_preparing_then_says_ready(cold_server, browser):
     proc, lines, port = cold_server
     page = new_page(browser, viewport={"width": 1280, "height": 800})
     try:
@@ -88,10 +89,19 @@ def test_page_shows_preparing_then_plays(cold_server, browser):
         preparing = [t for t in seen if "preparing the simulation" in t]
         assert preparing, f"the page never said it was preparing: {seen[:5]}"
         assert re.search(r"first run only, about \d+ s", preparing[0])
-        assert page.get_by_role("progressbar").count() == 0 or \
-            not page.get_by_role("progressbar").first.is_visible()
-        wait_for(lambda: any("ready" in x for x in lines), 30, "the terminal's ready line")
+        assert "runs interpreted meanwhile" in preparing[0]
+        # It moved before the compile ended: a line with t > 0 that still says "preparing".
+        moving = [t for t in preparing
+                  if float(re.search(r"t = (\d+\.\d) s", t).group(1)) > 0.0]
+        assert moving, f"the run waited for the compile: {preparing[:3]}"
+        wait_for(lambda: any("ready" in x for x in lines), 180, "the terminal's ready line")
         ready = next(x for x in lines if "ready" in x)
         assert "compiled, first run only" in ready
+        wait_for(lambda: "preparing" not in status.inner_text(), 30, "the preparing line to go")
+        assert page.get_by_role("progressbar").count() == 0 or \
+            not page.get_by_role("progressbar").first.is_visible()
+        t_ready = float(re.search(r"t = (\d+\.\d) s", status.inner_text()).group(1))
+        wait_for(lambda: float(re.search(r"t = (\d+\.\d) s", status.inner_text()).group(1))
+                 > t_ready, 60, "the run to go on, compiled")
     finally:
         page.close()

@@ -147,8 +147,6 @@ def _ready_line(prep) -> str:
 
 def _serve(args: argparse.Namespace, preset, name: str, source: str, presets_dir: Path,
            executor) -> int:
-    from app.gui.dashboard import Dashboard  # imported here so `run` and `validate` start fast
-
     server = start_server(args.host, args.port, args.allow_origin, label="handeye",
                           verbose=False)
     stop = threading.Event()
@@ -160,15 +158,21 @@ def _serve(args: argparse.Namespace, preset, name: str, source: str, presets_dir
     # after the URL line (a user quick on the keys, or a script waiting for that line), stops
     # the dashboard and the server cleanly.
     try:
+        # The address first, as soon as the server listens: the browser's page load (a second
+        # or more) then overlaps the imports and the building of the dashboard, which a tab
+        # that connects meanwhile receives as it is built (its first-tab Play included: viser
+        # calls a connect callback for the tabs already there).
+        host = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
+        print(f"handeye dashboard: http://{host}:{server.get_port()}  (preset {source}; presets "
+              f"folder {presets_dir}; Ctrl-C to stop)", flush=True)
+        from app.gui.dashboard import Dashboard  # here, so `run` and `validate` start fast
+
         dashboard = Dashboard(server, preset, name, presets_dir,
                               autoplay=getattr(args, "autoplay", False), executor=executor,
                               live_robustness=not getattr(args, "no_robustness_map", False),
                               prepare_rest=True)
         dashboard.start()
         prep = dashboard.preparation
-        host = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
-        print(f"handeye dashboard: http://{host}:{server.get_port()}  (preset {source}; presets "
-              f"folder {presets_dir}; Ctrl-C to stop)", flush=True)
         prep.when_ready(lambda: print(_ready_line(prep), flush=True))
         while not stop.wait(0.5):
             pass

@@ -89,10 +89,11 @@ class Dashboard:
         self.autoplay = autoplay
         self._first_client = threading.Event()  # set when the first tab connected
         self.first_tab_at: float | None = None  # time.monotonic() of that moment
-        self.runner = Runner(preset, name=loaded_name)
         # The start preset's kernel is compiled from start() on, in the background (and, with
         # prepare_rest, the other kernels later in a child process): app/runtime/prepare.py.
+        # The run does not wait for it: its tracks step interpreted until it is loaded.
         self.preparation = Preparation(preset, rest=prepare_rest)
+        self.runner = Runner(preset, name=loaded_name, prepare=self.preparation.ensure)
         self.editor = PresetEditor(self.runner, preset, loaded_name)
         self._image_views: dict[tuple[int, int], ImageView] = {}  # (width, line px) -> drawer
         image = ImageView(preset.camera.image_size_px).render(None, None)
@@ -156,7 +157,7 @@ class Dashboard:
         self.runner.start()
         if self.autoplay:
             self._first_client.set()
-            self.preparation.when_ready(self.runner.play)
+            self.runner.play()
         self._stop.clear()
         self._thread = threading.Thread(target=self._loop, name="handeye-render", daemon=True)
         self._thread.start()
@@ -185,7 +186,7 @@ class Dashboard:
             return
         self._first_client.set()
         self.first_tab_at = time.monotonic()
-        self.preparation.when_ready(self.runner.play)
+        self.runner.play()
 
     def _set_initial_camera(self, preset: Preset) -> None:
         """Point new tabs' 3D view (and viser's "Reset view") at the work space: camera, arm, hand

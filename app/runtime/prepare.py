@@ -1,20 +1,25 @@
 """Preparing the simulation at server start: the start preset's kernel first, the rest later.
 
 The compiled kernel (handeye_core.kernel) is compiled by numba on first use and cached on disk.
-On a fresh install that took 13.6 s, and it used to start only when the first tab connected, with
-nothing on the page to say so. :class:`Preparation` starts at server start, in a thread:
+On a fresh install that takes seconds (13.6 s when the issue was filed, with the compile started
+only when the first tab connected). The live run does not wait for it: its tracks step with the
+kernel's interpreted twin (handeye_core.interpret: the same source, the same bits) until the
+compiled kernel is loaded in this process. :class:`Preparation` starts at server start, in a
+thread:
 
 1. the kernel for the start preset's law and kinematics only (kernel.advance_one: one law, one
    motion), by one frame of a throw-away Simulation of that preset: compiled in a spawned child
    when numba's cache does not hold it (so the compiler does not take the web server's
-   interpreter lock while the page loads), then loaded here; the page shows "preparing the
-   simulation" with an estimate meanwhile, the terminal a "ready" line when done;
+   interpreter lock), then loaded here; the page says it is compiling, with an estimate, while
+   the run already plays; the terminal prints a "ready" line when done;
 2. then, when ``rest`` is set (``serve``), the other kernels (every other law of the start
    kinematics, the batch kernels the sweep, tune and study use) in a spawned child process at low
-   priority, so they land in numba's cache without taking the server's interpreter lock.
+   priority, so they land in numba's cache without taking the server's interpreter lock;
+3. any other single-run kernel a track asks for (:meth:`Preparation.ensure`: a law switched to, a
+   compared law, the arm switched on), the same way as the first, one at a time.
 
-Nothing here blocks a caller: :meth:`when_ready` runs a function at once when ready, else once
-the preparation ends (the first tab's Play, --autoplay, the Play button).
+Nothing here blocks a caller: :meth:`when_ready` runs a function at once when the first kernel is
+ready, else once it is (the terminal's ready line, the live robustness map's start).
 """
 
 from __future__ import annotations
@@ -69,14 +74,16 @@ class PrepState:
     def text(self) -> str:
         """The page's line for it ("" when ready)."""
         if self.phase == "failed":
-            return f"**could not prepare the simulation**: {self.error}"
+            return (f"**could not compile the simulation** ({self.error}); it runs interpreted "
+                    f"(slower, the same results)")
         if self.phase != "preparing":
             return ""
         if not self.compiling:
-            return "loading the simulation…"
+            return "loading the compiled simulation…"
         left = max(1, round(self.estimate_s - self.elapsed_s))
-        return (f"**preparing the simulation**, first run only, about {round(self.estimate_s)} s "
-                f"({left} s left)")
+        return (f"**preparing the simulation** (compiling, first run only, about "
+                f"{round(self.estimate_s)} s, {left} s left); it runs interpreted meanwhile, "
+                f"with the same results")
 
 
 def compile_for(preset: Preset) -> None:
@@ -89,10 +96,8 @@ def compile_for(preset: Preset) -> None:
 def is_cached(preset: Preset) -> bool:
     """Whether numba's cache already holds the kernel of ``preset``'s law and kinematics."""
     from handeye_core import kernel as K
-    from handeye_core.controllers import controller_for
 
-    kin = K.KIN_ARM if preset.robot.kinematics == "arm" else K.KIN_POINT
-    return K.cached_one(controller_for(preset.controller.kind).law_id, kin)
+    return K.cached_one(*kernel_key(preset))
 
 
 def compile_in_child(preset: Preset, started: Callable[[object], None] = lambda _p: None) -> None:
@@ -136,8 +141,19 @@ def prepare_rest(preset: Preset) -> None:
         k for k in CONTROLLERS if k != preset.controller.kind)})])
 
 
+def kernel_key(preset: Preset) -> tuple[int, int]:
+    """(law id, kinematics): what the single-run kernel (kernel.advance_one) is compiled for."""
+    from handeye_core import kernel as K
+    from handeye_core.controllers import controller_for
+
+    kin = K.KIN_ARM if preset.robot.kinematics == "arm" else K.KIN_POINT
+    return controller_for(preset.controller.kind).law_id, kin
+
+
 class Preparation:
-    """The start preset's kernel, compiled in a thread from :meth:`start` (see the module)."""
+    """The kernels the live run needs, compiled and loaded in a thread from :meth:`start`: the
+    start preset's first (its progress is :meth:`state`), then any other a track asks for by
+    :meth:`ensure` (a law switched to, a compared law). See the module."""
 
     def __init__(self, preset: Preset, *, rest: bool = False,
                  clock: Callable[[], float] = time.monotonic):
@@ -154,15 +170,36 @@ class Preparation:
         self._waiting: list[Callable[[], None]] = []
         self._done = threading.Event()
         self._thread: threading.Thread | None = None
-        self._child: multiprocessing.process.BaseProcess | None = None
+        self._children: list[multiprocessing.process.BaseProcess] = []
         self._stopping = False
+        self._asked = {kernel_key(preset)}  # kernels asked for (queued, prepared or failed)
+        self._queue: list[Preset] = []  # presets whose kernel is asked for after the start's
+        self._wake = threading.Event()
 
     def start(self) -> None:
         self._started = self._clock()
         self._thread = threading.Thread(target=self._run, name="handeye-prepare", daemon=True)
         self._thread.start()
 
-    def _run(self) -> None:
+    def ensure(self, preset: Preset) -> None:
+        """Have the kernel of ``preset``'s law and kinematics prepared too, in the background
+        (the tracks of the live run ask before every step, so this is one set lookup when it
+        was asked before). Meanwhile the track steps with the interpreted twin."""
+        try:
+            key = kernel_key(preset)
+        except KeyError:  # not a law of the registry: the run reports it itself
+            return
+        if key in self._asked:
+            return
+        with self._lock:
+            if key in self._asked:
+                return
+            self._asked.add(key)
+            self._queue.append(preset)
+        self._wake.set()
+
+    def _load(self, preset: Preset) -> None:
+        """Compile ``preset``'s kernel in a child when numba's cache lacks it, then load it here."""
         from numba.core import event as numba_event
 
         prep = self
@@ -174,14 +211,17 @@ class Preparation:
             def on_end(self, event) -> None:
                 pass
 
+        if not is_cached(preset):
+            self._compiling = True
+            compile_in_child(preset, self._children.append)  # then loaded here from the cache
+        with numba_event.install_listener("numba:compile", Listener()):
+            compile_for(preset)
+
+    def _run(self) -> None:
         try:
-            if not is_cached(self.preset):
-                self._compiling = True
-                compile_in_child(self.preset, self._set_child)  # then loaded here from the cache
-            with numba_event.install_listener("numba:compile", Listener()):
-                compile_for(self.preset)
+            self._load(self.preset)
             phase, error = "ready", ""
-        except Exception as exc:  # shown in the page and the terminal; the run reports it too
+        except Exception as exc:  # shown in the page and the terminal; the run goes on interpreted
             if self._stopping:
                 return
             log.exception("preparing the simulation failed")
@@ -195,25 +235,38 @@ class Preparation:
             fn()
         if self.rest and phase == "ready":
             self._start_rest()
-
-    def _set_child(self, child) -> None:
-        self._child = child
+        while not self._stopping:  # the kernels asked for later, one at a time
+            self._wake.wait()
+            with self._lock:
+                self._wake.clear()
+                queue, self._queue = self._queue, []
+            for preset in queue:
+                if self._stopping:
+                    return
+                try:
+                    self._load(preset)
+                except Exception:  # the track goes on with the interpreted twin
+                    if not self._stopping:
+                        log.exception("preparing the simulation of %s failed",
+                                      preset.controller.kind)
 
     def _start_rest(self) -> None:
         if self._stopping:
             return
         ctx = multiprocessing.get_context("spawn")
-        self._child = ctx.Process(target=prepare_rest, args=(self.preset,),
-                                  name="handeye-prepare-rest", daemon=True)
-        self._child.start()
+        child = ctx.Process(target=prepare_rest, args=(self.preset,), name="handeye-prepare-rest",
+                            daemon=True)
+        child.start()
+        self._children.append(child)
 
     def stop(self) -> None:
-        """End a compiling child process, if one still runs."""
+        """End the compiling child processes that still run, and the thread's wait."""
         self._stopping = True
-        child = self._child
-        if child is not None and child.is_alive():
-            child.terminate()
-            child.join(5.0)
+        self._wake.set()
+        for child in list(self._children):
+            if child.is_alive():
+                child.terminate()
+                child.join(5.0)
 
     def wait(self, timeout: float | None = None) -> bool:
         return self._done.wait(timeout)

@@ -92,8 +92,10 @@ class Runner:
     """
 
     def __init__(self, preset: Preset, *, capacity: int = 1 << 15, tick_s: float = 0.005,
-                 clock: Callable[[], float] = time.monotonic, name: str = ""):
+                 clock: Callable[[], float] = time.monotonic, name: str = "",
+                 prepare: Callable[[Preset], None] | None = None):
         self.tick_s = tick_s
+        self._prepare = prepare  # the tracks' kernels, prepared in the background (track.Track)
         self._clock = clock
         self._capacity = capacity
         # Lock order, where both are held: _state, then the mailbox's.
@@ -102,7 +104,7 @@ class Runner:
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self.preset = preset
-        self.live = Track(preset, capacity)
+        self.live = Track(preset, capacity, prepare)
         self.compared: ComparedTrack | None = None
         self.pinned: Pinned | None = None
         self.replay: ReplayTrack | None = None  # the pinned run's re-run (after a restart)
@@ -398,7 +400,8 @@ class Runner:
     def _set_compared(self, choice: tuple[ControllerParams, str] | None) -> None:
         """(state lock held) Add, replace or remove the comparison run (a reset follows)."""
         self.compared = (None if choice is None
-                         else ComparedTrack(self.preset, choice[0], choice[1], self._capacity))
+                         else ComparedTrack(self.preset, choice[0], choice[1], self._capacity,
+                                            self._prepare))
 
     # -- the session record (state lock held) ------------------------------------------------------
     def _record(self, kind: str, preset: Preset | None = None, value: float | None = None,
@@ -459,7 +462,7 @@ class Runner:
         if self.compared is not None:
             self.compared.restart(self.preset)
         pin = self.pinned
-        self.replay = (ReplayTrack(pin, self._capacity)
+        self.replay = (ReplayTrack(pin, self._capacity, self._prepare)
                        if pin is not None and pin.replayable else None)
         self.generation += 1
         self._mail.clear_error()

@@ -13,6 +13,8 @@ that lock.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from handeye_core.params import ControllerParams, Preset
@@ -30,10 +32,19 @@ def ghost_preset(live: Preset, controller: ControllerParams) -> Preset:
 
 
 class Track:
-    """One Simulation, the last ``capacity`` rows it stepped and its whole run (decimated)."""
+    """One Simulation, the last ``capacity`` rows it stepped and its whole run (decimated).
 
-    def __init__(self, preset: Preset, capacity: int):
-        self.sim = Simulation(preset, record=False)
+    With ``prepare`` (the dashboard's Preparation.ensure), the track never compiles the kernel
+    in the simulation thread (seconds with the page frozen on a fresh install): before each step
+    it asks ``prepare`` for its preset's kernel, which is compiled in the background, and steps
+    with the interpreted twin (the same bits) until that kernel is loaded. Without it (tests,
+    tools), the first step compiles.
+    """
+
+    def __init__(self, preset: Preset, capacity: int,
+                 prepare: Callable[[Preset], None] | None = None):
+        self._prepare = prepare
+        self.sim = Simulation(preset, record=False, interpret=prepare is not None)
         self.buffer = RingBuffer(capacity)
         self.history = DecimatedHistory()
 
@@ -50,9 +61,14 @@ class Track:
 
     def advance(self, n: int) -> np.ndarray:
         """Step up to ``n`` frames (fewer if the run ends); the rows stepped, also kept here."""
-        rows = self.sim.advance(n)
+        rows = self._step(n)
         self._keep(rows)
         return rows
+
+    def _step(self, n: int) -> np.ndarray:
+        if self._prepare is not None:
+            self._prepare(self.sim.preset)
+        return self.sim.advance(n)
 
     def _keep(self, rows: np.ndarray) -> None:
         self.buffer.extend(rows)
@@ -67,8 +83,9 @@ class ComparedTrack(Track):
     """The comparison ("ghost") run: the live preset with ``controller`` in place of its own, so it
     shares the scenario, the noise sequence and every live edit but the controller."""
 
-    def __init__(self, live: Preset, controller: ControllerParams, name: str, capacity: int):
-        super().__init__(ghost_preset(live, controller), capacity)
+    def __init__(self, live: Preset, controller: ControllerParams, name: str, capacity: int,
+                 prepare: Callable[[Preset], None] | None = None):
+        super().__init__(ghost_preset(live, controller), capacity, prepare)
         self.controller = controller
         self.name = name
 
@@ -89,8 +106,9 @@ class ReplayTrack(Track):
     """A pinned run stepped again from t = 0, each of its changes applied right before the frame
     it was applied at, so with the same seed it equals the pinned run point for point."""
 
-    def __init__(self, pinned: Pinned, capacity: int):
-        super().__init__(pinned.start, capacity)
+    def __init__(self, pinned: Pinned, capacity: int,
+                 prepare: Callable[[Preset], None] | None = None):
+        super().__init__(pinned.start, capacity, prepare)
         self.pinned = pinned
         self._next = 0  # index of the next snapshot to apply
 
@@ -105,7 +123,7 @@ class ReplayTrack(Track):
             k = left
             if self._next < len(snaps):
                 k = min(k, snaps[self._next][0] - sim.frame)
-            rows = sim.advance(k)
+            rows = self._step(k)
             if not len(rows):
                 break
             self._keep(rows)

@@ -52,28 +52,20 @@ class RunPanel:
     def _on_button(self, event: viser.GuiEvent) -> None:
         action = event.target.value
         if action == "Play":
-            self.when_ready(self.runner.play)
+            self.runner.play()
         elif action == "Pause":
             self.runner.pause()
         elif action == "Step":
-            self.when_ready(self.runner.step_once)
+            self.runner.step_once()
         elif action == "Reset":
             self.runner.reset()
 
     def _on_speed(self, _event: viser.GuiEvent) -> None:
         self.runner.set_speed(float(self.speed.value.lstrip("x")))
 
-    def when_ready(self, fn) -> None:
-        """Run ``fn`` now, or once the simulation is prepared (it would wait for numba anyway,
-        holding the run's state and freezing the page meanwhile)."""
-        if self.preparation is None:
-            fn()
-        else:
-            self.preparation.when_ready(fn)
-
     def show_preparation(self) -> None:
-        """Refresh the preparing line and progress bar (every render tick: the run's view does
-        not change meanwhile, so the status line would not be redrawn)."""
+        """Refresh the preparing line and progress bar (every render tick: a paused run's view
+        does not change, so the status line would not be redrawn)."""
         if self.preparation is None:
             return
         prep = self.preparation.state()
@@ -91,9 +83,7 @@ class RunPanel:
         self._view = view
         state = view.state
         prep = self.preparation.state().text() if self.preparation is not None else ""
-        if prep and not view.playing and view.frame == 0:
-            text = prep
-        elif view.error:
+        if view.error:
             text = f"**error**: {view.error}"
         elif state in ("diverged", "lost"):
             text = f"**{state}** — {view.reason}. Press Reset."
@@ -107,7 +97,8 @@ class RunPanel:
         if view.playing and view.actual_speed is not None:
             rate = f" (actual x{view.actual_speed:.2f}{', lagging' if view.lagging else ''})"
         self.status.content = (f"**t = {view.t:.1f} s** / {view.preset.scenario.duration_s:g} s · "
-                               f"{text} · {speed_label(view.speed)}{rate}")
+                               f"{text} · {speed_label(view.speed)}{rate}"
+                               + (f"  \n{prep}" if prep else ""))  # a line of its own
 
 
 class SetupPanel:

@@ -1,0 +1,107 @@
+"""The dashboard's preparation of the compiled kernel (app/runtime/prepare.py) and the tracks
+that step interpreted until it is loaded (app/runtime/track.py).
+
+The compile itself is real only in test_browser_start.py (a fresh kernel cache); here the load is
+a recorded stand-in, so what is checked is the bookkeeping: the start preset first, each other
+kernel asked for once, a failure reported while the run goes on, and that every track asks for
+its own kernel before it steps.
+"""
+
+from __future__ import annotations
+
+import threading
+
+from handeye_core.presets import load_builtin
+from handeye_core.sweep import with_values
+
+from app.runtime.prepare import Preparation, PrepState, kernel_key
+from app.runtime.runner import Runner
+from app.runtime.track import Track
+
+START = load_builtin("paper-simulation")
+IBVS = with_values(START, {"controller.kind": "ibvs"})
+ARM = with_values(START, {"robot.kinematics": "arm"})
+
+
+class Loads:
+    """A stand-in for Preparation._load: records the presets, fails those asked to."""
+
+    def __init__(self, fail: set[tuple[int, int]] = frozenset()):
+        self.seen: list[tuple[int, int]] = []
+        self.fail = fail
+        self.event = threading.Event()
+
+    def __call__(self, preset) -> None:
+        key = kernel_key(preset)
+        self.seen.append(key)
+        self.event.set()
+        if key in self.fail:
+            raise RuntimeError("the compiling process ended with exit code 1")
+
+
+def _wait_for(cond, timeout=10.0) -> None:
+    end = threading.Event()
+    for _ in range(int(timeout / 0.01)):
+        if cond():
+            return
+        end.wait(0.01)
+    raise AssertionError("timed out")
+
+
+def test_start_preset_first_then_each_other_kernel_once(monkeypatch):
+    loads = Loads()
+    prep = Preparation(START)
+    monkeypatch.setattr(prep, "_load", loads)
+    ran = []
+    assert prep.when_ready(lambda: ran.append("ready")) is True  # deferred while preparing
+    prep.start()
+    assert prep.wait(10)
+    assert prep.state().phase == "ready" and ran == ["ready"]
+    for preset in (START, IBVS, IBVS, ARM, with_values(IBVS, {"controller.x.k0": 1.0})):
+        prep.ensure(preset)  # the gains do not matter, only law and kinematics
+    _wait_for(lambda: len(loads.seen) == 3)
+    assert loads.seen == [kernel_key(START), kernel_key(IBVS), kernel_key(ARM)]
+    assert kernel_key(IBVS) != kernel_key(START) != kernel_key(ARM)
+    prep.stop()
+
+
+def test_a_failed_first_kernel_is_said_and_the_rest_still_prepared(monkeypatch):
+    loads = Loads(fail={kernel_key(START)})
+    prep = Preparation(START)
+    monkeypatch.setattr(prep, "_load", loads)
+    prep.start()
+    assert prep.wait(10)
+    state = prep.state()
+    assert state.phase == "failed" and "exit code 1" in state.error
+    assert "runs interpreted" in state.text()  # the run goes on without the compiled kernel
+    prep.ensure(IBVS)
+    _wait_for(lambda: kernel_key(IBVS) in loads.seen)
+    prep.stop()
+
+
+def test_the_preparing_line_says_the_run_goes_on_meanwhile():
+    text = PrepState("preparing", True, 2.0, 9.0).text()
+    assert "first run only, about 9 s" in text and "7 s left" in text
+    assert "runs interpreted meanwhile" in text and "same results" in text
+    assert PrepState("ready", True, 9.0, 9.0).text() == ""
+
+
+def test_a_track_asks_for_its_kernel_before_every_step_and_interprets():
+    asked = []
+    track = Track(START, 64, prepare=asked.append)
+    assert track.sim._m.interpret is True
+    track.advance(3)
+    track.sim.set_params(IBVS)  # a law switched to live
+    track.advance(2)
+    assert [kernel_key(p) for p in asked] == [kernel_key(START), kernel_key(IBVS)]
+    assert Track(START, 64).sim._m.interpret is False  # no preparation: compiles as before
+
+
+def test_the_runner_gives_every_track_the_preparation():
+    asked = []
+    runner = Runner(START, prepare=asked.append)
+    runner.set_ghost(IBVS.controller, "ibvs")
+    runner.step_once()
+    runner.tick(0.0)
+    assert {kernel_key(p) for p in asked} == {kernel_key(START), kernel_key(IBVS)}
+    assert runner.compared is not None and runner.compared.sim._m.interpret is True
