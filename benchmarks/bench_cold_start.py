@@ -4,7 +4,10 @@ to the first moving frame (issue 16's targets: 5 s with an empty kernel cache, 2
 Starts ``handeye-dashboard serve --port 0`` in a child process with NUMBA_CACHE_DIR pointing at a
 fresh, empty folder (cold: numba compiles), opens the page in headless Chromium the moment the URL
 line is printed, and reads the page's status line until its clock shows t > 0 (the first moving
-frame). Then the same again with that folder kept (warm: numba loads its cache). Prints, per run:
+frame), and on until the terminal's ready line. Then, with every other kernel compiled into that
+folder too (what the rest of a first session leaves there), the same again (warm: numba loads its
+cache). The browser is started, and the new tab made, before each clock starts: a user's browser
+is open already. Prints, per run:
 seconds from the process start to the URL line, to the page's "preparing" line (if seen), to the
 terminal's "ready" line, and to the first moving frame; and the load average (the machine may be
 shared: figures under load are not the quiet machine's).
@@ -29,7 +32,7 @@ sys.path.insert(0, str(ROOT))
 
 from devtools.chromium import launch  # noqa: E402
 
-_URL = re.compile(r"http://127\.0\.0\.1:(\d+)")
+_URL = re.compile(r"handeye dashboard: http://127\.0\.0\.1:(\d+)")
 _CLOCK = re.compile(r"t = (\d+\.\d) s")
 _WATCH = """window.__prep = 0; new MutationObserver(() => { if (window.__prep) return;
   for (const el of document.querySelectorAll('p'))
@@ -44,6 +47,9 @@ def one_start(cache: str, preset: str, browser, timeout_s: float = 180.0) -> dic
     """Seconds from `serve`'s start to its URL line, the page's preparing line, the ready line
     and the first moving frame."""
     env = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONUNBUFFERED="1")
+    # The browser is open already (a user's is): its new tab is made before the clock starts.
+    page = browser.new_page(viewport={"width": 1280, "height": 800})
+    page.add_init_script(_WATCH)  # notes when the page first says "preparing"
     with tempfile.TemporaryDirectory() as presets:
         t0, wall0 = time.monotonic(), time.time()
         proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", "0",
@@ -67,8 +73,6 @@ def one_start(cache: str, preset: str, browser, timeout_s: float = 180.0) -> dic
         try:
             if not got_port.wait(timeout_s):
                 raise RuntimeError("serve printed no URL")
-            page = browser.new_page(viewport={"width": 1280, "height": 800})
-            page.add_init_script(_WATCH)  # notes when the page first says "preparing"
             page.goto(f"http://127.0.0.1:{port[0]}")
             end = t0 + timeout_s
             while time.monotonic() < end:
@@ -84,6 +88,10 @@ def one_start(cache: str, preset: str, browser, timeout_s: float = 180.0) -> dic
                     marks["moving"] = time.monotonic() - t0
                     break
                 time.sleep(0.05)
+            # The run moves before the compile ends (it steps interpreted meanwhile): wait for
+            # the ready line, so the compiled kernel is in the cache for the warm start.
+            while "ready" not in marks and time.monotonic() < end and proc.poll() is None:
+                time.sleep(0.05)
             seen = page.evaluate("window.__prep || 0")
             if seen:  # the page's clock (ms since the epoch) against ours
                 marks["preparing"] = seen / 1000.0 - (wall0 + 0.0)
@@ -92,6 +100,17 @@ def one_start(cache: str, preset: str, browser, timeout_s: float = 180.0) -> dic
             proc.terminate()
             proc.wait(10)
     return marks
+
+
+def complete_cache(cache: str, preset: str) -> None:
+    """Compile into ``cache`` what a first session leaves there besides the first run's kernel
+    (``serve`` compiles it in the background after "ready": every law, the batch kernels): the
+    cold start is stopped once it is ready, before that is done."""
+    code = ("from app.runtime.prepare import prepare_rest; "
+            "from handeye_core.presets import load_builtin; "
+            f"prepare_rest(load_builtin({preset!r}))")
+    subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True,
+                   env=dict(os.environ, NUMBA_CACHE_DIR=cache), stderr=subprocess.DEVNULL)
 
 
 def main() -> int:
@@ -106,6 +125,8 @@ def main() -> int:
         for _ in range(args.runs):
             with tempfile.TemporaryDirectory() as cache:
                 for kind in ("cold", "warm"):
+                    if kind == "warm":  # every kernel in the cache, as after a first session
+                        complete_cache(cache, args.preset)
                     load = os.getloadavg()[0]
                     m = one_start(cache, args.preset, browser)
                     figures = "  ".join(f"{k} {v:5.1f} s" for k, v in m.items())
