@@ -10,7 +10,9 @@ cache). The browser is started, and the new tab made, before each clock starts: 
 is open already. Prints, per run:
 seconds from the process start to the URL line, to the page's "preparing" line (if seen), to the
 terminal's "ready" line, and to the first moving frame; and the load average (the machine may be
-shared: figures under load are not the quiet machine's).
+shared: figures under load are not the quiet machine's). Last, the floor: how long a bare viser
+page (one text, counted up by a thread) takes from navigation to its first moving clock in the
+same browser, which no dashboard can beat.
 
 Usage: python benchmarks/bench_cold_start.py [--runs 1] [--preset paper-simulation]
 """
@@ -104,13 +106,49 @@ def one_start(cache: str, preset: str, browser, timeout_s: float = 180.0) -> dic
 
 def complete_cache(cache: str, preset: str) -> None:
     """Compile into ``cache`` what a first session leaves there besides the first run's kernel
-    (``serve`` compiles it in the background after "ready": every law, the batch kernels): the
-    cold start is stopped once it is ready, before that is done."""
+    (``serve`` compiles it in the background once the first tab is up: every law, the batch
+    kernels): the cold start is stopped once it is ready, before that is done."""
     code = ("from app.runtime.prepare import prepare_rest; "
             "from handeye_core.presets import load_builtin; "
             f"prepare_rest(load_builtin({preset!r}))")
     subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True,
                    env=dict(os.environ, NUMBA_CACHE_DIR=cache), stderr=subprocess.DEVNULL)
+
+
+def bare_page_s(browser, loads: int = 3) -> list[float]:
+    """Seconds from navigation to the first moving clock of a bare viser page (one text, counted
+    up at 25 Hz by a thread): the floor this browser and machine put under any viser page."""
+    import viser
+
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    text = server.gui.add_markdown("t = 0.0 s")
+    stop = threading.Event()
+
+    def count() -> None:
+        t = 0.0
+        while not stop.wait(0.04):
+            t += 0.04
+            text.content = f"t = {t:.1f} s"
+
+    threading.Thread(target=count, daemon=True).start()
+    out = []
+    try:
+        for _ in range(loads):
+            page = browser.new_page(viewport={"width": 1280, "height": 800})
+            t0 = time.monotonic()
+            page.goto(f"http://127.0.0.1:{server.get_port()}")
+            while time.monotonic() < t0 + 60:
+                text_now = page.evaluate(_STATUS)
+                m = _CLOCK.search(text_now or "")
+                if m and float(m.group(1)) > 0.0:
+                    break
+                time.sleep(0.02)
+            out.append(time.monotonic() - t0)
+            page.close()
+    finally:
+        stop.set()
+        server.stop()
+    return out
 
 
 def main() -> int:
@@ -132,7 +170,11 @@ def main() -> int:
                     figures = "  ".join(f"{k} {v:5.1f} s" for k, v in m.items())
                     print(f"{kind}: {figures}   (load average {load:.1f} at start, "
                           f"{os.getloadavg()[0]:.1f} at end, {os.cpu_count()} cores)", flush=True)
+        floor = bare_page_s(browser)
         browser.close()
+    print("floor: a bare viser page's clock moves "
+          + ", ".join(f"{v:.1f}" for v in floor) + " s after navigation (this browser, this "
+          "machine); add the URL line's time for the floor of a start")
     print("targets: first moving frame within 5 s cold, 2 s warm (a quiet machine)")
     return 0
 

@@ -105,3 +105,67 @@ def test_the_runner_gives_every_track_the_preparation():
     runner.tick(0.0)
     assert {kernel_key(p) for p in asked} == {kernel_key(START), kernel_key(IBVS)}
     assert runner.compared is not None and runner.compared.sim._m.interpret is True
+
+
+def test_the_rest_starts_once_only_after_the_first_kernel_and_only_with_rest(monkeypatch):
+    started = []
+
+    class Child:
+        def __init__(self, *, target, args, name, daemon):
+            self.name = name
+
+        def start(self):
+            started.append(self.name)
+
+        def is_alive(self):
+            return False
+
+    class Ctx:
+        Process = Child
+
+    import app.runtime.prepare as prepare
+
+    monkeypatch.setattr(prepare.multiprocessing, "get_context", lambda _kind: Ctx())
+    prep = Preparation(START, rest=True)
+    monkeypatch.setattr(prep, "_load", Loads())
+    prep.start_rest()  # still preparing: nothing yet
+    assert started == []
+    prep.start()
+    assert prep.wait(10)
+    prep.start_rest()
+    prep.start_rest()
+    assert started == ["handeye-prepare-rest"]
+    without = Preparation(START)  # rest not asked for (tests, tools)
+    monkeypatch.setattr(without, "_load", Loads())
+    without.start()
+    assert without.wait(10)
+    without.start_rest()
+    assert started == ["handeye-prepare-rest"]
+    prep.stop()
+    without.stop()
+
+
+def test_background_work_waits_for_the_kernel_and_the_first_tab(dash, monkeypatch):
+    """The live map's worker and the other kernels' compile start once the first kernel is ready
+    and the first tab has had FIRST_VIEW_S to come up, once."""
+    import time
+
+    from app.gui.dashboard import FIRST_VIEW_S
+
+    calls = []
+    monkeypatch.setattr(dash.robustness, "request", lambda: calls.append("map"))
+    monkeypatch.setattr(dash.preparation, "start_rest", lambda: calls.append("rest"))
+    phase = ["preparing"]
+    monkeypatch.setattr(dash.preparation, "state",
+                        lambda: PrepState(phase[0], True, 1.0, 9.0))
+    now = time.monotonic()
+    dash.started_at = now - 10.0
+    dash.first_tab_at = now - 10.0
+    assert dash.start_background() is False  # the first kernel is not ready
+    phase[0] = "ready"
+    dash.first_tab_at = now  # a tab that has just connected
+    assert dash.start_background() is False and calls == []
+    dash.first_tab_at = now - FIRST_VIEW_S - 0.1
+    assert dash.start_background() is True
+    assert dash.start_background() is True
+    assert calls == ["map", "rest"]

@@ -48,6 +48,10 @@ from app.gui.widgets.scene import SceneView
 
 log = logging.getLogger(__name__)
 FRUSTUM_IMAGE = (200, 3)  # the frustum's picture: width px, line px
+#: Seconds the first tab is given to come up before the background work starts (the live map's
+#: worker, the other kernels' compile): on 2 cores, started at once they slowed its first frames
+#: (benchmarks/bench_cold_start.py, warm: 3.8 s to the first moving frame, 3.1 s with them later).
+FIRST_VIEW_S = 3.0
 LIVE_PANEL_PX, MAIN_PANEL_PX = 420, 400  # the docked panels' widths (the 3D canvas is between)
 _P = [INDEX["p_x"], INDEX["p_y"]]
 _REF = [INDEX["p_ref_x"], INDEX["p_ref_y"]]
@@ -104,6 +108,8 @@ class Dashboard:
         self.frustum_every = max(1, int(round(render_hz / 4.0)))  # the frustum's picture at 4 Hz
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self.started_at = time.monotonic()  # set again by start()
+        self._background_started = False
 
         gui = server.gui
         gui.configure_theme(titlebar_content=None, control_width="large", show_share_button=False)
@@ -153,6 +159,7 @@ class Dashboard:
 
     # -- lifecycle --------------------------------------------------------------------------------
     def start(self) -> None:
+        self.started_at = time.monotonic()
         self.preparation.start()
         self.runner.start()
         if self.autoplay:
@@ -161,10 +168,22 @@ class Dashboard:
         self._stop.clear()
         self._thread = threading.Thread(target=self._loop, name="handeye-render", daemon=True)
         self._thread.start()
-        # The map of the start preset, once the live run's kernel is ready: its worker process
-        # loads (on a fresh install, compiles) the batch kernel, which on 2 cores would slow the
-        # compile the first moving frame waits for.
-        self.preparation.when_ready(self.robustness.request)
+
+    def start_background(self) -> bool:
+        """(render loop) Start the work the first view does not need, once the live run's kernel
+        is ready and the first tab has had FIRST_VIEW_S to come up (or the server, when no tab
+        has connected): the map of the start preset (its worker process loads, on a fresh
+        install compiles, the batch kernel) and the other kernels' compile. True once started."""
+        if self._background_started:
+            return True
+        since = max(self.started_at, self.first_tab_at or 0.0)
+        if (self.preparation.state().phase == "preparing"
+                or time.monotonic() - since < FIRST_VIEW_S):
+            return False
+        self._background_started = True
+        self.robustness.request()
+        self.preparation.start_rest()
+        return True
 
     def stop(self) -> None:
         self._stop.set()
@@ -176,8 +195,8 @@ class Dashboard:
         for job in (self.sweep.job, self.tune.job, self.study.job, self.session.job):
             job.stop()
             job.wait(5.0)
+        self.preparation.stop()  # first: its ready callbacks would start a map worker again
         self.robustness.close()
-        self.preparation.stop()
         self.runner.stop()
 
     def _on_connect(self, _client: viser.ClientHandle) -> None:
@@ -210,6 +229,7 @@ class Dashboard:
         failed = False
         while not self._stop.is_set():
             try:
+                self.start_background()
                 self.run.show_preparation()
                 self.render_once(push_plots=self.render_count % self.plot_every == 0,
                                  only_if_changed=True)

@@ -12,14 +12,15 @@ thread:
    when numba's cache does not hold it (so the compiler does not take the web server's
    interpreter lock), then loaded here; the page says it is compiling, with an estimate, while
    the run already plays; the terminal prints a "ready" line when done;
-2. then, when ``rest`` is set (``serve``), the other kernels (every other law of the start
-   kinematics, the batch kernels the sweep, tune and study use) in a spawned child process at low
-   priority, so they land in numba's cache without taking the server's interpreter lock;
+2. then, when ``rest`` is set (``serve``) and the dashboard asks (:meth:`start_rest`, once the
+   first tab is up), the other kernels (every other law of the start kinematics, the batch
+   kernels the sweep, tune and study use) in a spawned child process at low priority, so they
+   land in numba's cache without taking the server's interpreter lock;
 3. any other single-run kernel a track asks for (:meth:`Preparation.ensure`: a law switched to, a
    compared law, the arm switched on), the same way as the first, one at a time.
 
 Nothing here blocks a caller: :meth:`when_ready` runs a function at once when the first kernel is
-ready, else once it is (the terminal's ready line, the live robustness map's start).
+ready, else once it is (the terminal's ready line).
 """
 
 from __future__ import annotations
@@ -106,12 +107,28 @@ def compile_in_child(preset: Preset, started: Callable[[object], None] = lambda 
     starved the web server, so the page itself came up late. ``started(process)`` is told the
     child (so it can be stopped)."""
     ctx = multiprocessing.get_context("spawn")
-    child = ctx.Process(target=compile_for, args=(preset,), name="handeye-prepare", daemon=True)
+    child = ctx.Process(target=_compile_at_low_priority, args=(preset,), name="handeye-prepare",
+                        daemon=True)
     child.start()
     started(child)
     child.join()
     if child.exitcode != 0:
         raise RuntimeError(f"the compiling process ended with exit code {child.exitcode}")
+
+
+def _low_priority() -> None:
+    try:
+        os.nice(10)
+    except (AttributeError, OSError):
+        pass
+
+
+def _compile_at_low_priority(preset: Preset) -> None:
+    """:func:`compile_for` for a child process, at low priority: the run does not wait for it
+    (it steps interpreted meanwhile), the browser drawing it does, and on 2 cores without a GPU
+    a compile at full priority starved the page for seconds."""
+    _low_priority()
+    compile_for(preset)
 
 
 def prepare_rest(preset: Preset) -> None:
@@ -123,10 +140,7 @@ def prepare_rest(preset: Preset) -> None:
     from handeye_core.members import PARALLEL_MIN
     from handeye_core.sweep import with_values
 
-    try:
-        os.nice(10)
-    except (AttributeError, OSError):
-        pass
+    _low_priority()
     # The terminal has said "ready": numba's "compiling" notice from here would only confuse.
     sys.stderr = open(os.devnull, "w")  # noqa: SIM115 (for the life of this child)
     short = with_values(preset, {"scenario.duration_s": 0.1})
@@ -172,6 +186,7 @@ class Preparation:
         self._thread: threading.Thread | None = None
         self._children: list[multiprocessing.process.BaseProcess] = []
         self._stopping = False
+        self._rest_started = False
         self._asked = {kernel_key(preset)}  # kernels asked for (queued, prepared or failed)
         self._queue: list[Preset] = []  # presets whose kernel is asked for after the start's
         self._wake = threading.Event()
@@ -226,6 +241,8 @@ class Preparation:
                 return
             log.exception("preparing the simulation failed")
             phase, error = "failed", f"{type(exc).__name__}: {exc}"
+        if self._stopping:  # the dashboard is closing: start nothing more (a map worker)
+            return
         with self._lock:
             self._phase, self._error = phase, error
             self._took_s = self._clock() - self._started
@@ -233,8 +250,6 @@ class Preparation:
         self._done.set()
         for fn in waiting:
             fn()
-        if self.rest and phase == "ready":
-            self._start_rest()
         while not self._stopping:  # the kernels asked for later, one at a time
             self._wake.wait()
             with self._lock:
@@ -250,9 +265,14 @@ class Preparation:
                         log.exception("preparing the simulation of %s failed",
                                       preset.controller.kind)
 
-    def _start_rest(self) -> None:
-        if self._stopping:
-            return
+    def start_rest(self) -> None:
+        """With ``rest`` (serve), compile the other kernels (:func:`prepare_rest`) in a child
+        process at low priority; once, after the first kernel is ready (the dashboard calls it
+        when the first tab is up)."""
+        with self._lock:
+            if not self.rest or self._rest_started or self._stopping or self._phase != "ready":
+                return
+            self._rest_started = True
         ctx = multiprocessing.get_context("spawn")
         child = ctx.Process(target=prepare_rest, args=(self.preset,), name="handeye-prepare-rest",
                             daemon=True)
