@@ -97,9 +97,12 @@ def test_page_plays_while_preparing_then_says_ready(cold_server, browser):
         wait_for(lambda: any("ready" in x for x in lines), 180, "the terminal's ready line")
         ready = next(x for x in lines if "ready" in x)
         assert "compiled, first run only" in ready
-        wait_for(lambda: "preparing" not in status.inner_text(), 30, "the preparing line to go")
-        assert page.get_by_role("progressbar").count() == 0 or \
-            not page.get_by_role("progressbar").first.is_visible()
+        wait_for(lambda: page.get_by_text("preparing the simulation").count() == 0, 30,
+                 "the preparing line to go")
+        # The bar goes with the line (both are set by one show_preparation, the bar first).
+        wait_for(lambda: page.get_by_role("progressbar").count() == 0
+                 or not page.get_by_role("progressbar").first.is_visible(), 5,
+                 "the progress bar to go with the preparing line")
         t_ready = float(re.search(r"t = (\d+\.\d) s", status.inner_text()).group(1))
         wait_for(lambda: float(re.search(r"t = (\d+\.\d) s", status.inner_text()).group(1))
                  > t_ready, 60, "the run to go on, compiled")

@@ -82,7 +82,7 @@ class RunPanel:
         """Refresh the status line (its state word is the metrics table's: RunView.state)."""
         self._view = view
         state = view.state
-        prep = self.preparation.state().text() if self.preparation is not None else ""
+        prep = self._prep_shown  # what show_preparation last showed, so line and bar agree
         if view.error:
             text = f"**error**: {view.error}"
         elif state in ("diverged", "lost"):
