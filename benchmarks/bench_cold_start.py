@@ -45,6 +45,21 @@ _STATUS = """() => { const p = [...document.querySelectorAll('p')].find(
     e => (e.innerText || '').startsWith('t = ')); return p ? p.innerText : null; }"""
 
 
+def wait_until_moving(page, end: float) -> bool:
+    """Poll the page's clock (the first paragraph starting "t = ") until it shows t > 0; False
+    if ``end`` (time.monotonic()) comes first."""
+    while time.monotonic() < end:
+        try:
+            text = page.evaluate(_STATUS)
+        except Exception:  # the page is still loading
+            text = None
+        m = _CLOCK.search(text or "")
+        if m and float(m.group(1)) > 0.0:
+            return True
+        time.sleep(0.02)
+    return False
+
+
 def one_start(cache: str, preset: str, browser, timeout_s: float = 180.0) -> dict[str, float]:
     """Seconds from `serve`'s start to its URL line, the page's preparing line, the ready line
     and the first moving frame."""
@@ -77,19 +92,8 @@ def one_start(cache: str, preset: str, browser, timeout_s: float = 180.0) -> dic
                 raise RuntimeError("serve printed no URL")
             page.goto(f"http://127.0.0.1:{port[0]}")
             end = t0 + timeout_s
-            while time.monotonic() < end:
-                try:  # the status line: the first paragraph starting "t = "
-                    text = page.evaluate(_STATUS)
-                except Exception:  # the page is still loading
-                    text = None
-                if not text:
-                    time.sleep(0.05)
-                    continue
-                m = _CLOCK.search(text)
-                if m and float(m.group(1)) > 0.0:
-                    marks["moving"] = time.monotonic() - t0
-                    break
-                time.sleep(0.05)
+            if wait_until_moving(page, end):
+                marks["moving"] = time.monotonic() - t0
             # The run moves before the compile ends (it steps interpreted meanwhile): wait for
             # the ready line, so the compiled kernel is in the cache for the warm start.
             while "ready" not in marks and time.monotonic() < end and proc.poll() is None:
@@ -137,12 +141,7 @@ def bare_page_s(browser, loads: int = 3) -> list[float]:
             page = browser.new_page(viewport={"width": 1280, "height": 800})
             t0 = time.monotonic()
             page.goto(f"http://127.0.0.1:{server.get_port()}")
-            while time.monotonic() < t0 + 60:
-                text_now = page.evaluate(_STATUS)
-                m = _CLOCK.search(text_now or "")
-                if m and float(m.group(1)) > 0.0:
-                    break
-                time.sleep(0.02)
+            wait_until_moving(page, t0 + 60.0)
             out.append(time.monotonic() - t0)
             page.close()
     finally:

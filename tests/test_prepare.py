@@ -9,14 +9,13 @@ its own kernel before it steps.
 
 from __future__ import annotations
 
-import threading
-
 from handeye_core.presets import load_builtin
 from handeye_core.sweep import with_values
 
 from app.runtime.prepare import Preparation, PrepState, kernel_key
 from app.runtime.runner import Runner
 from app.runtime.track import Track
+from helpers import wait_for
 
 START = load_builtin("paper-simulation")
 IBVS = with_values(START, {"controller.kind": "ibvs"})
@@ -29,23 +28,12 @@ class Loads:
     def __init__(self, fail: set[tuple[int, int]] = frozenset()):
         self.seen: list[tuple[int, int]] = []
         self.fail = fail
-        self.event = threading.Event()
 
-    def __call__(self, preset) -> None:
+    def __call__(self, preset, compiling=lambda: None) -> None:
         key = kernel_key(preset)
         self.seen.append(key)
-        self.event.set()
         if key in self.fail:
             raise RuntimeError("the compiling process ended with exit code 1")
-
-
-def _wait_for(cond, timeout=10.0) -> None:
-    end = threading.Event()
-    for _ in range(int(timeout / 0.01)):
-        if cond():
-            return
-        end.wait(0.01)
-    raise AssertionError("timed out")
 
 
 def test_start_preset_first_then_each_other_kernel_once(monkeypatch):
@@ -59,9 +47,27 @@ def test_start_preset_first_then_each_other_kernel_once(monkeypatch):
     assert prep.state().phase == "ready" and ran == ["ready"]
     for preset in (START, IBVS, IBVS, ARM, with_values(IBVS, {"controller.x.k0": 1.0})):
         prep.ensure(preset)  # the gains do not matter, only law and kinematics
-    _wait_for(lambda: len(loads.seen) == 3)
+    wait_for(lambda: len(loads.seen) == 3, 10, "the two kernels asked for")
     assert loads.seen == [kernel_key(START), kernel_key(IBVS), kernel_key(ARM)]
     assert kernel_key(IBVS) != kernel_key(START) != kernel_key(ARM)
+    prep.stop()
+
+
+def test_the_state_shown_is_the_first_kernels(monkeypatch):
+    """The page's line and the ready line say whether the *first* kernel was compiled or loaded
+    from the cache; a later kernel compiled in a child does not change that."""
+    from app.runtime import prepare
+
+    children = []
+    monkeypatch.setattr(prepare, "is_cached", lambda p: kernel_key(p) == kernel_key(START))
+    monkeypatch.setattr(prepare, "compile_in_child", lambda p, started: children.append(p))
+    monkeypatch.setattr(prepare, "compile_for", lambda p: None)
+    prep = Preparation(START)
+    prep.start()
+    assert prep.wait(10)
+    prep.ensure(IBVS)
+    wait_for(lambda: len(children) == 1, 10, "the later kernel's compile")
+    assert prep.state().compiling is False
     prep.stop()
 
 
@@ -75,7 +81,7 @@ def test_a_failed_first_kernel_is_said_and_the_rest_still_prepared(monkeypatch):
     assert state.phase == "failed" and "exit code 1" in state.error
     assert "runs interpreted" in state.text()  # the run goes on without the compiled kernel
     prep.ensure(IBVS)
-    _wait_for(lambda: kernel_key(IBVS) in loads.seen)
+    wait_for(lambda: kernel_key(IBVS) in loads.seen, 10, "the kernel asked for")
     prep.stop()
 
 
@@ -123,7 +129,7 @@ def test_the_rest_starts_once_only_after_the_first_kernel_and_only_with_rest(mon
     class Ctx:
         Process = Child
 
-    import app.runtime.prepare as prepare
+    from app.runtime import prepare
 
     monkeypatch.setattr(prepare.multiprocessing, "get_context", lambda _kind: Ctx())
     prep = Preparation(START, rest=True)

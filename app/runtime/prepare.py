@@ -34,6 +34,8 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from handeye_core import kernel as K
+from handeye_core.controllers import controller_for
 from handeye_core.params import Preset
 
 log = logging.getLogger(__name__)
@@ -96,8 +98,6 @@ def compile_for(preset: Preset) -> None:
 
 def is_cached(preset: Preset) -> bool:
     """Whether numba's cache already holds the kernel of ``preset``'s law and kinematics."""
-    from handeye_core import kernel as K
-
     return K.cached_one(*kernel_key(preset))
 
 
@@ -156,10 +156,8 @@ def prepare_rest(preset: Preset) -> None:
 
 
 def kernel_key(preset: Preset) -> tuple[int, int]:
-    """(law id, kinematics): what the single-run kernel (kernel.advance_one) is compiled for."""
-    from handeye_core import kernel as K
-    from handeye_core.controllers import controller_for
-
+    """(law id, kinematics): what the single-run kernel (kernel.advance_one) is compiled for
+    (asked by every track before every step: two lookups)."""
     kin = K.KIN_ARM if preset.robot.kinematics == "arm" else K.KIN_POINT
     return controller_for(preset.controller.kind).law_id, kin
 
@@ -213,28 +211,30 @@ class Preparation:
             self._queue.append(preset)
         self._wake.set()
 
-    def _load(self, preset: Preset) -> None:
-        """Compile ``preset``'s kernel in a child when numba's cache lacks it, then load it here."""
+    def _load(self, preset: Preset, compiling: Callable[[], None] = lambda: None) -> None:
+        """Compile ``preset``'s kernel in a child when numba's cache lacks it, then load it here;
+        ``compiling()`` is told when a compile (not a cache load) happens."""
         from numba.core import event as numba_event
-
-        prep = self
 
         class Listener(numba_event.Listener):
             def on_start(self, event) -> None:
-                prep._compiling = True
+                compiling()
 
             def on_end(self, event) -> None:
                 pass
 
         if not is_cached(preset):
-            self._compiling = True
+            compiling()
             compile_in_child(preset, self._children.append)  # then loaded here from the cache
         with numba_event.install_listener("numba:compile", Listener()):
             compile_for(preset)
 
+    def _first_is_compiling(self) -> None:
+        self._compiling = True
+
     def _run(self) -> None:
         try:
-            self._load(self.preset)
+            self._load(self.preset, self._first_is_compiling)  # the state shown is the first's
             phase, error = "ready", ""
         except Exception as exc:  # shown in the page and the terminal; the run goes on interpreted
             if self._stopping:
