@@ -173,8 +173,10 @@ def test_uploading_the_session_plays_it_back_to_the_same_rows(app, page) -> None
              what="the playback to end")
     again = dash.runner.session_snapshot()
     assert again.steps == session.steps and again.digest == session.digest
-    assert dash.editor.preset.controller.x.k0 == 70.0  # the controls followed the playback
-    assert dash.gains.controls["controller.x.k0"].handles[0].value == 70.0
+    # The controls follow on the render thread's next frame after the playback's end.
+    k0 = dash.gains.controls["controller.x.k0"].handles[0]
+    wait_for(lambda: dash.editor.preset.controller.x.k0 == 70.0 and k0.value == 70.0,
+             timeout_s=10, what="the controls to show where the playback ended")
 
 
 def test_a_report_page_opens_from_disk_with_every_figure(browser, tmp_path: Path) -> None:

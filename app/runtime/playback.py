@@ -23,11 +23,13 @@ class Playback:
 
     def __init__(self) -> None:
         self._due: deque[Change] = deque()
+        self.number = 0  # how many sessions were loaded for playback (names the latest one)
 
     def load(self, session: Session | None) -> None:
         """Schedule ``session``'s changes (None: nothing), replacing what was left."""
         self._due.clear()
         if session is not None:
+            self.number += 1
             self._due.extend(session.changes)
             # End where the recording ended, so the user sees the state it was downloaded in.
             self._due.append(Change(session.steps, 0, 0, 0.0, "pause",

@@ -242,7 +242,7 @@ class Runner:
             playing, speed, error = self._mail.status()  # lock order: _state, then the mailbox
             rec = self.session
             info = SessionInfo(rec.name, len(rec.changes), rec.max_changes, rec.steps,
-                               rec.truncated, self._playback.active)
+                               rec.truncated, self._playback.active, self._playback.number)
             frame = sim.camera_frame()
             return RunView(
                 t=sim.t, frame=sim.frame, status=sim.status, reason=sim.reason,

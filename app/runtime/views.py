@@ -80,6 +80,7 @@ class SessionInfo:
     steps: int  # rows recorded
     truncated: bool  # the cap was hit: the record ended
     playing_back: bool  # an uploaded session's changes are still due
+    playback: int  # the latest played-back session's number (0: none yet); see Playback.number
 
 
 @dataclass(frozen=True)

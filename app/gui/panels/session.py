@@ -60,6 +60,7 @@ class SessionPanel:
         self._export_client: Any = None
         self._export_stem = "handeye"
         self._shown = ""
+        self._followed = 0  # the played-back session whose end the controls have shown
 
     # -- actions ----------------------------------------------------------------------------------
     def _stem(self, session_name: str) -> str:
@@ -149,12 +150,16 @@ class SessionPanel:
 
     # -- display (render thread) ------------------------------------------------------------------
     def update(self, view: RunView) -> None:
-        """Status line; while a session plays back, the controls follow its parameters."""
+        """Status line; while a session plays back, the controls follow its parameters, and once
+        it has ended they show where it ended (even if no frame was drawn in its last changes)."""
         rec = view.session
         if rec is None:
             return
-        if rec.playing_back and view.preset != self.editor.preset:
+        following = rec.playing_back or rec.playback != self._followed
+        if following and view.preset != self.editor.preset:
             self.editor.show(view.preset)
+        if not rec.playing_back:
+            self._followed = rec.playback
         n, cap = rec.changes, rec.max_changes
         text = (f"Session: **{n}** change(s), {rec.steps} steps recorded"
                 + (" · playing back" if rec.playing_back else ""))
