@@ -552,19 +552,19 @@ def test_tune_with_a_15_s_budget_on_a_playing_run_lowers_the_cost(app, page) -> 
     mouse_click(page.get_by_role("button", name="Play", exact=True))
     wait_for(lambda: dash.runner.view().state == "playing", what="the run to play")
     mouse_click(page.get_by_role("tab", name="Compare & tune", exact=True))
-    gains = row_input(page, dash.tune.gains)
-    gains.fill("r, k0, alpha", force=True)
-    gains.press("Enter")
-    for handle, text in ((dash.tune.budget, "15"), (dash.tune.run_length, "15")):
-        box = by_id(page, handle)
+    # One field at a time, each on the server before the next is typed, as a person types them:
+    # viser's page sends GUI edits through one 50 ms throttle that keeps only the latest message,
+    # so edits of three different fields within 50 ms (Playwright's pace) lose the middle one.
+    seeds = by_id(page, dash.tune.seeds).locator("xpath=following-sibling::div//input")
+    for box, handle, text, value in ((row_input(page, dash.tune.gains), dash.tune.gains,
+                                      "r, k0, alpha", "r, k0, alpha"),
+                                     (by_id(page, dash.tune.budget), dash.tune.budget, "15", 15.0),
+                                     (by_id(page, dash.tune.run_length), dash.tune.run_length,
+                                      "15", 15.0),
+                                     (seeds, dash.tune.seeds, "1", 1)):
         box.fill(text, force=True)
         box.press("Enter")
-    seeds = by_id(page, dash.tune.seeds).locator("xpath=following-sibling::div//input")
-    seeds.fill("1", force=True)
-    seeds.press("Enter")
-    wait_for(lambda: (dash.tune.gains.value, dash.tune.budget.value, dash.tune.run_length.value,
-                      dash.tune.seeds.value) == ("r, k0, alpha", 15.0, 15.0, 1),
-             what="the settings to arrive")
+        wait_for(lambda: handle.value == value, what=f"{handle.label} = {text} to arrive")
     apply = page.get_by_role("button", name="Apply tuned gains", exact=True)
     expect(apply).to_be_disabled()
     t_start = dash.runner.view().t
