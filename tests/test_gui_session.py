@@ -4,7 +4,7 @@ it ended, whether or not a frame was drawn while its last changes applied."""
 from __future__ import annotations
 
 from app.gui.dashboard import Dashboard
-from helpers import RecordingClient
+from helpers import FakeEvent, RecordingClient
 
 
 def k0_shown(dash: Dashboard) -> float:
@@ -18,8 +18,9 @@ def record(dash: Dashboard, client: RecordingClient) -> bytes:
     runner.tick(0.3)
     assert dash.editor.change({"controller.x.k0": 90.0}) == []
     runner.tick(0.3)
+    runner.set_speed(2.0)
     assert dash.editor.change({"controller.x.k0": 70.0}) == []
-    runner.tick(0.1)
+    runner.tick(0.05)
     runner.pause()
     runner.tick(0.0)
     return dash.session.download(client)
@@ -49,6 +50,26 @@ def test_the_controls_show_where_an_unseen_playback_ended(dash: Dashboard,
     dash.render_once()  # the first frame drawn after the playback ended
     assert dash.editor.preset.controller.x.k0 == 70.0
     assert k0_shown(dash) == 70.0
+    assert dash.run.speed.value == "x2"  # the speed it was recorded at, too
+
+
+def test_the_speed_shown_is_not_published_but_a_tab_choosing_one_is(dash: Dashboard,
+                                                                    client: RecordingClient) -> None:
+    content = record(dash, client)
+    dash.runner.set_speed(1.0)
+    dash.runner.tick(0.0)
+    play_back_unseen(dash, client, content)
+    dash.runner.tick(0.0)  # records the playback's closing pause
+    changes = dash.runner.session_snapshot().changes
+    assert changes[-1].kind == "pause" and changes[-2].kind == "speed"
+    dash.render_once()
+    assert dash.run.speed.value == "x2" and dash.runner.speed == 2.0
+    dash.runner.tick(0.0)
+    assert dash.runner.session_snapshot().changes == changes  # nothing new was recorded
+    dash.run.speed._impl.value = "x5"  # as viser stores a tab's choice, then runs the callback
+    for cb in list(dash.run.speed._impl.update_cb):
+        cb(FakeEvent(client, dash.run.speed))
+    assert dash.runner.speed == 5.0
 
 
 def test_after_the_playback_the_controls_are_the_users_again(dash: Dashboard,

@@ -135,7 +135,8 @@ class Dashboard:
         with tabs.add_tab("Presets", viser.Icon.FILE):
             self.presets = PresetsPanel(gui, self.editor, presets_dir)
             with gui.add_folder("Session", expand_by_default=True):
-                self.session = SessionPanel(gui, self.editor, self.runner, server)
+                self.session = SessionPanel(gui, self.editor, self.runner, server,
+                                            show_speed=self.run.show_speed)
         with tabs.add_tab("Compare & tune", viser.Icon.SCALE):
             with gui.add_folder("Compare", expand_by_default=True):
                 self.compare = ComparePanel(gui, self.editor, self.runner, self.presets,

@@ -60,8 +60,16 @@ class RunPanel:
         elif action == "Reset":
             self.runner.reset()
 
-    def _on_speed(self, _event: viser.GuiEvent) -> None:
+    def _on_speed(self, event: viser.GuiEvent) -> None:
+        if event.client is None:  # show_speed's assignment: the runner already runs at it
+            return
         self.runner.set_speed(float(self.speed.value.lstrip("x")))
+
+    def show_speed(self, speed: float) -> None:
+        """Show a speed the runner already uses (a session played back): nothing is published."""
+        label = speed_label(speed)
+        if label in self.speed.options and label != self.speed.value:
+            self.speed.value = label
 
     def show_preparation(self) -> None:
         """Refresh the preparing line and progress bar (every render tick: a paused run's view

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -32,8 +33,9 @@ class SessionPanel:
     """Buttons and a status line; methods taking ``client`` are what the buttons call."""
 
     def __init__(self, gui: viser.GuiApi, editor: PresetEditor, runner: Runner,
-                 server: viser.ViserServer):
+                 server: viser.ViserServer, show_speed: Callable[[float], None] | None = None):
         self.editor, self.runner, self.server = editor, runner, server
+        self.show_speed = show_speed  # the speed control, following a playback like the gains
         self.status = gui.add_markdown("")
         self.download_button = gui.add_button(
             "Download session", hint="the start preset and every live change, at the frame it "
@@ -150,14 +152,17 @@ class SessionPanel:
 
     # -- display (render thread) ------------------------------------------------------------------
     def update(self, view: RunView) -> None:
-        """Status line; while a session plays back, the controls follow its parameters, and once
-        it has ended they show where it ended (even if no frame was drawn in its last changes)."""
+        """Status line; while a session plays back, the controls follow its parameters and speed,
+        and once it has ended they show where it ended (even if no frame was drawn in its last
+        changes)."""
         rec = view.session
         if rec is None:
             return
         following = rec.playing_back or rec.playback != self._followed
         if following and view.preset != self.editor.preset:
             self.editor.show(view.preset)
+        if following and self.show_speed is not None:
+            self.show_speed(view.speed)
         if not rec.playing_back:
             self._followed = rec.playback
         n, cap = rec.changes, rec.max_changes
