@@ -167,9 +167,13 @@ def choose(page: Any, label: str, option: str, timeout_s: float = 60.0) -> None:
 
 
 def show_gains(page: Any, axis: str = "X axis", block: str = "NLSEF") -> None:
-    """Open the Gains tab, then ``axis``'s tab and its ADRC block's tab (k0 is in NLSEF)."""
+    """Open the Gains tab, then ``axis``'s tab and its ADRC block's tab (k0 is in NLSEF), each
+    clicked until it is the selected tab (a click landing while the page reflows, after a resize
+    on a loaded machine, selected nothing and the next tab was never shown)."""
     for name in ("Gains", axis, block):
-        mouse_click(page.get_by_role("tab", name=name, exact=True))
+        tab = page.get_by_role("tab", name=name, exact=True)
+        click_until(tab, lambda t=tab: t.get_attribute("aria-selected") == "true",
+                    what=f"the {name} tab to open")
 
 
 WATCH_JS = """([id]) => {  // log [Date.now(), value] at every change of the box's value
