@@ -24,9 +24,11 @@ from helpers import (WATCH_JS, browser_marks, by_id, choose, click_until, load_s
                      mouse_click, row_input, show_gains, take_log, wait_for)
 
 try:
+    from playwright.sync_api import Error as PlaywrightError
     from playwright.sync_api import expect
 except ImportError:  # pragma: no cover - depends on the machine (skipped by browser_marks)
     expect = None
+    PlaywrightError = Exception
 
 pytestmark = browser_marks()
 
@@ -229,13 +231,20 @@ def test_a_live_change_is_marked_on_the_chart_with_its_key_and_value(app, page) 
         return any(abs(t - change.t_s) < 1e-9 for t in up) and k0[-1] == 77.5
     wait_for(lambda: chart_has(page, "last 20 s (Fig. 3", marked), what="the marker in the chart")
     # Hovering the chart shows the key and the value in effect in its legend.
-    chart = page.locator(".uplot", has_text="last 20 s (Fig. 3").first
-    chart.scroll_into_view_if_needed()
-    over = chart.locator(".u-over").bounding_box()
-    page.mouse.move(over["x"] + over["width"] - 3, over["y"] + over["height"] / 2)
-    legend = chart.locator(".u-legend")
-    expect(legend).to_contain_text("x.k0")
-    expect(legend).to_contain_text("77.5")
+    def hovered_legend() -> str:
+        """The legend's text with the pointer near the chart's right end ("" if the chart was
+        redrawn under the pointer: a pushed update can replace the element mid-hover)."""
+        chart = page.locator(".uplot", has_text="last 20 s (Fig. 3").first
+        try:
+            chart.scroll_into_view_if_needed(timeout=5_000)
+            over = chart.locator(".u-over").bounding_box(timeout=5_000)
+            page.mouse.move(over["x"] + over["width"] - 3, over["y"] + over["height"] / 2)
+            page.wait_for_timeout(200)
+            return chart.locator(".u-legend").inner_text(timeout=5_000)
+        except PlaywrightError:
+            return ""
+    wait_for(lambda: "x.k0" in (text := hovered_legend()) and "77.5" in text,
+             what="the key and value in the hovered chart's legend")
 
 
 def test_load_restarts_the_charts_on_a_clean_axis(app, page) -> None:
