@@ -4,7 +4,7 @@ it ended, whether or not a frame was drawn while its last changes applied."""
 from __future__ import annotations
 
 from app.gui.dashboard import Dashboard
-from helpers import FakeEvent, RecordingClient
+from helpers import RecordingClient, press
 
 
 def k0_shown(dash: Dashboard) -> float:
@@ -67,8 +67,7 @@ def test_the_speed_shown_is_not_published_but_a_tab_choosing_one_is(dash: Dashbo
     dash.runner.tick(0.0)
     assert dash.runner.session_snapshot().changes == changes  # nothing new was recorded
     dash.run.speed._impl.value = "x5"  # as viser stores a tab's choice, then runs the callback
-    for cb in list(dash.run.speed._impl.update_cb):
-        cb(FakeEvent(client, dash.run.speed))
+    press(dash.run.speed, client)
     assert dash.runner.speed == 5.0
 
 

@@ -110,7 +110,8 @@ def test_stop_really_stops_and_bad_input_is_refused(dash: Dashboard,
 def test_a_budget_that_cannot_finish_one_generation_is_refused_before_starting(
         dash: Dashboard, client: RecordingClient) -> None:
     t = dash.tune
-    # 0.02 s: 156 runs of 30 s took 0.46 s quiet (2 cores), so far too little on any machine.
+    # 0.02 s: this request's estimate was 0.46 s on a quiet 2-core machine, so 0.5 s was not
+    # too little there.
     t.gains.value, t.budget.value, t.seeds.value, t.run_length.value = "all", 0.02, 3, 30.0
     assert not t.start(client)
     title, body = client.notes[-1]

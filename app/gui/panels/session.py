@@ -33,7 +33,7 @@ class SessionPanel:
     """Buttons and a status line; methods taking ``client`` are what the buttons call."""
 
     def __init__(self, gui: viser.GuiApi, editor: PresetEditor, runner: Runner,
-                 server: viser.ViserServer, show_speed: Callable[[float], None] | None = None):
+                 server: viser.ViserServer, show_speed: Callable[[float], None]):
         self.editor, self.runner, self.server = editor, runner, server
         self.show_speed = show_speed  # the speed control, following a playback like the gains
         self.status = gui.add_markdown("")
@@ -161,7 +161,7 @@ class SessionPanel:
         following = rec.playing_back or rec.playback != self._followed
         if following and view.preset != self.editor.preset:
             self.editor.show(view.preset)
-        if following and self.show_speed is not None:
+        if following:
             self.show_speed(view.speed)
         if not rec.playing_back:
             self._followed = rec.playback
