@@ -53,8 +53,8 @@ def test_the_controls_show_where_an_unseen_playback_ended(dash: Dashboard,
     assert dash.run.speed.value == "x2"  # the speed it was recorded at, too
 
 
-def test_the_speed_shown_is_not_published_but_a_tab_choosing_one_is(dash: Dashboard,
-                                                                    client: RecordingClient) -> None:
+def test_the_speed_shown_is_not_published_but_a_tab_choosing_one_is(
+        dash: Dashboard, client: RecordingClient) -> None:
     content = record(dash, client)
     dash.runner.set_speed(1.0)
     dash.runner.tick(0.0)
