@@ -12,7 +12,13 @@ whose command needs nothing but the measured and target image positions run here
 ``image_only`` of laws.py: ADRC and LADRC); the IBVS laws need the camera model and the hand.
 
 The law's discretisation assumes one step per frame period (``frame_dt_s``): step at that rate.
-The command is the law's own: clip it to your robot's limits and stop the robot on any exception.
+
+Limits (anti-windup): ``step`` applies the preset's robot.speed_limit_mm_s, and the limits given
+by :meth:`Controller.set_limits` (a speed limit of your robot, the bounds its workspace leaves
+each axis this frame), through the loop's command limits (command.py), and feeds the law the
+applied command, as the simulation does (controller.feed_applied). If your robot clips or
+rejects a command on its own, tell the law what it really did with :meth:`Controller.applied`.
+Stop the robot on any exception.
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ from typing import Any
 
 from . import law_table
 from .controllers import LawRunner
+from .frame import control
 from .errors import PresetError
 from .laws import IMAGE_ONLY_KINDS, facts
 from .params import Preset
@@ -64,6 +71,10 @@ class Controller:
         self.kind = preset.controller.kind
         self.digest = law_table.digest(preset)  # what `export --lang c` writes in its comment
         self._law = LawRunner(preset)
+        limit = preset.robot.speed_limit_mm_s
+        self._speed = limit if limit > 0.0 else math.inf
+        self._bounds = (-math.inf, math.inf, -math.inf, math.inf)
+        self._feed = 1.0 if preset.controller.feed_applied else 0.0
         self._ready = False
         self._fresh = False  # reset without a target: the first step restarts with its target
         self._rest = (0.0, 0.0)
@@ -108,12 +119,52 @@ class Controller:
         if self._fresh:
             self._law.reset(*self._rest, rx, ry, 0.0, 0.0, 0.0)
             self._fresh = False
-        ux, uy = self._law.update(rx, ry, mx, my, 0.0, 0.0, 0.0)
+        lim = (self._speed, *self._bounds, self._feed)
+        law = self._law
+        ux, uy, _, _ = control(law.law.law_id, law.c, law.p, law.cam, lim, False, mx, my, rx, ry,
+                               0.0, 0.0, 0.0, law.ix, law.iy, law.fdt, law.h, law.n, law.z)
         if not (math.isfinite(ux) and math.isfinite(uy)):
             self._ready = False
             raise ControllerError(f"the command is not finite (u = {ux}, {uy}): the law "
                                   f"diverged; stop the robot and reset(pm)")
         return ux, uy
+
+    def set_limits(self, speed_mm_s: float | None = None,
+                   bounds_mm_s: Sequence[float] | None = None) -> None:
+        """Limits of the commands from the next step on (mm/s): ``speed_mm_s`` cuts |u| (with
+        the preset's robot.speed_limit_mm_s, the lower of the two; None: the preset's alone);
+        ``bounds_mm_s`` = (lo_x, hi_x, lo_y, hi_y) bounds each axis's command, lo <= 0 <= hi
+        (what a workspace face leaves this frame: (face - hand) / frame period; None: none)."""
+        limit = self.preset.robot.speed_limit_mm_s
+        speeds = [v for v in (limit if limit > 0.0 else None, speed_mm_s) if v is not None]
+        for v in speeds:
+            if not (v > 0.0):
+                raise ControllerError(f"speed_mm_s must be > 0, got {v!r}")
+        self._speed = min(speeds) if speeds else math.inf
+        if bounds_mm_s is None:
+            self._bounds = (-math.inf, math.inf, -math.inf, math.inf)
+            return
+        try:
+            lo_x, hi_x, lo_y, hi_y = (float(v) for v in bounds_mm_s)
+        except (TypeError, ValueError):
+            raise ControllerError(f"bounds_mm_s must be four numbers (lo_x, hi_x, lo_y, hi_y) "
+                                  f"mm/s, got {bounds_mm_s!r}") from None
+        if math.isnan(lo_x + hi_x + lo_y + hi_y) or not (lo_x <= 0.0 <= hi_x and lo_y <= 0.0 <= hi_y):
+            raise ControllerError(f"bounds_mm_s must hold lo <= 0 <= hi on both axes, got "
+                                  f"{bounds_mm_s!r}")
+        self._bounds = (lo_x, hi_x, lo_y, hi_y)
+
+    def applied(self, u: Sequence[float]) -> None:
+        """Tell the law the command (mm/s) your robot really applied after the last step (its
+        own clip, a rejection: (0, 0)): its observer integrates that from the next step on, as
+        the anti-windup does with the limits it knows (ignored with controller.feed_applied
+        false, and by laws that do not feed their command back)."""
+        if not self._ready:
+            raise ControllerError("reset(pm) the controller before telling it what was applied")
+        ux, uy = _pair("u", u)
+        names = self._law.law.STATE  # a law that integrates its u names it u_x, u_y
+        if self._feed and "u_x" in names:
+            self._law.c[names.index("u_x")], self._law.c[names.index("u_y")] = ux, uy
 
     @property
     def state(self) -> dict[str, float]:

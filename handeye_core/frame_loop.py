@@ -3,8 +3,8 @@
 The compiled kernel (kernel.py) cannot call OpenCV, so a member whose ``camera.measure`` is
 ``"image"`` is stepped here instead, frame by frame, on the very same member arrays (Members' rows
 of pf, pi, cp, wp, s, c, line, m) and through the very same compiled pieces: ``kernel.target``,
-``kernel.frame_noise``, the law's ``reset``/``update`` (controllers/<kind>.py, as
-controllers.LawRunner calls them), ``kernel._metrics_add`` and ``kernel.hand_step``. Only step 1
+``kernel.frame_noise``, frame.py's delay line and ``control`` (the law's reset and update and
+the command limits), ``kernel._metrics_add`` and ``kernel.hand_step``. Only step 1
 of kernel.py's frame differs: the measurement is what a :class:`Measure` finds (by default
 imaging.py's render and blob detector), plus the same clipped Gaussian noise, instead of the
 exact projection. So Members' reading functions (status, metrics, summary, last row) hold for an
@@ -27,7 +27,7 @@ import numpy as np
 
 from . import kernel as K
 from .camera import Camera
-from .controllers import _LAWS
+from .frame import control, delay_push
 from .imaging import Detection, Renderer, measure
 from .params import Preset
 
@@ -100,7 +100,7 @@ class FrameLoop:
         rows (with the lost column) into rec when given; return the rows produced."""
         if s[K.S_STATUS] != K.RUNNING or frames <= 0:
             return 0
-        law = _LAWS[int(pi[K.PI_LAW])]
+        law = int(pi[K.PI_LAW])
         cam = pf[K.PF_CAM:K.PF_CAM + 14]
         r = cam[:9]
         tx, ty, tz, fx, fy = (float(v) for v in cam[9:14])
@@ -140,13 +140,15 @@ class FrameLoop:
             self.held = meas
             lost = 0.0 if det.found else 1.0
             self.lost_frames += int(lost)
-            mx, my = self._delay(s, line, delay, meas)
-            # 2. the target; 3. the law
+            mx, my, llen, lhead = delay_push(line, int(s[K.S_LLEN]), int(s[K.S_LHEAD]), delay,
+                                             meas[0], meas[1])
+            s[K.S_LLEN], s[K.S_LHEAD] = llen, lhead
+            # 2. the target; 3. the law and the command limits (frame.py)
             rx, ry, final = K.target(pf, pi, wp, t)
-            if s[K.S_FRESH] != 0.0:
-                law.reset(c, cp, mx, my, rx, ry, wx, wy, wz, ix, iy)
-                s[K.S_FRESH] = 0.0
-            ux, uy = law.update(c, cp, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, nsub, zs)
+            lim = K.member_limits(pf, ix, iy, wx, wy, wz, fdt)
+            ux, uy, dx, dy = control(law, c, cp, cam, lim, s[K.S_FRESH] != 0.0, mx, my, rx, ry,
+                                     wx, wy, wz, ix, iy, fdt, h, nsub, zs)
+            s[K.S_FRESH] = 0.0
             # 4. the row, the metrics, the stop rules
             row[:12] = (t, px, py, mx, my, rx, ry, ux, uy, wx, wy, wz)
             row[12:18] = zs
@@ -159,6 +161,7 @@ class FrameLoop:
             s[K.S_FRAME] += 1.0
             if zc > 1e-6:
                 K._metrics_add(m, pf, t, px - rx, py - ry, ux, uy)
+                K._limits_add(m, px, py, ux, uy, dx, dy)
             p_bad = zc > 1e-6 and not (-b < px < b and -b < py < b and -b < px - rx < b
                                        and -b < py - ry < b)
             if p_bad or not (-bu < ux < bu and -bu < uy < bu and -b < mx < b and -b < my < b):
@@ -174,18 +177,3 @@ class FrameLoop:
             if s[K.S_T] >= end:
                 s[K.S_STATUS] = K.FINISHED
         return rows
-
-    @staticmethod
-    def _delay(s, line, delay: int, meas: tuple[float, float]) -> tuple[float, float]:
-        """The kernel's delay line: push this frame's measurement, give the one `delay` old."""
-        if not delay:
-            return meas
-        llen, lhead = int(s[K.S_LLEN]), int(s[K.S_LHEAD])
-        slot = (lhead + llen) % K.LINE
-        line[slot, 0], line[slot, 1] = meas
-        llen += 1
-        if llen > delay + 1:
-            lhead = (lhead + 1) % K.LINE
-            llen -= 1
-        s[K.S_LLEN], s[K.S_LHEAD] = llen, lhead
-        return float(line[lhead, 0]), float(line[lhead, 1])

@@ -21,9 +21,10 @@ from pathlib import Path
 
 def source_digest(package: Path) -> str:
     """A short digest of the core's compiled sources (kernel.py, jit.py, laws.py: the law ids,
-    controllers/*.py)."""
+    command.py, frame.py, controllers/*.py)."""
     h = hashlib.sha256()
-    files = [package / "kernel.py", package / "jit.py", package / "laws.py", *sorted((package / "controllers").glob("*.py"))]
+    files = [package / "kernel.py", package / "jit.py", package / "laws.py",
+             package / "command.py", package / "frame.py", *sorted((package / "controllers").glob("*.py"))]
     for f in files:
         if f.is_file():
             h.update(f.name.encode())

@@ -37,20 +37,22 @@ import math
 
 import numpy as np
 
-from .controllers import law_reset, law_update
+from .command import frame_limits
+from .frame import LINE, control, delay_push
 from .jit import njit, overload, prange, typeof, types
 
 # -- layout of the member arrays (members.py fills them) -------------------------------------------
 PF_CAM = 0  # 14: R row-major (9), t (3) mm, fx, fy px
 PF_SIGMA, PF_CLIP = 14, 15  # noise px; clip px (inf = none)
 PF_FDT, PF_H, PF_DT = 16, 17, 18  # frame period, controller substep, hand step; s
-PF_LAG, PF_LIMIT = 19, 20  # lag factor per hand step (1 = none); speed limit mm/s (0 = none)
+PF_LAG, PF_LIMIT = 19, 20  # lag factor per hand step (1 = none); speed limit mm/s (inf = none)
 PF_BOUND_PX, PF_BOUND_U = 21, 22  # divergence bounds px, mm/s
 PF_REACH, PF_DURATION = 23, 24  # reach px (0 = never); run length s
 PF_CATCH, PF_SETTLE = 25, 26  # metrics: catch px, settle s
 PF_SCEN = 27  # 10 scenario floats (see scenarios.scenario_floats)
 PF_BASE, PF_JS, PF_DAMP2, PF_QDOT = 37, 40, 49, 50  # arm: base mm, 1000 R_base, damping² mm², rad/s
-N_PF = 51
+PF_BOX, PF_FEED = 51, 57  # workspace box lo x y z, hi x y z mm (±inf: none); feed the law u applied
+N_PF = 58
 PI_LAW, PI_KIN, PI_SUB, PI_SPF, PI_DELAY, PI_IX, PI_IY, PI_SCEN, PI_NWP = range(9)
 N_PI = 9
 SCEN_CIRCLE, SCEN_STEPS, SCEN_FIGURE8, SCEN_SQUARE = range(4)
@@ -59,14 +61,14 @@ KIN_POINT, KIN_ARM = 0, 1
 S_T, S_T0, S_K, S_FRAME, S_STATUS, S_EVENT_T, S_REASON, S_FRESH = range(8)
 S_W, S_V, S_Q, S_LLEN, S_LHEAD, S_ROW = 8, 11, 14, 20, 21, 22
 N_S = 40
-LINE = 101  # delay line capacity: camera.delay_frames <= 100, plus the newest frame
 # status and divergence reasons
 RUNNING, FINISHED, REACHED, DIVERGED = 0, 1, 2, 3
 WHY_BEHIND, WHY_BOUND = 1, 2
 # online metrics
 M_N, M_T_FIRST, M_T_LAST, M_CATCH, M_NSTEADY = range(5)
 M_SQ_E, M_MAX_E, M_SQ_U, M_MAX_U, M_TV_U, M_LAST_U, M_LAST_E = 5, 7, 9, 11, 13, 15, 17
-N_M = 19
+M_PEAK_LAW, M_CLIPPED, M_MAX_P = 19, 20, 21  # peak |law's command| mm/s; frames clipped; max |p| px
+N_M = 23
 N_COLUMNS = 18  # handeye_core.trace.COLUMNS
 
 # UR5 standard DH (arm.py holds the published values; copied as constants for the kernel)
@@ -255,8 +257,11 @@ def hand_advance(pf, pi, kin, q, wx, wy, wz, vx, vy, vz, ux, uy, n, fr, jv, hand
     returns the new (wx, wy, wz, vx, vy, vz). dv = lag (u - v) per step (lag = 1 - exp(-dt / tau),
     the exact zero-order hold of tau dv/dt = u - v), then |v| is cut to the speed limit; a point
     integrates W += v dt, the arm takes one resolved-rate step (arm_rate_step) and W is its
-    flange. kin is the member's kinematics (KIN_POINT / KIN_ARM); fr, jv, hand and W are scratch
-    arrays of the arm.
+    flange. With controller.feed_applied the frame has cut the command to the same limit already
+    (command.py), so the lag, which keeps v between its old value and the command, leaves this cut
+    nothing to do; without it this cut is the hand's own, unknown to the law (the paper's loop).
+    kin is the member's kinematics (KIN_POINT / KIN_ARM); fr, jv, hand and W are scratch arrays
+    of the arm.
     """
     ix, iy = pi[PI_IX], pi[PI_IY]
     lag, limit, dt = pf[PF_LAG], pf[PF_LIMIT], pf[PF_DT]
@@ -268,11 +273,10 @@ def hand_advance(pf, pi, kin, q, wx, wy, wz, vx, vy, vz, ux, uy, n, fr, jv, hand
         vx += lag * (c0 - vx)
         vy += lag * (c1 - vy)
         vz += lag * (c2 - vz)
-        if limit > 0.0:
-            speed = math.sqrt(vx * vx + vy * vy + vz * vz)
-            if speed > limit:
-                k = limit / speed
-                vx, vy, vz = vx * k, vy * k, vz * k
+        speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+        if speed > limit:
+            k = limit / speed
+            vx, vy, vz = vx * k, vy * k, vz * k
         wx, wy, wz = _move(kin, pf, q, wx, wy, wz, vx, vy, vz, dt, fr, jv, hand, W)
     return wx, wy, wz, vx, vy, vz
 
@@ -311,6 +315,29 @@ def _metrics_add(m, pf, t, ex, ey, ux, uy):
     m[M_MAX_U] = max(m[M_MAX_U], abs(ux))
     m[M_MAX_U + 1] = max(m[M_MAX_U + 1], abs(uy))
     m[M_LAST_U], m[M_LAST_U + 1] = ux, uy
+
+
+@njit(cache=True, inline="always")
+def member_limits(pf, ix, iy, wx, wy, wz, fdt):
+    """The command limits of a member's frame (command.frame_limits), hand at (wx, wy, wz) mm.
+
+    With controller.feed_applied the speed limit cuts the command, which the law is fed; without
+    it the command goes out as the law made it and hand_advance cuts the hand's speed, unknown to
+    the law: the paper's loop, as it ran before the anti-windup, bit for bit."""
+    feed = pf[PF_FEED]
+    return frame_limits(pf[PF_LIMIT] if feed != 0.0 else math.inf, pf[PF_BOX:PF_BOX + 6], ix, iy,
+                        wx, wy, wz, fdt, feed)
+
+
+@njit(cache=True, inline="always")
+def _limits_add(m, px, py, ux, uy, dx, dy):
+    """Fold one frame into the limits' metrics: the peak speed of the law's own command (dx, dy),
+    the frames whose applied command (ux, uy) differs from it, the largest |p| per axis (px)."""
+    m[M_PEAK_LAW] = max(m[M_PEAK_LAW], math.sqrt(dx * dx + dy * dy))
+    if ux != dx or uy != dy:
+        m[M_CLIPPED] += 1.0
+    m[M_MAX_P] = max(m[M_MAX_P], abs(px))
+    m[M_MAX_P + 1] = max(m[M_MAX_P + 1], abs(py))
 
 
 @njit(cache=True)
@@ -360,23 +387,13 @@ def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec, fr, jv
         px = fx * (r00 * wx + r01 * wy + r02 * wz + tx) / zc
         py = fy * (r10 * wx + r11 * wy + r12 * wz + ty) / zc
         nx, ny = frame_noise(sigma, clip, z[base + j, 0], z[base + j, 1])
-        if delay:
-            slot = (lhead + llen) % LINE
-            line[slot, 0], line[slot, 1] = px + nx, py + ny
-            llen += 1
-            if llen > delay + 1:
-                lhead = (lhead + 1) % LINE
-                llen -= 1
-            mx, my = line[lhead, 0], line[lhead, 1]
-        else:
-            mx, my = px + nx, py + ny
-        # 2. the target; 3. the law
+        mx, my, llen, lhead = delay_push(line, llen, lhead, delay, px + nx, py + ny)
+        # 2. the target; 3. the law and the command limits (frame.py)
         rx, ry, final = target(pf, pi, wp, t)
-        if fresh != 0.0:
-            law_reset(law, c, cp, mx, my, rx, ry, wx, wy, wz, ix, iy)
-            fresh = 0.0
-        ux, uy = law_update(law, c, cp, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, nsub,
-                            zs)
+        lim = member_limits(pf, ix, iy, wx, wy, wz, fdt)
+        ux, uy, dx, dy = control(law, c, cp, cam, lim, fresh != 0.0, mx, my, rx, ry, wx, wy, wz,
+                                 ix, iy, fdt, h, nsub, zs)
+        fresh = 0.0
         # 4. the row, the metrics, the stop rules
         trow, rwx, rwy, rwz = t, wx, wy, wz
         if has_rec:
@@ -388,6 +405,7 @@ def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec, fr, jv
         rows += 1
         nrows += 1.0
         _metrics_add(m, pf, t, px - rx, py - ry, ux, uy)
+        _limits_add(m, px, py, ux, uy, dx, dy)
         if not (-b < px < b and -b < py < b and -b < px - rx < b and -b < py - ry < b
                 and -bu < ux < bu and -bu < uy < bu):
             status, event_t, reason = DIVERGED, t, WHY_BOUND

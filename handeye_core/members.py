@@ -21,6 +21,7 @@ from . import scenarios
 from .arm import Arm
 from .camera import Camera
 from .controllers import N_PARAMS, N_STATE, controller_for
+from .frame import LINE
 from .frame_loop import N_IMAGE_COLUMNS, FrameLoop
 from .interpret import python_twin
 from .live_metrics import LiveSummary
@@ -46,7 +47,7 @@ def pack_hand(pf: np.ndarray, pi: np.ndarray, s: np.ndarray, robot: RobotParams,
     pf[K.PF_DT] = dt
     tau = robot.lag_tau_s
     pf[K.PF_LAG] = 1.0 if tau == 0.0 else -math.expm1(-dt / tau)  # exact ZOH of the lag
-    pf[K.PF_LIMIT] = robot.speed_limit_mm_s
+    pf[K.PF_LIMIT] = robot.speed_limit_mm_s if robot.speed_limit_mm_s > 0.0 else math.inf
     pi[K.PI_IX], pi[K.PI_IY] = (AXIS_INDEX[a] for a in robot.axis_map)
     if robot.kinematics == "point":
         pi[K.PI_KIN] = K.KIN_POINT
@@ -81,7 +82,7 @@ class Members:
         self.wp = np.zeros((n, nwp, 3))
         self.s = np.zeros((n, K.N_S))
         self.c = np.zeros((n, N_STATE))
-        self.line = np.zeros((n, K.LINE, 2))
+        self.line = np.zeros((n, LINE, 2))
         self.m = np.zeros((n, K.N_M))
         self._arms: list[Arm | None] = [None] * n
         self._entries: dict[tuple[int, int], object] = {}  # (law, kin) -> compiled advance_one
@@ -152,6 +153,8 @@ class Members:
         pf[K.PF_FDT] = frame_dt
         pf[K.PF_H] = frame_dt / p.controller.substeps
         pf[K.PF_BOUND_PX], pf[K.PF_BOUND_U] = p.sim.diverge_px, p.sim.diverge_mm_s
+        pf[K.PF_BOX:K.PF_BOX + 3], pf[K.PF_BOX + 3:K.PF_BOX + 6] = -math.inf, math.inf  # no box
+        pf[K.PF_FEED] = 1.0 if p.controller.feed_applied else 0.0
         pf[K.PF_DURATION] = p.scenario.duration_s
         pf[K.PF_CATCH], pf[K.PF_SETTLE] = p.metrics.catch_px, p.metrics.settle_s
         nwp = len(p.scenario.steps.waypoints)

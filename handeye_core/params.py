@@ -148,6 +148,9 @@ class ControllerParams(Section):
         CONTROLLER_KINDS[0], "controller law: " + laws.one_of([law.label for law in laws.LAWS]))
     substeps: int = param(1, "explicit-Euler substeps of the ADRC (or LADRC) per camera frame",
                           "1", ge=1, le=1000, ui=(1, 200, 1))
+    feed_applied: bool = param(True, "anti-windup: the ADRC's or LADRC's observer is fed the "
+                               "applied command (after the speed limit and workspace faces), "
+                               "not its own; false = the paper's loop, fed its own command")
     x: AxisGains = Field(default_factory=AxisGains, description="ADRC of image axis x")
     y: AxisGains = Field(default_factory=AxisGains, description="ADRC of image axis y")
     ibvs: IbvsParams = Field(default_factory=IbvsParams, description="calibrated IBVS baseline")
@@ -241,8 +244,9 @@ class RobotParams(Section):
         ("y", "z"), "robot axis driven by the image-x and the image-y controller")
     lag_tau_s: float = param(0.0, "first-order velocity lag time constant; 0 = ideal", "s",
                              ge=0, le=10.0, ui=(0.0, 2.0, 0.01))
-    speed_limit_mm_s: float = param(0.0, "limit on the hand's speed (vector norm); 0 = none",
-                                    "mm/s", ge=0, ui=(0.0, 2000.0, 1.0))
+    speed_limit_mm_s: float = param(0.0, "limit on the commanded hand speed (vector norm), "
+                                    "applied before the lag; 0 = none", "mm/s", ge=0,
+                                    ui=(0.0, 2000.0, 1.0))
     start_px: tuple[float, float] = param((0.0, 0.0), "image position the hand starts at", "px")
     start_depth_mm: float = param(1500.0, "depth along the optical axis of the hand's start", "mm",
                                   gt=0, ui=(100.0, 5000.0, 1.0))

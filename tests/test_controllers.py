@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from numba import njit
 
+from handeye_core.command import unlimited
 from handeye_core.controllers import (_LAWS, N_PARAMS, N_STATE, Controller, LawRunner, adrc,
                                       dispatch_reset, dispatch_update)
 from handeye_core.presets import load_builtin
@@ -39,7 +40,7 @@ def _marker_reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
 
 
 @njit
-def _marker_update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
+def _marker_update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z, lim):
     c[0] += 1.0
     z[0] = p[0]
     return mx + 2.0 * rx, my - ry
@@ -58,8 +59,9 @@ def test_a_law_added_to_the_registry_is_dispatched() -> None:
     c = np.zeros(N_STATE)
     reset(1, c, p, 1.0, 2.0, 3.0, 4.0, 0.0, 0.0, 0.0, 1, 2)
     assert c[0] == -7.0
+    lim = unlimited()
     assert update(1, c, p, cam, 10.0, 20.0, 1.0, 2.0, 0.0, 0.0, 0.0, 1, 2, 1e-3, 1e-3, 1,
-                  z) == (21.0, -18.0)
+                  z, lim) == (21.0, -18.0)
     assert c[0] == -6.0 and z[0] == 3.5
     # id 0 is still ADRC: the same result as its own compiled update on a copy of the state
     p = np.zeros(N_PARAMS)
@@ -68,5 +70,5 @@ def test_a_law_added_to_the_registry_is_dispatched() -> None:
     reset(0, c, p, 1.0, 2.0, 3.0, 4.0, 0.0, 0.0, 0.0, 1, 2)
     own = c.copy()
     args = (p, cam, 10.0, 20.0, 1.0, 2.0, 0.0, 0.0, 0.0, 1, 2, 1e-3, 1e-3, 1)
-    assert update(0, c, *args, np.zeros(6)) == adrc.update(own, *args, np.zeros(6))
+    assert update(0, c, *args, np.zeros(6), lim) == adrc.update(own, *args, np.zeros(6), lim)
     assert c.tolist() == own.tolist() and own[0] != -6.0

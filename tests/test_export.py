@@ -47,7 +47,7 @@ int replay(long n, const double *in, double *u)
 
 int codes(double *u)
 {
-    handeye_controller c = {{0.0}, 0.0, 0.0, 0, 0u};
+    handeye_controller c = {{0.0}, 0.0, 0.0, 0, 0u, {0.0}};
     int never = handeye_controller_step(&c, 0.0, 0.0, 1.0, 1.0, &u[0], &u[1]);
     int nan_in, ok, diverged, after;
     handeye_controller_reset(&c, 0.0, 0.0);

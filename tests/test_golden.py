@@ -44,14 +44,31 @@ def load(name: str) -> tuple[np.ndarray, dict]:
         return f["data"], json.loads(str(f["meta"]))
 
 
+def paper_loop(p: Preset) -> Preset:
+    """The preset without the anti-windup (controller.feed_applied, added after the recording):
+    the loop the goldens recorded, where a speed limit cuts the hand's speed unknown to the law."""
+    return p.model_copy(update={"controller": p.controller.model_copy(
+        update={"feed_applied": False})})
+
+
+def limited(p: Preset) -> bool:
+    return p.robot.speed_limit_mm_s > 0.0
+
+
 @pytest.mark.parametrize("name", sorted(CASES))
-def test_single_run_reproduces_its_golden_trace(name):
+@pytest.mark.parametrize("feed", [False, True], ids=["paper-loop", "anti-windup"])
+def test_single_run_reproduces_its_golden_trace(name, feed):
+    """Every golden without the anti-windup; with it (the default) every golden whose run has
+    no speed limit, where the anti-windup has nothing to act on and must change no bit."""
     want, meta = load(name)
+    if feed and limited(CASES[name]):
+        pytest.skip("a speed limit acts in this run: the anti-windup changes it "
+                    "(tests/test_command.py measures how)")
     # The [rig] table (rig mode's safety box and limits) is not read by the simulation, and
     # was added after the recording: the golden is of this preset with any [rig] it has.
     assert Preset.model_validate(meta["preset"]) == CASES[name].model_copy(
         update={"rig": RigParams()})
-    sim = Simulation(CASES[name])
+    sim = Simulation(CASES[name] if feed else paper_loop(CASES[name]))
     res = sim.run()
     assert_trace_close(res.trace.data, want)
     assert sim.status == meta["status"]
@@ -86,10 +103,11 @@ def test_batch_reproduces_the_golden_batch_metrics():
                 d["camera"].pop(key)
             d.pop("marker")
         d.pop("rig")
+        d["controller"].pop("feed_applied")  # added after the recording: run as paper_loop
         return d
 
     assert [dumped(p) for p in members] == meta["presets"]
-    got = run_batch(members).metrics
+    got = run_batch([paper_loop(p) for p in members]).metrics
     for g, w, p in zip(got, meta["metrics"], members):
         g = g.to_dict()
         assert g["status"] == w["status"] and g["steps"] == w["steps"]

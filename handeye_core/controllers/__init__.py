@@ -51,7 +51,8 @@ class Controller:
     STATE: tuple[str, ...]  # names of its state slots
     TRACE: tuple[str, str, str, str, str, str]  # meaning of z1_x, z2_x, z3_x, z1_y, z2_y, z3_y
     reset: Callable  # numba: reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy)
-    update: Callable  # numba: update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
+    update: Callable  # numba: update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z,
+    #                  lim) -> the law's command; lim: command.py's limits of the frame
     requires_gains: bool = False  # a preset file must spell out every ADRC gain of both axes
     axis_gains: bool = False  # it reads controller.x / controller.y (GAIN_NAMES): what tune varies
     calibration: bool = False  # it reads a camera calibration (controller.<kind>.calibration)
@@ -114,24 +115,24 @@ def dispatch_reset(laws: tuple[Controller, ...]) -> Callable:
 
 
 def dispatch_update(laws: tuple[Controller, ...]) -> Callable:
-    """update_law(law_id, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
+    """update_law(law_id, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z, lim):
     laws[law_id].update, returning its command (ux, uy) mm/s."""
     from ..jit import njit
 
     law_id, update = laws[0].law_id, laws[0].update
     if len(laws) == 1:
         @njit(inline="always")
-        def only(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
-            return update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
+        def only(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z, lim):
+            return update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z, lim)
 
         return only
     rest = dispatch_update(laws[1:])
 
     @njit(inline="always")
-    def one(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
+    def one(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z, lim):
         if law == law_id:
-            return update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
-        return rest(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
+            return update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z, lim)
+        return rest(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z, lim)
 
     return one
 
@@ -150,10 +151,10 @@ def law_reset(law, c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
     reset_law(law, c, p, mx, my, rx, ry, wx, wy, wz, ix, iy)
 
 
-def law_update(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
+def law_update(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z, lim):
     """laws[law].update(...) -> (ux, uy) mm/s: the dispatch chain (in compiled code, a literal
     law calls its own)."""
-    return update_law(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
+    return update_law(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z, lim)
 
 
 def _register_law_overloads() -> None:
@@ -173,16 +174,16 @@ def _register_law_overloads() -> None:
         return chain
 
     @overload(law_update, inline="always", prefer_literal=True)
-    def _update(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
+    def _update(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z, lim):
         if isinstance(law, types.IntegerLiteral):
             one = _LAWS[law.literal_value].update
 
-            def impl(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
-                return one(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
+            def impl(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z, lim):
+                return one(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z, lim)
             return impl
 
-        def chain(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
-            return update_law(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z)
+        def chain(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z, lim):
+            return update_law(law, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z, lim)
         return chain
 
 
@@ -230,9 +231,15 @@ class LawRunner:
         self.law.reset(self.c, self.p, mx, my, rx, ry, wx, wy, wz, self.ix, self.iy)
 
     def update(self, rx: float, ry: float, mx: float, my: float, wx: float, wy: float,
-               wz: float) -> tuple[float, float]:
+               wz: float, lim: tuple | None = None) -> tuple[float, float]:
+        """The law's command (mm/s) of one frame; lim: command.py's limits of the frame (default
+        none, the law's own command fed back)."""
+        if lim is None:
+            from ..command import unlimited
+
+            lim = unlimited()
         return self.law.update(self.c, self.p, self.cam, rx, ry, mx, my, wx, wy, wz, self.ix,
-                               self.iy, self.fdt, self.h, self.n, self.z)
+                               self.iy, self.fdt, self.h, self.n, self.z, lim)
 
     @property
     def state(self) -> dict[str, float]:

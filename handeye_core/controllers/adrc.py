@@ -11,10 +11,16 @@ One substep, in this order:
 
 The u of the last substep is the command held until the next frame. It starts at rest on the
 first measurement: z1 = z2 = y, z3 = 0, u = 0.
+
+Anti-windup (controller.feed_applied, on by default): the u that step 1 feeds the ESO is the
+*applied* command, each substep's u passed through the loop's command limits (command.py: the
+speed norm, the workspace faces). A clipped command is then not mistaken for a disturbance that
+z3 must make up for. Where no limit acts the applied u is the law's own, bit for bit.
 """
 
 from __future__ import annotations
 
+from ..command import limit
 from ..jit import njit
 from ..laws import facts
 from ..params import AxisGains, Preset
@@ -49,24 +55,31 @@ def fal(e: float, alpha: float, delta: float) -> float:
 
 
 @njit(cache=True, inline="always")
-def axis_update(c, i, p, j, ref, y, h, substeps):
-    """Advance the axis whose state is c[i:i+4] (gains p[j:j+17]) by ``substeps``; return u."""
+def axis_substep(p, j, z1, z2, z3, u, ref, y, h):
+    """One Euler substep of the axis with gains p[j:j+17], state (z1, z2, z3) and the u its ESO
+    was fed; returns the new (z1, z2, z3, u)."""
     r, a0, d0, s0 = p[j], p[j + 1], p[j + 2], p[j + 3]
     b1, a1, d1, s1 = p[j + 4], p[j + 5], p[j + 6], p[j + 7]
     b2, a2, d2, s2 = p[j + 8], p[j + 9], p[j + 10], p[j + 11]
     k0, a, d, s, jh = p[j + 12], p[j + 13], p[j + 14], p[j + 15], p[j + 16]
+    # fal inlined, in the order of eq. 12 (the golden traces pin the rounding).
+    e = z1 - ref
+    f0 = e**a0 if e > d0 else (-((-e) ** a0) if e < -d0 else e * s0)
+    e = z2 - y
+    f1 = e**a1 if e > d1 else (-((-e) ** a1) if e < -d1 else e * s1)
+    f2 = e**a2 if e > d2 else (-((-e) ** a2) if e < -d2 else e * s2)
+    z1, z2, z3 = z1 - h * r * f0, z2 + h * (z3 - b1 * f1 + jh * u), z3 - h * b2 * f2
+    e = z1 - z2
+    f = e**a if e > d else (-((-e) ** a) if e < -d else e * s)
+    return z1, z2, z3, k0 * f - z3 / jh
+
+
+@njit(cache=True, inline="always")
+def axis_update(c, i, p, j, ref, y, h, substeps):
+    """Advance the axis whose state is c[i:i+4] (gains p[j:j+17]) by ``substeps``; return u."""
     z1, z2, z3, u = c[i], c[i + 1], c[i + 2], c[i + 3]
     for _ in range(substeps):
-        # fal inlined, in the order of eq. 12 (the golden traces pin the rounding).
-        e = z1 - ref
-        f0 = e**a0 if e > d0 else (-((-e) ** a0) if e < -d0 else e * s0)
-        e = z2 - y
-        f1 = e**a1 if e > d1 else (-((-e) ** a1) if e < -d1 else e * s1)
-        f2 = e**a2 if e > d2 else (-((-e) ** a2) if e < -d2 else e * s2)
-        z1, z2, z3 = z1 - h * r * f0, z2 + h * (z3 - b1 * f1 + jh * u), z3 - h * b2 * f2
-        e = z1 - z2
-        f = e**a if e > d else (-((-e) ** a) if e < -d else e * s)
-        u = k0 * f - z3 / jh
+        z1, z2, z3, u = axis_substep(p, j, z1, z2, z3, u, ref, y, h)
     c[i], c[i + 1], c[i + 2], c[i + 3] = z1, z2, z3, u
     return u
 
@@ -80,17 +93,28 @@ def reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
 
 
 @njit(cache=True)
-def update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
-    ux = uy = 0.0
-    for a in range(2):  # x then y: one call site, so axis_update is compiled (inlined) once
-        ref, y = (rx, mx) if a == 0 else (ry, my)
-        u = axis_update(c, 4 * a, p, _AXIS * a, ref, y, h, n)
-        if a == 0:
-            ux = u
+def update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z, lim):
+    """Both axes by n substeps; returns the law's command (ux, uy) mm/s of the last substep.
+
+    With lim's feed flag set, each substep's command is passed through command.limit before the
+    next substep's ESO reads it (the anti-windup), so the u slots hold the applied command; the
+    axes advance side by side, as the limit couples them. Without it the slots hold the law's
+    own u, the paper's loop."""
+    x1, x2, x3, ux = c[0], c[1], c[2], c[3]
+    y1, y2, y3, uy = c[4], c[5], c[6], c[7]
+    dx, dy = ux, uy
+    feed = lim[5] != 0.0
+    for _ in range(n):
+        x1, x2, x3, dx = axis_substep(p, 0, x1, x2, x3, ux, rx, mx, h)
+        y1, y2, y3, dy = axis_substep(p, _AXIS, y1, y2, y3, uy, ry, my, h)
+        if feed:
+            ux, uy = limit(lim, dx, dy)
         else:
-            uy = u
-    z[0], z[1], z[2], z[3], z[4], z[5] = c[0], c[1], c[2], c[4], c[5], c[6]
-    return ux, uy
+            ux, uy = dx, dy
+    c[0], c[1], c[2], c[3] = x1, x2, x3, ux
+    c[4], c[5], c[6], c[7] = y1, y2, y3, uy
+    z[0], z[1], z[2], z[3], z[4], z[5] = x1, x2, x3, y1, y2, y3
+    return dx, dy
 
 
 def _law():

@@ -58,7 +58,7 @@ def _correct(c, p, dqx, dqy, dpx, dpy, dq2):
 
 
 @njit(cache=True)
-def update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
+def update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z, lim):
     w = (wx, wy, wz)
     qx, qy = w[ix], w[iy]
     dqx, dqy = qx - c[11], qy - c[12]

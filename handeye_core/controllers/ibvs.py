@@ -74,7 +74,7 @@ def reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
 
 
 @njit(cache=True)
-def update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
+def update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z, lim):
     gain = p[0]
     vx, vy = feedforward(c, 4, p[1] != 0.0, rx, ry, fdt)
     seen = p[3:17] if p[2] != 0.0 else cam  # calibrated on another camera (ibvs.calibration)

@@ -5,7 +5,8 @@ Per axis the plant is dp/dt = b0 u + f with f the total disturbance. ESO with ob
   1. e = z1 - y;  dz1 = z2 + b0 u - l1 e;  dz2 = -l2 e   (from the state and the previous u)
   2. z1 += h dz1;  z2 += h dz2
   3. u = (ω_c (p* - z1) [+ v*] - z2) / b0     (v*: the feed-forward of ibvs.py)
-It starts at rest on the first measurement: z1 = y, z2 = 0, u = 0.
+It starts at rest on the first measurement: z1 = y, z2 = 0, u = 0. With controller.feed_applied
+(the default) the u the ESO reads is the applied command (command.py's limits; adrc.py says why).
 
 Trace columns: z1 = the reference p* (LADRC has no tracking differentiator), z2 = the ESO estimate
 of the position (px), z3 = the ESO estimate of the total disturbance (px/s), per axis.
@@ -13,6 +14,7 @@ of the position (px), z3 = the ESO estimate of the total disturbance (px/s), per
 
 from __future__ import annotations
 
+from ..command import limit
 from ..jit import njit
 from ..laws import facts
 from ..params import LadrcParams, Preset
@@ -33,13 +35,20 @@ def pack(p: Preset) -> list[float]:
 
 
 @njit(cache=True, inline="always")
-def axis_update(c, i, p, j, ref, y, h, substeps, ff):
+def axis_substep(p, j, z1, z2, u, ref, y, h, ff):
+    """One Euler substep of the axis with gains p[j:j+4], ESO state (z1, z2) and the u it was
+    fed; returns the new (z1, z2, u)."""
     l1, l2, wc, b0 = p[j], p[j + 1], p[j + 2], p[j + 3]
+    e = z1 - y
+    z1, z2 = z1 + h * (z2 + b0 * u - l1 * e), z2 - h * l2 * e
+    return z1, z2, (wc * (ref - z1) + ff - z2) / b0
+
+
+@njit(cache=True, inline="always")
+def axis_update(c, i, p, j, ref, y, h, substeps, ff):
     z1, z2, u = c[i], c[i + 1], c[i + 2]
     for _ in range(substeps):
-        e = z1 - y
-        z1, z2 = z1 + h * (z2 + b0 * u - l1 * e), z2 - h * l2 * e
-        u = (wc * (ref - z1) + ff - z2) / b0
+        z1, z2, u = axis_substep(p, j, z1, z2, u, ref, y, h, ff)
     c[i], c[i + 1], c[i + 2], c[i + 3] = z1, z2, u, ref
     return u
 
@@ -52,18 +61,26 @@ def reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
 
 
 @njit(cache=True)
-def update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z):
+def update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z, lim):
+    """Both axes by n substeps; returns the law's command (ux, uy) mm/s of the last substep.
+    With lim's feed flag set each substep's u goes through command.limit before the next
+    substep's ESO reads it (the anti-windup, as in adrc.py)."""
     vx, vy = feedforward(c, 8, p[0] != 0.0, rx, ry, fdt)
-    ux = uy = 0.0
-    for a in range(2):  # x then y: one call site, so axis_update is compiled (inlined) once
-        ref, y, ff = (rx, mx, vx) if a == 0 else (ry, my, vy)
-        u = axis_update(c, 4 * a, p, 1 + 4 * a, ref, y, h, n, ff)
-        if a == 0:
-            ux = u
+    x1, x2, ux = c[0], c[1], c[2]
+    y1, y2, uy = c[4], c[5], c[6]
+    dx, dy = ux, uy
+    feed = lim[5] != 0.0
+    for _ in range(n):
+        x1, x2, dx = axis_substep(p, 1, x1, x2, ux, rx, mx, h, vx)
+        y1, y2, dy = axis_substep(p, 5, y1, y2, uy, ry, my, h, vy)
+        if feed:
+            ux, uy = limit(lim, dx, dy)
         else:
-            uy = u
+            ux, uy = dx, dy
+    c[0], c[1], c[2], c[3] = x1, x2, ux, rx
+    c[4], c[5], c[6], c[7] = y1, y2, uy, ry
     z[0], z[1], z[2], z[3], z[4], z[5] = c[3], c[0], c[1], c[7], c[4], c[5]
-    return ux, uy
+    return dx, dy
 
 
 def _law():

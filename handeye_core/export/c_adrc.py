@@ -1,6 +1,6 @@
 """The C template of the ADRC (controllers/adrc.py), line by line.
 
-The C below mirrors ``axis_update``, ``reset`` and ``update`` of controllers/adrc.py statement by
+The C below mirrors ``axis_substep``, ``reset`` and ``update`` of controllers/adrc.py statement by
 statement and in the same order of floating-point operations (C's left-to-right evaluation of
 ``h * r * f0`` and ``z3 - b1 * f1 + jh * u`` is Python's), so that compiled without contraction
 (-ffp-contract=off) it gives the kernel's numbers. ``**`` is numba's llvm.pow, a call of libm's
@@ -29,39 +29,32 @@ SLOTS: tuple[Slot, ...] = axis_slots("x", _AXIS) + axis_slots("y", _AXIS)
 LAW = r"""
 #define AXIS 17 /* packed floats per axis */
 
-/* adrc.axis_update: advance the axis whose state is c[i..i+3] (gains p[j..j+16]) by substeps */
-static double axis_update(double *c, int i, const double *p, int j, double ref, double y,
-                          double h, int substeps)
+/* adrc.axis_substep: one Euler substep of the axis with gains p[j..j+16], state z[0..2] and the
+ * u its ESO was fed; returns the new u */
+static double axis_substep(const double *p, int j, double *z, double u, double ref, double y,
+                           double h)
 {
     const double r = p[j], a0 = p[j + 1], d0 = p[j + 2], s0 = p[j + 3];
     const double b1 = p[j + 4], a1 = p[j + 5], d1 = p[j + 6], s1 = p[j + 7];
     const double b2 = p[j + 8], a2 = p[j + 9], d2 = p[j + 10], s2 = p[j + 11];
     const double k0 = p[j + 12], a = p[j + 13], d = p[j + 14], s = p[j + 15], jh = p[j + 16];
-    double z1 = c[i], z2 = c[i + 1], z3 = c[i + 2], u = c[i + 3];
+    double z1 = z[0], z2 = z[1], z3 = z[2];
     double e, f0, f1, f2, f, n1, n2, n3;
-    int k;
-    for (k = 0; k < substeps; k++) {
-        /* fal inlined, in the order of eq. 12 */
-        e = z1 - ref;
-        f0 = e > d0 ? pow(e, a0) : (e < -d0 ? -pow(-e, a0) : e * s0);
-        e = z2 - y;
-        f1 = e > d1 ? pow(e, a1) : (e < -d1 ? -pow(-e, a1) : e * s1);
-        f2 = e > d2 ? pow(e, a2) : (e < -d2 ? -pow(-e, a2) : e * s2);
-        n1 = z1 - h * r * f0;
-        n2 = z2 + h * (z3 - b1 * f1 + jh * u);
-        n3 = z3 - h * b2 * f2;
-        z1 = n1;
-        z2 = n2;
-        z3 = n3;
-        e = z1 - z2;
-        f = e > d ? pow(e, a) : (e < -d ? -pow(-e, a) : e * s);
-        u = k0 * f - z3 / jh;
-    }
-    c[i] = z1;
-    c[i + 1] = z2;
-    c[i + 2] = z3;
-    c[i + 3] = u;
-    return u;
+    /* fal inlined, in the order of eq. 12 */
+    e = z1 - ref;
+    f0 = e > d0 ? pow(e, a0) : (e < -d0 ? -pow(-e, a0) : e * s0);
+    e = z2 - y;
+    f1 = e > d1 ? pow(e, a1) : (e < -d1 ? -pow(-e, a1) : e * s1);
+    f2 = e > d2 ? pow(e, a2) : (e < -d2 ? -pow(-e, a2) : e * s2);
+    n1 = z1 - h * r * f0;
+    n2 = z2 + h * (z3 - b1 * f1 + jh * u);
+    n3 = z3 - h * b2 * f2;
+    z[0] = n1;
+    z[1] = n2;
+    z[2] = n3;
+    e = n1 - n2;
+    f = e > d ? pow(e, a) : (e < -d ? -pow(-e, a) : e * s);
+    return k0 * f - n3 / jh;
 }
 
 /* adrc.reset: at rest on the measurement (z1 = z2 = pm, z3 = 0, u = 0) */
@@ -76,23 +69,28 @@ static void reset(double *c, const double *p, double mx, double my, double rx, d
     c[6] = c[7] = 0.0;
 }
 
-/* adrc.update: x then y; returns the command (ux, uy) mm/s */
+/* adrc.update: both axes by n substeps; the law's command (dx, dy) mm/s of the last substep.
+ * With the feed flag lim[5] each substep's u goes through limit() before the next substep's ESO
+ * reads it (the anti-windup), so the u slots hold the applied command. */
 static void update(double *c, const double *p, double rx, double ry, double mx, double my,
-                   double fdt, double h, int n, double *ux, double *uy)
+                   double fdt, double h, int n, const double *lim, double *dx, double *dy)
 {
-    double ref, y, u;
-    int a;
+    double ux = c[3], uy = c[7];
+    int k;
     (void)fdt;
-    *ux = *uy = 0.0;
-    for (a = 0; a < 2; a++) {
-        ref = a == 0 ? rx : ry;
-        y = a == 0 ? mx : my;
-        u = axis_update(c, 4 * a, p, AXIS * a, ref, y, h, n);
-        if (a == 0) {
-            *ux = u;
+    *dx = ux;
+    *dy = uy;
+    for (k = 0; k < n; k++) {
+        *dx = axis_substep(p, 0, &c[0], ux, rx, mx, h);
+        *dy = axis_substep(p, AXIS, &c[4], uy, ry, my, h);
+        if (lim[5] != 0.0) {
+            limit(lim, *dx, *dy, &ux, &uy);
         } else {
-            *uy = u;
+            ux = *dx;
+            uy = *dy;
         }
     }
+    c[3] = ux;
+    c[7] = uy;
 }
 """

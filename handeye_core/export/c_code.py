@@ -108,8 +108,12 @@ def _banner(preset: Preset, source: str, law: Controller, digest: str) -> str:
  * C99 with <math.h> only, no allocation, no global state: one handeye_controller per controlled
  * point (static or on the stack). Units: pm and ref in px (the measured hand and the target in
  * the image, origin at its centre, x right, y down), u in mm/s on the driven robot axes:
- * u_x on {ax}, u_y on {ay} (robot.axis_map). The command is the law's own: clip it to your
- * robot's limits, and stop the robot on any return other than HANDEYE_CONTROLLER_OK.
+ * u_x on {ax}, u_y on {ay} (robot.axis_map). The command is cut to the limits (the preset's
+ * robot.speed_limit_mm_s, and what handeye_controller_set_limits adds: your robot's speed, the
+ * bounds its workspace leaves each axis this frame) and the law is fed what it sent (the
+ * anti-windup, controller.feed_applied = {str(preset.controller.feed_applied).lower()}); if the robot clips on its own, tell the
+ * law with handeye_controller_applied. Stop the robot on any return other than
+ * HANDEYE_CONTROLLER_OK.
  *
  * It equals the simulated controller to the last bit without floating-point contraction (a*b+c
  * fused into one fma rounds once, the simulation rounds twice): {SOURCE} turns it off itself
@@ -128,6 +132,10 @@ def generate(preset: Preset, source: str = "<preset>") -> dict[str, str]:
     slots = "\n".join(_slot_lines(law, preset))
     n_state = len(law.STATE)
     h = preset.frame_dt_s / preset.controller.substeps  # the kernel's PF_H (members.py)
+    limit = preset.robot.speed_limit_mm_s
+    speed = repr(float(limit)) if limit > 0.0 else "INFINITY"
+    feed = "1.0" if preset.controller.feed_applied else "0.0"
+    u_x, u_y = law.STATE.index("u_x"), law.STATE.index("u_y")  # what its observer integrates
     header = f"""{_banner(preset, source, law, digest)}
 #ifndef HANDEYE_CONTROLLER_H
 #define HANDEYE_CONTROLLER_H
@@ -156,10 +164,24 @@ typedef struct handeye_controller {{
     double rest_x, rest_y; /* the measurement of the last reset, px */
     int fresh; /* 1 from a reset to the first step */
     unsigned ready; /* set by a reset, cleared by a diverged step */
+    double lim[6]; /* speed mm/s, lo_x, hi_x, lo_y, hi_y mm/s, feed (handeye_core/command.py) */
 }} handeye_controller;
 
-/* Start at rest on the measurement (pm_x, pm_y) px, as the simulation does at its first frame. */
+/* Start at rest on the measurement (pm_x, pm_y) px, as the simulation does at its first frame;
+ * the limits go back to the preset's (robot.speed_limit_mm_s, no bounds). */
 void handeye_controller_reset(handeye_controller *c, double pm_x, double pm_y);
+
+/* Limits from the next step on, until the next reset: speed_mm_s > 0 cuts |u| (with the preset's
+ * robot.speed_limit_mm_s, the lower; INFINITY: the preset's alone), and each axis's command is
+ * kept in [lo, hi] mm/s with lo <= 0 <= hi (a workspace face: (face - hand) / frame period;
+ * -INFINITY, INFINITY: none). Returns HANDEYE_CONTROLLER_BAD_INPUT, changing nothing, on a
+ * speed not > 0 or bounds that do not hold 0. */
+int handeye_controller_set_limits(handeye_controller *c, double speed_mm_s, double lo_x,
+                                  double hi_x, double lo_y, double hi_y);
+
+/* The command (u_x, u_y) mm/s the robot really applied after the last step: the law's observer
+ * integrates it from the next step on (not with controller.feed_applied = false). */
+int handeye_controller_applied(handeye_controller *c, double u_x, double u_y);
 
 /* One camera frame: the measurement pm and the target ref (px) in, the command (u_x, u_y) mm/s
  * out. Returns HANDEYE_CONTROLLER_OK, or a code above with *u_x = *u_y = 0. */
@@ -194,6 +216,32 @@ static const double P[{len(law.pack(preset))}] = {{
 }};
 static const double FDT = {preset.frame_dt_s!r}; /* frame period, s */
 static const double H = {h!r}; /* Euler substep = FDT / SUBSTEPS, s */
+static const double SPEED = {speed}; /* robot.speed_limit_mm_s (INFINITY: none) */
+static const double FEED = {feed}; /* controller.feed_applied */
+
+/* command.limit: the applied command (*ax, *ay) of (ux, uy) under the limits lim: the speed norm
+ * lim[0], then each axis's bounds lim[1..2], lim[3..4] */
+static void limit(const double *lim, double ux, double uy, double *ax, double *ay)
+{{
+    double s = sqrt(ux * ux + uy * uy), k;
+    if (s > lim[0]) {{
+        k = lim[0] / s;
+        ux = ux * k;
+        uy = uy * k;
+    }}
+    if (ux < lim[1]) {{
+        ux = lim[1];
+    }} else if (ux > lim[2]) {{
+        ux = lim[2];
+    }}
+    if (uy < lim[3]) {{
+        uy = lim[3];
+    }} else if (uy > lim[4]) {{
+        uy = lim[4];
+    }}
+    *ax = ux;
+    *ay = uy;
+}}
 {template.LAW}
 void handeye_controller_reset(handeye_controller *c, double pm_x, double pm_y)
 {{
@@ -202,12 +250,45 @@ void handeye_controller_reset(handeye_controller *c, double pm_x, double pm_y)
     c->rest_y = pm_y;
     c->fresh = 1;
     c->ready = isfinite(pm_x) && isfinite(pm_y) ? READY : 0u;
+    c->lim[0] = FEED != 0.0 ? SPEED : INFINITY;
+    c->lim[1] = c->lim[3] = -INFINITY;
+    c->lim[2] = c->lim[4] = INFINITY;
+    c->lim[5] = FEED;
+}}
+
+int handeye_controller_set_limits(handeye_controller *c, double speed_mm_s, double lo_x,
+                                  double hi_x, double lo_y, double hi_y)
+{{
+    if (!(speed_mm_s > 0.0) || !(lo_x <= 0.0 && 0.0 <= hi_x && lo_y <= 0.0 && 0.0 <= hi_y)) {{
+        return HANDEYE_CONTROLLER_BAD_INPUT;
+    }}
+    c->lim[0] = speed_mm_s < SPEED ? speed_mm_s : SPEED;
+    c->lim[1] = lo_x;
+    c->lim[2] = hi_x;
+    c->lim[3] = lo_y;
+    c->lim[4] = hi_y;
+    return HANDEYE_CONTROLLER_OK;
+}}
+
+int handeye_controller_applied(handeye_controller *c, double u_x, double u_y)
+{{
+    if (c->ready != READY) {{
+        return HANDEYE_CONTROLLER_NOT_RESET;
+    }}
+    if (!(isfinite(u_x) && isfinite(u_y))) {{
+        return HANDEYE_CONTROLLER_BAD_INPUT;
+    }}
+    if (FEED != 0.0) {{
+        c->c[{u_x}] = u_x;
+        c->c[{u_y}] = u_y;
+    }}
+    return HANDEYE_CONTROLLER_OK;
 }}
 
 int handeye_controller_step(handeye_controller *c, double pm_x, double pm_y, double ref_x,
                             double ref_y, double *u_x, double *u_y)
 {{
-    double ux, uy;
+    double dx, dy, ux, uy;
     *u_x = *u_y = 0.0;
     if (c->ready != READY) {{
         return HANDEYE_CONTROLLER_NOT_RESET;
@@ -219,7 +300,8 @@ int handeye_controller_step(handeye_controller *c, double pm_x, double pm_y, dou
         reset(c->c, P, c->rest_x, c->rest_y, ref_x, ref_y);
         c->fresh = 0;
     }}
-    update(c->c, P, ref_x, ref_y, pm_x, pm_y, FDT, H, SUBSTEPS, &ux, &uy);
+    update(c->c, P, ref_x, ref_y, pm_x, pm_y, FDT, H, SUBSTEPS, c->lim, &dx, &dy);
+    limit(c->lim, dx, dy, &ux, &uy); /* frame.control: the law's command under the limits */
     if (!(isfinite(ux) && isfinite(uy))) {{
         c->ready = 0u;
         return HANDEYE_CONTROLLER_DIVERGED;

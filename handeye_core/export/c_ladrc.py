@@ -31,27 +31,20 @@ static void feedforward(double *c, int i, int enabled, double rx, double ry, dou
     *vy = c[i + 3];
 }
 
-/* ladrc.axis_update: advance the axis whose state is c[i..i+3] (gains p[j..j+3]) by substeps */
-static double axis_update(double *c, int i, const double *p, int j, double ref, double y,
-                          double h, int substeps, double ff)
+/* ladrc.axis_substep: one Euler substep of the axis with gains p[j..j+3], ESO state z[0..1] and
+ * the u it was fed; returns the new u */
+static double axis_substep(const double *p, int j, double *z, double u, double ref, double y,
+                           double h, double ff)
 {
     const double l1 = p[j], l2 = p[j + 1], wc = p[j + 2], b0 = p[j + 3];
-    double z1 = c[i], z2 = c[i + 1], u = c[i + 2];
+    double z1 = z[0], z2 = z[1];
     double e, n1, n2;
-    int k;
-    for (k = 0; k < substeps; k++) {
-        e = z1 - y;
-        n1 = z1 + h * (z2 + b0 * u - l1 * e);
-        n2 = z2 - h * l2 * e;
-        z1 = n1;
-        z2 = n2;
-        u = (wc * (ref - z1) + ff - z2) / b0;
-    }
-    c[i] = z1;
-    c[i + 1] = z2;
-    c[i + 2] = u;
-    c[i + 3] = ref;
-    return u;
+    e = z1 - y;
+    n1 = z1 + h * (z2 + b0 * u - l1 * e);
+    n2 = z2 - h * l2 * e;
+    z[0] = n1;
+    z[1] = n2;
+    return (wc * (ref - n1) + ff - n2) / b0;
 }
 
 /* ladrc.reset: at rest on the measurement (z1 = pm, z2 = 0, u = 0), feed-forward on the target */
@@ -70,24 +63,29 @@ static void reset(double *c, const double *p, double mx, double my, double rx, d
     c[6] = 0.0;
 }
 
-/* ladrc.update: the feed-forward, then x and y; returns the command (ux, uy) mm/s */
+/* ladrc.update: the feed-forward, then both axes by n substeps; the law's command (dx, dy) mm/s
+ * of the last substep (the anti-windup through lim as in adrc.update) */
 static void update(double *c, const double *p, double rx, double ry, double mx, double my,
-                   double fdt, double h, int n, double *ux, double *uy)
+                   double fdt, double h, int n, const double *lim, double *dx, double *dy)
 {
-    double vx, vy, ref, y, ff, u;
-    int a;
+    double vx, vy, ux = c[2], uy = c[6];
+    int k;
     feedforward(c, 8, p[0] != 0.0, rx, ry, fdt, &vx, &vy);
-    *ux = *uy = 0.0;
-    for (a = 0; a < 2; a++) {
-        ref = a == 0 ? rx : ry;
-        y = a == 0 ? mx : my;
-        ff = a == 0 ? vx : vy;
-        u = axis_update(c, 4 * a, p, 1 + 4 * a, ref, y, h, n, ff);
-        if (a == 0) {
-            *ux = u;
+    *dx = ux;
+    *dy = uy;
+    for (k = 0; k < n; k++) {
+        *dx = axis_substep(p, 1, &c[0], ux, rx, mx, h, vx);
+        *dy = axis_substep(p, 5, &c[4], uy, ry, my, h, vy);
+        if (lim[5] != 0.0) {
+            limit(lim, *dx, *dy, &ux, &uy);
         } else {
-            *uy = u;
+            ux = *dx;
+            uy = *dy;
         }
     }
+    c[2] = ux;
+    c[3] = rx;
+    c[6] = uy;
+    c[7] = ry;
 }
 """
