@@ -26,3 +26,5 @@ class LiveSummary:
     effort_rms_mm_s: Pair
     effort_max_mm_s: Pair
     chatter_mm_s2: Pair
+    command_peak_mm_s: float | None = None  # peak |u| the law commanded, before the limits
+    clipped_frames: int = 0  # frames whose command the loop's limits cut

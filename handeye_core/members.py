@@ -361,7 +361,8 @@ class Members:
             reach_s=self.event_t(i) if status == "reached" else None,
             final_error_px=s["final"], effort_rms_mm_s=s["urms"], effort_max_mm_s=s["umax"],
             chatter_mm_s2=(_fin(m[K.M_TV_U] / span), _fin(m[K.M_TV_U + 1] / span)),
-            **self._lost_metrics(i))
+            command_peak_mm_s=s["cpeak"], clipped_frames=int(m[K.M_CLIPPED]),
+            image_peak_px=s["ppeak"], **self._lost_metrics(i))
 
     def _lost_metrics(self, i: int) -> dict:
         """The lost-detection fields of member i's metrics (image mode only)."""
@@ -390,7 +391,8 @@ class Members:
         return LiveSummary(t_s=float(m[K.M_T_LAST]), steps=n, catch_up_s=catch,
                            steady_rms_px=s["rms"], steady_max_px=s["max"],
                            final_error_px=s["final"], effort_rms_mm_s=s["urms"],
-                           effort_max_mm_s=s["umax"], chatter_mm_s2=chatter)
+                           effort_max_mm_s=s["umax"], chatter_mm_s2=chatter,
+                           command_peak_mm_s=s["cpeak"], clipped_frames=int(m[K.M_CLIPPED]))
 
     def _summary_parts(self, i: int) -> dict:
         m = self.m[i]
@@ -405,4 +407,6 @@ class Members:
             "final": _fin(math.hypot(m[K.M_LAST_E], m[K.M_LAST_E + 1])),
             "urms": (_fin(math.sqrt(m[K.M_SQ_U] / n)), _fin(math.sqrt(m[K.M_SQ_U + 1] / n))),
             "umax": (_fin(m[K.M_MAX_U]), _fin(m[K.M_MAX_U + 1])),
+            "cpeak": _fin(m[K.M_PEAK_LAW]),
+            "ppeak": (_fin(m[K.M_MAX_P]), _fin(m[K.M_MAX_P + 1])),
         }

@@ -6,6 +6,10 @@ Definitions (errors are the true image error e = p - p*, never the noisy measure
 - steady_rms_px / steady_max_px: RMS and max of |e| per axis over t >= metrics.settle_s;
 - reach_s: the time a step task stopped on reaching its last target; final_error_px: |e| at the end;
 - effort_rms_mm_s / effort_max_mm_s: RMS and max of |u| per axis over the run;
+- command_peak_mm_s: the peak speed |(u_x, u_y)| the law commanded, before the loop's limits cut
+  it (the trace's u is the applied command); clipped_frames: the frames whose command a limit
+  cut; both come from the kernel's online sums (a trace alone cannot give the first: None);
+- image_peak_px: the largest |p| per axis over the run (the image spans ± half its size);
 - chatter_mm_s2: the total variation of u per second, sum |u[k] - u[k-1]| / duration, per axis.
   For a smooth command it equals the mean |du/dt|; a command that flips sign every step scores
   about 2 |u| / frame period, so it is large for chattering u and independent of the step size
@@ -49,6 +53,9 @@ class Metrics:
     effort_rms_mm_s: Pair = (None, None)
     effort_max_mm_s: Pair = (None, None)
     chatter_mm_s2: Pair = (None, None)
+    command_peak_mm_s: float | None = None  # peak |u| of the law's own command, before the limits
+    clipped_frames: int = 0  # frames whose command the limits cut (command.py)
+    image_peak_px: Pair = (None, None)  # the largest |p| per axis: how near the image's edge
     diverged: bool = False
     diverged_at_s: float | None = None
     diverge_reason: str = ""
@@ -180,6 +187,7 @@ def compute_metrics(trace: Trace, params: MetricsParams, status: str, event_t: f
         effort_rms_mm_s=(_num(np.sqrt(np.mean(ux**2))), _num(np.sqrt(np.mean(uy**2)))),
         effort_max_mm_s=(_num(np.max(np.abs(ux))), _num(np.max(np.abs(uy)))),
         chatter_mm_s2=chatter,
+        image_peak_px=(_num(np.nanmax(np.abs(trace["p_x"]))), _num(np.nanmax(np.abs(trace["p_y"])))),
     )
 
 
