@@ -71,10 +71,8 @@ class Controller:
         self.kind = preset.controller.kind
         self.digest = law_table.digest(preset)  # what `export --lang c` writes in its comment
         self._law = LawRunner(preset)
-        limit = preset.robot.speed_limit_mm_s
-        self._speed = limit if limit > 0.0 else math.inf
-        self._bounds = (-math.inf, math.inf, -math.inf, math.inf)
         self._feed = 1.0 if preset.controller.feed_applied else 0.0
+        self._default_limits()
         self._ready = False
         self._fresh = False  # reset without a target: the first step restarts with its target
         self._rest = (0.0, 0.0)
@@ -107,6 +105,14 @@ class Controller:
         rx, ry = (mx, my) if target is None else _pair("target", target)
         self._law.reset(mx, my, rx, ry, 0.0, 0.0, 0.0)
         self._rest, self._fresh, self._ready = (mx, my), target is None, True
+        self._default_limits()
+
+    def _default_limits(self) -> None:
+        """The preset's limits (as the exported C's reset sets them): robot.speed_limit_mm_s
+        when the law is fed the applied command (controller.feed_applied), no bounds."""
+        limit = self.preset.robot.speed_limit_mm_s
+        self._speed = limit if limit > 0.0 and self._feed else math.inf
+        self._bounds = (-math.inf, math.inf, -math.inf, math.inf)
 
     def step(self, pm: Sequence[float], target: Sequence[float]) -> tuple[float, float]:
         """One camera frame: the measurement pm and the target (px) in, the command (u_x, u_y)
@@ -131,15 +137,16 @@ class Controller:
 
     def set_limits(self, speed_mm_s: float | None = None,
                    bounds_mm_s: Sequence[float] | None = None) -> None:
-        """Limits of the commands from the next step on (mm/s): ``speed_mm_s`` cuts |u| (with
-        the preset's robot.speed_limit_mm_s, the lower of the two; None: the preset's alone);
-        ``bounds_mm_s`` = (lo_x, hi_x, lo_y, hi_y) bounds each axis's command, lo <= 0 <= hi
-        (what a workspace face leaves this frame: (face - hand) / frame period; None: none)."""
+        """Limits of the commands from the next step on, until the next reset (mm/s):
+        ``speed_mm_s`` cuts |u| (with the preset's robot.speed_limit_mm_s, the lower of the two;
+        None: the preset's alone); ``bounds_mm_s`` = (lo_x, hi_x, lo_y, hi_y) bounds each axis's
+        command, lo <= 0 <= hi (what a workspace face leaves this frame: (face - hand) / frame
+        period; None: none). They cut the command even with controller.feed_applied false; the
+        law is then not told. The exported C's handeye_controller_set_limits is the same."""
+        if speed_mm_s is not None and not (speed_mm_s > 0.0):
+            raise ControllerError(f"speed_mm_s must be > 0, got {speed_mm_s!r}")
         limit = self.preset.robot.speed_limit_mm_s
         speeds = [v for v in (limit if limit > 0.0 else None, speed_mm_s) if v is not None]
-        for v in speeds:
-            if not (v > 0.0):
-                raise ControllerError(f"speed_mm_s must be > 0, got {v!r}")
         self._speed = min(speeds) if speeds else math.inf
         if bounds_mm_s is None:
             self._bounds = (-math.inf, math.inf, -math.inf, math.inf)
