@@ -33,7 +33,9 @@ nav:
       - robust-tuning.md
       - studies.md
       - dask.md
-  - The model: model.md
+  - The model:
+      - model.md
+      - limits.md
   - Speed: speed.md
   - Inside:
       - layout.md

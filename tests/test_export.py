@@ -45,6 +45,26 @@ int replay(long n, const double *in, double *u)
     return 0;
 }
 
+/* Per frame: set_limits(lims[5k..5k+4]), step, then tell it what was applied (applied[2k..]). */
+int replay_limited(long n, const double *in, const double *lims, const double *applied, double *u)
+{
+    handeye_controller c;
+    long k;
+    int rc;
+    handeye_controller_reset(&c, in[0], in[1]);
+    for (k = 0; k < n; k++) {
+        const double *l = &lims[5 * k];
+        rc = handeye_controller_set_limits(&c, l[0], l[1], l[2], l[3], l[4]);
+        rc = rc ? rc : handeye_controller_step(&c, in[4 * k], in[4 * k + 1], in[4 * k + 2],
+                                               in[4 * k + 3], &u[2 * k], &u[2 * k + 1]);
+        rc = rc ? rc : handeye_controller_applied(&c, applied[2 * k], applied[2 * k + 1]);
+        if (rc != HANDEYE_CONTROLLER_OK) {
+            return rc;
+        }
+    }
+    return 0;
+}
+
 int codes(double *u)
 {
     handeye_controller c = {{0.0}, 0.0, 0.0, 0, 0u, {0.0}};
@@ -79,6 +99,7 @@ def _library(preset, folder: Path, flags: list[str] = CFLAGS) -> ctypes.CDLL:
     dll = ctypes.CDLL(str(lib))
     dll.replay.argtypes = [ctypes.c_long, ctypes.c_void_p, ctypes.c_void_p]
     dll.codes.argtypes = [ctypes.c_void_p]
+    dll.replay_limited.argtypes = [ctypes.c_long] + [ctypes.c_void_p] * 4
     return dll
 
 
@@ -98,6 +119,59 @@ def test_the_c_controller_gives_the_runs_own_commands(name: str, tmp_path: Path)
     the delay line) and its targets, commands what the run commanded at every frame, to a
     relative 1e-9 (square-arm: 20 substeps, a one-frame delay)."""
     _replay(name, tmp_path)
+
+
+#: Runs whose speed limit acts (the anti-windup feeds the law the applied command).
+LIMITED = [("paper-simulation", {"robot.speed_limit_mm_s": 100.0, "scenario.duration_s": 12.0}),
+           ("ladrc-circle", {"robot.speed_limit_mm_s": 60.0, "controller.substeps": 4,
+                             "scenario.duration_s": 12.0}),
+           ("paper-simulation", {"robot.speed_limit_mm_s": 100.0, "scenario.duration_s": 12.0,
+                                 "controller.feed_applied": False})]
+
+
+@needs_cc
+@pytest.mark.parametrize("name,over", LIMITED, ids=["adrc-100", "ladrc-60-substeps", "paper-loop"])
+def test_the_c_controller_gives_a_limited_runs_commands(name, over, tmp_path: Path) -> None:
+    """Under a speed limit that acts, the C controller commands what the run applied, frame by
+    frame (the limit and the anti-windup are in the C, from the preset)."""
+    preset, rows = recorded_run(name, over)
+    assert np.any(np.hypot(rows[:, COMMANDED[0]], rows[:, COMMANDED[1]])
+                  >= 0.999 * preset.robot.speed_limit_mm_s) or not preset.controller.feed_applied
+    given = np.ascontiguousarray(rows[:, GIVEN])
+    u = np.zeros((len(rows), 2))
+    assert _library(preset, tmp_path).replay(len(rows), given.ctypes.data, u.ctypes.data) == 0
+    np.testing.assert_allclose(u, rows[:, COMMANDED], rtol=1e-9, atol=0.0)
+
+
+@needs_cc
+@pytest.mark.parametrize("kind", ["adrc", "ladrc"])
+def test_the_c_limits_and_applied_equal_the_python_controllers(kind, tmp_path: Path) -> None:
+    """set_limits (a speed and per-axis bounds that change every frame) and applied (a robot
+    that did less than it was told) give the C the Python Controller's commands bit for bit."""
+    from handeye_core.controller import Controller
+
+    preset, rows = recorded_run("paper-simulation", {"controller.kind": kind,
+                                                      "scenario.duration_s": 4.0})
+    n = len(rows)
+    rng = np.random.default_rng(3)
+    lims = np.column_stack([rng.uniform(20, 200, n), -rng.uniform(0, 80, n), rng.uniform(0, 80, n),
+                            -rng.uniform(0, 80, n), rng.uniform(0, 80, n)])
+    given = np.ascontiguousarray(rows[:, GIVEN])
+    ctl = Controller(preset)
+    ctl.reset(given[0, :2])
+    want, applied = np.zeros((n, 2)), np.zeros((n, 2))
+    for k in range(n):
+        ctl.set_limits(lims[k, 0], lims[k, 1:])
+        want[k] = ctl.step(given[k, :2], given[k, 2:])
+        applied[k] = 0.8 * want[k]  # the robot did less
+        ctl.applied(applied[k])
+    u = np.zeros((n, 2))
+    lims, applied = np.ascontiguousarray(lims), np.ascontiguousarray(applied)
+    rc = _library(preset, tmp_path).replay_limited(n, given.ctypes.data, lims.ctypes.data,
+                                                   applied.ctypes.data, u.ctypes.data)
+    assert rc == 0
+    assert np.array_equal(u, want)
+    assert np.all(np.hypot(u[:, 0], u[:, 1]) <= lims[:, 0] * (1 + 1e-12))
 
 
 @needs_cc

@@ -30,6 +30,8 @@ def _image(name: str, **overrides):
 @pytest.mark.parametrize("name, overrides", [
     ("paper-simulation", {"scenario.duration_s": 3.0, "camera.delay_frames": 3}),
     ("square-arm", {"scenario.duration_s": 2.0}),
+    ("paper-simulation", {"scenario.duration_s": 3.0, "robot.speed_limit_mm_s": 100.0}),
+    ("ladrc-circle", {"scenario.duration_s": 3.0, "robot.speed_limit_mm_s": 60.0}),
     ("paper-experiment", {}),
     ("broyden-circle", {"scenario.duration_s": 2.0}),
 ])

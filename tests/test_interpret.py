@@ -76,6 +76,20 @@ def test_twin_equals_compiled_bit_for_bit(kind, scen, kin):
         assert _same(got, want)
 
 
+@pytest.mark.parametrize("kind", CONTROLLER_KINDS)
+@pytest.mark.parametrize("feed", [True, False])
+def test_twin_equals_compiled_under_a_speed_limit(kind, feed):
+    """The command limits and the anti-windup (or its absence) are the same code on both."""
+    preset = with_values(load_builtin("paper-simulation"), {
+        "controller.kind": kind, "robot.speed_limit_mm_s": 40.0, "robot.lag_tau_s": 0.02,
+        "controller.feed_applied": feed, "controller.substeps": 3, "scenario.duration_s": 0.6})
+    rows_c, arrays_c = _run(preset, interpreted=False)
+    rows_i, arrays_i = _run(preset, interpreted=True)
+    assert _same(rows_i, rows_c)
+    for got, want in zip(arrays_i, arrays_c):
+        assert _same(got, want)
+
+
 @pytest.mark.parametrize("name", ["paper-simulation", "square-arm", "paper-experiment",
                                   "ibvs-circle"])
 def test_builtin_presets_switched_mid_run(name):
