@@ -5,6 +5,8 @@ mode's frame loop (frame_loop.py), the rig's loop (app/rig/loop.py) and ``Contro
 (controller.py). They differ only in where the measurement comes from and what moves the hand.
 
 - :func:`delay_push`: the measurement into the delay line, out the one ``delay`` frames old;
+- :func:`verdict`: the stop rules of the frame's row (a bound crossed: diverged; the last
+  target reached: reached);
 - :func:`control`: the law's step of the frame: its fresh-start reset (at the first frame, after
   a change of law or an Arm), its update, and the command limits of command.py (the speed norm,
   the workspace faces), returning the applied command beside the law's own. The law is fed the
@@ -14,11 +16,15 @@ mode's frame loop (frame_loop.py), the rig's loop (app/rig/loop.py) and ``Contro
 
 from __future__ import annotations
 
+import math
+
 from .command import limit
 from .controllers import law_reset, law_update
 from .jit import njit
 
 LINE = 101  # delay line capacity: camera.delay_frames <= 100, plus the newest frame
+# a run's status (kernel.py's S_STATUS; frame_loop.LOST = 4 beside them)
+RUNNING, FINISHED, REACHED, DIVERGED = 0, 1, 2, 3
 
 
 @njit(cache=True, inline="always")
@@ -50,3 +56,17 @@ def control(law, c, cp, cam, lim, fresh, mx, my, rx, ry, wx, wy, wz, ix, iy, fdt
                         lim)
     ux, uy = limit(lim, dx, dy)
     return ux, uy, dx, dy
+
+
+@njit(cache=True, inline="always")
+def verdict(b, bu, reach, seen, px, py, mx, my, rx, ry, ux, uy, final):
+    """The stop rule of one row: DIVERGED when a value leaves its bound (|p|, |p - p*| and the
+    measurement |pm| within b px, the command |u| within bu mm/s; p only when the hand was
+    ``seen`` in front of the camera), REACHED when a step task's last target (``final``) is
+    reached (|pm - p*| < reach px, reach > 0), else RUNNING. NaN is out of every bound."""
+    p_bad = seen and not (-b < px < b and -b < py < b and -b < px - rx < b and -b < py - ry < b)
+    if p_bad or not (-bu < ux < bu and -bu < uy < bu and -b < mx < b and -b < my < b):
+        return DIVERGED
+    if reach > 0.0 and final and math.hypot(mx - rx, my - ry) < reach:
+        return REACHED
+    return RUNNING

@@ -27,7 +27,7 @@ import numpy as np
 
 from . import kernel as K
 from .camera import Camera
-from .frame import control, delay_push
+from .frame import control, delay_push, verdict
 from .imaging import Detection, Renderer, measure
 from .params import Preset
 
@@ -162,13 +162,11 @@ class FrameLoop:
             if zc > 1e-6:
                 K._metrics_add(m, pf, t, px - rx, py - ry, ux, uy)
                 K._limits_add(m, px, py, ux, uy, dx, dy)
-            p_bad = zc > 1e-6 and not (-b < px < b and -b < py < b and -b < px - rx < b
-                                       and -b < py - ry < b)
-            if p_bad or not (-bu < ux < bu and -bu < uy < bu and -b < mx < b and -b < my < b):
-                s[K.S_STATUS], s[K.S_EVENT_T], s[K.S_REASON] = K.DIVERGED, t, K.WHY_BOUND
-                break
-            if reach > 0.0 and math.hypot(mx - rx, my - ry) < reach and final:
-                s[K.S_STATUS], s[K.S_EVENT_T] = K.REACHED, t
+            stop = verdict(b, bu, reach, zc > 1e-6, px, py, mx, my, rx, ry, ux, uy, final)
+            if stop != K.RUNNING:
+                s[K.S_STATUS], s[K.S_EVENT_T] = stop, t
+                if stop == K.DIVERGED:
+                    s[K.S_REASON] = K.WHY_BOUND
                 break
             # 5. the hand over the frame (the kernel's compiled motion)
             K.hand_step(pf, pi, s, ux, uy, spf)

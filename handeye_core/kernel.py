@@ -38,7 +38,8 @@ import math
 import numpy as np
 
 from .command import frame_limits
-from .frame import LINE, control, delay_push
+from .frame import (DIVERGED, FINISHED, LINE, REACHED, RUNNING, control, delay_push,  # noqa: F401
+                    verdict)
 from .jit import njit, overload, prange, typeof, types
 
 # -- layout of the member arrays (members.py fills them) -------------------------------------------
@@ -61,8 +62,7 @@ KIN_POINT, KIN_ARM = 0, 1
 S_T, S_T0, S_K, S_FRAME, S_STATUS, S_EVENT_T, S_REASON, S_FRESH = range(8)
 S_W, S_V, S_Q, S_LLEN, S_LHEAD, S_ROW = 8, 11, 14, 20, 21, 22
 N_S = 40
-# status and divergence reasons
-RUNNING, FINISHED, REACHED, DIVERGED = 0, 1, 2, 3
+# divergence reasons (the statuses RUNNING .. DIVERGED are frame.py's)
 WHY_BEHIND, WHY_BOUND = 1, 2
 # online metrics
 M_N, M_T_FIRST, M_T_LAST, M_CATCH, M_NSTEADY = range(5)
@@ -406,12 +406,11 @@ def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec, fr, jv
         nrows += 1.0
         _metrics_add(m, pf, t, px - rx, py - ry, ux, uy)
         _limits_add(m, px, py, ux, uy, dx, dy)
-        if not (-b < px < b and -b < py < b and -b < px - rx < b and -b < py - ry < b
-                and -bu < ux < bu and -bu < uy < bu):
-            status, event_t, reason = DIVERGED, t, WHY_BOUND
-            break
-        if reach > 0.0 and math.hypot(mx - rx, my - ry) < reach and final:
-            status, event_t = REACHED, t
+        stop = verdict(b, bu, reach, True, px, py, mx, my, rx, ry, ux, uy, final)
+        if stop != RUNNING:
+            status, event_t = stop, t
+            if stop == DIVERGED:
+                reason = WHY_BOUND
             break
         # 5. the hand over the frame
         wx, wy, wz, vx, vy, vz = hand_advance(pf, pi, kin, q, wx, wy, wz, vx, vy, vz, ux, uy, spf, fr,
