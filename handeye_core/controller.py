@@ -24,14 +24,17 @@ Stop the robot on any exception.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from . import law_table
 from .controllers import LawRunner
+from .errors import PresetError, clip
 from .frame import control
-from .errors import PresetError
 from .laws import IMAGE_ONLY_KINDS, facts
 from .params import Preset
 from .presets import resolve
@@ -51,11 +54,22 @@ def check_supported(preset: Preset, source: str = "<preset>") -> None:
                            f"supported: {kinds}"])
 
 
-def _pair(name: str, value: Sequence[float]) -> tuple[float, float]:
+def _number(name: str, v: object) -> float:
+    """v as a float: a real number (int, float, a numpy scalar), never a bool or a string."""
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (numbers.Real, np.floating,
+                                                             np.integer)):
+        raise ControllerError(f"{name} must hold numbers, got {v!r}")
     try:
-        x, y = (float(v) for v in value)
-    except (TypeError, ValueError):
-        raise ControllerError(f"{name} must be two numbers (x, y) px, got {value!r}") from None
+        return float(v)
+    except OverflowError:  # an int beyond the largest double
+        raise ControllerError(f"{name} must be finite, got {clip(repr(v), 40)}") from None
+
+
+def _pair(name: str, value: Sequence[float]) -> tuple[float, float]:
+    """Two finite numbers (x, y), or ControllerError naming what is wrong."""
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
+        raise ControllerError(f"{name} must be two numbers (x, y), got {clip(repr(value), 80)}")
+    x, y = (_number(name, v) for v in value)
     if not (math.isfinite(x) and math.isfinite(y)):
         raise ControllerError(f"{name} must be finite, got ({x}, {y}): no command")
     return x, y
@@ -82,6 +96,9 @@ class Controller:
                     overrides: Mapping[str, Any] | None = None) -> Controller:
         """The controller of a preset file, a name in ``presets_dir`` or a built-in name (as
         ``handeye-dashboard run`` resolves it), with optional ``--set``-style overrides."""
+        if overrides is not None and not isinstance(overrides, Mapping):
+            raise PresetError([f"overrides must map dotted keys to values (as --set does), "
+                               f"got a {type(overrides).__name__}: {clip(repr(overrides), 80)}"])
         source, preset = resolve(str(spec), presets_dir, overrides)
         return cls(preset, source)
 
@@ -97,12 +114,18 @@ class Controller:
 
     def reset(self, pm: Sequence[float], target: Sequence[float] | None = None) -> None:
         """Start at rest on the measurement pm (px), as the simulation does at its first frame.
+        A refused reset (ControllerError: not two finite numbers) leaves the controller not
+        reset, as the exported C does: step refuses until a good reset.
 
         The LADRC's feed-forward remembers the target: without ``target`` the first step starts
         it on that step's target (what the kernel does, where the first frame resets the law).
         """
-        mx, my = _pair("pm", pm)
-        rx, ry = (mx, my) if target is None else _pair("target", target)
+        try:
+            mx, my = _pair("pm", pm)
+            rx, ry = (mx, my) if target is None else _pair("target", target)
+        except ControllerError:
+            self._ready = False  # as the C's reset: a refused reset leaves nothing to step on
+            raise
         self._law.reset(mx, my, rx, ry, 0.0, 0.0, 0.0)
         self._rest, self._fresh, self._ready = (mx, my), target is None, True
         self._default_limits()
@@ -122,17 +145,19 @@ class Controller:
             raise ControllerError("reset(pm) the controller before its first step")
         mx, my = _pair("pm", pm)
         rx, ry = _pair("target", target)
-        if self._fresh:
-            self._law.reset(*self._rest, rx, ry, 0.0, 0.0, 0.0)
-            self._fresh = False
-        lim = (self._speed, *self._bounds, self._feed)
         law = self._law
+        before = law.c.copy()
+        if self._fresh:
+            law.reset(*self._rest, rx, ry, 0.0, 0.0, 0.0)
+        lim = (self._speed, *self._bounds, self._feed)
         ux, uy, _, _ = control(law.law.law_id, law.c, law.p, law.cam, lim, False, mx, my, rx, ry,
                                0.0, 0.0, 0.0, law.ix, law.iy, law.fdt, law.h, law.n, law.z)
         if not (math.isfinite(ux) and math.isfinite(uy)):
+            law.c[:] = before  # the state as it was before the step, as the C leaves it
             self._ready = False
             raise ControllerError(f"the command is not finite (u = {ux}, {uy}): the law "
                                   f"diverged; stop the robot and reset(pm)")
+        self._fresh = False
         return ux, uy
 
     def set_limits(self, speed_mm_s: float | None = None,

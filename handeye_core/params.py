@@ -28,33 +28,50 @@ ROBOT_AXES = ("x", "y", "z")
 AXIS_INDEX: dict[str, int] = {axis: i for i, axis in enumerate(ROBOT_AXES)}
 
 
+#: Bounds that keep a law's arithmetic finite: an accepted gain never overflows where it is packed,
+#: and its products stay far below the largest double: ω_o² <= 1e12, and fal's linear-zone slope
+#: δ^(α-1) <= 1 / DELTA_MIN = 1e9 for every α in (0, 1] (the product that overflowed with δ alone
+#: bounded below by 0).
+GAIN_MAX = 1e6  # the largest rate, gain or zone width: r, b1, b2, k0, δ, ω_o, ω_c
+DELTA_MIN = 1e-9  # px: the narrowest fal linear zone
+JACOBIAN_MAX = 1e3  # px/mm: the largest |Ĵ| or |b0|
+
+
 class AxisGains(Section):
     """The 13 gains of one per-axis ADRC (paper eq. 12-13). Defaults: reading T1 of Table 1."""
 
     r: float = param(30.0, "TD speed factor: how fast z1 follows the target", "px^(1-α0)/s",
-                     gt=0, ui=(0.1, 1000.0, 0.1), log=True)
+                     gt=0, le=GAIN_MAX, ui=(0.1, 1000.0, 0.1), log=True)
     alpha0: float = param(0.5, "TD fal exponent", "1", gt=0, le=1, ui=(0.01, 1.0, 0.01))
-    delta0: float = param(0.1, "TD fal linear zone half-width", "px", gt=0, ui=(0.001, 100.0, 0.001),
-                          log=True)
+    delta0: float = param(0.1, "TD fal linear zone half-width", "px", gt=0, le=GAIN_MAX,
+                          ui=(0.001, 100.0, 0.001), log=True)
     b1: float = param(10.0, "ESO gain on the output error (z2 correction)", "px^(1-α1)/s",
-                      gt=0, ui=(0.1, 2000.0, 0.1), log=True)
+                      gt=0, le=GAIN_MAX, ui=(0.1, 2000.0, 0.1), log=True)
     alpha1: float = param(0.1, "ESO z2 fal exponent", "1", gt=0, le=1, ui=(0.01, 1.0, 0.01))
-    delta1: float = param(0.1, "ESO z2 fal linear zone half-width", "px", gt=0,
+    delta1: float = param(0.1, "ESO z2 fal linear zone half-width", "px", gt=0, le=GAIN_MAX,
                           ui=(0.001, 100.0, 0.001), log=True)
     b2: float = param(10.0, "ESO gain of the disturbance estimate z3", "px^(1-α2)/s^2",
-                      gt=0, ui=(0.1, 5000.0, 0.1), log=True)
+                      gt=0, le=GAIN_MAX, ui=(0.1, 5000.0, 0.1), log=True)
     alpha2: float = param(0.1, "ESO z3 fal exponent", "1", gt=0, le=1, ui=(0.01, 1.0, 0.01))
-    delta2: float = param(0.1, "ESO z3 fal linear zone half-width", "px", gt=0,
+    delta2: float = param(0.1, "ESO z3 fal linear zone half-width", "px", gt=0, le=GAIN_MAX,
                           ui=(0.001, 100.0, 0.001), log=True)
     k0: float = param(60.0, "NLSEF gain: velocity commanded per unit of fal(z1 - z2)",
-                      "mm/s per px^α", gt=0, ui=(0.1, 2000.0, 0.1), log=True)
+                      "mm/s per px^α", gt=0, le=GAIN_MAX, ui=(0.1, 2000.0, 0.1), log=True)
     alpha: float = param(0.9, "NLSEF fal exponent", "1", gt=0, le=1, ui=(0.01, 1.0, 0.01))
-    delta: float = param(10.0, "NLSEF fal linear zone half-width", "px", gt=0,
+    delta: float = param(10.0, "NLSEF fal linear zone half-width", "px", gt=0, le=GAIN_MAX,
                          ui=(0.001, 100.0, 0.001), log=True)
     j_hat: float = param(0.9, "estimate of the diagonal image Jacobian entry (J11 or J22)", "px/mm",
-                         ui=(-3.0, 3.0, 0.01))
+                         ge=-JACOBIAN_MAX, le=JACOBIAN_MAX, ui=(-3.0, 3.0, 0.01))
 
     _j_hat_not_zero = field_validator("j_hat")(nonzero("u = u0 - z3 / j_hat"))
+
+    @field_validator("delta0", "delta1", "delta2", "delta")
+    @classmethod
+    def _zone_not_vanishing(cls, value: float) -> float:
+        if value < DELTA_MIN:  # after gt=0: a positive zone so narrow its slope overflows
+            raise ValueError(f"must be >= {DELTA_MIN:g} (got {value:g}): fal's linear-zone slope "
+                             f"delta^(alpha - 1) reaches 1/delta, which must stay finite")
+        return value
 
 
 GAIN_NAMES: tuple[str, ...] = tuple(AxisGains.model_fields)
@@ -119,11 +136,11 @@ class LadrcAxisGains(Section):
     """Linear ADRC of one image axis, Gao's bandwidth parameterisation (see controllers/ladrc.py)."""
 
     omega_o: float = param(40.0, "observer bandwidth ω_o (gains 2 ω_o, ω_o²)", "rad/s", gt=0,
-                           ui=(0.1, 2000.0, 0.1), log=True)
-    omega_c: float = param(10.0, "controller bandwidth ω_c", "rad/s", gt=0,
+                           le=GAIN_MAX, ui=(0.1, 2000.0, 0.1), log=True)
+    omega_c: float = param(10.0, "controller bandwidth ω_c", "rad/s", gt=0, le=GAIN_MAX,
                            ui=(0.1, 500.0, 0.1), log=True)
     b0: float = param(0.5, "input gain estimate b0 (the diagonal Jacobian entry)", "px/mm",
-                      ui=(-3.0, 3.0, 0.01))
+                      ge=-JACOBIAN_MAX, le=JACOBIAN_MAX, ui=(-3.0, 3.0, 0.01))
 
     _b0_not_zero = field_validator("b0")(nonzero("u = (...) / b0"))
 

@@ -11,6 +11,7 @@ import handeye_core
 from handeye_core import presets
 from handeye_core.controller import Controller, ControllerError
 from handeye_core.controllers import CONTROLLERS
+from handeye_core.errors import PresetError
 from handeye_core.trace import INDEX
 from tests.helpers import RECORDED_RUNS, recorded_run
 
@@ -122,3 +123,52 @@ def test_image_only_is_true_exactly_for_the_laws_blind_to_camera_and_hand(kind: 
         "controller.kind": kind, "camera.translation_mm": [90.0, -40.0, 1300.0]})
     same = commands(base, 1.0) == commands(moved, 7.0)
     assert same == CONTROLLERS[kind].image_only
+
+
+@pytest.mark.parametrize("bad", ["12", b"12", (True, False), (1.0,), (1.0, 2.0, 3.0),
+                                 (10**400, 0), ("1", "2"), None, 3.0, (np.bool_(True), 1.0)])
+def test_reset_and_step_take_two_real_numbers_only(bad) -> None:
+    """A string, bools, a wrong length or an int too large for a double is refused, as the C's
+    typed arguments would never accept it; a refused reset leaves the controller not reset."""
+    ctl = Controller.from_preset("paper-simulation")
+    ctl.reset((0.0, 0.0))
+    with pytest.raises(ControllerError):
+        ctl.step(bad, (1.0, 1.0))
+    ctl.step((0.0, 0.0), (1.0, 1.0))  # a refused step changed nothing
+    with pytest.raises(ControllerError):
+        ctl.reset(bad)
+    with pytest.raises(ControllerError, match="reset"):
+        ctl.step((0.0, 0.0), (1.0, 1.0))
+
+
+def test_numpy_and_int_inputs_are_numbers() -> None:
+    ctl = Controller.from_preset("paper-simulation")
+    ctl.reset(np.array([1, 2]))
+    a = ctl.step(np.array([1.0, 2.0]), (np.float32(3.0), 4))
+    ctl.reset((1.0, 2.0))
+    assert ctl.step((1.0, 2.0), (3.0, 4.0)) == a
+
+
+def test_overrides_must_be_a_mapping() -> None:
+    with pytest.raises(PresetError, match="overrides must map dotted keys"):
+        Controller.from_preset("paper-simulation", overrides=["controller.x.k0=80"])
+
+
+def test_gains_that_would_overflow_are_a_preset_error() -> None:
+    with pytest.raises(PresetError, match="omega_o: must be <= 1e\\+06"):
+        Controller.from_preset("ladrc-circle", overrides={"controller.ladrc.x.omega_o": 1e200})
+    with pytest.raises(PresetError, match="delta0: must be >= 1e-09 .got 9.99989e-321"):
+        Controller.from_preset("paper-simulation", overrides={"controller.x.delta0": 1e-320,
+                                                              "controller.x.alpha0": 0.01})
+
+
+def test_a_diverged_step_leaves_the_state_as_it_was() -> None:
+    ctl = Controller.from_preset("ladrc-circle")
+    ctl.reset((0.0, 0.0))
+    ctl.step((1.0, 2.0), (3.0, 4.0))
+    before = ctl.state
+    with pytest.raises(ControllerError, match="diverged"):
+        ctl.step((1.7e308, 0.0), (0.0, 0.0))
+    assert ctl.state == before
+    with pytest.raises(ControllerError, match="reset"):
+        ctl.step((1.0, 2.0), (3.0, 4.0))

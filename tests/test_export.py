@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ctypes
 import dataclasses
+import math
 import re
 import shutil
 import subprocess
@@ -65,6 +66,35 @@ int replay_limited(long n, const double *in, const double *lims, const double *a
     return 0;
 }
 
+/* A good step, then one that diverges: the state before and after the diverged step. */
+int diverged_state(double *before, double *after)
+{
+    handeye_controller c;
+    double u[2];
+    int k, rc;
+    handeye_controller_reset(&c, 0.0, 0.0);
+    handeye_controller_step(&c, 1.0, 2.0, 3.0, 4.0, &u[0], &u[1]);
+    for (k = 0; k < HANDEYE_CONTROLLER_N_STATE; k++) {
+        before[k] = c.c[k];
+    }
+    rc = handeye_controller_step(&c, 1.7e308, 0.0, 0.0, 0.0, &u[0], &u[1]);
+    for (k = 0; k < HANDEYE_CONTROLLER_N_STATE; k++) {
+        after[k] = c.c[k];
+    }
+    return rc;
+}
+
+/* A ready controller reset on a NaN measurement: the next step's code. */
+int refused_reset(void)
+{
+    handeye_controller c;
+    double u[2];
+    handeye_controller_reset(&c, 0.0, 0.0);
+    handeye_controller_step(&c, 1.0, 2.0, 3.0, 4.0, &u[0], &u[1]);
+    handeye_controller_reset(&c, 0.0 / 0.0 * 0.0, 0.0);
+    return handeye_controller_step(&c, 1.0, 2.0, 3.0, 4.0, &u[0], &u[1]);
+}
+
 int codes(double *u)
 {
     handeye_controller c = {{0.0}, 0.0, 0.0, 0, 0u, {0.0}};
@@ -100,6 +130,7 @@ def _library(preset, folder: Path, flags: list[str] = CFLAGS) -> ctypes.CDLL:
     dll.replay.argtypes = [ctypes.c_long, ctypes.c_void_p, ctypes.c_void_p]
     dll.codes.argtypes = [ctypes.c_void_p]
     dll.replay_limited.argtypes = [ctypes.c_long] + [ctypes.c_void_p] * 4
+    dll.diverged_state.argtypes = [ctypes.c_void_p] * 2
     return dll
 
 
@@ -196,6 +227,73 @@ def test_the_c_return_codes(tmp_path: Path) -> None:
     assert code == 1 + 10 * 2 + 100 * 0 + 1000 * 3 + 10000 * 1
     assert u[4] > 0.0 and u[5] > 0.0
     assert np.all(u[[0, 1, 2, 3, 6, 7, 8, 9]] == 0.0)
+
+
+@needs_cc
+@pytest.mark.parametrize("name", ["ladrc-circle", "paper-simulation"])  # diverges; does not
+def test_the_c_and_python_refuse_alike(name: str, tmp_path: Path) -> None:
+    """The same inputs through both: a diverged step leaves the state as it was before it (and
+    not ready), a ready controller reset on NaN refuses its next step."""
+    from handeye_core.controller import Controller, ControllerError
+
+    preset = presets.load_builtin(name)
+    dll = _library(preset, tmp_path)
+    n = len(controller_for(preset.controller.kind).STATE)
+    before, after = np.zeros(n), np.zeros(n)
+    rc = dll.diverged_state(before.ctypes.data, after.ctypes.data)
+    ctl = Controller(preset)
+    ctl.reset((0.0, 0.0))
+    ctl.step((1.0, 2.0), (3.0, 4.0))
+    py_before = np.array(list(ctl.state.values()))
+    diverged = False
+    try:
+        ctl.step((1.7e308, 0.0), (0.0, 0.0))
+    except ControllerError:
+        diverged = True
+    assert (rc == 3) == diverged  # HANDEYE_CONTROLLER_DIVERGED
+    assert np.array_equal(before, py_before)
+    assert np.array_equal(after, np.array(list(ctl.state.values())))  # the same state after
+    if diverged:
+        assert np.array_equal(after, before)  # as it was before the step
+    assert dll.refused_reset() == 1  # HANDEYE_CONTROLLER_NOT_RESET
+    ctl.reset((0.0, 0.0))
+    ctl.step((1.0, 2.0), (3.0, 4.0))
+    with pytest.raises(ControllerError):
+        ctl.reset((math.nan, 0.0))
+    with pytest.raises(ControllerError, match="reset"):
+        ctl.step((1.0, 2.0), (3.0, 4.0))
+
+
+#: Preset text that must reach the C as comment text and nothing else.
+HOSTILE = ["*/ int injected = 1; /*", "/* nested", "path *\\\n/ int injected2 = 2;",
+           'a "quoted" \\ back', "nul \x00 byte", "non-ASCII \u00e9 \u03c9 \u6f22", "??/ trigraph ??=",
+           "line one\nline two\r\n*/"]
+
+
+@needs_cc
+@pytest.mark.parametrize("text", HOSTILE)
+def test_preset_text_cannot_break_or_inject_into_the_c(text: str, tmp_path: Path) -> None:
+    """A description and a preset path holding comment ends, backslash-newlines, quotes, NUL and
+    non-ASCII compile warning-free (-Wall -Wextra -Werror -pedantic) and define no symbol of
+    their own."""
+    preset = presets.load_builtin("paper-simulation").model_copy()
+    preset = preset.model_copy(update={"meta": preset.meta.model_copy(
+        update={"description": text})})
+    files = export(preset, "c", f"presets/{text}.toml")
+    for name, body in files.items():
+        (tmp_path / name).write_text(body)
+    obj = tmp_path / "c.o"
+    out = subprocess.run([CC, *CFLAGS, "-c", "-o", str(obj), str(tmp_path / SOURCE)],
+                         capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    header = subprocess.run([CC, *CFLAGS, "-fsyntax-only", "-x", "c", str(tmp_path / HEADER)],
+                            capture_output=True, text=True)
+    assert header.returncode == 0, header.stderr
+    nm = shutil.which("nm")
+    if nm:
+        syms = subprocess.run([nm, str(obj)], capture_output=True, text=True).stdout
+        assert "injected" not in syms
+    assert all(ord(ch) < 128 for body in files.values() for ch in body)
 
 
 @pytest.mark.parametrize("kind", exportable_kinds())

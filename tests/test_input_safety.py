@@ -174,6 +174,13 @@ CASES = [
     ("set-deep-value", ["run", "paper-simulation", "--set",
                         "controller.x.k0=" + "[" * 100000 + "]" * 100000],
      "nested too deeply", 2),
+    # gains that pass each bound but overflowed in packing (omega_o^2, delta^(alpha - 1))
+    ("gain-omega-o-1e200", ["run", "ladrc-circle", "--set", "controller.ladrc.x.omega_o=1e200"],
+     "controller.ladrc.x.omega_o: must be <= 1e+06", 2),
+    ("gain-delta-subnormal", ["export", "paper-simulation", "--lang", "c", "--out", "{d}/ex",
+                              "--set", "controller.x.delta0=1e-320", "--set",
+                              "controller.x.alpha0=0.01"], "controller.x.delta0: must be >= 1e-09 (got 9.99989e-321)",
+     2),
     # serve --allow-origin
     ("allow-origin-space", ["serve", "--allow-origin", "http://a b", "--port", "0"],
      "contains spaces", 2),

@@ -39,10 +39,17 @@ class TemplateMismatch(RuntimeError):
 
 
 def ascii_text(text: str) -> str:
-    """Text for a C comment: Greek letters spelled out, other non-ASCII dropped, no '*/'."""
+    """Text that is safe inside a C block comment, whatever a preset holds: Greek letters spelled
+    out, every other character outside printable ASCII (control characters, newlines, NUL,
+    non-ASCII) a space, a backslash a slash (a backslash before a newline would splice lines,
+    even in a comment), and no ``/*`` or ``*/`` (which would end the comment or nest one), nor
+    ``??`` (C99's trigraphs: ``??/`` is a backslash)."""
     for k, v in _ASCII.items():
         text = text.replace(k, v)
-    return text.encode("ascii", "ignore").decode().replace("*/", "* /")
+    text = "".join(ch if " " <= ch <= "~" else " " for ch in text).replace("\\", "/")
+    while "*/" in text or "/*" in text or "??" in text:
+        text = text.replace("*/", "* /").replace("/*", "/ *").replace("??", "? ?")
+    return text
 
 
 def _slot_lines(law: Controller, preset: Preset) -> list[str]:
@@ -153,7 +160,8 @@ extern "C" {{
 #define HANDEYE_CONTROLLER_OK 0
 #define HANDEYE_CONTROLLER_NOT_RESET 1 /* never reset, reset on a non-finite pm, or diverged */
 #define HANDEYE_CONTROLLER_BAD_INPUT 2 /* a non-finite pm or ref: the state is left as it was */
-#define HANDEYE_CONTROLLER_DIVERGED 3 /* the command is not finite: reset before stepping on */
+#define HANDEYE_CONTROLLER_DIVERGED 3 /* the command is not finite: the state is left as it was
+                                       * before the step; reset before stepping on */
 
 /* Slots of the law's state c[] (controllers/{law.kind}.py STATE) */
 {_state_macros(law)}
@@ -288,7 +296,8 @@ int handeye_controller_applied(handeye_controller *c, double u_x, double u_y)
 int handeye_controller_step(handeye_controller *c, double pm_x, double pm_y, double ref_x,
                             double ref_y, double *u_x, double *u_y)
 {{
-    double dx, dy, ux, uy;
+    double dx, dy, ux, uy, before[{n_state}];
+    int k;
     *u_x = *u_y = 0.0;
     if (c->ready != READY) {{
         return HANDEYE_CONTROLLER_NOT_RESET;
@@ -296,16 +305,22 @@ int handeye_controller_step(handeye_controller *c, double pm_x, double pm_y, dou
     if (!(isfinite(pm_x) && isfinite(pm_y) && isfinite(ref_x) && isfinite(ref_y))) {{
         return HANDEYE_CONTROLLER_BAD_INPUT;
     }}
+    for (k = 0; k < {n_state}; k++) {{
+        before[k] = c->c[k];
+    }}
     if (c->fresh) {{ /* the kernel resets the law at its first frame, on that frame's target */
         reset(c->c, P, c->rest_x, c->rest_y, ref_x, ref_y);
-        c->fresh = 0;
     }}
     update(c->c, P, ref_x, ref_y, pm_x, pm_y, FDT, H, SUBSTEPS, c->lim, &dx, &dy);
     limit(c->lim, dx, dy, &ux, &uy); /* frame.control: the law's command under the limits */
     if (!(isfinite(ux) && isfinite(uy))) {{
+        for (k = 0; k < {n_state}; k++) {{ /* the state as it was before the step */
+            c->c[k] = before[k];
+        }}
         c->ready = 0u;
         return HANDEYE_CONTROLLER_DIVERGED;
     }}
+    c->fresh = 0;
     *u_x = ux;
     *u_y = uy;
     return HANDEYE_CONTROLLER_OK;
