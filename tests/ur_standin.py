@@ -134,10 +134,11 @@ class URStandin:
     under :attr:`lock`."""
 
     def __init__(self, host: str = HOST, rate_hz: float = RATE_HZ,
-                 version: tuple[int, int, int, int] = VERSION):
+                 version: tuple[int, int, int, int] = VERSION,
+                 pose: tuple[float, ...] = (0.3, -0.1, 0.4, 0.0, math.pi, 0.0)):
         self.host, self.period, self.version = host, 1.0 / rate_hz, version
         self.lock = threading.RLock()
-        self.pose = np.array([0.3, -0.1, 0.4, 0.0, math.pi, 0.0])  # base frame: m, rotation vector
+        self.pose = np.array(pose, dtype=float)  # the tool in the base frame: m, rotation vector
         self.speed = np.zeros(6)  # tool speed now (m/s, rad/s)
         self.target = np.zeros(6)  # what the script's speed thread holds
         self.accel = STOP_DECEL_M_S2
@@ -576,12 +577,12 @@ class StandinProcess:
     test's own process could never answer them: the controller lives in a process of its own.
     """
 
-    def __init__(self, rate_hz: float = RATE_HZ):
+    def __init__(self, pose: tuple[float, ...] | None = None, rate_hz: float = RATE_HZ):
         import multiprocessing as mp
 
         ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_serve, args=(child, rate_hz), daemon=True)
+        self._proc = ctx.Process(target=_serve, args=(child, pose, rate_hz), daemon=True)
         self._proc.start()
         if not self._conn.poll(20.0):
             self.close()
@@ -648,9 +649,9 @@ class StandinProcess:
         self.close()
 
 
-def _serve(conn, rate_hz: float) -> None:
+def _serve(conn, pose: tuple[float, ...] | None, rate_hz: float) -> None:
     """The child: run a URStandin and answer the parent's requests until told to close."""
-    standin = URStandin(rate_hz=rate_hz)
+    standin = URStandin(rate_hz=rate_hz) if pose is None else URStandin(rate_hz=rate_hz, pose=pose)
     try:
         standin.start()
     except OSError as exc:

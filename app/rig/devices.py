@@ -9,23 +9,23 @@ Robots (world frame of the preset, mm and mm/s): ``sim`` is the preset's simulat
 (kernel.hand_step through plant.Plant: its lag, speed limit and kinematics), driven by the held
 command; ``ur:HOST`` is a UR arm through ur-rtde (``pip install 'handeye[rig]'``):
 ``speedL`` with the tool speed in m/s in the robot's base frame (the preset's [arm] base pose
-maps world to base), ``speedStop`` to stop, ``getActualTCPPose`` for the hand. No UR arm is
-reachable here: URRobot is tested only against a stand-in of the two ur-rtde interfaces.
+maps world to base), ``speedStop`` to stop, ``getActualTCPPose`` for the hand; its watchdog,
+connect deadline and bounded calls are in app/rig/ur.py.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
 
-from handeye_core.arm import Arm
 from handeye_core.camera import Camera
 from handeye_core.imaging import Renderer
 from handeye_core.params import Preset
 from handeye_core.plant import Plant
+
+from app.rig.ur import URRobot
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm")
 
@@ -87,51 +87,6 @@ class SimRobot:
 
     def close(self) -> None:
         self.stop()
-
-
-class URRobot:
-    """A UR arm through ur-rtde's RTDE control and receive interfaces (speed control)."""
-
-    def __init__(self, host: str, preset: Preset,
-                 control: Callable[[str], Any] | None = None,
-                 receive: Callable[[str], Any] | None = None):
-        if control is None or receive is None:
-            try:
-                import rtde_control
-                import rtde_receive
-            except ImportError as exc:
-                raise RuntimeError("--robot ur:HOST needs ur-rtde: pip install "
-                                   "'handeye[rig]'") from exc
-            control = control or rtde_control.RTDEControlInterface
-            receive = receive or rtde_receive.RTDEReceiveInterface
-        self.rtde_c = control(host)
-        self.rtde_r = receive(host)
-        arm = Arm.from_params(preset.arm)
-        self.base_R = arm.base_rotation  # base -> world rotation
-        self.base_p = arm.base_position_mm  # base origin in the world, mm
-        self.acceleration = preset.rig.acceleration_m_s2
-
-    def position(self) -> np.ndarray:
-        pose = self.rtde_r.getActualTCPPose()  # base frame: x, y, z m, then a rotation vector
-        return self.base_R @ (1000.0 * np.asarray(pose[:3], dtype=float)) + self.base_p
-
-    def speed(self, v_mm_s: np.ndarray) -> None:
-        v_base = self.base_R.T @ np.asarray(v_mm_s, dtype=float) / 1000.0
-        self.rtde_c.speedL([*v_base.tolist(), 0.0, 0.0, 0.0], self.acceleration, 0.0)
-
-    def stop(self) -> None:
-        self.rtde_c.speedStop()
-
-    def tick(self, elapsed_s: float) -> None:
-        pass  # the arm moves on its own clock
-
-    def close(self) -> None:
-        try:
-            self.rtde_c.speedStop()
-            self.rtde_c.stopScript()
-        finally:
-            self.rtde_c.disconnect()
-            self.rtde_r.disconnect()
 
 
 class SimCamera:
