@@ -1,6 +1,7 @@
 """Rig mode (app/rig): the closed loop on a simulated camera and robot, a recorded video through
-cv2.VideoCapture, every safety stop triggered on purpose, and the UR class against a stand-in of
-ur-rtde (no UR arm is reachable here)."""
+cv2.VideoCapture, every safety stop triggered on purpose, and the UR class's base-frame mapping
+against a recording fake of ur-rtde (tests/test_rig_ur.py runs it through the real ur-rtde
+against a loopback UR controller)."""
 
 from __future__ import annotations
 
