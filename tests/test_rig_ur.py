@@ -35,6 +35,11 @@ REPO = Path(__file__).resolve().parents[1]
 RIG = {"camera.frame_period_s": 0.02, "controller.substeps": 20, "rig.speed_limit_mm_s": 300.0,
        "rig.deadline_margin_s": 1.0}  # a late frame on a loaded machine is not what is tested
 SPEC = f"ur:{HOST}"
+# The documented expiry of a command on the robot, 2 x (frame period + deadline margin), for
+# 20 ms frames and the default 50 ms margin; and what a stand-in cycle may lag on a loaded
+# machine (its controller is a Python thread).
+EXPIRY_S = 2 * (0.02 + 0.05)
+LAG_S = 0.05
 
 
 def _preset(**overrides):
@@ -220,7 +225,7 @@ from handeye_core.presets import load_builtin
 from app.rig.ur import URRobot
 p = load_builtin("paper-simulation", {"camera.frame_period_s": 0.02})
 ur = URRobot(sys.argv[1], p)
-print(ur.expiry_s, flush=True)
+print("connected", flush=True)
 while True:
     ur.tick(0.02)
     ur.speed(np.array([0.0, 0.0, 40.0]))
@@ -237,18 +242,15 @@ def test_a_killed_client_stops_the_arm_within_the_watchdog_expiry(standin):
     try:
         ready, _, _ = select.select([child.stdout], [], [], 60.0)
         assert ready, "the child did not connect within 60 s"
-        line = child.stdout.readline()
-        assert line, child.stderr.read().decode()[-2000:]
-        expiry_s = float(line)
+        assert child.stdout.readline(), child.stderr.read().decode()[-2000:]
         assert _until(lambda: np.linalg.norm(standin.state()[1][:3]) > 0.02, 10.0)
         t_kill = standin.t()
         child.send_signal(signal.SIGKILL)
         child.wait(timeout=10.0)
         assert _until(lambda: not standin.state()[2], 5.0)
         (t_stop,) = standin.seen("watchdog stop")
-        cycle = 1.0 / 125.0
-        assert t_stop - t_kill <= expiry_s + 0.02 + 3 * cycle  # the last kick was up to a
-        # frame (20 ms) before the kill
+        # the last kick came up to a frame (20 ms) before the kill
+        assert t_stop - t_kill <= EXPIRY_S + 0.02 + LAG_S
         assert not standin.seen("speedStop")  # nothing was sent: the watchdog did it
         assert _until(lambda: np.allclose(standin.state()[1], 0.0), 1.0)
     finally:
@@ -263,10 +265,10 @@ def test_without_kicks_the_arm_stops_within_the_expiry_in_process(standin):
         robot.tick(0.0)
         robot.speed(np.array([0.0, 30.0, 0.0]))
         assert _until(lambda: np.linalg.norm(standin.state()[1][:3]) > 0.01, 10.0)
-        t_last = standin.seen("speedL")[-1]  # its register update was the last "kick"
+        t_last = standin.seen("update input_int_register_0")[-1]  # the last "kick"
         assert _until(lambda: not standin.state()[2], 5.0)
         (t_stop,) = standin.seen("watchdog stop")
-        assert t_stop - t_last <= robot.expiry_s + 3.0 / 125.0
+        assert EXPIRY_S - 0.01 <= t_stop - t_last <= EXPIRY_S + LAG_S
         with pytest.raises(RuntimeError, match="control script is not running"):
             robot.speed(np.zeros(3))
     finally:
@@ -321,6 +323,25 @@ def test_ports_that_accept_and_never_answer_fail_in_one_line_within_5_s(capfd):
         for s in listeners:
             s.close()
     assert took < 5.0 and "no answer within" in message
+
+
+def test_ur_rtde_s_own_prints_are_captured_and_its_failure_is_one_line(capfd, monkeypatch):
+    """With the probe out of the way, ur-rtde's constructors meet the refused ports themselves:
+    what they print goes to the log, what they raise becomes one line."""
+    import rtde_receive
+
+    from app.rig import ur
+
+    if not all(_free(port) for port in PORTS):
+        pytest.skip(f"something listens on {HOST} ports {PORTS}")
+    with ur.captured_output() as said:
+        with pytest.raises(RuntimeError):
+            rtde_receive.RTDEReceiveInterface(HOST)
+    assert any("Connection refused" in line for line in said), said  # ur-rtde's own print
+    assert capfd.readouterr() == ("", "")
+    monkeypatch.setattr(ur, "probe", lambda host, timeout_s: None)
+    message, _ = _one_line_failure(capfd)
+    assert "could not connect" in message.lower()  # ur-rtde's own words, one line
 
 
 def test_the_rig_command_says_why_in_one_line_when_the_ur_is_not_there(capsys):

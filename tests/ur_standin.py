@@ -144,12 +144,14 @@ class URStandin:
         self.accel = STOP_DECEL_M_S2
         self.running = False  # the control program
         self.executing = False
+        self.new_package = False
         self.reg_offset = 0
         self.in_int: dict[int, int] = {}
         self.in_double: dict[int, float] = {}
         self.out_int: dict[int, int] = {}
         self.out_double: dict[int, float] = {}
         self.updated: dict[str, float] = {}  # input field: when a client last wrote it
+        self.fresh: set[int] = set()  # int registers written since the script last read them
         self.holder: dict[str, _Client] = {}  # input field: the client that set it up
         self.watchdog: tuple[str, float] | None = None  # input field, min frequency (Hz)
         self.events: deque[tuple[float, str]] = deque(maxlen=20000)  # (t, what) for the tests
@@ -411,6 +413,8 @@ class URStandin:
             i += n
             if m := IN_INT.match(name):
                 self.in_int[int(m.group(1))] = int(value[0])
+                self.fresh.add(int(m.group(1)))
+                self.events.append((now, f"update {name}"))
             elif m := IN_DOUBLE.match(name):
                 self.in_double[int(m.group(1))] = float(value[0])
             self.updated[name] = now
@@ -523,6 +527,8 @@ class URStandin:
         if self.running:
             off = self.reg_offset
             cmd = self.in_int.get(off, 0)
+            self.new_package = off in self.fresh
+            self.fresh.discard(off)
             if cmd in REALTIME:
                 self._process(cmd)
                 self.out_int[off] = READY
@@ -542,7 +548,8 @@ class URStandin:
         if cmd == SPEEDL:
             self.target[:] = d[:6]
             self.accel = d[6]
-            self.events.append((self.t(), "speedL"))
+            if self.new_package:  # the script runs it every cycle; a new one is an event
+                self.events.append((self.t(), "speedL"))
         elif cmd == SPEED_STOP:
             self.target[:] = 0.0
             self.accel = d[0]

@@ -235,13 +235,17 @@ class URRobot:
         except ImportError as exc:
             raise RuntimeError("--robot ur:HOST needs ur-rtde: pip install "
                                "'handeye[rig]'") from exc
-        probe(host, connect_timeout_s)
-        self.rtde_c = self._construct(lambda: rtde_control.RTDEControlInterface(host))
         try:
-            self.rtde_r = self._construct(lambda: rtde_receive.RTDEReceiveInterface(
-                host, variables=RECEIVE_VARIABLES))
-        except RuntimeError:
-            self._quietly(CLOSE_TIMEOUT_S, self.rtde_c.disconnect)
+            probe(host, connect_timeout_s)
+            self.rtde_c = self._construct(lambda: rtde_control.RTDEControlInterface(host))
+            try:
+                self.rtde_r = self._construct(lambda: rtde_receive.RTDEReceiveInterface(
+                    host, variables=RECEIVE_VARIABLES))
+            except RuntimeError:
+                self._quietly(CLOSE_TIMEOUT_S, self.rtde_c.disconnect)
+                raise
+        except BaseException:
+            self.calls.close()  # no worker thread is left behind by a failed connect
             raise
 
     def _construct(self, make: Callable[[], Any]) -> Any:
