@@ -285,6 +285,10 @@ class RigParams(Section):
                                      gt=0, le=5.0, ui=(0.001, 1.0, 0.001))
     acceleration_m_s2: float = param(0.25, "tool acceleration of the UR speedL command", "m/s^2",
                                      gt=0, le=5.0)
+    command_expiry_s: float = param(0.2, "every speed command expires on the robot's side: one "
+                                    "older than this is zero speed (the loop renews it every "
+                                    "frame; a stuck or killed loop stops the arm)", "s",
+                                    gt=0, le=2.0, ui=(0.01, 1.0, 0.01))
 
     @model_validator(mode="after")
     def _box(self) -> RigParams:

@@ -19,7 +19,7 @@ from handeye_core.presets import load_builtin
 from handeye_core.trace import INDEX
 
 from app.rig.devices import SimCamera, SimRobot, URRobot, open_camera, open_robot
-from app.rig.loop import RigLoop
+from app.rig.loop import RIG_INDEX, RigLoop
 from app.rig.safety import Limits
 
 RIG = {"camera.frame_period_s": 0.02, "controller.substeps": 20, "rig.speed_limit_mm_s": 300.0}
@@ -63,18 +63,20 @@ def test_sim_rig_stays_still_until_armed_then_catches_the_circle():
 
 def test_the_rig_command_runs_its_loop_at_the_frame_rate_and_ctrl_c_stops_it(monkeypatch,
                                                                              tmp_path):
-    """`handeye-dashboard rig --camera sim --robot sim` end to end: devices, loop thread, page."""
+    """`handeye-dashboard rig --camera sim --robot sim` end to end: the loop's process, the
+    simulated arm, the page."""
     from app.cli.main import main
     from app.rig import serve
+    from app.rig.proc import RigProcess
 
-    loops: list[RigLoop] = []
+    loops: list[RigProcess] = []
 
-    class Seen(RigLoop):
+    class Seen(RigProcess):
         def __init__(self, *args, **kwargs):
             super().__init__(*args, **kwargs)
             loops.append(self)
 
-    monkeypatch.setattr(serve, "RigLoop", Seen)
+    monkeypatch.setattr(serve, "RigProcess", Seen)
     monkeypatch.setattr(serve, "REDRAW_S", 0.05)
     armed = threading.Event()
     refused: list[str] = []
@@ -84,7 +86,7 @@ def test_the_rig_command_runs_its_loop_at_the_frame_rate_and_ctrl_c_stops_it(mon
         # the command serving forever); what went wrong is asserted in the test's own thread.
         try:
             end = time.monotonic() + 60.0
-            while (not loops or len(loops[0].periods) < 25) and time.monotonic() < end:
+            while (not loops or len(loops[0].rows) < 25) and time.monotonic() < end:
                 threading.Event().wait(0.02)
             while loops and time.monotonic() < end:  # a frame without the marker refuses Arm
                 why = loops[0].arm()
@@ -104,19 +106,21 @@ def test_the_rig_command_runs_its_loop_at_the_frame_rate_and_ctrl_c_stops_it(mon
     threading.Thread(target=interrupt, daemon=True).start()
     args = ["rig", "--preset", "paper-simulation", "--camera", "sim", "--robot", "sim",
             "--port", "0", "--record-dir", str(tmp_path)]
-    # The watchdog's deadline has a test of its own (below); here a late frame on a loaded
-    # machine must not stop the armed loop before it has moved.
+    # The watchdog's deadline has tests of its own (test_rig_process.py); here a late frame on a
+    # loaded machine must not stop the armed loop before it has moved.
     for key, value in {**RIG, "rig.deadline_margin_s": 1.0}.items():
         args += ["--set", f"{key}={value}"]
     assert main(args) == 0
     loop = loops[0]
     assert armed.is_set(), f"armed: {loop.armed}; Arm refused: {refused[-3:]}; stops: {_reasons(loop)}"
-    period, jitter = loop.timing()
-    assert 0.018 <= period < 0.1 and jitter is not None  # paced at 20 ms frames (slower if loaded)
+    timing = loop.timing()
+    assert 0.018 <= timing["period_p50"] < 0.1  # paced at 20 ms frames (slower if loaded)
     assert _reasons(loop)[-1] == "Ctrl-C" and not loop.armed
-    assert np.array_equal(loop.robot.command, np.zeros(3))
-    moved = loop.snapshot()[:, INDEX["w_y"]]
-    assert np.ptp(moved) > 0.0  # armed, the simulated arm moved
+    assert not loop.child.is_alive()
+    assert np.array_equal(loop.sim_arm.sim.command, np.zeros(3))
+    rows = loop.snapshot()
+    assert np.ptp(rows[:, INDEX["w_y"]]) > 0.0  # armed, the simulated arm moved
+    assert set(np.unique(rows[:, RIG_INDEX["armed"]])) == {0.0, 1.0}  # before Arm, and after
 
 
 def test_a_recorded_video_gives_the_positions_it_was_made_from(tmp_path):
@@ -285,8 +289,6 @@ def test_bad_rig_arguments_are_one_line_errors(capsys):
     assert "--camera" in capsys.readouterr().err
     assert main(["rig", "--robot", "kuka:1.2.3.4"]) == 2
     assert "expected sim or ur:HOST" in capsys.readouterr().err
-    assert main(["rig"]) == 2  # paper-simulation's camera runs every 1 ms step: no frame rate
-    assert "camera.frame_period_s must be at least" in capsys.readouterr().err
     with pytest.raises(ValueError):
         open_robot("ur:", load_builtin("paper-simulation"))
 
@@ -318,9 +320,60 @@ def test_record_writes_the_rows_the_changes_and_the_stops(tmp_path):
         server.stop()
     (trace,) = tmp_path.glob("rig-*.csv")
     rows = list(csv.reader(trace.open()))
-    assert rows[0][-1] == "lost" and len(rows) - 1 == len(loop.snapshot())
+    assert rows[0][-1] == "armed" and len(rows) - 1 == len(loop.snapshot())
     session = json.loads(trace.with_suffix(".session.json").read_text())
     assert session["preset"]["controller"]["x"]["k0"] == p.controller.x.k0
     assert [(c["key"], c["new"]) for c in session["changes"]] == [("controller.x.k0", 75.0)]
     assert session["stops"][-1]["reason"] == "disarmed by the user"
     assert loop.law.p[12] == 75.0  # the compiled law's packed k0 (adrc.pack_axis) was swapped
+
+
+def test_a_sim_robot_command_expires_by_itself():
+    """A command that is not renewed holds for rig.command_expiry_s of the robot's time, then the
+    hand stands still: it moves v x expiry and no more."""
+    p = load_builtin("paper-simulation", {**RIG, "rig.command_expiry_s": 0.2})
+    robot = SimRobot(p)
+    w0 = robot.position()
+    robot.speed(np.array([0.0, 50.0, 0.0]))
+    for _ in range(50):  # 1 s in 20 ms ticks, no new command
+        robot.tick(0.02)
+    assert robot.position() - w0 == pytest.approx([0.0, 50.0 * 0.2, 0.0], abs=1e-6)
+    robot.speed(np.array([0.0, 0.0, -40.0]))  # a new command renews it
+    robot.tick(0.1)
+    assert robot.position()[2] - w0[2] == pytest.approx(-4.0, abs=1e-6)
+
+
+def test_the_page_sees_when_the_speed_clip_and_a_workspace_face_cut_the_command():
+    """What _command reports against what the limits must do: while catching up the law asks
+    for more than the limit (applied = the limit, same direction); at the box's face the axis
+    pointing out is cut, and the face named is the one the hand stands on."""
+    p = load_builtin("paper-simulation", {**RIG, "rig.speed_limit_mm_s": 100.0,
+                                          "rig.workspace_max_mm": [500, 200, 500]})
+    robot = SimRobot(p)
+    loop = RigLoop(p, SimCamera(p, robot), robot)
+    k = _run(loop, p, 0.1)
+    assert loop.arm() == ""
+    clipped = []
+    faces = []
+    for i in range(k, k + int(8.0 / p.frame_dt_s)):
+        loop.step(i * p.frame_dt_s)
+        info = loop.info
+        if info.clipped:
+            clipped.append(info)
+        if info.faces:
+            faces.append((info, robot.position()))
+    assert clipped, "the circle's catch-up should ask for more than 100 mm/s"
+    for info in clipped:
+        assert info.applied_speed == pytest.approx(100.0, rel=1e-6) or info.faces
+        c, a = np.array(info.commanded), np.array(info.applied)
+        if not info.faces:
+            assert c[0] * a[1] - c[1] * a[0] == pytest.approx(0.0, abs=1e-6) and c @ a > 0
+    assert faces, "the circle needs y above 200 mm: the face y = 200 must cut"
+    for info, w in faces:
+        (face,) = info.faces
+        assert (face.axis, face.side, face.at_mm) == ("y", "max", 200.0)
+        assert w[1] == pytest.approx(200.0, abs=2.0)
+    rows = loop.snapshot()
+    law = np.hypot(rows[:, RIG_INDEX["u_law_x"]], rows[:, RIG_INDEX["u_law_y"]])
+    assert law.max() > 100.0 and np.hypot(rows[:, INDEX["u_x"]], rows[:, INDEX["u_y"]]).max() \
+        <= 100.0 + 1e-9

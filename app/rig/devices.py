@@ -15,6 +15,8 @@ reachable here: URRobot is tested only against a stand-in of the two ur-rtde int
 
 from __future__ import annotations
 
+import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Protocol
@@ -27,15 +29,34 @@ from handeye_core.imaging import Renderer
 from handeye_core.params import Preset
 from handeye_core.plant import Plant
 
+from app.rig.link import Link
+
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm")
 
 
 class Robot(Protocol):
+    """A robot the loop drives. Two optional methods make its commands expire on its own side
+    (called through :func:`kick` and :func:`set_expiry`, no-ops when a robot lacks them):
+    ``set_expiry(seconds)`` once at start, then ``kick()`` every frame; a robot that misses a
+    kick for longer than the expiry stops by itself (the simulated arm: a command older than the
+    expiry is zero speed; a UR: ur-rtde's ``setWatchdog`` / ``kickWatchdog``)."""
+
     def position(self) -> np.ndarray: ...  # the hand in the world, mm
     def speed(self, v_mm_s: np.ndarray) -> None: ...  # hold this hand velocity (world, mm/s)
     def stop(self) -> None: ...  # zero speed now
     def tick(self, elapsed_s: float) -> None: ...  # time passed since the last tick
     def close(self) -> None: ...
+
+
+def kick(robot: Robot) -> None:
+    """Tell the robot the loop is alive (each frame); a no-op for a robot without ``kick``."""
+    getattr(robot, "kick", lambda: None)()
+
+
+def set_expiry(robot: Robot, seconds: float) -> None:
+    """Ask the robot to stop by itself when no command or kick came for ``seconds`` (no-op for a
+    robot without ``set_expiry``)."""
+    getattr(robot, "set_expiry", lambda s: None)(seconds)
 
 
 class CameraSource(Protocol):
@@ -56,7 +77,8 @@ def grey(frame: np.ndarray) -> np.ndarray:
 
 
 class SimRobot:
-    """The preset's simulated hand, holding the last commanded velocity between ticks."""
+    """The preset's simulated hand, holding the last commanded velocity between ticks until the
+    command expires (rig.command_expiry_s of simulated time: then it is zero speed)."""
 
     def __init__(self, preset: Preset):
         cam = Camera.from_params(preset.camera)
@@ -65,6 +87,9 @@ class SimRobot:
         self.plant = Plant(preset.robot, preset.arm, self.dt, start)
         self.axes = [("xyz".index(a)) for a in preset.robot.axis_map]
         self.command = np.zeros(3)
+        self.expiry_s = preset.rig.command_expiry_s
+        self.t = 0.0  # simulated time, s (the sum of the ticks)
+        self.stamp = 0.0  # when the command was given, simulated s
         self._owed = 0.0
 
     def position(self) -> np.ndarray:
@@ -72,18 +97,110 @@ class SimRobot:
 
     def speed(self, v_mm_s: np.ndarray) -> None:
         self.command = np.asarray(v_mm_s, dtype=float).copy()
+        self.stamp = self.t
 
     def stop(self) -> None:
         self.command = np.zeros(3)
 
+    def set_expiry(self, seconds: float) -> None:
+        self.expiry_s = seconds
+
+    def kick(self) -> None:
+        pass  # only a new command renews the expiry: a loop that kicks but commands nothing stops
+
     def tick(self, elapsed_s: float) -> None:
-        """Integrate the held command over the elapsed time, in steps of sim.dt_s."""
-        self._owed += max(elapsed_s, 0.0)
+        """Integrate over the elapsed time, in steps of sim.dt_s: the command until it expires,
+        zero speed after."""
+        elapsed_s = max(elapsed_s, 0.0)
+        live = min(max(self.stamp + self.expiry_s - self.t, 0.0), elapsed_s)
+        self.t += elapsed_s
+        self._advance(live, self.command)
+        if live < elapsed_s:
+            self.command = np.zeros(3)  # expired
+            self._advance(elapsed_s - live, self.command)
+
+    def _advance(self, seconds: float, v: np.ndarray) -> None:
+        self._owed += seconds
         n = int(self._owed / self.dt + 1e-9)
         if n:
             self._owed -= n * self.dt
             # the plant drives the two mapped axes: a command off them is never sent (loop.py)
-            self.plant.advance(self.command[self.axes[0]], self.command[self.axes[1]], n)
+            self.plant.advance(v[self.axes[0]], v[self.axes[1]], n)
+
+    def close(self) -> None:
+        self.stop()
+
+
+class SimArm:
+    """The simulated arm as a machine of its own: a thread of the page's process integrates a
+    :class:`SimRobot` on the wall clock, driven by the command the loop's process writes into the
+    shared block (link.py), and publishes the hand there. It honours the gate and the expiry
+    itself, so a loop stuck in a camera read, or killed, cannot keep it moving: zero speed when
+    the gate is closed, the command is older than rig.command_expiry_s or cannot be read."""
+
+    def __init__(self, preset: Preset, link: Link, tick_s: float = 0.002):
+        self.sim = SimRobot(preset)
+        self.link, self.tick_s = link, tick_s
+        self._quit = threading.Event()
+        self._lock = threading.Lock()  # the thread against halt()
+        self.link.send_position(self.sim.position())
+        self._thread = threading.Thread(target=self._run, name="rig-sim-arm", daemon=True)
+        self._thread.start()
+
+    def applied(self, now: float) -> tuple[np.ndarray, float]:
+        """(the speed the arm holds, its stamp), monotonic s: zero unless gated, fresh, readable."""
+        got = self.link.command()
+        if got is None or not self.link.armed:
+            return np.zeros(3), now
+        stamp, v = got
+        if now - stamp > self.sim.expiry_s or not np.isfinite(v).all():
+            return np.zeros(3), now
+        return v, stamp
+
+    def halt(self) -> None:
+        """Zero speed now (the page's stop: it does not wait for the next tick)."""
+        with self._lock:
+            self.sim.stop()
+
+    def _run(self) -> None:
+        last = time.monotonic()
+        while not self._quit.wait(self.tick_s):
+            with self._lock:
+                now = time.monotonic()
+                v, stamp = self.applied(now)
+                self.sim.command = v
+                self.sim.stamp = self.sim.t - (last - stamp)  # the stamp on the simulated clock
+                self.sim.tick(now - last)
+                last = now
+                self.link.send_position(self.sim.position(), now)
+
+    def close(self) -> None:
+        self._quit.set()
+        self._thread.join(timeout=2.0)
+        self.sim.stop()
+
+
+class LinkedRobot:
+    """The loop's side of a :class:`SimArm`: commands go into the shared block, the hand is read
+    from it (the loop's process; the arm lives in the page's)."""
+
+    def __init__(self, link: Link):
+        self.link = link
+        self._lock = threading.Lock()  # one writer of the command group (link.py) per process
+
+    def position(self) -> np.ndarray:
+        return self.link.position()
+
+    def speed(self, v_mm_s: np.ndarray) -> None:
+        with self._lock:
+            self.link.send_command(v_mm_s)
+
+    def stop(self) -> None:
+        with self._lock:
+            self.link.send_command(np.zeros(3))
+
+    def tick(self, elapsed_s: float) -> None:
+        pass  # the arm moves on its own clock
 
     def close(self) -> None:
         self.stop()
@@ -141,13 +258,15 @@ class SimCamera:
         self.renderer = Renderer(Camera.from_params(preset.camera), preset.marker,
                                  preset.noise.seed)
         self.robot = robot
+        self._w = robot.position()
 
     def read(self) -> np.ndarray:
-        return self.renderer.render(self.robot.position())[0]
+        self._w = self.robot.position()
+        return self.renderer.render(self._w)[0]
 
     def true_px(self) -> tuple[float, float]:
-        """The exact projection of the hand (what the detection should find)."""
-        p = self.renderer.cam.project(self.robot.position())
+        """The exact projection of the hand in the last frame (what the detection should find)."""
+        p = self.renderer.cam.project(self._w)
         return float(p[0]), float(p[1])
 
     def close(self) -> None:
@@ -193,6 +312,17 @@ class FolderCamera:
 
     def close(self) -> None:
         pass
+
+
+def check_specs(camera: str, robot: str) -> None:
+    """ValueError (one line) for a --camera or --robot that cannot be opened, without opening."""
+    if robot != "sim" and not (robot.startswith("ur:") and len(robot) > 3):
+        raise ValueError(f"--robot {robot!r}: expected sim or ur:HOST")
+    path = Path(camera)
+    if not (camera == "sim" or camera.isdigit() or path.is_dir() or "%" in camera
+            or path.is_file()):
+        raise ValueError(f"--camera {camera!r}: expected sim, a device index, a video file, an "
+                         f"image pattern such as frames/%04d.png, or a folder of images")
 
 
 def open_robot(spec: str, preset: Preset) -> Robot:

@@ -39,6 +39,11 @@ class Limits:
 
     def clip(self, v_mm_s: np.ndarray, w_mm: np.ndarray, period_s: float) -> np.ndarray:
         """The command v made safe for a hand at w over the next ``period_s``."""
+        return self.clip_faces(v_mm_s, w_mm, period_s)[0]
+
+    def clip_faces(self, v_mm_s: np.ndarray, w_mm: np.ndarray,
+                   period_s: float) -> tuple[np.ndarray, list[Face]]:
+        """(the safe command, the workspace faces that cut an axis of it)."""
         v = np.where(np.isfinite(v_mm_s), v_mm_s, 0.0).astype(float)
         norm = float(np.linalg.norm(v))
         if norm > self.speed:
@@ -46,8 +51,23 @@ class Limits:
         ahead = w_mm + v * period_s
         room_hi = np.maximum(self.hi - w_mm, 0.0) / period_s
         room_lo = np.minimum(self.lo - w_mm, 0.0) / period_s
-        v = np.where(ahead > self.hi, np.minimum(v, room_hi), v)
-        return np.where(ahead < self.lo, np.maximum(v, room_lo), v)
+        over, under = ahead > self.hi, ahead < self.lo
+        faces = [Face("xyz"[i], "max", float(self.hi[i])) for i in np.flatnonzero(over)]
+        faces += [Face("xyz"[i], "min", float(self.lo[i])) for i in np.flatnonzero(under)]
+        v = np.where(over, np.minimum(v, room_hi), v)
+        return np.where(under, np.maximum(v, room_lo), v), faces
+
+
+@dataclass(frozen=True)
+class Face:
+    """A face of the workspace box that cut one axis of a command."""
+
+    axis: str  # "x", "y" or "z" (world)
+    side: str  # "min" or "max"
+    at_mm: float
+
+    def label(self) -> str:
+        return f"{self.axis} = {self.at_mm:g} mm ({self.side})"
 
 
 @dataclass(frozen=True)
@@ -66,15 +86,17 @@ class Stop:
 class StopLog:
     """Every stop, oldest first; shared by the loop thread and the page (locked)."""
 
-    def __init__(self) -> None:
+    def __init__(self, quiet: bool = False) -> None:
         self._lock = threading.Lock()
         self._stops: list[Stop] = []
+        self.quiet = quiet  # the loop's process: its stops are logged by the page's, once
 
-    def add(self, t_s: float, reason: str) -> Stop:
-        stop = Stop(time.time(), t_s, reason)
+    def add(self, t_s: float, reason: str, wall: float | None = None) -> Stop:
+        stop = Stop(time.time() if wall is None else wall, t_s, reason)
         with self._lock:
             self._stops.append(stop)
-        log.warning("rig stopped: %s", reason)
+        if not self.quiet:
+            log.warning("rig stopped: %s", reason)
         return stop
 
     def all(self) -> list[Stop]:

@@ -1,9 +1,10 @@
 """``handeye-dashboard rig --preset P --camera SOURCE --robot SPEC``: the rig's dashboard.
 
-Opens the robot (``sim`` or ``ur:HOST``) and the camera (``sim``, a device index, a video file,
-an image pattern or a folder), starts the control loop (loop.py) on its own thread, disarmed,
-and serves the rig page (page.py) on 127.0.0.1 unless --host says otherwise. Ctrl-C (or SIGTERM)
-stops the arm, with that reason, before anything else closes.
+Checks the robot (``sim`` or ``ur:HOST``) and camera (``sim``, a device index, a video file, an
+image pattern or a folder) arguments, starts the control loop (loop.py) in a process of its own
+(proc.py), disarmed, with the watchdog and, for ``--robot sim``, the simulated arm in this
+process, and serves the rig page (page.py) on 127.0.0.1 unless --host says otherwise. Ctrl-C (or
+SIGTERM) stops the arm, with that reason, before anything else closes.
 """
 
 from __future__ import annotations
@@ -21,8 +22,8 @@ from handeye_core import presets as store
 from app.cli.args import number
 from app.cli.scaffold import resolve_preset
 from app.cli.serve import DEFAULT_HOST, DEFAULT_PORT, bind_problem, is_loopback
-from app.rig.devices import open_camera, open_robot
-from app.rig.loop import RigLoop
+from app.rig.devices import check_specs
+from app.rig.proc import RigProcess
 from app.runtime.paths import default_presets_dir
 
 REDRAW_S = 1.0 / 15.0  # page redraw period
@@ -59,16 +60,16 @@ def cmd_rig(args: argparse.Namespace) -> int:
     source, preset = resolve_preset(args)  # --preset with its --set overrides, as every command
     name = Path(source.removeprefix("builtin:")).stem
     try:
-        robot = open_robot(args.robot, preset)
-        camera = open_camera(args.camera, preset, robot)
-        loop = RigLoop(preset, camera, robot)
+        check_specs(args.camera, args.robot)
+        loop = RigProcess(preset, args.camera, args.robot)
+        loop.start()  # the devices open in the loop's process: a failure is one line here
     except (ValueError, RuntimeError, OSError) as exc:
         print(f"handeye-dashboard: {exc}", file=sys.stderr)
         return 2
     return serve_rig(loop, preset, name, args.host, args.port, args.record_dir)
 
 
-def serve_rig(loop: RigLoop, preset, name: str, host: str, port: int, record_dir: Path,
+def serve_rig(loop: RigProcess, preset, name: str, host: str, port: int, record_dir: Path,
               stop: threading.Event | None = None) -> int:
     """Serve the rig page until Ctrl-C, SIGTERM or ``stop``; the arm is stopped first."""
     from app.rig.page import RigPage
@@ -83,7 +84,6 @@ def serve_rig(loop: RigLoop, preset, name: str, host: str, port: int, record_dir
     reason = "the rig was shut down"
     try:
         page = RigPage(server, loop, preset, name, record_dir)
-        loop.start()
         print(f"handeye rig: http://{host}:{server.get_port()} (disarmed: press Arm to move)",
               flush=True)
         while not stop.wait(REDRAW_S):
