@@ -61,8 +61,8 @@ def test_sim_rig_stays_still_until_armed_then_catches_the_circle():
     assert loop.armed and _reasons(loop) == []
 
 
-def test_the_rig_command_runs_its_loop_at_the_frame_rate_and_ctrl_c_stops_it(monkeypatch,
-                                                                             tmp_path):
+def test_the_rig_command_starts_with_no_flag_runs_at_its_frame_rate_and_ctrl_c_stops_it(
+        monkeypatch, tmp_path, capsys):
     """`handeye-dashboard rig --camera sim --robot sim` end to end: the loop's process, the
     simulated arm, the page."""
     from app.cli.main import main
@@ -104,17 +104,19 @@ def test_the_rig_command_runs_its_loop_at_the_frame_rate_and_ctrl_c_stops_it(mon
             _thread.interrupt_main()  # what Ctrl-C does
 
     threading.Thread(target=interrupt, daemon=True).start()
-    args = ["rig", "--preset", "paper-simulation", "--camera", "sim", "--robot", "sim",
-            "--port", "0", "--record-dir", str(tmp_path)]
+    # No preset flag: paper-simulation's camera runs every 1 ms step, the rig derives its frame.
     # The watchdog's deadline has tests of its own (test_rig_process.py); here a late frame on a
     # loaded machine must not stop the armed loop before it has moved.
-    for key, value in {**RIG, "rig.deadline_margin_s": 1.0}.items():
-        args += ["--set", f"{key}={value}"]
+    args = ["rig", "--camera", "sim", "--robot", "sim", "--port", "0", "--record-dir",
+            str(tmp_path), "--set", "rig.deadline_margin_s=1.0"]
     assert main(args) == 0
+    first = capsys.readouterr().out.splitlines()[0]
+    assert "camera.frame_period_s = 0.04 s and controller.substeps = 40" in first
     loop = loops[0]
     assert armed.is_set(), f"armed: {loop.armed}; Arm refused: {refused[-3:]}; stops: {_reasons(loop)}"
+    assert (loop.preset.camera.frame_period_s, loop.preset.controller.substeps) == (0.04, 40)
     timing = loop.timing()
-    assert 0.018 <= timing["period_p50"] < 0.1  # paced at 20 ms frames (slower if loaded)
+    assert 0.038 <= timing["period_p50"] < 0.2  # paced at 40 ms frames (slower if loaded)
     assert _reasons(loop)[-1] == "Ctrl-C" and not loop.armed
     assert not loop.child.is_alive()
     assert np.array_equal(loop.sim_arm.sim.command, np.zeros(3))
@@ -377,3 +379,50 @@ def test_the_page_sees_when_the_speed_clip_and_a_workspace_face_cut_the_command(
     law = np.hypot(rows[:, RIG_INDEX["u_law_x"]], rows[:, RIG_INDEX["u_law_y"]])
     assert law.max() > 100.0 and np.hypot(rows[:, INDEX["u_x"]], rows[:, INDEX["u_y"]]).max() \
         <= 100.0 + 1e-9
+
+
+def _refusal(capsys, *sets: str) -> str:
+    from app.cli.main import main
+
+    args = ["rig", "--port", "0"]
+    for kv in sets:
+        args += ["--set", kv]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    return err
+
+
+def test_a_rig_preset_that_cannot_run_is_one_line_naming_every_key(capsys):
+    # too fast a camera: the hint names both keys, and its values run and keep the 1 ms law step
+    err = _refusal(capsys, "camera.frame_period_s=0.002")
+    assert "camera.frame_period_s=0.04" in err and "controller.substeps=40" in err
+    from app.rig.config import rig_preset
+
+    fixed = load_builtin("paper-simulation", {"camera.frame_period_s": 0.04,
+                                              "controller.substeps": 40})
+    run, _ = rig_preset(fixed)
+    assert run.frame_dt_s / run.controller.substeps == pytest.approx(0.001)
+    # faster than the arm's own limit is refused, not clipped quietly
+    err = _refusal(capsys, "robot.speed_limit_mm_s=50")
+    assert "rig.speed_limit_mm_s = 100" in err and "robot.speed_limit_mm_s = 50" in err
+    # every problem at once, each with its keys
+    err = _refusal(capsys, "robot.speed_limit_mm_s=50", "rig.command_expiry_s=0.05",
+                   "rig.workspace_max_mm=[500, -100, 500]")
+    for key in ("rig.speed_limit_mm_s", "rig.command_expiry_s", "rig.workspace_max_mm",
+                "robot.start_px"):
+        assert key in err
+
+
+def test_a_frame_period_given_alone_keeps_the_presets_law_step():
+    from app.rig.config import rig_preset
+
+    base = load_builtin("paper-simulation")
+    given = load_builtin("paper-simulation", {"camera.frame_period_s": 0.05})
+    run, notes = rig_preset(given, base, {"camera.frame_period_s"})
+    assert (run.camera.frame_period_s, run.controller.substeps) == (0.05, 50)
+    assert "controller.substeps = 50" in notes[0]
+    mine = load_builtin("paper-simulation", {"camera.frame_period_s": 0.05,
+                                             "controller.substeps": 5})
+    run, _ = rig_preset(mine, base, {"camera.frame_period_s", "controller.substeps"})
+    assert run.controller.substeps == 5  # what the user set is never changed

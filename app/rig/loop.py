@@ -48,6 +48,7 @@ from app.rig.safety import Face, Limits, StopLog
 
 MIN_PERIOD_S = 0.005  # a camera faster than 200 Hz is not what this loop is for
 HISTORY = 4096  # rows kept for the page (and written by Record)
+PERIODS_KEPT = 2000  # loop periods kept for the timing figures (16 s at 125 Hz)
 #: The rig's rows: image mode's trace columns, the law's command before the limits, and whether
 #: the arm was armed in that frame (1) or not (0).
 RIG_COLUMNS: tuple[str, ...] = IMAGE_COLUMNS + ("u_law_x", "u_law_y", "armed")
@@ -105,7 +106,8 @@ class RigLoop:
         if preset.frame_dt_s < MIN_PERIOD_S:
             raise ValueError(f"rig mode runs at the camera's frame rate: camera.frame_period_s "
                              f"must be at least {MIN_PERIOD_S} s (got {preset.frame_dt_s:g} s); "
-                             f"pass --set camera.frame_period_s=0.04")
+                             f"set camera.frame_period_s and controller.substeps (app/rig/config.py "
+                             f"derives them)")
         self.camera, self.robot, self.clock = camera, robot, clock
         self.gate = gate if gate is not None else Gate()
         self.stops = StopLog()
@@ -123,7 +125,7 @@ class RigLoop:
         self.lost_in_a_row = 0
         self.ended = False  # the camera has no more frames
         self.rows: deque[np.ndarray] = deque(maxlen=HISTORY)
-        self.periods: deque[float] = deque(maxlen=500)
+        self.periods: deque[float] = deque(maxlen=PERIODS_KEPT)
         self.frame: np.ndarray | None = None
         self.detection: Detection | None = None
         self.info = CommandInfo(speed_limit=self.limits.speed)

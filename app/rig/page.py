@@ -9,7 +9,7 @@ with its reason. Then the camera frame in the dashboard's image-plane view
 is simulated, the target, both trails, lost frames in red), the measured error and command
 charts, and the gains (the dashboard's Gains panel over a PresetEditor whose edits go to the
 loop). The 3D view is the dashboard's scene (app/gui/widgets/scene.py: arm, hand, target,
-camera with the live image) plus the workspace box, whose faces turn red while they cut.
+camera with the live image) plus the workspace box, with the face that cuts in thick red.
 
 Record writes the rig's rows from the press on (loop.RIG_COLUMNS: the trace columns with lost,
 the law's command and the armed flag) to a CSV file and, beside it, the session: the preset at
@@ -134,6 +134,9 @@ class RigPage:
         self.box = server.scene.add_line_segments(
             "/workspace", self._box_segments(), colors=BOX_COLOR, thickness=1.5,
             thickness_units="screen")
+        self.face = server.scene.add_line_segments(
+            "/workspace_face", self._box_segments(), colors=FACE_COLOR, thickness=5.0,
+            thickness_units="screen", visible=False)
         self._faces_shown: tuple = ()
         self.arm_button.on_click(self._on_arm)
         self.stop_button.on_click(lambda e: loop.disarm())
@@ -208,7 +211,7 @@ class RigPage:
         where = ""
         if hasattr(loop, "phase"):
             phase, for_s = loop.phase()
-            where = f" · loop in {phase}" + (f" for {for_s:.1f} s" if for_s > 0.5 else "")
+            where = f" · loop: {phase}" + (f" for {for_s:.1f} s" if for_s > 0.5 else "")
         return f"{'**ARMED**' if loop.armed else 'disarmed'} · {seen}{where}"
 
     def update(self) -> None:
@@ -228,8 +231,12 @@ class RigPage:
         faces = tuple(info.faces) if armed else ()
         if faces != self._faces_shown:
             self._faces_shown = faces
-            self.box.points = self._box_segments(faces) if faces else self._box_segments()
-            self.box.colors = FACE_COLOR if faces else BOX_COLOR
+            if faces:
+                points = self._box_segments(faces)
+                self.face.points = points
+                self.face.colors = np.broadcast_to(np.array(FACE_COLOR, np.uint8),
+                                                   points.shape).copy()
+            self.face.visible = bool(faces)
         rows = loop.snapshot()
         self._write_new(rows)
         frame = loop.frame

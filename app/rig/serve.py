@@ -20,8 +20,9 @@ from pathlib import Path
 from handeye_core import presets as store
 
 from app.cli.args import number
-from app.cli.scaffold import resolve_preset
+from app.cli.scaffold import overrides, resolve_preset
 from app.cli.serve import DEFAULT_HOST, DEFAULT_PORT, bind_problem, is_loopback
+from app.rig.config import rig_preset
 from app.rig.devices import check_specs
 from app.rig.proc import RigProcess
 from app.runtime.paths import default_presets_dir
@@ -61,6 +62,13 @@ def cmd_rig(args: argparse.Namespace) -> int:
     name = Path(source.removeprefix("builtin:")).stem
     try:
         check_specs(args.camera, args.robot)
+        _, base = resolve_preset(args, over={})
+        preset, notes = rig_preset(preset, base, set(overrides(args)), args.robot)
+        for note in notes:
+            print(f"handeye rig: {note}", flush=True)
+        print(f"handeye rig: camera {args.camera}, robot {args.robot}"
+              f"{' (simulated in this process)' if args.robot == 'sim' else ''}; the control loop "
+              f"runs in its own process, the watchdog here", flush=True)
         loop = RigProcess(preset, args.camera, args.robot)
         loop.start()  # the devices open in the loop's process: a failure is one line here
     except (ValueError, RuntimeError, OSError) as exc:
