@@ -113,7 +113,8 @@ def test_the_rig_command_starts_with_no_flag_runs_at_its_frame_rate_and_ctrl_c_s
     first = capsys.readouterr().out.splitlines()[0]
     assert "camera.frame_period_s = 0.04 s and controller.substeps = 40" in first
     loop = loops[0]
-    assert armed.is_set(), f"armed: {loop.armed}; Arm refused: {refused[-3:]}; stops: {_reasons(loop)}"
+    assert armed.is_set(), \
+        f"armed: {loop.armed}; Arm refused: {refused[-3:]}; stops: {_reasons(loop)}"
     assert (loop.preset.camera.frame_period_s, loop.preset.controller.substeps) == (0.04, 40)
     timing = loop.timing()
     assert 0.038 <= timing["period_p50"] < 0.2  # paced at 40 ms frames (slower if loaded)

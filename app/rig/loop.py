@@ -106,8 +106,8 @@ class RigLoop:
         if preset.frame_dt_s < MIN_PERIOD_S:
             raise ValueError(f"rig mode runs at the camera's frame rate: camera.frame_period_s "
                              f"must be at least {MIN_PERIOD_S} s (got {preset.frame_dt_s:g} s); "
-                             f"set camera.frame_period_s and controller.substeps (app/rig/config.py "
-                             f"derives them)")
+                             f"set camera.frame_period_s and controller.substeps "
+                             f"(app/rig/config.py derives them)")
         self.camera, self.robot, self.clock = camera, robot, clock
         self.gate = gate if gate is not None else Gate()
         self.stops = StopLog()
@@ -210,7 +210,8 @@ class RigLoop:
             late = elapsed - period
             if self.armed and late > p.rig.deadline_margin_s:
                 self.stop(f"deadline missed: a period of {1000 * elapsed:.0f} ms against "
-                          f"{1000 * period:.0f} ms (margin {1000 * p.rig.deadline_margin_s:.0f} ms)")
+                          f"{1000 * period:.0f} ms (margin "
+                          f"{1000 * p.rig.deadline_margin_s:.0f} ms)")
             self.robot.tick(elapsed)
         self.last_tick = now
         gate.phase(L.CAMERA)

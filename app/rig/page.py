@@ -95,7 +95,8 @@ def timing_text(timing: dict[str, float] | None, frame_s: float) -> str:
         return f"Loop: no period measured yet (frame {1000 * frame_s:.0f} ms)"
     return (f"Loop period p50 **{1000 * timing['period_p50']:.1f}** / p99 "
             f"**{1000 * timing['period_p99']:.1f} ms** (frame {1000 * frame_s:.0f} ms) · "
-            f"jitter p50 {1000 * timing['jitter_p50']:.1f} / p99 {1000 * timing['jitter_p99']:.1f} ms")
+            f"jitter p50 {1000 * timing['jitter_p50']:.1f} / p99 "
+            f"{1000 * timing['jitter_p99']:.1f} ms")
 
 
 class RigPage:
@@ -257,4 +258,5 @@ class RigPage:
             detection_px=(det.x_px, det.y_px) if det is not None and det.found else None,
             lost_px=lost if len(lost) else None)
         self.image.image = image
-        self.scene.update(_SceneRows(rows[:, :RIG_INDEX["lost"] + 1], loop.preset), image)  # type: ignore[arg-type]
+        scene_rows = _SceneRows(rows[:, :RIG_INDEX["lost"] + 1], loop.preset)
+        self.scene.update(scene_rows, image)  # type: ignore[arg-type]
