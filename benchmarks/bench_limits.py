@@ -6,11 +6,16 @@ and false (fed its own command, the paper's loop), and prints per run: the stead
 axis (px), the control effort RMS (mm/s), the peak applied speed and the peak speed the law
 commanded (mm/s), and the share of frames whose command the limit cut.
 
+Then the rig's first try (--rig, on by default): `handeye-dashboard rig` on paper-simulation with
+nothing set (its defaults: 40 ms frames, 40 substeps, the 100 mm/s clip, the sim camera and arm),
+stepped on a simulated clock, 40 s armed, with the anti-windup and without: the steady RMS of the
+rig's own rows (t >= 10 s after Arm) and the frames whose command the clip cut.
+
 With --figure FILE (needs the report extra, matplotlib) it also draws the image-y error of
 paper-simulation at 100 mm/s, both ways, and writes it as PNG (docs/limits.png is made so).
 
 Usage: python benchmarks/bench_limits.py [--preset NAME ...] [--limits 0,300,150,100]
-       [--figure docs/limits.png]
+       [--no-rig] [--figure docs/limits.png]
 """
 
 from __future__ import annotations
@@ -47,6 +52,38 @@ def table(names: list[str], limits: list[float]) -> None:
                   f"{m.command_peak_mm_s:>9.0f} {clipped:>7.1f}%")
 
 
+def rig_first_try() -> None:
+    from app.rig.config import rig_preset
+    from app.rig.devices import SimCamera, SimRobot
+    from app.rig.loop import RIG_INDEX as I
+    from app.rig.loop import RigLoop
+
+    print("rig, first try (paper-simulation, the rig's defaults, 40 s armed):")
+    for feed in (False, True):
+        base = presets.load_builtin("paper-simulation", {"controller.feed_applied": feed})
+        p, _ = rig_preset(base, base, set(), "sim")
+        robot = SimRobot(p)
+        loop = RigLoop(p, SimCamera(p, robot), robot)
+        frames = int(round(1.0 / p.frame_dt_s))
+        for k in range(frames):
+            loop.step(k * p.frame_dt_s)
+        why = loop.arm()
+        if why:
+            print(f"  Arm refused: {why}")
+            return
+        armed_at = frames * p.frame_dt_s
+        for k in range(frames, frames + int(round(40.0 / p.frame_dt_s))):
+            loop.step(k * p.frame_dt_s)
+        rows = loop.snapshot()
+        steady = rows[:, 0] >= armed_at + 10.0
+        rms = [float(np.sqrt(np.mean((rows[steady, I[f"p_{a}"]] - rows[steady, I[f"p_ref_{a}"]])
+                                     ** 2))) for a in "xy"]
+        cut = np.hypot(rows[:, I["u_law_x"]], rows[:, I["u_law_y"]]) > p.rig.speed_limit_mm_s
+        print(f"  anti-windup {'on ' if feed else 'off'}: steady RMS x / y {rms[0]:.2f} / "
+              f"{rms[1]:.2f} px, clipped {100.0 * cut.mean():.1f}% of frames, "
+              f"stops: {[s.reason for s in loop.stops.all()] or 'none'}")
+
+
 def figure(out: str) -> None:
     import matplotlib
 
@@ -78,11 +115,14 @@ def main() -> None:
     ap.add_argument("--preset", action="append", help="built-in preset (repeatable)")
     ap.add_argument("--limits", default="0,300,150,100", help="speed limits, mm/s (0 = none)")
     ap.add_argument("--figure", help="also write the comparison figure (PNG)")
+    ap.add_argument("--no-rig", action="store_true", help="skip the rig's first try")
     a = ap.parse_args()
     limits = [float(v) for v in a.limits.split(",")]
     if not all(np.isfinite(limits)) or min(limits) < 0:
         ap.error("--limits: comma-separated speeds >= 0 mm/s")
     table(a.preset or ["paper-simulation", "square-arm"], limits)
+    if not a.no_rig:
+        rig_first_try()
     if a.figure:
         figure(a.figure)
 

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+
+from handeye_core.command import limit
 import pytest
 
 from handeye_core.camera import Camera
@@ -60,6 +62,35 @@ def test_sim_rig_stays_still_until_armed_then_catches_the_circle():
     det = rows[:, [INDEX["pm_x"], INDEX["pm_y"]]] - rows[:, [INDEX["p_x"], INDEX["p_y"]]]
     assert np.abs(det).max() < 0.3  # the detections are the projection, sub-pixel
     assert loop.armed and _reasons(loop) == []
+
+
+def _first_try(feed: bool) -> tuple[float, float]:
+    """The steady RMS error (px per axis, t >= 10 s after Arm) of 40 s armed on the rig's own
+    defaults for paper-simulation (rig_preset: 40 ms frames, 40 substeps, the 100 mm/s clip)."""
+    from app.rig.config import rig_preset
+
+    base = load_builtin("paper-simulation", {"controller.feed_applied": feed})
+    p, _ = rig_preset(base, base, set(), "sim")
+    robot = SimRobot(p)
+    loop = RigLoop(p, SimCamera(p, robot), robot)
+    k = _run(loop, p, 1.0)
+    assert loop.arm() == ""
+    _run(loop, p, 40.0, k)
+    assert loop.armed and _reasons(loop) == []
+    rows = loop.snapshot()
+    steady = rows[:, 0] >= k * p.frame_dt_s + 10.0
+    ex = rows[steady, INDEX["p_x"]] - rows[steady, INDEX["p_ref_x"]]
+    ey = rows[steady, INDEX["p_y"]] - rows[steady, INDEX["p_ref_y"]]
+    assert np.linalg.norm(rows[:, [INDEX["u_x"], INDEX["u_y"]]], axis=1).max() <= 100.0 + 1e-9
+    return float(np.sqrt(np.mean(ex**2))), float(np.sqrt(np.mean(ey**2)))
+
+
+def test_the_first_try_on_the_rigs_defaults_catches_and_tracks_the_circle():
+    """The issue's target: after Arm, on the rig's default limits (the 100 mm/s clip acts), a
+    steady RMS <= 2 px in the rig's own rows; the law fed its own command (no anti-windup) winds
+    up on the clip and does not hold it (the 150 -> 49 -> 125 px of the first report)."""
+    assert max(_first_try(True)) <= 2.0
+    assert max(_first_try(False)) > 2.0
 
 
 def test_the_rig_command_starts_with_no_flag_runs_at_its_frame_rate_and_ctrl_c_stops_it(
@@ -220,9 +251,12 @@ def test_the_workspace_box_stops_commands_at_its_faces_and_a_hand_outside_stops_
                                           "rig.workspace_max_mm": [50, 50, 50]})
     lim = Limits(p)
     rng = np.random.default_rng(0)
+    ix, iy = 1, 2  # paper-simulation's axis_map (y, z)
     for _ in range(200):  # never past a face within the frame, never faster than the limit
         w = rng.uniform(-50, 50, 3)
-        v = lim.clip(rng.normal(0, 500, 3), w, 0.02)
+        u = limit(lim.of(ix, iy, w, 0.02, True), *rng.normal(0, 500, 2))
+        v = np.zeros(3)
+        v[[ix, iy]] = u
         assert np.linalg.norm(v) <= 300.0 + 1e-9
         assert ((w + v * 0.02 >= -50 - 1e-9) & (w + v * 0.02 <= 50 + 1e-9)).all()
     robot = SimRobot(p)

@@ -93,21 +93,23 @@ def _armed_loop(p, robot) -> RigLoop:
 def test_the_rig_command_on_ur_connects_arms_tracks_and_stops_through_ur_rtde(
         standin, monkeypatch, tmp_path):
     """`handeye-dashboard rig --camera sim --robot ur:127.0.0.1` end to end: the real ur-rtde
-    wheel uploads its control script to the stand-in, the armed loop's speedL commands move the
-    stand-in's tool, and Ctrl-C sends speedStop and stopScript."""
+    wheel, in the rig's loop process, uploads its control script to the stand-in, the armed
+    loop's speedL commands move the stand-in's tool, and Ctrl-C sends speedStop and stopScript."""
     from app.cli.main import main
     from app.rig import serve
+    from app.rig.proc import RigProcess
 
-    loops: list[RigLoop] = []
+    loops: list[RigProcess] = []
 
-    class Seen(RigLoop):
+    class Seen(RigProcess):
         def __init__(self, *args, **kwargs):
             super().__init__(*args, **kwargs)
             loops.append(self)
 
-    monkeypatch.setattr(serve, "RigLoop", Seen)
+    monkeypatch.setattr(serve, "RigProcess", Seen)
     monkeypatch.setattr(serve, "REDRAW_S", 0.05)
     moved: list[np.ndarray] = []
+    rest: list[tuple[np.ndarray, np.ndarray]] = []
 
     def interrupt():
         try:  # every wait bounded, Ctrl-C always comes; the test's thread asserts
@@ -117,6 +119,7 @@ def test_the_rig_command_on_ur_connects_arms_tracks_and_stops_through_ur_rtde(
             while loops and loops[0].arm() and time.monotonic() < end:
                 time.sleep(0.05)
             start = standin.state()[0]
+            rest.append((start, loops[0].snapshot()))  # still at rest: the rows so far
             while time.monotonic() < end:
                 pose = standin.state()[0]
                 if np.linalg.norm(pose[:3] - start[:3]) > 0.005:  # 5 mm
@@ -145,11 +148,12 @@ def test_the_rig_command_on_ur_connects_arms_tracks_and_stops_through_ur_rtde(
     pose, speed, running = standin.state()
     assert not running and np.allclose(speed, 0.0)
     # The loop saw the hand where the controller says the tool is: the base transform applied
-    # to the stand-in's own pose (the last row is within a frame of the stop).
+    # to the stand-in's own pose, compared while the tool was at rest (before it moved).
     arm = Arm.from_params(load_builtin("paper-simulation", RIG).arm)
-    w = arm.base_rotation @ (1000.0 * pose[:3]) + arm.base_position_mm
-    last = loop.snapshot()[-1]
-    assert np.allclose(last[[INDEX["w_x"], INDEX["w_y"], INDEX["w_z"]]], w, atol=2.0)
+    start, rows = rest[0]
+    w = arm.base_rotation @ (1000.0 * start[:3]) + arm.base_position_mm
+    assert len(rows) and np.allclose(rows[:, [INDEX["w_x"], INDEX["w_y"], INDEX["w_z"]]], w,
+                                     atol=0.01)
 
 
 def test_disarm_a_stop_and_close_each_send_speedStop_and_the_tool_comes_to_rest(standin):

@@ -9,8 +9,9 @@ Each :meth:`RigLoop.step` (at the camera's frame rate, ``preset.frame_dt_s``):
    noise.sigma_px is not added (the camera's own noise is real here); nothing found: the law
    is given the last measurement, and more than camera.max_lost_frames in a row is a stop;
 4. the target p*(t) of the preset's scenario, t from the loop's start;
-5. the law and the limits, in :meth:`RigLoop._command`: the very compiled reset/update the
-   simulation calls (controllers.LawRunner), then safety.Limits (speed clip, workspace faces).
+5. the law and the limits, in :meth:`RigLoop._command`: handeye_core.frame.control, what the
+   simulation's frame calls: the law's compiled update, then the command limits (the speed clip,
+   the workspace faces: safety.Limits.of), the law fed the applied command (anti-windup).
    While disarmed the law is held at rest on the measurement, so arming starts it as a run starts;
 6. armed: the command (on the preset's two driven axes) to the robot, a hand outside the
    workspace box is a stop; disarmed: zero speed. The robot is kicked (devices.kick) every frame.
@@ -36,6 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from handeye_core.controllers import LawRunner
+from handeye_core.frame import control
 from handeye_core.imaging import Detection, detect
 from handeye_core.params import Preset
 from handeye_core.scenarios import make_scenario
@@ -277,14 +279,19 @@ class RigLoop:
     def _command(self, mx: float, my: float, rx: float, ry: float, w: np.ndarray,
                  period: float) -> tuple[float, float, CommandInfo]:
         """The law and the limits of one armed frame: (ux, uy applied, mm/s; what the limits
-        did). The one place a command is made: the core's law-with-limits replaces this body."""
-        cx, cy = self.law.update(rx, ry, mx, my, *w)
-        v = np.zeros(3)
-        v[self.law.ix], v[self.law.iy] = cx, cy
-        v, faces = self.limits.clip_faces(v, w, period)
-        ux, uy = float(v[self.law.ix]), float(v[self.law.iy])
-        return ux, uy, CommandInfo((float(cx), float(cy)), (ux, uy), self.limits.speed,
-                                   tuple(faces))
+        did). The core's frame.control, the simulation's own: the law's update, then the command
+        limits (safety.Limits.of: the speed clip, the workspace faces), the law fed the applied
+        command (controller.feed_applied). A non-finite command is an error, so a stop."""
+        law = self.law
+        lim = self.limits.of(law.ix, law.iy, w, period, self.preset.controller.feed_applied)
+        ux, uy, cx, cy = control(law.law.law_id, law.c, law.p, law.cam, lim, False, mx, my, rx,
+                                 ry, float(w[0]), float(w[1]), float(w[2]), law.ix, law.iy,
+                                 law.fdt, law.h, law.n, law.z)
+        if not (math.isfinite(ux) and math.isfinite(uy)):
+            raise ArithmeticError(f"the law's command is not finite (u = {cx}, {cy}): it "
+                                  f"diverged")
+        faces = self.limits.faces(lim, law.ix, law.iy, (cx, cy))
+        return ux, uy, CommandInfo((cx, cy), (ux, uy), self.limits.speed, tuple(faces))
 
     def timing(self) -> dict[str, float] | None:
         """The measured loop period and its jitter (|period - frame period|), p50 and p99, s."""

@@ -77,8 +77,10 @@ def child_main(preset: Preset, camera: str, robot: str, block: Any, commands: An
         loop.stops = StopLog(quiet=True)
         loop.law.reset(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # compile the law before "ready"
     except Exception as exc:  # noqa: BLE001 (reported to the page as one line)
-        send(("failed", f"{type(exc).__name__}: {exc}" if not str(exc).startswith("--") else
-              str(exc)))
+        # a device's own refusal (ValueError, RuntimeError, OSError) is its one line as it is;
+        # anything else is a bug of ours: its type says so
+        said = isinstance(exc, (ValueError, RuntimeError, OSError)) and str(exc)
+        send(("failed", str(exc) if said else f"{type(exc).__name__}: {exc}"))
         return
     quit = threading.Event()
     threading.Thread(target=_serve_commands, args=(loop, commands, send, quit), daemon=True,

@@ -1,21 +1,25 @@
 """What keeps a real arm safe in rig mode: the speed clip, the workspace box, the stop log.
 
-Every command goes through :meth:`Limits.clip` before it reaches the robot: its speed (vector
-norm) is cut to the preset's rig.speed_limit_mm_s (and robot.speed_limit_mm_s when set), and on
-every axis a component that would carry the hand past the workspace box [rig] within the next
-frame is cut to reach the box's face and stop there. A hand found outside the box is a stop
-(loop.py's watchdog). Each stop (why, when) goes into the :class:`StopLog` and the log.
+Every command is cut by the loop's command limits (handeye_core/command.py, the rule the
+simulation runs) before it reaches the robot, with the limits :meth:`Limits.of` gives a frame: its
+speed (vector norm) is cut to the preset's rig.speed_limit_mm_s (and robot.speed_limit_mm_s when
+set), and on every driven axis a component that would carry the hand past the workspace box [rig]
+within the next frame is cut to reach the box's face and stop there. The law is fed the applied
+command (controller.feed_applied). A hand found outside the box is a stop (loop.py). Each stop
+(why, when) goes into the :class:`StopLog` and the log.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
+from handeye_core.command import CLIP_FACE_X, CLIP_FACE_Y, clip_code, frame_limits, limit
 from handeye_core.params import Preset
 
 log = logging.getLogger("handeye.rig")
@@ -37,25 +41,27 @@ class Limits:
         """In the box, to 0.01 mm (a hand stopped at a face by clip is inside)."""
         return bool(((self.lo - TOLERANCE_MM <= w_mm) & (w_mm <= self.hi + TOLERANCE_MM)).all())
 
-    def clip(self, v_mm_s: np.ndarray, w_mm: np.ndarray, period_s: float) -> np.ndarray:
-        """The command v made safe for a hand at w over the next ``period_s``."""
-        return self.clip_faces(v_mm_s, w_mm, period_s)[0]
+    def of(self, ix: int, iy: int, w_mm: np.ndarray, period_s: float,
+           feed: bool) -> tuple[float, float, float, float, float, float]:
+        """The command limits of one frame (command.frame_limits) for the driven robot axes ix,
+        iy and the hand at w: the speed clip always (it guards the arm), the law fed the applied
+        command when ``feed``."""
+        box = np.concatenate([self.lo, self.hi])
+        return frame_limits(self.speed, box, ix, iy, float(w_mm[0]), float(w_mm[1]),
+                            float(w_mm[2]), period_s, 1.0 if feed else 0.0)
 
-    def clip_faces(self, v_mm_s: np.ndarray, w_mm: np.ndarray,
-                   period_s: float) -> tuple[np.ndarray, list[Face]]:
-        """(the safe command, the workspace faces that cut an axis of it)."""
-        v = np.where(np.isfinite(v_mm_s), v_mm_s, 0.0).astype(float)
-        norm = float(np.linalg.norm(v))
-        if norm > self.speed:
-            v *= self.speed / norm
-        ahead = w_mm + v * period_s
-        room_hi = np.maximum(self.hi - w_mm, 0.0) / period_s
-        room_lo = np.minimum(self.lo - w_mm, 0.0) / period_s
-        over, under = ahead > self.hi, ahead < self.lo
-        faces = [Face("xyz"[i], "max", float(self.hi[i])) for i in np.flatnonzero(over)]
-        faces += [Face("xyz"[i], "min", float(self.lo[i])) for i in np.flatnonzero(under)]
-        v = np.where(over, np.minimum(v, room_hi), v)
-        return np.where(under, np.maximum(v, room_lo), v), faces
+    def faces(self, lim: tuple, ix: int, iy: int, law_u: tuple[float, float]) -> list[Face]:
+        """The faces that cut the law's command law_u (mm/s) under the frame's limits lim."""
+        code = clip_code(lim, *law_u)
+        out = []
+        sx, sy = limit((lim[0], -math.inf, math.inf, -math.inf, math.inf, 1.0), *law_u)
+        for bit, axis, u, lo, hi in ((CLIP_FACE_X, ix, sx, lim[1], lim[2]),
+                                     (CLIP_FACE_Y, iy, sy, lim[3], lim[4])):
+            if code & bit:
+                side = "max" if u > hi else "min"
+                at = self.hi[axis] if side == "max" else self.lo[axis]
+                out.append(Face("xyz"[axis], side, float(at)))
+        return out
 
 
 @dataclass(frozen=True)
