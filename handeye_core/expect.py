@@ -7,7 +7,8 @@ headless, from t = 0 to its scenario.duration_s with its own seed -- exactly the
 makes (same preset and seed, same trajectory, bit for bit) -- and each limit is that run's value
 plus a stated margin:
 
-- max_catch_up_s, max_steady_rms_px, max_steady_max_px, max_chatter_mm_s2 (worse axis):
+- max_catch_up_s, max_steady_rms_px, max_steady_max_px, max_chatter_mm_s2 (worse axis),
+  max_command_peak_mm_s (the peak speed the law commanded, before the loop's limits):
   measured x (1 + MARGIN), at least measured + the floor of FLOORS, rounded up to 3 significant
   digits. The margin leaves room for a later version of the kernel or of numpy to round
   differently; it is far smaller than the effect of any gain change worth tuning.
@@ -21,7 +22,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from .metrics import Metrics
+from .metrics import Metrics, expect_values
 from .params import ExpectParams, Preset
 from .sim import Simulation
 
@@ -29,13 +30,14 @@ from .sim import Simulation
 MARGIN = 0.25
 #: Smallest absolute margin per limit (units of the limit), so a near-zero value gets a usable limit.
 FLOORS = {"max_catch_up_s": 0.1, "max_steady_rms_px": 0.05, "max_steady_max_px": 0.1,
-          "max_chatter_mm_s2": 1.0}
+          "max_chatter_mm_s2": 1.0, "max_command_peak_mm_s": 1.0}
 #: Longest run measured on save (steps of sim.dt_s). The compiled kernel runs it in about a
 #: second and keeps no trace (its metrics are online); the limit dates from the scalar engine.
 MAX_MEASURE_STEPS = 1_000_000
 
 _LABELS = {"max_catch_up_s": ("catch-up", "s"), "max_steady_rms_px": ("steady RMS", "px"),
-           "max_steady_max_px": ("steady max", "px"), "max_chatter_mm_s2": ("chatter", "mm/s^2")}
+           "max_steady_max_px": ("steady max", "px"), "max_chatter_mm_s2": ("chatter", "mm/s^2"),
+           "max_command_peak_mm_s": ("peak command", "mm/s")}
 
 
 @dataclass(frozen=True)
@@ -59,10 +61,6 @@ def limit(name: str, measured: float) -> float:
     return float(f"{_round_up(max(measured * (1.0 + MARGIN), measured + FLOORS[name])):.6g}")
 
 
-def _worst(pair: tuple[float | None, float | None]) -> float | None:
-    return None if None in pair else max(pair)  # type: ignore[type-var]
-
-
 def run_steps(preset: Preset) -> int:
     """Integration steps of a whole run of ``preset``."""
     return math.ceil(preset.scenario.duration_s / preset.sim.dt_s)
@@ -77,11 +75,10 @@ def expect_from_metrics(m: Metrics, preset: Preset) -> Measured:
         return Measured(ExpectParams(diverges=True),
                         f"{how}\nIt diverged at t = {m.diverged_at_s:.3f} s ({m.diverge_reason}); "
                         "validate checks that it still does.")
-    values = {"max_catch_up_s": m.catch_up_s, "max_steady_rms_px": _worst(m.steady_rms_px),
-              "max_steady_max_px": _worst(m.steady_max_px),
-              "max_chatter_mm_s2": _worst(m.chatter_mm_s2)}
+    measured = expect_values(m)
     limits, lines = {}, []
-    for name, value in values.items():
+    for name in FLOORS:  # the limits measured on save (the others are set by hand)
+        value = measured[name]
         label, unit = _LABELS[name]
         if value is None:
             lines.append(f"  {label}: not defined by this run, not checked")

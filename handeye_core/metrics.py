@@ -191,6 +191,26 @@ def compute_metrics(trace: Trace, params: MetricsParams, status: str, event_t: f
     )
 
 
+def _worst(pair: Pair) -> float | None:
+    return None if None in pair else max(pair)  # type: ignore[type-var]
+
+
+def expect_values(m: Metrics) -> dict[str, float | None]:
+    """The value each [expect] limit bounds (ExpectParams' keys but diverges), from a run's
+    metrics: the worse axis of a per-axis metric. Both validating and measuring an [expect] read
+    it, so a limit is always checked against what was measured for it."""
+    return {
+        "max_catch_up_s": m.catch_up_s,
+        "max_steady_rms_px": _worst(m.steady_rms_px),
+        "max_steady_max_px": _worst(m.steady_max_px),
+        "max_reach_s": m.reach_s,
+        "max_final_error_px": m.final_error_px,
+        "max_effort_rms_mm_s": _worst(m.effort_rms_mm_s),
+        "max_chatter_mm_s2": _worst(m.chatter_mm_s2),
+        "max_command_peak_mm_s": m.command_peak_mm_s,
+    }
+
+
 @dataclass(frozen=True)
 class Check:
     """One row of a preset's validation: a metric against its [expect] limit."""
@@ -208,20 +228,7 @@ def check_expect(m: Metrics, expect: ExpectParams) -> list[Check]:
         return checks
     if m.status == "lost":  # the marker was lost: never what a preset expects
         checks.append(Check("lost", m.lost_at_s, False, False))
-
-    def worst(pair: Pair) -> float | None:
-        return None if None in pair else max(pair)  # type: ignore[type-var]
-
-    values = {
-        "max_catch_up_s": m.catch_up_s,
-        "max_steady_rms_px": worst(m.steady_rms_px),
-        "max_steady_max_px": worst(m.steady_max_px),
-        "max_reach_s": m.reach_s,
-        "max_final_error_px": m.final_error_px,
-        "max_effort_rms_mm_s": worst(m.effort_rms_mm_s),
-        "max_chatter_mm_s2": worst(m.chatter_mm_s2),
-    }
-    for name, value in values.items():
+    for name, value in expect_values(m).items():
         limit = getattr(expect, name)
         if limit is not None:
             checks.append(Check(name, value, limit, value is not None and value <= limit))

@@ -23,6 +23,9 @@ class ExpectParams(Section):
                                               gt=0)
     max_chatter_mm_s2: float | None = param(None, "largest chatter of u on either axis", "mm/s^2",
                                             gt=0)
+    max_command_peak_mm_s: float | None = param(None, "largest peak speed |(u_x, u_y)| the law "
+                                                "commanded, before the loop's limits", "mm/s",
+                                                gt=0)
     diverges: bool = param(False, "true when the preset is expected to diverge (a stress case)")
 
 
@@ -61,6 +64,17 @@ class TuneProvenance(Section):
     cost_after: float = param(0.0, "cost of the tuned preset (see tune.py)", "px")
     cost: str = param("", "the cost definition and its weights")
     stopped: bool = param(False, "true when the search was stopped before its budget")
+    max_speed_mm_s: float | None = param(None, "hard limit the tune kept on every tuning run: the "
+                                         "peak speed the law commanded (none when absent)",
+                                         "mm/s", gt=0)
+    fov_margin_px: float | None = param(None, "hard limit the tune kept on every tuning run: the "
+                                        "hand's image this far inside the image's edge (no "
+                                        "field-of-view rule when absent)", "px", ge=0)
+    ranges: tuple[str, ...] = param((), "the search range of each tuned key, KEY=LO:HI (the "
+                                    "field's ui range unless tune --range gave one)")
+    on_bounds: tuple[str, ...] = param((), "tuned keys that ended on a bound of their search "
+                                       "range, KEY=lower or KEY=upper: the best may lie beyond; "
+                                       "widen it with tune --range KEY=LO:HI")
     robust: RobustProvenance | None = Field(default=None, description="set by a tune over "
                                             "camera poses (tune --over-poses)")
 

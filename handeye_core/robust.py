@@ -21,13 +21,17 @@ current best is checked on the whole grid every ``check_every`` generations and 
 not yet active joins (MATLAB's robust tuning does the same); the population's costs are then
 re-evaluated on the grown set. Either way the cost reported (and the gains returned) is the
 full-grid cost of gains that were checked on the full grid.
+
+Hard limits (:class:`handeye_core.tune.HardLimits`: the peak command, the field of view) hold on
+every run of the grid: a set with a run out of them is infeasible (each pose costs
+INFEASIBLE_PX + its violation), and a tune whose best checked set is infeasible is refused.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -42,8 +46,10 @@ from .poses import Pose, camera_overrides, is_nominal, parse_range
 from .study import (DEFAULT_DURATION_S, DEFAULT_PITCH, DEFAULT_YAW, StudyPreset, StudyResult,
                     StudyRow, StudySpec, study_base)
 from .sweep import expand_key, expand_values
-from .tune import (DEFAULT_GAINS, DEFAULT_SEEDS, CostWeights, Dim, TuneProgress, TuneResult,
-                   dims_for, run_cost, tuning_seeds)
+from .tune import (DEFAULT_GAINS, DEFAULT_SEEDS, INFEASIBLE_PX, CostWeights, Dim, HardLimits,
+                   TuneInfeasible, TuneProgress, TuneResult, bounds_hint, cost_text, dims_for,
+                   hard_limits, infeasible_cost, infeasible_line, is_feasible, limits_record,
+                   on_bounds, progress_fraction, run_cost, tuning_seeds)
 
 #: Runs (in-view poses x seeds) of one parameter set above which a robust tune is refused unless
 #: asked (--max-runs): a 41 x 41 grid with 3 seeds is 5043.
@@ -174,8 +180,10 @@ class PoseEvaluator:
 
     def __init__(self, grid: PoseGrid, dims: Sequence[Dim], seeds: Sequence[int],
                  weights: CostWeights, executor: Executor | None = None,
-                 chunk: int | None = None):
+                 chunk: int | None = None, limits: HardLimits = HardLimits()):
         self.grid, self.dims, self.seeds, self.weights = grid, list(dims), list(seeds), weights
+        self.limits = limits
+        self.breaches: list[str] = []  # of the last call's rows: their worst run's breach
         self.data = study_base(grid.base, grid.spec.duration_s)
         self.overs = [camera_overrides(grid.base, p) for p in grid.poses]
         self.executor, self.chunk = executor, chunk
@@ -195,7 +203,11 @@ class PoseEvaluator:
               progress: Callable[[float], object] | None = None,
               keep: list | None = None) -> np.ndarray:
         """Per-pose costs (S, len(poses)) of the rows of us; raises _Stop when stopped.
-        ``keep`` receives the Done records (for the study's summary of a full check)."""
+        ``keep`` receives the Done records (for the study's summary of a full check).
+
+        A row with a run out of the hard limits is infeasible: each of its poses costs
+        INFEASIBLE_PX + that pose's worst violation (0 within), so any aggregate of the row is
+        infeasible, ranked by how far out, and the worst pose is the one most out."""
         members = [m for u in us for m in self.members(u, poses)]
         runs = Runs(members, self.executor, len(members), progress, self.chunk)
         done = list(runs)
@@ -204,12 +216,27 @@ class PoseEvaluator:
         if runs.stopped or len(done) < len(members) or \
                 any(d.metrics is not None and d.metrics.status == "running" for d in done):
             raise _Stop
-        per = np.array([pose_run_cost(d.metrics, self.weights) for d in done])
+        shape = (len(us), len(poses), len(self.seeds))
+        per = np.array([pose_run_cost(d.metrics, self.weights) for d in done]).reshape(shape)
+        viol = np.array([self.limits.violation(d.metrics) for d in done]).reshape(shape)
+        self.breaches = []
+        for j in range(len(us)):
+            k = int(np.argmax(viol[j]))  # the worst run of row j (flat over poses x seeds)
+            d = done[j * shape[1] * shape[2] + k]
+            pose = self.grid.poses[poses[k // shape[2]]]
+            self.breaches.append(
+                f"{self.limits.breaches(d.metrics)} (pose yaw {pose.yaw_deg:g} / pitch "
+                f"{pose.pitch_deg:g} deg, seed {self.seeds[k % shape[2]]})"
+                if viol[j].flat[k] > 0 else "")
         self.evaluations += len(us)
         self.runs += len(members)
         if keep is not None:
             keep.extend(done)
-        return per.reshape(len(us), len(poses), len(self.seeds)).mean(axis=2)
+        costs = per.mean(axis=2)
+        pose_viol = viol.max(axis=2)
+        out = pose_viol.max(axis=1) > 0.0
+        costs[out] = infeasible_cost(pose_viol[out])
+        return costs
 
     def study(self, done: Sequence) -> StudyResult:
         """The study of one full check (its rows, with the tuning seeds) for worst / median."""
@@ -244,7 +271,8 @@ def robust_tune(base: Preset, grid: PoseGrid, keys: Sequence[str] = DEFAULT_GAIN
                 chunk: int | None = None, optimiser: str = DEFAULT_OPTIMISER,
                 mode: str = DEFAULT_MODE, check_every: int = CHECK_EVERY,
                 starts: Sequence[dict[str, float]] = (),
-                run_budget: int | None = None) -> RobustResult:
+                run_budget: int | None = None, limits: HardLimits | None = None,
+                ranges: Mapping[str, tuple[float, float]] | None = None) -> RobustResult:
     """Search ``keys`` for the lowest aggregate over the grid's poses (module docstring).
 
     As :func:`handeye_core.tune.tune`: ``budget_s`` of wall time, ``progress`` returning True
@@ -254,6 +282,9 @@ def robust_tune(base: Preset, grid: PoseGrid, keys: Sequence[str] = DEFAULT_GAIN
     everywhere, so its catch-up is no limit). ``starts``: other key values put in the first
     generation beside the base's (e.g. another preset's gains). ``run_budget``: also stop after
     that many simulated runs (a budget that does not depend on the machine's load).
+    ``limits`` (default :func:`~handeye_core.tune.hard_limits` of ``base``) hold on every run of
+    the grid; :class:`~handeye_core.tune.TuneInfeasible` when the best checked breaks one.
+    ``ranges``: search ranges in place of the fields' ui ranges, as for the tune.
     """
     if optimiser not in OPTIMISERS:
         raise PresetError([f"--optimiser {optimiser}: one of {', '.join(OPTIMISERS)}"])
@@ -261,9 +292,10 @@ def robust_tune(base: Preset, grid: PoseGrid, keys: Sequence[str] = DEFAULT_GAIN
         raise PresetError([f"--evaluate {mode}: one of {', '.join(MODES)}"])
     t0 = time.perf_counter()
     seeds = list(seeds) if seeds is not None else tuning_seeds(base, DEFAULT_SEEDS)
-    dims = dims_for(keys)
+    dims = dims_for(keys, ranges)
     weights = weights or CostWeights()
-    ev = PoseEvaluator(grid, dims, seeds, weights, executor, chunk)
+    limits = hard_limits(base) if limits is None else limits
+    ev = PoseEvaluator(grid, dims, seeds, weights, executor, chunk, limits)
     everyone = list(range(len(grid.poses)))
 
     def unit(values: dict[str, float]) -> np.ndarray:
@@ -278,17 +310,18 @@ def robust_tune(base: Preset, grid: PoseGrid, keys: Sequence[str] = DEFAULT_GAIN
 
     def report(_f: float = 0.0) -> bool:
         el = time.perf_counter() - t0
-        info = TuneProgress(min(1.0, el / budget_s), el, state["generation"], ev.evaluations,
+        info = TuneProgress(progress_fraction(el, budget_s, state["generation"], max_generations),
+                            el, state["generation"], ev.evaluations,
                             best.get("cost", math.nan), best.get("base", math.nan))
         if progress is not None and progress(info):
             state["stopped"] = True
         return state["stopped"] or el >= budget_s or \
             (run_budget is not None and ev.runs >= run_budget)
 
-    def take(u: np.ndarray, cost: float, per: np.ndarray, done: list) -> None:
+    def take(u: np.ndarray, cost: float, per: np.ndarray, done: list, breach: str) -> None:
         """u was evaluated on the full grid: the best checked so far follows."""
         if "cost" not in best or cost < best["cost"]:
-            best.update(u=u.copy(), cost=cost, per=per, done=done)
+            best.update(u=u.copy(), cost=cost, per=per, done=done, breach=breach)
             history.append((time.perf_counter() - t0, cost))
 
     def user_stop(_f: float = 0.0) -> bool:
@@ -298,7 +331,7 @@ def robust_tune(base: Preset, grid: PoseGrid, keys: Sequence[str] = DEFAULT_GAIN
     def full_check(u: np.ndarray, poll: Callable[[float], bool] = report) -> np.ndarray:
         keep: list = []
         per = ev.costs(u[None, :], everyone, poll, keep)[0]
-        take(u, float(aggregate(per)), per, keep)
+        take(u, float(aggregate(per)), per, keep, ev.breaches[0])
         return per
 
     history: list[tuple[float, float]] = []
@@ -312,7 +345,7 @@ def robust_tune(base: Preset, grid: PoseGrid, keys: Sequence[str] = DEFAULT_GAIN
     order = [int(i) for i in np.argsort(totals, kind="stable")]
     size = len(everyone) * len(seeds)
     take(start_us[order[0]], float(totals[order[0]]), first[order[0]],
-         keep0[order[0] * size:(order[0] + 1) * size])
+         keep0[order[0] * size:(order[0] + 1) * size], ev.breaches[order[0]])
     if mode == "full":
         active = everyone
     else:  # the nominal pose and the best start's worst poses
@@ -330,7 +363,8 @@ def robust_tune(base: Preset, grid: PoseGrid, keys: Sequence[str] = DEFAULT_GAIN
             opt.tell(us, costs)
             j = int(np.argmin(costs))
             if mode == "full":
-                take(us[j], float(costs[j]), per[j], keep[j * size:(j + 1) * size])
+                take(us[j], float(costs[j]), per[j], keep[j * size:(j + 1) * size],
+                     ev.breaches[j])
             elif costs[j] < cand["cost"]:
                 cand = {"u": us[j].copy(), "cost": float(costs[j]), "checked": False}
             state["generation"] += 1
@@ -350,9 +384,14 @@ def robust_tune(base: Preset, grid: PoseGrid, keys: Sequence[str] = DEFAULT_GAIN
         pass
     except ExecutorLost as exc:  # the best so far is kept, as after a stop
         state["lost"], state["stopped"] = str(exc), True
+    if not is_feasible(best["cost"]):
+        raise TuneInfeasible(infeasible_line(limits, ev.evaluations, best["cost"] - INFEASIBLE_PX,
+                                             best["breach"]), best["cost"] - INFEASIBLE_PX)
     elapsed = time.perf_counter() - t0
+    fraction = progress_fraction(elapsed, budget_s, state["generation"], max_generations)
     return _result(base, grid, ev, keys, seeds, aggregate, budget_s, weights, base_name, best,
-                   history, state, elapsed, optimiser, mode, [grid.poses[i] for i in active])
+                   history, state, elapsed, optimiser, mode, [grid.poses[i] for i in active],
+                   limits, fraction)
 
 
 def _grow(active: list[int], per: np.ndarray) -> list[int]:
@@ -364,8 +403,9 @@ def _grow(active: list[int], per: np.ndarray) -> list[int]:
 
 
 def _result(base, grid, ev, keys, seeds, aggregate, budget_s, weights, base_name, best, history,
-            state, elapsed, optimiser, mode, active) -> RobustResult:
+            state, elapsed, optimiser, mode, active, limits, fraction) -> RobustResult:
     values = ev.values(best["u"])
+    bounds = on_bounds(values, ev.dims)
     summary = ev.study(best["done"]).maps()[0].summary() if best.get("done") else {}
     s = grid.spec
     robust = RobustProvenance(
@@ -385,7 +425,7 @@ def _result(base, grid, ev, keys, seeds, aggregate, budget_s, weights, base_name
         cost_before=best["base"], cost_after=best["cost"],
         cost=f"{aggregate} over poses of ({weights.describe()}); a run that did not catch: "
              f"the ordered penalty of handeye_core.robust", stopped=state["stopped"],
-        robust=robust)
+        robust=robust, **limits_record(limits, ev.dims, bounds))
     over = expand_values(values)
     over["meta.tuned"] = provenance.model_dump(mode="json")
     over["noise.seed"] = base.noise.seed
@@ -393,12 +433,14 @@ def _result(base, grid, ev, keys, seeds, aggregate, budget_s, weights, base_name
     # Its own description, as a plain tune's (not the base's claim): what changed, and the figures.
     tuned = with_description(tuned, (
         f"{derived_description(base, base_name or 'a preset', tuned)}; tuned over "
-        f"{len(grid.poses)} camera poses: {aggregate} cost {best['base']:.4g} -> "
-        f"{best['cost']:.4g} on seeds {list(seeds)}"))
+        f"{len(grid.poses)} camera poses: {aggregate} cost {cost_text(best['base'])} -> "
+        f"{cost_text(best['cost'])} on seeds {list(seeds)}"))
     return RobustResult(tuned, best["base"], best["cost"], values, ev.evaluations,
                         state["generation"], elapsed, state["stopped"], history,
-                        lost=state.get("lost"), pose_costs=[float(c) for c in best["per"]],
-                        active=active, summary=summary)
+                        lost=state.get("lost"), on_bounds=bounds,
+                        bounds_hint=bounds_hint(bounds, ev.dims), fraction=fraction,
+                        pose_costs=[float(c) for c in best["per"]], active=active,
+                        summary=summary)
 
 
 __all__ = ["Aggregate", "MAX_SET_RUNS", "MODES", "PoseEvaluator", "PoseGrid", "RobustResult",

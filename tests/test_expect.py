@@ -27,7 +27,8 @@ def test_the_measured_expect_passes_validation_of_a_changed_preset(paper):
     metrics = Simulation(saved).run().metrics  # a separate run, as validate makes it
     checks = check_expect(metrics, saved.expect)
     assert [c.name for c in checks] == ["diverges", "max_catch_up_s", "max_steady_rms_px",
-                                        "max_steady_max_px", "max_chatter_mm_s2"]
+                                        "max_steady_max_px", "max_chatter_mm_s2",
+                                        "max_command_peak_mm_s"]
     assert all(c.ok for c in checks), checks
     for c in checks[1:]:  # each limit is the value + 25 %, rounded up to 3 digits
         assert c.value * 1.25 <= c.limit <= c.value * 1.25 * 1.01 + E.FLOORS[c.name]
@@ -62,3 +63,14 @@ def test_the_comment_and_expect_round_trip_through_a_file(tmp_path, paper):
     text = path.read_text()
     assert "# [expect] measured on save" in text
     assert presets.load(path).expect == measured.expect
+
+
+def test_every_expect_key_is_checked_against_one_metric():
+    """check_expect and the measurement on save read the same table: one value per [expect]
+    key (all of ExpectParams but diverges), and each key measured on save is one of them."""
+    from handeye_core.metrics import Metrics, expect_values
+    from handeye_core.params import ExpectParams
+
+    values = expect_values(Metrics(status="finished", duration_s=1.0, steps=1))
+    assert set(values) == set(ExpectParams.model_fields) - {"diverges"}
+    assert set(E.FLOORS) <= set(values)

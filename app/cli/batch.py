@@ -25,8 +25,9 @@ from handeye_core.params import Preset
 from handeye_core.sim import simulate
 from handeye_core.sweep import (SEED_KEY, check_sweep, check_sweep_size, iter_sweep, parse_grid,
                                 seeds_for, sweep_columns, sweep_row, validate_axes)
-from handeye_core.tune import (DEFAULT_GAINS, MAX_GENERATION_RUNS, CostWeights, check_tune,
-                               check_tune_size, tune, tuning_seeds)
+from handeye_core.tune import (DEFAULT_GAINS, MAX_GENERATION_RUNS, CostWeights, HardLimits,
+                               TuneInfeasible, check_tune, check_tune_size, cost_text, dims_for,
+                               parse_ranges, tune, tuning_seeds)
 
 from app.cli.args import check_output, number, writing
 from app.cli.limits import (BATCH_STEPS_PER_S, MAX_RUN_STEPS, MAX_SWEEP_RUNS, MAX_SWEEP_STEPS,
@@ -34,6 +35,8 @@ from app.cli.limits import (BATCH_STEPS_PER_S, MAX_RUN_STEPS, MAX_SWEEP_RUNS, MA
 from app.cli.scaffold import (add_preset_arguments, check_job_arguments, long_job, progress_bar,
                               resolve_preset)
 from app.cli.robust import add_over_poses_arguments, run_robust_tune
+from app.cli.tune_common import (add_limit_arguments, bounds_report, finish_progress, tune_limits,
+                                 tune_line)
 from app.runtime.cluster import add_cluster_arguments
 
 
@@ -167,6 +170,7 @@ def add_tune_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--generations", type=int, default=None, metavar="G",
                    help="stop after G generations (a search independent of the machine's "
                         "speed; the budget still applies)")
+    add_limit_arguments(p)
     p.add_argument("--out", required=True, help="the tuned preset to write (.toml)")
     p.add_argument("--max-steps", type=number(gt=0), default=MAX_RUN_STEPS, metavar="N",
                    help="refuse tuning runs of more integration steps each than this "
@@ -178,19 +182,22 @@ def add_tune_arguments(p: argparse.ArgumentParser) -> None:
     add_over_poses_arguments(p)
 
 
-def effort_report(base: Preset, tuned: Metrics | None) -> str:
-    """Peak and RMS command of the tuned preset's own run against the base's (same seed), and
-    the speed limit it honours."""
+def effort_report(base: Preset, tuned: Metrics | None, limits: HardLimits) -> str:
+    """Peak command (before the loop's limits) and RMS command of the tuned preset's own run
+    against the base's (same seed), and the hard speed limit the tune kept."""
     if tuned is None or tuned.diverged:
         return "effort: the tuned preset's own run was not measured (too long) or diverged"
     b = simulate(base).metrics
-    fmt = lambda pair: " / ".join("—" if v is None else f"{v:.4g}" for v in pair)  # noqa: E731
-    limit = base.robot.speed_limit_mm_s
-    rule = (f"speed limit {limit:g} mm/s honoured (a run asking for more costs as failed)"
-            if limit > 0 else "no speed limit in this preset (robot.speed_limit_mm_s = 0)")
-    return (f"effort of the preset's own run (seed {base.noise.seed}), base -> tuned, x / y:\n"
-            f"  RMS  {fmt(b.effort_rms_mm_s)} -> {fmt(tuned.effort_rms_mm_s)} mm/s\n"
-            f"  peak {fmt(b.effort_max_mm_s)} -> {fmt(tuned.effort_max_mm_s)} mm/s; {rule}")
+    fmt = lambda pair: " / ".join("—" if v is None else f"{v:.3g}" for v in pair)  # noqa: E731
+    one = lambda v: "—" if v is None else f"{v:.3g}"  # noqa: E731
+    rule = (f"hard limit {limits.max_speed_mm_s:g} mm/s on every tuning run"
+            if limits.max_speed_mm_s is not None else
+            "no speed limit (--max-speed-mm-s, or the preset's robot.speed_limit_mm_s)")
+    return (f"effort of the preset's own run (seed {base.noise.seed}), base -> tuned:\n"
+            f"  RMS u_x / u_y       {fmt(b.effort_rms_mm_s)} -> {fmt(tuned.effort_rms_mm_s)} mm/s\n"
+            f"  peak command |u|    {one(b.command_peak_mm_s)} -> {one(tuned.command_peak_mm_s)} "
+            f"mm/s (before the loop's limits; {rule})\n"
+            f"  image peak |p_x| / |p_y|  {fmt(b.image_peak_px)} -> {fmt(tuned.image_peak_px)} px")
 
 
 def run_tune(args: argparse.Namespace) -> int:
@@ -214,29 +221,41 @@ def run_tune(args: argparse.Namespace) -> int:
     duration = args.duration if args.duration and args.duration > 0 else None
     if args.generations is not None and args.generations < 1:
         raise presets.PresetError([f"--generations {args.generations}: must be >= 1"])
+    limits = tune_limits(args, base)
+    ranges = parse_ranges(args.range)
+    dims_for(keys, ranges)  # a bad range is refused before the banner
     banner = (f"tune {source}: {len(keys)} keys, seeds {describe_seeds(seeds)}, budget "
-              f"{args.budget_s:g} s")
+              f"{args.budget_s:g} s"
+              + (f", {args.generations} generations" if args.generations else "")
+              + f"; hard limits: {limits.describe()}")
     # The best so far is saved inside the job, before the cluster closes.
     with long_job(args, "tune", banner) as job:
-        progress = job.progress(lambda p: (
-            f"{progress_bar(p.fraction)} {p.elapsed_s:6.1f} s  gen {p.generation:3d}  evals "
-            f"{p.evaluations:5d}  cost {p.base_cost:.4g} -> {p.best_cost:.4g}"))
-        result = tune(base, keys, seeds, budget_s=args.budget_s, duration_s=duration,
-                      weights=weights, popsize=args.popsize, base_name=source, progress=progress,
-                      executor=job.executor, max_generations=args.generations,
-                      chunk=args.chunk_size)
+        progress = job.progress(tune_line)
+        try:
+            result = tune(base, keys, seeds, budget_s=args.budget_s, duration_s=duration,
+                          weights=weights, popsize=args.popsize, base_name=source,
+                          progress=progress, executor=job.executor,
+                          max_generations=args.generations, chunk=args.chunk_size,
+                          limits=limits, ranges=ranges)
+        except TuneInfeasible as exc:  # nothing is written
+            print(f"\nhandeye-dashboard: {exc.line}; nothing written", file=sys.stderr)
+            return 1
+        finish_progress(result)
         # As the dashboard's Save: an [expect] measured by the tuned preset's own run.
         saved, measured = measured_for_save(result.preset)
         with writing("--out", out):
             presets.save(saved, out, measured.comment)
     if result.lost is not None:
-        print(f"\nhandeye-dashboard: {result.lost}; the best so far (cost {result.cost_after:.4g}"
-              f" after {result.evaluations} parameter sets) -> {args.out}", file=sys.stderr)
+        print(f"handeye-dashboard: {result.lost}; the best so far (cost "
+              f"{cost_text(result.cost_after)} after {result.evaluations} parameter sets) -> "
+              f"{args.out}", file=sys.stderr)
         return 1
-    print(effort_report(base, measured.metrics), file=sys.stderr)
+    print(effort_report(base, measured.metrics, limits), file=sys.stderr)
+    bounds_report(result)
     note = " (stopped)" if result.stopped else ""
-    print(f"\ncost {result.cost_before:.4g} -> {result.cost_after:.4g} after {result.evaluations} "
-          f"parameter sets in {result.elapsed_s:.1f} s{note} -> {args.out}", file=sys.stderr)
+    print(f"cost {cost_text(result.cost_before)} -> {cost_text(result.cost_after)} after "
+          f"{result.evaluations} parameter sets, {result.generations} generations in "
+          f"{result.elapsed_s:.1f} s{note} -> {args.out}", file=sys.stderr)
     for key, value in result.values.items():
-        print(f"  {key} = {value:.6g}")
+        print(f"  {key} = {value:.4g}")
     return 0

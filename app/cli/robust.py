@@ -23,12 +23,14 @@ from handeye_core.robust import (CHECK_EVERY, DEFAULT_MODE, DEFAULT_OPTIMISER, M
                                  MODES, parse_aggregate, pose_grid, robust_tune)
 from handeye_core.study import DEFAULT_DURATION_S, DEFAULT_PITCH, DEFAULT_YAW
 from handeye_core.sweep import expand_key
-from handeye_core.tune import DEFAULT_GAINS, CostWeights, check_tune, check_tune_size, tuning_seeds
+from handeye_core.tune import (DEFAULT_GAINS, CostWeights, TuneInfeasible, check_tune,
+                               check_tune_size, cost_text, dims_for, parse_ranges, tuning_seeds)
 
 from app.cli.args import check_output, number, writing
 from app.cli.limits import (BATCH_STEPS_PER_S, check_size, run_steps, size_label,
                             weighted_steps)
-from app.cli.scaffold import check_job_arguments, long_job, progress_bar, resolve_preset
+from app.cli.scaffold import check_job_arguments, long_job, resolve_preset
+from app.cli.tune_common import bounds_report, finish_progress, tune_limits, tune_line
 
 
 def add_over_poses_arguments(p: argparse.ArgumentParser) -> None:
@@ -76,6 +78,9 @@ def run_robust_tune(args: argparse.Namespace) -> int:
     grid = pose_grid(base, args.yaw, args.pitch, args.distance_mm, args.seeds,
                      duration if duration > 0 else None, int(args.max_runs))
     keys = tuple(args.gains) if args.gains else DEFAULT_GAINS
+    limits = tune_limits(args, base)
+    ranges = parse_ranges(args.range)
+    dims_for(keys, ranges)  # a bad range is refused before the banner
     # the nominal pose's generation, counted before anything is built (the grid's own bound is
     # --max-runs per parameter set)
     check_tune_size(len(keys), args.popsize, args.seeds, args.max_generation_runs)
@@ -88,36 +93,48 @@ def run_robust_tune(args: argparse.Namespace) -> int:
     banner = (f"tune {source} over poses: {grid.describe()}; {len(keys)} keys, seeds "
               f"{describe_seeds(seeds)}, "
               f"{aggregate}, {DEFAULT_OPTIMISER}, {args.evaluate} evaluation, budget "
-              f"{args.budget_s:g} s")
+              f"{args.budget_s:g} s"
+              + (f", {args.generations} generations" if args.generations else "")
+              + f"; hard limits: {limits.describe()}")
+    label = f"{aggregate} cost"
     # The best so far is saved inside the job, before the cluster closes.
     with long_job(args, "tune", banner) as job:
-        progress = job.progress(lambda p: (
-            f"{progress_bar(p.fraction)} {p.elapsed_s:6.1f} s  gen {p.generation:3d}  evals "
-            f"{p.evaluations:5d}  {aggregate} cost {p.base_cost:.4g} -> {p.best_cost:.4g}"))
-        result = robust_tune(
-            base, grid, keys, seeds, aggregate, budget_s=args.budget_s, weights=weights,
-            popsize=args.popsize, base_name=source, progress=progress,
-            executor=job.executor, max_generations=args.generations, chunk=args.chunk_size,
-            mode=args.evaluate, check_every=args.check_every,
-            starts=starts)
+        progress = job.progress(lambda p: tune_line(p, label))
+        try:
+            result = robust_tune(
+                base, grid, keys, seeds, aggregate, budget_s=args.budget_s, weights=weights,
+                popsize=args.popsize, base_name=source, progress=progress,
+                executor=job.executor, max_generations=args.generations, chunk=args.chunk_size,
+                mode=args.evaluate, check_every=args.check_every,
+                starts=starts, limits=limits, ranges=ranges)
+        except TuneInfeasible as exc:  # nothing is written
+            print(f"\nhandeye-dashboard: {exc.line}; nothing written", file=sys.stderr)
+            return 1
+        finish_progress(result, label)
         # As the dashboard's Save and a plain tune: an [expect] measured by the tuned preset's own
         # run, at the nominal pose (the run validate makes).
         tuned, measured = expectations.measured_for_save(result.preset)
         with writing("--out", out):
             presets.save(tuned, out, measured.comment)
     if result.lost is not None:
-        print(f"\nhandeye-dashboard: {result.lost}; the best so far ({aggregate} cost "
-              f"{result.cost_after:.4g}) -> {args.out}", file=sys.stderr)
+        print(f"handeye-dashboard: {result.lost}; the best so far ({label} "
+              f"{cost_text(result.cost_after)}) -> {args.out}", file=sys.stderr)
         return 1
     note = " (stopped)" if result.stopped else ""
     s = result.summary
-    print(f"\n{aggregate} cost {result.cost_before:.4g} -> {result.cost_after:.4g} after "
+    bounds_report(result)
+    print(f"{label} {cost_text(result.cost_before)} -> {cost_text(result.cost_after)} after "
           f"{result.evaluations} parameter sets, {result.generations} generations in "
           f"{result.elapsed_s:.1f} s{note} -> {args.out}", file=sys.stderr)
     if s:
+        px = lambda v: "—" if v is None else f"{v:.3g}"  # noqa: E731
         print(f"on the grid (tuning seeds): caught {s['caught']}/{s['in_view']} poses, median "
-              f"steady RMS {s['median_steady_rms_px']} px, worst {s['worst_steady_rms_px']} px",
+              f"steady RMS {px(s['median_steady_rms_px'])} px, worst "
+              f"{px(s['worst_steady_rms_px'])} px", file=sys.stderr)
+    peak = measured.metrics.command_peak_mm_s if measured.metrics is not None else None
+    if peak is not None:
+        print(f"peak command at the nominal pose (seed {base.noise.seed}): {peak:.3g} mm/s",
               file=sys.stderr)
     for key, value in result.values.items():
-        print(f"  {key} = {value:.6g}")
+        print(f"  {key} = {value:.4g}")
     return 0
