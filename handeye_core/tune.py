@@ -282,8 +282,11 @@ class TuneInfeasible(Exception):
     found. Nothing is written."""
 
     def __init__(self, line: str, violation: float):
-        super().__init__(line)
+        super().__init__(line, violation)  # both in args: it pickles (a dashboard tune's child)
         self.line, self.violation = line, violation
+
+    def __str__(self) -> str:
+        return self.line
 
 
 def infeasible_line(limits: HardLimits, sets: int, violation: float, breach: str) -> str:

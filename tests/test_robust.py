@@ -212,3 +212,48 @@ def test_a_stopped_robust_tune_returns_the_best_checked_on_the_full_grid(base) -
                     progress=lambda p: p.generation >= 1)
     assert r.stopped and r.preset.meta.tuned.stopped and r.cost_after <= r.cost_before
     assert r.cost_after == pytest.approx(_study_worst(r.preset, [base.noise.seed]), rel=1e-9)
+
+
+def test_a_robust_tune_keeps_the_speed_limit_on_every_pose(base) -> None:
+    """The base commands 510-610 mm/s on the grid: over a 450 mm/s limit it is infeasible; the
+    returned gains' independent study (every pose, the tuning seed) peaks under the limit."""
+    from handeye_core.tune import TuneInfeasible, hard_limits
+
+    limit = 450.0
+    grid = pose_grid(base, YAW, PITCH, None, 1, LENGTH)
+    spec = StudySpec([StudyPreset("p", base)], grid.spec.yaw, grid.spec.pitch, None, 1, LENGTH)
+    assert max(r.metrics.command_peak_mm_s for r in run_study(spec)[0].rows) > limit
+    r = robust_tune(base, grid, KEYS, [base.noise.seed], budget_s=600, popsize=3,
+                    max_generations=4, check_every=2, limits=hard_limits(base, limit))
+    assert r.preset.meta.tuned.max_speed_mm_s == limit
+    tuned = with_values(r.preset, {"noise.seed": base.noise.seed})
+    spec = StudySpec([StudyPreset("p", tuned)], grid.spec.yaw, grid.spec.pitch, None, 1, LENGTH)
+    peaks = [row.metrics.command_peak_mm_s for row in run_study(spec)[0].rows]
+    assert len(peaks) == len(grid.poses) and max(peaks) <= limit, peaks
+    with pytest.raises(TuneInfeasible) as exc:  # and an impossible one is refused
+        robust_tune(base, grid, KEYS, [base.noise.seed], budget_s=600, popsize=3,
+                    max_generations=1, limits=hard_limits(base, 0.001))
+    assert "--max-speed-mm-s 0.001" in exc.value.line and "pose yaw" in exc.value.line
+
+
+def test_the_over_poses_output_is_coherent(tmp_path, capsys) -> None:
+    """The last progress line shows the figures of the result line, no NaN, the bar follows
+    --generations (full at the last of 3 generations, far inside the 600 s budget), and the
+    figures are rounded for people (no more than 4 significant digits)."""
+    import re
+
+    assert main([*TUNE, "--out", str(tmp_path / "a.toml")]) == 0
+    err = capsys.readouterr().err
+    frames = [f.strip() for f in re.split(r"[\r\n]", err) if f.strip().startswith("[")]
+    assert frames and not any("nan" in f.lower() for f in err.splitlines())
+    last = frames[-1]
+    result = next(line for line in err.splitlines() if line.startswith("worst cost "))
+    cost = re.search(r"worst cost (\S+ -> \S+)", last).group(1)
+    assert result.startswith(f"worst cost {cost} after")
+    assert last.startswith("[" + "#" * 24 + "]") and " gen   3 " in last
+    for f in frames:  # generation g of 3 has at least g/3 of the bar
+        g = int(re.search(r"gen +(\d+)", f).group(1))
+        assert f[1:25].count("#") >= int(24 * g / 3)
+    assert re.search(r"sets +(\d+)", last).group(1) in result  # the same count of sets
+    numbers = re.findall(r"\d+\.\d+", err.split("\n", 1)[1])  # past the banner (the grid)
+    assert all(len(n.replace(".", "").lstrip("0")) <= 4 for n in numbers), numbers

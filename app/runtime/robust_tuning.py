@@ -47,4 +47,5 @@ def robust_tune_worker(req: RobustTuneRequest, *, report: Callable[[TuneProgress
     warm_up(req.tune.base)
     t = req.tune
     return robust_tune(t.base, grid_of(req), t.keys, list(t.seeds), req.aggregate,
-                       budget_s=t.budget_s, base_name=t.base_name, progress=progress)
+                       budget_s=t.budget_s, base_name=t.base_name, progress=progress,
+                       limits=t.limits)

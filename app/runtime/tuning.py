@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from handeye_core.batch import run_batch
 from handeye_core.params import Preset
 from handeye_core.sweep import with_values
-from handeye_core.tune import TuneProgress, TuneResult, dims_for, tune
+from handeye_core.tune import HardLimits, TuneProgress, TuneResult, dims_for, tune
 
 _DEFAULTS = {k: v.default for k, v in inspect.signature(tune).parameters.items()}
 @dataclass(frozen=True)
@@ -27,6 +27,7 @@ class TuneRequest:
     seeds: tuple[int, ...]
     budget_s: float
     duration_s: float
+    limits: HardLimits = HardLimits()  # the hard limits (the CLI's, from the same function)
 
 
 _PROBE_S = 0.5  # simulated seconds of the batches timed to estimate one generation
@@ -72,6 +73,8 @@ def tune_worker(req: TuneRequest, *, report: Callable[[TuneProgress], None],
     warm_up(req.base)
     if should_stop():  # stopped during the start-up: search nothing, report the base
         return tune(req.base, req.keys, list(req.seeds), budget_s=req.budget_s,
-                    duration_s=req.duration_s, base_name=req.base_name, progress=lambda _p: True)
+                    duration_s=req.duration_s, base_name=req.base_name, progress=lambda _p: True,
+                    limits=req.limits)
     return tune(req.base, req.keys, list(req.seeds), budget_s=req.budget_s,
-                duration_s=req.duration_s, base_name=req.base_name, progress=progress)
+                duration_s=req.duration_s, base_name=req.base_name, progress=progress,
+                limits=req.limits)

@@ -25,7 +25,9 @@ import viser
 from handeye_core.params import GAIN_NAMES
 from handeye_core.presets import PresetError
 from handeye_core.sweep import expand_values, with_values
-from handeye_core.tune import DEFAULT_GAINS, DEFAULT_SEEDS, TuneProgress, TuneResult, check_tune, dims_for, tune, tuning_seeds
+from handeye_core.tune import (DEFAULT_GAINS, DEFAULT_SEEDS, FOV_MARGIN_PX, TuneProgress,
+                               TuneResult, check_tune, cost_text, dims_for, hard_limits, tune,
+                               tuning_seeds)
 
 from app.gui.panels.robust_tune import OverPoses
 from app.gui.widgets.job_controls import JobControls, JobPanel
@@ -79,6 +81,14 @@ class TunePanel(JobPanel):
         self.run_length = gui.add_number("Tune run length s", float(_DEFAULTS["duration_s"]),
                                          min=0.1, hint="simulated seconds of each tuning run "
                                                        "(must exceed metrics.settle_s)")
+        # The hard limits, as tune's --max-speed-mm-s and --fov-margin-px (docs/tuning.md).
+        self.max_speed = gui.add_number(
+            "Max speed mm/s", 0.0, min=0.0,
+            hint="hard limit: the peak speed the law may command on every tuning run; 0: the "
+                 "preset's robot.speed_limit_mm_s (none when it is 0)")
+        self.fov_margin = gui.add_number(
+            "FOV margin px", FOV_MARGIN_PX, min=0.0,
+            hint="hard limit: the hand's image stays this far inside the image's edge")
         self.job_controls = JobControls(
             gui, server, "tune", run="Tune", stop="Stop tuning", run_icon=viser.Icon.WAND,
             busy="a tuning run is already going", failed="Tuning failed", on_done=self._on_done,
@@ -103,7 +113,14 @@ class TunePanel(JobPanel):
         with_values(base, {"scenario.duration_s": length})  # validates the length
         k = int(self.seeds.value)
         seeds = tuple(tuning_seeds(base, k))
-        return TuneRequest(base, self.editor.loaded_name, keys, seeds, budget, length)
+        speed = float(self.max_speed.value)
+        try:  # what the CLI asks too; the problem names the field, not the flag
+            limits = hard_limits(base, speed if speed > 0 else None, float(self.fov_margin.value))
+        except PresetError as exc:
+            raise PresetError([p.replace("--max-speed-mm-s", "Max speed mm/s")
+                               .replace("--fov-margin-px", "FOV margin px")
+                               for p in exc.problems]) from None
+        return TuneRequest(base, self.editor.loaded_name, keys, seeds, budget, length, limits)
 
     def start(self, client: Any) -> bool:
         """Start tuning in the background; False (with a notification) if refused."""
@@ -142,7 +159,8 @@ class TunePanel(JobPanel):
             used = p.elapsed_s  # of the search itself (the child's start-up is not counted)
             return self.job_controls.report(used / req.budget_s, lambda: (
                 f"Tuning: {used:.1f} / {req.budget_s:g} s · generation {p.generation} · "
-                f"{p.evaluations} sets · cost {p.base_cost:.4g} → best **{p.best_cost:.4g}**"))
+                f"{p.evaluations} sets · cost {cost_text(p.base_cost)} → best "
+                f"**{cost_text(p.best_cost)}**"))
 
         if isinstance(req, RobustTuneRequest):
             return self.over_poses.work(job, req, progress)
@@ -151,7 +169,7 @@ class TunePanel(JobPanel):
             # stays in this thread (it must, to reach the cluster's client).
             return tune(req.base, req.keys, list(req.seeds), budget_s=req.budget_s,
                         duration_s=req.duration_s, base_name=req.base_name, progress=progress,
-                        executor=self.executor)
+                        executor=self.executor, limits=req.limits)
         # In-process, the search runs in a child process, away from the live run's interpreter
         # lock (in a thread it made almost no progress while the run played).
         return run_in_process(tune_worker, (req,), on_progress=progress,
@@ -160,9 +178,12 @@ class TunePanel(JobPanel):
     def _on_done(self, result: TuneResult) -> None:
         stopped = " (**stopped**; best so far)" if result.stopped else ""
         values = ", ".join(f"{k.split('.', 1)[1]} = {v:.4g}" for k, v in result.values.items())
-        self.status.content = (f"Cost **{result.cost_before:.4g} → {result.cost_after:.4g}** px "
-                               f"after {result.evaluations} sets, {result.generations} "
-                               f"generations, {result.elapsed_s:.1f} s{stopped}.  \n{values}")
+        self.status.content = (f"Cost **{cost_text(result.cost_before)} → "
+                               f"{cost_text(result.cost_after)}** px after {result.evaluations} "
+                               f"sets, {result.generations} generations, "
+                               f"{result.elapsed_s:.1f} s{stopped}.  \n{values}")
+        if result.bounds_hint:  # the range is widened on the command line (tune --range)
+            self.status.content += f"  \n{result.bounds_hint} (on the command line)."
         improved = result.cost_after < result.cost_before
         if not improved:
             self.status.content += ("  \n**No improvement** within the budget: nothing to apply "
