@@ -133,3 +133,24 @@ def test_apply_stays_disabled_when_nothing_improved(dash: Dashboard,
     assert t.apply_button.disabled and "No improvement" in t.status.content
     before = dash.editor.preset
     assert t.apply(client) and dash.editor.preset == before
+
+
+def test_the_tune_request_carries_the_hard_limits_of_the_command_line(dash: Dashboard) -> None:
+    """Max speed 0 takes the preset's robot.speed_limit_mm_s, as tune's default; a typed one and
+    the FOV margin are the request's; a margin wider than half the image is refused by name."""
+    from handeye_core.tune import hard_limits
+
+    t = dash.tune
+    dash.editor.replace(store.load_builtin("paper-simulation"), "paper-simulation")
+    assert dash.editor.change({"robot.speed_limit_mm_s": 120.0}) == []
+    t.max_speed.value, t.fov_margin.value = 0.0, 10.0
+    assert t.request().limits == hard_limits(dash.editor.preset) \
+        and t.request().limits.max_speed_mm_s == 120.0
+    t.max_speed.value, t.fov_margin.value = 90.0, 25.0
+    limits = t.request().limits
+    w, h = dash.editor.preset.camera.image_size_px
+    assert limits.max_speed_mm_s == 90.0 and limits.fov_half_px == (w / 2 - 25, h / 2 - 25)
+    t.fov_margin.value = 1000.0
+    with pytest.raises(store.PresetError) as exc:
+        t.request()
+    assert "FOV margin px" in exc.value.problems[0]
