@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 from handeye_core import presets
 from handeye_core.params import GAIN_NAMES
 
@@ -134,3 +136,23 @@ def test_validate_fails_when_a_change_breaks_the_peak_command(tmp_path, capsys) 
     import re
 
     assert "FAIL" in out and re.search(r"max_command_peak_mm_s \S+ > \S+", out), out
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--fov-margin-px", "300"], "--fov-margin-px 300: must be >= 0 and less than half"),
+    (["--fov-margin-px", "-1"], "--fov-margin-px"),
+    (["--max-speed-mm-s", "-5"], "--max-speed-mm-s"),
+    (["--range", "k0"], "--range k0: must be KEY=LO:HI"),
+    (["--range", "controller.*.k0=0:10"], "0 < LO < HI"),
+    (["--range", "controller.*.k0=10:1"], "0 < LO < HI"),
+    (["--range", "controller.*.r=1:10"], "not one of the tuned keys"),
+])
+@pytest.mark.parametrize("mode", [[], ["--over-poses"]])
+def test_a_bad_limit_or_range_is_one_line_exit_2_and_nothing_runs(tmp_path, capsys, args, words,
+                                                                   mode) -> None:
+    out = tmp_path / "t.toml"
+    assert main(["tune", "paper-simulation", *mode, "--gains", "controller.*.k0", *args,
+                 "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0], err
+    assert not out.exists()

@@ -1,13 +1,15 @@
 """The `sweep` and `tune` subcommands of `handeye-dashboard` (wired in by app/cli/main.py).
 
     handeye-dashboard sweep PRESET --grid KEY=START:STOP:N [--grid ...] [--seeds K] --out FILE.csv
-    handeye-dashboard tune PRESET [--gains KEY ...] [--budget-s S] [--seeds K] --out NEW.toml
+    handeye-dashboard tune PRESET [--gains KEY ...] [--budget-s S] [--seeds K]
+        [--max-speed-mm-s V] [--fov-margin-px M|off] [--range KEY=LO:HI ...] --out NEW.toml
 
 Both print a progress line on stderr; Ctrl-C stops them, and they still write what they have
 (the runs finished so far, then a last line ``# partial: ...``; the best preset found so far).
 A sweep streams its rows to disk, so memory does not grow with the grid. Exit codes: 0 done (also
 when stopped), 1 the cluster was lost mid-job (one line; the finished rows, or the best preset so
-far, written as after Ctrl-C), 2 bad input (one line per problem), a job over its limits included.
+far, written as after Ctrl-C) or a tune found no gains within its hard limits (one line with the
+least violation, nothing written), 2 bad input (one line per problem), a job over its limits included.
 """
 
 from __future__ import annotations

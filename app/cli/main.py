@@ -1,6 +1,7 @@
 """The `handeye-dashboard` command: serve the dashboard (default), run, validate, schema, export.
 
-Exit codes: 0 success; 1 a preset failed its [expect] (validate) or a run diverged (run);
+Exit codes: 0 success; 1 a preset failed its [expect] (validate), a run diverged (run) or a tune
+found no gains within its hard limits (tune: one line, nothing written);
 2 bad input (invalid preset, unknown name, bad --set, a bad number or output path, a job over its
 --max-steps limit, a Dask cluster that cannot be used: unreachable scheduler, not a scheduler,
 workers with other code), reported one line per problem, never a traceback; 1 also when a cluster
