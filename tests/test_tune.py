@@ -81,3 +81,28 @@ def test_the_kinds_tune_accepts_are_the_laws_whose_parameters_are_the_axis_gains
     assert AXIS_GAIN_KINDS == tuple(k for k, law in CONTROLLERS.items()
                                     if set(law.model.model_fields) == set(GAIN_NAMES))
     assert AXIS_GAIN_KINDS  # the paper's ADRC is one
+
+
+def test_the_hard_limits_rank_every_infeasible_set_behind_every_feasible_one() -> None:
+    """The violation is 0 within the limits and the fraction by which a limit is exceeded
+    otherwise; any set with a run out of them costs more than the worst feasible set (a failed
+    run, and the robust tune's largest penalty, 4 fail), ordered by its violation."""
+    from handeye_core.tune import HardLimits, set_cost
+
+    limits = HardLimits(max_speed_mm_s=100.0, fov_margin_px=10.0, fov_half_px=(281.0, 246.0))
+
+    def run(peak: float, px: tuple[float, float]) -> Metrics:
+        return Metrics(status="finished", duration_s=1.0, steps=1, command_peak_mm_s=peak,
+                       image_peak_px=px)
+
+    assert limits.violation(run(100.0, (281.0, 246.0))) == 0.0  # on the limits: within
+    assert limits.violation(run(200.0, (10.0, 10.0))) == pytest.approx(1.0)  # twice the speed
+    assert limits.violation(run(50.0, (10.0, 369.0))) == pytest.approx(0.5)  # |p_y| 1.5 x
+    both = limits.violation(run(200.0, (10.0, 369.0)))
+    assert both == pytest.approx(1.5) and "peak command 200" in limits.breaches(run(200, (0, 369)))
+    diverged = Metrics("diverged", 1.0, 1, diverged=True)
+    assert limits.violation(diverged) > both and limits.violation(None) > both
+    worst_feasible = 4 * CostWeights().fail
+    assert set_cost([worst_feasible], [0.0]) < set_cost([0.0], [1e-9]) \
+        < set_cost([0.0, 0.0], [0.0, 1.0]) < set_cost([0.0], [1.5])
+    assert HardLimits().violation(diverged) == 0.0  # no limits: a diverged run is only a fail
