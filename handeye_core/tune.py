@@ -27,7 +27,8 @@ the ``ui`` range of its field in params.py (or the range given for it: ``ranges`
 ``--range KEY=LO:HI``), in log10 for the fields marked ``log``. The base preset's values (clipped
 into the ranges) are in the initial population, so the result is never worse than the base on
 the tuning cost. Tuned keys that end within ``BOUND_TOL`` of their range's ends are named
-(:func:`on_bounds`; ``meta.tuned.on_bounds``). Each generation's population (times the seeds) is one call of the batch engine.
+(:func:`on_bounds`; ``meta.tuned.on_bounds``). Each generation's population (times the seeds)
+is one call of the batch engine.
 """
 
 from __future__ import annotations
@@ -292,7 +293,8 @@ class TuneInfeasible(Exception):
 def infeasible_line(limits: HardLimits, sets: int, violation: float, breach: str) -> str:
     """The refusal of a tune whose best set breaks a hard limit (one line)."""
     return (f"tune: no parameter set of the {sets} tried (the base included) met the hard limits "
-            f"({limits.describe()}); the least violation found: {breach}; relax --max-speed-mm-s or --fov-margin-px, widen --range, or raise --budget-s")
+            f"({limits.describe()}); the least violation found: {breach}; relax "
+            "--max-speed-mm-s or --fov-margin-px, widen --range, or raise --budget-s")
 
 
 #: A tuned value within this fraction of its range's width (in the search's scale: log10 for
@@ -407,8 +409,9 @@ def bounds_hint(names: Sequence[str], dims: Sequence[Dim]) -> str:
         d = by_key[key]
         value = d.to_value(d.lo if end == "lower" else d.hi)
         parts.append(f"{key} at its {end} bound {value:.4g}")
+    now = ", ".join(range_text(by_key[n.partition("=")[0]]) for n in names)
     return (f"on a search bound: {', '.join(parts)}; the best may lie beyond: widen the range "
-            f"with --range KEY=LO:HI (now {', '.join(range_text(by_key[n.partition('=')[0]]) for n in names)})")
+            f"with --range KEY=LO:HI (now {now})")
 
 
 def progress_fraction(elapsed_s: float, budget_s: float, generation: int,

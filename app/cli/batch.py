@@ -9,7 +9,8 @@ Both print a progress line on stderr; Ctrl-C stops them, and they still write wh
 A sweep streams its rows to disk, so memory does not grow with the grid. Exit codes: 0 done (also
 when stopped), 1 the cluster was lost mid-job (one line; the finished rows, or the best preset so
 far, written as after Ctrl-C) or a tune found no gains within its hard limits (one line with the
-least violation, nothing written), 2 bad input (one line per problem), a job over its limits included.
+least violation, nothing written), 2 bad input (one line per problem), a job over its limits
+included.
 """
 
 from __future__ import annotations

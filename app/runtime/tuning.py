@@ -27,7 +27,7 @@ class TuneRequest:
     seeds: tuple[int, ...]
     budget_s: float
     duration_s: float
-    limits: HardLimits = HardLimits()  # the hard limits (the CLI's, from the same function)
+    limits: HardLimits | None = None  # the hard limits (None: the preset's, as tune's default)
 
 
 _PROBE_S = 0.5  # simulated seconds of the batches timed to estimate one generation
