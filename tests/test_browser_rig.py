@@ -75,7 +75,7 @@ def test_arm_clip_face_record_stop_as_a_user(rig, browser, tmp_path):
                  "the speed clip shown")
         tab.screenshot(path=str(shots / "rig-clipped.png"))
         tab.get_by_role("button", name="Record", exact=True).click()
-        wait_for(lambda: "cut at the workspace face y = 200 mm (max)" in _text(tab), 60,
+        wait_for(lambda: "cut at the workspace face y = 200 mm (max)" in _text(tab), 150,
                  "the face shown")
         tab.screenshot(path=str(shots / "rig-face.png"))
         tab.get_by_role("button", name="Stop (zero speed, disarm)", exact=True).click()

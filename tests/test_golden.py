@@ -104,6 +104,7 @@ def test_batch_reproduces_the_golden_batch_metrics():
             d.pop("marker")
         d.pop("rig")
         d["controller"].pop("feed_applied")  # added after the recording: run as paper_loop
+        d["expect"].pop("max_command_peak_mm_s")  # added after the recording, unset
         return d
 
     assert [dumped(p) for p in members] == meta["presets"]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 import threading
 
 from app.runtime.jobs import Job
@@ -26,16 +28,20 @@ def test_one_at_a_time_stop_and_result() -> None:
     assert done == ["stopped"] and errors == [] and job.result == "stopped"
 
 
-def test_an_exception_is_reported() -> None:
+@pytest.mark.parametrize("exc,line", [
+    (ValueError("bad grid"), "bad grid"),  # a refusal: its own words
+    (RuntimeError("broken"), "RuntimeError: broken"),  # a bug: its type says so
+])
+def test_an_exception_is_reported(exc, line) -> None:
     done, errors = [], []
     job = Job("t", done.append, errors.append)
 
     def work(_j: Job) -> None:
-        raise ValueError("bad grid")
+        raise exc
 
     assert job.start(work)
     assert job.wait(5)
-    assert done == [] and errors == ["ValueError: bad grid"] and job.error == errors[0]
+    assert done == [] and errors == [line] and job.error == errors[0]
 
 
 def test_on_start_runs_before_the_work_even_when_the_work_fails_at_once() -> None:

@@ -29,7 +29,7 @@ def test_reference_lists_every_gain_with_unit_and_range():
     for axis in "xy":
         for name in GAIN_NAMES:
             assert f"| `controller.{axis}.{name}` |" in table
-    assert "| `controller.x.delta0` | px | > 0 | 0.1 |" in table
+    assert "| `controller.x.delta0` | px | > 0, <= 1e+06 | 0.1 |" in table
 
 
 def test_every_row_of_the_reference_has_five_cells():

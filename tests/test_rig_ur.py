@@ -21,6 +21,7 @@ import pytest
 
 from handeye_core.arm import Arm
 from handeye_core.camera import Camera
+from handeye_core.params import RigParams
 from handeye_core.presets import load_builtin
 from handeye_core.trace import INDEX
 
@@ -35,10 +36,9 @@ REPO = Path(__file__).resolve().parents[1]
 RIG = {"camera.frame_period_s": 0.02, "controller.substeps": 20, "rig.speed_limit_mm_s": 300.0,
        "rig.deadline_margin_s": 1.0}  # a late frame on a loaded machine is not what is tested
 SPEC = f"ur:{HOST}"
-# The documented expiry of a command on the robot, 2 x (frame period + deadline margin), for
-# 20 ms frames and the default 50 ms margin; and what a stand-in cycle may lag on a loaded
-# machine (its controller is a Python thread).
-EXPIRY_S = 2 * (0.02 + 0.05)
+# The documented expiry of a command on the robot, rig.command_expiry_s at its default; and what a
+# stand-in cycle may lag on a loaded machine (its controller is a Python thread).
+EXPIRY_S = RigParams().command_expiry_s
 LAG_S = 0.05
 
 

@@ -170,6 +170,13 @@ def test_exception_in_the_sim_thread_is_surfaced(preset: Preset, monkeypatch: py
     v = r.view()
     assert "broken plant" in v.error and not v.playing
     assert any(e.kind == "error" and "broken plant" in e.message for e in r.pop_events())
+    # Reset then Play: the run goes on and the error is gone from the view (the status line)
+    monkeypatch.undo()
+    r.reset()
+    r.play()
+    r.tick(0.05)
+    v = r.view()
+    assert v.error == "" and v.playing and v.frame > 0 and v.status == "running"
 
 
 def test_background_thread_runs_and_stops(preset: Preset) -> None:

@@ -116,8 +116,9 @@ def test_wrong_sign_jacobian_diverges_and_is_reported(paper):
 
 
 def test_nan_never_escapes_as_a_metric(paper):
-    # A gain that makes the Euler step explode within a few steps.
-    p = preset_with(paper, controller__x={"b1": 1e9, "b2": 1e9}, scenario={"duration_s": 2.0})
+    # Gains that make the Euler step explode within a few steps (h b1 = 1000 on a linear ESO).
+    p = preset_with(paper, controller__x={"b1": 1e6, "alpha1": 1.0, "b2": 1e6, "alpha2": 1.0},
+                    scenario={"duration_s": 2.0})
     m = Simulation(p).run().metrics
     assert m.status == DIVERGED
     assert all(v is None for v in (*m.steady_rms_px, *m.effort_rms_mm_s, m.catch_up_s))

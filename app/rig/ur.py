@@ -8,8 +8,8 @@ What keeps a real arm safe beyond the loop's own stops (loop.py, safety.py):
 
 - **Commands expire on the robot.** The first command arms ur-rtde's control-script watchdog
   (``setWatchdog``: the script calls ``rtde_set_watchdog(..., "stop")``) and every frame kicks
-  it: when no kick arrives for :attr:`URRobot.expiry_s` (twice the frame period plus the
-  deadline margin) the controller stops the program, and with it the arm, whatever happened to
+  it: when no kick arrives for :attr:`URRobot.expiry_s` (``rig.command_expiry_s``, the expiry
+  of every robot's commands, at least two frames) the controller stops the program, and with it the arm, whatever happened to
   this process (killed, hung, unplugged). speedL's ``time`` argument would not do it: ur-rtde's
   script re-issues ``speedl`` with the last speed for ever.
 - **A connect deadline.** Before ur-rtde's constructors run (they hold the GIL and some of their
@@ -217,9 +217,9 @@ class URRobot:
         self.base_R = arm.base_rotation  # base -> world rotation
         self.base_p = arm.base_position_mm  # base origin in the world, mm
         self.acceleration = preset.rig.acceleration_m_s2  # m/s^2
-        # the robot-side expiry of every command, s: longer than a period the loop itself
-        # stops on (frame + margin), so the loop's stop normally comes first
-        self.expiry_s = 2.0 * (preset.frame_dt_s + preset.rig.deadline_margin_s)
+        # the robot-side expiry of every command, s: the rig's one rule (rig.command_expiry_s,
+        # which config.py keeps at two frames or more), as the simulated arm honours it
+        self.expiry_s = preset.rig.command_expiry_s
         self.calls = BoundedCalls(f"ur-rtde {host}")
         self.lost: str | None = None  # why the arm can no longer be commanded
         self.watchdog_armed = False

@@ -11,9 +11,10 @@ from __future__ import annotations
 
 import logging
 import threading
-import traceback
 from collections.abc import Callable
 from typing import Any
+
+from app.runtime.processes import error_line
 
 log = logging.getLogger(__name__)
 
@@ -74,7 +75,7 @@ class Job:
             result = work(self)
         except Exception as exc:  # shown to the user by on_error: never a silent freeze
             log.exception("%s job failed", self.name)
-            self.error = "".join(traceback.format_exception_only(type(exc), exc)).strip()
+            self.error = error_line(exc)
             try:
                 self._on_error(self.error)
             except Exception:

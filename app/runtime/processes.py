@@ -63,6 +63,17 @@ def run_in_process(target: Callable[..., Any], args: tuple, *,
             proc.join(1.0)
 
 
+def error_line(exc: BaseException) -> str:
+    """A failure as the one line a person reads: a refusal of the core (PresetError and other
+    ValueErrors, a tune that met no hard limit) is its own words; anything else is a bug, so it
+    keeps its type."""
+    from handeye_core.tune import TuneInfeasible
+
+    if isinstance(exc, (ValueError, TuneInfeasible)) and str(exc):
+        return str(exc).strip()
+    return "".join(traceback.format_exception_only(type(exc), exc)).strip()
+
+
 def _child(target: Callable[..., Any], args: tuple, send: Any, stop: Any) -> None:
     last = [0.0]
 
@@ -76,6 +87,6 @@ def _child(target: Callable[..., Any], args: tuple, send: Any, stop: Any) -> Non
         result = target(*args, report=report, should_stop=stop.is_set)
         send.send(("done", result))
     except BaseException as exc:  # every failure reaches the parent as one line
-        send.send(("error", "".join(traceback.format_exception_only(type(exc), exc)).strip()))
+        send.send(("error", error_line(exc)))
     finally:
         send.close()
