@@ -21,12 +21,14 @@ records p as NaN and is left out of the online metrics, which are of the true im
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Protocol
 
 import numpy as np
 
 from . import kernel as K
 from .camera import Camera
+from .events import camera_at, measurement_at
 from .frame import control, delay_push, verdict
 from .imaging import Detection, Renderer, measure
 from .params import Preset
@@ -47,6 +49,10 @@ class ExactProjection:
 
     def __init__(self, preset: Preset):
         self.cam = Camera.from_params(preset.camera)
+
+    def set_pose(self, R: np.ndarray, t: np.ndarray) -> None:
+        """The camera moved (a camera bump): project with pose (R, t mm) from now on."""
+        self.cam = replace(self.cam, R=R, t=t)
 
     def __call__(self, w_mm: np.ndarray) -> Detection:
         c = self.cam.to_camera(w_mm)
@@ -70,6 +76,10 @@ class RenderedMeasure:
             self.renderer = Renderer(cam, preset.marker, preset.noise.seed)
         self.renderer.cam = cam
         self.renderer.set_marker(preset.marker)
+
+    def set_pose(self, R: np.ndarray, t: np.ndarray) -> None:
+        """The camera moved (a camera bump): render from pose (R, t mm) from now on."""
+        self.renderer.cam = replace(self.renderer.cam, R=R, t=t)
 
     def __call__(self, w_mm: np.ndarray) -> Detection:
         self.detection, self.image = measure(self.renderer, w_mm)
@@ -102,8 +112,9 @@ class FrameLoop:
             return 0
         law = int(pi[K.PI_LAW])
         cam = pf[K.PF_CAM:K.PF_CAM + 14]
-        r = cam[:9]
-        tx, ty, tz, fx, fy = (float(v) for v in cam[9:14])
+        ev, nev, band = pf[K.PF_EV:K.PF_EV + K.N_EV], int(pi[K.PI_NEV]), float(pf[K.PF_BAND])
+        bump = -2  # none yet: the true camera is set at the first frame
+        fx, fy = float(cam[12]), float(cam[13])
         nsub, spf, delay = int(pi[K.PI_SUB]), int(pi[K.PI_SPF]), int(pi[K.PI_DELAY])
         ix, iy = int(pi[K.PI_IX]), int(pi[K.PI_IY])
         sigma, clip = float(pf[K.PF_SIGMA]), float(pf[K.PF_CLIP])
@@ -118,7 +129,14 @@ class FrameLoop:
                 break
             t = float(s[K.S_T])
             wx, wy, wz = (float(v) for v in s[K.S_W:K.S_W + 3])
-            # 1. the camera: the true projection (NaN behind the camera) and the measurement
+            # 1. the camera (a bump moves it, the measure's too): the true projection (NaN behind
+            # the camera) and the measurement
+            now = camera_at(ev, nev, t)
+            if now != bump:
+                bump = now
+                *r, tx, ty, tz = (float(v) for v in K._pose(cam, ev, bump))
+                if bump >= 0 and hasattr(self.measure, "set_pose"):
+                    self.measure.set_pose(np.array(r).reshape(3, 3), np.array([tx, ty, tz]))
             zc = r[6] * wx + r[7] * wy + r[8] * wz + tz
             if zc > 1e-6:
                 px = fx * (r[0] * wx + r[1] * wy + r[2] * wz + tx) / zc
@@ -126,10 +144,13 @@ class FrameLoop:
             else:
                 px = py = math.nan
             nx, ny = K.frame_noise(sigma, clip, z[base + j, 0], z[base + j, 1])
-            det = self.measure(np.array([wx, wy, wz]))
-            if det.found:
+            drop, ox, oy = measurement_at(ev, nev, t) if nev else (False, 0.0, 0.0)
+            det = self.measure(np.array([wx, wy, wz])) if not (drop and self.held) else None
+            if det is None:  # a dropout: no new measurement, the law is given the last one
+                meas = self.held
+            elif det.found:
                 self.lost_in_a_row = 0
-                meas = (det.x_px + nx, det.y_px + ny)
+                meas = (det.x_px + nx + ox, det.y_px + ny + oy)
             else:
                 self.lost_in_a_row += 1
                 if self.held is None or self.lost_in_a_row > self.max_lost:
@@ -138,7 +159,7 @@ class FrameLoop:
                     break
                 meas = self.held
             self.held = meas
-            lost = 0.0 if det.found else 1.0
+            lost = 0.0 if det is None or det.found else 1.0
             self.lost_frames += int(lost)
             mx, my, llen, lhead = delay_push(line, int(s[K.S_LLEN]), int(s[K.S_LHEAD]), delay,
                                              meas[0], meas[1])
@@ -162,6 +183,8 @@ class FrameLoop:
             if zc > 1e-6:
                 K._metrics_add(m, pf, t, px - rx, py - ry, ux, uy)
                 K._limits_add(m, px, py, ux, uy, dx, dy)
+                if nev:
+                    K._events_add(m, ev, nev, t, fdt, band, px - rx, py - ry)
             stop = verdict(b, bu, reach, zc > 1e-6, px, py, mx, my, rx, ry, ux, uy, final)
             if stop != K.RUNNING:
                 s[K.S_STATUS], s[K.S_EVENT_T] = stop, t

@@ -38,9 +38,11 @@ import math
 import numpy as np
 
 from .command import frame_limits
+from .events import EV_CAM, N_EV, N_EVF, camera_at, hand_at, measurement_at, window_of
 from .frame import (DIVERGED, FINISHED, LINE, REACHED, RUNNING, control, delay_push,  # noqa: F401
                     verdict)
 from .jit import njit, overload, prange, typeof, types
+from .params import MAX_DISTURBANCES
 
 # -- layout of the member arrays (members.py fills them) -------------------------------------------
 PF_CAM = 0  # 14: R row-major (9), t (3) mm, fx, fy px
@@ -53,22 +55,27 @@ PF_CATCH, PF_SETTLE = 25, 26  # metrics: catch px, settle s
 PF_SCEN = 27  # 10 scenario floats (see scenarios.scenario_floats)
 PF_BASE, PF_JS, PF_DAMP2, PF_QDOT = 37, 40, 49, 50  # arm: base mm, 1000 R_base, damping² mm², rad/s
 PF_BOX, PF_FEED = 51, 57  # workspace box lo x y z, hi x y z mm (±inf: none); feed the law u applied
-N_PF = 58
-PI_LAW, PI_KIN, PI_SUB, PI_SPF, PI_DELAY, PI_IX, PI_IY, PI_SCEN, PI_NWP = range(9)
-N_PI = 9
+PF_BAND, PF_EV = 58, 59  # events: recovery band px; the events (events.N_EV floats, events.py)
+N_PF = PF_EV + N_EV
+PI_LAW, PI_KIN, PI_SUB, PI_SPF, PI_DELAY, PI_IX, PI_IY, PI_SCEN, PI_NWP, PI_NEV = range(10)
+N_PI = 10
 SCEN_CIRCLE, SCEN_STEPS, SCEN_FIGURE8, SCEN_SQUARE = range(4)
 KIN_POINT, KIN_ARM = 0, 1
 # state
 S_T, S_T0, S_K, S_FRAME, S_STATUS, S_EVENT_T, S_REASON, S_FRESH = range(8)
 S_W, S_V, S_Q, S_LLEN, S_LHEAD, S_ROW = 8, 11, 14, 20, 21, 22
-N_S = 40
+S_HELD = 40  # the last measurement given (x, y px): what a dropout holds
+N_S = 42
 # divergence reasons (the statuses RUNNING .. DIVERGED are frame.py's)
 WHY_BEHIND, WHY_BOUND = 1, 2
 # online metrics
 M_N, M_T_FIRST, M_T_LAST, M_CATCH, M_NSTEADY = range(5)
 M_SQ_E, M_MAX_E, M_SQ_U, M_MAX_U, M_TV_U, M_LAST_U, M_LAST_E = 5, 7, 9, 11, 13, 15, 17
 M_PEAK_LAW, M_CLIPPED, M_MAX_P = 19, 20, 21  # peak |law's command| mm/s; frames clipped; max |p| px
-N_M = 23
+M_EV = 23  # per event (window from its start to the next event's): N_EVM sums
+EVM_PEAK, EVM_IAE, EVM_NOUT, EVM_LAST_OUT, EVM_OUT_NOW = range(5)  # px, px s, frames, s, 0/1
+N_EVM = 5
+N_M = M_EV + N_EVM * MAX_DISTURBANCES
 N_COLUMNS = 18  # handeye_core.trace.COLUMNS
 
 # UR5 standard DH (arm.py holds the published values; copied as constants for the kernel)
@@ -250,7 +257,7 @@ def _ol_move(kin, pf, q, wx, wy, wz, vx, vy, vz, dt, fr, jv, hand, W):
 
 
 @njit(cache=True, inline="always")
-def hand_advance(pf, pi, kin, q, wx, wy, wz, vx, vy, vz, ux, uy, n, fr, jv, hand, W):
+def hand_advance(pf, pi, kin, q, wx, wy, wz, vx, vy, vz, ux, uy, n, fr, jv, hand, W, t):
     """Hold the command (ux, uy) mm/s on the driven axes for n steps of dt: lag, limit, motion.
 
     The hand at W = (wx, wy, wz) mm moving at v = (vx, vy, vz) mm/s (joint angles q for the arm);
@@ -261,15 +268,19 @@ def hand_advance(pf, pi, kin, q, wx, wy, wz, vx, vy, vz, ux, uy, n, fr, jv, hand
     (command.py), so the lag, which keeps v between its old value and the command, leaves this cut
     nothing to do; without it this cut is the hand's own, unknown to the law (the paper's loop).
     kin is the member's kinematics (KIN_POINT / KIN_ARM); fr, jv, hand and W are scratch arrays
-    of the arm.
+    of the arm. t is the time at the frame's start, s: the disturbance events in force at each
+    step (events.hand_at: a plant gain scales the hand's velocity, an input adds to it) move the
+    hand, not its velocity state.
     """
     ix, iy = pi[PI_IX], pi[PI_IY]
     lag, limit, dt = pf[PF_LAG], pf[PF_LIMIT], pf[PF_DT]
+    nev = pi[PI_NEV]
+    ev = pf[PF_EV:PF_EV + N_EV]
     c0 = ux if ix == 0 else (uy if iy == 0 else 0.0)  # the command on the robot's x, y, z
     c1 = ux if ix == 1 else (uy if iy == 1 else 0.0)
     c2 = ux if ix == 2 else (uy if iy == 2 else 0.0)
     _arm_begin(kin, q, fr, hand)
-    for _ in range(n):
+    for j in range(n):
         vx += lag * (c0 - vx)
         vy += lag * (c1 - vy)
         vz += lag * (c2 - vz)
@@ -277,17 +288,21 @@ def hand_advance(pf, pi, kin, q, wx, wy, wz, vx, vy, vz, ux, uy, n, fr, jv, hand
         if speed > limit:
             k = limit / speed
             vx, vy, vz = vx * k, vy * k, vz * k
-        wx, wy, wz = _move(kin, pf, q, wx, wy, wz, vx, vy, vz, dt, fr, jv, hand, W)
+        mx, my, mz = vx, vy, vz  # the hand's motion: its velocity, and the events in force
+        if nev:
+            g, dx, dy, dz = hand_at(ev, nev, t + j * dt)
+            mx, my, mz = g * vx + dx, g * vy + dy, g * vz + dz
+        wx, wy, wz = _move(kin, pf, q, wx, wy, wz, mx, my, mz, dt, fr, jv, hand, W)
     return wx, wy, wz, vx, vy, vz
 
 
 @njit(cache=True, _nrt=True)
 def hand_step(pf, pi, s, ux, uy, n):
-    """hand_advance on the state row s (for plant.Plant, outside the hot loop)."""
+    """hand_advance on the state row s from its time s[S_T] (plant.Plant, the frame loop)."""
     W, v = s[S_W:S_W + 3], s[S_V:S_V + 3]
     W[0], W[1], W[2], v[0], v[1], v[2] = hand_advance(
         pf, pi, pi[PI_KIN], s[S_Q:S_Q + 6], W[0], W[1], W[2], v[0], v[1], v[2], ux, uy, n,
-        np.empty((7, 3, 4)), np.empty((3, 6)), np.empty(3), np.empty(3))
+        np.empty((7, 3, 4)), np.empty((3, 6)), np.empty(3), np.empty(3), s[S_T])
 
 
 @njit(cache=True, inline="always")
@@ -340,6 +355,36 @@ def _limits_add(m, px, py, ux, uy, dx, dy):
     m[M_MAX_P + 1] = max(m[M_MAX_P + 1], abs(py))
 
 
+@njit(cache=True, inline="always")
+def _pose(cam, ev, bump):
+    """The true camera's R (row-major) and t, mm: the member's own, or camera bump ``bump``'s."""
+    if bump < 0:
+        return (cam[0], cam[1], cam[2], cam[3], cam[4], cam[5], cam[6], cam[7], cam[8], cam[9],
+                cam[10], cam[11])
+    b = bump * N_EVF + EV_CAM
+    return (ev[b], ev[b + 1], ev[b + 2], ev[b + 3], ev[b + 4], ev[b + 5], ev[b + 6], ev[b + 7],
+            ev[b + 8], ev[b + 9], ev[b + 10], ev[b + 11])
+
+
+@njit(cache=True, inline="always")
+def _events_add(m, ev, nev, t, fdt, band, ex, ey):
+    """Fold one row into the metrics of the event whose window holds t: the peak |e| px, the
+    integral of |e| (px s), the frames with |e| over the band and the last of them (s)."""
+    i = window_of(ev, nev, t)
+    if i < 0:
+        return
+    b = M_EV + N_EVM * i
+    e = math.sqrt(ex * ex + ey * ey)
+    m[b + EVM_PEAK] = max(m[b + EVM_PEAK], e)
+    m[b + EVM_IAE] += e * fdt
+    if not e < band:  # NaN counts as outside
+        m[b + EVM_NOUT] += 1.0
+        m[b + EVM_LAST_OUT] = t
+        m[b + EVM_OUT_NOW] = 1.0
+    else:
+        m[b + EVM_OUT_NOW] = 0.0
+
+
 @njit(cache=True)
 def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec, fr, jv, hand, wbuf,
             zs, law, kin):
@@ -358,10 +403,11 @@ def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec, fr, jv
     status = s[S_STATUS]
     if status != RUNNING or frames <= 0:
         return 0
-    cam = pf[PF_CAM:PF_CAM + 14]
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = (cam[0], cam[1], cam[2], cam[3], cam[4],
-                                                    cam[5], cam[6], cam[7], cam[8])
-    tx, ty, tz, fx, fy = cam[9], cam[10], cam[11], cam[12], cam[13]
+    cam = pf[PF_CAM:PF_CAM + 14]  # the law's camera model: the nominal one
+    ev, nev, band = pf[PF_EV:PF_EV + N_EV], pi[PI_NEV], pf[PF_BAND]
+    bump = camera_at(ev, nev, s[S_T])  # the true camera: the nominal one or the latest bump's
+    r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz = _pose(cam, ev, bump)
+    fx, fy = cam[12], cam[13]
     q = s[S_Q:S_Q + 6]
     nsub, spf, delay = pi[PI_SUB], pi[PI_SPF], pi[PI_DELAY]
     ix, iy = pi[PI_IX], pi[PI_IY]
@@ -374,12 +420,18 @@ def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec, fr, jv
     wx, wy, wz = s[S_W], s[S_W + 1], s[S_W + 2]
     vx, vy, vz = s[S_V], s[S_V + 1], s[S_V + 2]
     llen, lhead = int(s[S_LLEN]), int(s[S_LHEAD])
+    hx, hy = s[S_HELD], s[S_HELD + 1]
     trow = px = py = mx = my = rx = ry = ux = uy = rwx = rwy = rwz = 0.0  # the last row
     rows = 0
     for j in range(frames):
         if status != RUNNING:
             break
-        # 1. the camera
+        # 1. the camera (a bump moves it from its event on)
+        if nev:
+            now = camera_at(ev, nev, t)
+            if now != bump:
+                bump = now
+                r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz = _pose(cam, ev, bump)
         zc = r20 * wx + r21 * wy + r22 * wz + tz
         if not zc > 1e-6:
             status, event_t, reason = DIVERGED, t, WHY_BEHIND
@@ -387,7 +439,15 @@ def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec, fr, jv
         px = fx * (r00 * wx + r01 * wy + r02 * wz + tx) / zc
         py = fy * (r10 * wx + r11 * wy + r12 * wz + ty) / zc
         nx, ny = frame_noise(sigma, clip, z[base + j, 0], z[base + j, 1])
-        mx, my, llen, lhead = delay_push(line, llen, lhead, delay, px + nx, py + ny)
+        qx, qy = px + nx, py + ny
+        if nev:  # a dropout holds the last measurement; an image offset shifts it
+            drop, ox, oy = measurement_at(ev, nev, t)
+            if drop and nrows > 0.0:
+                qx, qy = hx, hy
+            elif not drop:
+                qx, qy = qx + ox, qy + oy
+        hx, hy = qx, qy
+        mx, my, llen, lhead = delay_push(line, llen, lhead, delay, qx, qy)
         # 2. the target; 3. the law and the command limits (frame.py)
         rx, ry, final = target(pf, pi, wp, t)
         lim = member_limits(pf, ix, iy, wx, wy, wz, fdt)
@@ -406,6 +466,8 @@ def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec, fr, jv
         nrows += 1.0
         _metrics_add(m, pf, t, px - rx, py - ry, ux, uy)
         _limits_add(m, px, py, ux, uy, dx, dy)
+        if nev:
+            _events_add(m, ev, nev, t, fdt, band, px - rx, py - ry)
         stop = verdict(b, bu, reach, True, px, py, mx, my, rx, ry, ux, uy, final)
         if stop != RUNNING:
             status, event_t = stop, t
@@ -414,7 +476,7 @@ def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec, fr, jv
             break
         # 5. the hand over the frame
         wx, wy, wz, vx, vy, vz = hand_advance(pf, pi, kin, q, wx, wy, wz, vx, vy, vz, ux, uy, spf, fr,
-                                              jv, hand, wbuf)
+                                              jv, hand, wbuf, t)
         kf += 1.0
         t = t0 + kf * fdt
         if t >= end:
@@ -424,6 +486,7 @@ def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec, fr, jv
     s[S_W], s[S_W + 1], s[S_W + 2] = wx, wy, wz
     s[S_V], s[S_V + 1], s[S_V + 2] = vx, vy, vz
     s[S_LLEN], s[S_LHEAD] = llen, lhead
+    s[S_HELD], s[S_HELD + 1] = hx, hy
     if rows:
         row = s[S_ROW:S_ROW + N_COLUMNS]
         row[0], row[1], row[2], row[3], row[4], row[5] = trow, px, py, mx, my, rx

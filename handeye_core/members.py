@@ -16,6 +16,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from . import events
 from . import kernel as K
 from . import scenarios
 from .arm import Arm
@@ -25,7 +26,7 @@ from .frame import LINE
 from .frame_loop import N_IMAGE_COLUMNS, FrameLoop
 from .interpret import python_twin
 from .live_metrics import LiveSummary
-from .metrics import Metrics, catch_up_by_rule
+from .metrics import EventMetrics, Metrics, catch_up_by_rule, event_metrics
 from .noise import BLOCK, normal_block
 from .params import AXIS_INDEX, ArmParams, CameraParams, Preset, RobotParams
 
@@ -155,6 +156,8 @@ class Members:
         pf[K.PF_BOUND_PX], pf[K.PF_BOUND_U] = p.sim.diverge_px, p.sim.diverge_mm_s
         pf[K.PF_BOX:K.PF_BOX + 3], pf[K.PF_BOX + 3:K.PF_BOX + 6] = -math.inf, math.inf  # no box
         pf[K.PF_FEED] = 1.0 if p.controller.feed_applied else 0.0
+        pf[K.PF_BAND] = p.metrics.band_px
+        pi[K.PI_NEV] = events.pack(pf[K.PF_EV:K.PF_EV + events.N_EV], p)
         pf[K.PF_DURATION] = p.scenario.duration_s
         pf[K.PF_CATCH], pf[K.PF_SETTLE] = p.metrics.catch_px, p.metrics.settle_s
         nwp = len(p.scenario.steps.waypoints)
@@ -362,7 +365,19 @@ class Members:
             final_error_px=s["final"], effort_rms_mm_s=s["urms"], effort_max_mm_s=s["umax"],
             chatter_mm_s2=(_fin(m[K.M_TV_U] / span), _fin(m[K.M_TV_U + 1] / span)),
             command_peak_mm_s=s["cpeak"], clipped_frames=int(m[K.M_CLIPPED]),
-            image_peak_px=s["ppeak"], **self._lost_metrics(i))
+            image_peak_px=s["ppeak"], events=self._event_metrics(i), **self._lost_metrics(i))
+
+    def _event_metrics(self, i: int) -> tuple[EventMetrics, ...]:
+        """The metrics of member i's disturbance events so far (metrics.EventMetrics)."""
+        p, m = self.presets[i], self.m[i]
+        out = []
+        for k, d in enumerate(p.disturbance):
+            b = K.M_EV + K.N_EVM * k
+            seen = m[b + K.EVM_PEAK] > 0.0 or m[b + K.EVM_IAE] > 0.0 or m[b + K.EVM_NOUT] > 0.0
+            out.append(event_metrics(d.kind, d.t0_s, p.frame_dt_s, seen, m[b + K.EVM_PEAK],
+                                     m[b + K.EVM_IAE], int(m[b + K.EVM_NOUT]),
+                                     m[b + K.EVM_LAST_OUT], m[b + K.EVM_OUT_NOW] != 0.0))
+        return tuple(out)
 
     def _lost_metrics(self, i: int) -> dict:
         """The lost-detection fields of member i's metrics (image mode only)."""

@@ -10,6 +10,9 @@ Definitions (errors are the true image error e = p - p*, never the noisy measure
   it (the trace's u is the applied command); clipped_frames: the frames whose command a limit
   cut; both come from the kernel's online sums (a trace alone cannot give the first: None);
 - image_peak_px: the largest |p| per axis over the run (the image spans ± half its size);
+- events: per [[disturbance]] event (EventMetrics), over its window (its start to the next
+  event's): the peak |e|, the recovery time until |e| stays under metrics.band_px, the integral
+  of |e|;
 - chatter_mm_s2: the total variation of u per second, sum |u[k] - u[k-1]| / duration, per axis.
   For a smooth command it equals the mean |du/dt|; a command that flips sign every step scores
   about 2 |u| / frame period, so it is large for chattering u and independent of the step size
@@ -39,6 +42,48 @@ Pair = tuple[float | None, float | None]
 
 
 @dataclass(frozen=True)
+class EventMetrics:
+    """How a run took one disturbance event ([[disturbance]]), over its window: from its start
+    to the next event's (or the run's end). |e| is the true image error's norm, px."""
+
+    kind: str
+    t0_s: float
+    peak_px: float | None = None  # the largest |e| in the window
+    recovery_s: float | None = None  # from t0 until |e| stays under metrics.band_px; None:
+    # still over it when the window ended (or not reached yet); 0: never over it
+    iae_px_s: float | None = None  # the integral of |e| over the window
+
+
+def event_metrics(kind: str, t0: float, fdt: float, seen: bool, peak: float, iae: float,
+                  n_out: int, last_out: float, out_now: bool) -> EventMetrics:
+    """An event's metrics from its sums (kernel._events_add, or a trace's rows)."""
+    if not seen:
+        return EventMetrics(kind, t0)
+    recovery = None if out_now else (last_out + fdt - t0 if n_out else 0.0)
+    return EventMetrics(kind, t0, _num(peak), None if recovery is None else _num(recovery),
+                        _num(iae))
+
+
+def trace_event_metrics(trace: Trace, disturbance: list, band_px: float,
+                        fdt: float) -> tuple[EventMetrics, ...]:
+    """The events' metrics of a trace (the definitions kernel._events_add folds online)."""
+    t = trace["t"]
+    e = np.hypot(trace["p_x"] - trace["p_ref_x"], trace["p_y"] - trace["p_ref_y"])
+    starts = [d.t0_s for d in disturbance] + [math.inf]
+    out = []
+    for k, d in enumerate(disturbance):
+        inside = (t >= starts[k] - 1e-12) & (t < starts[k + 1] - 1e-12)
+        w, we = t[inside], e[inside]
+        over = ~(we < band_px)
+        out.append(event_metrics(d.kind, d.t0_s, fdt, bool(inside.any()),
+                                 float(np.max(we)) if len(we) else 0.0,
+                                 float(np.sum(we) * fdt), int(over.sum()),
+                                 float(w[over][-1]) if over.any() else 0.0,
+                                 bool(over[-1]) if len(over) else False))
+    return tuple(out)
+
+
+@dataclass(frozen=True)
 class Metrics:
     """What a run achieved. None means not defined for this run (never NaN)."""
 
@@ -56,6 +101,7 @@ class Metrics:
     command_peak_mm_s: float | None = None  # peak |u| of the law's own command, before the limits
     clipped_frames: int = 0  # frames whose command the limits cut (command.py)
     image_peak_px: Pair = (None, None)  # the largest |p| per axis: how near the image's edge
+    events: tuple[EventMetrics, ...] = ()  # one per [[disturbance]] event, in order
     diverged: bool = False
     diverged_at_s: float | None = None
     diverge_reason: str = ""

@@ -418,12 +418,86 @@ class SimParams(Section):
                                 "mm/s", gt=0)
 
 
+#: Kinds of disturbance event ([[disturbance]] kind): what each does is in DisturbanceParams.
+DISTURBANCE_KINDS: tuple[str, ...] = ("input", "camera_bump", "plant_gain", "dropout",
+                                      "image_offset")
+INPUT_SHAPES: tuple[str, ...] = ("step", "ramp", "sine")
+MAX_DISTURBANCES = 8  # events of one run (the kernel holds them in each member's constants)
+#: The fields each kind reads beside kind, t0_s (and t1_s where it has a span).
+DISTURBANCE_FIELDS: dict[str, tuple[str, ...]] = {
+    "input": ("t1_s", "shape", "amplitude_mm_s", "frequency_hz"),
+    "camera_bump": ("rotation_deg", "translation_mm"),
+    "plant_gain": ("factor",),
+    "dropout": ("t1_s",),
+    "image_offset": ("t1_s", "offset_px"),
+}
+
+
+class DisturbanceParams(Section):
+    """One disturbance event of a run (a [[disturbance]] table): something the controller is not
+    told of, from t0_s on (until t1_s where the kind has a span; t1_s = 0: to the run's end).
+
+    input: a velocity added to the hand's own (robot x, y, z, mm/s) while t0 <= t < t1: a step of
+    amplitude_mm_s, a ramp from 0 at t0 to amplitude_mm_s at t1, or a sine of that amplitude at
+    frequency_hz (phase 0 at t0). camera_bump: from t0 the camera is turned by rotation_deg
+    (about its own x, y, z axes, in that order) and moved by translation_mm (world), on top of
+    every earlier bump. plant_gain: from t0 the hand moves factor times the velocity it is given
+    (a payload, a Jacobian change); the latest applies. dropout: no new measurement while
+    t0 <= t < t1, the law is given the last one (as image mode's lost frames). image_offset: the
+    measured position is offset_px off while t0 <= t < t1 (a camera or detector fault).
+    """
+
+    kind: Literal[DISTURBANCE_KINDS] = param(  # type: ignore[valid-type]
+        "input", "what the event does: " + laws.one_of(DISTURBANCE_KINDS))
+    t0_s: float = param(0.0, "when the event starts", "s", ge=0, le=36000.0)
+    t1_s: float = param(0.0, "when it ends (input, dropout, image_offset); 0 = at the run's end",
+                        "s", ge=0, le=36000.0)
+    shape: Literal[INPUT_SHAPES] = param(  # type: ignore[valid-type]
+        "step", "input: " + laws.one_of(INPUT_SHAPES))
+    amplitude_mm_s: tuple[float, float, float] = param(
+        (0.0, 0.0, 0.0), "input: velocity on robot x, y, z (a sine's amplitude)", "mm/s")
+    frequency_hz: float = param(1.0, "input: the sine's frequency", "Hz", gt=0, le=1000.0)
+    rotation_deg: tuple[float, float, float] = param(
+        (0.0, 0.0, 0.0), "camera_bump: turn about the camera's own x, y, z axes", "deg")
+    translation_mm: tuple[float, float, float] = param(
+        (0.0, 0.0, 0.0), "camera_bump: the camera's move in the world", "mm")
+    factor: float = param(1.0, "plant_gain: the hand moves factor times its given velocity", "1",
+                          ge=-10.0, le=10.0)
+    offset_px: tuple[float, float] = param((0.0, 0.0), "image_offset: the measurement's offset",
+                                           "px")
+
+    @model_validator(mode="after")
+    def _fields_of_its_kind(self) -> DisturbanceParams:
+        uses = DISTURBANCE_FIELDS[self.kind]
+        # a field of another kind set off its default is a mistake (a saved preset writes every
+        # field at its default, so "set" alone cannot tell)
+        stray = [n for n, info in type(self).model_fields.items()
+                 if n not in ("kind", "t0_s", *uses) and getattr(self, n) != info.default]
+        if stray:
+            raise ValueError(f"{', '.join(stray)}: not read by a {self.kind} disturbance (it "
+                             f"reads {', '.join(uses)})")
+        if "t1_s" in uses and self.t1_s != 0.0 and self.t1_s <= self.t0_s:
+            raise ValueError(f"t1_s = {self.t1_s:g} s must be after t0_s = {self.t0_s:g} s "
+                             f"(or 0: to the run's end)")
+        if self.kind == "input" and self.shape == "ramp" and self.t1_s == 0.0:
+            raise ValueError("a ramp input needs t1_s, when it reaches amplitude_mm_s")
+        if self.kind == "plant_gain" and self.factor == 0.0:
+            raise ValueError("factor must not be 0 (the hand would not move at all)")
+        bad = [v for v in (*self.amplitude_mm_s, *self.rotation_deg, *self.translation_mm,
+                           *self.offset_px) if not (abs(v) <= 1e6)]
+        if bad:
+            raise ValueError(f"a value of {bad[0]!r} is out of range (|v| <= 1e6)")
+        return self
+
+
 class MetricsParams(Section):
     """How the metrics of a run are measured."""
 
     catch_px: float = param(10.0, "catch-up: first time both image errors are under this", "px",
                             gt=0)
     settle_s: float = param(10.0, "steady-state metrics use t >= settle_s", "s", ge=0)
+    band_px: float = param(5.0, "a disturbance event is recovered from once the image error "
+                           "|e| stays under this", "px", gt=0)
 
 
 class Preset(Section):
@@ -441,6 +515,22 @@ class Preset(Section):
     metrics: MetricsParams = Field(default_factory=MetricsParams)
     expect: ExpectParams = Field(default_factory=ExpectParams)
     rig: RigParams = Field(default_factory=RigParams)
+    disturbance: list[DisturbanceParams] = Field(
+        default_factory=list, max_length=MAX_DISTURBANCES,
+        description="disturbance events ([[disturbance]] tables), in the order they start")
+
+    @model_validator(mode="after")
+    def _events_inside_the_run(self) -> Preset:
+        end = self.scenario.duration_s
+        starts = [d.t0_s for d in self.disturbance]
+        for i, d in enumerate(self.disturbance):
+            if d.t0_s >= end:
+                raise ValueError(f"disturbance.{i}.t0_s: {d.t0_s:g} s is not inside the run "
+                                 f"(scenario.duration_s = {end:g} s)")
+        if starts != sorted(starts):
+            raise ValueError(f"disturbance: the events must be listed in the order they start "
+                             f"(t0_s = {starts})")
+        return self
 
     @model_validator(mode="after")
     def _frame_period_multiple_of_dt(self) -> Preset:

@@ -105,6 +105,8 @@ def test_batch_reproduces_the_golden_batch_metrics():
         d.pop("rig")
         d["controller"].pop("feed_applied")  # added after the recording: run as paper_loop
         d["expect"].pop("max_command_peak_mm_s")  # added after the recording, unset
+        assert d.pop("disturbance") == []  # added after the recording (no events: no change)
+        d["metrics"].pop("band_px")  # added after the recording, read only by events
         return d
 
     assert [dumped(p) for p in members] == meta["presets"]

@@ -25,7 +25,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("camera", "arm", "imaging"),  # geometry; image mode's render and detect (OpenCV)
     ("trace", "metrics"),  # the record of a run and what is measured from it
     ("presets",),  # TOML presets: no compiled code (laws facts come from laws.py)
-    ("jit", "command", "controllers", "frame", "kernel", "interpret"),  # numba starts here; the
+    ("jit", "command", "events", "controllers", "frame", "kernel", "interpret"),  # numba starts here; the
     # loop's command limits (command), the frame after the measurement (frame); the kernel's
     # interpreted twin (the same source, run without compiling)
     ("noise", "scenarios", "frame_loop", "members", "law_table"),  # packing presets into the
