@@ -39,6 +39,8 @@ def cases() -> dict[str, Preset]:
     out: dict[str, Preset] = {}
     for name in presets.builtin_names():
         base = presets.load_builtin(name)
+        if base.disturbance:  # disturbance events came after the engines the goldens record:
+            continue  # tests/test_events.py checks them against their own definitions
         dur = SHORT_S.get(name, SHORT_S["default"])
         out[f"preset-{name}"] = with_values(base, {"scenario.duration_s": dur})
     base = Preset()

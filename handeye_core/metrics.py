@@ -279,3 +279,35 @@ def check_expect(m: Metrics, expect: ExpectParams) -> list[Check]:
         if limit is not None:
             checks.append(Check(name, value, limit, value is not None and value <= limit))
     return checks
+
+
+#: The law's input gain per image axis, whose total disturbance f = dp/dt - gain u its observer
+#: estimates (the trace's z3 column: the ADRC's z3, the LADRC's z2), by controller.kind.
+def disturbance_gains(controller) -> tuple[float, float] | None:
+    """(x, y) input gains of the law's observer model dp/dt = gain u + f (px/mm), or None for a
+    law without a disturbance observer (the IBVS laws)."""
+    if controller.kind == "adrc":
+        return controller.x.j_hat, controller.y.j_hat
+    if controller.kind == "ladrc":
+        return controller.ladrc.x.b0, controller.ladrc.y.b0
+    return None
+
+
+def total_disturbance(t: np.ndarray, p: np.ndarray, u: np.ndarray, gain: float,
+                      window_s: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
+    """The true total disturbance of one image axis, px/s: f = dp/dt - gain u, what an ESO of
+    the model dp/dt = gain u + f estimates, from rows at times t (s) of the true position p (px)
+    and the applied command u (mm/s, held over each interval): the finite difference over each
+    interval, then its mean over ``window_s`` (the command chatters faster than an observer
+    follows). Returns (the intervals' mid times, f); rows may be decimated (the difference is
+    then the mean velocity between them)."""
+    t, p, u = (np.asarray(a, dtype=float) for a in (t, p, u))
+    if len(t) < 2:
+        return np.zeros(0), np.zeros(0)
+    dt = np.diff(t)
+    f = np.diff(p) / np.where(dt > 0, dt, np.nan) - gain * u[:-1]
+    step = float(np.median(dt))
+    n = max(1, int(round(window_s / step))) if step > 0 else 1
+    if n > 1 and len(f) >= n:
+        f = np.convolve(f, np.ones(n) / n, mode="same")
+    return t[:-1] + 0.5 * dt, f

@@ -76,6 +76,20 @@ def test_twin_equals_compiled_bit_for_bit(kind, scen, kin):
         assert _same(got, want)
 
 
+@pytest.mark.parametrize("kin", ["point", "arm"])
+def test_twin_equals_compiled_under_disturbance_events(kin):
+    """Every kind of event, each rule of events.py run interpreted and compiled."""
+    from tests.test_events import SEQUENCE, _with
+
+    preset = _with(SEQUENCE, **{"robot.kinematics": kin, "scenario.duration_s": 3.6,
+                                "camera.delay_frames": 2})
+    rows_c, arrays_c = _run(preset, interpreted=False)
+    rows_i, arrays_i = _run(preset, interpreted=True)
+    assert _same(rows_i, rows_c)
+    for got, want in zip(arrays_i, arrays_c):
+        assert _same(got, want)
+
+
 @pytest.mark.parametrize("kind", CONTROLLER_KINDS)
 @pytest.mark.parametrize("feed", [True, False])
 def test_twin_equals_compiled_under_a_speed_limit(kind, feed):

@@ -94,6 +94,16 @@ def format_metrics(m: Metrics) -> str:
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
 
 
+def format_events(m: Metrics) -> str:
+    """One line per disturbance event: when, what, its peak error, recovery and error integral."""
+    lines = []
+    for e in m.events:
+        rec = "not recovered" if e.recovery_s is None else f"recovered in {e.recovery_s:.2f} s"
+        lines.append(f"event at {e.t0_s:g} s ({e.kind}): peak |e| {_fmt(e.peak_px)} px, {rec}, "
+                     f"integral of |e| {_fmt(e.iae_px_s)} px s")
+    return "\n".join(lines)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     """Run one preset headless and print its metrics (and write its trace)."""
     if args.out is not None:
@@ -115,6 +125,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     else:
         print(f"preset: {source}")
         print(format_metrics(metrics))
+        if metrics.events:
+            print(format_events(metrics))
         if args.out is not None:
             print(f"trace: {args.out} ({rows} rows)")
     return 1 if metrics.diverged or metrics.status == "lost" else 0
