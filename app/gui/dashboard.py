@@ -1,6 +1,7 @@
 """The dashboard: one Runner, one PresetEditor, the GUI panels and the 3D scene on a viser server.
 
-Layout: a "Live" panel docked left (image-plane view, metrics, the two charts); the main panel on
+Layout: a panel docked left with the tabs "Live" (image-plane view, metrics, the two charts) and
+"Disturbance" (the observer's estimate against the true total disturbance, Kick); the main panel on
 the right with the status line and run buttons on top, then tabs Gains / Setup / Presets /
 Compare & tune (comparison run, sweep heat map, auto-tuning, robustness study; their long work
 runs in background job threads, app/jobs.py, in-process or on the Dask cluster ``serve`` was
@@ -31,6 +32,7 @@ from handeye_core.trace import INDEX
 from app.gui.widgets.notify import notify_all
 from app.runtime.editor import PresetEditor
 from app.gui.panels.compare import ComparePanel
+from app.gui.panels.disturbance import DisturbancePanel
 from app.gui.panels.gains import GainsPanel
 from app.gui.panels.live import LivePanel
 from app.gui.panels.presets import PresetsPanel
@@ -120,6 +122,8 @@ class Dashboard:
             # Off unless asked (serve turns it on): each map is a worker process's work.
             with gui.add_folder("Robustness", expand_by_default=True):
                 self.robustness = RobustnessPanel(gui, self.editor, enabled=live_robustness)
+        with self.live_panel.add_tab("Disturbance", viser.Icon.BOLT):
+            self.disturbance = DisturbancePanel(gui, self.editor, self.runner)
         self.live_panel.dock_left()
         self.live_panel.set_width(LIVE_PANEL_PX)
         gui.main_panel.dock_right()
@@ -316,6 +320,7 @@ class Dashboard:
             if push_plots:
                 self.live.update(view)
                 self.live.update_image(self.image_of(view))
+                self.disturbance.update(view)
         self.render_count += 1
         self.confirm_controls()
         for event in self.runner.pop_events():
