@@ -33,7 +33,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("sim", "plant", "batch", "execution", "controller", "export"),  # drivers: one run, a batch,
     # chunks for executors, a law stepped in the user's own loop and written as C
     ("expect", "session", "sweep", "poses"),  # jobs, each with its own check
-    ("tune", "study"),  # jobs built on a sweep
+    ("tune", "study", "margins"),  # jobs built on a sweep; margins: k-sections of batches
     ("robust",),  # a tune over the study's poses
 )
 LAYER_OF = {name: i for i, layer in enumerate(LAYERS) for name in layer}

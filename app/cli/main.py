@@ -50,6 +50,9 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
              "auto-tune gains by differential evolution"),
     "study": ("app.cli.study", "add_study_arguments", "run_study_cmd",
               "studies over many runs: robustness (the controllers over a grid of camera poses)"),
+    "margins": ("app.cli.margins", "add_margins_arguments", "cmd_margins",
+                "measure the margins of the nonlinear loop (Ĵ factor, delay, noise, speed limit, "
+                "camera pose)"),
     "report": ("app.cli.report", "add_report_arguments", "cmd_report",
                "the paper's figures (PNG, SVG), metrics.csv and index.html of presets"),
     "replay": ("app.cli.report", "add_replay_arguments", "cmd_replay",
