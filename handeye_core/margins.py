@@ -102,10 +102,19 @@ def judge(m: Metrics, band_px: float) -> Verdict:
     elif rms is None:
         why = "no steady RMS (the run ended before metrics.settle_s)"
     elif not rms <= band_px:
-        why = f"worse-axis steady RMS {rms:.3g} px > {band_px:g} px"
+        why = f"worse-axis steady RMS {_above(rms, band_px)} px > {band_px:g} px"
     else:
         return Verdict(True, "", m.catch_up_s, rms)
     return Verdict(False, why, m.catch_up_s, rms)
+
+
+def _above(x: float, bound: float) -> str:
+    """``x`` in the fewest digits (3 or more) that still read above ``bound``."""
+    for digits in range(3, 17):
+        text = f"{x:.{digits}g}"
+        if float(text) > bound:
+            return text
+    return repr(x)
 
 
 def _nice(x: float) -> float:
