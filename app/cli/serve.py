@@ -75,6 +75,9 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-robustness-map", action="store_true",
                         help="do not recompute the live Robustness map after every change (it "
                              "runs in a worker process of its own)")
+    parser.add_argument("--no-live-margins", action="store_true",
+                        help="do not recompute the live Margins after every change (they run in "
+                             "a worker process of their own)")
     parser.add_argument("--autoplay", action="store_true",
                         help="play from the moment the server starts (default: wait, paused at "
                              "t = 0, until the first browser tab connects)")
@@ -170,6 +173,7 @@ def _serve(args: argparse.Namespace, preset, name: str, source: str, presets_dir
         dashboard = Dashboard(server, preset, name, presets_dir,
                               autoplay=getattr(args, "autoplay", False), executor=executor,
                               live_robustness=not getattr(args, "no_robustness_map", False),
+                              live_margins=not getattr(args, "no_live_margins", False),
                               prepare_rest=True)
         dashboard.start()
         prep = dashboard.preparation

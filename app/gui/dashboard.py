@@ -34,6 +34,7 @@ from app.gui.panels.compare import ComparePanel
 from app.gui.panels.gains import GainsPanel
 from app.gui.panels.live import LivePanel
 from app.gui.panels.presets import PresetsPanel
+from app.gui.panels.margins import MarginsPanel
 from app.gui.panels.robustness import RobustnessPanel
 from app.gui.panels.run import RunPanel, SetupPanel
 from app.gui.panels.study import StudyPanel
@@ -87,7 +88,8 @@ class Dashboard:
     def __init__(self, server: viser.ViserServer, preset: Preset, loaded_name: str,
                  presets_dir: Path, *, render_hz: float = 25.0, plot_every: int = 3,
                  window_s: float = 20.0, autoplay: bool = False, executor: Any = None,
-                 live_robustness: bool = False, prepare_rest: bool = False):
+                 live_robustness: bool = False, live_margins: bool = False,
+                 prepare_rest: bool = False):
         self.server = server
         self.render_hz, self.plot_every, self.window_s = render_hz, plot_every, window_s
         self.autoplay = autoplay
@@ -120,6 +122,8 @@ class Dashboard:
             # Off unless asked (serve turns it on): each map is a worker process's work.
             with gui.add_folder("Robustness", expand_by_default=True):
                 self.robustness = RobustnessPanel(gui, self.editor, enabled=live_robustness)
+            with gui.add_folder("Margins", expand_by_default=True):
+                self.margins = MarginsPanel(gui, self.editor, enabled=live_margins)
         self.live_panel.dock_left()
         self.live_panel.set_width(LIVE_PANEL_PX)
         gui.main_panel.dock_right()
@@ -183,6 +187,7 @@ class Dashboard:
             return False
         self._background_started = True
         self.robustness.request()
+        self.margins.request()
         self.preparation.start_rest()
         return True
 
@@ -198,6 +203,7 @@ class Dashboard:
             job.wait(5.0)
         self.preparation.stop()  # first: its ready callbacks would start a map worker again
         self.robustness.close()
+        self.margins.close()
         self.runner.stop()
 
     def _on_connect(self, _client: viser.ClientHandle) -> None:

@@ -77,8 +77,11 @@ def compute_map(req: MapRequest, stop: Callable[[], bool] = lambda: False) -> Ma
                      time.perf_counter() - t0, time.process_time() - c0)
 
 
-def _serve(requests, results) -> None:  # noqa: ANN001
-    """The child: compute each request, the newest first; a newer one arriving stops the current."""
+def _serve(requests, results, compute: Callable[..., object] | None = None) -> None:  # noqa: ANN001
+    """The child: compute each request, the newest first; a newer one arriving stops the current.
+    ``compute(request, stop)`` (default :func:`compute_map`) returns the result, or None when
+    ``stop()`` turned True; a module-level function, so a spawned child can be handed it."""
+    compute = compute or compute_map
     from handeye_core.batch import run_batch
     from handeye_core.presets import load_builtin
 
@@ -96,7 +99,7 @@ def _serve(requests, results) -> None:  # noqa: ANN001
         if req is None:
             return
         try:
-            out = compute_map(req, stop=requests.poll)
+            out = compute(req, stop=requests.poll)
         except Exception as exc:  # noqa: BLE001 - shown to the user as one line
             results.send(("error", (req.id, f"{type(exc).__name__}: {exc}")))
             continue
@@ -113,11 +116,20 @@ class Counts:
 
 
 class LiveMap:
-    """The worker process and the thread feeding it (see the module docstring)."""
+    """The worker process and the thread feeding it (see the module docstring).
+
+    ``compute`` is what the child computes for a request (default :func:`compute_map`; the live
+    margins hand theirs, app/runtime/live_margins.py); a result carries the request's ``id``, and
+    ``submitted_at`` and ``shown_at`` are set on it here. ``what`` names the view in messages.
+    """
 
     def __init__(self, on_result: Callable[[MapResult], None],
-                 on_error: Callable[[str], None], debounce_s: float = DEBOUNCE_S):
+                 on_error: Callable[[str], None], debounce_s: float = DEBOUNCE_S,
+                 compute: Callable[..., object] | None = None,
+                 name: str = "handeye-robustness-map", what: str = "the robustness map"):
         self.on_result, self.on_error, self.debounce_s = on_result, on_error, debounce_s
+        self.compute, self.name, self.what = compute, name, what
+        self._latest_key: tuple | None = None
         self._lock = threading.Lock()
         self._wake = threading.Event()
         self._latest: MapRequest | None = None
@@ -146,16 +158,20 @@ class LiveMap:
                duration_s: float, seeds: int = 1) -> int:
         """Ask for the map of ``preset`` (returns at once); its request id. The same request as
         the newest one (an echo of a control, a confirmation) asks for nothing new."""
+        key = (preset, tuple(yaw), tuple(pitch), float(duration_s), int(seeds))
+        return self.submit_request(key, lambda rid: MapRequest(rid, *key))
+
+    def submit_request(self, key: tuple, build: Callable[[int], object]) -> int:
+        """Ask for ``build(request id)`` (returns at once); its id. A request of the same ``key``
+        as the newest one (an echo of a control, a confirmation) asks for nothing new."""
         with self._lock:
             last = self._latest
-            if last is not None and (last.preset, last.yaw, last.pitch, last.duration_s,
-                                     last.seeds) == (preset, tuple(yaw), tuple(pitch),
-                                                     float(duration_s), int(seeds)):
+            if last is not None and self._latest_key == key:
                 return last.id
             rid = self._next_id
             self._next_id += 1
-            self._latest = MapRequest(rid, preset, tuple(yaw), tuple(pitch), float(duration_s),
-                                      int(seeds))
+            self._latest = build(rid)  # type: ignore[assignment]
+            self._latest_key = key
             self._latest_at = time.monotonic()
             self._submitted[rid] = self._latest_at
         self._ensure_started()
@@ -166,6 +182,7 @@ class LiveMap:
         """Forget the pending request (the map was turned off); a running map is let finish."""
         with self._lock:
             self._latest = None
+            self._latest_key = None
 
     def _ensure_started(self) -> None:
         if self._thread is not None and self._thread.is_alive():
@@ -174,13 +191,12 @@ class LiveMap:
         ctx = multiprocessing.get_context("spawn")
         req_recv, self._req_send = ctx.Pipe(duplex=False)
         self._res_recv, res_send = ctx.Pipe(duplex=False)
-        self._proc = ctx.Process(target=_serve, args=(req_recv, res_send), daemon=True,
-                                 name="handeye-robustness-map")
+        self._proc = ctx.Process(target=_serve, args=(req_recv, res_send, self.compute),
+                                 daemon=True, name=self.name)
         self._proc.start()
         req_recv.close()
         res_send.close()
-        self._thread = threading.Thread(target=self._loop, name="handeye-robustness-map",
-                                        daemon=True)
+        self._thread = threading.Thread(target=self._loop, name=self.name, daemon=True)
         self._thread.start()
 
     def _loop(self) -> None:
@@ -227,13 +243,13 @@ class LiveMap:
                         try:
                             self.on_result(payload)
                         except Exception:  # noqa: BLE001 - keep serving; logged
-                            log.exception("showing the robustness map failed")
+                            log.exception("showing %s failed", self.what)
                     else:
                         self.counts.superseded += 1
         except (EOFError, OSError):
             if not self._closing:
-                self.on_error("the robustness map's worker process ended; turn the map off "
-                              "and on to restart it")
+                self.on_error(f"the worker process of {self.what} ended; turn it off and on "
+                              "to restart it")
             self._closing = True
 
     def close(self) -> None:
