@@ -225,7 +225,7 @@ def axes_for(preset: Preset, directions: int = DEFAULT_DIRECTIONS,
             axes += got
     if "delay_frames_max" in only:
         d0 = preset.camera.delay_frames
-        axes.append(Axis("delay_frames_max", DELAY_MAX - d0, lambda i: float(d0 + i),
+        axes.append(Axis("delay_frames_max", DELAY_MAX - d0, lambda i: d0 + i,
                          lambda i: [{"camera.delay_frames": d0 + i}], "1 frame",
                          "camera.delay_frames"))
     if "noise_sigma_px_max" in only:

@@ -114,3 +114,33 @@ def test_without_matplotlib_the_core_imports_and_report_says_which_extra(tmp_pat
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and 'pip install -e ".[report]"' in lines[0]
+
+
+def test_report_margins_hold_at_their_values_and_a_preset_without_is_said(tmp_path: Path) -> None:
+    """`report --margins`: margins.json and a table per group; the delay margin of the LADRC
+    holds in a fresh run and fails one frame past; the ADRC, which catches up only after 7 s,
+    holds nothing in 3 s runs and its row says so instead of failing the report."""
+    import json
+
+    from handeye_core.presets import load_builtin
+    from handeye_core.sim import Simulation
+    from handeye_core.sweep import with_values
+
+    out = tmp_path / "r"
+    assert main(["report", "ladrc-circle", "paper-simulation", "--out", str(out), "--duration",
+                 "3", "--set", "metrics.settle_s=1.5", "--margins"]) == 0
+    got = json.loads((out / "margins.json").read_text())
+    ladrc = next(v for k, v in got.items() if k.endswith(": ladrc-circle"))
+    adrc = next(v for k, v in got.items() if k.endswith(": paper-simulation"))
+    assert "does not hold the rule itself" in adrc["problem"]
+    base = load_builtin("ladrc-circle", overrides={"scenario.duration_s": 3.0,
+                                                   "metrics.settle_s": 1.5})
+    for delay, ok in ((ladrc["delay_frames_max"], True),
+                      (ladrc["details"]["delay_frames_max"]["outside"], False)):
+        p = with_values(base, {"camera.delay_frames": delay})
+        m = Simulation(p, record=False).run().metrics
+        assert (m.status == "finished" and m.catch_up_s is not None
+                and max(m.steady_rms_px) <= 5.0) is ok
+    page = (out / "index.html").read_text(encoding="utf-8")
+    assert "Margins of the nonlinear loop" in page and "does not hold the rule itself" in page
+    assert all((out / ref).exists() for ref in local_refs(out / "index.html"))

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
-from handeye_core import presets
+from handeye_core import margins, presets
 from handeye_core import session as ses
-from handeye_core.limits import MAX_RECORDED_STEPS, SINGLE_STEPS_PER_S, check_steps, run_steps
+from handeye_core.limits import (MAX_JOB_STEPS, MAX_RECORDED_STEPS, SINGLE_STEPS_PER_S,
+                                 check_steps, run_steps)
 from handeye_core.metrics import compute_metrics
 from handeye_core.sim import RUNNING
 from handeye_core.trace import Trace
@@ -33,6 +35,9 @@ def add_report_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-steps", type=number(gt=0), default=MAX_RECORDED_STEPS, metavar="N",
                    help="refuse a preset of more integration steps than this: a report keeps "
                         "every row of every run in memory (default: %(default).0e)")
+    p.add_argument("--margins", action="store_true",
+                   help="also measure each preset's margins of the nonlinear loop (the defaults "
+                        "of `margins`) and show them beside its metrics")
 
 
 def _matplotlib_missing() -> bool:
@@ -57,7 +62,17 @@ def _report_jobs(args: argparse.Namespace):
     for _, label, source, preset in paper + mine:  # every row is kept in memory for the figures
         check_steps(f"report {source}", run_steps(preset.scenario.duration_s, preset.sim.dt_s),
                     args.max_steps, SINGLE_STEPS_PER_S)
+        if getattr(args, "margins", False):
+            margins.check(preset, margins.MarginSpec(), MAX_JOB_STEPS, f"report {source}")
     return paper, mine
+
+
+def _margins_of(preset) -> dict:
+    """The JSON of a preset's margin search, or the one line saying why it has none."""
+    try:
+        return margins.search(preset).to_dict()
+    except margins.BaseFails as exc:
+        return {"problem": "; ".join(exc.problems)}
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -76,7 +91,12 @@ def cmd_report(args: argparse.Namespace) -> int:
         done += 1
         print(f"\rreport: running {done}/{total}: {label[:60]}", end="", file=sys.stderr,
               flush=True)
-        return run_preset(label, source, preset)
+        got = run_preset(label, source, preset)
+        if getattr(args, "margins", False):
+            print(f"\rreport: margins {done}/{total}: {label[:60]}", end="", file=sys.stderr,
+                  flush=True)
+            got = dataclasses.replace(got, margins=_margins_of(preset))
+        return got
 
     groups: list[Group] = []
     by_name = {name: (title, prefix) for name, title, prefix in PAPER_PRESETS}

@@ -7,6 +7,7 @@ name, and holds everything else (metrics table, each preset's TOML, the paper co
 from __future__ import annotations
 
 import csv
+import json
 import dataclasses
 import html
 from collections.abc import Sequence
@@ -38,6 +39,7 @@ class Run:
     preset: Preset
     trace: Trace
     metrics: Metrics
+    margins: dict | None = None  # the JSON of its margin search (handeye_core.margins), if asked
 
 
 @dataclass
@@ -110,6 +112,11 @@ def write_report(groups: Sequence[Group], out: Path, title: str = "handeye repor
                 written += draw(curves, out, name)
             g.figures.append((name, caption))
     written.append(_write_csv(groups, out / "metrics.csv"))
+    searched = {f"{g.title}: {r.label}": r.margins for g in groups for r in g.runs
+                if r.margins is not None}
+    if searched:
+        store.atomic_write_text(out / "margins.json", json.dumps(searched, indent=2) + "\n")
+        written.append(out / "margins.json")
     page = out / "index.html"
     store.atomic_write_text(page, render_html(groups, title))
     page.chmod(0o644)  # a page to share (the atomic write's temporary file is private)
@@ -150,6 +157,41 @@ _SHOWN = (("status", "status"), ("catch_up_s", "catch-up (s)"),
           ("steps", "steps"))
 
 
+def _margins_html(runs: Sequence[Run]) -> str:
+    """The table of the runs' margins: each value, and where it first fails."""
+    from handeye_core.margins import NAMES
+
+    e = html.escape
+    out = ["<h3>Margins of the nonlinear loop</h3><p>The last value of each knob, moved from the "
+           "preset's own, at which a run still finishes, catches up and holds its worse-axis "
+           "steady RMS within the band; in brackets the next value of the grid, which does not "
+           "(<code>handeye-dashboard margins</code>; all of it in "
+           "<a href='margins.json'>margins.json</a>).</p><table><tr><th>run</th>"
+           + "".join(f"<th>{e(n)}</th>" for n in NAMES) + "</tr>"]
+    for r in runs:
+        m = r.margins
+        if m is None:
+            continue
+        if "problem" in m:
+            out.append(f"<tr><td>{e(r.label)}</td><td colspan='{len(NAMES)}'>"
+                       f"{e(m['problem'])}</td></tr>")
+            continue
+        cells = []
+        for n in NAMES:
+            d = m["details"][n]
+            if d["value"] is None:
+                cells.append("n/a")
+                continue
+            pairs = (zip(d["value"], d["outside"]) if n == "jhat_factor"
+                     else [(d["value"], d["outside"])])
+            cells.append(" – ".join(f"{v:.4g} ({'end' if o is None else f'{o:.4g}'})"
+                                    for v, o in pairs))
+        out.append(f"<tr><td>{e(r.label)}</td>" + "".join(f"<td>{e(c)}</td>" for c in cells)
+                   + "</tr>")
+    out.append("</table>")
+    return "\n".join(out)
+
+
 def render_html(groups: Sequence[Group], title: str) -> str:
     """The report page (only relative links to files of the same folder)."""
     e = html.escape
@@ -169,6 +211,8 @@ def render_html(groups: Sequence[Group], title: str) -> str:
             parts.append(f"<tr><td>{e(r.label)}</td>" + "".join(
                 f"<td>{e(_cell(row[k]) or '-')}</td>" for k, _ in _SHOWN) + "</tr>")
         parts.append("</table>")
+        if any(r.margins is not None for r in g.runs):
+            parts.append(_margins_html(g.runs))
         if g.published_rows:
             parts.append("<h3>Published in the paper, and reproduced</h3><table><tr><th>what</th>"
                          "<th>paper</th><th>reproduced</th><th>how close</th></tr>")
