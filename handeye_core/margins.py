@@ -44,7 +44,7 @@ from typing import Any
 from .batch import run_batch
 from .errors import PresetError
 from .laws import facts
-from .limits import BATCH_STEPS_PER_S, MAX_JOB_STEPS, MAX_RUN_STEPS, check_steps, run_steps
+from .limits import BATCH_STEPS_PER_S, MAX_JOB_STEPS, check_steps, run_steps
 from .metrics import Metrics, steady_window_problem
 from .params import JACOBIAN_MAX, CameraParams, Preset
 from .poses import Pose, camera_overrides, hand_problem, nominal_distance
@@ -251,6 +251,11 @@ def axes_for(preset: Preset, directions: int = DEFAULT_DIRECTIONS,
     return axes, skipped
 
 
+#: The last index of the speed-limit grid: known before the base run (only its start depends on
+#: that run), so the search is sized before any run.
+SPEED_N = math.floor(math.log(SPEED_SPAN) / math.log(RATIO) + 1e-9)
+
+
 def speed_axis(preset: Preset, base: Metrics) -> Axis:
     """The speed-limit knob, from the base run: index 0 is the smaller of the preset's own limit
     and the base run's peak command (both leave the base run as it is)."""
@@ -261,15 +266,9 @@ def speed_axis(preset: Preset, base: Metrics) -> Axis:
     def limit(i: int) -> float:
         return start if i == 0 else _nice(start * RATIO ** -i)
 
-    n = math.floor(math.log(SPEED_SPAN) / math.log(RATIO) + 1e-9) if start > 0 else 0
-    return Axis("speed_limit_mm_s_min", n, limit,
+    return Axis("speed_limit_mm_s_min", SPEED_N if start > 0 else 0, limit,
                 lambda i: [{"robot.speed_limit_mm_s": limit(i)}],
                 f"ratio {RATIO:g} ({(RATIO - 1) * 100:.0f} %)", "robot.speed_limit_mm_s")
-
-
-#: The number of searched grids (ignoring not-applicable ones): the speed grid's length, for
-#: sizing before the base run (its start, not its length, depends on that run).
-SPEED_N = math.floor(math.log(SPEED_SPAN) / math.log(RATIO) + 1e-9)
 
 
 # -- the k-section --------------------------------------------------------------------------------
@@ -385,8 +384,6 @@ def check(preset: Preset, spec: MarginSpec, max_steps: float = MAX_JOB_STEPS,
     if problems:
         raise PresetError(problems)
     runs, steps = plan(preset, spec)
-    check_steps("margins: its run", run_steps(preset.scenario.duration_s, preset.sim.dt_s),
-                MAX_RUN_STEPS, BATCH_STEPS_PER_S, "--max-run-steps")
     check_steps(f"margins ({runs} runs at most)", steps, max_steps, BATCH_STEPS_PER_S)
     return runs, steps
 

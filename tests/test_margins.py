@@ -209,3 +209,16 @@ def test_bad_or_too_large_searches_are_refused_before_any_run(argv, expected, ca
     assert main(["margins", "paper-simulation", *argv]) == 2
     err = capsys.readouterr().err
     assert expected in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_a_stopped_search_says_so_and_claims_only_what_it_ran():
+    """Stopped in its first round (Ctrl-C, a newer change in the dashboard): nothing of that
+    round counts, so every margin is still the preset's own value, which holds."""
+    p = short("ladrc-circle")
+    r = M.search(p, M.MarginSpec(only=("delay_frames_max", "noise_sigma_px_max")),
+                 progress=lambda f: True)
+    d = r.to_dict()
+    assert r.stopped and r.rounds == 1
+    assert d["delay_frames_max"] == p.camera.delay_frames
+    assert d["noise_sigma_px_max"] == p.noise.sigma_px
+    assert d["details"]["delay_frames_max"]["outside"] is None

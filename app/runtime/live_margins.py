@@ -63,8 +63,8 @@ def compute_margins(req: MarginsRequest,
                              cpu_s=time.process_time() - c0)
     if result.stopped:
         return None
-    return MarginsResult(req.id, result.to_dict(), length_s=length, compute_s=time.perf_counter() - t0,
-                         cpu_s=time.process_time() - c0)
+    return MarginsResult(req.id, result.to_dict(), length_s=length,
+                         compute_s=time.perf_counter() - t0, cpu_s=time.process_time() - c0)
 
 
 class LiveMargins(LiveMap):
