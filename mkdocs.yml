@@ -37,6 +37,7 @@ nav:
       - model.md
       - limits.md
       - disturbances.md
+      - analysis.md
   - Speed: speed.md
   - Inside:
       - layout.md
