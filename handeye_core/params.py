@@ -148,6 +148,10 @@ class LadrcAxisGains(Section):
 class LadrcParams(Section):
     """Linear ADRC (kind = "ladrc"): a 2-state ESO and a P law per image axis."""
 
+    discretisation: Literal["euler", "zoh"] = param(
+        "euler", "how the ESO is stepped each substep h: euler = explicit Euler from the previous "
+        "u (unstable from omega_o h of about 0.8); zoh = the exact zero-order-hold observer of "
+        "pyadrc's StateSpace (double pole at exp(-omega_o h), stable at any omega_o h)")
     feedforward: bool = param(False, "add dp*/dt, estimated by a finite difference of the "
                               "target samples, to the control law")
     x: LadrcAxisGains = Field(default_factory=LadrcAxisGains, description="LADRC of image axis x")
@@ -163,8 +167,9 @@ class ControllerParams(Section):
 
     kind: Literal[CONTROLLER_KINDS] = param(  # type: ignore[valid-type]
         CONTROLLER_KINDS[0], "controller law: " + laws.one_of([law.label for law in laws.LAWS]))
-    substeps: int = param(1, "explicit-Euler substeps of the ADRC (or LADRC) per camera frame",
-                          "1", ge=1, le=1000, ui=(1, 200, 1))
+    substeps: int = param(1, "substeps of the ADRC (or LADRC) per camera frame (explicit Euler; "
+                          "the LADRC's as controller.ladrc.discretisation says)", "1",
+                          ge=1, le=1000, ui=(1, 200, 1))
     feed_applied: bool = param(True, "anti-windup: the ADRC's or LADRC's observer is fed the "
                                "applied command (after the speed limit and workspace faces), "
                                "not its own; false = the paper's loop, fed its own command")

@@ -8,6 +8,7 @@ import math
 import re
 import shutil
 import subprocess
+import typing
 from pathlib import Path
 
 import numpy as np
@@ -134,8 +135,9 @@ def _library(preset, folder: Path, flags: list[str] = CFLAGS) -> ctypes.CDLL:
     return dll
 
 
-def _replay(name: str, folder: Path, flags: list[str] = CFLAGS) -> None:
-    preset, rows = recorded_run(name)
+def _replay(name: str, folder: Path, flags: list[str] = CFLAGS,
+            over: dict | None = None) -> None:
+    preset, rows = recorded_run(name, over)
     given = np.ascontiguousarray(rows[:, GIVEN])
     u = np.zeros((len(rows), 2))
     rc = _library(preset, folder, flags).replay(len(rows), given.ctypes.data, u.ctypes.data)
@@ -152,16 +154,33 @@ def test_the_c_controller_gives_the_runs_own_commands(name: str, tmp_path: Path)
     _replay(name, tmp_path)
 
 
+#: The LADRC's exact (zoh) observer: the shipped 1 ms circle, and a 20 ms camera with 3 substeps
+#: and a one-frame delay (the observer's gains depend on the substep, written into the C).
+ZOH = [{"controller.ladrc.discretisation": "zoh", "scenario.duration_s": 12.0},
+       {"controller.ladrc.discretisation": "zoh", "scenario.duration_s": 20.0,
+        "camera.frame_period_s": 0.02, "controller.substeps": 3, "camera.delay_frames": 1}]
+
+
+@needs_cc
+@pytest.mark.parametrize("over", ZOH, ids=["1ms", "20ms-substeps-delay"])
+def test_the_c_zoh_ladrc_gives_the_runs_own_commands(over, tmp_path: Path) -> None:
+    """The exact observer in C commands what its simulated run commanded, to a relative 1e-9."""
+    _replay("ladrc-circle", tmp_path, over=over)
+
+
 #: Runs whose speed limit acts (the anti-windup feeds the law the applied command).
 LIMITED = [("paper-simulation", {"robot.speed_limit_mm_s": 100.0, "scenario.duration_s": 12.0}),
            ("ladrc-circle", {"robot.speed_limit_mm_s": 60.0, "controller.substeps": 4,
                              "scenario.duration_s": 12.0}),
            ("paper-simulation", {"robot.speed_limit_mm_s": 100.0, "scenario.duration_s": 12.0,
-                                 "controller.feed_applied": False})]
+                                 "controller.feed_applied": False}),
+           ("ladrc-circle", {"robot.speed_limit_mm_s": 60.0, "controller.substeps": 4,
+                             "scenario.duration_s": 12.0, "controller.ladrc.discretisation": "zoh"})]
 
 
 @needs_cc
-@pytest.mark.parametrize("name,over", LIMITED, ids=["adrc-100", "ladrc-60-substeps", "paper-loop"])
+@pytest.mark.parametrize("name,over", LIMITED,
+                         ids=["adrc-100", "ladrc-60-substeps", "paper-loop", "ladrc-zoh-60"])
 def test_the_c_controller_gives_a_limited_runs_commands(name, over, tmp_path: Path) -> None:
     """Under a speed limit that acts, the C controller commands what the run applied, frame by
     frame (the limit and the anti-windup are in the C, from the preset)."""
@@ -175,14 +194,16 @@ def test_the_c_controller_gives_a_limited_runs_commands(name, over, tmp_path: Pa
 
 
 @needs_cc
-@pytest.mark.parametrize("kind", ["adrc", "ladrc"])
+@pytest.mark.parametrize("kind", ["adrc", "ladrc", "ladrc-zoh"])
 def test_the_c_limits_and_applied_equal_the_python_controllers(kind, tmp_path: Path) -> None:
     """set_limits (a speed and per-axis bounds that change every frame) and applied (a robot
     that did less than it was told) give the C the Python Controller's commands bit for bit."""
     from handeye_core.controller import Controller
 
-    preset, rows = recorded_run("paper-simulation", {"controller.kind": kind,
-                                                      "scenario.duration_s": 4.0})
+    over = {"controller.kind": kind.split("-")[0], "scenario.duration_s": 4.0}
+    if kind == "ladrc-zoh":
+        over["controller.ladrc.discretisation"] = "zoh"
+    preset, rows = recorded_run("paper-simulation", over)
     n = len(rows)
     rng = np.random.default_rng(3)
     lims = np.column_stack([rng.uniform(20, 200, n), -rng.uniform(0, 80, n), rng.uniform(0, 80, n),
@@ -321,7 +342,13 @@ def test_the_digest_and_name_are_in_the_comment() -> None:
 def _changed(preset, law, name: str):
     """The preset with the law's field ``name`` set to another valid value."""
     value = law_table.field_value(preset, law, name)
-    tries = [not value] if isinstance(value, bool) else [value * 0.5, value * 1.5, value + 0.25]
+    if isinstance(value, bool):
+        tries = [not value]
+    elif isinstance(value, str):  # a Literal choice: its other choices
+        info = law_table.field_model(law, name).model_fields[name.rsplit(".", 1)[-1]]
+        tries = [v for v in typing.get_args(info.annotation) if v != value]
+    else:
+        tries = [value * 0.5, value * 1.5, value + 0.25]
     for new in tries:
         try:
             return presets.preset_from_dict(presets.apply_overrides(
@@ -358,7 +385,7 @@ def test_a_template_that_forgets_a_gain_stops_the_generation(monkeypatch) -> Non
     preset = presets.load_builtin("ladrc-circle")
     dropped = tuple(s for s in slots if s.name != "y.omega_c")
     monkeypatch.setattr(template, "SLOTS", dropped)
-    with pytest.raises(c_code.TemplateMismatch, match="names 8 packed floats"):
+    with pytest.raises(c_code.TemplateMismatch, match=f"names {len(slots) - 1} packed floats"):
         export(preset, "c")
     # as many slots, but one says it carries another field: y.omega_c is carried by none
     renamed = tuple(dataclasses.replace(s, name="y.b0") if s.name == "y.omega_c" else s

@@ -11,7 +11,7 @@ def test_the_fields_of_a_law_are_the_leaves_of_its_model() -> None:
     adrc = law_table.law_fields(controller_for("adrc"))
     assert adrc == [f"{axis}.{g}" for axis in ("x", "y") for g in GAIN_NAMES]
     ladrc = law_table.law_fields(controller_for("ladrc"))
-    assert ladrc == ["feedforward"] + [f"{axis}.{g}" for axis in ("x", "y")
+    assert ladrc == ["discretisation", "feedforward"] + [f"{axis}.{g}" for axis in ("x", "y")
                                        for g in LadrcAxisGains.model_fields]
 
 

@@ -6,12 +6,16 @@ from __future__ import annotations
 from .c_slots import Slot, axis_slots
 
 _AXIS = (
-    Slot("l1", "2 omega_o, the ESO's gain on the output error", ("omega_o",)),
-    Slot("l2", "omega_o^2, the ESO's disturbance gain", ("omega_o",)),
+    Slot("l1", "2 omega_o, the Euler ESO's gain on the output error", ("omega_o",)),
+    Slot("l2", "omega_o^2, the Euler ESO's disturbance gain", ("omega_o",)),
     Slot("omega_c"), Slot("b0"),
+    Slot("k1", "1 - exp(-2 omega_o H), the zoh ESO's gain on the output error", ("omega_o",)),
+    Slot("k2", "(1 - exp(-omega_o H))^2 / H, the zoh ESO's disturbance gain", ("omega_o",)),
 )
 #: What each packed float of ladrc.pack() is, in its order.
 SLOTS: tuple[Slot, ...] = (Slot("feedforward"),
+                           Slot("zoh", '1 if discretisation = "zoh" (the exact observer), 0 if '
+                                '"euler"', ("discretisation",)),
                            *axis_slots("x", _AXIS), *axis_slots("y", _AXIS))
 
 LAW = r"""
@@ -31,17 +35,25 @@ static void feedforward(double *c, int i, int enabled, double rx, double ry, dou
     *vy = c[i + 3];
 }
 
-/* ladrc.axis_substep: one Euler substep of the axis with gains p[j..j+3], ESO state z[0..1] and
- * the u it was fed; returns the new u */
+/* ladrc.axis_substep: one substep of the axis with gains p[j..j+5], ESO state z[0..1] and the u
+ * it was fed, by explicit Euler or (zoh) by the exact observer; returns the new u */
 static double axis_substep(const double *p, int j, double *z, double u, double ref, double y,
-                           double h, double ff)
+                           double h, double ff, int zoh)
 {
     const double l1 = p[j], l2 = p[j + 1], wc = p[j + 2], b0 = p[j + 3];
     double z1 = z[0], z2 = z[1];
-    double e, n1, n2;
-    e = z1 - y;
-    n1 = z1 + h * (z2 + b0 * u - l1 * e);
-    n2 = z2 - h * l2 * e;
+    double e, n1, n2, q1;
+    if (zoh) {
+        const double k1 = p[j + 4], k2 = p[j + 5];
+        q1 = z1 + h * (z2 + b0 * u);
+        e = y - q1;
+        n1 = q1 + k1 * e;
+        n2 = z2 + k2 * e;
+    } else {
+        e = z1 - y;
+        n1 = z1 + h * (z2 + b0 * u - l1 * e);
+        n2 = z2 - h * l2 * e;
+    }
     z[0] = n1;
     z[1] = n2;
     return (wc * (ref - n1) + ff - n2) / b0;
@@ -69,13 +81,13 @@ static void update(double *c, const double *p, double rx, double ry, double mx, 
                    double fdt, double h, int n, const double *lim, double *dx, double *dy)
 {
     double vx, vy, ux = c[2], uy = c[6];
-    int k;
+    int k, zoh = p[1] != 0.0;
     feedforward(c, 8, p[0] != 0.0, rx, ry, fdt, &vx, &vy);
     *dx = ux;
     *dy = uy;
     for (k = 0; k < n; k++) {
-        *dx = axis_substep(p, 1, &c[0], ux, rx, mx, h, vx);
-        *dy = axis_substep(p, 5, &c[4], uy, ry, my, h, vy);
+        *dx = axis_substep(p, 2, &c[0], ux, rx, mx, h, vx, zoh);
+        *dy = axis_substep(p, 8, &c[4], uy, ry, my, h, vy, zoh);
         if (lim[5] != 0.0) {
             limit(lim, *dx, *dy, &ux, &uy);
         } else {
