@@ -56,7 +56,7 @@ PF_BOX, PF_FEED = 51, 57  # workspace box lo x y z, hi x y z mm (±inf: none); f
 N_PF = 58
 PI_LAW, PI_KIN, PI_SUB, PI_SPF, PI_DELAY, PI_IX, PI_IY, PI_SCEN, PI_NWP = range(9)
 N_PI = 9
-SCEN_CIRCLE, SCEN_STEPS, SCEN_FIGURE8, SCEN_SQUARE = range(4)
+SCEN_CIRCLE, SCEN_STEPS, SCEN_FIGURE8, SCEN_SQUARE, SCEN_SINE = range(5)
 KIN_POINT, KIN_ARM = 0, 1
 # state
 S_T, S_T0, S_K, S_FRAME, S_STATUS, S_EVENT_T, S_REASON, S_FRESH = range(8)
@@ -91,6 +91,11 @@ def target(pf, pi, wp, t):
     if kind == SCEN_FIGURE8:  # centre + (A sin(w t), B sin(2 w t))
         a = pf[s + 2] * t
         return pf[s + 3] + pf[s] * math.sin(a), pf[s + 4] + pf[s + 1] * math.sin(2.0 * a), False
+    if kind == SCEN_SINE:  # centre + A sin(w t + phase) along one axis (pf[s + 5]: 0 x, 1 y)
+        d = pf[s] * math.sin(pf[s + 1] * t + pf[s + 4])
+        if pf[s + 5] == 0.0:
+            return pf[s + 2] + d, pf[s + 3], False
+        return pf[s + 2], pf[s + 3] + d, False
     if kind == SCEN_SQUARE:  # constant speed around the corners (-h,-h) (h,-h) (h,h) (-h,h)
         side, speed, hs, cx, cy = pf[s], pf[s + 1], pf[s + 2], pf[s + 3], pf[s + 4]
         u = ((speed * t) % (4.0 * side)) / side  # np.mod of Square.targets

@@ -379,8 +379,20 @@ class SquareParams(Section):
     centre_px: tuple[float, float] = param((0.0, 0.0), "centre", "px")
 
 
+class SineParams(Section):
+    """Target on a sine along one image axis, the other axis still: the input of a frequency
+    response (``bode``): p*_axis = centre + A sin(2 pi f t + phase)."""
+
+    axis: Literal["x", "y"] = param("x", "the image axis the target moves along")
+    amplitude_px: float = param(10.0, "amplitude A", "px", gt=0, ui=(0.1, 250.0, 0.1), log=True)
+    frequency_hz: float = param(1.0, "frequency f", "Hz", gt=0, le=1.0e4,
+                                ui=(0.01, 100.0, 0.01), log=True)
+    centre_px: tuple[float, float] = param((0.0, 0.0), "centre", "px")
+    phase_rad: float = param(0.0, "phase at t = 0", "rad", ui=(-math.pi, math.pi, 0.01))
+
+
 #: Every scenario.kind, the one list: each names its table in ScenarioParams (scenario_model).
-SCENARIO_KINDS: tuple[str, ...] = ("circle", "steps", "figure8", "square")
+SCENARIO_KINDS: tuple[str, ...] = ("circle", "steps", "figure8", "square", "sine")
 ScenarioKind = Literal[SCENARIO_KINDS]  # type: ignore[valid-type]
 
 
@@ -394,6 +406,7 @@ class ScenarioParams(Section):
     steps: StepsParams = Field(default_factory=StepsParams, description="step task")
     figure8: Figure8Params = Field(default_factory=Figure8Params, description="figure-eight target")
     square: SquareParams = Field(default_factory=SquareParams, description="square target")
+    sine: SineParams = Field(default_factory=SineParams, description="sine target on one axis")
 
 
 def scenario_model(kind: str) -> type[BaseModel]:

@@ -6,10 +6,14 @@ packs a preset's [scenario] table into the kernel's constants (:func:`pack`) and
 - circle: p* = centre + radius (sin(w t + phase), cos(w t + phase)) (paper eq. 14);
 - steps: still targets that jump at given times; final once the last one is shown;
 - figure8: Gerono lemniscate, p* = centre + (A sin(w t), B sin(2 w t));
-- square: constant speed around a square, clockwise on screen from its top-left corner.
+- square: constant speed around a square, clockwise on screen from its top-left corner;
+- sine: p* = centre + A sin(2 pi f t + phase) along one image axis, the other still (the input of
+  a frequency response, frequency.py).
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -34,6 +38,10 @@ def scenario_floats(sc: ScenarioParams) -> list[float]:
     elif sc.kind == "figure8":
         f = sc.figure8
         out = [f.amplitude_x_px, f.amplitude_y_px, f.rate_rad_s, f.centre_px[0], f.centre_px[1]]
+    elif sc.kind == "sine":
+        n = sc.sine
+        out = [n.amplitude_px, 2.0 * math.pi * n.frequency_hz, n.centre_px[0], n.centre_px[1],
+               n.phase_rad, 0.0 if n.axis == "x" else 1.0]
     elif sc.kind == "square":
         q = sc.square
         out = [q.side_px, q.speed_px_s, q.side_px / 2.0, q.centre_px[0], q.centre_px[1]]

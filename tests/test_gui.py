@@ -134,7 +134,7 @@ def test_cross_field_rule_is_enforced(dash: Dashboard) -> None:
 def test_setup_controls_follow_the_models(dash: Dashboard) -> None:
     s = dash.setup.controls
     kind = s["scenario.kind"].handles[0]
-    assert tuple(kind.options) == ("circle", "steps", "figure8", "square")
+    assert tuple(kind.options) == ("circle", "steps", "figure8", "square", "sine")
     for key, model, name in (("noise.sigma_px", "NoiseParams", "sigma_px"),
                              ("camera.delay_frames", "CameraParams", "delay_frames"),
                              ("robot.lag_tau_s", "RobotParams", "lag_tau_s")):

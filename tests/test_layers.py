@@ -33,7 +33,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("sim", "plant", "batch", "execution", "controller", "export"),  # drivers: one run, a batch,
     # chunks for executors, a law stepped in the user's own loop and written as C
     ("expect", "session", "sweep", "poses"),  # jobs, each with its own check
-    ("tune", "study"),  # jobs built on a sweep
+    ("tune", "study", "frequency"),  # jobs built on a sweep (frequency: the Bode sweep, and
+    # the LADRC's analytic loop in python-control)
     ("robust",),  # a tune over the study's poses
 )
 LAYER_OF = {name: i for i, layer in enumerate(LAYERS) for name in layer}

@@ -56,3 +56,18 @@ def test_waypoints_must_start_at_zero_and_be_ordered():
         StepsParams(waypoints=(Waypoint(t_s=1.0),))
     with pytest.raises(ValueError, match="must not decrease"):
         StepsParams(waypoints=(Waypoint(t_s=0.0), Waypoint(t_s=2.0), Waypoint(t_s=1.0)))
+
+
+@pytest.mark.parametrize("axis", ["x", "y"])
+def test_sine_moves_one_axis_only(axis: str):
+    from handeye_core.params import SineParams
+
+    p = SineParams(axis=axis, amplitude_px=7.0, frequency_hz=2.5, centre_px=(3.0, -4.0),
+                   phase_rad=0.3)
+    sc = make_scenario(ScenarioParams(kind="sine", sine=p))
+    t = np.linspace(0.0, 2.0, 41)
+    got = sc.targets(t)
+    moving, still = (0, 1) if axis == "x" else (1, 0)
+    np.testing.assert_allclose(got[:, moving], p.centre_px[moving]
+                               + 7.0 * np.sin(2 * np.pi * 2.5 * t + 0.3), atol=1e-12)
+    assert np.all(got[:, still] == p.centre_px[still])

@@ -54,6 +54,8 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
                "the paper's figures (PNG, SVG), metrics.csv and index.html of presets"),
     "replay": ("app.cli.report", "add_replay_arguments", "cmd_replay",
                "re-run a tuning session exactly (trace, figures, 3D recording)"),
+    "bode": ("app.cli.bode", "add_bode_arguments", "cmd_bode",
+             "the closed loop's frequency response (measured; the LADRC's analytic loop beside)"),
     "export": ("app.cli.export", "add_export_arguments", "cmd_export",
                "write a preset's controller as dependency-free C for a robot"),
     "rig": ("app.rig.serve", "add_rig_arguments", "cmd_rig",

@@ -1,0 +1,95 @@
+"""`handeye-dashboard bode PRESET`: the frequency response of the closed loop (handeye_core.frequency).
+
+    handeye-dashboard bode PRESET --input reference|disturbance [--axis x|y]
+        [--amplitude-px A ...] [--freqs F0:F1:N] [--settle-s S] [--periods P] [--noise]
+        [--json] [--out DIR] [--set KEY=VALUE ...]
+
+Every (amplitude, frequency) is one run of the batch engine, all of them one batch. Prints one
+line per frequency (or the JSON with --json); --out DIR writes bode.png, bode.svg and bode.json.
+Bad input (a frequency above a quarter of the frame rate, a bad amplitude, a job over its size
+limits) is one line and exit 2, before anything runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+
+from handeye_core.files import atomic_write_text, check_output_folder
+from handeye_core.frequency import (AXES, INPUTS, BodeRequest, bode, check_request,
+                                    default_freqs, parse_freqs)
+from handeye_core.limits import MAX_JOB_STEPS
+
+from app.cli.args import number, writing
+from app.cli.scaffold import add_preset_arguments, resolve_preset
+
+
+def add_bode_arguments(p: argparse.ArgumentParser) -> None:
+    """Arguments of `bode`."""
+    add_preset_arguments(p)
+    p.add_argument("--input", required=True, choices=INPUTS,
+                   help="reference: the target moves on a sine; disturbance: a sine on the "
+                        "hand's velocity")
+    p.add_argument("--axis", choices=AXES, default="x", help="the image axis driven and measured")
+    p.add_argument("--amplitude-px", type=number(gt=0), nargs="+", default=[5.0], metavar="A",
+                   help="sine amplitudes, px (one curve each; default 5)")
+    p.add_argument("--freqs", metavar="F0:F1:N",
+                   help="N frequencies from F0 to F1 Hz, geometric (default 16 from 0.1 Hz to a "
+                        "quarter of the frame rate)")
+    p.add_argument("--settle-s", type=number(ge=0), default=3.0, metavar="S",
+                   help="time left to settle before the analysed periods (default 3 s)")
+    p.add_argument("--periods", type=number(int, ge=1, le=1000), default=4, metavar="P",
+                   help="whole periods analysed per frequency (default 4)")
+    p.add_argument("--noise", action="store_true",
+                   help="keep the preset's image noise (default: off, noise.sigma_px = 0)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--out", metavar="DIR", help="write bode.png, bode.svg and bode.json here")
+    p.add_argument("--max-steps", type=number(float, gt=0), default=MAX_JOB_STEPS, metavar="N",
+                   help="refuse jobs of more integration steps (default %(default).3g)")
+
+
+def _fmt(v: float | None, spec: str) -> str:
+    return "—" if v is None or not math.isfinite(v) else format(v, spec)
+
+
+def cmd_bode(args: argparse.Namespace) -> int:
+    """Measure and print (or write) the frequency response."""
+    out = check_output_folder("--out", args.out) if args.out else None
+    source, base = resolve_preset(args)
+    freqs = parse_freqs(args.freqs) if args.freqs else default_freqs(base)
+    req = BodeRequest(args.input, args.axis, tuple(args.amplitude_px), freqs, args.settle_s,
+                      int(args.periods), args.noise)
+    check_request(base, req, source, args.max_steps)  # before anything runs
+    result = bode(base, req, source)
+    data = {"preset": source, "kind": base.controller.kind,
+            "frame_period_s": base.frame_dt_s, **result.to_dict()}
+    text = json.dumps(data, indent=2, allow_nan=False)
+    if args.json:
+        print(text)
+    else:
+        print(f"bode {source}: {req.input} -> image {req.axis}, {base.controller.kind}, "
+              f"frame period {base.frame_dt_s:g} s")
+        for c in result.measured:
+            print(f"amplitude {c.amplitude_px:g} px:  f (Hz)  gain (dB)  phase (deg)  distortion")
+            for f, g, ph, d in zip(c.freqs_hz, c.gain_db, c.phase_deg, c.distortion):
+                print(f"  {f:10.4g}  {_fmt(g, '9.3f')}  {_fmt(ph, '10.2f')}  {_fmt(d, '9.2e')}")
+        if result.analytic is not None:
+            m = result.margins or {}
+            print(f"analytic LTI loop: gain margin {_fmt(m.get('gain_margin_db'), '.1f')} dB, "
+                  f"phase margin {_fmt(m.get('phase_margin_deg'), '.1f')} deg at "
+                  f"{_fmt(m.get('gain_crossover_hz'), '.3g')} Hz; worst gap to the smallest "
+                  f"amplitude {_fmt(result.max_gain_gap_db, '.3g')} dB, "
+                  f"{_fmt(result.max_phase_gap_deg, '.3g')} deg")
+    if out is not None:
+        from app.report.bode_figure import bode_figure
+
+        with writing("--out", out / "bode.json"):
+            atomic_write_text(out / "bode.json", text + "\n")
+        with writing("--out", out / "bode.png"):
+            paths = bode_figure(result, out, title=f"{source}: {req.input} -> image {req.axis}")
+        if not args.json:
+            for p in [out / "bode.json", *paths]:
+                print(f"wrote {p}")
+    return 0
+

@@ -1,0 +1,430 @@
+"""Frequency response of the closed loop: measured through the kernel, and the LADRC's analytic loop.
+
+Measured (:func:`measure`): for every (amplitude, frequency) one run of the preset with the target
+on a sine along one image axis (scenario.kind = "sine", centred on the hand's start so that the
+loop works about its nominal pose), all of them one batch of the compiled kernel (batch.py). After
+``settle_s`` the last ``periods`` whole periods of the frames are fitted by least squares with a
+constant, the fundamental and the harmonics below the Nyquist rate. The gain and phase are those
+of the image position's fundamental over the target's; the distortion is the harmonics' RMS over
+the fundamental's (both in the true image position p, noise off unless asked).
+
+Analytic (:func:`ladrc_loop`, LADRC only): the discrete-time loop as python-control LTI systems,
+written from the equations of controllers/ladrc.py (euler or zoh observer, the substeps, the
+feed-forward), the hand (the velocity lag and the integration of the kernel's hand steps, exact
+at the frame instants), the camera linearised at the start pose (the true 2x2 image Jacobian over
+the driven robot axes, with its cross terms) and the measurement delay. The gap between the two
+curves is in :class:`BodeResult`. Frequencies above a quarter of the frame rate are refused:
+with fewer than four frames a period a fundamental cannot be told from its aliased harmonics.
+
+Pure: numpy, python-control (imported lazily, for the analytic loop) and the core's batch engine.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .batch import run_batch
+from .camera import Camera
+from .errors import PresetError
+from .limits import MAX_JOB_STEPS, MAX_RECORDED_STEPS, MAX_RUN_STEPS, check_steps, run_steps
+from .params import AXIS_INDEX, Preset
+from .sweep import with_values
+
+INPUTS = ("reference", "disturbance")
+AXES = ("x", "y")
+MAX_HARMONIC = 5  # harmonics fitted (those below the Nyquist rate)
+MAX_FREQS = 1000  # frequencies of one sweep
+MAX_AMPLITUDES = 20
+
+
+@dataclass(frozen=True)
+class BodeRequest:
+    """What to measure: the input, the driven image axis, the amplitudes (px), the frequencies
+    (Hz), the settling time (s) before the analysed whole periods, and whether noise stays on."""
+
+    input: str = "reference"
+    axis: str = "x"
+    amplitudes_px: tuple[float, ...] = (5.0,)
+    freqs_hz: tuple[float, ...] = ()
+    settle_s: float = 3.0
+    periods: int = 4
+    noise: bool = False
+
+
+def parse_freqs(spec: str) -> tuple[float, ...]:
+    """``F0:F1:N``: N frequencies Hz from F0 to F1, geometrically spaced (N = 1: F0 alone)."""
+    parts = spec.split(":")
+    try:
+        if len(parts) != 3:
+            raise ValueError
+        f0, f1, n = float(parts[0]), float(parts[1]), int(parts[2])
+    except ValueError:
+        raise PresetError([f"--freqs {spec!r}: expected F0:F1:N (Hz, Hz, a count), e.g. "
+                           "0.1:50:20"]) from None
+    if not (math.isfinite(f0) and math.isfinite(f1) and 0 < f0 <= f1):
+        raise PresetError([f"--freqs {spec!r}: need 0 < F0 <= F1 (Hz)"])
+    if not 1 <= n <= MAX_FREQS:
+        raise PresetError([f"--freqs {spec!r}: N must be 1 to {MAX_FREQS} (got {n})"])
+    if n == 1:
+        return (f0,)
+    return tuple(float(v) for v in np.geomspace(f0, f1, n))
+
+
+def default_freqs(preset: Preset, n: int = 16) -> tuple[float, ...]:
+    """n frequencies from 0.1 Hz (or fs/1000) to a quarter of the frame rate fs, geometric."""
+    top = 0.25 / preset.frame_dt_s
+    return tuple(float(v) for v in np.geomspace(min(0.1, top / 100.0), top, n))
+
+
+def run_length_s(f_hz: float, req: BodeRequest) -> float:
+    """The duration of one run: the settling time, then ``periods`` whole periods."""
+    return req.settle_s + req.periods / f_hz
+
+
+def check_request(base: Preset, req: BodeRequest, source: str = "<preset>",
+                  max_steps: float = MAX_JOB_STEPS) -> None:
+    """Refuse, in one line and before anything runs or is allocated, a request that cannot be
+    measured: an unknown input or axis, a non-positive amplitude, a frequency above a quarter of
+    the frame rate, too many runs or integration steps (counted, see limits.py), the disturbance
+    input (it needs the [[disturbance]] presets that are not in this build)."""
+    if req.input not in INPUTS:
+        raise PresetError([f"{source}: --input {req.input!r}: one of {', '.join(INPUTS)}"])
+    if req.input == "disturbance":
+        raise PresetError([f"{source}: --input disturbance needs [[disturbance]] support (an "
+                           "input sine on the hand's velocity), which this build does not have; "
+                           "use --input reference"])
+    if req.axis not in AXES:
+        raise PresetError([f"{source}: --axis {req.axis!r}: one of x, y"])
+    if not req.amplitudes_px or len(req.amplitudes_px) > MAX_AMPLITUDES:
+        raise PresetError([f"{source}: give 1 to {MAX_AMPLITUDES} amplitudes "
+                           f"(got {len(req.amplitudes_px)})"])
+    for a in req.amplitudes_px:
+        if not (math.isfinite(a) and 0 < a <= base.sim.diverge_px):
+            raise PresetError([f"{source}: --amplitude-px {a:g}: must be > 0 px and at most "
+                               f"sim.diverge_px = {base.sim.diverge_px:g}"])
+    top = 0.25 / base.frame_dt_s
+    if not req.freqs_hz or len(req.freqs_hz) > MAX_FREQS:
+        raise PresetError([f"{source}: give 1 to {MAX_FREQS} frequencies"])
+    for f in req.freqs_hz:
+        if not (math.isfinite(f) and 0 < f <= top * (1 + 1e-12)):
+            raise PresetError([f"{source}: frequency {f:g} Hz cannot be measured: it must be > 0 "
+                               f"and at most a quarter of the frame rate, {top:g} Hz (frame "
+                               f"period {base.frame_dt_s:g} s)"])
+    if not (math.isfinite(req.settle_s) and req.settle_s >= 0):
+        raise PresetError([f"{source}: --settle-s {req.settle_s:g}: must be >= 0 s"])
+    if not 1 <= req.periods <= 1000:
+        raise PresetError([f"{source}: --periods {req.periods}: must be 1 to 1000"])
+    runs = len(req.freqs_hz) * len(req.amplitudes_px)
+    longest = run_steps(run_length_s(min(req.freqs_hz), req), base.sim.dt_s)
+    check_steps(f"{source}: bode's longest run", longest, MAX_RUN_STEPS)
+    steps = len(req.amplitudes_px) * sum(run_steps(run_length_s(f, req), base.sim.dt_s)
+                                         for f in req.freqs_hz)
+    check_steps(f"{source}: bode ({runs} runs)", steps, max_steps)
+    frames = len(req.amplitudes_px) * sum(
+        run_steps(run_length_s(f, req), base.frame_dt_s) for f in req.freqs_hz)
+    check_steps(f"{source}: bode's recorded frames ({runs} runs)", frames, MAX_RECORDED_STEPS,
+                flag="fewer or higher --freqs, or a shorter --settle-s; the limit of")
+
+
+def member(base: Preset, req: BodeRequest, amplitude_px: float, f_hz: float) -> Preset:
+    """The run of one (amplitude, frequency): the base preset with the sine target about the
+    hand's start, long enough to settle and then hold ``periods`` periods."""
+    values: dict[str, Any] = {
+        "scenario.kind": "sine", "scenario.sine.axis": req.axis,
+        "scenario.sine.amplitude_px": amplitude_px, "scenario.sine.frequency_hz": f_hz,
+        "scenario.sine.centre_px": list(base.robot.start_px), "scenario.sine.phase_rad": 0.0,
+        "scenario.duration_s": run_length_s(f_hz, req) + base.frame_dt_s}
+    if not req.noise:
+        values["noise.sigma_px"] = 0.0
+    return with_values(base, values, "bode")
+
+
+def fit_harmonics(t: np.ndarray, x: np.ndarray, f_hz: float, fs_hz: float
+                  ) -> tuple[complex, np.ndarray]:
+    """Least-squares fit of x(t) = c + sum_k Im(X_k exp(i 2 pi k f t)) over the harmonics k f
+    below the Nyquist rate fs/2; returns the fundamental's phasor X_1 and the harmonics' |X_k|
+    (k >= 2). The phasor of a sin(w t) + b cos(w t) is a + i b."""
+    w = 2.0 * math.pi * f_hz * t
+    ks = [k for k in range(1, MAX_HARMONIC + 1) if k * f_hz < 0.5 * fs_hz * (1 - 1e-9)]
+    cols = [np.ones_like(t)]
+    for k in ks:
+        cols += [np.sin(k * w), np.cos(k * w)]
+    coef, *_ = np.linalg.lstsq(np.column_stack(cols), x, rcond=None)
+    phasors = coef[1::2] + 1j * coef[2::2]
+    return complex(phasors[0]), np.abs(phasors[1:])
+
+
+@dataclass
+class Curve:
+    """One frequency response: gain (dB) and phase (deg) per frequency (Hz)."""
+
+    freqs_hz: list[float]
+    gain_db: list[float]
+    phase_deg: list[float]
+    distortion: list[float] = field(default_factory=list)  # harmonics' RMS / fundamental
+    amplitude_px: float | None = None
+    status: list[str] = field(default_factory=list)  # each run's end: finished, diverged, ...
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: a value that could not be measured (a run that diverged) is None."""
+        out: dict[str, Any] = {"freqs_hz": _json(self.freqs_hz), "gain_db": _json(self.gain_db),
+                               "phase_deg": _json(self.phase_deg)}
+        if self.amplitude_px is not None:
+            out.update(amplitude_px=self.amplitude_px, distortion=_json(self.distortion),
+                       status=self.status)
+        return out
+
+
+def _json(values: list[float]) -> list[float | None]:
+    return [float(v) if math.isfinite(v) else None for v in values]
+
+
+def measure(base: Preset, req: BodeRequest) -> list[Curve]:
+    """The measured response at each amplitude (check_request first): one batch of every run."""
+    runs = [(a, f) for a in req.amplitudes_px for f in req.freqs_hz]
+    presets = [member(base, req, a, f) for a, f in runs]
+    result = run_batch(presets, record=range(len(presets)))
+    fs = 1.0 / base.frame_dt_s
+    i = AXIS_INDEX[req.axis]
+    curves = []
+    for a in req.amplitudes_px:
+        curves.append(Curve([], [], [], [], a, []))
+    for n, (a, f) in enumerate(runs):
+        curve = curves[req.amplitudes_px.index(a)]
+        rows = result.traces[n].data
+        status = result.metrics[n].status
+        keep = int(round(req.periods * fs / f))
+        curve.freqs_hz.append(f)
+        curve.status.append(status)
+        if status != "finished" or len(rows) < keep:
+            curve.gain_db.append(math.nan)
+            curve.phase_deg.append(math.nan)
+            curve.distortion.append(math.nan)
+            continue
+        rows = rows[-keep:]
+        t = rows[:, 0]
+        r1, _ = fit_harmonics(t, rows[:, 5 + i], f, fs)  # p_ref_x / p_ref_y
+        p1, harm = fit_harmonics(t, rows[:, 1 + i], f, fs)  # p_x / p_y
+        g = p1 / r1
+        curve.gain_db.append(20.0 * math.log10(abs(g)))
+        curve.phase_deg.append(math.degrees(math.atan2(g.imag, g.real)))
+        curve.distortion.append(float(np.sqrt(np.sum(harm**2)) / abs(p1)))
+    return curves
+
+
+# -- the LADRC's analytic loop --------------------------------------------------------------------
+def _law_frame(preset: Preset, axis: str) -> tuple[np.ndarray, np.ndarray]:
+    """One axis's LADRC over one frame as x+ = A x + B (y, r), state x = (z1, z2, u, r_prev):
+    the feed-forward v* = (r - r_prev) / frame period when on, then the substeps of
+    controllers/ladrc.py's equations with y and r held."""
+    c = preset.controller.ladrc
+    g = getattr(c, axis)
+    n = preset.controller.substeps
+    fdt = preset.frame_dt_s
+    h = fdt / n
+    wo, wc, b0 = g.omega_o, g.omega_c, g.b0
+    # one substep on the extended state (z1, z2, u | y, r, v*)
+    if c.discretisation == "zoh":
+        beta = math.exp(-wo * h)
+        k1, k2 = 1.0 - beta * beta, (1.0 - beta) ** 2 / h
+        # q1 = z1 + h z2 + h b0 u; z1+ = q1 + k1 (y - q1); z2+ = z2 + k2 (y - q1)
+        q1 = np.array([1.0, h, h * b0, 0.0, 0.0, 0.0])
+        y = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0])
+        z1 = (1.0 - k1) * q1 + k1 * y
+        z2 = np.array([0.0, 1.0, 0.0, 0.0, 0.0, 0.0]) + k2 * (y - q1)
+    else:
+        l1, l2 = 2.0 * wo, wo * wo
+        # e = z1 - y; z1+ = z1 + h (z2 + b0 u - l1 e); z2+ = z2 - h l2 e
+        z1 = np.array([1.0 - h * l1, h, h * b0, h * l1, 0.0, 0.0])
+        z2 = np.array([-h * l2, 1.0, 0.0, h * l2, 0.0, 0.0])
+    r, v = np.eye(6)[4], np.eye(6)[5]
+    u = (wc * (r - z1) + v - z2) / b0
+    sub = np.vstack([z1, z2, u, np.eye(6)[3:]])  # (z1, z2, u, y, r, v*) -> the same, one substep
+    step = np.linalg.matrix_power(sub, n)
+    # the frame: (z1, z2, u, r_prev | y, r) -> (z1, z2, u, y, r, v*) -> substeps -> new state
+    ff = 1.0 / fdt if c.feedforward else 0.0
+    into = np.zeros((6, 6))
+    into[0, 0] = into[1, 1] = into[2, 2] = into[3, 4] = into[4, 5] = 1.0
+    into[5, 5], into[5, 3] = ff, -ff  # v* = (r - r_prev) / fdt
+    full = step @ into
+    a = np.zeros((4, 4))
+    b = np.zeros((4, 2))
+    a[:3, :4], b[:3, :] = full[:3, :4], full[:3, 4:]
+    b[3, 1] = 1.0  # r_prev+ = r
+    return a, b
+
+
+def _hand_frame(preset: Preset) -> tuple[np.ndarray, np.ndarray]:
+    """One robot axis's hand over one frame as (W, v)+ = A (W, v) + B u: steps_per_frame hand
+    steps of kernel.hand_advance, v += lag (u - v), W += v dt (the speed limit left out)."""
+    dt, tau = preset.sim.dt_s, preset.robot.lag_tau_s
+    lag = 1.0 if tau == 0.0 else -math.expm1(-dt / tau)
+    one = np.array([[1.0, dt * (1.0 - lag), dt * lag],  # W + dt v+
+                    [0.0, 1.0 - lag, lag],
+                    [0.0, 0.0, 1.0]])
+    frame = np.linalg.matrix_power(one, preset.steps_per_frame)
+    return frame[:2, :2], frame[:2, 2:]
+
+
+def nominal_jacobian(preset: Preset) -> np.ndarray:
+    """The true image Jacobian (2x2 px/mm) over the driven robot axes at the hand's start."""
+    cam = Camera.from_params(preset.camera)
+    w0 = cam.back_project(preset.robot.start_px, preset.robot.start_depth_mm)
+    cols = [AXIS_INDEX[a] for a in preset.robot.axis_map]
+    return cam.jacobian(w0)[:, cols]
+
+
+def ladrc_loop(preset: Preset, break_at: str | None = None) -> Any:
+    """The LADRC's loop as a python-control discrete state-space system (dt = frame period).
+
+    Closed (``break_at`` None): inputs the targets (r_x, r_y) px, outputs the image positions
+    (p_x, p_y) px at the frame instants. Broken at one axis's plant input (``break_at`` "x" or
+    "y", the other axis's loop closed): input the command into the hand, output the law's
+    command on that axis, so that the loop transfer is minus it."""
+    import control
+
+    if preset.controller.kind != "ladrc":
+        raise ValueError("the analytic loop is the LADRC's")
+    fdt = preset.frame_dt_s
+    laws = []
+    for axis in AXES:
+        a, b = _law_frame(preset, axis)
+        # output u of this frame: the state after the update, u = e3 (A x + B w)
+        laws.append(control.ss(a, b, a[2:3, :], b[2:3, :], fdt, inputs=[f"y_{axis}", f"r_{axis}"],
+                               outputs=[f"u_{axis}"], name=f"law_{axis}"))
+    ha, hb = _hand_frame(preset)
+    j = nominal_jacobian(preset)
+    # both driven axes' (W, v); p = J W (deviations from the start pose)
+    a = np.kron(np.eye(2), ha)
+    b = np.kron(np.eye(2), hb)
+    c = np.zeros((2, 4))
+    c[:, [0, 2]] = j
+    hand = control.ss(a, b, c, np.zeros((2, 2)), fdt, inputs=["g_x", "g_y"],
+                      outputs=["p_x", "p_y"], name="hand")
+    d = preset.camera.delay_frames
+    if d:  # y_k = p_{k - d}: a shift register per axis
+        sa = np.eye(d, k=-1)
+        sb = np.eye(d, 1)
+        sc = np.eye(1, d, d - 1)
+        one = control.ss(sa, sb, sc, np.zeros((1, 1)), fdt)
+        delay = control.append(one, one)
+    else:
+        delay = control.ss(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((2, 0)), np.eye(2), fdt)
+    delay = control.ss(delay.A, delay.B, delay.C, delay.D, fdt, inputs=["p_x", "p_y"],
+                       outputs=["y_x", "y_y"], name="delay")
+    parts = [*laws, hand, delay]
+    if break_at is None:
+        conn = [["hand.g_x", "law_x.u_x"], ["hand.g_y", "law_y.u_y"]]
+        return control.interconnect(parts, connections=conn + _common(),
+                                    inplist=["law_x.r_x", "law_y.r_y"],
+                                    outlist=["hand.p_x", "hand.p_y"], inputs=["r_x", "r_y"],
+                                    outputs=["p_x", "p_y"])
+    other = "y" if break_at == "x" else "x"
+    conn = [[f"hand.g_{other}", f"law_{other}.u_{other}"]]
+    return control.interconnect(parts, connections=conn + _common(),
+                                inplist=[f"hand.g_{break_at}"],
+                                outlist=[f"law_{break_at}.u_{break_at}"],
+                                inputs=[f"g_{break_at}"], outputs=[f"u_{break_at}"],
+                                check_unused=False)  # the targets are inputs of no interest
+
+
+def _common() -> list[list[str]]:
+    return [["delay.p_x", "hand.p_x"], ["delay.p_y", "hand.p_y"],
+            ["law_x.y_x", "delay.y_x"], ["law_y.y_y", "delay.y_y"]]
+
+
+def analytic_curve(preset: Preset, axis: str, freqs_hz: list[float] | tuple[float, ...]) -> Curve:
+    """The analytic closed loop's response from the target to the image position on ``axis``."""
+    sys = ladrc_loop(preset)
+    i = AXIS_INDEX[axis]
+    z = np.exp(2j * math.pi * np.asarray(freqs_hz) * preset.frame_dt_s)
+    g = np.array([sys(zk)[i, i] for zk in z])
+    return Curve(list(map(float, freqs_hz)), list(20.0 * np.log10(np.abs(g))),
+                 list(np.degrees(np.angle(g))))
+
+
+def ladrc_margins(preset: Preset, axis: str) -> dict[str, float | None]:
+    """Margins of the analytic loop broken at ``axis``'s plant input (the other loop closed):
+    the gain margin (dB, how much the loop gain may grow; None: no phase crossover above 1,
+    it may grow without bound as far as this model knows) and the phase margin (deg), with
+    their crossover frequencies (Hz). A crossover where the gain is below 1 is left out: the
+    plant's and the observer's integrators hold the phase near -180 deg at low frequency, where
+    such a crossover is numerically arbitrary."""
+    import control
+
+    loop = -ladrc_loop(preset, break_at=axis)
+    with warnings.catch_warnings():  # python-control says when it falls back to its frd method
+        warnings.simplefilter("ignore", UserWarning)
+        gms, pms, _, wpcs, wgcs, _ = control.stability_margins(loop, returnall=True)
+    hz = 1.0 / (2.0 * math.pi)
+    up = [(g, w) for g, w in zip(gms, wpcs) if math.isfinite(g) and g > 1.0]
+    pm = [(p, w) for p, w in zip(pms, wgcs) if math.isfinite(p)]
+    gm = min(up, default=None)
+    phase = min(pm, key=lambda v: abs(v[0]), default=None)
+    return {"gain_margin_db": None if gm is None else 20.0 * math.log10(gm[0]),
+            "phase_crossover_hz": None if gm is None else float(gm[1] * hz),
+            "phase_margin_deg": None if phase is None else float(phase[0]),
+            "gain_crossover_hz": None if phase is None else float(phase[1] * hz)}
+
+
+def closed_loop_poles(preset: Preset) -> np.ndarray:
+    """The analytic loop's poles as continuous-time equivalents ln(z) / frame period (1/s);
+    the loop is stable when every |z| < 1 (real part < 0)."""
+    z = ladrc_loop(preset).poles()
+    z = z[np.abs(z) > 1e-12]  # the poles at 0 (u and a delay line's are not states of the loop)
+    return np.log(z.astype(complex)) / preset.frame_dt_s
+
+
+def gaps(measured: Curve, analytic: Curve) -> tuple[float, float]:
+    """The worst gain gap (dB) and phase gap (deg, wrapped to +-180) between two curves over
+    their common frequencies (NaN ignored)."""
+    g = np.abs(np.asarray(measured.gain_db) - np.asarray(analytic.gain_db))
+    p = np.asarray(measured.phase_deg) - np.asarray(analytic.phase_deg)
+    p = np.abs((p + 180.0) % 360.0 - 180.0)
+    return float(np.nanmax(g)), float(np.nanmax(p))
+
+
+@dataclass
+class BodeResult:
+    """The measured curves (one per amplitude), the analytic curve and margins where a model
+    exists (LADRC), and the worst gaps between the smallest amplitude's curve and the model."""
+
+    request: BodeRequest
+    measured: list[Curve]
+    analytic: Curve | None = None
+    margins: dict[str, float | None] | None = None
+    max_gain_gap_db: float | None = None
+    max_phase_gap_deg: float | None = None
+    analytic_fine: Curve | None = None  # the analytic curve on a fine grid, for drawing
+
+    def to_dict(self) -> dict[str, Any]:
+        r = self.request
+        out: dict[str, Any] = {"input": r.input, "axis": r.axis, "settle_s": r.settle_s,
+                               "periods": r.periods, "noise": r.noise,
+                               "measured": [c.to_dict() for c in self.measured]}
+        if self.analytic is not None:
+            out["analytic"] = self.analytic.to_dict()
+            out["margins"] = self.margins
+            out["max_gain_gap_db"] = self.max_gain_gap_db
+            out["max_phase_gap_deg"] = self.max_phase_gap_deg
+        return out
+
+
+def bode(base: Preset, req: BodeRequest, source: str = "<preset>") -> BodeResult:
+    """check_request, measure, and (LADRC) the analytic curve, margins and gaps."""
+    check_request(base, req, source)
+    measured = measure(base, req)
+    result = BodeResult(req, measured)
+    if base.controller.kind == "ladrc":
+        result.analytic = analytic_curve(base, req.axis, req.freqs_hz)
+        fine = np.geomspace(min(req.freqs_hz), max(req.freqs_hz), 200)
+        result.analytic_fine = analytic_curve(base, req.axis, fine)
+        result.margins = ladrc_margins(base, req.axis)
+        smallest = measured[int(np.argmin(req.amplitudes_px))]
+        result.max_gain_gap_db, result.max_phase_gap_deg = gaps(smallest, result.analytic)
+    return result

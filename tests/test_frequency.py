@@ -1,0 +1,137 @@
+"""Frequency response (handeye_core.frequency, `bode`): the measured curve of the LADRC's loop
+against the analytic discrete loop built with python-control, the harmonic fit against known
+signals, and the refusals of what cannot be measured."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from app.cli import main
+from handeye_core import frequency as F
+from handeye_core import presets
+
+control = pytest.importorskip("control")
+
+#: Small-amplitude cases: the shipped 1 ms circle with either observer, and a 20 ms camera with
+#: 2 substeps, a one-frame delay, a velocity lag and the feed-forward, on image y. That loop is
+#: lightly damped (its slowest poles -0.69 +- 26i 1/s): it needs 6 s to settle to 0.01 dB.
+CASES = [({"controller.ladrc.discretisation": "euler"}, "x", 1.5),
+         ({"controller.ladrc.discretisation": "zoh"}, "x", 1.5),
+         ({"controller.ladrc.discretisation": "zoh", "camera.frame_period_s": 0.02,
+           "controller.substeps": 2, "camera.delay_frames": 1, "robot.lag_tau_s": 0.01,
+           "controller.ladrc.feedforward": True}, "y", 6.0)]
+
+
+@pytest.mark.parametrize("over,axis,settle", CASES,
+                         ids=["euler-1ms", "zoh-1ms", "zoh-20ms-delay-lag"])
+def test_the_measured_ladrc_loop_is_the_analytic_one(over, axis, settle) -> None:
+    """At 1 px the nonlinear loop (the camera's projection, the cross terms of the Jacobian)
+    is the LTI one: within 0.2 dB and 2 deg from 0.2 Hz up to a quarter of the frame rate."""
+    base = presets.load_builtin("ladrc-circle", overrides=over)
+    top = 0.25 / base.frame_dt_s
+    req = F.BodeRequest("reference", axis, (1.0,), (0.2, 2.0, top / 4, top), settle_s=settle,
+                        periods=2)
+    result = F.bode(base, req)
+    (curve,) = result.measured
+    assert curve.status == ["finished"] * 4
+    assert result.max_gain_gap_db < 0.2 and result.max_phase_gap_deg < 2.0
+    assert max(curve.distortion) < 1e-2  # nearly linear at 1 px
+    assert max(map(abs, curve.gain_db)) > 3.0  # the check covers a real shape, not a flat 0 dB
+
+
+def test_the_gap_sees_a_wrong_model() -> None:
+    """The comparison can fail: the analytic loop of another b0 is off by more than 0.2 dB."""
+    base = presets.load_builtin("ladrc-circle")
+    req = F.BodeRequest("reference", "x", (1.0,), (2.0, 8.0), settle_s=1.0, periods=2)
+    measured = F.measure(base, req)[0]
+    other = presets.load_builtin("ladrc-circle", overrides={"controller.ladrc.x.b0": 0.6})
+    gain, phase = F.gaps(measured, F.analytic_curve(other, "x", req.freqs_hz))
+    assert gain > 0.2 or phase > 2.0
+
+
+def test_the_analytic_loop_tracks_a_constant_and_its_zoh_poles_are_designed() -> None:
+    """Properties of the equations: the ESO's integral action gives unit gain at DC; with the
+    exact observer, no delay and the true Jacobian diagonal (b0 = J11, J22 and the cross terms
+    removed by a camera looking straight down an axis), the loop's poles are the observer's
+    double exp(-omega_o h) and the law's 1 - omega_c h on each axis."""
+    base = presets.load_builtin("ladrc-circle", overrides={"controller.ladrc.discretisation":
+                                                           "zoh"})
+    dc = F.ladrc_loop(base)(1.0)
+    np.testing.assert_allclose(dc, np.eye(2), atol=1e-9)
+    cam = {"camera.euler_deg": [0.0, 0.0, 0.0], "camera.translation_mm": [0.0, 0.0, 1500.0],
+           "robot.axis_map": ["x", "y"], "robot.start_depth_mm": 1500.0}
+    straight = presets.load_builtin("ladrc-circle", overrides={
+        **cam, "controller.ladrc.discretisation": "zoh"})
+    j = F.nominal_jacobian(straight)
+    assert abs(j[0, 1]) < 1e-12 and abs(j[1, 0]) < 1e-12
+    over = {**cam, "controller.ladrc.discretisation": "zoh", "controller.ladrc.x.b0": j[0, 0],
+            "controller.ladrc.y.b0": j[1, 1], "controller.ladrc.y.omega_o": 70.0}
+    p = presets.load_builtin("ladrc-circle", overrides=over)
+    h = p.frame_dt_s
+    got = np.sort_complex(F.ladrc_loop(p).poles())
+    want = []
+    for g in (p.controller.ladrc.x, p.controller.ladrc.y):
+        beta = math.exp(-g.omega_o * h)
+        want += [beta, beta, 1.0 - g.omega_c * h]
+    got = got[np.abs(got) > 1e-9]  # u and r_prev are not dynamic: poles at 0
+    np.testing.assert_allclose(np.sort(got.real), np.sort(want), atol=1e-6)  # double poles
+
+
+def test_the_harmonic_fit_recovers_a_known_signal() -> None:
+    """3 + 2 sin(w t + 0.4) + 0.1 sin(3 w t - 1): phasor 2 e^(0.4 i), a third harmonic of 0.1,
+    over whole periods of a 1 kHz sampling."""
+    fs, f = 1000.0, 7.0
+    t = np.arange(int(4 * fs / f)) / fs + 12.3
+    w = 2 * np.pi * f * t
+    x = 3.0 + 2.0 * np.sin(w + 0.4) + 0.1 * np.sin(3 * w - 1.0)
+    x1, harm = F.fit_harmonics(t, x, f, fs)
+    phasor = 2.0 * np.exp(1j * 0.4)  # a sin + b cos: a = 2 cos 0.4, b = 2 sin 0.4
+    assert abs(x1 - phasor) < 1e-9
+    np.testing.assert_allclose(harm, [0.0, 0.1, 0.0, 0.0], atol=1e-9)
+
+
+def test_the_cli_writes_json_and_figures(tmp_path, capsys) -> None:
+    pytest.importorskip("matplotlib")
+    code = main(["bode", "ladrc-circle", "--input", "reference", "--freqs", "1:250:2",
+                 "--amplitude-px", "1", "--settle-s", "1", "--periods", "2", "--json",
+                 "--out", str(tmp_path)])
+    assert code == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["measured"][0]["freqs_hz"] == [1.0, 250.0]
+    assert len(data["analytic"]["gain_db"]) == 2
+    assert data["max_gain_gap_db"] < 0.2 and data["max_phase_gap_deg"] < 2.0
+    assert data["margins"]["phase_margin_deg"] > 30.0
+    assert json.loads((tmp_path / "bode.json").read_text()) == data
+    assert (tmp_path / "bode.png").stat().st_size > 0 and (tmp_path / "bode.svg").exists()
+
+
+@pytest.mark.parametrize("argv,line", [
+    (["--freqs", "1:251:3"], "251 Hz cannot be measured"),
+    (["--freqs", "0:10:3"], "need 0 < F0 <= F1"),
+    (["--freqs", "1:10"], "expected F0:F1:N"),
+    (["--set", "camera.frame_period_s=0.02", "--freqs", "1:13:2"], "at most a quarter of the "
+     "frame rate, 12.5 Hz"),
+    (["--amplitude-px", "0"], "--amplitude-px: must be > 0"),
+    (["--amplitude-px", "1e9"], "must be > 0 px and at most sim.diverge_px"),
+    (["--freqs", "1e-9:1:3"], "integration steps"),
+    (["--freqs", "0.001:0.002:1000"], "recorded frames"),
+], ids=["above-fs/4", "zero", "form", "slow-camera", "amp-0", "amp-huge", "steps", "rows"])
+def test_what_cannot_be_measured_is_one_line_before_any_run(argv, line, capsys,
+                                                            monkeypatch) -> None:
+    def no_run(*_a, **_k):
+        raise AssertionError("a run started")
+
+    monkeypatch.setattr(F, "run_batch", no_run)
+    assert main(["bode", "ladrc-circle", "--input", "reference", *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and line in err[0], err
+
+
+def test_the_disturbance_input_needs_disturbances(capsys) -> None:
+    assert main(["bode", "ladrc-circle", "--input", "disturbance"]) == 2
+    (err,) = capsys.readouterr().err.strip().splitlines()
+    assert "needs [[disturbance]] support" in err
