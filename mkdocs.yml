@@ -36,6 +36,7 @@ nav:
   - The model:
       - model.md
       - limits.md
+      - analysis.md
   - Speed: speed.md
   - Inside:
       - layout.md

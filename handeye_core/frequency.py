@@ -348,7 +348,7 @@ def analytic_curve(preset: Preset, axis: str, freqs_hz: list[float] | tuple[floa
                  list(np.degrees(np.angle(g))))
 
 
-def ladrc_margins(preset: Preset, axis: str) -> dict[str, float | None]:
+def ladrc_margins(preset: Preset, axis: str) -> dict[str, Any]:
     """Margins of the analytic loop broken at ``axis``'s plant input (the other loop closed):
     the gain margin (dB, how much the loop gain may grow; None: no phase crossover above 1,
     it may grow without bound as far as this model knows) and the phase margin (deg), with
@@ -366,7 +366,9 @@ def ladrc_margins(preset: Preset, axis: str) -> dict[str, float | None]:
     pm = [(p, w) for p, w in zip(pms, wgcs) if math.isfinite(p)]
     gm = min(up, default=None)
     phase = min(pm, key=lambda v: abs(v[0]), default=None)
-    return {"gain_margin_db": None if gm is None else 20.0 * math.log10(gm[0]),
+    stable = bool(np.all(np.abs(ladrc_loop(preset).poles()) < 1.0))
+    return {"closed_loop_stable": stable,  # margins of an unstable loop mean nothing
+            "gain_margin_db": None if gm is None else 20.0 * math.log10(gm[0]),
             "phase_crossover_hz": None if gm is None else float(gm[1] * hz),
             "phase_margin_deg": None if phase is None else float(phase[0]),
             "gain_crossover_hz": None if phase is None else float(phase[1] * hz)}
@@ -397,7 +399,7 @@ class BodeResult:
     request: BodeRequest
     measured: list[Curve]
     analytic: Curve | None = None
-    margins: dict[str, float | None] | None = None
+    margins: dict[str, Any] | None = None
     max_gain_gap_db: float | None = None
     max_phase_gap_deg: float | None = None
     analytic_fine: Curve | None = None  # the analytic curve on a fine grid, for drawing
@@ -428,3 +430,95 @@ def bode(base: Preset, req: BodeRequest, source: str = "<preset>") -> BodeResult
         smallest = measured[int(np.argmin(req.amplitudes_px))]
         result.max_gain_gap_db, result.max_phase_gap_deg = gaps(smallest, result.analytic)
     return result
+
+
+# -- the ADRC: the describing function of fal() and the chatter it predicts ----------------------
+def fal(e: np.ndarray, alpha: float, delta: float) -> np.ndarray:
+    """Han's fal (controllers/adrc.py) on an array: |e|^α sign(e) outside ±δ, e δ^(α-1) inside."""
+    e = np.asarray(e, dtype=float)
+    return np.where(np.abs(e) > delta, np.sign(e) * np.abs(e) ** alpha, e * delta ** (alpha - 1.0))
+
+
+def fal_describing_function(amplitude: float, alpha: float, delta: float, n: int = 4096) -> float:
+    """N(A) of fal: the fundamental of fal(A sin θ) over A (fal is odd and memoryless, so N is
+    real), by the midpoint rule over one period; A -> 0 gives the linear-zone slope δ^(α-1)."""
+    theta = (np.arange(n) + 0.5) * (2.0 * math.pi / n)
+    s = np.sin(theta)
+    return float(2.0 * np.mean(fal(amplitude * s, alpha, delta) * s) / amplitude)
+
+
+def _adrc_quasi_linear(preset: Preset, axis: str, n_eso: tuple[float, float]) -> np.ndarray:
+    """One axis's ADRC loop over one frame with the ESO's two fal() replaced by the gains n_eso
+    (their describing functions at the ESO error's amplitude) and the NLSEF's by its linear-zone
+    slope (its input, z1 - z2, stays inside ±δ when the oscillation is small); the TD is outside
+    the loop (it sees the target only). State (z2, z3, u, the hand's W and v on this axis, the
+    delay line), the plant the diagonal entry of the true Jacobian at the start pose."""
+    g = getattr(preset.controller, axis)
+    i = AXIS_INDEX[axis]
+    j = nominal_jacobian(preset)[i, i]
+    n = preset.controller.substeps
+    h = preset.frame_dt_s / n
+    n1, n2 = n_eso
+    slope = g.delta ** (g.alpha - 1.0)
+    # substep on (z2, z3, u | y): e = z2 - y; z2+ = z2 + h (z3 - b1 N1 e + Ĵ u);
+    # z3+ = z3 - h b2 N2 e; u+ = -k0 s z2+ - z3+ / Ĵ
+    z2 = np.array([1.0 - h * g.b1 * n1, h, h * g.j_hat, h * g.b1 * n1])
+    z3 = np.array([-h * g.b2 * n2, 1.0, 0.0, h * g.b2 * n2])
+    u = -g.k0 * slope * z2 - z3 / g.j_hat
+    sub = np.vstack([z2, z3, u, np.eye(4)[3]])
+    law = np.linalg.matrix_power(sub, n)  # (z2, z3, u, y) -> (z2, z3, u, y)
+    ha, hb = _hand_frame(preset)
+    d = preset.camera.delay_frames
+    size = 3 + 2 + d
+    m = np.zeros((size, size))
+    # y of this frame: p = j W (d = 0) or the oldest delay slot
+    y_of = np.zeros(size)
+    if d:
+        y_of[5 + d - 1] = 1.0
+    else:
+        y_of[3] = j
+    ctl = law[:3, :3] @ np.eye(3, size) + np.outer(law[:3, 3], y_of)  # new (z2, z3, u)
+    m[:3] = ctl
+    m[3:5] = ha @ np.eye(2, size, 3) + np.outer(hb[:, 0], ctl[2])  # the hand holds the new u
+    if d:
+        m[5] = np.eye(size)[3] * j  # the delay line takes this frame's p = j W
+        for k in range(1, d):
+            m[5 + k] = np.eye(size)[5 + k - 1]
+    return m
+
+
+def adrc_chatter_prediction(preset: Preset, axis: str = "x",
+                            amplitudes: np.ndarray | None = None) -> dict[str, Any]:
+    """Harmonic balance of the ADRC's ESO fal() on one axis: over a grid of amplitudes A (px) of
+    the ESO error z2 - y, the spectral radius of the quasi-linear loop. A predicted limit cycle is
+    an A where it crosses 1 (stable when the loop is unstable below A and stable above): its
+    frequency is the angle of the critical pole over the frame period, and the command's
+    amplitude that mode's u over its ESO error times A; its chatter (total variation of u per
+    second, metrics.py) is then 4 |u| f. Returns the grid, the radii and the crossings."""
+    g = getattr(preset.controller, axis)
+    amps = np.geomspace(1e-4, 1e3, 141) if amplitudes is None else np.asarray(amplitudes)
+    radii, cycles = [], []
+    prev = None
+    for a in amps:
+        nd = (fal_describing_function(a, g.alpha1, g.delta1),
+              fal_describing_function(a, g.alpha2, g.delta2))
+        m = _adrc_quasi_linear(preset, axis, nd)
+        w, v = np.linalg.eig(m)
+        k = int(np.argmax(np.abs(w)))
+        rho = float(abs(w[k]))
+        radii.append(rho)
+        if prev is not None and (prev - 1.0) * (rho - 1.0) < 0.0:
+            i = AXIS_INDEX[axis]
+            j = nominal_jacobian(preset)[i, i]
+            d = preset.camera.delay_frames
+            vec = v[:, k]
+            y = vec[5 + d - 1] if d else j * vec[3]
+            e = vec[0] - y
+            f_hz = abs(float(np.angle(w[k]))) / (2.0 * math.pi * preset.frame_dt_s)
+            u_amp = float(abs(vec[2] / e) * a) if abs(e) > 0 else math.nan
+            cycles.append({"amplitude_px": float(a), "frequency_hz": f_hz,
+                           "stable": bool(prev > 1.0 > rho), "u_amplitude_mm_s": u_amp,
+                           "chatter_mm_s2": 4.0 * u_amp * f_hz})
+        prev = rho
+    return {"amplitudes_px": amps.tolist(), "spectral_radius": radii, "limit_cycles": cycles,
+            "small_signal_radius": radii[0], "large_signal_radius": radii[-1]}

@@ -135,3 +135,27 @@ def test_the_disturbance_input_needs_disturbances(capsys) -> None:
     assert main(["bode", "ladrc-circle", "--input", "disturbance"]) == 2
     (err,) = capsys.readouterr().err.strip().splitlines()
     assert "needs [[disturbance]] support" in err
+
+
+@pytest.mark.parametrize("a,alpha,delta", [(0.05, 0.1, 0.1), (1.0, 0.1, 0.1), (30.0, 0.9, 10.0),
+                                           (5.0, 0.5, 0.1), (3.0, 1.0, 1.0)])
+def test_fals_describing_function_is_python_controls(a, alpha, delta) -> None:
+    """Our N(A) of fal against python-control's describing_function (its own quadrature, hence
+    1e-3); inside the linear zone both are the slope delta^(alpha - 1), alpha = 1 is a gain of 1."""
+    from handeye_core.frequency import fal, fal_describing_function
+
+    theirs = control.describing_function(lambda e: float(fal(e, alpha, delta)), a)
+    assert fal_describing_function(a, alpha, delta) == pytest.approx(float(np.real(np.ravel(theirs)[0])),
+                                                                     rel=1e-3)
+    if a <= delta:
+        assert fal_describing_function(a, alpha, delta) == pytest.approx(delta ** (alpha - 1))
+
+
+def test_the_quasi_linear_adrc_at_a_gain_of_one_is_the_linear_loop() -> None:
+    """With alpha = 1 every fal is the identity, so the harmonic balance's loop does not depend
+    on the amplitude, and it is stable at 1 ms (the paper's gains otherwise)."""
+    over = {f"controller.{ax}.{k}": 1.0 for ax in "xy" for k in ("alpha", "alpha1", "alpha2")}
+    p = presets.load_builtin("paper-simulation", overrides=over)
+    r = F.adrc_chatter_prediction(p, "x", np.geomspace(1e-3, 1e2, 6))
+    assert np.ptp(r["spectral_radius"]) < 1e-12 and max(r["spectral_radius"]) < 1.0
+    assert r["limit_cycles"] == []
