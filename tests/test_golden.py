@@ -105,6 +105,12 @@ def test_batch_reproduces_the_golden_batch_metrics():
         d.pop("rig")
         d["controller"].pop("feed_applied")  # added after the recording: run as paper_loop
         d["expect"].pop("max_command_peak_mm_s")  # added after the recording, unset
+        # added after the recording (issue 26): the LADRC's observer, at the recorded Euler one,
+        # and the sine target, which only scenario.kind = "sine" reads
+        if d["controller"]["ladrc"]["discretisation"] == "euler":
+            d["controller"]["ladrc"].pop("discretisation")
+        if d["scenario"]["kind"] != "sine":
+            d["scenario"].pop("sine")
         return d
 
     assert [dumped(p) for p in members] == meta["presets"]
