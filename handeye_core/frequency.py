@@ -1,4 +1,4 @@
-"""Frequency response of the closed loop: measured through the kernel, and the LADRC's analytic loop.
+"""Frequency response of the closed loop: measured through the kernel; the LADRC's analytic loop.
 
 Measured (:func:`measure`): for every (amplitude, frequency) one run of the preset with the target
 on a sine along one image axis (scenario.kind = "sine", centred on the hand's start so that the
@@ -434,7 +434,8 @@ def bode(base: Preset, req: BodeRequest, source: str = "<preset>") -> BodeResult
 
 # -- the ADRC: the describing function of fal() and the chatter it predicts ----------------------
 def fal(e: np.ndarray, alpha: float, delta: float) -> np.ndarray:
-    """Han's fal (controllers/adrc.py) on an array: |e|^α sign(e) outside ±δ, e δ^(α-1) inside."""
+    """Han's fal (controllers/adrc.py) on an array: |e|^α sign(e) outside ±δ, e δ^(α-1)
+    inside."""
     e = np.asarray(e, dtype=float)
     return np.where(np.abs(e) > delta, np.sign(e) * np.abs(e) ** alpha, e * delta ** (alpha - 1.0))
 

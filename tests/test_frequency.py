@@ -145,8 +145,8 @@ def test_fals_describing_function_is_python_controls(a, alpha, delta) -> None:
     from handeye_core.frequency import fal, fal_describing_function
 
     theirs = control.describing_function(lambda e: float(fal(e, alpha, delta)), a)
-    assert fal_describing_function(a, alpha, delta) == pytest.approx(float(np.real(np.ravel(theirs)[0])),
-                                                                     rel=1e-3)
+    theirs = float(np.real(np.ravel(theirs)[0]))
+    assert fal_describing_function(a, alpha, delta) == pytest.approx(theirs, rel=1e-3)
     if a <= delta:
         assert fal_describing_function(a, alpha, delta) == pytest.approx(delta ** (alpha - 1))
 

@@ -1,4 +1,4 @@
-"""`handeye-dashboard bode PRESET`: the frequency response of the closed loop (handeye_core.frequency).
+"""`handeye-dashboard bode PRESET`: the closed loop's frequency response (handeye_core.frequency).
 
     handeye-dashboard bode PRESET --input reference|disturbance [--axis x|y]
         [--amplitude-px A ...] [--freqs F0:F1:N] [--settle-s S] [--periods P] [--noise]
