@@ -148,6 +148,10 @@ class LadrcAxisGains(Section):
 class LadrcParams(Section):
     """Linear ADRC (kind = "ladrc"): a 2-state ESO and a P law per image axis."""
 
+    discretisation: Literal["euler", "zoh"] = param(
+        "euler", "how the ESO is stepped each substep h: euler = explicit Euler from the previous "
+        "u (unstable from omega_o h of about 0.8); zoh = the exact zero-order-hold observer of "
+        "pyadrc's StateSpace (double pole at exp(-omega_o h), stable at any omega_o h)")
     feedforward: bool = param(False, "add dp*/dt, estimated by a finite difference of the "
                               "target samples, to the control law")
     x: LadrcAxisGains = Field(default_factory=LadrcAxisGains, description="LADRC of image axis x")
@@ -163,8 +167,9 @@ class ControllerParams(Section):
 
     kind: Literal[CONTROLLER_KINDS] = param(  # type: ignore[valid-type]
         CONTROLLER_KINDS[0], "controller law: " + laws.one_of([law.label for law in laws.LAWS]))
-    substeps: int = param(1, "explicit-Euler substeps of the ADRC (or LADRC) per camera frame",
-                          "1", ge=1, le=1000, ui=(1, 200, 1))
+    substeps: int = param(1, "substeps of the ADRC (or LADRC) per camera frame (explicit Euler; "
+                          "the LADRC's as controller.ladrc.discretisation says)", "1",
+                          ge=1, le=1000, ui=(1, 200, 1))
     feed_applied: bool = param(True, "anti-windup: the ADRC's or LADRC's observer is fed the "
                                "applied command (after the speed limit and workspace faces), "
                                "not its own; false = the paper's loop, fed its own command")
@@ -374,8 +379,20 @@ class SquareParams(Section):
     centre_px: tuple[float, float] = param((0.0, 0.0), "centre", "px")
 
 
+class SineParams(Section):
+    """Target on a sine along one image axis, the other axis still: the input of a frequency
+    response (``bode``): p*_axis = centre + A sin(2 pi f t + phase)."""
+
+    axis: Literal["x", "y"] = param("x", "the image axis the target moves along")
+    amplitude_px: float = param(10.0, "amplitude A", "px", gt=0, ui=(0.1, 250.0, 0.1), log=True)
+    frequency_hz: float = param(1.0, "frequency f", "Hz", gt=0, le=1.0e4,
+                                ui=(0.01, 100.0, 0.01), log=True)
+    centre_px: tuple[float, float] = param((0.0, 0.0), "centre", "px")
+    phase_rad: float = param(0.0, "phase at t = 0", "rad", ui=(-math.pi, math.pi, 0.01))
+
+
 #: Every scenario.kind, the one list: each names its table in ScenarioParams (scenario_model).
-SCENARIO_KINDS: tuple[str, ...] = ("circle", "steps", "figure8", "square")
+SCENARIO_KINDS: tuple[str, ...] = ("circle", "steps", "figure8", "square", "sine")
 ScenarioKind = Literal[SCENARIO_KINDS]  # type: ignore[valid-type]
 
 
@@ -389,6 +406,7 @@ class ScenarioParams(Section):
     steps: StepsParams = Field(default_factory=StepsParams, description="step task")
     figure8: Figure8Params = Field(default_factory=Figure8Params, description="figure-eight target")
     square: SquareParams = Field(default_factory=SquareParams, description="square target")
+    sine: SineParams = Field(default_factory=SineParams, description="sine target on one axis")
 
 
 def scenario_model(kind: str) -> type[BaseModel]:
