@@ -58,7 +58,7 @@ def test_first_run_says_it_compiles_in_one_line_and_a_cached_run_says_nothing(tm
     """A fresh cache compiles (one line on stderr); the next process loads it silently."""
     code = ("from handeye_core.controllers.ladrc import axis_update\n"
             "import numpy as np\n"
-            "axis_update(np.zeros(4), 0, np.ones(4), 0, 1.0, 0.0, 1e-3, 1, 0.0)\n")
+            "axis_update(np.zeros(4), 0, np.ones(8), 0, 1.0, 0.0, 1e-3, 1, 0.0, False)\n")
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
     root = Path(__file__).resolve().parents[1]
     runs = [subprocess.run([sys.executable, "-c", code], env=env,
