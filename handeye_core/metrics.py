@@ -32,6 +32,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from .live_metrics import LiveSummary
 from .params import ExpectParams, MetricsParams, ScenarioParams
 from .trace import INDEX, Trace
 
@@ -233,3 +234,77 @@ def check_expect(m: Metrics, expect: ExpectParams) -> list[Check]:
         if limit is not None:
             checks.append(Check(name, value, limit, value is not None and value <= limit))
     return checks
+
+
+class RunningMetrics:
+    """:func:`compute_metrics`' error, effort and chatter figures, folded chunk by chunk.
+
+    Constant memory: the dashboard's "since the last change" column keeps its meaning however long
+    the run goes on after the change, where a ring buffer would cover only its last rows. The
+    definitions are those of :func:`compute_metrics` (the test oracle), over every row added.
+    """
+
+    def __init__(self, params: MetricsParams):
+        self.params = params
+        self.rows = 0
+        self.t_last = 0.0
+        self._t_first: float | None = None
+        self._catch: float | None = None
+        self._steady = 0
+        self._e2 = np.zeros(2)  # sum of e^2 over t >= settle_s, per axis
+        self._emax = np.full(2, -np.inf)  # max |e| over t >= settle_s
+        self._u2 = np.zeros(2)  # sum of u^2 over every row
+        self._umax = np.full(2, -np.inf)
+        self._du = np.zeros(2)  # sum |u[k] - u[k-1]|
+        self._u_prev: np.ndarray | None = None
+        self._e_last = np.zeros(2)
+
+    def add(self, rows: np.ndarray) -> None:
+        """Fold trace rows (trace.COLUMNS first, oldest first) into the sums."""
+        if not len(rows):
+            return
+        t = rows[:, INDEX["t"]]
+        e = np.stack([rows[:, INDEX["p_x"]] - rows[:, INDEX["p_ref_x"]],
+                      rows[:, INDEX["p_y"]] - rows[:, INDEX["p_ref_y"]]], axis=1)
+        u = rows[:, [INDEX["u_x"], INDEX["u_y"]]]
+        if self._t_first is None:
+            self._t_first = float(t[0])
+        if self._catch is None:
+            inside = np.all(np.abs(e) < self.params.catch_px, axis=1)
+            if inside.any():
+                self._catch = float(t[np.argmax(inside)])
+        steady = t >= self.params.settle_s
+        if steady.any():
+            self._steady += int(steady.sum())
+            self._e2 += np.sum(e[steady] ** 2, axis=0)
+            self._emax = np.maximum(self._emax, np.max(np.abs(e[steady]), axis=0))
+        self._u2 += np.sum(u ** 2, axis=0)
+        self._umax = np.maximum(self._umax, np.max(np.abs(u), axis=0))
+        with_prev = u if self._u_prev is None else np.vstack([self._u_prev, u])
+        self._du += np.sum(np.abs(np.diff(with_prev, axis=0)), axis=0)
+        self._u_prev = u[-1:].copy()
+        self._e_last = e[-1].copy()
+        self.rows += len(rows)
+        self.t_last = float(t[-1])
+
+    def summary(self, status: str, event_t: float | None = None,
+                scenario: ScenarioParams | None = None) -> LiveSummary | None:
+        """The figures of every row added so far (None before the first row)."""
+        if self.rows == 0 or self._t_first is None:
+            return None
+
+        def pair(a: np.ndarray) -> Pair:
+            return _num(a[0]), _num(a[1])
+
+        catch = self._catch
+        if scenario is not None:
+            catch = catch_up_by_rule(scenario, catch, status, event_t)
+        if self._steady:
+            rms, mx = pair(np.sqrt(self._e2 / self._steady)), pair(self._emax)
+        else:
+            rms = mx = (None, None)
+        span = self.t_last - self._t_first
+        chatter = pair(self._du / span) if span > 0 else (None, None)
+        return LiveSummary(self.t_last, self.rows, catch, rms, mx,
+                           _num(math.hypot(*self._e_last)), pair(np.sqrt(self._u2 / self.rows)),
+                           pair(self._umax), chatter)

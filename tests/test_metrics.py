@@ -144,3 +144,25 @@ def test_a_headless_step_run_reports_its_catch_up_by_the_rule() -> None:
     m = result.metrics
     assert m.status == "reached" and m.reach_s == first and m.catch_up_s == first
     assert float(tr["t"][-1]) == first  # the run stopped at that frame
+
+
+def test_running_metrics_over_chunks_equal_the_whole_trace_oracle() -> None:
+    """Folded in uneven chunks, the running sums give compute_metrics' figures of the whole trace."""
+    from handeye_core.metrics import RunningMetrics
+    from handeye_core.presets import load_builtin
+    from handeye_core.sim import Simulation
+
+    p = load_builtin("paper-simulation", {"scenario.duration_s": 3.0, "metrics.settle_s": 1.0})
+    rows = Simulation(p, record=True).advance(3000)
+    oracle = compute_metrics(Trace.from_rows([tuple(x) for x in rows]), p.metrics, "running")
+    acc = RunningMetrics(p.metrics)
+    for part in np.array_split(rows, [1, 7, 300, 301, 2200]):
+        acc.add(part)
+    got = acc.summary("running")
+    assert got is not None and got.steps == oracle.steps
+    assert got.catch_up_s == oracle.catch_up_s
+    for name in ("steady_rms_px", "steady_max_px", "effort_rms_mm_s", "effort_max_mm_s",
+                 "chatter_mm_s2"):
+        assert getattr(got, name) == pytest.approx(getattr(oracle, name), rel=1e-9), name
+    assert got.final_error_px == pytest.approx(oracle.final_error_px, rel=1e-12)
+    assert RunningMetrics(p.metrics).summary("running") is None

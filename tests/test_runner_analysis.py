@@ -203,3 +203,40 @@ def test_an_expect_only_edit_is_not_a_change_of_the_run(preset: Preset) -> None:
         update={"max_steady_rms_px": 3.0})}))
     run_for(r, 0.25)
     assert r.view().changes == ()
+
+
+def test_since_keeps_its_meaning_after_the_ring_buffer_wraps(preset: Preset) -> None:
+    """A small ring buffer wraps long after the change; "since" still covers every row after it,
+    as a headless run with the same change, measured from its whole trace, says."""
+    p = preset.model_copy(update={"metrics": preset.metrics.model_copy(update={"settle_s": 1.0})})
+    r = Runner(p, capacity=500)  # 0.5 s of rows: wraps six times in the 3 s after the change
+    run_for(r, 0.5)
+    r.publish(with_k0(p, 150.0))
+    run_for(r, 3.0)
+    view = r.view()
+    change = view.changes[-1]
+    assert view.since is not None
+    assert r.buffer.latest()[0, 0] > change.t_s + 1.0  # the buffer no longer holds the change
+    sim = Simulation(p, record=True)
+    sim.advance(change.frame)
+    sim.set_params(with_k0(p, 150.0))
+    rows = sim.advance(view.frame - change.frame)
+    oracle = compute_metrics(Trace.from_rows([tuple(x) for x in rows]), p.metrics, "running")
+    assert view.since.steps == len(rows) == oracle.steps
+    assert view.since.steady_rms_px == pytest.approx(oracle.steady_rms_px, rel=1e-9)
+    assert view.since.steady_max_px == pytest.approx(oracle.steady_max_px, rel=1e-12)
+    assert view.since.effort_rms_mm_s == pytest.approx(oracle.effort_rms_mm_s, rel=1e-9)
+    assert view.since.chatter_mm_s2 == pytest.approx(oracle.chatter_mm_s2, rel=1e-9)
+    assert view.since.catch_up_s == oracle.catch_up_s
+
+
+def test_load_drops_the_pinned_reference(preset: Preset) -> None:
+    """A pinned run of one preset is no reference for another: Load drops it."""
+    r = Runner(preset)
+    run_for(r, 0.5)
+    r.pin()
+    r.tick(0.0)
+    assert r.view().reference is not None
+    r.load(load_builtin("square-arm", {"scenario.duration_s": 2.0}), "square-arm")
+    run_for(r, 0.5)
+    assert r.view().reference is None and r.ref is None

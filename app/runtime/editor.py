@@ -37,6 +37,8 @@ class PresetEditor:
         self.loaded = preset  # as loaded / saved, to show what differs
         self.loaded_name = loaded_name
         self._listeners: list[Callable[[Preset], None]] = []
+        self._load_listeners: list[Callable[[str], None]] = []
+        self.loads = 0  # how many presets were loaded (Load, upload): a result keeps its number
 
     @property
     def lock(self) -> threading.RLock:
@@ -61,6 +63,11 @@ class PresetEditor:
         """``fn(preset)`` runs (inside :meth:`syncing`) after every accepted change."""
         self._listeners.append(fn)
 
+    def add_load_listener(self, fn: Callable[[str], None]) -> None:
+        """``fn(name)`` runs (inside :meth:`syncing`) after a whole new preset was loaded: a
+        result computed on the preset before (tune, sweep) no longer belongs to the screen."""
+        self._load_listeners.append(fn)
+
     # -- edits ------------------------------------------------------------------------------------
     def change(self, updates: Mapping[str, Any], reset: bool = False) -> list[str]:
         """Apply dotted-key updates; returns [] when accepted, else the problem lines (no change)."""
@@ -81,7 +88,11 @@ class PresetEditor:
             self.preset = self.loaded = preset
             self.loaded_name = name
             self.runner.load(preset, name)  # a new session record, named after it
+            self.loads += 1
             self._notify(preset)
+            with self.syncing():
+                for fn in self._load_listeners:
+                    fn(name)
 
     def show(self, preset: Preset, name: str | None = None) -> None:
         """Show a preset the runner already uses (a session played back): nothing is published."""

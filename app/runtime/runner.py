@@ -54,12 +54,11 @@ from collections.abc import Callable
 import numpy as np
 
 from handeye_core.live_metrics import LiveSummary
-from handeye_core.metrics import compute_metrics
+from handeye_core.metrics import RunningMetrics
 from handeye_core.params import ControllerParams, Preset
 from handeye_core.session import (AppliedChange, Session,  # noqa: F401
                                   SessionRecorder, apply_change, preset_changes, share_unchanged)
 from handeye_core.sim import DIVERGED, FINISHED, LOST, REACHED, RUNNING, Simulation
-from handeye_core.trace import Trace
 
 # Re-exported: the runner's public vocabulary, importable from here as before the split.
 from app.runtime.buffers import HISTORY_ROWS, DecimatedHistory, RingBuffer  # noqa: F401
@@ -76,7 +75,6 @@ SPEEDS: tuple[float, ...] = (0.25, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0)
 _MAX_WALL_S = 0.25  # a tick never owes more than this much wall time (after a stall, don't race)
 _MAX_BUSY_S = 0.03  # stepping stops after this much CPU per tick so commands stay responsive
 _CHUNK = 256  # frames stepped between two looks at the clock and two releases of the state lock
-_SINCE_PERIOD_S = 0.3  # the "since the last change" metrics are recomputed at most this often
 
 
 class Runner:
@@ -111,7 +109,10 @@ class Runner:
         self.generation = 0
         self._pace = Pace()
         self._announced = RUNNING
-        self._since_cache: tuple | None = None  # ((generation, changes), wall time, summary)
+        # "since the last change": running sums over every row after it (not the ring buffer,
+        # which after a wrap would cover only its last rows); keyed by (generation, change).
+        self._since_sums: RunningMetrics | None = None
+        self._since_key: tuple | None = None
         # The one record of applied changes: the session file, this run's changes (markers,
         # "since") and a pinned run's re-run all come from it.
         self.session = SessionRecorder(preset, name)
@@ -255,32 +256,36 @@ class Runner:
                 session=info, camera_frame=None if frame is None else frame[0].copy(),
                 detection_px=None if frame is None else frame[1])
 
-    def _since(self) -> LiveSummary | None:
-        """(state lock held) The metrics of the rows since the last change (None before one).
-
-        Computed by handeye_core.metrics from the ring buffer's rows after the change, so it
-        covers at most the buffer's last ``capacity`` frames.
-        """
-        if not self.changes:
+    def _since_key_now(self) -> tuple | None:
+        """(state lock held) Which change the "since" sums start at (None: no change yet)."""
+        changes = self.changes
+        if not changes:
             return None
-        now = self._clock()
-        key = (self.generation, len(self.changes))
-        cached = self._since_cache
-        if cached is not None and cached[0] == key and now - cached[1] < _SINCE_PERIOD_S:
-            return cached[2]  # recomputed a few times a second, not at every scene frame
+        return (self.generation, len(changes), changes[-1].frame, changes[-1].key)
+
+    def _feed_since(self, rows: np.ndarray) -> None:
+        """(state lock held) Fold the live rows just stepped into the "since" sums."""
+        key = self._since_key_now()
+        if key is None:
+            self._since_sums, self._since_key = None, None
+            return
+        if key != self._since_key:  # a new change: the sums start again from it
+            self._since_key, self._since_sums = key, RunningMetrics(self.preset.metrics)
+        assert self._since_sums is not None
         t0 = self.changes[-1].t_s
-        rows = self.live.buffer.latest()
-        rows = rows[rows[:, 0] >= t0 - 1e-12]
-        if len(rows) == 0:
+        self._since_sums.add(rows[rows[:, 0] >= t0 - 1e-12])
+
+    def _since(self) -> LiveSummary | None:
+        """(state lock held) The metrics of every row since the last change (None before one).
+
+        Running sums (handeye_core.metrics.RunningMetrics, the definitions of compute_metrics),
+        so the column covers the whole time since the change, however long ago it was.
+        """
+        key = self._since_key_now()
+        if key is None or key != self._since_key or self._since_sums is None:
             return None
         sim = self.live.sim
-        m = compute_metrics(Trace(rows), self.preset.metrics, sim.status, sim.event_t,
-                            scenario=self.preset.scenario)
-        out = LiveSummary(float(rows[-1, 0]), len(rows), m.catch_up_s, m.steady_rms_px,
-                          m.steady_max_px, m.final_error_px, m.effort_rms_mm_s,
-                          m.effort_max_mm_s, m.chatter_mm_s2)
-        self._since_cache = (key, now, out)
-        return out
+        return self._since_sums.summary(sim.status, sim.event_t, self.preset.scenario)
 
     def _reference_view(self, rows: np.ndarray, frames: int, max_rows: int
                         ) -> ReferenceView | None:
@@ -423,6 +428,9 @@ class Runner:
         self._playback.load(session)
         if preset is not None:
             self.preset = preset
+            # A pinned run of another preset is no reference for this one (its task, camera
+            # and robot differ): Load drops it rather than showing a Δ between two set-ups.
+            self.pinned, self.replay = None, None
         if session is not None:
             self.preset = session.start
         self._restart(None)
@@ -485,6 +493,7 @@ class Runner:
                 chunk = self._playback.frames_to_next(self.session.steps, min(_CHUNK, n - done))
                 rows = self.live.advance(chunk)
                 self.session.add_rows(rows)
+                self._feed_since(rows)
                 for other in (self.compared, self.replay):  # lockstep: as many frames as live
                     if other is not None:
                         other.advance(len(rows))
