@@ -195,8 +195,9 @@ def test_sweep_and_tune_bad_input_exit_2(argv, expected, capsys, tmp_path, monke
 
 def test_tune_writes_a_valid_preset_that_records_its_origin(tmp_path, capsys):
     out = tmp_path / "tuned.toml"
+    # --write-unchanged: the file is written even when 2 s on a loaded machine found nothing better
     assert main(["tune", "paper-simulation", "--gains", "controller.*.k0", "--budget-s", "2",
-                 "--duration", "12", "--seeds", "1", "--out", str(out)]) == 0
+                 "--duration", "12", "--seeds", "1", "--write-unchanged", "--out", str(out)]) == 0
     tuned = presets.load(out)
     assert tuned.meta.tuned is not None and tuned.meta.tuned.base == "builtin:paper-simulation"
     assert tuned.meta.tuned.cost_after <= tuned.meta.tuned.cost_before
@@ -280,5 +281,50 @@ def test_the_import_check_sees_a_command_that_does_use_them(tmp_path):
     argv = ["tune", "paper-simulation", "--gains", "controller.*.k0", "--budget-s", "20",
             "--generations", "1", "--duration", "0.2", "--seeds", "1",
             "--set", "metrics.settle_s=0.1",  # runs past the settle time: a tune that can work
-            "--out", str(tmp_path / "t.toml")]
+            "--write-unchanged", "--out", str(tmp_path / "t.toml")]
     assert "scipy.optimize" in _heavy_loaded(argv)
+
+
+@pytest.mark.parametrize("command", [["run"], ["validate"], ["sweep", "--grid",
+                                                              "controller.*.k0=50:60:2",
+                                                              "--out", "never.csv"]])
+def test_a_misspelt_preset_name_gets_a_did_you_mean(command, capsys) -> None:
+    argv = [command[0], "paper-simulaton", *command[1:]]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "paper-simulaton: unknown preset (did you mean paper-simulation?)" in err
+    assert "Traceback" not in err
+
+
+def test_run_says_the_measurement_and_the_frames_and_steps(capsys) -> None:
+    # square-arm: a camera frame every 20 ms over 1 ms integration steps
+    assert main(["run", "square-arm", "--duration", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "projection" in out.split("measurement", 1)[1].splitlines()[0]
+    assert "2.000 s: 100 camera frames of 20 ms (2000 integration steps of 1 ms)" in out
+    assert main(["run", "square-arm", "--duration", "2", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert (data["measure"], data["frames"], data["integration_steps"]) == ("projection", 100, 2000)
+
+
+def test_run_in_image_mode_says_so_and_counts_the_lost_frames(tmp_path, capsys) -> None:
+    # The target's circle leaves the image (radius 400 px > 256 px half-height): frames without
+    # a detection, ridden through; the trace's own "lost" column counts them.
+    out = tmp_path / "t.npz"
+    argv = ["run", "paper-simulation", "--duration", "4", "--set", "camera.measure=image",
+            "--set", "scenario.circle.radius_px=400", "--set", "camera.max_lost_frames=100000",
+            "--set", "camera.frame_period_s=0.02", "--out", str(out)]
+    assert main(argv) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("measurement"))
+    lost = int(np.load(out)["lost"].sum())
+    assert lost > 10
+    assert "image" in line and f"{lost} lost frame(s) of 200" in line
+
+
+def test_run_and_validate_say_a_run_ends_before_the_steady_window(tmp_path, capsys) -> None:
+    assert main(["run", "paper-simulation", "--duration", "5"]) == 0
+    out = capsys.readouterr().out
+    rms = next(x for x in out.splitlines() if x.startswith("steady RMS"))
+    assert "no steady window" in rms and "metrics.settle_s = 10 s" in rms
+    assert main(["validate", "paper-experiment"]) == 0  # stops on reaching at 1.6 s
+    assert "no steady window: the run covered 1.6 s" in capsys.readouterr().out

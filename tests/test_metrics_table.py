@@ -77,3 +77,55 @@ def test_a_difference_cell_signs_and_colours_by_the_rule() -> None:
     assert diff_cell(2.0, 1.5) == f'<span style="color: {WORSE}">+0.5</span>'
     assert "±0" in diff_cell(1.5, 1.5)
     assert diff_cell(None, 1.0) == "—"
+
+
+def _played(preset, seconds: float) -> "RunView":
+    runner = Runner(preset)
+    runner.play()
+    for _ in range(int(round(seconds / 0.25))):
+        runner.tick(0.25)
+    return runner.view()
+
+
+def test_before_the_steady_window_the_figures_say_settling_not_a_penalty() -> None:
+    base = load_builtin("paper-simulation")  # settle_s = 10 s, a 60 s run
+    view = _played(base, 2.0)
+    assert view.t < base.metrics.settle_s
+    table = metrics_markdown(view.metrics, view)
+    for label in ("steady RMS e [px]", "steady max e [px]", "**tuner cost** [px]"):
+        assert _row(table, label)[0] == "settling (until t = 10 s)", label
+    assert "1e+03" not in table
+
+
+def test_a_run_shorter_than_the_steady_window_says_so() -> None:
+    base = load_builtin("paper-experiment")  # a step task of 10 s, settle 10 s, stops on reaching
+    view = _finished(base)
+    table = metrics_markdown(view.metrics, view)
+    cell = _row(table, "**tuner cost** [px]")[0]
+    assert cell.startswith("none: the run (10 s) ends before the steady window (t ≥ 10 s)")
+    assert _row(table, "steady RMS e [px]")[0] == cell
+    assert "1e+03" not in table
+
+
+def test_a_pinned_run_of_another_set_up_gets_no_delta() -> None:
+    base = with_values(load_builtin("paper-simulation"), {"scenario.duration_s": 12.0})
+    other = _finished(with_values(base, {"scenario.circle.radius_px": 40.0}))
+    live = _finished(base)
+    view = dataclasses.replace(live, reference=ReferenceView(
+        t_pinned=other.t, rerun=False, status=other.status, rows=other.rows,
+        history=other.history, metrics=other.metrics, changes=(), preset=other.preset))
+    table = metrics_markdown(view.metrics, view)
+    assert "Δ vs pinned" not in table.splitlines()[2]
+    assert "not comparable" in table and "scenario" in table
+    assert _signed(table) == []  # no coloured difference anywhere
+
+
+def test_a_speed_limit_shows_the_clipped_frames() -> None:
+    base = with_values(load_builtin("paper-simulation"),
+                       {"scenario.duration_s": 11.0, "robot.speed_limit_mm_s": 20.0})
+    view = _finished(base)
+    cells = _row(metrics_markdown(view.metrics, view), "clipped frames")
+    clipped, frames = (int(x) for x in cells[0].split(" / "))
+    assert frames == view.metrics.steps and 0 < clipped <= frames
+    plain = _finished(with_values(base, {"robot.speed_limit_mm_s": 0.0}))
+    assert "clipped frames" not in metrics_markdown(plain.metrics, plain)

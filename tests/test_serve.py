@@ -210,3 +210,29 @@ def test_the_dashboard_starts_without_the_optimiser_plotting_or_cluster_code():
                           text=True, timeout=START_TIMEOUT_S, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "loaded: []" in proc.stdout.splitlines(), proc.stdout[-1000:]
+
+
+def test_set_overrides_the_start_preset(monkeypatch, tmp_path: Path, capsys) -> None:
+    """serve --set KEY=VALUE opens the preset with the override, as run does."""
+    seen = {}
+
+    def fake_serve(args, preset, name, source, presets_dir, executor):
+        seen.update(preset=preset, name=name, source=source)
+        return 0
+
+    monkeypatch.setattr(S, "_serve", fake_serve)
+    args = parse("--preset", "paper-simulation", "--set", "camera.measure=image",
+                 "--set", "noise.seed=7", "--presets-dir", str(tmp_path), "--port", "0")
+    assert S.serve(args) == 0
+    assert seen["preset"].camera.measure == "image" and seen["preset"].noise.seed == 7
+    assert seen["name"] == "paper-simulation"
+    assert "--set camera.measure=image noise.seed=7" in seen["source"]
+
+
+@pytest.mark.parametrize("setting,expected", [
+    ("camera.measure=camera", "camera.measure"), ("novalue", "--set novalue: must be KEY=VALUE")])
+def test_a_bad_set_is_one_line_and_exit_2(tmp_path: Path, capsys, setting, expected) -> None:
+    args = parse("--set", setting, "--presets-dir", str(tmp_path), "--port", "0")
+    assert S.serve(args) == 2
+    err = capsys.readouterr().err
+    assert expected in err and "Traceback" not in err and len(err.strip().splitlines()) == 1

@@ -70,3 +70,20 @@ def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+def test_a_csv_trace_reads_back_every_float_exactly(tmp_path) -> None:
+    """Floats with 17 significant digits, tiny, huge, negative zero: read back bit for bit."""
+    import csv as _csv
+
+    from handeye_core.trace import COLUMNS, TraceWriter
+
+    rng = np.random.default_rng(5)
+    rows = rng.standard_normal((50, len(COLUMNS))) * 10.0 ** rng.integers(-300, 300, (50, 1))
+    rows[0, :3] = (0.1 + 0.2, -0.0, 1.0 / 3.0)
+    path = tmp_path / "t.csv"
+    with TraceWriter(path) as writer:
+        writer.write(rows)
+    with path.open() as handle:
+        back = np.array([[float(x) for x in r] for r in list(_csv.reader(handle))[1:]])
+    assert back.tobytes() == rows.tobytes()

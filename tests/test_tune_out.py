@@ -93,14 +93,15 @@ def test_an_impossible_speed_limit_is_refused_with_the_least_violation(tmp_path,
 
 def test_a_gain_held_on_a_bound_of_its_range_is_named(tmp_path, capsys) -> None:
     """--range k0=1:2 (the base's 60 lies above it, so the search starts on the upper bound; a
-    gain that small never catches the target in 12 s, so nothing beats it): the result names
-    the key, in the output with the flag that widens it and in [meta.tuned].on_bounds."""
+    gain that small never catches the target in 12 s, so nothing beats it, and
+    --write-unchanged writes it all the same): the result names the key, in the output with the flag that widens it and in [meta.tuned].on_bounds."""
     import math
 
     out = tmp_path / "bound.toml"
     assert main(["tune", "paper-simulation", "--gains", "controller.*.k0,controller.*.r",
                  "--range", "controller.*.k0=1:2", "--generations", "1", "--seeds", "1",
-                 "--duration", "12", "--popsize", "3", "--out", str(out)]) == 0
+                 "--duration", "12", "--popsize", "3", "--write-unchanged",
+                 "--out", str(out)]) == 0
     err = capsys.readouterr().err
     tuned = presets.load(out)
     k0 = tuned.controller.x.k0
@@ -156,3 +157,18 @@ def test_a_bad_limit_or_range_is_one_line_exit_2_and_nothing_runs(tmp_path, caps
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and words in err[0], err
     assert not out.exists()
+
+
+def test_a_tune_that_improved_nothing_says_so_and_writes_nothing(tmp_path, capsys) -> None:
+    """A budget spent on the base preset alone finds nothing better: exit 1, no file; asked
+    with --write-unchanged, the start preset's gains are written."""
+    out = tmp_path / "tuned.toml"
+    argv = ["tune", "paper-simulation", "--gains", "controller.*.k0", "--seeds", "1",
+            "--duration", "11", "--budget-s", "0.01", "--out", str(out)]
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    assert "no improvement" in err and "nothing written" in err and "Traceback" not in err
+    assert not out.exists()
+    assert main([*argv, "--write-unchanged"]) == 0
+    written = presets.load(out)
+    assert written.controller == presets.load_builtin("paper-simulation").controller

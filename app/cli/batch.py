@@ -38,8 +38,8 @@ from app.cli.limits import (BATCH_STEPS_PER_S, MAX_RUN_STEPS, MAX_SWEEP_RUNS, MA
 from app.cli.scaffold import (add_preset_arguments, check_job_arguments, long_job, progress_bar,
                               resolve_preset)
 from app.cli.robust import add_over_poses_arguments, run_robust_tune
-from app.cli.tune_common import (add_limit_arguments, bounds_report, finish_progress, tune_limits,
-                                 tune_line)
+from app.cli.tune_common import (add_limit_arguments, add_write_unchanged_argument, bounds_report,
+                                 finish_progress, nothing_improved, tune_limits, tune_line)
 from app.runtime.cluster import add_cluster_arguments
 
 
@@ -174,6 +174,7 @@ def add_tune_arguments(p: argparse.ArgumentParser) -> None:
                    help="stop after G generations (a search independent of the machine's "
                         "speed; the budget still applies)")
     add_limit_arguments(p)
+    add_write_unchanged_argument(p)
     p.add_argument("--out", required=True, help="the tuned preset to write (.toml)")
     p.add_argument("--max-steps", type=number(gt=0), default=MAX_RUN_STEPS, metavar="N",
                    help="refuse tuning runs of more integration steps each than this "
@@ -244,6 +245,8 @@ def run_tune(args: argparse.Namespace) -> int:
             print(f"\nhandeye-dashboard: {exc.line}; nothing written", file=sys.stderr)
             return 1
         finish_progress(result)
+        if nothing_improved(result, args):
+            return 1
         # As the dashboard's Save: an [expect] measured by the tuned preset's own run.
         saved, measured = measured_for_save(result.preset)
         with writing("--out", out):

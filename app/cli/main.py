@@ -47,7 +47,7 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
                "print the JSON Schema of preset files"),
     "sweep": ("app.cli.batch", "add_sweep_arguments", "run_sweep", "run a grid of parameter sets"),
     "tune": ("app.cli.batch", "add_tune_arguments", "run_tune",
-             "auto-tune gains by differential evolution"),
+             "auto-tune gains (differential evolution; CMA-ES with --over-poses)"),
     "study": ("app.cli.study", "add_study_arguments", "run_study_cmd",
               "studies over many runs: robustness (the controllers over a grid of camera poses)"),
     "report": ("app.cli.report", "add_report_arguments", "cmd_report",
@@ -74,22 +74,49 @@ def _fmt(value: Any, digits: int = 3) -> str:
     return str(value)
 
 
-def format_metrics(m: Metrics) -> str:
-    """Human-readable metrics, one per line."""
+def no_steady_window(m: Metrics, preset: Preset) -> str | None:
+    """Why a run has no steady figures when it ended before the steady window, else None."""
+    settle = preset.metrics.settle_s
+    if m.diverged or None not in m.steady_rms_px or m.duration_s > settle:
+        return None
+    return (f"no steady window: the run covered {m.duration_s:.3g} s, the window starts at "
+            f"metrics.settle_s = {settle:g} s")
+
+
+def measurement_line(m: Metrics, preset: Preset) -> str:
+    """How the hand was measured, and in image mode how many frames had no detection."""
+    if preset.camera.measure == "image":
+        return (f"image (each frame rendered, the marker found by blob detection): "
+                f"{m.lost_frames} lost frame(s) of {m.steps}")
+    return "projection (the exact projection of the hand, + noise)"
+
+
+def format_metrics(m: Metrics, preset: Preset) -> str:
+    """Human-readable metrics, one per line. A camera frame is one measurement and command; an
+    integration step is one sim.dt_s of the hand's motion (several per frame when
+    camera.frame_period_s > sim.dt_s)."""
+    frame_ms = preset.frame_dt_s * 1e3
+    steps = m.steps * preset.steps_per_frame
+    steady_why = no_steady_window(m, preset)
     rows = [
         ("status", m.status + (f" at t = {m.diverged_at_s:.3f} s: {m.diverge_reason}" if m.diverged
                                else f" at t = {m.lost_at_s:.3f} s: {m.lost_reason}"
                                if m.status == "lost" else "")),
-        ("simulated", f"{m.duration_s:.3f} s in {m.steps} steps"),
+        ("measurement", measurement_line(m, preset)),
+        ("simulated", f"{m.duration_s:.3f} s: {m.steps} camera frames of {frame_ms:g} ms "
+                      f"({steps} integration steps of {preset.sim.dt_s * 1e3:g} ms)"),
         ("catch-up time (s)", _fmt(m.catch_up_s)),
-        ("steady RMS error x / y (px)", _fmt(m.steady_rms_px)),
-        ("steady max error x / y (px)", _fmt(m.steady_max_px)),
+        ("steady RMS error x / y (px)", steady_why or _fmt(m.steady_rms_px)),
+        ("steady max error x / y (px)", steady_why or _fmt(m.steady_max_px)),
         ("reach time (s)", _fmt(m.reach_s)),
         ("final error (px)", _fmt(m.final_error_px)),
         ("effort RMS u_x / u_y (mm/s)", _fmt(m.effort_rms_mm_s)),
         ("effort max u_x / u_y (mm/s)", _fmt(m.effort_max_mm_s)),
         ("chatter u_x / u_y (mm/s^2)", _fmt(m.chatter_mm_s2)),
     ]
+    if preset.robot.speed_limit_mm_s > 0:
+        rows.append(("clipped frames", f"{m.clipped_frames} of {m.steps} (speed limit "
+                                       f"{preset.robot.speed_limit_mm_s:g} mm/s, workspace)"))
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
 
@@ -111,10 +138,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     else:
         metrics = Simulation(preset, record=False).run().metrics
     if args.json:
-        print(json.dumps({"preset": source, **metrics.to_dict()}, indent=2))
+        # "steps" is kept for scripts that read it: it counts camera frames, as "frames" does.
+        print(json.dumps({"preset": source, "measure": preset.camera.measure,
+                          "frames": metrics.steps,
+                          "integration_steps": metrics.steps * preset.steps_per_frame,
+                          **metrics.to_dict()}, indent=2))
     else:
         print(f"preset: {source}")
-        print(format_metrics(metrics))
+        print(format_metrics(metrics, preset))
         if args.out is not None:
             print(f"trace: {args.out} ({rows} rows)")
     return 1 if metrics.diverged or metrics.status == "lost" else 0
@@ -156,6 +187,9 @@ def cmd_validate(args: argparse.Namespace) -> int:
                                    else "")
         if metrics.status == "lost":
             detail = f"marker lost: {metrics.lost_reason}" + (f"; {detail}" if detail else "")
+        steady_why = no_steady_window(metrics, preset)
+        if steady_why is not None:
+            detail = steady_why + (f"; {detail}" if detail else "")
         rows.append((source, "PASS" if ok else "FAIL", status, _fmt(metrics.catch_up_s),
                      _fmt(metrics.steady_rms_px), detail))
     header = ("preset", "result", "status", "catch-up s", "steady RMS x / y px", "expect")
@@ -183,7 +217,8 @@ def add_run_arguments(run: argparse.ArgumentParser) -> None:
     add_preset_arguments(run, shortcuts=True,
                          set_help="override any preset key by its dotted path, e.g. "
                                   "controller.x.k0=80")
-    run.add_argument("--out", help="write the trace, one row per controller step (.csv or .npz)")
+    run.add_argument("--out", help="write the trace, one row per camera frame (.csv or .npz; "
+                                   ".npz keeps every float exactly)")
     run.add_argument("--json", action="store_true", help="print the metrics as JSON")
     run.add_argument("--max-steps", type=number(gt=0), default=MAX_RUN_STEPS, metavar="N",
                      help="refuse a run of more integration steps (scenario.duration_s / "

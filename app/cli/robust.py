@@ -30,7 +30,8 @@ from app.cli.args import check_output, number, writing
 from app.cli.limits import (BATCH_STEPS_PER_S, check_size, run_steps, size_label,
                             weighted_steps)
 from app.cli.scaffold import check_job_arguments, long_job, resolve_preset
-from app.cli.tune_common import bounds_report, finish_progress, tune_limits, tune_line
+from app.cli.tune_common import (bounds_report, finish_progress, nothing_improved, tune_limits,
+                                  tune_line)
 
 
 def add_over_poses_arguments(p: argparse.ArgumentParser) -> None:
@@ -111,6 +112,8 @@ def run_robust_tune(args: argparse.Namespace) -> int:
             print(f"\nhandeye-dashboard: {exc.line}; nothing written", file=sys.stderr)
             return 1
         finish_progress(result, label)
+        if nothing_improved(result, args, label):
+            return 1
         # As the dashboard's Save and a plain tune: an [expect] measured by the tuned preset's own
         # run, at the nominal pose (the run validate makes).
         tuned, measured = expectations.measured_for_save(result.preset)

@@ -68,6 +68,9 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--preset", default=store.DEFAULT_PRESET,
                         help="preset to start with: a .toml path, a name in --presets-dir, or a "
                              f"built-in ({', '.join(store.builtin_names())})")
+    parser.add_argument("--set", action="append", metavar="KEY=VALUE",
+                        help="override a key of the start preset by its dotted path, e.g. "
+                             "camera.measure=image (repeatable; as run, sweep and tune take it)")
     parser.add_argument("--presets-dir", type=Path, default=None,
                         help="folder of your presets, which the Presets tab lists beside the "
                              "read-only built-ins and saves to (default: "
@@ -109,12 +112,15 @@ def serve(args: argparse.Namespace) -> int:
     for stale in store.remove_stale_temporaries(presets_dir):
         logging.getLogger(__name__).info("removed %s, left by an interrupted save", stale.name)
     try:
-        source, preset = store.resolve(args.preset, presets_dir)
+        over = store.parse_set_args(args.set or [])
+        source, preset = store.resolve(args.preset, presets_dir, over)
     except store.PresetError as exc:
         print("\n".join(exc.problems), file=sys.stderr)
         return 2
     name = source.removeprefix("builtin:")
     name = Path(name).stem if name.endswith(".toml") else name
+    if args.set:  # the terminal line names what is on screen: the preset and its overrides
+        source += " with --set " + " ".join(args.set)
     if not is_loopback(args.host):
         print(f"handeye-dashboard: WARNING: listening on {args.host}: anyone who can reach this "
               "address can control the dashboard and save presets in "

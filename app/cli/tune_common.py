@@ -14,6 +14,27 @@ from app.cli.args import number
 from app.cli.scaffold import progress_bar
 
 
+def add_write_unchanged_argument(p: argparse.ArgumentParser) -> None:
+    """--write-unchanged: write the output even when the tune lowered no cost."""
+    p.add_argument("--write-unchanged", action="store_true",
+                   help="write --out even when the search found nothing better than the start "
+                        "preset (by default such a tune says so, writes nothing and exits 1)")
+
+
+def nothing_improved(result: TuneResult, args: argparse.Namespace, label: str = "cost") -> bool:
+    """True, after saying so on stderr, when the tune lowered no cost and --write-unchanged was
+    not given: the caller then writes nothing and exits 1."""
+    if result.cost_after < result.cost_before or args.write_unchanged:
+        return False
+    stopped = " (stopped)" if result.stopped else ""
+    print(f"\nhandeye-dashboard: no improvement: {label} {cost_text(result.cost_before)} -> "
+          f"{cost_text(result.cost_after)} after {result.evaluations} parameter sets, "
+          f"{result.generations} generations in {result.elapsed_s:.1f} s{stopped}; nothing "
+          f"written to {args.out} (raise --budget-s, tune fewer gains, or give --write-unchanged)",
+          file=sys.stderr)
+    return True
+
+
 def add_limit_arguments(p: argparse.ArgumentParser) -> None:
     """--max-speed-mm-s, --fov-margin-px and --range of `tune`."""
     g = p.add_argument_group("hard limits: gains breaking one are never returned (docs/tuning.md)")

@@ -18,6 +18,7 @@ from ..errors import PresetError
 from ..files import atomic_write_text
 from ..params import Preset
 from .codec import dumps, load, loads
+from .problems import suggest
 
 BUILTIN_PACKAGE = "handeye_presets"
 DEFAULT_PRESET = "paper-simulation"
@@ -67,7 +68,8 @@ def builtin_text(name: str) -> str:
 def load_builtin(name: str, overrides: Mapping[str, Any] | None = None) -> Preset:
     """Load a built-in preset by name."""
     if name not in builtin_names():
-        raise PresetError([f"{name}: unknown preset (built-ins: {', '.join(builtin_names())})"])
+        raise PresetError([f"{name}: unknown preset{_did_you_mean(name)} (built-ins: "
+                           f"{', '.join(builtin_names())})"])
     return loads(builtin_text(name), f"builtin:{name}", overrides)
 
 
@@ -92,8 +94,15 @@ def resolve(spec: str, presets_dir: str | Path | None = None,
         return f"builtin:{stem}", load_builtin(stem, overrides)
     if path.exists():
         return str(path), load(path, overrides)
-    raise PresetError([f"{spec}: unknown preset: not a file, and not a built-in "
-                       f"({', '.join(builtin_names())})"])
+    mine = [p.stem for p in list_folder(presets_dir)] if presets_dir is not None else []
+    raise PresetError([f"{spec}: unknown preset{_did_you_mean(stem, mine)}: not a file, and not "
+                       f"a built-in ({', '.join(builtin_names())})"])
+
+
+def _did_you_mean(name: str, mine: list[str] | None = None) -> str:
+    """`` (did you mean NAME?)`` for the closest built-in or folder preset name, else ""."""
+    hint = suggest(name, [*builtin_names(), *(mine or [])])
+    return f" (did you mean {hint}?)" if hint else ""
 
 
 def list_folder(folder: str | Path) -> list[Path]:
