@@ -154,3 +154,18 @@ def test_log_spacing_boxes_show_the_values_used(dash: Dashboard) -> None:
     assert log and s.log1.value and s.start1.value == lo and s.start1.precision >= 3
     spec = parse_grid(f"controller.*.delta0=log:{s.start1.value}:{s.stop1.value}:3")
     assert spec.values[0] == pytest.approx(lo) and f"{lo:g}" == f"{round(lo, s.start1.precision):g}"
+
+
+def test_load_of_another_preset_clears_the_sweep_it_no_longer_belongs_to(
+        dash: Dashboard, client: RecordingClient) -> None:
+    setup_small(dash, n=2)
+    s = dash.sweep
+    press(s.run_button, client)
+    wait_for(lambda: s.outcome is not None, what="the sweep")
+    assert s.image.visible and not s.apply_button.disabled
+    dash.presets.dropdown.value = "square-arm (built-in)"
+    assert dash.presets.load_selected(client)
+    assert s.outcome is None and not s.image.visible and s.apply_button.disabled
+    assert "Cleared by Load of **square-arm**" in s.status.content
+    assert "paper-simulation" in s.status.content
+    assert s.apply_best(client) != []  # nothing left to apply

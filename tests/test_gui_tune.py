@@ -154,3 +154,37 @@ def test_the_tune_request_carries_the_hard_limits_of_the_command_line(dash: Dash
     with pytest.raises(store.PresetError) as exc:
         t.request()
     assert "FOV margin px" in exc.value.problems[0]
+
+
+def test_load_of_another_preset_clears_the_tuning_result(dash: Dashboard,
+                                                         client: RecordingClient) -> None:
+    t = dash.tune
+    assert dash.editor.change({"metrics.settle_s": 1.0}) == []
+    t.gains.value, t.budget.value, t.seeds.value, t.run_length.value = "k0", 600.0, 1, 3.0
+    assert t.start(client)
+    press(t.stop_button, client)
+    wait_for(lambda: t.result is not None, what="the stopped tuning run")
+    t._on_done(dataclasses.replace(t.result, cost_after=t.result.cost_before - 1.0))
+    assert not t.apply_button.disabled
+    dash.presets.dropdown.value = "square-arm (built-in)"
+    assert dash.presets.load_selected(client)
+    assert t.result is None and t.apply_button.disabled
+    assert "Cleared by Load of **square-arm**" in t.status.content
+    assert "paper-simulation" in t.status.content
+
+
+def test_a_tune_that_ends_after_a_load_is_not_offered(dash: Dashboard,
+                                                      client: RecordingClient) -> None:
+    t = dash.tune
+    assert dash.editor.change({"metrics.settle_s": 1.0}) == []
+    t.gains.value, t.budget.value, t.seeds.value, t.run_length.value = "k0", 600.0, 1, 3.0
+    assert t.start(client)
+    press(t.stop_button, client)
+    wait_for(lambda: t.result is not None, what="the stopped tuning run")
+    done = dataclasses.replace(t.result, cost_after=t.result.cost_before - 1.0)
+    t._show_start(t.request())  # a new tune starts on paper-simulation...
+    dash.presets.dropdown.value = "square-arm (built-in)"
+    assert dash.presets.load_selected(client)  # ...square-arm is loaded while it runs...
+    t._on_done(done)  # ...and it ends
+    assert t.result is None and t.apply_button.disabled
+    assert "was loaded meanwhile" in t.status.content

@@ -139,12 +139,27 @@ class SweepPanel(JobPanel):
         self.apply_button = gui.add_button("Apply best", disabled=True,
                                            hint="put the best point's values on screen")
         self.outcome: SweepOutcome | None = None
+        self._loads = editor.loads  # the Load the shown sweep belongs to
+        self._swept = editor.loaded_name
+        editor.add_load_listener(self._on_load)
         self._set_range(1)
         self._set_range(2)
         self.key1.on_update(lambda _e: self._set_range(1))
         self.key2.on_update(lambda _e: self._set_range(2))
         self.run_button.on_click(lambda e: self.start(e.client))
         self.apply_button.on_click(lambda e: self.apply_best(e.client))
+
+    def _on_load(self, name: str) -> None:
+        """A map swept around the preset before a Load is not this preset's: cleared."""
+        if self.outcome is None:
+            return
+        self.outcome = None
+        self.apply_button.disabled = True
+        self.image.visible = False
+        self.axes_text.content = ""
+        self.cell.options = ("(no sweep yet)",)
+        self.status.content = (f"Cleared by Load of **{name}**: the last sweep was around "
+                               f"{self._swept}. Run the sweep again for {name}.")
 
     # -- inputs -----------------------------------------------------------------------------------
     def _set_range(self, axis: int) -> None:
@@ -187,6 +202,7 @@ class SweepPanel(JobPanel):
         return self.job_controls.start(client, "Sweep", self.request, self._work, self._show_start)
 
     def _show_start(self, req: SweepRequest) -> str:
+        self._loads, self._swept = self.editor.loads, self.editor.loaded_name
         self.outcome = None  # the previous one is no longer what the panel offers to apply
         self.apply_button.disabled = True
         n = int(np.prod([len(parse_grid(s)) for s in req.specs])) * len(req.seeds)
@@ -206,6 +222,11 @@ class SweepPanel(JobPanel):
         return SweepOutcome(req, result, grid, best, best_value, time.perf_counter() - t0)
 
     def _on_done(self, out: SweepOutcome) -> None:
+        if self.editor.loads != self._loads:  # another preset was loaded while it ran
+            self.status.content = (f"The sweep around **{self._swept}** finished after "
+                                   f"**{self.editor.loaded_name}** was loaded: not shown. Run it "
+                                   "again for this preset.")
+            return
         self.show(out)
         self.apply_button.disabled = out.best is None
         self.outcome = out  # last: whoever sees the outcome sees the panel that shows it

@@ -99,8 +99,21 @@ class TunePanel(JobPanel):
                                            hint="put the tuned gains on screen (then save them "
                                                 "as a preset in the Presets tab)")
         self.result: TuneResult | None = None
+        self._loads = editor.loads  # the Load its shown result belongs to
+        self._tuned_on = editor.loaded_name  # the preset it was tuned on
+        editor.add_load_listener(self._on_load)
         self.tune_button.on_click(lambda e: self.start(e.client))
         self.apply_button.on_click(lambda e: self.apply(e.client))
+
+    def _on_load(self, name: str) -> None:
+        """A result tuned on the preset before a Load is not offered for the one loaded now."""
+        if self.result is None:
+            return  # nothing shown to clear (a tune still going is labelled when it ends)
+        was = self._tuned_on
+        self.result = None
+        self.apply_button.disabled = True
+        self.status.content = (f"Cleared by Load of **{name}**: the last tuning result was of "
+                               f"{was}. Press Tune to tune {name}.")
 
     def request(self) -> TuneRequest:
         """The tuning run the controls describe, validated (PresetError naming the field)."""
@@ -147,6 +160,8 @@ class TunePanel(JobPanel):
             raise PresetError([text])
 
     def _show_start(self, req: Any) -> str:
+        self._loads = self.editor.loads
+        self._tuned_on = getattr(req, "base_name", self.editor.loaded_name)
         self.result = None  # the previous one is no longer what the panel offers to apply
         self.apply_button.disabled = True
         if isinstance(req, RobustTuneRequest):
@@ -176,6 +191,15 @@ class TunePanel(JobPanel):
                               stop_requested=lambda: job.stop_requested)
 
     def _on_done(self, result: TuneResult) -> None:
+        if self.editor.loads != self._loads:  # another preset was loaded while it ran
+            self.result = None
+            self.apply_button.disabled = True
+            self.status.content = (f"Tuned **{self._tuned_on}** (cost "
+                                   f"{cost_text(result.cost_before)} → "
+                                   f"{cost_text(result.cost_after)} px), but "
+                                   f"**{self.editor.loaded_name}** was loaded meanwhile: not "
+                                   "offered to apply. Tune again on this preset.")
+            return
         stopped = " (**stopped**; best so far)" if result.stopped else ""
         values = ", ".join(f"{k.split('.', 1)[1]} = {v:.4g}" for k, v in result.values.items())
         self.status.content = (f"Cost **{cost_text(result.cost_before)} → "
