@@ -129,3 +129,44 @@ def test_tune_over_poses_refuses_bad_input_and_runs_with_stop_and_apply(
     if r.cost_after < r.cost_before:
         press(t.apply_button, client)
         assert dash.editor.preset.meta.tuned.robust.poses == 2
+
+
+def _fake_map(rms: np.ndarray, rid: int):
+    from app.runtime.robust_map import MapResult
+
+    n = rms.shape[0]
+    axis = tuple(float(v) for v in np.linspace(-30, 30, n))
+    summary = {"worst_steady_rms_px": float(np.nanmax(rms)), "median_steady_rms_px": 1.0,
+               "best_steady_rms_px": float(np.nanmin(rms)), "diverged": 0, "never_caught": 0,
+               "out_of_view": 0, "caught": n * n, "in_view": n * n}
+    return MapResult(rid, axis, axis, rms, np.full(rms.shape, "ok"), summary, 0.1)
+
+
+def _pixels_of(img: np.ndarray, t: float) -> int:
+    from app.gui.widgets import heatmap
+
+    return int(np.all(img == heatmap.colour_map(np.array(t)), axis=2).sum())
+
+
+def test_the_map_keeps_its_colours_between_updates_and_has_a_control(live: Dashboard) -> None:
+    """A 3 px pose is drawn at the middle of the default 0.3-30 px log bar (log10(3/0.3) /
+    log10(100) = 0.5) whether the other poses err 90 px or 1 px; the colour-top control moves
+    it; the table under the map gives every pose's value, the nominal one in bold."""
+    r = live.robustness
+    r.enabled.value = False  # no live computation in between: only what is drawn here
+    r.enabled.value = True
+    r.map.cancel()
+    before = np.array([[90.0, 93.0, 80.0], [70.0, 3.0, 60.0], [85.0, 50.0, 40.0]])
+    after = np.array([[1.0, 1.2, 1.33], [1.1, 3.0, 0.9], [1.3, 1.0, 1.2]])
+    r._show(_fake_map(before, 10**6))
+    first = r.image.image
+    r._show(_fake_map(after, 10**6 + 1))
+    second = r.image.image
+    cell_px = _pixels_of(first, 0.5)
+    assert cell_px > 100 and _pixels_of(second, 0.5) == cell_px  # the same colour, same size
+    assert "**3**" in r.table.content and "1.33" in r.table.content
+    assert "0.3 (dark) to 30 px" in r.state.content
+    r.colour_top.value = 3.0  # 3 px is now the top: yellow
+    assert _pixels_of(r.image.image, 0.5) < cell_px // 4
+    assert "0.03 (dark) to 3 px" in r.state.content
+    r.colour_top.value = 30.0

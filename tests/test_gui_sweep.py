@@ -9,6 +9,7 @@ import pytest
 
 from app.gui.dashboard import Dashboard
 from app.gui.panels.sweep import default_range, sweep_keys
+from app.gui.widgets import heatmap
 from helpers import RecordingClient, press, wait_for
 from handeye_core.params import AxisGains, field_info
 from handeye_core.sweep import parse_grid, seeds_for, sweep, with_values
@@ -57,7 +58,7 @@ def test_heat_map_equals_the_core_sweep_and_apply_best_goes_through_the_editor(
     want = np.maximum(ref.grid("effort_rms_mm_s_x"), ref.grid("effort_rms_mm_s_y"))
     np.testing.assert_allclose(out.grid, want, rtol=1e-12, equal_nan=True)
     h, w = s.image.image.shape[:2]
-    assert s.image.visible and h == w + 20 and w % 3 == 0  # 3 x 3 square cells, colour bar under
+    assert s.image.visible and w > h  # the map with its ticks, and the colour bar at its right
     i, j = np.unravel_index(np.nanargmin(want), want.shape)
     assert out.best == {"controller.*.k0": ref.axes[0].values[i],
                         "controller.x.r": ref.axes[1].values[j]}
@@ -129,8 +130,19 @@ def test_a_1d_sweep_on_key_1_is_drawn_as_rows(dash: Dashboard, client: Recording
     s.key2.value = "none"
     press(s.run_button, client)
     wait_for(lambda: s.outcome is not None, what="the sweep")
-    h, w = s.image.image.shape[:2]
-    assert h - 20 == 4 * w  # one column of 4 square cells (and the colour bar)
+    img, g = s.image.image, s.outcome.grid
+    # one column of 4 square cells: the first cell's colour block is as tall as four cells
+    # stacked only if every cell shares it, so look at the column under the first cell instead
+    first = tuple(heatmap.colour_map(heatmap.auto_scale(g).to_unit(g[:1]))[0])
+    same = np.all(img == first, axis=2)
+    ys, xs = np.nonzero(same)
+    x0 = xs.min()  # the map lies left of its colour bar (which holds every colour too)
+    y0 = ys[xs == x0].min()
+    cell = int(np.argmin(same[y0, x0:])) or same.shape[1] - x0  # the first cell's width
+    x, y = x0 + cell // 4, y0 + cell // 4  # off the outline and the cross-hair
+    below = [tuple(img[y + k * cell, x]) for k in range(4)]
+    want = [tuple(c) for c in heatmap.colour_map(heatmap.auto_scale(g).to_unit(g))]
+    assert below == want and tuple(img[y, x + cell + 1]) != want[0]  # nothing right of it
     assert "rows ↓" in s.axes_text.content and "columns" not in s.axes_text.content
 
 

@@ -50,3 +50,38 @@ def test_position_index_is_fractional_and_log_aware() -> None:
     assert heatmap.position_index([1.0, 10.0, 100.0], 10.0, log=True) == pytest.approx(1.0)
     assert heatmap.position_index([1.0, 10.0, 100.0], 1000.0, log=True) == pytest.approx(2.0)
     assert heatmap.position_index([0.0, 2.0], 0.5, log=False) == pytest.approx(0.25)
+
+
+def test_a_figure_draws_its_cells_on_the_fixed_scale_with_ticks_and_a_bar() -> None:
+    """On Scale(0.3, 30, log) a 3 px cell sits at log10(3 / 0.3) / log10(100) = 0.5 of the ramp,
+    a 300 px one at the top (clamped), whatever else the grid holds."""
+    import math
+
+    cell = 30
+    grid = np.array([[3.0, 300.0], [0.3, np.nan]])
+    scale = heatmap.Scale(0.3, 30.0, log=True)
+    img = heatmap.figure(grid, rows=[10.0, -10.0], cols=[-20.0, 20.0], row_label="pitch deg",
+                         col_label="yaw deg", unit="px", scale=scale, cell=cell)
+    want = {(0, 0): 0.5, (0, 1): 1.0, (1, 0): 0.0}
+    colours = {k: tuple(heatmap.colour_map(np.array(t))) for k, t in want.items()}
+    # find the cells by their colours: each one is a cell x cell block of one colour
+    for (r, c), colour in colours.items():
+        hit = np.all(img == colour, axis=2)
+        ys, xs = np.nonzero(hit)
+        assert len(ys) >= (cell - 4) ** 2, (r, c)
+    y00 = np.nonzero(np.all(img == colours[(0, 0)], axis=2))[0].min()
+    x00 = np.nonzero(np.all(img == colours[(0, 0)], axis=2))[1].min()
+    assert tuple(img[y00 + cell + 5, x00 + 5]) == colours[(1, 0)]  # row 2 under row 1
+    assert tuple(img[y00 + 5, x00 + cell + 5]) == colours[(0, 1)]  # column 2 right of column 1
+    # the bar: a vertical ramp right of the map, its top the top colour, its bottom the lowest
+    bar_x = x00 + 2 * cell + 15
+    column = img[y00:y00 + 2 * cell, bar_x]
+    assert tuple(column[0]) == tuple(heatmap.colour_map(np.array(1.0)))
+    assert tuple(column[-1]) == tuple(heatmap.colour_map(np.array(0.0)))
+    # ticks and names are drawn (dark ink) left of and under the map, and right of the bar
+    assert (img[y00:y00 + 2 * cell, :x00 - 2] < 128).any()
+    assert (img[y00 + 2 * cell + 2:, x00:x00 + 2 * cell] < 128).any()
+    assert (img[y00:y00 + 2 * cell, bar_x + 12:] < 128).any()
+    assert [round(v, 6) for _, v in scale.ticks()] == [0.3, 1.0, 3.0, 10.0, 30.0]
+    assert [round(t, 6) for t, _ in scale.ticks()][2] == 0.5 and math.isclose(
+        scale.ticks()[1][0], math.log10(1 / 0.3) / 2)

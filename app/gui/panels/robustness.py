@@ -7,8 +7,10 @@ after a short quiet time (debounce), a newer change superseding an older computa
 run never waits for it. The map is the study's (handeye_core/study.py: the same poses, out-of-view
 rule and steady RMS, one seed, runs of ``metrics.settle_s`` + the steady window): yaw across,
 the highest pitch on top (as the study's figure), crossed cells not caught, the nominal pose under
-the white cross-hair. The line
-under it says worst and median and whether the map is up to date or updating. The view can be
+the white cross-hair, the axes ticked in degrees, and a colour bar in px on a fixed log scale
+(from "Map colour top px" / 100 to it, default DEFAULT_COLOUR_TOP_PX): a colour means the same
+error before and after a change. A table under it gives every pose's value. The line under it says
+worst and median and whether the map is up to date or updating. The view can be
 turned off (nothing is computed) and its grid changed; a bad grid is refused with its reason and
 nothing is computed.
 """
@@ -34,6 +36,8 @@ from app.runtime.robust_map import LiveMap, MapResult
 DEFAULT_GRID = "-40:40:5"
 #: Seconds of steady window after metrics.settle_s each map run lasts (the map is of steady RMS).
 DEFAULT_STEADY_S = 5.0
+#: The top of the map's colour bar, px (yellow; larger errors too); the bar starts 100 x lower.
+DEFAULT_COLOUR_TOP_PX = 30.0
 #: Most runs of one live map (a bigger grid is a job for the Robustness study folder).
 MAX_MAP_RUNS = 400
 #: Most integration steps of one live map, over its runs (25 runs of 15 s at 1 ms are 375 000):
@@ -55,11 +59,15 @@ class RobustnessPanel:
         self.pitch = gui.add_text("Map pitch deg", DEFAULT_GRID, hint="A:B:N pitch offsets")
         self.steady = gui.add_number("Map steady window s", DEFAULT_STEADY_S, min=0.1,
                                      hint="each map run lasts metrics.settle_s + this")
+        self.colour_top = gui.add_number(
+            "Map colour top px", DEFAULT_COLOUR_TOP_PX, min=0.01,
+            hint="the colour bar's top (yellow), px: a fixed log scale from this / 100 to this, "
+                 "so colours keep their meaning between updates")
         self.image = gui.add_image(np.full((8, 8, 3), 255, np.uint8),
-                                   label="Steady RMS over camera poses (yaw left to right, pitch "
-                                         "top = highest; + nominal pose; crossed: not caught or "
-                                         "out of view; colour dark = low)",
+                                   label="Steady RMS over camera poses (white +: nominal pose; "
+                                         "crossed: not caught or out of view)",
                                    format="png", visible=False)
+        self.table = gui.add_markdown("")
         self.state = gui.add_markdown("Robustness map: off" if not enabled else
                                       "Robustness map: **updating…**")
         self.result: MapResult | None = None
@@ -69,6 +77,7 @@ class RobustnessPanel:
         for handle in (self.yaw, self.pitch, self.steady):
             handle.on_update(lambda e: self._control_changed(e.client))
         self.enabled.on_update(lambda e: self._control_changed(e.client))
+        self.colour_top.on_update(lambda e: self._redraw())
 
     # -- requests ---------------------------------------------------------------------------------
     def grid(self, preset: Preset | None = None) -> tuple[tuple[float, ...], tuple[float, ...],
@@ -119,6 +128,7 @@ class RobustnessPanel:
         if not self.enabled.value:
             self.map.cancel()
             self.image.visible = False
+            self.table.content = ""
             self.state.content = "Robustness map: off"
             return
         if self.request() is None and self.problem:
@@ -138,23 +148,40 @@ class RobustnessPanel:
                                                       ("out_of_view", "out of view")) if s[k]]
         extra = f" ({', '.join(fails)})" if fails else ""
         best = s["best_steady_rms_px"]
-        scale = "" if best is None else f" · colours {best:.3g} (dark) to {worst:.3g} px"
+        sc = self.scale()
+        scale = f" · colours: log, {sc.lo:.3g} (dark) to {sc.hi:.3g} px (yellow) and above"
         return (f"Robustness map: {state} · {nums} · caught {s['caught']}/{s['in_view']}{extra}"
                 f" · {len(r.yaw)} x {len(r.pitch)} poses in {r.compute_s:.2f} s{scale}")
+
+    def scale(self) -> heatmap.Scale:
+        """The colour bar's fixed scale (log, top / 100 to top px)."""
+        top = float(self.colour_top.value)
+        top = top if math.isfinite(top) and top > 0 else DEFAULT_COLOUR_TOP_PX
+        return heatmap.Scale(top / 100.0, top, log=True)
+
+    def _redraw(self) -> None:
+        """Draw the last map again on the colour scale now set (nothing is recomputed)."""
+        if self.result is not None and self.enabled.value:
+            self._draw(self.result)
+
+    def _draw(self, r: MapResult) -> None:
+        cell = int(max(12, min(48, MAP_WIDTH_PX // max(len(r.yaw), len(r.pitch)))))
+        # Rows flipped: the highest pitch on top, as in the study's figure (docs/robustness.png).
+        nominal = (len(r.pitch) - 1 - heatmap.position_index(r.pitch, 0.0, False),
+                   heatmap.position_index(r.yaw, 0.0, False))
+        self.image.image = heatmap.figure(
+            r.rms[::-1], rows=r.pitch[::-1], cols=r.yaw, row_label="pitch deg",
+            col_label="yaw deg", unit="px", scale=self.scale(), cell=cell, current=nominal)
+        self.image.visible = True
+        self.table.content = pose_table(r)
+        self.state.content = self._line("**up to date**" if self.map.up_to_date
+                                        else "**updating…**")
 
     def _show(self, r: MapResult) -> None:
         if not self.enabled.value:
             return
         self.result = r
-        cell = int(max(12, min(48, MAP_WIDTH_PX // max(len(r.yaw), len(r.pitch)))))
-        # Rows flipped: the highest pitch on top, as in the study's figure (docs/robustness.png).
-        nominal = (len(r.pitch) - 1 - heatmap.position_index(r.pitch, 0.0, False),
-                   heatmap.position_index(r.yaw, 0.0, False))
-        self.image.image = heatmap.with_colour_bar(heatmap.render(r.rms[::-1], cell,
-                                                                  current=nominal))
-        self.image.visible = True
-        self.state.content = self._line("**up to date**" if self.map.up_to_date
-                                        else "**updating…**")
+        self._draw(r)
 
     def _error(self, text: str) -> None:
         self.state.content = f"Robustness map: **failed**: {text}"
@@ -163,4 +190,20 @@ class RobustnessPanel:
         self.map.close()
 
 
-__all__ = ["DEFAULT_GRID", "MAX_MAP_RUNS", "RobustnessPanel"]
+def pose_table(r: MapResult) -> str:
+    """Every pose's steady RMS, px, as a markdown table: pitch rows (highest first), yaw columns;
+    "—" where the run was not caught or out of view; the nominal pose in bold."""
+    head = "| pitch \\ yaw [deg] | " + " | ".join(f"{y:g}" for y in r.yaw) + " |"
+    lines = [head, "|---|" + "---|" * len(r.yaw)]
+    for i in reversed(range(len(r.pitch))):
+        cells = []
+        for j, y in enumerate(r.yaw):
+            v = float(r.rms[i, j])
+            text = f"{v:.3g}" if math.isfinite(v) else "—"
+            cells.append(f"**{text}**" if r.pitch[i] == 0 and y == 0 else text)
+        lines.append(f"| {r.pitch[i]:g} | " + " | ".join(cells) + " |")
+    return "Steady RMS [px] per pose (bold: nominal):\n\n" + "\n".join(lines)
+
+
+__all__ = ["DEFAULT_COLOUR_TOP_PX", "DEFAULT_GRID", "MAX_MAP_RUNS", "RobustnessPanel",
+           "pose_table"]

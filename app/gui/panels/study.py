@@ -179,13 +179,18 @@ class StudyPanel(JobPanel):
         current = None
         if 0.0 in m.yaw and 0.0 in m.pitch and m.distances[d] in (m.nominal_mm, None):
             current = (float(len(m.pitch) - 1 - m.pitch.index(0.0)), float(m.yaw.index(0.0)))
-        self.image.image = heatmap.with_colour_bar(heatmap.render(grid, cell=cell, current=current))
+        # One scale for every preset and distance of the study: switching keeps the colours.
+        scale = heatmap.auto_scale(np.concatenate([np.ravel(pm.rms) for pm in out.maps]))
+        self.image.image = heatmap.figure(
+            grid, rows=m.pitch[::-1], cols=m.yaw, row_label="pitch deg", col_label="yaw deg",
+            unit="px", scale=scale, cell=cell, current=current)
         self.image.visible = True
         fails = int(np.isin(m.state[d], ("diverged", "never caught")).sum())
         unseen = int((m.state[d] == "out of view").sum())
         finite = grid[np.isfinite(grid)]
-        scale = (f"colour: steady RMS {finite.min():.3g} px (dark) → {finite.max():.3g} px "
-                 f"(yellow)" if finite.size else "no pose has a value")
+        scale_text = (f"colour: steady RMS {scale.lo:.3g} px (dark) → {scale.hi:.3g} px (yellow), "
+                      f"{'log, ' if scale.log else ''}one scale for the whole study"
+                      if finite.size else "no pose has a value")
         crossed = f"diverged or never caught ({fails})"
         if unseen:
             crossed += (f", out of view ({unseen}: the camera does not see the hand or the "
@@ -193,7 +198,7 @@ class StudyPanel(JobPanel):
         self.axes_text.content = "  \n".join([
             f"columns → yaw deg: {heatmap.ticks(m.yaw)}",
             f"rows ↓ pitch deg: {heatmap.ticks(m.pitch[::-1])}",
-            f"{scale}; crossed red-grey: {crossed} or not run; white cross: the nominal pose"])
+            f"{scale_text}; crossed red-grey: {crossed} or not run; white cross: the nominal pose"])
         stopped = " (**stopped**: partial)" if out.result.stopped else ""
         lines = [f"- {pm.line()}" for pm in out.maps]
         self.status.content = (f"{len(out.result.rows)} runs in {out.result.elapsed_s:.1f} s"

@@ -78,6 +78,14 @@ METRICS: dict[str, Callable[[SweepResult], np.ndarray]] = {
 }
 
 
+def metric_unit(label: str) -> str:
+    """The unit a METRICS label names ("steady RMS px (worse axis)" -> "px")."""
+    for unit in ("mm/s²", "mm/s", "px", "s"):
+        if f" {unit}" in label:
+            return unit
+    return ""
+
+
 @dataclass(frozen=True)
 class SweepRequest:
     """A validated sweep: the base preset snapshot, the grid and the seeds."""
@@ -249,8 +257,12 @@ class SweepPanel(JobPanel):
             best_idx = np.unravel_index(int(np.nanargmin(g)), g.shape)
         shape = g.shape if g.ndim == 2 else (g.shape[0], 1)
         cell = max(10, min(48, 380 // max(shape[1], 1), 480 // max(shape[0], 1)))
-        self.image.image = heatmap.with_colour_bar(
-            heatmap.render(g, cell=cell, best=best_idx, current=self.current_index(out)))
+        cols = axes[1] if len(axes) == 2 else None
+        self.image.image = heatmap.figure(
+            g, rows=axes[0].values, cols=None if cols is None else cols.values,
+            row_label=axes[0].key, col_label="" if cols is None else cols.key,
+            unit=metric_unit(out.request.metric), scale=heatmap.auto_scale(g), cell=cell,
+            best=best_idx, current=self.current_index(out))
         self.image.visible = True
         self._fill_cells(out)
         finite = g[np.isfinite(g)]
@@ -261,7 +273,7 @@ class SweepPanel(JobPanel):
         lines = []
         for label, a in zip(("rows ↓ (top to bottom)", "columns → (left to right)"), axes):
             lines.append(f"{label} `{a.key}`{' (log)' if a.log else ''}: {heatmap.ticks(a.values)}")
-        lines.append(f"{scale} (the bar under the map); crossed red-grey = undefined "
+        lines.append(f"{scale} (the bar beside the map, {metric_unit(out.request.metric)}); crossed red-grey = undefined "
                      f"({undefined}: diverged / no value); white cross = on-screen values; white "
                      "box = best. Read any cell's value in \"Cell\" below.")
         if best_idx is not None:
