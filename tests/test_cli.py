@@ -328,3 +328,42 @@ def test_run_and_validate_say_a_run_ends_before_the_steady_window(tmp_path, caps
     assert "no steady window" in rms and "metrics.settle_s = 10 s" in rms
     assert main(["validate", "paper-experiment"]) == 0  # stops on reaching at 1.6 s
     assert "no steady window: the run covered 1.6 s" in capsys.readouterr().out
+
+
+def test_sweep_png_draws_the_heat_map_of_the_csv(tmp_path, capsys) -> None:
+    """The PNG's darkest cell is the CSV's lowest steady RMS (worse axis), and its brightest
+    the highest: read back with OpenCV, against the rows written."""
+    import cv2
+
+    from app.gui.widgets import heatmap
+
+    csv_path, png = tmp_path / "s.csv", tmp_path / "s.png"
+    assert main(["sweep", "paper-simulation", "--set", "scenario.duration_s=11",
+                 "--grid", "controller.*.k0=log:20:200:3", "--grid", "controller.*.r=log:5:100:3",
+                 "--out", str(csv_path), "--png", str(png)]) == 0
+    with csv_path.open() as handle:
+        rows = list(csv.DictReader(handle))
+    worse = [max(float(r["steady_rms_px_x"]), float(r["steady_rms_px_y"])) for r in rows]
+    img = cv2.imread(str(png))[:, :, ::-1]
+    lo, hi = min(worse), max(worse)
+    log = hi / lo > 10
+    for value in (lo, hi):
+        t = (np.log10(value / lo) / np.log10(hi / lo)) if log else (value - lo) / (hi - lo)
+        colour = heatmap.colour_map(np.array(t))
+        assert np.all(img == colour, axis=2).sum() > 100  # a whole cell of that colour
+    assert "heat map of steady_rms_px" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("extra,expected", [
+    (["--png", "map.jpg"], "--png"),
+    (["--png", "m.png", "--grid", "noise.sigma_px=0:1:2"], "--png: a heat map shows 1 or 2 keys"),
+    (["--png", "m.png", "--set", "scenario.duration_s=5"], "metrics.settle_s"),
+])
+def test_a_bad_sweep_png_is_one_line_and_exit_2(tmp_path, capsys, extra, expected) -> None:
+    argv = ["sweep", "paper-simulation", "--grid", "controller.*.k0=50:60:2",
+            "--grid", "controller.*.r=20:30:2", "--out", str(tmp_path / "s.csv"), *extra]
+    argv = [a if not a.endswith((".png", ".jpg")) else str(tmp_path / a) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert expected in err and "Traceback" not in err
+    assert not (tmp_path / "s.csv").exists() and not (tmp_path / "m.png").exists()

@@ -38,6 +38,7 @@ from app.cli.limits import (BATCH_STEPS_PER_S, MAX_RUN_STEPS, MAX_SWEEP_RUNS, MA
 from app.cli.scaffold import (add_preset_arguments, check_job_arguments, long_job, progress_bar,
                               resolve_preset)
 from app.cli.robust import add_over_poses_arguments, run_robust_tune
+from app.cli.sweep_figure import PNG_METRICS, write_png
 from app.cli.tune_common import (add_limit_arguments, add_write_unchanged_argument, bounds_report,
                                  finish_progress, nothing_improved, tune_limits, tune_line)
 from app.runtime.cluster import add_cluster_arguments
@@ -56,6 +57,13 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True,
                    help="the CSV file to write (one row per run; a last line '# partial: ...' "
                         "when stopped early)")
+    p.add_argument("--png", metavar="FILE",
+                   help="also draw the heat map of a 1- or 2-key sweep into FILE (.png): the "
+                        "keys' values as ticks, a colour bar in the metric's unit, the best cell "
+                        "outlined")
+    p.add_argument("--png-metric", default="steady_rms_px", choices=sorted(PNG_METRICS),
+                   help="the metric the PNG shows, mean over the seeds (worse axis of x / y; "
+                        "default: %(default)s)")
     p.add_argument("--max-steps", type=number(gt=0), default=MAX_SWEEP_STEPS, metavar="N",
                    help="refuse a sweep of more integration steps, over all its runs, than this "
                         "(default: %(default).0e)")
@@ -77,10 +85,17 @@ CLI_CHUNK = 256
 def run_sweep(args: argparse.Namespace) -> int:
     """Run `sweep`; return the exit code (bad input raises PresetError or UsageError)."""
     out = check_output("--out", args.out, (".csv",), "the sweep is written as .csv")
+    png = None if args.png is None else check_output("--png", args.png, (".png",),
+                                                     "the heat map is written as .png")
     source, base = resolve_preset(args)
     axes = [parse_grid(g) for g in args.grid]
     seeds = seeds_for(base, args.seeds)
-    check_sweep(base, axes, seeds, source=source)  # the dashboard's Sweep panel asks the same
+    if png is not None and len(axes) > 2:
+        raise presets.PresetError([f"--png: a heat map shows 1 or 2 keys (this sweep has "
+                                   f"{len(axes)}); sweep fewer keys or drop --png"])
+    steady = args.png_metric if png is not None and args.png_metric.startswith("steady") else None
+    # the dashboard's Sweep panel asks the same
+    check_sweep(base, axes, seeds, steady, source=source)
     check_job_arguments(args)
     validate_axes(base, axes)  # a bad key or value is reported before the banner
     # counted from the axes' lengths and ends: nothing of the grid is built before this
@@ -98,6 +113,7 @@ def run_sweep(args: argparse.Namespace) -> int:
     note: str | None = None
     bad_point: presets.PresetError | None = None
     lost: str | None = None
+    kept: list[dict] = []  # the rows the PNG is drawn from (only with --png)
     # The rows stream through the one atomic writer: FILE.csv is the old file or the whole new one;
     # a partial one ends with a '# partial: ...' line, so it is never mistaken for a whole one.
     with writing("--out", out), presets.atomic_writer(out) as handle:
@@ -111,6 +127,8 @@ def run_sweep(args: argparse.Namespace) -> int:
                     row = sweep_row(keys, run.point, run.seed, run.metrics)
                     writer.writerow({k: ("" if v is None else v) for k, v in row.items()})
                     rows += 1
+                    if png is not None:
+                        kept.append({**row, "seed": run.seed})
             except presets.PresetError as exc:  # a point the axis checks did not sample
                 bad_point = exc
             except ExecutorLost as exc:  # the finished rows are kept, as after Ctrl-C
@@ -135,6 +153,11 @@ def run_sweep(args: argparse.Namespace) -> int:
     done = " (stopped: partial)" if note else ""
     print(f"\r{progress_bar(rows / max(1, total))} {rows} rows in {elapsed:.1f} s{done} -> "
           f"{out}", file=sys.stderr)
+    if png is not None:
+        run_seeds = sorted({r["seed"] for r in kept}) or list(seeds)
+        with writing("--png", png):
+            write_png(png, axes, run_seeds, kept, args.png_metric)
+        print(f"heat map of {args.png_metric} -> {png}", file=sys.stderr)
     return 0
 
 
