@@ -1,5 +1,5 @@
 """The dashboard's first start, as a new user meets it: `serve`, the page opened at once, the time
-to the first moving frame (issue 16's targets: 5 s with an empty kernel cache, 2 s with a warm one).
+to the first moving frame (targets: 5 s with an empty kernel cache, 2 s with a warm one).
 
 Starts ``handeye-dashboard serve --port 0`` in a child process with NUMBA_CACHE_DIR pointing at a
 fresh, empty folder (cold: numba compiles), opens the page in headless Chromium the moment the URL

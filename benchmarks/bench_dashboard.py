@@ -10,7 +10,7 @@ pinned reference re-run in lockstep with both other runs, 20 live changes marked
 and the chart data sent per push; the render thread's drawing cost per frame, plain and with the
 pinned reference and the comparison (what each part of a frame costs, at a fixed state). It ends
 with a summary of the figures in docs/speed.md: server CPU at x1, scene updates/s (plain; pinned +
-compared), the browser-typed gain latency, and issue 7's "dashboard at x100 with one browser tab
+compared), the browser-typed gain latency, and the "dashboard at x100 with one browser tab
 connected: keeps real time" (simulated seconds per wall second).
 
 Usage: python benchmarks/bench_dashboard.py [--seconds 5] [--no-browser] [--preset NAME]

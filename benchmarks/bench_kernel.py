@@ -1,7 +1,7 @@
 """The compiled kernel against the C reference loop of the paper circle, timed in the same run.
 
 A step is one step of sim.dt_s of the hand (a camera frame of square-arm holds 20 of them).
-Prints, for each case of issue 7's table, the time per step (single run) or per run-step
+Prints, for each case of docs/speed.md's table, the time per step (single run) or per run-step
 (batches) and its ratio to the C loop of benchmarks/ref_circle.c (compiled here with cc -O2 when
 a compiler is present): a headless single run of paper-simulation; a batch of 1024 ADRC point
 runs; batches of 256 runs of square-arm, ibvs-circle, broyden-circle and ladrc-circle; and the

@@ -303,7 +303,7 @@ def _shown(page, handle) -> float:
 
 
 def test_twenty_values_typed_into_one_gain_within_two_seconds_the_last_one_sticks(app, page) -> None:
-    """The race of issue 9: edits of one gain arriving in viser's callback pool while the run
+    """The race of edits of one gain arriving in viser's callback pool while the run
     plays (the simulation thread applies each at a step; the render thread confirms them)."""
     dash, _, folder = app
     number, slider = dash.gains.controls["controller.x.k0"].handles
@@ -357,7 +357,7 @@ def test_twenty_values_typed_into_one_gain_within_two_seconds_the_last_one_stick
 
 def test_play_and_the_tabs_stay_in_view_while_the_y_axis_gains_are_worked(app, page) -> None:
     """At 1280 x 800 the run controls and the tab bar stay on screen with any ADRC block of the Y
-    axis shown, its last control included (issue 9, finding 7)."""
+    axis shown, its last control included."""
     dash, _, _ = app
     page.set_viewport_size({"width": 1280, "height": 800})
     try:
@@ -393,7 +393,7 @@ def _in_view(page, locator) -> bool:
 
 def test_two_tabs_typing_different_values_at_once_agree_with_the_simulation(app, page,
                                                                            open_page) -> None:
-    """Issue 8's "tabs agree": two tabs type different values of one gain at once; within 1 s of
+    """Tabs agree: two tabs type different values of one gain at once; within 1 s of
     the later edit both show the value the simulation uses. That both agree is checked through
     Playwright; the time is the pages' own: each logs when its box changed (a watcher in the page,
     on the machine's clock), so a slow Playwright read of a busy page does not count."""
@@ -548,7 +548,7 @@ def test_the_full_run_view_pans_in_the_browser(app, page) -> None:
 
 
 def test_tune_with_a_15_s_budget_on_a_playing_run_lowers_the_cost(app, page) -> None:
-    """Issue 9, finding 5: in the browser, with the live run playing, Tune with a 15 s budget
+    """In the browser, with the live run playing, Tune with a 15 s budget
     reports a lower cost and offers Apply (the search runs in a child process, off the live run's
     interpreter lock, and its budget starts once that process is ready). Three gains, one seed,
     15 s tuning runs: generations fit the budget on a loaded machine, where the browser's software

@@ -1,4 +1,4 @@
-"""The live Robustness map in a real browser (issue 15): a gain typed in the page updates the map
+"""The live Robustness map in a real browser: a gain typed in the page updates the map
 the page shows, a burst of typed values computes only the last one, and the live run keeps its
 speed meanwhile (the map is computed in a worker process)."""
 

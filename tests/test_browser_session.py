@@ -1,4 +1,4 @@
-"""Real-browser tests of issue 11: a tuning session recorded through the browser replays exactly;
+"""Real-browser tests: a tuning session recorded through the browser replays exactly;
 its 3D recording opens offline in viser's client; a report page opens from disk.
 
 The live oracle is the runner's own rows (the recorder keeps them all for this test, which it does

@@ -1,4 +1,4 @@
-"""Two tabs that agree once and keep agreeing (issue 17, item 6), in a real browser under load.
+"""Two tabs that agree once and keep agreeing, in a real browser under load.
 
 Two tabs type different values of one gain at (almost) the same moment, 20 times. Each page logs
 every change of its box (a watcher in the page, on the machine's clock). Each round must end with

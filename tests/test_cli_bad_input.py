@@ -1,4 +1,4 @@
-"""Every bad command-line input of issue 8 gets one clear line and exit 2: no traceback, no hang,
+"""Every bad command-line input gets one clear line and exit 2: no traceback, no hang,
 nothing written; jobs too large are refused (or bounded) without memory growing.
 
 The table runs in-process through ``main`` (each case within 10 s); the size cases also run as
@@ -74,7 +74,7 @@ CASES = [
      "not an address or a known host name"),
     (["serve", "--allow-origin", "evil.example", "--port", "0", "--presets-dir", "{tmp}/p"],
      "--allow-origin 'evil.example': an origin is scheme://host[:port]"),
-    # issue 9: the banner comes after the check of the keys
+    # the banner comes after the check of the keys
     ([*SWEEP[:2], "--grid", "controller.x.kk=1:2:3", "--out", "{tmp}/s.csv"], "unknown key"),
     # finding 13: a huge echoed value is cut
     (["run", "paper-simulation", "--set",

@@ -1,4 +1,4 @@
-"""The cluster flags fail fast and keep what finished (app/runtime/cluster.py, issue 18):
+"""The cluster flags fail fast and keep what finished (app/runtime/cluster.py):
 
 - `--scheduler` at a TCP port that accepts and never answers, or at an HTTP server, is "not a
   Dask scheduler" in one line, exit 2, within 10 s; nothing listening is told apart;

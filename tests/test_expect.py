@@ -19,7 +19,7 @@ def test_a_limit_is_the_measured_value_plus_the_margin_rounded_up(measured, want
 
 
 def test_the_measured_expect_passes_validation_of_a_changed_preset(paper):
-    # The paper's gains with k0 = 150: the built-in's own [expect] no longer fits (issue 8 #1).
+    # The paper's gains with k0 = 150: the built-in's own [expect] no longer fits.
     p = preset_with(paper, controller__x={"k0": 150.0}, controller__y={"k0": 150.0},
                     scenario={"duration_s": 20.0})
     measured = E.measure(p)

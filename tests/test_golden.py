@@ -93,10 +93,10 @@ def test_batch_reproduces_the_golden_batch_metrics():
     members = batch_members()
     def dumped(p):
         d = p.model_dump(mode="json")
-        # added after the recording (issue 10); unset, it changes nothing the kernel does
+        # added after the recording; unset, it changes nothing the kernel does
         if d["controller"]["ibvs"].get("calibration") is None:
             d["controller"]["ibvs"].pop("calibration", None)
-        # added after the recording (issue 19): image mode, its marker and the rig's safety;
+        # added after the recording: image mode, its marker and the rig's safety;
         # at their defaults (camera.measure = "projection") they change nothing the kernel does
         if d["camera"]["measure"] == "projection":
             for key in ("measure", "max_lost_frames"):

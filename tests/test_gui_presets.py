@@ -175,7 +175,7 @@ def test_a_saved_preset_has_its_own_description_and_a_session_its_presets_name(
 
 def test_a_deep_or_huge_session_upload_is_refused_in_the_tab(dash, client) -> None:
     """Nesting and size are checked before the session is parsed: the tab says why, nothing
-    changes (issue 18: a deep session raised RecursionError with nothing shown)."""
+    changes (a deep session once raised RecursionError with nothing shown)."""
     before = dash.editor.preset
     deep = ("[session]\nx = " + "[" * 5000 + "]" * 5000 + "\n").encode()
     assert not dash.session.upload("deep.toml", deep, client)

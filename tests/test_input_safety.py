@@ -1,4 +1,4 @@
-"""Issue 18's probe, re-read: every bad input path of replay, report, study, sweep, tune, --set
+"""Every bad input path of replay, report, study, sweep, tune, --set
 and serve --allow-origin is one line and exit 2 (or its documented code), within 10 s, in a
 process bounded to MEMORY_MB of address space (RLIMIT_AS): nothing is built before it is counted.
 

@@ -361,7 +361,7 @@ def test_atomic_writer_streams_and_an_error_keeps_the_old_file(tmp_path):
 
 def test_every_model_field_is_resolved_without_building_a_preset_first():
     """The dashboard generates controls from model_fields: a forward reference left there (a
-    table naming a model defined below it) broke `serve --preset file.toml` (issue 19)."""
+    table naming a model defined below it) broke `serve --preset file.toml`."""
     import typing
 
     from handeye_core import params

@@ -184,7 +184,7 @@ def test_bad_input_is_one_line_exit_2_and_nothing_is_written(tmp_path, capsys, a
 def test_the_shipped_robust_preset_meets_its_targets_on_an_unseen_seed() -> None:
     """paper-simulation-robust over `study robustness`'s default grid on seed 0 (its tune used
     seed 1): caught at every in-view pose, its worst pose better than the worst of every other
-    shipped preset, its nominal pose no worse than paper-simulation's (issue 15, item 2)."""
+    shipped preset, its nominal pose no worse than paper-simulation's."""
     from handeye_core.study import spec_from
 
     names = presets.builtin_names()

@@ -52,7 +52,7 @@ from handeye_core.params import Preset
 log = logging.getLogger("handeye.rig")
 
 DASHBOARD_PORT, SCRIPT_PORT, RTDE_PORT = 29999, 30003, 30004  # fixed in ur-rtde
-CONNECT_TIMEOUT_S = 4.0  # the probe's whole deadline (the brief's 5 s, with room to spare)
+CONNECT_TIMEOUT_S = 4.0  # the probe's whole deadline (under a 5 s start, with room to spare)
 CALL_TIMEOUT_S = 1.0  # the longest the rig waits on one control call
 CLOSE_TIMEOUT_S = 3.0  # disconnect sleeps 0.5 s by itself
 STALE_S = 0.5  # no new controller state for this long is a lost connection
