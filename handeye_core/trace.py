@@ -80,7 +80,8 @@ class TraceWriter:
     """Streams trace rows to a .csv or .npz file chunk by chunk, in bounded memory.
 
     .csv: a header, then one row per camera frame, each float written as ``repr`` writes it (the
-    shortest text that reads back to the same float64: a CSV trace replays bit for bit). .npz: one float64 array per column, compressed
+    shortest text that reads back to the same float64: a CSV trace replays bit for bit).
+    .npz: one float64 array per column, compressed
     (what ``numpy.load`` reads); the rows wait in a temporary file of the system's temp folder
     and are written column by column on close. The file is written through
     files.atomic_writer: it replaces the target only when the writer closes without error, so a

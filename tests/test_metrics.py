@@ -147,7 +147,8 @@ def test_a_headless_step_run_reports_its_catch_up_by_the_rule() -> None:
 
 
 def test_running_metrics_over_chunks_equal_the_whole_trace_oracle() -> None:
-    """Folded in uneven chunks, the running sums give compute_metrics' figures of the whole trace."""
+    """Folded in uneven chunks, the running sums give compute_metrics' figures of the whole
+    trace."""
     from handeye_core.metrics import RunningMetrics
     from handeye_core.presets import load_builtin
     from handeye_core.sim import Simulation

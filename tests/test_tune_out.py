@@ -94,7 +94,8 @@ def test_an_impossible_speed_limit_is_refused_with_the_least_violation(tmp_path,
 def test_a_gain_held_on_a_bound_of_its_range_is_named(tmp_path, capsys) -> None:
     """--range k0=1:2 (the base's 60 lies above it, so the search starts on the upper bound; a
     gain that small never catches the target in 12 s, so nothing beats it, and
-    --write-unchanged writes it all the same): the result names the key, in the output with the flag that widens it and in [meta.tuned].on_bounds."""
+    --write-unchanged writes it all the same): the result names the key, in the output with
+    the flag that widens it and in [meta.tuned].on_bounds."""
     import math
 
     out = tmp_path / "bound.toml"

@@ -188,7 +188,8 @@ class StudyPanel(JobPanel):
         fails = int(np.isin(m.state[d], ("diverged", "never caught")).sum())
         unseen = int((m.state[d] == "out of view").sum())
         finite = grid[np.isfinite(grid)]
-        scale_text = (f"colour: steady RMS {scale.lo:.3g} px (dark) → {scale.hi:.3g} px (yellow), "
+        scale_text = (f"colour: steady RMS {scale.lo:.3g} px (dark) → {scale.hi:.3g} px "
+                      f"(yellow), "
                       f"{'log, ' if scale.log else ''}one scale for the whole study"
                       if finite.size else "no pose has a value")
         crossed = f"diverged or never caught ({fails})"

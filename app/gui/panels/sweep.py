@@ -273,7 +273,8 @@ class SweepPanel(JobPanel):
         lines = []
         for label, a in zip(("rows ↓ (top to bottom)", "columns → (left to right)"), axes):
             lines.append(f"{label} `{a.key}`{' (log)' if a.log else ''}: {heatmap.ticks(a.values)}")
-        lines.append(f"{scale} (the bar beside the map, {metric_unit(out.request.metric)}); crossed red-grey = undefined "
+        unit = metric_unit(out.request.metric)
+        lines.append(f"{scale} (the bar beside the map, {unit}); crossed red-grey = undefined "
                      f"({undefined}: diverged / no value); white cross = on-screen values; white "
                      "box = best. Read any cell's value in \"Cell\" below.")
         if best_idx is not None:

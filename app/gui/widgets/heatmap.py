@@ -217,7 +217,8 @@ def figure(grid: np.ndarray, *, rows: Sequence[float], cols: Sequence[float] | N
     left = 6 + th + 4 + max(_text_size(t)[0] for t in row_text) + 4
     bottom = 4 + th + 4 + th + 4 if col_text else 4
     bar_w = 12
-    right = max(10 + bar_w + 6 + max(_text_size(t)[0] for t in bar_text), 10 + _text_size(unit)[0]) + 4
+    right = max(10 + bar_w + 6 + max(_text_size(t)[0] for t in bar_text),
+                10 + _text_size(unit)[0]) + 4
     top = th + 6  # the unit above the bar
     out = np.full((top + h + bottom, left + w + right, 3), 255, np.uint8)
     out[top:top + h, left:left + w] = body
