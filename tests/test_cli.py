@@ -195,8 +195,9 @@ def test_sweep_and_tune_bad_input_exit_2(argv, expected, capsys, tmp_path, monke
 
 def test_tune_writes_a_valid_preset_that_records_its_origin(tmp_path, capsys):
     out = tmp_path / "tuned.toml"
+    # --write-unchanged: the file is written even when 2 s on a loaded machine found nothing better
     assert main(["tune", "paper-simulation", "--gains", "controller.*.k0", "--budget-s", "2",
-                 "--duration", "12", "--seeds", "1", "--out", str(out)]) == 0
+                 "--duration", "12", "--seeds", "1", "--write-unchanged", "--out", str(out)]) == 0
     tuned = presets.load(out)
     assert tuned.meta.tuned is not None and tuned.meta.tuned.base == "builtin:paper-simulation"
     assert tuned.meta.tuned.cost_after <= tuned.meta.tuned.cost_before
@@ -280,5 +281,89 @@ def test_the_import_check_sees_a_command_that_does_use_them(tmp_path):
     argv = ["tune", "paper-simulation", "--gains", "controller.*.k0", "--budget-s", "20",
             "--generations", "1", "--duration", "0.2", "--seeds", "1",
             "--set", "metrics.settle_s=0.1",  # runs past the settle time: a tune that can work
-            "--out", str(tmp_path / "t.toml")]
+            "--write-unchanged", "--out", str(tmp_path / "t.toml")]
     assert "scipy.optimize" in _heavy_loaded(argv)
+
+
+@pytest.mark.parametrize("command", [["run"], ["validate"], ["sweep", "--grid",
+                                                              "controller.*.k0=50:60:2",
+                                                              "--out", "never.csv"]])
+def test_a_misspelt_preset_name_gets_a_did_you_mean(command, capsys) -> None:
+    argv = [command[0], "paper-simulaton", *command[1:]]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "paper-simulaton: unknown preset (did you mean paper-simulation?)" in err
+    assert "Traceback" not in err
+
+
+def test_run_says_the_measurement_and_the_frames_and_steps(capsys) -> None:
+    # square-arm: a camera frame every 20 ms over 1 ms integration steps
+    assert main(["run", "square-arm", "--duration", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "projection" in out.split("measurement", 1)[1].splitlines()[0]
+    assert "2.000 s: 100 camera frames of 20 ms (2000 integration steps of 1 ms)" in out
+    assert main(["run", "square-arm", "--duration", "2", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert (data["measure"], data["frames"], data["integration_steps"]) == ("projection", 100, 2000)
+
+
+def test_run_in_image_mode_says_so_and_counts_the_lost_frames(tmp_path, capsys) -> None:
+    # The target's circle leaves the image (radius 400 px > 256 px half-height): frames without
+    # a detection, ridden through; the trace's own "lost" column counts them.
+    out = tmp_path / "t.npz"
+    argv = ["run", "paper-simulation", "--duration", "4", "--set", "camera.measure=image",
+            "--set", "scenario.circle.radius_px=400", "--set", "camera.max_lost_frames=100000",
+            "--set", "camera.frame_period_s=0.02", "--out", str(out)]
+    assert main(argv) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("measurement"))
+    lost = int(np.load(out)["lost"].sum())
+    assert lost > 10
+    assert "image" in line and f"{lost} lost frame(s) of 200" in line
+
+
+def test_run_and_validate_say_a_run_ends_before_the_steady_window(tmp_path, capsys) -> None:
+    assert main(["run", "paper-simulation", "--duration", "5"]) == 0
+    out = capsys.readouterr().out
+    rms = next(x for x in out.splitlines() if x.startswith("steady RMS"))
+    assert "no steady window" in rms and "metrics.settle_s = 10 s" in rms
+    assert main(["validate", "paper-experiment"]) == 0  # stops on reaching at 1.6 s
+    assert "no steady window: the run covered 1.6 s" in capsys.readouterr().out
+
+
+def test_sweep_png_draws_the_heat_map_of_the_csv(tmp_path, capsys) -> None:
+    """The PNG's darkest cell is the CSV's lowest steady RMS (worse axis), and its brightest
+    the highest: read back with OpenCV, against the rows written."""
+    import cv2
+
+    from app.gui.widgets import heatmap
+
+    csv_path, png = tmp_path / "s.csv", tmp_path / "s.png"
+    assert main(["sweep", "paper-simulation", "--set", "scenario.duration_s=11",
+                 "--grid", "controller.*.k0=log:20:200:3", "--grid", "controller.*.r=log:5:100:3",
+                 "--out", str(csv_path), "--png", str(png)]) == 0
+    with csv_path.open() as handle:
+        rows = list(csv.DictReader(handle))
+    worse = [max(float(r["steady_rms_px_x"]), float(r["steady_rms_px_y"])) for r in rows]
+    img = cv2.imread(str(png))[:, :, ::-1]
+    lo, hi = min(worse), max(worse)
+    log = hi / lo > 10
+    for value in (lo, hi):
+        t = (np.log10(value / lo) / np.log10(hi / lo)) if log else (value - lo) / (hi - lo)
+        colour = heatmap.colour_map(np.array(t))
+        assert np.all(img == colour, axis=2).sum() > 100  # a whole cell of that colour
+    assert "heat map of steady_rms_px" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("extra,expected", [
+    (["--png", "map.jpg"], "--png"),
+    (["--png", "m.png", "--grid", "noise.sigma_px=0:1:2"], "--png: a heat map shows 1 or 2 keys"),
+    (["--png", "m.png", "--set", "scenario.duration_s=5"], "metrics.settle_s"),
+])
+def test_a_bad_sweep_png_is_one_line_and_exit_2(tmp_path, capsys, extra, expected) -> None:
+    argv = ["sweep", "paper-simulation", "--grid", "controller.*.k0=50:60:2",
+            "--grid", "controller.*.r=20:30:2", "--out", str(tmp_path / "s.csv"), *extra]
+    argv = [a if not a.endswith((".png", ".jpg")) else str(tmp_path / a) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert expected in err and "Traceback" not in err
+    assert not (tmp_path / "s.csv").exists() and not (tmp_path / "m.png").exists()

@@ -78,6 +78,14 @@ METRICS: dict[str, Callable[[SweepResult], np.ndarray]] = {
 }
 
 
+def metric_unit(label: str) -> str:
+    """The unit a METRICS label names ("steady RMS px (worse axis)" -> "px")."""
+    for unit in ("mm/s²", "mm/s", "px", "s"):
+        if f" {unit}" in label:
+            return unit
+    return ""
+
+
 @dataclass(frozen=True)
 class SweepRequest:
     """A validated sweep: the base preset snapshot, the grid and the seeds."""
@@ -139,12 +147,27 @@ class SweepPanel(JobPanel):
         self.apply_button = gui.add_button("Apply best", disabled=True,
                                            hint="put the best point's values on screen")
         self.outcome: SweepOutcome | None = None
+        self._loads = editor.loads  # the Load the shown sweep belongs to
+        self._swept = editor.loaded_name
+        editor.add_load_listener(self._on_load)
         self._set_range(1)
         self._set_range(2)
         self.key1.on_update(lambda _e: self._set_range(1))
         self.key2.on_update(lambda _e: self._set_range(2))
         self.run_button.on_click(lambda e: self.start(e.client))
         self.apply_button.on_click(lambda e: self.apply_best(e.client))
+
+    def _on_load(self, name: str) -> None:
+        """A map swept around the preset before a Load is not this preset's: cleared."""
+        if self.outcome is None:
+            return
+        self.outcome = None
+        self.apply_button.disabled = True
+        self.image.visible = False
+        self.axes_text.content = ""
+        self.cell.options = ("(no sweep yet)",)
+        self.status.content = (f"Cleared by Load of **{name}**: the last sweep was around "
+                               f"{self._swept}. Run the sweep again for {name}.")
 
     # -- inputs -----------------------------------------------------------------------------------
     def _set_range(self, axis: int) -> None:
@@ -187,6 +210,7 @@ class SweepPanel(JobPanel):
         return self.job_controls.start(client, "Sweep", self.request, self._work, self._show_start)
 
     def _show_start(self, req: SweepRequest) -> str:
+        self._loads, self._swept = self.editor.loads, self.editor.loaded_name
         self.outcome = None  # the previous one is no longer what the panel offers to apply
         self.apply_button.disabled = True
         n = int(np.prod([len(parse_grid(s)) for s in req.specs])) * len(req.seeds)
@@ -206,6 +230,11 @@ class SweepPanel(JobPanel):
         return SweepOutcome(req, result, grid, best, best_value, time.perf_counter() - t0)
 
     def _on_done(self, out: SweepOutcome) -> None:
+        if self.editor.loads != self._loads:  # another preset was loaded while it ran
+            self.status.content = (f"The sweep around **{self._swept}** finished after "
+                                   f"**{self.editor.loaded_name}** was loaded: not shown. Run it "
+                                   "again for this preset.")
+            return
         self.show(out)
         self.apply_button.disabled = out.best is None
         self.outcome = out  # last: whoever sees the outcome sees the panel that shows it
@@ -228,8 +257,12 @@ class SweepPanel(JobPanel):
             best_idx = np.unravel_index(int(np.nanargmin(g)), g.shape)
         shape = g.shape if g.ndim == 2 else (g.shape[0], 1)
         cell = max(10, min(48, 380 // max(shape[1], 1), 480 // max(shape[0], 1)))
-        self.image.image = heatmap.with_colour_bar(
-            heatmap.render(g, cell=cell, best=best_idx, current=self.current_index(out)))
+        cols = axes[1] if len(axes) == 2 else None
+        self.image.image = heatmap.figure(
+            g, rows=axes[0].values, cols=None if cols is None else cols.values,
+            row_label=axes[0].key, col_label="" if cols is None else cols.key,
+            unit=metric_unit(out.request.metric), scale=heatmap.auto_scale(g), cell=cell,
+            best=best_idx, current=self.current_index(out))
         self.image.visible = True
         self._fill_cells(out)
         finite = g[np.isfinite(g)]
@@ -240,7 +273,8 @@ class SweepPanel(JobPanel):
         lines = []
         for label, a in zip(("rows ↓ (top to bottom)", "columns → (left to right)"), axes):
             lines.append(f"{label} `{a.key}`{' (log)' if a.log else ''}: {heatmap.ticks(a.values)}")
-        lines.append(f"{scale} (the bar under the map); crossed red-grey = undefined "
+        unit = metric_unit(out.request.metric)
+        lines.append(f"{scale} (the bar beside the map, {unit}); crossed red-grey = undefined "
                      f"({undefined}: diverged / no value); white cross = on-screen values; white "
                      "box = best. Read any cell's value in \"Cell\" below.")
         if best_idx is not None:
