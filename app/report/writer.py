@@ -62,7 +62,7 @@ def run_preset(label: str, source: str, preset: Preset) -> Run:
 def metric_columns() -> list[str]:
     cols: list[str] = []
     for f in dataclasses.fields(Metrics):
-        if f.name == "extra":
+        if f.name in ("extra", "events"):  # events: one per [[disturbance]], not a column
             continue
         cols += [f"{f.name}_x", f"{f.name}_y"] if f.type == "Pair" else [f.name]
     return cols
@@ -71,7 +71,7 @@ def metric_columns() -> list[str]:
 def metric_row(m: Metrics) -> dict[str, object]:
     out: dict[str, object] = {}
     for f in dataclasses.fields(Metrics):
-        if f.name == "extra":
+        if f.name in ("extra", "events"):
             continue
         value = getattr(m, f.name)
         if f.type == "Pair":
