@@ -12,6 +12,8 @@ from pathlib import Path
 
 import msgspec
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import viser
 from viser.infra import _infra
 from websockets.sync.client import connect
@@ -108,3 +110,56 @@ def test_the_guard_still_fits_viser() -> None:
     assert "self._handle_incoming_message(client_id, message)" in dispatch
     assert "client_connection._handle_incoming_message(client_id, message)" in dispatch
     assert inspect.iscoroutinefunction(_infra.WebsockMessageHandler._handle_incoming_message)
+
+
+def _objects(value) -> int:  # noqa: ANN001
+    """msgpack objects in ``value`` counted from the Python value (each key and value once)."""
+    if isinstance(value, dict):
+        return 1 + sum(_objects(k) + _objects(v) for k, v in value.items())
+    if isinstance(value, list):
+        return 1 + sum(_objects(v) for v in value)
+    return 1
+
+
+_leaves = (st.none() | st.booleans() | st.integers(-2**63, 2**64 - 1) | st.floats()
+           | st.text(max_size=300) | st.binary(max_size=70_000))
+_values = st.recursive(_leaves, lambda inner: st.lists(inner, max_size=20)
+                       | st.dictionaries(st.text(max_size=5), inner, max_size=20), max_leaves=200)
+
+
+@settings(max_examples=300, deadline=None)
+@given(_values)
+def test_the_message_counter_counts_what_msgpack_decodes_to(value) -> None:  # noqa: ANN001
+    data = msgspec.msgpack.encode(value)
+    n = _objects(value)
+    assert wire_guard.msgpack_problem(data, max_items=n) is None
+    assert "more than" in wire_guard.msgpack_problem(data, max_items=n - 1)
+    if len(data) > 1:
+        assert wire_guard.msgpack_problem(data[:-1], max_items=n) is not None
+
+
+def test_the_counter_refuses_what_is_not_msgpack_at_once() -> None:
+    assert "truncated" in wire_guard.msgpack_problem(b"\xdd\xff\xff\xff\xff")  # 4e9 declared
+    assert "malformed" in wire_guard.msgpack_problem(b"\xc1")
+    assert wire_guard.msgpack_problem("text") is None  # not msgpack: viser refuses it itself
+
+
+def test_the_page_sends_nothing_near_the_bounds() -> None:
+    """viser's page sends an upload in parts of 512 KiB (UploadButton.tsx): one part with its
+    fields fits MAX_MESSAGE_BYTES, and its objects MAX_MESSAGE_ITEMS, with room to spare."""
+    src = Path(viser.__file__).parent / "client" / "src" / "components" / "UploadButton.tsx"
+    m = re.search(r"const chunkSize = (\d+) \* (\d+);", src.read_text(encoding="utf-8"))
+    assert m, "viser's page no longer says its upload part size"
+    part = int(m.group(1)) * int(m.group(2))
+    message = msgspec.msgpack.encode({
+        "type": "FileTransferPart", "source_component_uuid": "0" * 36,
+        "transfer_uuid": "0" * 36, "part_index": 10**6, "content": b"\0" * part})
+    assert len(message) < wire_guard.MAX_MESSAGE_BYTES * 0.6
+    assert wire_guard.msgpack_problem(message, max_items=20) is None
+
+
+def test_every_upload_button_of_the_dashboard_is_bounded(dash) -> None:
+    assert wire_guard.unbounded_uploads(dash.server.gui) == []
+    added = dash.server.gui.add_upload_button("Unbounded")  # the check can fail
+    assert wire_guard.unbounded_uploads(dash.server.gui) == ["Unbounded"]
+    added.remove()

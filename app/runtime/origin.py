@@ -17,6 +17,13 @@ viser 1.1.1 opens its server with ``websockets.asyncio.server.serve(..., process
 and offers no hook of its own; :func:`start_server` wraps that process_request with the check,
 by handing viser, only while it starts, a ``serve`` that adds the wrap. If viser ever starts its
 server another way, the check cannot be installed and start_server refuses to run unguarded.
+
+The same wrap bounds every websocket message: viser asks websockets for 50 MB messages (for
+``client.get_render``, which the dashboard never calls); here ``max_size`` is
+``wire_guard.MAX_MESSAGE_BYTES`` (1 MB) and ``max_queue`` ``wire_guard.MAX_QUEUED_MESSAGES``, so a
+client's frame past 1 MB is refused from its header and closes only that connection; its
+connections are ``wire_guard.BoundedConnection``, which count a message's msgpack objects before
+viser decodes it.
 """
 
 from __future__ import annotations
@@ -207,6 +214,9 @@ def start_server(host: str, port: int, allow_origins: Sequence[str] = (), **kwar
 
     def guarded_serve(*args: Any, **kw: Any) -> Any:
         kw["process_request"] = guard.wrap(kw.get("process_request"))
+        kw["max_size"] = wire_guard.MAX_MESSAGE_BYTES
+        kw["max_queue"] = wire_guard.MAX_QUEUED_MESSAGES
+        kw["create_connection"] = wire_guard.BoundedConnection  # counts what a message decodes to
         return real_serve(*args, **kw)
 
     with _START_LOCK:  # viser calls serve in its own thread, before ViserServer() returns

@@ -27,6 +27,7 @@ from handeye_core.params import ExpectParams, Preset
 
 from app.gui.widgets.notify import notify, unexpected
 from app.gui.widgets.upload_toast import UploadToasts
+from app.runtime import wire_guard
 from app.runtime.editor import PresetEditor
 
 log = logging.getLogger(__name__)
@@ -98,6 +99,10 @@ class PresetsPanel:
         self.save_button.on_click(lambda e: self.request_save(self.name.value, e.client))
         self.download_button.on_click(lambda e: self.download(e.client))
         self._upload_toasts = UploadToasts(gui, self.upload_button)
+        wire_guard.bound_upload(  # counted as it arrives: refused at the first byte too many
+            self.upload_button, store.MAX_BYTES, "a preset file",
+            lambda client, name, why: notify(client, f"Upload refused: {store.clip(name)}", why,
+                                             ok=False))
 
         @self.upload_button.on_upload
         def _(event: viser.GuiEvent) -> None:

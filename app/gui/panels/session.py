@@ -22,6 +22,7 @@ from handeye_core import session as ses
 from app.runtime.editor import PresetEditor
 from app.gui.widgets.notify import notify, notify_all, unexpected
 from app.gui.widgets.upload_toast import UploadToasts
+from app.runtime import wire_guard
 from app.runtime.jobs import Job
 from app.runtime.runner import Runner, RunView
 
@@ -51,6 +52,10 @@ class SessionPanel:
         self.new_button.on_click(lambda e: self.new_session(e.client))
 
         self._upload_toasts = UploadToasts(gui, self.upload_button)
+        wire_guard.bound_upload(  # counted as it arrives: refused at the first byte too many
+            self.upload_button, ses.MAX_SESSION_BYTES, "a session file",
+            lambda client, name, why: notify(client, f"Upload refused: {name[:80]}", why,
+                                             ok=False))
 
         @self.upload_button.on_upload
         def _(event: viser.GuiEvent) -> None:
