@@ -23,7 +23,38 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO, Any
 
-from .errors import OutputError, PresetError
+from .errors import OutputError, PresetError, clip
+
+#: The longest name of one path component, and of a whole path, in bytes (Linux's NAME_MAX and
+#: PATH_MAX less its NUL); longer ones fail every system call with ENAMETOOLONG.
+NAME_MAX = 255
+PATH_MAX = 4095
+
+
+def path_problem(path: str | Path) -> str | None:
+    """Why no system call can take ``path`` (a name too long, a path too long, a NUL), counted
+    from the text alone, before anything is opened; None when it may."""
+    raw = os.fsencode(path)
+    if not raw:  # Path("") is ".": an empty --out would write into the current folder
+        return "the path is empty; give a file or folder name (. for the current folder)"
+    if b"\0" in raw:
+        return "the path contains a NUL character"
+    if len(raw) > PATH_MAX:
+        return f"the path is {len(raw):,} bytes long; the limit is {PATH_MAX:,}"
+    longest = max(len(part) for part in raw.split(b"/"))
+    if longest > NAME_MAX:
+        return f"a name in the path is {longest:,} bytes long; the limit is {NAME_MAX}"
+    return None
+
+
+def path_refusal(label: str, path: str | Path) -> str | None:
+    """The one refusal line for a ``path`` that ``path_problem`` refuses (``label``, then the path
+    cut to 80 characters, then why); None when it may be used."""
+    problem = path_problem(path)
+    if problem is None:
+        return None
+    shown = clip(str(path)) if str(path) else "''"
+    return f"{label}{' ' if label else ''}{shown}: {problem}"
 
 
 def _temporary_name(path: Path) -> Path:
@@ -173,6 +204,9 @@ def check_output(flag: str, path: str | Path, suffixes: tuple[str, ...] | list[s
     ``suffixes`` are the endings allowed (None: any); ``what`` says what the file is ("trace
     files end in .csv or .npz"). The folder must exist and take a temporary file.
     """
+    refused = path_refusal(flag, path)
+    if refused:
+        raise OutputError(refused)
     path = Path(path)
     if suffixes is not None and path.suffix not in suffixes:
         raise OutputError(f"{flag} {path}: {what}")
@@ -192,6 +226,9 @@ def check_output(flag: str, path: str | Path, suffixes: tuple[str, ...] | list[s
 def check_output_folder(flag: str, path: str | Path) -> Path:
     """An output folder made ready before any work is done: created if missing, and refused
     (OutputError) when it is a file, cannot be created or cannot be written into."""
+    refused = path_refusal(flag, path)
+    if refused:
+        raise OutputError(refused)
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise OutputError(f"{flag} {path}: exists and is not a folder")

@@ -36,6 +36,11 @@ GAIN_MAX = 1e6  # the largest rate, gain or zone width: r, b1, b2, k0, δ, ω_o,
 DELTA_MIN = 1e-9  # px: the narrowest fal linear zone
 JACOBIAN_MAX = 1e3  # px/mm: the largest |Ĵ| or |b0|
 
+#: Bounds on an image, counted before any is allocated (image mode renders one per frame, the rig
+#: decodes one per frame, the dashboard draws the image plane at a fixed width).
+IMAGE_MPX_MAX = 400.0  # the largest camera.max_image_mpx: 400 Mpx (a 400 MB grey frame)
+IMAGE_ASPECT_MAX = 16  # width / height and height / width, at most
+
 
 class AxisGains(Section):
     """The 13 gains of one per-axis ADRC (paper eq. 12-13). Defaults: reading T1 of Table 1."""
@@ -186,7 +191,13 @@ class CameraParams(Section):
                                 "px", gt=0)
     fy_px: float | None = param(None, "focal length in pixels along y; overrides focal_mm / pitch",
                                 "px", gt=0)
-    image_size_px: tuple[int, int] = param((582, 512), "image width and height", "px")
+    image_size_px: tuple[int, int] = param(
+        (582, 512), "image width and height; their product at most max_image_mpx, their ratio "
+        f"at most {IMAGE_ASPECT_MAX}", "px")
+    max_image_mpx: float = param(
+        16.0, "the largest image (width x height) image mode renders and a rig camera may "
+        "deliver, checked before any image is allocated; raise it for a larger sensor", "Mpx",
+        gt=0, le=IMAGE_MPX_MAX)
     euler_seq: Literal[EULER_SEQUENCES] = param(  # type: ignore[valid-type]
         "ZYX", "Euler sequence of euler_deg, scipy convention (upper case intrinsic, lower extrinsic)")
     euler_deg: tuple[float, float, float] = param(
@@ -214,6 +225,24 @@ class CameraParams(Section):
         if any(v <= 0 for v in value):
             raise ValueError(f"both entries must be > 0 (got {list(value)})")
         return value
+
+    @field_validator("image_size_px")
+    @classmethod
+    def _aspect(cls, value: tuple[int, int]) -> tuple[int, int]:
+        w, h = value
+        if max(w, h) > IMAGE_ASPECT_MAX * min(w, h):
+            raise ValueError(f"width / height must be between 1/{IMAGE_ASPECT_MAX} and "
+                             f"{IMAGE_ASPECT_MAX} (got {list(value)})")
+        return value
+
+    @model_validator(mode="after")
+    def _image_fits(self) -> CameraParams:
+        w, h = self.image_size_px
+        if w * h > self.max_image_mpx * 1e6:
+            raise ValueError(f"image_size_px {[w, h]} is {w * h / 1e6:,.1f} Mpx, more than "
+                             f"camera.max_image_mpx = {self.max_image_mpx:g} allows (raise it, "
+                             f"up to {IMAGE_MPX_MAX:g}, for a larger sensor)")
+        return self
 
     @property
     def fx(self) -> float:

@@ -54,6 +54,12 @@ from .rotations import from_euler
 from .scenarios import make_scenario
 
 
+#: The widest camera swing a pose grid takes, either way, deg (past it the poses repeat).
+ANGLE_MAX_DEG = 180.0
+#: The farthest camera a pose grid takes, mm: farther, the hand is a sub-pixel dot.
+DISTANCE_MAX_MM = 1e6
+
+
 @dataclass(frozen=True)
 class Range:
     """N values from A to B (both included): a study axis from ``A:B:N``."""
@@ -72,8 +78,8 @@ def parse_range(flag: str, spec: str) -> Range:
         a, b, n = float(parts[0]), float(parts[1]), int(parts[2])
     except ValueError:
         raise bad from None
-    if not (math.isfinite(a) and math.isfinite(b)) or n < 1 or n > 1000:
-        raise PresetError([f"{flag} {spec}: A and B must be finite and 1 <= N <= 1000"])
+    if not math.isfinite(b - a) or n < 1 or n > 1000:  # b - a: NaN or inf when either is
+        raise PresetError([f"{flag} {spec}: A, B and B - A must be finite and 1 <= N <= 1000"])
     values = np.array([a]) if n == 1 else np.linspace(a, b, n)
     return Range(flag, tuple(float(v) for v in values))
 

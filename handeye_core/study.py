@@ -33,7 +33,7 @@ from .laws import facts
 from .limits import BATCH_STEPS_PER_S, MAX_JOB_STEPS, check_runs, check_steps, run_steps
 from .metrics import Metrics, steady_window_problem
 from .params import Preset
-from .poses import (TARGET_SAMPLES, Pose, Range, camera_overrides, hand_problem, hand_start,
+from .poses import (ANGLE_MAX_DEG, DISTANCE_MAX_MM, TARGET_SAMPLES, Pose, Range, camera_overrides, hand_problem, hand_start,
                     in_image, is_nominal, moved_camera, nominal_distance, parse_range,
                     target_problem, view_problem)
 from .presets import to_dict
@@ -135,6 +135,14 @@ class StudySpec:
         if self.distances is not None and any(not d > 0 for d in self.distances):
             problems.append(f"--distance-mm: every distance must be > 0 mm "
                             f"(got {list(self.distances)[:8]})")
+        for flag, values in (("--yaw", self.yaw), ("--pitch", self.pitch)):
+            if any(not abs(v) <= ANGLE_MAX_DEG for v in values):  # NaN too
+                problems.append(f"{flag} {min(values):g}..{max(values):g}: every angle must be "
+                                f"within +-{ANGLE_MAX_DEG:g} deg (a swing past half a turn is "
+                                "the same pose again)")
+        if self.distances is not None and any(not d <= DISTANCE_MAX_MM for d in self.distances):
+            problems.append(f"--distance-mm: every distance must be <= {DISTANCE_MAX_MM:g} mm "
+                            f"(got {max(self.distances):g})")
         if problems:
             raise PresetError(problems)
         check_runs("study", self.runs, max_runs)

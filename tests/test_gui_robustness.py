@@ -129,3 +129,19 @@ def test_tune_over_poses_refuses_bad_input_and_runs_with_stop_and_apply(
     if r.cost_after < r.cost_before:
         press(t.apply_button, client)
         assert dash.editor.preset.meta.tuned.robust.poses == 2
+
+
+@pytest.mark.parametrize("text", ["-1e308:1e308:3", "-1e300:1e300:3", "170:190:2"])
+def test_a_grid_of_absurd_angles_is_refused_in_the_tab(dash: Dashboard, client: RecordingClient,
+                                                       caplog, text: str) -> None:
+    """The probe's huge finite yaw put two tracebacks in the log and nothing in the tab."""
+    r, t = dash.robustness, dash.tune
+    r.yaw.value = text
+    with pytest.raises(store.PresetError) as refused:  # what the live map tells its tab
+        r.grid()
+    assert len(refused.value.problems) == 1 and "Map yaw deg" in refused.value.problems[0]
+    t.gains.value = "k0"
+    press(t.over_poses.button, client)
+    assert client.notes[-1][0] == "Tune over poses refused" and "Map yaw deg" in client.notes[-1][1]
+    assert not t.job.running
+    assert "Traceback" not in caplog.text

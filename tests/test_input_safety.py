@@ -181,6 +181,57 @@ CASES = [
                               "--set", "controller.x.delta0=1e-320", "--set",
                               "controller.x.alpha0=0.01"], "controller.x.delta0: must be >= 1e-09 (got 9.99989e-321)",
      2),
+    # issue 25: an image counted before it is allocated (camera.max_image_mpx raises the bound)
+    ("image-size-1e5", ["run", "paper-simulation", "--set", "camera.measure=image", "--set",
+                        "camera.image_size_px=[100000,100000]"],
+     "is 10,000.0 Mpx, more than camera.max_image_mpx = 16 allows", 2),
+    ("image-size-4e4", ["run", "paper-simulation", "--set", "camera.measure=image", "--set",
+                        "camera.image_size_px=[40000,40000]"], "more than camera.max_image_mpx",
+     2),
+    ("image-size-aspect", ["run", "paper-simulation", "--set", "camera.image_size_px=[1,100000]"],
+     "width / height must be between 1/16 and 16", 2),
+    ("image-size-max-too-high", ["run", "paper-simulation", "--set", "camera.max_image_mpx=1e9"],
+     "camera.max_image_mpx: must be <= 400 (got 1000000000.0)", 2),
+    ("rig-image-size", ["rig", "--set", "camera.image_size_px=[40000,40000]", "--port", "0"],
+     "more than camera.max_image_mpx", 2),
+    # issue 25: a path component over 255 bytes, in every flag that names a path
+    *[(f"long-name-{cmd[0]}", [*cmd, "--out", "{d}/" + "a" * 300 + suffix],
+       "a name in the path is 30", 2)
+      for cmd, suffix in ((["run", "paper-simulation"], ".npz"), (["schema"], ".json"),
+                          (["study", "robustness", "paper-simulation"], ""),
+                          (["report", "paper-simulation"], ""),
+                          (["tune", "paper-simulation"], ".toml"),
+                          (["export", "paper-simulation", "--lang", "c"], ""),
+                          (["sweep", "paper-simulation", "--grid", "controller.x.k0=1:2:2"],
+                           ".csv"))],
+    ("long-name-preset", ["run", "{d}/" + "a" * 300 + ".toml"],
+     "a name in the path is 305 bytes long; the limit is 255", 2),
+    ("long-name-presets-dir", ["run", "paper-simulation", "--presets-dir", "{d}/" + "a" * 300],
+     "presets folder", 2),
+    ("long-name-serve-presets-dir", ["serve", "--port", "0", "--presets-dir",
+                                     "{d}/" + "a" * 300], "--presets-dir", 2),
+    ("long-name-validate-presets-dir", ["validate", "--presets-dir", "{d}/" + "a" * 300],
+     "--presets-dir", 2),
+    ("long-path", ["run", "paper-simulation", "--out", "{d}/" + "a/" * 2100 + "t.npz"],
+     "the path is 4,", 2),
+    ("export-out-empty", ["export", "paper-simulation", "--lang", "c", "--out", ""],
+     "--out '': the path is empty", 2),
+    ("export-out-full-disk", ["export", "paper-simulation", "--lang", "c", "--out",
+                              "{d}/full/ex"], "cannot write: No space left on device", 2),
+    # issue 25: a grid of absurd angles, before any work
+    ("study-yaw-1e308", ["study", "robustness", "paper-simulation", "--yaw=-1e308:1e308:3",
+                         "--pitch=0:0:1", "--out", "{d}/st"], "B - A must be finite", 2),
+    ("study-yaw-1e300", ["study", "robustness", "paper-simulation", "--yaw=-1e300:1e300:3",
+                         "--pitch=0:0:1", "--out", "{d}/st"], "within +-180 deg", 2),
+    ("tune-poses-yaw-1e308", ["tune", "--over-poses", "paper-simulation",
+                              "--yaw=-1e308:1e308:3", "--out", "{d}/t.toml"],
+     "B - A must be finite", 2),
+    ("tune-poses-pitch-1e300", ["tune", "--over-poses", "paper-simulation",
+                                "--pitch=-1e300:1e300:3", "--out", "{d}/t.toml"],
+     "within +-180 deg", 2),
+    ("study-distance-1e308", ["study", "robustness", "paper-simulation", "--yaw=0:0:1",
+                              "--pitch=0:0:1", "--distance-mm", "1:1e308:2", "--out", "{d}/st"],
+     "must be <= 1e+06 mm", 2),
     # serve --allow-origin
     ("allow-origin-space", ["serve", "--allow-origin", "http://a b", "--port", "0"],
      "contains spaces", 2),
@@ -211,6 +262,7 @@ def test_nothing_half_written_and_no_temporary_left(probe) -> None:
                  or p.suffix == ".npz" and p.is_file()]
     assert not leftovers
     assert not (d / "s.csv").exists() and not (d / "t.toml").exists()
+    assert not (d / "full" / "ex").exists()  # an export that failed leaves no empty folder
 
 
 def test_a_full_disk_is_one_line_even_without_a_mount(tmp_path, capsys, monkeypatch) -> None:
@@ -243,3 +295,13 @@ def test_report_shows_progress_per_preset(tmp_path, capsys) -> None:
     err = capsys.readouterr().err
     assert rc == 0
     assert "report: running 1/2: paper-simulation" in err and "report: running 2/2" in err
+
+
+def test_a_larger_image_is_allowed_by_its_key() -> None:
+    """camera.max_image_mpx is the key where a larger sensor is legitimate."""
+    data = to_dict(load_builtin("paper-simulation"))
+    data["camera"]["image_size_px"] = [5000, 4000]
+    with pytest.raises(ValueError, match="more than camera.max_image_mpx = 16"):
+        preset_from_dict(data)
+    data["camera"]["max_image_mpx"] = 20.0
+    assert preset_from_dict(data).camera.image_size_px == (5000, 4000)

@@ -9,6 +9,9 @@ atomically, so a failed export leaves no half-written file.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
+from pathlib import Path
 
 from handeye_core import presets
 from handeye_core.export import LANGUAGES, export
@@ -23,14 +26,30 @@ def cmd_export(args: argparse.Namespace) -> int:
     """Write the controller of a preset as source code."""
     source, preset = resolve_preset(args)
     files = export(preset, args.lang, source)  # refuses an unsupported law before any write
+    created = not os.path.lexists(args.out)  # False for a path no call can take: refused below
     out = check_output_folder("--out", args.out)  # export writes two files into a folder
-    for name, text in files.items():
-        with writing("--out", out / name):
-            presets.atomic_write_text(out / name, text)
+    try:
+        _write_all(out, files)
+    except OSError:
+        if created:  # a folder this export made, left empty by the failure: not left behind
+            with contextlib.suppress(OSError):
+                out.rmdir()
+        raise
     print(f"preset: {source} ({preset.controller.kind}, digest {digest(preset)})")
     for name in files:
         print(f"wrote {out / name}")
     return 0
+
+
+def _write_all(out: Path, files: dict[str, str]) -> None:
+    """Every file or none: each is written and flushed to its temporary first (a full disk fails
+    there, and every temporary is removed), and only then are they renamed into place."""
+    with writing("--out", out), contextlib.ExitStack() as stack:
+        for name, text in files.items():
+            handle = stack.enter_context(presets.atomic_writer(out / name))
+            handle.write(text)
+            handle.flush()
+            os.fsync(handle.fileno())
 
 
 def add_export_arguments(parser: argparse.ArgumentParser) -> None:

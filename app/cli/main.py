@@ -22,6 +22,7 @@ from typing import Any
 from handeye_core import presets
 from handeye_core.errors import OutputError
 from handeye_core.execution import ExecutorLost
+from handeye_core.files import path_refusal
 from handeye_core.metrics import Metrics, check_expect
 from handeye_core.params import Preset
 from handeye_core.sim import Simulation
@@ -135,6 +136,10 @@ def _validation_targets(specs: Sequence[str], presets_dir: Path) -> list[str]:
 def cmd_validate(args: argparse.Namespace) -> int:
     """Run each preset and check it against its own [expect] table."""
     presets_dir = Path(args.presets_dir) if args.presets_dir else default_presets_dir()
+    refused = path_refusal("--presets-dir", presets_dir)
+    if refused:
+        print(f"handeye-dashboard: {refused}", file=sys.stderr)
+        return 2
     invalid = failed = 0
     rows: list[tuple[str, ...]] = []
     for spec in _validation_targets(args.presets, presets_dir):

@@ -21,6 +21,7 @@ from contextlib import ExitStack
 from pathlib import Path
 
 from handeye_core import presets as store
+from handeye_core.files import path_refusal
 
 from app.cli.args import number
 from app.runtime.origin import parse_origin, quiet_handshake_noise, start_server
@@ -100,6 +101,10 @@ def serve(args: argparse.Namespace) -> int:
         print(f"handeye-dashboard: {problem}", file=sys.stderr)
         return 2
     presets_dir = Path(args.presets_dir) if args.presets_dir else default_presets_dir()
+    refused = path_refusal("--presets-dir", presets_dir)
+    if refused:
+        print(f"handeye-dashboard: {refused}", file=sys.stderr)
+        return 2
     try:
         presets_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import PresetError
-from ..files import atomic_write_text
+from ..files import atomic_write_text, path_refusal
 from ..params import Preset
 from .codec import dumps, load, loads
 
@@ -80,6 +80,10 @@ def resolve(spec: str, presets_dir: str | Path | None = None,
     """
     if spec.startswith("builtin:"):
         return spec, load_builtin(spec.removeprefix("builtin:"), overrides)
+    refused = path_refusal("", spec) or (presets_dir is not None
+                                         and path_refusal("presets folder", presets_dir))
+    if refused:
+        raise PresetError([refused])
     path = Path(spec)
     if path.suffix == ".toml" and path.exists() or os.sep in spec:
         return str(path), load(path, overrides)
