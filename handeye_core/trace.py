@@ -135,6 +135,13 @@ class TraceWriter:
             raise
         self._stack.close()
 
+    def abort(self) -> None:
+        """Give the file up (after a failed write): its temporary is removed, the target is left
+        as it was."""
+        error = OSError("trace abandoned")
+        with contextlib.suppress(OSError):
+            self._stack.__exit__(OSError, error, None)
+
     def _columns_to_npz(self) -> None:
         n, width = self.rows, len(self.columns)
         self._raw.flush()

@@ -194,6 +194,13 @@ CASES = [
      "camera.max_image_mpx: must be <= 400 (got 1000000000.0)", 2),
     ("rig-image-size", ["rig", "--set", "camera.image_size_px=[40000,40000]", "--port", "0"],
      "more than camera.max_image_mpx", 2),
+    # issue 25: the rig's record folder, checked at start
+    ("rig-record-dir-read-only", ["rig", "--record-dir", "{d}/ro/rec", "--port", "0"],
+     "--record-dir", 2),
+    ("rig-record-dir-file", ["rig", "--record-dir", "{d}/afile", "--port", "0"],
+     "exists and is not a folder", 2),
+    ("rig-record-dir-long", ["rig", "--record-dir", "{d}/" + "a" * 300, "--port", "0"],
+     "a name in the path is 300 bytes", 2),
     # issue 25: a path component over 255 bytes, in every flag that names a path
     *[(f"long-name-{cmd[0]}", [*cmd, "--out", "{d}/" + "a" * 300 + suffix],
        "a name in the path is 30", 2)

@@ -462,3 +462,98 @@ def test_a_frame_period_given_alone_keeps_the_presets_law_step():
                                              "controller.substeps": 5})
     run, _ = rig_preset(mine, base, {"camera.frame_period_s", "controller.substeps"})
     assert run.controller.substeps == 5  # what the user set is never changed
+
+
+class _Tab:
+    """A tab's stand-in: the notifications it was shown, (title, body)."""
+
+    def __init__(self) -> None:
+        self.notes: list[tuple[str, str]] = []
+
+    def add_notification(self, title: str, body: str, **_kw) -> None:
+        self.notes.append((title, body))
+
+
+def _tmpfs(where: Path, options: str) -> None:
+    import subprocess
+
+    where.mkdir(parents=True, exist_ok=True)
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(where)],
+                      capture_output=True, timeout=10).returncode:
+        pytest.skip("needs a tmpfs mount (root)")
+
+
+def _umount(where: Path) -> None:
+    import subprocess
+
+    subprocess.run(["umount", str(where)], capture_output=True, timeout=10)
+
+
+def test_record_into_a_read_only_or_full_folder_is_told_in_the_tab(tmp_path):
+    """The probe's Record into a read-only folder showed nothing in the tab and left an OSError
+    traceback in the log; a disk that fills while recording is the same failure later."""
+    from app.rig.page import RigPage
+    from app.runtime.origin import start_server
+
+    ro, full = tmp_path / "ro", tmp_path / "full"
+    _tmpfs(ro, "ro,size=64k")
+    p, robot, loop = _rig()
+    server = start_server("127.0.0.1", 0, (), label="t", verbose=False)
+    try:
+        _tmpfs(full, "size=16k")
+        tab = _Tab()
+
+        class _Event:
+            client = tab
+
+        page = RigPage(server, loop, p, "t", ro / "rec")
+        page._on_record(_Event())
+        assert tab.notes[-1][0] == "Not recording" and "Read-only file system" in tab.notes[-1][1]
+        assert page.record_button.label == "Record" and page._writer is None
+        page = RigPage(server, loop, p, "t", full)
+        server.get_clients = lambda: {0: tab}  # type: ignore[method-assign]  # the tabs told
+        page._on_record(_Event())
+        assert tab.notes[-1][0] == "Recording"
+        k = 0
+        for _ in range(40):  # 16 kB of rows fill the disk within a few seconds of frames
+            k = _run(loop, p, 0.25, k)
+            page.update()
+            if page._writer is None:
+                break
+        assert page._writer is None and page.record_button.label == "Record"
+        assert tab.notes[-1][0] == "Recording stopped" and "No space left" in tab.notes[-1][1]
+        assert not [f for f in full.iterdir() if f.name.endswith(".tmp")]
+    finally:
+        server.stop()
+        _umount(full)
+        _umount(ro)
+
+
+def test_sigterm_stops_the_rig_with_the_reason_the_docs_give(monkeypatch, tmp_path):
+    """docs/images-and-rig.md's stop table: SIGTERM's reason is `SIGTERM`."""
+    import os
+    import signal
+
+    from app.cli.main import main
+    from app.rig import serve
+    from app.rig.proc import RigProcess
+
+    loops: list[RigProcess] = []
+
+    class Seen(RigProcess):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            loops.append(self)
+
+    monkeypatch.setattr(serve, "RigProcess", Seen)
+    monkeypatch.setattr(serve, "REDRAW_S", 0.05)
+
+    def terminate() -> None:
+        end = time.monotonic() + 60.0
+        while (not loops or len(loops[0].rows) < 5) and time.monotonic() < end:
+            threading.Event().wait(0.02)
+        os.kill(os.getpid(), signal.SIGTERM)  # what a service manager sends
+
+    threading.Thread(target=terminate, daemon=True).start()
+    assert main(["rig", "--port", "0", "--record-dir", str(tmp_path)]) == 0
+    assert _reasons(loops[0])[-1] == "SIGTERM" and not loops[0].child.is_alive()

@@ -19,6 +19,7 @@ the press, every live change since (time, key, old and new value) and every stop
 from __future__ import annotations
 
 import json
+import logging
 import math
 import time
 from dataclasses import dataclass
@@ -40,6 +41,8 @@ from app.gui.widgets.notify import notify
 from app.gui.widgets.scene import MM, SceneView
 from app.rig.loop import RIG_COLUMNS, RIG_INDEX, CommandInfo
 from app.runtime.editor import PresetEditor
+
+log = logging.getLogger(__name__)
 
 _P = [INDEX["p_x"], INDEX["p_y"]]
 _PM = [INDEX["pm_x"], INDEX["pm_y"]]
@@ -173,23 +176,51 @@ class RigPage:
 
     def _on_record(self, event: viser.GuiEvent) -> None:
         if self._writer is None:
-            self.record_dir.mkdir(parents=True, exist_ok=True)
-            path = self.record_dir / time.strftime("rig-%Y%m%d-%H%M%S.csv")
-            rows = self.loop.snapshot()
-            self._written_t = float(rows[-1, 0]) if len(rows) else -math.inf  # from the press on
-            self._writer = TraceWriter(path, RIG_COLUMNS)
-            self._start = (self.loop.preset, len(self.loop.changes), len(self.loop.stops.all()))
+            try:
+                path = self._start_recording()
+            except OSError as exc:  # a folder gone read-only or full since the start: told
+                reason = f"{self.record_dir}: cannot write: {exc.strerror or exc}"
+                log.warning("Record refused: %s", reason)
+                notify(event.client, "Not recording", reason, ok=False)
+                return
             self.record_button.label = "Stop recording"
             notify(event.client, "Recording", str(path))
         else:
-            self.stop_recording()
+            try:
+                self.stop_recording()
+            except OSError as exc:
+                self._recording_failed(exc)
             self.record_button.label = "Record"
+
+    def _start_recording(self) -> Path:
+        self.record_dir.mkdir(parents=True, exist_ok=True)
+        path = self.record_dir / time.strftime("rig-%Y%m%d-%H%M%S.csv")
+        rows = self.loop.snapshot()
+        self._written_t = float(rows[-1, 0]) if len(rows) else -math.inf  # from the press on
+        self._writer = TraceWriter(path, RIG_COLUMNS)
+        self._start = (self.loop.preset, len(self.loop.changes), len(self.loop.stops.all()))
+        return path
+
+    def _recording_failed(self, exc: OSError) -> None:
+        """A write of the recording failed (a full disk): the file is given up, every tab told."""
+        writer, self._writer = self._writer, None
+        if writer is not None:
+            writer.abort()
+        self.record_button.label = "Record"
+        reason = f"{exc.filename or self.record_dir}: cannot write: {exc.strerror or exc}"
+        log.warning("recording stopped: %s", reason)
+        for client in self.server.get_clients().values():
+            notify(client, "Recording stopped", reason, ok=False)
 
     def stop_recording(self) -> None:
         if self._writer is not None:
             self._write_new(self.loop.snapshot())
             writer, self._writer = self._writer, None
-            writer.close()
+            try:
+                writer.close()
+            except BaseException:
+                writer.abort()
+                raise
             preset, first, first_stop = self._start
             session = {"preset": to_dict(preset), "changes": self.loop.changes[first:],
                        "stops": [{"wall": s.wall, "t_s": s.t_s, "reason": s.reason}
@@ -239,7 +270,10 @@ class RigPage:
                                                    points.shape).copy()
             self.face.visible = bool(faces)
         rows = loop.snapshot()
-        self._write_new(rows)
+        try:
+            self._write_new(rows)
+        except OSError as exc:
+            self._recording_failed(exc)
         frame = loop.frame
         if not len(rows):
             self.image.image = self.view.render(None, None, frame=frame)

@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 from handeye_core import presets as store
+from handeye_core.files import check_output_folder
 
 from app.cli.args import number
 from app.cli.scaffold import overrides, resolve_preset
@@ -62,6 +63,7 @@ def cmd_rig(args: argparse.Namespace) -> int:
     name = Path(source.removeprefix("builtin:")).stem
     try:
         check_specs(args.camera, args.robot)
+        check_output_folder("--record-dir", args.record_dir)  # Record must not fail later
         _, base = resolve_preset(args, over={})
         preset, notes = rig_preset(preset, base, set(overrides(args)), args.robot)
         for note in notes:
@@ -84,9 +86,15 @@ def serve_rig(loop: RigProcess, preset, name: str, host: str, port: int, record_
     from app.runtime.origin import start_server
 
     stop = stop or threading.Event()
+    signalled: list[str] = []  # the stop's reason when a signal asked for it
+
+    def on_sigterm(*_: object) -> None:
+        signalled.append("SIGTERM")
+        stop.set()
+
     previous = None
     if threading.current_thread() is threading.main_thread():
-        previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+        previous = signal.signal(signal.SIGTERM, on_sigterm)
     server = start_server(host, port, (), label="handeye rig", verbose=False)
     page = None
     reason = "the rig was shut down"
@@ -96,6 +104,8 @@ def serve_rig(loop: RigProcess, preset, name: str, host: str, port: int, record_
               flush=True)
         while not stop.wait(REDRAW_S):
             page.update()
+        if signalled:
+            reason = signalled[0]
     except KeyboardInterrupt:
         reason = "Ctrl-C"
     except Exception as exc:
