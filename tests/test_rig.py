@@ -557,3 +557,47 @@ def test_sigterm_stops_the_rig_with_the_reason_the_docs_give(monkeypatch, tmp_pa
     threading.Thread(target=terminate, daemon=True).start()
     assert main(["rig", "--port", "0", "--record-dir", str(tmp_path)]) == 0
     assert _reasons(loops[0])[-1] == "SIGTERM" and not loops[0].child.is_alive()
+
+
+def _huge_png(path: Path, width: int, height: int) -> None:
+    """A PNG whose header says ``width`` x ``height`` grey pixels, with only its first rows of
+    data (a decoder allocates the whole image from the header before it reads them)."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return (struct.pack(">I", len(data)) + kind + data
+                + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
+
+    rows = zlib.compress((b"\0" * (width + 1)) * 4)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height,
+                                                                       8, 0, 0, 0, 0))
+                     + chunk(b"IDAT", rows) + chunk(b"IEND", b""))
+
+
+def test_a_camera_frame_past_max_image_mpx_is_refused_before_it_is_decoded(tmp_path):
+    """The probe's folder of small PNGs that decode to 30000 x 30000 took the rig to 2.7 GB.
+    Here the child's address space is bounded to 1.5 GB: a decode would not fit."""
+    import resource
+    import subprocess
+    import sys
+
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    _huge_png(folder / "0001.png", 30000, 30000)
+
+    def bound() -> None:
+        resource.setrlimit(resource.RLIMIT_AS, (1536 << 20, 1536 << 20))
+
+    root = Path(__file__).resolve().parent.parent
+    for camera, said in ((str(folder), "0001.png: its frames are 30000 x 30000 px = 900.0 Mpx, "
+                                       "more than camera.max_image_mpx = 16"),
+                         ("99", "--camera 99: OpenCV cannot open it")):
+        proc = subprocess.run([sys.executable, "-m", "app.cli", "rig", "--camera", camera,
+                               "--port", "0", "--record-dir", str(tmp_path / "rec")],
+                              capture_output=True, text=True, timeout=120, cwd=root,
+                              preexec_fn=bound, env={**__import__("os").environ,
+                                                     "PYTHONPATH": str(root)})
+        lines = [ln for ln in proc.stderr.splitlines() if not ln.startswith("INFO ")]
+        assert proc.returncode == 2 and len(lines) == 1 and said in lines[0], proc.stderr
+        assert "WARN" not in proc.stderr and "VIDEOIO" not in proc.stderr  # OpenCV's own prints

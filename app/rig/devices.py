@@ -15,6 +15,8 @@ connect deadline and bounded calls are in app/rig/ur.py.
 
 from __future__ import annotations
 
+import logging
+import re
 import threading
 import time
 from collections.abc import Callable
@@ -31,6 +33,7 @@ from handeye_core.plant import Plant
 from app.rig.link import Link
 from app.rig.ur import URRobot
 
+log = logging.getLogger(__name__)
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm")
 
 
@@ -228,38 +231,133 @@ class SimCamera:
         pass
 
 
-class VideoCamera:
-    """A device index, a video file or an image-sequence pattern through cv2.VideoCapture."""
+def frame_problem(width: int, height: int, preset: Preset) -> str | None:
+    """Why a camera frame of ``width`` x ``height`` px is refused (camera.max_image_mpx), counted
+    before it is decoded; None when it may be."""
+    limit = preset.camera.max_image_mpx
+    if width * height > limit * 1e6:
+        return (f"its frames are {width} x {height} px = {width * height / 1e6:,.1f} Mpx, more "
+                f"than camera.max_image_mpx = {limit:g} allows (raise it for a larger sensor)")
+    return None
 
-    def __init__(self, source: int | str):
+
+#: OpenCV's own deadlines for opening a source and reading a frame, ms (FFmpeg honours them).
+OPEN_TIMEOUT_MS = 4000
+READ_TIMEOUT_MS = 4000
+
+
+class VideoCamera:
+    """A device index, a video file or an image-sequence pattern through cv2.VideoCapture, opened
+    within OPEN_TIMEOUT_MS; OpenCV's own prints are logged, not shown (a refusal is one line)."""
+
+    def __init__(self, source: int | str, preset: Preset):
         import cv2
 
-        self.cap = cv2.VideoCapture(source)
-        if not self.cap.isOpened():
+        from app.rig.ur import captured_output
+
+        with captured_output() as said:
+            self.cap = cv2.VideoCapture(source, cv2.CAP_ANY,
+                                        [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, OPEN_TIMEOUT_MS,
+                                         cv2.CAP_PROP_READ_TIMEOUT_MSEC, READ_TIMEOUT_MS])
+            opened = self.cap.isOpened()
+        for line in said:
+            log.debug("OpenCV: %s", line)  # kept out of the refusal's one line
+        if not opened:
             raise RuntimeError(f"--camera {source}: OpenCV cannot open it")
+        w = int(self.cap.get(cv2.CAP_PROP_FRAME_WIDTH))
+        h = int(self.cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+        self.preset = preset
+        problem = frame_problem(w, h, preset)
+        if problem:
+            self.cap.release()
+            raise RuntimeError(f"--camera {source}: {problem}")
 
     def read(self) -> np.ndarray | None:
         ok, frame = self.cap.read()
-        return grey(frame) if ok else None
+        if not ok:
+            return None
+        problem = frame_problem(frame.shape[1], frame.shape[0], self.preset)
+        if problem:  # a stream whose frames grew after the open
+            raise RuntimeError(f"the camera's frame: {problem}")
+        return grey(frame)
 
     def close(self) -> None:
         self.cap.release()
 
 
-class FolderCamera:
-    """The images of a folder, in name order, one per frame."""
+def header_size(path: Path) -> tuple[int, int] | None:
+    """(width, height) of an image file from its header (PNG, JPEG, BMP, PNM, TIFF), read
+    without decoding it; None when the header is not one of these or cannot be read."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(64 * 1024)  # a JPEG's frame header may follow its metadata
+    except OSError:
+        return None
+    if head[:8] == b"\x89PNG\r\n\x1a\n" and len(head) >= 24:
+        return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+    if head[:2] == b"BM" and len(head) >= 26:
+        return (abs(int.from_bytes(head[18:22], "little", signed=True)),
+                abs(int.from_bytes(head[22:26], "little", signed=True)))
+    if head[:2] == b"\xff\xd8":
+        i = 2
+        while i + 9 <= len(head) and head[i] == 0xFF:
+            marker, size = head[i + 1], int.from_bytes(head[i + 2:i + 4], "big")
+            if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):  # a frame header
+                return int.from_bytes(head[i + 7:i + 9], "big"), \
+                    int.from_bytes(head[i + 5:i + 7], "big")
+            i += 2 + size
+        return None
+    if head[:1] == b"P" and head[1:2] in b"123456":
+        fields = re.sub(rb"#[^\n]*", b" ", head[2:200]).split()
+        if len(fields) >= 2 and fields[0].isdigit() and fields[1].isdigit():
+            return int(fields[0]), int(fields[1])
+        return None
+    if head[:4] in (b"II*\x00", b"MM\x00*"):
+        order = "little" if head[:2] == b"II" else "big"
+        at = int.from_bytes(head[4:8], order)
+        if at + 2 > len(head):
+            return None
+        dims: dict[int, int] = {}
+        for k in range(int.from_bytes(head[at:at + 2], order)):
+            e = at + 2 + 12 * k
+            if e + 12 > len(head):
+                break
+            tag, kind = int.from_bytes(head[e:e + 2], order), int.from_bytes(head[e + 2:e + 4],
+                                                                              order)
+            if tag in (256, 257):
+                width = 2 if kind == 3 else 4
+                dims[tag] = int.from_bytes(head[e + 8:e + 8 + width], order)
+        return (dims[256], dims[257]) if len(dims) == 2 else None
+    return None
 
-    def __init__(self, folder: Path):
+
+class FolderCamera:
+    """The images of a folder, in name order, one per frame. Each file's size is read from its
+    header, and a frame larger than camera.max_image_mpx (or one whose size cannot be read) is
+    refused before it is decoded."""
+
+    def __init__(self, folder: Path, preset: Preset):
         self.files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
         if not self.files:
             raise RuntimeError(f"--camera {folder}: no images ({', '.join(IMAGE_SUFFIXES)})")
+        self.folder, self.preset = folder, preset
         self.i = 0
+        self._check(self.files[0])
+
+    def _check(self, path: Path) -> None:
+        size = header_size(path)
+        problem = ("its size cannot be read from its header" if size is None
+                   else frame_problem(size[0], size[1], self.preset))
+        if problem:
+            raise RuntimeError(f"--camera {self.folder}: {path.name}: {problem}")
 
     def read(self) -> np.ndarray | None:
         import cv2
 
         while self.i < len(self.files):
-            frame = cv2.imread(str(self.files[self.i]), cv2.IMREAD_UNCHANGED)
+            path = self.files[self.i]
+            self._check(path)  # before any pixel of it is decoded
+            frame = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
             self.i += 1
             if frame is not None:
                 return grey(frame)
@@ -294,11 +392,11 @@ def open_camera(spec: str, preset: Preset, robot: Robot) -> CameraSource:
     if spec == "sim":
         return SimCamera(preset, robot)
     if spec.isdigit():
-        return VideoCamera(int(spec))
+        return VideoCamera(int(spec), preset)
     path = Path(spec)
     if path.is_dir():
-        return FolderCamera(path)
+        return FolderCamera(path, preset)
     if "%" in spec or path.is_file():
-        return VideoCamera(spec)
+        return VideoCamera(spec, preset)
     raise ValueError(f"--camera {spec!r}: expected sim, a device index, a video file, an image "
                      f"pattern such as frames/%04d.png, or a folder of images")
