@@ -175,6 +175,11 @@ def pose_grid(base: Preset, yaw: str = DEFAULT_YAW, pitch: str = DEFAULT_PITCH,
     return PoseGrid(spec, base, poses, len(views) - len(poses))
 
 
+class TuneStopped(PresetError):
+    """A robust tune stopped by its user before it had a result (before the base preset was
+    evaluated): the command line exits 130, as for Ctrl-C; the dashboard says it stopped."""
+
+
 class PoseEvaluator:
     """Per-pose costs of parameter vectors: one batch of (sets x poses x seeds) runs per call."""
 
@@ -339,7 +344,11 @@ def robust_tune(base: Preset, grid: PoseGrid, keys: Sequence[str] = DEFAULT_GAIN
     try:
         first = ev.costs(np.array(start_us), everyone, report, keep0)  # every start, full grid
     except _Stop:
-        raise PresetError(["robust tune: stopped before the base preset was evaluated"]) from None
+        if state["stopped"]:  # the user's stop (Ctrl-C, the Stop button): not bad input
+            raise TuneStopped(["robust tune: stopped before the base preset was evaluated; "
+                               "nothing written"]) from None
+        raise PresetError([f"robust tune: the budget of {budget_s:g} s ended before the base "
+                           "preset was evaluated on the grid; raise --budget-s"]) from None
     totals = aggregate(first)
     best["base"] = float(totals[0])
     order = [int(i) for i in np.argsort(totals, kind="stable")]

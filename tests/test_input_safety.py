@@ -312,3 +312,24 @@ def test_a_larger_image_is_allowed_by_its_key() -> None:
         preset_from_dict(data)
     data["camera"]["max_image_mpx"] = 20.0
     assert preset_from_dict(data).camera.image_size_px == (5000, 4000)
+
+
+def test_ctrl_c_before_a_robust_tune_evaluated_its_base_is_130_not_bad_input(
+        tmp_path, capsys, monkeypatch) -> None:
+    """The probe: Ctrl-C in the moment before the base preset's cost exited 2 (bad input). The
+    flag is set from the start here, so the stop lands before the base is evaluated."""
+    import contextlib
+
+    from app.cli import scaffold
+    from app.cli.main import main
+
+    @contextlib.contextmanager
+    def pressed():
+        yield lambda: True  # Ctrl-C already pressed
+
+    monkeypatch.setattr(scaffold, "ctrl_c_flag", pressed)
+    rc = main(["tune", "--over-poses", "paper-simulation", "--yaw=-10:10:2", "--pitch=0:0:1",
+               "--budget-s", "30", "--out", str(tmp_path / "t.toml")])
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("handeye-dash")]
+    assert rc == 130 and len(err) == 1 and "stopped before the base preset" in err[0], err
+    assert not (tmp_path / "t.toml").exists()

@@ -20,7 +20,7 @@ from handeye_core import expect as expectations
 from handeye_core import presets
 from handeye_core.limits import describe_seeds
 from handeye_core.robust import (CHECK_EVERY, DEFAULT_MODE, DEFAULT_OPTIMISER, MAX_SET_RUNS,
-                                 MODES, parse_aggregate, pose_grid, robust_tune)
+                                 MODES, TuneStopped, parse_aggregate, pose_grid, robust_tune)
 from handeye_core.study import DEFAULT_DURATION_S, DEFAULT_PITCH, DEFAULT_YAW
 from handeye_core.sweep import expand_key
 from handeye_core.tune import (DEFAULT_GAINS, CostWeights, TuneInfeasible, check_tune,
@@ -110,6 +110,9 @@ def run_robust_tune(args: argparse.Namespace) -> int:
         except TuneInfeasible as exc:  # nothing is written
             print(f"\nhandeye-dashboard: {exc.line}; nothing written", file=sys.stderr)
             return 1
+        except TuneStopped as exc:  # Ctrl-C before the base preset's cost: not bad input
+            print(f"\nhandeye-dashboard: {exc.problems[0]}", file=sys.stderr)
+            return 130
         finish_progress(result, label)
         # As the dashboard's Save and a plain tune: an [expect] measured by the tuned preset's own
         # run, at the nominal pose (the run validate makes).
