@@ -170,3 +170,19 @@ def test_the_map_keeps_its_colours_between_updates_and_has_a_control(live: Dashb
     assert _pixels_of(r.image.image, 0.5) < cell_px // 4
     assert "0.03 (dark) to 3 px" in r.state.content
     r.colour_top.value = 30.0
+
+
+@pytest.mark.parametrize("text", ["-1e308:1e308:3", "-1e300:1e300:3", "170:190:2"])
+def test_a_grid_of_absurd_angles_is_refused_in_the_tab(dash: Dashboard, client: RecordingClient,
+                                                       caplog, text: str) -> None:
+    """The probe's huge finite yaw put two tracebacks in the log and nothing in the tab."""
+    r, t = dash.robustness, dash.tune
+    r.yaw.value = text
+    with pytest.raises(store.PresetError) as refused:  # what the live map tells its tab
+        r.grid()
+    assert len(refused.value.problems) == 1 and "Map yaw deg" in refused.value.problems[0]
+    t.gains.value = "k0"
+    press(t.over_poses.button, client)
+    assert client.notes[-1][0] == "Tune over poses refused" and "Map yaw deg" in client.notes[-1][1]
+    assert not t.job.running
+    assert "Traceback" not in caplog.text

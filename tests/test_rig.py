@@ -462,3 +462,142 @@ def test_a_frame_period_given_alone_keeps_the_presets_law_step():
                                              "controller.substeps": 5})
     run, _ = rig_preset(mine, base, {"camera.frame_period_s", "controller.substeps"})
     assert run.controller.substeps == 5  # what the user set is never changed
+
+
+class _Tab:
+    """A tab's stand-in: the notifications it was shown, (title, body)."""
+
+    def __init__(self) -> None:
+        self.notes: list[tuple[str, str]] = []
+
+    def add_notification(self, title: str, body: str, **_kw) -> None:
+        self.notes.append((title, body))
+
+
+def _tmpfs(where: Path, options: str) -> None:
+    import subprocess
+
+    where.mkdir(parents=True, exist_ok=True)
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(where)],
+                      capture_output=True, timeout=10).returncode:
+        pytest.skip("needs a tmpfs mount (root)")
+
+
+def _umount(where: Path) -> None:
+    import subprocess
+
+    subprocess.run(["umount", str(where)], capture_output=True, timeout=10)
+
+
+def test_record_into_a_read_only_or_full_folder_is_told_in_the_tab(tmp_path):
+    """The probe's Record into a read-only folder showed nothing in the tab and left an OSError
+    traceback in the log; a disk that fills while recording is the same failure later."""
+    from app.rig.page import RigPage
+    from app.runtime.origin import start_server
+
+    ro, full = tmp_path / "ro", tmp_path / "full"
+    _tmpfs(ro, "ro,size=64k")
+    p, robot, loop = _rig()
+    server = start_server("127.0.0.1", 0, (), label="t", verbose=False)
+    try:
+        _tmpfs(full, "size=16k")
+        tab = _Tab()
+
+        class _Event:
+            client = tab
+
+        page = RigPage(server, loop, p, "t", ro / "rec")
+        page._on_record(_Event())
+        assert tab.notes[-1][0] == "Not recording" and "Read-only file system" in tab.notes[-1][1]
+        assert page.record_button.label == "Record" and page._writer is None
+        page = RigPage(server, loop, p, "t", full)
+        server.get_clients = lambda: {0: tab}  # type: ignore[method-assign]  # the tabs told
+        page._on_record(_Event())
+        assert tab.notes[-1][0] == "Recording"
+        k = 0
+        for _ in range(40):  # 16 kB of rows fill the disk within a few seconds of frames
+            k = _run(loop, p, 0.25, k)
+            page.update()
+            if page._writer is None:
+                break
+        assert page._writer is None and page.record_button.label == "Record"
+        assert tab.notes[-1][0] == "Recording stopped" and "No space left" in tab.notes[-1][1]
+        assert not [f for f in full.iterdir() if f.name.endswith(".tmp")]
+    finally:
+        server.stop()
+        _umount(full)
+        _umount(ro)
+
+
+def test_sigterm_stops_the_rig_with_the_reason_the_docs_give(monkeypatch, tmp_path):
+    """docs/images-and-rig.md's stop table: SIGTERM's reason is `SIGTERM`."""
+    import os
+    import signal
+
+    from app.cli.main import main
+    from app.rig import serve
+    from app.rig.proc import RigProcess
+
+    loops: list[RigProcess] = []
+
+    class Seen(RigProcess):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            loops.append(self)
+
+    monkeypatch.setattr(serve, "RigProcess", Seen)
+    monkeypatch.setattr(serve, "REDRAW_S", 0.05)
+
+    def terminate() -> None:
+        end = time.monotonic() + 60.0
+        while (not loops or len(loops[0].rows) < 5) and time.monotonic() < end:
+            threading.Event().wait(0.02)
+        os.kill(os.getpid(), signal.SIGTERM)  # what a service manager sends
+
+    threading.Thread(target=terminate, daemon=True).start()
+    assert main(["rig", "--port", "0", "--record-dir", str(tmp_path)]) == 0
+    assert _reasons(loops[0])[-1] == "SIGTERM" and not loops[0].child.is_alive()
+
+
+def _huge_png(path: Path, width: int, height: int) -> None:
+    """A PNG whose header says ``width`` x ``height`` grey pixels, with only its first rows of
+    data (a decoder allocates the whole image from the header before it reads them)."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return (struct.pack(">I", len(data)) + kind + data
+                + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
+
+    rows = zlib.compress((b"\0" * (width + 1)) * 4)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height,
+                                                                       8, 0, 0, 0, 0))
+                     + chunk(b"IDAT", rows) + chunk(b"IEND", b""))
+
+
+def test_a_camera_frame_past_max_image_mpx_is_refused_before_it_is_decoded(tmp_path):
+    """The probe's folder of small PNGs that decode to 30000 x 30000 took the rig to 2.7 GB.
+    Here the child's address space is bounded to 1.5 GB: a decode would not fit."""
+    import resource
+    import subprocess
+    import sys
+
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    _huge_png(folder / "0001.png", 30000, 30000)
+
+    def bound() -> None:
+        resource.setrlimit(resource.RLIMIT_AS, (1536 << 20, 1536 << 20))
+
+    root = Path(__file__).resolve().parent.parent
+    for camera, said in ((str(folder), "0001.png: its frames are 30000 x 30000 px = 900.0 Mpx, "
+                                       "more than camera.max_image_mpx = 16"),
+                         ("99", "--camera 99: OpenCV cannot open it")):
+        proc = subprocess.run([sys.executable, "-m", "app.cli", "rig", "--camera", camera,
+                               "--port", "0", "--record-dir", str(tmp_path / "rec")],
+                              capture_output=True, text=True, timeout=120, cwd=root,
+                              preexec_fn=bound, env={**__import__("os").environ,
+                                                     "PYTHONPATH": str(root)})
+        lines = [ln for ln in proc.stderr.splitlines() if not ln.startswith("INFO ")]
+        assert proc.returncode == 2 and len(lines) == 1 and said in lines[0], proc.stderr
+        assert "WARN" not in proc.stderr and "VIDEOIO" not in proc.stderr  # OpenCV's own prints
