@@ -1,4 +1,4 @@
-"""The dashboard's Disturbance tab: Kick adds an event from now on, and the estimate chart."""
+"""The dashboard's Disturbances tab: Kick adds an event from now on, and the estimate chart."""
 
 from __future__ import annotations
 

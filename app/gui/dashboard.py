@@ -1,7 +1,7 @@
 """The dashboard: one Runner, one PresetEditor, the GUI panels and the 3D scene on a viser server.
 
 Layout: a panel docked left with the tabs "Live" (image-plane view, metrics, the two charts) and
-"Disturbance" (the observer's estimate against the true total disturbance, Kick); the main panel on
+"Disturbances" (the observer's estimate against the true total disturbance, Kick); the main panel on
 the right with the status line and run buttons on top, then tabs Gains / Setup / Presets /
 Compare & tune (comparison run, sweep heat map, auto-tuning, robustness study; their long work
 runs in background job threads, app/jobs.py, in-process or on the Dask cluster ``serve`` was
@@ -126,7 +126,7 @@ class Dashboard:
                 self.robustness = RobustnessPanel(gui, self.editor, enabled=live_robustness)
             with gui.add_folder("Margins", expand_by_default=True):
                 self.margins = MarginsPanel(gui, self.editor, enabled=live_margins)
-        with self.live_panel.add_tab("Disturbance", viser.Icon.BOLT):
+        with self.live_panel.add_tab("Disturbances", viser.Icon.BOLT):
             self.disturbance = DisturbancePanel(gui, self.editor, self.runner)
         self.live_panel.dock_left()
         self.live_panel.set_width(LIVE_PANEL_PX)

@@ -1,4 +1,4 @@
-"""The Disturbance tab: the observer's estimate against the true total disturbance, and Kick.
+"""The Disturbances tab: the observer's estimate against the true total disturbance, and Kick.
 
 The chart shows, per image axis, the law's disturbance estimate (the trace's z3 column: the
 ADRC's z3, the LADRC's z2) against the true total disturbance f = dp/dt - gain u of its model
