@@ -384,7 +384,8 @@ def test_a_sim_robot_command_expires_by_itself():
 def test_the_page_sees_when_the_speed_clip_and_a_workspace_face_cut_the_command():
     """What _command reports against what the limits must do: while catching up the law asks
     for more than the limit (applied = the limit, same direction); at the box's face the axis
-    pointing out is cut, and the face named is the one the hand stands on."""
+    pointing out is cut, and the face named is the one the hand nears (within what a command can
+    carry it over its life, rig.command_expiry_s, at the speed limit), never passes."""
     p = load_builtin("paper-simulation", {**RIG, "rig.speed_limit_mm_s": 100.0,
                                           "rig.workspace_max_mm": [500, 200, 500]})
     robot = SimRobot(p)
@@ -410,7 +411,8 @@ def test_the_page_sees_when_the_speed_clip_and_a_workspace_face_cut_the_command(
     for info, w in faces:
         (face,) = info.faces
         assert (face.axis, face.side, face.at_mm) == ("y", "max", 200.0)
-        assert w[1] == pytest.approx(200.0, abs=2.0)
+        reach = 100.0 * max(p.frame_dt_s, p.rig.command_expiry_s)  # mm, at the speed limit
+        assert 200.0 - reach - 1e-6 <= w[1] <= 200.0 + 1e-9
     rows = loop.snapshot()
     law = np.hypot(rows[:, RIG_INDEX["u_law_x"]], rows[:, RIG_INDEX["u_law_y"]])
     assert law.max() > 100.0 and np.hypot(rows[:, INDEX["u_x"]], rows[:, INDEX["u_y"]]).max() \

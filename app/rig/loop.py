@@ -283,7 +283,10 @@ class RigLoop:
         limits (safety.Limits.of: the speed clip, the workspace faces), the law fed the applied
         command (controller.feed_applied). A non-finite command is an error, so a stop."""
         law = self.law
-        lim = self.limits.of(law.ix, law.iy, w, period, self.preset.controller.feed_applied)
+        # the faces bound the command over its whole life on the robot (rig.command_expiry_s, at
+        # least two frames), not one frame: a late next frame cannot carry the hand past a face
+        horizon = max(period, self.preset.rig.command_expiry_s)
+        lim = self.limits.of(law.ix, law.iy, w, horizon, self.preset.controller.feed_applied)
         ux, uy, cx, cy = control(law.law.law_id, law.c, law.p, law.cam, lim, False, mx, my, rx,
                                  ry, float(w[0]), float(w[1]), float(w[2]), law.ix, law.iy,
                                  law.fdt, law.h, law.n, law.z)

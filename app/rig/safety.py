@@ -4,7 +4,9 @@ Every command is cut by the loop's command limits (handeye_core/command.py, the 
 simulation runs) before it reaches the robot, with the limits :meth:`Limits.of` gives a frame: its
 speed (vector norm) is cut to the preset's rig.speed_limit_mm_s (and robot.speed_limit_mm_s when
 set), and on every driven axis a component that would carry the hand past the workspace box [rig]
-within the next frame is cut to reach the box's face and stop there. The law is fed the applied
+within the command's life on the robot (rig.command_expiry_s, the longest a command can act if
+the next frame is late) is cut to reach the box's face by then: the hand slows down as it nears a
+face and never passes it. The law is fed the applied
 command (controller.feed_applied). A hand found outside the box is a stop (loop.py). Each stop
 (why, when) goes into the :class:`StopLog` and the log.
 """
@@ -44,8 +46,8 @@ class Limits:
     def of(self, ix: int, iy: int, w_mm: np.ndarray, period_s: float,
            feed: bool) -> tuple[float, float, float, float, float, float]:
         """The command limits of one frame (command.frame_limits) for the driven robot axes ix,
-        iy and the hand at w: the speed clip always (it guards the arm), the law fed the applied
-        command when ``feed``."""
+        iy and the hand at w, for a command that acts at most ``period_s``: the speed clip always
+        (it guards the arm), the law fed the applied command when ``feed``."""
         box = np.concatenate([self.lo, self.hi])
         return frame_limits(self.speed, box, ix, iy, float(w_mm[0]), float(w_mm[1]),
                             float(w_mm[2]), period_s, 1.0 if feed else 0.0)
