@@ -101,8 +101,8 @@ def test_batch_reproduces_the_golden_batch_metrics():
         if d["camera"]["measure"] == "projection":
             for key in ("measure", "max_lost_frames"):
                 d["camera"].pop(key)
-        d["camera"].pop("max_image_mpx")  # added after the recording: a bound, read by no run
             d.pop("marker")
+        d["camera"].pop("max_image_mpx")  # added after the recording: a bound, read by no run
         d.pop("rig")
         d["controller"].pop("feed_applied")  # added after the recording: run as paper_loop
         d["expect"].pop("max_command_peak_mm_s")  # added after the recording, unset
