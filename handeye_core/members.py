@@ -26,6 +26,7 @@ from .frame import LINE
 from .frame_loop import N_IMAGE_COLUMNS, FrameLoop
 from .interpret import python_twin
 from .live_metrics import LiveSummary
+from .mujoco_loop import UNSTABLE_REASON, WHY_UNSTABLE, MujocoLoop, uses_mujoco
 from .metrics import EventMetrics, Metrics, catch_up_by_rule, event_metrics
 from .noise import BLOCK, normal_block
 from .params import AXIS_INDEX, ArmParams, CameraParams, Preset, RobotParams
@@ -39,6 +40,12 @@ ADVANCE_ONE_PY = python_twin(K.advance_one)  # kernel.advance_one, interpreted (
 def _fin(x: float) -> float | None:
     x = float(x)
     return x if math.isfinite(x) else None
+
+
+def frame_looped(p: Preset) -> bool:
+    """Whether a member of preset p is stepped from Python (image mode, MuJoCo): its rows carry
+    the lost column."""
+    return p.camera.measure == "image" or uses_mujoco(p)
 
 
 def pack_hand(pf: np.ndarray, pi: np.ndarray, s: np.ndarray, robot: RobotParams, arm: ArmParams,
@@ -87,7 +94,8 @@ class Members:
         self.m = np.zeros((n, K.N_M))
         self._arms: list[Arm | None] = [None] * n
         self._entries: dict[tuple[int, int], object] = {}  # (law, kin) -> compiled advance_one
-        self.loops: dict[int, FrameLoop] = {}  # image-mode members (camera.measure = "image")
+        # members stepped from Python: image mode (camera.measure = "image") and MuJoCo's
+        self.loops: dict[int, FrameLoop | MujocoLoop] = {}
         self._last_camera: tuple[CameraParams, Camera] | None = None
         self.reset()
 
@@ -179,8 +187,14 @@ class Members:
             s[K.S_LLEN] = s[K.S_LHEAD] = 0.0  # never hand over a frame of an earlier setting
         pi[K.PI_DELAY] = p.camera.delay_frames
         self._arms[i] = pack_hand(pf, pi, s, p.robot, p.arm, p.sim.dt_s)
-        if p.camera.measure == "image":
-            if i in self.loops:
+        if uses_mujoco(p):  # the dynamic arm or the rendered camera (mujoco_loop.py)
+            loop = self.loops.get(i)
+            if isinstance(loop, MujocoLoop):
+                loop.set_params(p, s[K.S_Q:K.S_Q + 6].copy())
+            else:
+                self.loops[i] = MujocoLoop(p, s[K.S_Q:K.S_Q + 6].copy())
+        elif p.camera.measure == "image":
+            if isinstance(self.loops.get(i), FrameLoop):
                 self.loops[i].set_params(p)
             else:
                 self.loops[i] = FrameLoop(p)
@@ -321,6 +335,8 @@ class Members:
             return ""
         if why == K.WHY_BEHIND:
             return "the hand is not in front of the camera"
+        if why == WHY_UNSTABLE:
+            return UNSTABLE_REASON
         b, bu = self.pf[i, K.PF_BOUND_PX], self.pf[i, K.PF_BOUND_U]
         return ("the image position, its error or the command left the sane bound "
                 f"(|p| < {b:g} px, |u| < {bu:g} mm/s)")

@@ -216,10 +216,12 @@ class CameraParams(Section):
     frame_period_s: float = param(0.0, "camera frame period; 0 = a new image every sim.dt_s", "s",
                                   ge=0, le=1.0, ui=(0.0, 0.2, 0.001))
     delay_frames: int = param(0, "measurement delay", "frames", ge=0, le=100, ui=(0, 20, 1))
-    measure: Literal["projection", "image"] = param(
+    measure: Literal["projection", "image", "mujoco"] = param(
         "projection", "projection: pm is the exact projection (+ noise), in the compiled kernel; "
         "image: each frame is rendered with the [marker] and pm is what an OpenCV blob detector "
-        "finds in it (+ noise), in the Python frame loop (frame_loop.py)")
+        "finds in it (+ noise), in the Python frame loop (frame_loop.py); mujoco: each frame is "
+        "MuJoCo's rendering of the arm, the marker and the floor, measured by the same detector "
+        "(needs the mujoco extra and an OpenGL: MUJOCO_GL=egl or osmesa)")
     max_lost_frames: int = param(10, "image mode: consecutive frames without a detection the run "
                                  "tolerates (the law keeps the last measurement); one more stops "
                                  "it as lost", "frames", ge=0, le=100000, ui=(0, 200, 1))
@@ -289,8 +291,10 @@ class MarkerParams(Section):
 class RobotParams(Section):
     """The hand: dW/dt = U through a velocity lag and limit, as a point or through the arm."""
 
-    kinematics: Literal["point", "arm"] = param(
-        "point", "point: W integrates the velocity; arm: resolved-rate control of the UR5")
+    kinematics: Literal["point", "arm", "mujoco"] = param(
+        "point", "point: W integrates the velocity; arm: resolved-rate control of the UR5; "
+        "mujoco: the same resolved rate gives joint velocity targets to the UR5's servos in "
+        "MuJoCo, which integrates its dynamics ([mujoco]; needs the mujoco extra)")
     axis_map: tuple[Literal[ROBOT_AXES], Literal[ROBOT_AXES]] = param(  # type: ignore[valid-type]
         ("y", "z"), "robot axis driven by the image-x and the image-y controller")
     lag_tau_s: float = param(0.0, "first-order velocity lag time constant; 0 = ideal", "s",
@@ -323,6 +327,23 @@ class ArmParams(Section):
                                            ui=(1.0, 360.0, 1.0))
     damping: float = param(0.05, "damped-least-squares damping of the resolved-rate step", "m",
                            gt=0, le=1.0, ui=(0.001, 0.5, 0.001))
+
+
+class MujocoParams(Section):
+    """The dynamic UR5 in MuJoCo (robot.kinematics = "mujoco"): its time step and its joint
+    servos. The model itself (masses, inertias, damping, armature) is ur5_mjcf.py's."""
+
+    timestep_s: float = param(0.001, "MuJoCo's integration step; it must divide the camera "
+                              "frame (sim.dt_s times the steps per frame)", "s", gt=0, le=0.01,
+                              ui=(0.0005, 0.01, 0.0005))
+    servo_bandwidth_hz: float = param(
+        20.0, "bandwidth of every joint's velocity servo (its gain is this times the joint's "
+        "inertia at the home pose); 1000 = ideal", "Hz", ge=1.0, le=1000.0,
+        ui=(1.0, 1000.0, 1.0), log=True)
+    servo_delay_s: float = param(
+        0.0, "command delay of the joint servos (a UR's servoJ lookahead and communication: "
+        "4-40 ms); a whole multiple of timestep_s", "s", ge=0.0, le=0.1,
+        ui=(0.0, 0.1, 0.001))
 
 
 class RigParams(Section):
@@ -556,6 +577,7 @@ class Preset(Section):
     marker: MarkerParams = Field(default_factory=MarkerParams)
     robot: RobotParams = Field(default_factory=RobotParams)
     arm: ArmParams = Field(default_factory=ArmParams)
+    mujoco: MujocoParams = Field(default_factory=MujocoParams)
     scenario: ScenarioParams = Field(default_factory=ScenarioParams)
     noise: NoiseParams = Field(default_factory=NoiseParams)
     sim: SimParams = Field(default_factory=SimParams)
@@ -587,6 +609,25 @@ class Preset(Section):
             if n < 1 or abs(n * dt - period) > 1e-9 * max(period, 1.0):
                 raise ValueError(f"camera.frame_period_s: must be 0 or a whole multiple of sim.dt_s "
                                  f"(got {period} with dt_s = {dt})")
+        return self
+
+    @model_validator(mode="after")
+    def _mujoco_steps(self) -> Preset:
+        uses = self.robot.kinematics == "mujoco" or self.camera.measure == "mujoco"
+        if not uses:
+            return self
+        if self.camera.measure == "mujoco" and self.robot.kinematics == "point":
+            raise ValueError("camera.measure = \"mujoco\" renders the arm: it needs "
+                             "robot.kinematics = \"arm\" or \"mujoco\"")
+        h, frame = self.mujoco.timestep_s, self.frame_dt_s
+        n = round(frame / h)
+        if n < 1 or abs(n * h - frame) > 1e-9 * frame:
+            raise ValueError(f"mujoco.timestep_s: {h:g} s does not divide the camera frame "
+                             f"({frame:g} s: sim.dt_s times the steps per frame)")
+        d = round(self.mujoco.servo_delay_s / h)
+        if abs(d * h - self.mujoco.servo_delay_s) > 1e-9:
+            raise ValueError(f"mujoco.servo_delay_s: {self.mujoco.servo_delay_s:g} s is not a "
+                             f"whole multiple of mujoco.timestep_s = {h:g} s")
         return self
 
     @property

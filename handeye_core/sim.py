@@ -26,7 +26,7 @@ import numpy as np
 
 from .controllers import controller_for
 from .live_metrics import LiveSummary
-from .members import Members
+from .members import Members, frame_looped
 from .metrics import Metrics
 from .params import Preset
 from .trace import COLUMNS, IMAGE_COLUMNS, Trace, with_lost_column
@@ -56,7 +56,7 @@ class Simulation:
         # not compiled the kernel yet, instead of compiling it (members.Members._advance_serial)
         self._m = Members([preset], interpret=interpret)
         self._chunks: list[np.ndarray] = []
-        self._wide = preset.camera.measure == "image"  # rows carry the lost column (sticky)
+        self._wide = frame_looped(preset)  # rows carry the lost column (sticky)
 
     # -- set-up -----------------------------------------------------------------------------------
     def reset(self, preset: Preset | None = None) -> None:
@@ -65,7 +65,7 @@ class Simulation:
             self.preset = preset
         self._m.reset([self.preset])
         self._chunks = []
-        self._wide = self.preset.camera.measure == "image"
+        self._wide = frame_looped(self.preset)
 
     def set_params(self, preset: Preset) -> None:
         """Use new parameters from the next frame on, continuing from the current state."""
@@ -73,7 +73,7 @@ class Simulation:
         self._m.set_params(0, preset)
         # once image mode has been on in this run, every row keeps the lost column (0 for the
         # projection's rows), so the run's rows stay one array
-        self._wide = self._wide or preset.camera.measure == "image"
+        self._wide = self._wide or frame_looped(preset)
 
     # -- stepping ---------------------------------------------------------------------------------
     def advance(self, frames: int) -> np.ndarray:

@@ -22,14 +22,16 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("params", "params_meta", "files", "limits"),  # the schema (every parameter once; [meta] and
     # [expect] in params_meta); atomic writes, the bounded reader, the checked writer; job size
     # limits (counts only)
-    ("camera", "arm", "imaging"),  # geometry; image mode's render and detect (OpenCV)
+    ("camera", "arm", "imaging", "ur5_mjcf"),  # geometry; image mode's render and detect
+    # (OpenCV); the UR5's MuJoCo model, generated from arm.py's DH table
     ("trace", "metrics"),  # the record of a run and what is measured from it
     ("presets",),  # TOML presets: no compiled code (laws facts come from laws.py)
     ("jit", "command", "events", "controllers", "frame", "kernel", "interpret"),  # numba starts here; the
     # loop's command limits (command), the frame after the measurement (frame); the kernel's
     # interpreted twin (the same source, run without compiling)
-    ("noise", "scenarios", "frame_loop", "members", "law_table"),  # packing presets into the
-    # kernel's arrays; image mode's frame loop over the same arrays; the gains a law reads
+    ("noise", "scenarios", "frame_loop", "mujoco_plant", "mujoco_loop", "members", "law_table"),
+    # packing presets into the kernel's arrays; image mode's frame loop over the same arrays;
+    # MuJoCo's dynamic arm and rendered camera, and their frame loop; the gains a law reads
     ("sim", "plant", "batch", "execution", "controller", "export"),  # drivers: one run, a batch,
     # chunks for executors, a law stepped in the user's own loop and written as C
     ("expect", "session", "sweep", "poses"),  # jobs, each with its own check

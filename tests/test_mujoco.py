@@ -13,10 +13,14 @@ import numpy as np
 import pytest
 
 from handeye_core.arm import Arm
+from handeye_core.batch import run_batch
+from handeye_core.errors import PresetError
 from handeye_core.params import Preset
+from handeye_core.sim import Simulation
 
 mujoco = pytest.importorskip("mujoco", reason="MuJoCo is not installed (the mujoco extra)")
 
+from handeye_core import kernel as K  # noqa: E402
 from handeye_core.ur5_mjcf import ARMATURE_KG_M2, JOINT_DAMPING, LINK_MASS_KG, mjcf  # noqa: E402
 
 # A 20 ms camera (the frame holds 20 MuJoCo steps of 1 ms), a 10 s circle task on the UR5.
@@ -70,3 +74,67 @@ def test_model_dynamics_as_stated():
     assert (m.jnt_limited == 1).all() and np.allclose(m.jnt_range, [-2 * math.pi, 2 * math.pi])
     # MuJoCo accepted every inertia (it refuses ones that break the triangle inequality)
     assert (m.body_inertia[1:] > 0).all()
+
+
+# -- the plant kind -----------------------------------------------------------------------------
+def test_ideal_servo_matches_the_kinematic_arm():
+    kin = Simulation(preset("arm")).run()
+    dyn = Simulation(preset("mujoco")).run()
+    assert kin.metrics.status == dyn.metrics.status == "finished"
+    a, b = kin.trace.data, dyn.trace.data
+    assert a.shape[0] == b.shape[0]
+    assert np.abs(b[:, 1:3]).max() > 50.0  # the run moved the hand across the image
+    assert np.abs(a[:, 1:3] - b[:, 1:3]).max() < IDEAL_TOL_PX
+
+
+def test_a_slow_late_servo_is_not_the_kinematic_arm():
+    """The servo's bandwidth and delay reach the loop (the equivalence above is not vacuous)."""
+    kin = Simulation(preset("arm")).run().trace.data
+    slow = Simulation(preset("mujoco", servo_bandwidth_hz=5.0, servo_delay_s=0.04)).run()
+    assert np.abs(slow.trace.data[:, 1:3] - kin[:len(slow.trace.data), 1:3]).max() > 5.0
+
+
+def test_same_preset_same_trajectory_and_batch_equals_single():
+    p = preset("mujoco", servo_bandwidth_hz=20.0, servo_delay_s=0.01)
+    one = Simulation(p).run()
+    again = Simulation(p).run()
+    np.testing.assert_array_equal(one.trace.data, again.trace.data)
+    batch = run_batch([preset("arm"), p], record=[1])
+    np.testing.assert_array_equal(batch.traces[1].data, one.trace.data)
+    assert batch.metrics[1] == one.metrics
+
+
+def test_servo_delay_is_whole_steps_of_the_command():
+    """A delayed servo sees the same targets later: its arm starts moving that much later."""
+    p0, p1 = preset("mujoco"), preset("mujoco", servo_delay_s=0.01)
+    w0 = Simulation(p0).run().trace.data[:, 9:12]
+    w1 = Simulation(p1).run().trace.data[:, 9:12]
+    np.testing.assert_array_equal(w0[:1], w1[:1])
+    assert not np.array_equal(w0[1:5], w1[1:5])
+
+
+# -- bad input ----------------------------------------------------------------------------------
+@pytest.mark.parametrize("mj, why", [
+    ({"servo_bandwidth_hz": 0.5}, "servo_bandwidth_hz"),
+    ({"servo_delay_s": 0.2}, "servo_delay_s"),
+    ({"servo_delay_s": 0.0015}, "whole multiple"),
+    ({"timestep_s": 0.003}, "does not divide"),
+])
+def test_bad_servo_settings_are_refused(mj, why):
+    from handeye_core.presets import preset_from_dict
+
+    with pytest.raises(PresetError) as exc:
+        preset_from_dict({**BASE, "robot": {"kinematics": "mujoco"}, "mujoco": mj})
+    assert why in str(exc.value)
+    assert all("\n" not in line for line in exc.value.problems)
+
+
+def test_an_unstable_model_stops_the_run_as_diverged():
+    sim = Simulation(preset("mujoco"))
+    sim.advance(5)
+    loop = sim._m.loops[0]
+    loop.plant.data.qvel[2] = math.nan  # what a blown-up integration leaves
+    sim.advance(5)
+    m = sim.metrics()
+    assert m.status == "diverged" and "unstable" in m.diverge_reason
+    assert sim._m.s[0, K.S_REASON] == 3
