@@ -30,6 +30,7 @@ from __future__ import annotations
 import atexit
 import functools
 import math
+import warnings
 import weakref
 
 import numpy as np
@@ -60,6 +61,8 @@ def _mujoco():
     except ImportError:
         raise PresetError([f"robot.kinematics / camera.measure = \"mujoco\" needs MuJoCo: "
                            f"{INSTALL}"]) from None
+    except RuntimeError as exc:  # MuJoCo refuses a bad MUJOCO_GL as it is imported
+        raise PresetError([f"MuJoCo does not load: {str(exc)[:160]}"]) from None
     return mujoco
 
 
@@ -81,9 +84,11 @@ def renderer_problem() -> str | None:
     except PresetError as exc:
         return exc.problems[0]
     try:
-        model = mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>")
-        renderer = mujoco.Renderer(model, 1, 1)
-        renderer.close()
+        with warnings.catch_warnings():  # GLFW warns as well as raising without a display
+            warnings.simplefilter("ignore")
+            model = mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>")
+            renderer = mujoco.Renderer(model, 1, 1)
+            renderer.close()
     except Exception as exc:  # no display, no EGL device, no libOSMesa: what MuJoCo raises varies
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         return (f"camera.measure = \"mujoco\": MuJoCo cannot render here ({first[:120]}); set "

@@ -18,6 +18,9 @@ Dynamics, **assumed** (stated here, not identified on a real arm):
   from its own model; Coriolis and inertia coupling are not compensated;
 - no collisions (contacts are off: the arm is a moving obstacle for the camera only).
 
+The capsules drawn are the same, except the wrist's (link 6), which stops short of the marker so
+as not to enclose it (its inertia is still the full capsule's).
+
 Each joint has a velocity servo (a MuJoCo ``velocity`` actuator); its gain is set from the servo
 bandwidth once the model is compiled (mujoco_plant.py). The scene: a floor at the base, two
 lights, the camera of the preset (pinhole intrinsics fx, fy at the image size) and the hand
@@ -140,6 +143,7 @@ def mjcf(preset: Preset) -> str:
     lo, hi = (float(x) for x in JOINT_LIMITS_RAD[0])
     bodies = ""
     close = ""
+    marker_r = preset.marker.size_mm / 2000.0
     for i in range(6):
         com, inertia = link_inertial(i)
         end = np.array([UR5_A_M[i], 0.0, UR5_D_M[i]])
@@ -148,18 +152,22 @@ def mjcf(preset: Preset) -> str:
                 inertia[1, 2]]
         pos = base_pos if i == 0 else link_offset(i - 1)[:3, 3]
         quat = base_quat if i == 0 else _quat(link_offset(i - 1)[:3, :3])
+        tip = end
+        if i == 5:  # the wrist's capsule stops short of the marker, which it would enclose
+            length = float(np.linalg.norm(end))
+            tip = end * max(0.0, length - LINK_RADIUS_M[i] - marker_r) / length
         bodies += (
             f'<body name="link{i + 1}" pos="{_fmt(pos)}" quat="{_fmt(quat)}" gravcomp="1">'
             f'<joint name="{JOINT_NAMES[i]}" axis="0 0 1" range="{lo!r} {hi!r}" limited="true" '
             f'damping="{JOINT_DAMPING[i]!r}" armature="{ARMATURE_KG_M2[i]!r}"/>'
             f'<inertial pos="{_fmt(com)}" mass="{LINK_MASS_KG[i]!r}" fullinertia="{_fmt(full)}"/>'
-            f'<geom type="capsule" fromto="0 0 0 {_fmt(end)}" size="{LINK_RADIUS_M[i]!r}" '
+            f'<geom type="capsule" fromto="0 0 0 {_fmt(tip)}" size="{LINK_RADIUS_M[i]!r}" '
             f'material="arm"/>')
         close += "</body>"
         if i == 5:
             bodies += (f'<site name="flange" pos="{_fmt(T[:3, 3])}" quat="{_fmt(_quat(T[:3, :3]))}"/>'
                        f'<geom name="marker" type="sphere" pos="{_fmt(T[:3, 3])}" '
-                       f'size="{preset.marker.size_mm / 2000.0!r}" material="marker"/>')
+                       f'size="{marker_r!r}" material="marker"/>')
     level = preset.marker.level / 255.0
     actuators = "".join(f'<velocity name="servo{i + 1}" joint="{JOINT_NAMES[i]}" kv="1"/>'
                         for i in range(6))

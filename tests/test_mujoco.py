@@ -138,3 +138,61 @@ def test_an_unstable_model_stops_the_run_as_diverged():
     m = sim.metrics()
     assert m.status == "diverged" and "unstable" in m.diverge_reason
     assert sim._m.s[0, K.S_REASON] == 3
+
+
+# -- the rendered camera ------------------------------------------------------------------------
+def _renderer_or_skip() -> None:
+    from handeye_core.mujoco_plant import renderer_problem
+
+    problem = renderer_problem()
+    if problem is not None:
+        pytest.skip(problem)
+
+
+#: How far (px) the detector's centroid of MuJoCo's rendering may be from the exact projection of
+#: the flange: the sphere is shaded by the lights (its lit side weighs more in the moments) and
+#: its outline is an ellipse whose centre is not the centre's projection off the optical axis.
+RENDER_TOL_PX = 0.6
+
+
+def test_rendered_camera_finds_the_marker_where_the_camera_model_projects_it():
+    _renderer_or_skip()
+    p = Preset.model_validate({
+        **BASE, "robot": {"kinematics": "arm"}, "scenario": {"duration_s": 1.0},
+        "camera": {"frame_period_s": 0.02, "measure": "mujoco"}, "noise": {"sigma_px": 0.0}})
+    run = Simulation(p).run()
+    rows = run.trace.data
+    assert run.metrics.status == "finished" and run.metrics.lost_frames == 0
+    assert np.abs(rows[:, 1:3] - rows[0, 1:3]).max() > 20.0  # the marker moved in the image
+    # no noise, no delay: the measurement is the detection; p the camera model's projection
+    assert np.abs(rows[:, 3:5] - rows[:, 1:3]).max() < RENDER_TOL_PX
+
+
+def test_rendered_dynamic_arm_runs_and_shows_its_frame():
+    _renderer_or_skip()
+    p = Preset.model_validate({
+        **BASE, "robot": {"kinematics": "mujoco"}, "mujoco": {"servo_bandwidth_hz": 20.0},
+        "camera": {"frame_period_s": 0.02, "measure": "mujoco"}, "scenario": {"duration_s": 0.2}})
+    sim = Simulation(p)
+    sim.run()
+    img, det = sim.camera_frame()
+    assert img.shape == tuple(reversed(p.camera.image_size_px)) and img.dtype == np.uint8
+    assert det is not None
+
+
+def test_no_renderer_is_one_line_and_exit_2(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("MUJOCO_GL", "DISPLAY", "WAYLAND_DISPLAY", "PYOPENGL_PLATFORM")}
+    env["MUJOCO_GL"] = "glfw"  # a window system's GL, and no display to open it on
+    out = subprocess.run(
+        [sys.executable, "-m", "app.cli", "run", "paper-simulation", "--duration", "0.1",
+         "--set", "robot.kinematics=mujoco", "--set", "camera.measure=mujoco",
+         "--set", "camera.frame_period_s=0.02"],
+        env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "MUJOCO_GL" in lines[0], out.stderr

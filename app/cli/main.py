@@ -94,6 +94,9 @@ def measurement_line(m: Metrics, preset: Preset) -> str:
     if preset.camera.measure == "image":
         return (f"image (each frame rendered, the marker found by blob detection): "
                 f"{m.lost_frames} lost frame(s) of {m.steps}")
+    if preset.camera.measure == "mujoco":
+        return (f"mujoco (each frame rendered by MuJoCo, the marker found by blob detection): "
+                f"{m.lost_frames} lost frame(s) of {m.steps}")
     return "projection (the exact projection of the hand, + noise)"
 
 
