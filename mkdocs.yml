@@ -37,6 +37,7 @@ nav:
       - model.md
       - limits.md
       - disturbances.md
+      - mujoco.md
       - analysis.md
   - Speed: speed.md
   - Inside:

@@ -158,7 +158,7 @@ def prepare_rest(preset: Preset) -> None:
 def kernel_key(preset: Preset) -> tuple[int, int]:
     """(law id, kinematics): what the single-run kernel (kernel.advance_one) is compiled for
     (asked by every track before every step: two lookups)."""
-    kin = K.KIN_ARM if preset.robot.kinematics == "arm" else K.KIN_POINT
+    kin = K.KIN_ARM if preset.robot.kinematics in ("arm", "mujoco") else K.KIN_POINT
     return controller_for(preset.controller.kind).law_id, kin
 
 

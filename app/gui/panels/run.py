@@ -170,7 +170,7 @@ class SetupPanel:
         self.convention.content = f"Angles: `{cam.euler_seq}` sequence; pose form `{cam.pose_form}`."
         for kind, folder in self.kind_folders.items():
             folder.visible = kind == preset.scenario.kind
-        arm = preset.robot.kinematics == "arm"
+        arm = preset.robot.kinematics in ("arm", "mujoco")
         for key in ARM_ONLY:
             for h in self.controls[key].handles:
                 h.visible = arm

@@ -447,4 +447,6 @@ class SceneView:
             if not np.all(np.isfinite(q)):
                 q, ok = np.radians(np.asarray(preset.arm.home_deg)), False
         self._q = q
-        self.arm.show(arm.frames_world_mm(q), preset.robot.kinematics == "arm", bool(ok))
+        # the MuJoCo arm shows its own joint angles (its FK is arm.py's, tests/test_mujoco.py)
+        simulated = preset.robot.kinematics in ("arm", "mujoco")
+        self.arm.show(arm.frames_world_mm(q), simulated, bool(ok))
