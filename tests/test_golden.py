@@ -107,6 +107,7 @@ def test_batch_reproduces_the_golden_batch_metrics():
         d["expect"].pop("max_command_peak_mm_s")  # added after the recording, unset
         assert d.pop("disturbance") == []  # added after the recording (no events: no change)
         d["metrics"].pop("band_px")  # added after the recording, read only by events
+        d.pop("mujoco")  # added after the recording, read only by robot.kinematics = "mujoco"
         # added after the recording: the LADRC's observer, at the recorded Euler one, and the
         # sine target, which only scenario.kind = "sine" reads
         if d["controller"]["ladrc"]["discretisation"] == "euler":
