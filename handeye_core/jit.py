@@ -21,11 +21,11 @@ from pathlib import Path
 
 def source_digest(package: Path) -> str:
     """A short digest of the core's compiled sources (kernel.py, jit.py, laws.py: the law ids,
-    command.py, frame.py, controllers/*.py)."""
+    command.py, frame.py, events.py, raster.py, controllers/*.py)."""
     h = hashlib.sha256()
     files = [package / "kernel.py", package / "jit.py", package / "laws.py",
              package / "command.py", package / "frame.py",
-             package / "events.py", *sorted((package / "controllers").glob("*.py"))]
+             package / "events.py", package / "raster.py", *sorted((package / "controllers").glob("*.py"))]
     for f in files:
         if f.is_file():
             h.update(f.name.encode())

@@ -25,9 +25,10 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("camera", "arm", "imaging"),  # geometry; image mode's render and detect (OpenCV)
     ("trace", "metrics"),  # the record of a run and what is measured from it
     ("presets",),  # TOML presets: no compiled code (laws facts come from laws.py)
-    ("jit", "command", "events", "controllers", "frame", "kernel", "interpret"),  # numba starts here; the
-    # loop's command limits (command), the frame after the measurement (frame); the kernel's
-    # interpreted twin (the same source, run without compiling)
+    ("jit", "command", "events", "raster", "controllers", "frame", "kernel", "interpret"),  # numba
+    # starts here; the loop's command limits (command), image mode's compiled render and detect
+    # (raster), the frame after the measurement (frame); the kernel's interpreted twin (the same
+    # source, run without compiling)
     ("noise", "scenarios", "frame_loop", "members", "law_table"),  # packing presets into the
     # kernel's arrays; image mode's frame loop over the same arrays; the gains a law reads
     ("sim", "plant", "batch", "execution", "controller", "export"),  # drivers: one run, a batch,
