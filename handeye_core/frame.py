@@ -23,8 +23,8 @@ from .controllers import law_reset, law_update
 from .jit import njit
 
 LINE = 101  # delay line capacity: camera.delay_frames <= 100, plus the newest frame
-# a run's status (kernel.py's S_STATUS; frame_loop.LOST = 4 beside them)
-RUNNING, FINISHED, REACHED, DIVERGED = 0, 1, 2, 3
+# a run's status (kernel.py's S_STATUS); LOST: image mode's marker not detected
+RUNNING, FINISHED, REACHED, DIVERGED, LOST = 0, 1, 2, 3, 4
 
 
 @njit(cache=True, inline="always")

@@ -1,21 +1,23 @@
-"""Image mode's closed loop: the kernel's frame, stepped from Python so a camera can be in it.
+"""Image mode's closed loop stepped from Python, so OpenCV can be in it: the reference loop.
 
-The compiled kernel (kernel.py) cannot call OpenCV, so a member whose ``camera.measure`` is
-``"image"`` is stepped here instead, frame by frame, on the very same member arrays (Members' rows
-of pf, pi, cp, wp, s, c, line, m) and through the very same compiled pieces: ``kernel.target``,
-``kernel.frame_noise``, frame.py's delay line and ``control`` (the law's reset and update and
-the command limits), ``kernel._metrics_add`` and ``kernel.hand_step``. Only step 1
-of kernel.py's frame differs: the measurement is what a :class:`Measure` finds (by default
-imaging.py's render and blob detector), plus the same clipped Gaussian noise, instead of the
-exact projection. So Members' reading functions (status, metrics, summary, last row) hold for an
-image member unchanged, and with :class:`ExactProjection` as its measure this loop reproduces the
-kernel's trace (tests/test_frame_loop.py).
+The kernel (kernel.py) runs image mode itself, through raster.py's compiled render and detector.
+This loop is the kernel's frame written again in Python around a :class:`Measure`, by default
+imaging.py's OpenCV render and blob detector: what a real camera's loop looks like, and the
+reference the kernel's image mode is checked against (tests/test_frame_loop.py). It steps the
+very same member arrays (Members' rows of pf, pi, cp, wp, s, c, line, m) through the very same
+compiled pieces: ``kernel.target``, ``kernel.frame_noise``, frame.py's delay line and
+``control`` (the law's reset and update and the command limits), ``kernel._metrics_add`` and
+``kernel.hand_step``. Only step 1 of kernel.py's frame differs: the measurement is what the
+Measure finds, plus the same clipped Gaussian noise. A member is stepped here only when it is
+handed a loop (``Members.loops[i] = FrameLoop(...)``); with :class:`ExactProjection` as its
+measure this loop reproduces the kernel's projection trace.
 
 Lost frames (nothing detected: behind the camera, outside the image, too small, not found): the
 law is given the last measurement again (no new noise: the held value), the row's ``lost``
 column is 1, and a run of more than ``camera.max_lost_frames`` consecutive lost frames stops the
 run with status ``lost`` (before that frame's row). A frame with the hand behind the camera
-records p as NaN and is left out of the online metrics, which are of the true image error.
+records p as NaN and is left out of the online metrics, which are of the true image error. The
+kernel's image mode applies the same rules (kernel._member).
 """
 
 from __future__ import annotations
@@ -33,9 +35,9 @@ from .frame import control, delay_push, verdict
 from .imaging import Detection, Renderer, measure
 from .params import Preset
 
-LOST = 4  # status code of a run stopped on lost detection (kernel.py's codes are 0..3)
-LOST_COLUMN = K.N_COLUMNS  # image-mode rows carry one more column: 1.0 on a lost frame
-N_IMAGE_COLUMNS = K.N_COLUMNS + 1
+LOST = K.LOST  # status code of a run stopped on lost detection
+LOST_COLUMN = K.LOST_COLUMN  # image-mode rows carry one more column: 1.0 on a lost frame
+N_IMAGE_COLUMNS = K.N_IMAGE_COLUMNS
 
 
 class Measure(Protocol):

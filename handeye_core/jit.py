@@ -25,7 +25,8 @@ def source_digest(package: Path) -> str:
     h = hashlib.sha256()
     files = [package / "kernel.py", package / "jit.py", package / "laws.py",
              package / "command.py", package / "frame.py",
-             package / "events.py", package / "raster.py", *sorted((package / "controllers").glob("*.py"))]
+             package / "events.py", package / "raster.py",
+             *sorted((package / "controllers").glob("*.py"))]
     for f in files:
         if f.is_file():
             h.update(f.name.encode())

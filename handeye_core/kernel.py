@@ -1,7 +1,8 @@
 """The closed-loop step, written once and compiled: N members advanced by K camera frames.
 
-Every rule of the loop lives here (or in the law it calls, controllers/): the camera projection,
-the noise and delay line, the target, the controller, the divergence and reach rules, the hand
+Every rule of the loop lives here (or in the law it calls, controllers/, or image mode's camera,
+raster.py): the camera projection or, in image mode, the rendered and detected marker, the noise
+and delay line, the target, the controller, the divergence and reach rules, the hand
 (lag, speed limit, point or arm kinematics by resolved rate) and the online metrics. A single
 run (sim.py) is a batch of one; a batch (batch.py) and the dashboard's runner drive the same
 function, :func:`advance`.
@@ -9,7 +10,9 @@ function, :func:`advance`.
 One frame of one member at time t_k, in this order:
 1. the camera sees the hand: p_k = g(W(t_k)); a hand not in front of the camera stops the run
    as diverged (no row). The measurement pm_k = p_k + noise_k goes into the delay line and the
-   controller is given pm_{k - delay} (pm of the oldest frame held until the line is full);
+   controller is given pm_{k - delay} (pm of the oldest frame held until the line is full).
+   In image mode pm_k is the marker's detected centroid (raster.measure) + noise_k, and a frame
+   without a detection is lost (see _member);
 2. the target p*_k = p*(t_k); at the first frame (or after a change of law) the law starts at
    rest on the measurement;
 3. the law updates (controllers/<kind>.py) and gives the command u_k (mm/s on the two driven
@@ -39,10 +42,12 @@ import numpy as np
 
 from .command import frame_limits
 from .events import EV_CAM, N_EV, N_EVF, camera_at, hand_at, measurement_at, window_of
-from .frame import (DIVERGED, FINISHED, LINE, REACHED, RUNNING, control, delay_push,  # noqa: F401
-                    verdict)
+from .frame import (DIVERGED, FINISHED, LINE, LOST, REACHED, RUNNING, control,  # noqa: F401
+                    delay_push, verdict)
 from .jit import njit, overload, prange, typeof, types
 from .params import MAX_DISTURBANCES
+from .raster import FOUND, MK_H, MK_W, N_FBUF, N_MK, scratch_size
+from .raster import measure as marker_measure
 
 # -- layout of the member arrays (members.py fills them) -------------------------------------------
 PF_CAM = 0  # 14: R row-major (9), t (3) mm, fx, fy px
@@ -56,16 +61,21 @@ PF_SCEN = 27  # 10 scenario floats (see scenarios.scenario_floats)
 PF_BASE, PF_JS, PF_DAMP2, PF_QDOT = 37, 40, 49, 50  # arm: base mm, 1000 R_base, damping² mm², rad/s
 PF_BOX, PF_FEED = 51, 57  # workspace box lo x y z, hi x y z mm (±inf: none); feed the law u applied
 PF_BAND, PF_EV = 58, 59  # events: recovery band px; the events (events.N_EV floats, events.py)
-N_PF = PF_EV + N_EV
+PF_MK = PF_EV + N_EV  # image mode: the marker and the camera's size (raster.N_MK floats)
+N_PF = PF_MK + N_MK
 PI_LAW, PI_KIN, PI_SUB, PI_SPF, PI_DELAY, PI_IX, PI_IY, PI_SCEN, PI_NWP, PI_NEV = range(10)
-N_PI = 10
+PI_IMAGE, PI_MAX_LOST = 10, 11  # 1: camera.measure = "image"; camera.max_lost_frames
+N_PI = 12
 SCEN_CIRCLE, SCEN_STEPS, SCEN_FIGURE8, SCEN_SQUARE = range(4)
 KIN_POINT, KIN_ARM = 0, 1
 # state
 S_T, S_T0, S_K, S_FRAME, S_STATUS, S_EVENT_T, S_REASON, S_FRESH = range(8)
 S_W, S_V, S_Q, S_LLEN, S_LHEAD, S_ROW = 8, 11, 14, 20, 21, 22
 S_HELD = 40  # the last measurement given (x, y px): what a dropout holds
-N_S = 42
+# image mode: lost frames in a row, lost frames of the run, the last row's lost column, and why
+# the last lost frame had no detection (raster.WHY)
+S_LOST_RUN, S_LOST_N, S_LOST, S_LOST_WHY = 42, 43, 44, 45
+N_S = 46
 # divergence reasons (the statuses RUNNING .. DIVERGED are frame.py's)
 WHY_BEHIND, WHY_BOUND = 1, 2
 # online metrics
@@ -77,6 +87,8 @@ EVM_PEAK, EVM_IAE, EVM_NOUT, EVM_LAST_OUT, EVM_OUT_NOW = range(5)  # px, px s, f
 N_EVM = 5
 N_M = M_EV + N_EVM * MAX_DISTURBANCES
 N_COLUMNS = 18  # handeye_core.trace.COLUMNS
+LOST_COLUMN = N_COLUMNS  # image members' rows carry one more column: 1.0 on a lost frame
+N_IMAGE_COLUMNS = N_COLUMNS + 1  # handeye_core.trace.IMAGE_COLUMNS
 
 # UR5 standard DH (arm.py holds the published values; copied as constants for the kernel)
 _DH_A = (0.0, -0.425, -0.39225, 0.0, 0.0, 0.0)
@@ -387,14 +399,22 @@ def _events_add(m, ev, nev, t, fdt, band, ex, ey):
 
 @njit(cache=True)
 def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec, fr, jv, hand, wbuf,
-            zs, law, kin):
+            zs, fbuf, ibuf, law, kin):
     """Advance one member by up to ``frames`` frames; return the rows it produced.
 
     law and kin are the member's law id and kinematics (pi[PI_LAW], pi[PI_KIN]): plain ints in
     advance / advance_serial, numba literals in advance_one (compiled for that law only).
 
-    fr, jv, hand, wbuf (the arm's) and zs (the law's trace columns) are scratch arrays: this code
-    runs without numba's reference counting (jit.py), so it allocates nothing.
+    fr, jv, hand, wbuf (the arm's), zs (the law's trace columns) and fbuf, ibuf (image mode's:
+    raster.measure) are scratch arrays: this code runs without numba's reference counting
+    (jit.py), so it allocates nothing.
+
+    Image mode (pi[PI_IMAGE]): step 1 measures what raster.measure detects in the rendered frame
+    (+ the same noise and events) instead of the exact projection. A lost frame (no detection:
+    behind the camera, outside or cut by the border, too small, not found) gives the law the
+    last measurement again and its row a lost column of 1; more than camera.max_lost_frames in a
+    row, or a lost first frame, stop the run as LOST before that frame's row. The hand behind
+    the camera is a lost frame here (p recorded NaN, left out of the metrics), not a divergence.
 
     The member's running state (clock, hand, delay line, status, last row) is held in local
     variables over the frames and written back to s once at the end: the arrays may alias as far
@@ -421,6 +441,12 @@ def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec, fr, jv
     vx, vy, vz = s[S_V], s[S_V + 1], s[S_V + 2]
     llen, lhead = int(s[S_LLEN]), int(s[S_LHEAD])
     hx, hy = s[S_HELD], s[S_HELD + 1]
+    image = pi[PI_IMAGE] != 0
+    mk = pf[PF_MK:PF_MK + N_MK]
+    max_lost = pi[PI_MAX_LOST]
+    lost_run, lost_n, lost_last, lost_why = s[S_LOST_RUN], s[S_LOST_N], s[S_LOST], s[S_LOST_WHY]
+    lost = 0.0
+    kc = 0  # the rim's vertex count whose unit circle fbuf holds (none yet)
     trow = px = py = mx = my = rx = ry = ux = uy = rwx = rwy = rwz = 0.0  # the last row
     rows = 0
     for j in range(frames):
@@ -433,19 +459,50 @@ def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec, fr, jv
                 bump = now
                 r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz = _pose(cam, ev, bump)
         zc = r20 * wx + r21 * wy + r22 * wz + tz
-        if not zc > 1e-6:
-            status, event_t, reason = DIVERGED, t, WHY_BEHIND
-            break
-        px = fx * (r00 * wx + r01 * wy + r02 * wz + tx) / zc
-        py = fy * (r10 * wx + r11 * wy + r12 * wz + ty) / zc
-        nx, ny = frame_noise(sigma, clip, z[base + j, 0], z[base + j, 1])
-        qx, qy = px + nx, py + ny
-        if nev:  # a dropout holds the last measurement; an image offset shifts it
-            drop, ox, oy = measurement_at(ev, nev, t)
-            if drop and nrows > 0.0:
+        seen = zc > 1e-6
+        if not image:
+            if not seen:
+                status, event_t, reason = DIVERGED, t, WHY_BEHIND
+                break
+            px = fx * (r00 * wx + r01 * wy + r02 * wz + tx) / zc
+            py = fy * (r10 * wx + r11 * wy + r12 * wz + ty) / zc
+            nx, ny = frame_noise(sigma, clip, z[base + j, 0], z[base + j, 1])
+            qx, qy = px + nx, py + ny
+            if nev:  # a dropout holds the last measurement; an image offset shifts it
+                drop, ox, oy = measurement_at(ev, nev, t)
+                if drop and nrows > 0.0:
+                    qx, qy = hx, hy
+                elif not drop:
+                    qx, qy = qx + ox, qy + oy
+        else:  # image mode: the true projection (NaN behind the camera) and the detection
+            if seen:
+                px = fx * (r00 * wx + r01 * wy + r02 * wz + tx) / zc
+                py = fy * (r10 * wx + r11 * wy + r12 * wz + ty) / zc
+            else:
+                px = py = math.nan
+            nx, ny = frame_noise(sigma, clip, z[base + j, 0], z[base + j, 1])
+            drop, ox, oy = False, 0.0, 0.0
+            if nev:
+                drop, ox, oy = measurement_at(ev, nev, t)
+            lost = 0.0
+            if drop and nrows > 0.0:  # a dropout: no new measurement, the last one again
                 qx, qy = hx, hy
-            elif not drop:
-                qx, qy = qx + ox, qy + oy
+            else:
+                got, gx, gy, _, kc = marker_measure(mk, r00, r01, r02, r10, r11, r12, r20, r21,
+                                                    r22, tx, ty, tz, fx, fy, wx, wy, wz, nrows,
+                                                    fbuf, ibuf, kc)
+                if got == FOUND:
+                    lost_run = 0.0
+                    qx, qy = gx + nx + ox, gy + ny + oy
+                else:
+                    lost_run += 1.0
+                    lost_why = float(got)
+                    if nrows == 0.0 or lost_run > max_lost:
+                        status, event_t = LOST, t
+                        break
+                    qx, qy = hx, hy
+                    lost = 1.0
+            lost_n += lost
         hx, hy = qx, qy
         mx, my, llen, lhead = delay_push(line, llen, lhead, delay, qx, qy)
         # 2. the target; 3. the law and the command limits (frame.py)
@@ -462,13 +519,17 @@ def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec, fr, jv
             rec[j, 8], rec[j, 9], rec[j, 10], rec[j, 11] = uy, wx, wy, wz
             for i in range(6):
                 rec[j, 12 + i] = zs[i]
+            if image:
+                rec[j, LOST_COLUMN] = lost
+        lost_last = lost
         rows += 1
         nrows += 1.0
-        _metrics_add(m, pf, t, px - rx, py - ry, ux, uy)
-        _limits_add(m, px, py, ux, uy, dx, dy)
-        if nev:
-            _events_add(m, ev, nev, t, fdt, band, px - rx, py - ry)
-        stop = verdict(b, bu, reach, True, px, py, mx, my, rx, ry, ux, uy, final)
+        if seen:  # the metrics are of the true image error
+            _metrics_add(m, pf, t, px - rx, py - ry, ux, uy)
+            _limits_add(m, px, py, ux, uy, dx, dy)
+            if nev:
+                _events_add(m, ev, nev, t, fdt, band, px - rx, py - ry)
+        stop = verdict(b, bu, reach, seen, px, py, mx, my, rx, ry, ux, uy, final)
         if stop != RUNNING:
             status, event_t = stop, t
             if stop == DIVERGED:
@@ -487,6 +548,7 @@ def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec, fr, jv
     s[S_V], s[S_V + 1], s[S_V + 2] = vx, vy, vz
     s[S_LLEN], s[S_LHEAD] = llen, lhead
     s[S_HELD], s[S_HELD + 1] = hx, hy
+    s[S_LOST_RUN], s[S_LOST_N], s[S_LOST], s[S_LOST_WHY] = lost_run, lost_n, lost_last, lost_why
     if rows:
         row = s[S_ROW:S_ROW + N_COLUMNS]
         row[0], row[1], row[2], row[3], row[4], row[5] = trow, px, py, mx, my, rx
@@ -494,6 +556,15 @@ def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec, fr, jv
         for i in range(6):
             row[12 + i] = zs[i]
     return rows
+
+
+@njit(cache=True, _nrt=True)
+def _image_scratch(pf, pi):
+    """raster.measure's int64 scratch for one member: the size of its camera's image in image
+    mode (untouched beyond the marker's window), one element otherwise."""
+    if pi[PI_IMAGE] == 0:
+        return np.empty(1, dtype=np.int64)
+    return np.empty(scratch_size(int(pf[PF_MK + MK_W]), int(pf[PF_MK + MK_H])), dtype=np.int64)
 
 
 @njit(cache=True, _nrt=True)
@@ -505,7 +576,8 @@ def advance_serial(pf, pi, cp, wp, s, c, line, m, noise, seed_idx, base, frames,
         rows[i] = _member(pf[i], pi[i], cp[i], wp[i], s[i], c[i], line[i], m[i],
                           noise[seed_idx[i]], base, frames, rec[max(r, 0)], r >= 0,
                           np.empty((7, 3, 4)), np.empty((3, 6)), np.empty(3), np.empty(3),
-                          np.empty(6), pi[i, PI_LAW], pi[i, PI_KIN])
+                          np.empty(6), np.empty(N_FBUF), _image_scratch(pf[i], pi[i]),
+                          pi[i, PI_LAW], pi[i, PI_KIN])
 
 
 @njit(cache=True, parallel=True, _nrt=True)
@@ -514,7 +586,8 @@ def advance(pf, pi, cp, wp, s, c, line, m, noise, seed_idx, base, frames, rec, r
 
     noise (U, BLOCK, 2): the current block of standard normals of each seed, seed_idx (N,) int64
     the member's seed row; the frames used are base .. base + frames - 1 of the block. rec
-    (R, frames, 18): rows of the members with rec_idx >= 0; rows (N,) int64 out: rows produced.
+    (R, frames, 19): rows of the members with rec_idx >= 0 (18 columns, an image member's 19 with
+    the lost column); rows (N,) int64 out: rows produced.
     """
     n = pf.shape[0]
     for i in prange(n):
@@ -522,7 +595,8 @@ def advance(pf, pi, cp, wp, s, c, line, m, noise, seed_idx, base, frames, rec, r
         rows[i] = _member(pf[i], pi[i], cp[i], wp[i], s[i], c[i], line[i], m[i],
                           noise[seed_idx[i]], base, frames, rec[max(r, 0)], r >= 0,
                           np.empty((7, 3, 4)), np.empty((3, 6)), np.empty(3), np.empty(3),
-                          np.empty(6), pi[i, PI_LAW], pi[i, PI_KIN])
+                          np.empty(6), np.empty(N_FBUF), _image_scratch(pf[i], pi[i]),
+                          pi[i, PI_LAW], pi[i, PI_KIN])
 
 
 @njit(cache=True, _nrt=True)
@@ -539,7 +613,7 @@ def advance_one(pf, pi, cp, wp, s, c, line, m, noise, seed_idx, base, frames, re
         rows[i] = _member(pf[i], pi[i], cp[i], wp[i], s[i], c[i], line[i], m[i],
                           noise[seed_idx[i]], base, frames, rec[max(r, 0)], r >= 0,
                           np.empty((7, 3, 4)), np.empty((3, 6)), np.empty(3), np.empty(3),
-                          np.empty(6), law, kin)
+                          np.empty(6), np.empty(N_FBUF), _image_scratch(pf[i], pi[i]), law, kin)
 
 
 def entry_one(law: int, kin: int, args: tuple):

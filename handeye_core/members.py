@@ -18,12 +18,13 @@ import numpy as np
 
 from . import events
 from . import kernel as K
+from . import raster
 from . import scenarios
 from .arm import Arm
 from .camera import Camera
 from .controllers import N_PARAMS, N_STATE, controller_for
 from .frame import LINE
-from .frame_loop import N_IMAGE_COLUMNS, FrameLoop
+from .frame_loop import FrameLoop
 from .interpret import python_twin
 from .live_metrics import LiveSummary
 from .metrics import EventMetrics, Metrics, catch_up_by_rule, event_metrics
@@ -31,7 +32,7 @@ from .noise import BLOCK, normal_block
 from .params import AXIS_INDEX, ArmParams, CameraParams, Preset, RobotParams
 
 PARALLEL_MIN = 8  # members from which a batch is stepped on all cores
-STATUS = ("running", "finished", "reached", "diverged", "lost")  # frame_loop.LOST = 4
+STATUS = ("running", "finished", "reached", "diverged", "lost")  # frame.LOST = 4
 _SKIP = -1.0  # status an image member wears while the kernel steps the others
 ADVANCE_ONE_PY = python_twin(K.advance_one)  # kernel.advance_one, interpreted (interpret.py)
 
@@ -87,7 +88,9 @@ class Members:
         self.m = np.zeros((n, K.N_M))
         self._arms: list[Arm | None] = [None] * n
         self._entries: dict[tuple[int, int], object] = {}  # (law, kin) -> compiled advance_one
-        self.loops: dict[int, FrameLoop] = {}  # image-mode members (camera.measure = "image")
+        # members stepped by a Python frame loop instead of the kernel (frame_loop.py: OpenCV's
+        # reference loop, handed in by a test or a benchmark); image mode runs in the kernel
+        self.loops: dict[int, FrameLoop] = {}
         self._last_camera: tuple[CameraParams, Camera] | None = None
         self.reset()
 
@@ -179,13 +182,18 @@ class Members:
             s[K.S_LLEN] = s[K.S_LHEAD] = 0.0  # never hand over a frame of an earlier setting
         pi[K.PI_DELAY] = p.camera.delay_frames
         self._arms[i] = pack_hand(pf, pi, s, p.robot, p.arm, p.sim.dt_s)
-        if p.camera.measure == "image":
-            if i in self.loops:
+        image = p.camera.measure == "image"
+        raster.pack_marker(pf[K.PF_MK:K.PF_MK + raster.N_MK], p.marker, cam.width, cam.height,
+                           p.noise.seed)
+        if image and not pi[K.PI_IMAGE]:
+            s[K.S_LOST_RUN] = 0.0  # image mode switched on: no lost frames in a row yet
+        pi[K.PI_IMAGE] = 1 if image else 0
+        pi[K.PI_MAX_LOST] = p.camera.max_lost_frames
+        if i in self.loops:
+            if image:
                 self.loops[i].set_params(p)
             else:
-                self.loops[i] = FrameLoop(p)
-        else:
-            self.loops.pop(i, None)
+                self.loops.pop(i)
 
     # -- stepping -----------------------------------------------------------------------------------
     def running(self) -> np.ndarray:
@@ -197,8 +205,8 @@ class Members:
 
         Returns the frames stepped and, for each member in ``record``, its new trace rows
         (rows, 18; image members (rows, 19), with the lost column). A member that stops before
-        the end contributes fewer rows. Image members are stepped by their frame loop
-        (frame_loop.py) on the same arrays, while the kernel steps the others.
+        the end contributes fewer rows. A member handed a Python frame loop (``loops``) is
+        stepped by it on the same arrays, while the kernel steps the others.
         """
         if frames <= 0 or not self.running().any():
             return 0, [np.zeros((0, K.N_COLUMNS)) for _ in record]
@@ -207,7 +215,8 @@ class Members:
             for u, rng in enumerate(self._rngs):
                 self._noise[u] = normal_block(rng)
         frames = min(frames, BLOCK - base)
-        rec = np.empty((len(record), frames, K.N_COLUMNS) if record else (1, 1, K.N_COLUMNS))
+        rec = np.empty((len(record), frames, K.N_IMAGE_COLUMNS) if record
+                       else (1, 1, K.N_IMAGE_COLUMNS))
         rec_idx = np.full(self.n, -1, dtype=np.int64)
         for slot, i in enumerate(record):
             rec_idx[i] = slot
@@ -224,10 +233,11 @@ class Members:
                     self._advance_serial(args)
             finally:
                 self.s[image, K.S_STATUS] = K.RUNNING
-        out = [rec[slot, :rows[i]] for slot, i in enumerate(record)]
+        width = [K.N_IMAGE_COLUMNS if self.pi[i, K.PI_IMAGE] else K.N_COLUMNS for i in record]
+        out = [rec[slot, :rows[i], :width[slot]] for slot, i in enumerate(record)]
         for i in image:
             slot = record.index(i) if i in record else -1
-            irec = np.empty((frames, N_IMAGE_COLUMNS)) if slot >= 0 else None
+            irec = np.empty((frames, K.N_IMAGE_COLUMNS)) if slot >= 0 else None
             n = self.loops[i].advance(self.pf[i], self.pi[i], self.cp[i], self.wp[i], self.s[i],
                                       self.c[i], self.line[i], self.m[i],
                                       self._noise[self.seed_idx[i]], base, frames, irec)
@@ -311,12 +321,17 @@ class Members:
         why = int(self.s[i, K.S_REASON])
         if self.status(i) == "lost":
             loop = self.loops.get(i)
-            if loop is None:  # image mode was switched off after the run stopped
-                return "the marker was not detected (image mode)"
-            if loop.held is None:
-                return f"the marker was not detected in the first frame ({loop.why})"
-            return (f"the marker was not detected for {loop.lost_in_a_row} frames in a row "
-                    f"(camera.max_lost_frames = {loop.max_lost}; last: {loop.why})")
+            if loop is not None:
+                first, run, most, last = loop.held is None, loop.lost_in_a_row, loop.max_lost, \
+                    loop.why
+            else:
+                first, run = self.steps(i) == 0, int(self.s[i, K.S_LOST_RUN])
+                most = int(self.pi[i, K.PI_MAX_LOST])
+                last = raster.WHY[int(self.s[i, K.S_LOST_WHY])]
+            if first:
+                return f"the marker was not detected in the first frame ({last})"
+            return (f"the marker was not detected for {run} frames in a row "
+                    f"(camera.max_lost_frames = {most}; last: {last})")
         if self.status(i) != "diverged":
             return ""
         if why == K.WHY_BEHIND:
@@ -329,7 +344,9 @@ class Members:
         if self.steps(i) == 0:
             return None
         row = tuple(self.s[i, K.S_ROW:K.S_ROW + K.N_COLUMNS].tolist())
-        return row + (self.loops[i].last_lost,) if i in self.loops else row
+        if i in self.loops:
+            return row + (self.loops[i].last_lost,)
+        return row + (float(self.s[i, K.S_LOST]),) if self.pi[i, K.PI_IMAGE] else row
 
     def hand_mm(self, i: int) -> np.ndarray:
         return self.s[i, K.S_W:K.S_W + 3].copy()
@@ -382,11 +399,31 @@ class Members:
     def _lost_metrics(self, i: int) -> dict:
         """The lost-detection fields of member i's metrics (image mode only)."""
         loop = self.loops.get(i)
-        if loop is None:
-            return {}
         lost = self.status(i) == "lost"
-        return {"lost_frames": loop.lost_frames, "lost_at_s": self.event_t(i) if lost else None,
+        if loop is not None:
+            frames = loop.lost_frames
+        elif self.pi[i, K.PI_IMAGE] or lost or self.s[i, K.S_LOST_N] > 0:
+            frames = int(self.s[i, K.S_LOST_N])
+        else:
+            return {}
+        return {"lost_frames": frames, "lost_at_s": self.event_t(i) if lost else None,
                 "lost_reason": self.reason(i) if lost else ""}
+
+    def camera_frame(self, i: int) -> tuple[np.ndarray, tuple[float, float] | None] | None:
+        """Image mode: the 8-bit frame (height, width) the kernel sees of member i's hand now,
+        and the detection in it (px, image-centre origin; None when lost); None otherwise.
+        Drawn again by raster.draw (the kernel keeps no frame); the sensor noise is that of the
+        member's next frame, drawn in the marker's window."""
+        if not self.pi[i, K.PI_IMAGE]:
+            return None
+        pf = self.pf[i]
+        ev = pf[K.PF_EV:K.PF_EV + events.N_EV]
+        pose = K._pose.py_func(pf[K.PF_CAM:K.PF_CAM + 14], ev,
+                               events.camera_at.py_func(ev, int(self.pi[i, K.PI_NEV]), self.t(i)))
+        R, t = np.array(pose[:9]).reshape(3, 3), np.array(pose[9:])
+        img, det = raster.draw(pf[K.PF_MK:K.PF_MK + raster.N_MK], R, t, pf[K.PF_CAM + 12],
+                               pf[K.PF_CAM + 13], self.hand_mm(i), self.steps(i))
+        return img, ((det[1], det[2]) if det[0] == raster.FOUND else None)
 
     def summary(self, i: int) -> LiveSummary:
         """The live metrics of member i (what the dashboard shows)."""

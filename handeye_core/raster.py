@@ -1,4 +1,4 @@
-"""Image mode's camera, compiled: imaging.py's render and blob detector, in a window round the marker.
+"""Image mode's camera, compiled: imaging.py's render and blob detector, in a window round it.
 
 The kernel (kernel.py) calls :func:`measure` once a camera frame of an image-mode member, so an
 image member steps in the kernel like a projection member. It is imaging.py's chain, rule for

@@ -189,7 +189,9 @@ class Simulation:
         """Image mode: the last rendered frame (8-bit, camera resolution) and the detection in
         it (px, image-centre origin; None when lost); None in projection mode or before a frame."""
         loop = self._m.loops.get(0)
-        image = getattr(loop.measure, "image", None) if loop is not None else None
+        if loop is None:
+            return self._m.camera_frame(0)
+        image = getattr(loop.measure, "image", None)  # a reference loop's last OpenCV frame
         if image is None:
             return None
         det = loop.measure.detection

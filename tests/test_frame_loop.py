@@ -1,7 +1,9 @@
-"""frame_loop.py: image mode's loop is the kernel's loop with another measurement.
+"""frame_loop.py, OpenCV's reference loop, and the kernel's image mode checked against it.
 
 - with the exact projection as its measure it reproduces the compiled kernel's trace (so the law,
   the target, the noise, the delay line, the hand and the metrics are the kernel's own);
+- the kernel's image mode (raster.py) gives the reference loop's trace, lost frames, statuses and
+  metrics, through OpenCV's render and detector, under events and losses too;
 - rendered and detected, the paper's circle is still caught and tracked;
 - lost frames hand the law the last measurement, are marked in the lost column, and more than
   camera.max_lost_frames of them in a row stop the run as lost (metrics and validation say so);
@@ -13,8 +15,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from handeye_core.camera import Camera
 from handeye_core.batch import run_batch
 from handeye_core.frame_loop import ExactProjection, FrameLoop
+from tests.test_events import SEQUENCE, _with
 from handeye_core.metrics import check_expect
 from handeye_core.presets import load_builtin
 from handeye_core.sim import Simulation
@@ -147,3 +151,76 @@ def test_a_lost_run_keeps_its_status_when_image_mode_is_switched_off():
     assert sim.status == "lost"
     sim.set_params(load_builtin("paper-simulation", FAST))
     assert sim.status == "lost" and sim.reason and sim.metrics().status == "lost"
+
+
+def _reference(p):
+    """The run of image-mode preset p through the Python loop and OpenCV (frame_loop.py)."""
+    sim = Simulation(p)
+    sim._m.loops[0] = FrameLoop(p)
+    return sim, sim.run()
+
+
+@pytest.mark.parametrize("name, overrides", [
+    ("paper-simulation", {**FAST, "scenario.duration_s": 4.0, "camera.delay_frames": 2}),
+    ("paper-simulation", {"scenario.duration_s": 1.5, "marker.blur_px": 1.0}),
+    ("square-arm", {"scenario.duration_s": 2.0, "marker.size_mm": 25.0}),
+    ("ibvs-circle", {"scenario.duration_s": 2.0, "marker.level": 20, "marker.background": 200}),
+    ("paper-simulation", {**FAST, "scenario.circle.radius_px": 400.0,
+                          "camera.max_lost_frames": 8, "noise.sigma_px": 0.0}),
+    ("paper-simulation", {**FAST, "scenario.circle.radius_px": 400.0,
+                          "camera.max_lost_frames": 100000, "scenario.duration_s": 4.0}),
+], ids=["paper", "blurred", "arm", "ibvs-dark", "lost", "ridden-through"])
+def test_the_kernels_image_mode_equals_the_opencv_loop(name, overrides):
+    p = _image(name, **overrides)
+    ref_sim, ref = _reference(p)
+    sim = Simulation(p)
+    got = sim.run()
+    assert got.trace.columns == IMAGE_COLUMNS and got.trace.data.shape == ref.trace.data.shape
+    assert np.array_equal(got.trace["lost"], ref.trace["lost"])
+    a, b = got.trace.data, ref.trace.data
+    scale = np.nanmax(np.abs(b), axis=0)
+    same = (np.abs(a - b) <= 1e-9 * scale) | (np.isnan(a) & np.isnan(b))
+    assert same.all()
+    assert (sim.status, sim.event_t, sim.reason) == (ref_sim.status, ref_sim.event_t,
+                                                     ref_sim.reason)
+    assert got.metrics.lost_frames == ref.metrics.lost_frames
+    assert got.metrics.lost_reason == ref.metrics.lost_reason
+    assert got.metrics.effort_rms_mm_s == pytest.approx(ref.metrics.effort_rms_mm_s, rel=1e-9)
+
+
+def test_the_kernels_image_mode_equals_the_opencv_loop_under_events():
+    """Dropouts, image offsets and camera bumps: the same rules on both."""
+    p = _with(SEQUENCE, **{"scenario.duration_s": 4.0, "camera.measure": "image"})
+    _, ref = _reference(p)
+    got = Simulation(p).run()
+    scale = np.nanmax(np.abs(ref.trace.data), axis=0)
+    assert (np.abs(got.trace.data - ref.trace.data) <= 1e-9 * scale).all()
+    for a, b in zip(got.metrics.events, ref.metrics.events):
+        assert a.peak_px == pytest.approx(b.peak_px, rel=1e-9)
+
+
+def test_a_hand_behind_the_camera_is_lost_in_the_kernel_as_in_the_loop():
+    p = _image("paper-simulation", **FAST, **{"scenario.duration_s": 1.0})
+    runs = []
+    for loop in (False, True):
+        sim = Simulation(p)
+        if loop:
+            sim._m.loops[0] = FrameLoop(p)
+        sim.advance(20)
+        cam = Camera.from_params(p.camera)
+        sim.place_hand(cam.centre_mm - 100.0 * cam.R[2])  # behind the camera
+        runs.append((sim, sim.run()))
+    (k, rk), (r, rr) = runs
+    assert k.status == r.status == "lost" and k.reason == r.reason
+    assert "behind the camera" in k.reason
+    assert np.isnan(rk.trace["p_x"][-1]) and np.array_equal(rk.trace["lost"], rr.trace["lost"])
+
+
+def test_image_members_run_in_the_kernel_not_in_python():
+    p = _image("paper-simulation", **FAST, **{"scenario.duration_s": 0.5})
+    sim = Simulation(p)
+    sim.run()
+    assert sim._m.loops == {} and sim.status == "finished"
+    frame = sim.camera_frame()
+    assert frame is not None and frame[0].shape == (p.camera.image_size_px[1],
+                                                    p.camera.image_size_px[0])

@@ -90,6 +90,25 @@ def test_twin_equals_compiled_under_disturbance_events(kin):
         assert _same(got, want)
 
 
+@pytest.mark.parametrize("over", [
+    {"scenario.duration_s": 0.15},
+    {"scenario.duration_s": 0.06, "marker.blur_px": 0.8, "marker.sensor_noise_dn": 5.0,
+     "marker.level": 20, "marker.background": 200},
+    {"scenario.duration_s": 3.0, "camera.frame_period_s": 0.01, "controller.substeps": 10,
+     "scenario.circle.radius_px": 400.0, "camera.max_lost_frames": 4, "marker.size_mm": 12.0},
+], ids=["sharp", "blurred-noisy-dark", "lost"])
+def test_twin_equals_compiled_in_image_mode(over):
+    """raster.py's render and detector run interpreted and compiled: the same rows, lost
+    column and state."""
+    preset = with_values(load_builtin("paper-simulation"), {"camera.measure": "image", **over})
+    rows_c, arrays_c = _run(preset, interpreted=False, chunks=(29,))
+    rows_i, arrays_i = _run(preset, interpreted=True, chunks=(29,))
+    assert rows_c.shape[1] == 19 and len(rows_c) > 20
+    assert _same(rows_i, rows_c)
+    for got, want in zip(arrays_i, arrays_c):
+        assert _same(got, want)
+
+
 @pytest.mark.parametrize("kind", CONTROLLER_KINDS)
 @pytest.mark.parametrize("feed", [True, False])
 def test_twin_equals_compiled_under_a_speed_limit(kind, feed):
