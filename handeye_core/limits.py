@@ -35,6 +35,53 @@ SINGLE_STEPS_PER_S = 6.0e5
 BATCH_STEPS_PER_S = 8.0e5
 
 
+#: Image mode (camera.measure = "image") renders and detects the marker in every camera frame, in
+#: the kernel (raster.py): a frame costs as much as this rule's kernel steps. Its cost grows with
+#: the window drawn round the marker (the marker's image at the start, plus the blur's and the
+#: detector's margins), per pixel, and the blur's per pixel and tap; fitted to the figures of
+#: benchmarks/bench_image_mode.py (docs/images-and-rig.md), measured under load.
+KERNEL_STEP_US = 1.0e6 / BATCH_STEPS_PER_S  # one kernel step of a batch, us
+IMAGE_FRAME_US = 2.0  # a frame's fixed cost: the rim, the blob, the law's frame
+IMAGE_PIXEL_US = 0.004  # per pixel of the window: coverage, threshold, moments
+BLUR_PIXEL_TAP_US = 0.0008  # per pixel of the window and tap of the blur's kernel
+NOISE_PIXEL_US = 0.012  # per pixel of the window: a Gaussian draw
+
+
+def image_frame_steps(preset) -> int:
+    """The kernel steps one camera frame of ``preset`` costs beyond its own steps: 0 in
+    projection mode; in image mode the render and detection of a marker of its size at the
+    hand's start depth (the job-size rule of every job, the command line's and the
+    dashboard's)."""
+    if preset.camera.measure != "image":
+        return 0
+    m = preset.marker
+    across = preset.camera.fx * m.size_mm / preset.robot.start_depth_mm  # px
+    pad = 1 + (math.ceil(4.0 * m.blur_px) + 2 if m.blur_px > 0 else 0) \
+        + (3 + math.ceil(3.0 * m.blur_px) if m.sensor_noise_dn > 0 else 0)
+    window = (across + 2 * pad + 2) ** 2  # px
+    taps = (round(6 * m.blur_px + 1) | 1) if m.blur_px > 0 else 0
+    us = IMAGE_FRAME_US + window * (IMAGE_PIXEL_US + 2 * taps * BLUR_PIXEL_TAP_US
+                                    + (NOISE_PIXEL_US if m.sensor_noise_dn > 0 else 0.0))
+    return math.ceil(us / KERNEL_STEP_US)
+
+
+def weighted_steps(preset, steps: int) -> int:
+    """A job's size in steps: ``steps`` integration steps of ``preset``'s runs, each image-mode
+    camera frame counting :func:`image_frame_steps` more."""
+    extra = image_frame_steps(preset)
+    if not extra:
+        return steps
+    return steps + math.ceil(steps / preset.steps_per_frame) * extra
+
+
+def size_label(what: str, preset) -> str:
+    """A job's name in a refusal, saying when its frames are rendered (image mode)."""
+    extra = image_frame_steps(preset)
+    if not extra:
+        return what
+    return f"{what} (image mode: each camera frame counts {extra} steps more)"
+
+
 def run_steps(duration_s: float, dt_s: float) -> int:
     """Integration steps of one run (a huge count for a step that is not > 0)."""
     if not dt_s > 0 or not math.isfinite(duration_s):

@@ -202,8 +202,8 @@ class CameraParams(Section):
     delay_frames: int = param(0, "measurement delay", "frames", ge=0, le=100, ui=(0, 20, 1))
     measure: Literal["projection", "image"] = param(
         "projection", "projection: pm is the exact projection (+ noise), in the compiled kernel; "
-        "image: each frame is rendered with the [marker] and pm is what an OpenCV blob detector "
-        "finds in it (+ noise), in the Python frame loop (frame_loop.py)")
+        "image: each frame is rendered with the [marker] and pm is what a blob detector finds in "
+        "it (+ noise), also in the compiled kernel (raster.py: OpenCV's render and detector)")
     max_lost_frames: int = param(10, "image mode: consecutive frames without a detection the run "
                                  "tolerates (the law keeps the last measurement); one more stops "
                                  "it as lost", "frames", ge=0, le=100000, ui=(0, 200, 1))
@@ -530,6 +530,22 @@ class Preset(Section):
         if starts != sorted(starts):
             raise ValueError(f"disturbance: the events must be listed in the order they start "
                              f"(t0_s = {starts})")
+        return self
+
+    @model_validator(mode="after")
+    def _marker_can_be_detected(self) -> Preset:
+        # image mode: a blur whose window round even a point does not fit in the image, or a
+        # smallest blob larger than the image, would have every frame lost
+        if self.camera.measure != "image":
+            return self
+        m, (width, height) = self.marker, self.camera.image_size_px
+        window = 2 * (math.ceil(4.0 * m.blur_px) + 2) + 1 if m.blur_px > 0 else 3
+        if window > min(width, height):
+            raise ValueError(f"marker.blur_px: the blur's window round the marker "
+                             f"({window} px) is larger than the {width} x {height} px image")
+        if m.min_area_px >= width * height:
+            raise ValueError(f"marker.min_area_px: {m.min_area_px:g} px^2 is not less than the "
+                             f"{width} x {height} px image: no blob could be detected")
         return self
 
     @model_validator(mode="after")

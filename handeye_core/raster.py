@@ -55,6 +55,7 @@ MK_SIZE, MK_LEVEL, MK_BG, MK_BLUR, MK_NOISE, MK_MIN_AREA, MK_W, MK_H, MK_SEED, M
 MK_TAPS = 10  # MAX_TAPS raw taps of the blur kernel (1/256)
 N_MK = MK_TAPS + MAX_TAPS
 
+LUT_TAG = 79  # the lut's slot holding the sub-pixel count its levels are of
 _XY_SHIFT = 16  # OpenCV's drawing fixed point (drawing.cpp)
 _XY_ONE = 1 << _XY_SHIFT
 _M32 = 0xFFFFFFFF
@@ -113,7 +114,8 @@ N_FBUF = 4 * RIM_MAX  # float64 scratch of :func:`measure`: the unit circle and 
 def scratch_size(width, height):
     """int64 scratch elements :func:`measure` needs for a width x height camera."""
     px = width * height
-    return 80 + 4 * (SUPER * height + 2) + 2 * (width + 2) + 2 * px + 7 * (px // 2 + height + 1)
+    return 80 + 4 * (SUPER * height + 2) + 2 * (width + 2) + 2 * px + 7 * (px // 2 + height + 1) \
+        + 2 * height + 4 + MAX_TAPS
 
 
 # -- small exact helpers ------------------------------------------------------------------------
@@ -275,10 +277,12 @@ def _levels(k, level, bg, lut):
 
 
 @njit(cache=True)
-def _fill(rim, n, lo_x, lo_y, sx, sy, k, img, ox, oy, iw, flo, fhi, llo, lhi, part, run, lut):
+def _fill(rim, n, lo_x, lo_y, sx, sy, k, img, ox, oy, iw, flo, fhi, llo, lhi, part, run, lut,
+          rlo, rhi):
     """The disc of rim (n vertices) drawn with its coverage into the window image img (row
     length iw, the fill window's pixel (0, 0) at (ox, oy) of it): cv2.fillPoly's pixels at k x k
-    sub-pixels of the sx x sy window from image pixel (lo_x, lo_y), then lut per pixel."""
+    sub-pixels of the sx x sy window from image pixel (lo_x, lo_y), then lut per pixel. rlo,
+    rhi: each window row's first and last pixel that is not background (set on the disc's)."""
     cols, rows = sx * k, sy * k
     for y in range(rows):
         flo[y], fhi[y], llo[y], lhi[y] = 1 << 62, -(1 << 62), 1 << 62, -(1 << 62)
@@ -330,6 +334,7 @@ def _fill(rim, n, lo_x, lo_y, sx, sy, k, img, ox, oy, iw, flo, fhi, llo, lhi, pa
         for c in range(sx + 1):
             part[c] = 0
             run[c] = 0
+        first, last = sx, -1
         for y in range(py * k, py * k + k):
             a, b = llo[y], lhi[y]
             if fills and flo[y] < cols and fhi[y] >= 0 and flo[y] <= fhi[y]:
@@ -337,6 +342,7 @@ def _fill(rim, n, lo_x, lo_y, sx, sy, k, img, ox, oy, iw, flo, fhi, llo, lhi, pa
             if a > b:
                 continue
             pa, pb = a // k, b // k
+            first, last = min(first, pa), max(last, pb)
             if pa == pb:
                 part[pa] += b - a + 1
             else:
@@ -346,32 +352,48 @@ def _fill(rim, n, lo_x, lo_y, sx, sy, k, img, ox, oy, iw, flo, fhi, llo, lhi, pa
                 run[pb] -= k
         full = 0
         row = (oy + py) * iw + ox
-        for c in range(sx):
+        for c in range(first, last + 1):  # the rest of the row has no coverage: background
             full += run[c]
             img[row + c] = lut[part[c] + full]
+        if first <= last:
+            rlo[oy + py], rhi[oy + py] = ox + first, ox + last
 
 
 @njit(cache=True)
-def _blur(mk, img, iw, bx0, by0, bw, bh, tmp):
-    """cv2.GaussianBlur of the bw x bh block of img from (bx0, by0) in place (8-bit fixed point:
-    the row pass exact in 1/256, the column pass in 1/65536 rounded), border replicated."""
-    n = int(mk[MK_KSIZE])
+def _blur(taps, n, bg, img, iw, bx0, by0, bw, bh, r0, r1, c0, c1, tmp):
+    """cv2.GaussianBlur (n taps, 1/256) of the bw x bh block of img from (bx0, by0) in place,
+    8-bit fixed point: the row pass exact in 1/256, the column pass in 1/65536 rounded, border
+    replicated. Only rows r0..r1 and columns c0..c1 of the block (its coordinates) differ from
+    the background bg, so only the pixels within reach of them are computed: the others stay bg,
+    which is what the blur gives there (the taps sum to 256)."""
     h = n // 2
-    for y in range(bh):
+    xa, xb = max(c0 - h, 0), min(c1 + h, bw - 1)
+    for y in range(max(r0 - 2 * h, 0), min(r1 + 2 * h, bh - 1) + 1):
+        out = y * bw
+        if y < r0 or y > r1:
+            for x in range(xa, xb + 1):
+                tmp[out + x] = 256 * bg
+            continue
         row = (by0 + y) * iw + bx0
-        for x in range(bw):
+        for x in range(xa, xb + 1):
             acc = 0
-            for i in range(n):
-                xi = min(max(x + i - h, 0), bw - 1)
-                acc += int(mk[MK_TAPS + i]) * img[row + xi]
-            tmp[y * bw + x] = acc
-    for y in range(bh):
+            if x >= h and x + h < bw:
+                for i in range(n):
+                    acc += taps[i] * img[row + x + i - h]
+            else:
+                for i in range(n):
+                    acc += taps[i] * img[row + min(max(x + i - h, 0), bw - 1)]
+            tmp[out + x] = acc
+    for y in range(max(r0 - h, 0), min(r1 + h, bh - 1) + 1):
         row = (by0 + y) * iw + bx0
-        for x in range(bw):
+        for x in range(xa, xb + 1):
             acc = 0
-            for i in range(n):
-                yi = min(max(y + i - h, 0), bh - 1)
-                acc += int(mk[MK_TAPS + i]) * tmp[yi * bw + x]
+            if y >= h and y + h < bh:
+                for i in range(n):
+                    acc += taps[i] * tmp[(y + i - h) * bw + x]
+            else:
+                for i in range(n):
+                    acc += taps[i] * tmp[min(max(y + i - h, 0), bh - 1) * bw + x]
             img[row + x] = min((acc + 32768) >> 16, 255)
 
 
@@ -403,9 +425,10 @@ def _find(uf, i):
 
 
 @njit(cache=True)
-def _detect(mk, img, iw, ih, wx0, wy0, buf_runs):
+def _detect(mk, img, iw, ih, wx0, wy0, buf_runs, rlo, rhi):
     """imaging.detect on the window image img (iw x ih from image pixel (wx0, wy0); the frame is
-    background outside it): (why, x px, y px, area px) in the camera model's coordinates."""
+    background outside it, and so is each row outside rlo..rhi): (why, x px, y px, area px) in
+    the camera model's coordinates."""
     width, height = int(mk[MK_W]), int(mk[MK_H])
     level, bg = int(mk[MK_LEVEL]), int(mk[MK_BG])
     bright = level > bg
@@ -419,13 +442,14 @@ def _detect(mk, img, iw, ih, wx0, wy0, buf_runs):
     for y in range(ih):
         row = y * iw
         start = nr
-        x = 0
-        while x < iw:
+        x = rlo[y]
+        end = rhi[y] + 1
+        while x < end:
             v = img[row + x]
             if (v > thr) if bright else (v <= thr):
                 a = x
-                while x + 1 < iw and ((img[row + x + 1] > thr) if bright
-                                      else (img[row + x + 1] <= thr)):
+                while x + 1 < end and ((img[row + x + 1] > thr) if bright
+                                       else (img[row + x + 1] <= thr)):
                     x += 1
                 rr[nr], ra[nr], rb[nr], uf[nr] = y, a, x, nr
                 j = prev0
@@ -475,11 +499,11 @@ def _detect(mk, img, iw, ih, wx0, wy0, buf_runs):
     xa, ya = max(gx0 - pad, 0), max(gy0 - pad, 0)
     xb, yb = min(gx0 + bw + pad, width), min(gy0 + bh + pad, height)
     m00 = m10 = m01 = 0.0  # integer sums, exact in double whatever their order
-    for y in range(max(ya, wy0), min(yb, wy0 + ih)):
+    for y in range(max(ya, wy0), min(yb, wy0 + ih)):  # background pixels add nothing
         row = (y - wy0) * iw - wx0
         sy = 0.0
         sxy = 0.0
-        for x in range(max(xa, wx0), min(xb, wx0 + iw)):
+        for x in range(max(xa, wx0 + rlo[y - wy0]), min(xb, wx0 + rhi[y - wy0] + 1)):
             v = float(img[row + x] - bg) if bright else float(bg - img[row + x])
             sy += v
             sxy += v * (x - xa)
@@ -503,7 +527,7 @@ def render(mk, r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz, fx, fy, 
     (its unit circle is kept in fbuf: k_now is the count it holds, 0 for none)."""
     width, height = int(mk[MK_W]), int(mk[MK_H])
     cs, rim = fbuf[:2 * RIM_MAX], fbuf[2 * RIM_MAX:4 * RIM_MAX]
-    lut, flo, fhi, llo, lhi, part, run, img, tmp, _ = _bufs(buf, width, height)
+    lut, flo, fhi, llo, lhi, part, run, img, tmp, _, rlo, rhi, taps = _bufs(buf, width, height)
     k, front = _rim(mk, r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz, fx, fy, wx, wy,
                     wz, cs, k_now, rim)
     if not front:
@@ -534,6 +558,8 @@ def render(mk, r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz, fx, fy, 
     bg = int(mk[MK_BG])
     for i in range(iw * ih):
         img[i] = bg
+    for y in range(ih):  # no pixel of any row differs from the background yet
+        rlo[y], rhi[y] = iw, -1
     lo_x, lo_y = max(fx0 - 1, 0), max(fy0 - 1, 0)
     hi_x, hi_y = min(fx1 + 2, width), min(fy1 + 2, height)
     if hi_x > lo_x and hi_y > lo_y:
@@ -542,17 +568,33 @@ def render(mk, r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz, fx, fy, 
         ks = SUPER
         while ks > 1 and ks * ks > most:
             ks -= 1
-        _levels(ks, int(mk[MK_LEVEL]), bg, lut)
+        if k_now == 0 or lut[LUT_TAG] != ks:  # the levels of this sub-pixel count
+            _levels(ks, int(mk[MK_LEVEL]), bg, lut)
+            lut[LUT_TAG] = ks
         _fill(rim, k, lo_x, lo_y, sx, sy, ks, img, lo_x - x0, lo_y - y0, iw, flo, fhi, llo, lhi,
-              part, run, lut)
-        if blur > 0.0:
+              part, run, lut, rlo, rhi)
+        n = int(mk[MK_KSIZE])
+        if blur > 0.0 and n > 1:
             bpad = int(math.ceil(4.0 * blur)) + 2
             bx0, by0 = max(fx0 - bpad, 0), max(fy0 - bpad, 0)
             bx1, by1 = min(fx1 + bpad + 1, width), min(fy1 + bpad + 1, height)
-            if bx1 > bx0 and by1 > by0 and int(mk[MK_KSIZE]) > 1:
-                _blur(mk, img[(by0 - y0) * iw:], iw, bx0 - x0, 0, bx1 - bx0, by1 - by0, tmp)
+            r0, r1, c0, c1 = ih, -1, iw, -1  # what the disc drew, in window coordinates
+            for y in range(ih):
+                if rlo[y] <= rhi[y]:
+                    r0, r1, c0, c1 = min(r0, y), max(r1, y), min(c0, rlo[y]), max(c1, rhi[y])
+            if bx1 > bx0 and by1 > by0 and r0 <= r1:
+                for i in range(n):
+                    taps[i] = int(mk[MK_TAPS + i])
+                ox, oy = bx0 - x0, by0 - y0
+                _blur(taps, n, bg, img, iw, ox, oy, bx1 - bx0, by1 - by0, r0 - oy, r1 - oy,
+                      c0 - ox, c1 - ox, tmp)
+                h = n // 2  # what the blur reached
+                for y in range(max(r0 - h, oy), min(r1 + h, oy + by1 - by0 - 1) + 1):
+                    rlo[y], rhi[y] = max(c0 - h, ox), min(c1 + h, ox + bx1 - bx0 - 1)
     if noise > 0.0:
         _noise(mk, img, iw * ih, frame)
+        for y in range(ih):
+            rlo[y], rhi[y] = 0, iw - 1
     return FOUND, k, x0, y0, iw, ih
 
 
@@ -571,7 +613,11 @@ def _bufs(buf, width, height):
     img, tmp = buf[o:o + px], buf[o + px:o + 2 * px]
     o += 2 * px
     runs = buf[o:o + 7 * (px // 2 + height + 1)]
-    return lut, flo, fhi, llo, lhi, part, run, img, tmp, runs
+    o += 7 * (px // 2 + height + 1)
+    rlo, rhi = buf[o:o + height + 2], buf[o + height + 2:o + 2 * height + 4]
+    o += 2 * height + 4
+    taps = buf[o:o + MAX_TAPS]
+    return lut, flo, fhi, llo, lhi, part, run, img, tmp, runs, rlo, rhi, taps
 
 
 @njit(cache=True)
@@ -587,8 +633,8 @@ def measure(mk, r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz, fx, fy,
                                       tz, fx, fy, wx, wy, wz, frame, fbuf, buf, k_now)
     if state != FOUND:
         return state, math.nan, math.nan, 0.0, k
-    _, _, _, _, _, _, _, img, _, runs = _bufs(buf, int(mk[MK_W]), int(mk[MK_H]))
-    why, x, y, area = _detect(mk, img, iw, ih, x0, y0, runs)
+    _, _, _, _, _, _, _, img, _, runs, rlo, rhi, _ = _bufs(buf, int(mk[MK_W]), int(mk[MK_H]))
+    why, x, y, area = _detect(mk, img, iw, ih, x0, y0, runs, rlo, rhi)
     return why, x, y, area, k
 
 

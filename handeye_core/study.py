@@ -30,7 +30,8 @@ from .errors import PresetError
 from .execution import Done, Member, Runs
 from .files import atomic_write_text
 from .laws import facts
-from .limits import BATCH_STEPS_PER_S, MAX_JOB_STEPS, check_runs, check_steps, run_steps
+from .limits import (BATCH_STEPS_PER_S, MAX_JOB_STEPS, check_runs, check_steps, run_steps,
+                     weighted_steps)
 from .metrics import Metrics, steady_window_problem
 from .params import Preset
 from .poses import (TARGET_SAMPLES, Pose, Range, camera_overrides, hand_problem, hand_start,
@@ -114,11 +115,12 @@ class StudySpec:
         return len(self.presets) * n_dist * len(self.pitch) * len(self.yaw) * max(0, self.seeds)
 
     def steps(self) -> int:
-        """Integration steps of the whole study, counted."""
+        """Integration steps of the whole study, counted (image-mode frames weighted:
+        limits.weighted_steps)."""
         per_preset = len(self.distances or (0,)) * len(self.pitch) * len(self.yaw) * self.seeds
-        return sum(per_preset * run_steps(self.duration_s if self.duration_s is not None
-                                          else sp.preset.scenario.duration_s, sp.preset.sim.dt_s)
-                   for sp in self.presets)
+        return sum(weighted_steps(sp.preset, per_preset * run_steps(
+            self.duration_s if self.duration_s is not None else sp.preset.scenario.duration_s,
+            sp.preset.sim.dt_s)) for sp in self.presets)
 
     def check(self, max_runs: int = MAX_RUNS, max_steps: float = MAX_JOB_STEPS) -> None:
         """Refuse a study that is empty or too big (PresetError with its size and the flag).

@@ -34,7 +34,7 @@ from .execution import Executor, ExecutorLost, Member, Runs
 from .files import atomic_write_text
 from .laws import axis_gains_refusal
 from .limits import (BATCH_STEPS_PER_S, MAX_JOB_STEPS, MAX_RUN_STEPS, MAX_SWEEP_RUNS,
-                     check_runs, check_steps, run_steps)
+                     check_runs, check_steps, run_steps, size_label, weighted_steps)
 from .metrics import Metrics, steady_window_problem
 from .params import Preset
 from .presets import clip, preset_from_dict, to_dict
@@ -282,12 +282,13 @@ def _run_lengths(base: Preset, axes: Sequence[GridAxis]) -> tuple[int, int]:
 
 def sweep_steps(base: Preset, axes: Sequence[GridAxis], n_seeds: int) -> int:
     """Integration steps of a whole sweep (exact over small duration and dt axes), counted
-    without building the grid."""
+    without building the grid; an image-mode base's camera frames weigh their render and
+    detection (limits.weighted_steps)."""
     others = 1 if any(a.key == SEED_KEY for a in axes) else n_seeds
     for a in axes:
         if a.key not in (DURATION_KEY, DT_KEY):
             others *= len(a)
-    return others * _run_lengths(base, axes)[0]
+    return weighted_steps(base, others * _run_lengths(base, axes)[0])
 
 
 def check_sweep_size(base: Preset, axes: Sequence[GridAxis], n_seeds: int, what: str = "sweep",
@@ -298,11 +299,11 @@ def check_sweep_size(base: Preset, axes: Sequence[GridAxis], n_seeds: int, what:
     building them). The same limits for the command line and the dashboard."""
     runs = count_runs(axes, range(n_seeds))
     check_runs(what, runs, max_runs)
-    longest = _run_lengths(base, axes)[1]
-    check_steps(f"{what}: its longest run", longest, max_run_steps, BATCH_STEPS_PER_S,
-                "--max-run-steps")
-    check_steps(f"{what} ({runs:.3g} runs)", sweep_steps(base, axes, n_seeds), max_steps,
-                BATCH_STEPS_PER_S)
+    longest = weighted_steps(base, _run_lengths(base, axes)[1])
+    check_steps(size_label(f"{what}: its longest run", base), longest, max_run_steps,
+                BATCH_STEPS_PER_S, "--max-run-steps")
+    check_steps(size_label(f"{what} ({runs:.3g} runs)", base), sweep_steps(base, axes, n_seeds),
+                max_steps, BATCH_STEPS_PER_S)
     return runs
 
 

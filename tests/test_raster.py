@@ -79,14 +79,12 @@ def test_the_blur_is_opencvs_on_8_bits(sigma):
     rng = np.random.default_rng(3)
     img = rng.integers(0, 256, (37, 53)).astype(np.uint8)
     want = cv2.GaussianBlur(img, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
-    mk = np.zeros(RS.N_MK)
     taps = RS.blur_taps(sigma)
-    mk[RS.MK_KSIZE] = len(taps)
-    mk[RS.MK_TAPS:RS.MK_TAPS + len(taps)] = taps
     assert sum(taps) == 256 and len(taps) == (round(6 * sigma + 1) | 1)
     got = img.astype(np.int64).ravel()
-    if len(taps) > 1:
-        RS._blur(mk, got, 53, 0, 0, 53, 37, np.zeros(got.size, dtype=np.int64))
+    if len(taps) > 1:  # every row and column differs from the background (0 here)
+        RS._blur(np.array(taps), len(taps), 0, got, 53, 0, 0, 53, 37, 0, 36, 0, 52,
+                 np.zeros(got.size, dtype=np.int64))
     assert np.array_equal(got.reshape(37, 53), want)
 
 

@@ -34,7 +34,7 @@ from handeye_core.tune import (DEFAULT_GAINS, MAX_GENERATION_RUNS, CostWeights, 
 
 from app.cli.args import check_output, number, writing
 from app.cli.limits import (BATCH_STEPS_PER_S, MAX_RUN_STEPS, MAX_SWEEP_RUNS, MAX_SWEEP_STEPS,
-                            check_size, run_steps, size_label, sweep_steps, weighted_steps)
+                            check_size, run_steps, size_label, weighted_steps)
 from app.cli.scaffold import (add_preset_arguments, check_job_arguments, long_job, progress_bar,
                               resolve_preset)
 from app.cli.robust import add_over_poses_arguments, run_robust_tune
@@ -84,11 +84,9 @@ def run_sweep(args: argparse.Namespace) -> int:
     check_job_arguments(args)
     validate_axes(base, axes)  # a bad key or value is reported before the banner
     # counted from the axes' lengths and ends: nothing of the grid is built before this
+    # (image-mode frames weighted in the count: the core's rule)
     total = check_sweep_size(base, axes, args.seeds, f"sweep {source}", args.max_steps,
                              args.max_runs, args.max_run_steps)
-    check_size(size_label(f"sweep {source} ({total:.3g} runs)", base),  # image frames weigh more
-               weighted_steps(base, sweep_steps(base, axes, args.seeds)),
-               int(args.max_steps), BATCH_STEPS_PER_S)
     n_seeds = 1 if any(a.key == SEED_KEY for a in axes) else len(seeds)
     banner = (f"sweep {source}: {total} runs of {base.scenario.duration_s:g} s "
               f"({' x '.join(str(len(a)) for a in axes)} grid x {n_seeds} seeds)")

@@ -2,18 +2,18 @@
 
 A run, sweep, study, tune, report or replay too large is refused before it starts, with its size,
 an estimated time and the flag that allows it; the counting lives in the core beside each job.
-Image mode (camera.measure = "image") renders and detects every camera frame in Python, so its
-frames are weighted here (:func:`weighted_steps`) and --max-steps bounds its time too.
+Image mode's camera frames are weighted by their render and detection in the core's rule
+(handeye_core.limits.weighted_steps, the dashboard's too), so --max-steps bounds its time too.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 from handeye_core.limits import (BATCH_STEPS_PER_S, MAX_JOB_STEPS, MAX_RECORDED_STEPS,
                                  MAX_RUN_STEPS, MAX_SWEEP_RUNS, SINGLE_STEPS_PER_S, check_steps,
-                                 human_time, run_steps)
+                                 human_time, image_frame_steps, run_steps, size_label,
+                                 weighted_steps)
 from handeye_core.params import Preset
 from handeye_core.presets import PresetError
 from handeye_core.sweep import GridAxis
@@ -23,26 +23,6 @@ from app.cli.args import UsageError
 
 #: Default --max-steps of `sweep`, over all its runs (the core's job limit).
 MAX_SWEEP_STEPS = MAX_JOB_STEPS
-
-#: Image mode (camera.measure = "image") renders and detects every camera frame in Python: a frame
-#: costs about 0.5-0.8 ms under load (benchmarks/bench_image_mode.py), as much as this many
-#: kernel steps; its frames are counted so in a job's size, so --max-steps bounds its time too.
-IMAGE_FRAME_STEPS = 500
-
-
-def weighted_steps(preset: Preset, steps: int) -> int:
-    """A job's size in steps, an image-mode frame counting IMAGE_FRAME_STEPS steps."""
-    if preset.camera.measure != "image":
-        return steps
-    return steps + math.ceil(steps / preset.steps_per_frame) * IMAGE_FRAME_STEPS
-
-
-def size_label(what: str, preset: Preset) -> str:
-    """The job's name in a refusal, saying when its frames are rendered (image mode)."""
-    if preset.camera.measure != "image":
-        return what
-    return f"{what} (image mode: each camera frame counts {IMAGE_FRAME_STEPS} steps)"
-
 
 def sweep_steps(base: Preset, axes: Sequence[GridAxis], n_seeds: int) -> int:
     """Integration steps of a whole sweep, counted without building the grid (the core's)."""
@@ -57,6 +37,6 @@ def check_size(what: str, steps: int, limit: int, steps_per_s: float) -> None:
         raise UsageError(exc.problems) from None
 
 
-__all__ = ["BATCH_STEPS_PER_S", "IMAGE_FRAME_STEPS", "MAX_JOB_STEPS", "MAX_RECORDED_STEPS",
+__all__ = ["BATCH_STEPS_PER_S", "image_frame_steps", "MAX_JOB_STEPS", "MAX_RECORDED_STEPS",
            "MAX_RUN_STEPS", "MAX_SWEEP_RUNS", "MAX_SWEEP_STEPS", "SINGLE_STEPS_PER_S", "check_size",
            "human_time", "run_steps", "size_label", "sweep_steps", "weighted_steps"]
