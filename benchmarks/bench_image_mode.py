@@ -82,7 +82,7 @@ def main() -> None:
     base = load_builtin("paper-simulation")
     fx, depth = base.camera.fx, base.robot.start_depth_mm
     print("\nimage mode compiled by the marker's image size (us per frame; the job-size rule's "
-          "charge in kernel steps, and in us at KERNEL_STEP_US):")
+          "charge in kernel steps, and in us at its KERNEL_STEP_US):")
     print(f"{'marker':>8s} {'case':>14s} {'us/frame':>10s} {'x C step':>9s} {'rule steps':>11s} "
           f"{'rule us':>8s}")
     for px in (10, 40, 100):
@@ -95,6 +95,9 @@ def main() -> None:
             ratio = f"{us / c:9.0f}" if c else f"{'-':>9s}"
             print(f"{px:6d}px {case:>14s} {us:10.2f} {ratio} {rule:11d} "
                   f"{rule * KERNEL_STEP_US:8.1f}")
+    proj = per_frame_us({}, a.short, a.long, a.repeat)
+    print(f"\nthe rule's KERNEL_STEP_US is {KERNEL_STEP_US} us; this run's projection frame "
+          f"{proj:.3f} us (scale the rule's us by {proj / KERNEL_STEP_US:.2f} to compare)")
 
 
 if __name__ == "__main__":

@@ -37,14 +37,16 @@ BATCH_STEPS_PER_S = 8.0e5
 
 #: Image mode (camera.measure = "image") renders and detects the marker in every camera frame, in
 #: the kernel (raster.py): a frame costs as much as this rule's kernel steps. Its cost grows with
-#: the window drawn round the marker (the marker's image at the start, plus the blur's and the
-#: detector's margins), per pixel, and the blur's per pixel and tap; fitted to the figures of
-#: benchmarks/bench_image_mode.py (docs/images-and-rig.md), measured under load.
-KERNEL_STEP_US = 1.0e6 / BATCH_STEPS_PER_S  # one kernel step of a batch, us
-IMAGE_FRAME_US = 2.0  # a frame's fixed cost: the rim, the blob, the law's frame
-IMAGE_PIXEL_US = 0.004  # per pixel of the window: coverage, threshold, moments
-BLUR_PIXEL_TAP_US = 0.0008  # per pixel of the window and tap of the blur's kernel
-NOISE_PIXEL_US = 0.012  # per pixel of the window: a Gaussian draw
+#: the marker's image (its rim's vertices and scan lines), the window drawn round it (per pixel),
+#: the blur's window (per pixel and tap) and the noise (per pixel of the window): fitted to
+#: benchmarks/bench_image_mode.py (docs/images-and-rig.md), in microseconds of the same run as
+#: the kernel's projection frame, so the weight is a ratio that holds under any load.
+KERNEL_STEP_US = 0.10  # the kernel's projection frame of paper-simulation (one step), us
+IMAGE_FRAME_US = 0.8  # a frame's fixed cost
+IMAGE_ACROSS_US = 0.19  # per px of the marker's diameter: the rim, its edges and scan lines
+IMAGE_PIXEL_US = 0.003  # per pixel of the window: coverage, threshold, moments
+BLUR_PIXEL_TAP_US = 0.0012  # per pixel of the blur's window and tap of its kernel
+NOISE_PIXEL_US = 0.036  # per pixel of the window: a rounded Gaussian draw
 
 
 def image_frame_steps(preset) -> int:
@@ -56,12 +58,15 @@ def image_frame_steps(preset) -> int:
         return 0
     m = preset.marker
     across = preset.camera.fx * m.size_mm / preset.robot.start_depth_mm  # px
-    pad = 1 + (math.ceil(4.0 * m.blur_px) + 2 if m.blur_px > 0 else 0) \
-        + (3 + math.ceil(3.0 * m.blur_px) if m.sensor_noise_dn > 0 else 0)
+    blur_pad = math.ceil(4.0 * m.blur_px) + 2 if m.blur_px > 0 else 1
+    pad = blur_pad + (3 + math.ceil(3.0 * m.blur_px) if m.sensor_noise_dn > 0 else 0)
     window = (across + 2 * pad + 2) ** 2  # px
-    taps = (round(6 * m.blur_px + 1) | 1) if m.blur_px > 0 else 0
-    us = IMAGE_FRAME_US + window * (IMAGE_PIXEL_US + 2 * taps * BLUR_PIXEL_TAP_US
-                                    + (NOISE_PIXEL_US if m.sensor_noise_dn > 0 else 0.0))
+    us = IMAGE_FRAME_US + IMAGE_ACROSS_US * across + IMAGE_PIXEL_US * window
+    if m.blur_px > 0:
+        taps = round(6 * m.blur_px + 1) | 1
+        us += BLUR_PIXEL_TAP_US * taps * (across + 2 * blur_pad + 2) ** 2
+    if m.sensor_noise_dn > 0:
+        us += NOISE_PIXEL_US * window
     return math.ceil(us / KERNEL_STEP_US)
 
 

@@ -55,7 +55,9 @@ MK_SIZE, MK_LEVEL, MK_BG, MK_BLUR, MK_NOISE, MK_MIN_AREA, MK_W, MK_H, MK_SEED, M
 MK_TAPS = 10  # MAX_TAPS raw taps of the blur kernel (1/256)
 N_MK = MK_TAPS + MAX_TAPS
 
-LUT_TAG = 79  # the lut's slot holding the sub-pixel count its levels are of
+N_LUT = 96  # the levels' table: lut[c] for c covered sub-pixels (c <= SUPER^2), then:
+SPAN_A, SPAN_B = 72, 80  # a pixel row's sub-row spans (first, last sub-pixel), SUPER each
+LUT_TAG = 95  # the sub-pixel count the levels are of
 _XY_SHIFT = 16  # OpenCV's drawing fixed point (drawing.cpp)
 _XY_ONE = 1 << _XY_SHIFT
 _M32 = 0xFFFFFFFF
@@ -114,7 +116,7 @@ N_FBUF = 4 * RIM_MAX  # float64 scratch of :func:`measure`: the unit circle and 
 def scratch_size(width, height):
     """int64 scratch elements :func:`measure` needs for a width x height camera."""
     px = width * height
-    return 80 + 4 * (SUPER * height + 2) + 2 * (width + 2) + 2 * px + 7 * (px // 2 + height + 1) \
+    return N_LUT + 4 * (SUPER * height + 2) + 2 * (width + 2) + 2 * px + 7 * (px // 2 + height + 1) \
         + 2 * height + 4 + MAX_TAPS
 
 
@@ -131,9 +133,10 @@ def _rint(v):
 
 @njit(cache=True, inline="always")
 def _tdiv(a, b):
-    """a / b truncated toward zero (C integer division)."""
-    q = abs(a) // abs(b)
-    return q if (a >= 0) == (b > 0) else -q
+    """a / b truncated toward zero (C integer division), b != 0. Through a double, which is
+    exact here (|a| < 2^45, |b| < 2^16: a quotient's distance to the next integer, at least
+    1 / |b|, is far above the division's rounding), and much cheaper than an integer division."""
+    return int(float(a) / float(b))
 
 
 @njit(cache=True, inline="always")
@@ -330,33 +333,44 @@ def _fill(rim, n, lo_x, lo_y, sx, sy, k, img, ox, oy, iw, flo, fhi, llo, lhi, pa
                 fhi[y] = right
     fills = nedges >= 2 and ymax >= 0 and ymin < rows and xmax >= 0 and xmin < (cols << _XY_SHIFT)
     # the coverage: per pixel row, the covered sub-pixels of its k sub-rows, counted per column
+    # (the pixels every sub-row covers whole have all k * k; only the rim's are counted)
+    sa, sb = SPAN_A, SPAN_B  # the sub-rows' spans, kept in lut
+    shift = 3 if k == 8 else (2 if k == 4 else (1 if k == 2 else (0 if k == 1 else -1)))
     for py in range(sy):
-        for c in range(sx + 1):
-            part[c] = 0
-            run[c] = 0
         first, last = sx, -1
-        for y in range(py * k, py * k + k):
+        inner_a, inner_b = 0, cols - 1  # the sub-pixels every sub-row covers
+        for j in range(k):
+            y = py * k + j
             a, b = llo[y], lhi[y]
             if fills and flo[y] < cols and fhi[y] >= 0 and flo[y] <= fhi[y]:
                 a, b = min(a, max(flo[y], 0)), max(b, min(fhi[y], cols - 1))
+            lut[sa + j], lut[sb + j] = a, b
             if a > b:
+                inner_a, inner_b = 1, 0
                 continue
-            pa, pb = a // k, b // k
-            first, last = min(first, pa), max(last, pb)
-            if pa == pb:
-                part[pa] += b - a + 1
+            if shift >= 0:  # a // k without an integer division (floor, as >>)
+                first, last = min(first, a >> shift), max(last, b >> shift)
             else:
-                part[pa] += k - (a - pa * k)
-                part[pb] += b - pb * k + 1
-                run[pa + 1] += k
-                run[pb] -= k
-        full = 0
+                first, last = min(first, a // k), max(last, b // k)
+            inner_a, inner_b = max(inner_a, a), min(inner_b, b)
+        if first > last:
+            continue
+        full_a, full_b = last + 1, last  # the whole pixels inside [inner_a, inner_b]
+        if inner_a <= inner_b:
+            full_a, full_b = -(-inner_a // k), (inner_b + 1) // k - 1
         row = (oy + py) * iw + ox
-        for c in range(first, last + 1):  # the rest of the row has no coverage: background
-            full += run[c]
-            img[row + c] = lut[part[c] + full]
-        if first <= last:
-            rlo[oy + py], rhi[oy + py] = ox + first, ox + last
+        for c in range(first, last + 1):
+            if full_a <= c <= full_b:
+                img[row + c] = lut[k * k]
+                continue
+            p0, p1 = c * k, c * k + k - 1
+            n_c = 0
+            for j in range(k):
+                a, b = max(lut[sa + j], p0), min(lut[sb + j], p1)
+                if b >= a:
+                    n_c += b - a + 1
+            img[row + c] = lut[n_c]
+        rlo[oy + py], rhi[oy + py] = ox + first, ox + last
 
 
 @njit(cache=True)
@@ -602,8 +616,8 @@ def render(mk, r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz, fx, fy, 
 def _bufs(buf, width, height):
     """The int64 scratch arrays carved out of buf (scratch_size(width, height) elements)."""
     px = width * height
-    lut = buf[0:80]
-    o = 80
+    lut = buf[0:N_LUT]
+    o = N_LUT
     nrow = SUPER * height + 2
     flo, fhi, llo, lhi = buf[o:o + nrow], buf[o + nrow:o + 2 * nrow], \
         buf[o + 2 * nrow:o + 3 * nrow], buf[o + 3 * nrow:o + 4 * nrow]
