@@ -42,7 +42,7 @@ from .presets import clip, preset_from_dict, to_dict
 def _metric_columns() -> tuple[str, ...]:
     cols: list[str] = []
     for f in dataclasses.fields(Metrics):
-        if f.name in ("extra", "diverge_reason"):
+        if f.name in ("extra", "diverge_reason", "events"):  # events: one per [[disturbance]]
             continue
         if f.type == "Pair":
             cols += [f"{f.name}_x", f"{f.name}_y"]
@@ -59,6 +59,8 @@ def metric_row(m: Metrics) -> dict[str, Any]:
     """The metrics of one run as a flat dict over METRIC_COLUMNS (None where undefined)."""
     out: dict[str, Any] = {}
     for name, value in m.to_dict().items():
+        if name not in METRIC_COLUMNS and f"{name}_x" not in METRIC_COLUMNS:
+            continue
         if isinstance(value, list):
             out[f"{name}_x"], out[f"{name}_y"] = value
         elif name in METRIC_COLUMNS:
