@@ -110,6 +110,17 @@ def test_study_on_a_local_cluster_gives_the_same_csv(local, tmp_path):
         (local / "study" / "robustness.csv").read_bytes()
 
 
+def test_an_image_mode_study_on_a_local_cluster_gives_the_same_csv(tmp_path):
+    """Image mode runs in the kernel on the workers as in-process (raster.py, no OpenCV)."""
+    image = [*STUDY, "--set", "camera.measure=image"]
+    assert main([*image, "--out", str(tmp_path / "here")]) == 0
+    assert main([*image, "--out", str(tmp_path / "there"), "--workers", "2",
+                 "--chunk-size", "2"]) == 0
+    here = (tmp_path / "here" / "robustness.csv").read_text()
+    assert here == (tmp_path / "there" / "robustness.csv").read_text()
+    assert "lost_frames" in here.splitlines()[0]
+
+
 def test_sweep_and_tune_through_a_scheduler_equal_local(local, scheduler, tmp_path):
     assert main([*SWEEP, "--out", str(tmp_path / "sweep.csv"), "--scheduler", scheduler,
                  "--chunk-size", "3"]) == 0
