@@ -33,7 +33,7 @@ def test_metric_columns_cover_every_metric() -> None:
     d = Metrics(status="finished", duration_s=1.0, steps=1).to_dict()
     expected = []
     for name, value in d.items():
-        if name in ("extra", "diverge_reason"):
+        if name in ("extra", "diverge_reason", "events"):  # events: a list per [[disturbance]]
             continue
         expected += [f"{name}_x", f"{name}_y"] if isinstance(value, list) else [name]
     assert list(METRIC_COLUMNS) == expected
