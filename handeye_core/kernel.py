@@ -46,7 +46,7 @@ from .frame import (DIVERGED, FINISHED, LINE, LOST, REACHED, RUNNING, control,  
                     delay_push, verdict)
 from .jit import njit, overload, prange, typeof, types
 from .params import MAX_DISTURBANCES
-from .raster import FOUND, MK_H, MK_W, N_FBUF, N_MK, scratch_size
+from .raster import FOUND, MK_H, MK_W, N_FBUF, N_MK, NOT_FOUND, scratch_size
 from .raster import measure as marker_measure
 
 # -- layout of the member arrays (members.py fills them) -------------------------------------------
@@ -367,6 +367,34 @@ def _limits_add(m, px, py, ux, uy, dx, dy):
     m[M_MAX_P + 1] = max(m[M_MAX_P + 1], abs(py))
 
 
+def _measure_any(image, mk, r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz, fx, fy,
+                 wx, wy, wz, frame, fbuf, ibuf, kc):
+    """raster.measure (image tested at run time: the caller only calls it in image mode)."""
+    return marker_measure(mk, r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz, fx, fy,
+                          wx, wy, wz, frame, fbuf, ibuf, kc)
+
+
+def _measure(image, mk, r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz, fx, fy,
+             wx, wy, wz, frame, fbuf, ibuf, kc):
+    """:func:`_measure_any`; in compiled code a literal image of 0 types none of raster.py."""
+    return _measure_any(image, mk, r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz, fx,
+                        fy, wx, wy, wz, frame, fbuf, ibuf, kc)
+
+
+# A literal image = 0 (advance_one compiled for a projection run) never types nor compiles the
+# render and detector, so a projection run's first compile is what it was before image mode
+# moved into the kernel; a plain int image (advance, advance_serial) compiles both.
+@overload(_measure, inline="always", prefer_literal=True)
+def _ol_measure(image, mk, r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz, fx, fy, wx,
+                wy, wz, frame, fbuf, ibuf, kc):
+    if isinstance(image, types.IntegerLiteral) and image.literal_value == 0:
+        def never(image, mk, r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz, fx, fy,
+                  wx, wy, wz, frame, fbuf, ibuf, kc):
+            return NOT_FOUND, math.nan, math.nan, 0.0, kc
+        return never
+    return _measure_any
+
+
 @njit(cache=True, inline="always")
 def _pose(cam, ev, bump):
     """The true camera's R (row-major) and t, mm: the member's own, or camera bump ``bump``'s."""
@@ -399,11 +427,12 @@ def _events_add(m, ev, nev, t, fdt, band, ex, ey):
 
 @njit(cache=True)
 def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec, fr, jv, hand, wbuf,
-            zs, fbuf, ibuf, law, kin):
+            zs, fbuf, ibuf, law, kin, image):
     """Advance one member by up to ``frames`` frames; return the rows it produced.
 
-    law and kin are the member's law id and kinematics (pi[PI_LAW], pi[PI_KIN]): plain ints in
-    advance / advance_serial, numba literals in advance_one (compiled for that law only).
+    law, kin and image are the member's law id, kinematics and image mode (pi[PI_LAW],
+    pi[PI_KIN], pi[PI_IMAGE]): plain ints in advance / advance_serial, numba literals in
+    advance_one (compiled for that law, that motion and that measurement only).
 
     fr, jv, hand, wbuf (the arm's), zs (the law's trace columns) and fbuf, ibuf (image mode's:
     raster.measure) are scratch arrays: this code runs without numba's reference counting
@@ -441,7 +470,6 @@ def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec, fr, jv
     vx, vy, vz = s[S_V], s[S_V + 1], s[S_V + 2]
     llen, lhead = int(s[S_LLEN]), int(s[S_LHEAD])
     hx, hy = s[S_HELD], s[S_HELD + 1]
-    image = pi[PI_IMAGE] != 0
     mk = pf[PF_MK:PF_MK + N_MK]
     max_lost = pi[PI_MAX_LOST]
     lost_run, lost_n, lost_last, lost_why = s[S_LOST_RUN], s[S_LOST_N], s[S_LOST], s[S_LOST_WHY]
@@ -488,9 +516,9 @@ def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec, fr, jv
             if drop and nrows > 0.0:  # a dropout: no new measurement, the last one again
                 qx, qy = hx, hy
             else:
-                got, gx, gy, _, kc = marker_measure(mk, r00, r01, r02, r10, r11, r12, r20, r21,
-                                                    r22, tx, ty, tz, fx, fy, wx, wy, wz, nrows,
-                                                    fbuf, ibuf, kc)
+                got, gx, gy, _, kc = _measure(image, mk, r00, r01, r02, r10, r11, r12, r20, r21,
+                                              r22, tx, ty, tz, fx, fy, wx, wy, wz, nrows, fbuf,
+                                              ibuf, kc)
                 if got == FOUND:
                     lost_run = 0.0
                     qx, qy = gx + nx + ox, gy + ny + oy
@@ -577,7 +605,7 @@ def advance_serial(pf, pi, cp, wp, s, c, line, m, noise, seed_idx, base, frames,
                           noise[seed_idx[i]], base, frames, rec[max(r, 0)], r >= 0,
                           np.empty((7, 3, 4)), np.empty((3, 6)), np.empty(3), np.empty(3),
                           np.empty(6), np.empty(N_FBUF), _image_scratch(pf[i], pi[i]),
-                          pi[i, PI_LAW], pi[i, PI_KIN])
+                          pi[i, PI_LAW], pi[i, PI_KIN], pi[i, PI_IMAGE])
 
 
 @njit(cache=True, parallel=True, _nrt=True)
@@ -596,57 +624,62 @@ def advance(pf, pi, cp, wp, s, c, line, m, noise, seed_idx, base, frames, rec, r
                           noise[seed_idx[i]], base, frames, rec[max(r, 0)], r >= 0,
                           np.empty((7, 3, 4)), np.empty((3, 6)), np.empty(3), np.empty(3),
                           np.empty(6), np.empty(N_FBUF), _image_scratch(pf[i], pi[i]),
-                          pi[i, PI_LAW], pi[i, PI_KIN])
+                          pi[i, PI_LAW], pi[i, PI_KIN], pi[i, PI_IMAGE])
 
 
 @njit(cache=True, _nrt=True)
 def advance_one(pf, pi, cp, wp, s, c, line, m, noise, seed_idx, base, frames, rec, rec_idx, rows,
-                law, kin):
-    """advance_serial compiled for one law id and one kinematics (every member has them).
+                law, kin, image):
+    """advance_serial compiled for one law id, one kinematics and one measurement (projection 0,
+    image 1; every member has them).
 
-    Compiled only through :func:`entry_one`, with law and kin as numba literals, so only that law
-    and that motion are typed and compiled: the first run of a fresh install compiles a fraction
-    of the kernel (each other law on its first use).
+    Compiled only through :func:`entry_one`, with law, kin and image as numba literals, so only
+    that law, that motion and that measurement are typed and compiled: the first run of a fresh
+    install compiles a fraction of the kernel (each other law on its first use, the render and
+    detector on the first image-mode run).
     """
     for i in range(pf.shape[0]):
         r = rec_idx[i]
         rows[i] = _member(pf[i], pi[i], cp[i], wp[i], s[i], c[i], line[i], m[i],
                           noise[seed_idx[i]], base, frames, rec[max(r, 0)], r >= 0,
                           np.empty((7, 3, 4)), np.empty((3, 6)), np.empty(3), np.empty(3),
-                          np.empty(6), np.empty(N_FBUF), _image_scratch(pf[i], pi[i]), law, kin)
+                          np.empty(6), np.empty(N_FBUF), _image_scratch(pf[i], pi[i]), law, kin,
+                          image)
 
 
-def entry_one(law: int, kin: int, args: tuple):
-    """advance_one compiled for (law, kin) and for the array types of ``args`` (advance's first
-    15 arguments), as a function to call with them and (law, kin). Compiles it, or loads it from
-    numba's cache, on first use; the compiled entry point is called directly, without the
-    dispatcher's type checks."""
-    sig = _sig_one(law, kin, args)
+def entry_one(law: int, kin: int, image: int, args: tuple):
+    """advance_one compiled for (law, kin, image) and for the array types of ``args`` (advance's
+    first 15 arguments), as a function to call with them and (law, kin, image). Compiles it, or
+    loads it from numba's cache, on first use; the compiled entry point is called directly,
+    without the dispatcher's type checks."""
+    sig = _sig_one(law, kin, image, args)
     if sig not in advance_one.overloads:
         advance_one.compile(sig)
     return advance_one.overloads[sig].entry_point
 
 
-def _sig_one(law: int, kin: int, args: tuple) -> tuple:
-    return tuple(typeof(a) for a in args) + (types.literal(law), types.literal(kin))
+def _sig_one(law: int, kin: int, image: int, args: tuple) -> tuple:
+    return tuple(typeof(a) for a in args) + (types.literal(law), types.literal(kin),
+                                             types.literal(image))
 
 
-def loaded_one(law: int, kin: int, args: tuple):
-    """advance_one for (law, kin) and the array types of ``args`` if this process has it
+def loaded_one(law: int, kin: int, image: int, args: tuple):
+    """advance_one for (law, kin, image) and the array types of ``args`` if this process has it
     compiled or loaded from the cache already (as entry_one gives it), else None; never
     compiles."""
-    cres = advance_one.overloads.get(_sig_one(law, kin, args))
+    cres = advance_one.overloads.get(_sig_one(law, kin, image, args))
     return None if cres is None else cres.entry_point
 
 
-def cached_one(law: int, kin: int) -> bool:
-    """Whether numba's cache on disk holds advance_one for (law, kin), so a first use loads it
-    instead of compiling. Best effort (it reads numba's cache index, not a public API): False
-    when it cannot tell."""
+def cached_one(law: int, kin: int, image: int = 0) -> bool:
+    """Whether numba's cache on disk holds advance_one for (law, kin, image), so a first use
+    loads it instead of compiling. Best effort (it reads numba's cache index, not a public API):
+    False when it cannot tell."""
     try:
         index = advance_one._cache._cache_file._load_index()
         sigs = [key[0] for key in index]
     except Exception:  # another numba's private layout: say "not known to be cached"
         return False
-    return any(getattr(sig[-2], "literal_value", None) == law
-               and getattr(sig[-1], "literal_value", None) == kin for sig in sigs)
+    return any(getattr(sig[-3], "literal_value", None) == law
+               and getattr(sig[-2], "literal_value", None) == kin
+               and getattr(sig[-1], "literal_value", None) == image for sig in sigs)

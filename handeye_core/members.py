@@ -87,7 +87,8 @@ class Members:
         self.line = np.zeros((n, LINE, 2))
         self.m = np.zeros((n, K.N_M))
         self._arms: list[Arm | None] = [None] * n
-        self._entries: dict[tuple[int, int], object] = {}  # (law, kin) -> compiled advance_one
+        # (law, kin, image) -> compiled advance_one
+        self._entries: dict[tuple[int, int, int], object] = {}
         # members stepped by a Python frame loop instead of the kernel (frame_loop.py: OpenCV's
         # reference loop, handed in by a test or a benchmark); image mode runs in the kernel
         self.loops: dict[int, FrameLoop] = {}
@@ -247,18 +248,19 @@ class Members:
         return frames, out
 
     def _advance_serial(self, args: tuple) -> None:
-        """A few members on this thread: the kernel compiled for their law and kinematics when
-        they share them (a single run always does), else the one compiled for every law.
+        """A few members on this thread: the kernel compiled for their law, kinematics and
+        measurement when they share them (a single run always does), else the one compiled for
+        every law.
 
         With ``interpret`` set, a kernel this process has not compiled (or loaded from numba's
         cache) yet is not compiled here: its interpreted twin (interpret.py: the same source,
         the same bits) steps instead, until someone else has loaded the compiled one (the
         dashboard compiles it in the background meanwhile)."""
-        law, kin = self.pi[:, K.PI_LAW], self.pi[:, K.PI_KIN]
-        if (law != law[0]).any() or (kin != kin[0]).any():
+        law, kin, image = self.pi[:, K.PI_LAW], self.pi[:, K.PI_KIN], self.pi[:, K.PI_IMAGE]
+        if (law != law[0]).any() or (kin != kin[0]).any() or (image != image[0]).any():
             K.advance_serial(*args)
             return
-        key = (int(law[0]), int(kin[0]))
+        key = (int(law[0]), int(kin[0]), int(image[0]))
         step = self._entries.get(key)
         if step is None:
             step = K.loaded_one(*key, args)
@@ -268,7 +270,7 @@ class Members:
             step = self._entries[key] = step or K.entry_one(*key, args)
         step(*args, *key)
 
-    def _advance_interpreted(self, args: tuple, key: tuple[int, int]) -> None:
+    def _advance_interpreted(self, args: tuple, key: tuple[int, int, int]) -> None:
         """advance_one's interpreted twin on these arrays. Python raises where compiled code
         gives inf or nan (a float division by zero, an overflowing power): then the arrays are
         put back as they were and the compiled kernel takes the call, so the result is the

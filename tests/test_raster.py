@@ -141,3 +141,43 @@ def test_sensor_noise_is_seeded_per_frame_and_scatters_as_opencvs():
         assert abs(mine[:, axis].mean() - theirs[:, axis].mean()) < 4 * math.hypot(sm, so) / \
             math.sqrt(n)
     assert np.abs(mine - truth).max() < 0.5
+
+
+def test_a_projection_run_compiles_none_of_the_render(tmp_path):
+    """With an empty kernel cache, a projection-mode run compiles the kernel without raster.py's
+    render and detector (advance_one's literal image = 0): a fresh install's first run is not
+    slowed by image mode; an image-mode run then compiles them."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = """
+import json, sys
+from numba.core import event
+compiled = []
+class Seen(event.Listener):
+    def on_start(self, e): compiled.append(str(e.data.get("dispatcher")))
+    def on_end(self, e): pass
+event.register("numba:compile", Seen())
+from handeye_core.presets import load_builtin
+from handeye_core.sim import Simulation
+p = load_builtin("paper-simulation", {"scenario.duration_s": 0.05})
+Simulation(p).run()
+before = list(compiled)
+Simulation(load_builtin("paper-simulation", {"scenario.duration_s": 0.05,
+                                              "camera.measure": "image"})).run()
+print(json.dumps({"projection": before, "image": compiled[len(before):]}))
+"""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    out = subprocess.run([sys.executable, "-c", code], cwd=Path(__file__).resolve().parent.parent,
+                         env=env, capture_output=True, text=True, timeout=300, check=True)
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    render = {f"<function {name} " for name in ("render", "_fill", "_detect", "_blur")}
+
+    def names(seen: list[str]) -> set[str]:
+        return {r for r in render if any(r in d for d in seen)}
+
+    assert any("advance_one" in d for d in got["projection"])
+    assert names(got["projection"]) == set() and names(got["image"]) == render

@@ -155,11 +155,12 @@ def prepare_rest(preset: Preset) -> None:
         k for k in CONTROLLERS if k != preset.controller.kind)})])
 
 
-def kernel_key(preset: Preset) -> tuple[int, int]:
-    """(law id, kinematics): what the single-run kernel (kernel.advance_one) is compiled for
-    (asked by every track before every step: two lookups)."""
+def kernel_key(preset: Preset) -> tuple[int, int, int]:
+    """(law id, kinematics, image mode): what the single-run kernel (kernel.advance_one) is
+    compiled for (asked by every track before every step: three lookups)."""
     kin = K.KIN_ARM if preset.robot.kinematics == "arm" else K.KIN_POINT
-    return controller_for(preset.controller.kind).law_id, kin
+    image = 1 if preset.camera.measure == "image" else 0
+    return controller_for(preset.controller.kind).law_id, kin, image
 
 
 class Preparation:
