@@ -186,8 +186,9 @@ class Simulation:
         return dict(zip(law.STATE, self._m.c[0, :len(law.STATE)].tolist()))
 
     def camera_frame(self) -> tuple[np.ndarray, tuple[float, float] | None] | None:
-        """Image mode: the last rendered frame (8-bit, camera resolution) and the detection in
-        it (px, image-centre origin; None when lost); None in projection mode or before a frame."""
+        """Image mode: the frame the kernel sees of the hand now (8-bit, camera resolution,
+        raster.draw) and the detection in it (px, image-centre origin; None when lost); None in
+        projection mode. With a reference frame loop (frame_loop.py), its last OpenCV frame."""
         loop = self._m.loops.get(0)
         if loop is None:
             return self._m.camera_frame(0)
