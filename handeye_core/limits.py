@@ -35,6 +35,58 @@ SINGLE_STEPS_PER_S = 6.0e5
 BATCH_STEPS_PER_S = 8.0e5
 
 
+#: Image mode (camera.measure = "image") renders and detects the marker in every camera frame, in
+#: the kernel (raster.py): a frame costs as much as this rule's kernel steps. Its cost grows with
+#: the marker's image (its rim's vertices and scan lines), the window drawn round it (per pixel),
+#: the blur's window (per pixel and tap) and the noise (per pixel of the window): fitted to
+#: benchmarks/bench_image_mode.py (docs/images-and-rig.md), in microseconds of the same run as
+#: the kernel's projection frame, so the weight is a ratio that holds under any load.
+KERNEL_STEP_US = 0.10  # the kernel's projection frame of paper-simulation (one step), us
+IMAGE_FRAME_US = 0.8  # a frame's fixed cost
+IMAGE_ACROSS_US = 0.19  # per px of the marker's diameter: the rim, its edges and scan lines
+IMAGE_PIXEL_US = 0.003  # per pixel of the window: coverage, threshold, moments
+BLUR_PIXEL_TAP_US = 0.0012  # per pixel of the blur's window and tap of its kernel
+NOISE_PIXEL_US = 0.036  # per pixel of the window: a rounded Gaussian draw
+
+
+def image_frame_steps(preset) -> int:
+    """The kernel steps one camera frame of ``preset`` costs beyond its own steps: 0 in
+    projection mode; in image mode the render and detection of a marker of its size at the
+    hand's start depth (the job-size rule of every job, the command line's and the
+    dashboard's)."""
+    if preset.camera.measure != "image":
+        return 0
+    m = preset.marker
+    across = preset.camera.fx * m.size_mm / preset.robot.start_depth_mm  # px
+    blur_pad = math.ceil(4.0 * m.blur_px) + 2 if m.blur_px > 0 else 1
+    pad = blur_pad + (3 + math.ceil(3.0 * m.blur_px) if m.sensor_noise_dn > 0 else 0)
+    window = (across + 2 * pad + 2) ** 2  # px
+    us = IMAGE_FRAME_US + IMAGE_ACROSS_US * across + IMAGE_PIXEL_US * window
+    if m.blur_px > 0:
+        taps = round(6 * m.blur_px + 1) | 1
+        us += BLUR_PIXEL_TAP_US * taps * (across + 2 * blur_pad + 2) ** 2
+    if m.sensor_noise_dn > 0:
+        us += NOISE_PIXEL_US * window
+    return math.ceil(us / KERNEL_STEP_US)
+
+
+def weighted_steps(preset, steps: int) -> int:
+    """A job's size in steps: ``steps`` integration steps of ``preset``'s runs, each image-mode
+    camera frame counting :func:`image_frame_steps` more."""
+    extra = image_frame_steps(preset)
+    if not extra:
+        return steps
+    return steps + math.ceil(steps / preset.steps_per_frame) * extra
+
+
+def size_label(what: str, preset) -> str:
+    """A job's name in a refusal, saying when its frames are rendered (image mode)."""
+    extra = image_frame_steps(preset)
+    if not extra:
+        return what
+    return f"{what} (image mode: each camera frame counts {extra} steps more)"
+
+
 def run_steps(duration_s: float, dt_s: float) -> int:
     """Integration steps of one run (a huge count for a step that is not > 0)."""
     if not dt_s > 0 or not math.isfinite(duration_s):
