@@ -125,12 +125,17 @@ def target(pf, pi, wp, t):
         x0, y0 = xs[k] + cx, ys[k] + cy
         x1, y1 = xs[k + 1] + cx, ys[k + 1] + cy
         return x0 + frac * (x1 - x0), y0 + frac * (y1 - y0), False
-    # steps: the last waypoint with t_s <= t (+1e-12)
+    # steps: the last waypoint with t_s <= t (+1e-12), by bisection (the times are in order and
+    # the first is 0): a task of 15 000 waypoints costs 14 comparisons a frame, not thousands
     n = pi[PI_NWP]
-    i = 0
-    while i + 1 < n and wp[i + 1, 0] <= t + 1e-12:
-        i += 1
-    return wp[i, 1], wp[i, 2], i == n - 1
+    lo, hi = 0, n - 1
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        if wp[mid, 0] <= t + 1e-12:
+            lo = mid
+        else:
+            hi = mid - 1
+    return wp[lo, 1], wp[lo, 2], lo == n - 1
 
 
 @njit(cache=True, inline="always")

@@ -71,3 +71,18 @@ def test_sine_moves_one_axis_only(axis: str):
     np.testing.assert_allclose(got[:, moving], p.centre_px[moving]
                                + 7.0 * np.sin(2 * np.pi * 2.5 * t + 0.3), atol=1e-12)
     assert np.all(got[:, still] == p.centre_px[still])
+
+
+def test_the_kernels_step_target_is_the_last_waypoint_started_for_many_waypoints():
+    """kernel.target (bisection) against numpy's searchsorted over 15 000 ordered waypoints,
+    repeated times included, at times on, between and after them."""
+    from handeye_core import kernel as K
+
+    rng = np.random.default_rng(5)
+    times = np.concatenate([[0.0], np.sort(rng.integers(0, 6000, 14999) * 0.01)])
+    wp = np.column_stack([times, np.arange(15000.0), -np.arange(15000.0)])
+    pf, pi = np.zeros(K.N_PF), np.zeros(K.N_PI, dtype=np.int64)
+    pi[K.PI_SCEN], pi[K.PI_NWP] = K.SCEN_STEPS, len(wp)
+    for t in np.concatenate([rng.uniform(0, 61, 300), times[rng.integers(0, 15000, 100)]]):
+        i = int(np.searchsorted(times, t + 1e-12, side="right")) - 1
+        assert K.target(pf, pi, wp, t) == (wp[i, 1], wp[i, 2], i == len(wp) - 1)
