@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import os
+import threading
 import time
 from collections.abc import Callable
 from contextlib import contextmanager
@@ -229,3 +230,22 @@ def _recorded_run(name: str, overrides: tuple[tuple[str, Any], ...]) -> tuple[Pr
     rows = Simulation(preset).run().trace.data
     rows.setflags(write=False)
     return preset, rows
+
+
+def ctrl_c_in_the_rig_page(monkeypatch) -> threading.Event:
+    """An event that, once set, makes the rig's page raise KeyboardInterrupt at its next redraw:
+    Ctrl-C where serve_rig handles it, at a known point (a signal raised by another thread lands
+    wherever the main thread happens to be, and on a cold cache that may be outside the page's
+    loop)."""
+    from app.rig import page as rig_page
+
+    now = threading.Event()
+
+    class CtrlC(rig_page.RigPage):
+        def update(self) -> None:
+            if now.is_set():
+                raise KeyboardInterrupt
+            super().update()
+
+    monkeypatch.setattr(rig_page, "RigPage", CtrlC)
+    return now

@@ -5,16 +5,15 @@ against a loopback UR controller)."""
 
 from __future__ import annotations
 
-import _thread
 import threading
 import time
 from pathlib import Path
 
 import cv2
 import numpy as np
+import pytest
 
 from handeye_core.command import limit
-import pytest
 
 from handeye_core.camera import Camera
 from handeye_core.imaging import Renderer
@@ -24,6 +23,7 @@ from handeye_core.trace import INDEX
 from app.rig.devices import SimCamera, SimRobot, URRobot, open_camera, open_robot
 from app.rig.loop import RIG_INDEX, RigLoop
 from app.rig.safety import Limits
+from helpers import ctrl_c_in_the_rig_page
 
 RIG = {"camera.frame_period_s": 0.02, "controller.substeps": 20, "rig.speed_limit_mm_s": 300.0}
 
@@ -110,6 +110,7 @@ def test_the_rig_command_starts_with_no_flag_runs_at_its_frame_rate_and_ctrl_c_s
 
     monkeypatch.setattr(serve, "RigProcess", Seen)
     monkeypatch.setattr(serve, "REDRAW_S", 0.05)
+    ctrl_c = ctrl_c_in_the_rig_page(monkeypatch)
     armed = threading.Event()
     refused: list[str] = []
 
@@ -117,7 +118,7 @@ def test_the_rig_command_starts_with_no_flag_runs_at_its_frame_rate_and_ctrl_c_s
         # Every wait is bounded and Ctrl-C always comes (a helper that died waiting would leave
         # the command serving forever); what went wrong is asserted in the test's own thread.
         try:
-            end = time.monotonic() + 60.0
+            end = time.monotonic() + 240.0  # a cold cache compiles first
             while (not loops or len(loops[0].rows) < 25) and time.monotonic() < end:
                 threading.Event().wait(0.02)
             while loops and time.monotonic() < end:  # a frame without the marker refuses Arm
@@ -133,7 +134,7 @@ def test_the_rig_command_starts_with_no_flag_runs_at_its_frame_rate_and_ctrl_c_s
                 threading.Event().wait(0.02)
             armed.set()
         finally:
-            _thread.interrupt_main()  # what Ctrl-C does
+            ctrl_c.set()  # what Ctrl-C does, in the page's loop
 
     threading.Thread(target=interrupt, daemon=True).start()
     # No preset flag: paper-simulation's camera runs every 1 ms step, the rig derives its frame.

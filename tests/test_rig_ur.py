@@ -5,7 +5,6 @@ when the client dies, and the connect deadline."""
 
 from __future__ import annotations
 
-import _thread
 import os
 import select
 import signal
@@ -28,6 +27,7 @@ from handeye_core.trace import INDEX
 from app.rig.devices import SimCamera, open_robot
 from app.rig.loop import RigLoop
 from app.rig.ur import STALE_S, URRobot
+from helpers import ctrl_c_in_the_rig_page
 from ur_standin import HOST, PORTS, StandinProcess
 
 pytest.importorskip("rtde_control", reason="ur-rtde is not installed (pip install ur-rtde)")
@@ -108,12 +108,13 @@ def test_the_rig_command_on_ur_connects_arms_tracks_and_stops_through_ur_rtde(
 
     monkeypatch.setattr(serve, "RigProcess", Seen)
     monkeypatch.setattr(serve, "REDRAW_S", 0.05)
+    ctrl_c = ctrl_c_in_the_rig_page(monkeypatch)
     moved: list[np.ndarray] = []
     rest: list[tuple[np.ndarray, np.ndarray]] = []
 
     def interrupt():
         try:  # every wait bounded, Ctrl-C always comes; the test's thread asserts
-            end = time.monotonic() + 60.0
+            end = time.monotonic() + 240.0  # a cold cache compiles first
             while (not loops or len(loops[0].rows) < 10) and time.monotonic() < end:
                 time.sleep(0.02)
             while loops and loops[0].arm() and time.monotonic() < end:
@@ -127,7 +128,7 @@ def test_the_rig_command_on_ur_connects_arms_tracks_and_stops_through_ur_rtde(
                     break
                 time.sleep(0.02)
         finally:
-            _thread.interrupt_main()
+            ctrl_c.set()  # what Ctrl-C does, in the page's loop
 
     threading.Thread(target=interrupt, daemon=True).start()
     args = ["rig", "--preset", "paper-simulation", "--camera", "sim", "--robot", SPEC,

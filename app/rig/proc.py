@@ -60,6 +60,17 @@ def open_devices(preset: Preset, link: L.Link, camera: str, robot: str
 
 
 # -- the child ------------------------------------------------------------------------------------
+def warm_command(loop: RigLoop) -> None:
+    """Compile (or load) the law's step with the command limits (frame.control) on a copy of the
+    law's state, so the first armed frame does not wait for numba."""
+    from handeye_core.command import unlimited
+    from handeye_core.frame import control
+
+    law = loop.law
+    control(law.law.law_id, law.c.copy(), law.p, law.cam, unlimited(), False, 0.0, 0.0, 0.0, 0.0,
+            0.0, 0.0, 0.0, law.ix, law.iy, law.fdt, law.h, law.n, law.z.copy())
+
+
 def child_main(preset: Preset, camera: str, robot: str, block: Any, commands: Any, states: Any,
                devices: DevicesFactory | None = None) -> None:
     """The loop's process: build the devices, run the loop until told to quit or orphaned."""
@@ -75,7 +86,8 @@ def child_main(preset: Preset, camera: str, robot: str, block: Any, commands: An
         cam, bot = (devices or open_devices)(preset, link, camera, robot)
         loop = RigLoop(preset, cam, bot, gate=link)
         loop.stops = StopLog(quiet=True)
-        loop.law.reset(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # compile the law before "ready"
+        loop.law.reset(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # compile the law before "ready",
+        warm_command(loop)  # and its step with the limits: a cold cache compiles for seconds
     except Exception as exc:  # noqa: BLE001 (reported to the page as one line)
         # a device's own refusal (ValueError, RuntimeError, OSError) is its one line as it is;
         # anything else is a bug of ours: its type says so
