@@ -92,6 +92,13 @@ def _first_line(proc: subprocess.Popen, text: str) -> str:
     return line
 
 
+def _ctrl_c_reaches_it() -> None:
+    """In the child before it starts: Ctrl-C's default disposition. A test run started in the
+    background by a non-interactive shell inherits SIGINT ignored (as any background job), and
+    serve, like any program, then never sees the Ctrl-C this file sends it."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _stop(proc: subprocess.Popen) -> str:
     """Ctrl-C the serve process and wait for it; its stderr."""
     proc.send_signal(signal.SIGINT)
@@ -103,7 +110,8 @@ def test_serve_answers_http_warns_off_loopback_and_stops_on_ctrl_c(tmp_path: Pat
     proc = subprocess.Popen(
         [sys.executable, "-m", "app.cli", "serve", "--port", "0", "--host", "0.0.0.0",
          "--presets-dir", str(tmp_path / "p")],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=_ctrl_c_reaches_it)
     try:
         m = re.search(r"(http://[\d.]+:\d+)", _first_line(proc, "handeye dashboard: http"))
         assert m, "serve printed no URL"
@@ -130,7 +138,8 @@ def test_bad_entries_in_the_presets_folder_never_stop_serve(tmp_path: Path) -> N
     os.utime(stale, (0, 1_000_000))
     proc = subprocess.Popen(
         [sys.executable, "-m", "app.cli", "serve", "--port", "0", "--presets-dir", str(folder)],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=_ctrl_c_reaches_it)
     try:
         line = _first_line(proc, "handeye dashboard: http")
         assert "preset builtin:paper-simulation" in line, line
