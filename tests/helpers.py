@@ -249,3 +249,21 @@ def ctrl_c_in_the_rig_page(monkeypatch) -> threading.Event:
 
     monkeypatch.setattr(rig_page, "RigPage", CtrlC)
     return now
+
+
+def rig_processes_seen(monkeypatch) -> list:
+    """The RigProcess objects the rig command makes, in order (its loop's process, as started),
+    with the page redrawn every 50 ms so a test does not wait on its pace."""
+    from app.rig import serve
+    from app.rig.proc import RigProcess
+
+    seen: list[RigProcess] = []
+
+    class Seen(RigProcess):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            seen.append(self)
+
+    monkeypatch.setattr(serve, "RigProcess", Seen)
+    monkeypatch.setattr(serve, "REDRAW_S", 0.05)
+    return seen

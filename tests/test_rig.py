@@ -23,7 +23,7 @@ from handeye_core.trace import INDEX
 from app.rig.devices import SimCamera, SimRobot, URRobot, open_camera, open_robot
 from app.rig.loop import RIG_INDEX, RigLoop
 from app.rig.safety import Limits
-from helpers import ctrl_c_in_the_rig_page
+from helpers import ctrl_c_in_the_rig_page, rig_processes_seen
 
 RIG = {"camera.frame_period_s": 0.02, "controller.substeps": 20, "rig.speed_limit_mm_s": 300.0}
 
@@ -98,18 +98,7 @@ def test_the_rig_command_starts_with_no_flag_runs_at_its_frame_rate_and_ctrl_c_s
     """`handeye-dashboard rig --camera sim --robot sim` end to end: the loop's process, the
     simulated arm, the page."""
     from app.cli.main import main
-    from app.rig import serve
-    from app.rig.proc import RigProcess
-
-    loops: list[RigProcess] = []
-
-    class Seen(RigProcess):
-        def __init__(self, *args, **kwargs):
-            super().__init__(*args, **kwargs)
-            loops.append(self)
-
-    monkeypatch.setattr(serve, "RigProcess", Seen)
-    monkeypatch.setattr(serve, "REDRAW_S", 0.05)
+    loops = rig_processes_seen(monkeypatch)
     ctrl_c = ctrl_c_in_the_rig_page(monkeypatch)
     armed = threading.Event()
     refused: list[str] = []
@@ -538,18 +527,7 @@ def test_sigterm_stops_the_rig_with_the_reason_the_docs_give(monkeypatch, tmp_pa
     import signal
 
     from app.cli.main import main
-    from app.rig import serve
-    from app.rig.proc import RigProcess
-
-    loops: list[RigProcess] = []
-
-    class Seen(RigProcess):
-        def __init__(self, *args, **kwargs):
-            super().__init__(*args, **kwargs)
-            loops.append(self)
-
-    monkeypatch.setattr(serve, "RigProcess", Seen)
-    monkeypatch.setattr(serve, "REDRAW_S", 0.05)
+    loops = rig_processes_seen(monkeypatch)
 
     def terminate() -> None:
         end = time.monotonic() + 60.0

@@ -27,7 +27,7 @@ from handeye_core.trace import INDEX
 from app.rig.devices import SimCamera, open_robot
 from app.rig.loop import RigLoop
 from app.rig.ur import STALE_S, URRobot
-from helpers import ctrl_c_in_the_rig_page
+from helpers import ctrl_c_in_the_rig_page, rig_processes_seen
 from ur_standin import HOST, PORTS, StandinProcess
 
 pytest.importorskip("rtde_control", reason="ur-rtde is not installed (pip install ur-rtde)")
@@ -96,18 +96,7 @@ def test_the_rig_command_on_ur_connects_arms_tracks_and_stops_through_ur_rtde(
     wheel, in the rig's loop process, uploads its control script to the stand-in, the armed
     loop's speedL commands move the stand-in's tool, and Ctrl-C sends speedStop and stopScript."""
     from app.cli.main import main
-    from app.rig import serve
-    from app.rig.proc import RigProcess
-
-    loops: list[RigProcess] = []
-
-    class Seen(RigProcess):
-        def __init__(self, *args, **kwargs):
-            super().__init__(*args, **kwargs)
-            loops.append(self)
-
-    monkeypatch.setattr(serve, "RigProcess", Seen)
-    monkeypatch.setattr(serve, "REDRAW_S", 0.05)
+    loops = rig_processes_seen(monkeypatch)
     ctrl_c = ctrl_c_in_the_rig_page(monkeypatch)
     moved: list[np.ndarray] = []
     rest: list[tuple[np.ndarray, np.ndarray]] = []
