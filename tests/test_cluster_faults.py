@@ -24,6 +24,7 @@ import pytest
 distributed = pytest.importorskip("distributed")
 
 from app.cli.main import main  # noqa: E402
+from helpers import load_stretch  # noqa: E402
 from test_cluster import _dask, _free_port, _worker, wait_for_scheduler  # noqa: E402
 
 SWEEP = ["sweep", "paper-simulation", "--grid", "controller.*.k0=30:90:2", "--set",
@@ -105,15 +106,15 @@ def _one_line(capsys) -> str:
     ("silent", "not a Dask scheduler (it accepts connections but sent no Dask handshake"),
     ("http_server", "not a Dask scheduler (an HTTP server answers there)"),
 ])
-def test_a_service_that_is_no_scheduler_is_one_line_within_10_s(request, which, expected,
-                                                                  tmp_path, capsys) -> None:
+def test_a_service_that_is_no_scheduler_is_one_line_within_5_s(request, which, expected,
+                                                                 tmp_path, capsys) -> None:
     address = request.getfixturevalue(which)
     t0 = time.monotonic()
     rc = main([*SWEEP, "--out", str(tmp_path / "s.csv"), "--scheduler", address])
     took = time.monotonic() - t0
     line = _one_line(capsys)
     assert rc == 2 and expected in line and address in line, line
-    assert took < 10, f"{took:.1f} s"
+    assert took < 5.0 * load_stretch(), f"{took:.1f} s"  # the promise for every device
     assert not any(tmp_path.iterdir())
 
 
@@ -131,7 +132,7 @@ def test_ctrl_c_while_connecting_stops_at_once(silent, tmp_path) -> None:
     try:
         first = proc.stderr.readline()  # the banner: the connection starts right after it
         assert first.startswith("sweep "), first
-        time.sleep(0.3)  # inside the connection's wait (it lasts 3 s)
+        time.sleep(0.3)  # inside the connection's wait (the handshake's 1 s)
         t0 = time.monotonic()
         proc.send_signal(signal.SIGINT)
         rest = proc.communicate(timeout=20)[1]

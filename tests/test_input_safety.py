@@ -12,6 +12,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import re
 import resource
 import subprocess
 import sys
@@ -20,8 +21,11 @@ from pathlib import Path
 import pytest
 
 from handeye_core import session as ses
+from handeye_core.errors import MAX_VALUE_CHARS
 from handeye_core.presets import load_builtin, preset_from_dict, to_dict
 from handeye_core.sim import Simulation
+
+from app.cli.args import MAX_LINE_CHARS
 
 ROOT = Path(__file__).resolve().parent.parent
 #: The address space every command runs in (the probe saw 2.1-3 GB on these inputs).
@@ -239,6 +243,20 @@ CASES = [
     ("study-distance-1e308", ["study", "robustness", "paper-simulation", "--yaw=0:0:1",
                               "--pitch=0:0:1", "--distance-mm", "1:1e308:2", "--out", "{d}/st"],
      "must be <= 1e+06 mm", 2),
+    # the user's words echoed in a refusal are cut to MAX_VALUE_CHARS (80), whoever refuses them
+    ("echo-unrecognized", ["run", "paper-simulation", "--grid", "a" * 300],
+     "unrecognized arguments: --grid aaaa", 2),
+    ("echo-bad-float", ["run", "paper-simulation", "--duration", "a" * 300],
+     "--duration", 2),
+    ("echo-set-key", ["run", "paper-simulation", "--set", "a" * 300 + "=1"], "aaaa", 2),
+    ("echo-set-value", ["run", "paper-simulation", "--set", "scenario.kind=" + "a" * 300],
+     "scenario.kind: must be one of", 2),
+    ("echo-rig-camera", ["rig", "--camera", "a" * 300, "--port", "0"],
+     "expected sim, a device index", 2),
+    ("echo-rig-robot", ["rig", "--robot", "a" * 300, "--port", "0"], "expected sim or ur:HOST",
+     2),
+    ("echo-rig-camera-pattern", ["rig", "--camera", "{d}/" + "a" * 300 + "/%04d.png", "--port",
+                                 "0"], "OpenCV cannot open it", 2),
     # serve --allow-origin
     ("allow-origin-space", ["serve", "--allow-origin", "http://a b", "--port", "0"],
      "contains spaces", 2),
@@ -261,6 +279,9 @@ def test_each_bad_input_is_one_line_fast_and_bounded(probe, cid, argv, expected,
     assert len(lines) == 1 and expected in lines[0], r["err"]
     assert "Traceback" not in r["err"] and ".tmp" not in lines[0]
     assert r["s"] < DEADLINE_S
+    assert len(lines[0]) <= MAX_LINE_CHARS, len(lines[0])
+    if cid.startswith("echo-"):  # the 300 a's echoed at most MAX_VALUE_CHARS long
+        assert max(len(run) for run in re.findall("a+", lines[0])) <= MAX_VALUE_CHARS, lines[0]
 
 
 def test_nothing_half_written_and_no_temporary_left(probe) -> None:

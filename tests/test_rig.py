@@ -23,7 +23,7 @@ from handeye_core.trace import INDEX
 from app.rig.devices import SimCamera, SimRobot, URRobot, open_camera, open_robot
 from app.rig.loop import RIG_INDEX, RigLoop
 from app.rig.safety import Limits
-from helpers import ctrl_c_in_the_rig_page, rig_processes_seen
+from helpers import ctrl_c_in_the_rig_page, load_stretch, rig_processes_seen
 
 RIG = {"camera.frame_period_s": 0.02, "controller.substeps": 20, "rig.speed_limit_mm_s": 300.0}
 
@@ -582,3 +582,29 @@ def test_a_camera_frame_past_max_image_mpx_is_refused_before_it_is_decoded(tmp_p
         lines = [ln for ln in proc.stderr.splitlines() if not ln.startswith("INFO ")]
         assert proc.returncode == 2 and len(lines) == 1 and said in lines[0], proc.stderr
         assert "WARN" not in proc.stderr and "VIDEOIO" not in proc.stderr  # OpenCV's own prints
+
+
+def test_a_camera_whose_open_hangs_is_refused_at_the_deadline(monkeypatch):
+    """Only FFmpeg honours OpenCV's open timeout: a backend whose open blocks (V4L2 on a wedged
+    device) is abandoned at OPEN_DEADLINE_S, in one line, whatever the backend does."""
+    from app.rig import devices
+
+    release = threading.Event()
+
+    class Wedged:
+        def __init__(self, *args, **kwargs):
+            release.wait(30.0)  # bounded, so the abandoned worker ends with the test
+
+        def isOpened(self):
+            return False
+
+    monkeypatch.setattr(cv2, "VideoCapture", Wedged)
+    monkeypatch.setattr(devices, "OPEN_DEADLINE_S", 0.3)
+    t = time.monotonic()
+    try:
+        with pytest.raises(RuntimeError, match=r"^--camera 0: OpenCV did not open it within "
+                                               r"0.3 s$"):
+            devices.VideoCamera(0, load_builtin("paper-simulation"))
+        assert time.monotonic() - t < 0.3 + 1.0 * load_stretch()
+    finally:
+        release.set()

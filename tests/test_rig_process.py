@@ -187,3 +187,23 @@ def test_a_child_that_cannot_open_its_devices_is_one_line(tmp_path):
         rig.start()
     assert not rig.child.is_alive()
     assert Path(tmp_path).exists()
+
+
+def test_closing_while_a_camera_read_hangs_ends_within_two_seconds(tmp_path):
+    """Ctrl-C (the page's close) while the loop's process is stuck in a slow camera read: the
+    arm stops at once, the child that cannot answer is killed, and close returns in 2 s."""
+    trigger = tmp_path / "hang"
+    rig = _started(_preset(**{"rig.deadline_margin_s": 3.0}),
+                   functools.partial(rig_fakes.hanging_camera, str(trigger)))
+    try:
+        _armed_and_moving(rig)
+        trigger.touch()
+        wait_for(lambda: rig.phase()[0] == "camera.read()" and rig.phase()[1] > 0.2, 5.0,
+                 "the loop to hang in camera.read()")
+    finally:
+        t = time.monotonic()
+        rig.close("Ctrl-C")
+        took = time.monotonic() - t
+    assert not rig.child.is_alive()
+    assert _last_reason(rig) == "Ctrl-C" and _still(rig.sim_arm)
+    assert took <= 2.0 * load_stretch(), took

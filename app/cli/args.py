@@ -14,10 +14,12 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
 from collections.abc import Callable, Sequence
 from typing import NoReturn
 
+from handeye_core.errors import MAX_VALUE_CHARS, clip
 from handeye_core.files import check_output, check_output_folder, writing
 
 #: Problem lines printed at most; the rest are counted ("… and N more").
@@ -38,7 +40,10 @@ class Parser(argparse.ArgumentParser):
     """An ArgumentParser whose errors are one line on stderr (and exit 2), not the usage block."""
 
     def error(self, message: str) -> NoReturn:
-        print(f"{self.prog}: {message} (see {self.prog} --help)", file=sys.stderr)
+        # argparse echoes the user's words whole ("unrecognized arguments: ..."): each is cut
+        # like a value in a problem line, and the line itself like any problem line.
+        message = re.sub(r"\S{%d,}" % (MAX_VALUE_CHARS + 1), lambda m: clip(m.group()), message)
+        print_problems([f"{self.prog}: {message} (see {self.prog} --help)"])
         raise SystemExit(2)
 
 

@@ -21,11 +21,12 @@ import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
 from handeye_core.camera import Camera
+from handeye_core.errors import clip
 from handeye_core.imaging import Renderer
 from handeye_core.params import Preset
 from handeye_core.plant import Plant
@@ -244,6 +245,8 @@ def frame_problem(width: int, height: int, preset: Preset) -> str | None:
 #: OpenCV's own deadlines for opening a source and reading a frame, ms (FFmpeg honours them).
 OPEN_TIMEOUT_MS = 4000
 READ_TIMEOUT_MS = 4000
+#: The open's own deadline, whatever the backend, s (within the 5 s promised for every device).
+OPEN_DEADLINE_S = 4.5
 
 
 class VideoCamera:
@@ -253,24 +256,38 @@ class VideoCamera:
     def __init__(self, source: int | str, preset: Preset):
         import cv2
 
-        from app.rig.ur import captured_output
+        from app.rig.ur import BoundedCalls, captured_output
 
+        def opened() -> tuple[Any, bool]:
+            cap = cv2.VideoCapture(source, cv2.CAP_ANY,
+                                   [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, OPEN_TIMEOUT_MS,
+                                    cv2.CAP_PROP_READ_TIMEOUT_MSEC, READ_TIMEOUT_MS])
+            return cap, cap.isOpened()
+
+        # Only FFmpeg honours OpenCV's open timeout (V4L2, GStreamer and others may block), so
+        # the open runs on a worker with a deadline of its own; one left hanging is abandoned.
+        calls = BoundedCalls("rig-camera-open")
         with captured_output() as said:
-            self.cap = cv2.VideoCapture(source, cv2.CAP_ANY,
-                                        [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, OPEN_TIMEOUT_MS,
-                                         cv2.CAP_PROP_READ_TIMEOUT_MSEC, READ_TIMEOUT_MS])
-            opened = self.cap.isOpened()
+            try:
+                self.cap, ok = calls(OPEN_DEADLINE_S, opened)
+            except TimeoutError:
+                ok = None
+            finally:
+                calls.close()
         for line in said:
             log.debug("OpenCV: %s", line)  # kept out of the refusal's one line
-        if not opened:
-            raise RuntimeError(f"--camera {source}: OpenCV cannot open it")
+        if ok is None:
+            raise RuntimeError(f"--camera {clip(str(source))}: OpenCV did not open it within "
+                               f"{OPEN_DEADLINE_S:g} s")
+        if not ok:
+            raise RuntimeError(f"--camera {clip(str(source))}: OpenCV cannot open it")
         w = int(self.cap.get(cv2.CAP_PROP_FRAME_WIDTH))
         h = int(self.cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
         self.preset = preset
         problem = frame_problem(w, h, preset)
         if problem:
             self.cap.release()
-            raise RuntimeError(f"--camera {source}: {problem}")
+            raise RuntimeError(f"--camera {clip(str(source))}: {problem}")
 
     def read(self) -> np.ndarray | None:
         ok, frame = self.cap.read()
@@ -370,12 +387,19 @@ class FolderCamera:
 def check_specs(camera: str, robot: str) -> None:
     """ValueError (one line) for a --camera or --robot that cannot be opened, without opening."""
     if robot != "sim" and not (robot.startswith("ur:") and len(robot) > 3):
-        raise ValueError(f"--robot {robot!r}: expected sim or ur:HOST")
-    path = Path(camera)
-    if not (camera == "sim" or camera.isdigit() or path.is_dir() or "%" in camera
-            or path.is_file()):
-        raise ValueError(f"--camera {camera!r}: expected sim, a device index, a video file, an "
-                         f"image pattern such as frames/%04d.png, or a folder of images")
+        raise ValueError(f"--robot {clip(robot)!r}: expected sim or ur:HOST")
+    if not (camera == "sim" or camera.isdigit() or _exists(camera, Path.is_dir) or "%" in camera
+            or _exists(camera, Path.is_file)):
+        raise ValueError(f"--camera {clip(camera)!r}: expected sim, a device index, a video file, "
+                         f"an image pattern such as frames/%04d.png, or a folder of images")
+
+
+def _exists(spec: str, test: Callable[[Path], bool]) -> bool:
+    """``test(Path(spec))``, False for a name the system refuses (too long, NUL)."""
+    try:
+        return test(Path(spec))
+    except (OSError, ValueError):
+        return False
 
 
 def open_robot(spec: str, preset: Preset) -> Robot:
@@ -384,7 +408,7 @@ def open_robot(spec: str, preset: Preset) -> Robot:
         return SimRobot(preset)
     if spec.startswith("ur:") and len(spec) > 3:
         return URRobot(spec[3:], preset)
-    raise ValueError(f"--robot {spec!r}: expected sim or ur:HOST")
+    raise ValueError(f"--robot {clip(spec)!r}: expected sim or ur:HOST")
 
 
 def open_camera(spec: str, preset: Preset, robot: Robot) -> CameraSource:
@@ -393,10 +417,9 @@ def open_camera(spec: str, preset: Preset, robot: Robot) -> CameraSource:
         return SimCamera(preset, robot)
     if spec.isdigit():
         return VideoCamera(int(spec), preset)
-    path = Path(spec)
-    if path.is_dir():
-        return FolderCamera(path, preset)
-    if "%" in spec or path.is_file():
+    if _exists(spec, Path.is_dir):
+        return FolderCamera(Path(spec), preset)
+    if "%" in spec or _exists(spec, Path.is_file):
         return VideoCamera(spec, preset)
-    raise ValueError(f"--camera {spec!r}: expected sim, a device index, a video file, an image "
+    raise ValueError(f"--camera {clip(spec)!r}: expected sim, a device index, a video file, an image "
                      f"pattern such as frames/%04d.png, or a folder of images")

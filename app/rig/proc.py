@@ -48,6 +48,9 @@ log = logging.getLogger("handeye.rig")
 PUBLISH_S = 1.0 / 15.0  # the child sends its state this often (the page redraws at 15 Hz)
 ANSWER_S = 1.0  # an Arm request waits this long for the loop's answer
 START_S = 60.0  # the child must be ready within this (imports and the law's compilation)
+#: A quitting child has this long to stop its robot and end; then it is killed (Ctrl-C's exit is
+#: promised within 2 s, and the arm is already stopped: the gate is shut before the child is asked)
+QUIT_S = 1.0
 DevicesFactory = Callable[[Preset, L.Link, str, str], tuple[CameraSource, Robot]]
 
 
@@ -223,14 +226,14 @@ class RigProcess:
             self._halt()
         self._outbox.put(("quit",))
         if self.child.pid is not None:
-            self.child.join(timeout=3.0)
+            self.child.join(timeout=QUIT_S)
             if self.child.is_alive():
                 self.child.kill()  # stuck in a device call: its robot's own expiry stops the arm
                 self.child.join(timeout=2.0)
         self._quit.set()
         self._outbox.put(None)
         for th in self._threads:
-            th.join(timeout=2.0)
+            th.join(timeout=0.5)  # daemons: none holds the arm, and the exit must stay in 2 s
         if self.sim_arm is not None:
             self.sim_arm.close()
         self._commands.close()

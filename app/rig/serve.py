@@ -20,7 +20,7 @@ from pathlib import Path
 from handeye_core import presets as store
 from handeye_core.files import check_output_folder
 
-from app.cli.args import number
+from app.cli.args import number, print_problems
 from app.cli.scaffold import overrides, resolve_preset
 from app.cli.serve import DEFAULT_HOST, DEFAULT_PORT, bind_problem, is_loopback
 from app.rig.config import rig_preset
@@ -74,7 +74,7 @@ def cmd_rig(args: argparse.Namespace) -> int:
         loop = RigProcess(preset, args.camera, args.robot)
         loop.start()  # the devices open in the loop's process: a failure is one line here
     except (ValueError, RuntimeError, OSError) as exc:
-        print(f"handeye-dashboard: {exc}", file=sys.stderr)
+        print_problems([f"handeye-dashboard: {exc}"])
         return 2
     return serve_rig(loop, preset, name, args.host, args.port, args.record_dir)
 

@@ -50,10 +50,17 @@ from typing import Any
 
 from handeye_core.execution import ExecutorLost, code_digest
 
-#: Seconds to reach a scheduler (and for it to have a worker) before giving up.
-CONNECT_TIMEOUT_S = 5.0
-#: Seconds a scheduler has to send its handshake once connected (it sends it at once).
-HANDSHAKE_TIMEOUT_S = 3.0
+#: Seconds the probe's TCP connection may take; with the handshake's and an HTTP server's reply
+#: (HTTP_REPLY_S) the probe ends within 5 s in all, like every device's connect.
+CONNECT_TIMEOUT_S = 3.0
+#: Seconds a scheduler has to send its handshake once connected (it sends it the moment it
+#: accepts, so 1 s is ample even on a loaded machine).
+HANDSHAKE_TIMEOUT_S = 1.0
+#: Seconds a silent service has to answer an HTTP request (to name it an HTTP server).
+HTTP_REPLY_S = 0.5
+#: Seconds, once the probe has found a scheduler, for Dask's client to connect and for a
+#: worker to be there.
+WORKER_TIMEOUT_S = 5.0
 #: Seconds a job waits with no worker connected before the cluster counts as lost.
 NO_WORKERS_S = 10.0
 #: Most workers --workers may start on this machine.
@@ -221,9 +228,9 @@ def _worker_digest() -> str:
 def _check_workers(client: Any, where: str, n: int = 1) -> None:
     try:
         # n: all of a LocalCluster's workers, so that the first chunks are sized for them all
-        client.wait_for_workers(n, timeout=CONNECT_TIMEOUT_S if n == 1 else 60.0)
+        client.wait_for_workers(n, timeout=WORKER_TIMEOUT_S if n == 1 else 60.0)
     except TimeoutError:
-        raise ClusterError(f"{where}: no Dask worker joined within {CONNECT_TIMEOUT_S:g} s "
+        raise ClusterError(f"{where}: no Dask worker joined within {WORKER_TIMEOUT_S:g} s "
                            "(start some with `dask worker ADDRESS`)") from None
     mine = code_digest()
     try:
@@ -327,7 +334,7 @@ def _probe(address: str, interrupted: Callable[[], bool] = lambda: False) -> Non
                 sock.send(b"GET / HTTP/1.0\r\n\r\n")
             except OSError:
                 pass
-            reply = _received(sock, 5, time.monotonic() + 1.0, interrupted)
+            reply = _received(sock, 5, time.monotonic() + HTTP_REPLY_S, interrupted)
             what = ("an HTTP server answers there" if reply.startswith(b"HTTP/") else
                     f"it accepts connections but sent no Dask handshake within "
                     f"{HANDSHAKE_TIMEOUT_S:g} s")
@@ -349,8 +356,8 @@ def open_executor(workers: int | None = None, scheduler: str | None = None,
     """None (in-process) without either option; else a DaskExecutor, closed on exit.
 
     Raises ClusterError (one line) when Dask is missing or the scheduler cannot be reached or is
-    not one. Reaching a scheduler takes at most CONNECT_TIMEOUT_S + HANDSHAKE_TIMEOUT_S + 1 s, then
-    Dask's own connection (CONNECT_TIMEOUT_S) and a worker (CONNECT_TIMEOUT_S); ``interrupted``
+    not one. Telling that takes at most CONNECT_TIMEOUT_S + HANDSHAKE_TIMEOUT_S + HTTP_REPLY_S
+    (4.5 s); then come Dask's own connection and a worker (WORKER_TIMEOUT_S each); ``interrupted``
     (the CLI's Ctrl-C flag) is polled while connecting, and KeyboardInterrupt raised when it is set.
     """
     if workers is None and scheduler is None:
@@ -385,7 +392,7 @@ def open_executor(workers: int | None = None, scheduler: str | None = None,
         # with tracebacks (on loggers of its own levels); the user gets one line instead.
         _quiet_distributed()
         try:
-            client = distributed.Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+            client = distributed.Client(scheduler, timeout=WORKER_TIMEOUT_S)
         except Exception as exc:  # refused, timed out, or something that is not a scheduler
             reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             if len(reason) > 120:
@@ -409,6 +416,6 @@ def open_executor(workers: int | None = None, scheduler: str | None = None,
 
 
 __all__ = ["CONNECT_TIMEOUT_S", "ClusterError", "DaskExecutor", "ExecutorLost",
-           "HANDSHAKE_TIMEOUT_S", "NO_WORKERS_S", "WORKER_ENV",
+           "HANDSHAKE_TIMEOUT_S", "HTTP_REPLY_S", "NO_WORKERS_S", "WORKER_ENV", "WORKER_TIMEOUT_S",
            "add_cluster_arguments", "check_cluster_arguments", "open_executor",
            "run_on_one_thread"]
