@@ -42,9 +42,13 @@ class Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         # argparse echoes the user's words whole ("unrecognized arguments: ..."): each is cut
         # like a value in a problem line, and the line itself like any problem line.
-        message = re.sub(r"\S{%d,}" % (MAX_VALUE_CHARS + 1), lambda m: clip(m.group()), message)
-        print_problems([f"{self.prog}: {message} (see {self.prog} --help)"])
+        print_problems([f"{self.prog}: {cut_words(message)} (see {self.prog} --help)"])
         raise SystemExit(2)
+
+
+def cut_words(text: str) -> str:
+    """``text`` with every word longer than MAX_VALUE_CHARS cut (an echoed value or path)."""
+    return re.sub(r"\S{%d,}" % (MAX_VALUE_CHARS + 1), lambda m: clip(m.group()), text)
 
 
 def print_problems(problems: Sequence[str], file=None) -> None:  # noqa: ANN001

@@ -20,7 +20,7 @@ from pathlib import Path
 from handeye_core import presets as store
 from handeye_core.files import check_output_folder
 
-from app.cli.args import number, print_problems
+from app.cli.args import cut_words, number
 from app.cli.scaffold import overrides, resolve_preset
 from app.cli.serve import DEFAULT_HOST, DEFAULT_PORT, bind_problem, is_loopback
 from app.rig.config import rig_preset
@@ -68,13 +68,14 @@ def cmd_rig(args: argparse.Namespace) -> int:
         preset, notes = rig_preset(preset, base, set(overrides(args)), args.robot)
         for note in notes:
             print(f"handeye rig: {note}", flush=True)
-        print(f"handeye rig: camera {args.camera}, robot {args.robot}"
+        print(f"handeye rig: camera {cut_words(args.camera)}, robot {cut_words(args.robot)}"
               f"{' (simulated in this process)' if args.robot == 'sim' else ''}; the control loop "
               f"runs in its own process, the watchdog here", flush=True)
         loop = RigProcess(preset, args.camera, args.robot)
         loop.start()  # the devices open in the loop's process: a failure is one line here
     except (ValueError, RuntimeError, OSError) as exc:
-        print_problems([f"handeye-dashboard: {exc}"])
+        # one line naming every key of a preset the rig refuses; only echoed words are cut
+        print(f"handeye-dashboard: {cut_words(str(exc))}", file=sys.stderr)
         return 2
     return serve_rig(loop, preset, name, args.host, args.port, args.record_dir)
 
