@@ -1,17 +1,26 @@
 """Frequency response of the closed loop: measured through the kernel; the LADRC's analytic loop.
 
-Measured (:func:`measure`): for every (amplitude, frequency) one run of the preset with the target
-on a sine along one image axis (scenario.kind = "sine", centred on the hand's start so that the
-loop works about its nominal pose), all of them one batch of the compiled kernel (batch.py). After
-``settle_s`` the last ``periods`` whole periods of the frames are fitted by least squares with a
-constant, the fundamental and the harmonics below the Nyquist rate. The gain and phase are those
-of the image position's fundamental over the target's; the distortion is the harmonics' RMS over
-the fundamental's (both in the true image position p, noise off unless asked).
+Measured (:func:`measure`): for every (amplitude, frequency) one run of the preset, all of them one
+batch of the compiled kernel (batch.py). The input is either
+
+- ``reference``: the target on a sine along one image axis (scenario.kind = "sine", centred on the
+  hand's start so that the loop works about its nominal pose), amplitude in px; the gain is
+  px/px;
+- ``disturbance``: the target still at the hand's start and one [[disturbance]] event, an input
+  sine (events.py) of amplitude A mm/s on the robot axis that drives the image axis, from t = 0
+  (phase 0) to the end; the gain is px per mm/s (dB re 1 px/(mm/s)), the phase that of the image
+  position against the velocity sine. The preset's own disturbances are left out of both.
+
+After ``settle_s`` the last ``periods`` whole periods of the frames are fitted by least squares
+with a constant, the fundamental and the harmonics below the Nyquist rate. The gain and phase are
+those of the image position's fundamental over the input's; the distortion is the harmonics' RMS
+over the fundamental's (both in the true image position p, noise off unless asked).
 
 Analytic (:func:`ladrc_loop`, LADRC only): the discrete-time loop as python-control LTI systems,
 written from the equations of controllers/ladrc.py (euler or zoh observer, the substeps, the
 feed-forward), the hand (the velocity lag and the integration of the kernel's hand steps, exact
-at the frame instants), the camera linearised at the start pose (the true 2x2 image Jacobian over
+at the frame instants; a disturbance velocity enters as a displacement per frame), the camera
+linearised at the start pose (the true 2x2 image Jacobian over
 the driven robot axes, with its cross terms) and the measurement delay. The gap between the two
 curves is in :class:`BodeResult`. Frequencies above a quarter of the frame rate are refused:
 with fewer than four frames a period a fundamental cannot be told from its aliased harmonics.
@@ -33,23 +42,28 @@ from .camera import Camera
 from .errors import PresetError
 from .limits import MAX_JOB_STEPS, MAX_RECORDED_STEPS, MAX_RUN_STEPS, check_steps, run_steps
 from .params import AXIS_INDEX, Preset
-from .sweep import with_values
+from .presets import to_dict
+from .sweep import data_with_values
 
 INPUTS = ("reference", "disturbance")
 AXES = ("x", "y")
 MAX_HARMONIC = 5  # harmonics fitted (those below the Nyquist rate)
 MAX_FREQS = 1000  # frequencies of one sweep
 MAX_AMPLITUDES = 20
+MAX_DISTURBANCE_MM_S = 1000.0  # a disturbance sine's amplitude, at most
+UNITS = {"reference": "px", "disturbance": "mm_s"}  # the input amplitude's unit, per input
+GAIN_UNITS = {"reference": "px/px", "disturbance": "px/(mm/s)"}
 
 
 @dataclass(frozen=True)
 class BodeRequest:
-    """What to measure: the input, the driven image axis, the amplitudes (px), the frequencies
-    (Hz), the settling time (s) before the analysed whole periods, and whether noise stays on."""
+    """What to measure: the input, the driven image axis, the amplitudes (px for the reference,
+    mm/s for the disturbance), the frequencies (Hz), the settling time (s) before the analysed
+    whole periods, and whether noise stays on."""
 
     input: str = "reference"
     axis: str = "x"
-    amplitudes_px: tuple[float, ...] = (5.0,)
+    amplitudes: tuple[float, ...] = (5.0,)
     freqs_hz: tuple[float, ...] = ()
     settle_s: float = 3.0
     periods: int = 4
@@ -90,23 +104,22 @@ def check_request(base: Preset, req: BodeRequest, source: str = "<preset>",
                   max_steps: float = MAX_JOB_STEPS) -> None:
     """Refuse, in one line and before anything runs or is allocated, a request that cannot be
     measured: an unknown input or axis, a non-positive amplitude, a frequency above a quarter of
-    the frame rate, too many runs or integration steps (counted, see limits.py), the disturbance
-    input (it needs the [[disturbance]] presets that are not in this build)."""
+    the frame rate, too many runs or integration steps (counted, see limits.py)."""
     if req.input not in INPUTS:
         raise PresetError([f"{source}: --input {req.input!r}: one of {', '.join(INPUTS)}"])
-    if req.input == "disturbance":
-        raise PresetError([f"{source}: --input disturbance needs [[disturbance]] support (an "
-                           "input sine on the hand's velocity), which this build does not have; "
-                           "use --input reference"])
     if req.axis not in AXES:
         raise PresetError([f"{source}: --axis {req.axis!r}: one of x, y"])
-    if not req.amplitudes_px or len(req.amplitudes_px) > MAX_AMPLITUDES:
+    if not req.amplitudes or len(req.amplitudes) > MAX_AMPLITUDES:
         raise PresetError([f"{source}: give 1 to {MAX_AMPLITUDES} amplitudes "
-                           f"(got {len(req.amplitudes_px)})"])
-    for a in req.amplitudes_px:
-        if not (math.isfinite(a) and 0 < a <= base.sim.diverge_px):
+                           f"(got {len(req.amplitudes)})"])
+    for a in req.amplitudes:
+        if req.input == "reference" and not (math.isfinite(a) and 0 < a <= base.sim.diverge_px):
             raise PresetError([f"{source}: --amplitude-px {a:g}: must be > 0 px and at most "
                                f"sim.diverge_px = {base.sim.diverge_px:g}"])
+        if req.input == "disturbance" and not (math.isfinite(a) and 0 < a
+                                               <= MAX_DISTURBANCE_MM_S):
+            raise PresetError([f"{source}: --amplitude-mm-s {a:g}: must be > 0 mm/s and at most "
+                               f"{MAX_DISTURBANCE_MM_S:g} mm/s"])
     top = 0.25 / base.frame_dt_s
     if not req.freqs_hz or len(req.freqs_hz) > MAX_FREQS:
         raise PresetError([f"{source}: give 1 to {MAX_FREQS} frequencies"])
@@ -119,29 +132,48 @@ def check_request(base: Preset, req: BodeRequest, source: str = "<preset>",
         raise PresetError([f"{source}: --settle-s {req.settle_s:g}: must be >= 0 s"])
     if not 1 <= req.periods <= 1000:
         raise PresetError([f"{source}: --periods {req.periods}: must be 1 to 1000"])
-    runs = len(req.freqs_hz) * len(req.amplitudes_px)
+    runs = len(req.freqs_hz) * len(req.amplitudes)
     longest = run_steps(run_length_s(min(req.freqs_hz), req), base.sim.dt_s)
     check_steps(f"{source}: bode's longest run", longest, MAX_RUN_STEPS)
-    steps = len(req.amplitudes_px) * sum(run_steps(run_length_s(f, req), base.sim.dt_s)
+    steps = len(req.amplitudes) * sum(run_steps(run_length_s(f, req), base.sim.dt_s)
                                          for f in req.freqs_hz)
     check_steps(f"{source}: bode ({runs} runs)", steps, max_steps)
-    frames = len(req.amplitudes_px) * sum(
+    frames = len(req.amplitudes) * sum(
         run_steps(run_length_s(f, req), base.frame_dt_s) for f in req.freqs_hz)
     check_steps(f"{source}: bode's recorded frames ({runs} runs)", frames, MAX_RECORDED_STEPS,
                 flag="fewer or higher --freqs, or a shorter --settle-s; the limit of")
 
 
-def member(base: Preset, req: BodeRequest, amplitude_px: float, f_hz: float) -> Preset:
-    """The run of one (amplitude, frequency): the base preset with the sine target about the
-    hand's start, long enough to settle and then hold ``periods`` periods."""
-    values: dict[str, Any] = {
-        "scenario.kind": "sine", "scenario.sine.axis": req.axis,
-        "scenario.sine.amplitude_px": amplitude_px, "scenario.sine.frequency_hz": f_hz,
-        "scenario.sine.centre_px": list(base.robot.start_px), "scenario.sine.phase_rad": 0.0,
-        "scenario.duration_s": run_length_s(f_hz, req) + base.frame_dt_s}
+def member(base: Preset, req: BodeRequest, amplitude: float, f_hz: float) -> Preset:
+    """The run of one (amplitude, frequency), long enough to settle and then hold ``periods``
+    periods: the base preset with the sine target about the hand's start (reference), or with the
+    target still there and an input sine on the hand (disturbance); no other disturbance."""
+    data = to_dict(base)
+    values: dict[str, Any] = {"scenario.duration_s": run_length_s(f_hz, req) + base.frame_dt_s}
+    data["disturbance"] = []
+    if req.input == "reference":
+        values.update({
+            "scenario.kind": "sine", "scenario.sine.axis": req.axis,
+            "scenario.sine.amplitude_px": amplitude, "scenario.sine.frequency_hz": f_hz,
+            "scenario.sine.centre_px": list(base.robot.start_px), "scenario.sine.phase_rad": 0.0})
+    else:
+        sx, sy = base.robot.start_px
+        values.update({"scenario.kind": "steps", "scenario.steps.reach_px": 0.0,
+                       "scenario.steps.waypoints": [{"t_s": 0.0, "x_px": sx, "y_px": sy}]})
+        data["disturbance"] = [disturbance_event(base, req.axis, amplitude, f_hz)]
     if not req.noise:
         values["noise.sigma_px"] = 0.0
-    return with_values(base, values, "bode")
+    return data_with_values(data, values, "bode")
+
+
+def disturbance_event(base: Preset, axis: str, amplitude_mm_s: float, f_hz: float
+                      ) -> dict[str, Any]:
+    """The [[disturbance]] table of the disturbance input: a sine of amplitude_mm_s at f_hz on the
+    robot axis that drives image ``axis`` (robot.axis_map), from t = 0 to the run's end."""
+    amp = [0.0, 0.0, 0.0]
+    amp[AXIS_INDEX[base.robot.axis_map[AXIS_INDEX[axis]]]] = amplitude_mm_s
+    return {"kind": "input", "shape": "sine", "t0_s": 0.0, "t1_s": 0.0,
+            "amplitude_mm_s": amp, "frequency_hz": f_hz}
 
 
 def fit_harmonics(t: np.ndarray, x: np.ndarray, f_hz: float, fs_hz: float
@@ -161,22 +193,25 @@ def fit_harmonics(t: np.ndarray, x: np.ndarray, f_hz: float, fs_hz: float
 
 @dataclass
 class Curve:
-    """One frequency response: gain (dB) and phase (deg) per frequency (Hz)."""
+    """One frequency response: gain (dB re 1 px/px or 1 px/(mm/s)) and phase (deg) per
+    frequency (Hz); a measured one has its input's amplitude, in ``unit`` (px or mm_s)."""
 
     freqs_hz: list[float]
     gain_db: list[float]
     phase_deg: list[float]
     distortion: list[float] = field(default_factory=list)  # harmonics' RMS / fundamental
-    amplitude_px: float | None = None
+    amplitude: float | None = None
     status: list[str] = field(default_factory=list)  # each run's end: finished, diverged, ...
+    unit: str = "px"
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready: a value that could not be measured (a run that diverged) is None."""
+        """JSON-ready: a value that could not be measured (a run that diverged) is None; the
+        amplitude's key names its unit (amplitude_px, amplitude_mm_s)."""
         out: dict[str, Any] = {"freqs_hz": _json(self.freqs_hz), "gain_db": _json(self.gain_db),
                                "phase_deg": _json(self.phase_deg)}
-        if self.amplitude_px is not None:
-            out.update(amplitude_px=self.amplitude_px, distortion=_json(self.distortion),
-                       status=self.status)
+        if self.amplitude is not None:
+            out.update({f"amplitude_{self.unit}": self.amplitude,
+                        "distortion": _json(self.distortion), "status": self.status})
         return out
 
 
@@ -186,16 +221,14 @@ def _json(values: list[float]) -> list[float | None]:
 
 def measure(base: Preset, req: BodeRequest) -> list[Curve]:
     """The measured response at each amplitude (check_request first): one batch of every run."""
-    runs = [(a, f) for a in req.amplitudes_px for f in req.freqs_hz]
+    runs = [(a, f) for a in req.amplitudes for f in req.freqs_hz]
     presets = [member(base, req, a, f) for a, f in runs]
     result = run_batch(presets, record=range(len(presets)))
     fs = 1.0 / base.frame_dt_s
     i = AXIS_INDEX[req.axis]
-    curves = []
-    for a in req.amplitudes_px:
-        curves.append(Curve([], [], [], [], a, []))
+    curves = [Curve([], [], [], [], a, [], UNITS[req.input]) for a in req.amplitudes]
     for n, (a, f) in enumerate(runs):
-        curve = curves[req.amplitudes_px.index(a)]
+        curve = curves[req.amplitudes.index(a)]
         rows = result.traces[n].data
         status = result.metrics[n].status
         keep = int(round(req.periods * fs / f))
@@ -208,7 +241,10 @@ def measure(base: Preset, req: BodeRequest) -> list[Curve]:
             continue
         rows = rows[-keep:]
         t = rows[:, 0]
-        r1, _ = fit_harmonics(t, rows[:, 5 + i], f, fs)  # p_ref_x / p_ref_y
+        if req.input == "reference":
+            r1, _ = fit_harmonics(t, rows[:, 5 + i], f, fs)  # p_ref_x / p_ref_y
+        else:
+            r1 = complex(a)  # the velocity a sin(2 pi f t): its phasor is a
         p1, harm = fit_harmonics(t, rows[:, 1 + i], f, fs)  # p_x / p_y
         g = p1 / r1
         curve.gain_db.append(20.0 * math.log10(abs(g)))
@@ -279,11 +315,13 @@ def nominal_jacobian(preset: Preset) -> np.ndarray:
     return cam.jacobian(w0)[:, cols]
 
 
-def ladrc_loop(preset: Preset, break_at: str | None = None) -> Any:
+def ladrc_loop(preset: Preset, break_at: str | None = None, input: str = "reference") -> Any:
     """The LADRC's loop as a python-control discrete state-space system (dt = frame period).
 
-    Closed (``break_at`` None): inputs the targets (r_x, r_y) px, outputs the image positions
-    (p_x, p_y) px at the frame instants. Broken at one axis's plant input (``break_at`` "x" or
+    Closed (``break_at`` None): inputs the targets (r_x, r_y) px, or with ``input`` =
+    "disturbance" the hand's extra displacements over a frame (w_x, w_y) mm on the robot axes
+    that drive image x and y; outputs the image positions (p_x, p_y) px at the frame instants.
+    Broken at one axis's plant input (``break_at`` "x" or
     "y", the other axis's loop closed): input the command into the hand, output the law's
     command on that axis, so that the loop transfer is minus it."""
     import control
@@ -301,10 +339,10 @@ def ladrc_loop(preset: Preset, break_at: str | None = None) -> Any:
     j = nominal_jacobian(preset)
     # both driven axes' (W, v); p = J W (deviations from the start pose)
     a = np.kron(np.eye(2), ha)
-    b = np.kron(np.eye(2), hb)
+    b = np.hstack([np.kron(np.eye(2), hb), np.kron(np.eye(2), [[1.0], [0.0]])])  # u, then w
     c = np.zeros((2, 4))
     c[:, [0, 2]] = j
-    hand = control.ss(a, b, c, np.zeros((2, 2)), fdt, inputs=["g_x", "g_y"],
+    hand = control.ss(a, b, c, np.zeros((2, 4)), fdt, inputs=["g_x", "g_y", "w_x", "w_y"],
                       outputs=["p_x", "p_y"], name="hand")
     d = preset.camera.delay_frames
     if d:  # y_k = p_{k - d}: a shift register per axis
@@ -320,10 +358,13 @@ def ladrc_loop(preset: Preset, break_at: str | None = None) -> Any:
     parts = [*laws, hand, delay]
     if break_at is None:
         conn = [["hand.g_x", "law_x.u_x"], ["hand.g_y", "law_y.u_y"]]
-        return control.interconnect(parts, connections=conn + _common(),
-                                    inplist=["law_x.r_x", "law_y.r_y"],
-                                    outlist=["hand.p_x", "hand.p_y"], inputs=["r_x", "r_y"],
-                                    outputs=["p_x", "p_y"])
+        if input == "reference":
+            inplist, names = ["law_x.r_x", "law_y.r_y"], ["r_x", "r_y"]
+        else:
+            inplist, names = ["hand.w_x", "hand.w_y"], ["w_x", "w_y"]
+        return control.interconnect(parts, connections=conn + _common(), inplist=inplist,
+                                    outlist=["hand.p_x", "hand.p_y"], inputs=names,
+                                    outputs=["p_x", "p_y"], check_unused=False)
     other = "y" if break_at == "x" else "x"
     conn = [[f"hand.g_{other}", f"law_{other}.u_{other}"]]
     return control.interconnect(parts, connections=conn + _common(),
@@ -338,12 +379,23 @@ def _common() -> list[list[str]]:
             ["law_x.y_x", "delay.y_x"], ["law_y.y_y", "delay.y_y"]]
 
 
-def analytic_curve(preset: Preset, axis: str, freqs_hz: list[float] | tuple[float, ...]) -> Curve:
-    """The analytic closed loop's response from the target to the image position on ``axis``."""
-    sys = ladrc_loop(preset)
+def analytic_curve(preset: Preset, axis: str, freqs_hz: list[float] | tuple[float, ...],
+                   input: str = "reference") -> Curve:
+    """The analytic closed loop's response on ``axis``: from the target to the image position
+    (px/px), or from a velocity sine on the hand (the disturbance input) to it (px per mm/s).
+
+    A velocity d(t) = Im(D e^(i w t)) moves the hand by sum_j dt d(t_k + j dt) over frame k (the
+    kernel's hand steps, each from its own time), that is Im(D G e^(i w t_k)) with
+    G = dt sum_j e^(i w j dt): the loop's response to the per-frame displacement, times G."""
+    sys = ladrc_loop(preset, input=input)
     i = AXIS_INDEX[axis]
-    z = np.exp(2j * math.pi * np.asarray(freqs_hz) * preset.frame_dt_s)
+    w = 2.0 * math.pi * np.asarray(freqs_hz, dtype=float)
+    z = np.exp(1j * w * preset.frame_dt_s)
     g = np.array([sys(zk)[i, i] for zk in z])
+    if input == "disturbance":
+        dt = preset.sim.dt_s
+        j = np.arange(preset.steps_per_frame)
+        g = g * dt * np.exp(1j * np.outer(w, j) * dt).sum(axis=1)
     return Curve(list(map(float, freqs_hz)), list(20.0 * np.log10(np.abs(g))),
                  list(np.degrees(np.angle(g))))
 
@@ -406,7 +458,8 @@ class BodeResult:
 
     def to_dict(self) -> dict[str, Any]:
         r = self.request
-        out: dict[str, Any] = {"input": r.input, "axis": r.axis, "settle_s": r.settle_s,
+        out: dict[str, Any] = {"input": r.input, "axis": r.axis, "gain_unit": GAIN_UNITS[r.input],
+                               "settle_s": r.settle_s,
                                "periods": r.periods, "noise": r.noise,
                                "measured": [c.to_dict() for c in self.measured]}
         if self.analytic is not None:
@@ -423,11 +476,11 @@ def bode(base: Preset, req: BodeRequest, source: str = "<preset>") -> BodeResult
     measured = measure(base, req)
     result = BodeResult(req, measured)
     if base.controller.kind == "ladrc":
-        result.analytic = analytic_curve(base, req.axis, req.freqs_hz)
+        result.analytic = analytic_curve(base, req.axis, req.freqs_hz, req.input)
         fine = np.geomspace(min(req.freqs_hz), max(req.freqs_hz), 200)
-        result.analytic_fine = analytic_curve(base, req.axis, fine)
+        result.analytic_fine = analytic_curve(base, req.axis, fine, req.input)
         result.margins = ladrc_margins(base, req.axis)
-        smallest = measured[int(np.argmin(req.amplitudes_px))]
+        smallest = measured[int(np.argmin(req.amplitudes))]
         result.max_gain_gap_db, result.max_phase_gap_deg = gaps(smallest, result.analytic)
     return result
 

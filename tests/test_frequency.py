@@ -131,10 +131,91 @@ def test_what_cannot_be_measured_is_one_line_before_any_run(argv, line, capsys,
     assert len(err) == 1 and line in err[0], err
 
 
-def test_the_disturbance_input_needs_disturbances(capsys) -> None:
-    assert main(["bode", "ladrc-circle", "--input", "disturbance"]) == 2
-    (err,) = capsys.readouterr().err.strip().splitlines()
-    assert "needs [[disturbance]] support" in err
+@pytest.mark.parametrize("over,axis,settle", [CASES[0], CASES[2]],
+                         ids=["euler-1ms", "zoh-20ms-delay-lag"])
+def test_the_measured_disturbance_response_is_the_analytic_one(over, axis, settle) -> None:
+    """A 1 mm/s velocity sine on the hand (an input [[disturbance]] run by the kernel) against
+    python-control's loop from the hand's displacement to the image: within 0.2 dB and 2 deg up
+    to a quarter of the frame rate, in px per mm/s."""
+    base = presets.load_builtin("ladrc-circle", overrides=over)
+    top = 0.25 / base.frame_dt_s
+    req = F.BodeRequest("disturbance", axis, (1.0,), (0.2, 2.0, top / 4, top), settle_s=settle,
+                        periods=2)
+    result = F.bode(base, req)
+    (curve,) = result.measured
+    assert curve.status == ["finished"] * 4 and curve.unit == "mm_s"
+    assert result.max_gain_gap_db < 0.2 and result.max_phase_gap_deg < 2.0
+    assert max(curve.distortion) < 1e-2
+    assert np.ptp(curve.gain_db) > 3.0  # a real shape
+    assert result.to_dict()["gain_unit"] == "px/(mm/s)"
+    assert "amplitude_mm_s" in result.to_dict()["measured"][0]
+
+
+def test_the_analytic_disturbance_loop_rejects_a_constant_velocity() -> None:
+    """A property of the equations: the ESO's estimate of the total disturbance cancels a
+    constant push on the hand, so the loop's DC gain from it to the image is 0 while the open
+    hand's is not (it integrates the push)."""
+    for disc in ("euler", "zoh"):
+        p = presets.load_builtin("ladrc-circle",
+                                 overrides={"controller.ladrc.discretisation": disc})
+        dc = F.ladrc_loop(p, input="disturbance")(1.0 + 0j)
+        np.testing.assert_allclose(dc, np.zeros((2, 2)), atol=1e-9)
+        low = F.analytic_curve(p, "x", [1e-3, 1e-2], "disturbance").gain_db
+        assert low[1] - low[0] == pytest.approx(20.0, abs=0.1)  # a zero at DC: +20 dB/decade
+
+
+def test_the_disturbance_member_is_an_input_sine_on_the_driven_robot_axis() -> None:
+    """The run of one frequency: the target still at the hand's start, one input sine on the
+    robot axis robot.axis_map names for the image axis, the preset's own events replaced."""
+    base = presets.load_builtin("ladrc-circle")
+    req = F.BodeRequest("disturbance", "y", (3.0,), (2.0,))
+    m = F.member(base, req, 3.0, 2.0)
+    (d,) = m.disturbance
+    k = "xyz".index(base.robot.axis_map[1])
+    assert d.kind == "input" and d.shape == "sine" and d.frequency_hz == 2.0
+    assert d.amplitude_mm_s[k] == 3.0 and sum(map(abs, d.amplitude_mm_s)) == 3.0
+    assert m.scenario.kind == "steps" and len(m.scenario.steps.waypoints) == 1
+    w = m.scenario.steps.waypoints[0]
+    assert (w.x_px, w.y_px) == tuple(base.robot.start_px)
+
+
+@pytest.mark.parametrize("argv,line", [
+    (["--freqs", "1:251:3"], "251 Hz cannot be measured"),
+    (["--set", "camera.frame_period_s=0.02", "--freqs", "1:13:2"], "at most a quarter of the "
+     "frame rate, 12.5 Hz"),
+    (["--amplitude-mm-s", "0"], "--amplitude-mm-s: must be > 0"),
+    (["--amplitude-mm-s", "5000"], "must be > 0 mm/s and at most 1000 mm/s"),
+    (["--amplitude-px", "3"], "--input disturbance takes --amplitude-mm-s"),
+    (["--freqs", "1e-9:1:3"], "integration steps"),
+], ids=["above-fs/4", "slow-camera", "amp-0", "amp-huge", "wrong-unit", "steps"])
+def test_a_disturbance_that_cannot_be_measured_is_one_line_before_any_run(argv, line, capsys,
+                                                                          monkeypatch) -> None:
+    def no_run(*_a, **_k):
+        raise AssertionError("a run started")
+
+    monkeypatch.setattr(F, "run_batch", no_run)
+    assert main(["bode", "ladrc-circle", "--input", "disturbance", *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and line in err[0], err
+
+
+def test_both_observers_side_by_side(tmp_path, capsys) -> None:
+    """--both-observers: euler and zoh measured at a 10 ms camera (where they differ), each
+    against its own analytic loop, in one JSON and one plot; refused for a non-LADRC preset."""
+    pytest.importorskip("matplotlib")
+    code = main(["bode", "ladrc-circle", "--input", "disturbance", "--freqs", "5:25:2",
+                 "--amplitude-mm-s", "1", "--settle-s", "3", "--periods", "2",
+                 "--set", "camera.frame_period_s=0.01", "--both-observers", "--json",
+                 "--out", str(tmp_path)])
+    assert code == 0
+    data = json.loads(capsys.readouterr().out)
+    euler, zoh = data["observers"]["euler"], data["observers"]["zoh"]
+    for d in (euler, zoh):
+        assert d["max_gain_gap_db"] < 0.2 and d["max_phase_gap_deg"] < 2.0
+    assert abs(euler["analytic"]["gain_db"][0] - zoh["analytic"]["gain_db"][0]) > 0.5
+    assert (tmp_path / "bode.png").stat().st_size > 0 and (tmp_path / "bode.svg").exists()
+    assert main(["bode", "paper-simulation", "--input", "reference", "--both-observers"]) == 2
+    assert "--both-observers is for a LADRC preset" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("a,alpha,delta", [(0.05, 0.1, 0.1), (1.0, 0.1, 0.1), (30.0, 0.9, 10.0),
