@@ -9,11 +9,14 @@ for one hand outside a closed loop (tests, tools).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from . import kernel as K
+from .events import N_EV, pack
 from .members import pack_hand
-from .params import AXIS_INDEX, ArmParams, RobotParams
+from .params import AXIS_INDEX, ArmParams, Preset, RobotParams
 
 __all__ = ["AXIS_INDEX", "Plant", "motion_plane_normal"]
 
@@ -59,6 +62,14 @@ class Plant:
     def q(self) -> np.ndarray | None:
         return None if self._arm is None else self._s[K.S_Q:K.S_Q + 6].copy()
 
-    def advance(self, u_x: float, u_y: float, n: int) -> None:
-        """Hold the two controller outputs (mm/s, on their mapped robot axes) for n steps of dt."""
+    def set_events(self, preset: Preset) -> None:
+        """Move by the hand's [[disturbance]] events of ``preset`` (events.hand_at: the input
+        velocities and plant gains) in :meth:`advance` from now on, at the time it is given."""
+        self._pi[K.PI_NEV] = pack(self._pf[K.PF_EV:K.PF_EV + N_EV], preset)
+
+    def advance(self, u_x: float, u_y: float, n: int, t_s: float = -math.inf) -> None:
+        """Hold the two controller outputs (mm/s, on their mapped robot axes) for n steps of dt;
+        t_s is the run's time at the first step (s), that of the events in force (set_events;
+        -inf: before the run, none)."""
+        self._s[K.S_T] = t_s
         K.hand_step(self._pf, self._pi, self._s, float(u_x), float(u_y), int(n))

@@ -16,6 +16,7 @@ connect deadline and bounded calls are in app/rig/ur.py.
 from __future__ import annotations
 
 import logging
+import math
 import re
 import threading
 import time
@@ -26,6 +27,8 @@ from typing import Protocol
 import numpy as np
 
 from handeye_core.camera import Camera
+from handeye_core.events import (CAMERA_BUMP, EV_KIND, N_EV, N_EVF, camera_at, cameras,
+                                 measurement_at, pack)
 from handeye_core.imaging import Renderer
 from handeye_core.params import Preset
 from handeye_core.plant import Plant
@@ -94,6 +97,10 @@ class SimRobot:
         self.t = 0.0  # simulated time, s (the sum of the ticks)
         self.stamp = 0.0  # when the command was given, simulated s
         self._owed = 0.0
+        # the preset's hand events (input velocities, plant gains: events.hand_at) from the run's
+        # start on, a simulated time (None: not started, no event)
+        self.plant.set_events(preset)
+        self.run_t0: float | None = 0.0
 
     def position(self) -> np.ndarray:
         return np.array(self.plant.W)
@@ -116,19 +123,24 @@ class SimRobot:
         zero speed after."""
         elapsed_s = max(elapsed_s, 0.0)
         live = min(max(self.stamp + self.expiry_s - self.t, 0.0), elapsed_s)
-        self.t += elapsed_s
+        end = self.t + elapsed_s
+        self.t += live
         self._advance(live, self.command)
         if live < elapsed_s:
             self.command = np.zeros(3)  # expired
+            self.t = end
             self._advance(elapsed_s - live, self.command)
+        self.t = end
 
     def _advance(self, seconds: float, v: np.ndarray) -> None:
+        start = self.t - (seconds + self._owed)  # simulated time of the first step to take
         self._owed += seconds
         n = int(self._owed / self.dt + 1e-9)
         if n:
             self._owed -= n * self.dt
+            run_t = -math.inf if self.run_t0 is None else start - self.run_t0
             # the plant drives the two mapped axes: a command off them is never sent (loop.py)
-            self.plant.advance(v[self.axes[0]], v[self.axes[1]], n)
+            self.plant.advance(v[self.axes[0]], v[self.axes[1]], n, run_t)
 
     def close(self) -> None:
         self.stop()
@@ -143,6 +155,7 @@ class SimArm:
 
     def __init__(self, preset: Preset, link: Link, tick_s: float = 0.002):
         self.sim = SimRobot(preset)
+        self.sim.run_t0 = None  # the events wait for the loop's start (link.start_time)
         self.link, self.tick_s = link, tick_s
         self._quit = threading.Event()
         self._lock = threading.Lock()  # the thread against halt()
@@ -173,6 +186,9 @@ class SimArm:
                 v, stamp = self.applied(now)
                 self.sim.command = v
                 self.sim.stamp = self.sim.t - (last - stamp)  # the stamp on the simulated clock
+                t0 = self.link.start_time()
+                if self.sim.run_t0 is None and t0 is not None:
+                    self.sim.run_t0 = self.sim.t - (last - t0)  # the loop's start, simulated
                 self.sim.tick(now - last)
                 last = now
                 self.link.send_position(self.sim.position(), now)
@@ -210,13 +226,32 @@ class LinkedRobot:
 
 
 class SimCamera:
-    """Image mode's renderer looking at a robot's hand (normally the simulated one)."""
+    """Image mode's renderer looking at a robot's hand (normally the simulated one). The
+    preset's camera bumps move it (events.camera_at at the run's time, :meth:`at`); its
+    measurement events (dropouts, image offsets) are the loop's (loop.py)."""
 
     def __init__(self, preset: Preset, robot: Robot):
-        self.renderer = Renderer(Camera.from_params(preset.camera), preset.marker,
-                                 preset.noise.seed)
+        self.nominal = Camera.from_params(preset.camera)
+        self.renderer = Renderer(self.nominal, preset.marker, preset.noise.seed)
         self.robot = robot
         self._w = robot.position()
+        self.ev = np.zeros(N_EV)
+        self.nev = pack(self.ev, preset)
+        self.bumped = [cam for _, cam in cameras(preset)]
+        self.bump = -1
+
+    def at(self, t_s: float) -> None:
+        """The run's time of the next frame (s): the camera of the latest bump by then."""
+        now = camera_at(self.ev, self.nev, t_s) if self.nev else -1
+        if now != self.bump:
+            self.bump = now
+            k = sum(1 for i in range(now + 1)
+                    if self.ev[i * N_EVF + EV_KIND] == CAMERA_BUMP) - 1
+            self.renderer.cam = self.nominal if now < 0 else self.bumped[k]
+
+    def measurement(self, t_s: float) -> tuple[bool, float, float]:
+        """(in a dropout, image offset px x, y) at the run's time t_s: events.measurement_at."""
+        return measurement_at(self.ev, self.nev, t_s) if self.nev else (False, 0.0, 0.0)
 
     def read(self) -> np.ndarray:
         self._w = self.robot.position()

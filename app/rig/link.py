@@ -106,6 +106,15 @@ class Link:
     def beat(self, now: float | None = None) -> None:
         self.a[BEAT] = time.monotonic() if now is None else now
 
+    def started(self, t0: float) -> None:
+        """The loop's start (loop's side), monotonic s: the run's t = 0, that of the events."""
+        self.a[T0] = t0
+
+    def start_time(self) -> float | None:
+        """The loop's start, monotonic s, None before it has started."""
+        t0 = float(self.a[T0])
+        return t0 if t0 > 0.0 else None
+
     def where(self) -> tuple[str, float]:
         """(the loop's current phase, since when), for a watchdog's reason."""
         return PHASES[int(self.a[PHASE])], float(self.a[STEP_AT])

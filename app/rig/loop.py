@@ -15,6 +15,11 @@ Each :meth:`RigLoop.step` (at the camera's frame rate, ``preset.frame_dt_s``):
    While disarmed the law is held at rest on the measurement, so arming starts it as a run starts;
 6. armed: the command (on the preset's two driven axes) to the robot, a hand outside the
    workspace box is a stop; disarmed: zero speed. The robot is kicked (devices.kick) every frame.
+With ``--robot sim`` and ``--camera sim`` the preset's [[disturbance]] events act as in the
+simulation, at the loop's time (events.py's functions): the input velocities and plant gains on
+the simulated hand (devices.SimRobot, SimArm: the loop's start goes through the gate), the camera
+bumps on the rendered camera (devices.SimCamera.at), the dropouts and image offsets on the
+measurement (step 3). A real camera or robot is never disturbed.
 Any exception in a step is a stop. A stop commands zero speed, disarms and is logged with its
 reason (safety.StopLog).
 
@@ -95,6 +100,9 @@ class Gate:
 
     def phase(self, phase: int, now: float | None = None) -> None:
         pass
+
+    def started(self, t0: float) -> None:
+        pass  # the robot in this process keeps the loop's time itself (devices.SimRobot)
 
     def beat(self, now: float | None = None) -> None:
         pass
@@ -205,6 +213,7 @@ class RigLoop:
         period = p.frame_dt_s
         if self.t0 is None:
             self.t0 = now
+            getattr(gate, "started", lambda _t0: None)(now)  # the sim arm's events start here
         gate.phase(L.ROBOT)
         if self.last_tick is not None:
             elapsed = now - self.last_tick
@@ -217,6 +226,8 @@ class RigLoop:
             self.robot.tick(elapsed)
         self.last_tick = now
         gate.phase(L.CAMERA)
+        t = now - self.t0
+        getattr(self.camera, "at", lambda _t: None)(t)  # a sim camera's bumps
         frame = self.camera.read()
         if frame is None:
             if not self.ended:
@@ -228,17 +239,22 @@ class RigLoop:
         det = detect(frame, p.marker)
         gate.phase(L.ROBOT)
         w = self.robot.position()
+        # a sim camera's measurement events, as the kernel's: a dropout gives the law the last
+        # measurement, an image offset shifts the detection
+        events = getattr(self.camera, "measurement", None)
+        drop, ox, oy = events(t) if events is not None else (False, 0.0, 0.0)
         gate.phase(L.LAW)
         with self._lock:
             self.frame, self.truth_px, self.detection = frame, truth, det
-            if det.found:
+            if drop and self.held is not None:
+                pass  # no new measurement
+            elif det.found:
                 self.lost_in_a_row = 0
-                self.held = (det.x_px, det.y_px)
+                self.held = (det.x_px + ox, det.y_px + oy)
             else:
                 self.lost_in_a_row += 1
             lost = self.lost_in_a_row
             armed = self.armed
-            t = now - self.t0
             rx, ry = self.scenario.target(t)
             info = CommandInfo(speed_limit=self.limits.speed)
             if self.held is not None:
