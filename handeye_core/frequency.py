@@ -576,3 +576,47 @@ def adrc_chatter_prediction(preset: Preset, axis: str = "x",
         prev = rho
     return {"amplitudes_px": amps.tolist(), "spectral_radius": radii, "limit_cycles": cycles,
             "small_signal_radius": radii[0], "large_signal_radius": radii[-1]}
+
+
+# -- the observer's and the law's bandwidths, beside the gains ------------------------------------
+#: The error amplitude (px) at which the ADRC's equivalent bandwidths are stated by default.
+BANDWIDTH_AMPLITUDE_PX = 1.0
+
+
+def bandwidths(preset: Preset, amplitude_px: float = BANDWIDTH_AMPLITUDE_PX
+               ) -> dict[str, dict[str, Any]] | None:
+    """Per image axis, the observer's and the controller's bandwidths (rad/s), None for a law
+    without an observer (ibvs, broyden).
+
+    LADRC: its gains ω_o and ω_c themselves, and ω_o h (h the substep: the euler observer goes
+    unstable near 0.82, docs/analysis.md). ADRC: their equivalents at an error amplitude A (px)
+    from the describing function N(A) of each fal() (the fundamental of fal(A sin θ) over A):
+    the ESO linearised, s² + b1 N1 s + b2 N2, gives ω_o = sqrt(b2 N2) and its damping
+    ζ_o = b1 N1 / (2 ω_o) (the LADRC's ESO is b1 = 2 ω_o, b2 = ω_o², ζ_o = 1); the NLSEF on the
+    plant y' = Ĵ u, u = k0 fal(e), gives ω_c = |Ĵ| k0 N(A). Below δ the N(A) are fal's linear-zone
+    slopes δ^(α-1), so small errors see the largest bandwidths."""
+    kind = preset.controller.kind
+    h = preset.frame_dt_s / preset.controller.substeps
+    out: dict[str, dict[str, Any]] = {}
+    if kind == "ladrc":
+        for axis in AXES:
+            g = getattr(preset.controller.ladrc, axis)
+            out[axis] = {"omega_o_rad_s": g.omega_o, "omega_c_rad_s": g.omega_c,
+                         "zeta_o": 1.0, "omega_o_h": g.omega_o * h,
+                         "basis": "the LADRC's gains"}
+        return out
+    if kind != "adrc":
+        return None
+    if not (math.isfinite(amplitude_px) and amplitude_px > 0):
+        raise ValueError(f"amplitude_px must be > 0 (got {amplitude_px})")
+    for axis in AXES:
+        g = getattr(preset.controller, axis)
+        n1 = fal_describing_function(amplitude_px, g.alpha1, g.delta1)
+        n2 = fal_describing_function(amplitude_px, g.alpha2, g.delta2)
+        n0 = fal_describing_function(amplitude_px, g.alpha, g.delta)
+        wo = math.sqrt(g.b2 * n2)
+        out[axis] = {"omega_o_rad_s": wo, "omega_c_rad_s": abs(g.j_hat) * g.k0 * n0,
+                     "zeta_o": g.b1 * n1 / (2.0 * wo), "omega_o_h": wo * h,
+                     "amplitude_px": amplitude_px,
+                     "basis": f"describing function of fal() at |e| = {amplitude_px:g} px"}
+    return out

@@ -240,3 +240,32 @@ def test_the_quasi_linear_adrc_at_a_gain_of_one_is_the_linear_loop() -> None:
     r = F.adrc_chatter_prediction(p, "x", np.geomspace(1e-3, 1e2, 6))
     assert np.ptp(r["spectral_radius"]) < 1e-12 and max(r["spectral_radius"]) < 1.0
     assert r["limit_cycles"] == []
+
+
+def test_the_bandwidths_are_the_ladrcs_gains_and_the_adrcs_describing_function() -> None:
+    """LADRC: ω_o, ω_c as set, ω_o h with h the substep. ADRC: with every α = 1 (fal the
+    identity) the ESO is s² + b1 s + b2, whose poles' product is b2 (numpy's eigenvalues) and sum
+    b1, and the law's bandwidth |Ĵ| k0, at any amplitude; with the paper's α the ESO's ω_o² / b2
+    is python-control's describing function of its fal at that amplitude."""
+    lad = presets.load_builtin("ladrc-circle", overrides={"controller.ladrc.y.omega_o": 55.0})
+    b = F.bandwidths(lad)
+    g = lad.controller.ladrc
+    assert b["y"]["omega_o_rad_s"] == 55.0 and b["x"]["omega_c_rad_s"] == g.x.omega_c
+    assert b["y"]["omega_o_h"] == pytest.approx(55.0 * lad.frame_dt_s / lad.controller.substeps)
+    over = {f"controller.{ax}.{k}": 1.0 for ax in "xy" for k in ("alpha", "alpha1", "alpha2")}
+    lin = presets.load_builtin("paper-simulation", overrides=over)
+    x = lin.controller.x
+    poles = np.linalg.eigvals([[-x.b1, 1.0], [-x.b2, 0.0]])
+    for amp in (0.01, 3.0, 50.0):
+        d = F.bandwidths(lin, amp)["x"]
+        assert d["omega_o_rad_s"] ** 2 == pytest.approx(np.prod(poles).real, rel=1e-9)
+        assert 2 * d["zeta_o"] * d["omega_o_rad_s"] == pytest.approx(-np.sum(poles).real)
+        assert d["omega_c_rad_s"] == pytest.approx(abs(x.j_hat) * x.k0)
+    paper = presets.load_builtin("paper-simulation")
+    x = paper.controller.x
+    for amp in (0.05, 1.0, 10.0):
+        d = F.bandwidths(paper, amp)["x"]
+        theirs = control.describing_function(lambda e: float(F.fal(e, x.alpha2, x.delta2)), amp)
+        assert d["omega_o_rad_s"] ** 2 / x.b2 == pytest.approx(float(np.real(np.ravel(theirs)[0])), rel=1e-3)
+    assert F.bandwidths(presets.load_builtin("paper-simulation",
+                                             overrides={"controller.kind": "ibvs"})) is None

@@ -17,6 +17,7 @@ import viser
 from handeye_core.controllers import CONTROLLERS
 from handeye_core.params import GAIN_NAMES, AxisGains, ControllerParams, Preset
 
+from app.gui.panels.bandwidths import bandwidths_markdown
 from app.gui.widgets.notify import notify
 from app.gui.widgets.controls import Control, add_control, add_model_controls
 from app.runtime.editor import PresetEditor
@@ -64,6 +65,7 @@ class GainsPanel:
         self.diff = gui.add_markdown("")
         self.kind = add_control(gui, editor, ControllerParams, "kind", "controller.kind",
                                 label="Controller")
+        self.bandwidths = gui.add_markdown("")  # read-only: bandwidths.py
         # The axes side by side as tabs, and in each the ADRC's blocks as tabs again: the Y axis
         # is one click away, and the longest block (ESO) fits under the run controls and the tab
         # bar at 1280 x 800, so Play / Pause never scroll away while gains are worked.
@@ -120,6 +122,7 @@ class GainsPanel:
         for name, folder in self.baseline_folders.items():
             folder.visible = kind == name
         self.diff.content = self.differences_text()
+        self.bandwidths.content = bandwidths_markdown(preset)
 
     def differences_text(self) -> str:
         diffs = self.editor.gain_differences()
