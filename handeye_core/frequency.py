@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -219,11 +220,13 @@ def _json(values: list[float]) -> list[float | None]:
     return [float(v) if math.isfinite(v) else None for v in values]
 
 
-def measure(base: Preset, req: BodeRequest) -> list[Curve]:
-    """The measured response at each amplitude (check_request first): one batch of every run."""
+def measure(base: Preset, req: BodeRequest,
+            progress: Callable[[float], bool] | None = None) -> list[Curve]:
+    """The measured response at each amplitude (check_request first): one batch of every run.
+    ``progress`` as run_batch's (True stops it: the runs not finished then are NaN)."""
     runs = [(a, f) for a in req.amplitudes for f in req.freqs_hz]
     presets = [member(base, req, a, f) for a, f in runs]
-    result = run_batch(presets, record=range(len(presets)))
+    result = run_batch(presets, record=range(len(presets)), progress=progress)
     fs = 1.0 / base.frame_dt_s
     i = AXIS_INDEX[req.axis]
     curves = [Curve([], [], [], [], a, [], UNITS[req.input]) for a in req.amplitudes]

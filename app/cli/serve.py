@@ -82,6 +82,9 @@ def add_serve_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-live-margins", action="store_true",
                         help="do not recompute the live Margins after every change (they run in "
                              "a worker process of their own)")
+    parser.add_argument("--no-live-bode", action="store_true",
+                        help="do not re-measure the live Bode view after every change (it runs in "
+                             "a worker process of its own)")
     parser.add_argument("--autoplay", action="store_true",
                         help="play from the moment the server starts (default: wait, paused at "
                              "t = 0, until the first browser tab connects)")
@@ -185,6 +188,7 @@ def _serve(args: argparse.Namespace, preset, name: str, source: str, presets_dir
                               autoplay=getattr(args, "autoplay", False), executor=executor,
                               live_robustness=not getattr(args, "no_robustness_map", False),
                               live_margins=not getattr(args, "no_live_margins", False),
+                              live_bode=not getattr(args, "no_live_bode", False),
                               prepare_rest=True)
         dashboard.start()
         prep = dashboard.preparation

@@ -36,6 +36,7 @@ from app.gui.panels.disturbance import DisturbancePanel
 from app.gui.panels.gains import GainsPanel
 from app.gui.panels.live import LivePanel
 from app.gui.panels.presets import PresetsPanel
+from app.gui.panels.bode import BodePanel
 from app.gui.panels.margins import MarginsPanel
 from app.gui.panels.robustness import RobustnessPanel
 from app.gui.panels.run import RunPanel, SetupPanel
@@ -91,6 +92,7 @@ class Dashboard:
                  presets_dir: Path, *, render_hz: float = 25.0, plot_every: int = 3,
                  window_s: float = 20.0, autoplay: bool = False, executor: Any = None,
                  live_robustness: bool = False, live_margins: bool = False,
+                 live_bode: bool = False,
                  prepare_rest: bool = False):
         self.server = server
         self.render_hz, self.plot_every, self.window_s = render_hz, plot_every, window_s
@@ -126,6 +128,8 @@ class Dashboard:
                 self.robustness = RobustnessPanel(gui, self.editor, enabled=live_robustness)
             with gui.add_folder("Margins", expand_by_default=True):
                 self.margins = MarginsPanel(gui, self.editor, enabled=live_margins)
+            with gui.add_folder("Bode", expand_by_default=True):
+                self.bode = BodePanel(gui, self.editor, self.runner, enabled=live_bode)
         with self.live_panel.add_tab("Disturbances", viser.Icon.BOLT):
             self.disturbance = DisturbancePanel(gui, self.editor, self.runner)
         self.live_panel.dock_left()
@@ -192,6 +196,7 @@ class Dashboard:
         self._background_started = True
         self.robustness.request()
         self.margins.request()
+        self.bode.request()
         self.preparation.start_rest()
         return True
 
@@ -208,6 +213,7 @@ class Dashboard:
         self.preparation.stop()  # first: its ready callbacks would start a map worker again
         self.robustness.close()
         self.margins.close()
+        self.bode.close()
         self.runner.stop()
 
     def _on_connect(self, _client: viser.ClientHandle) -> None:
@@ -241,6 +247,8 @@ class Dashboard:
         while not self._stop.is_set():
             try:
                 self.start_background()
+                if self._background_started:
+                    self.bode.tick()  # a pin or unpin asks for the pinned curve
                 self.run.show_preparation()
                 self.render_once(push_plots=self.render_count % self.plot_every == 0,
                                  only_if_changed=True)
