@@ -171,7 +171,8 @@ class BodePanel:
             return None
         self.problem = ""
         rid = self.live.submit_bode(preset, self._pinned, req, MAX_LIVE_STEPS)
-        self.state.content = self._line("**updating…**")
+        shown = self.live.shown_id == rid  # the same request as the one shown: nothing new
+        self.state.content = self._line("**up to date**" if shown else "**updating…**")
         return rid
 
     def tick(self) -> None:
