@@ -7,7 +7,7 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from handeye_core import margins, presets
+from handeye_core import frequency, margins, presets
 from handeye_core import session as ses
 from handeye_core.limits import (MAX_JOB_STEPS, MAX_RECORDED_STEPS, SINGLE_STEPS_PER_S,
                                  check_steps, run_steps)
@@ -35,6 +35,9 @@ def add_report_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-steps", type=number(gt=0), default=MAX_RECORDED_STEPS, metavar="N",
                    help="refuse a preset of more integration steps than this: a report keeps "
                         "every row of every run in memory (default: %(default).0e)")
+    p.add_argument("--bode", action="store_true",
+                   help="also measure each preset's frequency response (the defaults of `bode`, "
+                        "for the reference and the disturbance input) and draw its Bode plots")
     p.add_argument("--margins", action="store_true",
                    help="also measure each preset's margins of the nonlinear loop (the defaults "
                         "of `margins`) and show them beside its metrics")
@@ -64,7 +67,16 @@ def _report_jobs(args: argparse.Namespace):
                     args.max_steps, SINGLE_STEPS_PER_S)
         if getattr(args, "margins", False):
             margins.check(preset, margins.MarginSpec(), MAX_JOB_STEPS, f"report {source}")
+        if getattr(args, "bode", False):
+            for req in _bode_requests(preset):
+                frequency.check_request(preset, req, f"report {source}")
     return paper, mine
+
+
+def _bode_requests(preset) -> list[frequency.BodeRequest]:
+    """The report's frequency responses of a preset: `bode`'s defaults, for each input."""
+    freqs = frequency.default_freqs(preset)
+    return [frequency.BodeRequest(i, "x", (5.0,), freqs) for i in frequency.INPUTS]
 
 
 def _margins_of(preset) -> dict:
@@ -96,6 +108,11 @@ def cmd_report(args: argparse.Namespace) -> int:
             print(f"\rreport: margins {done}/{total}: {label[:60]}", end="", file=sys.stderr,
                   flush=True)
             got = dataclasses.replace(got, margins=_margins_of(preset))
+        if getattr(args, "bode", False):
+            print(f"\rreport: bode {done}/{total}: {label[:60]}", end="", file=sys.stderr,
+                  flush=True)
+            got = dataclasses.replace(got, bode=tuple(frequency.bode(preset, req, source)
+                                                      for req in _bode_requests(preset)))
         return got
 
     groups: list[Group] = []

@@ -40,6 +40,7 @@ class Run:
     trace: Trace
     metrics: Metrics
     margins: dict | None = None  # the JSON of its margin search (handeye_core.margins), if asked
+    bode: tuple = ()  # its frequency responses (handeye_core.frequency.BodeResult), if asked
 
 
 @dataclass
@@ -111,6 +112,7 @@ def write_report(groups: Sequence[Group], out: Path, title: str = "handeye repor
                         "fig4_control": F.fig_control}[stem]
                 written += draw(curves, out, name)
             g.figures.append((name, caption))
+    written += _bode_figures(groups, out)
     written.append(_write_csv(groups, out / "metrics.csv"))
     searched = {f"{g.title}: {r.label}": r.margins for g in groups for r in g.runs
                 if r.margins is not None}
@@ -121,6 +123,34 @@ def write_report(groups: Sequence[Group], out: Path, title: str = "handeye repor
     store.atomic_write_text(page, render_html(groups, title))
     page.chmod(0o644)  # a page to share (the atomic write's temporary file is private)
     written.append(page)
+    return written
+
+
+def _bode_figures(groups: Sequence[Group], out: Path) -> list[Path]:
+    """Each run's Bode plots (one per input: {prefix}bode{k}_{input}.png/.svg, k the run's place
+    in its group) as figures of its group, and bode.json with every curve."""
+    from app.report.bode_figure import bode_figure
+
+    written: list[Path] = []
+    data = {}
+    for g in groups:
+        for k, r in enumerate(g.runs):
+            for res in r.bode:
+                req = res.request
+                name = f"{g.prefix}bode{k}_{req.input}"
+                what = ("target sine -> image " if req.input == "reference"
+                        else "velocity sine on the hand -> image ") + req.axis
+                written += bode_figure(res, out, name, f"{r.label}: {req.input} -> image "
+                                       f"{req.axis}")
+                g.figures.append((name, f"Bode plot of {r.label}: {what}, measured through the "
+                                        f"kernel (handeye-dashboard bode)"
+                                        + (", and the analytic LTI loop" if res.analytic
+                                           is not None else "")))
+                data.setdefault(f"{g.title}: {r.label}", {})[req.input] = res.to_dict()
+    if data:
+        store.atomic_write_text(out / "bode.json", json.dumps(data, indent=2, allow_nan=False)
+                                + "\n")
+        written.append(out / "bode.json")
     return written
 
 
