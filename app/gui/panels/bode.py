@@ -228,7 +228,7 @@ class BodePanel:
                                            else None)
         req_input, axis = str(self.input.value), str(self.axis.value)
         unit = GAIN_UNITS[req_input]
-        gain_label = "gain (dB)" if unit == "px/px" else f"gain (dB re 1 {unit})"
+        gain_label = "gain (dB)"  # re 1 px/px or 1 px/(mm/s): the title says which
         signature = (tuple(labels), req_input, axis)
         if self.gain_plot is not None and signature == self._signature:
             self.gain_plot.data, self.phase_plot.data = gains, phases
@@ -237,7 +237,7 @@ class BodePanel:
         with self._folder:
             self.gain_plot = self.gui.add_uplot(
                 gains, _series(labels), scales=_SCALES, axes=_axes(gain_label), aspect=1.6,
-                title=f"Gain, {req_input} → image {axis} ({unit})")
+                title=f"Gain, {req_input} → image {axis} (dB re 1 {unit})")
             self.phase_plot = self.gui.add_uplot(
                 phases, _series(labels), scales=_SCALES, axes=_axes("phase (deg)"), aspect=1.6,
                 title=f"Phase, {req_input} → image {axis} (deg)")
