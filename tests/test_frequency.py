@@ -266,6 +266,7 @@ def test_the_bandwidths_are_the_ladrcs_gains_and_the_adrcs_describing_function()
     for amp in (0.05, 1.0, 10.0):
         d = F.bandwidths(paper, amp)["x"]
         theirs = control.describing_function(lambda e: float(F.fal(e, x.alpha2, x.delta2)), amp)
-        assert d["omega_o_rad_s"] ** 2 / x.b2 == pytest.approx(float(np.real(np.ravel(theirs)[0])), rel=1e-3)
+        theirs = float(np.real(np.ravel(theirs)[0]))
+        assert d["omega_o_rad_s"] ** 2 / x.b2 == pytest.approx(theirs, rel=1e-3)
     assert F.bandwidths(presets.load_builtin("paper-simulation",
                                              overrides={"controller.kind": "ibvs"})) is None

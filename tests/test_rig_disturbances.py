@@ -50,7 +50,8 @@ def test_an_input_velocity_moves_the_sim_hand_by_its_integral_and_a_plant_gain_s
     for _ in range(50):
         robot.speed(v)  # renewed every tick, as the loop does
         robot.tick(0.02)
-    assert robot.position()[robot.axes[0]] - w1[robot.axes[0]] == pytest.approx(25.0, abs=0.05)  # the lag's first step
+    k = robot.axes[0]
+    assert robot.position()[k] - w1[k] == pytest.approx(25.0, abs=0.05)  # to the lag's first step
 
 
 def test_the_sim_arm_waits_for_the_loops_start_on_the_shared_block():
