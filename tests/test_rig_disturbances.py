@@ -128,3 +128,15 @@ def test_a_dropout_holds_the_measurement_and_an_image_offset_shifts_it():
     clean = (t >= 4.0 + 1e-9) | ((t > 1.0) & (t < 2.0 - 1e-9))
     assert np.abs(pm[clean] - true[clean]).max() < 0.3
     assert loop.armed
+
+
+def test_a_live_change_of_the_events_applies_from_then_on():
+    """An input event added while the rig runs (set_preset, as the page's edits) moves the sim
+    hand by its integral from its start: 30 mm/s on robot y from 1.0 to 1.5 s, 15 mm."""
+    p, robot, loop = _loop([])
+    k = _run(loop, p, 0.8)
+    w0 = robot.position()
+    loop.set_preset(_with_events([{"kind": "input", "t0_s": 1.0, "t1_s": 1.5,
+                                   "amplitude_mm_s": [0.0, 30.0, 0.0]}]))
+    _run(loop, p, 1.2, k)
+    assert robot.position() - w0 == pytest.approx([0.0, 15.0, 0.0], abs=1e-6)

@@ -115,6 +115,10 @@ class SimRobot:
     def set_expiry(self, seconds: float) -> None:
         self.expiry_s = seconds
 
+    def set_events(self, preset: Preset) -> None:
+        """The hand's events of ``preset`` from the next step on (a live change of the preset)."""
+        self.plant.set_events(preset)
+
     def kick(self) -> None:
         pass  # only a new command renews the expiry: a loop that kicks but commands nothing stops
 
@@ -172,6 +176,11 @@ class SimArm:
         if now - stamp > self.sim.expiry_s or not np.isfinite(v).all():
             return np.zeros(3), now
         return v, stamp
+
+    def set_events(self, preset: Preset) -> None:
+        """The hand's events of ``preset`` from the next tick on (a live change of the preset)."""
+        with self._lock:
+            self.sim.set_events(preset)
 
     def halt(self) -> None:
         """Zero speed now (the page's stop: it does not wait for the next tick)."""
@@ -236,9 +245,13 @@ class SimCamera:
         self.robot = robot
         self._w = robot.position()
         self.ev = np.zeros(N_EV)
+        self.set_events(preset)
+
+    def set_events(self, preset: Preset) -> None:
+        """The camera and measurement events of ``preset`` from the next frame on."""
         self.nev = pack(self.ev, preset)
         self.bumped = [cam for _, cam in cameras(preset)]
-        self.bump = -1
+        self.bump = -2  # at() chooses the camera again
 
     def at(self, t_s: float) -> None:
         """The run's time of the next frame (s): the camera of the latest bump by then."""

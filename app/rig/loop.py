@@ -192,6 +192,8 @@ class RigLoop:
             self.scenario = make_scenario(preset.scenario)
             self.fresh = self.fresh or kind_changed
             set_expiry(self.robot, preset.rig.command_expiry_s)
+            for device in (self.camera, self.robot):  # a sim device's events (a sim arm: proc.py)
+                getattr(device, "set_events", lambda _p: None)(preset)
 
     def t(self) -> float:
         return 0.0 if self.t0 is None else self.clock() - self.t0

@@ -279,6 +279,7 @@ class RigProcess:
         self.preset = preset
         if self.sim_arm is not None:
             self.sim_arm.sim.expiry_s = preset.rig.command_expiry_s
+            self.sim_arm.set_events(preset)
         self._outbox.put(("preset", preset))
 
     def t(self) -> float:
