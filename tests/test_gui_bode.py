@@ -101,3 +101,14 @@ def test_the_disturbance_input_and_off(live: Dashboard) -> None:
     assert b.request() is None and b.live.counts.sent == sent and "off" in b.state.content
     b.input.value = "reference"
     b.enabled.value = True
+
+
+def test_an_amplitude_that_cannot_be_measured_is_refused_with_nothing_sent(live) -> None:
+    b = live.bode
+    wait_for(lambda: _up_to_date(live), timeout_s=120, what="the view")
+    sent = b.live.counts.sent
+    b.amplitude.value = 1e9  # px: past sim.diverge_px
+    assert "not computed" in b.state.content and "Bode amplitude 1e+09" in b.state.content
+    assert b.live.counts.sent == sent
+    b.amplitude.value = 2.0
+    wait_for(lambda: _up_to_date(live), timeout_s=120, what="the view again")

@@ -166,7 +166,8 @@ class BodePanel:
             check_request(preset, req, "Bode", MAX_LIVE_STEPS)
         except PresetError as exc:
             self.live.cancel()
-            self.problem = "; ".join(exc.problems)
+            self.problem = "; ".join(exc.problems).replace("--amplitude-px", "Bode amplitude") \
+                .replace("--amplitude-mm-s", "Bode amplitude")
             self.state.content = f"Bode: **not computed**: {self.problem}"
             return None
         self.problem = ""
