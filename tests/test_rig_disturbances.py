@@ -19,6 +19,7 @@ from handeye_core.trace import INDEX
 from app.rig import link as L
 from app.rig.devices import SimArm, SimCamera, SimRobot
 from app.rig.loop import RigLoop
+from helpers import wait_for
 
 RIG = {"camera.frame_period_s": 0.02, "controller.substeps": 20, "rig.speed_limit_mm_s": 300.0}
 
@@ -67,7 +68,12 @@ def test_the_sim_arm_waits_for_the_loops_start_on_the_shared_block():
         time.sleep(0.6)
         np.testing.assert_array_equal(link.position(), w0)  # not started: no event
         link.started(time.monotonic())
-        time.sleep(0.9)
+        # the arm's thread integrates on the wall clock: wait (a loaded machine may starve it)
+        # until a tick past the event's end has run
+        wait_for(lambda: arm.sim.run_t0 is not None and arm.sim.t - arm.sim.run_t0 > 0.6,
+                 timeout_s=30, what="the sim arm past the event")
+        wait_for(lambda: link.position()[0] - w0[0] > 29.0, timeout_s=30, what="the push")
+        time.sleep(0.2)  # past the window: no more motion
         moved = link.position() - w0
         assert moved == pytest.approx([30.0, 0.0, 0.0], abs=0.2)  # 30 mm to a few hand steps
     finally:
