@@ -20,10 +20,12 @@ from pathlib import Path
 
 
 def source_digest(package: Path) -> str:
-    """A short digest of the core's compiled sources (kernel.py, jit.py, laws.py: the law ids,
-    command.py, frame.py, events.py, raster.py, controllers/*.py)."""
+    """A short digest of the core's compiled sources (kernel.py, jit.py, the laws' table and
+    modules laws/*.py and lawkit.py, command.py, frame.py, events.py, raster.py,
+    controllers/*.py)."""
     h = hashlib.sha256()
-    files = [package / "kernel.py", package / "jit.py", package / "laws.py",
+    files = [package / "kernel.py", package / "jit.py", package / "lawkit.py",
+             *sorted((package / "laws").glob("*.py")),
              package / "command.py", package / "frame.py",
              package / "events.py", package / "raster.py",
              *sorted((package / "controllers").glob("*.py"))]

@@ -1,7 +1,7 @@
 """The parameters a control law reads from a preset, named from the pydantic models; their digest.
 
-A law (controllers/) names its preset table (``Controller.table``: "controller" for the ADRC's
-x and y, "controller.ladrc" for the LADRC) and its parameter model (``Controller.model``). The
+A law (controllers/) names its preset table (``Law.table``: "controller" for the ADRC's
+x and y, "controller.ladrc" for the LADRC) and its parameter model (``Law.model``). The
 fields it reads are the leaves of that model, found by walking the models of params.py, so a gain
 added to a model is a field here without anything else being edited. What runs outside the
 simulator (handeye_core.controller, the C export) names, checks and digests the gains through this
@@ -16,7 +16,7 @@ from typing import Any
 
 from pydantic import BaseModel
 
-from .controllers import Controller, controller_for
+from .controllers import Law, controller_for
 from .params import Preset
 
 
@@ -39,7 +39,7 @@ def _leaves(model: type[BaseModel], prefix: str = "") -> list[str]:
     return out
 
 
-def law_fields(law: Controller) -> list[str]:
+def law_fields(law: Law) -> list[str]:
     """The dotted names, relative to ``law.table``, of every parameter field the law has.
 
     The table's model is the law's model (LADRC: feedforward, x.omega_o, ...), or it holds fields
@@ -52,12 +52,12 @@ def law_fields(law: Controller) -> list[str]:
             if info.annotation is law.model for leaf in _leaves(law.model)]
 
 
-def field_model(law: Controller, name: str) -> type[BaseModel]:
+def field_model(law: Law, name: str) -> type[BaseModel]:
     """The pydantic model holding the law's field ``name`` (dotted, relative to its table)."""
     return _model_at(".".join([law.table, *name.split(".")[:-1]]))
 
 
-def field_value(preset: Preset, law: Controller, name: str) -> Any:
+def field_value(preset: Preset, law: Law, name: str) -> Any:
     """The value of the law's field ``name`` (dotted, relative to its table) in ``preset``."""
     value: Any = preset
     for part in f"{law.table}.{name}".split("."):

@@ -144,19 +144,22 @@ class Axis:
 def jhat_keys(preset: Preset) -> tuple[dict[str, Any], str] | str:
     """The base values of the Jacobian estimate the factor scales, and its name; or why the law
     has none (a string)."""
-    c = preset.controller
-    kind = c.kind
-    if kind == "adrc":
-        return {"controller.x.j_hat": c.x.j_hat, "controller.y.j_hat": c.y.j_hat}, \
-            "controller.x.j_hat and controller.y.j_hat"
-    if kind == "ladrc":
-        return {"controller.ladrc.x.b0": c.ladrc.x.b0, "controller.ladrc.y.b0": c.ladrc.y.b0}, \
-            "controller.ladrc.x.b0 and controller.ladrc.y.b0"
+    kind = preset.controller.kind
+    law = facts(kind)
+    if not law.jacobian:
+        return (f"not applicable: controller.kind = {kind!r} computes its Jacobian from the "
+                "camera model each frame (controller.ibvs.calibration), it has no estimate to "
+                "scale")
+    values: dict[str, Any] = {}
+    for name in law.jacobian:  # the law's Jacobian estimate (laws.LawFacts.jacobian)
+        value: Any = preset
+        for part in f"{law.table}.{name}".split("."):
+            value = getattr(value, part)
+        values[f"{law.table}.{name}"] = list(value) if isinstance(value, tuple) else value
+    words = " and ".join(values)
     if kind == "broyden":
-        return {"controller.broyden.j0": list(c.broyden.j0)}, \
-            "controller.broyden.j0 (the start of the online estimate)"
-    return (f"not applicable: controller.kind = {kind!r} computes its Jacobian from the camera "
-            "model each frame (controller.ibvs.calibration), it has no estimate to scale")
+        words += " (the start of the online estimate)"
+    return values, words
 
 
 def _scaled(base: dict[str, Any], f: float) -> dict[str, Any]:

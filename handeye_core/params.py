@@ -13,28 +13,21 @@ from __future__ import annotations
 import math
 from typing import Literal
 
-from pydantic import BaseModel, Field, field_validator, model_validator
+from pydantic import BaseModel, Field, create_model, field_validator, model_validator
 
 from . import laws
 # The base of the models and what a preset says about itself, in modules of their own; their
 # names are part of this module's interface (params.Section, params.ExpectParams, ...).
 from .params_meta import (ExpectParams, MetaParams, RobustProvenance,  # noqa: F401
                           TuneProvenance)
-from .section import Section, nonzero, field_info, param  # noqa: F401
+from .section import (DELTA_MIN, GAIN_MAX, JACOBIAN_MAX, Section, field_info,  # noqa: F401
+                      nonzero, param)
 
 EULER_SEQUENCES = ("ZYX", "XYZ", "ZYZ", "ZXZ", "XYX", "YZY", "zyx", "xyz", "zyz", "zxz")
 ROBOT_AXES = ("x", "y", "z")
 #: Index of a robot axis in a position vector (x, y, z): how robot.axis_map is read.
 AXIS_INDEX: dict[str, int] = {axis: i for i, axis in enumerate(ROBOT_AXES)}
 
-
-#: Bounds that keep a law's arithmetic finite: an accepted gain never overflows where it is packed,
-#: and its products stay far below the largest double: ω_o² <= 1e12, and fal's linear-zone slope
-#: δ^(α-1) <= 1 / DELTA_MIN = 1e9 for every α in (0, 1] (the product that overflowed with δ alone
-#: bounded below by 0).
-GAIN_MAX = 1e6  # the largest rate, gain or zone width: r, b1, b2, k0, δ, ω_o, ω_c
-DELTA_MIN = 1e-9  # px: the narrowest fal linear zone
-JACOBIAN_MAX = 1e3  # px/mm: the largest |Ĵ| or |b0|
 
 #: Bounds on an image, counted before any is allocated (image mode renders one per frame, the rig
 #: decodes one per frame, the dashboard draws the image plane at a fixed width).
@@ -184,6 +177,21 @@ class ControllerParams(Section):
     broyden: BroydenParams = Field(default_factory=BroydenParams,
                                    description="uncalibrated (Broyden) IBVS baseline")
     ladrc: LadrcParams = Field(default_factory=LadrcParams, description="linear ADRC baseline")
+
+
+def _with_law_tables(base: type[Section]) -> type[Section]:
+    """``base`` with the table of every law written as one module (laws.MODULES): the field
+    ``controller.<kind>``, of the model that module defines."""
+    tables = {m.FACTS.table.split(".")[-1]: (m.MODEL, Field(default_factory=m.MODEL,
+                                                            description=m.FACTS.label))
+              for m in laws.MODULES.values()}
+    if not tables:
+        return base
+    return create_model(base.__name__, __base__=base, __module__=__name__, __doc__=base.__doc__,
+                        **tables)
+
+
+ControllerParams = _with_law_tables(ControllerParams)  # type: ignore[misc]
 
 
 class CameraParams(Section):

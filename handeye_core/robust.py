@@ -46,7 +46,7 @@ from .poses import Pose, camera_overrides, is_nominal, parse_range
 from .study import (DEFAULT_DURATION_S, DEFAULT_PITCH, DEFAULT_YAW, StudyPreset, StudyResult,
                     StudyRow, StudySpec, study_base)
 from .sweep import expand_key, expand_values
-from .tune import (DEFAULT_GAINS, DEFAULT_SEEDS, INFEASIBLE_PX, CostWeights, Dim, HardLimits,
+from .tune import (DEFAULT_SEEDS, default_keys, INFEASIBLE_PX, CostWeights, Dim, HardLimits,
                    TuneInfeasible, TuneProgress, TuneResult, bounds_hint, cost_text, dims_for,
                    hard_limits, infeasible_cost, infeasible_line, is_feasible, limits_record,
                    on_bounds, progress_fraction, run_cost, tuning_seeds)
@@ -267,7 +267,7 @@ class RobustResult(TuneResult):
     summary: dict = field(default_factory=dict)  # the study's summary on the grid (tuning seeds)
 
 
-def robust_tune(base: Preset, grid: PoseGrid, keys: Sequence[str] = DEFAULT_GAINS,
+def robust_tune(base: Preset, grid: PoseGrid, keys: Sequence[str] | None = None,
                 seeds: Sequence[int] | None = None, aggregate: Aggregate = Aggregate("worst"),
                 budget_s: float = 600.0, weights: CostWeights | None = None, popsize: int = 4,
                 rng_seed: int = 0, base_name: str = "",
@@ -289,7 +289,8 @@ def robust_tune(base: Preset, grid: PoseGrid, keys: Sequence[str] = DEFAULT_GAIN
     that many simulated runs (a budget that does not depend on the machine's load).
     ``limits`` (default :func:`~handeye_core.tune.hard_limits` of ``base``) hold on every run of
     the grid; :class:`~handeye_core.tune.TuneInfeasible` when the best checked breaks one.
-    ``ranges``: search ranges in place of the fields' ui ranges, as for the tune.
+    ``ranges``: search ranges in place of the fields' ui ranges, as for the tune. ``keys``
+    default to those the law names (:func:`~handeye_core.tune.default_keys`).
     """
     if optimiser not in OPTIMISERS:
         raise PresetError([f"--optimiser {optimiser}: one of {', '.join(OPTIMISERS)}"])
@@ -297,6 +298,7 @@ def robust_tune(base: Preset, grid: PoseGrid, keys: Sequence[str] = DEFAULT_GAIN
         raise PresetError([f"--evaluate {mode}: one of {', '.join(MODES)}"])
     t0 = time.perf_counter()
     seeds = list(seeds) if seeds is not None else tuning_seeds(base, DEFAULT_SEEDS)
+    keys = default_keys(base) if keys is None else keys
     dims = dims_for(keys, ranges)
     weights = weights or CostWeights()
     limits = hard_limits(base) if limits is None else limits

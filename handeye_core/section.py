@@ -12,6 +12,15 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
 
+#: Bounds that keep a law's arithmetic finite: an accepted gain never overflows where it is packed,
+#: and its products stay far below the largest double: ω_o² <= 1e12, and fal's linear-zone slope
+#: δ^(α-1) <= 1 / DELTA_MIN = 1e9 for every α in (0, 1] (the product that overflowed with δ alone
+#: bounded below by 0).
+GAIN_MAX = 1e6  # the largest rate, gain or zone width: r, b1, b2, k0, δ, ω_o, ω_c
+DELTA_MIN = 1e-9  # px: the narrowest fal linear zone
+JACOBIAN_MAX = 1e3  # px/mm: the largest |Ĵ| or |b0|
+
+
 def param(
     default: Any,
     meaning: str,

@@ -32,7 +32,7 @@ import numpy as np
 from .errors import PresetError
 from .execution import Executor, ExecutorLost, Member, Runs
 from .files import atomic_write_text
-from .laws import axis_gains_refusal
+from .laws import gains_refusal
 from .limits import (BATCH_STEPS_PER_S, MAX_JOB_STEPS, MAX_RUN_STEPS, MAX_SWEEP_RUNS,
                      check_runs, check_steps, run_steps, size_label, weighted_steps)
 from .metrics import Metrics, steady_window_problem
@@ -69,10 +69,15 @@ def metric_row(m: Metrics) -> dict[str, Any]:
 
 
 def expand_key(key: str) -> list[str]:
-    """``controller.*.k0`` -> the x and y keys; any other key -> itself."""
+    """A key with ``*`` in place of an image axis (``controller.*.k0``, ``controller.pid.*.kp``)
+    -> its x and y keys; any other key -> itself."""
     if "*" in key:
-        if key.count("*") != 1 or not key.startswith("controller.*."):
-            raise PresetError([f"{key}: '*' is only allowed as controller.*.NAME (both axes)"])
+        parts = key.split(".")
+        if key.count("*") != 1 or "*" not in parts or parts[0] != "controller" \
+                or parts.index("*") in (0, len(parts) - 1):
+            raise PresetError([f"{key}: '*' is only allowed in place of an image axis of a "
+                               f"controller table, as controller.*.NAME or "
+                               f"controller.KIND.*.NAME (both axes)"])
         return [key.replace("*", "x"), key.replace("*", "y")]
     return [key]
 
@@ -228,8 +233,8 @@ def check_sweep(base: Preset, axes: Sequence[GridAxis], seeds: Sequence[int],
     """Refuse a sweep that cannot work (PresetError, one line per problem), before it runs.
 
     A key given twice; ``noise.seed`` as an axis beside several seeds (both set the seed); an
-    axis over the ADRC axis gains (controller.x / controller.y) of a law that has none (the
-    registry's fact: every run would be the same); and, when the result shown is a steady metric
+    axis over the gains of another tunable law than the preset's (the ADRC's controller.x /
+    controller.y, controller.pid...: laws.gains_refusal; every run would be the same); and, when the result shown is a steady metric
     (``steady_metric``, the dashboard's heatmap), runs that end before metrics.settle_s. The
     command line and the dashboard both call this (and iter_sweep does).
     """
@@ -240,10 +245,9 @@ def check_sweep(base: Preset, axes: Sequence[GridAxis], seeds: Sequence[int],
     if SEED_KEY in keys and len(seeds) > 1:
         problems.append(f"--grid {SEED_KEY}: conflicts with --seeds {len(seeds)} (both set the "
                         f"noise seed); sweep {SEED_KEY} with --seeds 1, or drop that axis")
-    gains = [key for key in keys if any(k.startswith(("controller.x.", "controller.y."))
-                                        for k in expand_key(key))]
-    if gains:
-        problems.append(axis_gains_refusal(base.controller.kind, f"a sweep of {gains[0]}", source))
+    refusals = [gains_refusal(base.controller.kind, key, f"a sweep of {key}", source)
+                for key in keys]
+    problems += [p for p in refusals if p][:1]
     if steady_metric is not None:
         problems.append(steady_window_problem(
             base.scenario.duration_s, base.metrics.settle_s, length_label,

@@ -45,17 +45,21 @@ from pydantic import BaseModel
 from .errors import PresetError
 from .execution import Executor, ExecutorLost, Member, Runs, run_all
 from .expect import derived_description, with_description
-from .laws import AXIS_GAIN_KINDS, axis_gains_refusal, facts
+from .laws import AXIS_GAIN_KINDS, facts, tune_refusal
 from .metrics import Metrics, steady_window_problem
-from .params import GAIN_NAMES, Preset, TuneProvenance, field_info
+from .params import Preset, TuneProvenance, field_info
 from .presets import get_key, preset_from_dict, to_dict
 from .sweep import expand_key, expand_values
 
-#: Keys tuned when none are given: the 13 ADRC gains, the same on both axes ("Same ADRCs with same
-#: control parameters are used in both the x and y directions").
-DEFAULT_GAINS: tuple[str, ...] = tuple(f"controller.*.{name}" for name in GAIN_NAMES)
+#: Keys tuned on an ADRC preset when none are given: the 13 ADRC gains, the same on both axes
+#: ("Same ADRCs with same control parameters are used in both the x and y directions"). Every law
+#: names its own (laws.LawFacts.tune): :func:`default_keys`.
+DEFAULT_GAINS: tuple[str, ...] = facts("adrc").tune
 
-#: AXIS_GAIN_KINDS (from laws.py): the controller kinds whose parameters those gains are.
+
+def default_keys(base: Preset) -> tuple[str, ...]:
+    """The keys a tune of ``base`` varies when none are given: those its law names."""
+    return facts(base.controller.kind).tune
 
 
 DEFAULT_SEEDS = 3  # noise seeds a tune averages over unless told otherwise
@@ -116,8 +120,7 @@ def check_tune(base: Preset, duration_s: float | None, source: str = "",
     call this; ``length_label`` names their run-length field, ``source`` the preset."""
     problems = []
     kind = base.controller.kind
-    if not facts(kind).tunable:
-        problems.append(axis_gains_refusal(kind, "tune", source))
+    problems.append(tune_refusal(kind, source))
     length = base.scenario.duration_s if duration_s is None else duration_s
     problems.append(steady_window_problem(
         length, base.metrics.settle_s, length_label,
@@ -537,7 +540,7 @@ class Evaluator:
         return np.array([set_cost(c, v) for c, v in zip(per, viol)])
 
 
-def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int] | None = None,
+def tune(base: Preset, keys: Sequence[str] | None = None, seeds: Sequence[int] | None = None,
          budget_s: float = 60.0, duration_s: float | None = 30.0,
          weights: CostWeights | None = None, popsize: int = 4, rng_seed: int = 0,
          base_name: str = "", progress: Callable[[TuneProgress], object] | None = None,
@@ -554,9 +557,11 @@ def tune(base: Preset, keys: Sequence[str] = DEFAULT_GAINS, seeds: Sequence[int]
     many generations (a search that does not depend on the machine's speed, unlike the budget).
     ``limits``: the hard limits (default :func:`hard_limits` of ``base``); when the best set found
     breaks one, :class:`TuneInfeasible` is raised. ``ranges``: search ranges (LO, HI) of some
-    keys in place of their fields' ui ranges.
+    keys in place of their fields' ui ranges. ``keys`` default to those the law names
+    (:func:`default_keys`).
     """
     start = time.perf_counter()
+    keys = default_keys(base) if keys is None else keys
     seeds = list(seeds) if seeds is not None else tuning_seeds(base, DEFAULT_SEEDS)
     dims = dims_for(keys, ranges)
     data = tuning_data(base, duration_s)
@@ -659,7 +664,7 @@ def limits_record(limits: HardLimits, dims: Sequence[Dim], bounds: Sequence[str]
 
 __all__ = ["AXIS_GAIN_KINDS", "BOUND_TOL", "FOV_MARGIN_PX", "INFEASIBLE_PX", "MAX_GENERATION_RUNS",
            "VIOLATION_CAP", "check_tune", "check_tune_size", "cost_text", "generation_runs",
-           "CostWeights", "DEFAULT_GAINS", "DEFAULT_SEEDS", "Dim", "HardLimits",
+           "CostWeights", "DEFAULT_GAINS", "DEFAULT_SEEDS", "default_keys", "Dim", "HardLimits",
            "TuneInfeasible", "TuneProgress", "TuneResult", "bounds_hint", "dims_for",
            "hard_limits", "is_feasible", "on_bounds", "parse_ranges", "progress_fraction",
            "run_cost", "set_cost", "tune", "tuning_seeds"]

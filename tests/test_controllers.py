@@ -7,7 +7,7 @@ import pytest
 from numba import njit
 
 from handeye_core.command import unlimited
-from handeye_core.controllers import (_LAWS, N_PARAMS, N_STATE, Controller, LawRunner, adrc,
+from handeye_core.controllers import (_LAWS, N_PARAMS, N_STATE, Law, LawRunner, adrc,
                                       dispatch_reset, dispatch_update)
 from handeye_core.presets import load_builtin
 from handeye_core.sim import Simulation
@@ -15,7 +15,7 @@ from handeye_core.trace import INDEX
 
 
 @pytest.mark.parametrize("law", _LAWS, ids=[law.kind for law in _LAWS])
-def test_the_kernel_runs_every_registered_law(law: Controller) -> None:
+def test_the_kernel_runs_every_registered_law(law: Law) -> None:
     """A closed-loop run of each registered kind gives, frame by frame, the commands and trace
     columns of that law stepped on its own (LawRunner) on the same measurements, target and hand
     position: the kernel's dispatch reaches every law of the registry, and only that one."""
@@ -49,7 +49,7 @@ def _marker_update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z, 
 def test_a_law_added_to_the_registry_is_dispatched() -> None:
     """The dispatch is derived from the registry: a new law (here a marker whose command cannot
     come from another law) in the tuple is reached by its id, and the others keep theirs."""
-    marker = Controller("marker", 1, "controller", object, lambda preset: [], ("n",),
+    marker = Law("marker", 1, "controller", object, lambda preset: [], ("n",),
                         ("a", "b", "c", "d", "e", "f"), _marker_reset, _marker_update)
     laws = (adrc.LAW, marker)
     reset, update = dispatch_reset(laws), dispatch_update(laws)

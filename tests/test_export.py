@@ -380,7 +380,7 @@ def test_every_field_of_the_laws_model_is_in_the_generated_code(kind: str) -> No
 
 
 def test_a_template_that_forgets_a_gain_stops_the_generation(monkeypatch) -> None:
-    template = c_code.TEMPLATES["ladrc"]
+    template = controller_for("ladrc").c
     slots = template.SLOTS
     preset = presets.load_builtin("ladrc-circle")
     dropped = tuple(s for s in slots if s.name != "y.omega_c")

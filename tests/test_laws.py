@@ -15,7 +15,7 @@ import pytest
 from handeye_core import laws, params
 from handeye_core.errors import PresetError
 from handeye_core.presets import load_builtin
-from handeye_core.sweep import check_sweep, parse_grid
+from handeye_core.sweep import check_sweep, expand_key, parse_grid
 from handeye_core.tune import check_tune
 
 
@@ -34,8 +34,19 @@ def test_each_law_fact_matches_the_parameter_models(law):
     else:
         assert not law.axis_gains and law.table == f"controller.{law.kind}"
     assert law.calibration == ("calibration" in table.model_fields)
-    assert law.tunable == law.axis_gains  # tune varies exactly the axis gains
     assert law.requires_gains == law.axis_gains  # a preset must spell out the gains it reads
+    for key in law.tune:  # what tune varies is the law's own, each with a ui range to search
+        assert laws.owner(key) == law.kind
+        for one in expand_key(key):
+            model, name = _model_at(one.rsplit(".", 1)[0]), one.rsplit(".", 1)[1]
+            assert "ui" in (model.model_fields[name].json_schema_extra or {}), one
+    for name in law.jacobian:  # its Jacobian estimate is a field of its table, in px/mm
+        *path, leaf = f"{law.table}.{name}".split(".")
+        assert _model_at(".".join(path)).model_fields[leaf].json_schema_extra["unit"] == "px/mm"
+
+
+def test_the_adrc_tunes_its_13_gains_tied_over_both_axes():
+    assert laws.facts("adrc").tune == tuple(f"controller.*.{n}" for n in params.GAIN_NAMES)
 
 
 def test_the_kinds_come_from_one_list():
@@ -66,7 +77,7 @@ def test_a_tune_of_a_law_without_axis_gains_is_refused_with_the_one_line():
     ibvs = load_builtin("ibvs-circle")
     with pytest.raises(PresetError) as err:
         check_tune(ibvs, 30.0, "builtin:ibvs-circle")
-    assert err.value.problems == [laws.axis_gains_refusal("ibvs", "tune", "builtin:ibvs-circle")]
+    assert err.value.problems == [laws.tune_refusal("ibvs", "builtin:ibvs-circle")]
     assert "tune needs an ADRC preset" in err.value.problems[0]
     check_tune(load_builtin("paper-simulation"), 30.0)  # the ADRC with a steady window: fine
 

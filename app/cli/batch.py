@@ -28,7 +28,7 @@ from handeye_core.params import Preset
 from handeye_core.sim import simulate
 from handeye_core.sweep import (SEED_KEY, check_sweep, check_sweep_size, iter_sweep, parse_grid,
                                 seeds_for, sweep_columns, sweep_row, validate_axes)
-from handeye_core.tune import (DEFAULT_GAINS, MAX_GENERATION_RUNS, CostWeights, HardLimits,
+from handeye_core.tune import (MAX_GENERATION_RUNS, default_keys, CostWeights, HardLimits,
                                TuneInfeasible, check_tune, check_tune_size, cost_text, dims_for,
                                parse_ranges, tune, tuning_seeds)
 
@@ -238,7 +238,7 @@ def run_tune(args: argparse.Namespace) -> int:
                weighted_steps(base, run_steps(run_s, base.sim.dt_s)),
                int(args.max_steps), BATCH_STEPS_PER_S)
     check_tune(base, run_s, source)  # the dashboard's Tune panel asks the same
-    keys = tuple(args.gains) if args.gains else DEFAULT_GAINS
+    keys = tuple(args.gains) if args.gains else default_keys(base)
     # counted before anything is built
     check_tune_size(len(keys), args.popsize, args.seeds, args.max_generation_runs)
     seeds = tuning_seeds(base, args.seeds)

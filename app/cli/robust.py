@@ -23,7 +23,7 @@ from handeye_core.robust import (CHECK_EVERY, DEFAULT_MODE, DEFAULT_OPTIMISER, M
                                  MODES, TuneStopped, parse_aggregate, pose_grid, robust_tune)
 from handeye_core.study import DEFAULT_DURATION_S, DEFAULT_PITCH, DEFAULT_YAW
 from handeye_core.sweep import expand_key
-from handeye_core.tune import (DEFAULT_GAINS, CostWeights, TuneInfeasible, check_tune,
+from handeye_core.tune import (CostWeights, default_keys, TuneInfeasible, check_tune,
                                check_tune_size, cost_text, dims_for, parse_ranges, tuning_seeds)
 
 from app.cli.args import check_output, number, writing
@@ -78,7 +78,7 @@ def run_robust_tune(args: argparse.Namespace) -> int:
         raise presets.PresetError([f"--generations {args.generations}: must be >= 1"])
     grid = pose_grid(base, args.yaw, args.pitch, args.distance_mm, args.seeds,
                      duration if duration > 0 else None, int(args.max_runs))
-    keys = tuple(args.gains) if args.gains else DEFAULT_GAINS
+    keys = tuple(args.gains) if args.gains else default_keys(base)
     limits = tune_limits(args, base)
     ranges = parse_ranges(args.range)
     dims_for(keys, ranges)  # a bad range is refused before the banner

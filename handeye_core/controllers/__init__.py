@@ -1,24 +1,23 @@
 """The control laws behind one interface, and the registry from ``controller.kind`` to a law.
 
-A law is a module here (adrc, ibvs, broyden, ladrc) holding, in one place:
-- its parameter model (a reference to the pydantic model in params.py, the single source of
-  truth for fields, units and ranges) and ``pack(preset)``: those parameters as the flat float
-  vector the compiled kernel reads (at most ``N_PARAMS`` floats);
+A law holds, in one place:
+- its facts (laws.py's row: kind, kernel id, preset table, flags, the keys tune varies);
+- its parameter model (the pydantic model, the single source of truth for fields, units and
+  ranges) and ``pack(preset)``: those parameters as the flat float vector the compiled kernel
+  reads (at most ``N_PARAMS`` floats);
 - its state layout (``STATE``: names of the first slots of the member's controller state row,
   at most ``N_STATE``) and ``TRACE``: what the six trace columns z1_x .. z3_y hold for it;
 - ``reset`` and ``update``: numba-compiled functions over that state row, called by the kernel's
-  closed-loop step (kernel.py) at every camera frame.
+  closed-loop step (kernel.py) at every camera frame;
+- its C template (``Law.c``: lawkit.CTemplate, or None for a law export does not write).
 
-``CONTROLLERS`` maps a kind to its :class:`Controller`; nothing else branches on the kind's
-string. What a law *is* (its kind, kernel id, preset table, whether it has axis gains, is tunable,
-reads a calibration) is written once, in the pure table laws.py; a Controller carries those facts
-(copied in by ``Controller.from_facts``) beside its compiled code, and the laws are loaded here
-in that table's order, one module per kind. The kernel dispatches on ``Controller.law_id`` (a
-law's position in laws.LAWS) through ``reset_law`` and ``update_law``, which are built here from
-``_LAWS`` at import: kernel.py names no law. Adding a law is one row in laws.LAWS, one module here
-named by its kind (``reset``, ``update`` compiled by jit.njit, and
-``LAW = Controller.from_facts(facts("<kind>"), ...)``) and its parameter table in
-params.ControllerParams.
+``CONTROLLERS`` maps a kind to its :class:`Law`; nothing else branches on the kind's string. The
+laws are loaded in the order of laws.LAWS: a built-in law from its module here (adrc, ibvs,
+broyden, ladrc: ``LAW = Law.from_facts(facts("<kind>"), ...)``, its C template in c_<kind>.py),
+a law written as one module (laws/<kind>.py) compiled from it (:func:`compile_law`). The kernel
+dispatches on ``Law.law_id`` (a law's position in laws.LAWS) through ``reset_law`` and
+``update_law``, which are built here from ``_LAWS`` at import: kernel.py names no law. Adding a
+law is one module, laws/<kind>.py (docs/architecture.md, "Adding things").
 """
 
 from __future__ import annotations
@@ -26,8 +25,11 @@ from __future__ import annotations
 import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
+from types import FunctionType, ModuleType
+from typing import Any
 
-from ..laws import KINDS, LawFacts
+from ..lawkit import KERNEL_MARK, CompiledName, LawFacts
+from ..laws import FACTS, LAWS, MODULES
 from ..params import Preset
 
 N_PARAMS = 40  # floats of a law's packed parameters
@@ -35,7 +37,7 @@ N_STATE = 16  # floats of a law's state
 
 
 @dataclass(frozen=True)
-class Controller:
+class Law:
     """One control law: its kind, kernel id, parameter model, state layout and compiled step.
 
     The registry's laws are built with :meth:`from_facts`, so their kind, id, table and flags are
@@ -57,21 +59,56 @@ class Controller:
     axis_gains: bool = False  # it reads controller.x / controller.y (GAIN_NAMES): what tune varies
     calibration: bool = False  # it reads a camera calibration (controller.<kind>.calibration)
     image_only: bool = False  # it runs on image positions alone (laws.LawFacts.image_only)
+    tune: tuple[str, ...] = ()  # the keys tune varies when none are given (laws.LawFacts.tune)
+    jacobian: tuple[str, ...] = ()  # its Jacobian estimate's fields (laws.LawFacts.jacobian)
+    c: Any = None  # its C template (lawkit.CTemplate: SLOTS and LAW), None: not exported
 
     @classmethod
     def from_facts(cls, facts: LawFacts, model: type, pack: Callable[[Preset], list[float]],
                    STATE: tuple[str, ...], TRACE: tuple[str, str, str, str, str, str],
-                   reset: Callable, update: Callable) -> Controller:
-        """The law of one row of laws.LAWS, with its model and compiled code."""
+                   reset: Callable, update: Callable, c: Any = None) -> Law:
+        """The law of one row of laws.LAWS, with its model, compiled code and C template."""
         return cls(facts.kind, facts.law_id, facts.table, model, pack, STATE, TRACE, reset,
                    update, requires_gains=facts.requires_gains, axis_gains=facts.axis_gains,
-                   calibration=facts.calibration, image_only=facts.image_only)
+                   calibration=facts.calibration, image_only=facts.image_only, tune=facts.tune,
+                   jacobian=facts.jacobian, c=c)
+
+    @property
+    def tunable(self) -> bool:
+        """`tune` can vary its gains (it names the keys to vary)."""
+        return bool(self.tune)
 
 
-# One module per kind, loaded in the table's order (the laws use Controller above).
-_LAWS: tuple[Controller, ...] = tuple(importlib.import_module(f".{kind}", __name__).LAW
-                                      for kind in KINDS)
-CONTROLLERS: dict[str, Controller] = {law.kind: law for law in _LAWS}
+def compile_law(module: ModuleType) -> Law:
+    """The law of a module written as one file (laws/<kind>.py, see lawkit.py), compiled: each
+    of its lawkit.compiled_name placeholders bound to the compiled function it names, then each
+    function marked with lawkit.kernel replaced, in the module, by njit(cache=True) of it (so
+    its calls between them reach the compiled functions, and numba caches them by their file as
+    any module-level function)."""
+    from ..jit import njit
+
+    for name, value in list(vars(module).items()):
+        if isinstance(value, CompiledName):
+            target = importlib.import_module(f"{__package__.rpartition('.')[0]}.{value.module}")
+            setattr(module, name, getattr(target, value.name))
+    for name, value in list(vars(module).items()):
+        options = getattr(value, KERNEL_MARK, None) if isinstance(value, FunctionType) else None
+        if options is not None and value.__module__ == module.__name__:
+            setattr(module, name, njit(cache=True, **options)(value))
+    facts = FACTS[module.FACTS.kind]
+    return Law.from_facts(facts, module.MODEL, module.pack, module.STATE, module.TRACE,
+                          module.reset, module.update, c=getattr(module, "C", None))
+
+
+def _load(facts: LawFacts) -> Law:
+    if facts.kind in MODULES:
+        return compile_law(MODULES[facts.kind])
+    return importlib.import_module(f".{facts.kind}", __name__).LAW
+
+
+# Every law of the table, in its order (the built-in modules use Law above).
+_LAWS: tuple[Law, ...] = tuple(_load(facts) for facts in LAWS)
+CONTROLLERS: dict[str, Law] = {law.kind: law for law in _LAWS}
 assert [law.law_id for law in _LAWS] == list(range(len(_LAWS))), "law ids are the registry order"
 
 
@@ -91,7 +128,7 @@ assert [law.law_id for law in _LAWS] == list(range(len(_LAWS))), "law ids are th
 # (a second process loads the kernel without compiling; tests/test_kernel.py checks it). jit.py
 # names the cache folder by a digest of kernel.py and controllers/*.py, so a change of this
 # registry or of a law compiles the kernel afresh.
-def dispatch_reset(laws: tuple[Controller, ...]) -> Callable:
+def dispatch_reset(laws: tuple[Law, ...]) -> Callable:
     """reset_law(law_id, c, p, mx, my, rx, ry, wx, wy, wz, ix, iy): laws[law_id].reset."""
     from ..jit import njit
 
@@ -114,7 +151,7 @@ def dispatch_reset(laws: tuple[Controller, ...]) -> Callable:
     return one
 
 
-def dispatch_update(laws: tuple[Controller, ...]) -> Callable:
+def dispatch_update(laws: tuple[Law, ...]) -> Callable:
     """update_law(law_id, c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z, lim):
     laws[law_id].update, returning its command (ux, uy) mm/s."""
     from ..jit import njit
@@ -190,7 +227,7 @@ def _register_law_overloads() -> None:
 _register_law_overloads()
 
 
-def controller_for(kind: str) -> Controller:
+def controller_for(kind: str) -> Law:
     """The law a controller.kind names."""
     return CONTROLLERS[kind]
 

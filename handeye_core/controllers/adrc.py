@@ -118,9 +118,10 @@ def update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z, lim):
 
 
 def _law():
-    from . import Controller
+    from . import Law, c_adrc
 
-    return Controller.from_facts(FACTS, AxisGains, pack, STATE, TRACE, reset, update)
+    return Law.from_facts(FACTS, AxisGains, pack, STATE, TRACE, reset, update,
+                        c=c_adrc)
 
 
 LAW = _law()

@@ -85,9 +85,9 @@ def update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z, lim):
 
 
 def _law():
-    from . import Controller
+    from . import Law
 
-    return Controller.from_facts(FACTS, IbvsParams, pack, STATE, TRACE, reset, update)
+    return Law.from_facts(FACTS, IbvsParams, pack, STATE, TRACE, reset, update)
 
 
 LAW = _law()

@@ -119,9 +119,10 @@ def update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z, lim):
 
 
 def _law():
-    from . import Controller
+    from . import Law, c_ladrc
 
-    return Controller.from_facts(FACTS, LadrcParams, pack, STATE, TRACE, reset, update)
+    return Law.from_facts(FACTS, LadrcParams, pack, STATE, TRACE, reset, update,
+                        c=c_ladrc)
 
 
 LAW = _law()

@@ -1,8 +1,8 @@
 """A preset's controller as code for a robot: ``export(preset, "c")`` gives {file name: text}.
 
 Supported: the laws of the registry that run on image positions alone (laws.py ``image_only``)
-and have a template here (c_code.TEMPLATES): ADRC and LADRC. Anything else is refused with one
-line naming what is supported (PresetError).
+and have a C template (``Law.c``). Anything else is refused with one line naming what is
+supported (PresetError).
 """
 
 from __future__ import annotations
@@ -11,21 +11,22 @@ from ..controller import check_supported
 from ..errors import PresetError
 from ..laws import IMAGE_ONLY_KINDS
 from ..params import Preset
-from .c_code import HEADER, SOURCE, TEMPLATES, generate
+from ..controllers import CONTROLLERS
+from .c_code import HEADER, SOURCE, generate
 
 LANGUAGES: tuple[str, ...] = ("c",)
 
 
 def exportable_kinds() -> tuple[str, ...]:
     """The controller kinds `export --lang c` writes, in registry order."""
-    return tuple(kind for kind in IMAGE_ONLY_KINDS if kind in TEMPLATES)
+    return tuple(kind for kind in IMAGE_ONLY_KINDS if CONTROLLERS[kind].c is not None)
 
 
 def check_exportable(preset: Preset, source: str = "<preset>") -> None:
     """Raise PresetError (one line) unless the preset's law can be exported."""
     check_supported(preset, source)
     kind = preset.controller.kind
-    if kind not in TEMPLATES:
+    if CONTROLLERS[kind].c is None:
         raise PresetError([f"{source}: controller.kind = {kind!r} has no C template yet; "
                            f"export --lang c writes: {', '.join(exportable_kinds())}"])
 

@@ -1,7 +1,8 @@
 """The C controller of a preset: handeye_controller.h and handeye_controller.c, C99, <math.h> only.
 
-Each law's C lives in a template module (c_adrc.py, c_ladrc.py) that mirrors its numba source line
-by line and names every float of its packed parameters (``SLOTS``). The numbers written are the
+Each law's C is its own template (``Law.c``: the built-in laws' controllers/c_adrc.py and
+c_ladrc.py, a one-module law's ``C``) that mirrors its numba source line by line and names every
+float of its packed parameters (``SLOTS``). The numbers written are the
 law's own ``pack(preset)`` (what the kernel reads, bit for bit, as shortest round-trip decimals)
 and the names, units and meanings come from the pydantic models, so the C cannot disagree with
 the simulation about a gain: generation stops if the template names fewer or more floats than the
@@ -18,15 +19,11 @@ from __future__ import annotations
 import re
 import textwrap
 from importlib.metadata import PackageNotFoundError, version
-from types import ModuleType
 
 from .. import law_table
-from ..controllers import Controller, controller_for
+from ..controllers import Law, controller_for
 from ..params import Preset
-from . import c_adrc, c_ladrc
 
-#: The C template of each law that has one, by controller.kind.
-TEMPLATES: dict[str, ModuleType] = {"adrc": c_adrc, "ladrc": c_ladrc}
 HEADER, SOURCE = "handeye_controller.h", "handeye_controller.c"
 _READY = "0x48414e44u"  # "HAND": a zeroed or never-reset struct is not ready
 _ASCII = {"α": "alpha", "δ": "delta", "ω": "omega", "λ": "lambda", "ε": "eps", "Ĵ": "J^",
@@ -52,11 +49,11 @@ def ascii_text(text: str) -> str:
     return text
 
 
-def _slot_lines(law: Controller, preset: Preset) -> list[str]:
+def _slot_lines(law: Law, preset: Preset) -> list[str]:
     """One C initialiser line per packed float, checked against the model (TemplateMismatch)."""
-    slots = TEMPLATES[law.kind].SLOTS
+    slots = law.c.SLOTS
     packed = law.pack(preset)
-    where = f"handeye_core/export/c_{law.kind}.py"
+    where = f"the C template of {law.kind}"
     if len(slots) != len(packed):
         raise TemplateMismatch(f"{where} names {len(slots)} packed floats, controllers/"
                                f"{law.kind}.py pack() gives {len(packed)}")
@@ -84,7 +81,7 @@ def _slot_lines(law: Controller, preset: Preset) -> list[str]:
     return lines
 
 
-def _state_macros(law: Controller) -> str:
+def _state_macros(law: Law) -> str:
     return "\n".join(f"#define HANDEYE_CONTROLLER_{re.sub(r'[^0-9A-Za-z]', '_', n).upper()} {i}"
                      for i, n in enumerate(law.STATE))
 
@@ -102,7 +99,7 @@ def _stepping(preset: Preset) -> str:
     return "exact (zero-order-hold)" if exact else "Euler"
 
 
-def _banner(preset: Preset, source: str, law: Controller, digest: str) -> str:
+def _banner(preset: Preset, source: str, law: Law, digest: str) -> str:
     description = ascii_text(preset.meta.description) or "(no description)"
     wrapped = textwrap.fill(description, 92, initial_indent=" *   ", subsequent_indent=" *   ")
     sub = preset.controller.substeps
@@ -141,7 +138,7 @@ def generate(preset: Preset, source: str = "<preset>") -> dict[str, str]:
     """{file name: text} of the C controller of ``preset`` (a law with a template, see
     export.check_exportable)."""
     law = controller_for(preset.controller.kind)
-    template = TEMPLATES[law.kind]
+    template = law.c
     digest = law_table.digest(preset)
     slots = "\n".join(_slot_lines(law, preset))
     n_state = len(law.STATE)

@@ -1,13 +1,13 @@
 """The controller: its kind, then the ADRC gains of both axes or the chosen baseline's table.
 
-A "Controller" dropdown picks ``controller.kind`` (adrc, ibvs, broyden, ladrc); the switch applies
+A "Controller" dropdown picks ``controller.kind`` (every law of the registry); the switch applies
 live (the core starts the new law at rest on the next measurement). For adrc: tabs "X axis"
 then "Y axis", each with one tab per block TD / ESO / NLSEF / Ĵ (so the Gains tab is at most one
 screen and the run controls above stay in view). For a baseline: the folder of its table
 (``[controller.ibvs]`` ...). Every control is generated from the models of
 :mod:`handeye_core.params` (range, step, hint); this module only adds the paper's symbols and the
-grouping. "Link X and Y" writes a change of one axis to both (ADRC and LADRC axes); a line above
-the folders says which gains differ from the loaded preset.
+grouping. "Link X and Y" writes a change of one axis to both (every law's x and y tables, read
+from the registry); a line above the folders says which gains differ from the loaded preset.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from __future__ import annotations
 import viser
 
 from handeye_core.controllers import CONTROLLERS
+from handeye_core.law_table import field_value, law_fields
 from handeye_core.params import GAIN_NAMES, AxisGains, ControllerParams, Preset
 
 from app.gui.widgets.notify import notify
@@ -40,6 +41,17 @@ assert sorted(n for _, names in GROUPS for n in names) == sorted(GAIN_NAMES)
 #: The laws with a table of their own (controller.ibvs, ...): those without the axis gains.
 BASELINE_MODELS: dict[str, type] = {law.kind: law.model for law in CONTROLLERS.values()
                                     if not law.axis_gains}
+
+
+def linked_y(preset: Preset) -> dict[str, object]:
+    """Every law's y-axis field set to its x-axis value (controller.y.k0 = controller.x.k0,
+    controller.ladrc.y.b0 = ...x.b0, ...): the fields of the registry's laws under an x table."""
+    out: dict[str, object] = {}
+    for law in CONTROLLERS.values():
+        for name in law_fields(law):
+            if name.startswith("x."):
+                out[f"{law.table}.y.{name[2:]}"] = field_value(preset, law, name)
+    return out
 
 
 def other_axis_key(key: str) -> str | None:
@@ -101,11 +113,7 @@ class GainsPanel:
     def _on_link(self, event: viser.GuiEvent) -> None:
         if self.editor.is_syncing() or not self.link.value:
             return
-        c = self.editor.preset.controller
-        updates = {f"controller.y.{n}": getattr(c.x, n) for n in GAIN_NAMES}
-        updates.update({f"controller.ladrc.y.{n}": getattr(c.ladrc.x, n)
-                        for n in type(c.ladrc.x).model_fields})
-        problems = self.editor.change(updates)
+        problems = self.editor.change(linked_y(self.editor.preset))
         if not problems:
             notify(event.client, "X and Y linked", "The Y axis now has the X axis gains.")
 

@@ -22,7 +22,8 @@ import numpy as np
 import viser
 
 from handeye_core.batch import MEMBER_FIELDS
-from handeye_core.params import GAIN_NAMES, Preset
+from handeye_core.laws import LAWS
+from handeye_core.params import Preset
 from handeye_core.presets import PresetError, get_key
 from handeye_core.sweep import (SweepResult, check_sweep, check_sweep_size, expand_key,
                                 expand_values, parse_grid, seeds_for, sweep, with_values)
@@ -40,8 +41,10 @@ NONE = "none"
 
 
 def sweep_keys() -> tuple[str, ...]:
-    """Sweepable keys: ADRC gains (both axes, x, y), then other per-member numeric fields."""
-    keys = [f"controller.{axis}.{name}" for axis in ("*", "x", "y") for name in GAIN_NAMES]
+    """Sweepable keys: every tunable law's gains (laws.LawFacts.tune: both axes, x, y), then
+    other per-member numeric fields."""
+    keys = list(dict.fromkeys(key.replace("*", axis) for law in LAWS for axis in ("*", "x", "y")
+                              for key in law.tune))
     for section, names in MEMBER_FIELDS.items():
         if section == "controller" or names is None:
             continue

@@ -22,7 +22,7 @@ from typing import Any
 
 import viser
 
-from handeye_core.params import GAIN_NAMES
+from handeye_core.laws import LAWS, facts, tune_refusal
 from handeye_core.presets import PresetError
 from handeye_core.sweep import expand_values, with_values
 from handeye_core.tune import (DEFAULT_GAINS, DEFAULT_SEEDS, FOV_MARGIN_PX, TuneProgress,
@@ -40,19 +40,28 @@ from app.runtime.tuning import TuneRequest, estimate_first_generation_s, generat
     tune_worker
 
 _DEFAULTS = {k: v.default for k, v in inspect.signature(tune).parameters.items()}
-def tune_keys(text: str, tie: bool) -> tuple[str, ...]:
-    """Dotted keys from ``all`` or comma-separated gain names; PresetError naming a bad one."""
+def gain_names(kind: str) -> dict[str, str]:
+    """{name: key} of the gains the law names for tune (laws.LawFacts.tune): k0 ->
+    controller.*.k0, kp -> controller.pid.*.kp (the part after the axis)."""
+    return {key.partition("*.")[2] or key.rsplit(".", 1)[-1]: key for key in facts(kind).tune}
+
+
+def tune_keys(text: str, tie: bool, kind: str = "adrc") -> tuple[str, ...]:
+    """Dotted keys from ``all`` or comma-separated gain names of the law ``kind``; PresetError
+    naming a bad one."""
+    known = gain_names(kind)
     names = [n.strip() for n in text.replace(";", ",").split(",") if n.strip()]
     if not names or names == ["all"]:
-        names = list(GAIN_NAMES)
-    bad = [n for n in names if n not in GAIN_NAMES]
+        names = list(known)
+    bad = [n for n in names if n not in known]
     if bad:
-        raise PresetError([f"Gains: unknown gain {', '.join(map(repr, bad))} (names: "
-                           f"{', '.join(GAIN_NAMES)} or all)"])
+        raise PresetError([f"Gains: unknown gain {', '.join(map(repr, bad))} of {kind} (names: "
+                           f"{', '.join(known)} or all)"])
+    tied = [known[n] for n in names]
     if tie:
-        keys = tuple(f"controller.*.{n}" for n in names)
+        keys = tuple(tied)
     else:
-        keys = tuple(f"controller.{axis}.{n}" for axis in ("x", "y") for n in names)
+        keys = tuple(dict.fromkeys(k.replace("*", axis) for axis in ("x", "y") for k in tied))
     dims_for(keys)  # every key must have a box from the models
     return keys
 
@@ -69,7 +78,8 @@ class TunePanel(JobPanel):
         self.executor = executor  # None: in-process; else the cluster serve was given
         self.gains = gui.add_text(
             "Gains", "all", hint=f"gains to tune: all, or comma-separated names of "
-                                 f"{', '.join(GAIN_NAMES)}")
+                                 + "; ".join(f"{law.kind}: {', '.join(gain_names(law.kind))}"
+                                             for law in LAWS if law.tunable))
         self.tie = gui.add_checkbox("Same gains on X and Y", DEFAULT_GAINS[0].startswith(
             "controller.*."), hint="tune one value per gain for both axes (else X and Y apart)")
         self.budget = gui.add_number("Budget s", float(_DEFAULTS["budget_s"]), min=0.1,
@@ -117,8 +127,11 @@ class TunePanel(JobPanel):
 
     def request(self) -> TuneRequest:
         """The tuning run the controls describe, validated (PresetError naming the field)."""
-        keys = tune_keys(str(self.gains.value), bool(self.tie.value))
         base = self.editor.preset
+        refusal = tune_refusal(base.controller.kind)  # a law naming no gains, before its names
+        if refusal:
+            raise PresetError([refusal])
+        keys = tune_keys(str(self.gains.value), bool(self.tie.value), base.controller.kind)
         budget, length = float(self.budget.value), float(self.run_length.value)
         check_tune(base, length, length_label="Tune run length s")  # what the CLI asks too
         if not budget > 0:

@@ -10,7 +10,7 @@ trace columns) are left out.
 
 from __future__ import annotations
 
-from .c_slots import Slot, axis_slots
+from ..lawkit import Slot, axis_slots
 
 _AXIS = (
     Slot("r"), Slot("alpha0"), Slot("delta0"),

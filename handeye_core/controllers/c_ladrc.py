@@ -3,7 +3,7 @@ line by line, in the same order of floating-point operations (see c_adrc.py)."""
 
 from __future__ import annotations
 
-from .c_slots import Slot, axis_slots
+from ..lawkit import Slot, axis_slots
 
 _AXIS = (
     Slot("l1", "2 omega_o, the Euler ESO's gain on the output error", ("omega_o",)),
