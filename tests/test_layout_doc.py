@@ -8,6 +8,7 @@ above).
 
 from __future__ import annotations
 
+import fnmatch
 import re
 from pathlib import Path
 
@@ -27,7 +28,7 @@ def listed_paths() -> set[str]:
         indent = len(line) - len(line.lstrip(" "))
         names = re.split(r"\s{2,}", line.strip(), maxsplit=1)[0]
         entries = [n.strip() for n in names.split(",")]
-        if not all(re.fullmatch(r"[\w.\-]+/?(\.\w+)?", e) for e in entries) or \
+        if not all(re.fullmatch(r"[\w.\-*]+/?(\.\w+)?", e) for e in entries) or \
                 not any(e.endswith(("/", ".py", ".toml", ".c")) for e in entries):
             continue  # a continuation of the description above
         while stack and stack[-1][0] >= indent:
@@ -47,12 +48,18 @@ def modules() -> set[str]:
 
 
 def test_every_module_is_listed_in_the_layout() -> None:
-    missing = sorted(modules() - listed_paths())
+    """A module is listed by its path, or by a folder's ``*.py`` (laws/: one law each)."""
+    listed = listed_paths()
+    missing = sorted(m for m in modules() - listed
+                     if not any("*" in p and fnmatch.fnmatch(m, p) for p in listed))
     assert not missing, f"docs/layout.md does not list: {', '.join(missing)}"
 
 
 def test_every_module_the_layout_lists_exists() -> None:
-    listed = {p for p in listed_paths() if p.endswith(".py") and p.startswith(PACKAGES)}
+    listed = {p for p in listed_paths() if p.endswith(".py") and p.startswith(PACKAGES)
+              and "*" not in p}
+    patterns = [p for p in listed_paths() if "*" in p]
+    assert all((ROOT / p).parent.is_dir() for p in patterns), patterns
     gone = sorted(p for p in listed if not (ROOT / p).is_file())
     assert not gone, f"docs/layout.md lists modules that do not exist: {', '.join(gone)}"
 
