@@ -121,3 +121,55 @@ def test_the_command_line_sweep_asks_the_registry(tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 2 and "a sweep of controller.*.k0 needs an ADRC preset" in err
     assert not (tmp_path / "s.csv").exists()
+
+
+_PROBE = r'''
+import importlib.util, sys, pathlib
+import handeye_core
+core = pathlib.Path(handeye_core.__file__).parent
+spec = importlib.util.spec_from_file_location(
+    "handeye_core.laws", core / "laws" / "__init__.py",
+    submodule_search_locations=[str(core / "laws"), sys.argv[1]])
+table = importlib.util.module_from_spec(spec)
+sys.modules["handeye_core.laws"] = table
+spec.loader.exec_module(table)
+from handeye_core import params, presets
+from handeye_core.controllers import CONTROLLERS, LawRunner
+from handeye_core.export import export, exportable_kinds
+from handeye_core.tune import default_keys
+p = presets.load_builtin("paper-simulation", overrides={"controller.kind": "probe",
+                                                        "controller.probe.x.kp": 3.0,
+                                                        "controller.probe.x.kd": 0.0})
+law = CONTROLLERS["probe"]
+run = LawRunner(p)
+run.reset(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1500.0)
+u = run.update(10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1500.0)
+c = export(p, "c")
+print(law.law_id == len(table.KINDS) - 1, "probe" in params.ControllerParams.model_fields,
+      u[0] == (3.0 * 10.0 + p.controller.probe.x.ki * p.frame_dt_s * 10.0) / 0.5,
+      "probe" in exportable_kinds(), "HANDEYE_CONTROLLER_KIND \"probe\"" in c["handeye_controller.h"],
+      default_keys(p) == tuple(k.replace("pid", "probe") for k in table.facts("pid").tune))
+'''
+
+
+def test_a_law_module_dropped_into_laws_is_a_law_with_nothing_else_edited(tmp_path):
+    """The claim of docs/architecture.md ("Adding things"): a copy of laws/pid.py under another
+    kind, in a folder the table searches (here beside laws/, in a fresh interpreter), becomes a
+    kind, a preset table, a compiled law stepped by LawRunner, a C export and a tune, without
+    another file of the package being edited."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    core = Path(laws.__file__).parent
+    source = (core / "pid.py").read_text(encoding="utf-8")
+    probe = source.replace('"pid"', '"probe"').replace("controller.pid", "controller.probe")
+    (tmp_path / "probe.py").write_text(probe, encoding="utf-8")
+    env = {**__import__("os").environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
+    out = subprocess.run([sys.executable, "-c", _PROBE, str(tmp_path)], capture_output=True,
+                         text=True, timeout=600, cwd=core.parent.parent, env=env)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == ["True"] * 6, out.stdout
+    text = (core.parent.parent / "docs" / "architecture.md").read_text(encoding="utf-8")
+    adding = text.split("## Adding things", 1)[1]
+    assert "**A control law**: one module, `handeye_core/laws/<kind>.py`" in adding
