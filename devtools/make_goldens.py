@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from handeye_core import presets
+from handeye_core import laws, presets
 from handeye_core.sweep import with_values
 from handeye_core.params import Preset
 from handeye_core.trace import COLUMNS
@@ -41,6 +41,8 @@ def cases() -> dict[str, Preset]:
         base = presets.load_builtin(name)
         if base.disturbance:  # disturbance events came after the engines the goldens record:
             continue  # tests/test_events.py checks them against their own definitions
+        if base.controller.kind in laws.MODULES:  # so did the laws written as one module
+            continue  # (laws/<kind>.py): each is checked against its own reference (its tests)
         dur = SHORT_S.get(name, SHORT_S["default"])
         out[f"preset-{name}"] = with_values(base, {"scenario.duration_s": dur})
     base = Preset()

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from handeye_core import laws
 from handeye_core.batch import run_batch
 from handeye_core.params import Preset, RigParams
 from handeye_core.sim import Simulation
@@ -109,6 +110,8 @@ def test_batch_reproduces_the_golden_batch_metrics():
         assert d.pop("disturbance") == []  # added after the recording (no events: no change)
         d["metrics"].pop("band_px")  # added after the recording, read only by events
         d.pop("mujoco")  # added after the recording, read only by robot.kinematics = "mujoco"
+        for kind in laws.MODULES:  # the tables of the laws written as one module (laws/<kind>.py),
+            d["controller"].pop(kind)  # added after the recording, read only by their own kind
         # added after the recording: the LADRC's observer, at the recorded Euler one, and the
         # sine target, which only scenario.kind = "sine" reads
         if d["controller"]["ladrc"]["discretisation"] == "euler":
