@@ -78,7 +78,7 @@ def test_a_tune_of_a_law_without_axis_gains_is_refused_with_the_one_line():
     with pytest.raises(PresetError) as err:
         check_tune(ibvs, 30.0, "builtin:ibvs-circle")
     assert err.value.problems == [laws.tune_refusal("ibvs", "builtin:ibvs-circle")]
-    assert "tune needs an ADRC" in err.value.problems[0]  # or another law that names gains
+    assert "tune needs an ADRC preset" in err.value.problems[0]
     check_tune(load_builtin("paper-simulation"), 30.0)  # the ADRC with a steady window: fine
 
 

@@ -101,9 +101,10 @@ def tune_refusal(kind: str, source: str = "") -> str | None:
     if FACTS[kind].tunable:
         return None
     prefix = f"{source}: " if source else ""
-    names = " or ".join(k.upper() for k in TUNABLE_KINDS)
-    return (f"{prefix}controller.kind: tune needs an {names} preset (the laws that name gains to "
-            f"tune; got {kind!r})")
+    first, *others = (k.upper() for k in TUNABLE_KINDS)
+    also = f"or {', '.join(others)}: " if others else ""
+    return (f"{prefix}controller.kind: tune needs an {first} preset ({also}the laws that name "
+            f"gains to tune; got {kind!r})")
 
 
 def gains_refusal(kind: str, key: str, what: str, source: str = "") -> str | None:
