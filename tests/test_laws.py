@@ -173,3 +173,17 @@ def test_a_law_module_dropped_into_laws_is_a_law_with_nothing_else_edited(tmp_pa
     text = (core.parent.parent / "docs" / "architecture.md").read_text(encoding="utf-8")
     adding = text.split("## Adding things", 1)[1]
     assert "**A control law**: one module, `handeye_core/laws/<kind>.py`" in adding
+
+
+def test_a_law_module_calls_only_the_compiled_layer_its_compiler_may_import():
+    """The placeholders a law module names (lawkit.compiled_name) are bound by controllers/, so
+    they must name modules at or below its layer (tests/test_layers.py), as an import there would."""
+    import re
+    from pathlib import Path
+
+    from tests.test_layers import LAYER_OF
+
+    for kind, module in laws.MODULES.items():
+        text = Path(module.__file__).read_text(encoding="utf-8")
+        for name in re.findall(r"compiled_name\(\s*\"(\w+)\"", text):
+            assert LAYER_OF[name] <= LAYER_OF["controllers"], (kind, name)
