@@ -242,3 +242,17 @@ def test_a_zero_jacobian_estimate_is_refused_in_one_line() -> None:
     assert "controller.pid.y.j_hat" in err.value.problems[0] and "u = v / j_hat" in \
         err.value.problems[0]
     assert math.isfinite(presets.load_builtin("pid-circle").controller.pid.x.kp)
+
+
+def test_the_tune_panel_asks_for_the_laws_own_gains(dash) -> None:
+    """On a PID preset the dashboard's Tune panel tunes the PID's gains by name; on an IBVS
+    preset it names the laws that have gains to tune."""
+    dash.editor.replace(presets.load_builtin("pid-circle"), "pid-circle")
+    t = dash.tune
+    t.gains.value, t.tie.value, t.run_length.value = "kp, tf_s", True, 12.0
+    assert t.request().keys == ("controller.pid.*.kp", "controller.pid.*.tf_s")
+    t.gains.value = "all"
+    assert t.request().keys == CONTROLLERS["pid"].tune
+    dash.editor.replace(presets.load_builtin("ibvs-circle"), "ibvs-circle")
+    with pytest.raises(PresetError, match="tune needs an ADRC preset .*PID"):
+        t.request()
