@@ -26,7 +26,7 @@ class LawFacts:
     """What callers need to know of one law, without its compiled code."""
 
     kind: str  # the controller.kind value
-    law_id: int  # what the kernel dispatches on (its place in laws.LAWS)
+    law_id: int  # what the kernel dispatches on (its place in laws.LAWS; a law module writes -1)
     table: str  # the preset table of its parameters ("controller" for adrc's x and y)
     label: str  # a few words for people: "adrc (eq. 12)"
     axis_gains: bool = False  # it reads controller.x / controller.y (GAIN_NAMES)

@@ -1,8 +1,8 @@
 """The facts of every control law, as a pure table: the one answer to "what is this law?".
 
-Lowest layer beside params (imports nothing of handeye_core but the pure lawkit, and never
-numba): loading a preset, checking a tune or a sweep and building a dashboard ask these facts
-without compiling a law. The compiled laws (controllers/) are built from this table, so a kind,
+The lowest layer, below params (it imports nothing of handeye_core but the pure lawkit and its
+own law modules, and never numba): loading a preset, checking a tune or a sweep and building a
+dashboard ask these facts without compiling a law. The compiled laws (controllers/) are built from this table, so a kind,
 its kernel id and its flags are written once, here.
 
 Two kinds of row:
