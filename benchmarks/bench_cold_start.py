@@ -8,8 +8,9 @@ frame), and on until the terminal's ready line. Then, with every other kernel co
 folder too (what the rest of a first session leaves there), the same again (warm: numba loads its
 cache). The browser is started, and the new tab made, before each clock starts: a user's browser
 is open already. Prints, per run:
-seconds from the process start to the URL line, to the page's "preparing" line (if seen), to the
-terminal's "ready" line, and to the first moving frame; and the load average (the machine may be
+seconds from the process start to the URL line, to the page's opening, to the page's "preparing"
+line (if seen), to the terminal's "ready" line, and to the first moving frame, and the first moving
+frame's seconds from the page's opening (the target's measure); and the load average (the machine may be
 shared: figures under load are not the quiet machine's). Last, the floor: how long a bare viser
 page (one text, counted up by a thread) takes from navigation to its first moving clock in the
 same browser, which no dashboard can beat.
@@ -90,10 +91,12 @@ def one_start(cache: str, preset: str, browser, timeout_s: float = 180.0) -> dic
         try:
             if not got_port.wait(timeout_s):
                 raise RuntimeError("serve printed no URL")
+            marks["page"] = time.monotonic() - t0  # the page is opened
             page.goto(f"http://127.0.0.1:{port[0]}")
             end = t0 + timeout_s
             if wait_until_moving(page, end):
                 marks["moving"] = time.monotonic() - t0
+                marks["moving from page"] = marks["moving"] - marks["page"]
             # The run moves before the compile ends (it steps interpreted meanwhile): wait for
             # the ready line, so the compiled kernel is in the cache for the warm start.
             while "ready" not in marks and time.monotonic() < end and proc.poll() is None:
@@ -174,7 +177,8 @@ def main() -> int:
     print("floor: a bare viser page's clock moves "
           + ", ".join(f"{v:.1f}" for v in floor) + " s after navigation (this browser, this "
           "machine); add the URL line's time for the floor of a start")
-    print("targets: first moving frame within 5 s cold, 2 s warm (a quiet machine)")
+    print("targets: first moving frame within 5 s cold, 2 s warm from opening the page (a quiet "
+          "machine)")
     return 0
 
 

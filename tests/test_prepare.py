@@ -175,3 +175,67 @@ def test_background_work_waits_for_the_kernel_and_the_first_tab(dash, monkeypatc
     assert dash.start_background() is True
     assert dash.start_background() is True
     assert calls == ["map", "rest"]
+
+
+def test_a_cached_first_kernel_waits_for_the_first_view_a_compile_does_not(monkeypatch):
+    """With defer_cached (serve), loading a kernel numba's cache holds waits for view_up (the
+    first view steps interpreted meanwhile); a kernel to compile is started at once, and
+    without defer_cached nothing waits."""
+    from app.runtime import prepare
+
+    monkeypatch.setattr(prepare, "is_cached", lambda _preset: True)
+    prep = Preparation(START, defer_cached=True)
+    loads = Loads()
+    monkeypatch.setattr(prep, "_load", loads)
+    prep.start()
+    assert not prep.wait(0.5) and loads.seen == [] and prep.state().phase == "preparing"
+    assert prep.waits_for_view
+    prep.view_up()
+    assert prep.wait(10) and loads.seen == [kernel_key(START)] and not prep.waits_for_view
+    prep.stop()
+    for cached, defer in ((False, True), (True, False)):
+        monkeypatch.setattr(prepare, "is_cached", lambda _preset, c=cached: c)
+        other = Preparation(START, defer_cached=defer)
+        monkeypatch.setattr(other, "_load", Loads())
+        other.start()
+        assert other.wait(10), (cached, defer)
+        other.stop()
+
+
+def test_a_waiting_first_load_ends_with_stop(monkeypatch):
+    from app.runtime import prepare
+
+    monkeypatch.setattr(prepare, "is_cached", lambda _preset: True)
+    prep = Preparation(START, defer_cached=True)
+    loads = Loads()
+    monkeypatch.setattr(prep, "_load", loads)
+    prep.start()
+    prep.stop()
+    prep._thread.join(5)
+    assert not prep._thread.is_alive() and loads.seen == []
+
+
+def test_the_dashboard_releases_the_first_load_after_the_first_view(server, tmp_path):
+    """The render loop lets a cached first kernel load once the first tab has had FIRST_VIEW_S,
+    or NO_TAB_LOAD_S after start without a tab."""
+    import time
+
+    from app.gui.dashboard import FIRST_VIEW_S, NO_TAB_LOAD_S, Dashboard
+
+    server.gui.reset()
+    server.scene.reset()
+    d = Dashboard(server, START, "paper-simulation", tmp_path, defer_first_load=True)
+    try:
+        now = time.monotonic()
+        d.started_at = now - NO_TAB_LOAD_S + 1.0
+        assert d.release_first_load() is False and d.preparation.waits_for_view
+        d.first_tab_at = now - FIRST_VIEW_S + 1.0  # a tab that connected a second ago
+        assert d.release_first_load() is False and d.preparation.waits_for_view
+        d.first_tab_at = now - FIRST_VIEW_S - 0.1
+        assert d.release_first_load() is True and not d.preparation.waits_for_view
+        d2 = Dashboard(server, START, "paper-simulation", tmp_path, defer_first_load=True)
+        d2.started_at = now - NO_TAB_LOAD_S - 0.1  # no tab yet, long after start
+        assert d2.release_first_load() is True and not d2.preparation.waits_for_view
+        d2.stop()
+    finally:
+        d.stop()

@@ -185,7 +185,7 @@ def _serve(args: argparse.Namespace, preset, name: str, source: str, presets_dir
                               autoplay=getattr(args, "autoplay", False), executor=executor,
                               live_robustness=not getattr(args, "no_robustness_map", False),
                               live_margins=not getattr(args, "no_live_margins", False),
-                              prepare_rest=True)
+                              prepare_rest=True, defer_first_load=True)
         dashboard.start()
         prep = dashboard.preparation
         prep.when_ready(lambda: print(_ready_line(prep), flush=True))

@@ -55,6 +55,11 @@ FRUSTUM_IMAGE = (200, 3)  # the frustum's picture: width px, line px
 #: worker, the other kernels' compile): on 2 cores, started at once they slowed its first frames
 #: (benchmarks/bench_cold_start.py, warm: 3.8 s to the first moving frame, 3.1 s with them later).
 FIRST_VIEW_S = 3.0
+#: With ``defer_first_load`` (serve), a first kernel found in numba's cache is loaded too only
+#: once the first tab has had FIRST_VIEW_S to draw its first view, stepped interpreted meanwhile
+#: (the load takes the interpreter lock that view needs), or NO_TAB_LOAD_S after start when no
+#: tab has connected.
+NO_TAB_LOAD_S = 10.0
 LIVE_PANEL_PX, MAIN_PANEL_PX = 420, 400  # the docked panels' widths (the 3D canvas is between)
 _P = [INDEX["p_x"], INDEX["p_y"]]
 _REF = [INDEX["p_ref_x"], INDEX["p_ref_y"]]
@@ -91,7 +96,7 @@ class Dashboard:
                  presets_dir: Path, *, render_hz: float = 25.0, plot_every: int = 3,
                  window_s: float = 20.0, autoplay: bool = False, executor: Any = None,
                  live_robustness: bool = False, live_margins: bool = False,
-                 prepare_rest: bool = False):
+                 prepare_rest: bool = False, defer_first_load: bool = False):
         self.server = server
         self.render_hz, self.plot_every, self.window_s = render_hz, plot_every, window_s
         self.autoplay = autoplay
@@ -100,7 +105,7 @@ class Dashboard:
         # The start preset's kernel is compiled from start() on, in the background (and, with
         # prepare_rest, the other kernels later in a child process): app/runtime/prepare.py.
         # The run does not wait for it: its tracks step interpreted until it is loaded.
-        self.preparation = Preparation(preset, rest=prepare_rest)
+        self.preparation = Preparation(preset, rest=prepare_rest, defer_cached=defer_first_load)
         self.runner = Runner(preset, name=loaded_name, prepare=self.preparation.ensure)
         self.editor = PresetEditor(self.runner, preset, loaded_name)
         self._image_views: dict[tuple[int, int], ImageView] = {}  # (width, line px) -> drawer
@@ -178,6 +183,21 @@ class Dashboard:
         self._thread = threading.Thread(target=self._loop, name="handeye-render", daemon=True)
         self._thread.start()
 
+    def release_first_load(self) -> bool:
+        """(render loop) Let a first kernel found in numba's cache be loaded once the first tab
+        has had FIRST_VIEW_S to draw its first view, or NO_TAB_LOAD_S after start when no tab
+        has connected. True once released (at once without ``defer_first_load``)."""
+        if not self.preparation.waits_for_view:
+            return True
+        now = time.monotonic()
+        if self.first_tab_at is not None:
+            due = now - self.first_tab_at >= FIRST_VIEW_S
+        else:
+            due = now - self.started_at >= NO_TAB_LOAD_S
+        if due:
+            self.preparation.view_up()
+        return due
+
     def start_background(self) -> bool:
         """(render loop) Start the work the first view does not need, once the live run's kernel
         is ready and the first tab has had FIRST_VIEW_S to come up (or the server, when no tab
@@ -240,6 +260,7 @@ class Dashboard:
         failed = False
         while not self._stop.is_set():
             try:
+                self.release_first_load()
                 self.start_background()
                 self.run.show_preparation()
                 self.render_once(push_plots=self.render_count % self.plot_every == 0,

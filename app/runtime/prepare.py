@@ -11,7 +11,11 @@ thread:
    motion), by one frame of a throw-away Simulation of that preset: compiled in a spawned child
    when numba's cache does not hold it (so the compiler does not take the web server's
    interpreter lock), then loaded here; the page says it is compiling, with an estimate, while
-   the run already plays; the terminal prints a "ready" line when done;
+   the run already plays; the terminal prints a "ready" line when done. When numba's cache holds
+   it already and ``defer_cached`` is set (``serve``), the load waits for :meth:`view_up` (the
+   dashboard calls it once the first tab has had time to draw its first view): loading it takes
+   the interpreter lock for a fraction of a second, which the first view, stepped interpreted
+   meanwhile, needs more;
 2. then, when ``rest`` is set (``serve``) and the dashboard asks (:meth:`start_rest`, once the
    first tab is up), the other kernels (every other law of the start kinematics, the batch
    kernels the sweep, tune and study use) in a spawned child process at low priority, so they
@@ -168,10 +172,13 @@ class Preparation:
     start preset's first (its progress is :meth:`state`), then any other a track asks for by
     :meth:`ensure` (a law switched to, a compared law). See the module."""
 
-    def __init__(self, preset: Preset, *, rest: bool = False,
+    def __init__(self, preset: Preset, *, rest: bool = False, defer_cached: bool = False,
                  clock: Callable[[], float] = time.monotonic):
         self.preset = preset
         self.rest = rest
+        self._view_up = threading.Event()  # a cached first kernel is loaded once this is set
+        if not defer_cached:
+            self._view_up.set()
         self._clock = clock
         self._lock = threading.Lock()
         self._phase = "preparing"
@@ -233,8 +240,21 @@ class Preparation:
     def _first_is_compiling(self) -> None:
         self._compiling = True
 
+    def view_up(self) -> None:
+        """The first view is up: a first kernel found in numba's cache may be loaded now."""
+        self._view_up.set()
+
+    @property
+    def waits_for_view(self) -> bool:
+        """Whether a cached first kernel still waits for :meth:`view_up`."""
+        return not self._view_up.is_set()
+
     def _run(self) -> None:
         try:
+            if not self._view_up.is_set() and is_cached(self.preset):
+                self._view_up.wait()  # a compile (in a child) does not wait: it takes seconds
+            if self._stopping:
+                return
             self._load(self.preset, self._first_is_compiling)  # the state shown is the first's
             phase, error = "ready", ""
         except Exception as exc:  # shown in the page and the terminal; the run goes on interpreted
@@ -284,6 +304,7 @@ class Preparation:
         """End the compiling child processes that still run, and the thread's wait."""
         self._stopping = True
         self._wake.set()
+        self._view_up.set()
         for child in list(self._children):
             if child.is_alive():
                 child.terminate()
