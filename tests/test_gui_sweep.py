@@ -181,3 +181,38 @@ def test_load_of_another_preset_clears_the_sweep_it_no_longer_belongs_to(
     assert "Cleared by Load of **square-arm**" in s.status.content
     assert "paper-simulation" in s.status.content
     assert s.apply_best(client) != []  # nothing left to apply
+
+
+def test_the_colour_scale_is_fixed_for_px_by_default_and_its_control_redraws(
+        dash: Dashboard, client: RecordingClient) -> None:
+    """A px metric is drawn on the fixed log scale 0.3..30 px (a colour means the same px in
+    every sweep); "Map colour top" and "Map colours" redraw the map on screen, not re-run it."""
+    from app.gui.panels.sweep import DEFAULT_COLOUR_TOP_PX, FIXED, OWN_RANGE
+
+    setup_small(dash, length=12.0)
+    s = dash.sweep
+    s.metric.value = "steady RMS px (worse axis)"
+    assert s.colours.value == FIXED and s.colour_top.value == DEFAULT_COLOUR_TOP_PX
+    press(s.run_button, client)
+    wait_for(lambda: s.outcome is not None, timeout_s=120, what="the sweep")
+    out, g = s.outcome, s.outcome.grid
+    assert "colour (fixed): 0.3 (dark) → 30 (yellow and above), log scale" in s.axes_text.content
+
+    def colours_of(scale: heatmap.Scale) -> set[tuple[int, ...]]:
+        finite = g[np.isfinite(g)]
+        return {tuple(c) for c in heatmap.colour_map(scale.to_unit(finite))}
+
+    def in_image() -> set[tuple[int, ...]]:
+        return {tuple(c) for c in s.image.image.reshape(-1, 3)}
+
+    assert colours_of(heatmap.Scale(0.3, 30.0, log=True)) <= in_image()
+    s.colour_top.value = 3.0
+    assert s.outcome is out and "0.03 (dark) → 3 (yellow and above)" in s.axes_text.content
+    assert colours_of(heatmap.Scale(0.03, 3.0, log=True)) <= in_image()
+    s.colours.value = OWN_RANGE
+    finite = g[np.isfinite(g)]
+    assert f"colour (this map's range): {finite.min():.3g} (dark)" in s.axes_text.content
+    s.metric.value = "catch-up s"  # another unit: its own range; back to px: the fixed default
+    assert s.colours.value == OWN_RANGE
+    s.metric.value = "steady RMS px x"
+    assert s.colours.value == FIXED and s.colour_top.value == DEFAULT_COLOUR_TOP_PX

@@ -86,6 +86,8 @@ class DisturbancePanel:
             self.status = gui.add_markdown("")
         self.kind.on_update(lambda _e: self._show_fields())
         self.kick.on_click(lambda _e: self._on_kick())
+        # A kick is an event of the preset before a Load: its line goes with it.
+        editor.add_load_listener(lambda _name: setattr(self.status, "content", ""))
         self._show_fields()
 
     @staticmethod

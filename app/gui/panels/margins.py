@@ -90,6 +90,7 @@ class MarginsPanel:
         self.problem = ""
         self.live = LiveMargins(self._show, self._error)
         editor.add_listener(lambda p: self.request(p))
+        editor.add_load_listener(self._on_load)
         for handle in (self.band, self.steady, self.enabled):
             handle.on_update(lambda e: self._control_changed(e.client))
 
@@ -146,6 +147,16 @@ class MarginsPanel:
             notify(client, "Margins refused", self.problem, ok=False)
 
     # -- results ----------------------------------------------------------------------------------
+    def _on_load(self, name: str) -> None:
+        """The margins of the preset before a Load are not this one's: hidden until this
+        one's come (asked for by the change the Load made)."""
+        if self.result is None:
+            return
+        self.result = None
+        self.table.visible = False
+        if self.enabled.value and not self.problem:
+            self.state.content = f"Margins: **updating…** (the margins of **{name}**)"
+
     def _line(self, state: str) -> str:
         r = self.result
         if r is None:

@@ -74,6 +74,7 @@ class RobustnessPanel:
         self.problem = ""
         self.map = LiveMap(self._show, self._error)
         editor.add_listener(lambda p: self.request(p))
+        editor.add_load_listener(self._on_load)
         for handle in (self.yaw, self.pitch, self.steady):
             handle.on_update(lambda e: self._control_changed(e.client))
         self.enabled.on_update(lambda e: self._control_changed(e.client))
@@ -133,6 +134,17 @@ class RobustnessPanel:
             return
         if self.request() is None and self.problem:
             notify(client, "Robustness map refused", self.problem, ok=False)
+
+    def _on_load(self, name: str) -> None:
+        """The map of the preset before a Load is not this one's: hidden until this one's
+        map comes (it was asked for by the change the Load made)."""
+        if self.result is None:
+            return
+        self.result = None
+        self.image.visible = False
+        self.table.content = ""
+        if self.enabled.value and not self.problem:
+            self.state.content = f"Robustness map: **updating…** (the map of **{name}**)"
 
     # -- results ----------------------------------------------------------------------------------
     def _line(self, state: str) -> str:

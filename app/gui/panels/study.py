@@ -82,6 +82,8 @@ class StudyPanel(JobPanel):
         self.download_button.on_click(lambda e: self.download(e.client))
         self.show_preset.on_update(lambda _e: self._show_selected())
         self.show_distance.on_update(lambda _e: self._show_selected())
+        self._before_load = ""  # the Load made after the study on screen ran, if any
+        editor.add_load_listener(self._on_load)
 
     def request(self):
         """The study the controls describe, validated (PresetError naming the field if not)."""
@@ -134,10 +136,19 @@ class StudyPanel(JobPanel):
         self.show_preset.value = names[0]
         self.show_preset.disabled = False
         self._shown = out
+        self._before_load = ""
         self._set_distances()
         self._show_selected()
         self.download_button.disabled = False
         self.outcome = out  # last: whoever sees the outcome sees the panel that shows it
+
+    def _on_load(self, name: str) -> None:
+        """A study on screen stays (its presets are named in "Map of"), labelled as made before
+        the Load: its "live" map is of the preset shown then, not of the one loaded now."""
+        if self._shown is None:
+            return
+        self._before_load = name
+        self._show_selected()
 
     def download(self, client: Any) -> bool:
         """Send the last study's robustness.csv to the tab; False (with a note) if there is none."""
@@ -202,5 +213,8 @@ class StudyPanel(JobPanel):
             f"{scale_text}; crossed red-grey: {crossed} or not run; white cross: the nominal pose"])
         stopped = " (**stopped**: partial)" if out.result.stopped else ""
         lines = [f"- {pm.line()}" for pm in out.maps]
-        self.status.content = (f"{len(out.result.rows)} runs in {out.result.elapsed_s:.1f} s"
-                               f"{stopped}:  \n" + "\n".join(lines))
+        before = (f"**Made before the Load of {self._before_load}**: the maps are of the presets "
+                  f"named in \"Map of\" as they were then. Run the study again for "
+                  f"{self._before_load}.  \n" if self._before_load else "")
+        self.status.content = (f"{before}{len(out.result.rows)} runs in "
+                               f"{out.result.elapsed_s:.1f} s{stopped}:  \n" + "\n".join(lines))

@@ -37,6 +37,12 @@ from app.runtime.jobs import Job
 
 log = logging.getLogger(__name__)
 NONE = "none"
+#: The map's colour scales: fixed (log, from "Map colour top" / 100 to it, so two sweeps' colours
+#: mean the same values) or the map's own range (every sweep spans dark to yellow).
+FIXED, OWN_RANGE = "fixed: log, top / 100 to top", "this map's range"
+#: The fixed scale's top for px metrics (the live robustness map's default too); metrics in
+#: other units start on their map's own range.
+DEFAULT_COLOUR_TOP_PX = 30.0
 
 
 def sweep_keys() -> tuple[str, ...]:
@@ -136,6 +142,14 @@ class SweepPanel(JobPanel):
             "Run length s", float(editor.preset.scenario.duration_s), min=0.1,
             hint="simulated seconds of each sweep run (the live preset's duration at start)")
         self.metric = gui.add_dropdown("Metric", tuple(METRICS), initial_value=tuple(METRICS)[0])
+        self.colours = gui.add_dropdown(
+            "Map colours", (FIXED, OWN_RANGE), initial_value=FIXED,
+            hint="fixed: the same colour means the same value in every sweep; this map's "
+                 "range: dark is this sweep's lowest value, yellow its highest")
+        self.colour_top = gui.add_number(
+            "Map colour top", DEFAULT_COLOUR_TOP_PX, min=1e-9,
+            hint="the fixed scale's top (yellow; larger values too), in the metric's unit; "
+                 "dark is this / 100")
         self.job_controls = JobControls(gui, server, "sweep", run="Run sweep", stop="Stop sweep",
                                         busy="a sweep is already running", failed="Sweep failed",
                                         on_done=self._on_done)
@@ -154,6 +168,9 @@ class SweepPanel(JobPanel):
         self._set_range(2)
         self.key1.on_update(lambda _e: self._set_range(1))
         self.key2.on_update(lambda _e: self._set_range(2))
+        self.metric.on_update(lambda _e: self._metric_changed())
+        self.colours.on_update(lambda _e: self._redraw())
+        self.colour_top.on_update(lambda _e: self._redraw())
         self.run_button.on_click(lambda e: self.start(e.client))
         self.apply_button.on_click(lambda e: self.apply_best(e.client))
 
@@ -170,6 +187,25 @@ class SweepPanel(JobPanel):
                                f"{self._swept}. Run the sweep again for {name}.")
 
     # -- inputs -----------------------------------------------------------------------------------
+    def _metric_changed(self) -> None:
+        """A px metric starts on the fixed px scale, another on its map's own range."""
+        px = metric_unit(self.metric.value) == "px"
+        self.colours.value = FIXED if px else OWN_RANGE
+        if px:
+            self.colour_top.value = DEFAULT_COLOUR_TOP_PX
+
+    def scale(self, grid: np.ndarray) -> heatmap.Scale:
+        """The colour scale the controls set for ``grid``."""
+        top = float(self.colour_top.value)
+        if self.colours.value != FIXED or not (np.isfinite(top) and top > 0):
+            return heatmap.auto_scale(grid)
+        return heatmap.Scale(top / 100.0, top, log=True)
+
+    def _redraw(self) -> None:
+        """Draw the sweep on screen again on the colour scale now set (nothing is re-run)."""
+        if self.outcome is not None:
+            self.show(self.outcome)
+
     def _set_range(self, axis: int) -> None:
         key = (self.key1 if axis == 1 else self.key2).value
         start, stop, log_ = (self.start1, self.stop1, self.log1) if axis == 1 else \
@@ -258,18 +294,20 @@ class SweepPanel(JobPanel):
         shape = g.shape if g.ndim == 2 else (g.shape[0], 1)
         cell = max(10, min(48, 380 // max(shape[1], 1), 480 // max(shape[0], 1)))
         cols = axes[1] if len(axes) == 2 else None
+        sc = self.scale(g)
         self.image.image = heatmap.figure(
             g, rows=axes[0].values, cols=None if cols is None else cols.values,
             row_label=axes[0].key, col_label="" if cols is None else cols.key,
-            unit=metric_unit(out.request.metric), scale=heatmap.auto_scale(g), cell=cell,
+            unit=metric_unit(out.request.metric), scale=sc, cell=cell,
             best=best_idx, current=self.current_index(out))
         self.image.visible = True
         self._fill_cells(out)
         finite = g[np.isfinite(g)]
         undefined = int(g.size - finite.size)
-        _, used_log = heatmap.normalise(g)
-        scale = (f"colour: {finite.min():.3g} (dark) → {finite.max():.3g} (yellow)"
-                 f"{', log scale' if used_log else ''}" if finite.size else "no defined cell")
+        how = "fixed" if self.colours.value == FIXED else "this map's range"
+        scale = (f"colour ({how}): {sc.lo:.3g} (dark) → {sc.hi:.3g} (yellow"
+                 f"{' and above' if how == 'fixed' else ''}){', log scale' if sc.log else ''}"
+                 if finite.size else "no defined cell")
         lines = []
         for label, a in zip(("rows ↓ (top to bottom)", "columns → (left to right)"), axes):
             lines.append(f"{label} `{a.key}`{' (log)' if a.log else ''}: {heatmap.ticks(a.values)}")
