@@ -1,4 +1,4 @@
-"""Figures of the dashboard against the issue's targets, with one headless Chromium tab connected.
+"""Figures of the dashboard against its targets, with one headless Chromium tab connected.
 
 Prints: scene update rate at x1 (target >= 20 Hz); whether the simulation keeps real time at x1
 with dt = 1 ms; the achieved speed at x10, x20, x50 and x100 of real time (target: x10 or more);

@@ -83,7 +83,7 @@ def _steady(name: str, overrides: dict) -> tuple[float, float]:
 @pytest.mark.parametrize("name", ["paper-simulation", "square-arm"])
 @pytest.mark.parametrize("speed", [100.0, 150.0])
 def test_the_anti_windup_keeps_the_steady_error_of_the_unlimited_run(name, speed):
-    """The issue's goal: under a 100 or 150 mm/s limit the steady RMS stays within 2x the
+    """The goal: under a 100 or 150 mm/s limit the steady RMS stays within 2x the
     unlimited run's, on both axes, where the law fed its own command (the paper's loop) does not
     hold it at 100 mm/s (paper-simulation: 13.7 px on y against 1.2 px)."""
     free = _steady(name, {"robot.speed_limit_mm_s": 0.0})

@@ -22,7 +22,7 @@ from tests.helpers import RECORDED_RUNS, recorded_run
 
 CC = shutil.which("cc")
 needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler: `cc` is not on PATH")
-#: What the issue asks (C99, warnings are errors) and more (-Wextra -pedantic); no contraction.
+#: C99 with warnings as errors, -Wextra -pedantic too; no contraction.
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-O2", "-ffp-contract=off"]
 GIVEN = [INDEX[k] for k in ("pm_x", "pm_y", "p_ref_x", "p_ref_y")]
 COMMANDED = [INDEX["u_x"], INDEX["u_y"]]

@@ -175,7 +175,7 @@ def test_the_map_keeps_its_colours_between_updates_and_has_a_control(live: Dashb
 @pytest.mark.parametrize("text", ["-1e308:1e308:3", "-1e300:1e300:3", "170:190:2"])
 def test_a_grid_of_absurd_angles_is_refused_in_the_tab(dash: Dashboard, client: RecordingClient,
                                                        caplog, text: str) -> None:
-    """The probe's huge finite yaw put two tracebacks in the log and nothing in the tab."""
+    """A huge finite yaw is refused in the tab, with no traceback in the log."""
     r, t = dash.robustness, dash.tune
     r.yaw.value = text
     with pytest.raises(store.PresetError) as refused:  # what the live map tells its tab

@@ -24,7 +24,7 @@ from handeye_core.presets import load_builtin, preset_from_dict, to_dict
 from handeye_core.sim import Simulation
 
 ROOT = Path(__file__).resolve().parent.parent
-#: The address space every command runs in (the probe saw 2.1-3 GB on these inputs).
+#: The address space every command runs in (2.1-3 GB on these inputs, unbounded).
 MEMORY_MB = 1536
 DEADLINE_S = 10
 SHORT = ["--set", "scenario.duration_s=1", "--set", "metrics.settle_s=0.5"]
@@ -50,7 +50,7 @@ def _mount(where: Path, options: str) -> bool:
 
 @pytest.fixture(scope="module")
 def probe(tmp_path_factory):
-    """The probe's files, then every case's result ({case id: result dict})."""
+    """The bad-input files, then every case's result ({case id: result dict})."""
     d = tmp_path_factory.mktemp("probe")
     good = d / "good.toml"
     good.write_text(_session_text())
@@ -110,7 +110,7 @@ def _raw(cid: str) -> list[str]:
 
 BANNERS = ("study robustness:", "[")
 SESSION_OUT = ["replay", "{d}/good.toml"]
-# (id, argv, text the one line holds, exit code); "{d}" is the probe's folder.
+# (id, argv, text the one line holds, exit code); "{d}" is the cases' folder.
 CASES = [
     # replay: what it reads
     ("replay-fifo", ["replay", "{d}/fifo.toml"], "a FIFO, not a session file", 2),
@@ -181,7 +181,7 @@ CASES = [
                               "--set", "controller.x.delta0=1e-320", "--set",
                               "controller.x.alpha0=0.01"], "controller.x.delta0: must be >= 1e-09 (got 9.99989e-321)",
      2),
-    # issue 25: an image counted before it is allocated (camera.max_image_mpx raises the bound)
+    # an image counted before it is allocated (camera.max_image_mpx raises the bound)
     ("image-size-1e5", ["run", "paper-simulation", "--set", "camera.measure=image", "--set",
                         "camera.image_size_px=[100000,100000]"],
      "is 10,000.0 Mpx, more than camera.max_image_mpx = 16 allows", 2),
@@ -194,14 +194,14 @@ CASES = [
      "camera.max_image_mpx: must be <= 400 (got 1000000000.0)", 2),
     ("rig-image-size", ["rig", "--set", "camera.image_size_px=[40000,40000]", "--port", "0"],
      "more than camera.max_image_mpx", 2),
-    # issue 25: the rig's record folder, checked at start
+    # the rig's record folder, checked at start
     ("rig-record-dir-read-only", ["rig", "--record-dir", "{d}/ro/rec", "--port", "0"],
      "--record-dir", 2),
     ("rig-record-dir-file", ["rig", "--record-dir", "{d}/afile", "--port", "0"],
      "exists and is not a folder", 2),
     ("rig-record-dir-long", ["rig", "--record-dir", "{d}/" + "a" * 300, "--port", "0"],
      "a name in the path is 300 bytes", 2),
-    # issue 25: a path component over 255 bytes, in every flag that names a path
+    # a path component over 255 bytes, in every flag that names a path
     *[(f"long-name-{cmd[0]}", [*cmd, "--out", "{d}/" + "a" * 300 + suffix],
        "a name in the path is 30", 2)
       for cmd, suffix in ((["run", "paper-simulation"], ".npz"), (["schema"], ".json"),
@@ -225,7 +225,7 @@ CASES = [
      "--out '': the path is empty", 2),
     ("export-out-full-disk", ["export", "paper-simulation", "--lang", "c", "--out",
                               "{d}/full/ex"], "cannot write: No space left on device", 2),
-    # issue 25: a grid of absurd angles, before any work
+    # a grid of absurd angles, before any work
     ("study-yaw-1e308", ["study", "robustness", "paper-simulation", "--yaw=-1e308:1e308:3",
                          "--pitch=0:0:1", "--out", "{d}/st"], "B - A must be finite", 2),
     ("study-yaw-1e300", ["study", "robustness", "paper-simulation", "--yaw=-1e300:1e300:3",
@@ -316,8 +316,8 @@ def test_a_larger_image_is_allowed_by_its_key() -> None:
 
 def test_ctrl_c_before_a_robust_tune_evaluated_its_base_is_130_not_bad_input(
         tmp_path, capsys, monkeypatch) -> None:
-    """The probe: Ctrl-C in the moment before the base preset's cost exited 2 (bad input). The
-    flag is set from the start here, so the stop lands before the base is evaluated."""
+    """Ctrl-C in the moment before the base preset's cost is evaluated is an interrupt (130),
+    not bad input (2). The flag is set from the start here, so the stop lands before the base is evaluated."""
     import contextlib
 
     from app.cli import scaffold

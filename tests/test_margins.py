@@ -97,7 +97,7 @@ def test_every_scalar_margin_holds_at_its_value_and_fails_just_past(which, reque
 @pytest.mark.parametrize("which", ["ladrc", "adrc"])
 def test_the_reported_values_are_what_run_set_means(which, request):
     """The JSON's top-level values are the details' values, and each run's overrides are the
-    keys the issue names, at those values (a speed limit, a delay are set as they are)."""
+    keys each margin is named after, at those values (a speed limit, a delay are set as they are)."""
     p, d = request.getfixturevalue(which)
     for name in M.NAMES:
         assert d[name] == d["details"][name]["value"]

@@ -324,7 +324,7 @@ def test_a_write_error_names_the_users_path_not_the_temporary(tmp_path):
 
 
 def test_stale_temporaries_of_our_naming_are_removed(tmp_path):
-    stale = tmp_path / ".same.toml.kcy9ecja.tmp"  # the name the issue found left behind
+    stale = tmp_path / ".same.toml.kcy9ecja.tmp"  # a killed save's temporary file
     fresh = tmp_path / ".other.toml.0a1b2c3d.tmp"
     foreign = tmp_path / ".notes.tmp"
     for p in (stale, fresh, foreign):

@@ -86,7 +86,7 @@ def _first_try(feed: bool) -> tuple[float, float]:
 
 
 def test_the_first_try_on_the_rigs_defaults_catches_and_tracks_the_circle():
-    """The issue's target: after Arm, on the rig's default limits (the 100 mm/s clip acts), a
+    """The target: after Arm, on the rig's default limits (the 100 mm/s clip acts), a
     steady RMS <= 2 px in the rig's own rows; the law fed its own command (no anti-windup) winds
     up on the clip and does not hold it (the 150 -> 49 -> 125 px of the first report)."""
     assert max(_first_try(True)) <= 2.0
@@ -482,8 +482,8 @@ def _umount(where: Path) -> None:
 
 
 def test_record_into_a_read_only_or_full_folder_is_told_in_the_tab(tmp_path):
-    """The probe's Record into a read-only folder showed nothing in the tab and left an OSError
-    traceback in the log; a disk that fills while recording is the same failure later."""
+    """Record into a read-only folder is said in the tab, with no OSError traceback in the log;
+    a disk that fills while recording is the same failure later."""
     from app.rig.page import RigPage
     from app.runtime.origin import start_server
 
@@ -557,7 +557,7 @@ def _huge_png(path: Path, width: int, height: int) -> None:
 
 
 def test_a_camera_frame_past_max_image_mpx_is_refused_before_it_is_decoded(tmp_path):
-    """The probe's folder of small PNGs that decode to 30000 x 30000 took the rig to 2.7 GB.
+    """A folder of small PNGs that decode to 30000 x 30000 would take the rig to 2.7 GB.
     Here the child's address space is bounded to 1.5 GB: a decode would not fit."""
     import resource
     import subprocess

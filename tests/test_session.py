@@ -1,7 +1,7 @@
 """Tuning sessions (handeye_core.session): recorded by the runner, replayed headless, bit for bit.
 
-Oracles: a Simulation stepped by hand with set_params / reset at chosen frames (the rule of the
-issue: a change applies before the step of the frame it was recorded at), and the rows the live
+Oracles: a Simulation stepped by hand with set_params / reset at chosen frames (the rule of a
+session: a change applies before the step of the frame it was recorded at), and the rows the live
 runner itself produced (kept by the recorder for the test).
 """
 

@@ -30,7 +30,7 @@ from websockets.sync.client import ClientConnection, connect
 ROOT = Path(__file__).resolve().parent.parent
 PROTOCOL = f"viser-v{viser.__version__}"
 MB = 1_000_000
-#: The issue's bounds: server memory flat within 50 MB, the run at real time.
+#: The bounds: server memory flat within 50 MB, the run at real time.
 FLAT_MB = 50.0
 REAL_TIME = 0.9  # simulated seconds per wall second over the attack, at least
 START_TIMEOUT_S = 240.0  # a child on a loaded machine (a bound on a hang, not a timing check)
@@ -120,7 +120,7 @@ class Watch:
             self.peak_mb = max(self.peak_mb, self.served.rss_mb())
 
     def finish(self, settle_s: float = 1.0) -> None:
-        """Stop sampling (after ``settle_s``) and check memory and speed against the issue."""
+        """Stop sampling (after ``settle_s``) and check memory and speed against the bounds."""
         time.sleep(settle_s)
         self._done.set()
         self._thread.join()
@@ -293,7 +293,7 @@ def _upload_attack(served: Served, button: str, declared: int, parts: int, sent:
 
 
 def test_a_staged_40_gb_upload_is_refused_before_any_part(served: Served) -> None:
-    """The probe's staged upload: 40 GB declared; 200 parts (100 MB) sent all the same."""
+    """A staged upload: 40 GB declared; 200 parts (100 MB) sent all the same."""
     seen = _upload_attack(served, served.preset_upload, 40_000 * MB, 76_294, 200, "big.toml")
     told = [s for s in seen if s.startswith("Upload refused: big.toml")]
     assert told and "40000 MB" in told[0] and "1 MB" in told[0], seen

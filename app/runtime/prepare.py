@@ -1,8 +1,8 @@
 """Preparing the simulation at server start: the start preset's kernel first, the rest later.
 
 The compiled kernel (handeye_core.kernel) is compiled by numba on first use and cached on disk.
-On a fresh install that takes seconds (13.6 s when the issue was filed, with the compile started
-only when the first tab connected). The live run does not wait for it: its tracks step with the
+On a fresh install that takes seconds (COLD_COMPILE_CPU_S of CPU for one law, more on a busy
+machine). The live run does not wait for it: its tracks step with the
 kernel's interpreted twin (handeye_core.interpret: the same source, the same bits) until the
 compiled kernel is loaded in this process. :class:`Preparation` starts at server start, in a
 thread:
