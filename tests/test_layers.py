@@ -157,3 +157,16 @@ def test_presets_load_without_numba():
                          text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["False", "False"]
+
+
+def test_architecture_md_lists_every_layer_and_module_as_layers_does() -> None:
+    """docs/architecture.md's table of layers has a row per layer of LAYERS, naming exactly that
+    layer's modules (a package as ``name/``)."""
+    import re
+
+    text = (Path(__file__).resolve().parent.parent / "docs" / "architecture.md").read_text()
+    rows = re.findall(r"^\| (\d+) [^|]*\| ([^|]*) \|", text, flags=re.M)
+    assert [int(n) for n, _ in rows] == list(range(len(LAYERS)))
+    for (n, names), layer in zip(rows, LAYERS):
+        shown = {m.rstrip("/") for m in re.findall(r"`([^`]+)`", names)}
+        assert shown == set(layer), f"layer {n}: docs {sorted(shown)} vs LAYERS {sorted(layer)}"
