@@ -193,6 +193,7 @@ def test_the_colour_scale_is_fixed_for_px_by_default_and_its_control_redraws(
     s = dash.sweep
     s.metric.value = "steady RMS px (worse axis)"
     assert s.colours.value == FIXED and s.colour_top.value == DEFAULT_COLOUR_TOP_PX
+    assert s.colour_top.visible
     press(s.run_button, client)
     wait_for(lambda: s.outcome is not None, timeout_s=120, what="the sweep")
     out, g = s.outcome, s.outcome.grid
@@ -210,9 +211,11 @@ def test_the_colour_scale_is_fixed_for_px_by_default_and_its_control_redraws(
     assert s.outcome is out and "0.03 (dark) → 3 (yellow and above)" in s.axes_text.content
     assert colours_of(heatmap.Scale(0.03, 3.0, log=True)) <= in_image()
     s.colours.value = OWN_RANGE
+    assert not s.colour_top.visible  # a control of the fixed scale only
     finite = g[np.isfinite(g)]
     assert f"colour (this map's range): {finite.min():.3g} (dark)" in s.axes_text.content
     s.metric.value = "catch-up s"  # another unit: its own range; back to px: the fixed default
     assert s.colours.value == OWN_RANGE
     s.metric.value = "steady RMS px x"
     assert s.colours.value == FIXED and s.colour_top.value == DEFAULT_COLOUR_TOP_PX
+    assert s.colour_top.visible

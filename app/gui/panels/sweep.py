@@ -169,7 +169,7 @@ class SweepPanel(JobPanel):
         self.key1.on_update(lambda _e: self._set_range(1))
         self.key2.on_update(lambda _e: self._set_range(2))
         self.metric.on_update(lambda _e: self._metric_changed())
-        self.colours.on_update(lambda _e: self._redraw())
+        self.colours.on_update(lambda _e: self._colours_changed())
         self.colour_top.on_update(lambda _e: self._redraw())
         self.run_button.on_click(lambda e: self.start(e.client))
         self.apply_button.on_click(lambda e: self.apply_best(e.client))
@@ -200,6 +200,11 @@ class SweepPanel(JobPanel):
         if self.colours.value != FIXED or not (np.isfinite(top) and top > 0):
             return heatmap.auto_scale(grid)
         return heatmap.Scale(top / 100.0, top, log=True)
+
+    def _colours_changed(self) -> None:
+        """The top is a control of the fixed scale only."""
+        self.colour_top.visible = self.colours.value == FIXED
+        self._redraw()
 
     def _redraw(self) -> None:
         """Draw the sweep on screen again on the colour scale now set (nothing is re-run)."""
