@@ -81,7 +81,7 @@ def test_replay_writes_the_trace_the_report_and_the_recording(tmp_path: Path, ca
     assert main(["replay", str(path), "--out", str(out), "--viser", str(tmp_path / "r.viser"),
                  "--report", str(tmp_path / "rep")]) == 0
     text = capsys.readouterr().out
-    assert "no digest" in text  # this session was written by hand, not recorded live
+    assert "no digest" in text  # this session file was written by hand, not recorded live
     npz = np.load(out)
     got = np.column_stack([npz[c] for c in COLUMNS])
     np.testing.assert_array_equal(got, expected)
