@@ -7,7 +7,8 @@ after a short quiet time, a newer change superseding an older search; the live r
 for it. The search runs the preset for ``metrics.settle_s`` + the folder's steady window (as the
 robustness map does), so what it shows is ``margins PRESET --set scenario.duration_s=L`` at that
 length L, and the table says so. A search too large, or a preset that does not hold the rule
-itself, is said in one line and nothing is shown as margins.
+itself, is said in one line and nothing is shown as margins. After a Load the margins of the
+preset before are hidden until the loaded preset's come.
 """
 
 from __future__ import annotations

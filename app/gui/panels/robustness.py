@@ -10,7 +10,8 @@ the highest pitch on top (as the study's figure), crossed cells not caught, the 
 the white cross-hair, the axes ticked in degrees, and a colour bar in px on a fixed log scale
 (from "Map colour top px" / 100 to it, default DEFAULT_COLOUR_TOP_PX): a colour means the same
 error before and after a change. A table under it gives every pose's value. The line under it says
-worst and median and whether the map is up to date or updating. The view can be
+worst and median and whether the map is up to date or updating; after a Load the map of the
+preset before is hidden until the loaded preset's comes. The view can be
 turned off (nothing is computed) and its grid changed; a bad grid is refused with its reason and
 nothing is computed.
 """
