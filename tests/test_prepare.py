@@ -199,6 +199,7 @@ def test_a_cached_first_kernel_waits_for_the_first_view_a_compile_does_not(monke
         monkeypatch.setattr(other, "_load", Loads())
         other.start()
         assert other.wait(10), (cached, defer)
+        assert not other.waits_for_view  # nothing waits: a compile, or no deferral asked
         other.stop()
 
 

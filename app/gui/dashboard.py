@@ -55,7 +55,7 @@ FRUSTUM_IMAGE = (200, 3)  # the frustum's picture: width px, line px
 #: worker, the other kernels' compile): on 2 cores, started at once they slowed its first frames
 #: (benchmarks/bench_cold_start.py, warm: 3.8 s to the first moving frame, 3.1 s with them later).
 FIRST_VIEW_S = 3.0
-#: With ``defer_first_load`` (serve), a first kernel found in numba's cache is loaded too only
+#: With ``defer_first_load`` (serve), a first kernel found in numba's cache is loaded only
 #: once the first tab has had FIRST_VIEW_S to draw its first view, stepped interpreted meanwhile
 #: (the load takes the interpreter lock that view needs), or NO_TAB_LOAD_S after start when no
 #: tab has connected.

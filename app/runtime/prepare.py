@@ -251,8 +251,11 @@ class Preparation:
 
     def _run(self) -> None:
         try:
-            if not self._view_up.is_set() and is_cached(self.preset):
-                self._view_up.wait()  # a compile (in a child) does not wait: it takes seconds
+            if not self._view_up.is_set():
+                if is_cached(self.preset):
+                    self._view_up.wait()
+                else:  # a compile (in a child, for seconds) does not wait for the view
+                    self._view_up.set()
             if self._stopping:
                 return
             self._load(self.preset, self._first_is_compiling)  # the state shown is the first's
