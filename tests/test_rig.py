@@ -316,7 +316,7 @@ def test_bad_rig_arguments_are_one_line_errors(capsys):
     assert main(["rig", "--camera", "/no/such/thing.avi"]) == 2
     assert "--camera" in capsys.readouterr().err
     assert main(["rig", "--robot", "kuka:1.2.3.4"]) == 2
-    assert "expected sim or ur:HOST" in capsys.readouterr().err
+    assert "expected sim, mujoco or ur:HOST" in capsys.readouterr().err
     with pytest.raises(ValueError):
         open_robot("ur:", load_builtin("paper-simulation"))
 

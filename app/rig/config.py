@@ -118,7 +118,7 @@ def rig_preset(preset: Preset, base: Preset | None = None, given: set[str] = fro
                         f"frames ({need:g} s): the arm would stop between good frames; set "
                         f"rig.command_expiry_s to {need:g} or more, or lower "
                         f"camera.frame_period_s")
-    if robot == "sim":
+    if robot in ("sim", "mujoco"):
         cam = Camera.from_params(preset.camera)
         start = cam.back_project(preset.robot.start_px, preset.robot.start_depth_mm)
         lo, hi = np.asarray(r.workspace_min_mm), np.asarray(r.workspace_max_mm)

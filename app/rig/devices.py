@@ -1,13 +1,16 @@
 """The rig's camera sources and robots, behind two small interfaces.
 
 Cameras (``read() -> 8-bit grey frame or None at the end``): ``sim`` renders what the preset's
-camera sees of the robot's hand (handeye_core.imaging, the renderer of image mode); a device
+camera sees of the robot's hand (handeye_core.imaging, the renderer of image mode); ``mujoco``
+is MuJoCo's rendering of the UR5 at the robot's joint angles, with the marker, floor and lights
+(handeye_core.mujoco_plant.MujocoCamera, the simulation's camera.measure = "mujoco"); a device
 index, a video file or an image-sequence pattern (``frames/%04d.png``) open through
 ``cv2.VideoCapture``; a folder reads its images in name order.
 
 Robots (world frame of the preset, mm and mm/s): ``sim`` is the preset's simulated hand
 (kernel.hand_step through plant.Plant: its lag, speed limit and kinematics), driven by the held
-command; ``ur:HOST`` is a UR arm through ur-rtde (``pip install 'handeye[rig]'``):
+command; ``mujoco`` is the dynamic UR5 of handeye_core.mujoco_plant (its joint servos'
+bandwidth and delay, [mujoco]) driven the same way; ``ur:HOST`` is a UR arm through ur-rtde (``pip install 'handeye[rig]'``):
 ``speedL`` with the tool speed in m/s in the robot's base frame (the preset's [arm] base pose
 maps world to base), ``speedStop`` to stop, ``getActualTCPPose`` for the hand; its watchdog,
 connect deadline and bounded calls are in app/rig/ur.py.
@@ -25,8 +28,11 @@ from typing import Protocol
 
 import numpy as np
 
+from handeye_core import kernel as K
 from handeye_core.camera import Camera
+from handeye_core.errors import PresetError
 from handeye_core.imaging import Renderer
+from handeye_core.members import pack_hand
 from handeye_core.params import Preset
 from handeye_core.plant import Plant
 
@@ -98,6 +104,10 @@ class SimRobot:
     def position(self) -> np.ndarray:
         return np.array(self.plant.W)
 
+    def joints(self) -> np.ndarray | None:
+        """The arm's joint angles, rad (None for a point hand)."""
+        return self.plant.q
+
     def speed(self, v_mm_s: np.ndarray) -> None:
         self.command = np.asarray(v_mm_s, dtype=float).copy()
         self.stamp = self.t
@@ -134,6 +144,68 @@ class SimRobot:
         self.stop()
 
 
+def _mujoco_plant():
+    """handeye_core.mujoco_plant, or the one line saying how to install MuJoCo."""
+    from handeye_core import mujoco_plant
+
+    if not mujoco_plant.available():
+        raise RuntimeError(f"--robot mujoco / --camera mujoco need MuJoCo: {mujoco_plant.INSTALL}")
+    return mujoco_plant
+
+
+class MujocoRobot(SimRobot):
+    """The dynamic UR5 in MuJoCo (handeye_core.mujoco_plant.MujocoArm) as the rig's robot: the
+    held command goes through the kinematic arm's chain into the joint servos' targets at every
+    mujoco.timestep_s, with the servos' bandwidth and delay; the command expires as
+    :class:`SimRobot`'s does. It starts at rest on the preset's start (the arm's IK). A MuJoCo
+    state that goes non-finite stops it for good: zero speed, and :meth:`position` raises."""
+
+    def __init__(self, preset: Preset):
+        mp = _mujoco_plant()
+        arm_robot = preset.robot.model_copy(update={"kinematics": "arm"})
+        super().__init__(preset.model_copy(update={"robot": arm_robot}))
+        self.pf, self.pi = np.zeros(K.N_PF), np.zeros(K.N_PI, dtype=np.int64)
+        s = np.zeros(K.N_S)
+        s[K.S_W:K.S_W + 3] = self.plant.W
+        pack_hand(self.pf, self.pi, s, arm_robot, preset.arm, preset.mujoco.timestep_s)
+        try:
+            self.arm = mp.MujocoArm(preset, self.plant.q)
+        except PresetError as exc:
+            raise RuntimeError(f"--robot mujoco: {exc.problems[0]}") from None
+        self.dt = self.arm.h
+        self.failed = ""
+
+    def position(self) -> np.ndarray:
+        if self.failed:
+            raise RuntimeError(f"the MuJoCo arm stopped: {self.failed}")
+        return self.arm.hand_mm().copy()
+
+    def joints(self) -> np.ndarray | None:
+        return self.arm.q()
+
+    def stop(self) -> None:
+        """Zero speed now: the servos' targets in flight (the delay) are dropped too, so they
+        brake at once, as a UR's speedStop bypasses the servoJ lookahead."""
+        self.command = np.zeros(3)
+        self.arm.ring[:] = 0.0
+        self.arm.v[:] = 0.0
+
+    def _advance(self, seconds: float, v: np.ndarray) -> None:
+        from handeye_core.mujoco_loop import UNSTABLE_REASON
+
+        self._owed += seconds
+        n = int(self._owed / self.dt + 1e-9)
+        if not n or self.failed:
+            return
+        self._owed -= n * self.dt
+        # the plant drives the two mapped axes: a command off them is never sent (loop.py)
+        ok = self.arm.frame(self.pf, self.pi, float(v[self.axes[0]]), float(v[self.axes[1]]),
+                            self.t, n * self.dt)
+        if not ok:
+            self.failed = UNSTABLE_REASON
+            self.command = np.zeros(3)
+
+
 class SimArm:
     """The simulated arm as a machine of its own: a thread of the page's process integrates a
     :class:`SimRobot` on the wall clock, driven by the command the loop's process writes into the
@@ -141,12 +213,13 @@ class SimArm:
     itself, so a loop stuck in a camera read, or killed, cannot keep it moving: zero speed when
     the gate is closed, the command is older than rig.command_expiry_s or cannot be read."""
 
-    def __init__(self, preset: Preset, link: Link, tick_s: float = 0.002):
-        self.sim = SimRobot(preset)
+    def __init__(self, preset: Preset, link: Link, tick_s: float = 0.002, robot: str = "sim"):
+        self.sim = MujocoRobot(preset) if robot == "mujoco" else SimRobot(preset)
         self.link, self.tick_s = link, tick_s
         self._quit = threading.Event()
         self._lock = threading.Lock()  # the thread against halt()
         self.link.send_position(self.sim.position())
+        self.link.send_joints(self.sim.joints())
         self._thread = threading.Thread(target=self._run, name="rig-sim-arm", daemon=True)
         self._thread.start()
 
@@ -175,7 +248,13 @@ class SimArm:
                 self.sim.stamp = self.sim.t - (last - stamp)  # the stamp on the simulated clock
                 self.sim.tick(now - last)
                 last = now
-                self.link.send_position(self.sim.position(), now)
+                try:
+                    w = self.sim.position()
+                except RuntimeError:  # the MuJoCo arm went unstable: the loop's read stops it
+                    self.link.send_failure()
+                    continue
+                self.link.send_joints(self.sim.joints(), now)
+                self.link.send_position(w, now)
 
     def close(self) -> None:
         self._quit.set()
@@ -193,6 +272,9 @@ class LinkedRobot:
 
     def position(self) -> np.ndarray:
         return self.link.position()
+
+    def joints(self) -> np.ndarray | None:
+        return self.link.joints()
 
     def speed(self, v_mm_s: np.ndarray) -> None:
         with self._lock:
@@ -229,6 +311,47 @@ class SimCamera:
 
     def close(self) -> None:
         pass
+
+
+class MujocoRigCamera:
+    """MuJoCo's rendering of the UR5 at a robot's joint angles (handeye_core.mujoco_plant's
+    MujocoCamera: the preset's camera, the arm, the marker, the floor, the lights), so the arm
+    can hide the marker. The robot must have joint angles (``joints()``): the MuJoCo arm, or the
+    simulated hand with robot.kinematics = "arm"."""
+
+    def __init__(self, preset: Preset, robot: Robot):
+        mp = _mujoco_plant()
+        problem = mp.renderer_problem()
+        if problem is not None:
+            raise RuntimeError(f"--camera mujoco: {problem}")
+        q = getattr(robot, "joints", lambda: None)()
+        if q is None:
+            raise RuntimeError(NO_JOINTS)
+        self.robot = robot
+        self.arm = mp.MujocoArm(preset, q)
+        self.camera = mp.MujocoCamera(self.arm, preset)
+        self.cam = Camera.from_params(preset.camera)
+        self._w = robot.position()
+
+    def read(self) -> np.ndarray:
+        q = self.robot.joints()
+        if q is None:
+            raise RuntimeError(f"--camera mujoco: {NO_JOINTS}")
+        self.arm.set_q(q)
+        self._w = self.robot.position()
+        return self.camera.render()
+
+    def true_px(self) -> tuple[float, float]:
+        """The exact projection of the hand in the last frame."""
+        p = self.cam.project(self._w)
+        return float(p[0]), float(p[1])
+
+    def close(self) -> None:
+        self.camera.close()
+
+
+NO_JOINTS = ("--camera mujoco renders the UR5 at the robot's joint angles: use --robot mujoco, "
+             "or --robot sim with robot.kinematics = \"arm\"")
 
 
 def frame_problem(width: int, height: int, preset: Preset) -> str | None:
@@ -367,30 +490,49 @@ class FolderCamera:
         pass
 
 
-def check_specs(camera: str, robot: str) -> None:
-    """ValueError (one line) for a --camera or --robot that cannot be opened, without opening."""
-    if robot != "sim" and not (robot.startswith("ur:") and len(robot) > 3):
-        raise ValueError(f"--robot {robot!r}: expected sim or ur:HOST")
+def check_specs(camera: str, robot: str, preset: Preset | None = None) -> None:
+    """ValueError (one line) for a --camera or --robot that cannot be opened, without opening;
+    with the preset, also a MuJoCo camera or robot this machine cannot run (no MuJoCo, no
+    renderer) or a MuJoCo camera without joint angles to render."""
+    if robot not in ("sim", "mujoco") and not (robot.startswith("ur:") and len(robot) > 3):
+        raise ValueError(f"--robot {robot!r}: expected sim, mujoco or ur:HOST")
     path = Path(camera)
-    if not (camera == "sim" or camera.isdigit() or path.is_dir() or "%" in camera
+    if not (camera in ("sim", "mujoco") or camera.isdigit() or path.is_dir() or "%" in camera
             or path.is_file()):
-        raise ValueError(f"--camera {camera!r}: expected sim, a device index, a video file, an "
-                         f"image pattern such as frames/%04d.png, or a folder of images")
+        raise ValueError(f"--camera {camera!r}: expected sim, mujoco, a device index, a video "
+                         f"file, an image pattern such as frames/%04d.png, or a folder of images")
+    if "mujoco" in (camera, robot):
+        try:
+            mp = _mujoco_plant()
+        except RuntimeError as exc:
+            raise ValueError(str(exc)) from None
+        if camera == "mujoco":
+            problem = mp.renderer_problem()
+            if problem is not None:
+                raise ValueError(f"--camera mujoco: {problem}")
+            if preset is not None and robot != "mujoco" and not (
+                    robot == "sim" and preset.robot.kinematics in ("arm", "mujoco")):
+                raise ValueError(NO_JOINTS)
 
 
 def open_robot(spec: str, preset: Preset) -> Robot:
-    """``sim`` or ``ur:HOST``."""
+    """``sim``, ``mujoco`` or ``ur:HOST``."""
     if spec == "sim":
         return SimRobot(preset)
+    if spec == "mujoco":
+        return MujocoRobot(preset)
     if spec.startswith("ur:") and len(spec) > 3:
         return URRobot(spec[3:], preset)
-    raise ValueError(f"--robot {spec!r}: expected sim or ur:HOST")
+    raise ValueError(f"--robot {spec!r}: expected sim, mujoco or ur:HOST")
 
 
 def open_camera(spec: str, preset: Preset, robot: Robot) -> CameraSource:
-    """``sim``, a device index, a video file, an image pattern (with %) or a folder of images."""
+    """``sim``, ``mujoco``, a device index, a video file, an image pattern (with %) or a folder
+    of images."""
     if spec == "sim":
         return SimCamera(preset, robot)
+    if spec == "mujoco":
+        return MujocoRigCamera(preset, robot)
     if spec.isdigit():
         return VideoCamera(int(spec), preset)
     path = Path(spec)
@@ -398,5 +540,5 @@ def open_camera(spec: str, preset: Preset, robot: Robot) -> CameraSource:
         return FolderCamera(path, preset)
     if "%" in spec or path.is_file():
         return VideoCamera(spec, preset)
-    raise ValueError(f"--camera {spec!r}: expected sim, a device index, a video file, an image "
-                     f"pattern such as frames/%04d.png, or a folder of images")
+    raise ValueError(f"--camera {spec!r}: expected sim, mujoco, a device index, a video file, "
+                     f"an image pattern such as frames/%04d.png, or a folder of images")

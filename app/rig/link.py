@@ -1,7 +1,7 @@
 """What the page's process and the loop's process share without a lock: one block of doubles.
 
 The block (a ``multiprocessing.RawArray``) holds the arm gate, the loop's heartbeat and, for the
-simulated arm, its speed command and hand position. No lock is shared: a process killed while
+simulated arm, its speed command, hand position and joint angles. No lock is shared: a process killed while
 holding one would block the other forever. Instead each slot has one writer, and a group of slots
 (a command, a position) is written under a sequence counter that is odd while it is being
 written (a seqlock): a reader that sees it odd or changed reads again, and a writer that died
@@ -31,7 +31,8 @@ BEAT = 3  # the end of the loop's last completed frame, monotonic s
 STEP_AT, PHASE = 4, 5  # when the loop entered its current phase, and which (PHASES)
 CMD_SEQ, CMD_AT, CMD_V = 6, 7, 8  # the sim arm's command: seq, stamp (monotonic s), v (3, mm/s)
 POS_SEQ, POS_AT, POS_W = 11, 12, 13  # the sim arm's hand: seq, stamp, W (3, mm)
-SIZE = 16
+Q_SEQ, Q_AT, Q = 16, 17, 18  # the sim arm's joint angles: seq, stamp, q (6, rad; NaN: none)
+SIZE = 24
 
 PHASES = ("idle", "camera.read()", "detect()", "the law", "the robot call", "waiting for the next "
           "frame")
@@ -128,4 +129,26 @@ class Link:
         g = read_group(self.a, POS_SEQ, 4)
         if g is None or g[0] == 0.0:
             raise RuntimeError("the simulated arm's position cannot be read")
+        if not np.isfinite(g[1:4]).all():
+            raise RuntimeError("the simulated arm's hand is not finite: its MuJoCo model went "
+                               "unstable (non-finite joint state)")
         return g[1:4]
+
+    def send_joints(self, q: np.ndarray | None, now: float | None = None) -> None:
+        stamp = time.monotonic() if now is None else now
+        values = np.full(6, np.nan) if q is None else np.asarray(q, dtype=float)
+        write_group(self.a, Q_SEQ, np.array([stamp, *values]))
+
+    def joints(self) -> np.ndarray | None:
+        """The simulated arm's joint angles, rad; None for a point hand or before the first."""
+        g = read_group(self.a, Q_SEQ, 7)
+        if g is None or g[0] == 0.0 or not np.isfinite(g[1:7]).all():
+            return None
+        return g[1:7]
+
+    def send_failure(self) -> None:
+        """The simulated arm failed: a non-finite hand (the loop's read is an error, so a stop)
+        and no joint angles."""
+        now = time.monotonic()
+        write_group(self.a, POS_SEQ, np.array([now, np.nan, np.nan, np.nan]))
+        self.send_joints(None, now)

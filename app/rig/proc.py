@@ -48,14 +48,15 @@ log = logging.getLogger("handeye.rig")
 PUBLISH_S = 1.0 / 15.0  # the child sends its state this often (the page redraws at 15 Hz)
 ANSWER_S = 1.0  # an Arm request waits this long for the loop's answer
 START_S = 60.0  # the child must be ready within this (imports and the law's compilation)
+SIMULATED = ("sim", "mujoco")  # robots simulated in the page's process (devices.SimArm)
 DevicesFactory = Callable[[Preset, L.Link, str, str], tuple[CameraSource, Robot]]
 
 
 def open_devices(preset: Preset, link: L.Link, camera: str, robot: str
                  ) -> tuple[CameraSource, Robot]:
-    """The child's devices: ``sim`` is the page's SimArm through the shared block (LinkedRobot);
-    a UR is opened in the child (its connection lives with the loop)."""
-    bot: Robot = LinkedRobot(link) if robot == "sim" else open_robot(robot, preset)
+    """The child's devices: ``sim`` and ``mujoco`` are the page's SimArm through the shared block
+    (LinkedRobot); a UR is opened in the child (its connection lives with the loop)."""
+    bot: Robot = LinkedRobot(link) if robot in SIMULATED else open_robot(robot, preset)
     return open_camera(camera, preset, bot), bot
 
 
@@ -166,7 +167,7 @@ class RigProcess:
         self.stops = StopLog()
         self.block = L.new_block()
         self.link = L.Link(self.block)
-        self.sim_arm = SimArm(preset, self.link) if robot == "sim" else None
+        self.sim_arm = SimArm(preset, self.link, robot=robot) if robot in SIMULATED else None
         ctx = mp.get_context("spawn")
         self._commands, child_commands = ctx.Pipe(duplex=False)[::-1]
         state_in, self._states_out = ctx.Pipe(duplex=False)

@@ -37,9 +37,13 @@ def add_rig_arguments(parser: argparse.ArgumentParser) -> None:
                              "used (a .toml path, a name in --presets-dir, or a built-in)")
     parser.add_argument("--presets-dir", type=Path, default=None, help="folder of your presets")
     parser.add_argument("--camera", default="sim",
-                        help="sim (the renderer, seeing the robot), a device index (0), a video "
-                             "file, an image pattern (frames/%%04d.png) or a folder of images")
-    parser.add_argument("--robot", default="sim", help="sim or ur:HOST (needs handeye[rig])")
+                        help="sim (the renderer, seeing the robot), mujoco (MuJoCo's rendering "
+                             "of the UR5, needs handeye[mujoco] and MUJOCO_GL), a device index "
+                             "(0), a video file, an image pattern (frames/%%04d.png) or a folder "
+                             "of images")
+    parser.add_argument("--robot", default="sim",
+                        help="sim, mujoco (the dynamic UR5, needs handeye[mujoco]) or ur:HOST "
+                             "(needs handeye[rig])")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a preset key (repeatable), e.g. camera.frame_period_s=0.04")
     parser.add_argument("--host", default=DEFAULT_HOST, help="address to listen on")
@@ -50,6 +54,7 @@ def add_rig_arguments(parser: argparse.ArgumentParser) -> None:
 
 def cmd_rig(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    logging.getLogger("OpenGL").setLevel(logging.WARNING)  # PyOpenGL's notices (MuJoCo's GL)
     problem = bind_problem(args.host)
     if problem:
         print(f"handeye-dashboard: {problem}", file=sys.stderr)
@@ -62,14 +67,14 @@ def cmd_rig(args: argparse.Namespace) -> int:
     source, preset = resolve_preset(args)  # --preset with its --set overrides, as every command
     name = Path(source.removeprefix("builtin:")).stem
     try:
-        check_specs(args.camera, args.robot)
+        check_specs(args.camera, args.robot, preset)
         check_output_folder("--record-dir", args.record_dir)  # Record must not fail later
         _, base = resolve_preset(args, over={})
         preset, notes = rig_preset(preset, base, set(overrides(args)), args.robot)
         for note in notes:
             print(f"handeye rig: {note}", flush=True)
         print(f"handeye rig: camera {args.camera}, robot {args.robot}"
-              f"{' (simulated in this process)' if args.robot == 'sim' else ''}; the control loop "
+              f"{' (simulated in this process)' if args.robot in ('sim', 'mujoco') else ''}; the control loop "
               f"runs in its own process, the watchdog here", flush=True)
         loop = RigProcess(preset, args.camera, args.robot)
         loop.start()  # the devices open in the loop's process: a failure is one line here
