@@ -239,6 +239,9 @@ class MujocoCamera:
             self.renderer = self.plant.mujoco.Renderer(self.plant.model, self.size[1],
                                                        self.size[0])
             self._model = self.plant.model
+        # the camera's world pose from the model's (set_pose): mj_kinematics (set_q) leaves it
+        mj = self.plant.mujoco
+        mj.mj_camlight(self.plant.model, self.plant.data)
         self.renderer.update_scene(self.plant.data, camera="eye")
         rgb = self.renderer.render()
         # ITU-R BT.601 luma, as OpenCV's RGB2GRAY

@@ -14,6 +14,7 @@ import pytest
 
 from handeye_core.arm import Arm
 from handeye_core.batch import run_batch
+from handeye_core.camera import Camera
 from handeye_core.errors import PresetError
 from handeye_core.params import Preset
 from handeye_core.sim import Simulation
@@ -196,3 +197,73 @@ def test_no_renderer_is_one_line_and_exit_2(tmp_path):
     assert out.returncode == 2
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and "MUJOCO_GL" in lines[0], out.stderr
+
+
+def _look_at(centre: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """World -> camera rotation of a camera at centre whose optical axis (z) points at point."""
+    z = (point - centre) / np.linalg.norm(point - centre)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    return np.vstack([x, np.cross(z, x), z])
+
+
+def _segment_line_distance(a: np.ndarray, b: np.ndarray, c: np.ndarray, w: np.ndarray) -> float:
+    """Least distance between segment ab and segment cw (sampled finely, mm)."""
+    s = np.linspace(0.0, 1.0, 401)
+    p = a + s[:, None] * (b - a)
+    q = c + s[:, None] * (w - c)
+    return float(np.min(np.linalg.norm(p[:, None, :] - q[None, :, :], axis=2)))
+
+
+def test_the_arm_hiding_the_marker_gives_lost_frames_and_the_law_the_last_measurement():
+    """A camera bump puts the camera behind the upper arm, looking at the marker through it: the
+    rendered frames have no marker (lost, counted), the law is given the last measurement, and
+    the run goes on (camera.max_lost_frames allows it). The occlusion is checked by geometry:
+    the line of sight passes the upper arm's axis closer than its capsule's radius less the
+    marker's."""
+    from scipy.spatial.transform import Rotation
+
+    from handeye_core.events import camera_of
+    from handeye_core.ur5_mjcf import LINK_RADIUS_M
+
+    _renderer_or_skip()
+    base = {**BASE, "robot": {"kinematics": "arm", "start_px": (2.0, 0.0)},
+            "camera": {"frame_period_s": 0.02, "measure": "mujoco", "max_lost_frames": 1000},
+            "scenario": {"duration_s": 1.0, "circle": {"radius_px": 2.0}},
+            "noise": {"sigma_px": 0.0}}
+    p = Preset.model_validate(base)
+    sim = Simulation(p)
+    w0 = sim._m.s[0, K.S_W:K.S_W + 3].copy()
+    q0 = sim._m.s[0, K.S_Q:K.S_Q + 6].copy()
+    frames = Arm.from_params(p.arm).frames_world_mm(q0)
+    shoulder, elbow = frames[1, :3, 3], frames[2, :3, 3]  # link2's capsule: the upper arm
+    mid = (shoulder + elbow) / 2
+    cam = Camera.from_params(p.camera)
+    dist = float(np.linalg.norm(cam.centre_mm - w0))
+    centre = w0 + dist * (mid - w0) / np.linalg.norm(mid - w0)
+    R_new = _look_at(centre, w0)
+    turn = cam.R @ R_new.T  # events.pose_after: R_new = turn.T @ R, turn = Rx Ry Rz
+    rotation = Rotation.from_matrix(turn).as_euler("XYZ", degrees=True)
+    bump = {"kind": "camera_bump", "t0_s": 0.4, "rotation_deg": tuple(rotation),
+            "translation_mm": tuple(centre - cam.centre_mm)}
+    p = Preset.model_validate({**base, "disturbance": [bump]})
+    moved = camera_of(p, 0.5)
+    np.testing.assert_allclose(moved.R, R_new, atol=1e-9)
+    np.testing.assert_allclose(moved.centre_mm, centre, atol=1e-6)
+    run = Simulation(p).run()
+    rows = run.trace.data
+    lost = rows[:, -1]
+    after = rows[:, 0] >= 0.4 - 1e-9
+    assert run.metrics.status == "finished"
+    assert lost[~after].max() == 0.0  # seen from the nominal camera
+    assert lost[after].min() == 1.0  # hidden behind the upper arm on every frame after the bump
+    assert run.metrics.lost_frames == int(after.sum())
+    held = rows[np.flatnonzero(~after)[-1], 3:5]
+    np.testing.assert_array_equal(rows[after, 3:5], np.broadcast_to(held, (after.sum(), 2)))
+    # the geometry: every frame's line of sight passes through the upper arm's capsule
+    arm = Arm.from_params(p.arm)
+    for w in rows[after, 9:12][::10]:
+        q = arm.solve(w, q0)[0]
+        f = arm.frames_world_mm(q)
+        gap = _segment_line_distance(f[1, :3, 3], f[2, :3, 3], centre, w)
+        assert gap < 1000.0 * LINK_RADIUS_M[1] - p.marker.size_mm / 2
