@@ -200,6 +200,8 @@ class MujocoArm:
                           qn, self.ring, self.k, d.ctrl)
             self.k += 1
             mj.mj_step(m, d)
+        # mj_step leaves the bodies (the flange) where its last step started: put them at qpos
+        mj.mj_kinematics(m, d)
         return bool(np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all())
 
     def hand_mm(self) -> np.ndarray:

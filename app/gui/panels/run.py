@@ -19,6 +19,11 @@ from app.runtime.runner import SPEEDS, Runner, RunView
 
 RUN_BUTTONS = ("Play", "Pause", "Step", "Reset")
 ARM_ONLY = ("arm.joint_speed_limit_deg_s", "arm.damping")  # fields used by arm kinematics only
+#: The dynamic arm's keys ([mujoco], from its model), shown with robot.kinematics = "mujoco" only.
+MUJOCO_ONLY = tuple(f"mujoco.{name}" for name in P.MujocoParams.model_fields)
+#: Their labels say they are MuJoCo's (a bare "timestep" reads as sim.dt_s); unit from the model.
+MUJOCO_LABELS = {"timestep_s": "MuJoCo timestep (s)", "servo_bandwidth_hz": "servo bandwidth (Hz)",
+                 "servo_delay_s": "servo delay (s)"}
 
 
 def speed_label(speed: float) -> str:
@@ -150,6 +155,11 @@ class SetupPanel:
             add(gui, P.ArmParams, "joint_speed_limit_deg_s", "arm.joint_speed_limit_deg_s")
             add(gui, P.ArmParams, "damping", "arm.damping")
             add(gui, P.ControllerParams, "substeps", "controller.substeps")
+            # The dynamic arm only (robot.kinematics = "mujoco", docs/mujoco.md):
+            for key in MUJOCO_ONLY:
+                name = key.split(".", 1)[1]
+                self.controls[key] = add_control(gui, editor, P.MujocoParams, name, key,
+                                                 label=MUJOCO_LABELS.get(name))
         with gui.add_folder("Camera pose", expand_by_default=True):
             gui.add_markdown("Drag the gizmo on the camera frustum in the 3D view to move the "
                              "camera while the hand tracks: no recalibration.")
@@ -174,3 +184,6 @@ class SetupPanel:
         for key in ARM_ONLY:
             for h in self.controls[key].handles:
                 h.visible = arm
+        for key in MUJOCO_ONLY:
+            for h in self.controls[key].handles:
+                h.visible = preset.robot.kinematics == "mujoco"
