@@ -267,3 +267,51 @@ def test_the_arm_hiding_the_marker_gives_lost_frames_and_the_law_the_last_measur
         f = arm.frames_world_mm(q)
         gap = _segment_line_distance(f[1, :3, 3], f[2, :3, 3], centre, w)
         assert gap < 1000.0 * LINK_RADIUS_M[1] - p.marker.size_mm / 2
+
+
+# -- the batch engine's jobs, in-process and on Dask ----------------------------------------------
+MJ_SETS = ["--set", "robot.kinematics=mujoco", "--set", "camera.frame_period_s=0.02",
+           "--set", "mujoco.servo_delay_s=0.02", "--set", "metrics.settle_s=1"]
+
+
+@pytest.mark.parametrize("job", ["study", "sweep", "tune"])
+def test_a_study_sweep_and_tune_of_the_dynamic_arm_on_a_local_cluster_equal_in_process(
+        tmp_path, job):
+    """The dynamic arm is a member of the batch engine like any other: the CLI's study, sweep
+    and tune give the same output on a Dask LocalCluster (--workers 2) as in this process."""
+    pytest.importorskip("distributed")
+    import tomllib
+
+    from app.cli.main import main
+
+    args = {
+        "study": ["study", "robustness", "paper-simulation", "--yaw", "-10:10:2", "--pitch",
+                  "0:0:1", "--duration", "2"],
+        "sweep": ["sweep", "paper-simulation", "--grid", "controller.*.k0=40:80:2",
+                  "--set", "scenario.duration_s=2"],
+        "tune": ["tune", "paper-simulation", "--gains", "controller.*.k0", "--generations", "1",
+                 "--budget-s", "600", "--seeds", "1", "--duration", "6", "--popsize", "3",
+                 "--write-unchanged"],
+    }[job] + MJ_SETS
+    out = {"study": "study", "sweep": "sweep.csv", "tune": "tuned.toml"}[job]
+    here, there = tmp_path / "here", tmp_path / "there"
+    here.mkdir()
+    there.mkdir()
+    assert main([*args, "--out", str(here / out)]) == 0
+    assert main([*args, "--out", str(there / out), "--workers", "2", "--chunk-size", "1"]) == 0
+    if job == "study":
+        a = (here / out / "robustness.csv").read_text()
+        assert a == (there / out / "robustness.csv").read_text()
+        assert a.count("\n") == 3 and ",finished," in a  # header, two poses, runs that ran
+    elif job == "sweep":
+        assert (here / out).read_bytes() == (there / out).read_bytes()
+    else:
+        def tuned(path):
+            data = tomllib.loads(path.read_text())
+            meta = data["meta"].pop("tuned")
+            for volatile in ("elapsed_s", "stopped", "budget_s"):
+                meta.pop(volatile)
+            return data, meta
+
+        assert tuned(here / out) == tuned(there / out)
+        assert tomllib.loads((here / out).read_text())["robot"]["kinematics"] == "mujoco"
