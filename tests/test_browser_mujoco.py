@@ -88,6 +88,12 @@ def test_the_mujoco_keys_are_on_screen_and_a_typed_bandwidth_reaches_the_servos(
     box.press("Enter")
     wait_for(lambda: dash.runner.preset.mujoco.servo_bandwidth_hz == 35.0, timeout_s=60.0,
              what="the typed bandwidth in the running preset")
+    # a timestep that does not divide the 40 ms frame is refused in one line, nothing changed
+    step = row_input(page, dash.setup.controls["mujoco.timestep_s"].handles[0]).last
+    step.fill("0.003")
+    step.press("Enter")
+    page.get_by_text("does not divide the camera frame").first.wait_for(timeout=60_000)
+    assert dash.runner.preset.mujoco.timestep_s == 0.002
     _paused_after(dash, dash.runner.view().t + 0.2)
     m = _loop(dash).plant.model
     d = mujoco.MjData(m)
@@ -158,6 +164,8 @@ def test_the_image_panel_shows_the_rendered_frame(app, page):
         return bool(np.median(near_frame) < 12 and np.median(near_plain) > 30)
 
     wait_for(matches, timeout_s=60.0, what="the panel to show the rendered frame")
+    page.add_style_tag(content=".mantine-Notification-root { display: none !important; }")
+    page.wait_for_timeout(1500)  # the toasts out of the picture, the 3D view redrawn
     page.screenshot(path=str(_shot("mujoco-image-panel")))
 
 
