@@ -233,3 +233,36 @@ def test_the_rig_process_runs_the_mujoco_arm_in_the_page_process_and_stops_it():
         assert np.array_equal(rig.sim_arm.sim.command, np.zeros(3))
     finally:
         rig.close()
+
+
+def test_the_rig_process_renders_the_page_process_arm_with_a_mujoco_camera():
+    """--camera mujoco --robot mujoco in the rig's processes: the loop's process renders the arm
+    at the joint angles the page's MuJoCo arm publishes, finds the marker there, and drives it."""
+    _renderer_or_skip()
+    from app.rig.proc import RigProcess
+
+    # rendering in software takes about 0.1-0.3 s a frame here: a slow camera, a wide margin
+    p = _preset(**{"camera.frame_period_s": 0.2, "controller.substeps": 200,
+                   "rig.deadline_margin_s": 2.0, "rig.command_expiry_s": 2.0,
+                   "noise.sigma_px": 0.0})
+    rig = RigProcess(p, "mujoco", "mujoco")
+    try:
+        rig.start(timeout_s=240.0)
+        wait_for(lambda: rig.detection is not None and rig.detection.found, 60.0,
+                 "a detection in a rendered frame")
+        assert rig.frame.shape == tuple(reversed(p.camera.image_size_px))
+        rows = rig.snapshot()
+        det = rows[:, [INDEX["pm_x"], INDEX["pm_y"]]] - rows[:, [INDEX["p_x"], INDEX["p_y"]]]
+        assert np.nanmax(np.abs(det)) < 0.6  # the rendered marker where the hand projects
+        w = rig.sim_arm.sim.position()
+        why = ["not tried"]
+
+        def arm() -> bool:
+            why[0] = rig.arm()
+            return not why[0]
+
+        wait_for(arm, 60.0, f"Arm to be accepted (last refusal: {why[0]})")
+        wait_for(lambda: np.linalg.norm(rig.sim_arm.sim.position() - w) > 5.0, 60.0,
+                 "the arm to move")
+    finally:
+        rig.close()
