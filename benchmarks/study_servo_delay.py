@@ -16,6 +16,10 @@ printout):
 - evaluation: the paper's gains, K and R on every pose, on the kinematic arm and on the dynamic
   arm at each servo delay of ``--delays`` (ms), seed 0 (the tunes used seed 1: unseen noise).
 
+Then, as a wider look at the nominal pose, ``--presets`` (shipped presets) on the kinematic arm
+and on the dynamic arm without and with the largest delay (one batch, ``run_batch``): their
+steady RMS per axis.
+
 A pose holds when its run catches the target (no divergence) and its steady RMS (worse axis)
 is within ``--max-rms`` px (the paper preset's own ``expect.max_steady_rms_px``).
 
@@ -35,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from handeye_core.batch import run_batch
 from handeye_core.params import Preset
 from handeye_core.presets import load_builtin, save, to_dict
 from handeye_core.robust import pose_grid, robust_tune
@@ -79,21 +84,27 @@ def figure(path: Path, delays: list[float], table: dict[str, dict[str, dict[str,
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.8))
     xs = list(range(len(delays) + 1))
     labels = ["kinematic\narm"] + [f"MuJoCo\n{d:g} ms" for d in delays]
-    marks = {"paper gains": "o-", "tuned on the kinematic arm": "s-",
-             "retuned on the dynamic arm": "^-"}
+    # distinct styles, so that two gain sets with the same figures both show
+    styles = {"paper gains": dict(marker="o", ls="-", ms=6),
+              "tuned on the kinematic arm": dict(marker="s", ls="--", ms=11, mfc="none", mew=2),
+              "retuned on the dynamic arm": dict(marker="^", ls="-", ms=6)}
     for name, row in table.items():
         cols = ["kinematic"] + [f"{d:g}" for d in delays]
         worst = [row[c]["worst"] if row[c]["caught"] == row[c]["poses"] else np.nan
                  for c in cols]
         held = [row[c]["held"] for c in cols]
-        ax1.plot(xs, worst, marks.get(name, "o-"), label=name)
-        ax2.plot(xs, held, marks.get(name, "o-"), label=name)
+        ax1.plot(xs, worst, label=name, **styles.get(name, {}))
+        ax2.plot(xs, held, label=name, **styles.get(name, {}))
     ax1.axhline(max_rms, color="grey", ls=":", lw=1)
     ax1.set_yscale("log")
+    ax1.yaxis.set_major_locator(matplotlib.ticker.FixedLocator([1, 2, 5, 10, 20, 50, 100]))
+    ax1.yaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
+    ax1.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax1.set_ylabel("worst pose's steady RMS, px\n(gap: a pose not caught)")
     poses = next(iter(next(iter(table.values())).values()))["poses"]
     ax2.set_ylim(-0.5, poses + 0.5)
@@ -109,6 +120,34 @@ def figure(path: Path, delays: list[float], table: dict[str, dict[str, dict[str,
     plt.close(fig)
 
 
+PRESETS = "paper-simulation,paper-simulation-tuned,ladrc-circle,square-arm,ibvs-circle"
+
+
+def presets_table(names: list[str], delay_ms: float, bandwidth_hz: float,
+                  duration_s: float) -> None:
+    """Steady RMS (x / y, px) of shipped presets on the UR5 with a 20 ms camera: the kinematic
+    arm, the dynamic arm with no delay and with ``delay_ms``."""
+    cols = [None, 0.0, delay_ms]
+    runs = []
+    for name in names:
+        base = load_builtin(name, {**BASE_OVERRIDES, "scenario.duration_s": duration_s,
+                                   "metrics.settle_s": min(8.0, duration_s / 2)})
+        runs += [plant(base, d, bandwidth_hz) for d in cols]
+    t = time.perf_counter()
+    result = run_batch(runs)
+    print(f"\nshipped presets at the nominal pose, steady RMS x / y px ({duration_s:g} s, "
+          f"steady from {min(8.0, duration_s / 2):g} s; {len(runs)} runs, "
+          f"{time.perf_counter() - t:.0f} s):\n")
+    print(f"| preset | kinematic arm | MuJoCo, 0 ms | MuJoCo, {delay_ms:g} ms |")
+    print("|---|---|---|---|")
+    for i, name in enumerate(names):
+        cells = []
+        for m in result.metrics[3 * i:3 * i + 3]:
+            rx, ry = m.steady_rms_px
+            cells.append(f"{m.status}" if rx is None else f"{rx:.2f} / {ry:.2f}")
+        print(f"| {name} | " + " | ".join(cells) + " |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--grid", default="-20:20:3", help="yaw and pitch A:B:N, deg")
@@ -120,6 +159,8 @@ def main() -> None:
     ap.add_argument("--max-rms", type=float, default=2.0, help="a pose holds within this, px")
     ap.add_argument("--figure", default=str(ROOT / "docs" / "mujoco-delay-study.png"))
     ap.add_argument("--save-retuned", default="", help="write tune R as a preset here")
+    ap.add_argument("--presets", default=PRESETS, help="the nominal-pose table's presets ('' "
+                    "for none)")
     args = ap.parse_args()
     delays = [float(d) for d in args.delays.split(",")]
     t_all = time.perf_counter()
@@ -183,6 +224,8 @@ def main() -> None:
         print(f"\nwrote {args.figure}")
     except ImportError:
         print("\nno figure: matplotlib is not installed (pip install -e \".[report]\")")
+    if args.presets:
+        presets_table(args.presets.split(","), max(delays), args.bandwidth, args.duration)
     print(f"total {time.perf_counter() - t_all:.0f} s")
 
 
