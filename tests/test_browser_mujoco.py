@@ -107,8 +107,6 @@ def test_the_mujoco_keys_are_on_screen_and_a_typed_bandwidth_reaches_the_servos(
 
 
 def test_the_scene_arm_is_where_mujoco_has_its_bodies(app, page):
-    from app.gui.widgets.ur5 import arm_instances
-
     dash, _ = app
     _paused_after(dash, dash.runner.view().t + 0.5)
     dash.render_once()
@@ -120,8 +118,7 @@ def test_the_scene_arm_is_where_mujoco_has_its_bodies(app, page):
     for i in range(6):  # the housing of joint i+1 sits at body link(i+1)'s origin
         body = model.body(f"link{i + 1}").id
         np.testing.assert_allclose(shown[i], data.xpos[body], atol=1e-6)
-    assert dash.runner.view().q is not None
-    assert len(arm_instances(np.zeros((7, 4, 4)))[1]) == len(shown)
+    np.testing.assert_array_equal(dash.runner.view().q, _loop(dash).plant.data.qpos)
 
 
 _PANEL_PIXELS = """() => {
