@@ -200,6 +200,8 @@ class MujocoArm:
                           qn, self.ring, self.k, d.ctrl)
             self.k += 1
             mj.mj_step(m, d)
+        # mj_step leaves the bodies (the flange) where its last step started: put them at qpos
+        mj.mj_kinematics(m, d)
         return bool(np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all())
 
     def hand_mm(self) -> np.ndarray:
@@ -239,6 +241,9 @@ class MujocoCamera:
             self.renderer = self.plant.mujoco.Renderer(self.plant.model, self.size[1],
                                                        self.size[0])
             self._model = self.plant.model
+        # the camera's world pose from the model's (set_pose): mj_kinematics (set_q) leaves it
+        mj = self.plant.mujoco
+        mj.mj_camlight(self.plant.model, self.plant.data)
         self.renderer.update_scene(self.plant.data, camera="eye")
         rgb = self.renderer.render()
         # ITU-R BT.601 luma, as OpenCV's RGB2GRAY
