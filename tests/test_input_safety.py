@@ -252,9 +252,9 @@ CASES = [
     ("echo-set-value", ["run", "paper-simulation", "--set", "scenario.kind=" + "a" * 300],
      "scenario.kind: must be one of", 2),
     ("echo-rig-camera", ["rig", "--camera", "a" * 300, "--port", "0"],
-     "expected sim, a device index", 2),
-    ("echo-rig-robot", ["rig", "--robot", "a" * 300, "--port", "0"], "expected sim or ur:HOST",
-     2),
+     "expected sim, mujoco, a device index", 2),
+    ("echo-rig-robot", ["rig", "--robot", "a" * 300, "--port", "0"],
+     "expected sim, mujoco or ur:HOST", 2),
     ("echo-rig-camera-pattern", ["rig", "--camera", "{d}/" + "a" * 300 + "/%04d.png", "--port",
                                  "0"], "OpenCV cannot open it", 2),
     # serve --allow-origin
