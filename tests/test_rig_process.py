@@ -154,8 +154,12 @@ def test_a_sigkilled_rig_loop_is_reported_and_the_arm_stops():
     try:
         _armed_and_moving(rig)
         os.kill(rig.child.pid, signal.SIGKILL)
-        wait_for(lambda: not rig.armed, 5.0, "the watchdog to see the dead loop")
-        assert _last_reason(rig) == "watchdog: the control loop's process ended (exit code -9)"
+        # under load the missed period may be seen first (the heartbeat stops before the
+        # kernel has reaped the child): the death is then reported right after it
+        wait_for(lambda: _last_reason(rig) ==
+                 "watchdog: the control loop's process ended (exit code -9)", 5.0,
+                 "the watchdog to report the dead loop")
+        assert not rig.armed
         assert _still(rig.sim_arm)
         assert rig.arm() == "the control loop's process ended (exit code -9)"
     finally:
