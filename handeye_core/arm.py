@@ -27,6 +27,8 @@ __all__ = [
     "UR5_A_M",
     "UR5_D_M",
     "UR5_ALPHA_RAD",
+    "UR5_COS_ALPHA",
+    "UR5_SIN_ALPHA",
     "JOINT_LIMITS_RAD",
     "UR5_REACH_MM",
     "fk_frames",
@@ -48,12 +50,11 @@ JOINT_LIMITS_RAD: np.ndarray = np.tile([-2.0 * math.pi, 2.0 * math.pi], (6, 1))
 UR5_REACH_MM: float = 850.0
 """Published UR5 reach [mm] (distance from the shoulder the flange can get to)."""
 
-for _const in (UR5_A_M, UR5_D_M, UR5_ALPHA_RAD, JOINT_LIMITS_RAD):
+#: cos/sin of the twists with the round-off of cos(pi/2) snapped to exact 0 (the kernel's too).
+UR5_COS_ALPHA = np.where(np.abs(np.cos(UR5_ALPHA_RAD)) < 1e-12, 0.0, np.cos(UR5_ALPHA_RAD))
+UR5_SIN_ALPHA = np.where(np.abs(np.sin(UR5_ALPHA_RAD)) < 1e-12, 0.0, np.sin(UR5_ALPHA_RAD))
+for _const in (UR5_A_M, UR5_D_M, UR5_ALPHA_RAD, JOINT_LIMITS_RAD, UR5_COS_ALPHA, UR5_SIN_ALPHA):
     _const.setflags(write=False)
-
-# cos/sin of the twists with the round-off of cos(pi/2) snapped to exact 0.
-_COS_ALPHA = np.where(np.abs(np.cos(UR5_ALPHA_RAD)) < 1e-12, 0.0, np.cos(UR5_ALPHA_RAD))
-_SIN_ALPHA = np.where(np.abs(np.sin(UR5_ALPHA_RAD)) < 1e-12, 0.0, np.sin(UR5_ALPHA_RAD))
 _Q_LO = np.ascontiguousarray(JOINT_LIMITS_RAD[:, 0])
 _Q_HI = np.ascontiguousarray(JOINT_LIMITS_RAD[:, 1])
 _EYE4 = np.eye(4)
@@ -86,15 +87,15 @@ def _link_transforms(q: np.ndarray) -> np.ndarray:
     st = np.sin(q)
     A = np.zeros((6, 4, 4))
     A[:, 0, 0] = ct
-    A[:, 0, 1] = -st * _COS_ALPHA
-    A[:, 0, 2] = st * _SIN_ALPHA
+    A[:, 0, 1] = -st * UR5_COS_ALPHA
+    A[:, 0, 2] = st * UR5_SIN_ALPHA
     A[:, 0, 3] = UR5_A_M * ct
     A[:, 1, 0] = st
-    A[:, 1, 1] = ct * _COS_ALPHA
-    A[:, 1, 2] = -ct * _SIN_ALPHA
+    A[:, 1, 1] = ct * UR5_COS_ALPHA
+    A[:, 1, 2] = -ct * UR5_SIN_ALPHA
     A[:, 1, 3] = UR5_A_M * st
-    A[:, 2, 1] = _SIN_ALPHA
-    A[:, 2, 2] = _COS_ALPHA
+    A[:, 2, 1] = UR5_SIN_ALPHA
+    A[:, 2, 2] = UR5_COS_ALPHA
     A[:, 2, 3] = UR5_D_M
     A[:, 3, 3] = 1.0
     return A

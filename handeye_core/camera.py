@@ -12,6 +12,11 @@ import numpy as np
 from .params import CameraParams
 from .rotations import from_euler
 
+#: A point is in front of the camera when its depth (camera z) is above this, mm: every loop's
+#: "the camera sees the hand" rule and image mode's render (a smaller depth would blow up the
+#: projection x / z).
+IN_FRONT_MM = 1e-6
+
 
 def rotation_from_euler(seq: str, angles_deg: tuple[float, float, float]) -> np.ndarray:
     """3x3 rotation matrix of an Euler sequence (scipy convention: upper case = intrinsic)."""

@@ -37,6 +37,7 @@ from .batch import run_batch
 from .errors import PresetError
 from .metrics import Metrics
 from .presets import preset_from_dict
+from .status import RunStatus
 
 #: Most members in one chunk (bounds a chunk's memory: its presets and the batch state).
 MAX_CHUNK = 1024
@@ -252,7 +253,7 @@ class Runs:
             self.finished += len(batch)
             for j, m in enumerate(batch):
                 yield Done(start + j, m, res.metrics[j], res.problems[j])
-            if any(m is not None and m.status == "running" for m in res.metrics):
+            if any(m is not None and m.status == RunStatus.RUNNING.word for m in res.metrics):
                 self.stopped = True
                 return
         self._report(self._fraction(self.finished))

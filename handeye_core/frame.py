@@ -21,10 +21,12 @@ import math
 from .command import limit
 from .controllers import law_reset, law_update
 from .jit import njit
+from .status import RunStatus
 
 LINE = 101  # delay line capacity: camera.delay_frames <= 100, plus the newest frame
-# a run's status (kernel.py's S_STATUS); LOST: image mode's marker not detected
-RUNNING, FINISHED, REACHED, DIVERGED, LOST = 0, 1, 2, 3, 4
+# a run's status (kernel.py's S_STATUS) as the ints numba compiles, from the one enum
+RUNNING, FINISHED, REACHED, DIVERGED, LOST = (int(s) for s in (
+    RunStatus.RUNNING, RunStatus.FINISHED, RunStatus.REACHED, RunStatus.DIVERGED, RunStatus.LOST))
 
 
 @njit(cache=True, inline="always")

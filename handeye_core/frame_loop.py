@@ -29,7 +29,7 @@ from typing import Protocol
 import numpy as np
 
 from . import kernel as K
-from .camera import Camera
+from .camera import IN_FRONT_MM, Camera
 from .events import camera_at, measurement_at
 from .frame import control, delay_push, verdict
 from .imaging import Detection, Renderer, measure
@@ -58,7 +58,7 @@ class ExactProjection:
 
     def __call__(self, w_mm: np.ndarray) -> Detection:
         c = self.cam.to_camera(w_mm)
-        if not c[2] > 1e-6:
+        if not c[2] > IN_FRONT_MM:
             return Detection(False, why="behind the camera")
         return Detection(True, self.cam.fx * c[0] / c[2], self.cam.fy * c[1] / c[2])
 
@@ -140,7 +140,7 @@ class FrameLoop:
                 if bump >= 0 and hasattr(self.measure, "set_pose"):
                     self.measure.set_pose(np.array(r).reshape(3, 3), np.array([tx, ty, tz]))
             zc = r[6] * wx + r[7] * wy + r[8] * wz + tz
-            if zc > 1e-6:
+            if zc > IN_FRONT_MM:
                 px = fx * (r[0] * wx + r[1] * wy + r[2] * wz + tx) / zc
                 py = fy * (r[3] * wx + r[4] * wy + r[5] * wz + ty) / zc
             else:
@@ -182,12 +182,12 @@ class FrameLoop:
             self.last_lost = lost
             rows += 1
             s[K.S_FRAME] += 1.0
-            if zc > 1e-6:
+            if zc > IN_FRONT_MM:
                 K._metrics_add(m, pf, t, px - rx, py - ry, ux, uy)
                 K._limits_add(m, px, py, ux, uy, dx, dy)
                 if nev:
                     K._events_add(m, ev, nev, t, fdt, band, px - rx, py - ry)
-            stop = verdict(b, bu, reach, zc > 1e-6, px, py, mx, my, rx, ry, ux, uy, final)
+            stop = verdict(b, bu, reach, zc > IN_FRONT_MM, px, py, mx, my, rx, ry, ux, uy, final)
             if stop != K.RUNNING:
                 s[K.S_STATUS], s[K.S_EVENT_T] = stop, t
                 if stop == K.DIVERGED:

@@ -34,6 +34,7 @@ from .errors import PresetError
 from .limits import MAX_JOB_STEPS, MAX_RECORDED_STEPS, MAX_RUN_STEPS, check_steps, run_steps
 from .params import AXIS_INDEX, Preset
 from .sweep import with_values
+from .status import RunStatus
 
 INPUTS = ("reference", "disturbance")
 AXES = ("x", "y")
@@ -201,7 +202,7 @@ def measure(base: Preset, req: BodeRequest) -> list[Curve]:
         keep = int(round(req.periods * fs / f))
         curve.freqs_hz.append(f)
         curve.status.append(status)
-        if status != "finished" or len(rows) < keep:
+        if status != RunStatus.FINISHED.word or len(rows) < keep:
             curve.gain_db.append(math.nan)
             curve.phase_deg.append(math.nan)
             curve.distortion.append(math.nan)

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .camera import Camera
+from .camera import IN_FRONT_MM, Camera
 from .params import MarkerParams
 
 SHIFT = 8  # fractional bits of the polygon's vertices (1/256 px)
@@ -75,7 +75,7 @@ def rim_points(cam: Camera, w_mm: np.ndarray, diameter_mm: float) -> np.ndarray 
     c = cam.to_camera(w_mm)
     x, y, z = float(c[0]), float(c[1]), float(c[2])
     dist = math.sqrt(x * x + y * y + z * z)
-    if not z > 1e-6:
+    if not z > IN_FRONT_MM:
         return None
     nx, ny, nz = x / dist, y / dist, z / dist  # the disc's normal, along the line of sight
     # a = n x e_y (or n x e_x near the vertical), b = n x a: the disc's two in-plane axes
@@ -87,7 +87,7 @@ def rim_points(cam: Camera, w_mm: np.ndarray, diameter_mm: float) -> np.ndarray 
     k = int(min(max(RIM_MIN, 4 * math.ceil(cam.fx * diameter_mm / z)), RIM_MAX))
     cos, sin = _unit_circle(k)
     rim = c + r * (cos * np.asarray(a) + sin * np.asarray(b))
-    if not (rim[:, 2] > 1e-6).all():
+    if not (rim[:, 2] > IN_FRONT_MM).all():
         return None
     cx, cy = principal_point(cam.width, cam.height)
     return np.stack([cam.fx * rim[:, 0] / rim[:, 2] + cx, cam.fy * rim[:, 1] / rim[:, 2] + cy], 1)

@@ -40,6 +40,8 @@ import math
 
 import numpy as np
 
+from .arm import UR5_A_M, UR5_COS_ALPHA, UR5_D_M, UR5_SIN_ALPHA
+from .camera import IN_FRONT_MM
 from .command import frame_limits
 from .events import EV_CAM, N_EV, N_EVF, camera_at, hand_at, measurement_at, window_of
 from .frame import (DIVERGED, FINISHED, LINE, LOST, REACHED, RUNNING, control,  # noqa: F401
@@ -48,6 +50,7 @@ from .jit import njit, overload, prange, typeof, types
 from .params import MAX_DISTURBANCES
 from .raster import FOUND, MK_H, MK_W, N_FBUF, N_MK, NOT_FOUND, scratch_size
 from .raster import measure as marker_measure
+from .scenario_kinds import FACTS as SCENARIO_FACTS
 
 # -- layout of the member arrays (members.py fills them) -------------------------------------------
 PF_CAM = 0  # 14: R row-major (9), t (3) mm, fx, fy px
@@ -66,7 +69,9 @@ N_PF = PF_MK + N_MK
 PI_LAW, PI_KIN, PI_SUB, PI_SPF, PI_DELAY, PI_IX, PI_IY, PI_SCEN, PI_NWP, PI_NEV = range(10)
 PI_IMAGE, PI_MAX_LOST = 10, 11  # 1: camera.measure = "image"; camera.max_lost_frames
 N_PI = 12
-SCEN_CIRCLE, SCEN_STEPS, SCEN_FIGURE8, SCEN_SQUARE, SCEN_SINE = range(5)
+# the kernel's id of every scenario kind, from the one table (scenario_kinds.py)
+SCEN_CIRCLE, SCEN_STEPS, SCEN_FIGURE8, SCEN_SQUARE, SCEN_SINE = (
+    SCENARIO_FACTS[k].scen_id for k in ("circle", "steps", "figure8", "square", "sine"))
 KIN_POINT, KIN_ARM = 0, 1
 # state
 S_T, S_T0, S_K, S_FRAME, S_STATUS, S_EVENT_T, S_REASON, S_FRESH = range(8)
@@ -90,11 +95,12 @@ N_COLUMNS = 18  # handeye_core.trace.COLUMNS
 LOST_COLUMN = N_COLUMNS  # image members' rows carry one more column: 1.0 on a lost frame
 N_IMAGE_COLUMNS = N_COLUMNS + 1  # handeye_core.trace.IMAGE_COLUMNS
 
-# UR5 standard DH (arm.py holds the published values; copied as constants for the kernel)
-_DH_A = (0.0, -0.425, -0.39225, 0.0, 0.0, 0.0)
-_DH_D = (0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823)
-_DH_CA = (0.0, 1.0, 1.0, 0.0, 0.0, 1.0)  # cos α_i, with cos(π/2) snapped to exact 0
-_DH_SA = (1.0, 0.0, 0.0, 1.0, -1.0, 0.0)
+# UR5 standard DH, arm.py's table (the published values) as tuples of floats: numba compiles
+# them as constants
+_DH_A = tuple(float(v) for v in UR5_A_M)
+_DH_D = tuple(float(v) for v in UR5_D_M)
+_DH_CA = tuple(float(v) for v in UR5_COS_ALPHA)  # cos α_i, with cos(π/2) snapped to exact 0
+_DH_SA = tuple(float(v) for v in UR5_SIN_ALPHA)
 _Q_LIM = 2.0 * math.pi
 
 
@@ -497,7 +503,7 @@ def _member(pf, pi, cp, wp, s, c, line, m, z, base, frames, rec, has_rec, fr, jv
                 bump = now
                 r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz = _pose(cam, ev, bump)
         zc = r20 * wx + r21 * wy + r22 * wz + tz
-        seen = zc > 1e-6
+        seen = zc > IN_FRONT_MM
         if not image:
             if not seen:
                 status, event_t, reason = DIVERGED, t, WHY_BEHIND

@@ -51,6 +51,7 @@ from .poses import Pose, camera_overrides, hand_problem, nominal_distance
 from .presets import to_dict
 from .section import field_info
 from .sweep import data_with_values
+from .status import COMPLETED, RunStatus
 
 #: The margins, in the order they are searched and shown (the JSON's names).
 NAMES: tuple[str, ...] = ("jhat_factor", "delay_frames_max", "noise_sigma_px_max",
@@ -95,7 +96,7 @@ def judge(m: Metrics, band_px: float) -> Verdict:
     rms = worse_rms(m)
     if m.diverged:
         why = f"diverged at t = {m.diverged_at_s:.3g} s ({m.diverge_reason})"
-    elif m.status not in ("finished", "reached"):
+    elif m.status not in COMPLETED:
         why = f"did not finish ({m.status})"
     elif m.catch_up_s is None:
         why = "never caught up"
@@ -522,7 +523,7 @@ def search(preset: Preset, spec: MarginSpec = MarginSpec(), source: str = "margi
 
         got = run_batch(presets, progress=report if progress is not None else None)
         runs += len(presets)
-        if any(m.status == "running" for m in got.metrics):
+        if any(m.status == RunStatus.RUNNING.word for m in got.metrics):
             stopped = True
             break
         by_search: dict[int, dict[int, Verdict]] = {}

@@ -31,9 +31,10 @@ from .mujoco_loop import UNSTABLE_REASON, WHY_UNSTABLE, MujocoLoop, uses_mujoco
 from .metrics import EventMetrics, Metrics, catch_up_by_rule, event_metrics
 from .noise import BLOCK, normal_block
 from .params import AXIS_INDEX, ArmParams, CameraParams, Preset, RobotParams
+from .status import STOPPED_EARLY, WORDS, RunStatus
 
 PARALLEL_MIN = 8  # members from which a batch is stepped on all cores
-STATUS = ("running", "finished", "reached", "diverged", "lost")  # frame.LOST = 4
+STATUS = WORDS  # the word of every status code (status.RunStatus)
 _SKIP = -1.0  # status an image member wears while the kernel steps the others
 ADVANCE_ONE_PY = python_twin(K.advance_one)  # kernel.advance_one, interpreted (interpret.py)
 
@@ -331,11 +332,11 @@ class Members:
 
     def event_t(self, i: int) -> float | None:
         return (float(self.s[i, K.S_EVENT_T])
-                if self.status(i) in ("reached", "diverged", "lost") else None)
+                if self.status(i) in STOPPED_EARLY else None)
 
     def reason(self, i: int) -> str:
         why = int(self.s[i, K.S_REASON])
-        if self.status(i) == "lost":
+        if self.status(i) == RunStatus.LOST.word:
             loop = self.loops.get(i)
             if loop is not None:
                 first, run, most, last = loop.held is None, loop.lost_in_a_row, loop.max_lost, \
@@ -348,7 +349,7 @@ class Members:
                 return f"the marker was not detected in the first frame ({last})"
             return (f"the marker was not detected for {run} frames in a row "
                     f"(camera.max_lost_frames = {most}; last: {last})")
-        if self.status(i) != "diverged":
+        if self.status(i) != RunStatus.DIVERGED.word:
             return ""
         if why == K.WHY_BEHIND:
             return "the hand is not in front of the camera"
@@ -382,10 +383,10 @@ class Members:
         # duration_s: the simulated time covered, up to the clock when the run stopped (the event
         # for a reached or diverged run), not the t of the last row (a 60 s run covers 60.0 s);
         # the chatter's span stays that of the rows (n - 1 differences). See compute_metrics.
-        event = self.event_t(i) if status in ("reached", "diverged", "lost") else None
+        event = self.event_t(i) if status in STOPPED_EARLY else None
         end = event if event is not None else self.t(i)
         duration = float(end - m[K.M_T_FIRST]) if n > 0 else 0.0
-        if status == "diverged":
+        if status == RunStatus.DIVERGED.word:
             return Metrics(status=status, duration_s=duration, steps=n, diverged=True,
                            diverged_at_s=self.event_t(i), diverge_reason=self.reason(i))
         if n == 0:
@@ -396,7 +397,7 @@ class Members:
         return Metrics(
             status=status, duration_s=duration, steps=n, catch_up_s=catch,
             steady_rms_px=s["rms"], steady_max_px=s["max"],
-            reach_s=self.event_t(i) if status == "reached" else None,
+            reach_s=self.event_t(i) if status == RunStatus.REACHED.word else None,
             final_error_px=s["final"], effort_rms_mm_s=s["urms"], effort_max_mm_s=s["umax"],
             chatter_mm_s2=(_fin(m[K.M_TV_U] / span), _fin(m[K.M_TV_U + 1] / span)),
             command_peak_mm_s=s["cpeak"], clipped_frames=int(m[K.M_CLIPPED]),
@@ -417,7 +418,7 @@ class Members:
     def _lost_metrics(self, i: int) -> dict:
         """The lost-detection fields of member i's metrics (image mode only)."""
         loop = self.loops.get(i)
-        lost = self.status(i) == "lost"
+        lost = self.status(i) == RunStatus.LOST.word
         if loop is not None:
             frames = loop.lost_frames
         elif self.pi[i, K.PI_IMAGE] or lost or self.s[i, K.S_LOST_N] > 0:
@@ -457,7 +458,7 @@ class Members:
             chatter = (_fin(m[K.M_TV_U] / span), _fin(m[K.M_TV_U + 1] / span))
         status = self.status(i)
         catch = catch_up_by_rule(self.presets[i].scenario, s["catch"], status,
-                                 self.event_t(i) if status == "reached" else None)
+                                 self.event_t(i) if status == RunStatus.REACHED.word else None)
         return LiveSummary(t_s=float(m[K.M_T_LAST]), steps=n, catch_up_s=catch,
                            steady_rms_px=s["rms"], steady_max_px=s["max"],
                            final_error_px=s["final"], effort_rms_mm_s=s["urms"],

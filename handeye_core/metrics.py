@@ -37,6 +37,8 @@ import numpy as np
 
 from .live_metrics import LiveSummary
 from .params import ExpectParams, MetricsParams, ScenarioParams
+from .scenario_kinds import facts
+from .status import COMPLETED, STOPPED_EARLY, RunStatus
 from .trace import INDEX, Trace
 
 Pair = tuple[float | None, float | None]
@@ -88,7 +90,7 @@ def trace_event_metrics(trace: Trace, disturbance: list, band_px: float,
 class Metrics:
     """What a run achieved. None means not defined for this run (never NaN)."""
 
-    status: str  # "finished", "reached", "diverged", "lost" (image mode) or "running"
+    status: str  # a status.RunStatus word: "finished", "reached", "diverged", "lost" or "running"
     duration_s: float
     steps: int
     catch_up_s: float | None = None
@@ -154,8 +156,9 @@ def steady_window_problem(length_s: float, settle_s: float, label: str, conseque
 
 
 def step_rule(scenario: ScenarioParams) -> bool:
-    """True when the step task's rule applies: a steps scenario that stops on reaching."""
-    return scenario.kind == "steps" and scenario.steps.reach_px > 0
+    """True when the step task's rule applies: a kind that may stop on reaching
+    (scenario_kinds: reaches), with scenario.steps.reach_px > 0."""
+    return facts(scenario.kind).reaches and scenario.steps.reach_px > 0
 
 
 def catch_up_by_rule(scenario: ScenarioParams, catch_s: float | None, status: str,
@@ -166,7 +169,7 @@ def catch_up_by_rule(scenario: ScenarioParams, catch_s: float | None, status: st
     ``status`` and ``event_t`` say whether, and when, the run stopped on reaching.
     """
     if step_rule(scenario):
-        return event_t if status == "reached" else None
+        return event_t if status == RunStatus.REACHED.word else None
     return catch_s
 
 
@@ -206,7 +209,7 @@ def compute_metrics(trace: Trace, params: MetricsParams, status: str, event_t: f
     n = len(t)
     span_rows = float(t[-1] - t[0]) if n > 1 else 0.0
     duration = float(end_t - t[0]) if end_t is not None and n > 0 else span_rows
-    if status == "diverged":
+    if status == RunStatus.DIVERGED.word:
         return Metrics(status=status, duration_s=duration, steps=n, diverged=True,
                        diverged_at_s=event_t, diverge_reason=reason)
     ex = trace["p_x"] - trace["p_ref_x"]
@@ -229,7 +232,7 @@ def compute_metrics(trace: Trace, params: MetricsParams, status: str, event_t: f
     return Metrics(
         status=status, duration_s=duration, steps=n, catch_up_s=catch,
         steady_rms_px=rms, steady_max_px=mx,
-        reach_s=event_t if status == "reached" else None,
+        reach_s=event_t if status == RunStatus.REACHED.word else None,
         final_error_px=_num(math.hypot(ex[-1], ey[-1])),
         effort_rms_mm_s=(_num(np.sqrt(np.mean(ux**2))), _num(np.sqrt(np.mean(uy**2)))),
         effort_max_mm_s=(_num(np.max(np.abs(ux))), _num(np.max(np.abs(uy)))),
@@ -273,7 +276,7 @@ def check_expect(m: Metrics, expect: ExpectParams) -> list[Check]:
     checks = [Check("diverges", m.diverged, expect.diverges, m.diverged == expect.diverges)]
     if m.diverged:
         return checks
-    if m.status == "lost":  # the marker was lost: never what a preset expects
+    if m.status == RunStatus.LOST.word:  # the marker was lost: never what a preset expects
         checks.append(Check("lost", m.lost_at_s, False, False))
     for name, value in expect_values(m).items():
         limit = getattr(expect, name)

@@ -26,13 +26,14 @@ import math
 import numpy as np
 
 from . import kernel as K
+from .camera import IN_FRONT_MM
 from .events import camera_at, measurement_at
 from .frame import control, delay_push, verdict
 from .imaging import Detection, detect
 from .mujoco_plant import MujocoArm, MujocoCamera
 from .params import Preset
 
-LOST = 4  # the status of a run stopped on lost detection (frame_loop.LOST, members.STATUS)
+LOST = K.LOST  # the status of a run stopped on lost detection (status.RunStatus.LOST)
 WHY_UNSTABLE = 3  # S_REASON of a run stopped because MuJoCo's state went non-finite
 UNSTABLE_REASON = ("the MuJoCo model went unstable (non-finite joint state): lower "
                    "mujoco.timestep_s or the servo bandwidth")
@@ -133,7 +134,7 @@ class MujocoLoop:
                 if self.camera is not None:
                     self.camera.set_pose(np.array(r).reshape(3, 3), np.array([tx, ty, tz]))
             zc = r[6] * wx + r[7] * wy + r[8] * wz + tz
-            if zc > 1e-6:
+            if zc > IN_FRONT_MM:
                 px = fx * (r[0] * wx + r[1] * wy + r[2] * wz + tx) / zc
                 py = fy * (r[3] * wx + r[4] * wy + r[5] * wz + ty) / zc
             elif not rendered:  # the kernel's rule: a hand behind the camera diverges
@@ -145,7 +146,7 @@ class MujocoLoop:
             drop, ox, oy = measurement_at(ev, nev, t) if nev else (False, 0.0, 0.0)
             dropped = drop and s[K.S_FRAME] > 0.0
             det = None if dropped else self._measure(np.array([wx, wy, wz]),
-                                                     (px, py) if zc > 1e-6 else None)
+                                                     (px, py) if zc > IN_FRONT_MM else None)
             if det is None:  # a dropout: the law is given the last measurement
                 meas = self.held
             elif det.found:
@@ -180,7 +181,7 @@ class MujocoLoop:
             self.last_lost = lost
             rows += 1
             s[K.S_FRAME] += 1.0
-            seen = zc > 1e-6
+            seen = zc > IN_FRONT_MM
             if seen:
                 K._metrics_add(m, pf, t, px - rx, py - ry, ux, uy)
                 K._limits_add(m, px, py, ux, uy, dx, dy)

@@ -15,7 +15,7 @@ from typing import Literal
 
 from pydantic import BaseModel, Field, field_validator, model_validator
 
-from . import laws
+from . import laws, scenario_kinds
 # The base of the models and what a preset says about itself, in modules of their own; their
 # names are part of this module's interface (params.Section, params.ExpectParams, ...).
 from .params_meta import (ExpectParams, MetaParams, RobustProvenance,  # noqa: F401
@@ -441,8 +441,9 @@ class SineParams(Section):
     phase_rad: float = param(0.0, "phase at t = 0", "rad", ui=(-math.pi, math.pi, 0.01))
 
 
-#: Every scenario.kind, the one list: each names its table in ScenarioParams (scenario_model).
-SCENARIO_KINDS: tuple[str, ...] = ("circle", "steps", "figure8", "square", "sine")
+#: Every scenario.kind (scenario_kinds.py's table): each names its table in ScenarioParams
+#: (scenario_model).
+SCENARIO_KINDS: tuple[str, ...] = scenario_kinds.KINDS
 ScenarioKind = Literal[SCENARIO_KINDS]  # type: ignore[valid-type]
 
 

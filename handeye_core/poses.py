@@ -51,6 +51,7 @@ from .camera import Camera
 from .errors import PresetError
 from .params import Preset
 from .rotations import from_euler
+from .scenario_kinds import facts as scenario_facts
 from .scenarios import make_scenario
 
 
@@ -140,7 +141,7 @@ def target_problem(preset: Preset, duration_s: float | None = None) -> str:
     sc = preset.scenario
     length = float(duration_s if duration_s is not None else sc.duration_s)
     times = np.linspace(0.0, length, TARGET_SAMPLES)
-    if sc.kind == "steps":
+    if scenario_facts(sc.kind).waypoints:  # sampled at every jump too
         times = np.concatenate([times, [w.t_s for w in sc.steps.waypoints if w.t_s <= length]])
     path = make_scenario(sc).targets(times)
     cam = Camera.from_params(preset.camera)

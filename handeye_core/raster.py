@@ -37,6 +37,7 @@ import math
 
 import numpy as np
 
+from .camera import IN_FRONT_MM
 from .jit import njit
 
 SHIFT = 8  # fractional bits of the polygon's vertices (1/256 px), as imaging.py
@@ -237,7 +238,7 @@ def _rim(mk, r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz, fx, fy, wx
     x = wx * r00 + wy * r01 + wz * r02 + tx
     y = wx * r10 + wy * r11 + wz * r12 + ty
     z = wx * r20 + wy * r21 + wz * r22 + tz
-    if not z > 1e-6:
+    if not z > IN_FRONT_MM:
         return k_now, False
     dist = math.sqrt(x * x + y * y + z * z)
     nx, ny, nz = x / dist, y / dist, z / dist
@@ -259,7 +260,7 @@ def _rim(mk, r00, r01, r02, r10, r11, r12, r20, r21, r22, tx, ty, tz, fx, fy, wx
         qx = x + r * (c * ax + s * bx)
         qy = y + r * (c * ay + s * by)
         qz = z + r * (c * az + s * bz)
-        if not qz > 1e-6:
+        if not qz > IN_FRONT_MM:
             return k, False
         rim[i] = fx * qx / qz + cx
         rim[k + i] = fy * qy / qz + cy

@@ -50,6 +50,7 @@ from .tune import (DEFAULT_GAINS, DEFAULT_SEEDS, INFEASIBLE_PX, CostWeights, Dim
                    TuneInfeasible, TuneProgress, TuneResult, bounds_hint, cost_text, dims_for,
                    hard_limits, infeasible_cost, infeasible_line, is_feasible, limits_record,
                    on_bounds, progress_fraction, run_cost, tuning_seeds)
+from .status import RunStatus
 
 #: Runs (in-view poses x seeds) of one parameter set above which a robust tune is refused unless
 #: asked (--max-runs): a 41 x 41 grid with 3 seeds is 5043.
@@ -219,7 +220,8 @@ class PoseEvaluator:
         if runs.lost is not None:
             raise ExecutorLost(runs.lost)
         if runs.stopped or len(done) < len(members) or \
-                any(d.metrics is not None and d.metrics.status == "running" for d in done):
+                any(d.metrics is not None and d.metrics.status == RunStatus.RUNNING.word
+                    for d in done):
             raise _Stop
         shape = (len(us), len(poses), len(self.seeds))
         per = np.array([pose_run_cost(d.metrics, self.weights) for d in done]).reshape(shape)

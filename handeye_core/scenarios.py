@@ -14,12 +14,14 @@ packs a preset's [scenario] table into the kernel's constants (:func:`pack`) and
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
 from . import kernel as K
 from .interpret import python_twin
 from .params import SCENARIO_KINDS, ScenarioParams
+from .scenario_kinds import facts
 
 # Outside a run a target is evaluated a few hundred times at most (a drawn path, the rig's
 # frames): the kernel's rule interpreted (interpret.py, the same bits) costs microseconds a call,
@@ -30,23 +32,41 @@ _TARGET = python_twin(K.target)
 KINDS: dict[str, int] = {kind: getattr(K, f"SCEN_{kind.upper()}") for kind in SCENARIO_KINDS}
 
 
+def _circle(sc: ScenarioParams) -> list[float]:
+    c = sc.circle
+    return [c.radius_px, c.rate_rad_s, c.centre_px[0], c.centre_px[1], c.phase_rad]
+
+
+def _figure8(sc: ScenarioParams) -> list[float]:
+    f = sc.figure8
+    return [f.amplitude_x_px, f.amplitude_y_px, f.rate_rad_s, f.centre_px[0], f.centre_px[1]]
+
+
+def _sine(sc: ScenarioParams) -> list[float]:
+    n = sc.sine
+    return [n.amplitude_px, 2.0 * math.pi * n.frequency_hz, n.centre_px[0], n.centre_px[1],
+            n.phase_rad, 0.0 if n.axis == "x" else 1.0]
+
+
+def _square(sc: ScenarioParams) -> list[float]:
+    q = sc.square
+    return [q.side_px, q.speed_px_s, q.side_px / 2.0, q.centre_px[0], q.centre_px[1]]
+
+
+def _steps(sc: ScenarioParams) -> list[float]:
+    return []  # its waypoints go in their own array (pack)
+
+
+#: The floats of every kind, registered once; a kind of the table without its floats fails here.
+FLOATS: dict[str, Callable[[ScenarioParams], list[float]]] = {
+    "circle": _circle, "steps": _steps, "figure8": _figure8, "square": _square, "sine": _sine}
+assert tuple(FLOATS) == SCENARIO_KINDS, "every scenario kind has its floats, in table order"
+
+
 def scenario_floats(sc: ScenarioParams) -> list[float]:
-    """The 10 scenario floats of kernel.target (steps: none, its waypoints go apart)."""
-    if sc.kind == "circle":
-        c = sc.circle
-        out = [c.radius_px, c.rate_rad_s, c.centre_px[0], c.centre_px[1], c.phase_rad]
-    elif sc.kind == "figure8":
-        f = sc.figure8
-        out = [f.amplitude_x_px, f.amplitude_y_px, f.rate_rad_s, f.centre_px[0], f.centre_px[1]]
-    elif sc.kind == "sine":
-        n = sc.sine
-        out = [n.amplitude_px, 2.0 * math.pi * n.frequency_hz, n.centre_px[0], n.centre_px[1],
-               n.phase_rad, 0.0 if n.axis == "x" else 1.0]
-    elif sc.kind == "square":
-        q = sc.square
-        out = [q.side_px, q.speed_px_s, q.side_px / 2.0, q.centre_px[0], q.centre_px[1]]
-    else:
-        out = []
+    """The 10 scenario floats of kernel.target (steps: none, its waypoints go apart);
+    ValueError for a kind that is not in the table."""
+    out = FLOATS[facts(sc.kind).kind](sc)
     return out + [0.0] * (10 - len(out))
 
 
@@ -54,7 +74,7 @@ def pack(sc: ScenarioParams, pf: np.ndarray, pi: np.ndarray, wp: np.ndarray) -> 
     """Write the scenario's constants into one member's rows (wp: (>= waypoints, 3))."""
     pf[K.PF_SCEN:K.PF_SCEN + 10] = scenario_floats(sc)
     pi[K.PI_SCEN] = KINDS[sc.kind]
-    pf[K.PF_REACH] = sc.steps.reach_px if sc.kind == "steps" else 0.0
+    pf[K.PF_REACH] = sc.steps.reach_px if facts(sc.kind).reaches else 0.0
     w = sc.steps.waypoints
     wp[:len(w)] = [(x.t_s, x.x_px, x.y_px) for x in w]
     pi[K.PI_NWP] = len(w)

@@ -29,10 +29,12 @@ from .live_metrics import LiveSummary
 from .members import Members, frame_looped
 from .metrics import Metrics
 from .params import Preset
+from .status import RunStatus
 from .trace import COLUMNS, IMAGE_COLUMNS, Trace, with_lost_column
 
-RUNNING, FINISHED, REACHED, DIVERGED = "running", "finished", "reached", "diverged"
-LOST = "lost"  # image mode: the marker was not detected for more than camera.max_lost_frames
+# the words of a run's status (status.RunStatus), as Simulation.status and Metrics.status hold them
+RUNNING, FINISHED, REACHED, DIVERGED, LOST = (s.word for s in (
+    RunStatus.RUNNING, RunStatus.FINISHED, RunStatus.REACHED, RunStatus.DIVERGED, RunStatus.LOST))
 _CHUNK = 4096  # frames per kernel call in run()
 
 

@@ -39,6 +39,7 @@ from .poses import (ANGLE_MAX_DEG, DISTANCE_MAX_MM, TARGET_SAMPLES, Pose, Range,
                     target_problem, view_problem)
 from .presets import to_dict
 from .sweep import METRIC_COLUMNS, metric_row
+from .status import COMPLETED, RunStatus
 
 #: Defaults: 5 x 5 orientations 20 degrees apart around the nominal pose, the nominal distance,
 #: one seed, 20 s runs (a 10 s steady window after metrics.settle_s): four presets (one per
@@ -179,7 +180,7 @@ class StudySpec:
 def caught(m: Metrics | None) -> bool:
     """The run caught the target and did not diverge."""
     return m is not None and not m.diverged and m.catch_up_s is not None and \
-        m.status in ("finished", "reached")
+        m.status in COMPLETED
 
 
 def worse_rms(m: Metrics | None) -> float | None:
@@ -305,7 +306,7 @@ class StudyResult:
                 if state[key] == "out of view":
                     continue
                 ms = [r.metrics for r in rs]
-                if len(rs) < self.spec.seeds or any(m is None or m.status == "running"
+                if len(rs) < self.spec.seeds or any(m is None or m.status == RunStatus.RUNNING.word
                                                     for m in ms):
                     continue  # partial: shown as missing
                 if any(m.diverged for m in ms):  # type: ignore[union-attr]

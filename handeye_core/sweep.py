@@ -38,6 +38,7 @@ from .limits import (BATCH_STEPS_PER_S, MAX_JOB_STEPS, MAX_RUN_STEPS, MAX_SWEEP_
 from .metrics import Metrics, steady_window_problem
 from .params import Preset
 from .presets import clip, preset_from_dict, to_dict
+from .status import RunStatus
 
 def _metric_columns() -> tuple[str, ...]:
     cols: list[str] = []
@@ -383,7 +384,7 @@ def iter_sweep(base: Preset, axes: Sequence[GridAxis], seeds: Sequence[int] | No
         while position <= done.index:  # skip the points a stopped cluster run lacks
             pt, seed = next(index)
             position += 1
-        if done.metrics.status == "running":  # cut short by a stop: not a result
+        if done.metrics.status == RunStatus.RUNNING.word:  # cut short by a stop: not a result
             continue
         yield SweepRun(pt, seed if seed is not None else int(pt[keys.index(SEED_KEY)]),
                        done.metrics)

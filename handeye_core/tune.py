@@ -50,6 +50,7 @@ from .metrics import Metrics, steady_window_problem
 from .params import GAIN_NAMES, Preset, TuneProvenance, field_info
 from .presets import get_key, preset_from_dict, to_dict
 from .sweep import expand_key, expand_values
+from .status import RunStatus
 
 #: Keys tuned when none are given: the 13 ADRC gains, the same on both axes ("Same ADRCs with same
 #: control parameters are used in both the x and y directions").
@@ -180,7 +181,7 @@ class HardLimits:
         or lost is at the cap (its peaks are unknown)."""
         if not self.active:
             return 0.0
-        if m is None or m.diverged or m.status == "lost":
+        if m is None or m.diverged or m.status == RunStatus.LOST.word:
             return VIOLATION_CAP
         v = 0.0
         if self.max_speed_mm_s is not None:
@@ -201,7 +202,7 @@ class HardLimits:
             return ""
         if m is None:
             return "an invalid parameter set"
-        if m.diverged or m.status == "lost":
+        if m.diverged or m.status == RunStatus.LOST.word:
             return f"the run {m.status} ({m.diverge_reason or m.lost_reason})"
         out = []
         peak = m.command_peak_mm_s
@@ -517,7 +518,8 @@ class Evaluator:
         if runs.lost is not None:
             raise ExecutorLost(runs.lost)
         if runs.stopped or len(done) < total or \
-                any(d.metrics is not None and d.metrics.status == "running" for d in done):
+                any(d.metrics is not None and d.metrics.status == RunStatus.RUNNING.word
+                    for d in done):
             raise _Stop
         per: list[list[float]] = [[] for _ in xs]
         viol: list[list[float]] = [[] for _ in xs]

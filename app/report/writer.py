@@ -17,6 +17,7 @@ from pathlib import Path
 from handeye_core import presets as store
 from handeye_core.metrics import Metrics
 from handeye_core.params import Preset
+from handeye_core.scenario_kinds import facts
 from handeye_core.sim import Simulation
 from handeye_core.trace import Trace
 
@@ -101,7 +102,7 @@ def write_report(groups: Sequence[Group], out: Path, title: str = "handeye repor
         for stem, caption in FIGURES:
             name = g.prefix + stem
             if stem == "fig5_samples":
-                steps = [c for c in curves if c.preset.scenario.kind == "steps"]
+                steps = [c for c in curves if facts(c.preset.scenario.kind).waypoints]
                 if not steps:
                     continue  # Fig. 5 is for step tasks
                 pub = F.Published(dict(g.published_hand)) if g.published_hand else None

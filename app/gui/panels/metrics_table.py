@@ -20,6 +20,7 @@ import numpy as np
 from handeye_core.live_metrics import LiveSummary
 from handeye_core.metrics import error_now_px, judge, step_rule
 from handeye_core.params import Preset
+from handeye_core.status import RunStatus
 from handeye_core.tune import CostWeights, summary_cost
 
 from app.runtime.runner import RunView, run_state
@@ -40,7 +41,7 @@ def diff_cell(value: float | None, reference: float | None) -> str:
 
 def run_cost(m: LiveSummary, state: str) -> float:
     """The tuner's cost of a run so far (px)."""
-    return summary_cost(m, COST_WEIGHTS, diverged=state == "diverged")
+    return summary_cost(m, COST_WEIGHTS, diverged=state == RunStatus.DIVERGED.word)
 
 
 #: The sections two runs must share for a Δ between them to mean something: the task and how it
@@ -58,7 +59,7 @@ def undefined_why(m: LiveSummary, state: str, preset: Preset) -> str | None:
     if None not in m.steady_rms_px:
         return None
     settle, length = preset.metrics.settle_s, preset.scenario.duration_s
-    if state == "diverged":
+    if state == RunStatus.DIVERGED.word:
         return "diverged"
     if length <= settle:
         return f"none: the run ({length:g} s) ends before the steady window (t ≥ {settle:g} s)"
@@ -71,7 +72,7 @@ def cost_cell(m: LiveSummary, state: str, preset: Preset) -> str:
     """The tuner's cost of a run so far, or why it has none yet (never the failed-run penalty
     for a run that is only young)."""
     cost = run_cost(m, state)
-    if state == "diverged":
+    if state == RunStatus.DIVERGED.word:
         return f"{_fmt(cost)} (diverged)"
     why = undefined_why(m, state, preset)
     if why is not None:
@@ -106,9 +107,9 @@ def metrics_markdown(m: LiveSummary, view: RunView) -> str:
     reached run always shows an error under reach_px.
     """
     state = view.state
-    if view.status == "diverged":
+    if view.status == RunStatus.DIVERGED.word:
         head = f"**Diverged** at t = {view.t:.2f} s — {view.reason}"
-    elif view.status == "lost":
+    elif view.status == RunStatus.LOST.word:
         head = f"**Lost** at t = {view.event_t:.2f} s — {view.reason}"
     else:
         head = f"**t = {view.t:.1f} s** · {state}"
@@ -197,10 +198,10 @@ def metrics_markdown(m: LiveSummary, view: RunView) -> str:
     if differ:
         note += (f"\n\n**No Δ vs pinned: not comparable**, the pinned run's "
                  f"{', '.join(differ)} differ from the live run's (only the controller may).")
-    if g is not None and g.status == "diverged":
+    if g is not None and g.status == RunStatus.DIVERGED.word:
         note += f"\n\n{g.name} diverged: {g.reason}"
     return f"{head}\n\n" + "\n".join(lines) + f"\n\n{note}"
 
 
 def _state_md(state: str) -> str:
-    return f"**{state}**" if state in ("diverged", "error", "lost") else state
+    return f"**{state}**" if state in (RunStatus.DIVERGED.word, "error", RunStatus.LOST.word) else state

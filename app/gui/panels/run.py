@@ -11,6 +11,7 @@ import viser
 
 from handeye_core import params as P
 from handeye_core.params import Preset
+from handeye_core.status import COMPLETED, RunStatus
 
 from app.gui.widgets.controls import Control, add_control
 from app.runtime.editor import PresetEditor
@@ -93,9 +94,9 @@ class RunPanel:
         prep = self._prep_shown  # what show_preparation last showed, so line and bar agree
         if view.error:
             text = f"**error**: {view.error}"
-        elif state in ("diverged", "lost"):
+        elif state in (RunStatus.DIVERGED.word, RunStatus.LOST.word):
             text = f"**{state}** — {view.reason}. Press Reset."
-        elif state in ("reached", "finished"):
+        elif state in COMPLETED:
             text = f"{state} — press Play to run again"
         elif state == "paused" and view.t == 0.0 and view.frame == 0:
             text = "paused at t = 0 — press Play"
