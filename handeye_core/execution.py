@@ -35,6 +35,7 @@ from typing import Any, Protocol
 
 from .batch import run_batch
 from .errors import PresetError
+from .limits import run_steps
 from .metrics import Metrics
 from .presets import preset_from_dict
 from .status import RunStatus
@@ -99,12 +100,14 @@ def run_chunk(chunk: Chunk, progress: Callable[[float], object] | None = None) -
     return ChunkResult(metrics, problems, time.perf_counter() - t0, time.process_time() - c0)
 
 
-def run_steps(base: dict[str, Any]) -> int:
-    """Simulated integration steps of one run of the raw preset ``base`` (duration / dt)."""
+def base_run_steps(base: dict[str, Any]) -> int:
+    """Simulated integration steps of one run of the raw preset ``base`` (limits.run_steps), for
+    sizing chunks only: a base that does not say is counted as the default preset's 60 s at 1 ms
+    (a bad point is reported when its chunk runs)."""
     try:
-        return max(1, int(base["scenario"]["duration_s"] / base["sim"]["dt_s"]))
-    except (KeyError, TypeError, ZeroDivisionError):
-        return 60_000  # the default preset's 60 s at 1 ms
+        return run_steps(float(base["scenario"]["duration_s"]), float(base["sim"]["dt_s"]))
+    except (KeyError, TypeError, ValueError):
+        return 60_000
 
 
 def chunk_size(total: int | None, steps_per_member: int, slots: int) -> int:
@@ -210,7 +213,7 @@ class Runs:
         if self.chunk is not None:
             return max(1, self.chunk)
         slots = getattr(self.executor, "slots", 1) if self.executor is not None else 1
-        steps = run_steps(first.base) if first is not None else 60_000
+        steps = base_run_steps(first.base) if first is not None else 60_000
         return chunk_size(self.total, steps, slots)
 
     def _report(self, fraction: float) -> bool:
@@ -343,4 +346,4 @@ def code_digest() -> str:
 
 __all__ = ["Chunk", "ChunkResult", "Done", "Executor", "ExecutorLost", "MAX_CHUNK", "Member",
            "Runs",
-           "chunk_size", "chunks_of", "code_digest", "run_all", "run_chunk", "run_steps"]
+           "base_run_steps", "chunk_size", "chunks_of", "code_digest", "run_all", "run_chunk"]

@@ -22,6 +22,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
+from .limits import run_steps
 from .metrics import Metrics, expect_values
 from .params import ExpectParams, Preset
 from .sim import Simulation
@@ -61,11 +62,6 @@ def limit(name: str, measured: float) -> float:
     return float(f"{_round_up(max(measured * (1.0 + MARGIN), measured + FLOORS[name])):.6g}")
 
 
-def run_steps(preset: Preset) -> int:
-    """Integration steps of a whole run of ``preset``."""
-    return math.ceil(preset.scenario.duration_s / preset.sim.dt_s)
-
-
 def expect_from_metrics(m: Metrics, preset: Preset) -> Measured:
     """The [expect] of a run's metrics, and the comment explaining each limit."""
     how = (f"[expect] measured on save by a fresh headless run of exactly this preset\n"
@@ -92,7 +88,7 @@ def expect_from_metrics(m: Metrics, preset: Preset) -> Measured:
 
 def measure(preset: Preset) -> Measured:
     """Run ``preset`` headless and derive its [expect] (ValueError if the run is too long)."""
-    steps = run_steps(preset)
+    steps = run_steps(preset.scenario.duration_s, preset.sim.dt_s)
     if steps > MAX_MEASURE_STEPS:
         raise ValueError(f"the run has {steps:,} steps, more than the {MAX_MEASURE_STEPS:,} "
                          "measured on save")

@@ -17,8 +17,9 @@ CORE = Path(__file__).resolve().parent.parent / "handeye_core"
 
 #: Lowest first. A module may import from its own layer or from a layer listed before it.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("errors", "laws", "rotations", "live_metrics", "optimisers", "section"),  # pure leaves:
-    # nothing of handeye_core; section is the base of the preset models
+    ("errors", "laws", "scenario_kinds", "status", "rotations", "live_metrics", "optimisers",
+     "section"),  # pure leaves: nothing of handeye_core; the tables of law and scenario
+    # facts, the run status; section is the base of the preset models
     ("params", "params_meta", "files", "limits"),  # the schema (every parameter once; [meta] and
     # [expect] in params_meta); atomic writes, the bounded reader, the checked writer; job size
     # limits (counts only)

@@ -31,6 +31,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
+from enum import StrEnum
 from typing import Any
 
 import numpy as np
@@ -49,6 +50,24 @@ PUBLISH_S = 1.0 / 15.0  # the child sends its state this often (the page redraws
 ANSWER_S = 1.0  # an Arm request waits this long for the loop's answer
 START_S = 60.0  # the child must be ready within this (imports and the law's compilation)
 DevicesFactory = Callable[[Preset, L.Link, str, str], tuple[CameraSource, Robot]]
+
+
+class ToLoop(StrEnum):
+    """What the page's process sends the loop's (a message is ``(kind, *arguments)``)."""
+
+    ARM = "arm"  # (generation, request id): arm at that gate generation; answered by a REPLY
+    STOP = "stop"  # (reason,): stop the robot (the page has closed the gate already)
+    PRESET = "preset"  # (preset,): the loop runs on with this preset
+    QUIT = "quit"  # (): end the loop
+
+
+class FromLoop(StrEnum):
+    """What the loop's process sends the page's (a message is ``(kind, *arguments)``)."""
+
+    READY = "ready"  # (monotonic s,): the devices are open and the law compiled
+    FAILED = "failed"  # (line,): the devices or the law could not start
+    STATE = "state"  # (state,): new rows, stops, the frame, the detection, the timing
+    REPLY = "reply"  # (request id, answer): the answer to an ARM
 
 
 def open_devices(preset: Preset, link: L.Link, camera: str, robot: str
@@ -92,14 +111,14 @@ def child_main(preset: Preset, camera: str, robot: str, block: Any, commands: An
         # a device's own refusal (ValueError, RuntimeError, OSError) is its one line as it is;
         # anything else is a bug of ours: its type says so
         said = isinstance(exc, (ValueError, RuntimeError, OSError)) and str(exc)
-        send(("failed", str(exc) if said else f"{type(exc).__name__}: {exc}"))
+        send((FromLoop.FAILED, str(exc) if said else f"{type(exc).__name__}: {exc}"))
         return
     quit = threading.Event()
     threading.Thread(target=_serve_commands, args=(loop, commands, send, quit), daemon=True,
                      name="rig-commands").start()
     threading.Thread(target=_publish, args=(loop, send, quit), daemon=True,
                      name="rig-publish").start()
-    send(("ready", time.monotonic()))
+    send((FromLoop.READY, time.monotonic()))
     try:
         loop.run(quit)
     finally:
@@ -119,16 +138,16 @@ def _serve_commands(loop: RigLoop, commands: Any, send: Callable[[tuple], None],
             quit.set()
             return
         kind = msg[0]
-        if kind == "arm":
-            send(("reply", msg[2], loop.arm(msg[1])))
-        elif kind == "stop":  # already logged by the page; a robot call may hang: not here
+        if kind == ToLoop.ARM:
+            send((FromLoop.REPLY, msg[2], loop.arm(msg[1])))
+        elif kind == ToLoop.STOP:  # already logged by the page; a robot call may hang: not here
             threading.Thread(target=loop.stop, args=(msg[1], False), daemon=True).start()
-        elif kind == "preset":
+        elif kind == ToLoop.PRESET:
             try:
                 loop.set_preset(msg[1])
             except ValueError as exc:
                 loop.stop(f"a preset change was refused by the loop: {exc}")
-        elif kind == "quit":
+        elif kind == ToLoop.QUIT:
             quit.set()
 
 
@@ -148,7 +167,7 @@ def _publish(loop: RigLoop, send: Callable[[tuple], None], quit: threading.Event
                      "periods": np.asarray(loop.periods), "frame": frame if fresh else None}
         sent_stops = len(stops)
         try:
-            send(("state", state))
+            send((FromLoop.STATE, state))
         except (OSError, ValueError):
             return
 
@@ -221,7 +240,7 @@ class RigProcess:
             self.stop(reason)
         else:
             self._halt()
-        self._outbox.put(("quit",))
+        self._outbox.put((ToLoop.QUIT,))
         if self.child.pid is not None:
             self.child.join(timeout=3.0)
             if self.child.is_alive():
@@ -250,7 +269,7 @@ class RigProcess:
             phase, _ = self.link.where()
             return f"the control loop has not finished a frame for {1000 * age:.0f} ms (in {phase})"
         generation = self.link.generation()
-        answer = self._ask(("arm", generation), ANSWER_S)
+        answer = self._ask((ToLoop.ARM, generation), ANSWER_S)
         if answer is None:
             self.link.disarm()  # a late answer arms a generation already past
             return f"the control loop did not answer within {ANSWER_S:g} s"
@@ -263,7 +282,7 @@ class RigProcess:
         """Zero speed now, disarm, log why (never waits on the loop)."""
         self._halt()
         self.stops.add(self.t(), reason)
-        self._outbox.put(("stop", reason))
+        self._outbox.put((ToLoop.STOP, reason))
 
     def _halt(self) -> None:
         self.link.disarm()
@@ -279,7 +298,7 @@ class RigProcess:
         self.preset = preset
         if self.sim_arm is not None:
             self.sim_arm.sim.expiry_s = preset.rig.command_expiry_s
-        self._outbox.put(("preset", preset))
+        self._outbox.put((ToLoop.PRESET, preset))
 
     def t(self) -> float:
         return 0.0 if self.t0 is None else time.monotonic() - self.t0
@@ -333,15 +352,15 @@ class RigProcess:
                 kind, *rest = self._state_in.recv()
             except (EOFError, OSError):
                 return
-            if kind == "state":
+            if kind == FromLoop.STATE:
                 self._take(rest[0])
-            elif kind == "reply":
+            elif kind == FromLoop.REPLY:
                 with self._asked:
                     self._replies[rest[0]] = rest[1]
                     self._asked.notify_all()
-            elif kind == "ready":
+            elif kind == FromLoop.READY:
                 self._ready.set()
-            elif kind == "failed":
+            elif kind == FromLoop.FAILED:
                 self._failed = rest[0]
 
     def _take(self, state: dict) -> None:

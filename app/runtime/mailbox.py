@@ -14,6 +14,7 @@ import math
 import threading
 from collections import deque
 from dataclasses import dataclass
+from enum import StrEnum
 
 from handeye_core.params import ControllerParams, Preset
 from handeye_core.session import Session
@@ -24,6 +25,14 @@ MIN_SPEED, MAX_SPEED = 0.05, 100.0
 
 #: A requested comparison: (controller, name), or None to stop comparing.
 GhostChoice = tuple[ControllerParams, str] | None
+
+
+class Pin(StrEnum):
+    """What is asked of the pinned reference run."""
+
+    PIN = "pin"  # pin the live run as the reference
+    PIN_IF_NONE = "pin-if-none"  # pin it when nothing is pinned yet (Apply and restart)
+    UNPIN = "unpin"  # drop the reference
 
 
 def clamp_speed(speed: float) -> float:
@@ -46,7 +55,7 @@ class Commands:
     # (session,) to play back, (None,): a new record, (None, preset): a new record of a Load
     session: tuple[Session | None] | tuple[None, Preset] | None
     session_name: str
-    pin: str | None  # "pin", "pin-if-none", "unpin"
+    pin: Pin | None
 
 
 class Mailbox:
@@ -62,7 +71,7 @@ class Mailbox:
         self._ghost: tuple[GhostChoice] | None = None
         self._session: tuple[Session | None] | tuple[None, Preset] | None = None
         self._session_name = name
-        self._pin: str | None = None
+        self._pin: Pin | None = None
         self._error = ""
         self._events: deque[Event] = deque(maxlen=100)
 
@@ -95,14 +104,14 @@ class Mailbox:
             self._ghost = (choice,)
             self._reset = True
 
-    def pin(self, how: str) -> None:
+    def pin(self, how: Pin | str) -> None:
         with self._lock:
-            self._pin = how
+            self._pin = Pin(how)  # ValueError for a word that is not a Pin
 
     def apply_and_restart(self) -> None:
         with self._lock:
-            if self._pin != "pin":
-                self._pin = "pin-if-none"
+            if self._pin != Pin.PIN:
+                self._pin = Pin.PIN_IF_NONE
             self._reset = True
             self._playing = True
 
