@@ -2,9 +2,18 @@
 
 Lowest layer (imports nothing of handeye_core): every module that refuses input raises one of
 these, so a caller (command line, dashboard) shows ``exc.problems`` line by line and loses nothing.
+
+A job's argument that is not a preset key (a study's yaw grid, its seeds) is refused with a
+:class:`Problem`: what is at fault, its value and the rule, and the command-line flag that sets it,
+so the command line and the dashboard each say it in their own words (app/cli/problems.py,
+app/gui/problems.py: the dashboard names its own control of the field). ``exc.problems`` holds
+the core's own line of each, naming the field.
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 #: Problem lines shown at most; the rest are counted in one "... and N more" line.
 MAX_PROBLEMS = 20
@@ -18,20 +27,42 @@ def clip(text: str, limit: int = MAX_VALUE_CHARS) -> str:
     return text if len(text) <= limit else text[: limit - 1] + "…"
 
 
+@dataclass(frozen=True)
+class Problem:
+    """One refused value, as data: ``field`` (in the core's words: "yaw", "seeds") holds
+    ``value`` (as given, "" when the field as a whole is at fault) against ``rule`` (what is wrong,
+    or what it must be). ``flag`` is the command-line option that sets the field ("--yaw"), and
+    ``allow`` the one that allows more ("--max-runs"), when the rule is a size limit."""
+
+    field: str
+    value: str
+    rule: str
+    flag: str = ""
+    allow: str = ""
+
+    def __str__(self) -> str:
+        value = f" {clip(self.value)}" if self.value else ""
+        return f"{self.field}{value}: {self.rule}"
+
+
 class PresetError(ValueError):
-    """A preset that cannot be used; ``problems`` holds one readable line per problem.
+    """A preset that cannot be used; ``problems`` holds one readable line per problem, and
+    ``found`` each as it was raised (a line, or a :class:`Problem` for its caller to word).
 
     At most :data:`MAX_PROBLEMS` lines are kept, then one line "… and N more" (``more`` counts
     problems the caller did not even format); no line is longer than a few hundred characters.
     """
 
-    def __init__(self, problems: list[str], more: int = 0):
-        lines = [clip(str(line), MAX_LINE_CHARS) for line in problems[:MAX_PROBLEMS]]
+    def __init__(self, problems: Sequence[str | Problem], more: int = 0):
+        kept = list(problems[:MAX_PROBLEMS])
+        lines = [clip(str(line), MAX_LINE_CHARS) for line in kept]
         hidden = len(problems) - len(lines) + more
         if hidden > 0:
             lines.append(f"… and {hidden} more")
         super().__init__("\n".join(lines))
         self.problems = lines
+        self.found: list[str | Problem] = [p if isinstance(p, Problem) else line
+                                           for p, line in zip(kept, lines)] + lines[len(kept):]
 
 
 class SessionError(ValueError):

@@ -42,9 +42,10 @@ from functools import lru_cache
 from typing import Any
 
 from .batch import run_batch
-from .errors import PresetError
+from .errors import PresetError, Problem
 from .laws import facts
-from .limits import BATCH_STEPS_PER_S, MAX_JOB_STEPS, check_steps, run_steps
+from .limits import (BATCH_STEPS_PER_S, MAX_JOB_STEPS, check_steps, run_steps, size_label,
+                     weighted_steps)
 from .metrics import Metrics, steady_window_problem
 from .params import JACOBIAN_MAX, CameraParams, Preset
 from .poses import Pose, camera_overrides, hand_problem, nominal_distance
@@ -345,31 +346,37 @@ class MarginSpec:
     directions: int = DEFAULT_DIRECTIONS
     only: tuple[str, ...] = NAMES
 
-    def problems(self) -> list[str]:
-        out = []
+    def problems(self) -> list[str | Problem]:
+        """What is wrong with the search's own arguments (Problems naming each field)."""
+        out: list[str | Problem] = []
         if not (math.isfinite(self.band_px) and self.band_px > 0):
-            out.append(f"--band-px {self.band_px:g}: must be a number > 0 (px)")
+            out.append(Problem("band_px", f"{self.band_px:g}", "must be a number > 0 (px)",
+                               "--band-px"))
         if not 1 <= self.candidates <= 64:
-            out.append(f"--candidates {self.candidates}: must be 1..64 values per round")
+            out.append(Problem("candidates", str(self.candidates), "must be 1..64 values per "
+                               "round", "--candidates"))
         if not 1 <= self.directions <= 64:
-            out.append(f"--directions {self.directions}: must be 1..64 azimuths")
+            out.append(Problem("directions", str(self.directions), "must be 1..64 azimuths",
+                               "--directions"))
         bad = [n for n in self.only if n not in NAMES]
         if bad or not self.only:
-            out.append(f"--only {','.join(self.only) or '(empty)'}: each must be one of "
-                       f"{', '.join(NAMES)}")
+            out.append(Problem("only", ",".join(self.only) or "(empty)",
+                               f"each must be one of {', '.join(NAMES)}", "--only"))
         return out
 
 
 def plan(preset: Preset, spec: MarginSpec) -> tuple[int, int]:
-    """(runs, integration steps) of the job at most, counted before anything runs (the base run
-    included)."""
+    """(runs, steps) of the job at most, counted before anything runs (the base run included):
+    its integration steps, image-mode frames weighted (limits.weighted_steps), the size the
+    command line and the dashboard both refuse on."""
     axes, _ = axes_for(preset, spec.directions, spec.only)
     runs = 1
     for ax in axes:
         runs += worst_case(ax.n, spec.candidates)[1] * ax.per_value
     if "speed_limit_mm_s_min" in spec.only:
         runs += worst_case(SPEED_N, spec.candidates)[1]
-    return runs, runs * run_steps(preset.scenario.duration_s, preset.sim.dt_s)
+    return runs, weighted_steps(preset, runs * run_steps(preset.scenario.duration_s,
+                                                         preset.sim.dt_s))
 
 
 def check(preset: Preset, spec: MarginSpec, max_steps: float = MAX_JOB_STEPS,
@@ -385,7 +392,8 @@ def check(preset: Preset, spec: MarginSpec, max_steps: float = MAX_JOB_STEPS,
     if problems:
         raise PresetError(problems)
     runs, steps = plan(preset, spec)
-    check_steps(f"margins ({runs} runs at most)", steps, max_steps, BATCH_STEPS_PER_S)
+    check_steps(size_label(f"margins ({runs} runs at most)", preset), steps, max_steps,
+                BATCH_STEPS_PER_S)
     return runs, steps
 
 

@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 
 from .camera import Camera
-from .errors import PresetError
+from .errors import PresetError, Problem
 from .params import Preset
 from .rotations import from_euler
 from .scenario_kinds import facts as scenario_facts
@@ -61,18 +61,30 @@ ANGLE_MAX_DEG = 180.0
 DISTANCE_MAX_MM = 1e6
 
 
+#: The arguments of a pose grid's jobs (study, tune over poses) that are not preset keys, and
+#: the command-line flag of each: a Problem names the field, its caller words it.
+FLAGS: dict[str, str] = {"yaw": "--yaw", "pitch": "--pitch", "distance_mm": "--distance-mm",
+                         "seeds": "--seeds", "duration_s": "--duration", "poses": "--over-poses"}
+
+
+def grid_problem(field: str, value: str, rule: str, allow: str = "") -> Problem:
+    """A refused argument of a pose grid's job (a field of :data:`FLAGS`)."""
+    return Problem(field, value, rule, FLAGS[field], allow)
+
+
 @dataclass(frozen=True)
 class Range:
     """N values from A to B (both included): a study axis from ``A:B:N``."""
 
-    flag: str
+    field: str  # a field of FLAGS: "yaw", "pitch", "distance_mm"
     values: tuple[float, ...]
 
 
-def parse_range(flag: str, spec: str) -> Range:
-    """``A:B:N`` into a Range (PresetError naming the flag if bad)."""
+def parse_range(field: str, spec: str) -> Range:
+    """``A:B:N`` into a Range (PresetError with the Problem of ``field`` if bad)."""
     parts = spec.strip().split(":")
-    bad = PresetError([f"{flag} {spec}: must be A:B:N (N values from A to B, e.g. -30:30:7)"])
+    bad = PresetError([grid_problem(field, spec, "must be A:B:N (N values from A to B, "
+                                                 "e.g. -30:30:7)")])
     if len(parts) != 3:
         raise bad
     try:
@@ -80,9 +92,10 @@ def parse_range(flag: str, spec: str) -> Range:
     except ValueError:
         raise bad from None
     if not math.isfinite(b - a) or n < 1 or n > 1000:  # b - a: NaN or inf when either is
-        raise PresetError([f"{flag} {spec}: A, B and B - A must be finite and 1 <= N <= 1000"])
+        raise PresetError([grid_problem(field, spec,
+                                        "A, B and B - A must be finite and 1 <= N <= 1000")])
     values = np.array([a]) if n == 1 else np.linspace(a, b, n)
-    return Range(flag, tuple(float(v) for v in values))
+    return Range(field, tuple(float(v) for v in values))
 
 
 @dataclass(frozen=True)

@@ -38,11 +38,13 @@ import numpy as np
 
 from .expect import derived_description, with_description
 from .execution import Executor, ExecutorLost, Member, Runs
+from .limits import run_steps, weighted_steps
 from .metrics import Metrics
 from .optimisers import OPTIMISERS, make_optimiser
 from .params import Preset, RobustProvenance, TuneProvenance
+from .errors import Problem
 from .presets import PresetError, get_key, preset_from_dict, to_dict
-from .poses import Pose, camera_overrides, is_nominal, parse_range
+from .poses import Pose, camera_overrides, grid_problem, is_nominal, parse_range
 from .study import (DEFAULT_DURATION_S, DEFAULT_PITCH, DEFAULT_YAW, StudyPreset, StudyResult,
                     StudyRow, StudySpec, study_base)
 from .sweep import expand_key, expand_values
@@ -91,8 +93,12 @@ def cvar_count(poses: int, beta: float) -> int:
     return max(1, math.ceil((1.0 - beta) * poses - 1e-9))
 
 
+AGGREGATE_FLAG = "--aggregate"  # the command-line flag of the aggregate
+
+
 def parse_aggregate(text: str) -> Aggregate:
-    """``worst``, ``mean`` or ``cvar:BETA`` with 0 < BETA < 1 (PresetError naming the flag)."""
+    """``worst``, ``mean`` or ``cvar:BETA`` with 0 < BETA < 1 (PresetError: the Problem of the
+    field "aggregate")."""
     t = text.strip().lower()
     if t in ("worst", "mean"):
         return Aggregate(t)
@@ -102,10 +108,12 @@ def parse_aggregate(text: str) -> Aggregate:
         except ValueError:
             beta = math.nan
         if not 0.0 < beta < 1.0:  # NaN fails too
-            raise PresetError([f"--aggregate {text}: BETA must be a number in (0, 1), e.g. "
-                               "cvar:0.8 (the mean of the worst 20 % of the poses)"])
+            raise PresetError([Problem("aggregate", text, "BETA must be a number in (0, 1), e.g. "
+                                       "cvar:0.8 (the mean of the worst 20 % of the poses)",
+                                       AGGREGATE_FLAG)])
         return Aggregate("cvar", beta)
-    raise PresetError([f"--aggregate {text}: unknown aggregate; use worst, mean or cvar:BETA"])
+    raise PresetError([Problem("aggregate", text, "unknown aggregate; use worst, mean or "
+                               "cvar:BETA", AGGREGATE_FLAG)])
 
 
 def penalty(m: Metrics | None, w: CostWeights) -> float:
@@ -144,6 +152,14 @@ class PoseGrid:
         """Index in ``poses`` of the nominal pose (None when it is not on the grid)."""
         return next((i for i, p in enumerate(self.poses) if is_nominal(self.base, p)), None)
 
+    def steps(self) -> int:
+        """Integration steps of one parameter set over the grid (its in-view poses x seeds), with
+        image-mode frames weighted (limits.weighted_steps): the size of a live map's job."""
+        length = self.spec.duration_s if self.spec.duration_s is not None else \
+            self.base.scenario.duration_s
+        return weighted_steps(self.base, len(self.poses) * self.spec.seeds *
+                              run_steps(length, self.base.sim.dt_s))
+
     def describe(self) -> str:
         s = self.spec
         dist = "nominal distance" if s.distances is None else \
@@ -159,20 +175,21 @@ def pose_grid(base: Preset, yaw: str = DEFAULT_YAW, pitch: str = DEFAULT_PITCH,
               max_runs: int = MAX_SET_RUNS) -> PoseGrid:
     """The checked grid of a robust tune (PresetError with one line per problem): ranges as
     ``A:B:N``; refused when every pose is out of view or one set is more than max_runs runs."""
-    dist = parse_range("--distance-mm", distance_mm).values if distance_mm else None
-    spec = StudySpec([StudyPreset("tune", base)], parse_range("--yaw", yaw).values,
-                     parse_range("--pitch", pitch).values, dist, seeds, duration_s)
+    dist = parse_range("distance_mm", distance_mm).values if distance_mm else None
+    spec = StudySpec([StudyPreset("tune", base)], parse_range("yaw", yaw).values,
+                     parse_range("pitch", pitch).values, dist, seeds, duration_s)
     spec.check(max_runs=10**12)  # its own rules (settle window, hand in front); size below
     views = spec.views(spec.presets[0])
     poses = [p for p in spec.poses(base) if not views[p]]
     if not poses:
         why = next(iter(views.values()))
-        raise PresetError([f"--over-poses: every one of the {len(views)} poses is out of view "
-                           f"(e.g. {why}); choose a smaller grid"])
+        raise PresetError([grid_problem("poses", "", f"every one of the {len(views)} poses is "
+                                        f"out of view (e.g. {why}); choose a smaller grid")])
     if len(poses) * seeds > max_runs:
-        raise PresetError([f"--over-poses: {len(poses)} poses x {seeds} seeds = "
-                           f"{len(poses) * seeds} runs per parameter set exceeds the limit of "
-                           f"{max_runs}; shrink the grid or --seeds, or pass --max-runs N"])
+        raise PresetError([grid_problem(
+            "poses", "", f"{len(poses)} poses x {seeds} seeds = {len(poses) * seeds} runs per "
+            f"parameter set exceeds the limit of {max_runs}; shrink the grid or the seeds",
+            allow="--max-runs")])
     return PoseGrid(spec, base, poses, len(views) - len(poses))
 
 

@@ -34,8 +34,8 @@ from .limits import (BATCH_STEPS_PER_S, MAX_JOB_STEPS, check_runs, check_steps, 
                      weighted_steps)
 from .metrics import Metrics, steady_window_problem
 from .params import Preset
-from .poses import (ANGLE_MAX_DEG, DISTANCE_MAX_MM, TARGET_SAMPLES, Pose, Range, camera_overrides, hand_problem, hand_start,
-                    in_image, is_nominal, moved_camera, nominal_distance, parse_range,
+from .poses import (ANGLE_MAX_DEG, DISTANCE_MAX_MM, TARGET_SAMPLES, Pose, Range,
+                    camera_overrides, grid_problem, hand_problem, hand_start, in_image, is_nominal, moved_camera, nominal_distance, parse_range,
                     target_problem, view_problem)
 from .presets import to_dict
 from .sweep import METRIC_COLUMNS, metric_row
@@ -131,21 +131,22 @@ class StudySpec:
         if not self.presets:
             problems.append("study: give at least one preset")
         if self.seeds < 1:
-            problems.append(f"--seeds {self.seeds}: must be >= 1")
+            problems.append(grid_problem("seeds", str(self.seeds), "must be >= 1"))
         if self.duration_s is not None and not (math.isfinite(self.duration_s)
                                                 and 0 < self.duration_s <= 36000):
-            problems.append(f"--duration {self.duration_s}: must be > 0 and <= 36000 s")
+            problems.append(grid_problem("duration_s", str(self.duration_s),
+                                         "must be > 0 and <= 36000 s"))
         if self.distances is not None and any(not d > 0 for d in self.distances):
-            problems.append(f"--distance-mm: every distance must be > 0 mm "
-                            f"(got {list(self.distances)[:8]})")
-        for flag, values in (("--yaw", self.yaw), ("--pitch", self.pitch)):
+            problems.append(grid_problem("distance_mm", "", f"every distance must be > 0 mm "
+                                         f"(got {list(self.distances)[:8]})"))
+        for field, values in (("yaw", self.yaw), ("pitch", self.pitch)):
             if any(not abs(v) <= ANGLE_MAX_DEG for v in values):  # NaN too
-                problems.append(f"{flag} {min(values):g}..{max(values):g}: every angle must be "
-                                f"within +-{ANGLE_MAX_DEG:g} deg (a swing past half a turn is "
-                                "the same pose again)")
+                problems.append(grid_problem(
+                    field, f"{min(values):g}..{max(values):g}", f"every angle must be within "
+                    f"+-{ANGLE_MAX_DEG:g} deg (a swing past half a turn is the same pose again)"))
         if self.distances is not None and any(not d <= DISTANCE_MAX_MM for d in self.distances):
-            problems.append(f"--distance-mm: every distance must be <= {DISTANCE_MAX_MM:g} mm "
-                            f"(got {max(self.distances):g})")
+            problems.append(grid_problem("distance_mm", "", f"every distance must be <= "
+                                         f"{DISTANCE_MAX_MM:g} mm (got {max(self.distances):g})"))
         if problems:
             raise PresetError(problems)
         check_runs("study", self.runs, max_runs)
@@ -376,9 +377,9 @@ def spec_from(presets: Sequence[tuple[str, Preset]], yaw: str = DEFAULT_YAW,
               seeds: int = DEFAULT_SEEDS,
               duration_s: float | None = DEFAULT_DURATION_S) -> StudySpec:
     """A StudySpec from the command line's forms (``A:B:N``)."""
-    dist = parse_range("--distance-mm", distance_mm).values if distance_mm else None
-    return StudySpec([StudyPreset(n, p) for n, p in presets], parse_range("--yaw", yaw).values,
-                     parse_range("--pitch", pitch).values, dist, seeds, duration_s)
+    dist = parse_range("distance_mm", distance_mm).values if distance_mm else None
+    return StudySpec([StudyPreset(n, p) for n, p in presets], parse_range("yaw", yaw).values,
+                     parse_range("pitch", pitch).values, dist, seeds, duration_s)
 
 
 def run_study(spec: StudySpec, executor=None, progress=None, chunk: int | None = None):

@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydantic import BaseModel
 
-from .errors import PresetError
+from .errors import PresetError, Problem
 from .execution import Executor, ExecutorLost, Member, Runs, run_all
 from .expect import derived_description, with_description
 from .laws import AXIS_GAIN_KINDS, axis_gains_refusal, facts
@@ -230,18 +230,18 @@ class HardLimits:
 
 def hard_limits(base: Preset, max_speed_mm_s: float | None = None,
                 fov_margin_px: float | None = FOV_MARGIN_PX) -> HardLimits:
-    """The hard limits of a tune of ``base`` (PresetError naming the flag when one is bad).
+    """The hard limits of a tune of ``base`` (PresetError: the Problem of a bad one).
 
     ``max_speed_mm_s`` None: the preset's robot.speed_limit_mm_s when it is set (> 0), else no
     speed limit; 0: no speed limit. ``fov_margin_px`` None: no field-of-view rule.
     """
-    problems = []
+    problems: list[str | Problem] = []
     if max_speed_mm_s is None:
         limit = base.robot.speed_limit_mm_s
         speed = limit if limit > 0.0 else None
     elif not (math.isfinite(max_speed_mm_s) and max_speed_mm_s >= 0.0):
-        problems.append(f"--max-speed-mm-s {max_speed_mm_s:g}: must be a finite number >= 0 "
-                        "(0: no speed limit)")
+        problems.append(Problem("max_speed_mm_s", f"{max_speed_mm_s:g}", "must be a finite "
+                                "number >= 0 (0: no speed limit)", "--max-speed-mm-s"))
         speed = None
     else:
         speed = max_speed_mm_s if max_speed_mm_s > 0.0 else None
@@ -249,9 +249,10 @@ def hard_limits(base: Preset, max_speed_mm_s: float | None = None,
     if fov_margin_px is not None:
         w, h = base.camera.image_size_px
         if not (math.isfinite(fov_margin_px) and 0.0 <= fov_margin_px < min(w, h) / 2):
-            problems.append(f"--fov-margin-px {fov_margin_px:g}: must be >= 0 and less than half "
-                            f"the image's smaller side ({min(w, h) / 2:g} px of "
-                            f"camera.image_size_px = [{w}, {h}]); 'off' for no rule")
+            problems.append(Problem("fov_margin_px", f"{fov_margin_px:g}", f"must be >= 0 and "
+                                    f"less than half the image's smaller side ({min(w, h) / 2:g}"
+                                    f" px of camera.image_size_px = [{w}, {h}]); 'off' for no "
+                                    "rule", "--fov-margin-px"))
         else:
             half = (w / 2 - fov_margin_px, h / 2 - fov_margin_px)
     if problems:

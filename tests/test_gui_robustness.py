@@ -108,7 +108,8 @@ def test_tune_over_poses_refuses_bad_input_and_runs_with_stop_and_apply(
     assert dash.editor.change({"metrics.settle_s": 1.0}) == []
     t.gains.value, t.seeds.value, t.run_length.value, t.budget.value = "k0", 1, 2.5, 12.0
     dash.robustness.yaw.value, dash.robustness.pitch.value = "-20:20:2", "0:0:1"
-    for agg, words in (("cvar:1", "Aggregate cvar:1: BETA"), ("best", "unknown aggregate")):
+    for agg, words in (("cvar:1", "Aggregate over poses cvar:1: BETA"),
+                       ("best", "unknown aggregate")):
         t.over_poses.aggregate.value = agg
         press(t.over_poses.button, client)
         assert client.notes[-1][0] == "Tune over poses refused" and words in client.notes[-1][1]

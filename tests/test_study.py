@@ -34,11 +34,13 @@ def _unit(v):
 
 
 def test_parse_range() -> None:
-    assert parse_range("--yaw", "-30:30:7").values == (-30.0, -20.0, -10.0, 0.0, 10.0, 20.0, 30.0)
-    assert parse_range("--yaw", "5:9:1").values == (5.0,)
+    assert parse_range("yaw", "-30:30:7").values == (-30.0, -20.0, -10.0, 0.0, 10.0, 20.0, 30.0)
+    assert parse_range("yaw", "5:9:1").values == (5.0,)
     for bad in ("1:2", "a:b:3", "0:1:0", "nan:1:3"):
-        with pytest.raises(PresetError, match="--yaw"):
-            parse_range("--yaw", bad)
+        with pytest.raises(PresetError) as refused:
+            parse_range("yaw", bad)
+        (problem,) = refused.value.found  # a Problem: its field, value and flag, for each caller
+        assert (problem.field, problem.value, problem.flag) == ("yaw", bad, "--yaw")
 
 
 @pytest.mark.parametrize("name", ["paper-simulation", "paper-experiment"])

@@ -31,6 +31,7 @@ from handeye_core.trace import TraceWriter
 from app.cli.args import Parser, UsageError, check_output, number, print_problems, writing
 from app.cli.limits import (MAX_RUN_STEPS, SINGLE_STEPS_PER_S, check_size, run_steps,
                             size_label, weighted_steps)
+from app.cli.problems import cli_lines
 from app.cli.scaffold import add_preset_arguments, resolve_preset
 from app.runtime.cluster import ClusterError
 from app.runtime.paths import default_presets_dir
@@ -198,7 +199,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
             source, preset = presets.resolve(spec, presets_dir)
         except presets.PresetError as exc:
             invalid += 1
-            print_problems(exc.problems)
+            print_problems(cli_lines(exc))
             rows.append((spec, "INVALID", "", "", ""))
             continue
         metrics = Simulation(preset, record=False).run().metrics
@@ -322,7 +323,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return command_functions(args.command)[1](args)
     except (presets.PresetError, UsageError, OutputError) as exc:
-        print_problems(exc.problems)
+        print_problems(cli_lines(exc))
         return 2
     except ClusterError as exc:
         print(f"handeye-dashboard: {exc}", file=sys.stderr)

@@ -23,7 +23,7 @@ from handeye_core.margins import (DEFAULT_BAND_PX, DEFAULT_CANDIDATES, DEFAULT_D
                                   Margin, MarginResult, MarginSpec, check, search)
 
 from app.cli.args import number
-from app.cli.limits import BATCH_STEPS_PER_S, check_size, size_label, weighted_steps
+from app.cli.limits import BATCH_STEPS_PER_S, check_size, size_label
 from app.cli.scaffold import (LongJob, add_preset_arguments, ctrl_c_flag, progress_bar,
                               resolve_preset)
 
@@ -90,9 +90,9 @@ def cmd_margins(args: argparse.Namespace) -> int:
     source, preset = resolve_preset(args)
     only = tuple(n.strip() for n in str(args.only).split(",") if n.strip())
     spec = MarginSpec(args.band_px, int(args.candidates), int(args.directions), only)
-    runs, steps = check(preset, spec, args.max_steps, source)  # counted before any run
-    check_size(size_label(f"margins {source} ({runs} runs at most)", preset),
-               weighted_steps(preset, steps), int(args.max_steps), BATCH_STEPS_PER_S)
+    runs, steps = check(preset, spec, args.max_steps, source)  # counted, weighted, before any run
+    check_size(size_label(f"margins {source} ({runs} runs at most)", preset), steps,
+               int(args.max_steps), BATCH_STEPS_PER_S)
     with ctrl_c_flag() as interrupted:
         job = LongJob(None, interrupted)
         progress = job.progress(lambda f: f"{progress_bar(f)} {int(round(100 * f))} % of "

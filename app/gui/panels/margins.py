@@ -22,6 +22,7 @@ from handeye_core.params import Preset
 from handeye_core.presets import PresetError
 from handeye_core.sweep import with_values
 
+from app.gui.problems import worded
 from app.gui.widgets.notify import notify
 from app.runtime.editor import PresetEditor
 from app.runtime.live_margins import LiveMargins, MarginsResult
@@ -107,8 +108,7 @@ class MarginsPanel:
         try:
             runs, steps = check(short, spec, math.inf, "Margins")
         except PresetError as exc:
-            raise PresetError([p.replace("--band-px", "Margins band px")
-                               for p in exc.problems]) from None
+            raise worded(exc, {"band_px": "Margins band px"}) from None
         if steps > MAX_LIVE_STEPS:
             raise PresetError([f"Margins: a search of {runs} runs of {length:g} s at most is "
                                f"{steps:.3g} integration steps, over the live limit of "

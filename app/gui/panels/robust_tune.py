@@ -23,6 +23,7 @@ from handeye_core.poses import camera_overrides
 from handeye_core.sweep import with_values
 from handeye_core.tune import TuneProgress
 
+from app.gui.problems import worded
 from app.runtime.jobs import Job
 from app.runtime.processes import run_in_process
 from app.runtime.robust_tuning import RobustTuneRequest, grid_of, robust_tune_worker
@@ -30,15 +31,10 @@ from app.runtime.robust_tuning import RobustTuneRequest, grid_of, robust_tune_wo
 _PROBE_S = 0.5  # simulated seconds of the batch timed to estimate the grid's cost
 
 
-def _renamed(problems: list[str]) -> list[str]:
-    names = {"--aggregate": "Aggregate", "--yaw": "Map yaw deg", "--pitch": "Map pitch deg",
-             "--over-poses": "Tune over poses", "or pass --max-runs N": "or use the command line"}
-    out = []
-    for p in problems:
-        for a, b in names.items():
-            p = p.replace(a, b)
-        out.append(p)
-    return out
+#: The control that sets each field of the grid and the aggregate (handeye_core.poses.FLAGS,
+#: robust.parse_aggregate): the map's fields are the Robustness folder's, the rest this folder's.
+CONTROLS = {"yaw": "Map yaw deg", "pitch": "Map pitch deg", "poses": "Tune over poses",
+            "aggregate": "Aggregate over poses", "seeds": "Tune seeds", "duration_s": "Tune run length s"}
 
 
 class OverPoses:
@@ -67,7 +63,7 @@ class OverPoses:
                                     parse_aggregate(str(self.aggregate.value)))
             grid = grid_of(req)
         except PresetError as exc:
-            raise PresetError(_renamed(exc.problems)) from None
+            raise worded(exc, CONTROLS, "use the command line") from None
         need = self.estimate_s(req, grid)
         if need > tune.budget_s:
             text = (f"Budget s: {tune.budget_s:g} s cannot evaluate the preset once on the "

@@ -27,6 +27,7 @@ from handeye_core.params import Preset
 from handeye_core.presets import PresetError
 from handeye_core.robust import pose_grid
 
+from app.gui.problems import worded
 from app.gui.widgets import heatmap
 from app.gui.widgets.notify import notify
 from app.runtime.editor import PresetEditor
@@ -44,6 +45,8 @@ MAX_MAP_RUNS = 400
 #: about 15 s of one core; a longer map would be stale before it is shown.
 MAX_MAP_STEPS = 20_000_000
 MAP_WIDTH_PX = 260
+#: The control of this panel that sets each field of a pose grid (handeye_core.poses.FLAGS).
+CONTROLS = {"yaw": "Map yaw deg", "pitch": "Map pitch deg", "poses": "Robustness map"}
 
 
 class RobustnessPanel:
@@ -92,11 +95,8 @@ class RobustnessPanel:
             g = pose_grid(preset, str(self.yaw.value), str(self.pitch.value), None, 1, length,
                           MAX_MAP_RUNS)
         except PresetError as exc:
-            raise PresetError([p.replace("--yaw", "Map yaw deg").replace("--pitch",
-                               "Map pitch deg").replace("--over-poses", "Robustness map")
-                               .replace("or pass --max-runs N", "or use the Robustness study folder")
-                               for p in exc.problems]) from None
-        steps = len(g.poses) * math.ceil(length / preset.sim.dt_s)
+            raise worded(exc, CONTROLS, "use the Robustness study folder") from None
+        steps = g.steps()  # image-mode frames weighted, as the command line counts them
         if steps > MAX_MAP_STEPS:
             raise PresetError([f"Robustness map: {len(g.poses)} runs of {length:g} s "
                                f"(metrics.settle_s {preset.metrics.settle_s:g} s + the steady "

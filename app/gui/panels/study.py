@@ -26,6 +26,7 @@ from handeye_core.study import (DEFAULT_DURATION_S, DEFAULT_PITCH, DEFAULT_YAW, 
                                 StudyResult, run_study, spec_from)
 
 from app.gui.panels.presets import BUILTIN_SUFFIX, load_choice
+from app.gui.problems import worded
 from app.gui.widgets import heatmap
 from app.gui.widgets.job_controls import JobControls, JobPanel
 from app.gui.widgets.notify import notify
@@ -33,6 +34,9 @@ from app.runtime.editor import PresetEditor
 from app.runtime.jobs import Job
 
 LIVE = "live"
+#: The control of this folder that sets each field of a study (handeye_core.poses.FLAGS).
+CONTROLS = {"yaw": "Yaw offsets deg", "pitch": "Pitch offsets deg", "distance_mm": "Distances mm",
+            "seeds": "Study seeds", "duration_s": "Study run length s"}
 #: Most runs a study started from the dashboard may have (the CLI's --max-runs is the way past).
 MAX_GUI_RUNS = 20_000
 
@@ -94,10 +98,13 @@ class StudyPanel(JobPanel):
                 loaded.append(self._load(n))
         if len({n for n, _ in loaded}) != len(loaded):
             raise PresetError([f"Study presets: a preset is given twice ({', '.join(names)})"])
-        spec = spec_from(loaded, str(self.yaw.value), str(self.pitch.value),
-                         str(self.distance.value).strip() or None, int(self.seeds.value),
-                         float(self.run_length.value))
-        spec.check(MAX_GUI_RUNS)
+        try:
+            spec = spec_from(loaded, str(self.yaw.value), str(self.pitch.value),
+                             str(self.distance.value).strip() or None, int(self.seeds.value),
+                             float(self.run_length.value))
+            spec.check(MAX_GUI_RUNS)
+        except PresetError as exc:
+            raise worded(exc, CONTROLS) from None
         return spec
 
     def _load(self, name: str):

@@ -30,6 +30,7 @@ from handeye_core.tune import (DEFAULT_GAINS, DEFAULT_SEEDS, FOV_MARGIN_PX, Tune
                                tuning_seeds)
 
 from app.gui.panels.robust_tune import OverPoses
+from app.gui.problems import worded
 from app.gui.widgets.job_controls import JobControls, JobPanel
 from app.gui.widgets.notify import notify
 from app.runtime.editor import PresetEditor
@@ -127,12 +128,11 @@ class TunePanel(JobPanel):
         k = int(self.seeds.value)
         seeds = tuple(tuning_seeds(base, k))
         speed = float(self.max_speed.value)
-        try:  # what the CLI asks too; the problem names the field, not the flag
+        try:  # what the CLI asks too; the problem names this folder's control
             limits = hard_limits(base, speed if speed > 0 else None, float(self.fov_margin.value))
         except PresetError as exc:
-            raise PresetError([p.replace("--max-speed-mm-s", "Max speed mm/s")
-                               .replace("--fov-margin-px", "FOV margin px")
-                               for p in exc.problems]) from None
+            raise worded(exc, {"max_speed_mm_s": "Max speed mm/s",
+                               "fov_margin_px": "FOV margin px"}) from None
         return TuneRequest(base, self.editor.loaded_name, keys, seeds, budget, length, limits)
 
     def start(self, client: Any) -> bool:

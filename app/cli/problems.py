@@ -1,0 +1,25 @@
+"""Problems in the command line's words: a core :class:`~handeye_core.errors.Problem` names its
+flag ("--yaw -40:40:0: ..."), and a size limit says the flag that allows more ("or pass
+--max-runs N"). A problem that is a line already is shown as it is."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+from handeye_core.errors import MAX_LINE_CHARS, Problem, clip
+
+
+def cli_line(problem: str | Problem) -> str:
+    """One problem as the command line says it (one line)."""
+    if isinstance(problem, str):
+        return problem
+    value = f" {clip(problem.value)}" if problem.value else ""
+    allow = f", or pass {problem.allow} N" if problem.allow else ""
+    return clip(f"{problem.flag or problem.field}{value}: {problem.rule}{allow}", MAX_LINE_CHARS)
+
+
+def cli_lines(exc: Exception) -> list[str]:
+    """The problems of a refusal (PresetError, UsageError, OutputError) as the command line says
+    them: ``exc.found`` when it has it (a PresetError), else its lines."""
+    found: Iterable[str | Problem] = getattr(exc, "found", None) or getattr(exc, "problems")
+    return [cli_line(p) for p in found]

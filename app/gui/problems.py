@@ -1,0 +1,32 @@
+"""Problems in the dashboard's words: a core :class:`~handeye_core.errors.Problem` is named by
+the control of its panel that sets it ("Map yaw deg -40:40:0: ..."), and a size limit points to
+where a larger job can run (the panel says where: the Robustness study folder, the command line).
+A problem that is a line already is shown as it is."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+
+from handeye_core.errors import MAX_LINE_CHARS, PresetError, Problem, clip
+
+
+def gui_line(problem: str | Problem, controls: Mapping[str, str], elsewhere: str = "") -> str:
+    """One problem as a panel says it: ``controls`` maps a Problem's field to the label of the
+    control that sets it; ``elsewhere`` is where a job over a size limit can run instead."""
+    if isinstance(problem, str):
+        return problem
+    value = f" {clip(problem.value)}" if problem.value else ""
+    more = f", or {elsewhere}" if problem.allow and elsewhere else ""
+    name = controls.get(problem.field, problem.field)
+    return clip(f"{name}{value}: {problem.rule}{more}", MAX_LINE_CHARS)
+
+
+def gui_lines(exc: PresetError, controls: Mapping[str, str], elsewhere: str = "") -> list[str]:
+    """The problems of a refusal as a panel says them (see :func:`gui_line`)."""
+    found: Iterable[str | Problem] = getattr(exc, "found", None) or exc.problems
+    return [gui_line(p, controls, elsewhere) for p in found]
+
+
+def worded(exc: PresetError, controls: Mapping[str, str], elsewhere: str = "") -> PresetError:
+    """The refusal again, its lines in the panel's words (to raise ``from None``)."""
+    return PresetError(gui_lines(exc, controls, elsewhere))
