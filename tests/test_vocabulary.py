@@ -1,0 +1,180 @@
+"""The core's typed vocabulary: scenario kinds from one table (an unknown kind is an error), one
+run status shared by the compiled loops and the records, one count of a run's steps, one job-size
+rule for the command line and the dashboard, and problems each caller words for itself."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+from app.cli.main import main
+from app.cli.problems import cli_line
+from app.gui.panels import robustness as robustness_panel
+from app.gui.problems import gui_line
+from handeye_core import frame_loop, kernel, members, mujoco_loop, params, scenario_kinds, sim
+from handeye_core.errors import PresetError, Problem
+from handeye_core.limits import image_frame_steps, run_steps, weighted_steps
+from handeye_core.margins import MarginSpec, plan
+from handeye_core.presets import load_builtin, to_dict
+from handeye_core.robust import pose_grid
+from handeye_core.scenarios import pack, scenario_floats
+from handeye_core.status import RunStatus
+
+ROOT = Path(__file__).resolve().parent.parent
+IMAGE = {"camera.measure": "image"}
+
+
+# -- scenario kinds ------------------------------------------------------------------------------
+def test_an_unknown_scenario_kind_is_an_error_not_a_step_task():
+    with pytest.raises(ValueError, match="unknown kind 'spiral'.*circle, steps"):
+        scenario_kinds.facts("spiral")
+    unknown = params.ScenarioParams.model_construct(**{
+        **params.ScenarioParams().model_dump(), "kind": "spiral"})  # past the schema's check
+    with pytest.raises(ValueError, match="spiral"):
+        scenario_floats(unknown)
+    with pytest.raises(PresetError, match="scenario.kind"):
+        load_builtin("paper-simulation", {"scenario.kind": "spiral"})
+
+
+def test_the_facts_of_a_kind_are_what_its_table_has():
+    """A kind has waypoints (sampled by the view rule, drawn in Fig. 5) exactly when its model has
+    a waypoints field, and may stop on reaching exactly when it has a reach_px field."""
+    for kind in scenario_kinds.KINDS:
+        fields = params.scenario_model(kind).model_fields
+        f = scenario_kinds.facts(kind)
+        assert f.waypoints == ("waypoints" in fields), kind
+        assert f.reaches == ("reach_px" in fields), kind
+        assert getattr(kernel, f"SCEN_{kind.upper()}") == f.scen_id
+
+
+def test_only_a_kind_that_reaches_packs_its_reach():
+    import numpy as np
+
+    for kind in scenario_kinds.KINDS:
+        sc = params.ScenarioParams(kind=kind, steps={"reach_px": 3.0, "waypoints": [
+            {"t_s": 0.0, "x_px": 1.0, "y_px": 2.0}]})
+        pf, pi = np.zeros(kernel.N_PF), np.zeros(kernel.N_PI, dtype=np.int64)
+        pack(sc, pf, pi, np.zeros((1, 3)))
+        assert pf[kernel.PF_REACH] == (3.0 if kind == "steps" else 0.0)
+        assert pi[kernel.PI_SCEN] == scenario_kinds.facts(kind).scen_id
+
+
+# -- run status ----------------------------------------------------------------------------------
+def test_the_run_status_is_one_enum_the_compiled_loops_hold_as_ints():
+    assert [(s.name, int(s)) for s in RunStatus] == [
+        ("RUNNING", 0), ("FINISHED", 1), ("REACHED", 2), ("DIVERGED", 3), ("LOST", 4)]
+    for s in RunStatus:
+        assert getattr(kernel, s.name) == int(s) and type(getattr(kernel, s.name)) is int
+        assert members.STATUS[int(s)] == s.word == getattr(sim, s.name)
+        assert RunStatus.of(s.word) is s
+    assert frame_loop.LOST == mujoco_loop.LOST == RunStatus.LOST
+    with pytest.raises(ValueError, match="not a run status"):
+        RunStatus.of("paused")
+
+
+def test_a_diverging_run_reads_its_status_code_as_the_word():
+    from handeye_core.sim import Simulation
+
+    # a Jacobian estimate of the wrong sign pushes the hand away: the run must diverge
+    p = load_builtin("paper-simulation", {"controller.x.j_hat": -0.9, "controller.y.j_hat": -0.9})
+    sim_ = Simulation(p, record=False)
+    r = sim_.run()
+    assert r.metrics.status == RunStatus.DIVERGED.word and r.metrics.diverged
+    assert RunStatus(int(sim_._m.s[0, kernel.S_STATUS])) is RunStatus.DIVERGED  # the code
+
+
+# -- one run_steps ---------------------------------------------------------------------------------
+def test_one_run_steps_in_the_code():
+    defs = [str(p.relative_to(ROOT)) for top in ("handeye_core", "app")
+            for p in (ROOT / top).rglob("*.py") if re.search(r"^def run_steps\(", p.read_text(),
+                                                               re.M)]
+    assert defs == ["handeye_core/limits.py"]
+    assert run_steps(60.0, 0.001) == 60_000  # 60 s / 1 ms, whatever the float round-off
+    assert run_steps(0.0105, 0.001) == 11  # a part step is a whole step
+    assert run_steps(1.0, 0.0) == 10**18  # no step: refused by every size limit
+
+
+def test_chunks_are_sized_by_the_same_count():
+    from handeye_core.execution import base_run_steps
+
+    p = load_builtin("paper-simulation", {"scenario.duration_s": 12.3, "sim.dt_s": 0.0007})
+    assert base_run_steps(to_dict(p)) == run_steps(12.3, 0.0007) == 17_572  # ceil(17571.43)
+    assert base_run_steps({}) == 60_000  # a base that does not say: the default's 60 s at 1 ms
+
+
+# -- one job-size rule --------------------------------------------------------------------------
+def test_the_margins_of_an_image_preset_are_sized_by_the_weighted_rule():
+    img = load_builtin("paper-simulation", IMAGE)
+    runs, steps = plan(img, MarginSpec())
+    raw = runs * run_steps(img.scenario.duration_s, img.sim.dt_s)
+    assert image_frame_steps(img) > 0 and steps == weighted_steps(img, raw) > raw
+
+
+def test_the_live_map_is_sized_by_the_weighted_rule():
+    img = load_builtin("paper-simulation", IMAGE)
+    g = pose_grid(img, "-20:20:3", "0:0:1", None, 1, 15.0, 400)
+    raw = len(g.poses) * run_steps(15.0, img.sim.dt_s)
+    assert g.steps() == weighted_steps(img, raw) > raw
+
+
+def test_the_command_line_and_the_dashboard_size_the_same_margins_job_the_same(dash, capsys):
+    img = load_builtin("paper-simulation", IMAGE)
+    m = dash.margins
+    m.steady.value = 200.0
+    with pytest.raises(PresetError) as refused:
+        m.job(img)
+    gui = refused.value.problems[0]
+    runs, gui_steps = re.search(r"a search of (\d+) runs .* is (\S+) integration steps",
+                                gui).groups()
+    length = img.metrics.settle_s + 200.0
+    assert main(["margins", "paper-simulation", "--set", "camera.measure=image", "--set",
+                 f"scenario.duration_s={length:g}", "--max-steps", "1"]) == 2
+    cli = capsys.readouterr().err.strip()
+    assert len(cli.splitlines()) == 1 and "image mode" in cli, cli
+    assert f"({runs} runs at most)" in cli
+    assert re.search(r": (\S+) integration steps", cli).group(1) == gui_steps
+    raw = int(runs) * run_steps(length, img.sim.dt_s)
+    assert gui_steps == f"{weighted_steps(img, raw):.3g}" != f"{raw:.3g}"
+
+
+# -- problems ------------------------------------------------------------------------------------
+def test_a_problem_names_its_field_and_each_caller_words_it():
+    p = Problem("yaw", "-40:40:0", "A, B and B - A must be finite", "--yaw")
+    assert str(p) == "yaw -40:40:0: A, B and B - A must be finite"  # the core's: no flag
+    assert cli_line(p) == "--yaw -40:40:0: A, B and B - A must be finite"
+    assert gui_line(p, {"yaw": "Map yaw deg"}) == "Map yaw deg -40:40:0: A, B and B - A must be finite"
+    big = Problem("poses", "", "too many runs", "--over-poses", allow="--max-runs")
+    assert cli_line(big) == "--over-poses: too many runs, or pass --max-runs N"
+    assert gui_line(big, {"poses": "Robustness map"}, "use the study folder") == \
+        "Robustness map: too many runs, or use the study folder"
+    assert cli_line("a line already") == gui_line("a line already", {}) == "a line already"
+
+
+@pytest.mark.parametrize("yaw, pitch, cli_words, gui_words", [
+    ("-40:40:0", "0:0:1", "--yaw -40:40:0: A, B and B - A must be finite",
+     "Map yaw deg -40:40:0: A, B and B - A must be finite"),
+    ("-200:200:3", "0:0:1", "--yaw -200..200: every angle must be within +-180 deg",
+     "Map yaw deg -200..200: every angle must be within +-180 deg"),
+    ("-40:40:41", "-40:40:41", "runs per parameter set exceeds the limit of",
+     "runs per parameter set exceeds the limit of"),
+])
+def test_the_same_bad_grid_is_refused_in_each_callers_words(dash, capsys, tmp_path, yaw, pitch,
+                                                            cli_words, gui_words):
+    out = tmp_path / "t.toml"
+    assert main(["tune", "paper-simulation", "--over-poses", "--yaw", yaw, "--pitch", pitch,
+                 "--out", str(out)]) == 2
+    cli = capsys.readouterr().err.strip()
+    assert len(cli.splitlines()) == 1 and cli_words in cli and "Map " not in cli, cli
+    r = dash.robustness
+    r.yaw.value, r.pitch.value = yaw, pitch
+    with pytest.raises(PresetError) as refused:
+        r.grid()
+    (gui,) = refused.value.problems
+    assert gui_words in gui and "--" not in gui, gui
+    if "exceeds" in gui:
+        assert cli.endswith("or pass --max-runs N") and gui.startswith("Robustness map: ")
+        assert gui.endswith("or use the Robustness study folder")
+    assert not out.exists()
+    assert robustness_panel.CONTROLS["yaw"] == r.yaw.label
