@@ -76,7 +76,8 @@ def test_cvar_counts_and_aggregate_parsing() -> None:
     for bad in ("cvar:1", "cvar:0", "cvar:-0.2", "cvar:x", "cvar:nan", "best", ""):
         with pytest.raises(presets.PresetError) as exc:
             parse_aggregate(bad)
-        assert len(exc.value.problems) == 1 and "--aggregate" in exc.value.problems[0]
+        (problem,) = exc.value.found  # the field, for the command line and the dashboard to word
+        assert (problem.field, problem.value, problem.flag) == ("aggregate", bad, "--aggregate")
 
 
 def test_the_penalty_orders_failures_and_stays_finite() -> None:
