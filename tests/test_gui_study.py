@@ -67,7 +67,8 @@ def test_bad_study_input_is_refused_with_the_field(dash: Dashboard,
     s = dash.study
     s.yaw.value = "1:2"
     press(s.run_button, client)
-    assert client.notes and "--yaw 1:2" in client.notes[-1][1]
+    assert client.notes and "Yaw offsets deg 1:2" in client.notes[-1][1]  # its control, no flag
+    assert "--yaw" not in client.notes[-1][1]
     s.yaw.value, s.run_length.value = "-20:20:3", 5.0  # shorter than the 10 s settle time
     press(s.run_button, client)
     assert "runs of 5 s end before metrics.settle_s = 10 s" in client.notes[-1][1]
