@@ -161,8 +161,8 @@ def test_choosing_a_comparison_preset_shows_its_metrics_column(app, page) -> Non
     dash, _, _ = app
     page.get_by_role("tab", name="Compare & tune").click()
     choose(page, "Compare with", "ibvs-circle (built-in)")
-    wait_for(lambda: dash.runner.view().ghost is not None, what="the comparison run")
-    assert dash.runner.view().ghost.name == "ibvs-circle"
+    wait_for(lambda: dash.runner.view().compared is not None, what="the compared run")
+    assert dash.runner.view().compared.name == "ibvs-circle"
     expect(page.get_by_text("ibvs-circle (ibvs)", exact=False).first).to_be_visible()
     page.get_by_role("tab", name="Gains").click()
 

@@ -1,7 +1,8 @@
-"""The comparison run (app.runtime.runner ghost + app.gui.panels.compare): lockstep, same noise, drawn, tabled.
+"""The compared run (app.runtime.runner's compared track + app.gui.panels.compare): lockstep,
+same noise, drawn, tabled.
 
-The reference is built independently of app.runtime.runner.ghost_preset: the live preset's TOML data with
-the controller table of the comparison preset put in, validated, and stepped by a plain
+The reference is built independently of app.runtime.runner.compared_preset: the live preset's TOML
+data with the controller table of the comparison preset put in, validated, and stepped by a plain
 Simulation.
 """
 
@@ -27,15 +28,15 @@ def reference(live: Preset, compare: Preset) -> Preset:
     return store.preset_from_dict(data, "reference")
 
 
-def test_the_ghost_equals_a_plain_simulation_of_its_preset_step_for_step() -> None:
+def test_the_compared_run_equals_a_plain_simulation_of_its_preset_step_for_step() -> None:
     live = store.load_builtin("paper-simulation")
     ibvs = store.load_builtin("ibvs-circle")
     r = Runner(live)
-    r.set_ghost(ibvs.controller, "ibvs-circle")
+    r.set_compared(ibvs.controller, "ibvs-circle")
     r.play()
     for _ in range(4):
         r.tick(0.02)
-    # A live change of the noise and the camera mid-run reaches the ghost too.
+    # A live change of the noise and the camera mid-run reaches the compared run too.
     changed = store.preset_from_dict(store.to_dict(live), "t", {"noise.sigma_px": 2.0,
                                                                  "camera.translation_mm.0": 60.0})
     at = r.view().frame
@@ -43,20 +44,20 @@ def test_the_ghost_equals_a_plain_simulation_of_its_preset_step_for_step() -> No
     for _ in range(3):
         r.tick(0.02)
     v = r.view(window_s=10.0, max_rows=100_000)
-    assert v.ghost is not None and v.ghost.name == "ibvs-circle"
-    assert len(v.ghost.rows) == len(v.rows) == v.frame  # lockstep: same step count
+    assert v.compared is not None and v.compared.name == "ibvs-circle"
+    assert len(v.compared.rows) == len(v.rows) == v.frame  # lockstep: same step count
     ref = Simulation(reference(live, ibvs), record=True)
     for _ in range(at):
         ref.step()
     ref.set_params(reference(changed, ibvs))
     for _ in range(v.frame - at):
         ref.step()
-    np.testing.assert_array_equal(v.ghost.rows, np.array(ref.rows))
+    np.testing.assert_array_equal(v.compared.rows, np.array(ref.rows))
     # Same scenario and noise: the target columns agree, the controllers (and u) do not.
     cols = slice(5, 7)  # p_ref_x, p_ref_y
-    np.testing.assert_array_equal(v.ghost.rows[:, cols], v.rows[:, cols])
-    assert not np.array_equal(v.ghost.rows[:, 7], v.rows[:, 7])
-    assert v.ghost.preset.controller.kind == "ibvs" and v.preset.controller.kind == "adrc"
+    np.testing.assert_array_equal(v.compared.rows[:, cols], v.rows[:, cols])
+    assert not np.array_equal(v.compared.rows[:, 7], v.rows[:, 7])
+    assert v.compared.preset.controller.kind == "ibvs" and v.preset.controller.kind == "adrc"
 
 
 def test_choosing_a_comparison_restarts_both_and_none_removes_it() -> None:
@@ -65,18 +66,18 @@ def test_choosing_a_comparison_restarts_both_and_none_removes_it() -> None:
     r.play()
     r.tick(0.05)
     assert r.view().t > 0
-    r.set_ghost(store.load_builtin("ladrc-circle").controller, "ladrc-circle")
+    r.set_compared(store.load_builtin("ladrc-circle").controller, "ladrc-circle")
     r.tick(0.0)
     v = r.view()
-    assert v.t == 0.0 and v.ghost is not None and len(v.ghost.rows) == 0
+    assert v.t == 0.0 and v.compared is not None and len(v.compared.rows) == 0
     r.tick(0.02)
-    assert r.view().ghost.metrics.steps == r.view().metrics.steps > 0
-    r.set_ghost(None)
+    assert r.view().compared.metrics.steps == r.view().metrics.steps > 0
+    r.set_compared(None)
     r.tick(0.0)
-    assert r.view().ghost is None
+    assert r.view().compared is None
 
 
-def test_compare_dropdown_draws_the_ghost_and_adds_a_metrics_column(
+def test_compare_dropdown_draws_the_compared_run_and_adds_a_metrics_column(
         dash: Dashboard, client: RecordingClient) -> None:
     panel = dash.compare
     assert panel.dropdown.options[0] == "none"
@@ -85,22 +86,22 @@ def test_compare_dropdown_draws_the_ghost_and_adds_a_metrics_column(
     dash.runner.play()
     dash.runner.tick(0.1)
     view = dash.render_once()
-    assert view.ghost is not None and view.ghost.name == "broyden-circle"
+    assert view.compared is not None and view.compared.name == "broyden-circle"
     table = dash.live.metrics.content
     assert "broyden-circle (broyden)" in table and "live (adrc)" in table
     header = table.split("\n\n")[1].splitlines()[0]
     assert header.count("|") == 4  # metric | live | compare
-    assert dash.scene.ghost_hand.visible
+    assert dash.scene.compared_hand.visible
     assert len(dash.live.error_plot.data) == 6
     assert dash.live.error_plot.series[3]["label"] == "broyden-circle x"
-    # The ghost's hand ring is drawn in the image plane (pixels of its colour appear).
-    from app.gui.widgets.image_view import GHOST_HAND
+    # The compared run's hand ring is drawn in the image plane (pixels of its colour appear).
+    from app.gui.widgets.image_view import COMPARED_HAND
     img = dash.image_of(view)
-    assert (img == np.array(GHOST_HAND, np.uint8)).all(axis=-1).any()
+    assert (img == np.array(COMPARED_HAND, np.uint8)).all(axis=-1).any()
     panel.dropdown.value = "none"
     dash.runner.tick(0.0)
     view = dash.render_once()
-    assert view.ghost is None and not dash.scene.ghost_hand.visible
+    assert view.compared is None and not dash.scene.compared_hand.visible
     assert all("broyden" not in s["label"] for s in dash.live.error_plot.series)
 
 
@@ -115,7 +116,7 @@ def test_a_broken_comparison_preset_is_refused_and_nothing_changes(
     assert "broken" in title and "controller.ibvs.gain" in body
     assert dash.compare.dropdown.value == "none"
     dash.runner.tick(0.0)
-    assert dash.runner.view().ghost is None
+    assert dash.runner.view().compared is None
 
 
 def test_a_refused_browser_choice_is_put_back_once_it_settled_not_from_its_own_callback(
@@ -136,15 +137,15 @@ def test_a_refused_browser_choice_is_put_back_once_it_settled_not_from_its_own_c
     assert panel.dropdown.value == "none" and panel.current == "none"
     assert not panel.confirm(t + 2 * SETTLE_S)  # owed once
     dash.runner.tick(0.0)
-    assert dash.runner.view().ghost is None
+    assert dash.runner.view().compared is None
 
 
-def test_a_live_reset_and_a_new_scenario_keep_the_ghost_in_sync(dash: Dashboard) -> None:
+def test_a_live_reset_and_a_new_scenario_keep_the_compared_run_in_sync(dash: Dashboard) -> None:
     dash.compare.choose("ibvs-circle (built-in)", FakeEvent(None).client)
     dash.setup.controls["scenario.kind"].handles[0].value = "square"
     dash.runner.play()
     dash.runner.tick(0.05)
     v = dash.runner.view()
-    assert v.ghost.preset.scenario == v.preset.scenario
-    assert v.ghost.preset.scenario.kind == "square"
-    assert v.ghost.metrics.steps == v.metrics.steps
+    assert v.compared.preset.scenario == v.preset.scenario
+    assert v.compared.preset.scenario.kind == "square"
+    assert v.compared.metrics.steps == v.metrics.steps

@@ -106,7 +106,7 @@ def test_a_track_asks_for_its_kernel_before_every_step_and_interprets():
 def test_the_runner_gives_every_track_the_preparation():
     asked = []
     runner = Runner(START, prepare=asked.append)
-    runner.set_ghost(IBVS.controller, "ibvs")
+    runner.set_compared(IBVS.controller, "ibvs")
     runner.step_once()
     runner.tick(0.0)
     assert {kernel_key(p) for p in asked} == {kernel_key(START), kernel_key(IBVS)}

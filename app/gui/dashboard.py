@@ -3,7 +3,7 @@
 Layout: a panel docked left with the tabs "Live" (image-plane view, metrics, the two charts) and
 "Disturbances" (the observer's estimate against the true total disturbance, Kick); the main panel on
 the right with the status line and run buttons on top, then tabs Gains / Setup / Presets /
-Compare & tune (comparison run, sweep heat map, auto-tuning, robustness study; their long work
+Compare & tune (compared run, sweep heat map, auto-tuning, robustness study; their long work
 runs in background job threads, app/jobs.py, in-process or on the Dask cluster ``serve`` was
 given: ``executor``). The 3D
 scene sits between them. A render thread pulls one RunView at ``render_hz`` and pushes the scene
@@ -268,10 +268,10 @@ class Dashboard:
             hand, target = start_px(view.preset)
             return drawer.render(target, hand)
         last = rows[-1]
-        ghost_hand = ghost_trail = ref_hand = ref_trail = None
-        if view.ghost is not None and len(view.ghost.rows):
-            ghost_trail = view.ghost.rows[:, _P]
-            ghost_hand = tuple(ghost_trail[-1])
+        compared_hand = compared_trail = ref_hand = ref_trail = None
+        if view.compared is not None and len(view.compared.rows):
+            compared_trail = view.compared.rows[:, _P]
+            compared_hand = tuple(compared_trail[-1])
         ref = view.reference
         if ref is not None and len(ref.rows):
             ref_rows = ref.rows[ref.rows[:, 0] <= last[0] + 1e-9]  # up to the live time
@@ -281,7 +281,7 @@ class Dashboard:
         # image mode's lost frames, where the law was told the hand was (the held measurement)
         lost = rows[rows[:, _LOST] > 0.0][:, _PM] if rows.shape[1] > _LOST else rows[:0, _PM]
         return drawer.render(tuple(last[_REF]), tuple(last[_P]), rows[:, _REF], rows[:, _P],
-                             ghost_hand, ghost_trail, ref_hand, ref_trail,
+                             compared_hand, compared_trail, ref_hand, ref_trail,
                              frame=view.camera_frame, detection_px=view.detection_px,
                              lost_px=lost if len(lost) else None)
 

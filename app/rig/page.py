@@ -73,7 +73,7 @@ class _SceneRows:
     rows: np.ndarray
     preset: Preset
     generation: int = 0
-    ghost: None = None
+    compared: None = None
     q: None = None
 
 

@@ -24,7 +24,7 @@ from app.runtime.views import Event
 MIN_SPEED, MAX_SPEED = 0.05, 100.0
 
 #: A requested comparison: (controller, name), or None to stop comparing.
-GhostChoice = tuple[ControllerParams, str] | None
+ComparedChoice = tuple[ControllerParams, str] | None
 
 
 class Pin(StrEnum):
@@ -51,7 +51,8 @@ class Commands:
     steps: int
     playing: bool
     speed: float
-    ghost: tuple[GhostChoice] | None  # (choice,) when asked, so "remove" differs from "no request"
+    # (choice,) when asked, so "remove" differs from "no request"
+    compared: tuple[ComparedChoice] | None
     # (session,) to play back, (None,): a new record, (None, preset): a new record of a Load
     session: tuple[Session | None] | tuple[None, Preset] | None
     session_name: str
@@ -68,7 +69,7 @@ class Mailbox:
         self._steps = 0
         self._playing = False
         self._speed = 1.0
-        self._ghost: tuple[GhostChoice] | None = None
+        self._compared: tuple[ComparedChoice] | None = None
         self._session: tuple[Session | None] | tuple[None, Preset] | None = None
         self._session_name = name
         self._pin: Pin | None = None
@@ -99,9 +100,9 @@ class Mailbox:
             self._preset = None
             self._reset = False
 
-    def set_ghost(self, choice: GhostChoice) -> None:
+    def set_compared(self, choice: ComparedChoice) -> None:
         with self._lock:
-            self._ghost = (choice,)
+            self._compared = (choice,)
             self._reset = True
 
     def pin(self, how: Pin | str) -> None:
@@ -154,9 +155,9 @@ class Mailbox:
         """Empty the mailbox: the commands asked since the last call, with play state and speed."""
         with self._lock:
             out = Commands(self._preset, self._reset, self._steps, self._playing, self._speed,
-                           self._ghost, self._session, self._session_name, self._pin)
+                           self._compared, self._session, self._session_name, self._pin)
             self._preset, self._reset, self._steps = None, False, 0
-            self._ghost, self._session, self._pin = None, None, None
+            self._compared, self._session, self._pin = None, None, None
             return out
 
     def stop(self, event: Event | None = None, error: str | None = None) -> None:

@@ -22,8 +22,8 @@ chunks, i.e. at a frame boundary. A headless ``Simulation`` given the same prese
 ``set_params`` after the same frame numbers reproduces the live run's rows bit for bit.
 A diverged run pauses and posts an event; an exception in the thread pauses, is logged and posted.
 
-An optional comparison ("ghost") run steps in lockstep: a second track of the live preset with
-only its ``controller`` section taken from a comparison preset (:func:`ghost_preset`), stepped in
+An optional compared run steps in lockstep: a second track of the live preset with
+only its ``controller`` section taken from a comparison preset (:func:`compared_preset`), stepped in
 the same thread right after every live step, so both see the same scenario, the same noise
 sequence (same seed, one draw per step) and the same live edits of everything but the controller.
 
@@ -64,9 +64,9 @@ from handeye_core.sim import DIVERGED, FINISHED, LOST, REACHED, RUNNING, Simulat
 from app.runtime.buffers import HISTORY_ROWS, DecimatedHistory, RingBuffer  # noqa: F401
 from app.runtime.mailbox import MAX_SPEED, MIN_SPEED, Commands, Mailbox  # noqa: F401
 from app.runtime.playback import Pace, Playback
-from app.runtime.track import (ComparedTrack, ReplayTrack, Track, ghost_preset,  # noqa: F401
+from app.runtime.track import (ComparedTrack, ReplayTrack, Track, compared_preset,  # noqa: F401
                                recorded_reference)
-from app.runtime.views import (Event, GhostView, Pinned, ReferenceView, RunView,  # noqa: F401
+from app.runtime.views import (ComparedView, Event, Pinned, ReferenceView, RunView,  # noqa: F401
                                SessionInfo, run_state)
 
 log = logging.getLogger(__name__)
@@ -171,12 +171,12 @@ class Runner:
         """
         self._mail.play_session(session)
 
-    def set_ghost(self, controller: ControllerParams | None, name: str = "") -> None:
+    def set_compared(self, controller: ControllerParams | None, name: str = "") -> None:
         """Compare with ``controller`` (None: no comparison). Restarts both runs at t = 0.
 
         Restarting keeps the two runs in lockstep from the same start and noise sequence.
         """
-        self._mail.set_ghost(None if controller is None else (controller, name))
+        self._mail.set_compared(None if controller is None else (controller, name))
 
     def pin(self) -> None:
         """Keep the current run as the reference (replacing an earlier one) until :meth:`unpin`."""
@@ -239,7 +239,7 @@ class Runner:
             sim = self.live.sim
             frames = int(np.ceil(window_s / max(sim.frame_dt, 1e-12))) + 1
             rows = self.live.window(frames, max_rows)
-            ghost = self.compared.view(frames, max_rows) if self.compared is not None else None
+            compared = self.compared.view(frames, max_rows) if self.compared is not None else None
             playing, speed, error = self._mail.status()  # lock order: _state, then the mailbox
             rec = self.session
             info = SessionInfo(rec.name, len(rec.changes), rec.max_changes, rec.steps,
@@ -250,7 +250,7 @@ class Runner:
                 playing=playing, speed=speed, actual_speed=self._pace.actual_speed(),
                 lagging=self._pace.lagging, preset=self.preset, rows=rows,
                 metrics=sim.summary(), q=sim.q, error=error,
-                generation=self.generation, ghost=ghost, event_t=sim.event_t,
+                generation=self.generation, compared=compared, event_t=sim.event_t,
                 history=self.live.history.rows(), changes=tuple(self.changes),
                 since=self._since(), reference=self._reference_view(rows, frames, max_rows),
                 session=info, camera_frame=None if frame is None else frame[0].copy(),
@@ -371,8 +371,8 @@ class Runner:
             self._pin()
         elif cmd.pin == "unpin":
             self.pinned, self.replay = None, None
-        if cmd.ghost is not None:
-            self._set_compared(cmd.ghost[0])
+        if cmd.compared is not None:
+            self._set_compared(cmd.compared[0])
         want_reset, note = cmd.reset, ""
         if cmd.preset is not None:
             preset, reset, note = cmd.preset
@@ -385,7 +385,7 @@ class Runner:
                     self.compared.follow(preset)
                 self._record("set", preset=preset)
         if want_reset:
-            self._restart(note or ("comparison run changed" if cmd.ghost else "Reset"))
+            self._restart(note or ("compared run changed" if cmd.compared else "Reset"))
         if self._playback.due(self.session.steps):
             self._apply_scheduled()  # e.g. the Reset a played-back session did after an end
             playing, speed = self._mail.pace()
@@ -403,7 +403,7 @@ class Runner:
         self.replay = None  # re-run from the next restart on
 
     def _set_compared(self, choice: tuple[ControllerParams, str] | None) -> None:
-        """(state lock held) Add, replace or remove the comparison run (a reset follows)."""
+        """(state lock held) Add, replace or remove the compared run (a reset follows)."""
         self.compared = (None if choice is None
                          else ComparedTrack(self.preset, choice[0], choice[1], self._capacity,
                                             self._prepare))

@@ -21,11 +21,11 @@ from handeye_core.params import ControllerParams, Preset
 from handeye_core.sim import RUNNING, Simulation
 
 from app.runtime.buffers import DecimatedHistory, RingBuffer
-from app.runtime.views import GhostView, Pinned, ReferenceView
+from app.runtime.views import ComparedView, Pinned, ReferenceView
 
 
-def ghost_preset(live: Preset, controller: ControllerParams) -> Preset:
-    """The comparison run's preset: the live one with only the controller section replaced."""
+def compared_preset(live: Preset, controller: ControllerParams) -> Preset:
+    """The compared run's preset: the live one with only the controller section replaced."""
     # Only the controller changes; the preset's one cross-field rule (frame period vs dt) does
     # not involve it, and ``controller`` comes from a validated preset.
     return live.model_copy(update={"controller": controller})
@@ -80,25 +80,25 @@ class Track:
 
 
 class ComparedTrack(Track):
-    """The comparison ("ghost") run: the live preset with ``controller`` in place of its own, so it
+    """The compared run: the live preset with ``controller`` in place of its own, so it
     shares the scenario, the noise sequence and every live edit but the controller."""
 
     def __init__(self, live: Preset, controller: ControllerParams, name: str, capacity: int,
                  prepare: Callable[[Preset], None] | None = None):
-        super().__init__(ghost_preset(live, controller), capacity, prepare)
+        super().__init__(compared_preset(live, controller), capacity, prepare)
         self.controller = controller
         self.name = name
 
     def follow(self, live: Preset) -> None:
         """Take a live edit (everything but the controller) from the next step on."""
-        self.sim.set_params(ghost_preset(live, self.controller))
+        self.sim.set_params(compared_preset(live, self.controller))
 
     def restart(self, live: Preset) -> None:
-        self.reset(ghost_preset(live, self.controller))
+        self.reset(compared_preset(live, self.controller))
 
-    def view(self, frames: int, max_rows: int) -> GhostView:
+    def view(self, frames: int, max_rows: int) -> ComparedView:
         g = self.sim
-        return GhostView(self.name, g.status, g.reason, g.t, g.preset,
+        return ComparedView(self.name, g.status, g.reason, g.t, g.preset,
                          self.window(frames, max_rows), g.summary(), self.history.rows())
 
 

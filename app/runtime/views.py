@@ -44,8 +44,8 @@ class ReferenceView:
 
 
 @dataclass(frozen=True)
-class GhostView:
-    """A copy of the comparison run (same shape as the live part of RunView)."""
+class ComparedView:
+    """A copy of the compared run (same shape as the live part of RunView)."""
 
     name: str  # the comparison preset's name
     status: str
@@ -101,7 +101,7 @@ class RunView:
     q: np.ndarray | None  # arm joint angles (arm kinematics), rad
     error: str  # the last exception of the simulation thread, "" if none
     generation: int  # increments at every reset
-    ghost: GhostView | None = None  # the comparison run, if one is chosen
+    compared: ComparedView | None = None  # the compared run, if one is chosen
     event_t: float | None = None  # time of reach or divergence (Simulation.event_t), s
     history: np.ndarray | None = None  # the whole run so far (DecimatedHistory rows)
     changes: tuple[AppliedChange, ...] = ()  # the live changes of this run, oldest first

@@ -1,10 +1,10 @@
 """Compare: a second run of a comparison preset's controller, in lockstep with the live run.
 
 The dropdown lists "none", the presets folder and the built-ins. Choosing one publishes its
-``controller`` section to the runner (:meth:`app.runtime.runner.Runner.set_ghost`); the runner builds the
-comparison run as the live preset with only that section replaced, restarts both at t = 0 and
+``controller`` section to the runner (:meth:`app.runtime.runner.Runner.set_compared`); the
+runner builds the compared run as the live preset with only that section replaced, restarts both at t = 0 and
 steps them together, so they share the scenario, the noise sequence and every later live change of
-scenario, noise, camera and robot. The comparison run is drawn as a ghost (faded, dashed) in the
+scenario, noise, camera and robot. The compared run is drawn faded and dashed in the
 image-plane view, the 3D scene and the charts, and gets a column in the metrics table.
 """
 
@@ -42,7 +42,7 @@ class ComparePanel:
             "Compare with", self.options(), initial_value=NONE,
             hint="run this preset's controller beside the live one, on the same scenario and "
                  "noise (both restart at t = 0); drawn dashed / faded")
-        self.status = gui.add_markdown("No comparison run.")
+        self.status = gui.add_markdown("No compared run.")
         self.dropdown.on_update(lambda e: self.choose(self.dropdown.value, e.client))
         presets.on_refresh.append(self.refresh)
 
@@ -73,9 +73,9 @@ class ComparePanel:
 
     def _choose(self, choice: str, client: Any) -> bool:
         if choice == NONE:
-            self.runner.set_ghost(None)
+            self.runner.set_compared(None)
             self.current = NONE
-            self.status.content = "No comparison run."
+            self.status.content = "No compared run."
             return True
         try:
             name, preset = load_choice(self.presets_dir, choice)
@@ -83,7 +83,7 @@ class ComparePanel:
             notify(client, f"Cannot compare with {choice}", "\n".join(exc.problems), ok=False)
             self._refused_at = time.monotonic()
             return False
-        self.runner.set_ghost(preset.controller, name)
+        self.runner.set_compared(preset.controller, name)
         self.current = choice
         self.status.content = (f"Comparing with **{name}** (`{preset.controller.kind}` controller, "
                                "dashed / faded), on the live scenario, noise, camera and robot. "

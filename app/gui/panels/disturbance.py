@@ -29,7 +29,7 @@ from app.gui.panels.live import X_COLOR, Y_COLOR
 from app.runtime.editor import PresetEditor
 from app.runtime.runner import RunView
 
-GHOST_X, GHOST_Y = "#9ecae9", "#f4a6a6"
+TRUE_F_X, TRUE_F_Y = "#9ecae9", "#f4a6a6"
 _SPAN = "t1_s"  # shown as a span from now ("for")
 #: What Kick offers first (the model's defaults are "no effect", which a kick is never meant as).
 KICK_INITIAL = {"amplitude_mm_s": (0.0, 50.0, 0.0), "rotation_deg": (0.0, 2.0, 0.0),
@@ -39,9 +39,9 @@ KICK_INITIAL = {"amplitude_mm_s": (0.0, 50.0, 0.0), "rotation_deg": (0.0, 2.0, 0
 def _series(gains: tuple[float, float] | None) -> tuple[dict, ...]:
     return ({"label": "t [s]"},
             {"label": "estimate x [px/s]", "stroke": X_COLOR, "width": 1.5},
-            {"label": "true f x", "stroke": GHOST_X, "width": 1.2, "dash": [6, 3]},
+            {"label": "true f x", "stroke": TRUE_F_X, "width": 1.2, "dash": [6, 3]},
             {"label": "estimate y", "stroke": Y_COLOR, "width": 1.5},
-            {"label": "true f y", "stroke": GHOST_Y, "width": 1.2, "dash": [6, 3]})
+            {"label": "true f y", "stroke": TRUE_F_Y, "width": 1.2, "dash": [6, 3]})
 
 
 def chart_data(view: RunView) -> tuple[np.ndarray, ...] | None:

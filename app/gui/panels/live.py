@@ -41,7 +41,7 @@ from app.runtime.runner import RunView
 from handeye_core.session import AppliedChange
 
 X_COLOR, Y_COLOR = "#1f77b4", "#d62728"
-GHOST_X_COLOR, GHOST_Y_COLOR = "#7fb2d9", "#ea9393"  # faded x / y for the comparison run
+COMPARED_X_COLOR, COMPARED_Y_COLOR = "#7fb2d9", "#ea9393"  # faded x / y for the compared run
 REF_X_COLOR, REF_Y_COLOR = "#0b2f52", "#6b0f0f"  # dark x / y for the pinned reference
 MARK_COLOR = "#8a8a8a"
 _T, _PX, _PY = INDEX["t"], INDEX["p_x"], INDEX["p_y"]
@@ -99,15 +99,16 @@ def value_in_effect(changes: tuple[AppliedChange, ...], key: str, t: np.ndarray)
     return values[np.searchsorted(times, t, side="right")]
 
 
-def _series(unit: str, ghost: str | None, pinned: bool, keys: tuple[str, ...]) -> tuple[dict, ...]:
+def _series(unit: str, compared: str | None, pinned: bool,
+            keys: tuple[str, ...]) -> tuple[dict, ...]:
     """Live x, y; the compared run's x, y (dashed) and the pinned run's (dotted) when present;
     the change lines; one invisible series per hover key (only its legend value shows)."""
     out = [{"label": "t [s]"},
            {"label": f"x [{unit}]", "stroke": X_COLOR, "width": 1.5},
            {"label": f"y [{unit}]", "stroke": Y_COLOR, "width": 1.5}]
-    if ghost is not None:
-        out += [{"label": f"{ghost} x", "stroke": GHOST_X_COLOR, "width": 1.2, "dash": _DASH},
-                {"label": f"{ghost} y", "stroke": GHOST_Y_COLOR, "width": 1.2, "dash": _DASH}]
+    if compared is not None:
+        out += [{"label": f"{compared} x", "stroke": COMPARED_X_COLOR, "width": 1.2, "dash": _DASH},
+                {"label": f"{compared} y", "stroke": COMPARED_Y_COLOR, "width": 1.2, "dash": _DASH}]
     if pinned:
         out += [{"label": "pinned x", "stroke": REF_X_COLOR, "width": 1.4, "dash": _REF_DASH},
                 {"label": "pinned y", "stroke": REF_Y_COLOR, "width": 1.4, "dash": _REF_DASH}]
@@ -140,7 +141,7 @@ def _interp(x: np.ndarray, rows: np.ndarray | None, col: np.ndarray | None, hold
     return out
 
 
-def chart_arrays(rows: np.ndarray, view: RunView, ghost_rows: np.ndarray | None,
+def chart_arrays(rows: np.ndarray, view: RunView, compared_rows: np.ndarray | None,
                  ref_rows: np.ndarray | None, keys: tuple[str, ...], window_s: float
                  ) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
     """(error chart data, control chart data) over the t span of ``rows``, markers included."""
@@ -166,7 +167,7 @@ def chart_arrays(rows: np.ndarray, view: RunView, ghost_rows: np.ndarray | None,
 
     live = cols(rows, True) if rows is not None else (np.zeros(len(x)),) * 4
     e, u = [x, live[0], live[1]], [x, live[2], live[3]]
-    for r, hold in ((ghost_rows, True), (ref_rows, False)):  # in the order of _series
+    for r, hold in ((compared_rows, True), (ref_rows, False)):  # in the order of _series
         if r is not None:
             c = cols(r, hold)
             e += c[:2]
@@ -215,7 +216,7 @@ LEGEND = (
     f"{_swatch(scene.TARGET_COLOR, '○')} target (orange ring in 3D: where the hand must be, "
     f"on its plane of motion, for the camera to see it on target) · "
     f"{_swatch(image_view.ERROR, '―')} error e · "
-    f"{_swatch(scene.GHOST_COLOR, '●')} compared run · "
+    f"{_swatch(scene.COMPARED_COLOR, '●')} compared run · "
     f"{_swatch(ur5.UR_BLUE)} UR5 arm (pale, thin, see-through: point kinematics, an IK pose; "
     f"red: out of reach) · ◹ camera frustum with the live image (drag its gizmo) · image mode "
     f"(camera.measure = image): the rendered frame behind, the hand's true projection as a ring, "
@@ -301,17 +302,17 @@ class LivePanel:
     def _add_plots(self, signature: tuple, full: bool = False,
                    orders: tuple[float | None, float | None] = (None, None)) -> tuple[Any, Any]:
         """The two charts for ``signature`` = (comparison name or None, pinned, hover keys)."""
-        ghost, pinned, keys = signature
-        n = 4 + 2 * (ghost is not None) + 2 * pinned + len(keys)
+        compared, pinned, keys = signature
+        n = 4 + 2 * (compared is not None) + 2 * pinned + len(keys)
         empty = (np.array([0.0, self.window_s]),) + (np.zeros(2),) * (n - 1)
         which = "whole run" if full else f"last {self.window_s:g} s"
-        dashed = "; dashed: compared" if ghost else ""
+        dashed = "; dashed: compared" if compared else ""
         dotted = "; dotted: pinned" if pinned else ""
         gui = self._gui
-        e = gui.add_uplot(empty, _series("px", ghost, pinned, keys), scales=_scales(keys),
+        e = gui.add_uplot(empty, _series("px", compared, pinned, keys), scales=_scales(keys),
                           aspect=2.0, order=orders[0],
                           title=f"Image error e = p − p*, {which} (Fig. 3{dashed}{dotted})")
-        u = gui.add_uplot(empty, _series("mm/s", ghost, pinned, keys), scales=_scales(keys),
+        u = gui.add_uplot(empty, _series("mm/s", compared, pinned, keys), scales=_scales(keys),
                           aspect=2.0, order=orders[1],
                           title=f"Control u, {which} (Fig. 4{dashed}{dotted})")
         return e, u
@@ -341,7 +342,7 @@ class LivePanel:
         """New metrics and chart data from ``view`` (rows decimated by the runner)."""
         self.metrics.content = metrics_markdown(view.metrics, view)
         self.reference_text.content = reference_markdown(view)
-        g, ref = view.ghost, view.reference
+        g, ref = view.compared, view.reference
         keys = hover_keys(view.changes)
         signature = (None if g is None else g.name, ref is not None, keys)
         if signature != self._signature:  # show / hide / name the extra series
@@ -374,7 +375,7 @@ class LivePanel:
             self._rebuild(signature, full=True)
         if self.full_start.max != view.preset.scenario.duration_s:
             self.full_start.max = view.preset.scenario.duration_s
-        g = view.ghost
+        g = view.compared
 
         def part(rows: np.ndarray | None) -> np.ndarray | None:
             if rows is None or shown is None:

@@ -100,7 +100,7 @@ def metrics_markdown(m: LiveSummary, view: RunView) -> str:
     """The metrics readout: one table, a column per run, all from the one RunView.
 
     Columns: the live run, the live run since its last change (if any), the pinned reference (if
-    pinned), the comparison run (if chosen). On a step task that stops on reaching, "reached",
+    pinned), the compared run (if chosen). On a step task that stops on reaching, "reached",
     "catch-up" and "error now" follow the core's one rule (handeye_core.metrics: step_rule,
     catch_up_by_rule, error_now_px): reached = caught up at the first frame where the measured
     ‖pm − p*‖ is under reach_px on the last waypoint, and "error now" is that measured error, so a
@@ -124,7 +124,7 @@ def metrics_markdown(m: LiveSummary, view: RunView) -> str:
     if ref is not None:
         ref_state = run_state(ref.status, view.playing) if ref.rerun else "as pinned"
         runs.append(("pinned", ref.metrics, ref_state, ref.history, ref.preset))
-    g = view.ghost
+    g = view.compared
     if g is not None:
         runs.append((f"{g.name} ({g.preset.controller.kind})", g.metrics,
                      run_state(g.status, view.playing), g.rows, g.preset))

@@ -20,13 +20,13 @@ TARGET_TRAIL = (205, 125, 45)
 HAND = (40, 200, 255)
 HAND_TRAIL = (60, 160, 215)
 ERROR = (255, 60, 90)
-GHOST_HAND = (190, 160, 255)  # the comparison run: faded violet, ring + dashed trail
-GHOST_TRAIL = (105, 90, 150)
+COMPARED_HAND = (190, 160, 255)  # the compared run: faded violet, ring + dashed trail
+COMPARED_TRAIL = (105, 90, 150)
 REF_HAND = (235, 235, 235)  # the pinned reference: a white cross + dotted trail
 REF_TRAIL = (150, 150, 150)
 DETECTION = (90, 255, 90)  # image mode: the detector's centroid (a green cross)
 LOST = (255, 40, 40)  # image mode: where the hand was on frames the detector lost (red dots)
-_DASH = 6  # trail segments per dash (and per gap) of the comparison run's trail
+_DASH = 6  # trail segments per dash (and per gap) of the compared run's trail
 _DOT = 2  # trail segments per dot (and per gap) of the pinned reference's trail
 
 
@@ -113,8 +113,8 @@ class ImageView:
     def render(self, target_px: tuple[float, float] | None, hand_px: tuple[float, float] | None,
                target_trail_px: np.ndarray | None = None,
                hand_trail_px: np.ndarray | None = None,
-               ghost_hand_px: tuple[float, float] | None = None,
-               ghost_trail_px: np.ndarray | None = None,
+               compared_hand_px: tuple[float, float] | None = None,
+               compared_trail_px: np.ndarray | None = None,
                ref_hand_px: tuple[float, float] | None = None,
                ref_trail_px: np.ndarray | None = None,
                frame: np.ndarray | None = None,
@@ -122,7 +122,7 @@ class ImageView:
                lost_px: np.ndarray | None = None) -> np.ndarray:
         """A new (height, width, 3) uint8 image of the current image plane.
 
-        ``ghost_*`` is the comparison run's hand (a ring) and its trail (dashed), drawn faded
+        ``compared_*`` is the compared run's hand (a ring) and its trail (dashed), drawn faded
         under the live run; ``ref_*`` the pinned reference's hand (a cross) and trail (dotted).
         Image mode: ``frame`` (the rendered 8-bit camera frame) is the background,
         ``detection_px`` the detector's centroid (a green cross; the hand disc is the true
@@ -131,8 +131,8 @@ class ImageView:
         img = self._base.copy() if frame is None else self._from_frame(frame)
         if target_trail_px is not None and len(target_trail_px):
             self._polyline(img, target_trail_px, TARGET_TRAIL)
-        if ghost_trail_px is not None and len(ghost_trail_px):
-            self._polyline(img, np.asarray(ghost_trail_px, dtype=float), GHOST_TRAIL, _DASH)
+        if compared_trail_px is not None and len(compared_trail_px):
+            self._polyline(img, np.asarray(compared_trail_px, dtype=float), COMPARED_TRAIL, _DASH)
         if ref_trail_px is not None and len(ref_trail_px):
             self._polyline(img, np.asarray(ref_trail_px, dtype=float), REF_TRAIL, _DOT)
         if hand_trail_px is not None and len(hand_trail_px):
@@ -140,8 +140,8 @@ class ImageView:
         radius = max(3, self.width // 60)
         if target_px is not None and hand_px is not None:
             self._polyline(img, np.array([hand_px, target_px], dtype=float), ERROR)
-        if ghost_hand_px is not None:
-            self._marker(img, ghost_hand_px, radius + 1, True, GHOST_HAND)
+        if compared_hand_px is not None:
+            self._marker(img, compared_hand_px, radius + 1, True, COMPARED_HAND)
         if ref_hand_px is not None:
             c = np.asarray(ref_hand_px, dtype=float)
             arm = (radius + 2) / self.scale  # in image pixels

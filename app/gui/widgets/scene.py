@@ -3,7 +3,7 @@
 The hand is a cyan ball, the target an orange ring facing the camera (the image view's symbols)
 drawn where the hand must be for the camera to see it on target: the target's back-projection onto
 the plane the hand moves in (so the trails overlap when the image error is small),
-the comparison run a translucent violet ball; in point kinematics the arm is a thin, pale,
+the compared run a translucent violet ball; in point kinematics the arm is a thin, pale,
 translucent "ghost" (the hand moves by itself there; the arm only shows an IK pose reaching for it).
 
 World = the robot base frame of handeye_core, in millimetres; the scene is drawn in metres
@@ -41,7 +41,7 @@ MM = 0.001  # scene metres per world millimetre
 HAND_COLOR = (40, 200, 255)
 TARGET_COLOR = (255, 150, 30)
 TRAIL_POINTS = 400  # points per 3D trail
-GHOST_COLOR = (190, 160, 255)  # the comparison run (faded violet, dashed trail)
+COMPARED_COLOR = (190, 160, 255)  # the compared run (faded violet, dashed trail)
 
 _W = [INDEX["w_x"], INDEX["w_y"], INDEX["w_z"]]
 _REF = [INDEX["p_ref_x"], INDEX["p_ref_y"]]
@@ -287,11 +287,11 @@ class SceneView:
         self.target_trail = scene.add_line_segments(
             "/target_trail", np.zeros((1, 2, 3), np.float32), colors=TARGET_COLOR, thickness=2.0,
             thickness_units="screen")
-        self.ghost_hand = scene.add_icosphere("/ghost/hand", radius=0.022, color=GHOST_COLOR,
-                                              opacity=0.45, visible=False)
-        self.ghost_trail = scene.add_line_segments(
-            "/ghost/trail", np.zeros((1, 2, 3), np.float32), colors=GHOST_COLOR, thickness=1.5,
-            thickness_units="screen", visible=False)
+        self.compared_hand = scene.add_icosphere("/compared/hand", radius=0.022,
+                                                 color=COMPARED_COLOR, opacity=0.45, visible=False)
+        self.compared_trail = scene.add_line_segments(
+            "/compared/trail", np.zeros((1, 2, 3), np.float32), colors=COMPARED_COLOR,
+            thickness=1.5, thickness_units="screen", visible=False)
         cam = self.camera_of(preset)
         R_cw, centre = camera_pose(cam)
         self.gizmo = scene.add_transform_controls(
@@ -407,7 +407,7 @@ class SceneView:
         if image is not None and image is not self._image:  # the same array again: not re-encoded
             self.frustum.image = mirrored(image)
             self._image = image
-        self._update_ghost(view)
+        self._update_compared(view)
         if len(rows) == 0:  # a new run (Load, Reset) that has not stepped yet
             if view.generation != self._generation:
                 self._generation = view.generation
@@ -424,18 +424,18 @@ class SceneView:
             target_on_hand_plane(cam, trail[:, _REF], hand, normal) * MM)
         self._update_arm(preset, view.q, hand)
 
-    def _update_ghost(self, view: RunView) -> None:
-        """The comparison run's hand (translucent) and its trail (dashed: every other segment)."""
-        g = view.ghost
+    def _update_compared(self, view: RunView) -> None:
+        """The compared run's hand (translucent) and its trail (dashed: every other segment)."""
+        g = view.compared
         show = g is not None and len(g.rows) > 0
-        if self.ghost_hand.visible != show:
-            self.ghost_hand.visible = show
-            self.ghost_trail.visible = show
+        if self.compared_hand.visible != show:
+            self.compared_hand.visible = show
+            self.compared_trail.visible = show
         if not show:
             return
-        self.ghost_hand.position = g.rows[-1, _W] * MM
+        self.compared_hand.position = g.rows[-1, _W] * MM
         seg = segments(_decimate(g.rows, TRAIL_POINTS)[:, _W] * MM)
-        self.ghost_trail.points = seg[::2] if len(seg) > 1 else seg
+        self.compared_trail.points = seg[::2] if len(seg) > 1 else seg
 
     def _update_arm(self, preset: Preset, q_sim: np.ndarray | None, hand_mm: np.ndarray) -> None:
         arm = self.arm_of(preset)
