@@ -47,7 +47,7 @@ from typing import Any
 
 import numpy as np
 
-from .camera import Camera
+from .camera import IN_FRONT_MM, Camera
 from .errors import PresetError, Problem
 from .params import Preset
 from .rotations import from_euler
@@ -170,7 +170,7 @@ def hand_problem(preset: Preset, pose: Pose) -> str:
     """Why the camera at ``pose`` does not see the hand at the start ("" when it does)."""
     cam = moved_camera(preset, pose)
     start = hand_start(preset)
-    if not float(cam.to_camera(start)[2]) > 0.0:
+    if not float(cam.to_camera(start)[2]) > IN_FRONT_MM:  # the kernel's rule
         return "the hand starts behind the camera"
     px = cam.project(start)
     if not bool(in_image(cam, px)):
@@ -206,7 +206,7 @@ def camera_overrides(preset: Preset, pose: Pose) -> dict[str, Any]:
 
     angles = Rotation.from_matrix(rot).as_euler(p.euler_seq, degrees=True)
     depth = float(cam.to_camera(start)[2])
-    if not depth > 0.0:
+    if not depth > IN_FRONT_MM:
         raise PresetError([f"pose yaw {pose.yaw_deg:g}, pitch {pose.pitch_deg:g}, distance "
                            f"{pose.distance_mm:g} mm: the hand's start is behind the camera"])
     px = cam.project(start)

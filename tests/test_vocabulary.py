@@ -178,3 +178,29 @@ def test_the_same_bad_grid_is_refused_in_each_callers_words(dash, capsys, tmp_pa
         assert gui.endswith("or use the Robustness study folder")
     assert not out.exists()
     assert robustness_panel.CONTROLS["yaw"] == r.yaw.label
+
+
+# -- one constant each ---------------------------------------------------------------------------
+def test_in_front_of_the_camera_is_one_threshold():
+    from handeye_core.camera import IN_FRONT_MM
+
+    literal = re.compile(r"\b(z|zc|qz|depth|c\[2\]|rim\[:, 2\])\)? > (1e-6|1\.0e-6|0\.0)\b")
+    found = [f"{p.relative_to(ROOT)}:{i}" for p in (ROOT / "handeye_core").rglob("*.py")
+             for i, line in enumerate(p.read_text().splitlines(), 1) if literal.search(line)]
+    assert found == [] and IN_FRONT_MM == 1e-6
+
+
+def test_the_ur5_dh_table_is_written_once():
+    """The kernel's DH constants are arm.py's published table (UR's values, standard DH), with
+    cos(pi/2) exactly 0; the MuJoCo model is generated from the same arrays (ur5_mjcf.py)."""
+    import math
+
+    from handeye_core import arm
+
+    assert kernel._DH_A == (0.0, -0.425, -0.39225, 0.0, 0.0, 0.0) == tuple(arm.UR5_A_M)
+    assert kernel._DH_D == (0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823) == tuple(arm.UR5_D_M)
+    alpha = (math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0)
+    assert kernel._DH_CA == tuple(0.0 if abs(math.cos(a)) < 1e-12 else math.cos(a) for a in alpha)
+    assert kernel._DH_SA == tuple(math.sin(a) for a in alpha)
+    source = (ROOT / "handeye_core" / "kernel.py").read_text()
+    assert "0.39225" not in source and "0.089159" not in source  # no copy by hand
