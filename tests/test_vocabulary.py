@@ -204,3 +204,33 @@ def test_the_ur5_dh_table_is_written_once():
     assert kernel._DH_SA == tuple(math.sin(a) for a in alpha)
     source = (ROOT / "handeye_core" / "kernel.py").read_text()
     assert "0.39225" not in source and "0.089159" not in source  # no copy by hand
+
+
+# -- command and message kinds -------------------------------------------------------------------
+def test_the_mailbox_takes_a_pin_request_of_its_enum_only():
+    from app.runtime.mailbox import Mailbox, Pin
+
+    box = Mailbox()
+    box.pin(Pin.UNPIN)
+    assert box.take().pin is Pin.UNPIN and box.take().pin is None
+    box.apply_and_restart()  # nothing pinned yet asked: pin if none is
+    assert box.take().pin is Pin.PIN_IF_NONE
+    box.pin(Pin.PIN)
+    box.apply_and_restart()  # an explicit pin is kept
+    assert box.take().pin is Pin.PIN
+    with pytest.raises(ValueError):
+        box.pin("pin-if-you-like")
+
+
+def test_the_rig_processes_messages_are_enums_that_cross_a_pipe():
+    import multiprocessing as mp
+
+    from app.rig.proc import FromLoop, ToLoop
+
+    assert len({*ToLoop, *FromLoop}) == len(ToLoop) + len(FromLoop)  # no kind means two things
+    ours, theirs = mp.get_context("spawn").Pipe()
+    for msg in ((ToLoop.ARM, 3, 7), (FromLoop.REPLY, 7, ""), (ToLoop.QUIT,)):
+        ours.send(msg)
+        got = theirs.recv()
+        assert got == msg and type(got[0]) is type(msg[0])  # the member itself, not a bare str
+    ours.close(), theirs.close()

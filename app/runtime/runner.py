@@ -62,7 +62,7 @@ from handeye_core.sim import DIVERGED, FINISHED, LOST, REACHED, RUNNING, Simulat
 
 # Re-exported: the runner's public vocabulary, importable from here as before the split.
 from app.runtime.buffers import HISTORY_ROWS, DecimatedHistory, RingBuffer  # noqa: F401
-from app.runtime.mailbox import MAX_SPEED, MIN_SPEED, Commands, Mailbox  # noqa: F401
+from app.runtime.mailbox import MAX_SPEED, MIN_SPEED, Commands, Mailbox, Pin  # noqa: F401
 from app.runtime.playback import Pace, Playback
 from app.runtime.track import (ComparedTrack, ReplayTrack, Track, compared_preset,  # noqa: F401
                                recorded_reference)
@@ -180,10 +180,10 @@ class Runner:
 
     def pin(self) -> None:
         """Keep the current run as the reference (replacing an earlier one) until :meth:`unpin`."""
-        self._mail.pin("pin")
+        self._mail.pin(Pin.PIN)
 
     def unpin(self) -> None:
-        self._mail.pin("unpin")
+        self._mail.pin(Pin.UNPIN)
 
     def apply_and_restart(self) -> None:
         """Restart at t = 0 with the parameters now set, against the pinned run (pinning the
@@ -367,9 +367,9 @@ class Runner:
         if cmd.session is not None:
             loaded = cmd.session[1] if len(cmd.session) > 1 else None
             self._start_session(cmd.session[0], cmd.session_name, speed, loaded)
-        if cmd.pin == "pin" or (cmd.pin == "pin-if-none" and self.pinned is None):
+        if cmd.pin is Pin.PIN or (cmd.pin is Pin.PIN_IF_NONE and self.pinned is None):
             self._pin()
-        elif cmd.pin == "unpin":
+        elif cmd.pin is Pin.UNPIN:
             self.pinned, self.replay = None, None
         if cmd.compared is not None:
             self._set_compared(cmd.compared[0])
