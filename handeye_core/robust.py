@@ -188,7 +188,8 @@ def pose_grid(base: Preset, yaw: str = DEFAULT_YAW, pitch: str = DEFAULT_PITCH,
     if len(poses) * seeds > max_runs:
         raise PresetError([grid_problem(
             "poses", "", f"{len(poses)} poses x {seeds} seeds = {len(poses) * seeds} runs per "
-            f"parameter set exceeds the limit of {max_runs}; shrink the grid or the seeds",
+            f"parameter set exceeds the limit of {max_runs}; shrink the grid"
+            + (" or the seeds" if seeds > 1 else ""),
             allow="--max-runs")])
     return PoseGrid(spec, base, poses, len(views) - len(poses))
 
