@@ -38,7 +38,7 @@ import numpy as np
 from .live_metrics import LiveSummary
 from .params import ExpectParams, MetricsParams, ScenarioParams
 from .scenario_kinds import facts
-from .status import COMPLETED, STOPPED_EARLY, RunStatus
+from .status import RunStatus
 from .trace import INDEX, Trace
 
 Pair = tuple[float | None, float | None]
