@@ -15,7 +15,7 @@ import pytest
 from handeye_core import laws, params
 from handeye_core.errors import PresetError
 from handeye_core.presets import load_builtin
-from handeye_core.sweep import check_sweep, parse_grid
+from handeye_core.sweep import check_sweep, expand_key, parse_grid
 from handeye_core.tune import check_tune
 
 
@@ -34,8 +34,19 @@ def test_each_law_fact_matches_the_parameter_models(law):
     else:
         assert not law.axis_gains and law.table == f"controller.{law.kind}"
     assert law.calibration == ("calibration" in table.model_fields)
-    assert law.tunable == law.axis_gains  # tune varies exactly the axis gains
     assert law.requires_gains == law.axis_gains  # a preset must spell out the gains it reads
+    for key in law.tune:  # what tune varies is the law's own, each with a ui range to search
+        assert laws.owner(key) == law.kind
+        for one in expand_key(key):
+            model, name = _model_at(one.rsplit(".", 1)[0]), one.rsplit(".", 1)[1]
+            assert "ui" in (model.model_fields[name].json_schema_extra or {}), one
+    for name in law.jacobian:  # its Jacobian estimate is a field of its table, in px/mm
+        *path, leaf = f"{law.table}.{name}".split(".")
+        assert _model_at(".".join(path)).model_fields[leaf].json_schema_extra["unit"] == "px/mm"
+
+
+def test_the_adrc_tunes_its_13_gains_tied_over_both_axes():
+    assert laws.facts("adrc").tune == tuple(f"controller.*.{n}" for n in params.GAIN_NAMES)
 
 
 def test_the_kinds_come_from_one_list():
@@ -66,7 +77,7 @@ def test_a_tune_of_a_law_without_axis_gains_is_refused_with_the_one_line():
     ibvs = load_builtin("ibvs-circle")
     with pytest.raises(PresetError) as err:
         check_tune(ibvs, 30.0, "builtin:ibvs-circle")
-    assert err.value.problems == [laws.axis_gains_refusal("ibvs", "tune", "builtin:ibvs-circle")]
+    assert err.value.problems == [laws.tune_refusal("ibvs", "builtin:ibvs-circle")]
     assert "tune needs an ADRC preset" in err.value.problems[0]
     check_tune(load_builtin("paper-simulation"), 30.0)  # the ADRC with a steady window: fine
 
@@ -110,3 +121,69 @@ def test_the_command_line_sweep_asks_the_registry(tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 2 and "a sweep of controller.*.k0 needs an ADRC preset" in err
     assert not (tmp_path / "s.csv").exists()
+
+
+_PROBE = r'''
+import importlib.util, sys, pathlib
+import handeye_core
+core = pathlib.Path(handeye_core.__file__).parent
+spec = importlib.util.spec_from_file_location(
+    "handeye_core.laws", core / "laws" / "__init__.py",
+    submodule_search_locations=[str(core / "laws"), sys.argv[1]])
+table = importlib.util.module_from_spec(spec)
+sys.modules["handeye_core.laws"] = table
+spec.loader.exec_module(table)
+from handeye_core import params, presets
+from handeye_core.controllers import CONTROLLERS, LawRunner
+from handeye_core.export import export, exportable_kinds
+from handeye_core.tune import default_keys
+p = presets.load_builtin("paper-simulation", overrides={"controller.kind": "probe",
+                                                        "controller.probe.x.kp": 3.0,
+                                                        "controller.probe.x.kd": 0.0})
+law = CONTROLLERS["probe"]
+run = LawRunner(p)
+run.reset(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1500.0)
+u = run.update(10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1500.0)
+c = export(p, "c")
+print(law.law_id == len(table.KINDS) - 1, "probe" in params.ControllerParams.model_fields,
+      u[0] == (3.0 * 10.0 + p.controller.probe.x.ki * p.frame_dt_s * 10.0) / 0.5,
+      "probe" in exportable_kinds(), "HANDEYE_CONTROLLER_KIND \"probe\"" in c["handeye_controller.h"],
+      default_keys(p) == tuple(k.replace("pid", "probe") for k in table.facts("pid").tune))
+'''
+
+
+def test_a_law_module_dropped_into_laws_is_a_law_with_nothing_else_edited(tmp_path):
+    """The claim of docs/architecture.md ("Adding things"): a copy of laws/pid.py under another
+    kind, in a folder the table searches (here beside laws/, in a fresh interpreter), becomes a
+    kind, a preset table, a compiled law stepped by LawRunner, a C export and a tune, without
+    another file of the package being edited."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    core = Path(laws.__file__).parent
+    source = (core / "pid.py").read_text(encoding="utf-8")
+    probe = source.replace('"pid"', '"probe"').replace("controller.pid", "controller.probe")
+    (tmp_path / "probe.py").write_text(probe, encoding="utf-8")
+    env = {**__import__("os").environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
+    out = subprocess.run([sys.executable, "-c", _PROBE, str(tmp_path)], capture_output=True,
+                         text=True, timeout=600, cwd=core.parent.parent, env=env)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == ["True"] * 6, out.stdout
+    text = (core.parent.parent / "docs" / "architecture.md").read_text(encoding="utf-8")
+    adding = text.split("## Adding things", 1)[1]
+    assert "**A control law**: one module, `handeye_core/laws/<kind>.py`" in adding
+
+
+def test_a_law_module_calls_only_the_compiled_layer_its_compiler_may_import():
+    """The placeholders a law module names (lawkit.compiled_name) are bound by controllers/, so
+    they must name modules at or below its layer (tests/test_layers.py), as an import there would."""
+    import re
+    from pathlib import Path
+
+    from tests.test_layers import LAYER_OF
+
+    for kind, module in laws.MODULES.items():
+        text = Path(module.__file__).read_text(encoding="utf-8")
+        for name in re.findall(r"compiled_name\(\s*\"(\w+)\"", text):
+            assert LAYER_OF[name] <= LAYER_OF["controllers"], (kind, name)

@@ -16,16 +16,20 @@ connect deadline and bounded calls are in app/rig/ur.py.
 from __future__ import annotations
 
 import logging
+import math
 import re
 import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
 from handeye_core.camera import Camera
+from handeye_core.errors import clip
+from handeye_core.events import (CAMERA_BUMP, EV_KIND, N_EV, N_EVF, camera_at, cameras,
+                                 measurement_at, pack)
 from handeye_core.imaging import Renderer
 from handeye_core.params import Preset
 from handeye_core.plant import Plant
@@ -94,6 +98,10 @@ class SimRobot:
         self.t = 0.0  # simulated time, s (the sum of the ticks)
         self.stamp = 0.0  # when the command was given, simulated s
         self._owed = 0.0
+        # the preset's hand events (input velocities, plant gains: events.hand_at) from the run's
+        # start on, a simulated time (None: not started, no event)
+        self.plant.set_events(preset)
+        self.run_t0: float | None = 0.0
 
     def position(self) -> np.ndarray:
         return np.array(self.plant.W)
@@ -108,6 +116,10 @@ class SimRobot:
     def set_expiry(self, seconds: float) -> None:
         self.expiry_s = seconds
 
+    def set_events(self, preset: Preset) -> None:
+        """The hand's events of ``preset`` from the next step on (a live change of the preset)."""
+        self.plant.set_events(preset)
+
     def kick(self) -> None:
         pass  # only a new command renews the expiry: a loop that kicks but commands nothing stops
 
@@ -116,19 +128,24 @@ class SimRobot:
         zero speed after."""
         elapsed_s = max(elapsed_s, 0.0)
         live = min(max(self.stamp + self.expiry_s - self.t, 0.0), elapsed_s)
-        self.t += elapsed_s
+        end = self.t + elapsed_s
+        self.t += live
         self._advance(live, self.command)
         if live < elapsed_s:
             self.command = np.zeros(3)  # expired
+            self.t = end
             self._advance(elapsed_s - live, self.command)
+        self.t = end
 
     def _advance(self, seconds: float, v: np.ndarray) -> None:
+        start = self.t - (seconds + self._owed)  # simulated time of the first step to take
         self._owed += seconds
         n = int(self._owed / self.dt + 1e-9)
         if n:
             self._owed -= n * self.dt
+            run_t = -math.inf if self.run_t0 is None else start - self.run_t0
             # the plant drives the two mapped axes: a command off them is never sent (loop.py)
-            self.plant.advance(v[self.axes[0]], v[self.axes[1]], n)
+            self.plant.advance(v[self.axes[0]], v[self.axes[1]], n, run_t)
 
     def close(self) -> None:
         self.stop()
@@ -143,6 +160,7 @@ class SimArm:
 
     def __init__(self, preset: Preset, link: Link, tick_s: float = 0.002):
         self.sim = SimRobot(preset)
+        self.sim.run_t0 = None  # the events wait for the loop's start (link.start_time)
         self.link, self.tick_s = link, tick_s
         self._quit = threading.Event()
         self._lock = threading.Lock()  # the thread against halt()
@@ -160,6 +178,11 @@ class SimArm:
             return np.zeros(3), now
         return v, stamp
 
+    def set_events(self, preset: Preset) -> None:
+        """The hand's events of ``preset`` from the next tick on (a live change of the preset)."""
+        with self._lock:
+            self.sim.set_events(preset)
+
     def halt(self) -> None:
         """Zero speed now (the page's stop: it does not wait for the next tick)."""
         with self._lock:
@@ -173,6 +196,9 @@ class SimArm:
                 v, stamp = self.applied(now)
                 self.sim.command = v
                 self.sim.stamp = self.sim.t - (last - stamp)  # the stamp on the simulated clock
+                t0 = self.link.start_time()
+                if self.sim.run_t0 is None and t0 is not None:
+                    self.sim.run_t0 = self.sim.t - (last - t0)  # the loop's start, simulated
                 self.sim.tick(now - last)
                 last = now
                 self.link.send_position(self.sim.position(), now)
@@ -210,13 +236,36 @@ class LinkedRobot:
 
 
 class SimCamera:
-    """Image mode's renderer looking at a robot's hand (normally the simulated one)."""
+    """Image mode's renderer looking at a robot's hand (normally the simulated one). The
+    preset's camera bumps move it (events.camera_at at the run's time, :meth:`at`); its
+    measurement events (dropouts, image offsets) are the loop's (loop.py)."""
 
     def __init__(self, preset: Preset, robot: Robot):
-        self.renderer = Renderer(Camera.from_params(preset.camera), preset.marker,
-                                 preset.noise.seed)
+        self.nominal = Camera.from_params(preset.camera)
+        self.renderer = Renderer(self.nominal, preset.marker, preset.noise.seed)
         self.robot = robot
         self._w = robot.position()
+        self.ev = np.zeros(N_EV)
+        self.set_events(preset)
+
+    def set_events(self, preset: Preset) -> None:
+        """The camera and measurement events of ``preset`` from the next frame on."""
+        self.nev = pack(self.ev, preset)
+        self.bumped = [cam for _, cam in cameras(preset)]
+        self.bump = -2  # at() chooses the camera again
+
+    def at(self, t_s: float) -> None:
+        """The run's time of the next frame (s): the camera of the latest bump by then."""
+        now = camera_at(self.ev, self.nev, t_s) if self.nev else -1
+        if now != self.bump:
+            self.bump = now
+            k = sum(1 for i in range(now + 1)
+                    if self.ev[i * N_EVF + EV_KIND] == CAMERA_BUMP) - 1
+            self.renderer.cam = self.nominal if now < 0 else self.bumped[k]
+
+    def measurement(self, t_s: float) -> tuple[bool, float, float]:
+        """(in a dropout, image offset px x, y) at the run's time t_s: events.measurement_at."""
+        return measurement_at(self.ev, self.nev, t_s) if self.nev else (False, 0.0, 0.0)
 
     def read(self) -> np.ndarray:
         self._w = self.robot.position()
@@ -244,6 +293,8 @@ def frame_problem(width: int, height: int, preset: Preset) -> str | None:
 #: OpenCV's own deadlines for opening a source and reading a frame, ms (FFmpeg honours them).
 OPEN_TIMEOUT_MS = 4000
 READ_TIMEOUT_MS = 4000
+#: The open's own deadline, whatever the backend, s (within the 5 s promised for every device).
+OPEN_DEADLINE_S = 4.5
 
 
 class VideoCamera:
@@ -253,24 +304,38 @@ class VideoCamera:
     def __init__(self, source: int | str, preset: Preset):
         import cv2
 
-        from app.rig.ur import captured_output
+        from app.rig.ur import BoundedCalls, captured_output
 
+        def opened() -> tuple[Any, bool]:
+            cap = cv2.VideoCapture(source, cv2.CAP_ANY,
+                                   [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, OPEN_TIMEOUT_MS,
+                                    cv2.CAP_PROP_READ_TIMEOUT_MSEC, READ_TIMEOUT_MS])
+            return cap, cap.isOpened()
+
+        # Only FFmpeg honours OpenCV's open timeout (V4L2, GStreamer and others may block), so
+        # the open runs on a worker with a deadline of its own; one left hanging is abandoned.
+        calls = BoundedCalls("rig-camera-open")
         with captured_output() as said:
-            self.cap = cv2.VideoCapture(source, cv2.CAP_ANY,
-                                        [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, OPEN_TIMEOUT_MS,
-                                         cv2.CAP_PROP_READ_TIMEOUT_MSEC, READ_TIMEOUT_MS])
-            opened = self.cap.isOpened()
+            try:
+                self.cap, ok = calls(OPEN_DEADLINE_S, opened)
+            except TimeoutError:
+                ok = None
+            finally:
+                calls.close()
         for line in said:
             log.debug("OpenCV: %s", line)  # kept out of the refusal's one line
-        if not opened:
-            raise RuntimeError(f"--camera {source}: OpenCV cannot open it")
+        if ok is None:
+            raise RuntimeError(f"--camera {clip(str(source))}: OpenCV did not open it within "
+                               f"{OPEN_DEADLINE_S:g} s")
+        if not ok:
+            raise RuntimeError(f"--camera {clip(str(source))}: OpenCV cannot open it")
         w = int(self.cap.get(cv2.CAP_PROP_FRAME_WIDTH))
         h = int(self.cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
         self.preset = preset
         problem = frame_problem(w, h, preset)
         if problem:
             self.cap.release()
-            raise RuntimeError(f"--camera {source}: {problem}")
+            raise RuntimeError(f"--camera {clip(str(source))}: {problem}")
 
     def read(self) -> np.ndarray | None:
         ok, frame = self.cap.read()
@@ -370,12 +435,19 @@ class FolderCamera:
 def check_specs(camera: str, robot: str) -> None:
     """ValueError (one line) for a --camera or --robot that cannot be opened, without opening."""
     if robot != "sim" and not (robot.startswith("ur:") and len(robot) > 3):
-        raise ValueError(f"--robot {robot!r}: expected sim or ur:HOST")
-    path = Path(camera)
-    if not (camera == "sim" or camera.isdigit() or path.is_dir() or "%" in camera
-            or path.is_file()):
-        raise ValueError(f"--camera {camera!r}: expected sim, a device index, a video file, an "
-                         f"image pattern such as frames/%04d.png, or a folder of images")
+        raise ValueError(f"--robot {clip(robot)!r}: expected sim or ur:HOST")
+    if not (camera == "sim" or camera.isdigit() or _exists(camera, Path.is_dir) or "%" in camera
+            or _exists(camera, Path.is_file)):
+        raise ValueError(f"--camera {clip(camera)!r}: expected sim, a device index, a video file, "
+                         f"an image pattern such as frames/%04d.png, or a folder of images")
+
+
+def _exists(spec: str, test: Callable[[Path], bool]) -> bool:
+    """``test(Path(spec))``, False for a name the system refuses (too long, NUL)."""
+    try:
+        return test(Path(spec))
+    except (OSError, ValueError):
+        return False
 
 
 def open_robot(spec: str, preset: Preset) -> Robot:
@@ -384,7 +456,7 @@ def open_robot(spec: str, preset: Preset) -> Robot:
         return SimRobot(preset)
     if spec.startswith("ur:") and len(spec) > 3:
         return URRobot(spec[3:], preset)
-    raise ValueError(f"--robot {spec!r}: expected sim or ur:HOST")
+    raise ValueError(f"--robot {clip(spec)!r}: expected sim or ur:HOST")
 
 
 def open_camera(spec: str, preset: Preset, robot: Robot) -> CameraSource:
@@ -393,10 +465,9 @@ def open_camera(spec: str, preset: Preset, robot: Robot) -> CameraSource:
         return SimCamera(preset, robot)
     if spec.isdigit():
         return VideoCamera(int(spec), preset)
-    path = Path(spec)
-    if path.is_dir():
-        return FolderCamera(path, preset)
-    if "%" in spec or path.is_file():
+    if _exists(spec, Path.is_dir):
+        return FolderCamera(Path(spec), preset)
+    if "%" in spec or _exists(spec, Path.is_file):
         return VideoCamera(spec, preset)
-    raise ValueError(f"--camera {spec!r}: expected sim, a device index, a video file, an image "
+    raise ValueError(f"--camera {clip(spec)!r}: expected sim, a device index, a video file, an image "
                      f"pattern such as frames/%04d.png, or a folder of images")
