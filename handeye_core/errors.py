@@ -32,17 +32,24 @@ class Problem:
     """One refused value, as data: ``field`` (in the core's words: "yaw", "seeds") holds
     ``value`` (as given, "" when the field as a whole is at fault) against ``rule`` (what is wrong,
     or what it must be). ``flag`` is the command-line option that sets the field ("--yaw"), and
-    ``allow`` the one that allows more ("--max-runs"), when the rule is a size limit."""
+    ``allow`` the one that allows more ("--max-runs"), when the rule is a size limit; ``source``
+    names the preset or job it is of ("builtin:paper-simulation"), "" when it goes without."""
 
     field: str
     value: str
     rule: str
     flag: str = ""
     allow: str = ""
+    source: str = ""
+
+    def line(self, name: str, more: str = "") -> str:
+        """The one line, with the field called ``name`` and ``more`` after the rule."""
+        prefix = f"{self.source}: " if self.source else ""
+        value = f" {clip(self.value)}" if self.value else ""
+        return clip(f"{prefix}{name}{value}: {self.rule}{more}", MAX_LINE_CHARS)
 
     def __str__(self) -> str:
-        value = f" {clip(self.value)}" if self.value else ""
-        return f"{self.field}{value}: {self.rule}"
+        return self.line(self.field)
 
 
 class PresetError(ValueError):

@@ -40,7 +40,7 @@ import numpy as np
 
 from .batch import run_batch
 from .camera import Camera
-from .errors import PresetError
+from .errors import PresetError, Problem
 from .limits import MAX_JOB_STEPS, MAX_RECORDED_STEPS, MAX_RUN_STEPS, check_steps, run_steps
 from .params import AXIS_INDEX, Preset
 from .presets import to_dict
@@ -116,12 +116,14 @@ def check_request(base: Preset, req: BodeRequest, source: str = "<preset>",
                            f"(got {len(req.amplitudes)})"])
     for a in req.amplitudes:
         if req.input == "reference" and not (math.isfinite(a) and 0 < a <= base.sim.diverge_px):
-            raise PresetError([f"{source}: --amplitude-px {a:g}: must be > 0 px and at most "
-                               f"sim.diverge_px = {base.sim.diverge_px:g}"])
+            raise PresetError([Problem("amplitude_px", f"{a:g}", f"must be > 0 px and at most "
+                                       f"sim.diverge_px = {base.sim.diverge_px:g}",
+                                       "--amplitude-px", source=source)])
         if req.input == "disturbance" and not (math.isfinite(a) and 0 < a
                                                <= MAX_DISTURBANCE_MM_S):
-            raise PresetError([f"{source}: --amplitude-mm-s {a:g}: must be > 0 mm/s and at most "
-                               f"{MAX_DISTURBANCE_MM_S:g} mm/s"])
+            raise PresetError([Problem("amplitude_mm_s", f"{a:g}", f"must be > 0 mm/s and at "
+                                       f"most {MAX_DISTURBANCE_MM_S:g} mm/s", "--amplitude-mm-s",
+                                       source=source)])
     top = 0.25 / base.frame_dt_s
     if not req.freqs_hz or len(req.freqs_hz) > MAX_FREQS:
         raise PresetError([f"{source}: give 1 to {MAX_FREQS} frequencies"])

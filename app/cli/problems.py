@@ -6,16 +6,15 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-from handeye_core.errors import MAX_LINE_CHARS, Problem, clip
+from handeye_core.errors import Problem
 
 
 def cli_line(problem: str | Problem) -> str:
     """One problem as the command line says it (one line)."""
     if isinstance(problem, str):
         return problem
-    value = f" {clip(problem.value)}" if problem.value else ""
-    allow = f", or pass {problem.allow} N" if problem.allow else ""
-    return clip(f"{problem.flag or problem.field}{value}: {problem.rule}{allow}", MAX_LINE_CHARS)
+    return problem.line(problem.flag or problem.field,
+                        f", or pass {problem.allow} N" if problem.allow else "")
 
 
 def cli_lines(exc: Exception) -> list[str]:

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 
-from handeye_core.errors import MAX_LINE_CHARS, PresetError, Problem, clip
+from handeye_core.errors import PresetError, Problem
 
 
 def gui_line(problem: str | Problem, controls: Mapping[str, str], elsewhere: str = "") -> str:
@@ -15,10 +15,8 @@ def gui_line(problem: str | Problem, controls: Mapping[str, str], elsewhere: str
     control that sets it; ``elsewhere`` is where a job over a size limit can run instead."""
     if isinstance(problem, str):
         return problem
-    value = f" {clip(problem.value)}" if problem.value else ""
     more = f", or {elsewhere}" if problem.allow and elsewhere else ""
-    name = controls.get(problem.field, problem.field)
-    return clip(f"{name}{value}: {problem.rule}{more}", MAX_LINE_CHARS)
+    return problem.line(controls.get(problem.field, problem.field), more)
 
 
 def gui_lines(exc: PresetError, controls: Mapping[str, str], elsewhere: str = "") -> list[str]:

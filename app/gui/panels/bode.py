@@ -24,6 +24,7 @@ from handeye_core.frequency import GAIN_UNITS, INPUTS, UNITS, BodeRequest, Curve
 from handeye_core.params import Preset
 from handeye_core.presets import PresetError
 
+from app.gui.problems import gui_lines
 from app.gui.widgets.notify import notify
 from app.runtime.editor import PresetEditor
 from app.runtime.live_bode import BodeLiveResult, LiveBode
@@ -166,8 +167,8 @@ class BodePanel:
             check_request(preset, req, "Bode", MAX_LIVE_STEPS)
         except PresetError as exc:
             self.live.cancel()
-            self.problem = "; ".join(exc.problems).replace("--amplitude-px", "Bode amplitude") \
-                .replace("--amplitude-mm-s", "Bode amplitude")
+            self.problem = "; ".join(gui_lines(exc, {"amplitude_px": "Bode amplitude",
+                                                     "amplitude_mm_s": "Bode amplitude"}))
             self.state.content = f"Bode: **not computed**: {self.problem}"
             return None
         self.problem = ""
