@@ -1,4 +1,4 @@
-"""Figures of the dashboard against the issue's targets, with one headless Chromium tab connected.
+"""Figures of the dashboard against its targets, with one headless Chromium tab connected.
 
 Prints: scene update rate at x1 (target >= 20 Hz); whether the simulation keeps real time at x1
 with dt = 1 ms; the achieved speed at x10, x20, x50 and x100 of real time (target: x10 or more);
@@ -184,7 +184,7 @@ def main() -> int:
             plain_cost = frame_cost(dash)
             show_cost("plain", plain_cost)
             dash.runner.play()
-            dash.runner.set_ghost(load_builtin(args.compare).controller, args.compare)
+            dash.runner.set_compared(load_builtin(args.compare).controller, args.compare)
             for speed in (1.0, 10.0):
                 m = measure(dash, speed, args.seconds)
                 print(f"with a comparison run ({args.compare}) x{speed:g}: achieved "

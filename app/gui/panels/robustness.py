@@ -10,7 +10,8 @@ the highest pitch on top (as the study's figure), crossed cells not caught, the 
 the white cross-hair, the axes ticked in degrees, and a colour bar in px on a fixed log scale
 (from "Map colour top px" / 100 to it, default DEFAULT_COLOUR_TOP_PX): a colour means the same
 error before and after a change. A table under it gives every pose's value. The line under it says
-worst and median and whether the map is up to date or updating. The view can be
+worst and median and whether the map is up to date or updating; after a Load the map of the
+preset before is hidden until the loaded preset's comes. The view can be
 turned off (nothing is computed) and its grid changed; a bad grid is refused with its reason and
 nothing is computed.
 """
@@ -77,6 +78,7 @@ class RobustnessPanel:
         self.problem = ""
         self.map = LiveMap(self._show, self._error)
         editor.add_listener(lambda p: self.request(p))
+        editor.add_load_listener(self._on_load)
         for handle in (self.yaw, self.pitch, self.steady):
             handle.on_update(lambda e: self._control_changed(e.client))
         self.enabled.on_update(lambda e: self._control_changed(e.client))
@@ -133,6 +135,17 @@ class RobustnessPanel:
             return
         if self.request() is None and self.problem:
             notify(client, "Robustness map refused", self.problem, ok=False)
+
+    def _on_load(self, name: str) -> None:
+        """The map of the preset before a Load is not this one's: hidden until this one's
+        map comes (it was asked for by the change the Load made)."""
+        if self.result is None:
+            return
+        self.result = None
+        self.image.visible = False
+        self.table.content = ""
+        if self.enabled.value and not self.problem:
+            self.state.content = f"Robustness map: **updating…** (the map of **{name}**)"
 
     # -- results ----------------------------------------------------------------------------------
     def _line(self, state: str) -> str:
