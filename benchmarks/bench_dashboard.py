@@ -184,7 +184,7 @@ def main() -> int:
             plain_cost = frame_cost(dash)
             show_cost("plain", plain_cost)
             dash.runner.play()
-            dash.runner.set_ghost(load_builtin(args.compare).controller, args.compare)
+            dash.runner.set_compared(load_builtin(args.compare).controller, args.compare)
             for speed in (1.0, 10.0):
                 m = measure(dash, speed, args.seconds)
                 print(f"with a comparison run ({args.compare}) x{speed:g}: achieved "

@@ -14,6 +14,7 @@ import math
 import threading
 from collections import deque
 from dataclasses import dataclass
+from enum import StrEnum
 
 from handeye_core.params import ControllerParams, Preset
 from handeye_core.session import Session
@@ -23,7 +24,15 @@ from app.runtime.views import Event
 MIN_SPEED, MAX_SPEED = 0.05, 100.0
 
 #: A requested comparison: (controller, name), or None to stop comparing.
-GhostChoice = tuple[ControllerParams, str] | None
+ComparedChoice = tuple[ControllerParams, str] | None
+
+
+class Pin(StrEnum):
+    """What is asked of the pinned reference run."""
+
+    PIN = "pin"  # pin the live run as the reference
+    PIN_IF_NONE = "pin-if-none"  # pin it when nothing is pinned yet (Apply and restart)
+    UNPIN = "unpin"  # drop the reference
 
 
 def clamp_speed(speed: float) -> float:
@@ -42,11 +51,12 @@ class Commands:
     steps: int
     playing: bool
     speed: float
-    ghost: tuple[GhostChoice] | None  # (choice,) when asked, so "remove" differs from "no request"
+    # (choice,) when asked, so "remove" differs from "no request"
+    compared: tuple[ComparedChoice] | None
     # (session,) to play back, (None,): a new record, (None, preset): a new record of a Load
     session: tuple[Session | None] | tuple[None, Preset] | None
     session_name: str
-    pin: str | None  # "pin", "pin-if-none", "unpin"
+    pin: Pin | None
 
 
 class Mailbox:
@@ -59,10 +69,10 @@ class Mailbox:
         self._steps = 0
         self._playing = False
         self._speed = 1.0
-        self._ghost: tuple[GhostChoice] | None = None
+        self._compared: tuple[ComparedChoice] | None = None
         self._session: tuple[Session | None] | tuple[None, Preset] | None = None
         self._session_name = name
-        self._pin: str | None = None
+        self._pin: Pin | None = None
         self._error = ""
         self._events: deque[Event] = deque(maxlen=100)
 
@@ -90,19 +100,19 @@ class Mailbox:
             self._preset = None
             self._reset = False
 
-    def set_ghost(self, choice: GhostChoice) -> None:
+    def set_compared(self, choice: ComparedChoice) -> None:
         with self._lock:
-            self._ghost = (choice,)
+            self._compared = (choice,)
             self._reset = True
 
-    def pin(self, how: str) -> None:
+    def pin(self, how: Pin | str) -> None:
         with self._lock:
-            self._pin = how
+            self._pin = Pin(how)  # ValueError for a word that is not a Pin
 
     def apply_and_restart(self) -> None:
         with self._lock:
-            if self._pin != "pin":
-                self._pin = "pin-if-none"
+            if self._pin != Pin.PIN:
+                self._pin = Pin.PIN_IF_NONE
             self._reset = True
             self._playing = True
 
@@ -145,9 +155,9 @@ class Mailbox:
         """Empty the mailbox: the commands asked since the last call, with play state and speed."""
         with self._lock:
             out = Commands(self._preset, self._reset, self._steps, self._playing, self._speed,
-                           self._ghost, self._session, self._session_name, self._pin)
+                           self._compared, self._session, self._session_name, self._pin)
             self._preset, self._reset, self._steps = None, False, 0
-            self._ghost, self._session, self._pin = None, None, None
+            self._compared, self._session, self._pin = None, None, None
             return out
 
     def stop(self, event: Event | None = None, error: str | None = None) -> None:

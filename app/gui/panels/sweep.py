@@ -25,6 +25,7 @@ from handeye_core.batch import MEMBER_FIELDS
 from handeye_core.laws import LAWS
 from handeye_core.params import Preset
 from handeye_core.presets import PresetError, get_key
+from handeye_core.status import RunStatus
 from handeye_core.sweep import (SweepResult, check_sweep, check_sweep_size, expand_key,
                                 expand_values, parse_grid, seeds_for, sweep, with_values)
 from handeye_core.tune import dims_for
@@ -370,7 +371,7 @@ class SweepPanel(JobPanel):
             notify(client, "Apply best refused", "\n".join(problems), ok=False)
         else:
             view = self.editor.runner.view(0.0, 1)
-            going = view.status == "running" and view.playing
+            going = view.status == RunStatus.RUNNING.word and view.playing
             notify(client, "Best point applied", "It is on screen now; " + (
                 "the run continues with it." if going else "press Play to run with it."))
         return problems
