@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from app.gui.dashboard import Dashboard  # noqa: E402
-from app.runtime.origin import start_server  # noqa: E402
+from app.server.origin import start_server  # noqa: E402
 from devtools.ws_tab import WebsocketTab  # noqa: E402
 from handeye_core.presets import load_builtin  # noqa: E402
 

@@ -12,7 +12,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from app.runtime.recording import FPS, record_rows
+from app.gui.recording import FPS, record_rows
 from handeye_core import session as ses
 from handeye_core.presets import load_builtin
 

@@ -30,7 +30,7 @@ from app.rig.devices import SimCamera, SimRobot  # noqa: E402
 from app.rig.loop import RigLoop, timing_of  # noqa: E402
 from app.rig.page import RigPage  # noqa: E402
 from app.rig.proc import RigProcess  # noqa: E402
-from app.runtime.origin import start_server  # noqa: E402
+from app.server.origin import start_server  # noqa: E402
 
 REDRAW_S = 1.0 / 15.0
 

@@ -199,7 +199,7 @@ def served_dashboard(folder, preset: str = "paper-simulation", render_hz: float 
     """A started Dashboard of a built-in preset on a real server (port 0, the page passes the
     Origin check), presets folder ``folder``: ``(dashboard, server)``, stopped on exit."""
     from app.gui.dashboard import Dashboard
-    from app.runtime.origin import start_server
+    from app.server.origin import start_server
 
     server = start_server("127.0.0.1", 0, verbose=False)
     dash = Dashboard(server, presets.load_builtin(preset), preset, folder, render_hz=render_hz)

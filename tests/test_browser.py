@@ -40,7 +40,7 @@ FIRST_TAB_WAIT_S = 8.0  # server uptime before the first tab connects (see the f
 @pytest.fixture(scope="module")
 def app(tmp_path_factory: pytest.TempPathFactory):
     from app.gui.dashboard import Dashboard
-    from app.runtime.origin import start_server
+    from app.server.origin import start_server
     from app.runtime.paths import default_presets_dir
 
     # The default user folder, as `handeye-dashboard` in a checkout uses it ($XDG_DATA_HOME points

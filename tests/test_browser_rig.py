@@ -14,7 +14,7 @@ from helpers import browser_marks, wait_for
 
 from app.rig.page import RigPage
 from app.rig.proc import RigProcess
-from app.runtime.origin import start_server
+from app.server.origin import start_server
 
 pytestmark = browser_marks()
 

@@ -20,7 +20,7 @@ pytestmark = browser_marks()
 @pytest.fixture(scope="module")
 def app():
     from app.gui.dashboard import Dashboard
-    from app.runtime.origin import start_server
+    from app.server.origin import start_server
 
     import tempfile
 

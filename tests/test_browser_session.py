@@ -127,7 +127,7 @@ def test_export_3d_recording_opens_offline_in_the_pinned_viser_client(app, page,
     dash, _ = app
     import viser
 
-    from app.runtime.recording import decode
+    from app.gui.recording import decode
 
     if "session" not in app_state:
         pytest.skip("needs the recorded session of the test before")

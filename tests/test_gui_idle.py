@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from app.gui.dashboard import Dashboard
-from app.runtime.origin import start_server
+from app.server.origin import start_server
 from devtools.ws_tab import WebsocketTab
 from handeye_core.presets import load_builtin
 from helpers import wait_for

@@ -11,7 +11,7 @@ import viser
 from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect
 
-from app.runtime.origin import OriginGuard, quiet_handshake_noise, split_host, start_server
+from app.server.origin import OriginGuard, quiet_handshake_noise, split_host, start_server
 
 PROTOCOL = f"viser-v{viser.__version__}"  # the subprotocol viser's own client asks for
 
@@ -106,7 +106,7 @@ def test_a_bare_tcp_connect_logs_one_line_without_a_traceback(guarded, caplog) -
     ("https://x.example:443", "https://x.example"),  # a browser leaves the default port out
 ])
 def test_allow_origin_accepts_well_formed_origins(text, normalised) -> None:
-    from app.runtime.origin import parse_origin
+    from app.server.origin import parse_origin
 
     assert parse_origin(text) == normalised
 
@@ -120,7 +120,7 @@ def test_allow_origin_accepts_well_formed_origins(text, normalised) -> None:
     ("http://::1", "brackets"), (" http://x.example", "spaces"), ("http://x.example?q", "query"),
 ])
 def test_allow_origin_refuses_anything_else_in_one_line(text, why) -> None:
-    from app.runtime.origin import parse_origin
+    from app.server.origin import parse_origin
 
     with pytest.raises(ValueError) as info:
         parse_origin(text)

@@ -1,4 +1,4 @@
-"""3D recordings (app.runtime.recording) and the `replay` command.
+"""3D recordings (app.gui.recording) and the `replay` command.
 
 The .viser file is decoded the way viser's client does (zstd + msgpack, with viser's own
 dependencies) and must name the pinned viser version; the replayed trace is compared with a
@@ -16,7 +16,7 @@ import pytest
 import viser
 
 from app.cli.main import main
-from app.runtime.recording import FPS, decode, record_rows
+from app.gui.recording import FPS, decode, record_rows
 from handeye_core import session as ses
 from handeye_core.presets import load_builtin, preset_from_dict, to_dict
 from handeye_core.sim import Simulation

@@ -264,7 +264,7 @@ def test_the_workspace_box_stops_commands_at_its_faces_and_a_hand_outside_stops_
 
 def test_the_last_tab_closing_stops_the_arm(tmp_path):
     from app.rig.page import RigPage
-    from app.runtime.origin import start_server
+    from app.server.origin import start_server
 
     p, robot, loop = _rig()
     server = start_server("127.0.0.1", 0, (), label="t", verbose=False)
@@ -326,7 +326,7 @@ def test_record_writes_the_rows_the_changes_and_the_stops(tmp_path):
     import json
 
     from app.rig.page import RigPage
-    from app.runtime.origin import start_server
+    from app.server.origin import start_server
 
     p, robot, loop = _rig()
     server = start_server("127.0.0.1", 0, (), label="t", verbose=False)
@@ -485,7 +485,7 @@ def test_record_into_a_read_only_or_full_folder_is_told_in_the_tab(tmp_path):
     """The probe's Record into a read-only folder showed nothing in the tab and left an OSError
     traceback in the log; a disk that fills while recording is the same failure later."""
     from app.rig.page import RigPage
-    from app.runtime.origin import start_server
+    from app.server.origin import start_server
 
     ro, full = tmp_path / "ro", tmp_path / "full"
     _tmpfs(ro, "ro,size=64k")

@@ -1,4 +1,4 @@
-"""app/runtime/wire_guard.py: a websocket client may set a control's value, never detach it."""
+"""app/server/wire_guard.py: a websocket client may set a control's value, never detach it."""
 
 from __future__ import annotations
 
@@ -18,8 +18,8 @@ import viser
 from viser.infra import _infra
 from websockets.sync.client import connect
 
-from app.runtime import wire_guard
-from app.runtime.origin import start_server
+from app.server import wire_guard
+from app.server.origin import start_server
 
 PROTOCOL = f"viser-v{viser.__version__}"
 

@@ -19,7 +19,7 @@ def main() -> None:
     from handeye_core import presets as store
 
     from app.gui.dashboard import Dashboard
-    from app.runtime.origin import start_server
+    from app.server.origin import start_server
 
     preset = store.load_builtin(store.DEFAULT_PRESET, {"scenario.duration_s": 3600.0})
     server = start_server("127.0.0.1", 0, verbose=False)

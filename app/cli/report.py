@@ -196,7 +196,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
                          f"handeye session {path.name}")
         print(f"report: {Path(args.report) / 'index.html'}")
     if args.viser is not None:
-        from app.runtime.recording import record_replay
+        from app.gui.recording import record_replay
 
         with writing("--viser", args.viser):
             size = record_replay(session, result, Path(args.viser))

@@ -4,7 +4,7 @@
 --allow-origin and --workers / --scheduler (the sweep, tune and study panels then run on that Dask
 cluster); ``serve(args)`` runs the dashboard until Ctrl-C (or SIGTERM) and stops cleanly. Binds to
 127.0.0.1 unless --host says otherwise, and warns on stderr when the address is not a loopback
-one. The websocket accepts only the dashboard's own page (app/runtime/origin.py) and the origins
+one. The websocket accepts only the dashboard's own page (app/server/origin.py) and the origins
 given with --allow-origin.
 """
 
@@ -24,7 +24,8 @@ from handeye_core import presets as store
 from handeye_core.files import path_refusal
 
 from app.cli.args import number
-from app.runtime.origin import parse_origin, quiet_handshake_noise, start_server
+from app.server.origin import parse_origin, quiet_handshake_noise, start_server
+from app.server.viser_api import require_supported_viser
 from app.runtime.cluster import ClusterError, add_cluster_arguments, check_cluster_arguments, \
     open_executor
 from app.runtime.paths import default_presets_dir
@@ -105,6 +106,11 @@ def serve(args: argparse.Namespace) -> int:
     problem = bind_problem(args.host)
     if problem:
         print(f"handeye-dashboard: {problem}", file=sys.stderr)
+        return 2
+    try:
+        require_supported_viser()
+    except RuntimeError as exc:
+        print(f"handeye-dashboard: {exc}", file=sys.stderr)
         return 2
     presets_dir = Path(args.presets_dir) if args.presets_dir else default_presets_dir()
     refused = path_refusal("--presets-dir", presets_dir)

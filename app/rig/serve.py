@@ -27,6 +27,7 @@ from app.rig.config import rig_preset
 from app.rig.devices import check_specs
 from app.rig.proc import RigProcess
 from app.runtime.paths import default_presets_dir
+from app.server.viser_api import require_supported_viser
 
 REDRAW_S = 1.0 / 15.0  # page redraw period
 
@@ -62,6 +63,7 @@ def cmd_rig(args: argparse.Namespace) -> int:
     source, preset = resolve_preset(args)  # --preset with its --set overrides, as every command
     name = Path(source.removeprefix("builtin:")).stem
     try:
+        require_supported_viser()  # before the arm's process starts
         check_specs(args.camera, args.robot)
         check_output_folder("--record-dir", args.record_dir)  # Record must not fail later
         _, base = resolve_preset(args, over={})
@@ -83,7 +85,7 @@ def serve_rig(loop: RigProcess, preset, name: str, host: str, port: int, record_
               stop: threading.Event | None = None) -> int:
     """Serve the rig page until Ctrl-C, SIGTERM or ``stop``; the arm is stopped first."""
     from app.rig.page import RigPage
-    from app.runtime.origin import start_server
+    from app.server.origin import start_server
 
     stop = stop or threading.Event()
     signalled: list[str] = []  # the stop's reason when a signal asked for it

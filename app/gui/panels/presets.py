@@ -26,8 +26,8 @@ from handeye_core import presets as store
 from handeye_core.params import ExpectParams, Preset
 
 from app.gui.widgets.notify import notify, unexpected
-from app.gui.widgets.upload_toast import UploadToasts
-from app.runtime import wire_guard
+from app.server.upload_toast import UploadToasts
+from app.server import wire_guard
 from app.runtime.editor import PresetEditor
 
 log = logging.getLogger(__name__)

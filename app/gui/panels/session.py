@@ -21,8 +21,8 @@ from handeye_core import session as ses
 
 from app.runtime.editor import PresetEditor
 from app.gui.widgets.notify import notify, notify_all, unexpected
-from app.gui.widgets.upload_toast import UploadToasts
-from app.runtime import wire_guard
+from app.server.upload_toast import UploadToasts
+from app.server import wire_guard
 from app.runtime.jobs import Job
 from app.runtime.runner import Runner, RunView
 
@@ -128,7 +128,7 @@ class SessionPanel:
         return started
 
     def _export_work(self, session: ses.Session) -> tuple[bytes, bytes, int]:
-        from app.runtime.recording import record_replay  # builds a private viser scene
+        from app.gui.recording import record_replay  # builds a private viser scene
 
         result = ses.replay(session, max_steps=MAX_EXPORT_STEPS)
         with tempfile.TemporaryDirectory(prefix="handeye-export-") as tmp:

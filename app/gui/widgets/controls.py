@@ -23,6 +23,7 @@ from handeye_core.params import Preset, field_info
 from handeye_core.presets import get_key
 
 from app.gui.widgets.notify import notify
+from app.server import viser_api
 from app.runtime.editor import PresetEditor
 
 Keys = Callable[[str], list[str]]  # which dotted keys a change of one key writes (link X/Y)
@@ -95,16 +96,9 @@ PENDING_MAX_S = 10.0
 
 
 def resend(handle: Any) -> None:
-    """Send ``handle``'s value to every tab, even when the server already holds it.
-
-    ``handle.value = v`` is a no-op when v equals the server's value, but a tab may still show
-    its own edit that the server did not keep (another tab's edit arrived after it). viser 1.1.1
-    (pinned) has no public "send again", hence its own update message.
-    """
-    from viser._messages import GuiUpdateMessage
-
-    impl = handle._impl
-    impl.gui_api._websock_interface.queue_message(GuiUpdateMessage(impl.uuid, {"value": impl.value}))
+    """Send ``handle``'s value to every tab, even when the server already holds it (a tab may
+    still show its own edit that the server did not keep)."""
+    viser_api.resend(handle)
 
 
 class Control:
@@ -298,7 +292,7 @@ def stop_forwarding(handle: Any, on_arrival: Callable[[], None] | None = None) -
     public switch for this; ``sync_cb`` is its per-handle forwarding hook (None: none), called
     right after it stored the edit's value and before it hands the callbacks to its pool.
     """
-    handle._impl.sync_cb = None if on_arrival is None else (lambda _client, _updates: on_arrival())
+    viser_api.set_forwarding(handle, on_arrival)
 
 
 def _connect(ctl: Control, handle: Any, apply: Callable[[], None]) -> None:

@@ -38,7 +38,8 @@ from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 from urllib.parse import urlsplit
 
-from app.runtime import wire_guard
+from app.server import wire_guard
+from app.server.viser_api import require_supported_viser
 
 LOG = logging.getLogger("handeye.origin")
 
@@ -209,6 +210,7 @@ def start_server(host: str, port: int, allow_origins: Sequence[str] = (), **kwar
     import viser
     import websockets.asyncio.server as ws_server
 
+    require_supported_viser()
     guard = OriginGuard(host, allow_origins)
     real_serve = ws_server.serve
 

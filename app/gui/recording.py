@@ -16,7 +16,6 @@ viser's own ``StateSerializer.as_html`` builds it: it opens from disk in any bro
 
 from __future__ import annotations
 
-import base64
 import contextlib
 import io
 from pathlib import Path
@@ -31,6 +30,7 @@ from handeye_core.trace import INDEX
 
 from app.gui.widgets.image_view import ImageView
 from app.gui.widgets.scene import HAND_COLOR, MM, TARGET_COLOR, SceneView, segments
+from app.server.viser_api import viewer_html
 from app.runtime.editor import PresetEditor
 from app.runtime.runner import Runner, RunView
 
@@ -178,18 +178,6 @@ def presets_by_step(session: ses.Session) -> list[tuple[int, Preset]]:
             out.append((change.step, new))
         preset = new
     return out
-
-
-def viewer_html(recording: bytes, dark_mode: bool = False) -> str:
-    """viser's static client with ``recording`` embedded (what ``StateSerializer.as_html`` does)."""
-    client = Path(viser.__file__).parent / "client" / "build" / "index.html"
-    page = client.read_text(encoding="utf-8")
-    data = base64.b64encode(recording).decode("ascii")
-    inject = (f'<script>window.__VISER_EMBED_DATA__="{data}";'
-              f"window.__VISER_EMBED_CONFIG__={{darkMode:{'true' if dark_mode else 'false'}}};"
-              "</script>")
-    head_end = page.index("</head>")
-    return page[:head_end] + inject + page[head_end:]
 
 
 def decode(recording: bytes) -> dict:

@@ -22,7 +22,7 @@ MAX_UPLOADS_IN_FLIGHT transfers at once (one per tab: a tab's new upload replace
 refusal is told in the tab through the button's ``on_refused``.
 
 The size of any one websocket message is bounded where the server is opened
-(:data:`MAX_MESSAGE_BYTES`, passed by ``app.runtime.origin.start_server``), and so is what it
+(:data:`MAX_MESSAGE_BYTES`, passed by ``app.server.origin.start_server``), and so is what it
 decodes to: 1 MB of empty msgpack maps decodes to a million dicts (ten such messages took the
 server from 218 MB to 970 MB, kept), so :class:`BoundedConnection` counts a message's msgpack
 objects (:func:`msgpack_problem`, stopping at :data:`MAX_MESSAGE_ITEMS`) before viser decodes
@@ -42,6 +42,8 @@ from websockets.asyncio.server import ServerConnection
 from websockets.typing import Data
 
 from handeye_core.presets import MAX_BYTES
+
+from app.server.viser_api import require_supported_viser
 
 LOG = logging.getLogger("handeye.wire")
 
@@ -359,6 +361,7 @@ def _forget_client(server: Any, client: Any) -> None:
 
 def install(server: Any) -> None:
     """Guard every GUI update and upload a websocket brings to ``server`` (a viser.ViserServer)."""
+    require_supported_viser()
     guard_handler(server._websock_server, lambda cid: server.get_clients().get(cid))
     server.on_client_connect(lambda client: guard_handler(client._websock_connection,
                                                           lambda _cid: client))

@@ -2,7 +2,7 @@
 
 viser's client shows that toast (id ``upload-<transfer>``) for every upload, also one we refuse.
 :class:`UploadToasts` notes the transfer when it starts and :meth:`UploadToasts.remove` takes that
-toast away in the upload callback. viser 1.1.1 has no public hook for this: the websocket handler
+toast away in the upload callback. viser 1.1 has no public hook for this: the websocket handler
 and the message class are internal; without them nothing is removed (the verdict still shows).
 """
 
@@ -13,12 +13,15 @@ from typing import Any
 import viser
 from viser import _messages
 
+from app.server.viser_api import require_supported_viser
+
 
 class UploadToasts:
     """Watches one upload button's transfers; ``remove(event)`` drops the toast of its upload."""
 
     def __init__(self, gui: viser.GuiApi, button: Any):
         self._toasts: dict[Any, str] = {}  # client id -> viser's own upload toast
+        require_supported_viser()
         interface = getattr(gui, "_websock_interface", None)
         if interface is None or not hasattr(_messages, "FileTransferStartUpload"):
             return
