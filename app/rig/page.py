@@ -35,7 +35,7 @@ from handeye_core.presets import to_dict
 from handeye_core.trace import INDEX, TraceWriter
 
 from app.gui.panels.gains import GainsPanel
-from app.gui.panels.live import _scales, _series
+from app.gui.widgets.charts import scales, series
 from app.gui.widgets.image_view import ImageView
 from app.gui.widgets.notify import notify
 from app.gui.widgets.scene import MM, SceneView
@@ -124,9 +124,9 @@ class RigPage:
         self.stops_md = gui.add_markdown("")
         self.image = gui.add_image(self.view.render(None, None), label="camera")
         empty = (np.array([0.0, TRAIL_S]),) + (np.zeros(2),) * 3
-        self.error_plot = gui.add_uplot(empty, _series("px", None, False, ()), scales=_scales(()),
+        self.error_plot = gui.add_uplot(empty, series("px", None, False, ()), scales=scales(()),
                                         aspect=2.5, title="Measured image error pm − p*")
-        self.u_plot = gui.add_uplot(empty, _series("mm/s", None, False, ()), scales=_scales(()),
+        self.u_plot = gui.add_uplot(empty, series("mm/s", None, False, ()), scales=scales(()),
                                     aspect=2.5, title="Command u (after the limits)")
         with gui.add_folder("Gains", expand_by_default=False):
             self.gains = GainsPanel(gui, self.editor)

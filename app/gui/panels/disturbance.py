@@ -25,7 +25,7 @@ from handeye_core.metrics import disturbance_gains, total_disturbance
 from handeye_core.presets import to_dict
 from handeye_core.trace import INDEX
 
-from app.gui.panels.live import X_COLOR, Y_COLOR
+from app.gui.widgets.charts import X_COLOR, Y_COLOR
 from app.runtime.editor import PresetEditor
 from app.runtime.runner import RunView
 

@@ -36,18 +36,14 @@ from handeye_core.trace import INDEX
 
 from app.gui.panels.metrics_table import metrics_markdown  # noqa: F401  (the table's home)
 from app.gui.widgets import image_view, scene, ur5
+from app.gui.widgets.charts import scales, series, short_key
 from app.gui.widgets.pan import PAN_BUTTONS, PanRange
 from app.runtime.runner import RunView
 from handeye_core.session import AppliedChange
 
-X_COLOR, Y_COLOR = "#1f77b4", "#d62728"
-GHOST_X_COLOR, GHOST_Y_COLOR = "#7fb2d9", "#ea9393"  # faded x / y for the comparison run
-REF_X_COLOR, REF_Y_COLOR = "#0b2f52", "#6b0f0f"  # dark x / y for the pinned reference
-MARK_COLOR = "#8a8a8a"
 _T, _PX, _PY = INDEX["t"], INDEX["p_x"], INDEX["p_y"]
 _MX, _MY = INDEX["pm_x"], INDEX["pm_y"]
 _RX, _RY, _UX, _UY = INDEX["p_ref_x"], INDEX["p_ref_y"], INDEX["u_x"], INDEX["u_y"]
-_DASH, _REF_DASH = (6.0, 4.0), (2.0, 3.0)
 HOVER_KEYS = 3  # keys whose value in effect the legend shows at the cursor
 MAX_MARKERS = 60  # change lines drawn per chart (the newest)
 FULL_POINTS = 1000  # points per series of the full-run charts
@@ -59,11 +55,6 @@ SPANS = ("whole run", "5 s", "10 s", "20 s", "30 s")  # what the full-run charts
 def span_seconds(choice: str) -> float | None:
     """The seconds of a Span choice ("10 s" -> 10.0); None for the whole run."""
     return None if choice == SPANS[0] else float(choice.split()[0])
-
-
-def short_key(key: str) -> str:
-    """A chart-legend name for a dotted key: ``controller.x.k0`` -> ``x.k0``."""
-    return key.removeprefix("controller.")
 
 
 def _fmt_value(v: object) -> str:
@@ -97,35 +88,6 @@ def value_in_effect(changes: tuple[AppliedChange, ...], key: str, t: np.ndarray)
     times = np.array([c.t_s for c in mine])
     values = np.array([_number(mine[0].old)] + [_number(c.new) for c in mine])
     return values[np.searchsorted(times, t, side="right")]
-
-
-def _series(unit: str, ghost: str | None, pinned: bool, keys: tuple[str, ...]) -> tuple[dict, ...]:
-    """Live x, y; the compared run's x, y (dashed) and the pinned run's (dotted) when present;
-    the change lines; one invisible series per hover key (only its legend value shows)."""
-    out = [{"label": "t [s]"},
-           {"label": f"x [{unit}]", "stroke": X_COLOR, "width": 1.5},
-           {"label": f"y [{unit}]", "stroke": Y_COLOR, "width": 1.5}]
-    if ghost is not None:
-        out += [{"label": f"{ghost} x", "stroke": GHOST_X_COLOR, "width": 1.2, "dash": _DASH},
-                {"label": f"{ghost} y", "stroke": GHOST_Y_COLOR, "width": 1.2, "dash": _DASH}]
-    if pinned:
-        out += [{"label": "pinned x", "stroke": REF_X_COLOR, "width": 1.4, "dash": _REF_DASH},
-                {"label": "pinned y", "stroke": REF_Y_COLOR, "width": 1.4, "dash": _REF_DASH}]
-    # On a time scale uPlot formats a string "value" as a date template: a plain text shows as is
-    # (here: nothing), so the legend does not print the marker's -1 / 2 data.
-    out.append({"label": "│ change", "stroke": MARK_COLOR, "width": 1.0, "scale": "mark",
-                "value": " ", "points": {"show": False}})
-    for i, key in enumerate(keys):
-        out.append({"label": short_key(key), "stroke": "rgba(0,0,0,0)", "width": 0.0,
-                    "scale": f"key{i}", "points": {"show": False}})
-    return tuple(out)
-
-
-def _scales(keys: tuple[str, ...]) -> dict:
-    scales: dict[str, Any] = {"x": {"time": False}, "mark": {"range": [0.0, 1.0], "time": True}}
-    for i in range(len(keys)):
-        scales[f"key{i}"] = {"auto": True}
-    return scales
 
 
 def _interp(x: np.ndarray, rows: np.ndarray | None, col: np.ndarray | None, hold: bool
@@ -166,7 +128,7 @@ def chart_arrays(rows: np.ndarray, view: RunView, ghost_rows: np.ndarray | None,
 
     live = cols(rows, True) if rows is not None else (np.zeros(len(x)),) * 4
     e, u = [x, live[0], live[1]], [x, live[2], live[3]]
-    for r, hold in ((ghost_rows, True), (ref_rows, False)):  # in the order of _series
+    for r, hold in ((ghost_rows, True), (ref_rows, False)):  # in the order of series()
         if r is not None:
             c = cols(r, hold)
             e += c[:2]
@@ -308,10 +270,10 @@ class LivePanel:
         dashed = "; dashed: compared" if ghost else ""
         dotted = "; dotted: pinned" if pinned else ""
         gui = self._gui
-        e = gui.add_uplot(empty, _series("px", ghost, pinned, keys), scales=_scales(keys),
+        e = gui.add_uplot(empty, series("px", ghost, pinned, keys), scales=scales(keys),
                           aspect=2.0, order=orders[0],
                           title=f"Image error e = p − p*, {which} (Fig. 3{dashed}{dotted})")
-        u = gui.add_uplot(empty, _series("mm/s", ghost, pinned, keys), scales=_scales(keys),
+        u = gui.add_uplot(empty, series("mm/s", ghost, pinned, keys), scales=scales(keys),
                           aspect=2.0, order=orders[1],
                           title=f"Control u, {which} (Fig. 4{dashed}{dotted})")
         return e, u
