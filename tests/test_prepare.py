@@ -117,21 +117,22 @@ def test_the_rest_starts_once_only_after_the_first_kernel_and_only_with_rest(mon
     started = []
 
     class Child:
-        def __init__(self, *, target, args, name, daemon):
+        def __init__(self, target, args, *, name):
             self.name = name
 
         def start(self):
             started.append(self.name)
+            return self
 
         def is_alive(self):
             return False
 
-    class Ctx:
-        Process = Child
+        def stop(self, ask=None, deadline_s=5.0):
+            return 0
 
     from app.runtime import prepare
 
-    monkeypatch.setattr(prepare.multiprocessing, "get_context", lambda _kind: Ctx())
+    monkeypatch.setattr(prepare, "ChildProcess", Child)
     prep = Preparation(START, rest=True)
     monkeypatch.setattr(prep, "_load", Loads())
     prep.start_rest()  # still preparing: nothing yet

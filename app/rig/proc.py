@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import logging
 import math
-import multiprocessing as mp
 import queue
 import signal
 import threading
@@ -43,6 +42,7 @@ from app.rig.devices import (CameraSource, LinkedRobot, Robot, SimArm, open_came
                              open_robot)
 from app.rig.loop import HISTORY, MIN_PERIOD_S, RIG_COLUMNS, CommandInfo, RigLoop, timing_of
 from app.rig.safety import Stop, StopLog
+from app.runtime.processes import SPAWN, ChildProcess
 
 log = logging.getLogger("handeye.rig")
 PUBLISH_S = 1.0 / 15.0  # the child sends its state this often (the page redraws at 15 Hz)
@@ -167,13 +167,12 @@ class RigProcess:
         self.block = L.new_block()
         self.link = L.Link(self.block)
         self.sim_arm = SimArm(preset, self.link) if robot == "sim" else None
-        ctx = mp.get_context("spawn")
-        self._commands, child_commands = ctx.Pipe(duplex=False)[::-1]
-        state_in, self._states_out = ctx.Pipe(duplex=False)
+        self._commands, child_commands = SPAWN.Pipe(duplex=False)[::-1]
+        state_in, self._states_out = SPAWN.Pipe(duplex=False)
         self._state_in = state_in
-        self.child = ctx.Process(target=child_main, name="handeye-rig-loop", daemon=True,
-                                 args=(preset, camera, robot, self.block, child_commands,
-                                       self._states_out, devices))
+        self.child = ChildProcess(child_main, (preset, camera, robot, self.block, child_commands,
+                                               self._states_out, devices),
+                                  name="handeye-rig-loop")
         self._child_commands = child_commands
         self.rows: deque[np.ndarray] = deque(maxlen=HISTORY)
         self.periods = np.zeros(0)
@@ -221,12 +220,9 @@ class RigProcess:
             self.stop(reason)
         else:
             self._halt()
-        self._outbox.put(("quit",))
-        if self.child.pid is not None:
-            self.child.join(timeout=3.0)
-            if self.child.is_alive():
-                self.child.kill()  # stuck in a device call: its robot's own expiry stops the arm
-                self.child.join(timeout=2.0)
+        # Killed when it does not end in 3 s (stuck in a device call): its robot's own expiry
+        # stops the arm.
+        self.child.stop(lambda: self._outbox.put(("quit",)), deadline_s=3.0)
         self._quit.set()
         self._outbox.put(None)
         for th in self._threads:

@@ -26,7 +26,6 @@ ready, else once it is (the terminal's ready line).
 from __future__ import annotations
 
 import logging
-import multiprocessing
 import os
 import sys
 import threading
@@ -37,6 +36,8 @@ from dataclasses import dataclass
 from handeye_core import kernel as K
 from handeye_core.controllers import controller_for
 from handeye_core.params import Preset
+
+from app.runtime.processes import ChildProcess
 
 log = logging.getLogger(__name__)
 
@@ -101,19 +102,17 @@ def is_cached(preset: Preset) -> bool:
     return K.cached_one(*kernel_key(preset))
 
 
-def compile_in_child(preset: Preset, started: Callable[[object], None] = lambda _p: None) -> None:
+def compile_in_child(preset: Preset,
+                     started: Callable[[ChildProcess], None] = lambda _p: None) -> None:
     """:func:`compile_for` in a spawned child process, into numba's cache on disk: numba's
     compiler holds the interpreter lock for seconds at a time, and in the server's process it
     starved the web server, so the page itself came up late. ``started(process)`` is told the
     child (so it can be stopped)."""
-    ctx = multiprocessing.get_context("spawn")
-    child = ctx.Process(target=_compile_at_low_priority, args=(preset,), name="handeye-prepare",
-                        daemon=True)
-    child.start()
+    child = ChildProcess(_compile_at_low_priority, (preset,), name="handeye-prepare").start()
     started(child)
-    child.join()
-    if child.exitcode != 0:
-        raise RuntimeError(f"the compiling process ended with exit code {child.exitcode}")
+    code = child.join()
+    if code != 0:
+        raise RuntimeError(f"the compiling process ended with exit code {code}")
 
 
 def _low_priority() -> None:
@@ -183,7 +182,7 @@ class Preparation:
         self._waiting: list[Callable[[], None]] = []
         self._done = threading.Event()
         self._thread: threading.Thread | None = None
-        self._children: list[multiprocessing.process.BaseProcess] = []
+        self._children: list[ChildProcess] = []  # the running compiles (under _lock)
         self._stopping = False
         self._rest_started = False
         self._asked = {kernel_key(preset)}  # kernels asked for (queued, prepared or failed)
@@ -226,7 +225,7 @@ class Preparation:
 
         if not is_cached(preset):
             compiling()
-            compile_in_child(preset, self._children.append)  # then loaded here from the cache
+            compile_in_child(preset, self._adopt)  # then loaded here from the cache
         with numba_event.install_listener("numba:compile", Listener()):
             compile_for(preset)
 
@@ -274,20 +273,26 @@ class Preparation:
             if not self.rest or self._rest_started or self._stopping or self._phase != "ready":
                 return
             self._rest_started = True
-        ctx = multiprocessing.get_context("spawn")
-        child = ctx.Process(target=prepare_rest, args=(self.preset,), name="handeye-prepare-rest",
-                            daemon=True)
-        child.start()
-        self._children.append(child)
+        self._adopt(ChildProcess(prepare_rest, (self.preset,), name="handeye-prepare-rest").start())
+
+    def _adopt(self, child: ChildProcess) -> None:
+        """Keep ``child`` to stop it with the rest (from the preparing thread or a tab's); the
+        ones that ended are dropped. A child adopted once :meth:`stop` has run is stopped."""
+        with self._lock:
+            self._children = [c for c in self._children if c.is_alive()] + [child]
+            stopping = self._stopping
+        if stopping:
+            child.stop(deadline_s=5.0)
 
     def stop(self) -> None:
-        """End the compiling child processes that still run, and the thread's wait."""
-        self._stopping = True
+        """End the compiling child processes that still run (SIGTERM, killed after 5 s), and the
+        thread's wait."""
+        with self._lock:
+            self._stopping = True
+            children, self._children = self._children, []
         self._wake.set()
-        for child in list(self._children):
-            if child.is_alive():
-                child.terminate()
-                child.join(5.0)
+        for child in children:
+            child.stop(deadline_s=5.0)
 
     def wait(self, timeout: float | None = None) -> bool:
         return self._done.wait(timeout)

@@ -1,4 +1,9 @@
-"""Long computations of the dashboard in a child process, so they get a core of their own.
+"""Child processes: one way to start and stop them, and long computations of the dashboard in one.
+
+:class:`ChildProcess` is every child of the app (a tuning job, the live map's worker, the kernel
+compiles, the rig's loop): spawned (never a fork of a threaded server) and stopped one way: ask it
+(its own stop request: an event, a message, SIGTERM), wait for it up to a deadline, then kill it.
+A child that ignores the request is gone within the deadline all the same.
 
 A tuning run in a thread of the server shares the server's interpreter lock with the live run, the
 render loop and viser's callbacks: on this 2-core machine it got a small, varying share of one
@@ -17,6 +22,59 @@ from collections.abc import Callable
 from typing import Any
 
 _REPORT_EVERY_S = 0.2  # progress reports sent up from the child, at most this often
+#: The start method of every child: a fork of a server with threads could inherit a held lock.
+SPAWN = multiprocessing.get_context("spawn")
+#: After a kill, how long to wait for the process to be reaped, s.
+_REAP_S = 2.0
+
+
+class ChildProcess:
+    """A spawned child process running ``target(*args)``, stopped by :meth:`stop`."""
+
+    def __init__(self, target: Callable[..., Any], args: tuple = (), *, name: str):
+        self.name = name
+        self._process = SPAWN.Process(target=target, args=args, name=name, daemon=True)
+
+    def start(self) -> ChildProcess:
+        self._process.start()
+        return self
+
+    @property
+    def pid(self) -> int | None:
+        return self._process.pid
+
+    @property
+    def exitcode(self) -> int | None:
+        """The exit code once ended (negative: the signal that ended it); None while it runs."""
+        return self._process.exitcode
+
+    @property
+    def started(self) -> bool:
+        return self._process.pid is not None
+
+    def is_alive(self) -> bool:
+        return self._process.is_alive()
+
+    def join(self, timeout: float | None = None) -> int | None:
+        """Wait for the child to end (up to ``timeout`` s, None: for ever); its exit code."""
+        self._process.join(timeout)
+        return self._process.exitcode
+
+    def stop(self, ask: Callable[[], None] | None = None, deadline_s: float = 5.0) -> int | None:
+        """End the child: ``ask()`` it to stop (default SIGTERM), wait until ``deadline_s`` has
+        passed, then kill it (SIGKILL); its exit code. A child never started is left alone."""
+        if not self.started:
+            return None
+        if self._process.is_alive():
+            try:
+                (ask or self._process.terminate)()
+            except (OSError, ValueError):  # its pipe is already closed: it is on its way out
+                pass
+            self._process.join(deadline_s)
+            if self._process.is_alive():
+                self._process.kill()
+        self._process.join(_REAP_S)
+        return self._process.exitcode
 
 
 def run_in_process(target: Callable[..., Any], args: tuple, *,
@@ -27,12 +85,9 @@ def run_in_process(target: Callable[..., Any], args: tuple, *,
     ``report(x)`` in the child calls ``on_progress(x)`` here (throttled); ``should_stop()`` in
     the child turns True once ``stop_requested()`` does here. The child ends with the call.
     """
-    ctx = multiprocessing.get_context("spawn")
-    receive, send = ctx.Pipe(duplex=False)
-    stop = ctx.Event()
-    proc = ctx.Process(target=_child, args=(target, args, send, stop), name="handeye-worker",
-                       daemon=True)
-    proc.start()
+    receive, send = SPAWN.Pipe(duplex=False)
+    stop = SPAWN.Event()
+    proc = ChildProcess(_child, (target, args, send, stop), name="handeye-worker").start()
     send.close()  # the child holds the sending end: EOF here when it is gone
     try:
         while True:
@@ -55,12 +110,8 @@ def run_in_process(target: Callable[..., Any], args: tuple, *,
             else:
                 raise RuntimeError(payload)
     finally:
-        stop.set()
         receive.close()
-        proc.join(5.0)
-        if proc.is_alive():
-            proc.kill()
-            proc.join(1.0)
+        proc.stop(stop.set, deadline_s=5.0)
 
 
 def error_line(exc: BaseException) -> str:

@@ -17,20 +17,25 @@ blocks on the pipe.
 from __future__ import annotations
 
 import logging
-import multiprocessing
 import threading
 import time
 from collections.abc import Callable
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from handeye_core.params import Preset
 
+from app.runtime.processes import SPAWN, ChildProcess
+
 log = logging.getLogger(__name__)
 
 #: Quiet time after the last change before a map is computed, s.
 DEBOUNCE_S = 0.15
+#: Request ids whose submit time, and shown ids, are kept (the newest): a drag of a slider
+#: submits a request per step, for as long as the dashboard runs.
+KEEP_IDS = 64
 
 
 @dataclass(frozen=True)
@@ -112,7 +117,7 @@ class Counts:
     done: int = 0
     superseded: int = 0
     shown: int = 0
-    shown_ids: list[int] = field(default_factory=list)
+    shown_ids: deque[int] = field(default_factory=lambda: deque(maxlen=KEEP_IDS))  # the newest
 
 
 class LiveMap:
@@ -140,9 +145,10 @@ class LiveMap:
         self.counts = Counts()
         self.ready = threading.Event()
         self._thread: threading.Thread | None = None
-        self._proc = None
+        self._proc: ChildProcess | None = None
         self._closing = False
-        self._submitted: dict[int, float] = {}
+        self._submitted: dict[int, float] = {}  # request id -> submit time (the KEEP_IDS newest)
+        self._start_lock = threading.Lock()  # one worker, however many threads submit at once
 
     @property
     def up_to_date(self) -> bool:
@@ -174,7 +180,10 @@ class LiveMap:
             self._latest_key = key
             self._latest_at = time.monotonic()
             self._submitted[rid] = self._latest_at
-        self._ensure_started()
+            while len(self._submitted) > KEEP_IDS:
+                del self._submitted[next(iter(self._submitted))]  # the oldest
+        with self._start_lock:
+            self._ensure_started()
         self._wake.set()
         return rid
 
@@ -185,15 +194,17 @@ class LiveMap:
             self._latest_key = None
 
     def _ensure_started(self) -> None:
+        """Start the worker and its thread unless they run (under ``_start_lock``); a worker
+        whose thread has ended (it died) is stopped first."""
         if self._thread is not None and self._thread.is_alive():
             return
+        if self._proc is not None:
+            self._proc.stop(lambda: self._req_send.send(None), deadline_s=2.0)
         self._closing, self._sent_id = False, -1
-        ctx = multiprocessing.get_context("spawn")
-        req_recv, self._req_send = ctx.Pipe(duplex=False)
-        self._res_recv, res_send = ctx.Pipe(duplex=False)
-        self._proc = ctx.Process(target=_serve, args=(req_recv, res_send, self.compute),
-                                 daemon=True, name=self.name)
-        self._proc.start()
+        req_recv, self._req_send = SPAWN.Pipe(duplex=False)
+        self._res_recv, res_send = SPAWN.Pipe(duplex=False)
+        self._proc = ChildProcess(_serve, (req_recv, res_send, self.compute),
+                                  name=self.name).start()
         req_recv.close()
         res_send.close()
         self._thread = threading.Thread(target=self._loop, name=self.name, daemon=True)
@@ -235,7 +246,8 @@ class LiveMap:
                 elif kind == "done":
                     self.counts.done += 1
                     if payload.id == self.latest_id:
-                        payload.submitted_at = self._submitted.get(payload.id, 0.0)
+                        with self._lock:
+                            payload.submitted_at = self._submitted.get(payload.id, 0.0)
                         payload.shown_at = time.monotonic()
                         self.shown_id = payload.id
                         self.counts.shown += 1
@@ -257,12 +269,6 @@ class LiveMap:
         self._wake.set()
         if self._thread is not None:
             self._thread.join(2.0)
-        if self._proc is not None:
-            try:
-                self._req_send.send(None)
-            except (OSError, ValueError):
-                pass
-            self._proc.join(2.0)
-            if self._proc.is_alive():
-                self._proc.kill()
-                self._proc.join(1.0)
+        with self._start_lock:
+            if self._proc is not None:
+                self._proc.stop(lambda: self._req_send.send(None), deadline_s=2.0)
