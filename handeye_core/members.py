@@ -79,6 +79,10 @@ class Members:
 
     def __init__(self, presets: Sequence[Preset], interpret: bool = False):
         self.interpret = interpret  # see _advance_serial
+        # (law, kin, image) of the kernel a member waits for: its interpreted twin cannot go on
+        # (Python raised) and this process has not loaded the compiled one yet (see
+        # _advance_interpreted); None when nothing waits
+        self.waiting: tuple[int, int, int] | None = None
         n = len(presets)
         if n == 0:
             raise ValueError("no presets to run")
@@ -134,7 +138,9 @@ class Members:
         row = {seed: u for u, seed in enumerate(seeds)}
         self.seed_idx = np.array([row[p.noise.seed] for p in self.presets], dtype=np.int64)
         self._noise = np.zeros((len(seeds), BLOCK, 2))
+        self._noise_at = -1  # the frame whose noise block was drawn (drawn once per block)
         self.frame = 0  # frames stepped by every running member
+        self.waiting = None
         for i, p in enumerate(self.presets):
             cam = self._camera(p.camera)
             self.s[i, K.S_W:K.S_W + 3] = cam.back_project(p.robot.start_px, p.robot.start_depth_mm)
@@ -226,7 +232,8 @@ class Members:
         if frames <= 0 or not self.running().any():
             return 0, [np.zeros((0, K.N_COLUMNS)) for _ in record]
         base = self.frame % BLOCK
-        if base == 0:
+        if base == 0 and self._noise_at != self.frame:  # a call that waited draws no new block
+            self._noise_at = self.frame
             for u, rng in enumerate(self._rngs):
                 self._noise[u] = normal_block(rng)
         frames = min(frames, BLOCK - base)
@@ -244,8 +251,8 @@ class Members:
             try:
                 if self.n - len(image) >= PARALLEL_MIN:
                     K.advance(*args)
-                else:
-                    self._advance_serial(args)
+                elif not self._advance_serial(args):
+                    return 0, [np.zeros((0, K.N_COLUMNS)) for _ in record]  # waits (see above)
             finally:
                 self.s[image, K.S_STATUS] = K.RUNNING
         width = [K.N_IMAGE_COLUMNS if self.pi[i, K.PI_IMAGE] else K.N_COLUMNS for i in record]
@@ -261,34 +268,47 @@ class Members:
         self.frame += frames
         return frames, out
 
-    def _advance_serial(self, args: tuple) -> None:
+    def _advance_serial(self, args: tuple) -> bool:
         """A few members on this thread: the kernel compiled for their law, kinematics and
         measurement when they share them (a single run always does), else the one compiled for
-        every law.
+        every law. False when nothing was stepped: the members wait (``waiting``).
 
         With ``interpret`` set, a kernel this process has not compiled (or loaded from numba's
-        cache) yet is not compiled here: its interpreted twin (interpret.py: the same source,
+        cache) yet is never compiled here: its interpreted twin (interpret.py: the same source,
         the same bits) steps instead, until someone else has loaded the compiled one (the
         dashboard compiles it in the background meanwhile)."""
         law, kin, image = self.pi[:, K.PI_LAW], self.pi[:, K.PI_KIN], self.pi[:, K.PI_IMAGE]
         if (law != law[0]).any() or (kin != kin[0]).any() or (image != image[0]).any():
             K.advance_serial(*args)
-            return
+            return True
         key = (int(law[0]), int(kin[0]), int(image[0]))
         step = self._entries.get(key)
         if step is None:
             step = K.loaded_one(*key, args)
             if step is None and self.interpret:
-                self._advance_interpreted(args, key)
-                return
+                return self._advance_interpreted(args, key)
             step = self._entries[key] = step or K.entry_one(*key, args)
+        self.waiting = None
         step(*args, *key)
+        return True
 
-    def _advance_interpreted(self, args: tuple, key: tuple[int, int, int]) -> None:
-        """advance_one's interpreted twin on these arrays. Python raises where compiled code
-        gives inf or nan (a float division by zero, an overflowing power): then the arrays are
-        put back as they were and the compiled kernel takes the call, so the result is the
-        compiled one whatever happens."""
+    def load_waiting(self) -> None:
+        """Compile (or load from numba's cache) the kernel the members wait for, on this thread:
+        for a caller that wants the whole run now (Simulation.run), never the dashboard's."""
+        if self.waiting is not None:
+            key, self.waiting = self.waiting, None
+            args = (self.pf, self.pi, self.cp, self.wp, self.s, self.c, self.line, self.m,
+                    self._noise, self.seed_idx, 0, 1, np.empty((1, 1, K.N_IMAGE_COLUMNS)),
+                    np.full(self.n, -1, dtype=np.int64), np.zeros(self.n, dtype=np.int64))
+            self._entries[key] = K.entry_one(*key, args)
+
+    def _advance_interpreted(self, args: tuple, key: tuple[int, int, int]) -> bool:
+        """advance_one's interpreted twin on these arrays; False when it could not step. Python
+        raises where compiled code gives inf or nan (a float division by zero, an overflowing
+        power): then the arrays are put back as they were and the members wait (``waiting``)
+        for the compiled kernel, which takes the call once this process has loaded it (the
+        dashboard's preparation loads it in its own thread), so the result is the compiled one
+        whatever happens and nothing is compiled on the stepping thread."""
         kept = [a.copy() for a in (self.s, self.c, self.line, self.m)]
         try:
             with np.errstate(all="ignore"):  # compiled code runs on silently (inf, nan)
@@ -296,8 +316,10 @@ class Members:
         except ArithmeticError:
             for a, old in zip((self.s, self.c, self.line, self.m), kept):
                 a[...] = old
-            step = self._entries[key] = K.entry_one(*key, args)
-            step(*args, *key)
+            self.waiting = key
+            return False
+        self.waiting = None
+        return True
 
     def run(self, frames: int | None = None, record: Sequence[int] = (),
             progress=None) -> tuple[list[list[np.ndarray]], bool]:

@@ -76,12 +76,22 @@ class Simulation:
         self._wide = self._wide or frame_looped(preset)
 
     # -- stepping ---------------------------------------------------------------------------------
+    @property
+    def waiting(self) -> bool:
+        """With ``interpret``: the run waits for its compiled kernel (its interpreted twin cannot
+        go on, members.Members._advance_interpreted); advance steps nothing until this process
+        has loaded it."""
+        return self._m.waiting is not None
+
     def advance(self, frames: int) -> np.ndarray:
-        """Step up to ``frames`` frames (fewer if the run ends); return their rows (n, 18)."""
+        """Step up to ``frames`` frames (fewer if the run ends, or waits); return their rows
+        (n, 18)."""
         out = []
         left = frames
         while left > 0 and self.status == RUNNING:
             n, (rows,) = self._m.advance(left, record=(0,))
+            if n == 0:  # waiting for the compiled kernel
+                break
             left -= n
             if self._wide:
                 rows = with_lost_column(rows)
@@ -107,6 +117,7 @@ class Simulation:
         while self.status == RUNNING and self.t < end - 1e-9:
             frames = int((end - 1e-9 - self.t) / self.frame_dt) if duration_s is not None else _CHUNK
             frames = min(max(frames, 1), _CHUNK)
+            self._m.load_waiting()  # the whole run is wanted now: compiled here if need be
             if keep:
                 self.advance(frames)
             else:

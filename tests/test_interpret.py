@@ -145,10 +145,12 @@ def test_a_divergence_is_the_same_on_both():
     assert _same(rows_i, rows_c) and _same(arrays_i[0], arrays_c[0])
 
 
-def test_python_raising_falls_back_to_compiled(monkeypatch):
+def test_python_raising_waits_for_the_compiled_kernel_and_compiles_nothing(monkeypatch):
     """Where Python raises (a float division by zero) and compiled code gives inf, the call is
-    taken back and done by the compiled kernel: the result is the compiled one."""
+    taken back and the run waits, compiling nothing on its thread; once the compiled kernel is
+    loaded (elsewhere) it takes the call: the result is the compiled one."""
     preset = with_values(load_builtin("paper-simulation"), {"scenario.duration_s": 0.3})
+    Simulation(preset, record=False).advance(1)  # the compiled kernel, loaded in this process
     want, want_arrays = _run(preset, interpreted=False)
 
     def scribbles_then_raises(pf, pi, cp, wp, s, c, line, m, *rest):
@@ -156,10 +158,25 @@ def test_python_raising_falls_back_to_compiled(monkeypatch):
         m[:] = 7.0
         raise ZeroDivisionError("float division by zero")
 
+    compiles = []
+    real_entry = K.entry_one
     monkeypatch.setattr(members, "ADVANCE_ONE_PY", scribbles_then_raises)
-    got, got_arrays = _run(preset, interpreted=True, fallback=True)
-    assert _same(got, want)
-    for a, b in zip(got_arrays, want_arrays):
+    monkeypatch.setattr(K, "entry_one", lambda *a: compiles.append(a) or real_entry(*a))
+    sim = Simulation(preset, record=False, interpret=True)
+    fresh = [a.copy() for a in (sim._m.s, sim._m.c, sim._m.line, sim._m.m)]
+    real_loaded, K.loaded_one = K.loaded_one, lambda *a: None  # as before numba has it
+    try:
+        for _ in range(3):  # each try waits: nothing stepped, nothing compiled, nothing drawn
+            assert len(sim.advance(50)) == 0 and sim.waiting and sim.frame == 0
+    finally:
+        K.loaded_one = real_loaded
+    assert compiles == []
+    for a, b in zip((sim._m.s, sim._m.c, sim._m.line, sim._m.m), fresh):
+        assert _same(a, b)
+    got = [sim.advance(137) for _ in range(1000) if sim.status == "running"]  # now compiled
+    assert sim.status != "running" and not sim.waiting and compiles == []
+    assert _same(np.concatenate(got), want)
+    for a, b in zip([sim._m.s, sim._m.c, sim._m.line, sim._m.m], want_arrays):
         assert _same(a, b)
 
 

@@ -61,6 +61,7 @@ from handeye_core.session import (AppliedChange, Session,  # noqa: F401
 from handeye_core.sim import DIVERGED, FINISHED, LOST, REACHED, RUNNING, Simulation
 
 # Re-exported: the runner's public vocabulary, importable from here as before the split.
+from app.runtime.commands import RunnerCommands
 from app.runtime.buffers import HISTORY_ROWS, DecimatedHistory, RingBuffer  # noqa: F401
 from app.runtime.mailbox import MAX_SPEED, MIN_SPEED, Commands, Mailbox  # noqa: F401
 from app.runtime.playback import Pace, Playback
@@ -77,7 +78,7 @@ _MAX_BUSY_S = 0.03  # stepping stops after this much CPU per tick so commands st
 _CHUNK = 256  # frames stepped between two looks at the clock and two releases of the state lock
 
 
-class Runner:
+class Runner(RunnerCommands):
     """Owns the tracks (live, compared, pinned re-run); steps them in a background thread (or by
     explicit ticks in tests).
 
@@ -118,6 +119,9 @@ class Runner:
         self.session = SessionRecorder(preset, name)
         self._rec_pace = (False, 1.0)  # play state and speed as last recorded
         self._playback = Playback()  # a session being played back
+        # Frames a track still owes to be in lockstep with the live run: it waits for its
+        # compiled kernel (Simulation.waiting), which the preparation loads in its own thread.
+        self._behind: dict[Track, int] = {}
 
     # -- the tracks, for single-threaded tests ----------------------------------------------------
     @property
@@ -147,85 +151,11 @@ class Runner:
         """(state lock held) The preset at the last restart."""
         return self.session.run_start
 
-    # -- commands (any thread) --------------------------------------------------------------------
-    def publish(self, preset: Preset, reset: bool = False, note: str = "") -> None:
-        """Use ``preset`` from the next step on (continuing the run), or restart with it.
-
-        ``note`` names a restart in the session record ("load NAME" keeps the whole preset).
-        """
-        self._mail.publish(preset, reset, note)
-
-    def new_session(self, name: str = "") -> None:
-        """Restart the run at t = 0 and begin a new session record from it."""
-        self._mail.new_session(name)
-
-    def load(self, preset: Preset, name: str) -> None:
-        """Restart at t = 0 with a whole new preset (Load, upload) and begin a new session record
-        on it, named ``name``: a session is named after the preset it was recorded on."""
-        self._mail.load(preset, name)
-
-    def play_session(self, session: Session) -> None:
-        """Play ``session`` back live: restart from its start preset, apply its changes as recorded.
-
-        The playback itself is recorded as a new session (it replays to the same rows).
-        """
-        self._mail.play_session(session)
-
-    def set_ghost(self, controller: ControllerParams | None, name: str = "") -> None:
-        """Compare with ``controller`` (None: no comparison). Restarts both runs at t = 0.
-
-        Restarting keeps the two runs in lockstep from the same start and noise sequence.
-        """
-        self._mail.set_ghost(None if controller is None else (controller, name))
-
-    def pin(self) -> None:
-        """Keep the current run as the reference (replacing an earlier one) until :meth:`unpin`."""
-        self._mail.pin("pin")
-
-    def unpin(self) -> None:
-        self._mail.pin("unpin")
-
-    def apply_and_restart(self) -> None:
-        """Restart at t = 0 with the parameters now set, against the pinned run (pinning the
-        current run first if nothing is pinned), and play."""
-        self._mail.apply_and_restart()
-
-    def play(self) -> None:
-        """Run in real time x speed. A finished run restarts; a diverged one waits for Reset."""
-        self._mail.set_playing(True)
-
-    def pause(self) -> None:
-        self._mail.set_playing(False)
-
-    def reset(self) -> None:
-        """Restart the scenario from t = 0 with the current parameters (keeps play/pause)."""
-        self._mail.reset()
-
-    def step_once(self) -> None:
-        """Advance exactly one camera frame (pauses first)."""
-        self._mail.step_once()
-
-    def set_speed(self, speed: float) -> None:
-        """Simulated seconds per wall second, clamped to [0.05, 100]."""
-        self._mail.set_speed(speed)
-
-    @property
-    def playing(self) -> bool:
-        return self._mail.pace()[0]
-
-    @property
-    def speed(self) -> float:
-        return self._mail.pace()[1]
-
     @property
     def playing_back(self) -> bool:
         """A session is being played back (changes are still due)."""
         with self._state:
             return self._playback.active
-
-    def pop_events(self) -> list[Event]:
-        """Events since the last call, oldest first."""
-        return self._mail.pop_events()
 
     # -- reading (any thread) ---------------------------------------------------------------------
     def session_snapshot(self) -> Session:
@@ -333,6 +263,11 @@ class Runner:
             return 0
 
     def _tick(self, wall_s: float) -> int:
+        with self._state:
+            caught_up = self._catch_up()
+        if not caught_up:  # commands wait too: an edit applies to every track at one frame
+            self._pace.owed_s = 0.0
+            return 0
         cmd = self._mail.take()
         with self._state:
             playing, speed = self._apply(cmd)
@@ -472,6 +407,7 @@ class Runner:
         pin = self.pinned
         self.replay = (ReplayTrack(pin, self._capacity, self._prepare)
                        if pin is not None and pin.replayable else None)
+        self._behind.clear()  # every track starts again together
         self.generation += 1
         self._mail.clear_error()
         self._pace.clear()
@@ -496,13 +432,28 @@ class Runner:
                 self._feed_since(rows)
                 for other in (self.compared, self.replay):  # lockstep: as many frames as live
                     if other is not None:
-                        other.advance(len(rows))
+                        self._lockstep(other, len(rows))
                 done += len(rows)
-                if not len(rows) or self.live.sim.status != RUNNING:
+                if not len(rows) or self.live.sim.status != RUNNING or self._behind:
                     break
             if time_limited and self._clock() - start > _MAX_BUSY_S:
                 break
         return done
+
+    def _lockstep(self, track: Track, frames: int) -> None:
+        """(state lock held) Advance ``track`` by ``frames``; what it could not step while it
+        waits for its compiled kernel it owes (:meth:`_catch_up`)."""
+        owed = frames - len(track.advance(frames))
+        if owed > 0 and track.sim.status == RUNNING and track.sim.waiting:
+            self._behind[track] = owed
+
+    def _catch_up(self) -> bool:
+        """(state lock held) Step the tracks that owe frames; True once none owes any."""
+        for track, owed in list(self._behind.items()):
+            del self._behind[track]
+            if track in (self.compared, self.replay):  # not replaced since
+                self._lockstep(track, owed)
+        return not self._behind
 
     def _announce(self) -> None:
         """(state lock held) Pause and post an event the first time a run diverges or ends."""

@@ -1,0 +1,99 @@
+"""The dashboard's simulation thread never compiles: a track whose interpreted twin cannot go on
+waits for its compiled kernel, which is compiled and loaded in another thread (the preparation's),
+and the tracks stay in lockstep meanwhile; the rows are the compiled kernel's."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+from numba.core import event as numba_event
+
+from handeye_core import kernel as K
+from handeye_core import members
+from handeye_core.controllers import controller_for
+from handeye_core.presets import load_builtin
+from handeye_core.sim import Simulation
+from handeye_core.sweep import with_values
+
+from app.runtime.prepare import compile_for
+from app.runtime.runner import Runner
+from app.runtime.track import ghost_preset
+from helpers import wait_for
+
+START = with_values(load_builtin("paper-simulation"), {"scenario.duration_s": 2.0})
+IBVS = with_values(START, {"controller.kind": "ibvs"})
+
+
+class Compiles(numba_event.Listener):
+    """The threads numba compiles on (numba:compile is a compile, not a load from its cache)."""
+
+    def __init__(self) -> None:
+        self.threads: list[str] = []
+
+    def on_start(self, event) -> None:  # noqa: ANN001
+        self.threads.append(threading.current_thread().name)
+
+    def on_end(self, event) -> None:  # noqa: ANN001
+        pass
+
+
+def test_a_waiting_track_is_caught_up_with_a_kernel_loaded_elsewhere(monkeypatch):
+    ibvs = controller_for("ibvs").law_id
+    loaded = threading.Event()  # the preparation has loaded ibvs's kernel in this process
+    real_loaded, real_twin, real_entry = K.loaded_one, members.ADVANCE_ONE_PY, K.entry_one
+    entries: list[str] = []  # threads asking numba for a kernel (compiled or loaded)
+
+    def loaded_one(law, kin, image, args):  # noqa: ANN001
+        return real_loaded(law, kin, image, args) if law != ibvs or loaded.is_set() else None
+
+    def twin(*args):  # ibvs's interpreted twin cannot go on (as Python raising at a division)
+        if args[-3] == ibvs:
+            raise ZeroDivisionError("float division by zero")
+        return real_twin(*args)
+
+    def entry_one(*args):  # noqa: ANN002
+        entries.append(threading.current_thread().name)
+        return real_entry(*args)
+
+    monkeypatch.setattr(K, "loaded_one", loaded_one)
+    monkeypatch.setattr(K, "entry_one", entry_one)
+    monkeypatch.setattr(members, "ADVANCE_ONE_PY", twin)
+
+    asked: list[str] = []
+
+    def prepare(preset) -> None:  # noqa: ANN001  (Preparation.ensure's part: load in a thread)
+        if preset.controller.kind == "ibvs" and not asked:
+            asked.append("ibvs")
+            threading.Thread(target=lambda: (release.wait(120), compile_for(preset),
+                                             loaded.set()), name="prep").start()
+
+    release = threading.Event()
+    compiles = Compiles()
+    runner = Runner(START, prepare=prepare, tick_s=0.005)
+    runner.set_ghost(IBVS.controller, "ibvs")
+    with numba_event.install_listener("numba:compile", compiles):
+        runner.start()
+        try:
+            runner.play()
+            wait_for(lambda: runner.live.sim.frame > 0, timeout_s=60, what="the live run")
+            wait_for(lambda: runner.compared is not None and runner.compared.sim.waiting,
+                     timeout_s=60, what="the compared run waiting")
+            frame = runner.live.sim.frame
+            time.sleep(0.5)  # the compared run waits, and so does the live run
+            assert runner.compared.sim.waiting and runner.live.sim.frame == frame
+            assert runner.compared.sim.frame < frame
+            release.set()
+            wait_for(lambda: runner.live.sim.status != "running", timeout_s=120,
+                     what="the end of the run")
+        finally:
+            runner.stop()
+    assert "handeye-sim" not in entries + compiles.threads and "MainThread" not in entries
+    assert "prep" in entries  # the hook sees the kernel's compile or load
+    live, compared = runner.live.sim, runner.compared.sim
+    assert compared.frame == live.frame  # in lockstep again
+    want = Simulation(ghost_preset(START, IBVS.controller), record=False)
+    want.advance(compared.frame)
+    for got, ref in zip((compared._m.s, compared._m.c, compared._m.line, compared._m.m),
+                        (want._m.s, want._m.c, want._m.line, want._m.m)):
+        assert got.tobytes() == ref.tobytes()
