@@ -157,3 +157,118 @@ def test_presets_load_without_numba():
                          text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["False", "False"]
+
+
+# -- app/ -------------------------------------------------------------------------------------
+APP = CORE.parent / "app"
+
+#: app/'s parts, lowest first, as the core's: a part may import from its own layer or below.
+#: server: the web server and the one place viser's private API is used (imports no other part);
+#: runtime: state owned off viser's callback threads (no GUI); report: the figure reports;
+#: gui: the dashboard; cli and rig: the commands (a subcommand's module is loaded by name, so
+#: the parser imports none of them; rig reuses the dashboard's widgets and the CLI's arguments).
+APP_LAYERS: tuple[tuple[str, ...], ...] = (
+    ("server",),
+    ("runtime", "report"),
+    ("gui",),
+    ("cli", "rig"),
+)
+APP_LAYER_OF = {name: i for i, layer in enumerate(APP_LAYERS) for name in layer}
+#: No module of app/ is longer than this many lines (a file near it is split by job first;
+#: the longest, gui/widgets/scene.py, is 452).
+APP_MAX_LINES = 460
+
+
+def _app_modules() -> list[Path]:
+    return sorted(p for p in APP.rglob("*.py") if "__pycache__" not in p.parts)
+
+
+def _app_part(path: Path) -> str:
+    return path.relative_to(APP).parts[0].removesuffix(".py")
+
+
+def app_imports(path: Path) -> set[str]:
+    """The modules of app ``path`` imports anywhere in its code, as dotted names."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    found: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found |= {a.name for a in node.names if a.name.startswith("app.")}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module and \
+                node.module.startswith("app."):
+            found.add(node.module)
+            found |= {f"{node.module}.{a.name}" for a in node.names
+                      if (APP.parent / (node.module + "." + a.name).replace(".", "/")).with_suffix(
+                          ".py").is_file()}
+        elif isinstance(node, ast.ImportFrom) and node.level > 0:
+            raise AssertionError(f"{path}: app/ imports absolutely (from app.x import y)")
+    return found
+
+
+def _dotted(path: Path) -> str:
+    parts = list(path.relative_to(APP.parent).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def test_every_part_of_app_has_a_layer():
+    parts = {_app_part(p) for p in _app_modules()} - {"__init__"}
+    assert parts == set(APP_LAYER_OF), f"parts of app/ and APP_LAYERS differ: {sorted(parts)}"
+
+
+@pytest.mark.parametrize("path", _app_modules(), ids=lambda p: str(p.relative_to(APP)))
+def test_app_module_imports_only_its_layer_or_below(path):
+    part = _app_part(path)
+    if part == "__init__":
+        return
+    up = sorted({m for m in app_imports(path) if APP_LAYER_OF[m.split(".")[1]] >
+                 APP_LAYER_OF[part]})
+    assert not up, (f"app/{path.relative_to(APP)} (layer {APP_LAYER_OF[part]}, {part}) imports "
+                    f"from a higher layer: {up}")
+
+
+def test_no_import_cycle_between_app_modules():
+    """No two files of app/ import each other, directly or round a longer circle."""
+    graph = {_dotted(p): {m for m in app_imports(p) if m != _dotted(p)} for p in _app_modules()}
+    state: dict[str, int] = {}
+
+    def visit(node: str, trail: list[str]) -> None:
+        state[node] = 1
+        for nxt in sorted(graph.get(node, ())):
+            if state.get(nxt) == 1:
+                pytest.fail("import circle in app/: " + " -> ".join(trail[trail.index(nxt):]
+                                                                      + [nxt]))
+            if nxt not in state:
+                visit(nxt, trail + [nxt])
+        state[node] = 2
+
+    for module in sorted(graph):
+        if module not in state:
+            visit(module, [module])
+
+
+def test_the_app_check_sees_lazy_imports_and_module_names():
+    code = ("def f():\n    from app.gui.widgets import scene\n    import app.server.origin\n"
+            "from app.runtime.runner import Runner\n")
+    import unittest.mock
+
+    with unittest.mock.patch.object(Path, "read_text", lambda self, encoding=None: code):
+        got = app_imports(APP / "rig" / "probe.py")
+    assert got == {"app.gui.widgets", "app.gui.widgets.scene", "app.server.origin",
+                   "app.runtime.runner"}
+
+
+def test_runtime_imports_no_gui_and_server_no_other_part():
+    """The two rules the layers exist for, spelled out (the table above implies them)."""
+    for path in _app_modules():
+        parts = {m.split(".")[1] for m in app_imports(path)}
+        if _app_part(path) == "runtime":
+            assert "gui" not in parts, path
+        if _app_part(path) == "server":
+            assert parts <= {"server"}, path
+
+
+@pytest.mark.parametrize("path", _app_modules(), ids=lambda p: str(p.relative_to(APP)))
+def test_no_app_module_is_over_the_size_limit(path):
+    lines = len(path.read_text(encoding="utf-8").splitlines())
+    assert lines <= APP_MAX_LINES, (f"app/{path.relative_to(APP)} has {lines} lines (at most "
+                                    f"{APP_MAX_LINES}): split it by job")

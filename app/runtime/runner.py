@@ -53,7 +53,6 @@ from collections.abc import Callable
 
 import numpy as np
 
-from handeye_core.live_metrics import LiveSummary
 from handeye_core.metrics import RunningMetrics
 from handeye_core.params import ControllerParams, Preset
 from handeye_core.session import (AppliedChange, Session,  # noqa: F401
@@ -62,6 +61,8 @@ from handeye_core.sim import DIVERGED, FINISHED, LOST, REACHED, RUNNING, Simulat
 
 # Re-exported: the runner's public vocabulary, importable from here as before the split.
 from app.runtime.commands import RunnerCommands
+from app.runtime.reading import RunnerReading
+from app.runtime.session_keeping import SessionKeeping
 from app.runtime.buffers import HISTORY_ROWS, DecimatedHistory, RingBuffer  # noqa: F401
 from app.runtime.mailbox import MAX_SPEED, MIN_SPEED, Commands, Mailbox  # noqa: F401
 from app.runtime.playback import Pace, Playback
@@ -78,7 +79,7 @@ _MAX_BUSY_S = 0.03  # stepping stops after this much CPU per tick so commands st
 _CHUNK = 256  # frames stepped between two looks at the clock and two releases of the state lock
 
 
-class Runner(RunnerCommands):
+class Runner(RunnerCommands, RunnerReading, SessionKeeping):
     """Owns the tracks (live, compared, pinned re-run); steps them in a background thread (or by
     explicit ticks in tests).
 
@@ -156,75 +157,6 @@ class Runner(RunnerCommands):
         """A session is being played back (changes are still due)."""
         with self._state:
             return self._playback.active
-
-    # -- reading (any thread) ---------------------------------------------------------------------
-    def session_snapshot(self) -> Session:
-        """The session recorded so far (start preset, applied changes, steps, digest)."""
-        with self._state:
-            return self.session.session()
-
-    def view(self, window_s: float = 20.0, max_rows: int = 1000) -> RunView:
-        """A copy of the current state with the trace rows of the last ``window_s`` (decimated)."""
-        with self._state:
-            sim = self.live.sim
-            frames = int(np.ceil(window_s / max(sim.frame_dt, 1e-12))) + 1
-            rows = self.live.window(frames, max_rows)
-            ghost = self.compared.view(frames, max_rows) if self.compared is not None else None
-            playing, speed, error = self._mail.status()  # lock order: _state, then the mailbox
-            rec = self.session
-            info = SessionInfo(rec.name, len(rec.changes), rec.max_changes, rec.steps,
-                               rec.truncated, self._playback.active, self._playback.number)
-            frame = sim.camera_frame()
-            return RunView(
-                t=sim.t, frame=sim.frame, status=sim.status, reason=sim.reason,
-                playing=playing, speed=speed, actual_speed=self._pace.actual_speed(),
-                lagging=self._pace.lagging, preset=self.preset, rows=rows,
-                metrics=sim.summary(), q=sim.q, error=error,
-                generation=self.generation, ghost=ghost, event_t=sim.event_t,
-                history=self.live.history.rows(), changes=tuple(self.changes),
-                since=self._since(), reference=self._reference_view(rows, frames, max_rows),
-                session=info, camera_frame=None if frame is None else frame[0].copy(),
-                detection_px=None if frame is None else frame[1])
-
-    def _since_key_now(self) -> tuple | None:
-        """(state lock held) Which change the "since" sums start at (None: no change yet)."""
-        changes = self.changes
-        if not changes:
-            return None
-        return (self.generation, len(changes), changes[-1].frame, changes[-1].key)
-
-    def _feed_since(self, rows: np.ndarray) -> None:
-        """(state lock held) Fold the live rows just stepped into the "since" sums."""
-        key = self._since_key_now()
-        if key is None:
-            self._since_sums, self._since_key = None, None
-            return
-        if key != self._since_key:  # a new change: the sums start again from it
-            self._since_key, self._since_sums = key, RunningMetrics(self.preset.metrics)
-        assert self._since_sums is not None
-        t0 = self.changes[-1].t_s
-        self._since_sums.add(rows[rows[:, 0] >= t0 - 1e-12])
-
-    def _since(self) -> LiveSummary | None:
-        """(state lock held) The metrics of every row since the last change (None before one).
-
-        Running sums (handeye_core.metrics.RunningMetrics, the definitions of compute_metrics),
-        so the column covers the whole time since the change, however long ago it was.
-        """
-        key = self._since_key_now()
-        if key is None or key != self._since_key or self._since_sums is None:
-            return None
-        sim = self.live.sim
-        return self._since_sums.summary(sim.status, sim.event_t, self.preset.scenario)
-
-    def _reference_view(self, rows: np.ndarray, frames: int, max_rows: int
-                        ) -> ReferenceView | None:
-        """(state lock held) The pinned reference as it is drawn now."""
-        if self.pinned is None:
-            return None
-        if self.replay is not None:
-            return self.replay.view(frames, max_rows)
-        return recorded_reference(self.pinned, rows)
 
     # -- the simulation thread --------------------------------------------------------------------
     def start(self) -> None:
@@ -342,57 +274,6 @@ class Runner(RunnerCommands):
         self.compared = (None if choice is None
                          else ComparedTrack(self.preset, choice[0], choice[1], self._capacity,
                                             self._prepare))
-
-    # -- the session record (state lock held) ------------------------------------------------------
-    def _record(self, kind: str, preset: Preset | None = None, value: float | None = None,
-                note: str = "") -> None:
-        self.session.record(kind, self.live.sim.frame, self.live.sim.t, preset, value, note)
-
-    def _record_pace(self, playing: bool, speed: float) -> None:
-        was_playing, was_speed = self._rec_pace
-        if speed != was_speed:
-            self._record("speed", value=speed)
-        if playing != was_playing:
-            self._record("play" if playing else "pause")
-        self._rec_pace = (playing, speed)
-
-    def _start_session(self, session: Session | None, name: str, speed: float,
-                       preset: Preset | None = None) -> None:
-        """Begin a new record at a fresh run (of ``preset``, when given: a Load); with
-        ``session``, play it back from its start."""
-        self._playback.load(session)
-        if preset is not None:
-            self.preset = preset
-            # A pinned run of another preset is no reference for this one (its task, camera
-            # and robot differ): Load drops it rather than showing a Δ between two set-ups.
-            self.pinned, self.replay = None, None
-        if session is not None:
-            self.preset = session.start
-        self._restart(None)
-        self.session = SessionRecorder(self.preset, session.name if session is not None else name)
-        self._rec_pace = (False, speed)
-
-    def _apply_scheduled(self) -> None:
-        """Apply the played-back session's changes due before the next step."""
-        rec = self.session
-        for change in self._playback.pop_due(rec.steps):
-            if change.kind in ("play", "pause", "speed"):
-                if change.kind == "speed" and change.value is not None:
-                    self._mail.set_speed(change.value)
-                else:
-                    self._mail.set_playing(change.kind == "play")
-                continue
-            sim = self.live.sim
-            frame, t = sim.frame, sim.t  # where it applies (a reset zeroes them)
-            preset = apply_change(sim, self.preset, change)
-            self.preset = preset
-            if change.kind == "reset":
-                self.session.record("reset", frame, t, preset, note=change.note or "Reset")
-                self._restart(None, already_reset=True)
-            else:
-                if self.compared is not None:
-                    self.compared.follow(preset)
-                self._record("set", preset=preset)
 
     def _restart(self, note: str | None = "Reset", already_reset: bool = False) -> None:
         """(state lock held) Every track back to t = 0 with the current preset.
