@@ -19,7 +19,7 @@ pytestmark = browser_marks()
 @pytest.fixture(scope="module")
 def app():
     from app.gui.dashboard import Dashboard
-    from app.runtime.origin import start_server
+    from app.server.origin import start_server
 
     server = start_server("127.0.0.1", 0, verbose=False)
     dash = Dashboard(server, store.load_builtin("ladrc-circle"), "ladrc-circle",

@@ -37,7 +37,7 @@ def app(tmp_path_factory):
     if problem is not None:
         pytest.skip(problem)
     from app.gui.dashboard import Dashboard
-    from app.runtime.origin import start_server
+    from app.server.origin import start_server
 
     server = start_server("127.0.0.1", 0, verbose=False)
     preset = store.load_builtin("paper-simulation", OVERRIDES)

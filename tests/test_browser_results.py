@@ -32,7 +32,7 @@ SHOTS = Path(os.environ.get("HANDEYE_SHOTS", tempfile.mkdtemp()))
 @pytest.fixture(scope="module")
 def app():
     from app.gui.dashboard import Dashboard
-    from app.runtime.origin import start_server
+    from app.server.origin import start_server
 
     server = start_server("127.0.0.1", 0, verbose=False)
     dash = Dashboard(server, store.load_builtin("paper-simulation"), "paper-simulation",

@@ -16,7 +16,6 @@ viser's own ``StateSerializer.as_html`` builds it: it opens from disk in any bro
 
 from __future__ import annotations
 
-import base64
 import contextlib
 import io
 from pathlib import Path
@@ -27,10 +26,12 @@ import viser
 from handeye_core import session as ses
 from handeye_core.files import atomic_write_text, atomic_writer
 from handeye_core.params import Preset
+from handeye_core.status import RunStatus
 from handeye_core.trace import INDEX
 
 from app.gui.widgets.image_view import ImageView
 from app.gui.widgets.scene import HAND_COLOR, MM, TARGET_COLOR, SceneView, segments
+from app.server.viser_api import viewer_html
 from app.runtime.editor import PresetEditor
 from app.runtime.runner import Runner, RunView
 
@@ -122,7 +123,7 @@ def _record(server: viser.ViserServer, rows: np.ndarray, run: np.ndarray,
             image = view_img.render(tuple(row[_REF]), tuple(row[_P]), trail[:, _REF],
                                     trail[:, _P])
         with server.atomic():  # one wake-up of viser's event loop per frame
-            view = RunView(t=float(row[INDEX["t"]]), frame=int(i), status="running",
+            view = RunView(t=float(row[INDEX["t"]]), frame=int(i), status=RunStatus.RUNNING.word,
                            reason="", playing=True, speed=1.0, actual_speed=None, lagging=False,
                            preset=preset, rows=window, metrics=None,  # type: ignore[arg-type]
                            q=None, error="", generation=r)
@@ -178,18 +179,6 @@ def presets_by_step(session: ses.Session) -> list[tuple[int, Preset]]:
             out.append((change.step, new))
         preset = new
     return out
-
-
-def viewer_html(recording: bytes, dark_mode: bool = False) -> str:
-    """viser's static client with ``recording`` embedded (what ``StateSerializer.as_html`` does)."""
-    client = Path(viser.__file__).parent / "client" / "build" / "index.html"
-    page = client.read_text(encoding="utf-8")
-    data = base64.b64encode(recording).decode("ascii")
-    inject = (f'<script>window.__VISER_EMBED_DATA__="{data}";'
-              f"window.__VISER_EMBED_CONFIG__={{darkMode:{'true' if dark_mode else 'false'}}};"
-              "</script>")
-    head_end = page.index("</head>")
-    return page[:head_end] + inject + page[head_end:]
 
 
 def decode(recording: bytes) -> dict:
