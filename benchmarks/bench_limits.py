@@ -54,7 +54,8 @@ def table(names: list[str], limits: list[float]) -> None:
 
 def rig_first_try() -> None:
     from app.rig.config import rig_preset
-    from app.rig.devices import SimCamera, SimRobot
+    from app.rig.cameras import SimCamera
+    from app.rig.robots import SimRobot
     from app.rig.loop import RIG_INDEX as I
     from app.rig.loop import RigLoop
 

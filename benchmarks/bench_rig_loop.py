@@ -26,7 +26,8 @@ sys.path.insert(0, str(ROOT))
 
 from devtools.chromium import launch, new_page  # noqa: E402
 from handeye_core.presets import load_builtin  # noqa: E402
-from app.rig.devices import SimCamera, SimRobot  # noqa: E402
+from app.rig.cameras import SimCamera  # noqa: E402
+from app.rig.robots import SimRobot  # noqa: E402
 from app.rig.loop import RigLoop, timing_of  # noqa: E402
 from app.rig.page import RigPage  # noqa: E402
 from app.rig.proc import RigProcess  # noqa: E402

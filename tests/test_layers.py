@@ -163,16 +163,18 @@ def test_presets_load_without_numba():
 
 
 def test_architecture_md_lists_every_layer_and_module_as_layers_does() -> None:
-    """docs/architecture.md's table of layers has a row per layer of LAYERS, naming exactly that
-    layer's modules (a package as ``name/``)."""
+    """docs/architecture.md's tables of layers have a row per layer of LAYERS (the core) and of
+    APP_LAYERS (app/), naming exactly that layer's modules or parts (a package as ``name/``)."""
     import re
 
     text = (Path(__file__).resolve().parent.parent / "docs" / "architecture.md").read_text()
-    rows = re.findall(r"^\| (\d+) [^|]*\| ([^|]*) \|", text, flags=re.M)
-    assert [int(n) for n, _ in rows] == list(range(len(LAYERS)))
-    for (n, names), layer in zip(rows, LAYERS):
-        shown = {m.rstrip("/") for m in re.findall(r"`([^`]+)`", names)}
-        assert shown == set(layer), f"layer {n}: docs {sorted(shown)} vs LAYERS {sorted(layer)}"
+    core, app = text.split("## app/ in layers", 1)  # the core's table, then app/'s
+    for table, layers in ((core, LAYERS), (app, APP_LAYERS)):
+        rows = re.findall(r"^\| (\d+) [^|]*\| ([^|]*) \|", table, flags=re.M)
+        assert [int(n) for n, _ in rows] == list(range(len(layers)))
+        for (n, names), layer in zip(rows, layers):
+            shown = {m.rstrip("/") for m in re.findall(r"`([^`]+)`", names)}
+            assert shown == set(layer), f"layer {n}: docs {sorted(shown)} vs {sorted(layer)}"
 
 
 # -- app/ -------------------------------------------------------------------------------------

@@ -20,7 +20,10 @@ from handeye_core.imaging import Renderer
 from handeye_core.presets import load_builtin
 from handeye_core.trace import INDEX
 
-from app.rig.devices import SimCamera, SimRobot, URRobot, open_camera, open_robot
+from app.rig.cameras import SimCamera
+from app.rig.devices import open_camera, open_robot
+from app.rig.robots import SimRobot
+from app.rig.ur import URRobot
 from app.rig.loop import RIG_INDEX, RigLoop
 from app.rig.safety import Limits
 from helpers import ctrl_c_in_the_rig_page, load_stretch, rig_processes_seen
@@ -587,7 +590,7 @@ def test_a_camera_frame_past_max_image_mpx_is_refused_before_it_is_decoded(tmp_p
 def test_a_camera_whose_open_hangs_is_refused_at_the_deadline(monkeypatch):
     """Only FFmpeg honours OpenCV's open timeout: a backend whose open blocks (V4L2 on a wedged
     device) is abandoned at OPEN_DEADLINE_S, in one line, whatever the backend does."""
-    from app.rig import devices
+    from app.rig import cameras
 
     release = threading.Event()
 
@@ -599,12 +602,12 @@ def test_a_camera_whose_open_hangs_is_refused_at_the_deadline(monkeypatch):
             return False
 
     monkeypatch.setattr(cv2, "VideoCapture", Wedged)
-    monkeypatch.setattr(devices, "OPEN_DEADLINE_S", 0.3)
+    monkeypatch.setattr(cameras, "OPEN_DEADLINE_S", 0.3)
     t = time.monotonic()
     try:
         with pytest.raises(RuntimeError, match=r"^--camera 0: OpenCV did not open it within "
                                                r"0.3 s$"):
-            devices.VideoCamera(0, load_builtin("paper-simulation"))
+            cameras.VideoCamera(0, load_builtin("paper-simulation"))
         assert time.monotonic() - t < 0.3 + 1.0 * load_stretch()
     finally:
         release.set()

@@ -17,7 +17,8 @@ from handeye_core.presets import load_builtin, preset_from_dict, to_dict
 from handeye_core.trace import INDEX
 
 from app.rig import link as L
-from app.rig.devices import SimArm, SimCamera, SimRobot
+from app.rig.cameras import SimCamera
+from app.rig.robots import SimArm, SimRobot
 from app.rig.loop import RigLoop
 from helpers import wait_for
 

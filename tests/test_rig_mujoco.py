@@ -22,8 +22,9 @@ from handeye_core.trace import INDEX
 pytest.importorskip("mujoco", reason="MuJoCo is not installed (the mujoco extra)")
 
 from app.rig import link as L  # noqa: E402
-from app.rig.devices import (MujocoRigCamera, MujocoRobot, SimArm, SimCamera,  # noqa: E402
-                             SimRobot, check_specs)
+from app.rig.cameras import MujocoRigCamera, SimCamera  # noqa: E402
+from app.rig.devices import check_specs  # noqa: E402
+from app.rig.robots import MujocoRobot, SimArm, SimRobot  # noqa: E402
 from app.rig.loop import RigLoop  # noqa: E402
 from helpers import wait_for  # noqa: E402
 

@@ -22,7 +22,7 @@ from handeye_core.presets import load_builtin
 
 import rig_fakes
 from app.rig import link as L
-from app.rig.devices import SimArm
+from app.rig.robots import SimArm
 from app.rig.proc import RigProcess
 from helpers import load_stretch, wait_for
 

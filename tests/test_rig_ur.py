@@ -24,7 +24,8 @@ from handeye_core.params import RigParams
 from handeye_core.presets import load_builtin
 from handeye_core.trace import INDEX
 
-from app.rig.devices import SimCamera, open_robot
+from app.rig.cameras import SimCamera
+from app.rig.devices import open_robot
 from app.rig.loop import RigLoop
 from app.rig.ur import STALE_S, URRobot
 from helpers import ctrl_c_in_the_rig_page, rig_processes_seen

@@ -50,7 +50,8 @@ from handeye_core.session import preset_changes
 from handeye_core.trace import IMAGE_COLUMNS
 
 from app.rig import link as L
-from app.rig.devices import CameraSource, Robot, kick, set_expiry
+from app.rig.cameras import CameraSource
+from app.rig.robots import Robot, kick, set_expiry
 from app.rig.safety import Face, Limits, StopLog
 
 MIN_PERIOD_S = 0.005  # a camera faster than 200 Hz is not what this loop is for

@@ -39,8 +39,9 @@ from handeye_core.params import Preset
 from handeye_core.session import preset_changes
 
 from app.rig import link as L
-from app.rig.devices import (CameraSource, LinkedRobot, Robot, SimArm, open_camera,
-                             open_robot)
+from app.rig.cameras import CameraSource
+from app.rig.devices import open_camera, open_robot
+from app.rig.robots import LinkedRobot, Robot, SimArm
 from app.rig.loop import HISTORY, MIN_PERIOD_S, RIG_COLUMNS, CommandInfo, RigLoop, timing_of
 from app.rig.safety import Stop, StopLog
 from app.runtime.processes import SPAWN, ChildProcess
