@@ -97,3 +97,40 @@ def test_a_waiting_track_is_caught_up_with_a_kernel_loaded_elsewhere(monkeypatch
     for got, ref in zip((compared._m.s, compared._m.c, compared._m.line, compared._m.m),
                         (want._m.s, want._m.c, want._m.line, want._m.m)):
         assert got.tobytes() == ref.tobytes()
+
+
+def test_a_kernel_that_never_comes_is_an_error_not_a_frozen_run(monkeypatch):
+    """The preparation failed (or never loads the kernel a waiting track needs): after
+    WAIT_LIMIT_S the run stops with the reason, and Reset goes through again."""
+    from app.runtime import runner as R
+
+    ibvs = controller_for("ibvs").law_id
+    real_loaded, real_twin = K.loaded_one, members.ADVANCE_ONE_PY
+
+    def twin(*args):  # ibvs's interpreted twin cannot go on, and no kernel ever comes
+        if args[-3] == ibvs:
+            raise ZeroDivisionError("float division by zero")
+        return real_twin(*args)
+
+    monkeypatch.setattr(K, "loaded_one",
+                        lambda law, *a: None if law == ibvs else real_loaded(law, *a))
+    monkeypatch.setattr(members, "ADVANCE_ONE_PY", twin)
+    monkeypatch.setattr(R, "WAIT_LIMIT_S", 0.5)
+    runner = Runner(START, prepare=lambda preset: None, tick_s=0.005)
+    runner.set_compared(IBVS.controller, "ibvs")
+    runner.start()
+    try:
+        runner.play()
+        wait_for(lambda: runner.view().error != "", timeout_s=60, what="the error")
+        view = runner.view()
+        assert "has not come in 0.5 s" in view.error and not view.playing
+        assert any(e.kind == "error" and "compiled simulation" in e.message
+                   for e in runner.pop_events())
+        runner.set_compared(None)  # commands go through again
+        runner.reset()
+        runner.play()
+        frame = runner.live.sim.frame
+        wait_for(lambda: runner.live.sim.frame > frame + 10, timeout_s=60, what="the live run")
+        assert runner.view().error == ""
+    finally:
+        runner.stop()

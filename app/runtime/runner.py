@@ -77,6 +77,10 @@ SPEEDS: tuple[float, ...] = (0.25, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0)
 _MAX_WALL_S = 0.25  # a tick never owes more than this much wall time (after a stall, don't race)
 _MAX_BUSY_S = 0.03  # stepping stops after this much CPU per tick so commands stay responsive
 _CHUNK = 256  # frames stepped between two looks at the clock and two releases of the state lock
+#: A run whose compiled kernel has not come this long after it began to wait for it (a compile
+#: takes under a minute; the preparation may have failed) stops with an error instead of
+#: waiting for ever: the page says why, and Reset or Load go through again.
+WAIT_LIMIT_S = 180.0
 
 
 class Runner(RunnerCommands, RunnerReading, SessionKeeping):
@@ -123,6 +127,7 @@ class Runner(RunnerCommands, RunnerReading, SessionKeeping):
         # Frames a track still owes to be in lockstep with the live run: it waits for its
         # compiled kernel (Simulation.waiting), which the preparation loads in its own thread.
         self._behind: dict[Track, int] = {}
+        self._waiting_since: float | None = None  # when a track began to wait (this clock)
 
     # -- the tracks, for single-threaded tests ----------------------------------------------------
     @property
@@ -197,6 +202,8 @@ class Runner(RunnerCommands, RunnerReading, SessionKeeping):
     def _tick(self, wall_s: float) -> int:
         with self._state:
             caught_up = self._catch_up()
+            if self._waited_too_long(caught_up):
+                caught_up = True
         if not caught_up:  # commands wait too: an edit applies to every track at one frame
             self._pace.owed_s = 0.0
             return 0
@@ -289,6 +296,7 @@ class Runner(RunnerCommands, RunnerReading, SessionKeeping):
         self.replay = (ReplayTrack(pin, self._capacity, self._prepare)
                        if pin is not None and pin.replayable else None)
         self._behind.clear()  # every track starts again together
+        self._waiting_since = None
         self.generation += 1
         self._mail.clear_error()
         self._pace.clear()
@@ -327,6 +335,26 @@ class Runner(RunnerCommands, RunnerReading, SessionKeeping):
         owed = frames - len(track.advance(frames))
         if owed > 0 and track.sim.status == RUNNING and track.sim.waiting:
             self._behind[track] = owed
+
+    def _waited_too_long(self, caught_up: bool) -> bool:
+        """(state lock held) True when a track has waited WAIT_LIMIT_S for its compiled kernel:
+        the run is then stopped with the reason, and the tracks stop owing frames."""
+        if caught_up and not (self.live.sim.waiting and self._mail.pace()[0]):  # not playing
+            self._waiting_since = None
+            return False
+        now = self._clock()
+        if self._waiting_since is None:
+            self._waiting_since = now
+            return False
+        if now - self._waiting_since < WAIT_LIMIT_S:
+            return False
+        self._waiting_since = None
+        self._behind.clear()
+        text = (f"the run needs the compiled simulation from t = {self.live.sim.t:.3f} s on "
+                f"(its arithmetic leaves the finite numbers there) and it has not come in "
+                f"{WAIT_LIMIT_S:g} s; see the preparation line, then Reset")
+        self._mail.stop(Event("error", f"Simulation error: {text}"), error=text)
+        return True
 
     def _catch_up(self) -> bool:
         """(state lock held) Step the tracks that owe frames; True once none owes any."""
