@@ -165,6 +165,10 @@ class Dashboard:
         self._set_initial_camera(preset)
         self.run.fit_view.on_click(lambda e: self.fit_view(e.client))
         server.on_client_connect(self._on_connect)
+        # Every tab's view is framed for its own canvas (and the preset loaded), until moved.
+        server.on_client_connect(lambda client: self.scene.follow_canvas(
+            client, lambda: self.editor.preset))
+        server.on_client_disconnect(lambda client: self.scene.forget_tab(client.client_id))
 
     # -- lifecycle --------------------------------------------------------------------------------
     def start(self) -> None:
@@ -321,6 +325,7 @@ class Dashboard:
             # texture to ~150 px without mipmaps and thin lines vanish; a few times a second is
             # enough for it.
             self.scene.update(view, self.image_of(view, *FRUSTUM_IMAGE) if frustum else None)
+            self.live.update_legend(view, self.scene.reached)
             self.run.update(view)
             self.session.update(view)
             if push_plots:

@@ -147,7 +147,8 @@ class RigPage:
         self.record_button.on_click(self._on_record)
         self._writer: TraceWriter | None = None
         self._written_t = -math.inf
-        server.on_client_connect(lambda client: self.scene.fit_view(client, self.loop.preset))
+        server.on_client_connect(
+            lambda client: self.scene.follow_canvas(client, lambda: self.loop.preset))
         server.on_client_disconnect(self._on_disconnect)
 
     def _box_segments(self, faces: tuple = ()) -> np.ndarray:
@@ -171,6 +172,7 @@ class RigPage:
             notify(event.client, "Not armed", why, ok=False)
 
     def _on_disconnect(self, client: viser.ClientHandle) -> None:
+        self.scene.forget_tab(client.client_id)
         if not self.server.get_clients() and self.loop.armed:
             self.loop.stop("the last browser tab closed")
 

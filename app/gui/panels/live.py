@@ -209,18 +209,39 @@ def _swatch(rgb: tuple[int, int, int], symbol: str = "■") -> str:
     return f'<span style="color: rgb{tuple(rgb)}; font-size: 1.2em">{symbol}</span>'
 
 
-#: What each colour means, in the image view and in the 3D scene (the same colours in both).
-LEGEND = (
-    f"{_swatch(scene.HAND_COLOR, '●')} hand (cyan ball in 3D) · "
-    f"{_swatch(scene.TARGET_COLOR, '○')} target (orange ring in 3D: where the hand must be, "
-    f"on its plane of motion, for the camera to see it on target) · "
-    f"{_swatch(image_view.ERROR, '―')} error e · "
-    f"{_swatch(scene.GHOST_COLOR, '●')} compared run · "
-    f"{_swatch(ur5.UR_BLUE)} UR5 arm (pale, thin, see-through: point kinematics, an IK pose; "
-    f"red: out of reach) · ◹ camera frustum with the live image (drag its gizmo) · image mode "
-    f"(camera.measure = image): the rendered frame behind, the hand's true projection as a ring, "
-    f"{_swatch(image_view.DETECTION, '+')} the detection, {_swatch(image_view.LOST, '●')} "
-    f"lost frames")
+def legend_markdown(kinematics: str = "point", measure: str = "projection",
+                    compared: bool = False, reached: bool = True) -> str:
+    """What each colour means, in the image view and in the 3D scene (the same colours in both),
+    for what is drawn: the robot's kinematics, the measurement, a compared run, an arm pose short
+    of the hand."""
+    arm = {"point": "point kinematics: the pose its IK finds for the hand",
+           "arm": "its joint angles, resolved rate", "mujoco": "its joint angles, MuJoCo dynamics"}
+    items = [
+        f"{_swatch(scene.HAND_COLOR, '●')} hand (cyan ball in 3D, at the arm's flange) and its "
+        f"trail",
+        f"{_swatch(scene.TARGET_COLOR, '○')} target (orange ring in 3D: where the hand must be, "
+        f"on its plane of motion, for the camera to see it on target) and its trail",
+        f"{_swatch(image_view.ERROR, '―')} error e",
+    ]
+    if compared:
+        items.append(f"{_swatch(scene.GHOST_COLOR, '●')} compared run (dashed trail)")
+    items.append(f"{_swatch(ur5.SILVER)}{_swatch(ur5.UR_BLUE)} UR5 arm ({arm[kinematics]})")
+    if not reached:
+        items.append(f"{_swatch(ur5.OUT_OF_REACH)} **out of reach**: red joints, and a red line "
+                     f"from the flange to the hand")
+    items.append(f"{_swatch(scene.FRUSTUM_COLOR, '◹')} camera frustum with the live image (drag "
+                 f"its gizmo to move the camera)")
+    items.append(f"{_swatch(scene.FLOOR_COLOR)} floor at the arm's base, grid 0.1 m (lines every "
+                 f"0.5 m)")
+    if measure == "image":
+        items.append(f"image mode: the rendered frame behind, the hand's true projection as a "
+                     f"ring, {_swatch(image_view.DETECTION, '+')} the detection, "
+                     f"{_swatch(image_view.LOST, '●')} lost frames")
+    return " · ".join(items)
+
+
+#: The legend of the default preset's first view (point kinematics, projection, nothing compared).
+LEGEND = legend_markdown()
 
 
 class LivePanel:
@@ -232,6 +253,7 @@ class LivePanel:
         self.image = gui.add_image(image, label="Image plane (target ring, hand disc, error red)",
                                    format="jpeg", jpeg_quality=85)
         self.legend = gui.add_markdown(LEGEND)
+        self._legend_key: tuple = ("point", "projection", False, True)
         self.metrics = gui.add_markdown("")
         # No hint: its tooltip stayed open after a click, over the metrics table above. The line
         # under the buttons (reference_markdown) says what each does.
@@ -336,6 +358,15 @@ class LivePanel:
 
     def update_image(self, image: np.ndarray) -> None:
         self.image.image = image
+
+    def update_legend(self, view: RunView, reached: bool) -> None:
+        """The legend of what the scene draws for ``view`` (``reached``: the arm's pose reaches
+        the hand)."""
+        key = (view.preset.robot.kinematics, view.preset.camera.measure, view.ghost is not None,
+               reached)
+        if key != self._legend_key:
+            self._legend_key = key
+            self.legend.content = legend_markdown(*key)
 
     def update(self, view: RunView) -> None:
         """New metrics and chart data from ``view`` (rows decimated by the runner)."""

@@ -1,10 +1,11 @@
-"""The 3D scene: ground grid, the UR5 (widgets/ur5.py), hand and target with trails, camera frustum.
+"""The 3D scene: floor and grid, the UR5 (widgets/ur5.py), hand and target with trails, camera frustum.
 
 The hand is a cyan ball, the target an orange ring facing the camera (the image view's symbols)
 drawn where the hand must be for the camera to see it on target: the target's back-projection onto
 the plane the hand moves in (so the trails overlap when the image error is small),
-the comparison run a translucent violet ball; in point kinematics the arm is a thin, pale,
-translucent "ghost" (the hand moves by itself there; the arm only shows an IK pose reaching for it).
+the comparison run a translucent violet ball. The arm is solid; in point kinematics (the hand
+moves by itself) it stands in the pose its IK finds for the hand, flange on the hand, warm-started
+from the last frame's pose, with red joints and a red gap line when the hand is out of its reach.
 
 World = the robot base frame of handeye_core, in millimetres; the scene is drawn in metres
 (``MM`` = 0.001), the unit viser's camera and grid expect. The camera frustum sits at the camera's
@@ -17,7 +18,8 @@ from __future__ import annotations
 
 import logging
 import threading
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import numpy as np
 import viser
@@ -42,6 +44,11 @@ HAND_COLOR = (40, 200, 255)
 TARGET_COLOR = (255, 150, 30)
 TRAIL_POINTS = 400  # points per 3D trail
 GHOST_COLOR = (190, 160, 255)  # the comparison run (faded violet, dashed trail)
+#: The floor: a dark slate plane under a lighter grid, so the silver arm stands out against it.
+FLOOR_COLOR, CELL_COLOR, SECTION_COLOR = (74, 82, 96), (112, 120, 136), (150, 158, 172)
+FRUSTUM_COLOR = (30, 30, 30)
+#: The flange is on the hand when the IK pose is within this of it, mm; further: out of reach.
+REACH_TOL_MM = 2.0
 
 _W = [INDEX["w_x"], INDEX["w_y"], INDEX["w_z"]]
 _REF = [INDEX["p_ref_x"], INDEX["p_ref_y"]]
@@ -133,6 +140,12 @@ FOV_RAD = np.radians(50.0)  # the 3D view's vertical field of view
 #: (along the axis, to its side, up). Over the camera's shoulder, so the image on the frustum
 #: reads as the camera sees it and the work space lies beyond it, arranged the same way.
 VIEW_FROM = (0.8, 0.9, 0.6)
+#: The viewer's elevation above the floor, degrees: never edge-on to the ground nor straight
+#: down on it, whatever way the camera looks (VIEW_FROM alone would put the viewer of a camera
+#: looking down under the floor). At least half the camera's own downward tilt: over a camera
+#: looking straight down, the viewer looks down steeply too, and the camera's height above the
+#: work space does not stretch the picture.
+ELEVATION_DEG = (22.0, 50.0)
 
 
 def view_direction(optical_axis: np.ndarray) -> np.ndarray:
@@ -145,7 +158,15 @@ def view_direction(optical_axis: np.ndarray) -> np.ndarray:
     side /= np.linalg.norm(side)
     along, s, u = VIEW_FROM
     d = along * a + s * side + u * up
-    return d / np.linalg.norm(d)
+    d /= np.linalg.norm(d)
+    horizontal = d - (d @ up) * up
+    if np.linalg.norm(horizontal) < 1e-6:
+        horizontal = side
+    horizontal /= np.linalg.norm(horizontal)
+    lo, hi = np.radians(ELEVATION_DEG)
+    tilt = float(np.arcsin(np.clip(-(a @ up) / np.linalg.norm(a), -1.0, 1.0)))  # camera's, down
+    e = float(np.clip(max(np.arcsin(np.clip(d @ up, -1.0, 1.0)), tilt / 2.0), lo, hi))
+    return np.cos(e) * horizontal + np.sin(e) * up
 
 
 @dataclass(frozen=True)
@@ -158,10 +179,17 @@ class Framing:
 
 
 #: The 3D view's canvas (CSS px) in a 1280 x 800 window, the smallest common laptop size: the
-#: docked Live panel (420 px) and main panel (400 px) take the rest, measured in Chromium. The
-#: first view, shared by every tab, is framed for it; a larger window shows more room around it.
+#: docked Live panel (420 px) and main panel (400 px) take the rest, measured in Chromium. A new
+#: tab's view starts framed for it, and is framed again for its own canvas as soon as the tab
+#: reports that canvas's size (SceneView.follow_canvas).
 FRAME_FOR_PX = (452, 800)
-FRUSTUM_SCALE_M, GIZMO_SCALE_M = 0.25, 0.3
+#: A tab's view counts as the one framed for it while its camera is within this of where it
+#: was put, m: further, the user has moved it, and it is left alone.
+SAME_VIEW_M = 1e-4
+#: The frustum's depth (camera centre to its picture) and the gizmo's size, m: about a tenth of
+#: the camera's 1.5 m to the work space, so the camera reads as a camera in the cell and not as
+#: the cell's biggest object.
+FRUSTUM_DEPTH_M, GIZMO_SCALE_M = 0.15, 0.2
 FILL = 0.82  # the work space's bounding box fills this fraction of the canvas (each way)
 
 
@@ -221,6 +249,17 @@ def framing(points_mm: np.ndarray, direction: np.ndarray,
     return Framing(look - fwd * distance, look)
 
 
+@dataclass
+class _AutoFrame:
+    """One tab's automatic framing: the canvas size framed for, the positions the tab's camera
+    was put at (the tab may still report an older one), and whether it is still followed."""
+
+    client: viser.ClientHandle
+    size: tuple[int, int] | None = None
+    positions: list[np.ndarray] = field(default_factory=list)
+    following: bool = True
+
+
 def work_space_points_mm(preset: Preset, camera: Camera, arm: Arm) -> np.ndarray:
     """What the view must show (mm): the camera with its frustum and gizmo, the arm at home, the
     hand's start and the target path on the hand's plane (where the trails go)."""
@@ -232,10 +271,18 @@ def work_space_points_mm(preset: Preset, camera: Camera, arm: Arm) -> np.ndarray
     return np.vstack([camera_marks_mm(camera), start[None, :], path_mm, home])
 
 
+def frustum_scale(camera: Camera, depth_m: float = FRUSTUM_DEPTH_M) -> float:
+    """viser's ``scale`` of a frustum ``depth_m`` deep: viser draws a frustum of the same volume
+    at every field of view (its depth is ``scale / cbrt(tan(fov/2)^2 aspect / 3)``), so a
+    narrow camera would get a long one."""
+    t = np.tan(camera.fov_y_rad / 2.0)
+    return float(depth_m * np.cbrt(t * t * (camera.width / camera.height) / 3.0))
+
+
 def camera_marks_mm(camera: Camera) -> np.ndarray:
     """The camera's centre, its frustum's far corners and its gizmo's arrow tips, mm."""
     R_cw, centre = camera_pose(camera)
-    z = FRUSTUM_SCALE_M / MM
+    z = FRUSTUM_DEPTH_M / MM
     hx, hy = camera.width / (2.0 * camera.fx) * z, camera.height / (2.0 * camera.fy) * z
     corners = np.array([[sx * hx, sy * hy, z] for sx in (-1, 1) for sy in (-1, 1)])
     tips = np.eye(3) * (GIZMO_SCALE_M / MM)
@@ -260,11 +307,13 @@ class SceneView:
         self._arm_key: ArmParams | None = None
         self._arm: Arm | None = None
         self._q: np.ndarray | None = None
-        self._arm_style: tuple[bool, bool] | None = None  # (arm kinematics, IK reached)
+        self.reached = True  # the arm's pose reaches the hand (point kinematics: its IK)
         self._cam_key: CameraParams | None = None
         self._camera: Camera | None = None
         self._generation: int | None = None
         self._image: np.ndarray | None = None
+        self._frames_lock = threading.Lock()  # guards _frames (camera callbacks of many tabs)
+        self._frames: dict[int, _AutoFrame] = {}
         preset = editor.preset
         scene = server.scene
         scene.set_up_direction("+z")
@@ -274,7 +323,8 @@ class SceneView:
         base_z = preset.arm.base_position_mm[2] * MM
         self.grid = scene.add_grid("/ground", width=4.0, height=4.0, cell_size=0.1,
                                    section_size=0.5, position=(-0.5, 0.0, base_z),
-                                   shadow_opacity=0.0)
+                                   shadow_opacity=0.0, plane_color=FLOOR_COLOR, plane_opacity=1.0,
+                                   cell_color=CELL_COLOR, section_color=SECTION_COLOR)
         scene.add_frame("/world", axes_length=0.15, axes_radius=0.004)
         self.arm = UR5View(scene, "/arm", self.arm_of(preset).frames_world_mm(self._q))
         self.hand = scene.add_icosphere("/hand", radius=0.025, color=HAND_COLOR)
@@ -298,10 +348,11 @@ class SceneView:
             "/camera", scale=GIZMO_SCALE_M, wxyz=wxyz_of(R_cw), position=centre * MM)
         self.frustum = scene.add_camera_frustum(
             "/camera/frustum", fov=cam.fov_y_rad, aspect=cam.width / cam.height,
-            scale=FRUSTUM_SCALE_M,
-            thickness=0.006, image=mirrored(frustum_image), color=(40, 40, 40), jpeg_quality=85)
+            scale=frustum_scale(cam),
+            thickness=0.004, image=mirrored(frustum_image), color=FRUSTUM_COLOR, jpeg_quality=85)
         self.gizmo.on_update(self._on_gizmo)
         editor.add_listener(self._on_preset)
+        editor.add_load_listener(self._on_load)
         self._show_start(preset)
 
     # -- cached derived objects (render thread) ---------------------------------------------------
@@ -329,14 +380,62 @@ class SceneView:
 
     def fit_view(self, client: viser.ClientHandle, preset: Preset) -> None:
         """Move one tab's 3D view so the camera, arm, hand and target are all in sight between
-        the panels, for that tab's canvas size."""
+        the panels, for that tab's canvas size; the view then follows the canvas again
+        (:meth:`follow_canvas`) until the user moves it."""
         size = (client.camera.image_width, client.camera.image_height)
+        with self._frames_lock:
+            auto = self._frames.setdefault(client.client_id, _AutoFrame(client))
+            auto.following = True
+            self._frame_tab(client, auto, preset, size)
+
+    def follow_canvas(self, client: viser.ClientHandle, preset_of: Callable[[], Preset]) -> None:
+        """Frame a connected tab's view for its own canvas now, and again whenever the canvas
+        changes size (the panels dock a moment after the page opens; the window is resized), until
+        the user moves the view. ``preset_of`` gives the on-screen preset."""
+        with self._frames_lock:
+            auto = self._frames.setdefault(
+                client.client_id, _AutoFrame(client, positions=[np.asarray(client.camera.position)]))
+
+        def on_camera(cam: viser.CameraHandle) -> None:
+            size = (cam.image_width, cam.image_height)
+            with self._frames_lock:
+                if not auto.following:
+                    return
+                if not any(np.abs(np.asarray(cam.position) - p).max() <= SAME_VIEW_M
+                           for p in auto.positions):
+                    auto.following = False  # the user moved it: theirs now
+                    return
+                if size != auto.size:
+                    self._frame_tab(client, auto, preset_of(), size)
+
+        client.camera.on_update(on_camera)
+        on_camera(client.camera)
+
+    def _frame_tab(self, client: viser.ClientHandle, auto: _AutoFrame, preset: Preset,
+                   size: tuple[int, int]) -> None:
+        """(under _frames_lock) Put the tab's camera at the framing for a canvas of ``size``."""
+        auto.size = size
         f = self.framing(preset, size if min(size) > 0 else FRAME_FOR_PX)
+        auto.positions = [*auto.positions[-3:], np.asarray(f.position, dtype=float)]
         with client.atomic():
             client.camera.up_direction = (0.0, 0.0, 1.0)
             client.camera.fov = f.fov
             client.camera.position = f.position
             client.camera.look_at = f.look_at
+
+    def _on_load(self, _name: str) -> None:
+        """Another preset was loaded: the views still framed automatically frame its work space
+        (a view the user moved stays where it is)."""
+        preset = self.editor.preset
+        with self._frames_lock:
+            for auto in self._frames.values():
+                if auto.following:
+                    self._frame_tab(auto.client, auto, preset, auto.size or FRAME_FOR_PX)
+
+    def forget_tab(self, client_id: int) -> None:
+        """A tab closed: drop its framing state."""
+        with self._frames_lock:
+            self._frames.pop(client_id, None)
 
     # -- requests from callbacks (any thread) -----------------------------------------------------
     def _on_gizmo(self, event: viser.TransformControlsEvent) -> None:
@@ -377,6 +476,7 @@ class SceneView:
         self.gizmo.position = centre * MM
         self.frustum.fov = cam.fov_y_rad
         self.frustum.aspect = cam.width / cam.height
+        self.frustum.scale = frustum_scale(cam)
 
     def _show_start(self, preset: Preset) -> None:
         """The state at t = 0 before the first step: hand at its start, no trails."""
@@ -438,15 +538,17 @@ class SceneView:
         self.ghost_trail.points = seg[::2] if len(seg) > 1 else seg
 
     def _update_arm(self, preset: Preset, q_sim: np.ndarray | None, hand_mm: np.ndarray) -> None:
+        """Pose the arm: the run's joint angles (arm, mujoco: the MuJoCo arm's FK is arm.py's,
+        tests/test_mujoco.py), else (point) the IK pose for the hand, warm-started."""
         arm = self.arm_of(preset)
         if q_sim is not None:
-            q, ok = q_sim, True
-        else:  # point kinematics: show the arm reaching for the hand, warm-started
+            q = q_sim
+        else:
             q0 = self._q if self._q is not None else np.radians(np.asarray(preset.arm.home_deg))
-            q, ok = arm.solve(hand_mm, q0)
+            q, _ = arm.solve(hand_mm, q0)
             if not np.all(np.isfinite(q)):
-                q, ok = np.radians(np.asarray(preset.arm.home_deg)), False
+                q = np.radians(np.asarray(preset.arm.home_deg))
         self._q = q
-        # the MuJoCo arm shows its own joint angles (its FK is arm.py's, tests/test_mujoco.py)
-        simulated = preset.robot.kinematics in ("arm", "mujoco")
-        self.arm.show(arm.frames_world_mm(q), simulated, bool(ok))
+        frames = arm.frames_world_mm(q)
+        self.reached = bool(np.linalg.norm(frames[6, :3, 3] - hand_mm) <= REACH_TOL_MM)
+        self.arm.show(frames, self.reached, hand_mm)

@@ -1,16 +1,17 @@
 """The UR5 drawn as a UR5: joint housings and link tubes from its published dimensions.
 
-The geometry is the model's own: the links join the origins of the standard DH frames the
-simulation uses (handeye_core.arm: d1 = 89.159, a2 = -425, a3 = -392.25, d4 = 109.15,
-d5 = 94.65, d6 = 82.3 mm), and each joint housing is a cylinder on its joint's axis (z of the DH
-frame before it). The radii are Universal Robots' published sizes (UR5 data sheet: base 149 mm
+The geometry is the model's own: the links join the origins of the DH frames the simulation
+uses (handeye_core.arm's table, through ``Arm.frames_world_mm``), and each joint housing is a
+cylinder on its joint's axis (z of the DH frame before it). The radii are Universal Robots' published sizes (UR5 data sheet: base 149 mm
 across; size-3 joints for base, shoulder and elbow, size-1 for the wrists; the upper arm and
 forearm tubes about 85 and 75 mm across). Colours are UR's: light-blue joint caps on silver
 aluminium, a dark tool flange.
 
 One batched mesh (a unit cylinder, one instance per housing and per link) is updated per frame,
-so the arm costs one scene message. In point kinematics the arm is a pose shown, not simulated:
-it is drawn pale, thin and translucent (the "ghost"), clearly not the simulated robot.
+so the arm costs one scene message. The arm is drawn solid in every kinematics: simulated (arm,
+mujoco) it shows the run's joint angles; in point kinematics the pose the arm's IK finds for the
+hand (flange on the hand). A pose that cannot reach the hand is drawn with red joints, and a red
+line joins its flange to the hand.
 """
 
 from __future__ import annotations
@@ -26,13 +27,11 @@ HOUSINGS_MM = ((75.0, 150.0), (60.0, 135.0), (60.0, 120.0), (45.0, 95.0), (45.0,
                (45.0, 90.0))
 #: Link tubes (radius mm) between consecutive DH frame origins 0-1 .. 5-6.
 LINK_RADII_MM = (62.0, 42.5, 37.5, 40.0, 40.0, 32.0)
-SILVER = (205, 208, 214)
-UR_BLUE = (92, 155, 214)
+# A shade darker than the real parts: the viewer's lights wash bright colours out to white.
+SILVER = (160, 165, 174)
+UR_BLUE = (56, 120, 196)
 FLANGE = (55, 58, 66)
-GHOST = (190, 196, 210)
-LOST = (200, 80, 80)  # the IK cannot reach the hand (point kinematics)
-GHOST_SCALE = 0.35  # a ghost's radii, as a fraction of the real ones
-GHOST_OPACITY = 0.35
+OUT_OF_REACH = (225, 40, 40)  # joint caps (and the gap line) when the IK cannot reach the hand
 
 
 def unit_cylinder(n: int = 20) -> tuple[np.ndarray, np.ndarray]:
@@ -92,28 +91,37 @@ def arm_instances(frames_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
 
 
 class UR5View:
-    """The arm's scene node; :meth:`show` poses it (render thread only)."""
+    """The arm's scene nodes; :meth:`show` poses them (render thread only)."""
 
     def __init__(self, scene: viser.SceneApi, name: str, frames_mm: np.ndarray):
         v, f = unit_cylinder()
         q, p, s, c = arm_instances(frames_mm)
-        self._style: tuple[bool, bool] | None = None
+        self._reached: bool | None = None
         self.node = scene.add_batched_meshes_simple(
             name, v, f, batched_wxyzs=q, batched_positions=p, batched_scales=s,
             batched_colors=c, lod="off", cast_shadow=False, receive_shadow=False)
+        # From the flange to the hand it cannot reach; hidden while the pose reaches it.
+        self.gap = scene.add_line_segments(
+            f"{name}_gap", np.zeros((1, 2, 3), np.float32), colors=OUT_OF_REACH, thickness=3.0,
+            thickness_units="screen", visible=False)
+        self.label = scene.add_label(f"{name}_out_of_reach", "out of reach", visible=False,
+                                     anchor="bottom-center")
 
-    def show(self, frames_mm: np.ndarray, simulated: bool, reached: bool) -> None:
-        """Pose the arm at ``frames_mm``: solid UR colours when simulated, else the ghost (red
-        when the IK pose does not reach the hand)."""
+    def show(self, frames_mm: np.ndarray, reached: bool = True,
+             hand_mm: np.ndarray | None = None) -> None:
+        """Pose the arm at ``frames_mm``, solid. ``reached`` False (an IK pose short of the hand at
+        ``hand_mm``): red joint caps, a red line from the flange to the hand, "out of reach"."""
         q, p, s, c = arm_instances(frames_mm)
-        if not simulated:
-            s = s * np.array([GHOST_SCALE, GHOST_SCALE, 1.0], np.float32)
-            c = np.tile(np.asarray(GHOST if reached else LOST, np.uint8), (len(c), 1))
-        style = (simulated, reached)
-        if style != self._style:
-            self._style = style
+        if not reached:
+            c[: len(HOUSINGS_MM)] = OUT_OF_REACH
+        if reached != self._reached:
+            self._reached = reached
             self.node.batched_colors = c
-            self.node.opacity = None if simulated else GHOST_OPACITY
+            self.gap.visible = self.label.visible = not reached
+        if not reached and hand_mm is not None:
+            ends = np.stack([frames_mm[6, :3, 3], np.asarray(hand_mm, float)]) * MM
+            self.gap.points = ends[None].astype(np.float32)
+            self.label.position = ends.mean(axis=0)
         self.node.batched_wxyzs = q
         self.node.batched_positions = p
         self.node.batched_scales = s
