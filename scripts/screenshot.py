@@ -3,7 +3,8 @@
 The dashboard as ``serve`` starts it (paper-simulation, nothing compared or pinned), the page at
 a 1280 x 800 laptop size, a few seconds after it opened and started playing at x1. With
 ``--gallery DIR``: every shipped preset (presets/*.toml) at 1280 x 800, 1920 x 1080 and
-2560 x 1440, as DIR/PRESET-WIDTHxHEIGHT.png, to look at the first view of each.
+2560 x 1440, as DIR/PRESET-WIDTHxHEIGHT.png, to look at the first view of each (one dashboard,
+one tab per size; each preset after the first loaded as the Presets tab does).
 
 Usage: python scripts/screenshot.py [--out docs/dashboard.png] [--seconds 8] [--size 1280x800]
            [--preset paper-simulation] [--compare none | PRESET]
@@ -35,10 +36,28 @@ def _size(text: str) -> tuple[int, int]:
     return width, height
 
 
-def shoot(browser, preset_name: str, shots: list[tuple[tuple[int, int], Path]], seconds: float,
-          compare: str = "none") -> None:
-    """Start the dashboard on a built-in preset (as ``serve --preset`` does) and take each
-    ``(size, path)`` shot in a new tab of that size, the first once the run reached ``seconds``."""
+def _wait_for_run(dash, seconds: float) -> None:
+    """Until the run has played ``seconds`` (at most its duration; 120 s wall at most)."""
+    until = min(seconds, dash.editor.preset.scenario.duration_s - 0.1)
+    end = time.monotonic() + 120.0
+    while dash.runner.view().t < until and time.monotonic() < end:
+        time.sleep(0.1)
+
+
+def _shot(page, path: Path) -> None:
+    # Hide toasts (the "Software WebGL" one in headless Chromium) for the picture.
+    page.add_style_tag(content=".mantine-Notifications-root {display: none !important}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(path))
+    print(f"wrote {path}", flush=True)
+
+
+def shoot(browser, names: list[str], sizes: list[tuple[int, int]], folder: Path | None,
+          seconds: float, out: Path | None = None, compare: str = "none") -> None:
+    """Start the dashboard on the built-in preset ``names[0]`` (as ``serve --preset`` does), open
+    a tab of each size, and shoot each tab once the run reached ``seconds``: into ``out`` (one
+    preset, one size) or as ``folder/NAME-WxH.png``. Each further preset is loaded as the Presets
+    tab's Load does, which frames every tab's view for it as a first view is."""
     from app.gui.dashboard import Dashboard
     from app.runtime.origin import start_server
     from devtools.chromium import open_dashboard
@@ -46,28 +65,25 @@ def shoot(browser, preset_name: str, shots: list[tuple[tuple[int, int], Path]], 
 
     server = start_server("127.0.0.1", 0, verbose=False)
     with tempfile.TemporaryDirectory() as tmp:
-        dash = Dashboard(server, load_builtin(preset_name), preset_name, Path(tmp),
-                         autoplay=False)
+        dash = Dashboard(server, load_builtin(names[0]), names[0], Path(tmp), autoplay=False)
         dash.start()
         try:
-            for i, ((width, height), path) in enumerate(shots):
-                # No cap on WebGL's frame rate: the picture is the page as a user sees it.
-                page = open_dashboard(browser, server.get_port(), width, height, webgl_hz=None)
-                if i == 0 and compare != "none":  # as if chosen in the Compare & tune tab
-                    dash.compare.choose(f"{compare} (built-in)", None)
+            # One tab: WebGL at its own rate. Several: capped (devtools.chromium), or software
+            # WebGL in a few tabs at once starves this machine's cores and the pages never load.
+            hz = None if len(sizes) == 1 else 2.0
+            pages = [open_dashboard(browser, server.get_port(), w, h, webgl_hz=hz,
+                                    timeout_ms=120_000) for w, h in sizes]
+            if compare != "none":  # as if chosen in the Compare & tune tab
+                dash.compare.choose(f"{compare} (built-in)", None)
+            for i, name in enumerate(names):
+                if i:
+                    dash.editor.replace(load_builtin(name), name)
+                    dash.runner.play()  # Load leaves the new run paused at t = 0
                 # The first tab plays the run from t = 0 by itself (after the preparation).
-                end = time.monotonic() + 120.0
-                until = min(seconds, dash.editor.preset.scenario.duration_s - 0.1)
-                while dash.runner.view().t < until and time.monotonic() < end:
-                    time.sleep(0.1)
-                # Hide toasts (the "Software WebGL" one in headless Chromium) for the picture.
-                page.add_style_tag(
-                    content=".mantine-Notifications-root {display: none !important}")
+                _wait_for_run(dash, seconds)
                 time.sleep(SETTLE_S)
-                path.parent.mkdir(parents=True, exist_ok=True)
-                page.screenshot(path=str(path))
-                page.close()
-                print(f"wrote {path}", flush=True)
+                for (w, h), page in zip(sizes, pages):
+                    _shot(page, out if out is not None else folder / f"{name}-{w}x{h}.png")
         finally:
             dash.stop()
             server.stop()
@@ -99,15 +115,13 @@ def main() -> int:
         browser = launch(p)
         try:
             if args.gallery is None:
-                shoot(browser, args.preset, [(_size(args.size), args.out)],
-                      8.0 if args.seconds is None else args.seconds, args.compare)
+                shoot(browser, [args.preset], [_size(args.size)], None,
+                      8.0 if args.seconds is None else args.seconds, args.out, args.compare)
             else:
                 names = ([n for n in args.presets.split(",") if n] or
                          sorted(f.stem for f in (ROOT / "presets").glob("*.toml")))
-                sizes = [_size(s) for s in args.sizes.split(",")]
-                for name in names:
-                    shots = [((w, h), args.gallery / f"{name}-{w}x{h}.png") for w, h in sizes]
-                    shoot(browser, name, shots, 3.0 if args.seconds is None else args.seconds)
+                shoot(browser, names, [_size(s) for s in args.sizes.split(",")], args.gallery,
+                      3.0 if args.seconds is None else args.seconds)
         finally:
             browser.close()
     return 0

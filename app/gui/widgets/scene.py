@@ -49,6 +49,14 @@ FLOOR_COLOR, CELL_COLOR, SECTION_COLOR = (74, 82, 96), (112, 120, 136), (150, 15
 FRUSTUM_COLOR = (30, 30, 30)
 #: The flange is on the hand when the IK pose is within this of it, mm; further: out of reach.
 REACH_TOL_MM = 2.0
+#: The floor is opaque enough to read as a floor, not so much that an arm pose dipping under it
+#: (a simulated one can) disappears.
+FLOOR_OPACITY = 0.8
+#: Shoulder and elbow angles (deg) the point-kinematics IK also starts from, besides the arm's
+#: home and the last pose: the pose shown is the one whose joints stay highest above the floor
+#: (from home alone, the IK can put the elbow under the floor, through the table).
+IK_SEEDS_DEG = tuple((s, e) for s in (-150.0, -120.0, -90.0, -60.0, -30.0)
+                     for e in (-120.0, -60.0, 60.0, 120.0))
 
 _W = [INDEX["w_x"], INDEX["w_y"], INDEX["w_z"]]
 _REF = [INDEX["p_ref_x"], INDEX["p_ref_y"]]
@@ -260,6 +268,37 @@ class _AutoFrame:
     following: bool = True
 
 
+def ik_pose_over_floor(arm: Arm, hand_mm: np.ndarray, home: np.ndarray,
+                       floor_z_mm: float) -> tuple[np.ndarray, bool]:
+    """The arm's IK pose (Arm.solve) for the flange at ``hand_mm``: of the poses found from
+    ``home`` and from :data:`IK_SEEDS_DEG` (base turned towards the hand), one that reaches it
+    with its joints highest above the floor at ``floor_z_mm``; ``(q rad, reached)``. None
+    reaching: the pose from ``home``, the closest the IK came."""
+    rel = arm.base_rotation.T @ (np.asarray(hand_mm, float) - arm.base_position_mm)
+    yaw = float(np.arctan2(rel[1], rel[0]))
+    seeds = [np.asarray(home, float)]
+    for shoulder, elbow in IK_SEEDS_DEG:
+        for turn in (yaw, yaw + np.pi):  # the UR5's base faces -x of its frame at q1 = 0
+            q = np.array(home, float)
+            q[0], q[1], q[2] = turn, np.radians(shoulder), np.radians(elbow)
+            seeds.append(q)
+    best, best_clear, first = None, -np.inf, None
+    for q0 in seeds:
+        q, _ = arm.solve(hand_mm, q0)
+        if not np.all(np.isfinite(q)):
+            continue
+        frames = arm.frames_world_mm(q)
+        first = q if first is None else first
+        if np.linalg.norm(frames[6, :3, 3] - hand_mm) > REACH_TOL_MM:
+            continue
+        clear = float(frames[1:, 2, 3].min()) - floor_z_mm
+        if clear > best_clear + 1.0:  # a clear gain, else the earlier (nearer home) seed
+            best, best_clear = q, clear
+    if best is not None:
+        return best, True
+    return (first if first is not None else np.asarray(home, float)), False
+
+
 def work_space_points_mm(preset: Preset, camera: Camera, arm: Arm) -> np.ndarray:
     """What the view must show (mm): the camera with its frustum and gizmo, the arm at home, the
     hand's start and the target path on the hand's plane (where the trails go)."""
@@ -323,11 +362,13 @@ class SceneView:
         base_z = preset.arm.base_position_mm[2] * MM
         self.grid = scene.add_grid("/ground", width=4.0, height=4.0, cell_size=0.1,
                                    section_size=0.5, position=(-0.5, 0.0, base_z),
-                                   shadow_opacity=0.0, plane_color=FLOOR_COLOR, plane_opacity=1.0,
+                                   shadow_opacity=0.0, plane_color=FLOOR_COLOR,
+                                   plane_opacity=FLOOR_OPACITY,
                                    cell_color=CELL_COLOR, section_color=SECTION_COLOR)
         scene.add_frame("/world", axes_length=0.15, axes_radius=0.004)
         self.arm = UR5View(scene, "/arm", self.arm_of(preset).frames_world_mm(self._q))
-        self.hand = scene.add_icosphere("/hand", radius=0.025, color=HAND_COLOR)
+        # Bigger than the flange disc (32 mm) it sits on, so it shows at the arm's tip.
+        self.hand = scene.add_icosphere("/hand", radius=0.036, color=HAND_COLOR)
         self.target = scene.add_line_segments("/target", ring(0.035), colors=TARGET_COLOR,
                                               thickness=4.0, thickness_units="screen")
         self.target_dot = scene.add_icosphere("/target/dot", radius=0.008, color=TARGET_COLOR)
@@ -489,7 +530,7 @@ class SceneView:
         empty = np.zeros((1, 2, 3), np.float32) + (hand * MM).astype(np.float32)
         self.hand_trail.points = empty
         self.target_trail.points = empty
-        self._update_arm(preset, None, hand)
+        self._update_arm(preset, None, hand, restart=True)
 
     def _place(self, cam: Camera, hand_mm: np.ndarray, target_mm: np.ndarray) -> None:
         R_cw, _ = camera_pose(cam)
@@ -537,17 +578,24 @@ class SceneView:
         seg = segments(_decimate(g.rows, TRAIL_POINTS)[:, _W] * MM)
         self.ghost_trail.points = seg[::2] if len(seg) > 1 else seg
 
-    def _update_arm(self, preset: Preset, q_sim: np.ndarray | None, hand_mm: np.ndarray) -> None:
+    def _update_arm(self, preset: Preset, q_sim: np.ndarray | None, hand_mm: np.ndarray,
+                    restart: bool = False) -> None:
         """Pose the arm: the run's joint angles (arm, mujoco: the MuJoCo arm's FK is arm.py's,
         tests/test_mujoco.py), else (point) the IK pose for the hand, warm-started."""
         arm = self.arm_of(preset)
         if q_sim is not None:
             q = q_sim
-        else:
-            q0 = self._q if self._q is not None else np.radians(np.asarray(preset.arm.home_deg))
-            q, _ = arm.solve(hand_mm, q0)
-            if not np.all(np.isfinite(q)):
-                q = np.radians(np.asarray(preset.arm.home_deg))
+        else:  # from the last pose (a smooth motion); a new run or a lost pose: every seed
+            home = np.radians(np.asarray(preset.arm.home_deg))
+            q = None
+            if self._q is not None and not restart:
+                q, _ = arm.solve(hand_mm, self._q)
+                if (not np.all(np.isfinite(q))
+                        or np.linalg.norm(arm.frames_world_mm(q)[6, :3, 3] - hand_mm)
+                        > REACH_TOL_MM):
+                    q = None
+            if q is None:
+                q, _ = ik_pose_over_floor(arm, hand_mm, home, preset.arm.base_position_mm[2])
         self._q = q
         frames = arm.frames_world_mm(q)
         self.reached = bool(np.linalg.norm(frames[6, :3, 3] - hand_mm) <= REACH_TOL_MM)
