@@ -1,11 +1,19 @@
-"""The 3D scene's framing in a real browser, at 1280 x 800 and 1920 x 1080.
+"""The 3D scene's framing in a real browser, at 1280 x 800, 1920 x 1080 and 2560 x 1440, for every
+shipped preset.
 
-At first load and after "Fit view", every scene object (arm, hand, target, both trails, the camera
-frustum and its gizmo) projects, through the tab's own 3D camera as the browser reports it, inside
-the free area between the two panels, whose edges are measured in the page (not assumed).
+Three tabs, one per window size, in one browser. Each tab's view, as the browser reports its
+camera, must show every scene object (arm, hand, target, both trails, the camera frustum and its
+gizmo) inside the free area between the two panels, whose edges are measured in the page (not
+assumed), and must fill it (no view framed for a narrower canvas). First for the preset the
+dashboard started with (the tabs' first view), then for each other shipped preset as the Presets
+tab's Load brings it (a view the user has not moved frames the loaded preset as a first view
+would); a view the user moved is left alone, and Fit view frames it again.
 """
 
 from __future__ import annotations
+
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,8 +22,15 @@ from helpers import browser_marks, served_dashboard, wait_for
 
 pytestmark = browser_marks()
 
+SIZES = ((1280, 800), (1920, 1080), (2560, 1440))
+#: The scene's bounding box spans at least this fraction of the free area, across or down (the
+#: framing aims at 0.82; a view framed for the 1280 x 800 canvas spans under half of 1920's).
+MIN_FILL = 0.6
+PRESETS = sorted(p.stem for p in (Path(__file__).resolve().parent.parent / "presets").glob("*.toml"))
+
 # The panels' inner edges in the page: the Live panel (holds "Image plane") and the main panel
-# (holds "Fit view"), each the outermost ancestor narrower than half the window.
+# (holds "Fit view"), each the outermost ancestor narrower than half the window; and the 3D
+# canvas (the widest canvas).
 _PANEL_EDGES = """() => {
   const panelOf = (text) => {
     const el = [...document.querySelectorAll('*')].find(e => e.childElementCount === 0
@@ -42,9 +57,21 @@ def app(tmp_path_factory):
     with served_dashboard(tmp_path_factory.mktemp("presets")) as (dash, server):
         dash.runner.set_speed(5.0)
         dash.runner.play()
-        wait_for(lambda: dash.runner.view().t > 6.0, 120, "trails to draw")
-        dash.runner.pause()
         yield dash, server
+
+
+@pytest.fixture(scope="module")
+def tabs(app, open_page):
+    """One tab per size: (size, page, client), each connected and its camera reported."""
+    dash, server = app
+    out = []
+    for size in SIZES:
+        before = set(server.get_clients())
+        page = open_page(server.get_port(), *size, timeout_ms=120_000)
+        wait_for(lambda: set(server.get_clients()) - before, what="the tab to connect")
+        client = server.get_clients()[(set(server.get_clients()) - before).pop()]
+        out.append((size, page, client))
+    return out
 
 
 def scene_points_m(dash) -> dict[str, np.ndarray]:
@@ -63,6 +90,35 @@ def scene_points_m(dash) -> dict[str, np.ndarray]:
             "frustum and gizmo": camera_marks_mm(cam) * MM}
 
 
+def _camera_of(client) -> tuple[tuple[int, int], np.ndarray, np.ndarray, float]:
+    cam = client.camera
+    return ((cam.image_width, cam.image_height), np.asarray(cam.position, float),
+            np.asarray(cam.look_at, float), float(cam.fov))
+
+
+def _settled(client, page, hold_s: float = 1.0, timeout_s: float = 60.0) -> None:
+    """Until the tab's reported camera is framed for its canvas (the size it reports is the
+    canvas's size in the page) and stays put for ``hold_s``: the browser then has it."""
+    def framed() -> bool:
+        try:
+            size, pos, _, _ = _camera_of(client)
+        except AssertionError:  # viser: no camera message from the tab yet
+            return False
+        _, _, c_left, c_right, c_top, c_bottom = page.evaluate(_PANEL_EDGES)
+        return abs(size[0] - (c_right - c_left)) <= 1 and abs(size[1] - (c_bottom - c_top)) <= 1
+
+    end = time.monotonic() + timeout_s
+    last, since = None, time.monotonic()
+    while time.monotonic() < end:
+        now = _camera_of(client)[1] if framed() else None
+        if now is None or last is None or np.abs(now - last).max() > 1e-9:
+            last, since = now, time.monotonic()
+        elif time.monotonic() - since >= hold_s:
+            return
+        time.sleep(0.1)
+    raise AssertionError("the tab's view did not settle on a framing of its canvas")
+
+
 def _check_in_free_area(dash, page, client, when: str) -> None:
     from app.gui.widgets.scene import project_ndc
 
@@ -70,40 +126,65 @@ def _check_in_free_area(dash, page, client, when: str) -> None:
     # The 3D canvas is the free area: between the panels, not under them.
     assert left <= c_left + 1 and c_right <= right + 1, (left, right, c_left, c_right)
     width, height = c_right - c_left, c_bottom - c_top
-    cam = client.camera
+    _, position, look_at, fov = _camera_of(client)
+    xs, ys = [], []
     for name, pts in scene_points_m(dash).items():
-        ndc = project_ndc(pts, np.asarray(cam.position), np.asarray(cam.look_at), cam.fov,
-                          width / height)
+        ndc = project_ndc(pts, position, look_at, fov, width / height)
         x = c_left + (ndc[:, 0] + 1.0) / 2.0 * width
         y = c_top + (1.0 - ndc[:, 1]) / 2.0 * height
         assert np.isfinite(x).all(), f"{name} behind the viewer {when}"
         assert x.min() >= left and x.max() <= right, (
             f"{name} at x {x.min():.0f}..{x.max():.0f} px, outside the free area "
-            f"{left:.0f}..{right:.0f} px of a {width}x{height} window {when}")
-        assert y.min() >= c_top and y.max() <= c_bottom, f"{name} off the top or bottom {when}"
+            f"{left:.0f}..{right:.0f} px {when}")
+        assert y.min() >= c_top and y.max() <= c_bottom, (
+            f"{name} at y {y.min():.0f}..{y.max():.0f} px, off the top or bottom "
+            f"{c_top:.0f}..{c_bottom:.0f} px {when}")
+        xs += [x.min(), x.max()]
+        ys += [y.min(), y.max()]
+    fill = max((max(xs) - min(xs)) / (right - left), (max(ys) - min(ys)) / (c_bottom - c_top))
+    assert fill >= MIN_FILL, f"the scene spans only {fill:.0%} of the free area {when}"
 
 
-def _reported(client) -> bool:
-    try:
-        return client.camera.image_width > 0
-    except AssertionError:  # viser: no camera message from the tab yet
-        return False
+def _load(dash, name: str) -> None:
+    from handeye_core.presets import load_builtin
+
+    preset = load_builtin(name)
+    dash.editor.replace(preset, name)  # what the Presets tab's Load does
+    dash.runner.play()
+    # A second of the loaded run (at x5): trails to frame.
+    wait_for(lambda: dash.runner.view().preset == preset and dash.runner.view().t > 1.0, 120,
+             f"{name}'s run to play")
 
 
-@pytest.mark.parametrize("size", [(1280, 800), (1920, 1080)])
-def test_the_scene_is_in_view_between_the_panels(app, open_page, size) -> None:
-    dash, server = app
-    before = set(server.get_clients())
-    page = open_page(server.get_port(), *size)
-    wait_for(lambda: set(server.get_clients()) - before, what="the tab to connect")
-    client = server.get_clients()[(set(server.get_clients()) - before).pop()]
-    # The camera the browser reports (its initial view: the server's initial camera).
-    wait_for(lambda: _reported(client), what="the tab's camera")
-    _check_in_free_area(dash, page, client, "at first load")
-    # Move the view away, then Fit view brings everything back for this window's size.
-    client.camera.position = (3.0, 3.0, 0.2)
+def test_every_preset_is_framed_in_every_window_size(app, tabs) -> None:
+    dash, _ = app
+    wait_for(lambda: dash.runner.view().t > 2.0, 120, "trails to draw")
+    for name in ["paper-simulation", *[p for p in PRESETS if p != "paper-simulation"]]:
+        if name != "paper-simulation":
+            _load(dash, name)
+        for size, page, client in tabs:
+            _settled(client, page)
+            when = f"for {name} in a {size[0]}x{size[1]} window"
+            _check_in_free_area(dash, page, client, when)
+            assert dash.scene.arm.node.opacity is None, f"the arm is see-through {when}"
+
+
+def test_a_moved_view_stays_on_load_and_fit_view_frames_it_again(app, tabs) -> None:
+    dash, _ = app
+    size, page, client = tabs[1]
+    other_size, other_page, other = tabs[0]
+    _load(dash, "paper-simulation")
+    _settled(client, page)
+    client.camera.position = (3.0, 3.0, 0.2)  # as a user's drag would
     client.camera.look_at = (2.0, 2.0, 0.0)
+    set_at = client.camera.update_timestamp
+    # The browser's report of the moved camera (a report replaces the camera's state).
+    wait_for(lambda: client.camera.update_timestamp != set_at, 60, "the tab to report the move")
+    _load(dash, "paper-experiment")
+    _settled(other, other_page)  # an untouched view frames the loaded preset ...
+    _check_in_free_area(dash, other_page, other, "after a Load")
+    assert np.allclose(client.camera.position, (3.0, 3.0, 0.2), atol=1e-6)  # ... a moved one stays
     page.get_by_role("button", name="Fit view", exact=True).click()
     wait_for(lambda: abs(client.camera.position[0] - 3.0) > 1e-3, what="Fit view")
+    _settled(client, page)
     _check_in_free_area(dash, page, client, "after Fit view")
-    page.close()

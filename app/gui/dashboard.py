@@ -231,6 +231,7 @@ class Dashboard:
         initial.fov = f.fov
         initial.look_at = f.look_at
         initial.position = f.position
+        self.scene.placed(f.position)
 
     def fit_view(self, client: viser.ClientHandle | None) -> None:
         """The "Fit view" button: frame the on-screen preset's work space in that tab."""

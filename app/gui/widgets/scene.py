@@ -19,7 +19,7 @@ from __future__ import annotations
 import logging
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import viser
@@ -259,12 +259,10 @@ def framing(points_mm: np.ndarray, direction: np.ndarray,
 
 @dataclass
 class _AutoFrame:
-    """One tab's automatic framing: the canvas size framed for, the positions the tab's camera
-    was put at (the tab may still report an older one), and whether it is still followed."""
+    """One tab's automatic framing: the canvas size framed for, and whether it is still followed."""
 
     client: viser.ClientHandle
     size: tuple[int, int] | None = None
-    positions: list[np.ndarray] = field(default_factory=list)
     following: bool = True
 
 
@@ -299,15 +297,26 @@ def ik_pose_over_floor(arm: Arm, hand_mm: np.ndarray, home: np.ndarray,
     return (first if first is not None else np.asarray(home, float)), False
 
 
+def start_pose(preset: Preset, arm: Arm, hand_mm: np.ndarray) -> np.ndarray:
+    """The joint angles (rad) the scene shows the arm in at t = 0 with the hand at ``hand_mm``:
+    a simulated arm's own start (its IK from home, as handeye_core.members packs it), in point
+    kinematics :func:`ik_pose_over_floor`."""
+    home = np.radians(np.asarray(preset.arm.home_deg))
+    if preset.robot.kinematics == "point":
+        return ik_pose_over_floor(arm, hand_mm, home, preset.arm.base_position_mm[2])[0]
+    q, _ = arm.solve(hand_mm, home)
+    return q if np.all(np.isfinite(q)) else home
+
+
 def work_space_points_mm(preset: Preset, camera: Camera, arm: Arm) -> np.ndarray:
-    """What the view must show (mm): the camera with its frustum and gizmo, the arm at home, the
-    hand's start and the target path on the hand's plane (where the trails go)."""
+    """What the view must show (mm): the camera with its frustum and gizmo, the arm as it starts,
+    the hand's start and the target path on the hand's plane (where the trails go)."""
     start = camera.back_project(preset.robot.start_px, preset.robot.start_depth_mm)
     t = np.linspace(0.0, preset.scenario.duration_s, 200)
     path = make_scenario(preset.scenario).targets(t)
     path_mm = target_on_hand_plane(camera, path, start, motion_plane_normal(preset.robot))
-    home = arm.frames_world_mm(np.radians(np.asarray(preset.arm.home_deg)))[:, :3, 3]
-    return np.vstack([camera_marks_mm(camera), start[None, :], path_mm, home])
+    pose = arm.frames_world_mm(start_pose(preset, arm, start))[:, :3, 3]
+    return np.vstack([camera_marks_mm(camera), start[None, :], path_mm, pose])
 
 
 def frustum_scale(camera: Camera, depth_m: float = FRUSTUM_DEPTH_M) -> float:
@@ -353,6 +362,9 @@ class SceneView:
         self._image: np.ndarray | None = None
         self._frames_lock = threading.Lock()  # guards _frames (camera callbacks of many tabs)
         self._frames: dict[int, _AutoFrame] = {}
+        # Where tabs' views were put (any tab's: the viewer keeps its camera in the browser's
+        # storage, so a new tab of the same browser can start where another was put).
+        self._placed: list[np.ndarray] = []
         preset = editor.preset
         scene = server.scene
         scene.set_up_direction("+z")
@@ -434,8 +446,8 @@ class SceneView:
         changes size (the panels dock a moment after the page opens; the window is resized), until
         the user moves the view. ``preset_of`` gives the on-screen preset."""
         with self._frames_lock:
-            auto = self._frames.setdefault(
-                client.client_id, _AutoFrame(client, positions=[np.asarray(client.camera.position)]))
+            auto = self._frames.setdefault(client.client_id, _AutoFrame(client))
+            self._remember(np.asarray(client.camera.position, dtype=float))  # its first view
 
         def on_camera(cam: viser.CameraHandle) -> None:
             size = (cam.image_width, cam.image_height)
@@ -443,7 +455,7 @@ class SceneView:
                 if not auto.following:
                     return
                 if not any(np.abs(np.asarray(cam.position) - p).max() <= SAME_VIEW_M
-                           for p in auto.positions):
+                           for p in self._placed):
                     auto.following = False  # the user moved it: theirs now
                     return
                 if size != auto.size:
@@ -457,12 +469,22 @@ class SceneView:
         """(under _frames_lock) Put the tab's camera at the framing for a canvas of ``size``."""
         auto.size = size
         f = self.framing(preset, size if min(size) > 0 else FRAME_FOR_PX)
-        auto.positions = [*auto.positions[-3:], np.asarray(f.position, dtype=float)]
+        self._remember(np.asarray(f.position, dtype=float))
         with client.atomic():
             client.camera.up_direction = (0.0, 0.0, 1.0)
             client.camera.fov = f.fov
             client.camera.position = f.position
             client.camera.look_at = f.look_at
+
+    def placed(self, position: np.ndarray) -> None:
+        """``position`` (m) is a view the server put tabs at (the initial camera new tabs get):
+        a tab reporting it has not been moved by its user."""
+        with self._frames_lock:
+            self._remember(np.asarray(position, dtype=float))
+
+    def _remember(self, position: np.ndarray) -> None:
+        """(under _frames_lock) A position a view was put at (the last few kept)."""
+        self._placed = [*self._placed[-15:], position]
 
     def _on_load(self, _name: str) -> None:
         """Another preset was loaded: the views still framed automatically frame its work space
@@ -595,7 +617,8 @@ class SceneView:
                         > REACH_TOL_MM):
                     q = None
             if q is None:
-                q, _ = ik_pose_over_floor(arm, hand_mm, home, preset.arm.base_position_mm[2])
+                q = start_pose(preset, arm, hand_mm) if restart else ik_pose_over_floor(
+                    arm, hand_mm, home, preset.arm.base_position_mm[2])[0]
         self._q = q
         frames = arm.frames_world_mm(q)
         self.reached = bool(np.linalg.norm(frames[6, :3, 3] - hand_mm) <= REACH_TOL_MM)
