@@ -97,15 +97,18 @@ def _camera_of(client) -> tuple[tuple[int, int], np.ndarray, np.ndarray, float]:
 
 
 def _settled(client, page, hold_s: float = 1.0, timeout_s: float = 60.0) -> None:
-    """Until the tab's reported camera is framed for its canvas (the size it reports is the
-    canvas's size in the page) and stays put for ``hold_s``: the browser then has it."""
+    """Until the tab's reported camera is framed for its canvas (the canvas it reports has the
+    shape of the page's) and stays put for ``hold_s``: the browser then has it."""
     def framed() -> bool:
         try:
             size, pos, _, _ = _camera_of(client)
         except AssertionError:  # viser: no camera message from the tab yet
             return False
         _, _, c_left, c_right, c_top, c_bottom = page.evaluate(_PANEL_EDGES)
-        return abs(size[0] - (c_right - c_left)) <= 1 and abs(size[1] - (c_bottom - c_top)) <= 1
+        # The viewer may render below the page's resolution (a software-WebGL tab does): the
+        # canvas it reports has the page canvas's shape, not always its size.
+        return min(size) > 0 and abs(size[0] / size[1] * (c_bottom - c_top) / (c_right - c_left)
+                                     - 1.0) < 0.01
 
     end = time.monotonic() + timeout_s
     last, since = None, time.monotonic()
@@ -116,7 +119,10 @@ def _settled(client, page, hold_s: float = 1.0, timeout_s: float = 60.0) -> None
         elif time.monotonic() - since >= hold_s:
             return
         time.sleep(0.1)
-    raise AssertionError("the tab's view did not settle on a framing of its canvas")
+    size, pos, _, _ = _camera_of(client)
+    raise AssertionError(f"the tab's view did not settle on a framing of its canvas: it reports "
+                         f"{size} at {pos}, the page's canvas is "
+                         f"{page.evaluate(_PANEL_EDGES)[2:]}")
 
 
 def _check_in_free_area(dash, page, client, when: str) -> None:

@@ -365,6 +365,7 @@ class SceneView:
         # Where tabs' views were put (any tab's: the viewer keeps its camera in the browser's
         # storage, so a new tab of the same browser can start where another was put).
         self._placed: list[np.ndarray] = []
+        self._initial: list[np.ndarray] = []  # the initial camera's (kept however many fits)
         preset = editor.preset
         scene = server.scene
         scene.set_up_direction("+z")
@@ -455,7 +456,7 @@ class SceneView:
                 if not auto.following:
                     return
                 if not any(np.abs(np.asarray(cam.position) - p).max() <= SAME_VIEW_M
-                           for p in self._placed):
+                           for p in (*self._initial, *self._placed)):
                     auto.following = False  # the user moved it: theirs now
                     return
                 if size != auto.size:
@@ -480,7 +481,7 @@ class SceneView:
         """``position`` (m) is a view the server put tabs at (the initial camera new tabs get):
         a tab reporting it has not been moved by its user."""
         with self._frames_lock:
-            self._remember(np.asarray(position, dtype=float))
+            self._initial = [*self._initial[-3:], np.asarray(position, dtype=float)]
 
     def _remember(self, position: np.ndarray) -> None:
         """(under _frames_lock) A position a view was put at (the last few kept)."""
