@@ -44,3 +44,85 @@ def test_the_3d_target_is_on_the_hands_plane_and_on_the_hand_when_the_image_erro
     bound = err[small] * depth / min(cam.fx, cam.fy) / abs(cam.R[2] @ n) + 1e-6
     assert gap.max() < 5.0
     assert (gap <= 1.5 * bound).all()
+
+
+def test_the_viewer_is_above_the_floor_for_every_camera_direction() -> None:
+    from app.gui.widgets.scene import ELEVATION_DEG, view_direction
+
+    lo, hi = np.radians(ELEVATION_DEG)
+    for axis in ([0.94, -0.12, -0.32], [0.0, 0.0, -1.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0],
+                 [0.3, 0.4, -0.87]):
+        d = view_direction(np.asarray(axis) / np.linalg.norm(axis))
+        assert abs(np.linalg.norm(d) - 1.0) < 1e-12
+        assert lo - 1e-9 <= np.arcsin(d[2]) <= hi + 1e-9  # never edge-on, never under the floor
+    # Over a camera looking straight down the viewer looks down steeply (not edge-on).
+    assert np.degrees(np.arcsin(view_direction(np.array([0.0, 0.0, -1.0]))[2])) >= 44.0
+
+
+def test_the_frustum_has_the_stated_depth_at_any_field_of_view(paper) -> None:
+    """viser draws a frustum of volume scale^3 (x y z / 3 with x, y its far half-widths and z its
+    depth, viser's CameraFrustum): the marks framing uses are that frustum."""
+    from app.gui.widgets.scene import FRUSTUM_DEPTH_M, MM, camera_marks_mm, frustum_scale
+
+    from handeye_core.presets import load_builtin
+
+    for cam in (Camera.from_params(paper.camera),  # non-square pixels (fx != fy)
+                Camera.from_params(load_builtin("paper-experiment").camera)):
+        marks = camera_marks_mm(cam) * MM
+        corners = marks[1:5] - marks[0]
+        depth = corners @ cam.R[2]
+        np.testing.assert_allclose(depth, FRUSTUM_DEPTH_M, rtol=1e-9)
+        hx = np.abs(corners @ cam.R[0]).max()
+        hy = np.abs(corners @ cam.R[1]).max()
+        np.testing.assert_allclose(hx * hy * FRUSTUM_DEPTH_M / 3.0, frustum_scale(cam) ** 3,
+                                   rtol=1e-9)
+
+
+def test_the_point_arm_reaches_the_hand_over_the_floor_or_is_marked_out_of_reach(paper) -> None:
+    import viser
+
+    from handeye_core.arm import Arm
+    from handeye_core.presets import load_builtin
+
+    from app.gui.widgets.scene import REACH_TOL_MM, ik_pose_over_floor
+    from app.gui.widgets.ur5 import HOUSINGS_MM, OUT_OF_REACH, UR5View
+
+    for preset in (paper, load_builtin("paper-experiment")):
+        cam, arm = Camera.from_params(preset.camera), Arm.from_params(preset.arm)
+        hand = cam.back_project(preset.robot.start_px, preset.robot.start_depth_mm)
+        home = np.radians(np.asarray(preset.arm.home_deg))
+        q, reached = ik_pose_over_floor(arm, hand, home, preset.arm.base_position_mm[2])
+        frames = arm.frames_world_mm(q)
+        assert reached and np.linalg.norm(frames[6, :3, 3] - hand) <= REACH_TOL_MM
+        # No joint under the floor (from home alone the elbow of paper-simulation's is).
+        assert frames[1:, 2, 3].min() > preset.arm.base_position_mm[2]
+    far = arm.base_position_mm + np.array([3000.0, 0.0, 0.0])
+    assert not arm.reachable(far)
+    q, reached = ik_pose_over_floor(arm, far, home, 0.0)
+    assert not reached
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        view = UR5View(server.scene, "/arm", arm.frames_world_mm(home))
+        assert not view.gap.visible and not view.label.visible
+        view.show(arm.frames_world_mm(q), reached=False, hand_mm=far)
+        assert view.gap.visible and view.label.visible
+        caps = np.asarray(view.node.batched_colors)[: len(HOUSINGS_MM)]
+        assert (caps == OUT_OF_REACH).all()
+        np.testing.assert_allclose(np.asarray(view.gap.points)[0, 1], far * 0.001, rtol=1e-6)
+        assert view.node.opacity is None  # solid
+    finally:
+        server.stop()
+
+
+def test_the_legend_names_what_is_drawn() -> None:
+    from app.gui.panels.live import legend_markdown
+
+    point = legend_markdown("point", "projection", False, True)
+    assert "pale" not in point and "see-through" not in point
+    assert "IK" in point and "compared run" not in point and "out of reach" not in point
+    assert "lost frames" not in point and "frustum" in point and "floor" in point
+    assert "joint angles, resolved rate" in legend_markdown("arm")
+    assert "MuJoCo" in legend_markdown("mujoco")
+    assert "compared run" in legend_markdown(compared=True)
+    assert "out of reach" in legend_markdown(reached=False)
+    assert "lost frames" in legend_markdown(measure="image")

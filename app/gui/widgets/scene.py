@@ -324,7 +324,12 @@ def frustum_scale(camera: Camera, depth_m: float = FRUSTUM_DEPTH_M) -> float:
     at every field of view (its depth is ``scale / cbrt(tan(fov/2)^2 aspect / 3)``), so a
     narrow camera would get a long one."""
     t = np.tan(camera.fov_y_rad / 2.0)
-    return float(depth_m * np.cbrt(t * t * (camera.width / camera.height) / 3.0))
+    return float(depth_m * np.cbrt(t * t * frustum_aspect(camera) / 3.0))
+
+
+def frustum_aspect(camera: Camera) -> float:
+    """The frustum's width over height as the camera sees (pixels need not be square)."""
+    return float((camera.width / camera.fx) / (camera.height / camera.fy))
 
 
 def camera_marks_mm(camera: Camera) -> np.ndarray:
@@ -401,7 +406,7 @@ class SceneView:
         self.gizmo = scene.add_transform_controls(
             "/camera", scale=GIZMO_SCALE_M, wxyz=wxyz_of(R_cw), position=centre * MM)
         self.frustum = scene.add_camera_frustum(
-            "/camera/frustum", fov=cam.fov_y_rad, aspect=cam.width / cam.height,
+            "/camera/frustum", fov=cam.fov_y_rad, aspect=frustum_aspect(cam),
             scale=frustum_scale(cam),
             thickness=0.004, image=mirrored(frustum_image), color=FRUSTUM_COLOR, jpeg_quality=85)
         self.gizmo.on_update(self._on_gizmo)
@@ -539,7 +544,7 @@ class SceneView:
         self.gizmo.wxyz = wxyz_of(R_cw)
         self.gizmo.position = centre * MM
         self.frustum.fov = cam.fov_y_rad
-        self.frustum.aspect = cam.width / cam.height
+        self.frustum.aspect = frustum_aspect(cam)
         self.frustum.scale = frustum_scale(cam)
 
     def _show_start(self, preset: Preset) -> None:
