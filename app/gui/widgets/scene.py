@@ -455,9 +455,12 @@ class SceneView:
             auto = self._frames.setdefault(client.client_id, _AutoFrame(client))
             self._remember(np.asarray(client.camera.position, dtype=float))  # its first view
 
-        def on_camera(cam: viser.CameraHandle) -> None:
-            size = (cam.image_width, cam.image_height)
+        def on_camera(_cam: viser.CameraHandle) -> None:
             with self._frames_lock:
+                # The camera's state now, read under the lock: a report handled on another
+                # thread meanwhile must not be undone with the size it replaced.
+                cam = client.camera
+                size = (cam.image_width, cam.image_height)
                 if not auto.following:
                     return
                 if not any(np.abs(np.asarray(cam.position) - p).max() <= SAME_VIEW_M
