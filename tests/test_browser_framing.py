@@ -26,7 +26,8 @@ SIZES = ((1280, 800), (1920, 1080), (2560, 1440))
 #: The scene's bounding box spans at least this fraction of the free area, across or down (the
 #: framing aims at 0.82; a view framed for the 1280 x 800 canvas spans under half of 1920's).
 MIN_FILL = 0.6
-PRESETS = sorted(p.stem for p in (Path(__file__).resolve().parent.parent / "presets").glob("*.toml"))
+PRESETS = sorted(p.stem for p in
+                 (Path(__file__).resolve().parent.parent / "presets").glob("*.toml"))
 
 # The panels' inner edges in the page: the Live panel (holds "Image plane") and the main panel
 # (holds "Fit view"), each the outermost ancestor narrower than half the window; and the 3D

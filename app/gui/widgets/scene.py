@@ -1,4 +1,4 @@
-"""The 3D scene: floor and grid, the UR5 (widgets/ur5.py), hand and target with trails, camera frustum.
+"""The 3D scene: floor, the UR5 (widgets/ur5.py), hand and target with trails, camera frustum.
 
 The hand is a cyan ball, the target an orange ring facing the camera (the image view's symbols)
 drawn where the hand must be for the camera to see it on target: the target's back-projection onto

@@ -2,10 +2,10 @@
 
 The geometry is the model's own: the links join the origins of the DH frames the simulation
 uses (handeye_core.arm's table, through ``Arm.frames_world_mm``), and each joint housing is a
-cylinder on its joint's axis (z of the DH frame before it). The radii are Universal Robots' published sizes (UR5 data sheet: base 149 mm
-across; size-3 joints for base, shoulder and elbow, size-1 for the wrists; the upper arm and
-forearm tubes about 85 and 75 mm across). Colours are UR's: light-blue joint caps on silver
-aluminium, a dark tool flange.
+cylinder on its joint's axis (z of the DH frame before it). The radii are Universal Robots'
+published sizes (UR5 data sheet: base 149 mm across; size-3 joints for base, shoulder and elbow,
+size-1 for the wrists; the upper arm and forearm tubes about 85 and 75 mm across). Colours are
+UR's, a shade darker: light-blue joint caps on silver aluminium, a dark tool flange.
 
 One batched mesh (a unit cylinder, one instance per housing and per link) is updated per frame,
 so the arm costs one scene message. The arm is drawn solid in every kinematics: simulated (arm,
