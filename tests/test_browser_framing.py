@@ -79,7 +79,7 @@ def scene_points_m(dash) -> dict[str, np.ndarray]:
     """Every drawn object's points, scene metres, from the nodes the server sent."""
     from handeye_core.camera import Camera
 
-    from app.gui.widgets.scene import MM, camera_marks_mm
+    from app.gui.widgets.scene_geometry import MM, camera_marks_mm
 
     sc = dash.scene
     cam = Camera.from_params(dash.editor.preset.camera)
@@ -127,7 +127,7 @@ def _settled(client, page, hold_s: float = 1.0, timeout_s: float = 60.0) -> None
 
 
 def _check_in_free_area(dash, page, client, when: str) -> None:
-    from app.gui.widgets.scene import project_ndc
+    from app.gui.widgets.scene_geometry import project_ndc
 
     left, right, c_left, c_right, c_top, c_bottom = page.evaluate(_PANEL_EDGES)
     # The 3D canvas is the free area: between the panels, not under them.

@@ -193,8 +193,8 @@ APP_LAYERS: tuple[tuple[str, ...], ...] = (
 )
 APP_LAYER_OF = {name: i for i, layer in enumerate(APP_LAYERS) for name in layer}
 #: No module of app/ is longer than this many lines (a file near it is split by job first;
-#: the longest, gui/widgets/scene.py, is 452).
-APP_MAX_LINES = 460
+#: the longest, runtime/cluster.py, is 421).
+APP_MAX_LINES = 440
 
 
 def _app_modules() -> list[Path]:

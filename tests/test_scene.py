@@ -9,7 +9,7 @@ from handeye_core.plant import motion_plane_normal
 from handeye_core.sim import Simulation
 from handeye_core.trace import INDEX
 
-from app.gui.widgets.scene import target_on_hand_plane
+from app.gui.widgets.scene_geometry import target_on_hand_plane
 
 _W = [INDEX["w_x"], INDEX["w_y"], INDEX["w_z"]]
 _P = [INDEX["p_x"], INDEX["p_y"]]
@@ -47,7 +47,7 @@ def test_the_3d_target_is_on_the_hands_plane_and_on_the_hand_when_the_image_erro
 
 
 def test_the_viewer_is_above_the_floor_for_every_camera_direction() -> None:
-    from app.gui.widgets.scene import ELEVATION_DEG, view_direction
+    from app.gui.widgets.scene_geometry import ELEVATION_DEG, view_direction
 
     lo, hi = np.radians(ELEVATION_DEG)
     for axis in ([0.94, -0.12, -0.32], [0.0, 0.0, -1.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0],
@@ -62,7 +62,7 @@ def test_the_viewer_is_above_the_floor_for_every_camera_direction() -> None:
 def test_the_frustum_has_the_stated_depth_at_any_field_of_view(paper) -> None:
     """viser draws a frustum of volume scale^3 (x y z / 3 with x, y its far half-widths and z its
     depth, viser's CameraFrustum): the marks framing uses are that frustum."""
-    from app.gui.widgets.scene import FRUSTUM_DEPTH_M, MM, camera_marks_mm, frustum_scale
+    from app.gui.widgets.scene_geometry import FRUSTUM_DEPTH_M, MM, camera_marks_mm, frustum_scale
 
     from handeye_core.presets import load_builtin
 
@@ -84,7 +84,7 @@ def test_the_point_arm_reaches_the_hand_over_the_floor_or_is_marked_out_of_reach
     from handeye_core.arm import Arm
     from handeye_core.presets import load_builtin
 
-    from app.gui.widgets.scene import REACH_TOL_MM, ik_pose_over_floor
+    from app.gui.widgets.scene_geometry import REACH_TOL_MM, ik_pose_over_floor
     from app.gui.widgets.ur5 import HOUSINGS_MM, OUT_OF_REACH, UR5View
 
     for preset in (paper, load_builtin("paper-experiment")):

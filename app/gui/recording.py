@@ -30,7 +30,8 @@ from handeye_core.status import RunStatus
 from handeye_core.trace import INDEX
 
 from app.gui.widgets.image_view import ImageView
-from app.gui.widgets.scene import HAND_COLOR, MM, TARGET_COLOR, SceneView, segments
+from app.gui.widgets.scene import HAND_COLOR, TARGET_COLOR, SceneView
+from app.gui.widgets.scene_geometry import MM, segments
 from app.server.viser_api import viewer_html
 from app.runtime.editor import PresetEditor
 from app.runtime.runner import Runner, RunView

@@ -38,7 +38,8 @@ from app.gui.panels.gains import GainsPanel
 from app.gui.widgets.charts import scales, series
 from app.gui.widgets.image_view import ImageView
 from app.gui.widgets.notify import notify
-from app.gui.widgets.scene import MM, SceneView
+from app.gui.widgets.scene import SceneView
+from app.gui.widgets.scene_geometry import MM
 from app.rig.loop import RIG_COLUMNS, RIG_INDEX, CommandInfo
 from app.runtime.editor import PresetEditor
 

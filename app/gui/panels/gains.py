@@ -77,7 +77,6 @@ class GainsPanel:
         self.diff = gui.add_markdown("")
         self.kind = add_control(gui, editor, ControllerParams, "kind", "controller.kind",
                                 label="Controller")
-        self.bandwidths = gui.add_markdown("")  # read-only: bandwidths.py
         # The axes side by side as tabs, and in each the ADRC's blocks as tabs again: the Y axis
         # is one click away, and the longest block (ESO) fits under the run controls and the tab
         # bar at 1280 x 800, so Play / Pause never scroll away while gains are worked.
@@ -104,6 +103,9 @@ class GainsPanel:
                 self.baseline_controls.update(add_model_controls(gui, editor, model, table,
                                                                  keys=self._keys))
             self.baseline_folders[kind] = folder
+        # read-only (bandwidths.py), under the gains: above them it pushed the ESO block's last
+        # control under the fold at 1280 x 800
+        self.bandwidths = gui.add_markdown("")
         self.link.on_update(self._on_link)
         editor.add_listener(self.sync)
         self.sync(editor.preset)
