@@ -36,8 +36,9 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("sim", "plant", "batch", "execution", "controller", "export"),  # drivers: one run, a batch,
     # chunks for executors, a law stepped in the user's own loop and written as C
     ("expect", "session", "sweep", "poses"),  # jobs, each with its own check
-    ("tune", "study", "margins", "frequency"),  # jobs built on a sweep; margins: k-sections of
-    # batches; frequency: the Bode sweep, and the LADRC's analytic loop in python-control
+    ("tune", "study", "margins", "frequency", "certificate"),  # jobs built on a sweep; margins:
+    # k-sections of batches; frequency: the Bode sweep, and the LADRC's analytic loop in
+    # python-control; certificate: the ADRC's sector LMI (cvxpy, SCS) beside the margins
     ("robust",),  # a tune over the study's poses
 )
 LAYER_OF = {name: i for i, layer in enumerate(LAYERS) for name in layer}
