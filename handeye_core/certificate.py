@@ -438,5 +438,26 @@ def _range(preset: Preset, kind: str, claim: str, e_px: float | None, ok, lo_n: 
                        reach_px, 1 + lt + ht, time.perf_counter() - t0, "", details)
 
 
-__all__ = ["Certificate", "LurieModel", "Solved", "adrc_model", "certify", "check_e",
+def largest_e(preset: Preset, lo_px: float = 1e-3, hi_px: float = 1e3,
+              ratio: float = 2.0 ** 0.25) -> float | None:
+    """The largest E (px, on a geometric grid of ``ratio`` from ``lo_px``) at which the ADRC's
+    own gains are certified (None: not even at ``lo_px``); bisection, as :func:`certify`'s."""
+    n = max(0, math.floor(math.log(hi_px / lo_px) / math.log(ratio) + 1e-9))
+
+    def e_at(i: int) -> float:
+        return _nice(lo_px * ratio ** i)
+
+    def ok(e: float) -> bool:
+        model = adrc_model(preset, e)
+        if np.max(np.abs(np.linalg.eigvals(linear_map(model, model.k2)))) >= 1.0:
+            return False
+        return solve(model).feasible
+
+    if not ok(e_at(0)):
+        return None
+    held, _, _ = _bisect(ok, n, e_at)
+    return e_at(held)
+
+
+__all__ = ["largest_e", "Certificate", "LurieModel", "Solved", "adrc_model", "certify", "check_e",
            "fal_sector", "ladrc_stable", "reach", "solve"]
