@@ -36,16 +36,19 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, get_args
 
 import numpy as np
 
 from .frequency import _hand_frame, nominal_jacobian
 from .margins import FACTOR_END, RATIO
-from .params import JACOBIAN_MAX, Preset
+from .params import JACOBIAN_MAX, LadrcParams, Preset
 from .sweep import with_values
 
 AXES = ("x", "y")
+#: The LADRC observer's discretisations (controller.ladrc.discretisation), compared side by side.
+DISCRETISATIONS: tuple[str, ...] = get_args(
+    LadrcParams.model_fields["discretisation"].annotation)
 #: The fal()s of one axis and substep, in the order of eq. 12: (name, alpha key, delta key).
 FALS = (("td", "alpha0", "delta0"), ("eso_z2", "alpha1", "delta1"),
         ("eso_z3", "alpha2", "delta2"), ("nlsef", "alpha", "delta"))
@@ -459,5 +462,5 @@ def largest_e(preset: Preset, lo_px: float = 1e-3, hi_px: float = 1e3,
     return e_at(held)
 
 
-__all__ = ["largest_e", "Certificate", "LurieModel", "Solved", "adrc_model", "certify", "check_e",
+__all__ = ["DISCRETISATIONS", "largest_e", "Certificate", "LurieModel", "Solved", "adrc_model", "certify", "check_e",
            "fal_sector", "ladrc_stable", "reach", "solve"]

@@ -84,3 +84,22 @@ def test_off_computes_nothing_and_a_search_too_large_is_refused(live: Dashboard)
     assert "not computed" in m.state.content and m.live.counts.sent == sent
     m.steady.value = 1.5
     wait_for(lambda: _up_to_date(live), timeout_s=60, what="the margins of the good window")
+
+
+def test_the_certificate_and_both_ladrc_observers_are_shown_beside_the_margins(
+        live: Dashboard) -> None:
+    """Below the margins: the LADRC's exact certificate beside the measured Ĵ factor range, and
+    the margins with the zoh observer, equal to a search of that preset computed apart."""
+    from handeye_core.certificate import certify
+
+    m = live.margins
+    wait_for(lambda: _up_to_date(live) and m.live_cert.up_to_date and m.cert_result is not None
+             and "computing" not in m.cert.content, timeout_s=180, what="the certificate")
+    assert m.cert.visible and "Certificate** (exact)" in m.cert.content
+    lo, hi = certify(live.editor.preset, M.DEFAULT_BAND_PX).jhat_factor
+    assert f"{lo:.4g} – {hi:.4g}" in m.cert.content
+    assert "zoh" in m.cert.content and "euler (preset)" in m.cert.content
+    apart = M.search(with_values(live.editor.preset, {
+        "scenario.duration_s": 3.0, "controller.ladrc.discretisation": "zoh"})).to_dict()
+    assert m.cert_result.other["zoh"]["delay_frames_max"] == apart["delay_frames_max"]
+    assert m.cert_result.other["zoh"]["jhat_factor"] == apart["jhat_factor"]

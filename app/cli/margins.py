@@ -20,24 +20,19 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import Any, get_args
+from typing import Any
 
-from handeye_core.certificate import certify, check_e
+from handeye_core.certificate import DISCRETISATIONS, certify, check_e
 from handeye_core.limits import MAX_JOB_STEPS
 from handeye_core.margins import (DEFAULT_BAND_PX, DEFAULT_CANDIDATES, DEFAULT_DIRECTIONS, NAMES,
                                   Margin, MarginResult, MarginSpec, check, search)
-from handeye_core.params import LadrcParams, Preset
+from handeye_core.params import Preset
 from handeye_core.sweep import with_values
 
 from app.cli.args import number
 from app.cli.limits import BATCH_STEPS_PER_S, check_size, size_label, weighted_steps
 from app.cli.scaffold import (LongJob, add_preset_arguments, ctrl_c_flag, progress_bar,
                               resolve_preset)
-
-
-#: The LADRC observer's discretisations (controller.ladrc.discretisation), compared side by side.
-DISCRETISATIONS: tuple[str, ...] = get_args(
-    LadrcParams.model_fields["discretisation"].annotation)
 
 
 def add_margins_arguments(p: argparse.ArgumentParser) -> None:

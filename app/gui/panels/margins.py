@@ -8,6 +8,10 @@ for it. The search runs the preset for ``metrics.settle_s`` + the folder's stead
 robustness map does), so what it shows is ``margins PRESET --set scenario.duration_s=L`` at that
 length L, and the table says so. A search too large, or a preset that does not hold the rule
 itself, is said in one line and nothing is shown as margins.
+
+Below the table, from a second worker (so that the margins are not held up): the stability
+certificate (handeye_core/certificate.py, at E = the band) beside the measured Ĵ factor range, and
+for the LADRC the margins with each observer discretisation side by side.
 """
 
 from __future__ import annotations
@@ -24,7 +28,8 @@ from handeye_core.sweep import with_values
 
 from app.gui.widgets.notify import notify
 from app.runtime.editor import PresetEditor
-from app.runtime.live_margins import LiveMargins, MarginsResult
+from app.runtime.live_margins import (CertificateResult, LiveCertificate, LiveMargins,
+                                      MarginsResult)
 
 #: Seconds of steady window after metrics.settle_s each run of the search lasts.
 DEFAULT_STEADY_S = 5.0
@@ -69,6 +74,43 @@ def margins_table(m: dict[str, Any], length_s: float) -> str:
               f"scenario.duration_s={length_s:g}` gives the same.")
 
 
+def _range(v: Any) -> str:
+    return "none" if v is None else f"{_num(v[0])} – {_num(v[1])}"
+
+
+def certificate_markdown(cert: dict[str, Any], measured: Any) -> str:
+    """The certificate beside the measured Ĵ factor range, and what it claims."""
+    if cert["kind"] == "none":
+        return f"**Certificate**: none ({cert['reason']})"
+    e = f" at E = {cert['e_px']:g} px" if cert["e_px"] is not None else ""
+    got = (f"Ĵ factor **{_range(cert['jhat_factor'])}**" if cert["jhat_factor"] is not None
+           else f"**none** ({cert['reason']})")
+    reach = (f"; a start at rest within {cert['reach_px']:.3g} px converges"
+             if cert.get("reach_px") is not None else "")
+    return (f"**Certificate** ({cert['kind']}){e}: {got} · measured {_range(measured)}  \n"
+            f"{cert['claim']}{reach}")
+
+
+def discretisations_table(own: str, mine: dict[str, Any], other: dict[str, Any]) -> str:
+    """The LADRC's margins with each observer discretisation, side by side."""
+    cols = [own] + list(other)
+    head = "| margin | " + " | ".join(f"{d} (preset)" if d == own else d for d in cols) + " |"
+    rows = [head, "|---|" + "---|" * len(cols)]
+    for n in NAMES:
+        if n not in mine["details"]:
+            continue
+        cells = []
+        for d in cols:
+            m = mine if d == own else other[d]
+            if isinstance(m, str):
+                cells.append(m)
+                continue
+            v = m[n]
+            cells.append(_range(v) if isinstance(v, list) else _num(v))
+        rows.append(f"| {LABELS[n][0]} ({LABELS[n][1]}) | " + " | ".join(cells) + " |")
+    return "\n".join(rows)
+
+
 class MarginsPanel:
     """The folder's controls, the margins table and its state line."""
 
@@ -84,11 +126,14 @@ class MarginsPanel:
         self.steady = gui.add_number("Margins steady window s", DEFAULT_STEADY_S, min=0.1,
                                      hint="each run of the search lasts metrics.settle_s + this")
         self.table = gui.add_markdown("", visible=False)
+        self.cert = gui.add_markdown("", visible=False)
         self.state = gui.add_markdown("Margins: off" if not enabled else
                                       "Margins: **updating…**")
         self.result: MarginsResult | None = None
+        self.cert_result: CertificateResult | None = None
         self.problem = ""
         self.live = LiveMargins(self._show, self._error)
+        self.live_cert = LiveCertificate(self._show_cert, self._error)
         editor.add_listener(lambda p: self.request(p))
         for handle in (self.band, self.steady, self.enabled):
             handle.on_update(lambda e: self._control_changed(e.client))
@@ -125,13 +170,18 @@ class MarginsPanel:
             short, spec = self.job(preset)
         except PresetError as exc:
             self.live.cancel()
+            self.live_cert.cancel()
             self.problem = "; ".join(exc.problems)
             self.table.visible = False
+            self.cert.visible = False
             self.state.content = f"Margins: **not computed**: {self.problem}"
             return None
         self.problem = ""
         rid = self.live.submit_margins(short, spec, MAX_LIVE_STEPS)
+        self.live_cert.submit_certificate(preset or self.editor.preset, short, spec,
+                                          spec.band_px, MAX_LIVE_STEPS)
         self.state.content = self._line("**updating…**")
+        self._draw_cert()
         return rid
 
     def _control_changed(self, client: Any) -> None:
@@ -139,7 +189,9 @@ class MarginsPanel:
             return
         if not self.enabled.value:
             self.live.cancel()
+            self.live_cert.cancel()
             self.table.visible = False
+            self.cert.visible = False
             self.state.content = "Margins: off"
             return
         if self.request() is None and self.problem:
@@ -167,12 +219,39 @@ class MarginsPanel:
             self.table.visible = True
         self.state.content = self._line("**up to date**" if self.live.up_to_date
                                         else "**updating…**")
+        self._draw_cert()
+
+    def _show_cert(self, r: CertificateResult) -> None:
+        if not self.enabled.value:
+            return
+        self.cert_result = r
+        self._draw_cert()
+
+    def _draw_cert(self) -> None:
+        """The certificate and (LADRC) the other observer's margins, once both the margins and
+        the certificate of the newest request are in; "computing" until then."""
+        r, c = self.result, self.cert_result
+        if r is None or r.problem or not self.table.visible:
+            self.cert.visible = False
+            return
+        if c is None or not self.live_cert.up_to_date:
+            self.cert.content = "**Certificate**: computing…"
+        else:
+            measured = r.margins.get("jhat_factor")
+            text = certificate_markdown(c.certificate, measured)
+            if c.other:
+                own = self.editor.preset.controller.ladrc.discretisation
+                text += "\n\n" + discretisations_table(own, r.margins, c.other)
+            self.cert.content = text + f"\n\n({c.compute_s:.1f} s)"
+        self.cert.visible = True
 
     def _error(self, text: str) -> None:
         self.state.content = f"Margins: **failed**: {text}"
 
     def close(self) -> None:
         self.live.close()
+        self.live_cert.close()
 
 
-__all__ = ["DEFAULT_STEADY_S", "MAX_LIVE_STEPS", "MarginsPanel", "margins_table"]
+__all__ = ["DEFAULT_STEADY_S", "MAX_LIVE_STEPS", "MarginsPanel", "certificate_markdown",
+           "discretisations_table", "margins_table"]
