@@ -141,6 +141,14 @@ def test_report_margins_hold_at_their_values_and_a_preset_without_is_said(tmp_pa
         m = Simulation(p, record=False).run().metrics
         assert (m.status == "finished" and m.catch_up_s is not None
                 and max(m.steady_rms_px) <= 5.0) is ok
+    from handeye_core.certificate import certify
+
+    apart = json.loads(json.dumps(certify(base, 5.0).to_dict()))
+    for d in (apart, ladrc["certificate"]):
+        d.pop("elapsed_s")
+    assert ladrc["certificate"] == apart
     page = (out / "index.html").read_text(encoding="utf-8")
     assert "Margins of the nonlinear loop" in page and "does not hold the rule itself" in page
+    lo, hi = ladrc["certificate"]["jhat_factor"]
+    assert f"{lo:.4g} – {hi:.4g} (exact)" in page
     assert all((out / ref).exists() for ref in local_refs(out / "index.html"))

@@ -68,11 +68,16 @@ def _report_jobs(args: argparse.Namespace):
 
 
 def _margins_of(preset) -> dict:
-    """The JSON of a preset's margin search, or the one line saying why it has none."""
+    """The JSON of a preset's margin search with its stability certificate at E = the band
+    (handeye_core/certificate.py), or the one line saying why it has none."""
+    from handeye_core.certificate import certify
+
     try:
-        return margins.search(preset).to_dict()
+        out = margins.search(preset).to_dict()
     except margins.BaseFails as exc:
         return {"problem": "; ".join(exc.problems)}
+    out["certificate"] = certify(preset, out["band_px"]).to_dict()
+    return out
 
 
 def cmd_report(args: argparse.Namespace) -> int:

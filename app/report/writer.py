@@ -157,6 +157,17 @@ _SHOWN = (("status", "status"), ("catch_up_s", "catch-up (s)"),
           ("steps", "steps"))
 
 
+def _certificate_cell(cert: dict | None) -> str:
+    """A run's certified Ĵ factor range in words ("-" when none was asked)."""
+    if cert is None:
+        return "-"
+    if cert["jhat_factor"] is None:
+        return f"none: {cert['reason']}"
+    lo, hi = cert["jhat_factor"]
+    at = f" at E = {cert['e_px']:g} px" if cert["e_px"] is not None else ""
+    return f"{lo:.4g} – {hi:.4g} ({cert['kind']}{at})"
+
+
 def _margins_html(runs: Sequence[Run]) -> str:
     """The table of the runs' margins: each value, and where it first fails."""
     from handeye_core.margins import NAMES
@@ -166,14 +177,16 @@ def _margins_html(runs: Sequence[Run]) -> str:
            "preset's own, at which a run still finishes, catches up and holds its worse-axis "
            "steady RMS within the band; in brackets the next value of the grid, which does not "
            "(<code>handeye-dashboard margins</code>; all of it in "
-           "<a href='margins.json'>margins.json</a>).</p><table><tr><th>run</th>"
-           + "".join(f"<th>{e(n)}</th>" for n in NAMES) + "</tr>"]
+           "<a href='margins.json'>margins.json</a>). The certificate: the Ĵ factor range of "
+           "the local stability certificate (the ADRC's sector LMI at E = the band, the LADRC's "
+           "exact linear check; it claims stability, not the band).</p><table><tr><th>run</th>"
+           + "".join(f"<th>{e(n)}</th>" for n in NAMES) + "<th>certificate</th></tr>"]
     for r in runs:
         m = r.margins
         if m is None:
             continue
         if "problem" in m:
-            out.append(f"<tr><td>{e(r.label)}</td><td colspan='{len(NAMES)}'>"
+            out.append(f"<tr><td>{e(r.label)}</td><td colspan='{len(NAMES) + 1}'>"
                        f"{e(m['problem'])}</td></tr>")
             continue
         cells = []
@@ -186,6 +199,7 @@ def _margins_html(runs: Sequence[Run]) -> str:
                      else [(d["value"], d["outside"])])
             cells.append(" – ".join(f"{v:.4g} ({'end' if o is None else f'{o:.4g}'})"
                                     for v, o in pairs))
+        cells.append(_certificate_cell(m.get("certificate")))
         out.append(f"<tr><td>{e(r.label)}</td>" + "".join(f"<td>{e(c)}</td>" for c in cells)
                    + "</tr>")
     out.append("</table>")
