@@ -52,8 +52,12 @@ def test_a_typed_gain_re_measures_the_view_and_the_bandwidths_show_it(app, page)
         chart = page.get_by_text(title, exact=True).first
         chart.wait_for(state="attached")
         canvas = chart.locator("xpath=ancestor::div[.//canvas][1]//canvas").first
-        box = canvas.bounding_box()
-        assert box is not None and box["width"] > 100 and box["height"] > 50
+
+        def drawn() -> bool:  # laid out: under load uPlot sizes its canvas a moment later
+            box = canvas.bounding_box()
+            return box is not None and box["width"] > 100 and box["height"] > 50
+
+        wait_for(drawn, timeout_s=30, what=f"the chart {title!r} drawn")
     tab = page.get_by_role("tab", name="Gains", exact=True)
     click_until(tab, lambda: tab.get_attribute("aria-selected") == "true", what="the Gains tab")
     box = by_id(page, dash.gains.baseline_controls["controller.ladrc.x.omega_c"].handles[0])

@@ -172,10 +172,11 @@ class RigPage:
         if why:
             notify(event.client, "Not armed", why, ok=False)
 
-    def _on_disconnect(self, client: viser.ClientHandle) -> None:
-        self.scene.forget_tab(client.client_id)
-        if not self.server.get_clients() and self.loop.armed:
+    def _on_disconnect(self, client: viser.ClientHandle | None) -> None:
+        if not self.server.get_clients() and self.loop.armed:  # the arm first
             self.loop.stop("the last browser tab closed")
+        if client is not None:
+            self.scene.forget_tab(client.client_id)
 
     def _on_record(self, event: viser.GuiEvent) -> None:
         if self._writer is None:
