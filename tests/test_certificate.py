@@ -139,7 +139,9 @@ def test_other_laws_say_what_they_get():
 
 def test_the_ladrcs_exact_range_is_where_the_kernel_loop_stops_decaying():
     """Inside the exact range (its ends pulled in by 10 %) a 1 px start decays in the kernel;
-    outside (10 % beyond the first failing factor) it grows."""
+    10 % below the low end it grows. The high end is a slow mode (spectral radius 1 + 5e-6 per
+    1 ms frame at 1.1 x: a time constant of minutes) that a run of seconds cannot show, so there
+    the kernel is only checked to decay inside, and the radius to pass 1 outside."""
     p = load_builtin("ladrc-circle")
     cert = C.certify(p, 5.0)
     lo, hi = cert.jhat_factor
@@ -152,7 +154,9 @@ def test_the_ladrcs_exact_range_is_where_the_kernel_loop_stops_decaying():
         return float(np.max(np.abs(err[-200:])) / np.max(np.abs(err[:200])))
 
     assert growth(lo * 1.1) < 1.0 and growth(hi / 1.1) < 1.0
-    assert growth(cert.outside[0] / 1.1) > 1.0 and growth(cert.outside[1] * 1.1) > 1.0
+    assert growth(cert.outside[0] / 1.1) > 1.0
+    stable, rho = C.ladrc_stable(p, cert.outside[1] * 1.1)
+    assert not stable and 1.0 < rho < 1.0 + 1e-4
 
 
 def test_cli_shows_the_certificate_and_both_ladrc_observers(capsys):
