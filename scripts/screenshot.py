@@ -59,7 +59,7 @@ def shoot(browser, names: list[str], sizes: list[tuple[int, int]], folder: Path 
     preset, one size) or as ``folder/NAME-WxH.png``. Each further preset is loaded as the Presets
     tab's Load does, which frames every tab's view for it as a first view is."""
     from app.gui.dashboard import Dashboard
-    from app.runtime.origin import start_server
+    from app.server.origin import start_server
     from devtools.chromium import open_dashboard
     from handeye_core.presets import load_builtin
 
