@@ -152,6 +152,22 @@ def _check_in_free_area(dash, page, client, when: str) -> None:
     assert fill >= MIN_FILL, f"the scene spans only {fill:.0%} of the free area {when}"
 
 
+def _settles_in_free_area(dash, page, client, when: str, timeout_s: float = 30.0) -> None:
+    """:func:`_check_in_free_area` once the tab's view has settled; a Load's new framing can
+    reach a loaded machine's tab after the old one held still for a second, so a view that is
+    not yet in the free area is given until ``timeout_s`` to become so."""
+    end = time.monotonic() + timeout_s
+    while True:
+        _settled(client, page)
+        try:
+            _check_in_free_area(dash, page, client, when)
+            return
+        except AssertionError:
+            if time.monotonic() > end:
+                raise
+            time.sleep(0.5)
+
+
 def _load(dash, name: str) -> None:
     from handeye_core.presets import load_builtin
 
@@ -170,9 +186,8 @@ def test_every_preset_is_framed_in_every_window_size(app, tabs) -> None:
         if name != "paper-simulation":
             _load(dash, name)
         for size, page, client in tabs:
-            _settled(client, page)
             when = f"for {name} in a {size[0]}x{size[1]} window"
-            _check_in_free_area(dash, page, client, when)
+            _settles_in_free_area(dash, page, client, when)
             assert dash.scene.arm.node.opacity is None, f"the arm is see-through {when}"
 
 
@@ -188,10 +203,9 @@ def test_a_moved_view_stays_on_load_and_fit_view_frames_it_again(app, tabs) -> N
     # The browser's report of the moved camera (a report replaces the camera's state).
     wait_for(lambda: client.camera.update_timestamp != set_at, 60, "the tab to report the move")
     _load(dash, "paper-experiment")
-    _settled(other, other_page)  # an untouched view frames the loaded preset ...
-    _check_in_free_area(dash, other_page, other, "after a Load")
+    _settles_in_free_area(dash, other_page, other, "after a Load")  # an untouched view
+    # frames the loaded preset ...
     assert np.allclose(client.camera.position, (3.0, 3.0, 0.2), atol=1e-6)  # ... a moved one stays
     page.get_by_role("button", name="Fit view", exact=True).click()
     wait_for(lambda: abs(client.camera.position[0] - 3.0) > 1e-3, what="Fit view")
-    _settled(client, page)
-    _check_in_free_area(dash, page, client, "after Fit view")
+    _settles_in_free_area(dash, page, client, "after Fit view")
