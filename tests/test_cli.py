@@ -8,6 +8,7 @@ import os
 import subprocess
 import sys
 import venv
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -130,6 +131,13 @@ def test_wheel_install_finds_builtin_presets_outside_the_repo(tmp_path):
     venv.create(env_dir, system_site_packages=False, with_pip=False)
     py = env_dir / "bin" / "python"
     wheel = next(wheels.glob("handeye-*.whl"))
+    # Every module of the two packages is in the wheel (a subpackage missing from pyproject's
+    # list installs without error and fails only when the dashboard imports it).
+    with zipfile.ZipFile(wheel) as whl:
+        packed = set(whl.namelist())
+    sources = {str(f.relative_to(REPO)) for pkg in ("app", "handeye_core")
+               for f in (REPO / pkg).rglob("*.py") if "__pycache__" not in f.parts}
+    assert sources - packed == set(), "modules left out of the wheel (pyproject's packages)"
     res = subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install",
                           "--no-input", str(wheel)], capture_output=True, text=True)
     if res.returncode != 0:
