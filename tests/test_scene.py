@@ -78,6 +78,35 @@ def test_the_frustum_has_the_stated_depth_at_any_field_of_view(paper) -> None:
                                    rtol=1e-9)
 
 
+def test_a_warm_start_that_carried_a_joint_under_the_floor_is_left_for_a_pose_over_it(
+        paper) -> None:
+    """The frame-to-frame pose (follow_pose) keeps the warm-started IK only while it clears the
+    floor: from a last pose reaching the hand with the elbow under the floor (paper-simulation's
+    IK from home), the next pose still reaches the hand and has every joint over the floor."""
+    from handeye_core.arm import Arm
+
+    from app.gui.widgets.scene_geometry import REACH_TOL_MM, follow_pose
+
+    cam, arm = Camera.from_params(paper.camera), Arm.from_params(paper.arm)
+    hand = cam.back_project(paper.robot.start_px, paper.robot.start_depth_mm)
+    home = np.radians(np.asarray(paper.arm.home_deg))
+    floor = paper.arm.base_position_mm[2]
+    under, _ = arm.solve(hand, home)
+    frames = arm.frames_world_mm(under)
+    assert np.linalg.norm(frames[6, :3, 3] - hand) <= REACH_TOL_MM
+    assert frames[1:, 2, 3].min() < floor - 100.0  # the case: reached, the elbow under
+    warm, _ = arm.solve(hand, under)  # the plain warm start stays there
+    assert arm.frames_world_mm(warm)[1:, 2, 3].min() < floor
+    frames = arm.frames_world_mm(follow_pose(arm, hand, under, home, floor))
+    assert np.linalg.norm(frames[6, :3, 3] - hand) <= REACH_TOL_MM
+    assert frames[1:, 2, 3].min() > floor
+    # A warm start over the floor is kept as it is (a smooth motion, no jump between seeds).
+    over = follow_pose(arm, hand, None, home, floor)
+    nudged = hand + np.array([0.0, 5.0, 0.0])
+    step = follow_pose(arm, nudged, over, home, floor)
+    assert np.array_equal(step, arm.solve(nudged, over)[0])
+
+
 def test_the_point_arm_reaches_the_hand_over_the_floor_or_is_marked_out_of_reach(paper) -> None:
     import viser
 

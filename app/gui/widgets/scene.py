@@ -34,7 +34,7 @@ from handeye_core.trace import INDEX
 from app.gui.widgets.notify import notify
 from app.gui.widgets.scene_geometry import (camera_params_from_pose, camera_pose, _decimate,
                                             FRAME_FOR_PX, Framing, framing, frustum_aspect,
-                                            frustum_scale, GIZMO_SCALE_M, ik_pose_over_floor,
+                                            follow_pose, frustum_scale, GIZMO_SCALE_M,
                                             mirrored, MM, REACH_TOL_MM, ring, SAME_VIEW_M,
                                             segments, start_pose, target_on_hand_plane,
                                             view_direction, work_space_points_mm, wxyz_of)
@@ -343,18 +343,11 @@ class SceneView:
         arm = self.arm_of(preset)
         if q_sim is not None:
             q = q_sim
-        else:  # from the last pose (a smooth motion); a new run or a lost pose: every seed
-            home = np.radians(np.asarray(preset.arm.home_deg))
-            q = None
-            if self._q is not None and not restart:
-                q, _ = arm.solve(hand_mm, self._q)
-                if (not np.all(np.isfinite(q))
-                        or np.linalg.norm(arm.frames_world_mm(q)[6, :3, 3] - hand_mm)
-                        > REACH_TOL_MM):
-                    q = None
-            if q is None:
-                q = start_pose(preset, arm, hand_mm) if restart else ik_pose_over_floor(
-                    arm, hand_mm, home, preset.arm.base_position_mm[2])[0]
+        elif restart:
+            q = start_pose(preset, arm, hand_mm)
+        else:
+            q = follow_pose(arm, hand_mm, self._q, np.radians(np.asarray(preset.arm.home_deg)),
+                            preset.arm.base_position_mm[2])
         self._q = q
         frames = arm.frames_world_mm(q)
         self.reached = bool(np.linalg.norm(frames[6, :3, 3] - hand_mm) <= REACH_TOL_MM)

@@ -253,6 +253,22 @@ def ik_pose_over_floor(arm: Arm, hand_mm: np.ndarray, home: np.ndarray,
     return (first if first is not None else np.asarray(home, float)), False
 
 
+def follow_pose(arm: Arm, hand_mm: np.ndarray, last: np.ndarray | None, home: np.ndarray,
+                floor_z_mm: float) -> np.ndarray:
+    """The point-kinematics pose (rad) for the flange at ``hand_mm`` one frame on: the IK
+    warm-started from the ``last`` pose (a smooth motion) while it reaches the hand with every
+    joint above the floor at ``floor_z_mm``; else (no last pose, the hand lost, or the warm start
+    carried a joint under the floor) :func:`ik_pose_over_floor` from every seed."""
+    if last is not None:
+        q, _ = arm.solve(hand_mm, last)
+        if np.all(np.isfinite(q)):
+            frames = arm.frames_world_mm(q)
+            if (np.linalg.norm(frames[6, :3, 3] - hand_mm) <= REACH_TOL_MM
+                    and frames[1:, 2, 3].min() > floor_z_mm):
+                return q
+    return ik_pose_over_floor(arm, hand_mm, home, floor_z_mm)[0]
+
+
 def start_pose(preset: Preset, arm: Arm, hand_mm: np.ndarray) -> np.ndarray:
     """The joint angles (rad) the scene shows the arm in at t = 0 with the hand at ``hand_mm``:
     a simulated arm's own start (its IK from home, as handeye_core.members packs it), in point
