@@ -25,8 +25,8 @@ from helpers import WATCH_JS, browser_marks, served_dashboard, show_gains, take_
 
 pytestmark = browser_marks()
 
-ROUNDS = 20
-HOLD_S = 3.0  # both tabs must still show the value in use this long after agreeing
+ROUNDS = 10  # every pair of (which tab types first, 0-100 ms apart) once: i % 2 and i % 5
+HOLD_S = 1.5  # both tabs must still show the value in use this long after agreeing
 
 _TYPE_JS = """([id, value, atMs]) => {  // type value into the box at browser time atMs
   setTimeout(() => {

@@ -184,9 +184,11 @@ def test_the_process_loop_tracks_like_the_thread_and_a_late_arm_answer_is_void(t
         rig.close()
 
 
-def test_a_child_that_cannot_open_its_devices_is_one_line(tmp_path):
+def test_a_child_that_cannot_open_its_devices_is_one_line(tmp_path, monkeypatch):
+    # A short relative name: an echoed word is cut at 80 characters, and a tmp path can be longer.
+    monkeypatch.chdir(tmp_path)
     p = _preset()
-    rig = RigProcess(p, str(tmp_path / "missing.avi"), "sim")
+    rig = RigProcess(p, "missing.avi", "sim")
     with pytest.raises(RuntimeError, match="--camera .*missing.avi"):
         rig.start()
     assert not rig.child.is_alive()
