@@ -155,3 +155,32 @@ def test_the_legend_names_what_is_drawn() -> None:
     assert "compared run" in legend_markdown(compared=True)
     assert "out of reach" in legend_markdown(reached=False)
     assert "lost frames" in legend_markdown(measure="image")
+
+
+def test_the_floor_is_under_every_hand_the_run_asks_for_and_the_arm_stays_over_it() -> None:
+    """Where a circle task takes the hand under the arm's base (ibvs-circle's reaches 208 mm
+    under it), the floor is lowered under the work space (the base on a pedestal); along the whole
+    run the hand and every joint of the frame-to-frame pose stay over it."""
+    from handeye_core.arm import Arm
+    from handeye_core.presets import load_builtin
+
+    from app.gui.widgets.scene_geometry import (FLOOR_UNDER_PATH_MM, REACH_TOL_MM, floor_z_mm,
+                                                follow_pose, start_pose)
+
+    for name in ("ibvs-circle", "paper-simulation"):
+        p = load_builtin(name)
+        cam, arm = Camera.from_params(p.camera), Arm.from_params(p.arm)
+        rows = Simulation(p).run(p.scenario.duration_s).trace.data[::200]
+        floor = floor_z_mm(p, cam)
+        assert floor < p.arm.base_position_mm[2] - 200.0  # the case: the task goes under the base
+        assert rows[:, _W[2]].min() > floor + 0.5 * FLOOR_UNDER_PATH_MM
+        home = np.radians(np.asarray(p.arm.home_deg))
+        q = start_pose(p, arm, rows[0, _W], floor)
+        for hand in rows[:, _W]:
+            q = follow_pose(arm, hand, q, home, floor)
+            frames = arm.frames_world_mm(q)
+            assert np.linalg.norm(frames[6, :3, 3] - hand) <= REACH_TOL_MM, name
+            assert frames[1:, 2, 3].min() > floor, name
+    # A task over the base keeps the floor at the base (paper-experiment: no pedestal).
+    p = load_builtin("paper-experiment")
+    assert floor_z_mm(p, Camera.from_params(p.camera)) == p.arm.base_position_mm[2]

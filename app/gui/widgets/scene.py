@@ -34,7 +34,8 @@ from handeye_core.trace import INDEX
 from app.gui.widgets.notify import notify
 from app.gui.widgets.scene_geometry import (camera_params_from_pose, camera_pose, _decimate,
                                             FRAME_FOR_PX, Framing, framing, frustum_aspect,
-                                            follow_pose, frustum_scale, GIZMO_SCALE_M,
+                                            floor_z_mm, follow_pose, frustum_scale,
+                                            GIZMO_SCALE_M,
                                             mirrored, MM, REACH_TOL_MM, ring, SAME_VIEW_M,
                                             segments, start_pose, target_on_hand_plane,
                                             view_direction, work_space_points_mm, wxyz_of)
@@ -51,6 +52,8 @@ COMPARED_COLOR = (190, 160, 255)  # the compared run (faded violet, dashed trail
 #: The floor: a dark slate plane under a lighter grid, so the silver arm stands out against it.
 FLOOR_COLOR, CELL_COLOR, SECTION_COLOR = (74, 82, 96), (112, 120, 136), (150, 158, 172)
 FRUSTUM_COLOR = (30, 30, 30)
+#: The pedestal the base stands on when the floor is under it (scene_geometry.floor_z_mm).
+PEDESTAL_COLOR, PEDESTAL_M = (128, 132, 140), 0.18
 #: The floor is opaque enough to read as a floor, not so much that an arm pose dipping under it
 #: (a simulated one can) disappears.
 FLOOR_OPACITY = 0.8
@@ -104,13 +107,16 @@ class SceneView:
         # No shadow pass: it doubles the cost of every frame in software WebGL (measured: a
         # browser without a GPU answers input in half the time), and the scene reads well without.
         scene.configure_default_lights(cast_shadow=False)
-        base_z = preset.arm.base_position_mm[2] * MM
         self.grid = scene.add_grid("/ground", width=4.0, height=4.0, cell_size=0.1,
-                                   section_size=0.5, position=(-0.5, 0.0, base_z),
+                                   section_size=0.5,
+                                   position=(-0.5, 0.0, preset.arm.base_position_mm[2] * MM),
                                    shadow_opacity=0.0, plane_color=FLOOR_COLOR,
                                    plane_opacity=FLOOR_OPACITY,
                                    cell_color=CELL_COLOR, section_color=SECTION_COLOR)
         scene.add_frame("/world", axes_length=0.15, axes_radius=0.004)
+        self.pedestal = scene.add_box("/pedestal", color=PEDESTAL_COLOR,
+                                      dimensions=(PEDESTAL_M, PEDESTAL_M, 1.0), visible=False)
+        self._floor_mm = float(preset.arm.base_position_mm[2])  # set for each run (_show_start)
         self.arm = UR5View(scene, "/arm", self.arm_of(preset).frames_world_mm(self._q))
         # Bigger than the flange disc (32 mm) it sits on, so it shows at the arm's tip.
         self.hand = scene.add_icosphere("/hand", radius=0.036, color=HAND_COLOR)
@@ -285,10 +291,22 @@ class SceneView:
         target = target_on_hand_plane(cam, np.asarray([ref]), hand,
                                       motion_plane_normal(preset.robot))[0]
         self._place(cam, hand, target)
+        self._place_floor(preset, cam)
         empty = np.zeros((1, 2, 3), np.float32) + (hand * MM).astype(np.float32)
         self.hand_trail.points = empty
         self.target_trail.points = empty
         self._update_arm(preset, None, hand, restart=True)
+
+    def _place_floor(self, preset: Preset, cam: Camera) -> None:
+        """The floor under the run's work space, and the pedestal from it up to the base."""
+        self._floor_mm = floor_z_mm(preset, cam)
+        base = np.asarray(preset.arm.base_position_mm, float)
+        self.grid.position = (-0.5, 0.0, self._floor_mm * MM)
+        height_m = (base[2] - self._floor_mm) * MM
+        if height_m > 1e-3:
+            self.pedestal.scale = (1.0, 1.0, height_m)
+            self.pedestal.position = (base[0] * MM, base[1] * MM, (base[2] * MM - height_m / 2))
+        self.pedestal.visible = height_m > 1e-3
 
     def _place(self, cam: Camera, hand_mm: np.ndarray, target_mm: np.ndarray) -> None:
         R_cw, _ = camera_pose(cam)
@@ -344,10 +362,10 @@ class SceneView:
         if q_sim is not None:
             q = q_sim
         elif restart:
-            q = start_pose(preset, arm, hand_mm)
+            q = start_pose(preset, arm, hand_mm, self._floor_mm)
         else:
             q = follow_pose(arm, hand_mm, self._q, np.radians(np.asarray(preset.arm.home_deg)),
-                            preset.arm.base_position_mm[2])
+                            self._floor_mm)
         self._q = q
         frames = arm.frames_world_mm(q)
         self.reached = bool(np.linalg.norm(frames[6, :3, 3] - hand_mm) <= REACH_TOL_MM)

@@ -20,6 +20,9 @@ MM = 0.001  # scene metres per world millimetre
 
 #: The flange is on the hand when the IK pose is within this of it, mm; further: out of reach.
 REACH_TOL_MM = 2.0
+#: The floor is this far under the lowest hand start or target point, where those go under the
+#: arm's base (the base is then on a pedestal).
+FLOOR_UNDER_PATH_MM = 50.0
 #: Shoulder and elbow angles (deg) the point-kinematics IK also starts from, besides the arm's
 #: home and the last pose: the pose shown is the one whose joints stay highest above the floor
 #: (from home alone, the IK can put the elbow under the floor, through the table).
@@ -269,13 +272,27 @@ def follow_pose(arm: Arm, hand_mm: np.ndarray, last: np.ndarray | None, home: np
     return ik_pose_over_floor(arm, hand_mm, home, floor_z_mm)[0]
 
 
-def start_pose(preset: Preset, arm: Arm, hand_mm: np.ndarray) -> np.ndarray:
+def floor_z_mm(preset: Preset, camera: Camera) -> float:
+    """The height of the scene's floor (mm): the arm's base, or :data:`FLOOR_UNDER_PATH_MM` under
+    the lowest of the hand's start and the target's path where they go lower (the base then
+    stands on a pedestal, so that no hand the run asks for is under the floor)."""
+    start = camera.back_project(preset.robot.start_px, preset.robot.start_depth_mm)
+    t = np.linspace(0.0, preset.scenario.duration_s, 200)
+    path = target_on_hand_plane(camera, make_scenario(preset.scenario).targets(t), start,
+                                motion_plane_normal(preset.robot))
+    low = min(float(start[2]), float(path[:, 2].min()))
+    return min(float(preset.arm.base_position_mm[2]), low - FLOOR_UNDER_PATH_MM)
+
+
+def start_pose(preset: Preset, arm: Arm, hand_mm: np.ndarray,
+               floor_mm: float | None = None) -> np.ndarray:
     """The joint angles (rad) the scene shows the arm in at t = 0 with the hand at ``hand_mm``:
     a simulated arm's own start (its IK from home, as handeye_core.members packs it), in point
-    kinematics :func:`ik_pose_over_floor`."""
+    kinematics :func:`ik_pose_over_floor` over the floor at ``floor_mm`` (default: the base)."""
     home = np.radians(np.asarray(preset.arm.home_deg))
     if preset.robot.kinematics == "point":
-        return ik_pose_over_floor(arm, hand_mm, home, preset.arm.base_position_mm[2])[0]
+        floor = preset.arm.base_position_mm[2] if floor_mm is None else floor_mm
+        return ik_pose_over_floor(arm, hand_mm, home, floor)[0]
     q, _ = arm.solve(hand_mm, home)
     return q if np.all(np.isfinite(q)) else home
 
@@ -287,7 +304,8 @@ def work_space_points_mm(preset: Preset, camera: Camera, arm: Arm) -> np.ndarray
     t = np.linspace(0.0, preset.scenario.duration_s, 200)
     path = make_scenario(preset.scenario).targets(t)
     path_mm = target_on_hand_plane(camera, path, start, motion_plane_normal(preset.robot))
-    pose = arm.frames_world_mm(start_pose(preset, arm, start))[:, :3, 3]
+    floor = floor_z_mm(preset, camera)
+    pose = arm.frames_world_mm(start_pose(preset, arm, start, floor))[:, :3, 3]
     return np.vstack([camera_marks_mm(camera), start[None, :], path_mm, pose])
 
 
