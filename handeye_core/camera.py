@@ -9,7 +9,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from .params import CameraParams
+
+from .camera_params import CameraParams
 from .rotations import from_euler
 
 #: A point is in front of the camera when its depth (camera z) is above this, mm: every loop's
@@ -37,12 +38,7 @@ class Camera:
     @classmethod
     def from_params(cls, p: CameraParams) -> Camera:
         """Build the camera a preset describes, honouring its Euler sequence and pose form."""
-        rot = rotation_from_euler(p.euler_seq, p.euler_deg)
-        trans = np.asarray(p.translation_mm, dtype=float)
-        if p.pose_form == "world_to_camera":
-            R, t = rot, trans
-        else:  # rot, trans are the camera's orientation and centre in the world
-            R, t = rot.T, -rot.T @ trans
+        R, t = p.pose()
         return cls(R=R, t=t, fx=float(p.fx), fy=float(p.fy), width=int(p.image_size_px[0]),
                    height=int(p.image_size_px[1]))
 

@@ -2,7 +2,7 @@
 
 What is certified, exactly. The model (:func:`adrc_model`) is the ADRC loop as the kernel steps it
 about one equilibrium: a constant target at the hand's start pose, the TD, ESO and NLSEF of
-controllers/adrc.py per axis and per substep (explicit Euler, the same order), the hand over a
+laws/adrc.py per axis and per substep (explicit Euler, the same order), the hand over a
 frame (its velocity lag and the kernel's hand steps, exact at the frame instants), the camera
 linearised at the start pose (the true 2x2 image Jacobian over the driven axes, cross terms
 included) and the measurement delay. Left out: the command limits (speed norm, workspace), the
@@ -42,7 +42,8 @@ import numpy as np
 
 from .frequency import _hand_frame, nominal_jacobian
 from .margins import FACTOR_END, RATIO
-from .params import JACOBIAN_MAX, LadrcParams, Preset
+from .laws.ladrc import LadrcParams
+from .params import JACOBIAN_MAX, Preset
 from .sweep import with_values
 
 AXES = ("x", "y")

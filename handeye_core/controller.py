@@ -5,7 +5,7 @@
     while running:
         u_x, u_y = ctl.step(pm, target)           # px in, mm/s out on the two driven axes
 
-``step`` calls the same numba-compiled ``reset`` and ``update`` of controllers/<kind>.py that the
+``step`` calls the same numba-compiled ``reset`` and ``update`` of laws/<kind>.py that the
 simulation kernel calls at every frame (through controllers.LawRunner), with the substeps of the
 preset, so the commands equal a simulated run's bit for bit when given its measurements. Only laws
 whose command needs nothing but the measured and target image positions run here (the fact
@@ -200,7 +200,7 @@ class Controller:
 
     @property
     def state(self) -> dict[str, float]:
-        """The law's state by name (controllers/<kind>.py STATE: z1_x, z2_x, ... px, px/s, mm/s)."""
+        """The law's state by name (laws/<kind>.py STATE: z1_x, z2_x, ... px, px/s, mm/s)."""
         return self._law.state
 
     def __repr__(self) -> str:

@@ -17,7 +17,7 @@ those of the image position's fundamental over the input's; the distortion is th
 over the fundamental's (both in the true image position p, noise off unless asked).
 
 Analytic (:func:`ladrc_loop`, LADRC only): the discrete-time loop as python-control LTI systems,
-written from the equations of controllers/ladrc.py (euler or zoh observer, the substeps, the
+written from the equations of laws/ladrc.py (euler or zoh observer, the substeps, the
 feed-forward), the hand (the velocity lag and the integration of the kernel's hand steps, exact
 at the frame instants; a disturbance velocity enters as a displacement per frame), the camera
 linearised at the start pose (the true 2x2 image Jacobian over
@@ -263,7 +263,7 @@ def measure(base: Preset, req: BodeRequest,
 def _law_frame(preset: Preset, axis: str) -> tuple[np.ndarray, np.ndarray]:
     """One axis's LADRC over one frame as x+ = A x + B (y, r), state x = (z1, z2, u, r_prev):
     the feed-forward v* = (r - r_prev) / frame period when on, then the substeps of
-    controllers/ladrc.py's equations with y and r held."""
+    laws/ladrc.py's equations with y and r held."""
     c = preset.controller.ladrc
     g = getattr(c, axis)
     n = preset.controller.substeps
@@ -493,7 +493,7 @@ def bode(base: Preset, req: BodeRequest, source: str = "<preset>") -> BodeResult
 
 # -- the ADRC: the describing function of fal() and the chatter it predicts ----------------------
 def fal(e: np.ndarray, alpha: float, delta: float) -> np.ndarray:
-    """Han's fal (controllers/adrc.py) on an array: |e|^α sign(e) outside ±δ, e δ^(α-1)
+    """Han's fal (laws/adrc.py) on an array: |e|^α sign(e) outside ±δ, e δ^(α-1)
     inside."""
     e = np.asarray(e, dtype=float)
     return np.where(np.abs(e) > delta, np.sign(e) * np.abs(e) ** alpha, e * delta ** (alpha - 1.0))

@@ -1,15 +1,14 @@
 """numba, set up once for handeye_core: where compiled code is cached, and the compile notice.
 
-Every compiled function of the core (kernel.py, controllers/) is ``@njit(cache=True)``: the first
-use compiles it and writes the machine code to a cache, later processes load it. The cache lives
-beside the package (``handeye_core/__pycache__/numba``) when that folder is writable, else in the
-user's cache folder (``$XDG_CACHE_HOME/handeye/numba``), in a subfolder named by a digest of every
-compiled source file. numba checks only the timestamp of a function's own file, so a kernel cached
-before a law it inlines was edited (a ``git pull`` that touches only controllers/ibvs.py) would
-otherwise keep running the old law. The folder is chosen here before numba is imported (numba reads
-NUMBA_CACHE_DIR once); an explicit NUMBA_CACHE_DIR is left alone. The first compilation in a
-process prints one line on stderr.
-"""
+Every compiled function of the core (kernel.py, the laws/ compiled by controllers/) is
+``@njit(cache=True)``: the first use compiles it and writes the machine code to a cache, later
+processes load it. The cache lives beside the package (``handeye_core/__pycache__/numba``) when
+that folder is writable, else in the user's cache folder (``$XDG_CACHE_HOME/handeye/numba``), in
+a subfolder named by a digest of every compiled source file. numba checks only the timestamp of a
+function's own file, so a kernel cached before a law it inlines was edited (a ``git pull`` that
+touches only laws/ibvs.py) would otherwise keep running the old law. The folder is chosen here
+before numba is imported (numba reads NUMBA_CACHE_DIR once); an explicit NUMBA_CACHE_DIR is left
+alone. The first compilation in a process prints one line on stderr."""
 
 from __future__ import annotations
 

@@ -15,7 +15,7 @@ One frame of one member at time t_k, in this order:
    without a detection is lost (see _member);
 2. the target p*_k = p*(t_k); at the first frame (or after a change of law) the law starts at
    rest on the measurement;
-3. the law updates (controllers/<kind>.py) and gives the command u_k (mm/s on the two driven
+3. the law updates (laws/<kind>.py) and gives the command u_k (mm/s on the two driven
    robot axes);
 4. the row is recorded and folded into the online metrics; a non-finite or out-of-bound value
    stops the run as diverged, and a step task whose last target is reached (|pm - p*| < reach_px)

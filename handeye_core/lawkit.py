@@ -26,11 +26,17 @@ class LawFacts:
     """What callers need to know of one law, without its compiled code."""
 
     kind: str  # the controller.kind value
-    law_id: int  # what the kernel dispatches on (its place in laws.LAWS; a law module writes -1)
+    # What the kernel dispatches on: its place in laws.LAWS. The built-in laws write theirs (0 to
+    # 3, the order of the kinds since they were first written: adrc first, the default); a new
+    # law writes -1 and comes after them, in the order of its module's name.
+    law_id: int
     table: str  # the preset table of its parameters ("controller" for adrc's x and y)
     label: str  # a few words for people: "adrc (eq. 12)"
-    axis_gains: bool = False  # it reads controller.x / controller.y (GAIN_NAMES)
-    requires_gains: bool = False  # a preset file must spell out every ADRC gain of both axes
+    # The title of its table (the dashboard's folder, the schema's description; with axis gains,
+    # "<title> of image axis x"); "" = the label.
+    title: str = ""
+    axis_gains: bool = False  # it reads controller.x / controller.y (one model each: at most one law)
+    requires_gains: bool = False  # a preset file must spell out every gain of its axis tables
     calibration: bool = False  # it reads a camera calibration (controller.<kind>.calibration)
     # Its command needs nothing but the measured and target image positions (no camera model, no
     # hand position), so it runs outside the simulator: handeye_core.Controller, export --lang c.
@@ -41,6 +47,12 @@ class LawFacts:
     # The fields (dotted, relative to ``table``) of its estimate of the image Jacobian, which the
     # margins scale (a factor on the estimate); () for a law without one.
     jacobian: tuple[str, ...] = ()
+    # A few words on that estimate, for the margins' wording ("the start of the online estimate").
+    jacobian_note: str = ""
+    # The fields (dotted, relative to ``table``) of the input gain, per image axis x then y, of
+    # its disturbance observer's model dp/dt = gain u + f (the trace's z3 column estimates f:
+    # metrics.disturbance_gains); () for a law without one.
+    observer_gain: tuple[str, ...] = ()
 
     @property
     def tunable(self) -> bool:

@@ -149,9 +149,9 @@ def jhat_keys(preset: Preset) -> tuple[dict[str, Any], str] | str:
     kind = preset.controller.kind
     law = facts(kind)
     if not law.jacobian:
+        where = f" ({law.table}.calibration)" if law.calibration else ""
         return (f"not applicable: controller.kind = {kind!r} computes its Jacobian from the "
-                "camera model each frame (controller.ibvs.calibration), it has no estimate to "
-                "scale")
+                f"camera model each frame{where}, it has no estimate to scale")
     values: dict[str, Any] = {}
     for name in law.jacobian:  # the law's Jacobian estimate (laws.LawFacts.jacobian)
         value: Any = preset
@@ -159,8 +159,8 @@ def jhat_keys(preset: Preset) -> tuple[dict[str, Any], str] | str:
             value = getattr(value, part)
         values[f"{law.table}.{name}"] = list(value) if isinstance(value, tuple) else value
     words = " and ".join(values)
-    if kind == "broyden":
-        words += " (the start of the online estimate)"
+    if law.jacobian_note:  # the Broyden's: "the start of the online estimate"
+        words += f" ({law.jacobian_note})"
     return values, words
 
 

@@ -35,6 +35,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from . import laws
 from .live_metrics import LiveSummary
 from .params import ExpectParams, MetricsParams, ScenarioParams
 from .scenario_kinds import facts
@@ -285,16 +286,22 @@ def check_expect(m: Metrics, expect: ExpectParams) -> list[Check]:
     return checks
 
 
-#: The law's input gain per image axis, whose total disturbance f = dp/dt - gain u its observer
-#: estimates (the trace's z3 column: the ADRC's z3, the LADRC's z2), by controller.kind.
 def disturbance_gains(controller) -> tuple[float, float] | None:
-    """(x, y) input gains of the law's observer model dp/dt = gain u + f (px/mm), or None for a
-    law without a disturbance observer (the IBVS laws)."""
-    if controller.kind == "adrc":
-        return controller.x.j_hat, controller.y.j_hat
-    if controller.kind == "ladrc":
-        return controller.ladrc.x.b0, controller.ladrc.y.b0
-    return None
+    """(x, y) input gains of the law's observer model dp/dt = gain u + f (px/mm), whose total
+    disturbance f its observer estimates (the trace's z3 column: the ADRC's z3, the LADRC's z2),
+    as its facts name them (laws.LawFacts.observer_gain); None for a law without a disturbance
+    observer (the IBVS laws, the PID)."""
+    law = laws.facts(controller.kind)
+    if not law.observer_gain:
+        return None
+    gains = []
+    for name in law.observer_gain:
+        value = controller
+        for part in f"{law.table}.{name}".split(".")[1:]:  # below [controller]
+            value = getattr(value, part)
+        gains.append(float(value))
+    x, y = gains
+    return x, y
 
 
 def total_disturbance(t: np.ndarray, p: np.ndarray, u: np.ndarray, gain: float,

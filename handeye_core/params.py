@@ -16,144 +16,20 @@ from typing import Literal
 from pydantic import BaseModel, Field, create_model, field_validator, model_validator
 
 from . import laws, scenario_kinds
-# The base of the models and what a preset says about itself, in modules of their own; their
-# names are part of this module's interface (params.Section, params.ExpectParams, ...).
+# The base of the models, the camera's model (below the laws, whose IBVS holds a camera) and what
+# a preset says about itself, in modules of their own; the ADRC's axis gains, in its law's module
+# (laws/adrc.py). Their names are part of this module's interface (params.Section,
+# params.CameraParams, params.AxisGains, params.GAIN_NAMES, ...), which many callers read.
+from .camera_params import EULER_SEQUENCES, CameraParams  # noqa: F401
+from .laws.adrc import GAIN_NAMES, AxisGains  # noqa: F401
 from .params_meta import (ExpectParams, MetaParams, RobustProvenance,  # noqa: F401
                           TuneProvenance)
 from .section import (DELTA_MIN, GAIN_MAX, JACOBIAN_MAX, Section, field_info,  # noqa: F401
                       nonzero, param)
 
-EULER_SEQUENCES = ("ZYX", "XYZ", "ZYZ", "ZXZ", "XYX", "YZY", "zyx", "xyz", "zyz", "zxz")
 ROBOT_AXES = ("x", "y", "z")
 #: Index of a robot axis in a position vector (x, y, z): how robot.axis_map is read.
 AXIS_INDEX: dict[str, int] = {axis: i for i, axis in enumerate(ROBOT_AXES)}
-
-
-#: Bounds on an image, counted before any is allocated (image mode renders one per frame, the rig
-#: decodes one per frame, the dashboard draws the image plane at a fixed width).
-IMAGE_MPX_MAX = 400.0  # the largest camera.max_image_mpx: 400 Mpx (a 400 MB grey frame)
-IMAGE_ASPECT_MAX = 16  # width / height and height / width, at most
-
-
-class AxisGains(Section):
-    """The 13 gains of one per-axis ADRC (paper eq. 12-13). Defaults: reading T1 of Table 1."""
-
-    r: float = param(30.0, "TD speed factor: how fast z1 follows the target", "px^(1-α0)/s",
-                     gt=0, le=GAIN_MAX, ui=(0.1, 1000.0, 0.1), log=True)
-    alpha0: float = param(0.5, "TD fal exponent", "1", gt=0, le=1, ui=(0.01, 1.0, 0.01))
-    delta0: float = param(0.1, "TD fal linear zone half-width", "px", gt=0, le=GAIN_MAX,
-                          ui=(0.001, 100.0, 0.001), log=True)
-    b1: float = param(10.0, "ESO gain on the output error (z2 correction)", "px^(1-α1)/s",
-                      gt=0, le=GAIN_MAX, ui=(0.1, 2000.0, 0.1), log=True)
-    alpha1: float = param(0.1, "ESO z2 fal exponent", "1", gt=0, le=1, ui=(0.01, 1.0, 0.01))
-    delta1: float = param(0.1, "ESO z2 fal linear zone half-width", "px", gt=0, le=GAIN_MAX,
-                          ui=(0.001, 100.0, 0.001), log=True)
-    b2: float = param(10.0, "ESO gain of the disturbance estimate z3", "px^(1-α2)/s^2",
-                      gt=0, le=GAIN_MAX, ui=(0.1, 5000.0, 0.1), log=True)
-    alpha2: float = param(0.1, "ESO z3 fal exponent", "1", gt=0, le=1, ui=(0.01, 1.0, 0.01))
-    delta2: float = param(0.1, "ESO z3 fal linear zone half-width", "px", gt=0, le=GAIN_MAX,
-                          ui=(0.001, 100.0, 0.001), log=True)
-    k0: float = param(60.0, "NLSEF gain: velocity commanded per unit of fal(z1 - z2)",
-                      "mm/s per px^α", gt=0, le=GAIN_MAX, ui=(0.1, 2000.0, 0.1), log=True)
-    alpha: float = param(0.9, "NLSEF fal exponent", "1", gt=0, le=1, ui=(0.01, 1.0, 0.01))
-    delta: float = param(10.0, "NLSEF fal linear zone half-width", "px", gt=0, le=GAIN_MAX,
-                         ui=(0.001, 100.0, 0.001), log=True)
-    j_hat: float = param(0.9, "estimate of the diagonal image Jacobian entry (J11 or J22)", "px/mm",
-                         ge=-JACOBIAN_MAX, le=JACOBIAN_MAX, ui=(-3.0, 3.0, 0.01))
-
-    _j_hat_not_zero = field_validator("j_hat")(nonzero("u = u0 - z3 / j_hat"))
-
-    @field_validator("delta0", "delta1", "delta2", "delta")
-    @classmethod
-    def _zone_not_vanishing(cls, value: float) -> float:
-        if value < DELTA_MIN:  # after gt=0: a positive zone so narrow its slope overflows
-            raise ValueError(f"must be >= {DELTA_MIN:g} (got {value:g}): fal's linear-zone slope "
-                             f"delta^(alpha - 1) reaches 1/delta, which must stay finite")
-        return value
-
-
-GAIN_NAMES: tuple[str, ...] = tuple(AxisGains.model_fields)
-
-
-class _ImageLawParams(Section):
-    """The IBVS law's own gains, shared by the calibrated and the Broyden IBVS."""
-
-    gain: float = param(5.0, "convergence rate λ of the image error", "1/s", gt=0,
-                        ui=(0.01, 100.0, 0.01), log=True)
-    feedforward: bool = param(False, "add the target's image velocity v*, estimated by a finite "
-                              "difference of the target samples")
-
-
-class IbvsParams(_ImageLawParams):
-    """Calibrated IBVS (kind = "ibvs"): u = -λ J⁻¹ (p_m - p*) [+ J⁻¹ v*], see baselines.py.
-
-    J is the image Jacobian at the hand's current position, restricted to the two driven robot
-    axes (robot.axis_map), so it is 2x2. It is computed from the camera the IBVS was calibrated
-    on: ``calibration`` when given (a camera table; only its intrinsics and pose are used), else
-    the true simulated camera (a perfect calibration that follows every camera move).
-    """
-
-    calibration: CameraParams | None = Field(
-        default=None, description="the camera IBVS was calibrated on, a table with the keys of "
-        "[camera] (its Jacobian comes from this model); absent = the true camera. The robustness "
-        "study sets it to the nominal camera while it moves the true one")
-
-
-class BroydenParams(_ImageLawParams):
-    """Uncalibrated IBVS (kind = "broyden"): the IBVS law (gain, feedforward) on an online
-    Broyden estimate of the Jacobian instead of the true one.
-
-    The 2x2 estimate over the driven robot axes starts at j0 and is corrected from the measured
-    image motion Δp and the hand's own motion Δq each time the hand has moved min_step_mm since
-    the last correction. forgetting = 1 is the plain Broyden update with gain update_gain;
-    forgetting < 1 is its recursive-least-squares form with that forgetting factor.
-    """
-
-    j0: tuple[float, float, float, float] = param(
-        (0.9, 0.0, 0.0, 0.9), "initial Jacobian estimate (J11, J12, J21, J22) over the driven "
-        "robot axes", "px/mm")
-    update_gain: float = param(0.1, "Broyden update gain β (1 = the full secant correction)", "1",
-                               gt=0, le=2.0, ui=(0.001, 2.0, 0.001), log=True)
-    min_step_mm: float = param(5.0, "hand motion between two updates of the estimate; larger "
-                               "rejects more image noise", "mm", ge=0, ui=(0.0, 50.0, 0.1))
-    forgetting: float = param(1.0, "forgetting factor of the RLS form; 1 = plain Broyden", "1",
-                              gt=0, le=1.0, ui=(0.5, 1.0, 0.001))
-    rls_p0: float = param(1.0, "initial covariance of the RLS form (forgetting < 1), times I",
-                          "1/mm^2", gt=0, ui=(0.001, 1000.0, 0.001), log=True)
-
-    @field_validator("j0")
-    @classmethod
-    def _j0_invertible(cls, value: tuple[float, float, float, float]) -> tuple[float, ...]:
-        a, b, c, d = value
-        if a * d - b * c == 0.0:
-            raise ValueError(f"must be invertible, J11 J22 - J12 J21 != 0 (got {list(value)})")
-        return value
-
-
-class LadrcAxisGains(Section):
-    """Linear ADRC of one image axis, Gao's bandwidth parameterisation (see controllers/ladrc.py)."""
-
-    omega_o: float = param(40.0, "observer bandwidth ω_o (gains 2 ω_o, ω_o²)", "rad/s", gt=0,
-                           le=GAIN_MAX, ui=(0.1, 2000.0, 0.1), log=True)
-    omega_c: float = param(10.0, "controller bandwidth ω_c", "rad/s", gt=0, le=GAIN_MAX,
-                           ui=(0.1, 500.0, 0.1), log=True)
-    b0: float = param(0.5, "input gain estimate b0 (the diagonal Jacobian entry)", "px/mm",
-                      ge=-JACOBIAN_MAX, le=JACOBIAN_MAX, ui=(-3.0, 3.0, 0.01))
-
-    _b0_not_zero = field_validator("b0")(nonzero("u = (...) / b0"))
-
-
-class LadrcParams(Section):
-    """Linear ADRC (kind = "ladrc"): a 2-state ESO and a P law per image axis."""
-
-    discretisation: Literal["euler", "zoh"] = param(
-        "euler", "how the ESO is stepped each substep h: euler = explicit Euler from the previous "
-        "u (unstable from omega_o h of about 0.8); zoh = the exact zero-order-hold observer of "
-        "pyadrc's StateSpace (double pole at exp(-omega_o h), stable at any omega_o h)")
-    feedforward: bool = param(False, "add dp*/dt, estimated by a finite difference of the "
-                              "target samples, to the control law")
-    x: LadrcAxisGains = Field(default_factory=LadrcAxisGains, description="LADRC of image axis x")
-    y: LadrcAxisGains = Field(default_factory=LadrcAxisGains, description="LADRC of image axis y")
 
 
 #: Every controller.kind: the pure law table's list (laws.py), the one place a kind is written.
@@ -171,103 +47,26 @@ class ControllerParams(Section):
     feed_applied: bool = param(True, "anti-windup: the ADRC's or LADRC's observer is fed the "
                                "applied command (after the speed limit and workspace faces), "
                                "not its own; false = the paper's loop, fed its own command")
-    x: AxisGains = Field(default_factory=AxisGains, description="ADRC of image axis x")
-    y: AxisGains = Field(default_factory=AxisGains, description="ADRC of image axis y")
-    ibvs: IbvsParams = Field(default_factory=IbvsParams, description="calibrated IBVS baseline")
-    broyden: BroydenParams = Field(default_factory=BroydenParams,
-                                   description="uncalibrated (Broyden) IBVS baseline")
-    ladrc: LadrcParams = Field(default_factory=LadrcParams, description="linear ADRC baseline")
 
 
 def _with_law_tables(base: type[Section]) -> type[Section]:
-    """``base`` with the table of every law written as one module (laws.MODULES): the field
-    ``controller.<kind>``, of the model that module defines."""
-    tables = {m.FACTS.table.split(".")[-1]: (m.MODEL, Field(default_factory=m.MODEL,
-                                                            description=m.FACTS.label))
-              for m in laws.MODULES.values()}
-    if not tables:
-        return base
+    """``base`` with the table of every law (laws.MODULES), in the order of the laws: the field
+    ``controller.<kind>`` of the model its module defines, or for the law with axis gains (the
+    ADRC) the fields ``controller.x`` and ``controller.y``, one model each."""
+    tables: dict = {}
+    for m in laws.MODULES.values():
+        title = m.FACTS.title or m.FACTS.label
+        if m.FACTS.axis_gains:
+            for axis in ("x", "y"):
+                tables[axis] = (m.MODEL, Field(default_factory=m.MODEL,
+                                               description=f"{title} of image axis {axis}"))
+        else:
+            tables[m.FACTS.kind] = (m.MODEL, Field(default_factory=m.MODEL, description=title))
     return create_model(base.__name__, __base__=base, __module__=__name__, __doc__=base.__doc__,
                         **tables)
 
 
 ControllerParams = _with_law_tables(ControllerParams)  # type: ignore[misc]
-
-
-class CameraParams(Section):
-    """Pinhole camera fixed in the world; image origin at the image centre, x right, y down."""
-
-    focal_mm: float = param(6.0, "focal length", "mm", gt=0, ui=(1.0, 50.0, 0.1))
-    pixel_pitch_mm: tuple[float, float] = param(
-        (4.9 / 582, 3.7 / 512), "size of one pixel along image x and y", "mm/px")
-    fx_px: float | None = param(None, "focal length in pixels along x; overrides focal_mm / pitch",
-                                "px", gt=0)
-    fy_px: float | None = param(None, "focal length in pixels along y; overrides focal_mm / pitch",
-                                "px", gt=0)
-    image_size_px: tuple[int, int] = param(
-        (582, 512), "image width and height; their product at most max_image_mpx, their ratio "
-        f"at most {IMAGE_ASPECT_MAX}", "px")
-    max_image_mpx: float = param(
-        16.0, "the largest image (width x height) image mode renders and a rig camera may "
-        "deliver, checked before any image is allocated; raise it for a larger sensor", "Mpx",
-        gt=0, le=IMAGE_MPX_MAX)
-    euler_seq: Literal[EULER_SEQUENCES] = param(  # type: ignore[valid-type]
-        "ZYX", "Euler sequence of euler_deg, scipy convention (upper case intrinsic, lower extrinsic)")
-    euler_deg: tuple[float, float, float] = param(
-        (80.0, -70.0, -160.0), "camera rotation angles (psi, theta, phi) in euler_seq order", "deg")
-    translation_mm: tuple[float, float, float] = param(
-        (40.0, 10.0, 1500.0), "camera translation; its meaning follows pose_form", "mm")
-    pose_form: Literal["world_to_camera", "camera_in_world"] = param(
-        "world_to_camera",
-        "world_to_camera: P_cam = R W + T; camera_in_world: R, T are the camera's orientation "
-        "and position in the world (P_cam = R^T (W - T))")
-    frame_period_s: float = param(0.0, "camera frame period; 0 = a new image every sim.dt_s", "s",
-                                  ge=0, le=1.0, ui=(0.0, 0.2, 0.001))
-    delay_frames: int = param(0, "measurement delay", "frames", ge=0, le=100, ui=(0, 20, 1))
-    measure: Literal["projection", "image", "mujoco"] = param(
-        "projection", "projection: pm is the exact projection (+ noise), in the compiled kernel; "
-        "image: each frame is rendered with the [marker] and pm is what a blob detector finds in "
-        "it (+ noise), also in the compiled kernel (raster.py: OpenCV's render and detector); "
-        "mujoco: each frame is MuJoCo's rendering of the arm, the marker and the floor, measured "
-        "by the same detector (needs the mujoco extra and an OpenGL: MUJOCO_GL=egl or osmesa)")
-    max_lost_frames: int = param(10, "image mode: consecutive frames without a detection the run "
-                                 "tolerates (the law keeps the last measurement); one more stops "
-                                 "it as lost", "frames", ge=0, le=100000, ui=(0, 200, 1))
-
-    @field_validator("pixel_pitch_mm", "image_size_px")
-    @classmethod
-    def _positive_pair(cls, value: tuple[float, float]) -> tuple[float, float]:
-        if any(v <= 0 for v in value):
-            raise ValueError(f"both entries must be > 0 (got {list(value)})")
-        return value
-
-    @field_validator("image_size_px")
-    @classmethod
-    def _aspect(cls, value: tuple[int, int]) -> tuple[int, int]:
-        w, h = value
-        if max(w, h) > IMAGE_ASPECT_MAX * min(w, h):
-            raise ValueError(f"width / height must be between 1/{IMAGE_ASPECT_MAX} and "
-                             f"{IMAGE_ASPECT_MAX} (got {list(value)})")
-        return value
-
-    @model_validator(mode="after")
-    def _image_fits(self) -> CameraParams:
-        w, h = self.image_size_px
-        if w * h > self.max_image_mpx * 1e6:
-            raise ValueError(f"image_size_px {[w, h]} is {w * h / 1e6:,.1f} Mpx, more than "
-                             f"camera.max_image_mpx = {self.max_image_mpx:g} allows (raise it, "
-                             f"up to {IMAGE_MPX_MAX:g}, for a larger sensor)")
-        return self
-
-    @property
-    def fx(self) -> float:
-        """Focal length along image x in pixels."""
-        return self.fx_px if self.fx_px is not None else self.focal_mm / self.pixel_pitch_mm[0]
-
-    @property
-    def fy(self) -> float:
-        """Focal length along image y in pixels."""
-        return self.fy_px if self.fy_px is not None else self.focal_mm / self.pixel_pitch_mm[1]
 
 
 class MarkerParams(Section):

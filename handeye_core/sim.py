@@ -194,7 +194,7 @@ class Simulation:
         return self._m.q(0)
 
     def controller_state(self) -> dict[str, float]:
-        """The running law's state by name (controllers/<kind>.py STATE)."""
+        """The running law's state by name (laws/<kind>.py STATE)."""
         law = controller_for(self.preset.controller.kind)
         return dict(zip(law.STATE, self._m.c[0, :len(law.STATE)].tolist()))
 

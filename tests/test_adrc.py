@@ -7,9 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from handeye_core.controllers.adrc import Axis as AdrcAxis
-from handeye_core.controllers.adrc import fal
-from handeye_core.params import AxisGains
+from handeye_core.controllers import law_module
+from handeye_core.laws.adrc import AxisGains
+
+AdrcAxis = law_module("adrc").Axis
+fal = law_module("adrc").fal
 
 
 @pytest.mark.parametrize("alpha,delta", [(0.5, 0.1), (0.1, 8.0), (0.9, 10.0), (1.0, 2.0)])

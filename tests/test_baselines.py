@@ -13,11 +13,13 @@ import numpy as np
 import pytest
 
 from handeye_core.camera import Camera
-from handeye_core.controllers import LawRunner
-from handeye_core.controllers.ladrc import Axis as LadrcAxis
-from handeye_core.params import LadrcAxisGains, Preset
+from handeye_core.controllers import LawRunner, law_module
+from handeye_core.laws.ladrc import LadrcAxisGains
+from handeye_core.params import Preset
 from handeye_core.presets import load_builtin, preset_from_dict, to_dict
 from handeye_core.sim import Simulation
+
+LadrcAxis = law_module("ladrc").Axis
 from handeye_core.trace import INDEX
 
 

@@ -16,13 +16,15 @@ from app.cli import main
 from handeye_core import certificate as C
 from handeye_core import margins as M
 from handeye_core.batch import run_batch
-from handeye_core.controllers.adrc import fal
+from handeye_core.controllers import law_module
 from handeye_core.errors import PresetError
 from handeye_core.frequency import nominal_jacobian
 from handeye_core.params import Preset
 from handeye_core.presets import builtin_names, load_builtin
 from handeye_core.sweep import with_values
 from handeye_core.trace import INDEX
+
+fal = law_module("adrc").fal  # the compiled law's
 
 
 @pytest.mark.parametrize("alpha,delta,e_max", [

@@ -7,7 +7,7 @@ import pytest
 from numba import njit
 
 from handeye_core.command import unlimited
-from handeye_core.controllers import (_LAWS, N_PARAMS, N_STATE, Law, LawRunner, adrc,
+from handeye_core.controllers import (_LAWS, CONTROLLERS, N_PARAMS, N_STATE, Law, LawRunner,
                                       dispatch_reset, dispatch_update)
 from handeye_core.presets import load_builtin
 from handeye_core.sim import Simulation
@@ -51,7 +51,8 @@ def test_a_law_added_to_the_registry_is_dispatched() -> None:
     come from another law) in the tuple is reached by its id, and the others keep theirs."""
     marker = Law("marker", 1, "controller", object, lambda preset: [], ("n",),
                         ("a", "b", "c", "d", "e", "f"), _marker_reset, _marker_update)
-    laws = (adrc.LAW, marker)
+    adrc = CONTROLLERS["adrc"]
+    laws = (adrc, marker)
     reset, update = dispatch_reset(laws), dispatch_update(laws)
     cam, z = np.zeros(14), np.zeros(6)
     p = np.zeros(N_PARAMS)

@@ -380,17 +380,22 @@ def test_every_field_of_the_laws_model_is_in_the_generated_code(kind: str) -> No
 
 
 def test_a_template_that_forgets_a_gain_stops_the_generation(monkeypatch) -> None:
-    template = controller_for("ladrc").c
-    slots = template.SLOTS
+    from handeye_core.controllers import CONTROLLERS
+
+    law = controller_for("ladrc")
+    slots = law.c.SLOTS
     preset = presets.load_builtin("ladrc-circle")
-    dropped = tuple(s for s in slots if s.name != "y.omega_c")
-    monkeypatch.setattr(template, "SLOTS", dropped)
+
+    def use(new_slots: tuple) -> None:
+        c = dataclasses.replace(law.c, SLOTS=new_slots)
+        monkeypatch.setitem(CONTROLLERS, "ladrc", dataclasses.replace(law, c=c))
+
+    use(tuple(s for s in slots if s.name != "y.omega_c"))
     with pytest.raises(c_code.TemplateMismatch, match=f"names {len(slots) - 1} packed floats"):
         export(preset, "c")
     # as many slots, but one says it carries another field: y.omega_c is carried by none
-    renamed = tuple(dataclasses.replace(s, name="y.b0") if s.name == "y.omega_c" else s
-                    for s in slots)
-    monkeypatch.setattr(template, "SLOTS", renamed)
+    use(tuple(dataclasses.replace(s, name="y.b0") if s.name == "y.omega_c" else s
+              for s in slots))
     with pytest.raises(c_code.TemplateMismatch, match="y.omega_c"):
         export(preset, "c")
 

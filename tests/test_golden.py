@@ -110,8 +110,9 @@ def test_batch_reproduces_the_golden_batch_metrics():
         assert d.pop("disturbance") == []  # added after the recording (no events: no change)
         d["metrics"].pop("band_px")  # added after the recording, read only by events
         d.pop("mujoco")  # added after the recording, read only by robot.kinematics = "mujoco"
-        for kind in laws.MODULES:  # the tables of the laws written as one module (laws/<kind>.py),
-            d["controller"].pop(kind)  # added after the recording, read only by their own kind
+        for kind, law in laws.MODULES.items():  # the tables of the laws after the built-in four
+            if law.FACTS.law_id < 0:  # (their ids -1): added after the recording, read only by
+                d["controller"].pop(kind)  # their own kind
         # added after the recording: the LADRC's observer, at the recorded Euler one, and the
         # sine target, which only scenario.kind = "sine" reads
         if d["controller"]["ladrc"]["discretisation"] == "euler":

@@ -273,7 +273,10 @@ def test_render_once_pushes_a_frame_without_error(dash: Dashboard) -> None:
 # -- controller kind -------------------------------------------------------------------------------
 
 def test_kind_switch_applies_live_and_shows_the_kinds_controls(dash: Dashboard) -> None:
-    from handeye_core.params import BroydenParams, ControllerParams, IbvsParams, LadrcAxisGains
+    from handeye_core.laws.broyden import BroydenParams
+    from handeye_core.laws.ibvs import IbvsParams
+    from handeye_core.laws.ladrc import LadrcAxisGains
+    from handeye_core.params import ControllerParams
     kind = dash.gains.kind.handles[0]
     assert tuple(kind.options) == tuple(
         str(a) for a in ControllerParams.model_fields["kind"].annotation.__args__)

@@ -14,11 +14,12 @@ def _package(tmp_path: Path) -> Path:
     """A stand-in package folder holding copies of the core's compiled sources."""
     core = Path(__file__).resolve().parents[1] / "handeye_core"
     pkg = tmp_path / "pkg"
-    (pkg / "controllers").mkdir(parents=True)
-    for name in ("kernel.py", "jit.py"):
+    for folder in ("controllers", "laws"):
+        (pkg / folder).mkdir(parents=True)
+        for f in (core / folder).glob("*.py"):
+            (pkg / folder / f.name).write_bytes(f.read_bytes())
+    for name in ("kernel.py", "jit.py", "lawkit.py"):
         (pkg / name).write_bytes((core / name).read_bytes())
-    for f in (core / "controllers").glob("*.py"):
-        (pkg / "controllers" / f.name).write_bytes(f.read_bytes())
     return pkg
 
 
@@ -44,7 +45,7 @@ def test_editing_a_law_moves_the_cache(tmp_path):
     must not load a kernel compiled with the old one. The cache folder follows the sources."""
     pkg = _package(tmp_path)
     before = cache_dir(pkg, {})
-    law = pkg / "controllers" / "ibvs.py"
+    law = pkg / "laws" / "ibvs.py"
     law.write_text(law.read_text() + "\n# edited\n")
     assert cache_dir(pkg, {}) != before
     assert cache_dir(pkg, {}) == cache_dir(pkg, {})  # and is stable otherwise
@@ -56,9 +57,10 @@ def test_an_explicit_numba_cache_dir_wins(tmp_path):
 
 def test_first_run_says_it_compiles_in_one_line_and_a_cached_run_says_nothing(tmp_path):
     """A fresh cache compiles (one line on stderr); the next process loads it silently."""
-    code = ("from handeye_core.controllers.ladrc import axis_update\n"
+    code = ("from handeye_core.controllers import law_module\n"
             "import numpy as np\n"
-            "axis_update(np.zeros(4), 0, np.ones(8), 0, 1.0, 0.0, 1e-3, 1, 0.0, False)\n")
+            "law_module('ladrc').axis_update(np.zeros(4), 0, np.ones(8), 0, 1.0, 0.0, 1e-3, 1, "
+            "0.0, False)\n")
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
     root = Path(__file__).resolve().parents[1]
     runs = [subprocess.run([sys.executable, "-c", code], env=env,

@@ -8,10 +8,12 @@ import math
 import numpy as np
 import pytest
 
-from handeye_core.controllers.ladrc import Axis
-from handeye_core.params import LadrcAxisGains
+from handeye_core.controllers import law_module
+from handeye_core.laws.ladrc import LadrcAxisGains
 from handeye_core.trace import INDEX
 from tests.helpers import recorded_run
+
+Axis = law_module("ladrc").Axis
 
 pyadrc = pytest.importorskip("pyadrc")
 
@@ -104,7 +106,7 @@ def test_the_zoh_loops_poles_are_the_designed_ones(wo_h: float, ratio: float) ->
 
 def test_the_euler_loop_has_the_poles_of_its_equations() -> None:
     """The Euler observer's loop from the compiled law equals the matrix written from its
-    equations (controllers/ladrc.py): z1+ = z1 + h (z2 + b0 u - l1 (z1 - y)), z2+ = z2 - h l2
+    equations (laws/ladrc.py): z1+ = z1 + h (z2 + b0 u - l1 (z1 - y)), z2+ = z2 - h l2
     (z1 - y), u+ = (-omega_c z1+ - z2+) / b0, y+ = y + h j u+."""
     h, g, j = 0.001, LadrcAxisGains(omega_o=40.0, omega_c=10.0, b0=0.5), 0.5
     l1, l2, wc, b0 = 2 * g.omega_o, g.omega_o**2, g.omega_c, g.b0

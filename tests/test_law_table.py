@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from handeye_core import law_table, presets
 from handeye_core.controllers import controller_for
-from handeye_core.params import GAIN_NAMES, LadrcAxisGains
+from handeye_core.laws.ladrc import LadrcAxisGains
+from handeye_core.params import GAIN_NAMES
 
 
 def test_the_fields_of_a_law_are_the_leaves_of_its_model() -> None:

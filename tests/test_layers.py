@@ -18,10 +18,11 @@ CORE = Path(__file__).resolve().parent.parent / "handeye_core"
 #: Lowest first. A module may import from its own layer or from a layer listed before it.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("errors", "lawkit", "laws", "scenario_kinds", "status", "rotations", "live_metrics",
-     "optimisers", "section"),  # pure leaves: nothing of handeye_core above them; section is the
-    # base of the preset models, lawkit what a law is made of, laws the table of every law (and
-    # laws/<kind>.py, a law written as one module: pure at import, compiled by controllers/);
-    # scenario_kinds the table of scenario facts, status the run status
+     "optimisers", "section", "camera_params"),  # pure leaves: nothing of handeye_core above
+    # them; section is the base of the preset models, camera_params the camera's (below the laws:
+    # the calibrated IBVS holds a camera), lawkit what a law is made of, laws the table of every
+    # law (laws/<kind>.py, each a law with everything of its own: pure at import, compiled by
+    # controllers/); scenario_kinds the table of scenario facts, status the run status
     ("params", "params_meta", "files", "limits"),  # the schema (every parameter once; [meta] and
     # [expect] in params_meta); atomic writes, the bounded reader, the checked writer; job size
     # limits (counts only)

@@ -25,7 +25,8 @@ from handeye_core.files import atomic_write_text, check_output_folder
 from handeye_core.frequency import (AXES, GAIN_UNITS, INPUTS, UNITS, BodeRequest, BodeResult,
                                     bode, check_request, default_freqs, parse_freqs)
 from handeye_core.limits import MAX_JOB_STEPS
-from handeye_core.params import LadrcParams, Preset
+from handeye_core.laws.ladrc import LadrcParams
+from handeye_core.params import Preset
 from handeye_core.sweep import with_values
 
 from app.cli.args import number, writing

@@ -18,7 +18,8 @@ import threading
 from collections.abc import Callable, Iterator, Mapping
 from typing import Any
 
-from handeye_core.params import GAIN_NAMES, Preset
+from handeye_core import laws
+from handeye_core.params import Preset
 from handeye_core.presets import PresetError, preset_from_dict, to_dict
 
 from app.runtime.runner import Runner
@@ -127,27 +128,53 @@ class PresetEditor:
                 fn(preset)
 
     # -- what differs -----------------------------------------------------------------------------
-    def gain_differences(self) -> list[tuple[str, float, float]]:
-        """(axis.gain, loaded, on screen) for every gain that differs from the loaded preset."""
+    def _law_keys(self) -> list[str]:
+        """Every field of the on-screen law's table, dotted below [controller] (the ADRC's
+        x.k0, ..., the LADRC's ladrc.discretisation, ladrc.x.omega_o, ...)."""
+        law = laws.facts(self.preset.controller.kind)
+        return [f"{law.table}.{name}".removeprefix("controller.")
+                for name in laws.field_names(law.kind)]
+
+    def _law_differences(self) -> list[tuple[str, Any, Any]]:
+        """(key, loaded, on screen) for every field of the on-screen law's table that differs."""
         out = []
-        for axis in ("x", "y"):
-            a, b = getattr(self.loaded.controller, axis), getattr(self.preset.controller, axis)
-            for name in GAIN_NAMES:
-                va, vb = getattr(a, name), getattr(b, name)
-                if va != vb:
-                    out.append((f"{axis}.{name}", va, vb))
+        for key in self._law_keys():
+            a, b = (_dotted(preset.controller, key) for preset in (self.loaded, self.preset))
+            if a != b:
+                out.append((key, a, b))
         return out
 
+    def gain_differences(self) -> list[tuple[str, float, float]]:
+        """(key, loaded, on screen) for every gain (a number) of the on-screen preset's law that
+        differs from the loaded preset, keys dotted below [controller] (x.k0, ladrc.x.b0)."""
+        return [(k, a, b) for k, a, b in self._law_differences() if _number(a) and _number(b)]
+
     def other_differences(self) -> list[str]:
-        """Top-level sections other than the gains that differ from the loaded preset."""
+        """Top-level sections, and keys of [controller], other than the gains that differ from
+        the loaded preset (of the law's table: its fields that are no number)."""
         out = []
         for section in type(self.preset).model_fields:
-            if section == "controller":  # the ADRC gains are listed by gain_differences
+            if section == "controller":  # the law's gains are listed by gain_differences
+                law = self._law_differences()
+                tables = {key.split(".")[0] for key in self._law_keys()}  # x, y; ladrc
                 la, lb = self.loaded.controller, self.preset.controller
                 for name in type(la).model_fields:
-                    if name not in ("x", "y") and getattr(la, name) != getattr(lb, name):
+                    if name not in tables and getattr(la, name) != getattr(lb, name):
                         out.append(f"controller.{name}")
+                out += [f"controller.{k}" for k, a, b in law if not (_number(a) and _number(b))]
                 continue
             if getattr(self.loaded, section) != getattr(self.preset, section):
                 out.append(section)
         return out
+
+
+def _dotted(section: Any, key: str) -> Any:
+    """The value of a dotted key below ``section`` ("x.k0" of a ControllerParams)."""
+    for part in key.split("."):
+        section = getattr(section, part)
+    return section
+
+
+def _number(value: Any) -> bool:
+    """A gain's value: an int or a float, not a flag."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool)

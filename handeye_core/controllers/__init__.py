@@ -1,23 +1,24 @@
 """The control laws behind one interface, and the registry from ``controller.kind`` to a law.
 
-A law holds, in one place:
-- its facts (laws.py's row: kind, kernel id, preset table, flags, the keys tune varies);
-- its parameter model (the pydantic model, the single source of truth for fields, units and
-  ranges) and ``pack(preset)``: those parameters as the flat float vector the compiled kernel
-  reads (at most ``N_PARAMS`` floats);
+Every law is a module of laws/ (``laws/<kind>.py``), which holds, in one place:
+- its facts (``FACTS``, lawkit.LawFacts: kind, kernel id, preset table, flags, the keys tune
+  varies);
+- its parameter model (``MODEL``, the pydantic model, the single source of truth for fields,
+  units and ranges) and ``pack(preset)``: those parameters as the flat float vector the compiled
+  kernel reads (at most ``N_PARAMS`` floats);
 - its state layout (``STATE``: names of the first slots of the member's controller state row,
   at most ``N_STATE``) and ``TRACE``: what the six trace columns z1_x .. z3_y hold for it;
-- ``reset`` and ``update``: numba-compiled functions over that state row, called by the kernel's
-  closed-loop step (kernel.py) at every camera frame;
-- its C template (``Law.c``: lawkit.CTemplate, or None for a law export does not write).
+- ``reset`` and ``update``: plain Python marked ``@lawkit.kernel``, compiled here
+  (:func:`compile_law`) and called by the kernel's closed-loop step (kernel.py) at every camera
+  frame;
+- its C template (``C``: lawkit.CTemplate, or None for a law export does not write), and
+  optionally ``stepping(preset)``: how its observer is stepped, in words (default "Euler").
 
 ``CONTROLLERS`` maps a kind to its :class:`Law`; nothing else branches on the kind's string. The
-laws are loaded in the order of laws.LAWS: a built-in law from its module here (adrc, ibvs,
-broyden, ladrc: ``LAW = Law.from_facts(facts("<kind>"), ...)``, its C template in c_<kind>.py),
-a law written as one module (laws/<kind>.py) compiled from it (:func:`compile_law`). The kernel
-dispatches on ``Law.law_id`` (a law's position in laws.LAWS) through ``reset_law`` and
-``update_law``, which are built here from ``_LAWS`` at import: kernel.py names no law. Adding a
-law is one module, laws/<kind>.py (docs/architecture.md, "Adding things").
+laws are compiled in the order of laws.LAWS. The kernel dispatches on ``Law.law_id`` (a law's
+position in laws.LAWS) through ``reset_law`` and ``update_law``, which are built here from
+``_LAWS`` at import: kernel.py names no law. Adding a law is one module, laws/<kind>.py
+(docs/architecture.md, "Adding things").
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ class Law:
     kind: str  # the controller.kind value
     law_id: int  # what the kernel dispatches on
     table: str  # the preset table of its parameters ("controller" for adrc's x and y)
-    model: type  # its pydantic parameter model (params.py)
+    model: type  # its pydantic parameter model (laws/<kind>.py's MODEL)
     pack: Callable[[Preset], list[float]]  # its parameters as the kernel reads them
     STATE: tuple[str, ...]  # names of its state slots
     TRACE: tuple[str, str, str, str, str, str]  # meaning of z1_x, z2_x, z3_x, z1_y, z2_y, z3_y
@@ -56,22 +57,25 @@ class Law:
     update: Callable  # numba: update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z,
     #                  lim) -> the law's command; lim: command.py's limits of the frame
     requires_gains: bool = False  # a preset file must spell out every ADRC gain of both axes
-    axis_gains: bool = False  # it reads controller.x / controller.y (GAIN_NAMES): what tune varies
+    axis_gains: bool = False  # it reads controller.x / controller.y (one model each)
     calibration: bool = False  # it reads a camera calibration (controller.<kind>.calibration)
     image_only: bool = False  # it runs on image positions alone (laws.LawFacts.image_only)
     tune: tuple[str, ...] = ()  # the keys tune varies when none are given (laws.LawFacts.tune)
     jacobian: tuple[str, ...] = ()  # its Jacobian estimate's fields (laws.LawFacts.jacobian)
     c: Any = None  # its C template (lawkit.CTemplate: SLOTS and LAW), None: not exported
+    # How its observer is stepped, in words, for a preset (the C export's banner); None: "Euler".
+    stepping: Callable[[Preset], str] | None = None
 
     @classmethod
     def from_facts(cls, facts: LawFacts, model: type, pack: Callable[[Preset], list[float]],
                    STATE: tuple[str, ...], TRACE: tuple[str, str, str, str, str, str],
-                   reset: Callable, update: Callable, c: Any = None) -> Law:
+                   reset: Callable, update: Callable, c: Any = None,
+                   stepping: Callable[[Preset], str] | None = None) -> Law:
         """The law of one row of laws.LAWS, with its model, compiled code and C template."""
         return cls(facts.kind, facts.law_id, facts.table, model, pack, STATE, TRACE, reset,
                    update, requires_gains=facts.requires_gains, axis_gains=facts.axis_gains,
                    calibration=facts.calibration, image_only=facts.image_only, tune=facts.tune,
-                   jacobian=facts.jacobian, c=c)
+                   jacobian=facts.jacobian, c=c, stepping=stepping)
 
     @property
     def tunable(self) -> bool:
@@ -79,35 +83,50 @@ class Law:
         return bool(self.tune)
 
 
-def compile_law(module: ModuleType) -> Law:
-    """The law of a module written as one file (laws/<kind>.py, see lawkit.py), compiled: each
-    of its lawkit.compiled_name placeholders bound to the compiled function it names, then each
-    function marked with lawkit.kernel replaced, in the module, by njit(cache=True) of it (so
-    its calls between them reach the compiled functions, and numba caches them by their file as
-    any module-level function)."""
+#: The attribute set on a law module once its marked functions are compiled.
+_COMPILED = "__handeye_compiled__"
+
+
+def _compile_module(module: ModuleType) -> None:
+    """Compile a module of laws/ in place, once (see :func:`compile_law`)."""
     from ..jit import njit
 
+    if getattr(module, _COMPILED, False):
+        return
+    setattr(module, _COMPILED, True)
     for name, value in list(vars(module).items()):
         if isinstance(value, CompiledName):
             target = importlib.import_module(f"{__package__.rpartition('.')[0]}.{value.module}")
             setattr(module, name, getattr(target, value.name))
+        elif isinstance(value, FunctionType) and hasattr(value, KERNEL_MARK) \
+                and value.__module__ != module.__name__:
+            # a marked function imported from another law module (ibvs.feedforward): that
+            # module's one compiled function, so each is compiled (and cached) once
+            other = importlib.import_module(value.__module__)
+            _compile_module(other)
+            setattr(module, name, getattr(other, value.__name__))
     for name, value in list(vars(module).items()):
         options = getattr(value, KERNEL_MARK, None) if isinstance(value, FunctionType) else None
         if options is not None and value.__module__ == module.__name__:
             setattr(module, name, njit(cache=True, **options)(value))
+
+
+def compile_law(module: ModuleType) -> Law:
+    """The law of a module of laws/ (see lawkit.py), compiled: each of its lawkit.compiled_name
+    placeholders bound to the compiled function it names, each marked function it imports from
+    another law module bound to that module's compiled one, then each function marked with
+    lawkit.kernel replaced, in the module, by njit(cache=True) of it (so its calls between them
+    reach the compiled functions, and numba caches them by their file as any module-level
+    function). A module is compiled once, however many laws import from it."""
+    _compile_module(module)
     facts = FACTS[module.FACTS.kind]
     return Law.from_facts(facts, module.MODEL, module.pack, module.STATE, module.TRACE,
-                          module.reset, module.update, c=getattr(module, "C", None))
+                          module.reset, module.update, c=getattr(module, "C", None),
+                          stepping=getattr(module, "stepping", None))
 
 
-def _load(facts: LawFacts) -> Law:
-    if facts.kind in MODULES:
-        return compile_law(MODULES[facts.kind])
-    return importlib.import_module(f".{facts.kind}", __name__).LAW
-
-
-# Every law of the table, in its order (the built-in modules use Law above).
-_LAWS: tuple[Law, ...] = tuple(_load(facts) for facts in LAWS)
+# Every law of the table, in its order.
+_LAWS: tuple[Law, ...] = tuple(compile_law(MODULES[facts.kind]) for facts in LAWS)
 CONTROLLERS: dict[str, Law] = {law.kind: law for law in _LAWS}
 assert [law.law_id for law in _LAWS] == list(range(len(_LAWS))), "law ids are the registry order"
 
@@ -126,8 +145,8 @@ assert [law.law_id for law in _LAWS] == list(range(len(_LAWS))), "law ids are th
 # would add an entry). They are therefore not cached themselves (no cache=True): they only exist
 # inlined into the kernel's module-level functions, which are cached whole, closures included
 # (a second process loads the kernel without compiling; tests/test_kernel.py checks it). jit.py
-# names the cache folder by a digest of kernel.py and controllers/*.py, so a change of this
-# registry or of a law compiles the kernel afresh.
+# names the cache folder by a digest of kernel.py, controllers/*.py and laws/*.py, so a change of
+# this registry or of a law compiles the kernel afresh.
 def dispatch_reset(laws: tuple[Law, ...]) -> Callable:
     """reset_law(law_id, c, p, mx, my, rx, ry, wx, wy, wz, ix, iy): laws[law_id].reset."""
     from ..jit import njit
@@ -230,6 +249,12 @@ _register_law_overloads()
 def controller_for(kind: str) -> Law:
     """The law a controller.kind names."""
     return CONTROLLERS[kind]
+
+
+def law_module(kind: str) -> ModuleType:
+    """The module of the law a controller.kind names (laws/<kind>.py), compiled: its marked
+    functions are numba's (its helpers, such as adrc.fal or ladrc.Axis, step the compiled code)."""
+    return MODULES[controller_for(kind).kind]
 
 
 class LawRunner:

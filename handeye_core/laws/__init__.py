@@ -1,18 +1,17 @@
 """The facts of every control law, as a pure table: the one answer to "what is this law?".
 
-The lowest layer, below params (it imports nothing of handeye_core but the pure lawkit and its
-own law modules, and never numba): loading a preset, checking a tune or a sweep and building a
-dashboard ask these facts without compiling a law. The compiled laws (controllers/) are built from this table, so a kind,
-its kernel id and its flags are written once, here.
+The lowest layer, below params (it imports nothing of handeye_core but the pure lawkit, section
+and camera_params, and never numba): loading a preset, checking a tune or a sweep and building a
+dashboard ask these facts without compiling a law. The compiled laws (controllers/) are built from
+this table, so a kind, its kernel id and its flags are written once, in the law's module.
 
-Two kinds of row:
-- the four built-in laws (adrc, ibvs, broyden, ladrc), whose parameter models are in params.py
-  and whose compiled code is controllers/<kind>.py;
-- every module of this package (``laws/<kind>.py``, found at import, in name order): a law with
-  everything of its own in that one file (its ``FACTS``, parameter ``MODEL``, ``STATE``,
-  ``TRACE``, ``pack``, marked ``reset`` and ``update``, and its C template ``C``), pure at import
-  (lawkit.py says how its code is compiled). params.ControllerParams gets a table for each of
-  their models, controllers/ compiles them, and their ids follow the built-in ones.
+Every law is a module of this package (``laws/<kind>.py``: adrc, ibvs, broyden, ladrc, pid), found
+at import, with everything of its own in that one file: its ``FACTS`` (lawkit.LawFacts), parameter
+``MODEL``, ``STATE``, ``TRACE``, ``pack``, marked ``reset`` and ``update``, and its C template ``C``
+(None: not exported), pure at import (lawkit.py says how its code is compiled). The built-in laws
+write their law ids (0 to 3), a new one -1: it comes after them, in name order. params builds a
+preset table for each model (controller.<kind>; the law with axis gains, the ADRC, controller.x
+and controller.y), controllers/ compiles them.
 """
 
 from __future__ import annotations
@@ -25,36 +24,30 @@ from types import ModuleType
 
 from ..lawkit import LawFacts
 
-#: The ADRC gains tune varies when none are given: all 13 of AxisGains (params.GAIN_NAMES), the
-#: same on both axes ("Same ADRCs with same control parameters are used in both the x and y
-#: directions"); tests/test_laws.py checks them against the model.
-_ADRC_TUNE = tuple(f"controller.*.{name}" for name in (
-    "r", "alpha0", "delta0", "b1", "alpha1", "delta1", "b2", "alpha2", "delta2", "k0", "alpha",
-    "delta", "j_hat"))
-
-_BUILT_IN: tuple[LawFacts, ...] = (
-    LawFacts("adrc", 0, "controller", "adrc (eq. 12)", axis_gains=True, requires_gains=True,
-             image_only=True, tune=_ADRC_TUNE, jacobian=("x.j_hat", "y.j_hat")),
-    LawFacts("ibvs", 1, "controller.ibvs", "ibvs (calibrated)", calibration=True),
-    LawFacts("broyden", 2, "controller.broyden", "broyden (uncalibrated IBVS)",
-             jacobian=("j0",)),
-    LawFacts("ladrc", 3, "controller.ladrc", "ladrc (linear ADRC)", image_only=True,
-             jacobian=("x.b0", "y.b0")),
-)
-
 
 def _law_modules() -> tuple[ModuleType, ...]:
-    """Every law module of this package, in name order (a name starting with _ is no law)."""
+    """Every law module of this package (a name starting with _ is no law): those that write
+    their law id first, in its order, then the others in name order."""
     names = sorted(m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_"))
-    return tuple(importlib.import_module(f"{__name__}.{name}") for name in names)
+    found = [importlib.import_module(f"{__name__}.{name}") for name in names]
+    fixed = sorted((m for m in found if m.FACTS.law_id >= 0), key=lambda m: m.FACTS.law_id)
+    assert [m.FACTS.law_id for m in fixed] == list(range(len(fixed))), \
+        "the law ids the modules write are 0, 1, ... without a gap"
+    return (*fixed, *(m for m in found if m.FACTS.law_id < 0))
 
 
-#: The laws written as one module each, by kind.
+def _table(facts: LawFacts) -> str:
+    """The preset table a law's parameters are: controller.<kind>, or "controller" (its tables
+    controller.x and controller.y) for the law with axis gains."""
+    return "controller" if facts.axis_gains else f"controller.{facts.kind}"
+
+
+#: Every law, a module each, by kind, in the order of their ids.
 MODULES: dict[str, ModuleType] = {m.FACTS.kind: m for m in _law_modules()}
-assert all(m.FACTS.table == f"controller.{kind}" for kind, m in MODULES.items()), \
-    "a law module's parameters are the table controller.<kind>"
-LAWS: tuple[LawFacts, ...] = _BUILT_IN + tuple(
-    replace(m.FACTS, law_id=len(_BUILT_IN) + i) for i, m in enumerate(MODULES.values()))
+assert all(m.FACTS.table == _table(m.FACTS) for m in MODULES.values()), \
+    "a law module's parameters are the table controller.<kind> (controller.x / .y: axis gains)"
+LAWS: tuple[LawFacts, ...] = tuple(replace(m.FACTS, law_id=i)
+                                   for i, m in enumerate(MODULES.values()))
 assert [law.law_id for law in LAWS] == list(range(len(LAWS))), "law ids are the table order"
 
 #: Every controller.kind, in registry order: the one list the schema and the laws derive from.
@@ -62,8 +55,34 @@ KINDS: tuple[str, ...] = tuple(law.kind for law in LAWS)
 FACTS: dict[str, LawFacts] = {law.kind: law for law in LAWS}
 #: The kinds whose axis gains (controller.x / controller.y) exist, in registry order.
 AXIS_GAIN_KINDS: tuple[str, ...] = tuple(law.kind for law in LAWS if law.axis_gains)
+assert len(AXIS_GAIN_KINDS) <= 1, "controller.x / controller.y hold one law's axis gains"
 #: The kinds that run on image positions alone (the step API, the C export), in registry order.
 IMAGE_ONLY_KINDS: tuple[str, ...] = tuple(law.kind for law in LAWS if law.image_only)
+
+
+def model(kind: str) -> type:
+    """The parameter model of a law: its table's, or one axis table's (the law with axis gains)."""
+    return MODULES[kind].MODEL
+
+
+def field_names(kind: str) -> tuple[str, ...]:
+    """Every parameter field of a law, dotted relative to its table (ADRC: x.r, ..., y.j_hat;
+    LADRC: discretisation, feedforward, x.omega_o, ...), in the model's order."""
+    leaves = _leaves(model(kind))
+    if FACTS[kind].axis_gains:
+        return tuple(f"{axis}.{leaf}" for axis in ("x", "y") for leaf in leaves)
+    return leaves
+
+
+def _leaves(m: type, prefix: str = "") -> tuple[str, ...]:
+    out: list[str] = []
+    for name, info in m.model_fields.items():
+        sub = info.annotation
+        if isinstance(sub, type) and hasattr(sub, "model_fields"):
+            out += _leaves(sub, f"{prefix}{name}.")
+        else:
+            out.append(prefix + name)
+    return tuple(out)
 
 
 def one_of(labels: Sequence[str]) -> str:

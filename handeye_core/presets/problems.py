@@ -20,7 +20,8 @@ from pydantic import BaseModel, ValidationError
 
 from ..errors import MAX_PROBLEMS, MAX_VALUE_CHARS, clip
 from ..laws import FACTS
-from ..params import GAIN_NAMES, ControllerParams, Preset
+from ..laws import model as law_model
+from ..params import ControllerParams, Preset
 
 
 def _number(x: Any) -> str:
@@ -110,7 +111,7 @@ REQUIRED_TABLES = ("controller", "scenario", "noise", "sim")
 
 
 def missing_problems(data: Mapping[str, Any], source: str) -> list[str]:
-    """Required tables and, for a law that requires them (ADRC), all 13 gains of both axes."""
+    """Required tables and, for a law that requires them (ADRC), every gain of both axes."""
     problems = [f"{source}: {name}: missing section" for name in REQUIRED_TABLES
                 if not isinstance(data.get(name), dict)]
     controller = data.get("controller")
@@ -124,7 +125,7 @@ def missing_problems(data: Mapping[str, Any], source: str) -> list[str]:
                 problems.append(f"{source}: controller.{axis}: missing section")
                 continue
             problems += [f"{source}: controller.{axis}.{name}: missing"
-                         for name in GAIN_NAMES if name not in gains]
+                         for name in law_model(law.kind).model_fields if name not in gains]
     return problems
 
 
