@@ -45,17 +45,17 @@ from pydantic import BaseModel
 from .errors import PresetError, Problem
 from .execution import Executor, ExecutorLost, Member, Runs, run_all
 from .expect import derived_description, with_description
-from .laws import AXIS_GAIN_KINDS, facts, tune_refusal
+from .laws import AXIS_GAIN_KINDS, LAWS, facts, tune_refusal
 from .metrics import Metrics, steady_window_problem
 from .params import Preset, TuneProvenance, field_info
 from .presets import get_key, preset_from_dict, to_dict
 from .sweep import expand_key, expand_values
 from .status import RunStatus
 
-#: Keys tuned on an ADRC preset when none are given: the 13 ADRC gains, the same on both axes
-#: ("Same ADRCs with same control parameters are used in both the x and y directions"). Every law
-#: names its own (laws.LawFacts.tune): :func:`default_keys`.
-DEFAULT_GAINS: tuple[str, ...] = facts("adrc").tune
+#: Keys tuned on a preset of the default law (the first of laws.LAWS, the ADRC) when none are
+#: given: its 13 gains, the same on both axes. Every law names its own (laws.LawFacts.tune):
+#: :func:`default_keys`.
+DEFAULT_GAINS: tuple[str, ...] = LAWS[0].tune
 
 
 def default_keys(base: Preset) -> tuple[str, ...]:

@@ -8,6 +8,7 @@ one message, on the command line and in the core alike.
 
 from __future__ import annotations
 
+import dataclasses
 import typing
 
 import pytest
@@ -43,6 +44,93 @@ def test_each_law_fact_matches_the_parameter_models(law):
     for name in law.jacobian:  # its Jacobian estimate is a field of its table, in px/mm
         *path, leaf = f"{law.table}.{name}".split(".")
         assert _model_at(".".join(path)).model_fields[leaf].json_schema_extra["unit"] == "px/mm"
+    # its observer's input gain, one per image axis (x then y), is a px/mm field of its table
+    assert len(law.observer_gain) in (0, 2)
+    for name, axis in zip(law.observer_gain, "xy"):
+        *path, leaf = f"{law.table}.{name}".split(".")
+        assert path[-1] == axis
+        assert _model_at(".".join(path)).model_fields[leaf].json_schema_extra["unit"] == "px/mm"
+
+
+def test_every_law_of_the_registry_is_a_module_of_laws_with_all_its_parts():
+    """A law is its module in laws/ and nothing else: its facts, model, state and trace names,
+    pack and compiled reset / update, and its C template (or None) are that module's, and no
+    law lives anywhere else (controllers/ holds only the registry)."""
+    from pathlib import Path
+
+    from handeye_core.controllers import CONTROLLERS, N_PARAMS, N_STATE, law_module
+    from handeye_core.jit import Dispatcher
+    from handeye_core.lawkit import KERNEL_MARK, CTemplate, LawFacts
+    from handeye_core.section import Section
+
+    folder = Path(laws.__file__).parent
+    files = sorted(p.stem for p in folder.glob("*.py") if not p.name.startswith("_"))
+    assert sorted(CONTROLLERS) == sorted(laws.MODULES) == files
+    assert [p.name for p in (folder.parent / "controllers").glob("*.py")] == ["__init__.py"]
+    paper = load_builtin("paper-simulation")
+    for kind, law in CONTROLLERS.items():
+        module = law_module(kind)
+        assert Path(module.__file__).parent == folder and module.__name__.endswith("." + kind)
+        assert isinstance(module.FACTS, LawFacts) and module.FACTS.kind == kind
+        assert laws.FACTS[kind] == dataclasses.replace(module.FACTS, law_id=law.law_id)
+        assert issubclass(module.MODEL, Section) and law.model is module.MODEL
+        assert law.STATE == module.STATE and len(law.STATE) <= N_STATE
+        assert law.TRACE == module.TRACE and len(law.TRACE) == 6
+        assert law.pack is module.pack
+        assert 0 < len(law.pack(paper.model_copy(update={"controller": paper.controller.model_copy(
+            update={"kind": kind})}))) <= N_PARAMS
+        for fn in (law.reset, law.update):  # compiled from the module's own marked functions
+            assert isinstance(fn, Dispatcher) and hasattr(fn.py_func, KERNEL_MARK)
+            assert fn.py_func.__module__ == module.__name__
+        assert law.c is module.C and (law.c is None or isinstance(law.c, CTemplate))
+        assert (law.c is not None) == law.image_only  # what runs on image positions is exported
+
+
+def test_the_built_in_laws_keep_their_ids_and_the_adrc_is_the_default():
+    """The kinds' order (the schema's enum, the dashboard's list, the kernel ids) is the one the
+    built-in laws always had; a law added after them does not move it."""
+    assert laws.KINDS[:4] == ("adrc", "ibvs", "broyden", "ladrc")
+    assert [law.law_id for law in laws.LAWS[:4]] == [0, 1, 2, 3]
+    assert params.ControllerParams().kind == "adrc" and laws.AXIS_GAIN_KINDS == ("adrc",)
+    assert all(laws.MODULES[law.kind].FACTS.law_id == -1 for law in laws.LAWS[4:])
+
+
+def test_what_the_jobs_read_of_a_law_comes_from_its_facts():
+    """The observer's input gain (metrics), the Jacobian estimate's wording (margins), how the
+    observer is stepped (the C export's banner) and what differs on screen (the dashboard's
+    editor) are read from the law's module, for every law."""
+    from app.runtime.editor import PresetEditor
+    from handeye_core.export import export
+    from handeye_core.margins import jhat_keys
+    from handeye_core.metrics import disturbance_gains
+
+    ladrc = load_builtin("ladrc-circle", overrides={"controller.ladrc.x.b0": 0.7,
+                                                    "controller.ladrc.y.b0": -0.4})
+    assert disturbance_gains(ladrc.controller) == (0.7, -0.4)
+    paper = load_builtin("paper-simulation")
+    assert disturbance_gains(paper.controller) == (paper.controller.x.j_hat,
+                                                   paper.controller.y.j_hat)
+    for kind in ("ibvs", "broyden", "pid"):  # no disturbance observer
+        assert disturbance_gains(paper.controller.model_copy(update={"kind": kind})) is None
+    broyden = load_builtin("broyden-circle")
+    assert jhat_keys(broyden)[1] == ("controller.broyden.j0 (the start of the online "
+                                     "estimate)")
+    assert jhat_keys(paper)[1] == "controller.x.j_hat and controller.y.j_hat"
+    zoh = load_builtin("ladrc-circle", overrides={"controller.ladrc.discretisation": "zoh"})
+    assert " exact (zero-order-hold) substep" in export(zoh, "c")["handeye_controller.h"]
+    assert " Euler substep" in export(ladrc, "c")["handeye_controller.h"]
+
+    editor = PresetEditor(None, ladrc, "ladrc-circle")  # type: ignore[arg-type]
+    editor.preset = load_builtin("ladrc-circle", overrides={
+        "controller.ladrc.x.b0": 0.9, "controller.ladrc.y.b0": -0.4,
+        "controller.ladrc.discretisation": "zoh",
+        "controller.x.k0": 99.0})  # an ADRC gain: not the law the preset runs
+    assert editor.gain_differences() == [("ladrc.x.b0", 0.7, 0.9)]
+    assert editor.other_differences() == ["controller.x", "controller.ladrc.discretisation"]
+    editor = PresetEditor(None, paper, "paper-simulation")  # type: ignore[arg-type]
+    editor.preset = load_builtin("paper-simulation", overrides={"controller.y.k0": 61.5})
+    assert editor.gain_differences() == [("y.k0", paper.controller.y.k0, 61.5)]
+    assert editor.other_differences() == []
 
 
 def test_the_adrc_tunes_its_13_gains_tied_over_both_axes():

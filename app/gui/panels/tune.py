@@ -47,7 +47,7 @@ def gain_names(kind: str) -> dict[str, str]:
     return {key.partition("*.")[2] or key.rsplit(".", 1)[-1]: key for key in facts(kind).tune}
 
 
-def tune_keys(text: str, tie: bool, kind: str = "adrc") -> tuple[str, ...]:
+def tune_keys(text: str, tie: bool, kind: str = LAWS[0].kind) -> tuple[str, ...]:
     """Dotted keys from ``all`` or comma-separated gain names of the law ``kind``; PresetError
     naming a bad one."""
     known = gain_names(kind)
