@@ -41,8 +41,8 @@ def cases() -> dict[str, Preset]:
         base = presets.load_builtin(name)
         if base.disturbance:  # disturbance events came after the engines the goldens record:
             continue  # tests/test_events.py checks them against their own definitions
-        if base.controller.kind in laws.MODULES:  # so did the laws written as one module
-            continue  # (laws/<kind>.py): each is checked against its own reference (its tests)
+        if laws.MODULES[base.controller.kind].FACTS.law_id < 0:  # so did the laws after the
+            continue  # built-in four (their ids -1): each checked against its own reference
         dur = SHORT_S.get(name, SHORT_S["default"])
         out[f"preset-{name}"] = with_values(base, {"scenario.duration_s": dur})
     base = Preset()
