@@ -56,6 +56,13 @@ def limited(p: Preset) -> bool:
     return p.robot.speed_limit_mm_s > 0.0
 
 
+def test_every_recorded_trace_is_a_case() -> None:
+    """A case dropped from cases() (a rule that skips a law) would pass by not running: every
+    recorded single-run trace must be one (batch and live-change are the other two tests')."""
+    recorded = {p.stem for p in DATA.glob("*.npz")} - {"batch", "live-change"}
+    assert recorded == set(CASES)
+
+
 @pytest.mark.parametrize("name", sorted(CASES))
 @pytest.mark.parametrize("feed", [False, True], ids=["paper-loop", "anti-windup"])
 def test_single_run_reproduces_its_golden_trace(name, feed):
