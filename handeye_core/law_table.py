@@ -1,9 +1,9 @@
 """The parameters a control law reads from a preset, named from the pydantic models; their digest.
 
-A law (controllers/) names its preset table (``Law.table``: "controller" for the ADRC's
+A law (laws/<kind>.py) names its preset table (``Law.table``: "controller" for the ADRC's
 x and y, "controller.ladrc" for the LADRC) and its parameter model (``Law.model``). The
-fields it reads are the leaves of that model, found by walking the models of params.py, so a gain
-added to a model is a field here without anything else being edited. What runs outside the
+fields it reads are the leaves of that model (laws.field_names), so a gain added to a model is a
+field here without anything else being edited. What runs outside the
 simulator (handeye_core.controller, the C export) names, checks and digests the gains through this
 module.
 """
@@ -17,6 +17,7 @@ from typing import Any
 from pydantic import BaseModel
 
 from .controllers import Law, controller_for
+from .laws import field_names
 from .params import Preset
 
 
@@ -28,28 +29,11 @@ def _model_at(path: str) -> type[BaseModel]:
     return model
 
 
-def _leaves(model: type[BaseModel], prefix: str = "") -> list[str]:
-    out: list[str] = []
-    for name, info in model.model_fields.items():
-        sub = info.annotation
-        if isinstance(sub, type) and issubclass(sub, BaseModel):
-            out += _leaves(sub, f"{prefix}{name}.")
-        else:
-            out.append(prefix + name)
-    return out
-
-
 def law_fields(law: Law) -> list[str]:
-    """The dotted names, relative to ``law.table``, of every parameter field the law has.
-
-    The table's model is the law's model (LADRC: feedforward, x.omega_o, ...), or it holds fields
-    of the law's model (ADRC: controller.x and controller.y are AxisGains: x.r, ..., y.j_hat).
-    """
-    table = _model_at(law.table)
-    if table is law.model:
-        return _leaves(table)
-    return [f"{name}.{leaf}" for name, info in table.model_fields.items()
-            if info.annotation is law.model for leaf in _leaves(law.model)]
+    """The dotted names, relative to ``law.table``, of every parameter field the law has: the
+    leaves of its model (LADRC: discretisation, feedforward, x.omega_o, ...), under each axis
+    table for the law with axis gains (ADRC: x.r, ..., y.j_hat); laws.field_names."""
+    return list(field_names(law.kind))
 
 
 def field_model(law: Law, name: str) -> type[BaseModel]:

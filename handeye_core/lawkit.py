@@ -1,14 +1,15 @@
 """What a control law is made of, as pure data: its facts, its C slots, and the marks that say
 which of its functions are compiled.
 
-A law written as one module (handeye_core/laws/<kind>.py) imports only this and ``section``, so
-loading a preset (which needs the law's parameter model) imports no numba. Its compiled code is
-plain Python marked here: ``@kernel`` (or ``@kernel(inline=True)`` for a helper inlined into its
-caller) and, for a compiled function of the loop it calls (``command.limit``), a
-:func:`compiled_name` placeholder. controllers/ (the compiled layer) compiles the law once, when it
-is loaded: it binds every placeholder to the compiled function it names and replaces every marked
-function of the module by ``njit(cache=True)`` of it, so the module's own names then hold the
-compiled functions, as if they had been decorated with jit.njit.
+Every law is one module (handeye_core/laws/<kind>.py) that imports only this, ``section``,
+``camera_params`` and other law modules, so loading a preset (which needs the law's parameter
+model) imports no numba. Its compiled code is plain Python marked here: ``@kernel`` (or
+``@kernel(inline=True)`` for a helper inlined into its caller) and, for a compiled function of the
+loop it calls (``command.limit``), a :func:`compiled_name` placeholder. controllers/ (the compiled
+layer) compiles the law once, when it is loaded: it binds every placeholder to the compiled
+function it names and replaces every marked function of the module by ``njit(cache=True)`` of it,
+so the module's own names then hold the compiled functions, as if they had been decorated with
+jit.njit.
 """
 
 from __future__ import annotations
