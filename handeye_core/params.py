@@ -4,6 +4,10 @@ Each field carries its unit, its valid range, its default and a one-line meaning
 the TOML preset format, the JSON Schema, the CLI ``--set`` overrides and the dashboard's controls
 are all derived from these models; nothing else retypes a range or a default.
 
+A law's own parameter model is in its module (laws/<kind>.py: the ADRC's AxisGains, the LADRC's
+LadrcParams, ...), as the camera's is in camera_params.py; ControllerParams gets a table of each
+law's model (controller.<kind>; the ADRC's controller.x and controller.y), in the order of the laws.
+
 The defaults are the paper's section 4.1 simulation (see docs/model.md), so ``Preset()`` is
 the built-in ``paper-simulation`` preset.
 """
@@ -466,10 +470,11 @@ class Preset(Section):
         return self.steps_per_frame * self.sim.dt_s
 
 
-# A table that names a model defined below it (IbvsParams.calibration: CameraParams | None) keeps a
-# forward reference in its model_fields until pydantic rebuilds it, which validating a whole
-# Preset from a file never does; code that reads the fields (the dashboard's generated controls)
-# then saw a ForwardRef and failed on `serve --preset file.toml`. Resolve them all once here.
+# A table that names a model defined below it (as IbvsParams.calibration did before the camera's
+# model moved to camera_params.py) keeps a forward reference in its model_fields until pydantic
+# rebuilds it, which validating a whole Preset from a file never does; code that reads the fields
+# (the dashboard's generated controls) then saw a ForwardRef and failed on `serve --preset
+# file.toml`. Resolve any once here.
 for _model in [m for m in list(globals().values())
                if isinstance(m, type) and issubclass(m, Section) and m is not Section]:
     _model.model_rebuild()
