@@ -470,9 +470,8 @@ class Preset(Section):
         return self.steps_per_frame * self.sim.dt_s
 
 
-# A table that names a model defined below it (as IbvsParams.calibration did before the camera's
-# model moved to camera_params.py) keeps a forward reference in its model_fields until pydantic
-# rebuilds it, which validating a whole Preset from a file never does; code that reads the fields
+# A table that names a model defined below it (a field `x: Later | None`) keeps a forward
+# reference in its model_fields until pydantic rebuilds it, which validating a whole Preset from a file never does; code that reads the fields
 # (the dashboard's generated controls) then saw a ForwardRef and failed on `serve --preset
 # file.toml`. Resolve any once here.
 for _model in [m for m in list(globals().values())
