@@ -28,7 +28,7 @@ class LawFacts:
 
     kind: str  # the controller.kind value
     # What the kernel dispatches on: its place in laws.LAWS. The built-in laws write theirs (0 to
-    # 3, the order of the kinds since they were first written: adrc first, the default); a new
+    # 3: the order of the kinds in the schema and the dashboard, adrc first, the default); a new
     # law writes -1 and comes after them, in the order of its module's name.
     law_id: int
     table: str  # the preset table of its parameters ("controller" for adrc's x and y)
