@@ -84,6 +84,10 @@ def test_every_law_of_the_registry_is_a_module_of_laws_with_all_its_parts():
             assert fn.py_func.__module__ == module.__name__
         assert law.c is module.C and (law.c is None or isinstance(law.c, CTemplate))
         assert (law.c is not None) == law.image_only  # what runs on image positions is exported
+    # a marked function a law imports from another (ibvs.feedforward) is that law's one compiled
+    # function, not a second compilation of it
+    shared = {id(law_module(kind).feedforward) for kind in ("ibvs", "broyden", "ladrc")}
+    assert len(shared) == 1 and isinstance(law_module("ladrc").feedforward, Dispatcher)
 
 
 def test_the_built_in_laws_keep_their_ids_and_the_adrc_is_the_default():

@@ -56,7 +56,7 @@ class Law:
     reset: Callable  # numba: reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy)
     update: Callable  # numba: update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z,
     #                  lim) -> the law's command; lim: command.py's limits of the frame
-    requires_gains: bool = False  # a preset file must spell out every ADRC gain of both axes
+    requires_gains: bool = False  # a preset file must spell out every gain of its axis tables
     axis_gains: bool = False  # it reads controller.x / controller.y (one model each)
     calibration: bool = False  # it reads a camera calibration (controller.<kind>.calibration)
     image_only: bool = False  # it runs on image positions alone (laws.LawFacts.image_only)
