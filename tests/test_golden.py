@@ -56,6 +56,13 @@ def limited(p: Preset) -> bool:
     return p.robot.speed_limit_mm_s > 0.0
 
 
+def test_every_recorded_trace_is_a_case() -> None:
+    """A case dropped from cases() (a rule that skips a law) would pass by not running: every
+    recorded single-run trace must be one (batch and live-change are the other two tests')."""
+    recorded = {p.stem for p in DATA.glob("*.npz")} - {"batch", "live-change"}
+    assert recorded == set(CASES)
+
+
 @pytest.mark.parametrize("name", sorted(CASES))
 @pytest.mark.parametrize("feed", [False, True], ids=["paper-loop", "anti-windup"])
 def test_single_run_reproduces_its_golden_trace(name, feed):
@@ -110,8 +117,9 @@ def test_batch_reproduces_the_golden_batch_metrics():
         assert d.pop("disturbance") == []  # added after the recording (no events: no change)
         d["metrics"].pop("band_px")  # added after the recording, read only by events
         d.pop("mujoco")  # added after the recording, read only by robot.kinematics = "mujoco"
-        for kind in laws.MODULES:  # the tables of the laws written as one module (laws/<kind>.py),
-            d["controller"].pop(kind)  # added after the recording, read only by their own kind
+        for kind, law in laws.MODULES.items():  # the tables of the laws after the built-in four
+            if law.FACTS.law_id < 0:  # (their ids -1): added after the recording, read only by
+                d["controller"].pop(kind)  # their own kind
         # added after the recording: the LADRC's observer, at the recorded Euler one, and the
         # sine target, which only scenario.kind = "sine" reads
         if d["controller"]["ladrc"]["discretisation"] == "euler":
