@@ -3,8 +3,9 @@
 Lowest layer (imports nothing of handeye_core): every module that refuses input raises one of
 these, so a caller (command line, dashboard) shows ``exc.problems`` line by line and loses nothing.
 
-A job's argument that is not a preset key (a study's yaw grid, its seeds) is refused with a
-:class:`Problem`: what is at fault, its value and the rule, and the command-line flag that sets it,
+A job's argument that is not a preset key (a study's yaw grid, its seeds), and a job over a size
+limit, is refused with a :class:`Problem`: what is at fault, its value and the rule, and the
+command-line flag that sets it (or that allows more),
 so the command line and the dashboard each say it in their own words (app/cli/problems.py,
 app/gui/problems.py: the dashboard names its own control of the field). ``exc.problems`` holds
 the core's own line of each, naming the field.
@@ -32,8 +33,10 @@ class Problem:
     """One refused value, as data: ``field`` (in the core's words: "yaw", "seeds") holds
     ``value`` (as given, "" when the field as a whole is at fault) against ``rule`` (what is wrong,
     or what it must be). ``flag`` is the command-line option that sets the field ("--yaw"), and
-    ``allow`` the one that allows more ("--max-runs"), when the rule is a size limit; ``source``
-    names the preset or job it is of ("builtin:paper-simulation"), "" when it goes without."""
+    ``allow`` the one that allows more ("--max-runs"), when the rule is a size limit, with
+    ``need`` the least value of it that would allow this job ("30000", "" when it goes without);
+    ``source`` names the preset or job it is of ("builtin:paper-simulation"), "" when it goes
+    without. A job over a size limit is a Problem whose field is the job ("study")."""
 
     field: str
     value: str
@@ -41,6 +44,7 @@ class Problem:
     flag: str = ""
     allow: str = ""
     source: str = ""
+    need: str = ""
 
     def line(self, name: str, more: str = "") -> str:
         """The one line, with the field called ``name`` and ``more`` after the rule."""

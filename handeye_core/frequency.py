@@ -138,14 +138,17 @@ def check_request(base: Preset, req: BodeRequest, source: str = "<preset>",
         raise PresetError([f"{source}: --periods {req.periods}: must be 1 to 1000"])
     runs = len(req.freqs_hz) * len(req.amplitudes)
     longest = run_steps(run_length_s(min(req.freqs_hz), req), base.sim.dt_s)
-    check_steps(f"{source}: bode's longest run", longest, MAX_RUN_STEPS)
+    check_steps(f"{source}: bode's longest run", longest, MAX_RUN_STEPS, allow="")  # no flag
     steps = len(req.amplitudes) * sum(run_steps(run_length_s(f, req), base.sim.dt_s)
                                          for f in req.freqs_hz)
     check_steps(f"{source}: bode ({runs} runs)", steps, max_steps)
     frames = len(req.amplitudes) * sum(
         run_steps(run_length_s(f, req), base.frame_dt_s) for f in req.freqs_hz)
-    check_steps(f"{source}: bode's recorded frames ({runs} runs)", frames, MAX_RECORDED_STEPS,
-                flag="fewer or higher --freqs, or a shorter --settle-s; the limit of")
+    if frames > MAX_RECORDED_STEPS:
+        raise PresetError([Problem(
+            "freqs", "", f"bode's recorded frames ({runs} runs): {frames:.3g} exceed the limit of "
+            f"{MAX_RECORDED_STEPS:.3g} kept in memory; use fewer or higher frequencies, or a "
+            "shorter settle time", "--freqs", source=source)])
 
 
 def member(base: Preset, req: BodeRequest, amplitude: float, f_hz: float) -> Preset:

@@ -2,7 +2,8 @@
 
 A job's size is counted in integration steps of ``sim.dt_s`` (``scenario.duration_s / sim.dt_s``
 per run) and in runs. Past a limit the job is refused (PresetError, one line) with its size, an
-estimated time and the flag that allows it. The checks take counts, never the grids themselves,
+estimated time and the flag that allows it, as a :class:`~handeye_core.errors.Problem` (the
+command line names the flag, the dashboard where a larger job can run). The checks take counts, never the grids themselves,
 so a refusal costs the same for 10 runs as for 10**14: every job's spec counts its own size
 (:func:`handeye_core.sweep.check_sweep_size`, ``StudySpec.check``,
 :func:`handeye_core.tune.check_tune_size`)
@@ -16,7 +17,7 @@ from __future__ import annotations
 
 import math
 
-from .errors import PresetError
+from .errors import PresetError, Problem
 
 #: Most integration steps of one run (``run``, each run of a sweep, study or tuning): 1e8.
 MAX_RUN_STEPS = 100_000_000
@@ -106,20 +107,21 @@ def human_time(seconds: float) -> str:
 
 
 def check_steps(what: str, steps: int, limit: float, steps_per_s: float = BATCH_STEPS_PER_S,
-                flag: str = "--max-steps") -> None:
-    """Refuse a job of more than ``limit`` steps, naming its size, a time estimate and the flag."""
+                allow: str = "--max-steps") -> None:
+    """Refuse a job of more than ``limit`` steps: a Problem of the job ``what`` with its size, a
+    time estimate and ``allow``, the flag that allows more."""
     if steps > limit:
-        raise PresetError([
-            f"{what}: {steps:.3g} integration steps (about {human_time(steps / steps_per_s)} on "
-            f"this machine) exceed the limit of {limit:.3g}; raise it with {flag} {steps:.0f}"
-            " if you mean it"])
+        raise PresetError([Problem(
+            what, "", f"{steps:.3g} integration steps (about {human_time(steps / steps_per_s)} "
+            f"on this machine) exceed the limit of {limit:.3g}", allow=allow, need=f"{steps:.0f}")])
 
 
-def check_runs(what: str, runs: int, limit: float, flag: str = "--max-runs") -> None:
-    """Refuse a job of more than ``limit`` runs, naming its size and the flag."""
+def check_runs(what: str, runs: int, limit: float, allow: str = "--max-runs") -> None:
+    """Refuse a job of more than ``limit`` runs: a Problem of the job ``what`` with its size and
+    ``allow``, the flag that allows more."""
     if runs > limit:
-        raise PresetError([f"{what}: {runs:.3g} runs exceed the limit of {limit:.3g}; raise it "
-                           f"with {flag} {runs} if you mean it"])
+        raise PresetError([Problem(what, "", f"{runs:.3g} runs exceed the limit of {limit:.3g}",
+                                   allow=allow, need=str(runs))])
 
 
 def describe_seeds(seeds: range | list[int] | tuple[int, ...]) -> str:

@@ -308,7 +308,7 @@ def check_sweep_size(base: Preset, axes: Sequence[GridAxis], n_seeds: int, what:
     check_runs(what, runs, max_runs)
     longest = weighted_steps(base, _run_lengths(base, axes)[1])
     check_steps(size_label(f"{what}: its longest run", base), longest, max_run_steps,
-                BATCH_STEPS_PER_S, "--max-run-steps")
+                BATCH_STEPS_PER_S, allow="--max-run-steps")
     check_steps(size_label(f"{what} ({runs:.3g} runs)", base), sweep_steps(base, axes, n_seeds),
                 max_steps, BATCH_STEPS_PER_S)
     return runs

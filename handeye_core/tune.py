@@ -82,9 +82,10 @@ def check_tune_size(n_keys: int, popsize: int, n_seeds: int,
     counted before any population or seed list is built."""
     runs = generation_runs(n_keys, popsize, n_seeds)
     if runs > max_runs:
-        raise PresetError([f"tune: {runs:.3g} runs per generation (population {popsize} x "
-                           f"{n_keys} keys x {n_seeds} seeds) exceed the limit of {max_runs:.3g};"
-                           f" lower --popsize or --seeds, or raise it with --max-generation-runs {runs}"])
+        raise PresetError([Problem(
+            "tune", "", f"{runs:.3g} runs per generation (population {popsize} x {n_keys} keys x "
+            f"{n_seeds} seeds) exceed the limit of {max_runs:.3g}; lower the population or the "
+            "seeds", allow="--max-generation-runs", need=str(runs))])
 
 
 def tuning_seeds(base: Preset, k: int) -> list[int]:

@@ -152,6 +152,57 @@ def test_a_problem_names_its_field_and_each_caller_words_it():
     assert cli_line("a line already") == gui_line("a line already", {}) == "a line already"
 
 
+def test_a_job_over_a_size_limit_is_a_problem_of_the_job_each_caller_words():
+    from handeye_core.limits import check_runs, check_steps
+
+    with pytest.raises(PresetError) as runs:
+        check_runs("study", 30_000, 20_000)
+    with pytest.raises(PresetError) as steps:
+        check_steps("sweep", 6 * 10**10, 1e10, 6e5)
+    (r,), (s,) = runs.value.found, steps.value.found
+    assert str(r) == "study: 3e+04 runs exceed the limit of 2e+04"  # the core's: no flag
+    assert cli_line(r) == ("study: 3e+04 runs exceed the limit of 2e+04; raise it with "
+                           "--max-runs 30000 if you mean it")
+    assert gui_line(r, {"study": "Robustness study"}, "use fewer Study seeds") == \
+        "Robustness study: 3e+04 runs exceed the limit of 2e+04; use fewer Study seeds"
+    # 6e10 steps at 6e5 steps/s are 1e5 s, 27.8 h
+    assert cli_line(s) == ("sweep: 6e+10 integration steps (about 27.8 h on this machine) "
+                           "exceed the limit of 1e+10; raise it with --max-steps 60000000000 if "
+                           "you mean it")
+
+
+def test_a_study_too_large_names_the_flag_on_the_command_line_and_the_controls_in_the_dashboard(
+        dash, capsys, tmp_path):
+    from app.gui.panels.study import MAX_GUI_RUNS
+
+    grid = ["--yaw=-40:40:150", "--pitch=-40:40:150"]  # 22 500 poses
+    assert 150 * 150 > MAX_GUI_RUNS
+    assert main(["study", "robustness", "paper-simulation", *grid, "--max-runs", "20000",
+                 "--out", str(tmp_path / "st")]) == 2
+    cli = capsys.readouterr().err.strip()
+    assert len(cli.splitlines()) == 1 and "2.25e+04 runs exceed the limit of 2e+04" in cli, cli
+    assert cli.endswith("raise it with --max-runs 22500 if you mean it"), cli
+    s = dash.study
+    s.yaw.value, s.pitch.value = "-40:40:150", "-40:40:150"
+    with pytest.raises(PresetError) as refused:
+        s.request()
+    (gui,) = refused.value.problems
+    assert gui.startswith("Robustness study: 2.25e+04 runs exceed the limit of 2e+04"), gui
+    assert s.yaw.label in gui and s.seeds.label in gui and "--" not in gui, gui
+    assert not (tmp_path / "st").exists()
+
+
+def test_a_sweep_too_large_names_the_panels_controls_not_a_flag(dash):
+    s = dash.sweep
+    s.key1.value, s.key2.value = "controller.*.k0", "controller.x.r"
+    s.points.value, s.seeds.value, s.run_length.value = 32, 8, 3600.0  # 8192 runs of 3.6e6 steps
+    with pytest.raises(PresetError) as refused:
+        s.request()
+    (gui,) = refused.value.problems
+    assert gui.startswith("Sweep (8.19e+03 runs): 2.95e+10 integration steps"), gui
+    assert s.points.label in gui and s.run_length.label in gui and "--" not in gui, gui
+
+
 @pytest.mark.parametrize("yaw, pitch, cli_words, gui_words", [
     ("-40:40:0", "0:0:1", "--yaw -40:40:0: A, B and B - A must be finite",
      "Map yaw deg -40:40:0: A, B and B - A must be finite"),

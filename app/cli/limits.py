@@ -20,6 +20,7 @@ from handeye_core.sweep import GridAxis
 from handeye_core.sweep import sweep_steps as _core_sweep_steps
 
 from app.cli.args import UsageError
+from app.cli.problems import cli_lines
 
 #: Default --max-steps of `sweep`, over all its runs (the core's job limit).
 MAX_SWEEP_STEPS = MAX_JOB_STEPS
@@ -34,7 +35,7 @@ def check_size(what: str, steps: int, limit: int, steps_per_s: float) -> None:
     try:
         check_steps(what, steps, limit, steps_per_s)
     except PresetError as exc:
-        raise UsageError(exc.problems) from None
+        raise UsageError(cli_lines(exc)) from None
 
 
 __all__ = ["BATCH_STEPS_PER_S", "image_frame_steps", "MAX_JOB_STEPS", "MAX_RECORDED_STEPS",

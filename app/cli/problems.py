@@ -1,6 +1,7 @@
 """Problems in the command line's words: a core :class:`~handeye_core.errors.Problem` names its
-flag ("--yaw -40:40:0: ..."), and a size limit says the flag that allows more ("or pass
---max-runs N"). A problem that is a line already is shown as it is."""
+flag ("--yaw -40:40:0: ..."), and a size limit says the flag that allows more ("raise it with
+--max-steps 60000000000 if you mean it" when the job's size is known, else "or pass --max-runs
+N"). A problem that is a line already is shown as it is."""
 
 from __future__ import annotations
 
@@ -13,8 +14,11 @@ def cli_line(problem: str | Problem) -> str:
     """One problem as the command line says it (one line)."""
     if isinstance(problem, str):
         return problem
-    return problem.line(problem.flag or problem.field,
-                        f", or pass {problem.allow} N" if problem.allow else "")
+    if problem.allow and problem.need:
+        more = f"; raise it with {problem.allow} {problem.need} if you mean it"
+    else:
+        more = f", or pass {problem.allow} N" if problem.allow else ""
+    return problem.line(problem.flag or problem.field, more)
 
 
 def cli_lines(exc: Exception) -> list[str]:

@@ -1,6 +1,7 @@
 """Problems in the dashboard's words: a core :class:`~handeye_core.errors.Problem` is named by
 the control of its panel that sets it ("Map yaw deg -40:40:0: ..."), and a size limit points to
-where a larger job can run (the panel says where: the Robustness study folder, the command line).
+the panel's controls that shrink the job and where a larger job can run (the panel says it: the
+Robustness study folder, the command line), never to a command-line flag.
 A problem that is a line already is shown as it is."""
 
 from __future__ import annotations
@@ -11,11 +12,15 @@ from handeye_core.errors import PresetError, Problem
 
 
 def gui_line(problem: str | Problem, controls: Mapping[str, str], elsewhere: str = "") -> str:
-    """One problem as a panel says it: ``controls`` maps a Problem's field to the label of the
-    control that sets it; ``elsewhere`` is where a job over a size limit can run instead."""
+    """One problem as a panel says it: ``controls`` maps a Problem's field (or the job, for a
+    size limit) to the label of the control that sets it; ``elsewhere`` is what to do instead
+    when a job is over a size limit: after "; " when the job's size is known (``need``), else
+    after ", or "."""
     if isinstance(problem, str):
         return problem
-    more = f", or {elsewhere}" if problem.allow and elsewhere else ""
+    more = ""
+    if problem.allow and elsewhere:
+        more = f"; {elsewhere}" if problem.need else f", or {elsewhere}"
     return problem.line(controls.get(problem.field, problem.field), more)
 
 

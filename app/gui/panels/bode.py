@@ -168,7 +168,8 @@ class BodePanel:
         except PresetError as exc:
             self.live.cancel()
             self.problem = "; ".join(gui_lines(exc, {"amplitude_px": "Bode amplitude",
-                                                     "amplitude_mm_s": "Bode amplitude"}))
+                                                     "amplitude_mm_s": "Bode amplitude"},
+                                               "`handeye-dashboard bode` runs a larger one"))
             self.state.content = f"Bode: **not computed**: {self.problem}"
             return None
         self.problem = ""

@@ -47,7 +47,8 @@ MAX_MAP_RUNS = 400
 MAX_MAP_STEPS = 20_000_000
 MAP_WIDTH_PX = 260
 #: The control of this panel that sets each field of a pose grid (handeye_core.poses.FLAGS).
-CONTROLS = {"yaw": "Map yaw deg", "pitch": "Map pitch deg", "poses": "Robustness map"}
+CONTROLS = {"yaw": "Map yaw deg", "pitch": "Map pitch deg", "poses": "Robustness map",
+            "study": "Robustness map"}
 
 
 class RobustnessPanel:

@@ -36,7 +36,10 @@ from app.runtime.jobs import Job
 LIVE = "live"
 #: The control of this folder that sets each field of a study (handeye_core.poses.FLAGS).
 CONTROLS = {"yaw": "Yaw offsets deg", "pitch": "Pitch offsets deg", "distance_mm": "Distances mm",
-            "seeds": "Study seeds", "duration_s": "Study run length s"}
+            "seeds": "Study seeds", "duration_s": "Study run length s", "study": "Robustness study"}
+#: What a study over a size limit is told to do.
+TOO_LARGE = ("use fewer Yaw offsets deg, Pitch offsets deg, Distances mm or Study seeds, or a "
+             "shorter Study run length s; `handeye-dashboard study robustness` runs a larger one")
 #: Most runs a study started from the dashboard may have (the CLI's --max-runs is the way past).
 MAX_GUI_RUNS = 20_000
 
@@ -106,7 +109,7 @@ class StudyPanel(JobPanel):
                              float(self.run_length.value))
             spec.check(MAX_GUI_RUNS)
         except PresetError as exc:
-            raise worded(exc, CONTROLS) from None
+            raise worded(exc, CONTROLS, TOO_LARGE) from None
         return spec
 
     def _load(self, name: str):

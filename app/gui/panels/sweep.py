@@ -30,6 +30,7 @@ from handeye_core.sweep import (SweepResult, check_sweep, check_sweep_size, expa
                                 expand_values, parse_grid, seeds_for, sweep, with_values)
 from handeye_core.tune import dims_for
 
+from app.gui.problems import worded
 from app.gui.widgets import heatmap
 from app.gui.widgets.controls import show_number
 from app.gui.widgets.job_controls import JobControls, JobPanel
@@ -39,6 +40,9 @@ from app.runtime.jobs import Job
 
 log = logging.getLogger(__name__)
 NONE = "none"
+#: What a sweep over a size limit is told to do.
+TOO_LARGE = ("use fewer Points per axis or Seeds, or a shorter Run length s; "
+             "`handeye-dashboard sweep` runs a larger one")
 #: The map's colour scales: fixed (log, from "Map colour top" / 100 to it, so two sweeps' colours
 #: mean the same values) or the map's own range (every sweep spans dark to yellow).
 FIXED, OWN_RANGE = "fixed: log, top / 100 to top", "this map's range"
@@ -246,7 +250,10 @@ class SweepPanel(JobPanel):
         steady = self.metric.value if self.metric.value.startswith("steady") else None
         axes = [parse_grid(s) for s in specs]
         check_sweep(base, axes, seeds, steady, length_label="Run length s")  # as the CLI asks
-        check_sweep_size(base, axes, len(seeds))  # and its limits, before anything is built
+        try:  # and its limits, before anything is built
+            check_sweep_size(base, axes, len(seeds), "Sweep")
+        except PresetError as exc:
+            raise worded(exc, {}, TOO_LARGE) from None
         return SweepRequest(base, tuple(specs), seeds, self.metric.value)
 
     # -- the job ----------------------------------------------------------------------------------
