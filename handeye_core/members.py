@@ -84,6 +84,10 @@ class Members:
         # (Python raised) and this process has not loaded the compiled one yet (see
         # _advance_interpreted); None when nothing waits
         self.waiting: tuple[int, int, int] | None = None
+        # with interpret: a MuJoCo member waits for its loop's compiled pieces (MujocoLoop.loaded)
+        # to be loaded by another thread; load_waiting lets the next call load them here
+        self.waiting_loop = False
+        self._load_loops_here = False
         n = len(presets)
         if n == 0:
             raise ValueError("no presets to run")
@@ -142,6 +146,7 @@ class Members:
         self._noise_at = -1  # the frame whose noise block was drawn (drawn once per block)
         self.frame = 0  # frames stepped by every running member
         self.waiting = None
+        self.waiting_loop = False
         for i, p in enumerate(self.presets):
             cam = self._camera(p.camera)
             self.s[i, K.S_W:K.S_W + 3] = cam.back_project(p.robot.start_px, p.robot.start_depth_mm)
@@ -238,6 +243,8 @@ class Members:
             for u, rng in enumerate(self._rngs):
                 self._noise[u] = normal_block(rng)
         frames = min(frames, BLOCK - base)
+        if self._loops_wait():
+            return 0, [np.zeros((0, K.N_COLUMNS)) for _ in record]
         rec = np.empty((len(record), frames, K.N_IMAGE_COLUMNS) if record
                        else (1, 1, K.N_IMAGE_COLUMNS))
         rec_idx = np.full(self.n, -1, dtype=np.int64)
@@ -269,6 +276,16 @@ class Members:
         self.frame += frames
         return frames, out
 
+    def _loops_wait(self) -> bool:
+        """With ``interpret``: True (``waiting_loop``) while a running MuJoCo member's loop would
+        compile on this thread (its pieces are not loaded in this process yet), so nothing is
+        stepped; the dashboard's preparation loads them in its own thread."""
+        self.waiting_loop = self.interpret and not self._load_loops_here and any(
+            isinstance(loop, MujocoLoop) and self.s[i, K.S_STATUS] == K.RUNNING
+            and not loop.loaded(self.pi[i]) for i, loop in self.loops.items())
+        self._load_loops_here = False
+        return self.waiting_loop
+
     def _advance_serial(self, args: tuple) -> bool:
         """A few members on this thread: the kernel compiled for their law, kinematics and
         measurement when they share them (a single run always does), else the one compiled for
@@ -295,7 +312,10 @@ class Members:
 
     def load_waiting(self) -> None:
         """Compile (or load from numba's cache) the kernel the members wait for, on this thread:
-        for a caller that wants the whole run now (Simulation.run), never the dashboard's."""
+        for a caller that wants the whole run now (Simulation.run), never the dashboard's; so
+        are a waiting MuJoCo member's pieces, by the next :meth:`advance`."""
+        if self.waiting_loop:
+            self.waiting_loop, self._load_loops_here = False, True
         if self.waiting is not None:
             key, self.waiting = self.waiting, None
             args = (self.pf, self.pi, self.cp, self.wp, self.s, self.c, self.line, self.m,

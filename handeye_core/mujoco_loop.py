@@ -30,7 +30,7 @@ from .camera import IN_FRONT_MM
 from .events import camera_at, measurement_at
 from .frame import control, delay_push, verdict
 from .imaging import Detection, detect
-from .mujoco_plant import MujocoArm, MujocoCamera
+from .mujoco_plant import MujocoArm, MujocoCamera, servo_targets
 from .params import Preset
 
 LOST = K.LOST  # the status of a run stopped on lost detection (status.RunStatus.LOST)
@@ -42,6 +42,22 @@ UNSTABLE_REASON = ("the MuJoCo model went unstable (non-finite joint state): low
 def uses_mujoco(preset: Preset) -> bool:
     """Whether a member of this preset is stepped by :class:`MujocoLoop`."""
     return preset.robot.kinematics == "mujoco" or preset.camera.measure == "mujoco"
+
+
+#: The compiled pieces :meth:`MujocoLoop.advance` calls from Python on every path, then those of
+#: a run with events (kicks, dropouts, camera bumps), of the dynamic arm and of a kinematic arm.
+PIECES = (camera_at, K._pose, K.frame_noise, delay_push, K.target, K.member_limits, control,
+          K._metrics_add, K._limits_add, verdict)
+EVENT_PIECES = (measurement_at, K._events_add)
+DYNAMIC_PIECES = (servo_targets,)
+KINEMATIC_PIECES = (K.hand_step,)
+
+
+def pieces(dynamic: bool, events: bool) -> tuple:
+    """The compiled functions a member's loop calls: with MuJoCo's dynamic arm or not, with
+    events or not."""
+    return (PIECES + (EVENT_PIECES if events else ())
+            + (DYNAMIC_PIECES if dynamic else KINEMATIC_PIECES))
 
 
 class MujocoLoop:
@@ -79,6 +95,12 @@ class MujocoLoop:
                 self.camera = MujocoCamera(self.plant, preset)
         else:
             self.close()
+
+    def loaded(self, pi: np.ndarray) -> bool:
+        """Whether this process has every compiled piece this member's loop calls (compiled, or
+        loaded from numba's cache) for its constants ``pi``; never compiles. A caller that must
+        not compile (the dashboard's simulation thread) steps the loop only once they are."""
+        return all(p.overloads for p in pieces(self.dynamic, int(pi[K.PI_NEV]) > 0))
 
     def close(self) -> None:
         """Free the renderer (if any) now."""

@@ -81,9 +81,10 @@ class Simulation:
     @property
     def waiting(self) -> bool:
         """With ``interpret``: the run waits for its compiled kernel (its interpreted twin cannot
-        go on, members.Members._advance_interpreted); advance steps nothing until this process
-        has loaded it."""
-        return self._m.waiting is not None
+        go on, members.Members._advance_interpreted) or for its MuJoCo loop's compiled pieces
+        (mujoco_loop.MujocoLoop.loaded); advance steps nothing until this process has loaded
+        them."""
+        return self._m.waiting is not None or self._m.waiting_loop
 
     def advance(self, frames: int) -> np.ndarray:
         """Step up to ``frames`` frames (fewer if the run ends, or waits); return their rows

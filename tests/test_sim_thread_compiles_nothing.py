@@ -134,3 +134,78 @@ def test_a_kernel_that_never_comes_is_an_error_not_a_frozen_run(monkeypatch):
         assert runner.view().error == ""
     finally:
         runner.stop()
+
+
+#: A fresh process (nothing of numba's loaded yet): the dashboard's wiring of a Runner and its
+#: Preparation, a kinematic arm switched to MuJoCo's dynamic arm mid-run (the same kernel as the
+#: kinematic arm: only the MuJoCo loop's pieces are new), then Reset. It prints every numba
+#: function first called (compiled, or loaded from numba's cache) and the thread it was on.
+MUJOCO_SCRIPT = r"""
+import json, sys, threading
+from numba.core import dispatcher as D
+
+first = []
+real = D.Dispatcher.compile
+
+def compile(self, sig):
+    first.append((threading.current_thread().name, self.py_func.__name__))
+    return real(self, sig)
+
+D.Dispatcher.compile = compile
+
+from handeye_core.params import Preset
+from app.runtime.prepare import Preparation
+from app.runtime.runner import Runner
+from helpers import wait_for
+
+if __name__ == "__main__":
+    d = {"camera": {"frame_period_s": 0.02}, "scenario": {"duration_s": 4.0}}
+    arm = Preset.model_validate({**d, "robot": {"kinematics": "arm"}})
+    dynamic = Preset.model_validate({**d, "robot": {"kinematics": "mujoco"}})
+    prep = Preparation(arm)
+    runner = Runner(arm, prepare=prep.ensure, tick_s=0.005)
+    prep.start()
+    runner.start()
+    try:
+        runner.play()
+        wait_for(lambda: runner.live.sim.frame > 5, timeout_s=300, what="the kinematic arm")
+        runner.publish(dynamic)
+        at = runner.live.sim.frame
+        wait_for(lambda: runner.live.sim.frame > at + 20, timeout_s=300, what="MuJoCo's arm")
+        mujoco_frames = runner.live.sim.frame - at
+    finally:
+        runner.stop()
+        prep.stop()
+    print(json.dumps({"first": first, "mujoco_frames": mujoco_frames}))
+"""
+
+
+def test_a_switch_to_mujocos_arm_compiles_nothing_on_the_simulation_thread(tmp_path):
+    """MuJoCo's loop steps from Python through compiled pieces (mujoco_loop.py) that the kernel's
+    preparation did not load: the preparation loads them (a MuJoCo key of its own), the track
+    waits for them meanwhile, and the simulation thread first calls none of them."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import pytest
+
+    pytest.importorskip("mujoco", reason="MuJoCo is not installed (the mujoco extra)")
+    from handeye_core import mujoco_loop
+
+    root = Path(__file__).resolve().parent.parent
+    script = tmp_path / "mujoco_switch.py"
+    script.write_text(MUJOCO_SCRIPT)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), str(root / "tests")])}
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          timeout=600, env=env, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    on_sim = [name for thread, name in out["first"] if thread == "handeye-sim"]
+    assert on_sim == [], on_sim
+    prepared = {name for thread, name in out["first"] if thread == "handeye-prepare"}
+    loop_pieces = {f.py_func.__name__ for f in mujoco_loop.pieces(True, False)}
+    assert loop_pieces <= prepared  # loaded here for the first time: not a vacuous pass
+    assert out["mujoco_frames"] > 20

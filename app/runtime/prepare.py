@@ -21,7 +21,9 @@ thread:
    kernels the sweep, tune and study use) in a spawned child process at low priority, so they
    land in numba's cache without taking the server's interpreter lock;
 3. any other single-run kernel a track asks for (:meth:`Preparation.ensure`: a law switched to, a
-   compared law, the arm switched on), the same way as the first, one at a time.
+   compared law, the arm switched on), the same way as the first, one at a time; for a MuJoCo
+   run the same frame also loads its loop's compiled pieces (handeye_core.mujoco_loop), which the
+   track waits for (it has no interpreted twin), so none is compiled on the simulation thread.
 
 Nothing here blocks a caller: :meth:`when_ready` runs a function at once when the first kernel is
 ready, else once it is (the terminal's ready line).
@@ -37,8 +39,12 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numpy as np
+
 from handeye_core import kernel as K
 from handeye_core.controllers import controller_for
+from handeye_core.events import N_EV, pack
+from handeye_core.mujoco_loop import uses_mujoco
 from handeye_core.params import Preset
 
 from app.runtime.processes import ChildProcess
@@ -158,6 +164,17 @@ def prepare_rest(preset: Preset) -> None:
         k for k in CONTROLLERS if k != preset.controller.kind)})])
 
 
+def prepare_key(preset: Preset) -> tuple[int, int, int, int]:
+    """What a track of ``preset`` needs loaded: :func:`kernel_key`, and for a MuJoCo member the
+    path of its loop's compiled pieces (mujoco_loop.pieces: 0 none; 1 + 2 x dynamic arm + 4 x
+    events), so that a switch to MuJoCo (the same kernel key as the kinematic arm) or a kick
+    in a MuJoCo run is prepared too."""
+    if not uses_mujoco(preset):
+        return (*kernel_key(preset), 0)
+    events = pack(np.zeros(N_EV), preset) > 0
+    return (*kernel_key(preset), 1 + 2 * (preset.robot.kinematics == "mujoco") + 4 * events)
+
+
 def kernel_key(preset: Preset) -> tuple[int, int, int]:
     """(law id, kinematics, image mode): what the single-run kernel (kernel.advance_one) is
     compiled for (asked by every track before every step: three lookups)."""
@@ -192,7 +209,7 @@ class Preparation:
         self._children: list[ChildProcess] = []  # the running compiles (under _lock)
         self._stopping = False
         self._rest_started = False
-        self._asked = {kernel_key(preset)}  # kernels asked for (queued, prepared or failed)
+        self._asked = {prepare_key(preset)}  # kernels asked for (queued, prepared or failed)
         self._queue: list[Preset] = []  # presets whose kernel is asked for after the start's
         self._wake = threading.Event()
 
@@ -206,7 +223,7 @@ class Preparation:
         (the tracks of the live run ask before every step, so this is one set lookup when it
         was asked before). Meanwhile the track steps with the interpreted twin."""
         try:
-            key = kernel_key(preset)
+            key = prepare_key(preset)
         except KeyError:  # not a law of the registry: the run reports it itself
             return
         if key in self._asked:
