@@ -326,10 +326,11 @@ def test_ur_rtde_s_own_prints_are_captured_and_its_failure_is_one_line(capfd, mo
     import rtde_receive
 
     from app.rig import ur
+    from app.rig.device_calls import captured_output
 
     if not all(_free(port) for port in PORTS):
         pytest.skip(f"something listens on {HOST} ports {PORTS}")
-    with ur.captured_output() as said:
+    with captured_output() as said:
         with pytest.raises(RuntimeError):
             rtde_receive.RTDEReceiveInterface(HOST)
     assert any("Connection refused" in line for line in said), said  # ur-rtde's own print

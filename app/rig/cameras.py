@@ -156,7 +156,7 @@ class VideoCamera:
     def __init__(self, source: int | str, preset: Preset):
         import cv2
 
-        from app.rig.ur import BoundedCalls, captured_output
+        from app.rig.device_calls import BoundedCalls, captured_output
 
         def opened() -> tuple[Any, bool]:
             cap = cv2.VideoCapture(source, cv2.CAP_ANY,
@@ -166,7 +166,7 @@ class VideoCamera:
 
         # Only FFmpeg honours OpenCV's open timeout (V4L2, GStreamer and others may block), so
         # the open runs on a worker with a deadline of its own; one left hanging is abandoned.
-        calls = BoundedCalls("rig-camera-open")
+        calls = BoundedCalls("rig-camera-open", "OpenCV")
         with captured_output() as said:
             try:
                 self.cap, ok = calls(OPEN_DEADLINE_S, opened)

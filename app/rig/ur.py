@@ -32,22 +32,18 @@ What keeps a real arm safe beyond the loop's own stops (loop.py, safety.py):
 from __future__ import annotations
 
 import logging
-import os
-import queue
 import socket
 import struct
-import sys
-import tempfile
-import threading
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from handeye_core.arm import Arm
 from handeye_core.params import Preset
+
+from app.rig.device_calls import BoundedCalls, captured_output
 
 log = logging.getLogger("handeye.rig")
 
@@ -142,65 +138,6 @@ def _expect(s: socket.socket, kind: bytes, left: Callable[[], float]) -> bytes:
             return payload
 
 
-@contextmanager
-def captured_output() -> Iterator[list[str]]:
-    """Send fd 1 and 2 to a temporary file for a while (ur-rtde's C++ prints there); the lines
-    are in the yielded list afterwards."""
-    lines: list[str] = []
-    sys.stdout.flush()
-    sys.stderr.flush()
-    with tempfile.TemporaryFile() as tmp:
-        saved = os.dup(1), os.dup(2)
-        os.dup2(tmp.fileno(), 1)
-        os.dup2(tmp.fileno(), 2)
-        try:
-            yield lines
-        finally:
-            os.dup2(saved[0], 1)
-            os.dup2(saved[1], 2)
-            os.close(saved[0])
-            os.close(saved[1])
-            tmp.seek(0)
-            lines += [ln for ln in tmp.read().decode(errors="replace").splitlines() if ln.strip()]
-
-
-class BoundedCalls:
-    """Calls run on one worker thread and waited for at most a timeout each. A call that does
-    not return in time is left running; every later call fails at once, saying which."""
-
-    def __init__(self, name: str):
-        self._jobs: queue.Queue = queue.Queue()
-        self.stuck: str | None = None
-        threading.Thread(target=self._work, name=name, daemon=True).start()
-
-    def _work(self) -> None:
-        while (job := self._jobs.get()) is not None:
-            fn, args, box, done = job
-            try:
-                box.append((True, fn(*args)))
-            except BaseException as exc:  # noqa: BLE001 (handed to the caller)
-                box.append((False, exc))
-            done.set()
-
-    def __call__(self, timeout_s: float, fn: Callable[..., Any], *args: Any) -> Any:
-        name = getattr(fn, "__name__", "a call")
-        if self.stuck is not None:
-            raise TimeoutError(f"{self.stuck} to the UR has not returned")
-        box: list[tuple[bool, Any]] = []
-        done = threading.Event()
-        self._jobs.put((fn, args, box, done))
-        if not done.wait(timeout_s):
-            self.stuck = name
-            raise TimeoutError(f"{name} to the UR did not return within {timeout_s:g} s")
-        ok, value = box[0]
-        if not ok:
-            raise value
-        return value
-
-    def close(self) -> None:
-        self._jobs.put(None)
-
-
 class URRobot:
     """A UR arm through ur-rtde's RTDE control and receive interfaces (module docstring).
 
@@ -220,7 +157,7 @@ class URRobot:
         # the robot-side expiry of every command, s: the rig's one rule (rig.command_expiry_s,
         # which config.py keeps at two frames or more), as the simulated arm honours it
         self.expiry_s = preset.rig.command_expiry_s
-        self.calls = BoundedCalls(f"ur-rtde {host}")
+        self.calls = BoundedCalls(f"ur-rtde {host}", "the UR")
         self.lost: str | None = None  # why the arm can no longer be commanded
         self.watchdog_armed = False
         self._last_stamp: float | None = None
@@ -356,7 +293,7 @@ class URRobot:
             for interface in (self.rtde_c, self.rtde_r):
                 if self.calls.stuck is not None:  # a hung call must not keep the other open
                     self.calls.close()
-                    self.calls = BoundedCalls(f"ur-rtde {self.host}")
+                    self.calls = BoundedCalls(f"ur-rtde {self.host}", "the UR")
                 self._quietly(CLOSE_TIMEOUT_S, interface.disconnect)
         finally:
             self.calls.close()
