@@ -51,7 +51,7 @@ class PidAxisGains(Section):
                       gt=0, le=GAIN_MAX, ui=(0.1, 500.0, 0.1), log=True)
     ki: float = param(20.0, "integral gain: image velocity asked per px s of summed error",
                       "1/s^2", ge=0, le=GAIN_MAX, ui=(0.0, 200.0, 0.1))
-    kd: float = param(0.01, "derivative gain: image velocity asked per px/s of error change",
+    kd: float = param(0.01, "derivative gain, dimensionless: px/s asked per px/s of error change",
                       "1", ge=0, le=GAIN_MAX, ui=(0.0, 2.0, 0.001))
     tf_s: float = param(0.05, "time constant of the derivative's first-order filter; 0 = the "
                         "plain frame-to-frame difference", "s", ge=0, le=1000.0,
