@@ -53,6 +53,21 @@ def test_a_change_recomputes_the_margins_of_that_preset(live: Dashboard) -> None
     assert "scenario.duration_s=3" in m.table.content
 
 
+def test_an_unchanged_request_shows_the_margins_on_screen_at_once(live: Dashboard) -> None:
+    """Asking again for the margins already shown (an echo of a control, a Load of the same
+    preset) computes nothing and says they are up to date, with the table."""
+    m = live.margins
+    m.request()
+    wait_for(lambda: _up_to_date(live), timeout_s=120, what="the margins")
+    shown = m.result
+    assert m.request() == shown.id
+    assert "up to date" in m.state.content and m.result is shown and m.table.visible
+    m._on_load("ladrc-circle")  # a Load hides the margins of the preset before it
+    assert "updating" in m.state.content and not m.table.visible
+    assert m.request() == shown.id  # the loaded preset is the same: its margins are those
+    assert "up to date" in m.state.content and m.result is shown and m.table.visible
+
+
 def test_a_preset_that_does_not_hold_is_said_and_nothing_shown(live: Dashboard) -> None:
     m = live.margins
     wait_for(lambda: _up_to_date(live), timeout_s=120, what="the margins")

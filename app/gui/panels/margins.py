@@ -132,6 +132,7 @@ class MarginsPanel:
         self.state = gui.add_markdown("Margins: off" if not enabled else
                                       "Margins: **updating…**")
         self.result: MarginsResult | None = None
+        self._last: MarginsResult | None = None  # the newest result come in (kept over a Load)
         self.cert_result: CertificateResult | None = None
         self.problem = ""
         self.live = LiveMargins(self._show, self._error)
@@ -182,6 +183,10 @@ class MarginsPanel:
         rid = self.live.submit_margins(short, spec, MAX_LIVE_STEPS)
         self.live_cert.submit_certificate(preset or self.editor.preset, short, spec,
                                           spec.band_px, MAX_LIVE_STEPS)
+        last = self._last
+        if last is not None and last.id == rid and self.live.up_to_date:
+            self._show(last)  # the same request as the one shown (an echo, a Load of the same)
+            return rid
         self.state.content = self._line("**updating…**")
         self._draw_cert()
         return rid
@@ -223,7 +228,7 @@ class MarginsPanel:
     def _show(self, r: MarginsResult) -> None:
         if not self.enabled.value:
             return
-        self.result = r
+        self.result = self._last = r
         if r.problem:
             self.table.visible = False
         else:
