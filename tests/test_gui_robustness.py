@@ -60,6 +60,21 @@ def test_a_gain_change_recomputes_the_map_of_that_preset(live: Dashboard) -> Non
     assert r.image.visible
 
 
+def test_an_unchanged_request_shows_the_map_on_screen_at_once(live: Dashboard) -> None:
+    """Asking again for the map already shown (an echo, a Load of the same preset) computes
+    nothing and says it is up to date, with the map."""
+    r = live.robustness
+    r.request()
+    wait_for(lambda: _up_to_date(live), timeout_s=120, what="the map")
+    shown = r.result
+    assert r.request() == shown.id
+    assert "up to date" in r.state.content and r.result is shown and r.image.visible
+    r._on_load("paper-simulation")  # a Load hides the map of the preset before it
+    assert "updating" in r.state.content and not r.image.visible
+    assert r.request() == shown.id
+    assert "up to date" in r.state.content and r.result is shown and r.image.visible
+
+
 def test_a_burst_of_changes_computes_only_the_last(live: Dashboard) -> None:
     r = live.robustness
     wait_for(lambda: _up_to_date(live), timeout_s=120, what="the first map")

@@ -76,6 +76,7 @@ class RobustnessPanel:
         self.state = gui.add_markdown("Robustness map: off" if not enabled else
                                       "Robustness map: **updating…**")
         self.result: MapResult | None = None
+        self._last: MapResult | None = None  # the newest map come in (kept over a Load)
         self.problem = ""
         self.map = LiveMap(self._show, self._error)
         editor.add_listener(lambda p: self.request(p))
@@ -122,6 +123,10 @@ class RobustnessPanel:
             return None
         self.problem = ""
         rid = self.map.submit(preset, yaw, pitch, length)
+        last = self._last
+        if last is not None and last.id == rid and self.map.up_to_date:
+            self._show(last)  # the same request as the one shown (an echo, a Load of the same)
+            return rid
         self.state.content = self._line("**updating…**")
         return rid
 
@@ -194,7 +199,7 @@ class RobustnessPanel:
     def _show(self, r: MapResult) -> None:
         if not self.enabled.value:
             return
-        self.result = r
+        self.result = self._last = r
         self._draw(r)
 
     def _error(self, text: str) -> None:
