@@ -354,6 +354,53 @@ def test_sweep_png_draws_the_heat_map_of_the_csv(tmp_path, capsys) -> None:
     assert "heat map of steady_rms_px" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("extra", [["--png-colour-bottom", "0", "--png-colour-top", "100"],
+                                   ["--png-colour-top", "30"]], ids=["linear", "log-top"])
+def test_two_sweeps_pngs_share_a_fixed_colour_scale(tmp_path, extra) -> None:
+    """On a fixed scale each cell's colour is its value's place between bottom and top
+    (linear from 0, or log from top / 100 as the dashboard's Map colour top), whatever the other
+    cells of its sweep: two sweeps of different ranges read on one colour bar."""
+    import cv2
+
+    from app.gui.widgets import heatmap
+
+    for n, grid in enumerate(("controller.*.k0=log:20:60:3", "controller.*.k0=log:80:200:3")):
+        csv_path, png = tmp_path / f"s{n}.csv", tmp_path / f"s{n}.png"
+        assert main(["sweep", "paper-simulation", "--set", "scenario.duration_s=11",
+                     "--grid", grid, "--out", str(csv_path), "--png", str(png), *extra]) == 0
+        with csv_path.open() as handle:
+            worse = [max(float(r["steady_rms_px_x"]), float(r["steady_rms_px_y"]))
+                     for r in csv.DictReader(handle)]
+        img = cv2.imread(str(png))[:, :, ::-1]
+        for value in worse:
+            if extra[0] == "--png-colour-bottom":
+                t = min(1.0, value / 100.0)
+            else:
+                t = float(np.clip(np.log10(value / 0.3) / np.log10(100.0), 0.0, 1.0))
+            colour = heatmap.colour_map(np.array(t))
+            assert np.all(img == colour, axis=2).sum() > 100, (value, t)  # a whole cell
+
+
+@pytest.mark.parametrize("extra,expected", [
+    (["--png", "m.png", "--png-colour-bottom", "5", "--png-colour-top", "5"],
+     "--png-colour-bottom 5: must be below --png-colour-top 5"),
+    (["--png", "m.png", "--png-colour-bottom", "9", "--png-colour-top", "3"],
+     "--png-colour-bottom 9: must be below --png-colour-top 3"),
+    (["--png", "m.png", "--png-colour-bottom", "1"], "give --png-colour-top too"),
+    (["--png", "m.png", "--png-colour-top", "0"], "--png-colour-top 0: must be > 0"),
+    (["--png-colour-top", "30"], "are for --png"),
+])
+def test_a_colour_scale_that_cannot_be_drawn_is_one_line_and_exit_2(tmp_path, capsys, extra,
+                                                                    expected) -> None:
+    argv = ["sweep", "paper-simulation", "--grid", "controller.*.k0=50:60:2",
+            "--out", str(tmp_path / "s.csv"), *extra]
+    argv = [a if not a.endswith(".png") else str(tmp_path / a) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert expected in err and len(err.splitlines()) == 1, err
+    assert not any(tmp_path.iterdir())
+
+
 @pytest.mark.parametrize("extra,expected", [
     (["--png", "map.jpg"], "--png"),
     (["--png", "m.png", "--grid", "noise.sigma_px=0:1:2"], "--png: a heat map shows 1 or 2 keys"),

@@ -32,13 +32,14 @@ from handeye_core.tune import (MAX_GENERATION_RUNS, default_keys, CostWeights, H
                                TuneInfeasible, check_tune, check_tune_size, cost_text, dims_for,
                                parse_ranges, tune, tuning_seeds)
 
-from app.cli.args import check_output, number, writing
+from app.cli.args import UsageError, check_output, number, writing
 from app.cli.limits import (BATCH_STEPS_PER_S, MAX_RUN_STEPS, MAX_SWEEP_RUNS, MAX_SWEEP_STEPS,
                             check_size, run_steps, size_label, weighted_steps)
 from app.cli.scaffold import (add_preset_arguments, check_job_arguments, long_job, progress_bar,
                               resolve_preset)
 from app.cli.robust import add_over_poses_arguments, run_robust_tune
 from app.cli.sweep_figure import PNG_METRICS, write_png
+from app.gui.widgets import heatmap
 from app.cli.tune_common import (add_limit_arguments, add_write_unchanged_argument, bounds_report,
                                  finish_progress, nothing_improved, tune_limits, tune_line)
 from app.runtime.cluster import add_cluster_arguments
@@ -64,6 +65,13 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--png-metric", default="steady_rms_px", choices=sorted(PNG_METRICS),
                    help="the metric the PNG shows, mean over the seeds (worse axis of x / y; "
                         "default: %(default)s)")
+    p.add_argument("--png-colour-top", type=number(), metavar="V",
+                   help="a fixed colour scale, so two sweeps' maps compare: V (in the metric's "
+                        "unit) is yellow; from V / 100, log, as the dashboard's Map colour top "
+                        "(default: the map's own range)")
+    p.add_argument("--png-colour-bottom", type=number(), metavar="V",
+                   help="with --png-colour-top: V is dark (log when V > 0 and the span is over "
+                        "a decade)")
     p.add_argument("--max-steps", type=number(gt=0), default=MAX_SWEEP_STEPS, metavar="N",
                    help="refuse a sweep of more integration steps, over all its runs, than this "
                         "(default: %(default).0e)")
@@ -82,6 +90,25 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
 CLI_CHUNK = 256
 
 
+def png_scale(args: argparse.Namespace) -> heatmap.Scale | None:
+    """The fixed colour scale --png-colour-top / --png-colour-bottom ask for (None: the map's own
+    range); UsageError, one line, when they cannot make one."""
+    top, bottom = args.png_colour_top, args.png_colour_bottom
+    if top is None and bottom is None:
+        return None
+    if args.png is None:
+        raise UsageError("--png-colour-top and --png-colour-bottom are for --png")
+    if top is None:
+        raise UsageError(f"--png-colour-bottom {bottom:g}: give --png-colour-top too")
+    if bottom is None and not top > 0:
+        raise UsageError(f"--png-colour-top {top:g}: must be > 0 (the scale runs, log, from "
+                         f"top / 100), or give --png-colour-bottom")
+    if bottom is not None and not bottom < top:
+        raise UsageError(f"--png-colour-bottom {bottom:g}: must be below --png-colour-top "
+                         f"{top:g}")
+    return heatmap.fixed_scale(top, bottom)
+
+
 def run_sweep(args: argparse.Namespace) -> int:
     """Run `sweep`; return the exit code (bad input raises PresetError or UsageError)."""
     out = check_output("--out", args.out, (".csv",), "the sweep is written as .csv")
@@ -93,6 +120,7 @@ def run_sweep(args: argparse.Namespace) -> int:
     if png is not None and len(axes) > 2:
         raise presets.PresetError([f"--png: a heat map shows 1 or 2 keys (this sweep has "
                                    f"{len(axes)}); sweep fewer keys or drop --png"])
+    scale = png_scale(args)
     steady = args.png_metric if png is not None and args.png_metric.startswith("steady") else None
     # the dashboard's Sweep panel asks the same
     check_sweep(base, axes, seeds, steady, source=source)
@@ -154,7 +182,7 @@ def run_sweep(args: argparse.Namespace) -> int:
     if png is not None:
         run_seeds = sorted({r["seed"] for r in kept}) or list(seeds)
         with writing("--png", png):
-            write_png(png, axes, run_seeds, kept, args.png_metric)
+            write_png(png, axes, run_seeds, kept, args.png_metric, scale)
         print(f"heat map of {args.png_metric} -> {png}", file=sys.stderr)
     return 0
 

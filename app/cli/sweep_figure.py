@@ -2,8 +2,10 @@
 
 The dashboard's own drawing (app/gui/widgets/heatmap.py: numpy and OpenCV, no matplotlib), so the
 file shows what the Sweep folder shows: key 1 down the rows, key 2 across, each ticked with its
-values, a colour bar in the metric's unit on the map's own range (log over a decade), the best
-cell outlined; undefined cells (diverged, never caught) crossed. A metric is the mean over the
+values, a colour bar in the metric's unit on the map's own range (log over a decade) or on a
+fixed scale (``--png-colour-top``, ``--png-colour-bottom``: the dashboard's "Map colour top", so
+two sweeps are compared on one scale), the best cell outlined; undefined cells (diverged, never
+caught) crossed. A metric is the mean over the
 seeds of the worse axis for per-axis metrics.
 """
 
@@ -39,8 +41,10 @@ def metric_grid(axes: list[GridAxis], seeds: list[int], rows: list[dict[str, Any
 
 
 def write_png(path: str | Path, axes: list[GridAxis], seeds: list[int],
-              rows: list[dict[str, Any]], metric: str) -> Path:
-    """Draw the heat map of ``metric`` over a 1- or 2-key grid into ``path`` (atomically)."""
+              rows: list[dict[str, Any]], metric: str,
+              scale: heatmap.Scale | None = None) -> Path:
+    """Draw the heat map of ``metric`` over a 1- or 2-key grid into ``path`` (atomically), on
+    ``scale`` (default: the map's own range)."""
     import cv2
 
     grid = metric_grid(axes, seeds, rows, metric)
@@ -54,7 +58,7 @@ def write_png(path: str | Path, axes: list[GridAxis], seeds: list[int],
                          cols=axes[1].values if len(axes) == 2 else None,
                          row_label=axes[0].key, col_label=axes[1].key if len(axes) == 2 else "",
                          unit=unit,
-                         scale=heatmap.auto_scale(grid), cell=cell, best=best)
+                         scale=scale or heatmap.auto_scale(grid), cell=cell, best=best)
     ok, data = cv2.imencode(".png", np.ascontiguousarray(img[:, :, ::-1]))
     if not ok:  # pragma: no cover - OpenCV always encodes an RGB uint8 image
         raise OSError(f"{path}: could not encode the PNG")

@@ -207,7 +207,7 @@ class SweepPanel(JobPanel):
         top = float(self.colour_top.value)
         if self.colours.value != FIXED or not (np.isfinite(top) and top > 0):
             return heatmap.auto_scale(grid)
-        return heatmap.Scale(top / 100.0, top, log=True)
+        return heatmap.fixed_scale(top)
 
     def _colours_changed(self) -> None:
         """The top is a control of the fixed scale only."""

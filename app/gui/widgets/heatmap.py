@@ -96,6 +96,16 @@ class Scale:
         return [((math.log10(v) - a) / (b - a), v) for v in values]
 
 
+def fixed_scale(top: float, bottom: float | None = None) -> Scale:
+    """A fixed scale, so two maps' colours mean the same values: from ``bottom`` (dark) to
+    ``top`` (yellow), log10 when bottom > 0 and the span is over a decade (as
+    :func:`auto_scale`); without ``bottom``, the dashboard's "Map colour top": log from top / 100
+    to top. The caller checks that bottom < top (and top > 0 without a bottom)."""
+    if bottom is None:
+        return Scale(top / 100.0, top, log=True)
+    return Scale(bottom, top, bottom > 0 and top / bottom > 10.0)
+
+
 def auto_scale(values: np.ndarray) -> Scale:
     """The scale of :func:`normalise`: the finite values' range, log10 over a decade."""
     v = np.asarray(values, dtype=float)
