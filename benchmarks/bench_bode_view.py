@@ -18,17 +18,12 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import sys
-import tempfile
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from live_view import print_speed, start_dashboard, time_changes, wait_shown
 
 
 def main() -> int:
-    import viser
-
-    from app.gui.dashboard import Dashboard
     from handeye_core import presets
 
     ap = argparse.ArgumentParser()
@@ -39,40 +34,18 @@ def main() -> int:
     preset = presets.load_builtin(a.preset)
     ladrc = preset.controller.kind == "ladrc"
     key = "controller.ladrc.x.omega_c" if ladrc else "controller.x.k0"
-    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    dash = Dashboard(server, preset, a.preset, tempfile.mkdtemp(), live_bode=True,
-                     autoplay=True)
+    server, dash = start_dashboard(preset, a.preset, live_bode=True)
     b = dash.bode
-    dash.start()
-    dash.runner.set_speed(1.0)
-
-    def wait(rid: int, timeout: float = 300.0) -> float:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if b.result is not None and b.result.id == rid and b.live.shown_id >= rid:
-                return b.result.shown_at
-            time.sleep(0.002)
-        raise SystemExit(f"Bode view {rid} not shown within {timeout:g} s")
-
-    wait(b.request())  # the first view (the worker process starts and loads the kernel)
+    # the first view (the worker process starts and loads the kernel)
+    wait_shown(b, b.request(), "Bode view", 300.0)
     if a.pinned:
         dash.runner.pin()
         while dash.runner.pinned is None:
             time.sleep(0.01)
-        wait(b.request())
-    latencies, computes, cpus = [], [], []
+        wait_shown(b, b.request(), "Bode view", 300.0)
     value = float(preset.controller.ladrc.x.omega_c if ladrc else preset.controller.x.k0)
-    t_sim0, t_wall0 = dash.runner.view().t, time.monotonic()
-    for _ in range(a.changes):
-        value *= 1.02
-        t = time.monotonic()
-        dash.editor.change({key: value})
-        latencies.append(wait(b.live.latest_id) - t)
-        computes.append(b.result.compute_s)
-        cpus.append(b.result.cpu_s)
-        time.sleep(0.3)
-    view = dash.runner.view()
-    speed = (view.t - t_sim0) / (time.monotonic() - t_wall0)
+    trials = time_changes(dash, b, key, value, a.changes, "Bode view", 300.0)
+    latencies, computes, cpus = trials.latencies, trials.computes, trials.cpus
     req = b.bode_request()
     pinned = ", the pinned curve beside it" if a.pinned else ""
     print(f"{a.preset}: Bode view shown after one change: median "
@@ -81,7 +54,7 @@ def main() -> int:
           f"{statistics.median(cpus):.2f} s of the worker's CPU; {len(req.freqs_hz)} frequencies "
           f"{req.freqs_hz[0]:.3g} to {req.freqs_hz[-1]:.3g} Hz, settle {req.settle_s:g} s, "
           f"{req.periods} periods{pinned}; debounce {b.live.debounce_s:g} s)")
-    print(f"live run meanwhile: {speed:.2f} simulated s per wall s (real time = 1.00)")
+    print_speed(trials)
     print(f"load: {os.getloadavg()[0]:.1f} (1 min) on {os.cpu_count()} cores")
     dash.stop()
     server.stop()

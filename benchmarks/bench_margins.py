@@ -20,16 +20,11 @@ import argparse
 import os
 import statistics
 import sys
-import tempfile
-import time
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from live_view import print_speed, start_dashboard, time_changes, wait_shown
 
 
 def main() -> int:
-    import viser
-
-    from app.gui.dashboard import Dashboard
     from handeye_core import presets
 
     ap = argparse.ArgumentParser()
@@ -40,46 +35,26 @@ def main() -> int:
     preset = presets.load_builtin(a.preset)
     key = "controller.x.k0" if preset.controller.kind == "adrc" else \
         "controller.ladrc.x.omega_c"
-    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    dash = Dashboard(server, preset, a.preset, tempfile.mkdtemp(), live_margins=True,
-                     autoplay=True)
+    server, dash = start_dashboard(preset, a.preset, live_margins=True)
     m = dash.margins
-    dash.start()
-    dash.runner.set_speed(1.0)
-
-    def wait(rid: int, timeout: float = 120.0) -> float:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if m.result is not None and m.result.id == rid and m.live.shown_id >= rid:
-                return m.result.shown_at
-            time.sleep(0.002)
-        raise SystemExit(f"margins {rid} not shown within {timeout:g} s")
-
-    wait(m.request())  # the first search (the worker process starts and loads the kernel)
-    latencies, computes, cpus = [], [], []
+    # the first search (the worker process starts and loads the kernel)
+    wait_shown(m, m.request(), "margins", 120.0)
     value = float(preset.controller.x.k0 if key == "controller.x.k0"
                   else preset.controller.ladrc.x.omega_c)
-    t_sim0, t_wall0 = dash.runner.view().t, time.monotonic()
-    for _ in range(a.changes):
-        value *= 1.02
-        t = time.monotonic()
-        dash.editor.change({key: value})
-        latencies.append(wait(m.live.latest_id) - t)
-        computes.append(m.result.compute_s)
-        cpus.append(m.result.cpu_s)
-        time.sleep(0.3)
+    trials = time_changes(dash, m, key, value, a.changes, "margins", 120.0)
+    latencies, computes, cpus = trials.latencies, trials.computes, trials.cpus
     r = m.result.margins
-    view = dash.runner.view()
-    speed = (view.t - t_sim0) / (time.monotonic() - t_wall0)
     print(f"{a.preset}: margins shown after one change: median {statistics.median(latencies):.2f} "
           f"s, worst {max(latencies):.2f} s over {len(latencies)} changes (search median "
           f"{statistics.median(computes):.2f} s wall, {statistics.median(cpus):.2f} s of the "
           f"worker's CPU; {r['runs']} runs in {r['rounds']} rounds of "
           f"{m.result.length_s:g} s; debounce {m.live.debounce_s:g} s)")
-    print(f"live run meanwhile: {speed:.2f} simulated s per wall s (real time = 1.00)")
+    print_speed(trials)
     dash.stop()
     server.stop()
     if a.cli:
+        import time
+
         from handeye_core.margins import search
 
         t = time.perf_counter()
