@@ -136,6 +136,50 @@ def test_a_kernel_that_never_comes_is_an_error_not_a_frozen_run(monkeypatch):
         runner.stop()
 
 
+def test_a_failed_preparation_stops_the_waiting_run_at_once_with_why(monkeypatch):
+    """The preparation tells the runner when a kernel could not be prepared: a track that waits
+    for it stops at its next tick with the preparation's reason, long before the wait limit."""
+    from app.runtime import prepare as P
+    from app.runtime import runner as R
+
+    ibvs = controller_for("ibvs").law_id
+    real_loaded, real_twin, real_compile = K.loaded_one, members.ADVANCE_ONE_PY, P.compile_for
+
+    def twin(*args):  # ibvs's interpreted twin cannot go on
+        if args[-3] == ibvs:
+            raise ZeroDivisionError("float division by zero")
+        return real_twin(*args)
+
+    def compile_for(preset):  # noqa: ANN001
+        if preset.controller.kind == "ibvs":
+            raise RuntimeError("no compiler for ibvs here")
+        real_compile(preset)
+
+    monkeypatch.setattr(K, "loaded_one",
+                        lambda law, *a: None if law == ibvs else real_loaded(law, *a))
+    monkeypatch.setattr(members, "ADVANCE_ONE_PY", twin)
+    monkeypatch.setattr(P, "is_cached", lambda preset: True)  # loaded here, no child
+    monkeypatch.setattr(P, "compile_for", compile_for)
+    prep = P.Preparation(START)
+    runner = Runner(START, prepare=prep.ensure, tick_s=0.005)
+    prep.on_failure(runner.preparation_failed)
+    runner.set_compared(IBVS.controller, "ibvs")
+    prep.start()
+    runner.start()
+    try:
+        runner.play()
+        t0 = time.monotonic()
+        wait_for(lambda: runner.view().error != "", timeout_s=60, what="the error")
+        took = time.monotonic() - t0
+        view = runner.view()
+        assert "preparing it failed" in view.error and "no compiler for ibvs here" in view.error
+        assert not view.playing and took < R.WAIT_LIMIT_S / 6, took
+        assert prep.state().phase == "ready"  # the first kernel (the live run's) was prepared
+    finally:
+        runner.stop()
+        prep.stop()
+
+
 #: A fresh process (nothing of numba's loaded yet): the dashboard's wiring of a Runner and its
 #: Preparation, a kinematic arm switched to MuJoCo's dynamic arm mid-run (the same kernel as the
 #: kinematic arm: only the MuJoCo loop's pieces are new), then Reset. It prints every numba

@@ -110,6 +110,7 @@ class Dashboard:
         # The run does not wait for it: its tracks step interpreted until it is loaded.
         self.preparation = Preparation(preset, rest=prepare_rest, defer_cached=defer_first_load)
         self.runner = Runner(preset, name=loaded_name, prepare=self.preparation.ensure)
+        self.preparation.on_failure(self.runner.preparation_failed)  # told, not waited out
         self.editor = PresetEditor(self.runner, preset, loaded_name)
         self._image_views: dict[tuple[int, int], ImageView] = {}  # (width, line px) -> drawer
         image = ImageView(preset.camera.image_size_px).render(None, None)

@@ -26,7 +26,9 @@ thread:
    track waits for (it has no interpreted twin), so none is compiled on the simulation thread.
 
 Nothing here blocks a caller: :meth:`when_ready` runs a function at once when the first kernel is
-ready, else once it is (the terminal's ready line).
+ready, else once it is (the terminal's ready line). A kernel that could not be prepared is told
+to the listeners of :meth:`on_failure` (the runner: a track that waits for it stops at once with
+the reason, rather than after its wait limit).
 """
 
 from __future__ import annotations
@@ -212,6 +214,19 @@ class Preparation:
         self._asked = {prepare_key(preset)}  # kernels asked for (queued, prepared or failed)
         self._queue: list[Preset] = []  # presets whose kernel is asked for after the start's
         self._wake = threading.Event()
+        self._failure_listeners: list[Callable[[Preset, str], None]] = []
+
+    def on_failure(self, fn: Callable[[Preset, str], None]) -> None:
+        """Call ``fn(preset, reason)`` (from the preparing thread) whenever the kernel of
+        ``preset`` could not be prepared; that kernel is not asked for again."""
+        with self._lock:
+            self._failure_listeners.append(fn)
+
+    def _failed(self, preset: Preset, exc: Exception) -> None:
+        with self._lock:
+            listeners = list(self._failure_listeners)
+        for fn in listeners:
+            fn(preset, f"{type(exc).__name__}: {exc}")
 
     def start(self) -> None:
         self._started = self._clock()
@@ -281,6 +296,7 @@ class Preparation:
                 return
             log.exception("preparing the simulation failed")
             phase, error = "failed", f"{type(exc).__name__}: {exc}"
+            self._failed(self.preset, exc)
         if self._stopping:  # the dashboard is closing: start nothing more (a map worker)
             return
         with self._lock:
@@ -300,10 +316,11 @@ class Preparation:
                     return
                 try:
                     self._load(preset)
-                except Exception:  # the track goes on with the interpreted twin
+                except Exception as exc:  # the track goes on with the interpreted twin
                     if not self._stopping:
                         log.exception("preparing the simulation of %s failed",
                                       preset.controller.kind)
+                        self._failed(preset, exc)
 
     def start_rest(self) -> None:
         """With ``rest`` (serve), compile the other kernels (:func:`prepare_rest`) in a child

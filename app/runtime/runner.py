@@ -66,6 +66,7 @@ from app.runtime.session_keeping import SessionKeeping
 from app.runtime.buffers import HISTORY_ROWS, DecimatedHistory, RingBuffer  # noqa: F401
 from app.runtime.mailbox import MAX_SPEED, MIN_SPEED, Commands, Mailbox, Pin  # noqa: F401
 from app.runtime.playback import Pace, Playback
+from app.runtime.prepare import prepare_key
 from app.runtime.track import (ComparedTrack, ReplayTrack, Track, compared_preset,  # noqa: F401
                                recorded_reference)
 from app.runtime.views import (ComparedView, Event, Pinned, ReferenceView, RunView,  # noqa: F401
@@ -128,6 +129,8 @@ class Runner(RunnerCommands, RunnerReading, SessionKeeping):
         # compiled kernel (Simulation.waiting), which the preparation loads in its own thread.
         self._behind: dict[Track, int] = {}
         self._waiting_since: float | None = None  # when a track began to wait (this clock)
+        # prepare_key -> why its preparation failed (told by the preparation's thread)
+        self._prep_failed: dict[tuple, str] = {}
 
     # -- the tracks, for single-threaded tests ----------------------------------------------------
     @property
@@ -336,23 +339,49 @@ class Runner(RunnerCommands, RunnerReading, SessionKeeping):
         if owed > 0 and track.sim.status == RUNNING and track.sim.waiting:
             self._behind[track] = owed
 
+    def preparation_failed(self, preset: Preset, reason: str) -> None:
+        """The compiled simulation of ``preset`` could not be prepared (any thread: the
+        preparation's listener): a track waiting for it stops at its next tick with ``reason``."""
+        with self._state:
+            self._prep_failed[prepare_key(preset)] = reason
+
+    def _failure_waited_for(self) -> str | None:
+        """(state lock held) Why the preparation of a kernel a track waits for failed, if it
+        did."""
+        if not self._prep_failed:
+            return None
+        for track in (self.live, self.compared, self.replay):
+            if track is not None and track.sim.waiting:
+                reason = self._prep_failed.get(prepare_key(track.sim.preset))
+                if reason is not None:
+                    return reason
+        return None
+
     def _waited_too_long(self, caught_up: bool) -> bool:
-        """(state lock held) True when a track has waited WAIT_LIMIT_S for its compiled kernel:
-        the run is then stopped with the reason, and the tracks stop owing frames."""
+        """(state lock held) True when a track waits for a compiled kernel whose preparation
+        failed (told by :meth:`preparation_failed`), or has waited WAIT_LIMIT_S for it: the run
+        is then stopped with the reason, and the tracks stop owing frames."""
         if caught_up and not (self.live.sim.waiting and self._mail.pace()[0]):  # not playing
             self._waiting_since = None
             return False
+        failed = self._failure_waited_for()
         now = self._clock()
-        if self._waiting_since is None:
-            self._waiting_since = now
-            return False
-        if now - self._waiting_since < WAIT_LIMIT_S:
-            return False
+        if failed is None:
+            if self._waiting_since is None:
+                self._waiting_since = now
+                return False
+            if now - self._waiting_since < WAIT_LIMIT_S:
+                return False
         self._waiting_since = None
         self._behind.clear()
-        text = (f"the run needs the compiled simulation from t = {self.live.sim.t:.3f} s on "
-                f"(its arithmetic leaves the finite numbers there) and it has not come in "
-                f"{WAIT_LIMIT_S:g} s; see the preparation line, then Reset")
+        if failed is not None:
+            text = (f"the run needs the compiled simulation from t = {self.live.sim.t:.3f} s "
+                    f"on, and preparing it failed ({failed}); Reset, or choose another law")
+        else:
+            text = (f"the run needs the compiled simulation from t = {self.live.sim.t:.3f} s "
+                    f"on (its arithmetic leaves the finite numbers there, or its MuJoCo loop "
+                    f"needs it) and it has not come in {WAIT_LIMIT_S:g} s; see the "
+                    f"preparation line, then Reset")
         self._mail.stop(Event("error", f"Simulation error: {text}"), error=text)
         return True
 
