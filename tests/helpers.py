@@ -195,15 +195,28 @@ def take_log(pg) -> list[tuple[float, str]]:
 
 
 @contextmanager
-def served_dashboard(folder, preset: str = "paper-simulation", render_hz: float = 10.0):
-    """A started Dashboard of a built-in preset on a real server (port 0, the page passes the
-    Origin check), presets folder ``folder``: ``(dashboard, server)``, stopped on exit."""
+def served_dashboard(folder, preset: str | Preset = "paper-simulation", render_hz: float = 10.0,
+                     *, name: str | None = None,
+                     before_start: Callable[[Any], None] | None = None, **options: Any):
+    """A started Dashboard on a real server (port 0, the page passes the Origin check), presets
+    folder ``folder``: ``(dashboard, server)``, stopped on exit. ``preset`` is a built-in's name
+    or a preset (then called ``name``); ``options`` go to Dashboard (autoplay, live_bode, ...);
+    ``before_start(dashboard)`` runs before its threads start (controls set without a request)."""
     from app.gui.dashboard import Dashboard
     from app.server.origin import start_server
 
+    if isinstance(preset, str):
+        name, preset = name or preset, presets.load_builtin(preset)
     server = start_server("127.0.0.1", 0, verbose=False)
-    dash = Dashboard(server, presets.load_builtin(preset), preset, folder, render_hz=render_hz)
-    dash.start()
+    try:
+        dash = Dashboard(server, preset, name or "preset", folder, render_hz=render_hz,
+                         **options)
+        if before_start is not None:
+            before_start(dash)
+        dash.start()
+    except BaseException:
+        server.stop()
+        raise
     try:
         yield dash, server
     finally:

@@ -5,29 +5,20 @@ under the Controller dropdown show the typed ω_c."""
 from __future__ import annotations
 
 import re
-import tempfile
 
 import pytest
 
-from handeye_core import presets as store
-from helpers import browser_marks, by_id, click_until, wait_for
+from helpers import browser_marks, by_id, click_until, served_dashboard, wait_for
 from test_browser import settle
 
 pytestmark = browser_marks()
 
 
 @pytest.fixture(scope="module")
-def app():
-    from app.gui.dashboard import Dashboard
-    from app.server.origin import start_server
-
-    server = start_server("127.0.0.1", 0, verbose=False)
-    dash = Dashboard(server, store.load_builtin("ladrc-circle"), "ladrc-circle",
-                     tempfile.mkdtemp(), render_hz=10.0, autoplay=True, live_bode=True)
-    dash.start()
-    yield dash, server
-    dash.stop()
-    server.stop()
+def app(tmp_path_factory):
+    with served_dashboard(tmp_path_factory.mktemp("presets"), "ladrc-circle", autoplay=True,
+                          live_bode=True) as started:
+        yield started
 
 
 @pytest.fixture(scope="module")

@@ -18,7 +18,7 @@ import pytest
 
 from handeye_core import presets as store
 
-from helpers import browser_marks, row_input, wait_for
+from helpers import browser_marks, row_input, served_dashboard, wait_for
 
 pytestmark = browser_marks()
 mujoco = pytest.importorskip("mujoco", reason="MuJoCo is not installed (the mujoco extra)")
@@ -36,17 +36,10 @@ def app(tmp_path_factory):
     problem = renderer_problem()
     if problem is not None:
         pytest.skip(problem)
-    from app.gui.dashboard import Dashboard
-    from app.server.origin import start_server
-
-    server = start_server("127.0.0.1", 0, verbose=False)
     preset = store.load_builtin("paper-simulation", OVERRIDES)
-    dash = Dashboard(server, preset, "paper-simulation-mujoco",
-                     tmp_path_factory.mktemp("presets"), render_hz=5.0)
-    dash.start()
-    yield dash, server
-    dash.stop()
-    server.stop()
+    with served_dashboard(tmp_path_factory.mktemp("presets"), preset, 5.0,
+                          name="paper-simulation-mujoco") as started:
+        yield started
 
 
 @pytest.fixture(scope="module")

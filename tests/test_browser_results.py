@@ -20,7 +20,7 @@ import pytest
 
 from handeye_core import presets as store
 from helpers import (RecordingClient, browser_marks, choose, click_until, mouse_click, press,
-                     row_input, wait_for)
+                     row_input, served_dashboard, wait_for)
 from test_browser import settle
 
 pytestmark = browser_marks()
@@ -29,22 +29,18 @@ pytestmark = browser_marks()
 SHOTS = Path(os.environ.get("HANDEYE_SHOTS", tempfile.mkdtemp()))
 
 
-@pytest.fixture(scope="module")
-def app():
-    from app.gui.dashboard import Dashboard
-    from app.server.origin import start_server
-
-    server = start_server("127.0.0.1", 0, verbose=False)
-    dash = Dashboard(server, store.load_builtin("paper-simulation"), "paper-simulation",
-                     tempfile.mkdtemp(), render_hz=10.0, autoplay=True, live_robustness=True,
-                     live_margins=True)
+def _small_map(dash) -> None:
     r = dash.robustness
     with dash.editor.syncing():  # a small map, quick on a loaded machine
         r.yaw.value, r.pitch.value = "-20:20:3", "-20:20:3"
-    dash.start()
-    yield dash, server
-    dash.stop()
-    server.stop()
+
+
+@pytest.fixture(scope="module")
+def app(tmp_path_factory):
+    with served_dashboard(tmp_path_factory.mktemp("presets"), autoplay=True,
+                          live_robustness=True, live_margins=True,
+                          before_start=_small_map) as started:
+        yield started
 
 
 @pytest.fixture(scope="module")

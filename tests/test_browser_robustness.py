@@ -9,28 +9,18 @@ import time
 
 import pytest
 
-from handeye_core import presets as store
 from app.runtime.robust_map import DEBOUNCE_S
-from helpers import browser_marks, by_id, show_gains, wait_for
+from helpers import browser_marks, by_id, served_dashboard, show_gains, wait_for
 from test_browser import settle, type_into
 
 pytestmark = browser_marks()
 
 
 @pytest.fixture(scope="module")
-def app():
-    from app.gui.dashboard import Dashboard
-    from app.server.origin import start_server
-
-    import tempfile
-
-    server = start_server("127.0.0.1", 0, verbose=False)
-    dash = Dashboard(server, store.load_builtin("paper-simulation"), "paper-simulation",
-                     tempfile.mkdtemp(), render_hz=10.0, autoplay=True, live_robustness=True)
-    dash.start()
-    yield dash, server
-    dash.stop()
-    server.stop()
+def app(tmp_path_factory):
+    with served_dashboard(tmp_path_factory.mktemp("presets"), autoplay=True,
+                          live_robustness=True) as started:
+        yield started
 
 
 @pytest.fixture(scope="module")

@@ -16,29 +16,24 @@ import pytest
 from devtools.chromium import new_page
 from handeye_core import presets as store
 from handeye_core import session as ses
-from helpers import browser_marks, by_id, show_gains, wait_for
+from helpers import browser_marks, by_id, served_dashboard, show_gains, wait_for
 from helpers import mouse_click as press
 from helpers import row_input as row_inputs
 
 pytestmark = browser_marks()
 
 
+def _keep_rows(dash) -> None:
+    dash.runner.session.keep_rows = []  # the live rows, to compare the replay with
+
+
 @pytest.fixture(scope="module")
 def app(tmp_path_factory: pytest.TempPathFactory):
-    import viser
-
-    from app.gui.dashboard import Dashboard
-
-    folder = tmp_path_factory.mktemp("presets")
-    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     # A long run, so that it never ends (and pauses) while the slow page is driven.
     preset = store.load_builtin("paper-simulation", {"scenario.duration_s": 600.0})
-    dash = Dashboard(server, preset, "paper-simulation", folder, render_hz=10.0, autoplay=False)
-    dash.runner.session.keep_rows = []  # the live rows, to compare the replay with
-    dash.start()
-    yield dash, server
-    dash.stop()
-    server.stop()
+    with served_dashboard(tmp_path_factory.mktemp("presets"), preset, name="paper-simulation",
+                          autoplay=False, before_start=_keep_rows) as started:
+        yield started
 
 
 @pytest.fixture(scope="module")
