@@ -193,8 +193,9 @@ def legend_markdown(kinematics: str = "point", measure: str = "projection",
                      f"from the flange to the hand")
     items.append(f"{_swatch(scene.FRUSTUM_COLOR, '◹')} camera frustum with the live image (drag "
                  f"its gizmo to move the camera)")
-    items.append(f"{_swatch(scene.FLOOR_COLOR)} floor at the arm's base, grid 0.1 m (lines every "
-                 f"0.5 m)")
+    items.append(f"{_swatch(scene.FLOOR_COLOR)} floor at the arm's base, or under the task where "
+                 f"it goes lower (the base then on a {_swatch(scene.PEDESTAL_COLOR)} pedestal), "
+                 f"grid 0.1 m (lines every 0.5 m)")
     if measure == "image":
         items.append(f"image mode: the rendered frame behind, the hand's true projection as a "
                      f"ring, {_swatch(image_view.DETECTION, '+')} the detection, "
