@@ -1,5 +1,5 @@
 """The 3D scene's framing in a real browser, at 1280 x 800, 1920 x 1080 and 2560 x 1440, for every
-shipped preset.
+shipped preset (one of each distinct work space: presets that share it share their views).
 
 Three tabs, one per window size, in one browser. Each tab's view, as the browser reports its
 camera, must show every scene object (arm, hand, target, both trails, the camera frustum and its
@@ -28,6 +28,31 @@ SIZES = ((1280, 800), (1920, 1080), (2560, 1440))
 MIN_FILL = 0.6
 PRESETS = sorted(p.stem for p in
                  (Path(__file__).resolve().parent.parent / "presets").glob("*.toml"))
+
+
+def _one_per_work_space(names: list[str]) -> list[str]:
+    """The first of ``names`` of each distinct work space: the points the scene frames and the
+    direction it looks from (the view's framing is a function of those two and the window size
+    alone, SceneView.framing), so presets that share both get the same views."""
+    from handeye_core.arm import Arm
+    from handeye_core.camera import Camera
+    from handeye_core.presets import load_builtin
+
+    from app.gui.widgets.scene_geometry import view_direction, work_space_points_mm
+
+    seen: dict[bytes, str] = {}
+    for name in names:
+        p = load_builtin(name)
+        cam = Camera.from_params(p.camera)
+        key = np.concatenate([work_space_points_mm(p, cam, Arm.from_params(p.arm)).ravel(),
+                              view_direction(cam.R[2])]).tobytes()
+        seen.setdefault(key, name)
+    return list(seen.values())
+
+
+#: paper-simulation first (the dashboard's start), then each other distinct work space.
+WORK_SPACES = _one_per_work_space(["paper-simulation", *[p for p in PRESETS
+                                                         if p != "paper-simulation"]])
 
 # The panels' inner edges in the page: the Live panel (holds "Image plane") and the main panel
 # (holds "Fit view"), each the outermost ancestor narrower than half the window; and the 3D
@@ -181,8 +206,9 @@ def _load(dash, name: str) -> None:
 
 def test_every_preset_is_framed_in_every_window_size(app, tabs) -> None:
     dash, _ = app
+    assert len(WORK_SPACES) >= 3 and WORK_SPACES[0] == "paper-simulation"
     wait_for(lambda: dash.runner.view().t > 2.0, 120, "trails to draw")
-    for name in ["paper-simulation", *[p for p in PRESETS if p != "paper-simulation"]]:
+    for name in WORK_SPACES:
         if name != "paper-simulation":
             _load(dash, name)
         for size, page, client in tabs:
