@@ -212,13 +212,13 @@ class HardLimits:
         peak = m.command_peak_mm_s
         if self.max_speed_mm_s is not None and (peak is None or peak > self.max_speed_mm_s):
             shown = "unknown" if peak is None else f"{peak:.3g} mm/s"
-            out.append(f"peak command {shown} > --max-speed-mm-s {self.max_speed_mm_s:g}")
+            out.append(f"peak command {shown} > the speed limit {self.max_speed_mm_s:g} mm/s")
         if self.fov_half_px is not None:
             for axis, p, half in zip("xy", m.image_peak_px, self.fov_half_px):
                 if p is None or p > half:
                     shown = "unknown" if p is None else f"{p:.3g} px"
-                    out.append(f"image |p_{axis}| {shown} > {half:g} px (--fov-margin-px "
-                               f"{self.fov_margin_px:g} inside the image)")
+                    out.append(f"image |p_{axis}| {shown} > {half:g} px (the field-of-view "
+                               f"margin, {self.fov_margin_px:g} px inside the image)")
         return "; ".join(out)
 
     def describe(self) -> str:
@@ -297,10 +297,10 @@ class TuneInfeasible(Exception):
 
 
 def infeasible_line(limits: HardLimits, sets: int, violation: float, breach: str) -> str:
-    """The refusal of a tune whose best set breaks a hard limit (one line)."""
+    """The refusal of a tune whose best set breaks a hard limit (one line, in the core's words:
+    the command line adds its flags that relax it, app/cli/problems.py)."""
     return (f"tune: no parameter set of the {sets} tried (the base included) met the hard limits "
-            f"({limits.describe()}); the least violation found: {breach}; relax "
-            "--max-speed-mm-s or --fov-margin-px, widen --range, or raise --budget-s")
+            f"({limits.describe()}); the least violation found: {breach}")
 
 
 #: A tuned value within this fraction of its range's width (in the search's scale: log10 for

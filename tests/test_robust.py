@@ -231,10 +231,15 @@ def test_a_robust_tune_keeps_the_speed_limit_on_every_pose(base) -> None:
     spec = StudySpec([StudyPreset("p", tuned)], grid.spec.yaw, grid.spec.pitch, None, 1, LENGTH)
     peaks = [row.metrics.command_peak_mm_s for row in run_study(spec)[0].rows]
     assert len(peaks) == len(grid.poses) and max(peaks) <= limit, peaks
+    never = hard_limits(base, 0.001)
     with pytest.raises(TuneInfeasible) as exc:  # and an impossible one is refused
         robust_tune(base, grid, KEYS, [base.noise.seed], budget_s=600, popsize=3,
-                    max_generations=1, limits=hard_limits(base, 0.001))
-    assert "--max-speed-mm-s 0.001" in exc.value.line and "pose yaw" in exc.value.line
+                    max_generations=1, limits=never)
+    line = exc.value.line  # the core's words, no flag (the dashboard shows it as it is) ...
+    assert "the speed limit 0.001 mm/s" in line and "pose yaw" in line and "--" not in line
+    from app.cli.problems import cli_infeasible_line  # ... the command line adds its flags
+
+    assert "relax --max-speed-mm-s 0.001 or --fov-margin-px" in cli_infeasible_line(line, never)
 
 
 def test_the_over_poses_output_is_coherent(tmp_path, capsys) -> None:

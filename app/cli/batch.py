@@ -35,6 +35,7 @@ from handeye_core.tune import (MAX_GENERATION_RUNS, default_keys, CostWeights, H
 from app.cli.args import UsageError, check_output, number, writing
 from app.cli.limits import (BATCH_STEPS_PER_S, MAX_RUN_STEPS, MAX_SWEEP_RUNS, MAX_SWEEP_STEPS,
                             check_size, run_steps, size_label, weighted_steps)
+from app.cli.problems import cli_infeasible_line
 from app.cli.scaffold import (add_preset_arguments, check_job_arguments, long_job, progress_bar,
                               resolve_preset)
 from app.cli.robust import add_over_poses_arguments, run_robust_tune
@@ -291,7 +292,7 @@ def run_tune(args: argparse.Namespace) -> int:
                           max_generations=args.generations, chunk=args.chunk_size,
                           limits=limits, ranges=ranges)
         except TuneInfeasible as exc:  # nothing is written
-            print(f"\nhandeye-dashboard: {exc.line}; nothing written", file=sys.stderr)
+            print(f"\nhandeye-dashboard: {cli_infeasible_line(exc.line, limits)}", file=sys.stderr)
             return 1
         finish_progress(result)
         if nothing_improved(result, args):

@@ -26,3 +26,15 @@ def cli_lines(exc: Exception) -> list[str]:
     them: ``exc.found`` when it has it (a PresetError), else its lines."""
     found: Iterable[str | Problem] = getattr(exc, "found", None) or getattr(exc, "problems")
     return [cli_line(p) for p in found]
+
+
+def cli_infeasible_line(line: str, limits) -> str:
+    """A tune that met no hard limit (handeye_core.tune.TuneInfeasible's ``line``), with the
+    flags that relax it: ``limits`` (tune.HardLimits) gives the values they have now."""
+    relax = []
+    if limits.max_speed_mm_s is not None:
+        relax.append(f"--max-speed-mm-s {limits.max_speed_mm_s:g}")
+    if limits.fov_half_px is not None:
+        relax.append(f"--fov-margin-px {limits.fov_margin_px:g}")
+    what = f"relax {' or '.join(relax)}, widen" if relax else "widen"
+    return f"{line}; {what} --range, or raise --budget-s; nothing written"

@@ -29,6 +29,7 @@ from handeye_core.tune import (CostWeights, default_keys, TuneInfeasible, check_
 from app.cli.args import check_output, number, writing
 from app.cli.limits import (BATCH_STEPS_PER_S, check_size, run_steps, size_label,
                             weighted_steps)
+from app.cli.problems import cli_infeasible_line
 from app.cli.scaffold import check_job_arguments, long_job, resolve_preset
 from app.cli.tune_common import (bounds_report, finish_progress, nothing_improved, tune_limits,
                                   tune_line)
@@ -109,7 +110,7 @@ def run_robust_tune(args: argparse.Namespace) -> int:
                 mode=args.evaluate, check_every=args.check_every,
                 starts=starts, limits=limits, ranges=ranges)
         except TuneInfeasible as exc:  # nothing is written
-            print(f"\nhandeye-dashboard: {exc.line}; nothing written", file=sys.stderr)
+            print(f"\nhandeye-dashboard: {cli_infeasible_line(exc.line, limits)}", file=sys.stderr)
             return 1
         except TuneStopped as exc:  # Ctrl-C before the base preset's cost: not bad input
             print(f"\nhandeye-dashboard: {exc.problems[0]}", file=sys.stderr)
