@@ -77,11 +77,16 @@ class PresetError(ValueError):
 
 
 class SessionError(ValueError):
-    """A session that cannot be used; ``problems`` holds one readable line per problem."""
+    """A session that cannot be used; ``problems`` holds one readable line per problem, and
+    ``found`` each as it was raised (a line, or a :class:`Problem` for its caller to word: a
+    session over the step limit names the flag that allows it only on the command line)."""
 
-    def __init__(self, problems: list[str]):
-        super().__init__("\n".join(problems))
-        self.problems = problems
+    def __init__(self, problems: Sequence[str | Problem]):
+        lines = [clip(str(line), MAX_LINE_CHARS) for line in problems]
+        super().__init__("\n".join(lines))
+        self.problems = lines
+        self.found: list[str | Problem] = [p if isinstance(p, Problem) else line
+                                           for p, line in zip(problems, lines)]
 
 
 class OutputError(OSError):

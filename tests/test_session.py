@@ -169,8 +169,13 @@ def test_a_broken_session_file_names_the_field(paper, edit_text, expected) -> No
 
 def test_replay_refuses_a_session_over_the_step_limit(paper) -> None:
     s = ses.Session(paper, (), 5000)
-    with pytest.raises(ses.SessionError, match="--max-steps 5000"):
+    with pytest.raises(ses.SessionError) as exc:
         ses.replay(s, max_steps=1000)
+    line, = exc.value.problems  # the core's words: the size and the limit, no flag
+    assert "5000 steps" in line and "limit of 1000" in line and "--" not in line
+    from app.cli.problems import cli_lines  # the command line names the flag that allows it
+
+    assert cli_lines(exc.value)[0].endswith("raise it with --max-steps 5000 if you mean it")
 
 
 # -- one record: the session file, the chart markers, "since" and the pin all come from it -------

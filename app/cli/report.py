@@ -16,6 +16,7 @@ from handeye_core.sim import RUNNING
 from handeye_core.trace import Trace
 
 from app.cli.args import check_output, check_output_folder, number, writing
+from app.cli.problems import cli_lines
 from app.cli.scaffold import add_preset_arguments, overrides, resolve_presets
 from app.report.paper import FIG5_HAND, section41_rows, section42_rows
 from app.report.writer import Group, Run, run_preset, write_report
@@ -186,7 +187,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         session = ses.load(path)  # the bounded reader: a regular file, size and nesting first
         result = ses.replay(session, max_steps=args.max_steps)
     except ses.SessionError as exc:
-        for line in exc.problems:
+        for line in cli_lines(exc):
             print(line, file=sys.stderr)
         return 2
     print(f"session: {path} ({len(session.changes)} changes, {session.steps} steps, "

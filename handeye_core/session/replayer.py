@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import SessionError
+from ..errors import Problem, SessionError
 from ..files import atomic_writer
 from ..params import Preset
 from ..presets import preset_from_dict, to_dict
@@ -59,9 +59,9 @@ def replay(session: Session, max_steps: int | None = DEFAULT_MAX_STEPS,
     """
     n = session.steps
     if max_steps is not None and n > max_steps:
-        raise SessionError([f"session of {n} steps is longer than the limit of {max_steps} "
-                            f"({n * len(COLUMNS) * 8 / 1e6:.0f} MB of rows); pass --max-steps "
-                            f"{n} to allow it"])
+        raise SessionError([Problem(
+            "session", f"of {n} steps", f"longer than the limit of {max_steps} steps "
+            f"({n * len(COLUMNS) * 8 / 1e6:.0f} MB of rows)", allow="--max-steps", need=str(n))])
     need = n * (len(COLUMNS) + 1) * 8  # the rows and their run numbers, bytes
     have = _physical_memory()
     if have and need > have:
