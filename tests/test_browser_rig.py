@@ -21,11 +21,12 @@ pytestmark = browser_marks()
 
 @pytest.fixture()
 def rig(tmp_path):
-    # The circle needs y up to 300 mm: a face at y = 200 mm cuts it; the catch-up asks for more
-    # than 100 mm/s, the speed clip. A long margin: a loaded machine's late frame is not a stop.
+    # The circle needs y up to 300 mm: a face at y = 100 mm cuts it (early in the lap); the
+    # catch-up asks for more than 100 mm/s, the speed clip. A long margin: a loaded machine's
+    # late frame is not a stop.
     p = load_builtin("paper-simulation", {"camera.frame_period_s": 0.04,
                                           "controller.substeps": 40,
-                                          "rig.workspace_max_mm": [500, 200, 500],
+                                          "rig.workspace_max_mm": [500, 100, 500],
                                           "rig.deadline_margin_s": 1.0})
     loop = RigProcess(p, "sim", "sim")
     loop.start()
@@ -75,7 +76,7 @@ def test_arm_clip_face_record_stop_as_a_user(rig, browser, tmp_path):
                  "the speed clip shown")
         tab.screenshot(path=str(shots / "rig-clipped.png"))
         tab.get_by_role("button", name="Record", exact=True).click()
-        wait_for(lambda: "cut at the workspace face y = 200 mm (max)" in _text(tab), 150,
+        wait_for(lambda: "cut at the workspace face y = 100 mm (max)" in _text(tab), 150,
                  "the face shown")
         tab.screenshot(path=str(shots / "rig-face.png"))
         tab.get_by_role("button", name="Stop (zero speed, disarm)", exact=True).click()
