@@ -6,6 +6,7 @@ measured margin on every shipped ADRC preset."""
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 
@@ -85,19 +86,26 @@ def test_in_the_linear_zone_the_lmi_is_feasible_exactly_when_the_eigenvalues_say
     assert not C.solve(bad).feasible
 
 
+@functools.cache
+def _certified(name: str, e_px: float) -> C.Certificate:
+    """The certificate of a shipped preset at the band e_px (each LMI is solved once for the
+    module: square-arm's and experiment-gains-circle's take 20-30 s)."""
+    return C.certify(load_builtin(name), e_px)
+
+
 def test_a_certificate_holds_in_the_kernel_and_wide_sectors_are_refused():
     """The certified factor range's ends, run in the kernel from a start inside the certified
     reach: the error decays. And paper-simulation's ESO fal() (α = 0.1, δ = 0.1 px) over 5 px
     spans slopes 0.24 to 7.9: no quadratic V covers that sector."""
     p = load_builtin("experiment-gains-circle")
-    cert = C.certify(p, 5.0)
+    cert = _certified("experiment-gains-circle", 5.0)
     assert cert.kind == "lmi" and cert.jhat_factor is not None and cert.reach_px > 0
     for f in cert.jhat_factor:
         q = with_values(p, {"controller.x.j_hat": p.controller.x.j_hat * f,
                             "controller.y.j_hat": p.controller.y.j_hat * f})
         err = _small_signal_run(q, np.array([0.7, -0.7]) * cert.reach_px, 20.0)
         assert np.max(np.abs(err[-100:])) < 0.1 * np.max(np.abs(err[:10]))
-    assert C.certify(load_builtin("paper-simulation"), 5.0).jhat_factor is None
+    assert _certified("paper-simulation", 5.0).jhat_factor is None
 
 
 @pytest.fixture(scope="module")
@@ -123,7 +131,7 @@ def test_the_certified_range_never_claims_more_than_the_measured_one(measured):
     certified either."""
     assert len(measured) >= 6
     for name, got in measured.items():
-        cert = C.certify(load_builtin(name), M.DEFAULT_BAND_PX)
+        cert = _certified(name, M.DEFAULT_BAND_PX)
         if got is None:
             assert cert.jhat_factor is None, name
             continue
