@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 import urllib.request
 from pathlib import Path
 
@@ -124,6 +125,36 @@ def test_serve_answers_http_warns_off_loopback_and_stops_on_ctrl_c(tmp_path: Pat
     finally:
         if proc.poll() is None:
             proc.kill()
+            proc.wait()
+
+
+def _new_group_with_ctrl_c() -> None:
+    """In the child before it starts: a process group of its own (a terminal's foreground job),
+    with Ctrl-C's default disposition (see :func:`_ctrl_c_reaches_it`)."""
+    os.setpgrp()
+    _ctrl_c_reaches_it()
+
+
+def test_a_terminals_ctrl_c_reaching_every_process_stops_serve_without_a_traceback(
+        tmp_path: Path) -> None:
+    """A terminal's Ctrl-C goes to the whole foreground process group: serve and each of its
+    children (the live Bode, margins, certificate and robustness map, the preparation). Serve
+    stops them in order; none of them prints a KeyboardInterrupt traceback."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "app.cli", "serve", "--port", "0",
+         "--presets-dir", str(tmp_path / "p")],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=_new_group_with_ctrl_c)
+    try:
+        _first_line(proc, "handeye dashboard: ready")
+        time.sleep(2.0)  # the live views' children are up by now (they start with the page)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=STOP_TIMEOUT_S)
+        assert proc.returncode == 0, err
+        assert "Traceback" not in err and "KeyboardInterrupt" not in err, err[-3000:]
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
 
 

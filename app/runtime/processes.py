@@ -3,7 +3,9 @@
 :class:`ChildProcess` is every child of the app (a tuning job, the live map's worker, the kernel
 compiles, the rig's loop): spawned (never a fork of a threaded server) and stopped one way: ask it
 (its own stop request: an event, a message, SIGTERM), wait for it up to a deadline, then kill it.
-A child that ignores the request is gone within the deadline all the same.
+A child that ignores the request is gone within the deadline all the same. A child ignores
+Ctrl-C (SIGINT): the terminal sends it to the whole process group, and the parent, which handles
+it, stops its children in order; without this each child printed a KeyboardInterrupt traceback.
 
 A tuning run in a thread of the server shares the server's interpreter lock with the live run, the
 render loop and viser's callbacks: on this 2-core machine it got a small, varying share of one
@@ -16,6 +18,7 @@ back; an error in the child comes back as a RuntimeError with the child's one-li
 from __future__ import annotations
 
 import multiprocessing
+import signal
 import time
 import traceback
 from collections.abc import Callable
@@ -28,15 +31,30 @@ SPAWN = multiprocessing.get_context("spawn")
 _REAP_S = 2.0
 
 
+def _without_ctrl_c(target: Callable[..., Any], args: tuple) -> Any:
+    """In the child: ``target(*args)`` with Ctrl-C ignored (it is the parent's to handle). The
+    child starts with SIGINT blocked (:meth:`ChildProcess.start`), so a Ctrl-C during its start-up
+    (the imports, seconds) waits; ignored first, then unblocked, it is dropped."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    return target(*args)
+
+
 class ChildProcess:
     """A spawned child process running ``target(*args)``, stopped by :meth:`stop`."""
 
     def __init__(self, target: Callable[..., Any], args: tuple = (), *, name: str):
         self.name = name
-        self._process = SPAWN.Process(target=target, args=args, name=name, daemon=True)
+        self._process = SPAWN.Process(target=_without_ctrl_c, args=(target, args), name=name,
+                                      daemon=True)
 
     def start(self) -> ChildProcess:
-        self._process.start()
+        # A blocked signal stays blocked across fork and exec: the child starts with Ctrl-C held.
+        held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            self._process.start()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, held)
         return self
 
     @property
