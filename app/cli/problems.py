@@ -6,8 +6,12 @@ N"). A problem that is a line already is shown as it is."""
 from __future__ import annotations
 
 from collections.abc import Iterable
+from typing import TYPE_CHECKING
 
 from handeye_core.errors import Problem
+
+if TYPE_CHECKING:  # tune imports the optimisers: not at every command's start
+    from handeye_core.tune import HardLimits
 
 
 def cli_line(problem: str | Problem) -> str:
@@ -28,7 +32,7 @@ def cli_lines(exc: Exception) -> list[str]:
     return [cli_line(p) for p in found]
 
 
-def cli_infeasible_line(line: str, limits) -> str:
+def cli_infeasible_line(line: str, limits: HardLimits) -> str:
     """A tune that met no hard limit (handeye_core.tune.TuneInfeasible's ``line``), with the
     flags that relax it: ``limits`` (tune.HardLimits) gives the values they have now."""
     relax = []

@@ -272,14 +272,23 @@ def follow_pose(arm: Arm, hand_mm: np.ndarray, last: np.ndarray | None, home: np
     return ik_pose_over_floor(arm, hand_mm, home, floor_z_mm)[0]
 
 
-def floor_z_mm(preset: Preset, camera: Camera) -> float:
-    """The height of the scene's floor (mm): the arm's base, or :data:`FLOOR_UNDER_PATH_MM` under
-    the lowest of the hand's start and the target's path where they go lower (the base then
-    stands on a pedestal, so that no hand the run asks for is under the floor)."""
+def task_points_mm(preset: Preset, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
+    """(the hand's start, the target's path on the hand's plane), mm: where the run's hand goes
+    (the path sampled at 200 times over the run)."""
     start = camera.back_project(preset.robot.start_px, preset.robot.start_depth_mm)
     t = np.linspace(0.0, preset.scenario.duration_s, 200)
     path = target_on_hand_plane(camera, make_scenario(preset.scenario).targets(t), start,
                                 motion_plane_normal(preset.robot))
+    return start, path
+
+
+def floor_z_mm(preset: Preset, camera: Camera,
+               task: tuple[np.ndarray, np.ndarray] | None = None) -> float:
+    """The height of the scene's floor (mm): the arm's base, or :data:`FLOOR_UNDER_PATH_MM` under
+    the lowest of the hand's start and the target's path where they go lower (the base then
+    stands on a pedestal, so that no hand the run asks for is under the floor). ``task``: the
+    :func:`task_points_mm` already computed."""
+    start, path = task if task is not None else task_points_mm(preset, camera)
     low = min(float(start[2]), float(path[:, 2].min()))
     return min(float(preset.arm.base_position_mm[2]), low - FLOOR_UNDER_PATH_MM)
 
@@ -300,11 +309,8 @@ def start_pose(preset: Preset, arm: Arm, hand_mm: np.ndarray,
 def work_space_points_mm(preset: Preset, camera: Camera, arm: Arm) -> np.ndarray:
     """What the view must show (mm): the camera with its frustum and gizmo, the arm as it starts,
     the hand's start and the target path on the hand's plane (where the trails go)."""
-    start = camera.back_project(preset.robot.start_px, preset.robot.start_depth_mm)
-    t = np.linspace(0.0, preset.scenario.duration_s, 200)
-    path = make_scenario(preset.scenario).targets(t)
-    path_mm = target_on_hand_plane(camera, path, start, motion_plane_normal(preset.robot))
-    floor = floor_z_mm(preset, camera)
+    start, path_mm = task = task_points_mm(preset, camera)
+    floor = floor_z_mm(preset, camera, task)
     pose = arm.frames_world_mm(start_pose(preset, arm, start, floor))[:, :3, 3]
     return np.vstack([camera_marks_mm(camera), start[None, :], path_mm, pose])
 
