@@ -223,15 +223,23 @@ def test_a_moved_view_stays_on_load_and_fit_view_frames_it_again(app, tabs) -> N
     other_size, other_page, other = tabs[0]
     _load(dash, "paper-simulation")
     _settled(client, page)
-    client.camera.position = (3.0, 3.0, 0.2)  # as a user's drag would
+    moved = (3.0, 3.0, 0.2)
+    client.camera.position = moved  # as a user's drag would
     client.camera.look_at = (2.0, 2.0, 0.0)
     set_at = client.camera.update_timestamp
-    # The browser's report of the moved camera (a report replaces the camera's state).
-    wait_for(lambda: client.camera.update_timestamp != set_at, 60, "the tab to report the move")
+
+    def reported() -> bool:
+        # The browser's report of the moved camera (a report replaces the camera's state). A
+        # report sent before the move reached the tab also changes the timestamp, and brings the
+        # old view back: only a report of the moved camera counts.
+        return (client.camera.update_timestamp != set_at
+                and np.allclose(client.camera.position, moved, atol=1e-6))
+
+    wait_for(reported, 60, "the tab to report the move")
     _load(dash, "paper-experiment")
     _settles_in_free_area(dash, other_page, other, "after a Load")  # an untouched view
     # frames the loaded preset ...
-    assert np.allclose(client.camera.position, (3.0, 3.0, 0.2), atol=1e-6)  # ... a moved one stays
+    assert np.allclose(client.camera.position, moved, atol=1e-6)  # ... a moved one stays
     page.get_by_role("button", name="Fit view", exact=True).click()
     wait_for(lambda: abs(client.camera.position[0] - 3.0) > 1e-3, what="Fit view")
     _settles_in_free_area(dash, page, client, "after Fit view")
