@@ -184,3 +184,49 @@ def test_the_floor_is_under_every_hand_the_run_asks_for_and_the_arm_stays_over_i
     # A task over the base keeps the floor at the base (paper-experiment: no pedestal).
     p = load_builtin("paper-experiment")
     assert floor_z_mm(p, Camera.from_params(p.camera)) == p.arm.base_position_mm[2]
+
+
+def test_a_new_run_starts_the_arm_from_its_own_start_whenever_the_view_first_sees_it(paper) -> None:
+    """After a Load the arm is posed as for a fresh start, whether the render thread saw the new
+    run's empty first view or (busy) first saw it a second in: the pose it shows then must not
+    depend on the run shown before it (by continuity from the old pose, the IK would stay on
+    another branch for the whole run). Checked against a scene that only ever saw the new run."""
+    from types import SimpleNamespace
+
+    import viser
+
+    from handeye_core.presets import load_builtin
+
+    from app.gui.widgets.scene import SceneView
+    from app.runtime.editor import PresetEditor
+    from app.runtime.runner import Runner
+
+    other = load_builtin("paper-experiment")
+    old_rows = Simulation(paper).run(paper.scenario.duration_s).trace.data
+    new_rows = Simulation(other).run(1.0).trace.data
+
+    def view(preset, rows, generation):
+        return SimpleNamespace(preset=preset, rows=rows, generation=generation, q=None,
+                               compared=None)
+
+    # Two servers: two scenes on one would share (and replace) each other's nodes.
+    servers = [viser.ViserServer(host="127.0.0.1", port=0, verbose=False) for _ in range(2)]
+    try:
+        image = np.zeros((48, 64, 3), np.uint8)
+        seen_old = SceneView(servers[0], PresetEditor(Runner(paper), paper, "a"), image)
+        for end in np.linspace(1, len(old_rows), 40).astype(int):  # the old run, frame by frame
+            seen_old.update(view(paper, old_rows[:end], 1), image)
+        seen_old.update(view(other, new_rows, 2), image)  # the new run, first seen a second in
+        fresh = SceneView(servers[1], PresetEditor(Runner(other), other, "b"), image)
+        fresh.update(view(other, new_rows, 5), image)
+        np.testing.assert_allclose(seen_old.arm.node.batched_positions,
+                                   fresh.arm.node.batched_positions, atol=1e-6)
+        np.testing.assert_array_equal(seen_old.grid.position, fresh.grid.position)  # its floor
+        # Its first empty view, when seen (a Reset), shows the start again.
+        seen_old.update(view(other, new_rows[:0], 3), image)
+        fresh.update(view(other, new_rows[:0], 6), image)
+        np.testing.assert_allclose(seen_old.arm.node.batched_positions,
+                                   fresh.arm.node.batched_positions, atol=1e-6)
+    finally:
+        for server in servers:
+            server.stop()

@@ -325,12 +325,15 @@ class SceneView:
             self.frustum.image = mirrored(image)
             self._image = image
         self._update_compared(view)
-        if len(rows) == 0:  # a new run (Load, Reset) that has not stepped yet
-            if view.generation != self._generation:
-                self._generation = view.generation
-                self._show_start(preset)
+        # A new run (Load, Reset) starts from its own start (its floor, its arm's start pose),
+        # whether or not it has stepped by the time this thread sees it: a busy render thread can
+        # miss its empty first view, and the arm would then go on from the old run's pose (by
+        # continuity, another IK branch, for the whole run).
+        if view.generation != self._generation:
+            self._generation = view.generation
+            self._show_start(preset)
+        if len(rows) == 0:  # not stepped yet: the start is shown
             return
-        self._generation = view.generation
         hand = rows[-1, _W]
         normal = motion_plane_normal(preset.robot)  # the target on the plane the hand moves in
         target = target_on_hand_plane(cam, rows[-1, _REF], hand, normal)
