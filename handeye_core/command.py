@@ -14,9 +14,9 @@ The limits of one frame are a tuple ``lim = (speed, lo_x, hi_x, lo_y, hi_y, feed
 (inf: none), the two axes' bounds mm/s (±inf: none) and ``feed`` (1.0 or 0.0: whether the law is
 fed the applied command, the anti-windup of controller.feed_applied). :func:`limit` is a pure
 function of (lim, u): the kernel, the image frame loop, the rig and ``Controller`` call it once a
-frame on the law's command, and the ADRC and the LADRC call the very same function on every
-substep's u before their observer reads it, so the u their ESO integrates is the one the hand
-gets. A command inside every limit comes back unchanged, bit for bit; a NaN stays NaN (the
+frame on the law's command, and every law that keeps its command in its state (the ADRC, the LADRC
+and the PID) keeps :func:`fed` of it, the very same function under the feed flag, so the u their
+observer or integrator reads is the one the hand gets. A command inside every limit comes back unchanged, bit for bit; a NaN stays NaN (the
 divergence rule sees it).
 """
 
@@ -47,6 +47,16 @@ def limit(lim, ux, uy):
         uy = lim[3]
     elif uy > lim[4]:
         uy = lim[4]
+    return ux, uy
+
+
+@njit(cache=True, inline="always")
+def fed(lim, ux, uy):
+    """The command (mm/s) a law's state keeps of its own command (ux, uy), the one its observer
+    or integrator reads next: the applied one (:func:`limit`) when lim's feed flag is set (the
+    anti-windup of controller.feed_applied), else its own."""
+    if lim[5] != 0.0:
+        return limit(lim, ux, uy)
     return ux, uy
 
 

@@ -5,7 +5,7 @@ Every law is one module (handeye_core/laws/<kind>.py) that imports only this, ``
 ``camera_params`` and other law modules, so loading a preset (which needs the law's parameter
 model) imports no numba. Its compiled code is plain Python marked here: ``@kernel`` (or
 ``@kernel(inline=True)`` for a helper inlined into its caller) and, for a compiled function of the
-loop it calls (``command.limit``), a :func:`compiled_name` placeholder. controllers/ (the compiled
+loop it calls (``command.fed``), a :func:`compiled_name` placeholder. controllers/ (the compiled
 layer) compiles the law once, when it is loaded: it binds every placeholder to the compiled
 function it names and replaces every marked function of the module by ``njit(cache=True)`` of it,
 so the module's own names then hold the compiled functions, as if they had been decorated with

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from handeye_core import presets
 from handeye_core.batch import run_batch
-from handeye_core.command import clip_code, face_room, frame_limits, limit, unlimited
+from handeye_core.command import clip_code, face_room, fed, frame_limits, limit, unlimited
 from handeye_core.controller import Controller, ControllerError
 from handeye_core.sim import Simulation
 from handeye_core.trace import INDEX
@@ -73,6 +73,15 @@ def test_nan_passes_unchanged_and_unlimited_changes_nothing():
     assert limit(unlimited(), 1e300, -1e300) == (1e300, -1e300)
     assert clip_code(unlimited(), 1e300, -1e300) == 0
     assert clip_code((1.0, -0.5, 0.5, -math.inf, math.inf, 1.0), 3.0, 0.0) == 1 | 2
+
+
+
+@given(st.floats(-1e3, 1e3), st.floats(-1e3, 1e3), st.floats(0.1, 500.0))
+@settings(max_examples=50, deadline=None)
+def test_a_law_keeps_the_applied_command_under_the_feed_flag_and_its_own_without(ux, uy, speed):
+    lim = (speed, -40.0, 60.0, -math.inf, math.inf, 1.0)
+    assert fed(lim, ux, uy) == limit(lim, ux, uy)
+    assert fed((*lim[:5], 0.0), ux, uy) == (ux, uy)  # the paper's loop: the law's own command
 
 
 def _steady(name: str, overrides: dict) -> tuple[float, float]:

@@ -279,3 +279,18 @@ def test_a_law_module_calls_only_the_compiled_layer_its_compiler_may_import():
         text = Path(module.__file__).read_text(encoding="utf-8")
         for name in re.findall(r"compiled_name\(\s*\"(\w+)\"", text):
             assert LAYER_OF[name] <= LAYER_OF["controllers"], (kind, name)
+
+
+def test_no_law_reads_the_feed_flag_itself():
+    """The anti-windup's rule (the feed flag lim[5] picks the applied command or the law's own)
+    is command.fed, once, and its C twin fed() in export/c_code.py: a law calls it, in its Python
+    and in its C template, and never reads the flag."""
+    import re
+    from pathlib import Path
+
+    import handeye_core.export.c_code as c_code
+
+    for kind, module in laws.MODULES.items():
+        text = Path(module.__file__).read_text(encoding="utf-8")
+        assert not re.search(r"lim\[5\]", text), kind
+    assert "static inline void fed(" in Path(c_code.__file__).read_text(encoding="utf-8")

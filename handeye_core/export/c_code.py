@@ -253,6 +253,19 @@ static void limit(const double *lim, double ux, double uy, double *ax, double *a
     *ax = ux;
     *ay = uy;
 }}
+
+/* command.fed: the command (*ax, *ay) a law's state keeps of its own (ux, uy): the applied one
+ * (limit) when the feed flag lim[5] is set (the anti-windup), else its own. Inline: a law that
+ * keeps no command leaves it unused without a warning. */
+static inline void fed(const double *lim, double ux, double uy, double *ax, double *ay)
+{{
+    if (lim[5] != 0.0) {{
+        limit(lim, ux, uy, ax, ay);
+    }} else {{
+        *ax = ux;
+        *ay = uy;
+    }}
+}}
 {template.LAW}
 void handeye_controller_reset(handeye_controller *c, double pm_x, double pm_y)
 {{

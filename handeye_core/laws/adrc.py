@@ -84,7 +84,7 @@ STATE = ("z1_x", "z2_x", "z3_x", "u_x", "z1_y", "z2_y", "z3_y", "u_y")
 TRACE = ("z1_x", "z2_x", "z3_x", "z1_y", "z2_y", "z3_y")
 _AXIS = 17  # packed floats per axis
 
-limit = compiled_name("command", "limit")
+fed = compiled_name("command", "fed")
 
 
 def pack_axis(g: AxisGains) -> list[float]:
@@ -153,21 +153,16 @@ def reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
 def update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z, lim):
     """Both axes by n substeps; returns the law's command (ux, uy) mm/s of the last substep.
 
-    With lim's feed flag set, each substep's command is passed through command.limit before the
-    next substep's ESO reads it (the anti-windup), so the u slots hold the applied command; the
-    axes advance side by side, as the limit couples them. Without it the slots hold the law's
-    own u, the paper's loop."""
+    The u slots keep command.fed of each substep's command, which the next substep's ESO reads:
+    with lim's feed flag set the applied command (the anti-windup; the axes advance side by side,
+    as the limit couples them), without it the law's own u, the paper's loop."""
     x1, x2, x3, ux = c[0], c[1], c[2], c[3]
     y1, y2, y3, uy = c[4], c[5], c[6], c[7]
     dx, dy = ux, uy
-    feed = lim[5] != 0.0
     for _ in range(n):
         x1, x2, x3, dx = axis_substep(p, 0, x1, x2, x3, ux, rx, mx, h)
         y1, y2, y3, dy = axis_substep(p, _AXIS, y1, y2, y3, uy, ry, my, h)
-        if feed:
-            ux, uy = limit(lim, dx, dy)
-        else:
-            ux, uy = dx, dy
+        ux, uy = fed(lim, dx, dy)
     c[0], c[1], c[2], c[3] = x1, x2, x3, ux
     c[4], c[5], c[6], c[7] = y1, y2, y3, uy
     z[0], z[1], z[2], z[3], z[4], z[5] = x1, x2, x3, y1, y2, y3
@@ -260,8 +255,8 @@ static void reset(double *c, const double *p, double mx, double my, double rx, d
 }
 
 /* adrc.update: both axes by n substeps; the law's command (dx, dy) mm/s of the last substep.
- * With the feed flag lim[5] each substep's u goes through limit() before the next substep's ESO
- * reads it (the anti-windup), so the u slots hold the applied command. */
+ * The u slots keep fed() of each substep's u, which the next substep's ESO reads (the applied
+ * command under the feed flag: the anti-windup). */
 static void update(double *c, const double *p, double rx, double ry, double mx, double my,
                    double fdt, double h, int n, const double *lim, double *dx, double *dy)
 {
@@ -273,12 +268,7 @@ static void update(double *c, const double *p, double rx, double ry, double mx, 
     for (k = 0; k < n; k++) {
         *dx = axis_substep(p, 0, &c[0], ux, rx, mx, h);
         *dy = axis_substep(p, AXIS, &c[4], uy, ry, my, h);
-        if (lim[5] != 0.0) {
-            limit(lim, *dx, *dy, &ux, &uy);
-        } else {
-            ux = *dx;
-            uy = *dy;
-        }
+        fed(lim, *dx, *dy, &ux, &uy);
     }
     c[3] = ux;
     c[7] = uy;

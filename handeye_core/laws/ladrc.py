@@ -73,7 +73,7 @@ TRACE = ("p*_x", "z1_x", "z2_x", "p*_y", "z1_y", "z2_y")
 
 AXIS = 6  # packed floats per axis: l1, l2, ω_c, b0 (euler and zoh), k1, k2 (zoh)
 
-limit = compiled_name("command", "limit")
+fed = compiled_name("command", "fed")
 
 
 def stepping(preset) -> str:
@@ -140,21 +140,17 @@ def reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
 @kernel
 def update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z, lim):
     """Both axes by n substeps; returns the law's command (ux, uy) mm/s of the last substep.
-    With lim's feed flag set each substep's u goes through command.limit before the next
-    substep's ESO reads it (the anti-windup, as in adrc.py)."""
+    The u slots keep command.fed of each substep's u, which the next substep's ESO reads (the
+    anti-windup, as in adrc.py)."""
     vx, vy = feedforward(c, 8, p[0] != 0.0, rx, ry, fdt)
     x1, x2, ux = c[0], c[1], c[2]
     y1, y2, uy = c[4], c[5], c[6]
     dx, dy = ux, uy
-    feed = lim[5] != 0.0
     zoh = p[1] != 0.0
     for _ in range(n):
         x1, x2, dx = axis_substep(p, 2, x1, x2, ux, rx, mx, h, vx, zoh)
         y1, y2, dy = axis_substep(p, 2 + AXIS, y1, y2, uy, ry, my, h, vy, zoh)
-        if feed:
-            ux, uy = limit(lim, dx, dy)
-        else:
-            ux, uy = dx, dy
+        ux, uy = fed(lim, dx, dy)
     c[0], c[1], c[2], c[3] = x1, x2, ux, rx
     c[4], c[5], c[6], c[7] = y1, y2, uy, ry
     z[0], z[1], z[2], z[3], z[4], z[5] = c[3], c[0], c[1], c[7], c[4], c[5]
@@ -268,12 +264,7 @@ static void update(double *c, const double *p, double rx, double ry, double mx, 
     for (k = 0; k < n; k++) {
         *dx = axis_substep(p, 2, &c[0], ux, rx, mx, h, vx, zoh);
         *dy = axis_substep(p, 8, &c[4], uy, ry, my, h, vy, zoh);
-        if (lim[5] != 0.0) {
-            limit(lim, *dx, *dy, &ux, &uy);
-        } else {
-            ux = *dx;
-            uy = *dy;
-        }
+        fed(lim, *dx, *dy, &ux, &uy);
     }
     c[2] = ux;
     c[3] = rx;

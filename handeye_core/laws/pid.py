@@ -41,7 +41,7 @@ STATE = ("e_x", "d_x", "i_x", "own_x", "u_x", "e_y", "d_y", "i_y", "own_y", "u_y
 TRACE = ("e_x", "D_x", "I_x", "e_y", "D_y", "I_y")
 AXIS = 5  # packed floats per axis: kp, ki, kd, tf_s, j_hat
 
-limit = compiled_name("command", "limit")
+fed = compiled_name("command", "fed")
 
 
 class PidAxisGains(Section):
@@ -101,15 +101,11 @@ def reset(c, p, mx, my, rx, ry, wx, wy, wz, ix, iy):
 
 @kernel
 def update(c, p, cam, rx, ry, mx, my, wx, wy, wz, ix, iy, fdt, h, n, z, lim):
-    """Both axes by one frame; returns the law's command (ux, uy) mm/s. With lim's feed flag set
-    the applied slots hold the command through command.limit, else the law's own."""
+    """Both axes by one frame; returns the law's command (ux, uy) mm/s. The applied slots
+    keep command.fed of it (the applied command under lim's feed flag, else the law's own)."""
     ux = axis_step(p, 0, c, 0, rx, mx, fdt)
     uy = axis_step(p, AXIS, c, 5, ry, my, fdt)
-    if lim[5] != 0.0:
-        ax, ay = limit(lim, ux, uy)
-    else:
-        ax, ay = ux, uy
-    c[4], c[9] = ax, ay
+    c[4], c[9] = fed(lim, ux, uy)
     z[0], z[1], z[2], z[3], z[4], z[5] = c[0], c[1], c[2], c[5], c[6], c[7]
     return ux, uy
 
@@ -149,8 +145,8 @@ static void reset(double *c, const double *p, double mx, double my, double rx, d
     c[5] = ry - my;
 }
 
-/* pid.update: both axes by one frame; the law's command (dx, dy) mm/s, the applied slots the
- * command through the limits when lim[5] (the anti-windup) */
+/* pid.update: both axes by one frame; the law's command (dx, dy) mm/s, the applied slots keep
+ * fed() of it (the anti-windup) */
 static void update(double *c, const double *p, double rx, double ry, double mx, double my,
                    double fdt, double h, int n, const double *lim, double *dx, double *dy)
 {
@@ -158,11 +154,6 @@ static void update(double *c, const double *p, double rx, double ry, double mx, 
     (void)n;
     *dx = axis_step(p, 0, c, 0, rx, mx, fdt);
     *dy = axis_step(p, 5, c, 5, ry, my, fdt);
-    if (lim[5] != 0.0) {
-        limit(lim, *dx, *dy, &c[4], &c[9]);
-    } else {
-        c[4] = *dx;
-        c[9] = *dy;
-    }
+    fed(lim, *dx, *dy, &c[4], &c[9]);
 }
 """)
