@@ -360,13 +360,13 @@ def _bisect(ok, n: int, value) -> tuple[int, int | None, int]:
     return held, failed, tests
 
 
-def check_e(e_px: float, source: str = "--certificate-e-px") -> None:
+def check_e(e_px: float) -> None:
     """Refuse an error range that cannot be certified (PresetError, one line)."""
-    from .errors import PresetError
+    from .errors import PresetError, Problem
 
     if not (isinstance(e_px, (int, float)) and math.isfinite(e_px) and 0 < e_px <= 1e4):
-        raise PresetError([f"{source} {e_px}: the error range E must be a number of px in "
-                           "(0, 10000]"])
+        raise PresetError([Problem("e_px", f"{e_px}", "the error range E must be a number of px "
+                                   "in (0, 10000]", "--certificate-e-px")])
 
 
 def certify(preset: Preset, e_px: float,

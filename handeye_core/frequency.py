@@ -80,12 +80,13 @@ def parse_freqs(spec: str) -> tuple[float, ...]:
             raise ValueError
         f0, f1, n = float(parts[0]), float(parts[1]), int(parts[2])
     except ValueError:
-        raise PresetError([f"--freqs {spec!r}: expected F0:F1:N (Hz, Hz, a count), e.g. "
-                           "0.1:50:20"]) from None
+        raise PresetError([Problem("freqs", repr(spec), "expected F0:F1:N (Hz, Hz, a count), "
+                                   "e.g. 0.1:50:20", "--freqs")]) from None
     if not (math.isfinite(f0) and math.isfinite(f1) and 0 < f0 <= f1):
-        raise PresetError([f"--freqs {spec!r}: need 0 < F0 <= F1 (Hz)"])
+        raise PresetError([Problem("freqs", repr(spec), "need 0 < F0 <= F1 (Hz)", "--freqs")])
     if not 1 <= n <= MAX_FREQS:
-        raise PresetError([f"--freqs {spec!r}: N must be 1 to {MAX_FREQS} (got {n})"])
+        raise PresetError([Problem("freqs", repr(spec), f"N must be 1 to {MAX_FREQS} (got {n})",
+                                   "--freqs")])
     if n == 1:
         return (f0,)
     return tuple(float(v) for v in np.geomspace(f0, f1, n))
@@ -108,9 +109,11 @@ def check_request(base: Preset, req: BodeRequest, source: str = "<preset>",
     measured: an unknown input or axis, a non-positive amplitude, a frequency above a quarter of
     the frame rate, too many runs or integration steps (counted, see limits.py)."""
     if req.input not in INPUTS:
-        raise PresetError([f"{source}: --input {req.input!r}: one of {', '.join(INPUTS)}"])
+        raise PresetError([Problem("input", repr(req.input), f"one of {', '.join(INPUTS)}",
+                                   "--input", source=source)])
     if req.axis not in AXES:
-        raise PresetError([f"{source}: --axis {req.axis!r}: one of x, y"])
+        raise PresetError([Problem("axis", repr(req.axis), "one of x, y", "--axis",
+                                   source=source)])
     if not req.amplitudes or len(req.amplitudes) > MAX_AMPLITUDES:
         raise PresetError([f"{source}: give 1 to {MAX_AMPLITUDES} amplitudes "
                            f"(got {len(req.amplitudes)})"])

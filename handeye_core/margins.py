@@ -388,8 +388,8 @@ def check(preset: Preset, spec: MarginSpec, max_steps: float = MAX_JOB_STEPS,
     before any run; its (runs, steps) at most."""
     problems = spec.problems()
     window = steady_window_problem(preset.scenario.duration_s, preset.metrics.settle_s,
-                                   "scenario.duration_s", "no run would have a steady RMS, so "
-                                   "none could hold the rule", source)
+                                   "no run would have a steady RMS, so none could hold the rule",
+                                   source, "scenario.duration_s", "")
     if window:
         problems.append(window)
     if problems:

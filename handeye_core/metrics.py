@@ -36,6 +36,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from . import laws
+from .errors import Problem
 from .live_metrics import LiveSummary
 from .params import ExpectParams, MetricsParams, ScenarioParams
 from .scenario_kinds import facts
@@ -144,16 +145,17 @@ def judge(value: float | None, reference: float | None,
     return delta, "better" if delta < 0 else "worse"
 
 
-def steady_window_problem(length_s: float, settle_s: float, label: str, consequence: str,
-                          source: str = "") -> str | None:
-    """The one line refusing runs of ``length_s`` that end before ``settle_s`` (no steady window,
-    so no steady metric), or None when they leave one. ``label`` names the run length's field or
-    flag, ``consequence`` says what the job would then lose, ``source`` names the preset."""
+def steady_window_problem(length_s: float, settle_s: float, consequence: str, source: str = "",
+                          field: str = "duration_s", flag: str = "--duration") -> Problem | None:
+    """The problem of runs of ``length_s`` that end before ``settle_s`` (no steady window, so no
+    steady metric), or None when they leave one: of the job's run length ``field`` (set by the
+    command line's ``flag``, "" when a preset key sets it), ``consequence`` says what the job
+    would then lose, ``source`` names the preset."""
     if length_s > settle_s:
         return None
-    prefix = f"{source}: " if source else ""
-    return (f"{prefix}{label}: runs of {length_s:g} s end before metrics.settle_s = {settle_s:g} s, "
-            f"where the steady window starts: {consequence}; run longer than {settle_s:g} s")
+    return Problem(field, "", f"runs of {length_s:g} s end before metrics.settle_s = "
+                   f"{settle_s:g} s, where the steady window starts: {consequence}; run longer "
+                   f"than {settle_s:g} s", flag, source=source)
 
 
 def step_rule(scenario: ScenarioParams) -> bool:

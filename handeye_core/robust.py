@@ -313,9 +313,10 @@ def robust_tune(base: Preset, grid: PoseGrid, keys: Sequence[str] | None = None,
     default to those the law names (:func:`~handeye_core.tune.default_keys`).
     """
     if optimiser not in OPTIMISERS:
-        raise PresetError([f"--optimiser {optimiser}: one of {', '.join(OPTIMISERS)}"])
+        raise PresetError([Problem("optimiser", optimiser, f"one of {', '.join(OPTIMISERS)}",
+                                   "--optimiser")])
     if mode not in MODES:
-        raise PresetError([f"--evaluate {mode}: one of {', '.join(MODES)}"])
+        raise PresetError([Problem("evaluate", mode, f"one of {', '.join(MODES)}", "--evaluate")])
     t0 = time.perf_counter()
     seeds = list(seeds) if seeds is not None else tuning_seeds(base, DEFAULT_SEEDS)
     keys = default_keys(base) if keys is None else keys
@@ -369,8 +370,9 @@ def robust_tune(base: Preset, grid: PoseGrid, keys: Sequence[str] | None = None,
         if state["stopped"]:  # the user's stop (Ctrl-C, the Stop button): not bad input
             raise TuneStopped(["robust tune: stopped before the base preset was evaluated; "
                                "nothing written"]) from None
-        raise PresetError([f"robust tune: the budget of {budget_s:g} s ended before the base "
-                           "preset was evaluated on the grid; raise --budget-s"]) from None
+        raise PresetError([Problem("budget_s", f"{budget_s:g}", "ended before the base preset "
+                                   "was evaluated on the grid: raise it", "--budget-s",
+                                   source="robust tune")]) from None
     totals = aggregate(first)
     best["base"] = float(totals[0])
     order = [int(i) for i in np.argsort(totals, kind="stable")]

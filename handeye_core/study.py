@@ -155,7 +155,7 @@ class StudySpec:
             length = self.duration_s if self.duration_s is not None else \
                 sp.preset.scenario.duration_s
             # the map is of steady RMS: every cell would be empty
-            problem = steady_window_problem(length, sp.preset.metrics.settle_s, "--duration",
+            problem = steady_window_problem(length, sp.preset.metrics.settle_s,
                                             "no pose would have a steady RMS", sp.name)
             if problem:
                 problems.append(problem)

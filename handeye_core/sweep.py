@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import PresetError
+from .errors import PresetError, Problem
 from .execution import Executor, ExecutorLost, Member, Runs
 from .files import atomic_write_text
 from .laws import gains_refusal
@@ -37,7 +37,7 @@ from .limits import (BATCH_STEPS_PER_S, MAX_JOB_STEPS, MAX_RUN_STEPS, MAX_SWEEP_
                      check_runs, check_steps, run_steps, size_label, weighted_steps)
 from .metrics import Metrics, steady_window_problem
 from .params import Preset
-from .presets import clip, preset_from_dict, to_dict
+from .presets import preset_from_dict, to_dict
 from .status import RunStatus
 
 def _metric_columns() -> tuple[str, ...]:
@@ -150,7 +150,10 @@ def parse_grid(spec: str) -> GridAxis:
     log = bool(parts) and parts[0] == "log"
     if log:
         parts = parts[1:]
-    bad = PresetError([f"--grid {clip(spec)}: must be KEY=START:STOP:N or KEY=log:START:STOP:N"])
+    def refused(rule: str) -> PresetError:
+        return PresetError([Problem("grid", spec, rule, "--grid")])
+
+    bad = refused("must be KEY=START:STOP:N or KEY=log:START:STOP:N")
     if not sep or not key or len(parts) != 3:
         raise bad
     try:
@@ -158,12 +161,11 @@ def parse_grid(spec: str) -> GridAxis:
     except ValueError:
         raise bad from None
     if n < 1 or not (math.isfinite(start) and math.isfinite(stop)):
-        raise PresetError([f"--grid {clip(spec)}: N must be >= 1 and START, STOP finite numbers"])
+        raise refused("N must be >= 1 and START, STOP finite numbers")
     if n > MAX_AXIS_VALUES:
-        raise PresetError([f"--grid {clip(spec)}: {n:.3g} values on one axis; at most "
-                           f"{MAX_AXIS_VALUES:.0e}"])
+        raise refused(f"{n:.3g} values on one axis; at most {MAX_AXIS_VALUES:.0e}")
     if log and (start <= 0 or stop <= 0):
-        raise PresetError([f"--grid {clip(spec)}: log spacing needs START > 0 and STOP > 0"])
+        raise refused("log spacing needs START > 0 and STOP > 0")
     expand_key(key)
     return GridAxis(key, start, stop, n, log)
 
@@ -229,30 +231,32 @@ SEED_KEY = "noise.seed"
 
 
 def check_sweep(base: Preset, axes: Sequence[GridAxis], seeds: Sequence[int],
-                steady_metric: str | None = None, source: str = "",
-                length_label: str = "scenario.duration_s") -> None:
+                steady_metric: str | None = None, source: str = "") -> None:
     """Refuse a sweep that cannot work (PresetError, one line per problem), before it runs.
 
     A key given twice; ``noise.seed`` as an axis beside several seeds (both set the seed); an
     axis over the gains of another tunable law than the preset's (the ADRC's controller.x /
     controller.y, controller.pid...: laws.gains_refusal; every run would be the same); and, when the result shown is a steady metric
     (``steady_metric``, the dashboard's heatmap), runs that end before metrics.settle_s. The
-    command line and the dashboard both call this (and iter_sweep does).
+    command line and the dashboard both call this (and iter_sweep does), and word its Problems
+    (fields "grid" and "scenario.duration_s") each in its own words.
     """
     problems = []
     keys = [a.key for a in axes]
     if len(set(keys)) != len(keys):
-        problems.append(f"--grid: a key is given twice ({', '.join(keys)})")
+        problems.append(Problem("grid", ", ".join(keys), "a key is given twice", "--grid"))
     if SEED_KEY in keys and len(seeds) > 1:
-        problems.append(f"--grid {SEED_KEY}: conflicts with --seeds {len(seeds)} (both set the "
-                        f"noise seed); sweep {SEED_KEY} with --seeds 1, or drop that axis")
+        problems.append(Problem("grid", SEED_KEY, f"conflicts with {len(seeds)} seeds (both set "
+                                "the noise seed); sweep it with one seed, or drop that axis",
+                                "--grid"))
     refusals = [gains_refusal(base.controller.kind, key, f"a sweep of {key}", source)
                 for key in keys]
     problems += [p for p in refusals if p][:1]
     if steady_metric is not None:
         problems.append(steady_window_problem(
-            base.scenario.duration_s, base.metrics.settle_s, length_label,
-            f"every cell of {steady_metric!r} would be undefined", source))
+            base.scenario.duration_s, base.metrics.settle_s,
+            f"every cell of {steady_metric!r} would be undefined", source,
+            "scenario.duration_s", ""))
     if any(problems):
         raise PresetError([p for p in problems if p])
 

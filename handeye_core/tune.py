@@ -114,18 +114,18 @@ class CostWeights:
                 "mean over seeds")
 
 
-def check_tune(base: Preset, duration_s: float | None, source: str = "",
-               length_label: str = "--duration") -> None:
+def check_tune(base: Preset, duration_s: float | None, source: str = "") -> None:
     """Refuse a tune that cannot work (PresetError, one line per problem): a law that is not
     tunable (the registry's fact) or runs that end before metrics.settle_s (every run's cost needs
     its steady RMS, so every run would cost as failed). The command line and the dashboard both
-    call this; ``length_label`` names their run-length field, ``source`` the preset."""
+    call this and word the run length's problem (field "duration_s") each with its own name for
+    it; ``source`` names the preset."""
     problems = []
     kind = base.controller.kind
     problems.append(tune_refusal(kind, source))
     length = base.scenario.duration_s if duration_s is None else duration_s
     problems.append(steady_window_problem(
-        length, base.metrics.settle_s, length_label,
+        length, base.metrics.settle_s,
         "every tuning run would cost as failed (the cost needs its steady RMS)", source))
     if any(problems):
         raise PresetError([p for p in problems if p])
@@ -346,8 +346,8 @@ def dims_for(keys: Sequence[str],
     ranges = dict(ranges or {})
     unknown = [k for k in ranges if k not in keys]
     if unknown:
-        raise PresetError([f"--range {k}: not one of the tuned keys ({', '.join(keys)}); "
-                           "add it to --gains" for k in unknown])
+        raise PresetError([Problem("range", k, f"not one of the tuned keys ({', '.join(keys)}); "
+                                   "tune it too, or drop its range", "--range") for k in unknown])
     dims = []
     for key in keys:
         model, name = _field(expand_key(key)[0])
@@ -360,7 +360,8 @@ def dims_for(keys: Sequence[str],
             lo, hi = (float(v) for v in ranges[key])
             if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi) or (log and lo <= 0):
                 rule = "0 < LO < HI (a log-scaled gain)" if log else "LO < HI, both finite"
-                raise PresetError([f"--range {key}={lo:g}:{hi:g}: must be {rule}"])
+                raise PresetError([Problem("range", f"{key}={lo:g}:{hi:g}", f"must be {rule}",
+                                           "--range")])
         if log:
             lo, hi = math.log10(lo), math.log10(hi)
         dims.append(Dim(key, lo, hi, log))
@@ -378,8 +379,8 @@ def parse_ranges(items: Sequence[str]) -> dict[str, tuple[float, float]]:
         except ValueError:
             lo = hi = math.nan
         if not (sep and colon and key.strip()) or not (math.isfinite(lo) and math.isfinite(hi)):
-            raise PresetError([f"--range {item[:80]}: must be KEY=LO:HI with finite numbers, e.g. "
-                               "controller.*.r=1:3000"])
+            raise PresetError([Problem("range", item, "must be KEY=LO:HI with finite numbers, "
+                                       "e.g. controller.*.r=1:3000", "--range")])
         out[key.strip()] = (lo, hi)
     return out
 

@@ -65,7 +65,7 @@ CASES = [
     (["run", "paper-simulation", "--max-steps", "nan"], "--max-steps: must be a finite number"),
     ([*SWEEP, "--seeds", "0", "--out", "{tmp}/s.csv"], "--seeds: must be >= 1"),
     ([*SWEEP[:2], "--grid", "noise.seed=0:3:4", "--seeds", "2", "--out", "{tmp}/s.csv"],
-     "conflicts with --seeds 2"),
+     "conflicts with 2 seeds"),
     # serve: arguments that made it hang in viser's port loop
     (["serve", "--port", "70000", "--presets-dir", "{tmp}/p"], "--port: must be <= 65535"),
     (["serve", "--host", "192.0.2.1", "--port", "0", "--presets-dir", "{tmp}/p"],

@@ -71,7 +71,9 @@ def test_bad_study_input_is_refused_with_the_field(dash: Dashboard,
     assert "--yaw" not in client.notes[-1][1]
     s.yaw.value, s.run_length.value = "-20:20:3", 5.0  # shorter than the 10 s settle time
     press(s.run_button, client)
-    assert "runs of 5 s end before metrics.settle_s = 10 s" in client.notes[-1][1]
+    assert "Study run length s: runs of 5 s end before metrics.settle_s = 10 s" in \
+        client.notes[-1][1]
+    assert "--" not in client.notes[-1][1]  # the panel's control, not the CLI's --duration
     assert not s.job.running
     s.run_length.value = 20.0
     s.yaw.value = "-20:20:3"

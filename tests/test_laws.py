@@ -177,7 +177,7 @@ def test_a_tune_of_a_law_without_axis_gains_is_refused_with_the_one_line():
 def test_a_tune_whose_runs_end_before_the_settle_time_is_refused():
     paper = load_builtin("paper-simulation")  # metrics.settle_s = 10
     with pytest.raises(PresetError, match="runs of 5 s end before metrics.settle_s = 10 s"):
-        check_tune(paper, 5.0, length_label="Tune run length s")
+        check_tune(paper, 5.0)
     with pytest.raises(PresetError) as err:  # both problems at once, the law first
         check_tune(load_builtin("ibvs-circle"), 5.0)
     assert len(err.value.problems) == 2
@@ -199,7 +199,7 @@ def test_a_sweep_rule_set_is_checked_whole():
     with pytest.raises(PresetError) as err:
         check_sweep(paper, axes, [0, 1], steady_metric="steady RMS px (worse axis)")
     text = str(err.value)
-    assert "a key is given twice" in text and "conflicts with --seeds 2" in text
+    assert "a key is given twice" in text and "conflicts with 2 seeds" in text
     assert "runs of 8 s end before metrics.settle_s = 10 s" in text
     check_sweep(paper, axes[:1], [0], steady_metric=None)  # catch-up needs no steady window
 

@@ -99,7 +99,7 @@ def test_noise_seed_can_be_a_grid_axis() -> None:
 
 def test_noise_seed_axis_conflicts_with_several_seeds() -> None:
     base = load_builtin("paper-simulation", overrides={"scenario.duration_s": 1.0})
-    with pytest.raises(PresetError, match="--seeds"):
+    with pytest.raises(PresetError, match="conflicts with 2 seeds"):
         sweep(base, [parse_grid("noise.seed=0:2:3")], seeds=[0, 1])
 
 

@@ -152,6 +152,97 @@ def test_a_problem_names_its_field_and_each_caller_words_it():
     assert cli_line("a line already") == gui_line("a line already", {}) == "a line already"
 
 
+
+def _refusals() -> list[tuple[str, PresetError]]:
+    """(flag, the refusal) of each job argument the core checks that is not a preset key."""
+    from handeye_core import certificate, export, frequency, robust, sweep, tune
+
+    paper = load_builtin("paper-simulation")
+    calls = [
+        ("--freqs", lambda: frequency.parse_freqs("1:2")),
+        ("--freqs", lambda: frequency.parse_freqs("3:1:2")),
+        ("--input", lambda: frequency.check_request(
+            paper, frequency.BodeRequest("torque", freqs_hz=(1.0,)), "p")),
+        ("--axis", lambda: frequency.check_request(
+            paper, frequency.BodeRequest(axis="z", freqs_hz=(1.0,)), "p")),
+        ("--optimiser", lambda: robust.robust_tune(paper, pose_grid(paper, "0:0:1", "0:0:1"),
+                                                   ["controller.*.k0"], [1], optimiser="sgd")),
+        ("--lang", lambda: export.export(paper, "rust")),
+        ("--certificate-e-px", lambda: certificate.check_e(float("nan"))),
+        ("--range", lambda: tune.parse_ranges(["controller.*.k0=1"])),
+        ("--range", lambda: tune.dims_for(["controller.*.k0"], {"controller.*.r": (1.0, 2.0)})),
+        ("--range", lambda: tune.dims_for(["controller.*.k0"], {"controller.*.k0": (5.0, 1.0)})),
+        ("--grid", lambda: sweep.parse_grid("controller.*.k0=log:0:5:3")),
+        ("--grid", lambda: sweep.check_sweep(paper, [sweep.parse_grid("noise.seed=0:3:4")],
+                                             [0, 1])),
+        ("--duration", lambda: tune.check_tune(paper, 5.0)),  # no steady window
+    ]
+    out = []
+    for flag, call in calls:
+        with pytest.raises(PresetError) as refused:
+            call()
+        out.append((flag, refused.value))
+    return out
+
+
+def test_a_job_argument_is_refused_in_the_cores_words_and_the_command_line_names_its_flag():
+    """The refusals of the parsers of job arguments (Bode frequencies and input, the robust
+    tune's optimiser, the export's language, the certificate's E, tune ranges) are Problems: the
+    core's own line names the field, never a flag; the command line's names the flag."""
+    for flag, exc in _refusals():
+        (found,) = exc.found
+        assert isinstance(found, Problem) and found.flag == flag, found
+        assert "--" not in exc.problems[0], exc.problems[0]
+        assert flag in cli_line(found) and "--" not in found.rule, cli_line(found)
+
+
+
+def test_the_sweep_and_tune_panels_name_their_own_controls(dash):
+    """The same refusals in the dashboard: its controls' labels, never a flag."""
+    s = dash.sweep
+    s.key1.value, s.key2.value = "controller.*.k0", "controller.*.k0"
+    s.metric.value, s.run_length.value = "steady RMS px (worse axis)", 5.0
+    with pytest.raises(PresetError) as refused:
+        s.request()
+    twice, window = refused.value.problems
+    assert twice.startswith("Key 1 (rows), Key 2 (columns) controller.*.k0, controller.*.k0: a "
+                            "key is given twice"), twice
+    assert "Run length s: runs of 5 s end before metrics.settle_s = 10 s" in window, window
+    s.key2.value = "controller.*.r"
+    s.start1.value = -1.0  # k0 is log-spaced: START must be > 0
+    with pytest.raises(PresetError) as refused:
+        s.request()
+    assert refused.value.problems[0].startswith("Sweep axis controller.*.k0=log:-1"), \
+        refused.value.problems
+    t = dash.tune
+    t.run_length.value = 5.0
+    with pytest.raises(PresetError) as refused:
+        t.request()
+    (line,) = refused.value.problems
+    assert line.startswith("Tune run length s: runs of 5 s end before") and "--" not in line
+
+
+def test_a_refusal_in_a_worker_process_reaches_the_dashboard_as_its_problems():
+    """A job's child process (app/runtime/processes.py) sends a refusal's Problems back, so the
+    panel words it with its own controls (the robust tune's budget: "Budget s", not --budget-s)."""
+    from app.gui.problems import gui_lines
+    from app.runtime.processes import run_in_process
+
+    with pytest.raises(PresetError) as refused:
+        run_in_process(_refuse_budget, (), on_progress=lambda _p: None,
+                       stop_requested=lambda: False)
+    (found,) = refused.value.found
+    assert isinstance(found, Problem) and found.field == "budget_s"
+    (line,) = gui_lines(refused.value, {"budget_s": "Budget s"})
+    assert line.startswith("robust tune: Budget s 2: ended before") and "--" not in line, line
+
+
+def _refuse_budget(report, should_stop) -> None:
+    """(in a child) A refusal as the robust tune's budget gives it."""
+    raise PresetError([Problem("budget_s", "2", "ended before the base preset was evaluated on "
+                               "the grid: raise it", "--budget-s", source="robust tune")])
+
+
 def test_a_job_over_a_size_limit_is_a_problem_of_the_job_each_caller_words():
     from handeye_core.limits import check_runs, check_steps
 

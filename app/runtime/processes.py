@@ -24,6 +24,8 @@ import traceback
 from collections.abc import Callable
 from typing import Any
 
+from handeye_core.errors import PresetError
+
 _REPORT_EVERY_S = 0.2  # progress reports sent up from the child, at most this often
 #: The start method of every child: a fork of a server with threads could inherit a held lock.
 SPAWN = multiprocessing.get_context("spawn")
@@ -125,6 +127,8 @@ def run_in_process(target: Callable[..., Any], args: tuple, *,
                 on_progress(payload)
             elif kind == "done":
                 return payload
+            elif kind == "refused":  # the core's refusal, its problems as data for the caller
+                raise PresetError(payload)
             else:
                 raise RuntimeError(payload)
     finally:
@@ -155,7 +159,9 @@ def _child(target: Callable[..., Any], args: tuple, send: Any, stop: Any) -> Non
     try:
         result = target(*args, report=report, should_stop=stop.is_set)
         send.send(("done", result))
-    except BaseException as exc:  # every failure reaches the parent as one line
+    except PresetError as exc:  # bad input: its problems (Problems pickle), for the caller to word
+        send.send(("refused", exc.found))
+    except BaseException as exc:  # every other failure reaches the parent as one line
         send.send(("error", error_line(exc)))
     finally:
         send.close()

@@ -8,7 +8,7 @@ supported (PresetError).
 from __future__ import annotations
 
 from ..controller import check_supported
-from ..errors import PresetError
+from ..errors import PresetError, Problem
 from ..laws import IMAGE_ONLY_KINDS
 from ..params import Preset
 from ..controllers import CONTROLLERS
@@ -34,8 +34,8 @@ def check_exportable(preset: Preset, source: str = "<preset>") -> None:
 def export(preset: Preset, lang: str = "c", source: str = "<preset>") -> dict[str, str]:
     """The controller of ``preset`` in language ``lang``: {file name: text}."""
     if lang not in LANGUAGES:
-        raise PresetError([f"--lang {lang}: not a language export writes "
-                           f"({', '.join(LANGUAGES)})"])
+        raise PresetError([Problem("lang", lang, f"not a language export writes "
+                                   f"({', '.join(LANGUAGES)})", "--lang")])
     check_exportable(preset, source)
     return generate(preset, source)
 

@@ -103,6 +103,9 @@ class OverPoses:
         try:
             return run_in_process(robust_tune_worker, (req,), on_progress=progress,
                                   stop_requested=lambda: job.stop_requested)
+        except PresetError as exc:  # a refusal found while it ran (the budget ended early)
+            raise worded(exc, {**CONTROLS, "budget_s": "Budget s"}, "use the command line") \
+                from None
         finally:  # done or failed: the button is back (the Tune folder's own are its controls')
             self.button.disabled = False
 

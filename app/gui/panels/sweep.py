@@ -242,14 +242,21 @@ class SweepPanel(JobPanel):
             if key.value == NONE:
                 continue
             spec = f"{key.value}={'log:' if log_.value else ''}{start.value}:{stop.value}:{n}"
-            parse_grid(spec)  # raises PresetError naming the spec
+            try:
+                parse_grid(spec)
+            except PresetError as exc:
+                raise worded(exc, {"grid": "Sweep axis"}) from None
             specs.append(spec)
         length = float(self.run_length.value)
         base = with_values(self.editor.preset, {"scenario.duration_s": length})
         seeds = tuple(seeds_for(base, int(self.seeds.value)))
         steady = self.metric.value if self.metric.value.startswith("steady") else None
         axes = [parse_grid(s) for s in specs]
-        check_sweep(base, axes, seeds, steady, length_label="Run length s")  # as the CLI asks
+        try:  # as the CLI asks
+            check_sweep(base, axes, seeds, steady)
+        except PresetError as exc:
+            raise worded(exc, {"scenario.duration_s": "Run length s",
+                               "grid": "Key 1 (rows), Key 2 (columns)"}) from None
         try:  # and its limits, before anything is built
             check_sweep_size(base, axes, len(seeds), "Sweep")
         except PresetError as exc:

@@ -78,7 +78,7 @@ class TunePanel(JobPanel):
         self.grid = grid  # () -> the Robustness view's (yaw, pitch) texts, for "Tune over poses"
         self.executor = executor  # None: in-process; else the cluster serve was given
         self.gains = gui.add_text(
-            "Gains", "all", hint=f"gains to tune: all, or comma-separated names of "
+            "Gains", "all", hint="gains to tune: all, or comma-separated names of "
                                  + "; ".join(f"{law.kind}: {', '.join(gain_names(law.kind))}"
                                              for law in LAWS if law.tunable))
         self.tie = gui.add_checkbox("Same gains on X and Y", DEFAULT_GAINS[0].startswith(
@@ -134,7 +134,10 @@ class TunePanel(JobPanel):
             raise PresetError([refusal])
         keys = tune_keys(str(self.gains.value), bool(self.tie.value), base.controller.kind)
         budget, length = float(self.budget.value), float(self.run_length.value)
-        check_tune(base, length, length_label="Tune run length s")  # what the CLI asks too
+        try:  # what the CLI asks too
+            check_tune(base, length)
+        except PresetError as exc:
+            raise worded(exc, {"duration_s": "Tune run length s"}) from None
         if not budget > 0:
             raise PresetError([f"Budget s: must be > 0 (got {budget:g})"])
         with_values(base, {"scenario.duration_s": length})  # validates the length
