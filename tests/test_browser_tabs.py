@@ -1,11 +1,12 @@
 """Two tabs that agree once and keep agreeing, in a real browser under load.
 
-Two tabs type different values of one gain at (almost) the same moment, 20 times. Each page logs
-every change of its box (a watcher in the page, on the machine's clock). Each round must end with
-both tabs showing the value the simulation uses, each tab having changed to it at most once after
-its own typing (no detour through the other tab's value: the double switch), and both must still
-show it 3 s later (no late flip). The root cause of the double switch and the fix are described in
-docs/architecture-threads.md.
+Two tabs type different values of one gain at (almost) the same moment, 10 times (each order of
+the two tabs at each of 0 to 100 ms apart once). Each page logs every change of its box (a watcher
+in the page, on the machine's clock). Each round must end with both tabs showing the value the
+simulation uses, each tab having changed to it at most once after its own typing (no detour
+through the other tab's value: the double switch), and both must still show it HOLD_S later (no
+late flip: a late echo would come within the controls' SETTLE_S, 0.3 s). The root cause of the
+double switch and the fix are described in docs/architecture-threads.md.
 
 One CPU-bound process (started here, ended here by its id) keeps a core busy all along.
 """
@@ -26,7 +27,7 @@ from helpers import WATCH_JS, browser_marks, served_dashboard, show_gains, take_
 pytestmark = browser_marks()
 
 ROUNDS = 10  # every pair of (which tab types first, 0-100 ms apart) once: i % 2 and i % 5
-HOLD_S = 1.5  # both tabs must still show the value in use this long after agreeing
+HOLD_S = 1.0  # both tabs must still show the value in use this long after agreeing
 
 _TYPE_JS = """([id, value, atMs]) => {  // type value into the box at browser time atMs
   setTimeout(() => {
@@ -145,7 +146,8 @@ def test_two_tabs_editing_at_once_change_to_the_value_in_use_once_and_keep_it(
                 doubles.append((i, k, values[k], used, seen, "crossed" if crossed else "apart"))
         assert dash.editor.preset.controller.x.r == used == dash.runner.sim.preset.controller.x.r
     print(f"{ROUNDS} rounds ({late} with edits reaching the server more than SETTLE_S apart): "
-          f"{len(doubles)} tab(s) changed more than once, {len(flips)} flip(s) within 3 s")
+          f"{len(doubles)} tab(s) changed more than once, {len(flips)} flip(s) within "
+          f"{HOLD_S:g} s")
     assert late <= ROUNDS // 2, "the pages were too stalled to type at the same moment"
     assert flips == [], f"(round, value in use, shown): {flips}"
     assert doubles == [], (f"(round, tab, typed, in use, the values it showed, crossed or apart "
