@@ -108,4 +108,12 @@ class _CompileNotice(_numba_event.Listener):
 
 _numba_event.register("numba:compile", _CompileNotice())
 
-__all__ = ["Dispatcher", "cache_dir", "njit", "overload", "prange", "typeof", "types"]
+
+def mute_compile_notice() -> None:
+    """No "compiling" notice from this process: a dashboard's background child (a live view, a
+    job's worker), whose terminal has said "ready" already, where the notice would only confuse."""
+    _CompileNotice.said = True
+
+
+__all__ = ["Dispatcher", "cache_dir", "mute_compile_notice", "njit", "overload", "prange",
+           "typeof", "types"]

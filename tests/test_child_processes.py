@@ -136,3 +136,35 @@ def test_the_preparation_keeps_only_its_running_children_and_stops_them():
     late = ChildProcess(stops_when_asked, (SPAWN.Event(),), name="handeye-test-late").start()
     prep._adopt(late)  # adopted after stop: stopped at once
     assert not late.is_alive()
+
+
+def compiles_a_new_function(report, should_stop) -> int:  # noqa: ANN001
+    """(in a job's worker) Compile a function numba has never seen; how many compiles started."""
+    from numba.core import event
+
+    from handeye_core.jit import njit
+
+    started = []
+
+    class Seen(event.Listener):
+        def on_start(self, e):  # noqa: ANN001
+            started.append(e)
+
+        def on_end(self, e):  # noqa: ANN001
+            pass
+
+    event.register("numba:compile", Seen())
+    njit(cache=False)(lambda x: x * 3.0 + 1.0)(2.0)
+    return len(started)
+
+
+def test_a_background_job_compiling_says_nothing_on_the_terminal(capfd):
+    """The dashboard's terminal says "ready" once; a job's worker (live views, tune, sweep) that
+    compiles afterwards does not print numba's "compiling the simulation kernel" notice."""
+    from app.runtime.processes import run_in_process
+
+    capfd.readouterr()
+    n = run_in_process(compiles_a_new_function, (), on_progress=lambda _p: None,
+                       stop_requested=lambda: False)
+    assert n >= 1  # it did compile
+    assert "compiling" not in capfd.readouterr().err

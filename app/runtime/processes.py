@@ -148,6 +148,9 @@ def error_line(exc: BaseException) -> str:
 
 
 def _child(target: Callable[..., Any], args: tuple, send: Any, stop: Any) -> None:
+    from handeye_core.jit import mute_compile_notice
+
+    mute_compile_notice()  # a background job's compile: the terminal said "ready" already
     last = [0.0]
 
     def report(payload: Any) -> None:

@@ -88,7 +88,10 @@ def _serve(requests, results, compute: Callable[..., object] | None = None) -> N
     ``stop()`` turned True; a module-level function, so a spawned child can be handed it."""
     compute = compute or compute_map
     from handeye_core.batch import run_batch
+    from handeye_core.jit import mute_compile_notice
     from handeye_core.presets import load_builtin
+
+    mute_compile_notice()  # the terminal said "ready" already: a "compiling" line would confuse
 
     try:  # load the compiled kernel now, not on the first map
         warm = load_builtin("paper-simulation").model_copy()
