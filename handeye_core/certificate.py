@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, get_args
 
@@ -256,7 +257,12 @@ def solve(model: LurieModel) -> Solved:
         cons.append(ps[s] >> np.eye(nx))
     prob = cp.Problem(cp.Minimize(0), cons)
     try:
-        prob.solve(solver=cp.SCS, eps_abs=EPS, eps_rel=EPS, max_iters=MAX_ITERS)
+        with warnings.catch_warnings():
+            # cvxpy warns of an "optimal_inaccurate" solve; the numpy check below decides whether
+            # the P found holds (a terminal or a test log gets no warning that decides nothing).
+            warnings.filterwarnings("ignore", message="Solution may be inaccurate",
+                                    category=UserWarning)
+            prob.solve(solver=cp.SCS, eps_abs=EPS, eps_rel=EPS, max_iters=MAX_ITERS)
     except cp.error.SolverError as exc:
         return Solved(False, f"solver error: {exc}", solve_s=time.perf_counter() - t0)
     if prob.status not in ("optimal", "optimal_inaccurate") or ps[0].value is None:
