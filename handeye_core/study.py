@@ -139,10 +139,10 @@ class StudySpec:
         if self.distances is not None and any(not d > 0 for d in self.distances):
             problems.append(grid_problem("distance_mm", "", f"every distance must be > 0 mm "
                                          f"(got {list(self.distances)[:8]})"))
-        for field, values in (("yaw", self.yaw), ("pitch", self.pitch)):
+        for angle, values in (("yaw", self.yaw), ("pitch", self.pitch)):
             if any(not abs(v) <= ANGLE_MAX_DEG for v in values):  # NaN too
                 problems.append(grid_problem(
-                    field, f"{min(values):g}..{max(values):g}", f"every angle must be within "
+                    angle, f"{min(values):g}..{max(values):g}", f"every angle must be within "
                     f"+-{ANGLE_MAX_DEG:g} deg (a swing past half a turn is the same pose again)"))
         if self.distances is not None and any(not d <= DISTANCE_MAX_MM for d in self.distances):
             problems.append(grid_problem("distance_mm", "", f"every distance must be <= "
