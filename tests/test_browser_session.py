@@ -50,6 +50,21 @@ def type_into(box, text: str) -> None:
     box.page.keyboard.press("Enter")  # the focus is in the box after fill
 
 
+def type_until(box_of, text: str, applied, what: str) -> None:
+    """Type ``text`` into ``box_of()`` until ``applied()`` holds: once more if the first typing
+    has not reached the simulation in 15 s (once, in a slow run, a value filled into a box of a
+    folder that had just been opened never reached the server; the session recorded is the same
+    either way, as only what reached the server is recorded)."""
+    type_into(box_of(), text)
+    end = time.monotonic() + 15.0
+    while time.monotonic() < end:
+        if applied():
+            return
+        time.sleep(0.02)
+    type_into(box_of(), text)
+    wait_for(applied, what=what)
+
+
 def pump_until(page, predicate, timeout_s: float) -> None:
     """Wait for a condition fed by Playwright events: they arrive only inside Playwright calls."""
     end = time.monotonic() + timeout_s
@@ -74,12 +89,12 @@ def test_a_session_recorded_in_the_browser_replays_exactly(app, page, tmp_path) 
     press(page.get_by_role("tab", name="Setup"))
     press(page.get_by_text("Disturbance", exact=True))
     sigma = dash.setup.controls["noise.sigma_px"].handles[0]
-    type_into(by_id(page, sigma).locator("xpath=following-sibling::div//input"), "0.8")
-    wait_for(lambda: sim_preset(dash).noise.sigma_px == 0.8, what="sigma = 0.8 in the sim")
+    type_until(lambda: by_id(page, sigma).locator("xpath=following-sibling::div//input"), "0.8",
+               lambda: sim_preset(dash).noise.sigma_px == 0.8, "sigma = 0.8 in the sim")
     # 3. the camera pose
     trans = dash.setup.controls["camera.translation_mm"].handles[0]
-    type_into(row_inputs(page, trans).nth(2), "1480")
-    wait_for(lambda: sim_preset(dash).camera.translation_mm[2] == 1480.0, what="camera moved")
+    type_until(lambda: row_inputs(page, trans).nth(2), "1480",
+               lambda: sim_preset(dash).camera.translation_mm[2] == 1480.0, "camera moved")
     # 4. a Reset
     generation = runner.view().generation
     press(page.get_by_role("button", name="Reset", exact=True))
