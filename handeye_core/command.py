@@ -14,10 +14,10 @@ The limits of one frame are a tuple ``lim = (speed, lo_x, hi_x, lo_y, hi_y, feed
 (inf: none), the two axes' bounds mm/s (±inf: none) and ``feed`` (1.0 or 0.0: whether the law is
 fed the applied command, the anti-windup of controller.feed_applied). :func:`limit` is a pure
 function of (lim, u): the kernel, the image frame loop, the rig and ``Controller`` call it once a
-frame on the law's command, and every law that keeps its command in its state (the ADRC, the LADRC
-and the PID) keeps :func:`fed` of it, the very same function under the feed flag, so the u their
-observer or integrator reads is the one the hand gets. A command inside every limit comes back unchanged, bit for bit; a NaN stays NaN (the
-divergence rule sees it).
+frame on the law's command, and every law that keeps its command in its state (the ADRC, the
+LADRC and the PID) keeps :func:`fed` of it, the very same function under the feed flag, so the u
+their observer or integrator reads is the one the hand gets. A command inside every limit comes
+back unchanged, bit for bit; a NaN stays NaN (the divergence rule sees it).
 """
 
 from __future__ import annotations

@@ -65,15 +65,14 @@ class PresetError(ValueError):
     """
 
     def __init__(self, problems: Sequence[str | Problem], more: int = 0):
-        kept = list(problems[:MAX_PROBLEMS])
-        lines = [clip(str(line), MAX_LINE_CHARS) for line in kept]
+        lines, found = _lines(problems[:MAX_PROBLEMS])
         hidden = len(problems) - len(lines) + more
         if hidden > 0:
             lines.append(f"… and {hidden} more")
+            found.append(lines[-1])
         super().__init__("\n".join(lines))
         self.problems = lines
-        self.found: list[str | Problem] = [p if isinstance(p, Problem) else line
-                                           for p, line in zip(kept, lines)] + lines[len(kept):]
+        self.found = found
 
 
 class SessionError(ValueError):
@@ -82,11 +81,15 @@ class SessionError(ValueError):
     session over the step limit names the flag that allows it only on the command line)."""
 
     def __init__(self, problems: Sequence[str | Problem]):
-        lines = [clip(str(line), MAX_LINE_CHARS) for line in problems]
-        super().__init__("\n".join(lines))
-        self.problems = lines
-        self.found: list[str | Problem] = [p if isinstance(p, Problem) else line
-                                           for p, line in zip(problems, lines)]
+        self.problems, self.found = _lines(problems)
+        super().__init__("\n".join(self.problems))
+
+
+def _lines(problems: Sequence[str | Problem]) -> tuple[list[str], list[str | Problem]]:
+    """(each problem's line, clipped; each as raised: a Problem kept for its caller to word, a
+    line as clipped)."""
+    lines = [clip(str(p), MAX_LINE_CHARS) for p in problems]
+    return lines, [p if isinstance(p, Problem) else line for p, line in zip(problems, lines)]
 
 
 class OutputError(OSError):

@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import logging
 import os
-import sys
 import threading
 import time
 from collections.abc import Callable
@@ -151,9 +150,10 @@ def prepare_rest(preset: Preset) -> None:
     from handeye_core.members import PARALLEL_MIN
     from handeye_core.sweep import with_values
 
+    from handeye_core.jit import mute_compile_notice
+
     _low_priority()
-    # The terminal has said "ready": numba's "compiling" notice from here would only confuse.
-    sys.stderr = open(os.devnull, "w")  # noqa: SIM115 (for the life of this child)
+    mute_compile_notice()  # the terminal has said "ready": a "compiling" line would only confuse
     short = with_values(preset, {"scenario.duration_s": 0.1})
     for kind in CONTROLLERS:
         if kind != preset.controller.kind:

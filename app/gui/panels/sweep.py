@@ -236,14 +236,14 @@ class SweepPanel(JobPanel):
     def request(self) -> SweepRequest:
         """The sweep the controls describe, validated (PresetError naming the field if not)."""
         n = int(self.points.value)
-        specs = []
+        specs, axes = [], []
         for key, start, stop, log_ in ((self.key1, self.start1, self.stop1, self.log1),
                                        (self.key2, self.start2, self.stop2, self.log2)):
             if key.value == NONE:
                 continue
             spec = f"{key.value}={'log:' if log_.value else ''}{start.value}:{stop.value}:{n}"
             try:
-                parse_grid(spec)
+                axes.append(parse_grid(spec))
             except PresetError as exc:
                 raise worded(exc, {"grid": "Sweep axis"}) from None
             specs.append(spec)
@@ -251,7 +251,6 @@ class SweepPanel(JobPanel):
         base = with_values(self.editor.preset, {"scenario.duration_s": length})
         seeds = tuple(seeds_for(base, int(self.seeds.value)))
         steady = self.metric.value if self.metric.value.startswith("steady") else None
-        axes = [parse_grid(s) for s in specs]
         try:  # as the CLI asks
             check_sweep(base, axes, seeds, steady)
         except PresetError as exc:
